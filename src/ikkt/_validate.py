@@ -1,0 +1,43 @@
+"""Input checks shared by the library: shapes and finiteness, with messages that name the input."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import InvalidInputError
+
+
+def as_float_array(
+    value: ArrayLike, name: str, shape: Sequence[int | None] | None = None
+) -> NDArray[np.float64]:
+    """Convert ``value`` to a finite float64 array, checking its shape.
+
+    Args:
+        value: anything numpy can turn into an array.
+        name: how the input is called in error messages.
+        shape: expected shape; ``None`` entries match any size.
+
+    Raises:
+        InvalidInputError: not numeric, wrong shape, or containing NaN/inf.
+    """
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{name} must be numeric, got {type(value).__name__}") from exc
+    if shape is not None:
+        ok = arr.ndim == len(shape) and all(
+            s is None or s == a for s, a in zip(shape, arr.shape, strict=False)
+        )
+        if not ok:
+            want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
+            raise InvalidInputError(f"{name} must have shape {want}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))
+        where = tuple(int(i) for i in bad[0]) if bad.size else ()
+        raise InvalidInputError(
+            f"{name} contains NaN or inf (first at index {where}); give finite values"
+        )
+    return arr

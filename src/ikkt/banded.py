@@ -1,0 +1,171 @@
+"""Block-banded storage and solves.
+
+A feature row at time ``t`` depends on ``x_{t-o..t}`` only, so its Jacobian is a dense block of
+width ``(o+1)·n`` starting at column ``(t-o)·n`` (in the extended variable vector that holds
+the prefix first). The Gauss–Newton matrix ``H = Jᵀ diag(w) J`` is then banded with half-bandwidth
+``(k+1)·n − 1``. This module keeps Jacobians in that "row-shifted" block form, accumulates
+``H`` straight into LAPACK lower banded storage (``ab[i − j, j] = H[i, j]``, ``i ≥ j``) and solves
+with a banded Cholesky factorisation. No ``N×N`` matrix is ever formed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.linalg import lapack
+
+from .errors import IkktError
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+
+class NotPositiveDefiniteError(IkktError):
+    """The banded matrix is not (numerically) positive definite."""
+
+
+@dataclass
+class BlockRows:
+    """Rows of a Jacobian stored as dense blocks over a contiguous window of columns.
+
+    Attributes:
+        jac: ``(nt, m, W)`` blocks: ``nt`` time steps, ``m`` rows each, window width ``W``.
+        col0: ``(nt,)`` first column of each block.
+    """
+
+    jac: Array
+    col0: IntArray
+
+    @property
+    def width(self) -> int:
+        return int(self.jac.shape[2])
+
+    def matvec(self, v: Array) -> Array:
+        """``J v`` as ``(nt, m)``."""
+        idx = self.col0[:, None] + np.arange(self.width)[None, :]
+        return np.einsum("tmw,tw->tm", self.jac, v[idx])
+
+    def rmatvec(self, r: Array, size: int) -> Array:
+        """``Jᵀ r`` for ``r`` of shape ``(nt, m)``, as a vector of length ``size``."""
+        contrib = np.einsum("tmw,tm->tw", self.jac, r)
+        idx = self.col0[:, None] + np.arange(self.width)[None, :]
+        return np.bincount(idx.ravel(), weights=contrib.ravel(), minlength=size)[:size]
+
+    def to_sparse(self, size: int, first_col: int = 0) -> sp.csr_matrix:
+        """The rows as a sparse ``(nt·m, size − first_col)`` matrix, dropping columns < first_col."""
+        nt, m, w = self.jac.shape
+        cols = self.col0[:, None, None] + np.arange(w)[None, None, :] - first_col
+        rows = np.broadcast_to(np.arange(nt * m).reshape(nt, m, 1), (nt, m, w))
+        keep = (cols >= 0) & (self.jac != 0.0)
+        return sp.csr_matrix(
+            (self.jac[keep], (rows[keep], cols[keep])), shape=(nt * m, size - first_col)
+        )
+
+
+def lower_triangle(width: int) -> tuple[IntArray, IntArray]:
+    """Row and column indices ``(a, b)``, ``a ≥ b``, of a ``width×width`` lower triangle."""
+    a, b = np.tril_indices(width)
+    return a.astype(np.intp), b.astype(np.intp)
+
+
+def band_indices(col0: IntArray, width: int, size: int) -> IntArray:
+    """Flat indices into ``(bw+1, size)`` lower banded storage of each block's lower triangle.
+
+    Returns ``(nt, width·(width+1)/2)`` indices ``(a − b)·size + col0 + b``.
+    """
+    a, b = lower_triangle(width)
+    return ((a - b) * size)[None, :] + col0[:, None] + b[None, :]
+
+
+class BandedAccumulator:
+    """Accumulates ``Σ Jᵀ diag(w) J`` of several :class:`BlockRows` into banded storage.
+
+    The index pattern depends only on the structure (block widths and column offsets), so it is
+    computed once and reused across iterations.
+
+    Args:
+        patterns: for each block family, ``(col0, width)``.
+        size: number of columns (variables) ``N``.
+        bandwidth: half-bandwidth ``b``; every block must fit (``width − 1 ≤ b``).
+    """
+
+    def __init__(self, patterns: Sequence[tuple[IntArray, int]], size: int, bandwidth: int) -> None:
+        self.size = size
+        self.bandwidth = bandwidth
+        idx = []
+        self._tri = []
+        for col0, width in patterns:
+            if width - 1 > bandwidth:
+                raise ValueError(f"block width {width} exceeds bandwidth {bandwidth}")
+            idx.append(band_indices(col0, width, size).ravel())
+            self._tri.append(lower_triangle(width))
+        self._idx = np.concatenate(idx) if idx else np.zeros(0, dtype=np.intp)
+        self._nbins = (bandwidth + 1) * size
+
+    def assemble(self, blocks: Sequence[BlockRows], weights: Sequence[Array]) -> Array:
+        """Banded ``(b+1, N)`` lower storage of ``Σ_f J_fᵀ diag(w_f) J_f``.
+
+        Args:
+            blocks: one :class:`BlockRows` per pattern, in the constructor's order.
+            weights: ``(nt, m)`` row weights per block family.
+        """
+        vals = []
+        for blk, w, (a, b) in zip(blocks, weights, self._tri, strict=True):
+            g = np.einsum("tma,tm,tmb->tab", blk.jac, w, blk.jac, optimize=True)
+            vals.append(g[:, a, b].ravel())
+        allv = np.concatenate(vals) if vals else np.zeros(0)
+        ab = np.bincount(self._idx, weights=allv, minlength=self._nbins)
+        return ab.reshape(self.bandwidth + 1, self.size)
+
+
+def banded_matvec(ab: Array, v: Array) -> Array:
+    """``H v`` for symmetric ``H`` in lower banded storage ``ab`` (``(b+1, N)``)."""
+    n = ab.shape[1]
+    out = ab[0] * v
+    for d in range(1, ab.shape[0]):
+        band = ab[d, : n - d]
+        out[d:] += band * v[: n - d]
+        out[: n - d] += band * v[d:]
+    return out
+
+
+def banded_to_dense(ab: Array) -> Array:
+    """Dense symmetric matrix of lower banded storage (for tests and small problems only)."""
+    n = ab.shape[1]
+    h = np.zeros((n, n))
+    for d in range(ab.shape[0]):
+        i = np.arange(n - d)
+        h[i + d, i] = ab[d, : n - d]
+        h[i, i + d] = ab[d, : n - d]
+    return h
+
+
+def cholesky_banded_lower(ab: Array) -> Array:
+    """Lower banded Cholesky factor of ``ab`` (LAPACK ``dpbtrf``).
+
+    Raises:
+        NotPositiveDefiniteError: the matrix is not positive definite.
+    """
+    c, info = lapack.dpbtrf(ab, lower=1)
+    if info > 0:
+        raise NotPositiveDefiniteError(f"banded matrix not positive definite (minor {info})")
+    if info < 0:
+        raise ValueError(f"dpbtrf: illegal argument {-info}")
+    return c
+
+
+def solve_banded_cholesky(factor: Array, rhs: Array) -> Array:
+    """Solve ``H x = rhs`` given the lower banded Cholesky factor of ``H`` (``dpbtrs``)."""
+    x, info = lapack.dpbtrs(factor, rhs, lower=1)
+    if info != 0:
+        raise ValueError(f"dpbtrs: illegal argument {-info}")
+    return x
+
+
+def solve_spd_banded(ab: Array, rhs: Array) -> Array:
+    """Solve ``H x = rhs`` for SPD ``H`` in lower banded storage."""
+    return solve_banded_cholesky(cholesky_banded_lower(ab), rhs)

@@ -1,0 +1,136 @@
+"""User-defined features from plain Python functions."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import InvalidInputError
+from .base import Array, Context, Feature
+
+FeatureFn = Callable[[Array, Mapping[str, Array]], object]
+
+
+class CustomFeature(Feature):
+    """A feature given by a function of the configuration window.
+
+    ``fn(window, env)`` gets ``window`` ``(order + 1, n)`` (``x_{t−order}, …, x_t``, oldest
+    first) and ``env``, a dict of the environment values named in ``env``; it returns the
+    ``(dim,)`` feature value (a scalar is accepted when ``dim`` is 1). ``jacobian(window, env)``,
+    if given, returns the ``(dim, order + 1, n)`` derivative w.r.t. ``window``; otherwise central
+    finite differences with step ``fd_step`` are used (``2 (order + 1) n`` calls of ``fn`` per
+    time step). Returned values are checked for shape and finiteness.
+
+    Args:
+        fn: the feature function.
+        dim: length of the returned vector.
+        order: 0, 1 or 2, the number of previous configurations in the window.
+        jacobian: the analytic Jacobian function, or ``None`` for finite differences.
+        env: names and shapes of the environment values ``fn`` reads.
+        frames: frames ``fn`` reads by itself (e.g. via :meth:`Robot.frame_pose`); their names
+            are checked in :meth:`bind`.
+        name: label for reports and error messages.
+        fd_step: finite-difference step [rad or m].
+    """
+
+    def __init__(
+        self,
+        fn: FeatureFn,
+        dim: int,
+        order: int = 0,
+        jacobian: Callable[[Array, Mapping[str, Array]], object] | None = None,
+        env: Mapping[str, Sequence[int]] | None = None,
+        frames: Sequence[str] = (),
+        name: str = "custom",
+        fd_step: float = 1e-6,
+    ) -> None:
+        if not callable(fn):
+            raise InvalidInputError(f"custom feature {name!r}: fn must be callable")
+        if jacobian is not None and not callable(jacobian):
+            raise InvalidInputError(f"custom feature {name!r}: jacobian must be callable or None")
+        if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
+            raise InvalidInputError(f"custom feature {name!r}: dim must be a positive int, got {dim!r}")
+        if order not in (0, 1, 2):
+            raise InvalidInputError(f"custom feature {name!r}: order must be 0, 1 or 2, got {order!r}")
+        if not (np.isfinite(fd_step) and fd_step > 0):
+            raise InvalidInputError(f"custom feature {name!r}: fd_step must be > 0, got {fd_step!r}")
+        self.fn = fn
+        self.jacobian_fn = jacobian
+        self.dim = int(dim)
+        self.order = int(order)
+        self.name = name
+        self.fd_step = float(fd_step)
+        self._frames = (frames,) if isinstance(frames, str) else tuple(frames)
+        self._env: dict[str, tuple[int, ...]] = {}
+        for key, shape in (env or {}).items():
+            try:
+                self._env[str(key)] = tuple(int(s) for s in shape)
+            except (TypeError, ValueError):
+                raise InvalidInputError(
+                    f"custom feature {name!r}: env[{key!r}] must be a shape (tuple of ints), "
+                    f"got {shape!r}"
+                ) from None
+
+    def frames(self) -> tuple[str, ...]:
+        return self._frames
+
+    def env_spec(self) -> dict[str, tuple[int, ...]]:
+        return dict(self._env)
+
+    def _check(self, out: object, shape: tuple[int, ...], what: str) -> Array:
+        try:
+            arr = np.asarray(out, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InvalidInputError(
+                f"custom feature {self.name!r}: {what} returned {type(out).__name__}, "
+                f"expected a numeric array of shape {shape}"
+            ) from None
+        if arr.shape != shape and not (arr.ndim == 0 and shape == (1,)):
+            raise InvalidInputError(
+                f"custom feature {self.name!r} {what} returned shape {arr.shape}, expected {shape}"
+            )
+        if not np.all(np.isfinite(arr)):
+            raise InvalidInputError(
+                f"custom feature {self.name!r} {what} returned NaN or inf: {arr.tolist()}"
+            )
+        return arr.reshape(shape)
+
+    def _value(self, window: Array, env: Mapping[str, Array]) -> Array:
+        return self._check(self.fn(window.copy(), env), (self.dim,), "fn")
+
+    def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
+        o, n = self.order, ctx.x.shape[1]
+        env = {key: ctx.env_value(key) for key in self._env}
+        jshape = (self.dim, o + 1, n)
+        val = np.empty((rows.size, self.dim))
+        jac = np.empty((rows.size, *jshape))
+        h = self.fd_step
+        for i, r in enumerate(rows):  # user code: one time step at a time
+            window = ctx.x[r - o : r + 1].copy()
+            val[i] = self._value(window, env)
+            if self.jacobian_fn is not None:
+                jac[i] = self._check(self.jacobian_fn(window.copy(), env), jshape, "jacobian")
+                continue
+            for j in range(o + 1):
+                for k in range(n):
+                    w = window.copy()
+                    w[j, k] += h
+                    plus = self._value(w, env)
+                    w[j, k] -= 2 * h
+                    jac[i, :, j, k] = (plus - self._value(w, env)) / (2 * h)
+        return val, jac
+
+    def describe(self) -> dict[str, object]:
+        return {
+            "type": "CustomFeature",
+            "name": self.name,
+            "fn": getattr(self.fn, "__qualname__", repr(self.fn)),
+            "dim": self.dim,
+            "order": self.order,
+            "analytic_jacobian": self.jacobian_fn is not None,
+            "env": {k: list(v) for k, v in self._env.items()},
+            "frames": list(self._frames),
+            "fd_step": self.fd_step,
+        }

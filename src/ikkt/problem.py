@@ -1,0 +1,514 @@
+"""MotionProblem: horizon, order, time step, prefix, and terms (cost | eq | ineq).
+
+A problem is built once and solved for many environments ``y``: features read named entries of
+``y``, which are given per solve (``optimize(problem, y=...)``) or per demonstration.
+
+Costs are ``f(x) = Σ_r w_r φ_r(x)²`` with ``w = A θ``: each cost term names a parameter, and one
+parameter may weight many rows and time steps (row ``r`` of a term with parameter ``j`` and
+``weight`` ``s`` has ``A[r, j] = s``). Equality terms ask ``h(x) = 0``, inequality terms ``g(x) ≤ 0``.
+
+Time: configurations ``x_1..x_T`` after a prefix of ``k`` fixed configurations
+``x_{1-k}..x_0`` (default: ``x0`` repeated, i.e. starting at rest).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Literal, Union
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import ArrayLike, NDArray
+
+from ._validate import as_float_array
+from .banded import BandedAccumulator, BlockRows
+from .errors import (
+    InvalidInputError,
+    MissingEnvironmentError,
+    UnknownParameterError,
+)
+from .features.base import Context, Feature
+from .robot import Robot
+
+log = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+Kind = Literal["cost", "eq", "ineq"]
+KINDS: tuple[Kind, ...] = ("cost", "eq", "ineq")
+TimeSpec = Union[int, str, range, Sequence[int]]
+
+
+@dataclass
+class Term:
+    """One feature, applied at some time steps, as a cost, equality or inequality.
+
+    Attributes:
+        name: unique name in the problem.
+        feature: the feature.
+        kind: ``"cost"``, ``"eq"`` or ``"ineq"``.
+        times: ``(nt,)`` time steps ``t ∈ 1..T``, increasing.
+        param: cost parameter name (costs only).
+        weight: fixed factor on the parameter (``A`` entries of this term's rows).
+        times_spec: the time selection as given, for descriptions.
+    """
+
+    name: str
+    feature: Feature
+    kind: Kind
+    times: NDArray[np.intp]
+    param: str | None = None
+    weight: float = 1.0
+    times_spec: object = None
+
+    @property
+    def rows(self) -> int:
+        """Number of scalar rows: ``len(times) · feature.dim``."""
+        return int(self.times.size * self.feature.dim)
+
+    def describe(self) -> dict[str, object]:
+        d: dict[str, object] = {
+            "name": self.name,
+            "kind": self.kind,
+            "times": self.times_spec if isinstance(self.times_spec, (str, int)) else self.times.tolist(),
+            "feature": self.feature.describe(),
+        }
+        if self.kind == "cost":
+            d["param"] = self.param
+            d["weight"] = self.weight
+        return d
+
+
+@dataclass
+class TermEvaluation:
+    """Values and window Jacobians of one term at one trajectory.
+
+    Attributes:
+        term: the term.
+        value: ``(nt, dim)``.
+        blocks: Jacobian rows in block form, columns in the extended variable vector.
+    """
+
+    term: Term
+    value: Array
+    blocks: BlockRows
+
+
+@dataclass
+class Evaluation:
+    """All terms of a problem evaluated at one trajectory ``x_{1:T}`` and environment ``y``.
+
+    Columns of Jacobians refer to the extended vector ``[prefix; x_1; …; x_T]`` flattened
+    (``(k + T)·n``); the free variables are the last ``N = T·n`` columns.
+    """
+
+    problem: MotionProblem
+    x: Array
+    env: dict[str, Array]
+    terms: list[TermEvaluation]
+
+    def of_kind(self, kind: Kind) -> list[TermEvaluation]:
+        return [te for te in self.terms if te.term.kind == kind]
+
+    def values(self, kind: Kind) -> Array:
+        """Stacked values of all rows of ``kind`` (term order, then time, then dim)."""
+        parts = [te.value.ravel() for te in self.of_kind(kind)]
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    def jacobian(self, kind: Kind) -> sp.csr_matrix:
+        """Sparse ``(rows, N)`` Jacobian of all rows of ``kind`` w.r.t. the free ``x_{1:T}``."""
+        pb = self.problem
+        size, first = pb.extended_size, pb.prefix_len * pb.n
+        mats = [te.blocks.to_sparse(size, first) for te in self.of_kind(kind)]
+        if not mats:
+            return sp.csr_matrix((0, pb.N))
+        return sp.vstack(mats, format="csr")
+
+    def cost(self, theta: ArrayLike | Mapping[str, float] | None = None) -> float:
+        """Total cost ``Σ w φ²``."""
+        w = self.problem.weights(theta)
+        phi = self.values("cost")
+        return float(np.dot(w, phi * phi))
+
+
+@dataclass
+class Structure:
+    """The problem's sparsity structure, inspectable before solving.
+
+    Attributes:
+        N: number of free variables ``T·n``.
+        bandwidth: half-bandwidth of the Gauss–Newton matrix, ``(k+1)·n − 1``.
+        rows: number of scalar rows per kind.
+        terms: per term: name, kind, feature, dim, number of time steps, rows.
+    """
+
+    N: int
+    bandwidth: int
+    rows: dict[str, int]
+    terms: list[dict[str, object]] = field(default_factory=list)
+
+
+class MotionProblem:
+    """A k-order constrained trajectory optimization problem.
+
+    Args:
+        robot: the robot model.
+        T: number of optimised configurations (≥ 1).
+        tau: time step [s] (> 0).
+        order: k ∈ {0, 1, 2}: the highest feature order (velocities need 1, accelerations 2).
+        x0: start configuration; the prefix is ``x0`` repeated ``k`` times (at rest).
+            Default: ``robot.home``.
+        prefix: ``(k, n)`` explicit prefix ``x_{1-k}..x_0`` (e.g. to start with a velocity);
+            overrides ``x0``.
+        name: label for reports.
+
+    Raises:
+        InvalidInputError: T < 1, tau ≤ 0, order outside 0..2, or bad x0/prefix shapes/values.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        T: int,
+        tau: float = 0.1,
+        order: int = 2,
+        x0: ArrayLike | None = None,
+        prefix: ArrayLike | None = None,
+        name: str = "problem",
+    ) -> None:
+        if not isinstance(T, (int, np.integer)) or isinstance(T, bool) or T < 1:
+            raise InvalidInputError(f"horizon T must be an integer ≥ 1, got {T!r}")
+        if not isinstance(order, (int, np.integer)) or order not in (0, 1, 2):
+            raise InvalidInputError(f"order k must be 0, 1 or 2, got {order!r}")
+        tau_f = float(as_float_array(tau, "tau", ()))
+        if tau_f <= 0:
+            raise InvalidInputError(f"time step tau must be > 0, got {tau}")
+        self.robot = robot
+        self.n = robot.n
+        self.T = int(T)
+        self.tau = tau_f
+        self.order = int(order)
+        self.name = name
+        self.terms: list[Term] = []
+        self._params: list[str] = []
+        self._layout: _Layout | None = None
+        self.set_prefix(x0=x0, prefix=prefix)
+
+    # ------------------------------------------------------------------ setup
+    @property
+    def prefix_len(self) -> int:
+        return self.order
+
+    @property
+    def N(self) -> int:
+        """Number of free variables ``T·n``."""
+        return self.T * self.n
+
+    @property
+    def extended_size(self) -> int:
+        return (self.T + self.order) * self.n
+
+    @property
+    def bandwidth(self) -> int:
+        """Half-bandwidth of the Gauss–Newton matrix."""
+        return (self.order + 1) * self.n - 1
+
+    def set_prefix(self, x0: ArrayLike | None = None, prefix: ArrayLike | None = None) -> None:
+        """Set the fixed configurations before ``x_1`` (see the class docstring)."""
+        k, n = self.order, self.n
+        if prefix is not None:
+            self.prefix = as_float_array(prefix, "prefix", (k, n))
+        else:
+            start = self.robot.home if x0 is None else self.robot.check_configuration(x0, "x0")
+            self.prefix = np.tile(start, (k, 1))
+        self.x0 = self.prefix[-1].copy() if k > 0 else (
+            self.robot.home.copy() if x0 is None else self.robot.check_configuration(x0, "x0")
+        )
+
+    def resolve_times(self, times: TimeSpec) -> NDArray[np.intp]:
+        """Time steps of a selection.
+
+        ``"all"``: 1..T; ``"final"``: T; an int ``t`` in 1..T or negative from the end (−1 = T);
+        a ``range`` or sequence of such ints (``range(C, T + 1)`` = from C to the end).
+        """
+        T = self.T
+        if isinstance(times, str):
+            if times == "all":
+                return np.arange(1, T + 1, dtype=np.intp)
+            if times == "final":
+                return np.array([T], dtype=np.intp)
+            raise InvalidInputError(f"times must be 'all', 'final', an int or ints, got {times!r}")
+        items: Iterable[object] = [times] if isinstance(times, (int, np.integer)) else times  # type: ignore[assignment]
+        out = []
+        for t in items:
+            if not isinstance(t, (int, np.integer)) or isinstance(t, bool):
+                raise InvalidInputError(f"time steps must be integers, got {t!r}")
+            tt = int(t) + T + 1 if t < 0 else int(t)
+            if not 1 <= tt <= T:
+                raise InvalidInputError(f"time step {t} outside 1..T = 1..{T}")
+            out.append(tt)
+        if not out:
+            raise InvalidInputError("time selection is empty")
+        arr = np.unique(np.array(out, dtype=np.intp))
+        return arr
+
+    def _add(self, feature: Feature, times: TimeSpec, kind: Kind, name: str | None,
+             param: str | None = None, weight: float = 1.0) -> Term:
+        if not isinstance(feature, Feature):
+            raise InvalidInputError(f"expected a Feature, got {type(feature).__name__}")
+        if feature.order > self.order:
+            raise InvalidInputError(
+                f"feature {feature.name!r} has order {feature.order} but the problem has order "
+                f"k={self.order}; create the MotionProblem with order={feature.order}"
+            )
+        feature.bind(self.robot)
+        base = name or feature.name
+        tname, i = base, 2
+        existing = {t.name for t in self.terms}
+        if name is not None and name in existing:
+            raise InvalidInputError(f"a term named {name!r} exists already")
+        while tname in existing:
+            tname, i = f"{base}#{i}", i + 1
+        ts = self.resolve_times(times)
+        w = float(as_float_array(weight, "weight", ()))
+        if kind == "cost" and w < 0:
+            raise InvalidInputError(f"cost weight must be ≥ 0, got {weight}")
+        term = Term(tname, feature, kind, ts, param, w, times)
+        self.terms.append(term)
+        if param is not None and param not in self._params:
+            self._params.append(param)
+        self._layout = None
+        return term
+
+    def add_cost(self, feature: Feature, times: TimeSpec = "all", param: str | None = None,
+                 weight: float = 1.0, name: str | None = None) -> Term:
+        """Add ``θ_param · weight · Σ_t ‖φ_t‖²``.
+
+        Args:
+            feature: the feature.
+            times: time selection (see :meth:`resolve_times`).
+            param: parameter name (default: the term's name). Terms sharing a name share θ.
+            weight: a fixed factor on the parameter.
+            name: term name (default: the feature's name, made unique).
+        """
+        term = self._add(feature, times, "cost", name, None, weight)
+        term.param = param or term.name
+        if term.param not in self._params:
+            self._params.append(term.param)
+        return term
+
+    def add_eq(self, feature: Feature, times: TimeSpec = "all", name: str | None = None) -> Term:
+        """Add the equality constraint ``φ_t = 0`` at the selected times."""
+        return self._add(feature, times, "eq", name)
+
+    def add_ineq(self, feature: Feature, times: TimeSpec = "all", name: str | None = None) -> Term:
+        """Add the inequality constraint ``φ_t ≤ 0`` at the selected times."""
+        return self._add(feature, times, "ineq", name)
+
+    def term(self, name: str) -> Term:
+        """The term called ``name``."""
+        for t in self.terms:
+            if t.name == name:
+                return t
+        raise InvalidInputError(
+            f"no term {name!r}; terms: {', '.join(t.name for t in self.terms)}"
+        )
+
+    # ------------------------------------------------------------------ parameters
+    @property
+    def parameters(self) -> tuple[str, ...]:
+        """Cost parameter names, in order of first use (the order of θ)."""
+        return tuple(self._params)
+
+    def theta_vector(self, theta: ArrayLike | Mapping[str, float] | None) -> Array:
+        """θ as a ``(p,)`` vector from a mapping by name, an array, or None (all ones).
+
+        Raises:
+            UnknownParameterError: a name not in :attr:`parameters`, or a missing one.
+            InvalidInputError: wrong length, NaN/inf or negative values.
+        """
+        names = self.parameters
+        if theta is None:
+            return np.ones(len(names))
+        if isinstance(theta, Mapping):
+            unknown = [k for k in theta if k not in names]
+            if unknown:
+                raise UnknownParameterError(
+                    f"unknown parameter(s) {unknown}; the problem's parameters are {list(names)}"
+                )
+            missing = [k for k in names if k not in theta]
+            if missing:
+                raise UnknownParameterError(f"theta has no value for parameter(s) {missing}")
+            vec = as_float_array([theta[k] for k in names], "theta", (len(names),))
+        else:
+            vec = as_float_array(theta, "theta", (len(names),))
+        if np.any(vec < 0):
+            raise InvalidInputError(f"theta must be ≥ 0, got {vec}")
+        return vec
+
+    def param_matrix(self) -> sp.csr_matrix:
+        """``A`` (``(m, p)`` sparse): cost row weights are ``w = A θ``."""
+        lay = self.layout()
+        return lay.A
+
+    def weights(self, theta: ArrayLike | Mapping[str, float] | None) -> Array:
+        """Row weights ``w = A θ`` of all cost rows."""
+        return np.asarray(self.layout().A @ self.theta_vector(theta))
+
+    # ------------------------------------------------------------------ environment
+    def env_spec(self) -> dict[str, tuple[int, ...]]:
+        """Environment values the features read, with their shapes."""
+        spec: dict[str, tuple[int, ...]] = {}
+        for t in self.terms:
+            for k, shape in t.feature.env_spec().items():
+                if k in spec and spec[k] != shape:
+                    raise InvalidInputError(
+                        f"environment value {k!r} is read with shapes {spec[k]} and {shape}"
+                    )
+                spec[k] = shape
+        return spec
+
+    def check_env(self, y: Mapping[str, ArrayLike] | None) -> dict[str, Array]:
+        """Validate ``y`` against :meth:`env_spec` and convert to float arrays.
+
+        Raises:
+            MissingEnvironmentError: a needed value is missing (names it and the terms using it).
+            InvalidInputError: wrong shape or NaN/inf.
+        """
+        y = dict(y or {})
+        out: dict[str, Array] = {}
+        for k, shape in self.env_spec().items():
+            if k not in y:
+                users = [t.name for t in self.terms if k in t.feature.env_spec()]
+                raise MissingEnvironmentError(
+                    f"environment value {k!r} (shape {shape}) is needed by term(s) {users} "
+                    "but missing from y"
+                )
+            out[k] = as_float_array(y[k], f"y[{k!r}]", shape)
+        for k, v in y.items():
+            if k not in out:
+                out[k] = np.asarray(v, dtype=float)
+        return out
+
+    # ------------------------------------------------------------------ structure
+    def layout(self) -> _Layout:
+        if self._layout is None:
+            if not self.terms:
+                raise InvalidInputError("the problem has no terms; add costs or constraints")
+            self._layout = _Layout(self)
+        return self._layout
+
+    def structure(self) -> Structure:
+        """The sparsity structure (rows per kind, bandwidth, term table)."""
+        rows = {k: sum(t.rows for t in self.terms if t.kind == k) for k in KINDS}
+        return Structure(
+            N=self.N,
+            bandwidth=self.bandwidth,
+            rows=rows,
+            terms=[
+                {"name": t.name, "kind": t.kind, "feature": type(t.feature).__name__,
+                 "dim": t.feature.dim, "steps": int(t.times.size), "rows": t.rows,
+                 "param": t.param}
+                for t in self.terms
+            ],
+        )
+
+    def describe(self) -> dict[str, object]:
+        """JSON-friendly description of the problem."""
+        return {
+            "name": self.name,
+            "robot": {"name": self.robot.name, "joints": list(self.robot.joint_names),
+                      "source": self.robot.source},
+            "T": self.T,
+            "tau": self.tau,
+            "order": self.order,
+            "prefix": self.prefix.tolist(),
+            "parameters": list(self.parameters),
+            "env": {k: list(v) for k, v in self.env_spec().items()},
+            "terms": [t.describe() for t in self.terms],
+        }
+
+    # ------------------------------------------------------------------ evaluation
+    def check_trajectory(self, x: ArrayLike, name: str = "x") -> Array:
+        """``x`` as a finite ``(T, n)`` array, or raise :class:`InvalidInputError`."""
+        return as_float_array(x, name, (self.T, self.n))
+
+    def extended(self, x: Array) -> Array:
+        """``[prefix; x]`` as ``(k + T, n)``."""
+        return np.vstack([self.prefix, x]) if self.order else np.array(x, copy=True)
+
+    def evaluate(self, x: ArrayLike, y: Mapping[str, ArrayLike] | None = None,
+                 env_checked: bool = False) -> Evaluation:
+        """Evaluate every term at trajectory ``x`` (``(T, n)``) and environment ``y``."""
+        xa = self.check_trajectory(x)
+        env = dict(y) if env_checked else self.check_env(y)  # type: ignore[arg-type]
+        lay = self.layout()
+        xe = self.extended(xa)
+        kin = (self.robot._frame_kinematics(xe, lay.frame_ids, lay.frames)
+               if lay.frames else None)
+        ctx = Context(self.robot, xe, self.order, self.tau, env, kin)
+        out = []
+        for term, rows, col0 in zip(self.terms, lay.rows, lay.col0, strict=True):
+            f = term.feature
+            val, jac = f.compute(ctx, rows)
+            nt, o = rows.size, f.order
+            if val.shape != (nt, f.dim) or jac.shape != (nt, f.dim, o + 1, self.n):
+                raise InvalidInputError(
+                    f"feature {f.name!r} of term {term.name!r} returned value {val.shape} and "
+                    f"Jacobian {jac.shape}; expected {(nt, f.dim)} and {(nt, f.dim, o + 1, self.n)}"
+                )
+            if not (np.all(np.isfinite(val)) and np.isfinite(jac.sum())):
+                raise InvalidInputError(
+                    f"term {term.name!r} evaluated to NaN or inf; check its inputs and y"
+                )
+            out.append(TermEvaluation(term, val, BlockRows(jac.reshape(nt, f.dim, -1), col0)))
+        return Evaluation(self, xa, env, out)
+
+    def initial_trajectory(self) -> Array:
+        """The default initialisation: ``x0`` repeated ``T`` times."""
+        return np.tile(self.x0, (self.T, 1))
+
+
+class _Layout:
+    """Cached structure of a problem: rows of each term, column offsets, banded patterns."""
+
+    def __init__(self, pb: MotionProblem) -> None:
+        k, n = pb.order, pb.n
+        self.rows: list[NDArray[np.intp]] = []
+        self.col0: list[NDArray[np.intp]] = []
+        frames: list[str] = []
+        for term in pb.terms:
+            r = term.times + k - 1  # row of x_t in the extended trajectory
+            self.rows.append(r)
+            self.col0.append(((r - term.feature.order) * n).astype(np.intp))
+            for fr in term.feature.frames():
+                if fr not in frames:
+                    frames.append(fr)
+        self.frames = tuple(frames)
+        self.frame_ids = [pb.robot.frame_id(f) for f in frames]
+        self.accumulator = BandedAccumulator(
+            [(c, (t.feature.order + 1) * n) for c, t in zip(self.col0, pb.terms, strict=True)],
+            pb.extended_size,
+            pb.bandwidth,
+        )
+        # A: cost rows -> parameters
+        names = pb.parameters
+        ri, ci, vals = [], [], []
+        off = 0
+        for term in pb.terms:
+            if term.kind != "cost":
+                continue
+            m = term.rows
+            ri.append(np.arange(off, off + m))
+            ci.append(np.full(m, names.index(term.param)))
+            vals.append(np.full(m, term.weight))
+            off += m
+        self.m_cost = off
+        if off:
+            self.A = sp.csr_matrix(
+                (np.concatenate(vals), (np.concatenate(ri), np.concatenate(ci))),
+                shape=(off, len(names)),
+            )
+        else:
+            self.A = sp.csr_matrix((0, len(names)))

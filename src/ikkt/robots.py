@@ -1,0 +1,101 @@
+"""Bundled robot models, loaded from the ``example-robot-data`` package.
+
+``example-robot-data`` 6.x ships URDFs and meshes under
+``<site-packages>/cmeel.prefix/share/example-robot-data/robots`` but no Python loader, so we find
+that folder ourselves. Set ``IKKT_ROBOTS_DIR`` to use another copy.
+"""
+
+from __future__ import annotations
+
+import os
+import site
+import sys
+from functools import lru_cache
+from pathlib import Path
+
+from .errors import RobotModelError
+from .robot import Robot
+
+PANDA_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
+PANDA_HOME = (0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398)
+PR2_RIGHT_ARM_JOINTS = (
+    "r_shoulder_pan_joint",
+    "r_shoulder_lift_joint",
+    "r_upper_arm_roll_joint",
+    "r_elbow_flex_joint",
+    "r_forearm_roll_joint",
+    "r_wrist_flex_joint",
+    "r_wrist_roll_joint",
+)
+PR2_HOME = (-0.6, 0.3, -1.2, -1.4, 0.0, -0.9, 0.0)
+
+
+@lru_cache(maxsize=1)
+def robots_dir() -> Path:
+    """The ``robots`` folder of example-robot-data.
+
+    Raises:
+        RobotModelError: the package is not installed (``pip install example-robot-data``).
+    """
+    env = os.environ.get("IKKT_ROBOTS_DIR")
+    if env:
+        return Path(env)
+    roots = [*sys.path, *site.getsitepackages(), site.getusersitepackages()]
+    for root in roots:
+        cand = Path(root) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
+        if cand.is_dir():
+            return cand
+    try:  # example-robot-data < 6 shipped a loader with the path
+        import example_robot_data  # type: ignore[import-not-found]
+
+        return Path(example_robot_data.getModelPath("panda_description/urdf/panda.urdf")) / (
+            "robots"
+        )
+    except Exception:  # noqa: BLE001 - any failure means "not found"
+        pass
+    raise RobotModelError(
+        "example-robot-data's robots folder was not found; `pip install example-robot-data` "
+        "or set IKKT_ROBOTS_DIR to a folder holding panda_description/ and pr2_description/"
+    )
+
+
+def _urdf(rel: str) -> Path:
+    path = robots_dir() / rel
+    if not path.is_file():
+        raise RobotModelError(f"{path} is missing from example-robot-data")
+    return path
+
+
+def panda(finger_width: float = 0.0) -> Robot:
+    """Franka Emika Panda, 7 arm joints, fingers locked at ``finger_width / 2`` each.
+
+    Useful frames: ``panda_hand``, ``panda_hand_tcp`` (tool centre point), ``panda_link0``..8.
+    """
+    w = 0.5 * float(finger_width)
+    return Robot.from_urdf(
+        _urdf("panda_description/urdf/panda.urdf"),
+        joints=PANDA_JOINTS,
+        locked={"panda_finger_joint1": w, "panda_finger_joint2": w},
+        package_dirs=[robots_dir().parent],
+        name="panda",
+        home=PANDA_HOME,
+    )
+
+
+def pr2_right_arm(torso_height: float = 0.1) -> Robot:
+    """PR2 right arm (7 joints); torso, head, left arm and grippers locked.
+
+    ``r_forearm_roll_joint`` and ``r_wrist_roll_joint`` are continuous (no limits).
+    Useful frames: ``r_gripper_tool_frame``, ``r_gripper_palm_link``, ``r_wrist_roll_link``.
+
+    Args:
+        torso_height: ``torso_lift_joint`` value [m], in [0, 0.31].
+    """
+    return Robot.from_urdf(
+        _urdf("pr2_description/urdf/pr2.urdf"),
+        joints=PR2_RIGHT_ARM_JOINTS,
+        locked={"torso_lift_joint": float(torso_height)},
+        package_dirs=[robots_dir().parent],
+        name="pr2_right_arm",
+        home=PR2_HOME,
+    )

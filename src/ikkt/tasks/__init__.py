@@ -1,0 +1,1 @@
+"""Ready-made scenes: the Panda reaching example and the paper's experiments."""
