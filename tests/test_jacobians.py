@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Mapping
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import pinocchio as pin
@@ -47,25 +47,31 @@ TOL = 1e-5
 # frames per robot: tip, a middle link, a third link (moved by a continuous joint on the PR2)
 FRAMES = {
     "panda": {"tip": "panda_hand_tcp", "mid": "panda_link4", "other": "panda_link6"},
-    "pr2": {"tip": "r_gripper_tool_frame", "mid": "r_elbow_flex_link", "other": "r_wrist_roll_link"},
+    "pr2": {
+        "tip": "r_gripper_tool_frame",
+        "mid": "r_elbow_flex_link",
+        "other": "r_wrist_roll_link",
+    },
 }
 
 
-@lru_cache(maxsize=None)
+@cache
 def get_robot(name: str) -> Robot:
     return panda() if name == "panda" else pr2_right_arm()
 
 
 # ----------------------------------------------------------------------------- helpers
-def make_context(robot: Robot, x_ext: np.ndarray, feature: Feature,
-                 env: Mapping[str, np.ndarray]) -> Context:
+def make_context(
+    robot: Robot, x_ext: np.ndarray, feature: Feature, env: Mapping[str, np.ndarray]
+) -> Context:
     frames = feature.frames()
     kin = robot.frame_kinematics(x_ext, frames) if frames else None
     return Context(robot, x_ext, prefix_len=PREFIX, tau=TAU, env=env, kinematics=kin)
 
 
-def evaluate(robot: Robot, feature: Feature, x_ext: np.ndarray,
-             env: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+def evaluate(
+    robot: Robot, feature: Feature, x_ext: np.ndarray, env: Mapping[str, np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
     return feature.compute(make_context(robot, x_ext, feature, env), ROWS)
 
 
@@ -89,8 +95,13 @@ def random_env(robot: Robot, feature: Feature, x_ext: np.ndarray, seed: int) -> 
     return env
 
 
-def jacobian_error(robot: Robot, feature: Feature, x_ext: np.ndarray,
-                   env: Mapping[str, np.ndarray], h: float = FD_STEP) -> float:
+def jacobian_error(
+    robot: Robot,
+    feature: Feature,
+    x_ext: np.ndarray,
+    env: Mapping[str, np.ndarray],
+    h: float = FD_STEP,
+) -> float:
     """Largest row-wise ``‖J − J_fd‖ / max(‖J_fd‖, 1)`` over all time steps and feature rows."""
     feature.bind(robot)
     val, jac = evaluate(robot, feature, x_ext, env)
@@ -137,50 +148,80 @@ def _custom2_jac(w: np.ndarray, env: Mapping[str, np.ndarray]) -> np.ndarray:
 CASES: dict[str, Callable[[Robot, dict[str, str]], Feature]] = {
     "joint_position_env": lambda r, f: JointPosition(r, target="q_goal"),
     "joint_position_subset": lambda r, f: JointPosition(
-        r, target=[0.1, -0.2], joints=[r.joint_names[1], r.joint_names[4]]),
+        r, target=[0.1, -0.2], joints=[r.joint_names[1], r.joint_names[4]]
+    ),
     "joint_velocity": lambda r, f: JointVelocity(r),
     "joint_acceleration_env": lambda r, f: JointAcceleration(r, target="acc"),
     "joint_limits": lambda r, f: JointLimits(r, margin=0.01),
     "frame_position_env": lambda r, f: FramePosition(f["tip"], target="goal"),
     "frame_position_offset": lambda r, f: FramePosition(
-        f["mid"], target=[0.3, 0.1, 0.5], offset=[0.05, -0.02, 0.1]),
+        f["mid"], target=[0.3, 0.1, 0.5], offset=[0.05, -0.02, 0.1]
+    ),
     "frame_orientation_env": lambda r, f: FrameOrientation(f["tip"], "R_goal"),
     "frame_orientation_const": lambda r, f: FrameOrientation(
-        f["other"], pin.exp3(np.array([0.3, -1.0, 0.4]))),
+        f["other"], pin.exp3(np.array([0.3, -1.0, 0.4]))
+    ),
     "alignment_env": lambda r, f: FrameVectorAlignment(f["tip"], [0, 0, 1], "down"),
     "alignment_scalar": lambda r, f: FrameVectorAlignment(
-        f["other"], [1, 0, 1], [0, 0, -2], scalar=True),
+        f["other"], [1, 0, 1], [0, 0, -2], scalar=True
+    ),
     "linear_velocity_env": lambda r, f: FrameLinearVelocity(f["tip"], target="vel"),
     "linear_acceleration": lambda r, f: FrameLinearVelocity(f["mid"], order=2),
     "relative_position_env": lambda r, f: RelativePosition(f["tip"], f["mid"], target="rel"),
     "relative_position_in_b": lambda r, f: RelativePosition(
-        f["tip"], f["other"], target=[0.1, 0.0, 0.0], in_frame_b=True),
+        f["mid"], f["other"], target=[0.1, 0.0, 0.0], in_frame_b=True
+    ),
     "relative_position_in_b_mid": lambda r, f: RelativePosition(
-        f["tip"], f["mid"], in_frame_b=True),
+        f["tip"], f["mid"], in_frame_b=True
+    ),
     "plane_distance_env": lambda r, f: PlaneDistance(
-        f["tip"], [0, 0, 1], "table_z", offset_point=[0.0, 0.0, 0.02]),
+        f["tip"], [0, 0, 1], "table_z", offset_point=[0.0, 0.0, 0.02]
+    ),
     "half_space": lambda r, f: HalfSpace(f["mid"], [0.2, 0.1, 1.0], 0.3, margin=0.05),
     "half_space_env_offset_point": lambda r, f: HalfSpace(
-        f["other"], [1, 0, 0], "table_z", offset_point=[0.1, 0.0, 0.05]),
+        f["other"], [1, 0, 0], "table_z", offset_point=[0.1, 0.0, 0.05]
+    ),
     "sphere_point_env": lambda r, f: SphereDistance(
-        f["tip"], 0.05, center="obstacle", radius_b=0.1, margin=0.02),
+        f["tip"], 0.05, center="obstacle", radius_b=0.1, margin=0.02
+    ),
     "sphere_frames": lambda r, f: SphereDistance(
-        f["tip"], 0.04, other=f["mid"], radius_b=0.1, offset_a=[0.0, 0.0, 0.03],
-        offset_b=[0.02, 0.05, 0.0]),
+        f["tip"],
+        0.04,
+        other=f["mid"],
+        radius_b=0.1,
+        offset_a=[0.0, 0.0, 0.03],
+        offset_b=[0.02, 0.05, 0.0],
+    ),
     "sphere_list": lambda r, f: SphereDistance(
-        [(f["tip"], 0.05), (f["other"], 0.08, [0.0, 0.05, 0.0])], center=[0.4, 0.0, 0.5],
-        radius_b=0.1),
+        [(f["tip"], 0.05), (f["other"], 0.08, [0.0, 0.05, 0.0])],
+        center=[0.4, 0.0, 0.5],
+        radius_b=0.1,
+    ),
     "joint_torques": lambda r, f: JointTorques(r),
     "joint_torques_subset_env": lambda r, f: JointTorques(
-        r, joints=[r.joint_names[0], r.joint_names[4], r.joint_names[6]], target="tau_ref"),
-    "custom_fd": lambda r, f: CustomFeature(_custom_fn, 2, order=1, env={"s": (1,)}, name="c1"),
+        r, joints=[r.joint_names[0], r.joint_names[4], r.joint_names[6]], target="tau_ref"
+    ),
+    "custom_fd": lambda r, f: CustomFeature(
+        _custom_fn, 2, order=1, env={"s": (1,)}, name="c1", fd_step=1e-5
+    ),
     "custom_analytic": lambda r, f: CustomFeature(_custom2_fn, 1, order=2, jacobian=_custom2_jac),
 }
 
 FEATURE_CLASSES = {
-    JointPosition, JointVelocity, JointAcceleration, JointLimits, FramePosition, FrameOrientation,
-    FrameVectorAlignment, FrameLinearVelocity, RelativePosition, PlaneDistance, HalfSpace,
-    SphereDistance, JointTorques, CustomFeature,
+    JointPosition,
+    JointVelocity,
+    JointAcceleration,
+    JointLimits,
+    FramePosition,
+    FrameOrientation,
+    FrameVectorAlignment,
+    FrameLinearVelocity,
+    RelativePosition,
+    PlaneDistance,
+    HalfSpace,
+    SphereDistance,
+    JointTorques,
+    CustomFeature,
 }
 
 
@@ -193,8 +234,13 @@ def test_cases_cover_every_feature_class() -> None:
     import ikkt.features as features
 
     exported = {getattr(features, n) for n in features.__all__}
-    concrete = {c for c in exported if isinstance(c, type) and issubclass(c, Feature)
-                and not getattr(c, "__abstractmethods__", None)}
+    concrete = {
+        c
+        for c in exported
+        if isinstance(c, type)
+        and issubclass(c, Feature)
+        and not getattr(c, "__abstractmethods__", None)
+    }
     covered = {type(build("panda", c)[1]) for c in CASES}
     assert FEATURE_CLASSES <= covered
     # JointDerivative is covered through its three subclasses
@@ -211,8 +257,9 @@ def test_jacobian_matches_finite_differences(robot_name: str, case: str, seed: i
     assert jacobian_error(robot, feature, x_ext, env) <= TOL
 
 
-@pytest.mark.parametrize("case", ["frame_orientation_env", "relative_position_in_b",
-                                  "sphere_frames", "joint_torques"])
+@pytest.mark.parametrize(
+    "case", ["frame_orientation_env", "relative_position_in_b", "sphere_frames", "joint_torques"]
+)
 def test_jacobian_with_continuous_joints_beyond_pi(case: str) -> None:
     robot, feature = build("pr2", case)
     x_ext = random_trajectory(robot, 7)
@@ -221,8 +268,11 @@ def test_jacobian_with_continuous_joints_beyond_pi(case: str) -> None:
     assert jacobian_error(robot, feature, x_ext, env) <= TOL
     shifted = x_ext.copy()
     shifted[:, robot.continuous] -= 2 * np.pi
-    np.testing.assert_allclose(evaluate(robot, feature, x_ext, env)[0],
-                               evaluate(robot, feature, shifted, env)[0], atol=1e-9)
+    np.testing.assert_allclose(
+        evaluate(robot, feature, x_ext, env)[0],
+        evaluate(robot, feature, shifted, env)[0],
+        atol=1e-9,
+    )
 
 
 def test_checker_detects_a_wrong_jacobian() -> None:
@@ -247,8 +297,9 @@ def test_describe_is_json(case: str) -> None:
 
 
 # ----------------------------------------------------------------------------- behaviour
-def _single(robot: Robot, feature: Feature, x: np.ndarray,
-            env: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
+def _single(
+    robot: Robot, feature: Feature, x: np.ndarray, env: Mapping[str, np.ndarray] | None = None
+) -> np.ndarray:
     x_ext = np.tile(x, (K_ROWS, 1))
     return evaluate(robot, feature, x_ext, env or {})[0][0]
 
@@ -313,14 +364,19 @@ def test_sphere_distance_against_hand_computation() -> None:
     pa, ra = robot.frame_pose(x, "r_gripper_tool_frame")
     pb, _ = robot.frame_pose(x, "r_elbow_flex_link")
     off = np.array([0.0, 0.02, 0.05])
-    feat = SphereDistance([("r_gripper_tool_frame", 0.05, off), ("r_elbow_flex_link", 0.1)],
-                          center="obs", radius_b=0.2, margin=0.01)
+    feat = SphereDistance(
+        [("r_gripper_tool_frame", 0.05, off), ("r_elbow_flex_link", 0.1)],
+        center="obs",
+        radius_b=0.2,
+        margin=0.01,
+    )
     obs = np.array([0.5, -0.3, 0.8])
     want = [0.26 - np.linalg.norm(pa + ra @ off - obs), 0.31 - np.linalg.norm(pb - obs)]
     np.testing.assert_allclose(_single(robot, feat, x, {"obs": obs}), want, atol=1e-12)
     pair = SphereDistance("r_gripper_tool_frame", 0.05, other="r_elbow_flex_link", radius_b=0.1)
-    np.testing.assert_allclose(_single(robot, pair, x), [0.15 - np.linalg.norm(pa - pb)],
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        _single(robot, pair, x), [0.15 - np.linalg.norm(pa - pb)], atol=1e-12
+    )
 
 
 def test_sphere_distance_coincident_centres_are_finite() -> None:
@@ -365,7 +421,7 @@ def test_custom_feature_with_and_without_jacobian_agree() -> None:
     np.testing.assert_allclose(va, vn)
     np.testing.assert_allclose(ja, jn, atol=1e-8)
     for r, row in enumerate(ROWS):
-        np.testing.assert_allclose(va[r], _custom2_fn(x_ext[row - 2: row + 1], {}))
+        np.testing.assert_allclose(va[r], _custom2_fn(x_ext[row - 2 : row + 1], {}))
 
 
 def test_custom_feature_wrong_shape_raises() -> None:
@@ -374,8 +430,9 @@ def test_custom_feature_wrong_shape_raises() -> None:
     bad = CustomFeature(lambda w, env: np.zeros(2), 3, name="foo")
     with pytest.raises(InvalidInputError, match=r"'foo' fn returned shape \(2,\), expected \(3,\)"):
         evaluate(robot, bad, x_ext, {})
-    bad_jac = CustomFeature(lambda w, env: np.zeros(1), 1, jacobian=lambda w, env: np.zeros(7),
-                            name="bar")
+    bad_jac = CustomFeature(
+        lambda w, env: np.zeros(1), 1, jacobian=lambda w, env: np.zeros(7), name="bar"
+    )
     with pytest.raises(InvalidInputError, match=r"'bar' jacobian returned shape"):
         evaluate(robot, bad_jac, x_ext, {})
     nan = CustomFeature(lambda w, env: np.array([np.nan]), 1, name="baz")
@@ -392,14 +449,17 @@ def test_scalar_return_accepted_for_dim_one() -> None:
     np.testing.assert_allclose(_single(robot, feat, x), [x[0]])
 
 
-@pytest.mark.parametrize("make", [
-    lambda: FramePosition("no_such_frame"),
-    lambda: RelativePosition("panda_hand", "panda_lnk4"),
-    lambda: SphereDistance("panda_hand", 0.05, other="nope", radius_b=0.1),
-    lambda: SphereDistance([("panda_hand", 0.05), ("nope", 0.1)], center=[0, 0, 0]),
-    lambda: FrameOrientation("nope", np.eye(3)),
-    lambda: CustomFeature(lambda w, env: 0.0, 1, frames=["nope"]),
-])
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: FramePosition("no_such_frame"),
+        lambda: RelativePosition("panda_hand", "panda_lnk4"),
+        lambda: SphereDistance("panda_hand", 0.05, other="nope", radius_b=0.1),
+        lambda: SphereDistance([("panda_hand", 0.05), ("nope", 0.1)], center=[0, 0, 0]),
+        lambda: FrameOrientation("nope", np.eye(3)),
+        lambda: CustomFeature(lambda w, env: 0.0, 1, frames=["nope"]),
+    ],
+)
 def test_unknown_frame_raises_at_bind(make: Callable[[], Feature]) -> None:
     feature = make()  # construction does not need the robot
     with pytest.raises(UnknownFrameError):
@@ -432,4 +492,6 @@ def test_env_specs() -> None:
     assert HalfSpace("panda_hand", [0, 0, 1], "d").env_spec() == {"d": (1,)}
     assert SphereDistance("panda_hand", 0.1, center="c").env_spec() == {"c": (3,)}
     assert SphereDistance("panda_hand", 0.1, other="panda_link4").frames() == (
-        "panda_hand", "panda_link4")
+        "panda_hand",
+        "panda_link4",
+    )

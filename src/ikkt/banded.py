@@ -53,10 +53,13 @@ class BlockRows:
         """``Jᵀ r`` for ``r`` of shape ``(nt, m)``, as a vector of length ``size``."""
         contrib = np.einsum("tmw,tm->tw", self.jac, r)
         idx = self.col0[:, None] + np.arange(self.width)[None, :]
-        return np.bincount(idx.ravel(), weights=contrib.ravel(), minlength=size)[:size]
+        out: Array = np.bincount(idx.ravel(), weights=contrib.ravel(), minlength=size).astype(
+            np.float64, copy=False
+        )[:size]
+        return out
 
     def to_sparse(self, size: int, first_col: int = 0) -> sp.csr_matrix:
-        """The rows as a sparse ``(nt·m, size − first_col)`` matrix, dropping columns < first_col."""
+        """The rows as a sparse ``(nt·m, size − first_col)`` matrix (drops columns < first_col)."""
         nt, m, w = self.jac.shape
         cols = self.col0[:, None, None] + np.arange(w)[None, None, :] - first_col
         rows = np.broadcast_to(np.arange(nt * m).reshape(nt, m, 1), (nt, m, w))
@@ -118,7 +121,9 @@ class BandedAccumulator:
             g = np.einsum("tma,tm,tmb->tab", blk.jac, w, blk.jac, optimize=True)
             vals.append(g[:, a, b].ravel())
         allv = np.concatenate(vals) if vals else np.zeros(0)
-        ab = np.bincount(self._idx, weights=allv, minlength=self._nbins)
+        ab: Array = np.bincount(self._idx, weights=allv, minlength=self._nbins).astype(
+            np.float64, copy=False
+        )
         return ab.reshape(self.bandwidth + 1, self.size)
 
 

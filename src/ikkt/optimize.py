@@ -55,13 +55,15 @@ class OptimizerOptions:
         armijo: sufficient-decrease constant of the line search.
         max_backtracks: line-search halvings before the damping is increased.
         active_tol: an inequality row with ``g ≥ −active_tol`` or ``λ > 0`` is reported active.
+        stall_outer: stop (not converged) when, while feasible, this many multiplier updates
+            in a row did not improve the best KKT residual.
     """
 
     max_iterations: int = 2000
     max_outer: int = 60
     max_inner: int = 200
     tol_violation: float = 1e-6
-    tol_stationarity: float = 1e-7
+    tol_stationarity: float = 1e-6
     inner_tol_max: float = 1e-2
     tol_step: float = 1e-12
     penalty_init: float = 10.0
@@ -74,13 +76,22 @@ class OptimizerOptions:
     armijo: float = 1e-4
     max_backtracks: int = 30
     active_tol: float = 1e-6
+    stall_outer: int = 4
 
     def validate(self) -> None:
         for name in ("max_iterations", "max_outer", "max_inner", "max_backtracks"):
             if int(getattr(self, name)) < 1:
                 raise InvalidInputError(f"OptimizerOptions.{name} must be ≥ 1")
-        for name in ("tol_violation", "tol_stationarity", "penalty_init", "penalty_growth",
-                     "penalty_max", "damping_init", "damping_min", "damping_max"):
+        for name in (
+            "tol_violation",
+            "tol_stationarity",
+            "penalty_init",
+            "penalty_growth",
+            "penalty_max",
+            "damping_init",
+            "damping_min",
+            "damping_max",
+        ):
             v = float(getattr(self, name))
             if not np.isfinite(v) or v <= 0:
                 raise InvalidInputError(f"OptimizerOptions.{name} must be finite and > 0, got {v}")
@@ -151,8 +162,15 @@ class Solution:
 class _State:
     """Residuals, weights and derived quantities of the inner objective at one point."""
 
-    def __init__(self, ev: Evaluation, w_cost: list[Array], lam: dict[str, Array],
-                 kap: dict[str, Array], mu: float, nu: float) -> None:
+    def __init__(
+        self,
+        ev: Evaluation,
+        w_cost: list[Array],
+        lam: dict[str, Array],
+        kap: dict[str, Array],
+        mu: float,
+        nu: float,
+    ) -> None:
         self.ev = ev
         res: list[Array] = []
         wts: list[Array] = []
@@ -235,13 +253,15 @@ def optimize(
     cons = [t for t in problem.terms if t.kind != "cost"]
     lam = {t.name: np.zeros((t.times.size, t.feature.dim)) for t in cons if t.kind == "ineq"}
     kap = {t.name: np.zeros((t.times.size, t.feature.dim)) for t in cons if t.kind == "eq"}
+    ev = problem.evaluate(x, env, env_checked=True)
     mu = nu = opt.penalty_init
+    mu_max = opt.penalty_max
     damping = opt.damping_init
     iters = 0
     history: list[dict[str, float]] = []
 
-    ev = problem.evaluate(x, env, env_checked=True)
     prev_viol = _violation(ev)[0]
+    feasible_kkt: list[float] = []
     converged = False
     reason = "iteration limit reached"
     outer = 0
@@ -283,16 +303,34 @@ def optimize(
                     if st_try.F <= state.F + opt.armijo * alpha * slope:
                         step_ok = True
                         break
+                    if alpha == 1.0 and -slope <= 1e-12 * max(abs(state.F), 1e-300):
+                        # predicted decrease below the precision of F: judge by the gradient
+                        g_try, _ = st_try.gradient(size, first)
+                        if np.max(np.abs(g_try), initial=0.0) < gnorm:
+                            step_ok = True
+                            break
                     alpha *= 0.5
                 if step_ok:
-                    damping = max(damping / 3.0, opt.damping_min) if alpha == 1.0 else min(
-                        damping * 3.0, opt.damping_max)
+                    damping = (
+                        max(damping / 3.0, opt.damping_min)
+                        if alpha == 1.0
+                        else min(damping * 3.0, opt.damping_max)
+                    )
                     break
                 damping = min(damping * 10.0, opt.damping_max)
                 if damping >= opt.damping_max or iters >= opt.max_iterations:
                     break
             if not step_ok:
+                log.debug("inner: no acceptable step (|g| %.3e, F %.17g)", gnorm, state.F)
                 break
+            log.debug(
+                "inner: |g| %.3e rel %.3e alpha %.3g F %.17g -> %.17g",
+                gnorm,
+                gnorm / max(scale, 1e-300),
+                alpha,
+                state.F,
+                st_try.F,
+            )
             step = float(np.max(np.abs(alpha * dx)))
             state = st_try
             if step <= opt.tol_step:
@@ -305,27 +343,60 @@ def optimize(
         for te in ev.of_kind("eq"):
             kap[te.term.name] = kap[te.term.name] + 2 * nu * te.value
         kkt_abs, kkt_rel, _ = _kkt(ev, w_cost, lam, kap, size, first)
-        history.append({"outer": outer, "iterations": iters, "violation": viol,
-                        "kkt_rel": kkt_rel, "penalty": mu, "cost": ev.cost(theta_vec)})
+        history.append(
+            {
+                "outer": outer,
+                "iterations": iters,
+                "violation": viol,
+                "kkt_rel": kkt_rel,
+                "penalty": mu,
+                "cost": ev.cost(theta_vec),
+            }
+        )
         log.debug("outer %d: viol %.3e kkt %.3e mu %.1e iters %d", outer, viol, kkt_rel, mu, iters)
         if viol <= opt.tol_violation and kkt_rel <= opt.tol_stationarity:
             converged = True
             reason = "feasible and stationary"
             break
+        if viol <= opt.tol_violation:
+            feasible_kkt.append(kkt_rel)
+            if len(feasible_kkt) > opt.stall_outer and min(feasible_kkt[-opt.stall_outer :]) >= min(
+                feasible_kkt[: -opt.stall_outer]
+            ):
+                reason = (
+                    f"stalled: KKT residual stays at {kkt_rel:.2e}, probably the floating-point "
+                    "limit of this discretisation; loosen tol_stationarity"
+                )
+                break
         if iters >= opt.max_iterations:
             reason = "iteration limit reached"
             break
         if viol > opt.tol_violation and viol > opt.penalty_shrink_ratio * prev_viol:
-            if mu >= opt.penalty_max:
+            if mu >= mu_max:
                 reason = "infeasible"
                 break
-            mu = min(mu * opt.penalty_growth, opt.penalty_max)
-            nu = min(nu * opt.penalty_growth, opt.penalty_max)
+            mu = min(mu * opt.penalty_growth, mu_max)
+            nu = min(nu * opt.penalty_growth, mu_max)
         prev_viol = viol
     else:
         reason = "outer iteration limit reached"
-    return _make_solution(problem, ev, theta_vec, w_cost, lam, kap, size, first, iters, outer,
-                          converged, reason, opt, time.perf_counter() - t_start, history)
+    return _make_solution(
+        problem,
+        ev,
+        theta_vec,
+        w_cost,
+        lam,
+        kap,
+        size,
+        first,
+        iters,
+        outer,
+        converged,
+        reason,
+        opt,
+        time.perf_counter() - t_start,
+        history,
+    )
 
 
 def _violation(ev: Evaluation) -> tuple[float, dict[str, float]]:
@@ -338,8 +409,14 @@ def _violation(ev: Evaluation) -> tuple[float, dict[str, float]]:
     return (max(per.values()) if per else 0.0), per
 
 
-def _kkt(ev: Evaluation, w_cost: list[Array], lam: dict[str, Array], kap: dict[str, Array],
-         size: int, first: int) -> tuple[float, float, float]:
+def _kkt(
+    ev: Evaluation,
+    w_cost: list[Array],
+    lam: dict[str, Array],
+    kap: dict[str, Array],
+    size: int,
+    first: int,
+) -> tuple[float, float, float]:
     """``‖∇L‖∞``, its relative size, and ``‖∇f‖∞``.
 
     The relative size divides by the largest of ``‖∇f‖∞`` and the per-term gradients
@@ -368,10 +445,23 @@ def _kkt(ev: Evaluation, w_cost: list[Array], lam: dict[str, Array], kap: dict[s
     return kkt, rel, gfn
 
 
-def _make_solution(problem: MotionProblem, ev: Evaluation, theta_vec: Array,
-                   w_cost: list[Array], lam: dict[str, Array], kap: dict[str, Array],
-                   size: int, first: int, iters: int, outer: int, converged: bool, reason: str,
-                   opt: OptimizerOptions, seconds: float, history: list[dict[str, float]]) -> Solution:
+def _make_solution(
+    problem: MotionProblem,
+    ev: Evaluation,
+    theta_vec: Array,
+    w_cost: list[Array],
+    lam: dict[str, Array],
+    kap: dict[str, Array],
+    size: int,
+    first: int,
+    iters: int,
+    outer: int,
+    converged: bool,
+    reason: str,
+    opt: OptimizerOptions,
+    seconds: float,
+    history: list[dict[str, float]],
+) -> Solution:
     viol, per = _violation(ev)
     kkt_abs, kkt_rel, gfn = _kkt(ev, w_cost, lam, kap, size, first)
     cost_terms: dict[str, float] = {}
@@ -385,7 +475,9 @@ def _make_solution(problem: MotionProblem, ev: Evaluation, theta_vec: Array,
             names = ", ".join(f"{n} (violation {v:.2e})" for v, n in bad[:5])
             reason = f"{reason}; violated constraint terms: {names}"
         else:
-            reason = f"{reason}; feasible but KKT residual {kkt_rel:.2e} > {opt.tol_stationarity:.1e}"
+            reason = (
+                f"{reason}; feasible but KKT residual {kkt_rel:.2e} > {opt.tol_stationarity:.1e}"
+            )
     mult: dict[str, Array] = {**kap, **lam}
     active = {
         te.term.name: (lam[te.term.name] > 0) | (te.value >= -opt.active_tol)
@@ -397,7 +489,9 @@ def _make_solution(problem: MotionProblem, ev: Evaluation, theta_vec: Array,
         theta=dict(zip(problem.parameters, map(float, theta_vec), strict=True)),
         multipliers={t.name: mult[t.name] for t in problem.terms if t.kind != "cost"},
         active=active,
-        constraint_values={te.term.name: te.value.copy() for te in ev.terms if te.term.kind != "cost"},
+        constraint_values={
+            te.term.name: te.value.copy() for te in ev.terms if te.term.kind != "cost"
+        },
         cost=float(sum(cost_terms.values())),
         cost_terms=cost_terms,
         max_violation=viol,

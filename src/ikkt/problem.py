@@ -5,7 +5,8 @@ A problem is built once and solved for many environments ``y``: features read na
 
 Costs are ``f(x) = Σ_r w_r φ_r(x)²`` with ``w = A θ``: each cost term names a parameter, and one
 parameter may weight many rows and time steps (row ``r`` of a term with parameter ``j`` and
-``weight`` ``s`` has ``A[r, j] = s``). Equality terms ask ``h(x) = 0``, inequality terms ``g(x) ≤ 0``.
+``weight`` ``s`` has ``A[r, j] = s``). Equality terms ask ``h(x) = 0``, inequality terms
+``g(x) ≤ 0``.
 
 Time: configurations ``x_1..x_T`` after a prefix of ``k`` fixed configurations
 ``x_{1-k}..x_0`` (default: ``x0`` repeated, i.e. starting at rest).
@@ -16,7 +17,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Literal, Union
+from typing import Literal
 
 import numpy as np
 import scipy.sparse as sp
@@ -37,7 +38,7 @@ log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
 Kind = Literal["cost", "eq", "ineq"]
 KINDS: tuple[Kind, ...] = ("cost", "eq", "ineq")
-TimeSpec = Union[int, str, range, Sequence[int]]
+TimeSpec = int | str | range | Sequence[int]
 
 
 @dataclass
@@ -71,7 +72,9 @@ class Term:
         d: dict[str, object] = {
             "name": self.name,
             "kind": self.kind,
-            "times": self.times_spec if isinstance(self.times_spec, (str, int)) else self.times.tolist(),
+            "times": self.times_spec
+            if isinstance(self.times_spec, (str, int))
+            else self.times.tolist(),
             "feature": self.feature.describe(),
         }
         if self.kind == "cost":
@@ -222,8 +225,12 @@ class MotionProblem:
         else:
             start = self.robot.home if x0 is None else self.robot.check_configuration(x0, "x0")
             self.prefix = np.tile(start, (k, 1))
-        self.x0 = self.prefix[-1].copy() if k > 0 else (
-            self.robot.home.copy() if x0 is None else self.robot.check_configuration(x0, "x0")
+        self.x0 = (
+            self.prefix[-1].copy()
+            if k > 0
+            else (
+                self.robot.home.copy() if x0 is None else self.robot.check_configuration(x0, "x0")
+            )
         )
 
     def resolve_times(self, times: TimeSpec) -> NDArray[np.intp]:
@@ -253,8 +260,15 @@ class MotionProblem:
         arr = np.unique(np.array(out, dtype=np.intp))
         return arr
 
-    def _add(self, feature: Feature, times: TimeSpec, kind: Kind, name: str | None,
-             param: str | None = None, weight: float = 1.0) -> Term:
+    def _add(
+        self,
+        feature: Feature,
+        times: TimeSpec,
+        kind: Kind,
+        name: str | None,
+        param: str | None = None,
+        weight: float = 1.0,
+    ) -> Term:
         if not isinstance(feature, Feature):
             raise InvalidInputError(f"expected a Feature, got {type(feature).__name__}")
         if feature.order > self.order:
@@ -281,8 +295,14 @@ class MotionProblem:
         self._layout = None
         return term
 
-    def add_cost(self, feature: Feature, times: TimeSpec = "all", param: str | None = None,
-                 weight: float = 1.0, name: str | None = None) -> Term:
+    def add_cost(
+        self,
+        feature: Feature,
+        times: TimeSpec = "all",
+        param: str | None = None,
+        weight: float = 1.0,
+        name: str | None = None,
+    ) -> Term:
         """Add ``θ_param · weight · Σ_t ‖φ_t‖²``.
 
         Args:
@@ -311,9 +331,7 @@ class MotionProblem:
         for t in self.terms:
             if t.name == name:
                 return t
-        raise InvalidInputError(
-            f"no term {name!r}; terms: {', '.join(t.name for t in self.terms)}"
-        )
+        raise InvalidInputError(f"no term {name!r}; terms: {', '.join(t.name for t in self.terms)}")
 
     # ------------------------------------------------------------------ parameters
     @property
@@ -401,15 +419,21 @@ class MotionProblem:
 
     def structure(self) -> Structure:
         """The sparsity structure (rows per kind, bandwidth, term table)."""
-        rows = {k: sum(t.rows for t in self.terms if t.kind == k) for k in KINDS}
+        rows: dict[str, int] = {k: sum(t.rows for t in self.terms if t.kind == k) for k in KINDS}
         return Structure(
             N=self.N,
             bandwidth=self.bandwidth,
             rows=rows,
             terms=[
-                {"name": t.name, "kind": t.kind, "feature": type(t.feature).__name__,
-                 "dim": t.feature.dim, "steps": int(t.times.size), "rows": t.rows,
-                 "param": t.param}
+                {
+                    "name": t.name,
+                    "kind": t.kind,
+                    "feature": type(t.feature).__name__,
+                    "dim": t.feature.dim,
+                    "steps": int(t.times.size),
+                    "rows": t.rows,
+                    "param": t.param,
+                }
                 for t in self.terms
             ],
         )
@@ -418,8 +442,11 @@ class MotionProblem:
         """JSON-friendly description of the problem."""
         return {
             "name": self.name,
-            "robot": {"name": self.robot.name, "joints": list(self.robot.joint_names),
-                      "source": self.robot.source},
+            "robot": {
+                "name": self.robot.name,
+                "joints": list(self.robot.joint_names),
+                "source": self.robot.source,
+            },
             "T": self.T,
             "tau": self.tau,
             "order": self.order,
@@ -438,15 +465,19 @@ class MotionProblem:
         """``[prefix; x]`` as ``(k + T, n)``."""
         return np.vstack([self.prefix, x]) if self.order else np.array(x, copy=True)
 
-    def evaluate(self, x: ArrayLike, y: Mapping[str, ArrayLike] | None = None,
-                 env_checked: bool = False) -> Evaluation:
+    def evaluate(
+        self, x: ArrayLike, y: Mapping[str, ArrayLike] | None = None, env_checked: bool = False
+    ) -> Evaluation:
         """Evaluate every term at trajectory ``x`` (``(T, n)``) and environment ``y``."""
         xa = self.check_trajectory(x)
-        env = dict(y) if env_checked else self.check_env(y)  # type: ignore[arg-type]
+        env: dict[str, Array] = (
+            {k: np.asarray(v, dtype=float) for k, v in (y or {}).items()}
+            if env_checked
+            else self.check_env(y)
+        )
         lay = self.layout()
         xe = self.extended(xa)
-        kin = (self.robot._frame_kinematics(xe, lay.frame_ids, lay.frames)
-               if lay.frames else None)
+        kin = self.robot._frame_kinematics(xe, lay.frame_ids, lay.frames) if lay.frames else None
         ctx = Context(self.robot, xe, self.order, self.tau, env, kin)
         out = []
         for term, rows, col0 in zip(self.terms, lay.rows, lay.col0, strict=True):

@@ -225,9 +225,7 @@ class Robot:
 
             close = difflib.get_close_matches(str(frame), self._frame_ids, n=5)
             hint = f"; did you mean {', '.join(close)}?" if close else ""
-            raise UnknownFrameError(
-                f"robot {self.name!r} has no frame {frame!r}{hint}"
-            ) from None
+            raise UnknownFrameError(f"robot {self.name!r} has no frame {frame!r}{hint}") from None
 
     @property
     def frame_names(self) -> tuple[str, ...]:
@@ -255,9 +253,7 @@ class Robot:
             q[self._cont_q + 1] = np.sin(ang)
         return q
 
-    def frame_kinematics(
-        self, xs: ArrayLike, frames: Sequence[str]
-    ) -> FrameKinematics:
+    def frame_kinematics(self, xs: ArrayLike, frames: Sequence[str]) -> FrameKinematics:
         """Poses and Jacobians of ``frames`` at every configuration of ``xs`` (``(K, n)``)."""
         xs_arr = as_float_array(xs, "xs", (None, self.n))
         ids = [self.frame_id(f) for f in frames]
@@ -281,7 +277,9 @@ class Robot:
                 jac[i, f] = pin.getFrameJacobian(model, data, fid, lwa)
         return FrameKinematics(frames, pos, rot, jac)
 
-    def frame_pose(self, x: ArrayLike, frame: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def frame_pose(
+        self, x: ArrayLike, frame: str
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """World position ``(3,)`` and rotation ``(3, 3)`` of ``frame`` at configuration ``x``."""
         kin = self.frame_kinematics(np.atleast_2d(self.check_configuration(x)), [frame])
         return kin.position[0, 0], kin.rotation[0, 0]
@@ -292,9 +290,7 @@ class Robot:
         return kin.jacobian[0, 0]
 
     # ------------------------------------------------------------------ dynamics
-    def inverse_dynamics(
-        self, x: ArrayLike, v: ArrayLike, a: ArrayLike
-    ) -> NDArray[np.float64]:
+    def inverse_dynamics(self, x: ArrayLike, v: ArrayLike, a: ArrayLike) -> NDArray[np.float64]:
         """Joint torques ``τ = M(x) a + C(x, v) v + g(x)`` (RNEA), ``(n,)`` [N·m or N]."""
         xa = self.check_configuration(x)
         va = as_float_array(v, "v", (self.n,))

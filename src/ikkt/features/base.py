@@ -114,7 +114,11 @@ class Target:
         return self.const
 
     def describe(self) -> object:
-        return self.name if self.name is not None else (self.const.tolist() if self.const is not None else None)
+        return (
+            self.name
+            if self.name is not None
+            else (self.const.tolist() if self.const is not None else None)
+        )
 
 
 class Feature(ABC):

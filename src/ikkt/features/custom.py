@@ -51,11 +51,17 @@ class CustomFeature(Feature):
         if jacobian is not None and not callable(jacobian):
             raise InvalidInputError(f"custom feature {name!r}: jacobian must be callable or None")
         if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
-            raise InvalidInputError(f"custom feature {name!r}: dim must be a positive int, got {dim!r}")
+            raise InvalidInputError(
+                f"custom feature {name!r}: dim must be a positive int, got {dim!r}"
+            )
         if order not in (0, 1, 2):
-            raise InvalidInputError(f"custom feature {name!r}: order must be 0, 1 or 2, got {order!r}")
+            raise InvalidInputError(
+                f"custom feature {name!r}: order must be 0, 1 or 2, got {order!r}"
+            )
         if not (np.isfinite(fd_step) and fd_step > 0):
-            raise InvalidInputError(f"custom feature {name!r}: fd_step must be > 0, got {fd_step!r}")
+            raise InvalidInputError(
+                f"custom feature {name!r}: fd_step must be > 0, got {fd_step!r}"
+            )
         self.fn = fn
         self.jacobian_fn = jacobian
         self.dim = int(dim)

@@ -30,9 +30,16 @@ class JointTorques(Feature):
 
     order = 2
 
-    def __init__(self, robot: Robot, joints: Sequence[str] | None = None,
-                 target: str | ArrayLike | None = None, name: str = "joint_torques") -> None:
-        self.joints = None if joints is None else [joints] if isinstance(joints, str) else list(joints)
+    def __init__(
+        self,
+        robot: Robot,
+        joints: Sequence[str] | None = None,
+        target: str | ArrayLike | None = None,
+        name: str = "joint_torques",
+    ) -> None:
+        if isinstance(joints, str):
+            joints = [joints]
+        self.joints = None if joints is None else list(joints)
         self.idx: NDArray[np.intp] = joint_indices(robot, self.joints)
         self.n = robot.n
         self.dim = int(self.idx.size)
@@ -44,7 +51,9 @@ class JointTorques(Feature):
 
     def bind(self, robot: Robot) -> None:
         if robot.n != self.n:
-            raise InvalidInputError(f"{self.name}: built for a robot with n={self.n}, not {robot.n}")
+            raise InvalidInputError(
+                f"{self.name}: built for a robot with n={self.n}, not {robot.n}"
+            )
 
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         c1 = difference_coefficients(1, ctx.tau)
@@ -66,5 +75,9 @@ class JointTorques(Feature):
         return tau[:, self.idx] - self.target.resolve(ctx), jac[:, self.idx]
 
     def describe(self) -> dict[str, object]:
-        return {"type": "JointTorques", "name": self.name, "joints": self.joints,
-                "target": self.target.describe()}
+        return {
+            "type": "JointTorques",
+            "name": self.name,
+            "joints": self.joints,
+            "target": self.target.describe(),
+        }

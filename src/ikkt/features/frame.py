@@ -20,7 +20,7 @@ _ROTATION_TOL = 1e-6
 
 
 def skew(v: Array) -> Array:
-    """``(..., 3, 3)`` cross-product matrices ``[v]×`` of ``(..., 3)`` vectors (``[v]× w = v × w``)."""
+    """``(..., 3, 3)`` cross-product matrices of ``(..., 3)`` vectors: ``[v]× w = v × w``."""
     s = np.zeros((*v.shape[:-1], 3, 3))
     s[..., 0, 1], s[..., 0, 2] = -v[..., 2], v[..., 1]
     s[..., 1, 0], s[..., 1, 2] = v[..., 2], -v[..., 0]
@@ -57,7 +57,8 @@ def check_rotation(value: ArrayLike, what: str) -> Array:
     err = float(np.abs(rot.T @ rot - np.eye(3)).max())
     if err > _ROTATION_TOL or np.linalg.det(rot) <= 0:
         raise InvalidInputError(
-            f"{what} must be a rotation matrix (orthonormal, det +1); RᵀR deviates from I by {err:.2g}"
+            f"{what} must be a rotation matrix (orthonormal, det +1); "
+            f"RᵀR deviates from I by {err:.2g}"
         )
     return rot
 
@@ -98,7 +99,9 @@ class RotationTarget:
         return self.const
 
     def describe(self) -> object:
-        return self.name if self.name is not None else (None if self.const is None else self.const.tolist())
+        if self.name is not None:
+            return self.name
+        return None if self.const is None else self.const.tolist()
 
 
 class FramePosition(Feature):
@@ -117,8 +120,13 @@ class FramePosition(Feature):
     order = 0
     dim = 3
 
-    def __init__(self, frame: str, target: str | ArrayLike | None = None,
-                 offset: ArrayLike | None = None, name: str | None = None) -> None:
+    def __init__(
+        self,
+        frame: str,
+        target: str | ArrayLike | None = None,
+        offset: ArrayLike | None = None,
+        name: str | None = None,
+    ) -> None:
         self.frame = str(frame)
         self.target = Target(target, 3, "FramePosition target")
         self.offset = _optional_offset(offset, "FramePosition offset")
@@ -187,8 +195,12 @@ class FrameOrientation(Feature):
         return val, jac[:, :, None, :]
 
     def describe(self) -> dict[str, object]:
-        return {"type": "FrameOrientation", "name": self.name, "frame": self.frame,
-                "target": self.target.describe()}
+        return {
+            "type": "FrameOrientation",
+            "name": self.name,
+            "frame": self.frame,
+            "target": self.target.describe(),
+        }
 
 
 class FrameVectorAlignment(Feature):
@@ -208,8 +220,14 @@ class FrameVectorAlignment(Feature):
 
     order = 0
 
-    def __init__(self, frame: str, axis: ArrayLike, target: str | ArrayLike,
-                 scalar: bool = False, name: str | None = None) -> None:
+    def __init__(
+        self,
+        frame: str,
+        axis: ArrayLike,
+        target: str | ArrayLike,
+        scalar: bool = False,
+        name: str | None = None,
+    ) -> None:
         self.frame = str(frame)
         self.axis = unit_vector(axis, "FrameVectorAlignment axis")
         if isinstance(target, str):
@@ -237,9 +255,14 @@ class FrameVectorAlignment(Feature):
         return v - tgt, dv[:, :, None, :]
 
     def describe(self) -> dict[str, object]:
-        return {"type": "FrameVectorAlignment", "name": self.name, "frame": self.frame,
-                "axis": self.axis.tolist(), "target": self.target.describe(),
-                "scalar": self.scalar}
+        return {
+            "type": "FrameVectorAlignment",
+            "name": self.name,
+            "frame": self.frame,
+            "axis": self.axis.tolist(),
+            "target": self.target.describe(),
+            "scalar": self.scalar,
+        }
 
 
 class FrameLinearVelocity(Feature):
@@ -257,8 +280,13 @@ class FrameLinearVelocity(Feature):
 
     dim = 3
 
-    def __init__(self, frame: str, target: str | ArrayLike | None = None, order: int = 1,
-                 name: str | None = None) -> None:
+    def __init__(
+        self,
+        frame: str,
+        target: str | ArrayLike | None = None,
+        order: int = 1,
+        name: str | None = None,
+    ) -> None:
         if order not in (1, 2):
             raise InvalidInputError(f"FrameLinearVelocity order must be 1 or 2, got {order}")
         self.frame = str(frame)
@@ -286,8 +314,13 @@ class FrameLinearVelocity(Feature):
         return val, jac
 
     def describe(self) -> dict[str, object]:
-        return {"type": "FrameLinearVelocity", "name": self.name, "frame": self.frame,
-                "order": self.order, "target": self.target.describe()}
+        return {
+            "type": "FrameLinearVelocity",
+            "name": self.name,
+            "frame": self.frame,
+            "order": self.order,
+            "target": self.target.describe(),
+        }
 
 
 class RelativePosition(Feature):
@@ -307,8 +340,14 @@ class RelativePosition(Feature):
     order = 0
     dim = 3
 
-    def __init__(self, frame_a: str, frame_b: str, target: str | ArrayLike | None = None,
-                 in_frame_b: bool = False, name: str | None = None) -> None:
+    def __init__(
+        self,
+        frame_a: str,
+        frame_b: str,
+        target: str | ArrayLike | None = None,
+        in_frame_b: bool = False,
+        name: str | None = None,
+    ) -> None:
         self.frame_a = str(frame_a)
         self.frame_b = str(frame_b)
         self.target = Target(target, 3, "RelativePosition target")
@@ -334,6 +373,11 @@ class RelativePosition(Feature):
         return d - self.target.resolve(ctx), jd[:, :, None, :]
 
     def describe(self) -> dict[str, object]:
-        return {"type": "RelativePosition", "name": self.name, "frame_a": self.frame_a,
-                "frame_b": self.frame_b, "target": self.target.describe(),
-                "in_frame_b": self.in_frame_b}
+        return {
+            "type": "RelativePosition",
+            "name": self.name,
+            "frame_a": self.frame_a,
+            "frame_b": self.frame_b,
+            "target": self.target.describe(),
+            "in_frame_b": self.in_frame_b,
+        }

@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 from .._validate import as_float_array
 from ..errors import InvalidInputError
 from .base import Array, Context, Feature, Target
-from .frame import unique_frames, point_kinematics, unit_vector
+from .frame import point_kinematics, unique_frames, unit_vector
 
 _MIN_DISTANCE = 1e-9  # below this centre distance the direction is undefined; see SphereDistance
 
@@ -46,14 +46,23 @@ class PlaneDistance(Feature):
     order = 0
     dim = 1
 
-    def __init__(self, frame: str, normal: ArrayLike, offset: str | float = 0.0,
-                 offset_point: ArrayLike | None = None, name: str | None = None) -> None:
+    def __init__(
+        self,
+        frame: str,
+        normal: ArrayLike,
+        offset: str | float = 0.0,
+        offset_point: ArrayLike | None = None,
+        name: str | None = None,
+    ) -> None:
         cls = type(self).__name__
         self.frame = str(frame)
         self.normal = unit_vector(normal, f"{cls} normal")
         self.offset = _scalar_target(offset, f"{cls} offset")
-        self.offset_point = (None if offset_point is None
-                             else as_float_array(offset_point, f"{cls} offset_point", (3,)))
+        self.offset_point = (
+            None
+            if offset_point is None
+            else as_float_array(offset_point, f"{cls} offset_point", (3,))
+        )
         self.name = name or f"{cls.lower()}[{self.frame}]"
 
     def frames(self) -> tuple[str, ...]:
@@ -98,9 +107,15 @@ class HalfSpace(PlaneDistance):
         name: label for reports.
     """
 
-    def __init__(self, frame: str, normal: ArrayLike, offset: str | float = 0.0,
-                 margin: float = 0.0, offset_point: ArrayLike | None = None,
-                 name: str | None = None) -> None:
+    def __init__(
+        self,
+        frame: str,
+        normal: ArrayLike,
+        offset: str | float = 0.0,
+        margin: float = 0.0,
+        offset_point: ArrayLike | None = None,
+        name: str | None = None,
+    ) -> None:
         super().__init__(frame, normal, offset, offset_point, name)
         self.margin = float(as_float_array(margin, "HalfSpace margin", ()))
 
@@ -192,8 +207,9 @@ class SphereDistance(Feature):
         self.center = None if center is None else Target(center, 3, "SphereDistance center")
         if offset_b is not None and other is None:
             raise InvalidInputError("SphereDistance offset_b needs other (a robot frame)")
-        self.offset_b = (None if offset_b is None
-                         else as_float_array(offset_b, "SphereDistance offset_b", (3,)))
+        self.offset_b = (
+            None if offset_b is None else as_float_array(offset_b, "SphereDistance offset_b", (3,))
+        )
         self.radius_b = self._radius(radius_b, "SphereDistance radius_b")
         self.margin = float(as_float_array(margin, "SphereDistance margin", ()))
         self.dim = len(self.sphere_frames)
@@ -222,8 +238,7 @@ class SphereDistance(Feature):
             cb, jb = np.broadcast_to(self.center.resolve(ctx), (nt, 3)), np.zeros((nt, 3, n))
         val = np.empty((nt, self.dim))
         jac = np.empty((nt, self.dim, 1, n))
-        for k, (frame, off) in enumerate(zip(self.sphere_frames, self.sphere_offsets,
-                                             strict=True)):
+        for k, (frame, off) in enumerate(zip(self.sphere_frames, self.sphere_offsets, strict=True)):
             ca, ja = point_kinematics(ctx, frame, rows, off)
             diff = ca - cb
             dist = np.linalg.norm(diff, axis=1)
@@ -241,8 +256,7 @@ class SphereDistance(Feature):
             "name": self.name,
             "spheres": [
                 [f, float(r), None if o is None else o.tolist()]
-                for f, r, o in zip(self.sphere_frames, self.radii, self.sphere_offsets,
-                                   strict=True)
+                for f, r, o in zip(self.sphere_frames, self.radii, self.sphere_offsets, strict=True)
             ],
             "other": self.other,
             "radius_b": self.radius_b,

@@ -37,7 +37,9 @@ class JointDerivative(Feature):
         if order not in (0, 1, 2):
             raise InvalidInputError(f"joint feature order must be 0, 1 or 2, got {order}")
         self.order = order
-        self.joints = None if joints is None else [joints] if isinstance(joints, str) else list(joints)
+        self.joints = (
+            None if joints is None else [joints] if isinstance(joints, str) else list(joints)
+        )
         self.idx: NDArray[np.intp] = joint_indices(robot, self.joints)
         self.n = robot.n
         self.dim = int(self.idx.size)
@@ -49,7 +51,9 @@ class JointDerivative(Feature):
 
     def bind(self, robot: Robot) -> None:
         if robot.n != self.n:
-            raise InvalidInputError(f"{self.name}: built for a robot with n={self.n}, not {robot.n}")
+            raise InvalidInputError(
+                f"{self.name}: built for a robot with n={self.n}, not {robot.n}"
+            )
 
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         o = self.order
@@ -78,24 +82,39 @@ class JointDerivative(Feature):
 class JointPosition(JointDerivative):
     """Posture feature ``x_t[joints] − target`` (order 0)."""
 
-    def __init__(self, robot: Robot, target: str | ArrayLike | None = None,
-                 joints: Sequence[str] | None = None, name: str | None = None) -> None:
+    def __init__(
+        self,
+        robot: Robot,
+        target: str | ArrayLike | None = None,
+        joints: Sequence[str] | None = None,
+        name: str | None = None,
+    ) -> None:
         super().__init__(robot, 0, joints, target, name)
 
 
 class JointVelocity(JointDerivative):
     """Joint velocity ``(x_t − x_{t−1})/τ − target`` (order 1)."""
 
-    def __init__(self, robot: Robot, joints: Sequence[str] | None = None,
-                 target: str | ArrayLike | None = None, name: str | None = None) -> None:
+    def __init__(
+        self,
+        robot: Robot,
+        joints: Sequence[str] | None = None,
+        target: str | ArrayLike | None = None,
+        name: str | None = None,
+    ) -> None:
         super().__init__(robot, 1, joints, target, name)
 
 
 class JointAcceleration(JointDerivative):
-    """Joint acceleration ``(x_t − 2x_{t−1} + x_{t−2})/τ² − target`` (order 2), the transition cost."""
+    """Joint acceleration ``(x_t − 2x_{t−1} + x_{t−2})/τ² − target`` (order 2): transition cost."""
 
-    def __init__(self, robot: Robot, joints: Sequence[str] | None = None,
-                 target: str | ArrayLike | None = None, name: str | None = None) -> None:
+    def __init__(
+        self,
+        robot: Robot,
+        joints: Sequence[str] | None = None,
+        target: str | ArrayLike | None = None,
+        name: str | None = None,
+    ) -> None:
         super().__init__(robot, 2, joints, target, name)
 
 
@@ -111,8 +130,13 @@ class JointLimits(Feature):
         joints: restrict to these joints (default: all bounded joints).
     """
 
-    def __init__(self, robot: Robot, margin: float = 0.0, joints: Sequence[str] | None = None,
-                 name: str = "joint_limits") -> None:
+    def __init__(
+        self,
+        robot: Robot,
+        margin: float = 0.0,
+        joints: Sequence[str] | None = None,
+        name: str = "joint_limits",
+    ) -> None:
         idx = joint_indices(robot, joints)
         lo, hi = robot.lower[idx], robot.upper[idx]
         if np.any(hi - lo < 2 * margin):
@@ -131,7 +155,9 @@ class JointLimits(Feature):
 
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         x = ctx.x[rows]
-        val = np.concatenate([x[:, self.upper_idx] - self.upper, self.lower - x[:, self.lower_idx]], axis=1)
+        val = np.concatenate(
+            [x[:, self.upper_idx] - self.upper, self.lower - x[:, self.lower_idx]], axis=1
+        )
         jac = np.zeros((rows.size, self.dim, 1, self.n))
         nu = self.upper_idx.size
         jac[:, np.arange(nu), 0, self.upper_idx] = 1.0
@@ -139,4 +165,9 @@ class JointLimits(Feature):
         return val, jac
 
     def describe(self) -> dict[str, object]:
-        return {"type": "JointLimits", "name": self.name, "margin": self.margin, "joints": self.joints}
+        return {
+            "type": "JointLimits",
+            "name": self.name,
+            "margin": self.margin,
+            "joints": self.joints,
+        }
