@@ -61,7 +61,9 @@ class BlockRows:
     def to_sparse(self, size: int, first_col: int = 0) -> sp.csr_matrix:
         """The rows as a sparse ``(nt·m, size − first_col)`` matrix (drops columns < first_col)."""
         nt, m, w = self.jac.shape
-        cols = self.col0[:, None, None] + np.arange(w)[None, None, :] - first_col
+        cols = np.broadcast_to(
+            self.col0[:, None, None] + np.arange(w)[None, None, :] - first_col, (nt, m, w)
+        )
         rows = np.broadcast_to(np.arange(nt * m).reshape(nt, m, 1), (nt, m, w))
         keep = (cols >= 0) & (self.jac != 0.0)
         return sp.csr_matrix(

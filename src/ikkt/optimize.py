@@ -55,15 +55,19 @@ class OptimizerOptions:
         armijo: sufficient-decrease constant of the line search.
         max_backtracks: line-search halvings before the damping is increased.
         active_tol: an inequality row with ``g ≥ −active_tol`` or ``λ > 0`` is reported active.
-        stall_outer: stop (not converged) when, while feasible, this many multiplier updates
-            in a row did not improve the best KKT residual.
+        acceptable_stationarity: when the KKT residual stalls above ``tol_stationarity`` (the
+            floating-point floor of long, finely discretised horizons is ~1e-7) but below this,
+            the solution is reported converged, with the reason saying so.
+        stall_outer: stop when, while feasible, this many multiplier updates in a row did not
+            improve the best KKT residual.
     """
 
     max_iterations: int = 2000
     max_outer: int = 60
     max_inner: int = 200
     tol_violation: float = 1e-6
-    tol_stationarity: float = 1e-6
+    tol_stationarity: float = 1e-7
+    acceptable_stationarity: float = 1e-6
     inner_tol_max: float = 1e-2
     tol_step: float = 1e-12
     penalty_init: float = 10.0
@@ -222,6 +226,7 @@ def optimize(
     y: Mapping[str, ArrayLike] | None = None,
     init: ArrayLike | None = None,
     options: OptimizerOptions | None = None,
+    multipliers: Mapping[str, ArrayLike] | None = None,
 ) -> Solution:
     """Solve the constrained trajectory optimization problem.
 
@@ -232,6 +237,8 @@ def optimize(
         y: environment values by name.
         init: ``(T, n)`` initial trajectory (warm start); default ``x0`` repeated.
         options: solver settings.
+        multipliers: initial multipliers by constraint term name (e.g. a previous
+            ``Solution.multipliers``, to warm-start both primal and dual); default zeros.
 
     Returns:
         A :class:`Solution`. An infeasible or unconverged problem is reported with
@@ -254,6 +261,14 @@ def optimize(
     lam = {t.name: np.zeros((t.times.size, t.feature.dim)) for t in cons if t.kind == "ineq"}
     kap = {t.name: np.zeros((t.times.size, t.feature.dim)) for t in cons if t.kind == "eq"}
     ev = problem.evaluate(x, env, env_checked=True)
+    for tname, val in (multipliers or {}).items():
+        store = lam if tname in lam else kap if tname in kap else None
+        if store is None:
+            raise InvalidInputError(
+                f"multipliers given for {tname!r}, which is not a constraint term of the problem"
+            )
+        arr = as_float_array(val, f"multipliers[{tname!r}]", store[tname].shape)
+        store[tname] = np.maximum(arr, 0.0) if store is lam else arr
     mu = nu = opt.penalty_init
     mu_max = opt.penalty_max
     damping = opt.damping_init
@@ -360,13 +375,20 @@ def optimize(
             break
         if viol <= opt.tol_violation:
             feasible_kkt.append(kkt_rel)
-            if len(feasible_kkt) > opt.stall_outer and min(feasible_kkt[-opt.stall_outer :]) >= min(
-                feasible_kkt[: -opt.stall_outer]
-            ):
-                reason = (
-                    f"stalled: KKT residual stays at {kkt_rel:.2e}, probably the floating-point "
-                    "limit of this discretisation; loosen tol_stationarity"
-                )
+            recent, before = feasible_kkt[-opt.stall_outer :], feasible_kkt[: -opt.stall_outer]
+            if before and min(recent) >= min(before):
+                best = min(feasible_kkt)
+                if best <= opt.acceptable_stationarity:
+                    converged = True
+                    reason = (
+                        f"feasible; stationarity {best:.1e} stalled at the floating-point "
+                        "limit (below acceptable_stationarity)"
+                    )
+                else:
+                    reason = (
+                        f"stalled: KKT residual stays at {kkt_rel:.2e}; loosen "
+                        "tol_stationarity or rescale the problem"
+                    )
                 break
         if iters >= opt.max_iterations:
             reason = "iteration limit reached"
@@ -506,8 +528,3 @@ def _make_solution(
         seconds=seconds,
         history=history,
     )
-
-
-def as_trajectory(problem: MotionProblem, x: ArrayLike) -> Array:
-    """Validate a ``(T, n)`` trajectory for ``problem``."""
-    return as_float_array(x, "x", (problem.T, problem.n))

@@ -268,6 +268,7 @@ class MotionProblem:
         name: str | None,
         param: str | None = None,
         weight: float = 1.0,
+        default_name: str | None = None,
     ) -> Term:
         if not isinstance(feature, Feature):
             raise InvalidInputError(f"expected a Feature, got {type(feature).__name__}")
@@ -277,7 +278,7 @@ class MotionProblem:
                 f"k={self.order}; create the MotionProblem with order={feature.order}"
             )
         feature.bind(self.robot)
-        base = name or feature.name
+        base = name or default_name or feature.name
         tname, i = base, 2
         existing = {t.name for t in self.terms}
         if name is not None and name in existing:
@@ -310,9 +311,9 @@ class MotionProblem:
             times: time selection (see :meth:`resolve_times`).
             param: parameter name (default: the term's name). Terms sharing a name share θ.
             weight: a fixed factor on the parameter.
-            name: term name (default: the feature's name, made unique).
+            name: term name (default: ``param`` if given, else the feature's name; made unique).
         """
-        term = self._add(feature, times, "cost", name, None, weight)
+        term = self._add(feature, times, "cost", name, None, weight, default_name=param)
         term.param = param or term.name
         if term.param not in self._params:
             self._params.append(term.param)

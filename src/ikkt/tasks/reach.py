@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InvalidInputError
 from ..features import FramePosition, JointAcceleration, JointLimits, SphereDistance
 from ..problem import MotionProblem
 from ..robot import Robot
@@ -36,6 +37,10 @@ def reach_problem(
     Returns:
         ``(problem, y)`` with ``y = {"target": (3,), "obstacle": (3,)}``.
     """
+    if not isinstance(T, int) or T < 1:
+        raise InvalidInputError(f"horizon T must be an integer ≥ 1, got {T!r}")
+    if not duration > 0:
+        raise InvalidInputError(f"duration must be > 0 s, got {duration!r}")
     robot = robot or panda()
     pb = MotionProblem(robot, T=T, tau=duration / T, order=2, name="panda_reach")
     pb.add_cost(JointAcceleration(robot), "all", param="transition")

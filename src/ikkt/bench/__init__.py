@@ -1,0 +1,1 @@
+"""Benchmarks, runnable as ``ikkt bench ...`` or ``python benchmarks/<name>.py``."""

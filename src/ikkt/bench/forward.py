@@ -1,0 +1,126 @@
+"""Forward-solver scaling benchmark: the Panda reaching problem for growing horizons.
+
+Each horizon runs in its own subprocess so that its peak resident set size is its own. Each
+row is the median of ``runs`` solves. ``per_iteration_s = median_s / iterations`` is what must
+grow linearly in T (the banded solve is O(T·n·((k+1)n)²)).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import resource
+import statistics
+import subprocess
+import sys
+import time
+import tracemalloc
+from collections.abc import Sequence
+from typing import Any
+
+from .._io import write_json_atomic
+
+HORIZONS = (25, 50, 100, 200, 400, 800)
+QUICK_HORIZONS = (25, 50, 100)
+
+
+def measure(T: int, runs: int = 5) -> dict[str, Any]:
+    """Solve the reaching problem ``runs`` times at horizon ``T`` in this process."""
+    from ..optimize import optimize
+    from ..tasks.reach import reach_problem
+
+    pb, y = reach_problem(T)
+    optimize(pb, y=y)  # warm-up: imports, caches
+    times, sol = [], None
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        sol = optimize(pb, y=y)
+        times.append(time.perf_counter() - t0)
+    assert sol is not None
+    tracemalloc.start()
+    optimize(pb, y=y)
+    _, traced_peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    med = statistics.median(times)
+    return {
+        "T": T,
+        "median_s": med,
+        "iterations": sol.iterations,
+        "per_iteration_s": med / max(sol.iterations, 1),
+        "converged": bool(sol.converged),
+        "max_violation": sol.max_violation,
+        "kkt_residual_rel": sol.kkt_residual_rel,
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "traced_peak_mb": traced_peak / 2**20,
+        "runs": runs,
+    }
+
+
+def _slope(rows: list[dict[str, Any]], key: str, t0: int, t1: int) -> float | None:
+    by_t = {r["T"]: r for r in rows}
+    if t0 not in by_t or t1 not in by_t:
+        return None
+    return math.log(by_t[t1][key] / by_t[t0][key]) / math.log(t1 / t0)
+
+
+def run(horizons: Sequence[int] = HORIZONS, runs: int = 5) -> dict[str, Any]:
+    """Measure every horizon in a fresh subprocess; returns rows and log-log slopes."""
+    rows = []
+    for T in horizons:
+        out = subprocess.run(
+            [sys.executable, "-m", "ikkt.bench.forward", "--single", str(T), "--runs", str(runs)],
+            check=True,
+            capture_output=True,
+            text=True,
+        )
+        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    t0, t1 = (100, 800) if 800 in horizons else (min(horizons), max(horizons))
+    return {
+        "problem": "panda_reach (tasks/reach.py): acceleration cost, final position equality, "
+        "4 sphere-obstacle inequalities and joint limits at every step, duration 2 s",
+        "rows": rows,
+        "slope_per_iteration_time": _slope(rows, "per_iteration_s", t0, t1),
+        "slope_traced_memory": _slope(rows, "traced_peak_mb", t0, t1),
+        "slope_between": [t0, t1],
+    }
+
+
+def format_table(result: dict[str, Any]) -> str:
+    lines = [
+        f"{'T':>5} {'median s':>10} {'iters':>6} {'s/iter':>10} {'conv':>5} "
+        f"{'max viol':>9} {'RSS MB':>8} {'traced MB':>9}"
+    ]
+    for r in result["rows"]:
+        lines.append(
+            f"{r['T']:>5} {r['median_s']:>10.4f} {r['iterations']:>6} "
+            f"{r['per_iteration_s']:>10.2e} {str(r['converged']):>5} {r['max_violation']:>9.1e} "
+            f"{r['peak_rss_mb']:>8.1f} {r['traced_peak_mb']:>9.2f}"
+        )
+    t0, t1 = result["slope_between"]
+    s = result["slope_per_iteration_time"]
+    m = result["slope_traced_memory"]
+    if s is not None:
+        lines.append(f"log-log slope T={t0}..{t1}: time/iteration {s:.3f}, memory {m:.3f}")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="ikkt bench forward", description=__doc__)
+    ap.add_argument("--json", metavar="PATH", help="write the results as JSON")
+    ap.add_argument("--runs", type=int, default=5, help="solves per horizon (median)")
+    ap.add_argument("--quick", action="store_true", help="only T = 25, 50, 100")
+    ap.add_argument("--single", type=int, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.single is not None:
+        print(json.dumps(measure(args.single, args.runs)))
+        return 0
+    result = run(QUICK_HORIZONS if args.quick else HORIZONS, args.runs)
+    print(format_table(result))
+    if args.json:
+        write_json_atomic(args.json, result)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

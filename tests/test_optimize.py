@@ -1,0 +1,241 @@
+"""The forward solver against problems with known answers, KKT checks and error handling."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import lsq_linear
+
+import ikkt
+from ikkt.features import (
+    FramePosition,
+    JointAcceleration,
+    JointLimits,
+    JointPosition,
+    JointVelocity,
+)
+from ikkt.robots import panda, pr2_right_arm
+from ikkt.tasks.reach import HAND, reach_problem
+
+TIGHT = ikkt.OptimizerOptions(tol_stationarity=1e-9, tol_violation=1e-10)
+
+
+@pytest.fixture(scope="module")
+def robot() -> ikkt.Robot:
+    return panda()
+
+
+def second_difference(T: int, n: int, k: int, tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """Dense D (T·n × (k+T)·n) with (D x_ext)_t = (x_t − 2x_{t−1} + x_{t−2})/τ²."""
+    D = np.zeros((T * n, (T + k) * n))
+    eye = np.eye(n)
+    for t in range(T):
+        r = t + k  # row of x_{t+1} in the extended vector
+        for j, c in enumerate((1.0, -2.0, 1.0)):
+            D[t * n : (t + 1) * n, (r - 2 + j) * n : (r - 1 + j) * n] = c * eye / tau**2
+    return D[:, k * n :], D[:, : k * n]
+
+
+def check_kkt(problem: ikkt.MotionProblem, sol: ikkt.Solution, y=None, theta=None) -> None:
+    """Recompute ∇f + J_hᵀκ + J_gᵀλ independently of the solver and check signs."""
+    ev = problem.evaluate(sol.x, y)
+    w = problem.weights(theta)
+    grad_f = 2 * ev.jacobian("cost").T @ (w * ev.values("cost"))
+    grad_l = grad_f.copy()
+    for kind in ("eq", "ineq"):
+        mult = [sol.multipliers[te.term.name].ravel() for te in ev.of_kind(kind)]
+        if mult:
+            grad_l += ev.jacobian(kind).T @ np.concatenate(mult)
+    for name, lam in sol.multipliers.items():
+        if problem.term(name).kind == "ineq":
+            assert np.all(lam >= 0), name
+            # complementarity: multipliers only on (nearly) active rows
+            g = sol.constraint_values[name]
+            assert np.all(lam[g < -1e-4] == 0), name
+    assert np.max(np.abs(grad_l)) <= 1e-6 * np.max(np.abs(grad_f))
+    assert np.isclose(np.max(np.abs(grad_l)), sol.kkt_residual, rtol=1e-6, atol=1e-9)
+
+
+def test_equality_constrained_quadratic_matches_closed_form(robot: ikkt.Robot) -> None:
+    """min Σ‖acc‖² + θ_p Σ‖x − x̄‖² s.t. x_T = x_goal: a linear KKT system."""
+    T, tau, n, k = 12, 0.1, robot.n, 2
+    rng = np.random.default_rng(0)
+    posture = robot.home + 0.1 * rng.standard_normal(n)
+    goal = robot.home + 0.3
+    pb = ikkt.MotionProblem(robot, T=T, tau=tau, order=k)
+    pb.add_cost(JointAcceleration(robot), param="acc")
+    pb.add_cost(JointPosition(robot, target=posture), param="posture")
+    pb.add_eq(JointPosition(robot, target=goal), "final", name="goal")
+    theta = {"acc": 1.0, "posture": 0.5}
+    sol = ikkt.optimize(pb, theta, options=TIGHT)
+    assert sol.converged, sol.reason
+
+    D, Dp = second_difference(T, n, k, tau)
+    prefix = np.tile(robot.home, k)
+    H = 2 * (D.T @ D + 0.5 * np.eye(T * n))
+    g = 2 * (D.T @ (Dp @ prefix) - 0.5 * np.tile(posture, T))
+    C = np.zeros((n, T * n))
+    C[:, -n:] = np.eye(n)
+    kkt = np.block([[H, C.T], [C, np.zeros((n, n))]])
+    sol_ref = np.linalg.solve(kkt, np.concatenate([-g, goal]))
+    np.testing.assert_allclose(sol.x.ravel(), sol_ref[: T * n], atol=1e-7)
+    np.testing.assert_allclose(
+        sol.multipliers["goal"].ravel(), sol_ref[T * n :], rtol=1e-5, atol=1e-6
+    )
+    check_kkt(pb, sol, theta=theta)
+
+
+def test_active_joint_limit_matches_independent_qp(robot: ikkt.Robot) -> None:
+    """A posture target beyond joint 4's upper limit: bound-constrained least squares."""
+    T, tau, n, k = 10, 0.1, robot.n, 2
+    target = robot.home.copy()
+    target[3] = robot.upper[3] + 0.3  # joint 4 upper limit is -0.0698
+    target[0] = 0.4
+    pb = ikkt.MotionProblem(robot, T=T, tau=tau, order=k)
+    pb.add_cost(JointAcceleration(robot), param="acc", weight=1e-2)
+    pb.add_cost(JointPosition(robot, target=target), param="posture")
+    pb.add_ineq(JointLimits(robot), name="limits")
+    sol = ikkt.optimize(pb, options=TIGHT)
+    assert sol.converged, sol.reason
+    assert sol.active["limits"].any()
+
+    D, Dp = second_difference(T, n, k, tau)
+    prefix = np.tile(robot.home, k)
+    A = np.vstack([0.1 * D, np.eye(T * n)])
+    b = np.concatenate([-0.1 * (Dp @ prefix), np.tile(target, T)])
+    ref = lsq_linear(
+        A, b, bounds=(np.tile(robot.lower, T), np.tile(robot.upper, T)), method="bvls", tol=1e-14
+    )
+    np.testing.assert_allclose(sol.x.ravel(), ref.x, atol=1e-6)
+    check_kkt(pb, sol)
+
+
+def test_panda_reach_with_active_obstacle(robot: ikkt.Robot) -> None:
+    pb, y = reach_problem(T=40, robot=robot)
+    sol = ikkt.optimize(pb, y=y)
+    assert sol.converged, sol.reason
+    p, _ = robot.frame_pose(sol.x[-1], HAND)
+    assert np.linalg.norm(p - y["target"]) <= 1e-4
+    assert sol.max_violation <= 1e-5
+    assert sol.active["obstacle"].any(), "the obstacle constraint should become active"
+    assert sol.multipliers["obstacle"].max() > 0
+    check_kkt(pb, sol, y)
+    # without the obstacle the path goes through it: the constraint matters
+    free = ikkt.MotionProblem(robot, T=40, tau=pb.tau)
+    free.add_cost(JointAcceleration(robot), param="transition")
+    free.add_eq(FramePosition(HAND, target="target"), "final")
+    sol_free = ikkt.optimize(free, y=y)
+    g = pb.evaluate(sol_free.x, y).of_kind("ineq")[0].value
+    assert g.max() > 1e-2
+
+
+def test_warm_start_converges_immediately(robot: ikkt.Robot) -> None:
+    pb, y = reach_problem(T=30, robot=robot)
+    sol = ikkt.optimize(pb, y=y, options=TIGHT)
+    again = ikkt.optimize(pb, y=y, init=sol.x, multipliers=sol.multipliers, options=TIGHT)
+    assert again.converged
+    assert again.iterations <= 3 < sol.iterations
+    np.testing.assert_allclose(again.x, sol.x, atol=1e-5)
+
+
+def test_pr2_arm_with_continuous_joints() -> None:
+    robot = pr2_right_arm()
+    pb = ikkt.MotionProblem(robot, T=20, tau=0.1)
+    pb.add_cost(JointAcceleration(robot))
+    target = robot.frame_pose(robot.home + 0.3, "r_gripper_tool_frame")[0]
+    pb.add_eq(FramePosition("r_gripper_tool_frame", target=target), "final")
+    pb.add_ineq(JointLimits(robot))
+    sol = ikkt.optimize(pb, options=TIGHT)
+    assert sol.converged, sol.reason
+    p, _ = robot.frame_pose(sol.x[-1], "r_gripper_tool_frame")
+    assert np.linalg.norm(p - target) < 1e-6
+    check_kkt(pb, sol)
+
+
+def test_prefix_with_initial_velocity(robot: ikkt.Robot) -> None:
+    v0 = np.full(robot.n, 0.05)
+    prefix = np.stack([robot.home - v0, robot.home])
+    pb = ikkt.MotionProblem(robot, T=8, tau=0.1, prefix=prefix)
+    pb.add_cost(JointAcceleration(robot))
+    sol = ikkt.optimize(pb, options=TIGHT)
+    # with only an acceleration cost the robot keeps its velocity: x_t = home + t·v0
+    expect = robot.home + np.arange(1, 9)[:, None] * v0
+    np.testing.assert_allclose(sol.x, expect, atol=1e-8)
+
+
+def test_velocity_order_one(robot: ikkt.Robot) -> None:
+    pb = ikkt.MotionProblem(robot, T=10, tau=0.1, order=1)
+    pb.add_cost(JointVelocity(robot))
+    goal = robot.home + 0.2
+    pb.add_eq(JointPosition(robot, target=goal), "final")
+    sol = ikkt.optimize(pb, options=TIGHT)
+    assert sol.converged
+    # minimum-velocity path between fixed ends is a straight line
+    expect = robot.home + np.linspace(0.1, 1.0, 10)[:, None] * 0.2
+    np.testing.assert_allclose(sol.x, expect, atol=1e-8)
+
+
+def test_infeasible_problem_is_reported_not_raised(robot: ikkt.Robot) -> None:
+    pb = ikkt.MotionProblem(robot, T=5, tau=0.1)
+    pb.add_cost(JointAcceleration(robot))
+    pb.add_eq(JointPosition(robot, target=robot.home), "final", name="here")
+    pb.add_eq(JointPosition(robot, target=robot.home + 0.5), "final", name="there")
+    sol = ikkt.optimize(pb, options=ikkt.OptimizerOptions(max_outer=20))
+    assert not sol.converged
+    assert "here" in sol.reason and "there" in sol.reason
+    assert sol.max_violation > 0.1
+
+
+def test_solution_reports_terms(robot: ikkt.Robot) -> None:
+    pb, y = reach_problem(T=20, robot=robot)
+    sol = ikkt.optimize(pb, y=y)
+    assert set(sol.cost_terms) == {"transition"}
+    assert set(sol.multipliers) == {"reach", "obstacle", "joint_limits"}
+    assert sol.multipliers["reach"].shape == (1, 3)
+    assert sol.multipliers["obstacle"].shape == (20, 4)
+    assert sol.x.shape == (20, 7)
+    assert "converged" in sol.summary()
+    s = pb.structure()
+    assert s.N == 140 and s.bandwidth == 20
+    assert s.rows == {"cost": 140, "eq": 3, "ineq": 20 * 4 + 20 * 14}
+
+
+# ---------------------------------------------------------------- errors
+def test_bad_problem_arguments(robot: ikkt.Robot) -> None:
+    with pytest.raises(ikkt.InvalidInputError, match="T must be"):
+        ikkt.MotionProblem(robot, T=0)
+    with pytest.raises(ikkt.InvalidInputError, match="order k"):
+        ikkt.MotionProblem(robot, T=5, order=3)
+    with pytest.raises(ikkt.InvalidInputError, match="tau"):
+        ikkt.MotionProblem(robot, T=5, tau=0.0)
+    with pytest.raises(ikkt.InvalidInputError, match="x0"):
+        ikkt.MotionProblem(robot, T=5, x0=np.zeros(3))
+    with pytest.raises(ikkt.InvalidInputError, match="NaN"):
+        ikkt.MotionProblem(robot, T=5, x0=np.full(7, np.nan))
+    pb = ikkt.MotionProblem(robot, T=5, order=1)
+    with pytest.raises(ikkt.InvalidInputError, match="order 2"):
+        pb.add_cost(JointAcceleration(robot))
+    with pytest.raises(ikkt.InvalidInputError, match="outside 1..T"):
+        pb.add_cost(JointVelocity(robot), times=9)
+    with pytest.raises(ikkt.UnknownFrameError, match="panda_hnd"):
+        pb.add_eq(FramePosition("panda_hnd"), "final")
+    with pytest.raises(ikkt.InvalidInputError, match="no terms"):
+        ikkt.optimize(ikkt.MotionProblem(robot, T=3))
+
+
+def test_bad_solve_arguments(robot: ikkt.Robot) -> None:
+    pb, y = reach_problem(T=10, robot=robot)
+    with pytest.raises(ikkt.MissingEnvironmentError, match="obstacle"):
+        ikkt.optimize(pb, y={"target": y["target"]})
+    with pytest.raises(ikkt.InvalidInputError, match="target"):
+        ikkt.optimize(pb, y={**y, "target": [0.1, np.nan, 0.2]})
+    with pytest.raises(ikkt.InvalidInputError, match="shape"):
+        ikkt.optimize(pb, y={**y, "target": [0.1, 0.2]})
+    with pytest.raises(ikkt.UnknownParameterError, match="trans"):
+        ikkt.optimize(pb, theta={"trans": 1.0}, y=y)
+    with pytest.raises(ikkt.InvalidInputError, match="init"):
+        ikkt.optimize(pb, y=y, init=np.zeros((9, 7)))
+    with pytest.raises(ikkt.InvalidInputError, match="theta must be"):
+        ikkt.optimize(pb, theta=[-1.0], y=y)
+    with pytest.raises(ikkt.UnknownJointError, match="panda_joint9"):
+        JointPosition(robot, joints=["panda_joint9"])
