@@ -1,5 +1,8 @@
 """Forward-solver scaling benchmark: the Panda reaching problem for growing horizons.
 
+Writes a JSON list of rows ``{"T", "median_s", "iterations", "converged", "max_violation",
+"peak_rss_mb", "per_iteration_s", "traced_peak_mb", "kkt_residual_rel", "runs"}``.
+
 Each horizon runs in its own subprocess so that its peak resident set size is its own. Each
 row is the median of ``runs`` solves. ``per_iteration_s = median_s / iterations`` is what must
 grow linearly in T (the banded solve is O(T·n·((k+1)n)²)).
@@ -64,8 +67,8 @@ def _slope(rows: list[dict[str, Any]], key: str, t0: int, t1: int) -> float | No
     return math.log(by_t[t1][key] / by_t[t0][key]) / math.log(t1 / t0)
 
 
-def run(horizons: Sequence[int] = HORIZONS, runs: int = 5) -> dict[str, Any]:
-    """Measure every horizon in a fresh subprocess; returns rows and log-log slopes."""
+def run(horizons: Sequence[int] = HORIZONS, runs: int = 5) -> list[dict[str, Any]]:
+    """Measure every horizon in a fresh subprocess; one JSON row per horizon."""
     rows = []
     for T in horizons:
         out = subprocess.run(
@@ -75,33 +78,37 @@ def run(horizons: Sequence[int] = HORIZONS, runs: int = 5) -> dict[str, Any]:
             text=True,
         )
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
-    t0, t1 = (100, 800) if 800 in horizons else (min(horizons), max(horizons))
+    return rows
+
+
+def slopes(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Log-log slopes of time per iteration and traced memory (T = 100..800 when present)."""
+    ts = [r["T"] for r in rows]
+    t0, t1 = (100, 800) if {100, 800} <= set(ts) else (min(ts), max(ts))
     return {
-        "problem": "panda_reach (tasks/reach.py): acceleration cost, final position equality, "
-        "4 sphere-obstacle inequalities and joint limits at every step, duration 2 s",
-        "rows": rows,
-        "slope_per_iteration_time": _slope(rows, "per_iteration_s", t0, t1),
-        "slope_traced_memory": _slope(rows, "traced_peak_mb", t0, t1),
-        "slope_between": [t0, t1],
+        "between": [t0, t1],
+        "per_iteration_time": _slope(rows, "per_iteration_s", t0, t1),
+        "traced_memory": _slope(rows, "traced_peak_mb", t0, t1),
     }
 
 
-def format_table(result: dict[str, Any]) -> str:
+def format_table(rows: list[dict[str, Any]]) -> str:
     lines = [
         f"{'T':>5} {'median s':>10} {'iters':>6} {'s/iter':>10} {'conv':>5} "
         f"{'max viol':>9} {'RSS MB':>8} {'traced MB':>9}"
     ]
-    for r in result["rows"]:
+    for r in rows:
         lines.append(
             f"{r['T']:>5} {r['median_s']:>10.4f} {r['iterations']:>6} "
             f"{r['per_iteration_s']:>10.2e} {str(r['converged']):>5} {r['max_violation']:>9.1e} "
             f"{r['peak_rss_mb']:>8.1f} {r['traced_peak_mb']:>9.2f}"
         )
-    t0, t1 = result["slope_between"]
-    s = result["slope_per_iteration_time"]
-    m = result["slope_traced_memory"]
-    if s is not None:
-        lines.append(f"log-log slope T={t0}..{t1}: time/iteration {s:.3f}, memory {m:.3f}")
+    sl = slopes(rows)
+    if sl["per_iteration_time"] is not None and sl["between"][0] != sl["between"][1]:
+        lines.append(
+            f"log-log slope T={sl['between'][0]}..{sl['between'][1]}: time/iteration "
+            f"{sl['per_iteration_time']:.3f}, memory {sl['traced_memory']:.3f}"
+        )
     return "\n".join(lines)
 
 
@@ -115,10 +122,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.single is not None:
         print(json.dumps(measure(args.single, args.runs)))
         return 0
-    result = run(QUICK_HORIZONS if args.quick else HORIZONS, args.runs)
-    print(format_table(result))
+    rows = run(QUICK_HORIZONS if args.quick else HORIZONS, args.runs)
+    print(format_table(rows))
     if args.json:
-        write_json_atomic(args.json, result)
+        write_json_atomic(args.json, rows)
     return 0
 
 
