@@ -120,7 +120,7 @@ class BandedAccumulator:
         """
         vals = []
         for blk, w, (a, b) in zip(blocks, weights, self._tri, strict=True):
-            g = np.einsum("tma,tm,tmb->tab", blk.jac, w, blk.jac, optimize=True)
+            g = np.matmul((blk.jac * w[:, :, None]).transpose(0, 2, 1), blk.jac)
             vals.append(g[:, a, b].ravel())
         allv = np.concatenate(vals) if vals else np.zeros(0)
         ab: Array = np.bincount(self._idx, weights=allv, minlength=self._nbins).astype(

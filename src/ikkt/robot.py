@@ -124,6 +124,7 @@ class Robot:
         self._frame_ids: dict[str, int] = {}
         for fid, frame in enumerate(model.frames):
             self._frame_ids.setdefault(frame.name, fid)
+        self._chain = _VectorKinematics.build(self)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -262,6 +263,15 @@ class Robot:
     def _frame_kinematics(
         self, xs: NDArray[np.float64], ids: Sequence[int], frames: tuple[str, ...]
     ) -> FrameKinematics:
+        if self._chain is not None:
+            pos, rot, jac = self._chain.frames(xs, ids)
+            return FrameKinematics(frames, pos, rot, jac)
+        return self._frame_kinematics_pinocchio(xs, ids, frames)
+
+    def _frame_kinematics_pinocchio(
+        self, xs: NDArray[np.float64], ids: Sequence[int], frames: tuple[str, ...]
+    ) -> FrameKinematics:
+        """Reference implementation: pinocchio, one configuration at a time."""
         model, data = self.model, self.data
         K, F = xs.shape[0], len(ids)
         pos = np.empty((K, F, 3))
@@ -321,3 +331,140 @@ class Robot:
 
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, n={self.n}, joints={list(self.joint_names)})"
+
+
+def _skew(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+def _cross3(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Cross product over the last axis of ``(..., 3)`` arrays."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
+def _rmul(R: NDArray[np.float64], M: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``R_k @ M`` for stacked ``R`` (``(K, 3, 3)``) and one ``M`` (``(3, 3)`` or ``(3,)``)."""
+    K = R.shape[0]
+    out: NDArray[np.float64] = (R.reshape(3 * K, 3) @ M).reshape(
+        (K, 3, 3) if M.ndim == 2 else (K, 3)
+    )
+    return out
+
+
+class _VectorKinematics:
+    """Forward kinematics and frame Jacobians vectorised over many configurations.
+
+    Pinocchio computes one configuration per call; a trajectory needs hundreds, and the Python
+    loop around pinocchio dominated the solver's time. Every moving joint of a :class:`Robot`
+    has one coordinate, so ``oMi_j = oMi_parent · placement_j · exp(S_j x_j)`` with a constant
+    motion subspace ``S_j`` (a rotation axis or a translation direction, read from pinocchio
+    once). This evaluates that recursion with batched numpy products over all configurations.
+    Agreement with pinocchio is tested to 1e-12 (tests/test_robot.py).
+    """
+
+    def __init__(self) -> None:
+        self.parent: list[int] = []
+        self.place_R: list[NDArray[np.float64]] = []
+        self.place_p: list[NDArray[np.float64]] = []
+        self.axis: list[NDArray[np.float64]] = []
+        self.revolute: list[bool] = []
+        self.coord: list[int] = []
+        self.support: list[list[int]] = []
+        self.frame_parent: dict[int, int] = {}
+        self.frame_R: dict[int, NDArray[np.float64]] = {}
+        self.frame_p: dict[int, NDArray[np.float64]] = {}
+
+    @classmethod
+    def build(cls, robot: Robot) -> _VectorKinematics | None:
+        model = robot.model
+        data = model.createData()
+        q0 = robot.configuration(np.zeros(robot.n))
+        pin.computeJointJacobians(model, data, q0)
+        self = cls()
+        for j in range(1, model.njoints):
+            jm = model.joints[j]
+            S = np.array(pin.getJointJacobian(model, data, j, pin.LOCAL))[:, jm.idx_v]
+            lin, ang = S[:3], S[3:]
+            if np.linalg.norm(ang) > 0.5 and np.linalg.norm(lin) < 1e-12:
+                self.revolute.append(True)
+                self.axis.append(ang / np.linalg.norm(ang))
+            elif np.linalg.norm(ang) < 1e-12 and np.linalg.norm(lin) > 0.5:
+                self.revolute.append(False)
+                self.axis.append(lin / np.linalg.norm(lin))
+            else:  # helical or something else: use pinocchio
+                return None
+            M = model.jointPlacements[j]
+            self.parent.append(int(model.parents[j]))
+            self.place_R.append(np.array(M.rotation))
+            self.place_p.append(np.array(M.translation))
+            self.coord.append(j - 1)
+            self.support.append([int(i) for i in model.supports[j] if i > 0])
+        J = len(self.parent)
+        if self.coord != list(range(J)):
+            return None
+        self.support_mask = [
+            np.isin(np.arange(1, J + 1), sup).astype(np.float64) for sup in self.support
+        ]
+        self.revolute_arr = np.array(self.revolute, dtype=bool)
+        for fid, fr in enumerate(model.frames):
+            self.frame_parent[fid] = int(fr.parentJoint)
+            self.frame_R[fid] = np.array(fr.placement.rotation)
+            self.frame_p[fid] = np.array(fr.placement.translation)
+        return self
+
+    def frames(
+        self, xs: NDArray[np.float64], ids: Sequence[int]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        K, n = xs.shape
+        Rs = [np.ascontiguousarray(np.broadcast_to(np.eye(3), (K, 3, 3)))]
+        ps = [np.zeros((K, 3))]
+        for j in range(len(self.parent)):
+            Rp, pp = Rs[self.parent[j]], ps[self.parent[j]]
+            Rj = _rmul(Rp, self.place_R[j])
+            pj = pp + _rmul(Rp, self.place_p[j])
+            xj = xs[:, self.coord[j]]
+            a = self.axis[j]
+            if self.revolute[j]:
+                k = _skew(a)
+                # R · (I + sin θ [a]× + (1 − cos θ) [a]×²)
+                Rj = (
+                    Rj
+                    + np.sin(xj)[:, None, None] * _rmul(Rj, k)
+                    + (1.0 - np.cos(xj))[:, None, None] * _rmul(Rj, k @ k)
+                )
+            else:
+                pj = pj + _rmul(Rj, a) * xj[:, None]
+            Rs.append(Rj)
+            ps.append(pj)
+        F = len(ids)
+        pos = np.empty((K, F, 3))
+        rot = np.empty((K, F, 3, 3))
+        jac = np.zeros((K, F, 6, n))
+        # world joint axes and origins, component-major (3, K, J) so each product is contiguous
+        J = len(self.parent)
+        W = np.ascontiguousarray(
+            np.stack([_rmul(Rs[j + 1], self.axis[j]) for j in range(J)], axis=1).transpose(2, 0, 1)
+        )
+        P = np.ascontiguousarray(np.stack(ps[1:], axis=1).transpose(2, 0, 1))
+        rev = self.revolute_arr[None, :]
+        for f, fid in enumerate(ids):
+            j = self.frame_parent[fid]
+            Rj, pj = Rs[j], ps[j]
+            rot[:, f] = _rmul(Rj, self.frame_R[fid])
+            pf = pj + _rmul(Rj, self.frame_p[fid])
+            pos[:, f] = pf
+            if j == 0:
+                continue
+            m = self.support_mask[j - 1][None, :]  # (1, J) joints that move this frame
+            d = pf.T[:, :, None] - P  # (3, K, J)
+            jf = jac[:, f]  # (K, 6, n); coordinate c of joint j is j - 1
+            for a in range(3):
+                b, c = (a + 1) % 3, (a + 2) % 3
+                cross = W[b] * d[c] - W[c] * d[b]
+                jf[:, a, :] = np.where(rev, cross, W[a]) * m
+                jf[:, 3 + a, :] = np.where(rev, W[a], 0.0) * m
+        return pos, rot, jac
