@@ -377,6 +377,8 @@ class _VectorKinematics:
         self.frame_parent: dict[int, int] = {}
         self.frame_R: dict[int, NDArray[np.float64]] = {}
         self.frame_p: dict[int, NDArray[np.float64]] = {}
+        self.support_mask: list[NDArray[np.float64]] = []
+        self.revolute_arr: NDArray[np.bool_] = np.zeros(0, dtype=bool)
 
     @classmethod
     def build(cls, robot: Robot) -> _VectorKinematics | None:
@@ -459,12 +461,12 @@ class _VectorKinematics:
             pos[:, f] = pf
             if j == 0:
                 continue
-            m = self.support_mask[j - 1][None, :]  # (1, J) joints that move this frame
+            mask = self.support_mask[j - 1][None, :]  # (1, J) joints that move this frame
             d = pf.T[:, :, None] - P  # (3, K, J)
             jf = jac[:, f]  # (K, 6, n); coordinate c of joint j is j - 1
             for a in range(3):
-                b, c = (a + 1) % 3, (a + 2) % 3
-                cross = W[b] * d[c] - W[c] * d[b]
-                jf[:, a, :] = np.where(rev, cross, W[a]) * m
-                jf[:, 3 + a, :] = np.where(rev, W[a], 0.0) * m
+                ib, ic = (a + 1) % 3, (a + 2) % 3
+                cross = W[ib] * d[ic] - W[ic] * d[ib]
+                jf[:, a, :] = np.where(rev, cross, W[a]) * mask
+                jf[:, 3 + a, :] = np.where(rev, W[a], 0.0) * mask
         return pos, rot, jac
