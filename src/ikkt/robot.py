@@ -464,9 +464,9 @@ class _VectorKinematics:
             mask = self.support_mask[j - 1][None, :]  # (1, J) joints that move this frame
             d = pf.T[:, :, None] - P  # (3, K, J)
             jf = jac[:, f]  # (K, 6, n); coordinate c of joint j is j - 1
-            for a in range(3):
-                ib, ic = (a + 1) % 3, (a + 2) % 3
+            for comp in range(3):
+                ib, ic = (comp + 1) % 3, (comp + 2) % 3
                 cross = W[ib] * d[ic] - W[ic] * d[ib]
-                jf[:, a, :] = np.where(rev, cross, W[a]) * mask
-                jf[:, 3 + a, :] = np.where(rev, W[a], 0.0) * mask
+                jf[:, comp, :] = np.where(rev, cross, W[comp]) * mask
+                jf[:, 3 + comp, :] = np.where(rev, W[comp], 0.0) * mask
         return pos, rot, jac
