@@ -1,7 +1,7 @@
 """ikkt: inverse KKT motion optimization.
 
 KOMO-style constrained trajectory optimization (:class:`MotionProblem`, :func:`optimize`) and
-learning cost weights from demonstrations.
+learning cost weights from demonstrations (:class:`Demonstration`, :func:`learn`).
 """
 
 from __future__ import annotations
@@ -19,6 +19,8 @@ from .errors import (
     UnknownNameError,
     UnknownParameterError,
 )
+from .demos import Demonstration, ValidationReport, load_demonstrations
+from .learn import LearnedModel, LearnOptions, LearnResult, learn
 from .optimize import OptimizerOptions, Solution, optimize
 from .problem import Evaluation, MotionProblem, Structure, Term
 from .robot import FrameKinematics, Robot
@@ -26,11 +28,15 @@ from .robot import FrameKinematics, Robot
 __version__ = "0.1.0"
 
 __all__ = [
+    "Demonstration",
     "DemonstrationError",
     "Evaluation",
     "FrameKinematics",
     "IkktError",
     "InvalidInputError",
+    "LearnOptions",
+    "LearnResult",
+    "LearnedModel",
     "LearningError",
     "MissingEnvironmentError",
     "MotionProblem",
@@ -44,8 +50,11 @@ __all__ = [
     "UnknownJointError",
     "UnknownNameError",
     "UnknownParameterError",
+    "ValidationReport",
     "__version__",
     "features",
+    "learn",
+    "load_demonstrations",
     "optimize",
     "robots",
 ]

@@ -462,22 +462,36 @@ class MotionProblem:
         """``x`` as a finite ``(T, n)`` array, or raise :class:`InvalidInputError`."""
         return as_float_array(x, name, (self.T, self.n))
 
-    def extended(self, x: Array) -> Array:
-        """``[prefix; x]`` as ``(k + T, n)``."""
-        return np.vstack([self.prefix, x]) if self.order else np.array(x, copy=True)
+    def extended(self, x: Array, prefix: Array | None = None) -> Array:
+        """``[prefix; x]`` as ``(k + T, n)`` (``prefix`` default: the problem's)."""
+        pre = self.prefix if prefix is None else prefix
+        return np.vstack([pre, x]) if self.order else np.array(x, copy=True)
 
     def evaluate(
-        self, x: ArrayLike, y: Mapping[str, ArrayLike] | None = None, env_checked: bool = False
+        self,
+        x: ArrayLike,
+        y: Mapping[str, ArrayLike] | None = None,
+        env_checked: bool = False,
+        prefix: ArrayLike | None = None,
     ) -> Evaluation:
-        """Evaluate every term at trajectory ``x`` (``(T, n)``) and environment ``y``."""
+        """Evaluate every term at trajectory ``x`` (``(T, n)``) and environment ``y``.
+
+        Args:
+            x: ``(T, n)`` configurations.
+            y: environment values by name.
+            env_checked: ``y`` was already validated by :meth:`check_env` (skip the checks).
+            prefix: ``(k, n)`` configurations before ``x_1`` (default: the problem's), e.g. a
+                demonstration that started elsewhere.
+        """
         xa = self.check_trajectory(x)
+        pre = None if prefix is None else as_float_array(prefix, "prefix", (self.order, self.n))
         env: dict[str, Array] = (
             {k: np.asarray(v, dtype=float) for k, v in (y or {}).items()}
             if env_checked
             else self.check_env(y)
         )
         lay = self.layout()
-        xe = self.extended(xa)
+        xe = self.extended(xa, pre)
         kin = self.robot._frame_kinematics(xe, lay.frame_ids, lay.frames) if lay.frames else None
         ctx = Context(self.robot, xe, self.order, self.tau, env, kin)
         out = []

@@ -1,0 +1,605 @@
+"""Demonstrations: recorded motions ``x̂_{1:T}`` with their environment ``ŷ``, for learning.
+
+A :class:`Demonstration` holds the configurations ``x_1..x_T`` (``(T, n)``, radians for revolute
+joints, metres for prismatic ones), optionally the fixed configurations before them (the
+prefix, ``(k, n)``), the environment values ``y`` by name, a name and the time step ``τ``.
+
+Files (see docs/learning.md, "Demonstration files"):
+
+* ``.npz`` (numpy's zip of ``.npy`` arrays): array ``x`` ``(T, n)``, optional ``prefix``
+  ``(k, n)``, one array ``env_<name>`` per environment value, and ``header``: a JSON string with
+  ``format`` (``"ikkt-demonstration"``), ``version`` (1), ``name``, ``tau`` [s] or null,
+  ``joint_names``, ``env`` (the names), ``units`` and ``metadata``. Any tool that writes numpy
+  arrays and a JSON string can produce one; :meth:`Demonstration.save` writes them atomically.
+* ``.csv`` for ``x`` only: a header row with the joint names, optionally a first column
+  ``time`` [s] (uniformly spaced), then one row per time step. The environment is given in
+  Python (:meth:`Demonstration.from_csv`).
+
+A demonstration that is recorded at another rate than the problem's is brought to the problem's
+horizon with :meth:`Demonstration.resample` (linear interpolation in time, same duration).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._io import write_atomic
+from .errors import DemonstrationError, IkktError
+from .problem import MotionProblem
+
+log = logging.getLogger(__name__)
+Array = NDArray[np.float64]
+
+FORMAT = "ikkt-demonstration"
+VERSION = 1
+UNITS = {
+    "x": "rad (revolute and continuous joints), m (prismatic joints)",
+    "prefix": "as x",
+    "tau": "s",
+    "env": "as the features that read them use (positions m, angles rad)",
+}
+
+
+def _finite_array(value: ArrayLike, what: str, ndim: int | None = None) -> Array:
+    """``value`` as a finite float array, or :class:`DemonstrationError` naming ``what``."""
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise DemonstrationError(f"{what} must be numeric ({exc})") from exc
+    if ndim is not None and arr.ndim != ndim:
+        raise DemonstrationError(f"{what} must have {ndim} dimensions, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        first = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
+        raise DemonstrationError(
+            f"{what} contains NaN or inf (first at index {first}); "
+            "fill or cut the gap in the recording"
+        )
+    return arr
+
+
+@dataclass
+class ConstraintCheck:
+    """Violation of one constraint term at a demonstration.
+
+    Attributes:
+        term: term name.
+        kind: ``"eq"`` (violation ``|h|``) or ``"ineq"`` (violation ``max(g, 0)``).
+        max_violation: largest violation over the term's rows [the feature's unit].
+        time: time step ``t`` (1..T) of the largest violation.
+        row: feature row (0..dim-1) of the largest violation.
+        active_rows: inequality rows with ``g ≥ −active_tol`` (equalities: all rows).
+    """
+
+    term: str
+    kind: str
+    max_violation: float
+    time: int
+    row: int
+    active_rows: int
+
+
+@dataclass
+class ValidationReport:
+    """What :meth:`Demonstration.validate` found.
+
+    Attributes:
+        name: the demonstration's name.
+        tol: the tolerance used.
+        constraints: per constraint term.
+        joint_limit_violations: per joint name: largest excursion beyond its limits [rad or m]
+            (only joints that leave their limits by more than ``tol``).
+    """
+
+    name: str
+    tol: float
+    constraints: list[ConstraintCheck] = field(default_factory=list)
+    joint_limit_violations: dict[str, tuple[float, int]] = field(default_factory=dict)
+
+    @property
+    def max_violation(self) -> float:
+        """Largest violation over all constraint terms (0 with none)."""
+        return max((c.max_violation for c in self.constraints), default=0.0)
+
+    @property
+    def ok(self) -> bool:
+        """No constraint and no joint limit violated by more than ``tol``."""
+        return self.max_violation <= self.tol and not self.joint_limit_violations
+
+    def problems(self) -> list[str]:
+        """One sentence per violation above ``tol``, naming the term and time step."""
+        out = [
+            f"{self.name}: constraint {c.term!r} ({c.kind}) violated by {c.max_violation:.3g} "
+            f"at t={c.time} (row {c.row})"
+            for c in self.constraints
+            if c.max_violation > self.tol
+        ]
+        out += [
+            f"{self.name}: joint {j!r} outside its limits by {v:.3g} at t={t}"
+            for j, (v, t) in self.joint_limit_violations.items()
+        ]
+        return out
+
+    def summary(self) -> str:
+        """Human-readable lines."""
+        if self.ok:
+            return f"{self.name}: OK (max constraint violation {self.max_violation:.2e})"
+        return "\n".join(self.problems())
+
+
+class Demonstration:
+    """A demonstrated motion and the environment it was made in.
+
+    Args:
+        x: ``(T, n)`` configurations ``x_1..x_T`` [rad or m].
+        y: environment values by name (as given to :func:`ikkt.optimize`).
+        prefix: ``(k, n)`` configurations ``x_{1-k}..x_0`` before ``x_1``; ``None`` uses the
+            problem's prefix.
+        name: label for reports.
+        tau: time step [s] of the recording, if known; checked against the problem's.
+        joint_names: names of the columns of ``x``; when given they are matched to the robot's
+            joints (columns are reordered if needed).
+        metadata: free JSON-friendly information (operator, date, ...), kept in files.
+
+    Raises:
+        DemonstrationError: ``x`` not 2-D, NaN/inf anywhere, bad ``tau``, or
+            ``joint_names`` not matching the columns.
+    """
+
+    def __init__(
+        self,
+        x: ArrayLike,
+        y: Mapping[str, ArrayLike] | None = None,
+        prefix: ArrayLike | None = None,
+        name: str = "demo",
+        tau: float | None = None,
+        joint_names: Sequence[str] | None = None,
+        metadata: Mapping[str, Any] | None = None,
+    ) -> None:
+        self.name = str(name)
+        self.x: Array = _finite_array(x, f"demonstration {self.name!r}: x", ndim=2)
+        if self.x.shape[0] < 1 or self.x.shape[1] < 1:
+            raise DemonstrationError(
+                f"demonstration {self.name!r}: x must be (T, n) with T, n ≥ 1, got {self.x.shape}"
+            )
+        self.prefix: Array | None = (
+            None
+            if prefix is None
+            else _finite_array(prefix, f"demonstration {self.name!r}: prefix", ndim=2)
+        )
+        if self.prefix is not None and self.prefix.shape[1] != self.x.shape[1]:
+            raise DemonstrationError(
+                f"demonstration {self.name!r}: prefix has {self.prefix.shape[1]} columns but x "
+                f"has {self.x.shape[1]}"
+            )
+        self.y: dict[str, Array] = {
+            str(k): _finite_array(v, f"demonstration {self.name!r}: y[{k!r}]")
+            for k, v in (y or {}).items()
+        }
+        if tau is not None:
+            tau_f = float(tau)
+            if not np.isfinite(tau_f) or tau_f <= 0:
+                raise DemonstrationError(
+                    f"demonstration {self.name!r}: tau must be > 0 [s], got {tau}"
+                )
+            self.tau: float | None = tau_f
+        else:
+            self.tau = None
+        if joint_names is not None:
+            names = tuple(str(j) for j in joint_names)
+            if len(names) != self.x.shape[1]:
+                raise DemonstrationError(
+                    f"demonstration {self.name!r}: {len(names)} joint names for "
+                    f"{self.x.shape[1]} columns of x"
+                )
+            if len(set(names)) != len(names):
+                raise DemonstrationError(
+                    f"demonstration {self.name!r}: joint names repeat: {list(names)}"
+                )
+            self.joint_names: tuple[str, ...] | None = names
+        else:
+            self.joint_names = None
+        self.metadata: dict[str, Any] = dict(metadata or {})
+
+    # ------------------------------------------------------------------ basics
+    @property
+    def T(self) -> int:
+        """Number of configurations ``x_1..x_T``."""
+        return int(self.x.shape[0])
+
+    @property
+    def n(self) -> int:
+        """Number of joint coordinates."""
+        return int(self.x.shape[1])
+
+    def __repr__(self) -> str:
+        return f"Demonstration({self.name!r}, T={self.T}, n={self.n}, y={sorted(self.y)})"
+
+    def copy(self, **changes: Any) -> Demonstration:
+        """A copy with some fields replaced (``x``, ``y``, ``prefix``, ``name``, ``tau``...)."""
+        args: dict[str, Any] = {
+            "x": self.x,
+            "y": self.y,
+            "prefix": self.prefix,
+            "name": self.name,
+            "tau": self.tau,
+            "joint_names": self.joint_names,
+            "metadata": self.metadata,
+        }
+        args.update(changes)
+        return Demonstration(**args)
+
+    @classmethod
+    def from_solution(
+        cls, problem: MotionProblem, solution: Any, y: Mapping[str, ArrayLike], name: str = "demo"
+    ) -> Demonstration:
+        """A demonstration from an :class:`ikkt.Solution` of ``problem`` in environment ``y``."""
+        return cls(
+            solution.x,
+            y,
+            prefix=solution.prefix,
+            name=name,
+            tau=problem.tau,
+            joint_names=problem.robot.joint_names,
+            metadata={"generator": "ikkt.optimize", "theta": dict(solution.theta)},
+        )
+
+    # ------------------------------------------------------------------ checks
+    def check(self, problem: MotionProblem) -> tuple[Array, Array, dict[str, Array]]:
+        """Check the demonstration against ``problem`` and return its arrays.
+
+        Returns:
+            ``x`` ``(T, n)`` (columns in the robot's joint order), the prefix ``(k, n)`` and the
+            environment (checked with :meth:`MotionProblem.check_env`).
+
+        Raises:
+            DemonstrationError: wrong T or n, unknown or missing joint names, a prefix of the
+                wrong shape, a time step other than the problem's, or a missing/ill-shaped
+                environment value. The message names the demonstration and the fix.
+        """
+        who = f"demonstration {self.name!r}"
+        x = self.x
+        robot_joints = tuple(problem.robot.joint_names)
+        if self.joint_names is not None and self.joint_names != robot_joints:
+            unknown = [j for j in self.joint_names if j not in robot_joints]
+            missing = [j for j in robot_joints if j not in self.joint_names]
+            if unknown or missing:
+                raise DemonstrationError(
+                    f"{who}: joint names do not match robot {problem.robot.name!r}: "
+                    f"unknown {unknown}, missing {missing}"
+                )
+            x = x[:, [self.joint_names.index(j) for j in robot_joints]]
+        if x.shape[1] != problem.n:
+            raise DemonstrationError(
+                f"{who}: x has {x.shape[1]} columns but robot {problem.robot.name!r} has "
+                f"n={problem.n} joints"
+            )
+        if x.shape[0] != problem.T:
+            raise DemonstrationError(
+                f"{who}: x has T={x.shape[0]} time steps but the problem has T={problem.T}; "
+                f"use demo.resample({problem.T})"
+            )
+        if self.tau is not None and abs(self.tau - problem.tau) > 1e-9 * problem.tau:
+            raise DemonstrationError(
+                f"{who}: recorded with time step tau={self.tau:g} s but the problem has "
+                f"tau={problem.tau:g} s; resample the demonstration or build the problem with "
+                "its time step"
+            )
+        if self.prefix is None:
+            prefix = problem.prefix
+        else:
+            prefix = self.prefix
+            if self.joint_names is not None and self.joint_names != robot_joints:
+                prefix = prefix[:, [self.joint_names.index(j) for j in robot_joints]]
+            if prefix.shape != (problem.prefix_len, problem.n):
+                raise DemonstrationError(
+                    f"{who}: prefix has shape {prefix.shape} but the problem (order "
+                    f"k={problem.order}) needs ({problem.prefix_len}, {problem.n})"
+                )
+        try:
+            env = problem.check_env(self.y)
+        except IkktError as exc:
+            raise DemonstrationError(f"{who}: {exc}") from exc
+        return x, prefix, env
+
+    def validate(
+        self,
+        problem: MotionProblem,
+        tol: float = 1e-6,
+        strict: bool = False,
+        active_tol: float = 1e-4,
+    ) -> ValidationReport:
+        """Check shapes, then constraints and joint limits at the demonstration.
+
+        Args:
+            problem: the problem the demonstration is for.
+            tol: allowed constraint violation ``|h|``, ``max(g, 0)`` and joint-limit
+                excursion [the features' units].
+            strict: raise instead of only reporting when something exceeds ``tol``.
+            active_tol: an inequality row with ``g ≥ −active_tol`` is counted as active.
+
+        Returns:
+            The :class:`ValidationReport` (per constraint term: largest violation, where, and
+            the number of active rows).
+
+        Raises:
+            DemonstrationError: shape problems (always, see :meth:`check`) and, when
+                ``strict``, the first violation, naming the term (or joint) and time step.
+        """
+        x, prefix, env = self.check(problem)
+        ev = problem.evaluate(x, env, env_checked=True, prefix=prefix)
+        report = ValidationReport(self.name, float(tol))
+        for te in ev.terms:
+            kind = te.term.kind
+            if kind == "cost":
+                continue
+            v = te.value
+            viol = np.abs(v) if kind == "eq" else np.maximum(v, 0.0)
+            i, r = np.unravel_index(int(np.argmax(viol)), viol.shape)
+            active = v.size if kind == "eq" else int(np.sum(v >= -active_tol))
+            report.constraints.append(
+                ConstraintCheck(
+                    te.term.name, kind, float(viol[i, r]), int(te.term.times[i]), int(r), active
+                )
+            )
+        robot = problem.robot
+        over = np.maximum(x - robot.upper, robot.lower - x)
+        for j, name in enumerate(robot.joint_names):
+            col = over[:, j]
+            worst = int(np.argmax(col))
+            if col[worst] > tol:
+                report.joint_limit_violations[name] = (float(col[worst]), worst + 1)
+        if strict and not report.ok:
+            raise DemonstrationError("; ".join(report.problems()))
+        return report
+
+    # ------------------------------------------------------------------ resampling
+    def resample(
+        self, T: int, start: ArrayLike | None = None, prefix_len: int | None = None
+    ) -> Demonstration:
+        """The same motion at ``T`` time steps, by linear interpolation in time.
+
+        With a known start ``x_0`` (the last prefix row, or ``start``) the recording's ``x_0``
+        sits at time 0 and ``x_t`` at ``t/T_rec`` of the duration; the new ``x_t`` is read at
+        ``t/T`` of the same duration and ``tau`` becomes ``tau·T_rec/T``. Without a start, the
+        first and last samples are kept (``x_1`` at 0, ``x_T`` at 1) and ``tau`` becomes
+        ``tau·(T_rec−1)/(T−1)``. A prefix at rest (all rows equal) stays at rest; another
+        prefix is resampled on the same time axis (linearly extrapolated where needed).
+
+        Args:
+            T: the new number of time steps (≥ 1), usually ``problem.T``.
+            start: ``(n,)`` configuration at time 0 when the demonstration has no prefix
+                (e.g. ``problem.x0``).
+            prefix_len: number of prefix rows of the result (default: as recorded).
+
+        Raises:
+            DemonstrationError: ``T < 1`` or a bad ``start``.
+        """
+        if not isinstance(T, (int, np.integer)) or isinstance(T, bool) or T < 1:
+            raise DemonstrationError(f"resample: T must be an integer ≥ 1, got {T!r}")
+        T_rec, k_rec = self.T, 0 if self.prefix is None else self.prefix.shape[0]
+        tau: float | None
+        if k_rec or start is not None:
+            if self.prefix is not None and k_rec:
+                before = self.prefix
+            else:
+                assert start is not None
+                before = _finite_array(start, "resample start", ndim=1).reshape(1, -1)
+            if before.shape[1] != self.n:
+                raise DemonstrationError(f"resample: start must have {self.n} entries")
+            s_old = np.arange(-(before.shape[0] - 1), T_rec + 1) / T_rec
+            pts = np.vstack([before, self.x])
+            s_new = np.arange(1, T + 1) / T
+            tau = None if self.tau is None else self.tau * T_rec / T
+        else:
+            s_old = np.linspace(0.0, 1.0, T_rec)
+            pts = self.x
+            s_new = np.linspace(0.0, 1.0, T)
+            tau = None if self.tau is None or T < 2 else self.tau * (T_rec - 1) / (T - 1)
+        x_new = _interp_rows(s_new, s_old, pts)
+        prefix_new: Array | None = None
+        if self.prefix is not None:
+            k_new = k_rec if prefix_len is None else int(prefix_len)
+            if k_rec and np.all(self.prefix == self.prefix[0]):
+                prefix_new = np.tile(self.prefix[0], (k_new, 1))
+            elif k_new:
+                prefix_new = _interp_rows(-np.arange(k_new - 1, -1, -1) / T, s_old, pts)
+            else:
+                prefix_new = np.zeros((0, self.n))
+        meta = {**self.metadata, "resampled_from_T": T_rec}
+        return self.copy(x=x_new, prefix=prefix_new, tau=tau, metadata=meta)
+
+    # ------------------------------------------------------------------ files
+    def save(self, path: str | Path) -> Path:
+        """Write the ``.npz`` file described in the module docstring (atomically).
+
+        Returns:
+            The path written (``.npz`` is appended when missing).
+        """
+        dest = Path(path)
+        if dest.suffix != ".npz":
+            dest = dest.with_name(dest.name + ".npz")
+        header = {
+            "format": FORMAT,
+            "version": VERSION,
+            "name": self.name,
+            "tau": self.tau,
+            "joint_names": None if self.joint_names is None else list(self.joint_names),
+            "env": sorted(self.y),
+            "units": UNITS,
+            "metadata": self.metadata,
+        }
+        arrays: dict[str, Any] = {"x": self.x, "header": np.array(json.dumps(header))}
+        if self.prefix is not None:
+            arrays["prefix"] = self.prefix
+        for k, v in self.y.items():
+            arrays[f"env_{k}"] = v
+
+        def write(tmp: str) -> None:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, **arrays)
+
+        return write_atomic(dest, write, ".npz")
+
+    @classmethod
+    def load(cls, path: str | Path, problem: MotionProblem | None = None) -> Demonstration:
+        """Read a ``.npz`` demonstration (or a ``.csv`` with :meth:`from_csv` defaults).
+
+        Args:
+            path: the file.
+            problem: when given, the demonstration is checked against it (:meth:`check`).
+
+        Raises:
+            DemonstrationError: unreadable file, unknown format or version, missing arrays,
+                NaN/inf, or (with ``problem``) a mismatch with the problem.
+        """
+        p = Path(path)
+        if p.suffix.lower() == ".csv":
+            demo = cls.from_csv(p)
+        else:
+            demo = cls._load_npz(p)
+        if problem is not None:
+            demo.check(problem)
+        return demo
+
+    @classmethod
+    def _load_npz(cls, p: Path) -> Demonstration:
+        if not p.is_file():
+            raise DemonstrationError(f"demonstration file {str(p)!r} does not exist")
+        try:
+            with np.load(p, allow_pickle=False) as data:
+                arrays = {k: np.array(data[k]) for k in data.files}
+        except Exception as exc:  # zip, pickle or format errors
+            raise DemonstrationError(f"cannot read demonstration file {str(p)!r}: {exc}") from exc
+        if "header" not in arrays or "x" not in arrays:
+            raise DemonstrationError(
+                f"{str(p)!r} is not an ikkt demonstration: it needs arrays 'x' and 'header' "
+                f"(has {sorted(arrays)})"
+            )
+        try:
+            header = json.loads(str(arrays["header"]))
+        except json.JSONDecodeError as exc:
+            raise DemonstrationError(f"{str(p)!r}: header is not valid JSON ({exc})") from exc
+        if not isinstance(header, dict) or header.get("format") != FORMAT:
+            raise DemonstrationError(f"{str(p)!r}: header format is not {FORMAT!r}")
+        if int(header.get("version", -1)) > VERSION:
+            raise DemonstrationError(
+                f"{str(p)!r}: demonstration format version {header.get('version')} is newer "
+                f"than this ikkt supports ({VERSION}); update ikkt"
+            )
+        env_names = header.get("env", [])
+        missing = [k for k in env_names if f"env_{k}" not in arrays]
+        if missing:
+            raise DemonstrationError(f"{str(p)!r}: header lists env {missing} without arrays")
+        y = {k: arrays[f"env_{k}"] for k in env_names}
+        return cls(
+            arrays["x"],
+            y,
+            prefix=arrays.get("prefix"),
+            name=str(header.get("name", p.stem)),
+            tau=header.get("tau"),
+            joint_names=header.get("joint_names"),
+            metadata=header.get("metadata") or {},
+        )
+
+    def to_csv(self, path: str | Path, time_column: bool = True) -> Path:
+        """Write ``x`` as CSV: header row of joint names (and ``time`` [s] first when known).
+
+        The environment and prefix are not in the CSV; use :meth:`save` to keep everything.
+        """
+        names = list(self.joint_names or [f"q{i}" for i in range(self.n)])
+        cols = self.x
+        if time_column and self.tau is not None:
+            names = ["time", *names]
+            cols = np.column_stack([self.tau * np.arange(1, self.T + 1), self.x])
+
+        def write(tmp: str) -> None:
+            np.savetxt(tmp, cols, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+
+        return write_atomic(path, write, ".csv")
+
+    @classmethod
+    def from_csv(
+        cls,
+        path: str | Path,
+        y: Mapping[str, ArrayLike] | None = None,
+        prefix: ArrayLike | None = None,
+        name: str | None = None,
+        tau: float | None = None,
+    ) -> Demonstration:
+        """Read ``x`` from a CSV file (header row of joint names; optional ``time`` column).
+
+        Args:
+            path: the file.
+            y: the environment values of this demonstration.
+            prefix: ``(k, n)`` configurations before the first row (default: the problem's).
+            name: label (default: the file stem).
+            tau: time step [s]; default from a ``time`` column, else unknown.
+
+        Raises:
+            DemonstrationError: unreadable file, no header, non-numeric or NaN cells,
+                non-uniform ``time``.
+        """
+        p = Path(path)
+        if not p.is_file():
+            raise DemonstrationError(f"demonstration file {str(p)!r} does not exist")
+        with open(p, encoding="utf-8") as fh:
+            first = fh.readline().strip()
+        names = [c.strip() for c in first.split(",")]
+        if not first or any(_is_number(c) for c in names):
+            raise DemonstrationError(
+                f"{str(p)!r}: the first row must name the columns (joint names, optionally "
+                "'time' first)"
+            )
+        try:
+            data = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
+        except ValueError as exc:
+            raise DemonstrationError(f"{str(p)!r}: non-numeric cell ({exc})") from exc
+        if data.shape[1] != len(names):
+            raise DemonstrationError(
+                f"{str(p)!r}: {len(names)} column names but {data.shape[1]} columns"
+            )
+        if names[0].lower() == "time":
+            times, data, names = data[:, 0], data[:, 1:], names[1:]
+            dt = np.diff(times)
+            if dt.size:
+                if np.any(dt <= 0) or np.ptp(dt) > 1e-6 * float(np.mean(dt)):
+                    raise DemonstrationError(
+                        f"{str(p)!r}: the time column is not uniformly increasing; resample the "
+                        "recording to a uniform time step"
+                    )
+                if tau is None:
+                    tau = float(np.mean(dt))
+        return cls(data, y, prefix=prefix, name=name or p.stem, tau=tau, joint_names=names)
+
+
+def _is_number(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
+
+
+def _interp_rows(s_new: Array, s_old: Array, pts: Array) -> Array:
+    """Row-wise piecewise-linear interpolation (linear extrapolation outside ``s_old``)."""
+    idx = np.clip(np.searchsorted(s_old, s_new, side="right") - 1, 0, len(s_old) - 2)
+    if len(s_old) < 2:
+        return np.tile(pts[0], (len(s_new), 1))
+    w = (s_new - s_old[idx]) / (s_old[idx + 1] - s_old[idx])
+    out: Array = pts[idx] * (1 - w)[:, None] + pts[idx + 1] * w[:, None]
+    return out
+
+
+def load_demonstrations(
+    paths: Sequence[str | Path], problem: MotionProblem | None = None
+) -> list[Demonstration]:
+    """Load several demonstration files (see :meth:`Demonstration.load`)."""
+    return [Demonstration.load(p, problem) for p in paths]

@@ -1,0 +1,187 @@
+"""Demonstrations: files (.npz, .csv), checks against a problem, validation, resampling."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import ikkt
+from ikkt.demos import Demonstration, load_demonstrations
+from ikkt.errors import DemonstrationError
+from ikkt.features import FramePosition, HalfSpace, JointAcceleration, JointLimits
+from ikkt.problem import MotionProblem
+
+HAND = "panda_hand_tcp"
+
+
+@pytest.fixture(scope="module")
+def setup():
+    rob = ikkt.robots.panda()
+    pb = MotionProblem(rob, T=10, tau=0.1, order=2)
+    pb.add_cost(JointAcceleration(rob), "all", param="acc")
+    pb.add_eq(FramePosition(HAND, target="target"), "final", name="reach")
+    pb.add_ineq(HalfSpace(HAND, [0, 0, 1], offset="floor"), "all", name="floor")
+    pb.add_ineq(JointLimits(rob), "all")
+    p0, _ = rob.frame_pose(rob.home, HAND)
+    y = {"target": p0 + np.array([0.1, 0.1, -0.1]), "floor": np.array([p0[2] - 0.3])}
+    sol = ikkt.optimize(pb, None, y)
+    assert sol.converged
+    return pb, y, Demonstration.from_solution(pb, sol, y, name="reach0")
+
+
+def test_npz_round_trip(setup, tmp_path) -> None:
+    pb, y, demo = setup
+    demo.metadata["operator"] = "test"
+    path = demo.save(tmp_path / "d")  # .npz appended
+    assert path.name == "d.npz" and [p.name for p in tmp_path.iterdir()] == ["d.npz"]
+    back = Demonstration.load(path, problem=pb)
+    np.testing.assert_array_equal(back.x, demo.x)
+    assert back.prefix is not None and demo.prefix is not None
+    np.testing.assert_array_equal(back.prefix, demo.prefix)
+    assert set(back.y) == set(y) and all(np.array_equal(back.y[k], y[k]) for k in y)
+    assert back.name == "reach0" and back.tau == pb.tau
+    assert back.joint_names == pb.robot.joint_names
+    assert back.metadata["operator"] == "test"
+    with np.load(path) as data:  # the documented layout
+        header = json.loads(str(data["header"]))
+        assert header["format"] == "ikkt-demonstration" and header["version"] == 1
+        assert sorted(data.files) == ["env_floor", "env_target", "header", "prefix", "x"]
+    assert len(load_demonstrations([path, path])) == 2
+
+
+def test_npz_written_by_hand_is_read(setup, tmp_path) -> None:
+    """A user's own tool only needs numpy arrays and a JSON string."""
+    pb, y, demo = setup
+    header = {"format": "ikkt-demonstration", "version": 1, "name": "mine", "env": ["target"]}
+    path = tmp_path / "mine.npz"
+    np.savez(
+        path,
+        x=demo.x,
+        header=np.array(json.dumps(header)),
+        env_target=y["target"],
+    )
+    back = Demonstration.load(path)
+    assert back.name == "mine" and back.prefix is None and back.tau is None
+    with pytest.raises(DemonstrationError, match="floor"):
+        back.check(pb)  # the floor offset is missing from y
+
+
+def test_bad_files(tmp_path) -> None:
+    with pytest.raises(DemonstrationError, match="does not exist"):
+        Demonstration.load(tmp_path / "none.npz")
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"not a zip")
+    with pytest.raises(DemonstrationError, match="cannot read"):
+        Demonstration.load(junk)
+    np.savez(tmp_path / "nohead.npz", x=np.zeros((3, 7)))
+    with pytest.raises(DemonstrationError, match="header"):
+        Demonstration.load(tmp_path / "nohead.npz")
+    newer = {"format": "ikkt-demonstration", "version": 99}
+    np.savez(tmp_path / "newer.npz", x=np.zeros((3, 7)), header=np.array(json.dumps(newer)))
+    with pytest.raises(DemonstrationError, match="newer"):
+        Demonstration.load(tmp_path / "newer.npz")
+    nan = {"format": "ikkt-demonstration", "version": 1}
+    x = np.zeros((3, 7))
+    x[1, 1] = np.nan
+    np.savez(tmp_path / "nan.npz", x=x, header=np.array(json.dumps(nan)))
+    with pytest.raises(DemonstrationError, match=r"NaN.*\(1, 1\)"):
+        Demonstration.load(tmp_path / "nan.npz")
+
+
+def test_csv_round_trip(setup, tmp_path) -> None:
+    pb, y, demo = setup
+    path = demo.to_csv(tmp_path / "x.csv")
+    first = path.read_text().splitlines()[0]
+    assert first == "time," + ",".join(pb.robot.joint_names)
+    back = Demonstration.from_csv(path, y=y)
+    np.testing.assert_array_equal(back.x, demo.x)
+    assert back.tau == pytest.approx(pb.tau)
+    back.check(pb)
+    assert Demonstration.load(path).T == demo.T  # .csv through load()
+
+
+def test_csv_errors(tmp_path) -> None:
+    p = tmp_path / "a.csv"
+    p.write_text("1,2\n3,4\n")
+    with pytest.raises(DemonstrationError, match="first row"):
+        Demonstration.from_csv(p)
+    p.write_text("time,j1\n0,1\n0.1,2\n0.35,3\n")
+    with pytest.raises(DemonstrationError, match="uniform"):
+        Demonstration.from_csv(p)
+    p.write_text("j1,j2\n1,x\n")
+    with pytest.raises(DemonstrationError, match="non-numeric"):
+        Demonstration.from_csv(p)
+
+
+def test_check_against_the_problem(setup) -> None:
+    pb, y, demo = setup
+    with pytest.raises(DemonstrationError, match=r"T=9 .*T=10.*resample\(10\)"):
+        demo.copy(x=demo.x[:-1], tau=None).check(pb)
+    with pytest.raises(DemonstrationError, match="tau=0.05"):
+        demo.copy(tau=0.05).check(pb)
+    with pytest.raises(DemonstrationError, match="prefix has shape"):
+        demo.copy(prefix=demo.x[:1]).check(pb)
+    names = list(pb.robot.joint_names)
+    perm = [6, 0, 1, 2, 3, 4, 5]
+    shuffled = demo.copy(
+        x=demo.x[:, perm],
+        prefix=None if demo.prefix is None else demo.prefix[:, perm],
+        joint_names=[names[i] for i in perm],
+    )
+    x, prefix, _ = shuffled.check(pb)
+    np.testing.assert_array_equal(x, demo.x)
+    wrong = demo.copy(joint_names=[*names[:-1], "elbow"])
+    with pytest.raises(DemonstrationError, match="unknown \\['elbow'\\]"):
+        wrong.check(pb)
+    with pytest.raises(DemonstrationError, match="NaN"):
+        Demonstration(np.full((3, 7), np.inf))
+    with pytest.raises(DemonstrationError, match="2 dimensions"):
+        Demonstration(np.zeros(7))
+    with pytest.raises(DemonstrationError, match="joint names"):
+        Demonstration(np.zeros((3, 7)), joint_names=["a"])
+
+
+def test_validate_reports_per_term(setup) -> None:
+    pb, y, demo = setup
+    rep = demo.validate(pb)
+    assert rep.ok and {c.term for c in rep.constraints} == {"reach", "floor", "joint_limits"}
+    assert next(c for c in rep.constraints if c.term == "reach").active_rows == 3
+    bad = demo.x.copy()
+    bad[-1, 0] += 0.2  # moves the hand away from the target at t = T
+    bad[4, 3] = pb.robot.upper[3] + 0.05  # elbow joint beyond its upper limit at t = 5
+    rep = demo.copy(x=bad).validate(pb, tol=1e-6)
+    assert not rep.ok
+    reach = next(c for c in rep.constraints if c.term == "reach")
+    assert reach.time == pb.T and reach.max_violation > 1e-3
+    assert rep.joint_limit_violations["panda_joint4"][1] == 5
+    with pytest.raises(DemonstrationError, match=r"'reach'.*t=10"):
+        demo.copy(x=bad).validate(pb, strict=True)
+    assert "panda_joint4" in rep.summary()
+
+
+def test_resample(setup) -> None:
+    _, _, demo = setup
+    assert demo.prefix is not None
+    same = demo.resample(demo.T)
+    np.testing.assert_allclose(same.x, demo.x, atol=1e-14)
+    # a motion linear in time is reproduced exactly at any rate
+    T0, n = 10, 7
+    start = np.zeros(n)
+    slope = np.linspace(0.1, 0.7, n)
+    x = np.outer(np.arange(1, T0 + 1) / T0, slope)
+    d = Demonstration(x, prefix=np.tile(start, (2, 1)), tau=0.1)
+    up = d.resample(25)
+    np.testing.assert_allclose(up.x, np.outer(np.arange(1, 26) / 25, slope), atol=1e-14)
+    assert up.tau == pytest.approx(0.1 * 10 / 25)
+    assert up.prefix is not None and np.all(up.prefix == 0)  # at rest stays at rest
+    assert up.metadata["resampled_from_T"] == 10
+    # without a prefix: the first and last samples are kept
+    free = Demonstration(x, tau=0.1).resample(4)
+    np.testing.assert_allclose(free.x[[0, -1]], x[[0, -1]])
+    assert free.tau == pytest.approx(0.1 * 9 / 3)
+    with_start = Demonstration(x).resample(5, start=start)
+    np.testing.assert_allclose(with_start.x, np.outer(np.arange(1, 6) / 5, slope), atol=1e-14)
+    with pytest.raises(DemonstrationError, match="T must be"):
+        demo.resample(0)
