@@ -1,0 +1,252 @@
+"""Contact geometry features: clearance from a box, coordinates relative to an axis.
+
+These describe objects that live in the environment ``y`` (their poses change from one problem
+instance to the next), so every pose is read from ``y`` by name or given as a constant:
+
+* :class:`BoxClearance` keeps robot points out of an oriented box (inequality ``g ≤ 0``), e.g.
+  the hand before it touches the box it will push.
+* :class:`AxisCoordinates` expresses a robot point in the coordinates of a line (origin and
+  direction from ``y``), e.g. the hand's progress along a drawer's axis and its deviation from
+  that axis.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._validate import as_float_array
+from ..errors import InvalidInputError
+from .base import Array, Context, Feature, Target
+from .frame import RotationTarget, point_kinematics, unique_frames, unit_vector
+
+AXIS_COMPONENTS = ("along", "side", "up")
+
+
+def axis_frame(axis: ArrayLike) -> Array:
+    """``(3, 3)`` orthonormal columns ``[a, s, u]`` of the frame of a line direction.
+
+    ``a`` is the normalised axis, ``s = normalize(ẑ × a)`` is horizontal and orthogonal to it
+    ("side"), and ``u = a × s`` completes the right-handed frame ("up"; it is the world z axis
+    when ``a`` is horizontal). For a vertical axis ``s`` is the world x axis.
+
+    Args:
+        axis: ``(3,)`` non-zero direction.
+
+    Raises:
+        InvalidInputError: a zero axis.
+    """
+    a = unit_vector(axis, "axis")
+    s = np.cross([0.0, 0.0, 1.0], a)
+    ns = float(np.linalg.norm(s))
+    s = s / ns if ns >= 1e-9 else np.array([1.0, 0.0, 0.0])
+    u = np.cross(a, s)
+    return np.column_stack([a, s, u])
+
+
+class AxisCoordinates(Feature):
+    """Coordinates of a frame point in the frame of a line, minus a target, order 0.
+
+    With the line's origin ``o`` and frame ``[a, s, u] =`` :func:`axis_frame` ``(axis)``,
+    ``φ = [a, s, u][:, components]ᵀ (p − o) − target`` [m]: ``"along"`` is the progress along
+    the axis, ``"side"`` and ``"up"`` the two deviations from the line (horizontal and
+    vertical when the axis is horizontal). Used for the drawer: contact features keep the hand on
+    the drawer's axis, and the progress along it measures how far the drawer was pushed.
+
+    Args:
+        frame: name of the robot frame.
+        origin: ``(3,)`` world point [m] on the line, or the name of a ``(3,)`` environment value.
+        axis: ``(3,)`` world direction, or the name of a ``(3,)`` environment value.
+        components: which of ``"along"``, ``"side"``, ``"up"`` to return, in that order of
+            the output rows.
+        target: ``(len(components),)`` values [m], the name of an environment value, or
+            ``None`` (0).
+        offset_point: ``(3,)`` point in frame coordinates [m] (default: the frame origin).
+        name: label for reports.
+    """
+
+    order = 0
+
+    def __init__(
+        self,
+        frame: str,
+        origin: str | ArrayLike,
+        axis: str | ArrayLike,
+        components: Sequence[str] = AXIS_COMPONENTS,
+        target: str | ArrayLike | None = None,
+        offset_point: ArrayLike | None = None,
+        name: str | None = None,
+    ) -> None:
+        comps = [components] if isinstance(components, str) else list(components)
+        bad = [c for c in comps if c not in AXIS_COMPONENTS]
+        if not comps or bad or len(set(comps)) != len(comps):
+            raise InvalidInputError(
+                f"AxisCoordinates components must be distinct names from {AXIS_COMPONENTS}, "
+                f"got {components!r}"
+            )
+        self.frame = str(frame)
+        self.components = tuple(comps)
+        self._idx = [AXIS_COMPONENTS.index(c) for c in comps]
+        self.dim = len(comps)
+        self.origin = Target(origin, 3, "AxisCoordinates origin")
+        if isinstance(axis, str):
+            self.axis = Target(axis, 3, "AxisCoordinates axis")
+        else:
+            self.axis = Target(unit_vector(axis, "AxisCoordinates axis"), 3, "")
+        self.target = Target(target, self.dim, "AxisCoordinates target")
+        self.offset_point = (
+            None
+            if offset_point is None
+            else as_float_array(offset_point, "AxisCoordinates offset_point", (3,))
+        )
+        self.name = name or f"axis_coordinates[{self.frame}]"
+
+    def frames(self) -> tuple[str, ...]:
+        return (self.frame,)
+
+    def env_spec(self) -> dict[str, tuple[int, ...]]:
+        return {**self.origin.env_spec(), **self.axis.env_spec(), **self.target.env_spec()}
+
+    def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
+        basis = axis_frame(self.axis.resolve(ctx))[:, self._idx]  # (3, dim)
+        p, jp = point_kinematics(ctx, self.frame, rows, self.offset_point)
+        val = (p - self.origin.resolve(ctx)) @ basis - self.target.resolve(ctx)
+        jac = np.einsum("ic,tin->tcn", basis, jp)
+        return val, jac[:, :, None, :]
+
+    def describe(self) -> dict[str, object]:
+        return {
+            "type": "AxisCoordinates",
+            "name": self.name,
+            "frame": self.frame,
+            "origin": self.origin.describe(),
+            "axis": self.axis.describe(),
+            "components": list(self.components),
+            "target": self.target.describe(),
+            "offset_point": None if self.offset_point is None else self.offset_point.tolist(),
+        }
+
+
+class BoxClearance(Feature):
+    """Keep spheres on the robot out of an oriented box, as inequalities ``g ≤ 0``, order 0.
+
+    The box has centre ``c``, rotation ``R`` (its axes in world coordinates) and half extents
+    ``e``. For every robot sphere ``i`` (centre ``p_i`` = a point fixed in a robot frame, radius
+    ``r_i``), with the signed distance ``sd`` of ``p_i`` to the box (negative inside)::
+
+        g_i = (r_i + margin) − sd(p_i)   [m],
+
+    so ``g_i ≤ 0`` means the sphere is at least ``margin`` away from the box. Outside the box
+    ``sd`` is the Euclidean distance to the box (continuously differentiable); inside it is minus
+    the distance to the nearest face, whose normal gives the gradient.
+
+    Args:
+        spheres: ``(frame, radius)`` or ``(frame, radius, offset)`` tuples; ``offset`` is the
+            sphere centre in frame coordinates [m] (default: the frame origin).
+        center: ``(3,)`` box centre [m] or the name of a ``(3,)`` environment value.
+        rotation: ``(3, 3)`` box rotation or the name of a ``(3, 3)`` environment value.
+        half_extents: ``(3,)`` half side lengths [m] along the box axes (all > 0).
+        margin: required clearance [m].
+        name: label for reports.
+    """
+
+    order = 0
+
+    def __init__(
+        self,
+        spheres: Sequence[tuple[str, float] | tuple[str, float, ArrayLike | None]],
+        center: str | ArrayLike,
+        rotation: str | ArrayLike,
+        half_extents: ArrayLike,
+        margin: float = 0.0,
+        name: str | None = None,
+    ) -> None:
+        specs: list[tuple[Any, ...]] = [tuple(s) for s in spheres]
+        if not specs:
+            raise InvalidInputError("BoxClearance needs at least one robot sphere")
+        self.sphere_frames: list[str] = []
+        self.sphere_offsets: list[Array | None] = []
+        radii = []
+        for k, spec in enumerate(specs):
+            if len(spec) not in (2, 3) or not isinstance(spec[0], str):
+                raise InvalidInputError(
+                    f"BoxClearance sphere {k} must be (frame, radius) or (frame, radius, offset), "
+                    f"got {spec!r}"
+                )
+            r = float(as_float_array(spec[1], f"BoxClearance radius {k}", ()))
+            if r < 0:
+                raise InvalidInputError(f"BoxClearance radius {k} must be ≥ 0, got {r}")
+            off = spec[2] if len(spec) == 3 else None
+            self.sphere_frames.append(spec[0])
+            radii.append(r)
+            self.sphere_offsets.append(
+                None if off is None else as_float_array(off, f"BoxClearance offset {k}", (3,))
+            )
+        self.radii = np.array(radii)
+        self.center = Target(center, 3, "BoxClearance center")
+        self.rotation = RotationTarget(rotation, "BoxClearance rotation")
+        self.half_extents = as_float_array(half_extents, "BoxClearance half_extents", (3,))
+        if np.any(self.half_extents <= 0):
+            raise InvalidInputError(
+                f"BoxClearance half_extents must be > 0, got {self.half_extents.tolist()}"
+            )
+        self.margin = float(as_float_array(margin, "BoxClearance margin", ()))
+        self.dim = len(specs)
+        self.name = name or f"box_clearance[{','.join(self.sphere_frames)}]"
+
+    def frames(self) -> tuple[str, ...]:
+        return unique_frames(*self.sphere_frames)
+
+    def env_spec(self) -> dict[str, tuple[int, ...]]:
+        return {**self.center.env_spec(), **self.rotation.env_spec()}
+
+    def signed_distance(self, q: Array) -> tuple[Array, Array]:
+        """Signed distance of points ``q`` ``(nt, 3)`` in box coordinates, and its gradient.
+
+        Returns:
+            ``sd`` ``(nt,)`` [m] and ``grad`` ``(nt, 3)`` (box coordinates, unit length).
+        """
+        e = self.half_extents
+        u = np.abs(q) - e
+        outside = np.maximum(u, 0.0)
+        dist_out = np.linalg.norm(outside, axis=1)
+        sgn = np.where(q >= 0, 1.0, -1.0)
+        grad = np.zeros_like(q)
+        is_out = dist_out > 0
+        grad[is_out] = sgn[is_out] * outside[is_out] / dist_out[is_out, None]
+        inside = ~is_out
+        k = np.argmax(u, axis=1)
+        ii = np.nonzero(inside)[0]
+        grad[ii, k[ii]] = sgn[ii, k[ii]]
+        sd = np.where(is_out, dist_out, np.max(u, axis=1))
+        return sd, grad
+
+    def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
+        nt, n = rows.size, ctx.x.shape[1]
+        c = self.center.resolve(ctx)
+        rot = self.rotation.resolve(ctx)
+        val = np.empty((nt, self.dim))
+        jac = np.empty((nt, self.dim, 1, n))
+        for k, (frame, off) in enumerate(zip(self.sphere_frames, self.sphere_offsets, strict=True)):
+            p, jp = point_kinematics(ctx, frame, rows, off)
+            sd, grad = self.signed_distance((p - c) @ rot)
+            val[:, k] = self.radii[k] + self.margin - sd
+            jac[:, k, 0] = -np.einsum("ti,tin->tn", grad @ rot.T, jp)
+        return val, jac
+
+    def describe(self) -> dict[str, object]:
+        return {
+            "type": "BoxClearance",
+            "name": self.name,
+            "spheres": [
+                [f, float(r), None if o is None else o.tolist()]
+                for f, r, o in zip(self.sphere_frames, self.radii, self.sphere_offsets, strict=True)
+            ],
+            "center": self.center.describe(),
+            "rotation": self.rotation.describe(),
+            "half_extents": self.half_extents.tolist(),
+            "margin": self.margin,
+        }

@@ -1,0 +1,1043 @@
+"""Sliding a box on a table with a Panda arm (paper §5.1).
+
+The scene: a Panda stands on a table whose top is the plane ``z = TABLE_Z``. A box of size
+``BOX_SIZE`` rests on the table with its bottom centre at ``box``; it must be slid to ``target``
+(the centre of a target square on the table). The hand comes down behind the box without
+touching it, touches the middle of its back face (the face opposite to the push direction) with
+the closed fingertips at time ``C`` and pushes it to the target by ``F = T``.
+
+Kinematic switch: from ``C`` on the box follows the hand in the table plane, ``box_t = tcp_t −
+offset`` (horizontal components), where ``offset`` is the known contact offset (part of ``y``);
+the table carries the box's height, and the fingertip may slide up or down on the box's back
+face. Because the offset is known in advance, every feature row at ``t`` still depends on
+``x_{t−2..t}`` only: the problem stays banded (a switch that froze the relative pose *found*
+at ``C`` would couple every later row to ``x_C``).
+
+Terms (the θ parameters are the cost names, as in the paper's Table 1(b)):
+
+============  ==========================================================  ==========
+name          feature                                                     times
+============  ==========================================================  ==========
+transition    joint accelerations [rad/s²]                                1..T
+pos C         fingertip position − contact point [m]                      C
+pos F         fingertip position − contact point with the box at target   F = T
+rot C, rot F  hand orientation − pushing orientation [rad]                C, F
+vel C, vel F  fingertip linear velocity [m/s]                             C, F
+contact       fingertip height − contact height [m]: keeps the push at    C+1..T
+              the box's mid-height, so the box stays flat on the table
+touch (eq)    fingertip position = contact point                          C
+on_face       fingertip below the box's top edge (ineq)                   C+1..T
+table         fingertips not below the table (ineq)                       1..T
+box_clear     fingertips outside the box before the contact (ineq)        1..C−1
+joint_limits  joint limits (ineq)                                         1..T
+============  ==========================================================  ==========
+
+``pos C`` measures exactly what the ``touch`` equality fixes, so the demonstrations carry no
+information about its weight: the learner flags it as unidentifiable (docs/experiments.md).
+
+Noise-free demonstrations satisfy the KKT conditions exactly and inverse KKT recovers θ* to
+machine precision. With noise on the joint values, the KKT residual is dominated by the noise's
+fourth differences (the transition gradient is ``DᵀD x/τ⁴``), so the inverse KKT estimate is
+only a starting point: :func:`refine_theta` then matches the optimal motions to the
+demonstrations (maximum likelihood under Gaussian noise), with exact sensitivities from the
+KKT conditions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from .._io import write_json_atomic
+from ..banded import NotPositiveDefiniteError, cholesky_banded_lower, solve_banded_cholesky
+from ..demos import Demonstration
+from ..errors import IkktError, InvalidInputError, LearningError
+from ..features import (
+    FrameLinearVelocity,
+    FrameOrientation,
+    FramePosition,
+    HalfSpace,
+    JointAcceleration,
+    JointLimits,
+    PlaneDistance,
+)
+from ..features.contact import BoxClearance
+from ..learn import LearnOptions, LearnResult, active_constraints, cost_gradient_matrix, learn
+from ..optimize import OptimizerOptions, Solution, optimize
+from ..problem import MotionProblem
+from ..robot import Robot
+from ..robots import panda
+
+log = logging.getLogger(__name__)
+Array = NDArray[np.float64]
+
+#: the pushing point: the Panda's tool centre point, between the closed fingertips
+TCP = "panda_hand_tcp"
+#: height of the table top [m] (the Panda's base stands on it)
+TABLE_Z = 0.0
+#: box side lengths [m] (along the push direction, across it, height)
+BOX_SIZE = (0.08, 0.08, 0.06)
+#: radius of the sphere around the closed fingertips [m]
+TIP_RADIUS = 0.01
+#: height of the contact point above the table [m] (mid-height of the box)
+CONTACT_HEIGHT = 0.5 * BOX_SIZE[2]
+#: fixed scale factors (``A`` entries) that make θ* of order 0.1 for every feature:
+#: transition per (rad/s²)², position per cm², rotation per (0.1 rad)², velocity per (0.1 m/s)²
+FEATURE_SCALES = {"transition": 1.0, "pos": 1e4, "rot": 1e2, "vel": 1e2, "contact": 1e4}
+#: the parameters in θ order, as the paper's Table 1(b)
+PARAMETERS = ("transition", "pos C", "pos F", "rot C", "rot F", "vel C", "vel F", "contact")
+#: the ground truth θ* (Σθ = 1)
+THETA_TRUE: dict[str, float] = {
+    "transition": 0.15,
+    "pos C": 0.15,
+    "pos F": 0.08,
+    "rot C": 0.15,
+    "rot F": 0.15,
+    "vel C": 0.12,
+    "vel F": 0.12,
+    "contact": 0.08,
+}
+#: tight forward tolerances for demonstrations (their KKT residual is the learner's noise floor)
+DEMO_OPTIONS = OptimizerOptions(tol_stationarity=1e-10, tol_violation=1e-10)
+#: the tool x axis at the Panda's home pose
+HOME_TOOL_X = np.array([1.0, 0.0, 0.0])
+#: noise level of the noisy-demonstration experiment [rad]
+NOISE_SIGMA = 1e-3
+
+
+# ============================================================================ the scene
+@dataclass(frozen=True)
+class Placement:
+    """Where the box starts and where it must go.
+
+    Attributes:
+        box: ``(x, y)`` world position [m] of the box's bottom centre on the table.
+        target: ``(x, y)`` world position [m] of the target square's centre.
+        name: label.
+    """
+
+    box: tuple[float, float]
+    target: tuple[float, float]
+    name: str = "placement"
+
+    @property
+    def direction(self) -> Array:
+        """``(3,)`` horizontal unit push direction."""
+        d = np.array([self.target[0] - self.box[0], self.target[1] - self.box[1], 0.0])
+        norm = float(np.linalg.norm(d))
+        if norm < 1e-6:
+            raise InvalidInputError(f"placement {self.name!r}: target and box coincide")
+        return d / norm
+
+    @property
+    def distance(self) -> float:
+        """Push distance [m]."""
+        return float(np.hypot(self.target[0] - self.box[0], self.target[1] - self.box[1]))
+
+
+def default_placements() -> list[Placement]:
+    """Eight box/target placements in front of the Panda, pushing in eight directions."""
+    return [
+        Placement((0.45, -0.20), (0.45, 0.10), "left"),
+        Placement((0.40, 0.15), (0.60, 0.15), "forward"),
+        Placement((0.55, 0.10), (0.40, -0.10), "back-right"),
+        Placement((0.60, -0.10), (0.45, 0.05), "back-left"),
+        Placement((0.50, 0.20), (0.50, -0.05), "right"),
+        Placement((0.35, -0.15), (0.55, -0.05), "forward-left"),
+        Placement((0.38, -0.05), (0.55, 0.12), "diagonal-left"),
+        Placement((0.62, 0.05), (0.62, -0.20), "far-right"),
+    ]
+
+
+def test_placements() -> list[Placement]:
+    """Placements not used for learning: the learned θ is checked on them."""
+    return [
+        Placement((0.40, -0.05), (0.60, -0.20), "new forward-right"),
+        Placement((0.60, 0.20), (0.40, 0.25), "new back"),
+    ]
+
+
+def pushing_rotation(direction: Array, reference: Array = HOME_TOOL_X) -> Array:
+    """``(3, 3)`` hand orientation for pushing along ``direction``.
+
+    The tool z axis points down (fingers towards the table) and the tool x axis along the push
+    line, so the closed fingertips push with their flat side. The hand is symmetric under a
+    half turn about the tool axis; of the two orientations the one whose x axis is closer to
+    ``reference`` (the tool x axis at the Panda's home pose) is used, which keeps the wrist
+    away from its joint limits.
+    """
+    z = np.array([0.0, 0.0, -1.0])
+    x = np.asarray(direction, dtype=float)
+    if float(x @ np.asarray(reference)) < 0:
+        x = -x
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def contact_offset(direction: Array) -> Array:
+    """``(3,)`` fingertip centre minus the box's bottom centre while in contact [m]."""
+    d = np.asarray(direction, dtype=float)
+    return -(0.5 * BOX_SIZE[0] + TIP_RADIUS) * d + np.array([0.0, 0.0, CONTACT_HEIGHT])
+
+
+def scene_env(placement: Placement, table_z: float = TABLE_Z) -> dict[str, Array]:
+    """The environment ``y`` of a placement (positions in metres).
+
+    Returns:
+        ``box_center`` (3,) and ``box_rotation`` (3, 3) of the box at rest (axes: push
+        direction, across, up); ``contact_point`` (3,) and ``final_point`` (3,): the fingertip
+        centre at the contact and with the box at the target; ``hand_rotation`` (3, 3);
+        ``contact_height`` (1,): fingertip height at the contact; ``face_plane`` (1,): minus
+        the height of the box's top edge (the offset of that plane with a downward normal);
+        ``table_z`` (1,).
+    """
+    d = placement.direction
+    box = np.array([placement.box[0], placement.box[1], table_z])
+    target = np.array([placement.target[0], placement.target[1], table_z])
+    off = contact_offset(d)
+    rot = pushing_rotation(d)
+    return {
+        "box_center": box + np.array([0.0, 0.0, 0.5 * BOX_SIZE[2]]),
+        "box_rotation": np.column_stack([d, np.cross([0.0, 0.0, 1.0], d), [0.0, 0.0, 1.0]]),
+        "contact_point": box + off,
+        "final_point": target + off,
+        "hand_rotation": rot,
+        "contact_height": np.array([table_z + CONTACT_HEIGHT]),
+        "face_plane": np.array([-(table_z + BOX_SIZE[2])]),
+        "table_z": np.array([table_z]),
+    }
+
+
+def box_slide_problem(
+    T: int = 50,
+    C: int | None = None,
+    duration: float = 5.0,
+    robot: Robot | None = None,
+) -> MotionProblem:
+    """The box-sliding problem (see the module docstring for its terms).
+
+    Args:
+        T: number of time steps; the box is at the target at ``F = T``.
+        C: contact time step (default ``T // 2``), ``2 ≤ C ≤ T − 2``.
+        duration: motion duration [s]; ``τ = duration / T``.
+        robot: a Panda model (default :func:`ikkt.robots.panda`).
+
+    Returns:
+        The problem; its environment comes from :func:`scene_env`.
+
+    Raises:
+        InvalidInputError: ``C`` outside ``2..T−2``.
+    """
+    robot = robot or panda()
+    C = T // 2 if C is None else int(C)
+    if not 2 <= C <= T - 2:
+        raise InvalidInputError(f"contact time C must be in 2..T-2 = 2..{T - 2}, got {C}")
+    s = FEATURE_SCALES
+    pb = MotionProblem(robot, T=T, tau=duration / T, order=2, name="box_slide")
+    after = range(C + 1, T + 1)
+    up = [0.0, 0.0, 1.0]
+    pb.add_cost(JointAcceleration(robot), "all", param="transition", weight=s["transition"])
+    pb.add_cost(FramePosition(TCP, "contact_point"), C, param="pos C", weight=s["pos"])
+    pb.add_cost(FramePosition(TCP, "final_point"), T, param="pos F", weight=s["pos"])
+    pb.add_cost(FrameOrientation(TCP, "hand_rotation"), C, param="rot C", weight=s["rot"])
+    pb.add_cost(FrameOrientation(TCP, "hand_rotation"), T, param="rot F", weight=s["rot"])
+    pb.add_cost(FrameLinearVelocity(TCP), C, param="vel C", weight=s["vel"])
+    pb.add_cost(FrameLinearVelocity(TCP), T, param="vel F", weight=s["vel"])
+    pb.add_cost(
+        PlaneDistance(TCP, up, "contact_height", name="contact_height_error"),
+        after,
+        param="contact",
+        weight=s["contact"],
+    )
+    pb.add_eq(FramePosition(TCP, "contact_point"), C, name="touch")
+    pb.add_ineq(
+        HalfSpace(TCP, [0.0, 0.0, -1.0], "face_plane", margin=TIP_RADIUS),
+        after,
+        name="on_face",
+    )
+    pb.add_ineq(HalfSpace(TCP, up, "table_z", margin=TIP_RADIUS), "all", name="table")
+    pb.add_ineq(
+        BoxClearance(
+            [(TCP, TIP_RADIUS), (TCP, TIP_RADIUS, [0.0, 0.0, -0.03])],
+            "box_center",
+            "box_rotation",
+            0.5 * np.asarray(BOX_SIZE),
+        ),
+        range(1, C),
+        name="box_clear",
+    )
+    pb.add_ineq(JointLimits(robot), "all")
+    return pb
+
+
+def contact_time(problem: MotionProblem) -> int:
+    """The contact time step ``C`` of a box-sliding problem."""
+    return int(problem.term("touch").times[0])
+
+
+def box_trajectory(problem: MotionProblem, x: Array, y: Mapping[str, Array]) -> Array:
+    """``(T, 3)`` box bottom-centre positions [m]: at rest before ``C``, then pushed.
+
+    From ``C`` on the box follows the fingertip in the table plane (the kinematic switch).
+    """
+    C = contact_time(problem)
+    tcp = problem.robot.frame_kinematics(x, [TCP]).position[:, 0]
+    box0 = np.asarray(y["box_center"]) - np.array([0.0, 0.0, 0.5 * BOX_SIZE[2]])
+    offset = np.asarray(y["contact_point"]) - box0
+    out = np.tile(box0, (problem.T, 1))
+    out[C - 1 :, :2] = tcp[C - 1 :, :2] - offset[:2]
+    return out
+
+
+def initial_trajectory(problem: MotionProblem, y: Mapping[str, Array]) -> Array:
+    """A start for the optimizer: joint-space minimum-jerk segments through IK solutions.
+
+    Home → a point 5 cm behind and 8 cm above the contact point (at ``0.7·C``) → the contact
+    point (at ``C``) → the final contact point (at ``T``), each pose with the pushing
+    orientation, solved by :func:`ikkt.tasks.teacher.solve_ik`.
+
+    Returns:
+        ``(T, n)`` joint trajectory [rad].
+    """
+    from .teacher import minimum_jerk, solve_ik
+
+    robot, C, T = problem.robot, contact_time(problem), problem.T
+    rot = np.asarray(y["hand_rotation"])
+    start = problem.x0
+    contact = np.asarray(y["contact_point"])
+    d = np.asarray(y["box_rotation"])[:, 0]
+    q_c = solve_ik(robot, TCP, contact, rot, x0=start, rest=start).x
+    pre = contact - 0.05 * d + np.array([0.0, 0.0, 0.08])
+    q_p = solve_ik(robot, TCP, pre, rot, x0=q_c, rest=start).x
+    q_f = solve_ik(robot, TCP, y["final_point"], rot, x0=q_c, rest=q_c).x
+    t_p = max(1, min(C - 1, int(0.7 * C)))
+    xs = np.empty((T, robot.n))
+    for t in range(1, T + 1):
+        if t <= t_p:
+            a, b, u = start, q_p, t / t_p
+        elif t <= C:
+            a, b, u = q_p, q_c, (t - t_p) / (C - t_p)
+        else:
+            a, b, u = q_c, q_f, (t - C) / (T - C)
+        xs[t - 1] = a + float(minimum_jerk(u)) * (b - a)
+    return xs
+
+
+def solve_scene(
+    problem: MotionProblem,
+    theta: Mapping[str, float],
+    y: Mapping[str, Array],
+    options: OptimizerOptions | None = None,
+) -> Solution:
+    """The best of two optimizer runs: from rest at home and from :func:`initial_trajectory`.
+
+    The problem has several local minima (elbow and wrist configurations); taking the lower
+    cost of two fixed starts makes the outcome depend on θ and y only, the same way for
+    demonstrations and reproductions.
+    """
+    opt = options or DEMO_OPTIONS
+    runs = [
+        optimize(problem, theta, y, options=opt),
+        optimize(problem, theta, y, init=initial_trajectory(problem, y), options=opt),
+    ]
+    good = [r for r in runs if r.converged] or runs
+    return min(good, key=lambda r: r.cost)
+
+
+# ============================================================================ demonstrations
+def generate_demos(
+    problem: MotionProblem,
+    placements: Sequence[Placement],
+    theta: Mapping[str, float] | None = None,
+    noise_sigma: float = 0.0,
+    rng: np.random.Generator | None = None,
+    options: OptimizerOptions | None = None,
+) -> tuple[list[Demonstration], list[Solution]]:
+    """Optimal motions for ``theta`` (default :data:`THETA_TRUE`) at each placement.
+
+    Args:
+        problem: from :func:`box_slide_problem`.
+        placements: the scenes.
+        theta: cost parameters by name.
+        noise_sigma: standard deviation [rad] of Gaussian noise added to every joint value.
+        rng: random generator for the noise (default: seeded with 0).
+        options: forward solver settings (default :data:`DEMO_OPTIONS`).
+
+    Returns:
+        The demonstrations (with the noise) and the noise-free solutions.
+
+    Raises:
+        IkktError: the optimizer did not converge for a placement (names it and the reason).
+    """
+    theta = dict(THETA_TRUE if theta is None else theta)
+    rng = rng or np.random.default_rng(0)
+    demos, sols = [], []
+    for pl in placements:
+        y = scene_env(pl)
+        sol = solve_scene(problem, theta, y, options)
+        if not sol.converged:
+            raise IkktError(f"box-slide demonstration {pl.name!r} did not converge: {sol.reason}")
+        demos.append(Demonstration.from_solution(problem, sol, y, name=pl.name))
+        sols.append(sol)
+    return add_noise(demos, noise_sigma, rng), sols
+
+
+def add_noise(
+    demos: Sequence[Demonstration], sigma: float, rng: np.random.Generator
+) -> list[Demonstration]:
+    """Copies of ``demos`` with i.i.d. Gaussian noise of ``sigma`` [rad] on every joint value."""
+    if sigma <= 0:
+        return list(demos)
+    return [
+        d.copy(
+            x=d.x + sigma * rng.standard_normal(d.x.shape),
+            metadata={**d.metadata, "noise_sigma": sigma},
+        )
+        for d in demos
+    ]
+
+
+# ============================================================================ refinement
+@dataclass
+class RefineOptions:
+    """Settings of :func:`refine_theta`.
+
+    Attributes:
+        max_iterations: Levenberg–Marquardt iterations (each: one forward solve and one
+            sensitivity solve per demonstration).
+        tol: stop when no log-parameter changes by more than this.
+        damping_init: initial Levenberg–Marquardt damping (relative to diag(SᵀS)).
+        active_tol: inequality rows with ``g ≥ −active_tol`` are held fixed in the sensitivity.
+        fd_step: finite-difference step [rad] of the Lagrangian Hessian.
+        floor: smallest θ_j / max θ at the start (parameters must be > 0 in log coordinates).
+        max_step: largest change of any log-parameter per iteration (a trust region).
+        forward: forward solver settings.
+    """
+
+    max_iterations: int = 30
+    tol: float = 1e-6
+    damping_init: float = 1e-3
+    active_tol: float = 1e-7
+    fd_step: float = 1e-6
+    floor: float = 1e-3
+    max_step: float = 1.0
+    forward: OptimizerOptions = field(
+        default_factory=lambda: OptimizerOptions(tol_stationarity=1e-9, tol_violation=1e-9)
+    )
+
+
+@dataclass
+class RefineResult:
+    """Result of :func:`refine_theta`.
+
+    Attributes:
+        theta: θ by name, ``Σθ = 1``.
+        free: the parameters that were fitted (the others are held at their start value).
+        rms: root mean square of ``x*(θ) − x̂`` over all demonstrations and joints [rad].
+        rms_start: the same at the start.
+        iterations: iterations taken.
+        converged: the step tolerance was reached.
+        seconds: wall time.
+    """
+
+    theta: dict[str, float]
+    free: tuple[str, ...]
+    rms: float
+    rms_start: float
+    iterations: int
+    converged: bool
+    seconds: float
+
+
+def lagrangian_gradient(
+    problem: MotionProblem,
+    x: Array,
+    env: Mapping[str, Array],
+    theta: Array,
+    multipliers: Mapping[str, Array],
+) -> Array:
+    """``∇ₓL = 2JᵀWΦ + Σ J_cᵀλ`` over the free variables, ``(N,)``."""
+    ev = problem.evaluate(x, env, env_checked=True)
+    size, first = problem.extended_size, problem.prefix_len * problem.n
+    names = problem.parameters
+    g = np.zeros(size)
+    for te in ev.terms:
+        t = te.term
+        if t.kind == "cost":
+            assert t.param is not None
+            g += te.blocks.rmatvec(2.0 * theta[names.index(t.param)] * t.weight * te.value, size)
+        else:
+            g += te.blocks.rmatvec(np.asarray(multipliers[t.name]), size)
+    return g[first:]
+
+
+def lagrangian_hessian(
+    problem: MotionProblem,
+    x: Array,
+    env: Mapping[str, Array],
+    theta: Array,
+    multipliers: Mapping[str, Array],
+    step: float = 1e-6,
+) -> Array:
+    """The Lagrangian's Hessian in lower banded storage ``(b+1, N)``, by central differences.
+
+    ``H`` is banded with half-bandwidth ``b = (k+1)n − 1``, so columns ``2b+1`` apart never
+    share a row: ``2b+1`` pairs of gradient evaluations give all of it.
+    """
+    N, b = problem.N, problem.bandwidth
+    ab = np.zeros((b + 1, N))
+    stride = 2 * b + 1
+    for c in range(min(stride, N)):
+        cols = np.arange(c, N, stride)
+        v = np.zeros(N)
+        v[cols] = step
+        V = v.reshape(problem.T, problem.n)
+        d = lagrangian_gradient(problem, x + V, env, theta, multipliers)
+        d -= lagrangian_gradient(problem, x - V, env, theta, multipliers)
+        d /= 2.0 * step
+        for j in cols:
+            hi = min(j + b, N - 1)
+            ab[: hi - j + 1, j] = d[j : hi + 1]
+    return ab
+
+
+def trajectory_sensitivity(
+    problem: MotionProblem,
+    solution: Solution,
+    y: Mapping[str, Array],
+    active_tol: float = 1e-7,
+    fd_step: float = 1e-6,
+) -> Array:
+    """``∂x*/∂θ`` ``(N, p)`` at an optimum, from the KKT conditions (implicit function).
+
+    With the active rows ``J_a`` held at zero, ``[H J_aᵀ; J_a 0][dx; dλ] = [−2M_j; 0]`` for
+    every parameter ``j`` (``∇f = 2Mθ``); ``H`` is the Lagrangian's Hessian
+    (:func:`lagrangian_hessian`). The system is solved with the banded Cholesky factor of
+    ``H + ρJ_aᵀJ_a`` (same solution, positive definite at a strict local minimum) and the small
+    dense ``a×a`` Schur complement.
+
+    Raises:
+        LearningError: the reduced Hessian is not positive definite (not a strict minimum).
+    """
+    env = problem.check_env(y)
+    theta = problem.theta_vector(solution.theta)
+    ab = lagrangian_hessian(problem, solution.x, env, theta, solution.multipliers, fd_step)
+    ev = problem.evaluate(solution.x, env, env_checked=True)
+    M = cost_gradient_matrix(problem, ev)
+    ja, _ = active_constraints(problem, ev, active_tol)
+    ja = sp.csr_matrix(ja)
+    if ja.shape[0]:
+        jtj = sp.coo_matrix(ja.T @ ja)
+        low = jtj.row >= jtj.col
+        rho = float(np.mean(np.abs(ab[0]))) / max(float(np.mean(jtj.diagonal())), 1e-300)
+        np.add.at(ab, (jtj.row[low] - jtj.col[low], jtj.col[low]), rho * jtj.data[low])
+    try:
+        fac = cholesky_banded_lower(ab)
+    except NotPositiveDefiniteError as exc:
+        raise LearningError(
+            "the Lagrangian's Hessian is not positive definite on the constraints' null space: "
+            "the solution is not a strict local minimum"
+        ) from exc
+    Y = solve_banded_cholesky(fac, 2.0 * M)
+    if not ja.shape[0]:
+        return np.asarray(-Y)
+    Ht = solve_banded_cholesky(fac, ja.T.toarray())
+    G = np.asarray(ja @ Ht)
+    dlam = np.linalg.lstsq(G, -np.asarray(ja @ Y), rcond=1e-12)[0]
+    return np.asarray(-(Y + Ht @ dlam))
+
+
+def refine_theta(
+    problem: MotionProblem,
+    demos: Sequence[Demonstration],
+    theta0: Mapping[str, float],
+    free: Sequence[str] | None = None,
+    options: RefineOptions | None = None,
+) -> RefineResult:
+    """θ whose optimal motions match the demonstrations best (trajectory matching).
+
+    Minimises ``Σ_d ‖x*(θ, ŷ_d) − x̂_d‖²`` over the ``free`` parameters by Levenberg–Marquardt
+    in ``log θ`` (which keeps θ > 0; the overall scale, which does not change ``x*``, is fixed
+    by damping and the final normalisation). Sensitivities come from
+    :func:`trajectory_sensitivity`. Under i.i.d. Gaussian noise on the joint values this is the
+    maximum-likelihood estimate; it needs a start in the right basin, e.g. inverse KKT's θ.
+
+    Args:
+        problem: the problem.
+        demos: the demonstrations.
+        theta0: the start (every parameter; free ones are floored at ``floor · max θ``).
+        free: parameters to fit (default: all); the others are held at ``theta0``.
+        options: settings.
+
+    Raises:
+        LearningError: a forward solve does not converge.
+    """
+    t0 = time.perf_counter()
+    opt = options or RefineOptions()
+    names = problem.parameters
+    free_t = tuple(names if free is None else free)
+    fi = [names.index(f) for f in free_t]
+    th = problem.theta_vector(theta0).astype(float)
+    th /= th.max()
+    th[fi] = np.maximum(th[fi], opt.floor)
+    z = np.log(th[fi])
+    x_hat = np.concatenate([d.x.ravel() for d in demos])
+    checked = [d.check(problem) for d in demos]
+    for d, (_, prefix, _) in zip(demos, checked, strict=True):
+        if not np.allclose(prefix, problem.prefix, rtol=0.0, atol=1e-12):
+            raise InvalidInputError(
+                f"refine_theta: demonstration {d.name!r} starts elsewhere than the problem's "
+                "prefix; build the problem with that start (MotionProblem(..., prefix=...))"
+            )
+
+    def theta_of(zz: Array) -> Array:
+        t = th.copy()
+        t[fi] = np.exp(zz)
+        return t
+
+    def solve_all(tv: Array, warm: Sequence[Solution] | None) -> list[Solution]:
+        out = []
+        for i, (d, (x, _, env)) in enumerate(zip(demos, checked, strict=True)):
+            init = x if warm is None else warm[i].x
+            mult = None if warm is None else warm[i].multipliers
+            sol = optimize(problem, tv, env, init=init, options=opt.forward, multipliers=mult)
+            if not sol.converged:
+                raise LearningError(f"refine: forward solve for {d.name!r} failed: {sol.reason}")
+            out.append(sol)
+        return out
+
+    def residual(sols: Sequence[Solution]) -> Array:
+        return np.concatenate([s.x.ravel() for s in sols]) - x_hat
+
+    sols = solve_all(theta_of(z), None)
+    r = residual(sols)
+    rms_start = float(np.sqrt(np.mean(r * r)))
+    mu = opt.damping_init
+    converged = False
+    it = 0
+    for it in range(1, opt.max_iterations + 1):
+        blocks = []
+        for s, (_, _, env) in zip(sols, checked, strict=True):
+            S = trajectory_sensitivity(problem, s, env, opt.active_tol, opt.fd_step)
+            blocks.append(S[:, fi] * np.exp(z)[None, :])  # d x / d log θ
+        Sz = np.vstack(blocks)
+        g = Sz.T @ r
+        H = Sz.T @ Sz
+        f0 = float(r @ r)
+        step_ok = False
+        dz = np.zeros_like(z)
+        while mu <= 1e8:
+            # pinv: the overall scale of θ does not change x*, a null direction of H
+            dz = -np.linalg.pinv(H + mu * np.diag(np.diag(H)), rcond=1e-10, hermitian=True) @ g
+            big = float(np.max(np.abs(dz), initial=0.0))
+            if big > opt.max_step:
+                dz *= opt.max_step / big
+            try:
+                trial = solve_all(theta_of(z + dz), sols)
+            except LearningError:
+                mu *= 10.0
+                continue
+            r_t = residual(trial)
+            if float(r_t @ r_t) < f0:
+                z, sols, r = z + dz, trial, r_t
+                mu = max(mu / 3.0, 1e-12)
+                step_ok = True
+                break
+            mu *= 10.0
+        log.debug("refine %d: rms %.3e, max |dlog θ| %.2e", it, np.sqrt(np.mean(r * r)), dz.max())
+        if not step_ok or float(np.max(np.abs(dz))) < opt.tol:
+            converged = True
+            break
+    t = theta_of(z)
+    t /= t.sum()
+    return RefineResult(
+        theta=dict(zip(names, map(float, t), strict=True)),
+        free=free_t,
+        rms=float(np.sqrt(np.mean(r * r))),
+        rms_start=rms_start,
+        iterations=it,
+        converged=converged,
+        seconds=time.perf_counter() - t0,
+    )
+
+
+# ============================================================================ the experiment
+def normalised(theta: Mapping[str, float], names: Sequence[str]) -> dict[str, float]:
+    """``theta`` restricted to ``names`` and scaled to sum 1 over them."""
+    total = sum(float(theta[k]) for k in names)
+    return {k: (float(theta[k]) / total if total > 0 else 0.0) for k in names}
+
+
+def max_relative_error(
+    estimate: Mapping[str, float], truth: Mapping[str, float], names: Sequence[str]
+) -> float:
+    """Largest ``|θ̂_j − θ*_j| / θ*_j`` over ``names``, both normalised to Σ = 1 over them."""
+    e, t = normalised(estimate, names), normalised(truth, names)
+    return max((abs(e[k] - t[k]) / t[k] for k in names), default=0.0)
+
+
+def learn_options(noisy: bool) -> LearnOptions:
+    """Inverse KKT settings: ``pos C`` is reported (zero features) rather than an error."""
+    return LearnOptions(zero_features="report", active_tol=3e-3 if noisy else 1e-6)
+
+
+def _motion_report(
+    problem: MotionProblem, sol: Solution, y: Mapping[str, Array], pl: Placement
+) -> dict[str, Any]:
+    box = box_trajectory(problem, sol.x, y)
+    target = np.array([pl.target[0], pl.target[1]])
+    tcp = problem.robot.frame_kinematics(sol.x, [TCP]).position[:, 0]
+    C = contact_time(problem)
+    return {
+        "name": pl.name,
+        "converged": bool(sol.converged),
+        "box_final_error_m": float(np.linalg.norm(box[-1, :2] - target)),
+        "contact_height_deviation_m": float(
+            np.max(np.abs(tcp[C - 1 :, 2] - float(y["contact_height"][0])))
+        ),
+        "max_violation": float(sol.max_violation),
+    }
+
+
+def reproduce(
+    quick: bool = False,
+    plots_dir: str | Path | None = None,
+    noise_sigma: float = NOISE_SIGMA,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """Run the box-sliding experiment: demonstrations, learning, checks, plots.
+
+    Args:
+        quick: a reduced version (T = 20, 4 placements) for tests.
+        plots_dir: folder for the PNG figures (``None``: no plots).
+        noise_sigma: noise [rad] of the noisy-demonstration run (0: skip it).
+        seed: random seed of the noise.
+
+    Returns:
+        The JSON-friendly result: ``features``, ``theta_true`` and ``theta_learned`` (Σ = 1
+        over the identifiable parameters, ``None`` for the others), ``theta_true_all`` (θ*,
+        Σ = 1 over all), ``identifiable``, ``max_rel_error``, ``learn_seconds``, ``demos``, and
+        ``noisy`` (the same for demonstrations with noise, with inverse KKT alone and refined),
+        ``generalisation`` (motions with θ̂ on new placements) and ``motions`` per demo.
+    """
+    T = 20 if quick else 50
+    placements = default_placements()[:4] if quick else default_placements()
+    problem = box_slide_problem(T=T)
+    names = list(problem.parameters)
+    t_gen = time.perf_counter()
+    demos, sols = generate_demos(problem, placements)
+    gen_seconds = time.perf_counter() - t_gen
+
+    t0 = time.perf_counter()
+    res = learn(problem, demos, learn_options(noisy=False))
+    learn_seconds = time.perf_counter() - t0
+    ident = [k for k in names if res.identifiable[k]]
+    theta_hat = normalised(res.theta, ident)
+    theta_true = normalised(THETA_TRUE, ident)
+    out: dict[str, Any] = {
+        "experiment": "box-slide",
+        "robot": problem.robot.name,
+        "T": problem.T,
+        "C": contact_time(problem),
+        "tau": problem.tau,
+        "features": names,
+        "theta_true": [theta_true.get(k) for k in names],
+        "theta_learned": [theta_hat.get(k) for k in names],
+        "theta_true_all": [float(THETA_TRUE[k]) for k in names],
+        "identifiable": [bool(res.identifiable[k]) for k in names],
+        "unidentifiable_reasons": dict(res.identifiability.reasons),
+        "max_rel_error": max_relative_error(res.theta, THETA_TRUE, ident),
+        "learn_seconds": learn_seconds,
+        "demo_seconds": gen_seconds,
+        "demos": len(demos),
+        "placements": [
+            {"name": p.name, "box": list(p.box), "target": list(p.target)} for p in placements
+        ],
+        "motions": [
+            _motion_report(problem, s, d.y, p)
+            for s, d, p in zip(sols, demos, placements, strict=True)
+        ],
+        "kkt_residual_relative": [d.kkt_relative_after for d in res.demos],
+        "tangent_condition": res.identifiability.condition,
+    }
+
+    noisy_demos: list[Demonstration] = []
+    if noise_sigma > 0:
+        noisy_demos = add_noise(demos, noise_sigma, np.random.default_rng(seed))
+        out["noisy"] = _noisy_run(problem, noisy_demos, ident, noise_sigma, seed)
+
+    # generalisation: the learned θ (noise-free run) on placements never demonstrated
+    theta_use = {k: theta_hat.get(k, 0.0) for k in names}  # unidentifiable: no effect
+    gen = []
+    for pl in test_placements():
+        y = scene_env(pl)
+        s_hat = solve_scene(problem, theta_use, y)
+        s_true = solve_scene(problem, THETA_TRUE, y)
+        rep = _motion_report(problem, s_hat, y, pl)
+        rep["max_joint_deviation_rad"] = float(np.max(np.abs(s_hat.x - s_true.x)))
+        kin = problem.robot.frame_kinematics(np.vstack([s_hat.x, s_true.x]), [TCP])
+        tips = kin.position[:, 0]
+        rep["max_tip_deviation_m"] = float(
+            np.max(np.linalg.norm(tips[: problem.T] - tips[problem.T :], axis=1))
+        )
+        gen.append(rep)
+    out["generalisation"] = gen
+
+    if plots_dir is not None:
+        out["plots"] = _plots(problem, placements, demos, sols, out, Path(plots_dir), noisy_demos)
+    return out
+
+
+def _noisy_run(
+    problem: MotionProblem,
+    demos: Sequence[Demonstration],
+    ident: Sequence[str],
+    sigma: float,
+    seed: int,
+) -> dict[str, Any]:
+    names = list(problem.parameters)
+    t0 = time.perf_counter()
+    try:
+        kkt: LearnResult | None = learn(problem, demos, learn_options(noisy=True))
+    except LearningError as exc:  # noise can make every parameter look unexplained
+        log.warning("inverse KKT on noisy demonstrations failed: %s", exc)
+        kkt = None
+    kkt_seconds = time.perf_counter() - t0
+    free = list(ident)
+    uniform = {k: 1.0 / len(free) for k in free}
+    kkt_theta = normalised(kkt.theta, free) if kkt is not None else uniform
+    start = {
+        k: (0.5 * kkt_theta[k] + 0.5 * uniform[k]) if k in free else 1.0 / len(free) for k in names
+    }
+    ref = refine_theta(problem, demos, start, free=free)
+    theta_ref = normalised(ref.theta, free)
+    return {
+        "noise_sigma": sigma,
+        "seed": seed,
+        "theta_kkt": [kkt_theta.get(k) for k in names],
+        "theta_learned": [theta_ref.get(k) for k in names],
+        "max_rel_error_kkt": max_relative_error(kkt_theta, THETA_TRUE, free),
+        "max_rel_error": max_relative_error(theta_ref, THETA_TRUE, free),
+        "learn_seconds": kkt_seconds + ref.seconds,
+        "kkt_seconds": kkt_seconds,
+        "refine_seconds": ref.seconds,
+        "refine_iterations": ref.iterations,
+        "refine_converged": ref.converged,
+        "rms_start_rad": ref.rms_start,
+        "rms_rad": ref.rms,
+    }
+
+
+def _plots(
+    problem: MotionProblem,
+    placements: Sequence[Placement],
+    demos: Sequence[Demonstration],
+    sols: Sequence[Solution],
+    result: Mapping[str, Any],
+    folder: Path,
+    noisy_demos: Sequence[Demonstration],
+) -> dict[str, str]:
+    from .. import plots
+
+    names = result["features"]
+    files: dict[str, str] = {}
+    learned = {"noise-free": result["theta_learned"]}
+    if "noisy" in result:
+        sig = result["noisy"]["noise_sigma"]
+        learned[f"σ={sig:g}, inverse KKT"] = result["noisy"]["theta_kkt"]
+        learned[f"σ={sig:g}, refined"] = result["noisy"]["theta_learned"]
+    files["weights"] = str(
+        plots.plot_weights(
+            names,
+            result["theta_true"],
+            learned,
+            folder / "box_slide_weights.png",
+            title="Box sliding: θ* vs learned θ̂ (Σ = 1 over identifiable)",
+        )
+    )
+    theta_hat = {
+        k: (v if v is not None else 0.0)
+        for k, v in zip(names, result["theta_learned"], strict=True)
+    }
+    reproduced = []
+    scenes = []
+    for pl, d in zip(placements, demos, strict=True):
+        reproduced.append(solve_scene(problem, theta_hat, d.y).x)
+        scenes.append(box_scene(pl))
+    shown = [d.x for d in (noisy_demos or demos)]
+    files["paths"] = str(
+        plots.plot_paths(
+            problem.robot,
+            TCP,
+            shown,
+            reproduced,
+            folder / "box_slide_paths.png",
+            labels=[p.name for p in placements],
+            scenes=scenes,
+            title="Box sliding: fingertip paths, demonstrations vs reproduced with θ̂",
+        )
+    )
+    k = 0
+    box_path = box_trajectory(problem, sols[k].x, demos[k].y)
+    C = contact_time(problem)
+    key_times = sorted({1, C // 2, C, (C + problem.T) // 2, problem.T})
+    files["robot"] = str(
+        plots.plot_robot_keyframes(
+            problem.robot,
+            sols[k].x,
+            folder / "box_slide_robot.png",
+            frames=PANDA_CHAIN,
+            times=key_times,
+            scene=box_scene(placements[k], box_path, key_times),
+            title=f"Box sliding ({placements[k].name}): key frames t = {key_times}",
+        )
+    )
+    return files
+
+
+#: Panda frames drawn as the robot's skeleton
+PANDA_CHAIN = (
+    "panda_link0",
+    "panda_link1",
+    "panda_link3",
+    "panda_link4",
+    "panda_link5",
+    "panda_link7",
+    "panda_hand",
+    "panda_hand_tcp",
+)
+
+
+def box_scene(
+    placement: Placement,
+    box_path: Array | None = None,
+    times: Sequence[int] = (),
+) -> list[dict[str, Any]]:
+    """Shapes for :mod:`ikkt.plots`: the table, the target square and the box (at key times)."""
+    y = scene_env(placement)
+    rot = y["box_rotation"]
+    size = np.asarray(BOX_SIZE)
+    shapes: list[dict[str, Any]] = [
+        {"kind": "table", "z": TABLE_Z, "extent": ((-0.1, 0.8), (-0.45, 0.45))},
+        {
+            "kind": "square",
+            "center": [placement.target[0], placement.target[1], TABLE_Z],
+            "rotation": rot,
+            "size": size[:2] * 1.25,
+            "color": "tab:green",
+        },
+    ]
+    if box_path is None:
+        shapes.append(
+            {
+                "kind": "box",
+                "center": y["box_center"],
+                "rotation": rot,
+                "size": size,
+                "color": "0.5",
+                "alpha": 0.5,
+            }
+        )
+    else:
+        for i, t in enumerate(times):
+            c = box_path[t - 1] + np.array([0.0, 0.0, 0.5 * size[2]])
+            shapes.append(
+                {
+                    "kind": "box",
+                    "center": c,
+                    "rotation": rot,
+                    "size": size,
+                    "color": "0.4",
+                    "alpha": 0.15 + 0.5 * (i + 1) / max(len(times), 1),
+                }
+            )
+    return shapes
+
+
+def format_table(result: Mapping[str, Any]) -> str:
+    """The paper's Table 1(b): feature | θ* | θ̂ (and the noisy run), as text."""
+    names = result["features"]
+    noisy = result.get("noisy")
+    head = f"{'feature':<12} {'θ*':>9} {'θ̂':>9}"
+    if noisy:
+        head += f" {'θ̂ (σ, KKT)':>12} {'θ̂ (σ, refined)':>15}"
+    lines = [
+        f"Box sliding, {result['robot']}, T={result['T']}, C={result['C']}, "
+        f"{result['demos']} demonstrations (θ normalised to Σ = 1 over identifiable features)",
+        head,
+        "-" * len(head),
+    ]
+
+    def fmt(v: float | None) -> str:
+        return "—" if v is None else f"{v:.6f}"
+
+    for i, k in enumerate(names):
+        row = f"{k:<12} {fmt(result['theta_true'][i]):>9} {fmt(result['theta_learned'][i]):>9}"
+        if noisy:
+            row += f" {fmt(noisy['theta_kkt'][i]):>12} {fmt(noisy['theta_learned'][i]):>15}"
+        if not result["identifiable"][i]:
+            row += "   not identifiable"
+        lines.append(row)
+    lines.append(
+        f"max relative error (identifiable, noise-free): {result['max_rel_error']:.2e}; "
+        f"learning took {result['learn_seconds']:.3f} s"
+    )
+    for k, why in result.get("unidentifiable_reasons", {}).items():
+        lines.append(f"  {k}: {why}")
+    if noisy:
+        lines.append(
+            f"noise σ = {noisy['noise_sigma']:g} rad: max relative error inverse KKT "
+            f"{noisy['max_rel_error_kkt']:.2e}, refined by trajectory matching "
+            f"{noisy['max_rel_error']:.2e} ({noisy['refine_iterations']} iterations, "
+            f"{noisy['learn_seconds']:.1f} s; rms {noisy['rms_start_rad']:.2e} -> "
+            f"{noisy['rms_rad']:.2e} rad)"
+        )
+    gen = result.get("generalisation") or []
+    if gen:
+        lines.append("learned θ̂ on new placements:")
+        for g in gen:
+            lines.append(
+                f"  {g['name']:<20} box final error {g['box_final_error_m'] * 1000:.2f} mm, "
+                f"fingertip path within {g['max_tip_deviation_m'] * 1000:.2g} mm of the θ* motion, "
+                f"violation {g['max_violation']:.1e}"
+            )
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``ikkt reproduce box-slide [--json PATH] [--plots DIR] [--noise S] [--quick]``."""
+    ap = argparse.ArgumentParser(
+        prog="ikkt reproduce box-slide",
+        description="Sliding a box (paper §5.1): ground-truth θ*, optimal demonstrations, "
+        "inverse KKT learning, and the learned θ̂ against θ*.",
+    )
+    ap.add_argument("--json", metavar="PATH", help="write the result as JSON")
+    ap.add_argument("--plots", metavar="DIR", help="write PNG figures into DIR")
+    ap.add_argument(
+        "--noise",
+        type=float,
+        default=NOISE_SIGMA,
+        metavar="SIGMA",
+        help=f"noise [rad] of the noisy-demonstration run (default {NOISE_SIGMA:g}; 0 skips it)",
+    )
+    ap.add_argument("--seed", type=int, default=0, help="random seed of the noise")
+    ap.add_argument("--quick", action="store_true", help="reduced version (T=20, 4 demos)")
+    args = ap.parse_args(list(argv or []))
+    result = reproduce(
+        quick=args.quick, plots_dir=args.plots, noise_sigma=args.noise, seed=args.seed
+    )
+    print(format_table(result))
+    if args.json:
+        write_json_atomic(args.json, result)
+    ok = result["max_rel_error"] <= 1e-3 and (
+        "noisy" not in result or result["noisy"]["max_rel_error"] <= 0.05
+    )
+    return 0 if ok else 1

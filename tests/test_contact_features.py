@@ -1,0 +1,187 @@
+"""Contact features (ikkt.features.contact): Jacobians against finite differences, values.
+
+Same checker as tests/test_jacobians.py: every entry of the extended trajectory is perturbed,
+kinematics are recomputed, and the analytic window Jacobian must match row by row.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Mapping
+from functools import cache
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ikkt.errors import InvalidInputError
+from ikkt.features import Context, Feature
+from ikkt.features.contact import AxisCoordinates, BoxClearance, axis_frame
+from ikkt.robot import Robot
+from ikkt.robots import panda, pr2_right_arm
+
+TAU = 0.1
+PREFIX = 2
+K_ROWS = 5
+ROWS = np.arange(PREFIX, K_ROWS)
+TIP = {"panda": "panda_hand_tcp", "pr2": "r_gripper_tool_frame"}
+MID = {"panda": "panda_link5", "pr2": "r_wrist_flex_link"}
+
+
+@cache
+def get_robot(name: str) -> Robot:
+    return panda() if name == "panda" else pr2_right_arm()
+
+
+def evaluate(
+    robot: Robot, feature: Feature, x_ext: np.ndarray, env: Mapping[str, np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
+    frames = feature.frames()
+    kin = robot.frame_kinematics(x_ext, frames) if frames else None
+    ctx = Context(robot, x_ext, prefix_len=PREFIX, tau=TAU, env=env, kinematics=kin)
+    return feature.compute(ctx, ROWS)
+
+
+def jacobian_error(
+    robot: Robot, feature: Feature, x_ext: np.ndarray, env: Mapping[str, np.ndarray]
+) -> float:
+    feature.bind(robot)
+    val, jac = evaluate(robot, feature, x_ext, env)
+    nt, (n_rows, n), o = ROWS.size, x_ext.shape, feature.order
+    assert val.shape == (nt, feature.dim)
+    assert jac.shape == (nt, feature.dim, o + 1, n)
+    dense = np.zeros((nt, feature.dim, n_rows, n))
+    for i, r in enumerate(ROWS):
+        for j in range(o + 1):
+            dense[i, :, r - o + j] += jac[i, :, j]
+    fd = np.zeros_like(dense)
+    h = 1e-6
+    for m in range(n_rows):
+        for k in range(n):
+            xp = x_ext.copy()
+            xp[m, k] += h
+            vp, _ = evaluate(robot, feature, xp, env)
+            xp[m, k] -= 2 * h
+            vm, _ = evaluate(robot, feature, xp, env)
+            fd[:, :, m, k] = (vp - vm) / (2 * h)
+    d2 = dense.reshape(nt, feature.dim, -1)
+    f2 = fd.reshape(nt, feature.dim, -1)
+    err = np.linalg.norm(d2 - f2, axis=2) / np.maximum(np.linalg.norm(f2, axis=2), 1.0)
+    return float(err.max())
+
+
+def random_trajectory(robot: Robot, seed: int, spread: float = 0.05) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    x0 = robot.random_configuration(rng, margin=0.1)
+    return x0 + spread * rng.standard_normal((K_ROWS, robot.n))
+
+
+def box_env(robot: Robot, frame: str, x_ext: np.ndarray, where: str, seed: int) -> dict:
+    """A box placed so that the tip is outside a face, outside an edge/corner, or inside."""
+    rng = np.random.default_rng(seed)
+    p = robot.frame_pose(x_ext[-1], frame)[0]
+    axis = rng.standard_normal(3)
+    rot = pin.exp3(axis / np.linalg.norm(axis) * 0.7)
+    half = np.array([0.10, 0.15, 0.05])
+    local = {
+        "face": np.array([0.25, 0.02, -0.01]),  # beyond the +x face
+        "corner": np.array([0.2, 0.25, 0.12]),  # beyond a corner
+        "inside": np.array([0.08, -0.02, 0.0]),  # nearest face +x (0.02 away; others ≥ 0.05)
+    }[where]
+    return {"c": p - rot @ local, "R": rot, "half": half}
+
+
+CASES: dict[str, Callable[[str], Feature]] = {
+    "axis_all_env": lambda r: AxisCoordinates(TIP[r], "o", "a"),
+    "axis_along_target": lambda r: AxisCoordinates(
+        TIP[r], "o", [1.0, 0.2, 0.0], components=("along",), target=[0.05]
+    ),
+    "axis_side_up_offset": lambda r: AxisCoordinates(
+        MID[r], [0.5, -0.2, 0.8], "a", components=("side", "up"), offset_point=[0.0, 0.02, 0.1]
+    ),
+}
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize("robot_name", ["panda", "pr2"])
+def test_axis_coordinates_jacobian(robot_name: str, case: str, seed: int) -> None:
+    robot = get_robot(robot_name)
+    x_ext = random_trajectory(robot, seed)
+    rng = np.random.default_rng(seed + 10)
+    env = {"o": rng.standard_normal(3), "a": rng.standard_normal(3)}
+    assert jacobian_error(robot, CASES[case](robot_name), x_ext, env) <= 1e-5
+
+
+@pytest.mark.parametrize("where", ["face", "corner", "inside"])
+@pytest.mark.parametrize("robot_name", ["panda", "pr2"])
+def test_box_clearance_jacobian(robot_name: str, where: str) -> None:
+    robot = get_robot(robot_name)
+    x_ext = random_trajectory(robot, 3, spread=0.002)  # all rows in the same region of the box
+    b = box_env(robot, TIP[robot_name], x_ext, where, 4)
+    feature = BoxClearance(
+        [(TIP[robot_name], 0.02), (TIP[robot_name], 0.01, [0.0, 0.0, -0.001])],
+        "c",
+        "R",
+        b["half"],
+        margin=0.005,
+    )
+    assert jacobian_error(robot, feature, x_ext, {"c": b["c"], "R": b["R"]}) <= 1e-5
+
+
+def test_axis_frame_is_right_handed_and_horizontal() -> None:
+    for a in ([1, 0, 0], [0, -2, 0], [1, 1, 0.3], [0, 0, 1], [0, 0, -1]):
+        F = axis_frame(a)
+        np.testing.assert_allclose(F.T @ F, np.eye(3), atol=1e-12)
+        assert np.isclose(np.linalg.det(F), 1.0)
+        np.testing.assert_allclose(F[:, 0], np.asarray(a) / np.linalg.norm(a))
+        assert abs(F[2, 1]) < 1e-12  # "side" is horizontal
+    np.testing.assert_allclose(axis_frame([1, 0, 0]), np.eye(3), atol=1e-12)
+    with pytest.raises(InvalidInputError, match="non-zero"):
+        axis_frame([0, 0, 0])
+
+
+def test_axis_coordinates_values() -> None:
+    robot = get_robot("panda")
+    x = robot.home
+    p = robot.frame_pose(x, TIP["panda"])[0]
+    origin = p - np.array([0.3, -0.02, 0.05])  # along x: 0.3, side (+y): −0.02, up: 0.05
+    feat = AxisCoordinates(TIP["panda"], origin, [2.0, 0.0, 0.0])
+    val, _ = evaluate(robot, feat, np.tile(x, (K_ROWS, 1)), {})
+    np.testing.assert_allclose(val[0], [0.3, -0.02, 0.05], atol=1e-12)
+    sub = AxisCoordinates(TIP["panda"], "o", "a", components=("up", "along"), target=[0.05, 0.1])
+    val, _ = evaluate(robot, sub, np.tile(x, (K_ROWS, 1)), {"o": origin, "a": np.eye(3)[0]})
+    np.testing.assert_allclose(val[0], [0.0, 0.2], atol=1e-12)
+    assert sub.env_spec() == {"o": (3,), "a": (3,)}
+    with pytest.raises(InvalidInputError, match="components"):
+        AxisCoordinates(TIP["panda"], "o", "a", components=("along", "along"))
+    with pytest.raises(InvalidInputError, match="components"):
+        AxisCoordinates(TIP["panda"], "o", "a", components=("sideways",))
+
+
+def test_box_clearance_values() -> None:
+    robot = get_robot("panda")
+    x = robot.home
+    p = robot.frame_pose(x, TIP["panda"])[0]
+    half = np.array([0.1, 0.1, 0.1])
+    feat = BoxClearance([(TIP["panda"], 0.01)], "c", np.eye(3), half, margin=0.002)
+
+    def g(center: np.ndarray) -> float:
+        val, _ = evaluate(robot, feat, np.tile(x, (K_ROWS, 1)), {"c": center})
+        return float(val[0, 0])
+
+    # 0.05 beyond the −x face: g = 0.012 − 0.05
+    assert np.isclose(g(p + np.array([0.15, 0.0, 0.0])), 0.012 - 0.05)
+    # beyond an edge by (0.03, 0.04): distance 0.05
+    assert np.isclose(g(p - np.array([0.13, 0.14, 0.0])), 0.012 - 0.05)
+    # inside, 0.03 from the nearest face
+    assert np.isclose(g(p + np.array([0.07, 0.0, 0.0])), 0.012 + 0.03)
+    assert feat.env_spec() == {"c": (3,)}
+    json.dumps(feat.describe())
+    json.dumps(AxisCoordinates(TIP["panda"], "o", [1, 0, 0]).describe())
+    with pytest.raises(InvalidInputError, match="half_extents"):
+        BoxClearance([(TIP["panda"], 0.01)], "c", np.eye(3), [0.1, 0.0, 0.1])
+    with pytest.raises(InvalidInputError, match="at least one"):
+        BoxClearance([], "c", np.eye(3), half)
+    with pytest.raises(InvalidInputError, match="≥ 0"):
+        BoxClearance([(TIP["panda"], -0.01)], "c", np.eye(3), half)

@@ -1,0 +1,133 @@
+"""The drawer scene (paper §5.2) and the simulated teacher, reduced: T = 25."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ikkt.errors import InvalidInputError
+from ikkt.features.contact import axis_frame
+from ikkt.robots import pr2_right_arm
+from ikkt.tasks import drawer as dw
+from ikkt.tasks import teacher as tc
+
+T = 25
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return dw.drawer_problem(T=T)
+
+
+@pytest.fixture(scope="module")
+def demos(problem):
+    train = [d for d in dw.default_drawers() if d.name in dw.TRAIN]
+    return dw.teacher_demos(problem, train)
+
+
+def test_minimum_jerk_profile() -> None:
+    u = np.linspace(0, 1, 101)
+    s = tc.minimum_jerk(u)
+    assert s[0] == 0 and s[-1] == 1 and np.isclose(s[50], 0.5)
+    assert np.all(np.diff(s) >= 0)
+    ds = np.gradient(s, u)
+    assert abs(ds[0]) < 1e-3 and abs(ds[-1]) < 1e-3  # starts and ends at rest
+
+
+def test_task_path_passes_waypoints_at_rest() -> None:
+    R1 = axis_frame([0, 1, 0])
+    wps = [tc.Waypoint(4.5, (0.5, 0.0, 0.8), tuple(map(tuple, R1))), tc.Waypoint(10, (0.6, 0, 0.8))]
+    pos, rot = tc.task_path(np.array([0.4, 0.1, 0.7]), np.eye(3), wps, 12)
+    assert pos.shape == (12, 3) and rot.shape == (12, 3, 3)
+    np.testing.assert_allclose(pos[9], [0.6, 0, 0.8])
+    np.testing.assert_allclose(pos[10:], np.tile([0.6, 0, 0.8], (2, 1)))
+    np.testing.assert_allclose(rot[-1], R1, atol=1e-12)
+    with pytest.raises(InvalidInputError, match="increase"):
+        tc.task_path(
+            np.zeros(3), np.eye(3), [tc.Waypoint(5, (0, 0, 0)), tc.Waypoint(3, (0, 0, 0))], 8
+        )
+
+
+def test_ik_reaches_a_pose() -> None:
+    robot = pr2_right_arm()
+    target = np.array([0.65, -0.3, 0.75])
+    ik = tc.solve_ik(robot, dw.HAND, target, np.eye(3), x0=np.array(dw.READY))
+    assert ik.converged
+    p, R = robot.frame_pose(ik.x, dw.HAND)
+    np.testing.assert_allclose(p, target, atol=1e-5)
+    np.testing.assert_allclose(R, np.eye(3), atol=1e-4)
+    lo, hi = robot.lower, robot.upper
+    assert np.all(ik.x >= lo) and np.all(ik.x <= hi)
+
+
+def test_smooth_noise_statistics() -> None:
+    rng = np.random.default_rng(0)
+    n = tc.smooth_noise((4000, 3), 2e-3, 3.0, rng)
+    assert np.allclose(n.std(axis=0), 2e-3, rtol=0.15)
+    white = tc.smooth_noise((4000, 3), 2e-3, 0.0, rng)
+    # smoothing removes most of the high-frequency content
+    assert np.std(np.diff(n, axis=0)) < 0.3 * np.std(np.diff(white, axis=0))
+    assert not tc.smooth_noise((5, 2), 0.0, 3.0, rng).any()
+
+
+def test_problem_structure(problem) -> None:
+    assert problem.parameters == dw.PARAMETERS
+    assert dw.contact_time(problem) == (3 * T) // 5
+    np.testing.assert_allclose(problem.x0, dw.READY)
+    kinds = {t.name: t.kind for t in problem.terms}
+    assert kinds["touch"] == "eq"
+    assert {kinds[k] for k in ("shelf", "drawer_clear", "joint_limits")} == {"ineq"}
+    with pytest.raises(InvalidInputError, match="contact time"):
+        dw.drawer_problem(T=10, C=1)
+
+
+def test_teacher_demonstrations_close_the_drawers(problem, demos) -> None:
+    for d in demos:
+        assert d.metadata["generator"].startswith("ikkt.tasks.teacher")
+        assert d.metadata["max_tracking_error_m"] < 1e-5
+        m = dw.evaluate_drawer(problem, d.x, d.y)
+        assert m["closed"] and m["max_axis_deviation_m"] < 5e-3
+        assert m["joint_limits_ok"]
+        # the hand passes the drawer front at C (up to the noise)
+        rep = d.validate(problem, tol=2e-3)
+        assert rep.ok, rep.summary()
+
+
+def test_evaluate_drawer_detects_a_failure(problem, demos) -> None:
+    d = demos[0]
+    still = np.tile(problem.x0, (problem.T, 1))  # never moves: not closed, far off the axis
+    m = dw.evaluate_drawer(problem, still, d.y)
+    assert not m["closed"] and m["final_error_m"] > 0.05
+    assert not dw._success({**m, "converged": True})
+
+
+def test_reproduce_quick_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "drawer.json"
+    figs = tmp_path / "figs"
+    rc = dw.main(["--quick", "--json", str(out), "--plots", str(figs)])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    assert "success: 4/4 drawers" in text
+    r = json.loads(out.read_text())
+    assert set(r["theta_learned"]) == set(dw.PARAMETERS)
+    assert abs(sum(r["theta_learned"].values()) - 1) < 1e-9
+    assert r["success_count"] == 4
+    names = [row["name"] for row in r["drawers"]]
+    assert names == [d.name for d in dw.default_drawers()]
+    assert sum(row["train"] for row in r["drawers"]) == 2
+    for row in r["drawers"]:
+        for key in (
+            "name",
+            "train",
+            "closed",
+            "final_error_m",
+            "max_axis_deviation_m",
+            "max_violation",
+        ):
+            assert key in row
+        assert row["success"] and row["max_violation"] <= dw.VIOLATION_TOL
+    for path in r["plots"].values():
+        assert Path(path).read_bytes()[:4] == b"\x89PNG"
