@@ -7,6 +7,7 @@ learning cost weights from demonstrations (:class:`Demonstration`, :func:`learn`
 from __future__ import annotations
 
 from . import features, robots
+from .demos import Demonstration, ValidationReport, load_demonstrations
 from .errors import (
     DemonstrationError,
     IkktError,
@@ -19,7 +20,6 @@ from .errors import (
     UnknownNameError,
     UnknownParameterError,
 )
-from .demos import Demonstration, ValidationReport, load_demonstrations
 from .learn import LearnedModel, LearnOptions, LearnResult, learn
 from .optimize import OptimizerOptions, Solution, optimize
 from .problem import Evaluation, MotionProblem, Structure, Term
