@@ -11,6 +11,7 @@ import pytest
 from ikkt.errors import InvalidInputError
 from ikkt.learn import learn
 from ikkt.optimize import optimize
+from ikkt.refine import refine_theta, trajectory_sensitivity
 from ikkt.tasks import box_slide as bs
 
 T = 20
@@ -84,7 +85,7 @@ def test_noise_free_inverse_kkt_recovers_theta(problem, demos) -> None:
 def test_sensitivity_matches_finite_differences(problem, demos) -> None:
     demo_list, sols = demos
     sol, y = sols[1], demo_list[1].y
-    S = bs.trajectory_sensitivity(problem, sol, y)
+    S = trajectory_sensitivity(problem, sol, y)
     theta = problem.theta_vector(sol.theta)
     for name in ("transition", "rot F", "contact"):
         j = problem.parameters.index(name)
@@ -103,7 +104,7 @@ def test_refine_recovers_theta_from_a_wrong_start(problem, demos) -> None:
     demo_list, _ = demos
     free = [k for k in problem.parameters if k != "pos C"]
     start = {k: 1.0 for k in problem.parameters}
-    ref = bs.refine_theta(problem, demo_list[:2], start, free=free)
+    ref = refine_theta(problem, demo_list[:2], start, free=free)
     assert ref.converged
     assert ref.rms < 1e-6
     assert bs.max_relative_error(ref.theta, bs.THETA_TRUE, free) <= 1e-4

@@ -611,3 +611,23 @@ def test_benchmark_quick_runs_and_reports() -> None:
         assert row["max_rel_error"] < 1e-6
     assert out["forward_iteration_s"] > 0
     json.dumps(out)
+
+
+def test_ridge_picks_the_minimum_norm_point_of_a_flat_set() -> None:
+    """Twins share their weight evenly under a ridge; identifiable ratios barely move."""
+    pb = synthetic_problem(2, n_params=5)
+    pb.add_cost(JointVelocity(pb.robot), "all", param="vel_twin_a", weight=0.1)
+    pb.add_cost(JointVelocity(pb.robot), "all", param="vel_twin_b", weight=0.1)
+    rng = np.random.default_rng(5)
+    theta = random_theta(pb, rng)
+    demos, _ = make_demos(pb, theta, environments(pb, rng, 4))
+    plain = learn(pb, demos)
+    ridged = learn(pb, demos, LearnOptions(ridge=1e-6))
+    assert ridged.theta["vel_twin_a"] == pytest.approx(ridged.theta["vel_twin_b"], rel=1e-3)
+    for name in plain.theta_identifiable():
+        assert ridged.theta[name] / ridged.theta["vel_twin_a"] == pytest.approx(
+            plain.theta[name] / (0.5 * (plain.theta["vel_twin_a"] + plain.theta["vel_twin_b"])),
+            rel=1e-2,
+        )
+    with pytest.raises(ikkt.InvalidInputError, match="ridge"):
+        learn(pb, demos, LearnOptions(ridge=-1.0))

@@ -91,6 +91,15 @@ class LearnOptions:
             demonstration: ``"error"`` (default, :class:`LearningError`) or ``"report"``
             (left out of the fit and named unidentifiable).
         exclude: parameter names held at θ = 0 and not learned.
+        ridge: ``ρ`` of ``min θᵀ(Q + ρI)θ`` (``"simplex"`` and the start of ``"sphere"``),
+            relative to the mean diagonal of ``Q`` over the fitted parameters (``ρ =
+            ridge·tr(Q)/p``). 0 (default) is the paper's problem. On demonstrations that no θ
+            makes optimal (a human's or another generator's), ``θᵀQθ`` is nearly flat over the
+            features they satisfy and the plain QP returns an arbitrary vertex of that flat
+            set (often one feature); a small ridge (1e-4) picks its minimum-norm point instead,
+            spreading the weight over those features, while features the demonstrations
+            contradict (``Q_jj ≫ ρ``) still get little. It biases exact recoveries by
+            ``O(ridge)``, so leave it 0 for optimal demonstrations.
         newton_max_iterations: projected Newton iterations per start (``"sphere"``).
         newton_tol: projected-gradient tolerance of projected Newton (``"sphere"``).
     """
@@ -105,6 +114,7 @@ class LearnOptions:
     component_tol: float = 0.3
     zero_features: Literal["error", "report"] = "error"
     exclude: tuple[str, ...] = ()
+    ridge: float = 0.0
     newton_max_iterations: int = 200
     newton_tol: float = 1e-12
 
@@ -128,7 +138,7 @@ class LearnOptions:
                 "LearnOptions.zero_features must be 'error' or 'report', "
                 f"got {self.zero_features!r}"
             )
-        for name in ("active_tol", "rank_tol", "excitation_tol", "identifiability_tol"):
+        for name in ("active_tol", "rank_tol", "excitation_tol", "identifiability_tol", "ridge"):
             v = float(getattr(self, name))
             if not np.isfinite(v) or v < 0:
                 raise InvalidInputError(f"LearnOptions.{name} must be finite and ≥ 0, got {v}")
@@ -933,7 +943,11 @@ def learn(
     if opt.method == "joint":
         th_f, lam_joint = _solve_joint(systems, fit_idx)
     else:
-        th_f = simplex_qp(Rf)
+        Rq = Rf
+        if opt.ridge > 0:
+            rho = opt.ridge * float(np.trace(Qf)) / len(fit)
+            Rq = np.vstack([Rf, np.sqrt(rho) * np.eye(len(fit))])
+        th_f = simplex_qp(Rq)
         if opt.method == "sphere":
             th_s = sphere_qp(
                 Qf, [th_f], max_iterations=opt.newton_max_iterations, tol=opt.newton_tol

@@ -42,7 +42,7 @@ import argparse
 import logging
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -60,7 +60,7 @@ from ..features import (
     JointLimits,
 )
 from ..features.contact import AxisCoordinates, BoxClearance, axis_frame
-from ..learn import LearnOptions, LearnResult, learn, normalised_nnls
+from ..learn import LearnOptions, learn
 from ..optimize import OptimizerOptions, Solution, optimize
 from ..problem import MotionProblem
 from ..robot import Robot
@@ -403,36 +403,6 @@ def _success(m: Mapping[str, Any]) -> bool:
     )
 
 
-def ridge_theta(result: LearnResult, ridge: float = RIDGE) -> dict[str, float]:
-    """The minimum-norm-regularised inverse KKT QP: ``min θᵀQθ + ρ‖θ‖²``, ``θ ≥ 0, Σθ = 1``.
-
-    On demonstrations that no θ makes optimal (a human's, or :mod:`ikkt.tasks.teacher`'s), the
-    KKT loss ``θᵀQθ`` is nearly flat over the features the demonstrations satisfy (here the
-    hand poses at ``C`` and ``T``, the rest at ``T`` and the axis): the identifiability report
-    names them. The plain simplex QP then returns an arbitrary vertex of that flat set, often a
-    single feature, and the learned problem is degenerate. The ridge ``ρ = ridge·tr(Q)/p``
-    picks the minimum-norm point instead: the weight is spread evenly over the features whose
-    unexplained gradient ``Q_jj`` is small against ``ρ``, and features the demonstrations
-    contradict (``Q_jj ≫ ρ``) get little.
-
-    Args:
-        result: inverse KKT on the demonstrations (its ``Q`` is used).
-        ridge: ``ρ`` relative to the mean diagonal of ``Q``.
-
-    Returns:
-        θ by name, ``Σθ = 1``.
-    """
-    Q = 0.5 * (result.Q + result.Q.T)
-    p = Q.shape[0]
-    w, V = np.linalg.eigh(Q)
-    R = np.sqrt(np.maximum(w, 0.0))[:, None] * V.T
-    rho = float(ridge) * float(np.trace(Q)) / p
-    theta = normalised_nnls(np.vstack([R, np.sqrt(rho) * np.eye(p)]), np.ones(p))
-    theta = np.maximum(theta, 0.0)
-    theta /= theta.sum()
-    return dict(zip(result.parameters, map(float, theta), strict=True))
-
-
 # ============================================================================ the experiment
 def reproduce(
     quick: bool = False,
@@ -448,7 +418,7 @@ def reproduce(
         plots_dir: folder for the PNG figures (``None``: no plots).
         noise_sigma: the teacher's noise [rad].
         seed: random seed of the noise.
-        ridge: relative ridge of :func:`ridge_theta` (the θ used for the drawers).
+        ridge: :attr:`ikkt.learn.LearnOptions.ridge` of the θ used for the drawers.
 
     Returns:
         The JSON-friendly result: ``theta_learned`` (by name), ``identifiable``, ``drawers``
@@ -463,11 +433,13 @@ def reproduce(
     train = [d for d in drawers if d.name in TRAIN]
     demos = teacher_demos(problem, train, noise_sigma=noise_sigma, seed=seed)
     t0 = time.perf_counter()
-    res = learn(problem, demos, LearnOptions(zero_features="report", active_tol=1e-3))
-    theta = ridge_theta(res, ridge)
+    opts = LearnOptions(zero_features="report", active_tol=1e-3, ridge=ridge)
+    res = learn(problem, demos, opts)
+    theta = dict(res.theta)
     learn_seconds = time.perf_counter() - t0
+    plain = learn(problem, demos, replace(opts, ridge=0.0))
     rows, sols = _solve_all(problem, drawers, theta)
-    rows_plain, _ = _solve_all(problem, drawers, dict(res.theta))
+    rows_plain, _ = _solve_all(problem, drawers, dict(plain.theta))
     demo_checks = [{"name": d.name, **evaluate_drawer(problem, d.x, d.y)} for d in demos]
     out: dict[str, Any] = {
         "experiment": "drawer",
@@ -488,7 +460,7 @@ def reproduce(
         "drawers": rows,
         "success_count": int(sum(r["success"] for r in rows)),
         "ridge": ridge,
-        "theta_simplex": dict(res.theta),
+        "theta_simplex": dict(plain.theta),
         "drawers_simplex": rows_plain,
         "success_count_simplex": int(sum(r["success"] for r in rows_plain)),
     }
