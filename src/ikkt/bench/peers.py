@@ -1,0 +1,1009 @@
+"""Peer comparisons: ikkt against KOMO (rai's ``robotic`` 0.4.2), SciPy and generic learners.
+
+Run ``python benchmarks/bench_peers.py [--json PATH] [--quick]`` (or ``ikkt bench peers``). Returns
+and writes a JSON list of rows::
+
+    {"benchmark", "task", "T", "tool", "median_s", "runs", "ratio_to_ikkt",
+     "solution_max_diff", "param_rel_error", ...extra diagnostics}
+
+``ratio_to_ikkt`` = the tool's median wall time / ikkt's median on the same benchmark, task
+and ``T`` (both timed alternately, A B A B, after one untimed warm-up run of each).
+
+Forward benchmarks (task ``panda_reach``: :func:`ikkt.tasks.reach.reach_problem`):
+
+* ``forward-komo``: the same problem built in KOMO (:func:`komo_reach`) and solved with
+  ``ry.NLP_Solver`` at ``stopTolerance = 1e-8`` (:data:`KOMO_TOL`), ikkt at its default
+  :class:`~ikkt.OptimizerOptions`. ``forward-komo-default-tol``: KOMO at its default
+  ``stopTolerance = 1e-2`` (full run only). ``solution_max_diff`` is ``max |x_tool − x_ikkt|``
+  [rad] over all joints and times.
+* ``forward-scipy``: the same ikkt problem through ``scipy.optimize.minimize(method="SLSQP")``
+  with ikkt's own feature values and Jacobians (:func:`solve_slsqp`).
+
+Inverse benchmark (task ``panda_reach_3param``: :func:`inverse_problem`, exact optimal
+demonstrations at a known θ*):
+
+* ``ikkt``: :func:`ikkt.learn.learn` (simplex QP);
+* ``kkt-gd``: projected Adam on the same KKT residual ``Σ_d ‖2M_dθ + J_dᵀλ_d‖²`` over θ (on
+  the simplex) and λ (≥ 0 on inequalities) jointly (:func:`learn_kkt_gd`);
+* ``cma-es``: bilevel CMA-ES (``cma``) over θ = softmax(z) with ``ikkt.optimize`` inside
+  (warm-started from each demonstration), minimising the mean squared joint distance to the
+  demonstrations (:func:`learn_cma`).
+
+  ``param_rel_error`` is ``max_j |θ̂_j − θ*_j| / θ*_j`` (both normalised to ``Σθ = 1``);
+  ``solution_max_diff`` is ``max_j |θ̂_j − θ̂_ikkt,j|``.
+
+KOMO and CMA-ES are optional: ``pip install -e '.[bench]'`` and, for ``robotic``, the system
+LAPACK (``apt-get install -y liblapack3``). See docs/peers.md for the alignment and results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import math
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from ..errors import IkktError
+
+Array = NDArray[np.float64]
+
+#: KOMO's stopTolerance for the main comparison (its default 1e-2 stops far from the optimum)
+KOMO_TOL = 1e-8
+KOMO_DEFAULT_TOL = 1e-2
+#: forward rows report ``same_solution`` when ``max |x_tool − x_ikkt| ≤`` this [rad]
+SAME_SOLUTION_TOL = 1e-3
+INSTALL_HINT = (
+    "install the benchmark extras with `pip install -e '.[bench]'` (robotic==0.4.2, cma, lxml) "
+    "and the system LAPACK that robotic links against with `apt-get install -y liblapack3`"
+)
+ROW_KEYS = (
+    "benchmark",
+    "task",
+    "T",
+    "tool",
+    "median_s",
+    "runs",
+    "ratio_to_ikkt",
+    "solution_max_diff",
+    "param_rel_error",
+)
+
+
+class PeerDependencyError(IkktError, ImportError):
+    """An optional peer package (robotic, lxml, cma) is missing or cannot be loaded."""
+
+
+def _import_robotic() -> Any:
+    try:
+        import robotic as ry  # type: ignore[import-not-found]
+        from robotic.tools import urdf_io  # type: ignore[import-not-found]  # noqa: F401
+    except (ImportError, OSError) as exc:
+        raise PeerDependencyError(
+            f"the KOMO comparison needs rai's `robotic` package and `lxml` ({exc}); " + INSTALL_HINT
+        ) from exc
+    return ry
+
+
+def _import_cma() -> Any:
+    try:
+        import cma  # type: ignore[import-not-found]
+    except ImportError as exc:
+        raise PeerDependencyError(
+            f"the CMA-ES comparison needs the `cma` package ({exc}); " + INSTALL_HINT
+        ) from exc
+    return cma
+
+
+# ============================================================================ KOMO: the robot
+def komo_panda_config() -> Any:
+    """example-robot-data's ``panda.urdf`` loaded into a rai ``ry.Config``.
+
+    Loaded with rai's own importer (``robotic.tools.urdf_io.URDFLoader``) after removing the
+    ``visual``/``collision`` elements (meshes are irrelevant for kinematics and would need
+    ``package://`` resolution) and turning the two finger joints into fixed joints (ikkt's
+    :func:`ikkt.robots.panda` locks them at 0). The joint state is left at 0; set it with
+    ``C.setJointState``.
+    """
+    ry = _import_robotic()
+    from lxml import etree  # type: ignore[import-not-found]
+    from robotic.tools.urdf_io import URDFLoader  # type: ignore[import-not-found]
+
+    from ..robots import robots_dir
+
+    src = robots_dir() / "panda_description" / "urdf" / "panda.urdf"
+    tree = etree.parse(str(src))
+    root = tree.getroot()
+    for link in root.findall("link"):
+        for tag in ("visual", "collision"):
+            for e in link.findall(tag):
+                link.remove(e)
+    for j in root.findall("joint"):
+        if j.attrib.get("name", "").startswith("panda_finger_joint"):
+            j.attrib["type"] = "fixed"
+            for tag in ("limit", "axis", "mimic", "safety_controller", "dynamics"):
+                for e in j.findall(tag):
+                    j.remove(e)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "panda.urdf")
+        tree.write(path)
+        with contextlib.redirect_stdout(io.StringIO()):  # the loader prints link/joint lists
+            loader = URDFLoader(path, visualsOnly=True)
+    C = loader.C
+    assert isinstance(C, ry.Config)
+    return C
+
+
+# ============================================================================ KOMO: the problem
+@dataclass
+class KomoProblem:
+    """A KOMO built from an ikkt problem (see :func:`komo_reach`).
+
+    Attributes:
+        komo: the ``ry.KOMO``.
+        config: the ``ry.Config`` it was built from (keep it alive with the KOMO).
+        rows: per ikkt term name, ``(nt, dim)`` indices of the matching rows of
+            ``komo.nlp().evaluate(x)`` (joint limits have none: KOMO uses box bounds).
+        cost_scale: per cost term, the factor with ``φ_komo = cost_scale · φ_ikkt``.
+        types: ``(rows,)`` the NLP row types as strings (``"sos"``, ``"eq"``, ``"ineq"``).
+    """
+
+    komo: Any
+    config: Any
+    rows: dict[str, NDArray[np.intp]]
+    cost_scale: dict[str, float]
+    types: NDArray[np.str_] = field(default_factory=lambda: np.zeros(0, dtype=str))
+
+
+def _times(pb: Any, term: Any) -> list[list[float]]:
+    """KOMO time arguments covering exactly ``term.times`` (1..T ↔ slices 0..T−1 ↔ t/T)."""
+    T = pb.T
+    ts = term.times
+    if ts.size == T:
+        return [[]]  # all slices
+    out: list[list[float]] = []
+    start = prev = int(ts[0])
+    for t in [*map(int, ts[1:]), None]:
+        if t is not None and t == prev + 1:
+            prev = t
+            continue
+        out.append([start / T] if start == prev else [start / T, prev / T])
+        if t is not None:
+            start = prev = t
+    return out
+
+
+def _resolve(target: Any, y: Mapping[str, Any]) -> Array:
+    if target.name is not None:
+        return np.asarray(y[target.name], dtype=float)
+    return np.asarray(target.const, dtype=float)
+
+
+def komo_reach(
+    pb: Any,
+    y: Mapping[str, Any],
+    theta: Mapping[str, float] | None = None,
+    config: Any = None,
+) -> KomoProblem:
+    """The ikkt problem ``pb`` (the reach task's terms) in KOMO, with the same objective.
+
+    Supported terms (the ones of :func:`ikkt.tasks.reach.reach_problem`), translated as:
+
+    * cost ``JointAcceleration`` (all joints, target 0) with weight ``w = θ·s`` →
+      ``addObjective(times, FS.qItself, [], OT.sos, scale, order=2)`` with
+      ``scale = √w · τ_K²/τ²``, ``τ_K = 1/T`` being KOMO's step with one phase of ``T``
+      slices (KOMO divides by ``τ_K²``; ikkt by ``τ² = (duration/T)²``). Not
+      ``addControlObjective``, which multiplies by an extra ``√τ_K``.
+    * eq ``FramePosition`` (no offset) → ``FS.position`` with the same target, scale 1.
+    * ineq ``SphereDistance`` (robot spheres vs a world sphere) → one sphere shape per robot
+      sphere attached to the same link frame (same radius and offset), an obstacle sphere at
+      ``y[center]`` with ``radius_b``, and ``FS.negDistance`` between each pair, target
+      ``−margin``: KOMO's row is ``−(‖c_a − c_b‖ − r_a − r_b) + margin``, exactly ikkt's ``g``.
+    * ineq ``JointLimits`` (margin 0) → KOMO's box bounds (the same URDF limits).
+
+    Time ``t ∈ 1..T`` is KOMO slice ``t − 1`` (``times = [t/T]``); KOMO's prefix is the joint
+    state of the config, set to ``pb.x0`` (ikkt's prefix is ``x0`` repeated: at rest).
+
+    Raises:
+        NotImplementedError: a term this translation does not cover.
+    """
+    ry = _import_robotic()
+    from ..features import FramePosition, JointAcceleration, JointLimits, SphereDistance
+
+    C = config if config is not None else komo_panda_config()
+    if tuple(C.getJointNames()) != tuple(pb.robot.joint_names):
+        raise NotImplementedError(
+            f"rai's joints {C.getJointNames()} differ from ikkt's {pb.robot.joint_names}"
+        )
+    if pb.order != 2 or not np.allclose(pb.prefix, pb.prefix[-1]):
+        raise NotImplementedError("only order-2 problems starting at rest are translated")
+    C.setJointState(pb.x0)
+    T, tau = pb.T, pb.tau
+    tau_k = 1.0 / T
+    w = pb.weights(theta)
+    # sphere shapes first (KOMO copies the configuration when it is constructed)
+    sphere_names: dict[str, list[tuple[str, str]]] = {}
+    for term in pb.terms:
+        f = term.feature
+        if term.kind == "ineq" and isinstance(f, SphereDistance):
+            if f.other is not None or f.center is None:
+                raise NotImplementedError("SphereDistance between two robot frames")
+            ob = C.addFrame(f"peers_{term.name}_b")
+            ob.setShape(ry.ST.sphere, [f.radius_b])
+            ob.setPosition(_resolve(f.center, y).tolist())
+            ob.setContact(1)
+            pairs = []
+            for k, (fr, r, off) in enumerate(
+                zip(f.sphere_frames, f.radii, f.sphere_offsets, strict=True)
+            ):
+                sa = C.addFrame(f"peers_{term.name}_a{k}", fr)
+                sa.setShape(ry.ST.sphere, [float(r)])
+                if off is not None:
+                    sa.setRelativePosition(np.asarray(off).tolist())
+                sa.setContact(1)
+                pairs.append((f"peers_{term.name}_a{k}", f"peers_{term.name}_b"))
+            sphere_names[term.name] = pairs
+    komo = ry.KOMO(C, 1.0, T, 2, False)
+    rows: dict[str, NDArray[np.intp]] = {}
+    cost_scale: dict[str, float] = {}
+    counters = {"sos": 0, "eq": 0, "ineq": 0}
+    blocks: list[tuple[str, str, Any]] = []  # (kind, term name, row-index array)
+    w_off = 0
+    for term in pb.terms:
+        f = term.feature
+        nt = term.times.size
+        if term.kind == "cost":
+            wt = w[w_off : w_off + term.rows]
+            w_off += term.rows
+            if not (
+                isinstance(f, JointAcceleration)
+                and f.target.name is None
+                and not np.any(f.target.const)
+                and f.dim == pb.n
+            ):
+                raise NotImplementedError(f"cost term {term.name!r} ({type(f).__name__})")
+            if not np.allclose(wt, wt[0]):
+                raise NotImplementedError("non-uniform cost weights")
+            scale = math.sqrt(float(wt[0])) * tau_k**2 / tau**2
+            for times in _times(pb, term):
+                komo.addObjective(times, ry.FS.qItself, [], ry.OT.sos, [scale], order=2)
+            cost_scale[term.name] = math.sqrt(float(wt[0]))  # φ_komo = √w · φ_ikkt
+            idx = counters["sos"] + np.arange(nt * f.dim).reshape(nt, f.dim)
+            counters["sos"] += nt * f.dim
+            blocks.append(("sos", term.name, idx))
+        elif term.kind == "eq" and isinstance(f, FramePosition) and f.offset is None:
+            for times in _times(pb, term):
+                komo.addObjective(
+                    times, ry.FS.position, [f.frame], ry.OT.eq, [1.0], _resolve(f.target, y)
+                )
+            idx = counters["eq"] + np.arange(nt * 3).reshape(nt, 3)
+            counters["eq"] += nt * 3
+            blocks.append(("eq", term.name, idx))
+        elif term.kind == "ineq" and isinstance(f, SphereDistance):
+            idx = np.empty((nt, f.dim), dtype=np.intp)
+            for k, (a, b) in enumerate(sphere_names[term.name]):
+                for times in _times(pb, term):
+                    komo.addObjective(
+                        times, ry.FS.negDistance, [a, b], ry.OT.ineq, [1.0], [-f.margin]
+                    )
+                idx[:, k] = counters["ineq"] + np.arange(nt)  # one objective per sphere
+                counters["ineq"] += nt
+            blocks.append(("ineq", term.name, idx))
+        elif term.kind == "ineq" and isinstance(f, JointLimits):
+            if f.margin != 0.0 or term.times.size != T or f.dim != 2 * pb.n:
+                raise NotImplementedError("joint limits with a margin or on some joints/times")
+            lim = np.asarray(C.getJointLimits())
+            if not (
+                np.allclose(lim[0], pb.robot.lower, atol=1e-12)
+                and np.allclose(lim[1], pb.robot.upper, atol=1e-12)
+            ):
+                raise NotImplementedError("rai's joint limits differ from ikkt's")
+        else:
+            raise NotImplementedError(f"term {term.name!r}: {term.kind} {type(f).__name__}")
+    types = np.array([str(t).split(".")[-1] for t in komo.nlp().getTypes()])
+    # KOMO orders rows by objective, then time, then feature dimension: map per kind
+    pos = {k: np.flatnonzero(types == k) for k in ("sos", "eq", "ineq")}
+    for kind, name, idx in blocks:
+        if idx.size and idx.max() >= pos[kind].size:
+            raise RuntimeError(f"KOMO has fewer {kind} rows than expected")
+        rows[name] = pos[kind][idx]
+    for kind in pos:
+        if pos[kind].size != counters[kind]:
+            raise RuntimeError(
+                f"KOMO has {pos[kind].size} {kind} rows, the translation expected {counters[kind]}"
+            )
+    return KomoProblem(komo, C, rows, cost_scale, types)
+
+
+def _komo_eval(kp: KomoProblem, x: Array) -> tuple[Array, sp.csr_matrix]:
+    phi, J = kp.komo.nlp().evaluate(np.ascontiguousarray(x, dtype=float).ravel())
+    phi = np.asarray(phi, dtype=float)
+    J = np.asarray(J, dtype=float)  # (nnz, 3) triplets (row, col, value)
+    jac = sp.csr_matrix(
+        (J[:, 2], (J[:, 0].astype(np.intp), J[:, 1].astype(np.intp))),
+        shape=(phi.size, x.size),
+    )
+    return phi, jac
+
+
+def komo_cost(kp: KomoProblem, x: Array) -> float:
+    """KOMO's own objective (sum of squared ``sos`` rows) at trajectory ``x``."""
+    phi, _ = _komo_eval(kp, x)
+    s = phi[kp.types == "sos"]
+    return float(s @ s)
+
+
+def komo_alignment(pb: Any, y: Mapping[str, Any], kp: KomoProblem, x: Array) -> dict[str, float]:
+    """Largest differences between ikkt's and KOMO's rows and Jacobians at trajectory ``x``.
+
+    Cost rows are compared as ``cost_scale · φ_ikkt`` (KOMO's rows of the same objective).
+    """
+    ev = pb.evaluate(x, y)
+    phi, jac = _komo_eval(kp, x)
+    size, first = pb.extended_size, pb.prefix_len * pb.n
+    dv = dj = 0.0
+    for te in ev.terms:
+        name = te.term.name
+        if name not in kp.rows:
+            continue
+        s = kp.cost_scale.get(name, 1.0)
+        idx = kp.rows[name].ravel()
+        dv = max(dv, float(np.max(np.abs(phi[idx] - s * te.value.ravel()))))
+        ji = te.blocks.to_sparse(size, first) * s
+        dj = max(dj, float(abs(jac[idx] - ji).max()))
+    return {"alignment_value_diff": dv, "alignment_jacobian_diff": dj}
+
+
+@dataclass
+class KomoResult:
+    x: Array
+    multipliers: dict[str, Array]
+    seconds: float
+    evals: int
+    feasible: bool
+
+
+def solve_komo(kp: KomoProblem, init: Array, tol: float = KOMO_TOL) -> KomoResult:
+    """Solve with ``ry.NLP_Solver`` (rai's default method) from ``init``; duals per term."""
+    ry = _import_robotic()
+    t0 = time.perf_counter()
+    solver = ry.NLP_Solver(kp.komo.nlp(), verbose=0)
+    solver.setOptions(stopTolerance=tol)
+    solver.setInitialization(np.ascontiguousarray(init, dtype=float).ravel())
+    ret = solver.solve()
+    dt = time.perf_counter() - t0
+    x = np.asarray(ret.x, dtype=float).reshape(init.shape)
+    dual = np.asarray(solver.dual, dtype=float)
+    mult = {name: dual[idx] for name, idx in kp.rows.items() if kp.types[idx.flat[0]] != "sos"}
+    return KomoResult(x, mult, dt, int(ret.evals), bool(ret.feasible))
+
+
+# ============================================================================ KKT measures
+def kkt_measures(
+    pb: Any,
+    y: Mapping[str, Any],
+    x: Array,
+    multipliers: Mapping[str, Array],
+    theta: Mapping[str, float] | None = None,
+) -> dict[str, float]:
+    """Violation and KKT residual of ``x`` with the given multipliers, the same for all tools.
+
+    ``∇L = ∇f + Σ J_hᵀκ + Σ J_gᵀλ`` over the terms with multipliers; a joint-limit term without
+    multipliers (KOMO's box bounds) is handled as bounds: components of ``∇L`` at an active
+    bound (``|x − bound| ≤ 1e-9``) pointing out of the box are dropped (their bound multiplier
+    absorbs them). ``kkt_rel = ‖∇L‖∞ / ‖∇f‖∞``.
+    """
+    from ..features import JointLimits
+
+    ev = pb.evaluate(x, y)
+    size, first = pb.extended_size, pb.prefix_len * pb.n
+    w = pb.weights(theta)
+    phi = ev.values("cost")
+    gf = 2.0 * (ev.jacobian("cost").T @ (w * phi))
+    gl = gf.copy()
+    viol = 0.0
+    bounds = False
+    for te in ev.terms:
+        t = te.term
+        if t.kind == "cost":
+            continue
+        v = te.value
+        viol = max(viol, float(np.max(np.abs(v)) if t.kind == "eq" else max(np.max(v), 0.0)))
+        if t.name in multipliers:
+            gl += te.blocks.to_sparse(size, first).T @ np.asarray(multipliers[t.name]).ravel()
+        elif isinstance(t.feature, JointLimits):
+            bounds = True
+        else:
+            raise KeyError(f"no multipliers for constraint term {t.name!r}")
+    if bounds:
+        xf = np.asarray(x).ravel()
+        lo = np.tile(pb.robot.lower, pb.T)
+        hi = np.tile(pb.robot.upper, pb.T)
+        at_hi = (xf >= hi - 1e-9) & (gl < 0)
+        at_lo = (xf <= lo + 1e-9) & (gl > 0)
+        gl[at_hi | at_lo] = 0.0
+    kkt = float(np.max(np.abs(gl)))
+    gn = float(np.max(np.abs(gf)))
+    return {
+        "max_violation": viol,
+        "kkt_abs": kkt,
+        "kkt_rel": kkt / gn if gn > 0 else kkt,
+        "cost_gradient_norm": gn,
+    }
+
+
+# ============================================================================ SciPy SLSQP
+@dataclass
+class ScipyResult:
+    x: Array
+    seconds: float
+    iterations: int
+    success: bool
+    message: str
+
+
+def solve_slsqp(
+    pb: Any,
+    y: Mapping[str, Any],
+    theta: Mapping[str, float] | None = None,
+    init: Array | None = None,
+    maxiter: int = 2000,
+    ftol: float = 1e-10,
+) -> ScipyResult:
+    """The ikkt problem through ``scipy.optimize.minimize(method="SLSQP")``.
+
+    ``f = Σ wφ²`` with gradient ``2JᵀWΦ`` from ``problem.evaluate`` (cached per ``x``);
+    equality rows as ``eq`` constraints and inequality rows (``g ≤ 0``) as ``−g ≥ 0``; the
+    joint-limit rows (``JointLimits``) are passed as SLSQP's bounds instead (the same feasible
+    set, and SLSQP treats bounds natively). SLSQP needs dense constraint Jacobians.
+    """
+    from scipy.optimize import Bounds, minimize
+
+    from ..features import JointLimits
+
+    env = pb.check_env(y)
+    w = pb.weights(theta)
+    size, first = pb.extended_size, pb.prefix_len * pb.n
+    T, n = pb.T, pb.n
+    for t in pb.terms:
+        if isinstance(t.feature, JointLimits) and (t.feature.margin != 0 or t.times.size != T):
+            raise NotImplementedError("joint limits with margins or on some times")
+    cache: dict[str, Any] = {}
+
+    def ev_at(z: Array) -> Any:
+        key = z.tobytes()
+        if cache.get("key") != key:
+            cache["key"] = key
+            cache["ev"] = pb.evaluate(z.reshape(T, n), env, env_checked=True)
+        return cache["ev"]
+
+    def ineqs(ev: Any) -> list[Any]:
+        return [te for te in ev.of_kind("ineq") if not isinstance(te.term.feature, JointLimits)]
+
+    def fun(z: Array) -> float:
+        p = ev_at(z).values("cost")
+        return float(w @ (p * p))
+
+    def jac(z: Array) -> Array:
+        ev = ev_at(z)
+        return np.asarray(2.0 * (ev.jacobian("cost").T @ (w * ev.values("cost"))))
+
+    def h(z: Array) -> Array:
+        return np.asarray(ev_at(z).values("eq"))
+
+    def hj(z: Array) -> Array:
+        return ev_at(z).jacobian("eq").toarray()
+
+    def c(z: Array) -> Array:
+        parts = [te.value.ravel() for te in ineqs(ev_at(z))]
+        return -np.concatenate(parts) if parts else np.zeros(0)
+
+    def cj(z: Array) -> Array:
+        mats = [te.blocks.to_sparse(size, first) for te in ineqs(ev_at(z))]
+        return -sp.vstack(mats).toarray() if mats else np.zeros((0, z.size))
+
+    cons = []
+    if any(t.kind == "eq" for t in pb.terms):
+        cons.append({"type": "eq", "fun": h, "jac": hj})
+    if any(t.kind == "ineq" and not isinstance(t.feature, JointLimits) for t in pb.terms):
+        cons.append({"type": "ineq", "fun": c, "jac": cj})
+    x0 = (pb.initial_trajectory() if init is None else np.asarray(init)).ravel().astype(float)
+    lo, hi = np.tile(pb.robot.lower, T), np.tile(pb.robot.upper, T)
+    t0 = time.perf_counter()
+    r = minimize(
+        fun,
+        x0,
+        jac=jac,
+        method="SLSQP",
+        bounds=Bounds(lo, hi),
+        constraints=cons,
+        options={"maxiter": maxiter, "ftol": ftol},
+    )
+    dt = time.perf_counter() - t0
+    return ScipyResult(r.x.reshape(T, n), dt, int(r.nit), bool(r.success), str(r.message))
+
+
+# ============================================================================ timing helpers
+def _alternate(fns: Sequence[Callable[[], Any]], runs: int, warmup: bool = True) -> list[Any]:
+    """Call each function ``runs`` times, alternating (A B A B …), after one warm-up each.
+
+    Returns per function ``(times, last_result)``.
+    """
+    if warmup:
+        for f in fns:
+            f()
+    times: list[list[float]] = [[] for _ in fns]
+    last: list[Any] = [None] * len(fns)
+    for _ in range(runs):
+        for i, f in enumerate(fns):
+            t0 = time.perf_counter()
+            last[i] = f()
+            times[i].append(time.perf_counter() - t0)
+    return [(t, r) for t, r in zip(times, last, strict=True)]
+
+
+def _row(
+    benchmark: str,
+    task: str,
+    T: int,
+    tool: str,
+    times: list[float],
+    ikkt_median: float,
+    solution_max_diff: float | None,
+    param_rel_error: float | None = None,
+    **extra: Any,
+) -> dict[str, Any]:
+    med = float(statistics.median(times))
+    row: dict[str, Any] = {
+        "benchmark": benchmark,
+        "task": task,
+        "T": int(T),
+        "tool": tool,
+        "median_s": med,
+        "runs": len(times),
+        "ratio_to_ikkt": med / ikkt_median,
+        "solution_max_diff": None if solution_max_diff is None else float(solution_max_diff),
+        "param_rel_error": None if param_rel_error is None else float(param_rel_error),
+    }
+    for k, v in extra.items():
+        if isinstance(v, (np.floating, np.integer, np.bool_)):
+            v = v.item()
+        if isinstance(v, float) and not math.isfinite(v):
+            v = None
+        row[k] = v
+    return row
+
+
+# ============================================================================ forward benchmarks
+def forward_komo(
+    T: int, runs: int, tol: float = KOMO_TOL, benchmark: str = "forward-komo"
+) -> list[dict[str, Any]]:
+    """ikkt vs KOMO on the reach task at horizon ``T``: two rows."""
+    from ..optimize import optimize
+    from ..tasks.reach import reach_problem
+
+    pb, y = reach_problem(T=T)
+    kp = komo_reach(pb, y)
+    rng = np.random.default_rng(0)
+    x_test = pb.initial_trajectory() + 0.1 * rng.standard_normal((pb.T, pb.n))
+    align = komo_alignment(pb, y, kp, x_test)
+    x0 = pb.initial_trajectory()
+    (t_i, sol), (t_k, kr) = _alternate(
+        [lambda: optimize(pb, None, y), lambda: solve_komo(kp, x0, tol)], runs
+    )
+    med_i = float(statistics.median(t_i))
+    m_i = kkt_measures(pb, y, sol.x, sol.multipliers)
+    m_k = kkt_measures(pb, y, kr.x, kr.multipliers)
+    diff = float(np.max(np.abs(kr.x - sol.x)))
+    task = "panda_reach"
+    common = {"tau": pb.tau, "N": pb.N, **align}
+    return [
+        _row(
+            benchmark,
+            task,
+            T,
+            "ikkt",
+            t_i,
+            med_i,
+            0.0,
+            cost_ikkt=sol.cost,
+            cost_komo=komo_cost(kp, sol.x),
+            converged=sol.converged,
+            iterations=sol.iterations,
+            options="OptimizerOptions() defaults (tol 1e-6)",
+            **m_i,
+            **common,
+        ),
+        _row(
+            benchmark,
+            task,
+            T,
+            "komo",
+            t_k,
+            med_i,
+            diff,
+            cost_ikkt=pb.evaluate(kr.x, y).cost(),
+            cost_komo=komo_cost(kp, kr.x),
+            converged=kr.feasible,
+            iterations=kr.evals,
+            options=f"NLP_Solver stopTolerance={tol:g}, other options default",
+            **m_k,
+            **common,
+        ),
+    ]
+
+
+def forward_scipy(T: int, runs: int, maxiter: int = 2000) -> list[dict[str, Any]]:
+    """ikkt vs SciPy SLSQP on the reach task at horizon ``T``: two rows."""
+    from ..optimize import optimize
+    from ..tasks.reach import reach_problem
+
+    pb, y = reach_problem(T=T)
+    optimize(pb, None, y)  # warm-up ikkt only (SLSQP has nothing to warm up and is slow)
+    (t_i, sol), (t_s, sr) = _alternate(
+        [lambda: optimize(pb, None, y), lambda: solve_slsqp(pb, y, maxiter=maxiter)],
+        runs,
+        warmup=False,
+    )
+    med_i = float(statistics.median(t_i))
+    m_i = kkt_measures(pb, y, sol.x, sol.multipliers)
+    ev_s = pb.evaluate(sr.x, y)
+    viol_s = max(
+        float(np.max(np.abs(ev_s.values("eq")), initial=0.0)),
+        float(max(np.max(ev_s.values("ineq"), initial=0.0), 0.0)),
+    )
+    task = "panda_reach"
+    return [
+        _row(
+            "forward-scipy",
+            task,
+            T,
+            "ikkt",
+            t_i,
+            med_i,
+            0.0,
+            cost_ikkt=sol.cost,
+            converged=sol.converged,
+            iterations=sol.iterations,
+            options="OptimizerOptions() defaults (tol 1e-6)",
+            **m_i,
+        ),
+        _row(
+            "forward-scipy",
+            task,
+            T,
+            "scipy-slsqp",
+            t_s,
+            med_i,
+            float(np.max(np.abs(sr.x - sol.x))),
+            cost_ikkt=ev_s.cost(),
+            converged=sr.success,
+            iterations=sr.iterations,
+            message=sr.message,
+            max_violation=viol_s,
+            options=f"SLSQP ftol=1e-10 maxiter={maxiter}, joint limits as bounds",
+        ),
+    ]
+
+
+# ============================================================================ inverse benchmark
+INVERSE_T = 20
+INVERSE_DURATION = 2.0
+THETA_STAR = {"acc": 0.5, "vel": 0.3, "posture": 0.2}
+
+
+def inverse_problem(T: int = INVERSE_T, duration: float = INVERSE_DURATION) -> Any:
+    """The reach task with three cost parameters: joint accelerations, velocities, posture.
+
+    Fixed factors make each term contribute a comparable part of the cost at θ*; the final
+    hand position (eq), the obstacle spheres (ineq, active at a few steps) and the joint
+    limits (ineq) are as in :func:`ikkt.tasks.reach.reach_problem`.
+    """
+    from ..features import (
+        FramePosition,
+        JointAcceleration,
+        JointLimits,
+        JointPosition,
+        JointVelocity,
+        SphereDistance,
+    )
+    from ..problem import MotionProblem
+    from ..robots import panda
+    from ..tasks.reach import HAND, OBSTACLE_RADIUS, ROBOT_SPHERES
+
+    rob = panda()
+    tau = duration / T
+    pb = MotionProblem(rob, T=T, tau=tau, order=2, name="panda_reach_3param")
+    pb.add_cost(JointAcceleration(rob), "all", param="acc", weight=0.5 * tau)
+    pb.add_cost(JointVelocity(rob), "all", param="vel", weight=tau)
+    pb.add_cost(JointPosition(rob, target=rob.home), "all", param="posture", weight=tau)
+    pb.add_eq(FramePosition(HAND, target="target"), "final", name="reach")
+    pb.add_ineq(
+        SphereDistance(list(ROBOT_SPHERES), center="obstacle", radius_b=OBSTACLE_RADIUS),
+        "all",
+        name="obstacle",
+    )
+    pb.add_ineq(JointLimits(rob), "all")
+    return pb
+
+
+def inverse_environments(D: int, seed: int = 3) -> list[dict[str, Array]]:
+    """``D`` scenes: targets around the default one, the obstacle near the straight path."""
+    from ..robots import panda
+    from ..tasks.reach import DEFAULT_TARGET, HAND
+
+    rob = panda()
+    p0, _ = rob.frame_pose(rob.home, HAND)
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(D):
+        tgt = np.array(DEFAULT_TARGET) + rng.uniform(-0.08, 0.08, 3)
+        out.append({"target": tgt, "obstacle": 0.5 * (p0 + tgt) + rng.uniform(-0.03, 0.03, 3)})
+    return out
+
+
+def inverse_demos(pb: Any, D: int) -> list[Any]:
+    """Exactly optimal demonstrations at θ* (tolerances 1e-9)."""
+    from ..demos import Demonstration
+    from ..optimize import OptimizerOptions, optimize
+
+    opts = OptimizerOptions(tol_stationarity=1e-9, tol_violation=1e-9)
+    demos = []
+    for i, y in enumerate(inverse_environments(D)):
+        sol = optimize(pb, THETA_STAR, y, options=opts)
+        if not sol.converged:
+            raise RuntimeError(f"inverse benchmark demonstration {i}: {sol.reason}")
+        demos.append(Demonstration.from_solution(pb, sol, y, name=f"d{i}"))
+    return demos
+
+
+def _proj_simplex(v: Array) -> Array:
+    u = np.sort(v)[::-1]
+    css = np.cumsum(u)
+    k = np.arange(1, v.size + 1)
+    rho = int(np.nonzero(u - (css - 1.0) / k > 0)[0][-1])
+    return np.maximum(v - (css[rho] - 1.0) / (rho + 1), 0.0)
+
+
+@dataclass
+class LearnPeerResult:
+    theta: dict[str, float]
+    iterations: int
+    loss: float
+    stop: str
+
+
+def learn_kkt_gd(
+    pb: Any, demos: Sequence[Any], lr: float = 0.1, max_iterations: int = 20000, tol: float = 1e-12
+) -> LearnPeerResult:
+    """Projected Adam on ``Σ_d ‖2M_dθ + J_{c,d}ᵀλ_d‖² / Σ_d ‖2M_dθ₀‖²`` over ``(θ, λ)`` jointly.
+
+    Uses ikkt's KKT data (``M_d``, the active set and ``J_c``: :func:`ikkt.learn.kkt_system`,
+    included in the timing); θ is projected onto the simplex ``θ ≥ 0, Σθ = 1`` and the
+    inequality multipliers onto ``λ ≥ 0`` after every step. Stops when the loss is below
+    ``tol`` or after ``max_iterations``. ``lr = 0.1`` was the fastest of {0.1, 0.01, 0.001}.
+    """
+    from ..learn import LearnOptions, kkt_system
+
+    systems = [kkt_system(pb, d, LearnOptions(), keep_matrices=True) for d in demos]
+    Ms: list[Array] = []
+    Js: list[sp.csr_matrix] = []
+    for s in systems:
+        assert s.M is not None and s.jc is not None  # keep_matrices=True
+        Ms.append(s.M)
+        Js.append(s.jc.tocsr())
+    ineq = [s.active.inequality for s in systems]
+    p = len(pb.parameters)
+    params: list[Array] = [np.full(p, 1.0 / p)] + [np.zeros(J.shape[0]) for J in Js]
+    m1 = [np.zeros_like(q) for q in params]
+    m2 = [np.zeros_like(q) for q in params]
+    b1, b2, eps = 0.9, 0.999, 1e-12
+    scale = sum(float(np.sum((2.0 * M @ params[0]) ** 2)) for M in Ms)
+    loss = math.inf
+    it = 0
+    stop = "max_iterations"
+    for it in range(1, max_iterations + 1):
+        th = params[0]
+        rs = [2.0 * M @ th + J.T @ lam for M, J, lam in zip(Ms, Js, params[1:], strict=True)]
+        loss = sum(float(r @ r) for r in rs) / scale
+        if loss < tol:
+            stop = f"loss < {tol:g}"
+            break
+        grads = [sum(4.0 * M.T @ r for M, r in zip(Ms, rs, strict=True)) / scale] + [
+            2.0 * (J @ r) / scale for J, r in zip(Js, rs, strict=True)
+        ]
+        for i, g in enumerate(grads):
+            m1[i] = b1 * m1[i] + (1 - b1) * g
+            m2[i] = b2 * m2[i] + (1 - b2) * g * g
+            params[i] = params[i] - lr * (m1[i] / (1 - b1**it)) / (
+                np.sqrt(m2[i] / (1 - b2**it)) + eps
+            )
+        params[0] = _proj_simplex(params[0])
+        for i, mask in enumerate(ineq):
+            params[i + 1] = np.where(mask, np.maximum(params[i + 1], 0.0), params[i + 1])
+    return LearnPeerResult(
+        dict(zip(pb.parameters, map(float, params[0]), strict=True)), it, loss, stop
+    )
+
+
+def learn_cma(
+    pb: Any, demos: Sequence[Any], max_evals: int = 600, seed: int = 1
+) -> LearnPeerResult:
+    """Bilevel CMA-ES: ``min_z Σ_d mean((x*(softmax(z), y_d) − x_d)²)``.
+
+    The inner ``x*`` is :func:`ikkt.optimize` at default options, warm-started from the
+    demonstration. CMA-ES from ``z = 0`` (uniform θ), ``σ₀ = 0.5``, stopping at ``tolfun
+    1e-14``, ``tolx 1e-8`` or ``max_evals`` objective evaluations (each = ``D`` forward solves).
+    """
+    cma = _import_cma()
+    from ..optimize import optimize
+
+    names = pb.parameters
+    count = [0]
+
+    def theta_of(z: Array) -> Array:
+        e = np.exp(np.asarray(z) - np.max(z))
+        return e / e.sum()
+
+    def loss(z: Array) -> float:
+        count[0] += 1
+        th = theta_of(z)
+        tot = 0.0
+        for d in demos:
+            sol = optimize(pb, th, d.y, init=d.x)
+            tot += float(np.mean((sol.x - d.x) ** 2))
+        return tot
+
+    es = cma.CMAEvolutionStrategy(
+        np.zeros(len(names)),
+        0.5,
+        {"maxfevals": max_evals, "tolfun": 1e-14, "tolx": 1e-8, "verbose": -9, "seed": seed},
+    )
+    es.optimize(loss)
+    th = theta_of(es.result.xbest)
+    stop = ", ".join(f"{k}={v}" for k, v in es.stop().items())
+    return LearnPeerResult(
+        dict(zip(names, map(float, th), strict=True)), count[0], float(es.result.fbest), stop
+    )
+
+
+def inverse_bench(
+    D: int, runs: int, cma_runs: int, cma_evals: int, T: int = INVERSE_T
+) -> list[dict[str, Any]]:
+    """ikkt's learn vs KKT-residual Adam vs bilevel CMA-ES: three rows."""
+    from ..learn import learn, relative_error
+
+    pb = inverse_problem(T)
+    demos = inverse_demos(pb, D)
+    names = list(pb.parameters)
+    star = THETA_STAR
+    (t_i, res), (t_g, gd) = _alternate(
+        [lambda: learn(pb, demos), lambda: learn_kkt_gd(pb, demos)], runs
+    )
+    t_c: list[float] = []
+    cm = None
+    for _ in range(cma_runs):  # no warm-up: each run is many forward solves
+        t0 = time.perf_counter()
+        cm = learn_cma(pb, demos, max_evals=cma_evals)
+        t_c.append(time.perf_counter() - t0)
+    assert cm is not None
+    med_i = float(statistics.median(t_i))
+    th_i = np.array([res.theta[k] for k in names])
+
+    def err(th: Mapping[str, float]) -> float:
+        return max(relative_error(th, star, names).values())
+
+    def diff(th: Mapping[str, float]) -> float:
+        v = np.array([th[k] for k in names])
+        return float(np.max(np.abs(v / v.sum() - th_i)))
+
+    task = "panda_reach_3param"
+    common = {"demos": D, "theta_star": dict(star)}
+    return [
+        _row("inverse", task, T, "ikkt", t_i, med_i, 0.0, err(res.theta),
+             theta=res.theta, options="learn() defaults (simplex QP)", **common),
+        _row("inverse", task, T, "kkt-gd", t_g, med_i, diff(gd.theta), err(gd.theta),
+             theta=gd.theta, iterations=gd.iterations, loss=gd.loss, stop=gd.stop,
+             options="projected Adam lr=0.1, stop at normalised KKT loss < 1e-12", **common),
+        _row("inverse", task, T, "cma-es", t_c, med_i, diff(cm.theta), err(cm.theta),
+             theta=cm.theta, iterations=cm.iterations, loss=cm.loss, stop=cm.stop,
+             options=f"cma sigma0=0.5, maxfevals={cma_evals}, tolfun=1e-14, tolx=1e-8, "
+             "inner ikkt.optimize warm-started from the demonstration", **common),
+    ]  # fmt: skip
+
+
+# ============================================================================ driver
+def run(quick: bool = False, json_path: str | os.PathLike[str] | None = None) -> list[dict]:
+    """Run all peer comparisons; ``quick`` is a reduced version (< 1 minute).
+
+    Full: KOMO at T ∈ {25, 100, 400} (5 runs; and at KOMO's default tolerance), SLSQP at
+    T ∈ {10, 25, 100} (5, 3, 3 runs), inverse with 4 demonstrations (5 runs; CMA-ES 3 runs of
+    up to 600 evaluations). Quick: KOMO at T = 25 (3 runs), SLSQP at T = 10 (3 runs), inverse
+    with 2 demonstrations (3 runs; CMA-ES 1 run capped at 30 evaluations).
+
+    Raises:
+        PeerDependencyError: robotic/lxml/cma missing (with install instructions).
+    """
+    _import_robotic()
+    _import_cma()
+    rows: list[dict[str, Any]] = []
+    if quick:
+        rows += forward_komo(25, runs=3)
+        rows += forward_scipy(10, runs=3)
+        rows += inverse_bench(D=2, runs=3, cma_runs=1, cma_evals=30)
+    else:
+        for T in (25, 100, 400):
+            rows += forward_komo(T, runs=5)
+        for T in (25, 100, 400):
+            rows += forward_komo(
+                T, runs=5, tol=KOMO_DEFAULT_TOL, benchmark="forward-komo-default-tol"
+            )
+        for T, n_runs in ((10, 5), (25, 3), (100, 3)):
+            rows += forward_scipy(T, runs=n_runs)
+        rows += inverse_bench(D=4, runs=5, cma_runs=3, cma_evals=600)
+    blas = os.environ.get("OPENBLAS_NUM_THREADS")
+    for r in rows:
+        r["openblas_num_threads_env"] = blas
+        if r["benchmark"].startswith("forward") and r["solution_max_diff"] is not None:
+            r["same_solution"] = bool(r["solution_max_diff"] <= SAME_SOLUTION_TOL)
+    if json_path is not None:
+        from .._io import write_json_atomic
+
+        write_json_atomic(Path(json_path), rows)
+    return rows
+
+
+def _fmt(v: Any, spec: str) -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def format_table(rows: Sequence[Mapping[str, Any]]) -> str:
+    """A plain-text table of the rows."""
+    head = (
+        f"{'benchmark':<25} {'T':>4} {'tool':<12} {'median_s':>10} {'runs':>4} {'ratio':>8} "
+        f"{'max_diff':>9} {'param_err':>9} {'viol':>9} {'kkt_rel':>9}"
+    )
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        lines.append(
+            f"{r['benchmark']:<25} {r['T']:>4} {r['tool']:<12} {r['median_s']:>10.4f} "
+            f"{r['runs']:>4} {r['ratio_to_ikkt']:>8.2f} {_fmt(r['solution_max_diff'], '9.2e')} "
+            f"{_fmt(r['param_rel_error'], '9.2e')} {_fmt(r.get('max_violation'), '9.2e')} "
+            f"{_fmt(r.get('kkt_rel'), '9.2e')}"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``ikkt bench peers``: OpenBLAS is limited to one thread unless OPENBLAS_NUM_THREADS is set.
+
+    numpy is loaded before this runs, so the setting takes effect in a child process.
+    """
+    if "OPENBLAS_NUM_THREADS" not in os.environ:
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+        args_list = list(sys.argv[1:] if argv is None else argv)
+        return subprocess.call([sys.executable, "-m", "ikkt.bench.peers", *args_list], env=env)
+    ap = argparse.ArgumentParser(prog="ikkt bench peers", description=__doc__.split("\n")[0])
+    ap.add_argument("--json", metavar="PATH", help="write the rows as JSON")
+    ap.add_argument("--quick", action="store_true", help="reduced version (< 1 minute)")
+    args = ap.parse_args(argv)
+    rows = run(quick=args.quick, json_path=args.json)
+    print(format_table(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

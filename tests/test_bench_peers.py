@@ -1,0 +1,108 @@
+"""The peer comparison (ikkt vs KOMO, SciPy SLSQP, CMA-ES, KKT-residual Adam), quick version.
+
+Needs the optional benchmark dependencies: ``pip install -e '.[bench]'`` and, for rai's
+``robotic``, ``apt-get install -y liblapack3``. No wall-clock assertions.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+REASON = (
+    "peer benchmark needs the optional packages robotic==0.4.2, lxml and cma "
+    "(pip install -e '.[bench]') and the system liblapack3 (apt-get install -y liblapack3)"
+)
+pytest.importorskip("robotic", reason=REASON)
+pytest.importorskip("lxml", reason=REASON)
+pytest.importorskip("cma", reason=REASON)
+
+from ikkt.bench import peers  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def quick_rows(tmp_path_factory: pytest.TempPathFactory) -> tuple[list[dict], list[dict]]:
+    path = tmp_path_factory.mktemp("peers") / "peers.json"
+    rows = peers.run(quick=True, json_path=path)
+    return rows, json.loads(path.read_text())
+
+
+def _by(rows: list[dict], benchmark: str, tool: str) -> dict:
+    (row,) = [r for r in rows if r["benchmark"] == benchmark and r["tool"] == tool]
+    return row
+
+
+def test_schema(quick_rows: tuple[list[dict], list[dict]]) -> None:
+    rows, from_json = quick_rows
+    assert from_json == json.loads(json.dumps(rows))
+    tools = {"ikkt", "komo", "scipy-slsqp", "cma-es", "kkt-gd"}
+    assert {r["tool"] for r in rows} == tools
+    for r in rows:
+        for key in peers.ROW_KEYS:
+            assert key in r, (key, r)
+        assert r["benchmark"].startswith(("forward", "inverse"))
+        assert r["tool"] in tools
+        assert isinstance(r["T"], int) and r["T"] > 0
+        assert r["runs"] >= 1
+        assert r["median_s"] > 0 and math.isfinite(r["median_s"])
+        ikkt = _by(rows, r["benchmark"], "ikkt")
+        assert r["ratio_to_ikkt"] == pytest.approx(r["median_s"] / ikkt["median_s"])
+        if r["benchmark"].startswith("inverse"):
+            assert r["param_rel_error"] is not None
+        else:
+            assert r["param_rel_error"] is None
+            assert r["solution_max_diff"] is not None
+
+
+def test_komo_matches_ikkt(quick_rows: tuple[list[dict], list[dict]]) -> None:
+    rows, _ = quick_rows
+    ik = _by(rows, "forward-komo", "ikkt")
+    ko = _by(rows, "forward-komo", "komo")
+    # the same objective and constraints: rows agree at a random trajectory (measured 1e-13)
+    assert ko["alignment_value_diff"] < 1e-9
+    assert ko["alignment_jacobian_diff"] < 1e-9
+    # the same local solution (measured 3.5e-8 rad at T = 25)
+    assert ko["solution_max_diff"] <= 1e-4
+    # each tool's cost on the other's solution: ikkt's f(x_komo) ≈ KOMO's f(x_komo) etc.
+    assert ik["cost_komo"] == pytest.approx(ik["cost_ikkt"], rel=1e-10)
+    assert ko["cost_komo"] == pytest.approx(ko["cost_ikkt"], rel=1e-10)
+    assert ko["cost_ikkt"] == pytest.approx(ik["cost_ikkt"], rel=1e-5)
+    for r in (ik, ko):
+        assert r["max_violation"] < 1e-5
+        assert r["kkt_rel"] < 1e-4
+
+
+def test_scipy_and_inverse(quick_rows: tuple[list[dict], list[dict]]) -> None:
+    rows, _ = quick_rows
+    sc = _by(rows, "forward-scipy", "scipy-slsqp")
+    # SLSQP ends in ikkt's local solution or in another one depending on floating-point details
+    # (e.g. the number of OpenBLAS threads; see docs/peers.md): only check it is reported
+    assert isinstance(sc["same_solution"], bool)
+    assert sc["same_solution"] == (sc["solution_max_diff"] <= peers.SAME_SOLUTION_TOL)
+    if sc["converged"]:
+        assert sc["max_violation"] < 1e-6
+    ik = _by(rows, "inverse", "ikkt")
+    gd = _by(rows, "inverse", "kkt-gd")
+    assert ik["param_rel_error"] < 1e-6
+    assert gd["param_rel_error"] < 1e-4
+    cm = _by(rows, "inverse", "cma-es")  # capped at 30 evaluations in the quick run
+    assert np.isfinite(cm["param_rel_error"])
+    assert sum(cm["theta"].values()) == pytest.approx(1.0)
+
+
+def test_missing_dependency_message(monkeypatch: pytest.MonkeyPatch) -> None:
+    import builtins
+
+    real_import = builtins.__import__
+
+    def fake_import(name: str, *args: object, **kwargs: object) -> object:
+        if name == "cma":
+            raise ImportError("No module named 'cma'")
+        return real_import(name, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(builtins, "__import__", fake_import)
+    with pytest.raises(peers.PeerDependencyError, match=r"pip install -e '\.\[bench\]'"):
+        peers._import_cma()
