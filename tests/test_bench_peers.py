@@ -79,7 +79,7 @@ def test_scipy_and_inverse(quick_rows: tuple[list[dict], list[dict]]) -> None:
     rows, _ = quick_rows
     sc = _by(rows, "forward-scipy", "scipy-slsqp")
     # SLSQP ends in ikkt's local solution or in another one depending on floating-point details
-    # (e.g. the number of OpenBLAS threads; see docs/peers.md): only check it is reported
+    # (e.g. the number of OpenBLAS threads; see docs/benchmarks.md): only check it is reported
     assert isinstance(sc["same_solution"], bool)
     assert sc["same_solution"] == (sc["solution_max_diff"] <= peers.SAME_SOLUTION_TOL)
     if sc["converged"]:

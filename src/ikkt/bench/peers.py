@@ -33,7 +33,8 @@ demonstrations at a known θ*):
   ``solution_max_diff`` is ``max_j |θ̂_j − θ̂_ikkt,j|``.
 
 KOMO and CMA-ES are optional: ``pip install -e '.[bench]'`` and, for ``robotic``, the system
-LAPACK (``apt-get install -y liblapack3``). See docs/peers.md for the alignment and results.
+LAPACK (``apt-get install -y liblapack3``). See docs/benchmarks.md ("Peers") for the alignment
+and results.
 """
 
 from __future__ import annotations
