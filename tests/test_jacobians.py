@@ -243,6 +243,8 @@ def test_cases_cover_every_feature_class() -> None:
     }
     covered = {type(build("panda", c)[1]) for c in CASES}
     assert FEATURE_CLASSES <= covered
+    # the contact features have their finite-difference checks in test_contact_features.py
+    covered |= {features.AxisCoordinates, features.BoxClearance}
     # JointDerivative is covered through its three subclasses
     assert concrete - covered <= {features.JointDerivative}
 

@@ -1,6 +1,7 @@
 """Features: differentiable functions of the k-order state used as costs and constraints."""
 
 from .base import Context, Feature, Target
+from .contact import AxisCoordinates, BoxClearance
 from .custom import CustomFeature
 from .dynamics import JointTorques
 from .frame import (
@@ -20,6 +21,8 @@ from .joint import (
 )
 
 __all__ = [
+    "AxisCoordinates",
+    "BoxClearance",
     "Context",
     "CustomFeature",
     "Feature",
