@@ -58,6 +58,10 @@ class OptimizerOptions:
         acceptable_stationarity: when the KKT residual stalls above ``tol_stationarity`` (the
             floating-point floor of long, finely discretised horizons is ~1e-7) but below this,
             the solution is reported converged, with the reason saying so.
+        max_extrapolation: after an accepted full step, the step length of the minimum of the
+            parabola through ``F(0)``, ``F'(0)``, ``F(1)`` is tried when it exceeds 1.5, up to
+            this (1 disables it). Recovers the slow linear convergence of Gauss–Newton where
+            the ignored constraint curvature makes full steps too short.
         stall_outer: stop when, while feasible, this many multiplier updates in a row did not
             improve the best KKT residual.
     """
@@ -81,6 +85,7 @@ class OptimizerOptions:
     max_backtracks: int = 30
     active_tol: float = 1e-6
     stall_outer: int = 4
+    max_extrapolation: float = 20.0
 
     def validate(self) -> None:
         for name in ("max_iterations", "max_outer", "max_inner", "max_backtracks"):
@@ -325,10 +330,24 @@ def optimize(
                             step_ok = True
                             break
                     alpha *= 0.5
+                if step_ok and alpha == 1.0 and opt.max_extrapolation > 1.0:
+                    # Gauss–Newton ignores the multiplier-weighted constraint curvature; where
+                    # that makes it overestimate the curvature, full steps shrink geometrically
+                    # along one direction. The parabola through F(0), F'(0), F(1) then has its
+                    # minimum beyond 1: try it (one evaluation) and keep it if it is better.
+                    curv = st_try.F - state.F - slope
+                    if curv > 0:
+                        a_star = min(-slope / (2.0 * curv), opt.max_extrapolation)
+                        if a_star > 1.5:
+                            x_ext = state.ev.x + a_star * dx.reshape(problem.T, n)
+                            ev_ext = problem.evaluate(x_ext, env, env_checked=True)
+                            st_ext = _State(ev_ext, w_cost, lam, kap, mu, nu)
+                            if st_ext.F < st_try.F:
+                                st_try, alpha = st_ext, a_star
                 if step_ok:
                     damping = (
                         max(damping / 3.0, opt.damping_min)
-                        if alpha == 1.0
+                        if alpha >= 1.0
                         else min(damping * 3.0, opt.damping_max)
                     )
                     break
