@@ -45,7 +45,6 @@ KKT conditions.
 
 from __future__ import annotations
 
-import argparse
 import logging
 import time
 from collections.abc import Mapping, Sequence
@@ -56,7 +55,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._io import write_json_atomic
 from ..demos import Demonstration
 from ..errors import IkktError, InvalidInputError, LearningError
 from ..features import (
@@ -75,6 +73,7 @@ from ..problem import MotionProblem
 from ..refine import refine_theta
 from ..robot import Robot
 from ..robots import panda
+from ._cli import run_experiment
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -746,32 +745,25 @@ def format_table(result: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _accepted(result: Mapping[str, Any]) -> bool:
+    """The issue's acceptance: 1e-3 noise-free, 5 % with noise (identifiable parameters)."""
+    return result["max_rel_error"] <= 1e-3 and (
+        "noisy" not in result or result["noisy"]["max_rel_error"] <= 0.05
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``ikkt reproduce box-slide [--json PATH] [--plots DIR] [--noise S] [--quick]``."""
-    ap = argparse.ArgumentParser(
+    return run_experiment(
+        argv,
         prog="ikkt reproduce box-slide",
         description="Sliding a box (paper §5.1): ground-truth θ*, optimal demonstrations, "
         "inverse KKT learning, and the learned θ̂ against θ*.",
+        reproduce=reproduce,
+        format_table=format_table,
+        accepted=_accepted,
+        noise_default=NOISE_SIGMA,
+        noise_help=f"noise [rad] of the noisy-demonstration run (default {NOISE_SIGMA:g}; "
+        "0 skips it)",
+        quick_help="reduced version (T=20, 4 demos)",
     )
-    ap.add_argument("--json", metavar="PATH", help="write the result as JSON")
-    ap.add_argument("--plots", metavar="DIR", help="write PNG figures into DIR")
-    ap.add_argument(
-        "--noise",
-        type=float,
-        default=NOISE_SIGMA,
-        metavar="SIGMA",
-        help=f"noise [rad] of the noisy-demonstration run (default {NOISE_SIGMA:g}; 0 skips it)",
-    )
-    ap.add_argument("--seed", type=int, default=0, help="random seed of the noise")
-    ap.add_argument("--quick", action="store_true", help="reduced version (T=20, 4 demos)")
-    args = ap.parse_args(list(argv or []))
-    result = reproduce(
-        quick=args.quick, plots_dir=args.plots, noise_sigma=args.noise, seed=args.seed
-    )
-    print(format_table(result))
-    if args.json:
-        write_json_atomic(args.json, result)
-    ok = result["max_rel_error"] <= 1e-3 and (
-        "noisy" not in result or result["noisy"]["max_rel_error"] <= 0.05
-    )
-    return 0 if ok else 1

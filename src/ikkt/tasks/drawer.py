@@ -38,7 +38,6 @@ the learned problem is solved for all four drawers.
 
 from __future__ import annotations
 
-import argparse
 import logging
 import time
 from collections.abc import Mapping, Sequence
@@ -49,7 +48,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._io import write_json_atomic
 from ..demos import Demonstration
 from ..errors import InvalidInputError
 from ..features import (
@@ -65,6 +63,7 @@ from ..optimize import OptimizerOptions, Solution, optimize
 from ..problem import MotionProblem
 from ..robot import Robot
 from ..robots import pr2_right_arm
+from ._cli import run_experiment
 from .teacher import Waypoint, minimum_jerk, solve_ik, teach
 
 log = logging.getLogger(__name__)
@@ -688,27 +687,15 @@ def format_table(result: Mapping[str, Any]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``ikkt reproduce drawer [--json PATH] [--plots DIR] [--noise S] [--quick]``."""
-    ap = argparse.ArgumentParser(
+    return run_experiment(
+        argv,
         prog="ikkt reproduce drawer",
         description="Closing drawers with a PR2 (paper §5.2): teacher demonstrations on two "
         "drawers, inverse KKT learning, and the learned problem on all four.",
+        reproduce=reproduce,
+        format_table=format_table,
+        accepted=lambda r: r["success_count"] == len(r["drawers"]),
+        noise_default=TEACHER_NOISE,
+        noise_help=f"the teacher's noise [rad] (default {TEACHER_NOISE:g})",
+        quick_help="reduced version (T=25)",
     )
-    ap.add_argument("--json", metavar="PATH", help="write the result as JSON")
-    ap.add_argument("--plots", metavar="DIR", help="write PNG figures into DIR")
-    ap.add_argument(
-        "--noise",
-        type=float,
-        default=TEACHER_NOISE,
-        metavar="SIGMA",
-        help=f"the teacher's noise [rad] (default {TEACHER_NOISE:g})",
-    )
-    ap.add_argument("--seed", type=int, default=0, help="random seed of the noise")
-    ap.add_argument("--quick", action="store_true", help="reduced version (T=25)")
-    args = ap.parse_args(list(argv or []))
-    result = reproduce(
-        quick=args.quick, plots_dir=args.plots, noise_sigma=args.noise, seed=args.seed
-    )
-    print(format_table(result))
-    if args.json:
-        write_json_atomic(args.json, result)
-    return 0 if result["success_count"] == len(result["drawers"]) else 1

@@ -1,0 +1,38 @@
+"""The command line shared by the experiments (``ikkt reproduce box-slide|drawer``)."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+from .._io import write_json_atomic
+
+
+def run_experiment(
+    argv: Sequence[str] | None,
+    *,
+    prog: str,
+    description: str,
+    reproduce: Callable[..., dict[str, Any]],
+    format_table: Callable[[Mapping[str, Any]], str],
+    accepted: Callable[[Mapping[str, Any]], bool],
+    noise_default: float,
+    noise_help: str,
+    quick_help: str,
+) -> int:
+    """Parse ``--json/--plots/--noise/--seed/--quick``, run, print, write; 0 if accepted."""
+    ap = argparse.ArgumentParser(prog=prog, description=description)
+    ap.add_argument("--json", metavar="PATH", help="write the result as JSON")
+    ap.add_argument("--plots", metavar="DIR", help="write PNG figures into DIR")
+    ap.add_argument("--noise", type=float, default=noise_default, metavar="SIGMA", help=noise_help)
+    ap.add_argument("--seed", type=int, default=0, help="random seed of the noise")
+    ap.add_argument("--quick", action="store_true", help=quick_help)
+    args = ap.parse_args(list(argv or []))
+    result = reproduce(
+        quick=args.quick, plots_dir=args.plots, noise_sigma=args.noise, seed=args.seed
+    )
+    print(format_table(result))
+    if args.json:
+        write_json_atomic(args.json, result)
+    return 0 if accepted(result) else 1
