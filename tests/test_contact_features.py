@@ -7,73 +7,20 @@ kinematics are recomputed, and the analytic window Jacobian must match row by ro
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Mapping
-from functools import cache
+from collections.abc import Callable
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
+from fdcheck import K_ROWS, evaluate, get_robot, jacobian_error, random_trajectory
 from ikkt.errors import InvalidInputError
-from ikkt.features import Context, Feature
+from ikkt.features import Feature
 from ikkt.features.contact import AxisCoordinates, BoxClearance, axis_frame
 from ikkt.robot import Robot
-from ikkt.robots import panda, pr2_right_arm
 
-TAU = 0.1
-PREFIX = 2
-K_ROWS = 5
-ROWS = np.arange(PREFIX, K_ROWS)
 TIP = {"panda": "panda_hand_tcp", "pr2": "r_gripper_tool_frame"}
 MID = {"panda": "panda_link5", "pr2": "r_wrist_flex_link"}
-
-
-@cache
-def get_robot(name: str) -> Robot:
-    return panda() if name == "panda" else pr2_right_arm()
-
-
-def evaluate(
-    robot: Robot, feature: Feature, x_ext: np.ndarray, env: Mapping[str, np.ndarray]
-) -> tuple[np.ndarray, np.ndarray]:
-    frames = feature.frames()
-    kin = robot.frame_kinematics(x_ext, frames) if frames else None
-    ctx = Context(robot, x_ext, prefix_len=PREFIX, tau=TAU, env=env, kinematics=kin)
-    return feature.compute(ctx, ROWS)
-
-
-def jacobian_error(
-    robot: Robot, feature: Feature, x_ext: np.ndarray, env: Mapping[str, np.ndarray]
-) -> float:
-    feature.bind(robot)
-    val, jac = evaluate(robot, feature, x_ext, env)
-    nt, (n_rows, n), o = ROWS.size, x_ext.shape, feature.order
-    assert val.shape == (nt, feature.dim)
-    assert jac.shape == (nt, feature.dim, o + 1, n)
-    dense = np.zeros((nt, feature.dim, n_rows, n))
-    for i, r in enumerate(ROWS):
-        for j in range(o + 1):
-            dense[i, :, r - o + j] += jac[i, :, j]
-    fd = np.zeros_like(dense)
-    h = 1e-6
-    for m in range(n_rows):
-        for k in range(n):
-            xp = x_ext.copy()
-            xp[m, k] += h
-            vp, _ = evaluate(robot, feature, xp, env)
-            xp[m, k] -= 2 * h
-            vm, _ = evaluate(robot, feature, xp, env)
-            fd[:, :, m, k] = (vp - vm) / (2 * h)
-    d2 = dense.reshape(nt, feature.dim, -1)
-    f2 = fd.reshape(nt, feature.dim, -1)
-    err = np.linalg.norm(d2 - f2, axis=2) / np.maximum(np.linalg.norm(f2, axis=2), 1.0)
-    return float(err.max())
-
-
-def random_trajectory(robot: Robot, seed: int, spread: float = 0.05) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    x0 = robot.random_configuration(rng, margin=0.1)
-    return x0 + spread * rng.standard_normal((K_ROWS, robot.n))
 
 
 def box_env(robot: Robot, frame: str, x_ext: np.ndarray, where: str, seed: int) -> dict:

@@ -9,15 +9,23 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Mapping
-from functools import cache
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
+from fdcheck import (  # noqa: E402  (tests/ helper module)
+    K_ROWS,
+    ROWS,
+    TAU,
+    TOL,
+    evaluate,
+    get_robot,
+    jacobian_error,
+    random_trajectory,
+)
 from ikkt.errors import InvalidInputError, MissingEnvironmentError, UnknownFrameError
 from ikkt.features import (
-    Context,
     CustomFeature,
     Feature,
     FrameLinearVelocity,
@@ -35,14 +43,6 @@ from ikkt.features import (
     SphereDistance,
 )
 from ikkt.robot import Robot
-from ikkt.robots import panda, pr2_right_arm
-
-TAU = 0.1
-PREFIX = 2
-K_ROWS = 5  # 2 prefix rows + 3 time steps
-ROWS = np.arange(PREFIX, K_ROWS)
-FD_STEP = 1e-6
-TOL = 1e-5
 
 # frames per robot: tip, a middle link, a third link (moved by a continuous joint on the PR2)
 FRAMES = {
@@ -55,32 +55,7 @@ FRAMES = {
 }
 
 
-@cache
-def get_robot(name: str) -> Robot:
-    return panda() if name == "panda" else pr2_right_arm()
-
-
 # ----------------------------------------------------------------------------- helpers
-def make_context(
-    robot: Robot, x_ext: np.ndarray, feature: Feature, env: Mapping[str, np.ndarray]
-) -> Context:
-    frames = feature.frames()
-    kin = robot.frame_kinematics(x_ext, frames) if frames else None
-    return Context(robot, x_ext, prefix_len=PREFIX, tau=TAU, env=env, kinematics=kin)
-
-
-def evaluate(
-    robot: Robot, feature: Feature, x_ext: np.ndarray, env: Mapping[str, np.ndarray]
-) -> tuple[np.ndarray, np.ndarray]:
-    return feature.compute(make_context(robot, x_ext, feature, env), ROWS)
-
-
-def random_trajectory(robot: Robot, seed: int) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    x0 = robot.random_configuration(rng, margin=0.1)
-    return x0 + 0.05 * rng.standard_normal((K_ROWS, robot.n))
-
-
 def random_env(robot: Robot, feature: Feature, x_ext: np.ndarray, seed: int) -> dict:
     """Random values for the feature's env_spec; rotations lie ~1 rad from the current one."""
     rng = np.random.default_rng(seed + 1000)
@@ -93,39 +68,6 @@ def random_env(robot: Robot, feature: Feature, x_ext: np.ndarray, seed: int) -> 
         else:
             env[key] = rng.standard_normal(shape)
     return env
-
-
-def jacobian_error(
-    robot: Robot,
-    feature: Feature,
-    x_ext: np.ndarray,
-    env: Mapping[str, np.ndarray],
-    h: float = FD_STEP,
-) -> float:
-    """Largest row-wise ``‖J − J_fd‖ / max(‖J_fd‖, 1)`` over all time steps and feature rows."""
-    feature.bind(robot)
-    val, jac = evaluate(robot, feature, x_ext, env)
-    nt, (n_rows, n), o = ROWS.size, x_ext.shape, feature.order
-    assert val.shape == (nt, feature.dim)
-    assert jac.shape == (nt, feature.dim, o + 1, n)
-    assert np.all(np.isfinite(val)) and np.all(np.isfinite(jac))
-    dense = np.zeros((nt, feature.dim, n_rows, n))
-    for i, r in enumerate(ROWS):
-        for j in range(o + 1):
-            dense[i, :, r - o + j] += jac[i, :, j]
-    fd = np.zeros_like(dense)
-    for m in range(n_rows):
-        for k in range(n):
-            xp = x_ext.copy()
-            xp[m, k] += h
-            vp, _ = evaluate(robot, feature, xp, env)
-            xp[m, k] -= 2 * h
-            vm, _ = evaluate(robot, feature, xp, env)
-            fd[:, :, m, k] = (vp - vm) / (2 * h)
-    dense = dense.reshape(nt, feature.dim, -1)
-    fd = fd.reshape(nt, feature.dim, -1)
-    err = np.linalg.norm(dense - fd, axis=2) / np.maximum(np.linalg.norm(fd, axis=2), 1.0)
-    return float(err.max())
 
 
 # ----------------------------------------------------------------------------- feature cases

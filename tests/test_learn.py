@@ -218,14 +218,21 @@ def test_unidentifiable_parameter_named_and_not_fitted(basic) -> None:
     assert max(err.values()) <= 1e-4
 
 
-def test_tradeoff_between_identical_terms_is_reported() -> None:
-    """Two parameters on the same feature: only their sum is determined."""
+@pytest.fixture(scope="module")
+def twins():
+    """A problem with two parameters on the same feature, and demos for a random θ*."""
     pb = synthetic_problem(2, n_params=5)
     pb.add_cost(JointVelocity(pb.robot), "all", param="vel_twin_a", weight=0.1)
     pb.add_cost(JointVelocity(pb.robot), "all", param="vel_twin_b", weight=0.1)
     rng = np.random.default_rng(5)
     theta = random_theta(pb, rng)
     demos, _ = make_demos(pb, theta, environments(pb, rng, 4))
+    return pb, theta, demos
+
+
+def test_tradeoff_between_identical_terms_is_reported(twins) -> None:
+    """Two parameters on the same feature: only their sum is determined."""
+    pb, theta, demos = twins
     res = learn(pb, demos)
     assert set(res.unidentifiable) >= {"vel_twin_a", "vel_twin_b"}
     direction = res.identifiability.directions[0]
@@ -613,14 +620,9 @@ def test_benchmark_quick_runs_and_reports() -> None:
     json.dumps(out)
 
 
-def test_ridge_picks_the_minimum_norm_point_of_a_flat_set() -> None:
+def test_ridge_picks_the_minimum_norm_point_of_a_flat_set(twins) -> None:
     """Twins share their weight evenly under a ridge; identifiable ratios barely move."""
-    pb = synthetic_problem(2, n_params=5)
-    pb.add_cost(JointVelocity(pb.robot), "all", param="vel_twin_a", weight=0.1)
-    pb.add_cost(JointVelocity(pb.robot), "all", param="vel_twin_b", weight=0.1)
-    rng = np.random.default_rng(5)
-    theta = random_theta(pb, rng)
-    demos, _ = make_demos(pb, theta, environments(pb, rng, 4))
+    pb, _, demos = twins
     plain = learn(pb, demos)
     ridged = learn(pb, demos, LearnOptions(ridge=1e-6))
     assert ridged.theta["vel_twin_a"] == pytest.approx(ridged.theta["vel_twin_b"], rel=1e-3)
