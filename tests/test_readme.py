@@ -10,7 +10,8 @@ import pytest
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
-def test_readme_python_blocks_run() -> None:
+def test_readme_python_blocks_run(tmp_path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)  # the example saves a model file
     blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
     assert blocks, "README has no python example"
     ns: dict[str, object] = {}  # the blocks continue each other
@@ -20,6 +21,7 @@ def test_readme_python_blocks_run() -> None:
         if sol is not None:
             assert sol.converged, sol.reason  # type: ignore[attr-defined]
     theta = ns["result"].theta  # type: ignore[attr-defined]
+    assert (tmp_path / "reach.json").is_file()
     assert theta["velocity"] == pytest.approx(30 / 31, rel=1e-4)
 
 
