@@ -231,6 +231,11 @@ def test_bad_solve_arguments(robot: ikkt.Robot) -> None:
         ikkt.optimize(pb, y={**y, "target": [0.1, np.nan, 0.2]})
     with pytest.raises(ikkt.InvalidInputError, match="shape"):
         ikkt.optimize(pb, y={**y, "target": [0.1, 0.2]})
+    with pytest.raises(ikkt.InvalidInputError, match="numeric"):
+        ikkt.optimize(pb, y={**y, "target": "the cup"})
+    with pytest.raises(ikkt.InvalidInputError, match="mapping"):
+        ikkt.optimize(pb, y=[0.1, 0.2, 0.3])  # type: ignore[arg-type]
+    assert ikkt.optimize(pb, y={**y, "unused": "label"}).converged  # extras are ignored
     with pytest.raises(ikkt.UnknownParameterError, match="trans"):
         ikkt.optimize(pb, theta={"trans": 1.0}, y=y)
     with pytest.raises(ikkt.InvalidInputError, match="init"):

@@ -395,6 +395,10 @@ class MotionProblem:
             MissingEnvironmentError: a needed value is missing (names it and the terms using it).
             InvalidInputError: wrong shape or NaN/inf.
         """
+        if y is not None and not isinstance(y, Mapping):
+            raise InvalidInputError(
+                f"y must be a mapping from environment names to values, got {type(y).__name__}"
+            )
         y = dict(y or {})
         out: dict[str, Array] = {}
         for k, shape in self.env_spec().items():
@@ -405,9 +409,9 @@ class MotionProblem:
                     "but missing from y"
                 )
             out[k] = as_float_array(y[k], f"y[{k!r}]", shape)
-        for k, v in y.items():
-            if k not in out:
-                out[k] = np.asarray(v, dtype=float)
+        extra = [k for k in y if k not in out]
+        if extra:  # one y may serve several problems: values no feature reads are ignored
+            log.debug("environment values not read by %s: %s", self.name, extra)
         return out
 
     # ------------------------------------------------------------------ structure
