@@ -119,6 +119,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="only T = 25, 50, 100")
     ap.add_argument("--single", type=int, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.runs < 1:
+        ap.error("--runs must be ≥ 1")
     if args.single is not None:
         print(json.dumps(measure(args.single, args.runs)))
         return 0
