@@ -30,8 +30,12 @@ def quick_rows(tmp_path_factory: pytest.TempPathFactory) -> tuple[list[dict], li
     return rows, json.loads(path.read_text())
 
 
-def _by(rows: list[dict], benchmark: str, tool: str) -> dict:
-    (row,) = [r for r in rows if r["benchmark"] == benchmark and r["tool"] == tool]
+def _by(rows: list[dict], benchmark: str, tool: str, task: str | None = None) -> dict:
+    (row,) = [
+        r
+        for r in rows
+        if r["benchmark"] == benchmark and r["tool"] == tool and task in (None, r["task"])
+    ]
     return row
 
 
@@ -48,7 +52,7 @@ def test_schema(quick_rows: tuple[list[dict], list[dict]]) -> None:
         assert isinstance(r["T"], int) and r["T"] > 0
         assert r["runs"] >= 1
         assert r["median_s"] > 0 and math.isfinite(r["median_s"])
-        ikkt = _by(rows, r["benchmark"], "ikkt")
+        ikkt = _by(rows, r["benchmark"], "ikkt", r["task"])
         assert r["ratio_to_ikkt"] == pytest.approx(r["median_s"] / ikkt["median_s"])
         if r["benchmark"].startswith("inverse"):
             assert r["param_rel_error"] is not None
@@ -84,13 +88,41 @@ def test_scipy_and_inverse(quick_rows: tuple[list[dict], list[dict]]) -> None:
     assert sc["same_solution"] == (sc["solution_max_diff"] <= peers.SAME_SOLUTION_TOL)
     if sc["converged"]:
         assert sc["max_violation"] < 1e-6
-    ik = _by(rows, "inverse", "ikkt")
-    gd = _by(rows, "inverse", "kkt-gd")
+    task = "panda_reach_3param"
+    ik = _by(rows, "inverse", "ikkt", task)
+    gd = _by(rows, "inverse", "kkt-gd", task)
     assert ik["param_rel_error"] < 1e-6
     assert gd["param_rel_error"] < 1e-4
-    cm = _by(rows, "inverse", "cma-es")  # capped at 30 evaluations in the quick run
+    cm = _by(rows, "inverse", "cma-es", task)  # capped at 30 evaluations in the quick run
     assert np.isfinite(cm["param_rel_error"])
     assert sum(cm["theta"].values()) == pytest.approx(1.0)
+
+
+def test_inverse_box_slide(quick_rows: tuple[list[dict], list[dict]]) -> None:
+    rows, _ = quick_rows
+    box = [r for r in rows if r["task"] == "box_slide"]
+    assert {r["tool"] for r in box} == {"ikkt", "kkt-gd", "cma-es"}
+    assert all(r["benchmark"] == "inverse" and r["T"] == peers.BOX_T for r in box)
+    ik = _by(rows, "inverse", "ikkt", "box_slide")
+    gd = _by(rows, "inverse", "kkt-gd", "box_slide")
+    cm = _by(rows, "inverse", "cma-es", "box_slide")
+    # pos C is unidentifiable by construction: ikkt flags it, nobody is scored on it
+    scored = ik["scored_parameters"]
+    assert "pos C" not in scored and len(scored) == 7
+    assert ik["identifiable_ikkt"] == scored
+    for r in (ik, gd, cm):
+        assert set(r["theta"]) == set(scored)
+        assert sum(r["theta"].values()) == pytest.approx(1.0)
+    assert ik["param_rel_error"] <= 1e-6
+    assert gd["param_rel_error"] < 1e-3
+    # the second measure: kkt-gd's error within 100× ikkt's time (no wall-clock bound)
+    assert gd["best_error_in_100x_ikkt_time"] <= gd["error_at_100x_ikkt_time"]
+    assert set(gd["seconds_to_error"]) == set(cm["seconds_to_error"])
+    # CMA-ES: capped very low in the quick run, so only its bookkeeping is checked
+    assert np.isfinite(cm["param_rel_error"])
+    assert cm["held"] == {"pos C": pytest.approx(0.15 / 0.85)}
+    assert cm["inner_solves"] == cm["iterations"] == cm["evaluations"] * cm["demos"]
+    assert cm["evaluations"] >= peers.BOX_CMA_EVALS_QUICK
 
 
 def test_missing_dependency_message(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -32,6 +32,15 @@ demonstrations at a known θ*):
   ``param_rel_error`` is ``max_j |θ̂_j − θ*_j| / θ*_j`` (both normalised to ``Σθ = 1``);
   ``solution_max_diff`` is ``max_j |θ̂_j − θ̂_ikkt,j|``.
 
+The same three learners on the box-sliding task (task ``box_slide``:
+:func:`box_slide_inverse_setup`, the reduced scene of ``ikkt reproduce box-slide --quick``,
+T = 20, with exact demonstrations at its θ*; :func:`inverse_box_slide`). ``pos C`` is
+unidentifiable by construction (the ``touch`` equality fixes what it measures): CMA-ES holds
+it fixed, kkt-gd leaves it out, ikkt's learn flags it, and the errors are over the other seven
+parameters (normalised to Σ = 1 over them). The CMA-ES and kkt-gd rows also report
+``seconds_to_error`` (first time their θ̂ reached each error level) and kkt-gd's error after
+100× ikkt's time.
+
 KOMO and CMA-ES are optional: ``pip install -e '.[bench]'`` and, for ``robotic``, the system
 LAPACK (``apt-get install -y liblapack3``). See docs/benchmarks.md ("Peers") for the alignment
 and results.
@@ -781,33 +790,66 @@ def _proj_simplex(v: Array) -> Array:
 
 @dataclass
 class LearnPeerResult:
+    """A peer learner's result.
+
+    Attributes:
+        theta: θ̂ by parameter name (``Σθ = 1`` over the learned parameters; held parameters,
+            if any, at their held value).
+        iterations: Adam steps (``kkt-gd``) or inner forward solves (``cma-es``).
+        loss: the learner's final loss.
+        stop: why it stopped.
+        evaluations: objective evaluations (``cma-es``; each is one forward solve per
+            demonstration).
+        trace: ``(seconds since the start, θ̂, loss)`` at every Adam step (``kkt-gd``) or
+            CMA-ES generation (``cma-es``: its best point so far).
+    """
+
     theta: dict[str, float]
     iterations: int
     loss: float
     stop: str
+    evaluations: int = 0
+    trace: list[tuple[float, dict[str, float], float]] = field(default_factory=list)
 
 
 def learn_kkt_gd(
-    pb: Any, demos: Sequence[Any], lr: float = 0.1, max_iterations: int = 20000, tol: float = 1e-12
+    pb: Any,
+    demos: Sequence[Any],
+    lr: float = 0.1,
+    max_iterations: int = 20000,
+    tol: float = 1e-12,
+    options: Any = None,
+    free: Sequence[str] | None = None,
+    max_seconds: float = math.inf,
+    trace: bool = False,
 ) -> LearnPeerResult:
     """Projected Adam on ``Σ_d ‖2M_dθ + J_{c,d}ᵀλ_d‖² / Σ_d ‖2M_dθ₀‖²`` over ``(θ, λ)`` jointly.
 
-    Uses ikkt's KKT data (``M_d``, the active set and ``J_c``: :func:`ikkt.learn.kkt_system`,
-    included in the timing); θ is projected onto the simplex ``θ ≥ 0, Σθ = 1`` and the
-    inequality multipliers onto ``λ ≥ 0`` after every step. Stops when the loss is below
-    ``tol`` or after ``max_iterations``. ``lr = 0.1`` was the fastest of {0.1, 0.01, 0.001}.
+    Uses ikkt's KKT data (``M_d``, the active set and ``J_c``: :func:`ikkt.learn.kkt_system`
+    with ``options``, default :class:`~ikkt.learn.LearnOptions`, included in the timing); θ is
+    projected onto the simplex ``θ ≥ 0, Σθ = 1`` and the inequality multipliers onto ``λ ≥ 0``
+    after every step; ``θ₀`` is uniform. Only the parameters ``free`` (default all) are learned,
+    the others are held at 0 (a parameter with a zero feature gradient must be left out: it
+    would take all the weight and make the loss 0). Stops when the loss is below ``tol``, after
+    ``max_iterations`` or after ``max_seconds``; ``trace`` records θ and the loss at every step.
+    ``lr = 0.1`` was the fastest of {0.1, 0.01, 0.001}.
     """
     from ..learn import LearnOptions, kkt_system
 
-    systems = [kkt_system(pb, d, LearnOptions(), keep_matrices=True) for d in demos]
+    t_start = time.perf_counter()
+    names = list(pb.parameters)
+    free = list(names if free is None else free)
+    cols = [names.index(k) for k in free]
+    opts = options or LearnOptions()
+    systems = [kkt_system(pb, d, opts, keep_matrices=True) for d in demos]
     Ms: list[Array] = []
     Js: list[sp.csr_matrix] = []
     for s in systems:
         assert s.M is not None and s.jc is not None  # keep_matrices=True
-        Ms.append(s.M)
+        Ms.append(np.ascontiguousarray(s.M[:, cols]))
         Js.append(s.jc.tocsr())
     ineq = [s.active.inequality for s in systems]
-    p = len(pb.parameters)
+    p = len(free)
     params: list[Array] = [np.full(p, 1.0 / p)] + [np.zeros(J.shape[0]) for J in Js]
     m1 = [np.zeros_like(q) for q in params]
     m2 = [np.zeros_like(q) for q in params]
@@ -816,10 +858,13 @@ def learn_kkt_gd(
     loss = math.inf
     it = 0
     stop = "max_iterations"
+    steps: list[tuple[float, Array, float]] = []
     for it in range(1, max_iterations + 1):
         th = params[0]
         rs = [2.0 * M @ th + J.T @ lam for M, J, lam in zip(Ms, Js, params[1:], strict=True)]
         loss = sum(float(r @ r) for r in rs) / scale
+        if trace:
+            steps.append((time.perf_counter() - t_start, th.copy(), loss))
         if loss < tol:
             stop = f"loss < {tol:g}"
             break
@@ -835,49 +880,83 @@ def learn_kkt_gd(
         params[0] = _proj_simplex(params[0])
         for i, mask in enumerate(ineq):
             params[i + 1] = np.where(mask, np.maximum(params[i + 1], 0.0), params[i + 1])
+        if time.perf_counter() - t_start > max_seconds:
+            stop = f"max_seconds={max_seconds:.3g}"
+            break
+
+    def full(th: Array) -> dict[str, float]:
+        out = {k: 0.0 for k in names}
+        out.update(zip(free, map(float, th), strict=True))
+        return out
+
     return LearnPeerResult(
-        dict(zip(pb.parameters, map(float, params[0]), strict=True)), it, loss, stop
+        full(params[0]), it, loss, stop, trace=[(t, full(th), v) for t, th, v in steps]
     )
 
 
 def learn_cma(
-    pb: Any, demos: Sequence[Any], max_evals: int = 600, seed: int = 1
+    pb: Any,
+    demos: Sequence[Any],
+    max_evals: int = 600,
+    seed: int = 1,
+    free: Sequence[str] | None = None,
+    held: Mapping[str, float] | None = None,
+    inner_options: Any = None,
 ) -> LearnPeerResult:
-    """Bilevel CMA-ES: ``min_z Σ_d mean((x*(softmax(z), y_d) − x_d)²)``.
+    """Bilevel CMA-ES: ``min_z Σ_d mean((x*(θ(z), y_d) − x_d)²)``, ``θ(z) = softmax(z)``.
 
-    The inner ``x*`` is :func:`ikkt.optimize` at default options, warm-started from the
-    demonstration. CMA-ES from ``z = 0`` (uniform θ), ``σ₀ = 0.5``, stopping at ``tolfun
+    The softmax runs over the parameters ``free`` (default all); the parameters ``held`` stay
+    at the given values (any parameter in neither is 0). The inner ``x*`` is
+    :func:`ikkt.optimize` with ``inner_options`` (default: default options), warm-started from
+    the demonstration. CMA-ES from ``z = 0`` (uniform θ), ``σ₀ = 0.5``, stopping at ``tolfun
     1e-14``, ``tolx 1e-8`` or ``max_evals`` objective evaluations (each = ``D`` forward solves).
     """
     cma = _import_cma()
     from ..optimize import optimize
 
-    names = pb.parameters
+    t_start = time.perf_counter()
+    names = list(pb.parameters)
+    free = list(names if free is None else free)
+    held = dict(held or {})
     count = [0]
+    trace: list[tuple[float, dict[str, float], float]] = []
 
-    def theta_of(z: Array) -> Array:
+    def theta_of(z: Array) -> dict[str, float]:
         e = np.exp(np.asarray(z) - np.max(z))
-        return e / e.sum()
+        th = {k: 0.0 for k in names}
+        th.update(zip(free, map(float, e / e.sum()), strict=True))
+        th.update(held)
+        return th
 
     def loss(z: Array) -> float:
         count[0] += 1
         th = theta_of(z)
         tot = 0.0
         for d in demos:
-            sol = optimize(pb, th, d.y, init=d.x)
+            sol = optimize(pb, th, d.y, init=d.x, options=inner_options)
             tot += float(np.mean((sol.x - d.x) ** 2))
         return tot
 
     es = cma.CMAEvolutionStrategy(
-        np.zeros(len(names)),
+        np.zeros(len(free)),
         0.5,
         {"maxfevals": max_evals, "tolfun": 1e-14, "tolx": 1e-8, "verbose": -9, "seed": seed},
     )
-    es.optimize(loss)
-    th = theta_of(es.result.xbest)
+
+    def record(e: Any) -> None:
+        trace.append(
+            (time.perf_counter() - t_start, theta_of(e.result.xbest), float(e.result.fbest))
+        )
+
+    es.optimize(loss, callback=record)
     stop = ", ".join(f"{k}={v}" for k, v in es.stop().items())
     return LearnPeerResult(
-        dict(zip(names, map(float, th), strict=True)), count[0], float(es.result.fbest), stop
+        theta_of(es.result.xbest),
+        count[0] * len(demos),
+        float(es.result.fbest),
+        stop,
+        evaluations=count[0],
+        trace=trace,
     )
 
 
@@ -920,9 +999,178 @@ def inverse_bench(
              theta=gd.theta, iterations=gd.iterations, loss=gd.loss, stop=gd.stop,
              options="projected Adam lr=0.1, stop at normalised KKT loss < 1e-12", **common),
         _row("inverse", task, T, "cma-es", t_c, med_i, diff(cm.theta), err(cm.theta),
-             theta=cm.theta, iterations=cm.iterations, loss=cm.loss, stop=cm.stop,
+             theta=cm.theta, iterations=cm.iterations, evaluations=cm.evaluations,
+             inner_solves=cm.iterations, loss=cm.loss, stop=cm.stop,
              options=f"cma sigma0=0.5, maxfevals={cma_evals}, tolfun=1e-14, tolx=1e-8, "
              "inner ikkt.optimize warm-started from the demonstration", **common),
+    ]  # fmt: skip
+
+
+# ============================================================================ inverse: box sliding
+#: horizon of the box-sliding inverse benchmark (the reduced scene of ``reproduce(quick=True)``)
+BOX_T = 20
+#: ``pos C`` measures what the ``touch`` equality fixes: unidentifiable by construction
+BOX_HELD = ("pos C",)
+#: demonstrations (the first default placements) of the full run; the quick run uses 2
+BOX_D = 3
+#: CMA-ES evaluation caps of the full and quick runs (CMA-ES finishes its last generation)
+BOX_CMA_EVALS = 1500
+BOX_CMA_EVALS_QUICK = 20
+#: CMA-ES's inner forward tolerances (stationarity and violation) on the box-sliding task: at
+#: the default 1e-6 its loss floors at about 1e-12 and θ̂ at about 1e-3 relative error
+BOX_CMA_INNER_TOL = 1e-9
+
+
+@dataclass
+class BoxSlideInverse:
+    """The box-sliding inverse benchmark's data (:func:`box_slide_inverse_setup`).
+
+    Attributes:
+        problem: :func:`ikkt.tasks.box_slide.box_slide_problem` at ``T``.
+        demos: exact demonstrations at θ* (:func:`ikkt.tasks.box_slide.generate_demos`).
+        free: the identifiable parameters (all but :data:`BOX_HELD`): learned and scored.
+        held: the parameters CMA-ES holds fixed, at θ*'s ratio to ``Σ_free θ*`` (they do not
+            change the optimal motions: their feature and its gradient are 0 at every
+            feasible point).
+        theta_star: θ* normalised to ``Σ = 1`` over ``free``.
+        learn_options: ikkt's settings (:func:`ikkt.tasks.box_slide.learn_options`).
+        placements: the placements' names.
+    """
+
+    problem: Any
+    demos: list[Any]
+    free: tuple[str, ...]
+    held: dict[str, float]
+    theta_star: dict[str, float]
+    learn_options: Any
+    placements: list[str]
+
+
+def box_slide_inverse_setup(D: int, T: int = BOX_T) -> BoxSlideInverse:
+    """The box-sliding task at ``T`` with the first ``D`` default placements, exact demos at θ*.
+
+    The demonstrations are the scene's own forward solves (the best of two starts,
+    :func:`ikkt.tasks.box_slide.solve_scene`, tolerances 1e-10).
+    """
+    from ..tasks import box_slide as bs
+
+    pb = bs.box_slide_problem(T=T)
+    placements = bs.default_placements()[:D]
+    demos, _ = bs.generate_demos(pb, placements, bs.THETA_TRUE)
+    free = tuple(k for k in pb.parameters if k not in BOX_HELD)
+    total = sum(bs.THETA_TRUE[k] for k in free)
+    return BoxSlideInverse(
+        problem=pb,
+        demos=demos,
+        free=free,
+        held={k: bs.THETA_TRUE[k] / total for k in BOX_HELD},
+        theta_star=bs.normalised(bs.THETA_TRUE, free),
+        learn_options=bs.learn_options(noisy=False),
+        placements=[p.name for p in placements],
+    )
+
+
+def _seconds_to(
+    trace: Sequence[tuple[float, Mapping[str, float], float]],
+    error: Callable[[Mapping[str, float]], float],
+    level: float,
+) -> float | None:
+    """The first time in ``trace`` with ``error(θ) ≤ level`` (``None``: never)."""
+    for t, th, _ in trace:
+        if error(th) <= level:
+            return float(t)
+    return None
+
+
+def inverse_box_slide(
+    D: int, runs: int, cma_runs: int, cma_evals: int, T: int = BOX_T
+) -> list[dict[str, Any]]:
+    """ikkt's learn vs KKT-residual Adam vs bilevel CMA-ES on the box-sliding task: three rows.
+
+    All three are scored on the identifiable parameters only (``pos C`` excluded: see
+    :data:`BOX_HELD`), θ normalised to ``Σ = 1`` over them.
+    """
+    from ..learn import learn
+    from ..optimize import OptimizerOptions
+    from ..tasks import box_slide as bs
+
+    st = box_slide_inverse_setup(D, T)
+    tol = BOX_CMA_INNER_TOL
+    inner = OptimizerOptions(tol_stationarity=tol, tol_violation=tol)
+    pb, demos, free = st.problem, st.demos, st.free
+    (t_i, res), (t_g, gd) = _alternate(
+        [
+            lambda: learn(pb, demos, st.learn_options),
+            lambda: learn_kkt_gd(pb, demos, options=st.learn_options, free=free),
+        ],
+        runs,
+    )
+    t_c: list[float] = []
+    cm = None
+    for _ in range(cma_runs):  # no warm-up: each run is many forward solves
+        t0 = time.perf_counter()
+        cm = learn_cma(pb, demos, max_evals=cma_evals, free=free, held=st.held, inner_options=inner)
+        t_c.append(time.perf_counter() - t0)
+    assert cm is not None
+    med_i = float(statistics.median(t_i))
+    th_i = bs.normalised(res.theta, free)
+
+    def err(th: Mapping[str, float]) -> float:
+        return bs.max_relative_error(th, bs.THETA_TRUE, free)
+
+    err_i = err(res.theta)
+    # kkt-gd without its loss stop, for 100× ikkt's median time (the issue's second measure)
+    gd_long = learn_kkt_gd(
+        pb, demos, tol=0.0, options=st.learn_options, free=free, max_seconds=100 * med_i,
+        trace=True, max_iterations=10**7,
+    )  # fmt: skip
+    levels = (1e-1, 1e-2, 1e-3, 1e-4, 1e-6, 1e-8)
+
+    def diff(th: Mapping[str, float]) -> float:
+        v = bs.normalised(th, free)
+        return max(abs(v[k] - th_i[k]) for k in free)
+
+    held_note = (
+        "pos C is unidentifiable by construction (the touch equality fixes what it measures): "
+        "excluded from the error, "
+    )
+    common = {
+        "demos": D,
+        "placements": st.placements,
+        "C": bs.contact_time(pb),
+        "tau": pb.tau,
+        "theta_star": st.theta_star,
+        "scored_parameters": list(free),
+        "identifiable_ikkt": [k for k in pb.parameters if res.identifiable[k]],
+    }
+    task = "box_slide"
+    return [
+        _row("inverse", task, T, "ikkt", t_i, med_i, 0.0, err(res.theta),
+             theta=th_i, options="learn(), LearnOptions(zero_features='report', "
+             "active_tol=1e-6) (simplex QP over all 8 parameters)",
+             notes=held_note + "flagged unidentifiable by learn() (θ = 0)", **common),
+        _row("inverse", task, T, "kkt-gd", t_g, med_i, diff(gd.theta), err(gd.theta),
+             theta=bs.normalised(gd.theta, free), iterations=gd.iterations, loss=gd.loss,
+             stop=gd.stop, options="projected Adam lr=0.1, stop at normalised KKT loss < 1e-12, "
+             "active_tol=1e-6, over the 7 identifiable parameters",
+             error_at_100x_ikkt_time=err(min(gd_long.trace, key=lambda e: e[2])[1]),
+             best_error_in_100x_ikkt_time=min(err(e[1]) for e in gd_long.trace),
+             last_error_at_100x_ikkt_time=err(gd_long.theta),
+             seconds_to_ikkt_error=_seconds_to(gd_long.trace, err, err_i),
+             seconds_to_error={f"{v:g}": _seconds_to(gd_long.trace, err, v) for v in levels},
+             long_run_iterations=gd_long.iterations,
+             notes=held_note + "held at θ = 0 (its KKT column is 0)", **common),
+        _row("inverse", task, T, "cma-es", t_c, med_i, diff(cm.theta), err(cm.theta),
+             theta=bs.normalised(cm.theta, free), held=st.held, iterations=cm.iterations,
+             evaluations=cm.evaluations, inner_solves=cm.iterations, loss=cm.loss,
+             seconds_to_ikkt_error=_seconds_to(cm.trace, err, err_i),
+             seconds_to_error={f"{v:g}": _seconds_to(cm.trace, err, v) for v in levels},
+             stop=cm.stop, options=f"cma sigma0=0.5, maxfevals={cma_evals}, tolfun=1e-14, "
+             "tolx=1e-8, softmax over the 7 identifiable parameters; inner ikkt.optimize "
+             f"(tolerances {tol:g}) warm-started from the demonstration",
+             notes=held_note + f"held at {st.held['pos C']:.6g} (θ*'s ratio; no effect on the "
+             "optimal motions); runs = "
+             f"{cma_runs} (each run is {cm.iterations} forward solves)", **common),
     ]  # fmt: skip
 
 
@@ -932,8 +1180,11 @@ def run(quick: bool = False, json_path: str | os.PathLike[str] | None = None) ->
 
     Full: KOMO at T ∈ {25, 100, 400} (5 runs; and at KOMO's default tolerance), SLSQP at
     T ∈ {10, 25, 100} (5, 3, 3 runs), inverse with 4 demonstrations (5 runs; CMA-ES 3 runs of
-    up to 600 evaluations). Quick: KOMO at T = 25 (3 runs), SLSQP at T = 10 (3 runs), inverse
-    with 2 demonstrations (3 runs; CMA-ES 1 run capped at 30 evaluations).
+    up to 600 evaluations), box-sliding inverse with :data:`BOX_D` demonstrations (5 runs;
+    CMA-ES 1 run of up to :data:`BOX_CMA_EVALS` evaluations). Quick: KOMO at T = 25 (3 runs),
+    SLSQP at T = 10 (3 runs), inverse with 2 demonstrations (3 runs; CMA-ES 1 run capped at 30
+    evaluations), box-sliding inverse with 2 demonstrations (3 runs; CMA-ES 1 run capped at
+    :data:`BOX_CMA_EVALS_QUICK` evaluations).
 
     Raises:
         PeerDependencyError: robotic/lxml/cma missing (with install instructions).
@@ -945,6 +1196,7 @@ def run(quick: bool = False, json_path: str | os.PathLike[str] | None = None) ->
         rows += forward_komo(25, runs=3)
         rows += forward_scipy(10, runs=3)
         rows += inverse_bench(D=2, runs=3, cma_runs=1, cma_evals=30)
+        rows += inverse_box_slide(D=2, runs=3, cma_runs=1, cma_evals=BOX_CMA_EVALS_QUICK)
     else:
         for T in (25, 100, 400):
             rows += forward_komo(T, runs=5)
@@ -955,6 +1207,7 @@ def run(quick: bool = False, json_path: str | os.PathLike[str] | None = None) ->
         for T, n_runs in ((10, 5), (25, 3), (100, 3)):
             rows += forward_scipy(T, runs=n_runs)
         rows += inverse_bench(D=4, runs=5, cma_runs=3, cma_evals=600)
+        rows += inverse_box_slide(D=BOX_D, runs=5, cma_runs=1, cma_evals=BOX_CMA_EVALS)
     blas = os.environ.get("OPENBLAS_NUM_THREADS")
     for r in rows:
         r["openblas_num_threads_env"] = blas
@@ -974,13 +1227,14 @@ def _fmt(v: Any, spec: str) -> str:
 def format_table(rows: Sequence[Mapping[str, Any]]) -> str:
     """A plain-text table of the rows."""
     head = (
-        f"{'benchmark':<25} {'T':>4} {'tool':<12} {'median_s':>10} {'runs':>4} {'ratio':>8} "
-        f"{'max_diff':>9} {'param_err':>9} {'viol':>9} {'kkt_rel':>9}"
+        f"{'benchmark':<25} {'task':<18} {'T':>4} {'tool':<12} {'median_s':>10} {'runs':>4} "
+        f"{'ratio':>8} {'max_diff':>9} {'param_err':>9} {'viol':>9} {'kkt_rel':>9}"
     )
     lines = [head, "-" * len(head)]
     for r in rows:
         lines.append(
-            f"{r['benchmark']:<25} {r['T']:>4} {r['tool']:<12} {r['median_s']:>10.4f} "
+            f"{r['benchmark']:<25} {r['task']:<18} {r['T']:>4} {r['tool']:<12} "
+            f"{r['median_s']:>10.4f} "
             f"{r['runs']:>4} {r['ratio_to_ikkt']:>8.2f} {_fmt(r['solution_max_diff'], '9.2e')} "
             f"{_fmt(r['param_rel_error'], '9.2e')} {_fmt(r.get('max_violation'), '9.2e')} "
             f"{_fmt(r.get('kkt_rel'), '9.2e')}"
