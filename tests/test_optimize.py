@@ -244,3 +244,14 @@ def test_bad_solve_arguments(robot: ikkt.Robot) -> None:
         ikkt.optimize(pb, theta=[-1.0], y=y)
     with pytest.raises(ikkt.UnknownJointError, match="panda_joint9"):
         JointPosition(robot, joints=["panda_joint9"])
+
+
+def test_multistart_keeps_the_lowest_cost_converged_run(robot: ikkt.Robot) -> None:
+    pb, y = reach_problem(T=20, robot=robot)
+    far = np.tile(robot.home + np.array([2.0, 0, 0, 0, 0, 0, 0]), (20, 1))
+    runs = [ikkt.optimize(pb, y=y), ikkt.optimize(pb, y=y, init=far)]
+    best = ikkt.optimize_multistart(pb, None, y, [None, far])
+    assert best.converged
+    assert best.cost == pytest.approx(min(r.cost for r in runs if r.converged))
+    with pytest.raises(ikkt.InvalidInputError, match="at least one start"):
+        ikkt.optimize_multistart(pb, None, y, [])

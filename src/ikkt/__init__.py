@@ -21,7 +21,7 @@ from .errors import (
     UnknownParameterError,
 )
 from .learn import LearnedModel, LearnOptions, LearnResult, learn
-from .optimize import OptimizerOptions, Solution, optimize
+from .optimize import OptimizerOptions, Solution, optimize, optimize_multistart
 from .problem import Evaluation, MotionProblem, Structure, Term
 from .robot import FrameKinematics, Robot
 
@@ -56,5 +56,6 @@ __all__ = [
     "learn",
     "load_demonstrations",
     "optimize",
+    "optimize_multistart",
     "robots",
 ]

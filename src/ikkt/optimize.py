@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -438,6 +438,37 @@ def optimize(
         time.perf_counter() - t_start,
         history,
     )
+
+
+def optimize_multistart(
+    problem: MotionProblem,
+    theta: ArrayLike | Mapping[str, float] | None,
+    y: Mapping[str, ArrayLike] | None,
+    inits: Sequence[ArrayLike | None],
+    options: OptimizerOptions | None = None,
+    max_violation: float | None = None,
+) -> Solution:
+    """The lowest-cost solution over several starts (a problem with several local minima).
+
+    Solutions that converged (and, if given, violate no constraint by more than
+    ``max_violation``) are preferred; if none did, the lowest-cost run is returned as it is.
+    Fixed starts make the result a function of ``theta`` and ``y`` only, the same for
+    generating demonstrations and for reproducing them.
+
+    Args:
+        problem, theta, y, options: as for :func:`optimize`.
+        inits: initial trajectories; ``None`` is the default start (``x0`` repeated).
+        max_violation: extra acceptance bound on :attr:`Solution.max_violation`.
+    """
+    if not inits:
+        raise InvalidInputError("optimize_multistart needs at least one start")
+    runs = [optimize(problem, theta, y, init=init, options=options) for init in inits]
+    good = [
+        r
+        for r in runs
+        if r.converged and (max_violation is None or r.max_violation <= max_violation)
+    ]
+    return min(good or runs, key=lambda r: r.cost)
 
 
 def _violation(ev: Evaluation) -> tuple[float, dict[str, float]]:

@@ -68,7 +68,7 @@ from ..features import (
 )
 from ..features.contact import BoxClearance
 from ..learn import LearnOptions, LearnResult, learn
-from ..optimize import OptimizerOptions, Solution, optimize
+from ..optimize import OptimizerOptions, Solution, optimize_multistart
 from ..problem import MotionProblem
 from ..refine import refine_theta
 from ..robot import Robot
@@ -305,7 +305,7 @@ def initial_trajectory(problem: MotionProblem, y: Mapping[str, Array]) -> Array:
     Returns:
         ``(T, n)`` joint trajectory [rad].
     """
-    from .teacher import minimum_jerk, solve_ik
+    from .teacher import joint_keyframe_path, solve_ik
 
     robot, C, T = problem.robot, contact_time(problem), problem.T
     rot = np.asarray(y["hand_rotation"])
@@ -317,16 +317,7 @@ def initial_trajectory(problem: MotionProblem, y: Mapping[str, Array]) -> Array:
     q_p = solve_ik(robot, TCP, pre, rot, x0=q_c, rest=start).x
     q_f = solve_ik(robot, TCP, y["final_point"], rot, x0=q_c, rest=q_c).x
     t_p = max(1, min(C - 1, int(0.7 * C)))
-    xs = np.empty((T, robot.n))
-    for t in range(1, T + 1):
-        if t <= t_p:
-            a, b, u = start, q_p, t / t_p
-        elif t <= C:
-            a, b, u = q_p, q_c, (t - t_p) / (C - t_p)
-        else:
-            a, b, u = q_c, q_f, (t - C) / (T - C)
-        xs[t - 1] = a + float(minimum_jerk(u)) * (b - a)
-    return xs
+    return joint_keyframe_path(start, [(t_p, q_p), (C, q_c), (T, q_f)], T)
 
 
 def solve_scene(
@@ -341,13 +332,8 @@ def solve_scene(
     cost of two fixed starts makes the outcome depend on θ and y only, the same way for
     demonstrations and reproductions.
     """
-    opt = options or DEMO_OPTIONS
-    runs = [
-        optimize(problem, theta, y, options=opt),
-        optimize(problem, theta, y, init=initial_trajectory(problem, y), options=opt),
-    ]
-    good = [r for r in runs if r.converged] or runs
-    return min(good, key=lambda r: r.cost)
+    inits = [None, initial_trajectory(problem, y)]
+    return optimize_multistart(problem, theta, y, inits, options or DEMO_OPTIONS)
 
 
 # ============================================================================ demonstrations

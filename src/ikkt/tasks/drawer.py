@@ -59,12 +59,12 @@ from ..features import (
 )
 from ..features.contact import AxisCoordinates, BoxClearance, axis_frame
 from ..learn import LearnOptions, learn
-from ..optimize import OptimizerOptions, Solution, optimize
+from ..optimize import OptimizerOptions, Solution, optimize_multistart
 from ..problem import MotionProblem
 from ..robot import Robot
 from ..robots import pr2_right_arm
 from ._cli import run_experiment
-from .teacher import Waypoint, minimum_jerk, solve_ik, teach
+from .teacher import Waypoint, joint_keyframe_path, minimum_jerk, solve_ik, teach
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -328,11 +328,7 @@ def initial_trajectory(problem: MotionProblem, y: Mapping[str, Array]) -> Array:
     start = problem.x0
     q_c = solve_ik(robot, HAND, y["drawer_front"], rot, x0=start, rest=start).x
     q_t = solve_ik(robot, HAND, y["drawer_closed"], rot, x0=q_c, rest=q_c).x
-    xs = np.empty((T, robot.n))
-    for t in range(1, T + 1):
-        a, b, u = (start, q_c, t / C) if t <= C else (q_c, q_t, (t - C) / (T - C))
-        xs[t - 1] = a + float(minimum_jerk(u)) * (b - a)
-    return xs
+    return joint_keyframe_path(start, [(C, q_c), (T, q_t)], T)
 
 
 def solve_drawer(
@@ -342,13 +338,10 @@ def solve_drawer(
     options: OptimizerOptions | None = None,
 ) -> Solution:
     """The better of two runs: from rest at :data:`READY` and from :func:`initial_trajectory`."""
-    opt = options or OPTIONS
-    runs = [
-        optimize(problem, theta, y, options=opt),
-        optimize(problem, theta, y, init=initial_trajectory(problem, y), options=opt),
-    ]
-    good = [r for r in runs if r.converged and r.max_violation <= VIOLATION_TOL] or runs
-    return min(good, key=lambda r: r.cost)
+    inits = [None, initial_trajectory(problem, y)]
+    return optimize_multistart(
+        problem, theta, y, inits, options or OPTIONS, max_violation=VIOLATION_TOL
+    )
 
 
 def evaluate_drawer(

@@ -145,6 +145,32 @@ def minimum_jerk(u: ArrayLike) -> Array:
     return out
 
 
+def joint_keyframe_path(
+    start: ArrayLike, keyframes: Sequence[tuple[int, ArrayLike]], T: int
+) -> Array:
+    """Minimum-jerk segments in joint space from ``start`` through keyframes.
+
+    Args:
+        start: ``(n,)`` configuration at time 0.
+        keyframes: ``(t_k, q_k)`` with increasing ``t_k`` in 1..T, the last at ``T``.
+        T: number of steps.
+
+    Returns:
+        ``(T, n)`` configurations ``x_1..x_T`` (each segment at rest at its ends).
+    """
+    q_prev, t_prev = np.asarray(start, dtype=float), 0
+    xs = np.empty((T, q_prev.size))
+    for t_k, q_k in keyframes:
+        q_k = np.asarray(q_k, dtype=float)
+        for t in range(t_prev + 1, t_k + 1):
+            u = (t - t_prev) / (t_k - t_prev)
+            xs[t - 1] = q_prev + float(minimum_jerk(u)) * (q_k - q_prev)
+        q_prev, t_prev = q_k, t_k
+    if t_prev != T:
+        raise ValueError(f"the last keyframe must be at T = {T}, not {t_prev}")
+    return xs
+
+
 @dataclass(frozen=True)
 class Waypoint:
     """A hand pose the teacher passes at rest at a given time.
