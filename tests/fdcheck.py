@@ -57,7 +57,6 @@ def jacobian_error(
     h: float = FD_STEP,
 ) -> float:
     """Largest row-wise ``‖J − J_fd‖ / max(‖J_fd‖, 1)`` over all time steps and feature rows."""
-    feature.bind(robot)
     val, jac = evaluate(robot, feature, x_ext, env)
     nt, (n_rows, n), o = ROWS.size, x_ext.shape, feature.order
     assert val.shape == (nt, feature.dim)

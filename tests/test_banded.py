@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ikkt.banded import (
+from ikkt.linalg.banded import (
     BandedAccumulator,
     BlockRows,
     NotPositiveDefiniteError,

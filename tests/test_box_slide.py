@@ -9,10 +9,9 @@ import numpy as np
 import pytest
 
 from ikkt.errors import InvalidInputError
-from ikkt.learn import learn
-from ikkt.optimize import optimize
-from ikkt.refine import refine_theta, trajectory_sensitivity
-from ikkt.tasks import box_slide as bs
+from ikkt.experiments import box_slide as bs
+from ikkt.learning import learn, max_relative_error, refine_theta, trajectory_sensitivity
+from ikkt.solve import optimize
 
 T = 20
 
@@ -28,7 +27,7 @@ def demos(problem):
 
 
 def test_scene_geometry() -> None:
-    for pl in bs.default_placements() + bs.test_placements():
+    for pl in bs.default_placements() + bs.heldout_placements():
         y = bs.scene_env(pl)
         d = pl.direction
         R = y["hand_rotation"]
@@ -69,7 +68,7 @@ def test_demonstrations_push_the_box_to_the_target(problem, demos) -> None:
         np.testing.assert_allclose(box[: C - 1], np.tile(box[0], (C - 1, 1)))  # at rest
         assert np.linalg.norm(box[-1, :2] - np.array(pl.target)) < 5e-3
         np.testing.assert_allclose(box[:, 2], bs.TABLE_Z)
-        rep = bs._motion_report(problem, sol, d.y, pl)
+        rep = bs.motion_report(problem, sol, d.y, pl)
         assert rep["contact_height_deviation_m"] < 0.01
         # the fingertip comes down behind the box: the clearance constraint holds
         assert sol.violations["box_clear"] <= 1e-8
@@ -79,7 +78,7 @@ def test_noise_free_inverse_kkt_recovers_theta(problem, demos) -> None:
     res = learn(problem, demos[0], bs.learn_options(noisy=False))
     assert res.unidentifiable == ["pos C"]  # fixed by the touch equality
     ident = [k for k in problem.parameters if k != "pos C"]
-    assert bs.max_relative_error(res.theta, bs.THETA_TRUE, ident) <= 1e-6
+    assert max_relative_error(res.theta, bs.THETA_TRUE, ident) <= 1e-6
 
 
 def test_sensitivity_matches_finite_differences(problem, demos) -> None:
@@ -107,7 +106,7 @@ def test_refine_recovers_theta_from_a_wrong_start(problem, demos) -> None:
     ref = refine_theta(problem, demo_list[:2], start, free=free)
     assert ref.converged
     assert ref.rms < 1e-6
-    assert bs.max_relative_error(ref.theta, bs.THETA_TRUE, free) <= 1e-4
+    assert max_relative_error(ref.theta, bs.THETA_TRUE, free) <= 1e-4
 
 
 def test_reproduce_quick_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -32,7 +32,7 @@ def test_unknown_option_is_rejected() -> None:
 
 
 def test_json_write_is_atomic(tmp_path) -> None:
-    from ikkt._io import write_json_atomic
+    from ikkt.files import write_json_atomic
 
     path = tmp_path / "a.json"
     write_json_atomic(path, {"a": 1})

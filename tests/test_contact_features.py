@@ -38,13 +38,18 @@ def box_env(robot: Robot, frame: str, x_ext: np.ndarray, where: str, seed: int) 
     return {"c": p - rot @ local, "R": rot, "half": half}
 
 
-CASES: dict[str, Callable[[str], Feature]] = {
-    "axis_all_env": lambda r: AxisCoordinates(TIP[r], "o", "a"),
-    "axis_along_target": lambda r: AxisCoordinates(
-        TIP[r], "o", [1.0, 0.2, 0.0], components=("along",), target=[0.05]
+CASES: dict[str, Callable[[Robot, str], Feature]] = {
+    "axis_all_env": lambda rob, r: AxisCoordinates(rob, TIP[r], origin="o", axis="a"),
+    "axis_along_target": lambda rob, r: AxisCoordinates(
+        rob, TIP[r], origin="o", axis=[1.0, 0.2, 0.0], components=("along",), target=[0.05]
     ),
-    "axis_side_up_offset": lambda r: AxisCoordinates(
-        MID[r], [0.5, -0.2, 0.8], "a", components=("side", "up"), offset_point=[0.0, 0.02, 0.1]
+    "axis_side_up_offset": lambda rob, r: AxisCoordinates(
+        rob,
+        MID[r],
+        origin=[0.5, -0.2, 0.8],
+        axis="a",
+        components=("side", "up"),
+        offset_point=[0.0, 0.02, 0.1],
     ),
 }
 
@@ -57,7 +62,7 @@ def test_axis_coordinates_jacobian(robot_name: str, case: str, seed: int) -> Non
     x_ext = random_trajectory(robot, seed)
     rng = np.random.default_rng(seed + 10)
     env = {"o": rng.standard_normal(3), "a": rng.standard_normal(3)}
-    assert jacobian_error(robot, CASES[case](robot_name), x_ext, env) <= 1e-5
+    assert jacobian_error(robot, CASES[case](robot, robot_name), x_ext, env) <= 1e-5
 
 
 @pytest.mark.parametrize("where", ["face", "corner", "inside"])
@@ -67,10 +72,11 @@ def test_box_clearance_jacobian(robot_name: str, where: str) -> None:
     x_ext = random_trajectory(robot, 3, spread=0.002)  # all rows in the same region of the box
     b = box_env(robot, TIP[robot_name], x_ext, where, 4)
     feature = BoxClearance(
+        robot,
         [(TIP[robot_name], 0.02), (TIP[robot_name], 0.01, [0.0, 0.0, -0.001])],
-        "c",
-        "R",
-        b["half"],
+        center="c",
+        rotation="R",
+        half_extents=b["half"],
         margin=0.005,
     )
     assert jacobian_error(robot, feature, x_ext, {"c": b["c"], "R": b["R"]}) <= 1e-5
@@ -93,17 +99,19 @@ def test_axis_coordinates_values() -> None:
     x = robot.home
     p = robot.frame_pose(x, TIP["panda"])[0]
     origin = p - np.array([0.3, -0.02, 0.05])  # along x: 0.3, side (+y): −0.02, up: 0.05
-    feat = AxisCoordinates(TIP["panda"], origin, [2.0, 0.0, 0.0])
+    feat = AxisCoordinates(robot, TIP["panda"], origin=origin, axis=[2.0, 0.0, 0.0])
     val, _ = evaluate(robot, feat, np.tile(x, (K_ROWS, 1)), {})
     np.testing.assert_allclose(val[0], [0.3, -0.02, 0.05], atol=1e-12)
-    sub = AxisCoordinates(TIP["panda"], "o", "a", components=("up", "along"), target=[0.05, 0.1])
+    sub = AxisCoordinates(
+        robot, TIP["panda"], origin="o", axis="a", components=("up", "along"), target=[0.05, 0.1]
+    )
     val, _ = evaluate(robot, sub, np.tile(x, (K_ROWS, 1)), {"o": origin, "a": np.eye(3)[0]})
     np.testing.assert_allclose(val[0], [0.0, 0.2], atol=1e-12)
     assert sub.env_spec() == {"o": (3,), "a": (3,)}
     with pytest.raises(InvalidInputError, match="components"):
-        AxisCoordinates(TIP["panda"], "o", "a", components=("along", "along"))
+        AxisCoordinates(robot, TIP["panda"], origin="o", axis="a", components=("along", "along"))
     with pytest.raises(InvalidInputError, match="components"):
-        AxisCoordinates(TIP["panda"], "o", "a", components=("sideways",))
+        AxisCoordinates(robot, TIP["panda"], origin="o", axis="a", components=("sideways",))
 
 
 def test_box_clearance_values() -> None:
@@ -111,7 +119,14 @@ def test_box_clearance_values() -> None:
     x = robot.home
     p = robot.frame_pose(x, TIP["panda"])[0]
     half = np.array([0.1, 0.1, 0.1])
-    feat = BoxClearance([(TIP["panda"], 0.01)], "c", np.eye(3), half, margin=0.002)
+    feat = BoxClearance(
+        robot,
+        [(TIP["panda"], 0.01)],
+        center="c",
+        rotation=np.eye(3),
+        half_extents=half,
+        margin=0.002,
+    )
 
     def g(center: np.ndarray) -> float:
         val, _ = evaluate(robot, feat, np.tile(x, (K_ROWS, 1)), {"c": center})
@@ -125,10 +140,18 @@ def test_box_clearance_values() -> None:
     assert np.isclose(g(p + np.array([0.07, 0.0, 0.0])), 0.012 + 0.03)
     assert feat.env_spec() == {"c": (3,)}
     json.dumps(feat.describe())
-    json.dumps(AxisCoordinates(TIP["panda"], "o", [1, 0, 0]).describe())
+    json.dumps(AxisCoordinates(robot, TIP["panda"], origin="o", axis=[1, 0, 0]).describe())
     with pytest.raises(InvalidInputError, match="half_extents"):
-        BoxClearance([(TIP["panda"], 0.01)], "c", np.eye(3), [0.1, 0.0, 0.1])
+        BoxClearance(
+            robot,
+            [(TIP["panda"], 0.01)],
+            center="c",
+            rotation=np.eye(3),
+            half_extents=[0.1, 0.0, 0.1],
+        )
     with pytest.raises(InvalidInputError, match="at least one"):
-        BoxClearance([], "c", np.eye(3), half)
+        BoxClearance(robot, [], center="c", rotation=np.eye(3), half_extents=half)
     with pytest.raises(InvalidInputError, match="≥ 0"):
-        BoxClearance([(TIP["panda"], -0.01)], "c", np.eye(3), half)
+        BoxClearance(
+            robot, [(TIP["panda"], -0.01)], center="c", rotation=np.eye(3), half_extents=half
+        )

@@ -21,8 +21,8 @@ def setup():
     rob = ikkt.robots.panda()
     pb = MotionProblem(rob, T=10, tau=0.1, order=2)
     pb.add_cost(JointAcceleration(rob), "all", param="acc")
-    pb.add_eq(FramePosition(HAND, target="target"), "final", name="reach")
-    pb.add_ineq(HalfSpace(HAND, [0, 0, 1], offset="floor"), "all", name="floor")
+    pb.add_eq(FramePosition(rob, HAND, target="target"), "final", name="reach")
+    pb.add_ineq(HalfSpace(rob, HAND, normal=[0, 0, 1], offset="floor"), "all", name="floor")
     pb.add_ineq(JointLimits(rob), "all")
     p0, _ = rob.frame_pose(rob.home, HAND)
     y = {"target": p0 + np.array([0.1, 0.1, -0.1]), "floor": np.array([p0[2] - 0.3])}

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from ikkt.errors import InvalidInputError
+from ikkt.experiments import drawer as dw
+from ikkt.experiments import teacher as tc
 from ikkt.features.contact import axis_frame
 from ikkt.robots import pr2_right_arm
-from ikkt.tasks import drawer as dw
-from ikkt.tasks import teacher as tc
 
 T = 25
 
@@ -86,7 +86,7 @@ def test_problem_structure(problem) -> None:
 
 def test_teacher_demonstrations_close_the_drawers(problem, demos) -> None:
     for d in demos:
-        assert d.metadata["generator"].startswith("ikkt.tasks.teacher")
+        assert d.metadata["generator"].startswith("ikkt.experiments.teacher")
         assert d.metadata["max_tracking_error_m"] < 1e-5
         m = dw.evaluate_drawer(problem, d.x, d.y)
         assert m["closed"] and m["max_axis_deviation_m"] < 5e-3
@@ -101,7 +101,7 @@ def test_evaluate_drawer_detects_a_failure(problem, demos) -> None:
     still = np.tile(problem.x0, (problem.T, 1))  # never moves: not closed, far off the axis
     m = dw.evaluate_drawer(problem, still, d.y)
     assert not m["closed"] and m["final_error_m"] > 0.05
-    assert not dw._success({**m, "converged": True})
+    assert not dw.success({**m, "converged": True})
 
 
 def test_reproduce_quick_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -95,46 +95,48 @@ CASES: dict[str, Callable[[Robot, dict[str, str]], Feature]] = {
     "joint_velocity": lambda r, f: JointVelocity(r),
     "joint_acceleration_env": lambda r, f: JointAcceleration(r, target="acc"),
     "joint_limits": lambda r, f: JointLimits(r, margin=0.01),
-    "frame_position_env": lambda r, f: FramePosition(f["tip"], target="goal"),
+    "frame_position_env": lambda r, f: FramePosition(r, f["tip"], target="goal"),
     "frame_position_offset": lambda r, f: FramePosition(
-        f["mid"], target=[0.3, 0.1, 0.5], offset=[0.05, -0.02, 0.1]
+        r, f["mid"], target=[0.3, 0.1, 0.5], offset=[0.05, -0.02, 0.1]
     ),
-    "frame_orientation_env": lambda r, f: FrameOrientation(f["tip"], "R_goal"),
+    "frame_orientation_env": lambda r, f: FrameOrientation(r, f["tip"], target="R_goal"),
     "frame_orientation_const": lambda r, f: FrameOrientation(
-        f["other"], pin.exp3(np.array([0.3, -1.0, 0.4]))
+        r, f["other"], target=pin.exp3(np.array([0.3, -1.0, 0.4]))
     ),
-    "alignment_env": lambda r, f: FrameVectorAlignment(f["tip"], [0, 0, 1], "down"),
+    "alignment_env": lambda r, f: FrameVectorAlignment(r, f["tip"], axis=[0, 0, 1], target="down"),
     "alignment_scalar": lambda r, f: FrameVectorAlignment(
-        f["other"], [1, 0, 1], [0, 0, -2], scalar=True
+        r, f["other"], axis=[1, 0, 1], target=[0, 0, -2], scalar=True
     ),
-    "linear_velocity_env": lambda r, f: FrameLinearVelocity(f["tip"], target="vel"),
-    "linear_acceleration": lambda r, f: FrameLinearVelocity(f["mid"], order=2),
-    "relative_position_env": lambda r, f: RelativePosition(f["tip"], f["mid"], target="rel"),
+    "linear_velocity_env": lambda r, f: FrameLinearVelocity(r, f["tip"], target="vel"),
+    "linear_acceleration": lambda r, f: FrameLinearVelocity(r, f["mid"], order=2),
+    "relative_position_env": lambda r, f: RelativePosition(r, f["tip"], f["mid"], target="rel"),
     "relative_position_in_b": lambda r, f: RelativePosition(
-        f["mid"], f["other"], target=[0.1, 0.0, 0.0], in_frame_b=True
+        r, f["mid"], f["other"], target=[0.1, 0.0, 0.0], in_frame_b=True
     ),
     "relative_position_in_b_mid": lambda r, f: RelativePosition(
-        f["tip"], f["mid"], in_frame_b=True
+        r, f["tip"], f["mid"], in_frame_b=True
     ),
     "plane_distance_env": lambda r, f: PlaneDistance(
-        f["tip"], [0, 0, 1], "table_z", offset_point=[0.0, 0.0, 0.02]
+        r, f["tip"], normal=[0, 0, 1], offset="table_z", offset_point=[0.0, 0.0, 0.02]
     ),
-    "half_space": lambda r, f: HalfSpace(f["mid"], [0.2, 0.1, 1.0], 0.3, margin=0.05),
+    "half_space": lambda r, f: HalfSpace(
+        r, f["mid"], normal=[0.2, 0.1, 1.0], offset=0.3, margin=0.05
+    ),
     "half_space_env_offset_point": lambda r, f: HalfSpace(
-        f["other"], [1, 0, 0], "table_z", offset_point=[0.1, 0.0, 0.05]
+        r, f["other"], normal=[1, 0, 0], offset="table_z", offset_point=[0.1, 0.0, 0.05]
     ),
     "sphere_point_env": lambda r, f: SphereDistance(
-        f["tip"], 0.05, center="obstacle", radius_b=0.1, margin=0.02
+        r, (f["tip"], 0.05), center="obstacle", radius_b=0.1, margin=0.02
     ),
     "sphere_frames": lambda r, f: SphereDistance(
-        f["tip"],
-        0.04,
+        r,
+        (f["tip"], 0.04, [0.0, 0.0, 0.03]),
         other=f["mid"],
         radius_b=0.1,
-        offset_a=[0.0, 0.0, 0.03],
         offset_b=[0.02, 0.05, 0.0],
     ),
     "sphere_list": lambda r, f: SphereDistance(
+        r,
         [(f["tip"], 0.05), (f["other"], 0.08, [0.0, 0.05, 0.0])],
         center=[0.4, 0.0, 0.5],
         radius_b=0.1,
@@ -144,9 +146,11 @@ CASES: dict[str, Callable[[Robot, dict[str, str]], Feature]] = {
         r, joints=[r.joint_names[0], r.joint_names[4], r.joint_names[6]], target="tau_ref"
     ),
     "custom_fd": lambda r, f: CustomFeature(
-        _custom_fn, 2, order=1, env={"s": (1,)}, name="c1", fd_step=1e-5
+        r, _custom_fn, dim=2, order=1, env={"s": (1,)}, name="c1", fd_step=1e-5
     ),
-    "custom_analytic": lambda r, f: CustomFeature(_custom2_fn, 1, order=2, jacobian=_custom2_jac),
+    "custom_analytic": lambda r, f: CustomFeature(
+        r, _custom2_fn, dim=1, order=2, jacobian=_custom2_jac
+    ),
 }
 
 FEATURE_CLASSES = {
@@ -226,7 +230,7 @@ def test_checker_detects_a_wrong_jacobian() -> None:
         return jac
 
     robot = get_robot("panda")
-    feature = CustomFeature(_custom2_fn, 1, order=2, jacobian=wrong)
+    feature = CustomFeature(robot, _custom2_fn, dim=1, order=2, jacobian=wrong)
     x_ext = random_trajectory(robot, 0)
     x_ext[2, 1] = 1.0  # make the corrupted entry O(1)
     assert jacobian_error(robot, feature, x_ext, {}) > TOL
@@ -252,9 +256,11 @@ def test_frame_position_equals_frame_pose() -> None:
     robot = get_robot("panda")
     x = robot.random_configuration(np.random.default_rng(3))
     p, rot = robot.frame_pose(x, "panda_hand_tcp")
-    np.testing.assert_allclose(_single(robot, FramePosition("panda_hand_tcp"), x), p, atol=1e-12)
+    np.testing.assert_allclose(
+        _single(robot, FramePosition(robot, "panda_hand_tcp"), x), p, atol=1e-12
+    )
     off = np.array([0.01, 0.02, -0.03])
-    feat = FramePosition("panda_hand_tcp", target="goal", offset=off)
+    feat = FramePosition(robot, "panda_hand_tcp", target="goal", offset=off)
     np.testing.assert_allclose(_single(robot, feat, x, {"goal": p}), rot @ off, atol=1e-12)
 
 
@@ -264,17 +270,22 @@ def test_frame_orientation_zero_at_target(robot_name: str) -> None:
     tip = FRAMES[robot_name]["tip"]
     x = robot.random_configuration(np.random.default_rng(4))
     _, rot = robot.frame_pose(x, tip)
-    np.testing.assert_allclose(_single(robot, FrameOrientation(tip, rot), x), 0.0, atol=1e-9)
+    np.testing.assert_allclose(
+        _single(robot, FrameOrientation(robot, tip, target=rot), x), 0.0, atol=1e-9
+    )
     # a known rotation error about the target's z axis
-    err = _single(robot, FrameOrientation(tip, rot @ pin.exp3(np.array([0.0, 0.0, 0.4]))), x)
+    err = _single(
+        robot, FrameOrientation(robot, tip, target=rot @ pin.exp3(np.array([0.0, 0.0, 0.4]))), x
+    )
     np.testing.assert_allclose(err, [0.0, 0.0, -0.4], atol=1e-9)
 
 
 def test_frame_orientation_rejects_non_rotation() -> None:
+    robot = get_robot("panda")
     with pytest.raises(InvalidInputError, match="rotation"):
-        FrameOrientation("panda_hand", 2 * np.eye(3))
+        FrameOrientation(robot, "panda_hand", target=2 * np.eye(3))
     with pytest.raises(InvalidInputError, match="shape"):
-        FrameOrientation("panda_hand", np.eye(2))
+        FrameOrientation(robot, "panda_hand", target=np.eye(2))
 
 
 def test_alignment_zero_when_aligned() -> None:
@@ -282,9 +293,13 @@ def test_alignment_zero_when_aligned() -> None:
     x = robot.random_configuration(np.random.default_rng(5))
     _, rot = robot.frame_pose(x, "panda_hand")
     for scalar in (False, True):
-        feat = FrameVectorAlignment("panda_hand", [0, 0, 2], 3 * rot[:, 2], scalar=scalar)
+        feat = FrameVectorAlignment(
+            robot, "panda_hand", axis=[0, 0, 2], target=3 * rot[:, 2], scalar=scalar
+        )
         np.testing.assert_allclose(_single(robot, feat, x), 0.0, atol=1e-12)
-    opposite = FrameVectorAlignment("panda_hand", [0, 0, 1], -rot[:, 2], scalar=True)
+    opposite = FrameVectorAlignment(
+        robot, "panda_hand", axis=[0, 0, 1], target=-rot[:, 2], scalar=True
+    )
     np.testing.assert_allclose(_single(robot, opposite, x), [2.0], atol=1e-12)
 
 
@@ -292,13 +307,17 @@ def test_half_space_sign_convention() -> None:
     robot = get_robot("panda")
     x = robot.home
     z = robot.frame_pose(x, "panda_hand_tcp")[0][2]
-    below = HalfSpace("panda_hand_tcp", [0, 0, 5], z - 0.1)  # plane under the point: satisfied
-    above = HalfSpace("panda_hand_tcp", [0, 0, 1], z + 0.1)  # plane over the point: violated
+    below = HalfSpace(
+        robot, "panda_hand_tcp", normal=[0, 0, 5], offset=z - 0.1
+    )  # plane under the point: satisfied
+    above = HalfSpace(
+        robot, "panda_hand_tcp", normal=[0, 0, 1], offset=z + 0.1
+    )  # plane over the point: violated
     np.testing.assert_allclose(_single(robot, below, x), [-0.1], atol=1e-12)
     np.testing.assert_allclose(_single(robot, above, x), [0.1], atol=1e-12)
-    with_margin = HalfSpace("panda_hand_tcp", [0, 0, 1], "d", margin=0.25)
+    with_margin = HalfSpace(robot, "panda_hand_tcp", normal=[0, 0, 1], offset="d", margin=0.25)
     np.testing.assert_allclose(_single(robot, with_margin, x, {"d": np.array([z - 0.1])}), [0.15])
-    dist = PlaneDistance("panda_hand_tcp", [0, 0, 1], z - 0.1)
+    dist = PlaneDistance(robot, "panda_hand_tcp", normal=[0, 0, 1], offset=z - 0.1)
     np.testing.assert_allclose(_single(robot, dist, x), [0.1], atol=1e-12)
 
 
@@ -309,6 +328,7 @@ def test_sphere_distance_against_hand_computation() -> None:
     pb, _ = robot.frame_pose(x, "r_elbow_flex_link")
     off = np.array([0.0, 0.02, 0.05])
     feat = SphereDistance(
+        robot,
         [("r_gripper_tool_frame", 0.05, off), ("r_elbow_flex_link", 0.1)],
         center="obs",
         radius_b=0.2,
@@ -317,7 +337,9 @@ def test_sphere_distance_against_hand_computation() -> None:
     obs = np.array([0.5, -0.3, 0.8])
     want = [0.26 - np.linalg.norm(pa + ra @ off - obs), 0.31 - np.linalg.norm(pb - obs)]
     np.testing.assert_allclose(_single(robot, feat, x, {"obs": obs}), want, atol=1e-12)
-    pair = SphereDistance("r_gripper_tool_frame", 0.05, other="r_elbow_flex_link", radius_b=0.1)
+    pair = SphereDistance(
+        robot, ("r_gripper_tool_frame", 0.05), other="r_elbow_flex_link", radius_b=0.1
+    )
     np.testing.assert_allclose(
         _single(robot, pair, x), [0.15 - np.linalg.norm(pa - pb)], atol=1e-12
     )
@@ -327,21 +349,22 @@ def test_sphere_distance_coincident_centres_are_finite() -> None:
     robot = get_robot("panda")
     x = robot.home
     p, _ = robot.frame_pose(x, "panda_hand_tcp")
-    feat = SphereDistance("panda_hand_tcp", 0.05, center=p, radius_b=0.1)
+    feat = SphereDistance(robot, ("panda_hand_tcp", 0.05), center=p, radius_b=0.1)
     val, jac = evaluate(robot, feat, np.tile(x, (K_ROWS, 1)), {})
     np.testing.assert_allclose(val, 0.15, atol=1e-12)
     assert np.all(np.isfinite(jac)) and np.linalg.norm(jac[0]) > 0
 
 
 def test_sphere_distance_rejects_bad_arguments() -> None:
+    robot = get_robot("panda")
     with pytest.raises(InvalidInputError, match="exactly one"):
-        SphereDistance("panda_hand", 0.05)
+        SphereDistance(robot, ("panda_hand", 0.05))
     with pytest.raises(InvalidInputError, match="exactly one"):
-        SphereDistance("panda_hand", 0.05, other="panda_link4", center=[0, 0, 0])
+        SphereDistance(robot, ("panda_hand", 0.05), other="panda_link4", center=[0, 0, 0])
     with pytest.raises(InvalidInputError, match="≥ 0"):
-        SphereDistance("panda_hand", -0.05, center=[0, 0, 0])
+        SphereDistance(robot, ("panda_hand", -0.05), center=[0, 0, 0])
     with pytest.raises(InvalidInputError, match="shape"):
-        SphereDistance("panda_hand", 0.05, center=[0, 0])
+        SphereDistance(robot, ("panda_hand", 0.05), center=[0, 0])
 
 
 @pytest.mark.parametrize("robot_name", ["panda", "pr2"])
@@ -358,8 +381,8 @@ def test_joint_torques_equal_inverse_dynamics(robot_name: str) -> None:
 def test_custom_feature_with_and_without_jacobian_agree() -> None:
     robot = get_robot("panda")
     x_ext = random_trajectory(robot, 9)
-    analytic = CustomFeature(_custom2_fn, 1, order=2, jacobian=_custom2_jac)
-    numeric = CustomFeature(_custom2_fn, 1, order=2)
+    analytic = CustomFeature(robot, _custom2_fn, dim=1, order=2, jacobian=_custom2_jac)
+    numeric = CustomFeature(robot, _custom2_fn, dim=1, order=2)
     va, ja = evaluate(robot, analytic, x_ext, {})
     vn, jn = evaluate(robot, numeric, x_ext, {})
     np.testing.assert_allclose(va, vn)
@@ -371,24 +394,24 @@ def test_custom_feature_with_and_without_jacobian_agree() -> None:
 def test_custom_feature_wrong_shape_raises() -> None:
     robot = get_robot("panda")
     x_ext = random_trajectory(robot, 0)
-    bad = CustomFeature(lambda w, env: np.zeros(2), 3, name="foo")
+    bad = CustomFeature(robot, lambda w, env: np.zeros(2), dim=3, name="foo")
     with pytest.raises(InvalidInputError, match=r"'foo' fn returned shape \(2,\), expected \(3,\)"):
         evaluate(robot, bad, x_ext, {})
     bad_jac = CustomFeature(
-        lambda w, env: np.zeros(1), 1, jacobian=lambda w, env: np.zeros(7), name="bar"
+        robot, lambda w, env: np.zeros(1), dim=1, jacobian=lambda w, env: np.zeros(7), name="bar"
     )
     with pytest.raises(InvalidInputError, match=r"'bar' jacobian returned shape"):
         evaluate(robot, bad_jac, x_ext, {})
-    nan = CustomFeature(lambda w, env: np.array([np.nan]), 1, name="baz")
+    nan = CustomFeature(robot, lambda w, env: np.array([np.nan]), dim=1, name="baz")
     with pytest.raises(InvalidInputError, match="'baz'.*NaN"):
         evaluate(robot, nan, x_ext, {})
     with pytest.raises(InvalidInputError, match="order"):
-        CustomFeature(lambda w, env: 0.0, 1, order=3)
+        CustomFeature(robot, lambda w, env: 0.0, dim=1, order=3)
 
 
 def test_scalar_return_accepted_for_dim_one() -> None:
     robot = get_robot("panda")
-    feat = CustomFeature(lambda w, env: float(w[0, 0]), 1)
+    feat = CustomFeature(robot, lambda w, env: float(w[0, 0]), dim=1)
     x = robot.home
     np.testing.assert_allclose(_single(robot, feat, x), [x[0]])
 
@@ -396,46 +419,48 @@ def test_scalar_return_accepted_for_dim_one() -> None:
 @pytest.mark.parametrize(
     "make",
     [
-        lambda: FramePosition("no_such_frame"),
-        lambda: RelativePosition("panda_hand", "panda_lnk4"),
-        lambda: SphereDistance("panda_hand", 0.05, other="nope", radius_b=0.1),
-        lambda: SphereDistance([("panda_hand", 0.05), ("nope", 0.1)], center=[0, 0, 0]),
-        lambda: FrameOrientation("nope", np.eye(3)),
-        lambda: CustomFeature(lambda w, env: 0.0, 1, frames=["nope"]),
+        lambda r: FramePosition(r, "no_such_frame"),
+        lambda r: RelativePosition(r, "panda_hand", "panda_lnk4"),
+        lambda r: SphereDistance(r, ("panda_hand", 0.05), other="nope", radius_b=0.1),
+        lambda r: SphereDistance(r, [("panda_hand", 0.05), ("nope", 0.1)], center=[0, 0, 0]),
+        lambda r: FrameOrientation(r, "nope", target=np.eye(3)),
+        lambda r: CustomFeature(r, lambda w, env: 0.0, dim=1, frames=["nope"]),
     ],
 )
-def test_unknown_frame_raises_at_bind(make: Callable[[], Feature]) -> None:
-    feature = make()  # construction does not need the robot
-    with pytest.raises(UnknownFrameError):
-        feature.bind(get_robot("panda"))
+def test_unknown_frame_raises_at_construction(make: Callable[[Robot], Feature]) -> None:
+    with pytest.raises(UnknownFrameError, match="has no frame"):
+        make(get_robot("panda"))
 
 
 def test_shapes_validated_at_construction() -> None:
+    robot = get_robot("panda")
     with pytest.raises(InvalidInputError, match="shape"):
-        FramePosition("panda_hand", target=[0.0, 1.0])
+        FramePosition(robot, "panda_hand", target=[0.0, 1.0])
     with pytest.raises(InvalidInputError, match="NaN"):
-        FramePosition("panda_hand", offset=[0.0, np.nan, 0.0])
+        FramePosition(robot, "panda_hand", offset=[0.0, np.nan, 0.0])
     with pytest.raises(InvalidInputError, match="non-zero"):
-        HalfSpace("panda_hand", [0, 0, 0], 0.0)
+        HalfSpace(robot, "panda_hand", normal=[0, 0, 0], offset=0.0)
     with pytest.raises(InvalidInputError, match="non-zero"):
-        FrameVectorAlignment("panda_hand", [0, 0, 0], [0, 0, 1])
+        FrameVectorAlignment(robot, "panda_hand", axis=[0, 0, 0], target=[0, 0, 1])
     with pytest.raises(InvalidInputError, match="order"):
-        FrameLinearVelocity("panda_hand", order=0)
+        FrameLinearVelocity(robot, "panda_hand", order=0)
 
 
 def test_missing_environment_value_raises() -> None:
     robot = get_robot("panda")
     with pytest.raises(MissingEnvironmentError, match="goal"):
-        _single(robot, FramePosition("panda_hand", target="goal"), robot.home)
+        _single(robot, FramePosition(robot, "panda_hand", target="goal"), robot.home)
     with pytest.raises(InvalidInputError, match="rotation"):
-        _single(robot, FrameOrientation("panda_hand", "R"), robot.home, {"R": np.ones((3, 3))})
+        feat = FrameOrientation(robot, "panda_hand", target="R")
+        _single(robot, feat, robot.home, {"R": np.ones((3, 3))})
 
 
 def test_env_specs() -> None:
-    assert FrameOrientation("panda_hand", "R").env_spec() == {"R": (3, 3)}
-    assert HalfSpace("panda_hand", [0, 0, 1], "d").env_spec() == {"d": (1,)}
-    assert SphereDistance("panda_hand", 0.1, center="c").env_spec() == {"c": (3,)}
-    assert SphereDistance("panda_hand", 0.1, other="panda_link4").frames() == (
+    robot = get_robot("panda")
+    assert FrameOrientation(robot, "panda_hand", target="R").env_spec() == {"R": (3, 3)}
+    assert HalfSpace(robot, "panda_hand", normal=[0, 0, 1], offset="d").env_spec() == {"d": (1,)}
+    assert SphereDistance(robot, ("panda_hand", 0.1), center="c").env_spec() == {"c": (3,)}
+    assert SphereDistance(robot, ("panda_hand", 0.1), other="panda_link4").frames() == (
         "panda_hand",
         "panda_link4",
     )

@@ -27,20 +27,12 @@ from ikkt.features import (
     JointVelocity,
     PlaneDistance,
 )
-from ikkt.learn import (
-    LearnedModel,
-    LearnOptions,
-    kkt_system,
-    learn,
-    normalised_nnls,
-    relative_error,
-    simplex_qp,
-    sphere_qp,
-)
+from ikkt.learning import LearnedModel, LearnOptions, kkt_system, learn, relative_error
+from ikkt.learning.qp import normalised_nnls, simplex_qp, sphere_qp
 from ikkt.problem import MotionProblem
 
 HAND = "panda_hand_tcp"
-TIGHT = ikkt.OptimizerOptions(tol_stationarity=1e-10, tol_violation=1e-10)
+TIGHT = ikkt.OptimizerOptions.with_tolerances(violation=1e-10, stationarity=1e-10)
 
 
 # ------------------------------------------------------------------------- synthetic problems
@@ -65,29 +57,38 @@ def _pool(rob: ikkt.Robot, T: int) -> list[tuple[str, Callable[[MotionProblem], 
         (
             "via",
             lambda pb: pb.add_cost(
-                FramePosition(HAND, target="via"), range(T // 3, 2 * T // 3), param="via", weight=30
+                FramePosition(rob, HAND, target="via"),
+                range(T // 3, 2 * T // 3),
+                param="via",
+                weight=30,
             ),
         ),
         (
             "align",
             lambda pb: pb.add_cost(
-                FrameVectorAlignment(HAND, [0, 0, 1], [0, 0, -1]), "all", param="align"
+                FrameVectorAlignment(rob, HAND, axis=[0, 0, 1], target=[0, 0, -1]),
+                "all",
+                param="align",
             ),
         ),
         (
             "orient",
             lambda pb: pb.add_cost(
-                FrameOrientation(HAND, "R_goal"), "final", param="orient", weight=3.0
+                FrameOrientation(rob, HAND, target="R_goal"), "final", param="orient", weight=3.0
             ),
         ),
         (
             "hand_vel",
-            lambda pb: pb.add_cost(FrameLinearVelocity(HAND), "all", param="hand_vel", weight=0.3),
+            lambda pb: pb.add_cost(
+                FrameLinearVelocity(rob, HAND), "all", param="hand_vel", weight=0.3
+            ),
         ),
         (
             "elbow",
             lambda pb: pb.add_cost(
-                PlaneDistance("panda_link4", [0, 0, 1], offset=1.0), "all", param="elbow"
+                PlaneDistance(rob, "panda_link4", normal=[0, 0, 1], offset=1.0),
+                "all",
+                param="elbow",
             ),
         ),
         (
@@ -121,11 +122,11 @@ def synthetic_problem(
     for i in sorted(chosen[:k]):
         pool[i][1](pb)
     if bogus:
-        pb.add_cost(FramePosition(HAND, target="other"), "final", param="bogus")
-    pb.add_eq(FramePosition(HAND, target="target"), "final", name="reach")
+        pb.add_cost(FramePosition(rob, HAND, target="other"), "final", param="bogus")
+    pb.add_eq(FramePosition(rob, HAND, target="target"), "final", name="reach")
     if rest_at_end:
         pb.add_eq(JointVelocity(rob), "final", name="rest")
-    pb.add_ineq(HalfSpace(HAND, [0, 0, 1], offset="floor"), "all", name="floor")
+    pb.add_ineq(HalfSpace(rob, HAND, normal=[0, 0, 1], offset="floor"), "all", name="floor")
     pb.add_ineq(JointLimits(rob), "all")
     return pb
 
@@ -471,7 +472,7 @@ def test_demos_from_a_loose_solver_give_a_sensible_theta(basic) -> None:
     """Demonstrations solved to 1e-4 only: the error follows the solver's tolerance."""
     pb, theta, _, _ = basic
     rng = np.random.default_rng(11)
-    loose = ikkt.OptimizerOptions(tol_stationarity=1e-4, tol_violation=1e-4)
+    loose = ikkt.OptimizerOptions.with_tolerances(violation=1e-4, stationarity=1e-4)
     demos, _ = make_demos(pb, theta, environments(pb, rng, 4), options=loose)
     res = learn(pb, demos, LearnOptions(active_tol=1e-3))
     assert res.unidentifiable == ["bogus"]
@@ -529,7 +530,7 @@ def test_problem_without_cost_parameters() -> None:
 def test_all_zero_features_are_an_error(basic) -> None:
     pb0, _, demos, _ = basic
     pb = synthetic_problem(1, n_params=7, bogus=True)
-    zero = CustomFeature(lambda w, env: np.zeros(2), dim=2, name="zero")
+    zero = CustomFeature(pb.robot, lambda w, env: np.zeros(2), dim=2, name="zero")
     pb.add_cost(zero, "all", param="silent")
     with pytest.raises(LearningError, match="silent"):
         learn(pb, demos)
@@ -543,9 +544,9 @@ def test_no_information_is_an_error_not_uniform(basic) -> None:
     _, _, demos, _ = basic
     rob = ikkt.robots.panda()
     pb = MotionProblem(rob, T=20, tau=0.1)
-    pb.add_cost(FramePosition(HAND, target="other"), "final", param="bogus")
-    pb.add_cost(FramePosition(HAND, target="via"), "final", param="bogus2")
-    pb.add_eq(FramePosition(HAND, target="target"), "final", name="reach")
+    pb.add_cost(FramePosition(rob, HAND, target="other"), "final", param="bogus")
+    pb.add_cost(FramePosition(rob, HAND, target="via"), "final", param="bogus2")
+    pb.add_eq(FramePosition(rob, HAND, target="target"), "final", name="reach")
     with pytest.raises(LearningError, match="no information"):
         learn(pb, demos)
 

@@ -7,6 +7,7 @@ import pytest
 from scipy.optimize import lsq_linear
 
 import ikkt
+from ikkt.experiments.reach import HAND, reach_problem
 from ikkt.features import (
     FramePosition,
     JointAcceleration,
@@ -15,9 +16,8 @@ from ikkt.features import (
     JointVelocity,
 )
 from ikkt.robots import panda, pr2_right_arm
-from ikkt.tasks.reach import HAND, reach_problem
 
-TIGHT = ikkt.OptimizerOptions(tol_stationarity=1e-9, tol_violation=1e-10)
+TIGHT = ikkt.OptimizerOptions.with_tolerances(violation=1e-10, stationarity=1e-9)
 
 
 @pytest.fixture(scope="module")
@@ -123,7 +123,7 @@ def test_panda_reach_with_active_obstacle(robot: ikkt.Robot) -> None:
     # without the obstacle the path goes through it: the constraint matters
     free = ikkt.MotionProblem(robot, T=40, tau=pb.tau)
     free.add_cost(JointAcceleration(robot), param="transition")
-    free.add_eq(FramePosition(HAND, target="target"), "final")
+    free.add_eq(FramePosition(robot, HAND, target="target"), "final")
     sol_free = ikkt.optimize(free, y=y)
     g = pb.evaluate(sol_free.x, y).of_kind("ineq")[0].value
     assert g.max() > 1e-2
@@ -143,7 +143,7 @@ def test_pr2_arm_with_continuous_joints() -> None:
     pb = ikkt.MotionProblem(robot, T=20, tau=0.1)
     pb.add_cost(JointAcceleration(robot))
     target = robot.frame_pose(robot.home + 0.3, "r_gripper_tool_frame")[0]
-    pb.add_eq(FramePosition("r_gripper_tool_frame", target=target), "final")
+    pb.add_eq(FramePosition(robot, "r_gripper_tool_frame", target=target), "final")
     pb.add_ineq(JointLimits(robot))
     sol = ikkt.optimize(pb, options=TIGHT)
     assert sol.converged, sol.reason
@@ -180,7 +180,9 @@ def test_infeasible_problem_is_reported_not_raised(robot: ikkt.Robot) -> None:
     pb.add_cost(JointAcceleration(robot))
     pb.add_eq(JointPosition(robot, target=robot.home), "final", name="here")
     pb.add_eq(JointPosition(robot, target=robot.home + 0.5), "final", name="there")
-    sol = ikkt.optimize(pb, options=ikkt.OptimizerOptions(max_outer=20))
+    sol = ikkt.optimize(
+        pb, options=ikkt.OptimizerOptions(termination=ikkt.Termination(max_outer=20))
+    )
     assert not sol.converged
     assert "here" in sol.reason and "there" in sol.reason
     assert sol.max_violation > 0.1
@@ -218,7 +220,7 @@ def test_bad_problem_arguments(robot: ikkt.Robot) -> None:
     with pytest.raises(ikkt.InvalidInputError, match="outside 1..T"):
         pb.add_cost(JointVelocity(robot), times=9)
     with pytest.raises(ikkt.UnknownFrameError, match="panda_hnd"):
-        pb.add_eq(FramePosition("panda_hnd"), "final")
+        pb.add_eq(FramePosition(robot, "panda_hnd"), "final")
     with pytest.raises(ikkt.InvalidInputError, match="no terms"):
         ikkt.optimize(ikkt.MotionProblem(robot, T=3))
 

@@ -120,16 +120,15 @@ def test_unknown_names_are_catchable_as_keyerror_and_ikkt_error() -> None:
 @pytest.mark.parametrize("make", [panda, pr2_right_arm])
 def test_vectorised_kinematics_equal_pinocchio(make) -> None:
     r = make()
-    assert r._chain is not None
+    assert r.kinematics_backend == "vectorised"
     rng = np.random.default_rng(3)
     xs = np.stack([r.random_configuration(rng) for _ in range(6)])
     xs[:, r.continuous] += 7.0  # beyond 2π on continuous joints
     names = [f for f in r.frame_names if not f.startswith("universe")][
         :: max(1, len(r.frame_names) // 25)
     ]
-    ids = [r.frame_id(f) for f in names]
-    fast = r._frame_kinematics(xs, ids, tuple(names))
-    ref = r._frame_kinematics_pinocchio(xs, ids, tuple(names))
+    fast = r.frame_kinematics(xs, names)
+    ref = r.frame_kinematics(xs, names, method="pinocchio")
     np.testing.assert_allclose(fast.position, ref.position, atol=1e-12)
     np.testing.assert_allclose(fast.rotation, ref.rotation, atol=1e-12)
     np.testing.assert_allclose(fast.jacobian, ref.jacobian, atol=1e-12)

@@ -2,12 +2,16 @@
 
 KOMO-style constrained trajectory optimization (:class:`MotionProblem`, :func:`optimize`) and
 learning cost weights from demonstrations (:class:`Demonstration`, :func:`learn`).
+
+The core library is ``robot``, ``features``, ``problem``, ``evaluation``, ``linalg``, ``solve``,
+``learning`` and ``demos``; ``experiments``, ``bench`` and ``cli`` are applications built on the
+public API below (docs/architecture.md).
 """
 
 from __future__ import annotations
 
 from . import features, robots
-from .demos import Demonstration, ValidationReport, load_demonstrations
+from .demos import Demonstration, ValidationReport, add_noise, load_demonstrations
 from .errors import (
     DemonstrationError,
     IkktError,
@@ -20,42 +24,72 @@ from .errors import (
     UnknownNameError,
     UnknownParameterError,
 )
-from .learn import LearnedModel, LearnOptions, LearnResult, learn
-from .optimize import OptimizerOptions, Solution, optimize, optimize_multistart
-from .problem import Evaluation, MotionProblem, Structure, Term
+from .evaluation import ActiveSet, Evaluation, Stationarity, TermEvaluation, TermViolation
+from .learning import (
+    IdentifiabilityReport,
+    LearnedModel,
+    LearnOptions,
+    LearnResult,
+    RefineOptions,
+    learn,
+    refine_theta,
+)
+from .problem import MotionProblem, Structure, Term
 from .robot import FrameKinematics, Robot
+from .solve import (
+    Damping,
+    LineSearch,
+    OptimizerOptions,
+    Penalty,
+    Solution,
+    Termination,
+    optimize,
+    optimize_multistart,
+)
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "ActiveSet",
+    "Damping",
     "Demonstration",
     "DemonstrationError",
     "Evaluation",
     "FrameKinematics",
+    "IdentifiabilityReport",
     "IkktError",
     "InvalidInputError",
     "LearnOptions",
     "LearnResult",
     "LearnedModel",
     "LearningError",
+    "LineSearch",
     "MissingEnvironmentError",
     "MotionProblem",
     "OptimizerOptions",
+    "Penalty",
+    "RefineOptions",
     "Robot",
     "RobotModelError",
     "Solution",
+    "Stationarity",
     "Structure",
     "Term",
+    "TermEvaluation",
+    "TermViolation",
+    "Termination",
     "UnknownFrameError",
     "UnknownJointError",
     "UnknownNameError",
     "UnknownParameterError",
     "ValidationReport",
     "__version__",
+    "add_noise",
     "features",
     "learn",
     "load_demonstrations",
     "optimize",
     "optimize_multistart",
+    "refine_theta",
     "robots",
 ]

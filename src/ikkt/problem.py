@@ -23,14 +23,15 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
-from ._validate import as_float_array
-from .banded import BandedAccumulator, BlockRows
+from .checks import as_float_array
 from .errors import (
     InvalidInputError,
     MissingEnvironmentError,
     UnknownParameterError,
 )
+from .evaluation import Evaluation, TermEvaluation
 from .features.base import Context, Feature
+from .linalg.banded import BandedAccumulator, BlockRows
 from .robot import Robot
 
 log = logging.getLogger(__name__)
@@ -81,58 +82,6 @@ class Term:
             d["param"] = self.param
             d["weight"] = self.weight
         return d
-
-
-@dataclass
-class TermEvaluation:
-    """Values and window Jacobians of one term at one trajectory.
-
-    Attributes:
-        term: the term.
-        value: ``(nt, dim)``.
-        blocks: Jacobian rows in block form, columns in the extended variable vector.
-    """
-
-    term: Term
-    value: Array
-    blocks: BlockRows
-
-
-@dataclass
-class Evaluation:
-    """All terms of a problem evaluated at one trajectory ``x_{1:T}`` and environment ``y``.
-
-    Columns of Jacobians refer to the extended vector ``[prefix; x_1; …; x_T]`` flattened
-    (``(k + T)·n``); the free variables are the last ``N = T·n`` columns.
-    """
-
-    problem: MotionProblem
-    x: Array
-    env: dict[str, Array]
-    terms: list[TermEvaluation]
-
-    def of_kind(self, kind: Kind) -> list[TermEvaluation]:
-        return [te for te in self.terms if te.term.kind == kind]
-
-    def values(self, kind: Kind) -> Array:
-        """Stacked values of all rows of ``kind`` (term order, then time, then dim)."""
-        parts = [te.value.ravel() for te in self.of_kind(kind)]
-        return np.concatenate(parts) if parts else np.zeros(0)
-
-    def jacobian(self, kind: Kind) -> sp.csr_matrix:
-        """Sparse ``(rows, N)`` Jacobian of all rows of ``kind`` w.r.t. the free ``x_{1:T}``."""
-        pb = self.problem
-        size, first = pb.extended_size, pb.prefix_len * pb.n
-        mats = [te.blocks.to_sparse(size, first) for te in self.of_kind(kind)]
-        if not mats:
-            return sp.csr_matrix((0, pb.N))
-        return sp.vstack(mats, format="csr")
-
-    def cost(self, theta: ArrayLike | Mapping[str, float] | None = None) -> float:
-        """Total cost ``Σ w φ²``."""
-        w = self.problem.weights(theta)
-        phi = self.values("cost")
-        return float(np.dot(w, phi * phi))
 
 
 @dataclass
@@ -210,7 +159,18 @@ class MotionProblem:
 
     @property
     def extended_size(self) -> int:
+        """Length ``(k + T)·n`` of the extended variable vector ``[prefix; x_1; …; x_T]``."""
         return (self.T + self.order) * self.n
+
+    @property
+    def first_free(self) -> int:
+        """Index of ``x_1``'s first coordinate in the extended variable vector (``k·n``)."""
+        return self.order * self.n
+
+    @property
+    def term_names(self) -> tuple[str, ...]:
+        """Names of the terms, in order."""
+        return tuple(t.name for t in self.terms)
 
     @property
     def bandwidth(self) -> int:
@@ -277,7 +237,13 @@ class MotionProblem:
                 f"feature {feature.name!r} has order {feature.order} but the problem has order "
                 f"k={self.order}; create the MotionProblem with order={feature.order}"
             )
-        feature.bind(self.robot)
+        if not self.robot.same_model(feature.robot):
+            raise InvalidInputError(
+                f"feature {feature.name!r} was built for robot {feature.robot.name!r} "
+                f"({feature.robot.identity['model_sha256']}), not for this problem's robot "
+                f"{self.robot.name!r} ({self.robot.identity['model_sha256']}); build the feature "
+                "with the problem's robot"
+            )
         base = name or default_name or feature.name
         tname, i = base, 2
         existing = {t.name for t in self.terms}
@@ -332,7 +298,7 @@ class MotionProblem:
         for t in self.terms:
             if t.name == name:
                 return t
-        raise InvalidInputError(f"no term {name!r}; terms: {', '.join(t.name for t in self.terms)}")
+        raise InvalidInputError(f"no term {name!r}; terms: {', '.join(self.term_names)}")
 
     # ------------------------------------------------------------------ parameters
     @property
@@ -374,6 +340,16 @@ class MotionProblem:
     def weights(self, theta: ArrayLike | Mapping[str, float] | None) -> Array:
         """Row weights ``w = A θ`` of all cost rows."""
         return np.asarray(self.layout().A @ self.theta_vector(theta))
+
+    def cost_weights(self, theta: ArrayLike | Mapping[str, float] | None) -> list[Array]:
+        """Row weights ``w = A θ`` per cost term, each ``(nt, dim)``, in term order."""
+        w = self.weights(theta)
+        out, off = [], 0
+        for t in self.terms:
+            if t.kind == "cost":
+                out.append(w[off : off + t.rows].reshape(t.times.size, t.feature.dim))
+                off += t.rows
+        return out
 
     # ------------------------------------------------------------------ environment
     def env_spec(self) -> dict[str, tuple[int, ...]]:
@@ -495,8 +471,9 @@ class MotionProblem:
             else self.check_env(y)
         )
         lay = self.layout()
-        xe = self.extended(xa, pre)
-        kin = self.robot._frame_kinematics(xe, lay.frame_ids, lay.frames) if lay.frames else None
+        pre_used = self.prefix if pre is None else pre
+        xe = self.extended(xa, pre_used)
+        kin = self.robot.compute_kinematics(xe, lay.frame_ids, lay.frames) if lay.frames else None
         ctx = Context(self.robot, xe, self.order, self.tau, env, kin)
         out = []
         for term, rows, col0 in zip(self.terms, lay.rows, lay.col0, strict=True):
@@ -513,7 +490,7 @@ class MotionProblem:
                     f"term {term.name!r} evaluated to NaN or inf; check its inputs and y"
                 )
             out.append(TermEvaluation(term, val, BlockRows(jac.reshape(nt, f.dim, -1), col0)))
-        return Evaluation(self, xa, env, out)
+        return Evaluation(self, xa, pre_used, env, out)
 
     def initial_trajectory(self) -> Array:
         """The default initialisation: ``x0`` repeated ``T`` times."""
@@ -554,7 +531,6 @@ class _Layout:
             ci.append(np.full(m, names.index(term.param)))
             vals.append(np.full(m, term.weight))
             off += m
-        self.m_cost = off
         if off:
             self.A = sp.csr_matrix(
                 (np.concatenate(vals), (np.concatenate(ri), np.concatenate(ci))),

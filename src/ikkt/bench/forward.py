@@ -22,7 +22,7 @@ import tracemalloc
 from collections.abc import Sequence
 from typing import Any
 
-from .._io import write_json_atomic
+from ikkt.files import write_json_atomic
 
 HORIZONS = (25, 50, 100, 200, 400, 800)
 QUICK_HORIZONS = (25, 50, 100)
@@ -30,8 +30,8 @@ QUICK_HORIZONS = (25, 50, 100)
 
 def measure(T: int, runs: int = 5) -> dict[str, Any]:
     """Solve the reaching problem ``runs`` times at horizon ``T`` in this process."""
-    from ..optimize import optimize
-    from ..tasks.reach import reach_problem
+    from ikkt.experiments.reach import reach_problem
+    from ikkt.solve import optimize
 
     pb, y = reach_problem(T)
     optimize(pb, y=y)  # warm-up: imports, caches

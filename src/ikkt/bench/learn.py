@@ -20,7 +20,7 @@ at every ``T``.
   ``|θ̂ − θ*|/θ*`` (both normalised to Σ = 1), median over 3 noise draws.
 * scale: a few optimal demonstrations per ``T`` (4 at ``T = 100``, 2 otherwise) are generated
   with :func:`ikkt.optimize` and *reused* (cycled, renamed) up to ``D``: the timing is of
-  :func:`ikkt.learn.learn` only; nothing is cached between demonstrations, so a reused
+  :func:`ikkt.learn` only; nothing is cached between demonstrations, so a reused
   demonstration costs what a new one would. Each point runs in a fresh Python process; its
   ``peak_rss_mb`` is that process's ``ru_maxrss`` (``resource.getrusage``) after learning,
   ``baseline_rss_mb`` the same before learning (imports, problem, demonstrations loaded);
@@ -47,7 +47,6 @@ from typing import Any
 import numpy as np
 
 import ikkt
-from ikkt._io import write_json_atomic
 from ikkt.demos import Demonstration
 from ikkt.features import (
     FramePosition,
@@ -58,13 +57,14 @@ from ikkt.features import (
     JointPosition,
     JointVelocity,
 )
-from ikkt.learn import LearnOptions, learn, relative_error
+from ikkt.files import write_json_atomic
+from ikkt.learning import LearnOptions, learn, relative_error
 from ikkt.problem import MotionProblem
 
 HAND = "panda_hand_tcp"
 DURATION = 4.0  # s
 THETA_STAR = {"acc": 0.9, "vel": 0.5, "posture": 0.8, "align": 0.6, "via": 0.7}
-FORWARD = ikkt.OptimizerOptions(tol_stationarity=1e-9, tol_violation=1e-9)
+FORWARD = ikkt.OptimizerOptions.with_tolerances(violation=1e-9, stationarity=1e-9)
 
 
 def bench_problem(T: int) -> MotionProblem:
@@ -76,12 +76,20 @@ def bench_problem(T: int) -> MotionProblem:
     pb.add_cost(JointAcceleration(rob), "all", param="acc", weight=1e-3 * s)
     pb.add_cost(JointVelocity(rob), "all", param="vel", weight=0.1 * s)
     pb.add_cost(JointPosition(rob, target=rob.home), "all", param="posture", weight=0.1 * s)
-    pb.add_cost(FrameVectorAlignment(HAND, [0, 0, 1], [0, 0, -1]), "all", param="align", weight=s)
     pb.add_cost(
-        FramePosition(HAND, target="via"), range(T // 3, 2 * T // 3), param="via", weight=30 * s
+        FrameVectorAlignment(rob, HAND, axis=[0, 0, 1], target=[0, 0, -1]),
+        "all",
+        param="align",
+        weight=s,
     )
-    pb.add_eq(FramePosition(HAND, target="target"), "final", name="reach")
-    pb.add_ineq(HalfSpace(HAND, [0, 0, 1], offset="table"), "all", name="table")
+    pb.add_cost(
+        FramePosition(rob, HAND, target="via"),
+        range(T // 3, 2 * T // 3),
+        param="via",
+        weight=30 * s,
+    )
+    pb.add_eq(FramePosition(rob, HAND, target="target"), "final", name="reach")
+    pb.add_ineq(HalfSpace(rob, HAND, normal=[0, 0, 1], offset="table"), "all", name="table")
     pb.add_ineq(JointLimits(rob), "all")
     return pb
 

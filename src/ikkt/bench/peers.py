@@ -9,7 +9,7 @@ and writes a JSON list of rows::
 ``ratio_to_ikkt`` = the tool's median wall time / ikkt's median on the same benchmark, task
 and ``T`` (both timed alternately, A B A B, after one untimed warm-up run of each).
 
-Forward benchmarks (task ``panda_reach``: :func:`ikkt.tasks.reach.reach_problem`):
+Forward benchmarks (task ``panda_reach``: :func:`ikkt.experiments.reach.reach_problem`):
 
 * ``forward-komo``: the same problem built in KOMO (:func:`komo_reach`) and solved with
   ``ry.NLP_Solver`` at ``stopTolerance = 1e-8`` (:data:`KOMO_TOL`), ikkt at its default
@@ -22,7 +22,7 @@ Forward benchmarks (task ``panda_reach``: :func:`ikkt.tasks.reach.reach_problem`
 Inverse benchmark (task ``panda_reach_3param``: :func:`inverse_problem`, exact optimal
 demonstrations at a known θ*):
 
-* ``ikkt``: :func:`ikkt.learn.learn` (simplex QP);
+* ``ikkt``: :func:`ikkt.learn` (simplex QP);
 * ``kkt-gd``: projected Adam on the same KKT residual ``Σ_d ‖2M_dθ + J_dᵀλ_d‖²`` over θ (on
   the simplex) and λ (≥ 0 on inequalities) jointly (:func:`learn_kkt_gd`);
 * ``cma-es``: bilevel CMA-ES (``cma``) over θ = softmax(z) with ``ikkt.optimize`` inside
@@ -67,7 +67,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from ..errors import IkktError
+from ikkt.errors import IkktError
 
 Array = NDArray[np.float64]
 
@@ -132,7 +132,7 @@ def komo_panda_config() -> Any:
     from lxml import etree  # type: ignore[import-not-found]
     from robotic.tools.urdf_io import URDFLoader  # type: ignore[import-not-found]
 
-    from ..robots import robots_dir
+    from ikkt.robots import robots_dir
 
     src = robots_dir() / "panda_description" / "urdf" / "panda.urdf"
     tree = etree.parse(str(src))
@@ -210,7 +210,7 @@ def komo_reach(
 ) -> KomoProblem:
     """The ikkt problem ``pb`` (the reach task's terms) in KOMO, with the same objective.
 
-    Supported terms (the ones of :func:`ikkt.tasks.reach.reach_problem`), translated as:
+    Supported terms (the ones of :func:`ikkt.experiments.reach.reach_problem`), translated as:
 
     * cost ``JointAcceleration`` (all joints, target 0) with weight ``w = θ·s`` →
       ``addObjective(times, FS.qItself, [], OT.sos, scale, order=2)`` with
@@ -231,7 +231,7 @@ def komo_reach(
         NotImplementedError: a term this translation does not cover.
     """
     ry = _import_robotic()
-    from ..features import FramePosition, JointAcceleration, JointLimits, SphereDistance
+    from ikkt.features import FramePosition, JointAcceleration, JointLimits, SphereDistance
 
     C = config if config is not None else komo_panda_config()
     if tuple(C.getJointNames()) != tuple(pb.robot.joint_names):
@@ -256,9 +256,8 @@ def komo_reach(
             ob.setPosition(_resolve(f.center, y).tolist())
             ob.setContact(1)
             pairs = []
-            for k, (fr, r, off) in enumerate(
-                zip(f.sphere_frames, f.radii, f.sphere_offsets, strict=True)
-            ):
+            for k, sph in enumerate(f.spheres):
+                fr, r, off = sph.frame, sph.radius, sph.offset
                 sa = C.addFrame(f"peers_{term.name}_a{k}", fr)
                 sa.setShape(ry.ST.sphere, [float(r)])
                 if off is not None:
@@ -416,7 +415,7 @@ def kkt_measures(
     bound (``|x − bound| ≤ 1e-9``) pointing out of the box are dropped (their bound multiplier
     absorbs them). ``kkt_rel = ‖∇L‖∞ / ‖∇f‖∞``.
     """
-    from ..features import JointLimits
+    from ikkt.features import JointLimits
 
     ev = pb.evaluate(x, y)
     size, first = pb.extended_size, pb.prefix_len * pb.n
@@ -482,7 +481,7 @@ def solve_slsqp(
     """
     from scipy.optimize import Bounds, minimize
 
-    from ..features import JointLimits
+    from ikkt.features import JointLimits
 
     env = pb.check_env(y)
     w = pb.weights(theta)
@@ -602,8 +601,8 @@ def forward_komo(
     T: int, runs: int, tol: float = KOMO_TOL, benchmark: str = "forward-komo"
 ) -> list[dict[str, Any]]:
     """ikkt vs KOMO on the reach task at horizon ``T``: two rows."""
-    from ..optimize import optimize
-    from ..tasks.reach import reach_problem
+    from ikkt.experiments.reach import reach_problem
+    from ikkt.solve import optimize
 
     pb, y = reach_problem(T=T)
     kp = komo_reach(pb, y)
@@ -658,8 +657,8 @@ def forward_komo(
 
 def forward_scipy(T: int, runs: int, maxiter: int = 2000) -> list[dict[str, Any]]:
     """ikkt vs SciPy SLSQP on the reach task at horizon ``T``: two rows."""
-    from ..optimize import optimize
-    from ..tasks.reach import reach_problem
+    from ikkt.experiments.reach import reach_problem
+    from ikkt.solve import optimize
 
     pb, y = reach_problem(T=T)
     optimize(pb, None, y)  # warm-up ikkt only (SLSQP has nothing to warm up and is slow)
@@ -720,9 +719,10 @@ def inverse_problem(T: int = INVERSE_T, duration: float = INVERSE_DURATION) -> A
 
     Fixed factors make each term contribute a comparable part of the cost at θ*; the final
     hand position (eq), the obstacle spheres (ineq, active at a few steps) and the joint
-    limits (ineq) are as in :func:`ikkt.tasks.reach.reach_problem`.
+    limits (ineq) are as in :func:`ikkt.experiments.reach.reach_problem`.
     """
-    from ..features import (
+    from ikkt.experiments.reach import HAND, OBSTACLE_RADIUS, ROBOT_SPHERES
+    from ikkt.features import (
         FramePosition,
         JointAcceleration,
         JointLimits,
@@ -730,9 +730,8 @@ def inverse_problem(T: int = INVERSE_T, duration: float = INVERSE_DURATION) -> A
         JointVelocity,
         SphereDistance,
     )
-    from ..problem import MotionProblem
-    from ..robots import panda
-    from ..tasks.reach import HAND, OBSTACLE_RADIUS, ROBOT_SPHERES
+    from ikkt.problem import MotionProblem
+    from ikkt.robots import panda
 
     rob = panda()
     tau = duration / T
@@ -740,9 +739,9 @@ def inverse_problem(T: int = INVERSE_T, duration: float = INVERSE_DURATION) -> A
     pb.add_cost(JointAcceleration(rob), "all", param="acc", weight=0.5 * tau)
     pb.add_cost(JointVelocity(rob), "all", param="vel", weight=tau)
     pb.add_cost(JointPosition(rob, target=rob.home), "all", param="posture", weight=tau)
-    pb.add_eq(FramePosition(HAND, target="target"), "final", name="reach")
+    pb.add_eq(FramePosition(rob, HAND, target="target"), "final", name="reach")
     pb.add_ineq(
-        SphereDistance(list(ROBOT_SPHERES), center="obstacle", radius_b=OBSTACLE_RADIUS),
+        SphereDistance(rob, list(ROBOT_SPHERES), center="obstacle", radius_b=OBSTACLE_RADIUS),
         "all",
         name="obstacle",
     )
@@ -752,8 +751,8 @@ def inverse_problem(T: int = INVERSE_T, duration: float = INVERSE_DURATION) -> A
 
 def inverse_environments(D: int, seed: int = 3) -> list[dict[str, Array]]:
     """``D`` scenes: targets around the default one, the obstacle near the straight path."""
-    from ..robots import panda
-    from ..tasks.reach import DEFAULT_TARGET, HAND
+    from ikkt.experiments.reach import DEFAULT_TARGET, HAND
+    from ikkt.robots import panda
 
     rob = panda()
     p0, _ = rob.frame_pose(rob.home, HAND)
@@ -767,10 +766,10 @@ def inverse_environments(D: int, seed: int = 3) -> list[dict[str, Array]]:
 
 def inverse_demos(pb: Any, D: int) -> list[Any]:
     """Exactly optimal demonstrations at θ* (tolerances 1e-9)."""
-    from ..demos import Demonstration
-    from ..optimize import OptimizerOptions, optimize
+    from ikkt.demos import Demonstration
+    from ikkt.solve import OptimizerOptions, optimize
 
-    opts = OptimizerOptions(tol_stationarity=1e-9, tol_violation=1e-9)
+    opts = OptimizerOptions.with_tolerances(violation=1e-9, stationarity=1e-9)
     demos = []
     for i, y in enumerate(inverse_environments(D)):
         sol = optimize(pb, THETA_STAR, y, options=opts)
@@ -825,8 +824,8 @@ def learn_kkt_gd(
 ) -> LearnPeerResult:
     """Projected Adam on ``Σ_d ‖2M_dθ + J_{c,d}ᵀλ_d‖² / Σ_d ‖2M_dθ₀‖²`` over ``(θ, λ)`` jointly.
 
-    Uses ikkt's KKT data (``M_d``, the active set and ``J_c``: :func:`ikkt.learn.kkt_system`
-    with ``options``, default :class:`~ikkt.learn.LearnOptions`, included in the timing); θ is
+    Uses ikkt's KKT data (``M_d``, the active set and ``J_c``: :func:`ikkt.learning.kkt_system`
+    with ``options``, default :class:`~ikkt.LearnOptions`, included in the timing); θ is
     projected onto the simplex ``θ ≥ 0, Σθ = 1`` and the inequality multipliers onto ``λ ≥ 0``
     after every step; ``θ₀`` is uniform. Only the parameters ``free`` (default all) are learned,
     the others are held at 0 (a parameter with a zero feature gradient must be left out: it
@@ -834,7 +833,7 @@ def learn_kkt_gd(
     ``max_iterations`` or after ``max_seconds``; ``trace`` records θ and the loss at every step.
     ``lr = 0.1`` was the fastest of {0.1, 0.01, 0.001}.
     """
-    from ..learn import LearnOptions, kkt_system
+    from ikkt.learning import LearnOptions, kkt_system
 
     t_start = time.perf_counter()
     names = list(pb.parameters)
@@ -912,7 +911,7 @@ def learn_cma(
     1e-14``, ``tolx 1e-8`` or ``max_evals`` objective evaluations (each = ``D`` forward solves).
     """
     cma = _import_cma()
-    from ..optimize import optimize
+    from ikkt.solve import optimize
 
     t_start = time.perf_counter()
     names = list(pb.parameters)
@@ -964,7 +963,7 @@ def inverse_bench(
     D: int, runs: int, cma_runs: int, cma_evals: int, T: int = INVERSE_T
 ) -> list[dict[str, Any]]:
     """ikkt's learn vs KKT-residual Adam vs bilevel CMA-ES: three rows."""
-    from ..learn import learn, relative_error
+    from ikkt.learning import learn, relative_error
 
     pb = inverse_problem(T)
     demos = inverse_demos(pb, D)
@@ -1026,14 +1025,14 @@ class BoxSlideInverse:
     """The box-sliding inverse benchmark's data (:func:`box_slide_inverse_setup`).
 
     Attributes:
-        problem: :func:`ikkt.tasks.box_slide.box_slide_problem` at ``T``.
-        demos: exact demonstrations at θ* (:func:`ikkt.tasks.box_slide.generate_demos`).
+        problem: :func:`ikkt.experiments.box_slide.box_slide_problem` at ``T``.
+        demos: exact demonstrations at θ* (:func:`ikkt.experiments.box_slide.generate_demos`).
         free: the identifiable parameters (all but :data:`BOX_HELD`): learned and scored.
         held: the parameters CMA-ES holds fixed, at θ*'s ratio to ``Σ_free θ*`` (they do not
             change the optimal motions: their feature and its gradient are 0 at every
             feasible point).
         theta_star: θ* normalised to ``Σ = 1`` over ``free``.
-        learn_options: ikkt's settings (:func:`ikkt.tasks.box_slide.learn_options`).
+        learn_options: ikkt's settings (:func:`ikkt.experiments.box_slide.learn_options`).
         placements: the placements' names.
     """
 
@@ -1050,9 +1049,10 @@ def box_slide_inverse_setup(D: int, T: int = BOX_T) -> BoxSlideInverse:
     """The box-sliding task at ``T`` with the first ``D`` default placements, exact demos at θ*.
 
     The demonstrations are the scene's own forward solves (the best of two starts,
-    :func:`ikkt.tasks.box_slide.solve_scene`, tolerances 1e-10).
+    :func:`ikkt.experiments.box_slide.solve_scene`, tolerances 1e-10).
     """
-    from ..tasks import box_slide as bs
+    from ikkt.experiments import box_slide as bs
+    from ikkt.learning import normalised
 
     pb = bs.box_slide_problem(T=T)
     placements = bs.default_placements()[:D]
@@ -1064,7 +1064,7 @@ def box_slide_inverse_setup(D: int, T: int = BOX_T) -> BoxSlideInverse:
         demos=demos,
         free=free,
         held={k: bs.THETA_TRUE[k] / total for k in BOX_HELD},
-        theta_star=bs.normalised(bs.THETA_TRUE, free),
+        theta_star=normalised(bs.THETA_TRUE, free),
         learn_options=bs.learn_options(noisy=False),
         placements=[p.name for p in placements],
     )
@@ -1090,13 +1090,13 @@ def inverse_box_slide(
     All three are scored on the identifiable parameters only (``pos C`` excluded: see
     :data:`BOX_HELD`), θ normalised to ``Σ = 1`` over them.
     """
-    from ..learn import learn
-    from ..optimize import OptimizerOptions
-    from ..tasks import box_slide as bs
+    from ikkt.experiments import box_slide as bs
+    from ikkt.learning import learn, max_relative_error, normalised
+    from ikkt.solve import OptimizerOptions
 
     st = box_slide_inverse_setup(D, T)
     tol = BOX_CMA_INNER_TOL
-    inner = OptimizerOptions(tol_stationarity=tol, tol_violation=tol)
+    inner = OptimizerOptions.with_tolerances(violation=tol, stationarity=tol)
     pb, demos, free = st.problem, st.demos, st.free
     (t_i, res), (t_g, gd) = _alternate(
         [
@@ -1113,10 +1113,10 @@ def inverse_box_slide(
         t_c.append(time.perf_counter() - t0)
     assert cm is not None
     med_i = float(statistics.median(t_i))
-    th_i = bs.normalised(res.theta, free)
+    th_i = normalised(res.theta, free)
 
     def err(th: Mapping[str, float]) -> float:
-        return bs.max_relative_error(th, bs.THETA_TRUE, free)
+        return max_relative_error(th, bs.THETA_TRUE, free)
 
     err_i = err(res.theta)
     # kkt-gd without its loss stop, for 100× ikkt's median time (the issue's second measure)
@@ -1127,7 +1127,7 @@ def inverse_box_slide(
     levels = (1e-1, 1e-2, 1e-3, 1e-4, 1e-6, 1e-8)
 
     def diff(th: Mapping[str, float]) -> float:
-        v = bs.normalised(th, free)
+        v = normalised(th, free)
         return max(abs(v[k] - th_i[k]) for k in free)
 
     held_note = (
@@ -1150,7 +1150,7 @@ def inverse_box_slide(
              "active_tol=1e-6) (simplex QP over all 8 parameters)",
              notes=held_note + "flagged unidentifiable by learn() (θ = 0)", **common),
         _row("inverse", task, T, "kkt-gd", t_g, med_i, diff(gd.theta), err(gd.theta),
-             theta=bs.normalised(gd.theta, free), iterations=gd.iterations, loss=gd.loss,
+             theta=normalised(gd.theta, free), iterations=gd.iterations, loss=gd.loss,
              stop=gd.stop, options="projected Adam lr=0.1, stop at normalised KKT loss < 1e-12, "
              "active_tol=1e-6, over the 7 identifiable parameters",
              error_at_100x_ikkt_time=err(min(gd_long.trace, key=lambda e: e[2])[1]),
@@ -1161,7 +1161,7 @@ def inverse_box_slide(
              long_run_iterations=gd_long.iterations,
              notes=held_note + "held at θ = 0 (its KKT column is 0)", **common),
         _row("inverse", task, T, "cma-es", t_c, med_i, diff(cm.theta), err(cm.theta),
-             theta=bs.normalised(cm.theta, free), held=st.held, iterations=cm.iterations,
+             theta=normalised(cm.theta, free), held=st.held, iterations=cm.iterations,
              evaluations=cm.evaluations, inner_solves=cm.iterations, loss=cm.loss,
              seconds_to_ikkt_error=_seconds_to(cm.trace, err, err_i),
              seconds_to_error={f"{v:g}": _seconds_to(cm.trace, err, v) for v in levels},
@@ -1214,7 +1214,7 @@ def run(quick: bool = False, json_path: str | os.PathLike[str] | None = None) ->
         if r["benchmark"].startswith("forward") and r["solution_max_diff"] is not None:
             r["same_solution"] = bool(r["solution_max_diff"] <= SAME_SOLUTION_TOL)
     if json_path is not None:
-        from .._io import write_json_atomic
+        from ikkt.files import write_json_atomic
 
         write_json_atomic(Path(json_path), rows)
     return rows

@@ -1,7 +1,14 @@
-"""Features: differentiable functions of the k-order state used as costs and constraints."""
+"""Features: differentiable functions of the k-order state used as costs and constraints.
 
+Every feature takes the robot first, then its required arguments, then keyword-only options.
+One family per module: ``joint`` (posture, velocity, acceleration, limits), ``frame``
+(positions, orientations, alignment, velocities), ``geometry`` (planes, spheres), ``contact``
+(boxes, axes), ``dynamics`` (joint torques), ``custom`` (your own function).
+"""
+
+from ._shared import Sphere
 from .base import Context, Feature, Target
-from .contact import AxisCoordinates, BoxClearance
+from .contact import AxisCoordinates, BoxClearance, axis_frame
 from .custom import CustomFeature
 from .dynamics import JointTorques
 from .frame import (
@@ -39,6 +46,8 @@ __all__ = [
     "JointVelocity",
     "PlaneDistance",
     "RelativePosition",
+    "Sphere",
     "SphereDistance",
     "Target",
+    "axis_frame",
 ]

@@ -6,23 +6,30 @@ once: :meth:`Feature.compute` gets the indices of the current configurations in 
 trajectory ``[prefix; x_1..x_T]`` and returns values and Jacobians for all of them, so numpy does
 the loop over time.
 
-A subclass states ``order``, ``dim``, the frames and environment values it reads, and implements
-``compute``. Everything else (time selection, weights, constraint kinds, banded assembly) is done
-by :class:`ikkt.MotionProblem`.
+Every feature is built for one robot: the constructor takes it first, then the feature's own
+required arguments, then keyword-only options (``FramePosition(robot, "tool0", target="goal")``).
+The base class records the constructor's arguments, so :meth:`Feature.describe` (for files and
+reports) and :meth:`Feature.env_spec` (the environment values read, from the :class:`Target`
+attributes) need no code in subclasses. A subclass states ``order`` and ``dim``, declares its
+frames with :meth:`Feature.use_frames`, and implements ``compute``. Everything else (time
+selection, weights, constraint kinds, banded assembly) is done by :class:`ikkt.MotionProblem`.
 """
 
 from __future__ import annotations
 
+import functools
+import inspect
 from abc import ABC, abstractmethod
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_float_array
+from ..checks import as_float_array
 from ..errors import InvalidInputError, MissingEnvironmentError
+from ..files import to_jsonable
 
 if TYPE_CHECKING:
     from ..robot import FrameKinematics, Robot
@@ -62,7 +69,7 @@ class Context:
         except KeyError:  # a feature that did not declare the frame: a programming error
             raise InvalidInputError(
                 f"frame {frame!r} was not declared by any feature of the problem "
-                "(a Feature must list the frames it reads in frames())"
+                "(a Feature must declare the frames it reads with use_frames())"
             ) from None
 
     def frame_position(self, frame: str, rows: NDArray[np.intp]) -> Array:
@@ -91,62 +98,125 @@ class Context:
 
 
 class Target:
-    """A feature target: a constant vector, or the name of an environment value in ``y``."""
+    """A feature target: a constant array, or the name of an environment value in ``y``.
 
-    def __init__(self, value: str | ArrayLike | None, dim: int, what: str) -> None:
-        self.dim = dim
-        self.name: str | None = None
+    Args:
+        value: the constant (any shape-``shape`` array), an environment name, or ``None``
+            (zeros).
+        shape: the target's shape (an int is a vector length).
+        what: how the target is called in error messages.
+        check: applied to a constant (and to an environment value when it is read), e.g. a
+            unit-vector or rotation check; returns the (normalised) array.
+    """
+
+    def __init__(
+        self,
+        value: str | ArrayLike | None,
+        shape: int | tuple[int, ...],
+        what: str,
+        check: Callable[[ArrayLike, str], Array] | None = None,
+    ) -> None:
+        self.shape = (shape,) if isinstance(shape, int) else tuple(shape)
+        self.what = what
+        self.check = check
+        self.name: str | None = value if isinstance(value, str) else None
         self.const: Array | None = None
         if value is None:
-            self.const = np.zeros(dim)
-        elif isinstance(value, str):
-            self.name = value
-        else:
-            self.const = as_float_array(value, what, (dim,))
+            self.const = np.zeros(self.shape)
+        elif self.name is None:
+            arr = as_float_array(value, what, self.shape)
+            self.const = arr if check is None else check(arr, what)
+
+    @property
+    def dim(self) -> int:
+        """Number of entries."""
+        return int(np.prod(self.shape))
 
     def env_spec(self) -> dict[str, tuple[int, ...]]:
-        return {self.name: (self.dim,)} if self.name is not None else {}
+        """``{name: shape}`` for an environment target, else empty."""
+        return {self.name: self.shape} if self.name is not None else {}
 
     def resolve(self, ctx: Context) -> Array:
+        """The target's value in ``ctx`` (checked when read from the environment)."""
         if self.name is not None:
-            return ctx.env_value(self.name)
+            value = ctx.env_value(self.name)
+            return (
+                value
+                if self.check is None
+                else self.check(value, f"{self.what} (y[{self.name!r}])")
+            )
         assert self.const is not None
         return self.const
-
-    def describe(self) -> object:
-        return (
-            self.name
-            if self.name is not None
-            else (self.const.tolist() if self.const is not None else None)
-        )
 
 
 class Feature(ABC):
     """Base class of all features.
 
     Attributes:
+        robot: the robot the feature was built for.
         order: number of previous configurations read (0: ``x_t``; 1: also ``x_{t-1}``; 2: also
             ``x_{t-2}``).
         dim: length of the feature vector.
         name: a short label used in reports.
+        linear: True when ``φ`` is affine in ``x`` (zero curvature; e.g. joint-space features).
     """
 
     order: int = 0
     dim: int = 1
     name: str = "feature"
+    linear: ClassVar[bool] = False
+    robot: Robot
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        init = cls.__dict__.get("__init__")
+        if init is None:
+            return
+        sig = inspect.signature(init)
+
+        @functools.wraps(init)
+        def recording_init(self: Feature, *args: Any, **kw: Any) -> None:
+            if "_arguments" not in self.__dict__:  # the outermost constructor records
+                try:
+                    bound = sig.bind(self, *args, **kw)
+                except TypeError as exc:
+                    raise InvalidInputError(f"{cls.__name__}: {exc}") from None
+                bound.apply_defaults()
+                arguments = dict(bound.arguments)
+                arguments.pop("self", None)
+                robot = arguments.pop("robot", None)
+                self.__dict__["_arguments"] = arguments
+                _check_robot(cls.__name__, robot)
+                self.robot = robot
+            init(self, *args, **kw)
+
+        cls.__init__ = recording_init  # type: ignore[method-assign,assignment]
+
+    def use_frames(self, *frames: str) -> None:
+        """Declare the robot frames :meth:`compute` reads (checked against the robot)."""
+        for f in frames:
+            self.robot.frame_id(f)
+        self._frames = tuple(dict.fromkeys(frames))
 
     def frames(self) -> tuple[str, ...]:
         """Names of the robot frames whose kinematics this feature reads."""
-        return ()
+        return getattr(self, "_frames", ())
+
+    def targets(self) -> list[Target]:
+        """The :class:`Target` attributes (constants or environment values) of the feature."""
+        return [v for v in vars(self).values() if isinstance(v, Target)]
 
     def env_spec(self) -> dict[str, tuple[int, ...]]:
         """Environment values (entries of ``y``) this feature reads, with their shapes."""
-        return {}
+        spec: dict[str, tuple[int, ...]] = {}
+        for t in self.targets():
+            spec.update(t.env_spec())
+        return spec
 
-    def bind(self, robot: Robot) -> None:  # noqa: B027 - optional hook
-        """Check the feature against a robot (frame and joint names); raise on mismatch."""
-        for f in self.frames():
-            robot.frame_id(f)
+    @property
+    def arguments(self) -> dict[str, Any]:
+        """The constructor's arguments (robot excluded), defaults filled in."""
+        return dict(self.__dict__.get("_arguments", {}))
 
     @abstractmethod
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
@@ -163,11 +233,32 @@ class Feature(ABC):
         """
 
     def describe(self) -> dict[str, object]:
-        """A JSON-friendly description (type and settings) for model files and reports."""
-        return {"type": type(self).__name__, "name": self.name}
+        """The type and constructor arguments, JSON-friendly (for model files and reports)."""
+        args = {k: _describe_value(v) for k, v in self.arguments.items()}
+        return {"type": type(self).__name__, **to_jsonable(args), "name": self.name}
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r}, dim={self.dim}, order={self.order})"
+
+
+def _check_robot(feature: str, robot: object) -> None:
+    from ..robot import Robot
+
+    if not isinstance(robot, Robot):
+        raise InvalidInputError(
+            f"{feature} takes the robot as its first argument, got {type(robot).__name__}: "
+            f"e.g. {feature}(robot, ...)"
+        )
+
+
+def _describe_value(v: object) -> object:
+    if callable(v) and not isinstance(v, type):
+        return getattr(v, "__qualname__", repr(v))
+    if hasattr(v, "describe") and callable(v.describe):
+        return v.describe()
+    if isinstance(v, (list, tuple)):
+        return [_describe_value(e) for e in v]
+    return v
 
 
 def difference_coefficients(order: int, tau: float) -> Array:
@@ -181,7 +272,7 @@ def difference_coefficients(order: int, tau: float) -> Array:
     return np.asarray(table[order]) / tau**order
 
 
-def joint_indices(robot: Robot, joints: Sequence[str] | None) -> NDArray[np.intp]:
+def joint_indices(robot: Robot, joints: Sequence[str] | str | None) -> NDArray[np.intp]:
     """Coordinate indices of ``joints`` (all joints when ``None``)."""
     if joints is None:
         return np.arange(robot.n)

@@ -13,15 +13,22 @@ instance to the next), so every pose is read from ``y`` by name or given as a co
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_float_array
+from ..checks import as_float_array
 from ..errors import InvalidInputError
+from ..robot import Robot
+from ._shared import (
+    SphereSpec,
+    optional_point,
+    parse_spheres,
+    point_kinematics,
+    rotation_target,
+    unit_vector,
+)
 from .base import Array, Context, Feature, Target
-from .frame import RotationTarget, point_kinematics, unique_frames, unit_vector
 
 AXIS_COMPONENTS = ("along", "side", "up")
 
@@ -57,6 +64,7 @@ class AxisCoordinates(Feature):
     the drawer's axis, and the progress along it measures how far the drawer was pushed.
 
     Args:
+        robot: the robot.
         frame: name of the robot frame.
         origin: ``(3,)`` world point [m] on the line, or the name of a ``(3,)`` environment value.
         axis: ``(3,)`` world direction, or the name of a ``(3,)`` environment value.
@@ -72,43 +80,41 @@ class AxisCoordinates(Feature):
 
     def __init__(
         self,
+        robot: Robot,
         frame: str,
+        *,
         origin: str | ArrayLike,
         axis: str | ArrayLike,
-        components: Sequence[str] = AXIS_COMPONENTS,
+        components: Sequence[str] | str = AXIS_COMPONENTS,
         target: str | ArrayLike | None = None,
         offset_point: ArrayLike | None = None,
         name: str | None = None,
     ) -> None:
         comps = [components] if isinstance(components, str) else list(components)
-        bad = [c for c in comps if c not in AXIS_COMPONENTS]
-        if not comps or bad or len(set(comps)) != len(comps):
+        if (
+            not comps
+            or any(c not in AXIS_COMPONENTS for c in comps)
+            or len(set(comps)) < len(comps)
+        ):
             raise InvalidInputError(
                 f"AxisCoordinates components must be distinct names from {AXIS_COMPONENTS}, "
                 f"got {components!r}"
             )
         self.frame = str(frame)
+        self.use_frames(self.frame)
         self.components = tuple(comps)
         self._idx = [AXIS_COMPONENTS.index(c) for c in comps]
         self.dim = len(comps)
         self.origin = Target(origin, 3, "AxisCoordinates origin")
-        if isinstance(axis, str):
-            self.axis = Target(axis, 3, "AxisCoordinates axis")
-        else:
-            self.axis = Target(unit_vector(axis, "AxisCoordinates axis"), 3, "")
-        self.target = Target(target, self.dim, "AxisCoordinates target")
-        self.offset_point = (
-            None
-            if offset_point is None
-            else as_float_array(offset_point, "AxisCoordinates offset_point", (3,))
+        # a constant axis is normalised once here; an environment axis by axis_frame()
+        self.axis = Target(
+            axis if isinstance(axis, str) else unit_vector(axis, "AxisCoordinates axis"),
+            3,
+            "AxisCoordinates axis",
         )
+        self.target = Target(target, self.dim, "AxisCoordinates target")
+        self.offset_point = optional_point(offset_point, "AxisCoordinates offset_point")
         self.name = name or f"axis_coordinates[{self.frame}]"
-
-    def frames(self) -> tuple[str, ...]:
-        return (self.frame,)
-
-    def env_spec(self) -> dict[str, tuple[int, ...]]:
-        return {**self.origin.env_spec(), **self.axis.env_spec(), **self.target.env_spec()}
 
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         basis = axis_frame(self.axis.resolve(ctx))[:, self._idx]  # (3, dim)
@@ -116,18 +122,6 @@ class AxisCoordinates(Feature):
         val = (p - self.origin.resolve(ctx)) @ basis - self.target.resolve(ctx)
         jac = np.einsum("ic,tin->tcn", basis, jp)
         return val, jac[:, :, None, :]
-
-    def describe(self) -> dict[str, object]:
-        return {
-            "type": "AxisCoordinates",
-            "name": self.name,
-            "frame": self.frame,
-            "origin": self.origin.describe(),
-            "axis": self.axis.describe(),
-            "components": list(self.components),
-            "target": self.target.describe(),
-            "offset_point": None if self.offset_point is None else self.offset_point.tolist(),
-        }
 
 
 class BoxClearance(Feature):
@@ -144,8 +138,9 @@ class BoxClearance(Feature):
     the distance to the nearest face, whose normal gives the gradient.
 
     Args:
-        spheres: ``(frame, radius)`` or ``(frame, radius, offset)`` tuples; ``offset`` is the
-            sphere centre in frame coordinates [m] (default: the frame origin).
+        robot: the robot.
+        spheres: the robot spheres: a :class:`~ikkt.features.Sphere`, a
+            ``(frame, radius[, offset])`` tuple, or a list of them.
         center: ``(3,)`` box centre [m] or the name of a ``(3,)`` environment value.
         rotation: ``(3, 3)`` box rotation or the name of a ``(3, 3)`` environment value.
         half_extents: ``(3,)`` half side lengths [m] along the box axes (all > 0).
@@ -157,51 +152,27 @@ class BoxClearance(Feature):
 
     def __init__(
         self,
-        spheres: Sequence[tuple[str, float] | tuple[str, float, ArrayLike | None]],
+        robot: Robot,
+        spheres: SphereSpec | Sequence[SphereSpec],
+        *,
         center: str | ArrayLike,
         rotation: str | ArrayLike,
         half_extents: ArrayLike,
         margin: float = 0.0,
         name: str | None = None,
     ) -> None:
-        specs: list[tuple[Any, ...]] = [tuple(s) for s in spheres]
-        if not specs:
-            raise InvalidInputError("BoxClearance needs at least one robot sphere")
-        self.sphere_frames: list[str] = []
-        self.sphere_offsets: list[Array | None] = []
-        radii = []
-        for k, spec in enumerate(specs):
-            if len(spec) not in (2, 3) or not isinstance(spec[0], str):
-                raise InvalidInputError(
-                    f"BoxClearance sphere {k} must be (frame, radius) or (frame, radius, offset), "
-                    f"got {spec!r}"
-                )
-            r = float(as_float_array(spec[1], f"BoxClearance radius {k}", ()))
-            if r < 0:
-                raise InvalidInputError(f"BoxClearance radius {k} must be ≥ 0, got {r}")
-            off = spec[2] if len(spec) == 3 else None
-            self.sphere_frames.append(spec[0])
-            radii.append(r)
-            self.sphere_offsets.append(
-                None if off is None else as_float_array(off, f"BoxClearance offset {k}", (3,))
-            )
-        self.radii = np.array(radii)
+        self.spheres = parse_spheres(spheres, "BoxClearance")
+        self.use_frames(*(s.frame for s in self.spheres))
         self.center = Target(center, 3, "BoxClearance center")
-        self.rotation = RotationTarget(rotation, "BoxClearance rotation")
+        self.rotation = rotation_target(rotation, "BoxClearance rotation")
         self.half_extents = as_float_array(half_extents, "BoxClearance half_extents", (3,))
         if np.any(self.half_extents <= 0):
             raise InvalidInputError(
                 f"BoxClearance half_extents must be > 0, got {self.half_extents.tolist()}"
             )
         self.margin = float(as_float_array(margin, "BoxClearance margin", ()))
-        self.dim = len(specs)
-        self.name = name or f"box_clearance[{','.join(self.sphere_frames)}]"
-
-    def frames(self) -> tuple[str, ...]:
-        return unique_frames(*self.sphere_frames)
-
-    def env_spec(self) -> dict[str, tuple[int, ...]]:
-        return {**self.center.env_spec(), **self.rotation.env_spec()}
+        self.dim = len(self.spheres)
+        self.name = name or f"box_clearance[{','.join(s.frame for s in self.spheres)}]"
 
     def signed_distance(self, q: Array) -> tuple[Array, Array]:
         """Signed distance of points ``q`` ``(nt, 3)`` in box coordinates, and its gradient.
@@ -230,23 +201,9 @@ class BoxClearance(Feature):
         rot = self.rotation.resolve(ctx)
         val = np.empty((nt, self.dim))
         jac = np.empty((nt, self.dim, 1, n))
-        for k, (frame, off) in enumerate(zip(self.sphere_frames, self.sphere_offsets, strict=True)):
-            p, jp = point_kinematics(ctx, frame, rows, off)
+        for k, sph in enumerate(self.spheres):
+            p, jp = point_kinematics(ctx, sph.frame, rows, sph.offset)
             sd, grad = self.signed_distance((p - c) @ rot)
-            val[:, k] = self.radii[k] + self.margin - sd
+            val[:, k] = sph.radius + self.margin - sd
             jac[:, k, 0] = -np.einsum("ti,tin->tn", grad @ rot.T, jp)
         return val, jac
-
-    def describe(self) -> dict[str, object]:
-        return {
-            "type": "BoxClearance",
-            "name": self.name,
-            "spheres": [
-                [f, float(r), None if o is None else o.tolist()]
-                for f, r, o in zip(self.sphere_frames, self.radii, self.sphere_offsets, strict=True)
-            ],
-            "center": self.center.describe(),
-            "rotation": self.rotation.describe(),
-            "half_extents": self.half_extents.tolist(),
-            "margin": self.margin,
-        }

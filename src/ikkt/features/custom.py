@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InvalidInputError
+from ..robot import Robot
 from .base import Array, Context, Feature
 
 FeatureFn = Callable[[Array, Mapping[str, Array]], object]
@@ -24,20 +25,23 @@ class CustomFeature(Feature):
     time step). Returned values are checked for shape and finiteness.
 
     Args:
+        robot: the robot.
         fn: the feature function.
         dim: length of the returned vector.
         order: 0, 1 or 2, the number of previous configurations in the window.
         jacobian: the analytic Jacobian function, or ``None`` for finite differences.
         env: names and shapes of the environment values ``fn`` reads.
         frames: frames ``fn`` reads by itself (e.g. via :meth:`Robot.frame_pose`); their names
-            are checked in :meth:`bind`.
+            are checked against the robot.
         name: label for reports and error messages.
         fd_step: finite-difference step [rad or m].
     """
 
     def __init__(
         self,
+        robot: Robot,
         fn: FeatureFn,
+        *,
         dim: int,
         order: int = 0,
         jacobian: Callable[[Array, Mapping[str, Array]], object] | None = None,
@@ -68,7 +72,7 @@ class CustomFeature(Feature):
         self.order = int(order)
         self.name = name
         self.fd_step = float(fd_step)
-        self._frames = (frames,) if isinstance(frames, str) else tuple(frames)
+        self.use_frames(*((frames,) if isinstance(frames, str) else tuple(frames)))
         self._env: dict[str, tuple[int, ...]] = {}
         for key, shape in (env or {}).items():
             try:
@@ -78,9 +82,6 @@ class CustomFeature(Feature):
                     f"custom feature {name!r}: env[{key!r}] must be a shape (tuple of ints), "
                     f"got {shape!r}"
                 ) from None
-
-    def frames(self) -> tuple[str, ...]:
-        return self._frames
 
     def env_spec(self) -> dict[str, tuple[int, ...]]:
         return dict(self._env)
@@ -127,16 +128,3 @@ class CustomFeature(Feature):
                     w[j, k] -= 2 * h
                     jac[i, :, j, k] = (plus - self._value(w, env)) / (2 * h)
         return val, jac
-
-    def describe(self) -> dict[str, object]:
-        return {
-            "type": "CustomFeature",
-            "name": self.name,
-            "fn": getattr(self.fn, "__qualname__", repr(self.fn)),
-            "dim": self.dim,
-            "order": self.order,
-            "analytic_jacobian": self.jacobian_fn is not None,
-            "env": {k: list(v) for k, v in self._env.items()},
-            "frames": list(self._frames),
-            "fd_step": self.fd_step,
-        }

@@ -7,7 +7,6 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import InvalidInputError
 from ..robot import Robot
 from .base import Array, Context, Feature, Target, difference_coefficients, joint_indices
 
@@ -22,7 +21,7 @@ class JointTorques(Feature):
     derivative w.r.t. the plain angle.
 
     Args:
-        robot: the robot (joint names and dimension).
+        robot: the robot.
         joints: names of the joints whose torques are returned (default: all).
         target: ``(len(joints),)`` torques, the name of an environment value, or ``None`` (0).
         name: label for reports.
@@ -33,27 +32,16 @@ class JointTorques(Feature):
     def __init__(
         self,
         robot: Robot,
-        joints: Sequence[str] | None = None,
+        *,
+        joints: Sequence[str] | str | None = None,
         target: str | ArrayLike | None = None,
         name: str = "joint_torques",
     ) -> None:
-        if isinstance(joints, str):
-            joints = [joints]
-        self.joints = None if joints is None else list(joints)
-        self.idx: NDArray[np.intp] = joint_indices(robot, self.joints)
+        self.idx: NDArray[np.intp] = joint_indices(robot, joints)
         self.n = robot.n
         self.dim = int(self.idx.size)
         self.target = Target(target, self.dim, "JointTorques target")
         self.name = name
-
-    def env_spec(self) -> dict[str, tuple[int, ...]]:
-        return self.target.env_spec()
-
-    def bind(self, robot: Robot) -> None:
-        if robot.n != self.n:
-            raise InvalidInputError(
-                f"{self.name}: built for a robot with n={self.n}, not {robot.n}"
-            )
 
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         c1 = difference_coefficients(1, ctx.tau)
@@ -73,11 +61,3 @@ class JointTorques(Feature):
         jac[:, :, 1] = c1[0] * dv + c2[1] * da
         jac[:, :, 2] = dq + c1[1] * dv + c2[2] * da
         return tau[:, self.idx] - self.target.resolve(ctx), jac[:, self.idx]
-
-    def describe(self) -> dict[str, object]:
-        return {
-            "type": "JointTorques",
-            "name": self.name,
-            "joints": self.joints,
-            "target": self.target.describe(),
-        }

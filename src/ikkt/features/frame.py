@@ -3,7 +3,7 @@
 All quantities are in the world frame unless stated otherwise; positions in metres, angles in
 radians. Jacobians are built from the frame Jacobians in the :class:`~ikkt.features.base.Context`
 (pinocchio LOCAL_WORLD_ALIGNED: linear rows 0–2 at the frame origin, angular rows 3–5), so a
-feature never calls pinocchio's kinematics itself.
+feature never calls pinocchio's kinematics itself (except ``log3``/``Jlog3``).
 """
 
 from __future__ import annotations
@@ -12,96 +12,17 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_float_array
+from .._spatial import skew
 from ..errors import InvalidInputError
+from ..robot import Robot
+from ._shared import (
+    direction_target,
+    optional_point,
+    point_kinematics,
+    rotation_target,
+    unit_vector,
+)
 from .base import Array, Context, Feature, Target, difference_coefficients
-
-_ROTATION_TOL = 1e-6
-
-
-def skew(v: Array) -> Array:
-    """``(..., 3, 3)`` cross-product matrices of ``(..., 3)`` vectors: ``[v]× w = v × w``."""
-    s = np.zeros((*v.shape[:-1], 3, 3))
-    s[..., 0, 1], s[..., 0, 2] = -v[..., 2], v[..., 1]
-    s[..., 1, 0], s[..., 1, 2] = v[..., 2], -v[..., 0]
-    s[..., 2, 0], s[..., 2, 1] = -v[..., 1], v[..., 0]
-    return s
-
-
-def point_kinematics(
-    ctx: Context, frame: str, rows: NDArray[np.intp], offset: Array | None
-) -> tuple[Array, Array]:
-    """World position and linear Jacobian of a point fixed in ``frame``.
-
-    Args:
-        ctx: the evaluation context.
-        frame: the frame the point is attached to.
-        rows: ``(nt,)`` rows of ``ctx.x``.
-        offset: ``(3,)`` point in frame coordinates [m], or ``None`` for the frame origin.
-
-    Returns:
-        ``p`` ``(nt, 3)`` [m] and ``J`` ``(nt, 3, n)`` with ``dp = J dx``.
-    """
-    p = ctx.frame_position(frame, rows)
-    jac = ctx.frame_jacobian(frame, rows)
-    if offset is None:
-        return p.copy(), jac[:, :3].copy()
-    r = np.einsum("tij,j->ti", ctx.frame_rotation(frame, rows), offset)
-    # d(R o) = ω × (R o) = −[R o]× ω
-    return p + r, jac[:, :3] - np.einsum("tij,tjn->tin", skew(r), jac[:, 3:])
-
-
-def check_rotation(value: ArrayLike, what: str) -> Array:
-    """``value`` as a ``(3, 3)`` rotation matrix, or :class:`InvalidInputError`."""
-    rot = as_float_array(value, what, (3, 3))
-    err = float(np.abs(rot.T @ rot - np.eye(3)).max())
-    if err > _ROTATION_TOL or np.linalg.det(rot) <= 0:
-        raise InvalidInputError(
-            f"{what} must be a rotation matrix (orthonormal, det +1); "
-            f"RᵀR deviates from I by {err:.2g}"
-        )
-    return rot
-
-
-def unit_vector(value: ArrayLike, what: str) -> Array:
-    """``value`` as a ``(3,)`` unit vector, or :class:`InvalidInputError` when it is zero."""
-    v = as_float_array(value, what, (3,))
-    norm = float(np.linalg.norm(v))
-    if norm < 1e-12:
-        raise InvalidInputError(f"{what} must be a non-zero 3-vector, got {v.tolist()}")
-    return v / norm
-
-
-def _optional_offset(offset: ArrayLike | None, what: str) -> Array | None:
-    return None if offset is None else as_float_array(offset, what, (3,))
-
-
-def unique_frames(*frames: str) -> tuple[str, ...]:
-    """The frame names in order, duplicates removed."""
-    return tuple(dict.fromkeys(frames))
-
-
-class RotationTarget:
-    """A ``(3, 3)`` rotation-matrix target: a constant, or the name of an environment value."""
-
-    def __init__(self, value: str | ArrayLike, what: str) -> None:
-        self.what = what
-        self.name: str | None = value if isinstance(value, str) else None
-        self.const: Array | None = None if self.name is not None else check_rotation(value, what)
-
-    def env_spec(self) -> dict[str, tuple[int, ...]]:
-        return {self.name: (3, 3)} if self.name is not None else {}
-
-    def resolve(self, ctx: Context) -> Array:
-        if self.name is not None:
-            return check_rotation(ctx.env_value(self.name), f"{self.what} (y[{self.name!r}])")
-        assert self.const is not None
-        return self.const
-
-    def describe(self) -> object:
-        if self.name is not None:
-            return self.name
-        return None if self.const is None else self.const.tolist()
 
 
 class FramePosition(Feature):
@@ -110,6 +31,7 @@ class FramePosition(Feature):
     ``φ = p_frame + R_frame · offset − target`` [m].
 
     Args:
+        robot: the robot.
         frame: name of the robot frame.
         target: ``(3,)`` world point [m], the name of a ``(3,)`` environment value, or ``None``
             (the origin, so ``φ`` is the position itself).
@@ -122,34 +44,22 @@ class FramePosition(Feature):
 
     def __init__(
         self,
+        robot: Robot,
         frame: str,
+        *,
         target: str | ArrayLike | None = None,
         offset: ArrayLike | None = None,
         name: str | None = None,
     ) -> None:
         self.frame = str(frame)
+        self.use_frames(self.frame)
         self.target = Target(target, 3, "FramePosition target")
-        self.offset = _optional_offset(offset, "FramePosition offset")
+        self.offset = optional_point(offset, "FramePosition offset")
         self.name = name or f"position[{self.frame}]"
-
-    def frames(self) -> tuple[str, ...]:
-        return (self.frame,)
-
-    def env_spec(self) -> dict[str, tuple[int, ...]]:
-        return self.target.env_spec()
 
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         p, jp = point_kinematics(ctx, self.frame, rows, self.offset)
         return p - self.target.resolve(ctx), jp[:, :, None, :]
-
-    def describe(self) -> dict[str, object]:
-        return {
-            "type": "FramePosition",
-            "name": self.name,
-            "frame": self.frame,
-            "target": self.target.describe(),
-            "offset": None if self.offset is None else self.offset.tolist(),
-        }
 
 
 class FrameOrientation(Feature):
@@ -161,6 +71,7 @@ class FrameOrientation(Feature):
     within reach or start near them.
 
     Args:
+        robot: the robot.
         frame: name of the robot frame.
         target: ``(3, 3)`` world rotation matrix, or the name of a ``(3, 3)`` environment value.
         name: label for reports.
@@ -169,16 +80,13 @@ class FrameOrientation(Feature):
     order = 0
     dim = 3
 
-    def __init__(self, frame: str, target: str | ArrayLike, name: str | None = None) -> None:
+    def __init__(
+        self, robot: Robot, frame: str, *, target: str | ArrayLike, name: str | None = None
+    ) -> None:
         self.frame = str(frame)
-        self.target = RotationTarget(target, "FrameOrientation target")
+        self.use_frames(self.frame)
+        self.target = rotation_target(target, "FrameOrientation target")
         self.name = name or f"orientation[{self.frame}]"
-
-    def frames(self) -> tuple[str, ...]:
-        return (self.frame,)
-
-    def env_spec(self) -> dict[str, tuple[int, ...]]:
-        return self.target.env_spec()
 
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         rot = ctx.frame_rotation(self.frame, rows)
@@ -194,14 +102,6 @@ class FrameOrientation(Feature):
         jac = np.einsum("tab,tcb,tcn->tan", jlog, rot, j_ang)
         return val, jac[:, :, None, :]
 
-    def describe(self) -> dict[str, object]:
-        return {
-            "type": "FrameOrientation",
-            "name": self.name,
-            "frame": self.frame,
-            "target": self.target.describe(),
-        }
-
 
 class FrameVectorAlignment(Feature):
     """Align an axis fixed in a frame with a world direction, order 0.
@@ -211,6 +111,7 @@ class FrameVectorAlignment(Feature):
     ``target`` are normalised (an environment target when it is read).
 
     Args:
+        robot: the robot.
         frame: name of the robot frame.
         axis: ``(3,)`` direction in frame coordinates.
         target: ``(3,)`` world direction, or the name of a ``(3,)`` environment value.
@@ -222,47 +123,30 @@ class FrameVectorAlignment(Feature):
 
     def __init__(
         self,
+        robot: Robot,
         frame: str,
+        *,
         axis: ArrayLike,
         target: str | ArrayLike,
         scalar: bool = False,
         name: str | None = None,
     ) -> None:
         self.frame = str(frame)
+        self.use_frames(self.frame)
         self.axis = unit_vector(axis, "FrameVectorAlignment axis")
-        if isinstance(target, str):
-            self.target = Target(target, 3, "FrameVectorAlignment target")
-        else:
-            self.target = Target(unit_vector(target, "FrameVectorAlignment target"), 3, "")
+        self.target = direction_target(target, "FrameVectorAlignment target")
         self.scalar = bool(scalar)
         self.dim = 1 if self.scalar else 3
         self.name = name or f"alignment[{self.frame}]"
 
-    def frames(self) -> tuple[str, ...]:
-        return (self.frame,)
-
-    def env_spec(self) -> dict[str, tuple[int, ...]]:
-        return self.target.env_spec()
-
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
-        what = f"{self.name} target" + (f" (y[{self.target.name!r}])" if self.target.name else "")
-        tgt = unit_vector(self.target.resolve(ctx), what)
+        tgt = self.target.resolve(ctx)
         v = np.einsum("tij,j->ti", ctx.frame_rotation(self.frame, rows), self.axis)
         j_ang = ctx.frame_jacobian(self.frame, rows)[:, 3:]
         dv = -np.einsum("tij,tjn->tin", skew(v), j_ang)  # dv = ω × v
         if self.scalar:
             return (1.0 - v @ tgt)[:, None], -np.einsum("i,tin->tn", tgt, dv)[:, None, None, :]
         return v - tgt, dv[:, :, None, :]
-
-    def describe(self) -> dict[str, object]:
-        return {
-            "type": "FrameVectorAlignment",
-            "name": self.name,
-            "frame": self.frame,
-            "axis": self.axis.tolist(),
-            "target": self.target.describe(),
-            "scalar": self.scalar,
-        }
 
 
 class FrameLinearVelocity(Feature):
@@ -272,6 +156,7 @@ class FrameLinearVelocity(Feature):
     acceleration ``(p_t − 2p_{t−1} + p_{t−2})/τ² − target`` [m/s²].
 
     Args:
+        robot: the robot.
         frame: name of the robot frame.
         target: ``(3,)`` world vector, the name of a ``(3,)`` environment value, or ``None`` (0).
         order: 1 (velocity) or 2 (acceleration).
@@ -282,24 +167,21 @@ class FrameLinearVelocity(Feature):
 
     def __init__(
         self,
+        robot: Robot,
         frame: str,
+        *,
         target: str | ArrayLike | None = None,
         order: int = 1,
         name: str | None = None,
     ) -> None:
-        if order not in (1, 2):
-            raise InvalidInputError(f"FrameLinearVelocity order must be 1 or 2, got {order}")
+        if isinstance(order, bool) or order not in (1, 2):
+            raise InvalidInputError(f"FrameLinearVelocity order must be 1 or 2, got {order!r}")
         self.frame = str(frame)
-        self.order = order
+        self.use_frames(self.frame)
+        self.order = int(order)
         self.target = Target(target, 3, "FrameLinearVelocity target")
         kind = "velocity" if order == 1 else "acceleration"
         self.name = name or f"linear_{kind}[{self.frame}]"
-
-    def frames(self) -> tuple[str, ...]:
-        return (self.frame,)
-
-    def env_spec(self) -> dict[str, tuple[int, ...]]:
-        return self.target.env_spec()
 
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         o = self.order
@@ -313,15 +195,6 @@ class FrameLinearVelocity(Feature):
             jac[:, :, j] = c[j] * ctx.frame_jacobian(self.frame, r)[:, :3]
         return val, jac
 
-    def describe(self) -> dict[str, object]:
-        return {
-            "type": "FrameLinearVelocity",
-            "name": self.name,
-            "frame": self.frame,
-            "order": self.order,
-            "target": self.target.describe(),
-        }
-
 
 class RelativePosition(Feature):
     """Position of ``frame_a`` relative to ``frame_b`` minus a target, ``dim`` 3, order 0.
@@ -330,6 +203,7 @@ class RelativePosition(Feature):
     ``φ = R_bᵀ (p_a − p_b) − target`` (coordinates of frame ``b``) [m].
 
     Args:
+        robot: the robot.
         frame_a: the frame whose position is measured.
         frame_b: the reference frame.
         target: ``(3,)`` vector [m], the name of a ``(3,)`` environment value, or ``None`` (0).
@@ -342,23 +216,20 @@ class RelativePosition(Feature):
 
     def __init__(
         self,
+        robot: Robot,
         frame_a: str,
         frame_b: str,
+        *,
         target: str | ArrayLike | None = None,
         in_frame_b: bool = False,
         name: str | None = None,
     ) -> None:
         self.frame_a = str(frame_a)
         self.frame_b = str(frame_b)
+        self.use_frames(self.frame_a, self.frame_b)
         self.target = Target(target, 3, "RelativePosition target")
         self.in_frame_b = bool(in_frame_b)
         self.name = name or f"relative_position[{self.frame_a}-{self.frame_b}]"
-
-    def frames(self) -> tuple[str, ...]:
-        return unique_frames(self.frame_a, self.frame_b)
-
-    def env_spec(self) -> dict[str, tuple[int, ...]]:
-        return self.target.env_spec()
 
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         ja = ctx.frame_jacobian(self.frame_a, rows)
@@ -371,13 +242,3 @@ class RelativePosition(Feature):
             jd = np.einsum("tji,tjn->tin", rb, jd + np.einsum("tij,tjn->tin", skew(d), jb[:, 3:]))
             d = np.einsum("tji,tj->ti", rb, d)
         return d - self.target.resolve(ctx), jd[:, :, None, :]
-
-    def describe(self) -> dict[str, object]:
-        return {
-            "type": "RelativePosition",
-            "name": self.name,
-            "frame_a": self.frame_a,
-            "frame_b": self.frame_b,
-            "target": self.target.describe(),
-            "in_frame_b": self.in_frame_b,
-        }

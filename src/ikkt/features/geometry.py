@@ -13,19 +13,21 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_float_array
+from ..checks import as_float_array
 from ..errors import InvalidInputError
+from ..robot import Robot
+from ._shared import (
+    SphereSpec,
+    nonnegative,
+    optional_point,
+    parse_spheres,
+    point_kinematics,
+    scalar_target,
+    unit_vector,
+)
 from .base import Array, Context, Feature, Target
-from .frame import point_kinematics, unique_frames, unit_vector
 
 _MIN_DISTANCE = 1e-9  # below this centre distance the direction is undefined; see SphereDistance
-
-
-def _scalar_target(value: str | float, what: str) -> Target:
-    """A scalar target (a float or the name of a ``(1,)`` environment value)."""
-    if isinstance(value, str):
-        return Target(value, 1, what)
-    return Target(as_float_array(value, what, ()).reshape(1), 1, what)
 
 
 class PlaneDistance(Feature):
@@ -36,6 +38,7 @@ class PlaneDistance(Feature):
     :class:`HalfSpace`.
 
     Args:
+        robot: the robot.
         frame: name of the robot frame.
         normal: ``(3,)`` world plane normal (normalised here).
         offset: ``d`` [m], a float or the name of a ``(1,)`` environment value.
@@ -48,7 +51,9 @@ class PlaneDistance(Feature):
 
     def __init__(
         self,
+        robot: Robot,
         frame: str,
+        *,
         normal: ArrayLike,
         offset: str | float = 0.0,
         offset_point: ArrayLike | None = None,
@@ -56,20 +61,11 @@ class PlaneDistance(Feature):
     ) -> None:
         cls = type(self).__name__
         self.frame = str(frame)
+        self.use_frames(self.frame)
         self.normal = unit_vector(normal, f"{cls} normal")
-        self.offset = _scalar_target(offset, f"{cls} offset")
-        self.offset_point = (
-            None
-            if offset_point is None
-            else as_float_array(offset_point, f"{cls} offset_point", (3,))
-        )
+        self.offset = scalar_target(offset, f"{cls} offset")
+        self.offset_point = optional_point(offset_point, f"{cls} offset_point")
         self.name = name or f"{cls.lower()}[{self.frame}]"
-
-    def frames(self) -> tuple[str, ...]:
-        return (self.frame,)
-
-    def env_spec(self) -> dict[str, tuple[int, ...]]:
-        return self.offset.env_spec()
 
     def _signed_distance(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         p, jp = point_kinematics(ctx, self.frame, rows, self.offset_point)
@@ -80,16 +76,6 @@ class PlaneDistance(Feature):
         val, jac = self._signed_distance(ctx, rows)
         return val, jac[:, :, None, :]
 
-    def describe(self) -> dict[str, object]:
-        return {
-            "type": type(self).__name__,
-            "name": self.name,
-            "frame": self.frame,
-            "normal": self.normal.tolist(),
-            "offset": self.offset.describe(),
-            "offset_point": None if self.offset_point is None else self.offset_point.tolist(),
-        }
-
 
 class HalfSpace(PlaneDistance):
     """Keep a frame point above the plane ``n·p = d``, as an inequality ``g ≤ 0``.
@@ -99,6 +85,7 @@ class HalfSpace(PlaneDistance):
     equality prefer :class:`PlaneDistance`, whose value is the signed distance ``n·p − d``.)
 
     Args:
+        robot: the robot.
         frame: name of the robot frame.
         normal: ``(3,)`` world plane normal pointing into the allowed side (normalised here).
         offset: ``d`` [m], a float or the name of a ``(1,)`` environment value.
@@ -109,30 +96,32 @@ class HalfSpace(PlaneDistance):
 
     def __init__(
         self,
+        robot: Robot,
         frame: str,
+        *,
         normal: ArrayLike,
         offset: str | float = 0.0,
         margin: float = 0.0,
         offset_point: ArrayLike | None = None,
         name: str | None = None,
     ) -> None:
-        super().__init__(frame, normal, offset, offset_point, name)
+        super().__init__(
+            robot, frame, normal=normal, offset=offset, offset_point=offset_point, name=name
+        )
         self.margin = float(as_float_array(margin, "HalfSpace margin", ()))
 
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         val, jac = self._signed_distance(ctx, rows)
         return self.margin - val, -jac[:, :, None, :]
 
-    def describe(self) -> dict[str, object]:
-        return {**super().describe(), "margin": self.margin}
-
 
 class SphereDistance(Feature):
     """Sphere–sphere collision avoidance as inequalities ``g ≤ 0``, order 0.
 
-    Robot spheres ``i`` have centres ``c_i = p_{frame_i} + R_{frame_i} · offset_i``; the other
-    sphere is attached to a robot frame (``other``, centre its origin plus ``R·offset_b``) or
-    fixed at a world point / environment value (``center``). For every robot sphere
+    Robot spheres ``i`` (:class:`~ikkt.features.Sphere`: a frame, a radius and a centre offset in
+    that frame) have world centres ``c_i``; the other sphere is attached to a robot frame
+    (``other``, centre its origin plus ``R·offset_b``) or fixed at a world point / environment
+    value (``center``). For every robot sphere
 
         ``g_i = (r_i + r_b + margin) − ‖c_i − c_b‖``  [m],
 
@@ -141,17 +130,15 @@ class SphereDistance(Feature):
     is undefined; the Jacobian then uses the world x axis, so values and Jacobians stay finite.
 
     Args:
-        frame_a: the robot frame carrying the sphere, or a list of ``(frame, radius)`` or
-            ``(frame, radius, offset)`` tuples for several robot spheres (then leave
-            ``radius_a`` and ``offset_a`` at ``None``).
-        radius_a: radius [m] of the robot sphere (single-sphere form).
-        other: robot frame carrying the other sphere, or ``None`` to use ``center``.
+        robot: the robot.
+        spheres: the robot spheres: a :class:`Sphere`, a ``(frame, radius[, offset])`` tuple,
+            or a list of them.
+        center: ``(3,)`` world centre [m] or the name of a ``(3,)`` environment value (give
+            exactly one of ``center`` and ``other``).
+        other: robot frame carrying the other sphere.
         radius_b: radius [m] of the other sphere.
-        center: ``(3,)`` world centre [m] or the name of a ``(3,)`` environment value (only
-            when ``other`` is ``None``).
-        margin: required clearance [m].
-        offset_a: ``(3,)`` centre of the robot sphere in ``frame_a`` coordinates [m].
         offset_b: ``(3,)`` centre of the other sphere in ``other``'s coordinates [m].
+        margin: required clearance [m].
         name: label for reports.
     """
 
@@ -159,75 +146,34 @@ class SphereDistance(Feature):
 
     def __init__(
         self,
-        frame_a: str | Sequence[tuple[str, float] | tuple[str, float, ArrayLike | None]],
-        radius_a: float | None = None,
+        robot: Robot,
+        spheres: SphereSpec | Sequence[SphereSpec],
+        *,
+        center: str | ArrayLike | None = None,
         other: str | None = None,
         radius_b: float = 0.0,
-        center: str | ArrayLike | None = None,
-        margin: float = 0.0,
-        offset_a: ArrayLike | None = None,
         offset_b: ArrayLike | None = None,
+        margin: float = 0.0,
         name: str | None = None,
     ) -> None:
-        if isinstance(frame_a, str):
-            if radius_a is None:
-                raise InvalidInputError("SphereDistance needs radius_a for the sphere on frame_a")
-            specs: list[tuple] = [(frame_a, radius_a, offset_a)]
-        else:
-            if radius_a is not None or offset_a is not None:
-                raise InvalidInputError(
-                    "SphereDistance: with a list of robot spheres give each radius and offset in "
-                    "the list, not radius_a/offset_a"
-                )
-            specs = [tuple(s) for s in frame_a]
-            if not specs:
-                raise InvalidInputError("SphereDistance needs at least one robot sphere")
-        self.sphere_frames: list[str] = []
-        radii: list[float] = []
-        self.sphere_offsets: list[Array | None] = []
-        for k, spec in enumerate(specs):
-            if len(spec) not in (2, 3) or not isinstance(spec[0], str):
-                raise InvalidInputError(
-                    f"SphereDistance sphere {k} must be (frame, radius) or (frame, radius, offset),"
-                    f" got {spec!r}"
-                )
-            off = spec[2] if len(spec) == 3 else None
-            self.sphere_frames.append(spec[0])
-            radii.append(self._radius(spec[1], f"SphereDistance radius of sphere {k}"))
-            self.sphere_offsets.append(
-                None if off is None else as_float_array(off, f"SphereDistance offset {k}", (3,))
-            )
-        self.radii = np.array(radii)
+        self.spheres = parse_spheres(spheres, "SphereDistance")
         if (other is None) == (center is None):
             raise InvalidInputError(
                 "SphereDistance: give exactly one of other (a robot frame) or center "
                 "(a world point or environment name)"
             )
-        self.other = None if other is None else str(other)
-        self.center = None if center is None else Target(center, 3, "SphereDistance center")
         if offset_b is not None and other is None:
             raise InvalidInputError("SphereDistance offset_b needs other (a robot frame)")
-        self.offset_b = (
-            None if offset_b is None else as_float_array(offset_b, "SphereDistance offset_b", (3,))
-        )
-        self.radius_b = self._radius(radius_b, "SphereDistance radius_b")
+        self.other = None if other is None else str(other)
+        self.use_frames(*(s.frame for s in self.spheres), *(() if other is None else (other,)))
+        self.center = None if center is None else Target(center, 3, "SphereDistance center")
+        self.offset_b = optional_point(offset_b, "SphereDistance offset_b")
+        self.radius_b = nonnegative(radius_b, "SphereDistance radius_b")
         self.margin = float(as_float_array(margin, "SphereDistance margin", ()))
-        self.dim = len(self.sphere_frames)
+        self.dim = len(self.spheres)
         what = self.other if self.other is not None else "point"
-        self.name = name or f"sphere_distance[{','.join(self.sphere_frames)}-{what}]"
-
-    @staticmethod
-    def _radius(value: float, what: str) -> float:
-        r = float(as_float_array(value, what, ()))
-        if r < 0:
-            raise InvalidInputError(f"{what} must be ≥ 0, got {r}")
-        return r
-
-    def frames(self) -> tuple[str, ...]:
-        return unique_frames(*self.sphere_frames, *(() if self.other is None else (self.other,)))
-
-    def env_spec(self) -> dict[str, tuple[int, ...]]:
-        return self.center.env_spec() if self.center is not None else {}
+        frames = ",".join(s.frame for s in self.spheres)
+        self.name = name or f"sphere_distance[{frames}-{what}]"
 
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         nt, n = rows.size, ctx.x.shape[1]
@@ -238,29 +184,14 @@ class SphereDistance(Feature):
             cb, jb = np.broadcast_to(self.center.resolve(ctx), (nt, 3)), np.zeros((nt, 3, n))
         val = np.empty((nt, self.dim))
         jac = np.empty((nt, self.dim, 1, n))
-        for k, (frame, off) in enumerate(zip(self.sphere_frames, self.sphere_offsets, strict=True)):
-            ca, ja = point_kinematics(ctx, frame, rows, off)
+        for k, sph in enumerate(self.spheres):
+            ca, ja = point_kinematics(ctx, sph.frame, rows, sph.offset)
             diff = ca - cb
             dist = np.linalg.norm(diff, axis=1)
             safe = dist >= _MIN_DISTANCE
             u = np.zeros((nt, 3))
             u[:, 0] = 1.0  # fallback direction at coincident centres
             u[safe] = diff[safe] / dist[safe, None]
-            val[:, k] = self.radii[k] + self.radius_b + self.margin - dist
+            val[:, k] = sph.radius + self.radius_b + self.margin - dist
             jac[:, k, 0] = -np.einsum("ti,tin->tn", u, ja - jb)
         return val, jac
-
-    def describe(self) -> dict[str, object]:
-        return {
-            "type": "SphereDistance",
-            "name": self.name,
-            "spheres": [
-                [f, float(r), None if o is None else o.tolist()]
-                for f, r, o in zip(self.sphere_frames, self.radii, self.sphere_offsets, strict=True)
-            ],
-            "other": self.other,
-            "radius_b": self.radius_b,
-            "center": None if self.center is None else self.center.describe(),
-            "offset_b": None if self.offset_b is None else self.offset_b.tolist(),
-            "margin": self.margin,
-        }

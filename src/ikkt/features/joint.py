@@ -1,4 +1,7 @@
-"""Joint-space features: posture, velocity, acceleration (transition costs), joint limits."""
+"""Joint-space features: posture, velocity, acceleration (transition costs), joint limits.
+
+All are affine in ``x`` (:attr:`Feature.linear`): their Jacobians are constant.
+"""
 
 from __future__ import annotations
 
@@ -11,111 +14,98 @@ from ..errors import InvalidInputError
 from ..robot import Robot
 from .base import Array, Context, Feature, Target, difference_coefficients, joint_indices
 
+_JOINT_NAMES = ("joint_position", "joint_velocity", "joint_acceleration")
+
 
 class JointDerivative(Feature):
     """``Δ^o x_t / τ^o − target`` on all joints or a subset.
 
     ``order`` 0 is a posture feature, 1 a joint velocity, 2 a joint acceleration (the usual
-    transition cost). With a robot given, ``joints`` selects coordinates by name.
+    transition cost).
 
     Args:
-        robot: the robot (to resolve joint names and the dimension).
+        robot: the robot.
         order: 0, 1 or 2.
         joints: names of the joints to include (default: all).
-        target: constant ``(len(joints),)`` vector or the name of an environment value.
+        target: constant ``(len(joints),)`` vector [rad/s^o or m/s^o] or the name of an
+            environment value (default 0).
         name: label for reports.
     """
+
+    linear = True
 
     def __init__(
         self,
         robot: Robot,
         order: int,
-        joints: Sequence[str] | None = None,
+        *,
+        joints: Sequence[str] | str | None = None,
         target: str | ArrayLike | None = None,
         name: str | None = None,
     ) -> None:
-        if order not in (0, 1, 2):
-            raise InvalidInputError(f"joint feature order must be 0, 1 or 2, got {order}")
-        self.order = order
-        self.joints = (
-            None if joints is None else [joints] if isinstance(joints, str) else list(joints)
-        )
-        self.idx: NDArray[np.intp] = joint_indices(robot, self.joints)
-        self.n = robot.n
+        if isinstance(order, bool) or order not in (0, 1, 2):
+            raise InvalidInputError(f"joint feature order must be 0, 1 or 2, got {order!r}")
+        self.order = int(order)
+        self.idx: NDArray[np.intp] = joint_indices(robot, joints)
         self.dim = int(self.idx.size)
         self.target = Target(target, self.dim, f"{type(self).__name__} target")
-        self.name = name or ("joint_position", "joint_velocity", "joint_acceleration")[order]
-
-    def env_spec(self) -> dict[str, tuple[int, ...]]:
-        return self.target.env_spec()
-
-    def bind(self, robot: Robot) -> None:
-        if robot.n != self.n:
-            raise InvalidInputError(
-                f"{self.name}: built for a robot with n={self.n}, not {robot.n}"
-            )
+        self.name = name or _JOINT_NAMES[self.order]
 
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
-        o = self.order
+        o, n = self.order, self.robot.n
         c = difference_coefficients(o, ctx.tau)
         nt = rows.size
         val = np.zeros((nt, self.dim))
         for j in range(o + 1):
             val += c[j] * ctx.x[rows - o + j][:, self.idx]
         val -= self.target.resolve(ctx)
-        jac = np.zeros((nt, self.dim, o + 1, self.n))
+        jac = np.zeros((nt, self.dim, o + 1, n))
         ar = np.arange(self.dim)
         for j in range(o + 1):
             jac[:, ar, j, self.idx] = c[j]
         return val, jac
 
-    def describe(self) -> dict[str, object]:
-        return {
-            "type": type(self).__name__,
-            "name": self.name,
-            "order": self.order,
-            "joints": self.joints,
-            "target": self.target.describe(),
-        }
-
 
 class JointPosition(JointDerivative):
-    """Posture feature ``x_t[joints] − target`` (order 0)."""
+    """Posture feature ``x_t[joints] − target`` [rad or m] (order 0)."""
 
     def __init__(
         self,
         robot: Robot,
+        *,
+        joints: Sequence[str] | str | None = None,
         target: str | ArrayLike | None = None,
-        joints: Sequence[str] | None = None,
         name: str | None = None,
     ) -> None:
-        super().__init__(robot, 0, joints, target, name)
+        super().__init__(robot, 0, joints=joints, target=target, name=name)
 
 
 class JointVelocity(JointDerivative):
-    """Joint velocity ``(x_t − x_{t−1})/τ − target`` (order 1)."""
+    """Joint velocity ``(x_t − x_{t−1})/τ − target`` [rad/s] (order 1)."""
 
     def __init__(
         self,
         robot: Robot,
-        joints: Sequence[str] | None = None,
+        *,
+        joints: Sequence[str] | str | None = None,
         target: str | ArrayLike | None = None,
         name: str | None = None,
     ) -> None:
-        super().__init__(robot, 1, joints, target, name)
+        super().__init__(robot, 1, joints=joints, target=target, name=name)
 
 
 class JointAcceleration(JointDerivative):
-    """Joint acceleration ``(x_t − 2x_{t−1} + x_{t−2})/τ² − target`` (order 2): transition cost."""
+    """Joint acceleration ``(x_t − 2x_{t−1} + x_{t−2})/τ² − target`` [rad/s²] (order 2)."""
 
     def __init__(
         self,
         robot: Robot,
-        joints: Sequence[str] | None = None,
+        *,
+        joints: Sequence[str] | str | None = None,
         target: str | ArrayLike | None = None,
         name: str | None = None,
     ) -> None:
-        super().__init__(robot, 2, joints, target, name)
+        super().__init__(robot, 2, joints=joints, target=target, name=name)
 
 
 class JointLimits(Feature):
@@ -126,30 +116,35 @@ class JointLimits(Feature):
 
     Args:
         robot: the robot whose limits are used.
-        margin: distance [rad or m] kept from each limit.
+        margin: distance [rad or m] kept from each limit (≥ 0).
         joints: restrict to these joints (default: all bounded joints).
+        name: label for reports.
     """
+
+    linear = True
 
     def __init__(
         self,
         robot: Robot,
+        *,
         margin: float = 0.0,
-        joints: Sequence[str] | None = None,
+        joints: Sequence[str] | str | None = None,
         name: str = "joint_limits",
     ) -> None:
         idx = joint_indices(robot, joints)
         lo, hi = robot.lower[idx], robot.upper[idx]
-        if np.any(hi - lo < 2 * margin):
+        m = float(margin)
+        if not np.isfinite(m) or m < 0:
+            raise InvalidInputError(f"JointLimits margin must be finite and ≥ 0, got {margin!r}")
+        if np.any(hi - lo < 2 * m):
             raise InvalidInputError(f"joint limit margin {margin} leaves no room for some joint")
-        self.n = robot.n
-        self.margin = float(margin)
-        self.joints = None if joints is None else list(joints)
+        self.margin = m
         up = np.isfinite(hi)
         dn = np.isfinite(lo)
         self.upper_idx = idx[up]
-        self.upper = hi[up] - margin
+        self.upper = hi[up] - m
         self.lower_idx = idx[dn]
-        self.lower = lo[dn] + margin
+        self.lower = lo[dn] + m
         self.dim = int(self.upper_idx.size + self.lower_idx.size)
         self.name = name
 
@@ -158,16 +153,8 @@ class JointLimits(Feature):
         val = np.concatenate(
             [x[:, self.upper_idx] - self.upper, self.lower - x[:, self.lower_idx]], axis=1
         )
-        jac = np.zeros((rows.size, self.dim, 1, self.n))
+        jac = np.zeros((rows.size, self.dim, 1, self.robot.n))
         nu = self.upper_idx.size
         jac[:, np.arange(nu), 0, self.upper_idx] = 1.0
         jac[:, nu + np.arange(self.lower_idx.size), 0, self.lower_idx] = -1.0
         return val, jac
-
-    def describe(self) -> dict[str, object]:
-        return {
-            "type": "JointLimits",
-            "name": self.name,
-            "margin": self.margin,
-            "joints": self.joints,
-        }

@@ -4,16 +4,9 @@ A :class:`Demonstration` holds the configurations ``x_1..x_T`` (``(T, n)``, radi
 joints, metres for prismatic ones), optionally the fixed configurations before them (the
 prefix, ``(k, n)``), the environment values ``y`` by name, a name and the time step ``τ``.
 
-Files (see docs/learning.md, "Demonstration files"):
-
-* ``.npz`` (numpy's zip of ``.npy`` arrays): array ``x`` ``(T, n)``, optional ``prefix``
-  ``(k, n)``, one array ``env_<name>`` per environment value, and ``header``: a JSON string with
-  ``format`` (``"ikkt-demonstration"``), ``version`` (1), ``name``, ``tau`` [s] or null,
-  ``joint_names``, ``env`` (the names), ``units`` and ``metadata``. Any tool that writes numpy
-  arrays and a JSON string can produce one; :meth:`Demonstration.save` writes them atomically.
-* ``.csv`` for ``x`` only: a header row with the joint names, optionally a first column
-  ``time`` [s] (uniformly spaced), then one row per time step. The environment is given in
-  Python (:meth:`Demonstration.from_csv`).
+Files: :meth:`Demonstration.save`/:meth:`Demonstration.load` (``.npz`` + JSON header) and
+:meth:`Demonstration.to_csv`/:meth:`Demonstration.from_csv` (joint values only); the formats are
+described in :mod:`ikkt.demos.io` and docs/learning.md ("Demonstration files").
 
 A demonstration that is recorded at another rate than the problem's is brought to the problem's
 horizon with :meth:`Demonstration.resample` (linear interpolation in time, same duration).
@@ -21,31 +14,21 @@ horizon with :meth:`Demonstration.resample` (linear interpolation in time, same 
 
 from __future__ import annotations
 
-import json
 import logging
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._io import write_atomic
-from .errors import DemonstrationError, IkktError
-from .problem import MotionProblem
+from ..errors import DemonstrationError, IkktError
+from ..problem import MotionProblem
+from . import io as demo_io
+from .validation import ValidationReport
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
-
-FORMAT = "ikkt-demonstration"
-VERSION = 1
-UNITS = {
-    "x": "rad (revolute and continuous joints), m (prismatic joints)",
-    "prefix": "as x",
-    "tau": "s",
-    "env": "as the features that read them use (positions m, angles rad)",
-}
 
 
 def _finite_array(value: ArrayLike, what: str, ndim: int | None = None) -> Array:
@@ -63,75 +46,6 @@ def _finite_array(value: ArrayLike, what: str, ndim: int | None = None) -> Array
             "fill or cut the gap in the recording"
         )
     return arr
-
-
-@dataclass
-class ConstraintCheck:
-    """Violation of one constraint term at a demonstration.
-
-    Attributes:
-        term: term name.
-        kind: ``"eq"`` (violation ``|h|``) or ``"ineq"`` (violation ``max(g, 0)``).
-        max_violation: largest violation over the term's rows [the feature's unit].
-        time: time step ``t`` (1..T) of the largest violation.
-        row: feature row (0..dim-1) of the largest violation.
-        active_rows: inequality rows with ``g ≥ −active_tol`` (equalities: all rows).
-    """
-
-    term: str
-    kind: str
-    max_violation: float
-    time: int
-    row: int
-    active_rows: int
-
-
-@dataclass
-class ValidationReport:
-    """What :meth:`Demonstration.validate` found.
-
-    Attributes:
-        name: the demonstration's name.
-        tol: the tolerance used.
-        constraints: per constraint term.
-        joint_limit_violations: per joint name: largest excursion beyond its limits [rad or m]
-            (only joints that leave their limits by more than ``tol``).
-    """
-
-    name: str
-    tol: float
-    constraints: list[ConstraintCheck] = field(default_factory=list)
-    joint_limit_violations: dict[str, tuple[float, int]] = field(default_factory=dict)
-
-    @property
-    def max_violation(self) -> float:
-        """Largest violation over all constraint terms (0 with none)."""
-        return max((c.max_violation for c in self.constraints), default=0.0)
-
-    @property
-    def ok(self) -> bool:
-        """No constraint and no joint limit violated by more than ``tol``."""
-        return self.max_violation <= self.tol and not self.joint_limit_violations
-
-    def problems(self) -> list[str]:
-        """One sentence per violation above ``tol``, naming the term and time step."""
-        out = [
-            f"{self.name}: constraint {c.term!r} ({c.kind}) violated by {c.max_violation:.3g} "
-            f"at t={c.time} (row {c.row})"
-            for c in self.constraints
-            if c.max_violation > self.tol
-        ]
-        out += [
-            f"{self.name}: joint {j!r} outside its limits by {v:.3g} at t={t}"
-            for j, (v, t) in self.joint_limit_violations.items()
-        ]
-        return out
-
-    def summary(self) -> str:
-        """Human-readable lines."""
-        if self.ok:
-            return f"{self.name}: OK (max constraint violation {self.max_violation:.2e})"
-        return "\n".join(self.problems())
 
 
 class Demonstration:
@@ -335,20 +249,7 @@ class Demonstration:
         """
         x, prefix, env = self.check(problem)
         ev = problem.evaluate(x, env, env_checked=True, prefix=prefix)
-        report = ValidationReport(self.name, float(tol))
-        for te in ev.terms:
-            kind = te.term.kind
-            if kind == "cost":
-                continue
-            v = te.value
-            viol = np.abs(v) if kind == "eq" else np.maximum(v, 0.0)
-            i, r = np.unravel_index(int(np.argmax(viol)), viol.shape)
-            active = v.size if kind == "eq" else int(np.sum(v >= -active_tol))
-            report.constraints.append(
-                ConstraintCheck(
-                    te.term.name, kind, float(viol[i, r]), int(te.term.times[i]), int(r), active
-                )
-            )
+        report = ValidationReport(self.name, float(tol), ev.constraint_report(active_tol))
         robot = problem.robot
         over = np.maximum(x - robot.upper, robot.lower - x)
         for j, name in enumerate(robot.joint_names):
@@ -418,7 +319,7 @@ class Demonstration:
 
     # ------------------------------------------------------------------ files
     def save(self, path: str | Path) -> Path:
-        """Write the ``.npz`` file described in the module docstring (atomically).
+        """Write the ``.npz`` file described in :mod:`ikkt.demos.io` (atomically).
 
         Returns:
             The path written (``.npz`` is appended when missing).
@@ -427,26 +328,18 @@ class Demonstration:
         if dest.suffix != ".npz":
             dest = dest.with_name(dest.name + ".npz")
         header = {
-            "format": FORMAT,
-            "version": VERSION,
             "name": self.name,
             "tau": self.tau,
             "joint_names": None if self.joint_names is None else list(self.joint_names),
             "env": sorted(self.y),
-            "units": UNITS,
             "metadata": self.metadata,
         }
-        arrays: dict[str, Any] = {"x": self.x, "header": np.array(json.dumps(header))}
+        arrays: dict[str, Any] = {"x": self.x}
         if self.prefix is not None:
             arrays["prefix"] = self.prefix
         for k, v in self.y.items():
             arrays[f"env_{k}"] = v
-
-        def write(tmp: str) -> None:
-            with open(tmp, "wb") as fh:
-                np.savez(fh, **arrays)
-
-        return write_atomic(dest, write, ".npz")
+        return demo_io.write_npz(dest, arrays, header)
 
     @classmethod
     def load(cls, path: str | Path, problem: MotionProblem | None = None) -> Demonstration:
@@ -464,50 +357,19 @@ class Demonstration:
         if p.suffix.lower() == ".csv":
             demo = cls.from_csv(p)
         else:
-            demo = cls._load_npz(p)
+            arrays, header = demo_io.read_npz(p)
+            demo = cls(
+                arrays["x"],
+                {k: arrays[f"env_{k}"] for k in header.get("env", [])},
+                prefix=arrays.get("prefix"),
+                name=str(header.get("name", p.stem)),
+                tau=header.get("tau"),
+                joint_names=header.get("joint_names"),
+                metadata=header.get("metadata") or {},
+            )
         if problem is not None:
             demo.check(problem)
         return demo
-
-    @classmethod
-    def _load_npz(cls, p: Path) -> Demonstration:
-        if not p.is_file():
-            raise DemonstrationError(f"demonstration file {str(p)!r} does not exist")
-        try:
-            with np.load(p, allow_pickle=False) as data:
-                arrays = {k: np.array(data[k]) for k in data.files}
-        except Exception as exc:  # zip, pickle or format errors
-            raise DemonstrationError(f"cannot read demonstration file {str(p)!r}: {exc}") from exc
-        if "header" not in arrays or "x" not in arrays:
-            raise DemonstrationError(
-                f"{str(p)!r} is not an ikkt demonstration: it needs arrays 'x' and 'header' "
-                f"(has {sorted(arrays)})"
-            )
-        try:
-            header = json.loads(str(arrays["header"]))
-        except json.JSONDecodeError as exc:
-            raise DemonstrationError(f"{str(p)!r}: header is not valid JSON ({exc})") from exc
-        if not isinstance(header, dict) or header.get("format") != FORMAT:
-            raise DemonstrationError(f"{str(p)!r}: header format is not {FORMAT!r}")
-        if int(header.get("version", -1)) > VERSION:
-            raise DemonstrationError(
-                f"{str(p)!r}: demonstration format version {header.get('version')} is newer "
-                f"than this ikkt supports ({VERSION}); update ikkt"
-            )
-        env_names = header.get("env", [])
-        missing = [k for k in env_names if f"env_{k}" not in arrays]
-        if missing:
-            raise DemonstrationError(f"{str(p)!r}: header lists env {missing} without arrays")
-        y = {k: arrays[f"env_{k}"] for k in env_names}
-        return cls(
-            arrays["x"],
-            y,
-            prefix=arrays.get("prefix"),
-            name=str(header.get("name", p.stem)),
-            tau=header.get("tau"),
-            joint_names=header.get("joint_names"),
-            metadata=header.get("metadata") or {},
-        )
 
     def to_csv(self, path: str | Path, time_column: bool = True) -> Path:
         """Write ``x`` as CSV: header row of joint names (and ``time`` [s] first when known).
@@ -519,11 +381,7 @@ class Demonstration:
         if time_column and self.tau is not None:
             names = ["time", *names]
             cols = np.column_stack([self.tau * np.arange(1, self.T + 1), self.x])
-
-        def write(tmp: str) -> None:
-            np.savetxt(tmp, cols, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
-
-        return write_atomic(path, write, ".csv")
+        return demo_io.write_csv(path, names, cols)
 
     @classmethod
     def from_csv(
@@ -548,44 +406,9 @@ class Demonstration:
                 non-uniform ``time``.
         """
         p = Path(path)
-        if not p.is_file():
-            raise DemonstrationError(f"demonstration file {str(p)!r} does not exist")
-        with open(p, encoding="utf-8") as fh:
-            first = fh.readline().strip()
-        names = [c.strip() for c in first.split(",")]
-        if not first or any(_is_number(c) for c in names):
-            raise DemonstrationError(
-                f"{str(p)!r}: the first row must name the columns (joint names, optionally "
-                "'time' first)"
-            )
-        try:
-            data = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
-        except ValueError as exc:
-            raise DemonstrationError(f"{str(p)!r}: non-numeric cell ({exc})") from exc
-        if data.shape[1] != len(names):
-            raise DemonstrationError(
-                f"{str(p)!r}: {len(names)} column names but {data.shape[1]} columns"
-            )
-        if names[0].lower() == "time":
-            times, data, names = data[:, 0], data[:, 1:], names[1:]
-            dt = np.diff(times)
-            if dt.size:
-                if np.any(dt <= 0) or np.ptp(dt) > 1e-6 * float(np.mean(dt)):
-                    raise DemonstrationError(
-                        f"{str(p)!r}: the time column is not uniformly increasing; resample the "
-                        "recording to a uniform time step"
-                    )
-                if tau is None:
-                    tau = float(np.mean(dt))
+        names, data, tau_file = demo_io.read_csv(p)
+        tau = tau_file if tau is None else tau
         return cls(data, y, prefix=prefix, name=name or p.stem, tau=tau, joint_names=names)
-
-
-def _is_number(s: str) -> bool:
-    try:
-        float(s)
-    except ValueError:
-        return False
-    return True
 
 
 def _interp_rows(s_new: Array, s_old: Array, pts: Array) -> Array:
@@ -603,3 +426,27 @@ def load_demonstrations(
 ) -> list[Demonstration]:
     """Load several demonstration files (see :meth:`Demonstration.load`)."""
     return [Demonstration.load(p, problem) for p in paths]
+
+
+def add_noise(
+    demos: Sequence[Demonstration], sigma: float, rng: np.random.Generator
+) -> list[Demonstration]:
+    """Copies of ``demos`` with i.i.d. Gaussian noise of ``sigma`` [rad or m] on every joint value.
+
+    ``sigma = 0`` returns the demonstrations unchanged; the copies record ``noise_sigma`` in
+    their metadata.
+
+    Raises:
+        DemonstrationError: ``sigma`` negative or not finite.
+    """
+    s = float(sigma)
+    if not np.isfinite(s) or s < 0:
+        raise DemonstrationError(f"noise sigma must be finite and ≥ 0, got {sigma!r}")
+    if s == 0:
+        return list(demos)
+    return [
+        d.copy(
+            x=d.x + s * rng.standard_normal(d.x.shape), metadata={**d.metadata, "noise_sigma": s}
+        )
+        for d in demos
+    ]

@@ -1,4 +1,7 @@
-"""Input checks shared by the library: shapes and finiteness, with messages that name the input."""
+"""Input checks shared by the library and its applications.
+
+Shapes and finiteness, with messages that name the input.
+"""
 
 from __future__ import annotations
 

@@ -24,14 +24,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._io import write_atomic
-from .errors import IkktError, InvalidInputError
+from ikkt.errors import IkktError, InvalidInputError
+from ikkt.files import write_atomic
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from .robot import Robot
+    from ikkt.robot import Robot
 
 Array = NDArray[np.float64]
 Scene = Sequence[Mapping[str, Any]]

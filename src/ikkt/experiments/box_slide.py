@@ -55,9 +55,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..demos import Demonstration
-from ..errors import IkktError, InvalidInputError, LearningError
-from ..features import (
+from ikkt.demos import Demonstration, add_noise
+from ikkt.errors import IkktError, InvalidInputError, LearningError
+from ikkt.features import (
     FrameLinearVelocity,
     FrameOrientation,
     FramePosition,
@@ -66,14 +66,22 @@ from ..features import (
     JointLimits,
     PlaneDistance,
 )
-from ..features.contact import BoxClearance
-from ..learn import LearnOptions, LearnResult, learn
-from ..optimize import OptimizerOptions, Solution, optimize_multistart
-from ..problem import MotionProblem
-from ..refine import refine_theta
-from ..robot import Robot
-from ..robots import panda
-from ._cli import run_experiment
+from ikkt.features.contact import BoxClearance
+from ikkt.learning import (
+    LearnOptions,
+    LearnResult,
+    learn,
+    max_relative_error,
+    normalised,
+    refine_theta,
+)
+from ikkt.problem import MotionProblem
+from ikkt.robot import Robot
+from ikkt.robots import panda
+from ikkt.solve import OptimizerOptions, Solution, optimize_multistart
+
+from ._common import FEATURE_SCALES, contact_time
+from .runner import run_experiment
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -88,9 +96,6 @@ BOX_SIZE = (0.08, 0.08, 0.06)
 TIP_RADIUS = 0.01
 #: height of the contact point above the table [m] (mid-height of the box)
 CONTACT_HEIGHT = 0.5 * BOX_SIZE[2]
-#: fixed scale factors (``A`` entries) that make θ* of order 0.1 for every feature:
-#: transition per (rad/s²)², position per cm², rotation per (0.1 rad)², velocity per (0.1 m/s)²
-FEATURE_SCALES = {"transition": 1.0, "pos": 1e4, "rot": 1e2, "vel": 1e2, "contact": 1e4}
 #: the parameters in θ order, as the paper's Table 1(b)
 PARAMETERS = ("transition", "pos C", "pos F", "rot C", "rot F", "vel C", "vel F", "contact")
 #: the ground truth θ* (Σθ = 1)
@@ -105,7 +110,7 @@ THETA_TRUE: dict[str, float] = {
     "contact": 0.08,
 }
 #: tight forward tolerances for demonstrations (their KKT residual is the learner's noise floor)
-DEMO_OPTIONS = OptimizerOptions(tol_stationarity=1e-10, tol_violation=1e-10)
+DEMO_OPTIONS = OptimizerOptions.with_tolerances(violation=1e-10, stationarity=1e-10)
 #: the tool x axis at the Panda's home pose
 HOME_TOOL_X = np.array([1.0, 0.0, 0.0])
 #: noise level of the noisy-demonstration experiment [rad]
@@ -156,7 +161,7 @@ def default_placements() -> list[Placement]:
     ]
 
 
-def test_placements() -> list[Placement]:
+def heldout_placements() -> list[Placement]:
     """Placements not used for learning: the learned θ is checked on them."""
     return [
         Placement((0.40, -0.05), (0.60, -0.20), "new forward-right"),
@@ -243,42 +248,46 @@ def box_slide_problem(
     after = range(C + 1, T + 1)
     up = [0.0, 0.0, 1.0]
     pb.add_cost(JointAcceleration(robot), "all", param="transition", weight=s["transition"])
-    pb.add_cost(FramePosition(TCP, "contact_point"), C, param="pos C", weight=s["pos"])
-    pb.add_cost(FramePosition(TCP, "final_point"), T, param="pos F", weight=s["pos"])
-    pb.add_cost(FrameOrientation(TCP, "hand_rotation"), C, param="rot C", weight=s["rot"])
-    pb.add_cost(FrameOrientation(TCP, "hand_rotation"), T, param="rot F", weight=s["rot"])
-    pb.add_cost(FrameLinearVelocity(TCP), C, param="vel C", weight=s["vel"])
-    pb.add_cost(FrameLinearVelocity(TCP), T, param="vel F", weight=s["vel"])
     pb.add_cost(
-        PlaneDistance(TCP, up, "contact_height", name="contact_height_error"),
+        FramePosition(robot, TCP, target="contact_point"), C, param="pos C", weight=s["pos"]
+    )
+    pb.add_cost(FramePosition(robot, TCP, target="final_point"), T, param="pos F", weight=s["pos"])
+    pb.add_cost(
+        FrameOrientation(robot, TCP, target="hand_rotation"), C, param="rot C", weight=s["rot"]
+    )
+    pb.add_cost(
+        FrameOrientation(robot, TCP, target="hand_rotation"), T, param="rot F", weight=s["rot"]
+    )
+    pb.add_cost(FrameLinearVelocity(robot, TCP), C, param="vel C", weight=s["vel"])
+    pb.add_cost(FrameLinearVelocity(robot, TCP), T, param="vel F", weight=s["vel"])
+    pb.add_cost(
+        PlaneDistance(robot, TCP, normal=up, offset="contact_height", name="contact_height_error"),
         after,
         param="contact",
         weight=s["contact"],
     )
-    pb.add_eq(FramePosition(TCP, "contact_point"), C, name="touch")
+    pb.add_eq(FramePosition(robot, TCP, target="contact_point"), C, name="touch")
     pb.add_ineq(
-        HalfSpace(TCP, [0.0, 0.0, -1.0], "face_plane", margin=TIP_RADIUS),
+        HalfSpace(robot, TCP, normal=[0.0, 0.0, -1.0], offset="face_plane", margin=TIP_RADIUS),
         after,
         name="on_face",
     )
-    pb.add_ineq(HalfSpace(TCP, up, "table_z", margin=TIP_RADIUS), "all", name="table")
+    pb.add_ineq(
+        HalfSpace(robot, TCP, normal=up, offset="table_z", margin=TIP_RADIUS), "all", name="table"
+    )
     pb.add_ineq(
         BoxClearance(
+            robot,
             [(TCP, TIP_RADIUS), (TCP, TIP_RADIUS, [0.0, 0.0, -0.03])],
-            "box_center",
-            "box_rotation",
-            0.5 * np.asarray(BOX_SIZE),
+            center="box_center",
+            rotation="box_rotation",
+            half_extents=0.5 * np.asarray(BOX_SIZE),
         ),
         range(1, C),
         name="box_clear",
     )
     pb.add_ineq(JointLimits(robot), "all")
     return pb
-
-
-def contact_time(problem: MotionProblem) -> int:
-    """The contact time step ``C`` of a box-sliding problem."""
-    return int(problem.term("touch").times[0])
 
 
 def box_trajectory(problem: MotionProblem, x: Array, y: Mapping[str, Array]) -> Array:
@@ -300,7 +309,7 @@ def initial_trajectory(problem: MotionProblem, y: Mapping[str, Array]) -> Array:
 
     Home → a point 5 cm behind and 8 cm above the contact point (at ``0.7·C``) → the contact
     point (at ``C``) → the final contact point (at ``T``), each pose with the pushing
-    orientation, solved by :func:`ikkt.tasks.teacher.solve_ik`.
+    orientation, solved by :func:`ikkt.experiments.teacher.solve_ik`.
 
     Returns:
         ``(T, n)`` joint trajectory [rad].
@@ -374,41 +383,12 @@ def generate_demos(
     return add_noise(demos, noise_sigma, rng), sols
 
 
-def add_noise(
-    demos: Sequence[Demonstration], sigma: float, rng: np.random.Generator
-) -> list[Demonstration]:
-    """Copies of ``demos`` with i.i.d. Gaussian noise of ``sigma`` [rad] on every joint value."""
-    if sigma <= 0:
-        return list(demos)
-    return [
-        d.copy(
-            x=d.x + sigma * rng.standard_normal(d.x.shape),
-            metadata={**d.metadata, "noise_sigma": sigma},
-        )
-        for d in demos
-    ]
-
-
-def normalised(theta: Mapping[str, float], names: Sequence[str]) -> dict[str, float]:
-    """``theta`` restricted to ``names`` and scaled to sum 1 over them."""
-    total = sum(float(theta[k]) for k in names)
-    return {k: (float(theta[k]) / total if total > 0 else 0.0) for k in names}
-
-
-def max_relative_error(
-    estimate: Mapping[str, float], truth: Mapping[str, float], names: Sequence[str]
-) -> float:
-    """Largest ``|θ̂_j − θ*_j| / θ*_j`` over ``names``, both normalised to Σ = 1 over them."""
-    e, t = normalised(estimate, names), normalised(truth, names)
-    return max((abs(e[k] - t[k]) / t[k] for k in names), default=0.0)
-
-
 def learn_options(noisy: bool) -> LearnOptions:
     """Inverse KKT settings: ``pos C`` is reported (zero features) rather than an error."""
     return LearnOptions(zero_features="report", active_tol=3e-3 if noisy else 1e-6)
 
 
-def _motion_report(
+def motion_report(
     problem: MotionProblem, sol: Solution, y: Mapping[str, Array], pl: Placement
 ) -> dict[str, Any]:
     box = box_trajectory(problem, sol.x, y)
@@ -481,7 +461,7 @@ def reproduce(
             {"name": p.name, "box": list(p.box), "target": list(p.target)} for p in placements
         ],
         "motions": [
-            _motion_report(problem, s, d.y, p)
+            motion_report(problem, s, d.y, p)
             for s, d, p in zip(sols, demos, placements, strict=True)
         ],
         "kkt_residual_relative": [d.kkt_relative_after for d in res.demos],
@@ -494,13 +474,21 @@ def reproduce(
         out["noisy"] = _noisy_run(problem, noisy_demos, ident, noise_sigma, seed)
 
     # generalisation: the learned θ (noise-free run) on placements never demonstrated
-    theta_use = {k: theta_hat.get(k, 0.0) for k in names}  # unidentifiable: no effect
+    out["generalisation"] = _generalisation(problem, {k: theta_hat.get(k, 0.0) for k in names})
+
+    if plots_dir is not None:
+        out["plots"] = _plots(problem, placements, demos, sols, out, Path(plots_dir), noisy_demos)
+    return out
+
+
+def _generalisation(problem: MotionProblem, theta: Mapping[str, float]) -> list[dict[str, Any]]:
+    """Motions with ``theta`` on :func:`heldout_placements`, against the θ* motions."""
     gen = []
-    for pl in test_placements():
+    for pl in heldout_placements():
         y = scene_env(pl)
-        s_hat = solve_scene(problem, theta_use, y)
+        s_hat = solve_scene(problem, theta, y)
         s_true = solve_scene(problem, THETA_TRUE, y)
-        rep = _motion_report(problem, s_hat, y, pl)
+        rep = motion_report(problem, s_hat, y, pl)
         rep["max_joint_deviation_rad"] = float(np.max(np.abs(s_hat.x - s_true.x)))
         kin = problem.robot.frame_kinematics(np.vstack([s_hat.x, s_true.x]), [TCP])
         tips = kin.position[:, 0]
@@ -508,11 +496,7 @@ def reproduce(
             np.max(np.linalg.norm(tips[: problem.T] - tips[problem.T :], axis=1))
         )
         gen.append(rep)
-    out["generalisation"] = gen
-
-    if plots_dir is not None:
-        out["plots"] = _plots(problem, placements, demos, sols, out, Path(plots_dir), noisy_demos)
-    return out
+    return gen
 
 
 def _noisy_run(
@@ -564,7 +548,7 @@ def _plots(
     folder: Path,
     noisy_demos: Sequence[Demonstration],
 ) -> dict[str, str]:
-    from .. import plots
+    from . import plots
 
     names = result["features"]
     files: dict[str, str] = {}

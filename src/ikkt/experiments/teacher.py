@@ -25,9 +25,9 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_float_array
-from ..errors import InvalidInputError
-from ..robot import Robot
+from ikkt.checks import as_float_array
+from ikkt.errors import InvalidInputError
+from ikkt.robot import Robot
 
 Array = NDArray[np.float64]
 

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import InvalidInputError
-from ..features import FramePosition, JointAcceleration, JointLimits, SphereDistance
-from ..problem import MotionProblem
-from ..robot import Robot
-from ..robots import panda
+from ikkt.errors import InvalidInputError
+from ikkt.features import FramePosition, JointAcceleration, JointLimits, SphereDistance
+from ikkt.problem import MotionProblem
+from ikkt.robot import Robot
+from ikkt.robots import panda
 
 HAND = "panda_hand_tcp"
 #: default scene: target beside and below the start, obstacle on the straight hand path
@@ -44,9 +44,9 @@ def reach_problem(
     robot = robot or panda()
     pb = MotionProblem(robot, T=T, tau=duration / T, order=2, name="panda_reach")
     pb.add_cost(JointAcceleration(robot), "all", param="transition")
-    pb.add_eq(FramePosition(HAND, target="target"), "final", name="reach")
+    pb.add_eq(FramePosition(robot, HAND, target="target"), "final", name="reach")
     pb.add_ineq(
-        SphereDistance(list(ROBOT_SPHERES), center="obstacle", radius_b=OBSTACLE_RADIUS),
+        SphereDistance(robot, list(ROBOT_SPHERES), center="obstacle", radius_b=OBSTACLE_RADIUS),
         "all",
         name="obstacle",
     )

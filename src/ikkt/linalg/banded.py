@@ -18,7 +18,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.linalg import lapack
 
-from .errors import IkktError
+from ..errors import IkktError
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -176,3 +176,67 @@ def solve_banded_cholesky(factor: Array, rhs: Array) -> Array:
 def solve_spd_banded(ab: Array, rhs: Array) -> Array:
     """Solve ``H x = rhs`` for SPD ``H`` in lower banded storage."""
     return solve_banded_cholesky(cholesky_banded_lower(ab), rhs)
+
+
+# ---------------------------------------------------- semidefinite (rank-revealing) factorisation
+def gram_banded(jc: sp.csr_matrix) -> Array:
+    """``J_c J_cᵀ`` in lower banded storage ``(b+1, a)``, ``b`` from the sparsity structure."""
+    a = jc.shape[0]
+    g = (jc @ jc.T).tocoo()
+    lower = g.row >= g.col
+    i, j, v = g.row[lower], g.col[lower], g.data[lower]
+    b = int(np.max(i - j)) if i.size else 0
+    ab = np.zeros((b + 1, a))
+    ab[i - j, j] = v
+    return ab
+
+
+def cholesky_banded_or_none(ab: Array, rank_tol: float) -> Array | None:
+    """Lower banded Cholesky factor, or ``None`` when not positive definite or when a pivot
+    ``L_jj²`` is below ``rank_tol`` times its diagonal entry ``G_jj`` (a nearly dependent row)."""
+    if ab.shape[1] == 0:
+        return ab
+    diag = ab[0]
+    if np.any(diag <= 0):
+        return None
+    c, info = lapack.dpbtrf(ab, lower=1)
+    if info != 0:
+        return None
+    if rank_tol > 0 and np.min(c[0] ** 2 / diag) < rank_tol:
+        return None
+    return np.asarray(c)
+
+
+def independent_rows_banded(ab: Array, rank_tol: float) -> NDArray[np.bool_]:
+    """Rows kept by a banded semidefinite Cholesky that skips pivots below ``rank_tol·G_jj``.
+
+    Right-looking on the lower banded storage; a skipped row gets a zero column, which is
+    exactly the factorisation of the rows kept so far. ``O(a·b²)``.
+    """
+    L = ab.copy()
+    b1, a = L.shape
+    b = b1 - 1
+    keep = np.ones(a, dtype=bool)
+    diag0 = ab[0].copy()
+    tri_i, tri_j = np.tril_indices(b)  # pairs (i ≥ j) of the trailing block below a pivot
+    flat = L.reshape(-1)
+    for j in range(a):
+        d = L[0, j]
+        if not d > rank_tol * diag0[j] or diag0[j] <= 0:
+            keep[j] = False
+            L[:, j] = 0.0
+            continue
+        piv = np.sqrt(d)
+        m = min(b, a - 1 - j)
+        col = L[1 : m + 1, j] / piv
+        L[0, j] = piv
+        L[1 : m + 1, j] = col
+        if m == 0:
+            continue
+        if m == b:
+            ii, jj = tri_i, tri_j
+        else:
+            ii, jj = np.tril_indices(m)
+        # G[j+1+ii, j+1+jj] -= col[ii]·col[jj]  ->  band row ii−jj, column j+1+jj
+        flat[(ii - jj) * a + j + 1 + jj] -= col[ii] * col[jj]
+    return keep

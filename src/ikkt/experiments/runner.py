@@ -6,7 +6,7 @@ import argparse
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-from .._io import write_json_atomic
+from ikkt.files import write_json_atomic
 
 
 def run_experiment(

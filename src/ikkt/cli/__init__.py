@@ -16,15 +16,15 @@ import logging
 import sys
 from collections.abc import Callable, Sequence
 
-from .errors import IkktError
+from ikkt.errors import IkktError
 
 
 def _reach(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from ._io import write_json_atomic
-    from .optimize import optimize
-    from .tasks.reach import HAND, reach_problem
+    from ikkt.experiments.reach import HAND, reach_problem
+    from ikkt.files import write_json_atomic
+    from ikkt.solve import optimize
 
     pb, y = reach_problem(T=args.T, duration=args.duration)
     sol = optimize(pb, y=y)
@@ -55,7 +55,7 @@ def _reach(args: argparse.Namespace) -> int:
 
 
 def _robots(args: argparse.Namespace) -> int:
-    from . import robots
+    from ikkt import robots
 
     for make in (robots.panda, robots.pr2_right_arm):
         r = make()
@@ -99,7 +99,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     rep = sub.add_parser("reproduce", help="reproduce the paper's experiments")
     rsub = rep.add_subparsers(dest="experiment", required=True)
-    for name, module in (("box-slide", "ikkt.tasks.box_slide"), ("drawer", "ikkt.tasks.drawer")):
+    for name, module in (
+        ("box-slide", "ikkt.experiments.box_slide"),
+        ("drawer", "ikkt.experiments.drawer"),
+    ):
         q = rsub.add_parser(
             name, help=f"the {name} experiment (--help for options)", add_help=False
         )

@@ -10,40 +10,24 @@ derivatives with respect to ``x``.
 
 from __future__ import annotations
 
+import hashlib
 import logging
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from ._validate import as_float_array
-from .errors import InvalidInputError, RobotModelError, UnknownFrameError, UnknownJointError
+from ..checks import as_float_array
+from ..errors import InvalidInputError, RobotModelError, UnknownFrameError, UnknownJointError
+from .kinematics import ChainKinematics, FrameKinematics, pinocchio_frame_kinematics
 
 log = logging.getLogger(__name__)
 
 _ONE_DOF = ("JointModelR", "JointModelP")  # revolute / prismatic families (incl. unaligned)
 _CONTINUOUS = "JointModelRUB"  # unbounded revolute (nq=2, nv=1)
-
-
-@dataclass(frozen=True)
-class FrameKinematics:
-    """Poses and Jacobians of some frames at several configurations.
-
-    Attributes:
-        frames: frame names, in the order of the second axis below.
-        position: ``(K, F, 3)`` world positions [m].
-        rotation: ``(K, F, 3, 3)`` world rotation matrices.
-        jacobian: ``(K, F, 6, n)``: rows 0–2 linear, 3–5 angular velocity Jacobian, both
-            expressed in the world frame at the frame origin (pinocchio LOCAL_WORLD_ALIGNED).
-    """
-
-    frames: tuple[str, ...]
-    position: NDArray[np.float64]
-    rotation: NDArray[np.float64]
-    jacobian: NDArray[np.float64]
 
 
 class Robot:
@@ -124,7 +108,8 @@ class Robot:
         self._frame_ids: dict[str, int] = {}
         for fid, frame in enumerate(model.frames):
             self._frame_ids.setdefault(frame.name, fid)
-        self._chain = _VectorKinematics.build(self)
+        self._chain = ChainKinematics.build(self)
+        self._identity: dict[str, object] | None = None
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -145,8 +130,9 @@ class Robot:
                 keeps all one-dof joints.
             locked: values [rad or m] of locked joints; unlisted locked joints use 0
                 (clipped into their limits).
-            package_dirs: folders that ``package://`` URIs resolve against (only meshes use
-                them; kinematics does not need them).
+            package_dirs: folders that ``package://`` URIs resolve against; kept in
+                :attr:`package_dirs` for loading the meshes (the viewer); kinematics does not
+                need them.
             name: label of the robot (default: the URDF file's stem).
             home: default configuration of the moving joints.
 
@@ -163,50 +149,63 @@ class Robot:
             raise RobotModelError(f"cannot parse URDF {str(path)!r}: {exc}") from exc
         all_names = [full.names[j] for j in range(1, full.njoints)]
         locked = dict(locked or {})
-        for jn in list(locked) + list(joints or []):
-            if jn not in all_names:
-                raise UnknownJointError(
-                    f"joint {jn!r} is not in {path.name}; its joints are: {', '.join(all_names)}"
-                )
-        if joints is None:
-            keep = [
-                jn
-                for jn in all_names
-                if full.joints[full.getJointId(jn)].nv == 1 and jn not in locked
-            ]
-        else:
-            keep = list(joints)
-            if len(set(keep)) != len(keep):
-                raise InvalidInputError(f"joints lists a joint twice: {keep}")
-            order = sorted(keep, key=full.getJointId)
-            if order != keep:
-                raise InvalidInputError(
-                    "give joints in kinematic-tree order (the order of x): " + ", ".join(order)
-                )
-        q_ref = pin.neutral(full)
-        for j in range(1, full.njoints):
-            jn = full.names[j]
-            if jn in keep:
-                continue
-            jm = full.joints[j]
-            value = float(locked.get(jn, 0.0))
-            if jm.nq == 1:
-                lo, hi = full.lowerPositionLimit[jm.idx_q], full.upperPositionLimit[jm.idx_q]
-                if jn not in locked and lo <= hi:
-                    value = float(np.clip(value, lo, hi))
-                q_ref[jm.idx_q] = value
-            elif jm.shortname().startswith(_CONTINUOUS):
-                q_ref[jm.idx_q : jm.idx_q + 2] = (np.cos(value), np.sin(value))
-            elif jn in locked:
-                raise RobotModelError(f"cannot lock multi-dof joint {jn!r} at a scalar value")
+        keep = _moving_joints(full, path.name, all_names, joints, locked)
+        q_ref = _locked_configuration(full, keep, locked)
         lock_ids = [full.getJointId(jn) for jn in all_names if jn not in keep]
         model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
         source = {
             "urdf": str(path),
             "joints": keep,
             "locked": {k: float(v) for k, v in locked.items()},
+            "package_dirs": [str(Path(d)) for d in (package_dirs or [])],
         }
         return cls(model, name=name or path.stem, home=home, source=source)
+
+    @property
+    def kinematics_backend(self) -> str:
+        """``"vectorised"`` (batched numpy chain) or ``"pinocchio"`` (per-configuration loop,
+        for joint types the chain does not cover)."""
+        return "vectorised" if self._chain is not None else "pinocchio"
+
+    @property
+    def identity(self) -> dict[str, object]:
+        """What makes two robot models the same: name, joint names and a hash of the reduced
+        model (joint types, placements, axes and limits; frame names and placements)."""
+        if self._identity is None:
+            h = hashlib.sha256()
+            m = self.model
+            for j in range(1, m.njoints):
+                h.update(m.names[j].encode())
+                h.update(m.joints[j].shortname().encode())
+                h.update(np.asarray(m.jointPlacements[j].homogeneous).tobytes())
+                h.update(np.asarray(m.parents[j]).tobytes())
+            h.update(np.nan_to_num(self.lower, posinf=1e300, neginf=-1e300).tobytes())
+            h.update(np.nan_to_num(self.upper, posinf=1e300, neginf=-1e300).tobytes())
+            for fr in m.frames:
+                h.update(fr.name.encode())
+                h.update(np.asarray(fr.placement.homogeneous).tobytes())
+            self._identity = {
+                "name": self.name,
+                "joints": list(self.joint_names),
+                "model_sha256": h.hexdigest()[:16],
+            }
+        return dict(self._identity)
+
+    def same_model(self, other: Robot) -> bool:
+        """True when ``other`` is this robot or a model with the same :attr:`identity`."""
+        return other is self or other.identity == self.identity
+
+    @property
+    def urdf_path(self) -> Path | None:
+        """The URDF file the model was loaded from (``None`` for a model built in code)."""
+        urdf = self.source.get("urdf")
+        return Path(str(urdf)) if urdf else None
+
+    @property
+    def package_dirs(self) -> tuple[Path, ...]:
+        """Folders that the URDF's ``package://`` mesh URIs resolve against."""
+        dirs = self.source.get("package_dirs") or []
+        return tuple(Path(str(d)) for d in dirs)  # type: ignore[attr-defined,union-attr]
 
     # ------------------------------------------------------------------ checks and names
     def check_configuration(self, x: ArrayLike, name: str = "x") -> NDArray[np.float64]:
@@ -254,38 +253,42 @@ class Robot:
             q[self._cont_q + 1] = np.sin(ang)
         return q
 
-    def frame_kinematics(self, xs: ArrayLike, frames: Sequence[str]) -> FrameKinematics:
-        """Poses and Jacobians of ``frames`` at every configuration of ``xs`` (``(K, n)``)."""
+    def frame_kinematics(
+        self,
+        xs: ArrayLike,
+        frames: Sequence[str],
+        method: Literal["auto", "pinocchio"] = "auto",
+    ) -> FrameKinematics:
+        """Poses and Jacobians of ``frames`` at every configuration of ``xs`` (``(K, n)``).
+
+        Args:
+            xs: ``(K, n)`` configurations.
+            frames: frame names.
+            method: ``"auto"``: the vectorised chain (pinocchio's loop where the chain does not
+                apply); ``"pinocchio"``: pinocchio, one configuration at a time (the reference).
+        """
         xs_arr = as_float_array(xs, "xs", (None, self.n))
         ids = [self.frame_id(f) for f in frames]
-        return self._frame_kinematics(xs_arr, ids, tuple(frames))
+        if method == "pinocchio":
+            return pinocchio_frame_kinematics(self, xs_arr, ids, tuple(frames))
+        if method != "auto":
+            raise InvalidInputError(f"method must be 'auto' or 'pinocchio', got {method!r}")
+        return self.compute_kinematics(xs_arr, ids, tuple(frames))
 
-    def _frame_kinematics(
+    def compute_kinematics(
         self, xs: NDArray[np.float64], ids: Sequence[int], frames: tuple[str, ...]
     ) -> FrameKinematics:
+        """:meth:`frame_kinematics` without input checks, by frame index (the solver's path).
+
+        Args:
+            xs: ``(K, n)`` finite configurations.
+            ids: frame indices (:meth:`frame_id`).
+            frames: the names of ``ids``, in the same order.
+        """
         if self._chain is not None:
             pos, rot, jac = self._chain.frames(xs, ids)
             return FrameKinematics(frames, pos, rot, jac)
-        return self._frame_kinematics_pinocchio(xs, ids, frames)
-
-    def _frame_kinematics_pinocchio(
-        self, xs: NDArray[np.float64], ids: Sequence[int], frames: tuple[str, ...]
-    ) -> FrameKinematics:
-        """Reference implementation: pinocchio, one configuration at a time."""
-        model, data = self.model, self.data
-        K, F = xs.shape[0], len(ids)
-        pos = np.empty((K, F, 3))
-        rot = np.empty((K, F, 3, 3))
-        jac = np.empty((K, F, 6, self.n))
-        lwa = pin.LOCAL_WORLD_ALIGNED
-        for i in range(K):
-            pin.computeJointJacobians(model, data, self.configuration(xs[i]))
-            for f, fid in enumerate(ids):
-                oMf = pin.updateFramePlacement(model, data, fid)
-                pos[i, f] = oMf.translation
-                rot[i, f] = oMf.rotation
-                jac[i, f] = pin.getFrameJacobian(model, data, fid, lwa)
-        return FrameKinematics(frames, pos, rot, jac)
+        return pinocchio_frame_kinematics(self, xs, ids, frames)
 
     def frame_pose(
         self, x: ArrayLike, frame: str
@@ -333,140 +336,65 @@ class Robot:
         return f"Robot({self.name!r}, n={self.n}, joints={list(self.joint_names)})"
 
 
-def _skew(a: NDArray[np.float64]) -> NDArray[np.float64]:
-    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-
-
-def _cross3(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Cross product over the last axis of ``(..., 3)`` arrays."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
-
-
-def _rmul(R: NDArray[np.float64], M: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``R_k @ M`` for stacked ``R`` (``(K, 3, 3)``) and one ``M`` (``(3, 3)`` or ``(3,)``)."""
-    K = R.shape[0]
-    out: NDArray[np.float64] = (R.reshape(3 * K, 3) @ M).reshape(
-        (K, 3, 3) if M.ndim == 2 else (K, 3)
-    )
-    return out
-
-
-class _VectorKinematics:
-    """Forward kinematics and frame Jacobians vectorised over many configurations.
-
-    Pinocchio computes one configuration per call; a trajectory needs hundreds, and the Python
-    loop around pinocchio dominated the solver's time. Every moving joint of a :class:`Robot`
-    has one coordinate, so ``oMi_j = oMi_parent · placement_j · exp(S_j x_j)`` with a constant
-    motion subspace ``S_j`` (a rotation axis or a translation direction, read from pinocchio
-    once). This evaluates that recursion with batched numpy products over all configurations.
-    Agreement with pinocchio is tested to 1e-12 (tests/test_robot.py).
-    """
-
-    def __init__(self) -> None:
-        self.parent: list[int] = []
-        self.place_R: list[NDArray[np.float64]] = []
-        self.place_p: list[NDArray[np.float64]] = []
-        self.axis: list[NDArray[np.float64]] = []
-        self.revolute: list[bool] = []
-        self.coord: list[int] = []
-        self.support: list[list[int]] = []
-        self.frame_parent: dict[int, int] = {}
-        self.frame_R: dict[int, NDArray[np.float64]] = {}
-        self.frame_p: dict[int, NDArray[np.float64]] = {}
-        self.support_mask: list[NDArray[np.float64]] = []
-        self.revolute_arr: NDArray[np.bool_] = np.zeros(0, dtype=bool)
-
-    @classmethod
-    def build(cls, robot: Robot) -> _VectorKinematics | None:
-        model = robot.model
-        data = model.createData()
-        q0 = robot.configuration(np.zeros(robot.n))
-        pin.computeJointJacobians(model, data, q0)
-        self = cls()
-        for j in range(1, model.njoints):
-            jm = model.joints[j]
-            S = np.array(pin.getJointJacobian(model, data, j, pin.LOCAL))[:, jm.idx_v]
-            lin, ang = S[:3], S[3:]
-            if np.linalg.norm(ang) > 0.5 and np.linalg.norm(lin) < 1e-12:
-                self.revolute.append(True)
-                self.axis.append(ang / np.linalg.norm(ang))
-            elif np.linalg.norm(ang) < 1e-12 and np.linalg.norm(lin) > 0.5:
-                self.revolute.append(False)
-                self.axis.append(lin / np.linalg.norm(lin))
-            else:  # helical or something else: use pinocchio
-                return None
-            M = model.jointPlacements[j]
-            self.parent.append(int(model.parents[j]))
-            self.place_R.append(np.array(M.rotation))
-            self.place_p.append(np.array(M.translation))
-            self.coord.append(j - 1)
-            self.support.append([int(i) for i in model.supports[j] if i > 0])
-        J = len(self.parent)
-        if self.coord != list(range(J)):
-            return None
-        self.support_mask = [
-            np.isin(np.arange(1, J + 1), sup).astype(np.float64) for sup in self.support
+def _moving_joints(
+    full: pin.Model,
+    file: str,
+    all_names: list[str],
+    joints: Sequence[str] | None,
+    locked: Mapping[str, float],
+) -> list[str]:
+    """The joints to keep moving, checked: known names, no repeats, kinematic-tree order."""
+    for jn in list(locked) + list(joints or []):
+        if jn not in all_names:
+            raise UnknownJointError(
+                f"joint {jn!r} is not in {file}; its joints are: {', '.join(all_names)}"
+            )
+    if joints is None:
+        return [
+            jn for jn in all_names if full.joints[full.getJointId(jn)].nv == 1 and jn not in locked
         ]
-        self.revolute_arr = np.array(self.revolute, dtype=bool)
-        for fid, fr in enumerate(model.frames):
-            self.frame_parent[fid] = int(fr.parentJoint)
-            self.frame_R[fid] = np.array(fr.placement.rotation)
-            self.frame_p[fid] = np.array(fr.placement.translation)
-        return self
-
-    def frames(
-        self, xs: NDArray[np.float64], ids: Sequence[int]
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        K, n = xs.shape
-        Rs = [np.ascontiguousarray(np.broadcast_to(np.eye(3), (K, 3, 3)))]
-        ps = [np.zeros((K, 3))]
-        for j in range(len(self.parent)):
-            Rp, pp = Rs[self.parent[j]], ps[self.parent[j]]
-            Rj = _rmul(Rp, self.place_R[j])
-            pj = pp + _rmul(Rp, self.place_p[j])
-            xj = xs[:, self.coord[j]]
-            a = self.axis[j]
-            if self.revolute[j]:
-                k = _skew(a)
-                # R · (I + sin θ [a]× + (1 − cos θ) [a]×²)
-                Rj = (
-                    Rj
-                    + np.sin(xj)[:, None, None] * _rmul(Rj, k)
-                    + (1.0 - np.cos(xj))[:, None, None] * _rmul(Rj, k @ k)
-                )
-            else:
-                pj = pj + _rmul(Rj, a) * xj[:, None]
-            Rs.append(Rj)
-            ps.append(pj)
-        F = len(ids)
-        pos = np.empty((K, F, 3))
-        rot = np.empty((K, F, 3, 3))
-        jac = np.zeros((K, F, 6, n))
-        # world joint axes and origins, component-major (3, K, J) so each product is contiguous
-        J = len(self.parent)
-        W = np.ascontiguousarray(
-            np.stack([_rmul(Rs[j + 1], self.axis[j]) for j in range(J)], axis=1).transpose(2, 0, 1)
+    if isinstance(joints, str):
+        raise InvalidInputError(f"joints must be a list of joint names, not the string {joints!r}")
+    keep = list(joints)
+    if len(set(keep)) != len(keep):
+        raise InvalidInputError(f"joints lists a joint twice: {keep}")
+    both = sorted(set(keep) & set(locked))
+    if both:
+        raise InvalidInputError(f"joint(s) {both} are both moving (joints=) and locked (locked=)")
+    order = sorted(keep, key=full.getJointId)
+    if order != keep:
+        raise InvalidInputError(
+            "give joints in kinematic-tree order (the order of x): " + ", ".join(order)
         )
-        P = np.ascontiguousarray(np.stack(ps[1:], axis=1).transpose(2, 0, 1))
-        rev = self.revolute_arr[None, :]
-        for f, fid in enumerate(ids):
-            j = self.frame_parent[fid]
-            Rj, pj = Rs[j], ps[j]
-            rot[:, f] = _rmul(Rj, self.frame_R[fid])
-            pf = pj + _rmul(Rj, self.frame_p[fid])
-            pos[:, f] = pf
-            if j == 0:
-                continue
-            mask = self.support_mask[j - 1][None, :]  # (1, J) joints that move this frame
-            d = pf.T[:, :, None] - P  # (3, K, J)
-            jf = jac[:, f]  # (K, 6, n); coordinate c of joint j is j - 1
-            for comp in range(3):
-                ib, ic = (comp + 1) % 3, (comp + 2) % 3
-                cross = W[ib] * d[ic] - W[ic] * d[ib]
-                jf[:, comp, :] = np.where(rev, cross, W[comp]) * mask
-                jf[:, 3 + comp, :] = np.where(rev, W[comp], 0.0) * mask
-        return pos, rot, jac
+    return keep
+
+
+def _locked_configuration(
+    full: pin.Model, keep: Sequence[str], locked: Mapping[str, float]
+) -> NDArray[np.float64]:
+    """Pinocchio configuration of the full model with every non-moving joint at its value.
+
+    Unlisted locked joints use 0 clipped into their limits; a listed value must be finite and
+    inside the joint's limits.
+    """
+    q_ref = pin.neutral(full)
+    for j in range(1, full.njoints):
+        jn = full.names[j]
+        if jn in keep:
+            continue
+        jm = full.joints[j]
+        value = float(as_float_array(locked.get(jn, 0.0), f"locked value of joint {jn!r}", ()))
+        if jm.nq == 1:
+            lo, hi = full.lowerPositionLimit[jm.idx_q], full.upperPositionLimit[jm.idx_q]
+            if jn not in locked and lo <= hi:
+                value = float(np.clip(value, lo, hi))
+            elif jn in locked and lo <= hi and not lo - 1e-9 <= value <= hi + 1e-9:
+                raise InvalidInputError(
+                    f"locked value {value:g} of joint {jn!r} is outside its limits [{lo:g}, {hi:g}]"
+                )
+            q_ref[jm.idx_q] = value
+        elif jm.shortname().startswith(_CONTINUOUS):
+            q_ref[jm.idx_q : jm.idx_q + 2] = (np.cos(value), np.sin(value))
+        elif jn in locked:
+            raise RobotModelError(f"cannot lock multi-dof joint {jn!r} at a scalar value")
+    return q_ref

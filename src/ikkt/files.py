@@ -1,13 +1,16 @@
-"""Atomic file writing: a crash or a full disk never leaves half a file behind."""
+"""Atomic file writing for every file ikkt writes: a crash never leaves half a file."""
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from .errors import IkktError
 
@@ -51,16 +54,27 @@ def write_text_atomic(path: str | Path, text: str) -> Path:
 
 
 def write_json_atomic(path: str | Path, obj: Any, indent: int = 2) -> Path:
-    """Serialise ``obj`` as JSON (numpy arrays and scalars allowed; no NaN) atomically."""
-    text = json.dumps(obj, indent=indent, allow_nan=False, default=_default)
+    """Serialise ``obj`` as JSON atomically (see :func:`to_jsonable`; non-finite floats fail)."""
+    text = json.dumps(to_jsonable(obj, nonfinite="keep"), indent=indent, allow_nan=False)
     return write_text_atomic(path, text + "\n")
 
 
-def _default(o: Any) -> Any:
-    import numpy as np
+def to_jsonable(obj: Any, nonfinite: str = "null") -> Any:
+    """``obj`` with numpy arrays/scalars, tuples and ranges converted for :func:`json.dumps`.
 
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        return o.item()
-    raise TypeError(f"cannot serialise {type(o).__name__} to JSON")
+    Args:
+        obj: nested mappings, sequences, numpy values and JSON scalars.
+        nonfinite: ``"null"`` turns NaN and ±inf into ``None``; ``"keep"`` leaves them (so
+            ``json.dumps(..., allow_nan=False)`` refuses them).
+    """
+    if isinstance(obj, Mapping):
+        return {str(k): to_jsonable(v, nonfinite) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple, range)):
+        return [to_jsonable(v, nonfinite) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist(), nonfinite)
+    if isinstance(obj, np.generic):
+        return to_jsonable(obj.item(), nonfinite)
+    if isinstance(obj, float) and not math.isfinite(obj) and nonfinite == "null":
+        return None
+    return obj

@@ -31,7 +31,7 @@ drawer_clear  tool outside the open drawer before the contact (ineq)         1..
 joint_limits  joint limits (ineq)                                            1..T
 ============  =============================================================  ==========
 
-Demonstrations come from :mod:`ikkt.tasks.teacher` (minimum-jerk hand path, tracked by
+Demonstrations come from :mod:`ikkt.experiments.teacher` (minimum-jerk hand path, tracked by
 inverse kinematics, smooth noise), not from the optimizer; θ is learned from two of them and
 the learned problem is solved for all four drawers.
 """
@@ -48,22 +48,24 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..demos import Demonstration
-from ..errors import InvalidInputError
-from ..features import (
+from ikkt.demos import Demonstration
+from ikkt.errors import InvalidInputError
+from ikkt.features import (
     FrameLinearVelocity,
     FrameOrientation,
     FramePosition,
     JointAcceleration,
     JointLimits,
 )
-from ..features.contact import AxisCoordinates, BoxClearance, axis_frame
-from ..learn import LearnOptions, learn
-from ..optimize import OptimizerOptions, Solution, optimize_multistart
-from ..problem import MotionProblem
-from ..robot import Robot
-from ..robots import pr2_right_arm
-from ._cli import run_experiment
+from ikkt.features.contact import AxisCoordinates, BoxClearance, axis_frame
+from ikkt.learning import LearnOptions, learn
+from ikkt.problem import MotionProblem
+from ikkt.robot import Robot
+from ikkt.robots import pr2_right_arm
+from ikkt.solve import OptimizerOptions, Solution, optimize_multistart
+
+from ._common import FEATURE_SCALES, contact_time
+from .runner import run_experiment
 from .teacher import Waypoint, joint_keyframe_path, minimum_jerk, solve_ik, teach
 
 log = logging.getLogger(__name__)
@@ -90,9 +92,8 @@ PARAMETERS = (
     "contact 2",
 )
 #: fixed scale factors (``A`` entries), as in the box experiment
-FEATURE_SCALES = {"transition": 1.0, "pos": 1e4, "rot": 1e2, "vel": 1e2, "contact": 1e4}
 #: forward solver settings
-OPTIONS = OptimizerOptions(tol_stationarity=1e-8, tol_violation=1e-9)
+OPTIONS = OptimizerOptions.with_tolerances(violation=1e-9, stationarity=1e-8)
 #: success thresholds of the issue
 CLOSED_TOL = 0.01
 AXIS_TOL = 0.01
@@ -174,6 +175,13 @@ def drawer_env(drawer: Drawer) -> dict[str, Array]:
     }
 
 
+def contact_axis(robot: Robot, origin: str, component: str, name: str) -> AxisCoordinates:
+    """The hand's ``component`` coordinate w.r.t. the drawer axis through ``y[origin]``."""
+    return AxisCoordinates(
+        robot, HAND, origin=origin, axis="drawer_axis", components=(component,), name=name
+    )
+
+
 def drawer_problem(
     T: int = 50,
     C: int | None = None,
@@ -199,51 +207,55 @@ def drawer_problem(
     pb = MotionProblem(robot, T=T, tau=duration / T, order=2, x0=READY, name="drawer")
     push = range(C, T + 1)
     pb.add_cost(JointAcceleration(robot), "all", param="Transition", weight=s["transition"])
-    pb.add_cost(FramePosition(HAND, "drawer_front"), C, param="pos C", weight=s["pos"])
-    pb.add_cost(FramePosition(HAND, "drawer_closed"), T, param="pos T", weight=s["pos"])
-    pb.add_cost(FrameOrientation(HAND, "hand_rotation"), C, param="rot C", weight=s["rot"])
-    pb.add_cost(FrameOrientation(HAND, "hand_rotation"), T, param="rot T", weight=s["rot"])
-    pb.add_cost(FrameLinearVelocity(HAND), C, param="vel C", weight=s["vel"])
-    pb.add_cost(FrameLinearVelocity(HAND), T, param="vel T", weight=s["vel"])
     pb.add_cost(
-        AxisCoordinates(HAND, "drawer_front", "drawer_axis", ("side",), name="axis_side"),
+        FramePosition(robot, HAND, target="drawer_front"), C, param="pos C", weight=s["pos"]
+    )
+    pb.add_cost(
+        FramePosition(robot, HAND, target="drawer_closed"), T, param="pos T", weight=s["pos"]
+    )
+    pb.add_cost(
+        FrameOrientation(robot, HAND, target="hand_rotation"), C, param="rot C", weight=s["rot"]
+    )
+    pb.add_cost(
+        FrameOrientation(robot, HAND, target="hand_rotation"), T, param="rot T", weight=s["rot"]
+    )
+    pb.add_cost(FrameLinearVelocity(robot, HAND), C, param="vel C", weight=s["vel"])
+    pb.add_cost(FrameLinearVelocity(robot, HAND), T, param="vel T", weight=s["vel"])
+    pb.add_cost(
+        contact_axis(robot, "drawer_front", "side", "axis_side"),
         push,
         param="contact 1",
         weight=s["contact"],
     )
     pb.add_cost(
-        AxisCoordinates(HAND, "drawer_front", "drawer_axis", ("up",), name="axis_up"),
+        contact_axis(robot, "drawer_front", "up", "axis_up"),
         push,
         param="contact 2",
         weight=s["contact"],
     )
     pb.add_eq(
-        AxisCoordinates(HAND, "drawer_front", "drawer_axis", ("along",), name="on_front"),
+        contact_axis(robot, "drawer_front", "along", "on_front"),
         C,
         name="touch",
     )
     pb.add_ineq(
-        AxisCoordinates(HAND, "drawer_closed", "drawer_axis", ("along",), name="past_closed"),
+        contact_axis(robot, "drawer_closed", "along", "past_closed"),
         "all",
         name="shelf",
     )
     pb.add_ineq(
         BoxClearance(
+            robot,
             [(HAND, 0.0)],
-            "drawer_box_center",
-            "drawer_box_rotation",
-            0.5 * np.array([CLEAR_DEPTH, FRONT_SIZE[0], FRONT_SIZE[1]]),
+            center="drawer_box_center",
+            rotation="drawer_box_rotation",
+            half_extents=0.5 * np.array([CLEAR_DEPTH, FRONT_SIZE[0], FRONT_SIZE[1]]),
         ),
         range(1, C),
         name="drawer_clear",
     )
     pb.add_ineq(JointLimits(robot), "all")
     return pb
-
-
-def contact_time(problem: MotionProblem) -> int:
-    """The contact time step ``C`` of a drawer problem."""
-    return int(problem.term("touch").times[0])
 
 
 # ============================================================================ the teacher
@@ -286,7 +298,7 @@ def teacher_demos(
     smoothing: float = TEACHER_SMOOTHING,
     seed: int = 0,
 ) -> list[Demonstration]:
-    """Demonstrations by the simulated teacher (:func:`ikkt.tasks.teacher.teach`)."""
+    """Demonstrations by the simulated teacher (:func:`ikkt.experiments.teacher.teach`)."""
     rng = np.random.default_rng(seed)
     C = contact_time(problem)
     out = []
@@ -310,7 +322,7 @@ def teacher_demos(
                 tau=problem.tau,
                 joint_names=problem.robot.joint_names,
                 metadata={
-                    "generator": "ikkt.tasks.teacher (minimum-jerk path + IK)",
+                    "generator": "ikkt.experiments.teacher (minimum-jerk path + IK)",
                     "noise_sigma": noise_sigma,
                     "noise_smoothing": smoothing,
                     "max_tracking_error_m": res.max_tracking_error,
@@ -364,20 +376,14 @@ def evaluate_drawer(
     progress = float(np.max(rel[C - 1 :, 0]))
     final_error = max(opening - progress, 0.0)
     deviation = float(np.max(np.linalg.norm(rel[C - 1 :, 1:], axis=1)))
-    ev = problem.evaluate(x, y)
-    viol = 0.0
-    for te in ev.terms:
-        if te.term.kind == "eq":
-            viol = max(viol, float(np.max(np.abs(te.value))))
-        elif te.term.kind == "ineq":
-            viol = max(viol, float(np.max(te.value)))
+    viol = problem.evaluate(x, y).max_violation()
     robot = problem.robot
     excess = float(np.max(np.maximum(x - robot.upper, robot.lower - x)))
     out = {
         "closed": final_error <= CLOSED_TOL,
         "final_error_m": final_error,
         "max_axis_deviation_m": deviation,
-        "max_violation": max(viol, 0.0),
+        "max_violation": viol,
         "joint_limits_ok": excess <= VIOLATION_TOL,
     }
     if solution is not None:
@@ -385,7 +391,8 @@ def evaluate_drawer(
     return out
 
 
-def _success(m: Mapping[str, Any]) -> bool:
+def success(m: Mapping[str, Any]) -> bool:
+    """The success criterion of a drawer row (closed, on the axis, feasible, converged)."""
     return bool(
         m["closed"]
         and m["max_axis_deviation_m"] <= AXIS_TOL
@@ -410,7 +417,7 @@ def reproduce(
         plots_dir: folder for the PNG figures (``None``: no plots).
         noise_sigma: the teacher's noise [rad].
         seed: random seed of the noise.
-        ridge: :attr:`ikkt.learn.LearnOptions.ridge` of the θ used for the drawers.
+        ridge: :attr:`ikkt.LearnOptions.ridge` of the θ used for the drawers.
 
     Returns:
         The JSON-friendly result: ``theta_learned`` (by name), ``identifiable``, ``drawers``
@@ -472,7 +479,7 @@ def _solve_all(
         sols[dr.name] = sol
         m = evaluate_drawer(problem, sol.x, y, sol)
         m = {"name": dr.name, "train": dr.name in TRAIN, **m}
-        m["success"] = _success(m)
+        m["success"] = success(m)
         rows.append(m)
     return rows, sols
 
@@ -576,7 +583,7 @@ def _plots(
     result: Mapping[str, Any],
     folder: Path,
 ) -> dict[str, str]:
-    from .. import plots
+    from . import plots
 
     files: dict[str, str] = {}
     names = list(problem.parameters)

@@ -1,0 +1,367 @@
+"""Evaluation: every term of a problem at one trajectory — the one owner of the KKT quantities.
+
+An :class:`Evaluation` is what :meth:`ikkt.MotionProblem.evaluate` returns. It holds the values
+and the block-banded Jacobians of every term and derives from them everything the solver, the
+learner and the reports need, always over the free variables ``x_1..x_T`` (``N = T·n``
+columns; the prefix is fixed):
+
+* values and sparse Jacobians per kind (:meth:`values`, :meth:`jacobian`);
+* the cost ``Σ w φ²`` and its per-term parts for a θ (:meth:`cost`, :meth:`cost_terms`);
+* constraint violations per term (:meth:`violations`, :meth:`constraint_report`);
+* the active constraint rows for a tolerance, sorted by time (:meth:`active_rows`);
+* ``M = Jᵀ diag(Φ) A`` with ``∇f = 2Mθ`` (:meth:`cost_gradient_matrix`), the cost gradient
+  (:meth:`cost_gradient`) and the Lagrangian gradient ``∇f + Σ J_cᵀλ``
+  (:meth:`lagrangian_gradient`) with its relative size (:meth:`stationarity`);
+* ``Σ J_tᵀ diag(w_t) J_t`` in banded storage (:meth:`gauss_newton_matrix`) and ``Σ J_tᵀ r_t``
+  (:meth:`transpose_product`), the building blocks of Gauss–Newton.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import InvalidInputError
+from .linalg.banded import BlockRows
+
+if TYPE_CHECKING:
+    from .problem import Kind, MotionProblem, Term
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+Theta = ArrayLike | Mapping[str, float] | None
+
+
+@dataclass(frozen=True)
+class TermEvaluation:
+    """Values and window Jacobians of one term at one trajectory.
+
+    Attributes:
+        term: the term.
+        value: ``(nt, dim)`` feature values at the term's time steps.
+        blocks: the Jacobian rows in block form; columns index the extended variable vector
+            ``[prefix; x_1; …; x_T]`` flattened.
+    """
+
+    term: Term
+    value: Array
+    blocks: BlockRows
+
+
+@dataclass(frozen=True)
+class ActiveSet:
+    """Active constraint rows at an evaluation, sorted by time (so ``J_c J_cᵀ`` is banded).
+
+    Active: every equality row, and every inequality row with ``g ≥ −tol``.
+
+    Attributes:
+        jacobian: ``(a, N)`` sparse Jacobian of the active rows w.r.t. ``x_{1:T}``.
+        term: ``(a,)`` index of each row's term in ``problem.terms``.
+        step: ``(a,)`` index into that term's time steps.
+        row: ``(a,)`` feature row (0..dim-1).
+        inequality: ``(a,)`` True for inequality rows.
+        values: ``(a,)`` constraint values ``h`` or ``g`` of the rows.
+    """
+
+    jacobian: sp.csr_matrix
+    term: IntArray
+    step: IntArray
+    row: IntArray
+    inequality: NDArray[np.bool_]
+    values: Array
+
+    @property
+    def size(self) -> int:
+        """Number of active rows ``a``."""
+        return int(self.term.size)
+
+    def subset(self, mask: NDArray[np.bool_]) -> ActiveSet:
+        """The rows where ``mask`` is True, in the same order."""
+        idx = np.flatnonzero(mask)
+        return ActiveSet(
+            sp.csr_matrix(self.jacobian[idx]),
+            self.term[idx],
+            self.step[idx],
+            self.row[idx],
+            self.inequality[idx],
+            self.values[idx],
+        )
+
+
+@dataclass(frozen=True)
+class TermViolation:
+    """The largest violation of one constraint term.
+
+    Attributes:
+        term: term name.
+        kind: ``"eq"`` (violation ``|h|``) or ``"ineq"`` (violation ``max(g, 0)``).
+        max_violation: largest violation over the term's rows [the feature's unit].
+        time: time step ``t`` (1..T) of the largest violation.
+        row: feature row (0..dim-1) of the largest violation.
+        active_rows: inequality rows with ``g ≥ −active_tol`` (equalities: all rows).
+    """
+
+    term: str
+    kind: str
+    max_violation: float
+    time: int
+    row: int
+    active_rows: int
+
+
+@dataclass(frozen=True)
+class Stationarity:
+    """Size of the Lagrangian gradient ``∇f + Σ J_cᵀλ`` at an evaluation.
+
+    Attributes:
+        residual: ``‖∇ₓL‖∞``.
+        relative: ``residual`` divided by the largest of ``‖∇f‖∞`` and the per-term gradients
+            (``‖2J_tᵀW_tφ_t‖∞`` of each cost term, ``‖J_tᵀλ_t‖∞`` of each constraint term), so it
+            stays meaningful both when constraints balance the cost gradient and when cost terms
+            balance each other; 0 when everything is 0.
+        cost_gradient: ``‖∇f‖∞``.
+        scale: the denominator of ``relative``.
+    """
+
+    residual: float
+    relative: float
+    cost_gradient: float
+    scale: float
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """All terms of a problem evaluated at one trajectory ``x_{1:T}`` and environment ``y``.
+
+    Attributes:
+        problem: the problem.
+        x: ``(T, n)`` the configurations ``x_1..x_T``.
+        prefix: ``(k, n)`` the fixed configurations before ``x_1`` used.
+        env: the environment values by name.
+        terms: one :class:`TermEvaluation` per term, in the problem's order.
+    """
+
+    problem: MotionProblem
+    x: Array
+    prefix: Array
+    env: dict[str, Array]
+    terms: list[TermEvaluation]
+
+    # ------------------------------------------------------------------ values and Jacobians
+    def of_kind(self, kind: Kind) -> list[TermEvaluation]:
+        """The evaluations of the terms of one kind, in the problem's order."""
+        return [te for te in self.terms if te.term.kind == kind]
+
+    def term(self, name: str) -> TermEvaluation:
+        """The evaluation of the term called ``name``."""
+        for te in self.terms:
+            if te.term.name == name:
+                return te
+        raise InvalidInputError(f"no term {name!r}; terms: {', '.join(self.problem.term_names)}")
+
+    def values(self, kind: Kind) -> Array:
+        """Stacked values of all rows of ``kind`` (term order, then time, then dim)."""
+        parts = [te.value.ravel() for te in self.of_kind(kind)]
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    def jacobian(self, kind: Kind) -> sp.csr_matrix:
+        """Sparse ``(rows, N)`` Jacobian of all rows of ``kind`` w.r.t. the free ``x_{1:T}``."""
+        pb = self.problem
+        mats = [te.blocks.to_sparse(pb.extended_size, pb.first_free) for te in self.of_kind(kind)]
+        if not mats:
+            return sp.csr_matrix((0, pb.N))
+        return sp.vstack(mats, format="csr")
+
+    def transpose_product(self, residuals: Sequence[Array | None]) -> Array:
+        """``Σ_t J_tᵀ r_t`` over the free variables, ``(N,)``.
+
+        Args:
+            residuals: one ``(nt, dim)`` array per term in the problem's order (``None``: skip).
+        """
+        pb = self.problem
+        g = np.zeros(pb.extended_size)
+        for te, r in zip(self.terms, residuals, strict=True):
+            if r is not None:
+                g += te.blocks.rmatvec(r, pb.extended_size)
+        return g[pb.first_free :]
+
+    def gauss_newton_matrix(self, weights: Sequence[Array]) -> Array:
+        """``Σ_t J_tᵀ diag(w_t) J_t`` over the free variables in lower banded storage.
+
+        Args:
+            weights: one ``(nt, dim)`` array of row weights per term, in the problem's order.
+
+        Returns:
+            ``(b + 1, N)`` with ``ab[i − j, j] = H[i, j]`` (LAPACK lower banded storage).
+        """
+        pb = self.problem
+        ab = pb.layout().accumulator.assemble([te.blocks for te in self.terms], weights)
+        return ab[:, pb.first_free :]
+
+    # ------------------------------------------------------------------ cost
+    def cost_terms(self, theta: Theta = None) -> dict[str, float]:
+        """Cost ``Σ w φ²`` of each cost term for θ (default all ones)."""
+        w = self.problem.cost_weights(theta)
+        return {
+            te.term.name: float(np.sum(wt * te.value**2))
+            for te, wt in zip(self.of_kind("cost"), w, strict=True)
+        }
+
+    def cost(self, theta: Theta = None) -> float:
+        """Total cost ``Σ w φ²`` for θ (default all ones)."""
+        w = self.problem.weights(theta)
+        phi = self.values("cost")
+        return float(np.dot(w, phi * phi))
+
+    def cost_gradient_matrix(self) -> Array:
+        """``M = Jᵀ diag(Φ) A`` (``(N, p)``): ``∇f = 2Mθ``; column j is ``Jᵀ(Φ ∘ A[:, j])``."""
+        pb = self.problem
+        names = pb.parameters
+        M = np.zeros((pb.N, len(names)))
+        for te in self.of_kind("cost"):
+            term = te.term
+            assert term.param is not None
+            col = te.blocks.rmatvec(term.weight * te.value, pb.extended_size)[pb.first_free :]
+            M[:, names.index(term.param)] += col
+        return M
+
+    def cost_gradient(self, theta: Theta = None) -> Array:
+        """``∇f = 2 Jᵀ diag(w) Φ`` over the free variables, ``(N,)``."""
+        return self._gradients(self.problem.theta_vector(theta), {}, costs_only=True)[0]
+
+    # ------------------------------------------------------------------ constraints
+    def violations(self) -> dict[str, float]:
+        """Largest violation per constraint term: ``max |h|`` or ``max(max g, 0)``."""
+        per: dict[str, float] = {}
+        for te in self.terms:
+            if te.term.kind == "eq":
+                per[te.term.name] = float(np.max(np.abs(te.value)))
+            elif te.term.kind == "ineq":
+                per[te.term.name] = float(max(np.max(te.value), 0.0))
+        return per
+
+    def max_violation(self) -> float:
+        """Largest violation over all constraint rows (0 without constraints)."""
+        return max(self.violations().values(), default=0.0)
+
+    def constraint_report(self, active_tol: float = 1e-4) -> list[TermViolation]:
+        """Per constraint term: the largest violation, where it is, and the active rows."""
+        out = []
+        for te in self.terms:
+            kind = te.term.kind
+            if kind == "cost":
+                continue
+            v = te.value
+            viol = np.abs(v) if kind == "eq" else np.maximum(v, 0.0)
+            i, r = np.unravel_index(int(np.argmax(viol)), viol.shape)
+            active = v.size if kind == "eq" else int(np.sum(v >= -active_tol))
+            out.append(
+                TermViolation(
+                    te.term.name, kind, float(viol[i, r]), int(te.term.times[i]), int(r), active
+                )
+            )
+        return out
+
+    def active_rows(self, tol: float) -> ActiveSet:
+        """The active rows (equalities; inequalities with ``g ≥ −tol``), sorted by time."""
+        pb = self.problem
+        first = pb.first_free
+        term_index = {id(t): i for i, t in enumerate(pb.terms)}
+        ri, ci, vi = [], [], []
+        keys: list[tuple[IntArray, IntArray, IntArray, IntArray, NDArray[np.bool_], Array]] = []
+        off = 0
+        for te in self.terms:
+            kind = te.term.kind
+            if kind == "cost":
+                continue
+            val = te.value
+            mask = np.ones(val.shape, dtype=bool) if kind == "eq" else val >= -tol
+            step, row = np.nonzero(mask)
+            if step.size == 0:
+                continue
+            jac = te.blocks.jac[step, row]  # (r, W)
+            cols = te.blocks.col0[step][:, None] + np.arange(jac.shape[1])[None, :] - first
+            rows = np.broadcast_to(np.arange(off, off + step.size)[:, None], cols.shape)
+            keep = (cols >= 0) & (jac != 0.0)
+            ri.append(rows[keep])
+            ci.append(cols[keep])
+            vi.append(jac[keep])
+            term_id = np.full(step.size, term_index[id(te.term)], dtype=np.intp)
+            ineq = np.full(step.size, kind == "ineq")
+            keys.append((te.term.times[step], term_id, step, row, ineq, val[step, row]))
+            off += step.size
+        if off == 0:
+            e = np.zeros(0, dtype=np.intp)
+            return ActiveSet(sp.csr_matrix((0, pb.N)), e, e, e, np.zeros(0, bool), np.zeros(0))
+        t_all, term_all, step_all, row_all, ineq_all, val_all = (
+            np.concatenate(k) for k in zip(*keys, strict=True)
+        )
+        order = np.lexsort((row_all, term_all, t_all))  # by time, term, row
+        inv = np.empty(off, dtype=np.intp)
+        inv[order] = np.arange(off)
+        jc = sp.csr_matrix(
+            (np.concatenate(vi), (inv[np.concatenate(ri)], np.concatenate(ci))), shape=(off, pb.N)
+        )
+        return ActiveSet(
+            jc,
+            term_all[order].astype(np.intp),
+            step_all[order].astype(np.intp),
+            row_all[order].astype(np.intp),
+            ineq_all[order],
+            val_all[order],
+        )
+
+    # ------------------------------------------------------------------ Lagrangian
+    def lagrangian_gradient(self, theta: Theta, multipliers: Mapping[str, ArrayLike]) -> Array:
+        """``∇ₓL = ∇f + Σ_c J_cᵀλ_c`` over the free variables, ``(N,)``.
+
+        Args:
+            theta: cost parameters.
+            multipliers: ``(nt, dim)`` multipliers per constraint term name; terms not given
+                count as 0.
+        """
+        theta_vec = self.problem.theta_vector(theta)
+        gf, gc, _ = self._gradients(theta_vec, multipliers)
+        return gf + gc
+
+    def stationarity(self, theta: Theta, multipliers: Mapping[str, ArrayLike]) -> Stationarity:
+        """``‖∇ₓL‖∞`` and its relative size (see :class:`Stationarity`)."""
+        theta_vec = self.problem.theta_vector(theta)
+        gf, gc, largest = self._gradients(theta_vec, multipliers)
+        kkt = float(np.max(np.abs(gf + gc), initial=0.0))
+        gfn = float(np.max(np.abs(gf), initial=0.0))
+        denom = max(largest, gfn)
+        rel = kkt / denom if denom > 0 else (0.0 if kkt == 0 else np.inf)
+        return Stationarity(kkt, rel, gfn, denom)
+
+    def _gradients(
+        self,
+        theta_vec: Array,
+        multipliers: Mapping[str, ArrayLike],
+        costs_only: bool = False,
+    ) -> tuple[Array, Array, float]:
+        """Cost gradient, constraint part ``Σ J_cᵀλ`` and the largest per-term gradient."""
+        pb = self.problem
+        size, first = pb.extended_size, pb.first_free
+        gf = np.zeros(size)
+        gc = np.zeros(size)
+        largest = 0.0
+        weights = iter(pb.cost_weights(theta_vec))
+        for te in self.terms:
+            t = te.term
+            if t.kind == "cost":
+                gt = te.blocks.rmatvec(2.0 * next(weights) * te.value, size)
+                gf += gt
+            elif costs_only or t.name not in multipliers:
+                continue
+            else:
+                lam = np.asarray(multipliers[t.name], dtype=float).reshape(te.value.shape)
+                gt = te.blocks.rmatvec(lam, size)
+                gc += gt
+            largest = max(largest, float(np.max(np.abs(gt[first:]), initial=0.0)))
+        return gf[first:], gc[first:], largest

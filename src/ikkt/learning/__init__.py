@@ -1,0 +1,37 @@
+"""Inverse KKT learning and what surrounds it.
+
+``learner`` holds :func:`learn`; ``options`` its settings; ``kkt`` the per-demonstration KKT
+systems (banded projection); ``qp`` the QPs in θ; ``identifiability`` which parameters the data
+determine; ``result`` what learning returns; ``model_io`` learned-model files; ``metrics``
+relative errors; ``sensitivity`` ``∂x*/∂θ``; ``refine`` trajectory matching.
+"""
+
+from .identifiability import IdentifiabilityReport
+from .kkt import ConstraintProjector, DemoKKT, kkt_system
+from .learner import learn
+from .metrics import max_relative_error, normalised, relative_error
+from .model_io import LearnedModel
+from .options import LearnOptions
+from .refine import RefineOptions, RefineResult, refine_theta
+from .result import DemoResult, LearnResult
+from .sensitivity import lagrangian_hessian, trajectory_sensitivity
+
+__all__ = [
+    "ConstraintProjector",
+    "DemoKKT",
+    "DemoResult",
+    "IdentifiabilityReport",
+    "LearnOptions",
+    "LearnResult",
+    "LearnedModel",
+    "RefineOptions",
+    "RefineResult",
+    "kkt_system",
+    "lagrangian_hessian",
+    "learn",
+    "max_relative_error",
+    "normalised",
+    "refine_theta",
+    "relative_error",
+    "trajectory_sensitivity",
+]

@@ -1,0 +1,269 @@
+"""Per-demonstration KKT systems (paper §4, eq. 11–12), without any N×N matrix.
+
+Per demonstration ``d`` (``N = T·n`` free variables, ``p`` parameters, ``a`` active rows):
+
+* ``M = Jᵀ diag(Φ) A`` (``(N, p)``), so ``∇f = 2 M θ``
+  (:meth:`ikkt.Evaluation.cost_gradient_matrix`);
+* ``J_c`` (``(a, N)``, sparse): every equality row and every inequality row with
+  ``g ≥ −active_tol``, sorted by time so that ``J_c J_cᵀ`` is banded
+  (:meth:`ikkt.Evaluation.active_rows`);
+* ``λ(θ) = −(J_c J_cᵀ)⁻¹ J_c ∇f`` and the KKT residual ``P ∇f``, ``P = I − J_cᵀ(J_c J_cᵀ)⁻¹J_c``;
+* ``Q_d = 4 (PM)ᵀ(PM) = 4 (MᵀM − (UᵀM)ᵀ(UᵀM))`` with ``U = J_cᵀ L⁻ᵀ`` an orthonormal basis of
+  ``range(J_cᵀ)``, ``L Lᵀ = J_c J_cᵀ`` its banded Cholesky factorisation (redundant rows are
+  found by the pivots and dropped: see :class:`ConstraintProjector`).
+
+``P`` and ``U`` are never formed: ``PM = M − J_cᵀ Z``, ``Z = (J_c J_cᵀ)⁻¹ J_c M``, computed with
+a banded solve (``O(a·b²)``, ``b`` the row bandwidth) and one step of iterative refinement;
+memory is ``O(N·(p + a))`` per demonstration and is released before the next one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.linalg import lapack
+
+from ..demos import Demonstration
+from ..errors import LearningError
+from ..evaluation import ActiveSet
+from ..linalg.banded import cholesky_banded_or_none, gram_banded, independent_rows_banded
+from ..problem import MotionProblem
+from .options import LearnOptions
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+
+class ConstraintProjector:
+    """Projection onto the null space of ``J_c`` without forming ``P`` or ``U``.
+
+    ``apply(X)`` returns ``PX = X − J_cᵀZ`` and ``Z = (J_c J_cᵀ)⁻¹ J_c X`` for an ``(N, r)``
+    block ``X``. With ``"banded"``, ``G = J_c J_cᵀ`` is assembled from the sparse ``J_c``
+    straight into LAPACK lower banded storage (its half-bandwidth ``b`` is read from the
+    sparsity structure) and factorised with ``dpbtrf``: ``O(a·b²)`` time, ``O(a·b)`` memory.
+    If a pivot is below ``rank_tol`` times its diagonal entry (or the factorisation fails),
+    rows are redundant: a semidefinite banded Cholesky that skips tiny pivots, in time order,
+    marks them, they are dropped and the rest is factorised again. Thus ``U = J_cᵀL⁻ᵀ`` (kept
+    rows) is an orthonormal basis of ``range(J_cᵀ)``, revealed by the pivots. ``"dense"``
+    instead uses a pivoted QR of the dense ``J_cᵀ`` (``O(N·a²)``; for tests and small ``a``).
+
+    Args:
+        jc: ``(a, N)`` sparse active-constraint Jacobian, rows sorted by time.
+        rank_tol: relative pivot tolerance (see :class:`LearnOptions`).
+        refine: do one step of iterative refinement in :meth:`apply`.
+        method: ``"banded"`` or ``"dense"``.
+    """
+
+    def __init__(
+        self,
+        jc: sp.csr_matrix,
+        rank_tol: float = 1e-10,
+        refine: bool = True,
+        method: str = "banded",
+    ) -> None:
+        self.a = int(jc.shape[0])
+        self.N = int(jc.shape[1])
+        self.refine = refine
+        self.method = method
+        self.keep: NDArray[np.bool_] = np.ones(self.a, dtype=bool)
+        self.bandwidth = 0
+        self._jc = jc
+        if self.a == 0:
+            return
+        if method == "dense":
+            self._init_dense(rank_tol)
+            return
+        ab = gram_banded(jc)
+        factor = cholesky_banded_or_none(ab, rank_tol)
+        if factor is None:
+            self.keep = independent_rows_banded(ab, rank_tol)
+            jc = jc[np.flatnonzero(self.keep)]
+            ab = gram_banded(jc)
+            factor = cholesky_banded_or_none(ab, 0.0)
+            if factor is None:  # pragma: no cover - only with pathological scaling
+                raise LearningError(
+                    "the active constraint Jacobian is numerically rank deficient beyond what "
+                    "rank_tol resolves; raise LearnOptions.rank_tol"
+                )
+        self.bandwidth = ab.shape[0] - 1
+        self._kept = jc
+        self._factor = factor
+
+    @property
+    def rank(self) -> int:
+        """Number of independent active rows."""
+        return int(self.keep.sum())
+
+    def _init_dense(self, rank_tol: float) -> None:
+        jt = self._jc.T.toarray()
+        q, r, piv = sla.qr(jt, mode="economic", pivoting=True)
+        d = np.abs(np.diag(r))
+        tol = np.sqrt(rank_tol) * (d[0] if d.size else 0.0)
+        rank = int(np.sum(d > tol)) if d.size and d[0] > 0 else 0
+        self._u = q[:, :rank]
+        self._r11 = r[:rank, :rank]
+        self._piv = piv[:rank]
+        self.keep = np.zeros(self.a, dtype=bool)
+        self.keep[piv[:rank]] = True
+
+    def _solve(self, rhs: Array) -> Array:
+        """``Z`` (kept rows) with ``J_cᵀZ`` the projection of ``X`` onto ``range(J_cᵀ)``."""
+        x, info = lapack.dpbtrs(self._factor, rhs, lower=1)
+        if info != 0:  # pragma: no cover
+            raise LearningError(f"banded solve failed (dpbtrs info {info})")
+        return np.asarray(x)
+
+    def apply(self, X: Array) -> tuple[Array, Array]:
+        """``(PX, Z)`` for ``X`` ``(N, r)``: ``PX = X − J_cᵀZ`` and ``Z`` ``(a, r)``.
+
+        ``Z`` is 0 on dropped (redundant) rows.
+        """
+        Z = np.zeros((self.a, X.shape[1]))
+        if self.a == 0 or self.rank == 0:
+            return X.copy(), Z
+        if self.method == "dense":
+            c = self._u.T @ X
+            PX = X - self._u @ c
+            Z[self._piv] = sla.solve_triangular(self._r11, c)
+            return PX, Z
+        jk = self._kept
+        zk = self._solve(np.asarray(jk @ X))
+        PX = X - np.asarray(jk.T @ zk)
+        if self.refine:
+            dz = self._solve(np.asarray(jk @ PX))
+            PX -= np.asarray(jk.T @ dz)
+            zk += dz
+        Z[self.keep] = zk
+        return PX, Z
+
+
+@dataclass
+class DemoKKT:
+    """The KKT data of one demonstration (see the module docstring for the formulas).
+
+    Attributes:
+        name: the demonstration's name.
+        Q: ``(p, p)`` ``Q_d = 4 (PM)ᵀ(PM)``.
+        gram: ``(p, p)`` ``4 MᵀM`` (so ``‖∇f‖² = θᵀ gram θ``).
+        R: ``(p, p)`` upper triangular with ``RᵀR = Q_d`` (from a QR of ``2PM``).
+        Z: ``(a, p)``: ``λ(θ) = −2 Z θ`` (0 on redundant rows).
+        active: the active rows.
+        redundant: ``(a,)`` True for rows dropped as redundant.
+        violations: per constraint term, the largest violation at the demonstration.
+        bandwidth: half-bandwidth of ``J_c J_cᵀ`` in rows.
+        phi: ``(m,)`` cost features Φ (with ``keep_matrices``).
+        jacobian: ``(m, N)`` sparse ``J = ∂Φ/∂x`` (with ``keep_matrices``).
+        M: ``(N, p)`` ``Jᵀ diag(Φ) A`` (with ``keep_matrices``).
+        jc: ``(a, N)`` sparse active-constraint Jacobian (with ``keep_matrices``).
+        joint: per-demonstration block of the joint ``(θ, λ)`` problem (``method="joint"``).
+    """
+
+    name: str
+    Q: Array
+    gram: Array
+    R: Array
+    Z: Array
+    active: ActiveSet
+    redundant: NDArray[np.bool_]
+    violations: dict[str, float]
+    bandwidth: int
+    phi: Array | None = None
+    jacobian: sp.csr_matrix | None = None
+    M: Array | None = None
+    jc: sp.csr_matrix | None = None
+    joint: JointBlock | None = None
+
+
+@dataclass
+class JointBlock:
+    """A demonstration's part of the joint problem: ``RᵀR = [2M̃, J̃_Iᵀ]ᵀ[2M̃, J̃_Iᵀ]``.
+
+    ``M̃ = P_E M``, ``J̃_Iᵀ = P_E J_Iᵀ`` (``P_E``: projection off the equality rows); the
+    equality multipliers follow as ``κ = −(2 ZM θ + ZI λ_I)``.
+    """
+
+    R: Array  # (p + a_I, p + a_I)
+    ineq_rows: IntArray  # positions of the inequality rows among the active rows
+    eq_rows: IntArray
+    ZM: Array  # (a_E, p)
+    ZI: Array  # (a_E, a_I)
+
+
+def kkt_system(
+    problem: MotionProblem,
+    demo: Demonstration,
+    options: LearnOptions | None = None,
+    keep_matrices: bool = True,
+) -> DemoKKT:
+    """Φ, J, M, the active set and ``Q_d`` of one demonstration.
+
+    Args:
+        problem: the problem.
+        demo: the demonstration (checked against the problem).
+        options: learning settings (active set tolerance, projection).
+        keep_matrices: keep Φ, J, M and ``J_c`` in the result (memory ``O(N·(p + a))``).
+
+    Raises:
+        DemonstrationError: the demonstration does not fit the problem.
+    """
+    opt = options or LearnOptions()
+    x, prefix, env = demo.check(problem)
+    ev = problem.evaluate(x, env, env_checked=True, prefix=prefix)
+    M = ev.cost_gradient_matrix()
+    rows = ev.active_rows(opt.active_tol)
+    jc = rows.jacobian
+    proj = ConstraintProjector(jc, opt.rank_tol, opt.refine, opt.projection)
+    PM, Z = proj.apply(M)
+    R = qr_r(2.0 * PM)
+    Q = R.T @ R
+    gram = 4.0 * (M.T @ M)
+    violations = ev.violations()
+    joint = joint_block(jc, rows, M, opt) if opt.method == "joint" else None
+    return DemoKKT(
+        name=demo.name,
+        Q=Q,
+        gram=gram,
+        R=square_r(R, M.shape[1]),
+        Z=Z,
+        active=rows,
+        redundant=~proj.keep,
+        violations=violations,
+        bandwidth=proj.bandwidth,
+        phi=ev.values("cost") if keep_matrices else None,
+        jacobian=ev.jacobian("cost") if keep_matrices else None,
+        M=M if keep_matrices else None,
+        jc=jc if keep_matrices else None,
+        joint=joint,
+    )
+
+
+def qr_r(X: Array) -> Array:
+    """The ``R`` factor (``(min(r, q), q)``) of a QR factorisation of ``X`` ``(r, q)``."""
+    return np.asarray(sla.qr(X, mode="economic")[1]) if X.shape[0] else np.zeros((0, X.shape[1]))
+
+
+def square_r(R: Array, p: int) -> Array:
+    """Pad a QR ``R`` factor with fewer than ``p`` rows (short ``N``) to ``(p, p)``."""
+    if R.shape[0] == p:
+        return R
+    out = np.zeros((p, R.shape[1]))
+    out[: R.shape[0]] = R
+    return out
+
+
+def joint_block(jc: sp.csr_matrix, rows: ActiveSet, M: Array, opt: LearnOptions) -> JointBlock:
+    """Project off the equality rows and compress ``[2M̃, J̃_Iᵀ]`` to its R factor."""
+    eq = np.flatnonzero(~rows.inequality)
+    iq = np.flatnonzero(rows.inequality)
+    proj_e = ConstraintProjector(jc[eq], opt.rank_tol, opt.refine, opt.projection)
+    ji_t = np.asarray(jc[iq].T.toarray()) if iq.size else np.zeros((M.shape[0], 0))
+    X = np.hstack([2.0 * M, ji_t])
+    PX, Z = proj_e.apply(X)
+    R = qr_r(PX)
+    R = square_r(R, X.shape[1])
+    p = M.shape[1]
+    return JointBlock(R, iq, eq, Z[:, :p] / 2.0, Z[:, p:])

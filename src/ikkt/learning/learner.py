@@ -1,0 +1,169 @@
+"""Inverse KKT learning: cost parameters θ from demonstrations (paper §4): :func:`learn`.
+
+Per demonstration the KKT system gives ``Q_d`` (:mod:`ikkt.learning.kkt`); then
+``Q = Σ_d Q_d`` and θ solves ``min θᵀQθ`` over ``θ ≥ 0, Σθ = 1`` (default, convex), or the
+paper's ``‖θ‖² ≥ 1`` (non-convex, projected Newton), or, beyond the paper, the joint problem
+over ``(θ, λ)`` with ``λ_ineq ≥ 0`` (:mod:`ikkt.learning.qp`). Parameters the data cannot
+determine are named (:mod:`ikkt.learning.identifiability`).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..demos import Demonstration
+from ..errors import DemonstrationError, InvalidInputError, LearningError
+from ..problem import MotionProblem
+from .identifiability import excitation_analysis, identifiability_report
+from .kkt import DemoKKT, kkt_system, qr_r
+from .options import LearnOptions
+from .qp import simplex_qp, solve_joint, sphere_qp
+from .result import LearnResult, demo_result
+
+log = logging.getLogger(__name__)
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+
+def learn(
+    problem: MotionProblem,
+    demos: Sequence[Demonstration | str | Path] | Demonstration | str | Path,
+    options: LearnOptions | None = None,
+) -> LearnResult:
+    """Learn the cost parameters θ of ``problem`` from demonstrations (inverse KKT).
+
+    Args:
+        problem: the motion problem whose cost parameters are learned (``problem.parameters``).
+        demos: demonstrations (or paths of demonstration files), each with ``T``, ``n`` and
+            environment matching the problem.
+        options: settings (:class:`LearnOptions`).
+
+    Returns:
+        A :class:`LearnResult`: θ (``Σθ = 1``), multipliers and KKT residuals per
+        demonstration, and the identifiability report.
+
+    Raises:
+        LearningError: no demonstrations, no cost parameters, zero features (by default),
+            or no information at all (``Q = 0``: the constraints explain every cost gradient).
+        DemonstrationError: a demonstration that does not fit the problem (names it).
+        UnknownParameterError: ``options.exclude`` names an unknown parameter.
+    """
+    t0 = time.perf_counter()
+    opt = options or LearnOptions()
+    opt.validate(problem)
+    names = problem.parameters
+    p = len(names)
+    if p == 0:
+        raise LearningError(
+            "the problem has no cost parameters: add cost terms (problem.add_cost) to learn"
+        )
+    systems, R_all = _kkt_systems(problem, _demonstrations(demos), opt)
+    Q = sum((s.Q for s in systems), np.zeros((p, p)))
+    gram = sum((s.gram for s in systems), np.zeros((p, p)))
+
+    reasons, excitation = excitation_analysis(names, Q, gram, opt)
+    fit = [j for j in range(p) if names[j] not in reasons]
+    if not fit:
+        raise LearningError(
+            "no information about θ: Q = Σ_d Q_d is zero on every parameter, i.e. the active "
+            f"constraints explain every cost gradient at every demonstration ({reasons})"
+        )
+    fit_idx = np.array(fit, dtype=np.intp)
+    Rf = R_all[:, fit_idx]
+    th_f, lam_joint = _solve_qp(systems, Rf, Q[np.ix_(fit_idx, fit_idx)], fit_idx, opt)
+    theta = np.zeros(p)
+    theta[fit_idx] = np.maximum(th_f, 0.0)
+    theta /= theta.sum()
+
+    report = identifiability_report(names, Rf, [names[j] for j in fit], reasons, excitation, opt)
+
+    theta_before = np.zeros(p)
+    theta_before[fit_idx] = 1.0 / fit_idx.size
+    results = [
+        demo_result(problem, s, theta, theta_before, None if lam_joint is None else lam_joint[i])
+        for i, s in enumerate(systems)
+    ]
+    obj = float(np.sum((R_all @ theta) ** 2))
+    grad2 = float(theta @ gram @ theta)
+    return LearnResult(
+        parameters=names,
+        theta=dict(zip(names, map(float, theta), strict=True)),
+        theta_vector=theta,
+        method=opt.method,
+        objective=obj,
+        objective_relative=obj / grad2 if grad2 > 0 else float("nan"),
+        Q=Q,
+        identifiability=report,
+        demos=results,
+        options=opt,
+        problem=problem.describe(),
+        seconds=time.perf_counter() - t0,
+    )
+
+
+def _kkt_systems(
+    problem: MotionProblem, demos: list[Demonstration], opt: LearnOptions
+) -> tuple[list[DemoKKT], Array]:
+    """The KKT system of each demonstration and the R factor of all their stacked R's."""
+    systems: list[DemoKKT] = []
+    R_all = np.zeros((0, len(problem.parameters)))
+    for d in demos:
+        sysd = kkt_system(problem, d, opt, keep_matrices=False)
+        systems.append(sysd)
+        R_all = qr_r(np.vstack([R_all, sysd.R]))
+        log.debug("demo %s: %d active rows", d.name, sysd.active.size)
+    return systems, R_all
+
+
+def _demonstrations(
+    demos: Sequence[Demonstration | str | Path] | Demonstration | str | Path,
+) -> list[Demonstration]:
+    """The demonstrations as objects (files loaded), or a named error."""
+    if demos is None:
+        raise LearningError("no demonstrations given (demos is None)")
+    if isinstance(demos, (str, Path, Demonstration)):
+        demos = [demos]
+    try:
+        items = list(demos)
+    except TypeError:
+        raise InvalidInputError(
+            f"demos must be a list of Demonstration objects or file paths, got "
+            f"{type(demos).__name__}"
+        ) from None
+    out = []
+    for i, d in enumerate(items):
+        if isinstance(d, Demonstration):
+            out.append(d)
+        elif isinstance(d, (str, Path)):
+            out.append(Demonstration.load(d))
+        else:
+            raise DemonstrationError(
+                f"demos[{i}]: expected a Demonstration or a file path, got {type(d).__name__}"
+            )
+    if not out:
+        raise LearningError("no demonstrations given")
+    return out
+
+
+def _solve_qp(
+    systems: list[DemoKKT], Rf: Array, Qf: Array, fit_idx: IntArray, opt: LearnOptions
+) -> tuple[Array, list[Array] | None]:
+    """θ over the fitted parameters (and, for ``"joint"``, the inequality multipliers)."""
+    if opt.method == "joint":
+        th_f, lam_joint = solve_joint(systems, fit_idx)
+        return th_f, lam_joint
+    Rq = Rf
+    if opt.ridge > 0:
+        rho = opt.ridge * float(np.trace(Qf)) / fit_idx.size
+        Rq = np.vstack([Rf, np.sqrt(rho) * np.eye(fit_idx.size)])
+    th_f = simplex_qp(Rq)
+    if opt.method == "sphere":
+        th_s = sphere_qp(Qf, [th_f], max_iterations=opt.newton_max_iterations, tol=opt.newton_tol)
+        th_f = th_s / th_s.sum() if th_s.sum() > 0 else th_f
+    return th_f, None

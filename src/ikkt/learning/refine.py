@@ -1,0 +1,253 @@
+"""Refining θ by matching optimal motions to demonstrations (beyond the paper).
+
+Inverse KKT (:func:`ikkt.learn`) is exact on optimal demonstrations and fast, but with
+noisy demonstrations the KKT residual is dominated by the noise (an acceleration cost's
+gradient is a fourth difference of ``x`` divided by ``τ⁴``), which biases θ. The remedy here is
+the maximum-likelihood estimate under Gaussian noise on ``x``: minimise
+``Σ_d ‖x*_d(θ) − x̂_d‖²`` over θ (log-parametrised, so θ > 0, normalised to Σ = 1), starting
+from the inverse KKT estimate, by Levenberg–Marquardt with exact trajectory sensitivities
+``∂x*/∂θ`` from the KKT conditions at each optimum (:func:`trajectory_sensitivity`). It costs
+one forward solve and one banded sensitivity solve per demonstration and iteration: use it
+when the demonstrations are noisy and the forward solves are affordable.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..demos import Demonstration
+from ..errors import InvalidInputError, LearningError
+from ..problem import MotionProblem
+from ..solve import OptimizerOptions, Solution, optimize
+from .sensitivity import trajectory_sensitivity
+
+log = logging.getLogger(__name__)
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class RefineOptions:
+    """Settings of :func:`refine_theta`.
+
+    Attributes:
+        max_iterations: Levenberg–Marquardt iterations (each: one forward solve and one
+            sensitivity solve per demonstration).
+        tol: stop when no log-parameter changes by more than this.
+        damping_init: initial Levenberg–Marquardt damping (relative to diag(SᵀS)).
+        active_tol: inequality rows with ``g ≥ −active_tol`` are held fixed in the sensitivity.
+        fd_step: finite-difference step [rad] of the Lagrangian Hessian.
+        floor: smallest θ_j / max θ at the start (parameters must be > 0 in log coordinates).
+        max_step: largest change of any log-parameter per iteration (a trust region).
+        forward: forward solver settings.
+    """
+
+    max_iterations: int = 30
+    tol: float = 1e-6
+    damping_init: float = 1e-3
+    active_tol: float = 1e-7
+    fd_step: float = 1e-6
+    floor: float = 1e-3
+    max_step: float = 1.0
+    forward: OptimizerOptions = field(
+        default_factory=lambda: OptimizerOptions.with_tolerances(violation=1e-9, stationarity=1e-9)
+    )
+
+    def __post_init__(self) -> None:
+        for name in ("max_iterations",):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise InvalidInputError(f"RefineOptions.{name} must be an integer ≥ 1, got {v!r}")
+        for name in ("tol", "damping_init", "active_tol", "fd_step", "floor", "max_step"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0 or v == np.inf:
+                raise InvalidInputError(f"RefineOptions.{name} must be finite and > 0, got {v!r}")
+        if not isinstance(self.forward, OptimizerOptions):
+            raise InvalidInputError(
+                f"RefineOptions.forward must be OptimizerOptions, got {type(self.forward).__name__}"
+            )
+
+
+@dataclass
+class RefineResult:
+    """Result of :func:`refine_theta`.
+
+    Attributes:
+        theta: θ by name, ``Σθ = 1``.
+        free: the parameters that were fitted (the others are held at their start value).
+        rms: root mean square of ``x*(θ) − x̂`` over all demonstrations and joints [rad].
+        rms_start: the same at the start.
+        iterations: iterations taken.
+        converged: the step tolerance was reached.
+        seconds: wall time.
+    """
+
+    theta: dict[str, float]
+    free: tuple[str, ...]
+    rms: float
+    rms_start: float
+    iterations: int
+    converged: bool
+    seconds: float
+
+
+def refine_theta(
+    problem: MotionProblem,
+    demos: Sequence[Demonstration],
+    theta0: Mapping[str, float],
+    free: Sequence[str] | None = None,
+    options: RefineOptions | None = None,
+) -> RefineResult:
+    """θ whose optimal motions match the demonstrations best (trajectory matching).
+
+    Minimises ``Σ_d ‖x*(θ, ŷ_d) − x̂_d‖²`` over the ``free`` parameters by Levenberg–Marquardt
+    in ``log θ`` (which keeps θ > 0; the overall scale, which does not change ``x*``, is fixed
+    by damping and the final normalisation). Sensitivities come from
+    :func:`trajectory_sensitivity`. Under i.i.d. Gaussian noise on the joint values this is the
+    maximum-likelihood estimate; it needs a start in the right basin, e.g. inverse KKT's θ.
+
+    Args:
+        problem: the problem.
+        demos: the demonstrations.
+        theta0: the start (every parameter; free ones are floored at ``floor · max θ``).
+        free: parameters to fit (default: all); the others are held at ``theta0``.
+        options: settings.
+
+    Raises:
+        LearningError: a forward solve does not converge.
+        InvalidInputError: a demonstration starts elsewhere than the problem's prefix, or
+            ``free`` names an unknown parameter.
+    """
+    t0 = time.perf_counter()
+    opt = options or RefineOptions()
+    m = _Matcher(problem, demos, theta0, free, opt)
+    sols = m.solve_all(m.z, None)
+    r = m.residual(sols)
+    rms_start = float(np.sqrt(np.mean(r * r)))
+    mu = opt.damping_init
+    converged = False
+    it = 0
+    for it in range(1, opt.max_iterations + 1):
+        step = m.lm_step(sols, r, mu)
+        dz = step.dz
+        if step.accepted:
+            m.z, sols, r = m.z + dz, step.sols, step.r
+        mu = step.mu
+        log.debug("refine %d: rms %.3e, max |dlog θ| %.2e", it, np.sqrt(np.mean(r * r)), dz.max())
+        if not step.accepted or float(np.max(np.abs(dz))) < opt.tol:
+            converged = True
+            break
+    t = m.theta_of(m.z)
+    t /= t.sum()
+    return RefineResult(
+        theta=dict(zip(problem.parameters, map(float, t), strict=True)),
+        free=m.free,
+        rms=float(np.sqrt(np.mean(r * r))),
+        rms_start=rms_start,
+        iterations=it,
+        converged=converged,
+        seconds=time.perf_counter() - t0,
+    )
+
+
+@dataclass
+class _Step:
+    """The outcome of one Levenberg–Marquardt iteration of :class:`_Matcher`."""
+
+    accepted: bool
+    dz: Array
+    mu: float
+    sols: list[Solution]
+    r: Array
+
+
+class _Matcher:
+    """Trajectory matching in ``z = log θ_free``: forward solves, residuals, LM steps."""
+
+    def __init__(
+        self,
+        problem: MotionProblem,
+        demos: Sequence[Demonstration],
+        theta0: Mapping[str, float],
+        free: Sequence[str] | None,
+        opt: RefineOptions,
+    ) -> None:
+        names = problem.parameters
+        self.problem, self.demos, self.opt = problem, list(demos), opt
+        self.free = tuple(names if free is None else free)
+        unknown = [f for f in self.free if f not in names]
+        if unknown:
+            raise InvalidInputError(
+                f"refine_theta: free names unknown parameter(s) {unknown}; the problem's "
+                f"parameters are {list(names)}"
+            )
+        self.fi = [names.index(f) for f in self.free]
+        th = problem.theta_vector(theta0).astype(float)
+        th /= th.max()
+        th[self.fi] = np.maximum(th[self.fi], opt.floor)
+        self.th = th
+        self.z = np.log(th[self.fi])
+        self.x_hat = np.concatenate([d.x.ravel() for d in self.demos])
+        self.checked = [d.check(problem) for d in self.demos]
+        for d, (_, prefix, _) in zip(self.demos, self.checked, strict=True):
+            if not np.allclose(prefix, problem.prefix, rtol=0.0, atol=1e-12):
+                raise InvalidInputError(
+                    f"refine_theta: demonstration {d.name!r} starts elsewhere than the problem's "
+                    "prefix; build the problem with that start (MotionProblem(..., prefix=...))"
+                )
+
+    def theta_of(self, z: Array) -> Array:
+        t = self.th.copy()
+        t[self.fi] = np.exp(z)
+        return t
+
+    def solve_all(self, z: Array, warm: Sequence[Solution] | None) -> list[Solution]:
+        """Forward solves for every demonstration's scene (warm-started from ``warm``)."""
+        out = []
+        tv = self.theta_of(z)
+        for i, (d, (x, _, env)) in enumerate(zip(self.demos, self.checked, strict=True)):
+            init = x if warm is None else warm[i].x
+            mult = None if warm is None else warm[i].multipliers
+            sol = optimize(
+                self.problem, tv, env, init=init, options=self.opt.forward, multipliers=mult
+            )
+            if not sol.converged:
+                raise LearningError(f"refine: forward solve for {d.name!r} failed: {sol.reason}")
+            out.append(sol)
+        return out
+
+    def residual(self, sols: Sequence[Solution]) -> Array:
+        return np.concatenate([s.x.ravel() for s in sols]) - self.x_hat
+
+    def lm_step(self, sols: list[Solution], r: Array, mu: float) -> _Step:
+        """One Levenberg–Marquardt iteration: raise ``mu`` until the residual decreases."""
+        blocks = []
+        for s, (_, _, env) in zip(sols, self.checked, strict=True):
+            S = trajectory_sensitivity(self.problem, s, env, self.opt.active_tol, self.opt.fd_step)
+            blocks.append(S[:, self.fi] * np.exp(self.z)[None, :])  # d x / d log θ
+        Sz = np.vstack(blocks)
+        g = Sz.T @ r
+        H = Sz.T @ Sz
+        f0 = float(r @ r)
+        dz = np.zeros_like(self.z)
+        while mu <= 1e8:
+            # pinv: the overall scale of θ does not change x*, a null direction of H
+            dz = -np.linalg.pinv(H + mu * np.diag(np.diag(H)), rcond=1e-10, hermitian=True) @ g
+            big = float(np.max(np.abs(dz), initial=0.0))
+            if big > self.opt.max_step:
+                dz *= self.opt.max_step / big
+            try:
+                trial = self.solve_all(self.z + dz, sols)
+            except LearningError:
+                mu *= 10.0
+                continue
+            r_t = self.residual(trial)
+            if float(r_t @ r_t) < f0:
+                return _Step(True, dz, max(mu / 3.0, 1e-12), trial, r_t)
+            mu *= 10.0
+        return _Step(False, dz, mu, sols, r)

@@ -1,0 +1,205 @@
+"""What :func:`ikkt.learn` returns: θ, per-demonstration fit and multipliers, reports."""
+
+from __future__ import annotations
+
+import datetime as _dt
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..files import to_jsonable
+from ..problem import MotionProblem
+from .identifiability import IdentifiabilityReport
+from .kkt import DemoKKT
+from .model_io import LearnedModel, package_version
+from .options import LearnOptions
+
+Array = NDArray[np.float64]
+
+
+@dataclass
+class DemoResult:
+    """Per-demonstration outcome of :func:`learn`.
+
+    KKT residuals are ``‖∇f + J_cᵀλ‖₂`` at the demonstration with the multipliers that fit
+    best for that θ (``"after"``: the learned θ and the method's multipliers; ``"before"``: the
+    uniform θ over the fitted parameters, closed-form multipliers), both with ``Σθ = 1``; the
+    relative versions divide by ``‖∇f‖₂``.
+
+    Attributes:
+        name: the demonstration's name.
+        multipliers: per constraint term, ``(nt, dim)`` multipliers at the learned θ (0 on
+            inactive and redundant rows).
+        active: per constraint term, ``(nt, dim)`` True on active rows.
+        n_active: number of active rows.
+        n_redundant: active rows dropped as redundant.
+        kkt_before, kkt_after: absolute residuals.
+        kkt_relative_before, kkt_relative_after: relative residuals.
+        negative_multipliers: active inequality rows with ``λ < 0`` at the learned θ (the
+            closed form does not enforce the sign; ``method="joint"`` does).
+        min_inequality_multiplier: the smallest inequality multiplier (0 with none).
+        max_violation: largest constraint violation at the demonstration.
+        bandwidth: half-bandwidth (rows) of ``J_c J_cᵀ``.
+    """
+
+    name: str
+    multipliers: dict[str, Array]
+    active: dict[str, NDArray[np.bool_]]
+    n_active: int
+    n_redundant: int
+    kkt_before: float
+    kkt_after: float
+    kkt_relative_before: float
+    kkt_relative_after: float
+    negative_multipliers: int
+    min_inequality_multiplier: float
+    max_violation: float
+    bandwidth: int
+
+
+@dataclass
+class LearnResult:
+    """Result of :func:`learn`.
+
+    Attributes:
+        parameters: parameter names (θ order = ``problem.parameters``).
+        theta: learned θ by name, ``Σθ = 1`` (0 for left-out parameters).
+        theta_vector: ``(p,)`` the same.
+        method: the QP variant used.
+        objective: ``θᵀQθ`` at the result.
+        objective_relative: ``θᵀQθ / θᵀ(Σ_d 4M_dᵀM_d)θ``: the fraction of the squared cost
+            gradient the constraints cannot explain (0 for exactly optimal demonstrations).
+        Q: ``(p, p)`` ``Σ_d Q_d``.
+        identifiability: the identifiability report.
+        demos: per demonstration.
+        options: the settings used.
+        problem: the problem's description (``problem.describe()``).
+        seconds: wall time.
+    """
+
+    parameters: tuple[str, ...]
+    theta: dict[str, float]
+    theta_vector: Array
+    method: str
+    objective: float
+    objective_relative: float
+    Q: Array
+    identifiability: IdentifiabilityReport
+    demos: list[DemoResult]
+    options: LearnOptions
+    problem: dict[str, Any]
+    seconds: float
+
+    @property
+    def identifiable(self) -> dict[str, bool]:
+        """Per parameter, whether its value is learned."""
+        return dict(self.identifiability.identifiable)
+
+    @property
+    def unidentifiable(self) -> list[str]:
+        """Parameters the data cannot determine (never read their θ as learned)."""
+        return self.identifiability.unidentifiable
+
+    def theta_identifiable(self) -> dict[str, float]:
+        """θ of the identifiable parameters only, renormalised to sum 1."""
+        names = [p for p in self.parameters if self.identifiability.identifiable[p]]
+        total = sum(self.theta[p] for p in names)
+        return {p: (self.theta[p] / total if total > 0 else 0.0) for p in names}
+
+    def model(self, name: str | None = None) -> LearnedModel:
+        """A :class:`LearnedModel` to save and to use with :func:`ikkt.optimize`."""
+        return LearnedModel(
+            parameters=self.parameters,
+            theta=dict(self.theta),
+            identifiable=self.identifiable,
+            problem=self.problem,
+            provenance={
+                "ikkt_version": package_version(),
+                "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+                "name": name or str(self.problem.get("name", "model")),
+                "method": self.method,
+                "demonstrations": [d.name for d in self.demos],
+                "options": to_jsonable(asdict(self.options)),
+                "objective_relative": self.objective_relative,
+                "unidentifiable": self.unidentifiable,
+            },
+        )
+
+    def summary(self) -> str:
+        """Human-readable lines: θ with identifiability, fit quality per demonstration."""
+        lines = [
+            f"learned θ ({self.method}, {len(self.demos)} demonstrations, {self.seconds:.3f} s); "
+            f"unexplained gradient fraction {self.objective_relative:.2e}"
+        ]
+        for p in self.parameters:
+            tag = "" if self.identifiability.identifiable[p] else "  (NOT identifiable)"
+            lines.append(f"  {p:>20s} = {self.theta[p]:.6g}{tag}")
+        for d in self.demos:
+            lines.append(
+                f"  demo {d.name}: KKT residual {d.kkt_relative_before:.2e} -> "
+                f"{d.kkt_relative_after:.2e} (relative), {d.n_active} active rows"
+                + (f", {d.negative_multipliers} negative λ" if d.negative_multipliers else "")
+            )
+        return "\n".join(lines)
+
+
+def _sqrt_pos(v: float) -> float:
+    """``√v`` for ``v > 0``, else 0 (round-off can make a squared norm slightly negative)."""
+    return float(np.sqrt(v)) if v > 0 else 0.0
+
+
+def demo_result(
+    problem: MotionProblem,
+    s: DemoKKT,
+    theta: Array,
+    theta_before: Array,
+    lam_ineq: Array | None,
+) -> DemoResult:
+    """Multipliers and KKT residuals of one demonstration at the learned θ."""
+    rows = s.active
+    if lam_ineq is None:
+        lam = -2.0 * (s.Z @ theta)
+        after2 = float(np.sum((s.R @ theta) ** 2))
+    else:
+        jb = s.joint
+        assert jb is not None
+        lam = np.zeros(rows.size)
+        lam[jb.ineq_rows] = lam_ineq
+        lam[jb.eq_rows] = -(2.0 * jb.ZM @ theta + jb.ZI @ lam_ineq)
+        z = np.concatenate([theta, lam_ineq])
+        after2 = float(np.sum((jb.R @ z) ** 2))
+    before2 = float(np.sum((s.R @ theta_before) ** 2))
+    g_after = _sqrt_pos(float(theta @ s.gram @ theta))
+    g_before = _sqrt_pos(float(theta_before @ s.gram @ theta_before))
+    mult: dict[str, Array] = {}
+    active: dict[str, NDArray[np.bool_]] = {}
+    for i, t in enumerate(problem.terms):
+        if t.kind == "cost":
+            continue
+        shape = (t.times.size, t.feature.dim)
+        mult[t.name] = np.zeros(shape)
+        active[t.name] = np.zeros(shape, dtype=bool)
+        sel = rows.term == i
+        mult[t.name][rows.step[sel], rows.row[sel]] = lam[sel]
+        active[t.name][rows.step[sel], rows.row[sel]] = True
+    lam_i = lam[rows.inequality]
+    neg_tol = 1e-8 * max(float(np.max(np.abs(lam), initial=0.0)), 1e-300)
+    after = _sqrt_pos(after2)
+    before = _sqrt_pos(before2)
+    return DemoResult(
+        name=s.name,
+        multipliers=mult,
+        active=active,
+        n_active=rows.size,
+        n_redundant=int(s.redundant.sum()),
+        kkt_before=before,
+        kkt_after=after,
+        kkt_relative_before=before / g_before if g_before > 0 else float("nan"),
+        kkt_relative_after=after / g_after if g_after > 0 else float("nan"),
+        negative_multipliers=int(np.sum(lam_i < -neg_tol)),
+        min_inequality_multiplier=float(np.min(lam_i, initial=0.0)),
+        max_violation=max(s.violations.values(), default=0.0),
+        bandwidth=s.bandwidth,
+    )

@@ -1,0 +1,1 @@
+"""Linear algebra on the problem's structure: block-banded Jacobians and banded Cholesky."""

@@ -1,0 +1,21 @@
+"""The forward problem: Augmented Lagrangian + damped Gauss–Newton on the banded system.
+
+``augmented_lagrangian`` holds :func:`optimize` (the outer loop), ``gauss_newton`` the inner
+loop (step, line search, the state they share), ``options`` the grouped settings and
+``solution`` the result.
+"""
+
+from .augmented_lagrangian import optimize, optimize_multistart
+from .options import Damping, LineSearch, OptimizerOptions, Penalty, Termination
+from .solution import Solution
+
+__all__ = [
+    "Damping",
+    "LineSearch",
+    "OptimizerOptions",
+    "Penalty",
+    "Solution",
+    "Termination",
+    "optimize",
+    "optimize_multistart",
+]

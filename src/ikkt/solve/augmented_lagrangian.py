@@ -1,0 +1,200 @@
+"""Augmented Lagrangian outer loop: the forward problem's solver (:func:`optimize`).
+
+Each outer iteration minimises the inner objective ``F`` (:mod:`ikkt.solve.gauss_newton`) at
+fixed multipliers and penalties, then updates ``λ ← max(λ + 2μg, 0)``, ``κ ← κ + 2νh`` and
+raises the penalties when the violation did not shrink enough. At the new multipliers the
+gradient of the Lagrangian ``∇f + J_gᵀλ + J_hᵀκ`` equals ``∇F``, so the inner tolerance is the
+KKT tolerance. The solver stops when feasible and stationary, when stationarity stalls while
+feasible, when the penalties reach their cap while infeasible, or at the iteration limits; the
+:class:`~ikkt.solve.solution.Solution` says which.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..errors import InvalidInputError
+from ..evaluation import Evaluation
+from ..problem import MotionProblem
+from .gauss_newton import SolverState, initial_multipliers, inner_solve
+from .options import OptimizerOptions
+from .solution import Solution, make_solution
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class _Progress:
+    """What the termination test remembers between outer iterations."""
+
+    prev_violation: float
+    feasible_kkt: list[float]
+
+
+def optimize(
+    problem: MotionProblem,
+    theta: ArrayLike | Mapping[str, float] | None = None,
+    y: Mapping[str, ArrayLike] | None = None,
+    init: ArrayLike | None = None,
+    options: OptimizerOptions | None = None,
+    multipliers: Mapping[str, ArrayLike] | None = None,
+) -> Solution:
+    """Solve the constrained trajectory optimization problem.
+
+    Args:
+        problem: the problem.
+        theta: cost parameters (mapping by name, or ``(p,)`` in ``problem.parameters`` order);
+            default all ones.
+        y: environment values by name.
+        init: ``(T, n)`` initial trajectory (warm start); default ``x0`` repeated.
+        options: solver settings (:class:`~ikkt.solve.options.OptimizerOptions`).
+        multipliers: initial multipliers by constraint term name (e.g. a previous
+            ``Solution.multipliers``, to warm-start both primal and dual); default zeros.
+
+    Returns:
+        A :class:`Solution`. An infeasible or unconverged problem is reported with
+        ``converged=False`` and a reason, not an exception.
+
+    Raises:
+        InvalidInputError, UnknownParameterError, MissingEnvironmentError: bad inputs.
+    """
+    t_start = time.perf_counter()
+    opt = options or OptimizerOptions()
+    if not isinstance(opt, OptimizerOptions):
+        raise InvalidInputError(f"options must be OptimizerOptions, got {type(opt).__name__}")
+    theta_vec = problem.theta_vector(theta)
+    env = problem.check_env(y)
+    x = problem.initial_trajectory() if init is None else problem.check_trajectory(init, "init")
+    lam, kap = initial_multipliers(problem, multipliers)
+    state = SolverState(
+        problem=problem,
+        env=env,
+        options=opt,
+        theta=theta_vec,
+        cost_weights=problem.cost_weights(theta_vec),
+        lam=lam,
+        kap=kap,
+        mu=opt.penalty.init,
+        nu=opt.penalty.init,
+        damping=opt.damping.init,
+    )
+    ev = state.evaluate(x)
+    progress = _Progress(prev_violation=ev.max_violation(), feasible_kkt=[])
+    converged, reason, outer = False, "outer iteration limit reached", 0
+    for outer in range(1, opt.termination.max_outer + 1):
+        # inexact inner solves while far from feasible (tightened as the violation shrinks)
+        term = opt.termination
+        inner_tol = max(term.tol_stationarity, min(term.inner_tol_max, progress.prev_violation))
+        ev = inner_solve(state, ev, inner_tol)
+        viol = ev.max_violation()
+        _update_multipliers(state, ev)
+        kkt_rel = ev.stationarity(state.theta, state.multipliers).relative
+        _record(state, ev, outer, viol, kkt_rel)
+        done = _termination(state, progress, viol, kkt_rel)
+        if done is not None:
+            converged, reason = done
+            break
+        progress.prev_violation = viol
+    return make_solution(state, ev, outer, converged, reason, time.perf_counter() - t_start)
+
+
+def _update_multipliers(state: SolverState, ev: Evaluation) -> None:
+    """``λ ← max(λ + 2μg, 0)``, ``κ ← κ + 2νh``."""
+    for te in ev.of_kind("ineq"):
+        name = te.term.name
+        state.lam[name] = np.maximum(state.lam[name] + 2 * state.mu * te.value, 0.0)
+    for te in ev.of_kind("eq"):
+        name = te.term.name
+        state.kap[name] = state.kap[name] + 2 * state.nu * te.value
+
+
+def _record(state: SolverState, ev: Evaluation, outer: int, viol: float, kkt_rel: float) -> None:
+    state.history.append(
+        {
+            "outer": outer,
+            "iterations": state.iterations,
+            "violation": viol,
+            "kkt_rel": kkt_rel,
+            "penalty": state.mu,
+            "cost": ev.cost(state.theta),
+        }
+    )
+    log.debug(
+        "outer %d: viol %.3e kkt %.3e mu %.1e iters %d",
+        outer,
+        viol,
+        kkt_rel,
+        state.mu,
+        state.iterations,
+    )
+
+
+def _termination(
+    state: SolverState, progress: _Progress, viol: float, kkt_rel: float
+) -> tuple[bool, str] | None:
+    """``(converged, reason)`` when the solver should stop, else ``None`` (after raising the
+    penalties when the violation did not shrink enough)."""
+    term, pen = state.options.termination, state.options.penalty
+    feasible = viol <= term.tol_violation
+    if feasible and kkt_rel <= term.tol_stationarity:
+        return True, "feasible and stationary"
+    if feasible:
+        progress.feasible_kkt.append(kkt_rel)
+        recent = progress.feasible_kkt[-term.stall_outer :]
+        before = progress.feasible_kkt[: -term.stall_outer]
+        if before and min(recent) >= min(before):
+            best = min(progress.feasible_kkt)
+            if best <= term.acceptable_stationarity:
+                return True, (
+                    f"feasible; stationarity {best:.1e} stalled at the floating-point "
+                    "limit (below acceptable_stationarity)"
+                )
+            return False, (
+                f"stalled: KKT residual stays at {kkt_rel:.2e}; loosen "
+                "tol_stationarity or rescale the problem"
+            )
+    if not state.iterations_left():
+        return False, "iteration limit reached"
+    if not feasible and viol > pen.shrink_ratio * progress.prev_violation:
+        if state.mu >= pen.max:
+            return False, "infeasible"
+        state.mu = min(state.mu * pen.growth, pen.max)
+        state.nu = min(state.nu * pen.growth, pen.max)
+    return None
+
+
+def optimize_multistart(
+    problem: MotionProblem,
+    theta: ArrayLike | Mapping[str, float] | None,
+    y: Mapping[str, ArrayLike] | None,
+    inits: Sequence[ArrayLike | None],
+    options: OptimizerOptions | None = None,
+    max_violation: float | None = None,
+) -> Solution:
+    """The lowest-cost solution over several starts (a problem with several local minima).
+
+    Solutions that converged (and, if given, violate no constraint by more than
+    ``max_violation``) are preferred; if none did, the lowest-cost run is returned as it is.
+    Fixed starts make the result a function of ``theta`` and ``y`` only, the same for
+    generating demonstrations and for reproducing them.
+
+    Args:
+        problem, theta, y, options: as for :func:`optimize`.
+        inits: initial trajectories; ``None`` is the default start (``x0`` repeated).
+        max_violation: extra acceptance bound on :attr:`Solution.max_violation`.
+    """
+    if not inits:
+        raise InvalidInputError("optimize_multistart needs at least one start")
+    runs = [optimize(problem, theta, y, init=init, options=options) for init in inits]
+    good = [
+        r
+        for r in runs
+        if r.converged and (max_violation is None or r.max_violation <= max_violation)
+    ]
+    return min(good or runs, key=lambda r: r.cost)

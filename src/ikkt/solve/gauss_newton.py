@@ -1,0 +1,258 @@
+"""The inner loop: damped Gauss–Newton with a backtracking line search on the banded system.
+
+For fixed multipliers ``λ`` (inequalities), ``κ`` (equalities) and penalties ``μ``, ``ν`` the
+inner objective (Powell–Hestenes–Rockafellar form, C¹ in ``x``) is the sum of squares::
+
+    F(x) = Σ w φ² + Σ_ineq μ·max(0, g + λ/(2μ))² + Σ_eq ν·(h + κ/(2ν))²  (+ const)
+
+(:class:`Merit`). Each step solves ``(H + δ·mean(diag H)·I) Δx = −∇F`` with the banded Cholesky
+factor of the Gauss–Newton matrix ``H = 2 Σ Jᵀ W J`` (:func:`damped_direction`), then
+backtracks (:func:`line_search`); the damping ``δ`` adapts to the accepted step length.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..checks import as_float_array
+from ..errors import InvalidInputError
+from ..evaluation import Evaluation
+from ..linalg.banded import NotPositiveDefiniteError, cholesky_banded_lower, solve_banded_cholesky
+from ..problem import MotionProblem
+from .options import OptimizerOptions
+
+log = logging.getLogger(__name__)
+Array = NDArray[np.float64]
+
+
+@dataclass
+class SolverState:
+    """What the inner and outer loops share and update.
+
+    Attributes:
+        problem: the problem.
+        env: the checked environment values.
+        options: the settings.
+        theta: ``(p,)`` cost parameters.
+        cost_weights: per cost term, ``(nt, dim)`` row weights ``w = Aθ``.
+        lam: per inequality term, ``(nt, dim)`` multipliers (≥ 0).
+        kap: per equality term, ``(nt, dim)`` multipliers.
+        mu: inequality penalty.
+        nu: equality penalty.
+        damping: current relative Levenberg–Marquardt damping.
+        iterations: Gauss–Newton steps (linear solves) taken so far.
+    """
+
+    problem: MotionProblem
+    env: dict[str, Array]
+    options: OptimizerOptions
+    theta: Array
+    cost_weights: list[Array]
+    lam: dict[str, Array]
+    kap: dict[str, Array]
+    mu: float
+    nu: float
+    damping: float
+    iterations: int = 0
+    history: list[dict[str, float]] = field(default_factory=list)
+
+    @property
+    def multipliers(self) -> dict[str, Array]:
+        """All constraint multipliers by term name."""
+        return {**self.kap, **self.lam}
+
+    def evaluate(self, x: Array) -> Evaluation:
+        """The problem evaluated at ``x`` in the state's environment."""
+        return self.problem.evaluate(x, self.env, env_checked=True)
+
+    def iterations_left(self) -> bool:
+        """False once ``max_iterations`` Gauss–Newton steps were taken."""
+        return self.iterations < self.options.termination.max_iterations
+
+
+class Merit:
+    """The inner objective ``F`` at one evaluation: residuals, weights and value.
+
+    Args:
+        ev: the evaluation.
+        state: supplies the cost weights, multipliers and penalties.
+    """
+
+    def __init__(self, ev: Evaluation, state: SolverState) -> None:
+        self.ev = ev
+        res: list[Array] = []
+        wts: list[Array] = []
+        weights = iter(state.cost_weights)
+        F = 0.0
+        for te in ev.terms:
+            t = te.term
+            if t.kind == "cost":
+                r = te.value
+                w = next(weights)
+            elif t.kind == "ineq":
+                r = np.maximum(te.value + state.lam[t.name] / (2 * state.mu), 0.0)
+                w = np.where(r > 0, state.mu, 0.0)
+            else:
+                r = te.value + state.kap[t.name] / (2 * state.nu)
+                w = np.full_like(r, state.nu)
+            res.append(r)
+            wts.append(w)
+            F += float(np.sum(w * r * r))
+        self.res = res
+        self.wts = wts
+        self.F = F
+
+    def gradient(self) -> tuple[Array, float]:
+        """``∇F`` over the free variables and the largest per-term gradient ``‖·‖∞``."""
+        pb = self.ev.problem
+        size, first = pb.extended_size, pb.first_free
+        g = np.zeros(size)
+        largest = 0.0
+        for te, r, w in zip(self.ev.terms, self.res, self.wts, strict=True):
+            gt = te.blocks.rmatvec(2.0 * w * r, size)
+            largest = max(largest, float(np.max(np.abs(gt[first:]), initial=0.0)))
+            g += gt
+        return g[first:], largest
+
+    def gauss_newton_matrix(self) -> Array:
+        """``2 Σ Jᵀ W J`` in lower banded storage ``(b + 1, N)``."""
+        return self.ev.gauss_newton_matrix([2.0 * w for w in self.wts])
+
+
+def damped_direction(state: SolverState, ab: Array, grad: Array) -> Array | None:
+    """``−(H + δ·mean(diag H)·I)⁻¹ ∇F``, raising ``δ`` until ``H + δ…`` factorises.
+
+    Returns ``None`` when the damping reached its maximum without a factorisation.
+    """
+    d = state.options.damping
+    diag_mean = float(np.mean(ab[0])) if ab.shape[1] else 1.0
+    while True:
+        abd = ab.copy()
+        abd[0] += state.damping * max(diag_mean, 1e-12) + 1e-14
+        try:
+            fac = cholesky_banded_lower(abd)
+        except NotPositiveDefiniteError:
+            state.damping = min(state.damping * 100, d.max)
+            if state.damping >= d.max:
+                return None
+            continue
+        return -solve_banded_cholesky(fac, grad)
+
+
+def line_search(
+    state: SolverState, merit: Merit, dx: Array, grad: Array, gnorm: float
+) -> tuple[Merit, float] | None:
+    """Backtracking Armijo search along ``dx``, then parabolic extrapolation after full steps.
+
+    Returns the accepted point and its step length, or ``None`` when no halving was accepted.
+    """
+    ls = state.options.line_search
+    T, n = state.problem.T, state.problem.n
+    slope = float(grad @ dx)
+    alpha = 1.0
+    for _ in range(ls.max_backtracks):
+        trial = Merit(state.evaluate(merit.ev.x + alpha * dx.reshape(T, n)), state)
+        if trial.F <= merit.F + ls.armijo * alpha * slope:
+            break
+        if alpha == 1.0 and -slope <= 1e-12 * max(abs(merit.F), 1e-300):
+            # predicted decrease below the precision of F: judge by the gradient
+            g_try, _ = trial.gradient()
+            if np.max(np.abs(g_try), initial=0.0) < gnorm:
+                break
+        alpha *= 0.5
+    else:
+        return None
+    if alpha == 1.0 and ls.max_extrapolation > 1.0:
+        # Gauss–Newton ignores the multiplier-weighted constraint curvature; where that makes it
+        # overestimate the curvature, full steps shrink geometrically along one direction. The
+        # parabola through F(0), F'(0), F(1) then has its minimum beyond 1: try it (one
+        # evaluation) and keep it if it is better.
+        curv = trial.F - merit.F - slope
+        if curv > 0:
+            a_star = min(-slope / (2.0 * curv), ls.max_extrapolation)
+            if a_star > 1.5:
+                ext = Merit(state.evaluate(merit.ev.x + a_star * dx.reshape(T, n)), state)
+                if ext.F < trial.F:
+                    return ext, a_star
+    return trial, alpha
+
+
+def gauss_newton_step(
+    state: SolverState, merit: Merit, grad: Array, gnorm: float
+) -> tuple[Merit, float] | None:
+    """One accepted damped Gauss–Newton step from ``merit``, or ``None`` when none is found.
+
+    A failed line search raises the damping (×10) and tries again; an accepted step lowers
+    it (÷3) after a full step and raises it (×3) after a shortened one.
+    """
+    d = state.options.damping
+    ab = merit.gauss_newton_matrix()
+    while True:
+        dx = damped_direction(state, ab, grad)
+        if dx is None:
+            return None
+        state.iterations += 1
+        accepted = line_search(state, merit, dx, grad, gnorm)
+        if accepted is not None:
+            alpha = accepted[1]
+            state.damping = (
+                max(state.damping / 3.0, d.min) if alpha >= 1.0 else min(state.damping * 3.0, d.max)
+            )
+            return accepted[0], float(np.max(np.abs(alpha * dx)))
+        state.damping = min(state.damping * 10.0, d.max)
+        if state.damping >= d.max or not state.iterations_left():
+            return None
+
+
+def inner_solve(state: SolverState, ev: Evaluation, inner_tol: float) -> Evaluation:
+    """Minimise ``F`` at fixed multipliers and penalties, from ``ev``, to relative
+    stationarity ``inner_tol``; returns the last accepted evaluation."""
+    term = state.options.termination
+    merit = Merit(ev, state)
+    for _ in range(term.max_inner):
+        grad, scale = merit.gradient()
+        gnorm = float(np.max(np.abs(grad), initial=0.0))
+        if gnorm <= inner_tol * max(scale, gnorm) or gnorm == 0.0:
+            break
+        if not state.iterations_left():
+            break
+        step = gauss_newton_step(state, merit, grad, gnorm)
+        if step is None:
+            log.debug("inner: no acceptable step (|g| %.3e, F %.17g)", gnorm, merit.F)
+            break
+        trial, step_size = step
+        log.debug(
+            "inner: |g| %.3e rel %.3e F %.17g -> %.17g",
+            gnorm,
+            gnorm / max(scale, 1e-300),
+            merit.F,
+            trial.F,
+        )
+        merit = trial
+        if step_size <= term.tol_step:
+            break
+    return merit.ev
+
+
+def initial_multipliers(
+    problem: MotionProblem, given: Mapping[str, object] | None
+) -> tuple[dict[str, Array], dict[str, Array]]:
+    """Zero multipliers per constraint term, overwritten by ``given`` (a warm start)."""
+    lam = {
+        t.name: np.zeros((t.times.size, t.feature.dim)) for t in problem.terms if t.kind == "ineq"
+    }
+    kap = {t.name: np.zeros((t.times.size, t.feature.dim)) for t in problem.terms if t.kind == "eq"}
+    for tname, val in (given or {}).items():
+        store = lam if tname in lam else kap if tname in kap else None
+        if store is None:
+            raise InvalidInputError(
+                f"multipliers given for {tname!r}, which is not a constraint term of the problem"
+            )
+        arr = as_float_array(val, f"multipliers[{tname!r}]", store[tname].shape)  # type: ignore[arg-type]
+        store[tname] = np.maximum(arr, 0.0) if store is lam else arr
+    return lam, kap

@@ -1,0 +1,206 @@
+"""Settings of :func:`ikkt.optimize`, grouped into small frozen dataclasses.
+
+Every field is validated when the object is created, so a bad value fails where it is written,
+with the field's name in the message. Change a setting with :func:`dataclasses.replace` or build
+the group you need::
+
+    OptimizerOptions(termination=Termination(tol_stationarity=1e-10, tol_violation=1e-10))
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+from ..errors import InvalidInputError
+
+
+def _check_fields(
+    obj: object, *, positive: tuple[str, ...] = (), counts: tuple[str, ...] = ()
+) -> None:
+    """Raise :class:`InvalidInputError` unless ``positive`` fields are finite and > 0 and
+    ``counts`` fields are integers ≥ 1."""
+    cls = type(obj).__name__
+    for name in counts:
+        v = getattr(obj, name)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise InvalidInputError(f"{cls}.{name} must be an integer ≥ 1, got {v!r}")
+    for name in positive:
+        v = getattr(obj, name)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            raise InvalidInputError(f"{cls}.{name} must be a finite number > 0, got {v!r}")
+
+
+@dataclass(frozen=True)
+class Termination:
+    """When the solver stops.
+
+    Attributes:
+        max_iterations: total Gauss–Newton steps (linear solves) over all outer iterations.
+        max_outer: Augmented Lagrangian multiplier updates.
+        max_inner: Gauss–Newton steps per outer iteration.
+        tol_violation: feasibility tolerance on ``max(|h|, max(g, 0))`` [the features' units].
+        tol_stationarity: tolerance on the relative KKT residual
+            (:attr:`ikkt.Solution.kkt_residual_rel`), for the final inner solves and at the end.
+        acceptable_stationarity: when the KKT residual stalls above ``tol_stationarity`` (the
+            floating-point floor of long, finely discretised horizons is ~1e-7) but below this,
+            the solution is reported converged, with the reason saying so.
+        inner_tol_max: the inner solves stop at relative stationarity
+            ``max(tol_stationarity, min(inner_tol_max, violation))``: loose while the
+            constraints are far from satisfied, tight at the end.
+        tol_step: stop an inner solve when ``‖Δx‖∞`` falls below this [rad].
+        stall_outer: stop when, while feasible, this many multiplier updates in a row did not
+            improve the best KKT residual.
+    """
+
+    max_iterations: int = 2000
+    max_outer: int = 60
+    max_inner: int = 200
+    tol_violation: float = 1e-6
+    tol_stationarity: float = 1e-7
+    acceptable_stationarity: float = 1e-6
+    inner_tol_max: float = 1e-2
+    tol_step: float = 1e-12
+    stall_outer: int = 4
+
+    def __post_init__(self) -> None:
+        _check_fields(
+            self,
+            counts=("max_iterations", "max_outer", "max_inner", "stall_outer"),
+            positive=(
+                "tol_violation",
+                "tol_stationarity",
+                "acceptable_stationarity",
+                "inner_tol_max",
+                "tol_step",
+            ),
+        )
+        if self.acceptable_stationarity < self.tol_stationarity:
+            raise InvalidInputError(
+                "Termination.acceptable_stationarity must be ≥ tol_stationarity, got "
+                f"{self.acceptable_stationarity!r} < {self.tol_stationarity!r}"
+            )
+
+
+@dataclass(frozen=True)
+class Penalty:
+    """Augmented Lagrangian penalties ``μ`` (inequalities) and ``ν`` (equalities).
+
+    Attributes:
+        init: initial penalties ``μ = ν``.
+        growth: factor on the penalties when the violation shrank by less than
+            ``shrink_ratio`` in one outer iteration (> 1).
+        shrink_ratio: required violation decrease per outer iteration, in (0, 1).
+        max: penalties stop growing here; a problem still infeasible then is reported so.
+    """
+
+    init: float = 10.0
+    growth: float = 10.0
+    shrink_ratio: float = 0.25
+    max: float = 1e10
+
+    def __post_init__(self) -> None:
+        _check_fields(self, positive=("init", "growth", "shrink_ratio", "max"))
+        if self.growth <= 1:
+            raise InvalidInputError(f"Penalty.growth must be > 1, got {self.growth!r}")
+        if not self.shrink_ratio < 1:
+            raise InvalidInputError(f"Penalty.shrink_ratio must be < 1, got {self.shrink_ratio!r}")
+        if self.max < self.init:
+            raise InvalidInputError(
+                f"Penalty.max must be ≥ Penalty.init, got {self.max!r} < {self.init!r}"
+            )
+
+
+@dataclass(frozen=True)
+class Damping:
+    """Levenberg–Marquardt damping, relative to the mean of diag(H).
+
+    Attributes:
+        init: initial relative damping.
+        min: smallest relative damping.
+        max: largest relative damping; a step that fails at this damping ends the inner solve.
+    """
+
+    init: float = 1e-8
+    min: float = 1e-12
+    max: float = 1e6
+
+    def __post_init__(self) -> None:
+        _check_fields(self, positive=("init", "min", "max"))
+        if not self.min <= self.init <= self.max:
+            raise InvalidInputError(
+                f"Damping needs min ≤ init ≤ max, got {self.min!r}, {self.init!r}, {self.max!r}"
+            )
+
+
+@dataclass(frozen=True)
+class LineSearch:
+    """Backtracking line search and extrapolation.
+
+    Attributes:
+        armijo: sufficient-decrease constant, in (0, 1).
+        max_backtracks: step halvings before the damping is increased.
+        max_extrapolation: after an accepted full step, the step length of the minimum of the
+            parabola through ``F(0)``, ``F'(0)``, ``F(1)`` is tried when it exceeds 1.5, up to
+            this (1 disables it). Recovers the slow linear convergence of Gauss–Newton where
+            the ignored constraint curvature makes full steps too short.
+    """
+
+    armijo: float = 1e-4
+    max_backtracks: int = 30
+    max_extrapolation: float = 20.0
+
+    def __post_init__(self) -> None:
+        _check_fields(self, positive=("armijo", "max_extrapolation"), counts=("max_backtracks",))
+        if not self.armijo < 1:
+            raise InvalidInputError(f"LineSearch.armijo must be < 1, got {self.armijo!r}")
+        if self.max_extrapolation < 1:
+            raise InvalidInputError(
+                f"LineSearch.max_extrapolation must be ≥ 1, got {self.max_extrapolation!r}"
+            )
+
+
+@dataclass(frozen=True)
+class OptimizerOptions:
+    """Settings of :func:`ikkt.optimize`.
+
+    Attributes:
+        termination: tolerances and iteration limits (:class:`Termination`).
+        penalty: Augmented Lagrangian penalties (:class:`Penalty`).
+        damping: Levenberg–Marquardt damping (:class:`Damping`).
+        line_search: line search and extrapolation (:class:`LineSearch`).
+        active_tol: an inequality row with ``g ≥ −active_tol`` or ``λ > 0`` is reported active
+            [the feature's unit].
+    """
+
+    termination: Termination = field(default_factory=Termination)
+    penalty: Penalty = field(default_factory=Penalty)
+    damping: Damping = field(default_factory=Damping)
+    line_search: LineSearch = field(default_factory=LineSearch)
+    active_tol: float = 1e-6
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            want = {
+                "termination": Termination,
+                "penalty": Penalty,
+                "damping": Damping,
+                "line_search": LineSearch,
+            }.get(f.name)
+            if want is not None and not isinstance(getattr(self, f.name), want):
+                raise InvalidInputError(
+                    f"OptimizerOptions.{f.name} must be a {want.__name__}, "
+                    f"got {type(getattr(self, f.name)).__name__}"
+                )
+        _check_fields(self, positive=("active_tol",))
+
+    @classmethod
+    def with_tolerances(cls, violation: float, stationarity: float) -> OptimizerOptions:
+        """Default options with the feasibility and relative-stationarity tolerances set."""
+        return cls(
+            termination=Termination(
+                tol_violation=violation,
+                tol_stationarity=stationarity,
+                acceptable_stationarity=max(stationarity, Termination.acceptable_stationarity),
+            )
+        )

@@ -1,0 +1,131 @@
+"""The solution of the forward problem: trajectory, multipliers and convergence facts."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..evaluation import Evaluation
+from .gauss_newton import SolverState
+
+Array = NDArray[np.float64]
+
+
+@dataclass
+class Solution:
+    """Result of :func:`optimize`.
+
+    Attributes:
+        x: ``(T, n)`` optimised configurations ``x_1..x_T``.
+        prefix: ``(k, n)`` the fixed configurations before ``x_1``.
+        theta: the cost parameters used, by name.
+        multipliers: per constraint term, ``(nt, dim)`` Lagrange multipliers (inequalities ≥ 0).
+        active: per inequality term, ``(nt, dim)`` True where the row is active.
+        constraint_values: per constraint term, ``(nt, dim)`` values ``h`` or ``g`` at ``x``.
+        cost: total cost ``Σ w φ²``.
+        cost_terms: cost per cost term.
+        max_violation: ``max(|h|, max(g, 0))`` over all constraint rows.
+        violations: maximum violation per constraint term.
+        kkt_residual: ``‖∇f + J_hᵀκ + J_gᵀλ‖∞``.
+        kkt_residual_rel: that divided by the largest of ``‖∇f‖∞`` and the per-term gradients
+            (``‖2J_tᵀW_tφ_t‖∞`` of each cost term, ``‖J_tᵀλ_t‖∞`` of each constraint term).
+        cost_gradient_norm: ``‖∇f‖∞``.
+        iterations: Gauss–Newton steps taken.
+        outer_iterations: multiplier updates taken.
+        converged: feasibility and stationarity tolerances both met.
+        reason: why the solver stopped, naming violated terms when infeasible.
+        seconds: wall time.
+    """
+
+    x: Array
+    prefix: Array
+    theta: dict[str, float]
+    multipliers: dict[str, Array]
+    active: dict[str, NDArray[np.bool_]]
+    constraint_values: dict[str, Array]
+    cost: float
+    cost_terms: dict[str, float]
+    max_violation: float
+    violations: dict[str, float]
+    kkt_residual: float
+    kkt_residual_rel: float
+    cost_gradient_norm: float
+    iterations: int
+    outer_iterations: int
+    converged: bool
+    reason: str
+    seconds: float
+    history: list[dict[str, float]] = field(default_factory=list, repr=False)
+
+    def summary(self) -> str:
+        """A few human-readable lines."""
+        state = "converged" if self.converged else "NOT converged"
+        lines = [
+            f"{state}: {self.reason}",
+            f"  cost {self.cost:.6g}, max violation {self.max_violation:.2e}, "
+            f"KKT residual {self.kkt_residual:.2e} (relative {self.kkt_residual_rel:.2e})",
+            f"  {self.iterations} Gauss-Newton iterations, {self.outer_iterations} multiplier "
+            f"updates, {self.seconds:.3f} s",
+        ]
+        n_act = sum(int(a.sum()) for a in self.active.values())
+        if self.active:
+            lines.append(f"  active inequality rows: {n_act}")
+        return "\n".join(lines)
+
+
+def make_solution(
+    state: SolverState,
+    ev: Evaluation,
+    outer: int,
+    converged: bool,
+    reason: str,
+    seconds: float,
+) -> Solution:
+    """The :class:`Solution` at the last evaluation; an unconverged reason names the cause."""
+    problem, opt = state.problem, state.options
+    per = ev.violations()
+    viol = max(per.values(), default=0.0)
+    st = ev.stationarity(state.theta, state.multipliers)
+    cost_terms = ev.cost_terms(state.theta)
+    if not converged:
+        bad = sorted(
+            ((v, n) for n, v in per.items() if v > opt.termination.tol_violation), reverse=True
+        )
+        if bad:
+            names = ", ".join(f"{n} (violation {v:.2e})" for v, n in bad[:5])
+            reason = f"{reason}; violated constraint terms: {names}"
+        else:
+            reason = (
+                f"{reason}; feasible but KKT residual {st.relative:.2e} > "
+                f"{opt.termination.tol_stationarity:.1e}"
+            )
+    mult = state.multipliers
+    active = {
+        te.term.name: (state.lam[te.term.name] > 0) | (te.value >= -opt.active_tol)
+        for te in ev.of_kind("ineq")
+    }
+    return Solution(
+        x=ev.x.copy(),
+        prefix=ev.prefix.copy(),
+        theta=dict(zip(problem.parameters, map(float, state.theta), strict=True)),
+        multipliers={t.name: mult[t.name] for t in problem.terms if t.kind != "cost"},
+        active=active,
+        constraint_values={
+            te.term.name: te.value.copy() for te in ev.terms if te.term.kind != "cost"
+        },
+        cost=float(sum(cost_terms.values())),
+        cost_terms=cost_terms,
+        max_violation=viol,
+        violations=per,
+        kkt_residual=st.residual,
+        kkt_residual_rel=st.relative,
+        cost_gradient_norm=st.cost_gradient,
+        iterations=state.iterations,
+        outer_iterations=outer,
+        converged=converged,
+        reason=reason,
+        seconds=seconds,
+        history=state.history,
+    )
