@@ -115,7 +115,7 @@ def test_inverse_box_slide(quick_rows: tuple[list[dict], list[dict]]) -> None:
         assert sum(r["theta"].values()) == pytest.approx(1.0)
     assert ik["param_rel_error"] <= 1e-6
     assert gd["param_rel_error"] < 1e-3
-    # the second measure: kkt-gd's error within 100× ikkt's time (no wall-clock bound)
+    # the second measure: kkt-gd's error within 100× ikkt's time (no wall-clock bound)
     assert gd["best_error_in_100x_ikkt_time"] <= gd["error_at_100x_ikkt_time"]
     assert set(gd["seconds_to_error"]) == set(cm["seconds_to_error"])
     # CMA-ES: capped very low in the quick run, so only its bookkeeping is checked

@@ -5,6 +5,7 @@ Shapes and finiteness, with messages that name the input.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -44,3 +45,27 @@ def as_float_array(
             f"{name} contains NaN or inf (first at index {where}); give finite values"
         )
     return arr
+
+
+def check_fields(
+    obj: object, *, positive: tuple[str, ...] = (), counts: tuple[str, ...] = ()
+) -> None:
+    """Check the fields of a settings object, naming ``Class.field`` in the error.
+
+    Args:
+        obj: the settings object.
+        positive: fields that must be finite numbers > 0.
+        counts: fields that must be integers ≥ 1.
+
+    Raises:
+        InvalidInputError: the first field that fails.
+    """
+    cls = type(obj).__name__
+    for name in counts:
+        v = getattr(obj, name)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise InvalidInputError(f"{cls}.{name} must be an integer ≥ 1, got {v!r}")
+    for name in positive:
+        v = getattr(obj, name)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            raise InvalidInputError(f"{cls}.{name} must be a finite number > 0, got {v!r}")

@@ -1119,7 +1119,7 @@ def inverse_box_slide(
         return max_relative_error(th, bs.THETA_TRUE, free)
 
     err_i = err(res.theta)
-    # kkt-gd without its loss stop, for 100× ikkt's median time (the second measure)
+    # kkt-gd without its loss stop, for 100× ikkt's median time (a second, time-matched measure)
     gd_long = learn_kkt_gd(
         pb, demos, tol=0.0, options=st.learn_options, free=free, max_seconds=100 * med_i,
         trace=True, max_iterations=10**7,

@@ -716,7 +716,7 @@ def format_table(result: Mapping[str, Any]) -> str:
 
 
 def _accepted(result: Mapping[str, Any]) -> bool:
-    """The issue's acceptance: 1e-3 noise-free, 5 % with noise (identifiable parameters)."""
+    """Exit status 0 when θ̂ is within 1e-3 (noise-free) and 5 % (noisy) of θ* (identifiable)."""
     return result["max_rel_error"] <= 1e-3 and (
         "noisy" not in result or result["noisy"]["max_rel_error"] <= 0.05
     )

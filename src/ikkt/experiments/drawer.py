@@ -94,7 +94,7 @@ PARAMETERS = (
 #: fixed scale factors (``A`` entries), as in the box experiment
 #: forward solver settings
 OPTIONS = OptimizerOptions.with_tolerances(violation=1e-9, stationarity=1e-8)
-#: success thresholds of the issue
+#: success thresholds: closed to 1 cm, on the axis to 1 cm, constraints met to 1e-4
 CLOSED_TOL = 0.01
 AXIS_TOL = 0.01
 VIOLATION_TOL = 1e-4

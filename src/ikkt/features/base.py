@@ -177,6 +177,7 @@ class Feature(ABC):
         @functools.wraps(init)
         def recording_init(self: Feature, *args: Any, **kw: Any) -> None:
             if "_arguments" not in self.__dict__:  # the outermost constructor records
+                _check_robot(cls.__name__, args[0] if args else kw.get("robot"))
                 try:
                     bound = sig.bind(self, *args, **kw)
                 except TypeError as exc:
@@ -186,7 +187,6 @@ class Feature(ABC):
                 arguments.pop("self", None)
                 robot = arguments.pop("robot", None)
                 self.__dict__["_arguments"] = arguments
-                _check_robot(cls.__name__, robot)
                 self.robot = robot
             init(self, *args, **kw)
 

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from ..checks import check_fields
 from ..demos import Demonstration
 from ..errors import InvalidInputError, LearningError
 from ..problem import MotionProblem
@@ -59,14 +60,11 @@ class RefineOptions:
     )
 
     def __post_init__(self) -> None:
-        for name in ("max_iterations",):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise InvalidInputError(f"RefineOptions.{name} must be an integer ≥ 1, got {v!r}")
-        for name in ("tol", "damping_init", "active_tol", "fd_step", "floor", "max_step"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0 or v == np.inf:
-                raise InvalidInputError(f"RefineOptions.{name} must be finite and > 0, got {v!r}")
+        check_fields(
+            self,
+            counts=("max_iterations",),
+            positive=("tol", "damping_init", "active_tol", "fd_step", "floor", "max_step"),
+        )
         if not isinstance(self.forward, OptimizerOptions):
             raise InvalidInputError(
                 f"RefineOptions.forward must be OptimizerOptions, got {type(self.forward).__name__}"

@@ -9,26 +9,10 @@ the group you need::
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, fields
 
+from ..checks import check_fields
 from ..errors import InvalidInputError
-
-
-def _check_fields(
-    obj: object, *, positive: tuple[str, ...] = (), counts: tuple[str, ...] = ()
-) -> None:
-    """Raise :class:`InvalidInputError` unless ``positive`` fields are finite and > 0 and
-    ``counts`` fields are integers ≥ 1."""
-    cls = type(obj).__name__
-    for name in counts:
-        v = getattr(obj, name)
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise InvalidInputError(f"{cls}.{name} must be an integer ≥ 1, got {v!r}")
-    for name in positive:
-        v = getattr(obj, name)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-            raise InvalidInputError(f"{cls}.{name} must be a finite number > 0, got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -64,7 +48,7 @@ class Termination:
     stall_outer: int = 4
 
     def __post_init__(self) -> None:
-        _check_fields(
+        check_fields(
             self,
             counts=("max_iterations", "max_outer", "max_inner", "stall_outer"),
             positive=(
@@ -100,7 +84,7 @@ class Penalty:
     max: float = 1e10
 
     def __post_init__(self) -> None:
-        _check_fields(self, positive=("init", "growth", "shrink_ratio", "max"))
+        check_fields(self, positive=("init", "growth", "shrink_ratio", "max"))
         if self.growth <= 1:
             raise InvalidInputError(f"Penalty.growth must be > 1, got {self.growth!r}")
         if not self.shrink_ratio < 1:
@@ -126,7 +110,7 @@ class Damping:
     max: float = 1e6
 
     def __post_init__(self) -> None:
-        _check_fields(self, positive=("init", "min", "max"))
+        check_fields(self, positive=("init", "min", "max"))
         if not self.min <= self.init <= self.max:
             raise InvalidInputError(
                 f"Damping needs min ≤ init ≤ max, got {self.min!r}, {self.init!r}, {self.max!r}"
@@ -151,7 +135,7 @@ class LineSearch:
     max_extrapolation: float = 20.0
 
     def __post_init__(self) -> None:
-        _check_fields(self, positive=("armijo", "max_extrapolation"), counts=("max_backtracks",))
+        check_fields(self, positive=("armijo", "max_extrapolation"), counts=("max_backtracks",))
         if not self.armijo < 1:
             raise InvalidInputError(f"LineSearch.armijo must be < 1, got {self.armijo!r}")
         if self.max_extrapolation < 1:
@@ -192,7 +176,7 @@ class OptimizerOptions:
                     f"OptimizerOptions.{f.name} must be a {want.__name__}, "
                     f"got {type(getattr(self, f.name)).__name__}"
                 )
-        _check_fields(self, positive=("active_tol",))
+        check_fields(self, positive=("active_tol",))
 
     @classmethod
     def with_tolerances(cls, violation: float, stationarity: float) -> OptimizerOptions:

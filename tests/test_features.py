@@ -464,3 +464,26 @@ def test_env_specs() -> None:
         "panda_hand",
         "panda_link4",
     )
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_recorded_arguments_rebuild_the_same_feature(case: str) -> None:
+    """``type(f)(robot, **f.arguments)`` is the same feature (what task files rely on)."""
+    robot, feature = build("pr2", case)
+    again = type(feature)(robot, **feature.arguments)
+    assert again.describe() == feature.describe()
+    x_ext = random_trajectory(robot, 4)
+    env = random_env(robot, feature, x_ext, 4)
+    np.testing.assert_array_equal(
+        evaluate(robot, again, x_ext, env)[0], evaluate(robot, feature, x_ext, env)[0]
+    )
+    assert again.env_spec() == feature.env_spec() and again.frames() == feature.frames()
+
+
+def test_robot_must_come_first() -> None:
+    with pytest.raises(
+        InvalidInputError, match=r"robot as its first argument.*FramePosition\(robot"
+    ):
+        FramePosition("panda_hand", target="goal")  # type: ignore[arg-type]
+    with pytest.raises(InvalidInputError, match="JointVelocity"):
+        JointVelocity(get_robot("panda"), ["panda_joint1"])  # type: ignore[misc]

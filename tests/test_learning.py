@@ -2,178 +2,23 @@
 
 from __future__ import annotations
 
-import itertools
 import json
-from collections.abc import Callable
 
 import numpy as np
 import pytest
 import scipy.linalg as sla
-from scipy.optimize import minimize
 
 import ikkt
 from ikkt.demos import Demonstration
 from ikkt.errors import DemonstrationError, InvalidInputError, LearningError, UnknownParameterError
 from ikkt.features import (
     CustomFeature,
-    FrameLinearVelocity,
-    FrameOrientation,
     FramePosition,
-    FrameVectorAlignment,
-    HalfSpace,
-    JointAcceleration,
-    JointLimits,
     JointPosition,
-    JointVelocity,
-    PlaneDistance,
 )
-from ikkt.learning import LearnedModel, LearnOptions, kkt_system, learn, relative_error
-from ikkt.learning.qp import normalised_nnls, simplex_qp, sphere_qp
+from ikkt.learning import LearnOptions, kkt_system, learn, relative_error
 from ikkt.problem import MotionProblem
-
-HAND = "panda_hand_tcp"
-TIGHT = ikkt.OptimizerOptions.with_tolerances(violation=1e-10, stationarity=1e-10)
-
-
-# ------------------------------------------------------------------------- synthetic problems
-def _pool(rob: ikkt.Robot, T: int) -> list[tuple[str, Callable[[MotionProblem], object]]]:
-    """Candidate cost terms (name, adder); fixed weights balance their magnitudes."""
-    J = rob.joint_names
-    return [
-        ("acc", lambda pb: pb.add_cost(JointAcceleration(rob), "all", param="acc", weight=1e-3)),
-        ("vel", lambda pb: pb.add_cost(JointVelocity(rob), "all", param="vel", weight=0.1)),
-        (
-            "posture",
-            lambda pb: pb.add_cost(
-                JointPosition(rob, target=rob.home), "all", param="posture", weight=0.1
-            ),
-        ),
-        (
-            "wrist",
-            lambda pb: pb.add_cost(
-                JointPosition(rob, target=[0.5, 1.0], joints=J[5:7]), "all", param="wrist"
-            ),
-        ),
-        (
-            "via",
-            lambda pb: pb.add_cost(
-                FramePosition(rob, HAND, target="via"),
-                range(T // 3, 2 * T // 3),
-                param="via",
-                weight=30,
-            ),
-        ),
-        (
-            "align",
-            lambda pb: pb.add_cost(
-                FrameVectorAlignment(rob, HAND, axis=[0, 0, 1], target=[0, 0, -1]),
-                "all",
-                param="align",
-            ),
-        ),
-        (
-            "orient",
-            lambda pb: pb.add_cost(
-                FrameOrientation(rob, HAND, target="R_goal"), "final", param="orient", weight=3.0
-            ),
-        ),
-        (
-            "hand_vel",
-            lambda pb: pb.add_cost(
-                FrameLinearVelocity(rob, HAND), "all", param="hand_vel", weight=0.3
-            ),
-        ),
-        (
-            "elbow",
-            lambda pb: pb.add_cost(
-                PlaneDistance(rob, "panda_link4", normal=[0, 0, 1], offset=1.0),
-                "all",
-                param="elbow",
-            ),
-        ),
-        (
-            "shoulder_vel",
-            lambda pb: pb.add_cost(
-                JointVelocity(rob, joints=J[:2]), "all", param="shoulder_vel", weight=0.3
-            ),
-        ),
-    ]
-
-
-def synthetic_problem(
-    seed: int,
-    T: int = 20,
-    tau: float = 0.1,
-    n_params: int | None = None,
-    bogus: bool = False,
-    rest_at_end: bool = False,
-) -> MotionProblem:
-    """A random Panda problem: 4–10 cost parameters, final-position equality (and optionally
-    rest at the end), a floor the via-point cost pushes into (active inequality), joint limits.
-
-    ``bogus`` adds a cost on the final hand position, which the equality fixes: unidentifiable.
-    """
-    rng = np.random.default_rng(seed)
-    rob = ikkt.robots.panda()
-    pb = MotionProblem(rob, T=T, tau=tau, order=2, name=f"synthetic{seed}")
-    pool = _pool(rob, T)
-    k = n_params or int(rng.integers(4, 11))
-    chosen = [0, 4] + [int(i) for i in rng.permutation(np.arange(1, len(pool))) if i != 4]
-    for i in sorted(chosen[:k]):
-        pool[i][1](pb)
-    if bogus:
-        pb.add_cost(FramePosition(rob, HAND, target="other"), "final", param="bogus")
-    pb.add_eq(FramePosition(rob, HAND, target="target"), "final", name="reach")
-    if rest_at_end:
-        pb.add_eq(JointVelocity(rob), "final", name="rest")
-    pb.add_ineq(HalfSpace(rob, HAND, normal=[0, 0, 1], offset="floor"), "all", name="floor")
-    pb.add_ineq(JointLimits(rob), "all")
-    return pb
-
-
-def environments(pb: MotionProblem, rng: np.random.Generator, D: int) -> list[dict]:
-    """D environments: targets on the floor, via points below it, goal orientations."""
-    p0, R0 = pb.robot.frame_pose(pb.robot.home, HAND)
-    ys = []
-    for _ in range(D):
-        a = rng.uniform(-0.6, 0.6)
-        rz = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
-        ys.append(
-            {
-                "target": p0 + np.array([rng.uniform(0, 0.15), rng.uniform(-0.3, 0.3), -0.22]),
-                "via": p0 + np.array([rng.uniform(0.05, 0.2), rng.uniform(-0.15, 0.15), -0.8]),
-                "floor": np.array([p0[2] - 0.22]),
-                "other": p0 + rng.normal(size=3) * 0.2,
-                "R_goal": rz @ R0,
-            }
-        )
-    return ys
-
-
-def make_demos(
-    pb: MotionProblem, theta: dict[str, float], ys: list[dict], options=TIGHT
-) -> tuple[list[Demonstration], list[ikkt.Solution]]:
-    demos, sols = [], []
-    for i, y in enumerate(ys):
-        sol = ikkt.optimize(pb, theta, y, options=options)
-        assert sol.converged, sol.reason
-        sols.append(sol)
-        demos.append(Demonstration.from_solution(pb, sol, y, name=f"demo{i}"))
-    return demos, sols
-
-
-def random_theta(pb: MotionProblem, rng: np.random.Generator) -> dict[str, float]:
-    return dict(zip(pb.parameters, rng.uniform(0.3, 1.0, len(pb.parameters)), strict=True))
-
-
-@pytest.fixture(scope="module")
-def basic():
-    """A 7-parameter problem with the unidentifiable ``bogus`` term, and 4 exact demos."""
-    pb = synthetic_problem(1, n_params=7, bogus=True)
-    rng = np.random.default_rng(11)
-    theta = random_theta(pb, rng)
-    demos, sols = make_demos(pb, theta, environments(pb, rng, 4))
-    return pb, theta, demos, sols
+from learning_cases import HAND, environments, make_demos, random_theta, synthetic_problem
 
 
 # ------------------------------------------------------------------------- acceptance: recovery
@@ -217,18 +62,6 @@ def test_unidentifiable_parameter_named_and_not_fitted(basic) -> None:
     assert "NOT identifiable" in res.summary() and "bogus" in rep.summary()
     err = relative_error(res.theta_identifiable(), theta, list(res.theta_identifiable()))
     assert max(err.values()) <= 1e-4
-
-
-@pytest.fixture(scope="module")
-def twins():
-    """A problem with two parameters on the same feature, and demos for a random θ*."""
-    pb = synthetic_problem(2, n_params=5)
-    pb.add_cost(JointVelocity(pb.robot), "all", param="vel_twin_a", weight=0.1)
-    pb.add_cost(JointVelocity(pb.robot), "all", param="vel_twin_b", weight=0.1)
-    rng = np.random.default_rng(5)
-    theta = random_theta(pb, rng)
-    demos, _ = make_demos(pb, theta, environments(pb, rng, 4))
-    return pb, theta, demos
 
 
 def test_tradeoff_between_identical_terms_is_reported(twins) -> None:
@@ -312,98 +145,6 @@ def test_multipliers_match_the_optimizer(basic) -> None:
 
 
 # ------------------------------------------------------------------------- QP solvers
-def _enumerate_simplex(Q: np.ndarray) -> float:
-    """Reference: min θᵀQθ on the simplex by enumerating supports (KKT of each face)."""
-    p = Q.shape[0]
-    best = np.inf
-    for k in range(1, p + 1):
-        for S in itertools.combinations(range(p), k):
-            idx = list(S)
-            K = np.zeros((k + 1, k + 1))
-            K[:k, :k] = 2 * Q[np.ix_(idx, idx)]
-            K[:k, k] = 1
-            K[k, :k] = 1
-            rhs = np.zeros(k + 1)
-            rhs[k] = 1
-            sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
-            th = sol[:k]
-            if np.all(th >= -1e-12):
-                full = np.zeros(p)
-                full[idx] = th
-                best = min(best, float(full @ Q @ full))
-    return best
-
-
-def _enumerate_sphere(Q: np.ndarray) -> float:
-    """Reference: min θᵀQθ over θ ≥ 0, ‖θ‖ = 1: best non-negative eigenvector of a face."""
-    p = Q.shape[0]
-    best = np.inf
-    for k in range(1, p + 1):
-        for S in itertools.combinations(range(p), k):
-            idx = list(S)
-            w, V = np.linalg.eigh(Q[np.ix_(idx, idx)])
-            for j in range(k):
-                v = V[:, j] * np.sign(V[:, j].sum() or 1.0)
-                if np.all(v >= -1e-12):
-                    full = np.zeros(p)
-                    full[idx] = np.maximum(v, 0)
-                    full /= np.linalg.norm(full)
-                    best = min(best, float(full @ Q @ full))
-    return best
-
-
-@pytest.mark.parametrize("seed", range(6))
-def test_simplex_qp_is_exact(seed: int) -> None:
-    rng = np.random.default_rng(seed)
-    p = int(rng.integers(2, 7))
-    R = rng.normal(size=(int(rng.integers(1, p + 2)), p))  # possibly rank deficient
-    R[:, 0] *= 1e3  # badly scaled columns
-    Q = R.T @ R
-    th = simplex_qp(R)
-    assert np.all(th >= 0) and th.sum() == pytest.approx(1.0, abs=1e-12)
-    ref = _enumerate_simplex(Q)
-    assert th @ Q @ th <= ref + 1e-9 * np.abs(Q).max()
-    slsqp = minimize(
-        lambda t: t @ Q @ t,
-        np.ones(p) / p,
-        jac=lambda t: 2 * Q @ t,
-        bounds=[(0, None)] * p,
-        constraints=[{"type": "eq", "fun": lambda t: t.sum() - 1}],
-        method="SLSQP",
-        options={"ftol": 1e-15, "maxiter": 500},
-    )
-    assert th @ Q @ th <= slsqp.fun + 1e-9 * np.abs(Q).max()
-
-
-def test_normalised_nnls_handles_cones() -> None:
-    """z ≥ 0 with only some coordinates normalised (the joint (θ, λ) structure)."""
-    rng = np.random.default_rng(0)
-    B = rng.normal(size=(6, 5))
-    c = np.array([1.0, 1.0, 0.0, 0.0, 0.0])
-    z = normalised_nnls(B, c)
-    assert np.all(z >= 0) and c @ z == pytest.approx(1.0)
-    res = minimize(
-        lambda t: np.sum((B @ t) ** 2),
-        np.full(5, 0.5),
-        bounds=[(0, None)] * 5,
-        constraints=[{"type": "eq", "fun": lambda t: c @ t - 1}],
-        method="SLSQP",
-        options={"ftol": 1e-15, "maxiter": 500},
-    )
-    assert np.sum((B @ z) ** 2) <= res.fun + 1e-9
-
-
-@pytest.mark.parametrize("seed", range(5))
-def test_sphere_qp_finds_the_global_minimum(seed: int) -> None:
-    rng = np.random.default_rng(seed)
-    p = 5
-    X = rng.normal(size=(p, p))
-    Q = X @ X.T + rng.normal(size=(p, p)) * 0.1
-    Q = 0.5 * (Q + Q.T)
-    Q -= min(0.0, np.linalg.eigvalsh(Q)[0]) * np.eye(p)  # PSD
-    th = sphere_qp(Q)
-    assert np.all(th >= 0) and np.linalg.norm(th) == pytest.approx(1.0)
-    assert th @ Q @ th <= _enumerate_sphere(Q) + 1e-9 * np.abs(Q).max()
 
 
 def test_sphere_variant_recovers_theta(basic) -> None:
@@ -552,57 +293,6 @@ def test_no_information_is_an_error_not_uniform(basic) -> None:
 
 
 # ------------------------------------------------------------------------- learned models
-def test_model_save_load_and_optimize(basic, tmp_path) -> None:
-    pb, theta, demos, _ = basic
-    res = learn(pb, demos)
-    model = res.model(name="reach-model")
-    path = model.save(tmp_path / "model.json")
-    assert [p.name for p in tmp_path.iterdir()] == ["model.json"]  # no temporary files left
-    data = json.loads(path.read_text())
-    assert data["format"] == "ikkt-learned-model" and data["parameters"] == list(pb.parameters)
-    assert data["provenance"]["demonstrations"] == [d.name for d in demos]
-    assert data["provenance"]["unidentifiable"] == ["bogus"]
-    loaded = LearnedModel.load(path)
-    assert loaded.theta == pytest.approx(res.theta)
-    assert loaded.identifiable == res.identifiable
-    th = loaded.theta_for(pb, check_terms=True)
-    # a new environment: the learned θ reproduces the true θ's motion
-    y = environments(pb, np.random.default_rng(99), 1)[0]
-    sol_learned = ikkt.optimize(pb, th, y, options=TIGHT)
-    sol_true = ikkt.optimize(pb, theta, y, options=TIGHT)
-    assert sol_learned.converged
-    np.testing.assert_allclose(sol_learned.x, sol_true.x, atol=1e-4)
-
-
-def test_model_checks(basic, tmp_path) -> None:
-    pb, _, demos, _ = basic
-    model = learn(pb, demos).model()
-    other = synthetic_problem(2, n_params=5)
-    with pytest.raises(UnknownParameterError, match="do not match"):
-        model.theta_for(other)
-    bad = tmp_path / "bad.json"
-    bad.write_text("{not json")
-    with pytest.raises(InvalidInputError, match="cannot read"):
-        LearnedModel.load(bad)
-    bad.write_text(json.dumps({"format": "something-else"}))
-    with pytest.raises(InvalidInputError, match="not an ikkt model"):
-        LearnedModel.load(bad)
-    data = model.to_json()
-    data["theta"]["acc"] = -1.0
-    bad.write_text(json.dumps(data))
-    with pytest.raises(InvalidInputError, match="≥ 0"):
-        LearnedModel.load(bad)
-    with pytest.raises(InvalidInputError, match="does not exist"):
-        LearnedModel.load(tmp_path / "missing.json")
-
-
-def test_learn_reads_demonstration_files(basic, tmp_path) -> None:
-    pb, theta, demos, _ = basic
-    paths = [d.save(tmp_path / f"{d.name}.npz") for d in demos]
-    res = learn(pb, paths)
-    assert [d.name for d in res.demos] == [d.name for d in demos]
-    err = relative_error(res.theta_identifiable(), theta, list(res.theta_identifiable()))
-    assert max(err.values()) <= 1e-4
 
 
 def test_benchmark_quick_runs_and_reports() -> None:

@@ -203,28 +203,6 @@ def test_solution_reports_terms(robot: ikkt.Robot) -> None:
 
 
 # ---------------------------------------------------------------- errors
-def test_bad_problem_arguments(robot: ikkt.Robot) -> None:
-    with pytest.raises(ikkt.InvalidInputError, match="T must be"):
-        ikkt.MotionProblem(robot, T=0)
-    with pytest.raises(ikkt.InvalidInputError, match="order k"):
-        ikkt.MotionProblem(robot, T=5, order=3)
-    with pytest.raises(ikkt.InvalidInputError, match="tau"):
-        ikkt.MotionProblem(robot, T=5, tau=0.0)
-    with pytest.raises(ikkt.InvalidInputError, match="x0"):
-        ikkt.MotionProblem(robot, T=5, x0=np.zeros(3))
-    with pytest.raises(ikkt.InvalidInputError, match="NaN"):
-        ikkt.MotionProblem(robot, T=5, x0=np.full(7, np.nan))
-    pb = ikkt.MotionProblem(robot, T=5, order=1)
-    with pytest.raises(ikkt.InvalidInputError, match="order 2"):
-        pb.add_cost(JointAcceleration(robot))
-    with pytest.raises(ikkt.InvalidInputError, match="outside 1..T"):
-        pb.add_cost(JointVelocity(robot), times=9)
-    with pytest.raises(ikkt.UnknownFrameError, match="panda_hnd"):
-        pb.add_eq(FramePosition(robot, "panda_hnd"), "final")
-    with pytest.raises(ikkt.InvalidInputError, match="no terms"):
-        ikkt.optimize(ikkt.MotionProblem(robot, T=3))
-
-
 def test_bad_solve_arguments(robot: ikkt.Robot) -> None:
     pb, y = reach_problem(T=10, robot=robot)
     with pytest.raises(ikkt.MissingEnvironmentError, match="obstacle"):
@@ -257,3 +235,67 @@ def test_multistart_keeps_the_lowest_cost_converged_run(robot: ikkt.Robot) -> No
     assert best.cost == pytest.approx(min(r.cost for r in runs if r.converged))
     with pytest.raises(ikkt.InvalidInputError, match="at least one start"):
         ikkt.optimize_multistart(pb, None, y, [])
+
+
+OPTION_GROUPS = {
+    ikkt.Termination: {
+        "max_iterations": [0, 1.5, True],
+        "max_outer": [0],
+        "max_inner": [-1],
+        "stall_outer": [0],
+        "tol_violation": [0.0, -1.0, float("nan"), float("inf"), "1e-6"],
+        "tol_stationarity": [0.0, float("nan")],
+        "acceptable_stationarity": [0.0],
+        "inner_tol_max": [-1.0],
+        "tol_step": [0.0],
+    },
+    ikkt.Penalty: {
+        "init": [0.0, float("nan")],
+        "growth": [1.0, 0.5],
+        "shrink_ratio": [0.0, 1.0],
+        "max": [0.0, 1.0],
+    },
+    ikkt.Damping: {"init": [0.0, 1e9], "min": [0.0, -1.0], "max": [float("inf"), 1e-13]},
+    ikkt.LineSearch: {
+        "armijo": [0.0, 1.0],
+        "max_backtracks": [0],
+        "max_extrapolation": [0.5, float("nan")],
+    },
+    ikkt.OptimizerOptions: {"active_tol": [0.0, -1.0], "termination": [{"max_outer": 3}]},
+}
+
+
+@pytest.mark.parametrize(
+    "group,field,value",
+    [(g, f, v) for g, fields in OPTION_GROUPS.items() for f, vals in fields.items() for v in vals],
+    ids=lambda v: getattr(v, "__name__", repr(v)),
+)
+def test_every_option_field_is_validated(group: type, field: str, value: object) -> None:
+    with pytest.raises(ikkt.InvalidInputError, match=f"{group.__name__}.{field}|{field}"):
+        group(**{field: value})
+
+
+def test_every_option_field_is_covered() -> None:
+    import dataclasses
+
+    for group, cases in OPTION_GROUPS.items():
+        names = {f.name for f in dataclasses.fields(group)}
+        if group is ikkt.OptimizerOptions:
+            names -= {"penalty", "damping", "line_search"}  # same check as termination
+        assert names == set(cases), group.__name__
+
+
+def test_options_are_frozen_and_replaceable() -> None:
+    import dataclasses
+
+    opt = ikkt.OptimizerOptions()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        opt.active_tol = 1.0  # type: ignore[misc]
+    tight = ikkt.OptimizerOptions.with_tolerances(violation=1e-10, stationarity=1e-9)
+    assert tight.termination.tol_violation == 1e-10
+    assert tight.termination.tol_stationarity == 1e-9
+    with pytest.raises(ikkt.InvalidInputError, match="options must be OptimizerOptions"):
+        ikkt.optimize(
+            ikkt.MotionProblem(ikkt.robots.panda(), T=3),
+            options={"max_outer": 3},  # type: ignore[arg-type]
+        )

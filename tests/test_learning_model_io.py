@@ -1,0 +1,66 @@
+"""Learned-model files (ikkt.learning.model_io): save, load, checks, re-planning."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import ikkt
+from ikkt.errors import InvalidInputError, UnknownParameterError
+from ikkt.learning import LearnedModel, learn, relative_error
+from learning_cases import TIGHT, environments, synthetic_problem
+
+
+def test_model_save_load_and_optimize(basic, tmp_path) -> None:
+    pb, theta, demos, _ = basic
+    res = learn(pb, demos)
+    model = res.model(name="reach-model")
+    path = model.save(tmp_path / "model.json")
+    assert [p.name for p in tmp_path.iterdir()] == ["model.json"]  # no temporary files left
+    data = json.loads(path.read_text())
+    assert data["format"] == "ikkt-learned-model" and data["parameters"] == list(pb.parameters)
+    assert data["provenance"]["demonstrations"] == [d.name for d in demos]
+    assert data["provenance"]["unidentifiable"] == ["bogus"]
+    loaded = LearnedModel.load(path)
+    assert loaded.theta == pytest.approx(res.theta)
+    assert loaded.identifiable == res.identifiable
+    th = loaded.theta_for(pb, check_terms=True)
+    # a new environment: the learned θ reproduces the true θ's motion
+    y = environments(pb, np.random.default_rng(99), 1)[0]
+    sol_learned = ikkt.optimize(pb, th, y, options=TIGHT)
+    sol_true = ikkt.optimize(pb, theta, y, options=TIGHT)
+    assert sol_learned.converged
+    np.testing.assert_allclose(sol_learned.x, sol_true.x, atol=1e-4)
+
+
+def test_model_checks(basic, tmp_path) -> None:
+    pb, _, demos, _ = basic
+    model = learn(pb, demos).model()
+    other = synthetic_problem(2, n_params=5)
+    with pytest.raises(UnknownParameterError, match="do not match"):
+        model.theta_for(other)
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(InvalidInputError, match="cannot read"):
+        LearnedModel.load(bad)
+    bad.write_text(json.dumps({"format": "something-else"}))
+    with pytest.raises(InvalidInputError, match="not an ikkt model"):
+        LearnedModel.load(bad)
+    data = model.to_json()
+    data["theta"]["acc"] = -1.0
+    bad.write_text(json.dumps(data))
+    with pytest.raises(InvalidInputError, match="≥ 0"):
+        LearnedModel.load(bad)
+    with pytest.raises(InvalidInputError, match="does not exist"):
+        LearnedModel.load(tmp_path / "missing.json")
+
+
+def test_learn_reads_demonstration_files(basic, tmp_path) -> None:
+    pb, theta, demos, _ = basic
+    paths = [d.save(tmp_path / f"{d.name}.npz") for d in demos]
+    res = learn(pb, paths)
+    assert [d.name for d in res.demos] == [d.name for d in demos]
+    err = relative_error(res.theta_identifiable(), theta, list(res.theta_identifiable()))
+    assert max(err.values()) <= 1e-4
