@@ -88,7 +88,7 @@ def test_sensitivity_matches_finite_differences(problem, demos) -> None:
     theta = problem.theta_vector(sol.theta)
     for name in ("transition", "rot F", "contact"):
         j = problem.parameters.index(name)
-        h = 1e-4 * theta[j]
+        h = 1e-3 * theta[j]  # the solves are accurate to ~1e-10: a smaller step is noise
         xs = []
         for sgn in (1.0, -1.0):
             tv = theta.copy()

@@ -253,7 +253,7 @@ OPTION_GROUPS = {
         "init": [0.0, float("nan")],
         "growth": [1.0, 0.5],
         "shrink_ratio": [0.0, 1.0],
-        "max": [0.0, 1.0],
+        "max": [0.0, 1e-4],  # below the default init (3e-3)
     },
     ikkt.Damping: {"init": [0.0, 1e9], "min": [0.0, -1.0], "max": [float("inf"), 1e-13]},
     ikkt.LineSearch: {

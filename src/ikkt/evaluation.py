@@ -123,15 +123,19 @@ class Stationarity:
         relative: ``residual`` divided by the largest of ``‖∇f‖∞`` and the per-term gradients
             (``‖2J_tᵀW_tφ_t‖∞`` of each cost term, ``‖J_tᵀλ_t‖∞`` of each constraint term), so it
             stays meaningful both when constraints balance the cost gradient and when cost terms
-            balance each other; 0 when everything is 0.
+            balance each other. Without a cost gradient (``‖∇f‖∞ = 0``: no cost terms, θ = 0,
+            or ``x`` at the cost's minimum) the exact multipliers are zero and ``relative`` is
+            the absolute ``residual`` (``absolute`` is True).
         cost_gradient: ``‖∇f‖∞``.
-        scale: the denominator of ``relative``.
+        scale: the denominator of ``relative`` (1 when ``absolute``).
+        absolute: True when there is no cost gradient to compare with.
     """
 
     residual: float
     relative: float
     cost_gradient: float
     scale: float
+    absolute: bool = False
 
 
 @dataclass(frozen=True)
@@ -335,9 +339,12 @@ class Evaluation:
         gf, gc, largest = self._gradients(theta_vec, multipliers)
         kkt = float(np.max(np.abs(gf + gc), initial=0.0))
         gfn = float(np.max(np.abs(gf), initial=0.0))
+        if gfn == 0.0:
+            # no cost gradient (no cost, θ = 0, or x at the cost's minimum): the exact
+            # multipliers are 0, so the residual itself is the measure
+            return Stationarity(kkt, kkt, gfn, 1.0, absolute=True)
         denom = max(largest, gfn)
-        rel = kkt / denom if denom > 0 else (0.0 if kkt == 0 else np.inf)
-        return Stationarity(kkt, rel, gfn, denom)
+        return Stationarity(kkt, kkt / denom, gfn, denom)
 
     def _gradients(
         self,

@@ -5,7 +5,7 @@ loop (step, line search, the state they share), ``options`` the grouped settings
 ``solution`` the result.
 """
 
-from .augmented_lagrangian import optimize, optimize_multistart
+from .augmented_lagrangian import optimize, optimize_multistart, penalty_scale
 from .options import Damping, LineSearch, OptimizerOptions, Penalty, Termination
 from .solution import Solution
 
@@ -18,4 +18,5 @@ __all__ = [
     "Termination",
     "optimize",
     "optimize_multistart",
+    "penalty_scale",
 ]

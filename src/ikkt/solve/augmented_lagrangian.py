@@ -17,7 +17,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InvalidInputError
 from ..evaluation import Evaluation
@@ -82,9 +82,13 @@ def optimize(
         kap=kap,
         mu=opt.penalty.init,
         nu=opt.penalty.init,
+        penalty_cap=opt.penalty.max,
         damping=opt.damping.init,
     )
     ev = state.evaluate(x)
+    scale = penalty_scale(ev, state.cost_weights)
+    state.mu = state.nu = opt.penalty.init * scale
+    state.penalty_cap = opt.penalty.max * scale
     progress = _Progress(prev_violation=ev.max_violation(), feasible_kkt=[])
     converged, reason, outer = False, "outer iteration limit reached", 0
     for outer in range(1, opt.termination.max_outer + 1):
@@ -102,6 +106,34 @@ def optimize(
             break
         progress.prev_violation = viol
     return make_solution(state, ev, outer, converged, reason, time.perf_counter() - t_start)
+
+
+def penalty_scale(ev: Evaluation, cost_weights: Sequence[NDArray[np.float64]]) -> float:
+    """The unit of the penalties: cost curvature per unit of constraint curvature.
+
+    ``s = mean diag(2 Σ_cost Jᵀ diag(w) J) / mean diag(2 Σ_constraint JᵀJ)`` at ``ev`` (the
+    initial trajectory), over the free variables. :attr:`Penalty.init` and :attr:`Penalty.max`
+    are multiples of ``s``, so scaling the cost (θ, feature weights, the time step of a
+    transition cost) scales the penalties with it and the iterates do not change: the same
+    scene converges to the same ``x`` at every cost scale. ``s = 1`` when the problem has no
+    cost curvature (θ = 0, no cost terms) or no constraint rows.
+    """
+    weights = iter(cost_weights)
+    cost_w, cons_w = [], []
+    for te in ev.terms:
+        if te.term.kind == "cost":
+            cost_w.append(2.0 * next(weights))
+            cons_w.append(np.zeros_like(te.value))
+        else:
+            cost_w.append(np.zeros_like(te.value))
+            cons_w.append(np.full_like(te.value, 2.0))
+    if not ev.terms or ev.problem.N == 0:
+        return 1.0
+    hc = float(np.mean(ev.gauss_newton_matrix(cost_w)[0]))
+    hk = float(np.mean(ev.gauss_newton_matrix(cons_w)[0]))
+    if not (np.isfinite(hc) and np.isfinite(hk)) or hc <= 0.0 or hk <= 0.0:
+        return 1.0
+    return hc / hk
 
 
 def _update_multipliers(state: SolverState, ev: Evaluation) -> None:
@@ -162,10 +194,10 @@ def _termination(
     if not state.iterations_left():
         return False, "iteration limit reached"
     if not feasible and viol > pen.shrink_ratio * progress.prev_violation:
-        if state.mu >= pen.max:
+        if state.mu >= state.penalty_cap:
             return False, "infeasible"
-        state.mu = min(state.mu * pen.growth, pen.max)
-        state.nu = min(state.nu * pen.growth, pen.max)
+        state.mu = min(state.mu * pen.growth, state.penalty_cap)
+        state.nu = min(state.nu * pen.growth, state.penalty_cap)
     return None
 
 

@@ -44,6 +44,8 @@ class SolverState:
         kap: per equality term, ``(nt, dim)`` multipliers.
         mu: inequality penalty.
         nu: equality penalty.
+        penalty_cap: the penalties stop growing here (:attr:`Penalty.max` times the penalty
+            scale).
         damping: current relative Levenberg–Marquardt damping.
         iterations: Gauss–Newton steps (linear solves) taken so far.
     """
@@ -57,6 +59,7 @@ class SolverState:
     kap: dict[str, Array]
     mu: float
     nu: float
+    penalty_cap: float
     damping: float
     iterations: int = 0
     history: list[dict[str, float]] = field(default_factory=list)
@@ -108,16 +111,22 @@ class Merit:
         self.F = F
 
     def gradient(self) -> tuple[Array, float]:
-        """``∇F`` over the free variables and the largest per-term gradient ``‖·‖∞``."""
+        """``∇F`` over the free variables and the scale of the inner stationarity test: the
+        largest per-term gradient ``‖·‖∞`` (1 when no cost term has a gradient)."""
         pb = self.ev.problem
         size, first = pb.extended_size, pb.first_free
         g = np.zeros(size)
         largest = 0.0
+        cost_part = 0.0
         for te, r, w in zip(self.ev.terms, self.res, self.wts, strict=True):
             gt = te.blocks.rmatvec(2.0 * w * r, size)
-            largest = max(largest, float(np.max(np.abs(gt[first:]), initial=0.0)))
+            part = float(np.max(np.abs(gt[first:]), initial=0.0))
+            largest = max(largest, part)
+            if te.term.kind == "cost":
+                cost_part = max(cost_part, part)
             g += gt
-        return g[first:], largest
+        # without a cost gradient the penalty terms alone are minimised: judge absolutely
+        return g[first:], largest if cost_part > 0.0 else 1.0
 
     def gauss_newton_matrix(self) -> Array:
         """``2 Σ Jᵀ W J`` in lower banded storage ``(b + 1, N)``."""

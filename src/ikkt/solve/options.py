@@ -70,18 +70,25 @@ class Termination:
 class Penalty:
     """Augmented Lagrangian penalties ``μ`` (inequalities) and ``ν`` (equalities).
 
+    ``init`` and ``max`` are relative: multiples of the problem's penalty scale ``s``, the
+    mean Gauss–Newton curvature of the cost per unit of constraint curvature at the initial
+    trajectory (:func:`ikkt.solve.penalty_scale`; 1 without cost or constraints). Scaling the
+    cost therefore scales the penalties, and the solver's iterates (and its answer) do not
+    depend on the cost scale.
+
     Attributes:
-        init: initial penalties ``μ = ν``.
+        init: initial penalties ``μ = ν = init·s``.
         growth: factor on the penalties when the violation shrank by less than
             ``shrink_ratio`` in one outer iteration (> 1).
         shrink_ratio: required violation decrease per outer iteration, in (0, 1).
-        max: penalties stop growing here; a problem still infeasible then is reported so.
+        max: penalties stop growing at ``max·s``; a problem still infeasible then is reported
+            so.
     """
 
-    init: float = 10.0
+    init: float = 3e-3
     growth: float = 10.0
     shrink_ratio: float = 0.25
-    max: float = 1e10
+    max: float = 1e8
 
     def __post_init__(self) -> None:
         check_fields(self, positive=("init", "growth", "shrink_ratio", "max"))
