@@ -1,64 +1,313 @@
-"""Atomic file writing for every file ikkt writes: a crash never leaves half a file."""
+"""Every file ikkt writes goes through here; every ikkt file format's header is checked here.
+
+Writing (:func:`write_bytes_atomic`, :func:`write_text_atomic`, :func:`write_json_atomic`,
+:func:`write_atomic`):
+
+* atomic: the content goes to a temporary file in the destination's folder, which is flushed
+  to disk (``fsync``) and renamed over the destination (``os.replace``); the folder is
+  ``fsync``-ed after the rename. Readers see the old file or the new one, never half a file,
+  and a crash after the call returned does not lose the write;
+* permissions follow the umask for a new file (0644 under umask 022, like ``open()``) and an
+  existing file keeps its mode;
+* temporary names are short (``.ikkt-<pid>-<random>.tmp``), so any destination name the file
+  system accepts works, hidden, and end in ``.tmp``, so no listing or load of data files picks
+  them up; a temporary file left behind by a killed process is removed by the next write into
+  the same folder (its process is gone, or it is older than a day).
+
+Reading: :func:`check_header` is the one check of the ``format``/``version`` header of every
+ikkt file (demonstrations, learned models), and :func:`header_field` reads a typed header field
+with a message naming the file and the field.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
 import os
-import tempfile
+import secrets
+import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .errors import IkktError
+from .errors import IkktError, InvalidInputError
+
+TEMP_PREFIX = ".ikkt-"
+TEMP_SUFFIX = ".tmp"
+#: a temporary file of a live process older than this is stale too [s]
+STALE_AGE = 86400.0
 
 
-def write_atomic(path: str | Path, write: Callable[[str], object], suffix: str = ".tmp") -> Path:
-    """Create ``path`` through a temporary file in the same folder and ``os.replace``.
+# ---------------------------------------------------------------------------------- writing
+def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically and durably (see the module docstring).
 
-    Readers see either the old content or the new one, never half a file.
-
-    Args:
-        path: destination (its folder is created if missing).
-        write: ``write(tmp_path)`` creates the temporary file.
-        suffix: suffix of the temporary file (numpy's ``savez`` adds ``.npz`` when missing).
+    Returns:
+        The destination path.
 
     Raises:
+        InvalidInputError: an empty path, or one with a NUL byte.
         IkktError: the folder or file cannot be written (the message names the path).
     """
-    dest = Path(path)
-    folder = dest.parent if str(dest.parent) else Path(".")
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=suffix, dir=folder)
-        os.close(fd)
-    except OSError as exc:
-        raise IkktError(f"cannot write {dest}: {exc}") from exc
-    try:
-        write(tmp)
-        os.replace(tmp, dest)
-    except BaseException as exc:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        if isinstance(exc, OSError):
-            raise IkktError(f"cannot write {dest}: {exc}") from exc
-        raise
-    return dest
+    if not isinstance(data, (bytes, bytearray, memoryview)):
+        raise InvalidInputError(f"write_bytes_atomic needs bytes, got {type(data).__name__}")
+
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+
+    return write_atomic(path, write)
 
 
 def write_text_atomic(path: str | Path, text: str) -> Path:
     """Write ``text`` (UTF-8) atomically."""
-    return write_atomic(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+    return write_bytes_atomic(path, text.encode("utf-8"))
 
 
 def write_json_atomic(path: str | Path, obj: Any, indent: int = 2) -> Path:
-    """Serialise ``obj`` as JSON atomically (see :func:`to_jsonable`; non-finite floats fail)."""
-    text = json.dumps(to_jsonable(obj, nonfinite="keep"), indent=indent, allow_nan=False)
+    """Serialise ``obj`` as JSON atomically (see :func:`to_jsonable`).
+
+    Raises:
+        InvalidInputError: ``obj`` holds NaN/inf or a value JSON cannot represent (names it);
+            nothing is written then.
+    """
+    try:
+        text = json.dumps(to_jsonable(obj, nonfinite="keep"), indent=indent, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"cannot write {path} as JSON: {exc}") from None
     return write_text_atomic(path, text + "\n")
 
 
+def write_npz_atomic(path: str | Path, arrays: Mapping[str, Any]) -> Path:
+    """Write numpy arrays as an ``.npz`` file atomically (the name is used as given)."""
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)  # type: ignore[arg-type]
+    return write_bytes_atomic(path, buf.getvalue())
+
+
+def write_atomic(path: str | Path, write: Callable[[str], object], suffix: str = "") -> Path:
+    """Create ``path`` through ``write(tmp_path)``: a temporary file, ``fsync``, rename.
+
+    Args:
+        path: destination (its folder is created if missing).
+        write: ``write(tmp_path)`` creates the content at ``tmp_path`` (which exists, empty,
+            with the destination's permissions). It must write to exactly that path (numpy's
+            ``savez(path)`` appends ``.npz``: give it an open file instead).
+        suffix: ignored (temporary names always end in ``.tmp``); kept for old callers.
+
+    Raises:
+        InvalidInputError: an empty path, or one with a NUL byte.
+        IkktError: the folder or file cannot be written (the message names the path).
+    """
+    del suffix
+    dest = check_path(path)
+    folder = dest.parent
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        if dest.is_dir():
+            raise IsADirectoryError(f"{dest} is a folder")
+        _remove_stale_temporaries(folder)
+        tmp, mode = _create_temporary(folder, dest)
+    except OSError as exc:
+        raise IkktError(f"cannot write {dest}: {exc.strerror or exc}") from exc
+    try:
+        write(str(tmp))
+        if mode is not None:
+            os.chmod(tmp, mode)
+        _fsync_path(tmp, os.O_RDONLY)
+        os.replace(tmp, dest)
+        _fsync_path(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise IkktError(f"cannot write {dest}: {exc.strerror or exc}") from exc
+        raise
+    return dest
+
+
+def is_temporary(path: str | Path) -> bool:
+    """True for the name of an ikkt temporary file (never data)."""
+    name = Path(path).name
+    return name.startswith(TEMP_PREFIX) and name.endswith(TEMP_SUFFIX)
+
+
+def check_path(path: str | Path) -> Path:
+    """``path`` as a :class:`Path`, or :class:`InvalidInputError` for an empty path, one with a
+    NUL byte or a value that is not a path."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise InvalidInputError(f"a file path is needed, got {type(path).__name__}")
+    text = os.fspath(path)
+    if isinstance(text, bytes):
+        text = os.fsdecode(text)
+    if not text.strip():
+        raise InvalidInputError("the file path is empty; give a file name")
+    if "\0" in text:
+        raise InvalidInputError(f"the file path {text!r} contains a NUL byte")
+    return Path(text)
+
+
+def _create_temporary(folder: Path, dest: Path) -> tuple[Path, int | None]:
+    """A new empty temporary file in ``folder``, and the mode to give it (``None``: as
+    created, i.e. ``0666 & ~umask``)."""
+    mode: int | None = None
+    with contextlib.suppress(FileNotFoundError):
+        mode = dest.stat().st_mode & 0o7777
+    for _ in range(100):
+        tmp = folder / f"{TEMP_PREFIX}{os.getpid()}-{secrets.token_hex(4)}{TEMP_SUFFIX}"
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:
+            continue
+        os.close(fd)
+        return tmp, mode
+    raise FileExistsError(f"no free temporary name in {folder}")
+
+
+def _fsync_path(path: Path, flags: int) -> None:
+    try:
+        fd = os.open(path, flags)
+    except OSError:
+        if path.is_dir():  # some platforms cannot open folders: nothing to flush then
+            return
+        raise
+    try:
+        os.fsync(fd)
+    except OSError:
+        if not path.is_dir():
+            raise
+    finally:
+        os.close(fd)
+
+
+def _remove_stale_temporaries(folder: Path) -> None:
+    """Delete temporary files of processes that are gone (or older than :data:`STALE_AGE`)."""
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return
+    now = time.time()
+    for entry in entries:
+        if not is_temporary(entry.name):
+            continue
+        try:
+            pid = int(entry.name[len(TEMP_PREFIX) :].split("-", 1)[0])
+            age = now - entry.stat(follow_symlinks=False).st_mtime
+        except (ValueError, OSError):
+            continue
+        if pid == os.getpid() and age < STALE_AGE:
+            continue
+        if age >= STALE_AGE or not _process_alive(pid):
+            with contextlib.suppress(OSError):
+                os.unlink(entry.path)
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError):
+        return True
+    return True
+
+
+# ---------------------------------------------------------------------------------- headers
+def check_header(
+    header: object,
+    *,
+    fmt: str,
+    version: int,
+    where: str,
+    error: type[IkktError],
+    what: str = "ikkt file",
+) -> dict[str, Any]:
+    """The one check of an ikkt file header: a JSON object with ``format`` and ``version``.
+
+    Args:
+        header: the decoded header.
+        fmt: the expected ``format`` string.
+        version: the newest version this ikkt reads (older integer versions ≥ 1 pass).
+        where: how the file is called in messages (its path).
+        error: the error type to raise (:class:`DemonstrationError`, :class:`InvalidInputError`).
+        what: what the file should be, for messages (``"ikkt model"``).
+
+    Returns:
+        The header as a dict.
+
+    Raises:
+        error: not an object, wrong or missing ``format``, ``version`` not an integer ≥ 1, or
+            newer than ``version`` (update ikkt).
+    """
+    if not isinstance(header, dict):
+        raise error(
+            f"{where} is not an {what}: the header must be a JSON object with 'format': "
+            f"{fmt!r}, got {type(header).__name__}"
+        )
+    got = header.get("format")
+    if got != fmt:
+        raise error(f"{where} is not an {what}: header 'format' is {got!r:.60}, not {fmt!r}")
+    ver = header.get("version")
+    if isinstance(ver, bool) or not isinstance(ver, int) or ver < 1:
+        raise error(f"{where}: header 'version' must be an integer ≥ 1, got {ver!r:.60}")
+    if ver > version:
+        raise error(
+            f"{where}: {fmt} version {ver} is newer than this ikkt supports ({version}); "
+            "update ikkt"
+        )
+    return header
+
+
+def header_field(
+    header: Mapping[str, Any],
+    key: str,
+    types: type | tuple[type, ...],
+    *,
+    where: str,
+    error: type[IkktError],
+    default: Any = ...,
+    items: type | tuple[type, ...] | None = None,
+) -> Any:
+    """``header[key]`` checked against ``types`` (and, for lists and dicts, their values
+    against ``items``); ``default`` when missing (required when no default is given).
+
+    Raises:
+        error: missing required field or a value of the wrong type (names the field).
+    """
+    if key not in header:
+        if default is ...:
+            raise error(f"{where}: the header has no {key!r} field")
+        return default
+    value = header[key]
+    if default is None and value is None:
+        return None
+    if isinstance(value, bool) and bool not in _as_tuple(types):
+        ok = False
+    else:
+        ok = isinstance(value, types)
+    if ok and items is not None and isinstance(value, (list, dict)):
+        vals = value.values() if isinstance(value, dict) else value
+        keys_ok = all(isinstance(k, str) for k in value) if isinstance(value, dict) else True
+        ok = keys_ok and all(
+            isinstance(v, items) and not (isinstance(v, bool) and bool not in _as_tuple(items))
+            for v in vals
+        )
+    if not ok:
+        want = " or ".join(t.__name__ for t in _as_tuple(types))
+        inner = f" of {' or '.join(t.__name__ for t in _as_tuple(items))}" if items else ""
+        raise error(f"{where}: header field {key!r} must be {want}{inner}, got {value!r:.80}")
+    return value
+
+
+def _as_tuple(types: type | tuple[type, ...]) -> tuple[type, ...]:
+    return types if isinstance(types, tuple) else (types,)
+
+
+# ---------------------------------------------------------------------------------- JSON
 def to_jsonable(obj: Any, nonfinite: str = "null") -> Any:
     """``obj`` with numpy arrays/scalars, tuples and ranges converted for :func:`json.dumps`.
 

@@ -427,6 +427,7 @@ class MotionProblem:
                 "name": self.robot.name,
                 "joints": list(self.robot.joint_names),
                 "source": self.robot.source,
+                "identity": self.robot.identity,
             },
             "T": self.T,
             "tau": self.tau,

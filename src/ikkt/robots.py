@@ -12,8 +12,10 @@ import site
 import sys
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
-from .errors import RobotModelError
+from .checks import as_float_array
+from .errors import InvalidInputError, RobotModelError
 from .robot import Robot
 
 PANDA_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
@@ -71,12 +73,12 @@ def panda(finger_width: float = 0.0) -> Robot:
 
     Useful frames: ``panda_hand``, ``panda_hand_tcp`` (tool centre point), ``panda_link0``..8.
     """
-    w = 0.5 * float(finger_width)
-    return Robot.from_urdf(
+    w = 0.5 * _option(finger_width, "panda(finger_width=...)")
+    return _bundled(
+        f"panda(finger_width={finger_width!r}) [m]: each finger is locked at finger_width / 2",
         _urdf("panda_description/urdf/panda.urdf"),
         joints=PANDA_JOINTS,
         locked={"panda_finger_joint1": w, "panda_finger_joint2": w},
-        package_dirs=[robots_dir().parent],
         name="panda",
         home=PANDA_HOME,
     )
@@ -91,11 +93,24 @@ def pr2_right_arm(torso_height: float = 0.1) -> Robot:
     Args:
         torso_height: ``torso_lift_joint`` value [m], in [0, 0.31].
     """
-    return Robot.from_urdf(
+    return _bundled(
+        f"pr2_right_arm(torso_height={torso_height!r}) [m]",
         _urdf("pr2_description/urdf/pr2.urdf"),
         joints=PR2_RIGHT_ARM_JOINTS,
-        locked={"torso_lift_joint": float(torso_height)},
-        package_dirs=[robots_dir().parent],
+        locked={"torso_lift_joint": _option(torso_height, "pr2_right_arm(torso_height=...)")},
         name="pr2_right_arm",
         home=PR2_HOME,
     )
+
+
+def _option(value: object, what: str) -> float:
+    """A bundled robot's numeric option as a finite float, or a named error."""
+    return float(as_float_array(value, what, ()))  # type: ignore[arg-type]
+
+
+def _bundled(what: str, urdf: Path, **kwargs: Any) -> Robot:
+    """Load a bundled model; a locked value outside its joint's range names the option."""
+    try:
+        return Robot.from_urdf(urdf, package_dirs=[robots_dir().parent], **kwargs)
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"{what}: {exc}") from None

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import DemonstrationError, IkktError
+from ..files import check_path
 from ..problem import MotionProblem
 from . import io as demo_io
 from .validation import ValidationReport
@@ -93,20 +94,34 @@ class Demonstration:
                 f"demonstration {self.name!r}: prefix has {self.prefix.shape[1]} columns but x "
                 f"has {self.x.shape[1]}"
             )
+        who = f"demonstration {self.name!r}"
+        if y is not None and not isinstance(y, Mapping):
+            raise DemonstrationError(
+                f"{who}: y must map environment names to values, got {type(y).__name__}"
+            )
         self.y: dict[str, Array] = {
-            str(k): _finite_array(v, f"demonstration {self.name!r}: y[{k!r}]")
-            for k, v in (y or {}).items()
+            str(k): _finite_array(v, f"{who}: y[{k!r}]") for k, v in (y or {}).items()
         }
         if tau is not None:
+            if isinstance(tau, bool) or not isinstance(tau, (int, float, np.number)):
+                raise DemonstrationError(
+                    f"{who}: tau must be a number [s] or None, got {type(tau).__name__}"
+                )
             tau_f = float(tau)
             if not np.isfinite(tau_f) or tau_f <= 0:
-                raise DemonstrationError(
-                    f"demonstration {self.name!r}: tau must be > 0 [s], got {tau}"
-                )
+                raise DemonstrationError(f"{who}: tau must be > 0 [s], got {tau}")
             self.tau: float | None = tau_f
         else:
             self.tau = None
+        if metadata is not None and not isinstance(metadata, Mapping):
+            raise DemonstrationError(
+                f"{who}: metadata must be a mapping (JSON object), got {type(metadata).__name__}"
+            )
         if joint_names is not None:
+            if isinstance(joint_names, str) or not isinstance(joint_names, Sequence):
+                raise DemonstrationError(
+                    f"{who}: joint_names must be a list of names, got {joint_names!r:.60}"
+                )
             names = tuple(str(j) for j in joint_names)
             if len(names) != self.x.shape[1]:
                 raise DemonstrationError(
@@ -324,7 +339,7 @@ class Demonstration:
         Returns:
             The path written (``.npz`` is appended when missing).
         """
-        dest = Path(path)
+        dest = check_path(path)
         if dest.suffix != ".npz":
             dest = dest.with_name(dest.name + ".npz")
         header = {
@@ -353,7 +368,7 @@ class Demonstration:
             DemonstrationError: unreadable file, unknown format or version, missing arrays,
                 NaN/inf, or (with ``problem``) a mismatch with the problem.
         """
-        p = Path(path)
+        p = check_path(path)
         if p.suffix.lower() == ".csv":
             demo = cls.from_csv(p)
         else:
@@ -362,7 +377,7 @@ class Demonstration:
                 arrays["x"],
                 {k: arrays[f"env_{k}"] for k in header.get("env", [])},
                 prefix=arrays.get("prefix"),
-                name=str(header.get("name", p.stem)),
+                name=str(header.get("name") or p.stem),
                 tau=header.get("tau"),
                 joint_names=header.get("joint_names"),
                 metadata=header.get("metadata") or {},

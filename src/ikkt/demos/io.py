@@ -8,12 +8,14 @@
 * ``.csv`` for ``x`` only: a header row with the joint names, optionally a first column
   ``time`` [s] (uniformly spaced), then one row per time step.
 
-Writes are atomic (:func:`ikkt.files.write_atomic`); reads raise
+Writes are atomic (:mod:`ikkt.files`); reads raise
 :class:`~ikkt.errors.DemonstrationError` naming the file and what is wrong.
 """
 
 from __future__ import annotations
 
+import functools
+import io
 import json
 from pathlib import Path
 from typing import Any
@@ -22,7 +24,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import DemonstrationError
-from ..files import write_atomic
+from ..files import (
+    check_header,
+    header_field,
+    to_jsonable,
+    write_npz_atomic,
+    write_text_atomic,
+)
 
 Array = NDArray[np.float64]
 
@@ -39,58 +47,75 @@ UNITS = {
 def write_npz(dest: Path, arrays: dict[str, Any], header: dict[str, Any]) -> Path:
     """Write ``arrays`` and the JSON ``header`` (format and version added) atomically."""
     full = {"format": FORMAT, "version": VERSION, **header, "units": UNITS}
-    payload = {**arrays, "header": np.array(json.dumps(full))}
-
-    def write(tmp: str) -> None:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, **payload)
-
-    return write_atomic(dest, write, ".npz")
+    try:
+        text = json.dumps(to_jsonable(full, nonfinite="keep"), allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise DemonstrationError(
+            f"cannot save demonstration {header.get('name')!r}: its header (name, metadata) "
+            f"must be JSON data ({exc})"
+        ) from None
+    return write_npz_atomic(dest, {**arrays, "header": np.array(text)})
 
 
 def read_npz(p: Path) -> tuple[dict[str, Array], dict[str, Any]]:
     """The arrays and the checked header of a demonstration ``.npz`` file.
 
     Raises:
-        DemonstrationError: missing or unreadable file, missing arrays, bad header, a format
-            version newer than this ikkt, or env names without arrays.
+        DemonstrationError: missing or unreadable file, missing arrays, bad header (format,
+            version, field types), a format version newer than this ikkt, or env names without
+            arrays.
     """
+    where = repr(str(p))
     if not p.is_file():
-        raise DemonstrationError(f"demonstration file {str(p)!r} does not exist")
+        state = "is not a file" if p.exists() else "does not exist"
+        raise DemonstrationError(f"demonstration file {where} {state}")
     try:
         with np.load(p, allow_pickle=False) as data:
             arrays = {k: np.array(data[k]) for k in data.files}
-    except Exception as exc:  # zip, pickle or format errors
-        raise DemonstrationError(f"cannot read demonstration file {str(p)!r}: {exc}") from exc
+    except Exception as exc:  # zip, pickle, format or truncation errors of any kind
+        raise DemonstrationError(
+            f"cannot read demonstration file {where}: {type(exc).__name__}: {exc}"
+        ) from None
     if "header" not in arrays or "x" not in arrays:
         raise DemonstrationError(
-            f"{str(p)!r} is not an ikkt demonstration: it needs arrays 'x' and 'header' "
+            f"{where} is not an ikkt demonstration: it needs arrays 'x' and 'header' "
             f"(has {sorted(arrays)})"
         )
+    raw = arrays["header"]
+    if raw.dtype.kind != "U" or raw.ndim != 0:
+        raise DemonstrationError(f"{where}: 'header' must be one JSON string")
     try:
-        header = json.loads(str(arrays["header"]))
+        header = json.loads(str(raw))
     except json.JSONDecodeError as exc:
-        raise DemonstrationError(f"{str(p)!r}: header is not valid JSON ({exc})") from exc
-    if not isinstance(header, dict) or header.get("format") != FORMAT:
-        raise DemonstrationError(f"{str(p)!r}: header format is not {FORMAT!r}")
-    if int(header.get("version", -1)) > VERSION:
-        raise DemonstrationError(
-            f"{str(p)!r}: demonstration format version {header.get('version')} is newer "
-            f"than this ikkt supports ({VERSION}); update ikkt"
-        )
-    missing = [k for k in header.get("env", []) if f"env_{k}" not in arrays]
+        raise DemonstrationError(f"{where}: header is not valid JSON ({exc})") from None
+    header = check_header(
+        header,
+        fmt=FORMAT,
+        version=VERSION,
+        where=where,
+        error=DemonstrationError,
+        what="ikkt demonstration",
+    )
+    field = functools.partial(header_field, header, where=where, error=DemonstrationError)
+    field("name", str, default="")
+    field("tau", (int, float), default=None)
+    field("joint_names", list, default=None, items=str)
+    field("metadata", dict, default=None)
+    env = field("env", list, default=[], items=str)
+    missing = [k for k in env if f"env_{k}" not in arrays]
     if missing:
-        raise DemonstrationError(f"{str(p)!r}: header lists env {missing} without arrays")
+        raise DemonstrationError(f"{where}: header lists env {missing} without arrays")
+    for k, arr in arrays.items():
+        if k != "header" and arr.dtype.kind not in "fiub":
+            raise DemonstrationError(f"{where}: array {k!r} must be numeric, got dtype {arr.dtype}")
     return arrays, header
 
 
 def write_csv(path: str | Path, names: list[str], cols: Array) -> Path:
     """Write a table with a header row of ``names`` atomically (17 significant digits)."""
-
-    def write(tmp: str) -> None:
-        np.savetxt(tmp, cols, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
-
-    return write_atomic(path, write, ".csv")
+    buf = io.StringIO()
+    np.savetxt(buf, cols, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+    return write_text_atomic(path, buf.getvalue())
 
 
 def read_csv(p: Path) -> tuple[list[str], Array, float | None]:
@@ -102,19 +127,30 @@ def read_csv(p: Path) -> tuple[list[str], Array, float | None]:
     """
     tau: float | None = None
     if not p.is_file():
-        raise DemonstrationError(f"demonstration file {str(p)!r} does not exist")
-    with open(p, encoding="utf-8") as fh:
-        first = fh.readline().strip()
+        state = "is not a file" if p.exists() else "does not exist"
+        raise DemonstrationError(f"demonstration file {str(p)!r} {state}")
+    try:
+        text = p.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise DemonstrationError(
+            f"{str(p)!r} is not UTF-8 text (byte {exc.start}); save the CSV as UTF-8"
+        ) from None
+    except OSError as exc:
+        raise DemonstrationError(f"cannot read {str(p)!r}: {exc.strerror or exc}") from None
+    lines = text.splitlines()
+    first = lines[0].strip() if lines else ""
     names = [c.strip() for c in first.split(",")]
-    if not first or any(_is_number(c) for c in names):
+    if not first or any(_is_number(c) for c in names) or any(not c for c in names):
         raise DemonstrationError(
             f"{str(p)!r}: the first row must name the columns (joint names, optionally "
             "'time' first)"
         )
     try:
-        data = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
+        data = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1, ndmin=2)
     except ValueError as exc:
-        raise DemonstrationError(f"{str(p)!r}: non-numeric cell ({exc})") from exc
+        raise DemonstrationError(f"{str(p)!r}: non-numeric cell or ragged row ({exc})") from None
+    if data.size == 0:
+        raise DemonstrationError(f"{str(p)!r}: no rows of values after the header row")
     if data.shape[1] != len(names):
         raise DemonstrationError(
             f"{str(p)!r}: {len(names)} column names but {data.shape[1]} columns"

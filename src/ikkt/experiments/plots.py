@@ -2,7 +2,7 @@
 
 matplotlib is an optional dependency (``pip install ikkt[plot]``); it is imported when a plot is
 made. Figures are drawn on the Agg canvas without pyplot (no global state, no display needed)
-and written atomically (temporary file, then ``os.replace``).
+and written with the one atomic writer of every ikkt output (:mod:`ikkt.files`).
 
 Scenes are lists of plain dicts, so task modules need no matplotlib types:
 
@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ikkt.errors import IkktError, InvalidInputError
-from ikkt.files import write_atomic
+from ikkt.files import write_bytes_atomic
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -67,7 +67,7 @@ def save_figure(fig: Figure, path: str | Path) -> Path:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", bbox_inches="tight")
     data = buf.getvalue()
-    return write_atomic(path, lambda tmp: Path(tmp).write_bytes(data), ".png")
+    return write_bytes_atomic(path, data)
 
 
 # ------------------------------------------------------------------------------ weights

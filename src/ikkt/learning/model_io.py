@@ -2,30 +2,36 @@
 
 from __future__ import annotations
 
+import functools
 import json
+import logging
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from ..errors import InvalidInputError, UnknownParameterError
-from ..files import to_jsonable, write_atomic
+from ..files import check_header, check_path, header_field, to_jsonable, write_json_atomic
 from ..problem import MotionProblem
 
 MODEL_FORMAT = "ikkt-learned-model"
-MODEL_VERSION = 1
+MODEL_VERSION = 2
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
 class LearnedModel:
     """A learned θ with what it belongs to, as saved in a JSON model file.
 
-    File (``format`` ``"ikkt-learned-model"``, ``version`` 1): ``parameters`` (names, θ order),
-    ``theta`` (by name, ``Σθ = 1``), ``identifiable`` (by name), ``problem`` (the problem's
-    ``describe()``: robot, T, τ, terms...) and ``provenance`` (ikkt version, UTC date, method,
-    demonstration names, options). Features are Python objects, so the problem is not rebuilt
-    from the file: build it in code and use ``optimize(problem, model.theta_for(problem), y)``.
+    File (``format`` ``"ikkt-learned-model"``, ``version`` 2): ``parameters`` (names, θ order),
+    ``theta`` (by name, ``Σθ = 1``), ``identifiable`` (by name), ``robot`` (the identity of the
+    robot learned on: name, joint names and a hash of the reduced model, see
+    :attr:`ikkt.Robot.identity`), ``problem`` (the problem's ``describe()``: robot, T, τ,
+    terms...) and ``provenance`` (ikkt version, UTC date, method, demonstration names, options).
+    Version 1 files (without ``robot``) are still read; their robot is not checked. Features
+    are Python objects, so the problem is not rebuilt from the file: build it in code and use
+    ``optimize(problem, model.theta_for(problem), y)``.
 
     Attributes:
         parameters: parameter names.
@@ -33,6 +39,7 @@ class LearnedModel:
         identifiable: per parameter, whether its value was determined by the data.
         problem: description of the problem learned on.
         provenance: where the model comes from.
+        robot: identity of the robot learned on (``None``: unknown, an old file).
     """
 
     parameters: tuple[str, ...]
@@ -40,9 +47,10 @@ class LearnedModel:
     identifiable: dict[str, bool]
     problem: dict[str, Any]
     provenance: dict[str, Any]
+    robot: dict[str, Any] | None = None
 
     def theta_for(self, problem: MotionProblem, check_terms: bool = False) -> dict[str, float]:
-        """θ by name for ``problem``, checking that its parameters are the model's.
+        """θ by name for ``problem``, checking its robot and that its parameters are the model's.
 
         Args:
             problem: the problem to solve with this θ.
@@ -50,15 +58,29 @@ class LearnedModel:
                 (horizon, time step and prefix may differ).
 
         Raises:
+            InvalidInputError: ``problem`` is not a MotionProblem, its robot is not the one the
+                model was learned on, or (with ``check_terms``) the terms differ.
             UnknownParameterError: parameter names differ (lists the differences).
-            InvalidInputError: with ``check_terms``, the terms differ.
         """
-        mine, theirs = list(self.parameters), list(problem.parameters)
-        if set(mine) != set(theirs):
+        if not isinstance(problem, MotionProblem):
+            raise InvalidInputError(
+                f"theta_for needs a MotionProblem, got {type(problem).__name__}"
+            )
+        if self.robot is not None and problem.robot.identity != self.robot:
+            mine = self.robot
+            theirs = problem.robot.identity
+            raise InvalidInputError(
+                f"the model was learned on robot {mine.get('name')!r} (model "
+                f"{mine.get('model_sha256')}, joints {mine.get('joints')}) and cannot be applied "
+                f"to robot {theirs['name']!r} (model {theirs['model_sha256']}, joints "
+                f"{theirs['joints']}); learn a model for this robot"
+            )
+        mine_p, theirs_p = list(self.parameters), list(problem.parameters)
+        if set(mine_p) != set(theirs_p):
             raise UnknownParameterError(
-                f"the model's parameters {mine} do not match the problem's {theirs}: "
-                f"missing from the problem {sorted(set(mine) - set(theirs))}, "
-                f"unknown to the model {sorted(set(theirs) - set(mine))}"
+                f"the model's parameters {mine_p} do not match the problem's {theirs_p}: "
+                f"missing from the problem {sorted(set(mine_p) - set(theirs_p))}, "
+                f"unknown to the model {sorted(set(theirs_p) - set(mine_p))}"
             )
         if check_terms:
             a = to_jsonable(self.problem.get("terms"))
@@ -67,11 +89,21 @@ class LearnedModel:
                 raise InvalidInputError(
                     "the problem's terms differ from those the model was learned on"
                 )
-        return {k: float(self.theta[k]) for k in theirs}
+        return {k: float(self.theta[k]) for k in theirs_p}
 
     def to_json(self) -> dict[str, Any]:
-        """The JSON object written by :meth:`save`."""
-        return {
+        """The JSON object written by :meth:`save`.
+
+        Raises:
+            InvalidInputError: a θ value that is NaN, infinite or negative (names it).
+        """
+        for k in self.parameters:
+            v = self.theta.get(k)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise InvalidInputError(
+                    f"cannot save the model: theta[{k!r}] = {v!r} is not a finite number ≥ 0"
+                )
+        out = {
             "format": MODEL_FORMAT,
             "version": MODEL_VERSION,
             "parameters": list(self.parameters),
@@ -80,56 +112,84 @@ class LearnedModel:
             "problem": to_jsonable(self.problem),
             "provenance": to_jsonable(self.provenance),
         }
+        if self.robot is not None:
+            out["robot"] = to_jsonable(self.robot)
+        return out
 
     def save(self, path: str | Path) -> Path:
-        """Write the JSON file atomically (temporary file, then ``os.replace``)."""
-        text = json.dumps(self.to_json(), indent=2, allow_nan=False)
+        """Write the JSON file atomically (:mod:`ikkt.files`).
 
-        def write(tmp: str) -> None:
-            with open(tmp, "w", encoding="utf-8") as fh:
-                fh.write(text + "\n")
-
-        return write_atomic(path, write, ".json")
+        Raises:
+            InvalidInputError: NaN or negative θ, or content that is not JSON data.
+        """
+        return write_json_atomic(check_path(path), self.to_json())
 
     @classmethod
     def load(cls, path: str | Path) -> LearnedModel:
         """Read a model file.
 
         Raises:
-            InvalidInputError: missing file, invalid JSON, wrong format or version, or
-                inconsistent content (θ not matching the parameter names, negative or NaN θ).
+            InvalidInputError: missing file, not UTF-8, invalid JSON, wrong format or version,
+                fields of the wrong type, or inconsistent content (θ not matching the parameter
+                names, negative or NaN θ); the message names the file and the field.
         """
-        p = Path(path)
+        p = check_path(path)
+        where = repr(str(p))
         if not p.is_file():
-            raise InvalidInputError(f"model file {str(p)!r} does not exist")
+            state = "is not a file" if p.exists() else "does not exist"
+            raise InvalidInputError(f"model file {where} {state}")
         try:
-            data = json.loads(p.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError) as exc:
-            raise InvalidInputError(f"cannot read model file {str(p)!r}: {exc}") from exc
-        if not isinstance(data, dict) or data.get("format") != MODEL_FORMAT:
-            raise InvalidInputError(f"{str(p)!r} is not an ikkt model (format {MODEL_FORMAT!r})")
-        if int(data.get("version", -1)) > MODEL_VERSION:
+            data = json.loads(p.read_bytes().decode("utf-8"))
+        except UnicodeDecodeError as exc:
             raise InvalidInputError(
-                f"{str(p)!r}: model version {data.get('version')} is newer than this ikkt "
-                f"supports ({MODEL_VERSION}); update ikkt"
-            )
-        params = data.get("parameters")
-        theta = data.get("theta")
-        if not isinstance(params, list) or not isinstance(theta, dict):
-            raise InvalidInputError(f"{str(p)!r}: 'parameters' (list) and 'theta' (object) needed")
+                f"model file {where} is not UTF-8 JSON (byte {exc.start})"
+            ) from None
+        except (OSError, json.JSONDecodeError) as exc:
+            raise InvalidInputError(f"cannot read model file {where}: {exc}") from None
+        header = check_header(
+            data,
+            fmt=MODEL_FORMAT,
+            version=MODEL_VERSION,
+            where=where,
+            error=InvalidInputError,
+            what="ikkt model",
+        )
+        return cls._from_header(header, where)
+
+    @classmethod
+    def _from_header(cls, data: dict[str, Any], where: str) -> LearnedModel:
+        field = functools.partial(header_field, data, where=where, error=InvalidInputError)
+        params = field("parameters", list, items=str)
+        theta = field("theta", dict, items=(int, float))
+        identifiable = field("identifiable", dict, default={}, items=bool)
+        problem = field("problem", dict, default={})
+        provenance = field("provenance", dict, default={})
+        robot = field("robot", dict, default=None)
+        if len(set(params)) != len(params):
+            raise InvalidInputError(f"{where}: 'parameters' lists a name twice: {params}")
         if set(params) != set(theta):
             raise InvalidInputError(
-                f"{str(p)!r}: theta names {sorted(theta)} differ from parameters {params}"
+                f"{where}: theta names {sorted(theta)} differ from parameters {params}"
             )
-        vals = np.array([theta[k] for k in params], dtype=float)
-        if not np.all(np.isfinite(vals)) or np.any(vals < 0):
-            raise InvalidInputError(f"{str(p)!r}: theta must be finite and ≥ 0")
+        bad = [k for k in params if not math.isfinite(theta[k]) or theta[k] < 0]
+        if bad:
+            raise InvalidInputError(
+                f"{where}: theta of {bad} must be finite and ≥ 0, got {[theta[k] for k in bad]}"
+            )
+        if robot is not None:
+            for key, types in (("name", str), ("joints", list), ("model_sha256", str)):
+                header_field(robot, key, types, where=f"{where} 'robot'", error=InvalidInputError)
+        elif data["version"] >= 2:
+            raise InvalidInputError(f"{where}: a version 2 model needs the 'robot' identity")
+        else:
+            log.warning("%s: a version 1 model without robot identity; robot not checked", where)
         return cls(
             parameters=tuple(params),
             theta={k: float(theta[k]) for k in params},
-            identifiable={k: bool(v) for k, v in dict(data.get("identifiable", {})).items()},
-            problem=dict(data.get("problem", {})),
-            provenance=dict(data.get("provenance", {})),
+            identifiable={k: bool(v) for k, v in identifiable.items()},
+            problem=dict(problem),
+            provenance=dict(provenance),
+            robot=None if robot is None else dict(robot),
         )
 
 

@@ -115,6 +115,7 @@ class LearnResult:
             theta=dict(self.theta),
             identifiable=self.identifiable,
             problem=self.problem,
+            robot=_robot_identity(self.problem),
             provenance={
                 "ikkt_version": package_version(),
                 "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
@@ -203,3 +204,10 @@ def demo_result(
         max_violation=max(s.violations.values(), default=0.0),
         bandwidth=s.bandwidth,
     )
+
+
+def _robot_identity(problem: dict[str, Any]) -> dict[str, Any] | None:
+    """The robot identity recorded in a problem description (``None`` when absent)."""
+    robot = problem.get("robot")
+    identity = robot.get("identity") if isinstance(robot, dict) else None
+    return dict(identity) if isinstance(identity, dict) else None

@@ -50,6 +50,16 @@ def _rmul(R: NDArray[np.float64], M: NDArray[np.float64]) -> NDArray[np.float64]
     return out
 
 
+def pinocchio_matrix(value: object, rows: int, cols: int) -> NDArray[np.float64]:
+    """A pinocchio result as a ``(rows, cols)`` float array.
+
+    Pinocchio's Python bindings squeeze single columns: with one velocity coordinate a
+    Jacobian comes back as ``(6,)`` and an ``nv × nv`` derivative as ``(1,)`` or a scalar. Every
+    matrix read from pinocchio goes through here, so a one-joint robot works like any other.
+    """
+    return np.asarray(value, dtype=np.float64).reshape(rows, cols)
+
+
 def pinocchio_frame_kinematics(
     robot: Robot, xs: NDArray[np.float64], ids: Sequence[int], frames: tuple[str, ...]
 ) -> FrameKinematics:
@@ -73,7 +83,7 @@ def pinocchio_frame_kinematics(
             oMf = pin.updateFramePlacement(model, data, fid)
             pos[i, f] = oMf.translation
             rot[i, f] = oMf.rotation
-            jac[i, f] = pin.getFrameJacobian(model, data, fid, lwa)
+            jac[i, f] = pinocchio_matrix(pin.getFrameJacobian(model, data, fid, lwa), 6, robot.n)
     return FrameKinematics(frames, pos, rot, jac)
 
 
@@ -111,7 +121,8 @@ class ChainKinematics:
         self = cls()
         for j in range(1, model.njoints):
             jm = model.joints[j]
-            S = np.array(pin.getJointJacobian(model, data, j, pin.LOCAL))[:, jm.idx_v]
+            S = pinocchio_matrix(pin.getJointJacobian(model, data, j, pin.LOCAL), 6, model.nv)
+            S = S[:, jm.idx_v]
             lin, ang = S[:3], S[3:]
             if np.linalg.norm(ang) > 0.5 and np.linalg.norm(lin) < 1e-12:
                 self.revolute.append(True)

@@ -22,7 +22,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..checks import as_float_array
 from ..errors import InvalidInputError, RobotModelError, UnknownFrameError, UnknownJointError
-from .kinematics import ChainKinematics, FrameKinematics, pinocchio_frame_kinematics
+from .kinematics import (
+    ChainKinematics,
+    FrameKinematics,
+    pinocchio_frame_kinematics,
+    pinocchio_matrix,
+)
 
 log = logging.getLogger(__name__)
 
@@ -53,6 +58,11 @@ class Robot:
         home: ArrayLike | None = None,
         source: Mapping[str, object] | None = None,
     ) -> None:
+        if not isinstance(model, pin.Model):
+            raise InvalidInputError(
+                f"Robot needs a pinocchio Model, got {type(model).__name__}; load a URDF with "
+                "Robot.from_urdf(path)"
+            )
         self.model = model
         self.data = model.createData()
         self.name = name
@@ -101,10 +111,12 @@ class Robot:
         self.upper: NDArray[np.float64] = hi
         self.continuous = np.zeros(self.n, dtype=bool)
         self.continuous[self._cont_x] = True
+        _check_joint_models(model, name, self.joint_names, lo, hi)
         if home is None:
             mid = np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), 0.0)
             home = np.clip(np.zeros(self.n), lo, hi) if np.all(lo <= 0) and np.all(hi >= 0) else mid
         self.home = self.check_configuration(home, "home")
+        self.check_limits(self.home, "home")
         self._frame_ids: dict[str, int] = {}
         for fid, frame in enumerate(model.frames):
             self._frame_ids.setdefault(frame.name, fid)
@@ -140,9 +152,16 @@ class Robot:
             RobotModelError: the file cannot be parsed.
             UnknownJointError: a name in ``joints`` or ``locked`` is not a joint of the model.
         """
+        if not isinstance(urdf, (str, Path)):
+            raise InvalidInputError(f"urdf must be a file path, got {type(urdf).__name__}")
         path = Path(urdf)
         if not path.is_file():
-            raise RobotModelError(f"URDF file {str(path)!r} does not exist")
+            state = "is not a file" if path.exists() else "does not exist"
+            raise RobotModelError(f"URDF file {str(path)!r} {state}")
+        if locked is not None and not isinstance(locked, Mapping):
+            raise InvalidInputError(
+                f"locked must map joint names to values, got {type(locked).__name__}"
+            )
         try:
             full = pin.buildModelFromUrdf(str(path))
         except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError
@@ -211,6 +230,18 @@ class Robot:
     def check_configuration(self, x: ArrayLike, name: str = "x") -> NDArray[np.float64]:
         """Return ``x`` as a finite ``(n,)`` float array or raise :class:`InvalidInputError`."""
         return as_float_array(x, name, (self.n,))
+
+    def check_limits(self, x: ArrayLike, name: str = "x", tol: float = 1e-9) -> None:
+        """Raise :class:`InvalidInputError` when a coordinate of ``x`` ``(n,)`` is outside its
+        joint's limits (by more than ``tol``), naming the joint, the value and the limits."""
+        xa = self.check_configuration(x, name)
+        bad = np.flatnonzero((xa < self.lower - tol) | (xa > self.upper + tol))
+        if bad.size:
+            i = int(bad[0])
+            raise InvalidInputError(
+                f"{name}[{i}] = {xa[i]:g} for joint {self.joint_names[i]!r} of robot "
+                f"{self.name!r} is outside its limits [{self.lower[i]:g}, {self.upper[i]:g}]"
+            )
 
     def frame_id(self, frame: str) -> int:
         """Index of the frame called ``frame`` in the model.
@@ -308,7 +339,8 @@ class Robot:
         xa = self.check_configuration(x)
         va = as_float_array(v, "v", (self.n,))
         aa = as_float_array(a, "a", (self.n,))
-        return np.array(pin.rnea(self.model, self.data, self.configuration(xa), va, aa))
+        tau = pin.rnea(self.model, self.data, self.configuration(xa), va, aa)
+        return pinocchio_matrix(tau, 1, self.n)[0]
 
     def inverse_dynamics_derivatives(
         self, x: NDArray[np.float64], v: NDArray[np.float64], a: NDArray[np.float64]
@@ -316,11 +348,13 @@ class Robot:
         """Torques and their ``(n, n)`` derivatives w.r.t. ``x``, ``v`` and ``a``."""
         model, data = self.model, self.data
         q = self.configuration(x)
-        dq, dv, da = pin.computeRNEADerivatives(model, data, q, v, a)
-        tau = np.array(data.tau)
-        da = np.array(da)
+        n = self.n
+        dq, dv, da = (
+            pinocchio_matrix(m, n, n) for m in pin.computeRNEADerivatives(model, data, q, v, a)
+        )
+        tau = pinocchio_matrix(data.tau, 1, n)[0]
         da = np.triu(da) + np.triu(da, 1).T  # pinocchio fills only the upper triangle of M
-        return tau, np.array(dq), np.array(dv), da
+        return tau, dq, dv, da
 
     # ------------------------------------------------------------------ misc
     def random_configuration(
@@ -398,3 +432,35 @@ def _locked_configuration(
         elif jn in locked:
             raise RobotModelError(f"cannot lock multi-dof joint {jn!r} at a scalar value")
     return q_ref
+
+
+def _check_joint_models(
+    model: pin.Model,
+    robot: str,
+    names: Sequence[str],
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+) -> None:
+    """Every moving joint has a non-zero, finite axis and limits with ``lower ≤ upper``.
+
+    Raises:
+        RobotModelError: names the joint and what to fix in the URDF.
+    """
+    data = model.createData()
+    q = pin.neutral(model)
+    pin.computeJointJacobians(model, data, q)
+    for i, jn in enumerate(names):
+        j = model.getJointId(jn)
+        S = pinocchio_matrix(pin.getJointJacobian(model, data, j, pin.LOCAL), 6, model.nv)
+        axis = S[:, model.joints[j].idx_v]
+        if not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < 1e-9:
+            raise RobotModelError(
+                f"joint {jn!r} of robot {robot!r} has a zero or non-finite axis; give it a unit "
+                'axis in the URDF (<axis xyz="0 0 1"/>)'
+            )
+        lo, hi = lower[i], upper[i]
+        if np.isnan(lo) or np.isnan(hi) or lo > hi:
+            raise RobotModelError(
+                f"joint {jn!r} of robot {robot!r} has limits lower={lo:g} > upper={hi:g}; "
+                "fix its <limit lower=... upper=...> in the URDF"
+            )
