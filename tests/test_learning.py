@@ -194,7 +194,9 @@ def slow_problem():
 def _noisy_error(pb, theta, demos, sigma: float, seed: int = 7) -> float:
     rng = np.random.default_rng(seed)
     noisy = [d.copy(x=d.x + sigma * rng.normal(size=d.x.shape)) for d in demos]
-    res = learn(pb, noisy, LearnOptions(active_tol=max(1e-4, 3 * sigma)))
+    # noisy demonstrations violate the constraints by about sigma: report, do not refuse
+    opts = LearnOptions(active_tol=max(1e-4, 3 * sigma), constraint_violations="report")
+    res = learn(pb, noisy, opts)
     assert res.unidentifiable == []
     return max(relative_error(res.theta, theta).values())
 

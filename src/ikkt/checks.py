@@ -48,7 +48,11 @@ def as_float_array(
 
 
 def check_fields(
-    obj: object, *, positive: tuple[str, ...] = (), counts: tuple[str, ...] = ()
+    obj: object,
+    *,
+    positive: tuple[str, ...] = (),
+    counts: tuple[str, ...] = (),
+    nonnegative: tuple[str, ...] = (),
 ) -> None:
     """Check the fields of a settings object, naming ``Class.field`` in the error.
 
@@ -56,6 +60,7 @@ def check_fields(
         obj: the settings object.
         positive: fields that must be finite numbers > 0.
         counts: fields that must be integers ≥ 1.
+        nonnegative: fields that must be finite numbers ≥ 0.
 
     Raises:
         InvalidInputError: the first field that fails.
@@ -65,7 +70,16 @@ def check_fields(
         v = getattr(obj, name)
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise InvalidInputError(f"{cls}.{name} must be an integer ≥ 1, got {v!r}")
-    for name in positive:
-        v = getattr(obj, name)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-            raise InvalidInputError(f"{cls}.{name} must be a finite number > 0, got {v!r}")
+    for names, ok, what in (
+        (positive, lambda v: v > 0, "> 0"),
+        (nonnegative, lambda v: v >= 0, "≥ 0"),
+    ):
+        for name in names:
+            v = getattr(obj, name)
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float))
+                or not math.isfinite(v)
+                or not ok(v)
+            ):
+                raise InvalidInputError(f"{cls}.{name} must be a finite number {what}, got {v!r}")

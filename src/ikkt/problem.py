@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -129,6 +130,13 @@ class MotionProblem:
         prefix: ArrayLike | None = None,
         name: str = "problem",
     ) -> None:
+        if not isinstance(robot, Robot):
+            raise InvalidInputError(
+                f"MotionProblem needs a Robot first, got {type(robot).__name__}: e.g. "
+                "MotionProblem(ikkt.robots.panda(), T=50)"
+            )
+        if not isinstance(name, str):
+            raise InvalidInputError(f"problem name must be a string, got {name!r}")
         if not isinstance(T, (int, np.integer)) or isinstance(T, bool) or T < 1:
             raise InvalidInputError(f"horizon T must be an integer ≥ 1, got {T!r}")
         if not isinstance(order, (int, np.integer)) or order not in (0, 1, 2):
@@ -206,7 +214,17 @@ class MotionProblem:
             if times == "final":
                 return np.array([T], dtype=np.intp)
             raise InvalidInputError(f"times must be 'all', 'final', an int or ints, got {times!r}")
-        items: Iterable[object] = [times] if isinstance(times, (int, np.integer)) else times  # type: ignore[assignment]
+        if isinstance(times, (int, np.integer)):
+            items: Iterable[object] = [times]
+        elif isinstance(times, (range, Sequence, AbstractSet, np.ndarray)) and not isinstance(
+            times, bytes
+        ):
+            items = times  # type: ignore[assignment]
+        else:
+            raise InvalidInputError(
+                f"times must be 'all', 'final', an int, a range or a list of ints, got "
+                f"{type(times).__name__} {times!r:.40}"
+            )
         out = []
         for t in items:
             if not isinstance(t, (int, np.integer)) or isinstance(t, bool):
@@ -232,6 +250,12 @@ class MotionProblem:
     ) -> Term:
         if not isinstance(feature, Feature):
             raise InvalidInputError(f"expected a Feature, got {type(feature).__name__}")
+        for what, value in (("name", name), ("param", param or default_name)):
+            if value is not None and (not isinstance(value, str) or not value):
+                raise InvalidInputError(
+                    f"term {what} must be a non-empty string, got {value!r} "
+                    f"(feature {feature.name!r})"
+                )
         if feature.order > self.order:
             raise InvalidInputError(
                 f"feature {feature.name!r} has order {feature.order} but the problem has order "

@@ -133,7 +133,9 @@ def noise_study(quick: bool) -> list[dict[str, float]]:
         for draw in range(1 if quick else 3):
             rng = np.random.default_rng(100 + draw)
             noisy = [d.copy(x=d.x + sigma * rng.normal(size=d.x.shape)) for d in demos]
-            res = learn(pb, noisy, LearnOptions(active_tol=max(1e-4, 3 * sigma)))
+            # a noise study: noisy demonstrations violate the constraints by about sigma
+            opts = LearnOptions(active_tol=max(1e-4, 3 * sigma), constraint_violations="report")
+            res = learn(pb, noisy, opts)
             errs.append(max(relative_error(res.theta, THETA_STAR, list(pb.parameters)).values()))
         out.append({"sigma": sigma, "max_rel_error": float(np.median(errs))})
     return out

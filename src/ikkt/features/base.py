@@ -188,6 +188,9 @@ class Feature(ABC):
                 robot = arguments.pop("robot", None)
                 self.__dict__["_arguments"] = arguments
                 self.robot = robot
+                init(self, *args, **kw)
+                check_feature(self)
+                return
             init(self, *args, **kw)
 
         cls.__init__ = recording_init  # type: ignore[method-assign,assignment]
@@ -239,6 +242,32 @@ class Feature(ABC):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r}, dim={self.dim}, order={self.order})"
+
+
+def check_feature(feature: Feature) -> None:
+    """The checks every feature passes after its constructor: a name, ``order`` in 0..2 and
+    ``dim ≥ 1`` (a feature without rows would add nothing to a problem).
+
+    Raises:
+        InvalidInputError: names the feature and what to change.
+    """
+    cls = type(feature).__name__
+    name = feature.name
+    if not isinstance(name, str) or not name:
+        raise InvalidInputError(f"{cls}: name must be a non-empty string, got {name!r}")
+    order, dim = feature.order, feature.dim
+    if (
+        isinstance(order, bool)
+        or not isinstance(order, (int, np.integer))
+        or order not in (0, 1, 2)
+    ):
+        raise InvalidInputError(f"{cls} {name!r}: order must be 0, 1 or 2, got {order!r}")
+    if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
+        raise InvalidInputError(
+            f"{cls} {name!r} has {dim!r} rows (dim): it would add nothing to a problem; "
+            "select joints, frames or spheres that give it at least one row (e.g. JointLimits "
+            "of continuous joints has none)"
+        )
 
 
 def _check_robot(feature: str, robot: object) -> None:

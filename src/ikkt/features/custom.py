@@ -58,11 +58,15 @@ class CustomFeature(Feature):
             raise InvalidInputError(
                 f"custom feature {name!r}: dim must be a positive int, got {dim!r}"
             )
-        if order not in (0, 1, 2):
+        if isinstance(order, bool) or order not in (0, 1, 2):
             raise InvalidInputError(
                 f"custom feature {name!r}: order must be 0, 1 or 2, got {order!r}"
             )
-        if not (np.isfinite(fd_step) and fd_step > 0):
+        if (
+            isinstance(fd_step, bool)
+            or not isinstance(fd_step, (int, float, np.floating))
+            or not (np.isfinite(fd_step) and fd_step > 0)
+        ):
             raise InvalidInputError(
                 f"custom feature {name!r}: fd_step must be > 0, got {fd_step!r}"
             )
@@ -104,8 +108,18 @@ class CustomFeature(Feature):
             )
         return arr.reshape(shape)
 
+    def _call(
+        self, fn: Callable[..., object], what: str, window: Array, env: Mapping[str, Array]
+    ) -> object:
+        try:
+            return fn(window.copy(), env)
+        except Exception as exc:  # user code: name the feature, keep the cause
+            raise InvalidInputError(
+                f"custom feature {self.name!r}: {what} raised {type(exc).__name__}: {exc}"
+            ) from exc
+
     def _value(self, window: Array, env: Mapping[str, Array]) -> Array:
-        return self._check(self.fn(window.copy(), env), (self.dim,), "fn")
+        return self._check(self._call(self.fn, "fn", window, env), (self.dim,), "fn")
 
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         o, n = self.order, ctx.x.shape[1]
@@ -118,7 +132,8 @@ class CustomFeature(Feature):
             window = ctx.x[r - o : r + 1].copy()
             val[i] = self._value(window, env)
             if self.jacobian_fn is not None:
-                jac[i] = self._check(self.jacobian_fn(window.copy(), env), jshape, "jacobian")
+                out = self._call(self.jacobian_fn, "jacobian", window, env)
+                jac[i] = self._check(out, jshape, "jacobian")
                 continue
             for j in range(o + 1):
                 for k in range(n):

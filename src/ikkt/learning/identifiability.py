@@ -4,8 +4,9 @@ Two reasons make a parameter unidentifiable:
 
 * no excitation: its feature gradient is zero at every demonstration, or the active constraints
   explain it entirely (``‖PM_j‖/‖M_j‖ ≤ excitation_tol``, :func:`excitation_analysis`);
-* near-zero curvature of the KKT loss on the simplex's tangent space: the data cannot tell the
-  parameter apart from others (:func:`tangent_analysis`, :func:`flat_direction_reasons`).
+* near-zero curvature of the KKT loss on the simplex's tangent space, relative to the largest
+  tangent curvature or absolute (relative to the largest diagonal of ``Q``): the data cannot
+  tell the parameter apart from others (:func:`tangent_analysis`, :func:`flat_direction_reasons`).
 """
 
 from __future__ import annotations
@@ -37,8 +38,9 @@ class IdentifiabilityReport:
         tangent_eigenvalues: ``(q−1,)`` ascending eigenvalues of ``Q`` restricted to the
             tangent space ``{v: Σv = 0}`` of the simplex over ``fitted``.
         tangent_relative: the same divided by the largest.
-        directions: near-null tangent directions (relative eigenvalue ≤
-            ``identifiability_tol``), each as named unit-vector components.
+        directions: near-null tangent directions (eigenvalue ≤ ``identifiability_tol`` times
+            the largest tangent eigenvalue or the largest diagonal entry of ``Q``), each as
+            named unit-vector components.
     """
 
     parameters: tuple[str, ...]
@@ -75,10 +77,18 @@ class IdentifiabilityReport:
 def tangent_analysis(
     Rf: Array, names: Sequence[str], opt: LearnOptions
 ) -> tuple[Array, Array, list[dict[str, float]]]:
-    """Eigenvalues of ``Q = RᵀR`` on ``{v: Σv = 0}`` and its near-null directions."""
+    """Eigenvalues of ``Q = RᵀR`` on ``{v: Σv = 0}`` and its near-null directions.
+
+    A direction is flat when its eigenvalue is at most ``identifiability_tol`` times the
+    largest tangent eigenvalue (relative) **or** times the largest diagonal entry of ``Q``
+    (absolute: the curvature a single parameter has). The absolute test is what finds two
+    parameters on the same feature when only those two are fitted: the tangent space is then
+    one-dimensional and the relative test compares the eigenvalue with itself.
+    """
     q = Rf.shape[1]
     if q < 2:
         return np.zeros(0), np.zeros(0), []
+    diag_q = float(np.max(np.sum(Rf * Rf, axis=0), initial=0.0))
     B = sla.null_space(np.ones((1, q)))  # (q, q-1) orthonormal
     _, sv, vt = np.linalg.svd(Rf @ B, full_matrices=True)
     s_pad = np.zeros(q - 1)
@@ -89,7 +99,8 @@ def tangent_analysis(
     rel = ev / top if top > 0 else np.ones_like(ev)
     directions = []
     for k in range(q - 1):
-        if rel[k] <= opt.identifiability_tol:
+        flat_abs = ev[k] <= opt.identifiability_tol * diag_q
+        if rel[k] <= opt.identifiability_tol or flat_abs:
             v = B @ vecs[k]
             v = v / np.max(np.abs(v))
             directions.append({names[i]: float(v[i]) for i in range(q) if abs(v[i]) > 1e-3})

@@ -19,7 +19,8 @@ memory is ``O(N·(p + a))`` per demonstration and is released before the next on
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import logging
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
@@ -28,14 +29,15 @@ from numpy.typing import NDArray
 from scipy.linalg import lapack
 
 from ..demos import Demonstration
-from ..errors import LearningError
-from ..evaluation import ActiveSet
+from ..errors import DemonstrationError, LearningError
+from ..evaluation import ActiveSet, Evaluation, TermViolation
 from ..linalg.banded import cholesky_banded_or_none, gram_banded, independent_rows_banded
 from ..problem import MotionProblem
 from .options import LearnOptions
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
+log = logging.getLogger(__name__)
 
 
 class ConstraintProjector:
@@ -155,6 +157,8 @@ class DemoKKT:
         redundant: ``(a,)`` True for rows dropped as redundant.
         violations: per constraint term, the largest violation at the demonstration.
         bandwidth: half-bandwidth of ``J_c J_cᵀ`` in rows.
+        over_tolerance: the constraint terms violated by more than
+            ``LearnOptions.constraint_tol`` (with ``constraint_violations="report"``).
         phi: ``(m,)`` cost features Φ (with ``keep_matrices``).
         jacobian: ``(m, N)`` sparse ``J = ∂Φ/∂x`` (with ``keep_matrices``).
         M: ``(N, p)`` ``Jᵀ diag(Φ) A`` (with ``keep_matrices``).
@@ -176,6 +180,7 @@ class DemoKKT:
     M: Array | None = None
     jc: sp.csr_matrix | None = None
     joint: JointBlock | None = None
+    over_tolerance: list[TermViolation] = field(default_factory=list)
 
 
 @dataclass
@@ -208,11 +213,14 @@ def kkt_system(
         keep_matrices: keep Φ, J, M and ``J_c`` in the result (memory ``O(N·(p + a))``).
 
     Raises:
-        DemonstrationError: the demonstration does not fit the problem.
+        DemonstrationError: the demonstration does not fit the problem, or (with
+            ``constraint_violations="error"``) violates a constraint by more than
+            ``constraint_tol``.
     """
     opt = options or LearnOptions()
     x, prefix, env = demo.check(problem)
     ev = problem.evaluate(x, env, env_checked=True, prefix=prefix)
+    over = constraint_violations(demo.name, ev, opt)
     M = ev.cost_gradient_matrix()
     rows = ev.active_rows(opt.active_tol)
     jc = rows.jacobian
@@ -238,7 +246,35 @@ def kkt_system(
         M=M if keep_matrices else None,
         jc=jc if keep_matrices else None,
         joint=joint,
+        over_tolerance=over,
     )
+
+
+def constraint_violations(name: str, ev: Evaluation, opt: LearnOptions) -> list[TermViolation]:
+    """The constraint terms a demonstration violates by more than ``opt.constraint_tol``.
+
+    Raises:
+        DemonstrationError: with ``constraint_violations="error"``, naming the demonstration,
+            each violated term, the time step and row of its largest violation, and the fixes.
+    """
+    over = [v for v in ev.constraint_report(opt.active_tol) if v.max_violation > opt.constraint_tol]
+    if not over:
+        return []
+    where = "; ".join(
+        f"term {v.term!r} ({v.kind}) by {v.max_violation:.3g} at t={v.time} row {v.row}"
+        for v in over
+    )
+    msg = (
+        f"demonstration {name!r} violates the problem's constraints beyond "
+        f"LearnOptions.constraint_tol={opt.constraint_tol:g}: {where}"
+    )
+    if opt.constraint_violations == "error":
+        raise DemonstrationError(
+            f"{msg}; fix the demonstration or the problem, raise constraint_tol to the "
+            "recording's noise, or set LearnOptions(constraint_violations='report')"
+        )
+    log.warning("%s (learning anyway: constraint_violations='report')", msg)
+    return over
 
 
 def qr_r(X: Array) -> Array:

@@ -51,12 +51,13 @@ def learn(
     Raises:
         LearningError: no demonstrations, no cost parameters, zero features (by default),
             or no information at all (``Q = 0``: the constraints explain every cost gradient).
-        DemonstrationError: a demonstration that does not fit the problem (names it).
+        DemonstrationError: a demonstration that does not fit the problem, or that violates
+            its constraints by more than ``options.constraint_tol`` (names the demonstration,
+            the term and the time step; ``constraint_violations="report"`` learns anyway).
         UnknownParameterError: ``options.exclude`` names an unknown parameter.
     """
     t0 = time.perf_counter()
-    opt = options or LearnOptions()
-    opt.validate(problem)
+    opt = _checked_options(problem, options)
     names = problem.parameters
     p = len(names)
     if p == 0:
@@ -105,6 +106,20 @@ def learn(
         problem=problem.describe(),
         seconds=time.perf_counter() - t0,
     )
+
+
+def _checked_options(problem: MotionProblem, options: LearnOptions | None) -> LearnOptions:
+    """The settings, validated against the problem (which must be a MotionProblem)."""
+    if not isinstance(problem, MotionProblem):
+        raise InvalidInputError(
+            f"learn needs a MotionProblem first, got {type(problem).__name__}: "
+            "learn(problem, demos, options)"
+        )
+    if options is not None and not isinstance(options, LearnOptions):
+        raise InvalidInputError(f"options must be LearnOptions, got {type(options).__name__}")
+    opt = options or LearnOptions()
+    opt.validate(problem)
+    return opt
 
 
 def _kkt_systems(

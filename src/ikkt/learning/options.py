@@ -5,8 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
-import numpy as np
-
+from ..checks import check_fields
 from ..errors import InvalidInputError, UnknownParameterError
 
 if TYPE_CHECKING:
@@ -39,7 +38,9 @@ class LearnOptions:
             its feature gradient (``‖PM_j‖/‖M_j‖`` over all demonstrations) is unidentifiable:
             the constraints explain its gradient. It is left out of the fit (θ_j = 0).
         identifiability_tol: eigenvalues of ``Q`` on the simplex's tangent space below this
-            fraction of the largest mark directions the data cannot distinguish.
+            fraction of the largest tangent eigenvalue, or of the largest diagonal entry of
+            ``Q`` (the absolute test: two parameters on one feature are found even when only
+            they are fitted), mark directions the data cannot distinguish.
         component_tol: in such a direction (unit vector), parameters with a component of at
             least this fraction of the largest one are named unidentifiable.
         zero_features: a parameter whose feature gradient ``M_j`` is zero at every
@@ -57,6 +58,14 @@ class LearnOptions:
             ``O(ridge)``, so leave it 0 for optimal demonstrations.
         newton_max_iterations: projected Newton iterations per start (``"sphere"``).
         newton_tol: projected-gradient tolerance of projected Newton (``"sphere"``).
+        constraint_violations: a demonstration that violates a constraint of the problem by
+            more than ``constraint_tol``: ``"error"`` (default, :class:`DemonstrationError`
+            naming the demonstration, the term, the time step and the row) or ``"report"``
+            (learned anyway; the violations are in ``LearnResult.demos[i].constraint_violations``
+            and logged as a warning). A demonstration that does not satisfy the constraints is
+            not a solution of the problem, so the KKT conditions say little about θ.
+        constraint_tol: the allowed violation ``|h|``, ``max(g, 0)`` [the features' units: m,
+            rad]; noisy recordings need about the noise's effect on the constraint features.
     """
 
     method: Method = "simplex"
@@ -72,37 +81,57 @@ class LearnOptions:
     ridge: float = 0.0
     newton_max_iterations: int = 200
     newton_tol: float = 1e-12
+    constraint_violations: Literal["error", "report"] = "error"
+    constraint_tol: float = 1e-3
+
+    def __post_init__(self) -> None:
+        self.validate()
 
     def validate(self, problem: MotionProblem | None = None) -> None:
-        """Check the values (and ``exclude`` against ``problem``).
+        """Check the values (and ``exclude`` against ``problem``); called on construction and
+        again by :func:`learn` (the fields may have been changed since).
 
         Raises:
-            InvalidInputError: a bad value.
+            InvalidInputError: a bad value (names ``LearnOptions.<field>``).
             UnknownParameterError: ``exclude`` names a parameter the problem does not have.
         """
-        if self.method not in ("simplex", "sphere", "joint"):
+        choices = {
+            "method": ("simplex", "sphere", "joint"),
+            "projection": ("banded", "dense"),
+            "zero_features": ("error", "report"),
+            "constraint_violations": ("error", "report"),
+        }
+        for name, allowed in choices.items():
+            v = getattr(self, name)
+            if not isinstance(v, str) or v not in allowed:
+                raise InvalidInputError(
+                    f"LearnOptions.{name} must be one of {', '.join(map(repr, allowed))}, got {v!r}"
+                )
+        check_fields(
+            self,
+            nonnegative=(
+                "active_tol",
+                "rank_tol",
+                "excitation_tol",
+                "identifiability_tol",
+                "ridge",
+                "constraint_tol",
+            ),
+            positive=("component_tol", "newton_tol"),
+            counts=("newton_max_iterations",),
+        )
+        if self.component_tol > 1:
             raise InvalidInputError(
-                f"LearnOptions.method must be 'simplex', 'sphere' or 'joint', got {self.method!r}"
+                f"LearnOptions.component_tol must be in (0, 1], got {self.component_tol!r}"
             )
-        if self.projection not in ("banded", "dense"):
+        if not isinstance(self.refine, bool):
             raise InvalidInputError(
-                f"LearnOptions.projection must be 'banded' or 'dense', got {self.projection!r}"
+                f"LearnOptions.refine must be True or False, got {self.refine!r}"
             )
-        if self.zero_features not in ("error", "report"):
+        if isinstance(self.exclude, str) or not isinstance(self.exclude, (tuple, list)):
             raise InvalidInputError(
-                "LearnOptions.zero_features must be 'error' or 'report', "
-                f"got {self.zero_features!r}"
+                f"LearnOptions.exclude must be a list of parameter names, got {self.exclude!r}"
             )
-        for name in ("active_tol", "rank_tol", "excitation_tol", "identifiability_tol", "ridge"):
-            v = float(getattr(self, name))
-            if not np.isfinite(v) or v < 0:
-                raise InvalidInputError(f"LearnOptions.{name} must be finite and ≥ 0, got {v}")
-        if not 0 < float(self.component_tol) <= 1:
-            raise InvalidInputError("LearnOptions.component_tol must be in (0, 1]")
-        if int(self.newton_max_iterations) < 1 or not float(self.newton_tol) > 0:
-            raise InvalidInputError("LearnOptions: newton_max_iterations ≥ 1, newton_tol > 0")
-        if isinstance(self.exclude, str):
-            raise InvalidInputError("LearnOptions.exclude must be a sequence of names, not a str")
         if problem is not None:
             unknown = [e for e in self.exclude if e not in problem.parameters]
             if unknown:

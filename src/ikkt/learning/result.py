@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import datetime as _dt
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ..evaluation import TermViolation
 from ..files import to_jsonable
 from ..problem import MotionProblem
 from .identifiability import IdentifiabilityReport
@@ -42,6 +43,9 @@ class DemoResult:
         min_inequality_multiplier: the smallest inequality multiplier (0 with none).
         max_violation: largest constraint violation at the demonstration.
         bandwidth: half-bandwidth (rows) of ``J_c J_cᵀ``.
+        constraint_violations: constraint terms violated by more than
+            ``LearnOptions.constraint_tol`` (term, time step, row; only with
+            ``constraint_violations="report"``, otherwise learning stops with an error).
     """
 
     name: str
@@ -57,6 +61,7 @@ class DemoResult:
     min_inequality_multiplier: float
     max_violation: float
     bandwidth: int
+    constraint_violations: list[TermViolation] = field(default_factory=list)
 
 
 @dataclass
@@ -203,6 +208,7 @@ def demo_result(
         min_inequality_multiplier=float(np.min(lam_i, initial=0.0)),
         max_violation=max(s.violations.values(), default=0.0),
         bandwidth=s.bandwidth,
+        constraint_violations=list(s.over_tolerance),
     )
 
 

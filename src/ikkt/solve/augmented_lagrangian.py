@@ -65,6 +65,10 @@ def optimize(
         InvalidInputError, UnknownParameterError, MissingEnvironmentError: bad inputs.
     """
     t_start = time.perf_counter()
+    if not isinstance(problem, MotionProblem):
+        raise InvalidInputError(
+            f"optimize needs a MotionProblem first, got {type(problem).__name__}"
+        )
     opt = options or OptimizerOptions()
     if not isinstance(opt, OptimizerOptions):
         raise InvalidInputError(f"options must be OptimizerOptions, got {type(opt).__name__}")
