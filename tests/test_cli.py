@@ -20,9 +20,12 @@ def test_reach_example_writes_json(tmp_path, capsys) -> None:
 
 
 def test_bad_input_is_one_line_error(capsys) -> None:
-    assert main(["reach", "--T", "0"]) == 2
+    with pytest.raises(SystemExit) as exc:
+        main(["reach", "--T", "0"])
+    assert exc.value.code == 2
     err = capsys.readouterr().err
-    assert err.startswith("error: horizon T must be") and "Traceback" not in err
+    assert err.startswith("error: ikkt reach: argument --T:") and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
 
 
 def test_unknown_option_is_rejected() -> None:

@@ -22,6 +22,7 @@ import tracemalloc
 from collections.abc import Sequence
 from typing import Any
 
+from ikkt.cli.args import ArgumentParser, output_path, positive_int
 from ikkt.files import write_json_atomic
 
 HORIZONS = (25, 50, 100, 200, 400, 800)
@@ -113,14 +114,12 @@ def format_table(rows: list[dict[str, Any]]) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="ikkt bench forward", description=__doc__)
-    ap.add_argument("--json", metavar="PATH", help="write the results as JSON")
-    ap.add_argument("--runs", type=int, default=5, help="solves per horizon (median)")
+    ap = ArgumentParser(prog="ikkt bench forward", description=__doc__)
+    ap.add_argument("--json", type=output_path, metavar="PATH", help="write the results as JSON")
+    ap.add_argument("--runs", type=positive_int, default=5, help="solves per horizon (median)")
     ap.add_argument("--quick", action="store_true", help="only T = 25, 50, 100")
-    ap.add_argument("--single", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--single", type=positive_int, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
-    if args.runs < 1:
-        ap.error("--runs must be ≥ 1")
     if args.single is not None:
         print(json.dumps(measure(args.single, args.runs)))
         return 0

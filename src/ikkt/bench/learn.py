@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 
 import ikkt
+from ikkt.cli.args import ArgumentParser, output_path
 from ikkt.demos import Demonstration
 from ikkt.features import (
     FramePosition,
@@ -233,8 +234,10 @@ def run(quick: bool = False) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> int:
     """Command line: ``--json PATH`` writes the result; ``--quick`` runs the reduced version."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
-    ap.add_argument("--json", type=Path, help="write the results to this file")
+    ap = ArgumentParser(
+        prog="ikkt bench learn", description=__doc__.splitlines()[0] if __doc__ else None
+    )
+    ap.add_argument("--json", type=output_path, help="write the results to this file")
     ap.add_argument("--quick", action="store_true", help="reduced version (seconds)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)

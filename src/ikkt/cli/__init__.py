@@ -2,20 +2,35 @@
 
 ``ikkt reach``                         Panda reaching example with an obstacle.
 ``ikkt reproduce box-slide|drawer``    the paper's experiments.
-``ikkt bench forward|learn|peers``     benchmarks with JSON output.
+``ikkt bench forward|learn|peers|solver``  benchmarks with JSON output.
 ``ikkt robots``                        the bundled robot models, their joints and frames.
 
-Library errors are printed as one line (``error: ...``) with exit status 2, never a traceback.
+The command never prints a traceback. Exit status: 0 success; 1 a run that finished but did
+not meet its goal (e.g. the solver did not converge); 2 a user error: a bad flag, value or
+path, a library error (``error: ...`` on one line) or a missing optional package (the message
+names the extra to install); 3 an internal error (``error: internal error ...``, with a hint
+to report it; ``-vv`` adds the traceback); 130 interrupted; 141 the output pipe was closed
+(``ikkt robots | head``), which ends the command quietly.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import logging
+import os
 import sys
+import traceback
 from collections.abc import Callable, Sequence
 
+from ikkt.cli.args import (
+    USAGE_ERROR,
+    ArgumentParser,
+    output_path,
+    positive_float,
+    positive_int,
+)
 from ikkt.errors import IkktError
 
 
@@ -79,7 +94,7 @@ def _delegate(module: str, attr: str = "main") -> Callable[[argparse.Namespace],
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = ArgumentParser(
         prog="ikkt",
         description="Inverse KKT motion optimization: trajectory optimization and learning "
         "cost weights from demonstrations.",
@@ -88,9 +103,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("reach", help="Panda reaching example with an obstacle")
-    p.add_argument("--T", type=int, default=100, help="number of time steps (default 100)")
-    p.add_argument("--duration", type=float, default=2.0, help="motion duration [s]")
-    p.add_argument("--json", metavar="PATH", help="write the result as JSON")
+    p.add_argument("--T", type=positive_int, default=100, help="number of time steps (default 100)")
+    p.add_argument("--duration", type=positive_float, default=2.0, help="motion duration [s]")
+    p.add_argument("--json", type=output_path, metavar="PATH", help="write the result as JSON")
     p.set_defaults(func=_reach)
 
     p = sub.add_parser("robots", help="list bundled robot models")
@@ -114,6 +129,7 @@ def build_parser() -> argparse.ArgumentParser:
         ("forward", "ikkt.bench.forward"),
         ("learn", "ikkt.bench.learn"),
         ("peers", "ikkt.bench.peers"),
+        ("solver", "ikkt.bench.solver"),
     ):
         q = bsub.add_parser(name, help=f"the {name} benchmark (--help for options)", add_help=False)
         q.set_defaults(func=_delegate(module))
@@ -121,9 +137,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``ikkt`` command; returns the exit status (see the module docstring)."""
     parser = build_parser()
     args, rest = parser.parse_known_args(argv)
     if getattr(args.func, "delegated", False):
+        _check_paths(parser, rest)
         args.rest = rest
     elif rest:
         parser.error(f"unrecognized arguments: {' '.join(rest)}")
@@ -134,9 +152,57 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args))
     except IkktError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return USAGE_ERROR
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:
+        # the reader went away (`ikkt robots | head`): stop quietly, also at exit's flush
+        with contextlib.suppress(OSError):
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        return 141
+    except ImportError as exc:
+        missing = (exc.name or "").split(".")[0]
+        if missing in ("", "ikkt"):
+            return _internal_error(exc, args.verbose)
+        extra = EXTRAS.get(missing)
+        hint = f"pip install 'ikkt[{extra}]'" if extra else f"pip install {missing}"
+        print(
+            f"error: this command needs the optional package {missing!r}, which is not "
+            f"installed: {hint}",
+            file=sys.stderr,
+        )
+        return USAGE_ERROR
+    except Exception as exc:  # noqa: BLE001 - the last line of defence: no traceback
+        return _internal_error(exc, args.verbose)
+
+
+#: optional packages and the ikkt extra that installs them
+EXTRAS = {"robotic": "bench", "cma": "bench", "lxml": "bench", "matplotlib": "plot"}
+
+
+def _internal_error(exc: BaseException, verbose: int) -> int:
+    print(
+        f"error: internal error ({type(exc).__name__}: {exc}); this is a bug in ikkt: please "
+        "report it with the command line and the output of the same command with -vv",
+        file=sys.stderr,
+    )
+    if verbose >= 2:
+        traceback.print_exception(type(exc), exc, exc.__traceback__, file=sys.stderr)
+    return 3
+
+
+def _check_paths(parser: argparse.ArgumentParser, rest: Sequence[str]) -> None:
+    """Reject an empty ``--json``/``--plots`` value before a delegated command runs."""
+    items = list(rest)
+    for i, item in enumerate(items):
+        flag, eq, value = item.partition("=")
+        if flag not in ("--json", "--plots"):
+            continue
+        if not eq:
+            value = items[i + 1] if i + 1 < len(items) else ""
+        if not value.strip():
+            parser.error(f"argument {flag}: the path is empty; give a file name")
 
 
 if __name__ == "__main__":

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from ikkt.cli.args import ArgumentParser, nonnegative_float, nonnegative_int, output_path
 from ikkt.files import write_json_atomic
 
 
@@ -22,11 +22,17 @@ def run_experiment(
     quick_help: str,
 ) -> int:
     """Parse ``--json/--plots/--noise/--seed/--quick``, run, print, write; 0 if accepted."""
-    ap = argparse.ArgumentParser(prog=prog, description=description)
-    ap.add_argument("--json", metavar="PATH", help="write the result as JSON")
-    ap.add_argument("--plots", metavar="DIR", help="write PNG figures into DIR")
-    ap.add_argument("--noise", type=float, default=noise_default, metavar="SIGMA", help=noise_help)
-    ap.add_argument("--seed", type=int, default=0, help="random seed of the noise")
+    ap = ArgumentParser(prog=prog, description=description)
+    ap.add_argument("--json", type=output_path, metavar="PATH", help="write the result as JSON")
+    ap.add_argument("--plots", type=output_path, metavar="DIR", help="write PNG figures into DIR")
+    ap.add_argument(
+        "--noise",
+        type=nonnegative_float,
+        default=noise_default,
+        metavar="SIGMA",
+        help=noise_help + " (finite, ≥ 0)",
+    )
+    ap.add_argument("--seed", type=nonnegative_int, default=0, help="random seed of the noise")
     ap.add_argument("--quick", action="store_true", help=quick_help)
     args = ap.parse_args(list(argv or []))
     result = reproduce(
