@@ -1250,7 +1250,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if "OPENBLAS_NUM_THREADS" not in os.environ:
         env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
         args_list = list(sys.argv[1:] if argv is None else argv)
-        return subprocess.call([sys.executable, "-m", "ikkt.bench.peers", *args_list], env=env)
+        cmd = [sys.executable, "-m", "ikkt.cli", "bench", "peers", *args_list]  # errors: one line
+        return subprocess.call(cmd, env=env)
     ap = argparse.ArgumentParser(prog="ikkt bench peers", description=__doc__.split("\n")[0])
     ap.add_argument("--json", metavar="PATH", help="write the rows as JSON")
     ap.add_argument("--quick", action="store_true", help="reduced version (< 1 minute)")

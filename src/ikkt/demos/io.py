@@ -17,6 +17,7 @@ from __future__ import annotations
 import functools
 import io
 import json
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -146,7 +147,9 @@ def read_csv(p: Path) -> tuple[list[str], Array, float | None]:
             "'time' first)"
         )
     try:
-        data = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1, ndmin=2)
+        with warnings.catch_warnings():  # "input contained no data": reported below
+            warnings.simplefilter("ignore", UserWarning)
+            data = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1, ndmin=2)
     except ValueError as exc:
         raise DemonstrationError(f"{str(p)!r}: non-numeric cell or ragged row ({exc})") from None
     if data.size == 0:

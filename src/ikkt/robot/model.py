@@ -378,6 +378,8 @@ def _moving_joints(
     locked: Mapping[str, float],
 ) -> list[str]:
     """The joints to keep moving, checked: known names, no repeats, kinematic-tree order."""
+    if isinstance(joints, str):
+        raise InvalidInputError(f"joints must be a list of joint names, not the string {joints!r}")
     for jn in list(locked) + list(joints or []):
         if jn not in all_names:
             raise UnknownJointError(
@@ -387,8 +389,6 @@ def _moving_joints(
         return [
             jn for jn in all_names if full.joints[full.getJointId(jn)].nv == 1 and jn not in locked
         ]
-    if isinstance(joints, str):
-        raise InvalidInputError(f"joints must be a list of joint names, not the string {joints!r}")
     keep = list(joints)
     if len(set(keep)) != len(keep):
         raise InvalidInputError(f"joints lists a joint twice: {keep}")
