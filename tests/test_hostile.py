@@ -1316,6 +1316,24 @@ DEMOS = [
         "resample-start",
     ),
     case(
+        lambda t: reach_demo().check("problem"),
+        DemonstrationError,
+        "MotionProblem",
+        "demo-check-not-problem",
+    ),
+    case(
+        lambda t: ikkt.load_demonstrations(str(t / "one.npz")),
+        DemonstrationError,
+        "one.npz",
+        "load-demonstrations-one-path",
+    ),
+    case(
+        lambda t: panda().random_configuration(np.random.default_rng(0), margin=0.7),
+        InvalidInputError,
+        "margin",
+        "random-configuration-margin",
+    ),
+    case(
         lambda t: ikkt.add_noise([reach_demo()], -1.0, np.random.default_rng(0)),
         DemonstrationError,
         "sigma",

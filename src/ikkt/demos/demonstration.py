@@ -194,6 +194,10 @@ class Demonstration:
                 environment value. The message names the demonstration and the fix.
         """
         who = f"demonstration {self.name!r}"
+        if not isinstance(problem, MotionProblem):
+            raise DemonstrationError(
+                f"{who}: check needs a MotionProblem, got {type(problem).__name__}"
+            )
         x = self.x
         robot_joints = tuple(problem.robot.joint_names)
         if self.joint_names is not None and self.joint_names != robot_joints:
@@ -439,7 +443,9 @@ def _interp_rows(s_new: Array, s_old: Array, pts: Array) -> Array:
 def load_demonstrations(
     paths: Sequence[str | Path], problem: MotionProblem | None = None
 ) -> list[Demonstration]:
-    """Load several demonstration files (see :meth:`Demonstration.load`)."""
+    """Load several demonstration files (see :meth:`Demonstration.load`); one path is one file."""
+    if isinstance(paths, (str, Path)):
+        paths = [paths]
     return [Demonstration.load(p, problem) for p in paths]
 
 

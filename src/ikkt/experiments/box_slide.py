@@ -384,8 +384,14 @@ def generate_demos(
 
 
 def learn_options(noisy: bool) -> LearnOptions:
-    """Inverse KKT settings: ``pos C`` is reported (zero features) rather than an error."""
-    return LearnOptions(zero_features="report", active_tol=3e-3 if noisy else 1e-6)
+    """Inverse KKT settings: ``pos C`` is reported (zero features) rather than an error; noisy
+    demonstrations violate the constraints by about the noise (reported, not refused), exact
+    ones must satisfy them."""
+    return LearnOptions(
+        zero_features="report",
+        active_tol=3e-3 if noisy else 1e-6,
+        constraint_violations="report" if noisy else "error",
+    )
 
 
 def motion_report(

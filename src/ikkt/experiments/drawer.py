@@ -432,7 +432,11 @@ def reproduce(
     train = [d for d in drawers if d.name in TRAIN]
     demos = teacher_demos(problem, train, noise_sigma=noise_sigma, seed=seed)
     t0 = time.perf_counter()
-    opts = LearnOptions(zero_features="report", active_tol=1e-3, ridge=ridge)
+    # teacher demonstrations (IK + smoothed noise) violate the constraints by about the noise:
+    # reported in the result, not refused
+    opts = LearnOptions(
+        zero_features="report", active_tol=1e-3, ridge=ridge, constraint_violations="report"
+    )
     res = learn(problem, demos, opts)
     theta = dict(res.theta)
     learn_seconds = time.perf_counter() - t0

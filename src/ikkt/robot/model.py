@@ -360,7 +360,10 @@ class Robot:
     def random_configuration(
         self, rng: np.random.Generator, margin: float = 0.05
     ) -> NDArray[np.float64]:
-        """A random configuration inside the limits (continuous joints in ``[-π, π]``)."""
+        """A random configuration inside the limits (continuous joints in ``[-π, π]``), at
+        least ``margin`` (a fraction of each joint's range, in [0, 0.5)) from them."""
+        if not isinstance(margin, (int, float)) or not 0 <= margin < 0.5:
+            raise InvalidInputError(f"margin must be a fraction in [0, 0.5), got {margin!r}")
         lo = np.where(np.isfinite(self.lower), self.lower, -np.pi)
         hi = np.where(np.isfinite(self.upper), self.upper, np.pi)
         span = hi - lo
