@@ -547,7 +547,7 @@ FEATURES = [
     case(
         lambda t: JointPosition(panda(), joints=[]),
         InvalidInputError,
-        "rows",
+        "JointPosition 'joint_position'",
         "joint-position-no-joints",
     ),
     case(
@@ -565,7 +565,7 @@ FEATURES = [
     case(
         lambda t: JointLimits(pr2(), joints=["r_forearm_roll_joint"]),
         InvalidInputError,
-        "joint_limits",
+        "JointLimits 'joint_limits' has 0 rows",
         "limits-of-continuous-joint",
     ),
     case(
@@ -1363,13 +1363,13 @@ DEMO_FILES = [
     case(
         lambda t: ikkt.Demonstration.load(write(t, "g.npz", b"garbage bytes")),
         DemonstrationError,
-        "cannot read",
+        "g.npz",
         "demo-file-garbage",
     ),
     case(
         lambda t: ikkt.Demonstration.load(write(t, "e.npz", b"")),
         DemonstrationError,
-        "cannot read",
+        "e.npz",
         "demo-file-empty",
     ),
     case(
@@ -1581,13 +1581,13 @@ DEMO_FILES = [
     case(
         lambda t: reach_demo().copy(metadata={"f": object()}).save(t / "m.npz"),
         DemonstrationError,
-        "header",
+        "'good'",
         "demo-save-metadata-object",
     ),
     case(
         lambda t: reach_demo().copy(metadata={"f": float("nan")}).save(t / "m.npz"),
         DemonstrationError,
-        "header",
+        "'good'",
         "demo-save-metadata-nan",
     ),
 ]
@@ -1680,7 +1680,7 @@ MODELS = [
     case(
         lambda t: LearnedModel.load(model_file(t, "{not json")),
         InvalidInputError,
-        "cannot read",
+        "model.json",
         "model-not-json",
     ),
     case(
@@ -1692,7 +1692,7 @@ MODELS = [
     case(
         lambda t: LearnedModel.load(model_file(t, "")),
         InvalidInputError,
-        "cannot read",
+        "model.json",
         "model-empty",
     ),
     case(
