@@ -113,7 +113,9 @@ class Robot:
         self.continuous[self._cont_x] = True
         _check_joint_models(model, name, self.joint_names, lo, hi)
         if home is None:
-            mid = np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), 0.0)
+            bounded = np.isfinite(lo) & np.isfinite(hi)
+            mid = np.zeros(self.n)
+            mid[bounded] = 0.5 * (lo[bounded] + hi[bounded])
             home = np.clip(np.zeros(self.n), lo, hi) if np.all(lo <= 0) and np.all(hi >= 0) else mid
         self.home = self.check_configuration(home, "home")
         self.check_limits(self.home, "home")
