@@ -1,0 +1,69 @@
+"""Recordings: joint trajectories from files, and their conversion to demonstrations.
+
+Read a recording, then put it on a problem's time grid::
+
+    from ikkt.recordings import read_recording, to_demonstration
+
+    rec = read_recording("demo1.csv", robot=problem.robot)      # or a .bag / .mcap / bag folder
+    demo = to_demonstration(rec, problem, y={"target": [0.4, 0.3, 0.2]})
+
+Formats: CSV/TSV with a header row (:func:`read_csv`); ROS 1 bags, ROS 2 bags (sqlite3 or MCAP
+storage) and plain MCAP files with ``sensor_msgs/JointState`` (:func:`read_bag`, needs the
+optional ``rosbags`` package: ``pip install 'ikkt[bags]'``). The rules (time columns and units,
+delimiters, degrees, resampling, rest trimming, the start ``x₀``, duration) are in
+docs/recordings.md and the docstrings of :func:`read_csv` and :func:`to_demonstration`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from ._bag import BAG_SUFFIXES, read_bag
+from ._base import Recording, RecordingError
+from ._convert import to_demonstration
+from ._csv import read_csv, time_column_unit
+
+__all__ = [
+    "Recording",
+    "RecordingError",
+    "read_bag",
+    "read_csv",
+    "read_recording",
+    "time_column_unit",
+    "to_demonstration",
+]
+
+CSV_SUFFIXES = (".csv", ".tsv", ".txt", ".dat")
+_CSV_ONLY = {"time_column", "time_unit", "delimiter", "degrees", "rate"}
+_BAG_ONLY = {"topic", "time_source"}
+
+
+def read_recording(path: str | Path, **kwargs: Any) -> Recording:
+    """Read a recording, choosing the reader by the path.
+
+    ``.csv``/``.tsv``/``.txt``/``.dat`` → :func:`read_csv`; ``.bag``, ``.mcap``, ``.db3`` or a
+    folder (a ROS 2 bag) → :func:`read_bag`. ``kwargs`` go to that reader (``joints`` and
+    ``robot`` work for both).
+
+    Raises:
+        RecordingError: an unknown kind of file, an option the chosen reader does not have,
+            or what the reader raises.
+    """
+    p = Path(path)
+    src = str(p)
+    is_bag = p.is_dir() or p.suffix.lower() in BAG_SUFFIXES
+    if not is_bag and p.suffix.lower() not in CSV_SUFFIXES:
+        hint = " (an ikkt demonstration: use Demonstration.load)" if p.suffix == ".npz" else ""
+        raise RecordingError(
+            f"{src}: unknown recording format {p.suffix!r}{hint}; recordings are CSV/TSV files "
+            f"({', '.join(CSV_SUFFIXES)}), ROS bags (.bag, ROS 2 bag folders) or .mcap files",
+            path=src,
+        )
+    wrong = sorted(set(kwargs) & (_CSV_ONLY if is_bag else _BAG_ONLY))
+    if wrong:
+        kind = "bags" if is_bag else "CSV files"
+        raise RecordingError(f"{src}: option(s) {wrong} do not apply to {kind}", path=src)
+    if is_bag:
+        return read_bag(p, **kwargs)
+    return read_csv(p, **kwargs)

@@ -1,0 +1,282 @@
+"""ROS 1 bags, ROS 2 bags (sqlite3 or MCAP storage) and plain MCAP files.
+
+``sensor_msgs/JointState`` messages are read with the pure-Python ``rosbags`` package, an
+optional dependency (``pip install 'ikkt[bags]'``). Joints are matched by the messages'
+``name`` field, so messages may list joints in any order and carry others (a gripper).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from ._base import Array, Recording, RecordingError, Robot, degrees_warning, order_samples
+
+JOINT_STATE_TYPES = ("sensor_msgs/msg/JointState", "sensor_msgs/JointState")
+BAG_SUFFIXES = (".bag", ".mcap", ".db3")
+INSTALL = "pip install 'ikkt[bags]' (or: pip install rosbags)"
+TimeSource = Literal["auto", "header", "log"]
+
+
+@dataclass
+class _Msg:
+    index: int  # position on the topic, for messages
+    stamp_ns: int  # header stamp
+    log_ns: int  # time the bag recorded it
+    names: tuple[str, ...]
+    position: Array
+
+
+def _rosbags(src: str) -> tuple[Any, Any, Any]:
+    """``(AnyReader, Stores, get_typestore)`` or a named error with the install command."""
+    try:
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+    except ImportError as exc:
+        raise RecordingError(
+            f"{src}: reading ROS bags and MCAP files needs the optional package 'rosbags' "
+            f"({exc}); install it with: {INSTALL}",
+            path=src,
+        ) from None
+    return AnyReader, Stores, get_typestore
+
+
+def bag_target(p: Path) -> Path:
+    """What rosbags opens for ``p``: a ``.bag``/``.mcap``/``.db3`` file, a ROS 2 bag folder
+    (with ``metadata.yaml``), or the single storage file in a folder without ``metadata.yaml``.
+
+    Raises:
+        RecordingError: nothing to open there.
+    """
+    src = str(p)
+    if not p.exists():
+        raise RecordingError(f"{src}: no such file or folder", path=src)
+    if p.is_dir():
+        if (p / "metadata.yaml").is_file():
+            return p
+        files = sorted(x for x in p.iterdir() if x.suffix.lower() in BAG_SUFFIXES)
+        if len(files) == 1:
+            return files[0]
+        raise RecordingError(
+            f"{src}: a folder without metadata.yaml holding {len(files)} bag files "
+            f"({[f.name for f in files]}); give one file, or a ROS 2 bag folder",
+            path=src,
+        )
+    if p.suffix.lower() in BAG_SUFFIXES:
+        return p
+    raise RecordingError(
+        f"{src}: not a bag (suffix {p.suffix!r}); ROS 1 bags end in .bag, MCAP files in .mcap, "
+        "ROS 2 bags are folders with metadata.yaml",
+        path=src,
+    )
+
+
+def _format(target: Path) -> str:
+    if target.is_dir():
+        kinds = {x.suffix for x in target.iterdir()}
+        return "rosbag2 (mcap)" if ".mcap" in kinds else "rosbag2 (sqlite3)"
+    return {".bag": "rosbag1", ".mcap": "mcap", ".db3": "rosbag2 (sqlite3)"}[target.suffix.lower()]
+
+
+def read_bag(
+    path: str | Path,
+    topic: str | None = None,
+    joints: Sequence[str] | None = None,
+    *,
+    robot: Robot | None = None,
+    time_source: TimeSource = "auto",
+) -> Recording:
+    """Read ``sensor_msgs/JointState`` messages of one topic from a bag or MCAP file.
+
+    Args:
+        path: a ROS 1 ``.bag``, a ROS 2 bag folder (sqlite3 or MCAP storage), a plain
+            ``.mcap`` file (or a ``.db3`` file).
+        topic: the JointState topic (default: the only one in the bag).
+        joints: the joints to read, in this order (default: ``robot``'s joints when given,
+            else the name list that most messages carry). Messages that lack one of them are
+            skipped (reported); other joints in the messages are ignored (reported).
+        robot: the robot the recording is of (picks its joints; degree check).
+        time_source: ``"header"`` (the messages' ``header.stamp``), ``"log"`` (the time the
+            bag recorded each message) or ``"auto"``: the header stamps unless one of them is
+            zero (a driver that does not stamp), then log time, with a warning.
+
+    Returns:
+        The :class:`Recording`, sorted by time (messages may be stored out of stamp order).
+
+    Raises:
+        RecordingError: ``rosbags`` not installed (the message has the install command), an
+            unreadable file, no or several JointState topics (listed) or an unknown topic,
+            no message with all joints, positions that do not match the names, repeated
+            stamps with different values. Messages name the file and the topic.
+    """
+    p = Path(path)
+    src = str(p)
+    if time_source not in ("auto", "header", "log"):
+        raise RecordingError(
+            f"{src}: time_source must be 'auto', 'header' or 'log', got {time_source!r}", path=src
+        )
+    any_reader, stores, get_typestore = _rosbags(src)
+    target = bag_target(p)
+    store = stores.ROS1_NOETIC if target.suffix.lower() == ".bag" else stores.ROS2_HUMBLE
+    try:
+        with any_reader([target], default_typestore=get_typestore(store)) as reader:
+            name, conns = _pick_topic(reader.topics, topic, src)
+            msgs = _messages(reader, conns, src, name)
+    except RecordingError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - rosbags, sqlite3, yaml and struct errors alike
+        raise RecordingError(
+            f"{src}: cannot read it as a ROS bag or MCAP file ({type(exc).__name__}: {exc}); "
+            "check that it is complete (a bag that was cut short may miss its index)",
+            path=src,
+        ) from None
+    rec = _to_recording(msgs, src, name, joints, robot, time_source)
+    rec.metadata["format"] = _format(target)
+    return rec
+
+
+def _pick_topic(topics: dict[str, Any], topic: str | None, src: str) -> tuple[str, list[Any]]:
+    listing = "; ".join(
+        f"{n} ({info.msgtype}, {info.msgcount} messages)" for n, info in sorted(topics.items())
+    )
+    js = sorted(n for n, info in topics.items() if info.msgtype in JOINT_STATE_TYPES)
+    if topic is not None:
+        if topic not in topics:
+            raise RecordingError(
+                f"{src}: no topic {topic!r}; topics: {listing or 'none'}. Pick one with topic=",
+                path=src,
+                topic=topic,
+            )
+        if topics[topic].msgtype not in JOINT_STATE_TYPES:
+            raise RecordingError(
+                f"{src}: topic {topic!r} has type {topics[topic].msgtype}, not "
+                f"sensor_msgs/msg/JointState; JointState topics: {js or 'none'}",
+                path=src,
+                topic=topic,
+            )
+        return topic, list(topics[topic].connections)
+    if len(js) == 1:
+        return js[0], list(topics[js[0]].connections)
+    if not js:
+        raise RecordingError(
+            f"{src}: no sensor_msgs/JointState topic; topics: {listing or 'none'}",
+            path=src,
+        )
+    raise RecordingError(
+        f"{src}: several JointState topics: {js}; pick one with topic= (e.g. topic={js[0]!r})",
+        path=src,
+        topic=js[0],
+    )
+
+
+def _messages(reader: Any, conns: list[Any], src: str, topic: str) -> list[_Msg]:
+    out: list[_Msg] = []
+    for i, (conn, log_ns, raw) in enumerate(reader.messages(connections=conns)):
+        msg = reader.deserialize(raw, conn.msgtype)
+        stamp = msg.header.stamp
+        names = tuple(str(j) for j in msg.name)
+        pos = np.asarray(msg.position, dtype=np.float64).ravel()
+        if pos.size not in (0, len(names)):
+            raise RecordingError(
+                f"{src}: message {i} on {topic} has {len(names)} joint names but {pos.size} "
+                "positions",
+                path=src,
+                topic=topic,
+            )
+        out.append(_Msg(i, int(stamp.sec) * 10**9 + int(stamp.nanosec), int(log_ns), names, pos))
+    if not out:
+        raise RecordingError(f"{src}: topic {topic} has no messages", path=src, topic=topic)
+    return out
+
+
+def _default_joints(msgs: list[_Msg]) -> list[str]:
+    """The name list carried by most messages with positions (first seen wins a tie)."""
+    counts = Counter(frozenset(m.names) for m in msgs if m.position.size)
+    if not counts:
+        return []
+    best = max(counts.values())
+    for m in msgs:
+        if m.position.size and counts[frozenset(m.names)] == best:
+            return list(m.names)
+    return []  # pragma: no cover
+
+
+def _to_recording(
+    msgs: list[_Msg],
+    src: str,
+    topic: str,
+    joints: Sequence[str] | None,
+    robot: Robot | None,
+    time_source: TimeSource,
+) -> Recording:
+    if isinstance(joints, str):
+        joints = [joints]
+    want = (
+        list(joints)
+        if joints is not None
+        else list(robot.joint_names)
+        if robot is not None
+        else _default_joints(msgs)
+    )
+    seen: dict[str, None] = {}
+    for m in msgs:
+        seen.update(dict.fromkeys(m.names))
+    rows = [m for m in msgs if m.position.size and set(want) <= set(m.names)]
+    if not want or not rows:
+        missing = [j for j in want if j not in seen]
+        raise RecordingError(
+            f"{src}: no message on {topic} has positions for all of the joints {want}"
+            + (f" (never seen: {missing})" if missing else "")
+            + f"; joints on the topic: {list(seen)}. Choose them with joints=[...]",
+            path=src,
+            topic=topic,
+            column=missing[0] if missing else None,
+        )
+    q = np.array([[m.position[m.names.index(j)] for j in want] for m in rows])
+    zero = sum(1 for m in rows if m.stamp_ns == 0)
+    if time_source == "header" and zero:
+        raise RecordingError(
+            f"{src}: {zero} message(s) on {topic} have a zero header stamp; use "
+            "time_source='log' (the bag's record time)",
+            path=src,
+            topic=topic,
+        )
+    use_log = time_source == "log" or (time_source == "auto" and zero > 0)
+    ns = [m.log_ns if use_log else m.stamp_ns for m in rows]
+    t0 = min(ns)
+    rel = np.array([v - t0 for v in ns], dtype=np.float64) * 1e-9
+    t, q, dropped = order_samples(
+        rel, q, src, lambda i: f"message {rows[i].index} on {topic}", sort=True
+    )
+    rec = Recording(
+        t,
+        q,
+        tuple(want),
+        source=src,
+        t_start=t0 * 1e-9,
+        ignored_columns=tuple(j for j in seen if j not in want),
+        metadata={
+            "topic": topic,
+            "messages": len(msgs),
+            "time_source": "log" if use_log else "header",
+        },
+    )
+    if time_source == "auto" and zero:
+        rec.warn(f"{src}: {zero} message(s) on {topic} have no header stamp; using log time")
+    skipped = len(msgs) - len(rows)
+    if skipped:
+        rec.warn(
+            f"{src}: skipped {skipped} of {len(msgs)} message(s) on {topic} without positions "
+            f"for all of {want} (e.g. a gripper published separately)"
+        )
+    if dropped:
+        rec.warn(f"{src}: dropped {dropped} repeated message(s) on {topic} (same stamp, values)")
+    msg = degrees_warning(rec.q, rec.joint_names, src, robot)
+    if msg:
+        rec.warn(msg)
+    return rec

@@ -1,0 +1,296 @@
+"""The :class:`Recording` container, its error type and the checks every reader shares."""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+# ----------------------------------------------------------------------------------------------
+# Internals of other ikkt modules: the only place this package touches them. Re-point these
+# imports (and `prismatic_mask`) after the refactor of main.
+from ..demos import Demonstration
+from ..errors import DemonstrationError, InvalidInputError
+from ..problem import MotionProblem
+from ..robot import Robot
+
+
+def prismatic_mask(robot: Robot) -> NDArray[np.bool_]:
+    """``(n,)`` True where the robot's joint is prismatic (metres), from the pinocchio model."""
+    out = np.zeros(robot.n, dtype=bool)
+    model = getattr(robot, "model", None)
+    for i, name in enumerate(robot.joint_names):
+        try:
+            out[i] = model.joints[model.getJointId(name)].shortname().startswith("JointModelP")
+        except Exception:  # noqa: BLE001 - no pinocchio model: treat the joint as revolute
+            out[i] = False
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+
+__all__ = [
+    "Demonstration",
+    "InvalidInputError",
+    "MotionProblem",
+    "Recording",
+    "RecordingError",
+    "Robot",
+    "degrees_warning",
+    "order_samples",
+    "prismatic_mask",
+]
+
+log = logging.getLogger("ikkt.recordings")
+Array = NDArray[np.float64]
+
+#: a revolute joint beyond ``2π + DEGREES_MARGIN`` [rad] (or beyond its limits by that much when
+#: the values divided by 180/π fit them) is taken as a sign of a recording in degrees
+DEGREES_MARGIN = 0.1
+
+
+class RecordingError(DemonstrationError):
+    """A recording cannot be read or turned into a demonstration.
+
+    The message names the file, the column/topic/joint and the fix; the same facts are kept as
+    attributes for programs (``path``, ``column``, ``topic``; ``None`` when not applicable).
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        path: str | None = None,
+        column: str | None = None,
+        topic: str | None = None,
+    ) -> None:
+        super().__init__(message)
+        self.path = path
+        self.column = column
+        self.topic = topic
+
+
+@dataclass
+class Recording:
+    """A recorded joint trajectory, as read from a file, before it is put on a problem's grid.
+
+    Attributes:
+        t: ``(K,)`` sample times [s], relative to the first sample (``t[0] == 0``), strictly
+            increasing. Times given with another origin are shifted into ``t_start``.
+        q: ``(K, n)`` joint values [rad for revolute joints, m for prismatic ones].
+        joint_names: the ``n`` names of the columns of ``q``.
+        source: the file (or bag folder) it was read from.
+        t_start: time of the first sample on the source's own clock [s] (e.g. seconds since
+            the Unix epoch for ROS stamps; the CSV time cell otherwise).
+        ignored_columns: columns (CSV) or joint names (bags) present in the source but not
+            read into ``q``.
+        warnings: what the reader noticed (units, duplicates, clock); also logged.
+        metadata: how it was read (format, time column and unit, delimiter, topic, ...);
+            JSON-friendly.
+
+    Raises:
+        RecordingError: shapes that do not match, NaN/inf, repeated names, or times that do
+            not strictly increase.
+    """
+
+    t: Array
+    q: Array
+    joint_names: tuple[str, ...]
+    source: str = "<memory>"
+    t_start: float = 0.0
+    ignored_columns: tuple[str, ...] = ()
+    warnings: list[str] = field(default_factory=list)
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        who = self.source
+        t = np.asarray(self.t, dtype=np.float64)
+        q = np.asarray(self.q, dtype=np.float64)
+        names = tuple(str(j) for j in self.joint_names)
+        if t.ndim != 1 or t.size < 1:
+            raise RecordingError(f"{who}: t must be (K,) with K ≥ 1, got shape {t.shape}", path=who)
+        if q.ndim != 2 or q.shape != (t.size, len(names)):
+            raise RecordingError(
+                f"{who}: q must be (K, n) = ({t.size}, {len(names)}) for {t.size} times and "
+                f"{len(names)} joint names, got shape {q.shape}",
+                path=who,
+            )
+        if len(set(names)) != len(names):
+            dup = sorted({j for j in names if names.count(j) > 1})
+            raise RecordingError(f"{who}: joint names repeat: {dup}", path=who, column=dup[0])
+        for arr, what in ((t, "t"), (q, "q")):
+            if not np.all(np.isfinite(arr)):
+                idx = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
+                col = names[idx[1]] if what == "q" else None
+                raise RecordingError(
+                    f"{who}: {what} has NaN or inf at index {idx}"
+                    + (f" (joint {col!r})" if col else ""),
+                    path=who,
+                    column=col,
+                )
+        bad = np.flatnonzero(np.diff(t) <= 0)
+        if bad.size:
+            i = int(bad[0]) + 1
+            raise RecordingError(
+                f"{who}: times must strictly increase; sample {i} at {t[i]:.9g} s follows "
+                f"{t[i - 1]:.9g} s",
+                path=who,
+            )
+        self.t_start = float(self.t_start) + float(t[0])
+        self.t = t - t[0]
+        self.q = q
+        self.joint_names = names
+        self.ignored_columns = tuple(str(c) for c in self.ignored_columns)
+
+    # ------------------------------------------------------------------ facts
+    @property
+    def K(self) -> int:
+        """Number of samples."""
+        return int(self.t.size)
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return len(self.joint_names)
+
+    @property
+    def duration(self) -> float:
+        """Time from the first to the last sample [s]."""
+        return float(self.t[-1])
+
+    @property
+    def rate(self) -> float:
+        """Median sampling rate [Hz] (``nan`` for a single sample)."""
+        return float(1.0 / np.median(np.diff(self.t))) if self.K > 1 else math.nan
+
+    def column(self, joint: str) -> Array:
+        """``(K,)`` values of one joint.
+
+        Raises:
+            RecordingError: no such joint (the message lists the recorded ones).
+        """
+        if joint not in self.joint_names:
+            raise RecordingError(
+                f"{self.source}: no joint {joint!r}; recorded joints: {list(self.joint_names)}",
+                path=self.source,
+                column=joint,
+            )
+        return self.q[:, self.joint_names.index(joint)]
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-friendly summary (for ``ikkt inspect`` / ``--json``)."""
+        return {
+            "source": self.source,
+            "samples": self.K,
+            "joints": list(self.joint_names),
+            "duration_s": self.duration,
+            "rate_hz": None if self.K < 2 else self.rate,
+            "t_start_s": self.t_start,
+            "ignored_columns": list(self.ignored_columns),
+            "warnings": list(self.warnings),
+            **self.metadata,
+        }
+
+    def warn(self, message: str) -> None:
+        """Record a warning and log it (``logging.WARNING`` on ``ikkt.recordings``)."""
+        if message not in self.warnings:
+            self.warnings.append(message)
+            log.warning("%s", message)
+
+    def to_demonstration(self, problem: MotionProblem, **kwargs: Any) -> Demonstration:
+        """Shortcut for :func:`ikkt.recordings.to_demonstration` ``(self, problem, ...)``."""
+        from ._convert import to_demonstration
+
+        return to_demonstration(self, problem, **kwargs)
+
+
+def order_samples(
+    t: ArrayLike,
+    q: Array,
+    source: str,
+    label: Callable[[int], str],
+    sort: bool = False,
+) -> tuple[Array, Array, int]:
+    """Samples in time order with exact duplicates removed.
+
+    Args:
+        t: ``(K,)`` times [s].
+        q: ``(K, n)`` values.
+        source: the file, for messages.
+        label: ``label(i)`` names sample ``i`` in messages (``"line 12"``, ``"message 3"``).
+        sort: sort by time first (bags: messages may arrive out of stamp order); a CSV must
+            already be in time order.
+
+    Returns:
+        ``(t, q, dropped)``: strictly increasing times, their rows, and the number of repeated
+        samples (same time, same values) that were dropped.
+
+    Raises:
+        RecordingError: time going backwards (without ``sort``), or two samples at the same time
+            with different values.
+    """
+    tt = np.asarray(t, dtype=np.float64)
+    idx = np.argsort(tt, kind="stable") if sort else np.arange(tt.size)
+    tt, qq = tt[idx], q[idx]
+    dt = np.diff(tt)
+    back = np.flatnonzero(dt < 0)
+    if back.size:
+        i = int(back[0]) + 1
+        raise RecordingError(
+            f"{source}: time goes backwards at {label(int(idx[i]))} ({tt[i]:.9g} s after "
+            f"{tt[i - 1]:.9g} s); sort the rows by time, or cut the file where the recording "
+            "restarted",
+            path=source,
+        )
+    same = np.flatnonzero(dt == 0)
+    for i in same:
+        if not np.array_equal(qq[i], qq[i + 1]):
+            raise RecordingError(
+                f"{source}: {label(int(idx[i]))} and {label(int(idx[i + 1]))} have the same time "
+                f"{tt[i]:.9g} s but different joint values; remove one of them",
+                path=source,
+            )
+    keep = np.ones(tt.size, dtype=bool)
+    keep[same + 1] = False
+    return tt[keep], qq[keep], int(same.size)
+
+
+def degrees_warning(
+    q: Array,
+    names: Sequence[str],
+    source: str,
+    robot: Robot | None = None,
+) -> str | None:
+    """A message when joint values look like degrees, else ``None``.
+
+    Rule: a column whose largest ``|q|`` exceeds ``max(2π, |limits|) + DEGREES_MARGIN`` [rad].
+    Without ``robot`` every column is checked against 2π; with it only the robot's revolute
+    joints (continuous joints may turn beyond 2π, prismatic ones are in metres, and columns that
+    are not joints of the robot are skipped). A motion whose angles all stay below about 6.4°
+    cannot be told from radians this way.
+    """
+    limits: dict[str, float] = {}
+    if robot is not None:
+        prism = prismatic_mask(robot)
+        for i, j in enumerate(robot.joint_names):
+            if not prism[i] and not robot.continuous[i]:
+                lim = max(abs(float(robot.lower[i])), abs(float(robot.upper[i])))
+                limits[j] = lim if math.isfinite(lim) else 0.0
+    bad: list[str] = []
+    for c, j in enumerate(names):
+        if robot is not None and j not in limits:
+            continue
+        big = float(np.max(np.abs(q[:, c]))) if q.shape[0] else 0.0
+        if big > max(2 * math.pi, limits.get(j, 0.0)) + DEGREES_MARGIN:
+            bad.append(f"{j!r} (|q| up to {big:.4g})")
+    if not bad:
+        return None
+    return (
+        f"{source}: joint values look like degrees: {', '.join(bad)} is beyond the range of a "
+        "revolute joint in radians; read the file with degrees=True (ikkt works in radians)"
+    )

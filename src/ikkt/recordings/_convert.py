@@ -1,0 +1,395 @@
+"""A :class:`Recording` onto a problem's time grid: the :class:`Demonstration` that learning uses.
+
+The steps, in order (docs/recordings.md explains each with its reason):
+
+1. **Joints**: the robot's joints are taken by name (``joint_map`` renames recorded names);
+   other recorded joints are ignored and reported; a missing joint is an error. Continuous
+   joints whose recording wraps at ±π are unwrapped. Values that look like degrees warn.
+2. **Timing** (``timing``): ``"uniform"`` replaces the stamps by the least-squares line
+   ``t_i = a + b·i`` (the samples were taken evenly, the stamps carry jitter); ``"stamps"``
+   uses the stamps as the true sample times; ``"auto"`` is uniform when every stamp is within
+   a quarter step of that line, else stamps.
+3. **Rest** (``trim_rest``): the motion starts where any joint leaves its first value by more
+   than ``rest_tol``, moved back along the samples as long as the deviation keeps shrinking
+   (so a smooth start from rest is not cut); the last rest sample is kept as ``x₀``. The end
+   is found the same way from the last sample; the first sample of the final rest is ``x_T``.
+4. **Start** (``includes_start``): ``True``: the first kept sample is ``x₀``. ``False``: it is
+   ``x₁`` and ``x₀ = problem.x0`` lies one sampling step before it. ``"auto"``: ``x₁`` only
+   when the file follows ikkt's own CSV convention (no leading rest, the first row is not
+   ``problem.x0``, the time column starts at one step — time 0 is ``x₀``'s — and the first row
+   is within a few steps of ``problem.x0``); otherwise ``x₀``.
+5. **Duration** (``duration``): the motion from ``x₀`` to ``x_T`` is mapped onto the horizon
+   ``T·τ``: ``x_t`` is read at ``t_a + t·D/T`` (``D`` the recorded motion duration), so ``x₀``
+   and ``x_T`` are recorded samples exactly. ``"scale"`` accepts any ``D`` and warns when
+   ``|D/(T·τ) − 1| > duration_tol``; ``"error"`` refuses then.
+6. **Interpolation** (``method``): ``"linear"`` (default: never overshoots, exact at sampled
+   times, right at contact switches and sudden stops) or ``"cubic"`` (scipy ``CubicSpline``,
+   not-a-knot: smooth accelerations when the recording is slower than the grid, but it rings
+   at kinks).
+7. **Prefix** (``prefix``): ``"rest"``: ``x₀`` repeated ``k`` times (the problem's convention,
+   a start at rest); ``"extrapolate"``: constant velocity ``x₁ − x₀`` backwards, for a
+   recording that was cut while the robot moved.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.interpolate import CubicSpline
+
+from ._base import (
+    Array,
+    Demonstration,
+    InvalidInputError,
+    MotionProblem,
+    Recording,
+    RecordingError,
+    Robot,
+    degrees_warning,
+    log,
+)
+
+Method = Literal["linear", "cubic"]
+Timing = Literal["auto", "uniform", "stamps"]
+DurationMode = Literal["scale", "error"]
+PrefixMode = Literal["rest", "extrapolate"]
+#: ``timing="auto"`` calls a stream uniform when every stamp is this fraction of a step or less
+#: from the fitted line
+UNIFORM_JITTER = 0.25
+
+
+def to_demonstration(
+    recording: Recording,
+    problem: MotionProblem,
+    y: Mapping[str, ArrayLike] | None = None,
+    name: str | None = None,
+    *,
+    method: Method = "linear",
+    includes_start: bool | Literal["auto"] = "auto",
+    trim_rest: bool = True,
+    rest_tol: float = 1e-3,
+    duration: DurationMode = "scale",
+    duration_tol: float = 0.01,
+    timing: Timing = "auto",
+    prefix: PrefixMode = "rest",
+    joint_map: Mapping[str, str] | None = None,
+    start_tol: float = 1e-6,
+) -> Demonstration:
+    """The recording as a demonstration on ``problem``'s grid (steps: the module docstring).
+
+    Args:
+        recording: what a reader returned.
+        problem: gives ``T``, ``τ``, the order ``k``, ``x0`` and the robot's joint order.
+        y: the environment of this demonstration (checked with :meth:`Demonstration.check`
+            when given; it can be added later with ``demo.copy(y=...)``).
+        name: the demonstration's name (default: the file's stem).
+        method: ``"linear"`` or ``"cubic"`` interpolation.
+        includes_start: whether the first kept sample is ``x₀`` (``"auto"``: see above).
+        trim_rest: cut leading and trailing rest.
+        rest_tol: a joint moving by more than this [rad or m] ends the rest.
+        duration: ``"scale"`` or ``"error"`` when the motion's duration differs from ``T·τ``.
+        duration_tol: relative duration difference accepted silently.
+        timing: ``"auto"``, ``"uniform"`` or ``"stamps"``.
+        prefix: ``"rest"`` or ``"extrapolate"``.
+        joint_map: recorded name → robot joint name, for recordings that name joints otherwise.
+        start_tol: the first sample is ``problem.x0`` when within this [rad or m] (``"auto"``).
+
+    Returns:
+        A :class:`Demonstration` with ``x`` ``(T, n)`` in the robot's joint order, its prefix,
+        ``tau = problem.tau`` and ``metadata["recording"]``: source, format, samples, rate,
+        timing and jitter, trimmed samples, start rule, duration and time scale, method,
+        ignored columns and joints, warnings.
+
+    Raises:
+        RecordingError: a robot joint missing from the recording, fewer than 2 samples, no
+            motion above ``rest_tol``, or (``duration="error"``) a duration mismatch.
+        InvalidInputError: an unknown option value.
+        DemonstrationError: ``y`` does not fit the problem.
+    """
+    _check_options(method, includes_start, duration, timing, prefix, rest_tol, duration_tol)
+    rec, robot, src = recording, problem.robot, recording.source
+    if rec.K < 2:
+        raise RecordingError(f"{src}: {rec.K} sample; a motion needs at least 2", path=src)
+    notes: list[str] = []
+    q, ignored_joints = _robot_columns(rec, robot, joint_map)
+    q = _unwrap(q, robot, src, notes)
+    deg = degrees_warning(q, robot.joint_names, src, robot)
+    if deg and deg not in rec.warnings:
+        _note(notes, deg)
+    t, tinfo = _time_model(rec.t, timing)
+    s, e = _trim(q, rest_tol, src) if trim_rest else (0, rec.K - 1)
+    step = float(tinfo["step_s"])
+    rule = _start_rule(rec, q, s, problem.x0, includes_start, step, start_tol, rest_tol)
+    if rule == "x1 after problem.x0":
+        t_a = float(t[s]) - step
+        kt, kq = np.concatenate([[t_a], t[s : e + 1]]), np.vstack([problem.x0, q[s : e + 1]])
+    else:
+        t_a, kt, kq = float(t[s]), t[s : e + 1], q[s : e + 1]
+    D, H = float(t[e]) - t_a, problem.T * problem.tau
+    _check_duration(src, D, H, problem, duration, duration_tol, s, rec.K - 1 - e, notes)
+    grid = t_a + np.arange(problem.T + 1) * (D / problem.T)
+    grid[0], grid[-1] = t_a, float(t[e])
+    vals = _interpolate(kt, kq, grid, method)
+    x0, x = vals[0], vals[1:]
+    pre = _prefix(x0, x, problem.order, prefix)
+    _hints(rec, x0, x, kt, D / problem.T, method, prefix, rule, rest_tol, tinfo, notes)
+    offset = float(np.max(np.abs(x0 - problem.x0)))
+    if offset > rest_tol:
+        log.info("%s: starts %.3g from problem.x0; its prefix is its own start", src, offset)
+    meta: dict[str, Any] = {
+        "source": src,
+        **{k: v for k, v in rec.metadata.items() if k != "source"},
+        "samples": rec.K,
+        "rate_hz": rec.rate,
+        "recorded_duration_s": rec.duration,
+        **{k: v for k, v in tinfo.items() if k != "step_s"},
+        "trimmed_start": int(s),
+        "trimmed_end": int(rec.K - 1 - e),
+        "start": rule,
+        "x0_offset": offset,
+        "motion_duration_s": D,
+        "time_scale": H / D,
+        "method": method,
+        "prefix": prefix,
+        "ignored_columns": list(rec.ignored_columns),
+        "ignored_joints": ignored_joints,
+        "warnings": [*rec.warnings, *notes],
+    }
+    demo = Demonstration(
+        x,
+        y,
+        prefix=pre,
+        name=name or Path(src).stem or "recording",
+        tau=problem.tau,
+        joint_names=robot.joint_names,
+        metadata={"recording": meta},
+    )
+    if y is not None:
+        demo.check(problem)
+    return demo
+
+
+def _note(notes: list[str], message: str) -> None:
+    if message not in notes:
+        notes.append(message)
+        log.warning("%s", message)
+
+
+def _check_options(
+    method: str,
+    includes_start: object,
+    duration: str,
+    timing: str,
+    prefix: str,
+    rest_tol: float,
+    duration_tol: float,
+) -> None:
+    choices: list[tuple[str, object, tuple[object, ...]]] = [
+        ("method", method, ("linear", "cubic")),
+        ("includes_start", includes_start, ("auto", True, False)),
+        ("duration", duration, ("scale", "error")),
+        ("timing", timing, ("auto", "uniform", "stamps")),
+        ("prefix", prefix, ("rest", "extrapolate")),
+    ]
+    for what, value, allowed in choices:
+        if not any(value is a or (isinstance(a, str) and value == a) for a in allowed):
+            raise InvalidInputError(f"{what} must be one of {list(allowed)}, got {value!r}")
+    for what, v in (("rest_tol", rest_tol), ("duration_tol", duration_tol)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            raise InvalidInputError(f"{what} must be a number ≥ 0, got {v!r}")
+
+
+def _robot_columns(
+    rec: Recording, robot: Robot, joint_map: Mapping[str, str] | None
+) -> tuple[Array, list[str]]:
+    src = rec.source
+    names = list(rec.joint_names)
+    if joint_map:
+        unknown = [j for j in joint_map if j not in names]
+        if unknown:
+            raise RecordingError(
+                f"{src}: joint_map renames {unknown}, which are not recorded; recorded joints: "
+                f"{names}",
+                path=src,
+                column=unknown[0],
+            )
+        names = [joint_map.get(j, j) for j in names]
+        if len(set(names)) != len(names):
+            raise RecordingError(f"{src}: joint_map makes names repeat: {names}", path=src)
+    missing = [j for j in robot.joint_names if j not in names]
+    if missing:
+        raise RecordingError(
+            f"{src}: joint(s) {missing} of robot {robot.name!r} are not in the recording "
+            f"(recorded: {names}); record them, map recorded names with "
+            "joint_map={'recorded_name': 'robot_joint'}, or lock them in the robot model",
+            path=src,
+            column=missing[0],
+        )
+    idx = [names.index(j) for j in robot.joint_names]
+    return rec.q[:, idx].copy(), [j for j in names if j not in robot.joint_names]
+
+
+def _unwrap(q: Array, robot: Robot, src: str, notes: list[str]) -> Array:
+    for j in np.flatnonzero(robot.continuous):
+        if q.shape[0] > 1 and np.max(np.abs(np.diff(q[:, j]))) > math.pi:
+            q[:, j] = np.unwrap(q[:, j])
+            _note(
+                notes,
+                f"{src}: continuous joint {robot.joint_names[j]!r} jumps by more than π between "
+                "samples (a wrapped angle); unwrapped",
+            )
+    return q
+
+
+def _time_model(t: Array, timing: Timing) -> tuple[Array, dict[str, Any]]:
+    """Sample times to use, and facts: timing, jitter (largest distance to the line), step."""
+    K = t.size
+    i = np.arange(K, dtype=np.float64)
+    median = float(np.median(np.diff(t)))
+    if K < 3:
+        return t, {"timing": "stamps", "jitter_s": 0.0, "step_s": median}
+    b, a = np.polyfit(i, t, 1)
+    jitter = float(np.max(np.abs(t - (a + b * i))))
+    if timing == "uniform" or (timing == "auto" and jitter <= UNIFORM_JITTER * b):
+        return a + b * i, {"timing": "uniform", "jitter_s": jitter, "step_s": float(b)}
+    return t, {"timing": "stamps", "jitter_s": jitter, "step_s": median}
+
+
+def _trim(q: Array, tol: float, src: str) -> tuple[int, int]:
+    """Index of the last leading-rest sample and of the first trailing-rest sample."""
+    dev = np.max(np.abs(q - q[0]), axis=1)
+    moving = np.flatnonzero(dev > tol)
+    if not moving.size:
+        raise RecordingError(
+            f"{src}: no joint moves by more than rest_tol={tol:g}; the recording holds no "
+            "motion (lower rest_tol, or pass trim_rest=False to keep it as it is)",
+            path=src,
+        )
+    s = max(int(moving[0]) - 1, 0)
+    while s > 0 and dev[s - 1] < dev[s]:
+        s -= 1
+    dev_e = np.max(np.abs(q - q[-1]), axis=1)
+    e = min(int(np.flatnonzero(dev_e > tol)[-1]) + 1, q.shape[0] - 1)
+    while e < q.shape[0] - 1 and dev_e[e + 1] < dev_e[e]:
+        e += 1
+    if e <= s:
+        raise RecordingError(
+            f"{src}: after trimming rest (rest_tol={tol:g}) fewer than 2 samples remain; "
+            "pass trim_rest=False",
+            path=src,
+        )
+    return s, e
+
+
+def _start_rule(
+    rec: Recording,
+    q: Array,
+    s: int,
+    x0: Array,
+    includes_start: bool | str,
+    step: float,
+    start_tol: float,
+    rest_tol: float,
+) -> str:
+    if includes_start is True:
+        return "first sample is x0 (includes_start=True)"
+    if includes_start is False:
+        return "x1 after problem.x0"
+    if s > 0:
+        return "last rest sample is x0"
+    d0 = float(np.max(np.abs(q[0] - x0)))
+    if d0 <= start_tol:
+        return "first sample is problem.x0"
+    first_step = float(np.max(np.abs(q[1] - q[0])))
+    if abs(rec.t_start - step) <= UNIFORM_JITTER * step and d0 <= 3 * first_step + rest_tol:
+        return "x1 after problem.x0"
+    return "first sample is x0"
+
+
+def _check_duration(
+    src: str,
+    D: float,
+    H: float,
+    problem: MotionProblem,
+    mode: DurationMode,
+    tol: float,
+    cut_start: int,
+    cut_end: int,
+    notes: list[str],
+) -> None:
+    if abs(D / H - 1) <= tol:
+        return
+    trimmed = f" after trimming {cut_start}+{cut_end} rest samples" if cut_start + cut_end else ""
+    said = (
+        f"{src}: the motion lasts {D:.6g} s{trimmed} but the problem's horizon is "
+        f"T·τ = {problem.T}·{problem.tau:g} = {H:.6g} s"
+    )
+    if mode == "error":
+        raise RecordingError(
+            f"{said}; build the problem with T = {max(1, round(D / problem.tau))} at "
+            f"τ = {problem.tau:g} s, or pass duration='scale' to time-scale the motion",
+            path=src,
+        )
+    unit = " (a factor this far from 1 often means a wrong time unit)" if not 0.2 < H / D < 5 else ""
+    _note(notes, f"{said}; time-scaled by {H / D:.6g}{unit} (duration='error' refuses instead)")
+
+
+def _interpolate(kt: Array, kq: Array, grid: Array, method: Method) -> Array:
+    if method == "cubic" and kt.size >= 3:
+        out: Array = CubicSpline(kt, kq, axis=0, bc_type="not-a-knot")(grid)
+        return out
+    return np.column_stack([np.interp(grid, kt, kq[:, j]) for j in range(kq.shape[1])])
+
+
+def _prefix(x0: Array, x: Array, k: int, mode: PrefixMode) -> Array:
+    if mode == "rest" or k == 0:
+        return np.tile(x0, (k, 1))
+    v = x[0] - x0
+    return np.array([x0 + (r + 1 - k) * v for r in range(k)])
+
+
+def _hints(
+    rec: Recording,
+    x0: Array,
+    x: Array,
+    kt: Array,
+    grid_step: float,
+    method: Method,
+    prefix: PrefixMode,
+    rule: str,
+    rest_tol: float,
+    tinfo: dict[str, Any],
+    notes: list[str],
+) -> None:
+    """Warnings about moving starts, gaps and upsampling (they do not change the result)."""
+    src = rec.source
+    if prefix == "rest" and rule.startswith("first sample is x0") and x.shape[0] >= 2:
+        d1, d2 = float(np.max(np.abs(x[0] - x0))), float(np.max(np.abs(x[1] - x[0])))
+        if d1 > rest_tol and d1 >= 0.8 * d2:
+            _note(
+                notes,
+                f"{src}: the recording seems to start while moving (first step {d1:.3g}, "
+                f"second {d2:.3g}) but the prefix puts x0 at rest; if it was cut mid-motion "
+                "pass prefix='extrapolate'",
+            )
+    dt = np.diff(kt)
+    if tinfo["timing"] == "stamps" and dt.size >= 2 and dt.max() > 3 * np.median(dt):
+        i = int(np.argmax(dt))
+        _note(
+            notes,
+            f"{src}: a gap of {dt[i]:.4g} s between samples at {kt[i]:.6g} s and "
+            f"{kt[i + 1]:.6g} s (median step {np.median(dt):.4g} s) was interpolated across",
+        )
+    rec_step = float(np.median(dt)) if dt.size else 0.0
+    if method == "linear" and rec_step > 1.5 * grid_step:
+        _note(
+            notes,
+            f"{src}: recorded every {rec_step:.4g} s, coarser than the problem's grid "
+            f"({grid_step:.4g} s): linear interpolation leaves the accelerations at the recorded "
+            "samples only; method='cubic' spreads them smoothly (but rings at sudden stops)",
+        )
