@@ -24,7 +24,9 @@ EPOCH_NS = 1_700_000_000_123_456_789  # a header stamp origin like a real ROS cl
 
 
 @functools.lru_cache(maxsize=4)
-def reach(T_: int = T, duration: float = DURATION) -> tuple[ikkt.MotionProblem, dict, ikkt.Solution]:
+def reach(
+    T_: int = T, duration: float = DURATION
+) -> tuple[ikkt.MotionProblem, dict, ikkt.Solution]:
     """The Panda reaching problem, its scene and its solution (cached per session)."""
     # ikkt internals (re-point after the refactor: ikkt/tasks → ikkt/experiments)
     from ikkt.tasks.reach import reach_problem
@@ -111,6 +113,11 @@ def write_bag(
     Returns the path to read (the folder, the .bag or the .mcap file)."""
     ros1 = kind == "ros1"
     ts = _typestore(ros1)
+    final = path.with_suffix(".bag" if ros1 else ".mcap" if kind == "mcap-file" else path.suffix)
+    if ros1:
+        path = final
+    elif kind == "mcap-file":
+        path = path.with_name(path.stem + "_staging")
     msgtype = "sensor_msgs/msg/JointState"
     if ros1:
         from rosbags.rosbag1 import Writer as Writer1
@@ -129,7 +136,9 @@ def write_bag(
         for topic, msgs in topics.items():
             conn = add(topic, msgtype)
             for log_ns, stamp_ns, names, pos in msgs:
-                writer.write(conn, log_ns, ser(joint_state(ts, ros1, stamp_ns, names, pos), msgtype))
+                writer.write(
+                    conn, log_ns, ser(joint_state(ts, ros1, stamp_ns, names, pos), msgtype)
+                )
         for topic in other_topics:
             conn = add(topic, "std_msgs/msg/String")
             msg = ts.types["std_msgs/msg/String"](data="hello")
@@ -137,7 +146,6 @@ def write_bag(
     if kind != "mcap-file":
         return path
     (inner,) = path.glob("*.mcap")
-    plain = path.with_suffix(".mcap")
-    shutil.move(str(inner), plain)
+    shutil.move(str(inner), final)
     shutil.rmtree(path)
-    return plain
+    return final

@@ -13,6 +13,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+import ikkt
+from ikkt.recordings import (
+    Recording,
+    RecordingError,
+    read_csv,
+    read_recording,
+    to_demonstration,
+)
 from recording_data import (
     EPOCH_NS,
     GRIPPER,
@@ -24,15 +33,6 @@ from recording_data import (
     reach,
     truth,
     write_table,
-)
-
-import ikkt
-from ikkt.recordings import (
-    Recording,
-    RecordingError,
-    read_csv,
-    read_recording,
-    to_demonstration,
 )
 
 EXACT = 1e-9
@@ -170,8 +170,11 @@ def test_20hz_recording_for_a_50hz_problem(ref, tmp_path) -> None:
     t = np.arange(41) * 0.05
     path = write_table(tmp_path / "slow.csv", ["time", *names()], [t, *s(t).T])
     rec = read_csv(path)
-    lin = to_demonstration(rec, pb, y)  # no start= or resample() needed
+    auto = to_demonstration(rec, pb, y)  # no start= or resample() needed
+    assert auto.metadata["recording"]["method"] == "cubic"  # coarser than the grid
+    lin = to_demonstration(rec, pb, y, method="linear")
     cub = to_demonstration(rec, pb, y, method="cubic")
+    np.testing.assert_array_equal(auto.x, cub.x)
     for d in (lin, cub):
         np.testing.assert_allclose(d.x[4::5], ref.x[4::5], rtol=0, atol=EXACT)  # t = 0.1 s, ...
     acc = float(np.max(np.abs(s(np.linspace(0, 2, 4001), 2))))
@@ -181,6 +184,19 @@ def test_20hz_recording_for_a_50hz_problem(ref, tmp_path) -> None:
     assert 0 < err_lin <= bound * 1.001
     assert err_cub < err_lin / 4
     assert any("method='cubic'" in w for w in lin.metadata["recording"]["warnings"])
+    assert not cub.metadata["recording"]["warnings"]
+
+
+def test_auto_method_is_linear_for_dense_recordings(ref, tmp_path) -> None:
+    """A 200 Hz recording (4 samples per grid step) is interpolated linearly."""
+    pb, y, _ = reach()
+    t = np.arange(401) * 0.005 + 0.0013
+    t[0], t[-1] = 0.0, 2.0
+    path = write_table(tmp_path / "dense.csv", ["time", *names()], [t, *truth()(t).T])
+    demo = to_demonstration(read_csv(path), pb, y)
+    assert demo.metadata["recording"]["method"] == "linear"
+    acc = float(np.max(np.abs(truth()(np.linspace(0, 2, 4001), 2))))
+    assert np.max(np.abs(demo.x - ref.x)) <= np.max(np.diff(t)) ** 2 / 8 * acc
 
 
 def test_irregular_sampling_uses_the_stamps(ref, tmp_path) -> None:

@@ -19,7 +19,7 @@ from ._base import Array, Recording, RecordingError, Robot, degrees_warning, ord
 
 JOINT_STATE_TYPES = ("sensor_msgs/msg/JointState", "sensor_msgs/JointState")
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
-INSTALL = "pip install 'ikkt[bags]' (or: pip install rosbags)"
+INSTALL = "pip install 'ikkt[bags]' (or: pip install 'rosbags>=0.11')"
 TimeSource = Literal["auto", "header", "log"]
 
 

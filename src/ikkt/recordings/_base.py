@@ -23,7 +23,7 @@ from ..robot import Robot
 def prismatic_mask(robot: Robot) -> NDArray[np.bool_]:
     """``(n,)`` True where the robot's joint is prismatic (metres), from the pinocchio model."""
     out = np.zeros(robot.n, dtype=bool)
-    model = getattr(robot, "model", None)
+    model: Any = getattr(robot, "model", None)
     for i, name in enumerate(robot.joint_names):
         try:
             out[i] = model.joints[model.getJointId(name)].shortname().startswith("JointModelP")
@@ -248,11 +248,11 @@ def order_samples(
             path=source,
         )
     same = np.flatnonzero(dt == 0)
-    for i in same:
-        if not np.array_equal(qq[i], qq[i + 1]):
+    for k in same.tolist():
+        if not np.array_equal(qq[k], qq[k + 1]):
             raise RecordingError(
-                f"{source}: {label(int(idx[i]))} and {label(int(idx[i + 1]))} have the same time "
-                f"{tt[i]:.9g} s but different joint values; remove one of them",
+                f"{source}: {label(int(idx[k]))} and {label(int(idx[k + 1]))} have the same time "
+                f"{tt[k]:.9g} s but different joint values; remove one of them",
                 path=source,
             )
     keep = np.ones(tt.size, dtype=bool)

@@ -22,10 +22,14 @@ The steps, in order (docs/recordings.md explains each with its reason):
    ``T·τ``: ``x_t`` is read at ``t_a + t·D/T`` (``D`` the recorded motion duration), so ``x₀``
    and ``x_T`` are recorded samples exactly. ``"scale"`` accepts any ``D`` and warns when
    ``|D/(T·τ) − 1| > duration_tol``; ``"error"`` refuses then.
-6. **Interpolation** (``method``): ``"linear"`` (default: never overshoots, exact at sampled
-   times, right at contact switches and sudden stops) or ``"cubic"`` (scipy ``CubicSpline``,
-   not-a-knot: smooth accelerations when the recording is slower than the grid, but it rings
-   at kinks).
+6. **Interpolation** (``method``): ``"linear"`` (never leaves the range of neighbouring
+   samples, so a recording that stops on a surface is not pushed through it; but its
+   accelerations are wrong as soon as the samples are not much denser than the grid) or
+   ``"cubic"`` (scipy ``CubicSpline``, not-a-knot: accurate accelerations when upsampling, but
+   it dips past sudden stops by up to ~4e-3 per m/s at 20 Hz). ``"auto"`` (default): linear when
+   the recording's median step is at most half the grid step (dense recordings: linear's
+   acceleration error ≤ 3 %), cubic otherwise (a 20 Hz recording on a 50 Hz grid: linear's
+   acceleration error 133 % of the peak, cubic's 0.8 %). Both are exact at sampled times.
 7. **Prefix** (``prefix``): ``"rest"``: ``x₀`` repeated ``k`` times (the problem's convention,
    a start at rest); ``"extrapolate"``: constant velocity ``x₁ − x₀`` backwards, for a
    recording that was cut while the robot moved.
@@ -54,10 +58,13 @@ from ._base import (
     log,
 )
 
-Method = Literal["linear", "cubic"]
+Method = Literal["auto", "linear", "cubic"]
 Timing = Literal["auto", "uniform", "stamps"]
 DurationMode = Literal["scale", "error"]
 PrefixMode = Literal["rest", "extrapolate"]
+#: ``method="auto"`` interpolates linearly when the recording's median step is at most this
+#: fraction of the grid step, else with a cubic spline
+DENSE = 0.5
 #: ``timing="auto"`` calls a stream uniform when every stamp is this fraction of a step or less
 #: from the fitted line
 UNIFORM_JITTER = 0.25
@@ -69,7 +76,7 @@ def to_demonstration(
     y: Mapping[str, ArrayLike] | None = None,
     name: str | None = None,
     *,
-    method: Method = "linear",
+    method: Method = "auto",
     includes_start: bool | Literal["auto"] = "auto",
     trim_rest: bool = True,
     rest_tol: float = 1e-3,
@@ -88,7 +95,7 @@ def to_demonstration(
         y: the environment of this demonstration (checked with :meth:`Demonstration.check`
             when given; it can be added later with ``demo.copy(y=...)``).
         name: the demonstration's name (default: the file's stem).
-        method: ``"linear"`` or ``"cubic"`` interpolation.
+        method: ``"auto"``, ``"linear"`` or ``"cubic"`` interpolation.
         includes_start: whether the first kept sample is ``x₀`` (``"auto"``: see above).
         trim_rest: cut leading and trailing rest.
         rest_tol: a joint moving by more than this [rad or m] ends the rest.
@@ -132,9 +139,13 @@ def to_demonstration(
         t_a, kt, kq = float(t[s]), t[s : e + 1], q[s : e + 1]
     D, H = float(t[e]) - t_a, problem.T * problem.tau
     _check_duration(src, D, H, problem, duration, duration_tol, s, rec.K - 1 - e, notes)
-    grid = t_a + np.arange(problem.T + 1) * (D / problem.T)
+    grid: Array = t_a + np.arange(problem.T + 1, dtype=np.float64) * (D / problem.T)
     grid[0], grid[-1] = t_a, float(t[e])
-    vals = _interpolate(kt, kq, grid, method)
+    rec_step = float(np.median(np.diff(kt)))
+    chosen: Method = method
+    if method == "auto":
+        chosen = "linear" if rec_step <= DENSE * D / problem.T else "cubic"
+    vals = _interpolate(kt, kq, grid, chosen)
     x0, x = vals[0], vals[1:]
     pre = _prefix(x0, x, problem.order, prefix)
     _hints(rec, x0, x, kt, D / problem.T, method, prefix, rule, rest_tol, tinfo, notes)
@@ -154,7 +165,8 @@ def to_demonstration(
         "x0_offset": offset,
         "motion_duration_s": D,
         "time_scale": H / D,
-        "method": method,
+        "method": chosen,
+        "method_option": method,
         "prefix": prefix,
         "ignored_columns": list(rec.ignored_columns),
         "ignored_joints": ignored_joints,
@@ -190,7 +202,7 @@ def _check_options(
     duration_tol: float,
 ) -> None:
     choices: list[tuple[str, object, tuple[object, ...]]] = [
-        ("method", method, ("linear", "cubic")),
+        ("method", method, ("auto", "linear", "cubic")),
         ("includes_start", includes_start, ("auto", True, False)),
         ("duration", duration, ("scale", "error")),
         ("timing", timing, ("auto", "uniform", "stamps")),
@@ -335,7 +347,9 @@ def _check_duration(
             f"τ = {problem.tau:g} s, or pass duration='scale' to time-scale the motion",
             path=src,
         )
-    unit = " (a factor this far from 1 often means a wrong time unit)" if not 0.2 < H / D < 5 else ""
+    unit = (
+        " (a factor this far from 1 often means a wrong time unit)" if not 0.2 < H / D < 5 else ""
+    )
     _note(notes, f"{said}; time-scaled by {H / D:.6g}{unit} (duration='error' refuses instead)")
 
 

@@ -170,7 +170,7 @@ def _decode(p: Path) -> str:
     except UnicodeDecodeError as exc:
         line = data.count(b"\n", 0, exc.start) + 1
         raise RecordingError(
-            f"{src}: line {line} is not valid {enc[:-4] if enc.endswith('-sig') else enc} "
+            f"{src}: line {line} is not valid {'UTF-16' if enc == 'utf-16' else 'UTF-8'} "
             f"text (byte {data[exc.start]:#04x} at offset {exc.start}); save the file as "
             "UTF-8 (e.g. `iconv -f latin1 -t utf-8`)",
             path=src,

@@ -1,0 +1,187 @@
+"""ROS 2 bags (sqlite3, MCAP), ROS 1 bags and plain MCAP files → the same Demonstration as a CSV.
+
+Every bag is written by the test with rosbags' writers: the reference Panda motion (x₀
+included, ±0.5 ms stamp jitter, an extra gripper joint, joint names shuffled per message,
+epoch header stamps). The equivalent CSV holds the same stamps (ns) and values.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ikkt
+from ikkt.recordings import RecordingError, read_bag, read_recording, to_demonstration
+from recording_data import EPOCH_NS, GRIPPER, TAU, T, grid_motion, jittered_times, reach, write_bag
+from recording_data import write_table as write_csv
+
+pytest.importorskip("rosbags")
+
+KINDS = ["ros2-sqlite3", "ros2-mcap", "ros1", "mcap-file"]
+TOPIC = "/joint_states"
+
+
+def _stamps() -> list[int]:
+    return [EPOCH_NS + int(round(v * 1e9)) for v in jittered_times(T + 1, TAU, seed=11)]
+
+
+def _messages(split_gripper: bool = False, zero_stamps: bool = False) -> list:
+    """(log ns, stamp ns, names, positions) of the reference motion, names shuffled."""
+    pb, _, _ = reach()
+    _, X = grid_motion()
+    names = [*pb.robot.joint_names, GRIPPER]
+    rng = np.random.default_rng(5)
+    out = []
+    for i, stamp in enumerate(_stamps()):
+        row = [*X[i], 0.04]
+        order = rng.permutation(len(names))
+        if split_gripper:  # the gripper on its own message, as separate drivers publish
+            order = order[order != len(names) - 1]
+            out.append((stamp + 700_000, 0 if zero_stamps else stamp, [GRIPPER], [0.04]))
+        log_ns = stamp + 1_000_000  # the recorder sees each message 1 ms later
+        out.append(
+            (
+                log_ns,
+                0 if zero_stamps else stamp,
+                [names[k] for k in order],
+                [row[k] for k in order],
+            )
+        )
+    return out
+
+
+@pytest.fixture(scope="module")
+def csv_demo(tmp_path_factory) -> ikkt.Demonstration:
+    """The equivalent CSV: same ns stamps, same values, gripper column."""
+    pb, y, sol = reach()
+    _, X = grid_motion()
+    head = ["timestamp", *pb.robot.joint_names, GRIPPER]
+    cols = [_stamps(), *X.T, np.full(T + 1, 0.04)]
+    path = write_csv(tmp_path_factory.mktemp("csv") / "same.csv", head, cols)
+    demo = to_demonstration(read_recording(path), pb, y)
+    np.testing.assert_allclose(demo.x, sol.x, rtol=0, atol=1e-9)
+    return demo
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_bag_imports_to_the_same_demonstration_as_the_csv(kind, csv_demo, tmp_path) -> None:
+    pb, y, _ = reach()
+    path = write_bag(tmp_path / "rec", kind, {TOPIC: _messages()})
+    rec = read_recording(path)
+    assert set(rec.joint_names) == {*pb.robot.joint_names, GRIPPER}  # first message's order
+    assert rec.metadata["topic"] == TOPIC and rec.metadata["time_source"] == "header"
+    assert rec.t_start == pytest.approx(EPOCH_NS * 1e-9 + jittered_times(1, TAU, seed=11)[0])
+    demo = to_demonstration(rec, pb, y)
+    demo.check(pb)
+    np.testing.assert_allclose(demo.x, csv_demo.x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(demo.prefix, csv_demo.prefix, rtol=0, atol=1e-12)
+    meta = demo.metadata["recording"]
+    assert meta["ignored_joints"] == [GRIPPER] and not meta["warnings"]
+    expected = {
+        "ros2-sqlite3": "rosbag2 (sqlite3)",
+        "ros2-mcap": "rosbag2 (mcap)",
+        "ros1": "rosbag1",
+        "mcap-file": "mcap",
+    }
+    assert meta["format"] == expected[kind]
+
+
+@pytest.mark.parametrize("kind", ["ros2-mcap", "ros1"])
+def test_gripper_on_separate_messages_and_robot_joints(kind, csv_demo, tmp_path) -> None:
+    pb, y, _ = reach()
+    path = write_bag(tmp_path / "split", kind, {TOPIC: _messages(split_gripper=True)})
+    rec = read_bag(path, robot=pb.robot)
+    assert rec.joint_names == tuple(pb.robot.joint_names) and rec.ignored_columns == (GRIPPER,)
+    assert any(f"skipped {T + 1} of {2 * (T + 1)}" in w for w in rec.warnings)
+    np.testing.assert_allclose(to_demonstration(rec, pb, y).x, csv_demo.x, atol=1e-12)
+
+
+def test_zero_header_stamps_fall_back_to_log_time(csv_demo, tmp_path) -> None:
+    pb, y, _ = reach()
+    path = write_bag(tmp_path / "nostamp", "ros2-sqlite3", {TOPIC: _messages(zero_stamps=True)})
+    rec = read_bag(path)
+    assert rec.metadata["time_source"] == "log"
+    assert any("no header stamp; using log time" in w for w in rec.warnings)
+    np.testing.assert_allclose(to_demonstration(rec, pb, y).x, csv_demo.x, atol=1e-12)
+    with pytest.raises(RecordingError, match=rf"nostamp.*{TOPIC}.*time_source='log'"):
+        read_bag(path, time_source="header")
+
+
+def test_messages_out_of_stamp_order_are_sorted(csv_demo, tmp_path) -> None:
+    pb, y, _ = reach()
+    msgs = _messages()
+    msgs[10], msgs[11] = (msgs[11][0] - 5, *msgs[10][1:]), (msgs[10][0], *msgs[11][1:])
+    path = write_bag(tmp_path / "swap.bag", "ros1", {TOPIC: msgs})
+    np.testing.assert_allclose(to_demonstration(read_bag(path), pb, y).x, csv_demo.x, atol=1e-12)
+
+
+def test_bad_bags_raise_named_errors(tmp_path) -> None:
+    pb, _, _ = reach()
+    two = write_bag(
+        tmp_path / "two", "ros2-mcap", {TOPIC: _messages()[:5], "/arm2": _messages()[:5]}
+    )
+    with pytest.raises(RecordingError, match=r"two: several JointState topics: \['/arm2', "):
+        read_bag(two)
+    assert read_bag(two, topic="/arm2").K == 5
+    with pytest.raises(RecordingError, match=r"two: no topic '/nope'; topics: /arm2 .*/joint_st"):
+        read_bag(two, topic="/nope")
+    other = write_bag(tmp_path / "other.bag", "ros1", {TOPIC: _messages()[:3]}, ["/chatter"])
+    with pytest.raises(RecordingError, match=r"other\.bag: topic '/chatter' has type std_msgs"):
+        read_bag(other, topic="/chatter")
+    none = write_bag(tmp_path / "none", "ros2-sqlite3", {}, ["/chatter"])
+    with pytest.raises(RecordingError, match=r"none: no sensor_msgs/JointState topic.*/chatter"):
+        read_bag(none)
+    lacking = _without(_messages()[:5], "panda_joint7")
+    path = write_bag(tmp_path / "lack.mcap", "mcap-file", {TOPIC: lacking})
+    with pytest.raises(
+        RecordingError,
+        match=rf"lack\.mcap: no message on {TOPIC}.*never seen: "
+        r"\['panda_joint7'\]",
+    ) as err:
+        read_bag(path, robot=pb.robot)
+    assert err.value.topic == TOPIC and err.value.column == "panda_joint7"
+    with pytest.raises(RecordingError, match=r"lack\.mcap.*\['wrist'\].*never seen: \['wrist'\]"):
+        read_bag(path, joints=["wrist"])
+    (tmp_path / "junk.bag").write_bytes(b"#ROSBAG V2.0\n" + bytes(range(256)))
+    with pytest.raises(RecordingError, match=r"junk\.bag: cannot read it as a ROS bag"):
+        read_bag(tmp_path / "junk.bag")
+    with pytest.raises(RecordingError, match=r"nothing\.bag: no such file"):
+        read_bag(tmp_path / "nothing.bag")
+    (tmp_path / "empty_dir").mkdir()
+    with pytest.raises(RecordingError, match=r"empty_dir: a folder without metadata\.yaml"):
+        read_recording(tmp_path / "empty_dir")
+    with pytest.raises(RecordingError, match=r"\['degrees'\] do not apply to bags"):
+        read_recording(two, degrees=True)
+
+
+def _without(msgs: list, joint: str) -> list:
+    """The messages with one joint removed from names and positions."""
+    out = []
+    for log_ns, stamp, names, pos in msgs:
+        keep = [k for k, j in enumerate(names) if j != joint]
+        out.append((log_ns, stamp, [names[k] for k in keep], [pos[k] for k in keep]))
+    return out
+
+
+def test_missing_joint_in_bag_is_named_by_to_demonstration(tmp_path) -> None:
+    pb, y, _ = reach()
+    path = write_bag(
+        tmp_path / "no4", "ros2-sqlite3", {TOPIC: _without(_messages(), "panda_joint4")}
+    )
+    with pytest.raises(RecordingError, match=r"no4: joint\(s\) \['panda_joint4'\] of robot"):
+        to_demonstration(read_bag(path), pb, y)
+    with pytest.raises(RecordingError, match=r"no4: no message on /joint_states.*panda_joint4"):
+        read_bag(path, robot=pb.robot)
+
+
+def test_missing_rosbags_extra_names_the_install_command(tmp_path, monkeypatch) -> None:
+    path = write_bag(tmp_path / "x", "ros2-sqlite3", {TOPIC: _messages()[:3]})
+    for mod in [m for m in sys.modules if m == "rosbags" or m.startswith("rosbags.")]:
+        monkeypatch.setitem(sys.modules, mod, None)
+    monkeypatch.setitem(sys.modules, "rosbags", None)
+    with pytest.raises(RecordingError, match=r"x: reading ROS bags .*pip install 'ikkt\[bags\]'"):
+        read_recording(path)
+    assert Path(path).is_dir()
