@@ -87,6 +87,9 @@ def test_bag_imports_to_the_same_demonstration_as_the_csv(kind, csv_demo, tmp_pa
         "mcap-file": "mcap",
     }
     assert meta["format"] == expected[kind]
+    back = ikkt.Demonstration.load(demo.save(tmp_path / "demo"), pb)  # metadata is JSON
+    assert back.metadata["recording"]["topic"] == TOPIC
+    np.testing.assert_array_equal(back.x, demo.x)
 
 
 @pytest.mark.parametrize("kind", ["ros2-mcap", "ros1"])

@@ -126,7 +126,7 @@ def to_demonstration(
     q, ignored_joints = _robot_columns(rec, robot, joint_map)
     q = _unwrap(q, robot, src, notes)
     deg = degrees_warning(q, robot.joint_names, src, robot)
-    if deg and deg not in rec.warnings:
+    if deg and not any("look like degrees" in w for w in rec.warnings):
         _note(notes, deg)
     t, tinfo = _time_model(rec.t, timing)
     s, e = _trim(q, rest_tol, src) if trim_rest else (0, rec.K - 1)

@@ -178,9 +178,17 @@ def _decode(p: Path) -> str:
 
 
 def _split(line: str, delimiter: str | None) -> list[str]:
+    return _split_all([line], delimiter)[0]
+
+
+def _split_all(lines: list[str], delimiter: str | None) -> list[list[str]]:
+    """Fields of each line (``None``: runs of whitespace); quotes as in the csv module."""
     if delimiter is None:
-        return line.split()
-    return [c.strip() for c in next(csv.reader([line], delimiter=delimiter))]
+        return [line.split() for line in lines]
+    quoted = any('"' in line for line in lines)
+    if not quoted:  # the common case, much faster than csv.reader
+        return [[c.strip() for c in line.split(delimiter)] for line in lines]
+    return [[c.strip() for c in next(csv.reader([line], delimiter=delimiter))] for line in lines]
 
 
 def _load_table(p: Path, delimiter: str | None) -> _Table:
@@ -216,7 +224,7 @@ def _load_table(p: Path, delimiter: str | None) -> _Table:
                 "must be a header naming the columns (e.g. time,joint1,joint2,...)",
                 path=src,
             )
-    rows = [_split(raw, delim) for _, raw in body]
+    rows = _split_all([raw for _, raw in body], delim)
     lines = [no for no, _ in body]
     if header and header[-1] == "" and all(r and r[-1] == "" for r in rows):
         header, rows = header[:-1], [r[:-1] for r in rows]  # trailing delimiter on every line
@@ -276,7 +284,7 @@ def _to_float(cell: str, decimal_comma: bool = False) -> float | None:
     s = cell.strip()
     if decimal_comma and s.count(",") == 1 and "." not in s:
         s = s.replace(",", ".")
-    if not s or "_" in s:
+    if not s:
         return None
     try:
         return float(s)
@@ -291,6 +299,12 @@ def _parse_columns(table: _Table, src: str) -> dict[str, Array | str]:
     comma = table.delimiter != ","
     for c, name in enumerate(table.names):
         cells = [r[c] for r in table.rows]
+        if not comma or not any("," in x for x in cells):
+            try:  # fast path: every cell a number
+                out[name] = np.array(cells, dtype=np.float64)
+                continue
+            except ValueError:
+                pass
         vals = [_to_float(x, comma) for x in cells]
         if all(v is None for v in vals) and any(x.strip() for x in cells):
             out[name] = "text"
