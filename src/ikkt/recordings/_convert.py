@@ -28,8 +28,9 @@ The steps, in order (docs/recordings.md explains each with its reason):
    ``"cubic"`` (scipy ``CubicSpline``, not-a-knot: accurate accelerations when upsampling, but
    it dips past sudden stops by up to ~4e-3 per m/s at 20 Hz). ``"auto"`` (default): linear when
    the recording's median step is at most half the grid step (dense recordings: linear's
-   acceleration error ≤ 3 %), cubic otherwise (a 20 Hz recording on a 50 Hz grid: linear's
-   acceleration error 133 % of the peak, cubic's 0.8 %). Both are exact at sampled times.
+   acceleration error ≤ 1 % of the peak), cubic otherwise (a 20 Hz recording on a 50 Hz grid:
+   linear's acceleration error 130–150 % of the peak, cubic's 0.5–1.3 %; numbers from
+   benchmarks/bench_recordings.py). Both are exact at sampled times.
 7. **Prefix** (``prefix``): ``"rest"``: ``x₀`` repeated ``k`` times (the problem's convention,
    a start at rest); ``"extrapolate"``: constant velocity ``x₁ − x₀`` backwards, for a
    recording that was cut while the robot moved.
