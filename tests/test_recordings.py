@@ -164,7 +164,11 @@ def test_degrees_without_the_flag_warn(tmp_path, caplog) -> None:
 
 
 def test_20hz_recording_for_a_50hz_problem(ref, tmp_path) -> None:
-    """Samples every 0.05 s: exact where they meet the grid (every 0.1 s), else within Δ²/8·|ẍ|."""
+    """Samples every 0.05 s: exact where they meet the grid (every 0.1 s), else within Δ²/8·|ẍ|.
+
+    The continuous truth here is a cubic spline, which favours method="cubic"; the unbiased
+    comparison (analytic motion) is benchmarks/bench_recordings.py.
+    """
     pb, y, _ = reach()
     s = truth()
     t = np.arange(41) * 0.05
