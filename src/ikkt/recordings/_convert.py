@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
@@ -120,45 +121,76 @@ def to_demonstration(
         DemonstrationError: ``y`` does not fit the problem.
     """
     _check_options(method, includes_start, duration, timing, prefix, rest_tol, duration_tol)
-    rec, robot, src = recording, problem.robot, recording.source
+    opts = _Options(
+        method, includes_start, trim_rest, float(rest_tol), duration, float(duration_tol),
+        timing, prefix, dict(joint_map or {}), float(start_tol),
+    )  # fmt: skip
+    x, pre, meta = _on_grid(recording, problem, opts)
+    demo = Demonstration(
+        x,
+        y,
+        prefix=pre,
+        name=name or Path(recording.source).stem or "recording",
+        tau=problem.tau,
+        joint_names=problem.robot.joint_names,
+        metadata={"recording": meta},
+    )
+    if y is not None:
+        demo.check(problem)
+    return demo
+
+
+@dataclass(frozen=True)
+class _Options:
+    method: Method
+    includes_start: bool | str
+    trim_rest: bool
+    rest_tol: float
+    duration: DurationMode
+    duration_tol: float
+    timing: Timing
+    prefix: PrefixMode
+    joint_map: dict[str, str]
+    start_tol: float
+
+
+def _on_grid(
+    rec: Recording, problem: MotionProblem, o: _Options
+) -> tuple[Array, Array, dict[str, Any]]:
+    """Steps 1-7 of the module docstring: ``(x, prefix, metadata)``."""
+    robot, src = problem.robot, rec.source
     if rec.K < 2:
         raise RecordingError(f"{src}: {rec.K} sample; a motion needs at least 2", path=src)
     notes: list[str] = []
-    q, ignored_joints = _robot_columns(rec, robot, joint_map)
+    q, ignored_joints = _robot_columns(rec, robot, o.joint_map)
     q = _unwrap(q, robot, src, notes)
     deg = degrees_warning(q, robot.joint_names, src, robot)
     if deg and not any("look like degrees" in w for w in rec.warnings):
         _note(notes, deg)
-    t, tinfo = _time_model(rec.t, timing)
-    s, e = _trim(q, rest_tol, src) if trim_rest else (0, rec.K - 1)
+    t, tinfo = _time_model(rec.t, o.timing)
+    s, e = _trim(q, o.rest_tol, src) if o.trim_rest else (0, rec.K - 1)
     step = float(tinfo["step_s"])
-    rule = _start_rule(rec, q, s, problem.x0, includes_start, step, start_tol, rest_tol)
+    rule = _start_rule(rec, q, s, problem.x0, o.includes_start, step, o.start_tol, o.rest_tol)
     if rule == "x1 after problem.x0":
         t_a = float(t[s]) - step
         kt, kq = np.concatenate([[t_a], t[s : e + 1]]), np.vstack([problem.x0, q[s : e + 1]])
     else:
         t_a, kt, kq = float(t[s]), t[s : e + 1], q[s : e + 1]
     D, H = float(t[e]) - t_a, problem.T * problem.tau
-    _check_duration(src, D, H, problem, duration, duration_tol, s, rec.K - 1 - e, notes)
+    _check_duration(src, D, H, problem, o.duration, o.duration_tol, s, rec.K - 1 - e, notes)
     grid: Array = t_a + np.arange(problem.T + 1, dtype=np.float64) * (D / problem.T)
     grid[0], grid[-1] = t_a, float(t[e])
-    rec_step = float(np.median(np.diff(kt)))
-    chosen: Method = method
-    if method == "auto":
-        chosen = "linear" if rec_step <= DENSE * D / problem.T else "cubic"
+    chosen: Method = o.method
+    if o.method == "auto":
+        chosen = "linear" if np.median(np.diff(kt)) <= DENSE * D / problem.T else "cubic"
     vals = _interpolate(kt, kq, grid, chosen)
     x0, x = vals[0], vals[1:]
-    pre = _prefix(x0, x, problem.order, prefix)
-    _hints(rec, x0, x, kt, D / problem.T, method, prefix, rule, rest_tol, tinfo, notes)
+    pre = _prefix(x0, x, problem.order, o.prefix)
+    _hints(rec, x0, x, kt, D / problem.T, o.method, o.prefix, rule, o.rest_tol, tinfo, notes)
     offset = float(np.max(np.abs(x0 - problem.x0)))
-    if offset > rest_tol:
+    if offset > o.rest_tol:
         log.info("%s: starts %.3g from problem.x0; its prefix is its own start", src, offset)
-    meta: dict[str, Any] = {
-        "source": src,
-        **{k: v for k, v in rec.metadata.items() if k != "source"},
-        "samples": rec.K,
-        "rate_hz": rec.rate,
-        "recorded_duration_s": rec.duration,
+    facts = {
         **{k: v for k, v in tinfo.items() if k != "step_s"},
         "trimmed_start": int(s),
         "trimmed_end": int(rec.K - 1 - e),
@@ -167,24 +199,25 @@ def to_demonstration(
         "motion_duration_s": D,
         "time_scale": H / D,
         "method": chosen,
-        "method_option": method,
-        "prefix": prefix,
-        "ignored_columns": list(rec.ignored_columns),
+        "method_option": o.method,
+        "prefix": o.prefix,
         "ignored_joints": ignored_joints,
+    }
+    return x, pre, _metadata(rec, facts, notes)
+
+
+def _metadata(rec: Recording, facts: dict[str, Any], notes: list[str]) -> dict[str, Any]:
+    """The JSON-friendly ``metadata["recording"]`` of the demonstration."""
+    return {
+        "source": rec.source,
+        **{k: v for k, v in rec.metadata.items() if k != "source"},
+        "samples": rec.K,
+        "rate_hz": rec.rate,
+        "recorded_duration_s": rec.duration,
+        **facts,
+        "ignored_columns": list(rec.ignored_columns),
         "warnings": [*rec.warnings, *notes],
     }
-    demo = Demonstration(
-        x,
-        y,
-        prefix=pre,
-        name=name or Path(src).stem or "recording",
-        tau=problem.tau,
-        joint_names=robot.joint_names,
-        metadata={"recording": meta},
-    )
-    if y is not None:
-        demo.check(problem)
-    return demo
 
 
 def _note(notes: list[str], message: str) -> None:
