@@ -29,7 +29,7 @@ def reach(
 ) -> tuple[ikkt.MotionProblem, dict, ikkt.Solution]:
     """The Panda reaching problem, its scene and its solution (cached per session)."""
     # ikkt internals (re-point after the refactor: ikkt/tasks → ikkt/experiments)
-    from ikkt.tasks.reach import reach_problem
+    from ikkt.experiments.reach import reach_problem
 
     pb, y = reach_problem(T=T_, duration=duration)
     sol = ikkt.optimize(pb, y=y)

@@ -185,3 +185,23 @@ def test_resample(setup) -> None:
     np.testing.assert_allclose(with_start.x, np.outer(np.arange(1, 6) / 5, slope), atol=1e-14)
     with pytest.raises(DemonstrationError, match="T must be"):
         demo.resample(0)
+
+
+def test_from_csv_accepts_jitter_ms_times_and_semicolons(tmp_path) -> None:
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal((20, 2))
+    t_ms = 20.0 * np.arange(1, 21) + rng.uniform(-0.5, 0.5, 20)  # ±0.5 ms jitter at 50 Hz
+    p = tmp_path / "rec.csv"
+    rows = "\n".join(f"{t:.3f};{a!r};{b!r}" for t, (a, b) in zip(t_ms, x, strict=True))
+    p.write_text("time_ms;j1;j2\n" + rows + "\n")
+    d = Demonstration.from_csv(p)
+    assert d.joint_names == ("j1", "j2") and d.tau == pytest.approx(0.02, rel=1e-3)
+    np.testing.assert_array_equal(d.x, x)
+    irregular = t_ms.copy()
+    irregular[10:] += 15.0  # a 15 ms gap: not clock noise
+    p.write_text(
+        "time_ms;j1;j2\n"
+        + "\n".join(f"{t:.3f};{a!r};{b!r}" for t, (a, b) in zip(irregular, x, strict=True))
+    )
+    with pytest.raises(DemonstrationError, match="not evenly spaced.*to_demonstration"):
+        Demonstration.from_csv(p)

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import ikkt
-from ikkt.recordings import (
+from ikkt.demos.recordings import (
     Recording,
     RecordingError,
     read_csv,
@@ -154,7 +154,7 @@ def test_robot_selects_joint_columns_and_reports_the_rest(tmp_path) -> None:
 def test_degrees_without_the_flag_warn(tmp_path, caplog) -> None:
     pb, y, _ = reach()
     path, _ = _variant("degrees", tmp_path)
-    with caplog.at_level(logging.WARNING, logger="ikkt.recordings"):
+    with caplog.at_level(logging.WARNING, logger="ikkt.demos.recordings"):
         rec = read_csv(path)
     assert any("degrees=True" in w and "panda_joint4" in w for w in rec.warnings)
     assert any("degrees=True" in r.getMessage() for r in caplog.records)

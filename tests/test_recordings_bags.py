@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import ikkt
-from ikkt.recordings import RecordingError, read_bag, read_recording, to_demonstration
+from ikkt.demos.recordings import RecordingError, read_bag, read_recording, to_demonstration
 from recording_data import EPOCH_NS, GRIPPER, TAU, T, grid_motion, jittered_times, reach, write_bag
 from recording_data import write_table as write_csv
 

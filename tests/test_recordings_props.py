@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import ikkt
-from ikkt.recordings import RecordingError, read_csv, time_column_unit, to_demonstration
+from ikkt.demos.recordings import RecordingError, read_csv, time_column_unit, to_demonstration
 from recording_data import fmt, grid_motion, reach
 
 #: IKKT_HYPOTHESIS_EXAMPLES=3000 for a long hunt; 60 keeps the suite fast

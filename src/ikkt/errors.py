@@ -48,3 +48,24 @@ class DemonstrationError(IkktError, ValueError):
 
 class LearningError(IkktError):
     """Inverse KKT learning cannot produce a meaningful answer (e.g. no information)."""
+
+
+class RecordingError(DemonstrationError):
+    """A recording cannot be read or turned into a demonstration.
+
+    The message names the file, the column/topic/joint and the fix; the same facts are kept as
+    attributes for programs (``path``, ``column``, ``topic``; ``None`` when not applicable).
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        path: str | None = None,
+        column: str | None = None,
+        topic: str | None = None,
+    ) -> None:
+        super().__init__(message)
+        self.path = path
+        self.column = column
+        self.topic = topic

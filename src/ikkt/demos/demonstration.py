@@ -401,13 +401,38 @@ class Demonstration:
             name: label (default: the file stem).
             tau: time step [s]; default from a ``time`` column, else unknown.
 
+        The file is parsed by :func:`ikkt.demos.recordings.read_csv` (any delimiter, a time
+        column in s or ms by name, extra non-joint columns ignored and reported); the rows are
+        ``x_1..x_T`` as they are. Timestamp jitter up to a quarter step is clock noise; for
+        irregular or differently sampled recordings use
+        :func:`ikkt.demos.recordings.to_demonstration`, which resamples onto a problem's grid.
+
         Raises:
             DemonstrationError: unreadable file, no header, non-numeric or NaN cells,
-                non-uniform ``time``.
+                timestamps that are not evenly spaced.
         """
+        from .recordings import read_csv, time_column_unit  # recordings build on this module
+        from .recordings._convert import time_model
+
         p = Path(path)
-        names, data, tau_file = demo_io.read_csv(p)
-        tau = tau_file if tau is None else tau
+        header = demo_io.csv_header(p)
+        has_time = any(time_column_unit(c)[0] for c in header)
+        rec = read_csv(p) if has_time else read_csv(p, rate=1.0)
+        if rec.ignored_columns:
+            raise DemonstrationError(
+                f"{str(p)!r}: non-numeric cells in column(s) {list(rec.ignored_columns)}; a "
+                "demonstration CSV holds only joint values (and a time column)"
+            )
+        names, data = list(rec.joint_names), rec.q
+        if rec.metadata.get("time_column") is not None and rec.K > 1:
+            _, facts = time_model(rec.t)
+            if facts["timing"] != "uniform":
+                raise DemonstrationError(
+                    f"{str(p)!r}: the time column is not evenly spaced (largest deviation "
+                    f"{facts['jitter_s']:.3g} s from a uniform grid); resample it onto the "
+                    "problem's grid with ikkt.demos.recordings.to_demonstration"
+                )
+            tau = float(facts["step_s"]) if tau is None else tau
         return cls(data, y, prefix=prefix, name=name or p.stem, tau=tau, joint_names=names)
 
 

@@ -6,7 +6,8 @@
   ``joint_names``, ``env`` (the names), ``units`` and ``metadata``. Any tool that writes numpy
   arrays and a JSON string can produce one.
 * ``.csv`` for ``x`` only: a header row with the joint names, optionally a first column
-  ``time`` [s] (uniformly spaced), then one row per time step.
+  ``time`` [s] (uniformly spaced), then one row per time step (read by
+  :func:`ikkt.demos.recordings.read_csv`, which also takes other delimiters and time units).
 
 Writes are atomic (:func:`ikkt.files.write_atomic`); reads raise
 :class:`~ikkt.errors.DemonstrationError` naming the file and what is wrong.
@@ -93,48 +94,20 @@ def write_csv(path: str | Path, names: list[str], cols: Array) -> Path:
     return write_atomic(path, write, ".csv")
 
 
-def read_csv(p: Path) -> tuple[list[str], Array, float | None]:
-    """Joint names, the ``(T, n)`` values and the time step (from a ``time`` column) of a CSV.
+def csv_header(p: Path) -> list[str]:
+    """The column names of a CSV file's first row (any of ``,;|`` or tab as delimiter).
 
     Raises:
-        DemonstrationError: missing file, no header row, non-numeric cells, a column count
-            that differs from the header's, a non-uniform ``time`` column.
+        DemonstrationError: missing or unreadable file.
     """
-    tau: float | None = None
     if not p.is_file():
         raise DemonstrationError(f"demonstration file {str(p)!r} does not exist")
-    with open(p, encoding="utf-8") as fh:
-        first = fh.readline().strip()
-    names = [c.strip() for c in first.split(",")]
-    if not first or any(_is_number(c) for c in names):
-        raise DemonstrationError(
-            f"{str(p)!r}: the first row must name the columns (joint names, optionally "
-            "'time' first)"
-        )
     try:
-        data = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
-    except ValueError as exc:
-        raise DemonstrationError(f"{str(p)!r}: non-numeric cell ({exc})") from exc
-    if data.shape[1] != len(names):
-        raise DemonstrationError(
-            f"{str(p)!r}: {len(names)} column names but {data.shape[1]} columns"
-        )
-    if names[0].lower() == "time":
-        times, data, names = data[:, 0], data[:, 1:], names[1:]
-        dt = np.diff(times)
-        if dt.size:
-            if np.any(dt <= 0) or np.ptp(dt) > 1e-6 * float(np.mean(dt)):
-                raise DemonstrationError(
-                    f"{str(p)!r}: the time column is not uniformly increasing; resample the "
-                    "recording to a uniform time step"
-                )
-            tau = float(np.mean(dt))
-    return names, data, tau
-
-
-def _is_number(s: str) -> bool:
-    try:
-        float(s)
-    except ValueError:
-        return False
-    return True
+        with open(p, encoding="utf-8", errors="replace") as fh:
+            first = fh.readline().strip().lstrip("#").strip()
+    except OSError as exc:
+        raise DemonstrationError(f"cannot read {str(p)!r}: {exc}") from exc
+    for sep in ("\t", ";", ",", "|"):
+        if sep in first:
+            return [c.strip() for c in first.split(sep)]
+    return first.split()

@@ -167,7 +167,7 @@ def _on_grid(
     deg = degrees_warning(q, robot.joint_names, src, robot)
     if deg and not any("look like degrees" in w for w in rec.warnings):
         _note(notes, deg)
-    t, tinfo = _time_model(rec.t, o.timing)
+    t, tinfo = time_model(rec.t, o.timing)
     s, e = _trim(q, o.rest_tol, src) if o.trim_rest else (0, rec.K - 1)
     step = float(tinfo["step_s"])
     rule = _start_rule(rec, q, s, problem.x0, o.includes_start, step, o.start_tol, o.rest_tol)
@@ -292,7 +292,7 @@ def _unwrap(q: Array, robot: Robot, src: str, notes: list[str]) -> Array:
     return q
 
 
-def _time_model(t: Array, timing: Timing) -> tuple[Array, dict[str, Any]]:
+def time_model(t: Array, timing: Timing = "auto") -> tuple[Array, dict[str, Any]]:
     """Sample times to use, and facts: timing, jitter (largest distance to the line), step."""
     K = t.size
     i = np.arange(K, dtype=np.float64)

@@ -11,13 +11,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ...errors import InvalidInputError, RecordingError
+from ...problem import MotionProblem
+from ...robot import Robot
+
 # ----------------------------------------------------------------------------------------------
 # Internals of other ikkt modules: the only place this package touches them. Re-point these
 # imports (and `prismatic_mask`) after the refactor of main.
-from ..demos import Demonstration
-from ..errors import DemonstrationError, InvalidInputError
-from ..problem import MotionProblem
-from ..robot import Robot
+from ..demonstration import Demonstration
 
 
 def prismatic_mask(robot: Robot) -> NDArray[np.bool_]:
@@ -52,27 +53,6 @@ Array = NDArray[np.float64]
 #: a revolute joint beyond ``2π + DEGREES_MARGIN`` [rad] (or beyond its limits by that much when
 #: the values divided by 180/π fit them) is taken as a sign of a recording in degrees
 DEGREES_MARGIN = 0.1
-
-
-class RecordingError(DemonstrationError):
-    """A recording cannot be read or turned into a demonstration.
-
-    The message names the file, the column/topic/joint and the fix; the same facts are kept as
-    attributes for programs (``path``, ``column``, ``topic``; ``None`` when not applicable).
-    """
-
-    def __init__(
-        self,
-        message: str,
-        *,
-        path: str | None = None,
-        column: str | None = None,
-        topic: str | None = None,
-    ) -> None:
-        super().__init__(message)
-        self.path = path
-        self.column = column
-        self.topic = topic
 
 
 @dataclass
