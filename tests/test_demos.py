@@ -192,7 +192,7 @@ def test_from_csv_accepts_jitter_ms_times_and_semicolons(tmp_path) -> None:
     x = rng.standard_normal((20, 2))
     t_ms = 20.0 * np.arange(1, 21) + rng.uniform(-0.5, 0.5, 20)  # ±0.5 ms jitter at 50 Hz
     p = tmp_path / "rec.csv"
-    rows = "\n".join(f"{t:.3f};{a!r};{b!r}" for t, (a, b) in zip(t_ms, x, strict=True))
+    rows = "\n".join(f"{t:.3f};{a:.17g};{b:.17g}" for t, (a, b) in zip(t_ms, x, strict=True))
     p.write_text("time_ms;j1;j2\n" + rows + "\n")
     d = Demonstration.from_csv(p)
     assert d.joint_names == ("j1", "j2") and d.tau == pytest.approx(0.02, rel=1e-3)
@@ -201,7 +201,7 @@ def test_from_csv_accepts_jitter_ms_times_and_semicolons(tmp_path) -> None:
     irregular[10:] += 15.0  # a 15 ms gap: not clock noise
     p.write_text(
         "time_ms;j1;j2\n"
-        + "\n".join(f"{t:.3f};{a!r};{b!r}" for t, (a, b) in zip(irregular, x, strict=True))
+        + "\n".join(f"{t:.3f};{a:.17g};{b:.17g}" for t, (a, b) in zip(irregular, x, strict=True))
     )
     with pytest.raises(DemonstrationError, match="not evenly spaced.*to_demonstration"):
         Demonstration.from_csv(p)
