@@ -4,6 +4,7 @@
 ``ikkt reproduce box-slide|drawer``    the paper's experiments.
 ``ikkt bench forward|learn|peers``     benchmarks with JSON output.
 ``ikkt robots``                        the bundled robot models, their joints and frames.
+``ikkt show FILE...``                  3D viewer of motions in the browser ('viewer' extra).
 
 Library errors are printed as one line (``error: ...``) with exit status 2, never a traceback.
 """
@@ -96,6 +97,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("robots", help="list bundled robot models")
     p.add_argument("--frames", action="store_true", help="also list every frame name")
     p.set_defaults(func=_robots)
+
+    q = sub.add_parser("show", help="3D viewer of motions (--help for options)", add_help=False)
+    q.set_defaults(func=_delegate("ikkt.viewer.cli"))
 
     rep = sub.add_parser("reproduce", help="reproduce the paper's experiments")
     rsub = rep.add_subparsers(dest="experiment", required=True)

@@ -1,0 +1,151 @@
+"""Headless Chromium driven over the DevTools protocol, for the viewer's browser test.
+
+No browser automation package is needed: Chromium is started with
+``--remote-debugging-port=0`` (it listens on 127.0.0.1 and writes the port into
+``DevToolsActivePort`` in its fresh profile folder) and driven through one WebSocket with the
+``websockets`` package, which the viewer extra brings (viser depends on it).
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import itertools
+import json
+import shutil
+import subprocess
+import tempfile
+import time
+import urllib.request
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+CHROMIUM = "/usr/bin/chromium"
+FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--no-default-browser-check",
+    "--mute-audio",
+)
+# Mantine's notification ("software WebGL rendering detected") would cover part of the picture
+HIDE_NOTIFICATIONS = (
+    "document.head.insertAdjacentHTML('beforeend', "
+    "'<style>.mantine-Notifications-root{display:none !important}</style>')"
+)
+
+
+class Browser:
+    """One headless Chromium with one page, driven over the DevTools protocol.
+
+    Attributes:
+        requests: URLs of every network request the page made (``Network.requestWillBeSent``).
+    """
+
+    def __init__(self, width: int = 800, height: int = 600, timeout: float = 30.0) -> None:
+        from websockets.sync.client import connect
+
+        self.profile = tempfile.mkdtemp(prefix="ikkt-chromium-")
+        self.proc = subprocess.Popen(
+            [CHROMIUM, *FLAGS, "--remote-debugging-port=0", f"--user-data-dir={self.profile}",
+             f"--window-size={width},{height}", "about:blank"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )  # fmt: skip
+        self.requests: list[str] = []
+        try:
+            port_file = Path(self.profile) / "DevToolsActivePort"
+            deadline = time.monotonic() + timeout
+            while not (port_file.exists() and len(port_file.read_text().split()) >= 2):
+                if time.monotonic() > deadline or self.proc.poll() is not None:
+                    raise RuntimeError("chromium did not start its DevTools endpoint")
+                time.sleep(0.05)
+            port = port_file.read_text().split()[0]
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=10) as r:
+                pages = [t for t in json.load(r) if t["type"] == "page"]
+            self.ws = connect(pages[0]["webSocketDebuggerUrl"], max_size=None, open_timeout=10)
+        except BaseException:
+            self.close()
+            raise
+        self._ids = itertools.count(1)
+        self.call("Network.enable")
+        self.call("Page.enable")
+        self.call(
+            "Emulation.setDeviceMetricsOverride",
+            width=width, height=height, deviceScaleFactor=1, mobile=False,
+        )  # fmt: skip
+
+    def call(self, method: str, timeout: float = 60.0, **params: Any) -> dict[str, Any]:
+        """Send one DevTools command and return its result (events are recorded on the way)."""
+        i = next(self._ids)
+        self.ws.send(json.dumps({"id": i, "method": method, "params": params}))
+        deadline = time.monotonic() + timeout
+        while True:
+            msg = json.loads(self.ws.recv(timeout=max(deadline - time.monotonic(), 0.1)))
+            if msg.get("method") == "Network.requestWillBeSent":
+                self.requests.append(msg["params"]["request"]["url"])
+            if msg.get("id") == i:
+                if "error" in msg:
+                    raise RuntimeError(f"{method}: {msg['error']}")
+                return dict(msg.get("result", {}))
+
+    def eval(self, expression: str) -> Any:
+        """Evaluate JavaScript in the page; the value (JSON-serialisable) is returned."""
+        res = self.call("Runtime.evaluate", expression=expression, returnByValue=True)
+        return res.get("result", {}).get("value")
+
+    def wait_for(self, expression: str, timeout: float = 60.0) -> Any:
+        """Poll ``expression`` until it is truthy; return its value."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            value = self.eval(expression)
+            if value:
+                return value
+            time.sleep(0.1)
+        raise TimeoutError(f"page never satisfied: {expression}")
+
+    def screenshot(self) -> np.ndarray:
+        """``(H, W, 3)`` uint8 RGB picture of the page."""
+        from PIL import Image
+
+        data = base64.b64decode(self.call("Page.captureScreenshot", format="png")["data"])
+        return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
+
+    def stable_screenshot(self, timeout: float = 60.0, pause: float = 0.3) -> np.ndarray:
+        """A screenshot once two in a row agree (the scene has finished loading and fading)."""
+        prev = self.screenshot()
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            time.sleep(pause)
+            img = self.screenshot()
+            if (np.abs(img.astype(int) - prev).max(axis=2) > 8).mean() < 2e-4:
+                return img
+            prev = img
+        return prev
+
+    def click(self, x: float, y: float) -> None:
+        """A real left mouse click at page coordinates ``(x, y)`` [px]."""
+        for kind in ("mousePressed", "mouseReleased"):
+            self.call("Input.dispatchMouseEvent", type=kind, x=x, y=y, button="left", clickCount=1)
+
+    def close(self) -> None:
+        """Stop Chromium (the process this object started) and delete its profile."""
+        ws = getattr(self, "ws", None)
+        if ws is not None:
+            ws.close()
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(10)
+        shutil.rmtree(self.profile, ignore_errors=True)
