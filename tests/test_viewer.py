@@ -131,6 +131,25 @@ def test_robot_is_recognised_from_joint_names(tmp_path, panda) -> None:
         robot_for([m_panda], robot="ur5")
 
 
+def test_urdf_robot_and_meshes_cached_per_urdf(tmp_path, panda) -> None:
+    from ikkt.viewer import geometry
+
+    m = load_motion(
+        Demonstration(np.tile(panda.home, (2, 1)), joint_names=panda.joint_names).save(
+            tmp_path / "p.npz"
+        )
+    )
+    r = robot_for([m], urdf=panda.source["urdf"])
+    assert r.joint_names == panda.joint_names
+    parts = geometry.visual_parts(r)
+    assert {p.name for p in parts} >= {"panda_link0_0", "panda_hand_0"}
+    assert all(p.faces.max() < len(p.vertices) for p in parts)
+    again = geometry.visual_parts(robot_for([m], urdf=panda.source["urdf"]))
+    assert all(a.vertices is b.vertices for a, b in zip(parts, again, strict=True))  # cached
+    hand = {p.name: p for p in parts}["panda_hand_0"]
+    assert hand.joint == r.model.getJointId("panda_joint7")  # fused onto the last moving joint
+
+
 # ------------------------------------------------------------------ shapes
 def test_shape_vocabulary_and_colours() -> None:
     assert parse_color("tab:green") == (44, 160, 44)

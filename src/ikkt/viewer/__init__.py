@@ -29,6 +29,7 @@ Why viser (and not meshcat). Both were tried on the Panda box-slide scene (docs/
 * meshcat 0.3.2's ``static_html()`` inlines its three.js client and replays the commands,
   animations included, but only through the ``meshcat-server`` process (ZeroMQ + tornado) that
   holds the scene tree; its client build dates from 2021, and its player is a dat.GUI panel.
+  (A page built by hand from meshcat's commands showed the meshes offline too.)
 
 viser's player has no URL parameter for the time; the export adds a small script so that
 ``file.html#t=1.5`` pauses at 1.5 s (used by the browser test, handy for figures).

@@ -169,7 +169,7 @@ def _drawer_static(y: Mapping[str, Array]) -> list[dict[str, Any]]:
     from ..tasks import drawer as dr
 
     drawers, this = _drawers(y)
-    shapes = dr.shelf_scene(drawers)
+    shapes = dr.shelf_scene(drawers, with_robot=False)  # the viewer draws the real PR2
     # the demonstrated drawer's front is drawn per motion (it moves); drop its static plate
     plate = this.front - 0.01 * np.asarray(this.axis)
     return [

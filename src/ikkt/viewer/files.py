@@ -14,7 +14,6 @@ import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -176,9 +175,3 @@ def robot_for(
         f"{first} names no joints, so the robot is unknown: give --robot "
         f"{'|'.join(makers)}, --task or --urdf PATH"
     )
-
-
-def describe(m: Motion) -> dict[str, Any]:
-    """A short JSON-friendly summary of a motion (for logs)."""
-    return {"label": m.label, "T": int(m.x.shape[0]), "n": int(m.x.shape[1]), "tau": m.tau,
-            "env": sorted(m.y)}  # fmt: skip

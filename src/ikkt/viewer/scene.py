@@ -259,7 +259,8 @@ class Scene:
 
     # ------------------------------------------------------------------ framing
     def bounds(self) -> tuple[Array, Array]:
-        """Axis-aligned box ``(lo, hi)`` [m] around the robot along all motions and the shapes."""
+        """Axis-aligned box ``(lo, hi)`` [m] around the robot along all motions and the shapes
+        (planes, such as table tops, only when there is no motion)."""
         parts = geometry.visual_parts(self.robot, self.package_dirs)
         pts = []
         for m in self._motions:
@@ -272,19 +273,34 @@ class Scene:
                 for pose in poses[:, p.joint]:
                     pts.append((pose @ p.placement @ box.T).T[:, :3])
         for s in self._shapes + [s for m in self._motions for s in m.shapes]:
-            pts.append(shape_points(s))
+            if s["kind"] != "plane" or not self._motions:  # tables and floors may run off
+                pts.append(shape_points(s))
         allp = np.concatenate(pts) if pts else np.zeros((1, 3))
         return allp.min(axis=0), allp.max(axis=0)
 
-    def camera(self, fov_deg: float = 40.0) -> tuple[Array, Array]:
-        """Camera ``(position, look_at)`` [m] that frames :meth:`bounds` from :attr:`view`."""
+    def camera(self, fov_deg: float = 40.0, aspect: float = 4 / 3) -> tuple[Array, Array]:
+        """Camera ``(position, look_at)`` [m] that frames :meth:`bounds` from :attr:`view`.
+
+        The camera looks at the centre of the bounds from the direction :attr:`view`, as close
+        as it can with every corner of the bounds inside a ``fov_deg`` (vertical) view of the
+        given width/height ``aspect``, plus a 5 % margin.
+        """
         lo, hi = self.bounds()
         center = 0.5 * (lo + hi)
-        radius = max(0.5 * float(np.linalg.norm(hi - lo)), 0.2)
         az, el = np.radians(self.view[0]), np.radians(self.view[1])
-        direction = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
-        dist = 0.8 * radius / np.sin(0.5 * np.radians(fov_deg))
-        return center + dist * direction, center
+        back = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+        fwd = -back
+        right = np.cross(fwd, [0.0, 0.0, 1.0])
+        right /= max(float(np.linalg.norm(right)), 1e-9)
+        up = np.cross(right, fwd)
+        corners = np.array([[x, y, z] for x in (lo[0], hi[0])
+                            for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]) - center  # fmt: skip
+        tan_v = np.tan(0.5 * np.radians(fov_deg))
+        tan_h = tan_v * aspect
+        depth = corners @ fwd
+        need = np.maximum(np.abs(corners @ right) / tan_h, np.abs(corners @ up) / tan_v) - depth
+        dist = max(1.05 * float(need.max()), 0.3)
+        return center + dist * back, center
 
 
 class _Drawn:
@@ -432,6 +448,7 @@ class LiveViewer:
         self.url = f"http://127.0.0.1:{self.port}"
         self._drawn = _Drawn(scene, self._server)
         gui = self._server.gui
+        gui.configure_theme(show_share_button=False)  # sharing would tunnel through viser.studio
         dur = scene.duration
         step = min(m.tau for m in scene._motions)
         self._slider = gui.add_slider(

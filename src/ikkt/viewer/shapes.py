@@ -31,7 +31,7 @@ boxes, ``FramePosition`` targets → small target spheres.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
@@ -288,14 +288,3 @@ def shapes_from_problem(problem: Any, y: Mapping[str, ArrayLike] | None = None) 
             continue
         seen.add(key)
     return normalize_shapes(shapes)
-
-
-def frame_shapes(shapes: Sequence[Mapping[str, Any]], k: int) -> list[Shape]:
-    """Normalised shapes as they are at frame ``k`` (``centers`` applied, clamped)."""
-    out = []
-    for s in shapes:
-        if "centers" in s:
-            c = np.asarray(s["centers"])
-            s = {**s, "center": c[min(max(k, 0), len(c) - 1)]}
-        out.append(dict(s))
-    return out
