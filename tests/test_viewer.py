@@ -35,6 +35,7 @@ from ikkt.viewer import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
+CHROMIUM = "/usr/bin/chromium"  # Debian's chromium package
 needs_viser = pytest.mark.skipif(not available(), reason="viewer extra (viser) not installed")
 
 
@@ -213,6 +214,25 @@ def test_box_slide_scene_has_table_target_and_a_box_pushed_after_contact(box_fil
     assert np.allclose(c[:, 2], demo.y["box_center"][2])  # stays on the table
 
 
+def test_keyframe_scene_is_still_with_translucent_earlier_frames(box_files) -> None:
+    from ikkt.viewer.render import keyframe_scene
+
+    demo_path, replan_path, _ = box_files
+    robot = robots.panda()
+    scene = Scene(robot)
+    for f in (demo_path, replan_path):
+        m = load_motion(f)
+        scene.add_motion(m.x, prefix=m.prefix, tau=m.tau, label=m.label)
+    kf = keyframe_scene(scene, count=4)
+    assert kf.duration == 0
+    assert kf.labels == ("t = 0.00 s", "t = 1.67 s", "t = 3.33 s", "t = 5.00 s")
+    assert kf.timeline().tolist() == [0.0]
+    with pytest.raises(InvalidInputError, match=r"outside motion 'demo' \(0..5 s\)"):
+        keyframe_scene(scene, times=[6.0])
+    with pytest.raises(InvalidInputError, match="no motion 2"):
+        keyframe_scene(scene, index=2)
+
+
 # ------------------------------------------------------------------ export and CLI
 @needs_viser
 def test_export_is_one_self_contained_file(tmp_path, box_files) -> None:
@@ -287,7 +307,7 @@ def _free_port() -> int:
 
 # ------------------------------------------------------------------ in a real browser
 def _browser_skip_reason() -> str | None:
-    if not Path("/usr/bin/chromium").exists():
+    if not Path(CHROMIUM).exists():
         return "headless Chromium missing: apt-get install chromium (Debian) to run this test"
     if not available():
         return "viewer extra (viser) not installed: pip install -e '.[viewer]'"
@@ -302,7 +322,7 @@ def _robot_mask(img: np.ndarray) -> np.ndarray:
 
 @pytest.mark.skipif(_browser_skip_reason() is not None, reason=str(_browser_skip_reason()))
 def test_export_renders_robot_scene_and_slider_moves_robot(tmp_path, box_files) -> None:
-    from chromium import HIDE_NOTIFICATIONS, Browser
+    from ikkt.viewer.browser import HIDE_NOTIFICATIONS, Browser
 
     demo_path, replan_path, _ = box_files
     empty = tmp_path / "empty.html"
@@ -363,3 +383,25 @@ def test_export_renders_robot_scene_and_slider_moves_robot(tmp_path, box_files) 
     if os.environ.get("IKKT_WRITE_FIGURES") == "1":
         dest = ROOT / "docs" / "figures" / "viewer_box_slide.png"
         write_atomic(dest, lambda tmp: Image.fromarray(img_mid).save(tmp, format="PNG"), ".png")
+
+
+@pytest.mark.skipif(_browser_skip_reason() is not None, reason=str(_browser_skip_reason()))
+def test_keyframe_picture_of_the_pr2_from_its_meshes(tmp_path) -> None:
+    from PIL import Image
+
+    from ikkt.tasks import drawer as dr
+
+    pb = dr.drawer_problem(T=30)
+    (demo,) = dr.teacher_demos(pb, [dr.default_drawers()[0]])
+    path = demo.save(tmp_path / "drawer.npz")
+    png = tmp_path / "kf.png"
+    assert main(["show", str(path), "--png", str(png), "--keyframes", "3"]) == 0
+    img = np.asarray(Image.open(png).convert("RGB"))
+    assert img.shape[0] < 750 and img.shape[1] < 1000  # cropped to the picture
+    m = _robot_mask(img)
+    ys, xs = np.nonzero(m)
+    assert m.mean() > 0.08, m.mean()  # the PR2 fills the picture: not tiny
+    assert np.ptp(ys) > 0.6 * img.shape[0] and np.ptp(xs) > 0.3 * img.shape[1]
+    if os.environ.get("IKKT_WRITE_FIGURES") == "1":
+        dest = ROOT / "docs" / "figures" / "viewer_keyframes_drawer.png"
+        write_atomic(dest, lambda tmp: Image.fromarray(img).save(tmp, format="PNG"), ".png")

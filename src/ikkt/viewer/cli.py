@@ -1,4 +1,4 @@
-"""``ikkt show FILE... [--robot NAME | --urdf PATH] [--task TASK] [--html PATH] [--port N]``.
+"""``ikkt show FILE... [--robot NAME | --urdf PATH] [--task TASK] [--html PATH] [--png PATH]``.
 
 Several files overlay on one timeline (the first opaque, the others translucent, each in its
 own colour with its tool path). The environment (table, box, target, shelf, obstacles) is drawn
@@ -56,6 +56,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--html", metavar="PATH", help="write a self-contained HTML file (opens offline) and exit"
     )
     p.add_argument(
+        "--png",
+        metavar="PATH",
+        help="write a picture of the first file's motion at key frames (robot meshes, rendered "
+        "in headless Chromium) and exit",
+    )
+    p.add_argument(
+        "--keyframes", type=int, default=5, metavar="N", help="key frames of --png (default 5)"
+    )
+    p.add_argument(
         "--port", type=int, default=8080, help="port of the live viewer on 127.0.0.1 (default 8080)"
     )
     p.add_argument(
@@ -64,7 +73,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SECONDS",
         help="time step for files that do not give one (default 0.1 s)",
     )
-    p.add_argument("--tool", metavar="FRAME", help="frame whose path is drawn")  # fmt: skip
+    p.add_argument("--tool", metavar="FRAME", help="frame whose path is drawn")
+    p.add_argument(
+        "--view",
+        type=float,
+        nargs=2,
+        metavar=("AZIMUTH", "ELEVATION"),
+        help="camera direction from the scene's centre [deg] (azimuth from +x towards +y)",
+    )
     return p
 
 
@@ -99,8 +115,9 @@ def run(args: argparse.Namespace) -> int:
         for m in motions:
             if not m.y:
                 m.y = h.default_env()
+    view = (args.view[0], args.view[1]) if args.view else _VIEWS.get(getattr(h, "name", ""))
     scene = Scene(robot, tool_frame=args.tool, package_dirs=args.package_dir,
-                  view=_VIEWS.get(h.name, (-40.0, 25.0)) if h else (-40.0, 25.0),
+                  view=view or (-40.0, 25.0),
                   title="ikkt show: " + ", ".join(m.label for m in motions))  # fmt: skip
     first_env = motions[0].y
     if first_env:
@@ -121,6 +138,12 @@ def run(args: argparse.Namespace) -> int:
     if args.html:
         path = scene.export_html(args.html)
         print(f"wrote {path} ({len(motions)} motion(s), {scene.duration:.2f} s)")
+    if args.png:
+        from .render import keyframe_scene, render_png
+
+        png = render_png(keyframe_scene(scene, count=args.keyframes), args.png)
+        print(f"wrote {png} ({motions[0].label}: {args.keyframes} key frames)")
+    if args.html or args.png:
         return 0
     live = scene.serve(args.port, block=False)
     print(f"ikkt viewer at {live.url} (local only; Ctrl-C stops)", flush=True)
@@ -134,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-_VIEWS = {"box-slide": (45.0, 30.0), "drawer": (-115.0, 20.0), "reach": (-60.0, 20.0)}
+_VIEWS = {"box-slide": (45.0, 30.0), "drawer": (-60.0, 25.0), "reach": (-60.0, 20.0)}
 
 
 def _static(y: Mapping[str, np.ndarray], h: object) -> list[dict[str, object]]:

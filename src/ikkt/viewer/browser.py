@@ -1,9 +1,10 @@
-"""Headless Chromium driven over the DevTools protocol, for the viewer's browser test.
+"""Headless Chromium driven over the DevTools protocol: screenshots of viewer exports.
 
-No browser automation package is needed: Chromium is started with
-``--remote-debugging-port=0`` (it listens on 127.0.0.1 and writes the port into
-``DevToolsActivePort`` in its fresh profile folder) and driven through one WebSocket with the
-``websockets`` package, which the viewer extra brings (viser depends on it).
+Used by :func:`ikkt.viewer.render.render_png` (mesh figures) and by the browser test. No browser
+automation package is needed: Chromium is started with ``--remote-debugging-port=0`` (it
+listens on 127.0.0.1 and writes the port into ``DevToolsActivePort`` in its fresh profile
+folder) and driven through one WebSocket with the ``websockets`` package, which the viewer
+extra brings (viser depends on it). Software WebGL (SwiftShader) is used, so no GPU is needed.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import base64
 import io
 import itertools
 import json
+import os
 import shutil
 import subprocess
 import tempfile
@@ -22,6 +24,9 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import IkktError
+
+#: where Debian's ``chromium`` package puts the browser
 CHROMIUM = "/usr/bin/chromium"
 FLAGS = (
     "--headless",
@@ -43,19 +48,48 @@ HIDE_NOTIFICATIONS = (
 )
 
 
+def find_chromium() -> str | None:
+    """The Chromium executable: ``$IKKT_CHROMIUM``, /usr/bin/chromium, or one on the PATH."""
+    env = os.environ.get("IKKT_CHROMIUM")
+    if env:
+        return env if Path(env).exists() else None
+    if Path(CHROMIUM).exists():
+        return CHROMIUM
+    for name in ("chromium", "chromium-browser", "google-chrome", "chrome"):
+        found = shutil.which(name)
+        if found:
+            return found
+    return None
+
+
 class Browser:
     """One headless Chromium with one page, driven over the DevTools protocol.
 
+    Use it as a context manager (``with Browser() as b:``) or call :meth:`close`.
+
+    Args:
+        width, height: page size [px].
+        timeout: seconds to wait for Chromium to start.
+
     Attributes:
         requests: URLs of every network request the page made (``Network.requestWillBeSent``).
+
+    Raises:
+        IkktError: no Chromium found (the message says how to install it), or it did not start.
     """
 
     def __init__(self, width: int = 800, height: int = 600, timeout: float = 30.0) -> None:
         from websockets.sync.client import connect
 
+        exe = find_chromium()
+        if exe is None:
+            raise IkktError(
+                "rendering needs Chromium: apt-get install chromium (Debian/Ubuntu), or set "
+                "IKKT_CHROMIUM to a Chromium or Chrome executable"
+            )
         self.profile = tempfile.mkdtemp(prefix="ikkt-chromium-")
         self.proc = subprocess.Popen(
-            [CHROMIUM, *FLAGS, "--remote-debugging-port=0", f"--user-data-dir={self.profile}",
+            [exe, *FLAGS, "--remote-debugging-port=0", f"--user-data-dir={self.profile}",
              f"--window-size={width},{height}", "about:blank"],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
@@ -66,7 +100,7 @@ class Browser:
             deadline = time.monotonic() + timeout
             while not (port_file.exists() and len(port_file.read_text().split()) >= 2):
                 if time.monotonic() > deadline or self.proc.poll() is not None:
-                    raise RuntimeError("chromium did not start its DevTools endpoint")
+                    raise IkktError(f"{exe} did not start its DevTools endpoint")
                 time.sleep(0.05)
             port = port_file.read_text().split()[0]
             with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=10) as r:
@@ -94,7 +128,7 @@ class Browser:
                 self.requests.append(msg["params"]["request"]["url"])
             if msg.get("id") == i:
                 if "error" in msg:
-                    raise RuntimeError(f"{method}: {msg['error']}")
+                    raise IkktError(f"Chromium DevTools {method}: {msg['error']}")
                 return dict(msg.get("result", {}))
 
     def eval(self, expression: str) -> Any:
@@ -110,7 +144,7 @@ class Browser:
             if value:
                 return value
             time.sleep(0.1)
-        raise TimeoutError(f"page never satisfied: {expression}")
+        raise IkktError(f"the page never satisfied {expression!r} within {timeout:g} s")
 
     def screenshot(self) -> np.ndarray:
         """``(H, W, 3)`` uint8 RGB picture of the page."""
@@ -135,6 +169,12 @@ class Browser:
         """A real left mouse click at page coordinates ``(x, y)`` [px]."""
         for kind in ("mousePressed", "mouseReleased"):
             self.call("Input.dispatchMouseEvent", type=kind, x=x, y=y, button="left", clickCount=1)
+
+    def __enter__(self) -> Browser:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def close(self) -> None:
         """Stop Chromium (the process this object started) and delete its profile."""
