@@ -265,7 +265,7 @@ def test_show_without_the_extra_fails_first_with_the_install_command(tmp_path) -
 
 
 @needs_viser
-def test_show_errors_are_one_line(tmp_path, capsys) -> None:
+def test_show_errors_are_one_line(tmp_path, capsys, monkeypatch) -> None:
     assert main(["show", str(tmp_path / "none.npz"), "--html", str(tmp_path / "a.html")]) == 2
     assert "does not exist" in capsys.readouterr().err
     js = tmp_path / "plan.json"
@@ -275,6 +275,10 @@ def test_show_errors_are_one_line(tmp_path, capsys) -> None:
     assert main(["show", str(js), "--task", "juggling", "--html", str(tmp_path / "a.html")]) == 2
     assert "unknown task 'juggling'" in capsys.readouterr().err
     assert not (tmp_path / "a.html").exists()
+    # --png without a browser: stops before reading the file, says how to install one
+    monkeypatch.setenv("IKKT_CHROMIUM", str(tmp_path / "no-such-browser"))
+    assert main(["show", str(tmp_path / "none.npz"), "--png", str(tmp_path / "a.png")]) == 2
+    assert "rendering needs Chromium: apt-get install chromium" in capsys.readouterr().err
 
 
 @needs_viser

@@ -11,6 +11,7 @@ this package. ::
     scene.add_shapes(viewer.shapes_from_problem(problem, demo.y))  # obstacles, boxes, targets
     scene.export_html("motion.html")   # self-contained: opens from the file system, offline
     scene.serve(port=8080)             # live: http://127.0.0.1:8080, Ctrl-C stops
+    viewer.render_png(viewer.keyframe_scene(scene), "keyframes.png")  # needs Chromium
 
 The robot is drawn with its URDF's visual meshes (loaded by pinocchio, cached per URDF), each
 motion in its own colour (later ones translucent) with the path of its tool frame; all motions
@@ -39,6 +40,7 @@ from __future__ import annotations
 
 from .experiments import moving_shapes, scene_for, task_names
 from .files import Motion, load_motion, robot_for
+from .render import keyframe_scene, render_png
 from .scene import MISSING_EXTRA, LiveViewer, Scene
 from .shapes import KINDS, normalize_shape, normalize_shapes, parse_color, shapes_from_problem
 
@@ -59,11 +61,13 @@ __all__ = [
     "Motion",
     "Scene",
     "available",
+    "keyframe_scene",
     "load_motion",
     "moving_shapes",
     "normalize_shape",
     "normalize_shapes",
     "parse_color",
+    "render_png",
     "robot_for",
     "scene_for",
     "shapes_from_problem",

@@ -48,6 +48,12 @@ HIDE_NOTIFICATIONS = (
 )
 
 
+CHROMIUM_MISSING = (
+    "rendering needs Chromium: apt-get install chromium (Debian/Ubuntu), or set IKKT_CHROMIUM "
+    "to a Chromium or Chrome executable"
+)
+
+
 def find_chromium() -> str | None:
     """The Chromium executable: ``$IKKT_CHROMIUM``, /usr/bin/chromium, or one on the PATH."""
     env = os.environ.get("IKKT_CHROMIUM")
@@ -83,10 +89,7 @@ class Browser:
 
         exe = find_chromium()
         if exe is None:
-            raise IkktError(
-                "rendering needs Chromium: apt-get install chromium (Debian/Ubuntu), or set "
-                "IKKT_CHROMIUM to a Chromium or Chrome executable"
-            )
+            raise IkktError(CHROMIUM_MISSING)
         self.profile = tempfile.mkdtemp(prefix="ikkt-chromium-")
         self.proc = subprocess.Popen(
             [exe, *FLAGS, "--remote-debugging-port=0", f"--user-data-dir={self.profile}",

@@ -100,6 +100,11 @@ def run(args: argparse.Namespace) -> int:
         import viser  # noqa: F401
     except ImportError:
         raise IkktError(MISSING_EXTRA) from None
+    if args.png:
+        from .browser import CHROMIUM_MISSING, find_chromium
+
+        if find_chromium() is None:
+            raise IkktError(CHROMIUM_MISSING)
     from .experiments import hook, moving_shapes
     from .files import load_motion, robot_for
     from .scene import Scene, motion_frames
