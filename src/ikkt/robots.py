@@ -76,7 +76,7 @@ def panda(finger_width: float = 0.0) -> Robot:
         _urdf("panda_description/urdf/panda.urdf"),
         joints=PANDA_JOINTS,
         locked={"panda_finger_joint1": w, "panda_finger_joint2": w},
-        package_dirs=[robots_dir().parent],
+        package_dirs=[robots_dir().parent.parent],  # URIs are package://example-robot-data/...
         name="panda",
         home=PANDA_HOME,
     )
@@ -95,7 +95,7 @@ def pr2_right_arm(torso_height: float = 0.1) -> Robot:
         _urdf("pr2_description/urdf/pr2.urdf"),
         joints=PR2_RIGHT_ARM_JOINTS,
         locked={"torso_lift_joint": float(torso_height)},
-        package_dirs=[robots_dir().parent],
+        package_dirs=[robots_dir().parent.parent],  # URIs are package://example-robot-data/...
         name="pr2_right_arm",
         home=PR2_HOME,
     )
