@@ -167,7 +167,8 @@ class KomoProblem:
         config: the ``ry.Config`` it was built from (keep it alive with the KOMO).
         rows: per ikkt term name, ``(nt, dim)`` indices of the matching rows of
             ``komo.nlp().evaluate(x)`` (joint limits have none: KOMO uses box bounds).
-        cost_scale: per cost term, the factor with ``φ_komo = cost_scale · φ_ikkt``.
+        cost_scale: per term with rows, the factor with ``φ_komo = cost_scale · φ_ikkt``
+            (constraint terms: the constraint scale, 1 in the aligned form).
         types: ``(rows,)`` the NLP row types as strings (``"sos"``, ``"eq"``, ``"ineq"``).
     """
 
@@ -207,8 +208,18 @@ def komo_reach(
     y: Mapping[str, Any],
     theta: Mapping[str, float] | None = None,
     config: Any = None,
+    *,
+    control_scale: float | None = None,
+    constraint_scale: float = 1.0,
 ) -> KomoProblem:
     """The ikkt problem ``pb`` (the reach task's terms) in KOMO, with the same objective.
+
+    ``control_scale`` and ``constraint_scale`` give rai's tutorial form instead (see
+    :mod:`ikkt.bench.peer_komo_tutorial`): the acceleration cost as
+    ``addControlObjective([], 2, control_scale)`` (then ``φ_komo = cost_scale · φ_ikkt`` with
+    ``cost_scale = control_scale · √τ_K · (τ/τ_K)²``, the objective ``cost_scale²/w`` times
+    ikkt's) and every constraint row multiplied by ``constraint_scale`` (recorded in
+    ``cost_scale`` under the term's name; the feasible set is the same).
 
     Supported terms (the ones of :func:`ikkt.tasks.reach.reach_problem`), translated as:
 
@@ -287,18 +298,29 @@ def komo_reach(
                 raise NotImplementedError(f"cost term {term.name!r} ({type(f).__name__})")
             if not np.allclose(wt, wt[0]):
                 raise NotImplementedError("non-uniform cost weights")
-            scale = math.sqrt(float(wt[0])) * tau_k**2 / tau**2
-            for times in _times(pb, term):
-                komo.addObjective(times, ry.FS.qItself, [], ry.OT.sos, [scale], order=2)
-            cost_scale[term.name] = math.sqrt(float(wt[0]))  # φ_komo = √w · φ_ikkt
+            if control_scale is None:
+                scale = math.sqrt(float(wt[0])) * tau_k**2 / tau**2
+                for times in _times(pb, term):
+                    komo.addObjective(times, ry.FS.qItself, [], ry.OT.sos, [scale], order=2)
+                cost_scale[term.name] = math.sqrt(float(wt[0]))  # φ_komo = √w · φ_ikkt
+            else:  # KOMO's control objective: s·√τ_K·Δ²x/τ_K² (KOMO-NOTES.md)
+                for times in _times(pb, term):
+                    komo.addControlObjective(times, 2, float(control_scale))
+                cost_scale[term.name] = control_scale * math.sqrt(tau_k) * (tau / tau_k) ** 2
             idx = counters["sos"] + np.arange(nt * f.dim).reshape(nt, f.dim)
             counters["sos"] += nt * f.dim
             blocks.append(("sos", term.name, idx))
         elif term.kind == "eq" and isinstance(f, FramePosition) and f.offset is None:
             for times in _times(pb, term):
                 komo.addObjective(
-                    times, ry.FS.position, [f.frame], ry.OT.eq, [1.0], _resolve(f.target, y)
+                    times,
+                    ry.FS.position,
+                    [f.frame],
+                    ry.OT.eq,
+                    [constraint_scale],
+                    _resolve(f.target, y),
                 )
+            cost_scale[term.name] = constraint_scale
             idx = counters["eq"] + np.arange(nt * 3).reshape(nt, 3)
             counters["eq"] += nt * 3
             blocks.append(("eq", term.name, idx))
@@ -307,10 +329,16 @@ def komo_reach(
             for k, (a, b) in enumerate(sphere_names[term.name]):
                 for times in _times(pb, term):
                     komo.addObjective(
-                        times, ry.FS.negDistance, [a, b], ry.OT.ineq, [1.0], [-f.margin]
+                        times,
+                        ry.FS.negDistance,
+                        [a, b],
+                        ry.OT.ineq,
+                        [constraint_scale],
+                        [-f.margin],
                     )
                 idx[:, k] = counters["ineq"] + np.arange(nt)  # one objective per sphere
                 counters["ineq"] += nt
+            cost_scale[term.name] = constraint_scale
             blocks.append(("ineq", term.name, idx))
         elif term.kind == "ineq" and isinstance(f, JointLimits):
             if f.margin != 0.0 or term.times.size != T or f.dim != 2 * pb.n:
