@@ -42,18 +42,34 @@ def _by(rows: list[dict], benchmark: str, tool: str, task: str | None = None) ->
 def test_schema(quick_rows: tuple[list[dict], list[dict]]) -> None:
     rows, from_json = quick_rows
     assert from_json == json.loads(json.dumps(rows))
-    tools = {"ikkt", "komo", "scipy-slsqp", "cma-es", "kkt-gd"}
-    assert {r["tool"] for r in rows} == tools
+    tools = {"ikkt", "komo", "scipy-slsqp", "cma-es", "kkt-gd", "crocoddyl-csqp", "casadi-ipopt"}
+    assert {r["tool"] for r in rows} <= tools
+    assert {"ikkt", "komo", "scipy-slsqp", "cma-es", "kkt-gd"} <= {r["tool"] for r in rows}
     for r in rows:
         for key in peers.ROW_KEYS:
             assert key in r, (key, r)
         assert r["benchmark"].startswith(("forward", "inverse"))
         assert r["tool"] in tools
         assert isinstance(r["T"], int) and r["T"] > 0
+        if r.get("status") == "skipped":  # a peer that cannot run here names why and the fix
+            assert r["median_s"] is None and r["ratio_to_ikkt"] is None and "install" in r["reason"]
+            continue
         assert r["runs"] >= 1
         assert r["median_s"] > 0 and math.isfinite(r["median_s"])
-        ikkt = _by(rows, r["benchmark"], "ikkt", r["task"])
-        assert r["ratio_to_ikkt"] == pytest.approx(r["median_s"] / ikkt["median_s"])
+        if r["ratio_to_ikkt"] is None:  # no speed ratio against a failed peer or another answer
+            assert r["status"] in ("failed", "other_minimum"), r
+            continue
+        ikkt = [
+            i
+            for i in rows
+            if i["tool"] == "ikkt"
+            and i["benchmark"] == r["benchmark"]
+            and i["task"] == r["task"]
+            and i["T"] == r["T"]
+            and i.get("init") == r.get("init")
+        ]
+        assert len(ikkt) == 1, r
+        assert r["ratio_to_ikkt"] == pytest.approx(r["median_s"] / ikkt[0]["median_s"])
         if r["benchmark"].startswith("inverse"):
             assert r["param_rel_error"] is not None
         else:
@@ -88,6 +104,10 @@ def test_scipy_and_inverse(quick_rows: tuple[list[dict], list[dict]]) -> None:
     assert sc["same_solution"] == (sc["solution_max_diff"] <= peers.SAME_SOLUTION_TOL)
     if sc["converged"]:
         assert sc["max_violation"] < 1e-6
+    # a failed SLSQP run is a time to failure, not a speed ratio
+    assert (sc["ratio_to_ikkt"] is None) == (sc["status"] != "ok")
+    if not sc["converged"]:
+        assert sc["status"] == "failed"
     task = "panda_reach_3param"
     ik = _by(rows, "inverse", "ikkt", task)
     gd = _by(rows, "inverse", "kkt-gd", task)

@@ -165,6 +165,7 @@ def forward_casadi(T: int, runs: int) -> list[dict[str, Any]]:
     from ..optimize import optimize
     from ..tasks.reach import reach_problem
     from .peer_kkt import kkt_ls
+    from .peer_rows import set_status
     from .peers import SAME_SOLUTION_TOL, _alternate, _row
 
     pb, y = reach_problem(T=T)
@@ -177,22 +178,16 @@ def forward_casadi(T: int, runs: int) -> list[dict[str, Any]]:
     )
     med_i = float(np.median(t_i))
     diff = float(np.max(np.abs(ir.x - sol.x)))
-    status = (
-        "ok"
-        if ir.success and diff <= SAME_SOLUTION_TOL
-        else ("failed" if not ir.success else "other_minimum")
-    )
     bench, task = "forward-ipopt", "panda_reach"
     rows = [
         _row(bench, task, T, "ikkt", t_i, med_i, 0.0, status="ok", converged=sol.converged,
              iterations=sol.iterations, options="OptimizerOptions() defaults",
              **kkt_ls(pb, y, sol.x)),
-        _row(bench, task, T, "casadi-ipopt", t_c, med_i, diff, status=status,
+        _row(bench, task, T, "casadi-ipopt", t_c, med_i, diff,
              converged=ir.success, iterations=ir.iterations, message=ir.status,
              same_solution=diff <= SAME_SOLUTION_TOL, build_s=build,
              options="casadi.nlpsol ipopt, IPOPT defaults (tol 1e-8, exact Hessian, MUMPS), "
              "SX direct transcription in x_1..x_T, joint limits as bounds", **kkt_ls(pb, y, ir.x)),
     ]  # fmt: skip
-    if status != "ok":
-        rows[1]["ratio_to_ikkt"] = None
+    set_status(rows[1], ir.success, diff)
     return rows

@@ -41,8 +41,9 @@ from __future__ import annotations
 import subprocess
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -54,8 +55,8 @@ Array = NDArray[np.float64]
 
 CROCODDYL_HINT = (
     "install crocoddyl==3.2.1 and mim-solvers==0.3.0 with pin==4.0.0 (the pinocchio their wheels "
-    "are built against), e.g. in a separate environment: `python -m venv .venv-croc && "
-    ".venv-croc/bin/pip install -e '.[bench,crocoddyl]'`"
+    "are built against) in an environment of their own, e.g. `python -m venv ~/.venvs/ikkt-croc "
+    "&& ~/.venvs/ikkt-croc/bin/pip install -e '.[bench,crocoddyl]'`"
 )
 #: SolverCSQP settings: mim-solvers' ur5 example, and a tight one for equal accuracy
 CSQP_CONFIGS: dict[str, dict[str, float]] = {
@@ -121,7 +122,7 @@ def _sphere_residual_class() -> Any:
     crocoddyl, _ = import_crocoddyl()
     import pinocchio as pin
 
-    class SphereObstacleResidual(crocoddyl.ResidualModelAbstract):  # type: ignore[misc]
+    class SphereObstacleResidual(crocoddyl.ResidualModelAbstract):  # type: ignore[misc,name-defined]
         def __init__(
             self, state: Any, nu: int, frame_ids: Sequence[int], radii: Array, center: Array,
             radius_b: float, margin: float, clock: list[float],
@@ -406,17 +407,7 @@ def interpolated_init(pb: Any, y: Mapping[str, Any], iterations: int = 200) -> A
 
 
 # ============================================================================ benchmark rows
-#: a converged peer solution within this distance [rad] of ikkt's is the same local minimum
-#: (the other minimum SQP finds from rest is ≈ 3 rad away); ``same_solution`` uses the peer
-#: benchmark's accuracy threshold :data:`ikkt.bench.peers.SAME_SOLUTION_TOL`
-SAME_MINIMUM_TOL = 5e-2
 INITS = ("rest", "interpolated")
-
-
-def _status(converged: bool, diff: float) -> str:
-    if not converged:
-        return "failed"
-    return "ok" if diff <= SAME_MINIMUM_TOL else "other_minimum"
 
 
 def _options_text(name: str, config: Mapping[str, float]) -> str:
@@ -440,11 +431,13 @@ def forward_crocoddyl(
     :func:`interpolated_init`, given to both tools) ikkt and each CSQP configuration are timed
     alternately (ikkt warmed up once; crocoddyl has nothing to compile). Benchmark
     ``"forward-crocoddyl"``; a CSQP row has ``status`` ``"ok"`` (converged to ikkt's local
-    minimum, ratio given), ``"other_minimum"`` or ``"failed"`` (no ratio).
+    minimum, ratio given), ``"other_minimum"`` or ``"failed"`` (no ratio;
+    :func:`ikkt.bench.peer_rows.set_status`).
     """
     from ..optimize import optimize
     from ..tasks.reach import reach_problem
     from .peer_kkt import kkt_ls
+    from .peer_rows import SAME_MINIMUM_TOL, set_status
     from .peers import SAME_SOLUTION_TOL, _alternate, _row, kkt_measures
 
     configs = dict(CSQP_CONFIGS if configs is None else configs)
@@ -459,12 +452,17 @@ def forward_crocoddyl(
     for init_name in inits:
         x_init = pb.initial_trajectory() if init_name == "rest" else interpolated_init(pb, y)
         c_init = to_crocoddyl(pb, x_init)
-        fns = [lambda x_init=x_init: optimize(pb, None, y, init=x_init)]
-        fns += [lambda c=c, i=c_init: solve_csqp(cp, i, c) for c in configs.values()]
+        fns: list[Callable[[], Any]] = [partial(optimize, pb, None, y, init=x_init)]
+        fns += [partial(solve_csqp, cp, c_init, c) for c in configs.values()]
         res = _alternate(fns, runs, warmup=False)
         t_i, sol = res[0]
         med_i = float(np.median(t_i))
-        common = {"init": init_name, "tau": pb.tau, "N": pb.N, "cost_factor": cp.cost_factor}
+        common: dict[str, Any] = {
+            "init": init_name,
+            "tau": pb.tau,
+            "N": pb.N,
+            "cost_factor": cp.cost_factor,
+        }
         rows.append(_row(bench, task, T, "ikkt", t_i, med_i, 0.0, status="ok",
                          converged=sol.converged, iterations=sol.iterations,
                          options="OptimizerOptions() defaults (tol_stationarity 1e-7, "
@@ -473,8 +471,7 @@ def forward_crocoddyl(
                          **common))  # fmt: skip
         for (name, cfg), (t_c, cr) in zip(configs.items(), res[1:], strict=True):
             diff = float(np.max(np.abs(cr.x - sol.x)))
-            status = _status(cr.converged, diff)
-            row = _row(bench, task, T, "crocoddyl-csqp", t_c, med_i, diff, status=status,
+            row = _row(bench, task, T, "crocoddyl-csqp", t_c, med_i, diff,
                        csqp_config=name, converged=cr.converged, iterations=cr.iterations,
                        kkt_csqp=cr.kkt, python_residual_s=cr.python_residual_s,
                        python_residual_share=cr.python_residual_s / cr.seconds,
@@ -482,8 +479,6 @@ def forward_crocoddyl(
                        same_minimum=diff <= SAME_MINIMUM_TOL,
                        options=_options_text(name, cfg), **kkt_ls(pb, y, cr.x),
                        **align, **common)  # fmt: skip
-            if status != "ok":
-                row["ratio_to_ikkt"] = None
-            row["ikkt_over_peer"] = None if status != "ok" else med_i / row["median_s"]
+            set_status(row, cr.converged, diff)
             rows.append(row)
     return rows

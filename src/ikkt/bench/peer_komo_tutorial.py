@@ -169,4 +169,9 @@ def forward_komo_configs(
                        kkt_rel_own=peers.kkt_measures(pb, y, kr.x, kr.multipliers)["kkt_rel"],
                        **align, **common)
         )  # fmt: skip
+    from .peer_rows import set_status
+
+    rows[0]["status"] = "ok"
+    for r in rows[1:]:  # KOMO's feasible flag has been seen with a 0.03 violation: check it
+        set_status(r, bool(r["converged"]) and r["max_violation"] <= 1e-6, r["solution_max_diff"])
     return rows

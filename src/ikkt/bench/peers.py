@@ -704,7 +704,7 @@ def forward_scipy(T: int, runs: int, maxiter: int = 2000) -> list[dict[str, Any]
         float(max(np.max(ev_s.values("ineq"), initial=0.0), 0.0)),
     )
     task = "panda_reach"
-    return [
+    rows = [
         _row(
             "forward-scipy",
             task,
@@ -735,6 +735,12 @@ def forward_scipy(T: int, runs: int, maxiter: int = 2000) -> list[dict[str, Any]
             options=f"SLSQP ftol=1e-10 maxiter={maxiter}, joint limits as bounds",
         ),
     ]
+    # a failed peer's time is a time to failure, not a speed ratio (peer_rows.set_status)
+    from .peer_rows import set_status
+
+    set_status(rows[0], True, 0.0)
+    set_status(rows[1], sr.success and viol_s <= 1e-6, rows[1]["solution_max_diff"])
+    return rows
 
 
 # ============================================================================ inverse benchmark
@@ -1236,6 +1242,9 @@ def run(quick: bool = False, json_path: str | os.PathLike[str] | None = None) ->
             rows += forward_scipy(T, runs=n_runs)
         rows += inverse_bench(D=4, runs=5, cma_runs=3, cma_evals=600)
         rows += inverse_box_slide(D=BOX_D, runs=5, cma_runs=1, cma_evals=BOX_CMA_EVALS)
+    from .peer_rows import peer_rows
+
+    rows += peer_rows(quick=quick)  # KOMO tutorial, crocoddyl-csqp, casadi-ipopt
     blas = os.environ.get("OPENBLAS_NUM_THREADS")
     for r in rows:
         r["openblas_num_threads_env"] = blas
@@ -1260,12 +1269,15 @@ def format_table(rows: Sequence[Mapping[str, Any]]) -> str:
     )
     lines = [head, "-" * len(head)]
     for r in rows:
+        cfg = r.get("komo_config") or r.get("csqp_config")
+        tool = r["tool"] + (f"[{cfg}]" if cfg else "")
         lines.append(
-            f"{r['benchmark']:<25} {r['task']:<18} {r['T']:>4} {r['tool']:<12} "
-            f"{r['median_s']:>10.4f} "
-            f"{r['runs']:>4} {r['ratio_to_ikkt']:>8.2f} {_fmt(r['solution_max_diff'], '9.2e')} "
+            f"{r['benchmark']:<25} {r['task']:<18} {r['T']:>4} {tool:<12} "
+            f"{_fmt(r['median_s'], '>10.4f')} "
+            f"{r['runs']:>4} {_fmt(r['ratio_to_ikkt'], '>8.2f')} "
+            f"{_fmt(r['solution_max_diff'], '9.2e')} "
             f"{_fmt(r['param_rel_error'], '9.2e')} {_fmt(r.get('max_violation'), '9.2e')} "
-            f"{_fmt(r.get('kkt_rel'), '9.2e')}"
+            f"{_fmt(r.get('kkt_rel', r.get('kkt_rel_ls')), '9.2e')} {r.get('status', '')}"
         )
     return "\n".join(lines)
 
