@@ -28,7 +28,7 @@ an acceleration-controlled arm (``crocoddyl/examples/arm_manipulation_invdyn.py`
 ``max_iter = 100`` (``examples/ur5.py``; QP tolerances ``eps_abs = eps_rel = 1e-4`` and all else
 default, no callbacks), and a tight configuration for equal accuracy with ikkt
 (``termination_tolerance = 1e-8``, QP ``eps_abs = 1e-10``, ``eps_rel = 0`` as mim-solvers'
-constrained-pendulum example, ``max_iter = 500``).
+constrained-pendulum example, ``max_iter = 500``, and a ``max_solve_time`` budget of 120 s).
 
 The wheels on PyPI (crocoddyl 3.2.1, mim-solvers 0.3.0) are built against pinocchio 4.0.0:
 with ``pin`` 4.1.0 ``import`` works but the first frame Jacobian crashes the interpreter.
@@ -61,7 +61,13 @@ CROCODDYL_HINT = (
 #: SolverCSQP settings: mim-solvers' ur5 example, and a tight one for equal accuracy
 CSQP_CONFIGS: dict[str, dict[str, float]] = {
     "example": {"termination_tolerance": 1e-4, "max_iter": 100},
-    "tight": {"termination_tolerance": 1e-8, "eps_abs": 1e-10, "eps_rel": 0.0, "max_iter": 500},
+    "tight": {
+        "termination_tolerance": 1e-8,
+        "eps_abs": 1e-10,
+        "eps_rel": 0.0,
+        "max_iter": 500,
+        "max_solve_time": 120.0,  # budget [s]: 500 iterations took 18 min at T = 400
+    },
 }
 _PROBE = """
 import numpy as np, crocoddyl, pinocchio as pin
@@ -354,6 +360,7 @@ class CsqpResult:
     converged: bool
     kkt: float
     python_residual_s: float
+    time_budget_reached: bool = False
 
 
 def solve_csqp(
@@ -375,7 +382,8 @@ def solve_csqp(
     ok = bool(solver.solve(list(init[0]), list(init[1]), max_iter))
     dt = time.perf_counter() - t0
     x = from_crocoddyl(solver.xs, cp.n)
-    return CsqpResult(x, dt, int(solver.iter), ok, float(solver.KKT), cp.clock[0])
+    budget = bool(getattr(solver, "max_solve_time_reached", False))
+    return CsqpResult(x, dt, int(solver.iter), ok, float(solver.KKT), cp.clock[0], budget)
 
 
 def interpolated_init(pb: Any, y: Mapping[str, Any], iterations: int = 200) -> Array:
@@ -474,6 +482,7 @@ def forward_crocoddyl(
             row = _row(bench, task, T, "crocoddyl-csqp", t_c, med_i, diff,
                        csqp_config=name, converged=cr.converged, iterations=cr.iterations,
                        kkt_csqp=cr.kkt, python_residual_s=cr.python_residual_s,
+                       time_budget_reached=cr.time_budget_reached,
                        python_residual_share=cr.python_residual_s / cr.seconds,
                        same_solution=diff <= SAME_SOLUTION_TOL,
                        same_minimum=diff <= SAME_MINIMUM_TOL,

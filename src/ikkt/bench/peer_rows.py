@@ -84,8 +84,8 @@ def _guarded(
 def peer_rows(quick: bool = False) -> list[dict[str, Any]]:
     """KOMO tutorial/aligned, crocoddyl-csqp and casadi-ipopt rows (see the module docstring).
 
-    Full: T ∈ {25, 100, 400}; KOMO configurations 5 runs; CSQP 3, 3, 1 runs (its tight
-    configuration takes minutes at T = 400); IPOPT 5, 3, 3 runs. Quick: T = 25 only, KOMO 3
+    Full: T ∈ {25, 100, 400}; KOMO configurations 5 runs; CSQP 3, 2, 1 runs (its tight
+    configuration takes minutes at T ≥ 100); IPOPT 5, 3, 3 runs. Quick: T = 25 only, KOMO 3
     runs, CSQP 1 run from the interpolated start, IPOPT 3 runs.
     """
     from .peer_casadi import forward_casadi
@@ -93,7 +93,7 @@ def peer_rows(quick: bool = False) -> list[dict[str, Any]]:
     from .peer_komo_tutorial import forward_komo_configs
 
     rows: list[dict[str, Any]] = []
-    plan = [(25, 3, 1, 3)] if quick else [(25, 5, 3, 5), (100, 5, 3, 3), (400, 5, 1, 3)]
+    plan = [(25, 3, 1, 3)] if quick else [(25, 5, 3, 5), (100, 5, 2, 3), (400, 5, 1, 3)]
     inits = ("interpolated",) if quick else ("rest", "interpolated")
     for T, k_runs, c_runs, i_runs in plan:
         rows += forward_komo_configs(T, runs=k_runs)
