@@ -377,8 +377,8 @@ def solve_csqp(
     max_iter = int(opts.pop("max_iter", 100))
     t0 = time.perf_counter()
     solver = mim_solvers.SolverCSQP(cp.problem)
-    for k, v in opts.items():
-        setattr(solver, k, v)
+    for k, v in opts.items():  # the bindings want the attribute's own type (int, bool, float)
+        setattr(solver, k, type(getattr(solver, k))(v))
     ok = bool(solver.solve(list(init[0]), list(init[1]), max_iter))
     dt = time.perf_counter() - t0
     x = from_crocoddyl(solver.xs, cp.n)

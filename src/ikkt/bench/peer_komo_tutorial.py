@@ -41,6 +41,10 @@ TUTORIAL_CONSTRAINT_SCALE = 10.0
 TUTORIAL_OPTIONS: dict[str, float] = {"damping": 0.1, "stepMax": 1.0}
 #: the tight tolerance (equal accuracy with ikkt) and a practical one
 TUTORIAL_TOLERANCES = (1e-8, 1e-4)
+#: ``NLP_Solver``'s default ``stopEvals``: a run that reaches it has not converged
+KOMO_STOP_EVALS = 1000
+#: a "feasible" KOMO result violating a row by more than this [m] is not a solution
+KOMO_MAX_VIOLATION = 1e-4
 
 
 def komo_tutorial(pb: Any, y: Mapping[str, Any], config: Any = None) -> peers.KomoProblem:
@@ -172,6 +176,16 @@ def forward_komo_configs(
     from .peer_rows import set_status
 
     rows[0]["status"] = "ok"
-    for r in rows[1:]:  # KOMO's feasible flag has been seen with a 0.03 violation: check it
-        set_status(r, bool(r["converged"]) and r["max_violation"] <= 1e-6, r["solution_max_diff"])
+    for r in rows[1:]:
+        set_status(r, komo_converged(r["converged"], r["iterations"], r["max_violation"]),
+                   r["solution_max_diff"])  # fmt: skip
     return rows
+
+
+def komo_converged(feasible: bool, evals: int, max_violation: float) -> bool:
+    """KOMO converged: ``feasible``, stopped before ``stopEvals`` and no row violated > 1e-4.
+
+    KOMO's ``feasible`` flag has been seen with a 0.03 violation (KOMO-NOTES.md), and a run that
+    hits :data:`KOMO_STOP_EVALS` stopped on its budget, not on its tolerance.
+    """
+    return bool(feasible) and evals < KOMO_STOP_EVALS and max_violation <= KOMO_MAX_VIOLATION
