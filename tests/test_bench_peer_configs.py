@@ -51,6 +51,16 @@ def test_status_rules() -> None:
     assert other["status"] == "other_minimum" and other["ratio_to_ikkt"] is None
 
 
+def test_komo_convergence_rule() -> None:
+    pytest.importorskip("robotic", reason="KOMO needs `pip install -e '.[bench]'` and liblapack3")
+    from ikkt.bench.peer_komo_tutorial import KOMO_STOP_EVALS, komo_converged
+
+    assert komo_converged(True, 90, 1e-9)
+    assert not komo_converged(True, KOMO_STOP_EVALS, 1e-9)  # stopped on its budget
+    assert not komo_converged(True, 90, 0.03)  # "feasible" with a 3 cm violation
+    assert not komo_converged(False, 90, 1e-9)
+
+
 def test_missing_peer_gives_a_skipped_row(monkeypatch: pytest.MonkeyPatch) -> None:
     from ikkt.bench import peer_casadi, peer_crocoddyl, peer_komo_tutorial
 
