@@ -1218,7 +1218,9 @@ def run(quick: bool = False, json_path: str | os.PathLike[str] | None = None) ->
     CMA-ES 1 run of up to :data:`BOX_CMA_EVALS` evaluations). Quick: KOMO at T = 25 (3 runs),
     SLSQP at T = 10 (3 runs), inverse with 2 demonstrations (3 runs; CMA-ES 1 run capped at 30
     evaluations), box-sliding inverse with 2 demonstrations (3 runs; CMA-ES 1 run capped at
-    :data:`BOX_CMA_EVALS_QUICK` evaluations).
+    :data:`BOX_CMA_EVALS_QUICK` evaluations). Both then add :func:`ikkt.bench.peer_rows.peer_rows`
+    (KOMO in rai's tutorial configuration, crocoddyl-csqp, casadi-ipopt; a peer that cannot
+    run here gives a ``"skipped"`` row).
 
     Raises:
         PeerDependencyError: robotic/lxml/cma missing (with install instructions).
