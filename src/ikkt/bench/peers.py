@@ -167,7 +167,8 @@ class KomoProblem:
         config: the ``ry.Config`` it was built from (keep it alive with the KOMO).
         rows: per ikkt term name, ``(nt, dim)`` indices of the matching rows of
             ``komo.nlp().evaluate(x)`` (joint limits have none: KOMO uses box bounds).
-        cost_scale: per cost term, the factor with ``φ_komo = cost_scale · φ_ikkt``.
+        cost_scale: per term with rows, the factor with ``φ_komo = cost_scale · φ_ikkt``
+            (constraint terms: the constraint scale, 1 in the aligned form).
         types: ``(rows,)`` the NLP row types as strings (``"sos"``, ``"eq"``, ``"ineq"``).
     """
 
@@ -207,8 +208,18 @@ def komo_reach(
     y: Mapping[str, Any],
     theta: Mapping[str, float] | None = None,
     config: Any = None,
+    *,
+    control_scale: float | None = None,
+    constraint_scale: float = 1.0,
 ) -> KomoProblem:
     """The ikkt problem ``pb`` (the reach task's terms) in KOMO, with the same objective.
+
+    ``control_scale`` and ``constraint_scale`` give rai's tutorial form instead (see
+    :mod:`ikkt.bench.peer_komo_tutorial`): the acceleration cost as
+    ``addControlObjective([], 2, control_scale)`` (then ``φ_komo = cost_scale · φ_ikkt`` with
+    ``cost_scale = control_scale · √τ_K · (τ/τ_K)²``, the objective ``cost_scale²/w`` times
+    ikkt's) and every constraint row multiplied by ``constraint_scale`` (recorded in
+    ``cost_scale`` under the term's name; the feasible set is the same).
 
     Supported terms (the ones of :func:`ikkt.experiments.reach.reach_problem`), translated as:
 
@@ -286,18 +297,29 @@ def komo_reach(
                 raise NotImplementedError(f"cost term {term.name!r} ({type(f).__name__})")
             if not np.allclose(wt, wt[0]):
                 raise NotImplementedError("non-uniform cost weights")
-            scale = math.sqrt(float(wt[0])) * tau_k**2 / tau**2
-            for times in _times(pb, term):
-                komo.addObjective(times, ry.FS.qItself, [], ry.OT.sos, [scale], order=2)
-            cost_scale[term.name] = math.sqrt(float(wt[0]))  # φ_komo = √w · φ_ikkt
+            if control_scale is None:
+                scale = math.sqrt(float(wt[0])) * tau_k**2 / tau**2
+                for times in _times(pb, term):
+                    komo.addObjective(times, ry.FS.qItself, [], ry.OT.sos, [scale], order=2)
+                cost_scale[term.name] = math.sqrt(float(wt[0]))  # φ_komo = √w · φ_ikkt
+            else:  # KOMO's control objective: s·√τ_K·Δ²x/τ_K² (KOMO-NOTES.md)
+                for times in _times(pb, term):
+                    komo.addControlObjective(times, 2, float(control_scale))
+                cost_scale[term.name] = control_scale * math.sqrt(tau_k) * (tau / tau_k) ** 2
             idx = counters["sos"] + np.arange(nt * f.dim).reshape(nt, f.dim)
             counters["sos"] += nt * f.dim
             blocks.append(("sos", term.name, idx))
         elif term.kind == "eq" and isinstance(f, FramePosition) and f.offset is None:
             for times in _times(pb, term):
                 komo.addObjective(
-                    times, ry.FS.position, [f.frame], ry.OT.eq, [1.0], _resolve(f.target, y)
+                    times,
+                    ry.FS.position,
+                    [f.frame],
+                    ry.OT.eq,
+                    [constraint_scale],
+                    _resolve(f.target, y),
                 )
+            cost_scale[term.name] = constraint_scale
             idx = counters["eq"] + np.arange(nt * 3).reshape(nt, 3)
             counters["eq"] += nt * 3
             blocks.append(("eq", term.name, idx))
@@ -306,10 +328,16 @@ def komo_reach(
             for k, (a, b) in enumerate(sphere_names[term.name]):
                 for times in _times(pb, term):
                     komo.addObjective(
-                        times, ry.FS.negDistance, [a, b], ry.OT.ineq, [1.0], [-f.margin]
+                        times,
+                        ry.FS.negDistance,
+                        [a, b],
+                        ry.OT.ineq,
+                        [constraint_scale],
+                        [-f.margin],
                     )
                 idx[:, k] = counters["ineq"] + np.arange(nt)  # one objective per sphere
                 counters["ineq"] += nt
+            cost_scale[term.name] = constraint_scale
             blocks.append(("ineq", term.name, idx))
         elif term.kind == "ineq" and isinstance(f, JointLimits):
             if f.margin != 0.0 or term.times.size != T or f.dim != 2 * pb.n:
@@ -675,7 +703,7 @@ def forward_scipy(T: int, runs: int, maxiter: int = 2000) -> list[dict[str, Any]
         float(max(np.max(ev_s.values("ineq"), initial=0.0), 0.0)),
     )
     task = "panda_reach"
-    return [
+    rows = [
         _row(
             "forward-scipy",
             task,
@@ -706,6 +734,12 @@ def forward_scipy(T: int, runs: int, maxiter: int = 2000) -> list[dict[str, Any]
             options=f"SLSQP ftol=1e-10 maxiter={maxiter}, joint limits as bounds",
         ),
     ]
+    # a failed peer's time is a time to failure, not a speed ratio (peer_rows.set_status)
+    from .peer_rows import set_status
+
+    set_status(rows[0], True, 0.0)
+    set_status(rows[1], sr.success and viol_s <= 1e-6, rows[1]["solution_max_diff"])
+    return rows
 
 
 # ============================================================================ inverse benchmark
@@ -1184,7 +1218,9 @@ def run(quick: bool = False, json_path: str | os.PathLike[str] | None = None) ->
     CMA-ES 1 run of up to :data:`BOX_CMA_EVALS` evaluations). Quick: KOMO at T = 25 (3 runs),
     SLSQP at T = 10 (3 runs), inverse with 2 demonstrations (3 runs; CMA-ES 1 run capped at 30
     evaluations), box-sliding inverse with 2 demonstrations (3 runs; CMA-ES 1 run capped at
-    :data:`BOX_CMA_EVALS_QUICK` evaluations).
+    :data:`BOX_CMA_EVALS_QUICK` evaluations). Both then add :func:`ikkt.bench.peer_rows.peer_rows`
+    (KOMO in rai's tutorial configuration, crocoddyl-csqp, casadi-ipopt; a peer that cannot
+    run here gives a ``"skipped"`` row).
 
     Raises:
         PeerDependencyError: robotic/lxml/cma missing (with install instructions).
@@ -1208,6 +1244,9 @@ def run(quick: bool = False, json_path: str | os.PathLike[str] | None = None) ->
             rows += forward_scipy(T, runs=n_runs)
         rows += inverse_bench(D=4, runs=5, cma_runs=3, cma_evals=600)
         rows += inverse_box_slide(D=BOX_D, runs=5, cma_runs=1, cma_evals=BOX_CMA_EVALS)
+    from .peer_rows import peer_rows
+
+    rows += peer_rows(quick=quick)  # KOMO tutorial, crocoddyl-csqp, casadi-ipopt
     blas = os.environ.get("OPENBLAS_NUM_THREADS")
     for r in rows:
         r["openblas_num_threads_env"] = blas
@@ -1232,12 +1271,15 @@ def format_table(rows: Sequence[Mapping[str, Any]]) -> str:
     )
     lines = [head, "-" * len(head)]
     for r in rows:
+        cfg = r.get("komo_config") or r.get("csqp_config")
+        tool = r["tool"] + (f"[{cfg}]" if cfg else "")
         lines.append(
-            f"{r['benchmark']:<25} {r['task']:<18} {r['T']:>4} {r['tool']:<12} "
-            f"{r['median_s']:>10.4f} "
-            f"{r['runs']:>4} {r['ratio_to_ikkt']:>8.2f} {_fmt(r['solution_max_diff'], '9.2e')} "
+            f"{r['benchmark']:<25} {r['task']:<18} {r['T']:>4} {tool:<12} "
+            f"{_fmt(r['median_s'], '>10.4f')} "
+            f"{r['runs']:>4} {_fmt(r['ratio_to_ikkt'], '>8.2f')} "
+            f"{_fmt(r['solution_max_diff'], '9.2e')} "
             f"{_fmt(r['param_rel_error'], '9.2e')} {_fmt(r.get('max_violation'), '9.2e')} "
-            f"{_fmt(r.get('kkt_rel'), '9.2e')}"
+            f"{_fmt(r.get('kkt_rel', r.get('kkt_rel_ls')), '9.2e')} {r.get('status', '')}"
         )
     return "\n".join(lines)
 
