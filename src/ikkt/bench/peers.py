@@ -242,8 +242,6 @@ def komo_reach(
         NotImplementedError: a term this translation does not cover.
     """
     ry = _import_robotic()
-    from ikkt.features import FramePosition, JointAcceleration, JointLimits, SphereDistance
-
     C = config if config is not None else komo_panda_config()
     if tuple(C.getJointNames()) != tuple(pb.robot.joint_names):
         raise NotImplementedError(
@@ -252,10 +250,33 @@ def komo_reach(
     if pb.order != 2 or not np.allclose(pb.prefix, pb.prefix[-1]):
         raise NotImplementedError("only order-2 problems starting at rest are translated")
     C.setJointState(pb.x0)
-    T, tau = pb.T, pb.tau
-    tau_k = 1.0 / T
-    w = pb.weights(theta)
     # sphere shapes first (KOMO copies the configuration when it is constructed)
+    sphere_names = _komo_spheres(ry, C, pb, y)
+    b = _KomoBuilder(
+        ry,
+        ry.KOMO(C, 1.0, pb.T, 2, False),
+        C,
+        pb,
+        y,
+        sphere_names,
+        control_scale,
+        constraint_scale,
+    )
+    weights = iter(pb.cost_weights(theta))
+    for term in pb.terms:
+        if term.kind == "cost":
+            b.cost(term, next(weights))
+        else:
+            b.constraint(term)
+    return KomoProblem(b.komo, C, b.row_map(), b.cost_scale, b.types().astype(str))
+
+
+def _komo_spheres(
+    ry: Any, C: Any, pb: Any, y: Mapping[str, Any]
+) -> dict[str, list[tuple[str, str]]]:
+    """Sphere shapes in the rai configuration for every ``SphereDistance`` term: pair names."""
+    from ikkt.features import SphereDistance
+
     sphere_names: dict[str, list[tuple[str, str]]] = {}
     for term in pb.terms:
         f = term.feature
@@ -268,81 +289,90 @@ def komo_reach(
             ob.setContact(1)
             pairs = []
             for k, sph in enumerate(f.spheres):
-                fr, r, off = sph.frame, sph.radius, sph.offset
-                sa = C.addFrame(f"peers_{term.name}_a{k}", fr)
-                sa.setShape(ry.ST.sphere, [float(r)])
-                if off is not None:
-                    sa.setRelativePosition(np.asarray(off).tolist())
+                sa = C.addFrame(f"peers_{term.name}_a{k}", sph.frame)
+                sa.setShape(ry.ST.sphere, [float(sph.radius)])
+                if sph.offset is not None:
+                    sa.setRelativePosition(np.asarray(sph.offset).tolist())
                 sa.setContact(1)
                 pairs.append((f"peers_{term.name}_a{k}", f"peers_{term.name}_b"))
             sphere_names[term.name] = pairs
-    komo = ry.KOMO(C, 1.0, T, 2, False)
-    rows: dict[str, NDArray[np.intp]] = {}
-    cost_scale: dict[str, float] = {}
-    counters = {"sos": 0, "eq": 0, "ineq": 0}
-    blocks: list[tuple[str, str, Any]] = []  # (kind, term name, row-index array)
-    w_off = 0
-    for term in pb.terms:
-        f = term.feature
-        nt = term.times.size
-        if term.kind == "cost":
-            wt = w[w_off : w_off + term.rows]
-            w_off += term.rows
-            if not (
-                isinstance(f, JointAcceleration)
-                and f.target.name is None
-                and not np.any(f.target.const)
-                and f.dim == pb.n
-            ):
-                raise NotImplementedError(f"cost term {term.name!r} ({type(f).__name__})")
-            if not np.allclose(wt, wt[0]):
-                raise NotImplementedError("non-uniform cost weights")
-            if control_scale is None:
-                scale = math.sqrt(float(wt[0])) * tau_k**2 / tau**2
-                for times in _times(pb, term):
-                    komo.addObjective(times, ry.FS.qItself, [], ry.OT.sos, [scale], order=2)
-                cost_scale[term.name] = math.sqrt(float(wt[0]))  # φ_komo = √w · φ_ikkt
-            else:  # KOMO's control objective: s·√τ_K·Δ²x/τ_K² (KOMO-NOTES.md)
-                for times in _times(pb, term):
-                    komo.addControlObjective(times, 2, float(control_scale))
-                cost_scale[term.name] = control_scale * math.sqrt(tau_k) * (tau / tau_k) ** 2
-            idx = counters["sos"] + np.arange(nt * f.dim).reshape(nt, f.dim)
-            counters["sos"] += nt * f.dim
-            blocks.append(("sos", term.name, idx))
-        elif term.kind == "eq" and isinstance(f, FramePosition) and f.offset is None:
+    return sphere_names
+
+
+@dataclass
+class _KomoBuilder:
+    """Adds ikkt's terms to a KOMO object and remembers where each term's rows go."""
+
+    ry: Any
+    komo: Any
+    C: Any
+    pb: Any
+    y: Mapping[str, Any]
+    sphere_names: dict[str, list[tuple[str, str]]]
+    control_scale: float | None
+    constraint_scale: float
+    cost_scale: dict[str, float] = field(default_factory=dict)
+    counters: dict[str, int] = field(default_factory=lambda: {"sos": 0, "eq": 0, "ineq": 0})
+    blocks: list[tuple[str, str, Any]] = field(default_factory=list)  # (kind, term, row index)
+
+    def _rows(self, kind: str, name: str, nt: int, dim: int) -> None:
+        idx = self.counters[kind] + np.arange(nt * dim).reshape(nt, dim)
+        self.counters[kind] += nt * dim
+        self.blocks.append((kind, name, idx))
+
+    def cost(self, term: Any, wt: Array) -> None:
+        """A uniform-weight joint-acceleration cost (the only cost the translation covers)."""
+        from ikkt.features import JointAcceleration
+
+        ry, f, pb = self.ry, term.feature, self.pb
+        if not (
+            isinstance(f, JointAcceleration)
+            and f.target.name is None
+            and not np.any(f.target.const)
+            and f.dim == pb.n
+        ):
+            raise NotImplementedError(f"cost term {term.name!r} ({type(f).__name__})")
+        if not np.allclose(wt, wt.flat[0]):
+            raise NotImplementedError("non-uniform cost weights")
+        w0, tau_k = float(wt.flat[0]), 1.0 / pb.T
+        if self.control_scale is None:
+            scale = math.sqrt(w0) * tau_k**2 / pb.tau**2
             for times in _times(pb, term):
-                komo.addObjective(
-                    times,
-                    ry.FS.position,
-                    [f.frame],
-                    ry.OT.eq,
-                    [constraint_scale],
-                    _resolve(f.target, y),
-                )
-            cost_scale[term.name] = constraint_scale
-            idx = counters["eq"] + np.arange(nt * 3).reshape(nt, 3)
-            counters["eq"] += nt * 3
-            blocks.append(("eq", term.name, idx))
+                self.komo.addObjective(times, ry.FS.qItself, [], ry.OT.sos, [scale], order=2)
+            self.cost_scale[term.name] = math.sqrt(w0)  # φ_komo = √w · φ_ikkt
+        else:  # KOMO's control objective: s·√τ_K·Δ²x/τ_K² (KOMO-NOTES.md)
+            for times in _times(pb, term):
+                self.komo.addControlObjective(times, 2, float(self.control_scale))
+            cs = self.control_scale * math.sqrt(tau_k) * (pb.tau / tau_k) ** 2
+            self.cost_scale[term.name] = cs
+        self._rows("sos", term.name, term.times.size, f.dim)
+
+    def constraint(self, term: Any) -> None:
+        """A final-position equality, a sphere-obstacle inequality, or the joint limits."""
+        from ikkt.features import FramePosition, JointLimits, SphereDistance
+
+        ry, f, pb, nt, s = self.ry, term.feature, self.pb, term.times.size, self.constraint_scale
+        if term.kind == "eq" and isinstance(f, FramePosition) and f.offset is None:
+            target = _resolve(f.target, self.y)
+            for times in _times(pb, term):
+                self.komo.addObjective(times, ry.FS.position, [f.frame], ry.OT.eq, [s], target)
+            self.cost_scale[term.name] = s
+            self._rows("eq", term.name, nt, 3)
         elif term.kind == "ineq" and isinstance(f, SphereDistance):
             idx = np.empty((nt, f.dim), dtype=np.intp)
-            for k, (a, b) in enumerate(sphere_names[term.name]):
+            for k, (a, b) in enumerate(self.sphere_names[term.name]):
                 for times in _times(pb, term):
-                    komo.addObjective(
-                        times,
-                        ry.FS.negDistance,
-                        [a, b],
-                        ry.OT.ineq,
-                        [constraint_scale],
-                        [-f.margin],
+                    self.komo.addObjective(
+                        times, ry.FS.negDistance, [a, b], ry.OT.ineq, [s], [-f.margin]
                     )
-                idx[:, k] = counters["ineq"] + np.arange(nt)  # one objective per sphere
-                counters["ineq"] += nt
-            cost_scale[term.name] = constraint_scale
-            blocks.append(("ineq", term.name, idx))
+                idx[:, k] = self.counters["ineq"] + np.arange(nt)  # one objective per sphere
+                self.counters["ineq"] += nt
+            self.cost_scale[term.name] = s
+            self.blocks.append(("ineq", term.name, idx))
         elif term.kind == "ineq" and isinstance(f, JointLimits):
-            if f.margin != 0.0 or term.times.size != T or f.dim != 2 * pb.n:
+            if f.margin != 0.0 or term.times.size != pb.T or f.dim != 2 * pb.n:
                 raise NotImplementedError("joint limits with a margin or on some joints/times")
-            lim = np.asarray(C.getJointLimits())
+            lim = np.asarray(self.C.getJointLimits())
             if not (
                 np.allclose(lim[0], pb.robot.lower, atol=1e-12)
                 and np.allclose(lim[1], pb.robot.upper, atol=1e-12)
@@ -350,19 +380,26 @@ def komo_reach(
                 raise NotImplementedError("rai's joint limits differ from ikkt's")
         else:
             raise NotImplementedError(f"term {term.name!r}: {term.kind} {type(f).__name__}")
-    types = np.array([str(t).split(".")[-1] for t in komo.nlp().getTypes()])
-    # KOMO orders rows by objective, then time, then feature dimension: map per kind
-    pos = {k: np.flatnonzero(types == k) for k in ("sos", "eq", "ineq")}
-    for kind, name, idx in blocks:
-        if idx.size and idx.max() >= pos[kind].size:
-            raise RuntimeError(f"KOMO has fewer {kind} rows than expected")
-        rows[name] = pos[kind][idx]
-    for kind in pos:
-        if pos[kind].size != counters[kind]:
-            raise RuntimeError(
-                f"KOMO has {pos[kind].size} {kind} rows, the translation expected {counters[kind]}"
-            )
-    return KomoProblem(komo, C, rows, cost_scale, types)
+
+    def types(self) -> Array:
+        return np.array([str(t).split(".")[-1] for t in self.komo.nlp().getTypes()])
+
+    def row_map(self) -> dict[str, NDArray[np.intp]]:
+        """KOMO orders rows by objective, then time, then feature dimension: map per kind."""
+        types = self.types()
+        pos = {k: np.flatnonzero(types == k) for k in ("sos", "eq", "ineq")}
+        rows: dict[str, NDArray[np.intp]] = {}
+        for kind, name, idx in self.blocks:
+            if idx.size and idx.max() >= pos[kind].size:
+                raise RuntimeError(f"KOMO has fewer {kind} rows than expected")
+            rows[name] = pos[kind][idx]
+        for kind in pos:
+            if pos[kind].size != self.counters[kind]:
+                raise RuntimeError(
+                    f"KOMO has {pos[kind].size} {kind} rows, the translation expected "
+                    f"{self.counters[kind]}"
+                )
+        return rows
 
 
 def _komo_eval(kp: KomoProblem, x: Array) -> tuple[Array, sp.csr_matrix]:
@@ -1116,19 +1153,13 @@ def _seconds_to(
     return None
 
 
-def inverse_box_slide(
-    D: int, runs: int, cma_runs: int, cma_evals: int, T: int = BOX_T
-) -> list[dict[str, Any]]:
-    """ikkt's learn vs KKT-residual Adam vs bilevel CMA-ES on the box-sliding task: three rows.
-
-    All three are scored on the identifiable parameters only (``pos C`` excluded: see
-    :data:`BOX_HELD`), θ normalised to ``Σ = 1`` over them.
-    """
-    from ikkt.experiments import box_slide as bs
-    from ikkt.learning import learn, max_relative_error, normalised
+def _time_inverse_peers(
+    st: BoxSlideInverse, runs: int, cma_runs: int, cma_evals: int
+) -> tuple[list[float], Any, list[float], Any, list[float], Any]:
+    """Times and results of ikkt's learn, kkt-gd (alternating runs) and CMA-ES (its own runs)."""
+    from ikkt.learning import learn
     from ikkt.solve import OptimizerOptions
 
-    st = box_slide_inverse_setup(D, T)
     tol = BOX_CMA_INNER_TOL
     inner = OptimizerOptions.with_tolerances(violation=tol, stationarity=tol)
     pb, demos, free = st.problem, st.demos, st.free
@@ -1146,6 +1177,24 @@ def inverse_box_slide(
         cm = learn_cma(pb, demos, max_evals=cma_evals, free=free, held=st.held, inner_options=inner)
         t_c.append(time.perf_counter() - t0)
     assert cm is not None
+    return t_i, res, t_g, gd, t_c, cm
+
+
+def inverse_box_slide(
+    D: int, runs: int, cma_runs: int, cma_evals: int, T: int = BOX_T
+) -> list[dict[str, Any]]:
+    """ikkt's learn vs KKT-residual Adam vs bilevel CMA-ES on the box-sliding task: three rows.
+
+    All three are scored on the identifiable parameters only (``pos C`` excluded: see
+    :data:`BOX_HELD`), θ normalised to ``Σ = 1`` over them.
+    """
+    from ikkt.experiments import box_slide as bs
+    from ikkt.learning import max_relative_error, normalised
+
+    st = box_slide_inverse_setup(D, T)
+    tol = BOX_CMA_INNER_TOL
+    pb, free = st.problem, st.free
+    t_i, res, t_g, gd, t_c, cm = _time_inverse_peers(st, runs, cma_runs, cma_evals)
     med_i = float(statistics.median(t_i))
     th_i = normalised(res.theta, free)
 
@@ -1155,7 +1204,7 @@ def inverse_box_slide(
     err_i = err(res.theta)
     # kkt-gd without its loss stop, for 100× ikkt's median time (a second, time-matched measure)
     gd_long = learn_kkt_gd(
-        pb, demos, tol=0.0, options=st.learn_options, free=free, max_seconds=100 * med_i,
+        pb, st.demos, tol=0.0, options=st.learn_options, free=free, max_seconds=100 * med_i,
         trace=True, max_iterations=10**7,
     )  # fmt: skip
     levels = (1e-1, 1e-2, 1e-3, 1e-4, 1e-6, 1e-8)
