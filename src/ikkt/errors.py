@@ -69,3 +69,25 @@ class RecordingError(DemonstrationError):
         self.path = path
         self.column = column
         self.topic = topic
+
+
+class TaskError(InvalidInputError):
+    """A task file (or a scene file) is malformed.
+
+    The message starts with ``file:line: key.path:`` where known and ends with the fix; the same
+    facts are kept as attributes for programs (``path``, ``key``, ``line``; ``None`` when not
+    applicable).
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        path: str | None = None,
+        key: str | None = None,
+        line: int | None = None,
+    ) -> None:
+        super().__init__(message)
+        self.path = path
+        self.key = key
+        self.line = line

@@ -226,7 +226,8 @@ class Evaluation:
         for te in self.of_kind("cost"):
             term = te.term
             assert term.param is not None
-            col = te.blocks.rmatvec(term.weight * te.value, pb.extended_size)[pb.first_free :]
+            col = te.blocks.rmatvec(term.effective_weight * te.value, pb.extended_size)
+            col = col[pb.first_free :]
             M[:, names.index(term.param)] += col
         return M
 

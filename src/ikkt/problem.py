@@ -6,7 +6,9 @@ A problem is built once and solved for many environments ``y``: features read na
 Costs are ``f(x) = Σ_r w_r φ_r(x)²`` with ``w = A θ``: each cost term names a parameter, and one
 parameter may weight many rows and time steps (row ``r`` of a term with parameter ``j`` and
 ``weight`` ``s`` has ``A[r, j] = s``). Equality terms ask ``h(x) = 0``, inequality terms
-``g(x) ≤ 0``.
+``g(x) ≤ 0``. With ``scaling="auto"`` a cost term is normalised by a typical magnitude of its
+feature and by its number of time steps (``A[r, j] = s / (|times| · scale²)``,
+:mod:`ikkt.scaling`), so unit weights give a sensible motion and θ is unit-free.
 
 Time: configurations ``x_1..x_T`` after a prefix of ``k`` fixed configurations
 ``x_{1-k}..x_0`` (default: ``x0`` repeated, i.e. starting at rest).
@@ -17,7 +19,8 @@ from __future__ import annotations
 import logging
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import scipy.sparse as sp
@@ -33,6 +36,10 @@ from .evaluation import Evaluation, TermEvaluation
 from .features.base import Context, Feature
 from .linalg.banded import BandedAccumulator, BlockRows
 from .robot import Robot
+from .scaling import Scaling, check_scaling, term_scale_normaliser, typical_scale
+
+if TYPE_CHECKING:
+    from .task import Task
 
 log = logging.getLogger(__name__)
 
@@ -52,8 +59,11 @@ class Term:
         kind: ``"cost"``, ``"eq"`` or ``"ineq"``.
         times: ``(nt,)`` time steps ``t ∈ 1..T``, increasing.
         param: cost parameter name (costs only).
-        weight: fixed factor on the parameter (``A`` entries of this term's rows).
+        weight: fixed factor on the parameter.
         times_spec: the time selection as given, for descriptions.
+        scale: the typical magnitude the cost is normalised by (``None``: raw, not normalised).
+        normaliser: ``1 / (|times| · scale²)``, or 1 for a raw term.
+        scale_given: the scale was given explicitly (not computed by the rule).
     """
 
     name: str
@@ -63,6 +73,14 @@ class Term:
     param: str | None = None
     weight: float = 1.0
     times_spec: object = None
+    scale: float | None = None
+    normaliser: float = 1.0
+    scale_given: bool = False
+
+    @property
+    def effective_weight(self) -> float:
+        """The ``A`` entry of this term's rows: ``weight · normaliser``."""
+        return self.weight * self.normaliser
 
     @property
     def rows(self) -> int:
@@ -81,6 +99,8 @@ class Term:
         if self.kind == "cost":
             d["param"] = self.param
             d["weight"] = self.weight
+            if self.scale is not None:
+                d["scale"] = self.scale
         return d
 
 
@@ -114,6 +134,12 @@ class MotionProblem:
         prefix: ``(k, n)`` explicit prefix ``x_{1-k}..x_0`` (e.g. to start with a velocity);
             overrides ``x0``.
         name: label for reports.
+        scaling: ``"none"`` (default: raw costs ``θ·weight·Σ‖φ‖²``) or ``"auto"`` (each cost
+            term normalised by its feature's typical magnitude and its number of time steps,
+            :mod:`ikkt.scaling`); :meth:`add_cost` can choose per term.
+
+    Attributes:
+        task: the :class:`ikkt.task.Task` the problem was built from, if any.
 
     Raises:
         InvalidInputError: T < 1, tau ≤ 0, order outside 0..2, or bad x0/prefix shapes/values.
@@ -128,6 +154,7 @@ class MotionProblem:
         x0: ArrayLike | None = None,
         prefix: ArrayLike | None = None,
         name: str = "problem",
+        scaling: Scaling = "none",
     ) -> None:
         if not isinstance(T, (int, np.integer)) or isinstance(T, bool) or T < 1:
             raise InvalidInputError(f"horizon T must be an integer ≥ 1, got {T!r}")
@@ -142,6 +169,8 @@ class MotionProblem:
         self.tau = tau_f
         self.order = int(order)
         self.name = name
+        self.scaling: Scaling = check_scaling(scaling)
+        self.task: Task | None = None
         self.terms: list[Term] = []
         self._params: list[str] = []
         self._layout: _Layout | None = None
@@ -269,8 +298,10 @@ class MotionProblem:
         param: str | None = None,
         weight: float = 1.0,
         name: str | None = None,
+        scaling: Scaling | None = None,
+        scale: float | None = None,
     ) -> Term:
-        """Add ``θ_param · weight · Σ_t ‖φ_t‖²``.
+        """Add ``θ_param · weight · Σ_t ‖φ_t‖²`` (raw) or its normalised form.
 
         Args:
             feature: the feature.
@@ -278,11 +309,23 @@ class MotionProblem:
             param: parameter name (default: the term's name). Terms sharing a name share θ.
             weight: a fixed factor on the parameter.
             name: term name (default: ``param`` if given, else the feature's name; made unique).
+            scaling: ``"auto"`` or ``"none"`` for this term (default: the problem's).
+            scale: the feature's typical magnitude [its unit], > 0: the term is normalised by it
+                (``θ·weight·Σ_t‖φ_t‖² / (|times|·scale²)``) instead of by the rule's.
         """
+        mode = self.scaling if scaling is None else check_scaling(scaling)
+        s = None if scale is None else float(as_float_array(scale, "scale", ()))
+        if s is not None and s <= 0:
+            raise InvalidInputError(f"cost scale must be > 0, got {scale!r}")
         term = self._add(feature, times, "cost", name, None, weight, default_name=param)
         term.param = param or term.name
         if term.param not in self._params:
             self._params.append(term.param)
+        if s is None and mode == "auto":
+            s = typical_scale(feature, self.T * self.tau, self.x0).scale
+        if s is not None:
+            term.scale, term.scale_given = s, scale is not None
+            term.normaliser = term_scale_normaliser(s, int(term.times.size))
         return term
 
     def add_eq(self, feature: Feature, times: TimeSpec = "all", name: str | None = None) -> Term:
@@ -431,6 +474,7 @@ class MotionProblem:
             "T": self.T,
             "tau": self.tau,
             "order": self.order,
+            "scaling": self.scaling,
             "prefix": self.prefix.tolist(),
             "parameters": list(self.parameters),
             "env": {k: list(v) for k, v in self.env_spec().items()},
@@ -496,6 +540,20 @@ class MotionProblem:
         """The default initialisation: ``x0`` repeated ``T`` times."""
         return np.tile(self.x0, (self.T, 1))
 
+    # ------------------------------------------------------------------ task files
+    def to_task(self, **extra: Any) -> Task:
+        """The problem as a :class:`ikkt.task.Task` (:func:`ikkt.task.problem_to_task`)."""
+        from .task import problem_to_task
+
+        return problem_to_task(self, **extra)
+
+    @classmethod
+    def from_task(cls, task: Task | str | Path) -> MotionProblem:
+        """The problem of a task (a :class:`ikkt.task.Task` or a task file's path)."""
+        from .task import Task, load_task
+
+        return (task if isinstance(task, Task) else load_task(task)).problem()
+
 
 class _Layout:
     """Cached structure of a problem: rows of each term, column offsets, banded patterns."""
@@ -529,7 +587,7 @@ class _Layout:
             m = term.rows
             ri.append(np.arange(off, off + m))
             ci.append(np.full(m, names.index(term.param)))
-            vals.append(np.full(m, term.weight))
+            vals.append(np.full(m, term.effective_weight))
             off += m
         if off:
             self.A = sp.csr_matrix(

@@ -13,6 +13,8 @@ import sys
 from functools import lru_cache
 from pathlib import Path
 
+from numpy.typing import ArrayLike
+
 from .errors import RobotModelError
 from .robot import Robot
 
@@ -66,23 +68,35 @@ def _urdf(rel: str) -> Path:
     return path
 
 
-def panda(finger_width: float = 0.0) -> Robot:
+def _bundled(robot: Robot, name: str, options: dict[str, float]) -> Robot:
+    """Record in ``robot.source`` how to rebuild it (task and model files name it so)."""
+    robot.source["bundled"] = {"name": name, "options": options}
+    return robot
+
+
+def panda(finger_width: float = 0.0, base: ArrayLike | None = None) -> Robot:
     """Franka Emika Panda, 7 arm joints, fingers locked at ``finger_width / 2`` each.
 
     Useful frames: ``panda_hand``, ``panda_hand_tcp`` (tool centre point), ``panda_link0``..8.
+
+    Args:
+        finger_width: opening of the gripper [m].
+        base: ``(4, 4)`` pose of the robot's base in the world (default: the identity).
     """
     w = 0.5 * float(finger_width)
-    return Robot.from_urdf(
+    robot = Robot.from_urdf(
         _urdf("panda_description/urdf/panda.urdf"),
         joints=PANDA_JOINTS,
         locked={"panda_finger_joint1": w, "panda_finger_joint2": w},
         package_dirs=[robots_dir().parent],
         name="panda",
         home=PANDA_HOME,
+        base=base,
     )
+    return _bundled(robot, "panda", {"finger_width": float(finger_width)})
 
 
-def pr2_right_arm(torso_height: float = 0.1) -> Robot:
+def pr2_right_arm(torso_height: float = 0.1, base: ArrayLike | None = None) -> Robot:
     """PR2 right arm (7 joints); torso, head, left arm and grippers locked.
 
     ``r_forearm_roll_joint`` and ``r_wrist_roll_joint`` are continuous (no limits).
@@ -90,12 +104,19 @@ def pr2_right_arm(torso_height: float = 0.1) -> Robot:
 
     Args:
         torso_height: ``torso_lift_joint`` value [m], in [0, 0.31].
+        base: ``(4, 4)`` pose of the robot's base in the world (default: the identity).
     """
-    return Robot.from_urdf(
+    robot = Robot.from_urdf(
         _urdf("pr2_description/urdf/pr2.urdf"),
         joints=PR2_RIGHT_ARM_JOINTS,
         locked={"torso_lift_joint": float(torso_height)},
         package_dirs=[robots_dir().parent],
         name="pr2_right_arm",
         home=PR2_HOME,
+        base=base,
     )
+    return _bundled(robot, "pr2_right_arm", {"torso_height": float(torso_height)})
+
+
+#: the bundled robots by name (what task files call ``robot.bundled``)
+BUNDLED = {"panda": panda, "pr2_right_arm": pr2_right_arm}

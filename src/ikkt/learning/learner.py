@@ -104,6 +104,7 @@ def learn(
         options=opt,
         problem=problem.describe(),
         seconds=time.perf_counter() - t0,
+        source_problem=problem,
     )
 
 

@@ -5,13 +5,16 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..errors import InvalidInputError, UnknownParameterError
 from ..files import to_jsonable, write_atomic
 from ..problem import MotionProblem
+
+if TYPE_CHECKING:
+    from ..task import Task
 
 MODEL_FORMAT = "ikkt-learned-model"
 MODEL_VERSION = 1
@@ -23,9 +26,13 @@ class LearnedModel:
 
     File (``format`` ``"ikkt-learned-model"``, ``version`` 1): ``parameters`` (names, θ order),
     ``theta`` (by name, ``Σθ = 1``), ``identifiable`` (by name), ``problem`` (the problem's
-    ``describe()``: robot, T, τ, terms...) and ``provenance`` (ikkt version, UTC date, method,
-    demonstration names, options). Features are Python objects, so the problem is not rebuilt
-    from the file: build it in code and use ``optimize(problem, model.theta_for(problem), y)``.
+    ``describe()``: robot, T, τ, terms...), ``provenance`` (ikkt version, UTC date, method,
+    demonstration names, options) and, when the problem can be written as a task file,
+    ``task``: the task's tables (docs/tasks.md; paths relative to the model file). With a task,
+    the model file alone re-plans: ``model.build_problem()`` rebuilds the problem and
+    ``optimize(problem, model.theta_for(problem), y)`` solves it. Files without ``task``
+    (older ones, or problems with a ``CustomFeature``) load as before; build their problem in
+    code.
 
     Attributes:
         parameters: parameter names.
@@ -33,6 +40,8 @@ class LearnedModel:
         identifiable: per parameter, whether its value was determined by the data.
         problem: description of the problem learned on.
         provenance: where the model comes from.
+        task: the task's tables (``None`` when the problem cannot be written as a task).
+        task_dir: the folder the task's relative paths resolve against (the model file's).
     """
 
     parameters: tuple[str, ...]
@@ -40,6 +49,29 @@ class LearnedModel:
     identifiable: dict[str, bool]
     problem: dict[str, Any]
     provenance: dict[str, Any]
+    task: dict[str, Any] | None = None
+    task_dir: Path | None = None
+
+    def get_task(self) -> Task:
+        """The :class:`ikkt.task.Task` the model was learned on.
+
+        Raises:
+            InvalidInputError: the file holds no task (an older file, or a problem that a task
+                cannot express); build the problem in code and use :meth:`theta_for`.
+            TaskError: the task no longer loads (e.g. its URDF moved).
+        """
+        from ..task import Task
+
+        if self.task is None:
+            raise InvalidInputError(
+                "this model holds no task (written by an older ikkt, or learned on a problem "
+                "a task file cannot express): build the problem in code and use theta_for()"
+            )
+        return Task(self.task, base_dir=self.task_dir)
+
+    def build_problem(self) -> MotionProblem:
+        """The problem the model was learned on, rebuilt from its task (:meth:`get_task`)."""
+        return self.get_task().problem()
 
     def theta_for(self, problem: MotionProblem, check_terms: bool = False) -> dict[str, float]:
         """θ by name for ``problem``, checking that its parameters are the model's.
@@ -69,9 +101,9 @@ class LearnedModel:
                 )
         return {k: float(self.theta[k]) for k in theirs}
 
-    def to_json(self) -> dict[str, Any]:
-        """The JSON object written by :meth:`save`."""
-        return {
+    def to_json(self, task_dir: Path | None = None) -> dict[str, Any]:
+        """The JSON object written by :meth:`save` (task paths relative to ``task_dir``)."""
+        out = {
             "format": MODEL_FORMAT,
             "version": MODEL_VERSION,
             "parameters": list(self.parameters),
@@ -80,10 +112,24 @@ class LearnedModel:
             "problem": to_jsonable(self.problem),
             "provenance": to_jsonable(self.provenance),
         }
+        if self.task is not None:
+            out["task"] = to_jsonable(self._rebased_task(task_dir))
+        return out
+
+    def _rebased_task(self, task_dir: Path | None) -> dict[str, Any]:
+        from ..task import Task
+
+        assert self.task is not None
+        return Task(self.task, base_dir=self.task_dir).to_dict(relative_to=task_dir)
 
     def save(self, path: str | Path) -> Path:
-        """Write the JSON file atomically (temporary file, then ``os.replace``)."""
-        text = json.dumps(self.to_json(), indent=2, allow_nan=False)
+        """Write the JSON file atomically (temporary file, then ``os.replace``).
+
+        The task's URDF path is written relative to the file's folder, so model, task and
+        robot files can move together.
+        """
+        folder = Path(path).resolve().parent
+        text = json.dumps(self.to_json(folder), indent=2, allow_nan=False)
 
         def write(tmp: str) -> None:
             with open(tmp, "w", encoding="utf-8") as fh:
@@ -130,6 +176,8 @@ class LearnedModel:
             identifiable={k: bool(v) for k, v in dict(data.get("identifiable", {})).items()},
             problem=dict(data.get("problem", {})),
             provenance=dict(data.get("provenance", {})),
+            task=_task_table(p, data.get("task")),
+            task_dir=p.resolve().parent,
         )
 
 
@@ -141,3 +189,11 @@ def package_version() -> str:
         return version("ikkt")
     except Exception:  # noqa: BLE001 - not installed as a distribution
         return "unknown"
+
+
+def _task_table(path: Path, task: object) -> dict[str, Any] | None:
+    if task is None:
+        return None
+    if not isinstance(task, dict):
+        raise InvalidInputError(f"{str(path)!r}: 'task' must be an object (a task's tables)")
+    return task

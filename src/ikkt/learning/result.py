@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import datetime as _dt
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -77,6 +77,7 @@ class LearnResult:
         options: the settings used.
         problem: the problem's description (``problem.describe()``).
         seconds: wall time.
+        source_problem: the problem learned on (kept to write its task into model files).
     """
 
     parameters: tuple[str, ...]
@@ -91,6 +92,7 @@ class LearnResult:
     options: LearnOptions
     problem: dict[str, Any]
     seconds: float
+    source_problem: MotionProblem | None = field(default=None, repr=False, compare=False)
 
     @property
     def identifiable(self) -> dict[str, bool]:
@@ -109,7 +111,11 @@ class LearnResult:
         return {p: (self.theta[p] / total if total > 0 else 0.0) for p in names}
 
     def model(self, name: str | None = None) -> LearnedModel:
-        """A :class:`LearnedModel` to save and to use with :func:`ikkt.optimize`."""
+        """A :class:`LearnedModel` to save and to use with :func:`ikkt.optimize`.
+
+        It holds the problem's task (:meth:`ikkt.MotionProblem.to_task`) when a task file can
+        express the problem, so the model file alone re-plans.
+        """
         return LearnedModel(
             parameters=self.parameters,
             theta=dict(self.theta),
@@ -125,6 +131,7 @@ class LearnResult:
                 "objective_relative": self.objective_relative,
                 "unidentifiable": self.unidentifiable,
             },
+            task=_task_of(self.source_problem),
         )
 
     def summary(self) -> str:
@@ -143,6 +150,18 @@ class LearnResult:
                 + (f", {d.negative_multipliers} negative λ" if d.negative_multipliers else "")
             )
         return "\n".join(lines)
+
+
+def _task_of(problem: MotionProblem | None) -> dict[str, Any] | None:
+    """The problem's task tables (absolute paths), or ``None`` when a task cannot express it."""
+    if problem is None:
+        return None
+    from ..errors import IkktError
+
+    try:
+        return problem.to_task().to_dict()
+    except IkktError:
+        return None
 
 
 def _sqrt_pos(v: float) -> float:

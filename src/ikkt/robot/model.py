@@ -121,6 +121,7 @@ class Robot:
         package_dirs: Sequence[str | Path] | None = None,
         name: str | None = None,
         home: ArrayLike | None = None,
+        base: ArrayLike | None = None,
     ) -> Robot:
         """Load a URDF and keep only ``joints`` moving.
 
@@ -135,10 +136,15 @@ class Robot:
                 need them.
             name: label of the robot (default: the URDF file's stem).
             home: default configuration of the moving joints.
+            base: ``(4, 4)`` homogeneous pose of the URDF's root in the world (default: the
+                identity). It premultiplies the placements of every joint and frame attached to
+                the world, so all world positions, rotations and Jacobians include it; it is
+                part of :attr:`identity` and of :attr:`source` (``"base"``).
 
         Raises:
             RobotModelError: the file cannot be parsed.
             UnknownJointError: a name in ``joints`` or ``locked`` is not a joint of the model.
+            InvalidInputError: ``base`` is not a rigid transform.
         """
         path = Path(urdf)
         if not path.is_file():
@@ -153,12 +159,16 @@ class Robot:
         q_ref = _locked_configuration(full, keep, locked)
         lock_ids = [full.getJointId(jn) for jn in all_names if jn not in keep]
         model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
-        source = {
+        source: dict[str, object] = {
             "urdf": str(path),
             "joints": keep,
             "locked": {k: float(v) for k, v in locked.items()},
             "package_dirs": [str(Path(d)) for d in (package_dirs or [])],
         }
+        if base is not None:
+            placement = _base_placement(base)
+            _place_base(model, placement)
+            source["base"] = np.asarray(placement.homogeneous).tolist()
         return cls(model, name=name or path.stem, home=home, source=source)
 
     @property
@@ -334,6 +344,31 @@ class Robot:
 
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, n={self.n}, joints={list(self.joint_names)})"
+
+
+def _base_placement(base: ArrayLike) -> pin.SE3:
+    """``base`` (a ``(4, 4)`` homogeneous matrix) as an SE3, checked to be a rigid transform."""
+    H = as_float_array(base, "base pose", (4, 4))
+    R = H[:3, :3]
+    err = float(np.abs(R.T @ R - np.eye(3)).max())
+    if err > 1e-6 or np.linalg.det(R) <= 0 or np.abs(H[3] - [0, 0, 0, 1]).max() > 1e-12:
+        raise InvalidInputError(
+            "base pose must be a (4, 4) rigid transform [[R, p], [0, 0, 0, 1]] with R a "
+            f"rotation (RᵀR deviates from I by {err:.2g})"
+        )
+    return pin.SE3(R, H[:3, 3].copy())
+
+
+def _place_base(model: pin.Model, placement: pin.SE3) -> None:
+    """Premultiply the placements of the joints and frames attached to the world (in place)."""
+    for j in range(1, model.njoints):
+        if model.parents[j] == 0:
+            model.jointPlacements[j] = placement * model.jointPlacements[j]
+    for f in range(1, len(model.frames)):  # frame 0 is the world ("universe") itself
+        frame = model.frames[f]
+        if frame.parentJoint == 0:
+            frame.placement = placement * frame.placement
+            model.frames[f] = frame
 
 
 def _moving_joints(

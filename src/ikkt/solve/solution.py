@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..evaluation import Evaluation
+from ..scaling import solution_notes
 from .gauss_newton import SolverState
 
 Array = NDArray[np.float64]
@@ -37,6 +38,8 @@ class Solution:
         converged: feasibility and stationarity tolerances both met.
         reason: why the solver stopped, naming violated terms when infeasible.
         seconds: wall time.
+        notes: warnings about the result (:func:`ikkt.scaling.solution_notes`): soft targets
+            missed by far, a cost dominated by one term.
     """
 
     x: Array
@@ -58,6 +61,7 @@ class Solution:
     reason: str
     seconds: float
     history: list[dict[str, float]] = field(default_factory=list, repr=False)
+    notes: list[str] = field(default_factory=list)
 
     def summary(self) -> str:
         """A few human-readable lines."""
@@ -72,6 +76,7 @@ class Solution:
         n_act = sum(int(a.sum()) for a in self.active.values())
         if self.active:
             lines.append(f"  active inequality rows: {n_act}")
+        lines += [f"  note: {note}" for note in self.notes]
         return "\n".join(lines)
 
 
@@ -102,6 +107,7 @@ def make_solution(
                 f"{opt.termination.tol_stationarity:.1e}"
             )
     mult = state.multipliers
+    theta = dict(zip(problem.parameters, map(float, state.theta), strict=True))
     active = {
         te.term.name: (state.lam[te.term.name] > 0) | (te.value >= -opt.active_tol)
         for te in ev.of_kind("ineq")
@@ -109,7 +115,7 @@ def make_solution(
     return Solution(
         x=ev.x.copy(),
         prefix=ev.prefix.copy(),
-        theta=dict(zip(problem.parameters, map(float, state.theta), strict=True)),
+        theta=theta,
         multipliers={t.name: mult[t.name] for t in problem.terms if t.kind != "cost"},
         active=active,
         constraint_values={
@@ -128,4 +134,5 @@ def make_solution(
         reason=reason,
         seconds=seconds,
         history=state.history,
+        notes=solution_notes(ev, theta),
     )

@@ -1,0 +1,149 @@
+"""Scene files: the environment values (and optionally the start) of one or more scenes.
+
+A scene file is TOML (or JSON). Its top-level keys are environment values (``target = [0.5,
+0.1, 0.2]``), or it holds several scenes as ``[scenes.<name>]`` tables. A scene may have a
+``start`` table (``x0 = [...]`` or ``prefix = [[...], ...]``). Values a scene leaves out take
+the task's declared defaults.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import TaskError
+from ._schema import Table, number_array
+from ._source import Source, read_file, suggest
+from ._toml import dumps
+
+if TYPE_CHECKING:
+    from ._task import Task
+
+Array = NDArray[np.float64]
+
+
+@dataclass
+class Scene:
+    """One scene: environment values by name and an optional start.
+
+    Attributes:
+        name: the scene's name (``[scenes.<name>]``, or the file's stem).
+        values: environment values as written.
+        start: ``{"x0": [...]}`` or ``{"prefix": [[...]]}``, or ``None`` (the task's start).
+        source: where it was read, for error locations.
+    """
+
+    name: str
+    values: dict[str, Any]
+    start: dict[str, Any] | None = None
+    source: Source | None = None
+
+    def values_for(self, task: Task) -> dict[str, Array]:
+        """The environment ``y`` for ``task``: this scene's values, else the defaults.
+
+        Raises:
+            TaskError: a value the task does not declare, a wrong shape, or a value with
+                neither a scene value nor a default.
+        """
+        src = self.source or Source()
+        t = Table(self.values, src)
+        for k in self.values:
+            if k not in task.env:
+                raise t.error(
+                    k,
+                    f"scene {self.name!r}: task {task.name!r} has no environment value {k!r}"
+                    f"{suggest(k, task.env)} (values: {', '.join(task.env) or 'none'})",
+                )
+        out: dict[str, Array] = {}
+        for name, decl in task.env.items():
+            if name in self.values:
+                out[name] = number_array(t, name, decl.shape).astype(float)
+            elif decl.default is not None:
+                out[name] = decl.default.copy()
+            else:
+                unit = f", {decl.unit}" if decl.unit else ""
+                raise src.error(
+                    (),
+                    f"scene {self.name!r} gives no value for {name!r} (shape "
+                    f"{list(decl.shape)}{unit}) and [env.{name}] has no default; add "
+                    f"{name} = [...] to the scene, or default = [...] to [env.{name}]",
+                )
+        return out
+
+    def start_for(self, task: Task) -> tuple[Array | None, Array | None]:
+        """``(x0, prefix)`` of this scene (``None``s: the task's start)."""
+        if self.start is None:
+            return None, None
+        src = (self.source or Source()).at(("start",))
+        t = Table(self.start, src)
+        t.only(("x0", "prefix"), "a scene's [start]")
+        n, k = task.robot.n, task.horizon.order
+        if "prefix" in self.start:
+            return None, number_array(t, "prefix", (k, n)).astype(float)
+        if "x0" in self.start:
+            return number_array(t, "x0", (n,)).astype(float), None
+        return None, None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The scene's table."""
+        d = {k: np.asarray(v).tolist() for k, v in self.values.items()}
+        if self.start:
+            d["start"] = {k: np.asarray(v).tolist() for k, v in self.start.items()}
+        return d
+
+
+def _scene(name: str, raw: Mapping[str, Any], source: Source) -> Scene:
+    values = {k: v for k, v in raw.items() if k != "start"}
+    start = raw.get("start")
+    if start is not None and not isinstance(start, Mapping):
+        raise source.error(("start",), "must be a table: [start] x0 = [...]")
+    return Scene(name, values, None if start is None else dict(start), source)
+
+
+def load_scenes(path: str | Path) -> list[Scene]:
+    """The scenes of a scene file (one scene, or ``[scenes.<name>]`` tables).
+
+    Raises:
+        TaskError: a missing or invalid file, or ``scenes`` that is not a table of tables.
+    """
+    data, source = read_file(path, "scene file")
+    if "scenes" not in data:
+        return [_scene(Path(path).stem, data, source)]
+    scenes = data["scenes"]
+    extra = [k for k in data if k != "scenes"]
+    if extra:
+        raise source.error(
+            (extra[0],), "a file with [scenes.<name>] tables holds nothing else; move it into them"
+        )
+    if not isinstance(scenes, Mapping) or not scenes:
+        raise source.error(("scenes",), "must hold [scenes.<name>] tables")
+    out = []
+    for name, raw in scenes.items():
+        if not isinstance(raw, Mapping):
+            raise source.error(("scenes", name), "must be a table: [scenes.<name>]")
+        out.append(_scene(name, raw, source.at(("scenes", name))))
+    return out
+
+
+def scene_for(scenes: list[Scene], name: str, what: str) -> Scene:
+    """The scene called ``name``, or the only scene; a named error otherwise."""
+    if len(scenes) == 1:
+        return scenes[0]
+    for s in scenes:
+        if s.name == name:
+            return s
+    names = [s.name for s in scenes]
+    raise TaskError(
+        f"{what}: no scene named {name!r}{suggest(name, names)} (scenes: {', '.join(names)}); "
+        "name the scene like the recording's file stem"
+    )
+
+
+def dump_scenes(scenes: list[Scene]) -> str:
+    """Scenes as TOML text (``[scenes.<name>]`` tables)."""
+    return dumps({"scenes": {s.name: s.to_dict() for s in scenes}})

@@ -1,0 +1,189 @@
+"""Task and scene files as text: parsing (TOML or JSON), key paths and their line numbers.
+
+Errors about a file name the file, the key path (``terms[3].args.frame``, 0-based indices) and,
+where the text shows it, the line: ``wipe.toml:31: terms[3].args.frame: ...``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import re
+import sys
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+from ..errors import TaskError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+Key = tuple[str | int, ...]
+
+_BARE = re.compile(r"^[A-Za-z0-9_-]+$")
+_KEY_PART = r"""(?:[A-Za-z0-9_-]+|"[^"]*"|'[^']*')"""
+_DOTTED = rf"{_KEY_PART}(?:\s*\.\s*{_KEY_PART})*"
+_AOT = re.compile(rf"^\s*\[\[\s*({_DOTTED})\s*\]\]\s*(?:#.*)?$")
+_TABLE = re.compile(rf"^\s*\[\s*({_DOTTED})\s*\]\s*(?:#.*)?$")
+_KEYVAL = re.compile(rf"^\s*({_DOTTED})\s*=\s*(.*)$")
+_INLINE_KEY = re.compile(r"(?:^|[{,])\s*([A-Za-z0-9_-]+)\s*=")
+_STRING = re.compile(r"""("(?:[^"\\]|\\.)*"|'[^']*')""")
+_TOML_LINE = re.compile(r"at line (\d+)")
+
+
+def format_key(key: Key) -> str:
+    """``("terms", 3, "args", "frame")`` → ``"terms[3].args.frame"``."""
+    out = ""
+    for part in key:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            text = part if _BARE.match(part) else json.dumps(part)
+            out += f".{text}" if out else text
+    return out
+
+
+def suggest(word: str, choices: Iterable[str]) -> str:
+    """``"; did you mean X?"`` for a close match among ``choices``, else ``""``."""
+    close = difflib.get_close_matches(str(word), [str(c) for c in choices], n=3, cutoff=0.6)
+    return f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+
+
+class Source:
+    """Where a file's content came from, to locate keys in error messages.
+
+    Args:
+        path: the file (``None`` for content built in code).
+        text: its text (line numbers come from it; ``None``: no line numbers).
+        prefix: key path of this content inside the file (a scene inside ``scenes``).
+    """
+
+    def __init__(self, path: Path | None = None, text: str | None = None, prefix: Key = ()):
+        self.path = path
+        self.prefix = prefix
+        self._lines = key_lines(text) if text else {}
+
+    def at(self, prefix: Key) -> Source:
+        """The same file, for content found at ``prefix``."""
+        src = Source(self.path, None, self.prefix + prefix)
+        src._lines = self._lines
+        return src
+
+    def line(self, key: Key) -> int | None:
+        """The line of ``key`` (or of its closest enclosing key), if known."""
+        full = self.prefix + key
+        for i in range(len(full), 0, -1):
+            if full[:i] in self._lines:
+                return self._lines[full[:i]]
+        return None
+
+    def error(self, key: Key, message: str) -> TaskError:
+        """A :class:`TaskError` ``file:line: key: message``."""
+        full = self.prefix + key
+        line = self.line(key)
+        where = [] if self.path is None else [str(self.path) + (f":{line}" if line else "")]
+        if full:
+            where.append(format_key(full))
+        text = ": ".join([*where, message])
+        return TaskError(
+            text,
+            path=None if self.path is None else str(self.path),
+            key=format_key(full) if full else None,
+            line=line,
+        )
+
+
+def read_file(path: str | Path, what: str) -> tuple[dict[str, Any], Source]:
+    """Parse a TOML (or ``.json``) file into a dict and its :class:`Source`.
+
+    Raises:
+        TaskError: missing or unreadable file, invalid syntax (with the line), not a table.
+    """
+    p = Path(path)
+    if not p.is_file():
+        hint = " (it is a folder)" if p.is_dir() else ""
+        raise TaskError(f"{what} {str(p)!r} does not exist{hint}", path=str(p))
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise TaskError(f"cannot read {what} {str(p)!r}: {exc}", path=str(p)) from exc
+    if p.suffix.lower() == ".json":
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise TaskError(
+                f"{p}:{exc.lineno}: invalid JSON: {exc.msg}", path=str(p), line=exc.lineno
+            ) from None
+        if not isinstance(data, dict):
+            raise TaskError(f"{p}: a {what} must be a JSON object", path=str(p))
+        return data, Source(p)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        m = _TOML_LINE.search(str(exc))
+        line = int(m.group(1)) if m else None
+        where = f"{p}:{line}" if line else str(p)
+        raise TaskError(
+            f"{where}: invalid TOML: {exc}; a TOML file holds `key = value` lines (strings in "
+            'quotes: frame = "tool0") under [table] headers',
+            path=str(p),
+            line=line,
+        ) from None
+    return data, Source(p, text)
+
+
+def _split_dotted(text: str) -> list[str]:
+    parts = re.findall(_KEY_PART, text)
+    return [p[1:-1] if p[:1] in "\"'" else p for p in parts]
+
+
+def _depth(text: str) -> int:
+    """Net count of opening brackets in ``text`` outside strings and comments."""
+    bare = _STRING.sub('""', text).split("#", 1)[0]
+    return bare.count("[") + bare.count("{") - bare.count("]") - bare.count("}")
+
+
+def key_lines(text: str) -> dict[Key, int]:
+    """The line (1-based) of every table header and ``key = value`` of a TOML text.
+
+    Arrays of tables get their 0-based indices (``[[terms]]`` → ``("terms", 0)``, ...); keys
+    of one-line inline tables share their line. Values spanning lines are skipped over.
+    """
+    lines: dict[Key, int] = {}
+    counts: dict[Key, int] = {}
+    current: Key = ()
+    depth = 0
+    for no, raw in enumerate(text.splitlines(), 1):
+        if depth > 0:
+            depth += _depth(raw)
+            continue
+        if m := _AOT.match(raw):
+            path = _resolve(_split_dotted(m.group(1)), counts)
+            counts[path] = counts.get(path, 0) + 1
+            current = (*path, counts[path] - 1)
+            lines[current] = no
+        elif m := _TABLE.match(raw):
+            current = _resolve(_split_dotted(m.group(1)), counts)
+            lines.setdefault(current, no)
+        elif m := _KEYVAL.match(raw):
+            key = (*current, *_split_dotted(m.group(1)))
+            lines[key] = no
+            value = _STRING.sub('""', m.group(2)).split("#", 1)[0]
+            if value.lstrip().startswith("{"):
+                for k in _INLINE_KEY.findall(value):
+                    lines.setdefault((*key, k), no)
+            depth = _depth(m.group(2))
+    return lines
+
+
+def _resolve(parts: list[str], counts: dict[Key, int]) -> Key:
+    """A header's dotted path with the current index of each array of tables in it."""
+    out: Key = ()
+    for part in parts:
+        out = (*out, part)
+        if out in counts:
+            out = (*out, counts[out] - 1)
+    return out
