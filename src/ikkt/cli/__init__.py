@@ -4,6 +4,7 @@
 ``ikkt reproduce box-slide|drawer``    the paper's experiments.
 ``ikkt bench forward|learn|peers``     benchmarks with JSON output.
 ``ikkt robots``                        the bundled robot models, their joints and frames.
+``ikkt init|check|simulate|import|learn|plan|inspect``  the task-file workflow (cli/workflow.py)
 
 Library errors are printed as one line (``error: ...``) with exit status 2, never a traceback.
 """
@@ -16,6 +17,7 @@ import logging
 import sys
 from collections.abc import Callable, Sequence
 
+from ikkt.cli import workflow
 from ikkt.errors import IkktError
 
 
@@ -93,9 +95,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="PATH", help="write the result as JSON")
     p.set_defaults(func=_reach)
 
-    p = sub.add_parser("robots", help="list bundled robot models")
+    p = sub.add_parser("robots", help="list bundled robot models (or any URDF: --urdf)")
     p.add_argument("--frames", action="store_true", help="also list every frame name")
     p.set_defaults(func=_robots)
+    workflow.extend_robots(p, _robots)
+    workflow.add_commands(sub)
 
     rep = sub.add_parser("reproduce", help="reproduce the paper's experiments")
     rsub = rep.add_subparsers(dest="experiment", required=True)

@@ -11,6 +11,7 @@ errors are wrapped with the key path of the term's ``args``.
 from __future__ import annotations
 
 import inspect
+import re
 from collections.abc import Mapping, Sequence
 from functools import cache
 from typing import Any
@@ -25,6 +26,13 @@ from ._schema import Table, is_number, type_name
 from ._source import Key, suggest
 
 FRAME_ARGS = ("frame", "frame_a", "frame_b", "other")
+KIND_NAMES = {
+    "array": "an array",
+    "bool": "true or false",
+    "int": "an integer",
+    "number": "a number",
+    "str": "a string",
+}
 CUSTOM_REFUSAL = (
     "CustomFeature runs your Python function, which a task file cannot hold; build this "
     "problem in Python (ikkt.MotionProblem), or express the feature with the library's features"
@@ -81,7 +89,8 @@ def build_feature(robot: Robot, cls: type[Feature], args: Table) -> Feature:
     try:
         return cls(robot, **values)
     except IkktError as exc:
-        raise args.error(None, f"{cls.__name__}: {exc}") from None
+        named = [k for k in args.data if re.search(rf"\b{re.escape(k)}\b", str(exc))]
+        raise args.error(named[0] if len(named) == 1 else None, str(exc)) from None
 
 
 def _allowed(annotation: object) -> set[str]:
@@ -122,8 +131,9 @@ def _check_arg(robot: Robot, args: Table, k: str, param: inspect.Parameter) -> A
     v = args.data[k]
     kinds = _allowed(param.annotation)
     if not _kind_ok(v, kinds):
-        want = " or ".join(sorted(kinds - {"any"}))
-        raise args.error(k, f"must be {want} ({param.annotation}), got {type_name(v)} {v!r}")
+        want = " or ".join(KIND_NAMES[w] for w in sorted(kinds - {"any"}))
+        what = " (a frame name)" if k in FRAME_ARGS else ""
+        raise args.error(k, f"must be {want}{what}, got {type_name(v)} {v!r}")
     if k in FRAME_ARGS and isinstance(v, str):
         _frame(robot, args, (k,), v)
     elif k == "joints":

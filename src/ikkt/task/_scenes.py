@@ -1,9 +1,9 @@
 """Scene files: the environment values (and optionally the start) of one or more scenes.
 
 A scene file is TOML (or JSON). Its top-level keys are environment values (``target = [0.5,
-0.1, 0.2]``), or it holds several scenes as ``[scenes.<name>]`` tables. A scene may have a
-``start`` table (``x0 = [...]`` or ``prefix = [[...], ...]``). Values a scene leaves out take
-the task's declared defaults.
+0.1, 0.2]``), or it holds several scenes as ``[scenes.<name>]`` tables. A scene may give its
+start: ``x0 = [...]`` or ``prefix = [[...], ...]`` (so no environment value is called ``x0`` or
+``prefix``). Values a scene leaves out take the task's declared defaults.
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ class Scene:
         name: the scene's name (``[scenes.<name>]``, or the file's stem).
         values: environment values as written.
         start: ``{"x0": [...]}`` or ``{"prefix": [[...]]}``, or ``None`` (the task's start).
+            In the file these are the scene's keys ``x0`` and ``prefix``.
         source: where it was read, for error locations.
     """
 
@@ -79,9 +80,9 @@ class Scene:
         """``(x0, prefix)`` of this scene (``None``s: the task's start)."""
         if self.start is None:
             return None, None
-        src = (self.source or Source()).at(("start",))
-        t = Table(self.start, src)
-        t.only(("x0", "prefix"), "a scene's [start]")
+        t = Table(self.start, self.source or Source())
+        if "x0" in self.start and "prefix" in self.start:
+            raise t.error("prefix", f"scene {self.name!r}: give x0 or prefix, not both")
         n, k = task.robot.n, task.horizon.order
         if "prefix" in self.start:
             return None, number_array(t, "prefix", (k, n)).astype(float)
@@ -92,17 +93,18 @@ class Scene:
     def to_dict(self) -> dict[str, Any]:
         """The scene's table."""
         d = {k: np.asarray(v).tolist() for k, v in self.values.items()}
-        if self.start:
-            d["start"] = {k: np.asarray(v).tolist() for k, v in self.start.items()}
+        d.update({k: np.asarray(v).tolist() for k, v in (self.start or {}).items()})
         return d
 
 
+#: scene keys that give the start, not environment values
+START_KEYS = ("x0", "prefix")
+
+
 def _scene(name: str, raw: Mapping[str, Any], source: Source) -> Scene:
-    values = {k: v for k, v in raw.items() if k != "start"}
-    start = raw.get("start")
-    if start is not None and not isinstance(start, Mapping):
-        raise source.error(("start",), "must be a table: [start] x0 = [...]")
-    return Scene(name, values, None if start is None else dict(start), source)
+    values = {k: v for k, v in raw.items() if k not in START_KEYS}
+    start = {k: v for k, v in raw.items() if k in START_KEYS}
+    return Scene(name, values, start or None, source)
 
 
 def load_scenes(path: str | Path) -> list[Scene]:

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import TaskError
 from ._source import Key, Source, suggest
 
 MISSING: Any = object()
@@ -56,9 +57,12 @@ class Table:
         self.source = source
         self.key = key
 
-    def error(self, name: str | int | None, message: str) -> Exception:
-        """An error at ``key.name`` (or at the table itself)."""
-        return self.source.error(self.key if name is None else (*self.key, name), message)
+    def error(self, name: str | int | Key | None, message: str) -> TaskError:
+        """An error at ``key.name`` (a name, a key path below the table, or the table)."""
+        if name is None:
+            return self.source.error(self.key, message)
+        below = name if isinstance(name, tuple) else (name,)
+        return self.source.error((*self.key, *below), message)
 
     def only(self, allowed: Iterable[str], what: str) -> None:
         """Refuse keys outside ``allowed`` (with a "did you mean")."""
@@ -206,7 +210,8 @@ def read_times(table: Table, name: str, horizon: Horizon) -> str | int | list[in
     if isinstance(raw, str):
         if raw in ("all", "final"):
             return raw
-        raise table.error(name, f"unknown time selection {raw!r}{suggest(raw, ['all', 'final'])}")
+        hint = suggest(raw, ["all", "final"])
+        raise table.error(name, f"unknown time selection {raw!r}{hint}; times are {TIME_FORMS}")
     if isinstance(raw, int) and not isinstance(raw, bool):
         return _step(table, name, raw, T)
     if isinstance(raw, list):
@@ -298,6 +303,8 @@ def read_env(table: Table) -> dict[str, EnvValue]:
     """``[env]``: ``[env.<name>]`` tables (``shape``, ``default``, ``unit``, ``doc``) or values."""
     out: dict[str, EnvValue] = {}
     for name, raw in table.data.items():
+        if name in ("x0", "prefix"):
+            raise table.error(name, "x0 and prefix name a scene's start; call the value otherwise")
         if not isinstance(raw, Mapping):  # shorthand: name = default
             arr = number_array(table, name)
             out[name] = EnvValue(name, arr.shape or (1,), arr.reshape(arr.shape or (1,)))

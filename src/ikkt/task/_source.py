@@ -47,9 +47,9 @@ def format_key(key: Key) -> str:
 
 
 def suggest(word: str, choices: Iterable[str]) -> str:
-    """``"; did you mean X?"`` for a close match among ``choices``, else ``""``."""
+    """``" (did you mean X?)"`` for a close match among ``choices``, else ``""``."""
     close = difflib.get_close_matches(str(word), [str(c) for c in choices], n=3, cutoff=0.6)
-    return f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+    return f" (did you mean {' or '.join(repr(c) for c in close)}?)" if close else ""
 
 
 class Source:
@@ -82,6 +82,9 @@ class Source:
 
     def error(self, key: Key, message: str) -> TaskError:
         """A :class:`TaskError` ``file:line: key: message``."""
+        return self._error(key, message)
+
+    def _error(self, key: Key, message: str) -> TaskError:
         full = self.prefix + key
         line = self.line(key)
         where = [] if self.path is None else [str(self.path) + (f":{line}" if line else "")]
@@ -161,7 +164,8 @@ def key_lines(text: str) -> dict[Key, int]:
             depth += _depth(raw)
             continue
         if m := _AOT.match(raw):
-            path = _resolve(_split_dotted(m.group(1)), counts)
+            parts = _split_dotted(m.group(1))
+            path = (*_resolve(parts[:-1], counts), parts[-1])
             counts[path] = counts.get(path, 0) + 1
             current = (*path, counts[path] - 1)
             lines[current] = no

@@ -200,8 +200,8 @@ class Task:
                     raise self.source.error(
                         key,
                         f"reads environment value {name!r}, which [env] does not declare"
-                        f"{suggest(name, self.env)}; add [env.{name}] with shape = "
-                        f"{list(shape)} (and a default)",
+                        f"{suggest(name, self.env)}; declare it: [env.{name}] with shape = "
+                        f"{list(shape)} (and a default = ...)",
                     )
                 if self.env[name].shape != shape:
                     raise self.source.error(

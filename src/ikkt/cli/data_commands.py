@@ -1,0 +1,351 @@
+"""``ikkt simulate``, ``ikkt import`` and ``ikkt inspect``: recordings and demonstration files."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from ikkt import Demonstration, LearnedModel, optimize
+from ikkt.demos.recordings import read_recording, to_demonstration
+from ikkt.errors import InvalidInputError
+from ikkt.files import write_json_atomic, write_text_atomic
+from ikkt.task import Scene, Task, describe_task, load_scenes, load_task, scene_for
+
+from .workflow import (
+    Outcome,
+    add_json,
+    command,
+    fmt_vec,
+    parse_pairs,
+    parse_theta,
+    split_list,
+    theta_for,
+)
+
+SIMULATION_FILE = "simulation.json"
+
+
+# ----------------------------------------------------------------------------- simulate
+def sample_motion(points: np.ndarray, T: int, tau: float, rate: float) -> tuple[Any, Any]:
+    """Samples at ``rate`` [Hz] from time 0 (``x₀``) to ``T·τ`` of a cubic spline through
+    ``points`` = ``[prefix; x_1..x_T]`` (``(k + T, n)``, ``k ≥ 1``; row ``i`` at ``(i − k + 1)·τ``).
+    """
+    k = points.shape[0] - T
+    steps = T * tau * rate
+    if abs(steps - round(steps)) > 1e-6:
+        raise InvalidInputError(
+            f"--rate {rate:g} Hz does not give a whole number of samples in the task's "
+            f"{T * tau:g} s ({steps:.6g}); pick a rate r with {T * tau:g}·r an integer"
+        )
+    t = np.arange(int(round(steps)) + 1) / rate
+    spline = CubicSpline((np.arange(points.shape[0]) - k + 1) * tau, points, axis=0)
+    return t, spline(t)
+
+
+def _csv_text(header: list[str], cols: np.ndarray, time_digits: int) -> str:
+    rows = [",".join(header)]
+    for row in cols:
+        rows.append(",".join([f"{row[0]:.{time_digits}f}", *(f"{v:.12g}" for v in row[1:])]))
+    return "\n".join(rows) + "\n"
+
+
+def _simulate_one(task: Task, scene: Scene, theta: dict[str, float], args: Any, rng: Any) -> dict:
+    pb = task.problem()
+    x0, prefix = scene.start_for(task)
+    if x0 is not None or prefix is not None:
+        pb.set_prefix(x0=x0, prefix=prefix)
+    y = task.environment(scene)
+    sol = optimize(pb, theta, y)
+    if not sol.converged:
+        raise InvalidInputError(f"scene {scene.name!r}: the solve did not converge ({sol.reason})")
+    rate = args.rate or 1.0 / pb.tau
+    points = pb.extended(sol.x, sol.prefix) if pb.order else np.vstack([pb.x0, sol.x])
+    t, q = sample_motion(points, pb.T, pb.tau, rate)
+    stamps = t + args.jitter * 1e-3 * rng.uniform(-1.0, 1.0, t.size)
+    stamps[0] = 0.0
+    q = q + args.noise * rng.standard_normal(q.shape)
+    extras = split_list(args.extra_columns) or []
+    ramp = np.clip(t / t[-1], 0.0, 1.0)
+    cols = np.column_stack([stamps * (1e3 if args.time_unit == "ms" else 1.0), q] + [ramp] * len(extras))
+    time_name = "time_ms" if args.time_unit == "ms" else "time"
+    header = [time_name, *pb.robot.joint_names, *extras]
+    dest = Path(args.output) / f"{scene.name}.csv"
+    write_text_atomic(dest, _csv_text(header, cols, 3 if args.time_unit == "ms" else 6))
+    return {
+        "file": str(dest),
+        "scene": scene.name,
+        "samples": int(t.size),
+        "rate_hz": rate,
+        "converged": sol.converged,
+        "max_violation": sol.max_violation,
+        "cost": sol.cost,
+    }
+
+
+def _simulate(args: argparse.Namespace) -> Outcome:
+    task = load_task(args.task)
+    scenes = load_scenes(args.env)
+    pb = task.problem()
+    theta = theta_for(pb, parse_theta(args.theta))
+    for name, v in (("--noise", args.noise), ("--jitter", args.jitter)):
+        if not (math.isfinite(v) and v >= 0):
+            raise InvalidInputError(f"{name} must be ≥ 0, got {v}")
+    rate = args.rate or 1.0 / pb.tau
+    if not rate > 0:
+        raise InvalidInputError(f"--rate must be > 0 Hz, got {rate}")
+    if args.jitter * 1e-3 >= 0.5 / rate:
+        raise InvalidInputError(
+            f"--jitter {args.jitter:g} ms is not below half the sampling step "
+            f"({500 / rate:g} ms): the samples would change order"
+        )
+    rng = np.random.default_rng(args.seed)
+    rows = [_simulate_one(task, s, theta, args, rng) for s in scenes]
+    total = sum(theta.values())
+    facts = {
+        "task": str(Path(args.task).resolve()),
+        "theta": theta,
+        "theta_normalised": {k: v / total for k, v in theta.items()},
+        "noise_rad": args.noise,
+        "jitter_ms": args.jitter,
+        "rate_hz": rate,
+        "time_unit": args.time_unit,
+        "extra_columns": split_list(args.extra_columns) or [],
+        "seed": args.seed,
+        "recordings": rows,
+    }
+    write_json_atomic(Path(args.output) / SIMULATION_FILE, facts)
+    lines = [
+        f"{r['file']}: {r['samples']} samples at {r['rate_hz']:g} Hz (scene {r['scene']}, "
+        f"max violation {r['max_violation']:.1e})"
+        for r in rows
+    ]
+    lines.append(f"θ used: {theta}; facts in {Path(args.output) / SIMULATION_FILE}")
+    return 0, facts, "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------- import
+def _reader_options(args: argparse.Namespace, task: Task, path: Path) -> dict[str, Any]:
+    opts: dict[str, Any] = {}
+    joints = split_list(args.joints)
+    if joints:
+        opts["joints"] = joints
+    elif not args.joint_map:
+        opts["robot"] = task.robot  # robot joints by name; extra columns are reported
+    is_csv = path.is_file() and path.suffix.lower() in (".csv", ".tsv", ".txt", ".dat")
+    if args.degrees:
+        opts["degrees"] = True
+    for name in ("time_column", "time_unit", "delimiter") if is_csv else ("topic",):
+        if getattr(args, name, None):
+            opts[name] = getattr(args, name)
+    if not is_csv and args.topic is None and any(
+        getattr(args, k) for k in ("time_column", "time_unit", "delimiter")
+    ):
+        raise InvalidInputError(f"{path}: --time-column/--time-unit/--delimiter are for CSV files")
+    return opts
+
+
+def _import_one(args: argparse.Namespace, task: Task, scenes: list[Scene] | None, src: str) -> dict:
+    path = Path(src)
+    rec = read_recording(path, **_reader_options(args, task, path))
+    scene = scene_for(scenes, path.stem, str(path)) if scenes else None
+    y = task.environment(scene)
+    pb = task.problem()
+    includes = {"auto": "auto", "yes": True, "no": False}[args.includes_start]
+    demo = to_demonstration(
+        rec, pb, y, name=path.stem, method=args.method, includes_start=includes,
+        trim_rest=not args.no_trim, rest_tol=args.rest_tol, duration=args.duration,
+        timing=args.timing, prefix=args.prefix,
+        joint_map=parse_pairs(args.joint_map, "--joint-map") or None,
+        start_tol=1e-6 if args.start_tol is None else args.start_tol,
+    )  # fmt: skip
+    meta = demo.metadata["recording"]
+    if args.start_tol is not None and meta.get("start") == "first sample is problem.x0":
+        meta["start"] = f"task's x0 (first sample within {args.start_tol:g} of it)"
+        demo = demo.copy(prefix=pb.prefix)  # the difference is sensor noise: start exactly at x0
+    out = Path(args.output)
+    dest = out if (len(args.recordings) == 1 and out.suffix == ".npz") else out / f"{path.stem}.npz"
+    demo.save(dest)
+    report = demo.validate(pb)
+    return {
+        "recording": str(path),
+        "demonstration": str(dest),
+        "scene": None if scene is None else scene.name,
+        "max_violation": report.max_violation,
+        **{k: meta.get(k) for k in ("samples", "rate_hz", "timing", "jitter_s", "start")},
+        **{k: meta.get(k) for k in ("method", "time_scale", "x0_offset")},
+        "ignored": [*meta.get("ignored_columns", []), *meta.get("ignored_joints", [])],
+        "warnings": meta.get("warnings", []),
+    }
+
+
+def _import_text(r: dict[str, Any]) -> str:
+    jitter = r.get("jitter_s")
+    jit = f", jitter {1e3 * jitter:.2g} ms" if jitter is not None else ""
+    text = (
+        f"{r['recording']} → {r['demonstration']}: {r['samples']} samples at "
+        f"{r['rate_hz']:.4g} Hz ({r['timing']} timing{jit}), start: {r['start']}, "
+        f"{r['method']} interpolation, time scale {r['time_scale']:.4g}"
+    )
+    if r["ignored"]:
+        text += f"; ignored: {', '.join(r['ignored'])}"
+    text += f"; max constraint violation {r['max_violation']:.2e}"
+    return "\n".join([text, *(f"  warning: {w}" for w in r["warnings"])])
+
+
+def _import(args: argparse.Namespace) -> Outcome:
+    task = load_task(args.task)
+    scenes = load_scenes(args.env) if args.env else None
+    rows = [_import_one(args, task, scenes, r) for r in args.recordings]
+    return 0, {"demonstrations": rows}, "\n".join(_import_text(r) for r in rows)
+
+
+# ----------------------------------------------------------------------------- inspect
+def _inspect_npz(path: Path) -> tuple[dict[str, Any], str]:
+    d = Demonstration.load(path)
+    meta = d.metadata
+    kind = "plan" if "plan" in meta else "demonstration"
+    facts: dict[str, Any] = {
+        "kind": kind,
+        "name": d.name,
+        "T": d.T,
+        "n": d.n,
+        "tau": d.tau,
+        "joints": None if d.joint_names is None else list(d.joint_names),
+        "env": {k: v.tolist() for k, v in d.y.items()},
+        "x0": None if d.prefix is None or not len(d.prefix) else d.prefix[-1].tolist(),
+        "x_final": d.x[-1].tolist(),
+        "metadata": meta,
+    }
+    dur = "" if d.tau is None else f" = {d.T * d.tau:g} s"
+    lines = [f"{path}: {kind} {d.name!r}, T = {d.T} steps of {d.tau} s{dur}, {d.n} joints"]
+    lines.append(f"  joints: {', '.join(d.joint_names or [])}")
+    lines += [f"  env {k} = {fmt_vec(v)}" for k, v in d.y.items()]
+    if kind == "plan":
+        p = meta["plan"]
+        state = "converged" if p.get("converged") else "NOT converged"
+        lines.append(f"  {state}: max violation {p.get('max_violation'):.2e}, θ {p.get('theta')}")
+    if "recording" in meta:
+        r = meta["recording"]
+        lines.append(f"  imported from {r.get('source')} ({r.get('samples')} samples)")
+    return facts, "\n".join(lines)
+
+
+def _inspect_json(path: Path) -> tuple[dict[str, Any], str]:
+    data = json.loads(path.read_text(encoding="utf-8"))
+    if isinstance(data, dict) and data.get("format") == "ikkt-learned-model":
+        m = LearnedModel.load(path)
+        facts = {"kind": "model", "theta": m.theta, "identifiable": m.identifiable}
+        facts.update(provenance=m.provenance, has_task=m.task is not None)
+        lines = [f"{path}: learned model ({m.provenance.get('method')}, "
+                 f"{len(m.provenance.get('demonstrations', []))} demonstrations)"]  # fmt: skip
+        for k in m.parameters:
+            tag = "" if m.identifiable.get(k) else "  (NOT identifiable)"
+            lines.append(f"  θ {k:<16} = {m.theta[k]:.6g}{tag}")
+        if m.task is not None:
+            t = m.get_task()
+            facts["task"] = describe_task(t)
+            lines.append(f"  task {t.name!r}: robot {t.robot.name}, {len(t.terms)} terms, "
+                         f"T = {t.horizon.T}, τ = {t.horizon.tau:g} s; re-plan with ikkt plan")  # fmt: skip
+        else:
+            lines.append("  no task in the file: build the problem in code to re-plan")
+        return facts, "\n".join(lines)
+    return _inspect_toml(path)
+
+
+def _inspect_toml(path: Path) -> tuple[dict[str, Any], str]:
+    from .task_commands import check_text
+
+    text = path.read_text(encoding="utf-8") if path.suffix == ".toml" else ""
+    if "[[terms]]" in text or path.suffix == ".json" and '"terms"' in path.read_text():
+        d = describe_task(load_task(path))
+        return {"kind": "task", **d}, check_text(d)
+    scenes = load_scenes(path)
+    facts = {"kind": "scenes", "scenes": {s.name: s.to_dict() for s in scenes}}
+    lines = [f"{path}: {len(scenes)} scene(s)"]
+    for s in scenes:
+        values = ", ".join(f"{k} = {fmt_vec(np.atleast_1d(v))}" for k, v in s.values.items())
+        lines.append(f"  {s.name}: {values}")
+    return facts, "\n".join(lines)
+
+
+def _inspect(args: argparse.Namespace) -> Outcome:
+    path = Path(args.file)
+    if not path.exists():
+        raise InvalidInputError(f"{path} does not exist")
+    suffix = path.suffix.lower()
+    if suffix == ".npz":
+        facts, text = _inspect_npz(path)
+    elif suffix == ".json":
+        facts, text = _inspect_json(path)
+    elif suffix == ".toml":
+        facts, text = _inspect_toml(path)
+    else:
+        rec = read_recording(path)
+        facts = {"kind": "recording", **rec.describe()}
+        text = f"{path}: recording, {rec.K} samples over {rec.duration:.4g} s"
+        text += f" ({rec.rate:.4g} Hz)\n  columns read: {', '.join(rec.joint_names)}"
+        if rec.ignored_columns:
+            text += f"\n  ignored columns: {', '.join(rec.ignored_columns)}"
+        text += "".join(f"\n  warning: {w}" for w in rec.warnings)
+    return 0, {"file": str(path), **facts}, text
+
+
+# ----------------------------------------------------------------------------- parsers
+def _import_parser(sub: Any) -> None:
+    p = sub.add_parser("import", help="recordings (CSV/TSV, ROS bags, MCAP) → demonstrations")
+    p.add_argument("recordings", nargs="+", metavar="RECORDING")
+    p.add_argument("--task", required=True, metavar="TASK", help="the task file")
+    p.add_argument("--env", metavar="SCENES", help="scene file; scenes named like recordings")
+    p.add_argument("-o", "--output", required=True, metavar="OUT", help="folder (or one .npz)")
+    p.add_argument("--joints", help="read these columns/joints (comma separated)")
+    p.add_argument("--joint-map", help="recorded=robot joint names, e.g. j1=shoulder_pan_joint")
+    p.add_argument("--degrees", action="store_true", help="joint values are in degrees")
+    p.add_argument("--time-column", help="the time column's name (CSV)")
+    p.add_argument("--time-unit", choices=["s", "ms", "us", "ns"], help="its unit (CSV)")
+    p.add_argument("--delimiter", help="CSV delimiter (default: guessed)")
+    p.add_argument("--topic", help="JointState topic (bags)")
+    p.add_argument("--method", choices=["auto", "linear", "cubic"], default="auto")
+    p.add_argument("--timing", choices=["auto", "uniform", "stamps"], default="auto")
+    p.add_argument("--includes-start", choices=["auto", "yes", "no"], default="auto",
+                   help="whether the first kept sample is x0")  # fmt: skip
+    p.add_argument("--no-trim", action="store_true", help="keep leading/trailing rest")
+    p.add_argument("--rest-tol", type=float, default=1e-3, help="rest threshold [rad or m]")
+    p.add_argument(
+        "--start-tol",
+        type=float,
+        help="a first sample within this of the task's x0 [rad or m] is taken as exactly x0 "
+        "(the robot started at its commanded start; the difference is sensor noise)",
+    )
+    p.add_argument("--duration", choices=["scale", "error"], default="scale")
+    p.add_argument("--prefix", choices=["rest", "extrapolate"], default="rest")
+    add_json(p)
+    p.set_defaults(func=command(_import))
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser("simulate", help="synthetic CSV recordings of a task (for tutorials)")
+    p.add_argument("task", metavar="TASK")
+    p.add_argument("--env", required=True, metavar="SCENES", help="scene file: one recording each")
+    p.add_argument("--theta", help="θ as name=value,... (default: all 1)")
+    p.add_argument("--noise", type=float, default=0.0, help="joint noise σ [rad]")
+    p.add_argument("--jitter", type=float, default=0.0, help="timestamp jitter ± [ms]")
+    p.add_argument("--rate", type=float, help="sampling rate [Hz] (default: the task's)")
+    p.add_argument("--extra-columns", help="extra columns (e.g. gripper), comma separated")
+    p.add_argument("--time-unit", choices=["s", "ms"], default="s", help="time column unit")
+    p.add_argument("--seed", type=int, default=0, help="random seed")
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder")
+    add_json(p)
+    p.set_defaults(func=command(_simulate))
+
+    _import_parser(sub)
+
+    p = sub.add_parser("inspect", help="what a demo, plan, model, task, scene or recording holds")
+    p.add_argument("file", metavar="FILE")
+    add_json(p)
+    p.set_defaults(func=command(_inspect))

@@ -1,0 +1,289 @@
+"""``ikkt init``, ``ikkt check`` and ``ikkt robots --urdf``: task files and robot models."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ikkt import Robot, robots
+from ikkt.errors import InvalidInputError
+from ikkt.files import write_text_atomic
+from ikkt.task import describe_task, load_task
+
+from .workflow import Outcome, add_json, command, fmt_vec, parse_pairs, split_list
+
+TOOL_WORDS = ("tcp", "tool", "ee", "end_effector", "flange", "hand", "gripper", "grasp", "tip")
+
+
+# ----------------------------------------------------------------------------- robots
+def load_robot(urdf: str | None, bundled: str | None, joints: str | None = None) -> Robot:
+    """A URDF's robot (all one-dof joints, or ``joints``) or a bundled one."""
+    if urdf:
+        return Robot.from_urdf(urdf, joints=split_list(joints))
+    assert bundled is not None
+    if bundled not in robots.BUNDLED:
+        raise InvalidInputError(
+            f"unknown bundled robot {bundled!r}; bundled: {', '.join(robots.BUNDLED)} "
+            "(any other robot: --urdf PATH)"
+        )
+    return robots.BUNDLED[bundled]()  # type: ignore[operator]
+
+
+def tool_frames(robot: Robot) -> list[str]:
+    """Frames on the last moving link, tool-like names first (the end-effector candidates)."""
+    model = robot.model
+    last = model.njoints - 1
+    joint_frames = (pin.FrameType.JOINT, pin.FrameType.FIXED_JOINT)
+    on_tip = [f.name for f in model.frames if f.parentJoint == last and f.type not in joint_frames]
+    words = re.compile("|".join(TOOL_WORDS), re.IGNORECASE)
+    ranked = sorted(on_tip, key=lambda n: (not words.search(n), -on_tip.index(n)))
+    return ranked or [robot.frame_names[-1]]
+
+
+def robot_facts(robot: Robot) -> dict[str, Any]:
+    """Joints (limits, continuous), frames, tool frame candidates and the tool at home."""
+    tools = tool_frames(robot)
+    pos, _ = robot.frame_pose(robot.home, tools[0])
+    return {
+        "name": robot.name,
+        "n": robot.n,
+        "joints": [
+            {
+                "name": j,
+                "lower": None if not np.isfinite(lo) else float(lo),
+                "upper": None if not np.isfinite(hi) else float(hi),
+                "continuous": bool(c),
+            }
+            for j, lo, hi, c in zip(
+                robot.joint_names, robot.lower, robot.upper, robot.continuous, strict=True
+            )
+        ],
+        "home": robot.home.tolist(),
+        "frames": list(robot.frame_names),
+        "tool_frames": tools,
+        "tool_position_at_home": pos.tolist(),
+        "source": robot.source,
+    }
+
+
+def _robot_text(f: dict[str, Any]) -> str:
+    lines = [f"{f['name']}: {f['n']} moving joints"]
+    for j in f["joints"]:
+        lim = "continuous" if j["continuous"] else f"[{j['lower']: .4f}, {j['upper']: .4f}]"
+        lines.append(f"  {j['name']:<28} {lim}")
+    lines.append(f"  home {fmt_vec(f['home'])}")
+    lines.append(f"  frames ({len(f['frames'])}): {', '.join(f['frames'])}")
+    lines.append(
+        f"  tool frame candidates: {', '.join(f['tool_frames'])} "
+        f"({f['tool_frames'][0]} at home: {fmt_vec(f['tool_position_at_home'])} m)"
+    )
+    return "\n".join(lines)
+
+
+def extend_robots(p: argparse.ArgumentParser, bundled: Callable[[argparse.Namespace], int]) -> None:
+    p.add_argument("--urdf", metavar="PATH", help="describe any URDF: joints, limits, frames")
+    p.add_argument("--joints", help="with --urdf: the moving joints (comma separated)")
+    p.add_argument(
+        "--data-dir", action="store_true", help="print example-robot-data's robots folder"
+    )
+    add_json(p)
+
+    @command
+    def describe(args: argparse.Namespace) -> Outcome:
+        if args.data_dir:
+            d = str(robots.robots_dir())
+            return 0, {"data_dir": d}, d
+        names = [args.urdf] if args.urdf else list(robots.BUNDLED)
+        facts = [robot_facts(load_robot(args.urdf, None if args.urdf else n, args.joints)) for n in names]
+        text = "\n".join(_robot_text(f) for f in facts)
+        return 0, {"robots": facts}, text
+
+    def run(args: argparse.Namespace) -> int:
+        if args.urdf or args.data_dir or args.json:
+            return describe(args)
+        return bundled(args)
+
+    p.set_defaults(func=run)
+
+
+# ----------------------------------------------------------------------------- init
+def _limits_comment(robot: Robot) -> list[str]:
+    out = []
+    for j, lo, hi, c in zip(robot.joint_names, robot.lower, robot.upper, robot.continuous, strict=True):
+        lim = "continuous" if c else f"[{lo:.4g}, {hi:.4g}]"
+        out.append(f"#   {j:<28} {lim}")
+    return out
+
+
+def _robot_section(robot: Robot, urdf: str | None, task_dir: Path) -> list[str]:
+    lines = ["[robot]"]
+    if urdf:
+        rel = os.path.relpath(Path(urdf).resolve(), task_dir.resolve())
+        lines += [
+            f'urdf = "{rel}"               # relative to this file',
+            f'name = "{robot.name}"',
+            "# moving joints, in the order of x (radians; metres for prismatic joints):",
+            *_limits_comment(robot),
+            "joints = [" + ", ".join(f'"{j}"' for j in robot.joint_names) + "]",
+            "# locked = { joint_name = 0.0 }     # joints held fixed at a value",
+            f"home = {fmt_vec(robot.home, 6)}     # the default start x0",
+        ]
+    else:
+        bundled = robot.source.get("bundled")
+        name = bundled["name"] if isinstance(bundled, dict) else robot.name
+        lines += [f'bundled = "{name}"', "# joints and limits:", *_limits_comment(robot)]
+    lines.append("# base = { position = [0.0, 0.0, 0.0], rpy = [0.0, 0.0, 0.0] }  # robot in world")
+    return lines
+
+
+def starter_task(robot: Robot, urdf: str | None, task_dir: Path, frame: str | None) -> str:
+    """A commented reach-style task for ``robot`` (valid as written)."""
+    tools = tool_frames(robot)
+    tip = frame or tools[0]
+    robot.frame_id(tip)
+    pos, _ = robot.frame_pose(robot.home, tip)
+    target = pos + np.array([0.0, 0.1, -0.1])
+    frames = ", ".join(tools[:6])
+    head = [
+        f"# ikkt task file for {robot.name}: a reach-style starter (ikkt init).",
+        "# The format is in docs/tasks.md; `ikkt check THIS_FILE` validates it and lists the",
+        "# terms, parameters and environment values; `ikkt robots --urdf FILE` lists frames.",
+        'name = "reach"',
+        'scaling = "auto"   # each cost is normalised by a typical magnitude: unit weights work',
+        "",
+    ]
+    body = [
+        "",
+        "[horizon]",
+        "duration = 2.0   # [s]",
+        "rate = 25        # [Hz]: T = duration·rate = 50 steps of 1/rate = 0.04 s",
+        "order = 2        # the highest feature order (accelerations need 2)",
+        "",
+        "[start]",
+        'x0 = "home"      # or a list of joint values',
+        "",
+        "# environment values: named inputs of the task, given per scene (scene files)",
+        "[env.target]",
+        "shape = [3]",
+        f"default = {fmt_vec(target, 6)}   # the tool at home moved by (0, 0.1, -0.1) m",
+        'unit = "m"',
+        'doc = "where the tool goes"',
+        "",
+        "[[terms]]",
+        'name = "transition"',
+        'feature = "JointAcceleration"   # smooth motion',
+        'times = "all"',
+        "",
+        "[[terms]]",
+        'name = "reach"',
+        'feature = "FramePosition"',
+        f'args = {{ frame = "{tip}", target = "target" }}   # tool frames: {frames}',
+        'times = "final"   # also: 10, [5, 10], { from = 5, to = 20 }, { seconds = 1.5 },',
+        "                  # { phase = [0.5, 1.0] }",
+        "",
+        "[[terms]]",
+        'feature = "JointLimits"',
+        'kind = "ineq"     # cost | eq | ineq',
+        "",
+        "# more terms, e.g. (every feature of ikkt.features and its args: docs/tasks.md):",
+        "# [[terms]]",
+        '# feature = "PlaneDistance"',
+        '# kind = "eq"',
+        f'# args = {{ frame = "{tip}", normal = [0, 0, 1], offset = 0.0 }}',
+        "# times = { phase = [0.5, 1.0] }",
+        "",
+        "[learn]   # options of ikkt.learn (ikkt.LearnOptions)",
+        '# method = "simplex"',
+    ]
+    return "\n".join(head + _robot_section(robot, urdf, task_dir) + body) + "\n"
+
+
+def _init(args: argparse.Namespace) -> Outcome:
+    dest = Path(args.output)
+    if dest.exists() and not args.force:
+        raise InvalidInputError(f"{dest} exists; pass --force to overwrite it")
+    options = {k: float(v) for k, v in parse_pairs(args.option, "--option").items()}
+    if args.urdf:
+        robot = Robot.from_urdf(args.urdf, joints=split_list(args.joints))
+    else:
+        robot = load_robot(None, args.robot)
+        if options:
+            robot = robots.BUNDLED[args.robot](**options)  # type: ignore[operator]
+    text = starter_task(robot, args.urdf, dest.resolve().parent, args.frame)
+    write_text_atomic(dest, text)
+    task = load_task(dest)  # the template must load as written
+    msg = f"wrote {dest}: {len(task.terms)} terms for {robot.name}; check it with `ikkt check {dest}`"
+    return 0, {"task": str(dest), "robot": robot.name, "terms": len(task.terms)}, msg
+
+
+# ----------------------------------------------------------------------------- check
+def _term_rows(d: dict[str, Any]) -> list[str]:
+    head = f"  {'name':<16} {'kind':<5} {'feature':<20} {'times':<14} {'param':<14} weight  scale"
+    rows = [head]
+    for t in d["terms"]:
+        scale = "" if t.get("scale") is None else f"{t['scale']:.3g} {t['unit']}"
+        weight = "" if t["kind"] != "cost" else f"{t['weight']:g}"
+        rows.append(
+            f"  {t['name']:<16} {t['kind']:<5} {t['feature']:<20} {t['times']:<14} "
+            f"{t.get('param') or '':<14} {weight:<7} {scale}".rstrip()
+        )
+    return rows
+
+
+def check_text(d: dict[str, Any]) -> str:
+    """``ikkt check``'s report for people."""
+    h = d["horizon"]
+    lines = [
+        f"task {d['name']!r} ({d['file']}): robot {d['robot']['name']} ({d['robot']['n']} "
+        f"joints), T = {h['T']} steps × τ = {h['tau']:g} s = {h['duration']:g} s, order "
+        f"{h['order']}, scaling {d['scaling']}",
+        f"  x0 = {fmt_vec(d['x0'])}",
+        "terms:",
+        *_term_rows(d),
+        f"parameters θ ({len(d['parameters'])}): {', '.join(d['parameters'])}",
+        "environment values:",
+    ]
+    for k, v in d["env"].items():
+        default = "no default" if v["default"] is None else f"default {fmt_vec(v['default'])}"
+        unit = f" [{v['unit']}]" if v["unit"] else ""
+        users = ", ".join(v["used_by"]) or "no term"
+        lines.append(f"  {k:<16} shape {v['shape']}{unit}, {default}; read by {users}")
+    if not d["env"]:
+        lines.append("  (none)")
+    learn = ", ".join(f"{k} = {v}" for k, v in d["learn"].items()) or "defaults"
+    lines.append(f"learn options: {learn}")
+    lines += [f"warning: {w}" for w in d["warnings"]]
+    lines.append("OK" + (f" ({len(d['warnings'])} warnings)" if d["warnings"] else ""))
+    return "\n".join(lines)
+
+
+def _check(args: argparse.Namespace) -> Outcome:
+    task = load_task(args.task)
+    d = describe_task(task)
+    return 0, d, check_text(d)
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser("init", help="write a commented starter task for a robot")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--robot", choices=sorted(robots.BUNDLED), help="a bundled robot")
+    g.add_argument("--urdf", metavar="PATH", help="any URDF file")
+    p.add_argument("--joints", help="with --urdf: the moving joints (comma separated)")
+    p.add_argument("--option", help="bundled robot options, e.g. finger_width=0.04")
+    p.add_argument("--frame", help="the tool frame (default: a frame on the last link)")
+    p.add_argument("-o", "--output", required=True, metavar="TASK", help="the task file")
+    p.add_argument("--force", action="store_true", help="overwrite an existing file")
+    add_json(p)
+    p.set_defaults(func=command(_init))
+
+    p = sub.add_parser("check", help="validate a task file and list what it defines")
+    p.add_argument("task", metavar="TASK", help="the task file (TOML)")
+    add_json(p)
+    p.set_defaults(func=command(_check))

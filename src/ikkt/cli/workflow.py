@@ -1,0 +1,127 @@
+"""The bring-your-own-robot workflow on the command line: registration and shared helpers.
+
+``ikkt init``      a commented starter task for a bundled robot or a URDF
+``ikkt check``     validate a task: terms, parameters, environment values, warnings
+``ikkt simulate``  synthetic CSV recordings of a task (jitter, noise, extra columns, x₀ first)
+``ikkt import``    recordings (CSV/TSV, ROS bags, MCAP) → demonstrations on the task's grid
+``ikkt learn``     θ from demonstrations; writes a model file that holds its task
+``ikkt plan``      a model (or a task) in a new scene → plan .npz + .csv
+``ikkt inspect``   what a demonstration, plan, model, task, scene or recording file holds
+``ikkt robots --urdf PATH``  joints, limits and frames of any URDF
+
+Every command takes ``--json`` (one JSON object on stdout, for scripts) and exits with status 2
+and ``error: ...`` on stderr on bad input (with ``--json`` also ``{"error": ...}`` on stdout).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+from ikkt.errors import IkktError, InvalidInputError
+from ikkt.files import to_jsonable
+
+#: what a command function returns: exit status, the JSON payload, the text for people
+Outcome = tuple[int, dict[str, Any], str]
+
+
+def command(fn: Callable[[argparse.Namespace], Outcome]) -> Callable[[argparse.Namespace], int]:
+    """Wrap ``fn``: print its text (or its JSON with ``--json``); errors → status 2."""
+
+    def run(args: argparse.Namespace) -> int:
+        try:
+            status, payload, text = fn(args)
+        except IkktError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            if getattr(args, "json", False):
+                print(json.dumps({"ok": False, "error": str(exc)}))
+            return 2
+        if getattr(args, "json", False):
+            body = to_jsonable({"ok": status == 0, **payload})
+            print(json.dumps(body, indent=2, allow_nan=False))
+        elif text:
+            print(text)
+        return status
+
+    run.__doc__ = fn.__doc__
+    return run
+
+
+def add_json(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="print one JSON object (for scripts)")
+
+
+def parse_pairs(text: str | None, what: str) -> dict[str, str]:
+    """``"a=1,b=2"`` → ``{"a": "1", "b": "2"}``."""
+    out: dict[str, str] = {}
+    for item in (text or "").split(","):
+        if not item.strip():
+            continue
+        if "=" not in item:
+            raise InvalidInputError(f"{what}: expected name=value pairs, got {item!r}")
+        k, v = item.split("=", 1)
+        out[k.strip()] = v.strip()
+    return out
+
+
+def parse_theta(text: str | None) -> dict[str, float] | None:
+    """``--theta transition=1,reach=2`` → a θ mapping (``None`` when not given)."""
+    if not text:
+        return None
+    out = {}
+    for k, v in parse_pairs(text, "--theta").items():
+        try:
+            out[k] = float(v)
+        except ValueError:
+            raise InvalidInputError(f"--theta: {k}={v!r} is not a number") from None
+    return out
+
+
+def theta_for(problem: Any, given: Mapping[str, float] | None) -> dict[str, float]:
+    """θ for every parameter: ``given`` (all named) or all ones; a named error otherwise."""
+    names = list(problem.parameters)
+    if given is None:
+        return dict.fromkeys(names, 1.0)
+    problem.theta_vector(given)  # unknown or missing names are errors that list them
+    return {k: float(given[k]) for k in names}
+
+
+def split_list(text: str | None) -> list[str] | None:
+    """``"a,b"`` → ``["a", "b"]`` (``None`` when not given)."""
+    if text is None:
+        return None
+    return [s.strip() for s in text.split(",") if s.strip()]
+
+
+def out_path(path: str, suffix: str) -> Path:
+    """``path`` with ``suffix`` unless it has it."""
+    p = Path(path)
+    return p if p.suffix == suffix else p.with_name(p.name + suffix)
+
+
+def fmt_vec(v: Any, digits: int = 4) -> str:
+    """A short text form of a vector."""
+    try:
+        return "[" + ", ".join(f"{float(x):.{digits}g}" for x in v) + "]"
+    except TypeError:
+        return str(v)
+
+
+def add_commands(sub: Any) -> None:
+    """Register the workflow commands on the ``ikkt`` sub-parsers."""
+    from . import data_commands, model_commands, task_commands
+
+    task_commands.register(sub)
+    data_commands.register(sub)
+    model_commands.register(sub)
+
+
+def extend_robots(p: argparse.ArgumentParser, bundled: Callable[[argparse.Namespace], int]) -> None:
+    """Give ``ikkt robots`` ``--urdf PATH``, ``--data-dir`` and ``--json``."""
+    from . import task_commands
+
+    task_commands.extend_robots(p, bundled)
