@@ -72,7 +72,9 @@ def _simulate_one(task: Task, scene: Scene, theta: dict[str, float], args: Any, 
     q = q + args.noise * rng.standard_normal(q.shape)
     extras = split_list(args.extra_columns) or []
     ramp = np.clip(t / t[-1], 0.0, 1.0)
-    cols = np.column_stack([stamps * (1e3 if args.time_unit == "ms" else 1.0), q] + [ramp] * len(extras))
+    cols = np.column_stack(
+        [stamps * (1e3 if args.time_unit == "ms" else 1.0), q] + [ramp] * len(extras)
+    )
     time_name = "time_ms" if args.time_unit == "ms" else "time"
     header = [time_name, *pb.robot.joint_names, *extras]
     dest = Path(args.output) / f"{scene.name}.csv"
@@ -143,8 +145,10 @@ def _reader_options(args: argparse.Namespace, task: Task, path: Path) -> dict[st
     for name in ("time_column", "time_unit", "delimiter") if is_csv else ("topic",):
         if getattr(args, name, None):
             opts[name] = getattr(args, name)
-    if not is_csv and args.topic is None and any(
-        getattr(args, k) for k in ("time_column", "time_unit", "delimiter")
+    if (
+        not is_csv
+        and args.topic is None
+        and any(getattr(args, k) for k in ("time_column", "time_unit", "delimiter"))
     ):
         raise InvalidInputError(f"{path}: --time-column/--time-unit/--delimiter are for CSV files")
     return opts
@@ -156,14 +160,22 @@ def _import_one(args: argparse.Namespace, task: Task, scenes: list[Scene] | None
     scene = scene_for(scenes, path.stem, str(path)) if scenes else None
     y = task.environment(scene)
     pb = task.problem()
-    includes = {"auto": "auto", "yes": True, "no": False}[args.includes_start]
+    includes: Any = {"auto": "auto", "yes": True, "no": False}[args.includes_start]
     demo = to_demonstration(
-        rec, pb, y, name=path.stem, method=args.method, includes_start=includes,
-        trim_rest=not args.no_trim, rest_tol=args.rest_tol, duration=args.duration,
-        timing=args.timing, prefix=args.prefix,
+        rec,
+        pb,
+        y,
+        name=path.stem,
+        method=args.method,
+        includes_start=includes,
+        trim_rest=not args.no_trim,
+        rest_tol=args.rest_tol,
+        duration=args.duration,
+        timing=args.timing,
+        prefix=args.prefix,
         joint_map=parse_pairs(args.joint_map, "--joint-map") or None,
         start_tol=1e-6 if args.start_tol is None else args.start_tol,
-    )  # fmt: skip
+    )
     meta = demo.metadata["recording"]
     if args.start_tol is not None and meta.get("start") == "first sample is problem.x0":
         meta["start"] = f"task's x0 (first sample within {args.start_tol:g} of it)"
@@ -236,26 +248,40 @@ def _inspect_npz(path: Path) -> tuple[dict[str, Any], str]:
     return facts, "\n".join(lines)
 
 
+def _model_text(path: Path, m: LearnedModel) -> list[str]:
+    how = str(m.provenance.get("method"))
+    if m.provenance.get("refined"):
+        how += " + trajectory matching"
+    n = len(m.provenance.get("demonstrations", []))
+    lines = [f"{path}: learned model ({how}, {n} demonstrations)"]
+    for k in m.parameters:
+        tag = "" if m.identifiable.get(k) else "  (NOT identifiable)"
+        lines.append(f"  θ {k:<16} = {m.theta[k]:.6g}{tag}")
+    return lines
+
+
 def _inspect_json(path: Path) -> tuple[dict[str, Any], str]:
-    data = json.loads(path.read_text(encoding="utf-8"))
-    if isinstance(data, dict) and data.get("format") == "ikkt-learned-model":
-        m = LearnedModel.load(path)
-        facts = {"kind": "model", "theta": m.theta, "identifiable": m.identifiable}
-        facts.update(provenance=m.provenance, has_task=m.task is not None)
-        lines = [f"{path}: learned model ({m.provenance.get('method')}, "
-                 f"{len(m.provenance.get('demonstrations', []))} demonstrations)"]  # fmt: skip
-        for k in m.parameters:
-            tag = "" if m.identifiable.get(k) else "  (NOT identifiable)"
-            lines.append(f"  θ {k:<16} = {m.theta[k]:.6g}{tag}")
-        if m.task is not None:
-            t = m.get_task()
-            facts["task"] = describe_task(t)
-            lines.append(f"  task {t.name!r}: robot {t.robot.name}, {len(t.terms)} terms, "
-                         f"T = {t.horizon.T}, τ = {t.horizon.tau:g} s; re-plan with ikkt plan")  # fmt: skip
-        else:
-            lines.append("  no task in the file: build the problem in code to re-plan")
-        return facts, "\n".join(lines)
-    return _inspect_toml(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InvalidInputError(f"{path}: not a readable JSON file ({exc})") from None
+    if not (isinstance(data, dict) and data.get("format") == "ikkt-learned-model"):
+        return _inspect_toml(path)
+    m = LearnedModel.load(path)
+    facts: dict[str, Any] = {"kind": "model", "theta": m.theta, "identifiable": m.identifiable}
+    facts["provenance"] = m.provenance
+    facts["has_task"] = m.task is not None
+    lines = _model_text(path, m)
+    if m.task is not None:
+        t = m.get_task()
+        facts["task"] = describe_task(t)
+        lines.append(
+            f"  task {t.name!r}: robot {t.robot.name}, {len(t.terms)} terms, T = "
+            f"{t.horizon.T}, τ = {t.horizon.tau:g} s; re-plan it with `ikkt plan {path}`"
+        )
+    else:
+        lines.append("  no task in the file: build the problem in code to re-plan")
+    return facts, "\n".join(lines)
 
 
 def _inspect_toml(path: Path) -> tuple[dict[str, Any], str]:
@@ -312,8 +338,12 @@ def _import_parser(sub: Any) -> None:
     p.add_argument("--topic", help="JointState topic (bags)")
     p.add_argument("--method", choices=["auto", "linear", "cubic"], default="auto")
     p.add_argument("--timing", choices=["auto", "uniform", "stamps"], default="auto")
-    p.add_argument("--includes-start", choices=["auto", "yes", "no"], default="auto",
-                   help="whether the first kept sample is x0")  # fmt: skip
+    p.add_argument(
+        "--includes-start",
+        choices=["auto", "yes", "no"],
+        default="auto",
+        help="whether the first kept sample is x0",
+    )
     p.add_argument("--no-trim", action="store_true", help="keep leading/trailing rest")
     p.add_argument("--rest-tol", type=float, default=1e-3, help="rest threshold [rad or m]")
     p.add_argument(

@@ -21,8 +21,8 @@ from ikkt import (
     optimize,
     refine_theta,
 )
-from ikkt.learning import RefineResult
 from ikkt.errors import InvalidInputError
+from ikkt.learning import RefineResult
 from ikkt.task import Scene, Task, load_scenes, load_task
 
 from .workflow import Outcome, add_json, command, fmt_vec, parse_theta, split_list, theta_for
@@ -75,7 +75,9 @@ def _learn(args: argparse.Namespace) -> Outcome:
         refined.update(iterations=rr.iterations, converged=rr.converged, seconds=rr.seconds)
         model.theta = dict(rr.theta)
         model.provenance["refined"] = refined
-        text += f"\nrefined by trajectory matching ({rr.iterations} iterations, {rr.seconds:.1f} s):"
+        text += (
+            f"\nrefined by trajectory matching ({rr.iterations} iterations, {rr.seconds:.1f} s):"
+        )
         text += f" RMS distance to the demonstrations {rr.rms_start:.3g} -> {rr.rms:.3g} rad"
         text += "".join(f"\n  {k:>20s} = {v:.6g}" for k, v in rr.theta.items())
     dest = model.save(args.output)
@@ -127,7 +129,9 @@ def _scene(args: argparse.Namespace) -> Scene | None:
 def _targets(pb: MotionProblem, sol: Any, y: dict[str, Any]) -> dict[str, float]:
     """Largest residual norm of each cost term (how far from its target it ended)."""
     ev = pb.evaluate(sol.x, y, prefix=sol.prefix)
-    return {te.term.name: float(np.linalg.norm(te.value, axis=1).max()) for te in ev.of_kind("cost")}
+    return {
+        te.term.name: float(np.linalg.norm(te.value, axis=1).max()) for te in ev.of_kind("cost")
+    }
 
 
 def _plan(args: argparse.Namespace) -> Outcome:
@@ -199,6 +203,8 @@ def register(sub: Any) -> None:
     p.add_argument("--scene", help="the scene's name, when the file holds several")
     p.add_argument("--theta", help="with a task file: θ as name=value,... (default: all 1)")
     p.add_argument("--init", metavar="DEMO", help="start the solver from this trajectory")
-    p.add_argument("-o", "--output", required=True, metavar="PLAN", help="writes PLAN.npz, PLAN.csv")
+    p.add_argument(
+        "-o", "--output", required=True, metavar="PLAN", help="writes PLAN.npz, PLAN.csv"
+    )
     add_json(p)
     p.set_defaults(func=command(_plan))

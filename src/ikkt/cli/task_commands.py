@@ -101,7 +101,9 @@ def extend_robots(p: argparse.ArgumentParser, bundled: Callable[[argparse.Namesp
             d = str(robots.robots_dir())
             return 0, {"data_dir": d}, d
         names = [args.urdf] if args.urdf else list(robots.BUNDLED)
-        facts = [robot_facts(load_robot(args.urdf, None if args.urdf else n, args.joints)) for n in names]
+        facts = [
+            robot_facts(load_robot(args.urdf, None if args.urdf else n, args.joints)) for n in names
+        ]
         text = "\n".join(_robot_text(f) for f in facts)
         return 0, {"robots": facts}, text
 
@@ -116,7 +118,9 @@ def extend_robots(p: argparse.ArgumentParser, bundled: Callable[[argparse.Namesp
 # ----------------------------------------------------------------------------- init
 def _limits_comment(robot: Robot) -> list[str]:
     out = []
-    for j, lo, hi, c in zip(robot.joint_names, robot.lower, robot.upper, robot.continuous, strict=True):
+    for j, lo, hi, c in zip(
+        robot.joint_names, robot.lower, robot.upper, robot.continuous, strict=True
+    ):
         lim = "continuous" if c else f"[{lo:.4g}, {hi:.4g}]"
         out.append(f"#   {j:<28} {lim}")
     return out
@@ -219,7 +223,9 @@ def _init(args: argparse.Namespace) -> Outcome:
     text = starter_task(robot, args.urdf, dest.resolve().parent, args.frame)
     write_text_atomic(dest, text)
     task = load_task(dest)  # the template must load as written
-    msg = f"wrote {dest}: {len(task.terms)} terms for {robot.name}; check it with `ikkt check {dest}`"
+    msg = (
+        f"wrote {dest}: {len(task.terms)} terms for {robot.name}; check it with `ikkt check {dest}`"
+    )
     return 0, {"task": str(dest), "robot": robot.name, "terms": len(task.terms)}, msg
 
 

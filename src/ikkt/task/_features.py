@@ -87,7 +87,7 @@ def build_feature(robot: Robot, cls: type[Feature], args: Table) -> Feature:
         raise args.error(None, f"{cls.__name__} needs argument(s) {missing} in args")
     values = {k: _check_arg(robot, args, k, params[k]) for k in args.data}
     try:
-        return cls(robot, **values)
+        return cls(robot, **values)  # type: ignore[call-arg]
     except IkktError as exc:
         named = [k for k in args.data if re.search(rf"\b{re.escape(k)}\b", str(exc))]
         raise args.error(named[0] if len(named) == 1 else None, str(exc)) from None

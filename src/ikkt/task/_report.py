@@ -61,7 +61,11 @@ def task_warnings(task: Task) -> list[str]:
             )
         seen.setdefault(sig, str(t.param))
     used = set(pb.env_spec())
-    out += [f"environment value {k!r} is declared but no term reads it" for k in task.env if k not in used]
+    out += [
+        f"environment value {k!r} is declared but no term reads it"
+        for k in task.env
+        if k not in used
+    ]
     if task.scaling == "none":
         out.append('scaling = "none": weights (and learned θ) depend on the features\' units')
     return out
@@ -112,7 +116,11 @@ def describe_task(task: Task) -> dict[str, Any]:
     return {
         "name": task.name,
         "file": None if task.path is None else str(task.path),
-        "robot": {"name": task.robot.name, "n": task.robot.n, "joints": list(task.robot.joint_names)},
+        "robot": {
+            "name": task.robot.name,
+            "n": task.robot.n,
+            "joints": list(task.robot.joint_names),
+        },
         "horizon": {"T": h.T, "tau": h.tau, "duration": duration, "order": h.order},
         "scaling": task.scaling,
         "x0": pb.x0.tolist(),

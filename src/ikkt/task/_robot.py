@@ -84,7 +84,7 @@ def _bundled(table: Table, base: NDArray[np.float64] | None) -> Robot:
         raise table.error(
             "bundled",
             f"unknown bundled robot {name!r}{suggest(name, robots.BUNDLED)} (bundled: "
-            f"{', '.join(robots.BUNDLED)}; any other robot: urdf = \"path\")",
+            f'{", ".join(robots.BUNDLED)}; any other robot: urdf = "path")',
         )
     make = robots.BUNDLED[name]
     allowed = [k for k in inspect.signature(make).parameters if k != "base"]

@@ -326,8 +326,10 @@ def read_env(table: Table) -> dict[str, EnvValue]:
 def _shape(t: Table) -> tuple[int, ...]:
     raw = t.data["shape"]
     items = [raw] if isinstance(raw, int) and not isinstance(raw, bool) else raw
-    if not isinstance(items, list) or not items or not all(
-        isinstance(s, int) and not isinstance(s, bool) and s >= 1 for s in items
+    if (
+        not isinstance(items, list)
+        or not items
+        or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 1 for s in items)
     ):
         raise t.error("shape", f"must be a positive integer or a list of them, got {raw!r}")
     return tuple(items)

@@ -214,7 +214,9 @@ class Task:
         if t is None:
             return {}
         t.only(LEARN_KEYS, "[learn] (the fields of ikkt.LearnOptions)")
-        opts = {k: tuple(v) if isinstance(v, list) else v for k, v in t.data.items()}
+        opts: dict[str, Any] = {
+            k: tuple(v) if isinstance(v, list) else v for k, v in t.data.items()
+        }
         try:
             LearnOptions(**opts).validate(self.problem())
         except IkktError as exc:
@@ -228,18 +230,29 @@ class Task:
         h = self.horizon
         try:
             pb = MotionProblem(
-                self.robot, h.T, h.tau, h.order, x0=self._x0, prefix=self._prefix,
-                name=self.name, scaling=self.scaling,  # type: ignore[arg-type]
-            )  # fmt: skip
+                self.robot,
+                h.T,
+                h.tau,
+                h.order,
+                x0=self._x0,
+                prefix=self._prefix,
+                name=self.name,
+                scaling=self.scaling,  # type: ignore[arg-type]
+            )
         except IkktError as exc:
             raise self.source.error(("start",), str(exc)) from None
         for s in self.terms:
             try:
                 if s.kind == "cost":
                     pb.add_cost(
-                        s.feature, s.times, s.param, s.weight, s.name,
-                        scaling=s.scaling, scale=s.scale,  # type: ignore[arg-type]
-                    )  # fmt: skip
+                        s.feature,
+                        s.times,
+                        s.param,
+                        s.weight,
+                        s.name,
+                        scaling=s.scaling,
+                        scale=s.scale,  # type: ignore[arg-type]
+                    )
                 elif s.kind == "eq":
                     pb.add_eq(s.feature, s.times, s.name)
                 else:
@@ -349,9 +362,11 @@ def _env_tables(pb: MotionProblem, env: Mapping[str, Any] | None) -> dict[str, A
         decl = known.get(name)
         out[name] = decl.to_dict() if decl is not None else {"shape": list(shape)}
     for name, v in (env or {}).items():
-        out[name] = dict(v) if isinstance(v, Mapping) else {
-            "shape": list(np.shape(v)) or [1], "default": np.atleast_1d(v).tolist()
-        }  # fmt: skip
+        out[name] = (
+            dict(v)
+            if isinstance(v, Mapping)
+            else {"shape": list(np.shape(v)) or [1], "default": np.atleast_1d(v).tolist()}
+        )
     return out
 
 
