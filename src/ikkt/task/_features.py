@@ -187,6 +187,8 @@ def feature_args(feature: Feature, where: str) -> dict[str, Any]:
             continue
         if isinstance(v, (str, bool, int, float)) and type(v) is type(default) and v == default:
             continue  # the constructor's default: left out
+        if k == "spheres" and hasattr(feature, "spheres"):
+            v = list(feature.spheres)  # the parsed list: one sphere is written as a list of one
         out[k] = _toml_value(v, f"{where}.args.{k}")
     return out
 

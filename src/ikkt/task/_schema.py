@@ -213,11 +213,14 @@ def read_times(table: Table, name: str, horizon: Horizon) -> str | int | list[in
         hint = suggest(raw, ["all", "final"])
         raise table.error(name, f"unknown time selection {raw!r}{hint}; times are {TIME_FORMS}")
     if isinstance(raw, int) and not isinstance(raw, bool):
-        return _step(table, name, raw, T)
+        _step(table, name, raw, T)
+        return raw  # negative steps count from the end (MotionProblem.resolve_times)
     if isinstance(raw, list):
         if not raw:
             raise table.error(name, "an empty list selects no time step")
-        return [_step(table, (name, i), v, T) for i, v in enumerate(raw)]
+        for i, v in enumerate(raw):
+            _step(table, (name, i), v, T)
+        return list(raw)
     if isinstance(raw, Mapping):
         steps = _mapped_times(Table(raw, table.source, (*table.key, name)), T, tau)
         if not steps:

@@ -258,7 +258,8 @@ class Task:
                 else:
                     pb.add_ineq(s.feature, s.times, s.name)
             except IkktError as exc:
-                raise self.source.error(("terms", s.index), str(exc)) from None
+                key = ("terms", s.index, "name") if "term named" in str(exc) else ("terms", s.index)
+                raise self.source.error(key, str(exc)) from None
         pb.task = self
         return pb
 
