@@ -60,33 +60,56 @@ CASES = [
         "eq",
         range(5, 11),
     ),
-    ("HalfSpace", {"frame": MID, "normal": [0.2, 0.1, 1.0], "offset": 0.3, "margin": 0.05},
-     "ineq", "all"),  # fmt: skip
     (
-        "SphereDistance",
-        {"spheres": [(TIP, 0.05), ikkt.features.Sphere(OTHER, 0.08, np.array([0, 0.05, 0]))],
-         "center": "obstacle", "radius_b": 0.1, "margin": 0.02},
+        "HalfSpace",
+        {"frame": MID, "normal": [0.2, 0.1, 1.0], "offset": 0.3, "margin": 0.05},
         "ineq",
         "all",
     ),  # fmt: skip
     (
         "SphereDistance",
-        {"spheres": (TIP, 0.04, [0.0, 0.0, 0.03]), "other": MID, "radius_b": 0.1,
-         "offset_b": [0.02, 0.05, 0.0]},
+        {
+            "spheres": [(TIP, 0.05), ikkt.features.Sphere(OTHER, 0.08, np.array([0, 0.05, 0]))],
+            "center": "obstacle",
+            "radius_b": 0.1,
+            "margin": 0.02,
+        },
+        "ineq",
+        "all",
+    ),  # fmt: skip
+    (
+        "SphereDistance",
+        {
+            "spheres": (TIP, 0.04, [0.0, 0.0, 0.03]),
+            "other": MID,
+            "radius_b": 0.1,
+            "offset_b": [0.02, 0.05, 0.0],
+        },
         "cost",
         "all",
     ),  # fmt: skip
     (
         "AxisCoordinates",
-        {"frame": TIP, "origin": "o", "axis": "a", "components": ["along", "up"],
-         "target": [0.1, 0.0], "offset_point": [0.0, 0.0, 0.01]},
+        {
+            "frame": TIP,
+            "origin": "o",
+            "axis": "a",
+            "components": ["along", "up"],
+            "target": [0.1, 0.0],
+            "offset_point": [0.0, 0.0, 0.01],
+        },
         "cost",
         [4, 8],
     ),  # fmt: skip
     (
         "BoxClearance",
-        {"spheres": [(TIP, 0.04)], "center": "box", "rotation": "box_R",
-         "half_extents": [0.1, 0.2, 0.05], "margin": 0.01},
+        {
+            "spheres": [(TIP, 0.04)],
+            "center": "box",
+            "rotation": "box_R",
+            "half_extents": [0.1, 0.2, 0.05],
+            "margin": 0.01,
+        },
         "ineq",
         "all",
     ),  # fmt: skip
@@ -152,7 +175,7 @@ def test_problem_round_trips_through_a_task_file(tmp_path: Path, scaling: str) -
 
 def test_every_feature_alone_round_trips() -> None:
     robot = ikkt.robots.panda()
-    for i, (cls_name, args, kind, times) in enumerate(CASES):
+    for i, (cls_name, args, kind, _) in enumerate(CASES):
         pb = ikkt.MotionProblem(robot, T=6, tau=0.1, order=2, scaling="auto")
         f = feature_classes()[cls_name](robot, **args)
         {"cost": pb.add_cost, "eq": pb.add_eq, "ineq": pb.add_ineq}[kind](f, "all")
@@ -178,7 +201,7 @@ def test_toml_writer_round_trips() -> None:
     data = {
         "a": 1,
         "b": -2.5e-7,
-        "c": "quote \" and \\ and ünïcode\n",
+        "c": 'quote " and \\ and ünïcode\n',
         "d": [[1.0, 2.0], [3, 4]],
         "flag": False,
         "odd key": [],
@@ -273,7 +296,8 @@ def test_scenes_defaults_and_start(tmp_path: Path) -> None:
 
 def test_env_shorthand_and_scalar_values(tmp_path: Path) -> None:
     text = BASE.format(horizon="T = 10\ntau = 0.1", times='"final"').replace(
-        '[env.target]\ndefault = [0.4, 0.2, 0.4]\nunit = "m"', "[env]\ntarget = [0.4, 0.2, 0.4]\nz = 0.1"
+        '[env.target]\ndefault = [0.4, 0.2, 0.4]\nunit = "m"',
+        "[env]\ntarget = [0.4, 0.2, 0.4]\nz = 0.1",
     )
     text += '[[terms]]\nfeature = "PlaneDistance"\nkind = "eq"\ntimes = "final"\n'
     text += 'args = { frame = "panda_hand_tcp", normal = [0, 0, 1], offset = "z" }\n'
@@ -346,7 +370,9 @@ def test_base_pose_in_task_files(tmp_path: Path) -> None:
     }
     for name, form in forms.items():
         text = BASE.format(horizon="T = 5\ntau = 0.1", times='"final"')
-        (tmp_path / f"{name}.toml").write_text(text.replace('bundled = "panda"', f'bundled = "panda"\nbase = {form}'))
+        (tmp_path / f"{name}.toml").write_text(
+            text.replace('bundled = "panda"', f'bundled = "panda"\nbase = {form}')
+        )
         robot = load_task(tmp_path / f"{name}.toml").robot
         p, _ = robot.frame_pose(robot.home, "panda_link0")
         np.testing.assert_allclose(p, H[:3, 3], atol=1e-12, err_msg=name)

@@ -73,7 +73,7 @@ def pinocchio_frame_kinematics(
             oMf = pin.updateFramePlacement(model, data, fid)
             pos[i, f] = oMf.translation
             rot[i, f] = oMf.rotation
-            jac[i, f] = pin.getFrameJacobian(model, data, fid, lwa)
+            jac[i, f] = np.asarray(pin.getFrameJacobian(model, data, fid, lwa)).reshape(6, -1)
     return FrameKinematics(frames, pos, rot, jac)
 
 
@@ -111,7 +111,8 @@ class ChainKinematics:
         self = cls()
         for j in range(1, model.njoints):
             jm = model.joints[j]
-            S = np.array(pin.getJointJacobian(model, data, j, pin.LOCAL))[:, jm.idx_v]
+            J = np.array(pin.getJointJacobian(model, data, j, pin.LOCAL)).reshape(6, model.nv)
+            S = J[:, jm.idx_v]  # (pinocchio returns a 1-D array when nv = 1)
             lin, ang = S[:3], S[3:]
             if np.linalg.norm(ang) > 0.5 and np.linalg.norm(lin) < 1e-12:
                 self.revolute.append(True)

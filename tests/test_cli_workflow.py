@@ -1,0 +1,318 @@
+"""The task-file workflow on the command line: every command, with --json and with bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ikkt
+from ikkt.cli import main
+from ikkt.task import load_task
+
+TASK = """\
+name = "reach"
+[robot]
+bundled = "panda"
+[horizon]
+duration = 0.8
+rate = 25
+[env.target]
+default = [0.45, 0.25, 0.35]
+unit = "m"
+[env.height]
+default = 0.35
+unit = "m"
+[[terms]]
+name = "transition"
+feature = "JointAcceleration"
+[[terms]]
+name = "velocity"
+feature = "JointVelocity"
+[[terms]]
+name = "reach"
+feature = "FramePosition"
+args = { frame = "panda_hand_tcp", target = "target" }
+times = "final"
+[[terms]]
+name = "height"
+feature = "PlaneDistance"
+kind = "eq"
+args = { frame = "panda_hand_tcp", normal = [0, 0, 1], offset = "height" }
+times = "final"
+[[terms]]
+feature = "JointLimits"
+kind = "ineq"
+"""
+
+SCENES = """\
+[scenes.a]
+target = [0.45, 0.25, 0.35]
+[scenes.b]
+target = [0.5, 0.0, 0.3]
+height = 0.3
+[scenes.c]
+target = [0.4, -0.2, 0.4]
+height = 0.4
+"""
+THETA = {"transition": 1.0, "velocity": 0.5, "reach": 2.0}
+
+
+def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def run_json(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, dict]:
+    code, out, _ = run(capsys, *argv, "--json")
+    return code, json.loads(out)
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("workflow")
+    (d / "task.toml").write_text(TASK)
+    (d / "scenes.toml").write_text(SCENES)
+    (d / "new.toml").write_text("target = [0.5, 0.15, 0.3]\nheight = 0.3\n")
+    return d
+
+
+@pytest.fixture(scope="module")
+def recorded(folder: Path) -> Path:
+    theta = ",".join(f"{k}={v}" for k, v in THETA.items())
+    argv = ["simulate", str(folder / "task.toml"), "--env", str(folder / "scenes.toml")]
+    argv += ["--theta", theta, "--jitter", "0.3", "--rate", "50", "--extra-columns", "gripper"]
+    argv += ["--time-unit", "ms", "-o", str(folder / "rec")]
+    assert main(argv) == 0
+    argv = ["import", *(str(p) for p in sorted((folder / "rec").glob("*.csv")))]
+    argv += ["--task", str(folder / "task.toml"), "--env", str(folder / "scenes.toml")]
+    assert main([*argv, "-o", str(folder / "demos")]) == 0
+    return folder
+
+
+def test_init_writes_a_task_that_checks(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = run(capsys, "init", "--robot", "panda", "-o", str(tmp_path / "p.toml"))
+    assert code == 0 and "check it with" in out
+    urdf = ikkt.robots.robots_dir() / "ur_description/urdf/ur5_robot.urdf"
+    code, data = run_json(capsys, "init", "--urdf", str(urdf), "-o", str(tmp_path / "u.toml"))
+    assert code == 0 and data["robot"] == "ur5_robot" and data["terms"] == 3
+    text = (tmp_path / "u.toml").read_text()
+    assert "shoulder_pan_joint" in text and 'frame = "tool0"' in text and "# " in text
+    code, data = run_json(capsys, "check", str(tmp_path / "u.toml"))
+    assert code == 0 and data["parameters"] == ["transition", "reach"] and data["warnings"] == []
+    code, out, err = run(capsys, "init", "--robot", "panda", "-o", str(tmp_path / "p.toml"))
+    assert code == 2 and err.startswith("error: ") and "--force" in err
+
+
+def test_check_lists_terms_and_errors_exit_2(
+    folder: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, out, _ = run(capsys, "check", str(folder / "task.toml"))
+    assert code == 0 and out.rstrip().endswith("OK")
+    assert "parameters θ (3): transition, velocity, reach" in out and "height" in out
+    bad = tmp_path / "bad.toml"
+    bad.write_text(TASK.replace('"panda_hand_tcp", target', '"panda_hnd_tcp", target'))
+    code, out, err = run(capsys, "check", str(bad), "--json")
+    assert code == 2 and "did you mean 'panda_hand_tcp'" in err and err.startswith("error: ")
+    assert json.loads(out)["ok"] is False and "terms[2].args.frame" in json.loads(out)["error"]
+
+
+def test_robots_describes_any_urdf(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = run(capsys, "robots", "--data-dir")
+    assert code == 0 and Path(out.strip()) == ikkt.robots.robots_dir()
+    urdf = ikkt.robots.robots_dir() / "ur_description/urdf/ur5_robot.urdf"
+    code, out, _ = run(capsys, "robots", "--urdf", str(urdf))
+    assert code == 0 and "elbow_joint" in out and "tool frame candidates: tool0" in out
+    code, data = run_json(capsys, "robots", "--urdf", str(urdf), "--joints", "shoulder_pan_joint")
+    assert data["robots"][0]["n"] == 1 and "tool0" in data["robots"][0]["frames"]
+    code, _, err = run(capsys, "robots", "--urdf", "missing.urdf")
+    assert code == 2 and "does not exist" in err
+
+
+def test_simulate_writes_jittered_csv_with_x0_first(recorded: Path) -> None:
+    facts = json.loads((recorded / "rec" / "simulation.json").read_text())
+    assert facts["theta"] == THETA and len(facts["recordings"]) == 3
+    lines = (recorded / "rec" / "b.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    assert header[0] == "time_ms" and header[-1] == "gripper" and len(lines) == 1 + 41
+    first = np.array(lines[1].split(","), dtype=float)
+    task = load_task(recorded / "task.toml")
+    np.testing.assert_allclose(first[1:-1], task.problem().x0, atol=1e-12)  # x₀ is the first row
+    stamps = np.array([float(ln.split(",")[0]) for ln in lines[1:]])
+    jitter = stamps - 20.0 * np.arange(41)
+    assert 0.05 < np.abs(jitter).max() <= 0.3
+
+
+def test_import_learn_plan_inspect(recorded: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    demo = ikkt.Demonstration.load(recorded / "demos" / "b.npz")
+    meta = demo.metadata["recording"]
+    assert meta["ignored_columns"] + meta["ignored_joints"] == ["gripper"]
+    assert meta["timing"] == "uniform" and meta["time_unit"] == "ms"
+    np.testing.assert_allclose(demo.y["height"], [0.3])
+    code, data = run_json(
+        capsys,
+        "learn",
+        str(recorded / "task.toml"),
+        *map(str, sorted((recorded / "demos").glob("*.npz"))),
+        "-o",
+        str(recorded / "model.json"),
+    )
+    assert code == 0
+    total = sum(THETA.values())
+    for k, v in THETA.items():
+        assert data["theta"][k] == pytest.approx(v / total, rel=1e-5)
+    code, data = run_json(
+        capsys,
+        "plan",
+        str(recorded / "model.json"),
+        "--env",
+        str(recorded / "new.toml"),
+        "-o",
+        str(recorded / "new_plan"),
+    )
+    assert code == 0 and data["converged"] and data["max_violation"] <= 1e-5
+    plan = ikkt.Demonstration.load(recorded / "new_plan.npz")
+    pb = load_task(recorded / "task.toml").problem()
+    assert plan.validate(pb).max_violation <= 1e-5
+    header = (recorded / "new_plan.csv").read_text().splitlines()[0].split(",")
+    assert header == ["time", *pb.robot.joint_names]
+    for f, kind in (
+        ("new_plan.npz", "plan"),
+        ("demos/a.npz", "demonstration"),
+        ("model.json", "model"),
+        ("task.toml", "task"),
+        ("scenes.toml", "scenes"),
+        ("rec/a.csv", "recording"),
+    ):
+        code, facts = run_json(capsys, "inspect", str(recorded / f))
+        assert code == 0 and facts["kind"] == kind, f
+    code, out, _ = run(capsys, "inspect", str(recorded / "model.json"))
+    assert "θ reach" in out and "re-plan it with" in out
+
+
+def test_plan_that_does_not_converge_exits_1(
+    recorded: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (recorded / "far.toml").write_text("height = 3.0\n")  # 3 m up: out of reach
+    code, out, err = run(
+        capsys,
+        "plan",
+        str(recorded / "task.toml"),
+        "--env",
+        str(recorded / "far.toml"),
+        "-o",
+        str(recorded / "far_plan"),
+    )
+    assert code == 1 and "did not converge" in err and "NOT converged" in out
+    assert (recorded / "far_plan.npz").is_file()
+
+
+def test_plan_a_task_with_theta(recorded: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code, data = run_json(
+        capsys,
+        "plan",
+        str(recorded / "task.toml"),
+        "--theta",
+        "transition=1,velocity=1,reach=1",
+        "-o",
+        str(recorded / "unit"),
+    )
+    assert code == 0 and data["residuals"]["reach"] < 0.01
+    code, _, err = run(
+        capsys, "plan", str(recorded / "task.toml"), "--theta", "reach=1", "-o", str(recorded / "x")
+    )
+    assert code == 2 and "no value for parameter(s)" in err
+
+
+def test_bad_inputs_exit_2(recorded: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (recorded / "other.toml").write_text("[scenes.zz]\ntarget = [0.4, 0.0, 0.4]\n[scenes.yy]\n")
+    code, _, err = run(
+        capsys,
+        "import",
+        str(recorded / "rec" / "a.csv"),
+        "--task",
+        str(recorded / "task.toml"),
+        "--env",
+        str(recorded / "other.toml"),
+        "-o",
+        str(recorded / "x"),
+    )
+    assert code == 2 and "no scene named 'a'" in err
+    code, _, err = run(
+        capsys,
+        "simulate",
+        str(recorded / "task.toml"),
+        "--env",
+        str(recorded / "scenes.toml"),
+        "--rate",
+        "33",
+        "-o",
+        str(recorded / "x"),
+    )
+    assert code == 2 and "whole number of samples" in err
+    code, data = run_json(capsys, "inspect", str(recorded / "nothing.npz"))
+    assert code == 2 and data["ok"] is False
+    code, _, err = run(
+        capsys,
+        "learn",
+        str(recorded / "task.toml"),
+        str(recorded / "rec" / "a.csv"),
+        "-o",
+        str(recorded / "m.json"),
+    )
+    assert code == 2 and err.startswith("error: ")
+
+
+def test_noisy_recordings_refined(recorded: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    theta = ",".join(f"{k}={v}" for k, v in THETA.items())
+    code, data = run_json(
+        capsys,
+        "simulate",
+        str(recorded / "task.toml"),
+        "--env",
+        str(recorded / "scenes.toml"),
+        "--theta",
+        theta,
+        "--noise",
+        "1e-4",
+        "--seed",
+        "3",
+        "-o",
+        str(recorded / "noisy"),
+    )
+    assert code == 0 and data["noise_rad"] == 1e-4 and len(data["recordings"]) == 3
+    files = [str(p) for p in sorted((recorded / "noisy").glob("*.csv"))]
+    code, data = run_json(
+        capsys,
+        "import",
+        *files,
+        "--task",
+        str(recorded / "task.toml"),
+        "--env",
+        str(recorded / "scenes.toml"),
+        "--start-tol",
+        "1e-3",
+        "-o",
+        str(recorded / "noisy_demos"),
+    )
+    assert code == 0 and all("task's x0" in d["start"] for d in data["demonstrations"])
+    demos = [str(p) for p in sorted((recorded / "noisy_demos").glob("*.npz"))]
+    code, data = run_json(
+        capsys,
+        "learn",
+        str(recorded / "task.toml"),
+        *demos,
+        "--refine",
+        "-o",
+        str(recorded / "noisy.json"),
+    )
+    assert code == 0 and data["refined"]["rms"] < data["refined"]["rms_start"]
+    total = sum(THETA.values())
+    err = max(abs(data["theta"][k] - v / total) / (v / total) for k, v in THETA.items())
+    plain = max(
+        abs(data["refined"]["theta_kkt"][k] - v / total) / (v / total) for k, v in THETA.items()
+    )
+    assert err < 0.05 and err < plain, (err, plain)
