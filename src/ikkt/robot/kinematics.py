@@ -111,8 +111,8 @@ class ChainKinematics:
         self = cls()
         for j in range(1, model.njoints):
             jm = model.joints[j]
-            J = np.array(pin.getJointJacobian(model, data, j, pin.LOCAL)).reshape(6, model.nv)
-            S = J[:, jm.idx_v]  # (pinocchio returns a 1-D array when nv = 1)
+            jac6 = np.array(pin.getJointJacobian(model, data, j, pin.LOCAL)).reshape(6, model.nv)
+            S = jac6[:, jm.idx_v]  # (pinocchio returns a 1-D array when nv = 1)
             lin, ang = S[:3], S[3:]
             if np.linalg.norm(ang) > 0.5 and np.linalg.norm(lin) < 1e-12:
                 self.revolute.append(True)

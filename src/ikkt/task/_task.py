@@ -250,8 +250,8 @@ class Task:
                         s.param,
                         s.weight,
                         s.name,
-                        scaling=s.scaling,
-                        scale=s.scale,  # type: ignore[arg-type]
+                        scaling=s.scaling,  # type: ignore[arg-type]
+                        scale=s.scale,
                     )
                 elif s.kind == "eq":
                     pb.add_eq(s.feature, s.times, s.name)
