@@ -99,7 +99,7 @@ class TypicalScale:
 
     Attributes:
         scale: ``s`` [the feature's unit], > 0.
-        unit: the unit of ``s`` (``"m"``, ``"rad"``, ``"rad/s²"``, ...).
+        unit: the unit of ``s`` (``"m"``, ``"rad"``, ``"rad/s²"``, ...; ``""``: none).
         rule: one line saying which rule gave it.
         target: True for order-0 features that bring something to a value (soft targets:
             :func:`solution_notes` reports when they are missed).
@@ -132,9 +132,9 @@ def typical_scale(
     if isinstance(feature, FrameVectorAlignment):
         if feature.scalar:
             s = 1.0 - math.cos(ANGLE_PRECISION)
-            return TypicalScale(s, "1", "1 − cos(angle precision)", True)
+            return TypicalScale(s, "", "1 − cos(angle precision)", True)
         s = 2.0 * math.sin(ANGLE_PRECISION / 2.0)
-        return TypicalScale(s, "1", "chord of the angle precision", True)
+        return TypicalScale(s, "", "chord of the angle precision", True)
     if isinstance(feature, JointDerivative):
         return _motion_scale(feature.order, JOINT_DISTANCE, "rad", "joint", duration)
     if isinstance(feature, JointLimits):
@@ -143,7 +143,7 @@ def typical_scale(
         return _motion_scale(feature.order, CARTESIAN_DISTANCE, "m", "Cartesian", duration)
     if isinstance(feature, JointTorques):
         return _torque_scale(feature, x0)
-    return TypicalScale(1.0, "1", "no rule for this feature: 1 (give scale=)", False)
+    return TypicalScale(1.0, "", "no rule for this feature: 1 (give scale=)", False)
 
 
 def _motion_scale(order: int, distance: float, unit: str, what: str, D: float) -> TypicalScale:
@@ -201,10 +201,11 @@ def solution_notes(ev: Evaluation, theta: Mapping[str, float]) -> list[str]:
         i = int(np.argmax(norms))
         if norms[i] > FAR_FACTOR * s:
             missed.add(term.name)
+            u = f" {rule.unit}" if rule.unit else ""
             notes.append(
-                f"cost term {term.name!r} ends far from its target: residual {norms[i]:.3g} "
-                f"{rule.unit} at t={int(term.times[i])}, {norms[i] / s:.0f}× its scale {s:.3g} "
-                f"{rule.unit}; raise its weight, or use scaling='auto'"
+                f"cost term {term.name!r} ends far from its target: residual {norms[i]:.3g}{u} "
+                f"at t={int(term.times[i])}, {norms[i] / s:.0f}× its scale {s:.3g}{u}; raise its "
+                "weight, or use scaling='auto'"
             )
     if missed and total > 0 and len(costs) > 1:
         name, c = max(costs.items(), key=lambda kv: kv[1])

@@ -234,7 +234,7 @@ def _term_rows(d: dict[str, Any]) -> list[str]:
     head = f"  {'name':<16} {'kind':<5} {'feature':<20} {'times':<14} {'param':<14} weight  scale"
     rows = [head]
     for t in d["terms"]:
-        scale = "" if t.get("scale") is None else f"{t['scale']:.3g} {t['unit']}"
+        scale = "" if t.get("scale") is None else f"{t['scale']:.3g} {t['unit']}".rstrip()
         weight = "" if t["kind"] != "cost" else f"{t['weight']:g}"
         rows.append(
             f"  {t['name']:<16} {t['kind']:<5} {t['feature']:<20} {t['times']:<14} "
@@ -266,7 +266,8 @@ def check_text(d: dict[str, Any]) -> str:
     learn = ", ".join(f"{k} = {v}" for k, v in d["learn"].items()) or "defaults"
     lines.append(f"learn options: {learn}")
     lines += [f"warning: {w}" for w in d["warnings"]]
-    lines.append("OK" + (f" ({len(d['warnings'])} warnings)" if d["warnings"] else ""))
+    n = len(d["warnings"])
+    lines.append("OK" + (f" ({n} warning{'s' if n > 1 else ''})" if n else ""))
     return "\n".join(lines)
 
 

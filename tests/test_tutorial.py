@@ -1,0 +1,67 @@
+"""docs/tutorial.md runs as written: its ```bash blocks, in order, in an empty folder.
+
+Checks on what the tutorial wrote: every ``*plan*.npz`` meets the task's constraints (maximum
+violation ≤ 1e-5) and the unit-weight plan ends within 1 cm of both ends of the stroke; the
+learned θ matches the generating θ that ``ikkt simulate`` recorded (relative error ≤ 5 % on
+every parameter at the tutorial's noise σ = 1e-4 rad; measured: 0.7 %).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import ikkt
+from ikkt.task import load_scenes, load_task
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "tutorial.md"
+BLOCK = re.compile(r"^```bash\n(.*?)^```", re.MULTILINE | re.DOTALL)
+
+
+def tutorial_script() -> str:
+    blocks = BLOCK.findall(DOC.read_text(encoding="utf-8"))
+    assert len(blocks) >= 6, "the tutorial's bash blocks were not found"
+    return "\n".join(blocks)
+
+
+def test_tutorial_runs_and_its_results_hold(tmp_path: Path) -> None:
+    env = dict(os.environ)
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
+    (tmp_path / "tutorial.sh").write_text(tutorial_script())
+    run = subprocess.run(
+        ["bash", "-e", "tutorial.sh"], cwd=tmp_path, env=env, capture_output=True, text=True,
+        timeout=600,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+
+    task = load_task(tmp_path / "wipe.toml")
+    plans = sorted(tmp_path.glob("*plan*.npz"))
+    assert {p.name for p in plans} >= {"new_plan.npz", "unit_plan.npz"}
+    for path in plans:
+        plan = ikkt.Demonstration.load(path)
+        assert plan.metadata["plan"]["converged"], path
+        report = plan.validate(task.problem())
+        assert report.max_violation <= 1e-5 and report.ok, (path, report.summary())
+
+    unit = ikkt.Demonstration.load(tmp_path / "unit_plan.npz")
+    y = task.environment()
+    C = int(task.problem().term("start").times[0])
+    for t, target in ((C, y["start"]), (task.horizon.T, y["end"])):
+        p, _ = task.robot.frame_pose(unit.x[t - 1], "tool0")
+        assert np.linalg.norm(p - target) <= 0.01
+
+    new = ikkt.Demonstration.load(tmp_path / "new_plan.npz")
+    (scene,) = load_scenes(tmp_path / "new_scene.toml")
+    np.testing.assert_allclose(new.y["end"], task.environment(scene)["end"])
+
+    truth = json.loads((tmp_path / "recordings" / "simulation.json").read_text())
+    model = ikkt.LearnedModel.load(tmp_path / "wipe_model.json")
+    assert truth["noise_rad"] == 1e-4 and truth["jitter_ms"] == 0.5
+    for k, v in truth["theta_normalised"].items():
+        assert abs(model.theta[k] - v) <= 0.05 * v, (k, model.theta[k], v)
