@@ -3,9 +3,9 @@
 KOMO-style constrained trajectory optimization (:class:`MotionProblem`, :func:`optimize`) and
 learning cost weights from demonstrations (:class:`Demonstration`, :func:`learn`).
 
-The core library is ``robot``, ``features``, ``problem``, ``evaluation``, ``linalg``, ``solve``,
-``learning`` and ``demos``; ``experiments``, ``bench`` and ``cli`` are applications built on the
-public API below (docs/architecture.md).
+The core library is ``robot``, ``features``, ``problem``, ``scaling``, ``evaluation``,
+``linalg``, ``solve``, ``learning``, ``demos`` and ``task`` (task files); ``experiments``,
+``bench`` and ``cli`` are applications built on the public API below (docs/architecture.md).
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from .errors import (
     LearningError,
     MissingEnvironmentError,
     RobotModelError,
+    TaskError,
     UnknownFrameError,
     UnknownJointError,
     UnknownNameError,
@@ -74,6 +75,7 @@ __all__ = [
     "Solution",
     "Stationarity",
     "Structure",
+    "TaskError",
     "Term",
     "TermEvaluation",
     "TermViolation",

@@ -117,10 +117,10 @@ class LearnedModel:
         return out
 
     def _rebased_task(self, task_dir: Path | None) -> dict[str, Any]:
-        from ..task import Task
+        from ..task import rebase_paths
 
         assert self.task is not None
-        return Task(self.task, base_dir=self.task_dir).to_dict(relative_to=task_dir)
+        return rebase_paths(self.task, self.task_dir, task_dir)
 
     def save(self, path: str | Path) -> Path:
         """Write the JSON file atomically (temporary file, then ``os.replace``).

@@ -22,7 +22,16 @@ from ._robot import base_table
 from ._scenes import Scene, dump_scenes, load_scenes, scene_for
 from ._schema import TIME_FORMS, EnvValue, Horizon
 from ._source import format_key, key_lines
-from ._task import FORMAT, VERSION, Task, TermSpec, load_task, problem_to_task, save_task
+from ._task import (
+    FORMAT,
+    VERSION,
+    Task,
+    TermSpec,
+    load_task,
+    problem_to_task,
+    rebase_paths,
+    save_task,
+)
 from ._toml import dumps as to_toml
 
 __all__ = [
@@ -44,6 +53,7 @@ __all__ = [
     "load_scenes",
     "load_task",
     "problem_to_task",
+    "rebase_paths",
     "save_task",
     "scene_for",
     "task_warnings",

@@ -290,15 +290,7 @@ class Task:
     def to_dict(self, relative_to: str | Path | None = None) -> dict[str, Any]:
         """The tables, with the URDF and package paths relative to ``relative_to`` when it is
         given (else absolute)."""
-        data = copy.deepcopy(self.data)
-        robot = data.get("robot", {})
-        if "urdf" in robot:
-            robot["urdf"] = _rebase(robot["urdf"], self.base_dir, relative_to)
-            if "package_dirs" in robot:
-                robot["package_dirs"] = [
-                    _rebase(d, self.base_dir, relative_to) for d in robot["package_dirs"]
-                ]
-        return data
+        return rebase_paths(self.data, self.base_dir, relative_to)
 
     def dumps(self, relative_to: str | Path | None = None) -> str:
         """The task as TOML text."""
@@ -325,6 +317,24 @@ def _arg_holding(spec: TermSpec, name: str) -> str:
         if v == name and isinstance(v, str):
             return k
     return "?"
+
+
+def rebase_paths(
+    data: Mapping[str, Any], base_dir: str | Path | None, relative_to: str | Path | None
+) -> dict[str, Any]:
+    """A copy of a task's tables whose URDF and package paths, relative to ``base_dir`` (default:
+    the working directory), are made relative to ``relative_to`` (``None``: absolute)."""
+    out = copy.deepcopy(dict(data))
+    base = Path(base_dir or Path.cwd()).resolve()
+    robot = out.get("robot")
+    if isinstance(robot, dict) and isinstance(robot.get("urdf"), str):
+        robot["urdf"] = _rebase(robot["urdf"], base, relative_to)
+        dirs = robot.get("package_dirs")
+        if isinstance(dirs, list):
+            robot["package_dirs"] = [
+                _rebase(d, base, relative_to) if isinstance(d, str) else d for d in dirs
+            ]
+    return out
 
 
 def _rebase(path: str, base: Path, relative_to: str | Path | None) -> str:
