@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime as _dt
+import logging
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -17,6 +18,7 @@ from .model_io import LearnedModel, package_version
 from .options import LearnOptions
 
 Array = NDArray[np.float64]
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -160,8 +162,11 @@ def _task_of(problem: MotionProblem | None) -> dict[str, Any] | None:
 
     try:
         return problem.to_task().to_dict()
-    except IkktError:
-        return None
+    except IkktError as exc:  # e.g. a CustomFeature: the model is saved without its task
+        log.info("model without a task: %s", exc)
+    except Exception as exc:  # noqa: BLE001 - never lose a learned θ over its task
+        log.warning("could not write the problem as a task (%s); the model has no task", exc)
+    return None
 
 
 def _sqrt_pos(v: float) -> float:
