@@ -14,6 +14,8 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+from numpy.typing import ArrayLike
+
 from .checks import as_float_array
 from .errors import InvalidInputError, RobotModelError
 from .robot import Robot
@@ -68,23 +70,36 @@ def _urdf(rel: str) -> Path:
     return path
 
 
-def panda(finger_width: float = 0.0) -> Robot:
+def _bundled(robot: Robot, name: str, options: dict[str, float]) -> Robot:
+    """Record in ``robot.source`` how to rebuild it (task and model files name it so)."""
+    robot.source["bundled"] = {"name": name, "options": options}
+    return robot
+
+
+def panda(finger_width: float = 0.0, base: ArrayLike | None = None) -> Robot:
     """Franka Emika Panda, 7 arm joints, fingers locked at ``finger_width / 2`` each.
 
     Useful frames: ``panda_hand``, ``panda_hand_tcp`` (tool centre point), ``panda_link0``..8.
+
+    Args:
+        finger_width: opening of the gripper [m].
+        base: ``(4, 4)`` pose of the robot's base in the world (default: the identity).
     """
-    w = 0.5 * _option(finger_width, "panda(finger_width=...)")
-    return _bundled(
+    width = _option(finger_width, "panda(finger_width=...)")
+    w = 0.5 * width
+    robot = _load(
         f"panda(finger_width={finger_width!r}) [m]: each finger is locked at finger_width / 2",
         _urdf("panda_description/urdf/panda.urdf"),
         joints=PANDA_JOINTS,
         locked={"panda_finger_joint1": w, "panda_finger_joint2": w},
         name="panda",
         home=PANDA_HOME,
+        base=base,
     )
+    return _bundled(robot, "panda", {"finger_width": width})
 
 
-def pr2_right_arm(torso_height: float = 0.1) -> Robot:
+def pr2_right_arm(torso_height: float = 0.1, base: ArrayLike | None = None) -> Robot:
     """PR2 right arm (7 joints); torso, head, left arm and grippers locked.
 
     ``r_forearm_roll_joint`` and ``r_wrist_roll_joint`` are continuous (no limits).
@@ -92,15 +107,19 @@ def pr2_right_arm(torso_height: float = 0.1) -> Robot:
 
     Args:
         torso_height: ``torso_lift_joint`` value [m], in [0, 0.31].
+        base: ``(4, 4)`` pose of the robot's base in the world (default: the identity).
     """
-    return _bundled(
+    height = _option(torso_height, "pr2_right_arm(torso_height=...)")
+    robot = _load(
         f"pr2_right_arm(torso_height={torso_height!r}) [m]",
         _urdf("pr2_description/urdf/pr2.urdf"),
         joints=PR2_RIGHT_ARM_JOINTS,
-        locked={"torso_lift_joint": _option(torso_height, "pr2_right_arm(torso_height=...)")},
+        locked={"torso_lift_joint": height},
         name="pr2_right_arm",
         home=PR2_HOME,
+        base=base,
     )
+    return _bundled(robot, "pr2_right_arm", {"torso_height": height})
 
 
 def _option(value: object, what: str) -> float:
@@ -108,9 +127,14 @@ def _option(value: object, what: str) -> float:
     return float(as_float_array(value, what, ()))  # type: ignore[arg-type]
 
 
-def _bundled(what: str, urdf: Path, **kwargs: Any) -> Robot:
+def _load(what: str, urdf: Path, **kwargs: Any) -> Robot:
     """Load a bundled model; a locked value outside its joint's range names the option."""
     try:
-        return Robot.from_urdf(urdf, package_dirs=[robots_dir().parent], **kwargs)
+        # URIs are package://example-robot-data/...
+        return Robot.from_urdf(urdf, package_dirs=[robots_dir().parent.parent], **kwargs)
     except InvalidInputError as exc:
         raise InvalidInputError(f"{what}: {exc}") from None
+
+
+#: the bundled robots by name (what task files call ``robot.bundled``)
+BUNDLED = {"panda": panda, "pr2_right_arm": pr2_right_arm}

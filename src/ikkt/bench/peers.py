@@ -167,7 +167,8 @@ class KomoProblem:
         config: the ``ry.Config`` it was built from (keep it alive with the KOMO).
         rows: per ikkt term name, ``(nt, dim)`` indices of the matching rows of
             ``komo.nlp().evaluate(x)`` (joint limits have none: KOMO uses box bounds).
-        cost_scale: per cost term, the factor with ``φ_komo = cost_scale · φ_ikkt``.
+        cost_scale: per term with rows, the factor with ``φ_komo = cost_scale · φ_ikkt``
+            (constraint terms: the constraint scale, 1 in the aligned form).
         types: ``(rows,)`` the NLP row types as strings (``"sos"``, ``"eq"``, ``"ineq"``).
     """
 
@@ -207,8 +208,18 @@ def komo_reach(
     y: Mapping[str, Any],
     theta: Mapping[str, float] | None = None,
     config: Any = None,
+    *,
+    control_scale: float | None = None,
+    constraint_scale: float = 1.0,
 ) -> KomoProblem:
     """The ikkt problem ``pb`` (the reach task's terms) in KOMO, with the same objective.
+
+    ``control_scale`` and ``constraint_scale`` give rai's tutorial form instead (see
+    :mod:`ikkt.bench.peer_komo_tutorial`): the acceleration cost as
+    ``addControlObjective([], 2, control_scale)`` (then ``φ_komo = cost_scale · φ_ikkt`` with
+    ``cost_scale = control_scale · √τ_K · (τ/τ_K)²``, the objective ``cost_scale²/w`` times
+    ikkt's) and every constraint row multiplied by ``constraint_scale`` (recorded in
+    ``cost_scale`` under the term's name; the feasible set is the same).
 
     Supported terms (the ones of :func:`ikkt.experiments.reach.reach_problem`), translated as:
 
@@ -231,8 +242,6 @@ def komo_reach(
         NotImplementedError: a term this translation does not cover.
     """
     ry = _import_robotic()
-    from ikkt.features import FramePosition, JointAcceleration, JointLimits, SphereDistance
-
     C = config if config is not None else komo_panda_config()
     if tuple(C.getJointNames()) != tuple(pb.robot.joint_names):
         raise NotImplementedError(
@@ -241,10 +250,33 @@ def komo_reach(
     if pb.order != 2 or not np.allclose(pb.prefix, pb.prefix[-1]):
         raise NotImplementedError("only order-2 problems starting at rest are translated")
     C.setJointState(pb.x0)
-    T, tau = pb.T, pb.tau
-    tau_k = 1.0 / T
-    w = pb.weights(theta)
     # sphere shapes first (KOMO copies the configuration when it is constructed)
+    sphere_names = _komo_spheres(ry, C, pb, y)
+    b = _KomoBuilder(
+        ry,
+        ry.KOMO(C, 1.0, pb.T, 2, False),
+        C,
+        pb,
+        y,
+        sphere_names,
+        control_scale,
+        constraint_scale,
+    )
+    weights = iter(pb.cost_weights(theta))
+    for term in pb.terms:
+        if term.kind == "cost":
+            b.cost(term, next(weights))
+        else:
+            b.constraint(term)
+    return KomoProblem(b.komo, C, b.row_map(), b.cost_scale, b.types().astype(str))
+
+
+def _komo_spheres(
+    ry: Any, C: Any, pb: Any, y: Mapping[str, Any]
+) -> dict[str, list[tuple[str, str]]]:
+    """Sphere shapes in the rai configuration for every ``SphereDistance`` term: pair names."""
+    from ikkt.features import SphereDistance
+
     sphere_names: dict[str, list[tuple[str, str]]] = {}
     for term in pb.terms:
         f = term.feature
@@ -257,64 +289,90 @@ def komo_reach(
             ob.setContact(1)
             pairs = []
             for k, sph in enumerate(f.spheres):
-                fr, r, off = sph.frame, sph.radius, sph.offset
-                sa = C.addFrame(f"peers_{term.name}_a{k}", fr)
-                sa.setShape(ry.ST.sphere, [float(r)])
-                if off is not None:
-                    sa.setRelativePosition(np.asarray(off).tolist())
+                sa = C.addFrame(f"peers_{term.name}_a{k}", sph.frame)
+                sa.setShape(ry.ST.sphere, [float(sph.radius)])
+                if sph.offset is not None:
+                    sa.setRelativePosition(np.asarray(sph.offset).tolist())
                 sa.setContact(1)
                 pairs.append((f"peers_{term.name}_a{k}", f"peers_{term.name}_b"))
             sphere_names[term.name] = pairs
-    komo = ry.KOMO(C, 1.0, T, 2, False)
-    rows: dict[str, NDArray[np.intp]] = {}
-    cost_scale: dict[str, float] = {}
-    counters = {"sos": 0, "eq": 0, "ineq": 0}
-    blocks: list[tuple[str, str, Any]] = []  # (kind, term name, row-index array)
-    w_off = 0
-    for term in pb.terms:
-        f = term.feature
-        nt = term.times.size
-        if term.kind == "cost":
-            wt = w[w_off : w_off + term.rows]
-            w_off += term.rows
-            if not (
-                isinstance(f, JointAcceleration)
-                and f.target.name is None
-                and not np.any(f.target.const)
-                and f.dim == pb.n
-            ):
-                raise NotImplementedError(f"cost term {term.name!r} ({type(f).__name__})")
-            if not np.allclose(wt, wt[0]):
-                raise NotImplementedError("non-uniform cost weights")
-            scale = math.sqrt(float(wt[0])) * tau_k**2 / tau**2
+    return sphere_names
+
+
+@dataclass
+class _KomoBuilder:
+    """Adds ikkt's terms to a KOMO object and remembers where each term's rows go."""
+
+    ry: Any
+    komo: Any
+    C: Any
+    pb: Any
+    y: Mapping[str, Any]
+    sphere_names: dict[str, list[tuple[str, str]]]
+    control_scale: float | None
+    constraint_scale: float
+    cost_scale: dict[str, float] = field(default_factory=dict)
+    counters: dict[str, int] = field(default_factory=lambda: {"sos": 0, "eq": 0, "ineq": 0})
+    blocks: list[tuple[str, str, Any]] = field(default_factory=list)  # (kind, term, row index)
+
+    def _rows(self, kind: str, name: str, nt: int, dim: int) -> None:
+        idx = self.counters[kind] + np.arange(nt * dim).reshape(nt, dim)
+        self.counters[kind] += nt * dim
+        self.blocks.append((kind, name, idx))
+
+    def cost(self, term: Any, wt: Array) -> None:
+        """A uniform-weight joint-acceleration cost (the only cost the translation covers)."""
+        from ikkt.features import JointAcceleration
+
+        ry, f, pb = self.ry, term.feature, self.pb
+        if not (
+            isinstance(f, JointAcceleration)
+            and f.target.name is None
+            and not np.any(f.target.const)
+            and f.dim == pb.n
+        ):
+            raise NotImplementedError(f"cost term {term.name!r} ({type(f).__name__})")
+        if not np.allclose(wt, wt.flat[0]):
+            raise NotImplementedError("non-uniform cost weights")
+        w0, tau_k = float(wt.flat[0]), 1.0 / pb.T
+        if self.control_scale is None:
+            scale = math.sqrt(w0) * tau_k**2 / pb.tau**2
             for times in _times(pb, term):
-                komo.addObjective(times, ry.FS.qItself, [], ry.OT.sos, [scale], order=2)
-            cost_scale[term.name] = math.sqrt(float(wt[0]))  # φ_komo = √w · φ_ikkt
-            idx = counters["sos"] + np.arange(nt * f.dim).reshape(nt, f.dim)
-            counters["sos"] += nt * f.dim
-            blocks.append(("sos", term.name, idx))
-        elif term.kind == "eq" and isinstance(f, FramePosition) and f.offset is None:
+                self.komo.addObjective(times, ry.FS.qItself, [], ry.OT.sos, [scale], order=2)
+            self.cost_scale[term.name] = math.sqrt(w0)  # φ_komo = √w · φ_ikkt
+        else:  # KOMO's control objective: s·√τ_K·Δ²x/τ_K² (KOMO-NOTES.md)
             for times in _times(pb, term):
-                komo.addObjective(
-                    times, ry.FS.position, [f.frame], ry.OT.eq, [1.0], _resolve(f.target, y)
-                )
-            idx = counters["eq"] + np.arange(nt * 3).reshape(nt, 3)
-            counters["eq"] += nt * 3
-            blocks.append(("eq", term.name, idx))
+                self.komo.addControlObjective(times, 2, float(self.control_scale))
+            cs = self.control_scale * math.sqrt(tau_k) * (pb.tau / tau_k) ** 2
+            self.cost_scale[term.name] = cs
+        self._rows("sos", term.name, term.times.size, f.dim)
+
+    def constraint(self, term: Any) -> None:
+        """A final-position equality, a sphere-obstacle inequality, or the joint limits."""
+        from ikkt.features import FramePosition, JointLimits, SphereDistance
+
+        ry, f, pb, nt, s = self.ry, term.feature, self.pb, term.times.size, self.constraint_scale
+        if term.kind == "eq" and isinstance(f, FramePosition) and f.offset is None:
+            target = _resolve(f.target, self.y)
+            for times in _times(pb, term):
+                self.komo.addObjective(times, ry.FS.position, [f.frame], ry.OT.eq, [s], target)
+            self.cost_scale[term.name] = s
+            self._rows("eq", term.name, nt, 3)
         elif term.kind == "ineq" and isinstance(f, SphereDistance):
             idx = np.empty((nt, f.dim), dtype=np.intp)
-            for k, (a, b) in enumerate(sphere_names[term.name]):
+            for k, (a, b) in enumerate(self.sphere_names[term.name]):
                 for times in _times(pb, term):
-                    komo.addObjective(
-                        times, ry.FS.negDistance, [a, b], ry.OT.ineq, [1.0], [-f.margin]
+                    self.komo.addObjective(
+                        times, ry.FS.negDistance, [a, b], ry.OT.ineq, [s], [-f.margin]
                     )
-                idx[:, k] = counters["ineq"] + np.arange(nt)  # one objective per sphere
-                counters["ineq"] += nt
-            blocks.append(("ineq", term.name, idx))
+                idx[:, k] = self.counters["ineq"] + np.arange(nt)  # one objective per sphere
+                self.counters["ineq"] += nt
+            self.cost_scale[term.name] = s
+            self.blocks.append(("ineq", term.name, idx))
         elif term.kind == "ineq" and isinstance(f, JointLimits):
-            if f.margin != 0.0 or term.times.size != T or f.dim != 2 * pb.n:
+            if f.margin != 0.0 or term.times.size != pb.T or f.dim != 2 * pb.n:
                 raise NotImplementedError("joint limits with a margin or on some joints/times")
-            lim = np.asarray(C.getJointLimits())
+            lim = np.asarray(self.C.getJointLimits())
             if not (
                 np.allclose(lim[0], pb.robot.lower, atol=1e-12)
                 and np.allclose(lim[1], pb.robot.upper, atol=1e-12)
@@ -322,19 +380,26 @@ def komo_reach(
                 raise NotImplementedError("rai's joint limits differ from ikkt's")
         else:
             raise NotImplementedError(f"term {term.name!r}: {term.kind} {type(f).__name__}")
-    types = np.array([str(t).split(".")[-1] for t in komo.nlp().getTypes()])
-    # KOMO orders rows by objective, then time, then feature dimension: map per kind
-    pos = {k: np.flatnonzero(types == k) for k in ("sos", "eq", "ineq")}
-    for kind, name, idx in blocks:
-        if idx.size and idx.max() >= pos[kind].size:
-            raise RuntimeError(f"KOMO has fewer {kind} rows than expected")
-        rows[name] = pos[kind][idx]
-    for kind in pos:
-        if pos[kind].size != counters[kind]:
-            raise RuntimeError(
-                f"KOMO has {pos[kind].size} {kind} rows, the translation expected {counters[kind]}"
-            )
-    return KomoProblem(komo, C, rows, cost_scale, types)
+
+    def types(self) -> Array:
+        return np.array([str(t).split(".")[-1] for t in self.komo.nlp().getTypes()])
+
+    def row_map(self) -> dict[str, NDArray[np.intp]]:
+        """KOMO orders rows by objective, then time, then feature dimension: map per kind."""
+        types = self.types()
+        pos = {k: np.flatnonzero(types == k) for k in ("sos", "eq", "ineq")}
+        rows: dict[str, NDArray[np.intp]] = {}
+        for kind, name, idx in self.blocks:
+            if idx.size and idx.max() >= pos[kind].size:
+                raise RuntimeError(f"KOMO has fewer {kind} rows than expected")
+            rows[name] = pos[kind][idx]
+        for kind in pos:
+            if pos[kind].size != self.counters[kind]:
+                raise RuntimeError(
+                    f"KOMO has {pos[kind].size} {kind} rows, the translation expected "
+                    f"{self.counters[kind]}"
+                )
+        return rows
 
 
 def _komo_eval(kp: KomoProblem, x: Array) -> tuple[Array, sp.csr_matrix]:
@@ -675,7 +740,7 @@ def forward_scipy(T: int, runs: int, maxiter: int = 2000) -> list[dict[str, Any]
         float(max(np.max(ev_s.values("ineq"), initial=0.0), 0.0)),
     )
     task = "panda_reach"
-    return [
+    rows = [
         _row(
             "forward-scipy",
             task,
@@ -706,6 +771,12 @@ def forward_scipy(T: int, runs: int, maxiter: int = 2000) -> list[dict[str, Any]
             options=f"SLSQP ftol=1e-10 maxiter={maxiter}, joint limits as bounds",
         ),
     ]
+    # a failed peer's time is a time to failure, not a speed ratio (peer_rows.set_status)
+    from .peer_rows import set_status
+
+    set_status(rows[0], True, 0.0)
+    set_status(rows[1], sr.success and viol_s <= 1e-6, rows[1]["solution_max_diff"])
+    return rows
 
 
 # ============================================================================ inverse benchmark
@@ -1082,19 +1153,13 @@ def _seconds_to(
     return None
 
 
-def inverse_box_slide(
-    D: int, runs: int, cma_runs: int, cma_evals: int, T: int = BOX_T
-) -> list[dict[str, Any]]:
-    """ikkt's learn vs KKT-residual Adam vs bilevel CMA-ES on the box-sliding task: three rows.
-
-    All three are scored on the identifiable parameters only (``pos C`` excluded: see
-    :data:`BOX_HELD`), θ normalised to ``Σ = 1`` over them.
-    """
-    from ikkt.experiments import box_slide as bs
-    from ikkt.learning import learn, max_relative_error, normalised
+def _time_inverse_peers(
+    st: BoxSlideInverse, runs: int, cma_runs: int, cma_evals: int
+) -> tuple[list[float], Any, list[float], Any, list[float], Any]:
+    """Times and results of ikkt's learn, kkt-gd (alternating runs) and CMA-ES (its own runs)."""
+    from ikkt.learning import learn
     from ikkt.solve import OptimizerOptions
 
-    st = box_slide_inverse_setup(D, T)
     tol = BOX_CMA_INNER_TOL
     inner = OptimizerOptions.with_tolerances(violation=tol, stationarity=tol)
     pb, demos, free = st.problem, st.demos, st.free
@@ -1112,6 +1177,24 @@ def inverse_box_slide(
         cm = learn_cma(pb, demos, max_evals=cma_evals, free=free, held=st.held, inner_options=inner)
         t_c.append(time.perf_counter() - t0)
     assert cm is not None
+    return t_i, res, t_g, gd, t_c, cm
+
+
+def inverse_box_slide(
+    D: int, runs: int, cma_runs: int, cma_evals: int, T: int = BOX_T
+) -> list[dict[str, Any]]:
+    """ikkt's learn vs KKT-residual Adam vs bilevel CMA-ES on the box-sliding task: three rows.
+
+    All three are scored on the identifiable parameters only (``pos C`` excluded: see
+    :data:`BOX_HELD`), θ normalised to ``Σ = 1`` over them.
+    """
+    from ikkt.experiments import box_slide as bs
+    from ikkt.learning import max_relative_error, normalised
+
+    st = box_slide_inverse_setup(D, T)
+    tol = BOX_CMA_INNER_TOL
+    pb, free = st.problem, st.free
+    t_i, res, t_g, gd, t_c, cm = _time_inverse_peers(st, runs, cma_runs, cma_evals)
     med_i = float(statistics.median(t_i))
     th_i = normalised(res.theta, free)
 
@@ -1121,7 +1204,7 @@ def inverse_box_slide(
     err_i = err(res.theta)
     # kkt-gd without its loss stop, for 100× ikkt's median time (a second, time-matched measure)
     gd_long = learn_kkt_gd(
-        pb, demos, tol=0.0, options=st.learn_options, free=free, max_seconds=100 * med_i,
+        pb, st.demos, tol=0.0, options=st.learn_options, free=free, max_seconds=100 * med_i,
         trace=True, max_iterations=10**7,
     )  # fmt: skip
     levels = (1e-1, 1e-2, 1e-3, 1e-4, 1e-6, 1e-8)
@@ -1184,7 +1267,9 @@ def run(quick: bool = False, json_path: str | os.PathLike[str] | None = None) ->
     CMA-ES 1 run of up to :data:`BOX_CMA_EVALS` evaluations). Quick: KOMO at T = 25 (3 runs),
     SLSQP at T = 10 (3 runs), inverse with 2 demonstrations (3 runs; CMA-ES 1 run capped at 30
     evaluations), box-sliding inverse with 2 demonstrations (3 runs; CMA-ES 1 run capped at
-    :data:`BOX_CMA_EVALS_QUICK` evaluations).
+    :data:`BOX_CMA_EVALS_QUICK` evaluations). Both then add :func:`ikkt.bench.peer_rows.peer_rows`
+    (KOMO in rai's tutorial configuration, crocoddyl-csqp, casadi-ipopt; a peer that cannot
+    run here gives a ``"skipped"`` row).
 
     Raises:
         PeerDependencyError: robotic/lxml/cma missing (with install instructions).
@@ -1208,6 +1293,9 @@ def run(quick: bool = False, json_path: str | os.PathLike[str] | None = None) ->
             rows += forward_scipy(T, runs=n_runs)
         rows += inverse_bench(D=4, runs=5, cma_runs=3, cma_evals=600)
         rows += inverse_box_slide(D=BOX_D, runs=5, cma_runs=1, cma_evals=BOX_CMA_EVALS)
+    from .peer_rows import peer_rows
+
+    rows += peer_rows(quick=quick)  # KOMO tutorial, crocoddyl-csqp, casadi-ipopt
     blas = os.environ.get("OPENBLAS_NUM_THREADS")
     for r in rows:
         r["openblas_num_threads_env"] = blas
@@ -1232,12 +1320,15 @@ def format_table(rows: Sequence[Mapping[str, Any]]) -> str:
     )
     lines = [head, "-" * len(head)]
     for r in rows:
+        cfg = r.get("komo_config") or r.get("csqp_config")
+        tool = r["tool"] + (f"[{cfg}]" if cfg else "")
         lines.append(
-            f"{r['benchmark']:<25} {r['task']:<18} {r['T']:>4} {r['tool']:<12} "
-            f"{r['median_s']:>10.4f} "
-            f"{r['runs']:>4} {r['ratio_to_ikkt']:>8.2f} {_fmt(r['solution_max_diff'], '9.2e')} "
+            f"{r['benchmark']:<25} {r['task']:<18} {r['T']:>4} {tool:<12} "
+            f"{_fmt(r['median_s'], '>10.4f')} "
+            f"{r['runs']:>4} {_fmt(r['ratio_to_ikkt'], '>8.2f')} "
+            f"{_fmt(r['solution_max_diff'], '9.2e')} "
             f"{_fmt(r['param_rel_error'], '9.2e')} {_fmt(r.get('max_violation'), '9.2e')} "
-            f"{_fmt(r.get('kkt_rel'), '9.2e')}"
+            f"{_fmt(r.get('kkt_rel', r.get('kkt_rel_ls')), '9.2e')} {r.get('status', '')}"
         )
     return "\n".join(lines)
 

@@ -4,6 +4,8 @@
 ``ikkt reproduce box-slide|drawer``    the paper's experiments.
 ``ikkt bench forward|learn|peers|solver``  benchmarks with JSON output.
 ``ikkt robots``                        the bundled robot models, their joints and frames.
+``ikkt show FILE...``                  3D viewer of motions in the browser ('viewer' extra).
+``ikkt init|check|simulate|import|learn|plan|inspect``  the task-file workflow (cli/workflow.py)
 
 The command never prints a traceback. Exit status: 0 success; 1 a run that finished but did
 not meet its goal (e.g. the solver did not converge); 2 a user error: a bad flag, value or
@@ -24,6 +26,7 @@ import sys
 import traceback
 from collections.abc import Callable, Sequence
 
+from ikkt.cli import workflow
 from ikkt.cli.args import (
     USAGE_ERROR,
     ArgumentParser,
@@ -108,9 +111,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", type=output_path, metavar="PATH", help="write the result as JSON")
     p.set_defaults(func=_reach)
 
-    p = sub.add_parser("robots", help="list bundled robot models")
+    p = sub.add_parser("robots", help="list bundled robot models (or any URDF: --urdf)")
     p.add_argument("--frames", action="store_true", help="also list every frame name")
     p.set_defaults(func=_robots)
+    workflow.extend_robots(p, _robots)
+    workflow.add_commands(sub)
+
+    q = sub.add_parser("show", help="3D viewer of motions (--help for options)", add_help=False)
+    q.set_defaults(func=_delegate("ikkt.viewer.cli"))
 
     rep = sub.add_parser("reproduce", help="reproduce the paper's experiments")
     rsub = rep.add_subparsers(dest="experiment", required=True)

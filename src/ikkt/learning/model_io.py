@@ -8,11 +8,14 @@ import logging
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..errors import InvalidInputError, UnknownParameterError
 from ..files import check_header, check_path, header_field, to_jsonable, write_json_atomic
 from ..problem import MotionProblem
+
+if TYPE_CHECKING:
+    from ..task import Task
 
 MODEL_FORMAT = "ikkt-learned-model"
 MODEL_VERSION = 2
@@ -29,9 +32,12 @@ class LearnedModel:
     robot learned on: name, joint names and a hash of the reduced model, see
     :attr:`ikkt.Robot.identity`), ``problem`` (the problem's ``describe()``: robot, T, τ,
     terms...) and ``provenance`` (ikkt version, UTC date, method, demonstration names, options).
-    Version 1 files (without ``robot``) are still read; their robot is not checked. Features
-    are Python objects, so the problem is not rebuilt from the file: build it in code and use
-    ``optimize(problem, model.theta_for(problem), y)``.
+    Version 1 files (without ``robot``) are still read; their robot is not checked. When the
+    problem can be written as a task file, ``task`` holds the task's tables (docs/tasks.md;
+    paths relative to the model file): ``model.build_problem()`` rebuilds the problem and
+    ``optimize(problem, model.theta_for(problem), y)`` solves it. Files without ``task``
+    (older ones, or problems with a ``CustomFeature``) load as before; build their problem in
+    code.
 
     Attributes:
         parameters: parameter names.
@@ -40,6 +46,8 @@ class LearnedModel:
         problem: description of the problem learned on.
         provenance: where the model comes from.
         robot: identity of the robot learned on (``None``: unknown, an old file).
+        task: the task's tables (``None`` when the problem cannot be written as a task).
+        task_dir: the folder the task's relative paths resolve against (the model file's).
     """
 
     parameters: tuple[str, ...]
@@ -48,6 +56,29 @@ class LearnedModel:
     problem: dict[str, Any]
     provenance: dict[str, Any]
     robot: dict[str, Any] | None = None
+    task: dict[str, Any] | None = None
+    task_dir: Path | None = None
+
+    def get_task(self) -> Task:
+        """The :class:`ikkt.task.Task` the model was learned on.
+
+        Raises:
+            InvalidInputError: the file holds no task (an older file, or a problem that a task
+                cannot express); build the problem in code and use :meth:`theta_for`.
+            TaskError: the task no longer loads (e.g. its URDF moved).
+        """
+        from ..task import Task
+
+        if self.task is None:
+            raise InvalidInputError(
+                "this model holds no task (written by an older ikkt, or learned on a problem "
+                "a task file cannot express): build the problem in code and use theta_for()"
+            )
+        return Task(self.task, base_dir=self.task_dir)
+
+    def build_problem(self) -> MotionProblem:
+        """The problem the model was learned on, rebuilt from its task (:meth:`get_task`)."""
+        return self.get_task().problem()
 
     def theta_for(self, problem: MotionProblem, check_terms: bool = False) -> dict[str, float]:
         """θ by name for ``problem``, checking its robot and that its parameters are the model's.
@@ -91,8 +122,8 @@ class LearnedModel:
                 )
         return {k: float(self.theta[k]) for k in theirs_p}
 
-    def to_json(self) -> dict[str, Any]:
-        """The JSON object written by :meth:`save`.
+    def to_json(self, task_dir: Path | None = None) -> dict[str, Any]:
+        """The JSON object written by :meth:`save` (task paths relative to ``task_dir``).
 
         Raises:
             InvalidInputError: a θ value that is NaN, infinite or negative (names it).
@@ -114,15 +145,27 @@ class LearnedModel:
         }
         if self.robot is not None:
             out["robot"] = to_jsonable(self.robot)
+        if self.task is not None:
+            out["task"] = to_jsonable(self._rebased_task(task_dir))
         return out
+
+    def _rebased_task(self, task_dir: Path | None) -> dict[str, Any]:
+        from ..task import rebase_paths
+
+        assert self.task is not None
+        return rebase_paths(self.task, self.task_dir, task_dir)
 
     def save(self, path: str | Path) -> Path:
         """Write the JSON file atomically (:mod:`ikkt.files`).
 
+        The task's URDF path is written relative to the file's folder, so model, task and
+        robot files can move together.
+
         Raises:
             InvalidInputError: NaN or negative θ, or content that is not JSON data.
         """
-        return write_json_atomic(check_path(path), self.to_json())
+        dest = check_path(path)
+        return write_json_atomic(dest, self.to_json(dest.resolve().parent))
 
     @classmethod
     def load(cls, path: str | Path) -> LearnedModel:
@@ -154,7 +197,10 @@ class LearnedModel:
             error=InvalidInputError,
             what="ikkt model",
         )
-        return cls._from_header(header, where)
+        model = cls._from_header(header, where)
+        model.task = _task_table(p, header.get("task"))
+        model.task_dir = p.resolve().parent
+        return model
 
     @classmethod
     def _from_header(cls, data: dict[str, Any], where: str) -> LearnedModel:
@@ -201,3 +247,11 @@ def package_version() -> str:
         return version("ikkt")
     except Exception:  # noqa: BLE001 - not installed as a distribution
         return "unknown"
+
+
+def _task_table(path: Path, task: object) -> dict[str, Any] | None:
+    if task is None:
+        return None
+    if not isinstance(task, dict):
+        raise InvalidInputError(f"{str(path)!r}: 'task' must be an object (a task's tables)")
+    return task

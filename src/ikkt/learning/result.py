@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime as _dt
+import logging
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -18,6 +19,7 @@ from .model_io import LearnedModel, package_version
 from .options import LearnOptions
 
 Array = NDArray[np.float64]
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -82,6 +84,7 @@ class LearnResult:
         options: the settings used.
         problem: the problem's description (``problem.describe()``).
         seconds: wall time.
+        source_problem: the problem learned on (kept to write its task into model files).
     """
 
     parameters: tuple[str, ...]
@@ -96,6 +99,7 @@ class LearnResult:
     options: LearnOptions
     problem: dict[str, Any]
     seconds: float
+    source_problem: MotionProblem | None = field(default=None, repr=False, compare=False)
 
     @property
     def identifiable(self) -> dict[str, bool]:
@@ -114,7 +118,11 @@ class LearnResult:
         return {p: (self.theta[p] / total if total > 0 else 0.0) for p in names}
 
     def model(self, name: str | None = None) -> LearnedModel:
-        """A :class:`LearnedModel` to save and to use with :func:`ikkt.optimize`."""
+        """A :class:`LearnedModel` to save and to use with :func:`ikkt.optimize`.
+
+        It holds the problem's task (:meth:`ikkt.MotionProblem.to_task`) when a task file can
+        express the problem, so the model file alone re-plans.
+        """
         return LearnedModel(
             parameters=self.parameters,
             theta=dict(self.theta),
@@ -131,6 +139,7 @@ class LearnResult:
                 "objective_relative": self.objective_relative,
                 "unidentifiable": self.unidentifiable,
             },
+            task=_task_of(self.source_problem),
         )
 
     def summary(self) -> str:
@@ -149,6 +158,21 @@ class LearnResult:
                 + (f", {d.negative_multipliers} negative λ" if d.negative_multipliers else "")
             )
         return "\n".join(lines)
+
+
+def _task_of(problem: MotionProblem | None) -> dict[str, Any] | None:
+    """The problem's task tables (absolute paths), or ``None`` when a task cannot express it."""
+    if problem is None:
+        return None
+    from ..errors import IkktError
+
+    try:
+        return problem.to_task().to_dict()
+    except IkktError as exc:  # e.g. a CustomFeature: the model is saved without its task
+        log.info("model without a task: %s", exc)
+    except Exception as exc:  # noqa: BLE001 - never lose a learned θ over its task
+        log.warning("could not write the problem as a task (%s); the model has no task", exc)
+    return None
 
 
 def _sqrt_pos(v: float) -> float:
