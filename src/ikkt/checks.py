@@ -6,7 +6,8 @@ Shapes and finiteness, with messages that name the input.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
+from collections.abc import Set as AbstractSet
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -83,3 +84,43 @@ def check_fields(
                 or not ok(v)
             ):
                 raise InvalidInputError(f"{cls}.{name} must be a finite number {what}, got {v!r}")
+
+
+def time_steps(times: object, T: int) -> NDArray[np.intp]:
+    """The increasing time steps ``t ∈ 1..T`` of a time selection.
+
+    ``"all"``: 1..T; ``"final"``: T; an int ``t`` in 1..T or negative from the end (−1 = T);
+    a ``range`` or sequence (or set) of such ints (``range(C, T + 1)`` = from C to the end).
+
+    Raises:
+        InvalidInputError: another string, a value that is not a selection (a float, ``None``,
+            a dict...), a non-integer entry, a step outside 1..T, or an empty selection.
+    """
+    if isinstance(times, str):
+        if times == "all":
+            return np.arange(1, T + 1, dtype=np.intp)
+        if times == "final":
+            return np.array([T], dtype=np.intp)
+        raise InvalidInputError(f"times must be 'all', 'final', an int or ints, got {times!r}")
+    if isinstance(times, (int, np.integer)):
+        items: Iterable[object] = [times]
+    elif isinstance(times, (range, Sequence, AbstractSet, np.ndarray)) and not isinstance(
+        times, bytes
+    ):
+        items = times  # type: ignore[assignment]
+    else:
+        raise InvalidInputError(
+            f"times must be 'all', 'final', an int, a range or a list of ints, got "
+            f"{type(times).__name__} {times!r:.40}"
+        )
+    out = []
+    for t in items:
+        if not isinstance(t, (int, np.integer)) or isinstance(t, bool):
+            raise InvalidInputError(f"time steps must be integers, got {t!r}")
+        tt = int(t) + T + 1 if t < 0 else int(t)
+        if not 1 <= tt <= T:
+            raise InvalidInputError(f"time step {t} outside 1..T = 1..{T}")
+        out.append(tt)
+    if not out:
+        raise InvalidInputError("time selection is empty")
+    return np.unique(np.array(out, dtype=np.intp))

@@ -15,8 +15,7 @@ Time: configurations ``x_1..x_T`` after a prefix of ``k`` fixed configurations
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterable, Mapping, Sequence
-from collections.abc import Set as AbstractSet
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -24,7 +23,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
-from .checks import as_float_array
+from .checks import as_float_array, time_steps
 from .errors import (
     InvalidInputError,
     MissingEnvironmentError,
@@ -207,36 +206,7 @@ class MotionProblem:
         ``"all"``: 1..T; ``"final"``: T; an int ``t`` in 1..T or negative from the end (−1 = T);
         a ``range`` or sequence of such ints (``range(C, T + 1)`` = from C to the end).
         """
-        T = self.T
-        if isinstance(times, str):
-            if times == "all":
-                return np.arange(1, T + 1, dtype=np.intp)
-            if times == "final":
-                return np.array([T], dtype=np.intp)
-            raise InvalidInputError(f"times must be 'all', 'final', an int or ints, got {times!r}")
-        if isinstance(times, (int, np.integer)):
-            items: Iterable[object] = [times]
-        elif isinstance(times, (range, Sequence, AbstractSet, np.ndarray)) and not isinstance(
-            times, bytes
-        ):
-            items = times  # type: ignore[assignment]
-        else:
-            raise InvalidInputError(
-                f"times must be 'all', 'final', an int, a range or a list of ints, got "
-                f"{type(times).__name__} {times!r:.40}"
-            )
-        out = []
-        for t in items:
-            if not isinstance(t, (int, np.integer)) or isinstance(t, bool):
-                raise InvalidInputError(f"time steps must be integers, got {t!r}")
-            tt = int(t) + T + 1 if t < 0 else int(t)
-            if not 1 <= tt <= T:
-                raise InvalidInputError(f"time step {t} outside 1..T = 1..{T}")
-            out.append(tt)
-        if not out:
-            raise InvalidInputError("time selection is empty")
-        arr = np.unique(np.array(out, dtype=np.intp))
-        return arr
+        return time_steps(times, self.T)
 
     def _add(
         self,
