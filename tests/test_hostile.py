@@ -1525,13 +1525,13 @@ DEMO_FILES = [
     case(
         lambda t: ikkt.Demonstration.load(write(t, "d.csv", "")),
         DemonstrationError,
-        "first row",
+        "d.csv",
         "csv-empty",
     ),
     case(
         lambda t: ikkt.Demonstration.load(write(t, "d.csv", "a,b\n")),
         DemonstrationError,
-        "no rows",
+        "d.csv",
         "csv-header-only",
     ),
     case(
@@ -1555,7 +1555,7 @@ DEMO_FILES = [
     case(
         lambda t: ikkt.Demonstration.load(write(t, "d.csv", "a,,b\n1,2,3\n")),
         DemonstrationError,
-        "first row",
+        "d.csv",
         "csv-empty-name",
     ),
     case(

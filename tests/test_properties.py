@@ -188,7 +188,8 @@ def models(draw: Any) -> LearnedModel:
 def test_model_files_round_trip(model: LearnedModel) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         back = LearnedModel.load(model.save(Path(tmp) / "m.json"))
-    assert back == model
+    assert back.to_json() == model.to_json()
+    assert (back.parameters, back.theta, back.robot) == (model.parameters, model.theta, model.robot)
 
 
 @functools.lru_cache(maxsize=1)

@@ -104,9 +104,8 @@ class LearnOptions:
         for name, allowed in choices.items():
             v = getattr(self, name)
             if not isinstance(v, str) or v not in allowed:
-                raise InvalidInputError(
-                    f"LearnOptions.{name} must be one of {', '.join(map(repr, allowed))}, got {v!r}"
-                )
+                options = ", ".join(map(repr, allowed[:-1])) + f" or {allowed[-1]!r}"
+                raise InvalidInputError(f"LearnOptions.{name} must be {options}, got {v!r}")
         check_fields(
             self,
             nonnegative=(
