@@ -26,12 +26,15 @@ from .errors import (
 )
 from .evaluation import ActiveSet, Evaluation, Stationarity, TermEvaluation, TermViolation
 from .learning import (
+    HeldoutReport,
     IdentifiabilityReport,
     LearnedModel,
     LearnOptions,
     LearnResult,
     RefineOptions,
     learn,
+    cross_validate,
+    evaluate_generalisation,
     refine_theta,
 )
 from .problem import MotionProblem, Structure, Term
@@ -56,6 +59,7 @@ __all__ = [
     "DemonstrationError",
     "Evaluation",
     "FrameKinematics",
+    "HeldoutReport",
     "IdentifiabilityReport",
     "IkktError",
     "InvalidInputError",
@@ -85,6 +89,8 @@ __all__ = [
     "ValidationReport",
     "__version__",
     "add_noise",
+    "cross_validate",
+    "evaluate_generalisation",
     "features",
     "learn",
     "load_demonstrations",

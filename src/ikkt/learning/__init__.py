@@ -3,9 +3,19 @@
 ``learner`` holds :func:`learn`; ``options`` its settings; ``kkt`` the per-demonstration KKT
 systems (banded projection); ``qp`` the QPs in θ; ``identifiability`` which parameters the data
 determine; ``result`` what learning returns; ``model_io`` learned-model files; ``metrics``
-relative errors; ``sensitivity`` ``∂x*/∂θ``; ``refine`` trajectory matching.
+relative errors; ``sensitivity`` ``∂x*/∂θ``; ``refine`` trajectory matching; ``heldout``
+generalisation to held-out scenes against baselines.
 """
 
+from .heldout import (
+    HeldoutReport,
+    cross_validate,
+    dirichlet_thetas,
+    evaluate_generalisation,
+    kkt_learner,
+    refine_learner,
+    uniform_theta,
+)
 from .identifiability import IdentifiabilityReport
 from .kkt import ConstraintProjector, DemoKKT, kkt_system
 from .learner import learn
@@ -20,18 +30,25 @@ __all__ = [
     "ConstraintProjector",
     "DemoKKT",
     "DemoResult",
+    "HeldoutReport",
     "IdentifiabilityReport",
     "LearnOptions",
     "LearnResult",
     "LearnedModel",
     "RefineOptions",
     "RefineResult",
+    "cross_validate",
+    "dirichlet_thetas",
+    "evaluate_generalisation",
+    "kkt_learner",
     "kkt_system",
     "lagrangian_hessian",
     "learn",
     "max_relative_error",
     "normalised",
+    "refine_learner",
     "refine_theta",
     "relative_error",
     "trajectory_sensitivity",
+    "uniform_theta",
 ]

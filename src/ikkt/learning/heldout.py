@@ -1,0 +1,515 @@
+"""Does a learned cost generalise? Held-out scenes, side by side with baselines.
+
+Recovering θ* from demonstrations that the optimizer made checks the numerics, not learning.
+:func:`evaluate_generalisation` re-plans every held-out scene with each candidate — fixed θ
+(θ*, uniform, random draws), learners ``(problem, train) → θ`` (inverse KKT, refinement, the
+robust learner) and trajectory predictors ``(problem, train, y) → x`` (movement primitives,
+which plan no cost at all) — and measures, per scene and aggregated per method:
+
+* ``rms_joint`` [rad]: ``sqrt(mean_{t,j} (x_tj − x̂_tj)²)`` to the held-out demonstration;
+* ``rms_task`` [m]: ``sqrt(mean_t ‖p_t − p̂_t‖²)`` of the tool frame's position;
+* ``success``: the experiment's task criterion (default: converged and feasible);
+* ``max_violation``: of the problem's constraints at the planned (or predicted) motion;
+* ``converged`` / ``status``: the solver's verdict.
+
+:func:`cross_validate` does the same leave-one-scene-out over one demonstration set.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..demos import Demonstration
+from ..errors import IkktError, InvalidInputError
+from ..problem import MotionProblem
+from ..solve import Solution, optimize
+from .learner import learn
+from .metrics import normalised
+from .options import LearnOptions
+from .refine import RefineOptions, refine_theta
+
+log = logging.getLogger(__name__)
+Array = NDArray[np.float64]
+Theta = Mapping[str, float]
+#: ``(problem, train) → θ`` by name, or a result object with ``.theta`` (``LearnResult``...)
+Learner = Callable[[MotionProblem, Sequence[Demonstration]], Any]
+#: ``(problem, train, y) → (T, n)`` a motion for scene ``y`` without planning
+Predictor = Callable[[MotionProblem, Sequence[Demonstration], Mapping[str, Array]], Array]
+#: ``(problem, θ, y) → Solution``: how a scene is planned (e.g. the experiment's multistart)
+SolveFn = Callable[[MotionProblem, Theta, Mapping[str, Array]], Solution]
+#: ``(problem, x, y, solution or None) → bool``: the task's success criterion
+SuccessFn = Callable[[MotionProblem, Array, Mapping[str, Array], "Solution | None"], bool]
+#: ``(problem, x, y) → {name: float}``: extra task measures reported in every row
+MeasureFn = Callable[[MotionProblem, Array, Mapping[str, Array]], Mapping[str, Any]]
+#: largest constraint violation of a feasible motion in the default success criterion
+VIOLATION_TOL = 1e-4
+
+
+@dataclass
+class HeldoutReport:
+    """What :func:`evaluate_generalisation` found.
+
+    Attributes:
+        rows: one JSON-ready dict per method and scene (and draw): ``method``, ``scene``,
+            ``rms_joint`` [rad], ``rms_task`` [m], ``success``, ``max_violation``,
+            ``converged`` (``None`` for predictors), ``status``, the extra measures, and
+            ``draw`` for rows of a θ sequence. A method that failed to learn has rows with
+            ``rms_* = None``, ``success = False`` and the error in ``status``.
+        aggregate: per method: scene counts, mean/max distances, success count and rate,
+            the largest violation; for θ sequences (random draws) the median and best draw.
+        thetas: the θ (Σ = 1) each learner produced and each fixed θ, by method.
+        fits: per learner, how well its θ explains the training data (``objective_relative``
+            and per-demonstration KKT residuals of inverse KKT, ``rms_rad`` of refinement, or
+            the learner's own ``misfit``).
+        seconds: learning time per learner [s].
+        motions: ``{method: {scene: (T, n) x}}`` for methods that are not θ sequences (for
+            plots; not part of the JSON).
+    """
+
+    rows: list[dict[str, Any]]
+    aggregate: dict[str, dict[str, Any]]
+    thetas: dict[str, dict[str, float]] = field(default_factory=dict)
+    fits: dict[str, dict[str, Any]] = field(default_factory=dict)
+    seconds: dict[str, float] = field(default_factory=dict)
+    motions: dict[str, dict[str, Array]] = field(default_factory=dict, repr=False)
+
+    def to_json(self) -> dict[str, Any]:
+        """``{"heldout": rows, "aggregate": ..., "thetas": ..., "fits": ..., "seconds": ...}``."""
+        return {
+            "heldout": self.rows,
+            "aggregate": self.aggregate,
+            "thetas": self.thetas,
+            "fits": self.fits,
+            "seconds": self.seconds,
+        }
+
+    def summary(self) -> str:
+        """The aggregate table as text (distances: joint in rad, task in mm)."""
+        return format_aggregate(self.aggregate)
+
+
+def format_aggregate(aggregate: Mapping[str, Mapping[str, Any]]) -> str:
+    """A text table of :attr:`HeldoutReport.aggregate` (random draws: median / best)."""
+    head = (
+        f"{'method':<12} {'scenes':>6} {'rms joint [rad]':>16} {'rms task [mm]':>14} "
+        f"{'success':>8} {'max violation':>14}"
+    )
+    lines = [head, "-" * len(head)]
+    for method, a in aggregate.items():
+        if "draws" in a:
+            for which in ("median", "best"):
+                lines.append(_aggregate_line(f"{method} {which}", a[which]))
+            continue
+        lines.append(_aggregate_line(method, a))
+    return "\n".join(lines)
+
+
+def _aggregate_line(label: str, a: Mapping[str, Any]) -> str:
+    def num(v: Any, scale: float = 1.0, fmt: str = ".2e") -> str:
+        return "—" if v is None else format(float(v) * scale, fmt)
+
+    return (
+        f"{label:<12} {a['scenes']:>6} {num(a['rms_joint_mean']):>16} "
+        f"{num(a['rms_task_mean'], 1e3, '.2f'):>14} "
+        f"{a['success_count']:>4}/{a['scenes']:<3} {num(a['max_violation']):>14}"
+    )
+
+
+def uniform_theta(problem: MotionProblem, names: Sequence[str] | None = None) -> dict[str, float]:
+    """θ = 1/p on ``names`` (default: every parameter), 0 elsewhere."""
+    keys = list(problem.parameters if names is None else names)
+    return {k: (1.0 / len(keys) if k in keys else 0.0) for k in problem.parameters}
+
+
+def dirichlet_thetas(
+    problem: MotionProblem, n: int, seed: int = 0, names: Sequence[str] | None = None
+) -> list[dict[str, float]]:
+    """``n`` random θ drawn uniformly from the simplex (Dirichlet(1, …, 1)) over ``names``."""
+    keys = list(problem.parameters if names is None else names)
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(int(n)):
+        w = rng.dirichlet(np.ones(len(keys)))
+        d = dict.fromkeys(problem.parameters, 0.0)
+        d.update(zip(keys, map(float, w), strict=True))
+        out.append(d)
+    return out
+
+
+def kkt_learner(options: LearnOptions | None = None) -> Learner:
+    """Inverse KKT (:func:`ikkt.learn`) with ``options`` as a learner."""
+
+    def run(problem: MotionProblem, train: Sequence[Demonstration]) -> Any:
+        return learn(problem, list(train), options)
+
+    return run
+
+
+def refine_learner(
+    options: LearnOptions | None = None, refine: RefineOptions | None = None
+) -> Learner:
+    """Inverse KKT, then trajectory matching (:func:`ikkt.refine_theta`) over the identifiable
+    parameters, started halfway between the KKT estimate and uniform θ (the noisy KKT estimate
+    may put zero weight on a parameter that log-parametrised refinement cannot revive)."""
+
+    def run(problem: MotionProblem, train: Sequence[Demonstration]) -> Any:
+        kkt = learn(problem, list(train), options)
+        free = [k for k in problem.parameters if kkt.identifiable[k]]
+        est = normalised(kkt.theta, free)
+        start = {
+            k: (0.5 * est[k] + 0.5 / len(free)) if k in free else 0.0 for k in problem.parameters
+        }
+        return refine_theta(problem, list(train), start, free=free, options=refine)
+
+    return run
+
+
+def default_success(
+    problem: MotionProblem, x: Array, y: Mapping[str, Array], solution: Solution | None
+) -> bool:
+    """Converged (when planned) and no constraint violated by more than 1e-4."""
+    ok = solution is None or bool(solution.converged)
+    return ok and problem.evaluate(x, y).max_violation() <= VIOLATION_TOL
+
+
+@dataclass
+class _Context:
+    """What every row of one evaluation shares."""
+
+    problem: MotionProblem
+    heldout: list[Demonstration]
+    frame: str
+    solve: SolveFn
+    success: SuccessFn
+    measures: MeasureFn | None
+    cache: dict[Any, Solution]
+    demo_tips: list[Array]
+
+    def tips(self, x: Array) -> Array:
+        return self.problem.robot.frame_kinematics(x, [self.frame]).position[:, 0]
+
+    def planned(self, theta: Theta, demo: Demonstration) -> Solution:
+        key = (_y_key(demo.y), tuple(map(float, self.problem.theta_vector(theta))))
+        if key not in self.cache:
+            self.cache[key] = self.solve(self.problem, theta, demo.y)
+        return self.cache[key]
+
+    def row(
+        self, method: str, i: int, x: Array, solution: Solution | None, status: str
+    ) -> dict[str, Any]:
+        demo = self.heldout[i]
+        dx = np.asarray(x, dtype=float) - demo.x
+        dp = self.tips(x) - self.demo_tips[i]
+        viol = float(self.problem.evaluate(x, demo.y).max_violation())
+        out: dict[str, Any] = {
+            "method": method,
+            "scene": demo.name,
+            "rms_joint": float(np.sqrt(np.mean(dx * dx))),
+            "rms_task": float(np.sqrt(np.mean(np.sum(dp * dp, axis=1)))),
+            "success": bool(self.success(self.problem, x, demo.y, solution)),
+            "max_violation": viol,
+            "converged": None if solution is None else bool(solution.converged),
+            "status": status,
+        }
+        if self.measures is not None:
+            out.update(self.measures(self.problem, x, demo.y))
+        return out
+
+    def failed_rows(self, method: str, why: str) -> list[dict[str, Any]]:
+        return [
+            {
+                "method": method,
+                "scene": d.name,
+                "rms_joint": None,
+                "rms_task": None,
+                "success": False,
+                "max_violation": None,
+                "converged": None,
+                "status": why,
+            }
+            for d in self.heldout
+        ]
+
+
+def _y_key(y: Mapping[str, Any]) -> tuple[Any, ...]:
+    return tuple((k, np.asarray(y[k], dtype=float).tobytes()) for k in sorted(y))
+
+
+def _status(sol: Solution) -> str:
+    return "converged" if sol.converged else f"not converged: {sol.reason}"
+
+
+def evaluate_generalisation(
+    problem: MotionProblem,
+    train: Sequence[Demonstration],
+    heldout: Sequence[Demonstration],
+    *,
+    frame: str,
+    thetas: Mapping[str, Theta | Sequence[Theta]] | None = None,
+    learners: Mapping[str, Learner] | None = None,
+    predictors: Mapping[str, Predictor] | None = None,
+    solve: SolveFn | None = None,
+    success: SuccessFn | None = None,
+    measures: MeasureFn | None = None,
+    cache: dict[Any, Solution] | None = None,
+) -> HeldoutReport:
+    """Re-plan every held-out scene with every method; distances to the held-out motions.
+
+    Args:
+        problem: the motion problem (the learners' feature family).
+        train: the demonstrations the learners and predictors see.
+        heldout: demonstrations of the held-out scenes (scene ``y`` and the demonstrated
+            motion ``x``, ``(T, n)``), each with a distinct name.
+        frame: the tool frame whose positions give ``rms_task``.
+        thetas: fixed θ by method name (θ*, uniform...); a sequence of θ (random draws)
+            gives one row per scene and draw, with ``"draw": i``.
+        learners: ``(problem, train) → θ`` by method name (:func:`kkt_learner`,
+            :func:`refine_learner`, the robust learner...). A learner that raises an
+            :class:`ikkt.IkktError` gets rows saying so.
+        predictors: ``(problem, train, y) → (T, n)`` motions that are not planned (movement
+            primitives); their ``max_violation`` says where they break the scene's
+            constraints.
+        solve: how a scene is planned (default :func:`ikkt.optimize` from rest).
+        success: the task's success criterion (default :func:`default_success`).
+        measures: extra task measures per row (e.g. the box's final distance to its target).
+        cache: a dict shared between calls: the same θ in the same scene is planned once.
+
+    Returns:
+        A :class:`HeldoutReport`.
+
+    Raises:
+        InvalidInputError: no held-out demonstrations, or two with the same name.
+    """
+    names = [d.name for d in heldout]
+    if not names or len(set(names)) != len(names):
+        raise InvalidInputError(
+            f"evaluate_generalisation needs held-out demonstrations with distinct names, got "
+            f"{names}; give each scene its own name (Demonstration(..., name=...))"
+        )
+    ctx = _Context(
+        problem,
+        list(heldout),
+        frame,
+        solve or (lambda pb, th, y: optimize(pb, th, y)),
+        success or default_success,
+        measures,
+        {} if cache is None else cache,
+        [],
+    )
+    ctx.demo_tips = [ctx.tips(d.x) for d in ctx.heldout]
+    report = HeldoutReport(rows=[], aggregate={})
+    for method, learner in (learners or {}).items():
+        _run_learner(ctx, report, method, learner, train)
+    for method, th in (thetas or {}).items():
+        if isinstance(th, Mapping):
+            _run_theta(ctx, report, method, th)
+        else:
+            _run_draws(ctx, report, method, list(th))
+    for method, predict in (predictors or {}).items():
+        _run_predictor(ctx, report, method, predict, train)
+    report.aggregate = aggregate_rows(report.rows)
+    return report
+
+
+def _run_theta(ctx: _Context, report: HeldoutReport, method: str, theta: Theta) -> None:
+    th = {k: float(theta.get(k, 0.0)) for k in ctx.problem.parameters}
+    report.thetas[method] = th
+    report.motions[method] = {}
+    for i, d in enumerate(ctx.heldout):
+        sol = ctx.planned(th, d)
+        report.rows.append(ctx.row(method, i, sol.x, sol, _status(sol)))
+        report.motions[method][d.name] = sol.x
+
+
+def _run_draws(ctx: _Context, report: HeldoutReport, method: str, draws: list[Theta]) -> None:
+    for j, theta in enumerate(draws):
+        th = {k: float(theta.get(k, 0.0)) for k in ctx.problem.parameters}
+        for i, d in enumerate(ctx.heldout):
+            sol = ctx.planned(th, d)
+            report.rows.append({**ctx.row(method, i, sol.x, sol, _status(sol)), "draw": j})
+
+
+def _run_learner(
+    ctx: _Context,
+    report: HeldoutReport,
+    method: str,
+    learner: Learner,
+    train: Sequence[Demonstration],
+) -> None:
+    t0 = time.perf_counter()
+    try:
+        result = learner(ctx.problem, train)
+    except IkktError as exc:
+        log.warning("learner %s failed: %s", method, exc)
+        report.rows += ctx.failed_rows(method, f"learning failed: {exc}")
+        report.fits[method] = {"error": str(exc)}
+        return
+    report.seconds[method] = time.perf_counter() - t0
+    theta = result if isinstance(result, Mapping) else result.theta
+    report.fits[method] = fit_info(result)
+    _run_theta(ctx, report, method, theta)
+
+
+def fit_info(result: Any) -> dict[str, Any]:
+    """How well a learner's result explains its training data (JSON-ready).
+
+    ``misfit`` (a learner's own verdict, e.g. the robust learner's) is passed through;
+    inverse KKT gives ``objective_relative`` (share of the cost gradient left unexplained,
+    ``θᵀQθ / θᵀGθ``; ``None`` where the cost gradient vanishes, as at an unconstrained
+    optimum) and ``kkt_relative`` per demonstration; refinement gives ``rms_rad``.
+    """
+    out: dict[str, Any] = {}
+    if hasattr(result, "misfit"):
+        out["misfit"] = result.misfit
+    if hasattr(result, "objective_relative"):
+        out["objective"] = _finite(result.objective)
+        out["objective_relative"] = _finite(result.objective_relative)
+        out["kkt_relative"] = {d.name: _finite(d.kkt_relative_after) for d in result.demos}
+    if hasattr(result, "rms") and hasattr(result, "rms_start"):
+        out["rms_rad"] = float(result.rms)
+        out["rms_start_rad"] = float(result.rms_start)
+    return out
+
+
+def _finite(v: Any) -> float | None:
+    """``float(v)``, or ``None`` when it is not finite (JSON has no NaN)."""
+    f = float(v)
+    return f if math.isfinite(f) else None
+
+
+def _run_predictor(
+    ctx: _Context,
+    report: HeldoutReport,
+    method: str,
+    predict: Predictor,
+    train: Sequence[Demonstration],
+) -> None:
+    report.motions[method] = {}
+    for i, d in enumerate(ctx.heldout):
+        try:
+            x = np.asarray(predict(ctx.problem, train, d.y), dtype=float)
+        except IkktError as exc:
+            log.warning("predictor %s failed on %s: %s", method, d.name, exc)
+            report.rows += [r for r in ctx.failed_rows(method, str(exc)) if r["scene"] == d.name]
+            continue
+        report.rows.append(ctx.row(method, i, x, None, "not planned (trajectory baseline)"))
+        report.motions[method][d.name] = x
+
+
+def _mean(v: Sequence[float]) -> float | None:
+    return float(np.mean(v)) if v else None
+
+
+def _summary(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    ok = [r for r in rows if r["rms_joint"] is not None]
+    viol = [r["max_violation"] for r in ok]
+    return {
+        "scenes": len(rows),
+        "rms_joint_mean": _mean([r["rms_joint"] for r in ok]),
+        "rms_joint_max": max((r["rms_joint"] for r in ok), default=None),
+        "rms_task_mean": _mean([r["rms_task"] for r in ok]),
+        "rms_task_max": max((r["rms_task"] for r in ok), default=None),
+        "success_count": int(sum(bool(r["success"]) for r in rows)),
+        "success_rate": float(np.mean([bool(r["success"]) for r in rows])) if rows else 0.0,
+        "max_violation": max(viol, default=None),
+        "converged_count": int(sum(bool(r.get("converged")) for r in rows)),
+    }
+
+
+def aggregate_rows(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per method (in order of appearance) :func:`_summary` of its rows; for methods with
+    ``draw`` rows: ``draws``, the ``median`` and ``best`` draw (ranked by mean ``rms_task``),
+    the median over draws of each mean distance and success rate, and per scene the
+    fraction of draws that succeed (``scene_success_rate``)."""
+    out: dict[str, dict[str, Any]] = {}
+    for method in dict.fromkeys(r["method"] for r in rows):
+        mine = [r for r in rows if r["method"] == method]
+        if "draw" not in mine[0]:
+            out[method] = _summary(mine)
+            continue
+        per = {}
+        for j in dict.fromkeys(r["draw"] for r in mine):
+            per[j] = _summary([r for r in mine if r["draw"] == j])
+        ranked = sorted(per, key=lambda j: _rank(per[j]))
+        scenes = list(dict.fromkeys(r["scene"] for r in mine))
+        out[method] = {
+            "draws": len(per),
+            "median": {**per[ranked[len(ranked) // 2]], "draw": ranked[len(ranked) // 2]},
+            "best": {**per[ranked[0]], "draw": ranked[0]},
+            "rms_task_mean_median": _median([per[j]["rms_task_mean"] for j in per]),
+            "rms_joint_mean_median": _median([per[j]["rms_joint_mean"] for j in per]),
+            "success_rate_median": _median([per[j]["success_rate"] for j in per]),
+            "scene_success_rate": {
+                s: float(np.mean([bool(r["success"]) for r in mine if r["scene"] == s]))
+                for s in scenes
+            },
+        }
+    return out
+
+
+def _rank(s: Mapping[str, Any]) -> float:
+    v = s["rms_task_mean"]
+    return math.inf if v is None else float(v)
+
+
+def _median(v: Sequence[float | None]) -> float | None:
+    vals = [float(x) for x in v if x is not None]
+    return float(np.median(vals)) if vals else None
+
+
+def cross_validate(
+    problem: MotionProblem,
+    demos: Sequence[Demonstration],
+    *,
+    frame: str,
+    learners: Mapping[str, Learner],
+    solve: SolveFn | None = None,
+    success: SuccessFn | None = None,
+    measures: MeasureFn | None = None,
+    cache: dict[Any, Solution] | None = None,
+) -> HeldoutReport:
+    """Leave-one-scene-out: learn from all demonstrations but one, evaluate on that one.
+
+    Returns:
+        A :class:`HeldoutReport` whose rows carry ``"fold"`` (the index of the left-out
+        demonstration) and whose aggregate is over all folds; ``thetas`` and ``fits`` are
+        keyed ``"<method>/<fold>"``.
+
+    Raises:
+        InvalidInputError: fewer than two demonstrations.
+    """
+    if len(demos) < 2:
+        raise InvalidInputError(
+            f"cross_validate needs at least two demonstrations, got {len(demos)}"
+        )
+    out = HeldoutReport(rows=[], aggregate={})
+    for i, left_out in enumerate(demos):
+        rest = [d for j, d in enumerate(demos) if j != i]
+        rep = evaluate_generalisation(
+            problem,
+            rest,
+            [left_out],
+            frame=frame,
+            learners=learners,
+            solve=solve,
+            success=success,
+            measures=measures,
+            cache=cache,
+        )
+        out.rows += [{**r, "fold": i} for r in rep.rows]
+        for m in rep.thetas:
+            out.thetas[f"{m}/{i}"] = rep.thetas[m]
+        for m in rep.fits:
+            out.fits[f"{m}/{i}"] = rep.fits[m]
+        for m in rep.seconds:
+            out.seconds[f"{m}/{i}"] = rep.seconds[m]
+    out.aggregate = aggregate_rows(out.rows)
+    return out

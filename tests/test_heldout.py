@@ -1,0 +1,154 @@
+"""Generalisation to held-out scenes (ikkt.evaluate_generalisation, ikkt.cross_validate)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ikkt
+from ikkt.demos import Demonstration
+from ikkt.errors import InvalidInputError, LearningError
+from ikkt.features import FramePosition, JointAcceleration, JointLimits, JointPosition
+from ikkt.files import write_json_atomic
+from ikkt.learning import dirichlet_thetas, kkt_learner, uniform_theta
+
+HAND = "panda_hand_tcp"
+T = 10
+THETA = {"transition": 0.2, "goal": 0.5, "posture": 0.3}
+GOALS = {
+    "a": (0.45, 0.10, 0.40),
+    "b": (0.40, -0.15, 0.45),
+    "c": (0.55, 0.05, 0.30),
+    "d": (0.35, 0.20, 0.35),
+}
+OPTS = ikkt.OptimizerOptions.with_tolerances(violation=1e-10, stationarity=1e-10)
+
+
+@pytest.fixture(scope="module")
+def problem() -> ikkt.MotionProblem:
+    rob = ikkt.robots.panda()
+    pb = ikkt.MotionProblem(rob, T=T, tau=0.1, order=2, name="reach")
+    pb.add_cost(JointAcceleration(rob), "all", param="transition", weight=1e-2)
+    pb.add_cost(FramePosition(rob, HAND, target="goal"), T, param="goal", weight=1e3)
+    pb.add_cost(JointPosition(rob, target=rob.home), "all", param="posture", weight=1.0)
+    pb.add_ineq(JointLimits(rob), "all")
+    return pb
+
+
+def solve(pb: ikkt.MotionProblem, theta, y) -> ikkt.Solution:
+    return ikkt.optimize(pb, theta, y, options=OPTS)
+
+
+@pytest.fixture(scope="module")
+def demos(problem) -> list[Demonstration]:
+    out = []
+    for name, goal in GOALS.items():
+        y = {"goal": np.array(goal)}
+        out.append(Demonstration.from_solution(problem, solve(problem, THETA, y), y, name=name))
+    return out
+
+
+def test_theta_star_reproduces_and_baselines_are_worse(problem, demos, tmp_path: Path) -> None:
+    train, held = demos[:2], demos[2:]
+    rep = ikkt.evaluate_generalisation(
+        problem,
+        train,
+        held,
+        frame=HAND,
+        thetas={
+            "theta_star": THETA,
+            "uniform": uniform_theta(problem),
+            "random": dirichlet_thetas(problem, 4, seed=1),
+        },
+        learners={"plain": kkt_learner()},
+        solve=solve,
+    )
+    keys = {"method", "scene", "rms_joint", "rms_task", "success", "max_violation"}
+    assert all(keys <= set(r) for r in rep.rows)
+    by = {(r["method"], r["scene"]): r for r in rep.rows if "draw" not in r}
+    for scene in ("c", "d"):
+        assert by["theta_star", scene]["rms_joint"] < 1e-6
+        assert by["plain", scene]["rms_joint"] < 1e-4  # learned from optimal demos
+        assert by["uniform", scene]["rms_joint"] > 1e-3
+        assert by["uniform", scene]["rms_task"] > 1e-4
+    draws = [r for r in rep.rows if r["method"] == "random"]
+    assert sorted({r["draw"] for r in draws}) == [0, 1, 2, 3] and len(draws) == 8
+    agg = rep.aggregate
+    assert list(agg) == ["plain", "theta_star", "uniform", "random"]
+    assert agg["theta_star"]["success_count"] == 2 and agg["theta_star"]["scenes"] == 2
+    r = agg["random"]
+    assert r["draws"] == 4
+    assert r["best"]["rms_task_mean"] <= r["median"]["rms_task_mean"]
+    assert set(r["scene_success_rate"]) == {"c", "d"}
+    assert rep.fits["plain"]["objective"] < 1e-12
+    assert "plain" in rep.summary() and "random median" in rep.summary()
+    path = write_json_atomic(tmp_path / "h.json", rep.to_json())
+    assert json.loads(path.read_text())["heldout"][0]["method"] == "plain"
+
+
+def test_failed_learner_and_predictor_violations(problem, demos) -> None:
+    def broken(pb, train):
+        raise LearningError("no information")
+
+    def off_limits(pb, train, y):
+        return np.tile(pb.robot.upper + 0.1, (pb.T, 1))  # every joint past its limit
+
+    rep = ikkt.evaluate_generalisation(
+        problem,
+        demos[:2],
+        demos[2:],
+        frame=HAND,
+        learners={"broken": broken},
+        predictors={"promp": off_limits},
+        solve=solve,
+    )
+    failed = [r for r in rep.rows if r["method"] == "broken"]
+    assert len(failed) == 2 and all(r["rms_joint"] is None and not r["success"] for r in failed)
+    assert "no information" in failed[0]["status"]
+    pred = [r for r in rep.rows if r["method"] == "promp"]
+    assert all(r["converged"] is None for r in pred)
+    assert all(r["max_violation"] >= 0.1 - 1e-9 and not r["success"] for r in pred)
+    assert rep.aggregate["broken"]["rms_joint_mean"] is None
+
+
+def test_the_cache_plans_each_theta_and_scene_once(problem, demos) -> None:
+    calls = []
+
+    def counting(pb, theta, y):
+        calls.append(1)
+        return solve(pb, theta, y)
+
+    cache: dict = {}
+    for _ in range(2):
+        ikkt.evaluate_generalisation(
+            problem,
+            demos[:2],
+            demos[2:],
+            frame=HAND,
+            thetas={"theta_star": THETA, "again": dict(THETA)},
+            solve=counting,
+            cache=cache,
+        )
+    assert len(calls) == 2  # two scenes, one θ
+
+
+def test_cross_validation_leaves_each_scene_out(problem, demos) -> None:
+    rep = ikkt.cross_validate(
+        problem, demos, frame=HAND, learners={"plain": kkt_learner()}, solve=solve
+    )
+    assert [r["fold"] for r in rep.rows] == [0, 1, 2, 3]
+    assert [r["scene"] for r in rep.rows] == list(GOALS)
+    assert rep.aggregate["plain"]["rms_joint_max"] < 1e-4
+    assert set(rep.thetas) == {f"plain/{i}" for i in range(4)}
+    with pytest.raises(InvalidInputError, match="at least two"):
+        ikkt.cross_validate(problem, demos[:1], frame=HAND, learners={})
+
+
+def test_heldout_scenes_need_distinct_names(problem, demos) -> None:
+    with pytest.raises(InvalidInputError, match="distinct names"):
+        ikkt.evaluate_generalisation(problem, demos, [demos[0], demos[0]], frame=HAND)
+    with pytest.raises(InvalidInputError, match="distinct names"):
+        ikkt.evaluate_generalisation(problem, demos, [], frame=HAND)
