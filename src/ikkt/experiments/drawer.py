@@ -39,7 +39,6 @@ the learned problem is solved for all four drawers.
 from __future__ import annotations
 
 import logging
-import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -58,15 +57,24 @@ from ikkt.features import (
     JointLimits,
 )
 from ikkt.features.contact import AxisCoordinates, BoxClearance, axis_frame
-from ikkt.learning import LearnOptions, learn
+from ikkt.learning import (
+    LearnOptions,
+    RefineOptions,
+    cross_validate,
+    kkt_learner,
+    learn,
+    refine_learner,
+)
+from ikkt.learning.heldout import Learner
 from ikkt.problem import MotionProblem
 from ikkt.robot import Robot
 from ikkt.robots import pr2_right_arm
 from ikkt.solve import OptimizerOptions, Solution, optimize_multistart
 
+from . import heldout_tables
 from ._common import FEATURE_SCALES, contact_time
 from .runner import run_experiment
-from .teacher import Waypoint, joint_keyframe_path, minimum_jerk, solve_ik, teach
+from .teacher import Waypoint, joint_keyframe_path, solve_ik, teach
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -79,7 +87,7 @@ SHELF_X = 0.80
 FRONT_SIZE = (0.30, 0.12)
 #: start configuration: tool at (0.50, −0.20, 0.80) m pointing forward (+x), elbow out
 READY = (-0.757, 0.296, -1.712, -2.26, -3.454, -1.511, -1.653)
-#: parameters in θ order, as the paper's Table 2
+#: parameters in θ order: the paper's Table 2, then the approach candidates (module docstring)
 PARAMETERS = (
     "Transition",
     "pos C",
@@ -90,21 +98,37 @@ PARAMETERS = (
     "vel T",
     "contact 1",
     "contact 2",
+    "approach axis",
+    "approach front",
+    "approach above",
+    "approach side",
+    "vel A",
+    "rot A",
 )
-#: fixed scale factors (``A`` entries), as in the box experiment
 #: forward solver settings
 OPTIONS = OptimizerOptions.with_tolerances(violation=1e-9, stationarity=1e-8)
-#: success thresholds: closed to 1 cm, on the axis to 1 cm, constraints met to 1e-4
+#: success thresholds: closed to 1 cm, on the axis to 1 cm while pushing and to 2 cm while
+#: approaching (from the approach step A to C), constraints met to 1e-4
 CLOSED_TOL = 0.01
 AXIS_TOL = 0.01
+APPROACH_TOL = 0.02
 VIOLATION_TOL = 1e-4
+#: the violation [m] the teacher's recorded motions may have (their noise), for their success
+TEACHER_VIOLATION = 1e-3
 #: the teacher's noise [rad] and its smoothing [steps]
-TEACHER_NOISE = 2e-4
+TEACHER_NOISE = 5e-4
 TEACHER_SMOOTHING = 3.0
-#: distance [m] in front of the drawer from which the teacher pushes straight along the axis
+#: distance [m] in front of the drawer where the teacher lines up with its axis, and how much
+#: it varies between demonstrations (standard deviation [m], along the axis)
 APPROACH_DISTANCE = 0.10
+APPROACH_VARIATION = 0.01
+#: the approach step ``A`` as a fraction of ``T``
+APPROACH_FRACTION = 0.3
+#: the other approach candidates (distractors): a point above the front / beside it [m]
+ABOVE_HEIGHT = 0.12
+SIDE_OFFSET = 0.12
 #: ridge weight ρ of the regularised QP, relative to the mean diagonal of Q
-RIDGE = 1e-4
+RIDGE = 1e-2
 #: depth [m] of the box in front of the shelf that the hand keeps out of before the contact
 CLEAR_DEPTH = 0.25
 
@@ -160,7 +184,9 @@ def drawer_env(drawer: Drawer) -> dict[str, Array]:
         ``hand_rotation`` (3, 3) (tool x along the axis, z up), and ``drawer_box_center``
         (3,) / ``drawer_box_rotation`` (3, 3): a box of depth ``CLEAR_DEPTH`` behind the front
         (the open drawer; its part inside the shelf is excluded by the shelf constraint
-        anyway), and ``drawer_opening`` (1,) [m].
+        anyway), ``drawer_opening`` (1,) [m], and the approach candidates' points (3,):
+        ``approach_front`` (``APPROACH_DISTANCE`` in front, on the axis), ``approach_above``
+        and ``approach_side`` (3 cm in front, ``ABOVE_HEIGHT`` above / ``SIDE_OFFSET`` beside).
     """
     a = np.asarray(drawer.axis, dtype=float)
     frame = axis_frame(a)
@@ -172,6 +198,9 @@ def drawer_env(drawer: Drawer) -> dict[str, Array]:
         "drawer_box_center": drawer.front + 0.5 * CLEAR_DEPTH * frame[:, 0],
         "drawer_box_rotation": frame,
         "drawer_opening": np.array([drawer.opening]),
+        "approach_front": drawer.front - APPROACH_DISTANCE * frame[:, 0],
+        "approach_above": drawer.front - 0.03 * frame[:, 0] + ABOVE_HEIGHT * frame[:, 2],
+        "approach_side": drawer.front - 0.03 * frame[:, 0] + SIDE_OFFSET * frame[:, 1],
     }
 
 
@@ -255,40 +284,72 @@ def drawer_problem(
         name="drawer_clear",
     )
     pb.add_ineq(JointLimits(robot), "all")
+    _add_approach(pb, max(1, min(C - 1, int(round(APPROACH_FRACTION * T)))))
     return pb
 
 
+def _add_approach(pb: MotionProblem, A: int) -> None:
+    """The approach candidates at step ``A``: on the axis, or at one of three points; at rest,
+    in the pushing orientation (module docstring)."""
+    robot, s = pb.robot, FEATURE_SCALES
+    pb.add_cost(
+        AxisCoordinates(
+            robot,
+            HAND,
+            origin="drawer_front",
+            axis="drawer_axis",
+            components=("side", "up"),
+            name="approach_on_axis",
+        ),
+        A,
+        param="approach axis",
+        weight=s["contact"],
+    )
+    for where in ("front", "above", "side"):
+        pb.add_cost(
+            FramePosition(robot, HAND, target=f"approach_{where}"),
+            A,
+            param=f"approach {where}",
+            weight=s["pos"],
+        )
+    pb.add_cost(FrameLinearVelocity(robot, HAND), A, param="vel A", weight=s["vel"])
+    pb.add_cost(
+        FrameOrientation(robot, HAND, target="hand_rotation"), A, param="rot A", weight=s["rot"]
+    )
+
+
+def approach_time(problem: MotionProblem) -> int:
+    """The approach step ``A`` (the time of the approach candidates)."""
+    return int(problem.term("approach axis").times[0])
+
+
 # ============================================================================ the teacher
-def _crossing_fraction(fraction: float) -> float:
-    """``u`` with ``minimum_jerk(u) = fraction`` (bisection)."""
-    lo, hi = 0.0, 1.0
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if float(minimum_jerk(mid)) < fraction:
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
+def teacher_waypoints(
+    drawer: Drawer, T: int, C: int, A: int, rng: np.random.Generator
+) -> list[Waypoint]:
+    """The teacher's plan: line up with the drawer's axis, touch the front, push it closed.
 
-
-def teacher_waypoints(drawer: Drawer, T: int, C: int) -> list[Waypoint]:
-    """The teacher's plan: to a point in front of the drawer, then straight along its axis.
-
-    The hand stops ``APPROACH_DISTANCE`` in front of the drawer, aligned with the axis, then
-    pushes to the closed position by ``T`` in one minimum-jerk stroke timed so that it passes
-    the front (the contact) at step ``C``.
+    The hand comes to rest on the axis about ``APPROACH_DISTANCE`` in front of the drawer (the
+    distance varies by ``APPROACH_VARIATION`` between demonstrations) shortly before the
+    approach step ``A`` (1–4 % of ``T`` earlier, at random), turning to the pushing
+    orientation on the way; it then moves along the axis to the front, touching it at rest
+    at ``C``, and pushes the drawer closed by ``T``. Each leg is a minimum-jerk segment.
     """
     y = drawer_env(drawer)
     a = y["drawer_axis"]
-    d, o = APPROACH_DISTANCE, drawer.opening
-    u_c = _crossing_fraction(d / (d + o))
-    t_a = (C - u_c * T) / (1.0 - u_c)
+    dist = APPROACH_DISTANCE + APPROACH_VARIATION * float(rng.standard_normal())
+    t_a = A - float(rng.uniform(0.5, 2.0)) * T / 50.0
     if not 0.5 < t_a < C:
-        raise InvalidInputError(f"drawer {drawer.name!r}: no teacher timing for C={C}, T={T}")
+        raise InvalidInputError(f"drawer {drawer.name!r}: no teacher timing for A={A}, C={C}")
     rot = tuple(tuple(float(v) for v in row) for row in y["hand_rotation"])
-    approach = tuple(float(v) for v in drawer.front - d * a)
+    approach = tuple(float(v) for v in drawer.front - dist * a)
+    front = tuple(float(v) for v in drawer.front)
     closed = tuple(float(v) for v in drawer.closed_point)
-    return [Waypoint(t_a, approach, rot), Waypoint(float(T), closed)]  # type: ignore[arg-type]
+    return [
+        Waypoint(t_a, approach, rot),  # type: ignore[arg-type]
+        Waypoint(float(C), front),  # type: ignore[arg-type]
+        Waypoint(float(T), closed),  # type: ignore[arg-type]
+    ]
 
 
 def teacher_demos(
@@ -300,13 +361,13 @@ def teacher_demos(
 ) -> list[Demonstration]:
     """Demonstrations by the simulated teacher (:func:`ikkt.experiments.teacher.teach`)."""
     rng = np.random.default_rng(seed)
-    C = contact_time(problem)
+    C, A = contact_time(problem), approach_time(problem)
     out = []
     for dr in drawers:
         res = teach(
             problem.robot,
             HAND,
-            teacher_waypoints(dr, problem.T, C),
+            teacher_waypoints(dr, problem.T, C, A, rng),
             problem.T,
             x_start=problem.x0,
             noise_sigma=noise_sigma,
@@ -322,7 +383,8 @@ def teacher_demos(
                 tau=problem.tau,
                 joint_names=problem.robot.joint_names,
                 metadata={
-                    "generator": "ikkt.experiments.teacher (minimum-jerk path + IK)",
+                    "generator": "ikkt.experiments.teacher (minimum-jerk path + IK), lines up "
+                    "with the axis before A",
                     "noise_sigma": noise_sigma,
                     "noise_smoothing": smoothing,
                     "max_tracking_error_m": res.max_tracking_error,
@@ -366,9 +428,11 @@ def evaluate_drawer(
 
     Returns:
         ``closed`` (bool), ``final_error_m`` (remaining opening), ``max_axis_deviation_m`` (from
-        ``C`` to ``T``), ``max_violation`` (constraints and joint limits), ``joint_limits_ok``.
+        ``C`` to ``T``), ``max_approach_deviation_m`` (distance from the axis from the approach
+        step ``A`` to ``C``), ``max_violation`` (constraints and joint limits),
+        ``joint_limits_ok``.
     """
-    C = contact_time(problem)
+    C, A = contact_time(problem), approach_time(problem)
     frame = axis_frame(np.asarray(y["drawer_axis"]))
     tip = problem.robot.frame_kinematics(x, [HAND]).position[:, 0]
     rel = (tip - np.asarray(y["drawer_front"])) @ frame
@@ -376,6 +440,7 @@ def evaluate_drawer(
     progress = float(np.max(rel[C - 1 :, 0]))
     final_error = max(opening - progress, 0.0)
     deviation = float(np.max(np.linalg.norm(rel[C - 1 :, 1:], axis=1)))
+    approach = float(np.max(np.linalg.norm(rel[A - 1 : C, 1:], axis=1)))
     viol = problem.evaluate(x, y).max_violation()
     robot = problem.robot
     excess = float(np.max(np.maximum(x - robot.upper, robot.lower - x)))
@@ -383,6 +448,7 @@ def evaluate_drawer(
         "closed": final_error <= CLOSED_TOL,
         "final_error_m": final_error,
         "max_axis_deviation_m": deviation,
+        "max_approach_deviation_m": approach,
         "max_violation": viol,
         "joint_limits_ok": excess <= VIOLATION_TOL,
     }
@@ -392,10 +458,12 @@ def evaluate_drawer(
 
 
 def success(m: Mapping[str, Any]) -> bool:
-    """The success criterion of a drawer row (closed, on the axis, feasible, converged)."""
+    """The success criterion of a drawer row: closed, on the axis while pushing, lined up with
+    the axis from the approach step on (the teacher's approach), feasible, converged."""
     return bool(
         m["closed"]
         and m["max_axis_deviation_m"] <= AXIS_TOL
+        and m["max_approach_deviation_m"] <= APPROACH_TOL
         and m["max_violation"] <= VIOLATION_TOL
         and m["joint_limits_ok"]
         and m.get("converged", True)
@@ -409,63 +477,170 @@ def reproduce(
     noise_sigma: float = TEACHER_NOISE,
     seed: int = 0,
     ridge: float = RIDGE,
+    robust: Learner | None = None,
+    draws: int | None = None,
 ) -> dict[str, Any]:
-    """Teacher demonstrations on two drawers, inverse KKT, then all four drawers with θ̂.
+    """Teacher demonstrations on two drawers; every method on the two held-out drawers.
 
     Args:
-        quick: a reduced version (T = 25) for tests.
+        quick: a reduced version (T = 25, 3 random draws, 3 refinement iterations) for tests.
         plots_dir: folder for the PNG figures (``None``: no plots).
         noise_sigma: the teacher's noise [rad].
-        seed: random seed of the noise.
-        ridge: :attr:`ikkt.LearnOptions.ridge` of the θ used for the drawers.
+        seed: random seed of the teacher and of the random θ draws.
+        ridge: :attr:`ikkt.LearnOptions.ridge` of the default learner (``learned``).
+        robust: the robust learner for the ``robust`` rows (``None``: a marked stand-in).
+        draws: random θ draws (default 50, quick 3).
 
     Returns:
-        The JSON-friendly result: ``theta_learned`` (by name), ``identifiable``, ``drawers``
-        (per drawer: ``name``, ``train``, ``closed``, ``final_error_m``,
-        ``max_axis_deviation_m``, ``max_violation``, ``success``...), ``success_count``; and
-        the same for the plain simplex QP (``theta_simplex``, ``drawers_simplex``,
-        ``success_count_simplex``).
+        The JSON-friendly result: ``heldout`` rows and ``heldout_aggregate`` per method
+        (:mod:`ikkt.experiments.heldout_tables`), ``acceptance`` (the issue's checks),
+        ``theta_learned`` / ``theta_simplex`` (by name), ``identifiable``, ``drawers`` (the
+        learned θ on all four drawers), ``teacher`` (the teacher's own motions checked with
+        the same criterion), ``crossval`` (leave-one-drawer-out over all four teacher
+        demonstrations, full runs only).
     """
     T = 25 if quick else 50
     problem = drawer_problem(T=T)
     drawers = default_drawers()
-    train = [d for d in drawers if d.name in TRAIN]
-    demos = teacher_demos(problem, train, noise_sigma=noise_sigma, seed=seed)
-    t0 = time.perf_counter()
+    demos = teacher_demos(problem, drawers, noise_sigma=noise_sigma, seed=seed)
+    train = [d for d in demos if d.name in TRAIN]
+    held = [d for d in demos if d.name not in TRAIN]
     opts = LearnOptions(zero_features="report", active_tol=1e-3, ridge=ridge)
-    res = learn(problem, demos, opts)
+    learners = {
+        "learned": kkt_learner(opts),
+        "plain": kkt_learner(replace(opts, ridge=0.0)),
+        "refine": refine_learner(opts, RefineOptions(max_iterations=3 if quick else 15)),
+    }
+    cache: dict[Any, Solution] = {}
+    setup = heldout_setup(problem)
+    n_draws = (3 if quick else heldout_tables.RANDOM_DRAWS) if draws is None else draws
+    rep = heldout_tables.heldout_table(
+        problem, train, held, setup, learners, robust=robust, draws=n_draws, seed=seed, cache=cache
+    )
+    res = learn(problem, train, opts)
     theta = dict(res.theta)
-    learn_seconds = time.perf_counter() - t0
-    plain = learn(problem, demos, replace(opts, ridge=0.0))
     rows, sols = _solve_all(problem, drawers, theta)
-    rows_plain, _ = _solve_all(problem, drawers, dict(plain.theta))
-    demo_checks = [{"name": d.name, **evaluate_drawer(problem, d.x, d.y)} for d in demos]
     out: dict[str, Any] = {
         "experiment": "drawer",
+        "quick": quick,
         "robot": problem.robot.name,
         "T": problem.T,
         "C": contact_time(problem),
+        "A": approach_time(problem),
         "tau": problem.tau,
         "features": list(problem.parameters),
+        "train": [d.name for d in train],
         "theta_learned": theta,
+        "theta_simplex": rep.thetas.get("plain", {}),
         "identifiable": dict(res.identifiable),
         "unidentifiable_reasons": dict(res.identifiability.reasons),
-        "learn_seconds": learn_seconds,
-        "demos": len(demos),
+        "learn_seconds": res.seconds,
+        "demos": len(train),
         "teacher_noise_sigma": noise_sigma,
         "teacher_noise_smoothing": TEACHER_SMOOTHING,
-        "demo_checks": demo_checks,
+        "teacher": [_teacher_row(problem, d) for d in demos],
         "kkt_residual_relative": [d.kkt_relative_after for d in res.demos],
+        "objective_relative": res.objective_relative,
         "drawers": rows,
         "success_count": int(sum(r["success"] for r in rows)),
         "ridge": ridge,
-        "theta_simplex": dict(plain.theta),
-        "drawers_simplex": rows_plain,
-        "success_count_simplex": int(sum(r["success"] for r in rows_plain)),
+        **heldout_tables.table_json(rep),
     }
+    out["acceptance"] = acceptance(out)
+    if not quick:
+        cv = cross_validate(
+            problem,
+            demos,
+            frame=HAND,
+            learners={"learned": learners["learned"]},
+            solve=setup.solve,
+            success=setup.success,
+            cache=cache,
+        )
+        out["crossval"] = {"rows": cv.rows, "aggregate": cv.aggregate}
     if plots_dir is not None:
-        out["plots"] = _plots(problem, drawers, demos, sols, out, Path(plots_dir))
+        out["plots"] = _plots(problem, drawers, train, sols, out, Path(plots_dir))
+        out["plots"]["heldout"] = heldout_tables.plot_table(
+            problem,
+            setup,
+            rep,
+            held,
+            Path(plots_dir) / "drawer_heldout.png",
+            "Drawer closing, held-out drawers: tool position, teacher (dots) vs each method",
+            cache,
+        )
     return out
+
+
+def heldout_setup(problem: MotionProblem) -> heldout_tables.HeldoutSetup:
+    """The drawer's frame, multistart solve, success criterion, keyframes and measures."""
+    C = contact_time(problem)
+
+    def ok(pb: MotionProblem, x: Array, y: Mapping[str, Array], sol: Solution | None) -> bool:
+        return success(evaluate_drawer(pb, x, y, sol))
+
+    def keyframes(pb: MotionProblem, y: Mapping[str, Array]) -> list[tuple[int, Array, Array]]:
+        rot = np.asarray(y["hand_rotation"])
+        return [(C, y["drawer_front"], rot), (pb.T, y["drawer_closed"], rot)]
+
+    def measures(pb: MotionProblem, x: Array, y: Mapping[str, Array]) -> dict[str, Any]:
+        m = evaluate_drawer(pb, x, y)
+        keys = ("final_error_m", "max_axis_deviation_m", "max_approach_deviation_m")
+        return {k: m[k] for k in keys}
+
+    return heldout_tables.HeldoutSetup(
+        frame=HAND, solve=solve_drawer, success=ok, keyframes=keyframes, measures=measures
+    )
+
+
+def _teacher_row(problem: MotionProblem, d: Demonstration) -> dict[str, Any]:
+    """The teacher's recorded motion under the success criterion; its constraint violations
+    are the recording noise's (≈ 0.3 mm), so feasibility is checked to ``TEACHER_VIOLATION``."""
+    m = {"name": d.name, "train": d.name in TRAIN, **evaluate_drawer(problem, d.x, d.y)}
+    m["success"] = success({**m, "max_violation": max(m["max_violation"] - TEACHER_VIOLATION, 0)})
+    return m
+
+
+def acceptance(result: Mapping[str, Any]) -> dict[str, Any]:
+    """The issue's acceptance checks on the held-out drawers (JSON-ready).
+
+    ``learned`` mean RMS task distance ≤ 0.5 × ``uniform``'s and below the best random
+    draw's; ``uniform`` and the median random draw fail on at least half of the held-out
+    drawers; ``learned`` succeeds on all.
+    """
+    agg = result["heldout_aggregate"]
+    rows = [r for r in result["heldout"] if r["method"] == "uniform"]
+    n = len(rows)
+    learned, uniform = agg["learned"], agg["uniform"]
+    out: dict[str, Any] = {
+        "ratio_learned_uniform": _ratio(learned["rms_task_mean"], uniform["rms_task_mean"]),
+        "uniform_failures": int(sum(not r["success"] for r in rows)),
+        "learned_successes": int(learned["success_count"]),
+        "scenes": n,
+    }
+    ok = (
+        out["ratio_learned_uniform"] is not None
+        and out["ratio_learned_uniform"] <= 0.5
+        and 2 * out["uniform_failures"] >= n
+        and out["learned_successes"] == n
+    )
+    if "random" in agg:
+        r = agg["random"]
+        out["random_best_rms_task"] = r["best"]["rms_task_mean"]
+        out["median_random_failures"] = int(sum(v < 0.5 for v in r["scene_success_rate"].values()))
+        ok = ok and (
+            learned["rms_task_mean"] is not None
+            and r["best"]["rms_task_mean"] is not None
+            and learned["rms_task_mean"] < r["best"]["rms_task_mean"]
+            and 2 * out["median_random_failures"] >= n
+            and (r["draws"] >= 50 or bool(result.get("quick")))
+        )
+    out["accepted"] = bool(ok)
+    return out
+
+
+def _ratio(a: float | None, b: float | None) -> float | None:
+    return None if a is None or b is None or b <= 0 else float(a) / float(b)
 
 
 def _solve_all(
@@ -587,13 +762,14 @@ def _plots(
 
     files: dict[str, str] = {}
     names = list(problem.parameters)
-    n_dr = len(result["drawers"])
+    agg = result["heldout_aggregate"]
+    n_h = agg["learned"]["scenes"]
     learned = {
-        f"ridge-regularised (used; {result['success_count']}/{n_dr} drawers)": [
+        f"learned, ridge (held-out: {agg['learned']['success_count']}/{n_h})": [
             result["theta_learned"][k] for k in names
         ],
-        f"plain simplex QP ({result['success_count_simplex']}/{n_dr} drawers)": [
-            result["theta_simplex"][k] for k in names
+        f"plain simplex QP (held-out: {agg['plain']['success_count']}/{n_h})": [
+            result["theta_simplex"].get(k, 0.0) for k in names
         ],
     }
     files["weights"] = str(
@@ -649,39 +825,52 @@ def _fmt(v: float) -> str:
 
 
 def format_table(result: Mapping[str, Any]) -> str:
-    """The learned θ (paper's Figure 2) and the success table per drawer, as text."""
+    """The learned θ, the held-out table and the learned θ on all four drawers, as text."""
     lines = [
-        f"Drawer closing, {result['robot']}, T={result['T']}, C={result['C']}, "
-        f"{result['demos']} teacher demonstrations (noise σ = "
+        f"Drawer closing, {result['robot']}, T={result['T']}, A={result['A']}, C={result['C']}, "
+        f"{result['demos']} teacher demonstrations ({', '.join(result['train'])}; noise σ = "
         f"{result['teacher_noise_sigma']:g} rad)",
-        f"{'Feature':<12} {'Learned θ':>11} {'simplex QP':>11}",
-        "-" * 36,
+        f"{'Feature':<15} {'Learned θ':>11} {'simplex QP':>11}",
+        "-" * 39,
     ]
     for k in result["features"]:
         tag = "" if result["identifiable"][k] else "   (flat KKT loss: not identifiable)"
         lines.append(
-            f"{k:<12} {_fmt(result['theta_learned'][k]):>11} "
-            f"{_fmt(result['theta_simplex'][k]):>11}{tag}"
+            f"{k:<15} {_fmt(result['theta_learned'][k]):>11} "
+            f"{_fmt(result['theta_simplex'].get(k, 0.0)):>11}{tag}"
         )
     lines.append(
-        f"Learned θ: inverse KKT with ridge ρ = {result['ridge']:g}·tr(Q)/p (used below); "
-        f"simplex QP alone: {result['success_count_simplex']}/{len(result['drawers'])} drawers"
+        f"Learned θ: inverse KKT with ridge ρ = {result['ridge']:g}·tr(Q)/p; unexplained share "
+        f"of the cost gradient {result['objective_relative']:.2f}"
     )
-    lines.append(f"learning took {result['learn_seconds']:.3f} s")
+    lines += ["", "held-out drawers (distance to the teacher's own motions):"]
+    lines.append(heldout_tables.format_table(result))
+    a = result["acceptance"]
+    lines.append(
+        f"learned/uniform rms task {a['ratio_learned_uniform']:.2f}; uniform fails "
+        f"{a['uniform_failures']}/{a['scenes']}; median random fails "
+        f"{a.get('median_random_failures', '—')}/{a['scenes']}; accepted: {a['accepted']}"
+    )
     lines.append("")
     head = (
-        f"{'drawer':<13} {'demo':>5} {'closed':>7} {'left open':>10} {'off axis':>9} "
-        f"{'violation':>10} {'success':>8}"
+        f"{'drawer (learned θ)':<19} {'demo':>5} {'closed':>7} {'left open':>10} "
+        f"{'off axis':>9} {'approach':>9} {'violation':>10} {'success':>8}"
     )
     lines += [head, "-" * len(head)]
     for r in result["drawers"]:
         lines.append(
-            f"{r['name']:<13} {'yes' if r['train'] else 'no':>5} "
+            f"{r['name']:<19} {'yes' if r['train'] else 'no':>5} "
             f"{'yes' if r['closed'] else 'no':>7} {r['final_error_m'] * 1000:>7.2f} mm "
-            f"{r['max_axis_deviation_m'] * 1000:>6.2f} mm {r['max_violation']:>10.1e} "
+            f"{r['max_axis_deviation_m'] * 1000:>6.2f} mm "
+            f"{r['max_approach_deviation_m'] * 1000:>6.1f} mm {r['max_violation']:>10.1e} "
             f"{'yes' if r['success'] else 'NO':>8}"
         )
     lines.append(f"success: {result['success_count']}/{len(result['drawers'])} drawers")
+    teach_ok = sum(r["success"] for r in result["teacher"])
+    lines.append(
+        f"the teacher's own motions succeed on {teach_ok}/{len(result['teacher'])} "
+        f"(feasibility to {TEACHER_VIOLATION * 1000:g} mm: the recording noise)"
+    )
     return "\n".join(lines)
 
 
@@ -691,11 +880,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         argv,
         prog="ikkt reproduce drawer",
         description="Closing drawers with a PR2 (paper §5.2): teacher demonstrations on two "
-        "drawers, inverse KKT learning, and the learned problem on all four.",
+        "drawers, inverse KKT learning, and every method (learned, plain, refine, robust, "
+        "uniform, random, ProMP, DMP) on the two held-out drawers.",
         reproduce=reproduce,
         format_table=format_table,
-        accepted=lambda r: r["success_count"] == len(r["drawers"]),
+        accepted=lambda r: bool(r["acceptance"]["accepted"]),
         noise_default=TEACHER_NOISE,
         noise_help=f"the teacher's noise [rad] (default {TEACHER_NOISE:g})",
-        quick_help="reduced version (T=25)",
+        quick_help="reduced version (T=25, 3 random draws)",
     )

@@ -338,3 +338,56 @@ def plot_robot_keyframes(
     if title:
         fig.suptitle(title, fontsize=10)
     return save_figure(fig, path)
+
+
+# ------------------------------------------------------------------------------ held-out
+def plot_heldout_paths(
+    robot: Robot,
+    frame: str,
+    demos_x: Mapping[str, ArrayLike],
+    motions: Mapping[str, Mapping[str, ArrayLike]],
+    path: str | Path,
+    tau: float,
+    title: str | None = None,
+) -> Path:
+    """Tool position over time on held-out scenes: the demonstration and every method.
+
+    One row of three panels (x, y, z [m] against time [s]) per scene; the demonstration as
+    black dots, each method's motion as a line (one colour per method, the same in every row).
+
+    Args:
+        robot: the robot model.
+        frame: the tool frame.
+        demos_x: ``{scene: (T, n)}`` demonstrated joint trajectories.
+        motions: ``{method: {scene: (T, n)}}`` planned or predicted joint trajectories.
+        path: PNG file to write.
+        tau: time step [s].
+        title: figure title.
+    """
+    scenes = list(demos_x)
+    if not scenes:
+        raise InvalidInputError("plot_heldout_paths: no held-out scenes")
+    fig = _figure(13.0, 2.6 * len(scenes) + 0.8)
+    methods = list(motions)
+    for i, scene in enumerate(scenes):
+        pd = frame_positions(robot, demos_x[scene], frame)
+        t = tau * np.arange(1, pd.shape[0] + 1)
+        for c, label in enumerate("xyz"):
+            ax = fig.add_subplot(len(scenes), 3, 3 * i + c + 1)
+            ax.plot(t, pd[:, c], "k.", ms=3, label="demonstration")
+            for k, m in enumerate(methods):
+                if scene not in motions[m]:
+                    continue
+                pm = frame_positions(robot, motions[m][scene], frame)
+                ax.plot(t, pm[:, c], "-", color=COLORS[k % len(COLORS)], lw=1.1, label=m)
+            ax.set_ylabel(f"{label} [m]")
+            ax.grid(alpha=0.3)
+            if c == 1:
+                ax.set_title(scene, fontsize=9)
+            if i == len(scenes) - 1:
+                ax.set_xlabel("t [s]")
+            if i == 0 and c == 2:
+                ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return save_figure(fig, path)

@@ -65,7 +65,8 @@ class HeldoutReport:
             ``rms_* = None``, ``success = False`` and the error in ``status``.
         aggregate: per method: scene counts, mean/max distances, success count and rate,
             the largest violation; for θ sequences (random draws) the median and best draw.
-        thetas: the θ (Σ = 1) each learner produced and each fixed θ, by method.
+        thetas: the θ each learner produced and each fixed θ, by method (draw ``j`` of a θ
+            sequence as ``"<method>/<j>"``).
         fits: per learner, how well its θ explains the training data (``objective_relative``
             and per-demonstration KKT residuals of inverse KKT, ``rms_rad`` of refinement, or
             the learner's own ``misfit``).
@@ -99,7 +100,7 @@ class HeldoutReport:
 def format_aggregate(aggregate: Mapping[str, Mapping[str, Any]]) -> str:
     """A text table of :attr:`HeldoutReport.aggregate` (random draws: median / best)."""
     head = (
-        f"{'method':<12} {'scenes':>6} {'rms joint [rad]':>16} {'rms task [mm]':>14} "
+        f"{'method':<14} {'scenes':>6} {'rms joint [rad]':>16} {'rms task [mm]':>14} "
         f"{'success':>8} {'max violation':>14}"
     )
     lines = [head, "-" * len(head)]
@@ -117,7 +118,7 @@ def _aggregate_line(label: str, a: Mapping[str, Any]) -> str:
         return "—" if v is None else format(float(v) * scale, fmt)
 
     return (
-        f"{label:<12} {a['scenes']:>6} {num(a['rms_joint_mean']):>16} "
+        f"{label:<14} {a['scenes']:>6} {num(a['rms_joint_mean']):>16} "
         f"{num(a['rms_task_mean'], 1e3, '.2f'):>14} "
         f"{a['success_count']:>4}/{a['scenes']:<3} {num(a['max_violation']):>14}"
     )
@@ -332,6 +333,7 @@ def _run_theta(ctx: _Context, report: HeldoutReport, method: str, theta: Theta) 
 def _run_draws(ctx: _Context, report: HeldoutReport, method: str, draws: list[Theta]) -> None:
     for j, theta in enumerate(draws):
         th = {k: float(theta.get(k, 0.0)) for k in ctx.problem.parameters}
+        report.thetas[f"{method}/{j}"] = th
         for i, d in enumerate(ctx.heldout):
             sol = ctx.planned(th, d)
             report.rows.append({**ctx.row(method, i, sol.x, sol, _status(sol)), "draw": j})
