@@ -32,9 +32,9 @@ from .learning import (
     LearnOptions,
     LearnResult,
     RefineOptions,
-    learn,
     cross_validate,
     evaluate_generalisation,
+    learn,
     refine_theta,
 )
 from .problem import MotionProblem, Structure, Term

@@ -1,7 +1,8 @@
 """The ``ikkt`` command line.
 
 ``ikkt reach``                         Panda reaching example with an obstacle.
-``ikkt reproduce box-slide|drawer``    the paper's experiments.
+``ikkt reproduce box-slide|drawer``    the paper's experiments; ``mismatch``: mismatched
+                                       demonstrations.
 ``ikkt bench forward|learn|peers``     benchmarks with JSON output.
 ``ikkt robots``                        the bundled robot models, their joints and frames.
 
@@ -102,6 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
     for name, module in (
         ("box-slide", "ikkt.experiments.box_slide"),
         ("drawer", "ikkt.experiments.drawer"),
+        ("mismatch", "ikkt.experiments.mismatch"),
     ):
         q = rsub.add_parser(
             name, help=f"the {name} experiment (--help for options)", add_help=False

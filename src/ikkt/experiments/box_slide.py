@@ -70,16 +70,21 @@ from ikkt.features.contact import BoxClearance
 from ikkt.learning import (
     LearnOptions,
     LearnResult,
+    RefineResult,
+    kkt_learner,
     learn,
     max_relative_error,
     normalised,
+    refine_learner,
     refine_theta,
 )
+from ikkt.learning.heldout import Learner
 from ikkt.problem import MotionProblem
 from ikkt.robot import Robot
 from ikkt.robots import panda
 from ikkt.solve import OptimizerOptions, Solution, optimize_multistart
 
+from . import heldout_tables
 from ._common import FEATURE_SCALES, contact_time
 from .runner import run_experiment
 
@@ -115,6 +120,9 @@ DEMO_OPTIONS = OptimizerOptions.with_tolerances(violation=1e-10, stationarity=1e
 HOME_TOOL_X = np.array([1.0, 0.0, 0.0])
 #: noise level of the noisy-demonstration experiment [rad]
 NOISE_SIGMA = 1e-3
+#: task success: the box within this distance [m] of its target (a task measure, not the
+#: generalisation measure: a soft cost does not pin the box to the target)
+BOX_TOL = 5e-3
 
 
 # ============================================================================ the scene
@@ -162,10 +170,12 @@ def default_placements() -> list[Placement]:
 
 
 def heldout_placements() -> list[Placement]:
-    """Placements not used for learning: the learned θ is checked on them."""
+    """Placements not used for learning: every method is compared on them."""
     return [
         Placement((0.40, -0.05), (0.60, -0.20), "new forward-right"),
         Placement((0.60, 0.20), (0.40, 0.25), "new back"),
+        Placement((0.55, -0.20), (0.50, 0.05), "new left"),
+        Placement((0.38, 0.10), (0.58, 0.18), "new forward"),
     ]
 
 
@@ -411,21 +421,28 @@ def reproduce(
     plots_dir: str | Path | None = None,
     noise_sigma: float = NOISE_SIGMA,
     seed: int = 0,
+    robust: Learner | None = None,
+    draws: int | None = None,
 ) -> dict[str, Any]:
-    """Run the box-sliding experiment: demonstrations, learning, checks, plots.
+    """Run the box-sliding experiment: demonstrations, learning, held-out table, plots.
 
     Args:
         quick: a reduced version (T = 20, 4 placements) for tests.
         plots_dir: folder for the PNG figures (``None``: no plots).
         noise_sigma: noise [rad] of the noisy-demonstration run (0: skip it).
-        seed: random seed of the noise.
+        seed: random seed of the noise and of the random θ draws.
+        robust: the robust learner for the ``robust`` rows (``None``: a marked stand-in).
+        draws: random θ draws (default 50, quick 3).
 
     Returns:
-        The JSON-friendly result: ``features``, ``theta_true`` and ``theta_learned`` (Σ = 1
+        The JSON-friendly result: ``heldout`` rows and ``heldout_aggregate`` (noise-free
+        training; the noisy run's in ``noisy``), against the θ* motions on
+        :func:`heldout_placements`, ``acceptance``; ``features``, ``theta_true`` and
+        ``theta_learned`` (Σ = 1
         over the identifiable parameters, ``None`` for the others), ``theta_true_all`` (θ*,
         Σ = 1 over all), ``identifiable``, ``max_rel_error``, ``learn_seconds``, ``demos``, and
-        ``noisy`` (the same for demonstrations with noise, with inverse KKT alone and refined),
-        ``generalisation`` (motions with θ̂ on new placements) and ``motions`` per demo.
+        ``noisy`` (the same for demonstrations with noise, with inverse KKT alone and refined)
+        and ``motions`` per demo.
     """
     T = 20 if quick else 50
     placements = default_placements()[:4] if quick else default_placements()
@@ -468,35 +485,115 @@ def reproduce(
         "tangent_condition": res.identifiability.condition,
     }
 
+    # held-out placements: every method against the θ* motions there (not the box target)
+    held_pl = heldout_placements()[:2] if quick else heldout_placements()
+    held, _ = generate_demos(problem, held_pl)
+    setup = heldout_setup(problem)
+    cache: dict[Any, Solution] = {}
+    n_draws = (3 if quick else heldout_tables.RANDOM_DRAWS) if draws is None else draws
+    kkt = kkt_learner(learn_options(noisy=False))
+    rep = heldout_tables.heldout_table(
+        problem,
+        demos,
+        held,
+        setup,
+        {"learned": kkt, "plain": kkt, "refine": refine_learner(learn_options(noisy=False))},
+        robust=robust,
+        theta_star=THETA_TRUE,
+        draws=n_draws,
+        seed=seed,
+        cache=cache,
+    )
+    out.update(heldout_tables.table_json(rep))
+    out["heldout_placements"] = [
+        {"name": p.name, "box": list(p.box), "target": list(p.target)} for p in held_pl
+    ]
+
     noisy_demos: list[Demonstration] = []
     if noise_sigma > 0:
         noisy_demos = add_noise(demos, noise_sigma, np.random.default_rng(seed))
-        out["noisy"] = _noisy_run(problem, noisy_demos, ident, noise_sigma, seed)
-
-    # generalisation: the learned θ (noise-free run) on placements never demonstrated
-    out["generalisation"] = _generalisation(problem, {k: theta_hat.get(k, 0.0) for k in names})
+        out["noisy"], ref = _noisy_run(problem, noisy_demos, ident, noise_sigma, seed)
+        kkt_noisy = kkt_learner(learn_options(noisy=True))
+        rep_n = heldout_tables.heldout_table(
+            problem,
+            noisy_demos,
+            held,
+            setup,
+            {"learned": kkt_noisy, "plain": kkt_noisy, "refine": lambda pb, tr: ref},
+            robust=robust,
+            theta_star=THETA_TRUE,
+            draws=n_draws,
+            seed=seed,
+            cache=cache,
+        )
+        out["noisy"].update(heldout_tables.table_json(rep_n))
+    out["acceptance"] = heldout_acceptance(out)
 
     if plots_dir is not None:
         out["plots"] = _plots(problem, placements, demos, sols, out, Path(plots_dir), noisy_demos)
+        out["plots"]["heldout"] = heldout_tables.plot_table(
+            problem,
+            setup,
+            rep,
+            held,
+            Path(plots_dir) / "box_slide_heldout.png",
+            "Box sliding, held-out placements: fingertip position, θ* motion (dots) vs methods "
+            "(noise-free training)",
+            cache,
+        )
     return out
 
 
-def _generalisation(problem: MotionProblem, theta: Mapping[str, float]) -> list[dict[str, Any]]:
-    """Motions with ``theta`` on :func:`heldout_placements`, against the θ* motions."""
-    gen = []
-    for pl in heldout_placements():
-        y = scene_env(pl)
-        s_hat = solve_scene(problem, theta, y)
-        s_true = solve_scene(problem, THETA_TRUE, y)
-        rep = motion_report(problem, s_hat, y, pl)
-        rep["max_joint_deviation_rad"] = float(np.max(np.abs(s_hat.x - s_true.x)))
-        kin = problem.robot.frame_kinematics(np.vstack([s_hat.x, s_true.x]), [TCP])
-        tips = kin.position[:, 0]
-        rep["max_tip_deviation_m"] = float(
-            np.max(np.linalg.norm(tips[: problem.T] - tips[problem.T :], axis=1))
+def heldout_setup(problem: MotionProblem) -> heldout_tables.HeldoutSetup:
+    """The box's frame, multistart solve, task success, keyframes and task measures."""
+    C = contact_time(problem)
+
+    def measures(pb: MotionProblem, x: Array, y: Mapping[str, Array]) -> dict[str, Any]:
+        box = box_trajectory(pb, x, y)
+        box0 = np.asarray(y["box_center"]) - np.array([0.0, 0.0, 0.5 * BOX_SIZE[2]])
+        target = np.asarray(y["final_point"]) - (np.asarray(y["contact_point"]) - box0)
+        tcp = pb.robot.frame_kinematics(x, [TCP]).position[:, 0]
+        h = float(np.max(np.abs(tcp[C - 1 :, 2] - float(np.asarray(y["contact_height"])[0]))))
+        return {
+            "box_final_error_m": float(np.linalg.norm(box[-1, :2] - target[:2])),
+            "contact_height_deviation_m": h,
+        }
+
+    def ok(pb: MotionProblem, x: Array, y: Mapping[str, Array], sol: Solution | None) -> bool:
+        m = measures(pb, x, y)
+        return bool(
+            (sol is None or sol.converged)
+            and pb.evaluate(x, y).max_violation() <= 1e-4
+            and m["box_final_error_m"] <= BOX_TOL
+            and m["contact_height_deviation_m"] <= 0.01
         )
-        gen.append(rep)
-    return gen
+
+    def keyframes(pb: MotionProblem, y: Mapping[str, Array]) -> list[tuple[int, Array, Array]]:
+        rot = np.asarray(y["hand_rotation"])
+        return [(C, y["contact_point"], rot), (pb.T, y["final_point"], rot)]
+
+    return heldout_tables.HeldoutSetup(
+        frame=TCP, solve=solve_scene, success=ok, keyframes=keyframes, measures=measures
+    )
+
+
+def heldout_acceptance(result: Mapping[str, Any]) -> dict[str, Any]:
+    """Learned θ (noise-free demonstrations) within 1e-4 rad RMS of the held-out θ* motions;
+    uniform and random θ beside it (their mean RMS and ratio to the learned one)."""
+    agg = result["heldout_aggregate"]
+    learned = agg["learned"]["rms_joint_max"]
+    out: dict[str, Any] = {
+        "learned_rms_joint_max": learned,
+        "uniform_rms_joint_mean": agg["uniform"]["rms_joint_mean"],
+    }
+    if "random" in agg:
+        out["random_best_rms_joint_mean"] = agg["random"]["best"]["rms_joint_mean"]
+    out["accepted"] = bool(
+        learned is not None
+        and learned <= 1e-4
+        and all(v is not None and v > 100 * learned for v in out.values() if v is not learned)
+    )
+    return out
 
 
 def _noisy_run(
@@ -505,7 +602,7 @@ def _noisy_run(
     ident: Sequence[str],
     sigma: float,
     seed: int,
-) -> dict[str, Any]:
+) -> tuple[dict[str, Any], RefineResult]:
     names = list(problem.parameters)
     t0 = time.perf_counter()
     try:
@@ -522,7 +619,7 @@ def _noisy_run(
     }
     ref = refine_theta(problem, demos, start, free=free)
     theta_ref = normalised(ref.theta, free)
-    return {
+    out = {
         "noise_sigma": sigma,
         "seed": seed,
         "theta_kkt": [kkt_theta.get(k) for k in names],
@@ -537,6 +634,7 @@ def _noisy_run(
         "rms_start_rad": ref.rms_start,
         "rms_rad": ref.rms,
     }
+    return out, ref
 
 
 def _plots(
@@ -703,22 +801,27 @@ def format_table(result: Mapping[str, Any]) -> str:
             f"{noisy['learn_seconds']:.1f} s; rms {noisy['rms_start_rad']:.2e} -> "
             f"{noisy['rms_rad']:.2e} rad)"
         )
-    gen = result.get("generalisation") or []
-    if gen:
-        lines.append("learned θ̂ on new placements:")
-        for g in gen:
-            lines.append(
-                f"  {g['name']:<20} box final error {g['box_final_error_m'] * 1000:.2f} mm, "
-                f"fingertip path within {g['max_tip_deviation_m'] * 1000:.2g} mm of the θ* motion, "
-                f"violation {g['max_violation']:.1e}"
-            )
+    lines += ["", "held-out placements, noise-free training (distance to the θ* motions):"]
+    lines.append(heldout_tables.format_table(result))
+    if noisy and "heldout_aggregate" in noisy:
+        lines += ["", f"held-out placements, training with noise σ = {noisy['noise_sigma']:g}:"]
+        lines.append(heldout_tables.format_table(noisy))
+    acc = result.get("acceptance")
+    if acc:
+        lines.append(
+            f"learned (noise-free) max RMS {acc['learned_rms_joint_max']:.2e} rad; uniform mean "
+            f"{acc['uniform_rms_joint_mean']:.2e} rad; accepted: {acc['accepted']}"
+        )
     return "\n".join(lines)
 
 
 def _accepted(result: Mapping[str, Any]) -> bool:
-    """Exit status 0 when θ̂ is within 1e-3 (noise-free) and 5 % (noisy) of θ* (identifiable)."""
-    return result["max_rel_error"] <= 1e-3 and (
-        "noisy" not in result or result["noisy"]["max_rel_error"] <= 0.05
+    """Exit status 0 when θ̂ is within 1e-3 (noise-free) and 5 % (noisy) of θ* (identifiable)
+    and the held-out acceptance holds."""
+    return bool(
+        result["max_rel_error"] <= 1e-3
+        and ("noisy" not in result or result["noisy"]["max_rel_error"] <= 0.05)
+        and result["acceptance"]["accepted"]
     )
 
 
