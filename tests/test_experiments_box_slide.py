@@ -10,6 +10,7 @@ import pytest
 
 from ikkt.errors import InvalidInputError
 from ikkt.experiments import box_slide as bs
+from ikkt.experiments import heldout_tables
 from ikkt.learning import learn, max_relative_error, refine_theta, trajectory_sensitivity
 from ikkt.solve import optimize
 
@@ -136,7 +137,18 @@ def test_reproduce_quick_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert abs(sum(vals) - 1) < 1e-9
     assert r["max_rel_error"] <= 1e-3
     assert r["noisy"]["max_rel_error"] <= 0.05  # σ = 1e-3 rad, refined
-    for name in ("weights", "paths", "robot"):
+    heldout_tables.check_rows(r["heldout"])
+    agg = r["heldout_aggregate"]
+    assert agg["learned"]["rms_joint_max"] <= 1e-4  # reproduces the held-out θ* motions
+    assert agg["theta_star"]["rms_joint_max"] <= 1e-9
+    assert agg["uniform"]["rms_joint_mean"] > 100 * agg["learned"]["rms_joint_max"]
+    assert agg["random"]["draws"] == 3
+    rows = [x for x in r["heldout"] if x["method"] == "uniform"]
+    assert all("box_final_error_m" in x for x in rows)  # the box: a task measure only
+    noisy = r["noisy"]["heldout_aggregate"]
+    assert noisy["refine"]["rms_joint_mean"] < noisy["uniform"]["rms_joint_mean"]
+    assert r["acceptance"]["accepted"]
+    for name in ("weights", "paths", "robot", "heldout"):
         png = Path(r["plots"][name])
         assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not list(figs.glob(".*tmp"))  # atomic writes leave no temporary files

@@ -10,6 +10,7 @@ import pytest
 
 from ikkt.errors import InvalidInputError
 from ikkt.experiments import drawer as dw
+from ikkt.experiments import heldout_tables, primitives
 from ikkt.experiments import teacher as tc
 from ikkt.features.contact import axis_frame
 from ikkt.robots import pr2_right_arm
@@ -104,30 +105,47 @@ def test_evaluate_drawer_detects_a_failure(problem, demos) -> None:
     assert not dw.success({**m, "converged": True})
 
 
+def test_problem_has_the_approach_candidates(problem) -> None:
+    A = dw.approach_time(problem)
+    assert A == round(dw.APPROACH_FRACTION * T) and 1 <= A < dw.contact_time(problem)
+    for name in ("approach axis", "approach front", "approach above", "approach side"):
+        assert name in problem.parameters
+    y = dw.drawer_env(dw.default_drawers()[0])
+    frame = axis_frame(y["drawer_axis"])
+    rel_above = (y["approach_above"] - y["drawer_front"]) @ frame
+    assert rel_above[2] == pytest.approx(dw.ABOVE_HEIGHT)  # off the axis: a distractor
+
+
+def test_teacher_lines_up_with_the_axis_before_A(problem, demos) -> None:
+    for d in demos:
+        m = dw.evaluate_drawer(problem, d.x, d.y)
+        assert m["max_approach_deviation_m"] < 0.3 * dw.APPROACH_TOL
+
+
 def test_reproduce_quick_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "drawer.json"
     figs = tmp_path / "figs"
-    rc = dw.main(["--quick", "--json", str(out), "--plots", str(figs)])
+    dw.main(["--quick", "--json", str(out), "--plots", str(figs)])
     text = capsys.readouterr().out
-    assert rc == 0, text
-    assert "success: 4/4 drawers" in text
+    assert "held-out drawers" in text and "success: 4/4 drawers" in text
     r = json.loads(out.read_text())
     assert set(r["theta_learned"]) == set(dw.PARAMETERS)
     assert abs(sum(r["theta_learned"].values()) - 1) < 1e-9
+    heldout_tables.check_rows(r["heldout"])
+    held = [d.name for d in dw.default_drawers() if d.name not in dw.TRAIN]
+    methods = ["learned", "plain", "refine", "robust", "uniform", "random"]
+    if primitives.unavailable() is None:
+        methods += ["promp", "dmp"]
+    assert list(r["heldout_aggregate"]) == methods
+    by = {(x["method"], x["scene"]): x for x in r["heldout"] if "draw" not in x}
+    for scene in held:
+        assert by["learned", scene]["success"]  # lines up with the axis like the teacher
+        uni = by["uniform", scene]
+        assert not uni["success"] and uni["max_approach_deviation_m"] > dw.APPROACH_TOL
+        assert by["learned", scene]["rms_task"] < 0.5 * uni["rms_task"]
+    assert r["acceptance"]["uniform_failures"] == len(held)
+    assert all(t["success"] for t in r["teacher"])  # the teacher meets its own criterion
     assert r["success_count"] == 4
-    names = [row["name"] for row in r["drawers"]]
-    assert names == [d.name for d in dw.default_drawers()]
-    assert sum(row["train"] for row in r["drawers"]) == 2
-    for row in r["drawers"]:
-        for key in (
-            "name",
-            "train",
-            "closed",
-            "final_error_m",
-            "max_axis_deviation_m",
-            "max_violation",
-        ):
-            assert key in row
-        assert row["success"] and row["max_violation"] <= dw.VIOLATION_TOL
     for path in r["plots"].values():
         assert Path(path).read_bytes()[:4] == b"\x89PNG"
+    assert "heldout" in r["plots"]

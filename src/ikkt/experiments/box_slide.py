@@ -486,7 +486,7 @@ def reproduce(
     }
 
     # held-out placements: every method against the θ* motions there (not the box target)
-    held_pl = heldout_placements()[:2] if quick else heldout_placements()
+    held_pl = heldout_placements()[::2] if quick else heldout_placements()
     held, _ = generate_demos(problem, held_pl)
     setup = heldout_setup(problem)
     cache: dict[Any, Solution] = {}

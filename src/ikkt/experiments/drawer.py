@@ -24,6 +24,13 @@ rot C, rot T  tool orientation − pushing orientation [rad]                   C
 vel C, vel T  tool linear velocity [m/s]                                     C, T
 contact 1     sideways (horizontal) distance of the tool from the axis [m]   C..T
 contact 2     vertical distance of the tool from the axis [m]                C..T
+approach      distance of the tool from the drawer's axis line (side, up)    A
+axis
+approach      tool − a point ``APPROACH_DISTANCE`` in front, on the axis     A
+front
+approach      tool − a point above the front / beside it (other ways to      A
+above, side   approach a drawer: candidates the teacher does not use)
+vel A, rot A  tool velocity, tool orientation − pushing orientation          A
 touch (eq)    progress along the axis from the front = 0                     C
 shelf (ineq)  progress along the axis ≤ the closed position (the drawer      1..T
               stops when closed; the hand does not enter the shelf)
@@ -31,9 +38,19 @@ drawer_clear  tool outside the open drawer before the contact (ineq)         1..
 joint_limits  joint limits (ineq)                                            1..T
 ============  =============================================================  ==========
 
+The approach candidates (beyond the paper's Table 2) let the problem express *how* a
+demonstrator comes to the drawer — along its axis, from above, from the side — at the approach
+step ``A = 0.3 T``; which of them matter is what learning must find.
+
 Demonstrations come from :mod:`ikkt.experiments.teacher` (minimum-jerk hand path, tracked by
-inverse kinematics, smooth noise), not from the optimizer; θ is learned from two of them and
-the learned problem is solved for all four drawers.
+inverse kinematics, smooth noise), not from the optimizer: the teacher lines up with the axis
+about 10 cm in front of the drawer (the distance and the time vary between demonstrations)
+shortly before ``A``, moves along the axis to touch the front at rest at ``C`` and pushes the
+drawer closed. θ is learned from two drawers; every method re-plans the two held-out drawers
+and is compared with the teacher's own motions there (:mod:`ikkt.experiments.heldout_tables`).
+Success includes the teacher's approach: within ``APPROACH_TOL`` of the axis from ``A`` to
+``C``, which generic θ (uniform, random) does not achieve: it compromises between the three
+approach points.
 """
 
 from __future__ import annotations

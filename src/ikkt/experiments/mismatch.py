@@ -98,7 +98,7 @@ def reproduce(
     problem = bs.box_slide_problem(T=T)
     hidden = hidden_problem(T)
     train_pl = bs.default_placements()[:4] if quick else bs.default_placements()
-    held_pl = bs.heldout_placements()[:2] if quick else bs.heldout_placements()
+    held_pl = bs.heldout_placements()[::2] if quick else bs.heldout_placements()
     alphas = (0.0, MAIN_ALPHA) if quick else ALPHAS
     n_draws = (3 if quick else heldout_tables.RANDOM_DRAWS) if draws is None else draws
     refine_opts = RefineOptions(max_iterations=2) if quick else None
