@@ -39,9 +39,9 @@ from .runner import run_experiment
 
 log = logging.getLogger(__name__)
 #: strengths of the hidden posture term (θ of the hidden parameter, beside Σθ* = 1)
-ALPHAS = (0.0, 0.05, 0.2)
+ALPHAS = (0.0, 0.002, 0.01, 0.05)
 #: the strength shown as the experiment's main table
-MAIN_ALPHA = 0.2
+MAIN_ALPHA = 0.01
 #: noise of the demonstrations [rad] (white, every joint value)
 NOISE_SIGMA = 2e-4
 #: fixed scale of the hidden posture term per rad²
@@ -81,7 +81,7 @@ def reproduce(
     """The held-out table for every strength of the hidden term.
 
     Args:
-        quick: reduced version (T = 20, 4 training and 2 held-out placements, α ∈ {0, 0.2},
+        quick: reduced version (T = 20, 4 training and 2 held-out placements, α ∈ {0, 0.01},
             3 random draws, 2 refinement iterations) for tests.
         plots_dir: folder for the PNG figures (``None``: no plots).
         noise_sigma: noise [rad] on the training demonstrations.
@@ -238,5 +238,5 @@ def main(argv: Sequence[str] | None = None) -> int:
         accepted=_accepted,
         noise_default=NOISE_SIGMA,
         noise_help=f"noise [rad] on the training demonstrations (default {NOISE_SIGMA:g})",
-        quick_help="reduced version (T=20, 4+2 placements, α ∈ {0, 0.2}, 3 draws)",
+        quick_help="reduced version (T=20, 4+2 placements, α ∈ {0, 0.01}, 3 draws)",
     )
