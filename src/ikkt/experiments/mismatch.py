@@ -165,13 +165,17 @@ def reproduce(
 
 
 def degradation(sweep: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    """Per method: mean held-out ``rms_joint`` [rad] per α (random: the median draw), and the
-    misfit measures per α (plain: ``objective_relative``; refine: ``rms_rad``)."""
+    """Per method: mean held-out ``rms_joint`` [rad] and ``rms_task`` [m] per α (random: the
+    median draw), and the misfit measures per α (plain: ``objective_relative``; refine:
+    ``rms_rad``)."""
     out: dict[str, Any] = {}
+    task: dict[str, Any] = {}
     for entry in sweep:
         for m, a in entry["heldout_aggregate"].items():
             v = a["rms_joint_mean_median"] if "draws" in a else a["rms_joint_mean"]
+            w = a["rms_task_mean_median"] if "draws" in a else a["rms_task_mean"]
             out.setdefault(m, {})[str(entry["alpha"])] = v
+            task.setdefault(m, {})[str(entry["alpha"])] = w
     misfit: dict[str, Any] = {}
     for entry in sweep:
         fits = entry["fits"]
@@ -181,7 +185,7 @@ def degradation(sweep: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
             "refine_rms_rad": fits.get("refine", {}).get("rms_rad"),
             "robust_misfit": fits.get("robust", {}).get("misfit"),
         }
-    return {"rms_joint_mean": out, "misfit": misfit}
+    return {"rms_joint_mean": out, "rms_task_mean": task, "misfit": misfit}
 
 
 def format_table(result: Mapping[str, Any]) -> str:
@@ -196,14 +200,20 @@ def format_table(result: Mapping[str, Any]) -> str:
         "",
         "mean held-out rms joint distance [rad] per α (random: median draw):",
     ]
-    deg = result["degradation"]["rms_joint_mean"]
     alphas = [str(a) for a in result["alphas"]]
-    lines.append(f"{'method':<12} " + " ".join(f"{'α=' + a:>10}" for a in alphas))
-    for m, per in deg.items():
-        cells = [per.get(a) for a in alphas]
-        lines.append(
-            f"{m:<12} " + " ".join(f"{'—' if v is None else format(v, '.2e'):>10}" for v in cells)
-        )
+    for key, unit, scale, fmt in (
+        ("rms_joint_mean", "rad", 1.0, ".2e"),
+        ("rms_task_mean", "mm", 1e3, ".2f"),
+    ):
+        if key != "rms_joint_mean":
+            lines.append(f"mean held-out rms task distance [{unit}] per α (random: median draw):")
+        lines.append(f"{'method':<12} " + " ".join(f"{'α=' + a:>10}" for a in alphas))
+        for m, per in result["degradation"][key].items():
+            cells = [per.get(a) for a in alphas]
+            lines.append(
+                f"{m:<12} "
+                + " ".join(f"{'—' if v is None else format(v * scale, fmt):>10}" for v in cells)
+            )
     lines += ["", "misfit reported by the learners per α:"]
     for a, mis in result["degradation"]["misfit"].items():
         obj = mis["plain_objective_relative"]
