@@ -68,6 +68,7 @@ from ikkt.features import (
 )
 from ikkt.features.contact import BoxClearance
 from ikkt.learning import (
+    HeldoutReport,
     LearnOptions,
     LearnResult,
     RefineResult,
@@ -456,79 +457,13 @@ def reproduce(
     res = learn(problem, demos, learn_options(noisy=False))
     learn_seconds = time.perf_counter() - t0
     ident = [k for k in names if res.identifiable[k]]
-    theta_hat = normalised(res.theta, ident)
-    theta_true = normalised(THETA_TRUE, ident)
-    out: dict[str, Any] = {
-        "experiment": "box-slide",
-        "robot": problem.robot.name,
-        "T": problem.T,
-        "C": contact_time(problem),
-        "tau": problem.tau,
-        "features": names,
-        "theta_true": [theta_true.get(k) for k in names],
-        "theta_learned": [theta_hat.get(k) for k in names],
-        "theta_true_all": [float(THETA_TRUE[k]) for k in names],
-        "identifiable": [bool(res.identifiable[k]) for k in names],
-        "unidentifiable_reasons": dict(res.identifiability.reasons),
-        "max_rel_error": max_relative_error(res.theta, THETA_TRUE, ident),
-        "learn_seconds": learn_seconds,
-        "demo_seconds": gen_seconds,
-        "demos": len(demos),
-        "placements": [
-            {"name": p.name, "box": list(p.box), "target": list(p.target)} for p in placements
-        ],
-        "motions": [
-            motion_report(problem, s, d.y, p)
-            for s, d, p in zip(sols, demos, placements, strict=True)
-        ],
-        "kkt_residual_relative": [d.kkt_relative_after for d in res.demos],
-        "tangent_condition": res.identifiability.condition,
-    }
+    out = _result(problem, res, demos, sols, placements, ident)
+    out.update(learn_seconds=learn_seconds, demo_seconds=gen_seconds, noise_sigma=noise_sigma)
 
-    # held-out placements: every method against the θ* motions there (not the box target)
-    held_pl = heldout_placements()[::2] if quick else heldout_placements()
-    held, _ = generate_demos(problem, held_pl)
-    setup = heldout_setup(problem)
-    cache: dict[Any, Solution] = {}
-    n_draws = (3 if quick else heldout_tables.RANDOM_DRAWS) if draws is None else draws
-    kkt = kkt_learner(learn_options(noisy=False))
-    rep = heldout_tables.heldout_table(
-        problem,
-        demos,
-        held,
-        setup,
-        {"learned": kkt, "plain": kkt, "refine": refine_learner(learn_options(noisy=False))},
-        robust=robust,
-        theta_star=THETA_TRUE,
-        draws=n_draws,
-        seed=seed,
-        cache=cache,
+    noisy_demos = add_noise(demos, noise_sigma, np.random.default_rng(seed)) if noise_sigma else []
+    rep, held, setup, cache = _heldout_tables(
+        problem, demos, noisy_demos, ident, out, quick, seed, robust, draws
     )
-    out.update(heldout_tables.table_json(rep))
-    out["heldout_placements"] = [
-        {"name": p.name, "box": list(p.box), "target": list(p.target)} for p in held_pl
-    ]
-
-    noisy_demos: list[Demonstration] = []
-    if noise_sigma > 0:
-        noisy_demos = add_noise(demos, noise_sigma, np.random.default_rng(seed))
-        out["noisy"], ref = _noisy_run(problem, noisy_demos, ident, noise_sigma, seed)
-        kkt_noisy = kkt_learner(learn_options(noisy=True))
-        rep_n = heldout_tables.heldout_table(
-            problem,
-            noisy_demos,
-            held,
-            setup,
-            {"learned": kkt_noisy, "plain": kkt_noisy, "refine": lambda pb, tr: ref},
-            robust=robust,
-            theta_star=THETA_TRUE,
-            draws=n_draws,
-            seed=seed,
-            cache=cache,
-        )
-        out["noisy"].update(heldout_tables.table_json(rep_n))
-    out["acceptance"] = heldout_acceptance(out)
-
     if plots_dir is not None:
         out["plots"] = _plots(problem, placements, demos, sols, out, Path(plots_dir), noisy_demos)
         out["plots"]["heldout"] = heldout_tables.plot_table(
@@ -542,6 +477,88 @@ def reproduce(
             cache,
         )
     return out
+
+
+def _result(
+    problem: MotionProblem,
+    res: LearnResult,
+    demos: Sequence[Demonstration],
+    sols: Sequence[Solution],
+    placements: Sequence[Placement],
+    ident: Sequence[str],
+) -> dict[str, Any]:
+    """The noise-free learning part of the result (θ* against θ̂ and the demonstrations)."""
+    names = list(problem.parameters)
+    theta_hat = normalised(res.theta, ident)
+    theta_true = normalised(THETA_TRUE, ident)
+    return {
+        "experiment": "box-slide",
+        "robot": problem.robot.name,
+        "T": problem.T,
+        "C": contact_time(problem),
+        "tau": problem.tau,
+        "features": names,
+        "theta_true": [theta_true.get(k) for k in names],
+        "theta_learned": [theta_hat.get(k) for k in names],
+        "theta_true_all": [float(THETA_TRUE[k]) for k in names],
+        "identifiable": [bool(res.identifiable[k]) for k in names],
+        "unidentifiable_reasons": dict(res.identifiability.reasons),
+        "max_rel_error": max_relative_error(res.theta, THETA_TRUE, ident),
+        "demos": len(demos),
+        "placements": [
+            {"name": p.name, "box": list(p.box), "target": list(p.target)} for p in placements
+        ],
+        "motions": [
+            motion_report(problem, s, d.y, p)
+            for s, d, p in zip(sols, demos, placements, strict=True)
+        ],
+        "kkt_residual_relative": [d.kkt_relative_after for d in res.demos],
+        "tangent_condition": res.identifiability.condition,
+    }
+
+
+def _heldout_tables(
+    problem: MotionProblem,
+    demos: list[Demonstration],
+    noisy_demos: list[Demonstration],
+    ident: Sequence[str],
+    out: dict[str, Any],
+    quick: bool,
+    seed: int,
+    robust: Learner | None,
+    draws: int | None,
+) -> tuple[HeldoutReport, list[Demonstration], heldout_tables.HeldoutSetup, dict[Any, Any]]:
+    """Every method on the held-out placements against the θ* motions there (not the box
+    target), trained noise-free and (``noisy_demos``) with noise; fills ``out``."""
+    held_pl = heldout_placements()[::2] if quick else heldout_placements()
+    held, _ = generate_demos(problem, held_pl)
+    setup = heldout_setup(problem)
+    cache: dict[Any, Solution] = {}
+    n_draws = (3 if quick else heldout_tables.RANDOM_DRAWS) if draws is None else draws
+    kw: dict[str, Any] = {
+        "robust": robust,
+        "theta_star": THETA_TRUE,
+        "draws": n_draws,
+        "seed": seed,
+        "cache": cache,
+    }
+    kkt = kkt_learner(learn_options(noisy=False))
+    learners = {"learned": kkt, "plain": kkt, "refine": refine_learner(learn_options(False))}
+    rep = heldout_tables.heldout_table(problem, demos, held, setup, learners, **kw)
+    out.update(heldout_tables.table_json(rep))
+    out["heldout_placements"] = [
+        {"name": p.name, "box": list(p.box), "target": list(p.target)} for p in held_pl
+    ]
+    if noisy_demos:
+        out["noisy"], ref = _noisy_run(problem, noisy_demos, ident, out["noise_sigma"], seed)
+        kkt_noisy = kkt_learner(learn_options(noisy=True))
+        noisy_learners = {"learned": kkt_noisy, "plain": kkt_noisy, "refine": lambda pb, tr: ref}
+        rep_n = heldout_tables.heldout_table(
+            problem, noisy_demos, held, setup, noisy_learners, **kw
+        )
+        out["noisy"].update(heldout_tables.table_json(rep_n))
+    out["acceptance"] = heldout_acceptance(out)
+    return rep, held, setup, cache
 
 
 def heldout_setup(problem: MotionProblem) -> heldout_tables.HeldoutSetup:

@@ -75,6 +75,7 @@ from ikkt.features import (
 )
 from ikkt.features.contact import AxisCoordinates, BoxClearance, axis_frame
 from ikkt.learning import (
+    HeldoutReport,
     LearnOptions,
     RefineOptions,
     cross_validate,
@@ -564,6 +565,26 @@ def reproduce(
         **heldout_tables.table_json(rep),
     }
     out["acceptance"] = acceptance(out)
+    _crossval_and_plots(out, problem, drawers, demos, rep, sols, learners, cache, plots_dir)
+    return out
+
+
+def _crossval_and_plots(
+    out: dict[str, Any],
+    problem: MotionProblem,
+    drawers: Sequence[Drawer],
+    demos: Sequence[Demonstration],
+    rep: HeldoutReport,
+    sols: Mapping[str, Solution],
+    learners: Mapping[str, Learner],
+    cache: dict[Any, Solution],
+    plots_dir: str | Path | None,
+) -> None:
+    """Leave-one-drawer-out (full runs) and the figures, into ``out``."""
+    setup = heldout_setup(problem)
+    quick = bool(out["quick"])
+    train = [d for d in demos if d.name in TRAIN]
+    held = [d for d in demos if d.name not in TRAIN]
     if not quick:
         cv = cross_validate(
             problem,
@@ -586,7 +607,6 @@ def reproduce(
             "Drawer closing, held-out drawers: tool position, teacher (dots) vs each method",
             cache,
         )
-    return out
 
 
 def heldout_setup(problem: MotionProblem) -> heldout_tables.HeldoutSetup:

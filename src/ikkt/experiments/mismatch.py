@@ -81,8 +81,7 @@ def reproduce(
     """The held-out table for every strength of the hidden term.
 
     Args:
-        quick: reduced version (T = 20, 4 training and 2 held-out placements, α ∈ {0, 0.01},
-            3 random draws, 2 refinement iterations) for tests.
+        quick: reduced version (T = 20, 4 + 2 placements, α ∈ {0, 0.01}, 3 draws) for tests.
         plots_dir: folder for the PNG figures (``None``: no plots).
         noise_sigma: noise [rad] on the training demonstrations.
         seed: seed of the noise and of the random draws.
@@ -90,9 +89,8 @@ def reproduce(
         draws: random θ draws (default 50, quick 3).
 
     Returns:
-        ``heldout`` rows (every α, each row with ``"alpha"``), ``heldout_aggregate`` per
-        method at :data:`MAIN_ALPHA`, ``sweep`` (per α: the aggregate and the fits, i.e. the
-        misfit measures), ``degradation`` (per method: mean ``rms_joint`` per α).
+        ``heldout`` rows (every α, with ``"alpha"``), ``heldout_aggregate`` at
+        :data:`MAIN_ALPHA`, ``sweep`` (per α: aggregate and fits), ``degradation``.
     """
     T = 20 if quick else 50
     problem = bs.box_slide_problem(T=T)
@@ -109,28 +107,18 @@ def reproduce(
     }
     setup = bs.heldout_setup(problem)
     cache: dict[Any, Solution] = {}
-    rows: list[dict[str, Any]] = []
-    sweep: list[dict[str, Any]] = []
-    reports = {}
-    for alpha in alphas:
-        rng = np.random.default_rng(seed)
-        train = add_noise(demonstrations(hidden, train_pl, alpha), noise_sigma, rng)
-        held = demonstrations(hidden, held_pl, alpha)
-        rep = heldout_tables.heldout_table(
-            problem,
-            train,
-            held,
-            setup,
-            learners,
-            robust=robust,
-            theta_star=bs.THETA_TRUE,
-            draws=n_draws,
-            seed=seed,
-            cache=cache,
-        )
-        reports[alpha] = (rep, held)
-        rows += [{**r, "alpha": alpha} for r in rep.rows]
-        sweep.append({"alpha": alpha, "heldout_aggregate": rep.aggregate, "fits": rep.fits})
+    reports, rows, sweep = _sweep(
+        problem,
+        (hidden, train_pl, held_pl),
+        alphas,
+        learners,
+        setup,
+        cache,
+        noise_sigma=noise_sigma,
+        seed=seed,
+        robust=robust,
+        draws=n_draws,
+    )
     main_rep, main_held = reports[MAIN_ALPHA]
     out: dict[str, Any] = {
         "experiment": "mismatch",
@@ -162,6 +150,46 @@ def reproduce(
             )
         }
     return out
+
+
+def _sweep(
+    problem: MotionProblem,
+    scenes: tuple[MotionProblem, Sequence[bs.Placement], Sequence[bs.Placement]],
+    alphas: Sequence[float],
+    learners: Mapping[str, Learner],
+    setup: heldout_tables.HeldoutSetup,
+    cache: dict[Any, Solution],
+    *,
+    noise_sigma: float,
+    seed: int,
+    robust: Learner | None,
+    draws: int,
+) -> tuple[dict[float, Any], list[dict[str, Any]], list[dict[str, Any]]]:
+    """The held-out table per α: (reports with their held-out demos, all rows, the sweep)."""
+    hidden, train_pl, held_pl = scenes
+    rows: list[dict[str, Any]] = []
+    sweep: list[dict[str, Any]] = []
+    reports = {}
+    for alpha in alphas:
+        rng = np.random.default_rng(seed)
+        train = add_noise(demonstrations(hidden, train_pl, alpha), noise_sigma, rng)
+        held = demonstrations(hidden, held_pl, alpha)
+        rep = heldout_tables.heldout_table(
+            problem,
+            train,
+            held,
+            setup,
+            learners,
+            robust=robust,
+            theta_star=bs.THETA_TRUE,
+            draws=draws,
+            seed=seed,
+            cache=cache,
+        )
+        reports[alpha] = (rep, held)
+        rows += [{**r, "alpha": alpha} for r in rep.rows]
+        sweep.append({"alpha": alpha, "heldout_aggregate": rep.aggregate, "fits": rep.fits})
+    return reports, rows, sweep
 
 
 def degradation(sweep: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
