@@ -27,11 +27,14 @@ from .errors import (
 )
 from .evaluation import ActiveSet, Evaluation, Stationarity, TermEvaluation, TermViolation
 from .learning import (
+    HeldoutReport,
     IdentifiabilityReport,
     LearnedModel,
     LearnOptions,
     LearnResult,
     RefineOptions,
+    cross_validate,
+    evaluate_generalisation,
     learn,
     refine_theta,
 )
@@ -57,6 +60,7 @@ __all__ = [
     "DemonstrationError",
     "Evaluation",
     "FrameKinematics",
+    "HeldoutReport",
     "IdentifiabilityReport",
     "IkktError",
     "InvalidInputError",
@@ -87,6 +91,8 @@ __all__ = [
     "ValidationReport",
     "__version__",
     "add_noise",
+    "cross_validate",
+    "evaluate_generalisation",
     "features",
     "learn",
     "load_demonstrations",
