@@ -19,17 +19,18 @@ columns; the prefix is fixed):
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import InvalidInputError
+from .errors import IkktError, InvalidInputError
 from .linalg.banded import BlockRows
 
 if TYPE_CHECKING:
+    from .features.base import Context
     from .problem import Kind, MotionProblem, Term
 
 Array = NDArray[np.float64]
@@ -44,13 +45,28 @@ class TermEvaluation:
     Attributes:
         term: the term.
         value: ``(nt, dim)`` feature values at the term's time steps.
-        blocks: the Jacobian rows in block form; columns index the extended variable vector
-            ``[prefix; x_1; …; x_T]`` flattened.
+        jacobian_blocks: the Jacobian rows in block form (``None`` in a values-only
+            evaluation); columns index the extended variable vector ``[prefix; x_1; …; x_T]``
+            flattened.
     """
 
     term: Term
     value: Array
-    blocks: BlockRows
+    jacobian_blocks: BlockRows | None = None
+
+    @property
+    def blocks(self) -> BlockRows:
+        """The Jacobian rows in block form.
+
+        Raises:
+            IkktError: the evaluation was made without Jacobians.
+        """
+        if self.jacobian_blocks is None:
+            raise IkktError(
+                f"term {self.term.name!r} was evaluated without Jacobians "
+                "(evaluate(..., jacobians=False)); call Evaluation.complete() first"
+            )
+        return self.jacobian_blocks
 
 
 @dataclass(frozen=True)
@@ -148,6 +164,8 @@ class Evaluation:
         prefix: ``(k, n)`` the fixed configurations before ``x_1`` used.
         env: the environment values by name.
         terms: one :class:`TermEvaluation` per term, in the problem's order.
+        context: the evaluation context (extended trajectory and kinematics), kept so that a
+            values-only evaluation can be completed without recomputing the kinematics.
     """
 
     problem: MotionProblem
@@ -155,6 +173,28 @@ class Evaluation:
     prefix: Array
     env: dict[str, Array]
     terms: list[TermEvaluation]
+    context: Context | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def has_jacobians(self) -> bool:
+        """True when every term's Jacobian is present."""
+        return all(te.jacobian_blocks is not None for te in self.terms)
+
+    def complete(self) -> Evaluation:
+        """This evaluation with the Jacobians (itself when it has them already).
+
+        The values and the kinematics already computed are reused: completing a values-only
+        evaluation costs the Jacobians only.
+        """
+        if self.has_jacobians:
+            return self
+        pb = self.problem
+        ctx = self.context
+        if ctx is None:
+            return pb.evaluate(self.x, self.env, env_checked=True, prefix=self.prefix)
+        values = [te.value for te in self.terms]
+        terms = pb.layout().term_evaluations(pb.terms, ctx, True, values)
+        return Evaluation(pb, self.x, self.prefix, self.env, terms, context=ctx)
 
     # ------------------------------------------------------------------ values and Jacobians
     def of_kind(self, kind: Kind) -> list[TermEvaluation]:

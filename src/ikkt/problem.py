@@ -32,9 +32,9 @@ from .errors import (
     MissingEnvironmentError,
     UnknownParameterError,
 )
-from .evaluation import Evaluation, TermEvaluation
-from .features.base import Context, Feature
-from .linalg.banded import BandedAccumulator, BlockRows
+from .evaluation import Evaluation
+from .features.base import Feature
+from .layout import Layout, evaluation_context
 from .robot import Robot
 from .scaling import Scaling, check_scaling, term_scale_normaliser, typical_scale
 
@@ -180,7 +180,7 @@ class MotionProblem:
         self.task: Task | None = None
         self.terms: list[Term] = []
         self._params: list[str] = []
-        self._layout: _Layout | None = None
+        self._layout: Layout | None = None
         self.set_prefix(x0=x0, prefix=prefix)
 
     # ------------------------------------------------------------------ setup
@@ -428,11 +428,12 @@ class MotionProblem:
         return out
 
     # ------------------------------------------------------------------ structure
-    def layout(self) -> _Layout:
+    def layout(self) -> Layout:
+        """The cached structure (:class:`ikkt.layout.Layout`), built on first use."""
         if self._layout is None:
             if not self.terms:
                 raise InvalidInputError("the problem has no terms; add costs or constraints")
-            self._layout = _Layout(self)
+            self._layout = Layout(self)
         return self._layout
 
     def structure(self) -> Structure:
@@ -492,6 +493,7 @@ class MotionProblem:
         y: Mapping[str, ArrayLike] | None = None,
         env_checked: bool = False,
         prefix: ArrayLike | None = None,
+        jacobians: bool = True,
     ) -> Evaluation:
         """Evaluate every term at trajectory ``x`` (``(T, n)``) and environment ``y``.
 
@@ -501,6 +503,8 @@ class MotionProblem:
             env_checked: ``y`` was already validated by :meth:`check_env` (skip the checks).
             prefix: ``(k, n)`` configurations before ``x_1`` (default: the problem's), e.g. a
                 demonstration that started elsewhere.
+            jacobians: also compute the Jacobians (``False``: values only, e.g. for a
+                line-search trial; :meth:`Evaluation.complete` adds them later).
         """
         xa = self.check_trajectory(x)
         pre = None if prefix is None else as_float_array(prefix, "prefix", (self.order, self.n))
@@ -511,25 +515,9 @@ class MotionProblem:
         )
         lay = self.layout()
         pre_used = self.prefix if pre is None else pre
-        xe = self.extended(xa, pre_used)
-        kin = self.robot.compute_kinematics(xe, lay.frame_ids, lay.frames) if lay.frames else None
-        ctx = Context(self.robot, xe, self.order, self.tau, env, kin)
-        out = []
-        for term, rows, col0 in zip(self.terms, lay.rows, lay.col0, strict=True):
-            f = term.feature
-            val, jac = f.compute(ctx, rows)
-            nt, o = rows.size, f.order
-            if val.shape != (nt, f.dim) or jac.shape != (nt, f.dim, o + 1, self.n):
-                raise InvalidInputError(
-                    f"feature {f.name!r} of term {term.name!r} returned value {val.shape} and "
-                    f"Jacobian {jac.shape}; expected {(nt, f.dim)} and {(nt, f.dim, o + 1, self.n)}"
-                )
-            if not (np.all(np.isfinite(val)) and np.isfinite(jac.sum())):
-                raise InvalidInputError(
-                    f"term {term.name!r} evaluated to NaN or inf; check its inputs and y"
-                )
-            out.append(TermEvaluation(term, val, BlockRows(jac.reshape(nt, f.dim, -1), col0)))
-        return Evaluation(self, xa, pre_used, env, out)
+        ctx = evaluation_context(self, lay, self.extended(xa, pre_used), env)
+        terms = lay.term_evaluations(self.terms, ctx, jacobians)
+        return Evaluation(self, xa, pre_used, env, terms, context=ctx)
 
     def initial_trajectory(self) -> Array:
         """The default initialisation: ``x0`` repeated ``T`` times."""
@@ -548,46 +536,3 @@ class MotionProblem:
         from .task import Task, load_task
 
         return (task if isinstance(task, Task) else load_task(task)).problem()
-
-
-class _Layout:
-    """Cached structure of a problem: rows of each term, column offsets, banded patterns."""
-
-    def __init__(self, pb: MotionProblem) -> None:
-        k, n = pb.order, pb.n
-        self.rows: list[NDArray[np.intp]] = []
-        self.col0: list[NDArray[np.intp]] = []
-        frames: list[str] = []
-        for term in pb.terms:
-            r = term.times + k - 1  # row of x_t in the extended trajectory
-            self.rows.append(r)
-            self.col0.append(((r - term.feature.order) * n).astype(np.intp))
-            for fr in term.feature.frames():
-                if fr not in frames:
-                    frames.append(fr)
-        self.frames = tuple(frames)
-        self.frame_ids = [pb.robot.frame_id(f) for f in frames]
-        self.accumulator = BandedAccumulator(
-            [(c, (t.feature.order + 1) * n) for c, t in zip(self.col0, pb.terms, strict=True)],
-            pb.extended_size,
-            pb.bandwidth,
-        )
-        # A: cost rows -> parameters
-        names = pb.parameters
-        ri, ci, vals = [], [], []
-        off = 0
-        for term in pb.terms:
-            if term.kind != "cost":
-                continue
-            m = term.rows
-            ri.append(np.arange(off, off + m))
-            ci.append(np.full(m, names.index(term.param)))
-            vals.append(np.full(m, term.effective_weight))
-            off += m
-        if off:
-            self.A = sp.csr_matrix(
-                (np.concatenate(vals), (np.concatenate(ri), np.concatenate(ci))),
-                shape=(off, len(names)),
-            )
-        else:
-            self.A = sp.csr_matrix((0, len(names)))

@@ -8,12 +8,20 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._spatial import skew
 from ..checks import as_float_array
 from ..errors import InvalidInputError
 from .base import Array, Context, Target
 
 _ROTATION_TOL = 1e-6
+
+
+def point_position(ctx: Context, frame: str, rows: NDArray[np.intp], offset: Array | None) -> Array:
+    """``(nt, 3)`` world positions [m] of a point fixed in ``frame`` (``offset`` in frame
+    coordinates, ``None`` for the origin) — the values half of :func:`point_kinematics`."""
+    p = ctx.frame_position(frame, rows)
+    if offset is None:
+        return p.copy()
+    return p + np.einsum("tij,j->ti", ctx.frame_rotation(frame, rows), offset)
 
 
 def point_kinematics(
@@ -30,13 +38,18 @@ def point_kinematics(
     Returns:
         ``p`` ``(nt, 3)`` [m] and ``J`` ``(nt, 3, n)`` with ``dp = J dx``.
     """
-    p = ctx.frame_position(frame, rows)
-    jac = ctx.frame_jacobian(frame, rows)
+    p = point_position(ctx, frame, rows, offset)
     if offset is None:
-        return p.copy(), jac[:, :3].copy()
-    r = np.einsum("tij,j->ti", ctx.frame_rotation(frame, rows), offset)
-    # d(R o) = ω × (R o) = −[R o]× ω
-    return p + r, jac[:, :3] - np.einsum("tij,tjn->tin", skew(r), jac[:, 3:])
+        return p, ctx.frame_linear_jacobian(frame, rows).copy()
+    return p, ctx.point_jacobian(frame, rows, p)
+
+
+def point_hessian(
+    ctx: Context, frame: str, rows: NDArray[np.intp], point: Array, weights: Array
+) -> Array | None:
+    """``(nt, n, n)`` Hessians of ``Σ_c weights[:, c]·p_c`` for the world points ``point``
+    ``(nt, 3)`` fixed in ``frame``, or ``None`` when the kinematics cannot give them."""
+    return ctx.point_hessian(frame, rows, point, weights)
 
 
 def check_rotation(value: ArrayLike, what: str) -> Array:

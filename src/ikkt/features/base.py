@@ -33,6 +33,7 @@ from ..files import to_jsonable
 
 if TYPE_CHECKING:
     from ..robot import FrameKinematics, Robot
+    from ..robot.trajectory import TrajectoryKinematics
 
 Array = NDArray[np.float64]
 
@@ -48,7 +49,9 @@ class Context:
         prefix_len: ``K``, the number of prefix configurations (the problem's order k).
         tau: time step [s].
         env: environment values ``y`` by name.
-        kinematics: poses and Jacobians of every frame any feature asked for, at every row.
+        kinematics: poses and Jacobians of every frame any feature declared, at every row:
+            eager (:class:`~ikkt.robot.FrameKinematics`) or computed on first read
+            (:class:`~ikkt.robot.trajectory.TrajectoryKinematics`, the solver's path).
     """
 
     robot: Robot
@@ -56,7 +59,7 @@ class Context:
     prefix_len: int
     tau: float
     env: Mapping[str, Array]
-    kinematics: FrameKinematics | None = None
+    kinematics: FrameKinematics | TrajectoryKinematics | None = None
     _frame_col: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -75,17 +78,44 @@ class Context:
     def frame_position(self, frame: str, rows: NDArray[np.intp]) -> Array:
         """``(len(rows), 3)`` world positions of ``frame``."""
         assert self.kinematics is not None
-        return self.kinematics.position[rows, self._col(frame)]
+        return self.kinematics.positions(self._col(frame), rows)
 
     def frame_rotation(self, frame: str, rows: NDArray[np.intp]) -> Array:
         """``(len(rows), 3, 3)`` world rotations of ``frame``."""
         assert self.kinematics is not None
-        return self.kinematics.rotation[rows, self._col(frame)]
+        return self.kinematics.rotations(self._col(frame), rows)
 
     def frame_jacobian(self, frame: str, rows: NDArray[np.intp]) -> Array:
         """``(len(rows), 6, n)`` world-aligned Jacobians of ``frame`` (linear rows first)."""
         assert self.kinematics is not None
-        return self.kinematics.jacobian[rows, self._col(frame)]
+        col = self._col(frame)
+        lin = self.kinematics.linear_jacobians(col, rows)
+        return np.concatenate([lin, self.kinematics.angular_jacobians(col, rows)], axis=1)
+
+    def frame_linear_jacobian(self, frame: str, rows: NDArray[np.intp]) -> Array:
+        """``(len(rows), 3, n)`` linear Jacobians of ``frame``'s origin (world-aligned)."""
+        assert self.kinematics is not None
+        return self.kinematics.linear_jacobians(self._col(frame), rows)
+
+    def frame_angular_jacobian(self, frame: str, rows: NDArray[np.intp]) -> Array:
+        """``(len(rows), 3, n)`` angular Jacobians of ``frame`` (world frame)."""
+        assert self.kinematics is not None
+        return self.kinematics.angular_jacobians(self._col(frame), rows)
+
+    def point_jacobian(self, frame: str, rows: NDArray[np.intp], points: Array) -> Array:
+        """``(len(rows), 3, n)`` linear Jacobians of world ``points`` ``(len(rows), 3)`` [m]
+        that are fixed in ``frame``."""
+        assert self.kinematics is not None
+        return self.kinematics.point_jacobians(self._col(frame), rows, points)
+
+    def point_hessian(
+        self, frame: str, rows: NDArray[np.intp], points: Array, weights: Array
+    ) -> Array | None:
+        """``(len(rows), n, n)`` Hessians of ``Σ_c weights[:, c]·p_c`` for world ``points``
+        ``(len(rows), 3)`` fixed in ``frame`` (``weights`` ``(len(rows), 3)``), or ``None``
+        when the robot's kinematics cannot give them (the pinocchio fallback)."""
+        assert self.kinematics is not None
+        return self.kinematics.point_hessians(self._col(frame), rows, points, weights)
 
     def env_value(self, name: str) -> Array:
         """The environment value called ``name``."""
@@ -159,6 +189,8 @@ class Feature(ABC):
         dim: length of the feature vector.
         name: a short label used in reports.
         linear: True when ``φ`` is affine in ``x`` (zero curvature; e.g. joint-space features).
+            The Jacobian of a linear feature may depend only on the environment values it
+            reads (and on τ): the problem computes it once per environment and reuses it.
     """
 
     order: int = 0
@@ -234,6 +266,31 @@ class Feature(ABC):
             ``value`` ``(nt, dim)`` and ``jac`` ``(nt, dim, order + 1, n)``, where
             ``jac[:, :, j]`` is the derivative w.r.t. ``x`` at ``rows - order + j`` (oldest first).
         """
+
+    def values(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
+        """The values of :meth:`compute` without the Jacobians, ``(nt, dim)``.
+
+        The solver evaluates line-search trial points with this; a feature whose Jacobian is
+        costly overrides it (the default calls :meth:`compute`)."""
+        return self.compute(ctx, rows)[0]
+
+    def curvature(self, ctx: Context, rows: NDArray[np.intp], weights: Array) -> Array | None:
+        """Hessian of ``Σ_r weights[:, r] · φ_r`` over the window, or ``None`` (not provided).
+
+        The solver's constrained endgame adds this for the few constraint rows with non-zero
+        multipliers; without it (``None``) it uses Gauss–Newton curvature for them (correct,
+        converging more slowly). Linear features are never asked.
+
+        Args:
+            ctx: the evaluation context.
+            rows: ``(nt,)`` rows of ``ctx.x`` as for :meth:`compute`.
+            weights: ``(nt, dim)`` the weights (multipliers).
+
+        Returns:
+            ``(nt, W, W)`` symmetric, ``W = (order + 1)·n``, variables ordered as the window of
+            :meth:`compute` (oldest configuration first).
+        """
+        return None
 
     def describe(self) -> dict[str, object]:
         """The type and constructor arguments, JSON-friendly (for model files and reports)."""

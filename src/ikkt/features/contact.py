@@ -24,7 +24,9 @@ from ._shared import (
     SphereSpec,
     optional_point,
     parse_spheres,
+    point_hessian,
     point_kinematics,
+    point_position,
     rotation_target,
     unit_vector,
 )
@@ -116,6 +118,16 @@ class AxisCoordinates(Feature):
         self.offset_point = optional_point(offset_point, "AxisCoordinates offset_point")
         self.name = name or f"axis_coordinates[{self.frame}]"
 
+    def values(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
+        basis = axis_frame(self.axis.resolve(ctx))[:, self._idx]  # (3, dim)
+        p = point_position(ctx, self.frame, rows, self.offset_point)
+        return (p - self.origin.resolve(ctx)) @ basis - self.target.resolve(ctx)
+
+    def curvature(self, ctx: Context, rows: NDArray[np.intp], weights: Array) -> Array | None:
+        basis = axis_frame(self.axis.resolve(ctx))[:, self._idx]  # (3, dim)
+        p = point_position(ctx, self.frame, rows, self.offset_point)
+        return point_hessian(ctx, self.frame, rows, p, weights @ basis.T)
+
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         basis = axis_frame(self.axis.resolve(ctx))[:, self._idx]  # (3, dim)
         p, jp = point_kinematics(ctx, self.frame, rows, self.offset_point)
@@ -194,6 +206,15 @@ class BoxClearance(Feature):
         grad[ii, k[ii]] = sgn[ii, k[ii]]
         sd = np.where(is_out, dist_out, np.max(u, axis=1))
         return sd, grad
+
+    def values(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
+        c = self.center.resolve(ctx)
+        rot = self.rotation.resolve(ctx)
+        val = np.empty((rows.size, self.dim))
+        for k, sph in enumerate(self.spheres):
+            p = point_position(ctx, sph.frame, rows, sph.offset)
+            val[:, k] = sph.radius + self.margin - self.signed_distance((p - c) @ rot)[0]
+        return val
 
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         nt, n = rows.size, ctx.x.shape[1]

@@ -18,7 +18,9 @@ from ..robot import Robot
 from ._shared import (
     direction_target,
     optional_point,
+    point_hessian,
     point_kinematics,
+    point_position,
     rotation_target,
     unit_vector,
 )
@@ -57,9 +59,16 @@ class FramePosition(Feature):
         self.offset = optional_point(offset, "FramePosition offset")
         self.name = name or f"position[{self.frame}]"
 
+    def values(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
+        return point_position(ctx, self.frame, rows, self.offset) - self.target.resolve(ctx)
+
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         p, jp = point_kinematics(ctx, self.frame, rows, self.offset)
         return p - self.target.resolve(ctx), jp[:, :, None, :]
+
+    def curvature(self, ctx: Context, rows: NDArray[np.intp], weights: Array) -> Array | None:
+        p = point_position(ctx, self.frame, rows, self.offset)
+        return point_hessian(ctx, self.frame, rows, p, weights)
 
 
 class FrameOrientation(Feature):
@@ -88,9 +97,14 @@ class FrameOrientation(Feature):
         self.target = rotation_target(target, "FrameOrientation target")
         self.name = name or f"orientation[{self.frame}]"
 
+    def values(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
+        rot = ctx.frame_rotation(self.frame, rows)
+        r_err = np.einsum("ji,tjk->tik", self.target.resolve(ctx), rot)
+        return np.array([pin.log3(r) for r in r_err]).reshape(rows.size, 3)
+
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         rot = ctx.frame_rotation(self.frame, rows)
-        j_ang = ctx.frame_jacobian(self.frame, rows)[:, 3:]
+        j_ang = ctx.frame_angular_jacobian(self.frame, rows)
         r_err = np.einsum("ji,tjk->tik", self.target.resolve(ctx), rot)
         nt = rows.size
         val = np.empty((nt, 3))
@@ -139,10 +153,15 @@ class FrameVectorAlignment(Feature):
         self.dim = 1 if self.scalar else 3
         self.name = name or f"alignment[{self.frame}]"
 
+    def values(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
+        tgt = self.target.resolve(ctx)
+        v = np.einsum("tij,j->ti", ctx.frame_rotation(self.frame, rows), self.axis)
+        return (1.0 - v @ tgt)[:, None] if self.scalar else v - tgt
+
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         tgt = self.target.resolve(ctx)
         v = np.einsum("tij,j->ti", ctx.frame_rotation(self.frame, rows), self.axis)
-        j_ang = ctx.frame_jacobian(self.frame, rows)[:, 3:]
+        j_ang = ctx.frame_angular_jacobian(self.frame, rows)
         dv = -np.einsum("tij,tjn->tin", skew(v), j_ang)  # dv = ω × v
         if self.scalar:
             return (1.0 - v @ tgt)[:, None], -np.einsum("i,tin->tn", tgt, dv)[:, None, None, :]
@@ -183,16 +202,22 @@ class FrameLinearVelocity(Feature):
         kind = "velocity" if order == 1 else "acceleration"
         self.name = name or f"linear_{kind}[{self.frame}]"
 
+    def values(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
+        o = self.order
+        c = difference_coefficients(o, ctx.tau)
+        val = -np.broadcast_to(self.target.resolve(ctx), (rows.size, 3)).copy()
+        for j in range(o + 1):
+            val += c[j] * ctx.frame_position(self.frame, rows - o + j)
+        return val
+
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         o = self.order
         c = difference_coefficients(o, ctx.tau)
         n = ctx.x.shape[1]
-        val = -np.broadcast_to(self.target.resolve(ctx), (rows.size, 3)).copy()
+        val = self.values(ctx, rows)
         jac = np.empty((rows.size, 3, o + 1, n))
         for j in range(o + 1):
-            r = rows - o + j
-            val += c[j] * ctx.frame_position(self.frame, r)
-            jac[:, :, j] = c[j] * ctx.frame_jacobian(self.frame, r)[:, :3]
+            jac[:, :, j] = c[j] * ctx.frame_linear_jacobian(self.frame, rows - o + j)
         return val, jac
 
 

@@ -21,7 +21,9 @@ from ._shared import (
     nonnegative,
     optional_point,
     parse_spheres,
+    point_hessian,
     point_kinematics,
+    point_position,
     scalar_target,
     unit_vector,
 )
@@ -72,9 +74,20 @@ class PlaneDistance(Feature):
         d = float(np.asarray(self.offset.resolve(ctx)).reshape(-1)[0])
         return (p @ self.normal - d)[:, None], np.einsum("i,tin->tn", self.normal, jp)[:, None]
 
+    def _offset(self, ctx: Context) -> float:
+        return float(np.asarray(self.offset.resolve(ctx)).reshape(-1)[0])
+
+    def values(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
+        p = point_position(ctx, self.frame, rows, self.offset_point)
+        return (p @ self.normal - self._offset(ctx))[:, None]
+
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         val, jac = self._signed_distance(ctx, rows)
         return val, jac[:, :, None, :]
+
+    def curvature(self, ctx: Context, rows: NDArray[np.intp], weights: Array) -> Array | None:
+        p = point_position(ctx, self.frame, rows, self.offset_point)
+        return point_hessian(ctx, self.frame, rows, p, weights[:, :1] * self.normal)
 
 
 class HalfSpace(PlaneDistance):
@@ -110,9 +123,15 @@ class HalfSpace(PlaneDistance):
         )
         self.margin = float(as_float_array(margin, "HalfSpace margin", ()))
 
+    def values(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
+        return self.margin - super().values(ctx, rows)
+
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         val, jac = self._signed_distance(ctx, rows)
         return self.margin - val, -jac[:, :, None, :]
+
+    def curvature(self, ctx: Context, rows: NDArray[np.intp], weights: Array) -> Array | None:
+        return super().curvature(ctx, rows, -weights)
 
 
 class SphereDistance(Feature):
@@ -175,13 +194,28 @@ class SphereDistance(Feature):
         frames = ",".join(s.frame for s in self.spheres)
         self.name = name or f"sphere_distance[{frames}-{what}]"
 
+    def _other(self, ctx: Context, rows: NDArray[np.intp], jacobian: bool) -> tuple[Array, Array]:
+        """Centre ``(nt, 3)`` of the other sphere and its Jacobian (zeros if fixed or not
+        asked for)."""
+        nt, n = rows.size, ctx.x.shape[1]
+        if self.other is None:
+            assert self.center is not None
+            return np.broadcast_to(self.center.resolve(ctx), (nt, 3)), np.zeros((nt, 3, n))
+        if not jacobian:
+            return point_position(ctx, self.other, rows, self.offset_b), np.zeros((nt, 3, n))
+        return point_kinematics(ctx, self.other, rows, self.offset_b)
+
+    def values(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
+        cb, _ = self._other(ctx, rows, jacobian=False)
+        val = np.empty((rows.size, self.dim))
+        for k, sph in enumerate(self.spheres):
+            dist = np.linalg.norm(point_position(ctx, sph.frame, rows, sph.offset) - cb, axis=1)
+            val[:, k] = sph.radius + self.radius_b + self.margin - dist
+        return val
+
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         nt, n = rows.size, ctx.x.shape[1]
-        if self.other is not None:
-            cb, jb = point_kinematics(ctx, self.other, rows, self.offset_b)
-        else:
-            assert self.center is not None
-            cb, jb = np.broadcast_to(self.center.resolve(ctx), (nt, 3)), np.zeros((nt, 3, n))
+        cb, jb = self._other(ctx, rows, jacobian=True)
         val = np.empty((nt, self.dim))
         jac = np.empty((nt, self.dim, 1, n))
         for k, sph in enumerate(self.spheres):
@@ -195,3 +229,30 @@ class SphereDistance(Feature):
             val[:, k] = sph.radius + self.radius_b + self.margin - dist
             jac[:, k, 0] = -np.einsum("ti,tin->tn", u, ja - jb)
         return val, jac
+
+    def curvature(self, ctx: Context, rows: NDArray[np.intp], weights: Array) -> Array | None:
+        """``∇²g = −J_dᵀ (I − uuᵀ)/‖d‖ J_d − Σ_c u_c ∇²d_c`` for ``d = c_a − c_b``, weighted."""
+        nt, n = rows.size, ctx.x.shape[1]
+        cb, jb = self._other(ctx, rows, jacobian=True)
+        out = np.zeros((nt, n, n))
+        for k, sph in enumerate(self.spheres):
+            w = weights[:, k]
+            if not np.any(w):
+                continue
+            ca, ja = point_kinematics(ctx, sph.frame, rows, sph.offset)
+            diff = ca - cb
+            dist = np.maximum(np.linalg.norm(diff, axis=1), _MIN_DISTANCE)
+            u = diff / dist[:, None]
+            jd = ja - jb
+            proj = (np.eye(3) - u[:, :, None] * u[:, None, :]) * (w / dist)[:, None, None]
+            out -= np.einsum("tcn,tcd,tdm->tnm", jd, proj, jd)
+            ha = point_hessian(ctx, sph.frame, rows, ca, w[:, None] * u)
+            if ha is None:
+                return None
+            out -= ha
+            if self.other is not None:
+                hb = point_hessian(ctx, self.other, rows, cb, w[:, None] * u)
+                if hb is None:
+                    return None
+                out += hb
+        return out

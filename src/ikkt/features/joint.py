@@ -51,14 +51,21 @@ class JointDerivative(Feature):
         self.target = Target(target, self.dim, f"{type(self).__name__} target")
         self.name = name or _JOINT_NAMES[self.order]
 
+    def values(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
+        o = self.order
+        c = difference_coefficients(o, ctx.tau)
+        x = ctx.x[:, self.idx] if self.dim < self.robot.n else ctx.x
+        val = c[0] * x[rows - o]
+        for j in range(1, o + 1):
+            val += c[j] * x[rows - o + j]
+        val -= self.target.resolve(ctx)
+        return val
+
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         o, n = self.order, self.robot.n
         c = difference_coefficients(o, ctx.tau)
         nt = rows.size
-        val = np.zeros((nt, self.dim))
-        for j in range(o + 1):
-            val += c[j] * ctx.x[rows - o + j][:, self.idx]
-        val -= self.target.resolve(ctx)
+        val = self.values(ctx, rows)
         jac = np.zeros((nt, self.dim, o + 1, n))
         ar = np.arange(self.dim)
         for j in range(o + 1):
@@ -148,11 +155,14 @@ class JointLimits(Feature):
         self.dim = int(self.upper_idx.size + self.lower_idx.size)
         self.name = name
 
-    def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
+    def values(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
         x = ctx.x[rows]
-        val = np.concatenate(
+        return np.concatenate(
             [x[:, self.upper_idx] - self.upper, self.lower - x[:, self.lower_idx]], axis=1
         )
+
+    def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
+        val = self.values(ctx, rows)
         jac = np.zeros((rows.size, self.dim, 1, self.robot.n))
         nu = self.upper_idx.size
         jac[:, np.arange(nu), 0, self.upper_idx] = 1.0

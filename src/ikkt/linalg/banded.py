@@ -18,6 +18,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.linalg import lapack
 
+from .. import speedups
 from ..errors import IkktError
 
 Array = NDArray[np.float64]
@@ -35,10 +36,13 @@ class BlockRows:
     Attributes:
         jac: ``(nt, m, W)`` blocks: ``nt`` time steps, ``m`` rows each, window width ``W``.
         col0: ``(nt,)`` first column of each block.
+        constant: the blocks do not change between evaluations (a linear feature's cached
+            Jacobian): :class:`BandedAccumulator` may reuse their band.
     """
 
     jac: Array
     col0: IntArray
+    constant: bool = False
 
     @property
     def width(self) -> int:
@@ -50,9 +54,17 @@ class BlockRows:
         return np.einsum("tmw,tw->tm", self.jac, v[idx])
 
     def rmatvec(self, r: Array, size: int) -> Array:
-        """``Jᵀ r`` for ``r`` of shape ``(nt, m)``, as a vector of length ``size``."""
-        contrib = np.einsum("tmw,tm->tw", self.jac, r)
-        idx = self.col0[:, None] + np.arange(self.width)[None, :]
+        """``Jᵀ r`` for ``r`` of shape ``(nt, m)``, as a vector of length ``size``.
+
+        With the ``active_rows`` speed-up, time steps whose ``r`` is all zero are skipped when
+        they are the majority."""
+        jac, col0 = self.jac, self.col0
+        if speedups.current().active_rows and r.shape[0] > 8:
+            live = np.flatnonzero(np.any(r != 0.0, axis=1))
+            if 2 * live.size < r.shape[0]:
+                jac, col0, r = jac[live], col0[live], r[live]
+        contrib = np.einsum("tmw,tm->tw", jac, r)
+        idx = col0[:, None] + np.arange(self.width)[None, :]
         out: Array = np.bincount(idx.ravel(), weights=contrib.ravel(), minlength=size).astype(
             np.float64, copy=False
         )[:size]
@@ -101,32 +113,81 @@ class BandedAccumulator:
     def __init__(self, patterns: Sequence[tuple[IntArray, int]], size: int, bandwidth: int) -> None:
         self.size = size
         self.bandwidth = bandwidth
-        idx = []
+        self._idx: list[IntArray] = []
         self._tri = []
         for col0, width in patterns:
             if width - 1 > bandwidth:
                 raise ValueError(f"block width {width} exceeds bandwidth {bandwidth}")
-            idx.append(band_indices(col0, width, size).ravel())
+            self._idx.append(band_indices(col0, width, size))
             self._tri.append(lower_triangle(width))
-        self._idx = np.concatenate(idx) if idx else np.zeros(0, dtype=np.intp)
+        self._all = (
+            np.concatenate([i.ravel() for i in self._idx]) if self._idx else np.zeros(0, np.intp)
+        )
         self._nbins = (bandwidth + 1) * size
+        self._cache: dict[int, tuple[BlockRows, Array, Array]] = {}
 
     def assemble(self, blocks: Sequence[BlockRows], weights: Sequence[Array]) -> Array:
         """Banded ``(b+1, N)`` lower storage of ``Σ_f J_fᵀ diag(w_f) J_f``.
+
+        With the ``cached_bands`` speed-up, the band of a family with constant blocks is
+        reused while its weights are unchanged; with ``active_rows``, time steps whose
+        weights are all zero are skipped.
 
         Args:
             blocks: one :class:`BlockRows` per pattern, in the constructor's order.
             weights: ``(nt, m)`` row weights per block family.
         """
-        vals = []
-        for blk, w, (a, b) in zip(blocks, weights, self._tri, strict=True):
-            g = np.matmul((blk.jac * w[:, :, None]).transpose(0, 2, 1), blk.jac)
-            vals.append(g[:, a, b].ravel())
-        allv = np.concatenate(vals) if vals else np.zeros(0)
-        ab: Array = np.bincount(self._idx, weights=allv, minlength=self._nbins).astype(
+        sw = speedups.current()
+        if not (sw.cached_bands or sw.active_rows):
+            vals = [
+                self._products(blk.jac, w, f)
+                for f, (blk, w) in enumerate(zip(blocks, weights, strict=True))
+            ]
+            allv = np.concatenate(vals) if vals else np.zeros(0)
+            return self._bins(self._all, allv).reshape(self.bandwidth + 1, self.size)
+        vals, idx = [], []
+        fixed: Array | None = None
+        for f, (blk, w) in enumerate(zip(blocks, weights, strict=True)):
+            jac, ix = blk.jac, self._idx[f]
+            live = np.flatnonzero(np.any(w != 0.0, axis=1)) if sw.active_rows else None
+            if live is not None and live.size == 0:
+                continue
+            if sw.cached_bands and blk.constant:
+                band = self._constant_band(f, blk, w)
+                fixed = band.copy() if fixed is None else fixed + band
+                continue
+            if live is not None and live.size < w.shape[0]:
+                jac, w, ix = jac[live], w[live], ix[live]
+            vals.append(self._products(jac, w, f))
+            idx.append(ix.ravel())
+        ab = self._bins(np.concatenate(idx), np.concatenate(vals)) if vals else None
+        if ab is None:
+            ab = fixed if fixed is not None else np.zeros(self._nbins)
+        elif fixed is not None:
+            ab += fixed
+        return ab.reshape(self.bandwidth + 1, self.size)
+
+    def _products(self, jac: Array, w: Array, family: int) -> Array:
+        """The lower triangles of ``J_tᵀ diag(w_t) J_t``, flattened."""
+        a, b = self._tri[family]
+        g = np.matmul((jac * w[:, :, None]).transpose(0, 2, 1), jac)
+        out: Array = g[:, a, b].ravel()
+        return out
+
+    def _bins(self, idx: IntArray, vals: Array) -> Array:
+        out: Array = np.bincount(idx, weights=vals, minlength=self._nbins).astype(
             np.float64, copy=False
         )
-        return ab.reshape(self.bandwidth + 1, self.size)
+        return out
+
+    def _constant_band(self, family: int, blk: BlockRows, w: Array) -> Array:
+        """The flat band of a constant family, cached while ``blk`` and ``w`` are the same."""
+        hit = self._cache.get(family)
+        if hit is not None and hit[0] is blk and np.array_equal(hit[1], w):
+            return hit[2]
+        band = self._bins(self._idx[family].ravel(), self._products(blk.jac, w, family))
+        self._cache[family] = (blk, w.copy(), band)
+        return band
 
 
 def banded_matvec(ab: Array, v: Array) -> Array:

@@ -33,12 +33,92 @@ class FrameKinematics:
         rotation: ``(K, F, 3, 3)`` world rotation matrices.
         jacobian: ``(K, F, 6, n)``: rows 0–2 linear, 3–5 angular velocity Jacobian, both
             expressed in the world frame at the frame origin (pinocchio LOCAL_WORLD_ALIGNED).
+        hessians: position Hessians can be derived from the Jacobians (a chain of one-degree-
+            of-freedom revolute and prismatic joints whose coordinates follow the joint order,
+            as :class:`ChainKinematics` has; not the pinocchio fallback).
+
+    The accessors (``positions`` … ``point_hessians``) are those of
+    :class:`~ikkt.robot.trajectory.TrajectoryKinematics`, the lazy form the solver uses.
     """
 
     frames: tuple[str, ...]
     position: NDArray[np.float64]
     rotation: NDArray[np.float64]
     jacobian: NDArray[np.float64]
+    hessians: bool = False
+
+    def positions(self, col: int, rows: NDArray[np.intp]) -> NDArray[np.float64]:
+        """``(nt, 3)`` world positions of frame ``col`` at ``rows`` [m]."""
+        return self.position[rows, col]
+
+    def rotations(self, col: int, rows: NDArray[np.intp]) -> NDArray[np.float64]:
+        """``(nt, 3, 3)`` world rotations of frame ``col`` at ``rows``."""
+        return self.rotation[rows, col]
+
+    def linear_jacobians(self, col: int, rows: NDArray[np.intp]) -> NDArray[np.float64]:
+        """``(nt, 3, n)`` linear Jacobians (world-aligned, at the frame origin)."""
+        return self.jacobian[rows, col, :3]
+
+    def angular_jacobians(self, col: int, rows: NDArray[np.intp]) -> NDArray[np.float64]:
+        """``(nt, 3, n)`` angular Jacobians (world frame)."""
+        return self.jacobian[rows, col, 3:]
+
+    def point_jacobians(
+        self, col: int, rows: NDArray[np.intp], points: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """``(nt, 3, n)`` linear Jacobians of world ``points`` ``(nt, 3)`` fixed in the frame:
+        ``J_lin − [p − p_frame]× J_ang``."""
+        r = points - self.position[rows, col]
+        jac = self.jacobian[rows, col]
+        out: NDArray[np.float64] = jac[:, :3] - np.einsum("tij,tjn->tin", skew(r), jac[:, 3:])
+        return out
+
+    def point_hessians(
+        self,
+        col: int,
+        rows: NDArray[np.intp],
+        points: NDArray[np.float64],
+        weights: NDArray[np.float64],
+    ) -> NDArray[np.float64] | None:
+        """``(nt, n, n)`` Hessians of ``Σ_c weights[:, c] · p_c`` (:func:`point_hessians`), or
+        ``None`` when :attr:`hessians` is False."""
+        if not self.hessians:
+            return None
+        u = self.point_jacobians(col, rows, points)
+        return point_hessians(u, self.angular_jacobians(col, rows), weights)
+
+
+def point_hessians(
+    u: NDArray[np.float64], w: NDArray[np.float64], weights: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Hessians of ``v · p(x)`` for a point ``p`` fixed in a link of a joint chain.
+
+    For joints ``i ≤ j`` that both move the point (``i`` is then ``j`` or an ancestor of it),
+    ``∂²p/∂x_i∂x_j = w_i × u_j``, where ``w_i`` is the angular Jacobian column of joint ``i``
+    (its world axis; zero for a prismatic joint) and ``u_j`` the point's linear Jacobian column
+    of joint ``j``. So ``H_ij = (v × w_i) · u_j`` for ``i ≤ j``, mirrored below the diagonal.
+
+    Args:
+        u: ``(nt, 3, n)`` linear Jacobians of the point.
+        w: ``(nt, 3, n)`` angular Jacobians of its frame.
+        weights: ``(nt, 3)`` the vectors ``v``.
+
+    Returns:
+        ``(nt, n, n)`` symmetric Hessians.
+    """
+    v = weights[:, :, None]
+    a = np.stack(
+        [
+            v[:, 1] * w[:, 2] - v[:, 2] * w[:, 1],
+            v[:, 2] * w[:, 0] - v[:, 0] * w[:, 2],
+            v[:, 0] * w[:, 1] - v[:, 1] * w[:, 0],
+        ],
+        axis=1,
+    )  # (nt, 3, n): v × w_i
+    m = np.einsum("tci,tcj->tij", a, u)
+    upper = np.triu(m)
+    out: NDArray[np.float64] = upper + np.swapaxes(np.triu(m, 1), 1, 2)
+    return out
 
 
 def _rmul(R: NDArray[np.float64], M: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -87,6 +167,52 @@ def pinocchio_frame_kinematics(
     return FrameKinematics(frames, pos, rot, jac)
 
 
+@dataclass(frozen=True)
+class FusedChain:
+    """Constants of the fused chain recursion (:class:`ChainKinematics.fused`).
+
+    Joint ``j`` (0-based, coordinate ``j``) has the local transform ``(A0 + sin x·A1 +
+    (1 − cos x)·A2, place_p + x·slide)``: ``A0`` is the joint placement's rotation, ``A1 =
+    A0·[a]×`` and ``A2 = A0·[a]×²`` for a revolute axis ``a`` (zero otherwise), ``slide =
+    A0·a`` for a prismatic joint (zero otherwise).
+
+    Attributes:
+        n_joints: ``J``.
+        parent: pinocchio index of each joint's parent (0 = the world).
+        A0, A1, A2: ``(J, 3, 3)``.
+        place_p, slide, axis: ``(J, 3)``.
+        revolute, prismatic: ``(J,)`` 1.0 where the joint is of that kind, else 0.0.
+        revolute_mask: ``(J,)`` booleans; ``all_revolute`` when all are True.
+        support: ``(J + 1, J)`` row ``i``: 1.0 for the joints that move pinocchio joint ``i``.
+        frame_parent, frame_R, frame_p: per frame index, its joint and placement.
+        local: ``(J, 4, 16)``: row ``m`` of joint ``j`` is the flattened homogeneous matrix
+            multiplying ``[1, sin x, 1 − cos x, x][m]`` in the local transform.
+        axis_column, axis_sign: when every joint axis is ``±`` a coordinate axis of its joint
+            frame, which column and sign (the world axis is then that column of the joint's
+            rotation); ``None`` otherwise.
+    """
+
+    n_joints: int
+    parent: tuple[int, ...]
+    A0: NDArray[np.float64]
+    A1: NDArray[np.float64]
+    A2: NDArray[np.float64]
+    place_p: NDArray[np.float64]
+    slide: NDArray[np.float64]
+    axis: NDArray[np.float64]
+    revolute: NDArray[np.float64]
+    prismatic: NDArray[np.float64]
+    revolute_mask: NDArray[np.bool_]
+    all_revolute: bool
+    support: NDArray[np.float64]
+    frame_parent: dict[int, int]
+    frame_R: dict[int, NDArray[np.float64]]
+    frame_p: dict[int, NDArray[np.float64]]
+    local: NDArray[np.float64]
+    axis_column: NDArray[np.intp] | None
+    axis_sign: NDArray[np.float64]
+
+
 class ChainKinematics:
     """Forward kinematics and frame Jacobians vectorised over many configurations.
 
@@ -111,6 +237,52 @@ class ChainKinematics:
         self.frame_p: dict[int, NDArray[np.float64]] = {}
         self.support_mask: list[NDArray[np.float64]] = []
         self.revolute_arr: NDArray[np.bool_] = np.zeros(0, dtype=bool)
+        self._fused: FusedChain | None = None
+
+    def fused(self) -> FusedChain:
+        """The constants of the fused recursion (built once)."""
+        if self._fused is None:
+            J = len(self.parent)
+            A0 = np.array(self.place_R).reshape(J, 3, 3)
+            axis = np.array(self.axis).reshape(J, 3)
+            rev = self.revolute_arr
+            K = skew(axis) * rev[:, None, None]
+            A1 = A0 @ K
+            support = np.zeros((J + 1, J))
+            for j in range(J):
+                support[j + 1] = self.support_mask[j]
+            A2 = A1 @ K
+            place_p = np.array(self.place_p).reshape(J, 3)
+            slide = np.einsum("jab,jb->ja", A0, axis) * (~rev)[:, None]
+            big = np.argmax(np.abs(axis), axis=1)
+            sign = np.sign(axis[np.arange(J), big])
+            unit = np.allclose(np.abs(axis[np.arange(J), big]), 1.0, rtol=0, atol=1e-15)
+            column = big.astype(np.intp) if unit else None
+            local = np.zeros((J, 4, 4, 4))
+            local[:, 0, :3, :3], local[:, 0, :3, 3], local[:, 0, 3, 3] = A0, place_p, 1.0
+            local[:, 1, :3, :3], local[:, 2, :3, :3], local[:, 3, :3, 3] = A1, A2, slide
+            self._fused = FusedChain(
+                n_joints=J,
+                parent=tuple(self.parent),
+                A0=A0,
+                A1=A1,
+                A2=A2,
+                place_p=place_p,
+                slide=slide,
+                axis=axis,
+                revolute=rev.astype(np.float64),
+                prismatic=(~rev).astype(np.float64),
+                revolute_mask=rev.copy(),
+                all_revolute=bool(np.all(rev)),
+                support=support,
+                frame_parent=self.frame_parent,
+                frame_R=self.frame_R,
+                frame_p=self.frame_p,
+                local=local.reshape(J, 4, 16),
+                axis_column=column,
+                axis_sign=sign,
+            )
+        return self._fused
 
     @classmethod
     def build(cls, robot: Robot) -> ChainKinematics | None:

@@ -28,6 +28,7 @@ from .kinematics import (
     pinocchio_frame_kinematics,
     pinocchio_matrix,
 )
+from .trajectory import TrajectoryKinematics
 
 log = logging.getLogger(__name__)
 
@@ -330,7 +331,18 @@ class Robot:
         """
         if self._chain is not None:
             pos, rot, jac = self._chain.frames(xs, ids)
-            return FrameKinematics(frames, pos, rot, jac)
+            return FrameKinematics(frames, pos, rot, jac, hessians=True)
+        return pinocchio_frame_kinematics(self, xs, ids, frames)
+
+    def trajectory_kinematics(
+        self, xs: NDArray[np.float64], ids: Sequence[int], frames: tuple[str, ...]
+    ) -> TrajectoryKinematics | FrameKinematics:
+        """The lazy form of :meth:`compute_kinematics` (the solver's path): joint poses now,
+        rotations, Jacobians and Hessians when first read
+        (:class:`~ikkt.robot.trajectory.TrajectoryKinematics`); the eager pinocchio loop for
+        models the vectorised chain does not cover."""
+        if self._chain is not None:
+            return TrajectoryKinematics(self._chain, xs, ids, frames)
         return pinocchio_frame_kinematics(self, xs, ids, frames)
 
     def frame_pose(

@@ -12,6 +12,7 @@ backtracks (:func:`line_search`); the damping ``δ`` adapts to the accepted step
 
 from __future__ import annotations
 
+import copy
 import logging
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -19,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import speedups
 from ..checks import as_float_array
 from ..errors import InvalidInputError
 from ..evaluation import Evaluation
@@ -69,9 +71,15 @@ class SolverState:
         """All constraint multipliers by term name."""
         return {**self.kap, **self.lam}
 
-    def evaluate(self, x: Array) -> Evaluation:
-        """The problem evaluated at ``x`` in the state's environment."""
-        return self.problem.evaluate(x, self.env, env_checked=True)
+    def evaluate(self, x: Array, jacobians: bool = True) -> Evaluation:
+        """The problem evaluated at ``x`` in the state's environment (``jacobians=False``:
+        values only)."""
+        return self.problem.evaluate(x, self.env, env_checked=True, jacobians=jacobians)
+
+    def trial(self, x: Array) -> Merit:
+        """The merit at a line-search trial point: values only with the ``values_first``
+        speed-up (:meth:`Merit.complete` adds the Jacobians to the accepted point)."""
+        return Merit(self.evaluate(x, jacobians=not speedups.current().values_first), self)
 
     def iterations_left(self) -> bool:
         """False once ``max_iterations`` Gauss–Newton steps were taken."""
@@ -109,6 +117,14 @@ class Merit:
         self.res = res
         self.wts = wts
         self.F = F
+
+    def complete(self) -> Merit:
+        """This merit with the Jacobians of its evaluation (values and weights unchanged)."""
+        if self.ev.has_jacobians:
+            return self
+        done = copy.copy(self)
+        done.ev = self.ev.complete()
+        return done
 
     def gradient(self) -> tuple[Array, float]:
         """``∇F`` over the free variables and the scale of the inner stationarity test: the
@@ -165,11 +181,12 @@ def line_search(
     slope = float(grad @ dx)
     alpha = 1.0
     for _ in range(ls.max_backtracks):
-        trial = Merit(state.evaluate(merit.ev.x + alpha * dx.reshape(T, n)), state)
+        trial = state.trial(merit.ev.x + alpha * dx.reshape(T, n))
         if trial.F <= merit.F + ls.armijo * alpha * slope:
             break
         if alpha == 1.0 and -slope <= 1e-12 * max(abs(merit.F), 1e-300):
             # predicted decrease below the precision of F: judge by the gradient
+            trial = trial.complete()
             g_try, _ = trial.gradient()
             if np.max(np.abs(g_try), initial=0.0) < gnorm:
                 break
@@ -185,10 +202,10 @@ def line_search(
         if curv > 0:
             a_star = min(-slope / (2.0 * curv), ls.max_extrapolation)
             if a_star > 1.5:
-                ext = Merit(state.evaluate(merit.ev.x + a_star * dx.reshape(T, n)), state)
+                ext = state.trial(merit.ev.x + a_star * dx.reshape(T, n))
                 if ext.F < trial.F:
-                    return ext, a_star
-    return trial, alpha
+                    return ext.complete(), a_star
+    return trial.complete(), alpha
 
 
 def gauss_newton_step(

@@ -1,0 +1,181 @@
+"""The cached structure of a :class:`~ikkt.MotionProblem` and the evaluation of its terms.
+
+:class:`Layout` is built once per problem (and rebuilt when a term is added): the rows and
+column offsets of every term, the frames the features read, the banded accumulator of the
+Gauss–Newton matrix, the parameter matrix ``A``, and the constant Jacobians of linear
+features. :meth:`Layout.term_evaluations` evaluates every term at one trajectory — values
+only, or values and Jacobians.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from . import speedups
+from .errors import InvalidInputError
+from .evaluation import TermEvaluation
+from .features.base import Context, Feature
+from .linalg.banded import BandedAccumulator, BlockRows
+from .robot import FrameKinematics, Robot
+from .robot.trajectory import TrajectoryKinematics
+
+if TYPE_CHECKING:
+    from .problem import MotionProblem, Term
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+
+class Layout:
+    """Cached structure of a problem: rows of each term, column offsets, banded patterns.
+
+    Attributes:
+        rows: per term, ``(nt,)`` rows of its time steps in the extended trajectory.
+        col0: per term, ``(nt,)`` first column of each window in the extended vector.
+        frames: the frames any feature reads; ``frame_ids`` their indices.
+        accumulator: the banded accumulator of ``Σ Jᵀ W J``.
+        A: ``(m, p)`` sparse parameter matrix of the cost rows (``w = A θ``).
+    """
+
+    def __init__(self, pb: MotionProblem) -> None:
+        k, n = pb.order, pb.n
+        self.rows: list[IntArray] = []
+        self.col0: list[IntArray] = []
+        frames: list[str] = []
+        for term in pb.terms:
+            r = term.times + k - 1  # row of x_t in the extended trajectory
+            self.rows.append(r)
+            self.col0.append(((r - term.feature.order) * n).astype(np.intp))
+            for fr in term.feature.frames():
+                if fr not in frames:
+                    frames.append(fr)
+        self.frames = tuple(frames)
+        self.frame_ids = [pb.robot.frame_id(f) for f in frames]
+        self.accumulator = BandedAccumulator(
+            [(c, (t.feature.order + 1) * n) for c, t in zip(self.col0, pb.terms, strict=True)],
+            pb.extended_size,
+            pb.bandwidth,
+        )
+        self.A = _parameter_matrix(pb)
+        self._constant: dict[int, tuple[tuple[object, ...], BlockRows]] = {}
+
+    def kinematics(self, robot: Robot, xe: Array) -> FrameKinematics | TrajectoryKinematics | None:
+        """The kinematics of the declared frames at every row of ``xe`` (lazy when the
+        ``lean_kinematics`` speed-up is on)."""
+        if not self.frames:
+            return None
+        if speedups.current().lean_kinematics:
+            return robot.trajectory_kinematics(xe, self.frame_ids, self.frames)
+        return robot.compute_kinematics(xe, self.frame_ids, self.frames)
+
+    def term_evaluations(
+        self,
+        terms: Sequence[Term],
+        ctx: Context,
+        jacobians: bool,
+        values: Sequence[Array] | None = None,
+    ) -> list[TermEvaluation]:
+        """Every term's values (and, with ``jacobians``, its block Jacobian) in ``ctx``.
+
+        Args:
+            terms: the problem's terms.
+            ctx: the evaluation context.
+            jacobians: also compute the Jacobians.
+            values: the values, when already known (completing a values-only evaluation).
+
+        Raises:
+            InvalidInputError: a feature returned wrong shapes, NaN or inf.
+        """
+        out = []
+        cache = speedups.current().cached_bands
+        for i, (term, rows, col0) in enumerate(zip(terms, self.rows, self.col0, strict=True)):
+            f = term.feature
+            val = None if values is None else values[i]
+            blocks = None
+            if not jacobians:
+                val = f.values(ctx, rows)
+            elif f.linear and cache:
+                val = f.values(ctx, rows) if val is None else val
+                blocks = self._constant_blocks(i, term, ctx)
+            else:
+                v, jac = f.compute(ctx, rows)
+                blocks = _check_jacobian(term, rows, jac, col0)
+                val = v if val is None else val
+            if values is None:
+                _check_values(term, rows, val)
+            out.append(TermEvaluation(term, val, blocks))
+        return out
+
+    def _constant_blocks(self, i: int, term: Term, ctx: Context) -> BlockRows:
+        """The Jacobian of linear term ``i``: computed once per environment, then reused."""
+        f = term.feature
+        key = tuple((name, np.asarray(ctx.env[name]).tobytes()) for name in sorted(f.env_spec()))
+        hit = self._constant.get(i)
+        if hit is not None and hit[0] == key:
+            return hit[1]
+        _, jac = f.compute(ctx, self.rows[i])
+        blocks = _check_jacobian(term, self.rows[i], jac, self.col0[i])
+        blocks.constant = True
+        self._constant[i] = (key, blocks)
+        return blocks
+
+
+def evaluation_context(
+    pb: MotionProblem, layout: Layout, xe: Array, env: Mapping[str, Array]
+) -> Context:
+    """The context of one evaluation: the extended trajectory and its kinematics."""
+    return Context(pb.robot, xe, pb.order, pb.tau, env, layout.kinematics(pb.robot, xe))
+
+
+def _check_values(term: Term, rows: IntArray, val: Array) -> None:
+    f: Feature = term.feature
+    if val.shape != (rows.size, f.dim):
+        raise InvalidInputError(
+            f"feature {f.name!r} of term {term.name!r} returned values of shape {val.shape}; "
+            f"expected {(rows.size, f.dim)}"
+        )
+    if not np.all(np.isfinite(val)):
+        raise InvalidInputError(
+            f"term {term.name!r} evaluated to NaN or inf; check its inputs and y"
+        )
+
+
+def _check_jacobian(term: Term, rows: IntArray, jac: Array, col0: IntArray) -> BlockRows:
+    f = term.feature
+    nt, o, n = rows.size, f.order, f.robot.n
+    if jac.shape != (nt, f.dim, o + 1, n):
+        raise InvalidInputError(
+            f"feature {f.name!r} of term {term.name!r} returned a Jacobian of shape "
+            f"{jac.shape}; expected {(nt, f.dim, o + 1, n)}"
+        )
+    if not np.isfinite(jac.sum()):
+        raise InvalidInputError(
+            f"term {term.name!r} evaluated to NaN or inf; check its inputs and y"
+        )
+    return BlockRows(jac.reshape(nt, f.dim, -1), col0)
+
+
+def _parameter_matrix(pb: MotionProblem) -> sp.csr_matrix:
+    """``A``: cost rows → parameters, entry ``weight · normaliser`` of each row's term."""
+    names = pb.parameters
+    ri, ci, vals = [], [], []
+    off = 0
+    for term in pb.terms:
+        if term.kind != "cost":
+            continue
+        m = term.rows
+        ri.append(np.arange(off, off + m))
+        ci.append(np.full(m, names.index(term.param)))
+        vals.append(np.full(m, term.effective_weight))
+        off += m
+    if not off:
+        return sp.csr_matrix((0, len(names)))
+    return sp.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(ri), np.concatenate(ci))),
+        shape=(off, len(names)),
+    )

@@ -1,0 +1,175 @@
+"""Lazy kinematics of a whole trajectory: what the features ask for, computed once.
+
+:class:`TrajectoryKinematics` evaluates the joint chain of :class:`ChainKinematics` for all
+configurations of a trajectory at once, with fused products (every joint's local transform in
+one expression, then one batched 4×4 product per joint), and keeps the joint poses. Frame
+positions are computed with it; everything else — frame rotations, linear and angular frame
+Jacobians, Jacobians of points fixed in a frame, and position Hessians — is computed on first
+request and cached. A feature that reads only positions and linear Jacobians (a sphere, a
+target point) never pays for rotations or angular Jacobians, and an evaluation that needs only
+values (a line-search trial) never pays for any Jacobian.
+
+The accessors have the same signatures as those of :class:`~ikkt.robot.FrameKinematics`
+(the eager form), so :class:`~ikkt.features.Context` reads either.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .kinematics import point_hessians
+
+if TYPE_CHECKING:
+    from .kinematics import ChainKinematics
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+
+class TrajectoryKinematics:
+    """Poses, Jacobians and position Hessians of some frames along a trajectory, on demand.
+
+    Joint poses are stored joint-major (``(J + 1, K, 4, 4)``, index 0 the world) so that each
+    step of the recursion is one contiguous batched product; frame quantities frame-major.
+
+    Args:
+        chain: the robot's vectorised chain.
+        xs: ``(K, n)`` configurations.
+        ids: frame indices.
+        frames: their names (the column order of the accessors).
+    """
+
+    hessians = True
+
+    def __init__(
+        self, chain: ChainKinematics, xs: Array, ids: Sequence[int], frames: tuple[str, ...]
+    ) -> None:
+        c = chain.fused()
+        self.frames = frames
+        self._c = c
+        K, J = xs.shape[0], c.n_joints
+        # local joint transforms, all joints at once: [1, sin x, 1 − cos x, x] @ constants
+        xt = xs.T
+        coef = np.empty((J, K, 4))
+        coef[..., 0] = 1.0
+        coef[..., 1] = np.sin(xt)
+        coef[..., 2] = 1.0 - np.cos(xt)
+        coef[..., 3] = xt
+        loc = np.matmul(coef, c.local).reshape(J, K, 4, 4)
+        T = np.empty((J + 1, K, 4, 4))
+        T[0] = np.eye(4)
+        for j in range(J):
+            if c.parent[j] == 0:
+                T[j + 1] = loc[j]
+            else:
+                np.matmul(T[c.parent[j]], loc[j], out=T[j + 1])
+        self._T = T
+        par = np.array([c.frame_parent[f] for f in ids], dtype=np.intp)
+        self._par = par
+        Tf = T[par]  # (F, K, 4, 4)
+        fp = np.array([c.frame_p[f] for f in ids]).reshape(len(ids), 1, 1, 3)
+        self._pos = Tf[..., :3, 3] + (Tf[..., :3, :3] * fp).sum(axis=-1)  # (F, K, 3)
+        self._fR = np.array([c.frame_R[f] for f in ids]).reshape(len(ids), 1, 3, 3)
+        self._mask = c.support[par]  # (F, J) joints that move each frame
+        self._rotation: Array | None = None
+        self._axes: Array | None = None
+        self._origins: Array | None = None
+        self._lin: Array | None = None
+        self._ang: Array | None = None
+
+    @property
+    def position(self) -> Array:
+        """``(K, F, 3)`` world positions of the frames [m]."""
+        return self._pos.transpose(1, 0, 2)
+
+    @property
+    def rotation(self) -> Array:
+        """``(K, F, 3, 3)`` world rotations of the frames."""
+        return self._rotations_all().transpose(1, 0, 2, 3)
+
+    # ------------------------------------------------------------------ cached quantities
+    def _rotations_all(self) -> Array:
+        if self._rotation is None:
+            self._rotation = np.matmul(self._T[self._par, :, :3, :3], self._fR)
+        return self._rotation
+
+    def _joint_frames(self) -> tuple[Array, Array]:
+        """World joint axes and origins, component-major ``(3, K, J)`` each."""
+        if self._axes is None or self._origins is None:
+            c = self._c
+            T = self._T[1:]
+            if c.axis_column is not None:  # every axis is ± a coordinate axis of its joint
+                W = T[np.arange(c.n_joints), :, :3, c.axis_column] * c.axis_sign[:, None, None]
+            else:
+                W = np.matmul(T[:, :, :3, :3], c.axis[:, None, :, None])[..., 0]
+            self._axes = np.ascontiguousarray(W.transpose(2, 1, 0))
+            self._origins = np.ascontiguousarray(T[:, :, :3, 3].transpose(2, 1, 0))
+        return self._axes, self._origins
+
+    def _columns(self, W: Array, d: Array, mask: Array) -> Array:
+        """Linear Jacobian columns ``w × d`` (revolute) or ``w`` (prismatic), masked.
+
+        ``W`` and ``d`` are component-major ``(3, …, J)``; so is the result."""
+        out = np.empty(np.broadcast_shapes(W.shape, d.shape))
+        for comp in range(3):
+            b, e = (comp + 1) % 3, (comp + 2) % 3
+            np.multiply(W[b], d[e], out=out[comp])
+            out[comp] -= W[e] * d[b]
+        c = self._c
+        if not c.all_revolute:
+            out = np.where(c.revolute_mask, out, W)
+        out *= mask
+        return out
+
+    def _linear_all(self) -> Array:
+        """``(3, F, K, J)`` linear Jacobians of the frame origins."""
+        if self._lin is None:
+            W, P = self._joint_frames()
+            pos = self._pos.transpose(2, 0, 1)[..., None]  # (3, F, K, 1)
+            self._lin = self._columns(W[:, None], pos - P[:, None], self._mask[:, None, :])
+        return self._lin
+
+    def _angular_all(self) -> Array:
+        """``(3, F, K, J)`` angular Jacobians of the frames."""
+        if self._ang is None:
+            W, _ = self._joint_frames()
+            self._ang = W[:, None] * (self._mask * self._c.revolute)[:, None, :]
+        return self._ang
+
+    # ------------------------------------------------------------------ accessors
+    def positions(self, col: int, rows: IntArray) -> Array:
+        """``(nt, 3)`` world positions of frame ``col`` at ``rows`` [m]."""
+        out: Array = self._pos[col, rows]
+        return out
+
+    def rotations(self, col: int, rows: IntArray) -> Array:
+        """``(nt, 3, 3)`` world rotations of frame ``col`` at ``rows``."""
+        out: Array = self._rotations_all()[col, rows]
+        return out
+
+    def linear_jacobians(self, col: int, rows: IntArray) -> Array:
+        """``(nt, 3, n)`` linear Jacobians (world-aligned, at the frame origin)."""
+        out: Array = self._linear_all()[:, col, rows].transpose(1, 0, 2)
+        return out
+
+    def angular_jacobians(self, col: int, rows: IntArray) -> Array:
+        """``(nt, 3, n)`` angular Jacobians (world frame)."""
+        out: Array = self._angular_all()[:, col, rows].transpose(1, 0, 2)
+        return out
+
+    def point_jacobians(self, col: int, rows: IntArray, points: Array) -> Array:
+        """``(nt, 3, n)`` linear Jacobians of world ``points`` ``(nt, 3)`` fixed in the frame."""
+        W, P = self._joint_frames()
+        d = points.T[:, :, None] - P[:, rows]
+        out: Array = self._columns(W[:, rows], d, self._mask[col]).transpose(1, 0, 2)
+        return out
+
+    def point_hessians(self, col: int, rows: IntArray, points: Array, weights: Array) -> Array:
+        """``(nt, n, n)`` Hessians of ``Σ_c weights[:, c] · p_c`` for world ``points`` fixed in
+        frame ``col`` (:func:`~ikkt.robot.kinematics.point_hessians`)."""
+        u = self.point_jacobians(col, rows, points)
+        return point_hessians(u, self.angular_jacobians(col, rows), weights)

@@ -1,0 +1,217 @@
+"""The solver's speed-ups give the same numbers as the plain computations they replace.
+
+* lazy trajectory kinematics = the eager per-frame kinematics;
+* ``Feature.values`` = the values of ``Feature.compute``; a values-only evaluation completed
+  later = the full evaluation;
+* ``Feature.curvature`` = finite differences of the weighted Jacobian;
+* cached constant bands and skipped zero-weight rows = the rebuilt Gauss–Newton matrix;
+* the whole solver with every speed-up on = with every one off.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ikkt
+import ikkt.speedups as speedups
+from fdcheck import PREFIX, ROWS, TAU, make_context, random_trajectory  # noqa: E402
+from ikkt.errors import IkktError, InvalidInputError
+from ikkt.experiments.reach import reach_problem
+from ikkt.features import AxisCoordinates, BoxClearance, Context, Feature
+from ikkt.robot import Robot
+from test_features import CASES, build, random_env  # noqa: E402
+
+CURVED = [
+    "frame_position_env",
+    "frame_position_offset",
+    "plane_distance_env",
+    "half_space",
+    "half_space_env_offset_point",
+    "sphere_point_env",
+    "sphere_frames",
+    "sphere_list",
+]
+
+
+def lazy_context(robot: Robot, x_ext: np.ndarray, feature: Feature, env: dict) -> Context:
+    frames = feature.frames()
+    ids = [robot.frame_id(f) for f in frames]
+    kin = robot.trajectory_kinematics(x_ext, ids, frames) if frames else None
+    return Context(robot, x_ext, prefix_len=PREFIX, tau=TAU, env=env, kinematics=kin)
+
+
+def contact_feature(robot: Robot, which: str) -> Feature:
+    tip = "panda_hand_tcp"
+    if which == "axis":
+        return AxisCoordinates(
+            robot, tip, origin="o", axis=[1.0, 0.2, 0.0], offset_point=[0, 0, 0.1]
+        )
+    return BoxClearance(
+        robot,
+        [(tip, 0.03), ("panda_link6", 0.05, [0.0, 0.1, 0.0])],
+        center=[0.5, 0.0, 0.3],
+        rotation=np.eye(3),
+        half_extents=[0.1, 0.2, 0.05],
+    )
+
+
+@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize("robot_name", ["panda", "pr2"])
+def test_lazy_kinematics_and_values_match_compute(robot_name: str, case: str) -> None:
+    robot, feature = build(robot_name, case)
+    x = random_trajectory(robot, seed=3)
+    env = random_env(robot, feature, x, seed=3)
+    val, jac = feature.compute(make_context(robot, x, feature, env), ROWS)
+    lazy = lazy_context(robot, x, feature, env)
+    val_l, jac_l = feature.compute(lazy, ROWS)
+    assert np.allclose(val_l, val, rtol=0, atol=1e-12)
+    assert np.allclose(jac_l, jac, rtol=0, atol=1e-12)
+    # a fresh context: values() must not rely on what compute() cached
+    values = feature.values(lazy_context(robot, x, feature, env), ROWS)
+    assert np.array_equal(values, val_l)
+
+
+@pytest.mark.parametrize("which", ["axis", "box"])
+def test_contact_features_values_match_compute(which: str) -> None:
+    robot = ikkt.robots.panda()
+    feature = contact_feature(robot, which)
+    x = random_trajectory(robot, seed=5)
+    env = {"o": np.array([0.3, 0.0, 0.4])}
+    val, jac = feature.compute(make_context(robot, x, feature, env), ROWS)
+    lazy = lazy_context(robot, x, feature, env)
+    assert np.array_equal(feature.values(lazy, ROWS), feature.compute(lazy, ROWS)[0])
+    assert np.allclose(feature.compute(lazy, ROWS)[1], jac, rtol=0, atol=1e-12)
+
+
+def curvature_error(robot: Robot, feature: Feature, x: np.ndarray, env: dict, lazy: bool) -> float:
+    """Largest relative difference between ``curvature`` and central differences of the
+    weighted Jacobian (order-0 features: the window is ``x_t``)."""
+    ctx_of = lazy_context if lazy else make_context
+    weights = np.random.default_rng(7).normal(size=(ROWS.size, feature.dim))
+    hess = feature.curvature(ctx_of(robot, x, feature, env), ROWS, weights)
+    assert hess is not None and hess.shape == (ROWS.size, robot.n, robot.n)
+    assert np.allclose(hess, np.swapaxes(hess, 1, 2), atol=1e-12)
+    h, fd = 1e-6, np.zeros_like(hess)
+    for k in range(robot.n):
+        jw = []
+        for sign in (1.0, -1.0):
+            xp = x.copy()
+            xp[ROWS, k] += sign * h
+            _, jac = feature.compute(ctx_of(robot, xp, feature, env), ROWS)
+            jw.append(np.einsum("td,tdn->tn", weights, jac[:, :, 0]))
+        fd[:, :, k] = (jw[0] - jw[1]) / (2 * h)
+    return float(np.max(np.abs(hess - fd)) / max(1.0, float(np.max(np.abs(fd)))))
+
+
+@pytest.mark.parametrize("lazy", [True, False])
+@pytest.mark.parametrize("case", CURVED)
+@pytest.mark.parametrize("robot_name", ["panda", "pr2"])
+def test_curvature_matches_finite_differences(robot_name: str, case: str, lazy: bool) -> None:
+    robot, feature = build(robot_name, case)
+    x = random_trajectory(robot, seed=11)
+    env = random_env(robot, feature, x, seed=11)
+    assert curvature_error(robot, feature, x, env, lazy) < 1e-6
+
+
+def test_axis_coordinates_curvature_matches_finite_differences() -> None:
+    robot = ikkt.robots.panda()
+    feature = contact_feature(robot, "axis")
+    x = random_trajectory(robot, seed=2)
+    assert curvature_error(robot, feature, x, {"o": np.array([0.3, 0.0, 0.4])}, True) < 1e-6
+
+
+def test_curvature_check_can_fail() -> None:
+    robot, feature = build("panda", "sphere_point_env")
+
+    class Wrong(type(feature)):  # type: ignore[misc]
+        def curvature(self, ctx, rows, weights):  # type: ignore[no-untyped-def]
+            return 1.01 * super().curvature(ctx, rows, weights)
+
+    wrong = Wrong(robot, ("panda_hand_tcp", 0.05), center="obstacle", radius_b=0.1, margin=0.02)
+    x = random_trajectory(robot, seed=11)
+    env = random_env(robot, wrong, x, seed=11)
+    assert curvature_error(robot, wrong, x, env, True) > 1e-4
+
+
+def test_values_only_evaluation_completes_to_the_full_one() -> None:
+    pb, y = reach_problem(20)
+    x = pb.initial_trajectory() + 0.05 * np.random.default_rng(0).normal(size=(pb.T, pb.n))
+    full = pb.evaluate(x, y)
+    partial = pb.evaluate(x, y, jacobians=False)
+    assert full.has_jacobians and not partial.has_jacobians
+    with pytest.raises(IkktError, match="without Jacobians"):
+        _ = partial.terms[1].blocks
+    assert all(
+        np.array_equal(a.value, b.value) for a, b in zip(full.terms, partial.terms, strict=True)
+    )
+    done = partial.complete()
+    assert done.has_jacobians and done.complete() is done
+    for a, b in zip(full.terms, done.terms, strict=True):
+        assert np.array_equal(a.value, b.value)
+        assert np.allclose(a.blocks.jac, b.blocks.jac, rtol=0, atol=1e-14)
+        assert np.array_equal(a.blocks.col0, b.blocks.col0)
+
+
+def _weights(ev: ikkt.Evaluation, seed: int) -> list[np.ndarray]:
+    """Random weights with whole time steps at zero (inactive rows)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for te in ev.terms:
+        w = rng.uniform(0.5, 2.0, size=te.value.shape)
+        w[rng.uniform(size=w.shape[0]) < 0.7] = 0.0
+        out.append(w)
+    return out
+
+
+def test_cached_bands_and_skipped_rows_give_the_same_matrix() -> None:
+    pb, y = reach_problem(30)
+    x = pb.initial_trajectory() + 0.05 * np.random.default_rng(1).normal(size=(pb.T, pb.n))
+    with speedups.switched_off(*speedups.NAMES):
+        ev_plain = pb.evaluate(x, y)
+        w1, w2 = _weights(ev_plain, 1), _weights(ev_plain, 2)
+        ref1, ref2 = ev_plain.gauss_newton_matrix(w1), ev_plain.gauss_newton_matrix(w2)
+        grad_ref = ev_plain.transpose_product(w1)
+    ev = pb.evaluate(x, y)
+    assert ev.terms[0].blocks.constant and not ev.terms[1].blocks.constant
+    assert pb.evaluate(x + 0.01, y).terms[0].blocks is ev.terms[0].blocks  # reused
+    for w, ref in ((w1, ref1), (w1, ref1), (w2, ref2), (w1, ref1)):  # hits and misses
+        assert np.allclose(ev.gauss_newton_matrix(w), ref, rtol=1e-14, atol=1e-9)
+    assert np.allclose(ev.transpose_product(w1), grad_ref, rtol=1e-14, atol=1e-9)
+    for name in ("cached_bands", "active_rows"):
+        with speedups.switched_off(name):
+            assert np.allclose(ev.gauss_newton_matrix(w2), ref2, rtol=1e-14, atol=1e-9)
+    zero = [np.zeros_like(w) for w in w1]
+    assert np.array_equal(ev.gauss_newton_matrix(zero), np.zeros_like(ref1))
+
+
+def test_constant_jacobians_follow_the_environment() -> None:
+    robot = ikkt.robots.panda()
+    pb = ikkt.MotionProblem(robot, T=5, tau=0.1)
+    pb.add_cost(ikkt.features.JointPosition(robot, target="q"), "all", param="q")
+    x = pb.initial_trajectory()
+    e1 = pb.evaluate(x, {"q": np.zeros(robot.n)})
+    e2 = pb.evaluate(x, {"q": np.ones(robot.n)})
+    assert e1.terms[0].blocks is not e2.terms[0].blocks  # another environment: recomputed
+    assert np.array_equal(e1.terms[0].blocks.jac, e2.terms[0].blocks.jac)
+    assert np.allclose(e1.terms[0].value - e2.terms[0].value, 1.0)
+
+
+def test_switches_are_checked_and_restored() -> None:
+    with pytest.raises(InvalidInputError, match="unknown speed-up"):
+        with speedups.switched_off("warp_drive"):
+            pass
+    with speedups.switched_off("values_first") as sw:
+        assert not sw.values_first and speedups.current().cached_bands
+    assert speedups.current() == speedups.Speedups()
+
+
+def test_solver_gives_the_same_solution_with_and_without_speedups() -> None:
+    pb, y = reach_problem(30)
+    opts = ikkt.OptimizerOptions()  # ENDGAME-OFF
+    on = ikkt.optimize(pb, y=y, options=opts)
+    with speedups.switched_off(*speedups.NAMES):
+        off = ikkt.optimize(pb, y=y, options=opts)
+    assert on.converged and off.converged
+    assert on.iterations == off.iterations
+    assert np.max(np.abs(on.x - off.x)) < 1e-6  # rounding only, amplified by the conditioning
