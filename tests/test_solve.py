@@ -261,6 +261,13 @@ OPTION_GROUPS = {
         "max_backtracks": [0],
         "max_extrapolation": [0.5, float("nan")],
     },
+    ikkt.Endgame: {
+        "enabled": [1, "yes"],
+        "max_rows": [0, 2.5],
+        "patience": [0],
+        "stall_step": [0.0, float("nan")],
+        "retry_shrink": [0.0, 1.5],
+    },
     ikkt.OptimizerOptions: {"active_tol": [0.0, -1.0], "termination": [{"max_outer": 3}]},
 }
 
@@ -281,7 +288,7 @@ def test_every_option_field_is_covered() -> None:
     for group, cases in OPTION_GROUPS.items():
         names = {f.name for f in dataclasses.fields(group)}
         if group is ikkt.OptimizerOptions:
-            names -= {"penalty", "damping", "line_search"}  # same check as termination
+            names -= {"penalty", "damping", "line_search", "endgame"}  # as termination
         assert names == set(cases), group.__name__
 
 

@@ -208,7 +208,7 @@ def test_switches_are_checked_and_restored() -> None:
 
 def test_solver_gives_the_same_solution_with_and_without_speedups() -> None:
     pb, y = reach_problem(30)
-    opts = ikkt.OptimizerOptions()  # ENDGAME-OFF
+    opts = ikkt.OptimizerOptions(endgame=ikkt.Endgame(enabled=False))
     on = ikkt.optimize(pb, y=y, options=opts)
     with speedups.switched_off(*speedups.NAMES):
         off = ikkt.optimize(pb, y=y, options=opts)

@@ -39,6 +39,7 @@ from .problem import MotionProblem, Structure, Term
 from .robot import FrameKinematics, Robot
 from .solve import (
     Damping,
+    Endgame,
     LineSearch,
     OptimizerOptions,
     Penalty,
@@ -55,6 +56,7 @@ __all__ = [
     "Damping",
     "Demonstration",
     "DemonstrationError",
+    "Endgame",
     "Evaluation",
     "FrameKinematics",
     "IdentifiabilityReport",

@@ -167,6 +167,24 @@ class BandedAccumulator:
             ab += fixed
         return ab.reshape(self.bandwidth + 1, self.size)
 
+    def assemble_matrices(self, items: Sequence[tuple[int, IntArray, Array]]) -> Array:
+        """Banded ``(b+1, N)`` lower storage of symmetric window matrices placed like the
+        blocks of some families' time steps.
+
+        Args:
+            items: ``(family, steps, mats)``: ``mats`` ``(len(steps), W, W)`` symmetric, one per
+                selected time step of that family (``W`` its window width).
+        """
+        vals, idx = [], []
+        for family, steps, mats in items:
+            a, b = self._tri[family]
+            vals.append(mats[:, a, b].ravel())
+            idx.append(self._idx[family][steps].ravel())
+        if not vals:
+            return np.zeros((self.bandwidth + 1, self.size))
+        ab = self._bins(np.concatenate(idx), np.concatenate(vals))
+        return ab.reshape(self.bandwidth + 1, self.size)
+
     def _products(self, jac: Array, w: Array, family: int) -> Array:
         """The lower triangles of ``J_tᵀ diag(w_t) J_t``, flattened."""
         a, b = self._tri[family]

@@ -6,11 +6,12 @@ loop (step, line search, the state they share), ``options`` the grouped settings
 """
 
 from .augmented_lagrangian import optimize, optimize_multistart, penalty_scale
-from .options import Damping, LineSearch, OptimizerOptions, Penalty, Termination
+from .options import Damping, Endgame, LineSearch, OptimizerOptions, Penalty, Termination
 from .solution import Solution
 
 __all__ = [
     "Damping",
+    "Endgame",
     "LineSearch",
     "OptimizerOptions",
     "Penalty",

@@ -22,6 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import InvalidInputError
 from ..evaluation import Evaluation
 from ..problem import MotionProblem
+from .endgame import active_row_count, run_endgame
 from .gauss_newton import SolverState, initial_multipliers, inner_solve
 from .options import OptimizerOptions
 from .solution import Solution, make_solution
@@ -31,10 +32,14 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class _Progress:
-    """What the termination test remembers between outer iterations."""
+    """What the termination test remembers between outer iterations.
+
+    ``endgame_failed_at`` is the violation at the last endgame attempt that did not improve
+    the point (``inf``: none yet)."""
 
     prev_violation: float
     feasible_kkt: list[float]
+    endgame_failed_at: float = float("inf")
 
 
 def optimize(
@@ -105,10 +110,12 @@ def optimize(
         kkt_rel = ev.stationarity(state.theta, state.multipliers).relative
         _record(state, ev, outer, viol, kkt_rel)
         done = _termination(state, progress, viol, kkt_rel)
+        if done is None:
+            ev, done = _try_endgame(state, progress, ev, outer, viol)
         if done is not None:
             converged, reason = done
             break
-        progress.prev_violation = viol
+        progress.prev_violation = ev.max_violation()
     return make_solution(state, ev, outer, converged, reason, time.perf_counter() - t_start)
 
 
@@ -140,6 +147,26 @@ def penalty_scale(ev: Evaluation, cost_weights: Sequence[NDArray[np.float64]]) -
     return hc / hk
 
 
+def _try_endgame(
+    state: SolverState, progress: _Progress, ev: Evaluation, outer: int, viol: float
+) -> tuple[Evaluation, tuple[bool, str] | None]:
+    """The constrained endgame from ``ev`` when enabled and due (:mod:`ikkt.solve.endgame`);
+    the point to continue from and, if the solver should stop, ``(converged, reason)``."""
+    eg = state.options.endgame
+    if not eg.enabled or viol > eg.retry_shrink * progress.endgame_failed_at:
+        return ev, None
+    if not 0 < active_row_count(state, ev) <= eg.max_rows:
+        return ev, None
+    res = run_endgame(state, ev)
+    if res.steps == 0:
+        return ev, None
+    if not res.improved:
+        progress.endgame_failed_at = viol
+    st = res.ev.stationarity(state.theta, state.multipliers)
+    _record(state, res.ev, outer, res.ev.max_violation(), st.relative, res.steps)
+    return res.ev, res.done
+
+
 def _update_multipliers(state: SolverState, ev: Evaluation) -> None:
     """``λ ← max(λ + 2μg, 0)``, ``κ ← κ + 2νh``."""
     for te in ev.of_kind("ineq"):
@@ -150,7 +177,14 @@ def _update_multipliers(state: SolverState, ev: Evaluation) -> None:
         state.kap[name] = state.kap[name] + 2 * state.nu * te.value
 
 
-def _record(state: SolverState, ev: Evaluation, outer: int, viol: float, kkt_rel: float) -> None:
+def _record(
+    state: SolverState,
+    ev: Evaluation,
+    outer: int,
+    viol: float,
+    kkt_rel: float,
+    endgame_steps: int = 0,
+) -> None:
     state.history.append(
         {
             "outer": outer,
@@ -159,6 +193,7 @@ def _record(state: SolverState, ev: Evaluation, outer: int, viol: float, kkt_rel
             "kkt_rel": kkt_rel,
             "penalty": state.mu,
             "cost": ev.cost(state.theta),
+            "endgame_steps": endgame_steps,
         }
     )
     log.debug(

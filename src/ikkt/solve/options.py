@@ -152,6 +152,44 @@ class LineSearch:
 
 
 @dataclass(frozen=True)
+class Endgame:
+    """The constrained endgame: SQP steps on the active rows after the multiplier updates.
+
+    Once an outer iteration has brought ``x`` near a solution, each step solves the
+    equality-constrained Gauss–Newton problem on the active constraint rows exactly (banded
+    factor of the Lagrangian curvature plus a Schur complement of the active rows), with the
+    multiplier-weighted constraint curvature of the features that provide it
+    (:meth:`ikkt.features.Feature.curvature`); the multipliers come out of the step. A step is
+    kept when it lowers ``max(violation/tol_violation, KKT/tol_stationarity)`` (KKT with
+    least-squares multipliers) within ``patience`` steps; otherwise the solver returns to
+    the best point and the Augmented Lagrangian loop continues from it.
+
+    Attributes:
+        enabled: try the endgame after every multiplier update.
+        max_rows: no endgame with more active rows than this (its Schur complement is dense).
+        patience: steps in a row that may fail to lower the KKT error.
+        stall_step: while feasible with stationarity ≤ ``acceptable_stationarity``, steps this
+            small [rad or m] that no longer lower the error mean the floating-point floor:
+            the solution is reported converged, with the reason saying so.
+        retry_shrink: after a failed attempt, the next one waits until the violation is below
+            this fraction of the violation at the failure, in (0, 1].
+    """
+
+    enabled: bool = True
+    max_rows: int = 64
+    patience: int = 3
+    stall_step: float = 1e-9
+    retry_shrink: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise InvalidInputError(f"Endgame.enabled must be True or False, got {self.enabled!r}")
+        check_fields(self, counts=("max_rows", "patience"), positive=("stall_step", "retry_shrink"))
+        if self.retry_shrink > 1:
+            raise InvalidInputError(f"Endgame.retry_shrink must be ≤ 1, got {self.retry_shrink!r}")
+
+
+@dataclass(frozen=True)
 class OptimizerOptions:
     """Settings of :func:`ikkt.optimize`.
 
@@ -160,6 +198,7 @@ class OptimizerOptions:
         penalty: Augmented Lagrangian penalties (:class:`Penalty`).
         damping: Levenberg–Marquardt damping (:class:`Damping`).
         line_search: line search and extrapolation (:class:`LineSearch`).
+        endgame: the constrained endgame (:class:`Endgame`).
         active_tol: an inequality row with ``g ≥ −active_tol`` or ``λ > 0`` is reported active
             [the feature's unit].
     """
@@ -168,6 +207,7 @@ class OptimizerOptions:
     penalty: Penalty = field(default_factory=Penalty)
     damping: Damping = field(default_factory=Damping)
     line_search: LineSearch = field(default_factory=LineSearch)
+    endgame: Endgame = field(default_factory=Endgame)
     active_tol: float = 1e-6
 
     def __post_init__(self) -> None:
@@ -177,6 +217,7 @@ class OptimizerOptions:
                 "penalty": Penalty,
                 "damping": Damping,
                 "line_search": LineSearch,
+                "endgame": Endgame,
             }.get(f.name)
             if want is not None and not isinstance(getattr(self, f.name), want):
                 raise InvalidInputError(

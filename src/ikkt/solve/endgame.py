@@ -1,0 +1,314 @@
+"""The constrained endgame: SQP steps on the active rows (:class:`~ikkt.solve.options.Endgame`).
+
+Near a solution the Augmented Lagrangian loop spends most of its iterations re-solving the
+inner problem after each multiplier update and raising the penalty. The endgame instead takes
+Newton-type steps on the KKT conditions of the active rows 𝒜 (all equalities, and the
+inequalities with a positive multiplier or ``g ≥ −active_tol``)::
+
+    min_Δ  ½ Δᵀ H Δ + ∇fᵀ Δ   s.t.   c_𝒜 + J_𝒜 Δ = 0,
+    H = 2 Σ_cost JᵀWJ + Σ_𝒜 ν_r ∇²c_r  (+ ρ J_νᵀ J_ν when needed to factorise)
+
+``H`` is banded: the Gauss–Newton cost curvature (its band is cached for linear costs), the
+multiplier-weighted constraint curvature of the few rows with ``ν ≠ 0``
+(:meth:`~ikkt.features.Feature.curvature`; zero for features without it), and, when that is
+indefinite, ``ρ`` times the Gauss–Newton curvature of those rows — which does not change the
+step on the constraint manifold, only the multipliers by ``ρ·c``. With the banded Cholesky
+factor, ``Y = H⁻¹J_𝒜ᵀ``, ``z = H⁻¹∇f`` and the small Schur complement ``S = J_𝒜 Y``:
+``S ν' = c_𝒜 − J_𝒜 z``, ``Δ = −z − Y ν'``; inequality rows whose multiplier comes out
+negative leave 𝒜. ``O(N·b·a)`` per step for ``a`` active rows; no ``N × N`` matrix.
+
+A step is judged by ``e = max(violation / tol_violation, KKT / tol_stationarity)``, the KKT
+residual taken with least-squares multipliers on the active rows (so ``e ≤ 1`` is the
+solver's convergence test). The best point is kept; after ``patience`` steps in a row without
+a lower ``e`` the endgame gives up and the Augmented Lagrangian loop continues from the best
+point with its least-squares multipliers.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..evaluation import Evaluation
+from ..linalg.banded import NotPositiveDefiniteError, cholesky_banded_lower, solve_banded_cholesky
+from .gauss_newton import SolverState
+
+log = logging.getLogger(__name__)
+Array = NDArray[np.float64]
+Masks = dict[int, NDArray[np.bool_]]
+Multipliers = dict[int, Array]  # per term index in problem.terms, (nt, dim)
+
+_RHO_TRIES = 14
+
+
+@dataclass
+class EndgameResult:
+    """What an endgame attempt gives back to the outer loop.
+
+    Attributes:
+        ev: the best point (the starting point when no step improved it).
+        done: ``(converged, reason)`` when the solver should stop, else ``None``.
+        improved: some step lowered the KKT error (the multipliers were replaced).
+        steps: steps taken (each counts as one Gauss–Newton iteration).
+    """
+
+    ev: Evaluation
+    done: tuple[bool, str] | None
+    improved: bool
+    steps: int
+
+
+@dataclass
+class _Point:
+    ev: Evaluation
+    mult: Multipliers  # least-squares multipliers
+    error: float
+    violation: float
+    kkt: float
+
+
+def run_endgame(state: SolverState, ev: Evaluation) -> EndgameResult:
+    """SQP steps from ``ev`` (see the module docstring); ``state``'s multipliers are the
+    least-squares ones of the returned point when a step improved it, unchanged otherwise."""
+    opt = state.options
+    term, eg = opt.termination, opt.endgame
+    hess_mult = _term_multipliers(state)
+    best = _judge(state, ev, _masks(state, ev, hess_mult))
+    start_error = best.error
+    cur, fails, stalls, steps, rho = ev, 0, 0, 0, 0.0
+    done: tuple[bool, str] | None = None
+    while state.iterations_left():
+        step = _step(state, cur, hess_mult, rho)
+        if step is None:
+            break
+        dx, hess_mult, rho, masks = step
+        state.iterations += 1
+        steps += 1
+        cur = state.evaluate(cur.x + dx.reshape(cur.x.shape))
+        point = _judge(state, cur, masks)
+        log.debug(
+            "endgame %d: viol %.3e kkt %.3e error %.3e (best %.3e) |dx| %.2e rho %.1e",
+            state.iterations,
+            point.violation,
+            point.kkt,
+            point.error,
+            best.error,
+            float(np.max(np.abs(dx), initial=0.0)),
+            rho,
+        )
+        if point.error < best.error:
+            best, fails = point, 0
+            if point.violation <= term.tol_violation and point.kkt <= term.tol_stationarity:
+                done = (True, "feasible and stationary")
+                break
+        else:
+            fails += 1
+        small = float(np.max(np.abs(dx), initial=0.0)) <= eg.stall_step
+        at_floor = (
+            point.violation <= term.tol_violation and point.kkt <= term.acceptable_stationarity
+        )
+        stalls = stalls + 1 if small and at_floor else 0
+        if stalls >= eg.patience:
+            done = (
+                True,
+                f"feasible; stationarity {best.kkt:.1e} stalled at the floating-point limit "
+                "(below acceptable_stationarity)",
+            )
+            break
+        if fails >= eg.patience:
+            break
+    improved = best.error < start_error
+    if improved or done is not None:
+        _set_multipliers(state, best.mult)
+    return EndgameResult(best.ev, done, improved, steps)
+
+
+def active_row_count(state: SolverState, ev: Evaluation) -> int:
+    """The number of rows the endgame would treat as active at ``ev``."""
+    return sum(int(m.sum()) for m in _masks(state, ev, _term_multipliers(state)).values())
+
+
+# ---------------------------------------------------------------------------- active rows
+def _term_multipliers(state: SolverState) -> Multipliers:
+    """The state's multipliers by term index."""
+    out: Multipliers = {}
+    for i, t in enumerate(state.problem.terms):
+        if t.kind == "ineq":
+            out[i] = state.lam[t.name].copy()
+        elif t.kind == "eq":
+            out[i] = state.kap[t.name].copy()
+    return out
+
+
+def _masks(state: SolverState, ev: Evaluation, mult: Multipliers) -> Masks:
+    """Active rows per constraint term: equalities; inequalities with ``ν > 0`` or
+    ``g ≥ −active_tol``."""
+    out: Masks = {}
+    for i, te in enumerate(ev.terms):
+        if te.term.kind == "eq":
+            out[i] = np.ones(te.value.shape, dtype=bool)
+        elif te.term.kind == "ineq":
+            out[i] = (mult[i] > 0) | (te.value >= -state.options.active_tol)
+    return out
+
+
+def _rows(ev: Evaluation, masks: Masks) -> tuple[Array, Array, NDArray[np.bool_], list[tuple]]:
+    """Dense ``(a, N)`` Jacobian, values and inequality flags of the active rows, and for each
+    term ``(term index, steps, rows)`` of its rows in that order."""
+    pb = ev.problem
+    first, N = pb.first_free, pb.N
+    parts, vals, ineq, where = [], [], [], []
+    for i, mask in masks.items():
+        step, row = np.nonzero(mask)
+        if step.size == 0:
+            continue
+        te = ev.terms[i]
+        jac = te.blocks.jac[step, row]  # (r, W)
+        cols = te.blocks.col0[step][:, None] + np.arange(jac.shape[1])[None, :] - first
+        dense = np.zeros((step.size, N + jac.shape[1]))
+        ok = cols >= 0
+        rr = np.broadcast_to(np.arange(step.size)[:, None], cols.shape)
+        dense[rr[ok], cols[ok]] = jac[ok]
+        parts.append(dense[:, :N])
+        vals.append(te.value[step, row])
+        ineq.append(np.full(step.size, te.term.kind == "ineq"))
+        where.append((i, step, row))
+    if not parts:
+        return np.zeros((0, N)), np.zeros(0), np.zeros(0, dtype=bool), []
+    return np.vstack(parts), np.concatenate(vals), np.concatenate(ineq), where
+
+
+def _scatter(ev: Evaluation, where: list[tuple], values: Array) -> Multipliers:
+    """Row values (in :func:`_rows` order) as per-term ``(nt, dim)`` arrays (0 elsewhere)."""
+    out: Multipliers = {
+        i: np.zeros(te.value.shape) for i, te in enumerate(ev.terms) if te.term.kind != "cost"
+    }
+    off = 0
+    for i, step, row in where:
+        out[i][step, row] = values[off : off + step.size]
+        off += step.size
+    return out
+
+
+def _set_multipliers(state: SolverState, mult: Multipliers) -> None:
+    for i, t in enumerate(state.problem.terms):
+        if t.kind == "ineq":
+            state.lam[t.name] = mult[i]
+        elif t.kind == "eq":
+            state.kap[t.name] = mult[i]
+
+
+def _judge(state: SolverState, ev: Evaluation, masks: Masks) -> _Point:
+    """Least-squares multipliers on the active rows and the error ``e`` at ``ev``."""
+    term = state.options.termination
+    J, _, ineq, where = _rows(ev, masks)
+    gf = ev.cost_gradient(state.theta)
+    nu = _least_squares(J, gf, ineq)
+    mult = _scatter(ev, where, nu)
+    by_name = {ev.terms[i].term.name: m for i, m in mult.items()}
+    kkt = ev.stationarity(state.theta, by_name).relative
+    viol = ev.max_violation()
+    return _Point(ev, mult, max(viol / term.tol_violation, kkt / term.tol_stationarity), viol, kkt)
+
+
+def _least_squares(J: Array, gf: Array, ineq: NDArray[np.bool_]) -> Array:
+    """``argmin ‖∇f + Jᵀν‖``, inequality rows with ``ν < 0`` removed (and set to 0)."""
+    keep = np.ones(J.shape[0], dtype=bool)
+    nu = np.zeros(J.shape[0])
+    for _ in range(J.shape[0] + 1):
+        idx = np.flatnonzero(keep)
+        if idx.size == 0:
+            return nu
+        sol = np.linalg.lstsq(J[idx].T, -gf, rcond=None)[0]
+        neg = ineq[idx] & (sol < 0)
+        if not neg.any():
+            nu[idx] = sol
+            return nu
+        keep[idx[neg]] = False
+    return nu
+
+
+# ---------------------------------------------------------------------------- the step
+def _step(
+    state: SolverState, ev: Evaluation, mult: Multipliers, rho: float
+) -> tuple[Array, Multipliers, float, Masks] | None:
+    """One SQP step ``Δ`` (over the free variables), its multipliers, the ``ρ`` used and the
+    active rows, or ``None`` when the step cannot be computed."""
+    masks = _masks(state, ev, mult)
+    J, c, ineq, where = _rows(ev, masks)
+    a = J.shape[0]
+    if a == 0 or a > state.options.endgame.max_rows:
+        return None
+    curved = np.concatenate([mult[i][s, r] != 0.0 for i, s, r in where])
+    factor, rho = _factor(state, ev, mult, rho)
+    if factor is None:
+        return None
+    Y = solve_banded_cholesky(factor, np.ascontiguousarray(J.T))
+    z = solve_banded_cholesky(factor, ev.cost_gradient(state.theta))
+    keep = np.ones(a, dtype=bool)
+    nu = np.zeros(a)
+    for _ in range(a + 1):
+        idx = np.flatnonzero(keep)
+        S = J[idx] @ Y[:, idx]
+        nu_p = np.linalg.lstsq(S, c[idx] - J[idx] @ z, rcond=None)[0]
+        true = nu_p - rho * c[idx] * curved[idx]
+        neg = ineq[idx] & (true < 0)
+        if not neg.any():
+            break
+        keep[idx[neg]] = False
+    nu[idx] = true
+    dx = -z - Y[:, idx] @ nu_p
+    if not np.all(np.isfinite(dx)):
+        return None
+    return dx, _scatter(ev, where, nu), rho, masks
+
+
+def _factor(
+    state: SolverState, ev: Evaluation, mult: Multipliers, rho: float
+) -> tuple[Array | None, float]:
+    """Banded Cholesky factor of ``H`` (module docstring), raising ``ρ`` until it exists."""
+    weights = iter(state.cost_weights)
+    base: list[Array] = []
+    curved: list[Array] = []
+    for i, te in enumerate(ev.terms):
+        if te.term.kind == "cost":
+            base.append(2.0 * next(weights))
+            curved.append(np.zeros_like(te.value))
+        else:
+            base.append(np.zeros_like(te.value))
+            curved.append((mult[i] != 0.0).astype(np.float64))
+    H = ev.gauss_newton_matrix(base) + _curvature(ev, mult)
+    JJ = ev.gauss_newton_matrix(curved)
+    ridge = state.options.damping.min * max(float(np.mean(np.abs(H[0]))), 1e-300)
+    H[0] += ridge
+    floor = 1e-3 * state.mu
+    for _ in range(_RHO_TRIES):
+        try:
+            return cholesky_banded_lower(H + rho * JJ if rho else H), rho
+        except NotPositiveDefiniteError:
+            rho = max(10.0 * rho, floor)
+    return None, rho
+
+
+def _curvature(ev: Evaluation, mult: Multipliers) -> Array:
+    """``Σ_𝒜 ν_r ∇²c_r`` in lower banded storage over the free variables (features without
+    :meth:`~ikkt.features.Feature.curvature` contribute nothing)."""
+    pb = ev.problem
+    lay = pb.layout()
+    ctx = ev.context
+    items = []
+    for i, te in enumerate(ev.terms):
+        f = te.term.feature
+        if te.term.kind == "cost" or f.linear or ctx is None:
+            continue
+        steps = np.flatnonzero(np.any(mult[i] != 0.0, axis=1))
+        if steps.size == 0:
+            continue
+        hess = f.curvature(ctx, lay.rows[i][steps], mult[i][steps])
+        if hess is not None:
+            items.append((i, steps, hess))
+    ab = lay.accumulator.assemble_matrices(items)
+    return ab[:, pb.first_free :]
