@@ -35,12 +35,17 @@ class Speedups:
             recursion, instead of all quantities for all frames.
         values_first: line-search trial points are evaluated without Jacobians; the Jacobians
             are computed only for the accepted point.
+        skip_halvings: after a rejected full step the backtracking starts at the step length
+            the parabola through ``F(0)``, ``F'(0)``, ``F(1)`` predicts instead of halving
+            from 1, and confirms that the next longer length fails: the same accepted length
+            whenever the lengths that pass the Armijo test form an interval (the usual case).
     """
 
     cached_bands: bool = True
     active_rows: bool = True
     lean_kinematics: bool = True
     values_first: bool = True
+    skip_halvings: bool = True
 
 
 NAMES: tuple[str, ...] = tuple(f.name for f in fields(Speedups))

@@ -1,11 +1,28 @@
 """Forward-solver scaling benchmark: the Panda reaching problem for growing horizons.
 
-Writes a JSON list of rows ``{"T", "median_s", "iterations", "converged", "max_violation",
-"peak_rss_mb", "per_iteration_s", "traced_peak_mb", "kkt_residual_rel", "runs"}``.
+Writes a JSON object ``{"rows": [...], "slopes": {...}}``; each row (one horizon, measured in
+its own subprocess so that its peak resident set size is its own) has
 
-Each horizon runs in its own subprocess so that its peak resident set size is its own. Each
-row is the median of ``runs`` solves. ``per_iteration_s = median_s / iterations`` is what must
-grow linearly in T (the banded solve is O(T·n·((k+1)n)²)).
+* ``T``, ``median_s`` (median of ``runs`` solves), ``iterations`` (Gauss–Newton iterations),
+  ``per_iteration_s = median_s / iterations``, ``converged``, ``max_violation``,
+  ``kkt_residual_rel``, ``peak_rss_mb``, ``traced_peak_mb``, ``runs``;
+* the **floor** of one iteration, measured in the same process, alternating with the solves:
+  ``floor_parts`` = forward kinematics with the full (6-row) Jacobians of every frame the
+  problem reads at all ``k + T`` configurations (the library's fused chain, its fastest
+  numpy path), one banded Cholesky factorisation (LAPACK ``dpbtrf``) of the problem's
+  Gauss–Newton matrix (size ``T·n``, half-bandwidth ``(k+1)·n − 1``) and one banded solve
+  (``dpbtrs``); ``floor_s_per_iteration`` is their sum and ``floor_ratio =
+  per_iteration_s / floor_s_per_iteration``;
+* with ``--ablation``, ``ablation``: the same solve with each speed-up of :mod:`ikkt.speedups`
+  switched off in turn, with the endgame off (:class:`ikkt.Endgame`), and with all of them off
+  (``"none"``), all in one process, the variants alternating in every round: per variant
+  ``median_s``, ``iterations``, ``per_iteration_s``, ``time_ratio`` and ``per_iteration_ratio``
+  (variant / all on: the gain of the switched-off speed-up) and ``max_dx_rad`` (largest
+  difference of the solution from the all-on one).
+
+``slopes`` are log-log slopes in T (between 100 and 800 when both were run) of time per
+iteration, floor per iteration and traced memory: the banded solve is O(T·n·((k+1)n)²).
+Machines shared with other jobs give noisy absolute times: compare ratios from one run.
 """
 
 from __future__ import annotations
@@ -19,39 +36,117 @@ import subprocess
 import sys
 import time
 import tracemalloc
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
+import numpy as np
+
+import ikkt
+import ikkt.speedups as speedups
 from ikkt.cli.args import ArgumentParser, output_path, positive_int
 from ikkt.files import write_json_atomic
+from ikkt.linalg.banded import cholesky_banded_lower, solve_banded_cholesky
 
 HORIZONS = (25, 50, 100, 200, 400, 800)
 QUICK_HORIZONS = (25, 50, 100)
+FLOOR_REPEATS = 20
 
 
-def measure(T: int, runs: int = 5) -> dict[str, Any]:
-    """Solve the reaching problem ``runs`` times at horizon ``T`` in this process."""
+def floor_operations(
+    pb: ikkt.MotionProblem, y: dict, x: np.ndarray
+) -> dict[str, Callable[[], Any]]:
+    """The floor operations of one iteration at trajectory ``x`` (see the module docstring)."""
+    lay = pb.layout()
+    robot = pb.robot
+    xe = pb.extended(x)
+    rows = np.arange(xe.shape[0])
+
+    def kinematics() -> None:
+        kin = robot.trajectory_kinematics(xe, lay.frame_ids, lay.frames)
+        for col in range(len(lay.frames)):
+            kin.linear_jacobians(col, rows)
+            kin.angular_jacobians(col, rows)
+
+    ev = pb.evaluate(x, y)
+    cost = iter(pb.cost_weights(None))
+    weights = [
+        2.0 * next(cost) if te.term.kind == "cost" else np.ones_like(te.value) for te in ev.terms
+    ]
+    ab = ev.gauss_newton_matrix(weights)
+    ab[0] += 1e-8 * float(np.mean(ab[0]))
+    factor = cholesky_banded_lower(ab)
+    rhs = np.ones(pb.N)
+    return {
+        "kinematics_s": kinematics,
+        "cholesky_s": lambda: cholesky_banded_lower(ab),
+        "solve_s": lambda: solve_banded_cholesky(factor, rhs),
+    }
+
+
+def _time_floor(ops: dict[str, Callable[[], Any]], samples: dict[str, list[float]]) -> None:
+    for name, op in ops.items():
+        t0 = time.perf_counter()
+        for _ in range(FLOOR_REPEATS):
+            op()
+        samples[name].append((time.perf_counter() - t0) / FLOOR_REPEATS)
+
+
+def _variants() -> dict[str, tuple[tuple[str, ...], bool]]:
+    """Variant name -> (speed-ups switched off, endgame on)."""
+    out: dict[str, tuple[tuple[str, ...], bool]] = {"all_on": ((), True)}
+    out.update({f"no_{n}": ((n,), True) for n in speedups.NAMES})
+    out["no_endgame"] = ((), False)
+    out["none"] = (speedups.NAMES, False)
+    return out
+
+
+def _solve(
+    pb: ikkt.MotionProblem, y: dict, off: tuple[str, ...], endgame: bool
+) -> tuple[float, ikkt.Solution]:
+    opts = ikkt.OptimizerOptions(endgame=ikkt.Endgame(enabled=endgame))
+    with speedups.switched_off(*off):
+        t0 = time.perf_counter()
+        sol = ikkt.optimize(pb, y=y, options=opts)
+        return time.perf_counter() - t0, sol
+
+
+def measure(T: int, runs: int = 5, ablation: bool = False) -> dict[str, Any]:
+    """Solve the reaching problem ``runs`` times at horizon ``T`` in this process (with the
+    floor measured between the solves, and, with ``ablation``, every variant in each round)."""
     from ikkt.experiments.reach import reach_problem
-    from ikkt.solve import optimize
 
     pb, y = reach_problem(T)
-    optimize(pb, y=y)  # warm-up: imports, caches
-    times, sol = [], None
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        sol = optimize(pb, y=y)
-        times.append(time.perf_counter() - t0)
-    assert sol is not None
+    variants = _variants() if ablation else {"all_on": ((), True)}
+    for off, eg in variants.values():
+        _solve(pb, y, off, eg)  # warm-up: imports, caches
+    sol = _solve(pb, y, (), True)[1]
+    ops = floor_operations(pb, y, sol.x)
+    floor: dict[str, list[float]] = {k: [] for k in ops}
+    times: dict[str, list[float]] = {v: [] for v in variants}
+    sols: dict[str, ikkt.Solution] = {}
+    names = list(variants)
+    for r in range(runs):
+        for v in names[r % len(names) :] + names[: r % len(names)]:  # rotate the order
+            dt, sols[v] = _solve(pb, y, *variants[v])
+            times[v].append(dt)
+            _time_floor(ops, floor)
     tracemalloc.start()
-    optimize(pb, y=y)
+    ikkt.optimize(pb, y=y)
     _, traced_peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    med = statistics.median(times)
-    return {
+    sol = sols["all_on"]
+    med = statistics.median(times["all_on"])
+    per_it = med / max(sol.iterations, 1)
+    parts = {k: statistics.median(v) for k, v in floor.items()}
+    floor_s = sum(parts.values())
+    row: dict[str, Any] = {
         "T": T,
         "median_s": med,
         "iterations": sol.iterations,
-        "per_iteration_s": med / max(sol.iterations, 1),
+        "per_iteration_s": per_it,
+        "floor_s_per_iteration": floor_s,
+        "floor_ratio": per_it / floor_s,
+        "floor_parts": parts,
         "converged": bool(sol.converged),
         "max_violation": sol.max_violation,
         "kkt_residual_rel": sol.kkt_residual_rel,
@@ -59,6 +154,28 @@ def measure(T: int, runs: int = 5) -> dict[str, Any]:
         "traced_peak_mb": traced_peak / 2**20,
         "runs": runs,
     }
+    if ablation:
+        row["ablation"] = _ablation_table(times, sols, med, per_it)
+    return row
+
+
+def _ablation_table(
+    times: dict[str, list[float]], sols: dict[str, ikkt.Solution], med: float, per_it: float
+) -> dict[str, dict[str, Any]]:
+    ref = sols["all_on"].x
+    out = {}
+    for v, ts in times.items():
+        m, s = statistics.median(ts), sols[v]
+        out[v] = {
+            "median_s": m,
+            "iterations": s.iterations,
+            "per_iteration_s": m / max(s.iterations, 1),
+            "time_ratio": m / med,
+            "per_iteration_ratio": m / max(s.iterations, 1) / per_it,
+            "converged": bool(s.converged),
+            "max_dx_rad": float(np.max(np.abs(s.x - ref))),
+        }
+    return out
 
 
 def _slope(rows: list[dict[str, Any]], key: str, t0: int, t1: int) -> float | None:
@@ -68,48 +185,58 @@ def _slope(rows: list[dict[str, Any]], key: str, t0: int, t1: int) -> float | No
     return math.log(by_t[t1][key] / by_t[t0][key]) / math.log(t1 / t0)
 
 
-def run(horizons: Sequence[int] = HORIZONS, runs: int = 5) -> list[dict[str, Any]]:
+def run(
+    horizons: Sequence[int] = HORIZONS, runs: int = 5, ablation: bool = False
+) -> list[dict[str, Any]]:
     """Measure every horizon in a fresh subprocess; one JSON row per horizon."""
     rows = []
     for T in horizons:
+        cmd = [sys.executable, "-m", "ikkt.bench.forward", "--single", str(T), "--runs", str(runs)]
         out = subprocess.run(
-            [sys.executable, "-m", "ikkt.bench.forward", "--single", str(T), "--runs", str(runs)],
-            check=True,
-            capture_output=True,
-            text=True,
+            cmd + (["--ablation"] if ablation else []), check=True, capture_output=True, text=True
         )
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
     return rows
 
 
 def slopes(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Log-log slopes of time per iteration and traced memory (T = 100..800 when present)."""
+    """Log-log slopes of time per iteration, floor and traced memory (T = 100..800 if run)."""
     ts = [r["T"] for r in rows]
     t0, t1 = (100, 800) if {100, 800} <= set(ts) else (min(ts), max(ts))
     return {
         "between": [t0, t1],
         "per_iteration_time": _slope(rows, "per_iteration_s", t0, t1),
+        "floor_per_iteration": _slope(rows, "floor_s_per_iteration", t0, t1),
         "traced_memory": _slope(rows, "traced_peak_mb", t0, t1),
     }
 
 
 def format_table(rows: list[dict[str, Any]]) -> str:
     lines = [
-        f"{'T':>5} {'median s':>10} {'iters':>6} {'s/iter':>10} {'conv':>5} "
-        f"{'max viol':>9} {'RSS MB':>8} {'traced MB':>9}"
+        f"{'T':>5} {'median s':>10} {'iters':>6} {'s/iter':>10} {'floor':>10} {'ratio':>6} "
+        f"{'conv':>5} {'max viol':>9} {'RSS MB':>8} {'traced MB':>9}"
     ]
     for r in rows:
         lines.append(
             f"{r['T']:>5} {r['median_s']:>10.4f} {r['iterations']:>6} "
-            f"{r['per_iteration_s']:>10.2e} {str(r['converged']):>5} {r['max_violation']:>9.1e} "
+            f"{r['per_iteration_s']:>10.2e} {r['floor_s_per_iteration']:>10.2e} "
+            f"{r['floor_ratio']:>6.2f} {str(r['converged']):>5} {r['max_violation']:>9.1e} "
             f"{r['peak_rss_mb']:>8.1f} {r['traced_peak_mb']:>9.2f}"
         )
     sl = slopes(rows)
     if sl["per_iteration_time"] is not None and sl["between"][0] != sl["between"][1]:
         lines.append(
             f"log-log slope T={sl['between'][0]}..{sl['between'][1]}: time/iteration "
-            f"{sl['per_iteration_time']:.3f}, memory {sl['traced_memory']:.3f}"
+            f"{sl['per_iteration_time']:.3f}, floor {sl['floor_per_iteration']:.3f}, "
+            f"memory {sl['traced_memory']:.3f}"
         )
+    for r in rows:
+        for v, a in r.get("ablation", {}).items():
+            lines.append(
+                f"  T={r['T']:<4} {v:<20} {a['median_s']:>9.4f} s {a['iterations']:>5} it "
+                f"{a['per_iteration_s']:>9.2e} s/it  time x{a['time_ratio']:.2f}  "
+                f"per it x{a['per_iteration_ratio']:.2f}  dx {a['max_dx_rad']:.1e}"
+            )
     return "\n".join(lines)
 
 
@@ -118,15 +245,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--json", type=output_path, metavar="PATH", help="write the results as JSON")
     ap.add_argument("--runs", type=positive_int, default=5, help="solves per horizon (median)")
     ap.add_argument("--quick", action="store_true", help="only T = 25, 50, 100")
+    ap.add_argument(
+        "--ablation",
+        action="store_true",
+        help="also time every variant with one speed-up switched off (alternating)",
+    )
     ap.add_argument("--single", type=positive_int, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.single is not None:
-        print(json.dumps(measure(args.single, args.runs)))
+        print(json.dumps(measure(args.single, args.runs, args.ablation)))
         return 0
-    rows = run(QUICK_HORIZONS if args.quick else HORIZONS, args.runs)
+    rows = run(QUICK_HORIZONS if args.quick else HORIZONS, args.runs, args.ablation)
     print(format_table(rows))
     if args.json:
-        write_json_atomic(args.json, rows)
+        write_json_atomic(args.json, {"rows": rows, "slopes": slopes(rows)})
     return 0
 
 

@@ -205,30 +205,28 @@ class SphereDistance(Feature):
             return point_position(ctx, self.other, rows, self.offset_b), np.zeros((nt, 3, n))
         return point_kinematics(ctx, self.other, rows, self.offset_b)
 
+    def _radii(self) -> Array:
+        return np.array([sph.radius for sph in self.spheres]) + self.radius_b + self.margin
+
     def values(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
         cb, _ = self._other(ctx, rows, jacobian=False)
-        val = np.empty((rows.size, self.dim))
-        for k, sph in enumerate(self.spheres):
-            dist = np.linalg.norm(point_position(ctx, sph.frame, rows, sph.offset) - cb, axis=1)
-            val[:, k] = sph.radius + self.radius_b + self.margin - dist
-        return val
+        ca = np.stack([point_position(ctx, s.frame, rows, s.offset) for s in self.spheres], 1)
+        return self._radii() - np.linalg.norm(ca - cb[:, None, :], axis=2)
 
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
-        nt, n = rows.size, ctx.x.shape[1]
         cb, jb = self._other(ctx, rows, jacobian=True)
-        val = np.empty((nt, self.dim))
-        jac = np.empty((nt, self.dim, 1, n))
-        for k, sph in enumerate(self.spheres):
-            ca, ja = point_kinematics(ctx, sph.frame, rows, sph.offset)
-            diff = ca - cb
-            dist = np.linalg.norm(diff, axis=1)
-            safe = dist >= _MIN_DISTANCE
-            u = np.zeros((nt, 3))
-            u[:, 0] = 1.0  # fallback direction at coincident centres
-            u[safe] = diff[safe] / dist[safe, None]
-            val[:, k] = sph.radius + self.radius_b + self.margin - dist
-            jac[:, k, 0] = -np.einsum("ti,tin->tn", u, ja - jb)
-        return val, jac
+        kin = [point_kinematics(ctx, s.frame, rows, s.offset) for s in self.spheres]
+        diff = np.stack([p for p, _ in kin], 1) - cb[:, None, :]  # (nt, S, 3)
+        dist = np.linalg.norm(diff, axis=2)
+        safe = dist >= _MIN_DISTANCE
+        u = np.zeros_like(diff)
+        u[..., 0] = 1.0  # fallback direction at coincident centres
+        u[safe] = diff[safe] / dist[safe][:, None]
+        ja = np.stack([j for _, j in kin], 1)  # (nt, S, 3, n)
+        if self.other is not None:
+            ja = ja - jb[:, None]
+        jac = -np.einsum("tsi,tsin->tsn", u, ja)
+        return self._radii() - dist, jac[:, :, None, :]
 
     def curvature(self, ctx: Context, rows: NDArray[np.intp], weights: Array) -> Array | None:
         """``∇²g = −J_dᵀ (I − uuᵀ)/‖d‖ J_d − Σ_c u_c ∇²d_c`` for ``d = c_a − c_b``, weighted."""

@@ -174,26 +174,22 @@ def line_search(
 ) -> tuple[Merit, float] | None:
     """Backtracking Armijo search along ``dx``, then parabolic extrapolation after full steps.
 
-    Returns the accepted point and its step length, or ``None`` when no halving was accepted.
+    The accepted step is the longest of ``1, 1/2, 1/4, …`` (at most ``max_backtracks``
+    lengths) that passes the Armijo test. Returns the accepted point and its step length, or
+    ``None`` when none passed.
     """
     ls = state.options.line_search
-    T, n = state.problem.T, state.problem.n
     slope = float(grad @ dx)
-    alpha = 1.0
-    for _ in range(ls.max_backtracks):
-        trial = state.trial(merit.ev.x + alpha * dx.reshape(T, n))
-        if trial.F <= merit.F + ls.armijo * alpha * slope:
-            break
-        if alpha == 1.0 and -slope <= 1e-12 * max(abs(merit.F), 1e-300):
-            # predicted decrease below the precision of F: judge by the gradient
-            trial = trial.complete()
-            g_try, _ = trial.gradient()
-            if np.max(np.abs(g_try), initial=0.0) < gnorm:
-                break
-        alpha *= 0.5
-    else:
-        return None
-    if alpha == 1.0 and ls.max_extrapolation > 1.0:
+    trial = state.trial(merit.ev.x + dx.reshape(merit.ev.x.shape))
+    if not _armijo(merit, trial, 1.0, slope, ls.armijo):
+        if not (-slope <= 1e-12 * max(abs(merit.F), 1e-300)):
+            return _backtrack(state, merit, dx, slope, trial)
+        # predicted decrease below the precision of F: judge by the gradient
+        trial = trial.complete()
+        g_try, _ = trial.gradient()
+        if not np.max(np.abs(g_try), initial=0.0) < gnorm:
+            return _backtrack(state, merit, dx, slope, trial)
+    if ls.max_extrapolation > 1.0:
         # Gauss–Newton ignores the multiplier-weighted constraint curvature; where that makes it
         # overestimate the curvature, full steps shrink geometrically along one direction. The
         # parabola through F(0), F'(0), F(1) then has its minimum beyond 1: try it (one
@@ -202,10 +198,55 @@ def line_search(
         if curv > 0:
             a_star = min(-slope / (2.0 * curv), ls.max_extrapolation)
             if a_star > 1.5:
-                ext = state.trial(merit.ev.x + a_star * dx.reshape(T, n))
+                ext = state.trial(merit.ev.x + a_star * dx.reshape(merit.ev.x.shape))
                 if ext.F < trial.F:
                     return ext.complete(), a_star
-    return trial.complete(), alpha
+    return trial.complete(), 1.0
+
+
+def _armijo(merit: Merit, trial: Merit, alpha: float, slope: float, armijo: float) -> bool:
+    return trial.F <= merit.F + armijo * alpha * slope
+
+
+def _backtrack(
+    state: SolverState, merit: Merit, dx: Array, slope: float, full: Merit
+) -> tuple[Merit, float] | None:
+    """The longest passing step ``2^-k``, ``1 ≤ k < max_backtracks``, after the full step
+    failed. Halving from 1 tests every length; with the ``skip_halvings`` speed-up the search
+    first tests the length the parabola through ``F(0)``, ``F'(0)``, ``F(1)`` predicts (Armijo
+    holds up to about twice its minimum; the penalty terms make ``F`` grow faster than the
+    parabola, so this length usually passes) and then bisects the exponent between it and 1."""
+    ls = state.options.line_search
+    k_max = ls.max_backtracks - 1
+    shape = merit.ev.x.shape
+
+    def test(k: int) -> Merit | None:
+        trial = state.trial(merit.ev.x + 0.5**k * dx.reshape(shape))
+        return trial if _armijo(merit, trial, 0.5**k, slope, ls.armijo) else None
+
+    k = 1
+    curv = full.F - merit.F - slope
+    if speedups.current().skip_halvings and curv > 0 and np.isfinite(curv):
+        a_star = -slope / (2.0 * curv)
+        k = int(np.clip(np.ceil(np.log2(1.0 / (2.0 * a_star))), 1, max(k_max, 1)))
+    if k > k_max:
+        return None
+    found = test(k)
+    if found is not None:
+        lo = 0  # 2^-lo fails, 2^-k passes: bisect for the longest passing length
+        while k - lo > 1:
+            mid = (lo + k) // 2
+            longer = test(mid)
+            if longer is None:
+                lo = mid
+            else:
+                found, k = longer, mid
+        return found.complete(), 0.5**k
+    for j in range(k + 1, k_max + 1):
+        found = test(j)
+        if found is not None:
+            return found.complete(), 0.5**j
+    return None
 
 
 def gauss_newton_step(
