@@ -187,6 +187,8 @@ class FusedChain:
         frame_parent, frame_R, frame_p: per frame index, its joint and placement.
         local: ``(J, 4, 16)``: row ``m`` of joint ``j`` is the flattened homogeneous matrix
             multiplying ``[1, sin x, 1 − cos x, x][m]`` in the local transform.
+        frame_point: per frame index, ``(4,)`` its origin in its joint's homogeneous
+            coordinates.
         axis_column, axis_sign: when every joint axis is ``±`` a coordinate axis of its joint
             frame, which column and sign (the world axis is then that column of the joint's
             rotation); ``None`` otherwise.
@@ -209,6 +211,7 @@ class FusedChain:
     frame_R: dict[int, NDArray[np.float64]]
     frame_p: dict[int, NDArray[np.float64]]
     local: NDArray[np.float64]
+    frame_point: dict[int, NDArray[np.float64]]
     axis_column: NDArray[np.intp] | None
     axis_sign: NDArray[np.float64]
 
@@ -279,6 +282,7 @@ class ChainKinematics:
                 frame_R=self.frame_R,
                 frame_p=self.frame_p,
                 local=local.reshape(J, 4, 16),
+                frame_point={f: np.append(p, 1.0) for f, p in self.frame_p.items()},
                 axis_column=column,
                 axis_sign=sign,
             )

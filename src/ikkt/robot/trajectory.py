@@ -70,9 +70,9 @@ class TrajectoryKinematics:
         self._T = T
         par = np.array([c.frame_parent[f] for f in ids], dtype=np.intp)
         self._par = par
-        Tf = T[par]  # (F, K, 4, 4)
-        fp = np.array([c.frame_p[f] for f in ids]).reshape(len(ids), 1, 1, 3)
-        self._pos = Tf[..., :3, 3] + (Tf[..., :3, :3] * fp).sum(axis=-1)  # (F, K, 3)
+        self._pos = np.empty((len(ids), K, 3))  # (F, K, 3)
+        for f, (fid, j) in enumerate(zip(ids, par, strict=True)):
+            self._pos[f] = np.matmul(T[j, :, :3], c.frame_point[fid])
         self._fR = np.array([c.frame_R[f] for f in ids]).reshape(len(ids), 1, 3, 3)
         self._mask = c.support[par]  # (F, J) joints that move each frame
         self._rotation: Array | None = None

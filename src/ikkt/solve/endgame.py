@@ -68,6 +68,7 @@ class _Point:
     error: float
     violation: float
     kkt: float
+    cost_gradient: Array
 
 
 def run_endgame(state: SolverState, ev: Evaluation) -> EndgameResult:
@@ -75,19 +76,19 @@ def run_endgame(state: SolverState, ev: Evaluation) -> EndgameResult:
     least-squares ones of the returned point when a step improved it, unchanged otherwise."""
     opt = state.options
     term, eg = opt.termination, opt.endgame
-    hess_mult = _term_multipliers(state)
-    best = _judge(state, ev, _masks(state, ev, hess_mult))
+    best = _judge(state, ev, _masks(state, ev, _term_multipliers(state)))
+    hess_mult = best.mult  # least-squares multipliers: better than the AL estimates
     start_error = best.error
-    cur, fails, stalls, steps, rho = ev, 0, 0, 0, 0.0
+    point, fails, stalls, steps = best, 0, 0, 0
     done: tuple[bool, str] | None = None
     while state.iterations_left():
-        step = _step(state, cur, hess_mult, rho)
+        step = _step(state, point, hess_mult)
         if step is None:
             break
-        dx, hess_mult, rho, masks = step
+        dx, hess_mult, masks = step
         state.iterations += 1
         steps += 1
-        cur = state.evaluate(cur.x + dx.reshape(cur.x.shape))
+        cur = state.evaluate(point.ev.x + dx.reshape(point.ev.x.shape))
         point = _judge(state, cur, masks)
         log.debug(
             "endgame %d: viol %.3e kkt %.3e error %.3e (best %.3e) |dx| %.2e rho %.1e",
@@ -97,7 +98,7 @@ def run_endgame(state: SolverState, ev: Evaluation) -> EndgameResult:
             point.error,
             best.error,
             float(np.max(np.abs(dx), initial=0.0)),
-            rho,
+            state.endgame_rho,
         )
         if point.error < best.error:
             best, fails = point, 0
@@ -211,7 +212,8 @@ def _judge(state: SolverState, ev: Evaluation, masks: Masks) -> _Point:
     by_name = {ev.terms[i].term.name: m for i, m in mult.items()}
     kkt = ev.stationarity(state.theta, by_name).relative
     viol = ev.max_violation()
-    return _Point(ev, mult, max(viol / term.tol_violation, kkt / term.tol_stationarity), viol, kkt)
+    error = max(viol / term.tol_violation, kkt / term.tol_stationarity)
+    return _Point(ev, mult, error, viol, kkt, gf)
 
 
 def _least_squares(J: Array, gf: Array, ineq: NDArray[np.bool_]) -> Array:
@@ -233,37 +235,82 @@ def _least_squares(J: Array, gf: Array, ineq: NDArray[np.bool_]) -> Array:
 
 # ---------------------------------------------------------------------------- the step
 def _step(
-    state: SolverState, ev: Evaluation, mult: Multipliers, rho: float
-) -> tuple[Array, Multipliers, float, Masks] | None:
-    """One SQP step ``Δ`` (over the free variables), its multipliers, the ``ρ`` used and the
-    active rows, or ``None`` when the step cannot be computed."""
+    state: SolverState, point: _Point, mult: Multipliers
+) -> tuple[Array, Multipliers, Masks] | None:
+    """One SQP step ``Δ`` (over the free variables) from ``point``, its multipliers and the
+    active rows, or ``None`` when the step cannot be computed. ``state.endgame_rho`` is the
+    ``ρ`` that made ``H`` factorise (kept for the next step)."""
+    ev = point.ev
     masks = _masks(state, ev, mult)
     J, c, ineq, where = _rows(ev, masks)
-    a = J.shape[0]
-    if a == 0 or a > state.options.endgame.max_rows:
+    max_rows = state.options.endgame.max_rows
+    if J.shape[0] == 0 or J.shape[0] > max_rows:
         return None
     curved = np.concatenate([mult[i][s, r] != 0.0 for i, s, r in where])
-    factor, rho = _factor(state, ev, mult, rho)
+    factor, rho = _factor(state, ev, mult, state.endgame_rho)
     if factor is None:
         return None
+    state.endgame_rho = rho
     Y = solve_banded_cholesky(factor, np.ascontiguousarray(J.T))
-    z = solve_banded_cholesky(factor, ev.cost_gradient(state.theta))
-    keep = np.ones(a, dtype=bool)
-    nu = np.zeros(a)
-    for _ in range(a + 1):
-        idx = np.flatnonzero(keep)
+    z = solve_banded_cholesky(factor, point.cost_gradient)
+    work = np.ones(J.shape[0], dtype=bool)  # the working set of the QP's active-set loop
+    for _ in range(2 * max_rows + 4):
+        idx = np.flatnonzero(work)
         S = J[idx] @ Y[:, idx]
         nu_p = np.linalg.lstsq(S, c[idx] - J[idx] @ z, rcond=None)[0]
         true = nu_p - rho * c[idx] * curved[idx]
         neg = ineq[idx] & (true < 0)
-        if not neg.any():
+        if neg.any():  # the most negative inequality multiplier leaves the working set
+            work[idx[np.argmin(np.where(neg, true, np.inf))]] = False
+            continue
+        dx = -z - Y[:, idx] @ nu_p
+        lin = np.where(ineq & ~work, c + J @ dx, -np.inf)
+        if np.max(lin, initial=-np.inf) > 0.0:  # a dropped row the step would violate
+            work[int(np.argmax(lin))] = True
+            continue
+        added = _violated(ev, masks, dx)
+        if not added or J.shape[0] + sum(st.size for _, st, _ in added) > max_rows:
             break
-        keep[idx[neg]] = False
-    nu[idx] = true
-    dx = -z - Y[:, idx] @ nu_p
+        Jn, cn, _, _ = _rows(ev, {i: _mask_of(ev, i, st, rw) for i, st, rw in added})
+        for i, st, rw in added:
+            masks[i][st, rw] = True
+        J, c = np.vstack([J, Jn]), np.concatenate([c, cn])
+        Y = np.hstack([Y, solve_banded_cholesky(factor, np.ascontiguousarray(Jn.T))])
+        ineq = np.concatenate([ineq, np.ones(cn.size, dtype=bool)])
+        curved = np.concatenate([curved, np.zeros(cn.size, dtype=bool)])
+        work = np.concatenate([work, np.ones(cn.size, dtype=bool)])
+        where += added
+    dx = -z - Y[:, idx] @ nu_p  # the last solve's step (the loop may stop at its cap)
+    nu = np.zeros(J.shape[0])
+    nu[idx] = np.where(ineq[idx], np.maximum(true, 0.0), true)
     if not np.all(np.isfinite(dx)):
         return None
-    return dx, _scatter(ev, where, nu), rho, masks
+    return dx, _scatter(ev, where, nu), masks
+
+
+def _violated(ev: Evaluation, masks: Masks, dx: Array) -> list[tuple]:
+    """Inequality rows outside ``masks`` that the linearisation says ``dx`` violates."""
+    pb = ev.problem
+    v = np.zeros(pb.extended_size)
+    v[pb.first_free :] = dx
+    out = []
+    for i, mask in masks.items():
+        te = ev.terms[i]
+        if te.term.kind != "ineq":
+            continue
+        lin = te.value + te.blocks.matvec(v)
+        step, row = np.nonzero((lin > 0.0) & ~mask)
+        if step.size:
+            out.append((i, step, row))
+    return out
+
+
+def _mask_of(
+    ev: Evaluation, i: int, step: NDArray[np.intp], row: NDArray[np.intp]
+) -> NDArray[np.bool_]:
+    mask = np.zeros(ev.terms[i].value.shape, dtype=bool)
+    mask[step, row] = True
+    return mask
 
 
 def _factor(

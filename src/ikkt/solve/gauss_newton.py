@@ -50,6 +50,8 @@ class SolverState:
             scale).
         damping: current relative Levenberg–Marquardt damping.
         iterations: Gauss–Newton steps (linear solves) taken so far.
+        endgame_rho: the augmentation ``ρ`` that last made the endgame's matrix factorise
+            (:mod:`ikkt.solve.endgame`; 0 until then).
     """
 
     problem: MotionProblem
@@ -64,6 +66,7 @@ class SolverState:
     penalty_cap: float
     damping: float
     iterations: int = 0
+    endgame_rho: float = 0.0
     history: list[dict[str, float]] = field(default_factory=list)
 
     @property
