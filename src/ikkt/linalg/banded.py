@@ -11,7 +11,7 @@ with a banded Cholesky factorisation. No ``N×N`` matrix is ever formed.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
@@ -43,6 +43,7 @@ class BlockRows:
     jac: Array
     col0: IntArray
     constant: bool = False
+    _transpose: sp.csr_matrix | None = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def width(self) -> int:
@@ -58,8 +59,14 @@ class BlockRows:
 
         With the ``active_rows`` speed-up, time steps whose ``r`` is all zero are skipped when
         they are the majority."""
+        sw = speedups.current()
+        if self.constant and sw.cached_bands:  # a cached sparse transpose of the fixed rows
+            if self._transpose is None or self._transpose.shape[0] != size:
+                self._transpose = sp.csr_matrix(self.to_sparse(size).T)
+            out_t: Array = self._transpose @ r.ravel()
+            return out_t
         jac, col0 = self.jac, self.col0
-        if speedups.current().active_rows and r.shape[0] > 8:
+        if sw.active_rows and r.shape[0] > 8:
             live = np.flatnonzero(np.any(r != 0.0, axis=1))
             if 2 * live.size < r.shape[0]:
                 jac, col0, r = jac[live], col0[live], r[live]
@@ -250,6 +257,22 @@ def solve_banded_cholesky(factor: Array, rhs: Array) -> Array:
     if info != 0:
         raise ValueError(f"dpbtrs: illegal argument {-info}")
     return x
+
+
+def solve_banded_triangular(factor: Array, rhs: Array, transpose: bool = False) -> Array:
+    """``L⁻¹ rhs`` (or ``L⁻ᵀ rhs``) for the lower banded Cholesky factor ``L`` (``dtbtrs``):
+    half of :func:`solve_banded_cholesky`, e.g. for a Schur complement ``(L⁻¹Jᵀ)ᵀ(L⁻¹Jᵀ)``.
+
+    Args:
+        factor: ``(b+1, N)`` from :func:`cholesky_banded_lower`.
+        rhs: ``(N,)`` or ``(N, r)``.
+    """
+    b = rhs.reshape(rhs.shape[0], -1)
+    x, info = lapack.dtbtrs(factor, b, uplo="L", trans="T" if transpose else "N")
+    if info != 0:
+        raise ValueError(f"dtbtrs: info {info}")
+    out: Array = x.reshape(rhs.shape)
+    return out
 
 
 def solve_spd_banded(ab: Array, rhs: Array) -> Array:

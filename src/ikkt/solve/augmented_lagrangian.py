@@ -158,10 +158,10 @@ def _try_endgame(
     if not 0 < active_row_count(state, ev) <= eg.max_rows:
         return ev, None
     res = run_endgame(state, ev)
-    if res.steps == 0:
-        return ev, None
     if not res.improved:
         progress.endgame_failed_at = viol
+    if res.steps == 0:
+        return ev, None
     st = res.ev.stationarity(state.theta, state.multipliers)
     _record(state, res.ev, outer, res.ev.max_violation(), st.relative, res.steps)
     return res.ev, res.done

@@ -13,9 +13,11 @@ multiplier-weighted constraint curvature of the few rows with ``ν ≠ 0``
 (:meth:`~ikkt.features.Feature.curvature`; zero for features without it), and, when that is
 indefinite, ``ρ`` times the Gauss–Newton curvature of those rows — which does not change the
 step on the constraint manifold, only the multipliers by ``ρ·c``. With the banded Cholesky
-factor, ``Y = H⁻¹J_𝒜ᵀ``, ``z = H⁻¹∇f`` and the small Schur complement ``S = J_𝒜 Y``:
-``S ν' = c_𝒜 − J_𝒜 z``, ``Δ = −z − Y ν'``; inequality rows whose multiplier comes out
-negative leave 𝒜. ``O(N·b·a)`` per step for ``a`` active rows; no ``N × N`` matrix.
+factor ``H = LLᵀ``, ``W = L⁻¹J_𝒜ᵀ``, ``w = L⁻¹∇f`` and the small Schur complement
+``S = WᵀW = J_𝒜H⁻¹J_𝒜ᵀ``: ``S ν' = c_𝒜 − Wᵀw``, ``Δ = −L⁻ᵀ(w + Wν')``. A small
+active-set loop solves the inequality part of the QP: the most negative inequality
+multiplier leaves the working set, and a row the linearised step would violate enters it.
+``O(N·b·a)`` per step for ``a`` active rows; no ``N × N`` matrix.
 
 A step is judged by ``e = max(violation / tol_violation, KKT / tol_stationarity)``, the KKT
 residual taken with least-squares multipliers on the active rows (so ``e ≤ 1`` is the
@@ -31,9 +33,14 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import cho_factor, cho_solve
 
 from ..evaluation import Evaluation
-from ..linalg.banded import NotPositiveDefiniteError, cholesky_banded_lower, solve_banded_cholesky
+from ..linalg.banded import (
+    NotPositiveDefiniteError,
+    cholesky_banded_lower,
+    solve_banded_triangular,
+)
 from .gauss_newton import SolverState
 
 log = logging.getLogger(__name__)
@@ -41,7 +48,7 @@ Array = NDArray[np.float64]
 Masks = dict[int, NDArray[np.bool_]]
 Multipliers = dict[int, Array]  # per term index in problem.terms, (nt, dim)
 
-_RHO_TRIES = 14
+_RHO_TRIES = 7  # ρ from 1e-3·μ up to 1e3·μ
 
 
 @dataclass
@@ -217,20 +224,31 @@ def _judge(state: SolverState, ev: Evaluation, masks: Masks) -> _Point:
 
 
 def _least_squares(J: Array, gf: Array, ineq: NDArray[np.bool_]) -> Array:
-    """``argmin ‖∇f + Jᵀν‖``, inequality rows with ``ν < 0`` removed (and set to 0)."""
+    """``argmin ‖∇f + Jᵀν‖`` (normal equations ``J Jᵀ ν = −J ∇f``, minimum-norm for
+    redundant rows), inequality rows with ``ν < 0`` removed (and set to 0)."""
     keep = np.ones(J.shape[0], dtype=bool)
     nu = np.zeros(J.shape[0])
+    G, b = J @ J.T, -(J @ gf)
     for _ in range(J.shape[0] + 1):
         idx = np.flatnonzero(keep)
         if idx.size == 0:
             return nu
-        sol = np.linalg.lstsq(J[idx].T, -gf, rcond=None)[0]
+        sol = _spd_solve(G[np.ix_(idx, idx)], b[idx])
         neg = ineq[idx] & (sol < 0)
         if not neg.any():
             nu[idx] = sol
             return nu
         keep[idx[neg]] = False
     return nu
+
+
+def _spd_solve(A: Array, b: Array) -> Array:
+    """``A⁻¹ b`` for a small symmetric positive semidefinite ``A``: Cholesky, or the
+    minimum-norm least-squares solution when ``A`` is singular (redundant rows)."""
+    try:
+        return np.asarray(cho_solve(cho_factor(A, lower=True, check_finite=False), b))
+    except np.linalg.LinAlgError:
+        return np.asarray(np.linalg.lstsq(A, b, rcond=None)[0])
 
 
 # ---------------------------------------------------------------------------- the step
@@ -251,19 +269,20 @@ def _step(
     if factor is None:
         return None
     state.endgame_rho = rho
-    Y = solve_banded_cholesky(factor, np.ascontiguousarray(J.T))
-    z = solve_banded_cholesky(factor, point.cost_gradient)
+    # with H = L Lᵀ: W = L⁻¹J_𝒜ᵀ, w = L⁻¹∇f; S = WᵀW, S ν' = c − Wᵀw, Δ = −L⁻ᵀ(w + Wν')
+    W = solve_banded_triangular(factor, np.ascontiguousarray(J.T))
+    w = solve_banded_triangular(factor, point.cost_gradient)
     work = np.ones(J.shape[0], dtype=bool)  # the working set of the QP's active-set loop
+    S, rhs = W.T @ W, c - W.T @ w
     for _ in range(2 * max_rows + 4):
         idx = np.flatnonzero(work)
-        S = J[idx] @ Y[:, idx]
-        nu_p = np.linalg.lstsq(S, c[idx] - J[idx] @ z, rcond=None)[0]
+        nu_p = _spd_solve(S[np.ix_(idx, idx)], rhs[idx])
         true = nu_p - rho * c[idx] * curved[idx]
         neg = ineq[idx] & (true < 0)
         if neg.any():  # the most negative inequality multiplier leaves the working set
             work[idx[np.argmin(np.where(neg, true, np.inf))]] = False
             continue
-        dx = -z - Y[:, idx] @ nu_p
+        dx = -solve_banded_triangular(factor, w + W[:, idx] @ nu_p, transpose=True)
         lin = np.where(ineq & ~work, c + J @ dx, -np.inf)
         if np.max(lin, initial=-np.inf) > 0.0:  # a dropped row the step would violate
             work[int(np.argmax(lin))] = True
@@ -274,13 +293,17 @@ def _step(
         Jn, cn, _, _ = _rows(ev, {i: _mask_of(ev, i, st, rw) for i, st, rw in added})
         for i, st, rw in added:
             masks[i][st, rw] = True
-        J, c = np.vstack([J, Jn]), np.concatenate([c, cn])
-        Y = np.hstack([Y, solve_banded_cholesky(factor, np.ascontiguousarray(Jn.T))])
+        Wn = solve_banded_triangular(factor, np.ascontiguousarray(Jn.T))
+        cross = W.T @ Wn
+        S = np.block([[S, cross], [cross.T, Wn.T @ Wn]])
+        rhs = np.concatenate([rhs, cn - Wn.T @ w])
+        J, c, W = np.vstack([J, Jn]), np.concatenate([c, cn]), np.hstack([W, Wn])
         ineq = np.concatenate([ineq, np.ones(cn.size, dtype=bool)])
         curved = np.concatenate([curved, np.zeros(cn.size, dtype=bool)])
         work = np.concatenate([work, np.ones(cn.size, dtype=bool)])
         where += added
-    dx = -z - Y[:, idx] @ nu_p  # the last solve's step (the loop may stop at its cap)
+    # the last solve's step (the loop may stop at its cap)
+    dx = -solve_banded_triangular(factor, w + W[:, idx] @ nu_p, transpose=True)
     nu = np.zeros(J.shape[0])
     nu[idx] = np.where(ineq[idx], np.maximum(true, 0.0), true)
     if not np.all(np.isfinite(dx)):
@@ -327,16 +350,19 @@ def _factor(
         else:
             base.append(np.zeros_like(te.value))
             curved.append((mult[i] != 0.0).astype(np.float64))
-    H = ev.gauss_newton_matrix(base) + _curvature(ev, mult)
+    gn = ev.gauss_newton_matrix(base)
+    gn[0] += state.options.damping.min * max(float(np.mean(np.abs(gn[0]))), 1e-300)
     JJ = ev.gauss_newton_matrix(curved)
-    ridge = state.options.damping.min * max(float(np.mean(np.abs(H[0]))), 1e-300)
-    H[0] += ridge
     floor = 1e-3 * state.mu
-    for _ in range(_RHO_TRIES):
-        try:
-            return cholesky_banded_lower(H + rho * JJ if rho else H), rho
-        except NotPositiveDefiniteError:
-            rho = max(10.0 * rho, floor)
+    # with the constraint curvature first; where poor multipliers make it indefinite beyond
+    # what ρ can mend, Gauss–Newton curvature only (a slower but safe step)
+    for H, start in ((gn + _curvature(ev, mult), rho), (gn, 0.0)):
+        rho = start
+        for _ in range(_RHO_TRIES):
+            try:
+                return cholesky_banded_lower(H + rho * JJ if rho else H), rho
+            except NotPositiveDefiniteError:
+                rho = max(10.0 * rho, floor)
     return None, rho
 
 
