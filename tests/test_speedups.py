@@ -215,3 +215,29 @@ def test_solver_gives_the_same_solution_with_and_without_speedups() -> None:
     assert on.converged and off.converged
     assert on.iterations == off.iterations
     assert np.max(np.abs(on.x - off.x)) < 1e-6  # rounding only, amplified by the conditioning
+
+
+def test_triangular_banded_solves_match_dense() -> None:
+    from ikkt.linalg.banded import (
+        banded_to_dense,
+        cholesky_banded_lower,
+        solve_banded_cholesky,
+        solve_banded_triangular,
+    )
+
+    rng = np.random.default_rng(4)
+    n, b = 30, 4
+    ab = rng.normal(size=(b + 1, n)) * 0.1
+    ab[0] = 2.0 + rng.uniform(size=n)
+    ab[:, n - b :] = np.where(
+        np.arange(b + 1)[:, None] + np.arange(n - b, n) >= n, 0.0, ab[:, n - b :]
+    )
+    L = cholesky_banded_lower(ab)
+    dense_l = np.tril(banded_to_dense(L))
+    rhs = rng.normal(size=(n, 3))
+    assert np.allclose(solve_banded_triangular(L, rhs), np.linalg.solve(dense_l, rhs))
+    assert np.allclose(
+        solve_banded_triangular(L, rhs[:, 0], transpose=True), np.linalg.solve(dense_l.T, rhs[:, 0])
+    )
+    twice = solve_banded_triangular(L, solve_banded_triangular(L, rhs), transpose=True)
+    assert np.allclose(twice, solve_banded_cholesky(L, rhs))

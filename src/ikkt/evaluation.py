@@ -317,7 +317,7 @@ class Evaluation:
         pb = self.problem
         first = pb.first_free
         term_index = {id(t): i for i, t in enumerate(pb.terms)}
-        ri, ci, vi = [], [], []
+        ni, ci, vi = [], [], []
         keys: list[tuple[IntArray, IntArray, IntArray, IntArray, NDArray[np.bool_], Array]] = []
         off = 0
         for te in self.terms:
@@ -331,9 +331,8 @@ class Evaluation:
                 continue
             jac = te.blocks.jac[step, row]  # (r, W)
             cols = te.blocks.col0[step][:, None] + np.arange(jac.shape[1])[None, :] - first
-            rows = np.broadcast_to(np.arange(off, off + step.size)[:, None], cols.shape)
             keep = (cols >= 0) & (jac != 0.0)
-            ri.append(rows[keep])
+            ni.append(keep.sum(axis=1))  # entries per row; row-major order keeps columns sorted
             ci.append(cols[keep])
             vi.append(jac[keep])
             term_id = np.full(step.size, term_index[id(te.term)], dtype=np.intp)
@@ -347,10 +346,14 @@ class Evaluation:
             np.concatenate(k) for k in zip(*keys, strict=True)
         )
         order = np.lexsort((row_all, term_all, t_all))  # by time, term, row
-        inv = np.empty(off, dtype=np.intp)
-        inv[order] = np.arange(off)
+        # CSR straight from the rows' entries, taken in time order
+        counts = np.concatenate(ni)
+        start = np.concatenate([[0], np.cumsum(counts)[:-1]])[order]
+        n_sorted = counts[order]
+        indptr = np.concatenate([[0], np.cumsum(n_sorted)]).astype(np.intp)
+        take = np.arange(indptr[-1]) + np.repeat(start - indptr[:-1], n_sorted)
         jc = sp.csr_matrix(
-            (np.concatenate(vi), (inv[np.concatenate(ri)], np.concatenate(ci))), shape=(off, pb.N)
+            (np.concatenate(vi)[take], np.concatenate(ci)[take], indptr), shape=(off, pb.N)
         )
         return ActiveSet(
             jc,

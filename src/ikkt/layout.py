@@ -62,6 +62,8 @@ class Layout:
             pb.bandwidth,
         )
         self.A = _parameter_matrix(pb)
+        #: the problem's environment specification, once computed (``MotionProblem.env_spec``)
+        self.env_spec: dict[str, tuple[int, ...]] | None = None
         self._constant: dict[int, tuple[tuple[object, ...], BlockRows]] = {}
 
     def kinematics(self, robot: Robot, xe: Array) -> FrameKinematics | TrajectoryKinematics | None:

@@ -391,6 +391,8 @@ class MotionProblem:
     # ------------------------------------------------------------------ environment
     def env_spec(self) -> dict[str, tuple[int, ...]]:
         """Environment values the features read, with their shapes."""
+        if self._layout is not None and self._layout.env_spec is not None:
+            return dict(self._layout.env_spec)
         spec: dict[str, tuple[int, ...]] = {}
         for t in self.terms:
             for k, shape in t.feature.env_spec().items():
@@ -399,6 +401,8 @@ class MotionProblem:
                         f"environment value {k!r} is read with shapes {spec[k]} and {shape}"
                     )
                 spec[k] = shape
+        if self._layout is not None:
+            self._layout.env_spec = dict(spec)  # cached with the structure (reset by _add)
         return spec
 
     def check_env(self, y: Mapping[str, ArrayLike] | None) -> dict[str, Array]:

@@ -27,8 +27,12 @@ at every ``T``.
   ``learn_alloc_peak_mb`` is the peak of the memory allocated by :func:`learn` itself
   (``tracemalloc``, which numpy reports to, in a second, untimed run).
   ``quick=True`` runs in-process (RSS then includes this process's earlier work).
-* ``forward_iteration_s``: median over the ``T = 100`` solves of ``seconds / iterations`` of
-  :func:`ikkt.optimize` on the same problem, in the same run.
+* ``forward_iteration_s`` (per scale row, and at the top level for ``T = 100`` and the
+  largest ``D``): median ``seconds / iterations`` of :func:`ikkt.optimize` on the same problem
+  in the demonstrations' scenes, timed in the same process as the learning, alternating
+  with it (3 rounds, medians); ``per_demo_over_forward_iteration`` is the learning cost per
+  demonstration in forward Gauss–Newton iterations (``generation_forward_iteration_s``: the
+  same from the solves that made the demonstrations).
 """
 
 from __future__ import annotations
@@ -147,16 +151,33 @@ def _rss_mb() -> float:
     return r / 1024.0 if sys.platform != "darwin" else r / 2**20
 
 
-def _measure(T: int, D: int, paths: list[str]) -> dict[str, Any]:
-    """Learn from ``D`` demonstrations (``paths`` cycled) and time it; the RSS of this process."""
+def _forward_iteration_s(pb: MotionProblem, base: list[Demonstration]) -> float:
+    """Median seconds per Gauss–Newton iteration of :func:`ikkt.optimize` on the benchmark
+    problem in the demonstrations' scenes (the forward problem the learning inverts)."""
+    per = []
+    for d in base:
+        sol = ikkt.optimize(pb, THETA_STAR, d.y, options=FORWARD)
+        per.append(sol.seconds / max(sol.iterations, 1))
+    return float(np.median(per))
+
+
+def _measure(T: int, D: int, paths: list[str], rounds: int = 3) -> dict[str, Any]:
+    """Learn from ``D`` demonstrations (``paths`` cycled) and time it, alternating with forward
+    solves of the same problem (``rounds`` each, medians); the RSS of this process."""
     pb = bench_problem(T)
     base = [Demonstration.load(p, pb) for p in paths]
     demos = [base[i % len(base)].copy(name=f"d{i}") for i in range(D)]
     learn(pb, base[:1])  # warm caches (imports, problem layout)
+    _forward_iteration_s(pb, base[:1])
     baseline = _rss_mb()
-    t0 = time.perf_counter()
-    res = learn(pb, demos)
-    dt = time.perf_counter() - t0
+    times, forward = [], []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        res = learn(pb, demos)
+        times.append(time.perf_counter() - t0)
+        forward.append(_forward_iteration_s(pb, base))
+    dt = float(np.median(times))
+    fwd = float(np.median(forward))
     peak_rss = _rss_mb()
     del res
     tracemalloc.start()
@@ -168,6 +189,8 @@ def _measure(T: int, D: int, paths: list[str]) -> dict[str, Any]:
         "T": T,
         "learn_s": dt,
         "per_demo_s": dt / D,
+        "forward_iteration_s": fwd,
+        "per_demo_over_forward_iteration": dt / D / fwd,
         "peak_rss_mb": peak_rss,
         "baseline_rss_mb": baseline,
         "learn_alloc_peak_mb": alloc,
@@ -218,14 +241,15 @@ def run(quick: bool = False) -> dict[str, Any]:
             scale.append(measure(T_ref, D, paths[T_ref]))
         for T in Ts[1:]:
             scale.append(measure(T, 10 if not quick else Ds[-1], paths[T]))
-    fwd = float(np.median(forward))
     largest = max((s for s in scale if s["T"] == T_ref), key=lambda s: s["D"])
     return {
         "noise": noise,
         "scale": scale,
-        "forward_iteration_s": fwd,
-        # learning cost per demonstration at T_ref (largest D) in forward GN iterations
-        "per_demo_over_forward_iteration": float(largest["per_demo_s"] / fwd),
+        # forward seconds per GN iteration at T_ref while generating the demonstrations
+        "generation_forward_iteration_s": float(np.median(forward)),
+        # at T_ref (largest D), measured in the learning's own process, alternating
+        "forward_iteration_s": largest["forward_iteration_s"],
+        "per_demo_over_forward_iteration": largest["per_demo_over_forward_iteration"],
         "quick": quick,
         "isolated_processes": not quick,
         "total_s": time.perf_counter() - t_start,

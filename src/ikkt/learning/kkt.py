@@ -93,6 +93,7 @@ class ConstraintProjector:
                 )
         self.bandwidth = ab.shape[0] - 1
         self._kept = jc
+        self._kept_t = sp.csr_matrix(jc.T)  # transposed once, used twice per apply
         self._factor = factor
 
     @property
@@ -132,12 +133,12 @@ class ConstraintProjector:
             PX = X - self._u @ c
             Z[self._piv] = sla.solve_triangular(self._r11, c)
             return PX, Z
-        jk = self._kept
+        jk, jkt = self._kept, self._kept_t
         zk = self._solve(np.asarray(jk @ X))
-        PX = X - np.asarray(jk.T @ zk)
+        PX = X - np.asarray(jkt @ zk)
         if self.refine:
             dz = self._solve(np.asarray(jk @ PX))
-            PX -= np.asarray(jk.T @ dz)
+            PX -= np.asarray(jkt @ dz)
             zk += dz
         Z[self.keep] = zk
         return PX, Z

@@ -247,7 +247,7 @@ def _spd_solve(A: Array, b: Array) -> Array:
     minimum-norm least-squares solution when ``A`` is singular (redundant rows)."""
     try:
         return np.asarray(cho_solve(cho_factor(A, lower=True, check_finite=False), b))
-    except np.linalg.LinAlgError:
+    except (np.linalg.LinAlgError, ValueError):
         return np.asarray(np.linalg.lstsq(A, b, rcond=None)[0])
 
 
@@ -274,6 +274,8 @@ def _step(
     w = solve_banded_triangular(factor, point.cost_gradient)
     work = np.ones(J.shape[0], dtype=bool)  # the working set of the QP's active-set loop
     S, rhs = W.T @ W, c - W.T @ w
+    if not (np.all(np.isfinite(S)) and np.all(np.isfinite(rhs))):
+        return None
     for _ in range(2 * max_rows + 4):
         idx = np.flatnonzero(work)
         nu_p = _spd_solve(S[np.ix_(idx, idx)], rhs[idx])
@@ -351,7 +353,10 @@ def _factor(
             base.append(np.zeros_like(te.value))
             curved.append((mult[i] != 0.0).astype(np.float64))
     gn = ev.gauss_newton_matrix(base)
-    gn[0] += state.options.damping.min * max(float(np.mean(np.abs(gn[0]))), 1e-300)
+    scale = float(np.mean(np.abs(gn[0]))) if gn.shape[1] else 0.0
+    if not (np.isfinite(scale) and scale > 0.0):  # no cost curvature (θ = 0, no cost terms)
+        return None, rho
+    gn[0] += state.options.damping.min * scale
     JJ = ev.gauss_newton_matrix(curved)
     floor = 1e-3 * state.mu
     # with the constraint curvature first; where poor multipliers make it indefinite beyond
