@@ -241,3 +241,19 @@ def test_triangular_banded_solves_match_dense() -> None:
     )
     twice = solve_banded_triangular(L, solve_banded_triangular(L, rhs), transpose=True)
     assert np.allclose(twice, solve_banded_cholesky(L, rhs))
+
+
+def test_bench_forward_reports_the_floor_and_every_ablation_variant() -> None:
+    from ikkt.bench.forward import measure
+
+    row = measure(20, runs=1, ablation=True)
+    assert row["floor_s_per_iteration"] == pytest.approx(sum(row["floor_parts"].values()))
+    assert set(row["floor_parts"]) == {"kinematics_s", "cholesky_s", "solve_s"}
+    assert row["floor_ratio"] == pytest.approx(
+        row["per_iteration_s"] / row["floor_s_per_iteration"]
+    )
+    names = {"all_on", "no_endgame", "none"} | {f"no_{n}" for n in speedups.NAMES}
+    assert set(row["ablation"]) == names
+    for variant in row["ablation"].values():
+        assert variant["converged"] and variant["max_dx_rad"] < 1e-6
+    assert row["ablation"]["all_on"]["time_ratio"] == 1.0
