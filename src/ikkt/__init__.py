@@ -42,6 +42,7 @@ from .problem import MotionProblem, Structure, Term
 from .robot import FrameKinematics, Robot
 from .solve import (
     Damping,
+    Endgame,
     LineSearch,
     OptimizerOptions,
     Penalty,
@@ -58,6 +59,7 @@ __all__ = [
     "Damping",
     "Demonstration",
     "DemonstrationError",
+    "Endgame",
     "Evaluation",
     "FrameKinematics",
     "HeldoutReport",

@@ -19,17 +19,18 @@ columns; the prefix is fixed):
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import InvalidInputError
+from .errors import IkktError, InvalidInputError
 from .linalg.banded import BlockRows
 
 if TYPE_CHECKING:
+    from .features.base import Context
     from .problem import Kind, MotionProblem, Term
 
 Array = NDArray[np.float64]
@@ -44,13 +45,28 @@ class TermEvaluation:
     Attributes:
         term: the term.
         value: ``(nt, dim)`` feature values at the term's time steps.
-        blocks: the Jacobian rows in block form; columns index the extended variable vector
-            ``[prefix; x_1; …; x_T]`` flattened.
+        jacobian_blocks: the Jacobian rows in block form (``None`` in a values-only
+            evaluation); columns index the extended variable vector ``[prefix; x_1; …; x_T]``
+            flattened.
     """
 
     term: Term
     value: Array
-    blocks: BlockRows
+    jacobian_blocks: BlockRows | None = None
+
+    @property
+    def blocks(self) -> BlockRows:
+        """The Jacobian rows in block form.
+
+        Raises:
+            IkktError: the evaluation was made without Jacobians.
+        """
+        if self.jacobian_blocks is None:
+            raise IkktError(
+                f"term {self.term.name!r} was evaluated without Jacobians "
+                "(evaluate(..., jacobians=False)); call Evaluation.complete() first"
+            )
+        return self.jacobian_blocks
 
 
 @dataclass(frozen=True)
@@ -148,6 +164,8 @@ class Evaluation:
         prefix: ``(k, n)`` the fixed configurations before ``x_1`` used.
         env: the environment values by name.
         terms: one :class:`TermEvaluation` per term, in the problem's order.
+        context: the evaluation context (extended trajectory and kinematics), kept so that a
+            values-only evaluation can be completed without recomputing the kinematics.
     """
 
     problem: MotionProblem
@@ -155,6 +173,28 @@ class Evaluation:
     prefix: Array
     env: dict[str, Array]
     terms: list[TermEvaluation]
+    context: Context | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def has_jacobians(self) -> bool:
+        """True when every term's Jacobian is present."""
+        return all(te.jacobian_blocks is not None for te in self.terms)
+
+    def complete(self) -> Evaluation:
+        """This evaluation with the Jacobians (itself when it has them already).
+
+        The values and the kinematics already computed are reused: completing a values-only
+        evaluation costs the Jacobians only.
+        """
+        if self.has_jacobians:
+            return self
+        pb = self.problem
+        ctx = self.context
+        if ctx is None:
+            return pb.evaluate(self.x, self.env, env_checked=True, prefix=self.prefix)
+        values = [te.value for te in self.terms]
+        terms = pb.layout().term_evaluations(pb.terms, ctx, True, values)
+        return Evaluation(pb, self.x, self.prefix, self.env, terms, context=ctx)
 
     # ------------------------------------------------------------------ values and Jacobians
     def of_kind(self, kind: Kind) -> list[TermEvaluation]:
@@ -277,7 +317,7 @@ class Evaluation:
         pb = self.problem
         first = pb.first_free
         term_index = {id(t): i for i, t in enumerate(pb.terms)}
-        ri, ci, vi = [], [], []
+        ni, ci, vi = [], [], []
         keys: list[tuple[IntArray, IntArray, IntArray, IntArray, NDArray[np.bool_], Array]] = []
         off = 0
         for te in self.terms:
@@ -291,9 +331,8 @@ class Evaluation:
                 continue
             jac = te.blocks.jac[step, row]  # (r, W)
             cols = te.blocks.col0[step][:, None] + np.arange(jac.shape[1])[None, :] - first
-            rows = np.broadcast_to(np.arange(off, off + step.size)[:, None], cols.shape)
             keep = (cols >= 0) & (jac != 0.0)
-            ri.append(rows[keep])
+            ni.append(keep.sum(axis=1))  # entries per row; row-major order keeps columns sorted
             ci.append(cols[keep])
             vi.append(jac[keep])
             term_id = np.full(step.size, term_index[id(te.term)], dtype=np.intp)
@@ -307,10 +346,14 @@ class Evaluation:
             np.concatenate(k) for k in zip(*keys, strict=True)
         )
         order = np.lexsort((row_all, term_all, t_all))  # by time, term, row
-        inv = np.empty(off, dtype=np.intp)
-        inv[order] = np.arange(off)
+        # CSR straight from the rows' entries, taken in time order
+        counts = np.concatenate(ni)
+        start = np.concatenate([[0], np.cumsum(counts)[:-1]])[order]
+        n_sorted = counts[order]
+        indptr = np.concatenate([[0], np.cumsum(n_sorted)]).astype(np.intp)
+        take = np.arange(indptr[-1]) + np.repeat(start - indptr[:-1], n_sorted)
         jc = sp.csr_matrix(
-            (np.concatenate(vi), (inv[np.concatenate(ri)], np.concatenate(ci))), shape=(off, pb.N)
+            (np.concatenate(vi)[take], np.concatenate(ci)[take], indptr), shape=(off, pb.N)
         )
         return ActiveSet(
             jc,

@@ -11,13 +11,14 @@ with a banded Cholesky factorisation. No ``N×N`` matrix is ever formed.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.linalg import lapack
 
+from .. import speedups
 from ..errors import IkktError
 
 Array = NDArray[np.float64]
@@ -35,10 +36,14 @@ class BlockRows:
     Attributes:
         jac: ``(nt, m, W)`` blocks: ``nt`` time steps, ``m`` rows each, window width ``W``.
         col0: ``(nt,)`` first column of each block.
+        constant: the blocks do not change between evaluations (a linear feature's cached
+            Jacobian): :class:`BandedAccumulator` may reuse their band.
     """
 
     jac: Array
     col0: IntArray
+    constant: bool = False
+    _transpose: sp.csr_matrix | None = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def width(self) -> int:
@@ -50,9 +55,23 @@ class BlockRows:
         return np.einsum("tmw,tw->tm", self.jac, v[idx])
 
     def rmatvec(self, r: Array, size: int) -> Array:
-        """``Jᵀ r`` for ``r`` of shape ``(nt, m)``, as a vector of length ``size``."""
-        contrib = np.einsum("tmw,tm->tw", self.jac, r)
-        idx = self.col0[:, None] + np.arange(self.width)[None, :]
+        """``Jᵀ r`` for ``r`` of shape ``(nt, m)``, as a vector of length ``size``.
+
+        With the ``active_rows`` speed-up, time steps whose ``r`` is all zero are skipped when
+        they are the majority."""
+        sw = speedups.current()
+        if self.constant and sw.cached_bands:  # a cached sparse transpose of the fixed rows
+            if self._transpose is None or self._transpose.shape[0] != size:
+                self._transpose = sp.csr_matrix(self.to_sparse(size).T)
+            out_t: Array = self._transpose @ r.ravel()
+            return out_t
+        jac, col0 = self.jac, self.col0
+        if sw.active_rows and r.shape[0] > 8:
+            live = np.flatnonzero(np.any(r != 0.0, axis=1))
+            if 2 * live.size < r.shape[0]:
+                jac, col0, r = jac[live], col0[live], r[live]
+        contrib = np.einsum("tmw,tm->tw", jac, r)
+        idx = col0[:, None] + np.arange(self.width)[None, :]
         out: Array = np.bincount(idx.ravel(), weights=contrib.ravel(), minlength=size).astype(
             np.float64, copy=False
         )[:size]
@@ -101,32 +120,99 @@ class BandedAccumulator:
     def __init__(self, patterns: Sequence[tuple[IntArray, int]], size: int, bandwidth: int) -> None:
         self.size = size
         self.bandwidth = bandwidth
-        idx = []
+        self._idx: list[IntArray] = []
         self._tri = []
         for col0, width in patterns:
             if width - 1 > bandwidth:
                 raise ValueError(f"block width {width} exceeds bandwidth {bandwidth}")
-            idx.append(band_indices(col0, width, size).ravel())
+            self._idx.append(band_indices(col0, width, size))
             self._tri.append(lower_triangle(width))
-        self._idx = np.concatenate(idx) if idx else np.zeros(0, dtype=np.intp)
+        self._all = (
+            np.concatenate([i.ravel() for i in self._idx]) if self._idx else np.zeros(0, np.intp)
+        )
         self._nbins = (bandwidth + 1) * size
+        self._cache: dict[int, tuple[BlockRows, Array, Array]] = {}
 
     def assemble(self, blocks: Sequence[BlockRows], weights: Sequence[Array]) -> Array:
         """Banded ``(b+1, N)`` lower storage of ``Σ_f J_fᵀ diag(w_f) J_f``.
+
+        With the ``cached_bands`` speed-up, the band of a family with constant blocks is
+        reused while its weights are unchanged; with ``active_rows``, time steps whose
+        weights are all zero are skipped.
 
         Args:
             blocks: one :class:`BlockRows` per pattern, in the constructor's order.
             weights: ``(nt, m)`` row weights per block family.
         """
-        vals = []
-        for blk, w, (a, b) in zip(blocks, weights, self._tri, strict=True):
-            g = np.matmul((blk.jac * w[:, :, None]).transpose(0, 2, 1), blk.jac)
-            vals.append(g[:, a, b].ravel())
-        allv = np.concatenate(vals) if vals else np.zeros(0)
-        ab: Array = np.bincount(self._idx, weights=allv, minlength=self._nbins).astype(
+        sw = speedups.current()
+        if not (sw.cached_bands or sw.active_rows):
+            vals = [
+                self._products(blk.jac, w, f)
+                for f, (blk, w) in enumerate(zip(blocks, weights, strict=True))
+            ]
+            allv = np.concatenate(vals) if vals else np.zeros(0)
+            return self._bins(self._all, allv).reshape(self.bandwidth + 1, self.size)
+        vals, idx = [], []
+        fixed: Array | None = None
+        for f, (blk, w) in enumerate(zip(blocks, weights, strict=True)):
+            jac, ix = blk.jac, self._idx[f]
+            live = np.flatnonzero(np.any(w != 0.0, axis=1)) if sw.active_rows else None
+            if live is not None and live.size == 0:
+                continue
+            if sw.cached_bands and blk.constant:
+                band = self._constant_band(f, blk, w)
+                fixed = band.copy() if fixed is None else fixed + band
+                continue
+            if live is not None and live.size < w.shape[0]:
+                jac, w, ix = jac[live], w[live], ix[live]
+            vals.append(self._products(jac, w, f))
+            idx.append(ix.ravel())
+        ab = self._bins(np.concatenate(idx), np.concatenate(vals)) if vals else None
+        if ab is None:
+            ab = fixed if fixed is not None else np.zeros(self._nbins)
+        elif fixed is not None:
+            ab += fixed
+        return ab.reshape(self.bandwidth + 1, self.size)
+
+    def assemble_matrices(self, items: Sequence[tuple[int, IntArray, Array]]) -> Array:
+        """Banded ``(b+1, N)`` lower storage of symmetric window matrices placed like the
+        blocks of some families' time steps.
+
+        Args:
+            items: ``(family, steps, mats)``: ``mats`` ``(len(steps), W, W)`` symmetric, one per
+                selected time step of that family (``W`` its window width).
+        """
+        vals, idx = [], []
+        for family, steps, mats in items:
+            a, b = self._tri[family]
+            vals.append(mats[:, a, b].ravel())
+            idx.append(self._idx[family][steps].ravel())
+        if not vals:
+            return np.zeros((self.bandwidth + 1, self.size))
+        ab = self._bins(np.concatenate(idx), np.concatenate(vals))
+        return ab.reshape(self.bandwidth + 1, self.size)
+
+    def _products(self, jac: Array, w: Array, family: int) -> Array:
+        """The lower triangles of ``J_tᵀ diag(w_t) J_t``, flattened."""
+        a, b = self._tri[family]
+        g = np.matmul((jac * w[:, :, None]).transpose(0, 2, 1), jac)
+        out: Array = g[:, a, b].ravel()
+        return out
+
+    def _bins(self, idx: IntArray, vals: Array) -> Array:
+        out: Array = np.bincount(idx, weights=vals, minlength=self._nbins).astype(
             np.float64, copy=False
         )
-        return ab.reshape(self.bandwidth + 1, self.size)
+        return out
+
+    def _constant_band(self, family: int, blk: BlockRows, w: Array) -> Array:
+        """The flat band of a constant family, cached while ``blk`` and ``w`` are the same."""
+        hit = self._cache.get(family)
+        if hit is not None and hit[0] is blk and np.array_equal(hit[1], w):
+            return hit[2]
+        band = self._bins(self._idx[family].ravel(), self._products(blk.jac, w, family))
+        self._cache[family] = (blk, w.copy(), band)
+        return band
 
 
 def banded_matvec(ab: Array, v: Array) -> Array:
@@ -173,15 +259,55 @@ def solve_banded_cholesky(factor: Array, rhs: Array) -> Array:
     return x
 
 
+def solve_banded_triangular(factor: Array, rhs: Array, transpose: bool = False) -> Array:
+    """``L⁻¹ rhs`` (or ``L⁻ᵀ rhs``) for the lower banded Cholesky factor ``L`` (``dtbtrs``):
+    half of :func:`solve_banded_cholesky`, e.g. for a Schur complement ``(L⁻¹Jᵀ)ᵀ(L⁻¹Jᵀ)``.
+
+    Args:
+        factor: ``(b+1, N)`` from :func:`cholesky_banded_lower`.
+        rhs: ``(N,)`` or ``(N, r)``.
+    """
+    b = rhs.reshape(rhs.shape[0], -1)
+    x, info = lapack.dtbtrs(factor, b, uplo="L", trans="T" if transpose else "N")
+    if info != 0:
+        raise ValueError(f"dtbtrs: info {info}")
+    out: Array = x.reshape(rhs.shape)
+    return out
+
+
 def solve_spd_banded(ab: Array, rhs: Array) -> Array:
     """Solve ``H x = rhs`` for SPD ``H`` in lower banded storage."""
     return solve_banded_cholesky(cholesky_banded_lower(ab), rhs)
 
 
 # ---------------------------------------------------- semidefinite (rank-revealing) factorisation
+_DENSE_GRAM_ENTRIES = 1_000_000
+
+
 def gram_banded(jc: sp.csr_matrix) -> Array:
-    """``J_c J_cᵀ`` in lower banded storage ``(b+1, a)``, ``b`` from the sparsity structure."""
+    """``J_c J_cᵀ`` in lower banded storage ``(b+1, a)``, ``b`` from the sparsity structure.
+
+    For a small ``J_c`` (``a·N ≤ 10⁶`` entries, ``O(N·a)`` memory) the product is dense (one
+    BLAS call) and ``b`` comes from the rows' column ranges (rows sorted by time, as
+    :meth:`ikkt.Evaluation.active_rows` gives them); the band may then hold a few more
+    structural zeros, which change nothing."""
     a = jc.shape[0]
+    if (
+        0 < a
+        and a * jc.shape[1] <= _DENSE_GRAM_ENTRIES
+        and jc.nnz
+        and np.all(np.diff(jc.indptr) > 0)
+    ):
+        dense = jc.toarray()
+        full = dense @ dense.T
+        first, last = jc.indices[jc.indptr[:-1]], jc.indices[jc.indptr[1:] - 1]
+        reach = np.maximum.accumulate(last)  # rows j ≤ i overlap row i iff last_j ≥ first_i
+        j_min = np.searchsorted(reach, first, side="left")
+        b = int(np.max(np.arange(a) - j_min, initial=0))
+        ab = np.zeros((b + 1, a))
+        for d in range(b + 1):
+            ab[d, : a - d] = np.diagonal(full, -d)
+        return ab
     g = (jc @ jc.T).tocoo()
     lower = g.row >= g.col
     i, j, v = g.row[lower], g.col[lower], g.data[lower]
