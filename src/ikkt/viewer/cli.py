@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import time
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -153,13 +152,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     live = scene.serve(args.port, block=False)
     print(f"ikkt viewer at {live.url} (local only; Ctrl-C stops)", flush=True)
-    try:
-        while True:
-            time.sleep(0.5)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        live.stop()
+    live.wait()
     return 0
 
 

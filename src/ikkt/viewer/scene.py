@@ -245,13 +245,7 @@ class Scene:
         self._require_motion()
         live = LiveViewer(self, port)
         if block:
-            try:
-                while True:
-                    time.sleep(0.5)
-            except KeyboardInterrupt:
-                pass
-            finally:
-                live.stop()
+            live.wait()
         return live
 
     def _require_motion(self) -> None:
@@ -479,6 +473,16 @@ class LiveViewer:
                     t = t % duration if self._loop.value else duration
                 self._slider.value = t
             last = now
+
+    def wait(self) -> None:
+        """Block until Ctrl-C, then stop the viewer."""
+        try:
+            while True:
+                time.sleep(0.5)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            self.stop()
 
     def stop(self) -> None:
         """Stop the playback thread and the server."""
