@@ -268,11 +268,9 @@ class Evaluation:
         names = pb.parameters
         M = np.zeros((pb.N, len(names)))
         for te in self.of_kind("cost"):
-            term = te.term
-            assert term.param is not None
-            col = te.blocks.rmatvec(term.effective_weight * te.value, pb.extended_size)
-            col = col[pb.first_free :]
-            M[:, names.index(term.param)] += col
+            for pname, per_step in te.term.param_columns():  # one column per (basis) param
+                col = te.blocks.rmatvec(per_step[:, None] * te.value, pb.extended_size)
+                M[:, names.index(pname)] += col[pb.first_free :]
         return M
 
     def cost_gradient(self, theta: Theta = None) -> Array:

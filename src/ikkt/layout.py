@@ -163,21 +163,25 @@ def _check_jacobian(term: Term, rows: IntArray, jac: Array, col0: IntArray) -> B
 
 
 def _parameter_matrix(pb: MotionProblem) -> sp.csr_matrix:
-    """``A``: cost rows → parameters, entry ``weight · normaliser`` of each row's term."""
+    """``A``: cost rows → parameters, entry ``weight · normaliser`` of each row's term (times
+    ``b_j(t)`` for a term with a time basis; zero entries are dropped)."""
     names = pb.parameters
     ri, ci, vals = [], [], []
     off = 0
     for term in pb.terms:
         if term.kind != "cost":
             continue
-        m = term.rows
-        ri.append(np.arange(off, off + m))
-        ci.append(np.full(m, names.index(term.param)))
-        vals.append(np.full(m, term.effective_weight))
+        m, dim = term.rows, term.feature.dim
+        for pname, per_step in term.param_columns():  # one column per (basis) parameter
+            ri.append(np.arange(off, off + m))
+            ci.append(np.full(m, names.index(pname)))
+            vals.append(np.repeat(per_step, dim))
         off += m
     if not off:
         return sp.csr_matrix((0, len(names)))
-    return sp.csr_matrix(
+    A = sp.csr_matrix(
         (np.concatenate(vals), (np.concatenate(ri), np.concatenate(ci))),
         shape=(off, len(names)),
     )
+    A.eliminate_zeros()
+    return A

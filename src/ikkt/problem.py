@@ -37,6 +37,7 @@ from .features.base import Feature
 from .layout import Layout, evaluation_context
 from .robot import Robot
 from .scaling import Scaling, check_scaling, term_scale_normaliser, typical_scale
+from .timebasis import TimeBasis, basis_from_spec
 
 if TYPE_CHECKING:
     from .task import Task
@@ -64,6 +65,8 @@ class Term:
         scale: the typical magnitude the cost is normalised by (``None``: raw, not normalised).
         normaliser: ``1 / (|times| · scale²)``, or 1 for a raw term.
         scale_given: the scale was given explicitly (not computed by the rule).
+        basis: a time basis (:mod:`ikkt.timebasis`): the term then has one parameter per
+            basis function, ``param[0]..param[J−1]``, and ``w_t = Σ_j θ_j b_j(t)``.
     """
 
     name: str
@@ -76,6 +79,23 @@ class Term:
     scale: float | None = None
     normaliser: float = 1.0
     scale_given: bool = False
+    basis: TimeBasis | None = None
+
+    @property
+    def params(self) -> tuple[str, ...]:
+        """The term's parameter names: ``(param,)``, or one per basis function."""
+        if self.param is None:
+            return ()
+        return (self.param,) if self.basis is None else self.basis.parameter_names(self.param)
+
+    def param_columns(self) -> list[tuple[str, Array]]:
+        """Per parameter of the term: its name and its ``(nt,)`` ``A`` entry at each time step
+        (``effective_weight``, times ``b_j(t)`` with a basis)."""
+        nt = int(self.times.size)
+        if self.basis is None:
+            return [(str(self.param), np.full(nt, self.effective_weight))]
+        B = self.effective_weight * self.basis.values(self.times)
+        return [(name, B[:, j]) for j, name in enumerate(self.params)]
 
     @property
     def effective_weight(self) -> float:
@@ -101,6 +121,8 @@ class Term:
             d["weight"] = self.weight
             if self.scale is not None:
                 d["scale"] = self.scale
+            if self.basis is not None:
+                d["basis"] = self.basis.describe()
         return d
 
 
@@ -294,6 +316,7 @@ class MotionProblem:
         name: str | None = None,
         scaling: Scaling | None = None,
         scale: float | None = None,
+        basis: TimeBasis | Mapping[str, object] | None = None,
     ) -> Term:
         """Add ``θ_param · weight · Σ_t ‖φ_t‖²`` (raw) or its normalised form.
 
@@ -306,15 +329,31 @@ class MotionProblem:
             scaling: ``"auto"`` or ``"none"`` for this term (default: the problem's).
             scale: the feature's typical magnitude [its unit], > 0: the term is normalised by it
                 (``θ·weight·Σ_t‖φ_t‖² / (|times|·scale²)``) instead of by the rule's.
+            basis: a time basis (:class:`ikkt.timebasis.TimeBasis` or its table
+                ``{kind, count, width}``): parameters ``param[0..J−1]`` with
+                ``w_t = Σ_j θ_j b_j(t)`` instead of one constant θ.
+
+        Raises:
+            InvalidInputError: a negative weight, a scale ≤ 0, or a bad basis (count < 1,
+                width ≤ 0, more basis functions than time steps).
         """
+        tb = (
+            None
+            if basis is None
+            else basis_from_spec(dict(basis) if isinstance(basis, Mapping) else basis)
+        )
+        if tb is not None:
+            tb.check(self.resolve_times(times), name or param or feature.name)
         mode = self.scaling if scaling is None else check_scaling(scaling)
         s = None if scale is None else float(as_float_array(scale, "scale", ()))
         if s is not None and s <= 0:
             raise InvalidInputError(f"cost scale must be > 0, got {scale!r}")
         term = self._add(feature, times, "cost", name, None, weight, default_name=param)
         term.param = param or term.name
-        if term.param not in self._params:
-            self._params.append(term.param)
+        term.basis = tb
+        for pname in term.params:
+            if pname not in self._params:
+                self._params.append(pname)
         if s is None and mode == "auto":
             s = typical_scale(feature, self.T * self.tau, self.x0).scale
         if s is not None:

@@ -20,6 +20,7 @@ from ..learning import LearnOptions
 from ..problem import KINDS, MotionProblem
 from ..robot import Robot
 from ..scaling import SCALINGS
+from ..timebasis import basis_from_spec
 from ._features import build_feature, feature_args, feature_class
 from ._robot import read_robot
 from ._schema import EnvValue, Horizon, Table, number_array, read_env, read_horizon, read_times
@@ -41,8 +42,19 @@ TOP_KEYS = (
     "terms",
     "learn",
 )
-TERM_KEYS = ("name", "feature", "args", "kind", "times", "param", "weight", "scale", "scaling")
-COST_ONLY = ("param", "weight", "scale", "scaling")
+TERM_KEYS = (
+    "name",
+    "feature",
+    "args",
+    "kind",
+    "times",
+    "param",
+    "weight",
+    "scale",
+    "scaling",
+    "basis",
+)
+COST_ONLY = ("param", "weight", "scale", "scaling", "basis")
 LEARN_KEYS = tuple(f.name for f in fields(LearnOptions))
 
 
@@ -60,6 +72,7 @@ class TermSpec:
         weight: fixed factor on θ.
         scale: explicit typical magnitude, or ``None``.
         scaling: this term's scaling, or ``None`` (the task's).
+        basis: the time basis table ``{kind, count, width}``, or ``None``.
     """
 
     index: int
@@ -71,6 +84,7 @@ class TermSpec:
     weight: float
     scale: float | None
     scaling: str | None
+    basis: dict[str, Any] | None = None
 
 
 class Task:
@@ -190,6 +204,7 @@ class Task:
             weight,
             scale,
             _choice(t, "scaling", SCALINGS, None) if "scaling" in raw else None,
+            _basis_table(t, raw),
         )
 
     def _check_env_use(self) -> None:
@@ -252,6 +267,7 @@ class Task:
                         s.name,
                         scaling=s.scaling,  # type: ignore[arg-type]
                         scale=s.scale,
+                        basis=s.basis,
                     )
                 elif s.kind == "eq":
                     pb.add_eq(s.feature, s.times, s.name)
@@ -441,5 +457,19 @@ def _term_table(pb: MotionProblem, i: int) -> dict[str, Any]:
             d["scale"] = term.scale
         elif (term.scale is None) != (pb.scaling == "none"):
             d["scaling"] = "none" if term.scale is None else "auto"
+        if term.basis is not None:
+            d["basis"] = term.basis.describe()
     d["args"] = feature_args(term.feature, f"terms[{i}]")
     return d
+
+
+def _basis_table(t: Table, raw: Mapping[str, Any]) -> dict[str, Any] | None:
+    """A term's ``basis`` table, checked by building the basis (:mod:`ikkt.timebasis`)."""
+    if "basis" not in raw:
+        return None
+    spec = raw["basis"]
+    try:
+        basis_from_spec(dict(spec) if isinstance(spec, Mapping) else spec)
+    except IkktError as exc:
+        raise t.error("basis", str(exc)) from None
+    return dict(spec)

@@ -1,0 +1,198 @@
+"""The per-demonstration structure a key-time scan reuses (:mod:`ikkt.learning.keytimes`).
+
+:func:`superset_problem` merges the candidate problems: each term holds the union of its time
+steps. :class:`DemoScan` evaluates a demonstration once in it and keeps, per step of every
+term, the cost-gradient piece ``g_i = J_iᵀ φ_i`` (a window of ``(k+1)·n`` entries), the
+largest constraint violation, and the superset's active rows (sorted by time). A candidate
+problem then only needs
+
+* ``M``'s columns: ``Σ_i a_ij g_i`` over its steps (``a_ij`` its ``A`` entries), cached per
+  term and time selection, so a term the key time does not move is summed once per demo;
+* its active rows: a row mask on the superset's active Jacobian (time order is kept);
+* the banded projection and a p-column QR (:class:`ikkt.learning.ConstraintProjector`).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import NDArray
+from scipy.linalg import lapack
+
+from ..demos import Demonstration
+from ..errors import IkktError, InvalidInputError, LearningError
+from ..problem import MotionProblem, Term
+from .kkt import ConstraintProjector, qr_r, square_r
+from .options import LearnOptions
+
+log = logging.getLogger(__name__)
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+#: largest ``a²·N`` (superset active rows, free variables) for which candidates use the dense
+#: Gram matrix of the superset's active rows (one pivoted Cholesky of ≤ a×a per candidate)
+DENSE_LIMIT = 1e8
+
+
+def superset_problem(
+    reference: MotionProblem, candidates: Sequence[Sequence[Term]]
+) -> MotionProblem:
+    """One problem whose every term holds the union of its time steps over the candidates.
+
+    Terms are matched by name (the first candidate that has a term gives its feature).
+
+    Args:
+        reference: gives the robot, horizon, time step, order and prefix.
+        candidates: each candidate's terms.
+
+    Raises:
+        InvalidInputError: a term name with different kinds or feature types in two candidates.
+    """
+    ref = reference
+    sup = MotionProblem(
+        ref.robot, T=ref.T, tau=ref.tau, order=ref.order, prefix=ref.prefix, name="superset"
+    )
+    first: dict[str, Term] = {}
+    times: dict[str, set[int]] = {}
+    for terms in candidates:
+        for term in terms:
+            got = first.setdefault(term.name, term)
+            if got.kind != term.kind or type(got.feature) is not type(term.feature):
+                raise InvalidInputError(
+                    f"term {term.name!r} has different kinds or features between key-time "
+                    "candidates; give terms that differ different names"
+                )
+            times.setdefault(term.name, set()).update(term.times.tolist())
+    for name, term in first.items():
+        ts = sorted(times[name])
+        if term.kind == "cost":
+            sup.add_cost(term.feature, ts, param=name, name=name, scaling="none")
+        elif term.kind == "eq":
+            sup.add_eq(term.feature, ts, name=name)
+        else:
+            sup.add_ineq(term.feature, ts, name=name)
+    return sup
+
+
+class DemoScan:
+    """One demonstration evaluated once in the superset problem (module docstring).
+
+    Args:
+        sup: the superset problem (:func:`superset_problem`).
+        reference: a candidate problem (to check the demonstration against).
+        demo: the demonstration.
+        opt: learning settings (active set tolerance, projection).
+
+    Raises:
+        DemonstrationError: the demonstration does not fit the problems.
+    """
+
+    def __init__(
+        self, sup: MotionProblem, reference: MotionProblem, demo: Demonstration, opt: LearnOptions
+    ) -> None:
+        try:
+            x, prefix, env = demo.check(reference)
+        except IkktError as exc:
+            raise type(exc)(f"key-time scan: {exc}") from None
+        ev = sup.evaluate(x, env, env_checked=True, prefix=prefix)
+        self.opt = opt
+        self.N, self.first, self.size, self.T = sup.N, sup.first_free, sup.extended_size, sup.T
+        self.index = {t.name: i for i, t in enumerate(sup.terms)}
+        self.times = [t.times for t in sup.terms]
+        self.pieces: dict[str, tuple[Array, IntArray]] = {}
+        self.violation: dict[str, Array] = {}
+        for te in ev.terms:
+            t = te.term
+            if t.kind == "cost":
+                b = te.blocks
+                self.pieces[t.name] = (np.einsum("tmw,tm->tw", b.jac, te.value), b.col0)
+            elif t.kind == "eq":
+                self.violation[t.name] = np.max(np.abs(te.value), axis=1)
+            else:
+                self.violation[t.name] = np.maximum(np.max(te.value, axis=1), 0.0)
+        self.active = ev.active_rows(opt.active_tol)
+        self.active_time = np.array(
+            [self.times[i][s] for i, s in zip(self.active.term, self.active.step, strict=True)],
+            dtype=np.intp,
+        )
+        self._columns: dict[tuple[str, bytes, bytes], Array] = {}
+        a = self.active.size
+        #: small active sets: a dense ``(a, N)`` copy and its Gram matrix, once per demo (a
+        #: candidate then costs an a×a pivoted Cholesky); large ones use the banded projector
+        self.dense = a * a * self.N <= DENSE_LIMIT
+        self._jc_dense = self.active.jacobian.toarray() if self.dense else None
+        self._gram = None if self._jc_dense is None else self._jc_dense @ self._jc_dense.T
+
+    def _column(self, term: Term, pos: IntArray, per_step: Array) -> Array:
+        """``Σ_i a_i g_i`` over a term's steps ``pos`` (superset positions), ``(N,)``; cached."""
+        key = (term.name, pos.tobytes(), per_step.tobytes())
+        hit = self._columns.get(key)
+        if hit is not None:
+            return hit
+        g, col0 = self.pieces[term.name]
+        W = g.shape[1]
+        cols = (col0[pos][:, None] + np.arange(W)[None, :]).ravel()
+        vals = (per_step[:, None] * g[pos]).ravel()
+        out: Array = np.bincount(cols, weights=vals, minlength=self.size)[self.first :].astype(
+            float
+        )
+        self._columns[key] = out
+        return out
+
+    def candidate(self, terms: Sequence[Term], names: Sequence[str]) -> tuple[Array, Array, float]:
+        """``(R, 4MᵀM, violation)`` of a candidate's terms: ``RᵀR = Q_d``, ``(p, p)``."""
+        M = np.zeros((self.N, len(names)))
+        allowed = np.zeros((len(self.times), self.T + 1), dtype=bool)
+        violation = 0.0
+        for term in terms:
+            i = self.index[term.name]
+            pos = np.searchsorted(self.times[i], term.times)
+            if term.kind == "cost":
+                for pname, per_step in term.param_columns():
+                    M[:, names.index(pname)] += self._column(term, pos, per_step)
+            else:
+                allowed[i, term.times] = True
+                violation = max(violation, float(np.max(self.violation[term.name][pos])))
+        rows = np.flatnonzero(allowed[self.active.term, self.active_time])
+        gram = 4.0 * (M.T @ M)
+        if self._jc_dense is None or rows.size == 0:
+            jc = self.active.jacobian[rows]
+            o = self.opt
+            PM = ConstraintProjector(jc, o.rank_tol, o.refine, o.projection).apply(M)[0]
+            return square_r(qr_r(2.0 * PM), len(names)), gram, violation
+        return self._dense_r(rows, M, gram), gram, violation
+
+    def _dense_r(self, rows: IntArray, M: Array, gram: Array) -> Array:
+        """``R`` with ``RᵀR = 4(MᵀM − (J_cM)ᵀ(J_cJ_cᵀ)⁻¹(J_cM))`` from the superset's Gram
+        matrix (pivoted Cholesky drops redundant rows); ``(p, p)``."""
+        assert self._jc_dense is not None and self._gram is not None
+        G = self._gram[np.ix_(rows, rows)]
+        c, piv, rank, info = lapack.dpstrf(G, tol=self.opt.rank_tol * float(np.max(np.diag(G))))
+        if info < 0:  # pragma: no cover - LAPACK argument error
+            raise LearningError(f"pivoted Cholesky failed (dpstrf info {info})")
+        kept = rows[piv[:rank] - 1]
+        B = self._jc_dense[kept] @ M
+        W = sla.solve_triangular(c[:rank, :rank], B, lower=True, check_finite=False)
+        Q = gram - 4.0 * (W.T @ W)
+        w, V = np.linalg.eigh(0.5 * (Q + Q.T))
+        return np.asarray(np.sqrt(np.maximum(w, 0.0))[:, None] * V.T)
+
+    def systems(
+        self, candidates: Sequence[Sequence[Term]], names: Sequence[str], violation_tol: float
+    ) -> tuple[list[Array], list[Array], NDArray[np.bool_]]:
+        """Per candidate: ``R``, ``4MᵀM``, and whether the demo satisfies its constraints
+        within ``violation_tol`` (if none does, the least violated candidates count)."""
+        out = [self.candidate(terms, names) for terms in candidates]
+        viol = np.array([v for _, _, v in out])
+        ok = viol <= violation_tol
+        if not ok.any():
+            log.warning(
+                "key-time scan: the demonstration violates every candidate's constraints by "
+                "more than %g (least: %g); keeping the least violated candidates",
+                violation_tol,
+                float(viol.min()),
+            )
+            ok = viol <= 2.0 * float(viol.min())
+        return [r for r, _, _ in out], [g for _, g, _ in out], ok

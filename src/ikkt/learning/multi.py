@@ -1,0 +1,177 @@
+"""Inverse KKT learning where each demonstration has its own problem: :func:`learn_multi`.
+
+Demonstrations of one task may differ in timing: their contact step (found by
+:func:`ikkt.learning.keytimes.scan_key_times`), their horizon ``T`` or their time step ``τ``
+(demonstrations at another speed, :mod:`ikkt.learning.alignment`). Each is then evaluated in the
+problem built for its own timing, and the KKT systems add up exactly as in :func:`ikkt.learn`:
+``Q = Σ_d Q_d(problem_d)``, one θ for all. The problems must share the parameter names (θ).
+
+A *learner* is any callable ``(problems, demos) → LearnResult or (p,) θ`` (problems[i] for
+demos[i]); :func:`multi_learner` gives the plain inverse KKT one, :func:`single_problem_learner`
+adapts a learner of the ``(problem, demos)`` form (e.g. the robust learner) for the case where
+all demonstrations share one problem.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..demos import Demonstration
+from ..errors import InvalidInputError, LearningError
+from ..problem import MotionProblem
+from .identifiability import excitation_analysis, identifiability_report
+from .kkt import DemoKKT, kkt_system, qr_r
+from .learner import _solve_qp  # internal: the QP step of ikkt.learn, shared, not copied
+from .options import LearnOptions
+from .result import LearnResult, demo_result
+
+Array = NDArray[np.float64]
+#: ``(problems, demos) → LearnResult | (p,) θ``: problems[i] is demos[i]'s problem
+MultiLearner = Callable[[Sequence[MotionProblem], Sequence[Demonstration]], Any]
+
+
+def learn_multi(
+    problems: Sequence[MotionProblem],
+    demos: Sequence[Demonstration],
+    options: LearnOptions | None = None,
+) -> LearnResult:
+    """Learn one θ from demonstrations that each have their own problem (module docstring).
+
+    Args:
+        problems: ``problems[i]`` is the problem of ``demos[i]`` (e.g. built for its contact
+            step or its duration); all with the same :attr:`~ikkt.MotionProblem.parameters`.
+        demos: the demonstrations.
+        options: learning settings (:class:`LearnOptions`; ``method="joint"`` is not
+            supported here).
+
+    Returns:
+        A :class:`LearnResult` as :func:`ikkt.learn` gives (its ``problem`` is the first one).
+
+    Raises:
+        InvalidInputError: lengths differ, problems with different parameters, or
+            ``method="joint"``.
+        LearningError: no demonstrations, or no information about θ.
+    """
+    t0 = time.perf_counter()
+    pbs, ds = list(problems), list(demos)
+    if not ds:
+        raise LearningError("no demonstrations given")
+    if len(pbs) != len(ds):
+        raise InvalidInputError(
+            f"learn_multi needs one problem per demonstration: {len(pbs)} problems for "
+            f"{len(ds)} demonstrations"
+        )
+    names = pbs[0].parameters
+    for pb in pbs[1:]:
+        if pb.parameters != names:
+            raise InvalidInputError(
+                f"the problems' parameters differ: {list(pb.parameters)} vs {list(names)}; "
+                "build every demonstration's problem with the same cost parameters"
+            )
+    opt = options or LearnOptions()
+    if opt.method == "joint":
+        raise InvalidInputError("learn_multi supports method 'simplex' or 'sphere', not 'joint'")
+    for pb in pbs:
+        opt.validate(pb)
+    systems = [kkt_system(pb, d, opt, keep_matrices=False) for pb, d in zip(pbs, ds, strict=True)]
+    return result_from_systems(pbs, systems, opt, t0)
+
+
+def result_from_systems(
+    problems: Sequence[MotionProblem], systems: Sequence[DemoKKT], opt: LearnOptions, t0: float
+) -> LearnResult:
+    """θ and the :class:`LearnResult` from per-demonstration KKT systems (as :func:`ikkt.learn`).
+
+    Raises:
+        LearningError: no information about θ (``Q = 0`` on every parameter).
+    """
+    names = problems[0].parameters
+    p = len(names)
+    R_all = qr_r(np.vstack([s.R for s in systems]))
+    Q = sum((s.Q for s in systems), np.zeros((p, p)))
+    gram = sum((s.gram for s in systems), np.zeros((p, p)))
+    reasons, excitation = excitation_analysis(names, Q, gram, opt)
+    fit = [j for j in range(p) if names[j] not in reasons]
+    if not fit:
+        raise LearningError(f"no information about θ: Q is zero on every parameter ({reasons})")
+    fit_idx = np.array(fit, dtype=np.intp)
+    Rf = R_all[:, fit_idx]
+    th_f, _ = _solve_qp(list(systems), Rf, Q[np.ix_(fit_idx, fit_idx)], fit_idx, opt)
+    theta = np.zeros(p)
+    theta[fit_idx] = np.maximum(th_f, 0.0)
+    theta /= theta.sum()
+    report = identifiability_report(names, Rf, [names[j] for j in fit], reasons, excitation, opt)
+    before = np.zeros(p)
+    before[fit_idx] = 1.0 / fit_idx.size
+    results = [
+        demo_result(pb, s, theta, before, None) for pb, s in zip(problems, systems, strict=True)
+    ]
+    obj = float(np.sum((R_all @ theta) ** 2))
+    grad2 = float(theta @ gram @ theta)
+    return LearnResult(
+        parameters=names,
+        theta=dict(zip(names, map(float, theta), strict=True)),
+        theta_vector=theta,
+        method=opt.method,
+        objective=obj,
+        objective_relative=obj / grad2 if grad2 > 0 else float("nan"),
+        Q=Q,
+        identifiability=report,
+        demos=results,
+        options=opt,
+        problem=problems[0].describe(),
+        seconds=time.perf_counter() - t0,
+        source_problem=problems[0],
+    )
+
+
+def multi_learner(options: LearnOptions | None = None) -> MultiLearner:
+    """Plain inverse KKT over per-demonstration problems (:func:`learn_multi`) as a learner."""
+
+    def run(problems: Sequence[MotionProblem], demos: Sequence[Demonstration]) -> LearnResult:
+        return learn_multi(problems, demos, options)
+
+    return run
+
+
+def single_problem_learner(
+    learner: Callable[[MotionProblem, Sequence[Demonstration]], Any],
+) -> MultiLearner:
+    """Adapt a ``(problem, demos)`` learner (e.g. the robust one) to the multi-problem form.
+
+    The adapted learner requires every demonstration to share one problem (the same object, or
+    problems with equal descriptions): that is the case after time alignment onto a reference
+    problem (:func:`ikkt.learning.alignment.align_demos`).
+
+    Raises:
+        InvalidInputError: (when called) the demonstrations' problems differ.
+    """
+
+    def run(problems: Sequence[MotionProblem], demos: Sequence[Demonstration]) -> Any:
+        pbs = list(problems)
+        ref = pbs[0].describe()
+        if any(pb is not pbs[0] and pb.describe() != ref for pb in pbs[1:]):
+            raise InvalidInputError(
+                "this learner takes one problem for all demonstrations, but their problems "
+                "differ (e.g. per-demonstration key times): align the demonstrations onto one "
+                "problem (align_demos) or use multi_learner"
+            )
+        return learner(pbs[0], list(demos))
+
+    return run
+
+
+def theta_of(result: Any, problem: MotionProblem) -> Array:
+    """The ``(p,)`` θ (``Σθ = 1``) of a learner's result: a LearnResult-like object with
+    ``theta_vector`` or ``theta``, or an array."""
+    th = getattr(result, "theta_vector", None)
+    if th is None:
+        th = getattr(result, "theta", result)
+    vec = problem.theta_vector(th)
+    s = float(vec.sum())
+    return vec / s if s > 0 else vec
