@@ -3,7 +3,7 @@
 ``ikkt reach``                         Panda reaching example with an obstacle.
 ``ikkt reproduce box-slide|drawer``    the paper's experiments; ``mismatch``: mismatched
                                        demonstrations.
-``ikkt bench forward|learn|peers|solver``  benchmarks with JSON output.
+``ikkt bench forward|keytimes|learn|peers|solver``  benchmarks with JSON output.
 ``ikkt robots``                        the bundled robot models, their joints and frames.
 ``ikkt show FILE...``                  3D viewer of motions in the browser ('viewer' extra).
 ``ikkt init|check|simulate|import|learn|plan|inspect``  the task-file workflow (cli/workflow.py)
@@ -137,6 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
     bsub = bench.add_subparsers(dest="bench", required=True)
     for name, module in (
         ("forward", "ikkt.bench.forward"),
+        ("keytimes", "ikkt.bench.keytimes"),
         ("learn", "ikkt.bench.learn"),
         ("peers", "ikkt.bench.peers"),
         ("solver", "ikkt.bench.solver"),

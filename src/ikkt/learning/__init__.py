@@ -4,9 +4,12 @@
 systems (banded projection); ``qp`` the QPs in θ; ``identifiability`` which parameters the data
 determine; ``result`` what learning returns; ``model_io`` learned-model files; ``metrics``
 relative errors; ``sensitivity`` ``∂x*/∂θ``; ``refine`` trajectory matching; ``heldout``
-generalisation to held-out scenes against baselines.
+generalisation to held-out scenes against baselines; ``keytimes`` (with ``keyscan``) finds each
+demonstration's key time (contact step); ``multi`` learns from per-demonstration problems;
+``alignment`` uses demonstrations of other durations or speeds.
 """
 
+from .alignment import align_demos, learn_timed
 from .heldout import (
     HeldoutReport,
     cross_validate,
@@ -17,10 +20,19 @@ from .heldout import (
     uniform_theta,
 )
 from .identifiability import IdentifiabilityReport
+from .keytimes import (
+    KeyedProblem,
+    KeyTime,
+    KeyTimeOptions,
+    KeyTimeProfile,
+    KeyTimeResult,
+    scan_key_times,
+)
 from .kkt import ConstraintProjector, DemoKKT, kkt_system
 from .learner import learn
 from .metrics import max_relative_error, normalised, relative_error
 from .model_io import LearnedModel
+from .multi import learn_multi, multi_learner, single_problem_learner
 from .options import LearnOptions
 from .refine import RefineOptions, RefineResult, refine_theta
 from .result import DemoResult, LearnResult
@@ -32,11 +44,17 @@ __all__ = [
     "DemoResult",
     "HeldoutReport",
     "IdentifiabilityReport",
+    "KeyTime",
+    "KeyTimeOptions",
+    "KeyTimeProfile",
+    "KeyTimeResult",
+    "KeyedProblem",
     "LearnOptions",
     "LearnResult",
     "LearnedModel",
     "RefineOptions",
     "RefineResult",
+    "align_demos",
     "cross_validate",
     "dirichlet_thetas",
     "evaluate_generalisation",
@@ -44,11 +62,16 @@ __all__ = [
     "kkt_system",
     "lagrangian_hessian",
     "learn",
+    "learn_multi",
+    "learn_timed",
     "max_relative_error",
+    "multi_learner",
     "normalised",
     "refine_learner",
     "refine_theta",
     "relative_error",
+    "scan_key_times",
+    "single_problem_learner",
     "trajectory_sensitivity",
     "uniform_theta",
 ]

@@ -1,0 +1,260 @@
+"""Benchmark of time-dependent weights, key-time discovery and time alignment (issue 15).
+
+Run ``ikkt bench keytimes [--quick] --json PATH``. The JSON is a list of rows:
+
+* ``{"case": "box_slide_per_demo_C", "sigma", "seed", "demo", "true_C", "found_C",
+  "confidence", "loss_rank", "feasible_candidates", "candidates", "scan_seconds",
+  "learn_seconds", "scan_over_learn", "scan_seconds_factory", "max_rel_error",
+  "known_C_max_rel_error", "learner"}``: box sliding (T = 50, τ = 0.1 s) with each
+  demonstration touching at its own ``C`` (25 + offsets within ±5), unknown to the learner;
+  every candidate ``C`` the problem allows (2..49) is scanned. ``scan_seconds``: the scan with
+  :class:`~ikkt.learning.keytimes.KeyedProblem` (evaluations, candidate systems, alternation;
+  without the final learning); ``scan_seconds_factory``: the same scan through a plain
+  factory (``box_slide_problem(C=t)``, a problem per candidate); ``learn_seconds``: one
+  learning (:func:`~ikkt.learning.multi.learn_multi`) of the same demonstrations at their
+  true ``C``; medians of alternating runs in this process. ``max_rel_error``: θ learned at the
+  found ``C`` vs θ*, over the identifiable parameters (``pos C`` is fixed by the ``touch``
+  equality and unidentifiable); ``known_C_max_rel_error``: the same with the true ``C``.
+* ``{"case": "rbf", "sigma", "seed", "max_rel_error", "learner"}``: the via-point precision of
+  :func:`ikkt.experiments.keytimes.rbf_problem` as 5 Gaussian RBFs.
+* ``{"case": "drawer_speeds", "sigma", "method", "max_rel_error", "vs_true_max_rel_error"}``:
+  drawer closing at T = 30 and T = 20 (τ = 0.1 s; two speeds); θ from half of the
+  demonstrations at each speed vs θ from the equal-speed (T = 30) ones; ``method``
+  ``"per_demo_problem"`` (exact) or ``"time_warp"`` (warped onto the T = 30 problem).
+
+All learning here is plain inverse KKT (``"learner": "plain"``); σ rows are what plain gives
+(the robust learner plugs in through the ``learner`` arguments). OpenBLAS is limited to one
+thread unless ``OPENBLAS_NUM_THREADS`` is set (threaded small BLAS-3 calls are ~100× slower on
+a loaded 2-core machine). Timings on a shared machine are noisy: compare the ratios.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ikkt.demos import Demonstration, add_noise
+from ikkt.experiments import box_slide, drawer
+from ikkt.experiments import keytimes as ek
+from ikkt.learning import LearnOptions, learn, max_relative_error
+from ikkt.learning.alignment import align_demos, learn_timed
+from ikkt.learning.keytimes import KeyTimeOptions, scan_key_times
+from ikkt.learning.multi import learn_multi
+from ikkt.robots import panda, pr2_right_arm
+
+Row = dict[str, Any]
+
+
+def _median_alternating(fns: Sequence[Callable[[], float]], runs: int) -> list[float]:
+    """Medians of ``runs`` alternating calls of each ``fn`` (each returns its seconds)."""
+    times: list[list[float]] = [[] for _ in fns]
+    for _ in range(runs):
+        for i, f in enumerate(fns):
+            times[i].append(f())
+    return [statistics.median(t) for t in times]
+
+
+def box_slide_rows(quick: bool) -> list[Row]:
+    """The per-demonstration-contact box-slide rows (module docstring)."""
+    T = 50
+    offsets = (-5, -2, 3, 5) if quick else (-5, -3, -1, 2, 4, 5)
+    contacts = [25 + o for o in offsets]
+    robot = panda()
+    clean = ek.box_slide_demos(contacts, T, robot)
+    rows = []
+    for sigma, seeds in ((0.0, (0,)), (1e-4, (1,) if quick else (1, 2, 3))):
+        for seed in seeds:
+            demos = add_noise(clean, sigma, np.random.default_rng(seed))
+            rows += _box_slide_run(demos, contacts, sigma, seed, 3 if quick else 5, T)
+    return rows
+
+
+def _box_slide_run(
+    demos: list[Demonstration], contacts: list[int], sigma: float, seed: int, runs: int, T: int
+) -> list[Row]:
+    """One noise draw: the scan, its timing against one learning at the true C, and θ."""
+    robot = panda()
+    keyed = ek.keyed_box_slide(T, robot)
+    true_pbs = [box_slide.box_slide_problem(T, C=c, robot=robot) for c in contacts]
+    lopt = box_slide.learn_options(sigma > 0)
+    kopt = KeyTimeOptions(learn_options=lopt)
+    ids = [k for k in box_slide.PARAMETERS if k != "pos C"]
+    res = scan_key_times(keyed, demos, kopt)
+
+    def build(t: int) -> Any:
+        return box_slide.box_slide_problem(T, C=t, robot=robot)
+
+    def learn_known() -> float:
+        t0 = time.perf_counter()
+        learn_multi(true_pbs, demos, lopt)
+        return time.perf_counter() - t0
+
+    s_keyed, s_fact, s_learn = _median_alternating(
+        [
+            lambda: scan_key_times(keyed, demos, kopt).scan_seconds,
+            lambda: scan_key_times(build, demos, kopt).scan_seconds,
+            learn_known,
+        ],
+        runs,
+    )
+    known = learn_multi(true_pbs, demos, lopt)
+    err = max_relative_error(res.theta, box_slide.THETA_TRUE, ids)
+    err_known = max_relative_error(known.theta, box_slide.THETA_TRUE, ids)
+    return [
+        {
+            "case": "box_slide_per_demo_C",
+            "sigma": sigma,
+            "seed": seed,
+            "demo": d.name,
+            "true_C": c,
+            "found_C": prof.found,
+            "confidence": prof.confidence,
+            "loss_rank": prof.loss_rank,
+            "feasible_candidates": int(prof.feasible.sum()),
+            "candidates": int(prof.candidates.size),
+            "scan_seconds": s_keyed,
+            "learn_seconds": s_learn,
+            "scan_over_learn": s_keyed / s_learn,
+            "scan_seconds_factory": s_fact,
+            "factory_scan_over_learn": s_fact / s_learn,
+            "max_rel_error": err,
+            "known_C_max_rel_error": err_known,
+            "learner": "plain",
+        }
+        for d, c, prof in zip(demos, contacts, res.profiles, strict=True)
+    ]
+
+
+def rbf_rows(quick: bool) -> list[Row]:
+    """The time-basis rows (module docstring)."""
+    pb = ek.rbf_problem(30)
+    theta = ek.rbf_theta()
+    clean = ek.optimal_demos(pb, theta, ek.rbf_scenes(pb, 4 if quick else 8))
+    rows = []
+    for sigma, seeds in ((0.0, (0,)), (1e-5, (1,)), (1e-4, (1,) if quick else (1, 2, 3))):
+        for seed in seeds:
+            demos = add_noise(clean, sigma, np.random.default_rng(seed))
+            opt = LearnOptions(
+                active_tol=max(1e-4, 3 * sigma),
+                constraint_violations="report" if sigma else "error",
+            )
+            res = learn(pb, demos, opt)
+            rows.append(
+                {
+                    "case": "rbf",
+                    "sigma": sigma,
+                    "seed": seed,
+                    "max_rel_error": max_relative_error(res.theta, theta),
+                    "learner": "plain",
+                }
+            )
+    return rows
+
+
+def drawer_rows(quick: bool) -> list[Row]:
+    """The two-speed drawer rows (module docstring)."""
+    robot = pr2_right_arm()
+    drs = drawer.default_drawers()
+    slow = ek.drawer_demos(30, drs, robot)
+    fast = ek.drawer_demos(20, drs, robot)
+
+    def build(d: Demonstration) -> Any:
+        return ek.timed_drawer_problem(d.T, d.tau or 0.1, robot)
+
+    pb30 = ek.timed_drawer_problem(30, 0.1, robot)
+    truth = ek.drawer_theta(pb30)
+    rows = []
+    for sigma in (0.0, 1e-4):
+        rng = np.random.default_rng(7)
+        s_n = add_noise(slow, sigma, rng)
+        f_n = add_noise(fast, sigma, rng)
+        lopt = LearnOptions(
+            active_tol=max(1e-4, 3 * sigma), constraint_violations="report" if sigma else "error"
+        )
+        equal, _ = learn_timed(build, s_n, lopt)
+        mixed = [s_n[0], f_n[1], s_n[2], f_n[3]]
+        two, _ = learn_timed(build, mixed, lopt)
+        keys30 = [drawer.approach_time(pb30), ek.contact_time(pb30)]
+        fast_keys = [
+            [drawer.approach_time(build(d)), ek.contact_time(build(d))] for d in mixed[1::2]
+        ]
+        warped = align_demos(pb30, mixed[1::2], fast_keys, keys30)
+        warp = learn(pb30, [mixed[0], warped[0], mixed[2], warped[1]], lopt)
+        eq_th = equal.theta  # type: ignore[attr-defined]
+        for method, th in (("per_demo_problem", two.theta), ("time_warp", warp.theta)):  # type: ignore[attr-defined]
+            rows.append(
+                {
+                    "case": "drawer_speeds",
+                    "sigma": sigma,
+                    "method": method,
+                    "max_rel_error": max_relative_error(th, eq_th),
+                    "vs_true_max_rel_error": max_relative_error(th, truth),
+                    "equal_speed_vs_true_max_rel_error": max_relative_error(eq_th, truth),
+                    "learner": "plain",
+                }
+            )
+    return rows
+
+
+def run(quick: bool = False, json_path: str | Path | None = None) -> list[Row]:
+    """All rows (module docstring); written to ``json_path`` if given."""
+    rows = box_slide_rows(quick) + rbf_rows(quick) + drawer_rows(quick)
+    blas = os.environ.get("OPENBLAS_NUM_THREADS")
+    for r in rows:
+        r["openblas_num_threads_env"] = blas
+    if json_path is not None:
+        from ikkt.files import write_json_atomic
+
+        write_json_atomic(Path(json_path), rows)
+    return rows
+
+
+def format_table(rows: Sequence[Row]) -> str:
+    """A plain-text summary of the rows."""
+    lines = []
+    for r in rows:
+        if r["case"] == "box_slide_per_demo_C":
+            lines.append(
+                f"box_slide σ={r['sigma']:g} seed={r['seed']} {r['demo']:<16} C {r['true_C']:>2} "
+                f"-> {r['found_C']:>2} conf {r['confidence']:.2f} scan/learn "
+                f"{r['scan_over_learn']:.2f} (factory {r['factory_scan_over_learn']:.2f}) "
+                f"err {r['max_rel_error']:.2e} (known C {r['known_C_max_rel_error']:.2e})"
+            )
+        elif r["case"] == "rbf":
+            lines.append(f"rbf σ={r['sigma']:g} seed={r['seed']} err {r['max_rel_error']:.2e}")
+        else:
+            lines.append(
+                f"drawer_speeds σ={r['sigma']:g} {r['method']:<17} vs equal-speed "
+                f"{r['max_rel_error']:.2e} vs θ* {r['vs_true_max_rel_error']:.2e}"
+            )
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``ikkt bench keytimes``: OpenBLAS limited to one thread unless OPENBLAS_NUM_THREADS is set
+    (numpy is loaded before this runs, so the setting takes effect in a child process)."""
+    if "OPENBLAS_NUM_THREADS" not in os.environ:
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+        args_list = list(sys.argv[1:] if argv is None else argv)
+        cmd = [sys.executable, "-m", "ikkt.cli", "bench", "keytimes", *args_list]
+        return subprocess.call(cmd, env=env)
+    ap = argparse.ArgumentParser(prog="ikkt bench keytimes", description=__doc__.split("\n")[0])
+    ap.add_argument("--json", metavar="PATH", help="write the rows as JSON")
+    ap.add_argument("--quick", action="store_true", help="reduced version (about a minute)")
+    args = ap.parse_args(argv)
+    rows = run(quick=args.quick, json_path=args.json)
+    print(format_table(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
