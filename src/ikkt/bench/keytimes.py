@@ -19,7 +19,9 @@ Run ``ikkt bench keytimes [--quick] --json PATH``. The JSON is a list of rows:
   :func:`ikkt.experiments.keytimes.rbf_problem` as 5 Gaussian RBFs.
 * ``{"case": "drawer_speeds", "sigma", "method", "max_rel_error", "vs_true_max_rel_error"}``:
   drawer closing at T = 30 and T = 20 (τ = 0.1 s; two speeds); θ from half of the
-  demonstrations at each speed vs θ from the equal-speed (T = 30) ones; ``method``
+  demonstrations at each speed vs θ from the equal-speed (T = 30) ones (relative error over
+  the parameters whose equal-speed θ ≥ 1e-3, ``compared_parameters``; ``max_abs_diff`` over
+  all; both θ normalised to Σθ = 1); ``method``
   ``"per_demo_problem"`` (exact) or ``"time_warp"`` (warped onto the T = 30 problem).
 
 All learning here is plain inverse KKT (``"learner": "plain"``); σ rows are what plain gives
@@ -52,6 +54,8 @@ from ikkt.learning.multi import learn_multi
 from ikkt.robots import panda, pr2_right_arm
 
 Row = dict[str, Any]
+#: drawer rows: relative errors over the parameters whose equal-speed θ is at least this
+MIN_COMPARED = 1e-3
 
 
 def _median_alternating(fns: Sequence[Callable[[], float]], runs: int) -> list[float]:
@@ -190,13 +194,16 @@ def drawer_rows(quick: bool) -> list[Row]:
         warped = align_demos(pb30, mixed[1::2], fast_keys, keys30)
         warp = learn(pb30, [mixed[0], warped[0], mixed[2], warped[1]], lopt)
         eq_th = equal.theta  # type: ignore[attr-defined]
+        big = [k for k, v in eq_th.items() if v >= MIN_COMPARED]
         for method, th in (("per_demo_problem", two.theta), ("time_warp", warp.theta)):  # type: ignore[attr-defined]
             rows.append(
                 {
                     "case": "drawer_speeds",
                     "sigma": sigma,
                     "method": method,
-                    "max_rel_error": max_relative_error(th, eq_th),
+                    "max_rel_error": max_relative_error(th, eq_th, big),
+                    "compared_parameters": big,
+                    "max_abs_diff": max(abs(th[k] - eq_th[k]) for k in eq_th),
                     "vs_true_max_rel_error": max_relative_error(th, truth),
                     "equal_speed_vs_true_max_rel_error": max_relative_error(eq_th, truth),
                     "learner": "plain",

@@ -16,16 +16,16 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 from numpy.typing import NDArray
 from scipy.linalg import lapack
 
 from ..demos import Demonstration
 from ..errors import IkktError, InvalidInputError, LearningError
 from ..problem import MotionProblem, Term
-from .kkt import ConstraintProjector, qr_r, square_r
+from .kkt import ConstraintProjector, square_r
 from .options import LearnOptions
 
 log = logging.getLogger(__name__)
@@ -117,7 +117,7 @@ class DemoScan:
             [self.times[i][s] for i, s in zip(self.active.term, self.active.step, strict=True)],
             dtype=np.intp,
         )
-        self._columns: dict[tuple[str, bytes, bytes], Array] = {}
+        self._columns: dict[tuple[str, bytes], Array] = {}
         a = self.active.size
         #: small active sets: a dense ``(a, N)`` copy and its Gram matrix, once per demo (a
         #: candidate then costs an a×a pivoted Cholesky); large ones use the banded projector
@@ -125,66 +125,65 @@ class DemoScan:
         self._jc_dense = self.active.jacobian.toarray() if self.dense else None
         self._gram = None if self._jc_dense is None else self._jc_dense @ self._jc_dense.T
 
-    def _column(self, term: Term, pos: IntArray, per_step: Array) -> Array:
+    def _column(self, name: str, pos: IntArray, key: bytes, per_step: Array) -> Array:
         """``Σ_i a_i g_i`` over a term's steps ``pos`` (superset positions), ``(N,)``; cached."""
-        key = (term.name, pos.tobytes(), per_step.tobytes())
-        hit = self._columns.get(key)
+        hit = self._columns.get((name, key))
         if hit is not None:
             return hit
-        g, col0 = self.pieces[term.name]
+        g, col0 = self.pieces[name]
         W = g.shape[1]
         cols = (col0[pos][:, None] + np.arange(W)[None, :]).ravel()
         vals = (per_step[:, None] * g[pos]).ravel()
         out: Array = np.bincount(cols, weights=vals, minlength=self.size)[self.first :].astype(
             float
         )
-        self._columns[key] = out
+        self._columns[(name, key)] = out
         return out
 
-    def candidate(self, terms: Sequence[Term], names: Sequence[str]) -> tuple[Array, Array, float]:
-        """``(R, 4MᵀM, violation)`` of a candidate's terms: ``RᵀR = Q_d``, ``(p, p)``."""
-        M = np.zeros((self.N, len(names)))
-        allowed = np.zeros((len(self.times), self.T + 1), dtype=bool)
-        violation = 0.0
-        for term in terms:
-            i = self.index[term.name]
-            pos = np.searchsorted(self.times[i], term.times)
-            if term.kind == "cost":
-                for pname, per_step in term.param_columns():
-                    M[:, names.index(pname)] += self._column(term, pos, per_step)
-            else:
-                allowed[i, term.times] = True
-                violation = max(violation, float(np.max(self.violation[term.name][pos])))
-        rows = np.flatnonzero(allowed[self.active.term, self.active_time])
+    def candidate(self, plan: CandidatePlan) -> tuple[Array, Array, float]:
+        """``(R, 4MᵀM, violation)`` of a candidate: ``RᵀR = Q_d``, ``(p, p)``."""
+        M = np.zeros((self.N, plan.p))
+        for name, pos, key, cols in plan.costs:
+            for j, (col, per_step) in enumerate(cols):
+                M[:, col] += self._column(name, pos, key + bytes([j]), per_step)
+        violation = max(
+            (float(np.max(self.violation[name][pos])) for name, pos in plan.constraints),
+            default=0.0,
+        )
+        rows = np.flatnonzero(plan.allowed[self.active.term, self.active_time])
         gram = 4.0 * (M.T @ M)
         if self._jc_dense is None or rows.size == 0:
             jc = self.active.jacobian[rows]
             o = self.opt
             PM = ConstraintProjector(jc, o.rank_tol, o.refine, o.projection).apply(M)[0]
-            return square_r(qr_r(2.0 * PM), len(names)), gram, violation
-        return self._dense_r(rows, M, gram), gram, violation
+            return r_factor(2.0 * PM), gram, violation
+        return self._dense_r(rows, M), gram, violation
 
-    def _dense_r(self, rows: IntArray, M: Array, gram: Array) -> Array:
-        """``R`` with ``RᵀR = 4(MᵀM − (J_cM)ᵀ(J_cJ_cᵀ)⁻¹(J_cM))`` from the superset's Gram
-        matrix (pivoted Cholesky drops redundant rows); ``(p, p)``."""
+    def _dense_r(self, rows: IntArray, M: Array) -> Array:
+        """``R`` (``(p, p)``, ``RᵀR = Q_d``) with ``PM = M − J_cᵀ(J_cJ_cᵀ)⁻¹J_cM`` from the
+        superset's Gram matrix: a pivoted Cholesky (dropping redundant rows) and one step of
+        iterative refinement, as the banded projector does; then a QR of ``2PM``."""
         assert self._jc_dense is not None and self._gram is not None
         G = self._gram[np.ix_(rows, rows)]
-        c, piv, rank, info = lapack.dpstrf(G, tol=self.opt.rank_tol * float(np.max(np.diag(G))))
+        tol = self.opt.rank_tol * float(np.max(np.diag(G)))
+        c, piv, rank, info = lapack.dpstrf(G, tol=tol, lower=1)
         if info < 0:  # pragma: no cover - LAPACK argument error
             raise LearningError(f"pivoted Cholesky failed (dpstrf info {info})")
-        kept = rows[piv[:rank] - 1]
-        B = self._jc_dense[kept] @ M
-        W = sla.solve_triangular(c[:rank, :rank], B, lower=True, check_finite=False)
-        Q = gram - 4.0 * (W.T @ W)
-        w, V = np.linalg.eigh(0.5 * (Q + Q.T))
-        return np.asarray(np.sqrt(np.maximum(w, 0.0))[:, None] * V.T)
+        J = self._jc_dense[rows[piv[:rank] - 1]]
+        L = c[:rank, :rank]
+        PM = M
+        for _ in range(2 if self.opt.refine else 1):
+            W, _ = lapack.dtrtrs(L, J @ PM, lower=1)
+            Z, _ = lapack.dtrtrs(L, W, lower=1, trans=1)
+            PM = PM - J.T @ Z
+        return r_factor(2.0 * PM)
 
     def systems(
-        self, candidates: Sequence[Sequence[Term]], names: Sequence[str], violation_tol: float
+        self, plans: Sequence[CandidatePlan], violation_tol: float
     ) -> tuple[list[Array], list[Array], NDArray[np.bool_]]:
         """Per candidate: ``R``, ``4MᵀM``, and whether the demo satisfies its constraints
         within ``violation_tol`` (if none does, the least violated candidates count)."""
-        out = [self.candidate(terms, names) for terms in candidates]
+        out = [self.candidate(plan) for plan in plans]
         viol = np.array([v for _, _, v in out])
         ok = viol <= violation_tol
         if not ok.any():
@@ -196,3 +195,53 @@ class DemoScan:
             )
             ok = viol <= 2.0 * float(viol.min())
         return [r for r, _, _ in out], [g for _, g, _ in out], ok
+
+
+@dataclass(frozen=True)
+class CandidatePlan:
+    """What a candidate takes from the superset, worked out once for all demonstrations.
+
+    Attributes:
+        p: number of parameters.
+        costs: per cost term: its name, its steps' positions in the superset term, a cache key
+            of its selection and weights, and per parameter (column, ``(nt,)`` A entries).
+        constraints: per constraint term: its name and its steps' positions.
+        allowed: ``(superset terms, T + 1)`` True where the candidate has the constraint row.
+    """
+
+    p: int
+    costs: list[tuple[str, IntArray, bytes, list[tuple[int, Array]]]]
+    constraints: list[tuple[str, IntArray]]
+    allowed: NDArray[np.bool_]
+
+
+def plan_candidate(
+    sup: MotionProblem, terms: Sequence[Term], names: Sequence[str]
+) -> CandidatePlan:
+    """The :class:`CandidatePlan` of a candidate's terms in the superset problem ``sup``."""
+    index = {t.name: i for i, t in enumerate(sup.terms)}
+    allowed = np.zeros((len(sup.terms), sup.T + 1), dtype=bool)
+    costs, cons = [], []
+    for term in terms:
+        i = index[term.name]
+        pos = np.searchsorted(sup.terms[i].times, term.times)
+        if term.kind == "cost":
+            cols = [(names.index(n), a) for n, a in term.param_columns()]
+            key = pos.tobytes() + b"".join(a.tobytes() for _, a in cols)
+            costs.append((term.name, pos, key, cols))
+        else:
+            allowed[i, term.times] = True
+            cons.append((term.name, pos))
+    return CandidatePlan(len(names), costs, cons, allowed)
+
+
+def r_factor(X: Array) -> Array:
+    """The ``(q, q)`` R factor of a QR factorisation of ``X`` ``(r, q)`` (zero-padded rows if
+    ``r < q``), by LAPACK ``dgeqrf`` directly (the wrappers' overhead matters per candidate)."""
+    r, q = X.shape
+    if r == 0:
+        return np.zeros((q, q))
+    qr, _, _, info = lapack.dgeqrf(X)
+    if info != 0:  # pragma: no cover - LAPACK argument error
+        raise LearningError(f"QR failed (dgeqrf info {info})")
+    return square_r(np.triu(qr[: min(r, q)]), q)

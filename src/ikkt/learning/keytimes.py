@@ -40,7 +40,7 @@ from ..errors import InvalidInputError, LearningError
 from ..problem import MotionProblem, Term
 from ..scaling import term_scale_normaliser
 from .identifiability import excitation_analysis
-from .keyscan import DemoScan, superset_problem
+from .keyscan import DemoScan, plan_candidate, superset_problem
 from .kkt import qr_r
 from .multi import MultiLearner, multi_learner, theta_of
 from .options import LearnOptions
@@ -290,9 +290,10 @@ def scan_key_times(
     sup = superset_problem(ref, cand_terms)
     tol = lopt.constraint_tol if opt.violation_tol is None else opt.violation_tol
     names = ref.parameters
+    plans = [plan_candidate(sup, terms, names) for terms in cand_terms]
     R, gram, feasible = [], [], []
     for d in ds:
-        r_d, g_d, f_d = DemoScan(sup, ref, d, lopt).systems(cand_terms, names, tol)
+        r_d, g_d, f_d = DemoScan(sup, ref, d, lopt).systems(plans, tol)
         R.append(r_d)
         gram.append(g_d)
         feasible.append(f_d)
