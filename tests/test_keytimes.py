@@ -41,8 +41,11 @@ def slide():
 
 def test_contact_steps_found_exactly_and_theta_as_with_known_C(slide) -> None:
     robot, demos, keyed = slide
-    res = scan_key_times(keyed, demos, KeyTimeOptions(learn_options=box_slide.learn_options(False)))
-    assert res.found == list(CONTACTS)
+    opt = KeyTimeOptions(learn_options=box_slide.learn_options(False), profile="all")
+    res = scan_key_times(keyed, demos, opt)
+    fast = scan_key_times(keyed, demos, KeyTimeOptions(learn_options=opt.learn_options))
+    assert res.found == fast.found == list(CONTACTS)
+    assert all(np.isnan(p.loss[~p.feasible]).all() for p in fast.profiles)
     assert [int(pb.term("touch").times[0]) for pb in res.problems] == list(CONTACTS)
     known = learn_multi(
         [box_slide.box_slide_problem(T, C=c, robot=robot) for c in CONTACTS],
@@ -56,6 +59,8 @@ def test_contact_steps_found_exactly_and_theta_as_with_known_C(slide) -> None:
         assert prof.loss_rank == 0  # noise-free: the stationarity loss alone picks it
         assert prof.loss[list(prof.candidates).index(c)] < 1e-12 * np.median(prof.loss)
         assert 0.0 <= prof.confidence <= 1.0
+    with pytest.raises(InvalidInputError, match="profile must be"):
+        KeyTimeOptions(profile="some")  # type: ignore[arg-type]
 
 
 def test_contact_steps_within_one_step_at_noise(slide) -> None:
@@ -69,7 +74,9 @@ def test_contact_steps_within_one_step_at_noise(slide) -> None:
 def test_factory_and_keyed_problem_agree_and_reuse_is_exact(slide) -> None:
     robot, demos, keyed = slide
     cands = (19, 20, 21, 26, 27)
-    opt = KeyTimeOptions(candidates=cands, learn_options=box_slide.learn_options(False))
+    opt = KeyTimeOptions(
+        candidates=cands, learn_options=box_slide.learn_options(False), profile="all"
+    )
 
     def build(t: int):
         return box_slide.box_slide_problem(T, C=t, robot=robot)

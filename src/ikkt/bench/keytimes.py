@@ -4,13 +4,16 @@ Run ``ikkt bench keytimes [--quick] --json PATH``. The JSON is a list of rows:
 
 * ``{"case": "box_slide_per_demo_C", "sigma", "seed", "demo", "true_C", "found_C",
   "confidence", "loss_rank", "feasible_candidates", "candidates", "scan_seconds",
-  "learn_seconds", "scan_over_learn", "scan_seconds_factory", "max_rel_error",
-  "known_C_max_rel_error", "learner"}``: box sliding (T = 50, τ = 0.1 s) with each
+  "learn_seconds", "scan_over_learn", "scan_seconds_full_profile",
+  "full_profile_scan_over_learn", "scan_seconds_factory", "factory_scan_over_learn",
+  "max_rel_error", "known_C_max_rel_error", "learner"}``: box sliding (T = 50, τ = 0.1 s) with each
   demonstration touching at its own ``C`` (25 + offsets within ±5), unknown to the learner;
-  every candidate ``C`` the problem allows (2..49) is scanned. ``scan_seconds``: the scan with
-  :class:`~ikkt.learning.keytimes.KeyedProblem` (evaluations, candidate systems, alternation;
-  without the final learning); ``scan_seconds_factory``: the same scan through a plain
-  factory (``box_slide_problem(C=t)``, a problem per candidate); ``learn_seconds``: one
+  every candidate ``C`` the problem allows (2..49) is scanned. ``scan_seconds``: the default
+  scan with :class:`~ikkt.learning.keytimes.KeyedProblem` (every candidate's constraints
+  checked, the loss at the feasible ones; evaluations, candidate systems, alternation; without
+  the final learning); ``scan_seconds_full_profile``: the loss at every candidate
+  (``profile="all"``); ``scan_seconds_factory``: the full profile through a plain factory
+  (``box_slide_problem(C=t)``, a problem per candidate); ``learn_seconds``: one
   learning (:func:`~ikkt.learning.multi.learn_multi`) of the same demonstrations at their
   true ``C``; medians of alternating runs in this process. ``max_rel_error``: θ learned at the
   found ``C`` vs θ*, over the identifiable parameters (``pos C`` is fixed by the ``touch``
@@ -39,6 +42,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -102,10 +106,12 @@ def _box_slide_run(
         learn_multi(true_pbs, demos, lopt)
         return time.perf_counter() - t0
 
-    s_keyed, s_fact, s_learn = _median_alternating(
+    full = replace(kopt, profile="all")
+    s_keyed, s_full, s_fact, s_learn = _median_alternating(
         [
             lambda: scan_key_times(keyed, demos, kopt).scan_seconds,
-            lambda: scan_key_times(build, demos, kopt).scan_seconds,
+            lambda: scan_key_times(keyed, demos, full).scan_seconds,
+            lambda: scan_key_times(build, demos, full).scan_seconds,
             learn_known,
         ],
         runs,
@@ -128,6 +134,8 @@ def _box_slide_run(
             "scan_seconds": s_keyed,
             "learn_seconds": s_learn,
             "scan_over_learn": s_keyed / s_learn,
+            "scan_seconds_full_profile": s_full,
+            "full_profile_scan_over_learn": s_full / s_learn,
             "scan_seconds_factory": s_fact,
             "factory_scan_over_learn": s_fact / s_learn,
             "max_rel_error": err,
@@ -233,7 +241,8 @@ def format_table(rows: Sequence[Row]) -> str:
             lines.append(
                 f"box_slide σ={r['sigma']:g} seed={r['seed']} {r['demo']:<16} C {r['true_C']:>2} "
                 f"-> {r['found_C']:>2} conf {r['confidence']:.2f} scan/learn "
-                f"{r['scan_over_learn']:.2f} (factory {r['factory_scan_over_learn']:.2f}) "
+                f"{r['scan_over_learn']:.2f} (full {r['full_profile_scan_over_learn']:.2f}, "
+                f"factory {r['factory_scan_over_learn']:.2f}) "
                 f"err {r['max_rel_error']:.2e} (known C {r['known_C_max_rel_error']:.2e})"
             )
         elif r["case"] == "rbf":

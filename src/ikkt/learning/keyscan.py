@@ -178,23 +178,10 @@ class DemoScan:
             PM = PM - J.T @ Z
         return r_factor(2.0 * PM)
 
-    def systems(
-        self, plans: Sequence[CandidatePlan], violation_tol: float
-    ) -> tuple[list[Array], list[Array], NDArray[np.bool_]]:
-        """Per candidate: ``R``, ``4MᵀM``, and whether the demo satisfies its constraints
-        within ``violation_tol`` (if none does, the least violated candidates count)."""
+    def systems(self, plans: Sequence[CandidatePlan]) -> tuple[list[Array], list[Array]]:
+        """Per candidate plan: ``R`` and ``4MᵀM``."""
         out = [self.candidate(plan) for plan in plans]
-        viol = np.array([v for _, _, v in out])
-        ok = viol <= violation_tol
-        if not ok.any():
-            log.warning(
-                "key-time scan: the demonstration violates every candidate's constraints by "
-                "more than %g (least: %g); keeping the least violated candidates",
-                violation_tol,
-                float(viol.min()),
-            )
-            ok = viol <= 2.0 * float(viol.min())
-        return [r for r, _, _ in out], [g for _, g, _ in out], ok
+        return [r for r, _, _ in out], [g for _, g, _ in out]
 
 
 @dataclass(frozen=True)
@@ -245,3 +232,62 @@ def r_factor(X: Array) -> Array:
     if info != 0:  # pragma: no cover - LAPACK argument error
         raise LearningError(f"QR failed (dgeqrf info {info})")
     return square_r(np.triu(qr[: min(r, q)]), q)
+
+
+def violations(
+    reference: MotionProblem,
+    candidates: Sequence[Sequence[Term]],
+    demo: Demonstration,
+    con_sup: MotionProblem | None,
+) -> Array:
+    """``(c,)`` each candidate's largest constraint violation at the demonstration.
+
+    ``con_sup`` is the superset of the candidates' constraint terms (``None``: there are
+    none); it is evaluated once, values only (no Jacobians).
+
+    Raises:
+        DemonstrationError: the demonstration does not fit the problems.
+    """
+    if con_sup is None:
+        return np.zeros(len(candidates))
+    try:
+        x, prefix, env = demo.check(reference)
+    except IkktError as exc:
+        raise type(exc)(f"key-time scan: {exc}") from None
+    ev = con_sup.evaluate(x, env, env_checked=True, prefix=prefix, jacobians=False)
+    per: dict[str, tuple[IntArray, Array]] = {}
+    for te in ev.terms:
+        v = te.value
+        worst = np.max(np.abs(v), axis=1) if te.term.kind == "eq" else np.max(v, axis=1)
+        per[te.term.name] = (te.term.times, np.maximum(worst, 0.0))
+    out = np.zeros(len(candidates))
+    for c, terms in enumerate(candidates):
+        for term in terms:
+            if term.kind != "cost":
+                times, worst = per[term.name]
+                out[c] = max(out[c], float(np.max(worst[np.searchsorted(times, term.times)])))
+    return out
+
+
+def feasible_mask(viol: Array, tol: float, name: str) -> NDArray[np.bool_]:
+    """Candidates violated by at most ``tol``; if none, the least violated ones (≤ 2× the
+    least violation), with a warning."""
+    ok: NDArray[np.bool_] = viol <= tol
+    if not ok.any():
+        log.warning(
+            "key-time scan: demonstration %r violates every candidate's constraints by more "
+            "than %g (least: %g); keeping the least violated candidates",
+            name,
+            tol,
+            float(viol.min()),
+        )
+        ok = viol <= 2.0 * float(viol.min())
+    return ok
+
+
+def constraint_superset(
+    reference: MotionProblem, candidates: Sequence[Sequence[Term]]
+) -> MotionProblem | None:
+    """The superset of the candidates' constraint terms (``None`` without constraints)."""
+    cons = [[t for t in terms if t.kind != "cost"] for terms in candidates]
+    return superset_problem(reference, cons) if any(cons) else None

@@ -31,6 +31,7 @@ import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,7 +41,15 @@ from ..errors import InvalidInputError, LearningError
 from ..problem import MotionProblem, Term
 from ..scaling import term_scale_normaliser
 from .identifiability import excitation_analysis
-from .keyscan import DemoScan, plan_candidate, superset_problem
+from .keyscan import (
+    CandidatePlan,
+    DemoScan,
+    constraint_superset,
+    feasible_mask,
+    plan_candidate,
+    superset_problem,
+    violations,
+)
 from .kkt import qr_r
 from .multi import MultiLearner, multi_learner, theta_of
 from .options import LearnOptions
@@ -66,12 +75,24 @@ class KeyTimeOptions:
             this [the features' units] is infeasible for it (the KKT conditions include primal
             feasibility; the loss is reported but the candidate is not chosen); ``None``: the
             learn options' ``constraint_tol``; ``inf``: no filter.
+        profile: ``"feasible"`` (default): the loss is computed at the feasible candidates
+            only (every candidate's constraints are checked first, values only, once per
+            demonstration; the Jacobians are evaluated at the feasible candidates' steps), the
+            others' loss is NaN; ``"all"``: the loss at every candidate (the full profile;
+            the superset then holds every candidate's steps, which costs a few learnings).
     """
 
     candidates: tuple[int, ...] | None = None
     learn_options: LearnOptions | None = None
     rounds: int = 5
     violation_tol: float | None = None
+    profile: Literal["feasible", "all"] = "feasible"
+
+    def __post_init__(self) -> None:
+        if self.profile not in ("feasible", "all"):
+            raise InvalidInputError(
+                f"KeyTimeOptions.profile must be 'feasible' or 'all', got {self.profile!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -81,7 +102,8 @@ class KeyTimeProfile:
     Attributes:
         demo: the demonstration's name.
         candidates: ``(c,)`` the candidate key times.
-        loss: ``(c,)`` the inverse KKT loss ``θᵀQ_d(t)θ`` at the final θ.
+        loss: ``(c,)`` the inverse KKT loss ``θᵀQ_d(t)θ`` at the final θ (NaN where not
+            computed: infeasible candidates with ``profile="feasible"``).
         feasible: ``(c,)`` the demonstration satisfies candidate ``t``'s constraints within
             ``KeyTimeOptions.violation_tol``.
         found: the feasible key time with the lowest loss.
@@ -287,16 +309,9 @@ def scan_key_times(
         raise LearningError("scan_key_times: no demonstrations given")
     t0 = time.perf_counter()
     cands, cand_terms, ref = candidate_terms(build, opt.candidates)
-    sup = superset_problem(ref, cand_terms)
     tol = lopt.constraint_tol if opt.violation_tol is None else opt.violation_tol
     names = ref.parameters
-    plans = [plan_candidate(sup, terms, names) for terms in cand_terms]
-    R, gram, feasible = [], [], []
-    for d in ds:
-        r_d, g_d, f_d = DemoScan(sup, ref, d, lopt).systems(plans, tol)
-        R.append(r_d)
-        gram.append(g_d)
-        feasible.append(f_d)
+    R, gram, feasible = _demo_systems(ref, cand_terms, ds, lopt, tol, opt.profile)
     idx, theta, rounds = _alternate(names, R, gram, feasible, lopt, opt.rounds)
     profiles = [_profile(d.name, cands, R[i], feasible[i], theta) for i, d in enumerate(ds)]
     built: dict[int, MotionProblem] = {}
@@ -319,6 +334,41 @@ def scan_key_times(
         scan_seconds=scan_s,
         learn_seconds=learn_s,
     )
+
+
+def _demo_systems(
+    ref: MotionProblem,
+    cand_terms: list[list[Term]],
+    ds: list[Demonstration],
+    lopt: LearnOptions,
+    tol: float,
+    profile: str,
+) -> tuple[list[list[Array]], list[list[Array]], list[NDArray[np.bool_]]]:
+    """Per demonstration and candidate: ``R``, ``4MᵀM`` (NaN where not computed) and the
+    feasibility mask. Constraints are screened first (values only); the superset of the
+    candidates to compute is evaluated once per demonstration (and built once per set)."""
+    names = ref.parameters
+    p = len(names)
+    con_sup = constraint_superset(ref, cand_terms)
+    cache: dict[tuple[int, ...], tuple[MotionProblem, list[CandidatePlan]]] = {}
+    R: list[list[Array]] = []
+    gram: list[list[Array]] = []
+    feasible = []
+    for d in ds:
+        ok = feasible_mask(violations(ref, cand_terms, d, con_sup), tol, d.name)
+        every = range(len(cand_terms))
+        todo = tuple(int(i) for i in (every if profile == "all" else np.flatnonzero(ok)))
+        if todo not in cache:
+            sup = superset_problem(ref, [cand_terms[i] for i in todo])
+            cache[todo] = (sup, [plan_candidate(sup, cand_terms[i], names) for i in todo])
+        sup, plans = cache[todo]
+        r_d, g_d = DemoScan(sup, ref, d, lopt).systems(plans)
+        R.append([np.full((p, p), np.nan) for _ in every])
+        gram.append([np.full((p, p), np.nan) for _ in every])
+        for k, i in enumerate(todo):
+            R[-1][i], gram[-1][i] = r_d[k], g_d[k]
+        feasible.append(ok)
+    return R, gram, feasible
 
 
 def candidate_terms(
