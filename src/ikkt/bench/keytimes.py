@@ -146,12 +146,14 @@ def _box_slide_run(
     ]
 
 
-def rbf_rows(quick: bool) -> list[Row]:
-    """The time-basis rows (module docstring)."""
+def rbf_rows(quick: bool, figure: str | Path | None = None) -> list[Row]:
+    """The time-basis rows (module docstring); with ``figure``, ``w(t)`` true vs learned (first
+    seed of each σ) as a PNG there."""
     pb = ek.rbf_problem(30)
     theta = ek.rbf_theta()
     clean = ek.optimal_demos(pb, theta, ek.rbf_scenes(pb, 4 if quick else 8))
     rows = []
+    learned: dict[str, dict[str, float]] = {}
     for sigma, seeds in ((0.0, (0,)), (1e-5, (1,)), (1e-4, (1,) if quick else (1, 2, 3))):
         for seed in seeds:
             demos = add_noise(clean, sigma, np.random.default_rng(seed))
@@ -160,6 +162,7 @@ def rbf_rows(quick: bool) -> list[Row]:
                 constraint_violations="report" if sigma else "error",
             )
             res = learn(pb, demos, opt)
+            learned.setdefault(f"plain, σ = {sigma:g} rad", res.theta)
             rows.append(
                 {
                     "case": "rbf",
@@ -169,6 +172,8 @@ def rbf_rows(quick: bool) -> list[Row]:
                     "learner": "plain",
                 }
             )
+    if figure is not None:
+        ek.plot_weight_profile(pb, "via", theta, learned, figure, title="via-point weight w(t)")
     return rows
 
 
@@ -220,9 +225,12 @@ def drawer_rows(quick: bool) -> list[Row]:
     return rows
 
 
-def run(quick: bool = False, json_path: str | Path | None = None) -> list[Row]:
-    """All rows (module docstring); written to ``json_path`` if given."""
-    rows = box_slide_rows(quick) + rbf_rows(quick) + drawer_rows(quick)
+def run(
+    quick: bool = False, json_path: str | Path | None = None, figure: str | Path | None = None
+) -> list[Row]:
+    """All rows (module docstring); written to ``json_path`` if given (``figure``: the rbf
+    case's ``w(t)`` plot)."""
+    rows = box_slide_rows(quick) + rbf_rows(quick, figure) + drawer_rows(quick)
     blas = os.environ.get("OPENBLAS_NUM_THREADS")
     for r in rows:
         r["openblas_num_threads_env"] = blas
@@ -266,8 +274,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="ikkt bench keytimes", description=__doc__.split("\n")[0])
     ap.add_argument("--json", metavar="PATH", help="write the rows as JSON")
     ap.add_argument("--quick", action="store_true", help="reduced version (about a minute)")
+    ap.add_argument("--figure", metavar="PNG", help="write the rbf case's w(t) plot")
     args = ap.parse_args(argv)
-    rows = run(quick=args.quick, json_path=args.json)
+    rows = run(quick=args.quick, json_path=args.json, figure=args.figure)
     print(format_table(rows))
     return 0
 
