@@ -65,6 +65,32 @@ def learn(
             "the problem has no cost parameters: add cost terms (problem.add_cost) to learn"
         )
     systems, R_all = _kkt_systems(problem, _demonstrations(demos), opt)
+    return fit_systems([problem] * len(systems), systems, R_all, opt, t0)
+
+
+def fit_systems(
+    problems: Sequence[MotionProblem],
+    systems: Sequence[DemoKKT],
+    R_all: Array,
+    opt: LearnOptions,
+    t0: float,
+) -> LearnResult:
+    """θ, the identifiability report and the :class:`LearnResult` from the KKT systems.
+
+    Args:
+        problems: each system's problem (all with the same parameters; the first is reported).
+        systems: the demonstrations' KKT systems.
+        R_all: the R factor of all systems' stacked R's (``R_allᵀR_all = Σ_d Q_d``).
+        opt: the validated settings.
+        t0: ``time.perf_counter()`` at the start (for ``seconds``).
+
+    Raises:
+        LearningError: no information about θ (``Q = 0`` on every parameter).
+    """
+    problem = problems[0]
+    names = problem.parameters
+    p = len(names)
+    systems = list(systems)
     Q = sum((s.Q for s in systems), np.zeros((p, p)))
     gram = sum((s.gram for s in systems), np.zeros((p, p)))
 
@@ -87,8 +113,8 @@ def learn(
     theta_before = np.zeros(p)
     theta_before[fit_idx] = 1.0 / fit_idx.size
     results = [
-        demo_result(problem, s, theta, theta_before, None if lam_joint is None else lam_joint[i])
-        for i, s in enumerate(systems)
+        demo_result(pb, s, theta, theta_before, None if lam_joint is None else lam_joint[i])
+        for i, (pb, s) in enumerate(zip(problems, systems, strict=True))
     ]
     obj = float(np.sum((R_all @ theta) ** 2))
     grad2 = float(theta @ gram @ theta)

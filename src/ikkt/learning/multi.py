@@ -24,11 +24,10 @@ from numpy.typing import NDArray
 from ..demos import Demonstration
 from ..errors import InvalidInputError, LearningError
 from ..problem import MotionProblem
-from .identifiability import excitation_analysis, identifiability_report
-from .kkt import DemoKKT, kkt_system, qr_r
-from .learner import _solve_qp  # internal: the QP step of ikkt.learn, shared, not copied
+from .kkt import kkt_system, qr_r
+from .learner import fit_systems
 from .options import LearnOptions
-from .result import LearnResult, demo_result
+from .result import LearnResult
 
 Array = NDArray[np.float64]
 #: ``(problems, demos) → LearnResult | (p,) θ``: problems[i] is demos[i]'s problem
@@ -46,15 +45,13 @@ def learn_multi(
         problems: ``problems[i]`` is the problem of ``demos[i]`` (e.g. built for its contact
             step or its duration); all with the same :attr:`~ikkt.MotionProblem.parameters`.
         demos: the demonstrations.
-        options: learning settings (:class:`LearnOptions`; ``method="joint"`` is not
-            supported here).
+        options: learning settings (:class:`LearnOptions`).
 
     Returns:
         A :class:`LearnResult` as :func:`ikkt.learn` gives (its ``problem`` is the first one).
 
     Raises:
-        InvalidInputError: lengths differ, problems with different parameters, or
-            ``method="joint"``.
+        InvalidInputError: lengths differ, or problems with different parameters.
         LearningError: no demonstrations, or no information about θ.
     """
     t0 = time.perf_counter()
@@ -74,60 +71,10 @@ def learn_multi(
                 "build every demonstration's problem with the same cost parameters"
             )
     opt = options or LearnOptions()
-    if opt.method == "joint":
-        raise InvalidInputError("learn_multi supports method 'simplex' or 'sphere', not 'joint'")
     for pb in pbs:
         opt.validate(pb)
     systems = [kkt_system(pb, d, opt, keep_matrices=False) for pb, d in zip(pbs, ds, strict=True)]
-    return result_from_systems(pbs, systems, opt, t0)
-
-
-def result_from_systems(
-    problems: Sequence[MotionProblem], systems: Sequence[DemoKKT], opt: LearnOptions, t0: float
-) -> LearnResult:
-    """θ and the :class:`LearnResult` from per-demonstration KKT systems (as :func:`ikkt.learn`).
-
-    Raises:
-        LearningError: no information about θ (``Q = 0`` on every parameter).
-    """
-    names = problems[0].parameters
-    p = len(names)
-    R_all = qr_r(np.vstack([s.R for s in systems]))
-    Q = sum((s.Q for s in systems), np.zeros((p, p)))
-    gram = sum((s.gram for s in systems), np.zeros((p, p)))
-    reasons, excitation = excitation_analysis(names, Q, gram, opt)
-    fit = [j for j in range(p) if names[j] not in reasons]
-    if not fit:
-        raise LearningError(f"no information about θ: Q is zero on every parameter ({reasons})")
-    fit_idx = np.array(fit, dtype=np.intp)
-    Rf = R_all[:, fit_idx]
-    th_f, _ = _solve_qp(list(systems), Rf, Q[np.ix_(fit_idx, fit_idx)], fit_idx, opt)
-    theta = np.zeros(p)
-    theta[fit_idx] = np.maximum(th_f, 0.0)
-    theta /= theta.sum()
-    report = identifiability_report(names, Rf, [names[j] for j in fit], reasons, excitation, opt)
-    before = np.zeros(p)
-    before[fit_idx] = 1.0 / fit_idx.size
-    results = [
-        demo_result(pb, s, theta, before, None) for pb, s in zip(problems, systems, strict=True)
-    ]
-    obj = float(np.sum((R_all @ theta) ** 2))
-    grad2 = float(theta @ gram @ theta)
-    return LearnResult(
-        parameters=names,
-        theta=dict(zip(names, map(float, theta), strict=True)),
-        theta_vector=theta,
-        method=opt.method,
-        objective=obj,
-        objective_relative=obj / grad2 if grad2 > 0 else float("nan"),
-        Q=Q,
-        identifiability=report,
-        demos=results,
-        options=opt,
-        problem=problems[0].describe(),
-        seconds=time.perf_counter() - t0,
-        source_problem=problems[0],
-    )
+    return fit_systems(pbs, systems, qr_r(np.vstack([s.R for s in systems])), opt, t0)
 
 
 def multi_learner(options: LearnOptions | None = None) -> MultiLearner:
