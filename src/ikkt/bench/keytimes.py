@@ -3,7 +3,8 @@
 Run ``ikkt bench keytimes [--quick] --json PATH``. The JSON is a list of rows:
 
 * ``{"case": "box_slide_per_demo_C", "sigma", "seed", "demo", "true_C", "found_C",
-  "confidence", "loss_rank", "feasible_candidates", "candidates", "scan_seconds",
+  "confidence", "loss_rank", "full_profile_loss_rank", "loss_only_C", "feasible_candidates",
+  "candidates", "scan_seconds",
   "learn_seconds", "scan_over_learn", "scan_seconds_full_profile",
   "full_profile_scan_over_learn", "scan_seconds_factory", "factory_scan_over_learn",
   "max_rel_error", "known_C_max_rel_error", "learner"}``: box sliding (T = 50, τ = 0.1 s) with each
@@ -15,7 +16,10 @@ Run ``ikkt bench keytimes [--quick] --json PATH``. The JSON is a list of rows:
   (``profile="all"``); ``scan_seconds_factory``: the full profile through a plain factory
   (``box_slide_problem(C=t)``, a problem per candidate); ``learn_seconds``: one
   learning (:func:`~ikkt.learning.multi.learn_multi`) of the same demonstrations at their
-  true ``C``; medians of alternating runs in this process. ``max_rel_error``: θ learned at the
+  true ``C``; medians of alternating runs in this process. ``loss_only_C``: the argmin of the
+  full stationarity-loss profile at the final θ, ignoring feasibility, and
+  ``full_profile_loss_rank`` the number of candidates with a lower loss than ``found_C``
+  (what the plain loss alone would do). ``max_rel_error``: θ learned at the
   found ``C`` vs θ*, over the identifiable parameters (``pos C`` is fixed by the ``touch``
   equality and unidentifiable); ``known_C_max_rel_error``: the same with the true ``C``.
 * ``{"case": "rbf", "sigma", "seed", "max_rel_error", "learner"}``: the via-point precision of
@@ -117,6 +121,7 @@ def _box_slide_run(
         runs,
     )
     known = learn_multi(true_pbs, demos, lopt)
+    full_res = scan_key_times(keyed, demos, full)
     err = max_relative_error(res.theta, box_slide.THETA_TRUE, ids)
     err_known = max_relative_error(known.theta, box_slide.THETA_TRUE, ids)
     return [
@@ -129,6 +134,8 @@ def _box_slide_run(
             "found_C": prof.found,
             "confidence": prof.confidence,
             "loss_rank": prof.loss_rank,
+            "full_profile_loss_rank": fp.loss_rank,
+            "loss_only_C": int(fp.candidates[int(np.argmin(fp.loss))]),
             "feasible_candidates": int(prof.feasible.sum()),
             "candidates": int(prof.candidates.size),
             "scan_seconds": s_keyed,
@@ -142,7 +149,7 @@ def _box_slide_run(
             "known_C_max_rel_error": err_known,
             "learner": "plain",
         }
-        for d, c, prof in zip(demos, contacts, res.profiles, strict=True)
+        for d, c, prof, fp in zip(demos, contacts, res.profiles, full_res.profiles, strict=True)
     ]
 
 
@@ -248,7 +255,8 @@ def format_table(rows: Sequence[Row]) -> str:
         if r["case"] == "box_slide_per_demo_C":
             lines.append(
                 f"box_slide σ={r['sigma']:g} seed={r['seed']} {r['demo']:<16} C {r['true_C']:>2} "
-                f"-> {r['found_C']:>2} conf {r['confidence']:.2f} scan/learn "
+                f"-> {r['found_C']:>2} (loss alone {r['loss_only_C']:>2}) "
+                f"conf {r['confidence']:.2f} scan/learn "
                 f"{r['scan_over_learn']:.2f} (full {r['full_profile_scan_over_learn']:.2f}, "
                 f"factory {r['factory_scan_over_learn']:.2f}) "
                 f"err {r['max_rel_error']:.2e} (known C {r['known_C_max_rel_error']:.2e})"
