@@ -113,7 +113,7 @@ def test_refine_recovers_theta_from_a_wrong_start(problem, demos) -> None:
 def test_reproduce_quick_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "box.json"
     figs = tmp_path / "figs"
-    rc = bs.main(["--quick", "--json", str(out), "--plots", str(figs)])
+    rc = bs.main(["--quick", "--json", str(out), "--plots", str(figs), "--robot-figures", "stick"])
     text = capsys.readouterr().out
     assert rc == 0
     assert "pos C" in text and "not identifiable" in text

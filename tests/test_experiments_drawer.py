@@ -125,7 +125,7 @@ def test_teacher_lines_up_with_the_axis_before_A(problem, demos) -> None:
 def test_reproduce_quick_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "drawer.json"
     figs = tmp_path / "figs"
-    dw.main(["--quick", "--json", str(out), "--plots", str(figs)])
+    dw.main(["--quick", "--json", str(out), "--plots", str(figs), "--robot-figures", "stick"])
     text = capsys.readouterr().out
     assert "held-out drawers" in text and "success: 4/4 drawers" in text
     r = json.loads(out.read_text())

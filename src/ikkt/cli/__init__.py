@@ -6,6 +6,7 @@
 ``ikkt bench forward|learn|peers|solver``  benchmarks with JSON output.
 ``ikkt robots``                        the bundled robot models, their joints and frames.
 ``ikkt show FILE...``                  3D viewer of motions in the browser ('viewer' extra).
+``ikkt plot FILE``                     the figures of an experiment's JSON ('plot' extra).
 ``ikkt init|check|simulate|import|learn|plan|inspect``  the task-file workflow (cli/workflow.py)
 
 The command never prints a traceback. Exit status: 0 success; 1 a run that finished but did
@@ -14,6 +15,10 @@ path, a library error (``error: ...`` on one line) or a missing optional package
 names the extra to install); 3 an internal error (``error: internal error ...``, with a hint
 to report it; ``-vv`` adds the traceback); 130 interrupted; 141 the output pipe was closed
 (``ikkt robots | head``), which ends the command quietly.
+
+``-v`` (one line per stage), ``-vv`` (solver detail) and ``-q`` (only errors) go anywhere on the
+line; progress bars are drawn on a terminal only (cli/output.py). Optional packages a command
+needs are checked before any work starts (cli/extras.py).
 """
 
 from __future__ import annotations
@@ -21,13 +26,12 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
-import logging
 import os
 import sys
 import traceback
 from collections.abc import Callable, Sequence
 
-from ikkt.cli import workflow
+from ikkt.cli import extras, output, plot_command, workflow
 from ikkt.cli.args import (
     USAGE_ERROR,
     ArgumentParser,
@@ -103,7 +107,18 @@ def build_parser() -> argparse.ArgumentParser:
         description="Inverse KKT motion optimization: trajectory optimization and learning "
         "cost weights from demonstrations.",
     )
-    ap.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    # -v/-q are taken out of the command line before parsing (cli.output.split_flags), so
+    # they work anywhere; these two lines document them in --help
+    ap.add_argument(
+        "-v",
+        "--verbose",
+        action="count",
+        default=0,
+        help="-v: one line per stage; -vv: solver detail and tracebacks (anywhere on the line)",
+    )
+    ap.add_argument(
+        "-q", "--quiet", action="store_true", help="only errors (files asked for are written)"
+    )
     sub = ap.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("reach", help="Panda reaching example with an obstacle")
@@ -118,6 +133,7 @@ def build_parser() -> argparse.ArgumentParser:
     workflow.extend_robots(p, _robots)
     workflow.add_commands(sub)
 
+    plot_command.register(sub)
     q = sub.add_parser("show", help="3D viewer of motions (--help for options)", add_help=False)
     q.set_defaults(func=_delegate("ikkt.viewer.cli"))
 
@@ -149,16 +165,24 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``ikkt`` command; returns the exit status (see the module docstring)."""
     parser = build_parser()
-    args, rest = parser.parse_known_args(argv)
+    try:  # -v/-q anywhere on the line, also after a delegated subcommand
+        flags, items = output.split_flags(sys.argv[1:] if argv is None else argv)
+    except ValueError as exc:
+        parser.error(str(exc))
+    args, rest = parser.parse_known_args(items)
+    args.verbose, args.quiet = flags.verbose, flags.quiet
     if getattr(args.func, "delegated", False):
         _check_paths(parser, rest)
         args.rest = rest
     elif rest:
         parser.error(f"unrecognized arguments: {' '.join(rest)}")
-    logging.basicConfig(
-        level=logging.WARNING - 10 * min(args.verbose, 2), format="%(levelname)s %(message)s"
-    )
+    with output.session(flags):
+        return _run(args, rest)
+
+
+def _run(args: argparse.Namespace, rest: Sequence[str]) -> int:
     try:
+        extras.check(args, rest)  # optional packages first, before any work
         return int(args.func(args))
     except IkktError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -188,7 +212,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 #: optional packages and the ikkt extra that installs them
-EXTRAS = {"robotic": "bench", "cma": "bench", "lxml": "bench", "matplotlib": "plot"}
+EXTRAS = {**extras.EXTRA_OF, "movement_primitives": "baselines"}
 
 
 def _internal_error(exc: BaseException, verbose: int) -> int:

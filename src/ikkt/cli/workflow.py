@@ -22,6 +22,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from ikkt.cli import output
 from ikkt.errors import IkktError, InvalidInputError
 from ikkt.files import to_jsonable
 
@@ -38,11 +39,11 @@ def command(fn: Callable[[argparse.Namespace], Outcome]) -> Callable[[argparse.N
         except IkktError as exc:
             print(f"error: {exc}", file=sys.stderr)
             if getattr(args, "json", False):
-                print(json.dumps({"ok": False, "error": str(exc)}))
+                print(json.dumps({"ok": False, "error": str(exc)}), file=output.result_stream())
             return 2
-        if getattr(args, "json", False):
+        if getattr(args, "json", False):  # asked for: printed also under -q
             body = to_jsonable({"ok": status == 0, **payload})
-            print(json.dumps(body, indent=2, allow_nan=False))
+            print(json.dumps(body, indent=2, allow_nan=False), file=output.result_stream())
         elif text:
             print(text)
         return status

@@ -55,6 +55,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ikkt import progress
 from ikkt.demos import Demonstration, add_noise
 from ikkt.errors import IkktError, InvalidInputError, LearningError
 from ikkt.features import (
@@ -364,6 +365,7 @@ def generate_demos(
     noise_sigma: float = 0.0,
     rng: np.random.Generator | None = None,
     options: OptimizerOptions | None = None,
+    label: str = "demonstrations",
 ) -> tuple[list[Demonstration], list[Solution]]:
     """Optimal motions for ``theta`` (default :data:`THETA_TRUE`) at each placement.
 
@@ -374,6 +376,7 @@ def generate_demos(
         noise_sigma: standard deviation [rad] of Gaussian noise added to every joint value.
         rng: random generator for the noise (default: seeded with 0).
         options: forward solver settings (default :data:`DEMO_OPTIONS`).
+        label: what :mod:`ikkt.progress` calls the loop.
 
     Returns:
         The demonstrations (with the noise) and the noise-free solutions.
@@ -384,7 +387,7 @@ def generate_demos(
     theta = dict(THETA_TRUE if theta is None else theta)
     rng = rng or np.random.default_rng(0)
     demos, sols = [], []
-    for pl in placements:
+    for pl in progress.track(placements, label, unit="demo"):
         y = scene_env(pl)
         sol = solve_scene(problem, theta, y, options)
         if not sol.converged:
@@ -470,18 +473,14 @@ def reproduce(
     rep, held, setup, cache = _heldout_tables(
         problem, demos, noisy_demos, ident, out, quick, seed, robust, draws
     )
-    if plots_dir is not None:
-        out["plots"] = _plots(problem, placements, demos, sols, out, Path(plots_dir), noisy_demos)
-        out["plots"]["heldout"] = heldout_tables.plot_table(
-            problem,
-            setup,
-            rep,
-            held,
-            Path(plots_dir) / "box_slide_heldout.png",
-            "Box sliding, held-out placements: fingertip position, θ* motion (dots) vs methods "
-            "(noise-free training)",
-            cache,
+    with progress.stage("figure data"):
+        out["figure_data"] = _figure_data(
+            problem, placements, noisy_demos or demos, sols, out, (rep, held, setup, cache)
         )
+    if plots_dir is not None:
+        from .figures import plot_result
+
+        out["plots"] = plot_result(out, plots_dir)
     return out
 
 
@@ -537,7 +536,7 @@ def _heldout_tables(
     """Every method on the held-out placements against the θ* motions there (not the box
     target), trained noise-free and (``noisy_demos``) with noise; fills ``out``."""
     held_pl = heldout_placements()[::2] if quick else heldout_placements()
-    held, _ = generate_demos(problem, held_pl)
+    held, _ = generate_demos(problem, held_pl, label="held-out demonstrations")
     setup = heldout_setup(problem)
     cache: dict[Any, Solution] = {}
     n_draws = (3 if quick else heldout_tables.RANDOM_DRAWS) if draws is None else draws
@@ -550,18 +549,21 @@ def _heldout_tables(
     }
     kkt = kkt_learner(learn_options(noisy=False))
     learners = {"learned": kkt, "plain": kkt, "refine": refine_learner(learn_options(False))}
-    rep = heldout_tables.heldout_table(problem, demos, held, setup, learners, **kw)
+    with progress.stage("held-out, noise-free training"):
+        rep = heldout_tables.heldout_table(problem, demos, held, setup, learners, **kw)
     out.update(heldout_tables.table_json(rep))
     out["heldout_placements"] = [
         {"name": p.name, "box": list(p.box), "target": list(p.target)} for p in held_pl
     ]
     if noisy_demos:
-        out["noisy"], ref = _noisy_run(problem, noisy_demos, ident, out["noise_sigma"], seed)
+        with progress.stage(f"noise σ = {out['noise_sigma']:g} rad"):
+            out["noisy"], ref = _noisy_run(problem, noisy_demos, ident, out["noise_sigma"], seed)
         kkt_noisy = kkt_learner(learn_options(noisy=True))
         noisy_learners = {"learned": kkt_noisy, "plain": kkt_noisy, "refine": lambda pb, tr: ref}
-        rep_n = heldout_tables.heldout_table(
-            problem, noisy_demos, held, setup, noisy_learners, **kw
-        )
+        with progress.stage("held-out, noisy training"):
+            rep_n = heldout_tables.heldout_table(
+                problem, noisy_demos, held, setup, noisy_learners, **kw
+            )
         out["noisy"].update(heldout_tables.table_json(rep_n))
     out["acceptance"] = heldout_acceptance(out)
     return rep, held, setup, cache
@@ -660,71 +662,46 @@ def _noisy_run(
     return out, ref
 
 
-def _plots(
+def _figure_data(
     problem: MotionProblem,
     placements: Sequence[Placement],
-    demos: Sequence[Demonstration],
+    shown: Sequence[Demonstration],
     sols: Sequence[Solution],
     result: Mapping[str, Any],
-    folder: Path,
-    noisy_demos: Sequence[Demonstration],
-) -> dict[str, str]:
-    from . import plots
-
+    heldout: tuple[HeldoutReport, list[Demonstration], heldout_tables.HeldoutSetup, Any],
+) -> dict[str, Any]:
+    """What the figures need (:mod:`ikkt.experiments.figures`): the training demonstrations
+    shown (noisy when there is noise) with the motions re-planned with θ̂ (noise-free
+    training), the held-out demonstrations with every method's motions, one key-frame motion."""
     names = result["features"]
-    files: dict[str, str] = {}
-    learned = {"noise-free": result["theta_learned"]}
-    if "noisy" in result:
-        sig = result["noisy"]["noise_sigma"]
-        learned[f"σ={sig:g}, inverse KKT"] = result["noisy"]["theta_kkt"]
-        learned[f"σ={sig:g}, refined"] = result["noisy"]["theta_learned"]
-    files["weights"] = str(
-        plots.plot_weights(
-            names,
-            result["theta_true"],
-            learned,
-            folder / "box_slide_weights.png",
-            title="Box sliding: θ* vs learned θ̂ (Σ = 1 over identifiable)",
-        )
-    )
-    theta_hat = {
-        k: (v if v is not None else 0.0)
-        for k, v in zip(names, result["theta_learned"], strict=True)
-    }
-    reproduced = []
-    scenes = []
-    for pl, d in zip(placements, demos, strict=True):
-        reproduced.append(solve_scene(problem, theta_hat, d.y).x)
-        scenes.append(box_scene(pl))
-    shown = [d.x for d in (noisy_demos or demos)]
-    files["paths"] = str(
-        plots.plot_paths(
-            problem.robot,
-            TCP,
-            shown,
-            reproduced,
-            folder / "box_slide_paths.png",
-            labels=[p.name for p in placements],
-            scenes=scenes,
-            title="Box sliding: fingertip paths, demonstrations vs reproduced with θ̂",
-        )
-    )
-    k = 0
-    box_path = box_trajectory(problem, sols[k].x, demos[k].y)
+    theta_hat = {k: (v if v is not None else 0.0)
+                 for k, v in zip(names, result["theta_learned"], strict=True)}  # fmt: skip
+    replanned = [
+        solve_scene(problem, theta_hat, d.y).x
+        for d in progress.track(shown, "training re-plans", unit="plan")
+    ]
+    rep, held, setup, cache = heldout
     C = contact_time(problem)
-    key_times = sorted({1, C // 2, C, (C + problem.T) // 2, problem.T})
-    files["robot"] = str(
-        plots.plot_robot_keyframes(
-            problem.robot,
-            sols[k].x,
-            folder / "box_slide_robot.png",
-            frames=PANDA_CHAIN,
-            times=key_times,
-            scene=box_scene(placements[k], box_path, key_times),
-            title=f"Box sliding ({placements[k].name}): key frames t = {key_times}",
-        )
-    )
-    return files
+    return {
+        "frame": TCP,
+        "tau": problem.tau,
+        "x0": problem.x0,
+        "demo_noise_sigma": result["noise_sigma"] if "noisy" in result else 0.0,
+        "train": [
+            {"name": d.name, "demo": d.x, "motion": x}
+            for d, x in zip(shown, replanned, strict=True)
+        ],
+        "heldout": [{"name": d.name, "demo": d.x} for d in held],
+        "heldout_motions": heldout_tables.figure_motions(problem, setup, rep, held, cache),
+        "keyframes": [
+            {
+                "name": placements[0].name,
+                "x": sols[0].x,
+                "y": shown[0].y,
+                "steps": sorted({1, C // 2, C, (C + problem.T) // 2, problem.T}),
+            }
+        ],  # fmt: skip
+    }
 
 
 #: Panda frames drawn as the robot's skeleton

@@ -64,6 +64,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ikkt import progress
 from ikkt.demos import Demonstration
 from ikkt.errors import InvalidInputError
 from ikkt.features import (
@@ -381,7 +382,7 @@ def teacher_demos(
     rng = np.random.default_rng(seed)
     C, A = contact_time(problem), approach_time(problem)
     out = []
-    for dr in drawers:
+    for dr in progress.track(drawers, "teacher demonstrations", unit="demo"):
         res = teach(
             problem.robot,
             HAND,
@@ -543,9 +544,11 @@ def reproduce(
     cache: dict[Any, Solution] = {}
     setup = heldout_setup(problem)
     n_draws = (3 if quick else heldout_tables.RANDOM_DRAWS) if draws is None else draws
-    rep = heldout_tables.heldout_table(
-        problem, train, held, setup, learners, robust=robust, draws=n_draws, seed=seed, cache=cache
-    )
+    with progress.stage("held-out table"):
+        rep = heldout_tables.heldout_table(
+            problem, train, held, setup, learners, robust=robust, draws=n_draws, seed=seed,
+            cache=cache,
+        )  # fmt: skip
     res = learn(problem, train, opts)
     theta = dict(res.theta)
     rows, sols = _solve_all(problem, drawers, theta)
@@ -597,27 +600,23 @@ def _crossval_and_plots(
     train = [d for d in demos if d.name in TRAIN]
     held = [d for d in demos if d.name not in TRAIN]
     if not quick:
-        cv = cross_validate(
-            problem,
-            demos,
-            frame=HAND,
-            learners={"learned": learners["learned"]},
-            solve=setup.solve,
-            success=setup.success,
-            cache=cache,
-        )
+        with progress.stage("leave-one-drawer-out"):
+            cv = cross_validate(
+                problem,
+                demos,
+                frame=HAND,
+                learners={"learned": learners["learned"]},
+                solve=setup.solve,
+                success=setup.success,
+                cache=cache,
+            )
         out["crossval"] = {"rows": cv.rows, "aggregate": cv.aggregate}
+    with progress.stage("figure data"):
+        out["figure_data"] = _figure_data(problem, train, held, sols, rep, setup, cache)
     if plots_dir is not None:
-        out["plots"] = _plots(problem, drawers, train, sols, out, Path(plots_dir))
-        out["plots"]["heldout"] = heldout_tables.plot_table(
-            problem,
-            setup,
-            rep,
-            held,
-            Path(plots_dir) / "drawer_heldout.png",
-            "Drawer closing, held-out drawers: tool position, teacher (dots) vs each method",
-            cache,
-        )
+        from .figures import plot_result
+
+        out["plots"] = plot_result(out, plots_dir)
 
 
 def heldout_setup(problem: MotionProblem) -> heldout_tables.HeldoutSetup:
@@ -696,7 +695,7 @@ def _solve_all(
 ) -> tuple[list[dict[str, Any]], dict[str, Solution]]:
     rows = []
     sols: dict[str, Solution] = {}
-    for dr in drawers:
+    for dr in progress.track(drawers, "learned θ on every drawer", unit="drawer"):
         y = drawer_env(dr)
         sol = solve_drawer(problem, theta, y)
         sols[dr.name] = sol
@@ -798,74 +797,36 @@ def shelf_scene(
     return shapes
 
 
-def _plots(
+def _figure_data(
     problem: MotionProblem,
-    drawers: Sequence[Drawer],
-    demos: Sequence[Demonstration],
+    train: Sequence[Demonstration],
+    held: Sequence[Demonstration],
     sols: Mapping[str, Solution],
-    result: Mapping[str, Any],
-    folder: Path,
-) -> dict[str, str]:
-    from . import plots
+    rep: HeldoutReport,
+    setup: heldout_tables.HeldoutSetup,
+    cache: dict[Any, Solution],
+) -> dict[str, Any]:
+    """What the figures need (:mod:`ikkt.experiments.figures`): the teacher's demonstrations
+    with the learned θ̂'s motions, training and held-out, every method's held-out motions and
+    the key-frame motions (θ̂ on every drawer)."""
+    C = contact_time(problem)
+    steps = sorted({1, C // 2, C, (C + problem.T) // 2, problem.T})
 
-    files: dict[str, str] = {}
-    names = list(problem.parameters)
-    agg = result["heldout_aggregate"]
-    n_h = agg["learned"]["scenes"]
-    learned = {
-        f"learned, ridge (held-out: {agg['learned']['success_count']}/{n_h})": [
-            result["theta_learned"][k] for k in names
-        ],
-        f"plain simplex QP (held-out: {agg['plain']['success_count']}/{n_h})": [
-            result["theta_simplex"].get(k, 0.0) for k in names
+    def item(d: Demonstration) -> dict[str, Any]:
+        return {"name": d.name, "demo": d.x, "motion": sols[d.name].x}
+
+    return {
+        "frame": HAND,
+        "tau": problem.tau,
+        "x0": problem.x0,
+        "train": [item(d) for d in train],
+        "heldout": [item(d) for d in held],
+        "heldout_motions": heldout_tables.figure_motions(problem, setup, rep, held, cache),
+        "keyframes": [
+            {"name": dr.name, "x": sols[dr.name].x, "y": drawer_env(dr), "steps": steps}
+            for dr in default_drawers()
         ],
     }
-    files["weights"] = str(
-        plots.plot_weights(
-            names,
-            None,
-            learned,
-            folder / "drawer_weights.png",
-            title="Drawer closing: θ̂ (Σ = 1) learned from 2 teacher demonstrations",
-        )
-    )
-    demo_names = [d.name for d in demos]
-    files["paths"] = str(
-        plots.plot_paths(
-            problem.robot,
-            HAND,
-            [d.x for d in demos],
-            [sols[n].x for n in demo_names],
-            folder / "drawer_paths.png",
-            labels=demo_names,
-            scenes=[shelf_scene(drawers, with_robot=False) for _ in demos],
-            title="Drawer closing: tool paths, teacher demonstrations vs reproduced with θ̂",
-        )
-    )
-    C = contact_time(problem)
-    for dr in drawers:
-        x = sols[dr.name].x
-        tip = problem.robot.frame_kinematics(x, [HAND]).position[:, 0]
-        a = np.asarray(dr.axis, dtype=float)
-        times = sorted({1, C // 2, C, (C + problem.T) // 2, problem.T})
-        # drawer front at the last key frame
-        progress = max(float((tip[C - 1 :] - dr.front).max(axis=0) @ a), 0.0)
-        fronts = {d.name: d.front for d in drawers}
-        fronts[dr.name] = dr.front + min(progress, dr.opening) * a
-        key = dr.name.replace(" ", "_")
-        files[f"robot_{key}"] = str(
-            plots.plot_robot_keyframes(
-                problem.robot,
-                x,
-                folder / f"drawer_robot_{key}.png",
-                frames=PR2_CHAIN,
-                times=times,
-                scene=shelf_scene(drawers, fronts),
-                title=f"Drawer '{dr.name}' with θ̂: key frames t = {times}",
-                views=((20.0, -150.0), (5.0, -100.0)),
-            )
-        )
-    return files
 
 
 def _fmt(v: float) -> str:

@@ -13,7 +13,6 @@ from __future__ import annotations
 import logging
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from ikkt.demos import Demonstration
@@ -117,10 +116,22 @@ def heldout_table(
     return rep
 
 
+def warn_missing_baselines() -> bool:
+    """Warn (once per process) when the ProMP/DMP baselines cannot run; ``True`` if so."""
+    why = primitives.unavailable()
+    if why is not None and not _WARNED:
+        _WARNED.append(why)
+        log.warning("the ProMP and DMP rows are skipped: %s", why)
+    return why is not None
+
+
+_WARNED: list[str] = []
+
+
 def _predictors(setup: HeldoutSetup) -> tuple[dict[str, Any], dict[str, str]]:
     why = primitives.unavailable()
     if why is not None:
-        log.warning("ProMP/DMP baselines skipped: %s", why)
+        warn_missing_baselines()
         return {}, {"promp": why, "dmp": why}
     return {
         "promp": primitives.promp_predictor(setup.frame, setup.keyframes),
@@ -173,21 +184,19 @@ def format_table(result: Mapping[str, Any], key: str = "heldout_aggregate") -> s
     return "\n".join(lines)
 
 
-def plot_table(
+def figure_motions(
     problem: MotionProblem,
     setup: HeldoutSetup,
     rep: HeldoutReport,
     heldout: Sequence[Demonstration],
-    path: Path,
-    title: str,
     cache: dict[Any, Solution] | None = None,
-) -> str:
-    """The held-out motions against the demonstrations (``plots.plot_heldout_paths``); the
-    random draws are represented by their best and median draw (re-planned through
-    ``cache``, so usually not solved again)."""
-    from . import plots
-
-    motions = {m: dict(v) for m, v in rep.motions.items() if m != "robust"}
+) -> dict[str, dict[str, Any]]:
+    """Every method's motion per held-out scene for the figures (``{method: {scene: x}}``);
+    the random draws are represented by their best and median draw (re-planned through
+    ``cache``, so usually not solved again); the robust stand-in (a copy of ``refine``) is
+    left out."""
+    stand_in = bool(rep.aggregate.get("robust", {}).get("stand_in"))
+    motions = {m: dict(v) for m, v in rep.motions.items() if not (m == "robust" and stand_in)}
     rand = rep.aggregate.get("random")
     if rand is not None:
         for which in ("best", "median"):
@@ -195,17 +204,7 @@ def plot_table(
             motions[f"random ({which})"] = {
                 d.name: _planned(problem, setup, th, d, cache) for d in heldout
             }
-    return str(
-        plots.plot_heldout_paths(
-            problem.robot,
-            setup.frame,
-            {d.name: d.x for d in heldout},
-            motions,
-            path,
-            problem.tau,
-            title=title,
-        )
-    )
+    return motions
 
 
 def _planned(

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from ikkt import progress
 from ikkt.demos import Demonstration, add_noise
 from ikkt.features import JointPosition
 from ikkt.learning import RefineOptions, kkt_learner, refine_learner
@@ -136,19 +137,20 @@ def reproduce(
         "sweep": sweep,
         "degradation": degradation(sweep),
     }
+    out["figure_data"] = {
+        "frame": bs.TCP,
+        "tau": problem.tau,
+        "x0": problem.x0,
+        "heldout": [{"name": d.name, "demo": d.x} for d in main_held],
+    }
+    with progress.stage("figure data"):
+        out["figure_data"]["heldout_motions"] = heldout_tables.figure_motions(
+            problem, setup, main_rep, main_held, cache
+        )
     if plots_dir is not None:
-        out["plots"] = {
-            "heldout": heldout_tables.plot_table(
-                problem,
-                setup,
-                main_rep,
-                main_held,
-                Path(plots_dir) / "mismatch_heldout.png",
-                f"Mismatched demonstrations (hidden posture term α = {MAIN_ALPHA:g}, noise "
-                f"σ = {noise_sigma:g} rad): held-out fingertip position",
-                cache,
-            )
-        }
+        from .figures import plot_result
+
+        out["plots"] = plot_result(out, plots_dir)
     return out
 
 
@@ -171,21 +173,22 @@ def _sweep(
     sweep: list[dict[str, Any]] = []
     reports = {}
     for alpha in alphas:
-        rng = np.random.default_rng(seed)
-        train = add_noise(demonstrations(hidden, train_pl, alpha), noise_sigma, rng)
-        held = demonstrations(hidden, held_pl, alpha)
-        rep = heldout_tables.heldout_table(
-            problem,
-            train,
-            held,
-            setup,
-            learners,
-            robust=robust,
-            theta_star=bs.THETA_TRUE,
-            draws=draws,
-            seed=seed,
-            cache=cache,
-        )
+        with progress.stage(f"hidden term α = {alpha:g}"):
+            rng = np.random.default_rng(seed)
+            train = add_noise(demonstrations(hidden, train_pl, alpha), noise_sigma, rng)
+            held = demonstrations(hidden, held_pl, alpha)
+            rep = heldout_tables.heldout_table(
+                problem,
+                train,
+                held,
+                setup,
+                learners,
+                robust=robust,
+                theta_star=bs.THETA_TRUE,
+                draws=draws,
+                seed=seed,
+                cache=cache,
+            )
         reports[alpha] = (rep, held)
         rows += [{**r, "alpha": alpha} for r in rep.rows]
         sweep.append({"alpha": alpha, "heldout_aggregate": rep.aggregate, "fits": rep.fits})

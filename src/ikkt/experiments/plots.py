@@ -1,8 +1,12 @@
-"""Figures for the experiments: learned weights, task-space paths, robot key frames (PNG).
+"""Figures for the experiments: weights, task-space paths, held-out motions, sweeps (PNG).
 
-matplotlib is an optional dependency (``pip install ikkt[plot]``); it is imported when a plot is
-made. Figures are drawn on the Agg canvas without pyplot (no global state, no display needed)
-and written with the one atomic writer of every ikkt output (:mod:`ikkt.files`).
+matplotlib is an optional dependency (``pip install 'ikkt[plot]'``); it is imported when a plot
+is made. Figures are drawn on the Agg canvas without pyplot (no global state, no display),
+in one style (:data:`STYLE`: 10 pt text at 110 dpi, constrained layout so that labels never
+overlap), with labelled axes and units and a legend entry for every marker, and written with
+the one atomic writer of every ikkt output (:mod:`ikkt.files`). Robot key frames are in
+:mod:`ikkt.experiments.keyframes`; what each experiment draws is in
+:mod:`ikkt.experiments.figures`.
 
 Scenes are lists of plain dicts, so task modules need no matplotlib types:
 
@@ -16,15 +20,17 @@ Scenes are lists of plain dicts, so task modules need no matplotlib types:
 
 from __future__ import annotations
 
+import contextlib
 import io
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ikkt.errors import IkktError, InvalidInputError
+from ikkt.errors import InvalidInputError
 from ikkt.files import write_bytes_atomic
 
 if TYPE_CHECKING:
@@ -47,27 +53,87 @@ COLORS = (
     "tab:cyan",
     "tab:gray",
 )
+#: the figures' style: readable at the default size (110 dpi)
+STYLE: dict[str, Any] = {
+    "font.size": 10,
+    "axes.titlesize": 10.5,
+    "axes.labelsize": 10,
+    "legend.fontsize": 8.5,
+    "xtick.labelsize": 9,
+    "ytick.labelsize": 9,
+    "figure.titlesize": 12,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+}
+#: smallest tool distance drawn on the log axis of the held-out figures [mm]
+DISTANCE_FLOOR_MM = 1e-3
+#: line style per method of the held-out tables (same colours in every figure)
+METHOD_STYLES: dict[str, dict[str, Any]] = {
+    "learned": {"color": "tab:blue", "lw": 2.4, "zorder": 4},
+    "plain": {"color": "tab:cyan", "lw": 1.3, "ls": "--"},
+    "refine": {"color": "tab:green", "lw": 1.5},
+    "robust": {"color": "tab:olive", "lw": 1.5, "ls": "--"},
+    "theta_star": {"color": "tab:red", "lw": 1.3, "ls": (0, (4, 2))},
+    "uniform": {"color": "tab:orange", "lw": 1.5},
+    "random (best)": {"color": "0.45", "lw": 1.1},
+    "random (median)": {"color": "0.45", "lw": 1.1, "ls": ":"},
+    "random": {"color": "0.45", "lw": 1.1, "ls": ":"},
+    "promp": {"color": "tab:purple", "lw": 1.3, "ls": "-."},
+    "dmp": {"color": "tab:brown", "lw": 1.3, "ls": "-."},
+}
+#: how the methods are called in legends
+METHOD_LABELS = {
+    "learned": "learned θ̂ (default learner)",
+    "plain": "plain inverse KKT",
+    "refine": "inverse KKT + refinement",
+    "robust": "robust learner",
+    "theta_star": "θ* (true weights)",
+    "uniform": "uniform θ",
+    "random (best)": "random θ, best of the draws",
+    "random (median)": "random θ, median draw",
+    "random": "random θ, median draw",
+    "promp": "ProMP",
+    "dmp": "DMP",
+}
 
 
-def _figure(width: float, height: float) -> Figure:
+def tex(text: str) -> str:
+    """``text`` with θ̂ as mathtext (the combining hat does not render in every font)."""
+    return text.replace("θ̂", r"$\hat{\theta}$")
+
+
+def method_style(method: str, k: int = 0) -> dict[str, Any]:
+    """Line keywords of ``method`` (:data:`METHOD_STYLES`, else the ``k``-th colour)."""
+    return dict(METHOD_STYLES.get(method, {"color": COLORS[k % len(COLORS)], "lw": 1.3}))
+
+
+def new_figure(width: float, height: float) -> Figure:
     try:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
     except ImportError as exc:  # pragma: no cover - depends on the installation
-        raise IkktError(
+        raise InvalidInputError(
             "plots need matplotlib: pip install 'ikkt[plot]' (or pip install matplotlib)"
         ) from exc
-    fig = Figure(figsize=(width, height), dpi=110)
+    fig = Figure(figsize=(width, height), dpi=110, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
+
+
+@contextlib.contextmanager
+def styled() -> Iterator[None]:
+    """The figures' style (:data:`STYLE`) for the ``with`` block."""
+    import matplotlib
+
+    with matplotlib.rc_context(STYLE):  # type: ignore[arg-type]
+        yield
 
 
 def save_figure(fig: Figure, path: str | Path) -> Path:
     """Write ``fig`` as PNG to ``path`` atomically; returns the path."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", bbox_inches="tight")
-    data = buf.getvalue()
-    return write_bytes_atomic(path, data)
+    fig.savefig(buf, format="png", bbox_inches="tight", pad_inches=0.08)
+    return write_bytes_atomic(path, buf.getvalue())
 
 
 # ------------------------------------------------------------------------------ weights
@@ -77,8 +143,11 @@ def plot_weights(
     theta_learned: Sequence[float | None] | Mapping[str, Sequence[float | None]],
     path: str | Path,
     title: str | None = None,
+    *,
+    std: Mapping[str, Sequence[float | None]] | None = None,
+    ylabel: str = "weight θ (normalised, Σθ = 1)",
 ) -> Path:
-    """Bar chart of true and learned weights per feature.
+    """Bar chart of true and learned weights per feature, with uncertainty bars when known.
 
     Args:
         features: feature (parameter) names.
@@ -87,6 +156,9 @@ def plot_weights(
             (unidentifiable parameters) are marked "n/a".
         path: PNG file to write.
         title: figure title.
+        std: standard deviations ``(p,)`` by the label of ``theta_learned`` (``None`` entries:
+            no bar), drawn as ±1 σ error bars.
+        ylabel: the y axis label.
     """
     p = len(features)
     series: dict[str, Sequence[float | None]] = {}
@@ -94,49 +166,61 @@ def plot_weights(
         series["θ* (true)"] = theta_true
     if isinstance(theta_learned, Mapping):
         series.update({f"θ̂ {k}": v for k, v in theta_learned.items()})
+        errs = {f"θ̂ {k}": v for k, v in (std or {}).items()}
     else:
         series["θ̂ (learned)"] = theta_learned
-    for label, vals in series.items():
+        errs = {"θ̂ (learned)": next(iter((std or {}).values()))} if std else {}
+    for label, vals in (*series.items(), *errs.items()):
         if len(vals) != p:
             raise InvalidInputError(f"plot_weights: {label} has {len(vals)} values for {p} names")
-    fig = _figure(max(6.0, 0.9 * p + 2), 4.0)
-    ax = fig.add_subplot(1, 1, 1)
+    with styled():
+        fig = new_figure(max(6.5, 0.55 * p + 3.0), 4.2)
+        ax = fig.add_subplot(1, 1, 1)
+        _weight_bars(ax, series, errs, p)
+        ax.set_xticks(np.arange(p))
+        ax.set_xticklabels(list(features), rotation=35, ha="right")
+        ax.set_xlabel("cost feature (parameter)")
+        ax.set_ylabel(tex(ylabel))
+        ax.grid(axis="x", visible=False)
+        handles, labels = ax.get_legend_handles_labels()
+        order = sorted(range(len(labels)), key=lambda i: labels[i].startswith(("n/a", "error")))
+        ax.legend([handles[i] for i in order], [tex(labels[i]) for i in order],
+                  loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # fmt: skip
+        if title:
+            ax.set_title(tex(title))
+        return save_figure(fig, path)
+
+
+def _weight_bars(
+    ax: Axes,
+    series: Mapping[str, Sequence[float | None]],
+    errs: Mapping[str, Sequence[float | None]],
+    p: int,
+) -> None:
     width = 0.8 / max(len(series), 1)
     xs = np.arange(p)
     top = max((float(v) for vals in series.values() for v in vals if v is not None), default=1.0)
+    marked = False
     for i, (label, vals) in enumerate(series.items()):
         pos = xs - 0.4 + width * (i + 0.5)
         h = [0.0 if v is None else float(v) for v in vals]
         color = "0.25" if label.startswith("θ*") else COLORS[i % len(COLORS)]
-        ax.bar(pos, h, width * 0.95, label=label, color=color)
+        err = errs.get(label)
+        yerr = None if err is None else [0.0 if e is None else float(e) for e in err]
+        ax.bar(pos, h, width * 0.95, label=label, color=color, yerr=yerr,
+               error_kw={"ecolor": "k", "capsize": 2.5, "lw": 0.9})  # fmt: skip
         for x, v in zip(pos, vals, strict=True):
             if v is None:
                 ax.text(x, 0.02 * top, "n/a", ha="center", va="bottom", rotation=90, fontsize=8)
-    ax.set_xticks(xs)
-    ax.set_xticklabels(list(features), rotation=30, ha="right")
-    ax.set_ylabel("θ (normalised)")
-    ax.legend(fontsize=8)
-    ax.grid(axis="y", alpha=0.3)
-    if title:
-        ax.set_title(title, fontsize=10)
-    return save_figure(fig, path)
+                marked = True
+    if errs:
+        ax.plot([], [], " ", label="error bars: ±1 standard deviation")
+    if marked:
+        ax.plot([], [], " ", label="n/a: not identifiable")
 
 
-# ------------------------------------------------------------------------------ 3D helpers
-def _set_equal(ax: Axes, pts: Array) -> None:
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    mid, half = 0.5 * (lo + hi), 0.5 * max(float(np.max(hi - lo)), 1e-3) * 1.05
-    ax.set_xlim(mid[0] - half, mid[0] + half)
-    ax.set_ylim(mid[1] - half, mid[1] + half)
-    z0 = max(mid[2] - half, lo[2] - 0.02)
-    ax.set_zlim(z0, z0 + 2 * half)  # type: ignore[attr-defined]
-    ax.set_box_aspect((1.0, 1.0, 1.0))  # type: ignore[arg-type]
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_zlabel("z [m]")  # type: ignore[attr-defined]
-
-
-def _box_corners(center: ArrayLike, rotation: ArrayLike, size: ArrayLike) -> Array:
+# ------------------------------------------------------------------------------ 2D scenes
+def box_corners(center: ArrayLike, rotation: ArrayLike, size: ArrayLike) -> Array:
     c = np.asarray(center, dtype=float)
     R = np.asarray(rotation, dtype=float)
     h = 0.5 * np.asarray(size, dtype=float)
@@ -145,66 +229,59 @@ def _box_corners(center: ArrayLike, rotation: ArrayLike, size: ArrayLike) -> Arr
     return out
 
 
-_FACES = ((0, 1, 3, 2), (4, 5, 7, 6), (0, 1, 5, 4), (2, 3, 7, 6), (0, 2, 6, 4), (1, 3, 7, 5))
+def _hull(points: Array) -> Array:
+    """Closed convex hull of 2D points (monotone chain), ``(k + 1, 2)``."""
+    pts = sorted(map(tuple, np.round(points, 12)))
+    if len(pts) <= 2:
+        return np.array(pts + pts[:1])
+
+    def half(seq: Sequence[tuple[float, ...]]) -> list[tuple[float, ...]]:
+        out: list[tuple[float, ...]] = []
+        for q in seq:
+            while len(out) >= 2:
+                (ax_, ay), (bx, by) = out[-2], out[-1]
+                if (bx - ax_) * (q[1] - ay) - (by - ay) * (q[0] - ax_) > 0:
+                    break
+                out.pop()
+            out.append(q)
+        return out
+
+    lower, upper = half(pts), half(pts[::-1])
+    ring = lower[:-1] + upper[:-1]
+    return np.array(ring + ring[:1])
 
 
-def draw_scene(ax: Axes, scene: Scene, top_view: bool = False) -> list[Array]:
-    """Draw scene shapes on a 3D axis (or, ``top_view``, their x–y outline on a 2D axis).
+def draw_scene_2d(ax: Axes, scene: Scene, dims: tuple[int, int] = (0, 1)) -> list[Array]:
+    """Draw scene shapes projected on the world axes ``dims`` (``(0, 1)``: seen from above).
 
-    Returns:
-        Points of the shapes (for the axis limits).
+    Boxes are their filled outlines, squares and lines their projected rings; tables are
+    skipped. Returns the projected points (for the axis limits).
     """
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
     pts: list[Array] = []
+    i, j = dims
     for sh in scene:
         kind = sh.get("kind")
         if kind == "table":
-            (x0, x1), (y0, y1) = sh["extent"]
-            z = float(sh["z"])
-            corners = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]])
-            if top_view:
-                continue
-            poly = Poly3DCollection([corners], alpha=0.12, facecolor="tan", edgecolor="0.6")
-            ax.add_collection3d(poly)  # type: ignore[attr-defined]
-        elif kind == "box":
-            cs = _box_corners(sh["center"], sh["rotation"], sh["size"])
-            color, alpha = sh.get("color", "0.5"), float(sh.get("alpha", 0.4))
-            if top_view:
-                top = cs[[1, 3, 7, 5, 1]]
-                ax.fill(top[:, 0], top[:, 1], color=color, alpha=alpha)
-            else:
-                faces = [cs[list(f)] for f in _FACES]
-                ax.add_collection3d(  # type: ignore[attr-defined]
-                    Poly3DCollection(
-                        faces, facecolor=color, edgecolor="0.2", alpha=alpha, linewidths=0.4
-                    )
-                )
-            pts.append(cs)
+            continue
+        if kind == "box":
+            cs = box_corners(sh["center"], sh["rotation"], sh["size"])[:, [i, j]]
+            ring = _hull(cs)
+            ax.fill(ring[:, 0], ring[:, 1], color=sh.get("color", "0.5"),
+                    alpha=float(sh.get("alpha", 0.4)), lw=0)  # fmt: skip
         elif kind == "square":
             c = np.asarray(sh["center"], dtype=float)
             R = np.asarray(sh["rotation"], dtype=float)
             hx, hy = 0.5 * np.asarray(sh["size"], dtype=float)
             loc = np.array([[-hx, -hy, 0], [hx, -hy, 0], [hx, hy, 0], [-hx, hy, 0], [-hx, -hy, 0]])
-            ring = c + loc @ R.T
-            color = sh.get("color", "tab:green")
-            if top_view:
-                ax.plot(ring[:, 0], ring[:, 1], color=color, lw=1.5)
-            else:
-                ax.plot(ring[:, 0], ring[:, 1], ring[:, 2], color=color, lw=1.5)
-            pts.append(ring)
+            ring = (c + loc @ R.T)[:, [i, j]]
+            ax.plot(ring[:, 0], ring[:, 1], color=sh.get("color", "tab:green"), lw=1.4)
         elif kind == "line":
-            P = np.asarray(sh["points"], dtype=float)
-            kw = {"color": sh.get("color", "k"), "ls": sh.get("style", "-"), "lw": 1.0}
-            if sh.get("label"):
-                kw["label"] = sh["label"]
-            if top_view:
-                ax.plot(P[:, 0], P[:, 1], **kw)
-            else:
-                ax.plot(P[:, 0], P[:, 1], P[:, 2], **kw)
-            pts.append(P)
+            ring = np.asarray(sh["points"], dtype=float)[:, [i, j]]
+            ax.plot(ring[:, 0], ring[:, 1], color=sh.get("color", "k"),
+                    ls=sh.get("style", "-"), lw=1.0)  # fmt: skip
         else:
             raise InvalidInputError(f"unknown scene shape kind {kind!r}")
+        pts.append(ring)
     return pts
 
 
@@ -216,128 +293,104 @@ def frame_positions(robot: Robot, xs: ArrayLike, frame: str) -> Array:
 
 
 # ------------------------------------------------------------------------------ paths
-def plot_paths(
+@dataclass
+class PathItem:
+    """One scene of a path panel: its demonstration (dots) and a motion (line) [``(T, n)``]."""
+
+    name: str
+    demo: ArrayLike | None = None
+    motion: ArrayLike | None = None
+    scene: Scene = ()
+
+
+@dataclass
+class PathPanel:
+    """A 2D view of several scenes (``dims``: the world axes shown, ``(0, 1)``: from above)."""
+
+    title: str
+    items: Sequence[PathItem]
+    dims: tuple[int, int] = (0, 1)
+
+
+@dataclass
+class LegendEntry:
+    """An extra legend entry: ``kind`` ``"patch"`` (a filled area) or ``"line"``."""
+
+    label: str
+    color: Any = "k"
+    kind: str = "line"
+    style: dict[str, Any] = field(default_factory=dict)
+
+
+def legend_handles(entries: Sequence[LegendEntry]) -> list[Any]:
+    """matplotlib artists for ``entries`` (for ``legend(handles=...)``)."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    out: list[Any] = []
+    for e in entries:
+        if e.kind == "patch":
+            out.append(Patch(facecolor=e.color, label=tex(e.label), **e.style))
+        else:
+            out.append(Line2D([], [], color=e.color, label=tex(e.label), **e.style))
+    return out
+
+
+def plot_path_panels(
     robot: Robot,
     frame: str,
-    demos_x: Sequence[ArrayLike],
-    reproduced_x: Sequence[ArrayLike],
+    panels: Sequence[PathPanel],
     path: str | Path,
-    labels: Sequence[str] | None = None,
-    scenes: Sequence[Scene] | None = None,
+    *,
     title: str | None = None,
+    demo_label: str = "demonstration",
+    motion_label: str = "re-planned with θ̂",
+    legend_extra: Sequence[LegendEntry] = (),
 ) -> Path:
-    """Task-space paths of ``frame``: demonstrations (dots) and reproduced motions (lines).
-
-    Draws a 3D view and a top view. Pair ``i`` of ``demos_x`` / ``reproduced_x`` (each
-    ``(T, n)`` joint trajectories) shares a colour; ``scenes[i]`` (optional) is drawn with it.
+    """Paths of ``frame`` in 2D views: demonstrations as dots, motions as lines, one colour
+    per scene name (the same in every panel), the scenes' shapes below them.
 
     Args:
         robot: the robot model.
         frame: the frame whose path is drawn.
-        demos_x: demonstrated joint trajectories.
-        reproduced_x: reproduced joint trajectories (may be empty).
+        panels: the views (see :class:`PathPanel`).
         path: PNG file to write.
-        labels: one label per demonstration.
-        scenes: one scene (list of shapes, see the module docstring) per demonstration.
         title: figure title.
+        demo_label, motion_label: legend text of the dots and of the lines.
+        legend_extra: legend entries for the scene's shapes.
     """
-    if reproduced_x and len(reproduced_x) != len(demos_x):
-        raise InvalidInputError("plot_paths: as many reproduced motions as demonstrations needed")
-    fig = _figure(14.0, 5.5)
-    ax3 = fig.add_subplot(1, 2, 1, projection="3d")
-    ax2 = fig.add_subplot(1, 2, 2)
-    pts: list[Array] = []
-    for i, xd in enumerate(demos_x):
-        color = COLORS[i % len(COLORS)]
-        name = labels[i] if labels else f"demo {i + 1}"
-        if scenes is not None:
-            pts += draw_scene(ax3, scenes[i])
-            draw_scene(ax2, [s for s in scenes[i] if s.get("kind") != "table"], top_view=True)
-        pd = frame_positions(robot, xd, frame)
-        ax3.plot(pd[:, 0], pd[:, 1], pd[:, 2], ".", color=color, ms=3)
-        ax2.plot(pd[:, 0], pd[:, 1], ".", color=color, ms=3, label=f"{name}: demonstration")
-        pts.append(pd)
-        if reproduced_x:
-            pr = frame_positions(robot, reproduced_x[i], frame)
-            ax3.plot(pr[:, 0], pr[:, 1], pr[:, 2], "-", color=color, lw=1.2)
-            ax2.plot(pr[:, 0], pr[:, 1], "-", color=color, lw=1.2, label=f"{name}: reproduced")
-            pts.append(pr)
-    allp = np.vstack(pts)
-    _set_equal(ax3, allp)
-    ax3.view_init(elev=28, azim=-130)  # type: ignore[attr-defined]
-    ax2.set_aspect("equal")
-    ax2.set_xlabel("x [m]")
-    ax2.set_ylabel("y [m]")
-    ax2.grid(alpha=0.3)
-    ax2.set_title("top view (dots: demonstrations, lines: reproduced)", fontsize=9)
-    ax2.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    return save_figure(fig, path)
-
-
-# ------------------------------------------------------------------------------ key frames
-def plot_robot_keyframes(
-    robot: Robot,
-    x_traj: ArrayLike,
-    path: str | Path,
-    frames: Sequence[str],
-    times: Sequence[int] | None = None,
-    scene: Scene | None = None,
-    title: str | None = None,
-    views: Sequence[tuple[float, float]] = ((25.0, -135.0), (10.0, -60.0)),
-) -> Path:
-    """3D rendering of a motion: the robot's skeleton at key frames plus the tip's path.
-
-    The skeleton is the polyline through the world positions of ``frames`` (base to tip);
-    later key frames are drawn darker.
-
-    Args:
-        robot: the robot model.
-        x_traj: ``(T, n)`` joint trajectory.
-        path: PNG file to write.
-        frames: frame names from the base to the tip.
-        times: key time steps ``t ∈ 1..T`` (default: 5 evenly spaced).
-        scene: shapes drawn with the robot (see the module docstring).
-        title: figure title.
-        views: ``(elevation, azimuth)`` [deg] of the panels.
-    """
-    x = np.atleast_2d(np.asarray(x_traj, dtype=float))
-    T = x.shape[0]
-    ts = list(times) if times is not None else sorted({int(v) for v in np.linspace(1, T, 5)})
-    bad = [t for t in ts if not 1 <= t <= T]
-    if bad:
-        raise InvalidInputError(f"plot_robot_keyframes: times {bad} outside 1..{T}")
-    kin = robot.frame_kinematics(x, list(frames))
-    links = kin.position  # (T, F, 3)
-    tip = links[:, -1]
-    fig = _figure(6.0 * len(views), 5.8)
-    for v, (elev, azim) in enumerate(views):
-        ax = fig.add_subplot(1, len(views), v + 1, projection="3d")
-        pts: list[Array] = [links.reshape(-1, 3)]
-        if scene is not None:
-            pts += draw_scene(ax, scene)
-        ax.plot(tip[:, 0], tip[:, 1], tip[:, 2], "-", color="tab:red", lw=1.0, label="tip path")
-        for i, t in enumerate(ts):
-            shade = 0.25 + 0.75 * (i + 1) / len(ts)
-            P = links[t - 1]
-            ax.plot(
-                P[:, 0],
-                P[:, 1],
-                P[:, 2],
-                "-o",
-                color=(0.1, 0.2, 0.6, shade),
-                lw=2.2,
-                ms=3,
-                label=f"t = {t}",
-            )
-        _set_equal(ax, np.vstack(pts))
-        ax.view_init(elev=elev, azim=azim)  # type: ignore[attr-defined]
-        if v == 0:
-            ax.legend(fontsize=7, loc="upper left")
-    if title:
-        fig.suptitle(title, fontsize=10)
-    return save_figure(fig, path)
+    names = list(dict.fromkeys(it.name for p in panels for it in p.items))
+    colors = {n: COLORS[k % len(COLORS)] for k, n in enumerate(names)}
+    axis = "xyz"
+    with styled():
+        fig = new_figure(5.0 * len(panels) + 2.6, 5.2)
+        for k, panel in enumerate(panels):
+            ax = fig.add_subplot(1, len(panels), k + 1)
+            i, j = panel.dims
+            for it in panel.items:
+                draw_scene_2d(ax, it.scene, panel.dims)
+                c = colors[it.name]
+                if it.demo is not None:
+                    pd = frame_positions(robot, it.demo, frame)
+                    ax.plot(pd[:, i], pd[:, j], ".", color=c, ms=3.5)
+                if it.motion is not None:
+                    pm = frame_positions(robot, it.motion, frame)
+                    ax.plot(pm[:, i], pm[:, j], "-", color=c, lw=1.4)
+            ax.set_aspect("equal", adjustable="datalim")
+            ax.set_xlabel(f"{axis[i]} [m]")
+            ax.set_ylabel(f"{axis[j]} [m]")
+            ax.set_title(tex(panel.title))
+            ax.locator_params(nbins=6)
+        entries = [LegendEntry(n, colors[n], style={"lw": 2.5}) for n in names]
+        entries += [
+            LegendEntry(demo_label, "k", style={"marker": ".", "ls": "none", "ms": 7}),
+            LegendEntry(motion_label, "k", style={"lw": 1.4}),
+            *legend_extra,
+        ]
+        fig.legend(handles=legend_handles(entries), loc="outside right upper")
+        if title:
+            fig.suptitle(tex(title))
+        return save_figure(fig, path)
 
 
 # ------------------------------------------------------------------------------ held-out
@@ -349,11 +402,14 @@ def plot_heldout_paths(
     path: str | Path,
     tau: float,
     title: str | None = None,
+    *,
+    demo_label: str = "held-out demonstration",
 ) -> Path:
     """Tool position over time on held-out scenes: the demonstration and every method.
 
-    One row of three panels (x, y, z [m] against time [s]) per scene; the demonstration as
-    black dots, each method's motion as a line (one colour per method, the same in every row).
+    One row per scene: x, y, z [m] of ``frame`` against time [s], and the distance of each
+    method's tool position from the demonstration's [mm]; the demonstration as black dots,
+    each method in its :data:`METHOD_STYLES` style; one legend for the figure.
 
     Args:
         robot: the robot model.
@@ -363,31 +419,103 @@ def plot_heldout_paths(
         path: PNG file to write.
         tau: time step [s].
         title: figure title.
+        demo_label: legend text of the dots.
     """
     scenes = list(demos_x)
     if not scenes:
         raise InvalidInputError("plot_heldout_paths: no held-out scenes")
-    fig = _figure(13.0, 2.6 * len(scenes) + 0.8)
     methods = list(motions)
-    for i, scene in enumerate(scenes):
-        pd = frame_positions(robot, demos_x[scene], frame)
-        t = tau * np.arange(1, pd.shape[0] + 1)
-        for c, label in enumerate("xyz"):
-            ax = fig.add_subplot(len(scenes), 3, 3 * i + c + 1)
-            ax.plot(t, pd[:, c], "k.", ms=3, label="demonstration")
+    with styled():
+        fig = new_figure(15.0, 2.5 * len(scenes) + 1.6)
+        axes = fig.subplots(len(scenes), 4, squeeze=False, sharex=True)
+        for i, scene in enumerate(scenes):
+            pd = frame_positions(robot, demos_x[scene], frame)
+            t = tau * np.arange(1, pd.shape[0] + 1)
+            for c in range(3):
+                axes[i, c].plot(t, pd[:, c], "k.", ms=3.5, zorder=5)
             for k, m in enumerate(methods):
                 if scene not in motions[m]:
                     continue
                 pm = frame_positions(robot, motions[m][scene], frame)
-                ax.plot(t, pm[:, c], "-", color=COLORS[k % len(COLORS)], lw=1.1, label=m)
-            ax.set_ylabel(f"{label} [m]")
-            ax.grid(alpha=0.3)
-            if c == 1:
-                ax.set_title(scene, fontsize=9)
-            if i == len(scenes) - 1:
-                ax.set_xlabel("t [s]")
-            if i == 0 and c == 2:
-                ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
-    if title:
-        fig.suptitle(title, fontsize=10)
-    return save_figure(fig, path)
+                st = method_style(m, k)
+                for c in range(3):
+                    axes[i, c].plot(t, pm[:, c], **st)
+                dist = 1e3 * np.linalg.norm(pm - pd, axis=1)
+                axes[i, 3].plot(t, np.maximum(dist, DISTANCE_FLOOR_MM), **st)
+            for c, label in enumerate(("x [m]", "y [m]", "z [m]", "distance [mm]")):
+                axes[i, c].set_ylabel(label)
+                if c < 3:
+                    axes[i, c].locator_params(axis="y", nbins=5)
+            axes[i, 3].set_yscale("log")
+            axes[i, 3].set_ylim(bottom=0.5 * DISTANCE_FLOOR_MM)
+            axes[i, 0].set_title(f"{scene}: tool position", loc="left")
+            axes[i, 3].set_title(
+                f"distance to the demonstration (log; < {DISTANCE_FLOOR_MM:g} mm at the floor)",
+                loc="left",
+                fontsize=9,
+            )
+        for c in range(4):
+            axes[-1, c].set_xlabel("time t [s]")
+        entries = [LegendEntry(demo_label, "k", style={"marker": ".", "ls": "none", "ms": 7})]
+        entries += [
+            LegendEntry(METHOD_LABELS.get(m, m), style=method_style(m, k))
+            for k, m in enumerate(methods)
+        ]
+        for e in entries[1:]:
+            e.color = e.style.pop("color")
+        fig.legend(handles=legend_handles(entries), loc="outside lower center",
+                   ncol=min(len(entries), 4))  # fmt: skip
+        if title:
+            fig.suptitle(tex(title))
+        return save_figure(fig, path)
+
+
+# ------------------------------------------------------------------------------ sweeps
+def plot_sweep(
+    xs: Sequence[float],
+    panels: Sequence[tuple[str, Mapping[str, Sequence[float | None]]]],
+    path: str | Path,
+    *,
+    xlabel: str,
+    title: str | None = None,
+    log_y: bool = False,
+) -> Path:
+    """Measures per method against a swept value (one panel per measure).
+
+    The swept values are evenly spaced ticks labelled with their values; a missing value
+    (``None``: the method failed there) is a gap.
+
+    Args:
+        xs: the swept values.
+        panels: ``(y label with unit, {method: values per x})`` per panel.
+        path: PNG file to write.
+        xlabel: what was swept, with its unit.
+        title: figure title.
+        log_y: logarithmic y axes.
+    """
+    pos = np.arange(len(xs))
+    methods = list(dict.fromkeys(m for _, per in panels for m in per))
+    with styled():
+        fig = new_figure(5.2 * len(panels) + 2.8, 4.3)
+        for k, (ylabel, per) in enumerate(panels):
+            ax = fig.add_subplot(1, len(panels), k + 1)
+            for j, m in enumerate(methods):
+                if m not in per:
+                    continue
+                v = np.array([np.nan if a is None else float(a) for a in per[m]])
+                ax.plot(pos, v, marker="o", ms=4, **method_style(m, j))
+            ax.set_xticks(pos)
+            ax.set_xticklabels([f"{a:g}" for a in xs])
+            ax.set_xlabel(xlabel)
+            ax.set_ylabel(ylabel)
+            if log_y:
+                ax.set_yscale("log")
+        entries = [LegendEntry(METHOD_LABELS.get(m, m), style=method_style(m, j))
+                   for j, m in enumerate(methods)]  # fmt: skip
+        for e in entries:
+            e.color = e.style.pop("color")
+            e.style["marker"] = "o"
+        fig.legend(handles=legend_handles(entries), loc="outside right upper")
+        if title:
+            fig.suptitle(tex(title))
+        return save_figure(fig, path)

@@ -1,12 +1,23 @@
-"""The command line shared by the experiments (``ikkt reproduce box-slide|drawer``)."""
+"""The command line shared by the experiments (``ikkt reproduce box-slide|drawer|mismatch``).
+
+Before any work: ``--plots`` imports matplotlib (a missing or broken one is an ``error:`` line,
+exit status 2, with the install command) and resolves ``--robot-figures``; a missing
+``movement-primitives`` is a warning (the ProMP/DMP rows are skipped). After the run the table
+is printed and the JSON written, then the figures are drawn from the result alone
+(:func:`ikkt.experiments.figures.plot_result`, what ``ikkt plot`` does) and the JSON is written
+again with their paths, so a failing figure never loses the result.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from ikkt.cli import extras
 from ikkt.cli.args import ArgumentParser, nonnegative_float, nonnegative_int, output_path
 from ikkt.files import write_json_atomic
+
+from .keyframes import MODES
 
 
 def run_experiment(
@@ -26,6 +37,13 @@ def run_experiment(
     ap.add_argument("--json", type=output_path, metavar="PATH", help="write the result as JSON")
     ap.add_argument("--plots", type=output_path, metavar="DIR", help="write PNG figures into DIR")
     ap.add_argument(
+        "--robot-figures",
+        choices=MODES,
+        default="auto",
+        help="key frames from the robot's meshes (needs the viewer extra and Chromium), as "
+        "stick drawings, or auto: meshes when possible (default)",
+    )
+    ap.add_argument(
         "--noise",
         type=nonnegative_float,
         default=noise_default,
@@ -35,10 +53,23 @@ def run_experiment(
     ap.add_argument("--seed", type=nonnegative_int, default=0, help="random seed of the noise")
     ap.add_argument("--quick", action="store_true", help=quick_help)
     args = ap.parse_args(list(argv or []))
-    result = reproduce(
-        quick=args.quick, plots_dir=args.plots, noise_sigma=args.noise, seed=args.seed
-    )
-    print(format_table(result))
+    mode = args.robot_figures
+    if args.plots:  # the optional packages first, before any work
+        from .keyframes import resolve_mode
+
+        extras.require_import(extras.PLOT, f"{prog} --plots")
+        mode = resolve_mode(mode)
+    from .heldout_tables import warn_missing_baselines
+
+    warn_missing_baselines()
+    result = reproduce(quick=args.quick, noise_sigma=args.noise, seed=args.seed)
+    print(format_table(result), flush=True)
     if args.json:
         write_json_atomic(args.json, result)
+    if args.plots:
+        from .figures import plot_result
+
+        result["plots"] = plot_result(result, args.plots, robot_figures=mode)
+        if args.json:
+            write_json_atomic(args.json, result)
     return 0 if accepted(result) else 1

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import progress
 from ..demos import Demonstration
 from ..errors import IkktError, InvalidInputError
 from ..problem import MotionProblem
@@ -193,6 +194,12 @@ class _Context:
     measures: MeasureFn | None
     cache: dict[Any, Solution]
     demo_tips: list[Array]
+    bar: progress.Task | None = None
+
+    def step(self, n: int = 1) -> None:
+        """``n`` more rows (plans or predictions) done."""
+        if self.bar is not None:
+            self.bar.advance(n)
 
     def tips(self, x: Array) -> Array:
         return self.problem.robot.frame_kinematics(x, [self.frame]).position[:, 0]
@@ -307,15 +314,19 @@ def evaluate_generalisation(
     )
     ctx.demo_tips = [ctx.tips(d.x) for d in ctx.heldout]
     report = HeldoutReport(rows=[], aggregate={})
-    for method, learner in (learners or {}).items():
-        _run_learner(ctx, report, method, learner, train)
-    for method, th in (thetas or {}).items():
-        if isinstance(th, Mapping):
-            _run_theta(ctx, report, method, th)
-        else:
-            _run_draws(ctx, report, method, list(th))
-    for method, predict in (predictors or {}).items():
-        _run_predictor(ctx, report, method, predict, train)
+    runs = len(learners or {}) + len(predictors or {})
+    runs += sum(1 if isinstance(th, Mapping) else len(th) for th in (thetas or {}).values())
+    with progress.task("re-planning", total=runs * len(names), unit="plan") as bar:
+        ctx.bar = bar
+        for method, learner in (learners or {}).items():
+            _run_learner(ctx, report, method, learner, train)
+        for method, th in (thetas or {}).items():
+            if isinstance(th, Mapping):
+                _run_theta(ctx, report, method, th)
+            else:
+                _run_draws(ctx, report, method, list(th))
+        for method, predict in (predictors or {}).items():
+            _run_predictor(ctx, report, method, predict, train)
     report.aggregate = aggregate_rows(report.rows)
     return report
 
@@ -328,6 +339,7 @@ def _run_theta(ctx: _Context, report: HeldoutReport, method: str, theta: Theta) 
         sol = ctx.planned(th, d)
         report.rows.append(ctx.row(method, i, sol.x, sol, _status(sol)))
         report.motions[method][d.name] = sol.x
+        ctx.step()
 
 
 def _run_draws(ctx: _Context, report: HeldoutReport, method: str, draws: list[Theta]) -> None:
@@ -337,6 +349,7 @@ def _run_draws(ctx: _Context, report: HeldoutReport, method: str, draws: list[Th
         for i, d in enumerate(ctx.heldout):
             sol = ctx.planned(th, d)
             report.rows.append({**ctx.row(method, i, sol.x, sol, _status(sol)), "draw": j})
+            ctx.step()
 
 
 def _run_learner(
@@ -353,6 +366,7 @@ def _run_learner(
         log.warning("learner %s failed: %s", method, exc)
         report.rows += ctx.failed_rows(method, f"learning failed: {exc}")
         report.fits[method] = {"error": str(exc)}
+        ctx.step(len(ctx.heldout))
         return
     report.seconds[method] = time.perf_counter() - t0
     theta = result if isinstance(result, Mapping) else result.theta
@@ -371,6 +385,9 @@ def fit_info(result: Any) -> dict[str, Any]:
     out: dict[str, Any] = {}
     if hasattr(result, "misfit"):
         out["misfit"] = result.misfit
+    std = getattr(result, "std", None)  # a learner's standard deviations of θ, by name
+    if isinstance(std, Mapping):
+        out["theta_std"] = {str(k): _finite(v) for k, v in std.items()}
     if hasattr(result, "objective_relative"):
         out["objective"] = _finite(result.objective)
         out["objective_relative"] = _finite(result.objective_relative)
@@ -401,9 +418,11 @@ def _run_predictor(
         except IkktError as exc:
             log.warning("predictor %s failed on %s: %s", method, d.name, exc)
             report.rows += [r for r in ctx.failed_rows(method, str(exc)) if r["scene"] == d.name]
+            ctx.step()
             continue
         report.rows.append(ctx.row(method, i, x, None, "not planned (trajectory baseline)"))
         report.motions[method][d.name] = x
+        ctx.step()
 
 
 def _mean(v: Sequence[float]) -> float | None:
@@ -493,7 +512,7 @@ def cross_validate(
             f"cross_validate needs at least two demonstrations, got {len(demos)}"
         )
     out = HeldoutReport(rows=[], aggregate={})
-    for i, left_out in enumerate(demos):
+    for i, left_out in enumerate(progress.track(demos, "cross-validation folds", unit="fold")):
         rest = [d for j, d in enumerate(demos) if j != i]
         rep = evaluate_generalisation(
             problem,

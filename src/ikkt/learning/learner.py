@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import progress
 from ..demos import Demonstration
 from ..errors import DemonstrationError, InvalidInputError, LearningError
 from ..problem import MotionProblem
@@ -129,7 +130,7 @@ def _kkt_systems(
     """The KKT system of each demonstration and the R factor of all their stacked R's."""
     systems: list[DemoKKT] = []
     R_all = np.zeros((0, len(problem.parameters)))
-    for d in demos:
+    for d in progress.track(demos, "inverse KKT", unit="demo"):
         sysd = kkt_system(problem, d, opt, keep_matrices=False)
         systems.append(sysd)
         R_all = qr_r(np.vstack([R_all, sysd.R]))

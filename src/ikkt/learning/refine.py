@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import progress
 from ..checks import check_fields
 from ..demos import Demonstration
 from ..errors import InvalidInputError, LearningError
@@ -130,16 +131,19 @@ def refine_theta(
     mu = opt.damping_init
     converged = False
     it = 0
-    for it in range(1, opt.max_iterations + 1):
-        step = m.lm_step(sols, r, mu)
-        dz = step.dz
-        if step.accepted:
-            m.z, sols, r = m.z + dz, step.sols, step.r
-        mu = step.mu
-        log.debug("refine %d: rms %.3e, max |dlog θ| %.2e", it, np.sqrt(np.mean(r * r)), dz.max())
-        if not step.accepted or float(np.max(np.abs(dz))) < opt.tol:
-            converged = True
-            break
+    with progress.task("trajectory matching", total=opt.max_iterations, unit="it") as bar:
+        for it in range(1, opt.max_iterations + 1):
+            step = m.lm_step(sols, r, mu)
+            dz = step.dz
+            if step.accepted:
+                m.z, sols, r = m.z + dz, step.sols, step.r
+            mu = step.mu
+            rms = np.sqrt(np.mean(r * r))
+            log.debug("refine %d: rms %.3e, max |dlog θ| %.2e", it, rms, dz.max())
+            bar.advance()
+            if not step.accepted or float(np.max(np.abs(dz))) < opt.tol:
+                converged = True
+                break
     t = m.theta_of(m.z)
     t /= t.sum()
     return RefineResult(

@@ -1,0 +1,63 @@
+"""``ikkt plot FILE [--out DIR] [--robot-figures auto|mesh|stick]``: an experiment's figures.
+
+``FILE`` is the JSON that ``ikkt reproduce box-slide|drawer|mismatch --json FILE`` wrote; the
+figures are drawn from it alone (:func:`ikkt.experiments.figures.plot_result`), nothing is
+solved again, so changing a figure's look takes seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from ikkt.errors import InvalidInputError
+
+from .args import output_path
+
+
+def register(sub: Any) -> None:
+    """Add ``ikkt plot`` to the sub-parsers."""
+    p = sub.add_parser(
+        "plot",
+        help="the figures of an experiment's JSON (ikkt reproduce ... --json)",
+        description="Draw the figures of an experiment result (the JSON of `ikkt reproduce "
+        "box-slide|drawer|mismatch --json FILE`) without running anything again.",
+    )
+    p.add_argument("file", metavar="FILE", help="the experiment's JSON")
+    p.add_argument(
+        "--out",
+        type=output_path,
+        metavar="DIR",
+        help="folder for the PNG files (default: the folder of FILE)",
+    )
+    p.add_argument(
+        "--robot-figures",
+        choices=("auto", "mesh", "stick"),
+        default="auto",
+        help="key frames from the robot's meshes (viewer extra and Chromium), as stick "
+        "drawings, or auto: meshes when possible (default)",
+    )
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Read ``args.file`` and write its figures; prints one line per figure."""
+    from ikkt.experiments.figures import plot_result
+
+    path = Path(args.file)
+    try:
+        result = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InvalidInputError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InvalidInputError(f"{path}: not a readable JSON file ({exc})") from None
+    out = Path(args.out) if args.out else path.parent
+    try:
+        files = plot_result(result, out, robot_figures=args.robot_figures)
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"{path}: {exc}") from None
+    for name, f in files.items():
+        print(f"{name}: {f}")
+    return 0
