@@ -99,6 +99,7 @@ def _prefix(fd: Mapping[str, Any]) -> np.ndarray | None:
 def _weights(
     result: Result, path: Path, title: str, truth: Sequence[float | None] | None,
     learned: Mapping[str, Sequence[float | None]], identifiable: Sequence[bool],
+    log_y: bool = False,
 ) -> Path:  # fmt: skip
     """The weights figure with the robust learner's θ ± std when the result has them."""
     names = list(result["features"])
@@ -118,7 +119,7 @@ def _weights(
             ]
     ylabel = "weight θ (Σθ = 1 over the identifiable features)"
     return plots.plot_weights(
-        names, truth, series, path, title=title, std=std or None, ylabel=ylabel
+        names, truth, series, path, title=title, std=std or None, ylabel=ylabel, log_y=log_y
     )
 
 
@@ -221,8 +222,8 @@ def _drawer(result: Result, out: Path, mode: str) -> list[Job]:
     jobs: list[Job] = [
         ("weights", lambda: _weights(
             result, out / "drawer_weights.png",
-            "Drawer closing: θ̂ learned from 2 teacher demonstrations",
-            None, series, [True] * len(names))),
+            "Drawer closing: θ̂ learned from 2 teacher demonstrations (log scale)",
+            None, series, [True] * len(names), log_y=True)),
         ("paths", lambda: plots.plot_path_panels(
             robot, fd["frame"], panels, out / "drawer_paths.png",
             title="Drawer closing: tool paths, training and held-out drawers",

@@ -146,6 +146,7 @@ def plot_weights(
     *,
     std: Mapping[str, Sequence[float | None]] | None = None,
     ylabel: str = "weight θ (normalised, Σθ = 1)",
+    log_y: bool = False,
 ) -> Path:
     """Bar chart of true and learned weights per feature, with uncertainty bars when known.
 
@@ -159,6 +160,8 @@ def plot_weights(
         std: standard deviations ``(p,)`` by the label of ``theta_learned`` (``None`` entries:
             no bar), drawn as ±1 σ error bars.
         ylabel: the y axis label.
+        log_y: a logarithmic weight axis (weights spanning decades); zero weights are
+            marked "0" at its bottom.
     """
     p = len(features)
     series: dict[str, Sequence[float | None]] = {}
@@ -176,14 +179,14 @@ def plot_weights(
     with styled():
         fig = new_figure(max(6.5, 0.55 * p + 3.0), 4.2)
         ax = fig.add_subplot(1, 1, 1)
-        _weight_bars(ax, series, errs, p)
+        _weight_bars(ax, series, errs, p, log_y)
         ax.set_xticks(np.arange(p))
         ax.set_xticklabels(list(features), rotation=35, ha="right")
         ax.set_xlabel("cost feature (parameter)")
         ax.set_ylabel(tex(ylabel))
         ax.grid(axis="x", visible=False)
         handles, labels = ax.get_legend_handles_labels()
-        order = sorted(range(len(labels)), key=lambda i: labels[i].startswith(("n/a", "error")))
+        order = sorted(range(len(labels)), key=lambda i: labels[i][:2] in ("n/", "er", "0:"))
         ax.legend([handles[i] for i in order], [tex(labels[i]) for i in order],
                   loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # fmt: skip
         if title:
@@ -196,27 +199,38 @@ def _weight_bars(
     series: Mapping[str, Sequence[float | None]],
     errs: Mapping[str, Sequence[float | None]],
     p: int,
+    log_y: bool,
 ) -> None:
     width = 0.8 / max(len(series), 1)
     xs = np.arange(p)
-    top = max((float(v) for vals in series.values() for v in vals if v is not None), default=1.0)
-    marked = False
+    vals_all = [float(v) for vals in series.values() for v in vals if v is not None]
+    top = max(vals_all, default=1.0)
+    floor = min((v for v in vals_all if v > 0), default=1e-3) / 4 if log_y else 0.0
+    notes: set[str] = set()
     for i, (label, vals) in enumerate(series.items()):
         pos = xs - 0.4 + width * (i + 0.5)
         h = [0.0 if v is None else float(v) for v in vals]
         color = "0.25" if label.startswith("θ*") else COLORS[i % len(COLORS)]
         err = errs.get(label)
         yerr = None if err is None else [0.0 if e is None else float(e) for e in err]
-        ax.bar(pos, h, width * 0.95, label=label, color=color, yerr=yerr,
+        ax.bar(pos, [max(v, floor) - floor for v in h], width * 0.95, bottom=floor,
+               label=tex(label), color=color, yerr=yerr,
                error_kw={"ecolor": "k", "capsize": 2.5, "lw": 0.9})  # fmt: skip
         for x, v in zip(pos, vals, strict=True):
-            if v is None:
-                ax.text(x, 0.02 * top, "n/a", ha="center", va="bottom", rotation=90, fontsize=8)
-                marked = True
+            mark = "n/a" if v is None else ("0" if log_y and float(v) <= 0 else None)
+            if mark is not None:
+                y0 = floor * 1.15 if log_y else 0.02 * top
+                ax.text(x, y0, mark, ha="center", va="bottom", rotation=90, fontsize=8)
+                notes.add(mark)
+    if log_y:
+        ax.set_yscale("log")
+        ax.set_ylim(bottom=floor)
     if errs:
         ax.plot([], [], " ", label="error bars: ±1 standard deviation")
-    if marked:
+    if "n/a" in notes:
         ax.plot([], [], " ", label="n/a: not identifiable")
+    if "0" in notes:
+        ax.plot([], [], " ", label="0: exactly zero (below the axis)")
 
 
 # ------------------------------------------------------------------------------ 2D scenes
@@ -431,6 +445,7 @@ def plot_heldout_paths(
         for i, scene in enumerate(scenes):
             pd = frame_positions(robot, demos_x[scene], frame)
             t = tau * np.arange(1, pd.shape[0] + 1)
+            lowest = np.inf
             for c in range(3):
                 axes[i, c].plot(t, pd[:, c], "k.", ms=3.5, zorder=5)
             for k, m in enumerate(methods):
@@ -442,15 +457,16 @@ def plot_heldout_paths(
                     axes[i, c].plot(t, pm[:, c], **st)
                 dist = 1e3 * np.linalg.norm(pm - pd, axis=1)
                 axes[i, 3].plot(t, np.maximum(dist, DISTANCE_FLOOR_MM), **st)
+                lowest = min(lowest, float(np.min(dist[1:], initial=np.inf)))
             for c, label in enumerate(("x [m]", "y [m]", "z [m]", "distance [mm]")):
                 axes[i, c].set_ylabel(label)
                 if c < 3:
                     axes[i, c].locator_params(axis="y", nbins=5)
             axes[i, 3].set_yscale("log")
-            axes[i, 3].set_ylim(bottom=0.5 * DISTANCE_FLOOR_MM)
+            axes[i, 3].set_ylim(bottom=0.5 * max(DISTANCE_FLOOR_MM, min(lowest, 1e3)))
             axes[i, 0].set_title(f"{scene}: tool position", loc="left")
             axes[i, 3].set_title(
-                f"distance to the demonstration (log; < {DISTANCE_FLOOR_MM:g} mm at the floor)",
+                f"distance to the demonstration (log; < {DISTANCE_FLOOR_MM:g} mm drawn at it)",
                 loc="left",
                 fontsize=9,
             )
