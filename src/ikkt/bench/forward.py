@@ -22,6 +22,7 @@ import tracemalloc
 from collections.abc import Sequence
 from typing import Any
 
+from ikkt import progress
 from ikkt.cli.args import ArgumentParser, output_path, positive_int
 from ikkt.files import write_json_atomic
 
@@ -71,7 +72,7 @@ def _slope(rows: list[dict[str, Any]], key: str, t0: int, t1: int) -> float | No
 def run(horizons: Sequence[int] = HORIZONS, runs: int = 5) -> list[dict[str, Any]]:
     """Measure every horizon in a fresh subprocess; one JSON row per horizon."""
     rows = []
-    for T in horizons:
+    for T in progress.track(horizons, "forward benchmark: horizons", unit="T"):
         out = subprocess.run(
             [sys.executable, "-m", "ikkt.bench.forward", "--single", str(T), "--runs", str(runs)],
             check=True,

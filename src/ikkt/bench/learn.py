@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 
 import ikkt
+from ikkt import progress
 from ikkt.cli.args import ArgumentParser, output_path
 from ikkt.demos import Demonstration
 from ikkt.features import (
@@ -129,7 +130,7 @@ def noise_study(quick: bool) -> list[dict[str, float]]:
     pb = bench_problem(20)
     demos, _ = generate(pb, environments(4 if quick else 8, seed=1))
     out = []
-    for sigma in (0.0, 1e-4, 1e-3, 1e-2):
+    for sigma in progress.track((0.0, 1e-4, 1e-3, 1e-2), "noise study: σ", unit="σ"):
         errs = []
         for draw in range(1 if quick else 3):
             rng = np.random.default_rng(100 + draw)
@@ -205,7 +206,7 @@ def run(quick: bool = False) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
         paths: dict[int, list[str]] = {}
         prev: list[Demonstration] | None = None
-        for T in Ts:
+        for T in progress.track(Ts, "demonstrations per horizon", unit="T"):
             n_gen = 4 if T == T_ref else 2
             pb = bench_problem(T)
             demos, sols = generate(pb, environments(n_gen, seed=2), init=prev)
@@ -214,10 +215,9 @@ def run(quick: bool = False) -> dict[str, Any]:
             prev = demos
             paths[T] = [str(d.save(Path(tmp) / f"{d.name}.npz")) for d in demos]
         measure = _measure if quick else _measure_isolated
-        for D in Ds:
-            scale.append(measure(T_ref, D, paths[T_ref]))
-        for T in Ts[1:]:
-            scale.append(measure(T, 10 if not quick else Ds[-1], paths[T]))
+        cases = [(T_ref, D) for D in Ds] + [(T, 10 if not quick else Ds[-1]) for T in Ts[1:]]
+        for T, D in progress.track(cases, "learning: scaling in D and T", unit="case"):
+            scale.append(measure(T, D, paths[T]))
     fwd = float(np.median(forward))
     largest = max((s for s in scale if s["T"] == T_ref), key=lambda s: s["D"])
     return {

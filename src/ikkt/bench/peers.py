@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import io
 import math
 import os
@@ -67,6 +68,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from ikkt import progress
 from ikkt.errors import IkktError
 
 Array = NDArray[np.float64]
@@ -1276,25 +1278,11 @@ def run(quick: bool = False, json_path: str | os.PathLike[str] | None = None) ->
     """
     _import_robotic()
     _import_cma()
-    rows: list[dict[str, Any]] = []
-    if quick:
-        rows += forward_komo(25, runs=3)
-        rows += forward_scipy(10, runs=3)
-        rows += inverse_bench(D=2, runs=3, cma_runs=1, cma_evals=30)
-        rows += inverse_box_slide(D=2, runs=3, cma_runs=1, cma_evals=BOX_CMA_EVALS_QUICK)
-    else:
-        for T in (25, 100, 400):
-            rows += forward_komo(T, runs=5)
-        for T in (25, 100, 400):
-            rows += forward_komo(
-                T, runs=5, tol=KOMO_DEFAULT_TOL, benchmark="forward-komo-default-tol"
-            )
-        for T, n_runs in ((10, 5), (25, 3), (100, 3)):
-            rows += forward_scipy(T, runs=n_runs)
-        rows += inverse_bench(D=4, runs=5, cma_runs=3, cma_evals=600)
-        rows += inverse_box_slide(D=BOX_D, runs=5, cma_runs=1, cma_evals=BOX_CMA_EVALS)
     from .peer_rows import peer_rows
 
+    rows: list[dict[str, Any]] = []
+    for job in progress.track(_jobs(quick), "peer benchmarks", unit="case"):
+        rows += job()
     rows += peer_rows(quick=quick)  # KOMO tutorial, crocoddyl-csqp, casadi-ipopt
     blas = os.environ.get("OPENBLAS_NUM_THREADS")
     for r in rows:
@@ -1306,6 +1294,29 @@ def run(quick: bool = False, json_path: str | os.PathLike[str] | None = None) ->
 
         write_json_atomic(Path(json_path), rows)
     return rows
+
+
+def _jobs(quick: bool) -> list[Callable[[], list[dict[str, Any]]]]:
+    """The comparisons of :func:`run`, one callable per case."""
+    if quick:
+        return [
+            lambda: forward_komo(25, runs=3),
+            lambda: forward_scipy(10, runs=3),
+            lambda: inverse_bench(D=2, runs=3, cma_runs=1, cma_evals=30),
+            lambda: inverse_box_slide(D=2, runs=3, cma_runs=1, cma_evals=BOX_CMA_EVALS_QUICK),
+        ]
+    jobs: list[Callable[[], list[dict[str, Any]]]] = []
+    jobs += [functools.partial(forward_komo, T, runs=5) for T in (25, 100, 400)]
+    jobs += [
+        functools.partial(
+            forward_komo, T, runs=5, tol=KOMO_DEFAULT_TOL, benchmark="forward-komo-default-tol"
+        )
+        for T in (25, 100, 400)
+    ]
+    jobs += [functools.partial(forward_scipy, T, runs=n) for T, n in ((10, 5), (25, 3), (100, 3))]
+    jobs.append(lambda: inverse_bench(D=4, runs=5, cma_runs=3, cma_evals=600))
+    jobs.append(lambda: inverse_box_slide(D=BOX_D, runs=5, cma_runs=1, cma_evals=BOX_CMA_EVALS))
+    return jobs
 
 
 def _fmt(v: Any, spec: str) -> str:
@@ -1341,7 +1352,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if "OPENBLAS_NUM_THREADS" not in os.environ:
         env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
         args_list = list(sys.argv[1:] if argv is None else argv)
-        cmd = [sys.executable, "-m", "ikkt.cli", "bench", "peers", *args_list]  # errors: one line
+        from ikkt.cli import output
+
+        flags = output.current().argv()  # -v/-q of this command
+        cmd = [sys.executable, "-m", "ikkt.cli", *flags, "bench", "peers", *args_list]
         return subprocess.call(cmd, env=env)
     ap = argparse.ArgumentParser(prog="ikkt bench peers", description=__doc__.split("\n")[0])
     ap.add_argument("--json", metavar="PATH", help="write the rows as JSON")

@@ -44,6 +44,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import ikkt
+from ikkt import progress
 from ikkt.cli.args import ArgumentParser, nonnegative_int, output_path, positive_int
 from ikkt.experiments.reach import HAND, OBSTACLE_RADIUS, reach_problem
 from ikkt.files import write_json_atomic
@@ -284,7 +285,8 @@ def run(scenes: int, scales: Sequence[float], seed: int = 0) -> dict[str, Any]:
     t0 = time.perf_counter()
     problem, _ = reach_problem(T=30, duration=1.5)
     rows: list[dict[str, Any]] = []
-    for scene in make_scenes(problem, scenes, seed):
+    for scene in progress.track(make_scenes(problem, scenes, seed), "solver honesty: scenes",
+                                total=scenes, unit="scene"):  # fmt: skip
         rows += solve_scene(problem, scene, scales)
     return {
         "benchmark": "solver honesty",

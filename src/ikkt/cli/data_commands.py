@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from ikkt import Demonstration, LearnedModel, optimize
+from ikkt import Demonstration, LearnedModel, optimize, progress
 from ikkt.demos.recordings import read_recording, to_demonstration
 from ikkt.errors import InvalidInputError
 from ikkt.files import write_json_atomic, write_text_atomic
@@ -107,7 +107,10 @@ def _simulate(args: argparse.Namespace) -> Outcome:
             f"({500 / rate:g} ms): the samples would change order"
         )
     rng = np.random.default_rng(args.seed)
-    rows = [_simulate_one(task, s, theta, args, rng) for s in scenes]
+    rows = [
+        _simulate_one(task, s, theta, args, rng)
+        for s in progress.track(scenes, "simulated recordings", unit="scene")
+    ]
     total = sum(theta.values())
     facts = {
         "task": str(Path(args.task).resolve()),
@@ -213,7 +216,10 @@ def _import_text(r: dict[str, Any]) -> str:
 def _import(args: argparse.Namespace) -> Outcome:
     task = load_task(args.task)
     scenes = load_scenes(args.env) if args.env else None
-    rows = [_import_one(args, task, scenes, r) for r in args.recordings]
+    rows = [
+        _import_one(args, task, scenes, r)
+        for r in progress.track(args.recordings, "recordings", unit="file")
+    ]
     return 0, {"demonstrations": rows}, "\n".join(_import_text(r) for r in rows)
 
 

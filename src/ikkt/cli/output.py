@@ -210,7 +210,8 @@ class TerminalReporter:
         """The bar's label: under another bar indented, else with its enclosing stages."""
         if self._open:
             return "  " * len(self._open) + task.label
-        stages, t = [], task.parent
+        stages: list[str] = []
+        t = task.parent
         while t is not None:
             stages.insert(0, t.label)
             t = t.parent

@@ -276,9 +276,11 @@ def _mismatch(result: Result, out: Path, mode: str) -> list[Job]:
     keys = [str(a) for a in result["alphas"]]
     deg = result["degradation"]
 
+    stand_in = bool((result.get("heldout_aggregate") or {}).get("robust", {}).get("stand_in"))
+
     def per(table: Mapping[str, Mapping[str, Any]], scale: float) -> dict[str, list[Any]]:
         return {m: [None if v.get(k) is None else scale * float(v[k]) for k in keys]
-                for m, v in table.items()}  # fmt: skip
+                for m, v in table.items() if not (m == "robust" and stand_in)}  # fmt: skip
 
     panels = [
         ("mean held-out distance, tool position [mm]", per(deg["rms_task_mean"], 1e3)),
@@ -293,7 +295,7 @@ def _mismatch(result: Result, out: Path, mode: str) -> list[Job]:
             demo_label="demonstrator's motion (noise-free)")),
         ("degradation", lambda: plots.plot_sweep(
             alphas, panels, out / "mismatch_degradation.png",
-            xlabel="strength α of the hidden posture term",
+            xlabel="strength α of the hidden posture term", log_y=True, floor=(1e-3, 1e-6),
             title="Mismatched demonstrations: held-out distance per method as the hidden term "
             "grows (random θ: median draw; gaps: the learner failed)")),
     ]  # fmt: skip

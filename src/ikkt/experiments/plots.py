@@ -495,6 +495,7 @@ def plot_sweep(
     xlabel: str,
     title: str | None = None,
     log_y: bool = False,
+    floor: float | Sequence[float] | None = None,
 ) -> Path:
     """Measures per method against a swept value (one panel per measure).
 
@@ -508,30 +509,39 @@ def plot_sweep(
         xlabel: what was swept, with its unit.
         title: figure title.
         log_y: logarithmic y axes.
+        floor: with ``log_y``, smaller values (zeros) are drawn at ``floor`` (one per panel,
+            or one for all).
     """
     pos = np.arange(len(xs))
     methods = list(dict.fromkeys(m for _, per in panels for m in per))
     with styled():
         fig = new_figure(5.2 * len(panels) + 2.8, 4.3)
+        floors = [floor] * len(panels) if not isinstance(floor, Sequence) else list(floor)
         for k, (ylabel, per) in enumerate(panels):
             ax = fig.add_subplot(1, len(panels), k + 1)
+            lo = floors[k]
             for j, m in enumerate(methods):
                 if m not in per:
                     continue
                 v = np.array([np.nan if a is None else float(a) for a in per[m]])
+                if log_y and lo is not None:
+                    v = np.maximum(v, lo)
                 ax.plot(pos, v, marker="o", ms=4, **method_style(m, j))
             ax.set_xticks(pos)
             ax.set_xticklabels([f"{a:g}" for a in xs])
             ax.set_xlabel(xlabel)
-            ax.set_ylabel(ylabel)
             if log_y:
                 ax.set_yscale("log")
+                if lo is not None:
+                    ylabel += f"\n(log; below {lo:g} drawn at {lo:g})"
+            ax.set_ylabel(ylabel)
         entries = [LegendEntry(METHOD_LABELS.get(m, m), style=method_style(m, j))
                    for j, m in enumerate(methods)]  # fmt: skip
         for e in entries:
             e.color = e.style.pop("color")
             e.style["marker"] = "o"
-        fig.legend(handles=legend_handles(entries), loc="outside right upper")
+        fig.legend(handles=legend_handles(entries), loc="outside lower center",
+                   ncol=min(len(entries), 5))  # fmt: skip
         if title:
             fig.suptitle(tex(title))
         return save_figure(fig, path)
