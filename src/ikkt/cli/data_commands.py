@@ -9,7 +9,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from ikkt import Demonstration, LearnedModel, optimize, progress
 from ikkt.demos.recordings import read_recording, to_demonstration
@@ -44,6 +43,8 @@ def sample_motion(points: np.ndarray, T: int, tau: float, rate: float) -> tuple[
             f"{T * tau:g} s ({steps:.6g}); pick a rate r with {T * tau:g}·r an integer"
         )
     t = np.arange(int(round(steps)) + 1) / rate
+    from scipy.interpolate import CubicSpline  # loaded when used (0.2 s at every start)
+
     spline = CubicSpline((np.arange(points.shape[0]) - k + 1) * tau, points, axis=0)
     return t, spline(t)
 

@@ -14,7 +14,6 @@ from collections.abc import Sequence
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
-from scipy.optimize import nnls
 
 from ..errors import LearningError
 from .kkt import DemoKKT
@@ -48,6 +47,8 @@ def normalised_nnls(B: Array, c: Array) -> Array:
     A = np.vstack([Bs, (c / scale)[None, :]])
     rhs = np.zeros(r + 1)
     rhs[-1] = 1.0
+    from scipy.optimize import nnls  # here, not at import: scipy.optimize takes 0.2 s to load
+
     u, _ = nnls(A, rhs, maxiter=max(50, 10 * q))
     z = u / scale
     s = float(c @ z)

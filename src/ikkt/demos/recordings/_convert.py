@@ -46,7 +46,6 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.interpolate import CubicSpline
 
 from ._base import (
     Array,
@@ -389,6 +388,8 @@ def _check_duration(
 
 def _interpolate(kt: Array, kq: Array, grid: Array, method: Method) -> Array:
     if method == "cubic" and kt.size >= 3:
+        from scipy.interpolate import CubicSpline  # loaded when used (0.2 s)
+
         out: Array = CubicSpline(kt, kq, axis=0, bc_type="not-a-knot")(grid)
         return out
     return np.column_stack([np.interp(grid, kt, kq[:, j]) for j in range(kq.shape[1])])
