@@ -200,28 +200,11 @@ def test_plot_and_show_check_their_extras(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------------------------------------ the real thing
-BOX = ["reproduce", "box-slide", "--quick", "--noise", "0"]
+BOX = ["reproduce", "box-slide", "--quick", "--noise", "0"]  # as conftest.box_quick_run
 
 
-@pytest.fixture(scope="module")
-def piped_run(
-    tmp_path_factory: pytest.TempPathFactory,
-) -> tuple[subprocess.CompletedProcess[str], Path]:
-    """``ikkt -v reproduce box-slide --quick --noise 0 --json J`` with stdout/stderr piped."""
-    tmp = tmp_path_factory.mktemp("piped")
-    out = tmp / "box.json"
-    proc = subprocess.run(
-        [sys.executable, "-m", "ikkt.cli", "-v", *BOX, "--json", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=900,
-        env={**os.environ, "TERM": "xterm"},
-    )
-    return proc, out
-
-
-def test_piped_output_has_no_control_characters(piped_run) -> None:
-    proc, out = piped_run
+def test_piped_output_has_no_control_characters(box_quick_run) -> None:
+    proc, out = box_quick_run
     assert proc.returncode == 0, proc.stderr[-2000:]
     for stream in (proc.stdout, proc.stderr):
         assert not any(c in stream for c in CONTROL)

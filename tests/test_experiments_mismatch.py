@@ -24,7 +24,8 @@ def test_hidden_problem_has_a_term_the_learner_lacks() -> None:
 
 def test_reproduce_quick_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "mismatch.json"
-    rc = mm.main(["--quick", "--json", str(out)])
+    figs = tmp_path / "figs"
+    rc = mm.main(["--quick", "--json", str(out), "--plots", str(figs)])
     text = capsys.readouterr().out
     assert rc == 0
     assert "misfit reported" in text
@@ -48,3 +49,6 @@ def test_reproduce_quick_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert (
         mis[str(mm.MAIN_ALPHA)]["plain_objective_relative"] > mis["0.0"]["plain_objective_relative"]
     )
+    assert set(r["plots"]) == {"heldout", "degradation"}  # figures from the result
+    for path in r["plots"].values():
+        assert Path(path).read_bytes()[:4] == b"\x89PNG"

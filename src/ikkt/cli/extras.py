@@ -7,7 +7,8 @@ DIR`` without matplotlib fails before the experiment module is even imported. A 
 installed but broken is found when it is imported, still before the work where it matters
 (``--plots``: :func:`require_import` in the experiment runner).
 
-Optional rows are not errors: without ``movement-primitives`` the experiments skip their ProMP
+``ikkt show`` checks its extra itself, first thing (:mod:`ikkt.viewer.cli`). Optional rows are
+not errors: without ``movement-primitives`` the experiments skip their ProMP
 and DMP rows and say so in a warning at the start (:mod:`ikkt.experiments.runner`).
 """
 
@@ -62,8 +63,6 @@ def needs(args: argparse.Namespace, rest: Sequence[str]) -> tuple[str, list[Need
         return f"ikkt reproduce {args.experiment} --plots", [PLOT]
     if command == "plot":
         return "ikkt plot", [PLOT]
-    if command == "show":
-        return "ikkt show", [VIEWER]
     if command == "bench" and getattr(args, "bench", None) == "peers":
         return "ikkt bench peers", list(PEERS)
     return "", []

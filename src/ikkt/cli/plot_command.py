@@ -1,4 +1,4 @@
-"""``ikkt plot FILE [--out DIR] [--robot-figures auto|mesh|stick]``: an experiment's figures.
+"""``ikkt plot FILE [--out DIR] [--robot-figures auto|mesh|stick] [--only NAMES]``: figures.
 
 ``FILE`` is the JSON that ``ikkt reproduce box-slide|drawer|mismatch --json FILE`` wrote; the
 figures are drawn from it alone (:func:`ikkt.experiments.figures.plot_result`), nothing is
@@ -39,6 +39,12 @@ def register(sub: Any) -> None:
         help="key frames from the robot's meshes (viewer extra and Chromium), as stick "
         "drawings, or auto: meshes when possible (default)",
     )
+    p.add_argument(
+        "--only",
+        metavar="NAMES",
+        help="comma-separated figures to draw (e.g. weights,heldout; robot* for every key-frame "
+        "figure); default all",
+    )
     p.set_defaults(func=run)
 
 
@@ -55,7 +61,8 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidInputError(f"{path}: not a readable JSON file ({exc})") from None
     out = Path(args.out) if args.out else path.parent
     try:
-        files = plot_result(result, out, robot_figures=args.robot_figures)
+        only = [w.strip() for w in args.only.split(",") if w.strip()] if args.only else None
+        files = plot_result(result, out, robot_figures=args.robot_figures, only=only)
     except InvalidInputError as exc:
         raise InvalidInputError(f"{path}: {exc}") from None
     for name, f in files.items():

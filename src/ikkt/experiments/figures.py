@@ -40,7 +40,11 @@ Job = tuple[str, Callable[[], Path]]
 
 
 def plot_result(
-    result: Result, folder: str | Path, *, robot_figures: str = "auto"
+    result: Result,
+    folder: str | Path,
+    *,
+    robot_figures: str = "auto",
+    only: Sequence[str] | None = None,
 ) -> dict[str, str]:
     """Write the figures of an experiment ``result`` (a ``reproduce()`` result or its JSON).
 
@@ -49,6 +53,9 @@ def plot_result(
         folder: where the PNG files go (created).
         robot_figures: key frames from the robot's meshes (``mesh``), as stick drawings
             (``stick``), or meshes when the viewer and Chromium are there (``auto``).
+        only: draw only these figures (names as in the module docstring without the
+            experiment prefix: ``weights``, ``paths``, ``heldout``, ``robot``...; a name that
+            ends in ``*`` is a prefix: ``robot*`` for the drawer's four).
 
     Returns:
         ``{figure: path}``.
@@ -72,10 +79,28 @@ def plot_result(
     out = Path(folder)
     mode = resolve_mode(robot_figures)
     jobs = makers[kind](result, out, mode)
+    if only is not None:
+        jobs = _select(jobs, only, kind)
     files: dict[str, str] = {}
     for name, make in progress.track(jobs, "figures", unit="figure"):
         files[name] = str(make())
     return files
+
+
+def _select(jobs: list[Job], only: Sequence[str], kind: str) -> list[Job]:
+    names = [n for n, _ in jobs]
+
+    def wanted(name: str) -> bool:
+        return any(name == w or (w.endswith("*") and name.startswith(w[:-1])) for w in only)
+
+    unknown = [w for w in only if not any(n == w or (w.endswith("*") and n.startswith(w[:-1]))
+                                          for n in names)]  # fmt: skip
+    if unknown:
+        raise InvalidInputError(
+            f"no {kind} figure named {', '.join(map(repr, unknown))}; its figures: "
+            f"{', '.join(names)}"
+        )
+    return [j for j in jobs if wanted(j[0])]
 
 
 def _robot(result: Result) -> Any:

@@ -137,16 +137,11 @@ def reproduce(
         "sweep": sweep,
         "degradation": degradation(sweep),
     }
-    out["figure_data"] = {
-        "frame": bs.TCP,
-        "tau": problem.tau,
-        "x0": problem.x0,
-        "heldout": [{"name": d.name, "demo": d.x} for d in main_held],
-    }
     with progress.stage("figure data"):
-        out["figure_data"]["heldout_motions"] = heldout_tables.figure_motions(
-            problem, setup, main_rep, main_held, cache
-        )
+        motions = heldout_tables.figure_motions(problem, setup, main_rep, main_held, cache)
+    out["figure_data"] = {"frame": bs.TCP, "tau": problem.tau, "x0": problem.x0,
+                          "heldout": [{"name": d.name, "demo": d.x} for d in main_held],
+                          "heldout_motions": motions}  # fmt: skip
     if plots_dir is not None:
         from .figures import plot_result
 
