@@ -74,6 +74,7 @@ def plot_keyframes(
     mode: str = "auto",
     view: tuple[float, float] = (45.0, 30.0),
     legend_extra: Sequence[LegendEntry] = (),
+    mesh_shapes: Sequence[Mapping[str, Any]] = (),
 ) -> tuple[Path, str]:
     """The motion ``x`` (``(T, n)``) at the key ``steps`` (``1..T``, at ``t = step·τ``).
 
@@ -91,6 +92,8 @@ def plot_keyframes(
         mode: ``auto``, ``mesh`` or ``stick``.
         view: camera ``(azimuth, elevation)`` [deg] of the mesh picture.
         legend_extra: legend entries for the scene's shapes.
+        mesh_shapes: viewer shapes (:mod:`ikkt.viewer.shapes`) added to the mesh picture, for
+            scenes the viewer does not recognise from ``y``.
 
     Returns:
         The PNG path and the mode used.
@@ -101,7 +104,7 @@ def plot_keyframes(
         raise InvalidInputError(f"key frame steps {bad or list(steps)} outside 1..{xs.shape[0]}")
     used = resolve_mode(mode)
     if used == "mesh":
-        _mesh(robot, xs, path, tau, steps, y, prefix, title, view, legend_extra)
+        _mesh(robot, xs, path, tau, steps, (y, mesh_shapes), prefix, title, view, legend_extra)
     else:
         _stick(robot, xs, path, tau, steps, chain, scene, title, legend_extra)
     return Path(path), used
@@ -114,7 +117,7 @@ def _mesh(
     path: str | Path,
     tau: float,
     steps: Sequence[int],
-    y: Mapping[str, ArrayLike],
+    scene_in: tuple[Mapping[str, ArrayLike], Sequence[Mapping[str, Any]]],
     prefix: ArrayLike | None,
     title: str,
     view: tuple[float, float],
@@ -126,10 +129,12 @@ def _mesh(
     from ikkt.viewer.experiments import hook
     from ikkt.viewer.scene import motion_frames
 
+    y, extra = scene_in
     env = {k: np.asarray(v, dtype=float) for k, v in y.items()}
     h = hook(None, env)
     scene = viewer.Scene(robot, view=view, title=title or "key frames")
     scene.add_shapes(viewer.scene_for(env)[0] if h is not None else [])
+    scene.add_shapes(extra)
     frames = motion_frames(x, prefix, robot.n)
     shapes = viewer.moving_shapes(h, robot, frames, env)
     scene.add_motion(x, prefix=prefix, tau=tau, label="motion", shapes=shapes)
@@ -248,6 +253,16 @@ def draw_scene_3d(ax: Axes, scene: Sequence[Mapping[str, Any]]) -> list[Array]:
                                  alpha=float(sh.get("alpha", 0.4)), linewidths=0.4)
             )  # fmt: skip
             pts.append(cs)
+        elif kind == "sphere":
+            c, r = np.asarray(sh["center"], dtype=float), float(sh["radius"])
+            u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 24), np.linspace(0, np.pi, 12))
+            surf = (c[0] + r * np.cos(u) * np.sin(v), c[1] + r * np.sin(u) * np.sin(v),
+                    c[2] + r * np.cos(v))  # fmt: skip
+            ax.plot_surface(  # type: ignore[attr-defined]
+                *surf, color=sh.get("color", "0.5"), alpha=float(sh.get("alpha", 0.4)), linewidth=0
+            )
+            pts.append(c + r * np.eye(3))
+            pts.append(c - r * np.eye(3))
         elif kind in ("square", "line"):
             ring = _ring_3d(sh)
             style = "-" if kind == "square" else sh.get("style", "-")

@@ -15,7 +15,8 @@ Scenes are lists of plain dicts, so task modules need no matplotlib types:
   an oriented box (side lengths along the rotation's columns) [m];
 * ``{"kind": "square", "center": (3,), "rotation": (3, 3), "size": (2,), "color"}``: a
   rectangle outline in the rotation's x–y plane (a target on a table);
-* ``{"kind": "line", "points": (k, 3), "color", "style", "label"}``: a polyline.
+* ``{"kind": "line", "points": (k, 3), "color", "style", "width"}``: a polyline;
+* ``{"kind": "sphere", "center": (3,), "radius": r, "color", "alpha"}``: a ball (a disc in 2D).
 """
 
 from __future__ import annotations
@@ -268,8 +269,8 @@ def _hull(points: Array) -> Array:
 def draw_scene_2d(ax: Axes, scene: Scene, dims: tuple[int, int] = (0, 1)) -> list[Array]:
     """Draw scene shapes projected on the world axes ``dims`` (``(0, 1)``: seen from above).
 
-    Boxes are their filled outlines, squares and lines their projected rings; tables are
-    skipped. Returns the projected points (for the axis limits).
+    Boxes are their filled outlines, spheres discs, squares and lines their projected rings;
+    tables are skipped. Returns the projected points (for the axis limits).
     """
     pts: list[Array] = []
     i, j = dims
@@ -292,7 +293,13 @@ def draw_scene_2d(ax: Axes, scene: Scene, dims: tuple[int, int] = (0, 1)) -> lis
         elif kind == "line":
             ring = np.asarray(sh["points"], dtype=float)[:, [i, j]]
             ax.plot(ring[:, 0], ring[:, 1], color=sh.get("color", "k"),
-                    ls=sh.get("style", "-"), lw=1.0)  # fmt: skip
+                    ls=sh.get("style", "-"), lw=float(sh.get("width", 1.0)))  # fmt: skip
+        elif kind == "sphere":
+            c = np.asarray(sh["center"], dtype=float)[[i, j]]
+            a = np.linspace(0.0, 2 * np.pi, 64)
+            ring = c + float(sh["radius"]) * np.stack([np.cos(a), np.sin(a)], axis=1)
+            ax.fill(ring[:, 0], ring[:, 1], color=sh.get("color", "0.5"),
+                    alpha=float(sh.get("alpha", 0.4)), lw=0)  # fmt: skip
         else:
             raise InvalidInputError(f"unknown scene shape kind {kind!r}")
         pts.append(ring)
