@@ -238,7 +238,10 @@ def _drawer(result: Result, out: Path, mode: str) -> list[Job]:
     items = [PathItem(f"{it['name']} ({which})", it["demo"], it["motion"], shelf)
              for which, key in (("training", "train"), ("held-out", "heldout"))
              for it in fd[key]]  # fmt: skip
-    panels = [PathPanel("top view", items, (0, 1)), PathPanel("side view", items, (0, 2))]
+    panels = [  # the approach and the push (the shelf's body behind x = 0.8 m left out)
+        PathPanel("top view", items, (0, 1), ((0.45, 0.85), (-0.65, -0.0))),
+        PathPanel("side view", items, (0, 2), ((0.45, 0.85), (0.58, 0.98))),
+    ]
     legend = [
         LegendEntry("drawer front", "saddlebrown", "patch", {"alpha": 0.6}),
         LegendEntry("open drawer", "peru", "patch", {"alpha": 0.35}),

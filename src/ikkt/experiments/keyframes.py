@@ -76,14 +76,14 @@ def plot_keyframes(
     legend_extra: Sequence[LegendEntry] = (),
     mesh_shapes: Sequence[Mapping[str, Any]] = (),
 ) -> tuple[Path, str]:
-    """The motion ``x`` (``(T, n)``) at the key ``steps`` (``1..T``, at ``t = step·τ``).
+    """The motion ``x`` (``(T, n)``) at the key ``steps`` (``1..T``, shown at ``t = step·τ``).
 
     Args:
         robot: the robot model.
         x: joint trajectory ``x_1..x_T``.
         path: PNG file to write.
         tau: time step [s].
-        steps: key time steps.
+        steps: key time steps (0: the start, when ``prefix`` is given).
         y: the scene's environment values (the viewer draws the scene from them).
         prefix: configurations before ``x_1`` (the viewer starts from its last row).
         chain: frames from the base to the tool for the stick drawing.
@@ -99,14 +99,19 @@ def plot_keyframes(
         The PNG path and the mode used.
     """
     xs = np.atleast_2d(np.asarray(x, dtype=float))
-    bad = [t for t in steps if not 1 <= t <= xs.shape[0]]
+    first = 0 if prefix is not None else 1  # step 0: the start (the prefix's last row)
+    bad = [t for t in steps if not first <= t <= xs.shape[0]]
     if bad or not steps:
-        raise InvalidInputError(f"key frame steps {bad or list(steps)} outside 1..{xs.shape[0]}")
+        raise InvalidInputError(
+            f"key frame steps {bad or list(steps)} outside {first}..{xs.shape[0]}"
+        )
     used = resolve_mode(mode)
     if used == "mesh":
         _mesh(robot, xs, path, tau, steps, (y, mesh_shapes), prefix, title, view, legend_extra)
     else:
-        _stick(robot, xs, path, tau, steps, chain, scene, title, legend_extra)
+        full = xs if prefix is None else np.vstack([np.atleast_2d(prefix)[-1:], xs])
+        _stick(robot, full, path, tau, [t + 1 - first for t in steps], chain, scene, title,
+               legend_extra, [t * tau for t in steps])  # fmt: skip
     return Path(path), used
 
 
@@ -177,6 +182,7 @@ def _stick(
     scene: Sequence[Mapping[str, Any]],
     title: str,
     legend_extra: Sequence[LegendEntry],
+    seconds: Sequence[float],
 ) -> None:
     if not chain:
         raise InvalidInputError("a stick drawing needs the chain of frames from base to tool")
@@ -196,9 +202,9 @@ def _stick(
             _equal_3d(ax, np.vstack(pts))
             ax.view_init(elev=elev, azim=azim)  # type: ignore[attr-defined]
         entries = [
-            LegendEntry(f"robot at t = {t * tau:g} s", (0.1, 0.2, 0.6, 0.3 + 0.7 * (i + 1)
+            LegendEntry(f"robot at t = {sec:g} s", (0.1, 0.2, 0.6, 0.3 + 0.7 * (i + 1)
                         / len(steps)), style={"lw": 2.4, "marker": "o", "ms": 3.5})
-            for i, t in enumerate(steps)
+            for i, sec in enumerate(seconds)
         ]  # fmt: skip
         entries += [
             LegendEntry("link frames (dots), drawn as a polyline", "k",
@@ -206,7 +212,8 @@ def _stick(
             LegendEntry("tool path", "tab:red", style={"lw": 1.2}),
             *legend_extra,
         ]  # fmt: skip
-        fig.legend(handles=legend_handles(entries), loc="outside right upper")
+        fig.legend(handles=legend_handles(entries), loc="outside lower center",
+                   ncol=min(len(entries), 3 if len(entries) > 8 else 4))  # fmt: skip
         if title:
             fig.suptitle(tex(title))
         save_figure(fig, path)

@@ -331,6 +331,7 @@ class PathPanel:
     title: str
     items: Sequence[PathItem]
     dims: tuple[int, int] = (0, 1)
+    limits: tuple[tuple[float, float], tuple[float, float]] | None = None  # [m], else the data
 
 
 @dataclass
@@ -384,7 +385,7 @@ def plot_path_panels(
     colors = {n: COLORS[k % len(COLORS)] for k, n in enumerate(names)}
     axis = "xyz"
     with styled():
-        fig = new_figure(5.0 * len(panels) + 2.6, 5.2)
+        fig = new_figure(5.4 * len(panels) + 0.8, 6.2)
         for k, panel in enumerate(panels):
             ax = fig.add_subplot(1, len(panels), k + 1)
             i, j = panel.dims
@@ -397,18 +398,23 @@ def plot_path_panels(
                 if it.motion is not None:
                     pm = frame_positions(robot, it.motion, frame)
                     ax.plot(pm[:, i], pm[:, j], "-", color=c, lw=1.4)
-            ax.set_aspect("equal", adjustable="datalim")
+            if panel.limits is not None:
+                ax.set_xlim(*panel.limits[0])
+                ax.set_ylim(*panel.limits[1])
+            ax.set_aspect("equal", adjustable="box")
             ax.set_xlabel(f"{axis[i]} [m]")
             ax.set_ylabel(f"{axis[j]} [m]")
             ax.set_title(tex(panel.title))
             ax.locator_params(nbins=6)
+        items = [it for p in panels for it in p.items]
         entries = [LegendEntry(n, colors[n], style={"lw": 2.5}) for n in names]
-        entries += [
-            LegendEntry(demo_label, "k", style={"marker": ".", "ls": "none", "ms": 7}),
-            LegendEntry(motion_label, "k", style={"lw": 1.4}),
-            *legend_extra,
-        ]
-        fig.legend(handles=legend_handles(entries), loc="outside right upper")
+        if any(it.demo is not None for it in items):
+            entries.append(LegendEntry(demo_label, "k", style={"marker": ".", "ls": "none"}))
+        if any(it.motion is not None for it in items):
+            entries.append(LegendEntry(motion_label, "k", style={"lw": 1.4}))
+        entries += legend_extra
+        fig.legend(handles=legend_handles(entries), loc="outside lower center",
+                   ncol=min(len(entries), 3 if len(entries) > 8 else 4))  # fmt: skip
         if title:
             fig.suptitle(tex(title))
         return save_figure(fig, path)
