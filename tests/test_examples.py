@@ -21,11 +21,17 @@ def test_examples_exist_and_are_narrated() -> None:
         assert text.startswith('"""') and "Run: " in text, p.name
 
 
+def test_examples_take_an_output_folder_and_quick() -> None:
+    for p in EXAMPLES:
+        run = next(line for line in p.read_text(encoding="utf-8").splitlines() if "Run: " in line)
+        assert f"examples/{p.name} [OUTPUT_DIR] [--quick]" in run, p.name
+
+
 @pytest.mark.parametrize("script", EXAMPLES, ids=lambda p: p.name)
 def test_example_runs(script: Path, tmp_path: Path) -> None:
-    args = [str(tmp_path / "out")] if script.name.startswith("02_") else ["--quick"]
+    out = tmp_path / "out"
     proc = subprocess.run(
-        [sys.executable, str(script), *args],
+        [sys.executable, str(script), str(out), "--quick"],
         cwd=tmp_path,
         capture_output=True,
         text=True,
@@ -33,9 +39,14 @@ def test_example_runs(script: Path, tmp_path: Path) -> None:
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "converged" in proc.stdout or "relative error" in proc.stdout
+    pngs = sorted(out.glob("*.png"))
+    assert pngs, "an example writes at least one figure"
+    for png in pngs:
+        assert f"wrote {png}" in proc.stdout and png.read_bytes()[:4] == b"\x89PNG"
+    assert list(tmp_path.iterdir()) == [out]  # nothing written outside the output folder
     if script.name.startswith("02_"):
-        assert (tmp_path / "out" / "reach-model.json").is_file()
-        assert len(list((tmp_path / "out").glob("demo*.npz"))) == 3
+        assert (out / "reach-model.json").is_file()
+        assert len(list(out.glob("demo*.npz"))) == 3
 
 
 def test_readme_links_every_example() -> None:
