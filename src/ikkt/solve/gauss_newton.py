@@ -12,6 +12,7 @@ backtracks (:func:`line_search`); the damping ``δ`` adapts to the accepted step
 
 from __future__ import annotations
 
+import copy
 import logging
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -19,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import speedups
 from ..checks import as_float_array
 from ..errors import InvalidInputError
 from ..evaluation import Evaluation
@@ -48,6 +50,8 @@ class SolverState:
             scale).
         damping: current relative Levenberg–Marquardt damping.
         iterations: Gauss–Newton steps (linear solves) taken so far.
+        endgame_rho: the augmentation ``ρ`` that last made the endgame's matrix factorise
+            (:mod:`ikkt.solve.endgame`; 0 until then).
     """
 
     problem: MotionProblem
@@ -62,6 +66,7 @@ class SolverState:
     penalty_cap: float
     damping: float
     iterations: int = 0
+    endgame_rho: float = 0.0
     history: list[dict[str, float]] = field(default_factory=list)
 
     @property
@@ -69,9 +74,15 @@ class SolverState:
         """All constraint multipliers by term name."""
         return {**self.kap, **self.lam}
 
-    def evaluate(self, x: Array) -> Evaluation:
-        """The problem evaluated at ``x`` in the state's environment."""
-        return self.problem.evaluate(x, self.env, env_checked=True)
+    def evaluate(self, x: Array, jacobians: bool = True) -> Evaluation:
+        """The problem evaluated at ``x`` in the state's environment (``jacobians=False``:
+        values only)."""
+        return self.problem.evaluate(x, self.env, env_checked=True, jacobians=jacobians)
+
+    def trial(self, x: Array) -> Merit:
+        """The merit at a line-search trial point: values only with the ``values_first``
+        speed-up (:meth:`Merit.complete` adds the Jacobians to the accepted point)."""
+        return Merit(self.evaluate(x, jacobians=not speedups.current().values_first), self)
 
     def iterations_left(self) -> bool:
         """False once ``max_iterations`` Gauss–Newton steps were taken."""
@@ -109,6 +120,14 @@ class Merit:
         self.res = res
         self.wts = wts
         self.F = F
+
+    def complete(self) -> Merit:
+        """This merit with the Jacobians of its evaluation (values and weights unchanged)."""
+        if self.ev.has_jacobians:
+            return self
+        done = copy.copy(self)
+        done.ev = self.ev.complete()
+        return done
 
     def gradient(self) -> tuple[Array, float]:
         """``∇F`` over the free variables and the scale of the inner stationarity test: the
@@ -158,25 +177,22 @@ def line_search(
 ) -> tuple[Merit, float] | None:
     """Backtracking Armijo search along ``dx``, then parabolic extrapolation after full steps.
 
-    Returns the accepted point and its step length, or ``None`` when no halving was accepted.
+    The accepted step is the longest of ``1, 1/2, 1/4, …`` (at most ``max_backtracks``
+    lengths) that passes the Armijo test. Returns the accepted point and its step length, or
+    ``None`` when none passed.
     """
     ls = state.options.line_search
-    T, n = state.problem.T, state.problem.n
     slope = float(grad @ dx)
-    alpha = 1.0
-    for _ in range(ls.max_backtracks):
-        trial = Merit(state.evaluate(merit.ev.x + alpha * dx.reshape(T, n)), state)
-        if trial.F <= merit.F + ls.armijo * alpha * slope:
-            break
-        if alpha == 1.0 and -slope <= 1e-12 * max(abs(merit.F), 1e-300):
-            # predicted decrease below the precision of F: judge by the gradient
-            g_try, _ = trial.gradient()
-            if np.max(np.abs(g_try), initial=0.0) < gnorm:
-                break
-        alpha *= 0.5
-    else:
-        return None
-    if alpha == 1.0 and ls.max_extrapolation > 1.0:
+    trial = state.trial(merit.ev.x + dx.reshape(merit.ev.x.shape))
+    if not _armijo(merit, trial, 1.0, slope, ls.armijo):
+        if not (-slope <= 1e-12 * max(abs(merit.F), 1e-300)):
+            return _backtrack(state, merit, dx, slope, trial)
+        # predicted decrease below the precision of F: judge by the gradient
+        trial = trial.complete()
+        g_try, _ = trial.gradient()
+        if not np.max(np.abs(g_try), initial=0.0) < gnorm:
+            return _backtrack(state, merit, dx, slope, trial)
+    if ls.max_extrapolation > 1.0:
         # Gauss–Newton ignores the multiplier-weighted constraint curvature; where that makes it
         # overestimate the curvature, full steps shrink geometrically along one direction. The
         # parabola through F(0), F'(0), F(1) then has its minimum beyond 1: try it (one
@@ -185,10 +201,55 @@ def line_search(
         if curv > 0:
             a_star = min(-slope / (2.0 * curv), ls.max_extrapolation)
             if a_star > 1.5:
-                ext = Merit(state.evaluate(merit.ev.x + a_star * dx.reshape(T, n)), state)
+                ext = state.trial(merit.ev.x + a_star * dx.reshape(merit.ev.x.shape))
                 if ext.F < trial.F:
-                    return ext, a_star
-    return trial, alpha
+                    return ext.complete(), a_star
+    return trial.complete(), 1.0
+
+
+def _armijo(merit: Merit, trial: Merit, alpha: float, slope: float, armijo: float) -> bool:
+    return trial.F <= merit.F + armijo * alpha * slope
+
+
+def _backtrack(
+    state: SolverState, merit: Merit, dx: Array, slope: float, full: Merit
+) -> tuple[Merit, float] | None:
+    """The longest passing step ``2^-k``, ``1 ≤ k < max_backtracks``, after the full step
+    failed. Halving from 1 tests every length; with the ``skip_halvings`` speed-up the search
+    first tests the length the parabola through ``F(0)``, ``F'(0)``, ``F(1)`` predicts (Armijo
+    holds up to about twice its minimum; the penalty terms make ``F`` grow faster than the
+    parabola, so this length usually passes) and then bisects the exponent between it and 1."""
+    ls = state.options.line_search
+    k_max = ls.max_backtracks - 1
+    shape = merit.ev.x.shape
+
+    def test(k: int) -> Merit | None:
+        trial = state.trial(merit.ev.x + 0.5**k * dx.reshape(shape))
+        return trial if _armijo(merit, trial, 0.5**k, slope, ls.armijo) else None
+
+    k = 1
+    curv = full.F - merit.F - slope
+    if speedups.current().skip_halvings and curv > 0 and np.isfinite(curv):
+        a_star = -slope / (2.0 * curv)
+        k = int(np.clip(np.ceil(np.log2(1.0 / (2.0 * a_star))), 1, max(k_max, 1)))
+    if k > k_max:
+        return None
+    found = test(k)
+    if found is not None:
+        lo = 0  # 2^-lo fails, 2^-k passes: bisect for the longest passing length
+        while k - lo > 1:
+            mid = (lo + k) // 2
+            longer = test(mid)
+            if longer is None:
+                lo = mid
+            else:
+                found, k = longer, mid
+        return found.complete(), 0.5**k
+    for j in range(k + 1, k_max + 1):
+        found = test(j)
+        if found is not None:
+            return found.complete(), 0.5**j
+    return None
 
 
 def gauss_newton_step(
