@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ikkt import cli
 from ikkt.errors import InvalidInputError
 from ikkt.experiments import drawer as dw
 from ikkt.experiments import heldout_tables, primitives
@@ -149,3 +150,9 @@ def test_reproduce_quick_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     for path in r["plots"].values():
         assert Path(path).read_bytes()[:4] == b"\x89PNG"
     assert "heldout" in r["plots"]
+    # `ikkt plot` draws the same figures from the JSON alone
+    again = tmp_path / "again"
+    assert cli.main(["plot", str(out), "--out", str(again), "--robot-figures", "stick"]) == 0
+    assert sorted(p.name for p in again.glob("*.png")) == sorted(
+        Path(p).name for p in r["plots"].values()
+    )

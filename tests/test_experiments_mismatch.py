@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ikkt import cli
 from ikkt.experiments import heldout_tables
 from ikkt.experiments import mismatch as mm
 
@@ -52,3 +53,8 @@ def test_reproduce_quick_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert set(r["plots"]) == {"heldout", "degradation"}  # figures from the result
     for path in r["plots"].values():
         assert Path(path).read_bytes()[:4] == b"\x89PNG"
+    again = tmp_path / "again"  # `ikkt plot` draws them from the JSON alone
+    assert cli.main(["plot", str(out), "--out", str(again)]) == 0
+    assert sorted(p.name for p in again.glob("*.png")) == [
+        "mismatch_degradation.png", "mismatch_heldout.png"
+    ]  # fmt: skip

@@ -130,3 +130,20 @@ def test_only_names_the_figures(box_quick_run, tmp_path: Path, capsys) -> None:
 def test_unknown_robot_figure_mode_is_refused() -> None:
     with pytest.raises(InvalidInputError, match="auto, mesh, stick"):
         keyframes.resolve_mode("photo")
+
+
+def test_ikkt_plot_draws_the_reach_figures_from_its_json(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "reach.json"
+    assert main(["reach", "--T", "12", "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert result["experiment"] == "reach" and len(result["figure_data"]["x"]) == 12
+    capsys.readouterr()
+    assert main(["plot", str(out), "--robot-figures", "stick"]) == 0
+    printed = capsys.readouterr().out
+    for name in ("paths", "robot"):
+        png = tmp_path / f"reach_{name}.png"
+        assert f"{name}: {png}" in printed and png.read_bytes()[:4] == b"\x89PNG"
+    # the obstacle (grey) is drawn in the path panels
+    img = np.asarray(Image.open(tmp_path / "reach_paths.png").convert("RGB")).astype(int)
+    grey = (np.abs(img[..., 0] - 191) < 6) & (np.abs(img[..., 1] - 191) < 6)
+    assert grey.mean() > 0.02

@@ -45,7 +45,7 @@ from ikkt.errors import IkktError
 def _reach(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from ikkt.experiments.reach import HAND, reach_problem
+    from ikkt.experiments.reach import HAND, reach_problem, reach_result
     from ikkt.files import write_json_atomic
     from ikkt.solve import optimize
 
@@ -58,22 +58,7 @@ def _reach(args: argparse.Namespace) -> int:
     print(sol.summary())
     print(f"  final hand position error {err:.2e} m; obstacle rows active: {act}")
     if args.json:
-        write_json_atomic(
-            args.json,
-            {
-                "T": pb.T,
-                "converged": sol.converged,
-                "reason": sol.reason,
-                "iterations": sol.iterations,
-                "seconds": sol.seconds,
-                "cost": sol.cost,
-                "max_violation": sol.max_violation,
-                "kkt_residual_rel": sol.kkt_residual_rel,
-                "target_error_m": err,
-                "active_obstacle_rows": act,
-                "x": sol.x,
-            },
-        )
+        write_json_atomic(args.json, reach_result(pb, y, sol))
     return 0 if sol.converged else 1
 
 

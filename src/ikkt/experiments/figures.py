@@ -16,6 +16,8 @@ box-slide      ``box_slide_weights`` (θ* against θ̂), ``box_slide_paths`` (tr
 drawer         ``drawer_weights``, ``drawer_paths`` (top and side views, training and held-out
                drawers), ``drawer_heldout``, ``drawer_robot_<drawer>`` (key frames, 4)
 mismatch       ``mismatch_heldout`` (at the main α), ``mismatch_degradation`` (per α)
+reach          ``reach_paths`` (the hand's path from above and from the side), ``reach_robot``
+               (key frames); the JSON of ``ikkt reach --json PATH``
 =============  =================================================================================
 """
 
@@ -65,16 +67,16 @@ def plot_result(
             says how to make one).
     """
     kind = result.get("experiment") if isinstance(result, Mapping) else None
-    makers = {"box-slide": _box_slide, "drawer": _drawer, "mismatch": _mismatch}
+    makers = {"box-slide": _box_slide, "drawer": _drawer, "mismatch": _mismatch, "reach": _reach}
     if kind not in makers:
         raise InvalidInputError(
             f"not an experiment result (its 'experiment' is {kind!r}); give the JSON written by "
-            f"`ikkt reproduce {'|'.join(makers)} --json PATH`"
+            "`ikkt reproduce box-slide|drawer|mismatch --json PATH` or `ikkt reach --json PATH`"
         )
     if "figure_data" not in result:
         raise InvalidInputError(
             f"this {kind} result has no 'figure_data' (written by an older ikkt); run "
-            f"`ikkt reproduce {kind} --json PATH` again and plot that file"
+            f"`{_command(kind)} --json PATH` again and plot that file"
         )
     out = Path(folder)
     mode = resolve_mode(robot_figures)
@@ -85,6 +87,10 @@ def plot_result(
     for name, make in progress.track(jobs, "figures", unit="figure"):
         files[name] = str(make())
     return files
+
+
+def _command(kind: str) -> str:
+    return "ikkt reach" if kind == "reach" else f"ikkt reproduce {kind}"
 
 
 def _select(jobs: list[Job], only: Sequence[str], kind: str) -> list[Job]:
@@ -326,4 +332,37 @@ def _mismatch(result: Result, out: Path, mode: str) -> list[Job]:
             xlabel="strength α of the hidden posture term", log_y=True, floor=(1e-3, 1e-6),
             title="Mismatched demonstrations: held-out distance per method as the hidden term "
             "grows (random θ: median draw; gaps: the learner failed)")),
+    ]  # fmt: skip
+
+
+# ============================================================================ reach
+def _reach(result: Result, out: Path, mode: str) -> list[Job]:
+    from .box_slide import PANDA_CHAIN
+
+    fd = result["figure_data"]
+    robot = _robot(result)
+    x, y, radius = _arr(fd["x"]), fd["y"], float(fd["obstacle_radius"])
+    shapes = [
+        {"kind": "sphere", "center": y["obstacle"], "radius": radius, "color": "0.5",
+         "alpha": 0.5},
+        {"kind": "sphere", "center": y["target"], "radius": 0.015, "color": "tab:green"},
+    ]  # fmt: skip
+    legend = [
+        LegendEntry(f"obstacle ({100 * radius:g} cm sphere)", "0.5", "patch", {"alpha": 0.5}),
+        LegendEntry("target", "tab:green", "patch"),
+    ]
+    item = [PathItem("tool centre point", motion=x, scene=shapes)]
+    T = int(result["T"])
+    return [
+        ("paths", lambda: plots.plot_path_panels(
+            robot, fd["frame"],
+            [PathPanel("from above", item, (0, 1)), PathPanel("from the side", item, (0, 2))],
+            out / "reach_paths.png", motion_label="planned path", legend_extra=legend,
+            title=f"Panda reaching around an obstacle (T = {T}): the tool's path in two "
+            "projections")),
+        ("robot", lambda: plot_keyframes(
+            robot, x, out / "reach_robot.png", tau=fd["tau"], steps=[0, T // 3, 2 * T // 3, T],
+            y={}, mesh_shapes=shapes, prefix=_arr(fd["prefix"]), chain=PANDA_CHAIN,
+            scene=shapes, view=(-60.0, 20.0), mode=mode, legend_extra=legend,
+            title="Panda reaching around an obstacle, at key frames")[0]),
     ]  # fmt: skip

@@ -158,7 +158,7 @@ def _mesh(
         ax = fig.add_subplot(1, 1, 1)
         ax.imshow(img)
         ax.set_axis_off()
-        labels = ", ".join(f"{t * tau:g}" for t in steps)
+        labels = ", ".join(f"{t * tau:.3g}" for t in steps)
         entries = [
             LegendEntry(f"robot (URDF meshes) at t = {labels} s; earlier: translucent",
                         MESH_COLOR, "patch"),
@@ -202,7 +202,7 @@ def _stick(
             _equal_3d(ax, np.vstack(pts))
             ax.view_init(elev=elev, azim=azim)  # type: ignore[attr-defined]
         entries = [
-            LegendEntry(f"robot at t = {sec:g} s", (0.1, 0.2, 0.6, 0.3 + 0.7 * (i + 1)
+            LegendEntry(f"robot at t = {sec:.3g} s", (0.1, 0.2, 0.6, 0.3 + 0.7 * (i + 1)
                         / len(steps)), style={"lw": 2.4, "marker": "o", "ms": 3.5})
             for i, sec in enumerate(seconds)
         ]  # fmt: skip

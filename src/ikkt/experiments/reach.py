@@ -8,6 +8,8 @@ joint accelerations. The motion lasts ``duration`` seconds whatever ``T``, so ``
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ikkt.errors import InvalidInputError
@@ -15,6 +17,7 @@ from ikkt.features import FramePosition, JointAcceleration, JointLimits, SphereD
 from ikkt.problem import MotionProblem
 from ikkt.robot import Robot
 from ikkt.robots import panda
+from ikkt.solve import Solution
 
 HAND = "panda_hand_tcp"
 #: default scene: target beside and below the start, obstacle on the straight hand path
@@ -53,3 +56,42 @@ def reach_problem(
     pb.add_ineq(JointLimits(robot), "all")
     y = {"target": np.array(DEFAULT_TARGET), "obstacle": np.array(DEFAULT_OBSTACLE)}
     return pb, y
+
+
+def reach_result(pb: MotionProblem, y: dict[str, np.ndarray], sol: Solution) -> dict[str, Any]:
+    """The JSON of ``ikkt reach --json``: the solve's summary and ``figure_data``.
+
+    Args:
+        pb: the problem of :func:`reach_problem`.
+        y: its environment (``target``, ``obstacle``: ``(3,)`` [m]).
+        sol: the solution.
+
+    Returns:
+        A JSON-ready dictionary with ``experiment = "reach"``; ``ikkt plot`` draws its figures
+        from ``figure_data`` (the motion ``x`` ``(T, n)`` [rad], the prefix, ``tau`` [s], the
+        scene and the obstacle radius [m]).
+    """
+    p, _ = pb.robot.frame_pose(sol.x[-1], HAND)
+    return {
+        "experiment": "reach",
+        "robot": "panda",
+        "T": pb.T,
+        "converged": sol.converged,
+        "reason": sol.reason,
+        "iterations": sol.iterations,
+        "seconds": sol.seconds,
+        "cost": sol.cost,
+        "max_violation": sol.max_violation,
+        "kkt_residual_rel": sol.kkt_residual_rel,
+        "target_error_m": float(np.linalg.norm(p - y["target"])),
+        "active_obstacle_rows": int(sol.active["obstacle"].sum()),
+        "x": sol.x,
+        "figure_data": {
+            "frame": HAND,
+            "tau": pb.tau,
+            "prefix": pb.prefix,
+            "x": sol.x,
+            "y": {k: np.asarray(v).tolist() for k, v in y.items()},
+            "obstacle_radius": OBSTACLE_RADIUS,
+        },
+    }
