@@ -78,3 +78,15 @@ def test_ci_runs_the_readme_test_command() -> None:
     assert test_command.endswith("-m pytest -q")
     ci_lines = [ln.strip() for ln in (ROOT / ".ci" / "run").read_text().splitlines()]
     assert test_command in ci_lines
+
+
+def test_gallery_shows_every_example_with_its_figures() -> None:
+    gallery = ROOT / "docs" / "gallery.md"
+    text = gallery.read_text(encoding="utf-8")
+    assert "docs/gallery.md" in README.read_text(encoding="utf-8")
+    figures = re.findall(r"!\[[^\]]*\]\((figures/gallery/[^)]+)\)", text)
+    for p in EXAMPLES:
+        assert f"(../examples/{p.name})" in text, f"docs/gallery.md does not show {p.name}"
+        assert any(Path(f).name.startswith(p.name[:3]) for f in figures), p.name
+    missing = [f for f in figures if not (gallery.parent / f).is_file()]
+    assert not missing, f"docs/gallery.md shows figures that do not exist: {missing}"

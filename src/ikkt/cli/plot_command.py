@@ -1,6 +1,7 @@
 """``ikkt plot FILE [--out DIR] [--robot-figures auto|mesh|stick] [--only NAMES]``: figures.
 
-``FILE`` is the JSON that ``ikkt reproduce box-slide|drawer|mismatch --json FILE`` wrote; the
+``FILE`` is the JSON that ``ikkt reproduce box-slide|drawer|mismatch --json FILE`` or
+``ikkt reach --json FILE`` wrote; the
 figures are drawn from it alone (:func:`ikkt.experiments.figures.plot_result`), nothing is
 solved again, so changing a figure's look takes seconds.
 """
@@ -21,9 +22,10 @@ def register(sub: Any) -> None:
     """Add ``ikkt plot`` to the sub-parsers."""
     p = sub.add_parser(
         "plot",
-        help="the figures of an experiment's JSON (ikkt reproduce ... --json)",
+        help="the figures of an experiment's JSON (ikkt reproduce ... --json, ikkt reach --json)",
         description="Draw the figures of an experiment result (the JSON of `ikkt reproduce "
-        "box-slide|drawer|mismatch --json FILE`) without running anything again.",
+        "box-slide|drawer|mismatch --json FILE` or `ikkt reach --json FILE`) without running "
+        "anything again.",
     )
     p.add_argument("file", metavar="FILE", help="the experiment's JSON")
     p.add_argument(
