@@ -151,7 +151,8 @@ def test_vv_shows_the_solver_iterations_and_v_does_not(capsys) -> None:
 # ------------------------------------------------------------------------------ optional packages
 def _blocked(module: str, argv: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
     """``ikkt argv`` in a Python where ``module`` cannot be imported; reports on exit whether
-    the experiment module was imported (stderr line ``IMPORTED <bool>``)."""
+    the experiment module and the heavy modules were imported (stderr line
+    ``IMPORTED <bool> <list>``)."""
     shim = textwrap.dedent(
         f"""
         import atexit, importlib.abc, sys
@@ -162,7 +163,9 @@ def _blocked(module: str, argv: list[str], cwd: Path) -> subprocess.CompletedPro
                 return None
         sys.meta_path.insert(0, Block())
         atexit.register(lambda: print("IMPORTED",
-                        "ikkt.experiments.box_slide" in sys.modules, file=sys.stderr))
+                        "ikkt.experiments.box_slide" in sys.modules,
+                        sorted(m for m in ("scipy", "pinocchio", "ikkt.problem")
+                               if m in sys.modules), file=sys.stderr))
         from ikkt.cli import main
         sys.exit(main({argv!r}))
         """
@@ -185,7 +188,9 @@ def test_plots_without_matplotlib_fail_before_any_work(tmp_path: Path) -> None:
     assert proc.returncode == 2, proc.stderr
     assert lines[0].startswith("error: ikkt reproduce box-slide --plots needs matplotlib")
     assert "pip install 'ikkt[plot]'" in lines[0]
-    assert lines[-1] == "IMPORTED False"  # the experiment was not even imported
+    # neither the experiment nor SciPy, pinocchio or the core were imported: the refusal costs
+    # the interpreter's start and numpy (≈ 0.3 s on 2 busy cores), not the ≈ 1 s of `import ikkt`
+    assert lines[-1] == "IMPORTED False []"
     assert not out.exists() and not (tmp_path / "f").exists()
     print(f"--plots without matplotlib: exit 2 after {seconds:.2f} s (whole process)")
 

@@ -6,51 +6,108 @@ learning cost weights from demonstrations (:class:`Demonstration`, :func:`learn`
 The core library is ``robot``, ``features``, ``problem``, ``scaling``, ``evaluation``,
 ``linalg``, ``solve``, ``learning``, ``demos`` and ``task`` (task files); ``experiments``,
 ``bench`` and ``cli`` are applications built on the public API below (docs/architecture.md).
+
+The names below are imported on first use (``import ikkt`` alone loads no numpy, SciPy or
+pinocchio), so that the command line can refuse a bad call before paying for them.
 """
 
 from __future__ import annotations
 
-from . import features, robots
-from .demos import Demonstration, ValidationReport, add_noise, load_demonstrations
-from .errors import (
-    DemonstrationError,
-    IkktError,
-    InvalidInputError,
-    LearningError,
-    MissingEnvironmentError,
-    RobotModelError,
-    TaskError,
-    UnknownFrameError,
-    UnknownJointError,
-    UnknownNameError,
-    UnknownParameterError,
-)
-from .evaluation import ActiveSet, Evaluation, Stationarity, TermEvaluation, TermViolation
-from .learning import (
-    HeldoutReport,
-    IdentifiabilityReport,
-    LearnedModel,
-    LearnOptions,
-    LearnResult,
-    RefineOptions,
-    cross_validate,
-    evaluate_generalisation,
-    learn,
-    refine_theta,
-)
-from .problem import MotionProblem, Structure, Term
-from .robot import FrameKinematics, Robot
-from .solve import (
-    Damping,
-    Endgame,
-    LineSearch,
-    OptimizerOptions,
-    Penalty,
-    Solution,
-    Termination,
-    optimize,
-    optimize_multistart,
-)
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from . import features, robots
+    from .demos import Demonstration, ValidationReport, add_noise, load_demonstrations
+    from .errors import (
+        DemonstrationError,
+        IkktError,
+        InvalidInputError,
+        LearningError,
+        MissingEnvironmentError,
+        RobotModelError,
+        TaskError,
+        UnknownFrameError,
+        UnknownJointError,
+        UnknownNameError,
+        UnknownParameterError,
+    )
+    from .evaluation import ActiveSet, Evaluation, Stationarity, TermEvaluation, TermViolation
+    from .learning import (
+        HeldoutReport,
+        IdentifiabilityReport,
+        LearnedModel,
+        LearnOptions,
+        LearnResult,
+        RefineOptions,
+        cross_validate,
+        evaluate_generalisation,
+        learn,
+        refine_theta,
+    )
+    from .problem import MotionProblem, Structure, Term
+    from .robot import FrameKinematics, Robot
+    from .solve import (
+        Damping,
+        Endgame,
+        LineSearch,
+        OptimizerOptions,
+        Penalty,
+        Solution,
+        Termination,
+        optimize,
+        optimize_multistart,
+    )
+
+#: public name → the submodule that defines it (imported on first use, PEP 562)
+_LAZY = {
+    "features": "ikkt.features",
+    "robots": "ikkt.robots",
+    "Demonstration": "ikkt.demos",
+    "ValidationReport": "ikkt.demos",
+    "add_noise": "ikkt.demos",
+    "load_demonstrations": "ikkt.demos",
+    "DemonstrationError": "ikkt.errors",
+    "IkktError": "ikkt.errors",
+    "InvalidInputError": "ikkt.errors",
+    "LearningError": "ikkt.errors",
+    "MissingEnvironmentError": "ikkt.errors",
+    "RobotModelError": "ikkt.errors",
+    "TaskError": "ikkt.errors",
+    "UnknownFrameError": "ikkt.errors",
+    "UnknownJointError": "ikkt.errors",
+    "UnknownNameError": "ikkt.errors",
+    "UnknownParameterError": "ikkt.errors",
+    "ActiveSet": "ikkt.evaluation",
+    "Evaluation": "ikkt.evaluation",
+    "Stationarity": "ikkt.evaluation",
+    "TermEvaluation": "ikkt.evaluation",
+    "TermViolation": "ikkt.evaluation",
+    "HeldoutReport": "ikkt.learning",
+    "IdentifiabilityReport": "ikkt.learning",
+    "LearnedModel": "ikkt.learning",
+    "LearnOptions": "ikkt.learning",
+    "LearnResult": "ikkt.learning",
+    "RefineOptions": "ikkt.learning",
+    "cross_validate": "ikkt.learning",
+    "evaluate_generalisation": "ikkt.learning",
+    "learn": "ikkt.learning",
+    "refine_theta": "ikkt.learning",
+    "MotionProblem": "ikkt.problem",
+    "Structure": "ikkt.problem",
+    "Term": "ikkt.problem",
+    "FrameKinematics": "ikkt.robot",
+    "Robot": "ikkt.robot",
+    "Damping": "ikkt.solve",
+    "Endgame": "ikkt.solve",
+    "LineSearch": "ikkt.solve",
+    "OptimizerOptions": "ikkt.solve",
+    "Penalty": "ikkt.solve",
+    "Solution": "ikkt.solve",
+    "Termination": "ikkt.solve",
+    "optimize": "ikkt.solve",
+    "optimize_multistart": "ikkt.solve",
+}
 
 __version__ = "0.1.0"
 
@@ -103,3 +160,17 @@ __all__ = [
     "refine_theta",
     "robots",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'ikkt' has no attribute {name!r}")
+    mod = importlib.import_module(module)
+    value = mod if module == f"ikkt.{name}" else getattr(mod, name)
+    globals()[name] = value  # later look-ups are plain attribute reads
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

@@ -149,11 +149,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``ikkt`` command; returns the exit status (see the module docstring)."""
-    parser = build_parser()
     try:  # -v/-q anywhere on the line, also after a delegated subcommand
         flags, items = output.split_flags(sys.argv[1:] if argv is None else argv)
     except ValueError as exc:
-        parser.error(str(exc))
+        build_parser().error(str(exc))
+    try:  # optional packages first: before any work, even before the parser imports numpy
+        extras.check(items)
+    except extras.MissingExtraError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return USAGE_ERROR
+    parser = build_parser()
     args, rest = parser.parse_known_args(items)
     args.verbose, args.quiet = flags.verbose, flags.quiet
     if getattr(args.func, "delegated", False):
@@ -162,12 +167,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     elif rest:
         parser.error(f"unrecognized arguments: {' '.join(rest)}")
     with output.session(flags):
-        return _run(args, rest)
+        return _run(args)
 
 
-def _run(args: argparse.Namespace, rest: Sequence[str]) -> int:
+def _run(args: argparse.Namespace) -> int:
     try:
-        extras.check(args, rest)  # optional packages first, before any work
         return int(args.func(args))
     except IkktError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -14,7 +14,6 @@ and DMP rows and say so in a warning at the start (:mod:`ikkt.experiments.runner
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import importlib.util
 from collections.abc import Sequence
@@ -54,16 +53,26 @@ PEERS = (
 EXTRA_OF = {n.module: n.extra for n in (PLOT, VIEWER, *PEERS)}
 
 
-def needs(args: argparse.Namespace, rest: Sequence[str]) -> tuple[str, list[Need]]:
-    """What the parsed command needs: ``(command text for the message, packages)``."""
-    if "-h" in rest or "--help" in rest:
+#: the experiments of ``ikkt reproduce`` (their ``--plots`` needs matplotlib)
+EXPERIMENTS = ("box-slide", "drawer", "mismatch")
+
+
+def needs(items: Sequence[str]) -> tuple[str, list[Need]]:
+    """What a command line needs: ``(command text for the message, packages)``.
+
+    ``items`` is the line without ``-v``/``-q`` (``cli.output.split_flags``): the command
+    first. Read from the words alone, before the parser (whose construction imports the
+    commands, numpy and pinocchio) is built; a line the parser would refuse needs nothing here.
+    """
+    if "-h" in items or "--help" in items or len(items) < 2:
         return "", []
-    command = getattr(args, "command", None)
-    if command == "reproduce" and any(a == "--plots" or a.startswith("--plots=") for a in rest):
-        return f"ikkt reproduce {args.experiment} --plots", [PLOT]
+    command, sub, rest = items[0], items[1], items[2:]
+    if command == "reproduce" and sub in EXPERIMENTS:
+        if any(a == "--plots" or a.startswith("--plots=") for a in rest):
+            return f"ikkt reproduce {sub} --plots", [PLOT]
     if command == "plot":
         return "ikkt plot", [PLOT]
-    if command == "bench" and getattr(args, "bench", None) == "peers":
+    if command == "bench" and sub == "peers":
         return "ikkt bench peers", list(PEERS)
     return "", []
 
@@ -76,9 +85,9 @@ def installed(module: str) -> bool:
         return False
 
 
-def check(args: argparse.Namespace, rest: Sequence[str]) -> None:
-    """Raise :class:`MissingExtraError` for the first missing package the command needs."""
-    what, packages = needs(args, rest)
+def check(items: Sequence[str]) -> None:
+    """Raise :class:`MissingExtraError` for the first missing package the line needs."""
+    what, packages = needs(items)
     for need in packages:
         if not installed(need.module):
             raise MissingExtraError(need.message(what))
