@@ -90,6 +90,12 @@ def test_plot_weights_checks_lengths_and_draws_error_bars(tmp_path: Path) -> Non
         std={"x": [0.05, None, 0.1]},
     )  # fmt: skip
     assert not np.array_equal(np.asarray(Image.open(plain)), np.asarray(Image.open(bars)))
+    # by feature name, as the robust learner's result.std (NaN: not fitted, no bar)
+    named = plots.plot_weights(
+        names, [0.2, 0.3, 0.5], {"x": [0.2, 0.3, 0.5]}, tmp_path / "n.png",
+        std={"x": {"a": 0.05, "b": float("nan"), "c": 0.1}},
+    )  # fmt: skip
+    assert np.array_equal(np.asarray(Image.open(named)), np.asarray(Image.open(bars)))
     with pytest.raises(InvalidInputError, match="2 values for 3 names"):
         plots.plot_weights(names, None, {"x": [0.2, 0.3, 0.5]}, tmp_path / "x.png",
                            std={"x": [0.1, 0.1]})  # fmt: skip

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import math
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -145,7 +146,7 @@ def plot_weights(
     path: str | Path,
     title: str | None = None,
     *,
-    std: Mapping[str, Sequence[float | None]] | None = None,
+    std: Mapping[str, Sequence[float | None] | Mapping[str, float | None]] | None = None,
     ylabel: str = "weight θ (normalised, Σθ = 1)",
     log_y: bool = False,
 ) -> Path:
@@ -158,8 +159,9 @@ def plot_weights(
             (unidentifiable parameters) are marked "n/a".
         path: PNG file to write.
         title: figure title.
-        std: standard deviations ``(p,)`` by the label of ``theta_learned`` (``None`` entries:
-            no bar), drawn as ±1 σ error bars.
+        std: standard deviations by the label of ``theta_learned``, drawn as ±1 σ error bars:
+            ``(p,)`` in the order of ``features``, or by feature name (the robust learner's
+            ``result.std``); ``None``, NaN or a missing name: no bar.
         ylabel: the y axis label.
         log_y: a logarithmic weight axis (weights spanning decades); zero weights are
             marked "0" at its bottom.
@@ -168,12 +170,13 @@ def plot_weights(
     series: dict[str, Sequence[float | None]] = {}
     if theta_true is not None:
         series["θ* (true)"] = theta_true
+    by_name = {k: _by_feature(v, features) for k, v in (std or {}).items()}
     if isinstance(theta_learned, Mapping):
         series.update({f"θ̂ {k}": v for k, v in theta_learned.items()})
-        errs = {f"θ̂ {k}": v for k, v in (std or {}).items()}
+        errs = {f"θ̂ {k}": v for k, v in by_name.items()}
     else:
         series["θ̂ (learned)"] = theta_learned
-        errs = {"θ̂ (learned)": next(iter((std or {}).values()))} if std else {}
+        errs = {"θ̂ (learned)": next(iter(by_name.values()))} if by_name else {}
     for label, vals in (*series.items(), *errs.items()):
         if len(vals) != p:
             raise InvalidInputError(f"plot_weights: {label} has {len(vals)} values for {p} names")
@@ -193,6 +196,14 @@ def plot_weights(
         if title:
             ax.set_title(tex(title))
         return save_figure(fig, path)
+
+
+def _by_feature(
+    std: Sequence[float | None] | Mapping[str, float | None], features: Sequence[str]
+) -> list[float | None]:
+    """Standard deviations in the order of ``features``; not finite → ``None`` (no bar)."""
+    vals = [std.get(f) for f in features] if isinstance(std, Mapping) else list(std)
+    return [None if v is None or not math.isfinite(float(v)) else float(v) for v in vals]
 
 
 def _weight_bars(
