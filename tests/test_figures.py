@@ -153,3 +153,27 @@ def test_ikkt_plot_draws_the_reach_figures_from_its_json(tmp_path: Path, capsys)
     img = np.asarray(Image.open(tmp_path / "reach_paths.png").convert("RGB")).astype(int)
     grey = (np.abs(img[..., 0] - 191) < 6) & (np.abs(img[..., 1] - 191) < 6)
     assert grey.mean() > 0.02
+
+
+def test_a_method_repeating_another_is_drawn_once_and_named_in_its_legend(tmp_path: Path) -> None:
+    import ikkt
+
+    robot = ikkt.robots.panda()
+    rng = np.random.default_rng(0)
+    x = np.asarray(robot.home) + 0.1 * np.cumsum(rng.normal(size=(6, robot.n)), axis=0) / 6
+    other = x + 0.05
+    cyan = plots.method_style("plain")["color"]
+
+    def cyan_share(png: Path) -> float:
+        from matplotlib.colors import to_rgb
+
+        img = np.asarray(Image.open(png).convert("RGB")).astype(int)
+        ref = np.array(to_rgb(cyan)) * 255
+        return float(np.mean(np.all(np.abs(img - ref) < 12, axis=-1)))
+
+    args = (robot, "panda_hand_tcp", {"s": x})
+    same = plots.plot_heldout_paths(*args, {"learned": {"s": x}, "plain": {"s": x}},
+                                    tmp_path / "same.png", 0.1)  # fmt: skip
+    differ = plots.plot_heldout_paths(*args, {"learned": {"s": x}, "plain": {"s": other}},
+                                      tmp_path / "differ.png", 0.1)  # fmt: skip
+    assert cyan_share(same) == 0.0 < cyan_share(differ)

@@ -462,7 +462,11 @@ def plot_heldout_paths(
     scenes = list(demos_x)
     if not scenes:
         raise InvalidInputError("plot_heldout_paths: no held-out scenes")
-    methods = list(motions)
+    same = _same_motions(motions)  # a method whose motions repeat another's is not drawn again
+    methods = [m for m in motions if m not in same]
+    labels = {m: METHOD_LABELS.get(m, m) for m in methods}
+    for m, first in same.items():
+        labels[first] += f" = {METHOD_LABELS.get(m, m)}"
     with styled():
         fig = new_figure(15.0, 2.5 * len(scenes) + 1.6)
         axes = fig.subplots(len(scenes), 4, squeeze=False, sharex=True)
@@ -497,10 +501,7 @@ def plot_heldout_paths(
         for c in range(4):
             axes[-1, c].set_xlabel("time t [s]")
         entries = [LegendEntry(demo_label, "k", style={"marker": ".", "ls": "none", "ms": 7})]
-        entries += [
-            LegendEntry(METHOD_LABELS.get(m, m), style=method_style(m, k))
-            for k, m in enumerate(methods)
-        ]
+        entries += [LegendEntry(labels[m], style=method_style(m, k)) for k, m in enumerate(methods)]
         for e in entries[1:]:
             e.color = e.style.pop("color")
         fig.legend(handles=legend_handles(entries), loc="outside lower center",
@@ -508,6 +509,24 @@ def plot_heldout_paths(
         if title:
             fig.suptitle(tex(title))
         return save_figure(fig, path)
+
+
+def _same_motions(motions: Mapping[str, Mapping[str, ArrayLike]]) -> dict[str, str]:
+    """``{method: earlier method}`` for methods whose motions equal an earlier one's exactly."""
+    same: dict[str, str] = {}
+    names = list(motions)
+    for j, m in enumerate(names):
+        for first in names[:j]:
+            a, b = motions[m], motions[first]
+            if (
+                first not in same
+                and set(a) == set(b)
+                and a
+                and all(np.array_equal(np.asarray(a[s]), np.asarray(b[s])) for s in a)
+            ):
+                same[m] = first
+                break
+    return same
 
 
 # ------------------------------------------------------------------------------ sweeps
