@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ikkt import cli
 from ikkt.experiments import heldout_tables
 from ikkt.experiments import mismatch as mm
 
@@ -24,7 +25,8 @@ def test_hidden_problem_has_a_term_the_learner_lacks() -> None:
 
 def test_reproduce_quick_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "mismatch.json"
-    rc = mm.main(["--quick", "--json", str(out)])
+    figs = tmp_path / "figs"
+    rc = mm.main(["--quick", "--json", str(out), "--plots", str(figs)])
     text = capsys.readouterr().out
     assert rc == 0
     assert "misfit reported" in text
@@ -48,3 +50,11 @@ def test_reproduce_quick_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert (
         mis[str(mm.MAIN_ALPHA)]["plain_objective_relative"] > mis["0.0"]["plain_objective_relative"]
     )
+    assert set(r["plots"]) == {"heldout", "degradation"}  # figures from the result
+    for path in r["plots"].values():
+        assert Path(path).read_bytes()[:4] == b"\x89PNG"
+    again = tmp_path / "again"  # `ikkt plot` draws them from the JSON alone
+    assert cli.main(["plot", str(out), "--out", str(again)]) == 0
+    assert sorted(p.name for p in again.glob("*.png")) == [
+        "mismatch_degradation.png", "mismatch_heldout.png"
+    ]  # fmt: skip

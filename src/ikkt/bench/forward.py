@@ -43,6 +43,7 @@ import numpy as np
 
 import ikkt
 import ikkt.speedups as speedups
+from ikkt import progress
 from ikkt.cli.args import ArgumentParser, output_path, positive_int
 from ikkt.files import write_json_atomic
 from ikkt.linalg.banded import cholesky_banded_lower, solve_banded_cholesky
@@ -190,7 +191,7 @@ def run(
 ) -> list[dict[str, Any]]:
     """Measure every horizon in a fresh subprocess; one JSON row per horizon."""
     rows = []
-    for T in horizons:
+    for T in progress.track(horizons, "forward benchmark: horizons", unit="T"):
         cmd = [sys.executable, "-m", "ikkt.bench.forward", "--single", str(T), "--runs", str(runs)]
         out = subprocess.run(
             cmd + (["--ablation"] if ablation else []), check=True, capture_output=True, text=True

@@ -9,9 +9,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
-from ikkt import Demonstration, LearnedModel, optimize
+from ikkt import Demonstration, LearnedModel, optimize, progress
 from ikkt.demos.recordings import read_recording, to_demonstration
 from ikkt.errors import InvalidInputError
 from ikkt.files import write_json_atomic, write_text_atomic
@@ -44,6 +43,8 @@ def sample_motion(points: np.ndarray, T: int, tau: float, rate: float) -> tuple[
             f"{T * tau:g} s ({steps:.6g}); pick a rate r with {T * tau:g}·r an integer"
         )
     t = np.arange(int(round(steps)) + 1) / rate
+    from scipy.interpolate import CubicSpline  # loaded when used (0.2 s at every start)
+
     spline = CubicSpline((np.arange(points.shape[0]) - k + 1) * tau, points, axis=0)
     return t, spline(t)
 
@@ -107,7 +108,10 @@ def _simulate(args: argparse.Namespace) -> Outcome:
             f"({500 / rate:g} ms): the samples would change order"
         )
     rng = np.random.default_rng(args.seed)
-    rows = [_simulate_one(task, s, theta, args, rng) for s in scenes]
+    rows = [
+        _simulate_one(task, s, theta, args, rng)
+        for s in progress.track(scenes, "simulated recordings", unit="scene")
+    ]
     total = sum(theta.values())
     facts = {
         "task": str(Path(args.task).resolve()),
@@ -213,7 +217,10 @@ def _import_text(r: dict[str, Any]) -> str:
 def _import(args: argparse.Namespace) -> Outcome:
     task = load_task(args.task)
     scenes = load_scenes(args.env) if args.env else None
-    rows = [_import_one(args, task, scenes, r) for r in args.recordings]
+    rows = [
+        _import_one(args, task, scenes, r)
+        for r in progress.track(args.recordings, "recordings", unit="file")
+    ]
     return 0, {"demonstrations": rows}, "\n".join(_import_text(r) for r in rows)
 
 
