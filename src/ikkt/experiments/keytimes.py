@@ -154,9 +154,9 @@ def plot_weight_profile(
             drawn as ``w(t) ± Σ_j std_j·s·b_j(t)`` (a conservative band).
         title: figure title.
     """
-    from .plots import COLORS, _figure, save_figure
+    from .plots import COLORS, new_figure, save_figure
 
-    fig = _figure(6.0, 3.2)
+    fig = new_figure(6.0, 3.2)
     ax = fig.add_subplot(1, 1, 1)
     if theta_true is not None:
         t, w = weight_profile(problem, term, theta_true)
