@@ -1,0 +1,175 @@
+"""ADAPTER: the only place where robust learning touches ikkt internals.
+
+Robust learning (:mod:`ikkt.robust`) needs per-term values and Jacobian blocks of an
+evaluation, the cost-gradient matrix ``M``, the constraint rows, the banded Gauss–Newton
+accumulator, the redundancy test of active rows and the exact simplex QP. Today these live in
+``ikkt.problem``, ``ikkt.learn`` and ``ikkt.banded``; after the refactor they become methods of
+an ``Evaluation`` object (``cost_gradient_matrix()``, ``active_rows(tol)``) and
+``ikkt.linalg.banded``. Re-point the functions below and nothing else has to change.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from .banded import band_indices
+from .features.joint import JointDerivative, JointLimits
+from .learn import ConstraintProjector, active_constraints, cost_gradient_matrix, normalised_nnls
+from .problem import Evaluation, MotionProblem
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+__all__ = [
+    "ConstraintRows",
+    "Evaluation",
+    "TermBlocks",
+    "add_symmetric_blocks",
+    "band_flat_indices",
+    "constraint_rows",
+    "evaluate",
+    "gauss_newton_hessian",
+    "gradient_matrix",
+    "independent_rows",
+    "is_linear",
+    "simplex_least_squares",
+    "term_blocks",
+]
+
+
+@dataclass
+class TermBlocks:
+    """Values and Jacobian blocks of one term (see ``ikkt.banded.BlockRows``).
+
+    Attributes:
+        kind: ``"cost"``, ``"eq"`` or ``"ineq"``.
+        name: term name.
+        param: index of the cost parameter in ``problem.parameters`` (-1 for constraints).
+        weight: the term's fixed factor on its parameter.
+        order: the feature's order ``o``.
+        value: ``(nt, dim)`` values.
+        jac: ``(nt, dim, W)`` Jacobian blocks, ``W = (o+1)·n``.
+        col0: ``(nt,)`` first column of each block in the extended variable vector.
+    """
+
+    kind: str
+    name: str
+    param: int
+    weight: float
+    order: int
+    value: Array
+    jac: Array
+    col0: IntArray
+
+
+def evaluate(
+    problem: MotionProblem, x: Array, env: Mapping[str, Array], prefix: Array
+) -> Evaluation:
+    """All terms at ``x`` (``(T, n)``) with a validated environment and prefix."""
+    return problem.evaluate(x, env, env_checked=True, prefix=prefix)
+
+
+def term_blocks(problem: MotionProblem, ev: Evaluation) -> list[TermBlocks]:
+    """The evaluation's terms as :class:`TermBlocks`, in ``problem.terms`` order."""
+    names = problem.parameters
+    out = []
+    for te in ev.terms:
+        t = te.term
+        out.append(
+            TermBlocks(
+                kind=t.kind,
+                name=t.name,
+                param=names.index(t.param) if t.kind == "cost" and t.param is not None else -1,
+                weight=float(t.weight),
+                order=int(t.feature.order),
+                value=te.value,
+                jac=te.blocks.jac,
+                col0=te.blocks.col0,
+            )
+        )
+    return out
+
+
+def is_linear(problem: MotionProblem) -> list[bool]:
+    """Per term: True when its feature is affine in ``x`` (zero curvature, no Hessian needed)."""
+    return [isinstance(t.feature, (JointDerivative, JointLimits)) for t in problem.terms]
+
+
+def gradient_matrix(problem: MotionProblem, ev: Evaluation) -> Array:
+    """``M = Jᵀ diag(Φ) A`` (``(N, p)``): ``∇f = 2Mθ``."""
+    return cost_gradient_matrix(problem, ev)
+
+
+@dataclass
+class ConstraintRows:
+    """Every constraint row of an evaluation, sorted by time.
+
+    Attributes:
+        jac: ``(r, N)`` sparse Jacobian over the free variables.
+        term: ``(r,)`` index of the row's term in ``problem.terms``.
+        step: ``(r,)`` index into that term's time steps.
+        row: ``(r,)`` feature row.
+        inequality: ``(r,)`` True for inequality rows.
+    """
+
+    jac: sp.csr_matrix
+    term: IntArray
+    step: IntArray
+    row: IntArray
+    inequality: NDArray[np.bool_]
+
+
+def constraint_rows(problem: MotionProblem, ev: Evaluation) -> ConstraintRows:
+    """All equality and inequality rows (``learn.active_constraints`` with an infinite tolerance)."""
+    jc, rows = active_constraints(problem, ev, np.inf)
+    return ConstraintRows(sp.csr_matrix(jc), rows.term, rows.step, rows.row, rows.inequality)
+
+
+def independent_rows(jc: sp.csr_matrix, rank_tol: float = 1e-10) -> NDArray[np.bool_]:
+    """Mask of the rows of ``jc`` kept by the banded rank-revealing Cholesky of ``J_c J_cᵀ``."""
+    if jc.shape[0] == 0:
+        return np.ones(0, dtype=bool)
+    return np.asarray(ConstraintProjector(jc, rank_tol, refine=False).keep)
+
+
+def gauss_newton_hessian(problem: MotionProblem, ev: Evaluation, theta: Array) -> Array:
+    """``2 Jᵀ diag(Aθ) J`` of the cost rows, lower banded ``(b+1, N)`` over the free variables."""
+    lay = problem.layout()
+    w = np.asarray(lay.A @ theta)
+    weights, off = [], 0
+    for te in ev.terms:
+        if te.term.kind == "cost":
+            m = te.term.rows
+            weights.append(2.0 * w[off : off + m].reshape(te.value.shape))
+            off += m
+        else:
+            weights.append(np.zeros_like(te.value))
+    ab = lay.accumulator.assemble([te.blocks for te in ev.terms], weights)
+    return np.asarray(ab[:, problem.prefix_len * problem.n :])
+
+
+def add_symmetric_blocks(ab_ext: Array, blocks: Array, col0: IntArray) -> None:
+    """Add symmetric ``(nt, W, W)`` blocks at columns ``col0`` to extended lower banded storage."""
+    nt, w, _ = blocks.shape
+    size = ab_ext.shape[1]
+    idx = band_indices(col0, w, size)
+    a, b = np.tril_indices(w)
+    flat = ab_ext.reshape(-1)
+    np.add.at(flat, idx.ravel(), blocks[:, a, b].ravel())
+
+
+def band_flat_indices(col0: IntArray, width: int, size: int) -> tuple[IntArray, IntArray, IntArray]:
+    """Flat indices into ``(b+1, size)`` lower banded storage of ``width×width`` blocks at
+    ``col0`` (``(nt, width(width+1)/2)``), and the block-local lower-triangle indices."""
+    a, b = np.tril_indices(width)
+    return band_indices(col0, width, size), a, b
+
+
+def simplex_least_squares(R: Array) -> Array:
+    """``argmin ‖Rθ‖²`` over ``θ ≥ 0, Σθ = 1`` (exact active set, ``learn.normalised_nnls``)."""
+    return normalised_nnls(R, np.ones(R.shape[1]))

@@ -1,0 +1,449 @@
+"""Per-demonstration work of robust learning: linearise, then reduce for any θ.
+
+For one demonstration ``x̂`` (``N = T·n`` values), :func:`linearise` evaluates the problem at
+the corrected trajectory ``x̃`` and keeps what the KKT conditions need there: ``M`` (``∇f =
+2Mθ``), the working constraint rows ``J_c`` and values ``c``, and the Lagrangian Hessian split
+by parameter, ``H(θ) = Σ_j θ_j H_j + H_λ`` (``H_j``: Gauss–Newton part and curvature of the cost
+rows of parameter ``j``; ``H_λ``: curvature of the working constraints with the last
+multipliers). :func:`reduce_at` then gives, for any θ, the Newton step of the KKT conditions::
+
+    [H(θ) J_cᵀ; J_c 0] [dx; λ] = [−2Mθ; −c]
+
+(one banded factorisation), so ``x̃ + dx`` is the first-order prediction of ``x*(θ)``, and its
+derivative ``∂dx/∂θ_j = first block of K⁻¹[−2M_j − H_j dx; 0]``. It returns ``p``-sized
+reductions only: the ``R`` factor of the whitened Gauss–Newton system of the misfit
+``‖x̃ + dx(θ) − x̂‖²_{Σ⁻¹}`` on the simplex, the Fisher block ``∂dxᵀΣ⁻¹∂dx`` and scalars. At a
+KKT point (``dx = 0``) ``∂dx/∂θ`` is exactly the sensitivity ``∂x*/∂θ``. Both functions are
+pure; given θ the demonstrations are independent (map them over processes or machines).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from . import _robust_adapter as ad
+from ._robust_kkt import (
+    RowBlocks,
+    SaddleFactor,
+    banded_stack_matvec,
+    row_hessians,
+    weighted_curvature,
+)
+from ._robust_kkt import curvature_evaluations as curvature_evaluations
+from .problem import MotionProblem
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+BoolArray = NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class DemoData:
+    """One demonstration, checked against the problem, with its noise model.
+
+    Attributes:
+        name: label.
+        x: ``(T, n)`` recorded configurations ``x̂``.
+        prefix: ``(k, n)`` fixed configurations before ``x_1``.
+        env: validated environment values.
+        whiten: ``(n, n)`` ``L⁻¹`` with ``LLᵀ = Σ`` (noise covariance of one configuration).
+    """
+
+    name: str
+    x: Array
+    prefix: Array
+    env: Mapping[str, Array]
+    whiten: Array
+
+
+@dataclass(frozen=True)
+class StepSettings:
+    """Numerical settings (see :class:`ikkt.robust.RobustOptions`)."""
+
+    curvature: bool = True
+    fd_step: float = 1e-6
+    active_sigmas: float = 0.0
+    candidate_sigmas: float = 10.0
+    candidate_margin: float = 1e-6
+    feasibility_tol: float = 1e-9
+    multiplier_tol: float = 1e-12
+    rank_tol: float = 1e-10
+    max_active_set: int = 20
+    max_multiplier_passes: int = 4
+
+
+@dataclass
+class Linearisation:
+    """The KKT data of one demonstration at one point ``x̃`` (independent of θ).
+
+    Attributes:
+        x: ``(T, n)`` the point ``x̃``.
+        M: ``(N, p)``.
+        Hj: ``(p, b+1, N)`` per-parameter Hessians (lower banded).
+        con_hess: ``(flat, values, positions)``: the nonzero lower-band entries of the
+            candidate rows' Hessians ``∇²g_i`` (flat indices into extended banded storage,
+            values, candidate position), so that ``H_λ = Σ_i λ_i ∇²g_i`` is one bincount.
+        lam0: ``(a,)`` multipliers to start from (the previous step's, 0 at the start).
+        cand: ``(a,)`` indices (into all constraint rows, time order) of the candidate rows:
+            every equality and the inequalities near activity.
+        jc: ``(a, N)`` sparse candidate rows; c: ``(a,)`` their values.
+        inequality: ``(a,)`` True for inequality candidates.
+        guess: ``(a,)`` the active set to start the step's active-set loop from.
+        rows: ``(term, step, row)`` of the candidate rows.
+        violation: largest constraint violation at ``x̃`` over all rows.
+        curvature: frozen row Hessians (see :func:`ikkt._robust_kkt.row_hessians`).
+        evaluations: problem evaluations spent on this demonstration so far.
+    """
+
+    x: Array
+    M: Array
+    Hj: Array
+    con_hess: tuple[IntArray, Array, IntArray]
+    lam0: Array
+    cand: IntArray
+    jc: RowBlocks
+    c: Array
+    inequality: BoolArray
+    guess: BoolArray
+    rows: tuple[IntArray, IntArray, IntArray]
+    violation: float
+    curvature: dict[int, Array] | None
+    evaluations: int
+    prefix_cols: int = 0
+
+
+@dataclass
+class DemoReduction:
+    """The ``p``-sized outcome of :func:`reduce_at` at one θ.
+
+    Attributes:
+        R: ``(p, p)``: ``‖R θ'‖² = ‖ρ + J(θ' − θ)‖²`` for ``Σθ' = 1`` (Gauss–Newton model of
+            the whitened misfit ``ρ = Σ^{-1/2}(x̃ + dx(θ) − x̂)``, ``J = Σ^{-1/2}∂dx/∂θ``).
+        fisher: ``(p, p)`` ``DᵀΣ⁻¹D`` with ``D = ∂x*/∂θ`` (the first block of
+            ``K⁻¹[−2M; 0]``; equals ``∂dx/∂θ`` at a KKT point).
+        gn_diag: ``(p,)`` ``diag(JᵀJ)`` (Levenberg–Marquardt scaling).
+        misfit: ``‖ρ‖²``.
+        step: ``‖dx‖∞`` [rad].
+        n_active: active rows of the step.
+    """
+
+    R: Array
+    fisher: Array
+    gn_diag: Array
+    misfit: float
+    step: float
+    n_active: int
+
+
+@dataclass
+class DemoSolution:
+    """The SQP step at one θ (kept by the worker, not reduced).
+
+    Attributes:
+        dx: ``(T, n)`` step.
+        lam: ``(a,)`` multipliers of the candidate rows (0 when inactive; inequalities ≥ 0).
+        active: ``(a,)`` the step's active set over the candidates.
+        active_rows: indices (into all constraint rows) of the active rows.
+        theta: ``(p,)`` the θ of this step.
+        dlam: ``(a, p)`` ``∂λ/∂θ`` (to predict the multipliers at a nearby θ).
+    """
+
+    dx: Array
+    lam: Array
+    active: BoolArray
+    active_rows: IntArray
+    theta: Array | None = None
+    dlam: Array | None = None
+
+
+# ------------------------------------------------------------------------------ linearise
+def linearise(
+    problem: MotionProblem,
+    demo: DemoData,
+    x: Array,
+    previous: tuple[Linearisation, DemoSolution] | None,
+    settings: StepSettings,
+) -> Linearisation:
+    """Evaluate at ``x`` and build the θ-independent KKT data (pure function).
+
+    Args:
+        problem: the problem.
+        demo: the demonstration.
+        x: ``(T, n)`` the new point ``x̃`` (``demo.x`` at the start).
+        previous: the previous linearisation and its last step (active set, multipliers and
+            row Hessians are carried over), or None at the start.
+        settings: numerical settings.
+    """
+    ev = ad.evaluate(problem, x, demo.env, demo.prefix)
+    blocks = ad.term_blocks(problem, ev)
+    rows = ad.constraint_rows(problem, ev)
+    values = _row_values(blocks, rows)
+    noise = _noise_on_rows(rows.jac, demo.whiten) if values.size else np.zeros(0)
+    lam_all = np.zeros(values.size)
+    act = np.zeros(values.size, dtype=bool)
+    if previous is None:
+        act |= rows.inequality & (values >= -settings.active_sigmas * noise)
+    else:
+        lin0, sol0 = previous
+        lam_all[lin0.cand] = sol0.lam
+        act[sol0.active_rows] = True
+    act |= ~rows.inequality
+    act |= rows.inequality & (values > settings.feasibility_tol)
+    near = values >= -(settings.candidate_sigmas * noise + settings.candidate_margin)
+    cand = np.flatnonzero(~rows.inequality | act | near)
+    evals = 1 if previous is None else previous[0].evaluations + 1
+    curv = None if previous is None else previous[0].curvature
+    if settings.curvature and curv is None:
+        curv = row_hessians(problem, x, demo.env, demo.prefix, settings.fd_step, blocks)
+        evals += curvature_evaluations(problem)
+    con_hess = _constraint_hessians(problem, blocks, curv or {}, rows, cand)
+    viol = np.where(rows.inequality, np.maximum(values, 0.0), np.abs(values))
+    return Linearisation(
+        x=x,
+        M=ad.gradient_matrix(problem, ev),
+        Hj=_parameter_hessians(problem, ev, blocks, curv or {}),
+        con_hess=con_hess,
+        lam0=lam_all[cand],
+        cand=cand,
+        jc=RowBlocks.from_sparse(rows.jac[cand]),
+        c=values[cand],
+        inequality=rows.inequality[cand],
+        guess=act[cand],
+        rows=(rows.term[cand], rows.step[cand], rows.row[cand]),
+        violation=float(np.max(viol, initial=0.0)),
+        curvature=curv,
+        evaluations=evals,
+        prefix_cols=problem.prefix_len * problem.n,
+    )
+
+
+def _constraint_hessians(
+    problem: MotionProblem,
+    blocks: list[ad.TermBlocks],
+    curv: Mapping[int, Array],
+    rows: ad.ConstraintRows,
+    cand: IntArray,
+) -> tuple[IntArray, Array, IntArray]:
+    """The candidate constraint rows' Hessians as (flat band index, value, candidate position)."""
+    size = problem.extended_size
+    flat, vals, pos_all = [], [], []
+    for i, h in curv.items():
+        if blocks[i].kind == "cost":
+            continue
+        pos = np.flatnonzero(rows.term[cand] == i)
+        if not pos.size:
+            continue
+        st_, rw = rows.step[cand][pos], rows.row[cand][pos]
+        hsel = h[st_, rw]  # (a_i, W, W)
+        idx, a, b = ad.band_flat_indices(blocks[i].col0[st_], hsel.shape[1], size)
+        v = hsel[:, a, b]
+        keep = v != 0.0
+        flat.append(idx[keep])
+        vals.append(v[keep])
+        pos_all.append(np.broadcast_to(pos[:, None], v.shape)[keep])
+    if not flat:
+        return np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0, dtype=np.intp)
+    return np.concatenate(flat), np.concatenate(vals), np.concatenate(pos_all)
+
+
+def _parameter_hessians(
+    problem: MotionProblem,
+    ev: ad.Evaluation,
+    blocks: list[ad.TermBlocks],
+    curv: Mapping[int, Array],
+) -> Array:
+    """``H_j = ∂H/∂θ_j``: Gauss–Newton part plus curvature of parameter ``j``'s cost rows."""
+    p = len(problem.parameters)
+    out = np.zeros((p, problem.bandwidth + 1, problem.N))
+    for j in range(p):
+        e = np.zeros(p)
+        e[j] = 1.0
+        out[j] = ad.gauss_newton_hessian(problem, ev, e)
+        w = {
+            i: 2.0 * b.weight * b.value
+            for i, b in enumerate(blocks)
+            if b.kind == "cost" and b.param == j
+        }
+        if curv:
+            out[j] += weighted_curvature(problem, blocks, curv, w)
+    return out
+
+
+# ------------------------------------------------------------------------------ reduce
+def reduce_at(
+    lin: Linearisation,
+    demo: DemoData,
+    theta: Array,
+    n: int,
+    warm: DemoSolution | None = None,
+    settings: StepSettings | None = None,
+    fisher: bool = False,
+) -> tuple[DemoReduction, DemoSolution]:
+    """The SQP step at θ and the ``p``-sized Gauss–Newton reduction of the misfit (pure).
+
+    The step solves the QP ``min ½dxᵀH dx + (2Mθ)ᵀdx`` s.t. ``c_E + J_E dx = 0``,
+    ``c_I + J_I dx ≤ 0`` over the candidate rows by a primal–dual active-set loop (drop rows
+    with ``λ < 0``, add violated rows; one banded factorisation each).
+
+    Args:
+        lin: the linearisation.
+        demo: the demonstration (``x̂`` and the whitening).
+        theta: ``(p,)`` parameters.
+        n: configuration size.
+        warm: a previous step at this linearisation (active set and multipliers to start
+            from; default ``lin.guess`` and ``lin.lam0``).
+        settings: numerical settings.
+        fisher: also compute the Fisher block (``p`` more right-hand sides).
+
+    Raises:
+        LearningError: the KKT matrix is singular.
+    """
+    st = settings or StepSettings()
+    T = demo.x.shape[0]
+    N = T * n
+    p = theta.size
+    Htheta = np.tensordot(theta, lin.Hj, axes=1)
+    act = (lin.guess if warm is None else warm.active).copy() | ~lin.inequality
+    if warm is None:
+        lam = lin.lam0.copy()
+    elif warm.dlam is not None and warm.theta is not None:
+        lam = warm.lam + warm.dlam @ (theta - warm.theta)
+    else:
+        lam = warm.lam.copy()
+    verified = None if warm is None else warm.active
+    for _ in range(st.max_multiplier_passes):
+        lam_prev = lam
+        H = Htheta + _constraint_curvature(lin, lam, N, Htheta.shape[0])
+        kkt, dx, lam, act = _active_set_step(lin, H, theta, act, verified, n, st)
+        verified = act
+        big = max(float(np.max(np.abs(lam), initial=0.0)), 1e-300)
+        if lin.con_hess[0].size == 0 or warm is not None:
+            break  # predicted multipliers (first order in Δθ): one pass
+        if float(np.max(np.abs(lam - lam_prev), initial=0.0)) <= 1e-8 * big:
+            break
+    idx = np.flatnonzero(act)
+    m = 2 * p if fisher else p
+    rhs_j = np.zeros((N + idx.size, m))
+    rhs_j[:N, :p] = -2.0 * lin.M - banded_stack_matvec(lin.Hj, dx)
+    if fisher:
+        rhs_j[:N, p:] = -2.0 * lin.M
+    full = kkt.solve(rhs_j)
+    sol = full[:N]
+    dlam = np.zeros((lin.c.size, p))
+    dlam[idx] = full[N:, :p]
+    Lw = demo.whiten
+    Jw = np.einsum("ij,tjp->tip", Lw, sol[:, :p].reshape(T, n, p)).reshape(N, p)
+    if fisher:
+        Dw = np.einsum("ij,tjp->tip", Lw, sol[:, p:].reshape(T, n, p)).reshape(N, p)
+        F = Dw.T @ Dw
+    else:
+        F = np.full((p, p), np.nan)
+    rho = ((lin.x + dx.reshape(T, n) - demo.x) @ Lw.T).ravel()
+    B = Jw + (rho - Jw @ theta)[:, None]
+    R = np.linalg.qr(B, mode="r")
+    if R.shape[0] < p:
+        R = np.vstack([R, np.zeros((p - R.shape[0], p))])
+    red = DemoReduction(
+        R=np.asarray(R),
+        fisher=F,
+        gn_diag=np.sum(Jw * Jw, axis=0),
+        misfit=float(rho @ rho),
+        step=float(np.max(np.abs(dx), initial=0.0)),
+        n_active=int(idx.size),
+    )
+    return red, DemoSolution(dx.reshape(T, n), lam, act, lin.cand[act], theta.copy(), dlam)
+
+
+def _active_set_step(
+    lin: Linearisation,
+    H: Array,
+    theta: Array,
+    act: BoolArray,
+    verified: BoolArray | None,
+    n: int,
+    st: StepSettings,
+) -> tuple[SaddleFactor, Array, Array, BoolArray]:
+    """Primal–dual active-set loop of the step's QP; returns the factor, ``dx``, ``λ``, set.
+
+    ``verified``: a set known to have independent rows (its subsets are not checked again).
+    """
+    N = H.shape[1]
+    grad = 2.0 * (lin.M @ theta)
+    act = act.copy()
+    for it in range(st.max_active_set):
+        if verified is None or np.any(act & ~verified):
+            act = _independent(lin.jc, act, st.rank_tol)
+        idx = np.flatnonzero(act)
+        kkt = SaddleFactor(H, lin.jc.take(idx), n)
+        z = kkt.solve(np.concatenate([-grad, -lin.c[idx]])[:, None])[:, 0]
+        dx = z[:N]
+        lam = np.zeros(lin.c.size)
+        lam[idx] = z[N:]
+        lin_c = lin.c + lin.jc.matvec(dx)
+        scale = max(float(np.max(np.abs(lam), initial=0.0)), 1e-300)
+        drop = act & lin.inequality & (lam < -st.multiplier_tol * scale)
+        add = ~act & lin.inequality & (lin_c > st.feasibility_tol)
+        if not (np.any(drop) or np.any(add)) or it == st.max_active_set - 1:
+            break
+        if np.any(drop):  # release the most negative multiplier first
+            act[np.flatnonzero(drop)[np.argmin(lam[drop])]] = False
+        act |= add
+    return kkt, dx, lam, act
+
+
+def _constraint_curvature(lin: Linearisation, lam: Array, N: int, b1: int) -> Array:
+    """``Σ_i λ_i ∇²g_i`` over the candidate rows, lower banded ``(b+1, N)`` (free variables)."""
+    flat, vals, pos = lin.con_hess
+    if flat.size == 0 or not np.any(lam):
+        return np.zeros((b1, N))
+    first = lin.prefix_cols
+    ab = np.bincount(flat, weights=vals * lam[pos], minlength=b1 * (N + first))
+    return ab.reshape(b1, N + first)[:, first:]
+
+
+def _independent(jc: RowBlocks, act: BoolArray, rank_tol: float) -> BoolArray:
+    """``act`` without the rows that depend on earlier active rows."""
+    idx = np.flatnonzero(act)
+    if idx.size == 0:
+        return act
+    keep = ad.independent_rows(jc.take(idx).to_sparse(), rank_tol)
+    out = act.copy()
+    out[idx[~keep]] = False
+    return out
+
+
+# ------------------------------------------------------------------------------ helpers
+def _row_values(blocks: list[ad.TermBlocks], rows: ad.ConstraintRows) -> Array:
+    """Constraint values in the (time-sorted) order of ``rows``."""
+    out = np.empty(rows.term.size)
+    for i in np.unique(rows.term):
+        sel = rows.term == i
+        out[sel] = blocks[i].value[rows.step[sel], rows.row[sel]]
+    return out
+
+
+def _noise_on_rows(jac: sp.csr_matrix, whiten: Array) -> Array:
+    """Standard deviation of each row's value under the noise model, ``‖J_row L‖``."""
+    n = whiten.shape[0]
+    L = np.linalg.inv(whiten)
+    T = jac.shape[1] // n
+    jl = jac @ sp.block_diag([L] * T, format="csr")
+    return np.sqrt(np.asarray(jl.multiply(jl).sum(axis=1)).ravel())
+
+
+def multipliers_by_term(problem: MotionProblem, lin: Linearisation, lam: Array) -> dict[str, Array]:
+    """Per constraint term ``(nt, dim)`` multipliers of the candidate rows (0 elsewhere)."""
+    out: dict[str, Array] = {
+        t.name: np.zeros((t.times.size, t.feature.dim)) for t in problem.terms if t.kind != "cost"
+    }
+    term, step, row = lin.rows
+    for i, t in enumerate(problem.terms):
+        sel = term == i
+        if t.kind != "cost" and np.any(sel):
+            out[t.name][step[sel], row[sel]] = lam[sel]
+    return out

@@ -1,0 +1,295 @@
+"""Linear-algebra kernels of robust learning: row Hessians and the banded KKT factorisation.
+
+* :func:`row_hessians`: the second derivatives ``∇²φ_r`` of every row of every nonlinear term,
+  by forward differences of the Jacobian blocks. A row at ``t`` of an order-``o`` term depends
+  on ``x_{t−o..t}``; perturbing joint ``j`` at every ``s``-th time step at once (``s`` = 1 + the
+  largest order of a nonlinear term) moves exactly one configuration in each row's window, so
+  one evaluation gives one column of every row Hessian and ``s·n`` evaluations give all of
+  them, for every later weighting (θ and multipliers). Affine terms (joint space) are skipped.
+* :class:`SaddleFactor`: ``K = [H J_cᵀ; J_c 0]`` factorised as one banded matrix. Variables and
+  multiplier rows are interleaved by time (a row is placed after the last configuration it
+  touches), so the bandwidth is ``≈ (k+1)(n + a_t)`` and LAPACK's banded LU with partial
+  pivoting (``dgbtrf``) costs ``O(T)``: no Schur complement, no ``N×N`` matrix.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.linalg import lapack
+
+from . import _robust_adapter as ad
+from .errors import LearningError
+from .problem import MotionProblem
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+
+def curvature_evaluations(problem: MotionProblem) -> int:
+    """Evaluations :func:`row_hessians` needs: ``n`` times 1 + the largest nonlinear order."""
+    orders = [t.feature.order for t, lin in zip(problem.terms, ad.is_linear(problem)) if not lin]
+    return problem.n * (1 + max(orders)) if orders else 0
+
+
+def row_hessians(
+    problem: MotionProblem,
+    x: Array,
+    env: Mapping[str, Array],
+    prefix: Array,
+    step: float,
+    blocks: list[ad.TermBlocks],
+) -> dict[int, Array]:
+    """Row Hessians ``∇²φ_r`` of every nonlinear term, by forward differences.
+
+    Args:
+        problem: the problem.
+        x: ``(T, n)`` the point; env, prefix: its environment and prefix.
+        step: finite-difference step [rad].
+        blocks: the terms evaluated at ``x``.
+
+    Returns:
+        Per nonlinear term index, ``(nt, dim, W, W)`` symmetric row Hessians over the term's
+        window (``s·n`` evaluations, see the module docstring).
+    """
+    linear = ad.is_linear(problem)
+    base = blocks
+    nonlin = [i for i, lin in enumerate(linear) if not lin]
+    if not nonlin:
+        return {}
+    n, k, T = problem.n, problem.order, problem.T
+    stride = 1 + max(base[i].order for i in nonlin)
+    out = {i: np.zeros(base[i].jac.shape + (base[i].jac.shape[2],)) for i in nonlin}
+    times = np.arange(T)  # 0-based free time index s − 1
+    for c in range(stride):
+        sel_t = times[times % stride == c]
+        for j in range(n):
+            xp = x.copy()
+            xp[sel_t, j] += step
+            pert = ad.term_blocks(problem, ad.evaluate(problem, xp, env, prefix))
+            for i in nonlin:
+                b = base[i]
+                dj = (pert[i].jac - b.jac) / step  # (nt, dim, W)
+                first = b.col0 // n  # extended row of the window's first slot
+                for a in range(b.order + 1):
+                    s0 = first + a - k  # 0-based free time of slot a
+                    hit = (s0 >= 0) & (s0 % stride == c)
+                    out[i][hit, :, :, a * n + j] = dj[hit]
+    for i in nonlin:
+        h = out[i]
+        out[i] = 0.5 * (h + np.swapaxes(h, 2, 3))
+    return out
+
+
+def weighted_curvature(
+    problem: MotionProblem,
+    blocks: list[ad.TermBlocks],
+    curv: Mapping[int, Array],
+    weights: Mapping[int, Array],
+) -> Array:
+    """``Σ_r v_r ∇²φ_r`` (``v`` per term ``(nt, dim)``) in lower banded storage ``(b+1, N)``."""
+    ab = np.zeros((problem.bandwidth + 1, problem.extended_size))
+    for i, v in weights.items():
+        if i in curv and np.any(v):
+            hr = curv[i]
+            ad.add_symmetric_blocks(ab, np.einsum("tr,trab->tab", v, hr), blocks[i].col0)
+    return ab[:, problem.prefix_len * problem.n :]
+
+
+@dataclass
+class RowBlocks:
+    """Constraint rows as dense windows: row ``i`` is ``Σ_w vals[i, w]·x[cols[i, w]]``.
+
+    Attributes:
+        vals: ``(a, W)`` Jacobian values (0 on padding).
+        cols: ``(a, W)`` free-variable columns (0 on padding).
+        N: number of free variables.
+    """
+
+    vals: Array
+    cols: IntArray
+    N: int
+
+    @classmethod
+    def from_sparse(cls, jc: sp.csr_matrix) -> RowBlocks:
+        jc = sp.csr_matrix(jc)
+        a, N = jc.shape
+        counts = np.diff(jc.indptr)
+        W = int(counts.max(initial=1))
+        vals = np.zeros((a, W))
+        cols = np.zeros((a, W), dtype=np.intp)
+        pos = np.arange(jc.nnz) - np.repeat(jc.indptr[:-1], counts)
+        r = np.repeat(np.arange(a), counts)
+        vals[r, pos] = jc.data
+        cols[r, pos] = jc.indices
+        return cls(vals, cols, N)
+
+    @property
+    def a(self) -> int:
+        return int(self.vals.shape[0])
+
+    def take(self, idx: IntArray) -> RowBlocks:
+        return RowBlocks(self.vals[idx], self.cols[idx], self.N)
+
+    def matvec(self, v: Array) -> Array:
+        """``J v`` for ``v`` ``(N,)`` or ``(N, m)``."""
+        if v.ndim == 1:
+            return np.sum(self.vals * v[self.cols], axis=1)
+        return np.einsum("aw,awm->am", self.vals, v[self.cols])
+
+    def rmatvec(self, lam: Array) -> Array:
+        """``Jᵀ λ`` for ``λ`` ``(a, m)`` as ``(N, m)``."""
+        out = np.zeros((self.N, lam.shape[1]))
+        np.add.at(
+            out,
+            self.cols.ravel(),
+            (self.vals[:, :, None] * lam[:, None, :]).reshape(-1, lam.shape[1]),
+        )
+        return out
+
+    def to_sparse(self) -> sp.csr_matrix:
+        a, W = self.vals.shape
+        r = np.repeat(np.arange(a), W)
+        return sp.csr_matrix((self.vals.ravel(), (r, self.cols.ravel())), shape=(a, self.N))
+
+
+class SaddleFactor:
+    """LU factorisation of ``K = [H J_cᵀ; J_c 0]`` as one banded matrix (time-interleaved).
+
+    Args:
+        H: ``(b+1, N)`` lower banded storage of the symmetric ``H``.
+        rows: the constraint rows (independent).
+        n: variables per time step.
+
+    Raises:
+        LearningError: ``K`` is singular.
+    """
+
+    def __init__(self, H: Array, rows: RowBlocks, n: int) -> None:
+        N = H.shape[1]
+        a = rows.a
+        self.N, self.a = N, a
+        self._H = H
+        diag = float(np.mean(np.abs(H[0]))) if N else 1.0
+        norms = np.sqrt(np.sum(rows.vals**2, axis=1))
+        self.scale = np.sqrt(diag) / np.where(norms > 0, norms, 1.0)
+        self._rows = RowBlocks(rows.vals * self.scale[:, None], rows.cols, N)
+        self.pos_x, self.pos_r = _interleave(self._rows, N, n)
+        size = N + a
+        self._perm = np.empty(size, dtype=np.intp)
+        self._perm[self.pos_x] = np.arange(N)
+        self._perm[self.pos_r] = N + np.arange(a)
+        self._factor()
+
+    def _factor(self) -> None:
+        H, N = self._H, self.N
+        b = H.shape[0] - 1
+        px, pr = self.pos_x, self.pos_r
+        kl = int(np.max(px[b:] - px[: N - b], initial=0)) if N > b else int(px[-1] - px[0])
+        nz = self._rows.vals != 0
+        rr = np.broadcast_to(pr[:, None], nz.shape)[nz]
+        cc = px[self._rows.cols[nz]]
+        if rr.size:
+            kl = max(kl, int(np.max(np.abs(rr - cc))))
+        self.kl = self.ku = kl
+        ab = np.zeros((3 * kl + 1, N + self.a))
+        off = 2 * kl  # kl + ku
+        d, j, i = _band_pattern(N, b)
+        v = H[d, j]
+        ab[off + px[i] - px[j], px[j]] = v
+        up = d > 0
+        ab[off + px[j[up]] - px[i[up]], px[i[up]]] = v[up]
+        if rr.size:
+            vals = self._rows.vals[nz]
+            ab[off + rr - cc, cc] = vals
+            ab[off + cc - rr, rr] = vals
+        lu, piv, info = lapack.dgbtrf(ab, kl, kl)
+        if info != 0:
+            raise LearningError(
+                "the KKT matrix of a demonstration is singular (dependent constraint rows or a "
+                "Hessian that is singular on the constraints' null space)"
+            )
+        self._lu, self._piv = lu, piv
+
+    def _solve_permuted(self, rhs: Array) -> Array:
+        x, info = lapack.dgbtrs(self._lu, self.kl, self.ku, rhs[self._perm], self._piv)
+        if info != 0:  # pragma: no cover
+            raise LearningError(f"banded KKT solve failed (dgbtrs info {info})")
+        out = np.empty_like(rhs)
+        out[self._perm] = x
+        return out
+
+    def matvec(self, v: Array) -> Array:
+        """``K v`` (scaled rows) for ``v`` ``(N + a, m)``."""
+        N = self.N
+        out = np.empty_like(v)
+        out[:N] = banded_matmat(self._H, v[:N])
+        if self.a:
+            out[:N] += self._rows.rmatvec(v[N:])
+            out[N:] = self._rows.matvec(v[:N])
+        return out
+
+    def solve(self, rhs: Array, refine: bool = True) -> Array:
+        """Solve ``K z = rhs`` (``(N + a, m)``, unscaled), with one step of refinement."""
+        s = np.concatenate([np.ones(self.N), self.scale])[:, None]
+        b = rhs * s
+        z = self._solve_permuted(b)
+        if refine:
+            z += self._solve_permuted(b - self.matvec(z))
+        z[self.N :] *= self.scale[:, None]
+        return z
+
+
+@lru_cache(maxsize=32)
+def _band_pattern(N: int, b: int) -> tuple[IntArray, IntArray, IntArray]:
+    """``(d, j, i = j + d)`` of every stored entry of a ``(b+1, N)`` lower banded matrix."""
+    d = np.repeat(np.arange(b + 1), N)
+    j = np.tile(np.arange(N), b + 1)
+    ok = j + d < N
+    d, j = d[ok], j[ok]
+    return d, j, j + d
+
+
+def _interleave(rows: RowBlocks, N: int, n: int) -> tuple[IntArray, IntArray]:
+    """Positions of the variables and rows when rows follow the last time step they touch."""
+    a = rows.a
+    T = N // n
+    if a == 0:
+        return np.arange(N), np.zeros(0, dtype=np.intp)
+    last = np.max(np.where(rows.vals != 0, rows.cols, -1), axis=1)
+    slot = np.where(last >= 0, last // n, 0)
+    order = np.argsort(slot, kind="stable")
+    counts = np.bincount(slot, minlength=T)
+    before = np.concatenate([[0], np.cumsum(counts)[:-1]])  # rows placed before time t's vars
+    pos_x = np.arange(N) + before[np.arange(N) // n]
+    pos_r = np.empty(a, dtype=np.intp)
+    rank_in_slot = np.arange(a) - before[slot[order]]
+    pos_r[order] = (slot[order] + 1) * n + before[slot[order]] + rank_in_slot
+    return pos_x.astype(np.intp), pos_r
+
+
+def banded_matmat(ab: Array, V: Array) -> Array:
+    """``H V`` for symmetric ``H`` in lower banded storage and ``V`` ``(N, m)``."""
+    N = ab.shape[1]
+    out = ab[0][:, None] * V
+    for d in range(1, ab.shape[0]):
+        band = ab[d, : N - d][:, None]
+        out[d:] += band * V[: N - d]
+        out[: N - d] += band * V[d:]
+    return out
+
+
+def banded_stack_matvec(abs_: Array, v: Array) -> Array:
+    """``(H_j v)_j`` for a stack ``(p, b+1, N)`` of symmetric banded matrices: ``(N, p)``."""
+    N = abs_.shape[2]
+    out = abs_[:, 0, :] * v[None, :]
+    for d in range(1, abs_.shape[1]):
+        band = abs_[:, d, : N - d]
+        out[:, d:] += band * v[None, : N - d]
+        out[:, : N - d] += band * v[None, d:]
+    return out.T
