@@ -1,8 +1,8 @@
 """ADAPTER: the only place where robust learning touches ikkt internals.
 
 Robust learning (:mod:`ikkt.robust`) needs per-term values and Jacobian blocks of an
-evaluation, the cost-gradient matrix ``M``, the constraint rows, the banded Gauss–Newton
-accumulator, the redundancy test of active rows and the exact simplex QP. Today these live in
+evaluation, the cost-gradient matrix ``M``, the banded storage pattern, the redundancy test of
+active rows and the exact simplex QP. Today these live in
 ``ikkt.problem``, ``ikkt.learn`` and ``ikkt.banded``; after the refactor they become methods of
 an ``Evaluation`` object (``cost_gradient_matrix()``, ``active_rows(tol)``) and
 ``ikkt.linalg.banded``. Re-point the functions below and nothing else has to change.
@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
@@ -19,19 +20,17 @@ from numpy.typing import NDArray
 
 from .banded import band_indices
 from .features.joint import JointDerivative, JointLimits
-from .learn import ConstraintProjector, active_constraints, cost_gradient_matrix, normalised_nnls
+from .learn import ConstraintProjector, cost_gradient_matrix, normalised_nnls
 from .problem import Evaluation, MotionProblem
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 __all__ = [
-    "ConstraintRows",
     "Evaluation",
     "TermBlocks",
     "add_symmetric_blocks",
     "band_flat_indices",
-    "constraint_rows",
     "evaluate",
     "gauss_newton_hessian",
     "gradient_matrix",
@@ -105,31 +104,6 @@ def gradient_matrix(problem: MotionProblem, ev: Evaluation) -> Array:
     return cost_gradient_matrix(problem, ev)
 
 
-@dataclass
-class ConstraintRows:
-    """Every constraint row of an evaluation, sorted by time.
-
-    Attributes:
-        jac: ``(r, N)`` sparse Jacobian over the free variables.
-        term: ``(r,)`` index of the row's term in ``problem.terms``.
-        step: ``(r,)`` index into that term's time steps.
-        row: ``(r,)`` feature row.
-        inequality: ``(r,)`` True for inequality rows.
-    """
-
-    jac: sp.csr_matrix
-    term: IntArray
-    step: IntArray
-    row: IntArray
-    inequality: NDArray[np.bool_]
-
-
-def constraint_rows(problem: MotionProblem, ev: Evaluation) -> ConstraintRows:
-    """All equality and inequality rows (``learn.active_constraints`` with an infinite tolerance)."""
-    jc, rows = active_constraints(problem, ev, np.inf)
-    return ConstraintRows(sp.csr_matrix(jc), rows.term, rows.step, rows.row, rows.inequality)
-
-
 def independent_rows(jc: sp.csr_matrix, rank_tol: float = 1e-10) -> NDArray[np.bool_]:
     """Mask of the rows of ``jc`` kept by the banded rank-revealing Cholesky of ``J_c J_cᵀ``."""
     if jc.shape[0] == 0:
@@ -166,8 +140,14 @@ def add_symmetric_blocks(ab_ext: Array, blocks: Array, col0: IntArray) -> None:
 def band_flat_indices(col0: IntArray, width: int, size: int) -> tuple[IntArray, IntArray, IntArray]:
     """Flat indices into ``(b+1, size)`` lower banded storage of ``width×width`` blocks at
     ``col0`` (``(nt, width(width+1)/2)``), and the block-local lower-triangle indices."""
-    a, b = np.tril_indices(width)
+    a, b = _tril(width)
     return band_indices(col0, width, size), a, b
+
+
+@lru_cache(maxsize=16)
+def _tril(width: int) -> tuple[IntArray, IntArray]:
+    a, b = np.tril_indices(width)
+    return a, b
 
 
 def simplex_least_squares(R: Array) -> Array:

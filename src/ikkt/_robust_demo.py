@@ -23,7 +23,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from . import _robust_adapter as ad
@@ -32,7 +31,6 @@ from ._robust_kkt import (
     SaddleFactor,
     banded_stack_matvec,
     row_hessians,
-    weighted_curvature,
 )
 from ._robust_kkt import curvature_evaluations as curvature_evaluations
 from .problem import MotionProblem
@@ -98,6 +96,9 @@ class Linearisation:
         violation: largest constraint violation at ``x̃`` over all rows.
         curvature: frozen row Hessians (see :func:`ikkt._robust_kkt.row_hessians`).
         evaluations: problem evaluations spent on this demonstration so far.
+        prefix_cols: number of prefix columns of the extended variable vector.
+        linear_hessian: the affine cost terms' part of ``Hj`` (constant, carried over).
+        verified: candidates known to be independent (the previous active set), or None.
     """
 
     x: Array
@@ -115,6 +116,8 @@ class Linearisation:
     curvature: dict[int, Array] | None
     evaluations: int
     prefix_cols: int = 0
+    linear_hessian: Array | None = None
+    verified: BoolArray | None = None
 
 
 @dataclass
@@ -181,17 +184,19 @@ def linearise(
     """
     ev = ad.evaluate(problem, x, demo.env, demo.prefix)
     blocks = ad.term_blocks(problem, ev)
-    rows = ad.constraint_rows(problem, ev)
-    values = _row_values(blocks, rows)
-    noise = _noise_on_rows(rows.jac, demo.whiten) if values.size else np.zeros(0)
+    rows = _constraint_table(problem, blocks, demo)
+    values = rows.values
+    noise = rows.noise
     lam_all = np.zeros(values.size)
     act = np.zeros(values.size, dtype=bool)
+    verified = None
     if previous is None:
         act |= rows.inequality & (values >= -settings.active_sigmas * noise)
     else:
         lin0, sol0 = previous
         lam_all[lin0.cand] = sol0.lam
         act[sol0.active_rows] = True
+        verified = act.copy()
     act |= ~rows.inequality
     act |= rows.inequality & (values > settings.feasibility_tol)
     near = values >= -(settings.candidate_sigmas * noise + settings.candidate_margin)
@@ -201,33 +206,105 @@ def linearise(
     if settings.curvature and curv is None:
         curv = row_hessians(problem, x, demo.env, demo.prefix, settings.fd_step, blocks)
         evals += curvature_evaluations(problem)
-    con_hess = _constraint_hessians(problem, blocks, curv or {}, rows, cand)
+    linear_h = None if previous is None else previous[0].linear_hessian
+    if linear_h is None:
+        linear_h = _parameter_hessians(problem, blocks, {}, only_linear=True)
+    term, step, row = rows.term[cand], rows.step[cand], rows.row[cand]
     viol = np.where(rows.inequality, np.maximum(values, 0.0), np.abs(values))
     return Linearisation(
         x=x,
         M=ad.gradient_matrix(problem, ev),
-        Hj=_parameter_hessians(problem, ev, blocks, curv or {}),
-        con_hess=con_hess,
+        Hj=linear_h + _parameter_hessians(problem, blocks, curv or {}, only_linear=False),
+        con_hess=_constraint_hessians(problem, blocks, curv or {}, term, step, row),
         lam0=lam_all[cand],
         cand=cand,
-        jc=RowBlocks.from_sparse(rows.jac[cand]),
+        jc=_row_blocks(problem, blocks, term, step, row),
         c=values[cand],
         inequality=rows.inequality[cand],
         guess=act[cand],
-        rows=(rows.term[cand], rows.step[cand], rows.row[cand]),
+        verified=None if verified is None else verified[cand],
+        rows=(term, step, row),
         violation=float(np.max(viol, initial=0.0)),
         curvature=curv,
         evaluations=evals,
         prefix_cols=problem.prefix_len * problem.n,
+        linear_hessian=linear_h,
     )
+
+
+@dataclass
+class _ConstraintTable:
+    """Every constraint row in (term, step, row) order: value, kind, noise std, indices."""
+
+    values: Array
+    inequality: BoolArray
+    noise: Array
+    term: IntArray
+    step: IntArray
+    row: IntArray
+
+
+def _constraint_table(
+    problem: MotionProblem, blocks: list[ad.TermBlocks], demo: DemoData
+) -> _ConstraintTable:
+    L = np.linalg.inv(demo.whiten)  # Σ = LLᵀ per configuration
+    n, first = problem.n, problem.prefix_len * problem.n
+    vals, ineq, noise, term, step, row = [], [], [], [], [], []
+    for i, b in enumerate(blocks):
+        if b.kind == "cost":
+            continue
+        nt, dim = b.value.shape
+        vals.append(b.value.ravel())
+        ineq.append(np.full(nt * dim, b.kind == "ineq"))
+        jac = b.jac.reshape(nt, dim, b.order + 1, n)
+        free = (b.col0[:, None] + n * np.arange(b.order + 1)[None, :]) >= first  # (nt, o+1)
+        jl = np.einsum("tdqj,jk->tdqk", jac, L) * free[:, None, :, None]
+        noise.append(np.sqrt(np.sum(jl * jl, axis=(2, 3))).ravel())
+        tt, rr = np.meshgrid(np.arange(nt), np.arange(dim), indexing="ij")
+        term.append(np.full(nt * dim, i))
+        step.append(tt.ravel())
+        row.append(rr.ravel())
+    if not vals:
+        e = np.zeros(0, dtype=np.intp)
+        return _ConstraintTable(np.zeros(0), np.zeros(0, dtype=bool), np.zeros(0), e, e, e)
+    cat = np.concatenate
+    return _ConstraintTable(
+        cat(vals), cat(ineq), cat(noise), cat(term).astype(np.intp), cat(step), cat(row)
+    )
+
+
+def _row_blocks(
+    problem: MotionProblem,
+    blocks: list[ad.TermBlocks],
+    term: IntArray,
+    step: IntArray,
+    row: IntArray,
+) -> RowBlocks:
+    """The selected constraint rows as :class:`RowBlocks` over the free variables."""
+    W = problem.bandwidth + 1
+    first = problem.prefix_len * problem.n
+    a = term.size
+    vals = np.zeros((a, W))
+    cols = np.zeros((a, W), dtype=np.intp)
+    for i in np.unique(term):
+        sel = np.flatnonzero(term == i)
+        b = blocks[i]
+        w = b.jac.shape[2]
+        c = b.col0[step[sel]][:, None] + np.arange(w)[None, :] - first
+        v = b.jac[step[sel], row[sel]]
+        ok = c >= 0
+        vals[sel, :w] = np.where(ok, v, 0.0)
+        cols[sel, :w] = np.where(ok, c, 0)
+    return RowBlocks(vals, cols, problem.N)
 
 
 def _constraint_hessians(
     problem: MotionProblem,
     blocks: list[ad.TermBlocks],
     curv: Mapping[int, Array],
-    rows: ad.ConstraintRows,
-    cand: IntArray,
+    term: IntArray,
+    step: IntArray,
+    row: IntArray,
 ) -> tuple[IntArray, Array, IntArray]:
     """The candidate constraint rows' Hessians as (flat band index, value, candidate position)."""
     size = problem.extended_size
@@ -235,10 +312,10 @@ def _constraint_hessians(
     for i, h in curv.items():
         if blocks[i].kind == "cost":
             continue
-        pos = np.flatnonzero(rows.term[cand] == i)
+        pos = np.flatnonzero(term == i)
         if not pos.size:
             continue
-        st_, rw = rows.step[cand][pos], rows.row[cand][pos]
+        st_, rw = step[pos], row[pos]
         hsel = h[st_, rw]  # (a_i, W, W)
         idx, a, b = ad.band_flat_indices(blocks[i].col0[st_], hsel.shape[1], size)
         v = hsel[:, a, b]
@@ -253,25 +330,30 @@ def _constraint_hessians(
 
 def _parameter_hessians(
     problem: MotionProblem,
-    ev: ad.Evaluation,
     blocks: list[ad.TermBlocks],
     curv: Mapping[int, Array],
+    only_linear: bool,
 ) -> Array:
-    """``H_j = ∂H/∂θ_j``: Gauss–Newton part plus curvature of parameter ``j``'s cost rows."""
+    """``H_j = ∂H/∂θ_j``: ``2·weight·(JᵀJ + φ∇²φ)`` of parameter ``j``'s cost rows, banded.
+
+    ``only_linear``: the affine terms only (their part never changes, so it is computed once);
+    else the other terms only.
+    """
     p = len(problem.parameters)
-    out = np.zeros((p, problem.bandwidth + 1, problem.N))
-    for j in range(p):
-        e = np.zeros(p)
-        e[j] = 1.0
-        out[j] = ad.gauss_newton_hessian(problem, ev, e)
-        w = {
-            i: 2.0 * b.weight * b.value
-            for i, b in enumerate(blocks)
-            if b.kind == "cost" and b.param == j
-        }
-        if curv:
-            out[j] += weighted_curvature(problem, blocks, curv, w)
-    return out
+    size = problem.extended_size
+    b1 = problem.bandwidth + 1
+    linear = ad.is_linear(problem)
+    out = np.zeros((p, b1 * size))
+    for i, b in enumerate(blocks):
+        if b.kind != "cost" or linear[i] != only_linear:
+            continue
+        g = 2.0 * b.weight * np.matmul(b.jac.transpose(0, 2, 1), b.jac)  # (nt, W, W)
+        if i in curv:
+            g = g + np.einsum("tr,trab->tab", 2.0 * b.weight * b.value, curv[i])
+        idx, ta, tb = ad.band_flat_indices(b.col0, g.shape[1], size)
+        out[b.param] += np.bincount(idx.ravel(), weights=g[:, ta, tb].ravel(), minlength=b1 * size)
+    first = problem.prefix_len * problem.n
+    return out.reshape(p, b1, size)[:, :, first:].copy()
 
 
 # ------------------------------------------------------------------------------ reduce
@@ -315,15 +397,15 @@ def reduce_at(
         lam = warm.lam + warm.dlam @ (theta - warm.theta)
     else:
         lam = warm.lam.copy()
-    verified = None if warm is None else warm.active
+    verified = lin.verified if warm is None else warm.active
     for _ in range(st.max_multiplier_passes):
         lam_prev = lam
         H = Htheta + _constraint_curvature(lin, lam, N, Htheta.shape[0])
         kkt, dx, lam, act = _active_set_step(lin, H, theta, act, verified, n, st)
         verified = act
         big = max(float(np.max(np.abs(lam), initial=0.0)), 1e-300)
-        if lin.con_hess[0].size == 0 or warm is not None:
-            break  # predicted multipliers (first order in Δθ): one pass
+        if lin.con_hess[0].size == 0 or warm is not None or np.any(lin.lam0):
+            break  # predicted or previous multipliers: one pass (the lag vanishes as θ settles)
         if float(np.max(np.abs(lam - lam_prev), initial=0.0)) <= 1e-8 * big:
             break
     idx = np.flatnonzero(act)
@@ -332,7 +414,7 @@ def reduce_at(
     rhs_j[:N, :p] = -2.0 * lin.M - banded_stack_matvec(lin.Hj, dx)
     if fisher:
         rhs_j[:N, p:] = -2.0 * lin.M
-    full = kkt.solve(rhs_j)
+    full = kkt.solve(rhs_j, refine=False)
     sol = full[:N]
     dlam = np.zeros((lin.c.size, p))
     dlam[idx] = full[N:, :p]
@@ -418,24 +500,6 @@ def _independent(jc: RowBlocks, act: BoolArray, rank_tol: float) -> BoolArray:
 
 
 # ------------------------------------------------------------------------------ helpers
-def _row_values(blocks: list[ad.TermBlocks], rows: ad.ConstraintRows) -> Array:
-    """Constraint values in the (time-sorted) order of ``rows``."""
-    out = np.empty(rows.term.size)
-    for i in np.unique(rows.term):
-        sel = rows.term == i
-        out[sel] = blocks[i].value[rows.step[sel], rows.row[sel]]
-    return out
-
-
-def _noise_on_rows(jac: sp.csr_matrix, whiten: Array) -> Array:
-    """Standard deviation of each row's value under the noise model, ``‖J_row L‖``."""
-    n = whiten.shape[0]
-    L = np.linalg.inv(whiten)
-    T = jac.shape[1] // n
-    jl = jac @ sp.block_diag([L] * T, format="csr")
-    return np.sqrt(np.asarray(jl.multiply(jl).sum(axis=1)).ravel())
-
-
 def multipliers_by_term(problem: MotionProblem, lin: Linearisation, lam: Array) -> dict[str, Array]:
     """Per constraint term ``(nt, dim)`` multipliers of the candidate rows (0 elsewhere)."""
     out: dict[str, Array] = {

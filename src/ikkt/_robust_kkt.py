@@ -21,7 +21,7 @@ from functools import lru_cache
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
-from scipy.linalg import lapack
+from scipy.linalg import blas, lapack
 
 from . import _robust_adapter as ad
 from .errors import LearningError
@@ -33,7 +33,8 @@ IntArray = NDArray[np.intp]
 
 def curvature_evaluations(problem: MotionProblem) -> int:
     """Evaluations :func:`row_hessians` needs: ``n`` times 1 + the largest nonlinear order."""
-    orders = [t.feature.order for t, lin in zip(problem.terms, ad.is_linear(problem)) if not lin]
+    lin_ = ad.is_linear(problem)
+    orders = [t.feature.order for t, lin in zip(problem.terms, lin_, strict=True) if not lin]
     return problem.n * (1 + max(orders)) if orders else 0
 
 
@@ -144,13 +145,10 @@ class RowBlocks:
 
     def rmatvec(self, lam: Array) -> Array:
         """``Jᵀ λ`` for ``λ`` ``(a, m)`` as ``(N, m)``."""
-        out = np.zeros((self.N, lam.shape[1]))
-        np.add.at(
-            out,
-            self.cols.ravel(),
-            (self.vals[:, :, None] * lam[:, None, :]).reshape(-1, lam.shape[1]),
-        )
-        return out
+        m = lam.shape[1]
+        idx = (self.cols[:, :, None] * m + np.arange(m)[None, None, :]).ravel()
+        w = (self.vals[:, :, None] * lam[:, None, :]).ravel()
+        return np.bincount(idx, weights=w, minlength=self.N * m).reshape(self.N, m)
 
     def to_sparse(self) -> sp.csr_matrix:
         a, W = self.vals.shape
@@ -274,22 +272,19 @@ def _interleave(rows: RowBlocks, N: int, n: int) -> tuple[IntArray, IntArray]:
 
 
 def banded_matmat(ab: Array, V: Array) -> Array:
-    """``H V`` for symmetric ``H`` in lower banded storage and ``V`` ``(N, m)``."""
-    N = ab.shape[1]
-    out = ab[0][:, None] * V
-    for d in range(1, ab.shape[0]):
-        band = ab[d, : N - d][:, None]
-        out[d:] += band * V[: N - d]
-        out[: N - d] += band * V[d:]
+    """``H V`` for symmetric ``H`` in lower banded storage and ``V`` ``(N, m)`` (BLAS dsbmv)."""
+    k = ab.shape[0] - 1
+    a = np.asfortranarray(ab)
+    out = np.empty((ab.shape[1], V.shape[1]))
+    for c in range(V.shape[1]):
+        out[:, c] = blas.dsbmv(k, 1.0, a, np.ascontiguousarray(V[:, c]), lower=1)
     return out
 
 
 def banded_stack_matvec(abs_: Array, v: Array) -> Array:
     """``(H_j v)_j`` for a stack ``(p, b+1, N)`` of symmetric banded matrices: ``(N, p)``."""
-    N = abs_.shape[2]
-    out = abs_[:, 0, :] * v[None, :]
-    for d in range(1, abs_.shape[1]):
-        band = abs_[:, d, : N - d]
-        out[:, d:] += band * v[None, : N - d]
-        out[:, : N - d] += band * v[None, d:]
-    return out.T
+    k = abs_.shape[1] - 1
+    out = np.empty((abs_.shape[2], abs_.shape[0]))
+    for j in range(abs_.shape[0]):
+        out[:, j] = blas.dsbmv(k, 1.0, np.asfortranarray(abs_[j]), v, lower=1)
+    return out

@@ -111,6 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
         ("forward", "ikkt.bench.forward"),
         ("learn", "ikkt.bench.learn"),
         ("peers", "ikkt.bench.peers"),
+        ("robust", "ikkt.bench.robust"),
     ):
         q = bsub.add_parser(name, help=f"the {name} benchmark (--help for options)", add_help=False)
         q.set_defaults(func=_delegate(module))

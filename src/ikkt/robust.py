@@ -97,7 +97,14 @@ class RobustOptions:
         prune: refit without the unsupported parameters (their θ set to 0).
         exclude: parameter names held at θ = 0.
         sigma_floor: smallest noise level used [rad] (exact demonstrations estimate ~0).
-        init: ``"plain"``: start from plain inverse KKT; ``"uniform"``: from uniform θ.
+        init: ``"plain"``: start from the best (lowest misfit) of plain inverse KKT's θ,
+            uniform θ and their mean; ``"uniform"``: from uniform θ.
+        exact_tol: demonstrations whose plain inverse KKT residual (the unexplained fraction
+            of the squared cost gradient) is at most this are exact (optimal to numerical
+            precision): θ is then inverse KKT's, which solves the KKT conditions exactly,
+            while trajectory matching would only reach the demonstrations' own optimisation
+            error divided by the sensitivities (≈ 1e-8 relative on box-slide). Noise of 1e-7
+            rad already gives ≥ 1e-13.
     """
 
     sigma: float | ArrayLike | None = None
@@ -117,6 +124,7 @@ class RobustOptions:
     exclude: tuple[str, ...] = ()
     sigma_floor: float = 1e-9
     init: str = "plain"
+    exact_tol: float = 1e-16
 
     def validate(self, problem: MotionProblem) -> None:
         """Check the values against ``problem``.
@@ -312,6 +320,9 @@ class RobustResult:
         converged: the tolerances were met.
         seconds: wall time.
         evaluations: problem evaluations per demonstration (cost unit for benchmarks).
+        exact: the demonstrations were exact (KKT residual at numerical precision) and θ is
+            plain inverse KKT's (see ``RobustOptions.exact_tol``).
+        history: per iteration: inner steps, θ change, x̃ step, misfit, gain, violation.
     """
 
     parameters: tuple[str, ...]
@@ -336,6 +347,7 @@ class RobustResult:
     converged: bool
     seconds: float
     evaluations: float = 0.0
+    exact: bool = False
     history: list[dict[str, float]] = field(default_factory=list, repr=False)
 
     def summary(self) -> str:
@@ -346,7 +358,7 @@ class RobustResult:
             f"robust θ ({len(self.demos)} demonstrations, {self.iterations} iterations, "
             f"{'converged' if self.converged else 'NOT converged'}, {self.seconds:.2f} s)",
             f"  noise σ̂ per joint [rad] ({src.get(self.noise.source, self.noise.source)}): {sig}",
-            f"  residual-implied σ per joint [rad]: "
+            "  residual-implied σ per joint [rad]: "
             + ", ".join(f"{s:.2e}" for s in self.sigma_model),
             f"  misfit χ²/dof = {self.misfit:.3g} (dof {self.dof}): {self.verdict}",
         ]
@@ -417,7 +429,7 @@ def learn_robust(
     )
     fit = np.array([nm not in opt.exclude for nm in names])
     unident: dict[str, str] = {nm: "excluded by RobustOptions.exclude" for nm in opt.exclude}
-    starts, theta_start = _start(problem, demo_list, opt, noise, fit)
+    starts, theta_start, exact = _start(problem, demo_list, opt, noise, fit)
     lins = [linearise(problem, d, d.x, None, settings) for d in data]
     reds, sols, theta = _reduce_start(problem, lins, data, starts, settings)
     _mark_unidentifiable(reds, names, fit, unident)
@@ -425,6 +437,36 @@ def learn_robust(
         theta = np.where(fit, theta, 0.0)
         theta /= theta.sum()
         reds, sols = _reduce_all(problem, lins, data, theta, sols, settings)
+    run = (0, True, [], exact)
+    if not exact:
+        theta, lins, reds, sols, run = _iterate(
+            problem, data, noise, opt, settings, theta, fit, lins, reds, sols
+        )
+    reds, sols = _reduce_all(problem, lins, data, theta, sols, settings, fisher=True)
+    return _finish(
+        problem, data, noise, opt, theta, theta_start, lins, reds, sols, fit, unident, run, t0
+    )
+
+
+def _iterate(
+    problem: MotionProblem,
+    data: Sequence[DemoData],
+    noise: NoiseEstimate,
+    opt: RobustOptions,
+    settings: StepSettings,
+    theta: Array,
+    fit: NDArray[np.bool_],
+    lins: list[Linearisation],
+    reds: list[DemoReduction],
+    sols: list[DemoSolution],
+) -> tuple[
+    Array,
+    list[Linearisation],
+    list[DemoReduction],
+    list[DemoSolution],
+    tuple[int, bool, list[dict[str, float]], bool],
+]:
+    """The SQP loop: fit θ on the linearised misfit, move every x̃ by its step, relinearise."""
     x_tol = max(opt.x_tol * float(np.min(noise.sigma)), 1e-12)
     history: list[dict[str, float]] = []
     converged = False
@@ -452,7 +494,7 @@ def learn_robust(
             }
         )
         log.debug("robust %d: %s", outer, history[-1])
-        if step <= x_tol and settled and gain <= 10.0 * opt.chi2_tol:
+        if step <= x_tol and settled and gain <= opt.chi2_tol:
             converged = True
             break
         if outer == opt.max_iterations:
@@ -462,21 +504,7 @@ def learn_robust(
             for d, lin, s in zip(data, lins, sols, strict=True)
         ]
         reds, sols = _reduce_all(problem, lins, data, theta, None, settings)
-    reds, sols = _reduce_all(problem, lins, data, theta, sols, settings, fisher=True)
-    return _finish(
-        problem,
-        data,
-        noise,
-        opt,
-        theta,
-        theta_start,
-        lins,
-        reds,
-        sols,
-        fit,
-        unident,
-        (outer, converged, history, t0),
-    )
+    return theta, lins, reds, sols, (outer, converged, history, False)
 
 
 def _reduce_all(
@@ -615,10 +643,12 @@ def _start(
     opt: RobustOptions,
     noise: NoiseEstimate,
     fit: NDArray[np.bool_],
-) -> tuple[list[Array], dict[str, float]]:
+) -> tuple[list[Array], dict[str, float], bool]:
     """Starting points over ``fit``: plain inverse KKT's θ (unless ``init="uniform"`` or it
     fails), uniform θ and their midpoint; the driver keeps the one with the lowest misfit.
-    Returns them and plain's θ by name (uniform when plain was not used)."""
+    Returns them, plain's θ by name (uniform when plain was not used) and whether the
+    demonstrations are exact (plain's unexplained gradient fraction ≤ ``opt.exact_tol``: then
+    plain's θ is the answer and is the only start)."""
     names = problem.parameters
     uniform = fit / fit.sum()
     starts = [uniform]
@@ -629,14 +659,18 @@ def _start(
             active_tol=max(1e-6, 3.0 * float(np.max(noise.sigma))),
             exclude=tuple(opt.exclude),
         )
+        exact = False
         try:
-            th = np.where(fit, learn(problem, demos, lo).theta_vector, 0.0)
+            res = learn(problem, demos, lo)
+            th = np.where(fit, res.theta_vector, 0.0)
             if th.sum() > 0:
                 plain = th / th.sum()
-                starts = [plain, uniform, 0.5 * (plain + uniform)]
+                exact = bool(res.objective_relative <= opt.exact_tol)
+                starts = [plain] if exact else [plain, uniform, 0.5 * (plain + uniform)]
         except LearningError as exc:
             log.info("plain inverse KKT failed (%s); starting from uniform θ", exc)
-    return starts, dict(zip(names, map(float, plain), strict=True))
+        return starts, dict(zip(names, map(float, plain), strict=True)), exact
+    return starts, dict(zip(names, map(float, plain), strict=True)), False
 
 
 def _mark_unidentifiable(
@@ -686,9 +720,10 @@ def _finish(
     sols: Sequence[DemoSolution],
     fit: NDArray[np.bool_],
     unident: dict[str, str],
-    run: tuple[int, bool, list[dict[str, float]], float],
+    run: tuple[int, bool, list[dict[str, float]], bool],
+    t0: float,
 ) -> RobustResult:
-    iterations, converged, history, t0 = run
+    iterations, converged, history, exact = run
     names = problem.parameters
     p = len(names)
     F = sum((r.fisher for r in reds), np.zeros((p, p)))
@@ -725,7 +760,12 @@ def _finish(
     misfit = chi2 / dof
     explained = misfit <= opt.misfit_threshold
     how = "estimated" if noise.source == "differences" else "given"
-    if explained:
+    if exact:
+        verdict = (
+            "the demonstrations satisfy the KKT conditions to numerical precision (exact "
+            "demonstrations): θ is inverse KKT's"
+        )
+    elif explained:
         verdict = f"noise explains the residual (RMS {np.sqrt(misfit):.2f}× the {how} σ)"
     else:
         verdict = (
@@ -761,5 +801,80 @@ def _finish(
         converged=converged,
         seconds=time.perf_counter() - t0,
         evaluations=float(np.mean([lin.evaluations for lin in lins])),
+        exact=exact,
         history=history,
+    )
+
+
+# ---------------------------------------------------------------------------------- CRB
+@dataclass
+class CramerRao:
+    """The Cramér–Rao bound of θ (``Σθ = 1`` over ``parameters``) at exact demonstrations.
+
+    Attributes:
+        parameters: the parameters the bound is for (θ normalised to sum 1 over them).
+        std: per parameter, ``√CRB`` (the smallest standard deviation of an unbiased
+            estimator) at the given noise level.
+        rms: ``sqrt(mean_j CRB_j)``.
+        fisher: ``(q, q)`` Fisher information over ``parameters``.
+        covariance: ``(q, q)`` its inverse on the simplex's tangent space.
+    """
+
+    parameters: tuple[str, ...]
+    std: dict[str, float]
+    rms: float
+    fisher: Array
+    covariance: Array
+
+
+def cramer_rao(
+    problem: MotionProblem,
+    demos: Sequence[Demonstration],
+    theta: ArrayLike | dict[str, float],
+    sigma: float | ArrayLike = 1.0,
+    parameters: Sequence[str] | None = None,
+) -> CramerRao:
+    """``√CRB`` of θ from demonstrations that are optimal for ``theta``.
+
+    ``F = Σ_d S_dᵀΣ⁻¹S_d`` with ``S_d = ∂x*_d/∂θ`` from the KKT conditions at each
+    demonstration (one banded factorisation each), restricted to the tangent space of the
+    simplex over ``parameters``; the bound is ``diag(B(BᵀFB)⁻¹Bᵀ)``. It scales with σ.
+
+    Args:
+        problem: the problem.
+        demos: optimal demonstrations (noise-free), e.g. forward solutions for ``theta``.
+        theta: the true θ (mapping or ``(p,)``); parameters outside ``parameters`` are 0.
+        sigma: noise standard deviation [rad], scalar or ``(n,)``.
+        parameters: the estimated parameters (default: all).
+
+    Raises:
+        InvalidInputError: bad σ or unknown parameter names.
+    """
+    names = problem.parameters
+    sel = tuple(names if parameters is None else parameters)
+    unknown = [s for s in sel if s not in names]
+    if unknown:
+        raise UnknownParameterError(f"cramer_rao: unknown parameter(s) {unknown}")
+    fit = np.array([nm in sel for nm in names])
+    sel = tuple(nm for nm in names if nm in sel)
+    th = np.where(fit, problem.theta_vector(theta), 0.0)
+    th = th / th.sum()
+    demo_list = _load(demos)
+    noise = _noise_model(problem, demo_list, RobustOptions(sigma=sigma))
+    data = _demo_data(problem, demo_list, noise)
+    settings = StepSettings()
+    F = np.zeros((len(names), len(names)))
+    for d in data:
+        lin = linearise(problem, d, d.x, None, settings)
+        red, _ = reduce_at(lin, d, th, problem.n, None, settings, fisher=True)
+        F += red.fisher
+    cov = _tangent_covariance(F, fit)
+    idx = np.flatnonzero(fit)
+    var = np.clip(np.diag(cov)[idx], 0.0, None)
+    return CramerRao(
+        parameters=sel,
+        std={nm: float(np.sqrt(v)) for nm, v in zip(sel, var, strict=True)},
+        rms=float(np.sqrt(np.mean(var))),
+        fisher=F[np.ix_(idx, idx)],
+        covariance=cov[np.ix_(idx, idx)],
     )

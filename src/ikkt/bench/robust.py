@@ -1,0 +1,412 @@
+"""Benchmark of learning from noisy demonstrations: plain inverse KKT, refine, robust.
+
+Run ``ikkt bench robust [--quick] [--seeds S] --json PATH``. Writes ``{"rows": [...], ...}``
+with one row per (task, method, σ)::
+
+    task, method, sigma, seeds, median_max_rel_error, p90_max_rel_error, rms_error, crb_rms,
+    efficiency, irrelevant_weight, seconds_median, forward_iterations_per_demo, ...
+
+Tasks (:func:`tasks`): ``box-slide`` (the paper's §5.1 task, T = 50, 8 demonstrations),
+``table-press`` (the learn benchmark's task, :func:`ikkt.bench.learn.bench_problem`, T = 20,
+8 demonstrations) and ``box-slide+candidates`` (box-slide with 7 irrelevant candidate
+features, θ* = 0 for them: :func:`candidate_problem`). The demonstrations are optimal for θ*
+and get i.i.d. Gaussian noise σ [rad] on every joint value, σ ∈ {0, 1e-5, 1e-4, 1e-3, 1e-2},
+``seeds`` draws per σ (the same draws for every method).
+
+Methods: ``plain`` (:func:`ikkt.learn.learn`, ``active_tol`` scaled with σ as in the tasks'
+own code), ``refine`` (:func:`ikkt.refine.refine_theta` from the mean of plain's θ and uniform,
+as ``ikkt reproduce box-slide`` does) and ``robust`` (:func:`ikkt.robust.learn_robust` with
+default options: σ estimated from the data).
+
+Errors: θ̂ and θ* are normalised to Σ = 1 over the task's identifiable parameters (``pos C``
+of box-slide, which the contact equality fixes, is left out everywhere). ``max_rel_error`` is
+``max_j |θ̂_j − θ*_j|/θ*_j`` over the true features (θ* > 0); ``rms_error`` is
+``sqrt(mean over seeds and parameters of (θ̂_j − θ*_j)²)`` over every identifiable parameter
+(candidates included); ``crb_rms`` is ``σ·sqrt(tr F₁⁻¹/q)``, ``F₁`` the Fisher information at θ*
+and σ = 1 restricted to the simplex's tangent space (:func:`ikkt.robust.cramer_rao`; for the
+candidates task it ignores θ ≥ 0, i.e. it bounds an estimator that may make candidate weights
+negative); ``efficiency = rms_error / crb_rms``; ``irrelevant_weight`` is the median over seeds
+of the candidates' share of Σθ̂. ``seconds_median`` is the median wall time of one learning run
+(all demonstrations); ``forward_iterations_per_demo`` divides it by the number of
+demonstrations and by the median time of one Gauss–Newton iteration of :func:`ikkt.optimize`
+on the same problem, measured in this run (the demonstrations' own solves). Timings on a
+shared machine are noisy: compare ratios from one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import ikkt
+from ikkt._io import write_json_atomic
+from ikkt.demos import Demonstration
+from ikkt.errors import IkktError
+from ikkt.features import (
+    FrameLinearVelocity,
+    FrameOrientation,
+    FramePosition,
+    JointPosition,
+    JointVelocity,
+)
+from ikkt.learn import LearnOptions, learn
+from ikkt.problem import MotionProblem
+from ikkt.refine import RefineOptions, refine_theta
+from ikkt.robust import RobustOptions, cramer_rao, learn_robust
+from ikkt.tasks import box_slide as bs
+
+from . import learn as bench_learn
+
+log = logging.getLogger(__name__)
+SIGMAS = (0.0, 1e-5, 1e-4, 1e-3, 1e-2)
+METHODS = ("plain", "refine", "robust")
+#: the Panda's elbow frame (candidate features)
+ELBOW = "panda_link4"
+
+
+# ============================================================================ tasks
+@dataclass
+class Task:
+    """A learning task with known θ*.
+
+    Attributes:
+        name: label.
+        problem: the motion problem learned on.
+        demos: optimal (noise-free) demonstrations for θ*.
+        theta_true: θ* by name (any scale).
+        evaluated: identifiable parameters (errors are measured on them, θ normalised over them).
+        true_features: evaluated parameters with θ* > 0 (relative errors).
+        candidates: evaluated parameters with θ* = 0 (irrelevant candidates).
+        forward_iteration_s: median seconds per Gauss–Newton iteration of the forward solves.
+        plain_options: LearnOptions of plain inverse KKT at noise σ.
+    """
+
+    name: str
+    problem: MotionProblem
+    demos: list[Demonstration]
+    theta_true: dict[str, float]
+    evaluated: tuple[str, ...]
+    true_features: tuple[str, ...]
+    candidates: tuple[str, ...]
+    forward_iteration_s: float
+    plain_options: Callable[[float], LearnOptions] = field(repr=False)
+
+
+def _iteration_seconds(solutions: Sequence[ikkt.Solution]) -> float:
+    return float(np.median([s.seconds / max(s.iterations, 1) for s in solutions]))
+
+
+def candidate_problem(T: int = 50) -> MotionProblem:
+    """Box-slide with 7 irrelevant candidate costs (θ* = 0), all excited by the motion.
+
+    ``cand vel`` (joint velocities, all steps), ``cand posture`` (joints − home, all steps),
+    ``cand elbow C`` and ``cand elbow F`` (the elbow ``panda_link4`` − its home position at
+    ``C`` and ``T``), ``cand hand mid`` (fingertip − contact point at ``C/2``), ``cand rot mid``
+    (hand orientation − pushing orientation at ``C/2``) and ``cand vel mid`` (fingertip velocity
+    halfway through the push). Scale factors make each comparable to the true features.
+    """
+    pb = bs.box_slide_problem(T=T)
+    rob = pb.robot
+    C = bs.contact_time(pb)
+    elbow_home, _ = rob.frame_pose(rob.home, ELBOW)
+    s = bs.FEATURE_SCALES
+    pb.add_cost(JointVelocity(rob), "all", param="cand vel", weight=1.0)
+    pb.add_cost(JointPosition(rob, target=rob.home), "all", param="cand posture", weight=1.0)
+    pb.add_cost(FramePosition(ELBOW, elbow_home), C, param="cand elbow C", weight=s["pos"])
+    pb.add_cost(FramePosition(ELBOW, elbow_home), T, param="cand elbow F", weight=s["pos"])
+    pb.add_cost(
+        FramePosition(bs.TCP, "contact_point"), C // 2, param="cand hand mid", weight=s["pos"]
+    )
+    pb.add_cost(
+        FrameOrientation(bs.TCP, "hand_rotation"), C // 2, param="cand rot mid", weight=s["rot"]
+    )
+    pb.add_cost(FrameLinearVelocity(bs.TCP), (C + T) // 2, param="cand vel mid", weight=s["vel"])
+    return pb
+
+
+def _box_demos(T: int, D: int) -> tuple[MotionProblem, list[Demonstration], float]:
+    pb = bs.box_slide_problem(T=T)
+    demos, sols = bs.generate_demos(pb, bs.default_placements()[:D])
+    return pb, demos, _iteration_seconds(sols)
+
+
+def _box_plain(sigma: float) -> LearnOptions:
+    return bs.learn_options(noisy=sigma > 0)
+
+
+def _press_plain(sigma: float) -> LearnOptions:
+    return LearnOptions(active_tol=max(1e-4, 3 * sigma), zero_features="report")
+
+
+def tasks(quick: bool = False, names: Sequence[str] | None = None) -> list[Task]:
+    """The benchmark's tasks (``quick``: T = 20 and 4 demonstrations each)."""
+    T_box, D = (20, 4) if quick else (50, 8)
+    want = set(names or ("box-slide", "table-press", "box-slide+candidates"))
+    out: list[Task] = []
+    box_names = tuple(k for k in bs.PARAMETERS if k != "pos C")
+    if want & {"box-slide", "box-slide+candidates"}:
+        pb, demos, it_s = _box_demos(T_box, D)
+        if "box-slide" in want:
+            out.append(
+                Task(
+                    "box-slide",
+                    pb,
+                    demos,
+                    dict(bs.THETA_TRUE),
+                    box_names,
+                    box_names,
+                    (),
+                    it_s,
+                    _box_plain,
+                )
+            )
+        if "box-slide+candidates" in want:
+            cpb = candidate_problem(T_box)
+            cands = tuple(p for p in cpb.parameters if p.startswith("cand "))
+            theta = {**bs.THETA_TRUE, **{c: 0.0 for c in cands}}
+            out.append(
+                Task(
+                    "box-slide+candidates",
+                    cpb,
+                    demos,
+                    theta,
+                    box_names + cands,
+                    box_names,
+                    cands,
+                    it_s,
+                    _box_plain,
+                )
+            )
+    if "table-press" in want:
+        pb = bench_learn.bench_problem(20)
+        demos, sols = bench_learn.generate(pb, bench_learn.environments(D, seed=1))
+        names_ = tuple(pb.parameters)
+        out.append(
+            Task(
+                "table-press",
+                pb,
+                demos,
+                dict(bench_learn.THETA_STAR),
+                names_,
+                names_,
+                (),
+                _iteration_seconds(sols),
+                _press_plain,
+            )
+        )
+    return out
+
+
+# ============================================================================ methods
+def _normalised(theta: dict[str, float], names: Sequence[str]) -> dict[str, float]:
+    total = sum(max(float(theta[k]), 0.0) for k in names)
+    return {k: (max(float(theta[k]), 0.0) / total if total > 0 else 0.0) for k in names}
+
+
+def run_method(
+    method: str, task: Task, demos: Sequence[Demonstration], sigma: float, quick: bool
+) -> dict[str, Any]:
+    """One learning run; returns θ by name, seconds and method-specific facts."""
+    pb = task.problem
+    t0 = time.perf_counter()
+    info: dict[str, Any] = {}
+    if method == "plain":
+        res = learn(pb, demos, task.plain_options(sigma))
+        theta = dict(res.theta)
+    elif method == "refine":
+        try:
+            kkt = _normalised(learn(pb, demos, task.plain_options(sigma)).theta, task.evaluated)
+        except IkktError:
+            kkt = {k: 1.0 / len(task.evaluated) for k in task.evaluated}
+        uni = 1.0 / len(task.evaluated)
+        start = {
+            k: (0.5 * kkt[k] + 0.5 * uni) if k in task.evaluated else uni for k in pb.parameters
+        }
+        opt = RefineOptions(max_iterations=3) if quick else RefineOptions()
+        ref = refine_theta(pb, demos, start, free=list(task.evaluated), options=opt)
+        theta = dict(ref.theta)
+        info = {"iterations": ref.iterations, "converged": ref.converged}
+    elif method == "robust":
+        rob = learn_robust(pb, demos, RobustOptions())
+        theta = dict(rob.theta)
+        sig_true = sigma if sigma > 0 else float("nan")
+        info = {
+            "iterations": rob.iterations,
+            "converged": rob.converged,
+            "misfit": rob.misfit,
+            "explained": rob.explained,
+            "sigma_ratio": float(np.median(rob.noise.sigma)) / sig_true,
+            "evaluations_per_demo": rob.evaluations,
+            "unsupported": list(rob.unsupported),
+        }
+    else:  # pragma: no cover - argparse restricts the names
+        raise ValueError(method)
+    return {"theta": theta, "seconds": time.perf_counter() - t0, **info}
+
+
+def _errors(task: Task, theta: dict[str, float]) -> tuple[float, Any, float]:
+    """(max relative error over true features, squared errors over evaluated, irrelevant share)."""
+    est = _normalised(theta, task.evaluated)
+    tru = _normalised(task.theta_true, task.evaluated)
+    sq = np.array([(est[k] - tru[k]) ** 2 for k in task.evaluated])
+    e_t = _normalised(theta, task.true_features)
+    t_t = _normalised(task.theta_true, task.true_features)
+    rel = max(abs(e_t[k] - t_t[k]) / t_t[k] for k in task.true_features)
+    irr = sum(est[k] for k in task.candidates)
+    return float(rel), sq, float(irr)
+
+
+def _add_noise(demos: Sequence[Demonstration], sigma: float, seed: int) -> list[Demonstration]:
+    return bs.add_noise(demos, sigma, np.random.default_rng(seed))
+
+
+# ============================================================================ the benchmark
+def _row(
+    task: Task, method: str, sigma: float, runs: list[dict[str, Any]], crb1: float
+) -> dict[str, Any]:
+    ok = [r for r in runs if "theta" in r]
+    rel, sq, irr, secs = [], [], [], []
+    for r in ok:
+        e, s, i = _errors(task, r["theta"])
+        rel.append(e)
+        sq.append(s)
+        irr.append(i)
+        secs.append(r["seconds"])
+    rms = float(np.sqrt(np.mean(np.concatenate(sq)))) if sq else None
+    crb = crb1 * sigma
+    sec = float(np.median(secs)) if secs else None
+    row: dict[str, Any] = {
+        "task": task.name,
+        "method": method,
+        "sigma": sigma,
+        "seeds": len(runs),
+        "failures": len(runs) - len(ok),
+        "median_max_rel_error": float(np.median(rel)) if rel else None,
+        "p90_max_rel_error": float(np.percentile(rel, 90)) if rel else None,
+        "rms_error": rms,
+        "crb_rms": crb,
+        "efficiency": (rms / crb) if (rms is not None and crb > 0) else None,
+        "irrelevant_weight": float(np.median(irr)) if (task.candidates and irr) else None,
+        "seconds_median": sec,
+        "forward_iterations_per_demo": (
+            sec / len(task.demos) / task.forward_iteration_s if sec is not None else None
+        ),
+    }
+    if method in ("refine", "robust") and ok:
+        row["converged_fraction"] = float(np.mean([bool(r.get("converged")) for r in ok]))
+    if method == "robust" and ok:
+        row["misfit_median"] = float(np.median([r["misfit"] for r in ok]))
+        row["explained_fraction"] = float(np.mean([bool(r["explained"]) for r in ok]))
+        if sigma > 0:
+            row["sigma_ratio_median"] = float(np.median([r["sigma_ratio"] for r in ok]))
+        row["evaluations_per_demo"] = float(np.median([r["evaluations_per_demo"] for r in ok]))
+    errs = [r["error"] for r in runs if "error" in r]
+    if errs:
+        row["errors"] = sorted(set(errs))[:3]
+    return row
+
+
+def run(
+    quick: bool = False,
+    seeds: int | None = None,
+    sigmas: Sequence[float] | None = None,
+    methods: Sequence[str] = METHODS,
+    task_names: Sequence[str] | None = None,
+) -> dict[str, Any]:
+    """Run the benchmark (``quick``: T = 20, 4 demonstrations, σ ∈ {0, 1e-3}, 2 seeds)."""
+    t_start = time.perf_counter()
+    n_seeds = seeds if seeds is not None else (2 if quick else 10)
+    sig_list = tuple(sigmas if sigmas is not None else ((0.0, 1e-3) if quick else SIGMAS))
+    rows: list[dict[str, Any]] = []
+    meta: dict[str, Any] = {}
+    for task in tasks(quick, task_names):
+        crb = cramer_rao(task.problem, task.demos, task.theta_true, 1.0, task.evaluated)
+        meta[task.name] = {
+            "T": task.problem.T,
+            "demos": len(task.demos),
+            "parameters": list(task.problem.parameters),
+            "evaluated": list(task.evaluated),
+            "candidates": list(task.candidates),
+            "forward_iteration_s": task.forward_iteration_s,
+            "crb_rms_at_sigma_1": crb.rms,
+            "crb_std_at_sigma_1": crb.std,
+        }
+        for sigma in sig_list:
+            runs: dict[str, list[dict[str, Any]]] = {m: [] for m in methods}
+            for seed in range(n_seeds):
+                noisy = _add_noise(task.demos, sigma, 1000 + seed)
+                for m in methods:
+                    try:
+                        runs[m].append(run_method(m, task, noisy, sigma, quick))
+                    except IkktError as exc:
+                        log.warning("%s/%s σ=%g seed %d failed: %s", task.name, m, sigma, seed, exc)
+                        runs[m].append({"error": f"{type(exc).__name__}: {exc}"[:200]})
+            for m in methods:
+                rows.append(_row(task, m, sigma, runs[m], crb.rms))
+                log.info("%s", json.dumps(rows[-1]))
+    return {
+        "rows": rows,
+        "tasks": meta,
+        "quick": quick,
+        "seeds": n_seeds,
+        "sigmas": list(sig_list),
+        "total_s": time.perf_counter() - t_start,
+    }
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """The rows as a text table."""
+
+    def f(v: Any, fmt: str = ".2e") -> str:
+        return "—" if v is None else format(v, fmt)
+
+    head = (
+        f"{'task':<22}{'method':<8}{'σ':>8}{'med err':>10}{'p90 err':>10}{'rms':>10}"
+        f"{'crb':>10}{'eff':>7}{'irrel':>8}{'s':>8}{'fwd it/demo':>12}"
+    )
+    lines = [head, "-" * len(head)]
+    for r in result["rows"]:
+        lines.append(
+            f"{r['task']:<22}{r['method']:<8}{r['sigma']:>8.0e}{f(r['median_max_rel_error']):>10}"
+            f"{f(r['p90_max_rel_error']):>10}{f(r['rms_error']):>10}{f(r['crb_rms']):>10}"
+            f"{f(r['efficiency'], '.2f'):>7}{f(r['irrelevant_weight'], '.3f'):>8}"
+            f"{f(r['seconds_median'], '.2f'):>8}{f(r['forward_iterations_per_demo'], '.0f'):>12}"
+            + (f"  {r['failures']} failed" if r["failures"] else "")
+        )
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``ikkt bench robust [--quick] [--seeds S] [--sigmas ...] [--methods ...] --json PATH``."""
+    ap = argparse.ArgumentParser(
+        prog="ikkt bench robust",
+        description="Learning from noisy demonstrations: plain inverse KKT, refine, robust",
+    )
+    ap.add_argument("--json", type=Path, help="write the results to this file")
+    ap.add_argument("--quick", action="store_true", help="reduced version (seconds)")
+    ap.add_argument("--seeds", type=int, help="noise draws per σ (default 10; quick 2)")
+    ap.add_argument("--sigmas", type=float, nargs="+", help="noise levels [rad]")
+    ap.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
+    ap.add_argument(
+        "--tasks", nargs="+", choices=("box-slide", "table-press", "box-slide+candidates")
+    )
+    args = ap.parse_args(argv)
+    if args.seeds is not None and args.seeds < 1:
+        ap.error("--seeds must be ≥ 1")
+    result = run(args.quick, args.seeds, args.sigmas, args.methods, args.tasks)
+    if args.json:
+        write_json_atomic(args.json, result)
+    print(format_table(result))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
