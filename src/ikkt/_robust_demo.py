@@ -73,6 +73,7 @@ class StepSettings:
     rank_tol: float = 1e-10
     max_active_set: int = 20
     max_multiplier_passes: int = 4
+    curvature_refresh: int = 1
 
 
 @dataclass
@@ -99,6 +100,8 @@ class Linearisation:
         prefix_cols: number of prefix columns of the extended variable vector.
         linear_hessian: the affine cost terms' part of ``Hj`` (constant, carried over).
         verified: candidates known to be independent (the previous active set), or None.
+        count: this is the ``count``-th linearisation of the demonstration.
+        separable: the row Hessians are block diagonal in time (cheaper refreshes).
     """
 
     x: Array
@@ -118,6 +121,8 @@ class Linearisation:
     prefix_cols: int = 0
     linear_hessian: Array | None = None
     verified: BoolArray | None = None
+    count: int = 1
+    separable: bool = False
 
 
 @dataclass
@@ -202,10 +207,14 @@ def linearise(
     near = values >= -(settings.candidate_sigmas * noise + settings.candidate_margin)
     cand = np.flatnonzero(~rows.inequality | act | near)
     evals = 1 if previous is None else previous[0].evaluations + 1
+    count = 1 if previous is None else previous[0].count + 1
     curv = None if previous is None else previous[0].curvature
-    if settings.curvature and curv is None:
-        curv = row_hessians(problem, x, demo.env, demo.prefix, settings.fd_step, blocks)
-        evals += curvature_evaluations(problem)
+    sep = False if previous is None else previous[0].separable
+    if settings.curvature and (curv is None or count <= 1 + settings.curvature_refresh):
+        curv, sep = row_hessians(
+            problem, x, demo.env, demo.prefix, settings.fd_step, blocks, separable=sep
+        )
+        evals += curvature_evaluations(problem, sep)
     linear_h = None if previous is None else previous[0].linear_hessian
     if linear_h is None:
         linear_h = _parameter_hessians(problem, blocks, {}, only_linear=True)
@@ -229,6 +238,8 @@ def linearise(
         evaluations=evals,
         prefix_cols=problem.prefix_len * problem.n,
         linear_hessian=linear_h,
+        count=count,
+        separable=sep,
     )
 
 
@@ -398,14 +409,17 @@ def reduce_at(
     else:
         lam = warm.lam.copy()
     verified = lin.verified if warm is None else warm.active
+    informed = warm is not None or bool(np.any(lin.lam0)) or lin.con_hess[0].size == 0
     for _ in range(st.max_multiplier_passes):
         lam_prev = lam
         H = Htheta + _constraint_curvature(lin, lam, N, Htheta.shape[0])
-        kkt, dx, lam, act = _active_set_step(lin, H, theta, act, verified, n, st)
+        # the minimum test needs the constraint curvature, i.e. known multipliers
+        kkt, dx, lam, act = _active_set_step(lin, H, theta, act, verified, n, st, informed)
         verified = act
         big = max(float(np.max(np.abs(lam), initial=0.0)), 1e-300)
-        if lin.con_hess[0].size == 0 or warm is not None or np.any(lin.lam0):
+        if informed:
             break  # predicted or previous multipliers: one pass (the lag vanishes as θ settles)
+        informed = True
         if float(np.max(np.abs(lam - lam_prev), initial=0.0)) <= 1e-8 * big:
             break
     idx = np.flatnonzero(act)
@@ -449,6 +463,7 @@ def _active_set_step(
     verified: BoolArray | None,
     n: int,
     st: StepSettings,
+    check_minimum: bool = True,
 ) -> tuple[SaddleFactor, Array, Array, BoolArray]:
     """Primal–dual active-set loop of the step's QP; returns the factor, ``dx``, ``λ``, set.
 
@@ -461,7 +476,7 @@ def _active_set_step(
         if verified is None or np.any(act & ~verified):
             act = _independent(lin.jc, act, st.rank_tol)
         idx = np.flatnonzero(act)
-        kkt = SaddleFactor(H, lin.jc.take(idx), n)
+        kkt = SaddleFactor(H, lin.jc.take(idx), n, check_minimum)
         z = kkt.solve(np.concatenate([-grad, -lin.c[idx]])[:, None])[:, 0]
         dx = z[:N]
         lam = np.zeros(lin.c.size)

@@ -31,11 +31,14 @@ Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 
-def curvature_evaluations(problem: MotionProblem) -> int:
-    """Evaluations :func:`row_hessians` needs: ``n`` times 1 + the largest nonlinear order."""
+def curvature_evaluations(problem: MotionProblem, separable: bool = False) -> int:
+    """Evaluations :func:`row_hessians` needs: ``n`` times 1 + the largest nonlinear order
+    (``n`` when every nonlinear term is separable in time)."""
     lin_ = ad.is_linear(problem)
     orders = [t.feature.order for t, lin in zip(problem.terms, lin_, strict=True) if not lin]
-    return problem.n * (1 + max(orders)) if orders else 0
+    if not orders:
+        return 0
+    return problem.n * (1 if separable else 1 + max(orders))
 
 
 def row_hessians(
@@ -45,7 +48,8 @@ def row_hessians(
     prefix: Array,
     step: float,
     blocks: list[ad.TermBlocks],
-) -> dict[int, Array]:
+    separable: bool = False,
+) -> tuple[dict[int, Array], bool]:
     """Row Hessians ``∇²φ_r`` of every nonlinear term, by forward differences.
 
     Args:
@@ -53,18 +57,23 @@ def row_hessians(
         x: ``(T, n)`` the point; env, prefix: its environment and prefix.
         step: finite-difference step [rad].
         blocks: the terms evaluated at ``x``.
+        separable: every nonlinear term's Hessian is block diagonal in time (no coupling of
+            ``x_t`` and ``x_{t−1}`` within a row, true for finite differences of order-0
+            quantities such as ``FrameLinearVelocity``): perturb all steps at once (``n``
+            evaluations instead of ``s·n``).
 
     Returns:
         Per nonlinear term index, ``(nt, dim, W, W)`` symmetric row Hessians over the term's
-        window (``s·n`` evaluations, see the module docstring).
+        window (``s·n`` evaluations, see the module docstring), and whether they turned out
+        separable (coupling blocks below 1e-7 of the largest entry).
     """
     linear = ad.is_linear(problem)
     base = blocks
     nonlin = [i for i, lin in enumerate(linear) if not lin]
     if not nonlin:
-        return {}
+        return {}, True
     n, k, T = problem.n, problem.order, problem.T
-    stride = 1 + max(base[i].order for i in nonlin)
+    stride = 1 if separable else 1 + max(base[i].order for i in nonlin)
     out = {i: np.zeros(base[i].jac.shape + (base[i].jac.shape[2],)) for i in nonlin}
     times = np.arange(T)  # 0-based free time index s − 1
     for c in range(stride):
@@ -80,11 +89,24 @@ def row_hessians(
                 for a in range(b.order + 1):
                     s0 = first + a - k  # 0-based free time of slot a
                     hit = (s0 >= 0) & (s0 % stride == c)
-                    out[i][hit, :, :, a * n + j] = dj[hit]
+                    if separable:  # only the diagonal block of slot a
+                        cols = slice(a * n, (a + 1) * n)
+                        out[i][hit, :, cols, a * n + j] = dj[hit][:, :, cols]
+                    else:
+                        out[i][hit, :, :, a * n + j] = dj[hit]
+    sep = True
     for i in nonlin:
-        h = out[i]
-        out[i] = 0.5 * (h + np.swapaxes(h, 2, 3))
-    return out
+        h = 0.5 * (out[i] + np.swapaxes(out[i], 2, 3))
+        out[i] = h
+        o = base[i].order
+        if o > 0 and not separable:
+            big = float(np.max(np.abs(h), initial=0.0))
+            hh = h.reshape(h.shape[:2] + (o + 1, n, o + 1, n)).copy()
+            for a in range(o + 1):
+                hh[:, :, a, :, a, :] = 0.0
+            if float(np.max(np.abs(hh), initial=0.0)) > 1e-7 * max(big, 1e-300):
+                sep = False
+    return out, sep or separable
 
 
 def weighted_curvature(
@@ -163,12 +185,15 @@ class SaddleFactor:
         H: ``(b+1, N)`` lower banded storage of the symmetric ``H``.
         rows: the constraint rows (independent).
         n: variables per time step.
+        check_minimum: make ``H`` positive definite on the rows' null space first, by the
+            smallest shift ``H + δI`` (``δ`` in :attr:`shift`; 0 at a strict minimum), so that
+            the step goes to a minimum, not a saddle (:func:`positive_shift`).
 
     Raises:
         LearningError: ``K`` is singular.
     """
 
-    def __init__(self, H: Array, rows: RowBlocks, n: int) -> None:
+    def __init__(self, H: Array, rows: RowBlocks, n: int, check_minimum: bool = True) -> None:
         N = H.shape[1]
         a = rows.a
         self.N, self.a = N, a
@@ -182,6 +207,12 @@ class SaddleFactor:
         self._perm = np.empty(size, dtype=np.intp)
         self._perm[self.pos_x] = np.arange(N)
         self._perm[self.pos_r] = N + np.arange(a)
+        self.shift = 0.0
+        if check_minimum:
+            self.shift = positive_shift(H, rows)
+            if self.shift > 0:
+                self._H = H = H.copy()
+                H[0] += self.shift
         self._factor()
 
     def _factor(self) -> None:
@@ -241,6 +272,44 @@ class SaddleFactor:
             z += self._solve_permuted(b - self.matvec(z))
         z[self.N :] *= self.scale[:, None]
         return z
+
+
+def _rows_gram(rows: RowBlocks, b1: int) -> Array:
+    """``JᵀJ`` of the rows in lower banded storage ``(b1, N)`` (a row spans ``≤ b1`` columns)."""
+    g = rows.vals[:, :, None] * rows.vals[:, None, :]  # (a, W, W)
+    ci, cj = rows.cols[:, :, None], rows.cols[:, None, :]
+    lower = (ci >= cj) & (ci - cj < b1) & (g != 0.0)
+    d, c = (ci - cj)[lower], np.broadcast_to(cj, g.shape)[lower]
+    jtj = np.zeros((b1, rows.N))
+    np.add.at(jtj, (d, c), g[lower])
+    return jtj
+
+
+def positive_shift(H: Array, rows: RowBlocks, rel: float = 1e8) -> float:
+    """The smallest ``δ ∈ {0, 1e-8, 1e-7, …}·mean|diag H|`` making ``H + δI`` positive definite
+    on the null space of the rows, tested by banded Cholesky factorisations of
+    ``H + δI + ρJᵀJ`` (``ρ`` = ``rel`` times the ratio of the mean diagonals).
+
+    Raises:
+        LearningError: no shift up to ``mean|diag H|`` helps.
+    """
+    b1, N = H.shape
+    scale_h = max(float(np.mean(np.abs(H[0]))), 1e-300)
+    ab = H.copy()
+    if rows.a:
+        jtj = _rows_gram(rows, b1)
+        pos = jtj[0][jtj[0] > 0]
+        ab += rel * scale_h / max(float(np.mean(pos)) if pos.size else 1.0, 1e-300) * jtj
+    for delta in (0.0, *(10.0**e for e in range(-8, 1))):
+        trial = ab.copy()
+        trial[0] += delta * scale_h
+        _, info = lapack.dpbtrf(trial, lower=1)
+        if info == 0:
+            return delta * scale_h
+    raise LearningError(
+        "the Lagrangian Hessian is far from positive definite on the constraints' null space "
+        "at this θ (no minimum nearby)"
+    )
 
 
 @lru_cache(maxsize=32)

@@ -466,44 +466,60 @@ def _iterate(
     list[DemoSolution],
     tuple[int, bool, list[dict[str, float]], bool],
 ]:
-    """The SQP loop: fit θ on the linearised misfit, move every x̃ by its step, relinearise."""
+    """The SQP loop: fit θ on the linearised misfit, move every x̃ by its step, relinearise.
+
+    A trust region over iterations: the misfit at the new linearisation (for the new θ) is
+    compared with the decrease the old one predicted; a poor ratio raises the smallest
+    Levenberg–Marquardt damping of the next θ fit, a rise of the misfit undoes the step.
+    """
     x_tol = max(opt.x_tol * float(np.min(noise.sigma)), 1e-12)
     history: list[dict[str, float]] = []
     converged = False
     outer = 0
+    mu_min = 0.0
     last_active: list[NDArray[np.intp]] = []
     for outer in range(1, opt.max_iterations + 1):
-        theta_old = theta
-        theta, reds, sols, inner, gain = _fit_theta(
-            problem, lins, data, theta, fit, reds, sols, opt, settings
+        f_in = sum(r.misfit for r in reds)
+        theta_new, reds_new, sols_new, inner, gain, mu = _fit_theta(
+            problem, lins, data, theta, fit, reds, sols, opt, settings, mu_min
         )
-        step = max(r.step for r in reds)
-        settled = outer > 1 and all(
-            np.array_equal(a, s.active_rows) for a, s in zip(last_active, sols, strict=True)
+        step = max(r.step for r in reds_new)
+        settled = len(last_active) == len(sols_new) and all(
+            np.array_equal(a, s.active_rows) for a, s in zip(last_active, sols_new, strict=True)
         )
-        last_active = [s.active_rows for s in sols]
-        history.append(
-            {
-                "outer": outer,
-                "inner": inner,
-                "dtheta": float(np.max(np.abs(theta - theta_old))),
-                "x_step": step,
-                "misfit": sum(r.misfit for r in reds),
-                "gain": gain,
-                "violation": max(lin.violation for lin in lins),
-            }
-        )
-        log.debug("robust %d: %s", outer, history[-1])
+        record = {
+            "outer": outer,
+            "inner": inner,
+            "dtheta": float(np.max(np.abs(theta_new - theta))),
+            "x_step": step,
+            "misfit": f_in - gain,
+            "gain": gain,
+            "violation": max(lin.violation for lin in lins),
+            "mu_min": mu_min,
+        }
+        history.append(record)
+        log.debug("robust %d: %s", outer, record)
         if step <= x_tol and settled and gain <= opt.chi2_tol:
+            theta, reds, sols = theta_new, reds_new, sols_new
             converged = True
             break
         if outer == opt.max_iterations:
+            theta, reds, sols = theta_new, reds_new, sols_new
             break
-        lins = [
+        new_lins = [
             linearise(problem, d, lin.x + s.dx, (lin, s), settings)
-            for d, lin, s in zip(data, lins, sols, strict=True)
+            for d, lin, s in zip(data, lins, sols_new, strict=True)
         ]
-        reds, sols = _reduce_all(problem, lins, data, theta, None, settings)
+        new_reds, new_sols = _reduce_all(problem, new_lins, data, theta_new, None, settings)
+        f_next = sum(r.misfit for r in new_reds)
+        ratio = (f_in - f_next) / gain if gain > opt.chi2_tol else 1.0
+        record["ratio"] = ratio
+        if ratio < 0.0 and gain > 10.0 * opt.chi2_tol:  # the model was wrong: undo, shrink
+            mu_min = max(10.0 * mu, 1e-3)
+            continue
+        mu_min = max(10.0 * mu_min, 1e-3) if ratio < 0.25 else (0.0 if ratio > 0.75 else mu_min)
+        last_active = [s.active_rows for s in sols_new]
+        theta, lins, reds, sols = theta_new, new_lins, new_reds, new_sols
     return theta, lins, reds, sols, (outer, converged, history, False)
 
 
@@ -562,27 +578,28 @@ def _fit_theta(
     sols: list[DemoSolution],
     opt: RobustOptions,
     settings: StepSettings,
-) -> tuple[Array, list[DemoReduction], list[DemoSolution], int, float]:
+    mu_min: float = 0.0,
+) -> tuple[Array, list[DemoReduction], list[DemoSolution], int, float, float]:
     """Levenberg–Marquardt over the simplex on ``Σ_d ‖x̃_d + dx_d(θ) − x̂_d‖²_{Σ⁻¹}``.
 
     Stops when the misfit (a χ²) would fall by less than ``opt.chi2_tol``: θ then moves by
     a small fraction of its standard deviation. Returns θ, the reductions and steps at θ,
-    the iterations and the total decrease of the misfit.
+    the iterations, the total decrease of the misfit and the last damping.
     """
     idx = np.flatnonzero(fit)
     f0 = f_start = sum(r.misfit for r in reds)
-    mu = 1e-4
+    mu = max(1e-4, mu_min)
     inner = 0
     for inner in range(1, opt.max_inner + 1):
-        R = np.linalg.qr(np.vstack([r.R[:, idx] for r in reds]), mode="r")
-        d = np.clip(sum(r.gn_diag for r in reds)[idx], 0.0, None)
+        R = np.asarray(np.linalg.qr(np.vstack([r.R[:, idx] for r in reds]), mode="r"))
+        d = np.clip(np.sum([r.gn_diag for r in reds], axis=0)[idx], 0.0, None)
         accepted = False
         while mu <= 1e12:
             th = np.zeros_like(theta)
             th[idx] = _lm_simplex(R, d, mu, theta[idx])
             predicted = f0 - float(np.sum((R @ th[idx]) ** 2))
             if predicted <= opt.chi2_tol:
-                return theta, reds, sols, inner, f_start - f0
+                return theta, reds, sols, inner, f_start - f0, mu
             try:
                 trial = _reduce_all(problem, lins, data, th, sols, settings)
             except LearningError:
@@ -591,7 +608,7 @@ def _fit_theta(
             f = sum(r.misfit for r in trial[0])
             if f < f0:
                 accepted = True
-                mu = max(mu / 3.0, 1e-12)
+                mu = max(mu / 3.0, mu_min, 1e-12)
                 break
             mu *= 10.0
         if not accepted:
@@ -599,7 +616,7 @@ def _fit_theta(
         theta, (reds, sols), f_prev, f0 = th, trial, f0, f
         if f_prev - f0 <= opt.chi2_tol:
             break
-    return theta, reds, sols, inner, f_start - f0
+    return theta, reds, sols, inner, f_start - f0, mu
 
 
 def _lm_simplex(R: Array, d: Array, mu: float, theta: Array) -> Array:
