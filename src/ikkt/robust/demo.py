@@ -25,15 +25,16 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _robust_adapter as ad
-from ._robust_kkt import (
+from ..errors import LearningError
+from ..problem import MotionProblem
+from . import _adapter as ad
+from .kkt import (
     RowBlocks,
     SaddleFactor,
     banded_stack_matvec,
     row_hessians,
 )
-from ._robust_kkt import curvature_evaluations as curvature_evaluations
-from .problem import MotionProblem
+from .kkt import curvature_evaluations as curvature_evaluations
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -74,6 +75,8 @@ class StepSettings:
     max_active_set: int = 20
     max_multiplier_passes: int = 4
     curvature_refresh: int = 1
+    refresh_distance: float = 1e-2
+    max_step: float = 0.1
 
 
 @dataclass
@@ -102,6 +105,9 @@ class Linearisation:
         verified: candidates known to be independent (the previous active set), or None.
         count: this is the ``count``-th linearisation of the demonstration.
         separable: the row Hessians are block diagonal in time (cheaper refreshes).
+        param_costs: ``(p,)`` cost per parameter at ``x̃`` (``f = θ·param_costs``).
+        violation_l1: ``Σ|h| + Σ max(g, 0)`` at ``x̃``.
+        x_curv: where the row Hessians were computed.
     """
 
     x: Array
@@ -123,6 +129,9 @@ class Linearisation:
     verified: BoolArray | None = None
     count: int = 1
     separable: bool = False
+    param_costs: Array | None = None
+    violation_l1: float = 0.0
+    x_curv: Array | None = None
 
 
 @dataclass
@@ -209,12 +218,15 @@ def linearise(
     evals = 1 if previous is None else previous[0].evaluations + 1
     count = 1 if previous is None else previous[0].count + 1
     curv = None if previous is None else previous[0].curvature
-    sep = False if previous is None else previous[0].separable
-    if settings.curvature and (curv is None or count <= 1 + settings.curvature_refresh):
+    sep = ad.separable_in_time(problem) if previous is None else previous[0].separable
+    x_curv = x if previous is None else previous[0].x_curv
+    stale = x_curv is not None and float(np.max(np.abs(x - x_curv))) > settings.refresh_distance
+    if settings.curvature and (curv is None or count <= 1 + settings.curvature_refresh or stale):
         curv, sep = row_hessians(
             problem, x, demo.env, demo.prefix, settings.fd_step, blocks, separable=sep
         )
         evals += curvature_evaluations(problem, sep)
+        x_curv = x
     linear_h = None if previous is None else previous[0].linear_hessian
     if linear_h is None:
         linear_h = _parameter_hessians(problem, blocks, {}, only_linear=True)
@@ -240,7 +252,25 @@ def linearise(
         linear_hessian=linear_h,
         count=count,
         separable=sep,
+        param_costs=_parameter_costs(problem, blocks),
+        violation_l1=float(np.sum(viol)),
+        x_curv=x_curv,
     )
+
+
+def _parameter_costs(problem: MotionProblem, blocks: list[ad.TermBlocks]) -> Array:
+    """``f_j = Σ weight·φ²`` over parameter ``j``'s cost rows: the cost is ``θ·f``."""
+    out = np.zeros(len(problem.parameters))
+    for b in blocks:
+        if b.kind == "cost":
+            out[b.param] += b.weight * float(np.sum(b.value * b.value))
+    return out
+
+
+def merit(lin: Linearisation, theta: Array, nu: float) -> float:
+    """The ℓ1 merit ``f(x̃) + ν (Σ|h| + Σ max(g, 0))`` of the forward problem at ``x̃``."""
+    costs = lin.param_costs if lin.param_costs is not None else np.zeros_like(theta)
+    return float(theta @ costs) + nu * lin.violation_l1
 
 
 @dataclass
@@ -441,7 +471,7 @@ def reduce_at(
         F = np.full((p, p), np.nan)
     rho = ((lin.x + dx.reshape(T, n) - demo.x) @ Lw.T).ravel()
     B = Jw + (rho - Jw @ theta)[:, None]
-    R = np.linalg.qr(B, mode="r")
+    R = np.asarray(np.linalg.qr(B, mode="r"))
     if R.shape[0] < p:
         R = np.vstack([R, np.zeros((p - R.shape[0], p))])
     red = DemoReduction(
@@ -499,8 +529,8 @@ def _constraint_curvature(lin: Linearisation, lam: Array, N: int, b1: int) -> Ar
     if flat.size == 0 or not np.any(lam):
         return np.zeros((b1, N))
     first = lin.prefix_cols
-    ab = np.bincount(flat, weights=vals * lam[pos], minlength=b1 * (N + first))
-    return ab.reshape(b1, N + first)[:, first:]
+    ab = np.asarray(np.bincount(flat, weights=vals * lam[pos], minlength=b1 * (N + first)))
+    return np.asarray(ab, dtype=float).reshape(b1, N + first)[:, first:]
 
 
 def _independent(jc: RowBlocks, act: BoolArray, rank_tol: float) -> BoolArray:
@@ -526,3 +556,98 @@ def multipliers_by_term(problem: MotionProblem, lin: Linearisation, lam: Array) 
         if t.kind != "cost" and np.any(sel):
             out[t.name][step[sel], row[sel]] = lam[sel]
     return out
+
+
+# ------------------------------------------------------------------------------ the per-demo map
+@dataclass
+class DemoState:
+    """What a demonstration's worker keeps between calls.
+
+    Attributes:
+        lin: the last linearisation.
+        sol: the last step at it.
+        contraction: the largest quadratic constant ``C = step_k / step_{k−1}²`` seen in this
+            demonstration's Newton steps (0 until two steps were seen): the next step after a
+            step ``s`` is predicted below ``C·s²``.
+    """
+
+    lin: Linearisation
+    sol: DemoSolution
+    contraction: float = 0.0
+
+
+def _line_search(
+    problem: MotionProblem,
+    demo: DemoData,
+    lin: Linearisation,
+    sol: DemoSolution,
+    theta: Array,
+    settings: StepSettings,
+) -> tuple[Linearisation, float]:
+    """The next linearisation along the step: full step if it lowers the ℓ1 merit (``ν`` =
+    twice the largest multiplier), else halved up to 8 times (far from ``x*``, e.g. from a
+    very noisy ``x̂``); steps longer than ``settings.max_step`` [rad] are shortened first."""
+    nu = 2.0 * max(float(np.max(np.abs(sol.lam), initial=0.0)), 1e-12)
+    m0 = merit(lin, theta, nu)
+    big = float(np.max(np.abs(sol.dx), initial=0.0))
+    alpha = min(1.0, settings.max_step / big) if big > 0 else 1.0
+    new = lin
+    for _ in range(8):
+        new = linearise(problem, demo, lin.x + alpha * sol.dx, (lin, sol), settings)
+        if merit(new, theta, nu) <= m0 or alpha < 1e-2:
+            return new, alpha
+        alpha *= 0.5
+    return new, alpha
+
+
+def demo_reduction(
+    problem: MotionProblem,
+    demo: DemoData,
+    theta: Array,
+    state: DemoState,
+    settings: StepSettings,
+    x_tol: float,
+    max_newton: int = 8,
+    fisher: bool = False,
+    globalise: bool = False,
+) -> tuple[DemoReduction, DemoState]:
+    """The ``p``-sized reduction at ``x̃ = x*(θ)``: Newton on the KKT conditions from the
+    state's point until the step is below ``x_tol`` [rad] (pure function; the demonstrations
+    are independent given θ, so this is the map of a map-reduce).
+
+    Args:
+        problem: the problem.
+        demo: the demonstration.
+        theta: ``(p,)`` parameters.
+        state: the previous state (a nearby θ's solution, or the start at ``x̂``).
+        settings: numerical settings.
+        x_tol: Newton tolerance on ``‖dx‖∞`` [rad].
+        max_newton: Newton steps at most.
+        fisher: also compute the Fisher block.
+        globalise: line search on the ℓ1 merit for steps longer than 3 noise levels (the
+            first solve from ``x̂`` may be far from ``x*``; near ``x*`` full steps converge
+            quadratically and the merit could reject them, the Maratos effect).
+
+    Raises:
+        LearningError: singular KKT system, no minimum nearby, or no convergence.
+    """
+    lin, sol, C = state.lin, state.sol, state.contraction
+    red, sol = reduce_at(lin, demo, theta, problem.n, sol, settings, fisher)
+    for _ in range(max_newton):
+        # x̃ + dx is off by about C·step² (quadratic convergence, with a safety factor 10)
+        if red.step <= x_tol or (C > 0 and 10.0 * C * red.step**2 <= x_tol):
+            return red, DemoState(lin, sol, C)
+        prev = red.step
+        if globalise and red.step > 3.0 * float(np.max(1.0 / np.diag(demo.whiten))):
+            lin, alpha = _line_search(problem, demo, lin, sol, theta, settings)
+        else:
+            lin, alpha = linearise(problem, demo, lin.x + sol.dx, (lin, sol), settings), 1.0
+        red, sol = reduce_at(lin, demo, theta, problem.n, None, settings, fisher)
+        if alpha == 1.0 and red.step < prev:
+            C = max(C, red.step / prev**2)
+    if red.step <= x_tol:
+        return red, DemoState(lin, sol, C)
+    raise LearningError(
+        f"demonstration {demo.name!r}: Newton on the KKT conditions did not converge in "
+        f"{max_newton} steps (last step {red.step:.1e} rad)"
+    )

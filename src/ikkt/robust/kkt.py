@@ -23,9 +23,9 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.linalg import blas, lapack
 
-from . import _robust_adapter as ad
-from .errors import LearningError
-from .problem import MotionProblem
+from ..errors import LearningError
+from ..problem import MotionProblem
+from . import _adapter as ad
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -109,21 +109,6 @@ def row_hessians(
     return out, sep or separable
 
 
-def weighted_curvature(
-    problem: MotionProblem,
-    blocks: list[ad.TermBlocks],
-    curv: Mapping[int, Array],
-    weights: Mapping[int, Array],
-) -> Array:
-    """``Σ_r v_r ∇²φ_r`` (``v`` per term ``(nt, dim)``) in lower banded storage ``(b+1, N)``."""
-    ab = np.zeros((problem.bandwidth + 1, problem.extended_size))
-    for i, v in weights.items():
-        if i in curv and np.any(v):
-            hr = curv[i]
-            ad.add_symmetric_blocks(ab, np.einsum("tr,trab->tab", v, hr), blocks[i].col0)
-    return ab[:, problem.prefix_len * problem.n :]
-
-
 @dataclass
 class RowBlocks:
     """Constraint rows as dense windows: row ``i`` is ``Σ_w vals[i, w]·x[cols[i, w]]``.
@@ -170,7 +155,8 @@ class RowBlocks:
         m = lam.shape[1]
         idx = (self.cols[:, :, None] * m + np.arange(m)[None, None, :]).ravel()
         w = (self.vals[:, :, None] * lam[:, None, :]).ravel()
-        return np.bincount(idx, weights=w, minlength=self.N * m).reshape(self.N, m)
+        out: Array = np.bincount(idx, weights=w, minlength=self.N * m).astype(float)
+        return out.reshape(self.N, m)
 
     def to_sparse(self) -> sp.csr_matrix:
         a, W = self.vals.shape

@@ -18,10 +18,10 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from .banded import band_indices
-from .features.joint import JointDerivative, JointLimits
-from .learn import ConstraintProjector, cost_gradient_matrix, normalised_nnls
-from .problem import Evaluation, MotionProblem
+from ..features.frame import FrameLinearVelocity
+from ..features.joint import JointDerivative, JointLimits
+from ..learn import ConstraintProjector, cost_gradient_matrix, normalised_nnls
+from ..problem import Evaluation, MotionProblem
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -29,13 +29,13 @@ IntArray = NDArray[np.intp]
 __all__ = [
     "Evaluation",
     "TermBlocks",
-    "add_symmetric_blocks",
     "band_flat_indices",
     "evaluate",
     "gauss_newton_hessian",
     "gradient_matrix",
     "independent_rows",
     "is_linear",
+    "separable_in_time",
     "simplex_least_squares",
     "term_blocks",
 ]
@@ -99,6 +99,17 @@ def is_linear(problem: MotionProblem) -> list[bool]:
     return [isinstance(t.feature, (JointDerivative, JointLimits)) for t in problem.terms]
 
 
+def separable_in_time(problem: MotionProblem) -> bool:
+    """True when every nonlinear term of order > 0 is a finite difference of frame positions
+    (``FrameLinearVelocity``): its Hessian is block diagonal in time, so its row Hessians need
+    ``n`` evaluations instead of ``(order + 1)·n``."""
+    linear = is_linear(problem)
+    return all(
+        lin or t.feature.order == 0 or isinstance(t.feature, FrameLinearVelocity)
+        for t, lin in zip(problem.terms, linear, strict=True)
+    )
+
+
 def gradient_matrix(problem: MotionProblem, ev: Evaluation) -> Array:
     """``M = Jᵀ diag(Φ) A`` (``(N, p)``): ``∇f = 2Mθ``."""
     return cost_gradient_matrix(problem, ev)
@@ -127,21 +138,11 @@ def gauss_newton_hessian(problem: MotionProblem, ev: Evaluation, theta: Array) -
     return np.asarray(ab[:, problem.prefix_len * problem.n :])
 
 
-def add_symmetric_blocks(ab_ext: Array, blocks: Array, col0: IntArray) -> None:
-    """Add symmetric ``(nt, W, W)`` blocks at columns ``col0`` to extended lower banded storage."""
-    nt, w, _ = blocks.shape
-    size = ab_ext.shape[1]
-    idx = band_indices(col0, w, size)
-    a, b = np.tril_indices(w)
-    flat = ab_ext.reshape(-1)
-    np.add.at(flat, idx.ravel(), blocks[:, a, b].ravel())
-
-
 def band_flat_indices(col0: IntArray, width: int, size: int) -> tuple[IntArray, IntArray, IntArray]:
     """Flat indices into ``(b+1, size)`` lower banded storage of ``width×width`` blocks at
     ``col0`` (``(nt, width(width+1)/2)``), and the block-local lower-triangle indices."""
     a, b = _tril(width)
-    return band_indices(col0, width, size), a, b
+    return ((a - b) * size)[None, :] + col0[:, None] + b[None, :], a, b
 
 
 @lru_cache(maxsize=16)

@@ -1,0 +1,216 @@
+"""Robust inverse KKT: θ from noisy, non-optimal demonstrations (errors in variables).
+
+Plain inverse KKT (:func:`ikkt.learn.learn`) minimises the KKT residual at the recorded
+``x̂``; with noise that residual is dominated by ``Hε`` (``H`` the Lagrangian Hessian, ``∝ 1/τ⁴``
+for an acceleration cost), θ is biased and irrelevant features absorb weight.
+:func:`learn_robust` finds the maximum-likelihood θ under Gaussian noise on the joint values::
+
+    min_{θ ∈ Δ}  Φ(θ) = Σ_d ‖x*_d(θ) − x̂_d‖²_{Σ⁻¹},   x*_d(θ): a KKT point of the problem
+                                                      (λ_ineq ≥ 0, g ≤ 0) near x̂_d
+
+without a forward solver: ``x*_d(θ)`` is reached by Newton's method on the KKT conditions
+(:mod:`ikkt.robust.demo`; each step one evaluation and one banded factorisation of the
+time-interleaved KKT matrix, :mod:`ikkt.robust.kkt`, with the exact Lagrangian Hessian from
+row Hessians by coloured finite differences and an inner active set for the inequalities),
+started from the recording and warm-started across θ. Per demonstration the work is a pure
+function (problem, demonstration, θ, state) → ``p``-sized reductions (:func:`ikkt.robust.demo.
+demo_reduction`); θ then takes a Levenberg–Marquardt step over the simplex from their sum
+(exact active set, :func:`ikkt.learn.normalised_nnls`), with the exact sensitivities
+``∂x*/∂θ`` of the KKT system. The iterations start from the best of plain inverse KKT's θ,
+uniform θ and their mean, improved by the one-step generalised least squares
+``min Σ_d ‖Newton correction of x̂_d‖²`` (:func:`ikkt.robust.fit.iterate`).
+
+On exact demonstrations the answer is plain inverse KKT's. The noise level is estimated from
+the data (:func:`estimate_noise`) unless given; the residual against that model-free level is
+the misfit statistic; the inverse Fisher information on the simplex's tangent space is θ's
+covariance, and :func:`cramer_rao` gives the bound at a known θ. See docs/robust-learning.md.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..demos import Demonstration
+from ..errors import LearningError, UnknownParameterError
+from ..problem import MotionProblem
+from .demo import StepSettings, linearise, reduce_at
+from .fit import (
+    demo_data,
+    finish,
+    iterate,
+    load_demos,
+    mark_unidentifiable,
+    reduce_all,
+    reduce_start,
+    reweight,
+    starting_points,
+    tangent_covariance,
+)
+from .noise import NoiseEstimate, estimate_noise, noise_model
+from .options import RobustOptions
+from .result import CramerRao, RobustDemoFit, RobustResult
+
+log = logging.getLogger(__name__)
+Array = NDArray[np.float64]
+
+__all__ = [
+    "CramerRao",
+    "NoiseEstimate",
+    "RobustDemoFit",
+    "RobustOptions",
+    "RobustResult",
+    "cramer_rao",
+    "estimate_noise",
+    "learn_robust",
+]
+
+
+# ---------------------------------------------------------------------------------- learning
+def learn_robust(
+    problem: MotionProblem,
+    demos: Sequence[Demonstration | str | Path],
+    options: RobustOptions | None = None,
+) -> RobustResult:
+    """Learn θ from noisy demonstrations by maximum likelihood (errors in variables).
+
+    Args:
+        problem: the motion problem whose cost parameters are learned.
+        demos: demonstrations (or paths of demonstration files) fitting the problem.
+        options: settings (:class:`RobustOptions`); the noise level is estimated by default.
+
+    Returns:
+        A :class:`RobustResult`: θ̂ with its standard deviations, corrected trajectories,
+        per-demonstration fit, noise estimate, misfit verdict and unsupported parameters.
+
+    Raises:
+        InvalidInputError: bad options (σ ≤ 0 or NaN, a covariance of the wrong shape, ...).
+        LearningError: no demonstrations or cost parameters, fewer samples than parameters,
+            or a singular KKT system.
+        DemonstrationError: a demonstration that does not fit the problem.
+    """
+    t0 = time.perf_counter()
+    opt = options or RobustOptions()
+    opt.validate(problem)
+    names = problem.parameters
+    p = len(names)
+    if p == 0:
+        raise LearningError("the problem has no cost parameters: add cost terms to learn")
+    demo_list = load_demos(demos)
+    noise = noise_model(problem, demo_list, opt)
+    data = demo_data(problem, demo_list, noise)
+    samples = sum(d.x.size for d in data)
+    if samples <= p:
+        raise LearningError(
+            f"{samples} recorded values for {p} parameters: robust learning needs more samples "
+            "than parameters (more or longer demonstrations)"
+        )
+    settings = StepSettings(
+        curvature=opt.curvature,
+        fd_step=opt.fd_step,
+        active_sigmas=opt.active_sigmas,
+        feasibility_tol=opt.feasibility_tol,
+        curvature_refresh=int(opt.curvature_refresh),
+    )
+    fit = np.array([nm not in opt.exclude for nm in names])
+    unident: dict[str, str] = {nm: "excluded by RobustOptions.exclude" for nm in opt.exclude}
+    starts, theta_start, exact = starting_points(problem, demo_list, opt, noise, fit)
+    lins = [linearise(problem, d, d.x, None, settings) for d in data]
+    ranked = reduce_start(problem, lins, data, starts, settings)
+    mark_unidentifiable(ranked[0][0], names, fit, unident)
+    run: tuple[int, bool, list[dict[str, float]], bool] = (0, True, [], exact)
+    for i, (reds, sols, theta) in enumerate(ranked):
+        if not np.all(fit[theta > 0]):
+            theta = np.where(fit, theta, 0.0)
+            theta /= theta.sum()
+        if exact:
+            reds, sols = reduce_all(problem, lins, data, theta, sols, settings)
+            break
+        try:
+            theta, lins, reds, sols, run = iterate(
+                problem, data, noise, opt, settings, theta, fit, lins, reds, sols
+            )
+            break
+        except LearningError as exc:
+            if i == len(ranked) - 1:
+                raise
+            log.info("robust: start %d failed (%s); trying the next", i, exc)
+    reference = noise
+    if not exact and noise.source == "differences" and opt.reweight:
+        noise, data, theta, lins, reds, sols, run = reweight(
+            problem, data, noise, opt, settings, theta, fit, lins, reds, sols, run
+        )
+    reds, sols = reduce_all(problem, lins, data, theta, sols, settings, fisher=True)
+    return finish(
+        problem,
+        data,
+        (noise, reference),
+        opt,
+        theta,
+        theta_start,
+        lins,
+        reds,
+        sols,
+        fit,
+        unident,
+        run,
+        t0,
+    )
+
+
+def cramer_rao(
+    problem: MotionProblem,
+    demos: Sequence[Demonstration],
+    theta: ArrayLike | dict[str, float],
+    sigma: float | ArrayLike = 1.0,
+    parameters: Sequence[str] | None = None,
+) -> CramerRao:
+    """``√CRB`` of θ from demonstrations that are optimal for ``theta``.
+
+    ``F = Σ_d S_dᵀΣ⁻¹S_d`` with ``S_d = ∂x*_d/∂θ`` from the KKT conditions at each
+    demonstration (one banded factorisation each), restricted to the tangent space of the
+    simplex over ``parameters``; the bound is ``diag(B(BᵀFB)⁻¹Bᵀ)``. It scales with σ.
+
+    Args:
+        problem: the problem.
+        demos: optimal demonstrations (noise-free), e.g. forward solutions for ``theta``.
+        theta: the true θ (mapping or ``(p,)``); parameters outside ``parameters`` are 0.
+        sigma: noise standard deviation [rad], scalar or ``(n,)``.
+        parameters: the estimated parameters (default: all).
+
+    Raises:
+        InvalidInputError: bad σ or unknown parameter names.
+    """
+    names = problem.parameters
+    sel = tuple(names if parameters is None else parameters)
+    unknown = [s for s in sel if s not in names]
+    if unknown:
+        raise UnknownParameterError(f"cramer_rao: unknown parameter(s) {unknown}")
+    fit = np.array([nm in sel for nm in names])
+    sel = tuple(nm for nm in names if nm in sel)
+    th = np.where(fit, problem.theta_vector(theta), 0.0)
+    th = th / th.sum()
+    demo_list = load_demos(demos)
+    noise = noise_model(problem, demo_list, RobustOptions(sigma=sigma))
+    data = demo_data(problem, demo_list, noise)
+    settings = StepSettings()
+    F = np.zeros((len(names), len(names)))
+    for d in data:
+        lin = linearise(problem, d, d.x, None, settings)
+        red, _ = reduce_at(lin, d, th, problem.n, None, settings, fisher=True)
+        F += red.fisher
+    cov = tangent_covariance(F, fit)
+    idx = np.flatnonzero(fit)
+    var = np.clip(np.diag(cov)[idx], 0.0, None)
+    return CramerRao(
+        parameters=sel,
+        std={nm: float(np.sqrt(v)) for nm, v in zip(sel, var, strict=True)},
+        rms=float(np.sqrt(np.mean(var))),
+        fisher=F[np.ix_(idx, idx)],
+        covariance=cov[np.ix_(idx, idx)],
+    )

@@ -1,0 +1,505 @@
+"""The estimator's iterations: one-step start, Levenberg–Marquardt on the likelihood with
+Newton on the KKT conditions per demonstration, reweighting, uncertainty and the result."""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import NDArray
+
+from ..demos import Demonstration
+from ..errors import DemonstrationError, LearningError
+from ..learn import LearnOptions, learn
+from ..problem import MotionProblem
+from . import _adapter as ad
+from .demo import (
+    DemoData,
+    DemoReduction,
+    DemoSolution,
+    DemoState,
+    Linearisation,
+    StepSettings,
+    demo_reduction,
+    multipliers_by_term,
+    reduce_at,
+)
+from .noise import NoiseEstimate
+from .options import RobustOptions
+from .result import RobustDemoFit, RobustResult
+
+log = logging.getLogger("ikkt.robust")
+Array = NDArray[np.float64]
+
+
+def _residual_sigma(
+    data: Sequence[DemoData],
+    lins: Sequence[Linearisation],
+    sols: Sequence[DemoSolution],
+    q: int,
+    floor: float,
+) -> Array:
+    """Per joint ``sqrt(Σ (x̃ − x̂)² / dof)``, ``dof = (Σ N_d − (q − 1))/n`` per joint."""
+    n = data[0].x.shape[1]
+    sq = sum(
+        np.sum((lin.x + s.dx - d.x) ** 2, axis=0)
+        for d, lin, s in zip(data, lins, sols, strict=True)
+    )
+    dof = max((sum(d.x.size for d in data) - (q - 1)) / n, 1.0)
+    return np.maximum(np.sqrt(np.asarray(sq) / dof), floor)
+
+
+def reweight(
+    problem: MotionProblem,
+    data: Sequence[DemoData],
+    noise: NoiseEstimate,
+    opt: RobustOptions,
+    settings: StepSettings,
+    theta: Array,
+    fit: NDArray[np.bool_],
+    lins: list[Linearisation],
+    reds: list[DemoReduction],
+    sols: list[DemoSolution],
+    run: tuple[int, bool, list[dict[str, float]], bool],
+) -> tuple[
+    NoiseEstimate,
+    list[DemoData],
+    Array,
+    list[Linearisation],
+    list[DemoReduction],
+    list[DemoSolution],
+    tuple[int, bool, list[dict[str, float]], bool],
+]:
+    """Refit with the residual's per-joint noise level when the difference-based estimate is
+    off by more than 25 % (smooth-motion content inflates differences on coarse grids)."""
+    sig = _residual_sigma(data, lins, sols, int(fit.sum()), opt.sigma_floor)
+    if float(np.max(np.abs(np.log(sig / noise.sigma)))) <= np.log(1.25):
+        return noise, list(data), theta, lins, reds, sols, run
+    new = NoiseEstimate(sig, np.diag(sig**2), "residual", True, noise.samples, noise.order)
+    whiten = np.diag(1.0 / sig)
+    data2 = [replace(d, whiten=whiten) for d in data]
+    reds, sols = reduce_all(problem, lins, data2, theta, sols, settings)
+    theta, lins, reds, sols, run2 = iterate(
+        problem, data2, new, opt, settings, theta, fit, lins, reds, sols, one_step=False
+    )
+    merged = (run[0] + run2[0], run2[1], run[2] + run2[2], False)
+    return new, data2, theta, lins, reds, sols, merged
+
+
+def iterate(
+    problem: MotionProblem,
+    data: Sequence[DemoData],
+    noise: NoiseEstimate,
+    opt: RobustOptions,
+    settings: StepSettings,
+    theta: Array,
+    fit: NDArray[np.bool_],
+    lins: list[Linearisation],
+    reds: list[DemoReduction],
+    sols: list[DemoSolution],
+    one_step: bool = True,
+) -> tuple[
+    Array,
+    list[Linearisation],
+    list[DemoReduction],
+    list[DemoSolution],
+    tuple[int, bool, list[dict[str, float]], bool],
+]:
+    """Levenberg–Marquardt on ``Φ(θ) = Σ_d ‖x*_d(θ) − x̂_d‖²_{Σ⁻¹}`` over the simplex.
+
+    Every trial θ gets ``x*_d(θ)`` by Newton on the KKT conditions from the current point
+    (:func:`demo_reduction`, a few banded factorisations, no forward solver), so the
+    misfit is the likelihood itself and the Gauss–Newton model uses the exact sensitivities.
+    Stops when the model predicts a misfit decrease below ``opt.chi2_tol`` (θ then moves by a
+    small fraction of its standard deviation).
+    """
+    x_tol = max(opt.x_tol * float(np.min(noise.sigma)), 1e-12)
+    idx = np.flatnonzero(fit)
+    if opt.one_step_start and one_step:
+        theta, reds, sols = _fit_one_step(
+            problem, lins, data, theta, fit, reds, sols, opt, settings
+        )
+    states = [DemoState(lin, sol) for lin, sol in zip(lins, sols, strict=True)]
+    reds, states = _solve_all(problem, data, theta, states, settings, x_tol, first=True)
+    f0 = sum(r.misfit for r in reds)
+    history: list[dict[str, float]] = []
+    mu, nu, converged, it = 1e-4, 2.0, False, 0
+    for it in range(1, opt.max_iterations + 1):
+        R = np.asarray(np.linalg.qr(np.vstack([r.R[:, idx] for r in reds]), mode="r"))
+        d = np.clip(np.sum([r.gn_diag for r in reds], axis=0)[idx], 0.0, None)
+        accepted = False
+        while mu <= 1e12:
+            th = np.zeros_like(theta)
+            th[idx] = _lm_simplex(R, d, mu, theta[idx])
+            predicted = f0 - float(np.sum((R @ th[idx]) ** 2))
+            if predicted <= opt.chi2_tol:
+                converged = True
+                break
+            try:
+                trial = _solve_all(problem, data, th, states, settings, x_tol)
+                f = sum(r.misfit for r in trial[0])
+            except LearningError as exc:
+                log.debug("robust: trial θ rejected (%s)", exc)
+                f = np.inf
+            ratio = (f0 - f) / predicted
+            if f < f0:  # Nielsen's damping update
+                history.append(
+                    {
+                        "iteration": it,
+                        "misfit": f,
+                        "gain": f0 - f,
+                        "ratio": ratio,
+                        "mu": mu,
+                        "dtheta": float(np.max(np.abs(th - theta))),
+                    }
+                )
+                theta, (reds, states), f0 = th, trial, f
+                mu *= max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
+                nu, accepted = 2.0, True
+                break
+            mu, nu = mu * nu, 2.0 * nu
+        if converged or not accepted:
+            converged = converged or bool(history and history[-1]["gain"] <= opt.chi2_tol)
+            break
+    lins = [s.lin for s in states]
+    sols = [s.sol for s in states]
+    return theta, lins, list(reds), sols, (it, converged, history, False)
+
+
+def _fit_one_step(
+    problem: MotionProblem,
+    lins: Sequence[Linearisation],
+    data: Sequence[DemoData],
+    theta: Array,
+    fit: NDArray[np.bool_],
+    reds: list[DemoReduction],
+    sols: list[DemoSolution],
+    opt: RobustOptions,
+    settings: StepSettings,
+) -> tuple[Array, list[DemoReduction], list[DemoSolution]]:
+    """The one-step generalised least squares start: Levenberg–Marquardt over the simplex on
+    ``Σ_d ‖dx_d(θ)‖²_{Σ⁻¹}``, the Newton correction of ``x̂`` (first-order ``x*(θ) − x̂``); one
+    banded factorisation per demonstration and trial, no evaluation. Its θ makes ``x*(θ)``
+    close to ``x̂``, so the Newton solves of the main loop start near their solution. It stops
+    early once the misfit is within ``1.5×`` the number of samples (the noise level)."""
+    idx = np.flatnonzero(fit)
+    f0 = sum(r.misfit for r in reds)
+    enough = 1.5 * sum(d.x.size for d in data)
+    mu, nu = 1e-4, 2.0
+    for _ in range(opt.max_inner):
+        if f0 <= enough:
+            break
+        R = np.asarray(np.linalg.qr(np.vstack([r.R[:, idx] for r in reds]), mode="r"))
+        d = np.clip(np.sum([r.gn_diag for r in reds], axis=0)[idx], 0.0, None)
+        accepted = False
+        while mu <= 1e12:
+            th = np.zeros_like(theta)
+            th[idx] = _lm_simplex(R, d, mu, theta[idx])
+            predicted = f0 - float(np.sum((R @ th[idx]) ** 2))
+            if predicted <= max(opt.chi2_tol, opt.start_tol * f0):
+                return theta, reds, sols
+            try:
+                trial = reduce_all(problem, lins, data, th, sols, settings)
+                f = sum(r.misfit for r in trial[0])
+            except LearningError:
+                f = np.inf
+            if f < f0:
+                ratio = (f0 - f) / predicted
+                mu *= max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
+                nu, accepted = 2.0, True
+                break
+            mu, nu = mu * nu, 2.0 * nu
+        if not accepted:
+            break
+        theta, (reds, sols), f0 = th, trial, f
+    return theta, reds, sols
+
+
+def _solve_all(
+    problem: MotionProblem,
+    data: Sequence[DemoData],
+    theta: Array,
+    states: Sequence[DemoState],
+    settings: StepSettings,
+    x_tol: float,
+    fisher: bool = False,
+    first: bool = False,
+) -> tuple[list[DemoReduction], list[DemoState]]:
+    """:func:`demo_reduction` for every demonstration (independent given θ: a map).
+
+    ``first``: the solve from the recordings (globalised, more Newton steps allowed)."""
+    pairs = [
+        demo_reduction(
+            problem, d, theta, s, settings, x_tol, 30 if first else 8, fisher, globalise=first
+        )
+        for d, s in zip(data, states, strict=True)
+    ]
+    return [r for r, _ in pairs], [s for _, s in pairs]
+
+
+def reduce_all(
+    problem: MotionProblem,
+    lins: Sequence[Linearisation],
+    data: Sequence[DemoData],
+    theta: Array,
+    warm: Sequence[DemoSolution] | None,
+    settings: StepSettings,
+    fisher: bool = False,
+) -> tuple[list[DemoReduction], list[DemoSolution]]:
+    """:func:`reduce_at` for every demonstration (independent given θ: a map)."""
+    guesses: Sequence[DemoSolution | None] = [None] * len(lins) if warm is None else warm
+    pairs = [
+        reduce_at(lin, d, theta, problem.n, g, settings, fisher)
+        for lin, d, g in zip(lins, data, guesses, strict=True)
+    ]
+    return [r for r, _ in pairs], [s for _, s in pairs]
+
+
+def reduce_start(
+    problem: MotionProblem,
+    lins: Sequence[Linearisation],
+    data: Sequence[DemoData],
+    starts: Sequence[Array],
+    settings: StepSettings,
+) -> list[tuple[list[DemoReduction], list[DemoSolution], Array]]:
+    """One Newton step from ``x̂`` at every start; the starts ranked by that step's misfit."""
+    ranked = []
+    for th in starts:
+        try:
+            reds, sols = reduce_all(problem, lins, data, th, None, settings, fisher=True)
+        except LearningError as exc:
+            log.debug("start %s rejected: %s", np.round(th, 3), exc)
+            continue
+        f = sum(r.misfit for r in reds)
+        log.debug("start %s: misfit %.4g", np.round(th, 3), f)
+        ranked.append((f, reds, sols, th))
+    if not ranked:
+        raise LearningError(
+            "the KKT system of a demonstration is singular at every starting θ: the problem's "
+            "Hessian is singular on the constraints' null space (add a transition cost)"
+        )
+    ranked.sort(key=lambda r: r[0])
+    return [(r[1], r[2], r[3]) for r in ranked]
+
+
+def _lm_simplex(R: Array, d: Array, mu: float, theta: Array) -> Array:
+    """``argmin ‖Rθ'‖² + μ Σ_j d_j(θ'_j − θ_j)²`` over the simplex (homogeneous form)."""
+    q = theta.size
+    if q == 1:
+        return np.ones(1)
+    damp = np.sqrt(mu * np.maximum(d, 1e-300))[:, None] * (np.eye(q) - np.outer(theta, np.ones(q)))
+    th = ad.simplex_least_squares(np.vstack([R, damp]))
+    th = np.maximum(th, 0.0)
+    return th / th.sum()
+
+
+def load_demos(demos: Sequence[Demonstration | str | Path] | Demonstration) -> list[Demonstration]:
+    if isinstance(demos, (str, Path, Demonstration)):
+        demos = [demos]
+    out = [d if isinstance(d, Demonstration) else Demonstration.load(d) for d in demos]
+    if not out:
+        raise LearningError("no demonstrations given")
+    for d in out:
+        if not isinstance(d, Demonstration):
+            raise DemonstrationError(f"expected Demonstration objects, got {type(d).__name__}")
+    return out
+
+
+def demo_data(
+    problem: MotionProblem, demos: Sequence[Demonstration], noise: NoiseEstimate
+) -> list[DemoData]:
+    L = sla.cholesky(noise.covariance, lower=True)
+    whiten = sla.solve_triangular(L, np.eye(problem.n), lower=True)
+    out = []
+    for d in demos:
+        x, prefix, env = d.check(problem)
+        out.append(DemoData(d.name, np.asarray(x, dtype=float), prefix, env, whiten))
+    return out
+
+
+def starting_points(
+    problem: MotionProblem,
+    demos: Sequence[Demonstration],
+    opt: RobustOptions,
+    noise: NoiseEstimate,
+    fit: NDArray[np.bool_],
+) -> tuple[list[Array], dict[str, float], bool]:
+    """Starting points over ``fit``: plain inverse KKT's θ (unless ``init="uniform"`` or it
+    fails), uniform θ and their midpoint; the driver keeps the one with the lowest misfit.
+    Returns them, plain's θ by name (uniform when plain was not used) and whether the
+    demonstrations are exact (plain's unexplained gradient fraction ≤ ``opt.exact_tol``: then
+    plain's θ is the answer and is the only start)."""
+    names = problem.parameters
+    uniform = fit / fit.sum()
+    starts = [uniform]
+    plain = uniform
+    if opt.init == "plain":
+        lo = LearnOptions(
+            zero_features="report",
+            active_tol=max(1e-6, 3.0 * float(np.max(noise.sigma))),
+            exclude=tuple(opt.exclude),
+        )
+        exact = False
+        try:
+            res = learn(problem, demos, lo)
+            th = np.where(fit, res.theta_vector, 0.0)
+            if th.sum() > 0:
+                plain = th / th.sum()
+                exact = bool(res.objective_relative <= opt.exact_tol)
+                starts = [plain] if exact else [plain, uniform, 0.5 * (plain + uniform)]
+        except LearningError as exc:
+            log.info("plain inverse KKT failed (%s); starting from uniform θ", exc)
+        return starts, dict(zip(names, map(float, plain), strict=True)), exact
+    return starts, dict(zip(names, map(float, plain), strict=True)), False
+
+
+def mark_unidentifiable(
+    reds: Sequence[DemoReduction],
+    names: Sequence[str],
+    fit: NDArray[np.bool_],
+    reasons: dict[str, str],
+) -> None:
+    """Parameters whose trajectory sensitivity is zero at every demonstration leave the fit."""
+    F = sum((r.fisher for r in reds), np.zeros((len(names), len(names))))
+    d = np.sqrt(np.clip(np.diag(F), 0.0, None))
+    top = float(np.max(d[fit], initial=0.0))
+    for j, nm in enumerate(names):
+        if fit[j] and not d[j] > 1e-6 * top:
+            fit[j] = False
+            reasons[nm] = (
+                "changing it does not move any optimal trajectory (the active constraints "
+                f"absorb its gradient; sensitivity {d[j] / max(top, 1e-300):.1e} of the largest)"
+            )
+    if not np.any(fit):
+        raise LearningError("no parameter changes the optimal trajectories: nothing to learn")
+
+
+def tangent_covariance(F: Array, fit: NDArray[np.bool_]) -> Array:
+    """``B (BᵀFB)⁻¹ Bᵀ`` over the fitted parameters, ``B`` a basis of ``{Σδθ = 0}``."""
+    p = F.shape[0]
+    idx = np.flatnonzero(fit)
+    cov = np.zeros((p, p))
+    if idx.size < 2:
+        return cov
+    B = sla.null_space(np.ones((1, idx.size)))
+    Ft = B.T @ F[np.ix_(idx, idx)] @ B
+    inv = np.linalg.pinv(0.5 * (Ft + Ft.T), rcond=1e-13, hermitian=True)
+    cov[np.ix_(idx, idx)] = B @ inv @ B.T
+    return cov
+
+
+def finish(
+    problem: MotionProblem,
+    data: Sequence[DemoData],
+    noises: tuple[NoiseEstimate, NoiseEstimate],
+    opt: RobustOptions,
+    theta: Array,
+    theta_start: dict[str, float],
+    lins: Sequence[Linearisation],
+    reds: Sequence[DemoReduction],
+    sols: Sequence[DemoSolution],
+    fit: NDArray[np.bool_],
+    unident: dict[str, str],
+    run: tuple[int, bool, list[dict[str, float]], bool],
+    t0: float,
+) -> RobustResult:
+    iterations, converged, history, exact = run
+    noise, reference = noises
+    names = problem.parameters
+    p = len(names)
+    F = sum((r.fisher for r in reds), np.zeros((p, p)))
+    cov = tangent_covariance(F, fit)
+    var = np.clip(np.diag(cov), 0.0, None)
+    std = np.where(fit, np.sqrt(var), np.nan)
+    samples = sum(d.x.size for d in data)
+    dof = max(samples - (int(fit.sum()) - 1), 1)
+    fits, chi2 = _demo_fits(problem, data, lins, sols, reference)
+    misfit = chi2 / dof
+    explained = misfit <= opt.misfit_threshold
+    return RobustResult(
+        parameters=names,
+        theta=dict(zip(names, map(float, theta), strict=True)),
+        theta_vector=theta.copy(),
+        std=dict(zip(names, map(float, std), strict=True)),
+        covariance=cov,
+        crb_rms=float(np.sqrt(np.mean(var[fit]))) if np.any(fit) else float("nan"),
+        fisher=F,
+        noise=noise,
+        noise_reference=reference,
+        sigma_model=_residual_sigma(data, lins, sols, int(fit.sum()), 0.0),
+        misfit=float(misfit),
+        dof=int(dof),
+        explained=bool(explained),
+        verdict=_verdict(misfit, explained, exact, reference),
+        unsupported=[
+            nm
+            for j, nm in enumerate(names)
+            if fit[j] and (theta[j] <= 0.0 or theta[j] < opt.support_sigmas * std[j])
+        ],
+        unidentifiable=dict(unident),
+        fitted=tuple(nm for j, nm in enumerate(names) if fit[j]),
+        theta_start=theta_start,
+        demos=fits,
+        iterations=iterations,
+        converged=converged,
+        seconds=time.perf_counter() - t0,
+        evaluations=float(np.mean([lin.evaluations for lin in lins])),
+        exact=exact,
+        history=history,
+    )
+
+
+def _demo_fits(
+    problem: MotionProblem,
+    data: Sequence[DemoData],
+    lins: Sequence[Linearisation],
+    sols: Sequence[DemoSolution],
+    reference: NoiseEstimate,
+) -> tuple[list[RobustDemoFit], float]:
+    """Per-demonstration fit against the reference noise level, and the total χ²."""
+    L = sla.cholesky(reference.covariance, lower=True)
+    whiten = sla.solve_triangular(L, np.eye(problem.n), lower=True)
+    sig_rms = float(np.sqrt(np.mean(reference.sigma**2)))
+    fits, chi2 = [], 0.0
+    for d, lin, s in zip(data, lins, sols, strict=True):
+        x = lin.x + s.dx
+        e = x - d.x
+        c2 = float(np.sum((e @ whiten.T) ** 2))
+        chi2 += c2
+        rms = float(np.sqrt(np.mean(e * e)))
+        ineq = lin.inequality & s.active
+        fits.append(
+            RobustDemoFit(
+                name=d.name,
+                x=x,
+                rms=rms,
+                rms_over_sigma=rms / sig_rms,
+                chi2=c2,
+                multipliers=multipliers_by_term(problem, lin, s.lam),
+                n_active=int(s.active.sum()),
+                max_violation=lin.violation,
+                min_inequality_multiplier=float(np.min(s.lam[ineq], initial=np.inf)),
+            )
+        )
+    return fits, chi2
+
+
+def _verdict(misfit: float, explained: bool, exact: bool, reference: NoiseEstimate) -> str:
+    how = "given" if reference.source in ("given", "covariance") else "difference-estimated"
+    if exact:
+        return (
+            "the demonstrations satisfy the KKT conditions to numerical precision (exact "
+            "demonstrations): θ is inverse KKT's"
+        )
+    if explained:
+        return f"noise explains the residual (RMS {np.sqrt(misfit):.2f}× the {how} σ)"
+    return (
+        "no θ in this feature family explains these demonstrations: the residual is "
+        f"{np.sqrt(misfit):.1f}× the {how} noise level; add the missing features or check "
+        "the recordings"
+    )

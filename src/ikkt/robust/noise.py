@@ -1,0 +1,118 @@
+"""The noise model: given σ or covariance, or σ estimated from high-order differences."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..demos import Demonstration
+from ..errors import InvalidInputError, LearningError
+from ..problem import MotionProblem
+from .options import RobustOptions
+
+Array = NDArray[np.float64]
+
+
+# ---------------------------------------------------------------------------------- noise
+@dataclass
+class NoiseEstimate:
+    """The noise model: per-joint standard deviations and where they come from.
+
+    Attributes:
+        sigma: ``(n,)`` standard deviation per joint [rad].
+        covariance: ``(n, n)`` covariance of one configuration.
+        source: ``"given"`` (sigma), ``"covariance"``, ``"differences"`` (estimated from
+            high-order differences) or ``"residual"`` (re-estimated from the fit's residual).
+        per_joint: the estimate is per joint (``False``: pooled over joints, too few samples).
+        samples: number of differences per joint used (0 when given).
+        order: difference order used.
+    """
+
+    sigma: Array
+    covariance: Array
+    source: str
+    per_joint: bool
+    samples: int
+    order: int
+
+
+def estimate_noise(
+    demos: Sequence[Demonstration],
+    order: int = 4,
+    min_samples: int = 30,
+    floor: float = 1e-9,
+) -> NoiseEstimate:
+    """σ per joint from high-order differences of the recordings (no model needed).
+
+    For white noise ``ε``, ``Δ^q ε`` has variance ``C(2q, q)·σ²`` (70σ² for ``q = 4``), while
+    ``Δ^q x`` of a smooth motion is ``O(τ^q)``: the robust scale (1.4826 × median absolute
+    value) of ``Δ^q x̂`` divided by ``√C(2q, q)`` estimates σ, and the median ignores the few
+    kinks (contacts, via points) of an optimal motion. Per joint when every joint has at least
+    ``min_samples`` differences, else pooled over joints.
+
+    Args:
+        demos: demonstrations (same number of joints).
+        order: difference order ``q``.
+        min_samples: per-joint sample count needed for per-joint estimates.
+        floor: smallest returned σ [rad].
+
+    Raises:
+        LearningError: fewer than ``order + 1`` time steps in every demonstration.
+    """
+    diffs = [np.diff(d.x, n=order, axis=0) for d in demos if d.T > order]
+    if not diffs:
+        raise LearningError(
+            f"cannot estimate the noise: every demonstration has ≤ {order} time steps; give "
+            "RobustOptions(sigma=...)"
+        )
+    stack = np.vstack(diffs)
+    c = float(np.sqrt(sum(_binom(order, i) ** 2 for i in range(order + 1))))
+    per_joint = stack.shape[0] >= min_samples
+    if per_joint:
+        sig = 1.4826 * np.median(np.abs(stack), axis=0) / c
+    else:
+        sig = np.full(stack.shape[1], 1.4826 * float(np.median(np.abs(stack))) / c)
+    sig = np.maximum(sig, floor)
+    return NoiseEstimate(sig, np.diag(sig**2), "differences", per_joint, stack.shape[0], order)
+
+
+def _binom(n: int, k: int) -> float:
+    from math import comb
+
+    return float(comb(n, k))
+
+
+def noise_model(
+    problem: MotionProblem, demos: Sequence[Demonstration], opt: RobustOptions
+) -> NoiseEstimate:
+    n = problem.n
+    if opt.covariance is not None:
+        cov = np.asarray(opt.covariance, dtype=float)
+        if cov.shape != (n, n):
+            raise InvalidInputError(
+                f"RobustOptions.covariance must be ({n}, {n}) (one configuration of "
+                f"{problem.robot.name!r}), got shape {cov.shape}"
+            )
+        if not np.all(np.isfinite(cov)) or not np.allclose(cov, cov.T, rtol=1e-10, atol=0):
+            raise InvalidInputError("RobustOptions.covariance must be finite and symmetric")
+        if np.min(np.linalg.eigvalsh(cov)) <= 0:
+            raise InvalidInputError("RobustOptions.covariance must be positive definite")
+        return NoiseEstimate(np.sqrt(np.diag(cov)), cov, "covariance", True, 0, 0)
+    if opt.sigma is not None:
+        sig = np.asarray(opt.sigma, dtype=float)
+        if sig.ndim == 0:
+            sig = np.full(n, float(sig))
+        if sig.shape != (n,):
+            raise InvalidInputError(
+                f"RobustOptions.sigma must be a scalar or ({n},) per joint, got shape {sig.shape}"
+            )
+        if not np.all(np.isfinite(sig)) or np.any(sig <= 0):
+            raise InvalidInputError(
+                f"RobustOptions.sigma must be finite and > 0 [rad], got {sig.tolist()}; for "
+                "exact demonstrations use ikkt.learn"
+            )
+        return NoiseEstimate(sig, np.diag(sig**2), "given", True, 0, 0)
+    return estimate_noise(demos, opt.difference_order, floor=opt.sigma_floor)

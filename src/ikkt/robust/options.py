@@ -1,0 +1,125 @@
+"""Settings of robust learning (:class:`RobustOptions`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..errors import InvalidInputError, UnknownParameterError
+from ..problem import MotionProblem
+
+
+# ---------------------------------------------------------------------------------- options
+@dataclass(frozen=True)
+class RobustOptions:
+    """Settings of :func:`learn_robust`.
+
+    Attributes:
+        sigma: noise standard deviation of the joint values [rad, or m for prismatic
+            joints]: a scalar or ``(n,)`` per joint. ``None`` (default): estimated from the
+            demonstrations (:func:`estimate_noise`).
+        covariance: ``(n, n)`` noise covariance of one configuration (instead of ``sigma``).
+        curvature: include the curvature of nonlinear features and constraints in the
+            Lagrangian Hessian (exact sensitivities; costs ``s·n`` extra evaluations per
+            demonstration once, ``s`` = 1 + the largest order of a nonlinear term). ``False``:
+            Gauss–Newton Hessian only (cheaper, less efficient estimates).
+        max_iterations: Levenberg–Marquardt iterations on θ (each trial θ costs a few Newton
+            steps per demonstration: one evaluation and one banded factorisation each).
+        max_inner: Levenberg–Marquardt iterations of the one-step start (each costs one
+            banded factorisation per demonstration, no evaluation).
+        start_tol: the one-step start stops when its misfit would fall by less than this
+            fraction (it only has to bring θ near the maximum-likelihood basin).
+        chi2_tol: stop fitting θ when the misfit (a χ² in noise units) would fall by less
+            than this: θ then changes by a small fraction of its standard deviation.
+        x_tol: stop when every corrected trajectory moves by less than this times the
+            smallest noise level per step, the active sets stay the same and θ has settled.
+        fd_step: finite-difference step [rad] of the row Hessians.
+        active_sigmas: at the start, inequality rows within this many noise standard
+            deviations of 0 at ``x̂`` join the working set (rows with λ < 0 leave it later,
+            violated rows join it).
+        feasibility_tol: an inequality row with ``g(x̃) >`` this joins the working set.
+        difference_order: order ``q`` of the differences that estimate σ (4: ``Δ⁴x̂`` has
+            variance ``70σ²`` for white noise).
+        curvature_refresh: recompute the row Hessians at this many later linearisations
+            (the first ones are taken at ``x̂``, a noise level away from ``x̃``; the refresh
+            keeps Newton's convergence quadratic).
+        misfit_threshold: ``χ²/dof`` above this means the feature family cannot explain the
+            demonstrations.
+        support_sigmas: a parameter with ``θ_j`` at 0 or below this many standard deviations
+            is reported as not supported by the data.
+        prune: refit without the unsupported parameters (their θ set to 0).
+        exclude: parameter names held at θ = 0.
+        sigma_floor: smallest noise level used [rad] (exact demonstrations estimate ~0).
+        one_step_start: start the likelihood iterations from the one-step generalised least
+            squares θ (Newton from ``x̂`` needs a start whose ``x*(θ)`` is near ``x̂``).
+        reweight: when σ is estimated from differences and the residual's per-joint noise
+            level differs from it by more than 25 %, refit with the residual's (the
+            differences also see the motion itself on coarse time grids).
+        init: ``"plain"``: start from the best (lowest misfit) of plain inverse KKT's θ,
+            uniform θ and their mean; ``"uniform"``: from uniform θ.
+        exact_tol: demonstrations whose plain inverse KKT residual (the unexplained fraction
+            of the squared cost gradient) is at most this are exact (optimal to numerical
+            precision): θ is then inverse KKT's, which solves the KKT conditions exactly,
+            while trajectory matching would only reach the demonstrations' own optimisation
+            error divided by the sensitivities (≈ 1e-8 relative on box-slide). Noise of 1e-7
+            rad already gives ≥ 1e-13.
+    """
+
+    sigma: float | ArrayLike | None = None
+    covariance: ArrayLike | None = None
+    curvature: bool = True
+    max_iterations: int = 30
+    max_inner: int = 30
+    start_tol: float = 0.02
+    one_step_start: bool = True
+    reweight: bool = True
+    chi2_tol: float = 1e-2
+    x_tol: float = 1e-4
+    fd_step: float = 1e-6
+    active_sigmas: float = 0.0
+    feasibility_tol: float = 1e-9
+    difference_order: int = 4
+    curvature_refresh: int = 1
+    misfit_threshold: float = 2.0
+    support_sigmas: float = 2.0
+    prune: bool = False
+    exclude: tuple[str, ...] = ()
+    sigma_floor: float = 1e-9
+    init: str = "plain"
+    exact_tol: float = 1e-16
+
+    def validate(self, problem: MotionProblem) -> None:
+        """Check the values against ``problem``.
+
+        Raises:
+            InvalidInputError: a bad value or shape.
+            UnknownParameterError: ``exclude`` names an unknown parameter.
+        """
+        if self.sigma is not None and self.covariance is not None:
+            raise InvalidInputError("RobustOptions: give sigma or covariance, not both")
+        for name in ("chi2_tol", "x_tol", "fd_step", "misfit_threshold", "sigma_floor"):
+            v = float(getattr(self, name))
+            if not np.isfinite(v) or v <= 0:
+                raise InvalidInputError(f"RobustOptions.{name} must be finite and > 0, got {v}")
+        for name in ("active_sigmas", "feasibility_tol", "support_sigmas"):
+            v = float(getattr(self, name))
+            if not np.isfinite(v) or v < 0:
+                raise InvalidInputError(f"RobustOptions.{name} must be finite and ≥ 0, got {v}")
+        if int(self.max_iterations) < 1:
+            raise InvalidInputError("RobustOptions.max_iterations must be ≥ 1")
+        if int(self.difference_order) not in (2, 3, 4, 5, 6, 7, 8):
+            raise InvalidInputError("RobustOptions.difference_order must be in 2..8")
+        if self.init not in ("plain", "uniform"):
+            raise InvalidInputError(
+                f"RobustOptions.init must be 'plain' or 'uniform', got {self.init!r}"
+            )
+        if isinstance(self.exclude, str):
+            raise InvalidInputError("RobustOptions.exclude must be a sequence of names, not a str")
+        unknown = [e for e in self.exclude if e not in problem.parameters]
+        if unknown:
+            raise UnknownParameterError(
+                f"RobustOptions.exclude names unknown parameter(s) {unknown}; the problem's "
+                f"parameters are {list(problem.parameters)}"
+            )

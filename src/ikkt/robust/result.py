@@ -1,0 +1,173 @@
+"""Results of robust learning: θ with its uncertainty, corrected trajectories, verdict."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .noise import NoiseEstimate
+
+Array = NDArray[np.float64]
+
+
+# ---------------------------------------------------------------------------------- result
+@dataclass
+class RobustDemoFit:
+    """Per-demonstration outcome of :func:`learn_robust`.
+
+    Attributes:
+        name: the demonstration's name.
+        x: ``(T, n)`` corrected trajectory ``x̃`` (a KKT point of the problem at θ̂).
+        rms: RMS of ``x̃ − x̂`` over joints and time steps [rad].
+        rms_over_sigma: ``rms`` divided by the RMS noise level σ̂ (≈ 1 when noise explains it).
+        chi2: ``‖x̃ − x̂‖²_{Σ⁻¹}``.
+        multipliers: per constraint term ``(nt, dim)`` at ``x̃`` (0 on inactive rows).
+        n_active: active (working) constraint rows.
+        max_violation: largest constraint violation at ``x̃``.
+        min_inequality_multiplier: smallest active inequality multiplier (``inf`` with none).
+    """
+
+    name: str
+    x: Array
+    rms: float
+    rms_over_sigma: float
+    chi2: float
+    multipliers: dict[str, Array]
+    n_active: int
+    max_violation: float
+    min_inequality_multiplier: float
+
+
+@dataclass
+class RobustResult:
+    """Result of :func:`learn_robust`.
+
+    Attributes:
+        parameters: parameter names (θ order).
+        theta: θ̂ by name, ``Σθ = 1``.
+        theta_vector: ``(p,)`` the same.
+        std: per parameter, the standard deviation of θ̂ from the inverse Fisher information on
+            the simplex's tangent space (the Cramér–Rao bound at θ̂; NaN for parameters not
+            fitted).
+        covariance: ``(p, p)`` that covariance (0 rows/columns for parameters not fitted).
+        crb_rms: ``sqrt(mean_j var_j)`` over the fitted parameters.
+        fisher: ``(p, p)`` ``Σ_d D_dᵀΣ⁻¹D_d``.
+        noise: the noise model of the weights and of ``std`` (given, or estimated: from
+            differences, or the residual's when that differs by more than 25 %).
+        noise_reference: the model-free noise level the misfit is measured against (the
+            given one, or the difference-based estimate).
+        sigma_model: ``(n,)`` noise level per joint implied by the residual, ``sqrt(Σ (x̃ −
+            x̂)²/dof)``.
+        misfit: ``χ²/dof`` of the residual against ``noise_reference`` (≈ 1: noise explains
+            it; below 1 when the differences overestimate σ, e.g. on coarse time grids).
+        dof: degrees of freedom ``Σ_d N_d − (q − 1)`` (``q`` fitted parameters).
+        explained: ``misfit ≤ threshold``.
+        verdict: the sentence printed by :meth:`summary`.
+        unsupported: parameters at θ = 0 or below ``support_sigmas`` standard deviations.
+        unidentifiable: parameters the data do not determine, with the reason.
+        fitted: parameters that were estimated.
+        theta_start: the starting θ (plain inverse KKT, or uniform).
+        demos: per demonstration.
+        iterations: SQP iterations.
+        converged: the tolerances were met.
+        seconds: wall time.
+        evaluations: problem evaluations per demonstration (cost unit for benchmarks).
+        exact: the demonstrations were exact (KKT residual at numerical precision) and θ is
+            plain inverse KKT's (see ``RobustOptions.exact_tol``).
+        history: per iteration: inner steps, θ change, x̃ step, misfit, gain, violation.
+    """
+
+    parameters: tuple[str, ...]
+    theta: dict[str, float]
+    theta_vector: Array
+    std: dict[str, float]
+    covariance: Array
+    crb_rms: float
+    fisher: Array
+    noise: NoiseEstimate
+    noise_reference: NoiseEstimate
+    sigma_model: Array
+    misfit: float
+    dof: int
+    explained: bool
+    verdict: str
+    unsupported: list[str]
+    unidentifiable: dict[str, str]
+    fitted: tuple[str, ...]
+    theta_start: dict[str, float]
+    demos: list[RobustDemoFit]
+    iterations: int
+    converged: bool
+    seconds: float
+    evaluations: float = 0.0
+    exact: bool = False
+    history: list[dict[str, float]] = field(default_factory=list, repr=False)
+
+    def summary(self) -> str:
+        """σ̂, per-demo fit, θ ± std, the misfit verdict and the unsupported parameters."""
+        src = {
+            "given": "given",
+            "covariance": "given covariance",
+            "differences": "estimated from 4th differences",
+            "residual": "estimated from the fit's residual",
+        }
+
+        def fmt(v: Array) -> str:
+            return ", ".join(f"{s:.2e}" for s in v)
+
+        lines = [
+            f"robust θ ({len(self.demos)} demonstrations, {self.iterations} iterations, "
+            f"{'converged' if self.converged else 'NOT converged'}, {self.seconds:.2f} s)",
+            f"  noise σ̂ per joint [rad] ({src.get(self.noise.source, self.noise.source)}): "
+            + fmt(self.noise.sigma),
+        ]
+        if self.noise_reference is not self.noise:
+            ref = self.noise_reference
+            lines.append(
+                f"  reference σ per joint [rad] ({src.get(ref.source, ref.source)}): "
+                + fmt(ref.sigma)
+            )
+        lines += [
+            "  residual-implied σ per joint [rad]: " + fmt(self.sigma_model),
+            f"  misfit χ²/dof = {self.misfit:.3g} (dof {self.dof}): {self.verdict}",
+        ]
+        for p in self.parameters:
+            tag = ""
+            if p in self.unidentifiable:
+                tag = f"  (NOT identifiable: {self.unidentifiable[p]})"
+            elif p in self.unsupported:
+                tag = "  (not supported by the data)"
+            std = self.std[p]
+            pm = f" ± {std:.2g}" if np.isfinite(std) else ""
+            lines.append(f"  {p:>20s} = {self.theta[p]:.6g}{pm}{tag}")
+        lines.append(f"  Cramér–Rao RMS of θ (Σθ = 1): {self.crb_rms:.3g}")
+        if self.unsupported:
+            lines.append("  unsupported (θ ≈ 0 within noise): " + ", ".join(self.unsupported))
+        for d in self.demos:
+            lines.append(
+                f"  demo {d.name}: RMS x̃ − x̂ {d.rms:.2e} rad = {d.rms_over_sigma:.2f} σ̂, "
+                f"{d.n_active} active rows, violation {d.max_violation:.1e}"
+            )
+        return "\n".join(lines)
+
+
+@dataclass
+class CramerRao:
+    """The Cramér–Rao bound of θ (``Σθ = 1`` over ``parameters``) at exact demonstrations.
+
+    Attributes:
+        parameters: the parameters the bound is for (θ normalised to sum 1 over them).
+        std: per parameter, ``√CRB`` (the smallest standard deviation of an unbiased
+            estimator) at the given noise level.
+        rms: ``sqrt(mean_j CRB_j)``.
+        fisher: ``(q, q)`` Fisher information over ``parameters``.
+        covariance: ``(q, q)`` its inverse on the simplex's tangent space.
+    """
+
+    parameters: tuple[str, ...]
+    std: dict[str, float]
+    rms: float
+    fisher: Array
+    covariance: Array
