@@ -132,6 +132,39 @@ def candidate_problem(T: int = 50) -> MotionProblem:
     return pb
 
 
+def hidden_feature_demos(
+    T: int = 20, D: int = 4, weight: float = 1e-2
+) -> tuple[MotionProblem, list[Demonstration], list[Demonstration]]:
+    """Box-slide demonstrations made with a cost the box-slide problem does not have.
+
+    The demonstrator also keeps its joints near ``home + 0.3 rad`` (a posture cost of
+    ``weight/T`` per step, θ = 0.15 beside θ*): its motions are optimal for no θ of
+    :func:`ikkt.tasks.box_slide.box_slide_problem`. Each is solved from the plain task's
+    optimum, so both sets are in the same local minimum.
+
+    Returns:
+        The box-slide problem (without the hidden cost), its own optimal demonstrations for θ*
+        and the demonstrations made with the hidden cost (same placements).
+    """
+    pb = bs.box_slide_problem(T=T)
+    hidden = bs.box_slide_problem(T=T)
+    rob = hidden.robot
+    hidden.add_cost(
+        JointPosition(rob, target=rob.home + 0.3), "all", param="hidden", weight=weight / T
+    )
+    theta = {**bs.THETA_TRUE, "hidden": 0.15}
+    plain, sols = bs.generate_demos(pb, bs.default_placements()[:D])
+    made = []
+    for d, s in zip(plain, sols, strict=True):
+        sol = ikkt.optimize(
+            hidden, theta, d.y, init=s.x, options=bs.DEMO_OPTIONS, multipliers=s.multipliers
+        )
+        if not sol.converged:
+            raise IkktError(f"hidden-feature demonstration {d.name!r}: {sol.reason}")
+        made.append(d.copy(x=sol.x, metadata={**d.metadata, "hidden_feature": "posture"}))
+    return pb, plain, made
+
+
 def _box_demos(T: int, D: int) -> tuple[MotionProblem, list[Demonstration], float]:
     pb = bs.box_slide_problem(T=T)
     demos, sols = bs.generate_demos(pb, bs.default_placements()[:D])
@@ -230,7 +263,7 @@ def run_method(
         start = {
             k: (0.5 * kkt[k] + 0.5 * uni) if k in task.evaluated else uni for k in pb.parameters
         }
-        opt = RefineOptions(max_iterations=3) if quick else RefineOptions()
+        opt = RefineOptions(max_iterations=2) if quick else RefineOptions()
         ref = refine_theta(pb, demos, start, free=list(task.evaluated), options=opt)
         theta = dict(ref.theta)
         info = {"iterations": ref.iterations, "converged": ref.converged}
@@ -321,10 +354,11 @@ def run(
     methods: Sequence[str] = METHODS,
     task_names: Sequence[str] | None = None,
 ) -> dict[str, Any]:
-    """Run the benchmark (``quick``: T = 20, 4 demonstrations, σ ∈ {0, 1e-3}, 2 seeds)."""
+    """Run the benchmark (``quick``: T = 20, 4 demonstrations, σ ∈ {0, 1e-4}, 1 seed, refine
+    limited to 2 iterations)."""
     t_start = time.perf_counter()
-    n_seeds = seeds if seeds is not None else (2 if quick else 10)
-    sig_list = tuple(sigmas if sigmas is not None else ((0.0, 1e-3) if quick else SIGMAS))
+    n_seeds = seeds if seeds is not None else (1 if quick else 10)
+    sig_list = tuple(sigmas if sigmas is not None else ((0.0, 1e-4) if quick else SIGMAS))
     rows: list[dict[str, Any]] = []
     meta: dict[str, Any] = {}
     for task in tasks(quick, task_names):
@@ -392,7 +426,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     ap.add_argument("--json", type=Path, help="write the results to this file")
     ap.add_argument("--quick", action="store_true", help="reduced version (seconds)")
-    ap.add_argument("--seeds", type=int, help="noise draws per σ (default 10; quick 2)")
+    ap.add_argument("--seeds", type=int, help="noise draws per σ (default 10; quick 1)")
     ap.add_argument("--sigmas", type=float, nargs="+", help="noise levels [rad]")
     ap.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
     ap.add_argument(

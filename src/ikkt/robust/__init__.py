@@ -133,12 +133,28 @@ def learn_robust(
             break
         try:
             theta, lins, reds, sols, run = iterate(
-                problem, data, noise, opt, settings, theta, fit, lins, reds, sols
+                problem,
+                data,
+                noise,
+                opt,
+                settings,
+                theta,
+                fit,
+                lins,
+                reds,
+                sols,
+                strict_start=i < len(ranked) - 1,
             )
             break
         except LearningError as exc:
             if i == len(ranked) - 1:
-                raise
+                raise LearningError(
+                    f"robust learning found no optimal motion of this problem near the "
+                    f"demonstrations from any start ({exc}); either no θ in this feature "
+                    "family explains them (add the missing features) or the noise exceeds "
+                    "what the motion's nonlinearity allows (give RobustOptions(sigma=...) and "
+                    "check the recordings)"
+                ) from exc
             log.info("robust: start %d failed (%s); trying the next", i, exc)
     reference = noise
     if not exact and noise.source == "differences" and opt.reweight:

@@ -103,6 +103,7 @@ def iterate(
     reds: list[DemoReduction],
     sols: list[DemoSolution],
     one_step: bool = True,
+    strict_start: bool = True,
 ) -> tuple[
     Array,
     list[Linearisation],
@@ -124,9 +125,17 @@ def iterate(
         theta, reds, sols = _fit_one_step(
             problem, lins, data, theta, fit, reds, sols, opt, settings
         )
+    predicted = sum(r.misfit for r in reds)
     states = [DemoState(lin, sol) for lin, sol in zip(lins, sols, strict=True)]
     reds, states = _solve_all(problem, data, theta, states, settings, x_tol, first=True)
     f0 = sum(r.misfit for r in reds)
+    samples = sum(d.x.size for d in data)
+    if strict_start and one_step and f0 > max(10.0 * predicted, 100.0 * samples):
+        # Newton went to a distant KKT point (another local minimum): a bad start
+        raise LearningError(
+            f"the optimal motions for the starting θ are far from the demonstrations (misfit "
+            f"{f0:.3g} against {predicted:.3g} predicted by the one-step start)"
+        )
     history: list[dict[str, float]] = []
     mu, nu, converged, it = 1e-4, 2.0, False, 0
     for it in range(1, opt.max_iterations + 1):

@@ -1,0 +1,200 @@
+"""Robust inverse KKT (ikkt.robust): exactness, noise, σ, misfit verdict, multipliers, CRB."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ikkt
+from ikkt.bench import robust as bench
+from ikkt.demos import Demonstration
+from ikkt.errors import InvalidInputError, LearningError, UnknownParameterError
+from ikkt.features import JointPosition
+from ikkt.learn import learn
+from ikkt.problem import MotionProblem
+from ikkt.robust import RobustOptions, cramer_rao, estimate_noise, learn_robust
+from ikkt.tasks import box_slide as bs
+
+IDENT = [k for k in bs.PARAMETERS if k != "pos C"]
+
+
+@pytest.fixture(scope="module")
+def box() -> tuple[MotionProblem, list[Demonstration], list[Demonstration]]:
+    """Box-slide at T = 20 with 4 optimal demonstrations, and the same made with a hidden cost."""
+    return bench.hidden_feature_demos(T=20, D=4)
+
+
+def _noisy(demos: list[Demonstration], sigma: float, seed: int = 0) -> list[Demonstration]:
+    return bs.add_noise(demos, sigma, np.random.default_rng(seed))
+
+
+def _err(theta: dict[str, float]) -> float:
+    return bs.max_relative_error(theta, bs.THETA_TRUE, IDENT)
+
+
+def test_exact_demonstrations_give_plain_inverse_kkt(box) -> None:
+    pb, demos, _ = box
+    plain = learn(pb, demos, bs.learn_options(noisy=False))
+    res = learn_robust(pb, demos)
+    assert res.exact
+    assert np.max(np.abs(res.theta_vector - plain.theta_vector)) <= 1e-8
+    assert _err(res.theta) <= 1e-8
+    assert "pos C" in res.unidentifiable
+    assert res.explained and "numerical precision" in res.verdict
+
+
+def test_exact_demonstrations_by_likelihood_alone_are_recovered(box) -> None:
+    pb, demos, _ = box
+    res = learn_robust(pb, demos, RobustOptions(exact_tol=0.0, sigma=1e-6))
+    assert not res.exact
+    # limited by the demonstrations' own optimisation error (≈ 1e-10 rad), not by the method
+    assert _err(res.theta) <= 1e-6
+
+
+def test_noisy_demonstrations_beat_plain_inverse_kkt(box) -> None:
+    pb, demos, _ = box
+    noisy = _noisy(demos, 1e-4)
+    plain = learn(pb, noisy, bs.learn_options(noisy=True))
+    res = learn_robust(pb, noisy)
+    assert res.converged
+    assert _err(plain.theta) > 0.1  # plain inverse KKT is off by tens of percent
+    assert _err(res.theta) < 0.01
+    assert _err(res.theta) < 0.1 * _err(plain.theta)
+    for d, fit in zip(noisy, res.demos, strict=True):
+        assert fit.x.shape == d.x.shape and 0.5 < fit.rms_over_sigma < 1.5
+
+
+def test_sigma_estimate_is_within_a_factor_of_the_truth(box) -> None:
+    pb, demos, _ = box
+    for sigma in (1e-4, 1e-3):
+        noisy = _noisy(demos, sigma, seed=3)
+        est = estimate_noise(noisy)  # model-free: 4th differences (motion content inflates)
+        assert est.per_joint and est.sigma.shape == (7,)
+        assert np.all(est.sigma > 0.5 * sigma) and np.all(est.sigma < 2.0 * sigma)
+        res = learn_robust(pb, noisy)  # with the model: the residual's level
+        assert np.all(res.noise.sigma > 0.75 * sigma) and np.all(res.noise.sigma < 1.33 * sigma)
+
+
+def test_given_sigma_and_covariance_are_used(box) -> None:
+    pb, demos, _ = box
+    noisy = _noisy(demos, 1e-4, seed=1)
+    by_sigma = learn_robust(pb, noisy, RobustOptions(sigma=1e-4))
+    cov = learn_robust(pb, noisy, RobustOptions(covariance=np.eye(7) * 1e-8))
+    assert by_sigma.noise.source == "given" and cov.noise.source == "covariance"
+    assert np.allclose(by_sigma.theta_vector, cov.theta_vector, atol=1e-6)
+    assert 0.5 < by_sigma.misfit < 1.5
+
+
+def test_misfit_verdict_fires_only_without_a_fitting_theta(box) -> None:
+    pb, demos, hidden = box
+    ok = learn_robust(pb, _noisy(demos, 1e-4, seed=2))
+    assert ok.explained and "noise explains" in ok.verdict
+    bad = learn_robust(pb, _noisy(hidden, 1e-4, seed=2))
+    assert not bad.explained
+    assert bad.misfit > 10.0
+    assert "no θ in this feature family explains" in bad.verdict
+    assert "no θ in this feature family explains" in bad.summary()
+
+
+def test_inequality_multipliers_are_nonnegative_and_corrected_paths_feasible(box) -> None:
+    pb, demos, _ = box
+    res = learn_robust(pb, _noisy(demos, 1e-3, seed=4))
+    assert res.converged
+    ineq = [t.name for t in pb.terms if t.kind == "ineq"]
+    n_active = 0
+    for fit in res.demos:
+        assert fit.max_violation <= 1e-8
+        for name in ineq:
+            assert np.all(fit.multipliers[name] >= 0.0)
+            n_active += int(np.count_nonzero(fit.multipliers[name]))
+        assert np.all(np.isfinite(fit.x))
+    assert n_active > 0  # the box clearance is active before the contact
+
+
+def test_uncertainty_and_cramer_rao_are_positive_and_finite(box) -> None:
+    pb, demos, _ = box
+    crb = cramer_rao(pb, demos, bs.THETA_TRUE, sigma=1e-3, parameters=IDENT)
+    assert set(crb.std) == set(IDENT)
+    assert all(np.isfinite(v) and v > 0 for v in crb.std.values())
+    assert np.isfinite(crb.rms) and crb.rms > 0
+    crb2 = cramer_rao(pb, demos, bs.THETA_TRUE, sigma=2e-3, parameters=IDENT)
+    assert crb2.rms == pytest.approx(2 * crb.rms, rel=1e-6)
+    res = learn_robust(pb, _noisy(demos, 1e-3, seed=5))
+    assert np.isfinite(res.crb_rms) and res.crb_rms > 0
+    assert all(np.isfinite(res.std[k]) and res.std[k] > 0 for k in IDENT)
+    assert np.isnan(res.std["pos C"])
+    text = res.summary()
+    for piece in ("σ̂", "±", "misfit", "demo left", "Cramér–Rao"):
+        assert piece in text
+
+
+def test_irrelevant_candidates_get_no_weight_and_are_reported() -> None:
+    pb = bench.candidate_problem(T=20)
+    cands = [p for p in pb.parameters if p.startswith("cand ")]
+    theta = {**bs.THETA_TRUE, **{c: 0.0 for c in cands}}
+    demos, _ = bs.generate_demos(pb, bs.default_placements()[:4], theta=theta)
+    res = learn_robust(pb, _noisy(demos, 1e-4, seed=6))
+    total = sum(res.theta[k] for k in pb.parameters if k != "pos C")
+    assert sum(res.theta[k] for k in cands) / total < 0.01
+    assert set(cands) <= set(res.unsupported)
+    assert not set(IDENT) & set(res.unsupported)
+    assert _err(res.theta) < 0.01
+    assert "unsupported" in res.summary()
+
+
+@pytest.mark.parametrize(
+    "options, error",
+    [
+        (RobustOptions(sigma=0.0), InvalidInputError),
+        (RobustOptions(sigma=-1e-3), InvalidInputError),
+        (RobustOptions(sigma=float("nan")), InvalidInputError),
+        (RobustOptions(sigma=[1e-3, 1e-3]), InvalidInputError),
+        (RobustOptions(covariance=np.eye(3)), InvalidInputError),
+        (RobustOptions(covariance=-np.eye(7)), InvalidInputError),
+        (RobustOptions(sigma=1e-3, covariance=np.eye(7)), InvalidInputError),
+        (RobustOptions(exclude=("nope",)), UnknownParameterError),
+        (RobustOptions(x_tol=0.0), InvalidInputError),
+    ],
+)
+def test_bad_options_are_named_errors(box, options: RobustOptions, error: type) -> None:
+    pb, demos, _ = box
+    with pytest.raises(error):
+        learn_robust(pb, demos, options)
+
+
+def test_fewer_samples_than_parameters_is_an_error() -> None:
+    rob = ikkt.robots.panda()
+    pb = MotionProblem(rob, T=1, tau=0.1, order=0)
+    for j in range(8):
+        pb.add_cost(JointPosition(rob, target=rob.home + 0.01 * j), "all", param=f"p{j}")
+    demo = Demonstration(rob.home[None, :] + 0.02, prefix=np.zeros((0, rob.n)))
+    with pytest.raises(LearningError, match="more samples than parameters"):
+        learn_robust(pb, [demo], RobustOptions(sigma=1e-3))
+    with pytest.raises(LearningError):
+        learn_robust(pb, [])
+
+
+def test_bench_quick_runs_and_reports(tmp_path) -> None:
+    out = tmp_path / "robust.json"
+    assert bench.main(["--quick", "--json", str(out)]) == 0
+    import json
+
+    rows = json.loads(out.read_text())["rows"]
+    keys = {
+        "task",
+        "method",
+        "sigma",
+        "seeds",
+        "median_max_rel_error",
+        "p90_max_rel_error",
+        "rms_error",
+        "crb_rms",
+        "efficiency",
+        "irrelevant_weight",
+        "seconds_median",
+        "forward_iterations_per_demo",
+    }
+    assert rows and all(keys <= set(r) for r in rows)
+    assert {r["method"] for r in rows} == {"plain", "refine", "robust"}
+    robust0 = [r for r in rows if r["method"] == "robust" and r["sigma"] == 0.0]
+    assert robust0 and all(r["median_max_rel_error"] <= 1e-8 for r in robust0)
