@@ -29,8 +29,9 @@ negative); ``efficiency = rms_error / crb_rms``; ``irrelevant_weight`` is the me
 of the candidates' share of Σθ̂. ``seconds_median`` is the median wall time of one learning run
 (all demonstrations); ``forward_iterations_per_demo`` divides it by the number of
 demonstrations and by the median time of one Gauss–Newton iteration of :func:`ikkt.optimize`
-on the same problem, measured in this run (the demonstrations' own solves). Timings on a
-shared machine are noisy: compare ratios from one run.
+on the same problem, measured in this run (the demonstrations' own solves and one forward
+solve before and after every σ block, the median of all). Timings on a shared machine are
+noisy: compare ratios from one run.
 """
 
 from __future__ import annotations
@@ -180,8 +181,8 @@ def _press_plain(sigma: float) -> LearnOptions:
 
 
 def tasks(quick: bool = False, names: Sequence[str] | None = None) -> list[Task]:
-    """The benchmark's tasks (``quick``: T = 20 and 4 demonstrations each)."""
-    T_box, D = (20, 4) if quick else (50, 8)
+    """The benchmark's tasks (``quick``: T = 20 and 3 demonstrations each)."""
+    T_box, D = (20, 3) if quick else (50, 8)
     want = set(names or ("box-slide", "table-press", "box-slide+candidates"))
     out: list[Task] = []
     box_names = tuple(k for k in bs.PARAMETERS if k != "pos C")
@@ -263,7 +264,7 @@ def run_method(
         start = {
             k: (0.5 * kkt[k] + 0.5 * uni) if k in task.evaluated else uni for k in pb.parameters
         }
-        opt = RefineOptions(max_iterations=2) if quick else RefineOptions()
+        opt = RefineOptions(max_iterations=1) if quick else RefineOptions()
         ref = refine_theta(pb, demos, start, free=list(task.evaluated), options=opt)
         theta = dict(ref.theta)
         info = {"iterations": ref.iterations, "converged": ref.converged}
@@ -302,8 +303,21 @@ def _add_noise(demos: Sequence[Demonstration], sigma: float, seed: int) -> list[
 
 
 # ============================================================================ the benchmark
+def _forward_iteration_s(task: Task, k: int) -> float:
+    """Seconds per Gauss–Newton iteration of one forward solve (demonstration ``k mod D``'s
+    scene, θ*, from the default start), measured between the learning runs."""
+    d = task.demos[k % len(task.demos)]
+    sol = ikkt.optimize(task.problem, task.theta_true, d.y, options=bench_learn.FORWARD)
+    return float(sol.seconds / max(sol.iterations, 1))
+
+
 def _row(
-    task: Task, method: str, sigma: float, runs: list[dict[str, Any]], crb1: float
+    task: Task,
+    method: str,
+    sigma: float,
+    runs: list[dict[str, Any]],
+    crb1: float,
+    forward_s: float,
 ) -> dict[str, Any]:
     ok = [r for r in runs if "theta" in r]
     rel, sq, irr, secs = [], [], [], []
@@ -330,7 +344,7 @@ def _row(
         "irrelevant_weight": float(np.median(irr)) if (task.candidates and irr) else None,
         "seconds_median": sec,
         "forward_iterations_per_demo": (
-            sec / len(task.demos) / task.forward_iteration_s if sec is not None else None
+            sec / len(task.demos) / forward_s if sec is not None else None
         ),
     }
     if method in ("refine", "robust") and ok:
@@ -354,8 +368,8 @@ def run(
     methods: Sequence[str] = METHODS,
     task_names: Sequence[str] | None = None,
 ) -> dict[str, Any]:
-    """Run the benchmark (``quick``: T = 20, 4 demonstrations, σ ∈ {0, 1e-4}, 1 seed, refine
-    limited to 2 iterations)."""
+    """Run the benchmark (``quick``: T = 20, 3 demonstrations, σ ∈ {0, 1e-4}, 1 seed, refine
+    limited to 1 iteration)."""
     t_start = time.perf_counter()
     n_seeds = seeds if seeds is not None else (1 if quick else 10)
     sig_list = tuple(sigmas if sigmas is not None else ((0.0, 1e-4) if quick else SIGMAS))
@@ -373,7 +387,9 @@ def run(
             "crb_rms_at_sigma_1": crb.rms,
             "crb_std_at_sigma_1": crb.std,
         }
+        forward = [task.forward_iteration_s]
         for sigma in sig_list:
+            forward.append(_forward_iteration_s(task, len(forward)))
             runs: dict[str, list[dict[str, Any]]] = {m: [] for m in methods}
             for seed in range(n_seeds):
                 noisy = _add_noise(task.demos, sigma, 1000 + seed)
@@ -383,9 +399,12 @@ def run(
                     except IkktError as exc:
                         log.warning("%s/%s σ=%g seed %d failed: %s", task.name, m, sigma, seed, exc)
                         runs[m].append({"error": f"{type(exc).__name__}: {exc}"[:200]})
+            forward.append(_forward_iteration_s(task, len(forward)))
             for m in methods:
-                rows.append(_row(task, m, sigma, runs[m], crb.rms))
+                rows.append(_row(task, m, sigma, runs[m], crb.rms, float(np.median(forward))))
                 log.info("%s", json.dumps(rows[-1]))
+        meta[task.name]["forward_iteration_s"] = float(np.median(forward))
+        meta[task.name]["forward_iteration_samples_s"] = forward
     return {
         "rows": rows,
         "tasks": meta,
