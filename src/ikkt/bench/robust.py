@@ -437,8 +437,59 @@ def format_table(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def plot_errors(result: dict[str, Any], path: str | Path) -> Path:
+    """Error vs σ per method and task (log–log, σ > 0): top row the RMS error of θ (Σθ = 1)
+    with the Cramér–Rao bound dashed, bottom row the median max relative error (bars: to the
+    90th percentile). Written atomically as PNG."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from ikkt.plots import save_figure
+
+    names = list(dict.fromkeys(r["task"] for r in result["rows"]))
+    fig = Figure(figsize=(4.2 * len(names), 7.0), dpi=110)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, len(names), squeeze=False)
+    colours = {"plain": "tab:red", "refine": "tab:blue", "robust": "tab:green"}
+    for col, task in enumerate(names):
+        rows = [r for r in result["rows"] if r["task"] == task and r["sigma"] > 0]
+        top, bottom = axes[0][col], axes[1][col]
+        for m in METHODS:
+            mr = sorted((r for r in rows if r["method"] == m), key=lambda r: r["sigma"])
+            mr = [r for r in mr if r["rms_error"] is not None]
+            if not mr:
+                continue
+            sig = [r["sigma"] for r in mr]
+            top.plot(sig, [r["rms_error"] for r in mr], "o-", color=colours[m], label=m)
+            med = np.array([r["median_max_rel_error"] for r in mr])
+            p90 = np.array([r["p90_max_rel_error"] for r in mr])
+            bottom.errorbar(
+                sig,
+                med,
+                yerr=[np.zeros_like(med), p90 - med],
+                fmt="o-",
+                color=colours[m],
+                capsize=3,
+                label=m,
+            )
+        crb = sorted({(r["sigma"], r["crb_rms"]) for r in rows})
+        if crb:
+            top.plot([c[0] for c in crb], [c[1] for c in crb], "kx--", label="Cramér–Rao")
+        for ax in (top, bottom):
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_xlabel("joint noise σ [rad]")
+            ax.grid(True, which="both", alpha=0.3)
+        top.set_title(task)
+        top.set_ylabel("RMS error of θ (Σθ = 1)")
+        bottom.set_ylabel("max relative error (median, to p90)")
+        top.legend(fontsize=8)
+    return save_figure(fig, path)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """``ikkt bench robust [--quick] [--seeds S] [--sigmas ...] [--methods ...] --json PATH``."""
+    """``ikkt bench robust [--quick] [--seeds S] [--sigmas ...] [--methods ...] [--tasks ...]
+    [--json PATH] [--plot PNG] [--from-json PATH]``."""
     ap = argparse.ArgumentParser(
         prog="ikkt bench robust",
         description="Learning from noisy demonstrations: plain inverse KKT, refine, robust",
@@ -451,12 +502,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument(
         "--tasks", nargs="+", choices=("box-slide", "table-press", "box-slide+candidates")
     )
+    ap.add_argument("--plot", type=Path, help="write the error-vs-σ figure (PNG) here")
+    ap.add_argument("--from-json", type=Path, help="plot/print an earlier run's JSON instead")
     args = ap.parse_args(argv)
     if args.seeds is not None and args.seeds < 1:
         ap.error("--seeds must be ≥ 1")
-    result = run(args.quick, args.seeds, args.sigmas, args.methods, args.tasks)
+    if args.from_json:
+        result = json.loads(Path(args.from_json).read_text(encoding="utf-8"))
+    else:
+        result = run(args.quick, args.seeds, args.sigmas, args.methods, args.tasks)
     if args.json:
         write_json_atomic(args.json, result)
+    if args.plot:
+        plot_errors(result, args.plot)
     print(format_table(result))
     return 0
 

@@ -35,6 +35,13 @@ from .kkt import (
     row_hessians,
 )
 from .kkt import curvature_evaluations as curvature_evaluations
+from .terms import (
+    constraint_hessians,
+    constraint_table,
+    parameter_costs,
+    parameter_hessians,
+    row_blocks,
+)
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -198,7 +205,7 @@ def linearise(
     """
     ev = ad.evaluate(problem, x, demo.env, demo.prefix)
     blocks = ad.term_blocks(problem, ev)
-    rows = _constraint_table(problem, blocks, demo)
+    rows = constraint_table(problem, blocks, demo)
     values = rows.values
     noise = rows.noise
     lam_all = np.zeros(values.size)
@@ -229,17 +236,17 @@ def linearise(
         x_curv = x
     linear_h = None if previous is None else previous[0].linear_hessian
     if linear_h is None:
-        linear_h = _parameter_hessians(problem, blocks, {}, only_linear=True)
+        linear_h = parameter_hessians(problem, blocks, {}, only_linear=True)
     term, step, row = rows.term[cand], rows.step[cand], rows.row[cand]
     viol = np.where(rows.inequality, np.maximum(values, 0.0), np.abs(values))
     return Linearisation(
         x=x,
         M=ad.gradient_matrix(problem, ev),
-        Hj=linear_h + _parameter_hessians(problem, blocks, curv or {}, only_linear=False),
-        con_hess=_constraint_hessians(problem, blocks, curv or {}, term, step, row),
+        Hj=linear_h + parameter_hessians(problem, blocks, curv or {}, only_linear=False),
+        con_hess=constraint_hessians(problem, blocks, curv or {}, term, step, row),
         lam0=lam_all[cand],
         cand=cand,
-        jc=_row_blocks(problem, blocks, term, step, row),
+        jc=row_blocks(problem, blocks, term, step, row),
         c=values[cand],
         inequality=rows.inequality[cand],
         guess=act[cand],
@@ -252,149 +259,16 @@ def linearise(
         linear_hessian=linear_h,
         count=count,
         separable=sep,
-        param_costs=_parameter_costs(problem, blocks),
+        param_costs=parameter_costs(problem, blocks),
         violation_l1=float(np.sum(viol)),
         x_curv=x_curv,
     )
-
-
-def _parameter_costs(problem: MotionProblem, blocks: list[ad.TermBlocks]) -> Array:
-    """``f_j = Σ weight·φ²`` over parameter ``j``'s cost rows: the cost is ``θ·f``."""
-    out = np.zeros(len(problem.parameters))
-    for b in blocks:
-        if b.kind == "cost":
-            out[b.param] += b.weight * float(np.sum(b.value * b.value))
-    return out
 
 
 def merit(lin: Linearisation, theta: Array, nu: float) -> float:
     """The ℓ1 merit ``f(x̃) + ν (Σ|h| + Σ max(g, 0))`` of the forward problem at ``x̃``."""
     costs = lin.param_costs if lin.param_costs is not None else np.zeros_like(theta)
     return float(theta @ costs) + nu * lin.violation_l1
-
-
-@dataclass
-class _ConstraintTable:
-    """Every constraint row in (term, step, row) order: value, kind, noise std, indices."""
-
-    values: Array
-    inequality: BoolArray
-    noise: Array
-    term: IntArray
-    step: IntArray
-    row: IntArray
-
-
-def _constraint_table(
-    problem: MotionProblem, blocks: list[ad.TermBlocks], demo: DemoData
-) -> _ConstraintTable:
-    L = np.linalg.inv(demo.whiten)  # Σ = LLᵀ per configuration
-    n, first = problem.n, problem.prefix_len * problem.n
-    vals, ineq, noise, term, step, row = [], [], [], [], [], []
-    for i, b in enumerate(blocks):
-        if b.kind == "cost":
-            continue
-        nt, dim = b.value.shape
-        vals.append(b.value.ravel())
-        ineq.append(np.full(nt * dim, b.kind == "ineq"))
-        jac = b.jac.reshape(nt, dim, b.order + 1, n)
-        free = (b.col0[:, None] + n * np.arange(b.order + 1)[None, :]) >= first  # (nt, o+1)
-        jl = np.einsum("tdqj,jk->tdqk", jac, L) * free[:, None, :, None]
-        noise.append(np.sqrt(np.sum(jl * jl, axis=(2, 3))).ravel())
-        tt, rr = np.meshgrid(np.arange(nt), np.arange(dim), indexing="ij")
-        term.append(np.full(nt * dim, i))
-        step.append(tt.ravel())
-        row.append(rr.ravel())
-    if not vals:
-        e = np.zeros(0, dtype=np.intp)
-        return _ConstraintTable(np.zeros(0), np.zeros(0, dtype=bool), np.zeros(0), e, e, e)
-    cat = np.concatenate
-    return _ConstraintTable(
-        cat(vals), cat(ineq), cat(noise), cat(term).astype(np.intp), cat(step), cat(row)
-    )
-
-
-def _row_blocks(
-    problem: MotionProblem,
-    blocks: list[ad.TermBlocks],
-    term: IntArray,
-    step: IntArray,
-    row: IntArray,
-) -> RowBlocks:
-    """The selected constraint rows as :class:`RowBlocks` over the free variables."""
-    W = problem.bandwidth + 1
-    first = problem.prefix_len * problem.n
-    a = term.size
-    vals = np.zeros((a, W))
-    cols = np.zeros((a, W), dtype=np.intp)
-    for i in np.unique(term):
-        sel = np.flatnonzero(term == i)
-        b = blocks[i]
-        w = b.jac.shape[2]
-        c = b.col0[step[sel]][:, None] + np.arange(w)[None, :] - first
-        v = b.jac[step[sel], row[sel]]
-        ok = c >= 0
-        vals[sel, :w] = np.where(ok, v, 0.0)
-        cols[sel, :w] = np.where(ok, c, 0)
-    return RowBlocks(vals, cols, problem.N)
-
-
-def _constraint_hessians(
-    problem: MotionProblem,
-    blocks: list[ad.TermBlocks],
-    curv: Mapping[int, Array],
-    term: IntArray,
-    step: IntArray,
-    row: IntArray,
-) -> tuple[IntArray, Array, IntArray]:
-    """The candidate constraint rows' Hessians as (flat band index, value, candidate position)."""
-    size = problem.extended_size
-    flat, vals, pos_all = [], [], []
-    for i, h in curv.items():
-        if blocks[i].kind == "cost":
-            continue
-        pos = np.flatnonzero(term == i)
-        if not pos.size:
-            continue
-        st_, rw = step[pos], row[pos]
-        hsel = h[st_, rw]  # (a_i, W, W)
-        idx, a, b = ad.band_flat_indices(blocks[i].col0[st_], hsel.shape[1], size)
-        v = hsel[:, a, b]
-        keep = v != 0.0
-        flat.append(idx[keep])
-        vals.append(v[keep])
-        pos_all.append(np.broadcast_to(pos[:, None], v.shape)[keep])
-    if not flat:
-        return np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0, dtype=np.intp)
-    return np.concatenate(flat), np.concatenate(vals), np.concatenate(pos_all)
-
-
-def _parameter_hessians(
-    problem: MotionProblem,
-    blocks: list[ad.TermBlocks],
-    curv: Mapping[int, Array],
-    only_linear: bool,
-) -> Array:
-    """``H_j = ∂H/∂θ_j``: ``2·weight·(JᵀJ + φ∇²φ)`` of parameter ``j``'s cost rows, banded.
-
-    ``only_linear``: the affine terms only (their part never changes, so it is computed once);
-    else the other terms only.
-    """
-    p = len(problem.parameters)
-    size = problem.extended_size
-    b1 = problem.bandwidth + 1
-    linear = ad.is_linear(problem)
-    out = np.zeros((p, b1 * size))
-    for i, b in enumerate(blocks):
-        if b.kind != "cost" or linear[i] != only_linear:
-            continue
-        g = 2.0 * b.weight * np.matmul(b.jac.transpose(0, 2, 1), b.jac)  # (nt, W, W)
-        if i in curv:
-            g = g + np.einsum("tr,trab->tab", 2.0 * b.weight * b.value, curv[i])
-        idx, ta, tb = ad.band_flat_indices(b.col0, g.shape[1], size)
-        out[b.param] += np.bincount(idx.ravel(), weights=g[:, ta, tb].ravel(), minlength=b1 * size)
-    first = problem.prefix_len * problem.n
-    return out.reshape(p, b1, size)[:, :, first:].copy()
 
 
 # ------------------------------------------------------------------------------ reduce

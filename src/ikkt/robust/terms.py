@@ -1,0 +1,155 @@
+"""The θ-independent KKT data of one evaluation: constraint rows, their windows and Hessians,
+and the per-parameter Hessians and costs (used by :func:`ikkt.robust.demo.linearise`)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..problem import MotionProblem
+from . import _adapter as ad
+from .kkt import RowBlocks
+
+if TYPE_CHECKING:
+    from .demo import DemoData
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+BoolArray = NDArray[np.bool_]
+
+
+def parameter_costs(problem: MotionProblem, blocks: list[ad.TermBlocks]) -> Array:
+    """``f_j = Σ weight·φ²`` over parameter ``j``'s cost rows: the cost is ``θ·f``."""
+    out = np.zeros(len(problem.parameters))
+    for b in blocks:
+        if b.kind == "cost":
+            out[b.param] += b.weight * float(np.sum(b.value * b.value))
+    return out
+
+
+@dataclass
+class ConstraintTable:
+    """Every constraint row in (term, step, row) order: value, kind, noise std, indices."""
+
+    values: Array
+    inequality: BoolArray
+    noise: Array
+    term: IntArray
+    step: IntArray
+    row: IntArray
+
+
+def constraint_table(
+    problem: MotionProblem, blocks: list[ad.TermBlocks], demo: DemoData
+) -> ConstraintTable:
+    L = np.linalg.inv(demo.whiten)  # Σ = LLᵀ per configuration
+    n, first = problem.n, problem.prefix_len * problem.n
+    vals, ineq, noise, term, step, row = [], [], [], [], [], []
+    for i, b in enumerate(blocks):
+        if b.kind == "cost":
+            continue
+        nt, dim = b.value.shape
+        vals.append(b.value.ravel())
+        ineq.append(np.full(nt * dim, b.kind == "ineq"))
+        jac = b.jac.reshape(nt, dim, b.order + 1, n)
+        free = (b.col0[:, None] + n * np.arange(b.order + 1)[None, :]) >= first  # (nt, o+1)
+        jl = np.einsum("tdqj,jk->tdqk", jac, L) * free[:, None, :, None]
+        noise.append(np.sqrt(np.sum(jl * jl, axis=(2, 3))).ravel())
+        tt, rr = np.meshgrid(np.arange(nt), np.arange(dim), indexing="ij")
+        term.append(np.full(nt * dim, i))
+        step.append(tt.ravel())
+        row.append(rr.ravel())
+    if not vals:
+        e = np.zeros(0, dtype=np.intp)
+        return ConstraintTable(np.zeros(0), np.zeros(0, dtype=bool), np.zeros(0), e, e, e)
+    cat = np.concatenate
+    return ConstraintTable(
+        cat(vals), cat(ineq), cat(noise), cat(term).astype(np.intp), cat(step), cat(row)
+    )
+
+
+def row_blocks(
+    problem: MotionProblem,
+    blocks: list[ad.TermBlocks],
+    term: IntArray,
+    step: IntArray,
+    row: IntArray,
+) -> RowBlocks:
+    """The selected constraint rows as :class:`RowBlocks` over the free variables."""
+    W = problem.bandwidth + 1
+    first = problem.prefix_len * problem.n
+    a = term.size
+    vals = np.zeros((a, W))
+    cols = np.zeros((a, W), dtype=np.intp)
+    for i in np.unique(term):
+        sel = np.flatnonzero(term == i)
+        b = blocks[i]
+        w = b.jac.shape[2]
+        c = b.col0[step[sel]][:, None] + np.arange(w)[None, :] - first
+        v = b.jac[step[sel], row[sel]]
+        ok = c >= 0
+        vals[sel, :w] = np.where(ok, v, 0.0)
+        cols[sel, :w] = np.where(ok, c, 0)
+    return RowBlocks(vals, cols, problem.N)
+
+
+def constraint_hessians(
+    problem: MotionProblem,
+    blocks: list[ad.TermBlocks],
+    curv: Mapping[int, Array],
+    term: IntArray,
+    step: IntArray,
+    row: IntArray,
+) -> tuple[IntArray, Array, IntArray]:
+    """The candidate constraint rows' Hessians as (flat band index, value, candidate position)."""
+    size = problem.extended_size
+    flat, vals, pos_all = [], [], []
+    for i, h in curv.items():
+        if blocks[i].kind == "cost":
+            continue
+        pos = np.flatnonzero(term == i)
+        if not pos.size:
+            continue
+        st_, rw = step[pos], row[pos]
+        hsel = h[st_, rw]  # (a_i, W, W)
+        idx, a, b = ad.band_flat_indices(blocks[i].col0[st_], hsel.shape[1], size)
+        v = hsel[:, a, b]
+        keep = v != 0.0
+        flat.append(idx[keep])
+        vals.append(v[keep])
+        pos_all.append(np.broadcast_to(pos[:, None], v.shape)[keep])
+    if not flat:
+        return np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0, dtype=np.intp)
+    return np.concatenate(flat), np.concatenate(vals), np.concatenate(pos_all)
+
+
+def parameter_hessians(
+    problem: MotionProblem,
+    blocks: list[ad.TermBlocks],
+    curv: Mapping[int, Array],
+    only_linear: bool,
+) -> Array:
+    """``H_j = ∂H/∂θ_j``: ``2·weight·(JᵀJ + φ∇²φ)`` of parameter ``j``'s cost rows, banded.
+
+    ``only_linear``: the affine terms only (their part never changes, so it is computed once);
+    else the other terms only.
+    """
+    p = len(problem.parameters)
+    size = problem.extended_size
+    b1 = problem.bandwidth + 1
+    linear = ad.is_linear(problem)
+    out = np.zeros((p, b1 * size))
+    for i, b in enumerate(blocks):
+        if b.kind != "cost" or linear[i] != only_linear:
+            continue
+        g = 2.0 * b.weight * np.matmul(b.jac.transpose(0, 2, 1), b.jac)  # (nt, W, W)
+        if i in curv:
+            g = g + np.einsum("tr,trab->tab", 2.0 * b.weight * b.value, curv[i])
+        idx, ta, tb = ad.band_flat_indices(b.col0, g.shape[1], size)
+        out[b.param] += np.bincount(idx.ravel(), weights=g[:, ta, tb].ravel(), minlength=b1 * size)
+    first = problem.prefix_len * problem.n
+    return out.reshape(p, b1, size)[:, :, first:].copy()
