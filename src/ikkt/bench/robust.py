@@ -246,7 +246,12 @@ def _normalised(theta: dict[str, float], names: Sequence[str]) -> dict[str, floa
 
 
 def run_method(
-    method: str, task: Task, demos: Sequence[Demonstration], sigma: float, quick: bool
+    method: str,
+    task: Task,
+    demos: Sequence[Demonstration],
+    sigma: float,
+    quick: bool,
+    refine_iterations: int | None = None,
 ) -> dict[str, Any]:
     """One learning run; returns θ by name, seconds and method-specific facts."""
     pb = task.problem
@@ -264,7 +269,8 @@ def run_method(
         start = {
             k: (0.5 * kkt[k] + 0.5 * uni) if k in task.evaluated else uni for k in pb.parameters
         }
-        opt = RefineOptions(max_iterations=1) if quick else RefineOptions()
+        its = refine_iterations or (1 if quick else RefineOptions().max_iterations)
+        opt = RefineOptions(max_iterations=its)
         ref = refine_theta(pb, demos, start, free=list(task.evaluated), options=opt)
         theta = dict(ref.theta)
         info = {"iterations": ref.iterations, "converged": ref.converged}
@@ -367,6 +373,7 @@ def run(
     sigmas: Sequence[float] | None = None,
     methods: Sequence[str] = METHODS,
     task_names: Sequence[str] | None = None,
+    refine_iterations: int | None = None,
 ) -> dict[str, Any]:
     """Run the benchmark (``quick``: T = 20, 3 demonstrations, σ ∈ {0, 1e-4}, 1 seed, refine
     limited to 1 iteration)."""
@@ -395,7 +402,7 @@ def run(
                 noisy = _add_noise(task.demos, sigma, 1000 + seed)
                 for m in methods:
                     try:
-                        runs[m].append(run_method(m, task, noisy, sigma, quick))
+                        runs[m].append(run_method(m, task, noisy, sigma, quick, refine_iterations))
                     except IkktError as exc:
                         log.warning("%s/%s σ=%g seed %d failed: %s", task.name, m, sigma, seed, exc)
                         runs[m].append({"error": f"{type(exc).__name__}: {exc}"[:200]})
@@ -411,6 +418,9 @@ def run(
         "quick": quick,
         "seeds": n_seeds,
         "sigmas": list(sig_list),
+        "methods": list(methods),
+        "refine_max_iterations": refine_iterations
+        or (1 if quick else RefineOptions().max_iterations),
         "total_s": time.perf_counter() - t_start,
     }
 
@@ -502,6 +512,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument(
         "--tasks", nargs="+", choices=("box-slide", "table-press", "box-slide+candidates")
     )
+    ap.add_argument(
+        "--refine-max-iterations",
+        type=int,
+        help="Levenberg–Marquardt iterations of refine (default RefineOptions' 30; quick 1)",
+    )
     ap.add_argument("--plot", type=Path, help="write the error-vs-σ figure (PNG) here")
     ap.add_argument("--from-json", type=Path, help="plot/print an earlier run's JSON instead")
     args = ap.parse_args(argv)
@@ -510,7 +525,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.from_json:
         result = json.loads(Path(args.from_json).read_text(encoding="utf-8"))
     else:
-        result = run(args.quick, args.seeds, args.sigmas, args.methods, args.tasks)
+        result = run(
+            args.quick,
+            args.seeds,
+            args.sigmas,
+            args.methods,
+            args.tasks,
+            args.refine_max_iterations,
+        )
     if args.json:
         write_json_atomic(args.json, result)
     if args.plot:
