@@ -21,8 +21,8 @@ def setup():
     rob = ikkt.robots.panda()
     pb = MotionProblem(rob, T=10, tau=0.1, order=2)
     pb.add_cost(JointAcceleration(rob), "all", param="acc")
-    pb.add_eq(FramePosition(HAND, target="target"), "final", name="reach")
-    pb.add_ineq(HalfSpace(HAND, [0, 0, 1], offset="floor"), "all", name="floor")
+    pb.add_eq(FramePosition(rob, HAND, target="target"), "final", name="reach")
+    pb.add_ineq(HalfSpace(rob, HAND, normal=[0, 0, 1], offset="floor"), "all", name="floor")
     pb.add_ineq(JointLimits(rob), "all")
     p0, _ = rob.frame_pose(rob.home, HAND)
     y = {"target": p0 + np.array([0.1, 0.1, -0.1]), "floor": np.array([p0[2] - 0.3])}
@@ -185,3 +185,23 @@ def test_resample(setup) -> None:
     np.testing.assert_allclose(with_start.x, np.outer(np.arange(1, 6) / 5, slope), atol=1e-14)
     with pytest.raises(DemonstrationError, match="T must be"):
         demo.resample(0)
+
+
+def test_from_csv_accepts_jitter_ms_times_and_semicolons(tmp_path) -> None:
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal((20, 2))
+    t_ms = 20.0 * np.arange(1, 21) + rng.uniform(-0.5, 0.5, 20)  # ±0.5 ms jitter at 50 Hz
+    p = tmp_path / "rec.csv"
+    rows = "\n".join(f"{t:.3f};{a:.17g};{b:.17g}" for t, (a, b) in zip(t_ms, x, strict=True))
+    p.write_text("time_ms;j1;j2\n" + rows + "\n")
+    d = Demonstration.from_csv(p)
+    assert d.joint_names == ("j1", "j2") and d.tau == pytest.approx(0.02, rel=1e-3)
+    np.testing.assert_array_equal(d.x, x)
+    irregular = t_ms.copy()
+    irregular[10:] += 15.0  # a 15 ms gap: not clock noise
+    p.write_text(
+        "time_ms;j1;j2\n"
+        + "\n".join(f"{t:.3f};{a:.17g};{b:.17g}" for t, (a, b) in zip(irregular, x, strict=True))
+    )
+    with pytest.raises(DemonstrationError, match="not evenly spaced.*to_demonstration"):
+        Demonstration.from_csv(p)

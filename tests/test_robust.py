@@ -1,4 +1,4 @@
-"""Robust inverse KKT (ikkt.robust): exactness, noise, σ, misfit verdict, multipliers, CRB."""
+"""Robust inverse KKT (ikkt.learn_robust): exactness, noise, σ, misfit verdict, multipliers, CRB."""
 
 from __future__ import annotations
 
@@ -7,13 +7,19 @@ import pytest
 
 import ikkt
 from ikkt.bench import robust as bench
-from ikkt.demos import Demonstration
+from ikkt.demos import Demonstration, add_noise
 from ikkt.errors import InvalidInputError, LearningError, UnknownParameterError
+from ikkt.experiments import box_slide as bs
 from ikkt.features import JointPosition
-from ikkt.learn import learn
+from ikkt.learning import (
+    RobustOptions,
+    cramer_rao,
+    estimate_noise,
+    learn,
+    learn_robust,
+    max_relative_error,
+)
 from ikkt.problem import MotionProblem
-from ikkt.robust import RobustOptions, cramer_rao, estimate_noise, learn_robust
-from ikkt.tasks import box_slide as bs
 
 IDENT = [k for k in bs.PARAMETERS if k != "pos C"]
 
@@ -25,11 +31,11 @@ def box() -> tuple[MotionProblem, list[Demonstration], list[Demonstration]]:
 
 
 def _noisy(demos: list[Demonstration], sigma: float, seed: int = 0) -> list[Demonstration]:
-    return bs.add_noise(demos, sigma, np.random.default_rng(seed))
+    return add_noise(demos, sigma, np.random.default_rng(seed))
 
 
 def _err(theta: dict[str, float]) -> float:
-    return bs.max_relative_error(theta, bs.THETA_TRUE, IDENT)
+    return max_relative_error(theta, bs.THETA_TRUE, IDENT)
 
 
 def test_exact_demonstrations_give_plain_inverse_kkt(box) -> None:

@@ -48,3 +48,46 @@ class DemonstrationError(IkktError, ValueError):
 
 class LearningError(IkktError):
     """Inverse KKT learning cannot produce a meaningful answer (e.g. no information)."""
+
+
+class RecordingError(DemonstrationError):
+    """A recording cannot be read or turned into a demonstration.
+
+    The message names the file, the column/topic/joint and the fix; the same facts are kept as
+    attributes for programs (``path``, ``column``, ``topic``; ``None`` when not applicable).
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        path: str | None = None,
+        column: str | None = None,
+        topic: str | None = None,
+    ) -> None:
+        super().__init__(message)
+        self.path = path
+        self.column = column
+        self.topic = topic
+
+
+class TaskError(InvalidInputError):
+    """A task file (or a scene file) is malformed.
+
+    The message starts with ``file:line: key.path:`` where known and ends with the fix; the same
+    facts are kept as attributes for programs (``path``, ``key``, ``line``; ``None`` when not
+    applicable).
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        path: str | None = None,
+        key: str | None = None,
+        line: int | None = None,
+    ) -> None:
+        super().__init__(message)
+        self.path = path
+        self.key = key
+        self.line = line

@@ -6,7 +6,9 @@ A problem is built once and solved for many environments ``y``: features read na
 Costs are ``f(x) = Σ_r w_r φ_r(x)²`` with ``w = A θ``: each cost term names a parameter, and one
 parameter may weight many rows and time steps (row ``r`` of a term with parameter ``j`` and
 ``weight`` ``s`` has ``A[r, j] = s``). Equality terms ask ``h(x) = 0``, inequality terms
-``g(x) ≤ 0``.
+``g(x) ≤ 0``. With ``scaling="auto"`` a cost term is normalised by a typical magnitude of its
+feature and by its number of time steps (``A[r, j] = s / (|times| · scale²)``,
+:mod:`ikkt.scaling`), so unit weights give a sensible motion and θ is unit-free.
 
 Time: configurations ``x_1..x_T`` after a prefix of ``k`` fixed configurations
 ``x_{1-k}..x_0`` (default: ``x0`` repeated, i.e. starting at rest).
@@ -15,23 +17,29 @@ Time: configurations ``x_1..x_T`` after a prefix of ``k`` fixed configurations
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
-from ._validate import as_float_array
-from .banded import BandedAccumulator, BlockRows
+from .checks import as_float_array, time_steps
 from .errors import (
     InvalidInputError,
     MissingEnvironmentError,
     UnknownParameterError,
 )
-from .features.base import Context, Feature
+from .evaluation import Evaluation
+from .features.base import Feature
+from .layout import Layout, evaluation_context
 from .robot import Robot
+from .scaling import Scaling, check_scaling, term_scale_normaliser, typical_scale
+
+if TYPE_CHECKING:
+    from .task import Task
 
 log = logging.getLogger(__name__)
 
@@ -51,8 +59,11 @@ class Term:
         kind: ``"cost"``, ``"eq"`` or ``"ineq"``.
         times: ``(nt,)`` time steps ``t ∈ 1..T``, increasing.
         param: cost parameter name (costs only).
-        weight: fixed factor on the parameter (``A`` entries of this term's rows).
+        weight: fixed factor on the parameter.
         times_spec: the time selection as given, for descriptions.
+        scale: the typical magnitude the cost is normalised by (``None``: raw, not normalised).
+        normaliser: ``1 / (|times| · scale²)``, or 1 for a raw term.
+        scale_given: the scale was given explicitly (not computed by the rule).
     """
 
     name: str
@@ -62,6 +73,14 @@ class Term:
     param: str | None = None
     weight: float = 1.0
     times_spec: object = None
+    scale: float | None = None
+    normaliser: float = 1.0
+    scale_given: bool = False
+
+    @property
+    def effective_weight(self) -> float:
+        """The ``A`` entry of this term's rows: ``weight · normaliser``."""
+        return self.weight * self.normaliser
 
     @property
     def rows(self) -> int:
@@ -80,59 +99,9 @@ class Term:
         if self.kind == "cost":
             d["param"] = self.param
             d["weight"] = self.weight
+            if self.scale is not None:
+                d["scale"] = self.scale
         return d
-
-
-@dataclass
-class TermEvaluation:
-    """Values and window Jacobians of one term at one trajectory.
-
-    Attributes:
-        term: the term.
-        value: ``(nt, dim)``.
-        blocks: Jacobian rows in block form, columns in the extended variable vector.
-    """
-
-    term: Term
-    value: Array
-    blocks: BlockRows
-
-
-@dataclass
-class Evaluation:
-    """All terms of a problem evaluated at one trajectory ``x_{1:T}`` and environment ``y``.
-
-    Columns of Jacobians refer to the extended vector ``[prefix; x_1; …; x_T]`` flattened
-    (``(k + T)·n``); the free variables are the last ``N = T·n`` columns.
-    """
-
-    problem: MotionProblem
-    x: Array
-    env: dict[str, Array]
-    terms: list[TermEvaluation]
-
-    def of_kind(self, kind: Kind) -> list[TermEvaluation]:
-        return [te for te in self.terms if te.term.kind == kind]
-
-    def values(self, kind: Kind) -> Array:
-        """Stacked values of all rows of ``kind`` (term order, then time, then dim)."""
-        parts = [te.value.ravel() for te in self.of_kind(kind)]
-        return np.concatenate(parts) if parts else np.zeros(0)
-
-    def jacobian(self, kind: Kind) -> sp.csr_matrix:
-        """Sparse ``(rows, N)`` Jacobian of all rows of ``kind`` w.r.t. the free ``x_{1:T}``."""
-        pb = self.problem
-        size, first = pb.extended_size, pb.prefix_len * pb.n
-        mats = [te.blocks.to_sparse(size, first) for te in self.of_kind(kind)]
-        if not mats:
-            return sp.csr_matrix((0, pb.N))
-        return sp.vstack(mats, format="csr")
-
-    def cost(self, theta: ArrayLike | Mapping[str, float] | None = None) -> float:
-        """Total cost ``Σ w φ²``."""
-        w = self.problem.weights(theta)
-        phi = self.values("cost")
-        return float(np.dot(w, phi * phi))
 
 
 @dataclass
@@ -165,6 +134,12 @@ class MotionProblem:
         prefix: ``(k, n)`` explicit prefix ``x_{1-k}..x_0`` (e.g. to start with a velocity);
             overrides ``x0``.
         name: label for reports.
+        scaling: ``"none"`` (default: raw costs ``θ·weight·Σ‖φ‖²``) or ``"auto"`` (each cost
+            term normalised by its feature's typical magnitude and its number of time steps,
+            :mod:`ikkt.scaling`); :meth:`add_cost` can choose per term.
+
+    Attributes:
+        task: the :class:`ikkt.task.Task` the problem was built from, if any.
 
     Raises:
         InvalidInputError: T < 1, tau ≤ 0, order outside 0..2, or bad x0/prefix shapes/values.
@@ -179,7 +154,15 @@ class MotionProblem:
         x0: ArrayLike | None = None,
         prefix: ArrayLike | None = None,
         name: str = "problem",
+        scaling: Scaling = "none",
     ) -> None:
+        if not isinstance(robot, Robot):
+            raise InvalidInputError(
+                f"MotionProblem needs a Robot first, got {type(robot).__name__}: e.g. "
+                "MotionProblem(ikkt.robots.panda(), T=50)"
+            )
+        if not isinstance(name, str):
+            raise InvalidInputError(f"problem name must be a string, got {name!r}")
         if not isinstance(T, (int, np.integer)) or isinstance(T, bool) or T < 1:
             raise InvalidInputError(f"horizon T must be an integer ≥ 1, got {T!r}")
         if not isinstance(order, (int, np.integer)) or order not in (0, 1, 2):
@@ -193,9 +176,11 @@ class MotionProblem:
         self.tau = tau_f
         self.order = int(order)
         self.name = name
+        self.scaling: Scaling = check_scaling(scaling)
+        self.task: Task | None = None
         self.terms: list[Term] = []
         self._params: list[str] = []
-        self._layout: _Layout | None = None
+        self._layout: Layout | None = None
         self.set_prefix(x0=x0, prefix=prefix)
 
     # ------------------------------------------------------------------ setup
@@ -210,7 +195,18 @@ class MotionProblem:
 
     @property
     def extended_size(self) -> int:
+        """Length ``(k + T)·n`` of the extended variable vector ``[prefix; x_1; …; x_T]``."""
         return (self.T + self.order) * self.n
+
+    @property
+    def first_free(self) -> int:
+        """Index of ``x_1``'s first coordinate in the extended variable vector (``k·n``)."""
+        return self.order * self.n
+
+    @property
+    def term_names(self) -> tuple[str, ...]:
+        """Names of the terms, in order."""
+        return tuple(t.name for t in self.terms)
 
     @property
     def bandwidth(self) -> int:
@@ -239,26 +235,7 @@ class MotionProblem:
         ``"all"``: 1..T; ``"final"``: T; an int ``t`` in 1..T or negative from the end (−1 = T);
         a ``range`` or sequence of such ints (``range(C, T + 1)`` = from C to the end).
         """
-        T = self.T
-        if isinstance(times, str):
-            if times == "all":
-                return np.arange(1, T + 1, dtype=np.intp)
-            if times == "final":
-                return np.array([T], dtype=np.intp)
-            raise InvalidInputError(f"times must be 'all', 'final', an int or ints, got {times!r}")
-        items: Iterable[object] = [times] if isinstance(times, (int, np.integer)) else times  # type: ignore[assignment]
-        out = []
-        for t in items:
-            if not isinstance(t, (int, np.integer)) or isinstance(t, bool):
-                raise InvalidInputError(f"time steps must be integers, got {t!r}")
-            tt = int(t) + T + 1 if t < 0 else int(t)
-            if not 1 <= tt <= T:
-                raise InvalidInputError(f"time step {t} outside 1..T = 1..{T}")
-            out.append(tt)
-        if not out:
-            raise InvalidInputError("time selection is empty")
-        arr = np.unique(np.array(out, dtype=np.intp))
-        return arr
+        return time_steps(times, self.T)
 
     def _add(
         self,
@@ -272,12 +249,24 @@ class MotionProblem:
     ) -> Term:
         if not isinstance(feature, Feature):
             raise InvalidInputError(f"expected a Feature, got {type(feature).__name__}")
+        for what, value in (("name", name), ("param", param or default_name)):
+            if value is not None and (not isinstance(value, str) or not value):
+                raise InvalidInputError(
+                    f"term {what} must be a non-empty string, got {value!r} "
+                    f"(feature {feature.name!r})"
+                )
         if feature.order > self.order:
             raise InvalidInputError(
                 f"feature {feature.name!r} has order {feature.order} but the problem has order "
                 f"k={self.order}; create the MotionProblem with order={feature.order}"
             )
-        feature.bind(self.robot)
+        if not self.robot.same_model(feature.robot):
+            raise InvalidInputError(
+                f"feature {feature.name!r} was built for robot {feature.robot.name!r} "
+                f"({feature.robot.identity['model_sha256']}), not for this problem's robot "
+                f"{self.robot.name!r} ({self.robot.identity['model_sha256']}); build the feature "
+                "with the problem's robot"
+            )
         base = name or default_name or feature.name
         tname, i = base, 2
         existing = {t.name for t in self.terms}
@@ -303,8 +292,10 @@ class MotionProblem:
         param: str | None = None,
         weight: float = 1.0,
         name: str | None = None,
+        scaling: Scaling | None = None,
+        scale: float | None = None,
     ) -> Term:
-        """Add ``θ_param · weight · Σ_t ‖φ_t‖²``.
+        """Add ``θ_param · weight · Σ_t ‖φ_t‖²`` (raw) or its normalised form.
 
         Args:
             feature: the feature.
@@ -312,11 +303,23 @@ class MotionProblem:
             param: parameter name (default: the term's name). Terms sharing a name share θ.
             weight: a fixed factor on the parameter.
             name: term name (default: ``param`` if given, else the feature's name; made unique).
+            scaling: ``"auto"`` or ``"none"`` for this term (default: the problem's).
+            scale: the feature's typical magnitude [its unit], > 0: the term is normalised by it
+                (``θ·weight·Σ_t‖φ_t‖² / (|times|·scale²)``) instead of by the rule's.
         """
+        mode = self.scaling if scaling is None else check_scaling(scaling)
+        s = None if scale is None else float(as_float_array(scale, "scale", ()))
+        if s is not None and s <= 0:
+            raise InvalidInputError(f"cost scale must be > 0, got {scale!r}")
         term = self._add(feature, times, "cost", name, None, weight, default_name=param)
         term.param = param or term.name
         if term.param not in self._params:
             self._params.append(term.param)
+        if s is None and mode == "auto":
+            s = typical_scale(feature, self.T * self.tau, self.x0).scale
+        if s is not None:
+            term.scale, term.scale_given = s, scale is not None
+            term.normaliser = term_scale_normaliser(s, int(term.times.size))
         return term
 
     def add_eq(self, feature: Feature, times: TimeSpec = "all", name: str | None = None) -> Term:
@@ -332,7 +335,7 @@ class MotionProblem:
         for t in self.terms:
             if t.name == name:
                 return t
-        raise InvalidInputError(f"no term {name!r}; terms: {', '.join(t.name for t in self.terms)}")
+        raise InvalidInputError(f"no term {name!r}; terms: {', '.join(self.term_names)}")
 
     # ------------------------------------------------------------------ parameters
     @property
@@ -375,9 +378,21 @@ class MotionProblem:
         """Row weights ``w = A θ`` of all cost rows."""
         return np.asarray(self.layout().A @ self.theta_vector(theta))
 
+    def cost_weights(self, theta: ArrayLike | Mapping[str, float] | None) -> list[Array]:
+        """Row weights ``w = A θ`` per cost term, each ``(nt, dim)``, in term order."""
+        w = self.weights(theta)
+        out, off = [], 0
+        for t in self.terms:
+            if t.kind == "cost":
+                out.append(w[off : off + t.rows].reshape(t.times.size, t.feature.dim))
+                off += t.rows
+        return out
+
     # ------------------------------------------------------------------ environment
     def env_spec(self) -> dict[str, tuple[int, ...]]:
         """Environment values the features read, with their shapes."""
+        if self._layout is not None and self._layout.env_spec is not None:
+            return dict(self._layout.env_spec)
         spec: dict[str, tuple[int, ...]] = {}
         for t in self.terms:
             for k, shape in t.feature.env_spec().items():
@@ -386,6 +401,8 @@ class MotionProblem:
                         f"environment value {k!r} is read with shapes {spec[k]} and {shape}"
                     )
                 spec[k] = shape
+        if self._layout is not None:
+            self._layout.env_spec = dict(spec)  # cached with the structure (reset by _add)
         return spec
 
     def check_env(self, y: Mapping[str, ArrayLike] | None) -> dict[str, Array]:
@@ -415,11 +432,12 @@ class MotionProblem:
         return out
 
     # ------------------------------------------------------------------ structure
-    def layout(self) -> _Layout:
+    def layout(self) -> Layout:
+        """The cached structure (:class:`ikkt.layout.Layout`), built on first use."""
         if self._layout is None:
             if not self.terms:
                 raise InvalidInputError("the problem has no terms; add costs or constraints")
-            self._layout = _Layout(self)
+            self._layout = Layout(self)
         return self._layout
 
     def structure(self) -> Structure:
@@ -451,10 +469,12 @@ class MotionProblem:
                 "name": self.robot.name,
                 "joints": list(self.robot.joint_names),
                 "source": self.robot.source,
+                "identity": self.robot.identity,
             },
             "T": self.T,
             "tau": self.tau,
             "order": self.order,
+            "scaling": self.scaling,
             "prefix": self.prefix.tolist(),
             "parameters": list(self.parameters),
             "env": {k: list(v) for k, v in self.env_spec().items()},
@@ -477,6 +497,7 @@ class MotionProblem:
         y: Mapping[str, ArrayLike] | None = None,
         env_checked: bool = False,
         prefix: ArrayLike | None = None,
+        jacobians: bool = True,
     ) -> Evaluation:
         """Evaluate every term at trajectory ``x`` (``(T, n)``) and environment ``y``.
 
@@ -486,6 +507,8 @@ class MotionProblem:
             env_checked: ``y`` was already validated by :meth:`check_env` (skip the checks).
             prefix: ``(k, n)`` configurations before ``x_1`` (default: the problem's), e.g. a
                 demonstration that started elsewhere.
+            jacobians: also compute the Jacobians (``False``: values only, e.g. for a
+                line-search trial; :meth:`Evaluation.complete` adds them later).
         """
         xa = self.check_trajectory(x)
         pre = None if prefix is None else as_float_array(prefix, "prefix", (self.order, self.n))
@@ -495,70 +518,25 @@ class MotionProblem:
             else self.check_env(y)
         )
         lay = self.layout()
-        xe = self.extended(xa, pre)
-        kin = self.robot._frame_kinematics(xe, lay.frame_ids, lay.frames) if lay.frames else None
-        ctx = Context(self.robot, xe, self.order, self.tau, env, kin)
-        out = []
-        for term, rows, col0 in zip(self.terms, lay.rows, lay.col0, strict=True):
-            f = term.feature
-            val, jac = f.compute(ctx, rows)
-            nt, o = rows.size, f.order
-            if val.shape != (nt, f.dim) or jac.shape != (nt, f.dim, o + 1, self.n):
-                raise InvalidInputError(
-                    f"feature {f.name!r} of term {term.name!r} returned value {val.shape} and "
-                    f"Jacobian {jac.shape}; expected {(nt, f.dim)} and {(nt, f.dim, o + 1, self.n)}"
-                )
-            if not (np.all(np.isfinite(val)) and np.isfinite(jac.sum())):
-                raise InvalidInputError(
-                    f"term {term.name!r} evaluated to NaN or inf; check its inputs and y"
-                )
-            out.append(TermEvaluation(term, val, BlockRows(jac.reshape(nt, f.dim, -1), col0)))
-        return Evaluation(self, xa, env, out)
+        pre_used = self.prefix if pre is None else pre
+        ctx = evaluation_context(self, lay, self.extended(xa, pre_used), env)
+        terms = lay.term_evaluations(self.terms, ctx, jacobians)
+        return Evaluation(self, xa, pre_used, env, terms, context=ctx)
 
     def initial_trajectory(self) -> Array:
         """The default initialisation: ``x0`` repeated ``T`` times."""
         return np.tile(self.x0, (self.T, 1))
 
+    # ------------------------------------------------------------------ task files
+    def to_task(self, **extra: Any) -> Task:
+        """The problem as a :class:`ikkt.task.Task` (:func:`ikkt.task.problem_to_task`)."""
+        from .task import problem_to_task
 
-class _Layout:
-    """Cached structure of a problem: rows of each term, column offsets, banded patterns."""
+        return problem_to_task(self, **extra)
 
-    def __init__(self, pb: MotionProblem) -> None:
-        k, n = pb.order, pb.n
-        self.rows: list[NDArray[np.intp]] = []
-        self.col0: list[NDArray[np.intp]] = []
-        frames: list[str] = []
-        for term in pb.terms:
-            r = term.times + k - 1  # row of x_t in the extended trajectory
-            self.rows.append(r)
-            self.col0.append(((r - term.feature.order) * n).astype(np.intp))
-            for fr in term.feature.frames():
-                if fr not in frames:
-                    frames.append(fr)
-        self.frames = tuple(frames)
-        self.frame_ids = [pb.robot.frame_id(f) for f in frames]
-        self.accumulator = BandedAccumulator(
-            [(c, (t.feature.order + 1) * n) for c, t in zip(self.col0, pb.terms, strict=True)],
-            pb.extended_size,
-            pb.bandwidth,
-        )
-        # A: cost rows -> parameters
-        names = pb.parameters
-        ri, ci, vals = [], [], []
-        off = 0
-        for term in pb.terms:
-            if term.kind != "cost":
-                continue
-            m = term.rows
-            ri.append(np.arange(off, off + m))
-            ci.append(np.full(m, names.index(term.param)))
-            vals.append(np.full(m, term.weight))
-            off += m
-        self.m_cost = off
-        if off:
-            self.A = sp.csr_matrix(
-                (np.concatenate(vals), (np.concatenate(ri), np.concatenate(ci))),
-                shape=(off, len(names)),
-            )
-        else:
-            self.A = sp.csr_matrix((0, len(names)))
+    @classmethod
+    def from_task(cls, task: Task | str | Path) -> MotionProblem:
+        """The problem of a task (a :class:`ikkt.task.Task` or a task file's path)."""
+        from .task import Task, load_task
+
+        return (task if isinstance(task, Task) else load_task(task)).problem()

@@ -20,15 +20,19 @@ at every ``T``.
   ``|θ̂ − θ*|/θ*`` (both normalised to Σ = 1), median over 3 noise draws.
 * scale: a few optimal demonstrations per ``T`` (4 at ``T = 100``, 2 otherwise) are generated
   with :func:`ikkt.optimize` and *reused* (cycled, renamed) up to ``D``: the timing is of
-  :func:`ikkt.learn.learn` only; nothing is cached between demonstrations, so a reused
+  :func:`ikkt.learn` only; nothing is cached between demonstrations, so a reused
   demonstration costs what a new one would. Each point runs in a fresh Python process; its
   ``peak_rss_mb`` is that process's ``ru_maxrss`` (``resource.getrusage``) after learning,
   ``baseline_rss_mb`` the same before learning (imports, problem, demonstrations loaded);
   ``learn_alloc_peak_mb`` is the peak of the memory allocated by :func:`learn` itself
   (``tracemalloc``, which numpy reports to, in a second, untimed run).
   ``quick=True`` runs in-process (RSS then includes this process's earlier work).
-* ``forward_iteration_s``: median over the ``T = 100`` solves of ``seconds / iterations`` of
-  :func:`ikkt.optimize` on the same problem, in the same run.
+* ``forward_iteration_s`` (per scale row, and at the top level for ``T = 100`` and the
+  largest ``D``): median ``seconds / iterations`` of :func:`ikkt.optimize` on the same problem
+  in the demonstrations' scenes, timed in the same process as the learning, alternating
+  with it (3 rounds, medians); ``per_demo_over_forward_iteration`` is the learning cost per
+  demonstration in forward Gauss–Newton iterations (``generation_forward_iteration_s``: the
+  same from the solves that made the demonstrations).
 """
 
 from __future__ import annotations
@@ -47,7 +51,7 @@ from typing import Any
 import numpy as np
 
 import ikkt
-from ikkt._io import write_json_atomic
+from ikkt.cli.args import ArgumentParser, output_path
 from ikkt.demos import Demonstration
 from ikkt.features import (
     FramePosition,
@@ -58,13 +62,14 @@ from ikkt.features import (
     JointPosition,
     JointVelocity,
 )
-from ikkt.learn import LearnOptions, learn, relative_error
+from ikkt.files import write_json_atomic
+from ikkt.learning import LearnOptions, learn, relative_error
 from ikkt.problem import MotionProblem
 
 HAND = "panda_hand_tcp"
 DURATION = 4.0  # s
 THETA_STAR = {"acc": 0.9, "vel": 0.5, "posture": 0.8, "align": 0.6, "via": 0.7}
-FORWARD = ikkt.OptimizerOptions(tol_stationarity=1e-9, tol_violation=1e-9)
+FORWARD = ikkt.OptimizerOptions.with_tolerances(violation=1e-9, stationarity=1e-9)
 
 
 def bench_problem(T: int) -> MotionProblem:
@@ -76,12 +81,20 @@ def bench_problem(T: int) -> MotionProblem:
     pb.add_cost(JointAcceleration(rob), "all", param="acc", weight=1e-3 * s)
     pb.add_cost(JointVelocity(rob), "all", param="vel", weight=0.1 * s)
     pb.add_cost(JointPosition(rob, target=rob.home), "all", param="posture", weight=0.1 * s)
-    pb.add_cost(FrameVectorAlignment(HAND, [0, 0, 1], [0, 0, -1]), "all", param="align", weight=s)
     pb.add_cost(
-        FramePosition(HAND, target="via"), range(T // 3, 2 * T // 3), param="via", weight=30 * s
+        FrameVectorAlignment(rob, HAND, axis=[0, 0, 1], target=[0, 0, -1]),
+        "all",
+        param="align",
+        weight=s,
     )
-    pb.add_eq(FramePosition(HAND, target="target"), "final", name="reach")
-    pb.add_ineq(HalfSpace(HAND, [0, 0, 1], offset="table"), "all", name="table")
+    pb.add_cost(
+        FramePosition(rob, HAND, target="via"),
+        range(T // 3, 2 * T // 3),
+        param="via",
+        weight=30 * s,
+    )
+    pb.add_eq(FramePosition(rob, HAND, target="target"), "final", name="reach")
+    pb.add_ineq(HalfSpace(rob, HAND, normal=[0, 0, 1], offset="table"), "all", name="table")
     pb.add_ineq(JointLimits(rob), "all")
     return pb
 
@@ -125,7 +138,9 @@ def noise_study(quick: bool) -> list[dict[str, float]]:
         for draw in range(1 if quick else 3):
             rng = np.random.default_rng(100 + draw)
             noisy = [d.copy(x=d.x + sigma * rng.normal(size=d.x.shape)) for d in demos]
-            res = learn(pb, noisy, LearnOptions(active_tol=max(1e-4, 3 * sigma)))
+            # a noise study: noisy demonstrations violate the constraints by about sigma
+            opts = LearnOptions(active_tol=max(1e-4, 3 * sigma), constraint_violations="report")
+            res = learn(pb, noisy, opts)
             errs.append(max(relative_error(res.theta, THETA_STAR, list(pb.parameters)).values()))
         out.append({"sigma": sigma, "max_rel_error": float(np.median(errs))})
     return out
@@ -136,16 +151,33 @@ def _rss_mb() -> float:
     return r / 1024.0 if sys.platform != "darwin" else r / 2**20
 
 
-def _measure(T: int, D: int, paths: list[str]) -> dict[str, Any]:
-    """Learn from ``D`` demonstrations (``paths`` cycled) and time it; the RSS of this process."""
+def _forward_iteration_s(pb: MotionProblem, base: list[Demonstration]) -> float:
+    """Median seconds per Gauss–Newton iteration of :func:`ikkt.optimize` on the benchmark
+    problem in the demonstrations' scenes (the forward problem the learning inverts)."""
+    per = []
+    for d in base:
+        sol = ikkt.optimize(pb, THETA_STAR, d.y, options=FORWARD)
+        per.append(sol.seconds / max(sol.iterations, 1))
+    return float(np.median(per))
+
+
+def _measure(T: int, D: int, paths: list[str], rounds: int = 3) -> dict[str, Any]:
+    """Learn from ``D`` demonstrations (``paths`` cycled) and time it, alternating with forward
+    solves of the same problem (``rounds`` each, medians); the RSS of this process."""
     pb = bench_problem(T)
     base = [Demonstration.load(p, pb) for p in paths]
     demos = [base[i % len(base)].copy(name=f"d{i}") for i in range(D)]
     learn(pb, base[:1])  # warm caches (imports, problem layout)
+    _forward_iteration_s(pb, base[:1])
     baseline = _rss_mb()
-    t0 = time.perf_counter()
-    res = learn(pb, demos)
-    dt = time.perf_counter() - t0
+    times, forward = [], []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        res = learn(pb, demos)
+        times.append(time.perf_counter() - t0)
+        forward.append(_forward_iteration_s(pb, base))
+    dt = float(np.median(times))
+    fwd = float(np.median(forward))
     peak_rss = _rss_mb()
     del res
     tracemalloc.start()
@@ -157,6 +189,8 @@ def _measure(T: int, D: int, paths: list[str]) -> dict[str, Any]:
         "T": T,
         "learn_s": dt,
         "per_demo_s": dt / D,
+        "forward_iteration_s": fwd,
+        "per_demo_over_forward_iteration": dt / D / fwd,
         "peak_rss_mb": peak_rss,
         "baseline_rss_mb": baseline,
         "learn_alloc_peak_mb": alloc,
@@ -207,14 +241,15 @@ def run(quick: bool = False) -> dict[str, Any]:
             scale.append(measure(T_ref, D, paths[T_ref]))
         for T in Ts[1:]:
             scale.append(measure(T, 10 if not quick else Ds[-1], paths[T]))
-    fwd = float(np.median(forward))
     largest = max((s for s in scale if s["T"] == T_ref), key=lambda s: s["D"])
     return {
         "noise": noise,
         "scale": scale,
-        "forward_iteration_s": fwd,
-        # learning cost per demonstration at T_ref (largest D) in forward GN iterations
-        "per_demo_over_forward_iteration": float(largest["per_demo_s"] / fwd),
+        # forward seconds per GN iteration at T_ref while generating the demonstrations
+        "generation_forward_iteration_s": float(np.median(forward)),
+        # at T_ref (largest D), measured in the learning's own process, alternating
+        "forward_iteration_s": largest["forward_iteration_s"],
+        "per_demo_over_forward_iteration": largest["per_demo_over_forward_iteration"],
         "quick": quick,
         "isolated_processes": not quick,
         "total_s": time.perf_counter() - t_start,
@@ -223,8 +258,10 @@ def run(quick: bool = False) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> int:
     """Command line: ``--json PATH`` writes the result; ``--quick`` runs the reduced version."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
-    ap.add_argument("--json", type=Path, help="write the results to this file")
+    ap = ArgumentParser(
+        prog="ikkt bench learn", description=__doc__.splitlines()[0] if __doc__ else None
+    )
+    ap.add_argument("--json", type=output_path, help="write the results to this file")
     ap.add_argument("--quick", action="store_true", help="reduced version (seconds)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)

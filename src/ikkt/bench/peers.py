@@ -9,7 +9,7 @@ and writes a JSON list of rows::
 ``ratio_to_ikkt`` = the tool's median wall time / ikkt's median on the same benchmark, task
 and ``T`` (both timed alternately, A B A B, after one untimed warm-up run of each).
 
-Forward benchmarks (task ``panda_reach``: :func:`ikkt.tasks.reach.reach_problem`):
+Forward benchmarks (task ``panda_reach``: :func:`ikkt.experiments.reach.reach_problem`):
 
 * ``forward-komo``: the same problem built in KOMO (:func:`komo_reach`) and solved with
   ``ry.NLP_Solver`` at ``stopTolerance = 1e-8`` (:data:`KOMO_TOL`), ikkt at its default
@@ -22,7 +22,7 @@ Forward benchmarks (task ``panda_reach``: :func:`ikkt.tasks.reach.reach_problem`
 Inverse benchmark (task ``panda_reach_3param``: :func:`inverse_problem`, exact optimal
 demonstrations at a known θ*):
 
-* ``ikkt``: :func:`ikkt.learn.learn` (simplex QP);
+* ``ikkt``: :func:`ikkt.learn` (simplex QP);
 * ``kkt-gd``: projected Adam on the same KKT residual ``Σ_d ‖2M_dθ + J_dᵀλ_d‖²`` over θ (on
   the simplex) and λ (≥ 0 on inequalities) jointly (:func:`learn_kkt_gd`);
 * ``cma-es``: bilevel CMA-ES (``cma``) over θ = softmax(z) with ``ikkt.optimize`` inside
@@ -67,7 +67,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from ..errors import IkktError
+from ikkt.errors import IkktError
 
 Array = NDArray[np.float64]
 
@@ -132,7 +132,7 @@ def komo_panda_config() -> Any:
     from lxml import etree  # type: ignore[import-not-found]
     from robotic.tools.urdf_io import URDFLoader  # type: ignore[import-not-found]
 
-    from ..robots import robots_dir
+    from ikkt.robots import robots_dir
 
     src = robots_dir() / "panda_description" / "urdf" / "panda.urdf"
     tree = etree.parse(str(src))
@@ -167,7 +167,8 @@ class KomoProblem:
         config: the ``ry.Config`` it was built from (keep it alive with the KOMO).
         rows: per ikkt term name, ``(nt, dim)`` indices of the matching rows of
             ``komo.nlp().evaluate(x)`` (joint limits have none: KOMO uses box bounds).
-        cost_scale: per cost term, the factor with ``φ_komo = cost_scale · φ_ikkt``.
+        cost_scale: per term with rows, the factor with ``φ_komo = cost_scale · φ_ikkt``
+            (constraint terms: the constraint scale, 1 in the aligned form).
         types: ``(rows,)`` the NLP row types as strings (``"sos"``, ``"eq"``, ``"ineq"``).
     """
 
@@ -207,10 +208,20 @@ def komo_reach(
     y: Mapping[str, Any],
     theta: Mapping[str, float] | None = None,
     config: Any = None,
+    *,
+    control_scale: float | None = None,
+    constraint_scale: float = 1.0,
 ) -> KomoProblem:
     """The ikkt problem ``pb`` (the reach task's terms) in KOMO, with the same objective.
 
-    Supported terms (the ones of :func:`ikkt.tasks.reach.reach_problem`), translated as:
+    ``control_scale`` and ``constraint_scale`` give rai's tutorial form instead (see
+    :mod:`ikkt.bench.peer_komo_tutorial`): the acceleration cost as
+    ``addControlObjective([], 2, control_scale)`` (then ``φ_komo = cost_scale · φ_ikkt`` with
+    ``cost_scale = control_scale · √τ_K · (τ/τ_K)²``, the objective ``cost_scale²/w`` times
+    ikkt's) and every constraint row multiplied by ``constraint_scale`` (recorded in
+    ``cost_scale`` under the term's name; the feasible set is the same).
+
+    Supported terms (the ones of :func:`ikkt.experiments.reach.reach_problem`), translated as:
 
     * cost ``JointAcceleration`` (all joints, target 0) with weight ``w = θ·s`` →
       ``addObjective(times, FS.qItself, [], OT.sos, scale, order=2)`` with
@@ -231,8 +242,6 @@ def komo_reach(
         NotImplementedError: a term this translation does not cover.
     """
     ry = _import_robotic()
-    from ..features import FramePosition, JointAcceleration, JointLimits, SphereDistance
-
     C = config if config is not None else komo_panda_config()
     if tuple(C.getJointNames()) != tuple(pb.robot.joint_names):
         raise NotImplementedError(
@@ -241,10 +250,33 @@ def komo_reach(
     if pb.order != 2 or not np.allclose(pb.prefix, pb.prefix[-1]):
         raise NotImplementedError("only order-2 problems starting at rest are translated")
     C.setJointState(pb.x0)
-    T, tau = pb.T, pb.tau
-    tau_k = 1.0 / T
-    w = pb.weights(theta)
     # sphere shapes first (KOMO copies the configuration when it is constructed)
+    sphere_names = _komo_spheres(ry, C, pb, y)
+    b = _KomoBuilder(
+        ry,
+        ry.KOMO(C, 1.0, pb.T, 2, False),
+        C,
+        pb,
+        y,
+        sphere_names,
+        control_scale,
+        constraint_scale,
+    )
+    weights = iter(pb.cost_weights(theta))
+    for term in pb.terms:
+        if term.kind == "cost":
+            b.cost(term, next(weights))
+        else:
+            b.constraint(term)
+    return KomoProblem(b.komo, C, b.row_map(), b.cost_scale, b.types().astype(str))
+
+
+def _komo_spheres(
+    ry: Any, C: Any, pb: Any, y: Mapping[str, Any]
+) -> dict[str, list[tuple[str, str]]]:
+    """Sphere shapes in the rai configuration for every ``SphereDistance`` term: pair names."""
+    from ikkt.features import SphereDistance
+
     sphere_names: dict[str, list[tuple[str, str]]] = {}
     for term in pb.terms:
         f = term.feature
@@ -256,66 +288,91 @@ def komo_reach(
             ob.setPosition(_resolve(f.center, y).tolist())
             ob.setContact(1)
             pairs = []
-            for k, (fr, r, off) in enumerate(
-                zip(f.sphere_frames, f.radii, f.sphere_offsets, strict=True)
-            ):
-                sa = C.addFrame(f"peers_{term.name}_a{k}", fr)
-                sa.setShape(ry.ST.sphere, [float(r)])
-                if off is not None:
-                    sa.setRelativePosition(np.asarray(off).tolist())
+            for k, sph in enumerate(f.spheres):
+                sa = C.addFrame(f"peers_{term.name}_a{k}", sph.frame)
+                sa.setShape(ry.ST.sphere, [float(sph.radius)])
+                if sph.offset is not None:
+                    sa.setRelativePosition(np.asarray(sph.offset).tolist())
                 sa.setContact(1)
                 pairs.append((f"peers_{term.name}_a{k}", f"peers_{term.name}_b"))
             sphere_names[term.name] = pairs
-    komo = ry.KOMO(C, 1.0, T, 2, False)
-    rows: dict[str, NDArray[np.intp]] = {}
-    cost_scale: dict[str, float] = {}
-    counters = {"sos": 0, "eq": 0, "ineq": 0}
-    blocks: list[tuple[str, str, Any]] = []  # (kind, term name, row-index array)
-    w_off = 0
-    for term in pb.terms:
-        f = term.feature
-        nt = term.times.size
-        if term.kind == "cost":
-            wt = w[w_off : w_off + term.rows]
-            w_off += term.rows
-            if not (
-                isinstance(f, JointAcceleration)
-                and f.target.name is None
-                and not np.any(f.target.const)
-                and f.dim == pb.n
-            ):
-                raise NotImplementedError(f"cost term {term.name!r} ({type(f).__name__})")
-            if not np.allclose(wt, wt[0]):
-                raise NotImplementedError("non-uniform cost weights")
-            scale = math.sqrt(float(wt[0])) * tau_k**2 / tau**2
+    return sphere_names
+
+
+@dataclass
+class _KomoBuilder:
+    """Adds ikkt's terms to a KOMO object and remembers where each term's rows go."""
+
+    ry: Any
+    komo: Any
+    C: Any
+    pb: Any
+    y: Mapping[str, Any]
+    sphere_names: dict[str, list[tuple[str, str]]]
+    control_scale: float | None
+    constraint_scale: float
+    cost_scale: dict[str, float] = field(default_factory=dict)
+    counters: dict[str, int] = field(default_factory=lambda: {"sos": 0, "eq": 0, "ineq": 0})
+    blocks: list[tuple[str, str, Any]] = field(default_factory=list)  # (kind, term, row index)
+
+    def _rows(self, kind: str, name: str, nt: int, dim: int) -> None:
+        idx = self.counters[kind] + np.arange(nt * dim).reshape(nt, dim)
+        self.counters[kind] += nt * dim
+        self.blocks.append((kind, name, idx))
+
+    def cost(self, term: Any, wt: Array) -> None:
+        """A uniform-weight joint-acceleration cost (the only cost the translation covers)."""
+        from ikkt.features import JointAcceleration
+
+        ry, f, pb = self.ry, term.feature, self.pb
+        if not (
+            isinstance(f, JointAcceleration)
+            and f.target.name is None
+            and not np.any(f.target.const)
+            and f.dim == pb.n
+        ):
+            raise NotImplementedError(f"cost term {term.name!r} ({type(f).__name__})")
+        if not np.allclose(wt, wt.flat[0]):
+            raise NotImplementedError("non-uniform cost weights")
+        w0, tau_k = float(wt.flat[0]), 1.0 / pb.T
+        if self.control_scale is None:
+            scale = math.sqrt(w0) * tau_k**2 / pb.tau**2
             for times in _times(pb, term):
-                komo.addObjective(times, ry.FS.qItself, [], ry.OT.sos, [scale], order=2)
-            cost_scale[term.name] = math.sqrt(float(wt[0]))  # φ_komo = √w · φ_ikkt
-            idx = counters["sos"] + np.arange(nt * f.dim).reshape(nt, f.dim)
-            counters["sos"] += nt * f.dim
-            blocks.append(("sos", term.name, idx))
-        elif term.kind == "eq" and isinstance(f, FramePosition) and f.offset is None:
+                self.komo.addObjective(times, ry.FS.qItself, [], ry.OT.sos, [scale], order=2)
+            self.cost_scale[term.name] = math.sqrt(w0)  # φ_komo = √w · φ_ikkt
+        else:  # KOMO's control objective: s·√τ_K·Δ²x/τ_K² (KOMO-NOTES.md)
             for times in _times(pb, term):
-                komo.addObjective(
-                    times, ry.FS.position, [f.frame], ry.OT.eq, [1.0], _resolve(f.target, y)
-                )
-            idx = counters["eq"] + np.arange(nt * 3).reshape(nt, 3)
-            counters["eq"] += nt * 3
-            blocks.append(("eq", term.name, idx))
+                self.komo.addControlObjective(times, 2, float(self.control_scale))
+            cs = self.control_scale * math.sqrt(tau_k) * (pb.tau / tau_k) ** 2
+            self.cost_scale[term.name] = cs
+        self._rows("sos", term.name, term.times.size, f.dim)
+
+    def constraint(self, term: Any) -> None:
+        """A final-position equality, a sphere-obstacle inequality, or the joint limits."""
+        from ikkt.features import FramePosition, JointLimits, SphereDistance
+
+        ry, f, pb, nt, s = self.ry, term.feature, self.pb, term.times.size, self.constraint_scale
+        if term.kind == "eq" and isinstance(f, FramePosition) and f.offset is None:
+            target = _resolve(f.target, self.y)
+            for times in _times(pb, term):
+                self.komo.addObjective(times, ry.FS.position, [f.frame], ry.OT.eq, [s], target)
+            self.cost_scale[term.name] = s
+            self._rows("eq", term.name, nt, 3)
         elif term.kind == "ineq" and isinstance(f, SphereDistance):
             idx = np.empty((nt, f.dim), dtype=np.intp)
-            for k, (a, b) in enumerate(sphere_names[term.name]):
+            for k, (a, b) in enumerate(self.sphere_names[term.name]):
                 for times in _times(pb, term):
-                    komo.addObjective(
-                        times, ry.FS.negDistance, [a, b], ry.OT.ineq, [1.0], [-f.margin]
+                    self.komo.addObjective(
+                        times, ry.FS.negDistance, [a, b], ry.OT.ineq, [s], [-f.margin]
                     )
-                idx[:, k] = counters["ineq"] + np.arange(nt)  # one objective per sphere
-                counters["ineq"] += nt
-            blocks.append(("ineq", term.name, idx))
+                idx[:, k] = self.counters["ineq"] + np.arange(nt)  # one objective per sphere
+                self.counters["ineq"] += nt
+            self.cost_scale[term.name] = s
+            self.blocks.append(("ineq", term.name, idx))
         elif term.kind == "ineq" and isinstance(f, JointLimits):
-            if f.margin != 0.0 or term.times.size != T or f.dim != 2 * pb.n:
+            if f.margin != 0.0 or term.times.size != pb.T or f.dim != 2 * pb.n:
                 raise NotImplementedError("joint limits with a margin or on some joints/times")
-            lim = np.asarray(C.getJointLimits())
+            lim = np.asarray(self.C.getJointLimits())
             if not (
                 np.allclose(lim[0], pb.robot.lower, atol=1e-12)
                 and np.allclose(lim[1], pb.robot.upper, atol=1e-12)
@@ -323,19 +380,26 @@ def komo_reach(
                 raise NotImplementedError("rai's joint limits differ from ikkt's")
         else:
             raise NotImplementedError(f"term {term.name!r}: {term.kind} {type(f).__name__}")
-    types = np.array([str(t).split(".")[-1] for t in komo.nlp().getTypes()])
-    # KOMO orders rows by objective, then time, then feature dimension: map per kind
-    pos = {k: np.flatnonzero(types == k) for k in ("sos", "eq", "ineq")}
-    for kind, name, idx in blocks:
-        if idx.size and idx.max() >= pos[kind].size:
-            raise RuntimeError(f"KOMO has fewer {kind} rows than expected")
-        rows[name] = pos[kind][idx]
-    for kind in pos:
-        if pos[kind].size != counters[kind]:
-            raise RuntimeError(
-                f"KOMO has {pos[kind].size} {kind} rows, the translation expected {counters[kind]}"
-            )
-    return KomoProblem(komo, C, rows, cost_scale, types)
+
+    def types(self) -> Array:
+        return np.array([str(t).split(".")[-1] for t in self.komo.nlp().getTypes()])
+
+    def row_map(self) -> dict[str, NDArray[np.intp]]:
+        """KOMO orders rows by objective, then time, then feature dimension: map per kind."""
+        types = self.types()
+        pos = {k: np.flatnonzero(types == k) for k in ("sos", "eq", "ineq")}
+        rows: dict[str, NDArray[np.intp]] = {}
+        for kind, name, idx in self.blocks:
+            if idx.size and idx.max() >= pos[kind].size:
+                raise RuntimeError(f"KOMO has fewer {kind} rows than expected")
+            rows[name] = pos[kind][idx]
+        for kind in pos:
+            if pos[kind].size != self.counters[kind]:
+                raise RuntimeError(
+                    f"KOMO has {pos[kind].size} {kind} rows, the translation expected "
+                    f"{self.counters[kind]}"
+                )
+        return rows
 
 
 def _komo_eval(kp: KomoProblem, x: Array) -> tuple[Array, sp.csr_matrix]:
@@ -416,7 +480,7 @@ def kkt_measures(
     bound (``|x − bound| ≤ 1e-9``) pointing out of the box are dropped (their bound multiplier
     absorbs them). ``kkt_rel = ‖∇L‖∞ / ‖∇f‖∞``.
     """
-    from ..features import JointLimits
+    from ikkt.features import JointLimits
 
     ev = pb.evaluate(x, y)
     size, first = pb.extended_size, pb.prefix_len * pb.n
@@ -482,7 +546,7 @@ def solve_slsqp(
     """
     from scipy.optimize import Bounds, minimize
 
-    from ..features import JointLimits
+    from ikkt.features import JointLimits
 
     env = pb.check_env(y)
     w = pb.weights(theta)
@@ -602,8 +666,8 @@ def forward_komo(
     T: int, runs: int, tol: float = KOMO_TOL, benchmark: str = "forward-komo"
 ) -> list[dict[str, Any]]:
     """ikkt vs KOMO on the reach task at horizon ``T``: two rows."""
-    from ..optimize import optimize
-    from ..tasks.reach import reach_problem
+    from ikkt.experiments.reach import reach_problem
+    from ikkt.solve import optimize
 
     pb, y = reach_problem(T=T)
     kp = komo_reach(pb, y)
@@ -658,8 +722,8 @@ def forward_komo(
 
 def forward_scipy(T: int, runs: int, maxiter: int = 2000) -> list[dict[str, Any]]:
     """ikkt vs SciPy SLSQP on the reach task at horizon ``T``: two rows."""
-    from ..optimize import optimize
-    from ..tasks.reach import reach_problem
+    from ikkt.experiments.reach import reach_problem
+    from ikkt.solve import optimize
 
     pb, y = reach_problem(T=T)
     optimize(pb, None, y)  # warm-up ikkt only (SLSQP has nothing to warm up and is slow)
@@ -676,7 +740,7 @@ def forward_scipy(T: int, runs: int, maxiter: int = 2000) -> list[dict[str, Any]
         float(max(np.max(ev_s.values("ineq"), initial=0.0), 0.0)),
     )
     task = "panda_reach"
-    return [
+    rows = [
         _row(
             "forward-scipy",
             task,
@@ -707,6 +771,12 @@ def forward_scipy(T: int, runs: int, maxiter: int = 2000) -> list[dict[str, Any]
             options=f"SLSQP ftol=1e-10 maxiter={maxiter}, joint limits as bounds",
         ),
     ]
+    # a failed peer's time is a time to failure, not a speed ratio (peer_rows.set_status)
+    from .peer_rows import set_status
+
+    set_status(rows[0], True, 0.0)
+    set_status(rows[1], sr.success and viol_s <= 1e-6, rows[1]["solution_max_diff"])
+    return rows
 
 
 # ============================================================================ inverse benchmark
@@ -720,9 +790,10 @@ def inverse_problem(T: int = INVERSE_T, duration: float = INVERSE_DURATION) -> A
 
     Fixed factors make each term contribute a comparable part of the cost at θ*; the final
     hand position (eq), the obstacle spheres (ineq, active at a few steps) and the joint
-    limits (ineq) are as in :func:`ikkt.tasks.reach.reach_problem`.
+    limits (ineq) are as in :func:`ikkt.experiments.reach.reach_problem`.
     """
-    from ..features import (
+    from ikkt.experiments.reach import HAND, OBSTACLE_RADIUS, ROBOT_SPHERES
+    from ikkt.features import (
         FramePosition,
         JointAcceleration,
         JointLimits,
@@ -730,9 +801,8 @@ def inverse_problem(T: int = INVERSE_T, duration: float = INVERSE_DURATION) -> A
         JointVelocity,
         SphereDistance,
     )
-    from ..problem import MotionProblem
-    from ..robots import panda
-    from ..tasks.reach import HAND, OBSTACLE_RADIUS, ROBOT_SPHERES
+    from ikkt.problem import MotionProblem
+    from ikkt.robots import panda
 
     rob = panda()
     tau = duration / T
@@ -740,9 +810,9 @@ def inverse_problem(T: int = INVERSE_T, duration: float = INVERSE_DURATION) -> A
     pb.add_cost(JointAcceleration(rob), "all", param="acc", weight=0.5 * tau)
     pb.add_cost(JointVelocity(rob), "all", param="vel", weight=tau)
     pb.add_cost(JointPosition(rob, target=rob.home), "all", param="posture", weight=tau)
-    pb.add_eq(FramePosition(HAND, target="target"), "final", name="reach")
+    pb.add_eq(FramePosition(rob, HAND, target="target"), "final", name="reach")
     pb.add_ineq(
-        SphereDistance(list(ROBOT_SPHERES), center="obstacle", radius_b=OBSTACLE_RADIUS),
+        SphereDistance(rob, list(ROBOT_SPHERES), center="obstacle", radius_b=OBSTACLE_RADIUS),
         "all",
         name="obstacle",
     )
@@ -752,8 +822,8 @@ def inverse_problem(T: int = INVERSE_T, duration: float = INVERSE_DURATION) -> A
 
 def inverse_environments(D: int, seed: int = 3) -> list[dict[str, Array]]:
     """``D`` scenes: targets around the default one, the obstacle near the straight path."""
-    from ..robots import panda
-    from ..tasks.reach import DEFAULT_TARGET, HAND
+    from ikkt.experiments.reach import DEFAULT_TARGET, HAND
+    from ikkt.robots import panda
 
     rob = panda()
     p0, _ = rob.frame_pose(rob.home, HAND)
@@ -767,10 +837,10 @@ def inverse_environments(D: int, seed: int = 3) -> list[dict[str, Array]]:
 
 def inverse_demos(pb: Any, D: int) -> list[Any]:
     """Exactly optimal demonstrations at θ* (tolerances 1e-9)."""
-    from ..demos import Demonstration
-    from ..optimize import OptimizerOptions, optimize
+    from ikkt.demos import Demonstration
+    from ikkt.solve import OptimizerOptions, optimize
 
-    opts = OptimizerOptions(tol_stationarity=1e-9, tol_violation=1e-9)
+    opts = OptimizerOptions.with_tolerances(violation=1e-9, stationarity=1e-9)
     demos = []
     for i, y in enumerate(inverse_environments(D)):
         sol = optimize(pb, THETA_STAR, y, options=opts)
@@ -825,8 +895,8 @@ def learn_kkt_gd(
 ) -> LearnPeerResult:
     """Projected Adam on ``Σ_d ‖2M_dθ + J_{c,d}ᵀλ_d‖² / Σ_d ‖2M_dθ₀‖²`` over ``(θ, λ)`` jointly.
 
-    Uses ikkt's KKT data (``M_d``, the active set and ``J_c``: :func:`ikkt.learn.kkt_system`
-    with ``options``, default :class:`~ikkt.learn.LearnOptions`, included in the timing); θ is
+    Uses ikkt's KKT data (``M_d``, the active set and ``J_c``: :func:`ikkt.learning.kkt_system`
+    with ``options``, default :class:`~ikkt.LearnOptions`, included in the timing); θ is
     projected onto the simplex ``θ ≥ 0, Σθ = 1`` and the inequality multipliers onto ``λ ≥ 0``
     after every step; ``θ₀`` is uniform. Only the parameters ``free`` (default all) are learned,
     the others are held at 0 (a parameter with a zero feature gradient must be left out: it
@@ -834,7 +904,7 @@ def learn_kkt_gd(
     ``max_iterations`` or after ``max_seconds``; ``trace`` records θ and the loss at every step.
     ``lr = 0.1`` was the fastest of {0.1, 0.01, 0.001}.
     """
-    from ..learn import LearnOptions, kkt_system
+    from ikkt.learning import LearnOptions, kkt_system
 
     t_start = time.perf_counter()
     names = list(pb.parameters)
@@ -912,7 +982,7 @@ def learn_cma(
     1e-14``, ``tolx 1e-8`` or ``max_evals`` objective evaluations (each = ``D`` forward solves).
     """
     cma = _import_cma()
-    from ..optimize import optimize
+    from ikkt.solve import optimize
 
     t_start = time.perf_counter()
     names = list(pb.parameters)
@@ -964,7 +1034,7 @@ def inverse_bench(
     D: int, runs: int, cma_runs: int, cma_evals: int, T: int = INVERSE_T
 ) -> list[dict[str, Any]]:
     """ikkt's learn vs KKT-residual Adam vs bilevel CMA-ES: three rows."""
-    from ..learn import learn, relative_error
+    from ikkt.learning import learn, relative_error
 
     pb = inverse_problem(T)
     demos = inverse_demos(pb, D)
@@ -1026,14 +1096,14 @@ class BoxSlideInverse:
     """The box-sliding inverse benchmark's data (:func:`box_slide_inverse_setup`).
 
     Attributes:
-        problem: :func:`ikkt.tasks.box_slide.box_slide_problem` at ``T``.
-        demos: exact demonstrations at θ* (:func:`ikkt.tasks.box_slide.generate_demos`).
+        problem: :func:`ikkt.experiments.box_slide.box_slide_problem` at ``T``.
+        demos: exact demonstrations at θ* (:func:`ikkt.experiments.box_slide.generate_demos`).
         free: the identifiable parameters (all but :data:`BOX_HELD`): learned and scored.
         held: the parameters CMA-ES holds fixed, at θ*'s ratio to ``Σ_free θ*`` (they do not
             change the optimal motions: their feature and its gradient are 0 at every
             feasible point).
         theta_star: θ* normalised to ``Σ = 1`` over ``free``.
-        learn_options: ikkt's settings (:func:`ikkt.tasks.box_slide.learn_options`).
+        learn_options: ikkt's settings (:func:`ikkt.experiments.box_slide.learn_options`).
         placements: the placements' names.
     """
 
@@ -1050,9 +1120,10 @@ def box_slide_inverse_setup(D: int, T: int = BOX_T) -> BoxSlideInverse:
     """The box-sliding task at ``T`` with the first ``D`` default placements, exact demos at θ*.
 
     The demonstrations are the scene's own forward solves (the best of two starts,
-    :func:`ikkt.tasks.box_slide.solve_scene`, tolerances 1e-10).
+    :func:`ikkt.experiments.box_slide.solve_scene`, tolerances 1e-10).
     """
-    from ..tasks import box_slide as bs
+    from ikkt.experiments import box_slide as bs
+    from ikkt.learning import normalised
 
     pb = bs.box_slide_problem(T=T)
     placements = bs.default_placements()[:D]
@@ -1064,7 +1135,7 @@ def box_slide_inverse_setup(D: int, T: int = BOX_T) -> BoxSlideInverse:
         demos=demos,
         free=free,
         held={k: bs.THETA_TRUE[k] / total for k in BOX_HELD},
-        theta_star=bs.normalised(bs.THETA_TRUE, free),
+        theta_star=normalised(bs.THETA_TRUE, free),
         learn_options=bs.learn_options(noisy=False),
         placements=[p.name for p in placements],
     )
@@ -1082,21 +1153,15 @@ def _seconds_to(
     return None
 
 
-def inverse_box_slide(
-    D: int, runs: int, cma_runs: int, cma_evals: int, T: int = BOX_T
-) -> list[dict[str, Any]]:
-    """ikkt's learn vs KKT-residual Adam vs bilevel CMA-ES on the box-sliding task: three rows.
+def _time_inverse_peers(
+    st: BoxSlideInverse, runs: int, cma_runs: int, cma_evals: int
+) -> tuple[list[float], Any, list[float], Any, list[float], Any]:
+    """Times and results of ikkt's learn, kkt-gd (alternating runs) and CMA-ES (its own runs)."""
+    from ikkt.learning import learn
+    from ikkt.solve import OptimizerOptions
 
-    All three are scored on the identifiable parameters only (``pos C`` excluded: see
-    :data:`BOX_HELD`), θ normalised to ``Σ = 1`` over them.
-    """
-    from ..learn import learn
-    from ..optimize import OptimizerOptions
-    from ..tasks import box_slide as bs
-
-    st = box_slide_inverse_setup(D, T)
     tol = BOX_CMA_INNER_TOL
-    inner = OptimizerOptions(tol_stationarity=tol, tol_violation=tol)
+    inner = OptimizerOptions.with_tolerances(violation=tol, stationarity=tol)
     pb, demos, free = st.problem, st.demos, st.free
     (t_i, res), (t_g, gd) = _alternate(
         [
@@ -1112,22 +1177,40 @@ def inverse_box_slide(
         cm = learn_cma(pb, demos, max_evals=cma_evals, free=free, held=st.held, inner_options=inner)
         t_c.append(time.perf_counter() - t0)
     assert cm is not None
+    return t_i, res, t_g, gd, t_c, cm
+
+
+def inverse_box_slide(
+    D: int, runs: int, cma_runs: int, cma_evals: int, T: int = BOX_T
+) -> list[dict[str, Any]]:
+    """ikkt's learn vs KKT-residual Adam vs bilevel CMA-ES on the box-sliding task: three rows.
+
+    All three are scored on the identifiable parameters only (``pos C`` excluded: see
+    :data:`BOX_HELD`), θ normalised to ``Σ = 1`` over them.
+    """
+    from ikkt.experiments import box_slide as bs
+    from ikkt.learning import max_relative_error, normalised
+
+    st = box_slide_inverse_setup(D, T)
+    tol = BOX_CMA_INNER_TOL
+    pb, free = st.problem, st.free
+    t_i, res, t_g, gd, t_c, cm = _time_inverse_peers(st, runs, cma_runs, cma_evals)
     med_i = float(statistics.median(t_i))
-    th_i = bs.normalised(res.theta, free)
+    th_i = normalised(res.theta, free)
 
     def err(th: Mapping[str, float]) -> float:
-        return bs.max_relative_error(th, bs.THETA_TRUE, free)
+        return max_relative_error(th, bs.THETA_TRUE, free)
 
     err_i = err(res.theta)
-    # kkt-gd without its loss stop, for 100× ikkt's median time (the issue's second measure)
+    # kkt-gd without its loss stop, for 100× ikkt's median time (a second, time-matched measure)
     gd_long = learn_kkt_gd(
-        pb, demos, tol=0.0, options=st.learn_options, free=free, max_seconds=100 * med_i,
+        pb, st.demos, tol=0.0, options=st.learn_options, free=free, max_seconds=100 * med_i,
         trace=True, max_iterations=10**7,
     )  # fmt: skip
     levels = (1e-1, 1e-2, 1e-3, 1e-4, 1e-6, 1e-8)
 
     def diff(th: Mapping[str, float]) -> float:
-        v = bs.normalised(th, free)
+        v = normalised(th, free)
         return max(abs(v[k] - th_i[k]) for k in free)
 
     held_note = (
@@ -1150,7 +1233,7 @@ def inverse_box_slide(
              "active_tol=1e-6) (simplex QP over all 8 parameters)",
              notes=held_note + "flagged unidentifiable by learn() (θ = 0)", **common),
         _row("inverse", task, T, "kkt-gd", t_g, med_i, diff(gd.theta), err(gd.theta),
-             theta=bs.normalised(gd.theta, free), iterations=gd.iterations, loss=gd.loss,
+             theta=normalised(gd.theta, free), iterations=gd.iterations, loss=gd.loss,
              stop=gd.stop, options="projected Adam lr=0.1, stop at normalised KKT loss < 1e-12, "
              "active_tol=1e-6, over the 7 identifiable parameters",
              error_at_100x_ikkt_time=err(min(gd_long.trace, key=lambda e: e[2])[1]),
@@ -1161,7 +1244,7 @@ def inverse_box_slide(
              long_run_iterations=gd_long.iterations,
              notes=held_note + "held at θ = 0 (its KKT column is 0)", **common),
         _row("inverse", task, T, "cma-es", t_c, med_i, diff(cm.theta), err(cm.theta),
-             theta=bs.normalised(cm.theta, free), held=st.held, iterations=cm.iterations,
+             theta=normalised(cm.theta, free), held=st.held, iterations=cm.iterations,
              evaluations=cm.evaluations, inner_solves=cm.iterations, loss=cm.loss,
              seconds_to_ikkt_error=_seconds_to(cm.trace, err, err_i),
              seconds_to_error={f"{v:g}": _seconds_to(cm.trace, err, v) for v in levels},
@@ -1184,7 +1267,9 @@ def run(quick: bool = False, json_path: str | os.PathLike[str] | None = None) ->
     CMA-ES 1 run of up to :data:`BOX_CMA_EVALS` evaluations). Quick: KOMO at T = 25 (3 runs),
     SLSQP at T = 10 (3 runs), inverse with 2 demonstrations (3 runs; CMA-ES 1 run capped at 30
     evaluations), box-sliding inverse with 2 demonstrations (3 runs; CMA-ES 1 run capped at
-    :data:`BOX_CMA_EVALS_QUICK` evaluations).
+    :data:`BOX_CMA_EVALS_QUICK` evaluations). Both then add :func:`ikkt.bench.peer_rows.peer_rows`
+    (KOMO in rai's tutorial configuration, crocoddyl-csqp, casadi-ipopt; a peer that cannot
+    run here gives a ``"skipped"`` row).
 
     Raises:
         PeerDependencyError: robotic/lxml/cma missing (with install instructions).
@@ -1208,13 +1293,16 @@ def run(quick: bool = False, json_path: str | os.PathLike[str] | None = None) ->
             rows += forward_scipy(T, runs=n_runs)
         rows += inverse_bench(D=4, runs=5, cma_runs=3, cma_evals=600)
         rows += inverse_box_slide(D=BOX_D, runs=5, cma_runs=1, cma_evals=BOX_CMA_EVALS)
+    from .peer_rows import peer_rows
+
+    rows += peer_rows(quick=quick)  # KOMO tutorial, crocoddyl-csqp, casadi-ipopt
     blas = os.environ.get("OPENBLAS_NUM_THREADS")
     for r in rows:
         r["openblas_num_threads_env"] = blas
         if r["benchmark"].startswith("forward") and r["solution_max_diff"] is not None:
             r["same_solution"] = bool(r["solution_max_diff"] <= SAME_SOLUTION_TOL)
     if json_path is not None:
-        from .._io import write_json_atomic
+        from ikkt.files import write_json_atomic
 
         write_json_atomic(Path(json_path), rows)
     return rows
@@ -1232,12 +1320,15 @@ def format_table(rows: Sequence[Mapping[str, Any]]) -> str:
     )
     lines = [head, "-" * len(head)]
     for r in rows:
+        cfg = r.get("komo_config") or r.get("csqp_config")
+        tool = r["tool"] + (f"[{cfg}]" if cfg else "")
         lines.append(
-            f"{r['benchmark']:<25} {r['task']:<18} {r['T']:>4} {r['tool']:<12} "
-            f"{r['median_s']:>10.4f} "
-            f"{r['runs']:>4} {r['ratio_to_ikkt']:>8.2f} {_fmt(r['solution_max_diff'], '9.2e')} "
+            f"{r['benchmark']:<25} {r['task']:<18} {r['T']:>4} {tool:<12} "
+            f"{_fmt(r['median_s'], '>10.4f')} "
+            f"{r['runs']:>4} {_fmt(r['ratio_to_ikkt'], '>8.2f')} "
+            f"{_fmt(r['solution_max_diff'], '9.2e')} "
             f"{_fmt(r['param_rel_error'], '9.2e')} {_fmt(r.get('max_violation'), '9.2e')} "
-            f"{_fmt(r.get('kkt_rel'), '9.2e')}"
+            f"{_fmt(r.get('kkt_rel', r.get('kkt_rel_ls')), '9.2e')} {r.get('status', '')}"
         )
     return "\n".join(lines)
 
@@ -1250,7 +1341,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if "OPENBLAS_NUM_THREADS" not in os.environ:
         env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
         args_list = list(sys.argv[1:] if argv is None else argv)
-        return subprocess.call([sys.executable, "-m", "ikkt.bench.peers", *args_list], env=env)
+        cmd = [sys.executable, "-m", "ikkt.cli", "bench", "peers", *args_list]  # errors: one line
+        return subprocess.call(cmd, env=env)
     ap = argparse.ArgumentParser(prog="ikkt bench peers", description=__doc__.split("\n")[0])
     ap.add_argument("--json", metavar="PATH", help="write the rows as JSON")
     ap.add_argument("--quick", action="store_true", help="reduced version (< 1 minute)")

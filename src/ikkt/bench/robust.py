@@ -13,9 +13,9 @@ features, θ* = 0 for them: :func:`candidate_problem`). The demonstrations are o
 and get i.i.d. Gaussian noise σ [rad] on every joint value, σ ∈ {0, 1e-5, 1e-4, 1e-3, 1e-2},
 ``seeds`` draws per σ (the same draws for every method).
 
-Methods: ``plain`` (:func:`ikkt.learn.learn`, ``active_tol`` scaled with σ as in the tasks'
-own code), ``refine`` (:func:`ikkt.refine.refine_theta` from the mean of plain's θ and uniform,
-as ``ikkt reproduce box-slide`` does) and ``robust`` (:func:`ikkt.robust.learn_robust` with
+Methods: ``plain`` (:func:`ikkt.learn`, ``active_tol`` scaled with σ as in the tasks'
+own code), ``refine`` (:func:`ikkt.refine_theta` from the mean of plain's θ and uniform,
+as ``ikkt reproduce box-slide`` does) and ``robust`` (:func:`ikkt.learning.robust.learn_robust` with
 default options: σ estimated from the data).
 
 Errors: θ̂ and θ* are normalised to Σ = 1 over the task's identifiable parameters (``pos C``
@@ -23,7 +23,7 @@ of box-slide, which the contact equality fixes, is left out everywhere). ``max_r
 ``max_j |θ̂_j − θ*_j|/θ*_j`` over the true features (θ* > 0); ``rms_error`` is
 ``sqrt(mean over seeds and parameters of (θ̂_j − θ*_j)²)`` over every identifiable parameter
 (candidates included); ``crb_rms`` is ``σ·sqrt(tr F₁⁻¹/q)``, ``F₁`` the Fisher information at θ*
-and σ = 1 restricted to the simplex's tangent space (:func:`ikkt.robust.cramer_rao`; for the
+and σ = 1 restricted to the simplex's tangent space (:func:`ikkt.cramer_rao`; for the
 candidates task it ignores θ ≥ 0, i.e. it bounds an estimator that may make candidate weights
 negative); ``efficiency = rms_error / crb_rms``; ``irrelevant_weight`` is the median over seeds
 of the candidates' share of Σθ̂. ``seconds_median`` is the median wall time of one learning run
@@ -48,9 +48,9 @@ from typing import Any
 import numpy as np
 
 import ikkt
-from ikkt._io import write_json_atomic
-from ikkt.demos import Demonstration
+from ikkt.demos import Demonstration, add_noise
 from ikkt.errors import IkktError
+from ikkt.experiments import box_slide as bs
 from ikkt.features import (
     FrameLinearVelocity,
     FrameOrientation,
@@ -58,11 +58,17 @@ from ikkt.features import (
     JointPosition,
     JointVelocity,
 )
-from ikkt.learn import LearnOptions, learn
+from ikkt.files import write_json_atomic
+from ikkt.learning import (
+    LearnOptions,
+    RefineOptions,
+    RobustOptions,
+    cramer_rao,
+    learn,
+    learn_robust,
+    refine_theta,
+)
 from ikkt.problem import MotionProblem
-from ikkt.refine import RefineOptions, refine_theta
-from ikkt.robust import RobustOptions, cramer_rao, learn_robust
-from ikkt.tasks import box_slide as bs
 
 from . import learn as bench_learn
 
@@ -121,15 +127,27 @@ def candidate_problem(T: int = 50) -> MotionProblem:
     s = bs.FEATURE_SCALES
     pb.add_cost(JointVelocity(rob), "all", param="cand vel", weight=1.0)
     pb.add_cost(JointPosition(rob, target=rob.home), "all", param="cand posture", weight=1.0)
-    pb.add_cost(FramePosition(ELBOW, elbow_home), C, param="cand elbow C", weight=s["pos"])
-    pb.add_cost(FramePosition(ELBOW, elbow_home), T, param="cand elbow F", weight=s["pos"])
     pb.add_cost(
-        FramePosition(bs.TCP, "contact_point"), C // 2, param="cand hand mid", weight=s["pos"]
+        FramePosition(rob, ELBOW, target=elbow_home), C, param="cand elbow C", weight=s["pos"]
     )
     pb.add_cost(
-        FrameOrientation(bs.TCP, "hand_rotation"), C // 2, param="cand rot mid", weight=s["rot"]
+        FramePosition(rob, ELBOW, target=elbow_home), T, param="cand elbow F", weight=s["pos"]
     )
-    pb.add_cost(FrameLinearVelocity(bs.TCP), (C + T) // 2, param="cand vel mid", weight=s["vel"])
+    pb.add_cost(
+        FramePosition(rob, bs.TCP, target="contact_point"),
+        C // 2,
+        param="cand hand mid",
+        weight=s["pos"],
+    )
+    pb.add_cost(
+        FrameOrientation(rob, bs.TCP, target="hand_rotation"),
+        C // 2,
+        param="cand rot mid",
+        weight=s["rot"],
+    )
+    pb.add_cost(
+        FrameLinearVelocity(rob, bs.TCP), (C + T) // 2, param="cand vel mid", weight=s["vel"]
+    )
     return pb
 
 
@@ -140,7 +158,7 @@ def hidden_feature_demos(
 
     The demonstrator also keeps its joints near ``home + 0.3 rad`` (a posture cost of
     ``weight/T`` per step, θ = 0.15 beside θ*): its motions are optimal for no θ of
-    :func:`ikkt.tasks.box_slide.box_slide_problem`. Each is solved from the plain task's
+    :func:`ikkt.experiments.box_slide.box_slide_problem`. Each is solved from the plain task's
     optimum, so both sets are in the same local minimum.
 
     Returns:
@@ -177,7 +195,11 @@ def _box_plain(sigma: float) -> LearnOptions:
 
 
 def _press_plain(sigma: float) -> LearnOptions:
-    return LearnOptions(active_tol=max(1e-4, 3 * sigma), zero_features="report")
+    return LearnOptions(
+        active_tol=max(1e-4, 3 * sigma),
+        zero_features="report",
+        constraint_violations="report" if sigma > 0 else "error",
+    )
 
 
 def tasks(quick: bool = False, names: Sequence[str] | None = None) -> list[Task]:
@@ -305,7 +327,7 @@ def _errors(task: Task, theta: dict[str, float]) -> tuple[float, Any, float]:
 
 
 def _add_noise(demos: Sequence[Demonstration], sigma: float, seed: int) -> list[Demonstration]:
-    return bs.add_noise(demos, sigma, np.random.default_rng(seed))
+    return add_noise(demos, sigma, np.random.default_rng(seed))
 
 
 # ============================================================================ the benchmark
@@ -454,7 +476,7 @@ def plot_errors(result: dict[str, Any], path: str | Path) -> Path:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from ikkt.plots import save_figure
+    from ikkt.experiments.plots import save_figure
 
     names = list(dict.fromkeys(r["task"] for r in result["rows"]))
     fig = Figure(figsize=(4.2 * len(names), 7.0), dpi=110)

@@ -1,0 +1,126 @@
+"""Input checks shared by the library and its applications.
+
+Shapes and finiteness, with messages that name the input.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from collections.abc import Set as AbstractSet
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import InvalidInputError
+
+
+def as_float_array(
+    value: ArrayLike, name: str, shape: Sequence[int | None] | None = None
+) -> NDArray[np.float64]:
+    """Convert ``value`` to a finite float64 array, checking its shape.
+
+    Args:
+        value: anything numpy can turn into an array.
+        name: how the input is called in error messages.
+        shape: expected shape; ``None`` entries match any size.
+
+    Raises:
+        InvalidInputError: not numeric, wrong shape, or containing NaN/inf.
+    """
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{name} must be numeric, got {type(value).__name__}") from exc
+    if shape is not None:
+        ok = arr.ndim == len(shape) and all(
+            s is None or s == a for s, a in zip(shape, arr.shape, strict=False)
+        )
+        if not ok:
+            want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
+            raise InvalidInputError(f"{name} must have shape {want}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))
+        where = tuple(int(i) for i in bad[0]) if bad.size else ()
+        raise InvalidInputError(
+            f"{name} contains NaN or inf (first at index {where}); give finite values"
+        )
+    return arr
+
+
+def check_fields(
+    obj: object,
+    *,
+    positive: tuple[str, ...] = (),
+    counts: tuple[str, ...] = (),
+    nonnegative: tuple[str, ...] = (),
+) -> None:
+    """Check the fields of a settings object, naming ``Class.field`` in the error.
+
+    Args:
+        obj: the settings object.
+        positive: fields that must be finite numbers > 0.
+        counts: fields that must be integers ≥ 1.
+        nonnegative: fields that must be finite numbers ≥ 0.
+
+    Raises:
+        InvalidInputError: the first field that fails.
+    """
+    cls = type(obj).__name__
+    for name in counts:
+        v = getattr(obj, name)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise InvalidInputError(f"{cls}.{name} must be an integer ≥ 1, got {v!r}")
+    for names, ok, what in (
+        (positive, lambda v: v > 0, "> 0"),
+        (nonnegative, lambda v: v >= 0, "≥ 0"),
+    ):
+        for name in names:
+            v = getattr(obj, name)
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float))
+                or not math.isfinite(v)
+                or not ok(v)
+            ):
+                raise InvalidInputError(f"{cls}.{name} must be a finite number {what}, got {v!r}")
+
+
+def time_steps(times: object, T: int) -> NDArray[np.intp]:
+    """The increasing time steps ``t ∈ 1..T`` of a time selection.
+
+    ``"all"``: 1..T; ``"final"``: T; an int ``t`` in 1..T or negative from the end (−1 = T);
+    a ``range`` or sequence (or set) of such ints (``range(C, T + 1)`` = from C to the end).
+
+    Raises:
+        InvalidInputError: another string, a value that is not a selection (a float, ``None``,
+            a dict...), a non-integer entry, a step outside 1..T, or an empty selection.
+    """
+    if isinstance(times, str):
+        if times == "all":
+            return np.arange(1, T + 1, dtype=np.intp)
+        if times == "final":
+            return np.array([T], dtype=np.intp)
+        raise InvalidInputError(f"times must be 'all', 'final', an int or ints, got {times!r}")
+    if isinstance(times, (int, np.integer)):
+        items: Iterable[object] = [times]
+    elif isinstance(times, (range, Sequence, AbstractSet, np.ndarray)) and not isinstance(
+        times, bytes
+    ):
+        items = times  # type: ignore[assignment]
+    else:
+        raise InvalidInputError(
+            f"times must be 'all', 'final', an int, a range or a list of ints, got "
+            f"{type(times).__name__} {times!r:.40}"
+        )
+    out = []
+    for t in items:
+        if not isinstance(t, (int, np.integer)) or isinstance(t, bool):
+            raise InvalidInputError(f"time steps must be integers, got {t!r}")
+        tt = int(t) + T + 1 if t < 0 else int(t)
+        if not 1 <= tt <= T:
+            raise InvalidInputError(f"time step {t} outside 1..T = 1..{T}")
+        out.append(tt)
+    if not out:
+        raise InvalidInputError("time selection is empty")
+    return np.unique(np.array(out, dtype=np.intp))

@@ -1,0 +1,220 @@
+"""The ``ikkt`` command line.
+
+``ikkt reach``                         Panda reaching example with an obstacle.
+``ikkt reproduce box-slide|drawer``    the paper's experiments; ``mismatch``: mismatched
+                                       demonstrations.
+``ikkt bench forward|learn|peers|robust|solver``  benchmarks with JSON output.
+``ikkt robots``                        the bundled robot models, their joints and frames.
+``ikkt show FILE...``                  3D viewer of motions in the browser ('viewer' extra).
+``ikkt init|check|simulate|import|learn|plan|inspect``  the task-file workflow (cli/workflow.py)
+
+The command never prints a traceback. Exit status: 0 success; 1 a run that finished but did
+not meet its goal (e.g. the solver did not converge); 2 a user error: a bad flag, value or
+path, a library error (``error: ...`` on one line) or a missing optional package (the message
+names the extra to install); 3 an internal error (``error: internal error ...``, with a hint
+to report it; ``-vv`` adds the traceback); 130 interrupted; 141 the output pipe was closed
+(``ikkt robots | head``), which ends the command quietly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import importlib
+import logging
+import os
+import sys
+import traceback
+from collections.abc import Callable, Sequence
+
+from ikkt.cli import workflow
+from ikkt.cli.args import (
+    USAGE_ERROR,
+    ArgumentParser,
+    output_path,
+    positive_float,
+    positive_int,
+)
+from ikkt.errors import IkktError
+
+
+def _reach(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ikkt.experiments.reach import HAND, reach_problem
+    from ikkt.files import write_json_atomic
+    from ikkt.solve import optimize
+
+    pb, y = reach_problem(T=args.T, duration=args.duration)
+    sol = optimize(pb, y=y)
+    p, _ = pb.robot.frame_pose(sol.x[-1], HAND)
+    err = float(np.linalg.norm(p - y["target"]))
+    act = int(sol.active["obstacle"].sum())
+    print(f"Panda reaching around an obstacle: T={pb.T}, tau={pb.tau:.4g} s, {pb.N} variables")
+    print(sol.summary())
+    print(f"  final hand position error {err:.2e} m; obstacle rows active: {act}")
+    if args.json:
+        write_json_atomic(
+            args.json,
+            {
+                "T": pb.T,
+                "converged": sol.converged,
+                "reason": sol.reason,
+                "iterations": sol.iterations,
+                "seconds": sol.seconds,
+                "cost": sol.cost,
+                "max_violation": sol.max_violation,
+                "kkt_residual_rel": sol.kkt_residual_rel,
+                "target_error_m": err,
+                "active_obstacle_rows": act,
+                "x": sol.x,
+            },
+        )
+    return 0 if sol.converged else 1
+
+
+def _robots(args: argparse.Namespace) -> int:
+    from ikkt import robots
+
+    for make in (robots.panda, robots.pr2_right_arm):
+        r = make()
+        print(f"{make.__name__}: {r.n} joints")
+        for j, lo, hi in zip(r.joint_names, r.lower, r.upper, strict=True):
+            print(f"  {j:<28} [{lo: .3f}, {hi: .3f}]")
+        if args.frames:
+            print("  frames: " + ", ".join(r.frame_names))
+    return 0
+
+
+def _delegate(module: str, attr: str = "main") -> Callable[[argparse.Namespace], int]:
+    def run(args: argparse.Namespace) -> int:
+        mod = importlib.import_module(module)
+        fn = getattr(mod, attr)
+        return int(fn(args.rest) or 0)
+
+    run.delegated = True  # type: ignore[attr-defined]
+
+    return run
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = ArgumentParser(
+        prog="ikkt",
+        description="Inverse KKT motion optimization: trajectory optimization and learning "
+        "cost weights from demonstrations.",
+    )
+    ap.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("reach", help="Panda reaching example with an obstacle")
+    p.add_argument("--T", type=positive_int, default=100, help="number of time steps (default 100)")
+    p.add_argument("--duration", type=positive_float, default=2.0, help="motion duration [s]")
+    p.add_argument("--json", type=output_path, metavar="PATH", help="write the result as JSON")
+    p.set_defaults(func=_reach)
+
+    p = sub.add_parser("robots", help="list bundled robot models (or any URDF: --urdf)")
+    p.add_argument("--frames", action="store_true", help="also list every frame name")
+    p.set_defaults(func=_robots)
+    workflow.extend_robots(p, _robots)
+    workflow.add_commands(sub)
+
+    q = sub.add_parser("show", help="3D viewer of motions (--help for options)", add_help=False)
+    q.set_defaults(func=_delegate("ikkt.viewer.cli"))
+
+    rep = sub.add_parser("reproduce", help="reproduce the paper's experiments")
+    rsub = rep.add_subparsers(dest="experiment", required=True)
+    for name, module in (
+        ("box-slide", "ikkt.experiments.box_slide"),
+        ("drawer", "ikkt.experiments.drawer"),
+        ("mismatch", "ikkt.experiments.mismatch"),
+    ):
+        q = rsub.add_parser(
+            name, help=f"the {name} experiment (--help for options)", add_help=False
+        )
+        q.set_defaults(func=_delegate(module))
+
+    bench = sub.add_parser("bench", help="benchmarks (JSON output)")
+    bsub = bench.add_subparsers(dest="bench", required=True)
+    for name, module in (
+        ("forward", "ikkt.bench.forward"),
+        ("learn", "ikkt.bench.learn"),
+        ("peers", "ikkt.bench.peers"),
+        ("robust", "ikkt.bench.robust"),
+        ("solver", "ikkt.bench.solver"),
+    ):
+        q = bsub.add_parser(name, help=f"the {name} benchmark (--help for options)", add_help=False)
+        q.set_defaults(func=_delegate(module))
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``ikkt`` command; returns the exit status (see the module docstring)."""
+    parser = build_parser()
+    args, rest = parser.parse_known_args(argv)
+    if getattr(args.func, "delegated", False):
+        _check_paths(parser, rest)
+        args.rest = rest
+    elif rest:
+        parser.error(f"unrecognized arguments: {' '.join(rest)}")
+    logging.basicConfig(
+        level=logging.WARNING - 10 * min(args.verbose, 2), format="%(levelname)s %(message)s"
+    )
+    try:
+        return int(args.func(args))
+    except IkktError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return USAGE_ERROR
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:
+        # the reader went away (`ikkt robots | head`): stop quietly, also at exit's flush
+        with contextlib.suppress(OSError):
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        return 141
+    except ImportError as exc:
+        missing = (exc.name or "").split(".")[0]
+        if missing in ("", "ikkt"):
+            return _internal_error(exc, args.verbose)
+        extra = EXTRAS.get(missing)
+        hint = f"pip install 'ikkt[{extra}]'" if extra else f"pip install {missing}"
+        print(
+            f"error: this command needs the optional package {missing!r}, which is not "
+            f"installed: {hint}",
+            file=sys.stderr,
+        )
+        return USAGE_ERROR
+    except Exception as exc:  # noqa: BLE001 - the last line of defence: no traceback
+        return _internal_error(exc, args.verbose)
+
+
+#: optional packages and the ikkt extra that installs them
+EXTRAS = {"robotic": "bench", "cma": "bench", "lxml": "bench", "matplotlib": "plot"}
+
+
+def _internal_error(exc: BaseException, verbose: int) -> int:
+    print(
+        f"error: internal error ({type(exc).__name__}: {exc}); this is a bug in ikkt: please "
+        "report it with the command line and the output of the same command with -vv",
+        file=sys.stderr,
+    )
+    if verbose >= 2:
+        traceback.print_exception(type(exc), exc, exc.__traceback__, file=sys.stderr)
+    return 3
+
+
+def _check_paths(parser: argparse.ArgumentParser, rest: Sequence[str]) -> None:
+    """Reject an empty ``--json``/``--plots`` value before a delegated command runs."""
+    items = list(rest)
+    for i, item in enumerate(items):
+        flag, eq, value = item.partition("=")
+        if flag not in ("--json", "--plots"):
+            continue
+        if not eq:
+            value = items[i + 1] if i + 1 < len(items) else ""
+        if not value.strip():
+            parser.error(f"argument {flag}: the path is empty; give a file name")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

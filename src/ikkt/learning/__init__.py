@@ -1,0 +1,61 @@
+"""Inverse KKT learning and what surrounds it.
+
+``learner`` holds :func:`learn`; ``options`` its settings; ``kkt`` the per-demonstration KKT
+systems (banded projection); ``qp`` the QPs in θ; ``identifiability`` which parameters the data
+determine; ``result`` what learning returns; ``model_io`` learned-model files; ``metrics``
+relative errors; ``sensitivity`` ``∂x*/∂θ``; ``refine`` trajectory matching; ``heldout``
+generalisation to held-out scenes against baselines; ``robust`` maximum-likelihood (errors in
+variables) learning from noisy demonstrations.
+"""
+
+from .heldout import (
+    HeldoutReport,
+    cross_validate,
+    dirichlet_thetas,
+    evaluate_generalisation,
+    kkt_learner,
+    refine_learner,
+    uniform_theta,
+)
+from .identifiability import IdentifiabilityReport
+from .kkt import ConstraintProjector, DemoKKT, kkt_system
+from .learner import learn
+from .metrics import max_relative_error, normalised, relative_error
+from .model_io import LearnedModel
+from .options import LearnOptions
+from .refine import RefineOptions, RefineResult, refine_theta
+from .result import DemoResult, LearnResult
+from .robust import RobustOptions, RobustResult, cramer_rao, estimate_noise, learn_robust
+from .sensitivity import lagrangian_hessian, trajectory_sensitivity
+
+__all__ = [
+    "ConstraintProjector",
+    "DemoKKT",
+    "DemoResult",
+    "HeldoutReport",
+    "IdentifiabilityReport",
+    "LearnOptions",
+    "LearnResult",
+    "LearnedModel",
+    "RefineOptions",
+    "RefineResult",
+    "RobustOptions",
+    "RobustResult",
+    "cramer_rao",
+    "cross_validate",
+    "dirichlet_thetas",
+    "estimate_noise",
+    "evaluate_generalisation",
+    "kkt_learner",
+    "kkt_system",
+    "lagrangian_hessian",
+    "learn",
+    "learn_robust",
+    "max_relative_error",
+    "normalised",
+    "refine_learner",
+    "refine_theta",
+    "relative_error",
+    "trajectory_sensitivity",
+    "uniform_theta",
+]

@@ -1,0 +1,257 @@
+"""Learned models: θ with what it belongs to, as JSON files."""
+
+from __future__ import annotations
+
+import functools
+import json
+import logging
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from ..errors import InvalidInputError, UnknownParameterError
+from ..files import check_header, check_path, header_field, to_jsonable, write_json_atomic
+from ..problem import MotionProblem
+
+if TYPE_CHECKING:
+    from ..task import Task
+
+MODEL_FORMAT = "ikkt-learned-model"
+MODEL_VERSION = 2
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class LearnedModel:
+    """A learned θ with what it belongs to, as saved in a JSON model file.
+
+    File (``format`` ``"ikkt-learned-model"``, ``version`` 2): ``parameters`` (names, θ order),
+    ``theta`` (by name, ``Σθ = 1``), ``identifiable`` (by name), ``robot`` (the identity of the
+    robot learned on: name, joint names and a hash of the reduced model, see
+    :attr:`ikkt.Robot.identity`), ``problem`` (the problem's ``describe()``: robot, T, τ,
+    terms...) and ``provenance`` (ikkt version, UTC date, method, demonstration names, options).
+    Version 1 files (without ``robot``) are still read; their robot is not checked. When the
+    problem can be written as a task file, ``task`` holds the task's tables (docs/tasks.md;
+    paths relative to the model file): ``model.build_problem()`` rebuilds the problem and
+    ``optimize(problem, model.theta_for(problem), y)`` solves it. Files without ``task``
+    (older ones, or problems with a ``CustomFeature``) load as before; build their problem in
+    code.
+
+    Attributes:
+        parameters: parameter names.
+        theta: θ by name.
+        identifiable: per parameter, whether its value was determined by the data.
+        problem: description of the problem learned on.
+        provenance: where the model comes from.
+        robot: identity of the robot learned on (``None``: unknown, an old file).
+        task: the task's tables (``None`` when the problem cannot be written as a task).
+        task_dir: the folder the task's relative paths resolve against (the model file's).
+    """
+
+    parameters: tuple[str, ...]
+    theta: dict[str, float]
+    identifiable: dict[str, bool]
+    problem: dict[str, Any]
+    provenance: dict[str, Any]
+    robot: dict[str, Any] | None = None
+    task: dict[str, Any] | None = None
+    task_dir: Path | None = None
+
+    def get_task(self) -> Task:
+        """The :class:`ikkt.task.Task` the model was learned on.
+
+        Raises:
+            InvalidInputError: the file holds no task (an older file, or a problem that a task
+                cannot express); build the problem in code and use :meth:`theta_for`.
+            TaskError: the task no longer loads (e.g. its URDF moved).
+        """
+        from ..task import Task
+
+        if self.task is None:
+            raise InvalidInputError(
+                "this model holds no task (written by an older ikkt, or learned on a problem "
+                "a task file cannot express): build the problem in code and use theta_for()"
+            )
+        return Task(self.task, base_dir=self.task_dir)
+
+    def build_problem(self) -> MotionProblem:
+        """The problem the model was learned on, rebuilt from its task (:meth:`get_task`)."""
+        return self.get_task().problem()
+
+    def theta_for(self, problem: MotionProblem, check_terms: bool = False) -> dict[str, float]:
+        """θ by name for ``problem``, checking its robot and that its parameters are the model's.
+
+        Args:
+            problem: the problem to solve with this θ.
+            check_terms: also require the same term descriptions as the learning problem
+                (horizon, time step and prefix may differ).
+
+        Raises:
+            InvalidInputError: ``problem`` is not a MotionProblem, its robot is not the one the
+                model was learned on, or (with ``check_terms``) the terms differ.
+            UnknownParameterError: parameter names differ (lists the differences).
+        """
+        if not isinstance(problem, MotionProblem):
+            raise InvalidInputError(
+                f"theta_for needs a MotionProblem, got {type(problem).__name__}"
+            )
+        if self.robot is not None and problem.robot.identity != self.robot:
+            mine = self.robot
+            theirs = problem.robot.identity
+            raise InvalidInputError(
+                f"the model was learned on robot {mine.get('name')!r} (model "
+                f"{mine.get('model_sha256')}, joints {mine.get('joints')}) and cannot be applied "
+                f"to robot {theirs['name']!r} (model {theirs['model_sha256']}, joints "
+                f"{theirs['joints']}); learn a model for this robot"
+            )
+        mine_p, theirs_p = list(self.parameters), list(problem.parameters)
+        if set(mine_p) != set(theirs_p):
+            raise UnknownParameterError(
+                f"the model's parameters {mine_p} do not match the problem's {theirs_p}: "
+                f"missing from the problem {sorted(set(mine_p) - set(theirs_p))}, "
+                f"unknown to the model {sorted(set(theirs_p) - set(mine_p))}"
+            )
+        if check_terms:
+            a = to_jsonable(self.problem.get("terms"))
+            b = to_jsonable(problem.describe().get("terms"))
+            if json.dumps(a, sort_keys=True) != json.dumps(b, sort_keys=True):
+                raise InvalidInputError(
+                    "the problem's terms differ from those the model was learned on"
+                )
+        return {k: float(self.theta[k]) for k in theirs_p}
+
+    def to_json(self, task_dir: Path | None = None) -> dict[str, Any]:
+        """The JSON object written by :meth:`save` (task paths relative to ``task_dir``).
+
+        Raises:
+            InvalidInputError: a θ value that is NaN, infinite or negative (names it).
+        """
+        for k in self.parameters:
+            v = self.theta.get(k)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise InvalidInputError(
+                    f"cannot save the model: theta[{k!r}] = {v!r} is not a finite number ≥ 0"
+                )
+        out = {
+            "format": MODEL_FORMAT,
+            "version": MODEL_VERSION,
+            "parameters": list(self.parameters),
+            "theta": {k: float(self.theta[k]) for k in self.parameters},
+            "identifiable": {k: bool(self.identifiable.get(k, False)) for k in self.parameters},
+            "problem": to_jsonable(self.problem),
+            "provenance": to_jsonable(self.provenance),
+        }
+        if self.robot is not None:
+            out["robot"] = to_jsonable(self.robot)
+        if self.task is not None:
+            out["task"] = to_jsonable(self._rebased_task(task_dir))
+        return out
+
+    def _rebased_task(self, task_dir: Path | None) -> dict[str, Any]:
+        from ..task import rebase_paths
+
+        assert self.task is not None
+        return rebase_paths(self.task, self.task_dir, task_dir)
+
+    def save(self, path: str | Path) -> Path:
+        """Write the JSON file atomically (:mod:`ikkt.files`).
+
+        The task's URDF path is written relative to the file's folder, so model, task and
+        robot files can move together.
+
+        Raises:
+            InvalidInputError: NaN or negative θ, or content that is not JSON data.
+        """
+        dest = check_path(path)
+        return write_json_atomic(dest, self.to_json(dest.resolve().parent))
+
+    @classmethod
+    def load(cls, path: str | Path) -> LearnedModel:
+        """Read a model file.
+
+        Raises:
+            InvalidInputError: missing file, not UTF-8, invalid JSON, wrong format or version,
+                fields of the wrong type, or inconsistent content (θ not matching the parameter
+                names, negative or NaN θ); the message names the file and the field.
+        """
+        p = check_path(path)
+        where = repr(str(p))
+        if not p.is_file():
+            state = "is not a file" if p.exists() else "does not exist"
+            raise InvalidInputError(f"model file {where} {state}")
+        try:
+            data = json.loads(p.read_bytes().decode("utf-8"))
+        except UnicodeDecodeError as exc:
+            raise InvalidInputError(
+                f"model file {where} is not UTF-8 JSON (byte {exc.start})"
+            ) from None
+        except (OSError, json.JSONDecodeError) as exc:
+            raise InvalidInputError(f"cannot read model file {where}: {exc}") from None
+        header = check_header(
+            data,
+            fmt=MODEL_FORMAT,
+            version=MODEL_VERSION,
+            where=where,
+            error=InvalidInputError,
+            what="ikkt model",
+        )
+        model = cls._from_header(header, where)
+        model.task = _task_table(p, header.get("task"))
+        model.task_dir = p.resolve().parent
+        return model
+
+    @classmethod
+    def _from_header(cls, data: dict[str, Any], where: str) -> LearnedModel:
+        field = functools.partial(header_field, data, where=where, error=InvalidInputError)
+        params = field("parameters", list, items=str)
+        theta = field("theta", dict, items=(int, float))
+        identifiable = field("identifiable", dict, default={}, items=bool)
+        problem = field("problem", dict, default={})
+        provenance = field("provenance", dict, default={})
+        robot = field("robot", dict, default=None)
+        if len(set(params)) != len(params):
+            raise InvalidInputError(f"{where}: 'parameters' lists a name twice: {params}")
+        if set(params) != set(theta):
+            raise InvalidInputError(
+                f"{where}: theta names {sorted(theta)} differ from parameters {params}"
+            )
+        bad = [k for k in params if not math.isfinite(theta[k]) or theta[k] < 0]
+        if bad:
+            raise InvalidInputError(
+                f"{where}: theta of {bad} must be finite and ≥ 0, got {[theta[k] for k in bad]}"
+            )
+        if robot is not None:
+            for key, types in (("name", str), ("joints", list), ("model_sha256", str)):
+                header_field(robot, key, types, where=f"{where} 'robot'", error=InvalidInputError)
+        elif data["version"] >= 2:
+            raise InvalidInputError(f"{where}: a version 2 model needs the 'robot' identity")
+        else:
+            log.warning("%s: a version 1 model without robot identity; robot not checked", where)
+        return cls(
+            parameters=tuple(params),
+            theta={k: float(theta[k]) for k in params},
+            identifiable={k: bool(v) for k, v in identifiable.items()},
+            problem=dict(problem),
+            provenance=dict(provenance),
+            robot=None if robot is None else dict(robot),
+        )
+
+
+def package_version() -> str:
+    """The installed ikkt distribution's version ("unknown" when run from a source tree)."""
+    try:
+        from importlib.metadata import version
+
+        return version("ikkt")
+    except Exception:  # noqa: BLE001 - not installed as a distribution
+        return "unknown"
+
+
+def _task_table(path: Path, task: object) -> dict[str, Any] | None:
+    if task is None:
+        return None
+    if not isinstance(task, dict):
+        raise InvalidInputError(f"{str(path)!r}: 'task' must be an object (a task's tables)")
+    return task

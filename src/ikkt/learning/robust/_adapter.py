@@ -1,0 +1,134 @@
+"""ADAPTER: the only place where robust learning touches ikkt internals.
+
+Robust learning (:mod:`ikkt.learning.robust`) needs per-term values and Jacobian blocks of an
+:class:`ikkt.evaluation.Evaluation`, its cost-gradient matrix ``M``, the banded storage
+pattern (:mod:`ikkt.linalg.banded`), the redundancy test of active rows
+(:class:`ikkt.learning.kkt.ConstraintProjector`) and the exact simplex QP
+(:func:`ikkt.learning.qp.simplex_qp`). Everything is delegated to those owners; nothing here
+re-derives them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from ...evaluation import Evaluation
+from ...features.frame import FrameLinearVelocity
+from ...linalg.banded import band_indices, lower_triangle
+from ...problem import MotionProblem
+from ..kkt import ConstraintProjector
+from ..qp import simplex_qp
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+__all__ = [
+    "Evaluation",
+    "TermBlocks",
+    "band_flat_indices",
+    "evaluate",
+    "gradient_matrix",
+    "independent_rows",
+    "is_linear",
+    "separable_in_time",
+    "simplex_least_squares",
+    "term_blocks",
+]
+
+
+@dataclass
+class TermBlocks:
+    """Values and Jacobian blocks of one term (see :class:`ikkt.linalg.banded.BlockRows`).
+
+    Attributes:
+        kind: ``"cost"``, ``"eq"`` or ``"ineq"``.
+        name: term name.
+        param: index of the cost parameter in ``problem.parameters`` (-1 for constraints).
+        weight: the A entry of its rows on its parameter (``Term.effective_weight``).
+        order: the feature's order ``o``.
+        value: ``(nt, dim)`` values.
+        jac: ``(nt, dim, W)`` Jacobian blocks, ``W = (o+1)·n``.
+        col0: ``(nt,)`` first column of each block in the extended variable vector.
+    """
+
+    kind: str
+    name: str
+    param: int
+    weight: float
+    order: int
+    value: Array
+    jac: Array
+    col0: IntArray
+
+
+def evaluate(
+    problem: MotionProblem, x: Array, env: Mapping[str, Array], prefix: Array
+) -> Evaluation:
+    """All terms at ``x`` (``(T, n)``) with a validated environment and prefix."""
+    return problem.evaluate(x, env, env_checked=True, prefix=prefix)
+
+
+def term_blocks(problem: MotionProblem, ev: Evaluation) -> list[TermBlocks]:
+    """The evaluation's terms as :class:`TermBlocks`, in ``problem.terms`` order."""
+    names = problem.parameters
+    out = []
+    for te in ev.terms:
+        t = te.term
+        out.append(
+            TermBlocks(
+                kind=t.kind,
+                name=t.name,
+                param=names.index(t.param) if t.kind == "cost" and t.param is not None else -1,
+                weight=float(t.effective_weight),
+                order=int(t.feature.order),
+                value=te.value,
+                jac=te.blocks.jac,
+                col0=te.blocks.col0,
+            )
+        )
+    return out
+
+
+def is_linear(problem: MotionProblem) -> list[bool]:
+    """Per term: True when its feature is affine in ``x`` (``Feature.linear``: zero curvature)."""
+    return [bool(t.feature.linear) for t in problem.terms]
+
+
+def separable_in_time(problem: MotionProblem) -> bool:
+    """True when every nonlinear term of order > 0 is a finite difference of frame positions
+    (``FrameLinearVelocity``): its Hessian is block diagonal in time, so its row Hessians need
+    ``n`` evaluations instead of ``(order + 1)·n``."""
+    linear = is_linear(problem)
+    return all(
+        lin or t.feature.order == 0 or isinstance(t.feature, FrameLinearVelocity)
+        for t, lin in zip(problem.terms, linear, strict=True)
+    )
+
+
+def gradient_matrix(problem: MotionProblem, ev: Evaluation) -> Array:
+    """``M = Jᵀ diag(Φ) A`` (``(N, p)``): ``∇f = 2Mθ`` (:meth:`Evaluation.cost_gradient_matrix`)."""
+    return ev.cost_gradient_matrix()
+
+
+def independent_rows(jc: sp.csr_matrix, rank_tol: float = 1e-10) -> NDArray[np.bool_]:
+    """Mask of the rows of ``jc`` kept by the banded rank-revealing Cholesky of ``J_c J_cᵀ``."""
+    if jc.shape[0] == 0:
+        return np.ones(0, dtype=bool)
+    return np.asarray(ConstraintProjector(jc, rank_tol, refine=False).keep)
+
+
+def band_flat_indices(col0: IntArray, width: int, size: int) -> tuple[IntArray, IntArray, IntArray]:
+    """Flat indices into ``(b+1, size)`` lower banded storage of ``width×width`` blocks at
+    ``col0`` (``(nt, width(width+1)/2)``), and the block-local lower-triangle indices."""
+    a, b = lower_triangle(width)
+    return band_indices(col0, width, size), a, b
+
+
+def simplex_least_squares(R: Array) -> Array:
+    """``argmin ‖Rθ‖²`` over ``θ ≥ 0, Σθ = 1`` (exact active set, :func:`simplex_qp`)."""
+    return simplex_qp(R)

@@ -1,0 +1,328 @@
+"""The inner loop: damped Gauss–Newton with a backtracking line search on the banded system.
+
+For fixed multipliers ``λ`` (inequalities), ``κ`` (equalities) and penalties ``μ``, ``ν`` the
+inner objective (Powell–Hestenes–Rockafellar form, C¹ in ``x``) is the sum of squares::
+
+    F(x) = Σ w φ² + Σ_ineq μ·max(0, g + λ/(2μ))² + Σ_eq ν·(h + κ/(2ν))²  (+ const)
+
+(:class:`Merit`). Each step solves ``(H + δ·mean(diag H)·I) Δx = −∇F`` with the banded Cholesky
+factor of the Gauss–Newton matrix ``H = 2 Σ Jᵀ W J`` (:func:`damped_direction`), then
+backtracks (:func:`line_search`); the damping ``δ`` adapts to the accepted step length.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import speedups
+from ..checks import as_float_array
+from ..errors import InvalidInputError
+from ..evaluation import Evaluation
+from ..linalg.banded import NotPositiveDefiniteError, cholesky_banded_lower, solve_banded_cholesky
+from ..problem import MotionProblem
+from .options import OptimizerOptions
+
+log = logging.getLogger(__name__)
+Array = NDArray[np.float64]
+
+
+@dataclass
+class SolverState:
+    """What the inner and outer loops share and update.
+
+    Attributes:
+        problem: the problem.
+        env: the checked environment values.
+        options: the settings.
+        theta: ``(p,)`` cost parameters.
+        cost_weights: per cost term, ``(nt, dim)`` row weights ``w = Aθ``.
+        lam: per inequality term, ``(nt, dim)`` multipliers (≥ 0).
+        kap: per equality term, ``(nt, dim)`` multipliers.
+        mu: inequality penalty.
+        nu: equality penalty.
+        penalty_cap: the penalties stop growing here (:attr:`Penalty.max` times the penalty
+            scale).
+        damping: current relative Levenberg–Marquardt damping.
+        iterations: Gauss–Newton steps (linear solves) taken so far.
+        endgame_rho: the augmentation ``ρ`` that last made the endgame's matrix factorise
+            (:mod:`ikkt.solve.endgame`; 0 until then).
+    """
+
+    problem: MotionProblem
+    env: dict[str, Array]
+    options: OptimizerOptions
+    theta: Array
+    cost_weights: list[Array]
+    lam: dict[str, Array]
+    kap: dict[str, Array]
+    mu: float
+    nu: float
+    penalty_cap: float
+    damping: float
+    iterations: int = 0
+    endgame_rho: float = 0.0
+    history: list[dict[str, float]] = field(default_factory=list)
+
+    @property
+    def multipliers(self) -> dict[str, Array]:
+        """All constraint multipliers by term name."""
+        return {**self.kap, **self.lam}
+
+    def evaluate(self, x: Array, jacobians: bool = True) -> Evaluation:
+        """The problem evaluated at ``x`` in the state's environment (``jacobians=False``:
+        values only)."""
+        return self.problem.evaluate(x, self.env, env_checked=True, jacobians=jacobians)
+
+    def trial(self, x: Array) -> Merit:
+        """The merit at a line-search trial point: values only with the ``values_first``
+        speed-up (:meth:`Merit.complete` adds the Jacobians to the accepted point)."""
+        return Merit(self.evaluate(x, jacobians=not speedups.current().values_first), self)
+
+    def iterations_left(self) -> bool:
+        """False once ``max_iterations`` Gauss–Newton steps were taken."""
+        return self.iterations < self.options.termination.max_iterations
+
+
+class Merit:
+    """The inner objective ``F`` at one evaluation: residuals, weights and value.
+
+    Args:
+        ev: the evaluation.
+        state: supplies the cost weights, multipliers and penalties.
+    """
+
+    def __init__(self, ev: Evaluation, state: SolverState) -> None:
+        self.ev = ev
+        res: list[Array] = []
+        wts: list[Array] = []
+        weights = iter(state.cost_weights)
+        F = 0.0
+        for te in ev.terms:
+            t = te.term
+            if t.kind == "cost":
+                r = te.value
+                w = next(weights)
+            elif t.kind == "ineq":
+                r = np.maximum(te.value + state.lam[t.name] / (2 * state.mu), 0.0)
+                w = np.where(r > 0, state.mu, 0.0)
+            else:
+                r = te.value + state.kap[t.name] / (2 * state.nu)
+                w = np.full_like(r, state.nu)
+            res.append(r)
+            wts.append(w)
+            F += float(np.sum(w * r * r))
+        self.res = res
+        self.wts = wts
+        self.F = F
+
+    def complete(self) -> Merit:
+        """This merit with the Jacobians of its evaluation (values and weights unchanged)."""
+        if self.ev.has_jacobians:
+            return self
+        done = copy.copy(self)
+        done.ev = self.ev.complete()
+        return done
+
+    def gradient(self) -> tuple[Array, float]:
+        """``∇F`` over the free variables and the scale of the inner stationarity test: the
+        largest per-term gradient ``‖·‖∞`` (1 when no cost term has a gradient)."""
+        pb = self.ev.problem
+        size, first = pb.extended_size, pb.first_free
+        g = np.zeros(size)
+        largest = 0.0
+        cost_part = 0.0
+        for te, r, w in zip(self.ev.terms, self.res, self.wts, strict=True):
+            gt = te.blocks.rmatvec(2.0 * w * r, size)
+            part = float(np.max(np.abs(gt[first:]), initial=0.0))
+            largest = max(largest, part)
+            if te.term.kind == "cost":
+                cost_part = max(cost_part, part)
+            g += gt
+        # without a cost gradient the penalty terms alone are minimised: judge absolutely
+        return g[first:], largest if cost_part > 0.0 else 1.0
+
+    def gauss_newton_matrix(self) -> Array:
+        """``2 Σ Jᵀ W J`` in lower banded storage ``(b + 1, N)``."""
+        return self.ev.gauss_newton_matrix([2.0 * w for w in self.wts])
+
+
+def damped_direction(state: SolverState, ab: Array, grad: Array) -> Array | None:
+    """``−(H + δ·mean(diag H)·I)⁻¹ ∇F``, raising ``δ`` until ``H + δ…`` factorises.
+
+    Returns ``None`` when the damping reached its maximum without a factorisation.
+    """
+    d = state.options.damping
+    diag_mean = float(np.mean(ab[0])) if ab.shape[1] else 1.0
+    while True:
+        abd = ab.copy()
+        abd[0] += state.damping * max(diag_mean, 1e-12) + 1e-14
+        try:
+            fac = cholesky_banded_lower(abd)
+        except NotPositiveDefiniteError:
+            state.damping = min(state.damping * 100, d.max)
+            if state.damping >= d.max:
+                return None
+            continue
+        return -solve_banded_cholesky(fac, grad)
+
+
+def line_search(
+    state: SolverState, merit: Merit, dx: Array, grad: Array, gnorm: float
+) -> tuple[Merit, float] | None:
+    """Backtracking Armijo search along ``dx``, then parabolic extrapolation after full steps.
+
+    The accepted step is the longest of ``1, 1/2, 1/4, …`` (at most ``max_backtracks``
+    lengths) that passes the Armijo test. Returns the accepted point and its step length, or
+    ``None`` when none passed.
+    """
+    ls = state.options.line_search
+    slope = float(grad @ dx)
+    trial = state.trial(merit.ev.x + dx.reshape(merit.ev.x.shape))
+    if not _armijo(merit, trial, 1.0, slope, ls.armijo):
+        if not (-slope <= 1e-12 * max(abs(merit.F), 1e-300)):
+            return _backtrack(state, merit, dx, slope, trial)
+        # predicted decrease below the precision of F: judge by the gradient
+        trial = trial.complete()
+        g_try, _ = trial.gradient()
+        if not np.max(np.abs(g_try), initial=0.0) < gnorm:
+            return _backtrack(state, merit, dx, slope, trial)
+    if ls.max_extrapolation > 1.0:
+        # Gauss–Newton ignores the multiplier-weighted constraint curvature; where that makes it
+        # overestimate the curvature, full steps shrink geometrically along one direction. The
+        # parabola through F(0), F'(0), F(1) then has its minimum beyond 1: try it (one
+        # evaluation) and keep it if it is better.
+        curv = trial.F - merit.F - slope
+        if curv > 0:
+            a_star = min(-slope / (2.0 * curv), ls.max_extrapolation)
+            if a_star > 1.5:
+                ext = state.trial(merit.ev.x + a_star * dx.reshape(merit.ev.x.shape))
+                if ext.F < trial.F:
+                    return ext.complete(), a_star
+    return trial.complete(), 1.0
+
+
+def _armijo(merit: Merit, trial: Merit, alpha: float, slope: float, armijo: float) -> bool:
+    return trial.F <= merit.F + armijo * alpha * slope
+
+
+def _backtrack(
+    state: SolverState, merit: Merit, dx: Array, slope: float, full: Merit
+) -> tuple[Merit, float] | None:
+    """The longest passing step ``2^-k``, ``1 ≤ k < max_backtracks``, after the full step
+    failed. Halving from 1 tests every length; with the ``skip_halvings`` speed-up the search
+    first tests the length the parabola through ``F(0)``, ``F'(0)``, ``F(1)`` predicts (Armijo
+    holds up to about twice its minimum; the penalty terms make ``F`` grow faster than the
+    parabola, so this length usually passes) and then bisects the exponent between it and 1."""
+    ls = state.options.line_search
+    k_max = ls.max_backtracks - 1
+    shape = merit.ev.x.shape
+
+    def test(k: int) -> Merit | None:
+        trial = state.trial(merit.ev.x + 0.5**k * dx.reshape(shape))
+        return trial if _armijo(merit, trial, 0.5**k, slope, ls.armijo) else None
+
+    k = 1
+    curv = full.F - merit.F - slope
+    if speedups.current().skip_halvings and curv > 0 and np.isfinite(curv):
+        a_star = -slope / (2.0 * curv)
+        k = int(np.clip(np.ceil(np.log2(1.0 / (2.0 * a_star))), 1, max(k_max, 1)))
+    if k > k_max:
+        return None
+    found = test(k)
+    if found is not None:
+        lo = 0  # 2^-lo fails, 2^-k passes: bisect for the longest passing length
+        while k - lo > 1:
+            mid = (lo + k) // 2
+            longer = test(mid)
+            if longer is None:
+                lo = mid
+            else:
+                found, k = longer, mid
+        return found.complete(), 0.5**k
+    for j in range(k + 1, k_max + 1):
+        found = test(j)
+        if found is not None:
+            return found.complete(), 0.5**j
+    return None
+
+
+def gauss_newton_step(
+    state: SolverState, merit: Merit, grad: Array, gnorm: float
+) -> tuple[Merit, float] | None:
+    """One accepted damped Gauss–Newton step from ``merit``, or ``None`` when none is found.
+
+    A failed line search raises the damping (×10) and tries again; an accepted step lowers
+    it (÷3) after a full step and raises it (×3) after a shortened one.
+    """
+    d = state.options.damping
+    ab = merit.gauss_newton_matrix()
+    while True:
+        dx = damped_direction(state, ab, grad)
+        if dx is None:
+            return None
+        state.iterations += 1
+        accepted = line_search(state, merit, dx, grad, gnorm)
+        if accepted is not None:
+            alpha = accepted[1]
+            state.damping = (
+                max(state.damping / 3.0, d.min) if alpha >= 1.0 else min(state.damping * 3.0, d.max)
+            )
+            return accepted[0], float(np.max(np.abs(alpha * dx)))
+        state.damping = min(state.damping * 10.0, d.max)
+        if state.damping >= d.max or not state.iterations_left():
+            return None
+
+
+def inner_solve(state: SolverState, ev: Evaluation, inner_tol: float) -> Evaluation:
+    """Minimise ``F`` at fixed multipliers and penalties, from ``ev``, to relative
+    stationarity ``inner_tol``; returns the last accepted evaluation."""
+    term = state.options.termination
+    merit = Merit(ev, state)
+    for _ in range(term.max_inner):
+        grad, scale = merit.gradient()
+        gnorm = float(np.max(np.abs(grad), initial=0.0))
+        if gnorm <= inner_tol * max(scale, gnorm) or gnorm == 0.0:
+            break
+        if not state.iterations_left():
+            break
+        step = gauss_newton_step(state, merit, grad, gnorm)
+        if step is None:
+            log.debug("inner: no acceptable step (|g| %.3e, F %.17g)", gnorm, merit.F)
+            break
+        trial, step_size = step
+        log.debug(
+            "inner: |g| %.3e rel %.3e F %.17g -> %.17g",
+            gnorm,
+            gnorm / max(scale, 1e-300),
+            merit.F,
+            trial.F,
+        )
+        merit = trial
+        if step_size <= term.tol_step:
+            break
+    return merit.ev
+
+
+def initial_multipliers(
+    problem: MotionProblem, given: Mapping[str, object] | None
+) -> tuple[dict[str, Array], dict[str, Array]]:
+    """Zero multipliers per constraint term, overwritten by ``given`` (a warm start)."""
+    lam = {
+        t.name: np.zeros((t.times.size, t.feature.dim)) for t in problem.terms if t.kind == "ineq"
+    }
+    kap = {t.name: np.zeros((t.times.size, t.feature.dim)) for t in problem.terms if t.kind == "eq"}
+    for tname, val in (given or {}).items():
+        store = lam if tname in lam else kap if tname in kap else None
+        if store is None:
+            raise InvalidInputError(
+                f"multipliers given for {tname!r}, which is not a constraint term of the problem"
+            )
+        arr = as_float_array(val, f"multipliers[{tname!r}]", store[tname].shape)  # type: ignore[arg-type]
+        store[tname] = np.maximum(arr, 0.0) if store is lam else arr
+    return lam, kap
