@@ -396,12 +396,28 @@ def run(
     methods: Sequence[str] = METHODS,
     task_names: Sequence[str] | None = None,
     refine_iterations: int | None = None,
+    refine_seeds: int | None = None,
+    checkpoint: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
     """Run the benchmark (``quick``: T = 20, 3 demonstrations, σ ∈ {0, 1e-4}, 1 seed, refine
-    limited to 1 iteration)."""
+    limited to 1 iteration).
+
+    ``refine_seeds``: refine runs on the first that many noise draws only (its rows say how
+    many); ``checkpoint`` receives the partial result (``"partial": True``) after every
+    (task, σ) block, so that an interrupted run keeps what it measured.
+    """
     t_start = time.perf_counter()
     n_seeds = seeds if seeds is not None else (1 if quick else 10)
     sig_list = tuple(sigmas if sigmas is not None else ((0.0, 1e-4) if quick else SIGMAS))
+    settings = {
+        "quick": quick,
+        "seeds": n_seeds,
+        "sigmas": list(sig_list),
+        "methods": list(methods),
+        "refine_max_iterations": refine_iterations
+        or (1 if quick else RefineOptions().max_iterations),
+        "refine_seeds": min(refine_seeds or n_seeds, n_seeds),
+    }
     rows: list[dict[str, Any]] = []
     meta: dict[str, Any] = {}
     for task in tasks(quick, task_names):
@@ -419,32 +435,45 @@ def run(
         forward = [task.forward_iteration_s]
         for sigma in sig_list:
             forward.append(_forward_iteration_s(task, len(forward)))
-            runs: dict[str, list[dict[str, Any]]] = {m: [] for m in methods}
-            for seed in range(n_seeds):
-                noisy = _add_noise(task.demos, sigma, 1000 + seed)
-                for m in methods:
-                    try:
-                        runs[m].append(run_method(m, task, noisy, sigma, quick, refine_iterations))
-                    except IkktError as exc:
-                        log.warning("%s/%s σ=%g seed %d failed: %s", task.name, m, sigma, seed, exc)
-                        runs[m].append({"error": f"{type(exc).__name__}: {exc}"[:200]})
+            runs = _sigma_block(task, sigma, methods, n_seeds, settings, refine_iterations)
             forward.append(_forward_iteration_s(task, len(forward)))
             for m in methods:
                 rows.append(_row(task, m, sigma, runs[m], crb.rms, float(np.median(forward))))
                 log.info("%s", json.dumps(rows[-1]))
-        meta[task.name]["forward_iteration_s"] = float(np.median(forward))
-        meta[task.name]["forward_iteration_samples_s"] = forward
-    return {
-        "rows": rows,
-        "tasks": meta,
-        "quick": quick,
-        "seeds": n_seeds,
-        "sigmas": list(sig_list),
-        "methods": list(methods),
-        "refine_max_iterations": refine_iterations
-        or (1 if quick else RefineOptions().max_iterations),
-        "total_s": time.perf_counter() - t_start,
-    }
+            meta[task.name]["forward_iteration_s"] = float(np.median(forward))
+            meta[task.name]["forward_iteration_samples_s"] = list(forward)
+            if checkpoint is not None:
+                elapsed = time.perf_counter() - t_start
+                checkpoint(
+                    {"rows": rows, "tasks": meta, **settings, "total_s": elapsed, "partial": True}
+                )
+    return {"rows": rows, "tasks": meta, **settings, "total_s": time.perf_counter() - t_start}
+
+
+def _sigma_block(
+    task: Task,
+    sigma: float,
+    methods: Sequence[str],
+    n_seeds: int,
+    settings: dict[str, Any],
+    refine_iterations: int | None,
+) -> dict[str, list[dict[str, Any]]]:
+    """Every method on the same ``n_seeds`` noise draws at ``sigma`` (refine on the first
+    ``settings["refine_seeds"]``)."""
+    runs: dict[str, list[dict[str, Any]]] = {m: [] for m in methods}
+    for seed in range(n_seeds):
+        noisy = _add_noise(task.demos, sigma, 1000 + seed)
+        for m in methods:
+            if m == "refine" and seed >= settings["refine_seeds"]:
+                continue
+            try:
+                runs[m].append(
+                    run_method(m, task, noisy, sigma, settings["quick"], refine_iterations)
+                )
+            except IkktError as exc:
+                log.warning("%s/%s σ=%g seed %d failed: %s", task.name, m, sigma, seed, exc)
+                runs[m].append({"error": f"{type(exc).__name__}: {exc}"[:200]})
+    return runs
 
 
 def format_table(result: dict[str, Any]) -> str:
@@ -519,6 +548,13 @@ def plot_errors(result: dict[str, Any], path: str | Path) -> Path:
     return save_figure(fig, path)
 
 
+def _writer(path: Path) -> Callable[[dict[str, Any]], None]:
+    def write(part: dict[str, Any]) -> None:
+        write_json_atomic(path, part)
+
+    return write
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``ikkt bench robust [--quick] [--seeds S] [--sigmas ...] [--methods ...] [--tasks ...]
     [--json PATH] [--plot PNG] [--from-json PATH]``."""
@@ -539,11 +575,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         type=int,
         help="Levenberg–Marquardt iterations of refine (default RefineOptions' 30; quick 1)",
     )
+    ap.add_argument(
+        "--refine-seeds",
+        type=int,
+        help="run refine on the first S noise draws only (default: all; its rows say how many)",
+    )
     ap.add_argument("--plot", type=Path, help="write the error-vs-σ figure (PNG) here")
     ap.add_argument("--from-json", type=Path, help="plot/print an earlier run's JSON instead")
     args = ap.parse_args(argv)
     if args.seeds is not None and args.seeds < 1:
         ap.error("--seeds must be ≥ 1")
+    if args.refine_seeds is not None and args.refine_seeds < 1:
+        ap.error("--refine-seeds must be ≥ 1")
     if args.from_json:
         result = json.loads(Path(args.from_json).read_text(encoding="utf-8"))
     else:
@@ -554,6 +597,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             args.methods,
             args.tasks,
             args.refine_max_iterations,
+            args.refine_seeds,
+            checkpoint=_writer(args.json) if args.json else None,
         )
     if args.json:
         write_json_atomic(args.json, result)

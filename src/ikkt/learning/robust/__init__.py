@@ -39,8 +39,17 @@ from numpy.typing import ArrayLike, NDArray
 from ...demos import Demonstration
 from ...errors import LearningError, UnknownParameterError
 from ...problem import MotionProblem
-from .demo import StepSettings, linearise, reduce_at
+from .demo import (
+    DemoData,
+    DemoReduction,
+    DemoSolution,
+    Linearisation,
+    StepSettings,
+    linearise,
+    reduce_at,
+)
 from .fit import (
+    Run,
     demo_data,
     finish,
     iterate,
@@ -98,18 +107,7 @@ def learn_robust(
     opt = options or RobustOptions()
     opt.validate(problem)
     names = problem.parameters
-    p = len(names)
-    if p == 0:
-        raise LearningError("the problem has no cost parameters: add cost terms to learn")
-    demo_list = load_demos(demos)
-    noise = noise_model(problem, demo_list, opt)
-    data = demo_data(problem, demo_list, noise)
-    samples = sum(d.x.size for d in data)
-    if samples <= p:
-        raise LearningError(
-            f"{samples} recorded values for {p} parameters: robust learning needs more samples "
-            "than parameters (more or longer demonstrations)"
-        )
+    demo_list, noise, data = _inputs(problem, demos, opt)
     settings = StepSettings(
         curvature=opt.curvature,
         fd_step=opt.fd_step,
@@ -123,39 +121,9 @@ def learn_robust(
     lins = [linearise(problem, d, d.x, None, settings) for d in data]
     ranked = reduce_start(problem, lins, data, starts, settings)
     mark_unidentifiable(ranked[0][0], names, fit, unident)
-    run: tuple[int, bool, list[dict[str, float]], bool] = (0, True, [], exact)
-    for i, (reds, sols, theta) in enumerate(ranked):
-        if not np.all(fit[theta > 0]):
-            theta = np.where(fit, theta, 0.0)
-            theta /= theta.sum()
-        if exact:
-            reds, sols = reduce_all(problem, lins, data, theta, sols, settings)
-            break
-        try:
-            theta, lins, reds, sols, run = iterate(
-                problem,
-                data,
-                noise,
-                opt,
-                settings,
-                theta,
-                fit,
-                lins,
-                reds,
-                sols,
-                strict_start=i < len(ranked) - 1,
-            )
-            break
-        except LearningError as exc:
-            if i == len(ranked) - 1:
-                raise LearningError(
-                    f"robust learning found no optimal motion of this problem near the "
-                    f"demonstrations from any start ({exc}); either no θ in this feature "
-                    "family explains them (add the missing features) or the noise exceeds "
-                    "what the motion's nonlinearity allows (give RobustOptions(sigma=...) and "
-                    "check the recordings)"
-                ) from exc
-            log.info("robust: start %d failed (%s); trying the next", i, exc)
+    theta, lins, reds, sols, run = _fit_from_starts(
+        problem, data, noise, opt, settings, fit, lins, ranked, exact
+    )
     reference = noise
     if not exact and noise.source == "differences" and opt.reweight:
         noise, data, theta, lins, reds, sols, run = reweight(
@@ -177,6 +145,72 @@ def learn_robust(
         run,
         t0,
     )
+
+
+def _inputs(
+    problem: MotionProblem, demos: Sequence[Demonstration | str | Path], opt: RobustOptions
+) -> tuple[list[Demonstration], NoiseEstimate, list[DemoData]]:
+    """The loaded demonstrations, the noise model and the whitened per-demonstration data."""
+    p = len(problem.parameters)
+    if p == 0:
+        raise LearningError("the problem has no cost parameters: add cost terms to learn")
+    demo_list = load_demos(demos)
+    noise = noise_model(problem, demo_list, opt)
+    data = demo_data(problem, demo_list, noise)
+    samples = sum(d.x.size for d in data)
+    if samples <= p:
+        raise LearningError(
+            f"{samples} recorded values for {p} parameters: robust learning needs more samples "
+            "than parameters (more or longer demonstrations)"
+        )
+    return demo_list, noise, data
+
+
+def _fit_from_starts(
+    problem: MotionProblem,
+    data: list[DemoData],
+    noise: NoiseEstimate,
+    opt: RobustOptions,
+    settings: StepSettings,
+    fit: NDArray[np.bool_],
+    lins: list[Linearisation],
+    ranked: list[tuple[list[DemoReduction], list[DemoSolution], Array]],
+    exact: bool,
+) -> tuple[Array, list[Linearisation], list[DemoReduction], list[DemoSolution], Run]:
+    """Levenberg–Marquardt from the ranked starts; a start that lands far away gives way."""
+    run: Run = (0, True, [], exact)
+    for i, (reds, sols, theta) in enumerate(ranked):
+        if not np.all(fit[theta > 0]):
+            theta = np.where(fit, theta, 0.0)
+            theta /= theta.sum()
+        if exact:
+            reds, sols = reduce_all(problem, lins, data, theta, sols, settings)
+            return theta, lins, reds, sols, run
+        try:
+            return iterate(
+                problem,
+                data,
+                noise,
+                opt,
+                settings,
+                theta,
+                fit,
+                lins,
+                reds,
+                sols,
+                strict_start=i < len(ranked) - 1,
+            )
+        except LearningError as exc:
+            if i == len(ranked) - 1:
+                raise LearningError(
+                    f"robust learning found no optimal motion of this problem near the "
+                    f"demonstrations from any start ({exc}); either no θ in this feature "
+                    "family explains them (add the missing features) or the noise exceeds "
+                    "what the motion's nonlinearity allows (give RobustOptions(sigma=...) and "
+                    "check the recordings)"
+                ) from exc
+            log.info("robust: start %d failed (%s); trying the next", i, exc)
+    raise LearningError("robust learning has no starting point")  # pragma: no cover
 
 
 def cramer_rao(

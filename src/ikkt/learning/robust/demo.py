@@ -305,15 +305,7 @@ def reduce_at(
     N = T * n
     p = theta.size
     Htheta = np.tensordot(theta, lin.Hj, axes=1)
-    act = (lin.guess if warm is None else warm.active).copy() | ~lin.inequality
-    if warm is None:
-        lam = lin.lam0.copy()
-    elif warm.dlam is not None and warm.theta is not None:
-        lam = warm.lam + warm.dlam @ (theta - warm.theta)
-    else:
-        lam = warm.lam.copy()
-    verified = lin.verified if warm is None else warm.active
-    informed = warm is not None or bool(np.any(lin.lam0)) or lin.con_hess[0].size == 0
+    act, lam, verified, informed = _warm_start(lin, warm, theta)
     for _ in range(st.max_multiplier_passes):
         lam_prev = lam
         H = Htheta + _constraint_curvature(lin, lam, N, Htheta.shape[0])
@@ -357,6 +349,24 @@ def reduce_at(
         n_active=int(idx.size),
     )
     return red, DemoSolution(dx.reshape(T, n), lam, act, lin.cand[act], theta.copy(), dlam)
+
+
+def _warm_start(
+    lin: Linearisation, warm: DemoSolution | None, theta: Array
+) -> tuple[BoolArray, Array, BoolArray | None, bool]:
+    """The active set, multipliers (predicted to first order in θ when the previous step's
+    sensitivities are known), rows already tested, and whether the multipliers are informed
+    (so that the constraint curvature is known and one active-set pass suffices)."""
+    act = (lin.guess if warm is None else warm.active).copy() | ~lin.inequality
+    if warm is None:
+        lam = lin.lam0.copy()
+    elif warm.dlam is not None and warm.theta is not None:
+        lam = warm.lam + warm.dlam @ (theta - warm.theta)
+    else:
+        lam = warm.lam.copy()
+    verified = lin.verified if warm is None else warm.active
+    informed = warm is not None or bool(np.any(lin.lam0)) or lin.con_hess[0].size == 0
+    return act, lam, verified, informed
 
 
 def _active_set_step(

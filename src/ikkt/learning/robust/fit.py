@@ -36,6 +36,8 @@ from .result import RobustDemoFit, RobustResult
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
+#: (iterations, converged, history, exact) of a fit
+Run = tuple[int, bool, list[dict[str, float]], bool]
 
 
 def _residual_sigma(
@@ -66,7 +68,7 @@ def reweight(
     lins: list[Linearisation],
     reds: list[DemoReduction],
     sols: list[DemoSolution],
-    run: tuple[int, bool, list[dict[str, float]], bool],
+    run: Run,
 ) -> tuple[
     NoiseEstimate,
     list[DemoData],
@@ -74,7 +76,7 @@ def reweight(
     list[Linearisation],
     list[DemoReduction],
     list[DemoSolution],
-    tuple[int, bool, list[dict[str, float]], bool],
+    Run,
 ]:
     """Refit with the residual's per-joint noise level when the difference-based estimate is
     off by more than 25 % (smooth-motion content inflates differences on coarse grids)."""
@@ -110,7 +112,7 @@ def iterate(
     list[Linearisation],
     list[DemoReduction],
     list[DemoSolution],
-    tuple[int, bool, list[dict[str, float]], bool],
+    Run,
 ]:
     """Levenberg–Marquardt on ``Φ(θ) = Σ_d ‖x*_d(θ) − x̂_d‖²_{Σ⁻¹}`` over the simplex.
 
@@ -122,21 +124,10 @@ def iterate(
     """
     x_tol = max(opt.x_tol * float(np.min(noise.sigma)), 1e-12)
     idx = np.flatnonzero(fit)
-    if opt.one_step_start and one_step:
-        theta, reds, sols = _fit_one_step(
-            problem, lins, data, theta, fit, reds, sols, opt, settings
-        )
-    predicted = sum(r.misfit for r in reds)
-    states = [DemoState(lin, sol) for lin, sol in zip(lins, sols, strict=True)]
-    reds, states = _solve_all(problem, data, theta, states, settings, x_tol, first=True)
+    theta, reds, states = _first_solve(
+        problem, data, opt, settings, theta, fit, (lins, reds, sols), x_tol, one_step, strict_start
+    )
     f0 = sum(r.misfit for r in reds)
-    samples = sum(d.x.size for d in data)
-    if strict_start and one_step and f0 > max(10.0 * predicted, 100.0 * samples):
-        # Newton went to a distant KKT point (another local minimum): a bad start
-        raise LearningError(
-            f"the optimal motions for the starting θ are far from the demonstrations (misfit "
-            f"{f0:.3g} against {predicted:.3g} predicted by the one-step start)"
-        )
     history: list[dict[str, float]] = []
     mu, nu, converged, it = 1e-4, 2.0, False, 0
     for it in range(1, opt.max_iterations + 1):
@@ -179,6 +170,42 @@ def iterate(
     lins = [s.lin for s in states]
     sols = [s.sol for s in states]
     return theta, lins, list(reds), sols, (it, converged, history, False)
+
+
+def _first_solve(
+    problem: MotionProblem,
+    data: Sequence[DemoData],
+    opt: RobustOptions,
+    settings: StepSettings,
+    theta: Array,
+    fit: NDArray[np.bool_],
+    current: tuple[list[Linearisation], list[DemoReduction], list[DemoSolution]],
+    x_tol: float,
+    one_step: bool,
+    strict_start: bool,
+) -> tuple[Array, list[DemoReduction], list[DemoState]]:
+    """The one-step start (when enabled), then Newton to ``x*(θ)`` from the recordings.
+
+    Raises:
+        LearningError: with ``strict_start``, Newton went to a distant KKT point (another
+            local minimum): the start is bad and the caller tries the next one.
+    """
+    lins, reds, sols = current
+    if opt.one_step_start and one_step:
+        theta, reds, sols = _fit_one_step(
+            problem, lins, data, theta, fit, reds, sols, opt, settings
+        )
+    predicted = sum(r.misfit for r in reds)
+    states = [DemoState(lin, sol) for lin, sol in zip(lins, sols, strict=True)]
+    reds, states = _solve_all(problem, data, theta, states, settings, x_tol, first=True)
+    f0 = sum(r.misfit for r in reds)
+    samples = sum(d.x.size for d in data)
+    if strict_start and one_step and f0 > max(10.0 * predicted, 100.0 * samples):
+        raise LearningError(
+            f"the optimal motions for the starting θ are far from the demonstrations (misfit "
+            f"{f0:.3g} against {predicted:.3g} predicted by the one-step start)"
+        )
+    return theta, reds, states
 
 
 def _fit_one_step(
@@ -416,7 +443,7 @@ def finish(
     sols: Sequence[DemoSolution],
     fit: NDArray[np.bool_],
     unident: dict[str, str],
-    run: tuple[int, bool, list[dict[str, float]], bool],
+    run: Run,
     t0: float,
 ) -> RobustResult:
     iterations, converged, history, exact = run
