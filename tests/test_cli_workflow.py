@@ -160,10 +160,13 @@ def test_import_learn_plan_inspect(recorded: Path, capsys: pytest.CaptureFixture
         "-o",
         str(recorded / "model.json"),
     )
-    assert code == 0
+    assert code == 0 and data["estimator"] == "robust" and data["robust"]["explained"]
     total = sum(THETA.values())
     for k, v in THETA.items():
-        assert data["theta"][k] == pytest.approx(v / total, rel=1e-5)
+        # the resampled recordings deviate by ~1e-8 rad (not white noise): plain inverse KKT
+        # is exact to 1e-8 (robust["theta_kkt"]), the maximum-likelihood θ to ~3e-5
+        assert data["robust"]["theta_kkt"][k] == pytest.approx(v / total, rel=1e-5)
+        assert data["theta"][k] == pytest.approx(v / total, rel=1e-4)
     code, data = run_json(
         capsys,
         "plan",

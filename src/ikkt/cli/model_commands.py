@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -18,33 +19,105 @@ from ikkt import (
     LearnResult,
     MotionProblem,
     RefineOptions,
+    RobustOptions,
+    RobustResult,
     optimize,
     refine_theta,
 )
-from ikkt.errors import InvalidInputError
+from ikkt.errors import InvalidInputError, LearningError
 from ikkt.learning import RefineResult
 from ikkt.task import Scene, Task, load_scenes, load_task
 
 from .workflow import Outcome, add_json, command, fmt_vec, parse_theta, split_list, theta_for
 
-
 # ----------------------------------------------------------------------------- learn
-def learn_theta(
-    problem: MotionProblem, demos: Sequence[Demonstration], options: LearnOptions
-) -> LearnResult:
-    """THE learner of ``ikkt learn``: the one place to switch the default estimator.
+#: the estimators of ``ikkt learn``; the default is robust (docs/learning.md, "The default")
+ESTIMATORS = ("robust", "plain")
 
-    Today plain inverse KKT (:func:`ikkt.learn`); when the robust learner lands, call it here.
+
+@dataclass
+class Learned:
+    """What ``ikkt learn`` learned.
+
+    Attributes:
+        plain: plain inverse KKT (:func:`ikkt.learn`): identifiability, per-demonstration KKT
+            residuals and the model file's provenance.
+        robust: the maximum-likelihood fit (:func:`ikkt.learn_robust`), ``None`` with the
+            plain estimator or when it failed.
+        robust_error: why the robust fit failed (θ is then plain inverse KKT's).
     """
-    return ikkt.learn(problem, demos, options)
+
+    plain: LearnResult
+    robust: RobustResult | None = None
+    robust_error: str | None = None
+
+    @property
+    def theta(self) -> dict[str, float]:
+        """The learned θ: the robust fit's, else plain inverse KKT's (Σθ = 1)."""
+        return dict((self.robust or self.plain).theta)
+
+    @property
+    def estimator(self) -> str:
+        if self.robust is not None:
+            return "robust"
+        return "plain" if self.robust_error is None else "plain (robust failed)"
+
+
+def learn_theta(
+    problem: MotionProblem,
+    demos: Sequence[Demonstration],
+    options: LearnOptions,
+    estimator: str = "robust",
+    sigma: float | None = None,
+) -> Learned:
+    """THE learner of ``ikkt learn``: the one place that chooses the default estimator.
+
+    ``"robust"`` (default): plain inverse KKT, then maximum likelihood from it
+    (:func:`ikkt.learn_robust`, σ estimated unless ``sigma`` [rad] is given). On exact
+    demonstrations it returns plain inverse KKT's θ (measured: identical to 1e-10 on every
+    benchmark task); on recordings with 1e-4..1e-3 rad of noise its error is 10–100× smaller
+    (docs/benchmarks-robust.json). Constraint violations of the recordings are reported, not
+    refused, since the robust fit corrects them. ``"plain"``: plain inverse KKT only.
+    """
+    if estimator == "plain":
+        return Learned(ikkt.learn(problem, demos, options))
+    result = ikkt.learn(problem, demos, replace(options, constraint_violations="report"))
+    try:
+        robust = ikkt.learn_robust(
+            problem, demos, RobustOptions(sigma=sigma, exclude=tuple(options.exclude))
+        )
+    except LearningError as exc:
+        return Learned(result, None, str(exc))
+    return Learned(result, robust)
+
+
+def _robust_payload(learned: Learned) -> dict[str, Any] | None:
+    rob = learned.robust
+    if rob is None:
+        return None if learned.robust_error is None else {"error": learned.robust_error}
+    return {
+        "sigma": [float(v) for v in rob.noise.sigma],
+        "sigma_source": rob.noise.source,
+        "misfit": rob.misfit,
+        "explained": rob.explained,
+        "verdict": rob.verdict,
+        "std": {k: (v if np.isfinite(v) else None) for k, v in rob.std.items()},
+        "unsupported": list(rob.unsupported),
+        "theta_kkt": dict(learned.plain.theta),
+        "seconds": rob.seconds,
+    }
 
 
 def refine(
-    problem: MotionProblem, demos: Sequence[Demonstration], result: LearnResult, tol: float
+    problem: MotionProblem,
+    demos: Sequence[Demonstration],
+    result: LearnResult,
+    tol: float,
+    theta: dict[str, float] | None = None,
 ) -> RefineResult:
-    """Trajectory matching from ``result``'s θ (:func:`ikkt.refine_theta`): θ whose optimal
-    motions are closest to the demonstrations, the accurate estimate on noisy recordings."""
-    start = {k: max(v, 1e-6) for k, v in result.theta.items()}
+    """Trajectory matching from ``theta`` (default ``result``'s θ; :func:`ikkt.refine_theta`):
+    θ whose optimal motions are closest to the demonstrations."""
+    start = {k: max(v, 1e-6) for k, v in (theta or result.theta).items()}
     free = [k for k in problem.parameters if result.identifiable.get(k, True)]
     try:
         return refine_theta(problem, demos, start, free, RefineOptions(tol=tol))
@@ -64,13 +137,20 @@ def _learn(args: argparse.Namespace) -> Outcome:
         active_tol=args.active_tol,
         exclude=tuple(split_list(args.exclude) or ()) or None,
     )
-    result = learn_theta(pb, demos, options)
+    learned = learn_theta(pb, demos, options, args.estimator, args.sigma)
+    result = learned.plain
     model = result.model(args.name or task.name)
     model.task, model.task_dir = task.to_dict(), None  # the task as written, absolute paths
+    model.theta = learned.theta
+    model.provenance["estimator"] = learned.estimator
     text = result.summary()
+    if learned.robust is not None:
+        text += "\n" + learned.robust.summary()
+    elif learned.robust_error is not None:
+        text += f"\nrobust fit failed, θ is plain inverse KKT's: {learned.robust_error}"
     refined: dict[str, Any] | None = None
     if args.refine:
-        rr = refine(pb, demos, result, args.refine_tol)
+        rr = refine(pb, demos, result, args.refine_tol, learned.theta)
         refined = {"theta_kkt": result.theta, "rms_start": rr.rms_start, "rms": rr.rms}
         refined.update(iterations=rr.iterations, converged=rr.converged, seconds=rr.seconds)
         model.theta = dict(rr.theta)
@@ -84,6 +164,8 @@ def _learn(args: argparse.Namespace) -> Outcome:
     payload = {
         "model": str(dest),
         "theta": model.theta,
+        "estimator": learned.estimator,
+        "robust": _robust_payload(learned),
         "refined": refined,
         "theta_identifiable": result.theta_identifiable(),
         "identifiable": result.identifiable,
@@ -187,6 +269,16 @@ def register(sub: Any) -> None:
     p.add_argument("--ridge", type=float, help="ridge regularisation (LearnOptions.ridge)")
     p.add_argument("--active-tol", type=float, help="inequality activity tolerance")
     p.add_argument("--exclude", help="parameters held at 0 (comma separated)")
+    p.add_argument(
+        "--estimator",
+        choices=ESTIMATORS,
+        default="robust",
+        help="robust (default): maximum likelihood on noisy recordings, plain inverse KKT's θ on "
+        "exact ones; plain: inverse KKT only",
+    )
+    p.add_argument(
+        "--sigma", type=float, help="the recordings' noise [rad] (robust; default: estimated)"
+    )
     p.add_argument(
         "--refine",
         action="store_true",

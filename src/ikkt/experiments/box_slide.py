@@ -78,6 +78,7 @@ from ikkt.learning import (
     normalised,
     refine_learner,
     refine_theta,
+    robust_learner,
 )
 from ikkt.learning.heldout import Learner
 from ikkt.problem import MotionProblem
@@ -438,7 +439,8 @@ def reproduce(
         plots_dir: folder for the PNG figures (``None``: no plots).
         noise_sigma: noise [rad] of the noisy-demonstration run (0: skip it).
         seed: random seed of the noise and of the random θ draws.
-        robust: the robust learner for the ``robust`` rows (``None``: a marked stand-in).
+        robust: the learner of the ``robust`` rows (default :func:`ikkt.learning.robust_learner`,
+            maximum likelihood with σ estimated from the data).
         draws: random θ draws (default 50, quick 3).
 
     Returns:
@@ -542,7 +544,7 @@ def _heldout_tables(
     cache: dict[Any, Solution] = {}
     n_draws = (3 if quick else heldout_tables.RANDOM_DRAWS) if draws is None else draws
     kw: dict[str, Any] = {
-        "robust": robust,
+        "robust": robust_learner() if robust is None else robust,
         "theta_star": THETA_TRUE,
         "draws": n_draws,
         "seed": seed,

@@ -12,7 +12,7 @@ demonstrator's own (noise-free) motions there.
 What it shows: how gracefully the held-out distance grows with the mismatch, per method, and
 that the misfit is *reported*: the plain learner's ``objective_relative`` (the share of the
 cost gradient no θ explains) and per-demonstration KKT residuals, refinement's RMS residual
-[rad] (and, when plugged in, the robust learner's own misfit verdict) grow with ``α``.
+[rad] and the robust learner's own misfit (χ²/dof of its corrected trajectories) grow with ``α``.
 
 ``ikkt reproduce mismatch [--json PATH] [--plots DIR] [--noise S] [--seed S] [--quick]``.
 """
@@ -28,7 +28,7 @@ import numpy as np
 
 from ikkt.demos import Demonstration, add_noise
 from ikkt.features import JointPosition
-from ikkt.learning import RefineOptions, kkt_learner, refine_learner
+from ikkt.learning import RefineOptions, kkt_learner, refine_learner, robust_learner
 from ikkt.learning.heldout import Learner
 from ikkt.problem import MotionProblem
 from ikkt.solve import Solution
@@ -85,7 +85,8 @@ def reproduce(
         plots_dir: folder for the PNG figures (``None``: no plots).
         noise_sigma: noise [rad] on the training demonstrations.
         seed: seed of the noise and of the random draws.
-        robust: the robust learner for the ``robust`` rows (``None``: a marked stand-in).
+        robust: the learner of the ``robust`` rows (default :func:`ikkt.learning.robust_learner`,
+            whose misfit verdict says when no θ of the family explains the demonstrations).
         draws: random θ draws (default 50, quick 3).
 
     Returns:
@@ -116,7 +117,7 @@ def reproduce(
         cache,
         noise_sigma=noise_sigma,
         seed=seed,
-        robust=robust,
+        robust=robust_learner() if robust is None else robust,
         draws=n_draws,
     )
     main_rep, main_held = reports[MAIN_ALPHA]

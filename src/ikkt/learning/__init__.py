@@ -25,7 +25,14 @@ from .model_io import LearnedModel
 from .options import LearnOptions
 from .refine import RefineOptions, RefineResult, refine_theta
 from .result import DemoResult, LearnResult
-from .robust import RobustOptions, RobustResult, cramer_rao, estimate_noise, learn_robust
+from .robust import (
+    RobustOptions,
+    RobustResult,
+    cramer_rao,
+    estimate_noise,
+    learn_robust,
+    robust_learner,
+)
 from .sensitivity import lagrangian_hessian, trajectory_sensitivity
 
 __all__ = [
@@ -56,6 +63,7 @@ __all__ = [
     "refine_learner",
     "refine_theta",
     "relative_error",
+    "robust_learner",
     "trajectory_sensitivity",
     "uniform_theta",
 ]

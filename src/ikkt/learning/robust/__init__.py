@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -77,6 +77,7 @@ __all__ = [
     "cramer_rao",
     "estimate_noise",
     "learn_robust",
+    "robust_learner",
 ]
 
 
@@ -145,6 +146,18 @@ def learn_robust(
         run,
         t0,
     )
+
+
+def robust_learner(
+    options: RobustOptions | None = None,
+) -> Callable[[MotionProblem, Sequence[Demonstration]], RobustResult]:
+    """:func:`learn_robust` with ``options`` as a learner ``(problem, train) → result`` for
+    :func:`ikkt.evaluate_generalisation` (its ``misfit`` is passed through to the tables)."""
+
+    def run(problem: MotionProblem, train: Sequence[Demonstration]) -> RobustResult:
+        return learn_robust(problem, list(train), options)
+
+    return run
 
 
 def _inputs(
