@@ -182,10 +182,15 @@ def test_fewer_samples_than_parameters_is_an_error() -> None:
 
 def test_bench_quick_runs_and_reports(tmp_path) -> None:
     out = tmp_path / "robust.json"
-    assert bench.main(["--quick", "--json", str(out)]) == 0
+    argv = ["--quick", "--tasks", "box-slide", "table-press", "--seeds", "2", "--refine-seeds", "1"]
+    assert bench.main([*argv, "--json", str(out)]) == 0
     import json
 
-    rows = json.loads(out.read_text())["rows"]
+    result = json.loads(out.read_text())
+    assert "partial" not in result and result["refine_seeds"] == 1
+    rows = result["rows"]
+    assert {r["task"] for r in rows} == {"box-slide", "table-press"}
+    assert all(r["seeds"] == (1 if r["method"] == "refine" else 2) for r in rows)
     keys = {
         "task",
         "method",
@@ -204,3 +209,13 @@ def test_bench_quick_runs_and_reports(tmp_path) -> None:
     assert {r["method"] for r in rows} == {"plain", "refine", "robust"}
     robust0 = [r for r in rows if r["method"] == "robust" and r["sigma"] == 0.0]
     assert robust0 and all(r["median_max_rel_error"] <= 1e-8 for r in robust0)
+
+
+def test_public_names_and_the_held_out_learner(box) -> None:
+    for name in ("learn_robust", "RobustOptions", "RobustResult", "estimate_noise", "cramer_rao"):
+        assert getattr(ikkt, name) is getattr(ikkt.learning, name)
+    pb, demos, _ = box
+    noisy = _noisy(demos, 1e-4, seed=4)
+    res = ikkt.learning.robust_learner(RobustOptions(sigma=1e-4))(pb, noisy)
+    assert isinstance(res, ikkt.RobustResult) and res.noise.source == "given"
+    assert res.theta == learn_robust(pb, noisy, RobustOptions(sigma=1e-4)).theta

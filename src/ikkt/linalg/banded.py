@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
@@ -90,10 +91,14 @@ class BlockRows:
         )
 
 
+@lru_cache(maxsize=32)
 def lower_triangle(width: int) -> tuple[IntArray, IntArray]:
-    """Row and column indices ``(a, b)``, ``a ≥ b``, of a ``width×width`` lower triangle."""
+    """Row and column indices ``(a, b)``, ``a ≥ b``, of a ``width×width`` lower triangle
+    (cached: read-only arrays)."""
     a, b = np.tril_indices(width)
-    return a.astype(np.intp), b.astype(np.intp)
+    a, b = a.astype(np.intp), b.astype(np.intp)
+    a.flags.writeable = b.flags.writeable = False
+    return a, b
 
 
 def band_indices(col0: IntArray, width: int, size: int) -> IntArray:
