@@ -74,10 +74,11 @@ def learn_theta(
 
     ``"robust"`` (default): plain inverse KKT, then maximum likelihood from it
     (:func:`ikkt.learn_robust`, σ estimated unless ``sigma`` [rad] is given). On exact
-    demonstrations it returns plain inverse KKT's θ (measured: identical to 1e-10 on every
-    benchmark task); on recordings with 1e-4..1e-3 rad of noise its error is 10–100× smaller
-    (docs/benchmarks-robust.json). Constraint violations of the recordings are reported, not
-    refused, since the robust fit corrects them. ``"plain"``: plain inverse KKT only.
+    demonstrations it returns plain inverse KKT's θ (the σ = 0 rows of
+    docs/benchmarks-robust.json: the same error); at 1e-4…1e-3 rad of noise its median error
+    is 2–14× smaller on table-press and 100–1000× on box-slide. Constraint violations of the
+    recordings are reported, not refused: the robust fit corrects them. ``"plain"``: plain
+    inverse KKT only.
     """
     if estimator == "plain":
         return Learned(ikkt.learn(problem, demos, options))

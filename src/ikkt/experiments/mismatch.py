@@ -85,8 +85,7 @@ def reproduce(
         plots_dir: folder for the PNG figures (``None``: no plots).
         noise_sigma: noise [rad] on the training demonstrations.
         seed: seed of the noise and of the random draws.
-        robust: the learner of the ``robust`` rows (default :func:`ikkt.learning.robust_learner`,
-            whose misfit verdict says when no θ of the family explains the demonstrations).
+        robust: the ``robust`` rows' learner (default :func:`ikkt.learning.robust_learner`).
         draws: random θ draws (default 50, quick 3).
 
     Returns:
