@@ -3,7 +3,7 @@
 ``ikkt reach``                         Panda reaching example with an obstacle.
 ``ikkt reproduce box-slide|drawer``    the paper's experiments; ``mismatch``: mismatched
                                        demonstrations.
-``ikkt bench forward|keytimes|learn|peers|solver``  benchmarks with JSON output.
+``ikkt bench forward|keytimes|learn|peers|robust|solver``  benchmarks with JSON output.
 ``ikkt robots``                        the bundled robot models, their joints and frames.
 ``ikkt show FILE...``                  3D viewer of motions in the browser ('viewer' extra).
 ``ikkt plot FILE``                     the figures of an experiment's JSON ('plot' extra).
@@ -141,6 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
         ("keytimes", "ikkt.bench.keytimes"),
         ("learn", "ikkt.bench.learn"),
         ("peers", "ikkt.bench.peers"),
+        ("robust", "ikkt.bench.robust"),
         ("solver", "ikkt.bench.solver"),
     ):
         q = bsub.add_parser(name, help=f"the {name} benchmark (--help for options)", add_help=False)

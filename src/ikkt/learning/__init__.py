@@ -6,7 +6,8 @@ determine; ``result`` what learning returns; ``model_io`` learned-model files; `
 relative errors; ``sensitivity`` ``∂x*/∂θ``; ``refine`` trajectory matching; ``heldout``
 generalisation to held-out scenes against baselines; ``keytimes`` (with ``keyscan``) finds each
 demonstration's key time (contact step); ``multi`` learns from per-demonstration problems;
-``alignment`` uses demonstrations of other durations or speeds.
+``alignment`` uses demonstrations of other durations or speeds; ``robust`` maximum-likelihood
+(errors in variables) learning from noisy demonstrations.
 """
 
 from .alignment import align_demos, learn_timed
@@ -36,6 +37,14 @@ from .multi import learn_multi, multi_learner, single_problem_learner
 from .options import LearnOptions
 from .refine import RefineOptions, RefineResult, refine_theta
 from .result import DemoResult, LearnResult
+from .robust import (
+    RobustOptions,
+    RobustResult,
+    cramer_rao,
+    estimate_noise,
+    learn_robust,
+    robust_learner,
+)
 from .sensitivity import lagrangian_hessian, trajectory_sensitivity
 
 __all__ = [
@@ -55,8 +64,12 @@ __all__ = [
     "RefineOptions",
     "RefineResult",
     "align_demos",
+    "RobustOptions",
+    "RobustResult",
+    "cramer_rao",
     "cross_validate",
     "dirichlet_thetas",
+    "estimate_noise",
     "evaluate_generalisation",
     "kkt_learner",
     "kkt_system",
@@ -64,6 +77,7 @@ __all__ = [
     "learn",
     "learn_multi",
     "learn_timed",
+    "learn_robust",
     "max_relative_error",
     "multi_learner",
     "normalised",
@@ -72,6 +86,7 @@ __all__ = [
     "relative_error",
     "scan_key_times",
     "single_problem_learner",
+    "robust_learner",
     "trajectory_sensitivity",
     "uniform_theta",
 ]

@@ -1,0 +1,537 @@
+"""Per-demonstration work of robust learning: linearise, then reduce for any θ.
+
+For one demonstration ``x̂`` (``N = T·n`` values), :func:`linearise` evaluates the problem at
+the corrected trajectory ``x̃`` and keeps what the KKT conditions need there: ``M`` (``∇f =
+2Mθ``), the working constraint rows ``J_c`` and values ``c``, and the Lagrangian Hessian split
+by parameter, ``H(θ) = Σ_j θ_j H_j + H_λ`` (``H_j``: Gauss–Newton part and curvature of the cost
+rows of parameter ``j``; ``H_λ``: curvature of the working constraints with the last
+multipliers). :func:`reduce_at` then gives, for any θ, the Newton step of the KKT conditions::
+
+    [H(θ) J_cᵀ; J_c 0] [dx; λ] = [−2Mθ; −c]
+
+(one banded factorisation), so ``x̃ + dx`` is the first-order prediction of ``x*(θ)``, and its
+derivative ``∂dx/∂θ_j = first block of K⁻¹[−2M_j − H_j dx; 0]``. It returns ``p``-sized
+reductions only: the ``R`` factor of the whitened Gauss–Newton system of the misfit
+``‖x̃ + dx(θ) − x̂‖²_{Σ⁻¹}`` on the simplex, the Fisher block ``∂dxᵀΣ⁻¹∂dx`` and scalars. At a
+KKT point (``dx = 0``) ``∂dx/∂θ`` is exactly the sensitivity ``∂x*/∂θ``. Both functions are
+pure; given θ the demonstrations are independent (map them over processes or machines).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ...errors import LearningError
+from ...problem import MotionProblem
+from . import _adapter as ad
+from .kkt import (
+    RowBlocks,
+    SaddleFactor,
+    banded_stack_matvec,
+    row_hessians,
+)
+from .kkt import curvature_evaluations as curvature_evaluations
+from .terms import (
+    constraint_hessians,
+    constraint_table,
+    parameter_costs,
+    parameter_hessians,
+    row_blocks,
+)
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+BoolArray = NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class DemoData:
+    """One demonstration, checked against the problem, with its noise model.
+
+    Attributes:
+        name: label.
+        x: ``(T, n)`` recorded configurations ``x̂``.
+        prefix: ``(k, n)`` fixed configurations before ``x_1``.
+        env: validated environment values.
+        whiten: ``(n, n)`` ``L⁻¹`` with ``LLᵀ = Σ`` (noise covariance of one configuration).
+    """
+
+    name: str
+    x: Array
+    prefix: Array
+    env: Mapping[str, Array]
+    whiten: Array
+
+
+@dataclass(frozen=True)
+class StepSettings:
+    """Numerical settings (see :class:`ikkt.learning.robust.RobustOptions`)."""
+
+    curvature: bool = True
+    fd_step: float = 1e-6
+    active_sigmas: float = 0.0
+    candidate_sigmas: float = 10.0
+    candidate_margin: float = 1e-6
+    feasibility_tol: float = 1e-9
+    multiplier_tol: float = 1e-12
+    rank_tol: float = 1e-10
+    max_active_set: int = 20
+    max_multiplier_passes: int = 4
+    curvature_refresh: int = 1
+    refresh_distance: float = 1e-2
+    max_step: float = 0.1
+
+
+@dataclass
+class Linearisation:
+    """The KKT data of one demonstration at one point ``x̃`` (independent of θ).
+
+    Attributes:
+        x: ``(T, n)`` the point ``x̃``.
+        M: ``(N, p)``.
+        Hj: ``(p, b+1, N)`` per-parameter Hessians (lower banded).
+        con_hess: ``(flat, values, positions)``: the nonzero lower-band entries of the
+            candidate rows' Hessians ``∇²g_i`` (flat indices into extended banded storage,
+            values, candidate position), so that ``H_λ = Σ_i λ_i ∇²g_i`` is one bincount.
+        lam0: ``(a,)`` multipliers to start from (the previous step's, 0 at the start).
+        cand: ``(a,)`` indices (into all constraint rows, time order) of the candidate rows:
+            every equality and the inequalities near activity.
+        jc: ``(a, N)`` sparse candidate rows; c: ``(a,)`` their values.
+        inequality: ``(a,)`` True for inequality candidates.
+        guess: ``(a,)`` the active set to start the step's active-set loop from.
+        rows: ``(term, step, row)`` of the candidate rows.
+        violation: largest constraint violation at ``x̃`` over all rows.
+        curvature: frozen row Hessians (see :func:`ikkt._robust_kkt.row_hessians`).
+        evaluations: problem evaluations spent on this demonstration so far.
+        prefix_cols: number of prefix columns of the extended variable vector.
+        linear_hessian: the affine cost terms' part of ``Hj`` (constant, carried over).
+        verified: candidates known to be independent (the previous active set), or None.
+        count: this is the ``count``-th linearisation of the demonstration.
+        separable: the row Hessians are block diagonal in time (cheaper refreshes).
+        param_costs: ``(p,)`` cost per parameter at ``x̃`` (``f = θ·param_costs``).
+        violation_l1: ``Σ|h| + Σ max(g, 0)`` at ``x̃``.
+        x_curv: where the row Hessians were computed.
+    """
+
+    x: Array
+    M: Array
+    Hj: Array
+    con_hess: tuple[IntArray, Array, IntArray]
+    lam0: Array
+    cand: IntArray
+    jc: RowBlocks
+    c: Array
+    inequality: BoolArray
+    guess: BoolArray
+    rows: tuple[IntArray, IntArray, IntArray]
+    violation: float
+    curvature: dict[int, Array] | None
+    evaluations: int
+    prefix_cols: int = 0
+    linear_hessian: Array | None = None
+    verified: BoolArray | None = None
+    count: int = 1
+    separable: bool = False
+    param_costs: Array | None = None
+    violation_l1: float = 0.0
+    x_curv: Array | None = None
+
+
+@dataclass
+class DemoReduction:
+    """The ``p``-sized outcome of :func:`reduce_at` at one θ.
+
+    Attributes:
+        R: ``(p, p)``: ``‖R θ'‖² = ‖ρ + J(θ' − θ)‖²`` for ``Σθ' = 1`` (Gauss–Newton model of
+            the whitened misfit ``ρ = Σ^{-1/2}(x̃ + dx(θ) − x̂)``, ``J = Σ^{-1/2}∂dx/∂θ``).
+        fisher: ``(p, p)`` ``DᵀΣ⁻¹D`` with ``D = ∂x*/∂θ`` (the first block of
+            ``K⁻¹[−2M; 0]``; equals ``∂dx/∂θ`` at a KKT point).
+        gn_diag: ``(p,)`` ``diag(JᵀJ)`` (Levenberg–Marquardt scaling).
+        misfit: ``‖ρ‖²``.
+        step: ``‖dx‖∞`` [rad].
+        n_active: active rows of the step.
+    """
+
+    R: Array
+    fisher: Array
+    gn_diag: Array
+    misfit: float
+    step: float
+    n_active: int
+
+
+@dataclass
+class DemoSolution:
+    """The SQP step at one θ (kept by the worker, not reduced).
+
+    Attributes:
+        dx: ``(T, n)`` step.
+        lam: ``(a,)`` multipliers of the candidate rows (0 when inactive; inequalities ≥ 0).
+        active: ``(a,)`` the step's active set over the candidates.
+        active_rows: indices (into all constraint rows) of the active rows.
+        theta: ``(p,)`` the θ of this step.
+        dlam: ``(a, p)`` ``∂λ/∂θ`` (to predict the multipliers at a nearby θ).
+    """
+
+    dx: Array
+    lam: Array
+    active: BoolArray
+    active_rows: IntArray
+    theta: Array | None = None
+    dlam: Array | None = None
+
+
+# ------------------------------------------------------------------------------ linearise
+def linearise(
+    problem: MotionProblem,
+    demo: DemoData,
+    x: Array,
+    previous: tuple[Linearisation, DemoSolution] | None,
+    settings: StepSettings,
+) -> Linearisation:
+    """Evaluate at ``x`` and build the θ-independent KKT data (pure function).
+
+    Args:
+        problem: the problem.
+        demo: the demonstration.
+        x: ``(T, n)`` the new point ``x̃`` (``demo.x`` at the start).
+        previous: the previous linearisation and its last step (active set, multipliers and
+            row Hessians are carried over), or None at the start.
+        settings: numerical settings.
+    """
+    ev = ad.evaluate(problem, x, demo.env, demo.prefix)
+    blocks = ad.term_blocks(problem, ev)
+    rows = constraint_table(problem, blocks, demo)
+    values = rows.values
+    noise = rows.noise
+    lam_all = np.zeros(values.size)
+    act = np.zeros(values.size, dtype=bool)
+    verified = None
+    if previous is None:
+        act |= rows.inequality & (values >= -settings.active_sigmas * noise)
+    else:
+        lin0, sol0 = previous
+        lam_all[lin0.cand] = sol0.lam
+        act[sol0.active_rows] = True
+        verified = act.copy()
+    act |= ~rows.inequality
+    act |= rows.inequality & (values > settings.feasibility_tol)
+    near = values >= -(settings.candidate_sigmas * noise + settings.candidate_margin)
+    cand = np.flatnonzero(~rows.inequality | act | near)
+    evals = 1 if previous is None else previous[0].evaluations + 1
+    count = 1 if previous is None else previous[0].count + 1
+    curv = None if previous is None else previous[0].curvature
+    sep = ad.separable_in_time(problem) if previous is None else previous[0].separable
+    x_curv = x if previous is None else previous[0].x_curv
+    stale = x_curv is not None and float(np.max(np.abs(x - x_curv))) > settings.refresh_distance
+    if settings.curvature and (curv is None or count <= 1 + settings.curvature_refresh or stale):
+        curv, sep = row_hessians(
+            problem, x, demo.env, demo.prefix, settings.fd_step, blocks, separable=sep
+        )
+        evals += curvature_evaluations(problem, sep)
+        x_curv = x
+    linear_h = None if previous is None else previous[0].linear_hessian
+    if linear_h is None:
+        linear_h = parameter_hessians(problem, blocks, {}, only_linear=True)
+    term, step, row = rows.term[cand], rows.step[cand], rows.row[cand]
+    viol = np.where(rows.inequality, np.maximum(values, 0.0), np.abs(values))
+    return Linearisation(
+        x=x,
+        M=ad.gradient_matrix(problem, ev),
+        Hj=linear_h + parameter_hessians(problem, blocks, curv or {}, only_linear=False),
+        con_hess=constraint_hessians(problem, blocks, curv or {}, term, step, row),
+        lam0=lam_all[cand],
+        cand=cand,
+        jc=row_blocks(problem, blocks, term, step, row),
+        c=values[cand],
+        inequality=rows.inequality[cand],
+        guess=act[cand],
+        verified=None if verified is None else verified[cand],
+        rows=(term, step, row),
+        violation=float(np.max(viol, initial=0.0)),
+        curvature=curv,
+        evaluations=evals,
+        prefix_cols=problem.prefix_len * problem.n,
+        linear_hessian=linear_h,
+        count=count,
+        separable=sep,
+        param_costs=parameter_costs(problem, blocks),
+        violation_l1=float(np.sum(viol)),
+        x_curv=x_curv,
+    )
+
+
+def merit(lin: Linearisation, theta: Array, nu: float) -> float:
+    """The ℓ1 merit ``f(x̃) + ν (Σ|h| + Σ max(g, 0))`` of the forward problem at ``x̃``."""
+    costs = lin.param_costs if lin.param_costs is not None else np.zeros_like(theta)
+    return float(theta @ costs) + nu * lin.violation_l1
+
+
+# ------------------------------------------------------------------------------ reduce
+def reduce_at(
+    lin: Linearisation,
+    demo: DemoData,
+    theta: Array,
+    n: int,
+    warm: DemoSolution | None = None,
+    settings: StepSettings | None = None,
+    fisher: bool = False,
+) -> tuple[DemoReduction, DemoSolution]:
+    """The SQP step at θ and the ``p``-sized Gauss–Newton reduction of the misfit (pure).
+
+    The step solves the QP ``min ½dxᵀH dx + (2Mθ)ᵀdx`` s.t. ``c_E + J_E dx = 0``,
+    ``c_I + J_I dx ≤ 0`` over the candidate rows by a primal–dual active-set loop (drop rows
+    with ``λ < 0``, add violated rows; one banded factorisation each).
+
+    Args:
+        lin: the linearisation.
+        demo: the demonstration (``x̂`` and the whitening).
+        theta: ``(p,)`` parameters.
+        n: configuration size.
+        warm: a previous step at this linearisation (active set and multipliers to start
+            from; default ``lin.guess`` and ``lin.lam0``).
+        settings: numerical settings.
+        fisher: also compute the Fisher block (``p`` more right-hand sides).
+
+    Raises:
+        LearningError: the KKT matrix is singular.
+    """
+    st = settings or StepSettings()
+    T = demo.x.shape[0]
+    N = T * n
+    p = theta.size
+    Htheta = np.tensordot(theta, lin.Hj, axes=1)
+    act, lam, verified, informed = _warm_start(lin, warm, theta)
+    for _ in range(st.max_multiplier_passes):
+        lam_prev = lam
+        H = Htheta + _constraint_curvature(lin, lam, N, Htheta.shape[0])
+        # the minimum test needs the constraint curvature, i.e. known multipliers
+        kkt, dx, lam, act = _active_set_step(lin, H, theta, act, verified, n, st, informed)
+        verified = act
+        big = max(float(np.max(np.abs(lam), initial=0.0)), 1e-300)
+        if informed:
+            break  # predicted or previous multipliers: one pass (the lag vanishes as θ settles)
+        informed = True
+        if float(np.max(np.abs(lam - lam_prev), initial=0.0)) <= 1e-8 * big:
+            break
+    idx = np.flatnonzero(act)
+    m = 2 * p if fisher else p
+    rhs_j = np.zeros((N + idx.size, m))
+    rhs_j[:N, :p] = -2.0 * lin.M - banded_stack_matvec(lin.Hj, dx)
+    if fisher:
+        rhs_j[:N, p:] = -2.0 * lin.M
+    full = kkt.solve(rhs_j, refine=False)
+    sol = full[:N]
+    dlam = np.zeros((lin.c.size, p))
+    dlam[idx] = full[N:, :p]
+    Lw = demo.whiten
+    Jw = np.einsum("ij,tjp->tip", Lw, sol[:, :p].reshape(T, n, p)).reshape(N, p)
+    if fisher:
+        Dw = np.einsum("ij,tjp->tip", Lw, sol[:, p:].reshape(T, n, p)).reshape(N, p)
+        F = Dw.T @ Dw
+    else:
+        F = np.full((p, p), np.nan)
+    rho = ((lin.x + dx.reshape(T, n) - demo.x) @ Lw.T).ravel()
+    B = Jw + (rho - Jw @ theta)[:, None]
+    R = np.asarray(np.linalg.qr(B, mode="r"))
+    if R.shape[0] < p:
+        R = np.vstack([R, np.zeros((p - R.shape[0], p))])
+    red = DemoReduction(
+        R=np.asarray(R),
+        fisher=F,
+        gn_diag=np.sum(Jw * Jw, axis=0),
+        misfit=float(rho @ rho),
+        step=float(np.max(np.abs(dx), initial=0.0)),
+        n_active=int(idx.size),
+    )
+    return red, DemoSolution(dx.reshape(T, n), lam, act, lin.cand[act], theta.copy(), dlam)
+
+
+def _warm_start(
+    lin: Linearisation, warm: DemoSolution | None, theta: Array
+) -> tuple[BoolArray, Array, BoolArray | None, bool]:
+    """The active set, multipliers (predicted to first order in θ when the previous step's
+    sensitivities are known), rows already tested, and whether the multipliers are informed
+    (so that the constraint curvature is known and one active-set pass suffices)."""
+    act = (lin.guess if warm is None else warm.active).copy() | ~lin.inequality
+    if warm is None:
+        lam = lin.lam0.copy()
+    elif warm.dlam is not None and warm.theta is not None:
+        lam = warm.lam + warm.dlam @ (theta - warm.theta)
+    else:
+        lam = warm.lam.copy()
+    verified = lin.verified if warm is None else warm.active
+    informed = warm is not None or bool(np.any(lin.lam0)) or lin.con_hess[0].size == 0
+    return act, lam, verified, informed
+
+
+def _active_set_step(
+    lin: Linearisation,
+    H: Array,
+    theta: Array,
+    act: BoolArray,
+    verified: BoolArray | None,
+    n: int,
+    st: StepSettings,
+    check_minimum: bool = True,
+) -> tuple[SaddleFactor, Array, Array, BoolArray]:
+    """Primal–dual active-set loop of the step's QP; returns the factor, ``dx``, ``λ``, set.
+
+    ``verified``: a set known to have independent rows (its subsets are not checked again).
+    """
+    N = H.shape[1]
+    grad = 2.0 * (lin.M @ theta)
+    act = act.copy()
+    for it in range(st.max_active_set):
+        if verified is None or np.any(act & ~verified):
+            act = _independent(lin.jc, act, st.rank_tol)
+        idx = np.flatnonzero(act)
+        kkt = SaddleFactor(H, lin.jc.take(idx), n, check_minimum)
+        z = kkt.solve(np.concatenate([-grad, -lin.c[idx]])[:, None])[:, 0]
+        dx = z[:N]
+        lam = np.zeros(lin.c.size)
+        lam[idx] = z[N:]
+        lin_c = lin.c + lin.jc.matvec(dx)
+        scale = max(float(np.max(np.abs(lam), initial=0.0)), 1e-300)
+        drop = act & lin.inequality & (lam < -st.multiplier_tol * scale)
+        add = ~act & lin.inequality & (lin_c > st.feasibility_tol)
+        if not (np.any(drop) or np.any(add)) or it == st.max_active_set - 1:
+            break
+        if np.any(drop):  # release the most negative multiplier first
+            act[np.flatnonzero(drop)[np.argmin(lam[drop])]] = False
+        act |= add
+    return kkt, dx, lam, act
+
+
+def _constraint_curvature(lin: Linearisation, lam: Array, N: int, b1: int) -> Array:
+    """``Σ_i λ_i ∇²g_i`` over the candidate rows, lower banded ``(b+1, N)`` (free variables)."""
+    flat, vals, pos = lin.con_hess
+    if flat.size == 0 or not np.any(lam):
+        return np.zeros((b1, N))
+    first = lin.prefix_cols
+    ab = np.asarray(np.bincount(flat, weights=vals * lam[pos], minlength=b1 * (N + first)))
+    return np.asarray(ab, dtype=float).reshape(b1, N + first)[:, first:]
+
+
+def _independent(jc: RowBlocks, act: BoolArray, rank_tol: float) -> BoolArray:
+    """``act`` without the rows that depend on earlier active rows."""
+    idx = np.flatnonzero(act)
+    if idx.size == 0:
+        return act
+    keep = ad.independent_rows(jc.take(idx).to_sparse(), rank_tol)
+    out = act.copy()
+    out[idx[~keep]] = False
+    return out
+
+
+# ------------------------------------------------------------------------------ helpers
+def multipliers_by_term(problem: MotionProblem, lin: Linearisation, lam: Array) -> dict[str, Array]:
+    """Per constraint term ``(nt, dim)`` multipliers of the candidate rows (0 elsewhere)."""
+    out: dict[str, Array] = {
+        t.name: np.zeros((t.times.size, t.feature.dim)) for t in problem.terms if t.kind != "cost"
+    }
+    term, step, row = lin.rows
+    for i, t in enumerate(problem.terms):
+        sel = term == i
+        if t.kind != "cost" and np.any(sel):
+            out[t.name][step[sel], row[sel]] = lam[sel]
+    return out
+
+
+# ------------------------------------------------------------------------------ the per-demo map
+@dataclass
+class DemoState:
+    """What a demonstration's worker keeps between calls.
+
+    Attributes:
+        lin: the last linearisation.
+        sol: the last step at it.
+        contraction: the largest quadratic constant ``C = step_k / step_{k−1}²`` seen in this
+            demonstration's Newton steps (0 until two steps were seen): the next step after a
+            step ``s`` is predicted below ``C·s²``.
+    """
+
+    lin: Linearisation
+    sol: DemoSolution
+    contraction: float = 0.0
+
+
+def _line_search(
+    problem: MotionProblem,
+    demo: DemoData,
+    lin: Linearisation,
+    sol: DemoSolution,
+    theta: Array,
+    settings: StepSettings,
+) -> tuple[Linearisation, float]:
+    """The next linearisation along the step: full step if it lowers the ℓ1 merit (``ν`` =
+    twice the largest multiplier), else halved up to 8 times (far from ``x*``, e.g. from a
+    very noisy ``x̂``); steps longer than ``settings.max_step`` [rad] are shortened first."""
+    nu = 2.0 * max(float(np.max(np.abs(sol.lam), initial=0.0)), 1e-12)
+    m0 = merit(lin, theta, nu)
+    big = float(np.max(np.abs(sol.dx), initial=0.0))
+    alpha = min(1.0, settings.max_step / big) if big > 0 else 1.0
+    new = lin
+    for _ in range(8):
+        new = linearise(problem, demo, lin.x + alpha * sol.dx, (lin, sol), settings)
+        if merit(new, theta, nu) <= m0 or alpha < 1e-2:
+            return new, alpha
+        alpha *= 0.5
+    return new, alpha
+
+
+def demo_reduction(
+    problem: MotionProblem,
+    demo: DemoData,
+    theta: Array,
+    state: DemoState,
+    settings: StepSettings,
+    x_tol: float,
+    max_newton: int = 8,
+    fisher: bool = False,
+    globalise: bool = False,
+) -> tuple[DemoReduction, DemoState]:
+    """The ``p``-sized reduction at ``x̃ = x*(θ)``: Newton on the KKT conditions from the
+    state's point until the step is below ``x_tol`` [rad] (pure function; the demonstrations
+    are independent given θ, so this is the map of a map-reduce).
+
+    Args:
+        problem: the problem.
+        demo: the demonstration.
+        theta: ``(p,)`` parameters.
+        state: the previous state (a nearby θ's solution, or the start at ``x̂``).
+        settings: numerical settings.
+        x_tol: Newton tolerance on ``‖dx‖∞`` [rad].
+        max_newton: Newton steps at most.
+        fisher: also compute the Fisher block.
+        globalise: line search on the ℓ1 merit for steps longer than 3 noise levels (the
+            first solve from ``x̂`` may be far from ``x*``; near ``x*`` full steps converge
+            quadratically and the merit could reject them, the Maratos effect).
+
+    Raises:
+        LearningError: singular KKT system, no minimum nearby, or no convergence.
+    """
+    lin, sol, C = state.lin, state.sol, state.contraction
+    red, sol = reduce_at(lin, demo, theta, problem.n, sol, settings, fisher)
+    for _ in range(max_newton):
+        # x̃ + dx is off by about C·step² (quadratic convergence, with a safety factor 10)
+        if red.step <= x_tol or (C > 0 and 10.0 * C * red.step**2 <= x_tol):
+            return red, DemoState(lin, sol, C)
+        prev = red.step
+        if globalise and red.step > 3.0 * float(np.max(1.0 / np.diag(demo.whiten))):
+            lin, alpha = _line_search(problem, demo, lin, sol, theta, settings)
+        else:
+            lin, alpha = linearise(problem, demo, lin.x + sol.dx, (lin, sol), settings), 1.0
+        red, sol = reduce_at(lin, demo, theta, problem.n, None, settings, fisher)
+        if alpha == 1.0 and red.step < prev:
+            C = max(C, red.step / prev**2)
+    if red.step <= x_tol:
+        return red, DemoState(lin, sol, C)
+    raise LearningError(
+        f"demonstration {demo.name!r}: Newton on the KKT conditions did not converge in "
+        f"{max_newton} steps (last step {red.step:.1e} rad)"
+    )

@@ -1,0 +1,345 @@
+"""Linear-algebra kernels of robust learning: row Hessians and the banded KKT factorisation.
+
+* :func:`row_hessians`: the second derivatives ``∇²φ_r`` of every row of every nonlinear term,
+  by forward differences of the Jacobian blocks. A row at ``t`` of an order-``o`` term depends
+  on ``x_{t−o..t}``; perturbing joint ``j`` at every ``s``-th time step at once (``s`` = 1 + the
+  largest order of a nonlinear term) moves exactly one configuration in each row's window, so
+  one evaluation gives one column of every row Hessian and ``s·n`` evaluations give all of
+  them, for every later weighting (θ and multipliers). Affine terms (joint space) are skipped.
+* :class:`SaddleFactor`: ``K = [H J_cᵀ; J_c 0]`` factorised as one banded matrix. Variables and
+  multiplier rows are interleaved by time (a row is placed after the last configuration it
+  touches), so the bandwidth is ``≈ (k+1)(n + a_t)`` and LAPACK's banded LU with partial
+  pivoting (``dgbtrf``) costs ``O(T)``: no Schur complement, no ``N×N`` matrix.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.linalg import blas, lapack
+
+from ...errors import LearningError
+from ...problem import MotionProblem
+from . import _adapter as ad
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+
+def curvature_evaluations(problem: MotionProblem, separable: bool = False) -> int:
+    """Evaluations :func:`row_hessians` needs: ``n`` times 1 + the largest nonlinear order
+    (``n`` when every nonlinear term is separable in time)."""
+    lin_ = ad.is_linear(problem)
+    orders = [t.feature.order for t, lin in zip(problem.terms, lin_, strict=True) if not lin]
+    if not orders:
+        return 0
+    return problem.n * (1 if separable else 1 + max(orders))
+
+
+def row_hessians(
+    problem: MotionProblem,
+    x: Array,
+    env: Mapping[str, Array],
+    prefix: Array,
+    step: float,
+    blocks: list[ad.TermBlocks],
+    separable: bool = False,
+) -> tuple[dict[int, Array], bool]:
+    """Row Hessians ``∇²φ_r`` of every nonlinear term, by forward differences.
+
+    Args:
+        problem: the problem.
+        x: ``(T, n)`` the point; env, prefix: its environment and prefix.
+        step: finite-difference step [rad].
+        blocks: the terms evaluated at ``x``.
+        separable: every nonlinear term's Hessian is block diagonal in time (no coupling of
+            ``x_t`` and ``x_{t−1}`` within a row, true for finite differences of order-0
+            quantities such as ``FrameLinearVelocity``): perturb all steps at once (``n``
+            evaluations instead of ``s·n``).
+
+    Returns:
+        Per nonlinear term index, ``(nt, dim, W, W)`` symmetric row Hessians over the term's
+        window (``s·n`` evaluations, see the module docstring), and whether they turned out
+        separable (coupling blocks below 1e-7 of the largest entry).
+    """
+    linear = ad.is_linear(problem)
+    base = blocks
+    nonlin = [i for i, lin in enumerate(linear) if not lin]
+    if not nonlin:
+        return {}, True
+    n, k, T = problem.n, problem.order, problem.T
+    stride = 1 if separable else 1 + max(base[i].order for i in nonlin)
+    out = {i: np.zeros(base[i].jac.shape + (base[i].jac.shape[2],)) for i in nonlin}
+    times = np.arange(T)  # 0-based free time index s − 1
+    for c in range(stride):
+        sel_t = times[times % stride == c]
+        for j in range(n):
+            xp = x.copy()
+            xp[sel_t, j] += step
+            pert = ad.term_blocks(problem, ad.evaluate(problem, xp, env, prefix))
+            for i in nonlin:
+                b = base[i]
+                dj = (pert[i].jac - b.jac) / step  # (nt, dim, W)
+                first = b.col0 // n  # extended row of the window's first slot
+                for a in range(b.order + 1):
+                    s0 = first + a - k  # 0-based free time of slot a
+                    hit = (s0 >= 0) & (s0 % stride == c)
+                    if separable:  # only the diagonal block of slot a
+                        cols = slice(a * n, (a + 1) * n)
+                        out[i][hit, :, cols, a * n + j] = dj[hit][:, :, cols]
+                    else:
+                        out[i][hit, :, :, a * n + j] = dj[hit]
+    sep = True
+    for i in nonlin:
+        h = 0.5 * (out[i] + np.swapaxes(out[i], 2, 3))
+        out[i] = h
+        o = base[i].order
+        if o > 0 and not separable:
+            big = float(np.max(np.abs(h), initial=0.0))
+            hh = h.reshape(h.shape[:2] + (o + 1, n, o + 1, n)).copy()
+            for a in range(o + 1):
+                hh[:, :, a, :, a, :] = 0.0
+            if float(np.max(np.abs(hh), initial=0.0)) > 1e-7 * max(big, 1e-300):
+                sep = False
+    return out, sep or separable
+
+
+@dataclass
+class RowBlocks:
+    """Constraint rows as dense windows: row ``i`` is ``Σ_w vals[i, w]·x[cols[i, w]]``.
+
+    Attributes:
+        vals: ``(a, W)`` Jacobian values (0 on padding).
+        cols: ``(a, W)`` free-variable columns (0 on padding).
+        N: number of free variables.
+    """
+
+    vals: Array
+    cols: IntArray
+    N: int
+
+    @classmethod
+    def from_sparse(cls, jc: sp.csr_matrix) -> RowBlocks:
+        jc = sp.csr_matrix(jc)
+        a, N = jc.shape
+        counts = np.diff(jc.indptr)
+        W = int(counts.max(initial=1))
+        vals = np.zeros((a, W))
+        cols = np.zeros((a, W), dtype=np.intp)
+        pos = np.arange(jc.nnz) - np.repeat(jc.indptr[:-1], counts)
+        r = np.repeat(np.arange(a), counts)
+        vals[r, pos] = jc.data
+        cols[r, pos] = jc.indices
+        return cls(vals, cols, N)
+
+    @property
+    def a(self) -> int:
+        return int(self.vals.shape[0])
+
+    def take(self, idx: IntArray) -> RowBlocks:
+        return RowBlocks(self.vals[idx], self.cols[idx], self.N)
+
+    def matvec(self, v: Array) -> Array:
+        """``J v`` for ``v`` ``(N,)`` or ``(N, m)``."""
+        if v.ndim == 1:
+            return np.sum(self.vals * v[self.cols], axis=1)
+        return np.einsum("aw,awm->am", self.vals, v[self.cols])
+
+    def rmatvec(self, lam: Array) -> Array:
+        """``Jᵀ λ`` for ``λ`` ``(a, m)`` as ``(N, m)``."""
+        m = lam.shape[1]
+        idx = (self.cols[:, :, None] * m + np.arange(m)[None, None, :]).ravel()
+        w = (self.vals[:, :, None] * lam[:, None, :]).ravel()
+        out: Array = np.bincount(idx, weights=w, minlength=self.N * m).astype(float)
+        return out.reshape(self.N, m)
+
+    def to_sparse(self) -> sp.csr_matrix:
+        a, W = self.vals.shape
+        r = np.repeat(np.arange(a), W)
+        return sp.csr_matrix((self.vals.ravel(), (r, self.cols.ravel())), shape=(a, self.N))
+
+
+class SaddleFactor:
+    """LU factorisation of ``K = [H J_cᵀ; J_c 0]`` as one banded matrix (time-interleaved).
+
+    Args:
+        H: ``(b+1, N)`` lower banded storage of the symmetric ``H``.
+        rows: the constraint rows (independent).
+        n: variables per time step.
+        check_minimum: make ``H`` positive definite on the rows' null space first, by the
+            smallest shift ``H + δI`` (``δ`` in :attr:`shift`; 0 at a strict minimum), so that
+            the step goes to a minimum, not a saddle (:func:`positive_shift`).
+
+    Raises:
+        LearningError: ``K`` is singular.
+    """
+
+    def __init__(self, H: Array, rows: RowBlocks, n: int, check_minimum: bool = True) -> None:
+        N = H.shape[1]
+        a = rows.a
+        self.N, self.a = N, a
+        self._H = H
+        diag = float(np.mean(np.abs(H[0]))) if N else 1.0
+        norms = np.sqrt(np.sum(rows.vals**2, axis=1))
+        self.scale = np.sqrt(diag) / np.where(norms > 0, norms, 1.0)
+        self._rows = RowBlocks(rows.vals * self.scale[:, None], rows.cols, N)
+        self.pos_x, self.pos_r = _interleave(self._rows, N, n)
+        size = N + a
+        self._perm = np.empty(size, dtype=np.intp)
+        self._perm[self.pos_x] = np.arange(N)
+        self._perm[self.pos_r] = N + np.arange(a)
+        self.shift = 0.0
+        if check_minimum:
+            self.shift = positive_shift(H, rows)
+            if self.shift > 0:
+                self._H = H = H.copy()
+                H[0] += self.shift
+        self._factor()
+
+    def _factor(self) -> None:
+        H, N = self._H, self.N
+        b = H.shape[0] - 1
+        px, pr = self.pos_x, self.pos_r
+        kl = int(np.max(px[b:] - px[: N - b], initial=0)) if N > b else int(px[-1] - px[0])
+        nz = self._rows.vals != 0
+        rr = np.broadcast_to(pr[:, None], nz.shape)[nz]
+        cc = px[self._rows.cols[nz]]
+        if rr.size:
+            kl = max(kl, int(np.max(np.abs(rr - cc))))
+        self.kl = self.ku = kl
+        ab = np.zeros((3 * kl + 1, N + self.a))
+        off = 2 * kl  # kl + ku
+        d, j, i = _band_pattern(N, b)
+        v = H[d, j]
+        ab[off + px[i] - px[j], px[j]] = v
+        up = d > 0
+        ab[off + px[j[up]] - px[i[up]], px[i[up]]] = v[up]
+        if rr.size:
+            vals = self._rows.vals[nz]
+            ab[off + rr - cc, cc] = vals
+            ab[off + cc - rr, rr] = vals
+        lu, piv, info = lapack.dgbtrf(ab, kl, kl)
+        if info != 0:
+            raise LearningError(
+                "the KKT matrix of a demonstration is singular (dependent constraint rows or a "
+                "Hessian that is singular on the constraints' null space)"
+            )
+        self._lu, self._piv = lu, piv
+
+    def _solve_permuted(self, rhs: Array) -> Array:
+        x, info = lapack.dgbtrs(self._lu, self.kl, self.ku, rhs[self._perm], self._piv)
+        if info != 0:  # pragma: no cover
+            raise LearningError(f"banded KKT solve failed (dgbtrs info {info})")
+        out = np.empty_like(rhs)
+        out[self._perm] = x
+        return out
+
+    def matvec(self, v: Array) -> Array:
+        """``K v`` (scaled rows) for ``v`` ``(N + a, m)``."""
+        N = self.N
+        out = np.empty_like(v)
+        out[:N] = banded_matmat(self._H, v[:N])
+        if self.a:
+            out[:N] += self._rows.rmatvec(v[N:])
+            out[N:] = self._rows.matvec(v[:N])
+        return out
+
+    def solve(self, rhs: Array, refine: bool = True) -> Array:
+        """Solve ``K z = rhs`` (``(N + a, m)``, unscaled), with one step of refinement."""
+        s = np.concatenate([np.ones(self.N), self.scale])[:, None]
+        b = rhs * s
+        z = self._solve_permuted(b)
+        if refine:
+            z += self._solve_permuted(b - self.matvec(z))
+        z[self.N :] *= self.scale[:, None]
+        return z
+
+
+def _rows_gram(rows: RowBlocks, b1: int) -> Array:
+    """``JᵀJ`` of the rows in lower banded storage ``(b1, N)`` (a row spans ``≤ b1`` columns)."""
+    g = rows.vals[:, :, None] * rows.vals[:, None, :]  # (a, W, W)
+    ci, cj = rows.cols[:, :, None], rows.cols[:, None, :]
+    lower = (ci >= cj) & (ci - cj < b1) & (g != 0.0)
+    d, c = (ci - cj)[lower], np.broadcast_to(cj, g.shape)[lower]
+    jtj = np.zeros((b1, rows.N))
+    np.add.at(jtj, (d, c), g[lower])
+    return jtj
+
+
+def positive_shift(H: Array, rows: RowBlocks, rel: float = 1e8) -> float:
+    """The smallest ``δ ∈ {0, 1e-8, 1e-7, …}·mean|diag H|`` making ``H + δI`` positive definite
+    on the null space of the rows, tested by banded Cholesky factorisations of
+    ``H + δI + ρJᵀJ`` (``ρ`` = ``rel`` times the ratio of the mean diagonals).
+
+    Raises:
+        LearningError: no shift up to ``mean|diag H|`` helps.
+    """
+    b1, N = H.shape
+    scale_h = max(float(np.mean(np.abs(H[0]))), 1e-300)
+    ab = H.copy()
+    if rows.a:
+        jtj = _rows_gram(rows, b1)
+        pos = jtj[0][jtj[0] > 0]
+        ab += rel * scale_h / max(float(np.mean(pos)) if pos.size else 1.0, 1e-300) * jtj
+    for delta in (0.0, *(10.0**e for e in range(-8, 1))):
+        trial = ab.copy()
+        trial[0] += delta * scale_h
+        _, info = lapack.dpbtrf(trial, lower=1)
+        if info == 0:
+            return delta * scale_h
+    raise LearningError(
+        "the Lagrangian Hessian is far from positive definite on the constraints' null space "
+        "at this θ (no minimum nearby)"
+    )
+
+
+@lru_cache(maxsize=32)
+def _band_pattern(N: int, b: int) -> tuple[IntArray, IntArray, IntArray]:
+    """``(d, j, i = j + d)`` of every stored entry of a ``(b+1, N)`` lower banded matrix."""
+    d = np.repeat(np.arange(b + 1), N)
+    j = np.tile(np.arange(N), b + 1)
+    ok = j + d < N
+    d, j = d[ok], j[ok]
+    return d, j, j + d
+
+
+def _interleave(rows: RowBlocks, N: int, n: int) -> tuple[IntArray, IntArray]:
+    """Positions of the variables and rows when rows follow the last time step they touch."""
+    a = rows.a
+    T = N // n
+    if a == 0:
+        return np.arange(N), np.zeros(0, dtype=np.intp)
+    last = np.max(np.where(rows.vals != 0, rows.cols, -1), axis=1)
+    slot = np.where(last >= 0, last // n, 0)
+    order = np.argsort(slot, kind="stable")
+    counts = np.bincount(slot, minlength=T)
+    before = np.concatenate([[0], np.cumsum(counts)[:-1]])  # rows placed before time t's vars
+    pos_x = np.arange(N) + before[np.arange(N) // n]
+    pos_r = np.empty(a, dtype=np.intp)
+    rank_in_slot = np.arange(a) - before[slot[order]]
+    pos_r[order] = (slot[order] + 1) * n + before[slot[order]] + rank_in_slot
+    return pos_x.astype(np.intp), pos_r
+
+
+def banded_matmat(ab: Array, V: Array) -> Array:
+    """``H V`` for symmetric ``H`` in lower banded storage and ``V`` ``(N, m)`` (BLAS dsbmv)."""
+    k = ab.shape[0] - 1
+    a = np.asfortranarray(ab)
+    out = np.empty((ab.shape[1], V.shape[1]))
+    for c in range(V.shape[1]):
+        out[:, c] = blas.dsbmv(k, 1.0, a, np.ascontiguousarray(V[:, c]), lower=1)
+    return out
+
+
+def banded_stack_matvec(abs_: Array, v: Array) -> Array:
+    """``(H_j v)_j`` for a stack ``(p, b+1, N)`` of symmetric banded matrices: ``(N, p)``."""
+    k = abs_.shape[1] - 1
+    out = np.empty((abs_.shape[2], abs_.shape[0]))
+    for j in range(abs_.shape[0]):
+        out[:, j] = blas.dsbmv(k, 1.0, np.asfortranarray(abs_[j]), v, lower=1)
+    return out
