@@ -280,6 +280,14 @@ def test_all_zero_features_are_an_error(basic) -> None:
     res = learn(pb, demos, LearnOptions(zero_features="report"))
     assert "silent" in res.unidentifiable and res.theta["silent"] == 0.0
     assert "zero" in res.identifiability.reasons["silent"]
+    # re-planning: the zero-feature weight takes the mean of the learned ones; others unchanged
+    assert res.identifiability.zero_features == ["silent"]
+    plan = res.planning_theta()
+    learned = [v for k, v in res.theta.items() if k != "silent" and v > 0]
+    assert plan["silent"] == pytest.approx(np.mean(learned)) and plan["silent"] > 0
+    assert all(plan[k] == v for k, v in res.theta.items() if k != "silent")
+    excluded = learn(pb, demos, LearnOptions(zero_features="report", exclude=("silent",)))
+    assert excluded.planning_theta() == excluded.theta  # an excluded parameter stays at 0
 
 
 def test_no_information_is_an_error_not_uniform(basic) -> None:

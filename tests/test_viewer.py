@@ -226,7 +226,12 @@ def test_keyframe_scene_is_still_with_translucent_earlier_frames(box_files) -> N
     kf = keyframe_scene(scene, count=4)
     assert kf.duration == 0
     assert kf.labels == ("t = 0.00 s", "t = 1.67 s", "t = 3.33 s", "t = 5.00 s")
+    assert kf.drawn_labels == kf.labels  # the tool moves far between these key frames
     assert kf.timeline().tolist() == [0.0]
+    # key frames whose tool frames nearly coincide keep one label (the last), not a pile
+    still = Scene(robot)
+    still.add_motion(np.tile(robot.home, (20, 1)), tau=0.1)
+    assert keyframe_scene(still, count=3).drawn_labels == ("t = 1.90 s",)
     with pytest.raises(InvalidInputError, match=r"outside motion 'demo' \(0..5 s\)"):
         keyframe_scene(scene, times=[6.0])
     with pytest.raises(InvalidInputError, match="no motion 2"):

@@ -166,8 +166,11 @@ def refine_learner(
         kkt = learn(problem, list(train), options)
         free = [k for k in problem.parameters if kkt.identifiable[k]]
         est = normalised(kkt.theta, free)
+        held = kkt.planning_theta()  # zero-feature parameters: the mean weight, not 0
+        scale = 1.0 / sum(kkt.theta[k] for k in free)
         start = {
-            k: (0.5 * est[k] + 0.5 / len(free)) if k in free else 0.0 for k in problem.parameters
+            k: (0.5 * est[k] + 0.5 / len(free)) if k in free else held[k] * scale
+            for k in problem.parameters
         }
         return refine_theta(problem, list(train), start, free=free, options=refine)
 
@@ -369,9 +372,20 @@ def _run_learner(
         ctx.step(len(ctx.heldout))
         return
     report.seconds[method] = time.perf_counter() - t0
-    theta = result if isinstance(result, Mapping) else result.theta
+    theta = planning_theta(result)
     report.fits[method] = fit_info(result)
     _run_theta(ctx, report, method, theta)
+
+
+def planning_theta(result: Any) -> Mapping[str, float]:
+    """θ by name to re-plan with from a learner's result: a mapping itself, else the result's
+    ``planning_theta()`` where it has one (:meth:`ikkt.LearnResult.planning_theta`: weights of
+    zero-feature parameters filled in), else its ``.theta``."""
+    if isinstance(result, Mapping):
+        return result
+    if hasattr(result, "planning_theta"):
+        return dict(result.planning_theta())
+    return dict(result.theta)
 
 
 def fit_info(result: Any) -> dict[str, Any]:

@@ -24,6 +24,10 @@ from .options import LearnOptions
 Array = NDArray[np.float64]
 
 
+#: the reason of a parameter whose cost features vanish at every demonstration
+ZERO_FEATURES = "its cost features are zero at every demonstration"
+
+
 @dataclass
 class IdentifiabilityReport:
     """Which parameters the demonstrations determine.
@@ -56,6 +60,12 @@ class IdentifiabilityReport:
     def unidentifiable(self) -> list[str]:
         """Names of the parameters whose value the data do not determine."""
         return [p for p in self.parameters if not self.identifiable[p]]
+
+    @property
+    def zero_features(self) -> list[str]:
+        """Parameters whose cost features are zero at every demonstration (e.g. held at zero
+        by an equality constraint): any weight on them leaves every demonstration optimal."""
+        return [p for p in self.parameters if self.reasons.get(p) == ZERO_FEATURES]
 
     @property
     def condition(self) -> float:
@@ -145,7 +155,7 @@ def excitation_analysis(
             reasons[name] = "excluded by LearnOptions.exclude (held at θ = 0)"
         elif name in zero:
             excitation[name] = float("nan")
-            reasons[name] = "its cost features are zero at every demonstration"
+            reasons[name] = ZERO_FEATURES
         else:
             rho = float(np.sqrt(diag_q[j] / diag_g[j]))
             excitation[name] = rho

@@ -111,6 +111,23 @@ class LearnResult:
         """Parameters the data cannot determine (never read their θ as learned)."""
         return self.identifiability.unidentifiable
 
+    def planning_theta(self) -> dict[str, float]:
+        """θ to plan new scenes with: :attr:`theta`, except that parameters whose cost features
+        are zero at every demonstration take the mean weight of the other learned ones.
+
+        Their weight is 0 in :attr:`theta` (the data say nothing about it), and any value leaves
+        the demonstrations optimal; but such a term (e.g. a position cost that an equality
+        holds at zero on the feasible set) still shapes the solver's path from an infeasible
+        start, and with weight 0 the optimizer can end in another local minimum (measured on
+        box sliding: a 5× costlier motion in one of four held-out scenes).
+        """
+        zero = set(self.identifiability.zero_features)
+        learned = [v for p, v in self.theta.items() if p not in zero and v > 0]
+        if not zero or not learned:
+            return dict(self.theta)
+        fill = float(np.mean(learned))
+        return {p: (fill if p in zero else v) for p, v in self.theta.items()}
+
     def theta_identifiable(self) -> dict[str, float]:
         """θ of the identifiable parameters only, renormalised to sum 1."""
         names = [p for p in self.parameters if self.identifiability.identifiable[p]]

@@ -47,7 +47,8 @@ def keyframe_scene(
 
     Returns:
         A new scene whose motions are single frames: earlier key frames translucent (opacity
-        0.25 rising to 0.6), the last one opaque, each labelled ``t = … s``; the tool paths of
+        0.25 rising to 0.6), the last one opaque, labelled ``t = … s`` where the labels do not
+        overlap (:data:`LABEL_SPACING`); the tool paths of
         all the scene's motions are lines in their colours; shapes that move with the motion
         are drawn at each key time with the key frame's opacity.
 
@@ -72,6 +73,9 @@ def keyframe_scene(
         if len(path) > 1:
             out.add_shapes([{"kind": "line", "points": path, "color": other.color,
                              "label": f"{other.label} tool path"}])  # fmt: skip
+    tools = scene.robot.frame_kinematics(np.stack([m.at(float(t))[1] for t in ts]),
+                                         [m.tool_frame]).position[:, 0]  # fmt: skip
+    labelled = _spread(tools, LABEL_SPACING)
     for k, t in enumerate(ts):
         s, x = m.at(float(t))
         last = k == len(ts) - 1
@@ -84,8 +88,23 @@ def keyframe_scene(
                 sh["center"] = c[min(int(round(s)), len(c) - 1)]
             shapes.append(sh)
         out.add_motion(x[None], label=f"t = {t:.2f} s", color=m.color, opacity=opacity,
-                       tau=m.tau, shapes=shapes)  # fmt: skip
+                       tau=m.tau, shapes=shapes, show_label=k in labelled)  # fmt: skip
     return out
+
+
+#: key frames whose tool frames are closer than this [m] to an already labelled one get no
+#: ``t = … s`` label in the picture (the labels would overlap; the caption lists every time)
+LABEL_SPACING = 0.15
+
+
+def _spread(points: NDArray[np.float64], spacing: float) -> set[int]:
+    """Indices of ``points`` to label: the last one, then backwards every point at least
+    ``spacing`` from all labelled ones."""
+    keep: list[int] = []
+    for k in reversed(range(len(points))):
+        if all(np.linalg.norm(points[k] - points[j]) >= spacing for j in keep):
+            keep.append(k)
+    return set(keep)
 
 
 def render_png(

@@ -49,6 +49,7 @@ class _Motion:
     opacity: float
     tool_frame: str
     shapes: list[Shape] = field(default_factory=list)
+    show_label: bool = True
 
     @property
     def duration(self) -> float:
@@ -135,6 +136,7 @@ class Scene:
         prefix: ArrayLike | None = None,
         tool_frame: str | None = None,
         shapes: Iterable[Mapping[str, Any]] = (),
+        show_label: bool = True,
     ) -> None:
         """Add a motion ``x`` (``(T, n)`` [rad or m]) on the common timeline.
 
@@ -152,6 +154,7 @@ class Scene:
             tool_frame: frame whose path is drawn (default the scene's).
             shapes: shapes that belong to this motion; those with ``centers`` (``(K, 3)``,
                 one per frame of :func:`motion_frames`) move with it.
+            show_label: write the label next to the tool frame (when the scene shows labels).
 
         Raises:
             InvalidInputError: wrong shapes, NaN, ``tau ≤ 0``, unknown frame or bad shapes.
@@ -173,6 +176,7 @@ class Scene:
                 opacity=float(np.clip(default_opacity if opacity is None else opacity, 0, 1)),
                 tool_frame=frame,
                 shapes=normalize_shapes(shapes),
+                show_label=bool(show_label),
             )
         )
 
@@ -189,6 +193,12 @@ class Scene:
     def labels(self) -> tuple[str, ...]:
         """Labels of the motions, in the order added."""
         return tuple(m.label for m in self._motions)
+
+    @property
+    def drawn_labels(self) -> tuple[str, ...]:
+        """Labels written into the picture (those of motions added with ``show_label=True``;
+        none when the scene does not show labels)."""
+        return tuple(m.label for m in self._motions if m.show_label) if self.show_labels else ()
 
     def timeline(self, max_frames: int = MAX_FRAMES) -> Array:
         """Times [s] at which the export records the scene: the finest motion step, capped."""
@@ -333,7 +343,7 @@ class _Drawn:
                     color=m.color, opacity=None if m.opacity >= 1 else m.opacity,
                     wxyz=wxyz, position=pos,
                 )  # fmt: skip
-            if scene.show_labels:  # the motion's name, carried by its tool frame
+            if scene.show_labels and m.show_label:  # the motion's name, by its tool frame
                 tool = model.frames[scene.robot.frame_id(m.tool_frame)]
                 s.add_label(
                     f"{root}/robot/joint{int(tool.parentJoint)}/label", m.label,
