@@ -61,9 +61,15 @@ def test_robot_key_frames_from_the_meshes(box_quick_run, tmp_path: Path) -> None
 def test_weights_carry_the_robust_learners_standard_deviations(
     box_quick_run, tmp_path: Path
 ) -> None:
-    result = _result(box_quick_run)
-    names = result["features"]
-    theta = {k: (v or 0.0) for k, v in zip(names, result["theta_learned"], strict=True)}
+    full = _result(box_quick_run)
+    names = full["features"]
+    # the run without its robust row, then with one that carries standard deviations
+    result = dict(
+        full,
+        heldout_thetas={k: v for k, v in full["heldout_thetas"].items() if k != "robust"},
+        heldout_fits={k: v for k, v in full["heldout_fits"].items() if k != "robust"},
+    )
+    theta = {k: (v or 0.0) for k, v in zip(names, full["theta_learned"], strict=True)}
     robust = dict(result, heldout_thetas={**result["heldout_thetas"], "robust": theta})
     robust["heldout_fits"] = {
         **result["heldout_fits"],
