@@ -47,6 +47,10 @@ def test_exact_demonstrations_give_plain_inverse_kkt(box) -> None:
     assert _err(res.theta) <= 1e-8
     assert "pos C" in res.unidentifiable
     assert res.explained and "numerical precision" in res.verdict
+    # re-planning fills the unidentifiable weight (0 in θ) as plain inverse KKT does
+    plan, plain_plan = res.planning_theta(), plain.planning_theta()
+    assert res.theta["pos C"] == 0.0 and plan["pos C"] > 0
+    assert abs(plan["pos C"] - plain_plan["pos C"]) <= 1e-8
 
 
 def test_exact_demonstrations_by_likelihood_alone_are_recovered(box) -> None:

@@ -11,6 +11,16 @@ def normalised(theta: Mapping[str, float], names: Sequence[str]) -> dict[str, fl
     return {k: (float(theta[k]) / total if total > 0 else 0.0) for k in names}
 
 
+def fill_weights(theta: Mapping[str, float], names: Sequence[str]) -> dict[str, float]:
+    """``theta`` with the parameters ``names`` set to the mean of the other positive weights
+    (unchanged when ``names`` is empty or no other weight is positive)."""
+    others = [float(v) for k, v in theta.items() if k not in names and v > 0]
+    if not names or not others:
+        return dict(theta)
+    fill = sum(others) / len(others)
+    return {k: (fill if k in names else float(v)) for k, v in theta.items()}
+
+
 def relative_error(
     estimate: Mapping[str, float],
     truth: Mapping[str, float],

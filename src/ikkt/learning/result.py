@@ -15,6 +15,7 @@ from ..files import to_jsonable
 from ..problem import MotionProblem
 from .identifiability import IdentifiabilityReport
 from .kkt import DemoKKT
+from .metrics import fill_weights
 from .model_io import LearnedModel, package_version
 from .options import LearnOptions
 
@@ -121,12 +122,7 @@ class LearnResult:
         start, and with weight 0 the optimizer can end in another local minimum (measured on
         box sliding: a 5× costlier motion in one of four held-out scenes).
         """
-        zero = set(self.identifiability.zero_features)
-        learned = [v for p, v in self.theta.items() if p not in zero and v > 0]
-        if not zero or not learned:
-            return dict(self.theta)
-        fill = float(np.mean(learned))
-        return {p: (fill if p in zero else v) for p, v in self.theta.items()}
+        return fill_weights(self.theta, self.identifiability.zero_features)
 
     def theta_identifiable(self) -> dict[str, float]:
         """θ of the identifiable parameters only, renormalised to sum 1."""

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from ..metrics import fill_weights
 from .noise import NoiseEstimate
 
 Array = NDArray[np.float64]
@@ -104,6 +105,13 @@ class RobustResult:
     evaluations: float = 0.0
     exact: bool = False
     history: list[dict[str, float]] = field(default_factory=list, repr=False)
+
+    def planning_theta(self) -> dict[str, float]:
+        """θ to plan new scenes with: :attr:`theta`, except that parameters that move no
+        optimal trajectory (:attr:`unidentifiable`, not excluded by the options) take the mean
+        weight of the fitted ones (see :meth:`ikkt.LearnResult.planning_theta`)."""
+        free = [k for k, why in self.unidentifiable.items() if not why.startswith("excluded")]
+        return fill_weights(self.theta, free)
 
     def summary(self) -> str:
         """σ̂, per-demo fit, θ ± std, the misfit verdict and the unsupported parameters."""
