@@ -7,7 +7,7 @@ import pytest
 
 import ikkt
 from ikkt.demos import Demonstration
-from ikkt.errors import IkktError
+from ikkt.errors import IkktError, LearningError
 from ikkt.experiments import heldout_tables, primitives
 from ikkt.features import FrameOrientation, FramePosition, JointAcceleration, JointLimits
 from ikkt.learning import kkt_learner
@@ -125,3 +125,16 @@ def test_missing_package_is_a_named_skip(problem, demos, monkeypatch) -> None:
     assert rep.fits["promp"]["skipped"] == why
     text = heldout_tables.format_table(heldout_tables.table_json(rep))
     assert "promp: skipped" in text and "dmp: skipped" in text
+
+
+def test_a_failing_learner_is_named_in_the_table(problem, demos) -> None:
+    def failing(pb, train):
+        raise LearningError("no optimal motion near the demonstrations")
+
+    rep = heldout_tables.heldout_table(
+        problem, demos[:2], demos[2:], setup(), {"plain": kkt_learner(), "bad": failing}, draws=0
+    )
+    rows = [r for r in rep.rows if r["method"] == "bad"]
+    assert rows and not any(r["success"] for r in rows)
+    text = heldout_tables.format_table(heldout_tables.table_json(rep))
+    assert "bad: learning failed (no optimal motion near the demonstrations)" in text

@@ -83,6 +83,7 @@ from ikkt.learning import (
     kkt_learner,
     learn,
     refine_learner,
+    robust_learner,
 )
 from ikkt.learning.heldout import Learner
 from ikkt.problem import MotionProblem
@@ -518,7 +519,9 @@ def reproduce(
         noise_sigma: the teacher's noise [rad].
         seed: random seed of the teacher and of the random θ draws.
         ridge: :attr:`ikkt.LearnOptions.ridge` of the default learner (``learned``).
-        robust: the robust learner for the ``robust`` rows (``None``: a marked stand-in).
+        robust: the learner of the ``robust`` rows (default :func:`ikkt.learning.robust_learner`;
+            on the teacher's IK-tracked demonstrations it finds no optimal motion near them
+            and its rows say so: ``learning failed: ...``).
         draws: random θ draws (default 50, quick 3).
 
     Returns:
@@ -546,7 +549,8 @@ def reproduce(
     n_draws = (3 if quick else heldout_tables.RANDOM_DRAWS) if draws is None else draws
     with progress.stage("held-out table"):
         rep = heldout_tables.heldout_table(
-            problem, train, held, setup, learners, robust=robust, draws=n_draws, seed=seed,
+            problem, train, held, setup, learners,
+            robust=robust_learner() if robust is None else robust, draws=n_draws, seed=seed,
             cache=cache,
         )  # fmt: skip
     res = learn(problem, train, opts)

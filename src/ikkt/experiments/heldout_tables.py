@@ -175,6 +175,8 @@ def format_table(result: Mapping[str, Any], key: str = "heldout_aggregate") -> s
     for m, fit in (result.get(key.replace("aggregate", "fits")) or {}).items():
         if "skipped" in fit:
             lines.append(f"{m}: skipped ({fit['skipped']})")
+        if "error" in fit:
+            lines.append(f"{m}: learning failed ({fit['error']})")
     if "robust" in agg and agg["robust"].get("stand_in"):
         lines.append(f"robust: {agg['robust']['stand_in']}")
     if "random" in agg:
