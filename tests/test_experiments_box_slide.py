@@ -137,6 +137,9 @@ def test_reproduce_quick_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert abs(sum(vals) - 1) < 1e-9
     assert r["max_rel_error"] <= 1e-3
     assert r["noisy"]["max_rel_error"] <= 0.05  # σ = 1e-3 rad, refined
+    assert r["noisy"]["max_rel_error_robust"] <= 0.05  # σ = 1e-3 rad, robust (σ estimated)
+    assert r["noisy"]["max_rel_error_kkt"] > 0.5  # plain inverse KKT on noisy data: biased
+    assert "noise explains" in r["noisy"]["robust_verdict"]
     heldout_tables.check_rows(r["heldout"])
     agg = r["heldout_aggregate"]
     assert agg["learned"]["rms_joint_max"] <= 1e-4  # reproduces the held-out θ* motions

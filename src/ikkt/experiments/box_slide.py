@@ -560,11 +560,14 @@ def _heldout_tables(
     if noisy_demos:
         with progress.stage(f"noise σ = {out['noise_sigma']:g} rad"):
             out["noisy"], ref = _noisy_run(problem, noisy_demos, ident, out["noise_sigma"], seed)
+        with progress.stage("robust learning on the noisy demonstrations"):
+            rob = _robust_run(problem, noisy_demos, ident, kw["robust"], out["noisy"])
         kkt_noisy = kkt_learner(learn_options(noisy=True))
-        noisy_learners = {"learned": kkt_noisy, "plain": kkt_noisy, "refine": lambda pb, tr: ref}
+        # `learned` on noisy data is what `ikkt learn` gives: the robust learner
+        noisy_learners = {"learned": rob, "plain": kkt_noisy, "refine": lambda pb, tr: ref}
         with progress.stage("held-out, noisy training"):
             rep_n = heldout_tables.heldout_table(
-                problem, noisy_demos, held, setup, noisy_learners, **kw
+                problem, noisy_demos, held, setup, noisy_learners, **{**kw, "robust": rob}
             )
         out["noisy"].update(heldout_tables.table_json(rep_n))
     out["acceptance"] = heldout_acceptance(out)
@@ -621,6 +624,38 @@ def heldout_acceptance(result: Mapping[str, Any]) -> dict[str, Any]:
         and all(v is not None and v > 100 * learned for v in out.values() if v is not learned)
     )
     return out
+
+
+def _robust_run(
+    problem: MotionProblem,
+    demos: Sequence[Demonstration],
+    ident: Sequence[str],
+    learner: Learner,
+    out: dict[str, Any],
+) -> Learner:
+    """Run the robust ``learner`` once on the noisy demonstrations, record θ, its error and
+    verdict in ``out``; returns a learner that gives that result (or raises its error)."""
+    names, free = list(problem.parameters), list(ident)
+    t0 = time.perf_counter()
+    try:
+        result: Any = learner(problem, demos)
+    except IkktError as exc:
+        log.warning("robust learning on noisy demonstrations failed: %s", exc)
+        out.update(robust_error=str(exc), robust_seconds=time.perf_counter() - t0)
+        error = exc
+
+        def failed(pb: MotionProblem, train: Sequence[Demonstration]) -> Any:
+            raise error
+
+        return failed
+    theta = normalised(result.theta, free)
+    out.update(
+        theta_robust=[theta.get(k) for k in names],
+        max_rel_error_robust=max_relative_error(theta, THETA_TRUE, free),
+        robust_seconds=time.perf_counter() - t0,
+        robust_verdict=getattr(result, "verdict", None),
+    )
+    return lambda pb, train: result
 
 
 def _noisy_run(
@@ -771,7 +806,7 @@ def format_table(result: Mapping[str, Any]) -> str:
     noisy = result.get("noisy")
     head = f"{'feature':<12} {'θ*':>9} {'θ̂':>9}"
     if noisy:
-        head += f" {'θ̂ (σ, KKT)':>12} {'θ̂ (σ, refined)':>15}"
+        head += f" {'θ̂ (σ, KKT)':>12} {'θ̂ (σ, refined)':>15} {'θ̂ (σ, robust)':>14}"
     lines = [
         f"Box sliding, {result['robot']}, T={result['T']}, C={result['C']}, "
         f"{result['demos']} demonstrations (θ normalised to Σ = 1 over identifiable features)",
@@ -786,6 +821,7 @@ def format_table(result: Mapping[str, Any]) -> str:
         row = f"{k:<12} {fmt(result['theta_true'][i]):>9} {fmt(result['theta_learned'][i]):>9}"
         if noisy:
             row += f" {fmt(noisy['theta_kkt'][i]):>12} {fmt(noisy['theta_learned'][i]):>15}"
+            row += f" {fmt((noisy.get('theta_robust') or [None] * len(names))[i]):>14}"
         if not result["identifiable"][i]:
             row += "   not identifiable"
         lines.append(row)
@@ -803,6 +839,13 @@ def format_table(result: Mapping[str, Any]) -> str:
             f"{noisy['learn_seconds']:.1f} s; rms {noisy['rms_start_rad']:.2e} -> "
             f"{noisy['rms_rad']:.2e} rad)"
         )
+        if "max_rel_error_robust" in noisy:
+            lines.append(
+                f"  robust (errors in variables, σ estimated): {noisy['max_rel_error_robust']:.2e} "
+                f"in {noisy['robust_seconds']:.1f} s; {noisy['robust_verdict']}"
+            )
+        elif "robust_error" in noisy:
+            lines.append(f"  robust learning failed: {noisy['robust_error']}")
     lines += ["", "held-out placements, noise-free training (distance to the θ* motions):"]
     lines.append(heldout_tables.format_table(result))
     if noisy and "heldout_aggregate" in noisy:
