@@ -63,6 +63,7 @@ from .fit import (
 )
 from .noise import NoiseEstimate, estimate_noise, noise_model
 from .options import RobustOptions
+from .problems import Problems, first_problem, per_demo_problems
 from .result import CramerRao, RobustDemoFit, RobustResult
 
 log = logging.getLogger(__name__)
@@ -83,15 +84,17 @@ __all__ = [
 
 # ---------------------------------------------------------------------------------- learning
 def learn_robust(
-    problem: MotionProblem,
+    problem: MotionProblem | Sequence[MotionProblem],
     demos: Sequence[Demonstration | str | Path],
     options: RobustOptions | None = None,
 ) -> RobustResult:
     """Learn θ from noisy demonstrations by maximum likelihood (errors in variables).
 
     Args:
-        problem: the motion problem whose cost parameters are learned.
-        demos: demonstrations (or paths of demonstration files) fitting the problem.
+        problem: the motion problem whose cost parameters are learned, or one problem per
+            demonstration (``problem[i]`` for ``demos[i]``, e.g. built for its key time or
+            duration; all with the same parameters and joints).
+        demos: demonstrations (or paths of demonstration files) fitting the problem(s).
         options: settings (:class:`RobustOptions`); the noise level is estimated by default.
 
     Returns:
@@ -99,16 +102,18 @@ def learn_robust(
         per-demonstration fit, noise estimate, misfit verdict and unsupported parameters.
 
     Raises:
-        InvalidInputError: bad options (σ ≤ 0 or NaN, a covariance of the wrong shape, ...).
+        InvalidInputError: bad options (σ ≤ 0 or NaN, a covariance of the wrong shape, ...),
+            or per-demonstration problems of another count, parameters or robot.
         LearningError: no demonstrations or cost parameters, fewer samples than parameters,
             or a singular KKT system.
         DemonstrationError: a demonstration that does not fit the problem.
     """
     t0 = time.perf_counter()
     opt = options or RobustOptions()
+    problems, problem = problem, first_problem(problem)  # one, or one per demonstration
     opt.validate(problem)
     names = problem.parameters
-    demo_list, noise, data = _inputs(problem, demos, opt)
+    demo_list, noise, data = _inputs(problems, demos, opt)
     settings = StepSettings(
         curvature=opt.curvature,
         fd_step=opt.fd_step,
@@ -118,8 +123,9 @@ def learn_robust(
     )
     fit = np.array([nm not in opt.exclude for nm in names])
     unident: dict[str, str] = {nm: "excluded by RobustOptions.exclude" for nm in opt.exclude}
-    starts, theta_start, exact = starting_points(problem, demo_list, opt, noise, fit)
-    lins = [linearise(problem, d, d.x, None, settings) for d in data]
+    pbs = [d.problem for d in data]
+    starts, theta_start, exact = starting_points(pbs, demo_list, opt, noise, fit)
+    lins = [linearise(d.problem, d, d.x, None, settings) for d in data]
     ranked = reduce_start(problem, lins, data, starts, settings)
     mark_unidentifiable(ranked[0][0], names, fit, unident)
     theta, lins, reds, sols, run = _fit_from_starts(
@@ -150,26 +156,30 @@ def learn_robust(
 
 def robust_learner(
     options: RobustOptions | None = None,
-) -> Callable[[MotionProblem, Sequence[Demonstration]], RobustResult]:
+) -> Callable[[Problems, Sequence[Demonstration]], RobustResult]:
     """:func:`learn_robust` with ``options`` as a learner ``(problem, train) → result`` for
-    :func:`ikkt.evaluate_generalisation` (its ``misfit`` is passed through to the tables)."""
+    :func:`ikkt.evaluate_generalisation` (its ``misfit`` is passed through to the tables), or
+    ``(problems, demos) → result`` with one problem per demonstration (the ``learner`` of
+    :func:`~ikkt.learning.keytimes.scan_key_times` and :func:`~ikkt.learning.learn_timed`)."""
 
-    def run(problem: MotionProblem, train: Sequence[Demonstration]) -> RobustResult:
+    def run(problem: Problems, train: Sequence[Demonstration]) -> RobustResult:
         return learn_robust(problem, list(train), options)
 
     return run
 
 
 def _inputs(
-    problem: MotionProblem, demos: Sequence[Demonstration | str | Path], opt: RobustOptions
+    problems: Problems, demos: Sequence[Demonstration | str | Path], opt: RobustOptions
 ) -> tuple[list[Demonstration], NoiseEstimate, list[DemoData]]:
-    """The loaded demonstrations, the noise model and the whitened per-demonstration data."""
+    """The loaded demonstrations, the noise model and the whitened per-demonstration data
+    (each with its problem)."""
+    problem = first_problem(problems)
     p = len(problem.parameters)
     if p == 0:
         raise LearningError("the problem has no cost parameters: add cost terms to learn")
     demo_list = load_demos(demos)
     noise = noise_model(problem, demo_list, opt)
-    data = demo_data(problem, demo_list, noise)
+    data = demo_data(per_demo_problems(problems, len(demo_list)), demo_list, noise)
     samples = sum(d.x.size for d in data)
     if samples <= p:
         raise LearningError(
@@ -227,7 +237,7 @@ def _fit_from_starts(
 
 
 def cramer_rao(
-    problem: MotionProblem,
+    problem: MotionProblem | Sequence[MotionProblem],
     demos: Sequence[Demonstration],
     theta: ArrayLike | dict[str, float],
     sigma: float | ArrayLike = 1.0,
@@ -240,7 +250,7 @@ def cramer_rao(
     simplex over ``parameters``; the bound is ``diag(B(BᵀFB)⁻¹Bᵀ)``. It scales with σ.
 
     Args:
-        problem: the problem.
+        problem: the problem, or one per demonstration (as in :func:`learn_robust`).
         demos: optimal demonstrations (noise-free), e.g. forward solutions for ``theta``.
         theta: the true θ (mapping or ``(p,)``); parameters outside ``parameters`` are 0.
         sigma: noise standard deviation [rad], scalar or ``(n,)``.
@@ -249,6 +259,7 @@ def cramer_rao(
     Raises:
         InvalidInputError: bad σ or unknown parameter names.
     """
+    problems, problem = problem, first_problem(problem)
     names = problem.parameters
     sel = tuple(names if parameters is None else parameters)
     unknown = [s for s in sel if s not in names]
@@ -260,11 +271,11 @@ def cramer_rao(
     th = th / th.sum()
     demo_list = load_demos(demos)
     noise = noise_model(problem, demo_list, RobustOptions(sigma=sigma))
-    data = demo_data(problem, demo_list, noise)
+    data = demo_data(per_demo_problems(problems, len(demo_list)), demo_list, noise)
     settings = StepSettings()
     F = np.zeros((len(names), len(names)))
     for d in data:
-        lin = linearise(problem, d, d.x, None, settings)
+        lin = linearise(d.problem, d, d.x, None, settings)
         red, _ = reduce_at(lin, d, th, problem.n, None, settings, fisher=True)
         F += red.fisher
     cov = tangent_covariance(F, fit)

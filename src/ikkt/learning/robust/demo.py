@@ -58,6 +58,7 @@ class DemoData:
         prefix: ``(k, n)`` fixed configurations before ``x_1``.
         env: validated environment values.
         whiten: ``(n, n)`` ``L⁻¹`` with ``LLᵀ = Σ`` (noise covariance of one configuration).
+        problem: this demonstration's problem (the per-demonstration functions take it).
     """
 
     name: str
@@ -65,6 +66,7 @@ class DemoData:
     prefix: Array
     env: Mapping[str, Array]
     whiten: Array
+    problem: MotionProblem
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ from ...demos import Demonstration
 from ...errors import DemonstrationError, LearningError
 from ...problem import MotionProblem
 from ..learner import learn
+from ..multi import learn_multi
 from ..options import LearnOptions
 from . import _adapter as ad
 from .demo import (
@@ -272,7 +273,7 @@ def _solve_all(
     ``first``: the solve from the recordings (globalised, more Newton steps allowed)."""
     pairs = [
         demo_reduction(
-            problem, d, theta, s, settings, x_tol, 30 if first else 8, fisher, globalise=first
+            d.problem, d, theta, s, settings, x_tol, 30 if first else 8, fisher, globalise=first
         )
         for d, s in zip(data, states, strict=True)
     ]
@@ -348,19 +349,20 @@ def load_demos(demos: Sequence[Demonstration | str | Path] | Demonstration) -> l
 
 
 def demo_data(
-    problem: MotionProblem, demos: Sequence[Demonstration], noise: NoiseEstimate
+    problems: Sequence[MotionProblem], demos: Sequence[Demonstration], noise: NoiseEstimate
 ) -> list[DemoData]:
+    """Each demonstration checked against its problem (``problems[i]`` for ``demos[i]``)."""
     L = sla.cholesky(noise.covariance, lower=True)
-    whiten = sla.solve_triangular(L, np.eye(problem.n), lower=True)
+    whiten = sla.solve_triangular(L, np.eye(problems[0].n), lower=True)
     out = []
-    for d in demos:
-        x, prefix, env = d.check(problem)
-        out.append(DemoData(d.name, np.asarray(x, dtype=float), prefix, env, whiten))
+    for pb, d in zip(problems, demos, strict=True):
+        x, prefix, env = d.check(pb)
+        out.append(DemoData(d.name, np.asarray(x, dtype=float), prefix, env, whiten, pb))
     return out
 
 
 def starting_points(
-    problem: MotionProblem,
+    problems: Sequence[MotionProblem],
     demos: Sequence[Demonstration],
     opt: RobustOptions,
     noise: NoiseEstimate,
@@ -370,8 +372,9 @@ def starting_points(
     fails), uniform θ and their midpoint; the driver keeps the one with the lowest misfit.
     Returns them, plain's θ by name (uniform when plain was not used) and whether the
     demonstrations are exact (plain's unexplained gradient fraction ≤ ``opt.exact_tol``: then
-    plain's θ is the answer and is the only start)."""
-    names = problem.parameters
+    plain's θ is the answer and is the only start). ``problems[i]`` is ``demos[i]``'s problem
+    (plain inverse KKT over per-demonstration problems when they are not all one)."""
+    names = problems[0].parameters
     uniform = fit / fit.sum()
     starts = [uniform]
     plain = uniform
@@ -384,7 +387,8 @@ def starting_points(
         )
         exact = False
         try:
-            res = learn(problem, demos, lo)
+            one = all(pb is problems[0] for pb in problems)
+            res = learn(problems[0], demos, lo) if one else learn_multi(problems, demos, lo)
             th = np.where(fit, res.theta_vector, 0.0)
             if th.sum() > 0:
                 plain = th / th.sum()
@@ -520,7 +524,7 @@ def _demo_fits(
                 rms=rms,
                 rms_over_sigma=rms / sig_rms,
                 chi2=c2,
-                multipliers=multipliers_by_term(problem, lin, s.lam),
+                multipliers=multipliers_by_term(d.problem, lin, s.lam),
                 n_active=int(s.active.sum()),
                 max_violation=lin.violation,
                 min_inequality_multiplier=float(np.min(s.lam[ineq], initial=np.inf)),
