@@ -102,3 +102,20 @@ def test_per_demo_problem_errors(two_c) -> None:
     other.add_cost(JointAcceleration(other.robot), "all", param="extra")
     with pytest.raises(InvalidInputError, match="same cost parameters"):
         learn_robust([*problems[:3], other], demos)
+
+
+def test_time_basis_parameters_are_learned_robustly() -> None:
+    pb = ek.rbf_problem(30)
+    theta = ek.rbf_theta()
+    clean = ek.optimal_demos(pb, theta, ek.rbf_scenes(pb, 4))
+    noisy = _noisy(clean, 1e-4, seed=1)
+    res = learn_robust(pb, noisy, RobustOptions(sigma=1e-4))
+    crb = cramer_rao(pb, clean, theta, 1e-4)
+    true = pb.theta_vector(theta) / pb.theta_vector(theta).sum()
+    z = np.abs(res.theta_vector - true) / np.array([crb.std[k] for k in pb.parameters])
+    assert res.converged and res.explained
+    assert {f"via[{j}]" for j in range(5)} <= set(res.fitted)
+    assert np.max(z) < 5.0  # within 5 Cramér–Rao standard deviations, per basis parameter
+    assert max_relative_error(res.theta, theta) < 0.03
+    exact = learn_robust(pb, clean, RobustOptions(exact_tol=0.0, sigma=1e-6))
+    assert not exact.exact and max_relative_error(exact.theta, theta) < 1e-5

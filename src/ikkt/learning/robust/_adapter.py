@@ -48,8 +48,9 @@ class TermBlocks:
     Attributes:
         kind: ``"cost"``, ``"eq"`` or ``"ineq"``.
         name: term name.
-        param: index of the cost parameter in ``problem.parameters`` (-1 for constraints).
-        weight: the A entry of its rows on its parameter (``Term.effective_weight``).
+        columns: per cost parameter of the term (one, or one per time-basis function): its
+            index in ``problem.parameters`` and the ``(nt,)`` A entry of its rows at each step
+            (``Term.param_columns``); empty for constraints.
         order: the feature's order ``o``.
         value: ``(nt, dim)`` values.
         jac: ``(nt, dim, W)`` Jacobian blocks, ``W = (o+1)·n``.
@@ -58,8 +59,7 @@ class TermBlocks:
 
     kind: str
     name: str
-    param: int
-    weight: float
+    columns: list[tuple[int, Array]]
     order: int
     value: Array
     jac: Array
@@ -83,8 +83,11 @@ def term_blocks(problem: MotionProblem, ev: Evaluation) -> list[TermBlocks]:
             TermBlocks(
                 kind=t.kind,
                 name=t.name,
-                param=names.index(t.param) if t.kind == "cost" and t.param is not None else -1,
-                weight=float(t.effective_weight),
+                columns=[
+                    (names.index(nm), np.asarray(w, dtype=float)) for nm, w in t.param_columns()
+                ]
+                if t.kind == "cost"
+                else [],
                 order=int(t.feature.order),
                 value=te.value,
                 jac=te.blocks.jac,

@@ -23,11 +23,14 @@ BoolArray = NDArray[np.bool_]
 
 
 def parameter_costs(problem: MotionProblem, blocks: list[ad.TermBlocks]) -> Array:
-    """``f_j = Σ weight·φ²`` over parameter ``j``'s cost rows: the cost is ``θ·f``."""
+    """``f_j = Σ_t A_tj·|φ_t|²`` over parameter ``j``'s cost rows: the cost is ``θ·f``."""
     out = np.zeros(len(problem.parameters))
     for b in blocks:
-        if b.kind == "cost":
-            out[b.param] += b.weight * float(np.sum(b.value * b.value))
+        for j, w in b.columns:
+            if np.all(w == w[0]):  # one weight for the term (no time basis)
+                out[j] += w[0] * float(np.sum(b.value * b.value))
+            else:
+                out[j] += float(np.sum(w[:, None] * b.value * b.value))
     return out
 
 
@@ -133,7 +136,8 @@ def parameter_hessians(
     curv: Mapping[int, Array],
     only_linear: bool,
 ) -> Array:
-    """``H_j = ∂H/∂θ_j``: ``2·weight·(JᵀJ + φ∇²φ)`` of parameter ``j``'s cost rows, banded.
+    """``H_j = ∂H/∂θ_j``: ``Σ_t 2A_tj·(JᵀJ + φ∇²φ)_t`` of parameter ``j``'s cost rows, banded
+    (``A_tj`` the term's weight, times ``b_j(t)`` with a time basis).
 
     ``only_linear``: the affine terms only (their part never changes, so it is computed once);
     else the other terms only.
@@ -146,10 +150,13 @@ def parameter_hessians(
     for i, b in enumerate(blocks):
         if b.kind != "cost" or linear[i] != only_linear:
             continue
-        g = 2.0 * b.weight * np.matmul(b.jac.transpose(0, 2, 1), b.jac)  # (nt, W, W)
-        if i in curv:
-            g = g + np.einsum("tr,trab->tab", 2.0 * b.weight * b.value, curv[i])
-        idx, ta, tb = ad.band_flat_indices(b.col0, g.shape[1], size)
-        out[b.param] += np.bincount(idx.ravel(), weights=g[:, ta, tb].ravel(), minlength=b1 * size)
+        jtj = np.matmul(b.jac.transpose(0, 2, 1), b.jac)  # (nt, W, W)
+        idx, ta, tb = ad.band_flat_indices(b.col0, jtj.shape[1], size)
+        for j, w in b.columns:
+            w2 = 2.0 * w
+            g = w2[:, None, None] * jtj
+            if i in curv:
+                g = g + np.einsum("tr,trab->tab", w2[:, None] * b.value, curv[i])
+            out[j] += np.bincount(idx.ravel(), weights=g[:, ta, tb].ravel(), minlength=b1 * size)
     first = problem.prefix_len * problem.n
     return out.reshape(p, b1, size)[:, :, first:].copy()
