@@ -31,8 +31,9 @@ Run ``ikkt bench keytimes [--quick] --json PATH``. The JSON is a list of rows:
   all; both θ normalised to Σθ = 1); ``method``
   ``"per_demo_problem"`` (exact) or ``"time_warp"`` (warped onto the T = 30 problem).
 
-All learning here is plain inverse KKT (``"learner": "plain"``); σ rows are what plain gives
-(the robust learner plugs in through the ``learner`` arguments). OpenBLAS is limited to one
+Every case has ``"learner": "plain"`` rows (plain inverse KKT) and, at σ > 0,
+``"learner": "robust"`` rows (:mod:`ikkt.bench.keytimes_robust`: the robust learner over
+per-demonstration problems, with its Cramér–Rao bound and efficiency). OpenBLAS is limited to one
 thread unless ``OPENBLAS_NUM_THREADS`` is set (threaded small BLAS-3 calls are ~100× slower on
 a loaded 2-core machine). Timings on a shared machine are noisy: compare the ratios.
 """
@@ -61,6 +62,8 @@ from ikkt.learning.keytimes import KeyTimeOptions, scan_key_times
 from ikkt.learning.multi import learn_multi
 from ikkt.robots import panda, pr2_right_arm
 
+from . import keytimes_robust as kr
+
 Row = dict[str, Any]
 #: drawer rows: relative errors over the parameters whose equal-speed θ is at least this
 MIN_COMPARED = 1e-3
@@ -82,11 +85,21 @@ def box_slide_rows(quick: bool) -> list[Row]:
     contacts = [25 + o for o in offsets]
     robot = panda()
     clean = ek.box_slide_demos(contacts, T, robot)
+    true_pbs = [box_slide.box_slide_problem(T, C=c, robot=robot) for c in contacts]
+    ids = [k for k in box_slide.PARAMETERS if k != "pos C"]
+    crb1 = kr.crb_at(true_pbs, clean, box_slide.THETA_TRUE, ids)
+    keyed = ek.keyed_box_slide(T, robot)
     rows = []
-    for sigma, seeds in ((0.0, (0,)), (1e-4, (1,) if quick else (1, 2, 3))):
+    for sigma, seeds in ((0.0, (0,)), (1e-5, (1,)), (1e-4, (1,) if quick else (1, 2, 3))):
         for seed in seeds:
             demos = add_noise(clean, sigma, np.random.default_rng(seed))
             rows += _box_slide_run(demos, contacts, sigma, seed, 3 if quick else 5, T)
+            if sigma > 0:
+                kopt = KeyTimeOptions(learn_options=box_slide.learn_options(True))
+                truth = (box_slide.THETA_TRUE, kr.scaled(crb1, sigma), ids)
+                rows += kr.box_slide_rows(
+                    keyed, demos, true_pbs, contacts, kopt, truth, sigma, seed
+                )
     return rows
 
 
@@ -161,6 +174,8 @@ def rbf_rows(quick: bool, figure: str | Path | None = None) -> list[Row]:
     clean = ek.optimal_demos(pb, theta, ek.rbf_scenes(pb, 4 if quick else 8))
     rows = []
     learned: dict[str, dict[str, float]] = {}
+    std: dict[str, dict[str, float]] = {}
+    crb1 = kr.crb_at(pb, clean, theta, pb.parameters)
     for sigma, seeds in ((0.0, (0,)), (1e-5, (1,)), (1e-4, (1,) if quick else (1, 2, 3))):
         for seed in seeds:
             demos = add_noise(clean, sigma, np.random.default_rng(seed))
@@ -179,8 +194,16 @@ def rbf_rows(quick: bool, figure: str | Path | None = None) -> list[Row]:
                     "learner": "plain",
                 }
             )
+            if sigma > 0:
+                row, robust = kr.rbf_row(pb, demos, theta, kr.scaled(crb1, sigma), sigma, seed)
+                rows.append(row)
+                label = f"robust, σ = {sigma:g} rad (±std)"
+                if robust is not None and sigma == 1e-4 and label not in learned:
+                    learned[label], std[label] = robust.theta, robust.std
     if figure is not None:
-        ek.plot_weight_profile(pb, "via", theta, learned, figure, title="via-point weight w(t)")
+        ek.plot_weight_profile(
+            pb, "via", theta, learned, figure, std=std, title="via-point weight w(t)"
+        )
     return rows
 
 
@@ -197,8 +220,9 @@ def drawer_rows(quick: bool) -> list[Row]:
     pb30 = ek.timed_drawer_problem(30, 0.1, robot)
     truth = ek.drawer_theta(pb30)
     rows = []
-    for sigma in (0.0, 1e-4):
-        rng = np.random.default_rng(7)
+    draws = [(0.0, 7), (1e-5, 7), (1e-4, 7)] + ([] if quick else [(1e-4, 8), (1e-4, 9)])
+    for sigma, seed in draws:
+        rng = np.random.default_rng(seed)
         s_n = add_noise(slow, sigma, rng)
         f_n = add_noise(fast, sigma, rng)
         lopt = LearnOptions(
@@ -220,6 +244,7 @@ def drawer_rows(quick: bool) -> list[Row]:
                 {
                     "case": "drawer_speeds",
                     "sigma": sigma,
+                    "seed": seed,
                     "method": method,
                     "max_rel_error": max_relative_error(th, eq_th, big),
                     "compared_parameters": big,
@@ -229,6 +254,11 @@ def drawer_rows(quick: bool) -> list[Row]:
                     "learner": "plain",
                 }
             )
+        if sigma > 0:
+            wdemos = [mixed[0], warped[0], mixed[2], warped[1]]
+            clean = (truth, slow, [slow[0], fast[1], slow[2], fast[3]])
+            noisy = (s_n, mixed, wdemos)
+            rows += kr.drawer_rows(build, noisy, pb30, clean, (sigma, seed), MIN_COMPARED)
     return rows
 
 
@@ -252,7 +282,9 @@ def format_table(rows: Sequence[Row]) -> str:
     """A plain-text summary of the rows."""
     lines = []
     for r in rows:
-        if r["case"] == "box_slide_per_demo_C":
+        if r.get("learner") == "robust":
+            lines.append(_robust_line(r))
+        elif r["case"] == "box_slide_per_demo_C":
             lines.append(
                 f"box_slide σ={r['sigma']:g} seed={r['seed']} {r['demo']:<16} C {r['true_C']:>2} "
                 f"-> {r['found_C']:>2} (loss alone {r['loss_only_C']:>2}) "
@@ -265,10 +297,38 @@ def format_table(rows: Sequence[Row]) -> str:
             lines.append(f"rbf σ={r['sigma']:g} seed={r['seed']} err {r['max_rel_error']:.2e}")
         else:
             lines.append(
-                f"drawer_speeds σ={r['sigma']:g} {r['method']:<17} vs equal-speed "
-                f"{r['max_rel_error']:.2e} vs θ* {r['vs_true_max_rel_error']:.2e}"
+                f"drawer_speeds σ={r['sigma']:g} seed={r.get('seed')} {r['method']:<17} "
+                f"vs equal-speed {r['max_rel_error']:.2e} vs θ* {r['vs_true_max_rel_error']:.2e}"
             )
     return "\n".join(lines)
+
+
+def _robust_line(r: Row) -> str:
+    """One robust row as text."""
+
+    def f(v: Any) -> str:
+        return "—" if v is None else f"{v:.2e}"
+
+    head = f"robust {r['case']} σ={r['sigma']:g}"
+    if r.get("failed") and r["case"] == "drawer_speeds":
+        head += f" seed={r['seed']} {r['method']}"
+    if r.get("failed"):
+        return f"{head} FAILED after {r['seconds']:.1f} s: {r['failed']}"
+    if r["case"] == "box_slide_per_demo_C":
+        return (
+            f"{head} seed={r['seed']} {r['demo']:<16} C {r['true_C']:>2} -> {r['found_C']:>2} "
+            f"err {f(r['max_rel_error'])} (known C {f(r.get('known_C_max_rel_error'))}) "
+            f"eff {f(r['efficiency'])} ({r['seconds']:.1f} s)"
+        )
+    if r["case"] == "rbf":
+        return (
+            f"{head} seed={r['seed']} err {f(r['max_rel_error'])} eff {f(r['efficiency'])} "
+            f"max z {r['max_z']:.2f} ({r['seconds']:.1f} s)"
+        )
+    return (
+        f"{head} seed={r['seed']} {r['method']:<17} vs equal-speed {f(r['max_rel_error'])} "
+        f"(max z {f(r.get('max_z_vs_equal_speed'))}) vs θ* {f(r.get('vs_true_max_rel_error'))}"
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -34,6 +35,9 @@ from ikkt.timebasis import rbf_basis
 
 from . import box_slide, drawer
 from ._common import contact_time
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
 
 Array = NDArray[np.float64]
 TCP = box_slide.TCP
@@ -151,13 +155,16 @@ def plot_weight_profile(
         theta_learned: label → learned θ by name.
         path: PNG file to write.
         std: label → standard deviation of θ by name (e.g. a robust learner's ``.std``):
-            drawn as ``w(t) ± Σ_j std_j·s·b_j(t)`` (a conservative band).
+            drawn as ``w(t) ± Σ_j std_j·s·b_j(t)`` (a conservative band); with ``theta_true``
+            a lower panel shows those labels' ``w(t) − w*(t)`` with the band (bands of a few
+            tenths of a percent are invisible at the scale of ``w``).
         title: figure title.
     """
     from .plots import COLORS, new_figure, save_figure
 
-    fig = new_figure(6.0, 3.2)
-    ax = fig.add_subplot(1, 1, 1)
+    deviation = bool(std) and theta_true is not None
+    fig = new_figure(6.0, 5.0 if deviation else 3.2)
+    ax = fig.add_subplot(2 if deviation else 1, 1, 1)
     if theta_true is not None:
         t, w = weight_profile(problem, term, theta_true)
         ax.plot(t, w, "k--", lw=2, label="true")
@@ -171,7 +178,35 @@ def plot_weight_profile(
     ax.set_ylabel(f"w_t of {term!r}")
     ax.set_title(title or f"time-varying weight of {term!r}")
     ax.legend()
+    if deviation and theta_true is not None and std is not None:
+        _plot_deviation(fig.add_subplot(2, 1, 2), problem, term, theta_true, theta_learned, std)
     return save_figure(fig, path)
+
+
+def _plot_deviation(
+    ax: Axes,
+    problem: MotionProblem,
+    term: str,
+    theta_true: Mapping[str, float],
+    theta_learned: Mapping[str, Mapping[str, float]],
+    std: Mapping[str, Mapping[str, float]],
+) -> None:
+    """``w(t) − w*(t)`` ± the std band of the labels in ``std`` (lower panel)."""
+    from .plots import COLORS
+
+    t, w_true = weight_profile(problem, term, theta_true)
+    for i, (label, th) in enumerate(theta_learned.items()):
+        if label not in std:
+            continue
+        _, w = weight_profile(problem, term, th)
+        _, band = weight_profile(problem, term, std[label])
+        c = COLORS[i % len(COLORS)]
+        ax.plot(t, w - w_true, color=c, label=label)
+        ax.fill_between(t, w - w_true - band, w - w_true + band, color=c, alpha=0.25)
+    ax.axhline(0.0, color="k", ls="--", lw=1)
+    ax.set_xlabel("time step t")
+    ax.set_ylabel("learned − true w_t")
+    ax.legend()
 
 
 # ============================================================================ box slide
