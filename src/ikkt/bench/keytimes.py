@@ -90,7 +90,7 @@ def box_slide_rows(quick: bool) -> list[Row]:
     crb1 = kr.crb_at(true_pbs, clean, box_slide.THETA_TRUE, ids)
     keyed = ek.keyed_box_slide(T, robot)
     rows = []
-    for sigma, seeds in ((0.0, (0,)), (1e-5, (1,)), (1e-4, (1,) if quick else (1, 2, 3))):
+    for sigma, seeds in ((0.0, (0,)), (1e-5, (1,)), (1e-4, (1,) if quick else (1, 2, 3, 4, 5))):
         for seed in seeds:
             demos = add_noise(clean, sigma, np.random.default_rng(seed))
             rows += _box_slide_run(demos, contacts, sigma, seed, 3 if quick else 5, T)
@@ -176,7 +176,7 @@ def rbf_rows(quick: bool, figure: str | Path | None = None) -> list[Row]:
     learned: dict[str, dict[str, float]] = {}
     std: dict[str, dict[str, float]] = {}
     crb1 = kr.crb_at(pb, clean, theta, pb.parameters)
-    for sigma, seeds in ((0.0, (0,)), (1e-5, (1,)), (1e-4, (1,) if quick else (1, 2, 3))):
+    for sigma, seeds in ((0.0, (0,)), (1e-5, (1,)), (1e-4, (1,) if quick else tuple(range(1, 11)))):
         for seed in seeds:
             demos = add_noise(clean, sigma, np.random.default_rng(seed))
             opt = LearnOptions(
@@ -220,7 +220,7 @@ def drawer_rows(quick: bool) -> list[Row]:
     pb30 = ek.timed_drawer_problem(30, 0.1, robot)
     truth = ek.drawer_theta(pb30)
     rows = []
-    draws = [(0.0, 7), (1e-5, 7), (1e-4, 7)] + ([] if quick else [(1e-4, 8), (1e-4, 9)])
+    draws = [(0.0, 7), (1e-5, 7), (1e-4, 7)] + ([] if quick else [(1e-4, s) for s in range(8, 12)])
     for sigma, seed in draws:
         rng = np.random.default_rng(seed)
         s_n = add_noise(slow, sigma, rng)
