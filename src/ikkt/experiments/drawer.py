@@ -539,19 +539,14 @@ def reproduce(
     train = [d for d in demos if d.name in TRAIN]
     held = [d for d in demos if d.name not in TRAIN]
     opts = learn_options(ridge)
-    learners = {
-        "learned": kkt_learner(opts),
-        "plain": kkt_learner(replace(opts, ridge=0.0)),
-        "refine": refine_learner(opts, RefineOptions(max_iterations=3 if quick else 15)),
-    }
+    learners = _learners(opts, quick)
     cache: dict[Any, Solution] = {}
-    setup = heldout_setup(problem)
     n_draws = (3 if quick else heldout_tables.RANDOM_DRAWS) if draws is None else draws
+    robust = robust_learner() if robust is None else robust
     with progress.stage("held-out table"):
         rep = heldout_tables.heldout_table(
-            problem, train, held, setup, learners,
-            robust=robust_learner() if robust is None else robust, draws=n_draws, seed=seed,
-            cache=cache,
+            problem, train, held, heldout_setup(problem), learners, robust=robust,
+            draws=n_draws, seed=seed, cache=cache,
         )  # fmt: skip
     res = learn(problem, train, opts)
     theta = dict(res.theta)
@@ -585,6 +580,15 @@ def reproduce(
     out["acceptance"] = acceptance(out)
     _crossval_and_plots(out, problem, drawers, demos, rep, sols, learners, cache, plots_dir)
     return out
+
+
+def _learners(opts: LearnOptions, quick: bool) -> dict[str, Learner]:
+    """The table's learners: ridge inverse KKT (``learned``), plain, refinement."""
+    return {
+        "learned": kkt_learner(opts),
+        "plain": kkt_learner(replace(opts, ridge=0.0)),
+        "refine": refine_learner(opts, RefineOptions(max_iterations=3 if quick else 15)),
+    }
 
 
 def _crossval_and_plots(
