@@ -49,14 +49,13 @@ from .demo import (
     reduce_at,
 )
 from .fit import (
-    Run,
     demo_data,
     finish,
     iterate,
     load_demos,
     mark_unidentifiable,
-    reduce_all,
     reduce_start,
+    reduce_state,
     reweight,
     starting_points,
     tangent_covariance,
@@ -65,6 +64,7 @@ from .noise import NoiseEstimate, estimate_noise, noise_model
 from .options import RobustOptions
 from .problems import Problems, first_problem, per_demo_problems
 from .result import CramerRao, RobustDemoFit, RobustResult
+from .state import FitSetup, FitState
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -128,29 +128,13 @@ def learn_robust(
     lins = [linearise(d.problem, d, d.x, None, settings) for d in data]
     ranked = reduce_start(problem, lins, data, starts, settings)
     mark_unidentifiable(ranked[0][0], names, fit, unident)
-    theta, lins, reds, sols, run = _fit_from_starts(
-        problem, data, noise, opt, settings, fit, lins, ranked, exact
-    )
-    reference = noise
+    setup = FitSetup(problem, data, noise, opt, settings, fit)
+    state = _fit_from_starts(setup, lins, ranked, exact)
     if not exact and noise.source == "differences" and opt.reweight:
-        noise, data, theta, lins, reds, sols, run = reweight(
-            problem, data, noise, opt, settings, theta, fit, lins, reds, sols, run
-        )
-    reds, sols = reduce_all(problem, lins, data, theta, sols, settings, fisher=True)
+        setup, state = reweight(setup, state)
+    state = reduce_state(setup, state, fisher=True)
     return finish(
-        problem,
-        data,
-        (noise, reference),
-        opt,
-        theta,
-        theta_start,
-        lins,
-        reds,
-        sols,
-        fit,
-        unident,
-        run,
-        t0,
+        setup, state, reference=noise, theta_start=theta_start, unidentifiable=unident, t0=t0
     )
 
 
@@ -190,39 +174,35 @@ def _inputs(
 
 
 def _fit_from_starts(
-    problem: MotionProblem,
-    data: list[DemoData],
-    noise: NoiseEstimate,
-    opt: RobustOptions,
-    settings: StepSettings,
-    fit: NDArray[np.bool_],
+    setup: FitSetup,
     lins: list[Linearisation],
     ranked: list[tuple[list[DemoReduction], list[DemoSolution], Array]],
     exact: bool,
-) -> tuple[Array, list[Linearisation], list[DemoReduction], list[DemoSolution], Run]:
-    """Levenberg–Marquardt from the ranked starts; a start that lands far away gives way."""
-    run: Run = (0, True, [], exact)
+) -> FitState:
+    """Levenberg–Marquardt from the ranked starts; a start that lands far away gives way.
+
+    Args:
+        setup: the fit's inputs.
+        lins: per demonstration the linearisation at its recording ``x̂``.
+        ranked: the starts, best first (:func:`reduce_start`): per demonstration the
+            reductions and solutions of one Newton step from ``x̂``, and θ ``(p,)``.
+        exact: exact demonstrations: the first start (plain inverse KKT's θ) is the answer.
+
+    Returns:
+        The fitted state (for exact demonstrations the first start, no iterations).
+
+    Raises:
+        LearningError: every start failed.
+    """
     for i, (reds, sols, theta) in enumerate(ranked):
-        if not np.all(fit[theta > 0]):
-            theta = np.where(fit, theta, 0.0)
+        if not np.all(setup.fit[theta > 0]):
+            theta = np.where(setup.fit, theta, 0.0)
             theta /= theta.sum()
+        state = FitState(theta, lins, reds, sols, exact=exact)
         if exact:
-            reds, sols = reduce_all(problem, lins, data, theta, sols, settings)
-            return theta, lins, reds, sols, run
+            return reduce_state(setup, state)
         try:
-            return iterate(
-                problem,
-                data,
-                noise,
-                opt,
-                settings,
-                theta,
-                fit,
-                lins,
-                reds,
-                sols,
-                strict_start=i < len(ranked) - 1,
-            )
+            return iterate(setup, state, strict_start=i < len(ranked) - 1)
         except LearningError as exc:
             if i == len(ranked) - 1:
                 raise LearningError(

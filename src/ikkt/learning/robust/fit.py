@@ -34,87 +34,57 @@ from .demo import (
 from .noise import NoiseEstimate
 from .options import RobustOptions
 from .result import RobustDemoFit, RobustResult
+from .state import FitSetup, FitState
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
-#: (iterations, converged, history, exact) of a fit
-Run = tuple[int, bool, list[dict[str, float]], bool]
 
 
-def _residual_sigma(
-    data: Sequence[DemoData],
-    lins: Sequence[Linearisation],
-    sols: Sequence[DemoSolution],
-    q: int,
-    floor: float,
-) -> Array:
-    """Per joint ``sqrt(Σ (x̃ − x̂)² / dof)``, ``dof = (Σ N_d − (q − 1))/n`` per joint."""
+def _residual_sigma(setup: FitSetup, state: FitState, floor: float) -> Array:
+    """Per joint ``sqrt(Σ (x̃ − x̂)² / dof)`` [rad], ``(n,)``, at least ``floor``;
+    ``dof = (Σ N_d − (q − 1))/n`` per joint (``q`` fitted parameters)."""
+    data = setup.data
     n = data[0].x.shape[1]
     sq = sum(
         np.sum((lin.x + s.dx - d.x) ** 2, axis=0)
-        for d, lin, s in zip(data, lins, sols, strict=True)
+        for d, lin, s in zip(data, state.lins, state.sols, strict=True)
     )
-    dof = max((sum(d.x.size for d in data) - (q - 1)) / n, 1.0)
+    dof = max((sum(d.x.size for d in data) - (int(setup.fit.sum()) - 1)) / n, 1.0)
     return np.maximum(np.sqrt(np.asarray(sq) / dof), floor)
 
 
-def reweight(
-    problem: MotionProblem,
-    data: Sequence[DemoData],
-    noise: NoiseEstimate,
-    opt: RobustOptions,
-    settings: StepSettings,
-    theta: Array,
-    fit: NDArray[np.bool_],
-    lins: list[Linearisation],
-    reds: list[DemoReduction],
-    sols: list[DemoSolution],
-    run: Run,
-) -> tuple[
-    NoiseEstimate,
-    list[DemoData],
-    Array,
-    list[Linearisation],
-    list[DemoReduction],
-    list[DemoSolution],
-    Run,
-]:
+def reweight(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
     """Refit with the residual's per-joint noise level when the difference-based estimate is
-    off by more than 25 % (smooth-motion content inflates differences on coarse grids)."""
-    sig = _residual_sigma(data, lins, sols, int(fit.sum()), opt.sigma_floor)
+    off by more than 25 % (smooth-motion content inflates differences on coarse grids).
+
+    Args:
+        setup: the fit's inputs, whitened with the difference-based noise estimate.
+        state: the converged fit under that estimate.
+
+    Returns:
+        ``(setup, state)`` unchanged when the estimate is within 25 %; else the setup with
+        the residual noise model (and data whitened with it) and the refitted state, whose
+        iterations and history continue the given state's.
+    """
+    noise = setup.noise
+    sig = _residual_sigma(setup, state, setup.opt.sigma_floor)
     if float(np.max(np.abs(np.log(sig / noise.sigma)))) <= np.log(1.25):
-        return noise, list(data), theta, lins, reds, sols, run
+        return setup, state
     new = NoiseEstimate(sig, np.diag(sig**2), "residual", True, noise.samples, noise.order)
     whiten = np.diag(1.0 / sig)
-    data2 = [replace(d, whiten=whiten) for d in data]
-    reds, sols = reduce_all(problem, lins, data2, theta, sols, settings)
-    theta, lins, reds, sols, run2 = iterate(
-        problem, data2, new, opt, settings, theta, fit, lins, reds, sols, one_step=False
+    setup = replace(setup, noise=new, data=[replace(d, whiten=whiten) for d in setup.data])
+    refit = iterate(setup, reduce_state(setup, state), one_step=False)
+    return setup, replace(
+        refit,
+        iterations=state.iterations + refit.iterations,
+        history=state.history + refit.history,
+        exact=False,
     )
-    merged = (run[0] + run2[0], run2[1], run[2] + run2[2], False)
-    return new, data2, theta, lins, reds, sols, merged
 
 
 def iterate(
-    problem: MotionProblem,
-    data: Sequence[DemoData],
-    noise: NoiseEstimate,
-    opt: RobustOptions,
-    settings: StepSettings,
-    theta: Array,
-    fit: NDArray[np.bool_],
-    lins: list[Linearisation],
-    reds: list[DemoReduction],
-    sols: list[DemoSolution],
-    one_step: bool = True,
-    strict_start: bool = True,
-) -> tuple[
-    Array,
-    list[Linearisation],
-    list[DemoReduction],
-    list[DemoSolution],
-    Run,
-]:
+    setup: FitSetup, state: FitState, one_step: bool = True, strict_start: bool = True
+) -> FitState:
     """Levenberg–Marquardt on ``Φ(θ) = Σ_d ‖x*_d(θ) − x̂_d‖²_{Σ⁻¹}`` over the simplex.
 
     Every trial θ gets ``x*_d(θ)`` by Newton on the KKT conditions from the current point
@@ -122,12 +92,25 @@ def iterate(
     misfit is the likelihood itself and the Gauss–Newton model uses the exact sensitivities.
     Stops when the model predicts a misfit decrease below ``opt.chi2_tol`` (θ then moves by a
     small fraction of its standard deviation).
+
+    Args:
+        setup: the fit's inputs.
+        state: the start: θ with the reductions and solutions of one Newton step from ``x̂``
+            (its iteration counters are not used).
+        one_step: run the one-step start first (when ``opt.one_step_start``).
+        strict_start: refuse a start whose Newton solve lands far from the one-step
+            prediction (see :func:`_first_solve`).
+
+    Returns:
+        The fitted state: its iterations, convergence and history are this run's.
+
+    Raises:
+        LearningError: a bad start (with ``strict_start``) or a singular KKT system.
     """
-    x_tol = max(opt.x_tol * float(np.min(noise.sigma)), 1e-12)
-    idx = np.flatnonzero(fit)
-    theta, reds, states = _first_solve(
-        problem, data, opt, settings, theta, fit, (lins, reds, sols), x_tol, one_step, strict_start
-    )
+    opt = setup.opt
+    x_tol = max(opt.x_tol * float(np.min(setup.noise.sigma)), 1e-12)
+    idx = np.flatnonzero(setup.fit)
+    theta, reds, states = _first_solve(setup, state, x_tol, one_step, strict_start)
     f0 = sum(r.misfit for r in reds)
     history: list[dict[str, float]] = []
     mu, nu, converged, it = 1e-4, 2.0, False, 0
@@ -143,7 +126,7 @@ def iterate(
                 converged = True
                 break
             try:
-                trial = _solve_all(problem, data, th, states, settings, x_tol)
+                trial = _solve_all(setup, th, states, x_tol)
                 f = sum(r.misfit for r in trial[0])
             except LearningError as exc:
                 log.debug("robust: trial θ rejected (%s)", exc)
@@ -170,64 +153,52 @@ def iterate(
             break
     lins = [s.lin for s in states]
     sols = [s.sol for s in states]
-    return theta, lins, list(reds), sols, (it, converged, history, False)
+    return FitState(theta, lins, list(reds), sols, it, converged, history, False)
 
 
 def _first_solve(
-    problem: MotionProblem,
-    data: Sequence[DemoData],
-    opt: RobustOptions,
-    settings: StepSettings,
-    theta: Array,
-    fit: NDArray[np.bool_],
-    current: tuple[list[Linearisation], list[DemoReduction], list[DemoSolution]],
-    x_tol: float,
-    one_step: bool,
-    strict_start: bool,
+    setup: FitSetup, state: FitState, x_tol: float, one_step: bool, strict_start: bool
 ) -> tuple[Array, list[DemoReduction], list[DemoState]]:
     """The one-step start (when enabled), then Newton to ``x*(θ)`` from the recordings.
+
+    Returns:
+        θ ``(p,)`` after the one-step start, and per demonstration the reduction and the
+        Newton state at ``x*(θ)`` (``x_tol`` [rad] the Newton step tolerance).
 
     Raises:
         LearningError: with ``strict_start``, Newton went to a distant KKT point (another
             local minimum): the start is bad and the caller tries the next one.
     """
-    lins, reds, sols = current
-    if opt.one_step_start and one_step:
-        theta, reds, sols = _fit_one_step(
-            problem, lins, data, theta, fit, reds, sols, opt, settings
-        )
-    predicted = sum(r.misfit for r in reds)
-    states = [DemoState(lin, sol) for lin, sol in zip(lins, sols, strict=True)]
-    reds, states = _solve_all(problem, data, theta, states, settings, x_tol, first=True)
+    if setup.opt.one_step_start and one_step:
+        state = _fit_one_step(setup, state)
+    predicted = sum(r.misfit for r in state.reds)
+    states = [DemoState(lin, sol) for lin, sol in zip(state.lins, state.sols, strict=True)]
+    reds, states = _solve_all(setup, state.theta, states, x_tol, first=True)
     f0 = sum(r.misfit for r in reds)
-    samples = sum(d.x.size for d in data)
+    samples = sum(d.x.size for d in setup.data)
     if strict_start and one_step and f0 > max(10.0 * predicted, 100.0 * samples):
         raise LearningError(
             f"the optimal motions for the starting θ are far from the demonstrations (misfit "
             f"{f0:.3g} against {predicted:.3g} predicted by the one-step start)"
         )
-    return theta, reds, states
+    return state.theta, reds, states
 
 
-def _fit_one_step(
-    problem: MotionProblem,
-    lins: Sequence[Linearisation],
-    data: Sequence[DemoData],
-    theta: Array,
-    fit: NDArray[np.bool_],
-    reds: list[DemoReduction],
-    sols: list[DemoSolution],
-    opt: RobustOptions,
-    settings: StepSettings,
-) -> tuple[Array, list[DemoReduction], list[DemoSolution]]:
+def _fit_one_step(setup: FitSetup, state: FitState) -> FitState:
     """The one-step generalised least squares start: Levenberg–Marquardt over the simplex on
     ``Σ_d ‖dx_d(θ)‖²_{Σ⁻¹}``, the Newton correction of ``x̂`` (first-order ``x*(θ) − x̂``); one
     banded factorisation per demonstration and trial, no evaluation. Its θ makes ``x*(θ)``
     close to ``x̂``, so the Newton solves of the main loop start near their solution. It stops
-    early once the misfit is within ``1.5×`` the number of samples (the noise level)."""
-    idx = np.flatnonzero(fit)
+    early once the misfit is within ``1.5×`` the number of samples (the noise level).
+
+    Returns:
+        ``state`` with the improved θ and its reductions and solutions (same linearisations).
+    """
+    opt = setup.opt
+    idx = np.flatnonzero(setup.fit)
+    theta, reds, sols = state.theta, state.reds, state.sols
     f0 = sum(r.misfit for r in reds)
-    enough = 1.5 * sum(d.x.size for d in data)
+    enough = 1.5 * sum(d.x.size for d in setup.data)
     mu, nu = 1e-4, 2.0
     for _ in range(opt.max_inner):
         if f0 <= enough:
@@ -240,9 +211,9 @@ def _fit_one_step(
             th[idx] = _lm_simplex(R, d, mu, theta[idx])
             predicted = f0 - float(np.sum((R @ th[idx]) ** 2))
             if predicted <= max(opt.chi2_tol, opt.start_tol * f0):
-                return theta, reds, sols
+                return replace(state, theta=theta, reds=reds, sols=sols)
             try:
-                trial = reduce_all(problem, lins, data, th, sols, settings)
+                trial = reduce_all(setup.problem, state.lins, setup.data, th, sols, setup.settings)
                 f = sum(r.misfit for r in trial[0])
             except LearningError:
                 f = np.inf
@@ -255,17 +226,14 @@ def _fit_one_step(
         if not accepted:
             break
         theta, (reds, sols), f0 = th, trial, f
-    return theta, reds, sols
+    return replace(state, theta=theta, reds=reds, sols=sols)
 
 
 def _solve_all(
-    problem: MotionProblem,
-    data: Sequence[DemoData],
+    setup: FitSetup,
     theta: Array,
     states: Sequence[DemoState],
-    settings: StepSettings,
     x_tol: float,
-    fisher: bool = False,
     first: bool = False,
 ) -> tuple[list[DemoReduction], list[DemoState]]:
     """:func:`demo_reduction` for every demonstration (independent given θ: a map).
@@ -273,11 +241,21 @@ def _solve_all(
     ``first``: the solve from the recordings (globalised, more Newton steps allowed)."""
     pairs = [
         demo_reduction(
-            d.problem, d, theta, s, settings, x_tol, 30 if first else 8, fisher, globalise=first
+            d.problem, d, theta, s, setup.settings, x_tol, 30 if first else 8, globalise=first
         )
-        for d, s in zip(data, states, strict=True)
+        for d, s in zip(setup.data, states, strict=True)
     ]
     return [r for r, _ in pairs], [s for _, s in pairs]
+
+
+def reduce_state(setup: FitSetup, state: FitState, fisher: bool = False) -> FitState:
+    """``state`` with its reductions and solutions redone at its θ (:func:`reduce_all` with
+    its linearisations, warm-started from its solutions); ``fisher``: with the Fisher
+    information."""
+    reds, sols = reduce_all(
+        setup.problem, state.lins, setup.data, state.theta, state.sols, setup.settings, fisher
+    )
+    return replace(state, reds=reds, sols=sols)
 
 
 def reduce_all(
@@ -436,22 +414,26 @@ def tangent_covariance(F: Array, fit: NDArray[np.bool_]) -> Array:
 
 
 def finish(
-    problem: MotionProblem,
-    data: Sequence[DemoData],
-    noises: tuple[NoiseEstimate, NoiseEstimate],
-    opt: RobustOptions,
-    theta: Array,
+    setup: FitSetup,
+    state: FitState,
+    *,
+    reference: NoiseEstimate,
     theta_start: dict[str, float],
-    lins: Sequence[Linearisation],
-    reds: Sequence[DemoReduction],
-    sols: Sequence[DemoSolution],
-    fit: NDArray[np.bool_],
-    unident: dict[str, str],
-    run: Run,
+    unidentifiable: dict[str, str],
     t0: float,
 ) -> RobustResult:
-    iterations, converged, history, exact = run
-    noise, reference = noises
+    """The result of a finished fit.
+
+    Args:
+        setup: the fit's inputs (its noise model the one the fit was whitened with).
+        state: the fitted state, its reductions with the Fisher information.
+        reference: the model-free noise estimate (or the given σ) the misfit is judged by.
+        theta_start: plain inverse KKT's θ by name (uniform θ when plain was not used).
+        unidentifiable: the parameters left out of the fit, with the reason.
+        t0: :func:`time.perf_counter` at the start of learning [s].
+    """
+    problem, data, opt, fit, theta = setup.problem, setup.data, setup.opt, setup.fit, state.theta
+    reds = state.reds
     names = problem.parameters
     p = len(names)
     F = sum((r.fisher for r in reds), np.zeros((p, p)))
@@ -460,11 +442,11 @@ def finish(
     std = np.where(fit, np.sqrt(var), np.nan)
     samples = sum(d.x.size for d in data)
     dof = max(samples - (int(fit.sum()) - 1), 1)
-    fits, chi2 = _demo_fits(problem, data, lins, sols, reference)
+    fits, chi2 = _demo_fits(setup, state, reference)
     misfit = chi2 / dof
     # exact demonstrations satisfy the KKT conditions of θ: explained whatever the (tiny,
     # floor-limited) difference-based σ̂ makes of their optimisation error
-    explained = exact or misfit <= opt.misfit_threshold
+    explained = state.exact or misfit <= opt.misfit_threshold
     return RobustResult(
         parameters=names,
         theta=dict(zip(names, map(float, theta), strict=True)),
@@ -473,44 +455,40 @@ def finish(
         covariance=cov,
         crb_rms=float(np.sqrt(np.mean(var[fit]))) if np.any(fit) else float("nan"),
         fisher=F,
-        noise=noise,
+        noise=setup.noise,
         noise_reference=reference,
-        sigma_model=_residual_sigma(data, lins, sols, int(fit.sum()), 0.0),
+        sigma_model=_residual_sigma(setup, state, 0.0),
         misfit=float(misfit),
         dof=int(dof),
         explained=bool(explained),
-        verdict=_verdict(misfit, explained, exact, reference),
+        verdict=_verdict(misfit, explained, state.exact, reference),
         unsupported=[
             nm
             for j, nm in enumerate(names)
             if fit[j] and (theta[j] <= 0.0 or theta[j] < opt.support_sigmas * std[j])
         ],
-        unidentifiable=dict(unident),
+        unidentifiable=dict(unidentifiable),
         fitted=tuple(nm for j, nm in enumerate(names) if fit[j]),
         theta_start=theta_start,
         demos=fits,
-        iterations=iterations,
-        converged=converged,
+        iterations=state.iterations,
+        converged=state.converged,
         seconds=time.perf_counter() - t0,
-        evaluations=float(np.mean([lin.evaluations for lin in lins])),
-        exact=exact,
-        history=history,
+        evaluations=float(np.mean([lin.evaluations for lin in state.lins])),
+        exact=state.exact,
+        history=state.history,
     )
 
 
 def _demo_fits(
-    problem: MotionProblem,
-    data: Sequence[DemoData],
-    lins: Sequence[Linearisation],
-    sols: Sequence[DemoSolution],
-    reference: NoiseEstimate,
+    setup: FitSetup, state: FitState, reference: NoiseEstimate
 ) -> tuple[list[RobustDemoFit], float]:
     """Per-demonstration fit against the reference noise level, and the total χ²."""
     L = sla.cholesky(reference.covariance, lower=True)
-    whiten = sla.solve_triangular(L, np.eye(problem.n), lower=True)
+    whiten = sla.solve_triangular(L, np.eye(setup.problem.n), lower=True)
     sig_rms = float(np.sqrt(np.mean(reference.sigma**2)))
     fits, chi2 = [], 0.0
-    for d, lin, s in zip(data, lins, sols, strict=True):
+    for d, lin, s in zip(setup.data, state.lins, state.sols, strict=True):
         x = lin.x + s.dx
         e = x - d.x
         c2 = float(np.sum((e @ whiten.T) ** 2))
