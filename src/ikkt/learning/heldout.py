@@ -21,7 +21,7 @@ import logging
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -33,7 +33,7 @@ from ..errors import IkktError, InvalidInputError
 from ..problem import MotionProblem
 from ..solve import Solution, optimize
 from .learner import learn
-from .metrics import normalised
+from .metrics import fill_weights, normalised
 from .options import LearnOptions
 from .refine import RefineOptions, refine_theta
 
@@ -160,19 +160,26 @@ def refine_learner(
 ) -> Learner:
     """Inverse KKT, then trajectory matching (:func:`ikkt.refine_theta`) over the identifiable
     parameters, started halfway between the KKT estimate and uniform θ (the noisy KKT estimate
-    may put zero weight on a parameter that log-parametrised refinement cannot revive)."""
+    may put zero weight on a parameter that log-parametrised refinement cannot revive).
+
+    The unidentifiable parameters are held at 0 while refining; in the returned θ (the one
+    re-planned) the zero-feature ones take the mean weight, as in
+    :meth:`ikkt.LearnResult.planning_theta`. (Holding them at that weight during refinement
+    instead made its warm-started forward solves end elsewhere: on the mismatch experiment's
+    matched demonstrations the fit went from 2e-4 to 7e-2 rad RMS.)
+    """
 
     def run(problem: MotionProblem, train: Sequence[Demonstration]) -> Any:
         kkt = learn(problem, list(train), options)
         free = [k for k in problem.parameters if kkt.identifiable[k]]
         est = normalised(kkt.theta, free)
-        held = kkt.planning_theta()  # zero-feature parameters: the mean weight, not 0
-        scale = 1.0 / sum(kkt.theta[k] for k in free)
         start = {
-            k: (0.5 * est[k] + 0.5 / len(free)) if k in free else held[k] * scale
-            for k in problem.parameters
+            k: (0.5 * est[k] + 0.5 / len(free)) if k in free else 0.0 for k in problem.parameters
         }
-        return refine_theta(problem, list(train), start, free=free, options=refine)
+        res = refine_theta(problem, list(train), start, free=free, options=refine)
+        filled = fill_weights(res.theta, kkt.identifiability.zero_features)
+        total = sum(filled.values())
+        return replace(res, theta={k: v / total for k, v in filled.items()})
 
     return run
 
