@@ -33,7 +33,7 @@ from ..errors import IkktError, InvalidInputError
 from ..problem import MotionProblem
 from ..solve import Solution, optimize
 from .learner import learn
-from .metrics import fill_weights, normalised
+from .metrics import normalised
 from .options import LearnOptions
 from .refine import RefineOptions, refine_theta
 
@@ -162,11 +162,11 @@ def refine_learner(
     parameters, started halfway between the KKT estimate and uniform θ (the noisy KKT estimate
     may put zero weight on a parameter that log-parametrised refinement cannot revive).
 
-    The unidentifiable parameters are held at 0 while refining; in the returned θ (the one
-    re-planned) the zero-feature ones take the mean weight, as in
-    :meth:`ikkt.LearnResult.planning_theta`. (Holding them at that weight during refinement
-    instead made its warm-started forward solves end elsewhere: on the mismatch experiment's
-    matched demonstrations the fit went from 2e-4 to 7e-2 rad RMS.)
+    The unidentifiable parameters are held at 0 while refining; the result's
+    ``planning_theta()`` (what the held-out tables re-plan with) gives the zero-feature ones
+    the mean weight, as :meth:`ikkt.LearnResult.planning_theta`. (Holding them at that weight
+    during refinement instead made its warm-started forward solves end elsewhere: on the
+    mismatch experiment's matched demonstrations the fit went from 2e-4 to 7e-2 rad RMS.)
     """
 
     def run(problem: MotionProblem, train: Sequence[Demonstration]) -> Any:
@@ -177,9 +177,7 @@ def refine_learner(
             k: (0.5 * est[k] + 0.5 / len(free)) if k in free else 0.0 for k in problem.parameters
         }
         res = refine_theta(problem, list(train), start, free=free, options=refine)
-        filled = fill_weights(res.theta, kkt.identifiability.zero_features)
-        total = sum(filled.values())
-        return replace(res, theta={k: v / total for k, v in filled.items()})
+        return replace(res, fill=tuple(kkt.identifiability.zero_features))
 
     return run
 
@@ -379,9 +377,10 @@ def _run_learner(
         ctx.step(len(ctx.heldout))
         return
     report.seconds[method] = time.perf_counter() - t0
-    theta = planning_theta(result)
     report.fits[method] = fit_info(result)
-    _run_theta(ctx, report, method, theta)
+    _run_theta(ctx, report, method, planning_theta(result))
+    if not isinstance(result, Mapping):  # the table records the θ the learner gave
+        report.thetas[method] = {k: float(result.theta.get(k, 0.0)) for k in ctx.problem.parameters}
 
 
 def planning_theta(result: Any) -> Mapping[str, float]:
