@@ -21,7 +21,7 @@ import logging
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -162,22 +162,23 @@ def refine_learner(
     parameters, started halfway between the KKT estimate and uniform θ (the noisy KKT estimate
     may put zero weight on a parameter that log-parametrised refinement cannot revive).
 
-    The unidentifiable parameters are held at 0 while refining; the result's
-    ``planning_theta()`` (what the held-out tables re-plan with) gives the zero-feature ones
-    the mean weight, as :meth:`ikkt.LearnResult.planning_theta`. (Holding them at that weight
-    during refinement instead made its warm-started forward solves end elsewhere: on the
-    mismatch experiment's matched demonstrations the fit went from 2e-4 to 7e-2 rad RMS.)
+    The zero-feature parameters (:meth:`ikkt.LearnResult.planning_theta`) are held at the mean
+    weight rather than at 0: their term shapes the warm-started forward solves' path (held
+    at 0, the box-slide refinement from noise-free demonstrations re-planned the held-out
+    scenes to 3.3e-3 rad instead of 2.7e-8 rad, and the drawer's to 0.25 instead of 0.07 rad).
     """
 
     def run(problem: MotionProblem, train: Sequence[Demonstration]) -> Any:
         kkt = learn(problem, list(train), options)
         free = [k for k in problem.parameters if kkt.identifiable[k]]
         est = normalised(kkt.theta, free)
+        held = kkt.planning_theta()
+        scale = 1.0 / sum(kkt.theta[k] for k in free)
         start = {
-            k: (0.5 * est[k] + 0.5 / len(free)) if k in free else 0.0 for k in problem.parameters
+            k: (0.5 * est[k] + 0.5 / len(free)) if k in free else held[k] * scale
+            for k in problem.parameters
         }
-        res = refine_theta(problem, list(train), start, free=free, options=refine)
-        return replace(res, fill=tuple(kkt.identifiability.zero_features))
+        return refine_theta(problem, list(train), start, free=free, options=refine)
 
     return run
 

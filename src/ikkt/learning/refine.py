@@ -27,7 +27,6 @@ from ..demos import Demonstration
 from ..errors import InvalidInputError, LearningError
 from ..problem import MotionProblem
 from ..solve import OptimizerOptions, Solution, optimize
-from .metrics import fill_weights
 from .sensitivity import trajectory_sensitivity
 
 log = logging.getLogger(__name__)
@@ -85,7 +84,6 @@ class RefineResult:
         iterations: iterations taken.
         converged: the step tolerance was reached.
         seconds: wall time.
-        fill: parameters whose weight :meth:`planning_theta` fills in (none by default).
     """
 
     theta: dict[str, float]
@@ -95,15 +93,6 @@ class RefineResult:
     iterations: int
     converged: bool
     seconds: float
-    fill: tuple[str, ...] = ()
-
-    def planning_theta(self) -> dict[str, float]:
-        """θ to re-plan with: :attr:`theta` with the parameters in :attr:`fill` (e.g. the
-        zero-feature ones of the inverse-KKT start, held at 0 here) at the mean weight of the
-        others, as :meth:`ikkt.LearnResult.planning_theta`; renormalised to ``Σθ = 1``."""
-        filled = fill_weights(self.theta, self.fill)
-        total = sum(filled.values())
-        return {k: v / total for k, v in filled.items()} if total > 0 else filled
 
 
 def refine_theta(
