@@ -229,11 +229,14 @@ def _weight_bars(
                label=tex(label), color=color, yerr=yerr,
                error_kw={"ecolor": "k", "capsize": 2.5, "lw": 0.9})  # fmt: skip
         for x, v in zip(pos, vals, strict=True):
-            mark = "n/a" if v is None else ("0" if log_y and float(v) <= 0 else None)
-            if mark is not None:
-                y0 = floor * 1.15 if log_y else 0.02 * top
-                ax.text(x, y0, mark, ha="center", va="bottom", rotation=90, fontsize=8)
-                notes.add(mark)
+            if v is not None and log_y and float(v) <= 0:
+                ax.text(x, floor * 1.15, "0", ha="center", va="bottom", fontsize=8)
+                notes.add("0")
+    y0 = floor * 1.15 if log_y else 0.02 * top
+    for j in range(p):  # one "n/a" per feature that some series leaves unidentified
+        if any(vals[j] is None for vals in series.values()):
+            ax.text(xs[j], y0, "n/a", ha="center", va="bottom", fontsize=8)
+            notes.add("n/a")
     if log_y:
         ax.set_yscale("log")
         ax.set_ylim(bottom=floor)
