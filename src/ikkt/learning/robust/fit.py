@@ -5,9 +5,10 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Sequence
-from dataclasses import replace
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -114,43 +115,35 @@ def iterate(
     f0 = sum(r.misfit for r in reds)
     history: list[dict[str, float]] = []
     mu, nu, converged, it = 1e-4, 2.0, False, 0
+
+    def evaluate(th: Array) -> tuple[float, Any]:
+        try:
+            trial = _solve_all(setup, th, states, x_tol)
+        except LearningError as exc:
+            log.debug("robust: trial θ rejected (%s)", exc)
+            return np.inf, None
+        return sum(r.misfit for r in trial[0]), trial
+
     for it in range(1, opt.max_iterations + 1):
-        R = np.asarray(np.linalg.qr(np.vstack([r.R[:, idx] for r in reds]), mode="r"))
-        d = np.clip(np.sum([r.gn_diag for r in reds], axis=0)[idx], 0.0, None)
-        accepted = False
-        while mu <= 1e12:
-            th = np.zeros_like(theta)
-            th[idx] = _lm_simplex(R, d, mu, theta[idx])
-            predicted = f0 - float(np.sum((R @ th[idx]) ** 2))
-            if predicted <= opt.chi2_tol:
-                converged = True
-                break
-            try:
-                trial = _solve_all(setup, th, states, x_tol)
-                f = sum(r.misfit for r in trial[0])
-            except LearningError as exc:
-                log.debug("robust: trial θ rejected (%s)", exc)
-                f = np.inf
-            ratio = (f0 - f) / predicted
-            if f < f0:  # Nielsen's damping update
-                history.append(
-                    {
-                        "iteration": it,
-                        "misfit": f,
-                        "gain": f0 - f,
-                        "ratio": ratio,
-                        "mu": mu,
-                        "dtheta": float(np.max(np.abs(th - theta))),
-                    }
-                )
-                theta, (reds, states), f0 = th, trial, f
-                mu *= max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
-                nu, accepted = 2.0, True
-                break
-            mu, nu = mu * nu, 2.0 * nu
-        if converged or not accepted:
-            converged = converged or bool(history and history[-1]["gain"] <= opt.chi2_tol)
-            break
+        step = _lm_step(reds, idx, theta, f0, mu, nu, opt.chi2_tol, evaluate)
+        mu, nu = step.mu, step.nu
+        if step.status == "accepted":
+            history.append(
+                {
+                    "iteration": it,
+                    "misfit": step.f,
+                    "gain": f0 - step.f,
+                    "ratio": step.ratio,
+                    "mu": step.mu_tried,
+                    "dtheta": float(np.max(np.abs(step.theta - theta))),
+                }
+            )
+            theta, (reds, states), f0 = step.theta, step.trial, step.f
+            continue
+        converged = step.status == "converged" or bool(
+            history and history[-1]["gain"] <= opt.chi2_tol
+        )
+        break
     lins = [s.lin for s in states]
     sols = [s.sol for s in states]
     return FitState(theta, lins, list(reds), sols, it, converged, history, False)
@@ -200,33 +193,71 @@ def _fit_one_step(setup: FitSetup, state: FitState) -> FitState:
     f0 = sum(r.misfit for r in reds)
     enough = 1.5 * sum(d.x.size for d in setup.data)
     mu, nu = 1e-4, 2.0
+
+    def evaluate(th: Array) -> tuple[float, Any]:
+        try:
+            trial = reduce_all(setup.problem, state.lins, setup.data, th, sols, setup.settings)
+        except LearningError:
+            return np.inf, None
+        return sum(r.misfit for r in trial[0]), trial
+
     for _ in range(opt.max_inner):
         if f0 <= enough:
             break
-        R = np.asarray(np.linalg.qr(np.vstack([r.R[:, idx] for r in reds]), mode="r"))
-        d = np.clip(np.sum([r.gn_diag for r in reds], axis=0)[idx], 0.0, None)
-        accepted = False
-        while mu <= 1e12:
-            th = np.zeros_like(theta)
-            th[idx] = _lm_simplex(R, d, mu, theta[idx])
-            predicted = f0 - float(np.sum((R @ th[idx]) ** 2))
-            if predicted <= max(opt.chi2_tol, opt.start_tol * f0):
-                return replace(state, theta=theta, reds=reds, sols=sols)
-            try:
-                trial = reduce_all(setup.problem, state.lins, setup.data, th, sols, setup.settings)
-                f = sum(r.misfit for r in trial[0])
-            except LearningError:
-                f = np.inf
-            if f < f0:
-                ratio = (f0 - f) / predicted
-                mu *= max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
-                nu, accepted = 2.0, True
-                break
-            mu, nu = mu * nu, 2.0 * nu
-        if not accepted:
+        tol = max(opt.chi2_tol, opt.start_tol * f0)
+        step = _lm_step(reds, idx, theta, f0, mu, nu, tol, evaluate)
+        mu, nu = step.mu, step.nu
+        if step.status != "accepted":
             break
-        theta, (reds, sols), f0 = th, trial, f
+        theta, (reds, sols), f0 = step.theta, step.trial, step.f
     return replace(state, theta=theta, reds=reds, sols=sols)
+
+
+@dataclass(frozen=True)
+class _LMStep:
+    """Outcome of :func:`_lm_step`: ``status`` ``"accepted"`` (``theta``, ``trial``, ``f``: the
+    new point; ``ratio`` its gain ratio, ``mu_tried`` the damping it was found with),
+    ``"converged"`` (the model predicts a decrease ≤ the tolerance) or ``"failed"`` (no
+    decrease up to damping 1e12); ``mu``, ``nu``: the damping state for the next step."""
+
+    status: str
+    theta: Array
+    trial: Any
+    f: float
+    ratio: float
+    mu_tried: float
+    mu: float
+    nu: float
+
+
+def _lm_step(
+    reds: Sequence[DemoReduction],
+    idx: NDArray[np.intp],
+    theta: Array,
+    f0: float,
+    mu: float,
+    nu: float,
+    tol: float,
+    evaluate: Callable[[Array], tuple[float, Any]],
+) -> _LMStep:
+    """One Levenberg–Marquardt step over the simplex on the Gauss–Newton model
+    ``Σ_d ‖ρ_d + R_d(θ' − θ)‖²`` of the reductions, with Nielsen's damping update;
+    ``evaluate(θ')`` gives the true misfit and what the caller keeps of the trial."""
+    R = np.asarray(np.linalg.qr(np.vstack([r.R[:, idx] for r in reds]), mode="r"))
+    d = np.clip(np.sum([r.gn_diag for r in reds], axis=0)[idx], 0.0, None)
+    while mu <= 1e12:
+        th = np.zeros_like(theta)
+        th[idx] = _lm_simplex(R, d, mu, theta[idx])
+        predicted = f0 - float(np.sum((R @ th[idx]) ** 2))
+        if predicted <= tol:
+            return _LMStep("converged", theta, None, f0, 0.0, mu, mu, nu)
+        f, trial = evaluate(th)
+        if f < f0:
+            ratio = (f0 - f) / predicted
+            new_mu = mu * max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
+            return _LMStep("accepted", th, trial, f, ratio, mu, new_mu, 2.0)
+        mu, nu = mu * nu, 2.0 * nu
+    return _LMStep("failed", theta, None, f0, 0.0, mu, mu, nu)
 
 
 def _solve_all(
