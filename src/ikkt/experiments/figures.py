@@ -136,18 +136,21 @@ def _weights(
     names = list(result["features"])
     series = dict(learned)
     std: dict[str, Sequence[float | None]] = {}
-    fits = result.get("heldout_fits") or {}
-    robust = fits.get("robust") or {}
-    if robust and not robust.get("stand_in") and "robust" in (result.get("heldout_thetas") or {}):
-        th = result["heldout_thetas"]["robust"]
+    # the robust learner trained on noisy demonstrations where the result has them
+    noisy = result.get("noisy") or {}
+    src = noisy if (noisy.get("heldout_fits") or {}).get("robust") else result
+    label = "robust learner"
+    if src is noisy:
+        label = f"σ = {noisy['noise_sigma']:g} rad, robust learner"
+    robust = (src.get("heldout_fits") or {}).get("robust") or {}
+    if robust and not robust.get("stand_in") and "robust" in (src.get("heldout_thetas") or {}):
+        th = src["heldout_thetas"]["robust"]
         keep = [k for k, ok in zip(names, identifiable, strict=True) if ok]
         total = sum(float(th.get(k, 0.0)) for k in keep) or 1.0
-        series["robust learner"] = [float(th[k]) / total if k in keep else None for k in names]
+        series[label] = [float(th[k]) / total if k in keep else None for k in names]
         sd = robust.get("theta_std") or {}
         if sd:
-            std["robust learner"] = [
-                None if sd.get(k) is None else float(sd[k]) / total for k in names
-            ]
+            std[label] = [None if sd.get(k) is None else float(sd[k]) / total for k in names]
     ylabel = "weight θ (Σθ = 1 over the identifiable features)"
     return plots.plot_weights(
         names, truth, series, path, title=title, std=std or None, ylabel=ylabel, log_y=log_y
