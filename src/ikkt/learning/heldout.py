@@ -340,9 +340,18 @@ def evaluate_generalisation(
     return report
 
 
-def _run_theta(ctx: _Context, report: HeldoutReport, method: str, theta: Theta) -> None:
+def _run_theta(
+    ctx: _Context,
+    report: HeldoutReport,
+    method: str,
+    theta: Theta,
+    recorded: Theta | None = None,
+) -> None:
+    """Re-plan every held-out scene with ``theta``; the table records ``recorded`` (the θ the
+    learner gave; default ``theta``)."""
     th = {k: float(theta.get(k, 0.0)) for k in ctx.problem.parameters}
-    report.thetas[method] = th
+    rec = th if recorded is None else recorded
+    report.thetas[method] = {k: float(rec.get(k, 0.0)) for k in ctx.problem.parameters}
     report.motions[method] = {}
     for i, d in enumerate(ctx.heldout):
         sol = ctx.planned(th, d)
@@ -379,9 +388,8 @@ def _run_learner(
         return
     report.seconds[method] = time.perf_counter() - t0
     report.fits[method] = fit_info(result)
-    _run_theta(ctx, report, method, planning_theta(result))
-    if not isinstance(result, Mapping):  # the table records the θ the learner gave
-        report.thetas[method] = {k: float(result.theta.get(k, 0.0)) for k in ctx.problem.parameters}
+    learned = result if isinstance(result, Mapping) else result.theta
+    _run_theta(ctx, report, method, planning_theta(result), recorded=learned)
 
 
 def planning_theta(result: Any) -> Mapping[str, float]:
