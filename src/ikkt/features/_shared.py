@@ -15,12 +15,16 @@ from .base import Array, Context, Target
 _ROTATION_TOL = 1e-6
 
 
-def point_position(ctx: Context, frame: str, rows: NDArray[np.intp], offset: Array | None) -> Array:
+def point_position(
+    ctx: Context, frame: str, rows: NDArray[np.intp], offset: Array | None, copy: bool = True
+) -> Array:
     """``(nt, 3)`` world positions [m] of a point fixed in ``frame`` (``offset`` in frame
-    coordinates, ``None`` for the origin) — the values half of :func:`point_kinematics`."""
+    coordinates, ``None`` for the origin) — the values half of :func:`point_kinematics`.
+    ``copy=False``: the frame origin may be returned as the kinematics' own array (to be
+    read, not modified)."""
     p = ctx.frame_position(frame, rows)
     if offset is None:
-        return p.copy()
+        return p.copy() if copy else p
     return p + np.einsum("tij,j->ti", ctx.frame_rotation(frame, rows), offset)
 
 

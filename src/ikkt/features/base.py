@@ -352,10 +352,20 @@ def difference_coefficients(order: int, tau: float) -> Array:
 
     ``order`` 0: ``[1]``; 1: ``[-1, 1]/τ``; 2: ``[1, -2, 1]/τ²``.
     """
-    table = {0: [1.0], 1: [-1.0, 1.0], 2: [1.0, -2.0, 1.0], 3: [-1.0, 3.0, -3.0, 1.0]}
-    if order not in table:
+    if order not in _DIFFERENCES:
         raise InvalidInputError(f"difference order must be 0..3, got {order}")
-    return np.asarray(table[order]) / tau**order
+    return _difference_coefficients(order, float(tau))
+
+
+_DIFFERENCES = {0: [1.0], 1: [-1.0, 1.0], 2: [1.0, -2.0, 1.0], 3: [-1.0, 3.0, -3.0, 1.0]}
+
+
+@functools.lru_cache(maxsize=64)
+def _difference_coefficients(order: int, tau: float) -> Array:
+    """The cached (read-only) coefficients of :func:`difference_coefficients`."""
+    out: Array = np.asarray(_DIFFERENCES[order]) / tau**order
+    out.flags.writeable = False
+    return out
 
 
 def joint_indices(robot: Robot, joints: Sequence[str] | str | None) -> NDArray[np.intp]:

@@ -208,25 +208,49 @@ class SphereDistance(Feature):
     def _radii(self) -> Array:
         return np.array([sph.radius for sph in self.spheres]) + self.radius_b + self.margin
 
+    def _centres(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
+        """``(nt, S, 3)`` world centres of the robot spheres."""
+        ca = np.empty((rows.size, len(self.spheres), 3))
+        for k, sph in enumerate(self.spheres):
+            ca[:, k] = point_position(ctx, sph.frame, rows, sph.offset, copy=False)
+        return ca
+
+    def _centre_b(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
+        """The other sphere's centre: ``(3,)`` when fixed, ``(nt, 3)`` on a robot frame."""
+        if self.other is None:
+            assert self.center is not None
+            return self.center.resolve(ctx)
+        return point_position(ctx, self.other, rows, self.offset_b)
+
     def values(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
-        cb, _ = self._other(ctx, rows, jacobian=False)
-        ca = np.stack([point_position(ctx, s.frame, rows, s.offset) for s in self.spheres], 1)
-        return self._radii() - np.linalg.norm(ca - cb[:, None, :], axis=2)
+        cb = self._centre_b(ctx, rows)
+        ca = self._centres(ctx, rows)
+        ca -= cb if cb.ndim == 1 else cb[:, None, :]
+        return self._radii() - _norms(ca)
 
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
-        cb, jb = self._other(ctx, rows, jacobian=True)
-        kin = [point_kinematics(ctx, s.frame, rows, s.offset) for s in self.spheres]
-        diff = np.stack([p for p, _ in kin], 1) - cb[:, None, :]  # (nt, S, 3)
-        dist = np.linalg.norm(diff, axis=2)
-        safe = dist >= _MIN_DISTANCE
+        nt, n = rows.size, ctx.x.shape[1]
+        if self.other is None:
+            cb, jb = self._centre_b(ctx, rows), None
+        else:
+            cb, jb = point_kinematics(ctx, self.other, rows, self.offset_b)
+        ca = self._centres(ctx, rows)
+        diff = ca - (cb if cb.ndim == 1 else cb[:, None, :])  # (nt, S, 3)
+        dist = _norms(diff)
         u = np.zeros_like(diff)
         u[..., 0] = 1.0  # fallback direction at coincident centres
-        u[safe] = diff[safe] / dist[safe][:, None]
-        ja = np.stack([j for _, j in kin], 1)  # (nt, S, 3, n)
-        if self.other is not None:
-            ja = ja - jb[:, None]
-        jac = -np.einsum("tsi,tsin->tsn", u, ja)
-        return self._radii() - dist, jac[:, :, None, :]
+        np.divide(diff, dist[..., None], out=u, where=(dist >= _MIN_DISTANCE)[..., None])
+        jac = np.empty((nt, len(self.spheres), 1, n))
+        for k, sph in enumerate(self.spheres):
+            if sph.offset is None:
+                ja = ctx.frame_linear_jacobian(sph.frame, rows)
+            else:
+                ja = ctx.point_jacobian(sph.frame, rows, ca[:, k])
+            if jb is not None:
+                ja = ja - jb
+            jac[:, k, 0] = np.einsum("ti,tin->tn", u[:, k], ja)
+        np.negative(jac, out=jac)
+        return self._radii() - dist, jac
 
     def curvature(self, ctx: Context, rows: NDArray[np.intp], weights: Array) -> Array | None:
         """``∇²g = −J_dᵀ (I − uuᵀ)/‖d‖ J_d − Σ_c u_c ∇²d_c`` for ``d = c_a − c_b``, weighted."""
@@ -254,3 +278,12 @@ class SphereDistance(Feature):
                     return None
                 out += hb
         return out
+
+
+def _norms(diff: Array) -> Array:
+    """``‖diff‖`` over the last axis (length 3): the sum of squares of
+    :func:`numpy.linalg.norm` in the same order, without its reduction over a short axis."""
+    sq = diff * diff
+    total = sq[..., 0] + sq[..., 1]
+    total += sq[..., 2]
+    return np.sqrt(total)

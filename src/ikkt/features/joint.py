@@ -55,9 +55,10 @@ class JointDerivative(Feature):
         o = self.order
         c = difference_coefficients(o, ctx.tau)
         x = ctx.x[:, self.idx] if self.dim < self.robot.n else ctx.x
-        val = c[0] * x[rows - o]
+        first = rows - o
+        val = c[0] * np.take(x, first, axis=0)  # take: the fast form of x[first]
         for j in range(1, o + 1):
-            val += c[j] * x[rows - o + j]
+            val += c[j] * np.take(x, first + j, axis=0)
         val -= self.target.resolve(ctx)
         return val
 
@@ -156,10 +157,12 @@ class JointLimits(Feature):
         self.name = name
 
     def values(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
-        x = ctx.x[rows]
-        return np.concatenate(
-            [x[:, self.upper_idx] - self.upper, self.lower - x[:, self.lower_idx]], axis=1
-        )
+        x = np.take(ctx.x, rows, axis=0)
+        nu = self.upper_idx.size
+        out = np.empty((rows.size, self.dim))
+        np.subtract(np.take(x, self.upper_idx, axis=1), self.upper, out=out[:, :nu])
+        np.subtract(self.lower, np.take(x, self.lower_idx, axis=1), out=out[:, nu:])
+        return out
 
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         val = self.values(ctx, rows)

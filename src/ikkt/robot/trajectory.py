@@ -143,29 +143,29 @@ class TrajectoryKinematics:
     # ------------------------------------------------------------------ accessors
     def positions(self, col: int, rows: IntArray) -> Array:
         """``(nt, 3)`` world positions of frame ``col`` at ``rows`` [m]."""
-        out: Array = self._pos[col, rows]
+        out: Array = np.take(self._pos[col], rows, axis=0)  # the fast form of [col, rows]
         return out
 
     def rotations(self, col: int, rows: IntArray) -> Array:
         """``(nt, 3, 3)`` world rotations of frame ``col`` at ``rows``."""
-        out: Array = self._rotations_all()[col, rows]
+        out: Array = np.take(self._rotations_all()[col], rows, axis=0)
         return out
 
     def linear_jacobians(self, col: int, rows: IntArray) -> Array:
         """``(nt, 3, n)`` linear Jacobians (world-aligned, at the frame origin)."""
-        out: Array = self._linear_all()[:, col, rows].transpose(1, 0, 2)
+        out: Array = np.take(self._linear_all()[:, col], rows, axis=1).transpose(1, 0, 2)
         return out
 
     def angular_jacobians(self, col: int, rows: IntArray) -> Array:
         """``(nt, 3, n)`` angular Jacobians (world frame)."""
-        out: Array = self._angular_all()[:, col, rows].transpose(1, 0, 2)
+        out: Array = np.take(self._angular_all()[:, col], rows, axis=1).transpose(1, 0, 2)
         return out
 
     def point_jacobians(self, col: int, rows: IntArray, points: Array) -> Array:
         """``(nt, 3, n)`` linear Jacobians of world ``points`` ``(nt, 3)`` fixed in the frame."""
         W, P = self._joint_frames()
-        d = points.T[:, :, None] - P[:, rows]
-        out: Array = self._columns(W[:, rows], d, self._mask[col]).transpose(1, 0, 2)
+        d = points.T[:, :, None] - np.take(P, rows, axis=1)
+        out: Array = self._columns(np.take(W, rows, axis=1), d, self._mask[col]).transpose(1, 0, 2)
         return out
 
     def point_hessians(self, col: int, rows: IntArray, points: Array, weights: Array) -> Array:

@@ -100,26 +100,46 @@ class Merit:
     def __init__(self, ev: Evaluation, state: SolverState) -> None:
         self.ev = ev
         res: list[Array] = []
-        wts: list[Array] = []
+        scales: list[Array | float] = []
         weights = iter(state.cost_weights)
         F = 0.0
         for te in ev.terms:
             t = te.term
             if t.kind == "cost":
                 r = te.value
-                w = next(weights)
+                w: Array | float = next(weights)
             elif t.kind == "ineq":
                 r = np.maximum(te.value + state.lam[t.name] / (2 * state.mu), 0.0)
-                w = np.where(r > 0, state.mu, 0.0)
+                w = state.mu  # on the rows with r > 0; r = 0 elsewhere (see wts)
             else:
                 r = te.value + state.kap[t.name] / (2 * state.nu)
-                w = np.full_like(r, state.nu)
+                w = state.nu
             res.append(r)
-            wts.append(w)
+            scales.append(w)
+            # (w·r)·r as with the weight arrays of wts: the same products, the same F
             F += float(np.sum(w * r * r))
         self.res = res
-        self.wts = wts
+        self._scales = scales
+        self._wts: list[Array] | None = None
         self.F = F
+
+    @property
+    def wts(self) -> list[Array]:
+        """Per term, the ``(nt, dim)`` row weights of ``F = Σ w r²``: the cost weights, ``μ``
+        on the inequality rows with ``r > 0`` (0 on the others), ``ν`` on the equality rows
+        (made on first use: a rejected line-search trial needs ``F`` only)."""
+        if self._wts is None:
+            wts = []
+            for te, r, w in zip(self.ev.terms, self.res, self._scales, strict=True):
+                kind = te.term.kind
+                if kind == "ineq":
+                    w = np.where(r > 0, w, 0.0)
+                elif kind == "eq":
+                    w = np.full_like(r, w)
+                assert isinstance(w, np.ndarray)
+                wts.append(w)
+            self._wts = wts
+        return self._wts
 
     def complete(self) -> Merit:
         """This merit with the Jacobians of its evaluation (values and weights unchanged)."""
