@@ -46,11 +46,15 @@ class Layout:
         k, n = pb.order, pb.n
         self.rows: list[IntArray] = []
         self.col0: list[IntArray] = []
+        #: per term, ``(nt, W)`` the columns of its Jacobian blocks (:attr:`BlockRows.window`)
+        self.windows: list[IntArray] = []
         frames: list[str] = []
         for term in pb.terms:
             r = term.times + k - 1  # row of x_t in the extended trajectory
             self.rows.append(r)
             self.col0.append(((r - term.feature.order) * n).astype(np.intp))
+            width = (term.feature.order + 1) * n
+            self.windows.append(self.col0[-1][:, None] + np.arange(width, dtype=np.intp))
             for fr in term.feature.frames():
                 if fr not in frames:
                     frames.append(fr)
@@ -106,7 +110,7 @@ class Layout:
                 blocks = self._constant_blocks(i, term, ctx)
             else:
                 v, jac = f.compute(ctx, rows)
-                blocks = _check_jacobian(term, rows, jac, col0)
+                blocks = _check_jacobian(term, rows, jac, col0, self.windows[i])
                 val = v if val is None else val
             if values is None:
                 _check_values(term, rows, val)
@@ -121,7 +125,7 @@ class Layout:
         if hit is not None and hit[0] == key:
             return hit[1]
         _, jac = f.compute(ctx, self.rows[i])
-        blocks = _check_jacobian(term, self.rows[i], jac, self.col0[i])
+        blocks = _check_jacobian(term, self.rows[i], jac, self.col0[i], self.windows[i])
         blocks.constant = True
         self._constant[i] = (key, blocks)
         return blocks
@@ -147,7 +151,9 @@ def _check_values(term: Term, rows: IntArray, val: Array) -> None:
         )
 
 
-def _check_jacobian(term: Term, rows: IntArray, jac: Array, col0: IntArray) -> BlockRows:
+def _check_jacobian(
+    term: Term, rows: IntArray, jac: Array, col0: IntArray, window: IntArray
+) -> BlockRows:
     f = term.feature
     nt, o, n = rows.size, f.order, f.robot.n
     if jac.shape != (nt, f.dim, o + 1, n):
@@ -159,7 +165,7 @@ def _check_jacobian(term: Term, rows: IntArray, jac: Array, col0: IntArray) -> B
         raise InvalidInputError(
             f"term {term.name!r} evaluated to NaN or inf; check its inputs and y"
         )
-    return BlockRows(jac.reshape(nt, f.dim, -1), col0)
+    return BlockRows(jac.reshape(nt, f.dim, -1), col0, window=window)
 
 
 def _parameter_matrix(pb: MotionProblem) -> sp.csr_matrix:

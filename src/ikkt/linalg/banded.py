@@ -39,21 +39,29 @@ class BlockRows:
         col0: ``(nt,)`` first column of each block.
         constant: the blocks do not change between evaluations (a linear feature's cached
             Jacobian): :class:`BandedAccumulator` may reuse their band.
+        window: ``(nt, W)`` the columns of each block, ``col0[:, None] + arange(W)`` (given by
+            the problem's layout, which keeps it; computed when not given).
     """
 
     jac: Array
     col0: IntArray
     constant: bool = False
+    window: IntArray | None = field(default=None, repr=False, compare=False)
     _transpose: sp.csr_matrix | None = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def width(self) -> int:
         return int(self.jac.shape[2])
 
+    def columns(self) -> IntArray:
+        """``(nt, W)`` the column of every block entry (:attr:`window`)."""
+        if self.window is None:
+            self.window = self.col0[:, None] + np.arange(self.width)[None, :]
+        return self.window
+
     def matvec(self, v: Array) -> Array:
         """``J v`` as ``(nt, m)``."""
-        idx = self.col0[:, None] + np.arange(self.width)[None, :]
-        return np.einsum("tmw,tw->tm", self.jac, v[idx])
+        return np.einsum("tmw,tw->tm", self.jac, v[self.columns()])
 
     def rmatvec(self, r: Array, size: int) -> Array:
         """``Jᵀ r`` for ``r`` of shape ``(nt, m)``, as a vector of length ``size``.
@@ -66,13 +74,12 @@ class BlockRows:
                 self._transpose = sp.csr_matrix(self.to_sparse(size).T)
             out_t: Array = self._transpose @ r.ravel()
             return out_t
-        jac, col0 = self.jac, self.col0
+        jac, idx = self.jac, self.columns()
         if sw.active_rows and r.shape[0] > 8:
-            live = np.flatnonzero(np.any(r != 0.0, axis=1))
+            live = np.flatnonzero(r.any(axis=1))  # rows with an entry ≠ 0 (or NaN)
             if 2 * live.size < r.shape[0]:
-                jac, col0, r = jac[live], col0[live], r[live]
+                jac, idx, r = (np.take(a, live, axis=0) for a in (jac, idx, r))
         contrib = np.einsum("tmw,tm->tw", jac, r)
-        idx = col0[:, None] + np.arange(self.width)[None, :]
         out: Array = np.bincount(idx.ravel(), weights=contrib.ravel(), minlength=size).astype(
             np.float64, copy=False
         )[:size]
@@ -127,11 +134,14 @@ class BandedAccumulator:
         self.bandwidth = bandwidth
         self._idx: list[IntArray] = []
         self._tri = []
+        self._tri_flat: list[IntArray] = []
         for col0, width in patterns:
             if width - 1 > bandwidth:
                 raise ValueError(f"block width {width} exceeds bandwidth {bandwidth}")
             self._idx.append(band_indices(col0, width, size))
             self._tri.append(lower_triangle(width))
+            a, b = lower_triangle(width)
+            self._tri_flat.append(a * width + b)  # (a, b) in a flattened width×width block
         self._all = (
             np.concatenate([i.ravel() for i in self._idx]) if self._idx else np.zeros(0, np.intp)
         )
@@ -161,7 +171,7 @@ class BandedAccumulator:
         fixed: Array | None = None
         for f, (blk, w) in enumerate(zip(blocks, weights, strict=True)):
             jac, ix = blk.jac, self._idx[f]
-            live = np.flatnonzero(np.any(w != 0.0, axis=1)) if sw.active_rows else None
+            live = np.flatnonzero(w.any(axis=1)) if sw.active_rows else None  # w ≠ 0 (or NaN)
             if live is not None and live.size == 0:
                 continue
             if sw.cached_bands and blk.constant:
@@ -169,7 +179,7 @@ class BandedAccumulator:
                 fixed = band.copy() if fixed is None else fixed + band
                 continue
             if live is not None and live.size < w.shape[0]:
-                jac, w, ix = jac[live], w[live], ix[live]
+                jac, w, ix = (np.take(a, live, axis=0) for a in (jac, w, ix))
             vals.append(self._products(jac, w, f))
             idx.append(ix.ravel())
         ab = self._bins(np.concatenate(idx), np.concatenate(vals)) if vals else None
@@ -199,10 +209,11 @@ class BandedAccumulator:
 
     def _products(self, jac: Array, w: Array, family: int) -> Array:
         """The lower triangles of ``J_tᵀ diag(w_t) J_t``, flattened."""
-        a, b = self._tri[family]
         g = np.matmul((jac * w[:, :, None]).transpose(0, 2, 1), jac)
-        out: Array = g[:, a, b].ravel()
-        return out
+        nt, width = g.shape[0], g.shape[1]
+        # g[:, a, b] for the lower triangle (a, b), as one take of the flattened blocks
+        out: Array = np.take(g.reshape(nt, width * width), self._tri_flat[family], axis=1)
+        return out.ravel()
 
     def _bins(self, idx: IntArray, vals: Array) -> Array:
         out: Array = np.bincount(idx, weights=vals, minlength=self._nbins).astype(
