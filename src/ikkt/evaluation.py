@@ -283,7 +283,7 @@ class Evaluation:
         per: dict[str, float] = {}
         for te in self.terms:
             if te.term.kind == "eq":
-                per[te.term.name] = float(np.max(np.abs(te.value)))
+                per[te.term.name] = float(np.abs(te.value).max())
             elif te.term.kind == "ineq":
                 per[te.term.name] = float(max(np.max(te.value), 0.0))
         return per
@@ -379,8 +379,8 @@ class Evaluation:
         """``‖∇ₓL‖∞`` and its relative size (see :class:`Stationarity`)."""
         theta_vec = self.problem.theta_vector(theta)
         gf, gc, largest = self._gradients(theta_vec, multipliers)
-        kkt = float(np.max(np.abs(gf + gc), initial=0.0))
-        gfn = float(np.max(np.abs(gf), initial=0.0))
+        kkt = float(np.abs(gf + gc).max(initial=0.0))
+        gfn = float(np.abs(gf).max(initial=0.0))
         if gfn == 0.0:
             # no cost gradient (no cost, θ = 0, or x at the cost's minimum): the exact
             # multipliers are 0, so the residual itself is the measure
@@ -412,5 +412,5 @@ class Evaluation:
                 lam = np.asarray(multipliers[t.name], dtype=float).reshape(te.value.shape)
                 gt = te.blocks.rmatvec(lam, size)
                 gc += gt
-            largest = max(largest, float(np.max(np.abs(gt[first:]), initial=0.0)))
+            largest = max(largest, float(np.abs(gt[first:]).max(initial=0.0)))
         return gf[first:], gc[first:], largest

@@ -145,7 +145,7 @@ def _check_values(term: Term, rows: IntArray, val: Array) -> None:
             f"feature {f.name!r} of term {term.name!r} returned values of shape {val.shape}; "
             f"expected {(rows.size, f.dim)}"
         )
-    if not np.all(np.isfinite(val)):
+    if not np.isfinite(val).all():
         raise InvalidInputError(
             f"term {term.name!r} evaluated to NaN or inf; check its inputs and y"
         )

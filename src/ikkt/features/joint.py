@@ -56,9 +56,9 @@ class JointDerivative(Feature):
         c = difference_coefficients(o, ctx.tau)
         x = ctx.x[:, self.idx] if self.dim < self.robot.n else ctx.x
         first = rows - o
-        val = c[0] * np.take(x, first, axis=0)  # take: the fast form of x[first]
+        val = c[0] * x.take(first, axis=0)  # take: the fast form of x[first]
         for j in range(1, o + 1):
-            val += c[j] * np.take(x, first + j, axis=0)
+            val += c[j] * x.take(first + j, axis=0)
         val -= self.target.resolve(ctx)
         return val
 
@@ -157,11 +157,11 @@ class JointLimits(Feature):
         self.name = name
 
     def values(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
-        x = np.take(ctx.x, rows, axis=0)
+        x = ctx.x.take(rows, axis=0)
         nu = self.upper_idx.size
         out = np.empty((rows.size, self.dim))
-        np.subtract(np.take(x, self.upper_idx, axis=1), self.upper, out=out[:, :nu])
-        np.subtract(self.lower, np.take(x, self.lower_idx, axis=1), out=out[:, nu:])
+        np.subtract(x.take(self.upper_idx, axis=1), self.upper, out=out[:, :nu])
+        np.subtract(self.lower, x.take(self.lower_idx, axis=1), out=out[:, nu:])
         return out
 
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:

@@ -78,7 +78,7 @@ class BlockRows:
         if sw.active_rows and r.shape[0] > 8:
             live = np.flatnonzero(r.any(axis=1))  # rows with an entry ≠ 0 (or NaN)
             if 2 * live.size < r.shape[0]:
-                jac, idx, r = (np.take(a, live, axis=0) for a in (jac, idx, r))
+                jac, idx, r = jac.take(live, axis=0), idx.take(live, axis=0), r.take(live, axis=0)
         contrib = np.einsum("tmw,tm->tw", jac, r)
         out: Array = np.bincount(idx.ravel(), weights=contrib.ravel(), minlength=size).astype(
             np.float64, copy=False
@@ -179,7 +179,7 @@ class BandedAccumulator:
                 fixed = band.copy() if fixed is None else fixed + band
                 continue
             if live is not None and live.size < w.shape[0]:
-                jac, w, ix = (np.take(a, live, axis=0) for a in (jac, w, ix))
+                jac, w, ix = jac.take(live, axis=0), w.take(live, axis=0), ix.take(live, axis=0)
             vals.append(self._products(jac, w, f))
             idx.append(ix.ravel())
         ab = self._bins(np.concatenate(idx), np.concatenate(vals)) if vals else None
@@ -212,7 +212,7 @@ class BandedAccumulator:
         g = np.matmul((jac * w[:, :, None]).transpose(0, 2, 1), jac)
         nt, width = g.shape[0], g.shape[1]
         # g[:, a, b] for the lower triangle (a, b), as one take of the flattened blocks
-        out: Array = np.take(g.reshape(nt, width * width), self._tri_flat[family], axis=1)
+        out: Array = g.reshape(nt, width * width).take(self._tri_flat[family], axis=1)
         return out.ravel()
 
     def _bins(self, idx: IntArray, vals: Array) -> Array:

@@ -71,8 +71,11 @@ class TrajectoryKinematics:
         par = np.array([c.frame_parent[f] for f in ids], dtype=np.intp)
         self._par = par
         self._pos = np.empty((len(ids), K, 3))  # (F, K, 3)
+        rows3: dict[int, Array] = {}  # the top 3×4 of each joint's poses, contiguous
         for f, (fid, j) in enumerate(zip(ids, par, strict=True)):
-            self._pos[f] = np.matmul(T[j, :, :3], c.frame_point[fid])
+            if j not in rows3:
+                rows3[j] = np.ascontiguousarray(T[j, :, :3])
+            np.matmul(rows3[j], c.frame_point[fid], out=self._pos[f])
         self._fR = np.array([c.frame_R[f] for f in ids]).reshape(len(ids), 1, 3, 3)
         self._mask = c.support[par]  # (F, J) joints that move each frame
         self._rotation: Array | None = None
@@ -143,29 +146,29 @@ class TrajectoryKinematics:
     # ------------------------------------------------------------------ accessors
     def positions(self, col: int, rows: IntArray) -> Array:
         """``(nt, 3)`` world positions of frame ``col`` at ``rows`` [m]."""
-        out: Array = np.take(self._pos[col], rows, axis=0)  # the fast form of [col, rows]
+        out: Array = self._pos[col].take(rows, axis=0)  # the fast form of [col, rows]
         return out
 
     def rotations(self, col: int, rows: IntArray) -> Array:
         """``(nt, 3, 3)`` world rotations of frame ``col`` at ``rows``."""
-        out: Array = np.take(self._rotations_all()[col], rows, axis=0)
+        out: Array = self._rotations_all()[col].take(rows, axis=0)
         return out
 
     def linear_jacobians(self, col: int, rows: IntArray) -> Array:
         """``(nt, 3, n)`` linear Jacobians (world-aligned, at the frame origin)."""
-        out: Array = np.take(self._linear_all()[:, col], rows, axis=1).transpose(1, 0, 2)
+        out: Array = self._linear_all()[:, col].take(rows, axis=1).transpose(1, 0, 2)
         return out
 
     def angular_jacobians(self, col: int, rows: IntArray) -> Array:
         """``(nt, 3, n)`` angular Jacobians (world frame)."""
-        out: Array = np.take(self._angular_all()[:, col], rows, axis=1).transpose(1, 0, 2)
+        out: Array = self._angular_all()[:, col].take(rows, axis=1).transpose(1, 0, 2)
         return out
 
     def point_jacobians(self, col: int, rows: IntArray, points: Array) -> Array:
         """``(nt, 3, n)`` linear Jacobians of world ``points`` ``(nt, 3)`` fixed in the frame."""
         W, P = self._joint_frames()
-        d = points.T[:, :, None] - np.take(P, rows, axis=1)
-        out: Array = self._columns(np.take(W, rows, axis=1), d, self._mask[col]).transpose(1, 0, 2)
+        d = points.T[:, :, None] - P.take(rows, axis=1)
+        out: Array = self._columns(W.take(rows, axis=1), d, self._mask[col]).transpose(1, 0, 2)
         return out
 
     def point_hessians(self, col: int, rows: IntArray, points: Array, weights: Array) -> Array:

@@ -117,7 +117,7 @@ class Merit:
             res.append(r)
             scales.append(w)
             # (w·r)·r as with the weight arrays of wts: the same products, the same F
-            F += float(np.sum(w * r * r))
+            F += float((w * r * r).sum())
         self.res = res
         self._scales = scales
         self._wts: list[Array] | None = None
@@ -159,7 +159,7 @@ class Merit:
         cost_part = 0.0
         for te, r, w in zip(self.ev.terms, self.res, self.wts, strict=True):
             gt = te.blocks.rmatvec(2.0 * w * r, size)
-            part = float(np.max(np.abs(gt[first:]), initial=0.0))
+            part = float(np.abs(gt[first:]).max(initial=0.0))
             largest = max(largest, part)
             if te.term.kind == "cost":
                 cost_part = max(cost_part, part)
@@ -210,7 +210,7 @@ def line_search(
         # predicted decrease below the precision of F: judge by the gradient
         trial = trial.complete()
         g_try, _ = trial.gradient()
-        if not np.max(np.abs(g_try), initial=0.0) < gnorm:
+        if not np.abs(g_try).max(initial=0.0) < gnorm:
             return _backtrack(state, merit, dx, slope, trial)
     if ls.max_extrapolation > 1.0:
         # Gauss–Newton ignores the multiplier-weighted constraint curvature; where that makes it
@@ -293,7 +293,7 @@ def gauss_newton_step(
             state.damping = (
                 max(state.damping / 3.0, d.min) if alpha >= 1.0 else min(state.damping * 3.0, d.max)
             )
-            return accepted[0], float(np.max(np.abs(alpha * dx)))
+            return accepted[0], float(np.abs(alpha * dx).max())
         state.damping = min(state.damping * 10.0, d.max)
         if state.damping >= d.max or not state.iterations_left():
             return None
@@ -306,7 +306,7 @@ def inner_solve(state: SolverState, ev: Evaluation, inner_tol: float) -> Evaluat
     merit = Merit(ev, state)
     for _ in range(term.max_inner):
         grad, scale = merit.gradient()
-        gnorm = float(np.max(np.abs(grad), initial=0.0))
+        gnorm = float(np.abs(grad).max(initial=0.0))
         if gnorm <= inner_tol * max(scale, gnorm) or gnorm == 0.0:
             break
         if not state.iterations_left():
