@@ -5,8 +5,7 @@
   later = the full evaluation;
 * ``Feature.curvature`` = finite differences of the weighted Jacobian;
 * cached constant bands and skipped zero-weight rows = the rebuilt Gauss–Newton matrix;
-* the whole solver with every speed-up on = with every one off; the row model of the
-  backtracking takes the same steps with fewer trial points.
+* the whole solver with every speed-up on = with every one off.
 """
 
 from __future__ import annotations
@@ -216,29 +215,6 @@ def test_solver_gives_the_same_solution_with_and_without_speedups() -> None:
     assert on.converged and off.converged
     assert on.iterations == off.iterations
     assert np.max(np.abs(on.x - off.x)) < 1e-6  # rounding only, amplified by the conditioning
-
-
-def test_row_model_accepts_the_same_steps_with_fewer_trial_points(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    from ikkt.solve.gauss_newton import SolverState
-
-    trial = SolverState.trial
-    count = {"n": 0}
-
-    def counted(self: SolverState, x: np.ndarray) -> object:
-        count["n"] += 1
-        return trial(self, x)
-
-    monkeypatch.setattr(SolverState, "trial", counted)
-    pb, y = reach_problem(100)
-    on = ikkt.optimize(pb, y=y)
-    n_on, count["n"] = count["n"], 0
-    with speedups.switched_off("row_model"):
-        off = ikkt.optimize(pb, y=y)
-    assert on.iterations == off.iterations
-    assert np.array_equal(on.x, off.x)  # the same accepted steps: the same iterates
-    assert n_on < count["n"]
 
 
 def test_triangular_banded_solves_match_dense() -> None:

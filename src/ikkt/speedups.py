@@ -39,13 +39,6 @@ class Speedups:
             the parabola through ``F(0)``, ``F'(0)``, ``F(1)`` predicts instead of halving
             from 1, and confirms that the next longer length fails: the same accepted length
             whenever the lengths that pass the Armijo test form an interval (the usual case).
-        row_model: with ``skip_halvings``, the backtracking first tests the length at which a
-            model of the merit passes the Armijo test (every row's value quadratic in the step
-            length through its value and directional derivative ``J·Δx`` at the current point
-            and its value at the failed full step), then the next longer length, which the
-            model predicts to fail: two trial points instead of the bisection's ``1 + log₂ k``
-            when the model is right, and the same accepted length whenever the passing
-            lengths form an interval.
     """
 
     cached_bands: bool = True
@@ -53,7 +46,6 @@ class Speedups:
     lean_kinematics: bool = True
     values_first: bool = True
     skip_halvings: bool = True
-    row_model: bool = True
 
 
 NAMES: tuple[str, ...] = tuple(f.name for f in fields(Speedups))

@@ -238,11 +238,7 @@ def _backtrack(
     failed. Halving from 1 tests every length; with the ``skip_halvings`` speed-up the search
     first tests the length the parabola through ``F(0)``, ``F'(0)``, ``F(1)`` predicts (Armijo
     holds up to about twice its minimum; the penalty terms make ``F`` grow faster than the
-    parabola, so this length usually passes) and then bisects the exponent between it and 1.
-    With ``row_model`` as well, the first length is the one :func:`_modelled_exponent`
-    predicts (when shorter than the parabola's), and the bisection first tests the next longer
-    one (which the model predicts to fail); the accepted length is the same whenever the
-    passing lengths form an interval."""
+    parabola, so this length usually passes) and then bisects the exponent between it and 1."""
     ls = state.options.line_search
     k_max = ls.max_backtracks - 1
     shape = merit.ev.x.shape
@@ -253,92 +249,27 @@ def _backtrack(
 
     k = 1
     curv = full.F - merit.F - slope
-    sw = speedups.current()
-    modelled = None
-    if sw.skip_halvings and curv > 0 and np.isfinite(curv):
+    if speedups.current().skip_halvings and curv > 0 and np.isfinite(curv):
         a_star = -slope / (2.0 * curv)
         k = int(np.clip(np.ceil(np.log2(1.0 / (2.0 * a_star))), 1, max(k_max, 1)))
-        if sw.row_model and k <= k_max:
-            modelled = _modelled_exponent(state, merit, dx, slope, full, k)
-            k = k if modelled is None else modelled
     if k > k_max:
         return None
     found = test(k)
     if found is not None:
         lo = 0  # 2^-lo fails, 2^-k passes: bisect for the longest passing length
-        mid = None if modelled is None else k - 1  # the model's boundary: k - 1 fails
         while k - lo > 1:
-            mid = (lo + k) // 2 if mid is None else mid
+            mid = (lo + k) // 2
             longer = test(mid)
             if longer is None:
                 lo = mid
             else:
                 found, k = longer, mid
-            mid = None
         return found.complete(), 0.5**k
     for j in range(k + 1, k_max + 1):
         found = test(j)
         if found is not None:
             return found.complete(), 0.5**j
     return None
-
-
-def _modelled_exponent(
-    state: SolverState, merit: Merit, dx: Array, slope: float, full: Merit, k: int
-) -> int | None:
-    """The first ``j`` in ``1..k`` at which a model of ``F(2^-j)`` passes the Armijo test
-    (``None``: none does, or the current point has no Jacobians).
-
-    Every row's value is modelled as quadratic in the step length ``α`` through its value at
-    the current point, its directional derivative ``J·Δx`` there and its value at the failed
-    full step ``α = 1``, and the merit is taken of the modelled values: exact for linear
-    features, close for the others at the short steps a backtracking accepts, where the
-    parabola in ``F`` alone is not (a penalty that grows fast beyond 1 makes it too short)."""
-    ev = merit.ev
-    if not ev.has_jacobians:
-        return None
-    pb = ev.problem
-    v = np.zeros(pb.extended_size)
-    v[pb.first_free :] = dx
-    alphas: Array = 0.5 ** np.arange(1.0, k + 1.0)
-    model = np.zeros(k)
-    weights = iter(state.cost_weights)
-    for te, tf in zip(ev.terms, full.ev.terms, strict=True):
-        t = te.term
-        if t.feature.linear:  # value(α) = value + α·d, d = value(1) − value
-            d, e = tf.value - te.value, None
-        else:  # value(α) ≈ value + α·d + α²·e, d = J·Δx
-            d = te.blocks.matvec(v)
-            e = tf.value - te.value - d
-        if t.kind == "cost":
-            model += _polynomial(next(weights), te.value, d, e, alphas)
-        elif t.kind == "eq":
-            s0 = te.value + state.kap[t.name] / (2 * state.nu)
-            model += _polynomial(state.nu, s0, d, e, alphas)
-        else:
-            s0 = te.value + state.lam[t.name] / (2 * state.mu)
-            # rows whose modelled max(s, 0) is 0 at every α ≤ 1/2 add nothing: drop them
-            top = s0 + 0.5 * np.maximum(d, 0.0)
-            if e is not None:
-                top += 0.25 * np.maximum(e, 0.0)
-            live = np.flatnonzero(top > 0.0)
-            r = s0.take(live) + alphas[:, None] * d.take(live)
-            if e is not None:
-                r += (alphas**2)[:, None] * e.take(live)
-            np.maximum(r, 0.0, out=r)
-            model += state.mu * (r * r).sum(axis=1)
-    passing = np.flatnonzero(model <= merit.F + state.options.line_search.armijo * alphas * slope)
-    return int(passing[0]) + 1 if passing.size else None
-
-
-def _polynomial(w: Array | float, s: Array, d: Array, e: Array | None, alphas: Array) -> Array:
-    """``Σ w (s + α d + α² e)²`` at every ``α`` of ``alphas`` (``e = None``: 0)."""
-    coef = [(w * d * d).sum(), 2.0 * (w * s * d).sum(), (w * s * s).sum()]
-    if e is not None:  # a quartic
-        coef = [(w * e * e).sum(), 2.0 * (w * d * e).sum(), coef[0] + 2.0 * (w * s * e).sum()]
-        coef += [2.0 * (w * s * d).sum(), (w * s * s).sum()]
-    out: Array = np.polyval(coef, alphas)
-    return out
 
 
 def gauss_newton_step(
