@@ -61,6 +61,9 @@ class Context:
     env: Mapping[str, Array]
     kinematics: FrameKinematics | TrajectoryKinematics | None = None
     _frame_col: dict[str, int] = field(default_factory=dict)
+    #: what a feature's ``values`` computed that its ``compute`` may reuse in the same context
+    #: (a line-search trial completed to the accepted point), keyed by the feature's ``id``
+    memo: dict[int, Any] = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.kinematics is not None:

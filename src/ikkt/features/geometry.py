@@ -225,8 +225,10 @@ class SphereDistance(Feature):
     def values(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
         cb = self._centre_b(ctx, rows)
         ca = self._centres(ctx, rows)
-        ca -= cb if cb.ndim == 1 else cb[:, None, :]
-        return self._radii() - _norms(ca)
+        diff = ca - (cb if cb.ndim == 1 else cb[:, None, :])  # (nt, S, 3)
+        dist = _norms(diff)
+        ctx.memo[id(self)] = (rows, ca, diff, dist)  # for compute in the same context
+        return self._radii() - dist
 
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         nt, n = rows.size, ctx.x.shape[1]
@@ -234,9 +236,13 @@ class SphereDistance(Feature):
             cb, jb = self._centre_b(ctx, rows), None
         else:
             cb, jb = point_kinematics(ctx, self.other, rows, self.offset_b)
-        ca = self._centres(ctx, rows)
-        diff = ca - (cb if cb.ndim == 1 else cb[:, None, :])  # (nt, S, 3)
-        dist = _norms(diff)
+        memo = ctx.memo.get(id(self))
+        if memo is not None and memo[0] is rows:  # values() ran on these rows: reuse
+            ca, diff, dist = memo[1:]
+        else:
+            ca = self._centres(ctx, rows)
+            diff = ca - (cb if cb.ndim == 1 else cb[:, None, :])  # (nt, S, 3)
+            dist = _norms(diff)
         u = np.zeros_like(diff)
         u[..., 0] = 1.0  # fallback direction at coincident centres
         np.divide(diff, dist[..., None], out=u, where=(dist >= _MIN_DISTANCE)[..., None])

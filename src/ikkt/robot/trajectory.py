@@ -28,6 +28,8 @@ if TYPE_CHECKING:
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
+_EYE4 = np.eye(4)
+_EYE4.flags.writeable = False
 
 
 class TrajectoryKinematics:
@@ -61,7 +63,7 @@ class TrajectoryKinematics:
         coef[..., 3] = xt
         loc = np.matmul(coef, c.local).reshape(J, K, 4, 4)
         T = np.empty((J + 1, K, 4, 4))
-        T[0] = np.eye(4)
+        T[0] = _EYE4
         for j in range(J):
             if c.parent[j] == 0:
                 T[j + 1] = loc[j]
@@ -76,8 +78,8 @@ class TrajectoryKinematics:
             if j not in rows3:
                 rows3[j] = np.ascontiguousarray(T[j, :, :3])
             np.matmul(rows3[j], c.frame_point[fid], out=self._pos[f])
-        self._fR = np.array([c.frame_R[f] for f in ids]).reshape(len(ids), 1, 3, 3)
-        self._mask = c.support[par]  # (F, J) joints that move each frame
+        self._ids = ids
+        self._support: Array | None = None
         self._rotation: Array | None = None
         self._axes: Array | None = None
         self._origins: Array | None = None
@@ -95,9 +97,16 @@ class TrajectoryKinematics:
         return self._rotations_all().transpose(1, 0, 2, 3)
 
     # ------------------------------------------------------------------ cached quantities
+    def _frame_support(self) -> Array:
+        """``(F, J)`` 1.0 for the joints that move each frame."""
+        if self._support is None:
+            self._support = self._c.support[self._par]
+        return self._support
+
     def _rotations_all(self) -> Array:
         if self._rotation is None:
-            self._rotation = np.matmul(self._T[self._par, :, :3, :3], self._fR)
+            fR = np.array([self._c.frame_R[f] for f in self._ids]).reshape(len(self._ids), 1, 3, 3)
+            self._rotation = np.matmul(self._T[self._par, :, :3, :3], fR)
         return self._rotation
 
     def _joint_frames(self) -> tuple[Array, Array]:
@@ -133,14 +142,16 @@ class TrajectoryKinematics:
         if self._lin is None:
             W, P = self._joint_frames()
             pos = self._pos.transpose(2, 0, 1)[..., None]  # (3, F, K, 1)
-            self._lin = self._columns(W[:, None], pos - P[:, None], self._mask[:, None, :])
+            self._lin = self._columns(
+                W[:, None], pos - P[:, None], self._frame_support()[:, None, :]
+            )
         return self._lin
 
     def _angular_all(self) -> Array:
         """``(3, F, K, J)`` angular Jacobians of the frames."""
         if self._ang is None:
             W, _ = self._joint_frames()
-            self._ang = W[:, None] * (self._mask * self._c.revolute)[:, None, :]
+            self._ang = W[:, None] * (self._frame_support() * self._c.revolute)[:, None, :]
         return self._ang
 
     # ------------------------------------------------------------------ accessors
@@ -168,7 +179,9 @@ class TrajectoryKinematics:
         """``(nt, 3, n)`` linear Jacobians of world ``points`` ``(nt, 3)`` fixed in the frame."""
         W, P = self._joint_frames()
         d = points.T[:, :, None] - P.take(rows, axis=1)
-        out: Array = self._columns(W.take(rows, axis=1), d, self._mask[col]).transpose(1, 0, 2)
+        out: Array = self._columns(W.take(rows, axis=1), d, self._frame_support()[col]).transpose(
+            1, 0, 2
+        )
         return out
 
     def point_hessians(self, col: int, rows: IntArray, points: Array, weights: Array) -> Array:
