@@ -12,7 +12,6 @@ backtracks (:func:`line_search`); the damping ``δ`` adapts to the accepted step
 
 from __future__ import annotations
 
-import copy
 import logging
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -145,7 +144,8 @@ class Merit:
         """This merit with the Jacobians of its evaluation (values and weights unchanged)."""
         if self.ev.has_jacobians:
             return self
-        done = copy.copy(self)
+        done = Merit.__new__(Merit)  # a shallow copy (copy.copy is several times slower)
+        done.__dict__.update(self.__dict__)
         done.ev = self.ev.complete()
         return done
 
