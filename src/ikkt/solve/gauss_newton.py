@@ -12,7 +12,6 @@ backtracks (:func:`line_search`); the damping ``δ`` adapts to the accepted step
 
 from __future__ import annotations
 
-import copy
 import logging
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -100,32 +99,53 @@ class Merit:
     def __init__(self, ev: Evaluation, state: SolverState) -> None:
         self.ev = ev
         res: list[Array] = []
-        wts: list[Array] = []
+        scales: list[Array | float] = []
         weights = iter(state.cost_weights)
         F = 0.0
         for te in ev.terms:
             t = te.term
             if t.kind == "cost":
                 r = te.value
-                w = next(weights)
+                w: Array | float = next(weights)
             elif t.kind == "ineq":
                 r = np.maximum(te.value + state.lam[t.name] / (2 * state.mu), 0.0)
-                w = np.where(r > 0, state.mu, 0.0)
+                w = state.mu  # on the rows with r > 0; r = 0 elsewhere (see wts)
             else:
                 r = te.value + state.kap[t.name] / (2 * state.nu)
-                w = np.full_like(r, state.nu)
+                w = state.nu
             res.append(r)
-            wts.append(w)
-            F += float(np.sum(w * r * r))
+            scales.append(w)
+            # (w·r)·r as with the weight arrays of wts: the same products, the same F
+            F += float((w * r * r).sum())
         self.res = res
-        self.wts = wts
+        self._scales = scales
+        self._wts: list[Array] | None = None
         self.F = F
+
+    @property
+    def wts(self) -> list[Array]:
+        """Per term, the ``(nt, dim)`` row weights of ``F = Σ w r²``: the cost weights, ``μ``
+        on the inequality rows with ``r > 0`` (0 on the others), ``ν`` on the equality rows
+        (made on first use: a rejected line-search trial needs ``F`` only)."""
+        if self._wts is None:
+            wts = []
+            for te, r, w in zip(self.ev.terms, self.res, self._scales, strict=True):
+                kind = te.term.kind
+                if kind == "ineq":
+                    w = np.where(r > 0, w, 0.0)
+                elif kind == "eq":
+                    w = np.full_like(r, w)
+                assert isinstance(w, np.ndarray)
+                wts.append(w)
+            self._wts = wts
+        return self._wts
 
     def complete(self) -> Merit:
         """This merit with the Jacobians of its evaluation (values and weights unchanged)."""
         if self.ev.has_jacobians:
             return self
-        done = copy.copy(self)
+        done = Merit.__new__(Merit)  # a shallow copy (copy.copy is several times slower)
+        done.__dict__.update(self.__dict__)
         done.ev = self.ev.complete()
         return done
 
@@ -139,7 +159,7 @@ class Merit:
         cost_part = 0.0
         for te, r, w in zip(self.ev.terms, self.res, self.wts, strict=True):
             gt = te.blocks.rmatvec(2.0 * w * r, size)
-            part = float(np.max(np.abs(gt[first:]), initial=0.0))
+            part = float(np.abs(gt[first:]).max(initial=0.0))
             largest = max(largest, part)
             if te.term.kind == "cost":
                 cost_part = max(cost_part, part)
@@ -190,7 +210,7 @@ def line_search(
         # predicted decrease below the precision of F: judge by the gradient
         trial = trial.complete()
         g_try, _ = trial.gradient()
-        if not np.max(np.abs(g_try), initial=0.0) < gnorm:
+        if not np.abs(g_try).max(initial=0.0) < gnorm:
             return _backtrack(state, merit, dx, slope, trial)
     if ls.max_extrapolation > 1.0:
         # Gauss–Newton ignores the multiplier-weighted constraint curvature; where that makes it
@@ -273,7 +293,7 @@ def gauss_newton_step(
             state.damping = (
                 max(state.damping / 3.0, d.min) if alpha >= 1.0 else min(state.damping * 3.0, d.max)
             )
-            return accepted[0], float(np.max(np.abs(alpha * dx)))
+            return accepted[0], float(np.abs(alpha * dx).max())
         state.damping = min(state.damping * 10.0, d.max)
         if state.damping >= d.max or not state.iterations_left():
             return None
@@ -286,7 +306,7 @@ def inner_solve(state: SolverState, ev: Evaluation, inner_tol: float) -> Evaluat
     merit = Merit(ev, state)
     for _ in range(term.max_inner):
         grad, scale = merit.gradient()
-        gnorm = float(np.max(np.abs(grad), initial=0.0))
+        gnorm = float(np.abs(grad).max(initial=0.0))
         if gnorm <= inner_tol * max(scale, gnorm) or gnorm == 0.0:
             break
         if not state.iterations_left():
