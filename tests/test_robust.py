@@ -223,3 +223,33 @@ def test_public_names_and_the_held_out_learner(box) -> None:
     res = ikkt.learning.robust_learner(RobustOptions(sigma=1e-4))(pb, noisy)
     assert isinstance(res, ikkt.RobustResult) and res.noise.source == "given"
     assert res.theta == learn_robust(pb, noisy, RobustOptions(sigma=1e-4)).theta
+
+
+def test_analytic_row_hessians_match_finite_differences() -> None:
+    """Row Hessians from ``Feature.curvature`` (positions, contacts, velocities) plus partial
+    finite differences of the rest equal finite differences of every term (forward
+    differences, step 1e-6: agreement to ~1e-6 of the largest entry), and cost fewer
+    evaluations."""
+    from ikkt.learning.robust import _adapter as ad
+    from ikkt.learning.robust import kkt
+
+    pb = bench.candidate_problem(T=12)
+    demos, _ = bs.generate_demos(bs.box_slide_problem(T=12), bs.default_placements()[:1])
+    d = _noisy(demos, 1e-4)[0]
+    env = pb.check_env(d.y)
+    ev = ad.evaluate(pb, d.x, env, pb.prefix)
+    blocks = ad.term_blocks(pb, ev)
+    sep = ad.separable_in_time(pb)
+    fd, sep_fd, n_fd = kkt.row_hessians(pb, d.x, env, pb.prefix, 1e-6, blocks, sep)
+    mixed, sep_mixed, n_mixed = kkt.row_hessians(
+        pb, d.x, env, pb.prefix, 1e-6, blocks, sep, ev.context
+    )
+    assert set(fd) == set(mixed) and sep_fd == sep_mixed
+    analytic = {"FramePosition", "PlaneDistance", "HalfSpace", "FrameLinearVelocity"}
+    for i, h in fd.items():
+        scale = max(1.0, float(np.max(np.abs(h))))
+        err = float(np.max(np.abs(mixed[i] - h))) / scale
+        exact = type(pb.terms[i].feature).__name__ not in analytic
+        assert err <= (1e-12 if exact else 1e-5), (pb.terms[i].name, err)
+        assert exact or err > 0.0  # the analytic path was taken
+    assert n_mixed == n_fd + 1

@@ -31,6 +31,8 @@ CURVED = [
     "sphere_point_env",
     "sphere_frames",
     "sphere_list",
+    "linear_velocity_env",
+    "linear_acceleration",
 ]
 
 
@@ -86,21 +88,24 @@ def test_contact_features_values_match_compute(which: str) -> None:
 
 def curvature_error(robot: Robot, feature: Feature, x: np.ndarray, env: dict, lazy: bool) -> float:
     """Largest relative difference between ``curvature`` and central differences of the
-    weighted Jacobian (order-0 features: the window is ``x_t``)."""
+    weighted Jacobian over each row's window ``x_{t−o..t}``."""
     ctx_of = lazy_context if lazy else make_context
+    o, n = feature.order, robot.n
     weights = np.random.default_rng(7).normal(size=(ROWS.size, feature.dim))
     hess = feature.curvature(ctx_of(robot, x, feature, env), ROWS, weights)
-    assert hess is not None and hess.shape == (ROWS.size, robot.n, robot.n)
+    W = (o + 1) * n
+    assert hess is not None and hess.shape == (ROWS.size, W, W)
     assert np.allclose(hess, np.swapaxes(hess, 1, 2), atol=1e-12)
     h, fd = 1e-6, np.zeros_like(hess)
-    for k in range(robot.n):
-        jw = []
-        for sign in (1.0, -1.0):
-            xp = x.copy()
-            xp[ROWS, k] += sign * h
-            _, jac = feature.compute(ctx_of(robot, xp, feature, env), ROWS)
-            jw.append(np.einsum("td,tdn->tn", weights, jac[:, :, 0]))
-        fd[:, :, k] = (jw[0] - jw[1]) / (2 * h)
+    for i, row in enumerate(ROWS):
+        for col in range(W):
+            jw = []
+            for sign in (1.0, -1.0):
+                xp = x.copy()
+                xp[row - o + col // n, col % n] += sign * h
+                _, jac = feature.compute(ctx_of(robot, xp, feature, env), ROWS)
+                jw.append(np.einsum("d,dw->w", weights[i], jac[i].reshape(feature.dim, W)))
+            fd[i, :, col] = (jw[0] - jw[1]) / (2 * h)
     return float(np.max(np.abs(hess - fd)) / max(1.0, float(np.max(np.abs(fd)))))
 
 

@@ -220,6 +220,19 @@ class FrameLinearVelocity(Feature):
             jac[:, :, j] = c[j] * ctx.frame_linear_jacobian(self.frame, rows - o + j)
         return val, jac
 
+    def curvature(self, ctx: Context, rows: NDArray[np.intp], weights: Array) -> Array | None:
+        """Block diagonal over the window: slot ``j`` is ``c_j ∇²(w·p)`` at ``x_{t−o+j}``."""
+        o, n = self.order, ctx.x.shape[1]
+        c = difference_coefficients(o, ctx.tau)
+        out = np.zeros((rows.size, (o + 1) * n, (o + 1) * n))
+        for j in range(o + 1):
+            r = rows - o + j
+            h = point_hessian(ctx, self.frame, r, ctx.frame_position(self.frame, r), weights)
+            if h is None:
+                return None
+            out[:, j * n : (j + 1) * n, j * n : (j + 1) * n] = c[j] * h
+        return out
+
 
 class RelativePosition(Feature):
     """Position of ``frame_a`` relative to ``frame_b`` minus a target, ``dim`` 3, order 0.

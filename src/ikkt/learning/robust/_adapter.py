@@ -18,7 +18,9 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from ...evaluation import Evaluation
+from ...features.base import Context
 from ...features.frame import FrameLinearVelocity
+from ...layout import evaluation_context
 from ...linalg.banded import band_indices, lower_triangle
 from ...problem import MotionProblem
 from ..kkt import ConstraintProjector
@@ -35,9 +37,11 @@ __all__ = [
     "gradient_matrix",
     "independent_rows",
     "is_linear",
+    "row_curvatures",
     "separable_in_time",
     "simplex_least_squares",
     "term_blocks",
+    "term_jacobians",
 ]
 
 
@@ -94,6 +98,45 @@ def term_blocks(problem: MotionProblem, ev: Evaluation) -> list[TermBlocks]:
                 col0=te.blocks.col0,
             )
         )
+    return out
+
+
+def row_curvatures(problem: MotionProblem, i: int, ctx: Context) -> Array | None:
+    """``(nt, dim, W, W)`` Hessians of every row of term ``i`` from its feature's analytic
+    :meth:`~ikkt.features.Feature.curvature` (one call per row component, unit weights), or
+    ``None`` when the feature does not provide it."""
+    f = problem.terms[i].feature
+    rows = problem.layout().rows[i]
+    out: Array | None = None
+    for r in range(f.dim):
+        w = np.zeros((rows.size, f.dim))
+        w[:, r] = 1.0
+        h = f.curvature(ctx, rows, w)
+        if h is None:
+            return None
+        if out is None:
+            out = np.empty((rows.size, f.dim) + h.shape[1:])
+        out[:, r] = h
+    return out
+
+
+def term_jacobians(
+    problem: MotionProblem,
+    terms: list[int],
+    x: Array,
+    env: Mapping[str, Array],
+    prefix: Array,
+) -> dict[int, Array]:
+    """``(nt, dim, W)`` Jacobian blocks of the terms ``terms`` only, at ``x`` (``(T, n)``):
+    the partial evaluation of finite differences (no other term, no checks; the point is a
+    small perturbation of an evaluated one)."""
+    lay = problem.layout()
+    ctx = evaluation_context(problem, lay, problem.extended(x, prefix), env)
+    out = {}
+    for i in terms:
+        f, rows = problem.terms[i].feature, lay.rows[i]
+        _, jac = f.compute(ctx, rows)
+        out[i] = jac.reshape(rows.size, f.dim, -1)
     return out
 
 

@@ -231,10 +231,10 @@ def linearise(
     x_curv = x if previous is None else previous[0].x_curv
     stale = x_curv is not None and float(np.max(np.abs(x - x_curv))) > settings.refresh_distance
     if settings.curvature and (curv is None or count <= 1 + settings.curvature_refresh or stale):
-        curv, sep = row_hessians(
-            problem, x, demo.env, demo.prefix, settings.fd_step, blocks, separable=sep
+        curv, sep, spent = row_hessians(
+            problem, x, demo.env, demo.prefix, settings.fd_step, blocks, sep, ev.context
         )
-        evals += curvature_evaluations(problem, sep)
+        evals += spent
         x_curv = x
     linear_h = None if previous is None else previous[0].linear_hessian
     if linear_h is None:

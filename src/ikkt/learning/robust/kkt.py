@@ -1,11 +1,14 @@
 """Linear-algebra kernels of robust learning: row Hessians and the banded KKT factorisation.
 
-* :func:`row_hessians`: the second derivatives ``∇²φ_r`` of every row of every nonlinear term,
-  by forward differences of the Jacobian blocks. A row at ``t`` of an order-``o`` term depends
-  on ``x_{t−o..t}``; perturbing joint ``j`` at every ``s``-th time step at once (``s`` = 1 + the
-  largest order of a nonlinear term) moves exactly one configuration in each row's window, so
-  one evaluation gives one column of every row Hessian and ``s·n`` evaluations give all of
-  them, for every later weighting (θ and multipliers). Affine terms (joint space) are skipped.
+* :func:`row_hessians`: the second derivatives ``∇²φ_r`` of every row of every nonlinear term:
+  the feature's analytic :meth:`~ikkt.features.Feature.curvature` where it has one (frame
+  positions and velocities, planes, half-spaces, spheres), else forward differences of the
+  Jacobian blocks of just the other terms (orientations, box clearances: a partial
+  evaluation). A row at ``t`` of an order-``o`` term depends on ``x_{t−o..t}``; perturbing
+  joint ``j`` at every ``s``-th time step at once (``s`` = 1 + the largest order of a
+  differenced term) moves exactly one configuration in each row's window, so one evaluation
+  gives one column of every row Hessian and ``s·n`` evaluations give all of them, for every
+  later weighting (θ and multipliers). Affine terms (joint space) are skipped.
 * :class:`SaddleFactor`: ``K = [H J_cᵀ; J_c 0]`` factorised as one banded matrix. Variables and
   multiplier rows are interleaved by time (a row is placed after the last configuration it
   touches), so the bandwidth is ``≈ (k+1)(n + a_t)`` and LAPACK's banded LU with partial
@@ -24,6 +27,7 @@ from numpy.typing import NDArray
 from scipy.linalg import blas, lapack
 
 from ...errors import LearningError
+from ...features.base import Context
 from ...problem import MotionProblem
 from . import _adapter as ad
 
@@ -32,8 +36,9 @@ IntArray = NDArray[np.intp]
 
 
 def curvature_evaluations(problem: MotionProblem, separable: bool = False) -> int:
-    """Evaluations :func:`row_hessians` needs: ``n`` times 1 + the largest nonlinear order
-    (``n`` when every nonlinear term is separable in time)."""
+    """Evaluations of the finite-difference row Hessians with no analytic curvature: ``n``
+    times 1 + the largest nonlinear order (``n`` when every nonlinear term is separable in
+    time). :func:`row_hessians` needs fewer when features provide their curvature."""
     lin_ = ad.is_linear(problem)
     orders = [t.feature.order for t, lin in zip(problem.terms, lin_, strict=True) if not lin]
     if not orders:
@@ -49,8 +54,11 @@ def row_hessians(
     step: float,
     blocks: list[ad.TermBlocks],
     separable: bool = False,
-) -> tuple[dict[int, Array], bool]:
-    """Row Hessians ``∇²φ_r`` of every nonlinear term, by forward differences.
+    ctx: Context | None = None,
+) -> tuple[dict[int, Array], bool, int]:
+    """Row Hessians ``∇²φ_r`` of every nonlinear term: analytic where the feature has a
+    :meth:`~ikkt.features.Feature.curvature` (given the evaluation context ``ctx``), else by
+    forward differences of the Jacobian blocks of those terms only.
 
     Args:
         problem: the problem.
@@ -61,30 +69,56 @@ def row_hessians(
             ``x_t`` and ``x_{t−1}`` within a row, true for finite differences of order-0
             quantities such as ``FrameLinearVelocity``): perturb all steps at once (``n``
             evaluations instead of ``s·n``).
+        ctx: the evaluation context at ``x`` (``Evaluation.context``); ``None``: finite
+            differences for every term.
 
     Returns:
         Per nonlinear term index, ``(nt, dim, W, W)`` symmetric row Hessians over the term's
-        window (``s·n`` evaluations, see the module docstring), and whether they turned out
-        separable (coupling blocks below 1e-7 of the largest entry).
+        window; whether they turned out separable (coupling blocks of the differenced terms
+        below 1e-7 of the largest entry); and the partial evaluations spent (``s·n`` for the
+        differenced terms, see the module docstring, plus one for the analytic ones).
     """
     linear = ad.is_linear(problem)
-    base = blocks
     nonlin = [i for i, lin in enumerate(linear) if not lin]
-    if not nonlin:
-        return {}, True
+    out: dict[int, Array] = {}
+    if ctx is not None:
+        for i in nonlin:
+            h = ad.row_curvatures(problem, i, ctx)
+            if h is not None:
+                out[i] = h
+    spent = 1 if out else 0
+    fd = [i for i in nonlin if i not in out]
+    if not fd:
+        return out, True, spent
+    hess, sep, evals = _differenced_hessians(problem, x, env, prefix, step, blocks, fd, separable)
+    out.update(hess)
+    return out, sep, spent + evals
+
+
+def _differenced_hessians(
+    problem: MotionProblem,
+    x: Array,
+    env: Mapping[str, Array],
+    prefix: Array,
+    step: float,
+    base: list[ad.TermBlocks],
+    fd: list[int],
+    separable: bool,
+) -> tuple[dict[int, Array], bool, int]:
+    """Forward differences of the Jacobian blocks of the terms ``fd`` (:func:`row_hessians`)."""
     n, k, T = problem.n, problem.order, problem.T
-    stride = 1 if separable else 1 + max(base[i].order for i in nonlin)
-    out = {i: np.zeros(base[i].jac.shape + (base[i].jac.shape[2],)) for i in nonlin}
+    stride = 1 if separable else 1 + max(base[i].order for i in fd)
+    out = {i: np.zeros(base[i].jac.shape + (base[i].jac.shape[2],)) for i in fd}
     times = np.arange(T)  # 0-based free time index s − 1
     for c in range(stride):
         sel_t = times[times % stride == c]
         for j in range(n):
             xp = x.copy()
             xp[sel_t, j] += step
-            pert = ad.term_blocks(problem, ad.evaluate(problem, xp, env, prefix))
-            for i in nonlin:
+            pert = ad.term_jacobians(problem, fd, xp, env, prefix)
+            for i in fd:
                 b = base[i]
-                dj = (pert[i].jac - b.jac) / step  # (nt, dim, W)
+                dj = (pert[i] - b.jac) / step  # (nt, dim, W)
                 first = b.col0 // n  # extended row of the window's first slot
                 for a in range(b.order + 1):
                     s0 = first + a - k  # 0-based free time of slot a
@@ -95,7 +129,7 @@ def row_hessians(
                     else:
                         out[i][hit, :, :, a * n + j] = dj[hit]
     sep = True
-    for i in nonlin:
+    for i in fd:
         h = 0.5 * (out[i] + np.swapaxes(out[i], 2, 3))
         out[i] = h
         o = base[i].order
@@ -106,7 +140,7 @@ def row_hessians(
                 hh[:, :, a, :, a, :] = 0.0
             if float(np.max(np.abs(hh), initial=0.0)) > 1e-7 * max(big, 1e-300):
                 sep = False
-    return out, sep or separable
+    return out, sep or separable, stride * n
 
 
 @dataclass
