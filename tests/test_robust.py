@@ -213,6 +213,22 @@ def test_bench_quick_runs_and_reports(tmp_path) -> None:
     assert {r["method"] for r in rows} == {"plain", "refine", "robust"}
     robust0 = [r for r in rows if r["method"] == "robust" and r["sigma"] == 0.0]
     assert robust0 and all(r["median_max_rel_error"] <= 1e-8 for r in robust0)
+    # per-draw errors, and robust against refine on the draws both ran
+    for r in rows:
+        assert len(r["max_rel_errors"]) == len(r["seconds"]) == r["seeds"]
+        assert r["median_max_rel_error"] == pytest.approx(np.median(r["max_rel_errors"]))
+    for r in (r for r in rows if r["method"] == "robust"):
+        ref = next(
+            q
+            for q in rows
+            if q["method"] == "refine" and (q["task"], q["sigma"]) == (r["task"], r["sigma"])
+        )
+        v = r["vs_refine"]
+        assert v["draws"] == 1
+        assert v["error_ratio_median"] == pytest.approx(
+            r["max_rel_errors"][0] / ref["max_rel_errors"][0]
+        )
+        assert v["time_ratio"] == pytest.approx(r["seconds"][0] / ref["seconds"][0])
 
 
 def test_public_names_and_the_held_out_learner(box) -> None:

@@ -386,7 +386,32 @@ def _row(
     errs = [r["error"] for r in runs if "error" in r]
     if errs:
         row["errors"] = sorted(set(errs))[:3]
+    # per noise draw, in draw order (None where the method failed): for paired comparisons
+    row["max_rel_errors"] = [_errors(task, r["theta"])[0] if "theta" in r else None for r in runs]
+    row["seconds"] = [r.get("seconds") for r in runs]
     return row
+
+
+def paired(task: Task, robust: list[dict[str, Any]], refine: list[dict[str, Any]]) -> dict:
+    """Robust against refine on the draws both ran (refine runs on the first draws only):
+    the median per-draw ratio of the max relative errors, the ratio of the RMS θ errors and
+    of the median times (robust / refine)."""
+    pairs = [(a, b) for a, b in zip(robust, refine, strict=False) if "theta" in a and "theta" in b]
+    if not pairs:
+        return {"draws": 0}
+    rel = [(_errors(task, a["theta"])[0], _errors(task, b["theta"])[0]) for a, b in pairs]
+    sq_a = np.concatenate([_errors(task, a["theta"])[1] for a, _ in pairs])
+    sq_b = np.concatenate([_errors(task, b["theta"])[1] for _, b in pairs])
+    return {
+        "draws": len(pairs),
+        "error_ratio_median": float(np.median([x / y for x, y in rel if y > 0] or [np.nan])),
+        "error_ratio_max": float(max((x / y for x, y in rel if y > 0), default=np.nan)),
+        "rms_ratio": float(np.sqrt(np.mean(sq_a) / np.mean(sq_b))) if np.mean(sq_b) > 0 else None,
+        "time_ratio": float(
+            np.median([a["seconds"] for a, _ in pairs])
+            / np.median([b["seconds"] for _, b in pairs])
+        ),
+    }
 
 
 def run(
@@ -439,6 +464,8 @@ def run(
             forward.append(_forward_iteration_s(task, len(forward)))
             for m in methods:
                 rows.append(_row(task, m, sigma, runs[m], crb.rms, float(np.median(forward))))
+                if m == "robust" and "refine" in runs:
+                    rows[-1]["vs_refine"] = paired(task, runs["robust"], runs["refine"])
                 log.info("%s", json.dumps(rows[-1]))
             meta[task.name]["forward_iteration_s"] = float(np.median(forward))
             meta[task.name]["forward_iteration_samples_s"] = list(forward)
@@ -495,6 +522,14 @@ def format_table(result: dict[str, Any]) -> str:
             f"{f(r['seconds_median'], '.2f'):>8}{f(r['forward_iterations_per_demo'], '.0f'):>12}"
             + (f"  {r['failures']} failed" if r["failures"] else "")
         )
+    for r in result["rows"]:
+        v = r.get("vs_refine") or {}
+        if v.get("draws"):
+            lines.append(
+                f"{r['task']} σ={r['sigma']:.0e}: robust/refine on the same {v['draws']} draws: "
+                f"error ×{v['error_ratio_median']:.3f} (median; max ×{v['error_ratio_max']:.3f}), "
+                f"RMS ×{f(v['rms_ratio'], '.3f')}, time ×{v['time_ratio']:.3f}"
+            )
     return "\n".join(lines)
 
 
