@@ -292,10 +292,11 @@ _DENSE_GRAM_ENTRIES = 1_000_000
 def gram_banded(jc: sp.csr_matrix) -> Array:
     """``J_c J_cᵀ`` in lower banded storage ``(b+1, a)``, ``b`` from the sparsity structure.
 
-    For a small ``J_c`` (``a·N ≤ 10⁶`` entries, ``O(N·a)`` memory) the product is dense (one
-    BLAS call) and ``b`` comes from the rows' column ranges (rows sorted by time, as
-    :meth:`ikkt.Evaluation.active_rows` gives them); the band may then hold a few more
-    structural zeros, which change nothing."""
+    For a small ``J_c`` (``a·N ≤ 10⁶`` entries, ``O(N·a)`` memory) the rows are made dense,
+    ``b`` comes from the rows' column ranges (rows sorted by time, as
+    :meth:`ikkt.Evaluation.active_rows` gives them; the band may then hold a few more
+    structural zeros, which change nothing) and each of the ``b + 1`` diagonals is one
+    row-wise product."""
     a = jc.shape[0]
     if (
         0 < a
@@ -304,14 +305,14 @@ def gram_banded(jc: sp.csr_matrix) -> Array:
         and np.all(np.diff(jc.indptr) > 0)
     ):
         dense = jc.toarray()
-        full = dense @ dense.T
         first, last = jc.indices[jc.indptr[:-1]], jc.indices[jc.indptr[1:] - 1]
         reach = np.maximum.accumulate(last)  # rows j ≤ i overlap row i iff last_j ≥ first_i
         j_min = np.searchsorted(reach, first, side="left")
         b = int(np.max(np.arange(a) - j_min, initial=0))
         ab = np.zeros((b + 1, a))
-        for d in range(b + 1):
-            ab[d, : a - d] = np.diagonal(full, -d)
+        for d in range(b + 1):  # diagonal d: row i+d · row i (einsum: no threaded BLAS call,
+            # which on a loaded machine costs 60× its single-thread time at this size)
+            ab[d, : a - d] = np.einsum("ij,ij->i", dense[d:], dense[: a - d])
         return ab
     g = (jc @ jc.T).tocoo()
     lower = g.row >= g.col
