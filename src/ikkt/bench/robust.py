@@ -556,7 +556,10 @@ def plot_errors(result: dict[str, Any], path: str | Path) -> Path:
             if not mr:
                 continue
             sig = [r["sigma"] for r in mr]
-            top.plot(sig, [r["rms_error"] for r in mr], "o-", color=colours[m], label=m)
+            draws = sorted({r["seeds"] for r in mr})
+            most = max((r["seeds"] for r in rows), default=0)
+            label = m if draws == [most] else f"{m} ({'/'.join(map(str, draws))} draws)"
+            top.plot(sig, [r["rms_error"] for r in mr], "o-", color=colours[m], label=label)
             med = np.array([r["median_max_rel_error"] for r in mr])
             p90 = np.array([r["p90_max_rel_error"] for r in mr])
             bottom.errorbar(
@@ -566,7 +569,7 @@ def plot_errors(result: dict[str, Any], path: str | Path) -> Path:
                 fmt="o-",
                 color=colours[m],
                 capsize=3,
-                label=m,
+                label=label,
             )
         crb = sorted({(r["sigma"], r["crb_rms"]) for r in rows})
         if crb:
