@@ -93,7 +93,7 @@ class ConstraintProjector:
                 )
         self.bandwidth = ab.shape[0] - 1
         self._kept = jc
-        self._kept_t = sp.csr_matrix(jc.T)  # transposed once, used twice per apply
+        self._kept_t = jc.T  # a CSC view (no copy); its products sum in the same order
         self._factor = factor
 
     @property
@@ -280,7 +280,9 @@ def constraint_violations(name: str, ev: Evaluation, opt: LearnOptions) -> list[
 
 def qr_r(X: Array) -> Array:
     """The ``R`` factor (``(min(r, q), q)``) of a QR factorisation of ``X`` ``(r, q)``."""
-    return np.asarray(sla.qr(X, mode="economic")[1]) if X.shape[0] else np.zeros((0, X.shape[1]))
+    if not X.shape[0]:
+        return np.zeros((0, X.shape[1]))
+    return np.asarray(sla.qr(X, mode="r")[0][: min(X.shape), :])  # no Q: the same R
 
 
 def square_r(R: Array, p: int) -> Array:
