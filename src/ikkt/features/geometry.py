@@ -194,15 +194,17 @@ class SphereDistance(Feature):
         frames = ",".join(s.frame for s in self.spheres)
         self.name = name or f"sphere_distance[{frames}-{what}]"
 
-    def _other(self, ctx: Context, rows: NDArray[np.intp], jacobian: bool) -> tuple[Array, Array]:
-        """Centre ``(nt, 3)`` of the other sphere and its Jacobian (zeros if fixed or not
-        asked for)."""
-        nt, n = rows.size, ctx.x.shape[1]
+    def _other(
+        self, ctx: Context, rows: NDArray[np.intp], jacobian: bool
+    ) -> tuple[Array, Array | None]:
+        """The other sphere's centre — ``(3,)`` when fixed, ``(nt, 3)`` on a robot frame — and,
+        with ``jacobian`` on a robot frame, its ``(nt, 3, n)`` Jacobian (else ``None``: zero
+        or not asked for)."""
         if self.other is None:
             assert self.center is not None
-            return np.broadcast_to(self.center.resolve(ctx), (nt, 3)), np.zeros((nt, 3, n))
+            return self.center.resolve(ctx), None
         if not jacobian:
-            return point_position(ctx, self.other, rows, self.offset_b), np.zeros((nt, 3, n))
+            return point_position(ctx, self.other, rows, self.offset_b), None
         return point_kinematics(ctx, self.other, rows, self.offset_b)
 
     def _radii(self) -> Array:
@@ -215,15 +217,8 @@ class SphereDistance(Feature):
             ca[:, k] = point_position(ctx, sph.frame, rows, sph.offset, copy=False)
         return ca
 
-    def _centre_b(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
-        """The other sphere's centre: ``(3,)`` when fixed, ``(nt, 3)`` on a robot frame."""
-        if self.other is None:
-            assert self.center is not None
-            return self.center.resolve(ctx)
-        return point_position(ctx, self.other, rows, self.offset_b)
-
     def values(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
-        cb = self._centre_b(ctx, rows)
+        cb, _ = self._other(ctx, rows, jacobian=False)
         ca = self._centres(ctx, rows)
         diff = ca - (cb if cb.ndim == 1 else cb[:, None, :])  # (nt, S, 3)
         dist = _norms(diff)
@@ -232,10 +227,7 @@ class SphereDistance(Feature):
 
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         nt, n = rows.size, ctx.x.shape[1]
-        if self.other is None:
-            cb, jb = self._centre_b(ctx, rows), None
-        else:
-            cb, jb = point_kinematics(ctx, self.other, rows, self.offset_b)
+        cb, jb = self._other(ctx, rows, jacobian=True)
         memo = ctx.memo.get(id(self))
         if memo is not None and memo[0] is rows:  # values() ran on these rows: reuse
             ca, diff, dist = memo[1:]
@@ -271,7 +263,7 @@ class SphereDistance(Feature):
             diff = ca - cb
             dist = np.maximum(np.linalg.norm(diff, axis=1), _MIN_DISTANCE)
             u = diff / dist[:, None]
-            jd = ja - jb
+            jd = ja if jb is None else ja - jb
             proj = (np.eye(3) - u[:, :, None] * u[:, None, :]) * (w / dist)[:, None, None]
             out -= np.einsum("tcn,tcd,tdm->tnm", jd, proj, jd)
             ha = point_hessian(ctx, sph.frame, rows, ca, w[:, None] * u)
