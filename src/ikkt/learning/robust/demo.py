@@ -34,7 +34,6 @@ from .kkt import (
     banded_stack_matvec,
     row_hessians,
 )
-from .kkt import curvature_evaluations as curvature_evaluations
 from .terms import (
     constraint_hessians,
     constraint_table,

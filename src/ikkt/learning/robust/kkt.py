@@ -35,17 +35,6 @@ Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 
-def curvature_evaluations(problem: MotionProblem, separable: bool = False) -> int:
-    """Evaluations of the finite-difference row Hessians with no analytic curvature: ``n``
-    times 1 + the largest nonlinear order (``n`` when every nonlinear term is separable in
-    time). :func:`row_hessians` needs fewer when features provide their curvature."""
-    lin_ = ad.is_linear(problem)
-    orders = [t.feature.order for t, lin in zip(problem.terms, lin_, strict=True) if not lin]
-    if not orders:
-        return 0
-    return problem.n * (1 if separable else 1 + max(orders))
-
-
 def row_hessians(
     problem: MotionProblem,
     x: Array,
