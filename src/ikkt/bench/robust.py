@@ -326,6 +326,14 @@ def _errors(task: Task, theta: dict[str, float]) -> tuple[float, Any, float]:
     return float(rel), sq, float(irr)
 
 
+def _scored(task: Task, run: dict[str, Any]) -> tuple[float, Any, float]:
+    """:func:`_errors` of a successful run's θ, computed once and kept in the run (the rows,
+    the per-draw lists and the paired comparison all read it)."""
+    if "score" not in run:
+        run["score"] = _errors(task, run["theta"])
+    return run["score"]  # type: ignore[no-any-return]
+
+
 def _add_noise(demos: Sequence[Demonstration], sigma: float, seed: int) -> list[Demonstration]:
     return add_noise(demos, sigma, np.random.default_rng(seed))
 
@@ -350,7 +358,7 @@ def _row(
     ok = [r for r in runs if "theta" in r]
     rel, sq, irr, secs = [], [], [], []
     for r in ok:
-        e, s, i = _errors(task, r["theta"])
+        e, s, i = _scored(task, r)
         rel.append(e)
         sq.append(s)
         irr.append(i)
@@ -387,7 +395,7 @@ def _row(
     if errs:
         row["errors"] = sorted(set(errs))[:3]
     # per noise draw, in draw order (None where the method failed): for paired comparisons
-    row["max_rel_errors"] = [_errors(task, r["theta"])[0] if "theta" in r else None for r in runs]
+    row["max_rel_errors"] = [_scored(task, r)[0] if "theta" in r else None for r in runs]
     row["seconds"] = [r.get("seconds") for r in runs]
     return row
 
@@ -399,9 +407,9 @@ def paired(task: Task, robust: list[dict[str, Any]], refine: list[dict[str, Any]
     pairs = [(a, b) for a, b in zip(robust, refine, strict=False) if "theta" in a and "theta" in b]
     if not pairs:
         return {"draws": 0}
-    rel = [(_errors(task, a["theta"])[0], _errors(task, b["theta"])[0]) for a, b in pairs]
-    sq_a = np.concatenate([_errors(task, a["theta"])[1] for a, _ in pairs])
-    sq_b = np.concatenate([_errors(task, b["theta"])[1] for _, b in pairs])
+    rel = [(_scored(task, a)[0], _scored(task, b)[0]) for a, b in pairs]
+    sq_a = np.concatenate([_scored(task, a)[1] for a, _ in pairs])
+    sq_b = np.concatenate([_scored(task, b)[1] for _, b in pairs])
     return {
         "draws": len(pairs),
         "error_ratio_median": float(np.median([x / y for x, y in rel if y > 0] or [np.nan])),

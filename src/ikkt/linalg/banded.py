@@ -139,8 +139,8 @@ class BandedAccumulator:
             if width - 1 > bandwidth:
                 raise ValueError(f"block width {width} exceeds bandwidth {bandwidth}")
             self._idx.append(band_indices(col0, width, size))
-            self._tri.append(lower_triangle(width))
             a, b = lower_triangle(width)
+            self._tri.append((a, b))
             self._tri_flat.append(a * width + b)  # (a, b) in a flattened width×width block
         self._all = (
             np.concatenate([i.ravel() for i in self._idx]) if self._idx else np.zeros(0, np.intp)
