@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -269,3 +271,73 @@ def test_analytic_row_hessians_match_finite_differences() -> None:
         assert err <= (1e-12 if exact else 1e-5), (pb.terms[i].name, err)
         assert exact or err > 0.0  # the analytic path was taken
     assert n_mixed == n_fd + 1
+
+
+def _one_step_setup(pb: MotionProblem, demos: list[Demonstration]):
+    """The inputs of learn_robust's one-step start (σ given), and its linearisations at x̂."""
+    from ikkt.learning import robust as rb
+    from ikkt.learning.robust.demo import StepSettings, linearise
+    from ikkt.learning.robust.state import FitSetup
+
+    opt = RobustOptions(sigma=1e-4)
+    _, noise, data = rb._inputs(pb, demos, opt)
+    fit = np.array([nm != "pos C" for nm in pb.parameters])
+    settings = StepSettings()
+    lins = [linearise(d.problem, d, d.x, None, settings) for d in data]
+    return FitSetup(pb, data, noise, opt, settings, fit), lins
+
+
+def test_frozen_reduction_equals_the_exact_one_at_a_kkt_point_and_not_elsewhere(box) -> None:
+    """``reduce_at(frozen=True)`` drops the ``−H_j dx`` term of the derivative: the same R
+    where ``dx = 0`` (exact demonstrations at θ*), another R away from it."""
+    from ikkt.learning.robust.demo import reduce_at
+
+    pb, demos, _ = box
+    setup, lins = _one_step_setup(pb, demos)
+    th = pb.theta_vector(bs.THETA_TRUE) * setup.fit
+    th /= th.sum()
+    uni = setup.fit / setup.fit.sum()
+    d, lin = setup.data[0], lins[0]
+    exact, _ = reduce_at(lin, d, th, pb.n, None, setup.settings, fisher=True)
+    frozen, _ = reduce_at(lin, d, th, pb.n, None, setup.settings, fisher=True, frozen=True)
+    assert exact.step < 1e-7
+    gram = exact.R.T @ exact.R  # R is unique up to row signs only: compare RᵀR
+    np.testing.assert_allclose(frozen.R.T @ frozen.R, gram, rtol=0, atol=1e-7 * np.abs(gram).max())
+    np.testing.assert_allclose(frozen.fisher, exact.fisher, rtol=1e-10, atol=0)
+    far, _ = reduce_at(lin, d, uni, pb.n, None, setup.settings)
+    far_frozen, _ = reduce_at(lin, d, uni, pb.n, None, setup.settings, frozen=True)
+    assert far.misfit == far_frozen.misfit and far.step > 1e-3
+    g_far, g_frozen = far.R.T @ far.R, far_frozen.R.T @ far_frozen.R
+    assert np.abs(g_far - g_frozen).max() > 1e-3 * np.abs(g_far).max()
+
+
+def test_one_step_fixed_point_reaches_one_theta_from_every_start(box) -> None:
+    """The fixed-point one-step start from uniform θ, plain inverse KKT's θ and their mean
+    (noisy box-slide) ends at the same θ, near the noise level of the misfit, and there the
+    minimiser of its own frozen model is itself."""
+    from ikkt.learning.robust import fit as rfit
+    from ikkt.learning.robust.state import FitState
+
+    pb, demos, _ = box
+    noisy = _noisy(demos, 1e-4, seed=3)
+    setup, lins = _one_step_setup(pb, noisy)
+    setup = dataclasses.replace(setup, opt=RobustOptions(sigma=1e-4, start_tol=1e-12))
+    starts, _, _ = rfit.starting_points([pb] * len(noisy), noisy, setup.opt, setup.noise, setup.fit)
+    assert len(starts) == 3
+    samples = sum(d.x.size for d in setup.data)
+    ends = []
+    for th in starts:
+        reds, sols = rfit.reduce_all(pb, lins, setup.data, th, None, setup.settings)
+        state = FitState(th, lins, reds, sols)
+        f_start = sum(r.misfit for r in reds)
+        out = rfit._one_step_fixed_point(setup, state, enough=0.0)  # to convergence
+        f_end = sum(r.misfit for r in out.reds)
+        assert f_end < 2.0 * samples < f_start
+        ends.append(out)
+    for out in ends[1:]:
+        np.testing.assert_allclose(out.theta, ends[0].theta, rtol=0, atol=1e-6)
+    idx = np.flatnonzero(setup.fit)
+    again = rfit._stacked_r(ends[0].reds, idx)
+    np.testing.assert_allclose(
+        rfit.ad.simplex_least_squares(again), ends[0].theta[idx], rtol=0, atol=1e-6
+    )

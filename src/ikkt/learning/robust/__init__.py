@@ -181,6 +181,11 @@ def _fit_from_starts(
 ) -> FitState:
     """Levenberg–Marquardt from the ranked starts; a start that lands far away gives way.
 
+    The first attempt starts from the one-step θ of fixed-point iterations from the best
+    start; they reach the same point from any start, so when that attempt fails the others
+    take the Levenberg–Marquardt one-step start from each ranked start, best first (the one
+    that reaches other points from other starts).
+
     Args:
         setup: the fit's inputs.
         lins: per demonstration the linearisation at its recording ``x̂``.
@@ -194,17 +199,21 @@ def _fit_from_starts(
     Raises:
         LearningError: every start failed.
     """
-    for i, (reds, sols, theta) in enumerate(ranked):
+    attempts = [(r, False) for r in ranked]
+    if setup.opt.one_step_start:
+        attempts.insert(0, (ranked[0], True))
+    for i, ((reds, sols, theta), fixed_point) in enumerate(attempts):
         if not np.all(setup.fit[theta > 0]):
             theta = np.where(setup.fit, theta, 0.0)
             theta /= theta.sum()
         state = FitState(theta, lins, reds, sols, exact=exact)
         if exact:
             return reduce_state(setup, state)
+        last = i == len(attempts) - 1
         try:
-            return iterate(setup, state, strict_start=i < len(ranked) - 1)
+            return iterate(setup, state, strict_start=not last, fixed_point=fixed_point)
         except LearningError as exc:
-            if i == len(ranked) - 1:
+            if last:
                 raise LearningError(
                     f"robust learning found no optimal motion of this problem near the "
                     f"demonstrations from any start ({exc}); either no θ in this feature "

@@ -281,6 +281,7 @@ def reduce_at(
     warm: DemoSolution | None = None,
     settings: StepSettings | None = None,
     fisher: bool = False,
+    frozen: bool = False,
 ) -> tuple[DemoReduction, DemoSolution]:
     """The SQP step at θ and the ``p``-sized Gauss–Newton reduction of the misfit (pure).
 
@@ -297,6 +298,10 @@ def reduce_at(
             from; default ``lin.guess`` and ``lin.lam0``).
         settings: numerical settings.
         fisher: also compute the Fisher block (``p`` more right-hand sides).
+        frozen: the reduction of the step with the KKT matrix held at this θ (and the
+            active set fixed): ``dx`` is then affine in θ, ``dx(θ') = dx + K⁻¹[−2M(θ' − θ); 0]``,
+            and ``R`` describes the misfit exactly, not to first order (it drops the
+            ``−H_j dx`` term of the exact derivative). The one-step start iterates it.
 
     Raises:
         LearningError: the KKT matrix is singular.
@@ -320,10 +325,12 @@ def reduce_at(
         if float(np.max(np.abs(lam - lam_prev), initial=0.0)) <= 1e-8 * big:
             break
     idx = np.flatnonzero(act)
-    m = 2 * p if fisher else p
-    rhs_j = np.zeros((N + idx.size, m))
-    rhs_j[:N, :p] = -2.0 * lin.M - banded_stack_matvec(lin.Hj, dx)
-    if fisher:
+    both = fisher and not frozen  # frozen: the Fisher block's right-hand sides are the same
+    rhs_j = np.zeros((N + idx.size, 2 * p if both else p))
+    rhs_j[:N, :p] = -2.0 * lin.M
+    if not frozen:
+        rhs_j[:N, :p] -= banded_stack_matvec(lin.Hj, dx)
+    if both:
         rhs_j[:N, p:] = -2.0 * lin.M
     full = kkt.solve(rhs_j, refine=False)
     sol = full[:N]
@@ -331,7 +338,9 @@ def reduce_at(
     dlam[idx] = full[N:, :p]
     Lw = demo.whiten
     Jw = np.einsum("ij,tjp->tip", Lw, sol[:, :p].reshape(T, n, p)).reshape(N, p)
-    if fisher:
+    if fisher and frozen:
+        F = Jw.T @ Jw
+    elif fisher:
         Dw = np.einsum("ij,tjp->tip", Lw, sol[:, p:].reshape(T, n, p)).reshape(N, p)
         F = Dw.T @ Dw
     else:

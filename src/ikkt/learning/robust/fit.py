@@ -84,7 +84,11 @@ def reweight(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
 
 
 def iterate(
-    setup: FitSetup, state: FitState, one_step: bool = True, strict_start: bool = True
+    setup: FitSetup,
+    state: FitState,
+    one_step: bool = True,
+    strict_start: bool = True,
+    fixed_point: bool = True,
 ) -> FitState:
     """Levenberg–Marquardt on ``Φ(θ) = Σ_d ‖x*_d(θ) − x̂_d‖²_{Σ⁻¹}`` over the simplex.
 
@@ -101,6 +105,8 @@ def iterate(
         one_step: run the one-step start first (when ``opt.one_step_start``).
         strict_start: refuse a start whose Newton solve lands far from the one-step
             prediction (see :func:`_first_solve`).
+        fixed_point: the one-step start by fixed-point iterations (else by
+            Levenberg–Marquardt with the exact derivative, see :func:`_fit_one_step`).
 
     Returns:
         The fitted state: its iterations, convergence and history are this run's.
@@ -109,20 +115,24 @@ def iterate(
         LearningError: a bad start (with ``strict_start``) or a singular KKT system.
     """
     opt = setup.opt
-    x_tol = max(opt.x_tol * float(np.min(setup.noise.sigma)), 1e-12)
+    sigma = float(np.min(setup.noise.sigma))
+    x_tol = max(opt.x_tol * sigma, 1e-12)
+    samples = sum(d.x.size for d in setup.data)
     idx = np.flatnonzero(setup.fit)
-    theta, reds, states = _first_solve(setup, state, x_tol, one_step, strict_start)
+    theta, reds, states = _first_solve(setup, state, x_tol, one_step, strict_start, fixed_point)
     f0 = sum(r.misfit for r in reds)
     history: list[dict[str, float]] = []
     mu, nu, converged, it = 1e-4, 2.0, False, 0
+    solved_to = x_tol  # the Newton tolerance the current solutions met
 
-    def evaluate(th: Array) -> tuple[float, Any]:
+    def evaluate(th: Array, decrease: float) -> tuple[float, Any]:
+        tol = _trial_tolerance(x_tol, sigma, decrease, f0, samples)
         try:
-            trial = _solve_all(setup, th, states, x_tol)
+            trial = _solve_all(setup, th, states, tol)
         except LearningError as exc:
             log.debug("robust: trial θ rejected (%s)", exc)
             return np.inf, None
-        return sum(r.misfit for r in trial[0]), trial
+        return sum(r.misfit for r in trial[0]), (*trial, tol)
 
     for it in range(1, opt.max_iterations + 1):
         step = _lm_step(reds, idx, theta, f0, mu, nu, opt.chi2_tol, evaluate)
@@ -138,19 +148,43 @@ def iterate(
                     "dtheta": float(np.max(np.abs(step.theta - theta))),
                 }
             )
-            theta, (reds, states), f0 = step.theta, step.trial, step.f
+            theta, (reds, states, solved_to), f0 = step.theta, step.trial, step.f
+            continue
+        if solved_to > x_tol:  # stopped on inexact solutions: solve exactly, test again
+            reds, states = _solve_all(setup, theta, states, x_tol)
+            f0, solved_to = sum(r.misfit for r in reds), x_tol
             continue
         converged = step.status == "converged" or bool(
             history and history[-1]["gain"] <= opt.chi2_tol
         )
         break
+    if solved_to > x_tol:  # iteration limit on inexact solutions
+        reds, states = _solve_all(setup, theta, states, x_tol)
     lins = [s.lin for s in states]
     sols = [s.sol for s in states]
     return FitState(theta, lins, list(reds), sols, it, converged, history, False)
 
 
+def _trial_tolerance(x_tol: float, sigma: float, decrease: float, f0: float, samples: int) -> float:
+    """Newton tolerance [rad] for a trial θ whose predicted misfit decrease is ``decrease``.
+
+    A trial only has to tell whether the misfit falls, so its solutions may be inexact by
+    ``δx`` as long as the misfit error, at most ``2·sqrt(f0·samples)·δx/σ`` (Cauchy–Schwarz over
+    the whitened residuals), stays below a tenth of the predicted decrease; never tighter than
+    ``x_tol``, never looser than a tenth of σ. Far from the optimum (large decreases) one Newton
+    step per trial suffices; near it the tolerance is ``x_tol``.
+    """
+    loose = 0.1 * decrease * sigma / (2.0 * np.sqrt(max(f0, 1.0) * samples))
+    return float(min(max(x_tol, loose), 0.1 * sigma))
+
+
 def _first_solve(
-    setup: FitSetup, state: FitState, x_tol: float, one_step: bool, strict_start: bool
+    setup: FitSetup,
+    state: FitState,
+    x_tol: float,
+    one_step: bool,
+    strict_start: bool,
+    fixed_point: bool = True,
 ) -> tuple[Array, list[DemoReduction], list[DemoState]]:
     """The one-step start (when enabled), then Newton to ``x*(θ)`` from the recordings.
 
@@ -163,10 +197,12 @@ def _first_solve(
             local minimum): the start is bad and the caller tries the next one.
     """
     if setup.opt.one_step_start and one_step:
-        state = _fit_one_step(setup, state)
+        state = _fit_one_step(setup, state, fixed_point)
     predicted = sum(r.misfit for r in state.reds)
     states = [DemoState(lin, sol) for lin, sol in zip(state.lins, state.sols, strict=True)]
-    reds, states = _solve_all(setup, state.theta, states, x_tol, first=True)
+    # a fixed-point start has a fallback: give up sooner (successful solves take <= 9 steps)
+    cap = 12 if fixed_point and strict_start else None
+    reds, states = _solve_all(setup, state.theta, states, x_tol, first=True, max_newton=cap)
     f0 = sum(r.misfit for r in reds)
     samples = sum(d.x.size for d in setup.data)
     if strict_start and one_step and f0 > max(10.0 * predicted, 100.0 * samples):
@@ -177,16 +213,72 @@ def _first_solve(
     return state.theta, reds, states
 
 
-def _fit_one_step(setup: FitSetup, state: FitState) -> FitState:
-    """The one-step generalised least squares start: Levenberg–Marquardt over the simplex on
-    ``Σ_d ‖dx_d(θ)‖²_{Σ⁻¹}``, the Newton correction of ``x̂`` (first-order ``x*(θ) − x̂``); one
-    banded factorisation per demonstration and trial, no evaluation. Its θ makes ``x*(θ)``
-    close to ``x̂``, so the Newton solves of the main loop start near their solution. It stops
-    early once the misfit is within ``1.5×`` the number of samples (the noise level).
+def _fit_one_step(setup: FitSetup, state: FitState, fixed_point: bool = True) -> FitState:
+    """The one-step generalised least squares start: ``Σ_d ‖dx_d(θ)‖²_{Σ⁻¹}`` over the simplex,
+    ``dx_d`` the Newton correction of ``x̂`` (first-order ``x*(θ) − x̂``); one banded
+    factorisation per demonstration and trial, no evaluation. Its θ makes ``x*(θ)`` close to
+    ``x̂``, so the Newton solves of the main loop start near their solution. It stops once the
+    misfit is within ``1.5×`` the number of samples (the noise level) or changes by less than
+    ``opt.start_tol``.
+
+    ``fixed_point`` (the first attempt): each iteration holds the KKT matrices at the current
+    θ, so that ``dx_d`` is affine in θ and the frozen problem is a convex least-squares
+    problem on the simplex, solved exactly (:func:`reduce_at` with ``frozen``). It needs no
+    damping and no rejected trials: from uniform θ, plain inverse KKT's θ or their mean it
+    reaches the same point in 3–6 iterations on box-slide, also with 7 irrelevant candidate
+    features, where Levenberg–Marquardt from two of the three starts stalls far away. Else
+    (the fallback when its θ fails): Levenberg–Marquardt with the exact derivative (which
+    includes ``∂K/∂θ``), which reaches other points from other starts.
 
     Returns:
-        ``state`` with the improved θ and its reductions and solutions (same linearisations).
+        ``state`` with the new θ and its reductions and solutions (same linearisations).
     """
+    if fixed_point:
+        return _one_step_fixed_point(setup, state)
+    return _one_step_lm(setup, state)
+
+
+def _one_step_fixed_point(
+    setup: FitSetup, state: FitState, enough: float | None = None
+) -> FitState:
+    """:func:`_fit_one_step` by fixed-point iterations (the θ of lowest misfit seen);
+    ``enough``: stop at this misfit (default ``1.5×`` the number of samples)."""
+    opt = setup.opt
+    idx = np.flatnonzero(setup.fit)
+    theta, reds, sols = state.theta, state.reds, state.sols
+    f0 = sum(r.misfit for r in reds)
+    if enough is None:
+        enough = 1.5 * sum(d.x.size for d in setup.data)
+    best = (f0, theta, reds, sols)
+    frozen_reds = None
+    for _ in range(opt.max_inner):
+        if f0 <= enough:
+            break
+        if frozen_reds is None:  # the current point's frozen model (one more reduction)
+            frozen_reds, sols = reduce_all(
+                setup.problem, state.lins, setup.data, theta, sols, setup.settings, frozen=True
+            )
+        th = np.zeros_like(theta)
+        th[idx] = ad.simplex_least_squares(_stacked_r(frozen_reds, idx))
+        try:
+            frozen_reds, sols = reduce_all(
+                setup.problem, state.lins, setup.data, th, sols, setup.settings, frozen=True
+            )
+        except LearningError as exc:
+            log.debug("robust: one-step iterate rejected (%s)", exc)
+            break
+        f, theta = sum(r.misfit for r in frozen_reds), th
+        if f < best[0]:
+            best = (f, theta, frozen_reds, sols)
+        if abs(f - f0) <= opt.start_tol * f0:
+            break
+        f0 = f
+    _, theta, reds, sols = best
+    return replace(state, theta=theta, reds=reds, sols=sols)
+
+
+def _one_step_lm(setup: FitSetup, state: FitState) -> FitState:
+    """:func:`_fit_one_step` by Levenberg–Marquardt with the exact derivative."""
     opt = setup.opt
     idx = np.flatnonzero(setup.fit)
     theta, reds, sols = state.theta, state.reds, state.sols
@@ -194,7 +286,7 @@ def _fit_one_step(setup: FitSetup, state: FitState) -> FitState:
     enough = 1.5 * sum(d.x.size for d in setup.data)
     mu, nu = 1e-4, 2.0
 
-    def evaluate(th: Array) -> tuple[float, Any]:
+    def evaluate(th: Array, decrease: float) -> tuple[float, Any]:
         try:
             trial = reduce_all(setup.problem, state.lins, setup.data, th, sols, setup.settings)
         except LearningError:
@@ -211,6 +303,11 @@ def _fit_one_step(setup: FitSetup, state: FitState) -> FitState:
             break
         theta, (reds, sols), f0 = step.theta, step.trial, step.f
     return replace(state, theta=theta, reds=reds, sols=sols)
+
+
+def _stacked_r(reds: Sequence[DemoReduction], idx: NDArray[np.intp]) -> Array:
+    """The ``R`` factor of the demonstrations' stacked reductions over the columns ``idx``."""
+    return np.asarray(np.linalg.qr(np.vstack([r.R[:, idx] for r in reds]), mode="r"))
 
 
 @dataclass(frozen=True)
@@ -238,12 +335,13 @@ def _lm_step(
     mu: float,
     nu: float,
     tol: float,
-    evaluate: Callable[[Array], tuple[float, Any]],
+    evaluate: Callable[[Array, float], tuple[float, Any]],
 ) -> _LMStep:
     """One Levenberg–Marquardt step over the simplex on the Gauss–Newton model
     ``Σ_d ‖ρ_d + R_d(θ' − θ)‖²`` of the reductions, with Nielsen's damping update;
-    ``evaluate(θ')`` gives the true misfit and what the caller keeps of the trial."""
-    R = np.asarray(np.linalg.qr(np.vstack([r.R[:, idx] for r in reds]), mode="r"))
+    ``evaluate(θ', predicted decrease)`` gives the true misfit and what the caller keeps of
+    the trial."""
+    R = _stacked_r(reds, idx)
     d = np.clip(np.sum([r.gn_diag for r in reds], axis=0)[idx], 0.0, None)
     while mu <= 1e12:
         th = np.zeros_like(theta)
@@ -251,7 +349,7 @@ def _lm_step(
         predicted = f0 - float(np.sum((R @ th[idx]) ** 2))
         if predicted <= tol:
             return _LMStep("converged", theta, None, f0, 0.0, mu, mu, nu)
-        f, trial = evaluate(th)
+        f, trial = evaluate(th, predicted)
         if f < f0:
             ratio = (f0 - f) / predicted
             new_mu = mu * max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
@@ -266,14 +364,15 @@ def _solve_all(
     states: Sequence[DemoState],
     x_tol: float,
     first: bool = False,
+    max_newton: int | None = None,
 ) -> tuple[list[DemoReduction], list[DemoState]]:
     """:func:`demo_reduction` for every demonstration (independent given θ: a map).
 
-    ``first``: the solve from the recordings (globalised, more Newton steps allowed)."""
+    ``first``: the solve from the recordings (globalised, more Newton steps allowed: 30, or
+    ``max_newton``)."""
+    steps = max_newton or (30 if first else 8)
     pairs = [
-        demo_reduction(
-            d.problem, d, theta, s, setup.settings, x_tol, 30 if first else 8, globalise=first
-        )
+        demo_reduction(d.problem, d, theta, s, setup.settings, x_tol, steps, globalise=first)
         for d, s in zip(setup.data, states, strict=True)
     ]
     return [r for r, _ in pairs], [s for _, s in pairs]
@@ -297,11 +396,12 @@ def reduce_all(
     warm: Sequence[DemoSolution] | None,
     settings: StepSettings,
     fisher: bool = False,
+    frozen: bool = False,
 ) -> tuple[list[DemoReduction], list[DemoSolution]]:
     """:func:`reduce_at` for every demonstration (independent given θ: a map)."""
     guesses: Sequence[DemoSolution | None] = [None] * len(lins) if warm is None else warm
     pairs = [
-        reduce_at(lin, d, theta, problem.n, g, settings, fisher)
+        reduce_at(lin, d, theta, problem.n, g, settings, fisher, frozen)
         for lin, d, g in zip(lins, data, guesses, strict=True)
     ]
     return [r for r, _ in pairs], [s for _, s in pairs]

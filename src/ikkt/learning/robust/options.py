@@ -27,10 +27,12 @@ class RobustOptions:
             Gauss–Newton Hessian only (cheaper, less efficient estimates).
         max_iterations: Levenberg–Marquardt iterations on θ (each trial θ costs a few Newton
             steps per demonstration: one evaluation and one banded factorisation each).
-        max_inner: Levenberg–Marquardt iterations of the one-step start (each costs one
-            banded factorisation per demonstration, no evaluation).
-        start_tol: the one-step start stops when its misfit would fall by less than this
-            fraction (it only has to bring θ near the maximum-likelihood basin).
+        max_inner: iterations of the one-step start (fixed-point iterations, or
+            Levenberg–Marquardt in its fallback; each costs one banded factorisation per
+            demonstration, no evaluation).
+        start_tol: the one-step start stops when its misfit changes (fixed point) or would
+            fall (Levenberg–Marquardt) by less than this fraction (it only has to bring θ near
+            the maximum-likelihood basin).
         chi2_tol: stop fitting θ when the misfit (a χ² in noise units) would fall by less
             than this: θ then changes by a small fraction of its standard deviation.
         x_tol: stop when every corrected trajectory moves by less than this times the
