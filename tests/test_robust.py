@@ -341,3 +341,42 @@ def test_one_step_fixed_point_reaches_one_theta_from_every_start(box) -> None:
     np.testing.assert_allclose(
         rfit.ad.simplex_least_squares(again), ends[0].theta[idx], rtol=0, atol=1e-6
     )
+
+
+@pytest.mark.parametrize("kind", ["definite", "lu", "shifted"])
+def test_saddle_factor_solves_the_kkt_system_by_either_path(kind: str) -> None:
+    """``SaddleFactor`` against a dense solve: the Cholesky + Schur path (``H + JᵀJ`` positive
+    definite), the banded LU path (``H`` negative along the rows, positive definite on their
+    null space: no shift) and a shifted ``H`` (indefinite on the null space)."""
+    import scipy.linalg as sla
+    import scipy.sparse as sp
+
+    from ikkt.learning.robust.kkt import RowBlocks, SaddleFactor
+
+    rng = np.random.default_rng(7)
+    T, n, b = 12, 2, 3  # N = 24, bandwidth 3
+    N = T * n
+    A = 4.0 * np.eye(N)
+    for d in range(1, b + 1):
+        v = rng.uniform(-0.3, 0.3, size=N - d)
+        A += np.diag(v, -d) + np.diag(v, d)
+    rows = np.zeros((3, N))
+    for i, c in enumerate((3, 10, 17)):
+        rows[i, c : c + n + 1] = rng.normal(size=n + 1)
+    unit = rows / np.linalg.norm(rows, axis=1, keepdims=True)
+    H = {
+        "definite": A,
+        "lu": A - 50.0 * unit.T @ unit,  # banded: a row spans n + 1 <= b + 1 columns
+        # 4 negative eigenvalues: by interlacing, negative on the 21-dimensional null space
+        "shifted": A - (np.linalg.eigvalsh(A)[3] + 0.05) * np.eye(N),
+    }[kind]
+    ab = np.array([np.concatenate([np.diag(H, -d), np.zeros(d)]) for d in range(b + 1)])
+    f = SaddleFactor(ab, RowBlocks.from_sparse(sp.csr_matrix(rows)), n, check_minimum=True)
+    assert (f._chol is None) == (kind == "lu")
+    assert (f.shift > 0) == (kind == "shifted")
+    Hs = H + f.shift * np.eye(N)
+    K = np.block([[Hs, rows.T], [rows, np.zeros((3, 3))]])
+    rhs = rng.normal(size=(N + 3, 2))
+    np.testing.assert_allclose(f.solve(rhs), np.linalg.solve(K, rhs), rtol=0, atol=1e-10)
+    Z = sla.null_space(rows)
+    assert np.linalg.eigvalsh(Z.T @ Hs @ Z).min() > 0  # the step goes to a minimum

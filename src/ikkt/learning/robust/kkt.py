@@ -188,7 +188,17 @@ class RowBlocks:
 
 
 class SaddleFactor:
-    """LU factorisation of ``K = [H J_cᵀ; J_c 0]`` as one banded matrix (time-interleaved).
+    """Factorisation of ``K = [H J_cᵀ; J_c 0]``: banded Cholesky of ``H + J_cᵀJ_c`` and the
+    small Schur complement of the rows, or else LU of ``K`` as one banded matrix
+    (time-interleaved).
+
+    With rows scaled to the size of ``H`` (norm ``sqrt(mean|diag H|)``), ``K z = r`` is the
+    same system as ``[H + J_cᵀJ_c, J_cᵀ; J_c, 0] z = [r₁ + J_cᵀr₂; r₂]``; when
+    ``H_ρ = H + J_cᵀJ_c`` is positive definite (the usual case near a minimum, and then
+    ``H`` is positive definite on the rows' null space) it is solved by one banded Cholesky
+    of ``H_ρ`` (``dpbtrf``, bandwidth of ``H``) and the ``a × a`` Schur complement
+    ``J_c H_ρ⁻¹ J_cᵀ``. Otherwise ``K`` is factorised by banded LU (``dgbtrf``) with
+    variables and rows interleaved by time.
 
     Args:
         H: ``(b+1, N)`` lower banded storage of the symmetric ``H``.
@@ -196,7 +206,8 @@ class SaddleFactor:
         n: variables per time step.
         check_minimum: make ``H`` positive definite on the rows' null space first, by the
             smallest shift ``H + δI`` (``δ`` in :attr:`shift`; 0 at a strict minimum), so that
-            the step goes to a minimum, not a saddle (:func:`positive_shift`).
+            the step goes to a minimum, not a saddle (:func:`positive_shift`; not needed when
+            ``H_ρ`` is positive definite).
 
     Raises:
         LearningError: ``K`` is singular.
@@ -205,24 +216,65 @@ class SaddleFactor:
     def __init__(self, H: Array, rows: RowBlocks, n: int, check_minimum: bool = True) -> None:
         N = H.shape[1]
         a = rows.a
-        self.N, self.a = N, a
+        self.N, self.a, self.n = N, a, n
         self._H = H
         diag = float(np.mean(np.abs(H[0]))) if N else 1.0
         norms = np.sqrt(np.sum(rows.vals**2, axis=1))
         self.scale = np.sqrt(diag) / np.where(norms > 0, norms, 1.0)
         self._rows = RowBlocks(rows.vals * self.scale[:, None], rows.cols, N)
-        self.pos_x, self.pos_r = _interleave(self._rows, N, n)
-        size = N + a
-        self._perm = np.empty(size, dtype=np.intp)
-        self._perm[self.pos_x] = np.arange(N)
-        self._perm[self.pos_r] = N + np.arange(a)
         self.shift = 0.0
+        self._chol: tuple[Array, Array, Array, Array] | None = None
+        b1 = H.shape[0]
+        jtj = _rows_gram(self._rows, b1) if a else None
+        if self._cholesky(H, jtj):
+            return
         if check_minimum:
             self.shift = positive_shift(H, rows)
             if self.shift > 0:
                 self._H = H = H.copy()
                 H[0] += self.shift
+                if self._cholesky(H, jtj):
+                    return
+        self.pos_x, self.pos_r = _interleave(self._rows, N, n)
+        self._perm = np.empty(N + a, dtype=np.intp)
+        self._perm[self.pos_x] = np.arange(N)
+        self._perm[self.pos_r] = N + np.arange(a)
         self._factor()
+
+    def _cholesky(self, H: Array, jtj: Array | None) -> bool:
+        """Factorise ``H + J_cᵀJ_c`` and the Schur complement; False if not positive definite."""
+        ab = H.copy() if jtj is None else H + jtj
+        L, info = lapack.dpbtrf(ab, lower=1)
+        if info != 0:
+            return False
+        if self.a:
+            Jt = np.zeros((self.N, self.a))
+            np.add.at(Jt, (self._rows.cols, np.arange(self.a)[:, None]), self._rows.vals)
+            Y, info = lapack.dpbtrs(L, Jt, lower=1)
+            S = Jt.T @ Y
+            Ls, info_s = lapack.dpotrf(0.5 * (S + S.T), lower=1, clean=1)
+            if info != 0 or info_s != 0:
+                return False
+        else:
+            Jt = Y = Ls = np.zeros((self.N, 0))
+        self._chol = (L, Jt, Y, Ls)
+        return True
+
+    def _solve_schur(self, b: Array) -> Array:
+        """``K_s z = b`` (scaled rows) by the Cholesky factor and the Schur complement."""
+        assert self._chol is not None
+        L, Jt, Y, Ls = self._chol
+        N = self.N
+        r1, r2 = b[:N], b[N:]
+        w, _ = lapack.dpbtrs(L, r1 + Jt @ r2 if self.a else r1, lower=1)
+        out = np.empty_like(b)
+        if self.a:
+            lam, _ = lapack.dpotrs(Ls, Jt.T @ w - r2, lower=1)
+            out[:N] = w - Y @ lam
+            out[N:] = lam
+        else:
+            out[:N] = w
+        return out
 
     def _factor(self) -> None:
         H, N = self._H, self.N
@@ -255,6 +307,8 @@ class SaddleFactor:
         self._lu, self._piv = lu, piv
 
     def _solve_permuted(self, rhs: Array) -> Array:
+        if self._chol is not None:
+            return self._solve_schur(rhs)
         x, info = lapack.dgbtrs(self._lu, self.kl, self.ku, rhs[self._perm], self._piv)
         if info != 0:  # pragma: no cover
             raise LearningError(f"banded KKT solve failed (dgbtrs info {info})")
