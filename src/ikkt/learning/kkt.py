@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 import scipy.linalg as sla
@@ -279,10 +280,36 @@ def constraint_violations(name: str, ev: Evaluation, opt: LearnOptions) -> list[
 
 
 def qr_r(X: Array) -> Array:
-    """The ``R`` factor (``(min(r, q), q)``) of a QR factorisation of ``X`` ``(r, q)``."""
-    if not X.shape[0]:
-        return np.zeros((0, X.shape[1]))
-    return np.asarray(sla.qr(X, mode="r")[0][: min(X.shape), :])  # no Q: the same R
+    """The ``R`` factor (``(min(r, q), q)``) of a QR factorisation of ``X`` ``(r, q)``.
+
+    LAPACK ``dgeqrf`` with the optimal workspace, as ``scipy.linalg.qr(X, mode="r")`` calls it
+    (the same R, and the same error on inf or NaN) without the wrapper's overhead, which is
+    most of its time at ``q`` = a few parameters (two calls per demonstration in :func:`learn`).
+    """
+    r, q = X.shape
+    if not r:
+        return np.zeros((0, q))
+    if not np.isfinite(X).all():
+        raise ValueError("array must not contain infs or NaNs")
+    qr, _, _, info = lapack.dgeqrf(X, lwork=_geqrf_lwork(r, q))
+    if info != 0:  # pragma: no cover - LAPACK argument error
+        raise LearningError(f"QR failed (dgeqrf info {info})")
+    k = min(r, q)
+    return np.where(_upper(k, q), qr[:k], 0.0)
+
+
+@lru_cache(maxsize=64)
+def _geqrf_lwork(r: int, q: int) -> int:
+    """The optimal ``dgeqrf`` workspace for an ``(r, q)`` matrix (LAPACK's query)."""
+    return int(lapack.dgeqrf(np.zeros((r, q)), lwork=-1)[2][0])
+
+
+@lru_cache(maxsize=64)
+def _upper(k: int, q: int) -> NDArray[np.bool_]:
+    """``(k, q)`` True on and above the diagonal (read-only)."""
+    mask = np.triu(np.ones((k, q), dtype=bool))
+    mask.flags.writeable = False
+    return mask
 
 
 def square_r(R: Array, p: int) -> Array:
