@@ -313,54 +313,46 @@ class Evaluation:
     def active_rows(self, tol: float) -> ActiveSet:
         """The active rows (equalities; inequalities with ``g ≥ −tol``), sorted by time."""
         pb = self.problem
-        first = pb.first_free
-        term_index = {id(t): i for i, t in enumerate(pb.terms)}
-        ni, ci, vi = [], [], []
-        keys: list[tuple[IntArray, IntArray, IntArray, IntArray, NDArray[np.bool_], Array]] = []
-        off = 0
-        for te in self.terms:
+        parts = []
+        for i, te in enumerate(self.terms):  # the problem's order: i indexes problem.terms
             kind = te.term.kind
             if kind == "cost":
                 continue
-            val = te.value
-            mask = np.ones(val.shape, dtype=bool) if kind == "eq" else val >= -tol
-            step, row = np.nonzero(mask)
-            if step.size == 0:
-                continue
-            jac = te.blocks.jac[step, row]  # (r, W)
-            cols = te.blocks.col0[step][:, None] + np.arange(jac.shape[1])[None, :] - first
-            keep = (cols >= 0) & (jac != 0.0)
-            ni.append(keep.sum(axis=1))  # entries per row; row-major order keeps columns sorted
-            ci.append(cols[keep])
-            vi.append(jac[keep])
-            term_id = np.full(step.size, term_index[id(te.term)], dtype=np.intp)
-            ineq = np.full(step.size, kind == "ineq")
-            keys.append((te.term.times[step], term_id, step, row, ineq, val[step, row]))
-            off += step.size
-        if off == 0:
+            step, row = np.nonzero(
+                np.ones(te.value.shape, bool) if kind == "eq" else te.value >= -tol
+            )
+            if step.size:
+                parts.append((i, te, step, row))
+        a = sum(step.size for _, _, step, _ in parts)
+        if a == 0:
             e = np.zeros(0, dtype=np.intp)
             return ActiveSet(sp.csr_matrix((0, pb.N)), e, e, e, np.zeros(0, bool), np.zeros(0))
-        t_all, term_all, step_all, row_all, ineq_all, val_all = (
-            np.concatenate(k) for k in zip(*keys, strict=True)
-        )
-        order = np.lexsort((row_all, term_all, t_all))  # by time, term, row
-        # CSR straight from the rows' entries, taken in time order
-        counts = np.concatenate(ni)
-        start = np.concatenate([[0], np.cumsum(counts)[:-1]])[order]
-        n_sorted = counts[order]
-        indptr = np.concatenate([[0], np.cumsum(n_sorted)]).astype(np.intp)
-        take = np.arange(indptr[-1]) + np.repeat(start - indptr[:-1], n_sorted)
-        jc = sp.csr_matrix(
-            (np.concatenate(vi)[take], np.concatenate(ci)[take], indptr), shape=(off, pb.N)
-        )
-        return ActiveSet(
-            jc,
-            term_all[order].astype(np.intp),
-            step_all[order].astype(np.intp),
-            row_all[order].astype(np.intp),
-            ineq_all[order],
-            val_all[order],
-        )
+        # every active row's block, zero-padded to the widest, with its columns and keys
+        width = max(te.blocks.width for _, te, _, _ in parts)
+        jac = np.zeros((a, width))
+        cols = np.zeros((a, width), dtype=np.intp)
+        where = np.empty((3, a), dtype=np.intp)  # time, step, row
+        term = np.empty(a, dtype=np.intp)
+        ineq = np.empty(a, dtype=bool)
+        values = np.empty(a)
+        off = 0
+        for i, te, step, row in parts:
+            rows, w = slice(off, off + step.size), te.blocks.width
+            jac[rows, :w] = te.blocks.jac[step, row]
+            cols[rows, :w] = te.blocks.columns()[step]
+            where[:, rows] = te.term.times[step], step, row
+            term[rows] = i
+            ineq[rows] = te.term.kind == "ineq"
+            values[rows] = te.value[step, row]
+            off += step.size
+        order = np.lexsort((where[2], term, where[0]))  # by time, term, row
+        jac, cols, where = jac[order], cols[order] - pb.first_free, where[:, order]
+        keep = (cols >= 0) & (jac != 0.0)  # row-major: each row's columns stay sorted
+        index = np.int32 if max(a, pb.N, int(keep.sum())) < 2**31 else np.int64
+        indptr = np.zeros(a + 1, dtype=index)
+        np.cumsum(keep.sum(axis=1), out=indptr[1:])
+        jc = sp.csr_matrix((jac[keep], cols[keep].astype(index), indptr), shape=(a, pb.N))
+        return ActiveSet(jc, term[order], where[1], where[2], ineq[order], values[order])
 
     # ------------------------------------------------------------------ Lagrangian
     def lagrangian_gradient(self, theta: Theta, multipliers: Mapping[str, ArrayLike]) -> Array:
