@@ -94,7 +94,7 @@ class ConstraintProjector:
                 )
         self.bandwidth = ab.shape[0] - 1
         self._kept = jc
-        self._kept_t = jc.T  # a CSC view (no copy); its products sum in the same order
+        self._entry_rows = np.repeat(np.arange(jc.shape[0]), np.diff(jc.indptr))
         self._factor = factor
 
     @property
@@ -134,15 +134,32 @@ class ConstraintProjector:
             PX = X - self._u @ c
             Z[self._piv] = sla.solve_triangular(self._r11, c)
             return PX, Z
-        jk, jkt = self._kept, self._kept_t
-        zk = self._solve(np.asarray(jk @ X))
-        PX = X - np.asarray(jkt @ zk)
+        zk = self._solve(self._product(X))
+        PX = X - self._transpose_product(zk)
         if self.refine:
-            dz = self._solve(np.asarray(jk @ PX))
-            PX -= np.asarray(jkt @ dz)
+            dz = self._solve(self._product(PX))
+            PX -= self._transpose_product(dz)
             zk += dz
         Z[self.keep] = zk
         return PX, Z
+
+    # J_k X and J_kᵀ Z as bincounts over the entries of the kept rows: each sum in the order
+    # of scipy's CSR/CSC products (entry order), bit for bit, without their per-call overhead
+    def _product(self, X: Array) -> Array:
+        """``J_k X`` ``(rank, r)`` for ``X`` ``(N, r)``."""
+        jk, r = self._kept, X.shape[1]
+        w = jk.data[:, None] * X[jk.indices]
+        idx = self._entry_rows[:, None] * r + np.arange(r)
+        out = np.bincount(idx.ravel(), w.ravel(), minlength=jk.shape[0] * r)
+        return out.astype(np.float64, copy=False).reshape(-1, r)
+
+    def _transpose_product(self, Z: Array) -> Array:
+        """``J_kᵀ Z`` ``(N, r)`` for ``Z`` ``(rank, r)``."""
+        jk, r = self._kept, Z.shape[1]
+        w = jk.data[:, None] * Z[self._entry_rows]
+        idx = jk.indices.astype(np.intp)[:, None] * r + np.arange(r)
+        out = np.bincount(idx.ravel(), w.ravel(), minlength=self.N * r)
+        return out.astype(np.float64, copy=False).reshape(-1, r)
 
 
 @dataclass
