@@ -8,6 +8,7 @@ import scipy.sparse as sp
 
 import ikkt
 from ikkt.features import (
+    FrameLinearVelocity,
     FramePosition,
     HalfSpace,
     JointAcceleration,
@@ -114,6 +115,48 @@ def test_active_rows_are_sorted_by_time_and_match_the_jacobians(case) -> None:
     np.testing.assert_array_equal(dense[floor_rows], J_in[np.flatnonzero(floor >= -0.01)])
     sub = act.subset(act.inequality)
     assert sub.size == n_floor and np.all(sub.inequality)
+
+
+def test_active_rows_with_prefix_windows_and_mixed_widths_match_a_dense_reference() -> None:
+    """Order-2 constraint rows at t = 1, 2 reach into the prefix (those columns dropped), blocks
+    of widths 7 to 21 are mixed, and rows come from five terms: at every tolerance the active
+    set is each active row of the kind's full Jacobian, in (time, term, row) order, as a
+    canonical int32 CSR without stored zeros."""
+    robot = ikkt.robots.panda()
+    pb = ikkt.MotionProblem(robot, T=8, tau=0.1, order=2)
+    pb.add_cost(JointAcceleration(robot), "all", param="acc")
+    pb.add_eq(JointVelocity(robot), "final", name="rest")
+    pb.add_ineq(JointAcceleration(robot), [1, 2, 5], name="jacc")
+    pb.add_ineq(FrameLinearVelocity(robot, HAND, order=2), "all", name="hand_acc")
+    pb.add_ineq(HalfSpace(robot, HAND, normal=[0, 0, 1], offset=0.3), "all", name="floor")
+    pb.add_ineq(JointLimits(robot), "all")
+    rng = np.random.default_rng(4)
+    ev = pb.evaluate(robot.home + 0.3 * rng.standard_normal((pb.T, robot.n)))
+    full = {kind: ev.jacobian(kind).toarray() for kind in ("eq", "ineq")}
+    for tol in (0.0, 0.1, 1.0, 1e3):
+        ref, keys = [], []
+        off = {"eq": 0, "ineq": 0}
+        for i, te in enumerate(ev.terms):
+            kind = te.term.kind
+            if kind == "cost":
+                continue
+            val = te.value
+            mask = np.ones(val.shape, bool) if kind == "eq" else val >= -tol
+            for s, r in zip(*np.nonzero(mask), strict=True):
+                keys.append((te.term.times[s], i, r, s, kind == "ineq", val[s, r]))
+                ref.append(full[kind][off[kind] + s * val.shape[1] + r])
+            off[kind] += val.size
+        order = sorted(range(len(keys)), key=lambda k: keys[k][:3])
+        act = ev.active_rows(tol)
+        assert act.size == len(keys) > 0
+        np.testing.assert_array_equal(act.jacobian.toarray(), np.array(ref)[order])
+        for field, col in (("term", 1), ("row", 2), ("step", 3), ("inequality", 4)):
+            np.testing.assert_array_equal(getattr(act, field), [keys[k][col] for k in order])
+        np.testing.assert_array_equal(act.values, [keys[k][5] for k in order])
+        jc = act.jacobian
+        assert jc.has_canonical_format and np.all(jc.data != 0)
+        assert jc.indices.dtype == jc.indptr.dtype == np.int32
+    assert ev.active_rows(1e3).size == sum(te.value.size for te in ev.terms[1:])
 
 
 def test_lagrangian_gradient_and_stationarity(case) -> None:

@@ -7,6 +7,8 @@ import json
 import numpy as np
 import pytest
 import scipy.linalg as sla
+import scipy.sparse as sp
+from scipy.linalg import lapack
 
 import ikkt
 from ikkt.demos import Demonstration
@@ -16,7 +18,8 @@ from ikkt.features import (
     FramePosition,
     JointPosition,
 )
-from ikkt.learning import LearnOptions, kkt_system, learn, relative_error
+from ikkt.learning import ConstraintProjector, LearnOptions, kkt_system, learn, relative_error
+from ikkt.learning.kkt import qr_r
 from ikkt.problem import MotionProblem
 from learning_cases import HAND, environments, make_demos, random_theta, synthetic_problem
 
@@ -118,6 +121,46 @@ def test_redundant_rows_give_the_same_projection() -> None:
     dense = kkt_system(pb, demos[0], LearnOptions(projection="dense"))
     assert int((~dense.redundant).sum()) == int((~kk.redundant).sum())
     np.testing.assert_allclose(dense.Q, kk.Q, atol=1e-10 * np.abs(kk.gram).max())
+
+
+def test_qr_r_is_scipys_r_factor() -> None:
+    """``qr_r`` (LAPACK directly) gives ``scipy.linalg.qr(mode="r")``'s R bit for bit, tall,
+    wide, square and blocked (more than 32 columns), and the same error on NaN or inf."""
+    rng = np.random.default_rng(0)
+    for shape in [(700, 5), (10, 5), (3, 5), (5, 5), (1, 1), (300, 40), (400, 200), (50, 300)]:
+        X = rng.standard_normal(shape)
+        R = qr_r(X)
+        np.testing.assert_array_equal(R, sla.qr(X, mode="r")[0][: min(shape)])
+        assert not np.signbit(R[R == 0]).any()  # zeros below the diagonal are +0, as triu's
+    assert qr_r(np.zeros((0, 4))).shape == (0, 4)
+    for bad in (np.nan, np.inf):
+        with pytest.raises(ValueError, match="infs or NaNs"):
+            qr_r(np.full((4, 3), bad))
+
+
+def test_projector_products_are_scipys_sparse_products() -> None:
+    """``ConstraintProjector.apply`` (bincount products over the kept rows' entries) equals the
+    same projection with scipy's CSR/CSC products bit for bit, with redundant rows dropped."""
+    pb = synthetic_problem(3, rest_at_end=True)
+    rng = np.random.default_rng(3)
+    demos, _ = make_demos(pb, random_theta(pb, rng), environments(pb, rng, 1))
+    x, prefix, env = demos[0].check(pb)
+    ev = pb.evaluate(x, env, env_checked=True, prefix=prefix)
+    jc = ev.active_rows(1e-4).jacobian
+    X = np.hstack([ev.cost_gradient_matrix(), rng.standard_normal((pb.N, 3))])
+    for rows in (np.arange(jc.shape[0]), np.r_[np.arange(jc.shape[0]), 0, 2]):  # + duplicates
+        proj = ConstraintProjector(sp.csr_matrix(jc[np.sort(rows)]))
+        assert proj.rank < proj.a or rows.size == jc.shape[0]
+        jk, factor = proj._kept, proj._factor
+        zk = lapack.dpbtrs(factor, jk @ X, lower=1)[0]
+        PX = X - jk.T @ zk
+        dz = lapack.dpbtrs(factor, jk @ PX, lower=1)[0]
+        PX -= jk.T @ dz
+        Z = np.zeros((proj.a, X.shape[1]))
+        Z[proj.keep] = zk + dz
+        got_PX, got_Z = proj.apply(X)
+        np.testing.assert_array_equal(got_PX, PX)
+        np.testing.assert_array_equal(got_Z, Z)
 
 
 def test_multipliers_match_the_optimizer(basic) -> None:

@@ -301,8 +301,8 @@ class Evaluation:
                 continue
             v = te.value
             viol = np.abs(v) if kind == "eq" else np.maximum(v, 0.0)
-            i, r = np.unravel_index(int(np.argmax(viol)), viol.shape)
-            active = v.size if kind == "eq" else int(np.sum(v >= -active_tol))
+            i, r = divmod(int(viol.argmax()), viol.shape[1])
+            active = v.size if kind == "eq" else int(np.count_nonzero(v >= -active_tol))
             out.append(
                 TermViolation(
                     te.term.name, kind, float(viol[i, r]), int(te.term.times[i]), int(r), active

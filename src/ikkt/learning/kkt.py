@@ -31,7 +31,7 @@ from scipy.linalg import lapack
 
 from ..demos import Demonstration
 from ..errors import DemonstrationError, LearningError
-from ..evaluation import ActiveSet, Evaluation, TermViolation
+from ..evaluation import ActiveSet, TermViolation
 from ..linalg.banded import cholesky_banded_or_none, gram_banded, independent_rows_banded
 from ..problem import MotionProblem
 from .options import LearnOptions
@@ -239,7 +239,8 @@ def kkt_system(
     opt = options or LearnOptions()
     x, prefix, env = demo.check(problem)
     ev = problem.evaluate(x, env, env_checked=True, prefix=prefix)
-    over = constraint_violations(demo.name, ev, opt)
+    report = ev.constraint_report(opt.active_tol)
+    over = constraint_violations(demo.name, report, opt)
     M = ev.cost_gradient_matrix()
     rows = ev.active_rows(opt.active_tol)
     jc = rows.jacobian
@@ -248,7 +249,7 @@ def kkt_system(
     R = qr_r(2.0 * PM)
     Q = R.T @ R
     gram = 4.0 * (M.T @ M)
-    violations = ev.violations()
+    violations = {v.term: v.max_violation for v in report}  # ev.violations(), read off
     joint = joint_block(jc, rows, M, opt) if opt.method == "joint" else None
     return DemoKKT(
         name=demo.name,
@@ -269,14 +270,17 @@ def kkt_system(
     )
 
 
-def constraint_violations(name: str, ev: Evaluation, opt: LearnOptions) -> list[TermViolation]:
-    """The constraint terms a demonstration violates by more than ``opt.constraint_tol``.
+def constraint_violations(
+    name: str, report: list[TermViolation], opt: LearnOptions
+) -> list[TermViolation]:
+    """The terms of a demonstration's :meth:`~ikkt.Evaluation.constraint_report` violated by
+    more than ``opt.constraint_tol``.
 
     Raises:
         DemonstrationError: with ``constraint_violations="error"``, naming the demonstration,
             each violated term, the time step and row of its largest violation, and the fixes.
     """
-    over = [v for v in ev.constraint_report(opt.active_tol) if v.max_violation > opt.constraint_tol]
+    over = [v for v in report if v.max_violation > opt.constraint_tol]
     if not over:
         return []
     where = "; ".join(

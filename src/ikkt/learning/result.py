@@ -224,11 +224,13 @@ def demo_result(
         shape = (t.times.size, t.feature.dim)
         mult[t.name] = np.zeros(shape)
         active[t.name] = np.zeros(shape, dtype=bool)
-        sel = rows.term == i
-        mult[t.name][rows.step[sel], rows.row[sel]] = lam[sel]
-        active[t.name][rows.step[sel], rows.row[sel]] = True
+        sel = np.flatnonzero(rows.term == i)
+        if sel.size:
+            at = rows.step[sel], rows.row[sel]
+            mult[t.name][at] = lam[sel]
+            active[t.name][at] = True
     lam_i = lam[rows.inequality]
-    neg_tol = 1e-8 * max(float(np.max(np.abs(lam), initial=0.0)), 1e-300)
+    neg_tol = 1e-8 * max(float(np.abs(lam).max(initial=0.0)), 1e-300)
     after = _sqrt_pos(after2)
     before = _sqrt_pos(before2)
     return DemoResult(
@@ -241,7 +243,7 @@ def demo_result(
         kkt_after=after,
         kkt_relative_before=before / g_before if g_before > 0 else float("nan"),
         kkt_relative_after=after / g_after if g_after > 0 else float("nan"),
-        negative_multipliers=int(np.sum(lam_i < -neg_tol)),
+        negative_multipliers=int(np.count_nonzero(lam_i < -neg_tol)),
         min_inequality_multiplier=float(np.min(lam_i, initial=0.0)),
         max_violation=max(s.violations.values(), default=0.0),
         bandwidth=s.bandwidth,
