@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 import scipy.linalg as sla
@@ -30,7 +31,7 @@ from scipy.linalg import lapack
 
 from ..demos import Demonstration
 from ..errors import DemonstrationError, LearningError
-from ..evaluation import ActiveSet, Evaluation, TermViolation
+from ..evaluation import ActiveSet, TermViolation
 from ..linalg.banded import cholesky_banded_or_none, gram_banded, independent_rows_banded
 from ..problem import MotionProblem
 from .options import LearnOptions
@@ -93,7 +94,7 @@ class ConstraintProjector:
                 )
         self.bandwidth = ab.shape[0] - 1
         self._kept = jc
-        self._kept_t = jc.T  # a CSC view (no copy); its products sum in the same order
+        self._entry_rows = np.repeat(np.arange(jc.shape[0]), np.diff(jc.indptr))
         self._factor = factor
 
     @property
@@ -133,15 +134,32 @@ class ConstraintProjector:
             PX = X - self._u @ c
             Z[self._piv] = sla.solve_triangular(self._r11, c)
             return PX, Z
-        jk, jkt = self._kept, self._kept_t
-        zk = self._solve(np.asarray(jk @ X))
-        PX = X - np.asarray(jkt @ zk)
+        zk = self._solve(self._product(X))
+        PX = X - self._transpose_product(zk)
         if self.refine:
-            dz = self._solve(np.asarray(jk @ PX))
-            PX -= np.asarray(jkt @ dz)
+            dz = self._solve(self._product(PX))
+            PX -= self._transpose_product(dz)
             zk += dz
         Z[self.keep] = zk
         return PX, Z
+
+    # J_k X and J_kᵀ Z as bincounts over the entries of the kept rows: each sum in the order
+    # of scipy's CSR/CSC products (entry order), bit for bit, without their per-call overhead
+    def _product(self, X: Array) -> Array:
+        """``J_k X`` ``(rank, r)`` for ``X`` ``(N, r)``."""
+        jk, r = self._kept, X.shape[1]
+        w = jk.data[:, None] * X[jk.indices]
+        idx = self._entry_rows[:, None] * r + np.arange(r)
+        out = np.bincount(idx.ravel(), w.ravel(), minlength=jk.shape[0] * r)
+        return out.astype(np.float64, copy=False).reshape(-1, r)
+
+    def _transpose_product(self, Z: Array) -> Array:
+        """``J_kᵀ Z`` ``(N, r)`` for ``Z`` ``(rank, r)``."""
+        jk, r = self._kept, Z.shape[1]
+        w = jk.data[:, None] * Z[self._entry_rows]
+        idx = jk.indices.astype(np.intp)[:, None] * r + np.arange(r)
+        out = np.bincount(idx.ravel(), w.ravel(), minlength=self.N * r)
+        return out.astype(np.float64, copy=False).reshape(-1, r)
 
 
 @dataclass
@@ -221,7 +239,8 @@ def kkt_system(
     opt = options or LearnOptions()
     x, prefix, env = demo.check(problem)
     ev = problem.evaluate(x, env, env_checked=True, prefix=prefix)
-    over = constraint_violations(demo.name, ev, opt)
+    report = ev.constraint_report(opt.active_tol)
+    over = constraint_violations(demo.name, report, opt)
     M = ev.cost_gradient_matrix()
     rows = ev.active_rows(opt.active_tol)
     jc = rows.jacobian
@@ -230,7 +249,7 @@ def kkt_system(
     R = qr_r(2.0 * PM)
     Q = R.T @ R
     gram = 4.0 * (M.T @ M)
-    violations = ev.violations()
+    violations = {v.term: v.max_violation for v in report}  # ev.violations(), read off
     joint = joint_block(jc, rows, M, opt) if opt.method == "joint" else None
     return DemoKKT(
         name=demo.name,
@@ -251,14 +270,17 @@ def kkt_system(
     )
 
 
-def constraint_violations(name: str, ev: Evaluation, opt: LearnOptions) -> list[TermViolation]:
-    """The constraint terms a demonstration violates by more than ``opt.constraint_tol``.
+def constraint_violations(
+    name: str, report: list[TermViolation], opt: LearnOptions
+) -> list[TermViolation]:
+    """The terms of a demonstration's :meth:`~ikkt.Evaluation.constraint_report` violated by
+    more than ``opt.constraint_tol``.
 
     Raises:
         DemonstrationError: with ``constraint_violations="error"``, naming the demonstration,
             each violated term, the time step and row of its largest violation, and the fixes.
     """
-    over = [v for v in ev.constraint_report(opt.active_tol) if v.max_violation > opt.constraint_tol]
+    over = [v for v in report if v.max_violation > opt.constraint_tol]
     if not over:
         return []
     where = "; ".join(
@@ -279,10 +301,36 @@ def constraint_violations(name: str, ev: Evaluation, opt: LearnOptions) -> list[
 
 
 def qr_r(X: Array) -> Array:
-    """The ``R`` factor (``(min(r, q), q)``) of a QR factorisation of ``X`` ``(r, q)``."""
-    if not X.shape[0]:
-        return np.zeros((0, X.shape[1]))
-    return np.asarray(sla.qr(X, mode="r")[0][: min(X.shape), :])  # no Q: the same R
+    """The ``R`` factor (``(min(r, q), q)``) of a QR factorisation of ``X`` ``(r, q)``.
+
+    LAPACK ``dgeqrf`` with the optimal workspace, as ``scipy.linalg.qr(X, mode="r")`` calls it
+    (the same R, and the same error on inf or NaN) without the wrapper's overhead, which is
+    most of its time at ``q`` = a few parameters (two calls per demonstration in :func:`learn`).
+    """
+    r, q = X.shape
+    if not r:
+        return np.zeros((0, q))
+    if not np.isfinite(X).all():
+        raise ValueError("array must not contain infs or NaNs")
+    qr, _, _, info = lapack.dgeqrf(X, lwork=_geqrf_lwork(r, q))
+    if info != 0:  # pragma: no cover - LAPACK argument error
+        raise LearningError(f"QR failed (dgeqrf info {info})")
+    k = min(r, q)
+    return np.where(_upper(k, q), qr[:k], 0.0)
+
+
+@lru_cache(maxsize=64)
+def _geqrf_lwork(r: int, q: int) -> int:
+    """The optimal ``dgeqrf`` workspace for an ``(r, q)`` matrix (LAPACK's query)."""
+    return int(lapack.dgeqrf(np.zeros((r, q)), lwork=-1)[2][0])
+
+
+@lru_cache(maxsize=64)
+def _upper(k: int, q: int) -> NDArray[np.bool_]:
+    """``(k, q)`` True on and above the diagonal (read-only)."""
+    mask = np.triu(np.ones((k, q), dtype=bool))
+    mask.flags.writeable = False
+    return mask
 
 
 def square_r(R: Array, p: int) -> Array:
