@@ -216,7 +216,7 @@ class SaddleFactor:
     def __init__(self, H: Array, rows: RowBlocks, n: int, check_minimum: bool = True) -> None:
         N = H.shape[1]
         a = rows.a
-        self.N, self.a, self.n = N, a, n
+        self.N, self.a = N, a
         self._H = H
         diag = float(np.mean(np.abs(H[0]))) if N else 1.0
         norms = np.sqrt(np.sum(rows.vals**2, axis=1))
@@ -306,7 +306,8 @@ class SaddleFactor:
             )
         self._lu, self._piv = lu, piv
 
-    def _solve_permuted(self, rhs: Array) -> Array:
+    def _solve_scaled(self, rhs: Array) -> Array:
+        """``K_s z = rhs`` (scaled rows) by whichever factorisation was made."""
         if self._chol is not None:
             return self._solve_schur(rhs)
         x, info = lapack.dgbtrs(self._lu, self.kl, self.ku, rhs[self._perm], self._piv)
@@ -330,9 +331,9 @@ class SaddleFactor:
         """Solve ``K z = rhs`` (``(N + a, m)``, unscaled), with one step of refinement."""
         s = np.concatenate([np.ones(self.N), self.scale])[:, None]
         b = rhs * s
-        z = self._solve_permuted(b)
+        z = self._solve_scaled(b)
         if refine:
-            z += self._solve_permuted(b - self.matvec(z))
+            z += self._solve_scaled(b - self.matvec(z))
         z[self.N :] *= self.scale[:, None]
         return z
 
