@@ -315,7 +315,9 @@ def test_one_step_fixed_point_reaches_one_theta_from_every_start(box) -> None:
     """The fixed-point one-step start from uniform θ, plain inverse KKT's θ and their mean
     (noisy box-slide) ends at the same θ, near the noise level of the misfit, and there the
     minimiser of its own frozen model is itself."""
-    from ikkt.learning.robust import fit as rfit
+    from ikkt.learning.robust import _adapter as ad
+    from ikkt.learning.robust import lm
+    from ikkt.learning.robust import start as rfit
     from ikkt.learning.robust.state import FitState
 
     pb, demos, _ = box
@@ -337,9 +339,9 @@ def test_one_step_fixed_point_reaches_one_theta_from_every_start(box) -> None:
     for out in ends[1:]:
         np.testing.assert_allclose(out.theta, ends[0].theta, rtol=0, atol=1e-6)
     idx = np.flatnonzero(setup.fit)
-    again = rfit._stacked_r(ends[0].reds, idx)
+    again = lm.stacked_r(ends[0].reds, idx)
     np.testing.assert_allclose(
-        rfit.ad.simplex_least_squares(again), ends[0].theta[idx], rtol=0, atol=1e-6
+        ad.simplex_least_squares(again), ends[0].theta[idx], rtol=0, atol=1e-6
     )
 
 

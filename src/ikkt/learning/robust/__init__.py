@@ -54,16 +54,15 @@ from .fit import (
     iterate,
     load_demos,
     mark_unidentifiable,
-    reduce_start,
     reduce_state,
     reweight,
-    starting_points,
     tangent_covariance,
 )
 from .noise import NoiseEstimate, estimate_noise, noise_model
 from .options import RobustOptions
 from .problems import Problems, first_problem, per_demo_problems
 from .result import CramerRao, RobustDemoFit, RobustResult
+from .start import reduce_start, starting_points
 from .state import FitSetup, FitState
 
 log = logging.getLogger(__name__)

@@ -325,6 +325,38 @@ def reduce_at(
         if float(np.max(np.abs(lam - lam_prev), initial=0.0)) <= 1e-8 * big:
             break
     idx = np.flatnonzero(act)
+    Jw, F, dlam = _sensitivities(lin, demo, kkt, dx, idx, p, fisher, frozen)
+    rho = ((lin.x + dx.reshape(T, n) - demo.x) @ demo.whiten.T).ravel()
+    B = Jw + (rho - Jw @ theta)[:, None]
+    R = np.asarray(np.linalg.qr(B, mode="r"))
+    if R.shape[0] < p:
+        R = np.vstack([R, np.zeros((p - R.shape[0], p))])
+    red = DemoReduction(
+        R=np.asarray(R),
+        fisher=F,
+        gn_diag=np.sum(Jw * Jw, axis=0),
+        misfit=float(rho @ rho),
+        step=float(np.max(np.abs(dx), initial=0.0)),
+        n_active=int(idx.size),
+    )
+    return red, DemoSolution(dx.reshape(T, n), lam, act, lin.cand[act], theta.copy(), dlam)
+
+
+def _sensitivities(
+    lin: Linearisation,
+    demo: DemoData,
+    kkt: SaddleFactor,
+    dx: Array,
+    idx: IntArray,
+    p: int,
+    fisher: bool,
+    frozen: bool,
+) -> tuple[Array, Array, Array]:
+    """The whitened derivative of the step's ``x̃ + dx`` with respect to θ ``(N, p)`` (exact, or
+    with the KKT matrix frozen: without ``−H_j dx``), the Fisher block ``(p, p)`` (NaN unless
+    ``fisher``) and ``∂λ/∂θ`` ``(a, p)`` of the candidate rows (``idx``: the active ones)."""
+    T, n = demo.x.shape
+    N = T * n
     both = fisher and not frozen  # frozen: the Fisher block's right-hand sides are the same
     rhs_j = np.zeros((N + idx.size, 2 * p if both else p))
     rhs_j[:N, :p] = -2.0 * lin.M
@@ -345,20 +377,7 @@ def reduce_at(
         F = Dw.T @ Dw
     else:
         F = np.full((p, p), np.nan)
-    rho = ((lin.x + dx.reshape(T, n) - demo.x) @ Lw.T).ravel()
-    B = Jw + (rho - Jw @ theta)[:, None]
-    R = np.asarray(np.linalg.qr(B, mode="r"))
-    if R.shape[0] < p:
-        R = np.vstack([R, np.zeros((p - R.shape[0], p))])
-    red = DemoReduction(
-        R=np.asarray(R),
-        fisher=F,
-        gn_diag=np.sum(Jw * Jw, axis=0),
-        misfit=float(rho @ rho),
-        step=float(np.max(np.abs(dx), initial=0.0)),
-        n_active=int(idx.size),
-    )
-    return red, DemoSolution(dx.reshape(T, n), lam, act, lin.cand[act], theta.copy(), dlam)
+    return Jw, F, dlam
 
 
 def _warm_start(

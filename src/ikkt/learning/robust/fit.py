@@ -1,12 +1,13 @@
-"""The estimator's iterations: one-step start, Levenberg–Marquardt on the likelihood with
-Newton on the KKT conditions per demonstration, reweighting, uncertainty and the result."""
+"""The estimator's iterations: Levenberg–Marquardt on the likelihood with Newton on the KKT
+conditions per demonstration (from the one-step start of :mod:`.start`), reweighting,
+uncertainty and the result."""
 
 from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -17,24 +18,17 @@ from numpy.typing import NDArray
 from ...demos import Demonstration
 from ...errors import DemonstrationError, LearningError
 from ...problem import MotionProblem
-from ..learner import learn
-from ..multi import learn_multi
-from ..options import LearnOptions
-from . import _adapter as ad
 from .demo import (
     DemoData,
     DemoReduction,
-    DemoSolution,
     DemoState,
-    Linearisation,
-    StepSettings,
     demo_reduction,
     multipliers_by_term,
-    reduce_at,
 )
+from .lm import lm_step
 from .noise import NoiseEstimate
-from .options import RobustOptions
 from .result import RobustDemoFit, RobustResult
+from .start import fit_one_step, reduce_all
 from .state import FitSetup, FitState
 
 log = logging.getLogger(__name__)
@@ -106,7 +100,7 @@ def iterate(
         strict_start: refuse a start whose Newton solve lands far from the one-step
             prediction (see :func:`_first_solve`).
         fixed_point: the one-step start by fixed-point iterations (else by
-            Levenberg–Marquardt with the exact derivative, see :func:`_fit_one_step`).
+            Levenberg–Marquardt with the exact derivative, see :func:`fit_one_step`).
 
     Returns:
         The fitted state: its iterations, convergence and history are this run's.
@@ -135,7 +129,7 @@ def iterate(
         return sum(r.misfit for r in trial[0]), (*trial, tol)
 
     for it in range(1, opt.max_iterations + 1):
-        step = _lm_step(reds, idx, theta, f0, mu, nu, opt.chi2_tol, evaluate)
+        step = lm_step(reds, idx, theta, f0, mu, nu, opt.chi2_tol, evaluate)
         mu, nu = step.mu, step.nu
         if step.status == "accepted":
             history.append(
@@ -197,7 +191,7 @@ def _first_solve(
             local minimum): the start is bad and the caller tries the next one.
     """
     if setup.opt.one_step_start and one_step:
-        state = _fit_one_step(setup, state, fixed_point)
+        state = fit_one_step(setup, state, fixed_point)
     predicted = sum(r.misfit for r in state.reds)
     states = [DemoState(lin, sol) for lin, sol in zip(state.lins, state.sols, strict=True)]
     # a fixed-point start has a fallback: give up sooner (successful solves take <= 9 steps)
@@ -211,151 +205,6 @@ def _first_solve(
             f"{f0:.3g} against {predicted:.3g} predicted by the one-step start)"
         )
     return state.theta, reds, states
-
-
-def _fit_one_step(setup: FitSetup, state: FitState, fixed_point: bool = True) -> FitState:
-    """The one-step generalised least squares start: ``Σ_d ‖dx_d(θ)‖²_{Σ⁻¹}`` over the simplex,
-    ``dx_d`` the Newton correction of ``x̂`` (first-order ``x*(θ) − x̂``); one banded
-    factorisation per demonstration and trial, no evaluation. Its θ makes ``x*(θ)`` close to
-    ``x̂``, so the Newton solves of the main loop start near their solution. It stops once the
-    misfit is within ``1.5×`` the number of samples (the noise level) or changes by less than
-    ``opt.start_tol``.
-
-    ``fixed_point`` (the first attempt): each iteration holds the KKT matrices at the current
-    θ, so that ``dx_d`` is affine in θ and the frozen problem is a convex least-squares
-    problem on the simplex, solved exactly (:func:`reduce_at` with ``frozen``). It needs no
-    damping and no rejected trials: from uniform θ, plain inverse KKT's θ or their mean it
-    reaches the same point in 3–6 iterations on box-slide, also with 7 irrelevant candidate
-    features, where Levenberg–Marquardt from two of the three starts stalls far away. Else
-    (the fallback when its θ fails): Levenberg–Marquardt with the exact derivative (which
-    includes ``∂K/∂θ``), which reaches other points from other starts.
-
-    Returns:
-        ``state`` with the new θ and its reductions and solutions (same linearisations).
-    """
-    if fixed_point:
-        return _one_step_fixed_point(setup, state)
-    return _one_step_lm(setup, state)
-
-
-def _one_step_fixed_point(
-    setup: FitSetup, state: FitState, enough: float | None = None
-) -> FitState:
-    """:func:`_fit_one_step` by fixed-point iterations (the θ of lowest misfit seen);
-    ``enough``: stop at this misfit (default ``1.5×`` the number of samples)."""
-    opt = setup.opt
-    idx = np.flatnonzero(setup.fit)
-    theta, reds, sols = state.theta, state.reds, state.sols
-    f0 = sum(r.misfit for r in reds)
-    if enough is None:
-        enough = 1.5 * sum(d.x.size for d in setup.data)
-    best = (f0, theta, reds, sols)
-    frozen_reds = None
-    for _ in range(opt.max_inner):
-        if f0 <= enough:
-            break
-        if frozen_reds is None:  # the current point's frozen model (one more reduction)
-            frozen_reds, sols = reduce_all(
-                setup.problem, state.lins, setup.data, theta, sols, setup.settings, frozen=True
-            )
-        th = np.zeros_like(theta)
-        th[idx] = ad.simplex_least_squares(_stacked_r(frozen_reds, idx))
-        try:
-            frozen_reds, sols = reduce_all(
-                setup.problem, state.lins, setup.data, th, sols, setup.settings, frozen=True
-            )
-        except LearningError as exc:
-            log.debug("robust: one-step iterate rejected (%s)", exc)
-            break
-        f, theta = sum(r.misfit for r in frozen_reds), th
-        if f < best[0]:
-            best = (f, theta, frozen_reds, sols)
-        if abs(f - f0) <= opt.start_tol * f0:
-            break
-        f0 = f
-    _, theta, reds, sols = best
-    return replace(state, theta=theta, reds=reds, sols=sols)
-
-
-def _one_step_lm(setup: FitSetup, state: FitState) -> FitState:
-    """:func:`_fit_one_step` by Levenberg–Marquardt with the exact derivative."""
-    opt = setup.opt
-    idx = np.flatnonzero(setup.fit)
-    theta, reds, sols = state.theta, state.reds, state.sols
-    f0 = sum(r.misfit for r in reds)
-    enough = 1.5 * sum(d.x.size for d in setup.data)
-    mu, nu = 1e-4, 2.0
-
-    def evaluate(th: Array, decrease: float) -> tuple[float, Any]:
-        try:
-            trial = reduce_all(setup.problem, state.lins, setup.data, th, sols, setup.settings)
-        except LearningError:
-            return np.inf, None
-        return sum(r.misfit for r in trial[0]), trial
-
-    for _ in range(opt.max_inner):
-        if f0 <= enough:
-            break
-        tol = max(opt.chi2_tol, opt.start_tol * f0)
-        step = _lm_step(reds, idx, theta, f0, mu, nu, tol, evaluate)
-        mu, nu = step.mu, step.nu
-        if step.status != "accepted":
-            break
-        theta, (reds, sols), f0 = step.theta, step.trial, step.f
-    return replace(state, theta=theta, reds=reds, sols=sols)
-
-
-def _stacked_r(reds: Sequence[DemoReduction], idx: NDArray[np.intp]) -> Array:
-    """The ``R`` factor of the demonstrations' stacked reductions over the columns ``idx``."""
-    return np.asarray(np.linalg.qr(np.vstack([r.R[:, idx] for r in reds]), mode="r"))
-
-
-@dataclass(frozen=True)
-class _LMStep:
-    """Outcome of :func:`_lm_step`: ``status`` ``"accepted"`` (``theta``, ``trial``, ``f``: the
-    new point; ``ratio`` its gain ratio, ``mu_tried`` the damping it was found with),
-    ``"converged"`` (the model predicts a decrease ≤ the tolerance) or ``"failed"`` (no
-    decrease up to damping 1e12); ``mu``, ``nu``: the damping state for the next step."""
-
-    status: str
-    theta: Array
-    trial: Any
-    f: float
-    ratio: float
-    mu_tried: float
-    mu: float
-    nu: float
-
-
-def _lm_step(
-    reds: Sequence[DemoReduction],
-    idx: NDArray[np.intp],
-    theta: Array,
-    f0: float,
-    mu: float,
-    nu: float,
-    tol: float,
-    evaluate: Callable[[Array, float], tuple[float, Any]],
-) -> _LMStep:
-    """One Levenberg–Marquardt step over the simplex on the Gauss–Newton model
-    ``Σ_d ‖ρ_d + R_d(θ' − θ)‖²`` of the reductions, with Nielsen's damping update;
-    ``evaluate(θ', predicted decrease)`` gives the true misfit and what the caller keeps of
-    the trial."""
-    R = _stacked_r(reds, idx)
-    d = np.clip(np.sum([r.gn_diag for r in reds], axis=0)[idx], 0.0, None)
-    while mu <= 1e12:
-        th = np.zeros_like(theta)
-        th[idx] = _lm_simplex(R, d, mu, theta[idx])
-        predicted = f0 - float(np.sum((R @ th[idx]) ** 2))
-        if predicted <= tol:
-            return _LMStep("converged", theta, None, f0, 0.0, mu, mu, nu)
-        f, trial = evaluate(th, predicted)
-        if f < f0:
-            ratio = (f0 - f) / predicted
-            new_mu = mu * max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
-            return _LMStep("accepted", th, trial, f, ratio, mu, new_mu, 2.0)
-        mu, nu = mu * nu, 2.0 * nu
-    return _LMStep("failed", theta, None, f0, 0.0, mu, mu, nu)
 
 
 def _solve_all(
@@ -388,63 +237,6 @@ def reduce_state(setup: FitSetup, state: FitState, fisher: bool = False) -> FitS
     return replace(state, reds=reds, sols=sols)
 
 
-def reduce_all(
-    problem: MotionProblem,
-    lins: Sequence[Linearisation],
-    data: Sequence[DemoData],
-    theta: Array,
-    warm: Sequence[DemoSolution] | None,
-    settings: StepSettings,
-    fisher: bool = False,
-    frozen: bool = False,
-) -> tuple[list[DemoReduction], list[DemoSolution]]:
-    """:func:`reduce_at` for every demonstration (independent given θ: a map)."""
-    guesses: Sequence[DemoSolution | None] = [None] * len(lins) if warm is None else warm
-    pairs = [
-        reduce_at(lin, d, theta, problem.n, g, settings, fisher, frozen)
-        for lin, d, g in zip(lins, data, guesses, strict=True)
-    ]
-    return [r for r, _ in pairs], [s for _, s in pairs]
-
-
-def reduce_start(
-    problem: MotionProblem,
-    lins: Sequence[Linearisation],
-    data: Sequence[DemoData],
-    starts: Sequence[Array],
-    settings: StepSettings,
-) -> list[tuple[list[DemoReduction], list[DemoSolution], Array]]:
-    """One Newton step from ``x̂`` at every start; the starts ranked by that step's misfit."""
-    ranked = []
-    for th in starts:
-        try:
-            reds, sols = reduce_all(problem, lins, data, th, None, settings, fisher=True)
-        except LearningError as exc:
-            log.debug("start %s rejected: %s", np.round(th, 3), exc)
-            continue
-        f = sum(r.misfit for r in reds)
-        log.debug("start %s: misfit %.4g", np.round(th, 3), f)
-        ranked.append((f, reds, sols, th))
-    if not ranked:
-        raise LearningError(
-            "the KKT system of a demonstration is singular at every starting θ: the problem's "
-            "Hessian is singular on the constraints' null space (add a transition cost)"
-        )
-    ranked.sort(key=lambda r: r[0])
-    return [(r[1], r[2], r[3]) for r in ranked]
-
-
-def _lm_simplex(R: Array, d: Array, mu: float, theta: Array) -> Array:
-    """``argmin ‖Rθ'‖² + μ Σ_j d_j(θ'_j − θ_j)²`` over the simplex (homogeneous form)."""
-    q = theta.size
-    if q == 1:
-        return np.ones(1)
-    damp = np.sqrt(mu * np.maximum(d, 1e-300))[:, None] * (np.eye(q) - np.outer(theta, np.ones(q)))
-    th = ad.simplex_least_squares(np.vstack([R, damp]))
-    th = np.maximum(th, 0.0)
-    return th / th.sum()
-
-
 def load_demos(demos: Sequence[Demonstration | str | Path] | Demonstration) -> list[Demonstration]:
     if isinstance(demos, (str, Path, Demonstration)):
         demos = [demos]
@@ -468,45 +260,6 @@ def demo_data(
         x, prefix, env = d.check(pb)
         out.append(DemoData(d.name, np.asarray(x, dtype=float), prefix, env, whiten, pb))
     return out
-
-
-def starting_points(
-    problems: Sequence[MotionProblem],
-    demos: Sequence[Demonstration],
-    opt: RobustOptions,
-    noise: NoiseEstimate,
-    fit: NDArray[np.bool_],
-) -> tuple[list[Array], dict[str, float], bool]:
-    """Starting points over ``fit``: plain inverse KKT's θ (unless ``init="uniform"`` or it
-    fails), uniform θ and their midpoint; the driver keeps the one with the lowest misfit.
-    Returns them, plain's θ by name (uniform when plain was not used) and whether the
-    demonstrations are exact (plain's unexplained gradient fraction ≤ ``opt.exact_tol``: then
-    plain's θ is the answer and is the only start). ``problems[i]`` is ``demos[i]``'s problem
-    (plain inverse KKT over per-demonstration problems when they are not all one)."""
-    names = problems[0].parameters
-    uniform = fit / fit.sum()
-    starts = [uniform]
-    plain = uniform
-    if opt.init == "plain":
-        lo = LearnOptions(
-            zero_features="report",
-            active_tol=max(1e-6, 3.0 * float(np.max(noise.sigma))),
-            exclude=tuple(opt.exclude),
-            constraint_violations="report",  # noisy recordings violate them by ≈ σ
-        )
-        exact = False
-        try:
-            one = all(pb is problems[0] for pb in problems)
-            res = learn(problems[0], demos, lo) if one else learn_multi(problems, demos, lo)
-            th = np.where(fit, res.theta_vector, 0.0)
-            if th.sum() > 0:
-                plain = th / th.sum()
-                exact = bool(res.objective_relative <= opt.exact_tol)
-                starts = [plain] if exact else [plain, uniform, 0.5 * (plain + uniform)]
-        except LearningError as exc:
-            log.info("plain inverse KKT failed (%s); starting from uniform θ", exc)
-        return starts, dict(zip(names, map(float, plain), strict=True)), exact
-    return starts, dict(zip(names, map(float, plain), strict=True)), False
 
 
 def mark_unidentifiable(

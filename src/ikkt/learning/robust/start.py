@@ -1,0 +1,205 @@
+"""The robust fit's starting points: plain inverse KKT's θ, uniform θ and their mean, ranked
+by one Newton step from the recordings, and the one-step generalised least squares start."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ...demos import Demonstration
+from ...errors import LearningError
+from ...problem import MotionProblem
+from ..learner import learn
+from ..multi import learn_multi
+from ..options import LearnOptions
+from . import _adapter as ad
+from .demo import DemoData, DemoReduction, DemoSolution, Linearisation, StepSettings, reduce_at
+from .lm import lm_step, stacked_r
+from .noise import NoiseEstimate
+from .options import RobustOptions
+from .state import FitSetup, FitState
+
+log = logging.getLogger(__name__)
+Array = NDArray[np.float64]
+
+
+def reduce_all(
+    problem: MotionProblem,
+    lins: Sequence[Linearisation],
+    data: Sequence[DemoData],
+    theta: Array,
+    warm: Sequence[DemoSolution] | None,
+    settings: StepSettings,
+    fisher: bool = False,
+    frozen: bool = False,
+) -> tuple[list[DemoReduction], list[DemoSolution]]:
+    """:func:`reduce_at` for every demonstration (independent given θ: a map)."""
+    guesses: Sequence[DemoSolution | None] = [None] * len(lins) if warm is None else warm
+    pairs = [
+        reduce_at(lin, d, theta, problem.n, g, settings, fisher, frozen)
+        for lin, d, g in zip(lins, data, guesses, strict=True)
+    ]
+    return [r for r, _ in pairs], [s for _, s in pairs]
+
+
+def reduce_start(
+    problem: MotionProblem,
+    lins: Sequence[Linearisation],
+    data: Sequence[DemoData],
+    starts: Sequence[Array],
+    settings: StepSettings,
+) -> list[tuple[list[DemoReduction], list[DemoSolution], Array]]:
+    """One Newton step from ``x̂`` at every start; the starts ranked by that step's misfit."""
+    ranked = []
+    for th in starts:
+        try:
+            reds, sols = reduce_all(problem, lins, data, th, None, settings, fisher=True)
+        except LearningError as exc:
+            log.debug("start %s rejected: %s", np.round(th, 3), exc)
+            continue
+        f = sum(r.misfit for r in reds)
+        log.debug("start %s: misfit %.4g", np.round(th, 3), f)
+        ranked.append((f, reds, sols, th))
+    if not ranked:
+        raise LearningError(
+            "the KKT system of a demonstration is singular at every starting θ: the problem's "
+            "Hessian is singular on the constraints' null space (add a transition cost)"
+        )
+    ranked.sort(key=lambda r: r[0])
+    return [(r[1], r[2], r[3]) for r in ranked]
+
+
+def starting_points(
+    problems: Sequence[MotionProblem],
+    demos: Sequence[Demonstration],
+    opt: RobustOptions,
+    noise: NoiseEstimate,
+    fit: NDArray[np.bool_],
+) -> tuple[list[Array], dict[str, float], bool]:
+    """Starting points over ``fit``: plain inverse KKT's θ (unless ``init="uniform"`` or it
+    fails), uniform θ and their midpoint; the driver keeps the one with the lowest misfit.
+    Returns them, plain's θ by name (uniform when plain was not used) and whether the
+    demonstrations are exact (plain's unexplained gradient fraction ≤ ``opt.exact_tol``: then
+    plain's θ is the answer and is the only start). ``problems[i]`` is ``demos[i]``'s problem
+    (plain inverse KKT over per-demonstration problems when they are not all one)."""
+    names = problems[0].parameters
+    uniform = fit / fit.sum()
+    starts = [uniform]
+    plain = uniform
+    if opt.init == "plain":
+        lo = LearnOptions(
+            zero_features="report",
+            active_tol=max(1e-6, 3.0 * float(np.max(noise.sigma))),
+            exclude=tuple(opt.exclude),
+            constraint_violations="report",  # noisy recordings violate them by ≈ σ
+        )
+        exact = False
+        try:
+            one = all(pb is problems[0] for pb in problems)
+            res = learn(problems[0], demos, lo) if one else learn_multi(problems, demos, lo)
+            th = np.where(fit, res.theta_vector, 0.0)
+            if th.sum() > 0:
+                plain = th / th.sum()
+                exact = bool(res.objective_relative <= opt.exact_tol)
+                starts = [plain] if exact else [plain, uniform, 0.5 * (plain + uniform)]
+        except LearningError as exc:
+            log.info("plain inverse KKT failed (%s); starting from uniform θ", exc)
+        return starts, dict(zip(names, map(float, plain), strict=True)), exact
+    return starts, dict(zip(names, map(float, plain), strict=True)), False
+
+
+def fit_one_step(setup: FitSetup, state: FitState, fixed_point: bool = True) -> FitState:
+    """The one-step generalised least squares start: ``Σ_d ‖dx_d(θ)‖²_{Σ⁻¹}`` over the simplex,
+    ``dx_d`` the Newton correction of ``x̂`` (first-order ``x*(θ) − x̂``); one banded
+    factorisation per demonstration and trial, no evaluation. Its θ makes ``x*(θ)`` close to
+    ``x̂``, so the Newton solves of the main loop start near their solution. It stops once the
+    misfit is within ``1.5×`` the number of samples (the noise level) or changes by less than
+    ``opt.start_tol``.
+
+    ``fixed_point`` (the first attempt): each iteration holds the KKT matrices at the current
+    θ, so that ``dx_d`` is affine in θ and the frozen problem is a convex least-squares
+    problem on the simplex, solved exactly (:func:`reduce_at` with ``frozen``). It needs no
+    damping and no rejected trials: from uniform θ, plain inverse KKT's θ or their mean it
+    reaches the same point in 3–6 iterations on box-slide, also with 7 irrelevant candidate
+    features, where Levenberg–Marquardt from two of the three starts stalls far away. Else
+    (the fallback when its θ fails): Levenberg–Marquardt with the exact derivative (which
+    includes ``∂K/∂θ``), which reaches other points from other starts.
+
+    Returns:
+        ``state`` with the new θ and its reductions and solutions (same linearisations).
+    """
+    if fixed_point:
+        return _one_step_fixed_point(setup, state)
+    return _one_step_lm(setup, state)
+
+
+def _one_step_fixed_point(
+    setup: FitSetup, state: FitState, enough: float | None = None
+) -> FitState:
+    """:func:`fit_one_step` by fixed-point iterations (the θ of lowest misfit seen);
+    ``enough``: stop at this misfit (default ``1.5×`` the number of samples)."""
+    opt = setup.opt
+    idx = np.flatnonzero(setup.fit)
+    theta, reds, sols = state.theta, state.reds, state.sols
+    f0 = sum(r.misfit for r in reds)
+    if enough is None:
+        enough = 1.5 * sum(d.x.size for d in setup.data)
+    best = (f0, theta, reds, sols)
+    frozen_reds = None
+    for _ in range(opt.max_inner):
+        if f0 <= enough:
+            break
+        if frozen_reds is None:  # the current point's frozen model (one more reduction)
+            frozen_reds, sols = reduce_all(
+                setup.problem, state.lins, setup.data, theta, sols, setup.settings, frozen=True
+            )
+        th = np.zeros_like(theta)
+        th[idx] = ad.simplex_least_squares(stacked_r(frozen_reds, idx))
+        try:
+            frozen_reds, sols = reduce_all(
+                setup.problem, state.lins, setup.data, th, sols, setup.settings, frozen=True
+            )
+        except LearningError as exc:
+            log.debug("robust: one-step iterate rejected (%s)", exc)
+            break
+        f, theta = sum(r.misfit for r in frozen_reds), th
+        if f < best[0]:
+            best = (f, theta, frozen_reds, sols)
+        if abs(f - f0) <= opt.start_tol * f0:
+            break
+        f0 = f
+    _, theta, reds, sols = best
+    return replace(state, theta=theta, reds=reds, sols=sols)
+
+
+def _one_step_lm(setup: FitSetup, state: FitState) -> FitState:
+    """:func:`fit_one_step` by Levenberg–Marquardt with the exact derivative."""
+    opt = setup.opt
+    idx = np.flatnonzero(setup.fit)
+    theta, reds, sols = state.theta, state.reds, state.sols
+    f0 = sum(r.misfit for r in reds)
+    enough = 1.5 * sum(d.x.size for d in setup.data)
+    mu, nu = 1e-4, 2.0
+
+    def evaluate(th: Array, decrease: float) -> tuple[float, Any]:
+        try:
+            trial = reduce_all(setup.problem, state.lins, setup.data, th, sols, setup.settings)
+        except LearningError:
+            return np.inf, None
+        return sum(r.misfit for r in trial[0]), trial
+
+    for _ in range(opt.max_inner):
+        if f0 <= enough:
+            break
+        tol = max(opt.chi2_tol, opt.start_tol * f0)
+        step = lm_step(reds, idx, theta, f0, mu, nu, tol, evaluate)
+        mu, nu = step.mu, step.nu
+        if step.status != "accepted":
+            break
+        theta, (reds, sols), f0 = step.theta, step.trial, step.f
+    return replace(state, theta=theta, reds=reds, sols=sols)
