@@ -57,9 +57,10 @@ def reweight(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
         state: the converged fit under that estimate.
 
     Returns:
-        ``(setup, state)`` unchanged when the estimate is within 25 %; else the setup with
-        the residual noise model (and data whitened with it) and the refitted state, whose
-        iterations and history continue the given state's.
+        ``(setup, state)`` unchanged when the estimate is within 25 % (or when the refit
+        fails: logged as a warning); else the setup with the residual noise model (and data
+        whitened with it) and the refitted state, whose iterations and history continue the
+        given state's.
     """
     noise = setup.noise
     sig = _residual_sigma(setup, state, setup.opt.sigma_floor)
@@ -67,9 +68,13 @@ def reweight(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
         return setup, state
     new = NoiseEstimate(sig, np.diag(sig**2), "residual", True, noise.samples, noise.order)
     whiten = np.diag(1.0 / sig)
-    setup = replace(setup, noise=new, data=[replace(d, whiten=whiten) for d in setup.data])
-    refit = iterate(setup, reduce_state(setup, state), one_step=False)
-    return setup, replace(
+    refit_setup = replace(setup, noise=new, data=[replace(d, whiten=whiten) for d in setup.data])
+    try:
+        refit = iterate(refit_setup, reduce_state(refit_setup, state), one_step=False)
+    except LearningError as exc:  # keep the fit under the difference-based noise model
+        log.warning("robust: the refit with the residual's noise level failed (%s); kept", exc)
+        return setup, state
+    return refit_setup, replace(
         refit,
         iterations=state.iterations + refit.iterations,
         history=state.history + refit.history,
@@ -110,7 +115,8 @@ def iterate(
     """
     opt = setup.opt
     sigma = float(np.min(setup.noise.sigma))
-    x_tol = max(opt.x_tol * sigma, 1e-12)
+    # floor 1e-10 rad: the banded solves' own precision (a Newton step cannot shrink below it)
+    x_tol = max(opt.x_tol * sigma, 1e-10)
     samples = sum(d.x.size for d in setup.data)
     idx = np.flatnonzero(setup.fit)
     theta, reds, states = _first_solve(setup, state, x_tol, one_step, strict_start, fixed_point)
@@ -190,12 +196,14 @@ def _first_solve(
         LearningError: with ``strict_start``, Newton went to a distant KKT point (another
             local minimum): the start is bad and the caller tries the next one.
     """
-    if setup.opt.one_step_start and one_step:
+    with_start = setup.opt.one_step_start and one_step
+    if with_start:
         state = fit_one_step(setup, state, fixed_point)
     predicted = sum(r.misfit for r in state.reds)
     states = [DemoState(lin, sol) for lin, sol in zip(state.lins, state.sols, strict=True)]
-    # a fixed-point start has a fallback: give up sooner (successful solves take <= 9 steps)
-    cap = 12 if fixed_point and strict_start else None
+    # a fixed-point start has a fallback: give up sooner (successful solves take <= 9 steps);
+    # not the refit of the reweighting, nor any solve without a start after it
+    cap = 12 if with_start and fixed_point and strict_start else None
     reds, states = _solve_all(setup, state.theta, states, x_tol, first=True, max_newton=cap)
     f0 = sum(r.misfit for r in reds)
     samples = sum(d.x.size for d in setup.data)

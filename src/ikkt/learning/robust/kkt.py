@@ -247,6 +247,9 @@ class SaddleFactor:
         L, info = lapack.dpbtrf(ab, lower=1)
         if info != 0:
             return False
+        d = np.abs(L[0])
+        if not float(np.min(d)) > 1e-4 * float(np.max(d)):  # ill-conditioned: LU pivots better
+            return False
         if self.a:
             Jt = np.zeros((self.N, self.a))
             np.add.at(Jt, (self._rows.cols, np.arange(self.a)[:, None]), self._rows.vals)

@@ -36,7 +36,8 @@ class RobustOptions:
         chi2_tol: stop fitting θ when the misfit (a χ² in noise units) would fall by less
             than this: θ then changes by a small fraction of its standard deviation.
         x_tol: stop when every corrected trajectory moves by less than this times the
-            smallest noise level per step, the active sets stay the same and θ has settled.
+            smallest noise level per step (at least 1e-10 rad, the precision of the banded
+            solves), the active sets stay the same and θ has settled.
         fd_step: finite-difference step [rad] of the row Hessians.
         active_sigmas: at the start, inequality rows within this many noise standard
             deviations of 0 at ``x̂`` join the working set (rows with λ < 0 leave it later,
