@@ -114,9 +114,7 @@ def iterate(
         LearningError: a bad start (with ``strict_start``) or a singular KKT system.
     """
     opt = setup.opt
-    sigma = float(np.min(setup.noise.sigma))
-    # floor 1e-10 rad: the banded solves' own precision (a Newton step cannot shrink below it)
-    x_tol = max(opt.x_tol * sigma, 1e-10)
+    sigma, x_tol = _newton_tolerance(setup)
     samples = sum(d.x.size for d in setup.data)
     idx = np.flatnonzero(setup.fit)
     theta, reds, states = _first_solve(setup, state, x_tol, one_step, strict_start, fixed_point)
@@ -163,6 +161,13 @@ def iterate(
     lins = [s.lin for s in states]
     sols = [s.sol for s in states]
     return FitState(theta, lins, list(reds), sols, it, converged, history, False)
+
+
+def _newton_tolerance(setup: FitSetup) -> tuple[float, float]:
+    """The smallest noise level σ [rad] and the Newton tolerance ``opt.x_tol·σ``, at least
+    1e-10 rad: the banded solves' own precision (a Newton step cannot shrink below it)."""
+    sigma = float(np.min(setup.noise.sigma))
+    return sigma, max(setup.opt.x_tol * sigma, 1e-10)
 
 
 def _trial_tolerance(x_tol: float, sigma: float, decrease: float, f0: float, samples: int) -> float:
