@@ -243,11 +243,13 @@ def test_public_names_and_the_held_out_learner(box) -> None:
     assert res.theta == learn_robust(pb, noisy, RobustOptions(sigma=1e-4)).theta
 
 
-def test_analytic_row_hessians_match_finite_differences() -> None:
-    """Row Hessians from ``Feature.curvature`` (positions, contacts, velocities) plus partial
-    finite differences of the rest equal finite differences of every term (forward
-    differences, step 1e-6: agreement to ~1e-6 of the largest entry), and cost fewer
-    evaluations."""
+def test_analytic_row_hessians_match_finite_differences(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Row Hessians from ``Feature.curvature`` (every nonlinear feature of the candidates
+    problem: positions, orientations, alignments, contacts, velocities, the box clearance)
+    equal finite differences of every term (forward differences, step 1e-6: agreement to
+    ~1e-6 of the largest entry) for one evaluation; a feature without ``curvature`` is
+    differenced alone (its Hessians then equal the all-differences ones exactly)."""
+    from ikkt.features import FrameOrientation
     from ikkt.learning.robust import _adapter as ad
     from ikkt.learning.robust import kkt
 
@@ -259,18 +261,26 @@ def test_analytic_row_hessians_match_finite_differences() -> None:
     blocks = ad.term_blocks(pb, ev)
     sep = ad.separable_in_time(pb)
     fd, sep_fd, n_fd = kkt.row_hessians(pb, d.x, env, pb.prefix, 1e-6, blocks, sep)
+
+    def compare(hess: dict, exact: set[str]) -> None:
+        assert set(fd) == set(hess)
+        for i, h in fd.items():
+            scale = max(1.0, float(np.max(np.abs(h))))
+            err = float(np.max(np.abs(hess[i] - h))) / scale
+            is_exact = type(pb.terms[i].feature).__name__ in exact
+            assert err <= (1e-12 if is_exact else 1e-5), (pb.terms[i].name, err)
+            assert is_exact or err > 0.0  # the analytic path was taken
+
     mixed, sep_mixed, n_mixed = kkt.row_hessians(
         pb, d.x, env, pb.prefix, 1e-6, blocks, sep, ev.context
     )
-    assert set(fd) == set(mixed) and sep_fd == sep_mixed
-    analytic = {"FramePosition", "PlaneDistance", "HalfSpace", "FrameLinearVelocity"}
-    for i, h in fd.items():
-        scale = max(1.0, float(np.max(np.abs(h))))
-        err = float(np.max(np.abs(mixed[i] - h))) / scale
-        exact = type(pb.terms[i].feature).__name__ not in analytic
-        assert err <= (1e-12 if exact else 1e-5), (pb.terms[i].name, err)
-        assert exact or err > 0.0  # the analytic path was taken
-    assert n_mixed == n_fd + 1
+    assert sep_mixed == sep_fd
+    compare(mixed, set())
+    assert n_mixed == 1  # no term differenced
+    monkeypatch.setattr(FrameOrientation, "curvature", lambda self, ctx, rows, w: None)
+    part, _, n_part = kkt.row_hessians(pb, d.x, env, pb.prefix, 1e-6, blocks, sep, ev.context)
+    compare(part, {"FrameOrientation"})
+    assert n_part == n_fd + 1
 
 
 def _one_step_setup(pb: MotionProblem, demos: list[Demonstration]):

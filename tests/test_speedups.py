@@ -33,6 +33,10 @@ CURVED = [
     "sphere_list",
     "linear_velocity_env",
     "linear_acceleration",
+    "frame_orientation_env",
+    "frame_orientation_const",
+    "alignment_env",
+    "alignment_scalar",
 ]
 
 
@@ -124,6 +128,36 @@ def test_axis_coordinates_curvature_matches_finite_differences() -> None:
     feature = contact_feature(robot, "axis")
     x = random_trajectory(robot, seed=2)
     assert curvature_error(robot, feature, x, {"o": np.array([0.3, 0.0, 0.4])}, True) < 1e-6
+
+
+@pytest.mark.parametrize("seed", [2, 4])
+def test_box_clearance_curvature_matches_finite_differences(seed: int) -> None:
+    robot = ikkt.robots.panda()
+    feature = contact_feature(robot, "box")
+    x = random_trajectory(robot, seed=seed)
+    assert curvature_error(robot, feature, x, {}, True) < 1e-6
+
+
+@pytest.mark.parametrize("region", ["inside", "face", "edge", "corner"])
+def test_box_distance_hessian_matches_finite_differences(region: str) -> None:
+    robot = ikkt.robots.panda()
+    feature = contact_feature(robot, "box")
+    assert isinstance(feature, BoxClearance)
+    e = feature.half_extents
+    rng = np.random.default_rng(3)
+    beyond = {"inside": 0, "face": 1, "edge": 2, "corner": 3}[region]
+    q = rng.uniform(0.2, 0.8, size=(5, 3)) * e * rng.choice([-1.0, 1.0], size=(5, 3))
+    q[:, :beyond] = np.sign(q[:, :beyond]) * (e[:beyond] + rng.uniform(0.01, 0.05, (5, beyond)))
+    hess = feature.distance_hessian(q)
+    h, fd = 1e-6, np.zeros_like(hess)
+    for a in range(3):
+        dq = np.zeros(3)
+        dq[a] = h
+        fd[:, :, a] = (feature.signed_distance(q + dq)[1] - feature.signed_distance(q - dq)[1]) / (
+            2 * h
+        )
+    assert np.allclose(hess, fd, rtol=0, atol=1e-6)
+    assert (np.max(np.abs(hess)) > 1.0) == (beyond >= 2)  # flat inside and beyond one face
 
 
 def test_curvature_check_can_fail() -> None:

@@ -30,6 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..checks import as_float_array
 from ..errors import InvalidInputError, MissingEnvironmentError
 from ..files import to_jsonable
+from ..robot.kinematics import log3_hessians, vector_hessians
 
 if TYPE_CHECKING:
     from ..robot import FrameKinematics, Robot
@@ -119,6 +120,27 @@ class Context:
         when the robot's kinematics cannot give them (the pinocchio fallback)."""
         assert self.kinematics is not None
         return self.kinematics.point_hessians(self._col(frame), rows, points, weights)
+
+    def vector_hessian(
+        self, frame: str, rows: NDArray[np.intp], vectors: Array, weights: Array
+    ) -> Array | None:
+        """``(len(rows), n, n)`` Hessians of ``Σ_c weights[:, c]·v_c`` for world ``vectors``
+        ``(len(rows), 3)`` fixed in ``frame`` (rotating with it), or ``None`` as
+        :meth:`point_hessian`."""
+        if not getattr(self.kinematics, "hessians", False):
+            return None
+        return vector_hessians(vectors, self.frame_angular_jacobian(frame, rows), weights)
+
+    def log_rotation_hessian(
+        self, frame: str, rows: NDArray[np.intp], log_error: Array, weights: Array
+    ) -> Array | None:
+        """``(len(rows), n, n)`` Hessians of ``Σ_c weights[:, c]·e_c``, ``e = log3(R_0ᵀ R)``
+        ``(len(rows), 3)`` the rotation error of ``frame`` from any constant ``R_0``
+        (:func:`~ikkt.robot.kinematics.log3_hessians`), or ``None`` as :meth:`point_hessian`."""
+        if not getattr(self.kinematics, "hessians", False):
+            return None
+        rot = self.frame_rotation(frame, rows)
+        return log3_hessians(log_error, rot, self.frame_angular_jacobian(frame, rows), weights)
 
     def env_value(self, name: str) -> Array:
         """The environment value called ``name``."""

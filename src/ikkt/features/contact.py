@@ -207,6 +207,37 @@ class BoxClearance(Feature):
         sd = np.where(is_out, dist_out, np.max(u, axis=1))
         return sd, grad
 
+    def distance_hessian(self, q: Array) -> Array:
+        """``(nt, 3, 3)`` Hessians of :meth:`signed_distance` at points ``q`` (box
+        coordinates): ``(D − ĝĝᵀ)/sd`` outside (``D`` selects the axes beyond the faces, ``ĝ``
+        the gradient), 0 inside (minus the distance to the nearest face is linear there)."""
+        sd, grad = self.signed_distance(q)
+        out = np.zeros((q.shape[0], 3, 3))
+        beyond = np.abs(q) > self.half_extents
+        ii = np.flatnonzero(sd > 0)
+        d = np.zeros((ii.size, 3, 3))
+        d[:, [0, 1, 2], [0, 1, 2]] = beyond[ii]
+        g = grad[ii]
+        out[ii] = (d - g[:, :, None] * g[:, None, :]) / sd[ii, None, None]
+        return out
+
+    def curvature(self, ctx: Context, rows: NDArray[np.intp], weights: Array) -> Array | None:
+        c = self.center.resolve(ctx)
+        rot = self.rotation.resolve(ctx)
+        out = None
+        for k, sph in enumerate(self.spheres):
+            p, jp = point_kinematics(ctx, sph.frame, rows, sph.offset)
+            q = (p - c) @ rot
+            grad = self.signed_distance(q)[1] @ rot.T  # world coordinates
+            w = weights[:, k]
+            h = ctx.point_hessian(sph.frame, rows, p, -w[:, None] * grad)
+            if h is None:
+                return None
+            hw = rot @ self.distance_hessian(q) @ rot.T  # world coordinates
+            h = h - w[:, None, None] * (np.swapaxes(jp, 1, 2) @ (hw @ jp))
+            out = h if out is None else out + h
+        return out
+
     def values(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
         c = self.center.resolve(ctx)
         rot = self.rotation.resolve(ctx)

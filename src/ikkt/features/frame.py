@@ -116,6 +116,9 @@ class FrameOrientation(Feature):
         jac = np.einsum("tab,tcb,tcn->tan", jlog, rot, j_ang)
         return val, jac[:, :, None, :]
 
+    def curvature(self, ctx: Context, rows: NDArray[np.intp], weights: Array) -> Array | None:
+        return ctx.log_rotation_hessian(self.frame, rows, self.values(ctx, rows), weights)
+
 
 class FrameVectorAlignment(Feature):
     """Align an axis fixed in a frame with a world direction, order 0.
@@ -166,6 +169,11 @@ class FrameVectorAlignment(Feature):
         if self.scalar:
             return (1.0 - v @ tgt)[:, None], -np.einsum("i,tin->tn", tgt, dv)[:, None, None, :]
         return v - tgt, dv[:, :, None, :]
+
+    def curvature(self, ctx: Context, rows: NDArray[np.intp], weights: Array) -> Array | None:
+        v = np.einsum("tij,j->ti", ctx.frame_rotation(self.frame, rows), self.axis)
+        c = -weights[:, :1] * self.target.resolve(ctx) if self.scalar else weights
+        return ctx.vector_hessian(self.frame, rows, v, c)
 
 
 class FrameLinearVelocity(Feature):

@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from .._spatial import skew
+from .._spatial import log3_jacobians, skew
 
 if TYPE_CHECKING:
     from .model import Robot
@@ -118,6 +118,66 @@ def point_hessians(
     m = np.einsum("tci,tcj->tij", a, u)
     upper = np.triu(m)
     out: NDArray[np.float64] = upper + np.swapaxes(np.triu(m, 1), 1, 2)
+    return out
+
+
+def vector_hessians(
+    v: NDArray[np.float64], w: NDArray[np.float64], weights: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Hessians of ``c · v(x)`` for a world vector ``v`` fixed in a link (it rotates with the
+    link and does not translate): ``∂v/∂x_j = w_j × v``, so these are :func:`point_hessians`
+    with ``u_j = w_j × v``.
+
+    Args:
+        v: ``(nt, 3)`` the vectors; w: ``(nt, 3, n)`` angular Jacobians of their frame;
+        weights: ``(nt, 3)`` the vectors ``c``.
+    """
+    u = np.cross(w, v[:, :, None], axis=1)
+    return point_hessians(u, w, weights)
+
+
+def log3_hessians(
+    e: NDArray[np.float64],
+    rot: NDArray[np.float64],
+    w: NDArray[np.float64],
+    weights: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Hessians of ``c · e(x)``, ``e = log3(R_0ᵀ R(x))``, for a frame rotation ``R`` (any
+    constant ``R_0``).
+
+    With the body angular Jacobian ``B = Rᵀ W`` (columns ``b_j``) and ``J = Jlog3`` (see
+    :func:`~ikkt._spatial.log3_jacobians`), ``∂e/∂x_j = J b_j`` and, for joints ``i, j`` that
+    both rotate the frame, ``∂b_j/∂x_i = b_j × b_i`` when ``i > j`` (``i`` a descendant of
+    ``j``) and 0 otherwise, so::
+
+        ∂²(c·e)/∂x_i∂x_j = (J b_i)ᵀ A b_j + [i > j] b_iᵀ [Jᵀc]× b_j,
+        A = −½[c]× + γ e (cᵀ[e]×²) + β ((c·e) I − e cᵀ − [c × e]×),
+
+    ``A`` the bilinear form of ``cᵀ (∂J/∂e · δ) b`` (``J = I + ½[e]× + β(|e|)[e]×²``).
+
+    Args:
+        e: ``(nt, 3)`` rotation vectors (angles below π); rot: ``(nt, 3, 3)`` the rotations
+            ``R``; w: ``(nt, 3, n)`` their angular Jacobians (world frame);
+            weights: ``(nt, 3)`` the vectors ``c``.
+
+    Returns:
+        ``(nt, n, n)`` symmetric Hessians.
+    """
+    jl, beta, gamma = log3_jacobians(e)
+    c = weights
+    b = np.einsum("tcb,tcn->tbn", rot, w)
+    de = np.einsum("tab,tbn->tan", jl, b)
+    se = skew(e)
+    ce = np.einsum("ta,ta->t", c, e)
+    cee = np.einsum("ta,tab->tb", c, se @ se)  # cᵀ[e]×²
+    a = -0.5 * skew(c) + gamma[:, None, None] * np.einsum("ta,tb->tab", e, cee)
+    a += beta[:, None, None] * (
+        ce[:, None, None] * np.eye(3) - np.einsum("ta,tb->tab", e, c) - skew(np.cross(c, e))
+    )
+    h = np.einsum("tai,tab,tbj->tij", de, a, b)
+    d = np.einsum("tab,ta->tb", jl, c)
+    h += np.tril(np.einsum("tai,tab,tbj->tij", b, skew(d), b), -1)
+    out: NDArray[np.float64] = 0.5 * (h + np.swapaxes(h, 1, 2))  # symmetric to rounding
     return out
 
 

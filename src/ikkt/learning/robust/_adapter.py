@@ -103,21 +103,16 @@ def term_blocks(problem: MotionProblem, ev: Evaluation) -> list[TermBlocks]:
 
 def row_curvatures(problem: MotionProblem, i: int, ctx: Context) -> Array | None:
     """``(nt, dim, W, W)`` Hessians of every row of term ``i`` from its feature's analytic
-    :meth:`~ikkt.features.Feature.curvature` (one call per row component, unit weights), or
-    ``None`` when the feature does not provide it."""
+    :meth:`~ikkt.features.Feature.curvature`, or ``None`` when the feature does not provide
+    it. One call: every step's row repeated ``dim`` times, with unit weights on component
+    ``r`` in its ``r``-th copy (curvature is row-wise, so this equals ``dim`` calls)."""
     f = problem.terms[i].feature
     rows = problem.layout().rows[i]
-    out: Array | None = None
-    for r in range(f.dim):
-        w = np.zeros((rows.size, f.dim))
-        w[:, r] = 1.0
-        h = f.curvature(ctx, rows, w)
-        if h is None:
-            return None
-        if out is None:
-            out = np.empty((rows.size, f.dim) + h.shape[1:])
-        out[:, r] = h
-    return out
+    w = np.tile(np.eye(f.dim), (rows.size, 1))
+    h = f.curvature(ctx, np.repeat(rows, f.dim), w)
+    if h is None:
+        return None
+    return h.reshape(rows.size, f.dim, *h.shape[1:])
 
 
 def term_jacobians(
