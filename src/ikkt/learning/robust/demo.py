@@ -545,10 +545,13 @@ def demo_reduction(
         LearningError: singular KKT system, no minimum nearby, or no convergence.
     """
     lin, sol, C = state.lin, state.sol, state.contraction
+
+    def converged() -> bool:  # x̃ + dx is off by about C·step² (quadratic, safety factor 10)
+        return red.step <= x_tol or (C > 0 and 10.0 * C * red.step**2 <= x_tol)
+
     red, sol = reduce_at(lin, demo, theta, problem.n, sol, settings, fisher)
     for _ in range(max_newton):
-        # x̃ + dx is off by about C·step² (quadratic convergence, with a safety factor 10)
-        if red.step <= x_tol or (C > 0 and 10.0 * C * red.step**2 <= x_tol):
+        if converged():
             return red, DemoState(lin, sol, C)
         prev = red.step
         if globalise and red.step > 3.0 * float(np.max(1.0 / np.diag(demo.whiten))):
@@ -558,7 +561,7 @@ def demo_reduction(
         red, sol = reduce_at(lin, demo, theta, problem.n, None, settings, fisher)
         if alpha == 1.0 and red.step < prev:
             C = max(C, red.step / prev**2)
-    if red.step <= x_tol:
+    if converged():
         return red, DemoState(lin, sol, C)
     raise LearningError(
         f"demonstration {demo.name!r}: Newton on the KKT conditions did not converge in "

@@ -33,6 +33,8 @@ from .state import FitSetup, FitState
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
+#: Newton steps at most of the first solve after the fixed-point start (it has a fallback)
+FIXED_POINT_NEWTON = 12
 
 
 def _residual_sigma(setup: FitSetup, state: FitState, floor: float) -> Array:
@@ -208,15 +210,10 @@ def _first_solve(
     states = [DemoState(lin, sol) for lin, sol in zip(state.lins, state.sols, strict=True)]
     # a fixed-point start has a fallback: give up sooner (successful solves take <= 9 steps);
     # not the refit of the reweighting, nor any solve without a start after it
-    cap = 12 if with_start and fixed_point and strict_start else None
-    reds, states = _solve_all(setup, state.theta, states, x_tol, first=True, max_newton=cap)
-    f0 = sum(r.misfit for r in reds)
+    cap = FIXED_POINT_NEWTON if with_start and fixed_point and strict_start else None
     samples = sum(d.x.size for d in setup.data)
-    if strict_start and one_step and f0 > max(10.0 * predicted, 100.0 * samples):
-        raise LearningError(
-            f"the optimal motions for the starting θ are far from the demonstrations (misfit "
-            f"{f0:.3g} against {predicted:.3g} predicted by the one-step start)"
-        )
+    far = max(10.0 * predicted, 100.0 * samples) if strict_start and one_step else np.inf
+    reds, states = _solve_all(setup, state.theta, states, x_tol, True, cap, far)
     return state.theta, reds, states
 
 
@@ -227,17 +224,28 @@ def _solve_all(
     x_tol: float,
     first: bool = False,
     max_newton: int | None = None,
+    far: float = np.inf,
 ) -> tuple[list[DemoReduction], list[DemoState]]:
     """:func:`demo_reduction` for every demonstration (independent given θ: a map).
 
     ``first``: the solve from the recordings (globalised, more Newton steps allowed: 30, or
-    ``max_newton``)."""
+    ``max_newton``). ``far``: a misfit bound; once the demonstrations solved so far exceed it
+    (the total would), the start is bad (:class:`LearningError`, the remaining ones are not
+    solved)."""
     steps = max_newton or (30 if first else 8)
-    pairs = [
-        demo_reduction(d.problem, d, theta, s, setup.settings, x_tol, steps, globalise=first)
-        for d, s in zip(setup.data, states, strict=True)
-    ]
-    return [r for r, _ in pairs], [s for _, s in pairs]
+    reds, out, total = [], [], 0.0
+    for d, s in zip(setup.data, states, strict=True):
+        r, st = demo_reduction(d.problem, d, theta, s, setup.settings, x_tol, steps, False, first)
+        reds.append(r)
+        out.append(st)
+        total += r.misfit
+        if total > far:
+            raise LearningError(
+                f"the optimal motions for the starting θ are far from the demonstrations "
+                f"(misfit {total:.3g} after {len(reds)} of {len(states)}, bound {far:.3g}: "
+                "10× the one-step start's prediction)"
+            )
+    return reds, out
 
 
 def reduce_state(setup: FitSetup, state: FitState, fisher: bool = False) -> FitState:
