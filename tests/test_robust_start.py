@@ -1,0 +1,92 @@
+"""The robust fit's start and Newton solves: the fixed point's vertex rule, the early
+far-start verdict and Newton's convergence test on its last allowed step."""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pytest
+
+from ikkt.bench import robust as bench
+from ikkt.demos import Demonstration, add_noise
+from ikkt.errors import LearningError
+from ikkt.learning import RobustOptions
+from ikkt.learning import robust as rb
+from ikkt.learning.robust import demo as rdemo
+from ikkt.learning.robust import fit as rfit
+from ikkt.learning.robust import start as rstart
+from ikkt.learning.robust.demo import DemoState, StepSettings, demo_reduction, linearise
+from ikkt.learning.robust.state import FitSetup
+from ikkt.problem import MotionProblem
+
+
+@pytest.fixture(scope="module")
+def noisy_box() -> tuple[MotionProblem, list[Demonstration]]:
+    """Box-slide at T = 20 with 4 optimal demonstrations plus 1e-4 rad of noise."""
+    pb, demos, _ = bench.hidden_feature_demos(T=20, D=4)
+    return pb, add_noise(demos, 1e-4, np.random.default_rng(0))
+
+
+def _setup(pb: MotionProblem, demos: list[Demonstration]) -> tuple[FitSetup, list[DemoState]]:
+    opt = RobustOptions(sigma=1e-4)
+    _, noise, data = rb._inputs(pb, demos, opt)
+    fit = np.array([nm != "pos C" for nm in pb.parameters])
+    settings = StepSettings()
+    states = []
+    for d in data:
+        lin = linearise(d.problem, d, d.x, None, settings)
+        _, sol = rdemo.reduce_at(lin, d, fit / fit.sum(), pb.n, None, settings)
+        states.append(DemoState(lin, sol))
+    return FitSetup(pb, data, noise, opt, settings, fit), states
+
+
+def test_vertex_rule_fires_only_on_a_jump_from_the_interior() -> None:
+    uniform = np.full(8, 1 / 8)
+    vertex = np.array([0.01, 0.0, 0.95, 0.01, 0.01, 0.01, 0.0, 0.01])
+    interior = np.array([0.1, 0.0, 0.4, 0.1, 0.1, 0.1, 0.1, 0.1])
+    assert rstart._jumps_to_vertex(uniform, vertex)
+    assert not rstart._jumps_to_vertex(uniform, interior)
+    assert not rstart._jumps_to_vertex(np.array([0.6, 0.4]), np.array([0.95, 0.05]))
+
+
+def test_far_start_is_declared_without_solving_the_rest(noisy_box, monkeypatch) -> None:
+    """With a misfit bound below the first demonstration's misfit, the first solve stops after
+    that demonstration with a LearningError that says so; with no bound all are solved."""
+    pb, demos = noisy_box
+    setup, states = _setup(pb, demos)
+    calls = []
+    orig = rfit.demo_reduction
+
+    @functools.wraps(orig)
+    def counted(*args, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append(1)
+        return orig(*args, **kwargs)
+
+    monkeypatch.setattr(rfit, "demo_reduction", counted)
+    theta = setup.fit / setup.fit.sum()
+    reds, _ = rfit._solve_all(setup, theta, states, 1e-9, True)
+    assert len(calls) == len(demos)
+    calls.clear()
+    with pytest.raises(LearningError, match=r"far from the demonstrations .*after 1 of 4"):
+        rfit._solve_all(setup, theta, states, 1e-9, True, far=0.5 * reds[0].misfit)
+    assert len(calls) == 1
+
+
+def test_newton_converges_on_its_last_allowed_step(noisy_box) -> None:
+    """A solve that needs k linearisations and is declared converged by the quadratic test
+    (its last step above the tolerance) also converges when k is the limit, with the same
+    result; one step fewer fails."""
+    pb, demos = noisy_box
+    setup, states = _setup(pb, demos)
+    d, st = setup.data[0], states[0]
+    theta = setup.fit / setup.fit.sum()
+    x_tol = 1e-10
+    red, done = demo_reduction(pb, d, theta, st, setup.settings, x_tol, 30, globalise=True)
+    k = done.lin.count - st.lin.count  # linearisations taken
+    assert red.step > x_tol  # the quadratic test decided
+    red_k, done_k = demo_reduction(pb, d, theta, st, setup.settings, x_tol, k, globalise=True)
+    assert red_k.misfit == red.misfit
+    np.testing.assert_array_equal(done_k.lin.x, done.lin.x)
+    with pytest.raises(LearningError, match="did not converge"):
+        demo_reduction(pb, d, theta, st, setup.settings, x_tol, k - 1, globalise=True)
