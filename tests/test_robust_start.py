@@ -90,3 +90,30 @@ def test_newton_converges_on_its_last_allowed_step(noisy_box) -> None:
     np.testing.assert_array_equal(done_k.lin.x, done.lin.x)
     with pytest.raises(LearningError, match="did not converge"):
         demo_reduction(pb, d, theta, st, setup.settings, x_tol, k - 1, globalise=True)
+
+
+@pytest.mark.parametrize("poor", [0.0, np.inf])
+def test_poor_fixed_point_lets_every_one_step_start_compete(noisy_box, monkeypatch, poor) -> None:
+    """Above ``POOR_START`` (here: always) every ranked start's Levenberg–Marquardt one-step
+    is computed before any Newton solve and the lowest misfit goes first; below it (here:
+    never) the fallbacks are computed only when reached, i.e. not at all when the fixed point's
+    attempt succeeds. Both reach the same θ."""
+    import ikkt.learning.robust as rpkg
+
+    pb, demos = noisy_box
+    calls: list[bool] = []
+    orig = rpkg.fit_one_step
+
+    def counted(setup, state, fixed_point=True):  # type: ignore[no-untyped-def]
+        calls.append(fixed_point)
+        return orig(setup, state, fixed_point)
+
+    monkeypatch.setattr(rpkg, "fit_one_step", counted)
+    monkeypatch.setattr(rpkg, "POOR_START", poor)
+    res = rpkg.learn_robust(pb, demos, RobustOptions(sigma=1e-4))
+    reference = rpkg.learn_robust(pb, demos, RobustOptions(sigma=1e-4, one_step_start=False))
+    if poor == np.inf:
+        assert calls == [True]
+    else:
+        assert calls[0] is True and len(calls) >= 2 and not any(calls[1:])
+    np.testing.assert_allclose(res.theta_vector, reference.theta_vector, rtol=0, atol=1e-4)

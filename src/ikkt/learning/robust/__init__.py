@@ -28,6 +28,7 @@ covariance, and :func:`cramer_rao` gives the bound at a known θ. See docs/robus
 
 from __future__ import annotations
 
+import functools
 import logging
 import time
 from collections.abc import Callable, Sequence
@@ -62,7 +63,7 @@ from .noise import NoiseEstimate, estimate_noise, noise_model
 from .options import RobustOptions
 from .problems import Problems, first_problem, per_demo_problems
 from .result import CramerRao, RobustDemoFit, RobustResult
-from .start import reduce_start, starting_points
+from .start import fit_one_step, reduce_start, starting_points
 from .state import FitSetup, FitState
 
 log = logging.getLogger(__name__)
@@ -172,6 +173,11 @@ def _inputs(
     return demo_list, noise, data
 
 
+#: a fixed-point start whose one-step misfit exceeds this many samples did not reach the
+#: noise level: then every start's Levenberg–Marquardt one-step competes with it
+POOR_START = 10.0
+
+
 def _fit_from_starts(
     setup: FitSetup,
     lins: list[Linearisation],
@@ -183,7 +189,10 @@ def _fit_from_starts(
     The first attempt starts from the one-step θ of fixed-point iterations from the best
     start; they reach the same point from any start, so when that attempt fails the others
     take the Levenberg–Marquardt one-step start from each ranked start, best first (the one
-    that reaches other points from other starts).
+    that reaches other points from other starts). When the fixed point ends above
+    :data:`POOR_START` times the number of samples (its frozen model dropped ``∂K/∂θ`` and
+    found a poor θ: candidates task at σ = 1e-3), all the one-step starts are computed first
+    and tried in the order of their one-step misfit.
 
     Args:
         setup: the fit's inputs.
@@ -198,19 +207,22 @@ def _fit_from_starts(
     Raises:
         LearningError: every start failed.
     """
-    attempts = [(r, False) for r in ranked]
-    if setup.opt.one_step_start:
-        attempts.insert(0, (ranked[0], True))
-    for i, ((reds, sols, theta), fixed_point) in enumerate(attempts):
-        if not np.all(setup.fit[theta > 0]):
-            theta = np.where(setup.fit, theta, 0.0)
-            theta /= theta.sum()
-        state = FitState(theta, lins, reds, sols, exact=exact)
-        if exact:
-            return reduce_state(setup, state)
-        last = i == len(attempts) - 1
+    states = [_start_state(setup, lins, r, exact) for r in ranked]
+    if exact:
+        return reduce_state(setup, states[0])
+    plan = _start_plan(setup, states)
+    for i, make in enumerate(plan):
+        state, fixed_point = make()
+        last = i == len(plan) - 1
         try:
-            return iterate(setup, state, strict_start=not last, fixed_point=fixed_point)
+            return iterate(
+                setup,
+                state,
+                one_step=not setup.opt.one_step_start,
+                strict_start=not last,
+                fixed_point=fixed_point,
+                started=setup.opt.one_step_start,
+            )
         except LearningError as exc:
             if last:
                 raise LearningError(
@@ -222,6 +234,43 @@ def _fit_from_starts(
                 ) from exc
             log.info("robust: start %d failed (%s); trying the next", i, exc)
     raise LearningError("robust learning has no starting point")  # pragma: no cover
+
+
+def _start_state(
+    setup: FitSetup,
+    lins: list[Linearisation],
+    start: tuple[list[DemoReduction], list[DemoSolution], Array],
+    exact: bool,
+) -> FitState:
+    reds, sols, theta = start
+    if not np.all(setup.fit[theta > 0]):
+        theta = np.where(setup.fit, theta, 0.0)
+        theta /= theta.sum()
+    return FitState(theta, lins, reds, sols, exact=exact)
+
+
+def _start_plan(
+    setup: FitSetup, states: list[FitState]
+) -> list[Callable[[], tuple[FitState, bool]]]:
+    """The attempts of :func:`_fit_from_starts` in order, each giving ``(start, fixed point)``
+    when called (the fallbacks' one-step starts are computed only when they are reached)."""
+    if not setup.opt.one_step_start:
+        return [functools.partial(lambda st: (st, False), st) for st in states]
+
+    def lm(st: FitState) -> tuple[FitState, bool]:
+        return fit_one_step(setup, st, fixed_point=False), False
+
+    fp = fit_one_step(setup, states[0], fixed_point=True)
+    samples = sum(d.x.size for d in setup.data)
+    if _misfit(fp) <= POOR_START * samples:
+        return [lambda: (fp, True)] + [functools.partial(lm, st) for st in states]
+    log.debug("robust: fixed-point start misfit %.3g; every one-step start competes", _misfit(fp))
+    cands = sorted([(fp, True)] + [lm(st) for st in states], key=lambda c: _misfit(c[0]))
+    return [functools.partial(lambda c: c, c) for c in cands]
+
+
+def _misfit(state: FitState) -> float:
+    return float(sum(r.misfit for r in state.reds))
 
 
 def cramer_rao(

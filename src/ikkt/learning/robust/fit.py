@@ -25,7 +25,7 @@ from .demo import (
     demo_reduction,
     multipliers_by_term,
 )
-from .lm import lm_step
+from .lm import LMStep, lm_step
 from .noise import NoiseEstimate
 from .result import RobustDemoFit, RobustResult
 from .start import fit_one_step, reduce_all
@@ -90,6 +90,7 @@ def iterate(
     one_step: bool = True,
     strict_start: bool = True,
     fixed_point: bool = True,
+    started: bool = False,
 ) -> FitState:
     """Levenberg–Marquardt on ``Φ(θ) = Σ_d ‖x*_d(θ) − x̂_d‖²_{Σ⁻¹}`` over the simplex.
 
@@ -108,6 +109,8 @@ def iterate(
             prediction (see :func:`_first_solve`).
         fixed_point: the one-step start by fixed-point iterations (else by
             Levenberg–Marquardt with the exact derivative, see :func:`fit_one_step`).
+        started: ``state`` is already a one-step start (made with ``fixed_point``): the
+            first solve is checked as if ``one_step`` had made it.
 
     Returns:
         The fitted state: its iterations, convergence and history are this run's.
@@ -119,7 +122,9 @@ def iterate(
     sigma, x_tol = _newton_tolerance(setup)
     samples = sum(d.x.size for d in setup.data)
     idx = np.flatnonzero(setup.fit)
-    theta, reds, states = _first_solve(setup, state, x_tol, one_step, strict_start, fixed_point)
+    theta, reds, states = _first_solve(
+        setup, state, x_tol, one_step, strict_start, fixed_point, started
+    )
     f0 = sum(r.misfit for r in reds)
     history: list[dict[str, float]] = []
     mu, nu, converged, it = 1e-4, 2.0, False, 0
@@ -138,16 +143,7 @@ def iterate(
         step = lm_step(reds, idx, theta, f0, mu, nu, opt.chi2_tol, evaluate)
         mu, nu = step.mu, step.nu
         if step.status == "accepted":
-            history.append(
-                {
-                    "iteration": it,
-                    "misfit": step.f,
-                    "gain": f0 - step.f,
-                    "ratio": step.ratio,
-                    "mu": step.mu_tried,
-                    "dtheta": float(np.max(np.abs(step.theta - theta))),
-                }
-            )
+            history.append(_history_entry(it, step, f0, theta))
             theta, (reds, states, solved_to), f0 = step.theta, step.trial, step.f
             continue
         if solved_to > x_tol:  # stopped on inexact solutions: solve exactly, test again
@@ -163,6 +159,18 @@ def iterate(
     lins = [s.lin for s in states]
     sols = [s.sol for s in states]
     return FitState(theta, lins, list(reds), sols, it, converged, history, False)
+
+
+def _history_entry(it: int, step: LMStep, f0: float, theta: Array) -> dict[str, float]:
+    """One accepted Levenberg–Marquardt step for :attr:`RobustResult.history`."""
+    return {
+        "iteration": it,
+        "misfit": step.f,
+        "gain": f0 - step.f,
+        "ratio": step.ratio,
+        "mu": step.mu_tried,
+        "dtheta": float(np.max(np.abs(step.theta - theta))),
+    }
 
 
 def _newton_tolerance(setup: FitSetup) -> tuple[float, float]:
@@ -192,6 +200,7 @@ def _first_solve(
     one_step: bool,
     strict_start: bool,
     fixed_point: bool = True,
+    started: bool = False,
 ) -> tuple[Array, list[DemoReduction], list[DemoState]]:
     """The one-step start (when enabled), then Newton to ``x*(θ)`` from the recordings.
 
@@ -206,13 +215,16 @@ def _first_solve(
     with_start = setup.opt.one_step_start and one_step
     if with_start:
         state = fit_one_step(setup, state, fixed_point)
+    started = started or with_start
     predicted = sum(r.misfit for r in state.reds)
     states = [DemoState(lin, sol) for lin, sol in zip(state.lins, state.sols, strict=True)]
     # a fixed-point start has a fallback: give up sooner (successful solves take <= 9 steps);
     # not the refit of the reweighting, nor any solve without a start after it
-    cap = FIXED_POINT_NEWTON if with_start and fixed_point and strict_start else None
+    cap = FIXED_POINT_NEWTON if started and fixed_point and strict_start else None
     samples = sum(d.x.size for d in setup.data)
-    far = max(10.0 * predicted, 100.0 * samples) if strict_start and one_step else np.inf
+    far = (
+        max(10.0 * predicted, 100.0 * samples) if strict_start and (one_step or started) else np.inf
+    )
     reds, states = _solve_all(setup, state.theta, states, x_tol, True, cap, far)
     return state.theta, reds, states
 
