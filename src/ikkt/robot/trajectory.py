@@ -73,11 +73,11 @@ class TrajectoryKinematics:
         par = np.array([c.frame_parent[f] for f in ids], dtype=np.intp)
         self._par = par
         self._pos = np.empty((len(ids), K, 3))  # (F, K, 3)
-        rows3: dict[int, Array] = {}  # the top 3×4 of each joint's poses, contiguous
         for f, (fid, j) in enumerate(zip(ids, par, strict=True)):
-            if j not in rows3:
-                rows3[j] = np.ascontiguousarray(T[j, :, :3])
-            np.matmul(rows3[j], c.frame_point[fid], out=self._pos[f])
+            # one matrix-vector product over all rows of the joint's stacked poses (a batched
+            # (K, 3, 4) @ (4,) product is K small products: several times slower)
+            hom = T[j].reshape(4 * K, 4) @ c.frame_point[fid]
+            self._pos[f] = hom.reshape(K, 4)[:, :3]
         self._ids = ids
         self._support: Array | None = None
         self._rotation: Array | None = None
