@@ -39,7 +39,7 @@ def as_float_array(
         if not ok:
             want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
             raise InvalidInputError(f"{name} must have shape {want}, got {arr.shape}")
-    if not np.isfinite(arr).all():
+    if not np.logical_and.reduce(np.isfinite(arr), axis=None):  # ndarray.all, unwrapped
         bad = np.argwhere(~np.isfinite(arr))
         where = tuple(int(i) for i in bad[0]) if bad.size else ()
         raise InvalidInputError(

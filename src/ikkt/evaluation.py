@@ -404,5 +404,7 @@ class Evaluation:
                 lam = np.asarray(multipliers[t.name], dtype=float).reshape(te.value.shape)
                 gt = te.blocks.rmatvec(lam, size)
                 gc += gt
-            largest = max(largest, float(np.abs(gt[first:]).max(initial=0.0)))
+            largest = max(
+                largest, float(np.maximum.reduce(np.abs(gt[first:]), axis=None, initial=0.0))
+            )
         return gf[first:], gc[first:], largest

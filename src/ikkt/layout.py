@@ -145,7 +145,7 @@ def _check_values(term: Term, rows: IntArray, val: Array) -> None:
             f"feature {f.name!r} of term {term.name!r} returned values of shape {val.shape}; "
             f"expected {(rows.size, f.dim)}"
         )
-    if not np.isfinite(val).all():
+    if not np.logical_and.reduce(np.isfinite(val), axis=None):  # ndarray.all, unwrapped
         raise InvalidInputError(
             f"term {term.name!r} evaluated to NaN or inf; check its inputs and y"
         )
@@ -161,7 +161,7 @@ def _check_jacobian(
             f"feature {f.name!r} of term {term.name!r} returned a Jacobian of shape "
             f"{jac.shape}; expected {(nt, f.dim, o + 1, n)}"
         )
-    if not np.isfinite(jac.sum()):
+    if not np.isfinite(np.add.reduce(jac, axis=None)):  # ndarray.sum, unwrapped
         raise InvalidInputError(
             f"term {term.name!r} evaluated to NaN or inf; check its inputs and y"
         )

@@ -76,7 +76,9 @@ class BlockRows:
             return out_t
         jac, idx = self.jac, self.columns()
         if sw.active_rows and r.shape[0] > 8:
-            live = np.flatnonzero(r.any(axis=1))  # rows with an entry ≠ 0 (or NaN)
+            live = np.flatnonzero(
+                np.logical_or.reduce(r, axis=1)
+            )  # rows with an entry ≠ 0 (or NaN)
             if 2 * live.size < r.shape[0]:
                 jac, idx, r = jac.take(live, axis=0), idx.take(live, axis=0), r.take(live, axis=0)
         contrib = np.einsum("tmw,tm->tw", jac, r)
@@ -171,7 +173,9 @@ class BandedAccumulator:
         fixed: Array | None = None
         for f, (blk, w) in enumerate(zip(blocks, weights, strict=True)):
             jac, ix = blk.jac, self._idx[f]
-            live = np.flatnonzero(w.any(axis=1)) if sw.active_rows else None  # w ≠ 0 (or NaN)
+            live = (
+                np.flatnonzero(np.logical_or.reduce(w, axis=1)) if sw.active_rows else None
+            )  # w ≠ 0 (or NaN)
             if live is not None and live.size == 0:
                 continue
             if sw.cached_bands and blk.constant:

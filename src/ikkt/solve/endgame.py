@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import cho_factor, cho_solve
+from scipy.linalg import cho_factor, cho_solve, lapack
 
 from ..evaluation import Evaluation
 from ..linalg.banded import (
@@ -245,6 +245,14 @@ def _least_squares(J: Array, gf: Array, ineq: NDArray[np.bool_]) -> Array:
 def _spd_solve(A: Array, b: Array) -> Array:
     """``A⁻¹ b`` for a small symmetric positive semidefinite ``A``: Cholesky, or the
     minimum-norm least-squares solution when ``A`` is singular (redundant rows)."""
+    if A.shape[0] and A.dtype == np.float64 and b.dtype == np.float64:
+        # the LAPACK calls of scipy's cho_factor/cho_solve without their wrappers (~0.1 ms)
+        c, info = lapack.dpotrf(A, lower=1, clean=0)
+        if info == 0:
+            x, info = lapack.dpotrs(c, b, lower=1)
+            if info == 0:
+                return np.asarray(x)
+        return np.asarray(np.linalg.lstsq(A, b, rcond=None)[0])
     try:
         return np.asarray(cho_solve(cho_factor(A, lower=True, check_finite=False), b))
     except (np.linalg.LinAlgError, ValueError):

@@ -29,6 +29,10 @@ from .options import OptimizerOptions
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
+# the reductions behind ndarray.sum() and .max(), called directly: the same results without
+# the Python wrappers of the methods (a few µs each, tens of calls per iteration)
+_sum = np.add.reduce
+_max = np.maximum.reduce
 
 
 @dataclass
@@ -116,7 +120,7 @@ class Merit:
             res.append(r)
             scales.append(w)
             # (w·r)·r as with the weight arrays of wts: the same products, the same F
-            F += float((w * r * r).sum())
+            F += float(_sum(w * r * r, axis=None))
         self.res = res
         self._scales = scales
         self._wts: list[Array] | None = None
@@ -159,7 +163,7 @@ class Merit:
         cost_part = 0.0
         for te, r, w in zip(self.ev.terms, self.res, self.wts, strict=True):
             gt = te.blocks.rmatvec(2.0 * w * r, size)
-            part = float(np.abs(gt[first:]).max(initial=0.0))
+            part = float(_max(np.abs(gt[first:]), axis=None, initial=0.0))
             largest = max(largest, part)
             if te.term.kind == "cost":
                 cost_part = max(cost_part, part)
@@ -210,7 +214,7 @@ def line_search(
         # predicted decrease below the precision of F: judge by the gradient
         trial = trial.complete()
         g_try, _ = trial.gradient()
-        if not np.abs(g_try).max(initial=0.0) < gnorm:
+        if not _max(np.abs(g_try), axis=None, initial=0.0) < gnorm:
             return _backtrack(state, merit, dx, slope, trial)
     if ls.max_extrapolation > 1.0:
         # Gauss–Newton ignores the multiplier-weighted constraint curvature; where that makes it
@@ -293,7 +297,7 @@ def gauss_newton_step(
             state.damping = (
                 max(state.damping / 3.0, d.min) if alpha >= 1.0 else min(state.damping * 3.0, d.max)
             )
-            return accepted[0], float(np.abs(alpha * dx).max())
+            return accepted[0], float(_max(np.abs(alpha * dx), axis=None))
         state.damping = min(state.damping * 10.0, d.max)
         if state.damping >= d.max or not state.iterations_left():
             return None
@@ -306,7 +310,7 @@ def inner_solve(state: SolverState, ev: Evaluation, inner_tol: float) -> Evaluat
     merit = Merit(ev, state)
     for _ in range(term.max_inner):
         grad, scale = merit.gradient()
-        gnorm = float(np.abs(grad).max(initial=0.0))
+        gnorm = float(_max(np.abs(grad), axis=None, initial=0.0))
         if gnorm <= inner_tol * max(scale, gnorm) or gnorm == 0.0:
             break
         if not state.iterations_left():
