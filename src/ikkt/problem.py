@@ -528,7 +528,12 @@ class MotionProblem:
     def extended(self, x: Array, prefix: Array | None = None) -> Array:
         """``[prefix; x]`` as ``(k + T, n)`` (``prefix`` default: the problem's)."""
         pre = self.prefix if prefix is None else prefix
-        return np.vstack([pre, x]) if self.order else np.array(x, copy=True)
+        if not self.order:
+            return np.array(x, copy=True)
+        if isinstance(x, np.ndarray) and isinstance(pre, np.ndarray) and x.ndim == pre.ndim == 2:
+            # np.vstack's result without its Python overhead (called every evaluation)
+            return np.concatenate([pre, x], axis=0)
+        return np.vstack([pre, x])
 
     def evaluate(
         self,

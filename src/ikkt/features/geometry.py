@@ -208,7 +208,15 @@ class SphereDistance(Feature):
         return point_kinematics(ctx, self.other, rows, self.offset_b)
 
     def _radii(self) -> Array:
-        return np.array([sph.radius for sph in self.spheres]) + self.radius_b + self.margin
+        """``(S,)`` the summed radii and margin (read-only; rebuilt when they change)."""
+        key = (tuple(sph.radius for sph in self.spheres), self.radius_b, self.margin)
+        hit = self.__dict__.get("_radii_cache")
+        if hit is None or hit[0] != key:
+            radii = np.array(key[0]) + self.radius_b + self.margin
+            radii.flags.writeable = False
+            hit = self.__dict__["_radii_cache"] = (key, radii)
+        out: Array = hit[1]
+        return out
 
     def _centres(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
         """``(nt, S, 3)`` world centres of the robot spheres."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -116,9 +117,18 @@ def point_hessians(
         axis=1,
     )  # (nt, 3, n): v × w_i
     m = np.einsum("tci,tcj->tij", a, u)
-    upper = np.triu(m)
-    out: NDArray[np.float64] = upper + np.swapaxes(np.triu(m, 1), 1, 2)
+    # the upper triangle (with the diagonal) mirrored: triu(m) + triu(m, 1)ᵀ with one mask
+    # (np.triu builds its mask on every call); "+ 0.0" as in that sum (−0.0 becomes +0.0)
+    out: NDArray[np.float64] = np.where(_upper_mask(m.shape[1]), m, m.swapaxes(1, 2)) + 0.0
     return out
+
+
+@lru_cache(maxsize=8)
+def _upper_mask(n: int) -> NDArray[np.bool_]:
+    """``(n, n)`` True on and above the diagonal (read-only, cached)."""
+    mask = np.triu(np.ones((n, n), dtype=bool))
+    mask.flags.writeable = False
+    return mask
 
 
 def _rmul(R: NDArray[np.float64], M: NDArray[np.float64]) -> NDArray[np.float64]:
