@@ -257,13 +257,18 @@ def banded_to_dense(ab: Array) -> Array:
     return h
 
 
-def cholesky_banded_lower(ab: Array) -> Array:
+def cholesky_banded_lower(ab: Array, overwrite: bool = False) -> Array:
     """Lower banded Cholesky factor of ``ab`` (LAPACK ``dpbtrf``).
+
+    Args:
+        ab: ``(b+1, N)`` lower banded storage.
+        overwrite: ``ab`` may be overwritten by the factor: no copy is made when it is
+            Fortran-ordered (LAPACK's layout; a C-ordered ``ab`` is copied either way).
 
     Raises:
         NotPositiveDefiniteError: the matrix is not positive definite.
     """
-    c, info = lapack.dpbtrf(ab, lower=1)
+    c, info = lapack.dpbtrf(ab, lower=1, overwrite_ab=int(overwrite))
     if info > 0:
         raise NotPositiveDefiniteError(f"banded matrix not positive definite (minor {info})")
     if info < 0:

@@ -184,10 +184,10 @@ def damped_direction(state: SolverState, ab: Array, grad: Array) -> Array | None
     d = state.options.damping
     diag_mean = float(np.mean(ab[0])) if ab.shape[1] else 1.0
     while True:
-        abd = ab.copy()
+        abd = np.array(ab, order="F")  # LAPACK's layout: factorised in place, one copy
         abd[0] += state.damping * max(diag_mean, 1e-12) + 1e-14
         try:
-            fac = cholesky_banded_lower(abd)
+            fac = cholesky_banded_lower(abd, overwrite=True)
         except NotPositiveDefiniteError:
             state.damping = min(state.damping * 100, d.max)
             if state.damping >= d.max:
