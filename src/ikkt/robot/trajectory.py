@@ -58,8 +58,8 @@ class TrajectoryKinematics:
         xt = xs.T
         coef = np.empty((J, K, 4))
         coef[..., 0] = 1.0
-        coef[..., 1] = np.sin(xt)
-        coef[..., 2] = 1.0 - np.cos(xt)
+        np.sin(xt, out=coef[..., 1])
+        np.subtract(1.0, np.cos(xt), out=coef[..., 2])
         coef[..., 3] = xt
         loc = np.matmul(coef, c.local).reshape(J, K, 4, 4)
         T = np.empty((J + 1, K, 4, 4))
