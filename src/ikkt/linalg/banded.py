@@ -171,6 +171,7 @@ class BandedAccumulator:
             return self._bins(self._all, allv).reshape(self.bandwidth + 1, self.size)
         vals, idx = [], []
         fixed: Array | None = None
+        cached = False  # ``fixed`` is a cached band itself (to be copied before it is returned)
         for f, (blk, w) in enumerate(zip(blocks, weights, strict=True)):
             jac, ix = blk.jac, self._idx[f]
             live = (
@@ -180,7 +181,7 @@ class BandedAccumulator:
                 continue
             if sw.cached_bands and blk.constant:
                 band = self._constant_band(f, blk, w)
-                fixed = band.copy() if fixed is None else fixed + band
+                fixed, cached = (band, True) if fixed is None else (fixed + band, False)
                 continue
             if live is not None and live.size < w.shape[0]:
                 jac, w, ix = jac.take(live, axis=0), w.take(live, axis=0), ix.take(live, axis=0)
@@ -188,9 +189,9 @@ class BandedAccumulator:
             idx.append(ix.ravel())
         ab = self._bins(np.concatenate(idx), np.concatenate(vals)) if vals else None
         if ab is None:
-            ab = fixed if fixed is not None else np.zeros(self._nbins)
+            ab = np.zeros(self._nbins) if fixed is None else fixed.copy() if cached else fixed
         elif fixed is not None:
-            ab += fixed
+            ab += fixed  # (read only: a cached band is not copied on this, the usual, path)
         return ab.reshape(self.bandwidth + 1, self.size)
 
     def assemble_matrices(self, items: Sequence[tuple[int, IntArray, Array]]) -> Array:
