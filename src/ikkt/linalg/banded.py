@@ -76,7 +76,9 @@ class BlockRows:
             return out_t
         jac, idx = self.jac, self.columns()
         if sw.active_rows and r.shape[0] > 8:
-            live = np.flatnonzero(r.any(axis=1))  # rows with an entry ≠ 0 (or NaN)
+            live = np.flatnonzero(
+                np.logical_or.reduce(r, axis=1)
+            )  # rows with an entry ≠ 0 (or NaN)
             if 2 * live.size < r.shape[0]:
                 jac, idx, r = jac.take(live, axis=0), idx.take(live, axis=0), r.take(live, axis=0)
         contrib = np.einsum("tmw,tm->tw", jac, r)
@@ -169,14 +171,17 @@ class BandedAccumulator:
             return self._bins(self._all, allv).reshape(self.bandwidth + 1, self.size)
         vals, idx = [], []
         fixed: Array | None = None
+        cached = False  # ``fixed`` is a cached band itself (to be copied before it is returned)
         for f, (blk, w) in enumerate(zip(blocks, weights, strict=True)):
             jac, ix = blk.jac, self._idx[f]
-            live = np.flatnonzero(w.any(axis=1)) if sw.active_rows else None  # w ≠ 0 (or NaN)
+            live = (
+                np.flatnonzero(np.logical_or.reduce(w, axis=1)) if sw.active_rows else None
+            )  # w ≠ 0 (or NaN)
             if live is not None and live.size == 0:
                 continue
             if sw.cached_bands and blk.constant:
                 band = self._constant_band(f, blk, w)
-                fixed = band.copy() if fixed is None else fixed + band
+                fixed, cached = (band, True) if fixed is None else (fixed + band, False)
                 continue
             if live is not None and live.size < w.shape[0]:
                 jac, w, ix = jac.take(live, axis=0), w.take(live, axis=0), ix.take(live, axis=0)
@@ -184,9 +189,9 @@ class BandedAccumulator:
             idx.append(ix.ravel())
         ab = self._bins(np.concatenate(idx), np.concatenate(vals)) if vals else None
         if ab is None:
-            ab = fixed if fixed is not None else np.zeros(self._nbins)
+            ab = np.zeros(self._nbins) if fixed is None else fixed.copy() if cached else fixed
         elif fixed is not None:
-            ab += fixed
+            ab += fixed  # (read only: a cached band is not copied on this, the usual, path)
         return ab.reshape(self.bandwidth + 1, self.size)
 
     def assemble_matrices(self, items: Sequence[tuple[int, IntArray, Array]]) -> Array:
@@ -253,13 +258,18 @@ def banded_to_dense(ab: Array) -> Array:
     return h
 
 
-def cholesky_banded_lower(ab: Array) -> Array:
+def cholesky_banded_lower(ab: Array, overwrite: bool = False) -> Array:
     """Lower banded Cholesky factor of ``ab`` (LAPACK ``dpbtrf``).
+
+    Args:
+        ab: ``(b+1, N)`` lower banded storage.
+        overwrite: ``ab`` may be overwritten by the factor: no copy is made when it is
+            Fortran-ordered (LAPACK's layout; a C-ordered ``ab`` is copied either way).
 
     Raises:
         NotPositiveDefiniteError: the matrix is not positive definite.
     """
-    c, info = lapack.dpbtrf(ab, lower=1)
+    c, info = lapack.dpbtrf(ab, lower=1, overwrite_ab=int(overwrite))
     if info > 0:
         raise NotPositiveDefiniteError(f"banded matrix not positive definite (minor {info})")
     if info < 0:

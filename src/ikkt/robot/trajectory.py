@@ -58,8 +58,8 @@ class TrajectoryKinematics:
         xt = xs.T
         coef = np.empty((J, K, 4))
         coef[..., 0] = 1.0
-        coef[..., 1] = np.sin(xt)
-        coef[..., 2] = 1.0 - np.cos(xt)
+        np.sin(xt, out=coef[..., 1])
+        np.subtract(1.0, np.cos(xt), out=coef[..., 2])
         coef[..., 3] = xt
         loc = np.matmul(coef, c.local).reshape(J, K, 4, 4)
         T = np.empty((J + 1, K, 4, 4))
@@ -73,11 +73,11 @@ class TrajectoryKinematics:
         par = np.array([c.frame_parent[f] for f in ids], dtype=np.intp)
         self._par = par
         self._pos = np.empty((len(ids), K, 3))  # (F, K, 3)
-        rows3: dict[int, Array] = {}  # the top 3×4 of each joint's poses, contiguous
         for f, (fid, j) in enumerate(zip(ids, par, strict=True)):
-            if j not in rows3:
-                rows3[j] = np.ascontiguousarray(T[j, :, :3])
-            np.matmul(rows3[j], c.frame_point[fid], out=self._pos[f])
+            # one matrix-vector product over all rows of the joint's stacked poses (a batched
+            # (K, 3, 4) @ (4,) product is K small products: several times slower)
+            hom = T[j].reshape(4 * K, 4) @ c.frame_point[fid]
+            self._pos[f] = hom.reshape(K, 4)[:, :3]
         self._ids = ids
         self._support: Array | None = None
         self._rotation: Array | None = None
