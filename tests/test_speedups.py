@@ -296,3 +296,24 @@ def test_bench_forward_reports_the_floor_and_every_ablation_variant() -> None:
     for variant in row["ablation"].values():
         assert variant["converged"] and variant["max_dx_rad"] < 1e-6
     assert row["ablation"]["all_on"]["time_ratio"] == 1.0
+
+
+def test_checked_environment_target_is_rechecked_when_it_changes() -> None:
+    """``Target.resolve`` reuses its check for the same unchanged array, and checks again
+    when the array is replaced or modified in place (a non-rotation then raises)."""
+    from ikkt.features import FrameOrientation
+
+    robot = ikkt.robots.panda()
+    feature = FrameOrientation(robot, "panda_hand", target="R")
+    x = random_trajectory(robot, seed=1)
+    rot = np.eye(3)
+    env = {"R": rot}
+    ctx = lazy_context(robot, x, feature, env)
+    first = feature.values(ctx, ROWS)
+    np.testing.assert_array_equal(feature.values(ctx, ROWS), first)
+    rot[0, 0] = 2.0  # in place: no longer a rotation
+    with pytest.raises(InvalidInputError, match="rotation"):
+        feature.values(ctx, ROWS)
+    env["R"] = np.eye(3)[[1, 0, 2]]  # a new array: a reflection
+    with pytest.raises(InvalidInputError, match="rotation"):
+        feature.values(lazy_context(robot, x, feature, env), ROWS)

@@ -176,6 +176,7 @@ class Target:
         self.check = check
         self.name: str | None = value if isinstance(value, str) else None
         self.const: Array | None = None
+        self._checked: tuple[Array, Array, Array] | None = None
         if value is None:
             self.const = np.zeros(self.shape)
         elif self.name is None:
@@ -195,11 +196,15 @@ class Target:
         """The target's value in ``ctx`` (checked when read from the environment)."""
         if self.name is not None:
             value = ctx.env_value(self.name)
-            return (
-                value
-                if self.check is None
-                else self.check(value, f"{self.what} (y[{self.name!r}])")
-            )
+            if self.check is None:
+                return value
+            seen = self._checked  # the same, unchanged array as last time: checked already
+            if seen is not None and seen[0] is value and np.array_equal(seen[1], value):
+                return seen[2]
+            out = self.check(value, f"{self.what} (y[{self.name!r}])")
+            if isinstance(value, np.ndarray):
+                self._checked = (value, value.copy(), out)
+            return out
         assert self.const is not None
         return self.const
 

@@ -251,8 +251,11 @@ class SaddleFactor:
         if not float(np.min(d)) > 1e-4 * float(np.max(d)):  # ill-conditioned: LU pivots better
             return False
         if self.a:
-            Jt = np.zeros((self.N, self.a))
-            np.add.at(Jt, (self._rows.cols, np.arange(self.a)[:, None]), self._rows.vals)
+            flat = self._rows.cols * self.a + np.arange(self.a)[:, None]  # (col, row) of Jᵀ
+            Jt = np.asarray(
+                np.bincount(flat.ravel(), self._rows.vals.ravel(), minlength=self.N * self.a),
+                dtype=np.float64,
+            ).reshape(self.N, self.a)
             Y, info = lapack.dpbtrs(L, Jt, lower=1)
             S = Jt.T @ Y
             Ls, info_s = lapack.dpotrf(0.5 * (S + S.T), lower=1, clean=1)
@@ -347,9 +350,8 @@ def _rows_gram(rows: RowBlocks, b1: int) -> Array:
     ci, cj = rows.cols[:, :, None], rows.cols[:, None, :]
     lower = (ci >= cj) & (ci - cj < b1) & (g != 0.0)
     d, c = (ci - cj)[lower], np.broadcast_to(cj, g.shape)[lower]
-    jtj = np.zeros((b1, rows.N))
-    np.add.at(jtj, (d, c), g[lower])
-    return jtj
+    jtj = np.bincount(d * rows.N + c, g[lower], minlength=b1 * rows.N)
+    return np.asarray(jtj, dtype=np.float64).reshape(b1, rows.N)
 
 
 def positive_shift(H: Array, rows: RowBlocks, rel: float = 1e8) -> float:

@@ -36,7 +36,8 @@ def parameter_costs(problem: MotionProblem, blocks: list[ad.TermBlocks]) -> Arra
 
 @dataclass
 class ConstraintTable:
-    """Every constraint row in (term, step, row) order: value, kind, noise std, indices."""
+    """Every constraint row in (term, step, row) order: value, kind, noise std (of the
+    inequality rows: 0 for equalities, which are always working rows), indices."""
 
     values: Array
     inequality: BoolArray
@@ -50,6 +51,8 @@ def constraint_table(
     problem: MotionProblem, blocks: list[ad.TermBlocks], demo: DemoData
 ) -> ConstraintTable:
     L = np.linalg.inv(demo.whiten)  # Σ = LLᵀ per configuration
+    diag = np.diag(L).copy()
+    diagonal = not np.any(L - np.diag(diag))  # per-joint σ: J·L is a column scaling
     n, first = problem.n, problem.prefix_len * problem.n
     vals, ineq, noise, term, step, row = [], [], [], [], [], []
     for i, b in enumerate(blocks):
@@ -58,14 +61,17 @@ def constraint_table(
         nt, dim = b.value.shape
         vals.append(b.value.ravel())
         ineq.append(np.full(nt * dim, b.kind == "ineq"))
-        jac = b.jac.reshape(nt, dim, b.order + 1, n)
-        free = (b.col0[:, None] + n * np.arange(b.order + 1)[None, :]) >= first  # (nt, o+1)
-        jl = np.einsum("tdqj,jk->tdqk", jac, L) * free[:, None, :, None]
-        noise.append(np.sqrt(np.sum(jl * jl, axis=(2, 3))).ravel())
-        tt, rr = np.meshgrid(np.arange(nt), np.arange(dim), indexing="ij")
+        if b.kind == "eq":
+            noise.append(np.zeros(nt * dim))
+        else:
+            jac = b.jac.reshape(nt, dim, b.order + 1, n)
+            free = (b.col0[:, None] + n * np.arange(b.order + 1)[None, :]) >= first  # (nt, o+1)
+            jl = jac * diag if diagonal else np.einsum("tdqj,jk->tdqk", jac, L)
+            jl = jl * free[:, None, :, None]
+            noise.append(np.sqrt(np.sum(jl * jl, axis=(2, 3))).ravel())
         term.append(np.full(nt * dim, i))
-        step.append(tt.ravel())
-        row.append(rr.ravel())
+        step.append(np.repeat(np.arange(nt), dim))  # row-major (step, row) pairs
+        row.append(np.tile(np.arange(dim), nt))
     if not vals:
         e = np.zeros(0, dtype=np.intp)
         return ConstraintTable(np.zeros(0), np.zeros(0, dtype=bool), np.zeros(0), e, e, e)
