@@ -207,11 +207,12 @@ class BoxClearance(Feature):
         sd = np.where(is_out, dist_out, np.max(u, axis=1))
         return sd, grad
 
-    def distance_hessian(self, q: Array) -> Array:
+    def distance_hessian(self, q: Array, distance: tuple[Array, Array] | None = None) -> Array:
         """``(nt, 3, 3)`` Hessians of :meth:`signed_distance` at points ``q`` (box
         coordinates): ``(D − ĝĝᵀ)/sd`` outside (``D`` selects the axes beyond the faces, ``ĝ``
-        the gradient), 0 inside (minus the distance to the nearest face is linear there)."""
-        sd, grad = self.signed_distance(q)
+        the gradient), 0 inside (minus the distance to the nearest face is linear there).
+        ``distance``: :meth:`signed_distance` at ``q`` when the caller has it already."""
+        sd, grad = self.signed_distance(q) if distance is None else distance
         out = np.zeros((q.shape[0], 3, 3))
         beyond = np.abs(q) > self.half_extents
         ii = np.flatnonzero(sd > 0)
@@ -228,12 +229,12 @@ class BoxClearance(Feature):
         for k, sph in enumerate(self.spheres):
             p, jp = point_kinematics(ctx, sph.frame, rows, sph.offset)
             q = (p - c) @ rot
-            grad = self.signed_distance(q)[1] @ rot.T  # world coordinates
+            distance = self.signed_distance(q)
             w = weights[:, k]
-            h = ctx.point_hessian(sph.frame, rows, p, -w[:, None] * grad)
+            h = ctx.point_hessian(sph.frame, rows, p, -w[:, None] * (distance[1] @ rot.T))
             if h is None:
                 return None
-            hw = rot @ self.distance_hessian(q) @ rot.T  # world coordinates
+            hw = rot @ self.distance_hessian(q, distance) @ rot.T  # world coordinates
             h = h - w[:, None, None] * (np.swapaxes(jp, 1, 2) @ (hw @ jp))
             out = h if out is None else out + h
         return out

@@ -156,14 +156,19 @@ class FrameVectorAlignment(Feature):
         self.dim = 1 if self.scalar else 3
         self.name = name or f"alignment[{self.frame}]"
 
+    def _world_axis(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
+        """``(nt, 3)`` the axis in world coordinates, ``R·axis``."""
+        out: Array = np.einsum("tij,j->ti", ctx.frame_rotation(self.frame, rows), self.axis)
+        return out
+
     def values(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
         tgt = self.target.resolve(ctx)
-        v = np.einsum("tij,j->ti", ctx.frame_rotation(self.frame, rows), self.axis)
+        v = self._world_axis(ctx, rows)
         return (1.0 - v @ tgt)[:, None] if self.scalar else v - tgt
 
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         tgt = self.target.resolve(ctx)
-        v = np.einsum("tij,j->ti", ctx.frame_rotation(self.frame, rows), self.axis)
+        v = self._world_axis(ctx, rows)
         j_ang = ctx.frame_angular_jacobian(self.frame, rows)
         dv = -np.einsum("tij,tjn->tin", skew(v), j_ang)  # dv = ω × v
         if self.scalar:
@@ -171,7 +176,7 @@ class FrameVectorAlignment(Feature):
         return v - tgt, dv[:, :, None, :]
 
     def curvature(self, ctx: Context, rows: NDArray[np.intp], weights: Array) -> Array | None:
-        v = np.einsum("tij,j->ti", ctx.frame_rotation(self.frame, rows), self.axis)
+        v = self._world_axis(ctx, rows)
         c = -weights[:, :1] * self.target.resolve(ctx) if self.scalar else weights
         return ctx.vector_hessian(self.frame, rows, v, c)
 

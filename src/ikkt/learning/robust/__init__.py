@@ -255,7 +255,7 @@ def _start_plan(
     """The attempts of :func:`_fit_from_starts` in order, each giving ``(start, fixed point)``
     when called (the fallbacks' one-step starts are computed only when they are reached)."""
     if not setup.opt.one_step_start:
-        return [functools.partial(lambda st: (st, False), st) for st in states]
+        return [_ready((st, False)) for st in states]
 
     def lm(st: FitState) -> tuple[FitState, bool]:
         return fit_one_step(setup, st, fixed_point=False), False
@@ -263,10 +263,15 @@ def _start_plan(
     fp = fit_one_step(setup, states[0], fixed_point=True)
     samples = sum(d.x.size for d in setup.data)
     if _misfit(fp) <= POOR_START * samples:
-        return [lambda: (fp, True)] + [functools.partial(lm, st) for st in states]
+        return [_ready((fp, True))] + [functools.partial(lm, st) for st in states]
     log.debug("robust: fixed-point start misfit %.3g; every one-step start competes", _misfit(fp))
     cands = sorted([(fp, True)] + [lm(st) for st in states], key=lambda c: _misfit(c[0]))
-    return [functools.partial(lambda c: c, c) for c in cands]
+    return [_ready(c) for c in cands]
+
+
+def _ready(attempt: tuple[FitState, bool]) -> Callable[[], tuple[FitState, bool]]:
+    """An attempt of :func:`_start_plan` whose start is already made."""
+    return lambda: attempt
 
 
 def _misfit(state: FitState) -> float:
