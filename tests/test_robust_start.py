@@ -117,3 +117,41 @@ def test_poor_fixed_point_lets_every_one_step_start_compete(noisy_box, monkeypat
     else:
         assert calls[0] is True and len(calls) >= 2 and not any(calls[1:])
     np.testing.assert_allclose(res.theta_vector, reference.theta_vector, rtol=0, atol=1e-4)
+
+
+def test_attempts_defer_poor_one_step_starts_and_are_made_lazily(monkeypatch) -> None:
+    """``_attempts``: the fixed point from the best start first; then each fallback's
+    Levenberg–Marquardt one-step in the given order, made only when reached; a start above
+    ``POOR_START × samples`` waits until every start below it was tried, lowest misfit first;
+    the last attempt is flagged."""
+    import types
+
+    import ikkt.learning.robust as rpkg
+    from ikkt.learning.robust.state import FitState
+
+    made: list[tuple[str, bool]] = []
+    misfit = {("best", True): 50.0, ("a", False): 1.0, ("b", False): 30.0, ("c", False): 20.0}
+
+    def fake(setup, state, fixed_point=True):  # type: ignore[no-untyped-def]
+        name = state.lins[0]
+        made.append((name, fixed_point))
+        red = types.SimpleNamespace(misfit=misfit[name, fixed_point])
+        return FitState(state.theta, state.lins, [red], [], exact=False)
+
+    monkeypatch.setattr(rpkg, "fit_one_step", fake)
+    monkeypatch.setattr(rpkg, "POOR_START", 1.0)  # bound: 10 samples
+    opt = RobustOptions()
+    setup = types.SimpleNamespace(opt=opt, data=[types.SimpleNamespace(x=np.zeros((5, 2)))])
+    st = {k: FitState(np.ones(2) / 2, [k], [], []) for k in ("best", "a", "b", "c")}
+    gen = rpkg._attempts(setup, st["best"], [st["a"], st["b"], st["c"]])  # type: ignore[arg-type]
+    first = next(gen)
+    assert made == [("best", True), ("a", False)]  # the poor fixed point waits; "a" is tried
+    assert first[0].lins == ["a"] and first[1:] == (False, False)
+    rest = list(gen)
+    assert [a[0].lins[0] for a in rest] == ["c", "b", "best"]  # deferred by misfit
+    assert [a[1] for a in rest] == [False, False, True]
+    assert [a[2] for a in rest] == [False, False, True]
+    # without the one-step start: the given states, the last flagged
+    setup.opt = RobustOptions(one_step_start=False)
+    plain = list(rpkg._attempts(setup, st["best"], [st["a"], st["b"]]))  # type: ignore[arg-type]
+    assert [(a[0].lins[0], a[1], a[2]) for a in plain] == [("a", False, False), ("b", False, True)]

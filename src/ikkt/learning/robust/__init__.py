@@ -31,7 +31,7 @@ from __future__ import annotations
 import functools
 import logging
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -129,7 +129,7 @@ def learn_robust(
     ranked = reduce_start(problem, lins, data, starts, settings)
     mark_unidentifiable(ranked[0][0], names, fit, unident)
     setup = FitSetup(problem, data, noise, opt, settings, fit)
-    state = _fit_from_starts(setup, lins, ranked, exact)
+    state = _fit_from_starts(setup, lins, ranked, exact, preferred=starts[0])
     if not exact and noise.source == "differences" and opt.reweight:
         setup, state = reweight(setup, state)
     state = reduce_state(setup, state, fisher=True)
@@ -173,8 +173,8 @@ def _inputs(
     return demo_list, noise, data
 
 
-#: a fixed-point start whose one-step misfit exceeds this many samples did not reach the
-#: noise level: then every start's Levenberg–Marquardt one-step competes with it
+#: a one-step start whose misfit exceeds this many samples did not reach the noise level: it
+#: is attempted only after every start below it (:func:`_attempts`)
 POOR_START = 10.0
 
 
@@ -183,16 +183,15 @@ def _fit_from_starts(
     lins: list[Linearisation],
     ranked: list[tuple[list[DemoReduction], list[DemoSolution], Array]],
     exact: bool,
+    preferred: Array | None = None,
 ) -> FitState:
     """Levenberg–Marquardt from the ranked starts; a start that lands far away gives way.
 
-    The first attempt starts from the one-step θ of fixed-point iterations from the best
-    start; they reach the same point from any start, so when that attempt fails the others
-    take the Levenberg–Marquardt one-step start from each ranked start, best first (the one
-    that reaches other points from other starts). When the fixed point ends above
-    :data:`POOR_START` times the number of samples (its frozen model dropped ``∂K/∂θ`` and
-    found a poor θ: candidates task at σ = 1e-3), all the one-step starts are computed first
-    and tried in the order of their one-step misfit.
+    The attempts and their order are :func:`_attempts`': the one-step θ of fixed-point
+    iterations from the best start first, then the Levenberg–Marquardt one-step start from
+    ``preferred`` (plain inverse KKT's θ) and the other ranked starts, each made only when
+    reached; a one-step start above :data:`POOR_START` times the number of samples waits until
+    every start below it has been tried.
 
     Args:
         setup: the fit's inputs.
@@ -200,6 +199,8 @@ def _fit_from_starts(
         ranked: the starts, best first (:func:`reduce_start`): per demonstration the
             reductions and solutions of one Newton step from ``x̂``, and θ ``(p,)``.
         exact: exact demonstrations: the first start (plain inverse KKT's θ) is the answer.
+        preferred: the start whose Levenberg–Marquardt one-step is made first among the
+            fallbacks (one of the ranked θ; default: ranked order).
 
     Returns:
         The fitted state (for exact demonstrations the first start, no iterations).
@@ -210,10 +211,10 @@ def _fit_from_starts(
     states = [_start_state(setup, lins, r, exact) for r in ranked]
     if exact:
         return reduce_state(setup, states[0])
-    plan = _start_plan(setup, states)
-    for i, make in enumerate(plan):
-        state, fixed_point = make()
-        last = i == len(plan) - 1
+    first = [i for i, r in enumerate(ranked) if preferred is not None and r[2] is preferred]
+    order = first + [i for i in range(len(states)) if i not in first]
+    fallbacks = [states[i] for i in order] if setup.opt.one_step_start else states
+    for i, (state, fixed_point, last) in enumerate(_attempts(setup, states[0], fallbacks)):
         try:
             return iterate(
                 setup,
@@ -249,29 +250,37 @@ def _start_state(
     return FitState(theta, lins, reds, sols, exact=exact)
 
 
-def _start_plan(
-    setup: FitSetup, states: list[FitState]
-) -> list[Callable[[], tuple[FitState, bool]]]:
-    """The attempts of :func:`_fit_from_starts` in order, each giving ``(start, fixed point)``
-    when called (the fallbacks' one-step starts are computed only when they are reached)."""
+def _attempts(
+    setup: FitSetup, best: FitState, states: list[FitState]
+) -> Iterator[tuple[FitState, bool, bool]]:
+    """The attempts of :func:`_fit_from_starts` in order, as ``(start, fixed point, last)``.
+
+    Without the one-step start: ``states`` themselves. Else the fixed point's one-step start
+    from ``best`` (the best ranked start; they reach the same point from any start), then the
+    Levenberg–Marquardt one-step start of each of ``states`` in turn, each computed only when
+    the previous attempts failed; a start whose one-step misfit exceeds :data:`POOR_START` times
+    the number of samples is deferred and the deferred ones go last, lowest misfit first. On
+    box-slide with 7 irrelevant candidates at σ = 1e-3 the fixed point's frozen model (it
+    drops ``∂K/∂θ``) ends at 6e5–2.5e8 where the one-step from plain's θ reaches 3.6e3–7.8e3,
+    and the one-steps from uniform θ and the midpoint reach 1.7e6–3e7 and then fail."""
     if not setup.opt.one_step_start:
-        return [_ready((st, False)) for st in states]
-
-    def lm(st: FitState) -> tuple[FitState, bool]:
-        return fit_one_step(setup, st, fixed_point=False), False
-
-    fp = fit_one_step(setup, states[0], fixed_point=True)
-    samples = sum(d.x.size for d in setup.data)
-    if _misfit(fp) <= POOR_START * samples:
-        return [_ready((fp, True))] + [functools.partial(lm, st) for st in states]
-    log.debug("robust: fixed-point start misfit %.3g; every one-step start competes", _misfit(fp))
-    cands = sorted([(fp, True)] + [lm(st) for st in states], key=lambda c: _misfit(c[0]))
-    return [_ready(c) for c in cands]
-
-
-def _ready(attempt: tuple[FitState, bool]) -> Callable[[], tuple[FitState, bool]]:
-    """An attempt of :func:`_start_plan` whose start is already made."""
-    return lambda: attempt
+        for k, st in enumerate(states):
+            yield st, False, k == len(states) - 1
+        return
+    bound = POOR_START * sum(d.x.size for d in setup.data)
+    makes: list[Callable[[], FitState]] = [functools.partial(fit_one_step, setup, best)]
+    makes += [functools.partial(fit_one_step, setup, st, False) for st in states]
+    deferred: list[tuple[FitState, bool]] = []
+    for k, make in enumerate(makes):
+        start = make()
+        if _misfit(start) > bound:
+            log.debug("robust: one-step start %d misfit %.3g; deferred", k, _misfit(start))
+            deferred.append((start, k == 0))
+            continue
+        yield start, k == 0, k == len(makes) - 1 and not deferred
+    deferred.sort(key=lambda c: _misfit(c[0]))
+    for k, (start, fixed_point) in enumerate(deferred):
+        yield start, fixed_point, k == len(deferred) - 1
 
 
 def _misfit(state: FitState) -> float:
