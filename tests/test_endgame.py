@@ -106,3 +106,52 @@ def test_endgame_is_scale_invariant() -> None:
     for scale in (1e-4, 1e4):
         sol = ikkt.optimize(pb, [scale], y)
         assert sol.converged and np.max(np.abs(sol.x - base.x)) < 1e-7
+
+
+def test_cost_residual_curvature_is_the_cost_hessian_beyond_gauss_newton() -> None:
+    """``_curvature`` with the cost weights is ``∇²f − 2 Σ JᵀWJ`` (``f = Σ w φ²``), against
+    central differences of the analytic cost gradient, on box-slide (positions, orientations,
+    frame velocities and a plane distance keep residuals)."""
+    from ikkt.experiments import box_slide as bs
+    from ikkt.linalg.banded import banded_to_dense
+    from ikkt.solve import endgame
+
+    pb = bs.box_slide_problem(T=8, C=4)
+    y = bs.scene_env(bs.default_placements()[0])
+    rng = np.random.default_rng(3)
+    x = bs.initial_trajectory(pb, y) + 0.05 * rng.normal(size=(pb.T, pb.n))
+    theta = pb.theta_vector(bs.THETA_TRUE)
+    ev = pb.evaluate(x, y)
+    weights = pb.cost_weights(theta)
+    residual = endgame._curvature(ev, None, weights)
+    assert residual is not None
+    it = iter(weights)
+    base = [2.0 * next(it) if te.term.kind == "cost" else 0.0 * te.value for te in ev.terms]
+    gn = ev.gauss_newton_matrix(base)
+    H = banded_to_dense(gn + residual)
+    h, N = 1e-6, pb.N
+    fd = np.empty((N, N))
+    for k in range(N):
+        dx = np.zeros(N)
+        dx[k] = h
+        up = pb.evaluate(x + dx.reshape(x.shape), y).cost_gradient(theta)
+        down = pb.evaluate(x - dx.reshape(x.shape), y).cost_gradient(theta)
+        fd[:, k] = (up - down) / (2 * h)
+    fd = 0.5 * (fd + fd.T)
+    assert np.max(np.abs(H - fd)) <= 1e-5 * np.max(np.abs(fd))
+    # and the residuals' part is not negligible here: Gauss–Newton alone misses it
+    assert np.max(np.abs(banded_to_dense(gn) - fd)) > 1e-3 * np.max(np.abs(fd))
+
+
+def test_endgame_converges_fast_where_costs_keep_residuals() -> None:
+    """Box-slide (soft position, orientation and velocity costs that keep residuals at the
+    solution): with the residuals' curvature the endgame converges in a few steps; Gauss–Newton
+    curvature alone took 172 steps on this scene (linear rate ≈ 0.92)."""
+    from ikkt.experiments import box_slide as bs
+
+    pb = bs.box_slide_problem(T=20)
+    scene = next(p for p in bs.heldout_placements() if p.name == "new forward-right")
+    sol = ikkt.optimize(pb, bs.THETA_TRUE, bs.scene_env(scene), options=bs.DEMO_OPTIONS)
+    assert sol.converged and sol.reason == "feasible and stationary"
+    assert _endgame_steps(sol) <= 12
+    assert sol.iterations <= 30
