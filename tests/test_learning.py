@@ -20,6 +20,7 @@ from ikkt.features import (
 )
 from ikkt.learning import ConstraintProjector, LearnOptions, kkt_system, learn, relative_error
 from ikkt.learning.kkt import qr_r
+from ikkt.linalg.banded import gram_banded
 from ikkt.problem import MotionProblem
 from learning_cases import HAND, environments, make_demos, random_theta, synthetic_problem
 
@@ -146,12 +147,19 @@ def test_projector_products_are_scipys_sparse_products() -> None:
     demos, _ = make_demos(pb, random_theta(pb, rng), environments(pb, rng, 1))
     x, prefix, env = demos[0].check(pb)
     ev = pb.evaluate(x, env, env_checked=True, prefix=prefix)
-    jc = ev.active_rows(1e-4).jacobian
+    active = ev.active_rows(1e-4)
+    jc = active.jacobian
     X = np.hstack([ev.cost_gradient_matrix(), rng.standard_normal((pb.N, 3))])
     for rows in (np.arange(jc.shape[0]), np.r_[np.arange(jc.shape[0]), 0, 2]):  # + duplicates
         proj = ConstraintProjector(sp.csr_matrix(jc[np.sort(rows)]))
         assert proj.rank < proj.a or rows.size == jc.shape[0]
-        jk, factor = proj._kept, proj._factor
+        jk, factor = proj._kept.csr, proj._factor
+        if rows.size == jc.shape[0]:  # active_rows' CSR arrays: the same projector
+            direct = ConstraintProjector(active.sparse_rows)
+            for a, b in zip(direct.apply(X), proj.apply(X), strict=True):
+                np.testing.assert_array_equal(a, b)
+            np.testing.assert_array_equal(gram_banded(active.sparse_rows), gram_banded(jc))
+            np.testing.assert_array_equal(active.sparse_rows.toarray(), jc.toarray())
         zk = lapack.dpbtrs(factor, jk @ X, lower=1)[0]
         PX = X - jk.T @ zk
         dz = lapack.dpbtrs(factor, jk @ PX, lower=1)[0]

@@ -28,6 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import IkktError, InvalidInputError
 from .linalg.banded import BlockRows
+from .linalg.sparse_rows import SparseRows
 
 if TYPE_CHECKING:
     from .features.base import Context
@@ -69,14 +70,15 @@ class TermEvaluation:
         return self.jacobian_blocks
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class ActiveSet:
     """Active constraint rows at an evaluation, sorted by time (so ``J_c J_cᵀ`` is banded).
 
     Active: every equality row, and every inequality row with ``g ≥ −tol``.
 
     Attributes:
-        jacobian: ``(a, N)`` sparse Jacobian of the active rows w.r.t. ``x_{1:T}``.
+        jacobian: ``(a, N)`` sparse Jacobian of the active rows w.r.t. ``x_{1:T}`` (made on
+            first use from :attr:`sparse_rows`, the same rows as CSR arrays).
         term: ``(a,)`` index of each row's term in ``problem.terms``.
         step: ``(a,)`` index into that term's time steps.
         row: ``(a,)`` feature row (0..dim-1).
@@ -84,12 +86,40 @@ class ActiveSet:
         values: ``(a,)`` constraint values ``h`` or ``g`` of the rows.
     """
 
-    jacobian: sp.csr_matrix
+    sparse_rows: SparseRows
     term: IntArray
     step: IntArray
     row: IntArray
     inequality: NDArray[np.bool_]
     values: Array
+
+    def __init__(
+        self,
+        jacobian: sp.csr_matrix | SparseRows,
+        term: IntArray,
+        step: IntArray,
+        row: IntArray,
+        inequality: NDArray[np.bool_],
+        values: Array,
+    ) -> None:
+        rows = (
+            jacobian
+            if isinstance(jacobian, SparseRows)
+            else SparseRows.from_csr(
+                jacobian if isinstance(jacobian, sp.csr_matrix) else sp.csr_matrix(jacobian)
+            )
+        )
+        for name, value in zip(
+            ("sparse_rows", "term", "step", "row", "inequality", "values"),
+            (rows, term, step, row, inequality, values),
+            strict=True,
+        ):
+            object.__setattr__(self, name, value)
+
+    @property
+    def jacobian(self) -> sp.csr_matrix:
+        """``(a, N)`` sparse Jacobian of the active rows w.r.t. ``x_{1:T}``."""
+        return self.sparse_rows.csr
 
     @property
     def size(self) -> int:
@@ -348,10 +378,7 @@ class Evaluation:
         order = np.lexsort((where[2], term, where[0]))  # by time, term, row
         jac, cols, where = jac[order], cols[order] - pb.first_free, where[:, order]
         keep = (cols >= 0) & (jac != 0.0)  # row-major: each row's columns stay sorted
-        index = np.int32 if max(a, pb.N, int(keep.sum())) < 2**31 else np.int64
-        indptr = np.zeros(a + 1, dtype=index)
-        np.cumsum(keep.sum(axis=1), out=indptr[1:])
-        jc = sp.csr_matrix((jac[keep], cols[keep].astype(index), indptr), shape=(a, pb.N))
+        jc = SparseRows.from_counts(jac[keep], cols[keep], np.count_nonzero(keep, axis=1), pb.N)
         return ActiveSet(jc, term[order], where[1], where[2], ineq[order], values[order])
 
     # ------------------------------------------------------------------ Lagrangian

@@ -33,6 +33,7 @@ from ..demos import Demonstration
 from ..errors import DemonstrationError, LearningError
 from ..evaluation import ActiveSet, TermViolation
 from ..linalg.banded import cholesky_banded_or_none, gram_banded, independent_rows_banded
+from ..linalg.sparse_rows import SparseRows
 from ..problem import MotionProblem
 from .options import LearnOptions
 
@@ -63,29 +64,29 @@ class ConstraintProjector:
 
     def __init__(
         self,
-        jc: sp.csr_matrix,
+        jc: sp.csr_matrix | SparseRows,
         rank_tol: float = 1e-10,
         refine: bool = True,
         method: str = "banded",
     ) -> None:
-        self.a = int(jc.shape[0])
-        self.N = int(jc.shape[1])
+        rows = jc if isinstance(jc, SparseRows) else SparseRows.from_csr(jc)
+        self.a, self.N = rows.shape
         self.refine = refine
         self.method = method
         self.keep: NDArray[np.bool_] = np.ones(self.a, dtype=bool)
         self.bandwidth = 0
-        self._jc = jc
+        self._jc = rows
         if self.a == 0:
             return
         if method == "dense":
             self._init_dense(rank_tol)
             return
-        ab = gram_banded(jc)
+        ab = gram_banded(rows)
         factor = cholesky_banded_or_none(ab, rank_tol)
         if factor is None:
             self.keep = independent_rows_banded(ab, rank_tol)
-            jc = jc[np.flatnonzero(self.keep)]
-            ab = gram_banded(jc)
+            rows = rows.take(np.flatnonzero(self.keep))
+            ab = gram_banded(rows)
             factor = cholesky_banded_or_none(ab, 0.0)
             if factor is None:  # pragma: no cover - only with pathological scaling
                 raise LearningError(
@@ -93,8 +94,11 @@ class ConstraintProjector:
                     "rank_tol resolves; raise LearnOptions.rank_tol"
                 )
         self.bandwidth = ab.shape[0] - 1
-        self._kept = jc
-        self._entry_rows = np.repeat(np.arange(jc.shape[0]), np.diff(jc.indptr))
+        self._kept = rows
+        self._data = rows.data
+        self._columns = rows.indices.astype(np.intp, copy=False)
+        self._entry_rows = rows.entry_rows
+        self._bins: dict[int, tuple[IntArray, IntArray]] = {}
         self._factor = factor
 
     @property
@@ -103,7 +107,7 @@ class ConstraintProjector:
         return int(self.keep.sum())
 
     def _init_dense(self, rank_tol: float) -> None:
-        jt = self._jc.T.toarray()
+        jt = self._jc.csr.T.toarray()
         q, r, piv = sla.qr(jt, mode="economic", pivoting=True)
         d = np.abs(np.diag(r))
         tol = np.sqrt(rank_tol) * (d[0] if d.size else 0.0)
@@ -145,20 +149,30 @@ class ConstraintProjector:
 
     # J_k X and J_kᵀ Z as bincounts over the entries of the kept rows: each sum in the order
     # of scipy's CSR/CSC products (entry order), bit for bit, without their per-call overhead
+    def _bin_indices(self, r: int) -> tuple[IntArray, IntArray]:
+        """The flat bins of ``J_k X``'s and ``J_kᵀ Z``'s entry products for ``r`` columns."""
+        hit = self._bins.get(r)
+        if hit is None:
+            cols = np.arange(r)
+            hit = (
+                (self._entry_rows[:, None] * r + cols).ravel(),
+                (self._columns[:, None] * r + cols).ravel(),
+            )
+            self._bins[r] = hit
+        return hit
+
     def _product(self, X: Array) -> Array:
         """``J_k X`` ``(rank, r)`` for ``X`` ``(N, r)``."""
-        jk, r = self._kept, X.shape[1]
-        w = jk.data[:, None] * X[jk.indices]
-        idx = self._entry_rows[:, None] * r + np.arange(r)
-        out = np.bincount(idx.ravel(), w.ravel(), minlength=jk.shape[0] * r)
+        r = X.shape[1]
+        w = self._data[:, None] * X.take(self._columns, axis=0)
+        out = np.bincount(self._bin_indices(r)[0], w.ravel(), minlength=self._kept.shape[0] * r)
         return out.astype(np.float64, copy=False).reshape(-1, r)
 
     def _transpose_product(self, Z: Array) -> Array:
         """``J_kᵀ Z`` ``(N, r)`` for ``Z`` ``(rank, r)``."""
-        jk, r = self._kept, Z.shape[1]
-        w = jk.data[:, None] * Z[self._entry_rows]
-        idx = jk.indices.astype(np.intp)[:, None] * r + np.arange(r)
-        out = np.bincount(idx.ravel(), w.ravel(), minlength=self.N * r)
+        r = Z.shape[1]
+        w = self._data[:, None] * Z.take(self._entry_rows, axis=0)
+        out = np.bincount(self._bin_indices(r)[1], w.ravel(), minlength=self.N * r)
         return out.astype(np.float64, copy=False).reshape(-1, r)
 
 
@@ -243,14 +257,13 @@ def kkt_system(
     over = constraint_violations(demo.name, report, opt)
     M = ev.cost_gradient_matrix()
     rows = ev.active_rows(opt.active_tol)
-    jc = rows.jacobian
-    proj = ConstraintProjector(jc, opt.rank_tol, opt.refine, opt.projection)
+    proj = ConstraintProjector(rows.sparse_rows, opt.rank_tol, opt.refine, opt.projection)
     PM, Z = proj.apply(M)
     R = qr_r(2.0 * PM)
     Q = R.T @ R
     gram = 4.0 * (M.T @ M)
     violations = {v.term: v.max_violation for v in report}  # ev.violations(), read off
-    joint = joint_block(jc, rows, M, opt) if opt.method == "joint" else None
+    joint = joint_block(rows.jacobian, rows, M, opt) if opt.method == "joint" else None
     return DemoKKT(
         name=demo.name,
         Q=Q,
@@ -264,7 +277,7 @@ def kkt_system(
         phi=ev.values("cost") if keep_matrices else None,
         jacobian=ev.jacobian("cost") if keep_matrices else None,
         M=M if keep_matrices else None,
-        jc=jc if keep_matrices else None,
+        jc=rows.jacobian if keep_matrices else None,
         joint=joint,
         over_tolerance=over,
     )

@@ -21,6 +21,7 @@ from scipy.linalg import lapack
 
 from .. import speedups
 from ..errors import IkktError
+from .sparse_rows import SparseRows
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -310,7 +311,7 @@ def solve_spd_banded(ab: Array, rhs: Array) -> Array:
 _DENSE_GRAM_ENTRIES = 1_000_000
 
 
-def gram_banded(jc: sp.csr_matrix) -> Array:
+def gram_banded(jc: sp.csr_matrix | SparseRows) -> Array:
     """``J_c J_cᵀ`` in lower banded storage ``(b+1, a)``, ``b`` from the sparsity structure.
 
     For a small ``J_c`` (``a·N ≤ 10⁶`` entries, ``O(N·a)`` memory) the rows are made dense,
@@ -318,15 +319,17 @@ def gram_banded(jc: sp.csr_matrix) -> Array:
     :meth:`ikkt.Evaluation.active_rows` gives them; the band may then hold a few more
     structural zeros, which change nothing) and each of the ``b + 1`` diagonals is one
     row-wise product."""
-    a = jc.shape[0]
+    rows = jc if isinstance(jc, SparseRows) else SparseRows.from_csr(jc)
+    a = rows.shape[0]
+    indptr, indices = rows.indptr, rows.indices
     if (
         0 < a
-        and a * jc.shape[1] <= _DENSE_GRAM_ENTRIES
-        and jc.nnz
-        and np.all(np.diff(jc.indptr) > 0)
+        and a * rows.shape[1] <= _DENSE_GRAM_ENTRIES
+        and rows.nnz
+        and np.all(indptr[1:] > indptr[:-1])
     ):
-        dense = jc.toarray()
-        first, last = jc.indices[jc.indptr[:-1]], jc.indices[jc.indptr[1:] - 1]
+        dense = rows.toarray()
+        first, last = indices[indptr[:-1]], indices[indptr[1:] - 1]
         reach = np.maximum.accumulate(last)  # rows j ≤ i overlap row i iff last_j ≥ first_i
         j_min = np.searchsorted(reach, first, side="left")
         b = int(np.max(np.arange(a) - j_min, initial=0))
@@ -335,6 +338,7 @@ def gram_banded(jc: sp.csr_matrix) -> Array:
             # which on a loaded machine costs 60× its single-thread time at this size)
             ab[d, : a - d] = np.einsum("ij,ij->i", dense[d:], dense[: a - d])
         return ab
+    jc = rows.csr
     g = (jc @ jc.T).tocoo()
     lower = g.row >= g.col
     i, j, v = g.row[lower], g.col[lower], g.data[lower]
