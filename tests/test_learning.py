@@ -20,6 +20,7 @@ from ikkt.features import (
 )
 from ikkt.learning import ConstraintProjector, LearnOptions, kkt_system, learn, relative_error
 from ikkt.learning.kkt import qr_r
+from ikkt.learning.result import _per_term
 from ikkt.linalg.banded import gram_banded
 from ikkt.problem import MotionProblem
 from learning_cases import HAND, environments, make_demos, random_theta, synthetic_problem
@@ -169,6 +170,30 @@ def test_projector_products_are_scipys_sparse_products() -> None:
         got_PX, got_Z = proj.apply(X)
         np.testing.assert_array_equal(got_PX, PX)
         np.testing.assert_array_equal(got_Z, Z)
+
+
+def test_per_term_multipliers_equal_the_per_term_loop() -> None:
+    """``result._per_term`` (one flat assignment) = filling each term's arrays by its rows."""
+    pb = synthetic_problem(3, rest_at_end=True)
+    rng = np.random.default_rng(4)
+    demos, _ = make_demos(pb, random_theta(pb, rng), environments(pb, rng, 1))
+    x, prefix, env = demos[0].check(pb)
+    ev = pb.evaluate(x, env, env_checked=True, prefix=prefix)
+    for tol in (1e-4, 1e3, -1e3):  # some, all and only the equality rows active
+        rows = ev.active_rows(tol)
+        lam = rng.standard_normal(rows.size)
+        mult, active = _per_term(pb, rows, lam)
+        constraints = [(i, t) for i, t in enumerate(pb.terms) if t.kind != "cost"]
+        assert list(mult) == list(active) == [t.name for _, t in constraints]
+        for i, t in constraints:
+            ref = np.zeros((t.times.size, t.feature.dim))
+            ref_active = np.zeros(ref.shape, dtype=bool)
+            sel = np.flatnonzero(rows.term == i)
+            ref[rows.step[sel], rows.row[sel]] = lam[sel]
+            ref_active[rows.step[sel], rows.row[sel]] = True
+            np.testing.assert_array_equal(mult[t.name], ref)
+            np.testing.assert_array_equal(active[t.name], ref_active)
+            assert mult[t.name].shape == ref.shape and active[t.name].dtype == bool
 
 
 def test_multipliers_match_the_optimizer(basic) -> None:

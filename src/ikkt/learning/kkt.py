@@ -75,6 +75,7 @@ class ConstraintProjector:
         self.method = method
         self.keep: NDArray[np.bool_] = np.ones(self.a, dtype=bool)
         self.bandwidth = 0
+        self._rank: int | None = None
         self._jc = rows
         if self.a == 0:
             return
@@ -104,7 +105,9 @@ class ConstraintProjector:
     @property
     def rank(self) -> int:
         """Number of independent active rows."""
-        return int(self.keep.sum())
+        if self._rank is None:
+            self._rank = int(self.keep.sum())
+        return self._rank
 
     def _init_dense(self, rank_tol: float) -> None:
         jt = self._jc.csr.T.toarray()
@@ -131,7 +134,7 @@ class ConstraintProjector:
         ``Z`` is 0 on dropped (redundant) rows.
         """
         Z = np.zeros((self.a, X.shape[1]))
-        if self.a == 0 or self.rank == 0:
+        if self.rank == 0:
             return X.copy(), Z
         if self.method == "dense":
             c = self._u.T @ X
@@ -144,6 +147,8 @@ class ConstraintProjector:
             dz = self._solve(self._product(PX))
             PX -= self._transpose_product(dz)
             zk += dz
+        if self.rank == self.a:  # no redundant rows: Z is zk (in C order, as Z[keep] = zk)
+            return PX, np.ascontiguousarray(zk)
         Z[self.keep] = zk
         return PX, Z
 

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..evaluation import TermViolation
+from ..evaluation import ActiveSet, TermViolation
 from ..files import to_jsonable
 from ..problem import MotionProblem
 from .identifiability import IdentifiabilityReport
@@ -216,19 +216,7 @@ def demo_result(
     before2 = float(np.sum((s.R @ theta_before) ** 2))
     g_after = _sqrt_pos(float(theta @ s.gram @ theta))
     g_before = _sqrt_pos(float(theta_before @ s.gram @ theta_before))
-    mult: dict[str, Array] = {}
-    active: dict[str, NDArray[np.bool_]] = {}
-    for i, t in enumerate(problem.terms):
-        if t.kind == "cost":
-            continue
-        shape = (t.times.size, t.feature.dim)
-        mult[t.name] = np.zeros(shape)
-        active[t.name] = np.zeros(shape, dtype=bool)
-        sel = np.flatnonzero(rows.term == i)
-        if sel.size:
-            at = rows.step[sel], rows.row[sel]
-            mult[t.name][at] = lam[sel]
-            active[t.name][at] = True
+    mult, active = _per_term(problem, rows, lam)
     lam_i = lam[rows.inequality]
     neg_tol = 1e-8 * max(float(np.abs(lam).max(initial=0.0)), 1e-300)
     after = _sqrt_pos(after2)
@@ -249,6 +237,37 @@ def demo_result(
         bandwidth=s.bandwidth,
         constraint_violations=list(s.over_tolerance),
     )
+
+
+def _per_term(
+    problem: MotionProblem, rows: ActiveSet, lam: Array
+) -> tuple[dict[str, Array], dict[str, NDArray[np.bool_]]]:
+    """Per constraint term, ``(nt, dim)`` multipliers (0 on inactive rows) and active flags:
+    views of two flat arrays, each term's rows in order, filled by one assignment each."""
+    terms = problem.terms
+    offset = np.zeros(len(terms), dtype=np.intp)  # each term's first flat row (cost: unused)
+    dims = np.ones(len(terms), dtype=np.intp)
+    shapes: list[tuple[int, tuple[int, int]]] = []
+    total = 0
+    for i, t in enumerate(terms):
+        if t.kind != "cost":
+            shape = (int(t.times.size), int(t.feature.dim))
+            offset[i], dims[i] = total, shape[1]
+            shapes.append((i, shape))
+            total += shape[0] * shape[1]
+    flat_lam = np.zeros(total)
+    flat_active = np.zeros(total, dtype=bool)
+    if rows.size:
+        at = offset[rows.term] + rows.step * dims[rows.term] + rows.row
+        flat_lam[at] = lam
+        flat_active[at] = True
+    mult: dict[str, Array] = {}
+    active: dict[str, NDArray[np.bool_]] = {}
+    for i, shape in shapes:
+        o, n = int(offset[i]), shape[0] * shape[1]
+        mult[terms[i].name] = flat_lam[o : o + n].reshape(shape)
+        active[terms[i].name] = flat_active[o : o + n].reshape(shape)
+    return mult, active
 
 
 def _robot_identity(problem: dict[str, Any]) -> dict[str, Any] | None:

@@ -326,13 +326,13 @@ def gram_banded(jc: sp.csr_matrix | SparseRows) -> Array:
         0 < a
         and a * rows.shape[1] <= _DENSE_GRAM_ENTRIES
         and rows.nnz
-        and np.all(indptr[1:] > indptr[:-1])
+        and bool((indptr[1:] > indptr[:-1]).all())
     ):
         dense = rows.toarray()
         first, last = indices[indptr[:-1]], indices[indptr[1:] - 1]
         reach = np.maximum.accumulate(last)  # rows j ≤ i overlap row i iff last_j ≥ first_i
         j_min = np.searchsorted(reach, first, side="left")
-        b = int(np.max(np.arange(a) - j_min, initial=0))
+        b = int((np.arange(a) - j_min).max(initial=0))
         ab = np.zeros((b + 1, a))
         for d in range(b + 1):  # diagonal d: row i+d · row i (einsum: no threaded BLAS call,
             # which on a loaded machine costs 60× its single-thread time at this size)
@@ -354,12 +354,12 @@ def cholesky_banded_or_none(ab: Array, rank_tol: float) -> Array | None:
     if ab.shape[1] == 0:
         return ab
     diag = ab[0]
-    if np.any(diag <= 0):
+    if (diag <= 0).any():
         return None
     c, info = lapack.dpbtrf(ab, lower=1)
     if info != 0:
         return None
-    if rank_tol > 0 and np.min(c[0] ** 2 / diag) < rank_tol:
+    if rank_tol > 0 and (c[0] ** 2 / diag).min() < rank_tol:
         return None
     return np.asarray(c)
 
