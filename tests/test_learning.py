@@ -172,6 +172,43 @@ def test_projector_products_are_scipys_sparse_products() -> None:
         np.testing.assert_array_equal(got_Z, Z)
 
 
+def _reference_cost_gradient_matrix(ev: ikkt.Evaluation) -> np.ndarray:
+    """``M`` column by column with ``param_columns`` (the formula before ``weighted_values``)."""
+    pb = ev.problem
+    M = np.zeros((pb.N, len(pb.parameters)))
+    for te in ev.of_kind("cost"):
+        for pname, per_step in te.term.param_columns():
+            col = te.blocks.rmatvec(per_step[:, None] * te.value, pb.extended_size)
+            M[:, pb.parameters.index(pname)] += col[pb.first_free :]
+    return M
+
+
+@pytest.mark.parametrize("case", ["synthetic", "basis"])
+def test_cost_gradient_matrix_equals_the_param_columns_formula(case: str) -> None:
+    """``Evaluation.cost_gradient_matrix`` (``Term.weighted_values``: one scalar product per
+    term without a basis) = the products with each parameter's ``(nt,)`` column, bit for bit,
+    with the speed-ups on and off."""
+    from ikkt import speedups
+    from ikkt.experiments import keytimes as ek
+
+    rng = np.random.default_rng(8)
+    if case == "synthetic":
+        pb = synthetic_problem(3, rest_at_end=True)
+        env = environments(pb, rng, 1)[0]
+    else:
+        pb = ek.rbf_problem(12)
+        env = ek.rbf_scenes(pb, 1)[0]
+    assert any(t.basis is not None for t in pb.terms) == (case == "basis")
+    x = pb.initial_trajectory() + 0.2 * rng.standard_normal((pb.T, pb.n))
+    ev = pb.evaluate(x, env)
+    for off in ((), ("cached_bands", "active_rows")):
+        with speedups.switched_off(*off):
+            got, ref = ev.cost_gradient_matrix(), _reference_cost_gradient_matrix(ev)
+            assert np.count_nonzero(ref) > 0
+            np.testing.assert_array_equal(got, ref)
+            np.testing.assert_array_equal(np.signbit(got), np.signbit(ref))
+
+
 def test_per_term_multipliers_equal_the_per_term_loop() -> None:
     """``result._per_term`` (one flat assignment) = filling each term's arrays by its rows."""
     pb = synthetic_problem(3, rest_at_end=True)

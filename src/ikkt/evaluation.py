@@ -298,8 +298,8 @@ class Evaluation:
         names = pb.parameters
         M = np.zeros((pb.N, len(names)))
         for te in self.of_kind("cost"):
-            for pname, per_step in te.term.param_columns():  # one column per (basis) param
-                col = te.blocks.rmatvec(per_step[:, None] * te.value, pb.extended_size)
+            for pname, weighted in te.term.weighted_values(te.value):  # per (basis) param
+                col = te.blocks.rmatvec(weighted, pb.extended_size)
                 M[:, names.index(pname)] += col[pb.first_free :]
         return M
 
@@ -370,16 +370,19 @@ class Evaluation:
             rows, w = slice(off, off + step.size), te.blocks.width
             jac[rows, :w] = te.blocks.jac[step, row]
             cols[rows, :w] = te.blocks.columns()[step]
-            where[:, rows] = te.term.times[step], step, row
+            where[0, rows], where[1, rows], where[2, rows] = te.term.times[step], step, row
             term[rows] = i
             ineq[rows] = te.term.kind == "ineq"
             values[rows] = te.value[step, row]
             off += step.size
         order = np.lexsort((where[2], term, where[0]))  # by time, term, row
-        jac, cols, where = jac[order], cols[order] - pb.first_free, where[:, order]
+        jac, where = jac.take(order, axis=0), where.take(order, axis=1)
+        cols = cols.take(order, axis=0) - pb.first_free
         keep = (cols >= 0) & (jac != 0.0)  # row-major: each row's columns stay sorted
         jc = SparseRows.from_counts(jac[keep], cols[keep], np.count_nonzero(keep, axis=1), pb.N)
-        return ActiveSet(jc, term[order], where[1], where[2], ineq[order], values[order])
+        return ActiveSet(
+            jc, term.take(order), where[1], where[2], ineq.take(order), values.take(order)
+        )
 
     # ------------------------------------------------------------------ Lagrangian
     def lagrangian_gradient(self, theta: Theta, multipliers: Mapping[str, ArrayLike]) -> Array:

@@ -97,6 +97,14 @@ class Term:
         B = self.effective_weight * self.basis.values(self.times)
         return [(name, B[:, j]) for j, name in enumerate(self.params)]
 
+    def weighted_values(self, value: Array) -> list[tuple[str, Array]]:
+        """Per parameter of the term: its name and ``A[:, j] ∘ value`` for the term's
+        ``(nt, dim)`` values: :meth:`param_columns`'s products, bit for bit (without a basis,
+        one scalar product instead of the ``(nt,)`` column of ``effective_weight``)."""
+        if self.basis is None and value.dtype == np.float64:
+            return [(str(self.param), value * float(self.effective_weight))]
+        return [(name, per_step[:, None] * value) for name, per_step in self.param_columns()]
+
     @property
     def effective_weight(self) -> float:
         """The ``A`` entry of this term's rows: ``weight · normaliser``."""

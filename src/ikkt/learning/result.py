@@ -204,7 +204,7 @@ def demo_result(
     rows = s.active
     if lam_ineq is None:
         lam = -2.0 * (s.Z @ theta)
-        after2 = float(np.sum((s.R @ theta) ** 2))
+        after2 = float(((s.R @ theta) ** 2).sum())
     else:
         jb = s.joint
         assert jb is not None
@@ -212,8 +212,8 @@ def demo_result(
         lam[jb.ineq_rows] = lam_ineq
         lam[jb.eq_rows] = -(2.0 * jb.ZM @ theta + jb.ZI @ lam_ineq)
         z = np.concatenate([theta, lam_ineq])
-        after2 = float(np.sum((jb.R @ z) ** 2))
-    before2 = float(np.sum((s.R @ theta_before) ** 2))
+        after2 = float(((jb.R @ z) ** 2).sum())
+    before2 = float(((s.R @ theta_before) ** 2).sum())
     g_after = _sqrt_pos(float(theta @ s.gram @ theta))
     g_before = _sqrt_pos(float(theta_before @ s.gram @ theta_before))
     mult, active = _per_term(problem, rows, lam)
@@ -245,20 +245,20 @@ def _per_term(
     """Per constraint term, ``(nt, dim)`` multipliers (0 on inactive rows) and active flags:
     views of two flat arrays, each term's rows in order, filled by one assignment each."""
     terms = problem.terms
-    offset = np.zeros(len(terms), dtype=np.intp)  # each term's first flat row (cost: unused)
-    dims = np.ones(len(terms), dtype=np.intp)
+    offsets, dims = [0] * len(terms), [1] * len(terms)  # per term (cost terms: unused)
     shapes: list[tuple[int, tuple[int, int]]] = []
     total = 0
     for i, t in enumerate(terms):
         if t.kind != "cost":
             shape = (int(t.times.size), int(t.feature.dim))
-            offset[i], dims[i] = total, shape[1]
+            offsets[i], dims[i] = total, shape[1]
             shapes.append((i, shape))
             total += shape[0] * shape[1]
+    offset = np.array(offsets, dtype=np.intp)
     flat_lam = np.zeros(total)
     flat_active = np.zeros(total, dtype=bool)
     if rows.size:
-        at = offset[rows.term] + rows.step * dims[rows.term] + rows.row
+        at = offset[rows.term] + rows.step * np.array(dims, dtype=np.intp)[rows.term] + rows.row
         flat_lam[at] = lam
         flat_active[at] = True
     mult: dict[str, Array] = {}
