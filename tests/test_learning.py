@@ -20,6 +20,8 @@ from ikkt.features import (
 )
 from ikkt.learning import ConstraintProjector, LearnOptions, kkt_system, learn, relative_error
 from ikkt.learning.kkt import qr_r
+from ikkt.learning.result import _per_term
+from ikkt.linalg.banded import gram_banded
 from ikkt.problem import MotionProblem
 from learning_cases import HAND, environments, make_demos, random_theta, synthetic_problem
 
@@ -146,12 +148,19 @@ def test_projector_products_are_scipys_sparse_products() -> None:
     demos, _ = make_demos(pb, random_theta(pb, rng), environments(pb, rng, 1))
     x, prefix, env = demos[0].check(pb)
     ev = pb.evaluate(x, env, env_checked=True, prefix=prefix)
-    jc = ev.active_rows(1e-4).jacobian
+    active = ev.active_rows(1e-4)
+    jc = active.jacobian
     X = np.hstack([ev.cost_gradient_matrix(), rng.standard_normal((pb.N, 3))])
     for rows in (np.arange(jc.shape[0]), np.r_[np.arange(jc.shape[0]), 0, 2]):  # + duplicates
         proj = ConstraintProjector(sp.csr_matrix(jc[np.sort(rows)]))
         assert proj.rank < proj.a or rows.size == jc.shape[0]
-        jk, factor = proj._kept, proj._factor
+        jk, factor = proj._kept.csr, proj._factor
+        if rows.size == jc.shape[0]:  # active_rows' CSR arrays: the same projector
+            direct = ConstraintProjector(active.sparse_rows)
+            for a, b in zip(direct.apply(X), proj.apply(X), strict=True):
+                np.testing.assert_array_equal(a, b)
+            np.testing.assert_array_equal(gram_banded(active.sparse_rows), gram_banded(jc))
+            np.testing.assert_array_equal(active.sparse_rows.toarray(), jc.toarray())
         zk = lapack.dpbtrs(factor, jk @ X, lower=1)[0]
         PX = X - jk.T @ zk
         dz = lapack.dpbtrs(factor, jk @ PX, lower=1)[0]
@@ -161,6 +170,67 @@ def test_projector_products_are_scipys_sparse_products() -> None:
         got_PX, got_Z = proj.apply(X)
         np.testing.assert_array_equal(got_PX, PX)
         np.testing.assert_array_equal(got_Z, Z)
+
+
+def _reference_cost_gradient_matrix(ev: ikkt.Evaluation) -> np.ndarray:
+    """``M`` column by column with ``param_columns`` (the formula before ``weighted_values``)."""
+    pb = ev.problem
+    M = np.zeros((pb.N, len(pb.parameters)))
+    for te in ev.of_kind("cost"):
+        for pname, per_step in te.term.param_columns():
+            col = te.blocks.rmatvec(per_step[:, None] * te.value, pb.extended_size)
+            M[:, pb.parameters.index(pname)] += col[pb.first_free :]
+    return M
+
+
+@pytest.mark.parametrize("case", ["synthetic", "basis"])
+def test_cost_gradient_matrix_equals_the_param_columns_formula(case: str) -> None:
+    """``Evaluation.cost_gradient_matrix`` (``Term.weighted_values``: one scalar product per
+    term without a basis) = the products with each parameter's ``(nt,)`` column, bit for bit,
+    with the speed-ups on and off."""
+    from ikkt import speedups
+    from ikkt.experiments import keytimes as ek
+
+    rng = np.random.default_rng(8)
+    if case == "synthetic":
+        pb = synthetic_problem(3, rest_at_end=True)
+        env = environments(pb, rng, 1)[0]
+    else:
+        pb = ek.rbf_problem(12)
+        env = ek.rbf_scenes(pb, 1)[0]
+    assert any(t.basis is not None for t in pb.terms) == (case == "basis")
+    x = pb.initial_trajectory() + 0.2 * rng.standard_normal((pb.T, pb.n))
+    ev = pb.evaluate(x, env)
+    for off in ((), ("cached_bands", "active_rows")):
+        with speedups.switched_off(*off):
+            got, ref = ev.cost_gradient_matrix(), _reference_cost_gradient_matrix(ev)
+            assert np.count_nonzero(ref) > 0
+            np.testing.assert_array_equal(got, ref)
+            np.testing.assert_array_equal(np.signbit(got), np.signbit(ref))
+
+
+def test_per_term_multipliers_equal_the_per_term_loop() -> None:
+    """``result._per_term`` (one flat assignment) = filling each term's arrays by its rows."""
+    pb = synthetic_problem(3, rest_at_end=True)
+    rng = np.random.default_rng(4)
+    demos, _ = make_demos(pb, random_theta(pb, rng), environments(pb, rng, 1))
+    x, prefix, env = demos[0].check(pb)
+    ev = pb.evaluate(x, env, env_checked=True, prefix=prefix)
+    for tol in (1e-4, 1e3, -1e3):  # some, all and only the equality rows active
+        rows = ev.active_rows(tol)
+        lam = rng.standard_normal(rows.size)
+        mult, active = _per_term(pb, rows, lam)
+        constraints = [(i, t) for i, t in enumerate(pb.terms) if t.kind != "cost"]
+        assert list(mult) == list(active) == [t.name for _, t in constraints]
+        for i, t in constraints:
+            ref = np.zeros((t.times.size, t.feature.dim))
+            ref_active = np.zeros(ref.shape, dtype=bool)
+            sel = np.flatnonzero(rows.term == i)
+            ref[rows.step[sel], rows.row[sel]] = lam[sel]
+            ref_active[rows.step[sel], rows.row[sel]] = True
+            np.testing.assert_array_equal(mult[t.name], ref)
+            np.testing.assert_array_equal(active[t.name], ref_active)
+            assert mult[t.name].shape == ref.shape and active[t.name].dtype == bool
 
 
 def test_multipliers_match_the_optimizer(basic) -> None:
