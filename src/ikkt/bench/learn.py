@@ -116,13 +116,17 @@ def environments(D: int, seed: int = 0) -> list[dict[str, np.ndarray]]:
 
 
 def generate(
-    pb: MotionProblem, ys: list[dict[str, np.ndarray]], init: list[Demonstration] | None = None
+    pb: MotionProblem,
+    ys: list[dict[str, np.ndarray]],
+    init: list[Demonstration] | None = None,
+    options: ikkt.OptimizerOptions = FORWARD,
 ) -> tuple[list[Demonstration], list[ikkt.Solution]]:
-    """Optimal demonstrations (warm-started from ``init`` resampled to ``pb.T``)."""
+    """Optimal demonstrations (warm-started from ``init`` resampled to ``pb.T``), solved
+    with ``options`` (default :data:`FORWARD`)."""
     demos, sols = [], []
     for i, y in enumerate(ys):
         x0 = None if init is None else init[i].resample(pb.T).x
-        sol = ikkt.optimize(pb, THETA_STAR, y, init=x0, options=FORWARD)
+        sol = ikkt.optimize(pb, THETA_STAR, y, init=x0, options=options)
         if not sol.converged:
             raise RuntimeError(f"benchmark demonstration {i} at T={pb.T}: {sol.reason}")
         demos.append(Demonstration.from_solution(pb, sol, y, name=f"T{pb.T}_{i}"))

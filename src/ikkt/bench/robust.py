@@ -75,6 +75,8 @@ from . import learn as bench_learn
 log = logging.getLogger(__name__)
 SIGMAS = (0.0, 1e-5, 1e-4, 1e-3, 1e-2)
 METHODS = ("plain", "refine", "robust")
+#: forward tolerances of the table-press demonstrations (box-slide: its own DEMO_OPTIONS, 1e-10)
+EXACT = ikkt.OptimizerOptions.with_tolerances(violation=1e-10, stationarity=1e-10)
 #: the Panda's elbow frame (candidate features)
 ELBOW = "panda_link4"
 
@@ -243,7 +245,9 @@ def tasks(quick: bool = False, names: Sequence[str] | None = None) -> list[Task]
             )
     if "table-press" in want:
         pb = bench_learn.bench_problem(20)
-        demos, sols = bench_learn.generate(pb, bench_learn.environments(D, seed=1))
+        # exact to 1e-10 (one more iteration than the learn benchmark's 1e-9, whose
+        # demonstrations limit the σ = 0 error to ≈ 1e-8)
+        demos, sols = bench_learn.generate(pb, bench_learn.environments(D, seed=1), options=EXACT)
         names_ = tuple(pb.parameters)
         out.append(
             Task(
