@@ -155,3 +155,16 @@ def test_attempts_defer_poor_one_step_starts_and_are_made_lazily(monkeypatch) ->
     setup.opt = RobustOptions(one_step_start=False)
     plain = list(rpkg._attempts(setup, st["best"], [st["a"], st["b"]]))  # type: ignore[arg-type]
     assert [(a[0].lins[0], a[1], a[2]) for a in plain] == [("a", False, False), ("b", False, True)]
+
+
+def test_snap_zeros_removes_rounding_at_the_simplex_bound() -> None:
+    """Entries below 1e-12 of the largest are 0 in the result (renormalised); others keep
+    their ratios; an all-zero θ is returned as it is."""
+    theta = np.array([2e-14, 0.6, 0.0, 0.4 - 2e-14, 3e-13])
+    out = rfit.snap_zeros(theta)
+    assert out[0] == 0.0 and out[2] == 0.0 and out[4] == 0.0
+    assert out.sum() == pytest.approx(1.0, abs=1e-15)
+    assert out[1] / out[3] == pytest.approx(theta[1] / theta[3], rel=1e-14)
+    np.testing.assert_array_equal(rfit.snap_zeros(np.zeros(3)), np.zeros(3))
+    keep = np.array([1e-11, 1.0 - 1e-11])
+    np.testing.assert_array_equal(rfit.snap_zeros(keep), keep / keep.sum())

@@ -349,7 +349,8 @@ def finish(
         unidentifiable: the parameters left out of the fit, with the reason.
         t0: :func:`time.perf_counter` at the start of learning [s].
     """
-    problem, data, opt, fit, theta = setup.problem, setup.data, setup.opt, setup.fit, state.theta
+    problem, data, opt, fit = setup.problem, setup.data, setup.opt, setup.fit
+    theta = snap_zeros(state.theta)
     reds = state.reds
     names = problem.parameters
     p = len(names)
@@ -395,6 +396,21 @@ def finish(
         exact=state.exact,
         history=state.history,
     )
+
+
+#: θ entries below this share of the largest are the simplex solver's rounding, reported as 0
+ZERO_SHARE = 1e-12
+
+
+def snap_zeros(theta: Array) -> Array:
+    """``theta`` with entries below :data:`ZERO_SHARE` of its largest set to 0 (renormalised
+    to ``Σθ = 1``): the simplex solves leave rounding of ≈ 1e-14 on parameters at the bound,
+    and a weight of 1e-14 beside weights of order 1 makes the forward problem numerically
+    singular without being zero (the PR2 drawer with robust's θ: 2000 iterations, KKT 1.0,
+    against 11 iterations with the exact zeros)."""
+    out = np.where(theta > ZERO_SHARE * float(np.max(theta, initial=0.0)), theta, 0.0)
+    total = float(out.sum())
+    return out / total if total > 0 else theta.copy()
 
 
 def _demo_fits(
