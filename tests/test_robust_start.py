@@ -94,8 +94,8 @@ def test_newton_converges_on_its_last_allowed_step(noisy_box) -> None:
 
 @pytest.mark.parametrize("poor", [0.0, np.inf])
 def test_poor_fixed_point_lets_every_one_step_start_compete(noisy_box, monkeypatch, poor) -> None:
-    """Above ``POOR_START`` (here: always) every start's fixed point and Levenberg–Marquardt
-    one-step are computed before any Newton solve and the lowest misfit goes first; below it (here:
+    """Above ``POOR_START`` (here: always) every ranked start's Levenberg–Marquardt one-step
+    is computed before any Newton solve and the lowest misfit goes first; below it (here:
     never) the fallbacks are computed only when reached, i.e. not at all when the fixed point's
     attempt succeeds. Both reach the same θ."""
     import ikkt.learning.robust as rpkg
@@ -114,14 +114,14 @@ def test_poor_fixed_point_lets_every_one_step_start_compete(noisy_box, monkeypat
     reference = rpkg.learn_robust(pb, demos, RobustOptions(sigma=1e-4, one_step_start=False))
     if poor == np.inf:
         assert calls == [True]
-    else:  # every start's fixed point and LM one-step, before any Newton solve
-        assert calls[:2] == [True, False] and len(calls) >= 2 and len(calls) % 2 == 0
+    else:
+        assert calls[0] is True and len(calls) >= 2 and not any(calls[1:])
     np.testing.assert_allclose(res.theta_vector, reference.theta_vector, rtol=0, atol=1e-4)
 
 
 def test_attempts_defer_poor_one_step_starts_and_are_made_lazily(monkeypatch) -> None:
-    """``_attempts``: the fixed point and the Levenberg–Marquardt one-step of each start in
-    turn, each start made only when reached (a singular one skipped); a one-step start above
+    """``_attempts``: the fixed point from the best start first; then each fallback's
+    Levenberg–Marquardt one-step in the given order, made only when reached; a start above
     ``POOR_START × samples`` waits until every start below it was tried, lowest misfit first;
     the last attempt is flagged."""
     import types
@@ -130,16 +130,7 @@ def test_attempts_defer_poor_one_step_starts_and_are_made_lazily(monkeypatch) ->
     from ikkt.learning.robust.state import FitState
 
     made: list[tuple[str, bool]] = []
-    misfit = {
-        ("best", True): 50.0,
-        ("best", False): 40.0,
-        ("a", True): 25.0,
-        ("a", False): 1.0,
-        ("b", True): 60.0,
-        ("b", False): 30.0,
-        ("c", True): 70.0,
-        ("c", False): 5.0,
-    }
+    misfit = {("best", True): 50.0, ("a", False): 1.0, ("b", False): 30.0, ("c", False): 20.0}
 
     def fake(setup, state, fixed_point=True):  # type: ignore[no-untyped-def]
         name = state.lins[0]
@@ -149,40 +140,20 @@ def test_attempts_defer_poor_one_step_starts_and_are_made_lazily(monkeypatch) ->
 
     monkeypatch.setattr(rpkg, "fit_one_step", fake)
     monkeypatch.setattr(rpkg, "POOR_START", 1.0)  # bound: 10 samples
-    setup = types.SimpleNamespace(
-        opt=RobustOptions(), data=[types.SimpleNamespace(x=np.zeros((5, 2)))]
-    )
+    opt = RobustOptions()
+    setup = types.SimpleNamespace(opt=opt, data=[types.SimpleNamespace(x=np.zeros((5, 2)))])
     st = {k: FitState(np.ones(2) / 2, [k], [], []) for k in ("best", "a", "b", "c")}
-    made_starts: list[str] = []
-
-    def lazy(k: str):  # type: ignore[no-untyped-def]
-        def make():  # type: ignore[no-untyped-def]
-            made_starts.append(k)
-            return None if k == "singular" else st[k]
-
-        return make
-
-    names = ["best", "a", "singular", "b", "c"]
-    gen = rpkg._attempts(setup, [lazy(k) for k in names])  # type: ignore[arg-type]
+    gen = rpkg._attempts(setup, st["best"], [st["a"], st["b"], st["c"]])  # type: ignore[arg-type]
     first = next(gen)
-    # the fixed point and the LM one-step of each start in turn; the poor ones wait
-    assert made == [("best", True), ("best", False), ("a", True), ("a", False)]
-    assert made_starts == ["best", "a"]  # the later starts are not made yet
+    assert made == [("best", True), ("a", False)]  # the poor fixed point waits; "a" is tried
     assert first[0].lins == ["a"] and first[1:] == (False, False)
     rest = list(gen)
-    # "c"'s one-step (5) is below the bound; then the deferred ones by misfit (the later
-    # starts' poor fixed points are dropped, the first start's is kept)
-    assert [(a[0].lins[0], a[1]) for a in rest] == [
-        ("c", False),
-        ("b", False),
-        ("best", False),
-        ("best", True),
-    ]
-    assert [a[2] for a in rest] == [False, False, False, True]
-    assert made_starts == names  # each start made once; the singular one made and skipped
+    assert [a[0].lins[0] for a in rest] == ["c", "b", "best"]  # deferred by misfit
+    assert [a[1] for a in rest] == [False, False, True]
+    assert [a[2] for a in rest] == [False, False, True]
     # without the one-step start: the given states, the last flagged
     setup.opt = RobustOptions(one_step_start=False)
-    plain = list(rpkg._attempts(setup, [lazy(k) for k in ("a", "singular", "b")]))  # type: ignore[arg-type]
+    plain = list(rpkg._attempts(setup, st["best"], [st["a"], st["b"]]))  # type: ignore[arg-type]
     assert [(a[0].lins[0], a[1], a[2]) for a in plain] == [("a", False, False), ("b", False, True)]
 
 

@@ -17,9 +17,8 @@ function (problem, demonstration, θ, state) → ``p``-sized reductions
 (:func:`ikkt.learning.robust.demo.demo_reduction`); θ then takes a Levenberg–Marquardt step
 over the simplex from their sum (exact active set, :func:`ikkt.learning.qp.simplex_qp`),
 with the exact sensitivities ``∂x*/∂θ`` of the KKT system. The iterations start from the
-first regular one of plain inverse KKT's θ, uniform θ and their mean, improved by the
-one-step generalised least squares ``min Σ_d ‖Newton correction of x̂_d‖²``
-(:func:`ikkt.learning.robust.fit.iterate`).
+best of plain inverse KKT's θ, uniform θ and their mean, improved by the one-step generalised
+least squares ``min Σ_d ‖Newton correction of x̂_d‖²`` (:func:`ikkt.learning.robust.fit.iterate`).
 
 On exact demonstrations the answer is plain inverse KKT's. The noise level is estimated from
 the data (:func:`estimate_noise`) unless given; the residual against that model-free level is
@@ -43,6 +42,8 @@ from ...errors import LearningError, UnknownParameterError
 from ...problem import MotionProblem
 from .demo import (
     DemoData,
+    DemoReduction,
+    DemoSolution,
     Linearisation,
     StepSettings,
     linearise,
@@ -62,7 +63,7 @@ from .noise import NoiseEstimate, estimate_noise, noise_model
 from .options import RobustOptions
 from .problems import Problems, first_problem, per_demo_problems
 from .result import CramerRao, RobustDemoFit, RobustResult
-from .start import Start, first_start, fit_one_step, starting_points
+from .start import fit_one_step, reduce_start, starting_points
 from .state import FitSetup, FitState
 
 log = logging.getLogger(__name__)
@@ -125,10 +126,10 @@ def learn_robust(
     pbs = [d.problem for d in data]
     starts, theta_start, exact = starting_points(pbs, demo_list, opt, noise, fit)
     lins = [linearise(d.problem, d, d.x, None, settings) for d in data]
-    first, later = first_start(problem, lins, data, starts, settings)
-    mark_unidentifiable(first[0], names, fit, unident)
+    ranked = reduce_start(problem, lins, data, starts, settings)
+    mark_unidentifiable(ranked[0][0], names, fit, unident)
     setup = FitSetup(problem, data, noise, opt, settings, fit)
-    state = _fit_from_starts(setup, lins, first, later, exact)
+    state = _fit_from_starts(setup, lins, ranked, exact, preferred=starts[0])
     if not exact and noise.source == "differences" and opt.reweight:
         setup, state = reweight(setup, state)
     state = reduce_state(setup, state, fisher=True)
@@ -180,25 +181,26 @@ POOR_START = 10.0
 def _fit_from_starts(
     setup: FitSetup,
     lins: list[Linearisation],
-    first: Start,
-    later: list[Callable[[], Start | None]],
+    ranked: list[tuple[list[DemoReduction], list[DemoSolution], Array]],
     exact: bool,
+    preferred: Array | None = None,
 ) -> FitState:
-    """Levenberg–Marquardt from the starts; a start that lands far away gives way.
+    """Levenberg–Marquardt from the ranked starts; a start that lands far away gives way.
 
     The attempts and their order are :func:`_attempts`': the one-step θ of fixed-point
-    iterations from ``first`` (plain inverse KKT's θ unless it is singular), its
-    Levenberg–Marquardt one-step start, then both from each of the ``later`` starts (uniform
-    θ, the midpoint), each made only when reached; a one-step start above
-    :data:`POOR_START` times the number of samples waits until every start below it has been
-    tried.
+    iterations from the best start first, then the Levenberg–Marquardt one-step start from
+    ``preferred`` (plain inverse KKT's θ) and the other ranked starts, each made only when
+    reached; a one-step start above :data:`POOR_START` times the number of samples waits until
+    every start below it has been tried.
 
     Args:
         setup: the fit's inputs.
         lins: per demonstration the linearisation at its recording ``x̂``.
-        first: the first regular start (:func:`~.start.first_start`).
-        later: the other starts, made when called (``None``: singular there).
-        exact: exact demonstrations: ``first`` (plain inverse KKT's θ) is the answer.
+        ranked: the starts, best first (:func:`reduce_start`): per demonstration the
+            reductions and solutions of one Newton step from ``x̂``, and θ ``(p,)``.
+        exact: exact demonstrations: the first start (plain inverse KKT's θ) is the answer.
+        preferred: the start whose Levenberg–Marquardt one-step is made first among the
+            fallbacks (one of the ranked θ; default: ranked order).
 
     Returns:
         The fitted state (for exact demonstrations the first start, no iterations).
@@ -206,17 +208,13 @@ def _fit_from_starts(
     Raises:
         LearningError: every start failed.
     """
-    best = _start_state(setup, lins, first, exact)
+    states = [_start_state(setup, lins, r, exact) for r in ranked]
     if exact:
-        return reduce_state(setup, best)
-
-    def made(make: Callable[[], Start | None]) -> FitState | None:
-        start = make()
-        return None if start is None else _start_state(setup, lins, start, exact)
-
-    states = [_ready(best)] + [functools.partial(made, m) for m in later]
-    failure: LearningError | None = None
-    for i, (state, fixed_point, last) in enumerate(_attempts(setup, states)):
+        return reduce_state(setup, states[0])
+    first = [i for i, r in enumerate(ranked) if preferred is not None and r[2] is preferred]
+    order = first + [i for i in range(len(states)) if i not in first]
+    fallbacks = [states[i] for i in order] if setup.opt.one_step_start else states
+    for i, (state, fixed_point, last) in enumerate(_attempts(setup, states[0], fallbacks)):
         try:
             return iterate(
                 setup,
@@ -227,18 +225,24 @@ def _fit_from_starts(
                 started=setup.opt.one_step_start,
             )
         except LearningError as exc:
-            failure = exc
+            if last:
+                raise LearningError(
+                    f"robust learning found no optimal motion of this problem near the "
+                    f"demonstrations from any start ({exc}); either no θ in this feature "
+                    "family explains them (add the missing features) or the noise exceeds "
+                    "what the motion's nonlinearity allows (give RobustOptions(sigma=...) and "
+                    "check the recordings)"
+                ) from exc
             log.info("robust: start %d failed (%s); trying the next", i, exc)
-    raise LearningError(
-        f"robust learning found no optimal motion of this problem near the "
-        f"demonstrations from any start ({failure}); either no θ in this feature "
-        "family explains them (add the missing features) or the noise exceeds "
-        "what the motion's nonlinearity allows (give RobustOptions(sigma=...) and "
-        "check the recordings)"
-    ) from failure
+    raise LearningError("robust learning has no starting point")  # pragma: no cover
 
 
-def _start_state(setup: FitSetup, lins: list[Linearisation], start: Start, exact: bool) -> FitState:
+def _start_state(
+    setup: FitSetup,
+    lins: list[Linearisation],
+    start: tuple[list[DemoReduction], list[DemoSolution], Array],
+    exact: bool,
+) -> FitState:
     reds, sols, theta = start
     if not np.all(setup.fit[theta > 0]):
         theta = np.where(setup.fit, theta, 0.0)
@@ -246,58 +250,34 @@ def _start_state(setup: FitSetup, lins: list[Linearisation], start: Start, exact
     return FitState(theta, lins, reds, sols, exact=exact)
 
 
-def _ready(state: FitState) -> Callable[[], FitState | None]:
-    """A start of :func:`_attempts` that is already made."""
-    return lambda: state
-
-
 def _attempts(
-    setup: FitSetup, states: list[Callable[[], FitState | None]]
+    setup: FitSetup, best: FitState, states: list[FitState]
 ) -> Iterator[tuple[FitState, bool, bool]]:
     """The attempts of :func:`_fit_from_starts` in order, as ``(start, fixed point, last)``.
 
-    ``states`` make the starts when called (``None``: singular there). Without the one-step
-    start: the starts themselves. Else the fixed point's one-step start from the first, its
-    Levenberg–Marquardt one-step start, then both for each later state in turn, each made
-    only when the previous attempts failed (the fixed point usually reaches the same point
-    from any start, but it may jump to a vertex from one and not from another: candidates,
-    σ = 1e-3, draw 1009); a start whose one-step misfit exceeds :data:`POOR_START` times the
-    number of samples is deferred and the deferred ones go last, lowest misfit first (a later
-    start's poor fixed point is dropped: the last attempt, the one without the far-start
-    check, then goes to a Levenberg–Marquardt one-step start, as before).
-    ``last`` marks the final attempt when it is known (a singular start after it is found
-    only when reached). On box-slide with 7 irrelevant candidates at σ = 1e-3 the fixed
-    point's frozen model (it drops ``∂K/∂θ``) ends at 6e5–2.5e8 where the one-step from
-    plain's θ reaches 3.6e3–7.8e3, and the one-steps from uniform θ and the midpoint reach
-    1.7e6–3e7 and then fail."""
+    Without the one-step start: ``states`` themselves. Else the fixed point's one-step start
+    from ``best`` (the best ranked start; they reach the same point from any start), then the
+    Levenberg–Marquardt one-step start of each of ``states`` in turn, each computed only when
+    the previous attempts failed; a start whose one-step misfit exceeds :data:`POOR_START` times
+    the number of samples is deferred and the deferred ones go last, lowest misfit first. On
+    box-slide with 7 irrelevant candidates at σ = 1e-3 the fixed point's frozen model (it
+    drops ``∂K/∂θ``) ends at 6e5–2.5e8 where the one-step from plain's θ reaches 3.6e3–7.8e3,
+    and the one-steps from uniform θ and the midpoint reach 1.7e6–3e7 and then fail."""
     if not setup.opt.one_step_start:
-        ready = [st for st in (make() for make in states) if st is not None]
-        for k, st in enumerate(ready):
-            yield st, False, k == len(ready) - 1
+        for k, st in enumerate(states):
+            yield st, False, k == len(states) - 1
         return
     bound = POOR_START * sum(d.x.size for d in setup.data)
-    made: dict[int, FitState | None] = {}
-
-    def one_step(i: int, fixed_point: bool) -> FitState | None:
-        if i not in made:  # each start is made once, for its fixed point and its LM one-step
-            made[i] = states[i]()
-        st = made[i]
-        return None if st is None else fit_one_step(setup, st, fixed_point)
-
-    # (start, fixed point): the fixed point and the LM one-step of each start in turn
-    makes = [(i, fp) for i in range(len(states)) for fp in (True, False)]
+    makes: list[Callable[[], FitState]] = [functools.partial(fit_one_step, setup, best)]
+    makes += [functools.partial(fit_one_step, setup, st, False) for st in states]
     deferred: list[tuple[FitState, bool]] = []
-    for k, (i, fixed_point) in enumerate(makes):
-        start = one_step(i, fixed_point)
-        if start is None:
-            continue
+    for k, make in enumerate(makes):
+        start = make()
         if _misfit(start) > bound:
-            if fixed_point and k > 0:  # a later start's poor fixed point is not kept
-                continue
             log.debug("robust: one-step start %d misfit %.3g; deferred", k, _misfit(start))
-            deferred.append((start, fixed_point))
+            deferred.append((start, k == 0))
             continue
-        yield start, fixed_point, k == len(makes) - 1 and not deferred
+        yield start, k == 0, k == len(makes) - 1 and not deferred
     deferred.sort(key=lambda c: _misfit(c[0]))
     for k, (start, fixed_point) in enumerate(deferred):
         yield start, fixed_point, k == len(deferred) - 1

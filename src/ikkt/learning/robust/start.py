@@ -1,12 +1,10 @@
-"""The robust fit's starting points: plain inverse KKT's θ, uniform θ and their mean (each
-made, by one Newton step from the recordings, when it is needed), and the one-step
-generalised least squares start."""
+"""The robust fit's starting points: plain inverse KKT's θ, uniform θ and their mean, ranked
+by one Newton step from the recordings, and the one-step generalised least squares start."""
 
 from __future__ import annotations
 
-import functools
 import logging
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import replace
 from typing import Any
 
@@ -49,57 +47,31 @@ def reduce_all(
     return [r for r, _ in pairs], [s for _, s in pairs]
 
 
-#: a start: per demonstration the reductions and solutions of one Newton step from ``x̂``, θ
-Start = tuple[list[DemoReduction], list[DemoSolution], Array]
-
-
-def reduce_one(
-    problem: MotionProblem,
-    lins: Sequence[Linearisation],
-    data: Sequence[DemoData],
-    theta: Array,
-    settings: StepSettings,
-) -> Start | None:
-    """One Newton step from ``x̂`` at ``theta`` (with the Fisher information), or ``None``
-    when a demonstration's KKT system is singular there."""
-    try:
-        reds, sols = reduce_all(problem, lins, data, theta, None, settings, fisher=True)
-    except LearningError as exc:
-        log.debug("start %s rejected: %s", np.round(theta, 3), exc)
-        return None
-    log.debug("start %s: misfit %.4g", np.round(theta, 3), sum(r.misfit for r in reds))
-    return reds, sols, theta
-
-
-def first_start(
+def reduce_start(
     problem: MotionProblem,
     lins: Sequence[Linearisation],
     data: Sequence[DemoData],
     starts: Sequence[Array],
     settings: StepSettings,
-) -> tuple[Start, list[Callable[[], Start | None]]]:
-    """The first of ``starts`` whose KKT systems are regular (:func:`reduce_one`), and the
-    later ones as calls that make them when a fallback needs them. The cold Newton step from
-    ``x̂`` is the most expensive reduction of a fit (several factorisations for its inertia
-    and active set: ≈ 16 ms per demonstration with the 7 candidates, against ≈ 3 ms warm);
-    ranking all three starts by it cost ≈ 10 % of a fit at σ = 1e-3, and the fixed point
-    reaches the same θ from any of them.
-
-    Raises:
-        LearningError: every start is singular.
-    """
-    for k, th in enumerate(starts):
-        got = reduce_one(problem, lins, data, th, settings)
-        if got is not None:
-            rest: list[Callable[[], Start | None]] = [
-                functools.partial(reduce_one, problem, lins, data, t, settings)
-                for t in starts[k + 1 :]
-            ]
-            return got, rest
-    raise LearningError(
-        "the KKT system of a demonstration is singular at every starting θ: the problem's "
-        "Hessian is singular on the constraints' null space (add a transition cost)"
-    )
+) -> list[tuple[list[DemoReduction], list[DemoSolution], Array]]:
+    """One Newton step from ``x̂`` at every start; the starts ranked by that step's misfit."""
+    ranked = []
+    for th in starts:
+        try:
+            reds, sols = reduce_all(problem, lins, data, th, None, settings, fisher=True)
+        except LearningError as exc:
+            log.debug("start %s rejected: %s", np.round(th, 3), exc)
+            continue
+        f = sum(r.misfit for r in reds)
+        log.debug("start %s: misfit %.4g", np.round(th, 3), f)
+        ranked.append((f, reds, sols, th))
+    if not ranked:
+        raise LearningError(
+            "the KKT system of a demonstration is singular at every starting θ: the problem's "
+            "Hessian is singular on the constraints' null space (add a transition cost)"
+        )
+    ranked.sort(key=lambda r: r[0])
+    return [(r[1], r[2], r[3]) for r in ranked]
 
 
 def starting_points(
