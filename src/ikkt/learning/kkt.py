@@ -32,7 +32,12 @@ from scipy.linalg import lapack
 from ..demos import Demonstration
 from ..errors import DemonstrationError, LearningError
 from ..evaluation import ActiveSet, TermViolation
-from ..linalg.banded import cholesky_banded_or_none, gram_banded, independent_rows_banded
+from ..linalg.banded import (
+    cholesky_banded_or_none,
+    gram_banded,
+    independent_rows_banded,
+    upper_mask,
+)
 from ..linalg.sparse_rows import SparseRows
 from ..problem import MotionProblem
 from .options import LearnOptions
@@ -334,21 +339,13 @@ def qr_r(X: Array) -> Array:
     if info != 0:  # pragma: no cover - LAPACK argument error
         raise LearningError(f"QR failed (dgeqrf info {info})")
     k = min(r, q)
-    return np.where(_upper(k, q), qr[:k], 0.0)
+    return np.where(upper_mask(k, q), qr[:k], 0.0)
 
 
 @lru_cache(maxsize=64)
 def _geqrf_lwork(r: int, q: int) -> int:
     """The optimal ``dgeqrf`` workspace for an ``(r, q)`` matrix (LAPACK's query)."""
     return int(lapack.dgeqrf(np.zeros((r, q)), lwork=-1)[2][0])
-
-
-@lru_cache(maxsize=64)
-def _upper(k: int, q: int) -> NDArray[np.bool_]:
-    """``(k, q)`` True on and above the diagonal (read-only)."""
-    mask = np.triu(np.ones((k, q), dtype=bool))
-    mask.flags.writeable = False
-    return mask
 
 
 def square_r(R: Array, p: int) -> Array:

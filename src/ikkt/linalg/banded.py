@@ -111,6 +111,14 @@ def lower_triangle(width: int) -> tuple[IntArray, IntArray]:
     return a, b
 
 
+@lru_cache(maxsize=64)
+def upper_mask(k: int, q: int) -> NDArray[np.bool_]:
+    """``(k, q)`` True on and above the diagonal (cached: read-only)."""
+    mask = np.triu(np.ones((k, q), dtype=bool))
+    mask.flags.writeable = False
+    return mask
+
+
 def band_indices(col0: IntArray, width: int, size: int) -> IntArray:
     """Flat indices into ``(bw+1, size)`` lower banded storage of each block's lower triangle.
 

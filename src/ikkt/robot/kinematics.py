@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -19,6 +18,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from .._spatial import log3_jacobians, skew
+from ..linalg.banded import upper_mask
 
 if TYPE_CHECKING:
     from .model import Robot
@@ -119,7 +119,9 @@ def point_hessians(
     m = np.einsum("tci,tcj->tij", a, u)
     # the upper triangle (with the diagonal) mirrored: triu(m) + triu(m, 1)ᵀ with one mask
     # (np.triu builds its mask on every call); "+ 0.0" as in that sum (−0.0 becomes +0.0)
-    out: NDArray[np.float64] = np.where(_upper_mask(m.shape[1]), m, m.swapaxes(1, 2)) + 0.0
+    out: NDArray[np.float64] = (
+        np.where(upper_mask(m.shape[1], m.shape[1]), m, m.swapaxes(1, 2)) + 0.0
+    )
     return out
 
 
@@ -181,14 +183,6 @@ def log3_hessians(
     h += np.tril(np.einsum("tai,tab,tbj->tij", b, skew(d), b), -1)
     out: NDArray[np.float64] = 0.5 * (h + np.swapaxes(h, 1, 2))  # symmetric to rounding
     return out
-
-
-@lru_cache(maxsize=8)
-def _upper_mask(n: int) -> NDArray[np.bool_]:
-    """``(n, n)`` True on and above the diagonal (read-only, cached)."""
-    mask = np.triu(np.ones((n, n), dtype=bool))
-    mask.flags.writeable = False
-    return mask
 
 
 def _rmul(R: NDArray[np.float64], M: NDArray[np.float64]) -> NDArray[np.float64]:

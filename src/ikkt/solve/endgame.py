@@ -406,15 +406,14 @@ def _curvature(
     for i, te in enumerate(ev.terms):
         f = te.term.feature
         if te.term.kind == "cost":
-            if weights is None:
+            w = None if weights is None else next(weights)  # one per cost term, in order
+            if w is None or f.linear or ctx is None:
                 continue
-            rw = 2.0 * np.broadcast_to(next(weights), te.value.shape) * te.value
-        elif mult is None:
+            rw = 2.0 * np.broadcast_to(w, te.value.shape) * te.value
+        elif mult is None or f.linear or ctx is None:
             continue
         else:
             rw = mult[i]
-        if f.linear or ctx is None:
-            continue
         steps = np.flatnonzero(np.any(rw != 0.0, axis=1))
         if steps.size == 0:
             continue
