@@ -13,6 +13,7 @@ from scipy.linalg import lapack
 import ikkt
 from ikkt.demos import Demonstration
 from ikkt.errors import DemonstrationError, InvalidInputError, LearningError, UnknownParameterError
+from ikkt.evaluation import by_constraint_term
 from ikkt.features import (
     CustomFeature,
     FramePosition,
@@ -20,7 +21,6 @@ from ikkt.features import (
 )
 from ikkt.learning import ConstraintProjector, LearnOptions, kkt_system, learn, relative_error
 from ikkt.learning.kkt import qr_r
-from ikkt.learning.result import _per_term
 from ikkt.linalg.banded import gram_banded
 from ikkt.problem import MotionProblem
 from learning_cases import HAND, environments, make_demos, random_theta, synthetic_problem
@@ -210,7 +210,8 @@ def test_cost_gradient_matrix_equals_the_param_columns_formula(case: str) -> Non
 
 
 def test_per_term_multipliers_equal_the_per_term_loop() -> None:
-    """``result._per_term`` (one flat assignment) = filling each term's arrays by its rows."""
+    """``evaluation.by_constraint_term`` (one flat assignment) = filling each term's arrays by
+    its rows, for the multipliers and the active flags."""
     pb = synthetic_problem(3, rest_at_end=True)
     rng = np.random.default_rng(4)
     demos, _ = make_demos(pb, random_theta(pb, rng), environments(pb, rng, 1))
@@ -219,7 +220,9 @@ def test_per_term_multipliers_equal_the_per_term_loop() -> None:
     for tol in (1e-4, 1e3, -1e3):  # some, all and only the equality rows active
         rows = ev.active_rows(tol)
         lam = rng.standard_normal(rows.size)
-        mult, active = _per_term(pb, rows, lam)
+        where = (rows.term, rows.step, rows.row)
+        mult = by_constraint_term(pb, *where, lam)
+        active = by_constraint_term(pb, *where, np.ones(rows.size, dtype=bool))
         constraints = [(i, t) for i, t in enumerate(pb.terms) if t.kind != "cost"]
         assert list(mult) == list(active) == [t.name for _, t in constraints]
         for i, t in constraints:

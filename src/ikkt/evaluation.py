@@ -130,13 +130,41 @@ class ActiveSet:
         """The rows where ``mask`` is True, in the same order."""
         idx = np.flatnonzero(mask)
         return ActiveSet(
-            sp.csr_matrix(self.jacobian[idx]),
+            self.sparse_rows.take(idx),
             self.term[idx],
             self.step[idx],
             self.row[idx],
             self.inequality[idx],
             self.values[idx],
         )
+
+
+def by_constraint_term(
+    problem: MotionProblem, term: IntArray, step: IntArray, row: IntArray, values: NDArray
+) -> dict[str, NDArray]:
+    """Row values scattered to per constraint term ``(nt, dim)`` arrays (0 / False elsewhere).
+
+    ``term`` indexes ``problem.terms``, ``step`` the term's time steps, ``row`` the feature
+    row (as :class:`ActiveSet` gives them); the arrays are views of one flat array of
+    ``values``' dtype, filled by one assignment."""
+    terms = problem.terms
+    offsets, dims = [0] * len(terms), [1] * len(terms)  # per term (cost terms: unused)
+    shapes: list[tuple[int, tuple[int, int]]] = []
+    total = 0
+    for i, t in enumerate(terms):
+        if t.kind != "cost":
+            shape = (int(t.times.size), int(t.feature.dim))
+            offsets[i], dims[i] = total, shape[1]
+            shapes.append((i, shape))
+            total += shape[0] * shape[1]
+    flat = np.zeros(total, dtype=values.dtype)
+    if term.size:
+        at = np.array(offsets, dtype=np.intp)[term] + step * np.array(dims, dtype=np.intp)[term]
+        flat[at + row] = values
+    return {
+        terms[i].name: flat[offsets[i] : offsets[i] + shape[0] * shape[1]].reshape(shape)
+        for i, shape in shapes
+    }
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..evaluation import ActiveSet, TermViolation
+from ..evaluation import TermViolation, by_constraint_term
 from ..files import to_jsonable
 from ..problem import MotionProblem
 from .identifiability import IdentifiabilityReport
@@ -216,7 +216,8 @@ def demo_result(
     before2 = float(((s.R @ theta_before) ** 2).sum())
     g_after = _sqrt_pos(float(theta @ s.gram @ theta))
     g_before = _sqrt_pos(float(theta_before @ s.gram @ theta_before))
-    mult, active = _per_term(problem, rows, lam)
+    mult = by_constraint_term(problem, rows.term, rows.step, rows.row, lam)
+    active = by_constraint_term(problem, rows.term, rows.step, rows.row, np.ones(rows.size, bool))
     lam_i = lam[rows.inequality]
     neg_tol = 1e-8 * max(float(np.abs(lam).max(initial=0.0)), 1e-300)
     after = _sqrt_pos(after2)
@@ -237,37 +238,6 @@ def demo_result(
         bandwidth=s.bandwidth,
         constraint_violations=list(s.over_tolerance),
     )
-
-
-def _per_term(
-    problem: MotionProblem, rows: ActiveSet, lam: Array
-) -> tuple[dict[str, Array], dict[str, NDArray[np.bool_]]]:
-    """Per constraint term, ``(nt, dim)`` multipliers (0 on inactive rows) and active flags:
-    views of two flat arrays, each term's rows in order, filled by one assignment each."""
-    terms = problem.terms
-    offsets, dims = [0] * len(terms), [1] * len(terms)  # per term (cost terms: unused)
-    shapes: list[tuple[int, tuple[int, int]]] = []
-    total = 0
-    for i, t in enumerate(terms):
-        if t.kind != "cost":
-            shape = (int(t.times.size), int(t.feature.dim))
-            offsets[i], dims[i] = total, shape[1]
-            shapes.append((i, shape))
-            total += shape[0] * shape[1]
-    offset = np.array(offsets, dtype=np.intp)
-    flat_lam = np.zeros(total)
-    flat_active = np.zeros(total, dtype=bool)
-    if rows.size:
-        at = offset[rows.term] + rows.step * np.array(dims, dtype=np.intp)[rows.term] + rows.row
-        flat_lam[at] = lam
-        flat_active[at] = True
-    mult: dict[str, Array] = {}
-    active: dict[str, NDArray[np.bool_]] = {}
-    for i, shape in shapes:
-        o, n = int(offset[i]), shape[0] * shape[1]
-        mult[terms[i].name] = flat_lam[o : o + n].reshape(shape)
-        active[terms[i].name] = flat_active[o : o + n].reshape(shape)
-    return mult, active
 
 
 def _robot_identity(problem: dict[str, Any]) -> dict[str, Any] | None:

@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...errors import LearningError
+from ...evaluation import by_constraint_term
 from ...problem import MotionProblem
 from . import _adapter as ad
 from .kkt import (
@@ -460,15 +461,8 @@ def _independent(jc: RowBlocks, act: BoolArray, rank_tol: float) -> BoolArray:
 # ------------------------------------------------------------------------------ helpers
 def multipliers_by_term(problem: MotionProblem, lin: Linearisation, lam: Array) -> dict[str, Array]:
     """Per constraint term ``(nt, dim)`` multipliers of the candidate rows (0 elsewhere)."""
-    out: dict[str, Array] = {
-        t.name: np.zeros((t.times.size, t.feature.dim)) for t in problem.terms if t.kind != "cost"
-    }
     term, step, row = lin.rows
-    for i, t in enumerate(problem.terms):
-        sel = term == i
-        if t.kind != "cost" and np.any(sel):
-            out[t.name][step[sel], row[sel]] = lam[sel]
-    return out
+    return by_constraint_term(problem, term, step, row, lam)
 
 
 # ------------------------------------------------------------------------------ the per-demo map
