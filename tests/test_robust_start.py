@@ -13,6 +13,7 @@ from ikkt.demos import Demonstration, add_noise
 from ikkt.errors import LearningError
 from ikkt.learning import RobustOptions
 from ikkt.learning import robust as rb
+from ikkt.learning.robust import _adapter as radapter
 from ikkt.learning.robust import demo as rdemo
 from ikkt.learning.robust import fit as rfit
 from ikkt.learning.robust import start as rstart
@@ -168,3 +169,58 @@ def test_snap_zeros_removes_rounding_at_the_simplex_bound() -> None:
     np.testing.assert_array_equal(rfit.snap_zeros(np.zeros(3)), np.zeros(3))
     keep = np.array([1e-11, 1.0 - 1e-11])
     np.testing.assert_array_equal(rfit.snap_zeros(keep), keep / keep.sum())
+
+
+def test_trials_are_rejected_once_the_partial_misfit_reaches_the_current_one(
+    noisy_box, monkeypatch
+) -> None:
+    """A trial θ stops at the first demonstration whose running misfit reaches the bound (the
+    decision the full sum would give), in the main loop's Newton solves and in the one-step
+    start's reductions alike; a bound above the total changes nothing."""
+    pb, demos = noisy_box
+    setup, states = _setup(pb, demos)
+    theta = setup.fit / setup.fit.sum()
+    calls: list[int] = []
+    orig = rfit.demo_reduction
+
+    @functools.wraps(orig)
+    def counted(*args, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append(1)
+        return orig(*args, **kwargs)
+
+    monkeypatch.setattr(rfit, "demo_reduction", counted)
+    reds, _ = rfit._solve_all(setup, theta, states, 1e-9)
+    total = sum(r.misfit for r in reds)
+    calls.clear()
+    bound = reds[0].misfit + 0.5 * reds[1].misfit
+    with pytest.raises(rstart.TrialRejected, match=r"after 2 of 4 demonstrations"):
+        rfit._solve_all(setup, theta, states, 1e-9, reject_above=bound)
+    assert len(calls) == 2
+    again, _ = rfit._solve_all(setup, theta, states, 1e-9, reject_above=1.0001 * total)
+    assert [r.misfit for r in again] == [r.misfit for r in reds]
+
+    lins = [s.lin for s in states]
+    one, _ = rstart.reduce_all(pb, lins, setup.data, theta, None, setup.settings)
+    with pytest.raises(rstart.TrialRejected, match=r"after 1 of 4"):
+        rstart.reduce_all(
+            pb, lins, setup.data, theta, None, setup.settings, reject_above=one[0].misfit
+        )
+
+
+def test_line_search_trials_are_judged_without_jacobians(noisy_box) -> None:
+    """The values-only merit of a trial point equals the merit of the full linearisation there,
+    bit for bit, and the accepted point's linearisation (completed from the trial's values)
+    matches a fresh one."""
+    pb, demos = noisy_box
+    setup, states = _setup(pb, demos)
+    d, st = setup.data[0], states[0]
+    x = st.lin.x + 0.5 * st.sol.dx
+    full = linearise(pb, d, x, (st.lin, st.sol), setup.settings)
+    ev = radapter.evaluate(pb, x, d.env, d.prefix, jacobians=False)
+    costs, violation = rdemo.merit_parts(pb, ev)
+    assert np.array_equal(costs, full.param_costs)
+    assert violation == full.violation_l1
+    done = linearise(pb, d, x, (st.lin, st.sol), setup.settings, values=ev)
+    assert np.allclose(done.M, full.M, rtol=0, atol=1e-12 * np.max(np.abs(full.M)))
+    assert np.allclose(done.Hj, full.Hj, rtol=0, atol=1e-10 * np.max(np.abs(full.Hj)))
+    assert np.array_equal(done.cand, full.cand)

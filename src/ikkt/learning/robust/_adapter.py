@@ -10,7 +10,7 @@ re-derives them.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,7 +22,7 @@ from ...features.base import Context
 from ...features.frame import FrameLinearVelocity
 from ...layout import evaluation_context
 from ...linalg.banded import band_indices, lower_triangle
-from ...problem import MotionProblem
+from ...problem import MotionProblem, Term
 from ..kkt import ConstraintProjector
 from ..qp import simplex_qp
 
@@ -37,6 +37,7 @@ __all__ = [
     "gradient_matrix",
     "independent_rows",
     "is_linear",
+    "parameter_columns",
     "row_curvatures",
     "separable_in_time",
     "simplex_least_squares",
@@ -71,10 +72,15 @@ class TermBlocks:
 
 
 def evaluate(
-    problem: MotionProblem, x: Array, env: Mapping[str, Array], prefix: Array
+    problem: MotionProblem,
+    x: Array,
+    env: Mapping[str, Array],
+    prefix: Array,
+    jacobians: bool = True,
 ) -> Evaluation:
-    """All terms at ``x`` (``(T, n)``) with a validated environment and prefix."""
-    return problem.evaluate(x, env, env_checked=True, prefix=prefix)
+    """All terms at ``x`` (``(T, n)``) with a validated environment and prefix (values only
+    without ``jacobians``: :meth:`Evaluation.complete` adds them)."""
+    return problem.evaluate(x, env, env_checked=True, prefix=prefix, jacobians=jacobians)
 
 
 def term_blocks(problem: MotionProblem, ev: Evaluation) -> list[TermBlocks]:
@@ -87,11 +93,7 @@ def term_blocks(problem: MotionProblem, ev: Evaluation) -> list[TermBlocks]:
             TermBlocks(
                 kind=t.kind,
                 name=t.name,
-                columns=[
-                    (names.index(nm), np.asarray(w, dtype=float)) for nm, w in t.param_columns()
-                ]
-                if t.kind == "cost"
-                else [],
+                columns=parameter_columns(t, names),
                 order=int(t.feature.order),
                 value=te.value,
                 jac=te.blocks.jac,
@@ -99,6 +101,13 @@ def term_blocks(problem: MotionProblem, ev: Evaluation) -> list[TermBlocks]:
             )
         )
     return out
+
+
+def parameter_columns(term: Term, names: Sequence[str]) -> list[tuple[int, Array]]:
+    """A cost term's ``(parameter index, per-step weight)`` columns (``[]`` for constraints)."""
+    if term.kind != "cost":
+        return []
+    return [(names.index(nm), np.asarray(w, dtype=float)) for nm, w in term.param_columns()]
 
 
 def row_curvatures(problem: MotionProblem, i: int, ctx: Context) -> Array | None:

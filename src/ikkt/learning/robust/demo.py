@@ -38,6 +38,8 @@ from .kkt import (
 from .terms import (
     constraint_hessians,
     constraint_table,
+    l1_violation,
+    merit_parts,
     parameter_costs,
     parameter_hessians,
     row_blocks,
@@ -194,6 +196,7 @@ def linearise(
     x: Array,
     previous: tuple[Linearisation, DemoSolution] | None,
     settings: StepSettings,
+    values: ad.Evaluation | None = None,
 ) -> Linearisation:
     """Evaluate at ``x`` and build the θ-independent KKT data (pure function).
 
@@ -204,8 +207,13 @@ def linearise(
         previous: the previous linearisation and its last step (active set, multipliers and
             row Hessians are carried over), or None at the start.
         settings: numerical settings.
+        values: a values-only evaluation at ``x`` already made (a line-search trial): only
+            its Jacobians are added.
     """
-    ev = ad.evaluate(problem, x, demo.env, demo.prefix)
+    if values is not None:
+        ev = values.complete()
+    else:
+        ev = ad.evaluate(problem, x, demo.env, demo.prefix)
     blocks = ad.term_blocks(problem, ev)
     rows = constraint_table(problem, blocks, demo)
     values = rows.values
@@ -240,7 +248,7 @@ def linearise(
     if linear_h is None:
         linear_h = parameter_hessians(problem, blocks, {}, only_linear=True)
     term, step, row = rows.term[cand], rows.step[cand], rows.row[cand]
-    viol = np.where(rows.inequality, np.maximum(values, 0.0), np.abs(values))
+    viol = l1_violation(values, rows.inequality)
     return Linearisation(
         x=x,
         M=ad.gradient_matrix(problem, ev),
@@ -493,18 +501,20 @@ def _line_search(
 ) -> tuple[Linearisation, float]:
     """The next linearisation along the step: full step if it lowers the ℓ1 merit (``ν`` =
     twice the largest multiplier), else halved up to 8 times (far from ``x*``, e.g. from a
-    very noisy ``x̂``); steps longer than ``settings.max_step`` [rad] are shortened first."""
+    very noisy ``x̂``); steps longer than ``settings.max_step`` [rad] are shortened first.
+    Trial points are evaluated without Jacobians; only the accepted one is linearised."""
     nu = 2.0 * max(float(np.max(np.abs(sol.lam), initial=0.0)), 1e-12)
     m0 = merit(lin, theta, nu)
     big = float(np.max(np.abs(sol.dx), initial=0.0))
     alpha = min(1.0, settings.max_step / big) if big > 0 else 1.0
-    new = lin
-    for _ in range(8):
-        new = linearise(problem, demo, lin.x + alpha * sol.dx, (lin, sol), settings)
-        if merit(new, theta, nu) <= m0 or alpha < 1e-2:
-            return new, alpha
+    for k in range(8):
+        x = lin.x + alpha * sol.dx
+        ev = ad.evaluate(problem, x, demo.env, demo.prefix, jacobians=False)
+        costs, violation = merit_parts(problem, ev)
+        if float(theta @ costs) + nu * violation <= m0 or alpha < 1e-2 or k == 7:
+            return linearise(problem, demo, x, (lin, sol), settings, values=ev), alpha
         alpha *= 0.5
-    return new, alpha
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 def demo_reduction(

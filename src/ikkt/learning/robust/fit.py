@@ -28,7 +28,7 @@ from .demo import (
 from .lm import LMStep, lm_step
 from .noise import NoiseEstimate
 from .result import RobustDemoFit, RobustResult
-from .start import fit_one_step, reduce_all
+from .start import TrialRejected, fit_one_step, reduce_all
 from .state import FitSetup, FitState
 
 log = logging.getLogger(__name__)
@@ -133,7 +133,7 @@ def iterate(
     def evaluate(th: Array, decrease: float) -> tuple[float, Any]:
         tol = _trial_tolerance(x_tol, sigma, decrease, f0, samples)
         try:
-            trial = _solve_all(setup, th, states, tol)
+            trial = _solve_all(setup, th, states, tol, reject_above=f0)
         except LearningError as exc:
             log.debug("robust: trial θ rejected (%s)", exc)
             return np.inf, None
@@ -237,13 +237,15 @@ def _solve_all(
     first: bool = False,
     max_newton: int | None = None,
     far: float = np.inf,
+    reject_above: float = np.inf,
 ) -> tuple[list[DemoReduction], list[DemoState]]:
     """:func:`demo_reduction` for every demonstration (independent given θ: a map).
 
     ``first``: the solve from the recordings (globalised, more Newton steps allowed: 30, or
     ``max_newton``). ``far``: a misfit bound; once the demonstrations solved so far exceed it
     (the total would), the start is bad (:class:`LearningError`, the remaining ones are not
-    solved)."""
+    solved). ``reject_above``: a trial's bound, the current misfit: once reached the trial is
+    rejected (:class:`TrialRejected`; the full sum would reject it too)."""
     steps = max_newton or (30 if first else 8)
     reds, out, total = [], [], 0.0
     for d, s in zip(setup.data, states, strict=True):
@@ -251,6 +253,8 @@ def _solve_all(
         reds.append(r)
         out.append(st)
         total += r.misfit
+        if total >= reject_above:
+            raise TrialRejected(total, len(reds), len(states), reject_above)
         if total > far:
             raise LearningError(
                 f"the optimal motions for the starting θ are far from the demonstrations "

@@ -37,14 +37,35 @@ def reduce_all(
     settings: StepSettings,
     fisher: bool = False,
     frozen: bool = False,
+    reject_above: float = np.inf,
 ) -> tuple[list[DemoReduction], list[DemoSolution]]:
-    """:func:`reduce_at` for every demonstration (independent given θ: a map)."""
+    """:func:`reduce_at` for every demonstration (independent given θ: a map).
+
+    ``reject_above``: a trial's misfit bound (the current misfit); once the demonstrations
+    reduced so far exceed it the trial is rejected whatever the others give
+    (:class:`TrialRejected`, the remaining ones are not reduced)."""
     guesses: Sequence[DemoSolution | None] = [None] * len(lins) if warm is None else warm
-    pairs = [
-        reduce_at(lin, d, theta, problem.n, g, settings, fisher, frozen)
-        for lin, d, g in zip(lins, data, guesses, strict=True)
-    ]
-    return [r for r, _ in pairs], [s for _, s in pairs]
+    reds, sols, total = [], [], 0.0
+    for lin, d, g in zip(lins, data, guesses, strict=True):
+        r, s = reduce_at(lin, d, theta, problem.n, g, settings, fisher, frozen)
+        reds.append(r)
+        sols.append(s)
+        total += r.misfit
+        if total >= reject_above:
+            raise TrialRejected(total, len(reds), len(lins), reject_above)
+    return reds, sols
+
+
+class TrialRejected(LearningError):
+    """A trial θ whose misfit over the first ``done`` of ``count`` demonstrations already
+    reaches ``bound`` (the current misfit): rejected without solving the rest, the decision
+    the full sum would give (misfits are non-negative)."""
+
+    def __init__(self, misfit: float, done: int, count: int, bound: float) -> None:
+        super().__init__(
+            f"trial misfit {misfit:.4g} after {done} of {count} demonstrations reaches the "
+            f"current misfit {bound:.4g}"
+        )
 
 
 def reduce_start(
@@ -207,7 +228,9 @@ def _one_step_lm(setup: FitSetup, state: FitState) -> FitState:
 
     def evaluate(th: Array, decrease: float) -> tuple[float, Any]:
         try:
-            trial = reduce_all(setup.problem, state.lins, setup.data, th, sols, setup.settings)
+            trial = reduce_all(
+                setup.problem, state.lins, setup.data, th, sols, setup.settings, reject_above=f0
+            )
         except LearningError:
             return np.inf, None
         return sum(r.misfit for r in trial[0]), trial

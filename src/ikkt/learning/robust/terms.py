@@ -24,14 +24,38 @@ BoolArray = NDArray[np.bool_]
 
 def parameter_costs(problem: MotionProblem, blocks: list[ad.TermBlocks]) -> Array:
     """``f_j = Σ_t A_tj·|φ_t|²`` over parameter ``j``'s cost rows: the cost is ``θ·f``."""
-    out = np.zeros(len(problem.parameters))
-    for b in blocks:
-        for j, w in b.columns:
+    return _costs(len(problem.parameters), [(b.columns, b.value) for b in blocks])
+
+
+def _costs(p: int, terms: list[tuple[list[tuple[int, Array]], Array]]) -> Array:
+    out = np.zeros(p)
+    for columns, value in terms:
+        for j, w in columns:
             if np.all(w == w[0]):  # one weight for the term (no time basis)
-                out[j] += w[0] * float(np.sum(b.value * b.value))
+                out[j] += w[0] * float(np.sum(value * value))
             else:
-                out[j] += float(np.sum(w[:, None] * b.value * b.value))
+                out[j] += float(np.sum(w[:, None] * value * value))
     return out
+
+
+def l1_violation(values: Array, inequality: BoolArray) -> Array:
+    """Per row ``|h|`` of the equality rows and ``max(g, 0)`` of the inequality rows."""
+    return np.where(inequality, np.maximum(values, 0.0), np.abs(values))
+
+
+def merit_parts(problem: MotionProblem, ev: ad.Evaluation) -> tuple[Array, float]:
+    """:func:`parameter_costs` and ``Σ|h| + Σ max(g, 0)`` of an evaluation's values (no
+    Jacobians needed: a line-search trial), as :func:`~.demo.linearise` computes them."""
+    names = problem.parameters
+    costs = _costs(
+        len(names), [(ad.parameter_columns(te.term, names), te.value) for te in ev.terms]
+    )
+    cons = [te for te in ev.terms if te.term.kind != "cost"]
+    if not cons:
+        return costs, 0.0
+    values = np.concatenate([te.value.ravel() for te in cons])
+    ineq = np.concatenate([np.full(te.value.size, te.term.kind == "ineq") for te in cons])
+    return costs, float(np.sum(l1_violation(values, ineq)))
 
 
 @dataclass
