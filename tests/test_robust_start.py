@@ -220,7 +220,7 @@ def test_line_search_trials_are_judged_without_jacobians(noisy_box) -> None:
     costs, violation = rdemo.merit_parts(pb, ev)
     assert np.array_equal(costs, full.param_costs)
     assert violation == full.violation_l1
-    done = linearise(pb, d, x, (st.lin, st.sol), setup.settings, values=ev)
+    done = linearise(pb, d, x, (st.lin, st.sol), setup.settings, trial=ev)
     assert np.allclose(done.M, full.M, rtol=0, atol=1e-12 * np.max(np.abs(full.M)))
     assert np.allclose(done.Hj, full.Hj, rtol=0, atol=1e-10 * np.max(np.abs(full.Hj)))
     assert np.array_equal(done.cand, full.cand)

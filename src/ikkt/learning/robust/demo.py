@@ -196,7 +196,7 @@ def linearise(
     x: Array,
     previous: tuple[Linearisation, DemoSolution] | None,
     settings: StepSettings,
-    values: ad.Evaluation | None = None,
+    trial: ad.Evaluation | None = None,
 ) -> Linearisation:
     """Evaluate at ``x`` and build the θ-independent KKT data (pure function).
 
@@ -207,11 +207,11 @@ def linearise(
         previous: the previous linearisation and its last step (active set, multipliers and
             row Hessians are carried over), or None at the start.
         settings: numerical settings.
-        values: a values-only evaluation at ``x`` already made (a line-search trial): only
+        trial: a values-only evaluation at ``x`` already made (a line-search trial): only
             its Jacobians are added.
     """
-    if values is not None:
-        ev = values.complete()
+    if trial is not None:
+        ev = trial.complete()
     else:
         ev = ad.evaluate(problem, x, demo.env, demo.prefix)
     blocks = ad.term_blocks(problem, ev)
@@ -512,7 +512,7 @@ def _line_search(
         ev = ad.evaluate(problem, x, demo.env, demo.prefix, jacobians=False)
         costs, violation = merit_parts(problem, ev)
         if float(theta @ costs) + nu * violation <= m0 or alpha < 1e-2 or k == 7:
-            return linearise(problem, demo, x, (lin, sol), settings, values=ev), alpha
+            return linearise(problem, demo, x, (lin, sol), settings, trial=ev), alpha
         alpha *= 0.5
     raise AssertionError("unreachable")  # pragma: no cover
 
