@@ -224,3 +224,67 @@ def test_line_search_trials_are_judged_without_jacobians(noisy_box) -> None:
     assert np.allclose(done.M, full.M, rtol=0, atol=1e-12 * np.max(np.abs(full.M)))
     assert np.allclose(done.Hj, full.Hj, rtol=0, atol=1e-10 * np.max(np.abs(full.Hj)))
     assert np.array_equal(done.cand, full.cand)
+
+
+class _Cycled(Exception):
+    pass
+
+
+def _reference_active_set(lin, H, theta, act, verified, n, st, check_minimum=True):  # type: ignore[no-untyped-def]
+    """The active-set loop without the cycle shortcut: every allowed iteration is run."""
+    N = H.shape[1]
+    grad = 2.0 * (lin.M @ theta)
+    act = act.copy()
+    for it in range(st.max_active_set):
+        if verified is None or np.any(act & ~verified):
+            act = rdemo._independent(lin.jc, act, st.rank_tol)
+        idx = np.flatnonzero(act)
+        kkt = rdemo.SaddleFactor(H, lin.jc.take(idx), n, check_minimum)
+        z = kkt.solve(np.concatenate([-grad, -lin.c[idx]])[:, None])[:, 0]
+        dx, lam = z[:N], np.zeros(lin.c.size)
+        lam[idx] = z[N:]
+        lin_c = lin.c + lin.jc.matvec(dx)
+        scale = max(float(np.max(np.abs(lam), initial=0.0)), 1e-300)
+        drop = act & lin.inequality & (lam < -st.multiplier_tol * scale)
+        add = ~act & lin.inequality & (lin_c > st.feasibility_tol)
+        if not (np.any(drop) or np.any(add)) or it == st.max_active_set - 1:
+            break
+        if np.any(drop):
+            act[np.flatnonzero(drop)[np.argmin(lam[drop])]] = False
+        act |= add
+    return kkt, dx, lam, act
+
+
+def test_a_cycling_active_set_returns_what_the_iteration_limit_would(monkeypatch, caplog) -> None:
+    """Box-slide with the 7 candidates (T = 20, σ = 1e-3, draw 2) has QP steps whose active
+    set cycles; the loop stops at the first repeated set and returns the outcome of the last
+    allowed iteration, as running all of them does (bit for bit), after fewer factorisations."""
+    task = bench.tasks(True, ["box-slide+candidates"])[0]
+    noisy = add_noise(task.demos, 1e-3, np.random.default_rng(2))
+    orig = rdemo._active_set_step
+    factored: list[int] = []
+    orig_factor = rdemo.SaddleFactor.__init__
+
+    def counting(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        factored.append(1)
+        orig_factor(self, *args, **kwargs)
+
+    def watched(*args, **kwargs):  # type: ignore[no-untyped-def]
+        caplog.clear()
+        factored.clear()
+        out = orig(*args, **kwargs)
+        if any("cycles" in r.getMessage() for r in caplog.records):
+            raise _Cycled(args, out, len(factored))
+        return out
+
+    monkeypatch.setattr(rdemo.SaddleFactor, "__init__", counting)
+    monkeypatch.setattr(rdemo, "_active_set_step", watched)
+    with caplog.at_level("DEBUG", logger="ikkt.learning.robust.demo"):
+        with pytest.raises(_Cycled) as found:
+            rb.learn_robust(task.problem, noisy, RobustOptions())
+    args, (_, dx, lam, act), shortcut = found.value.args
+    factored.clear()
+    _, dx_ref, lam_ref, act_ref = _reference_active_set(*args)
+    assert np.array_equal(dx, dx_ref) and np.array_equal(lam, lam_ref)
+    assert np.array_equal(act, act_ref)
+    assert shortcut < len(factored) == args[6].max_active_set

@@ -19,6 +19,7 @@ pure; given θ the demonstrations are independent (map them over processes or ma
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -45,6 +46,7 @@ from .terms import (
     row_blocks,
 )
 
+log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 BoolArray = NDArray[np.bool_]
@@ -424,7 +426,16 @@ def _active_set_step(
     N = H.shape[1]
     grad = 2.0 * (lin.M @ theta)
     act = act.copy()
+    last = st.max_active_set - 1
+    seen: dict[bytes, int] = {}  # working set at the top of iteration → the iteration
+    done: list[tuple[SaddleFactor, Array, Array, BoolArray]] = []
     for it in range(st.max_active_set):
+        key = act.tobytes()
+        if key in seen:  # a cycle: each iteration is a function of its set, so the last
+            j = seen[key]  # allowed iteration's outcome is known without repeating it
+            log.debug("robust: active set cycles (period %d from iteration %d)", it - j, j)
+            return done[j + (last - j) % (it - j)]
+        seen[key] = it
         if verified is None or np.any(act & ~verified):
             act = _independent(lin.jc, act, st.rank_tol)
         idx = np.flatnonzero(act)
@@ -433,11 +444,12 @@ def _active_set_step(
         dx = z[:N]
         lam = np.zeros(lin.c.size)
         lam[idx] = z[N:]
+        done.append((kkt, dx, lam, act.copy()))
         lin_c = lin.c + lin.jc.matvec(dx)
         scale = max(float(np.max(np.abs(lam), initial=0.0)), 1e-300)
         drop = act & lin.inequality & (lam < -st.multiplier_tol * scale)
         add = ~act & lin.inequality & (lin_c > st.feasibility_tol)
-        if not (np.any(drop) or np.any(add)) or it == st.max_active_set - 1:
+        if not (np.any(drop) or np.any(add)) or it == last:
             break
         if np.any(drop):  # release the most negative multiplier first
             act[np.flatnonzero(drop)[np.argmin(lam[drop])]] = False
