@@ -288,3 +288,25 @@ def test_a_cycling_active_set_returns_what_the_iteration_limit_would(monkeypatch
     assert np.array_equal(dx, dx_ref) and np.array_equal(lam, lam_ref)
     assert np.array_equal(act, act_ref)
     assert shortcut < len(factored) == args[6].max_active_set
+
+
+def test_newton_reduces_only_its_last_step(noisy_box, monkeypatch) -> None:
+    """A Newton solve of several steps computes the sensitivities once, for its last step, and
+    that reduction equals :func:`reduce_at` at the final linearisation."""
+    pb, demos = noisy_box
+    setup, states = _setup(pb, demos)
+    d, st = setup.data[0], states[0]
+    theta = setup.fit / setup.fit.sum()
+    calls: list[int] = []
+    orig = rdemo._sensitivities
+
+    def counted(*args, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append(1)
+        return orig(*args, **kwargs)
+
+    monkeypatch.setattr(rdemo, "_sensitivities", counted)
+    red, out = demo_reduction(pb, d, theta, st, setup.settings, 1e-12, 30, True, True)
+    assert out.lin.count >= 3 and len(calls) == 1  # several linearisations, one reduction
+    ref, sol = rdemo.reduce_at(out.lin, d, theta, pb.n, None, setup.settings, fisher=True)
+    assert np.array_equal(red.R, ref.R) and red.misfit == ref.misfit
+    assert np.array_equal(red.fisher, ref.fisher) and np.array_equal(out.sol.dlam, sol.dlam)

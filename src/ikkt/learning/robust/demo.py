@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -318,9 +318,31 @@ def reduce_at(
         LearningError: the KKT matrix is singular.
     """
     st = settings or StepSettings()
+    return reduction(lin, demo, theta, qp_step(lin, demo, theta, n, warm, st), fisher, frozen)
+
+
+@dataclass
+class QPStep:
+    """The SQP step at one θ before its reduction (:func:`qp_step`): the KKT factor of its
+    working set, the step and multipliers, and ``size = ‖dx‖∞`` [rad]."""
+
+    kkt: SaddleFactor
+    sol: DemoSolution
+    size: float
+
+
+def qp_step(
+    lin: Linearisation,
+    demo: DemoData,
+    theta: Array,
+    n: int,
+    warm: DemoSolution | None,
+    st: StepSettings,
+) -> QPStep:
+    """The step of :func:`reduce_at` without its reduction (a Newton step that is not the
+    last needs only ``dx`` and ``λ``)."""
     T = demo.x.shape[0]
     N = T * n
-    p = theta.size
     Htheta = np.tensordot(theta, lin.Hj, axes=1)
     act, lam, verified, informed = _warm_start(lin, warm, theta)
     for _ in range(st.max_multiplier_passes):
@@ -335,9 +357,27 @@ def reduce_at(
         informed = True
         if float(np.max(np.abs(lam - lam_prev), initial=0.0)) <= 1e-8 * big:
             break
+    sol = DemoSolution(dx.reshape(T, n), lam, act, lin.cand[act], theta.copy())
+    return QPStep(kkt, sol, float(np.max(np.abs(dx), initial=0.0)))
+
+
+def reduction(
+    lin: Linearisation,
+    demo: DemoData,
+    theta: Array,
+    step: QPStep,
+    fisher: bool = False,
+    frozen: bool = False,
+) -> tuple[DemoReduction, DemoSolution]:
+    """The ``p``-sized reduction of a :func:`qp_step` (see :func:`reduce_at`), and its
+    solution with ``∂λ/∂θ``."""
+    T, n = demo.x.shape
+    p = theta.size
+    sol = step.sol
+    dx, act = sol.dx.ravel(), sol.active
     idx = np.flatnonzero(act)
-    Jw, F, dlam = _sensitivities(lin, demo, kkt, dx, idx, p, fisher, frozen)
-    rho = ((lin.x + dx.reshape(T, n) - demo.x) @ demo.whiten.T).ravel()
+    Jw, F, dlam = _sensitivities(lin, demo, step.kkt, dx, idx, p, fisher, frozen)
+    rho = ((lin.x + sol.dx - demo.x) @ demo.whiten.T).ravel()
     B = Jw + (rho - Jw @ theta)[:, None]
     R = np.asarray(np.linalg.qr(B, mode="r"))
     if R.shape[0] < p:
@@ -347,10 +387,10 @@ def reduce_at(
         fisher=F,
         gn_diag=np.sum(Jw * Jw, axis=0),
         misfit=float(rho @ rho),
-        step=float(np.max(np.abs(dx), initial=0.0)),
+        step=step.size,
         n_active=int(idx.size),
     )
-    return red, DemoSolution(dx.reshape(T, n), lam, act, lin.cand[act], theta.copy(), dlam)
+    return red, replace(sol, dlam=dlam)
 
 
 def _sensitivities(
@@ -560,26 +600,30 @@ def demo_reduction(
     Raises:
         LearningError: singular KKT system, no minimum nearby, or no convergence.
     """
-    lin, sol, C = state.lin, state.sol, state.contraction
+    lin, C = state.lin, state.contraction
 
     def converged() -> bool:  # x̃ + dx is off by about C·step² (quadratic, safety factor 10)
-        return red.step <= x_tol or (C > 0 and 10.0 * C * red.step**2 <= x_tol)
+        return step.size <= x_tol or (C > 0 and 10.0 * C * step.size**2 <= x_tol)
 
-    red, sol = reduce_at(lin, demo, theta, problem.n, sol, settings, fisher)
+    def done() -> tuple[DemoReduction, DemoState]:  # only the last step is reduced
+        red, sol = reduction(lin, demo, theta, step, fisher)
+        return red, DemoState(lin, sol, C)
+
+    step = qp_step(lin, demo, theta, problem.n, state.sol, settings)
     for _ in range(max_newton):
         if converged():
-            return red, DemoState(lin, sol, C)
-        prev = red.step
-        if globalise and red.step > 3.0 * float(np.max(1.0 / np.diag(demo.whiten))):
+            return done()
+        prev, sol = step.size, step.sol
+        if globalise and step.size > 3.0 * float(np.max(1.0 / np.diag(demo.whiten))):
             lin, alpha = _line_search(problem, demo, lin, sol, theta, settings)
         else:
             lin, alpha = linearise(problem, demo, lin.x + sol.dx, (lin, sol), settings), 1.0
-        red, sol = reduce_at(lin, demo, theta, problem.n, None, settings, fisher)
-        if alpha == 1.0 and red.step < prev:
-            C = max(C, red.step / prev**2)
+        step = qp_step(lin, demo, theta, problem.n, None, settings)
+        if alpha == 1.0 and step.size < prev:
+            C = max(C, step.size / prev**2)
     if converged():
-        return red, DemoState(lin, sol, C)
+        return done()
     raise LearningError(
         f"demonstration {demo.name!r}: Newton on the KKT conditions did not converge in "
-        f"{max_newton} steps (last step {red.step:.1e} rad)"
+        f"{max_newton} steps (last step {step.size:.1e} rad)"
     )
