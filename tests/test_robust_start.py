@@ -17,7 +17,9 @@ from ikkt.learning.robust import _adapter as radapter
 from ikkt.learning.robust import demo as rdemo
 from ikkt.learning.robust import fit as rfit
 from ikkt.learning.robust import start as rstart
-from ikkt.learning.robust.demo import DemoState, StepSettings, demo_reduction, linearise
+from ikkt.learning.robust import terms as rterms
+from ikkt.learning.robust.demo import StepSettings, linearise
+from ikkt.learning.robust.newton import DemoState, demo_reduction
 from ikkt.learning.robust.state import FitSetup
 from ikkt.problem import MotionProblem
 
@@ -217,7 +219,7 @@ def test_line_search_trials_are_judged_without_jacobians(noisy_box) -> None:
     x = st.lin.x + 0.5 * st.sol.dx
     full = linearise(pb, d, x, (st.lin, st.sol), setup.settings)
     ev = radapter.evaluate(pb, x, d.env, d.prefix, jacobians=False)
-    costs, violation = rdemo.merit_parts(pb, ev)
+    costs, violation = rterms.merit_parts(pb, ev)
     assert np.array_equal(costs, full.param_costs)
     assert violation == full.violation_l1
     done = linearise(pb, d, x, (st.lin, st.sol), setup.settings, trial=ev)

@@ -9,12 +9,12 @@ for an acceleration cost), θ is biased and irrelevant features absorb weight.
                                                       (λ_ineq ≥ 0, g ≤ 0) near x̂_d
 
 without a forward solver: ``x*_d(θ)`` is reached by Newton's method on the KKT conditions
-(:mod:`ikkt.learning.robust.demo`; each step one evaluation and one banded factorisation of the
+(:mod:`ikkt.learning.robust.newton`; each step one evaluation and one banded factorisation of the
 time-interleaved KKT matrix, :mod:`ikkt.learning.robust.kkt`, with the exact Lagrangian Hessian from
 row Hessians by coloured finite differences and an inner active set for the inequalities),
 started from the recording and warm-started across θ. Per demonstration the work is a pure
 function (problem, demonstration, θ, state) → ``p``-sized reductions
-(:func:`ikkt.learning.robust.demo.demo_reduction`); θ then takes a Levenberg–Marquardt step
+(:func:`ikkt.learning.robust.newton.demo_reduction`); θ then takes a Levenberg–Marquardt step
 over the simplex from their sum (exact active set, :func:`ikkt.learning.qp.simplex_qp`),
 with the exact sensitivities ``∂x*/∂θ`` of the KKT system. The iterations start from the
 best of plain inverse KKT's θ, uniform θ and their mean, improved by the one-step generalised

@@ -26,7 +26,6 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from ...errors import LearningError
 from ...evaluation import by_constraint_term
 from ...problem import MotionProblem
 from . import _adapter as ad
@@ -40,7 +39,6 @@ from .terms import (
     constraint_hessians,
     constraint_table,
     l1_violation,
-    merit_parts,
     parameter_costs,
     parameter_hessians,
     row_blocks,
@@ -111,7 +109,7 @@ class Linearisation:
         guess: ``(a,)`` the active set to start the step's active-set loop from.
         rows: ``(term, step, row)`` of the candidate rows.
         violation: largest constraint violation at ``x̃`` over all rows.
-        curvature: frozen row Hessians (see :func:`ikkt._robust_kkt.row_hessians`).
+        curvature: frozen row Hessians (see :func:`ikkt.learning.robust.kkt.row_hessians`).
         evaluations: problem evaluations spent on this demonstration so far.
         prefix_cols: number of prefix columns of the extended variable vector.
         linear_hessian: the affine cost terms' part of ``Hj`` (constant, carried over).
@@ -212,10 +210,7 @@ def linearise(
         trial: a values-only evaluation at ``x`` already made (a line-search trial): only
             its Jacobians are added.
     """
-    if trial is not None:
-        ev = trial.complete()
-    else:
-        ev = ad.evaluate(problem, x, demo.env, demo.prefix)
+    ev = trial.complete() if trial is not None else ad.evaluate(problem, x, demo.env, demo.prefix)
     blocks = ad.term_blocks(problem, ev)
     rows = constraint_table(problem, blocks, demo)
     values = rows.values
@@ -234,18 +229,8 @@ def linearise(
     act |= rows.inequality & (values > settings.feasibility_tol)
     near = values >= -(settings.candidate_sigmas * noise + settings.candidate_margin)
     cand = np.flatnonzero(~rows.inequality | act | near)
-    evals = 1 if previous is None else previous[0].evaluations + 1
     count = 1 if previous is None else previous[0].count + 1
-    curv = None if previous is None else previous[0].curvature
-    sep = ad.separable_in_time(problem) if previous is None else previous[0].separable
-    x_curv = x if previous is None else previous[0].x_curv
-    stale = x_curv is not None and float(np.max(np.abs(x - x_curv))) > settings.refresh_distance
-    if settings.curvature and (curv is None or count <= 1 + settings.curvature_refresh or stale):
-        curv, sep, spent = row_hessians(
-            problem, x, demo.env, demo.prefix, settings.fd_step, blocks, sep, ev.context
-        )
-        evals += spent
-        x_curv = x
+    curv, sep, x_curv, evals = _row_curvature(problem, demo, x, previous, settings, blocks, ev)
     linear_h = None if previous is None else previous[0].linear_hessian
     if linear_h is None:
         linear_h = parameter_hessians(problem, blocks, {}, only_linear=True)
@@ -277,10 +262,32 @@ def linearise(
     )
 
 
-def merit(lin: Linearisation, theta: Array, nu: float) -> float:
-    """The ℓ1 merit ``f(x̃) + ν (Σ|h| + Σ max(g, 0))`` of the forward problem at ``x̃``."""
-    costs = lin.param_costs if lin.param_costs is not None else np.zeros_like(theta)
-    return float(theta @ costs) + nu * lin.violation_l1
+def _row_curvature(
+    problem: MotionProblem,
+    demo: DemoData,
+    x: Array,
+    previous: tuple[Linearisation, DemoSolution] | None,
+    settings: StepSettings,
+    blocks: list[ad.TermBlocks],
+    ev: ad.Evaluation,
+) -> tuple[dict[int, Array] | None, bool, Array | None, int]:
+    """The row Hessians at ``x`` (recomputed at the first ``1 + curvature_refresh``
+    linearisations and when ``x`` moved by more than ``refresh_distance`` from where they were
+    taken, else the previous ones), the time-separability flag, where they were taken and the
+    evaluation count."""
+    evals = 1 if previous is None else previous[0].evaluations + 1
+    count = 1 if previous is None else previous[0].count + 1
+    curv = None if previous is None else previous[0].curvature
+    sep = ad.separable_in_time(problem) if previous is None else previous[0].separable
+    x_curv = x if previous is None else previous[0].x_curv
+    stale = x_curv is not None and float(np.max(np.abs(x - x_curv))) > settings.refresh_distance
+    if settings.curvature and (curv is None or count <= 1 + settings.curvature_refresh or stale):
+        curv, sep, spent = row_hessians(
+            problem, x, demo.env, demo.prefix, settings.fd_step, blocks, sep, ev.context
+        )
+        evals += spent
+        x_curv = x
+    return curv, sep, x_curv, evals
 
 
 # ------------------------------------------------------------------------------ reduce
@@ -523,107 +530,3 @@ def multipliers_by_term(problem: MotionProblem, lin: Linearisation, lam: Array) 
     """Per constraint term ``(nt, dim)`` multipliers of the candidate rows (0 elsewhere)."""
     term, step, row = lin.rows
     return by_constraint_term(problem, term, step, row, lam)
-
-
-# ------------------------------------------------------------------------------ the per-demo map
-@dataclass
-class DemoState:
-    """What a demonstration's worker keeps between calls.
-
-    Attributes:
-        lin: the last linearisation.
-        sol: the last step at it.
-        contraction: the largest quadratic constant ``C = step_k / step_{k−1}²`` seen in this
-            demonstration's Newton steps (0 until two steps were seen): the next step after a
-            step ``s`` is predicted below ``C·s²``.
-    """
-
-    lin: Linearisation
-    sol: DemoSolution
-    contraction: float = 0.0
-
-
-def _line_search(
-    problem: MotionProblem,
-    demo: DemoData,
-    lin: Linearisation,
-    sol: DemoSolution,
-    theta: Array,
-    settings: StepSettings,
-) -> tuple[Linearisation, float]:
-    """The next linearisation along the step: full step if it lowers the ℓ1 merit (``ν`` =
-    twice the largest multiplier), else halved up to 8 times (far from ``x*``, e.g. from a
-    very noisy ``x̂``); steps longer than ``settings.max_step`` [rad] are shortened first.
-    Trial points are evaluated without Jacobians; only the accepted one is linearised."""
-    nu = 2.0 * max(float(np.max(np.abs(sol.lam), initial=0.0)), 1e-12)
-    m0 = merit(lin, theta, nu)
-    big = float(np.max(np.abs(sol.dx), initial=0.0))
-    alpha = min(1.0, settings.max_step / big) if big > 0 else 1.0
-    for k in range(8):
-        x = lin.x + alpha * sol.dx
-        ev = ad.evaluate(problem, x, demo.env, demo.prefix, jacobians=False)
-        costs, violation = merit_parts(problem, ev)
-        if float(theta @ costs) + nu * violation <= m0 or alpha < 1e-2 or k == 7:
-            return linearise(problem, demo, x, (lin, sol), settings, trial=ev), alpha
-        alpha *= 0.5
-    raise AssertionError("unreachable")  # pragma: no cover
-
-
-def demo_reduction(
-    problem: MotionProblem,
-    demo: DemoData,
-    theta: Array,
-    state: DemoState,
-    settings: StepSettings,
-    x_tol: float,
-    max_newton: int = 8,
-    fisher: bool = False,
-    globalise: bool = False,
-) -> tuple[DemoReduction, DemoState]:
-    """The ``p``-sized reduction at ``x̃ = x*(θ)``: Newton on the KKT conditions from the
-    state's point until the step is below ``x_tol`` [rad] (pure function; the demonstrations
-    are independent given θ, so this is the map of a map-reduce).
-
-    Args:
-        problem: the problem.
-        demo: the demonstration.
-        theta: ``(p,)`` parameters.
-        state: the previous state (a nearby θ's solution, or the start at ``x̂``).
-        settings: numerical settings.
-        x_tol: Newton tolerance on ``‖dx‖∞`` [rad].
-        max_newton: Newton steps at most.
-        fisher: also compute the Fisher block.
-        globalise: line search on the ℓ1 merit for steps longer than 3 noise levels (the
-            first solve from ``x̂`` may be far from ``x*``; near ``x*`` full steps converge
-            quadratically and the merit could reject them, the Maratos effect).
-
-    Raises:
-        LearningError: singular KKT system, no minimum nearby, or no convergence.
-    """
-    lin, C = state.lin, state.contraction
-
-    def converged() -> bool:  # x̃ + dx is off by about C·step² (quadratic, safety factor 10)
-        return step.size <= x_tol or (C > 0 and 10.0 * C * step.size**2 <= x_tol)
-
-    def done() -> tuple[DemoReduction, DemoState]:  # only the last step is reduced
-        red, sol = reduction(lin, demo, theta, step, fisher)
-        return red, DemoState(lin, sol, C)
-
-    step = qp_step(lin, demo, theta, problem.n, state.sol, settings)
-    for _ in range(max_newton):
-        if converged():
-            return done()
-        prev, sol = step.size, step.sol
-        if globalise and step.size > 3.0 * float(np.max(1.0 / np.diag(demo.whiten))):
-            lin, alpha = _line_search(problem, demo, lin, sol, theta, settings)
-        else:
-            lin, alpha = linearise(problem, demo, lin.x + sol.dx, (lin, sol), settings), 1.0
-        step = qp_step(lin, demo, theta, problem.n, None, settings)
-        if alpha == 1.0 and step.size < prev:
-            C = max(C, step.size / prev**2)
-    if converged():
-        return done()
-    raise LearningError(
-        f"demonstration {demo.name!r}: Newton on the KKT conditions did not converge in "
-        f"{max_newton} steps (last step {step.size:.1e} rad)"
-    )

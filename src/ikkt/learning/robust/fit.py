@@ -18,14 +18,9 @@ from numpy.typing import NDArray
 from ...demos import Demonstration
 from ...errors import DemonstrationError, LearningError
 from ...problem import MotionProblem
-from .demo import (
-    DemoData,
-    DemoReduction,
-    DemoState,
-    demo_reduction,
-    multipliers_by_term,
-)
+from .demo import DemoData, DemoReduction, multipliers_by_term
 from .lm import LMStep, lm_step
+from .newton import DemoState, demo_reduction
 from .noise import NoiseEstimate
 from .result import RobustDemoFit, RobustResult
 from .start import TrialRejected, fit_one_step, reduce_all

@@ -3,7 +3,7 @@
 Demonstrations of one task may need their own problem (their contact step, horizon ``T`` or
 time step ``τ``: :mod:`ikkt.learning.multi`). The robust learner's per-demonstration work is
 already a pure function of ``(problem, demonstration, θ, state)``
-(:func:`ikkt.learning.robust.demo.demo_reduction`); each demonstration's data carries its
+(:func:`ikkt.learning.robust.newton.demo_reduction`); each demonstration's data carries its
 problem (:class:`ikkt.learning.robust.demo.DemoData`), and the fit over θ only needs what the
 problems share: the parameter names and the configuration dimension ``n``.
 """
