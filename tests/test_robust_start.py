@@ -16,6 +16,7 @@ from ikkt.learning import robust as rb
 from ikkt.learning.robust import _adapter as radapter
 from ikkt.learning.robust import demo as rdemo
 from ikkt.learning.robust import fit as rfit
+from ikkt.learning.robust import kkt as rkkt
 from ikkt.learning.robust import start as rstart
 from ikkt.learning.robust import terms as rterms
 from ikkt.learning.robust.demo import StepSettings, linearise
@@ -312,3 +313,20 @@ def test_newton_reduces_only_its_last_step(noisy_box, monkeypatch) -> None:
     ref, sol = rdemo.reduce_at(out.lin, d, theta, pb.n, None, setup.settings, fisher=True)
     assert np.array_equal(red.R, ref.R) and red.misfit == ref.misfit
     assert np.array_equal(red.fisher, ref.fisher) and np.array_equal(out.sol.dlam, sol.dlam)
+
+
+def test_banded_stack_matvec_equals_the_dense_products() -> None:
+    """``H_j v`` from the column-stored stack equals the dense symmetric products."""
+    rng = np.random.default_rng(3)
+    p, b1, N = 4, 5, 23
+    Hj = rng.standard_normal((p, b1, N))
+    Hj[:, np.arange(b1)[:, None] + np.arange(N)[None, :] >= N] = 0.0  # outside the matrix
+    v = rng.standard_normal(N)
+    dense = np.zeros((p, N, N))
+    for j in range(p):
+        for d in range(b1):
+            i = np.arange(N - d)
+            dense[j, i + d, i] = dense[j, i, i + d] = Hj[j, d, : N - d]
+    columns = np.ascontiguousarray(Hj.transpose(0, 2, 1))
+    got = rkkt.banded_stack_matvec(columns, v)
+    assert np.allclose(got, (dense @ v).T, rtol=0, atol=1e-12)

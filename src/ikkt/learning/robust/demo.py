@@ -22,6 +22,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -143,6 +144,12 @@ class Linearisation:
     param_costs: Array | None = None
     violation_l1: float = 0.0
     x_curv: Array | None = None
+
+    @cached_property
+    def Hj_columns(self) -> Array:
+        """``Hj`` stored by column, ``(p, N, b+1)`` (made once, for the sensitivities'
+        ``H_j dx`` by BLAS, :func:`~ikkt.learning.robust.kkt.banded_stack_matvec`)."""
+        return np.ascontiguousarray(self.Hj.transpose(0, 2, 1))
 
 
 @dataclass
@@ -419,7 +426,7 @@ def _sensitivities(
     rhs_j = np.zeros((N + idx.size, 2 * p if both else p))
     rhs_j[:N, :p] = -2.0 * lin.M
     if not frozen:
-        rhs_j[:N, :p] -= banded_stack_matvec(lin.Hj, dx)
+        rhs_j[:N, :p] -= banded_stack_matvec(lin.Hj_columns, dx)
     if both:
         rhs_j[:N, p:] = -2.0 * lin.M
     full = kkt.solve(rhs_j, refine=False)

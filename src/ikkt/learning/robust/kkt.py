@@ -419,10 +419,12 @@ def banded_matmat(ab: Array, V: Array) -> Array:
     return out
 
 
-def banded_stack_matvec(abs_: Array, v: Array) -> Array:
-    """``(H_j v)_j`` for a stack ``(p, b+1, N)`` of symmetric banded matrices: ``(N, p)``."""
-    k = abs_.shape[1] - 1
-    out = np.empty((abs_.shape[2], abs_.shape[0]))
-    for j in range(abs_.shape[0]):
-        out[:, j] = blas.dsbmv(k, 1.0, np.asfortranarray(abs_[j]), v, lower=1)
+def banded_stack_matvec(columns: Array, v: Array) -> Array:
+    """``(H_j v)_j`` for a stack of symmetric banded matrices stored by column, ``(p, N, b+1)``
+    (``columns[j].T`` is ``H_j``'s lower banded storage, Fortran-ordered as BLAS wants it;
+    :attr:`~ikkt.learning.robust.demo.Linearisation.Hj_columns`): ``(N, p)``."""
+    k = columns.shape[2] - 1
+    out = np.empty((columns.shape[1], columns.shape[0]))
+    for j in range(columns.shape[0]):
+        out[:, j] = blas.dsbmv(k, 1.0, columns[j].T, v, lower=1)
     return out
