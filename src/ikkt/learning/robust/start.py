@@ -140,7 +140,8 @@ def fit_one_step(setup: FitSetup, state: FitState, fixed_point: bool = True) -> 
     factorisation per demonstration and trial, no evaluation. Its θ makes ``x*(θ)`` close to
     ``x̂``, so the Newton solves of the main loop start near their solution. It stops once the
     misfit is within ``1.5×`` the number of samples (the noise level) or changes by less than
-    ``opt.start_tol``.
+    ``opt.start_tol`` (the fixed point also after :data:`PATIENCE` iterations without a new
+    lowest misfit).
 
     ``fixed_point`` (the first attempt): each iteration holds the KKT matrices at the current
     θ, so that ``dx_d`` is affine in θ and the frozen problem is a convex least-squares
@@ -170,7 +171,7 @@ def _one_step_fixed_point(
     f0 = sum(r.misfit for r in reds)
     if enough is None:
         enough = 1.5 * sum(d.x.size for d in setup.data)
-    best = (f0, theta, reds, sols)
+    best, since_best = (f0, theta, reds, sols), 0
     frozen_reds = None
     for _ in range(opt.max_inner):
         if f0 <= enough:
@@ -193,13 +194,21 @@ def _one_step_fixed_point(
             break
         f, theta = sum(r.misfit for r in frozen_reds), th
         if f < best[0]:
-            best = (f, theta, frozen_reds, sols)
-        if abs(f - f0) <= opt.start_tol * f0:
+            best, since_best = (f, theta, frozen_reds, sols), 0
+        else:
+            since_best += 1
+        if abs(f - f0) <= opt.start_tol * f0 or since_best >= PATIENCE:
             break
         f0 = f
     _, theta, reds, sols = best
     return replace(state, theta=theta, reds=reds, sols=sols)
 
+
+#: the fixed point stops after this many iterations without a new lowest misfit: far from
+#: the optimum its iterates can jump between distant points (box-slide with the candidates at
+#: σ = 1e-3: 31 iterations between 6e3 and 3e10, the lowest at the fifth), and the start it
+#: returns is the lowest one seen
+PATIENCE = 3
 
 #: a fixed-point iterate with more than this share on one parameter ...
 VERTEX_SHARE = 0.9
