@@ -3,6 +3,7 @@ far-start verdict and Newton's convergence test on its last allowed step."""
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import numpy as np
@@ -330,3 +331,36 @@ def test_banded_stack_matvec_equals_the_dense_products() -> None:
     columns = np.ascontiguousarray(Hj.transpose(0, 2, 1))
     got = rkkt.banded_stack_matvec(columns, v)
     assert np.allclose(got, (dense @ v).T, rtol=0, atol=1e-12)
+
+
+def test_fixed_point_stops_after_patience_iterations_without_a_new_lowest(
+    noisy_box, monkeypatch
+) -> None:
+    """From a start of misfit 1e6, iterates of misfits 5e5, 4e5, 6e5, 7e5, 8e5 (and 1e5 if it
+    went on) stop after the third without a new lowest (PATIENCE), with the θ of 4e5."""
+    pb, demos = noisy_box
+    setup, states = _setup(pb, demos)
+    theta = setup.fit / setup.fit.sum()
+    reds = [
+        rdemo.reduce_at(s.lin, d, theta, pb.n, s.sol, setup.settings)[0]
+        for s, d in zip(states, setup.data, strict=True)
+    ]
+    reds = [dataclasses.replace(r, misfit=1e6 / len(reds)) for r in reds]
+    start = rb.FitState(theta, [s.lin for s in states], reds, [s.sol for s in states])
+    misfits = iter([1e6, 5e5, 4e5, 6e5, 7e5, 8e5, 1e5, 1e5])  # the start's frozen model first
+    thetas = []
+    orig = rstart.reduce_all
+
+    def scripted(*args, **kwargs):  # type: ignore[no-untyped-def]
+        out, sols = orig(*args, **kwargs)
+        f = next(misfits)
+        thetas.append(args[3])
+        return [dataclasses.replace(r, misfit=f / len(out)) for r in out], sols
+
+    monkeypatch.setattr(rstart, "reduce_all", scripted)
+    monkeypatch.setattr(rstart, "_jumps_to_vertex", lambda a, b: False)
+    got = rstart._one_step_fixed_point(
+        dataclasses.replace(setup, opt=RobustOptions(start_tol=1e-9)), start
+    )
+    assert len(thetas) == 3 + rstart.PATIENCE  # the start's frozen model, then 5 iterates
+    assert np.array_equal(got.theta, thetas[2])
