@@ -40,7 +40,7 @@ from .terms import (
     constraint_hessians,
     constraint_table,
     l1_violation,
-    parameter_costs,
+    parameter_costs_of,
     parameter_hessians,
     row_blocks,
 )
@@ -117,7 +117,8 @@ class Linearisation:
         verified: candidates known to be independent (the previous active set), or None.
         count: this is the ``count``-th linearisation of the demonstration.
         separable: the row Hessians are block diagonal in time (cheaper refreshes).
-        param_costs: ``(p,)`` cost per parameter at ``x̃`` (``f = θ·param_costs``).
+        cost_values: per cost term its parameter columns and values (for
+            :attr:`param_costs`); ``n_parameters``: ``p``.
         violation_l1: ``Σ|h| + Σ max(g, 0)`` at ``x̃``.
         x_curv: where the row Hessians were computed.
     """
@@ -141,9 +142,16 @@ class Linearisation:
     verified: BoolArray | None = None
     count: int = 1
     separable: bool = False
-    param_costs: Array | None = None
+    cost_values: tuple[tuple[list[tuple[int, Array]], Array], ...] = ()
+    n_parameters: int = 0
     violation_l1: float = 0.0
     x_curv: Array | None = None
+
+    @cached_property
+    def param_costs(self) -> Array:
+        """``(p,)`` cost per parameter at ``x̃`` (``f = θ·param_costs``), from the cost terms'
+        values when first asked for (only the line search's merit needs it)."""
+        return parameter_costs_of(self.n_parameters, list(self.cost_values))
 
     @cached_property
     def Hj_columns(self) -> Array:
@@ -263,7 +271,8 @@ def linearise(
         linear_hessian=linear_h,
         count=count,
         separable=sep,
-        param_costs=parameter_costs(problem, blocks),
+        cost_values=tuple((b.columns, b.value) for b in blocks if b.kind == "cost"),
+        n_parameters=len(problem.parameters),
         violation_l1=float(np.sum(viol)),
         x_curv=x_curv,
     )

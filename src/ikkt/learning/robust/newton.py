@@ -29,8 +29,7 @@ Array = NDArray[np.float64]
 
 def merit(lin: Linearisation, theta: Array, nu: float) -> float:
     """The ℓ1 merit ``f(x̃) + ν (Σ|h| + Σ max(g, 0))`` of the forward problem at ``x̃``."""
-    costs = lin.param_costs if lin.param_costs is not None else np.zeros_like(theta)
-    return float(theta @ costs) + nu * lin.violation_l1
+    return float(theta @ lin.param_costs) + nu * lin.violation_l1
 
 
 # ------------------------------------------------------------------------------ the per-demo map

@@ -22,12 +22,9 @@ IntArray = NDArray[np.intp]
 BoolArray = NDArray[np.bool_]
 
 
-def parameter_costs(problem: MotionProblem, blocks: list[ad.TermBlocks]) -> Array:
-    """``f_j = Σ_t A_tj·|φ_t|²`` over parameter ``j``'s cost rows: the cost is ``θ·f``."""
-    return _costs(len(problem.parameters), [(b.columns, b.value) for b in blocks])
-
-
-def _costs(p: int, terms: list[tuple[list[tuple[int, Array]], Array]]) -> Array:
+def parameter_costs_of(p: int, terms: list[tuple[list[tuple[int, Array]], Array]]) -> Array:
+    """``f_j = Σ_t A_tj·|φ_t|²`` over parameter ``j``'s cost rows (the cost is ``θ·f``) from
+    the cost terms' ``(parameter columns, values)``."""
     out = np.zeros(p)
     for columns, value in terms:
         for j, w in columns:
@@ -44,10 +41,10 @@ def l1_violation(values: Array, inequality: BoolArray) -> Array:
 
 
 def merit_parts(problem: MotionProblem, ev: ad.Evaluation) -> tuple[Array, float]:
-    """:func:`parameter_costs` and ``Σ|h| + Σ max(g, 0)`` of an evaluation's values (no
+    """:func:`parameter_costs_of` and ``Σ|h| + Σ max(g, 0)`` of an evaluation's values (no
     Jacobians needed: a line-search trial), as :func:`~.demo.linearise` computes them."""
     names = problem.parameters
-    costs = _costs(
+    costs = parameter_costs_of(
         len(names), [(ad.parameter_columns(te.term, names), te.value) for te in ev.terms]
     )
     cons = [te for te in ev.terms if te.term.kind != "cost"]
