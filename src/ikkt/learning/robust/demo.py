@@ -400,7 +400,7 @@ def reduction(
     dx, act = sol.dx.ravel(), sol.active
     idx = np.flatnonzero(act)
     Jw, F, dlam = _sensitivities(lin, demo, step.kkt, dx, idx, p, fisher, frozen)
-    rho = ((lin.x + sol.dx - demo.x) @ demo.whiten.T).ravel()
+    rho = _whitened_residual(lin, demo, sol)
     B = Jw + (rho - Jw @ theta)[:, None]
     R = np.asarray(np.linalg.qr(B, mode="r"))
     if R.shape[0] < p:
@@ -414,6 +414,17 @@ def reduction(
         n_active=int(idx.size),
     )
     return red, replace(sol, dlam=dlam)
+
+
+def _whitened_residual(lin: Linearisation, demo: DemoData, sol: DemoSolution) -> Array:
+    """``ρ = Σ^{-1/2}(x̃ + dx − x̂)``, flat."""
+    return ((lin.x + sol.dx - demo.x) @ demo.whiten.T).ravel()
+
+
+def step_misfit(lin: Linearisation, demo: DemoData, step: QPStep) -> float:
+    """The misfit ``‖ρ‖²`` of a step (its reduction's :attr:`DemoReduction.misfit`)."""
+    rho = _whitened_residual(lin, demo, step.sol)
+    return float(rho @ rho)
 
 
 def _sensitivities(

@@ -18,7 +18,16 @@ from ..learner import learn
 from ..multi import learn_multi
 from ..options import LearnOptions
 from . import _adapter as ad
-from .demo import DemoData, DemoReduction, DemoSolution, Linearisation, StepSettings, reduce_at
+from .demo import (
+    DemoData,
+    DemoReduction,
+    DemoSolution,
+    Linearisation,
+    StepSettings,
+    qp_step,
+    reduction,
+    step_misfit,
+)
 from .lm import lm_step, stacked_r
 from .noise import NoiseEstimate
 from .options import RobustOptions
@@ -42,18 +51,22 @@ def reduce_all(
     """:func:`reduce_at` for every demonstration (independent given θ: a map).
 
     ``reject_above``: a trial's misfit bound (the current misfit); once the demonstrations
-    reduced so far exceed it the trial is rejected whatever the others give
-    (:class:`TrialRejected`, the remaining ones are not reduced)."""
+    stepped so far exceed it the trial is rejected whatever the others give
+    (:class:`TrialRejected`, the remaining ones are not stepped). The steps come first and
+    are reduced only when the trial stands (a rejected one needs no sensitivities)."""
     guesses: Sequence[DemoSolution | None] = [None] * len(lins) if warm is None else warm
-    reds, sols, total = [], [], 0.0
+    steps, total = [], 0.0
     for lin, d, g in zip(lins, data, guesses, strict=True):
-        r, s = reduce_at(lin, d, theta, problem.n, g, settings, fisher, frozen)
-        reds.append(r)
-        sols.append(s)
-        total += r.misfit
+        st = qp_step(lin, d, theta, problem.n, g, settings)
+        steps.append(st)
+        total += step_misfit(lin, d, st)
         if total >= reject_above:
-            raise TrialRejected(total, len(reds), len(lins), reject_above)
-    return reds, sols
+            raise TrialRejected(total, len(steps), len(lins), reject_above)
+    pairs = [
+        reduction(lin, d, theta, st, fisher, frozen)
+        for lin, d, st in zip(lins, data, steps, strict=True)
+    ]
+    return [r for r, _ in pairs], [s for _, s in pairs]
 
 
 class TrialRejected(LearningError):
