@@ -512,6 +512,7 @@ def _active_set_step(
         seen[key] = it
         if verified is None or np.any(act & ~verified):
             act = _independent(lin.jc, act, st.rank_tol)
+            verified = act.copy()  # its subsets (the next sets that only drop rows) are too
         idx = np.flatnonzero(act)
         kkt = SaddleFactor(H, lin.jc.take(idx), n, check_minimum)
         z = kkt.solve(np.concatenate([-grad, -lin.c[idx]])[:, None])[:, 0]
