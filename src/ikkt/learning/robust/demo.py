@@ -118,7 +118,7 @@ class Linearisation:
         count: this is the ``count``-th linearisation of the demonstration.
         separable: the row Hessians are block diagonal in time (cheaper refreshes).
         cost_values: per cost term its parameter columns and values (for
-            :attr:`param_costs`); ``n_parameters``: ``p``.
+            :attr:`param_costs`).
         violation_l1: ``Σ|h| + Σ max(g, 0)`` at ``x̃``.
         x_curv: where the row Hessians were computed.
     """
@@ -143,7 +143,6 @@ class Linearisation:
     count: int = 1
     separable: bool = False
     cost_values: tuple[tuple[list[tuple[int, Array]], Array], ...] = ()
-    n_parameters: int = 0
     violation_l1: float = 0.0
     x_curv: Array | None = None
 
@@ -151,7 +150,7 @@ class Linearisation:
     def param_costs(self) -> Array:
         """``(p,)`` cost per parameter at ``x̃`` (``f = θ·param_costs``), from the cost terms'
         values when first asked for (only the line search's merit needs it)."""
-        return parameter_costs_of(self.n_parameters, list(self.cost_values))
+        return parameter_costs_of(self.M.shape[1], list(self.cost_values))
 
     @cached_property
     def Hj_columns(self) -> Array:
@@ -245,7 +244,9 @@ def linearise(
     near = values >= -(settings.candidate_sigmas * noise + settings.candidate_margin)
     cand = np.flatnonzero(~rows.inequality | act | near)
     count = 1 if previous is None else previous[0].count + 1
-    curv, sep, x_curv, evals = _row_curvature(problem, demo, x, previous, settings, blocks, ev)
+    curv, sep, x_curv, evals = _row_curvature(
+        problem, demo, x, previous, count, settings, blocks, ev
+    )
     linear_h = None if previous is None else previous[0].linear_hessian
     if linear_h is None:
         linear_h = parameter_hessians(problem, blocks, {}, only_linear=True)
@@ -272,7 +273,6 @@ def linearise(
         count=count,
         separable=sep,
         cost_values=tuple((b.columns, b.value) for b in blocks if b.kind == "cost"),
-        n_parameters=len(problem.parameters),
         violation_l1=float(np.sum(viol)),
         x_curv=x_curv,
     )
@@ -283,16 +283,16 @@ def _row_curvature(
     demo: DemoData,
     x: Array,
     previous: tuple[Linearisation, DemoSolution] | None,
+    count: int,
     settings: StepSettings,
     blocks: list[ad.TermBlocks],
     ev: ad.Evaluation,
 ) -> tuple[dict[int, Array] | None, bool, Array | None, int]:
-    """The row Hessians at ``x`` (recomputed at the first ``1 + curvature_refresh``
-    linearisations and when ``x`` moved by more than ``refresh_distance`` from where they were
-    taken, else the previous ones), the time-separability flag, where they were taken and the
-    evaluation count."""
+    """The row Hessians at ``x``, the ``count``-th linearisation (recomputed at the first
+    ``1 + curvature_refresh`` linearisations and when ``x`` moved by more than
+    ``refresh_distance`` from where they were taken, else the previous ones), the
+    time-separability flag, where they were taken and the evaluation count."""
     evals = 1 if previous is None else previous[0].evaluations + 1
-    count = 1 if previous is None else previous[0].count + 1
     curv = None if previous is None else previous[0].curvature
     sep = ad.separable_in_time(problem) if previous is None else previous[0].separable
     x_curv = x if previous is None else previous[0].x_curv

@@ -27,9 +27,10 @@ from .terms import merit_parts
 Array = NDArray[np.float64]
 
 
-def merit(lin: Linearisation, theta: Array, nu: float) -> float:
-    """The ℓ1 merit ``f(x̃) + ν (Σ|h| + Σ max(g, 0))`` of the forward problem at ``x̃``."""
-    return float(theta @ lin.param_costs) + nu * lin.violation_l1
+def merit(theta: Array, costs: Array, violation: float, nu: float) -> float:
+    """The ℓ1 merit ``f(x̃) + ν (Σ|h| + Σ max(g, 0))`` of the forward problem at ``x̃`` from
+    its cost per parameter and its ``Σ|h| + Σ max(g, 0)``."""
+    return float(theta @ costs) + nu * violation
 
 
 # ------------------------------------------------------------------------------ the per-demo map
@@ -63,17 +64,16 @@ def _line_search(
     very noisy ``x̂``); steps longer than ``settings.max_step`` [rad] are shortened first.
     Trial points are evaluated without Jacobians; only the accepted one is linearised."""
     nu = 2.0 * max(float(np.max(np.abs(sol.lam), initial=0.0)), 1e-12)
-    m0 = merit(lin, theta, nu)
+    m0 = merit(theta, lin.param_costs, lin.violation_l1, nu)
     big = float(np.max(np.abs(sol.dx), initial=0.0))
     alpha = min(1.0, settings.max_step / big) if big > 0 else 1.0
     for k in range(8):
         x = lin.x + alpha * sol.dx
         ev = ad.evaluate(problem, x, demo.env, demo.prefix, jacobians=False)
-        costs, violation = merit_parts(problem, ev)
-        if float(theta @ costs) + nu * violation <= m0 or alpha < 1e-2 or k == 7:
-            return linearise(problem, demo, x, (lin, sol), settings, trial=ev), alpha
+        if merit(theta, *merit_parts(problem, ev), nu) <= m0 or alpha < 1e-2 or k == 7:
+            break
         alpha *= 0.5
-    raise AssertionError("unreachable")  # pragma: no cover
+    return linearise(problem, demo, x, (lin, sol), settings, trial=ev), alpha
 
 
 def demo_reduction(
