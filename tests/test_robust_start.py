@@ -33,6 +33,20 @@ def noisy_box() -> tuple[MotionProblem, list[Demonstration]]:
     return pb, add_noise(demos, 1e-4, np.random.default_rng(0))
 
 
+def _count_calls(monkeypatch: pytest.MonkeyPatch, owner: object, name: str) -> list[int]:
+    """Replace ``owner.name`` by a wrapper that appends 1 to the returned list at every call."""
+    calls: list[int] = []
+    orig = getattr(owner, name)
+
+    @functools.wraps(orig)
+    def counted(*args, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append(1)
+        return orig(*args, **kwargs)
+
+    monkeypatch.setattr(owner, name, counted)
+    return calls
+
+
 def _setup(pb: MotionProblem, demos: list[Demonstration]) -> tuple[FitSetup, list[DemoState]]:
     opt = RobustOptions(sigma=1e-4)
     _, noise, data = rb._inputs(pb, demos, opt)
@@ -60,15 +74,7 @@ def test_far_start_is_declared_without_solving_the_rest(noisy_box, monkeypatch) 
     that demonstration with a LearningError that says so; with no bound all are solved."""
     pb, demos = noisy_box
     setup, states = _setup(pb, demos)
-    calls = []
-    orig = rfit.demo_reduction
-
-    @functools.wraps(orig)
-    def counted(*args, **kwargs):  # type: ignore[no-untyped-def]
-        calls.append(1)
-        return orig(*args, **kwargs)
-
-    monkeypatch.setattr(rfit, "demo_reduction", counted)
+    calls = _count_calls(monkeypatch, rfit, "demo_reduction")
     theta = setup.fit / setup.fit.sum()
     reds, _ = rfit._solve_all(setup, theta, states, 1e-9, True)
     assert len(calls) == len(demos)
@@ -184,15 +190,7 @@ def test_trials_are_rejected_once_the_partial_misfit_reaches_the_current_one(
     pb, demos = noisy_box
     setup, states = _setup(pb, demos)
     theta = setup.fit / setup.fit.sum()
-    calls: list[int] = []
-    orig = rfit.demo_reduction
-
-    @functools.wraps(orig)
-    def counted(*args, **kwargs):  # type: ignore[no-untyped-def]
-        calls.append(1)
-        return orig(*args, **kwargs)
-
-    monkeypatch.setattr(rfit, "demo_reduction", counted)
+    calls = _count_calls(monkeypatch, rfit, "demo_reduction")
     reds, _ = rfit._solve_all(setup, theta, states, 1e-9)
     total = sum(r.misfit for r in reds)
     calls.clear()
@@ -266,12 +264,7 @@ def test_a_cycling_active_set_returns_what_the_iteration_limit_would(monkeypatch
     task = bench.tasks(True, ["box-slide+candidates"])[0]
     noisy = add_noise(task.demos, 1e-3, np.random.default_rng(2))
     orig = rdemo._active_set_step
-    factored: list[int] = []
-    orig_factor = rdemo.SaddleFactor.__init__
-
-    def counting(self, *args, **kwargs):  # type: ignore[no-untyped-def]
-        factored.append(1)
-        orig_factor(self, *args, **kwargs)
+    factored = _count_calls(monkeypatch, rdemo.SaddleFactor, "__init__")
 
     def watched(*args, **kwargs):  # type: ignore[no-untyped-def]
         caplog.clear()
@@ -281,7 +274,6 @@ def test_a_cycling_active_set_returns_what_the_iteration_limit_would(monkeypatch
             raise _Cycled(args, out, len(factored))
         return out
 
-    monkeypatch.setattr(rdemo.SaddleFactor, "__init__", counting)
     monkeypatch.setattr(rdemo, "_active_set_step", watched)
     with caplog.at_level("DEBUG", logger="ikkt.learning.robust.demo"):
         with pytest.raises(_Cycled) as found:
@@ -301,14 +293,7 @@ def test_newton_reduces_only_its_last_step(noisy_box, monkeypatch) -> None:
     setup, states = _setup(pb, demos)
     d, st = setup.data[0], states[0]
     theta = setup.fit / setup.fit.sum()
-    calls: list[int] = []
-    orig = rdemo._sensitivities
-
-    def counted(*args, **kwargs):  # type: ignore[no-untyped-def]
-        calls.append(1)
-        return orig(*args, **kwargs)
-
-    monkeypatch.setattr(rdemo, "_sensitivities", counted)
+    calls = _count_calls(monkeypatch, rdemo, "_sensitivities")
     red, out = demo_reduction(pb, d, theta, st, setup.settings, 1e-12, 30, True, True)
     assert out.lin.count >= 3 and len(calls) == 1  # several linearisations, one reduction
     ref, sol = rdemo.reduce_at(out.lin, d, theta, pb.n, None, setup.settings, fisher=True)
