@@ -42,8 +42,6 @@ from ...errors import LearningError, UnknownParameterError
 from ...problem import MotionProblem
 from .demo import (
     DemoData,
-    DemoReduction,
-    DemoSolution,
     Linearisation,
     StepSettings,
     linearise,
@@ -63,7 +61,7 @@ from .noise import NoiseEstimate, estimate_noise, noise_model
 from .options import RobustOptions
 from .problems import Problems, first_problem, per_demo_problems
 from .result import CramerRao, RobustDemoFit, RobustResult
-from .start import fit_one_step, reduce_start, starting_points
+from .start import Ranking, Start, fit_one_step, reduce_start, starting_points
 from .state import FitSetup, FitState
 
 log = logging.getLogger(__name__)
@@ -126,10 +124,10 @@ def learn_robust(
     pbs = [d.problem for d in data]
     starts, theta_start, exact = starting_points(pbs, demo_list, opt, noise, fit)
     lins = [linearise(d.problem, d, d.x, None, settings) for d in data]
-    ranked = reduce_start(problem, lins, data, starts, settings)
-    mark_unidentifiable(ranked[0][0], names, fit, unident)
+    ranking = reduce_start(problem, lins, data, starts, settings)
+    mark_unidentifiable(ranking.best[0], names, fit, unident)
     setup = FitSetup(problem, data, noise, opt, settings, fit)
-    state = _fit_from_starts(setup, lins, ranked, exact, preferred=starts[0])
+    state = _fit_from_starts(setup, lins, ranking, exact, preferred=starts[0])
     if not exact and noise.source == "differences" and opt.reweight:
         setup, state = reweight(setup, state)
     state = reduce_state(setup, state, fisher=True)
@@ -181,7 +179,7 @@ POOR_START = 10.0
 def _fit_from_starts(
     setup: FitSetup,
     lins: list[Linearisation],
-    ranked: list[tuple[list[DemoReduction], list[DemoSolution], Array]],
+    ranking: Ranking,
     exact: bool,
     preferred: Array | None = None,
 ) -> FitState:
@@ -191,16 +189,17 @@ def _fit_from_starts(
     iterations from the best start first, then the Levenberg–Marquardt one-step start from
     ``preferred`` (plain inverse KKT's θ) and the other ranked starts, each made only when
     reached; a one-step start above :data:`POOR_START` times the number of samples waits until
-    every start below it has been tried.
+    every start below it has been tried. The ranking's pending starts are evaluated only
+    when an attempt needs them (:class:`~.start.Ranking`).
 
     Args:
         setup: the fit's inputs.
         lins: per demonstration the linearisation at its recording ``x̂``.
-        ranked: the starts, best first (:func:`reduce_start`): per demonstration the
-            reductions and solutions of one Newton step from ``x̂``, and θ ``(p,)``.
+        ranking: the starts (:func:`reduce_start`): per demonstration the reductions and
+            solutions of one Newton step from ``x̂``, and θ ``(p,)``.
         exact: exact demonstrations: the first start (plain inverse KKT's θ) is the answer.
         preferred: the start whose Levenberg–Marquardt one-step is made first among the
-            fallbacks (one of the ranked θ; default: ranked order).
+            fallbacks (one of the starts' θ; default: ranked order).
 
     Returns:
         The fitted state (for exact demonstrations the first start, no iterations).
@@ -208,13 +207,11 @@ def _fit_from_starts(
     Raises:
         LearningError: every start failed.
     """
-    states = [_start_state(setup, lins, r, exact) for r in ranked]
+    best = _start_state(setup, lins, ranking.best, exact)
     if exact:
-        return reduce_state(setup, states[0])
-    first = [i for i, r in enumerate(ranked) if preferred is not None and r[2] is preferred]
-    order = first + [i for i in range(len(states)) if i not in first]
-    fallbacks = [states[i] for i in order] if setup.opt.one_step_start else states
-    for i, (state, fixed_point, last) in enumerate(_attempts(setup, states[0], fallbacks)):
+        return reduce_state(setup, best)
+    states = _Fallbacks(setup, lins, ranking, preferred if setup.opt.one_step_start else None)
+    for i, (state, fixed_point, last) in enumerate(_attempts(setup, best, states)):
         try:
             return iterate(
                 setup,
@@ -237,10 +234,47 @@ def _fit_from_starts(
     raise LearningError("robust learning has no starting point")  # pragma: no cover
 
 
+class _Fallbacks(Sequence[FitState]):
+    """The ranked starts as fit states, ``preferred`` first (when it is one of them, else in
+    ranked order); the ranking's pending starts are evaluated only when an item beyond the
+    evaluated ones, or the length, is asked for."""
+
+    def __init__(
+        self, setup: FitSetup, lins: list[Linearisation], ranking: Ranking, preferred: Array | None
+    ) -> None:
+        self._make = functools.partial(_start_state, setup, lins, exact=False)
+        self._ranking, self._preferred = ranking, preferred
+        self._items = self._order(ranking.evaluated())
+        self._complete = not ranking.pending
+        if not self._complete:  # the order after the first needs the pending starts
+            first_known = preferred is None or all(th is not preferred for th in ranking.pending)
+            del self._items[1 if first_known else 0 :]
+        self._states = [self._make(r) for r in self._items]
+
+    def _order(self, ranked: list[Start]) -> list[Start]:
+        first = [r for r in ranked if self._preferred is not None and r[2] is self._preferred]
+        return first + [r for r in ranked if not first or r is not first[0]]
+
+    def _resolve(self) -> None:
+        if not self._complete:
+            rest = self._order(self._ranking.ranked())[len(self._items) :]
+            self._states += [self._make(r) for r in rest]
+            self._complete = True
+
+    def __getitem__(self, k: int) -> FitState:  # type: ignore[override]
+        if k >= len(self._states):
+            self._resolve()
+        return self._states[k]
+
+    def __len__(self) -> int:
+        self._resolve()
+        return len(self._states)
+
+
 def _start_state(
     setup: FitSetup,
     lins: list[Linearisation],
-    start: tuple[list[DemoReduction], list[DemoSolution], Array],
+    start: Start,
     exact: bool,
 ) -> FitState:
     reds, sols, theta = start
@@ -250,8 +284,17 @@ def _start_state(
     return FitState(theta, lins, reds, sols, exact=exact)
 
 
+def _has(states: Sequence[FitState], k: int) -> bool:
+    """Whether ``states[k]`` exists (asking a lazy sequence for it only)."""
+    try:
+        states[k]
+    except IndexError:
+        return False
+    return True
+
+
 def _attempts(
-    setup: FitSetup, best: FitState, states: list[FitState]
+    setup: FitSetup, best: FitState, states: Sequence[FitState]
 ) -> Iterator[tuple[FitState, bool, bool]]:
     """The attempts of :func:`_fit_from_starts` in order, as ``(start, fixed point, last)``.
 
@@ -262,22 +305,26 @@ def _attempts(
     the number of samples is deferred and the deferred ones go last, lowest misfit first. On
     box-slide with 7 irrelevant candidates at σ = 1e-3 the fixed point's frozen model (it
     drops ``∂K/∂θ``) ends at 6e5–2.5e8 where the one-step from plain's θ reaches 3.6e3–7.8e3,
-    and the one-steps from uniform θ and the midpoint reach 1.7e6–3e7 and then fail."""
+    and the one-steps from uniform θ and the midpoint reach 1.7e6–3e7 and then fail. Each item
+    of ``states`` is asked for only when its attempt, or whether an attempt is the last one,
+    depends on it."""
     if not setup.opt.one_step_start:
-        for k, st in enumerate(states):
-            yield st, False, k == len(states) - 1
+        k = 0
+        while _has(states, k):
+            yield states[k], False, not _has(states, k + 1)
+            k += 1
         return
     bound = POOR_START * sum(d.x.size for d in setup.data)
-    makes: list[Callable[[], FitState]] = [functools.partial(fit_one_step, setup, best)]
-    makes += [functools.partial(fit_one_step, setup, st, False) for st in states]
     deferred: list[tuple[FitState, bool]] = []
-    for k, make in enumerate(makes):
-        start = make()
+    k = 0  # 0: the fixed point from best; k ≥ 1: the one-step of states[k − 1]
+    while k == 0 or _has(states, k - 1):
+        start = fit_one_step(setup, best) if k == 0 else fit_one_step(setup, states[k - 1], False)
         if _misfit(start) > bound:
             log.debug("robust: one-step start %d misfit %.3g; deferred", k, _misfit(start))
             deferred.append((start, k == 0))
-            continue
-        yield start, k == 0, k == len(makes) - 1 and not deferred
+        else:
+            yield start, k == 0, not deferred and not _has(states, k)
+        k += 1
     deferred.sort(key=lambda c: _misfit(c[0]))
     for k, (start, fixed_point) in enumerate(deferred):
         yield start, fixed_point, k == len(deferred) - 1

@@ -81,31 +81,98 @@ class TrialRejected(LearningError):
         )
 
 
+Start = tuple[list[DemoReduction], list[DemoSolution], Array]
+
+
+class Ranking:
+    """The starts of :func:`reduce_start` ranked by the misfit of one Newton step from ``x̂``
+    (its reductions, with the Fisher information, and solutions per demonstration, and θ).
+
+    Only what decides the best start is computed at once: the starts in the given order, each
+    rejected as soon as the running misfit of its demonstrations reaches the lowest complete
+    one so far (it cannot be the best: misfits are non-negative). A rejected start is pending:
+    it is evaluated in full only when the order of the others is asked for (:meth:`ranked`),
+    which the fit needs only when its first attempts fail, and then the ranking is the one
+    that evaluating every start at once gives. On box-slide with the 7 candidates at
+    σ = 1e-3, uniform θ and the midpoint (about two thirds of the ranking's cost) are then
+    mostly not evaluated at all.
+    """
+
+    def __init__(
+        self,
+        problem: MotionProblem,
+        lins: Sequence[Linearisation],
+        data: Sequence[DemoData],
+        starts: Sequence[Array],
+        settings: StepSettings,
+    ) -> None:
+        self._args = (problem, lins, data, settings)
+        self._done: list[tuple[float, int, Start]] = []  # (misfit, position, start)
+        self._pending: list[tuple[int, Array]] = []
+        for k, th in enumerate(starts):
+            self._add(k, th, min((f for f, _, _ in self._done), default=np.inf))
+        if not self._done:
+            raise LearningError(
+                "the KKT system of a demonstration is singular at every starting θ: the "
+                "problem's Hessian is singular on the constraints' null space (add a "
+                "transition cost)"
+            )
+
+    def _add(self, k: int, th: Array, bound: float = np.inf) -> None:
+        """Evaluate start ``k``: done, dropped (its step fails) or, once its running misfit
+        reaches ``bound``, pending."""
+        problem, lins, data, settings = self._args
+        try:
+            reds, sols = reduce_all(
+                problem, lins, data, th, None, settings, fisher=True, reject_above=bound
+            )
+        except TrialRejected as exc:
+            log.debug("start %s pending: %s", np.round(th, 3), exc)
+            self._pending.append((k, th))
+            return
+        except LearningError as exc:
+            log.debug("start %s rejected: %s", np.round(th, 3), exc)
+            return
+        f = sum(r.misfit for r in reds)
+        log.debug("start %s: misfit %.4g", np.round(th, 3), f)
+        self._done.append((f, k, (reds, sols, th)))
+
+    @property
+    def best(self) -> Start:
+        """The start of lowest misfit."""
+        return min(self._done, key=lambda d: d[:2])[2]
+
+    @property
+    def pending(self) -> list[Array]:
+        """The θ of the starts not evaluated in full yet."""
+        return [th for _, th in self._pending]
+
+    def evaluated(self) -> list[Start]:
+        """The starts evaluated so far (best first), without evaluating the pending ones."""
+        return [d[2] for d in sorted(self._done, key=lambda d: d[:2])]
+
+    def ranked(self) -> list[Start]:
+        """Every start whose step succeeded, best first (the pending ones evaluated now)."""
+        pending, self._pending = self._pending, []
+        for k, th in pending:
+            self._add(k, th)
+        return self.evaluated()
+
+
 def reduce_start(
     problem: MotionProblem,
     lins: Sequence[Linearisation],
     data: Sequence[DemoData],
     starts: Sequence[Array],
     settings: StepSettings,
-) -> list[tuple[list[DemoReduction], list[DemoSolution], Array]]:
-    """One Newton step from ``x̂`` at every start; the starts ranked by that step's misfit."""
-    ranked = []
-    for th in starts:
-        try:
-            reds, sols = reduce_all(problem, lins, data, th, None, settings, fisher=True)
-        except LearningError as exc:
-            log.debug("start %s rejected: %s", np.round(th, 3), exc)
-            continue
-        f = sum(r.misfit for r in reds)
-        log.debug("start %s: misfit %.4g", np.round(th, 3), f)
-        ranked.append((f, reds, sols, th))
-    if not ranked:
-        raise LearningError(
-            "the KKT system of a demonstration is singular at every starting θ: the problem's "
-            "Hessian is singular on the constraints' null space (add a transition cost)"
-        )
-    ranked.sort(key=lambda r: r[0])
-    return [(r[1], r[2], r[3]) for r in ranked]
+) -> Ranking:
+    """One Newton step from ``x̂`` at the starts, ranked by that step's misfit (evaluated as
+    far as the best start needs, see :class:`Ranking`).
+
+    Raises:
+        LearningError: the step fails at every start.
+    """
+    return Ranking(problem, lins, data, starts, settings)
 
 
 def starting_points(
