@@ -54,19 +54,35 @@ def lm_step(
     the trial."""
     R = stacked_r(reds, idx)
     d = np.clip(np.sum([r.gn_diag for r in reds], axis=0)[idx], 0.0, None)
+    rejected = None
     while mu <= 1e12:
         th = np.zeros_like(theta)
         th[idx] = lm_simplex(R, d, mu, theta[idx])
         predicted = f0 - float(np.sum((R @ th[idx]) ** 2))
         if predicted <= tol:
             return LMStep("converged", theta, None, f0, 0.0, mu, mu, nu)
+        if rejected is not None and _same_step(th, rejected, theta):
+            mu, nu = mu * nu, 2.0 * nu  # the damping is still too small to change the step
+            continue
         f, trial = evaluate(th, predicted)
         if f < f0:
             ratio = (f0 - f) / predicted
             new_mu = mu * max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
             return LMStep("accepted", th, trial, f, ratio, mu, new_mu, 2.0)
-        mu, nu = mu * nu, 2.0 * nu
+        mu, nu, rejected = mu * nu, 2.0 * nu, th
     return LMStep("failed", theta, None, f0, 0.0, mu, mu, nu)
+
+
+#: a trial θ closer than this fraction of the rejected step to the rejected θ is the same step
+SAME_STEP = 1e-3
+
+
+def _same_step(th: Array, rejected: Array, theta: Array) -> bool:
+    """Whether ``th`` repeats the rejected trial ``rejected`` from ``theta`` (to
+    :data:`SAME_STEP` of its length): far below the damping's scale, raising ``μ`` leaves the
+    step unchanged, and a step that was rejected is rejected again without evaluating it."""
+    length = float(np.max(np.abs(rejected - theta)))
+    return float(np.max(np.abs(th - rejected))) <= SAME_STEP * length
 
 
 def lm_simplex(R: Array, d: Array, mu: float, theta: Array) -> Array:
