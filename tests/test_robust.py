@@ -392,3 +392,36 @@ def test_saddle_factor_solves_the_kkt_system_by_either_path(kind: str) -> None:
     np.testing.assert_allclose(f.solve(rhs), np.linalg.solve(K, rhs), rtol=0, atol=1e-10)
     Z = sla.null_space(rows)
     assert np.linalg.eigvalsh(Z.T @ Hs @ Z).min() > 0  # the step goes to a minimum
+
+
+def test_working_set_independence_matches_the_constraint_projector() -> None:
+    """``RowBlocks.independent`` (the dense Gram matrix of one working set) keeps the rows
+    that plain inverse KKT's projector keeps: all of independent rows, and without the later
+    copy or linear combination of earlier rows; ``take`` returns one object per selection,
+    so what is cached for a working set serves every trial θ."""
+    import scipy.sparse as sp
+
+    from ikkt.learning.kkt import ConstraintProjector
+    from ikkt.learning.robust.kkt import RowBlocks
+
+    rng = np.random.default_rng(3)
+    N = 40
+    rows = np.zeros((5, N))
+    for i, c in enumerate((2, 9, 12, 22, 30)):
+        rows[i, c : c + 6] = rng.normal(size=6)
+    cases = {
+        "independent": rows,
+        "copy": np.vstack([rows[:3], rows[1], rows[3:]]),
+        "combination": np.vstack([rows[:3], 2.0 * rows[1] - 0.5 * rows[2], rows[3:]]),
+    }
+    for name, J in cases.items():
+        ref = ConstraintProjector(sp.csr_matrix(J), 1e-10, refine=False).keep
+        assert ref.all() == (name == "independent")
+        np.testing.assert_array_equal(
+            RowBlocks.from_sparse(sp.csr_matrix(J)).independent(1e-10), ref
+        )
+    blocks = RowBlocks.from_sparse(sp.csr_matrix(rows))
+    idx = np.array([0, 2, 3])
+    assert blocks.take(idx) is blocks.take(idx.copy())
+    assert blocks.take(idx) is not blocks.take(np.array([0, 2]))
+    np.testing.assert_array_equal(blocks.take(idx).transposed(), rows[idx].T)

@@ -349,3 +349,55 @@ def test_fixed_point_stops_after_patience_iterations_without_a_new_lowest(
     )
     assert len(thetas) == 3 + rstart.PATIENCE  # the start's frozen model, then 5 iterates
     assert np.array_equal(got.theta, thetas[2])
+
+
+def test_ranking_evaluates_only_what_decides_the_best_start(noisy_box, monkeypatch) -> None:
+    """A start whose running misfit reaches the best complete one is pending (not solved
+    for the other demonstrations); asking for the full ranking evaluates it and gives the
+    order, reductions and solutions that evaluating every start at once gives."""
+    pb, demos = noisy_box
+    setup, states = _setup(pb, demos)
+    lins = [s.lin for s in states]
+    starts, _, _ = rstart.starting_points(
+        [pb] * len(demos), demos, setup.opt, setup.noise, setup.fit
+    )
+    full = []
+    for th in starts:  # every start at once, in full
+        reds, _ = rstart.reduce_all(pb, lins, setup.data, th, None, setup.settings, fisher=True)
+        full.append(sum(r.misfit for r in reds))
+    assert full[0] < min(full[1:])  # plain's start is the best here
+    calls = _count_calls(monkeypatch, rstart, "qp_step")
+    ranking = rstart.reduce_start(pb, lins, setup.data, starts, setup.settings)
+    assert ranking.best[2] is starts[0]
+    assert len(ranking.pending) == 2 and len(calls) < 3 * len(demos)
+    assert len(ranking.evaluated()) == 1
+    order = ranking.ranked()
+    assert not ranking.pending
+    assert [r[2] for r in order] == [starts[i] for i in np.argsort(full, kind="stable")]
+    for reds, _, th in order:
+        ref, _ = rstart.reduce_all(pb, lins, setup.data, th, None, setup.settings, fisher=True)
+        assert [r.misfit for r in reds] == [r.misfit for r in ref]
+
+
+def test_levenberg_marquardt_does_not_repeat_a_rejected_step() -> None:
+    """While the damping is far below its scale the step does not change: a trial that
+    repeats the rejected one (to ``SAME_STEP`` of its length) is not evaluated, and the
+    damping goes on rising in Nielsen's sequence until the step is a different one."""
+    from ikkt.learning.robust import lm as rlm
+    from ikkt.learning.robust.demo import DemoReduction
+
+    rng = np.random.default_rng(1)
+    R = np.triu(rng.normal(size=(3, 3))) + 3.0 * np.eye(3)
+    red = DemoReduction(R, np.full((3, 3), np.nan), np.full(3, 1e6), 10.0, 0.0, 0)
+    theta = np.ones(3) / 3
+    tried: list[np.ndarray] = []
+
+    def evaluate(th: np.ndarray, decrease: float) -> tuple[float, None]:
+        tried.append(th)
+        return (np.inf if len(tried) < 3 else 0.0), None
+
+    step = rlm.lm_step([red], np.arange(3), theta, 1e3, 1e-12, 2.0, 0.0, evaluate)
+    assert step.status == "accepted" and len(tried) == 3
+    for a, b in zip(tried[:-1], tried[1:], strict=True):  # every evaluated step is new
+        assert np.max(np.abs(b - a)) > rlm.SAME_STEP * np.max(np.abs(a - theta))
+    assert step.mu_tried > 1e-12 * 2.0 ** (2 * 3)  # skipped trials raised the damping

@@ -14,16 +14,19 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from ...evaluation import Evaluation
 from ...features.base import Context
 from ...features.frame import FrameLinearVelocity
 from ...layout import evaluation_context
-from ...linalg.banded import band_indices, lower_triangle
+from ...linalg.banded import (
+    band_indices,
+    cholesky_banded_or_none,
+    independent_rows_banded,
+    lower_triangle,
+)
 from ...problem import MotionProblem, Term
-from ..kkt import ConstraintProjector
 from ..qp import simplex_qp
 
 Array = NDArray[np.float64]
@@ -165,11 +168,13 @@ def gradient_matrix(problem: MotionProblem, ev: Evaluation) -> Array:
     return ev.cost_gradient_matrix()
 
 
-def independent_rows(jc: sp.csr_matrix, rank_tol: float = 1e-10) -> NDArray[np.bool_]:
-    """Mask of the rows of ``jc`` kept by the banded rank-revealing Cholesky of ``J_c J_cᵀ``."""
-    if jc.shape[0] == 0:
-        return np.ones(0, dtype=bool)
-    return np.asarray(ConstraintProjector(jc, rank_tol, refine=False).keep)
+def independent_rows(gram: Array, rank_tol: float = 1e-10) -> NDArray[np.bool_]:
+    """Mask of the rows kept by the redundancy test of active rows, given their Gram matrix
+    ``J_c J_cᵀ`` in lower banded storage: the rank-revealing banded Cholesky of
+    :class:`~ikkt.learning.kkt.ConstraintProjector` (all rows when it needs no pivot skipped)."""
+    if cholesky_banded_or_none(gram, rank_tol) is not None:
+        return np.ones(gram.shape[1], dtype=bool)
+    return independent_rows_banded(gram, rank_tol)
 
 
 def band_flat_indices(col0: IntArray, width: int, size: int) -> tuple[IntArray, IntArray, IntArray]:

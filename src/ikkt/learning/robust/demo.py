@@ -366,11 +366,12 @@ def qp_step(
     last needs only ``dx`` and ``λ``)."""
     T = demo.x.shape[0]
     N = T * n
-    Htheta = np.tensordot(theta, lin.Hj, axes=1)
+    b1 = lin.Hj.shape[1]
+    Htheta = (theta @ lin.Hj.reshape(theta.size, -1)).reshape(b1, N)
     act, lam, verified, informed = _warm_start(lin, warm, theta)
     for _ in range(st.max_multiplier_passes):
         lam_prev = lam
-        H = Htheta + _constraint_curvature(lin, lam, N, Htheta.shape[0])
+        H = Htheta + _constraint_curvature(lin, lam, N, b1)
         # the minimum test needs the constraint curvature, i.e. known multipliers
         kkt, dx, lam, act = _active_set_step(lin, H, theta, act, verified, n, st, informed)
         verified = act
@@ -547,7 +548,7 @@ def _independent(jc: RowBlocks, act: BoolArray, rank_tol: float) -> BoolArray:
     idx = np.flatnonzero(act)
     if idx.size == 0:
         return act
-    keep = ad.independent_rows(jc.take(idx).to_sparse(), rank_tol)
+    keep = jc.take(idx).independent(rank_tol)
     out = act.copy()
     out[idx[~keep]] = False
     return out

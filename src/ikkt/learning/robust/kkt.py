@@ -17,9 +17,10 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import TypeVar
 
 import numpy as np
 import scipy.sparse as sp
@@ -33,6 +34,7 @@ from . import _adapter as ad
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
+T = TypeVar("T")
 
 
 def row_hessians(
@@ -132,9 +134,14 @@ def _differenced_hessians(
     return out, sep or separable, stride * n
 
 
-@dataclass
+@dataclass(eq=False)
 class RowBlocks:
     """Constraint rows as dense windows: row ``i`` is ``Σ_w vals[i, w]·x[cols[i, w]]``.
+
+    What the factorisations need of a set of rows is computed once per set: :meth:`take`
+    returns the same object for the same selection, and its unit rows, their Gram matrix
+    and transpose are cached (a linearisation's rows serve every trial θ, and the working
+    sets repeat).
 
     Attributes:
         vals: ``(a, W)`` Jacobian values (0 on padding).
@@ -145,6 +152,12 @@ class RowBlocks:
     vals: Array
     cols: IntArray
     N: int
+    _cache: dict[object, object] = field(default_factory=dict, repr=False)
+
+    def _memo(self, key: object, make: Callable[[], T]) -> T:
+        if key not in self._cache:
+            self._cache[key] = make()
+        return self._cache[key]  # type: ignore[return-value]
 
     @classmethod
     def from_sparse(cls, jc: sp.csr_matrix) -> RowBlocks:
@@ -165,7 +178,58 @@ class RowBlocks:
         return int(self.vals.shape[0])
 
     def take(self, idx: IntArray) -> RowBlocks:
-        return RowBlocks(self.vals[idx], self.cols[idx], self.N)
+        """The rows ``idx`` (the same object for the same ``idx``)."""
+        return self._memo(
+            ("take", idx.tobytes()), lambda: RowBlocks(self.vals[idx], self.cols[idx], self.N)
+        )
+
+    @property
+    def norms(self) -> Array:
+        """``(a,)`` row norms (1 for a zero row)."""
+
+        def make() -> Array:
+            norms = np.sqrt(np.sum(self.vals**2, axis=1))
+            return np.where(norms > 0, norms, 1.0)
+
+        return self._memo("norms", make)
+
+    @property
+    def unit(self) -> RowBlocks:
+        """The rows divided by :attr:`norms`."""
+        return self._memo(
+            "unit", lambda: RowBlocks(self.vals / self.norms[:, None], self.cols, self.N)
+        )
+
+    def gram(self, b1: int) -> Array:
+        """``JᵀJ`` in lower banded storage ``(b1, N)`` (:func:`_rows_gram`)."""
+        return self._memo(("gram", b1), lambda: _rows_gram(self, b1))
+
+    def independent(self, rank_tol: float) -> NDArray[np.bool_]:
+        """Mask of the rows kept by the rank-revealing Cholesky of ``J Jᵀ`` in row order (as
+        :class:`~ikkt.learning.kkt.ConstraintProjector` decides it, on the dense ``a × a``
+        Gram matrix: the rows of one working set are few)."""
+
+        def make() -> NDArray[np.bool_]:
+            a = self.a
+            jt = self.transposed()
+            gram = np.einsum("ni,nj->ij", jt, jt)  # no threaded BLAS call at this size
+            ab = np.zeros((a, a))
+            for d in range(a):  # lower banded storage of the full matrix
+                ab[d, : a - d] = np.diagonal(gram, -d)
+            return ad.independent_rows(ab, rank_tol)
+
+        return self._memo(("independent", rank_tol), make)
+
+    def transposed(self) -> Array:
+        """``Jᵀ`` as a dense ``(N, a)`` array."""
+
+        def make() -> Array:
+            a = self.a
+            flat = self.cols * a + np.arange(a)[:, None]  # (col, row) of Jᵀ
+            dense = np.bincount(flat.ravel(), self.vals.ravel(), minlength=self.N * a)
+            return np.asarray(dense, dtype=np.float64).reshape(self.N, a)
+
+        return self._memo("transposed", make)
 
     def matvec(self, v: Array) -> Array:
         """``J v`` for ``v`` ``(N,)`` or ``(N, m)``."""
@@ -180,11 +244,6 @@ class RowBlocks:
         w = (self.vals[:, :, None] * lam[:, None, :]).ravel()
         out: Array = np.bincount(idx, weights=w, minlength=self.N * m).astype(float)
         return out.reshape(self.N, m)
-
-    def to_sparse(self) -> sp.csr_matrix:
-        a, W = self.vals.shape
-        r = np.repeat(np.arange(a), W)
-        return sp.csr_matrix((self.vals.ravel(), (r, self.cols.ravel())), shape=(a, self.N))
 
 
 class SaddleFactor:
@@ -219,21 +278,23 @@ class SaddleFactor:
         self.N, self.a = N, a
         self._H = H
         diag = float(np.mean(np.abs(H[0]))) if N else 1.0
-        norms = np.sqrt(np.sum(rows.vals**2, axis=1))
-        self.scale = np.sqrt(diag) / np.where(norms > 0, norms, 1.0)
-        self._rows = RowBlocks(rows.vals * self.scale[:, None], rows.cols, N)
+        root = np.sqrt(diag)  # the scaled rows are the unit rows times root
+        self.scale = root / rows.norms
+        unit = rows.unit
+        self._rows = RowBlocks(unit.vals * root, rows.cols, N)
         self.shift = 0.0
         self._chol: tuple[Array, Array, Array, Array] | None = None
         b1 = H.shape[0]
-        jtj = _rows_gram(self._rows, b1) if a else None
-        if self._cholesky(H, jtj):
+        jtj = diag * unit.gram(b1) if a else None
+        Jt = root * unit.transposed() if a else None
+        if self._cholesky(H, jtj, Jt):
             return
         if check_minimum:
             self.shift = positive_shift(H, rows)
             if self.shift > 0:
                 self._H = H = H.copy()
                 H[0] += self.shift
-                if self._cholesky(H, jtj):
+                if self._cholesky(H, jtj, Jt):
                     return
         self.pos_x, self.pos_r = _interleave(self._rows, N, n)
         self._perm = np.empty(N + a, dtype=np.intp)
@@ -241,8 +302,9 @@ class SaddleFactor:
         self._perm[self.pos_r] = N + np.arange(a)
         self._factor()
 
-    def _cholesky(self, H: Array, jtj: Array | None) -> bool:
-        """Factorise ``H + J_cᵀJ_c`` and the Schur complement; False if not positive definite."""
+    def _cholesky(self, H: Array, jtj: Array | None, Jt: Array | None) -> bool:
+        """Factorise ``H + J_cᵀJ_c`` and the Schur complement (``jtj``: ``J_cᵀJ_c`` banded,
+        ``Jt``: ``J_cᵀ`` dense, of the scaled rows); False if not positive definite."""
         ab = H.copy() if jtj is None else H + jtj
         L, info = lapack.dpbtrf(ab, lower=1)
         if info != 0:
@@ -250,12 +312,7 @@ class SaddleFactor:
         d = np.abs(L[0])
         if not float(np.min(d)) > 1e-4 * float(np.max(d)):  # ill-conditioned: LU pivots better
             return False
-        if self.a:
-            flat = self._rows.cols * self.a + np.arange(self.a)[:, None]  # (col, row) of Jᵀ
-            Jt = np.asarray(
-                np.bincount(flat.ravel(), self._rows.vals.ravel(), minlength=self.N * self.a),
-                dtype=np.float64,
-            ).reshape(self.N, self.a)
+        if Jt is not None:
             Y, info = lapack.dpbtrs(L, Jt, lower=1)
             S = Jt.T @ Y
             Ls, info_s = lapack.dpotrf(0.5 * (S + S.T), lower=1, clean=1)
@@ -338,7 +395,7 @@ class SaddleFactor:
         s = np.concatenate([np.ones(self.N), self.scale])[:, None]
         b = rhs * s
         z = self._solve_scaled(b)
-        if refine:
+        if refine and self._chol is None:
             z += self._solve_scaled(b - self.matvec(z))
         z[self.N :] *= self.scale[:, None]
         return z
@@ -366,7 +423,7 @@ def positive_shift(H: Array, rows: RowBlocks, rel: float = 1e8) -> float:
     scale_h = max(float(np.mean(np.abs(H[0]))), 1e-300)
     ab = H.copy()
     if rows.a:
-        jtj = _rows_gram(rows, b1)
+        jtj = rows.gram(b1)
         pos = jtj[0][jtj[0] > 0]
         ab += rel * scale_h / max(float(np.mean(pos)) if pos.size else 1.0, 1e-300) * jtj
     for delta in (0.0, *(10.0**e for e in range(-8, 1))):

@@ -173,7 +173,7 @@ def parameter_hessians(
     size = problem.extended_size
     b1 = problem.bandwidth + 1
     linear = ad.is_linear(problem)
-    out = np.zeros((p, b1 * size))
+    flat, weights = [], []  # every parameter's entries, summed by one bincount
     for i, b in enumerate(blocks):
         if b.kind != "cost" or linear[i] != only_linear:
             continue
@@ -184,6 +184,10 @@ def parameter_hessians(
             g = w2[:, None, None] * jtj
             if i in curv:
                 g = g + np.einsum("tr,trab->tab", w2[:, None] * b.value, curv[i])
-            out[j] += np.bincount(idx.ravel(), weights=g[:, ta, tb].ravel(), minlength=b1 * size)
+            flat.append(idx.ravel() + j * b1 * size)
+            weights.append(g[:, ta, tb].ravel())
     first = problem.prefix_len * problem.n
+    if not flat:
+        return np.zeros((p, b1, size - first))
+    out = np.bincount(np.concatenate(flat), np.concatenate(weights), minlength=p * b1 * size)
     return out.reshape(p, b1, size)[:, :, first:].copy()
