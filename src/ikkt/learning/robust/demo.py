@@ -249,7 +249,7 @@ def linearise(
     )
     linear_h = None if previous is None else previous[0].linear_hessian
     if linear_h is None:
-        linear_h = parameter_hessians(problem, blocks, {}, only_linear=True)
+        linear_h = np.ascontiguousarray(parameter_hessians(problem, blocks, {}, only_linear=True))
     term, step, row = rows.term[cand], rows.step[cand], rows.row[cand]
     viol = l1_violation(values, rows.inequality)
     return Linearisation(

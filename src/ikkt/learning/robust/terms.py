@@ -167,7 +167,7 @@ def parameter_hessians(
     (``A_tj`` the term's weight, times ``b_j(t)`` with a time basis).
 
     ``only_linear``: the affine terms only (their part never changes, so it is computed once);
-    else the other terms only.
+    else the other terms only. Returns a view (strided: the caller's sum makes the array).
     """
     p = len(problem.parameters)
     size = problem.extended_size
@@ -190,4 +190,4 @@ def parameter_hessians(
     if not flat:
         return np.zeros((p, b1, size - first))
     out = np.bincount(np.concatenate(flat), np.concatenate(weights), minlength=p * b1 * size)
-    return out.reshape(p, b1, size)[:, :, first:].copy()
+    return out.reshape(p, b1, size)[:, :, first:]
