@@ -189,5 +189,6 @@ def parameter_hessians(
     first = problem.prefix_len * problem.n
     if not flat:
         return np.zeros((p, b1, size - first))
-    out = np.bincount(np.concatenate(flat), np.concatenate(weights), minlength=p * b1 * size)
-    return out.reshape(p, b1, size)[:, :, first:]
+    sums = np.bincount(np.concatenate(flat), np.concatenate(weights), minlength=p * b1 * size)
+    out: Array = np.asarray(sums, dtype=np.float64).reshape(p, b1, size)  # float: no copy
+    return out[:, :, first:]
