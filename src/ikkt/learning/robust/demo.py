@@ -34,6 +34,7 @@ from .kkt import (
     RowBlocks,
     SaddleFactor,
     banded_stack_matvec,
+    r_factor,
     row_hessians,
 )
 from .terms import (
@@ -403,7 +404,7 @@ def reduction(
     Jw, F, dlam = _sensitivities(lin, demo, step.kkt, dx, idx, p, fisher, frozen)
     rho = _whitened_residual(lin, demo, sol)
     B = Jw + (rho - Jw @ theta)[:, None]
-    R = np.asarray(np.linalg.qr(B, mode="r"))
+    R = r_factor(B)
     if R.shape[0] < p:
         R = np.vstack([R, np.zeros((p - R.shape[0], p))])
     red = DemoReduction(

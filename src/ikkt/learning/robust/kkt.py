@@ -466,6 +466,15 @@ def _interleave(rows: RowBlocks, N: int, n: int) -> tuple[IntArray, IntArray]:
     return pos_x.astype(np.intp), pos_r
 
 
+def r_factor(B: Array) -> Array:
+    """The ``R`` of ``B = QR`` (``(min(m, q), q)``, as ``np.linalg.qr(B, mode="r")``) by
+    LAPACK's ``dgeqrf`` alone (numpy's wrapper costs more than the factorisation here)."""
+    qr, _, _, info = lapack.dgeqrf(B)
+    if info != 0:  # pragma: no cover
+        raise LearningError(f"QR factorisation failed (dgeqrf info {info})")
+    return np.triu(qr[: min(B.shape)])
+
+
 def banded_matmat(ab: Array, V: Array) -> Array:
     """``H V`` for symmetric ``H`` in lower banded storage and ``V`` ``(N, m)`` (BLAS dsbmv)."""
     k = ab.shape[0] - 1

@@ -12,13 +12,14 @@ from numpy.typing import NDArray
 
 from . import _adapter as ad
 from .demo import DemoReduction
+from .kkt import r_factor
 
 Array = NDArray[np.float64]
 
 
 def stacked_r(reds: Sequence[DemoReduction], idx: NDArray[np.intp]) -> Array:
     """The ``R`` factor of the demonstrations' stacked reductions over the columns ``idx``."""
-    return np.asarray(np.linalg.qr(np.vstack([r.R[:, idx] for r in reds]), mode="r"))
+    return r_factor(np.vstack([r.R[:, idx] for r in reds]))
 
 
 @dataclass(frozen=True)
