@@ -391,7 +391,10 @@ class SaddleFactor:
         return out
 
     def solve(self, rhs: Array, refine: bool = True) -> Array:
-        """Solve ``K z = rhs`` (``(N + a, m)``, unscaled), with one step of refinement."""
+        """Solve ``K z = rhs`` (``(N + a, m)``, unscaled); ``refine``: one step of iterative
+        refinement on the banded LU path (the Cholesky + Schur path is taken only with pivots
+        within 1e-4 of each other and is accurate far below the Newton tolerance without it:
+        θ moved by ≤ 1.1e-9 on the candidates task when it was dropped there)."""
         s = np.concatenate([np.ones(self.N), self.scale])[:, None]
         b = rhs * s
         z = self._solve_scaled(b)

@@ -93,9 +93,9 @@ class Ranking:
     one so far (it cannot be the best: misfits are non-negative). A rejected start is pending:
     it is evaluated in full only when the order of the others is asked for (:meth:`ranked`),
     which the fit needs only when its first attempts fail, and then the ranking is the one
-    that evaluating every start at once gives. On box-slide with the 7 candidates at
-    σ = 1e-3, uniform θ and the midpoint (about two thirds of the ranking's cost) are then
-    mostly not evaluated at all.
+    that evaluating every start at once gives. Measured: box-slide no longer solves the
+    midpoint, table-press neither uniform θ nor the midpoint (on the candidates task uniform θ
+    fails and the midpoint is often the best: nothing changes there).
     """
 
     def __init__(
