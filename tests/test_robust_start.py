@@ -401,3 +401,25 @@ def test_levenberg_marquardt_does_not_repeat_a_rejected_step() -> None:
     for a, b in zip(tried[:-1], tried[1:], strict=True):  # every evaluated step is new
         assert np.max(np.abs(b - a)) > rlm.SAME_STEP * np.max(np.abs(a - theta))
     assert step.mu_tried > 1e-12 * 2.0 ** (2 * 3)  # skipped trials raised the damping
+
+
+def test_fallbacks_evaluate_pending_starts_only_when_reached(noisy_box) -> None:
+    """The fit's fallbacks (plain's θ first, then the others in ranked order) give their first
+    item without evaluating the pending starts; asking for the next one, or the length,
+    evaluates them, and the order is plain's θ then the rest by misfit."""
+    pb, demos = noisy_box
+    setup, states = _setup(pb, demos)
+    lins = [s.lin for s in states]
+    starts, _, _ = rstart.starting_points(
+        [pb] * len(demos), demos, setup.opt, setup.noise, setup.fit
+    )
+    ranking = rstart.reduce_start(pb, lins, setup.data, starts, setup.settings)
+    assert len(ranking.pending) == 2
+    fallbacks = rb._Fallbacks(setup, lins, ranking, starts[0])
+    assert fallbacks[0].theta is starts[0] and len(ranking.pending) == 2
+    assert rb._has(fallbacks, 1) and not ranking.pending
+    misfit = {id(r[2]): sum(x.misfit for x in r[0]) for r in ranking.ranked()}
+    rest = [fallbacks[k].theta for k in range(1, len(fallbacks))]
+    assert len(fallbacks) == 3 and [misfit[id(th)] for th in rest] == sorted(
+        misfit[id(th)] for th in rest
+    )
