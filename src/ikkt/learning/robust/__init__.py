@@ -244,12 +244,12 @@ class _Fallbacks(Sequence[FitState]):
     ) -> None:
         self._make = functools.partial(_start_state, setup, lins, exact=False)
         self._ranking, self._preferred = ranking, preferred
-        self._items = self._order(ranking.evaluated())
+        known = self._order(ranking.evaluated())
         self._complete = not ranking.pending
         if not self._complete:  # the order after the first needs the pending starts
             first_known = preferred is None or all(th is not preferred for th in ranking.pending)
-            del self._items[1 if first_known else 0 :]
-        self._states = [self._make(r) for r in self._items]
+            known = known[: 1 if first_known else 0]
+        self._states = [self._make(r) for r in known]
 
     def _order(self, ranked: list[Start]) -> list[Start]:
         first = [r for r in ranked if self._preferred is not None and r[2] is self._preferred]
@@ -257,7 +257,7 @@ class _Fallbacks(Sequence[FitState]):
 
     def _resolve(self) -> None:
         if not self._complete:
-            rest = self._order(self._ranking.ranked())[len(self._items) :]
+            rest = self._order(self._ranking.ranked())[len(self._states) :]
             self._states += [self._make(r) for r in rest]
             self._complete = True
 

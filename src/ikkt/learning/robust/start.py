@@ -140,7 +140,7 @@ class Ranking:
     @property
     def best(self) -> Start:
         """The start of lowest misfit."""
-        return min(self._done, key=lambda d: d[:2])[2]
+        return self.evaluated()[0]
 
     @property
     def pending(self) -> list[Array]:
