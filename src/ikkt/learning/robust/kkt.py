@@ -221,15 +221,8 @@ class RowBlocks:
         return self._memo(("independent", rank_tol), make)
 
     def transposed(self) -> Array:
-        """``Jᵀ`` as a dense ``(N, a)`` array."""
-
-        def make() -> Array:
-            a = self.a
-            flat = self.cols * a + np.arange(a)[:, None]  # (col, row) of Jᵀ
-            dense = np.bincount(flat.ravel(), self.vals.ravel(), minlength=self.N * a)
-            return np.asarray(dense, dtype=np.float64).reshape(self.N, a)
-
-        return self._memo("transposed", make)
+        """``Jᵀ`` as a dense ``(N, a)`` array (:meth:`rmatvec` of the identity)."""
+        return self._memo("transposed", lambda: self.rmatvec(np.eye(self.a)))
 
     def matvec(self, v: Array) -> Array:
         """``J v`` for ``v`` ``(N,)`` or ``(N, m)``."""
