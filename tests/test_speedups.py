@@ -317,3 +317,30 @@ def test_checked_environment_target_is_rechecked_when_it_changes() -> None:
     env["R"] = np.eye(3)[[1, 0, 2]]  # a new array: a reflection
     with pytest.raises(InvalidInputError, match="rotation"):
         feature.values(lazy_context(robot, x, feature, env), ROWS)
+
+
+def test_predicted_backtracking_accepts_the_halving_lengths_in_fewer_trials(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``skip_halvings`` starts the backtracking at the length its activation model predicts:
+    the accepted lengths, hence the iterates, are those of halving from 1 (bit for bit on the
+    reaching problem, whose rejected full steps drive rows deep into the obstacle), in fewer
+    line-search trials."""
+    from ikkt.solve import gauss_newton
+
+    trials = [0]
+    trial = gauss_newton.SolverState.trial
+
+    def counted(self: gauss_newton.SolverState, x: np.ndarray) -> gauss_newton.Merit:
+        trials[0] += 1
+        return trial(self, x)
+
+    monkeypatch.setattr(gauss_newton.SolverState, "trial", counted)
+    pb, y = reach_problem(100)
+    on = ikkt.optimize(pb, y=y)
+    predicted, trials[0] = trials[0], 0
+    with speedups.switched_off("skip_halvings"):
+        off = ikkt.optimize(pb, y=y)
+    assert on.converged and off.converged
+    assert on.iterations == off.iterations and np.array_equal(on.x, off.x)
+    assert predicted <= 0.75 * trials[0]  # 40 against 61 when written

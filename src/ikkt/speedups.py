@@ -36,9 +36,11 @@ class Speedups:
         values_first: line-search trial points are evaluated without Jacobians; the Jacobians
             are computed only for the accepted point.
         skip_halvings: after a rejected full step the backtracking starts at the step length
-            the parabola through ``F(0)``, ``F'(0)``, ``F(1)`` predicts instead of halving
-            from 1, and confirms that the next longer length fails: the same accepted length
-            whenever the lengths that pass the Armijo test form an interval (the usual case).
+            a model of ``F`` along the step predicts instead of halving from 1 (the parabola
+            through ``F(0)``, ``F'(0)``, ``F(1)`` plus the penalty of the rows the full step
+            newly violates, each growing from where it becomes active), then walks to the
+            longest passing length: the same accepted length whenever the lengths that pass
+            the Armijo test form an interval (the usual case).
     """
 
     cached_bands: bool = True

@@ -240,9 +240,10 @@ def _backtrack(
 ) -> tuple[Merit, float] | None:
     """The longest passing step ``2^-k``, ``1 ≤ k < max_backtracks``, after the full step
     failed. Halving from 1 tests every length; with the ``skip_halvings`` speed-up the search
-    first tests the length the parabola through ``F(0)``, ``F'(0)``, ``F(1)`` predicts (Armijo
-    holds up to about twice its minimum; the penalty terms make ``F`` grow faster than the
-    parabola, so this length usually passes) and then bisects the exponent between it and 1."""
+    starts at the length :func:`_predicted_exponent` gives, then walks to longer lengths while
+    they pass (or to shorter ones until one passes). Either way the accepted length is the
+    longest of the lengths that pass the Armijo test whenever they form an interval (the usual
+    case); the prediction only saves trial points."""
     ls = state.options.line_search
     k_max = ls.max_backtracks - 1
     shape = merit.ev.x.shape
@@ -251,29 +252,63 @@ def _backtrack(
         trial = state.trial(merit.ev.x + 0.5**k * dx.reshape(shape))
         return trial if _armijo(merit, trial, 0.5**k, slope, ls.armijo) else None
 
-    k = 1
-    curv = full.F - merit.F - slope
-    if speedups.current().skip_halvings and curv > 0 and np.isfinite(curv):
-        a_star = -slope / (2.0 * curv)
-        k = int(np.clip(np.ceil(np.log2(1.0 / (2.0 * a_star))), 1, max(k_max, 1)))
-    if k > k_max:
+    if k_max < 1:
         return None
+    k = 1
+    if speedups.current().skip_halvings:
+        k = _predicted_exponent(state, merit, full, slope, k_max)
     found = test(k)
     if found is not None:
-        lo = 0  # 2^-lo fails, 2^-k passes: bisect for the longest passing length
-        while k - lo > 1:
-            mid = (lo + k) // 2
-            longer = test(mid)
+        while k > 1:  # 2^-k passes: the longest passing length is 2^-k or longer
+            longer = test(k - 1)
             if longer is None:
-                lo = mid
-            else:
-                found, k = longer, mid
+                break
+            found, k = longer, k - 1
         return found.complete(), 0.5**k
     for j in range(k + 1, k_max + 1):
         found = test(j)
         if found is not None:
             return found.complete(), 0.5**j
     return None
+
+
+def _predicted_exponent(
+    state: SolverState, merit: Merit, full: Merit, slope: float, k_max: int
+) -> int:
+    """The smallest ``k`` in ``1..k_max`` whose length ``2^-k`` passes the Armijo test under
+    a model of ``F`` along the step (1 when none does, or ``F(1)`` is not finite).
+
+    The model is the parabola through ``F(0)``, ``F'(0)`` and ``F(1)`` without the inequality
+    rows that the full step newly violates, plus those rows' penalty with each residual linear
+    in the step length (``μ·max(0, a₀ + α(a₁ − a₀))²``: zero until the row becomes active).
+    A full step rejected for driving rows deep into a constraint (``F(1)`` thousands of times
+    ``F(0)``) is then predicted to pass just beyond where the first of them becomes active,
+    where the parabola alone would predict a length several halvings too short."""
+    F0 = merit.F
+    if not np.isfinite(full.F):
+        return 1
+    new_penalty = 0.0
+    starts: list[Array] = []
+    ends: list[Array] = []
+    for te, r0, r1 in zip(merit.ev.terms, merit.res, full.res, strict=True):
+        if te.term.kind != "ineq":
+            continue
+        new = (r1 > 0.0) & (r0 <= 0.0)
+        if not new.any():
+            continue
+        a1 = r1[new]
+        starts.append((te.value + state.lam[te.term.name] / (2 * state.mu))[new])
+        ends.append(a1)
+        new_penalty += state.mu * float(_sum(a1 * a1, axis=None))
+    curv = full.F - new_penalty - F0 - slope
+    alphas = 0.5 ** np.arange(1, k_max + 1)
+    model = F0 + slope * alphas + curv * alphas * alphas
+    if starts:
+        a0, a1 = np.concatenate(starts), np.concatenate(ends)
+        lin = np.maximum(a0[None, :] + alphas[:, None] * (a1 - a0)[None, :], 0.0)
+        model += state.mu * _sum(lin * lin, axis=1)
+    passing = np.flatnonzero(model <= F0 + state.options.line_search.armijo * alphas * slope)
+    return int(passing[0]) + 1 if passing.size else 1
 
 
 def gauss_newton_step(
