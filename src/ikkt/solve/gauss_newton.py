@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from .. import speedups
 from ..checks import as_float_array
 from ..errors import InvalidInputError
-from ..evaluation import Evaluation
+from ..evaluation import Evaluation, TermEvaluation
 from ..linalg.banded import NotPositiveDefiniteError, cholesky_banded_lower, solve_banded_cholesky
 from ..problem import MotionProblem
 from .options import OptimizerOptions
@@ -87,6 +87,12 @@ class SolverState:
         speed-up (:meth:`Merit.complete` adds the Jacobians to the accepted point)."""
         return Merit(self.evaluate(x, jacobians=not speedups.current().values_first), self)
 
+    def shifted(self, te: TermEvaluation) -> Array:
+        """``g + λ/(2μ)`` of an inequality term's evaluation: the PHR merit's residual is its
+        positive part."""
+        out: Array = te.value + self.lam[te.term.name] / (2 * self.mu)
+        return out
+
     def iterations_left(self) -> bool:
         """False once ``max_iterations`` Gauss–Newton steps were taken."""
         return self.iterations < self.options.termination.max_iterations
@@ -112,7 +118,7 @@ class Merit:
                 r = te.value
                 w: Array | float = next(weights)
             elif t.kind == "ineq":
-                r = np.maximum(te.value + state.lam[t.name] / (2 * state.mu), 0.0)
+                r = np.maximum(state.shifted(te), 0.0)
                 w = state.mu  # on the rows with r > 0; r = 0 elsewhere (see wts)
             else:
                 r = te.value + state.kap[t.name] / (2 * state.nu)
@@ -297,7 +303,7 @@ def _predicted_exponent(
         if not new.any():
             continue
         a1 = r1[new]
-        starts.append((te.value + state.lam[te.term.name] / (2 * state.mu))[new])
+        starts.append(state.shifted(te)[new])
         ends.append(a1)
         new_penalty += state.mu * float(_sum(a1 * a1, axis=None))
     curv = full.F - new_penalty - F0 - slope
