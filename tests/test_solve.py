@@ -306,3 +306,42 @@ def test_options_are_frozen_and_replaceable() -> None:
             ikkt.MotionProblem(ikkt.robots.panda(), T=3),
             options={"max_outer": 3},  # type: ignore[arg-type]
         )
+
+
+def test_extrapolation_stops_where_an_active_row_is_released(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """An extrapolated step never goes beyond the length at which an obstacle row active at
+    the full step leaves the active set (linear model between α = 0 and 1). Extrapolating
+    past it carries contact points off the obstacle, and the next full step drives them back
+    in: on the reaching problem at T = 200 the cap saves iterations, to the same solution."""
+    from ikkt.solve import gauss_newton
+
+    seen: list[float] = []
+    release = gauss_newton._release
+
+    def recorded(*args: object) -> float:
+        seen.append(release(*args))  # type: ignore[arg-type]
+        return seen[-1]
+
+    accepted: list[tuple[float, float]] = []
+    search = gauss_newton.line_search
+
+    def searched(*args):  # type: ignore[no-untyped-def]
+        before = len(seen)
+        out = search(*args)
+        if out is not None and out[1] > 1.0 and len(seen) > before:
+            accepted.append((out[1], seen[-1]))
+        return out
+
+    monkeypatch.setattr(gauss_newton, "_release", recorded)
+    monkeypatch.setattr(gauss_newton, "line_search", searched)
+    pb, y = reach_problem(200)
+    capped = ikkt.optimize(pb, y=y)
+    assert capped.converged
+    assert accepted and all(a <= r for a, r in accepted)
+    assert any(a == r for a, r in accepted)  # the cap decided some extrapolated steps
+    monkeypatch.setattr(gauss_newton, "_release", lambda *args: np.inf)
+    free = ikkt.optimize(pb, y=y)
+    assert free.converged and np.max(np.abs(free.x - capped.x)) < 1e-6
+    assert capped.iterations < free.iterations  # 38 against 44 when written

@@ -33,6 +33,7 @@ Array = NDArray[np.float64]
 # the Python wrappers of the methods (a few µs each, tens of calls per iteration)
 _sum = np.add.reduce
 _max = np.maximum.reduce
+_min = np.minimum.reduce
 
 
 @dataclass
@@ -230,11 +231,34 @@ def line_search(
         curv = trial.F - merit.F - slope
         if curv > 0:
             a_star = min(-slope / (2.0 * curv), ls.max_extrapolation)
+            if a_star > 1.5:  # not beyond where an active row is released
+                a_star = min(a_star, _release(state, merit, trial))
             if a_star > 1.5:
                 ext = state.trial(merit.ev.x + a_star * dx.reshape(merit.ev.x.shape))
                 if ext.F < trial.F:
                     return ext.complete(), a_star
     return trial.complete(), 1.0
+
+
+def _release(state: SolverState, merit: Merit, full: Merit) -> float:
+    """The step length beyond 1 at which the first inequality row active at the full step
+    leaves the active set, its shifted residual ``g + λ/(2μ)`` linear in the step length
+    between ``α = 0`` and ``α = 1`` (``inf`` when none leaves).
+
+    The parabola that the extrapolation minimises holds only while the active rows stay
+    active: an extrapolated step that releases them (a contact point carried off the surface
+    of an obstacle) leaves the next Gauss–Newton model without them, and its full step then
+    drives those points back in (a crawl of tiny and extrapolated steps in turn)."""
+    release = np.inf
+    for te, r1 in zip(merit.ev.terms, full.res, strict=True):
+        if te.term.kind != "ineq":
+            continue
+        s0 = state.shifted(te)
+        leaving = (r1 > 0.0) & (s0 > r1)  # active at α = 1, and falling towards 0
+        if leaving.any():
+            a0 = s0[leaving]
+            release = min(release, float(_min(a0 / (a0 - r1[leaving]), axis=None)))
+    return release
 
 
 def _armijo(merit: Merit, trial: Merit, alpha: float, slope: float, armijo: float) -> bool:

@@ -133,8 +133,10 @@ class LineSearch:
         max_backtracks: step halvings before the damping is increased.
         max_extrapolation: after an accepted full step, the step length of the minimum of the
             parabola through ``F(0)``, ``F'(0)``, ``F(1)`` is tried when it exceeds 1.5, up to
-            this (1 disables it). Recovers the slow linear convergence of Gauss–Newton where
-            the ignored constraint curvature makes full steps too short.
+            this (1 disables it), and never beyond the length at which an inequality row
+            active at the full step would become inactive (its residual linear in the step
+            length). Recovers the slow linear convergence of Gauss–Newton where the ignored
+            constraint curvature makes full steps too short.
     """
 
     armijo: float = 1e-4
