@@ -260,6 +260,7 @@ OPTION_GROUPS = {
         "armijo": [0.0, 1.0],
         "max_backtracks": [0],
         "max_extrapolation": [0.5, float("nan")],
+        "cap_at_release": [1, "yes"],
     },
     ikkt.Endgame: {
         "enabled": [1, "yes"],
@@ -311,10 +312,11 @@ def test_options_are_frozen_and_replaceable() -> None:
 def test_extrapolation_stops_where_an_active_row_is_released(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """An extrapolated step never goes beyond the length at which an obstacle row active at
-    the full step leaves the active set (linear model between α = 0 and 1). Extrapolating
-    past it carries contact points off the obstacle, and the next full step drives them back
-    in: on the reaching problem at T = 200 the cap saves iterations, to the same solution."""
+    """``LineSearch.cap_at_release``: an extrapolated step never goes beyond the length at
+    which an obstacle row active at the full step leaves the active set (linear model between
+    α = 0 and 1). Extrapolating past it carries contact points off the obstacle, and the next
+    full step drives them back in: on the reaching problem at T = 200 the cap saves
+    iterations, to the same solution."""
     from ikkt.solve import gauss_newton
 
     seen: list[float] = []
@@ -341,7 +343,8 @@ def test_extrapolation_stops_where_an_active_row_is_released(
     assert capped.converged
     assert accepted and all(a <= r for a, r in accepted)
     assert any(a == r for a, r in accepted)  # the cap decided some extrapolated steps
-    monkeypatch.setattr(gauss_newton, "_release", lambda *args: np.inf)
-    free = ikkt.optimize(pb, y=y)
+    free = ikkt.optimize(
+        pb, y=y, options=ikkt.OptimizerOptions(line_search=ikkt.LineSearch(cap_at_release=False))
+    )
     assert free.converged and np.max(np.abs(free.x - capped.x)) < 1e-6
     assert capped.iterations < free.iterations  # 38 against 44 when written

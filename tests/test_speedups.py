@@ -294,7 +294,8 @@ def test_bench_forward_reports_the_floor_and_every_ablation_variant() -> None:
     assert row["floor_ratio"] == pytest.approx(
         row["per_iteration_s"] / row["floor_s_per_iteration"]
     )
-    names = {"all_on", "no_endgame", "none"} | {f"no_{n}" for n in speedups.NAMES}
+    names = {"all_on", "no_endgame", "no_cap_at_release", "none"}
+    names |= {f"no_{n}" for n in speedups.NAMES}
     assert set(row["ablation"]) == names
     for variant in row["ablation"].values():
         assert variant["converged"] and variant["max_dx_rad"] < 1e-6

@@ -14,8 +14,9 @@ its own subprocess so that its peak resident set size is its own) has
   (``dpbtrs``); ``floor_s_per_iteration`` is their sum and ``floor_ratio =
   per_iteration_s / floor_s_per_iteration``;
 * with ``--ablation``, ``ablation``: the same solve with each speed-up of :mod:`ikkt.speedups`
-  switched off in turn, with the endgame off (:class:`ikkt.Endgame`), and with all of them off
-  (``"none"``), all in one process, the variants alternating in every round: per variant
+  switched off in turn, with the endgame off (:class:`ikkt.Endgame`), with the extrapolation's
+  cap off (:attr:`ikkt.LineSearch.cap_at_release`), and with all of them off (``"none"``), all
+  in one process, the variants alternating in every round: per variant
   ``median_s``, ``iterations``, ``per_iteration_s``, ``time_ratio`` and ``per_iteration_ratio``
   (variant / all on: the gain of the switched-off speed-up) and ``max_dx_rad`` (largest
   difference of the solution from the all-on one).
@@ -92,19 +93,26 @@ def _time_floor(ops: dict[str, Callable[[], Any]], samples: dict[str, list[float
         samples[name].append((time.perf_counter() - t0) / FLOOR_REPEATS)
 
 
-def _variants() -> dict[str, tuple[tuple[str, ...], bool]]:
-    """Variant name -> (speed-ups switched off, endgame on)."""
-    out: dict[str, tuple[tuple[str, ...], bool]] = {"all_on": ((), True)}
-    out.update({f"no_{n}": ((n,), True) for n in speedups.NAMES})
-    out["no_endgame"] = ((), False)
-    out["none"] = (speedups.NAMES, False)
+def _variants() -> dict[str, tuple[tuple[str, ...], ikkt.OptimizerOptions]]:
+    """Variant name -> (speed-ups switched off, solver options): each speed-up off in turn,
+    the endgame off, the extrapolation's cap off, and all of these off (``none``)."""
+    on = ikkt.OptimizerOptions()
+    no_endgame = ikkt.OptimizerOptions(endgame=ikkt.Endgame(enabled=False))
+    no_cap = ikkt.OptimizerOptions(line_search=ikkt.LineSearch(cap_at_release=False))
+    out: dict[str, tuple[tuple[str, ...], ikkt.OptimizerOptions]] = {"all_on": ((), on)}
+    out.update({f"no_{n}": ((n,), on) for n in speedups.NAMES})
+    out["no_endgame"] = ((), no_endgame)
+    out["no_cap_at_release"] = ((), no_cap)
+    out["none"] = (
+        speedups.NAMES,
+        ikkt.OptimizerOptions(endgame=no_endgame.endgame, line_search=no_cap.line_search),
+    )
     return out
 
 
 def _solve(
-    pb: ikkt.MotionProblem, y: dict, off: tuple[str, ...], endgame: bool
+    pb: ikkt.MotionProblem, y: dict, off: tuple[str, ...], opts: ikkt.OptimizerOptions
 ) -> tuple[float, ikkt.Solution]:
-    opts = ikkt.OptimizerOptions(endgame=ikkt.Endgame(enabled=endgame))
     with speedups.switched_off(*off):
         t0 = time.perf_counter()
         sol = ikkt.optimize(pb, y=y, options=opts)
@@ -117,10 +125,10 @@ def measure(T: int, runs: int = 5, ablation: bool = False) -> dict[str, Any]:
     from ikkt.experiments.reach import reach_problem
 
     pb, y = reach_problem(T)
-    variants = _variants() if ablation else {"all_on": ((), True)}
-    for off, eg in variants.values():
-        _solve(pb, y, off, eg)  # warm-up: imports, caches
-    sol = _solve(pb, y, (), True)[1]
+    variants = _variants() if ablation else {"all_on": ((), ikkt.OptimizerOptions())}
+    for off, opts in variants.values():
+        _solve(pb, y, off, opts)  # warm-up: imports, caches
+    sol = _solve(pb, y, *variants["all_on"])[1]
     ops = floor_operations(pb, y, sol.x)
     floor: dict[str, list[float]] = {k: [] for k in ops}
     times: dict[str, list[float]] = {v: [] for v in variants}

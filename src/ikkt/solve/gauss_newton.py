@@ -231,7 +231,7 @@ def line_search(
         curv = trial.F - merit.F - slope
         if curv > 0:
             a_star = min(-slope / (2.0 * curv), ls.max_extrapolation)
-            if a_star > 1.5:  # not beyond where an active row is released
+            if a_star > 1.5 and ls.cap_at_release:  # not beyond where an active row is released
                 a_star = min(a_star, _release(state, merit, trial))
             if a_star > 1.5:
                 ext = state.trial(merit.ev.x + a_star * dx.reshape(merit.ev.x.shape))

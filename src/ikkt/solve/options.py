@@ -133,18 +133,27 @@ class LineSearch:
         max_backtracks: step halvings before the damping is increased.
         max_extrapolation: after an accepted full step, the step length of the minimum of the
             parabola through ``F(0)``, ``F'(0)``, ``F(1)`` is tried when it exceeds 1.5, up to
-            this (1 disables it), and never beyond the length at which an inequality row
-            active at the full step would become inactive (its residual linear in the step
-            length). Recovers the slow linear convergence of Gauss–Newton where the ignored
-            constraint curvature makes full steps too short.
+            this (1 disables it). Recovers the slow linear convergence of Gauss–Newton where
+            the ignored constraint curvature makes full steps too short.
+        cap_at_release: the extrapolation stops at the length at which the first inequality
+            row active at the full step would become inactive (its shifted residual linear in
+            the step length): an extrapolated step that carries contact points off an obstacle
+            leaves the next Gauss–Newton model without them, and its full step drives them
+            back in. Changes the iterates, not the solutions (reach at T = 400: 41 instead of
+            50 iterations).
     """
 
     armijo: float = 1e-4
     max_backtracks: int = 30
     max_extrapolation: float = 20.0
+    cap_at_release: bool = True
 
     def __post_init__(self) -> None:
         check_fields(self, positive=("armijo", "max_extrapolation"), counts=("max_backtracks",))
+        if not isinstance(self.cap_at_release, bool):
+            raise InvalidInputError(
+                f"LineSearch.cap_at_release must be True or False, got {self.cap_at_release!r}"
+            )
         if not self.armijo < 1:
             raise InvalidInputError(f"LineSearch.armijo must be < 1, got {self.armijo!r}")
         if self.max_extrapolation < 1:
