@@ -294,12 +294,44 @@ def test_bench_forward_reports_the_floor_and_every_ablation_variant() -> None:
     assert row["floor_ratio"] == pytest.approx(
         row["per_iteration_s"] / row["floor_s_per_iteration"]
     )
+    assert row["bare_ratio"] == pytest.approx(
+        row["bare_iteration_s"] / row["floor_s_per_iteration"]
+    )
     names = {"all_on", "no_endgame", "no_cap_at_release", "none"}
     names |= {f"no_{n}" for n in speedups.NAMES}
     assert set(row["ablation"]) == names
     for variant in row["ablation"].values():
         assert variant["converged"] and variant["max_dx_rad"] < 1e-6
     assert row["ablation"]["all_on"]["time_ratio"] == 1.0
+
+
+def test_bare_iteration_is_one_accepted_step(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The benchmark's bare iteration evaluates one trial point (values, then its Jacobians)
+    at the solution and solves one damped system there."""
+    from ikkt.bench.forward import bare_iteration
+    from ikkt.solve import gauss_newton
+
+    pb, y = reach_problem(20)
+    sol = ikkt.optimize(pb, y=y)
+    calls: list[str] = []
+    trial, direction = gauss_newton.SolverState.trial, gauss_newton.damped_direction
+
+    def counted_trial(self: gauss_newton.SolverState, x: np.ndarray) -> gauss_newton.Merit:
+        calls.append("trial")
+        merit = trial(self, x)
+        assert np.array_equal(merit.ev.x, sol.x)
+        return merit
+
+    def counted_direction(*args):  # type: ignore[no-untyped-def]
+        calls.append("direction")
+        dx = direction(*args)
+        assert dx is not None and np.all(np.isfinite(dx))
+        return dx
+
+    monkeypatch.setattr(gauss_newton.SolverState, "trial", counted_trial)
+    monkeypatch.setattr(gauss_newton, "damped_direction", counted_direction)
+    bare_iteration(pb, y, sol)()
+    assert calls == ["trial", "direction"]
 
 
 def test_checked_environment_target_is_rechecked_when_it_changes() -> None:

@@ -13,6 +13,10 @@ its own subprocess so that its peak resident set size is its own) has
   Gauss–Newton matrix (size ``T·n``, half-bandwidth ``(k+1)·n − 1``) and one banded solve
   (``dpbtrs``); ``floor_s_per_iteration`` is their sum and ``floor_ratio =
   per_iteration_s / floor_s_per_iteration``;
+* ``bare_iteration_s``: one iteration whose full step is accepted (one line-search trial, its
+  Jacobians, ``∇F``, the band, the damped solve; no backtracking, extrapolation or endgame),
+  timed the same way at the solution, and ``bare_ratio = bare_iteration_s /
+  floor_s_per_iteration``: the least ``floor_ratio`` this implementation can reach;
 * with ``--ablation``, ``ablation``: the same solve with each speed-up of :mod:`ikkt.speedups`
   switched off in turn, with the endgame off (:class:`ikkt.Endgame`), with the extrapolation's
   cap off (:attr:`ikkt.LineSearch.cap_at_release`), and with all of them off (``"none"``), all
@@ -85,6 +89,41 @@ def floor_operations(
     }
 
 
+def bare_iteration(pb: ikkt.MotionProblem, y: dict, sol: ikkt.Solution) -> Callable[[], Any]:
+    """One Gauss–Newton iteration whose full step is accepted, at the solution ``sol`` with its
+    multipliers and the initial penalty: the values at the new point (one line-search trial),
+    their Jacobians, ``∇F``, the band and the damped solve. No backtracking, no
+    extrapolation, no endgame: what any iteration of this implementation costs at least."""
+    from ikkt.solve.augmented_lagrangian import penalty_scale
+    from ikkt.solve.gauss_newton import SolverState, damped_direction, initial_multipliers
+
+    opts = ikkt.OptimizerOptions()
+    env = pb.check_env(y)
+    weights = pb.cost_weights(None)
+    mu = opts.penalty.init * penalty_scale(pb.evaluate(pb.initial_trajectory(), env), weights)
+    lam, kap = initial_multipliers(pb, sol.multipliers)
+    state = SolverState(
+        problem=pb,
+        env=env,
+        options=opts,
+        theta=pb.theta_vector(None),
+        cost_weights=weights,
+        lam=lam,
+        kap=kap,
+        mu=mu,
+        nu=mu,
+        penalty_cap=opts.penalty.max,
+        damping=opts.damping.init,
+    )
+
+    def iteration() -> None:
+        merit = state.trial(sol.x).complete()
+        grad, _ = merit.gradient()
+        damped_direction(state, merit.gauss_newton_matrix(), grad)
+
+    return iteration
+
+
 def _time_floor(ops: dict[str, Callable[[], Any]], samples: dict[str, list[float]]) -> None:
     for name, op in ops.items():
         t0 = time.perf_counter()
@@ -131,6 +170,8 @@ def measure(T: int, runs: int = 5, ablation: bool = False) -> dict[str, Any]:
     sol = _solve(pb, y, *variants["all_on"])[1]
     ops = floor_operations(pb, y, sol.x)
     floor: dict[str, list[float]] = {k: [] for k in ops}
+    bare = {"bare_iteration_s": bare_iteration(pb, y, sol)}
+    bare_times: dict[str, list[float]] = {"bare_iteration_s": []}
     times: dict[str, list[float]] = {v: [] for v in variants}
     sols: dict[str, ikkt.Solution] = {}
     names = list(variants)
@@ -139,6 +180,7 @@ def measure(T: int, runs: int = 5, ablation: bool = False) -> dict[str, Any]:
             dt, sols[v] = _solve(pb, y, *variants[v])
             times[v].append(dt)
             _time_floor(ops, floor)
+            _time_floor(bare, bare_times)
     tracemalloc.start()
     ikkt.optimize(pb, y=y)
     _, traced_peak = tracemalloc.get_traced_memory()
@@ -156,6 +198,8 @@ def measure(T: int, runs: int = 5, ablation: bool = False) -> dict[str, Any]:
         "floor_s_per_iteration": floor_s,
         "floor_ratio": per_it / floor_s,
         "floor_parts": parts,
+        "bare_iteration_s": statistics.median(bare_times["bare_iteration_s"]),
+        "bare_ratio": statistics.median(bare_times["bare_iteration_s"]) / floor_s,
         "converged": bool(sol.converged),
         "max_violation": sol.max_violation,
         "kkt_residual_rel": sol.kkt_residual_rel,
