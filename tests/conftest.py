@@ -1,12 +1,6 @@
-"""Fixtures shared by the learning tests (the cases themselves are in learning_cases.py), and
-one quick box-slide run shared by the command-line and figure tests."""
+"""Fixtures shared by the learning tests (the cases themselves are in learning_cases.py)."""
 
 from __future__ import annotations
-
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -35,20 +29,3 @@ def twins():
     theta = random_theta(pb, rng)
     demos, _ = make_demos(pb, theta, environments(pb, rng, 4))
     return pb, theta, demos
-
-
-@pytest.fixture(scope="session")
-def box_quick_run(tmp_path_factory: pytest.TempPathFactory):
-    """``ikkt -v reproduce box-slide --quick --noise 0 --json J``, stdout and stderr piped
-    (about 15 s): the finished process and ``J``."""
-    tmp = tmp_path_factory.mktemp("box_quick")
-    out = tmp / "box.json"
-    box = ["reproduce", "box-slide", "--quick", "--noise", "0"]
-    proc = subprocess.run(
-        [sys.executable, "-m", "ikkt.cli", "-v", *box, "--json", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=900,
-        env={**os.environ, "TERM": "xterm"},
-    )
-    return proc, Path(out)

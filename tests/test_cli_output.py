@@ -4,22 +4,18 @@
   installed one about nested tasks;
 * ``-v``/``-vv``/``-q`` work before and after the subcommand, also for delegated commands;
 * ``ikkt reproduce box-slide`` piped has no control characters and prints a line per stage
-  with ``-v``; on a terminal (a pty) it draws progress bars;
+  with ``-v`` (test_box_slide_quick_run.py, on the quick run made once there); on a terminal
+  (a pty) ``ikkt reproduce drawer`` draws progress bars (test_experiments_drawer.py, on its
+  quick run);
 * ``--plots`` without matplotlib fails before the experiment is even imported, with the
   install command.
 """
 
 from __future__ import annotations
 
-import fcntl
 import json
-import os
-import pty
-import select
-import struct
 import subprocess
 import sys
-import termios
 import textwrap
 import time
 from pathlib import Path
@@ -28,8 +24,6 @@ import pytest
 
 from ikkt import progress
 from ikkt.cli import main, output
-
-CONTROL = ("\x1b", "\r")
 
 
 class Recorder:
@@ -202,59 +196,3 @@ def test_plot_and_show_check_their_extras(tmp_path: Path) -> None:
     assert proc.returncode == 2 and "pip install 'ikkt[viewer]'" in proc.stderr
     proc = _blocked("robotic", ["bench", "peers", "--quick"], tmp_path)
     assert proc.returncode == 2 and "pip install 'ikkt[bench]'" in proc.stderr
-
-
-# ------------------------------------------------------------------------------ the real thing
-BOX = ["reproduce", "box-slide", "--quick", "--noise", "0"]  # as conftest.box_quick_run
-
-
-def test_piped_output_has_no_control_characters(box_quick_run) -> None:
-    proc, out = box_quick_run
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    for stream in (proc.stdout, proc.stderr):
-        assert not any(c in stream for c in CONTROL)
-    assert "held-out placements" in proc.stdout  # the table
-    stages = proc.stderr.splitlines()
-    assert any(s.startswith("demonstrations: 4 of 4 in ") for s in stages)  # -v: per stage
-    assert any(s.startswith("held-out, noise-free training: ") for s in stages)
-    assert "figure_data" in json.loads(out.read_text())
-
-
-def _pty_run(argv: list[str]) -> tuple[int, str, str]:
-    """``argv`` with stderr on a 100 × 30 pseudo terminal and stdout piped."""
-    master, slave = pty.openpty()
-    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 30, 100, 0, 0))
-    proc = subprocess.Popen(
-        argv,
-        stdout=subprocess.PIPE,
-        stderr=slave,
-        stdin=subprocess.DEVNULL,
-        env={**os.environ, "TERM": "xterm"},
-    )
-    os.close(slave)
-    err = b""
-    while True:
-        ready, _, _ = select.select([master], [], [], 0.2)
-        if ready:
-            try:
-                chunk = os.read(master, 65536)
-            except OSError:  # the child closed the terminal
-                break
-            if not chunk:
-                break
-            err += chunk
-        elif proc.poll() is not None:
-            break
-    os.close(master)
-    assert proc.stdout is not None
-    out = proc.stdout.read().decode()
-    return proc.wait(timeout=60), out, err.decode(errors="replace")
-
-
-def test_a_terminal_shows_a_progress_bar_per_stage() -> None:
-    rc, out, err = _pty_run([sys.executable, "-m", "ikkt.cli", *BOX])
-    assert rc == 0, err[-2000:]
-    assert not any(c in out for c in CONTROL)  # stdout is a pipe: plain
-    for bar in ("demonstrations: 100%", "held-out, noise-free training › re-planning: 100%"):
-        assert bar in err, err[-3000:]
-    assert "\r" in err and "|" in err

@@ -1,16 +1,16 @@
-"""The box-sliding scene (paper §5.1), reduced: T = 20, four placements."""
+"""The box-sliding scene (paper §5.1), reduced: T = 20, four placements.
+
+The quick ``ikkt reproduce box-slide`` run (its result, piped output and figures) is checked in
+test_box_slide_quick_run.py, where it is made once.
+"""
 
 from __future__ import annotations
-
-import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from ikkt.errors import InvalidInputError
 from ikkt.experiments import box_slide as bs
-from ikkt.experiments import heldout_tables
 from ikkt.learning import learn, max_relative_error, refine_theta, trajectory_sensitivity
 from ikkt.solve import optimize
 
@@ -108,50 +108,3 @@ def test_refine_recovers_theta_from_a_wrong_start(problem, demos) -> None:
     assert ref.converged
     assert ref.rms < 1e-6
     assert max_relative_error(ref.theta, bs.THETA_TRUE, free) <= 1e-4
-
-
-def test_reproduce_quick_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    out = tmp_path / "box.json"
-    figs = tmp_path / "figs"
-    rc = bs.main(["--quick", "--json", str(out), "--plots", str(figs), "--robot-figures", "stick"])
-    text = capsys.readouterr().out
-    assert rc == 0
-    assert "pos C" in text and "not identifiable" in text
-    r = json.loads(out.read_text())
-    for key in (
-        "features",
-        "theta_true",
-        "theta_learned",
-        "identifiable",
-        "max_rel_error",
-        "learn_seconds",
-        "demos",
-    ):
-        assert key in r
-    assert r["features"] == list(bs.PARAMETERS)
-    assert r["demos"] == 4
-    ident = r["identifiable"]
-    assert ident == [k != "pos C" for k in bs.PARAMETERS]
-    assert r["theta_learned"][1] is None
-    vals = [v for v, ok in zip(r["theta_learned"], ident, strict=True) if ok]
-    assert abs(sum(vals) - 1) < 1e-9
-    assert r["max_rel_error"] <= 1e-3
-    assert r["noisy"]["max_rel_error"] <= 0.05  # σ = 1e-3 rad, refined
-    assert r["noisy"]["max_rel_error_robust"] <= 0.05  # σ = 1e-3 rad, robust (σ estimated)
-    assert r["noisy"]["max_rel_error_kkt"] > 0.5  # plain inverse KKT on noisy data: biased
-    assert "noise explains" in r["noisy"]["robust_verdict"]
-    heldout_tables.check_rows(r["heldout"])
-    agg = r["heldout_aggregate"]
-    assert agg["learned"]["rms_joint_max"] <= 1e-4  # reproduces the held-out θ* motions
-    assert agg["theta_star"]["rms_joint_max"] <= 1e-9
-    assert agg["uniform"]["rms_joint_mean"] > 100 * agg["learned"]["rms_joint_max"]
-    assert agg["random"]["draws"] == 3
-    rows = [x for x in r["heldout"] if x["method"] == "uniform"]
-    assert all("box_final_error_m" in x for x in rows)  # the box: a task measure only
-    noisy = r["noisy"]["heldout_aggregate"]
-    assert noisy["refine"]["rms_joint_mean"] < noisy["uniform"]["rms_joint_mean"]
-    assert r["acceptance"]["accepted"]
-    for name in ("weights", "paths", "robot", "heldout"):
-        png = Path(r["plots"][name])
-        assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert not list(figs.glob(".*tmp"))  # atomic writes leave no temporary files

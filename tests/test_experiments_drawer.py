@@ -1,8 +1,21 @@
-"""The drawer scene (paper §5.2) and the simulated teacher, reduced: T = 25."""
+"""The drawer scene (paper §5.2) and the simulated teacher, reduced: T = 25.
+
+The quick run goes through the command line with stderr on a pseudo terminal, so that the one
+run also shows the progress bars a terminal gets (cli/output.py; the piped output is checked on
+the quick box-slide run, test_box_slide_quick_run.py).
+"""
 
 from __future__ import annotations
 
+import fcntl
 import json
+import os
+import pty
+import select
+import struct
+import subprocess
+import sys
+import termios
 from pathlib import Path
 
 import numpy as np
@@ -123,11 +136,54 @@ def test_teacher_lines_up_with_the_axis_before_A(problem, demos) -> None:
         assert m["max_approach_deviation_m"] < 0.3 * dw.APPROACH_TOL
 
 
-def test_reproduce_quick_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    out = tmp_path / "drawer.json"
-    figs = tmp_path / "figs"
-    dw.main(["--quick", "--json", str(out), "--plots", str(figs), "--robot-figures", "stick"])
-    text = capsys.readouterr().out
+CONTROL = ("\x1b", "\r")
+
+
+def _pty_run(argv: list[str]) -> tuple[int, str, str]:
+    """``argv`` with stderr on a 100 × 30 pseudo terminal and stdout piped."""
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 30, 100, 0, 0))
+    proc = subprocess.Popen(
+        argv,
+        stdout=subprocess.PIPE,
+        stderr=slave,
+        stdin=subprocess.DEVNULL,
+        env={**os.environ, "TERM": "xterm"},
+    )
+    os.close(slave)
+    err = b""
+    while True:
+        ready, _, _ = select.select([master], [], [], 0.2)
+        if ready:
+            try:
+                chunk = os.read(master, 65536)
+            except OSError:  # the child closed the terminal
+                break
+            if not chunk:
+                break
+            err += chunk
+        elif proc.poll() is not None:
+            break
+    os.close(master)
+    assert proc.stdout is not None
+    out = proc.stdout.read().decode()
+    return proc.wait(timeout=60), out, err.decode(errors="replace")
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[int, str, str, Path, Path]:
+    """``ikkt reproduce drawer --quick --json J --plots F --robot-figures stick`` on a terminal
+    (about 50 s): exit status, stdout, the terminal's output, ``J`` and ``F``."""
+    tmp = tmp_path_factory.mktemp("drawer_quick")
+    out, figs = tmp / "drawer.json", tmp / "figs"
+    argv = ["reproduce", "drawer", "--quick", "--json", str(out), "--plots", str(figs),
+            "--robot-figures", "stick"]  # fmt: skip
+    rc, stdout, terminal = _pty_run([sys.executable, "-m", "ikkt.cli", *argv])
+    return rc, stdout, terminal, out, figs
+
+
+def test_reproduce_quick_cli(quick_run, tmp_path: Path) -> None:
+    _, text, _, out, _ = quick_run
     assert "held-out drawers" in text and "success: 4/4 drawers" in text
     r = json.loads(out.read_text())
     assert set(r["theta_learned"]) == set(dw.PARAMETERS)
@@ -156,3 +212,14 @@ def test_reproduce_quick_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert sorted(p.name for p in again.glob("*.png")) == sorted(
         Path(p).name for p in r["plots"].values()
     )
+
+
+def test_a_terminal_shows_a_progress_bar_per_stage(quick_run) -> None:
+    rc, out, err, _, _ = quick_run
+    assert rc == 0, err[-2000:]
+    assert not any(c in out for c in CONTROL)  # stdout is a pipe: plain
+    # a counted loop at the top (a stage), and one inside a stage without a count (labelled
+    # with the stage's name)
+    for bar in ("teacher demonstrations: 100%", "held-out table › re-planning: 100%"):
+        assert bar in err, err[-3000:]
+    assert "\r" in err and "|" in err

@@ -1,7 +1,9 @@
 """Figures from an experiment's JSON alone: ``ikkt plot`` and ikkt.experiments.figures.
 
-The JSON is the quick box-slide run of ``conftest.box_quick_run``; the drawer's and the
-mismatch experiment's figures are drawn by their quick CLI tests (test_experiments_*.py).
+The box-slide figures are drawn from the JSON of the quick box-slide run in
+test_box_slide_quick_run.py (the run is made once, there); the drawer's and the mismatch
+experiment's figures by their quick CLI tests (test_experiments_*.py). Here: the figures and
+errors that need no experiment run.
 """
 
 from __future__ import annotations
@@ -18,74 +20,7 @@ from PIL import Image  # noqa: E402  (matplotlib brings pillow)
 
 from ikkt.cli import main  # noqa: E402
 from ikkt.errors import InvalidInputError  # noqa: E402
-from ikkt.experiments import figures, keyframes, plots  # noqa: E402
-
-BOX_FIGURES = ("weights", "paths", "heldout", "robot")
-
-
-def _result(box_quick_run) -> dict:
-    proc, path = box_quick_run
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    return json.loads(path.read_text())
-
-
-def _orange_share(png: Path) -> float:
-    """Share of pixels in the viewer's robot colour (orange, shaded)."""
-    img = np.asarray(Image.open(png).convert("RGB")).astype(int)
-    r, g, b = img[..., 0], img[..., 1], img[..., 2]
-    return float(np.mean((r > 150) & (r - b > 80) & (g < r - 30)))
-
-
-def test_ikkt_plot_draws_every_box_slide_figure(box_quick_run, tmp_path: Path, capsys) -> None:
-    _, path = box_quick_run
-    out = tmp_path / "figs"
-    assert main(["plot", str(path), "--out", str(out), "--robot-figures", "stick"]) == 0
-    printed = capsys.readouterr().out
-    for name in BOX_FIGURES:
-        png = out / f"box_slide_{name}.png"
-        assert f"{name}: {png}" in printed
-        w, h = Image.open(png).size
-        assert 700 <= w <= 2200 and 350 <= h <= 1600, (name, w, h)  # readable as they are
-    assert _orange_share(out / "box_slide_robot.png") < 0.005  # the stick drawing is blue
-
-
-def test_robot_key_frames_from_the_meshes(box_quick_run, tmp_path: Path) -> None:
-    why = keyframes.mesh_status()
-    if why is not None:
-        pytest.skip(f"mesh key frames: {why}")
-    result = _result(box_quick_run)
-    files = figures.plot_result(result, tmp_path, robot_figures="mesh", only=["robot"])
-    assert _orange_share(Path(files["robot"])) > 0.03  # the Panda's meshes in its colour
-
-
-def test_weights_carry_the_robust_learners_standard_deviations(
-    box_quick_run, tmp_path: Path
-) -> None:
-    full = _result(box_quick_run)
-    names = full["features"]
-    # the run without its robust row, then with one that carries standard deviations
-    result = dict(
-        full,
-        heldout_thetas={k: v for k, v in full["heldout_thetas"].items() if k != "robust"},
-        heldout_fits={k: v for k, v in full["heldout_fits"].items() if k != "robust"},
-    )
-    theta = {k: (v or 0.0) for k, v in zip(names, full["theta_learned"], strict=True)}
-    robust = dict(result, heldout_thetas={**result["heldout_thetas"], "robust": theta})
-    robust["heldout_fits"] = {
-        **result["heldout_fits"],
-        "robust": {"misfit": 1.0, "theta_std": dict.fromkeys(names, 0.02)},
-    }
-    w = ["weights"]
-    plain = figures.plot_result(result, tmp_path / "a", robot_figures="stick", only=w)
-    with_std = figures.plot_result(robust, tmp_path / "b", robot_figures="stick", only=w)
-    assert set(plain) == {"weights"}
-    a = np.asarray(Image.open(plain["weights"]))
-    b = np.asarray(Image.open(with_std["weights"]))
-    assert a.shape != b.shape or np.any(a != b)  # a robust series with error bars was added
-    # a stand-in robust row (a copy of refine) is not drawn as a series of its own
-    stand_in = dict(robust, heldout_fits={**robust["heldout_fits"], "robust": {"stand_in": "x"}})
-    c = figures.plot_result(stand_in, tmp_path / "c", robot_figures="stick", only=w)
-    assert np.array_equal(np.asarray(Image.open(c["weights"])), a)
+from ikkt.experiments import keyframes, plots  # noqa: E402
 
 
 def test_plot_weights_checks_lengths_and_draws_error_bars(tmp_path: Path) -> None:
@@ -125,18 +60,6 @@ def test_ikkt_plot_errors_name_the_file_and_the_fix(tmp_path: Path, capsys) -> N
     bad.write_text("{")
     assert main(["plot", str(bad)]) == 2
     assert "not a readable JSON file" in capsys.readouterr().err
-
-
-def test_only_names_the_figures(box_quick_run, tmp_path: Path, capsys) -> None:
-    _, path = box_quick_run
-    assert main(["plot", str(path), "--out", str(tmp_path), "--only", "heldout,robot*",
-                 "--robot-figures", "stick"]) == 0  # fmt: skip
-    assert sorted(p.name for p in tmp_path.glob("*.png")) == [
-        "box_slide_heldout.png", "box_slide_robot.png"
-    ]  # fmt: skip
-    capsys.readouterr()
-    assert main(["plot", str(path), "--only", "weight"]) == 2
-    assert "no box-slide figure named 'weight'; its figures: weights" in capsys.readouterr().err
 
 
 def test_unknown_robot_figure_mode_is_refused() -> None:
