@@ -29,3 +29,37 @@ def twins():
     theta = random_theta(pb, rng)
     demos, _ = make_demos(pb, theta, environments(pb, rng, 4))
     return pb, theta, demos
+
+
+# The slowest files first (seconds of one worker, measured on 2 busy cores; the list only orders
+# the files, every test runs). With `--dist loadfile --no-loadscope-reorder` (pyproject.toml) the
+# workers take whole files in collection order, so the long files start at once and the many
+# short ones fill the ends; pytest-xdist's own order (most tests first) left the minute-long
+# files with one or two tests for last, and one worker idle while the other finished them.
+# Files not listed keep their order after these.
+SLOW_FILES = (
+    "test_box_slide_quick_run.py",  # 100: the quick box-slide run and its figures
+    "test_viewer.py",  # 75: headless Chromium
+    "test_experiments_mismatch.py",  # 65
+    "test_bench_peers.py",  # 50
+    "test_experiments_drawer.py",  # 50
+    "test_examples.py",  # 40
+    "test_tutorial.py",  # 35
+    "test_robust.py",  # 30
+    "test_robust_multi.py",  # 25
+    "test_learning.py",  # 20
+    "test_properties.py",  # 20
+    "test_experiments_box_slide.py",  # 13
+    "test_robust_start.py",  # 10
+    "test_hostile.py",  # 10
+    "test_features.py",  # 10
+)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """In a pytest-xdist worker: the files of :data:`SLOW_FILES` first, in its order (each
+    file's tests in their order; a stable sort keeps the rest as collected)."""
+    if not hasattr(config, "workerinput"):
+        return
+    rank = {name: i for i, name in enumerate(SLOW_FILES)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(SLOW_FILES)))
