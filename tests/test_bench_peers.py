@@ -1,7 +1,10 @@
 """The peer comparison (ikkt vs KOMO, SciPy SLSQP, CMA-ES, KKT-residual Adam), quick version.
 
 Needs the optional benchmark dependencies: ``pip install -e '.[bench]'`` and, for rai's
-``robotic``, ``apt-get install -y liblapack3``. No wall-clock assertions.
+``robotic``, ``apt-get install -y liblapack3``. No wall-clock assertions, so every case is
+timed once (``runs=1``; the quick run times 3) and CMA-ES is capped at :data:`CMA_EVALS`
+evaluations (the quick run: 30 and 20): just over one generation, so the cap still has to be
+honoured by a second one.
 """
 
 from __future__ import annotations
@@ -22,11 +25,15 @@ pytest.importorskip("cma", reason=REASON)
 
 from ikkt.bench import peers  # noqa: E402
 
+#: CMA-ES evaluation cap of the test's run: CMA-ES's population is 7 (3 parameters) and 9
+#: (the box-sliding task's 7), so the cap takes two generations
+CMA_EVALS = 10
+
 
 @pytest.fixture(scope="module")
 def quick_rows(tmp_path_factory: pytest.TempPathFactory) -> tuple[list[dict], list[dict]]:
     path = tmp_path_factory.mktemp("peers") / "peers.json"
-    rows = peers.run(quick=True, json_path=path)
+    rows = peers.run(quick=True, json_path=path, runs=1, cma_evals=CMA_EVALS)
     return rows, json.loads(path.read_text())
 
 
@@ -113,7 +120,7 @@ def test_scipy_and_inverse(quick_rows: tuple[list[dict], list[dict]]) -> None:
     gd = _by(rows, "inverse", "kkt-gd", task)
     assert ik["param_rel_error"] < 1e-6
     assert gd["param_rel_error"] < 1e-4
-    cm = _by(rows, "inverse", "cma-es", task)  # capped at 30 evaluations in the quick run
+    cm = _by(rows, "inverse", "cma-es", task)  # capped at CMA_EVALS evaluations
     assert np.isfinite(cm["param_rel_error"])
     assert sum(cm["theta"].values()) == pytest.approx(1.0)
 
@@ -138,11 +145,11 @@ def test_inverse_box_slide(quick_rows: tuple[list[dict], list[dict]]) -> None:
     # the second measure: kkt-gd's error within 100× ikkt's time (no wall-clock bound)
     assert gd["best_error_in_100x_ikkt_time"] <= gd["error_at_100x_ikkt_time"]
     assert set(gd["seconds_to_error"]) == set(cm["seconds_to_error"])
-    # CMA-ES: capped very low in the quick run, so only its bookkeeping is checked
+    # CMA-ES: capped very low here, so only its bookkeeping is checked
     assert np.isfinite(cm["param_rel_error"])
     assert cm["held"] == {"pos C": pytest.approx(0.15 / 0.85)}
     assert cm["inner_solves"] == cm["iterations"] == cm["evaluations"] * cm["demos"]
-    assert cm["evaluations"] >= peers.BOX_CMA_EVALS_QUICK
+    assert cm["evaluations"] >= CMA_EVALS
 
 
 def test_missing_dependency_message(monkeypatch: pytest.MonkeyPatch) -> None:

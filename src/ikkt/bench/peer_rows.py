@@ -81,12 +81,13 @@ def _guarded(
         return [skipped_row(benchmark, tool, T, str(exc))]
 
 
-def peer_rows(quick: bool = False) -> list[dict[str, Any]]:
+def peer_rows(quick: bool = False, runs: int | None = None) -> list[dict[str, Any]]:
     """KOMO tutorial/aligned, crocoddyl-csqp and casadi-ipopt rows (see the module docstring).
 
     Full: T ∈ {25, 100, 400}; KOMO configurations 5 runs; CSQP 3, 2, 1 runs (its tight
     configuration takes minutes at T ≥ 100); IPOPT 5, 3, 3 runs. Quick: T = 25 only, KOMO 3
-    runs, CSQP 1 run from the interpolated start, IPOPT 3 runs.
+    runs, CSQP 1 run from the interpolated start, IPOPT 3 runs. ``runs`` replaces every one
+    of these counts.
     """
     from .peer_casadi import forward_casadi
     from .peer_crocoddyl import forward_crocoddyl
@@ -94,6 +95,8 @@ def peer_rows(quick: bool = False) -> list[dict[str, Any]]:
 
     rows: list[dict[str, Any]] = []
     plan = [(25, 3, 1, 3)] if quick else [(25, 5, 3, 5), (100, 5, 2, 3), (400, 5, 1, 3)]
+    if runs is not None:
+        plan = [(T, runs, runs, runs) for T, *_ in plan]
     inits = ("interpolated",) if quick else ("rest", "interpolated")
     for T, k_runs, c_runs, i_runs in plan:
         rows += forward_komo_configs(T, runs=k_runs)

@@ -1260,7 +1260,13 @@ def inverse_box_slide(
 
 
 # ============================================================================ driver
-def run(quick: bool = False, json_path: str | os.PathLike[str] | None = None) -> list[dict]:
+def run(
+    quick: bool = False,
+    json_path: str | os.PathLike[str] | None = None,
+    *,
+    runs: int | None = None,
+    cma_evals: int | None = None,
+) -> list[dict]:
     """Run all peer comparisons; ``quick`` is a reduced version (< 1 minute).
 
     Full: KOMO at T ∈ {25, 100, 400} (5 runs; and at KOMO's default tolerance), SLSQP at
@@ -1273,6 +1279,11 @@ def run(quick: bool = False, json_path: str | os.PathLike[str] | None = None) ->
     (KOMO in rai's tutorial configuration, crocoddyl-csqp, casadi-ipopt; a peer that cannot
     run here gives a ``"skipped"`` row).
 
+    ``runs`` replaces every count of timed runs above (ikkt's, the peers' and
+    :func:`~ikkt.bench.peer_rows.peer_rows`'), ``cma_evals`` every CMA-ES evaluation cap: a
+    smoke run whose rows have every field but whose times are single runs
+    (tests/test_bench_peers.py: ``quick=True, runs=1, cma_evals=10``).
+
     Raises:
         PeerDependencyError: robotic/lxml/cma missing (with install instructions).
     """
@@ -1281,9 +1292,9 @@ def run(quick: bool = False, json_path: str | os.PathLike[str] | None = None) ->
     from .peer_rows import peer_rows
 
     rows: list[dict[str, Any]] = []
-    for job in progress.track(_jobs(quick), "peer benchmarks", unit="case"):
+    for job in progress.track(_jobs(quick, runs, cma_evals), "peer benchmarks", unit="case"):
         rows += job()
-    rows += peer_rows(quick=quick)  # KOMO tutorial, crocoddyl-csqp, casadi-ipopt
+    rows += peer_rows(quick=quick, runs=runs)  # KOMO tutorial, crocoddyl-csqp, casadi-ipopt
     blas = os.environ.get("OPENBLAS_NUM_THREADS")
     for r in rows:
         r["openblas_num_threads_env"] = blas
@@ -1296,26 +1307,42 @@ def run(quick: bool = False, json_path: str | os.PathLike[str] | None = None) ->
     return rows
 
 
-def _jobs(quick: bool) -> list[Callable[[], list[dict[str, Any]]]]:
-    """The comparisons of :func:`run`, one callable per case."""
+def _jobs(
+    quick: bool, runs: int | None = None, cma_evals: int | None = None
+) -> list[Callable[[], list[dict[str, Any]]]]:
+    """The comparisons of :func:`run`, one callable per case (``runs``, ``cma_evals``: as
+    there, ``None`` keeps the counts below)."""
+
+    def n(default: int) -> int:
+        return default if runs is None else runs
+
+    def cap(default: int) -> int:
+        return default if cma_evals is None else cma_evals
+
     if quick:
         return [
-            lambda: forward_komo(25, runs=3),
-            lambda: forward_scipy(10, runs=3),
-            lambda: inverse_bench(D=2, runs=3, cma_runs=1, cma_evals=30),
-            lambda: inverse_box_slide(D=2, runs=3, cma_runs=1, cma_evals=BOX_CMA_EVALS_QUICK),
+            lambda: forward_komo(25, runs=n(3)),
+            lambda: forward_scipy(10, runs=n(3)),
+            lambda: inverse_bench(D=2, runs=n(3), cma_runs=1, cma_evals=cap(30)),
+            lambda: inverse_box_slide(
+                D=2, runs=n(3), cma_runs=1, cma_evals=cap(BOX_CMA_EVALS_QUICK)
+            ),
         ]
     jobs: list[Callable[[], list[dict[str, Any]]]] = []
-    jobs += [functools.partial(forward_komo, T, runs=5) for T in (25, 100, 400)]
+    jobs += [functools.partial(forward_komo, T, runs=n(5)) for T in (25, 100, 400)]
     jobs += [
         functools.partial(
-            forward_komo, T, runs=5, tol=KOMO_DEFAULT_TOL, benchmark="forward-komo-default-tol"
+            forward_komo, T, runs=n(5), tol=KOMO_DEFAULT_TOL, benchmark="forward-komo-default-tol"
         )
         for T in (25, 100, 400)
     ]
-    jobs += [functools.partial(forward_scipy, T, runs=n) for T, n in ((10, 5), (25, 3), (100, 3))]
-    jobs.append(lambda: inverse_bench(D=4, runs=5, cma_runs=3, cma_evals=600))
-    jobs.append(lambda: inverse_box_slide(D=BOX_D, runs=5, cma_runs=1, cma_evals=BOX_CMA_EVALS))
+    jobs += [
+        functools.partial(forward_scipy, T, runs=n(k)) for T, k in ((10, 5), (25, 3), (100, 3))
+    ]
+    jobs.append(lambda: inverse_bench(D=4, runs=n(5), cma_runs=3, cma_evals=cap(600)))
+    jobs.append(
+        lambda: inverse_box_slide(D=BOX_D, runs=n(5), cma_runs=1, cma_evals=cap(BOX_CMA_EVALS))
+    )
     return jobs
 
 
