@@ -38,21 +38,22 @@ def twins():
 # files with one or two tests for last, and one worker idle while the other finished them.
 # Files not listed keep their order after these.
 SLOW_FILES = (
-    "test_box_slide_quick_run.py",  # 100: the quick box-slide run and its figures
-    "test_viewer.py",  # 75: headless Chromium
+    "test_box_slide_quick_run.py",  # 110: the quick box-slide run and its figures
+    "test_viewer.py",  # 70: headless Chromium
     "test_experiments_mismatch.py",  # 65
-    "test_bench_peers.py",  # 50
-    "test_experiments_drawer.py",  # 50
-    "test_examples.py",  # 40
-    "test_tutorial.py",  # 35
-    "test_robust.py",  # 30
-    "test_robust_multi.py",  # 25
-    "test_learning.py",  # 20
-    "test_properties.py",  # 20
-    "test_experiments_box_slide.py",  # 13
+    "test_experiments_drawer.py",  # 45
+    "test_examples.py",  # 45
+    "test_tutorial.py",  # 40
+    "test_robust.py",  # 40
+    "test_learning.py",  # 25
+    "test_bench_peers.py",  # 20
+    "test_robust_multi.py",  # 17
+    "test_properties.py",  # 13
+    "test_features.py",  # 11
     "test_robust_start.py",  # 10
-    "test_hostile.py",  # 10
-    "test_features.py",  # 10
+    "test_experiments_box_slide.py",  # 9
+    "test_figures.py",  # 9
+    "test_hostile.py",  # 7
 )
 
 

@@ -186,10 +186,11 @@ def test_weights_carry_the_robust_learners_standard_deviations(quick_run, tmp_pa
 
 def test_only_names_the_figures(quick_run, tmp_path: Path, capsys) -> None:
     _, path, _ = quick_run
-    assert main(["plot", str(path), "--out", str(tmp_path), "--only", "heldout,robot*",
+    # a name and a pattern (the two cheapest figures: the selection is what is checked)
+    assert main(["plot", str(path), "--out", str(tmp_path), "--only", "paths,robot*",
                  "--robot-figures", "stick"]) == 0  # fmt: skip
     assert sorted(p.name for p in tmp_path.glob("*.png")) == [
-        "box_slide_heldout.png", "box_slide_robot.png"
+        "box_slide_paths.png", "box_slide_robot.png"
     ]  # fmt: skip
     capsys.readouterr()
     assert main(["plot", str(path), "--only", "weight"]) == 2

@@ -183,7 +183,8 @@ def quick_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[int, str, str, 
 
 
 def test_reproduce_quick_cli(quick_run, tmp_path: Path) -> None:
-    _, text, _, out, _ = quick_run
+    _, text, terminal, out, _ = quick_run
+    assert out.is_file(), terminal[-2000:]  # the run's errors are on its terminal
     assert "held-out drawers" in text and "success: 4/4 drawers" in text
     r = json.loads(out.read_text())
     assert set(r["theta_learned"]) == set(dw.PARAMETERS)
