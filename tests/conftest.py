@@ -1,12 +1,6 @@
-"""Fixtures shared by the learning tests (the cases themselves are in learning_cases.py), and
-one quick box-slide run shared by the command-line and figure tests."""
+"""Fixtures shared by the learning tests (the cases themselves are in learning_cases.py)."""
 
 from __future__ import annotations
-
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -37,18 +31,36 @@ def twins():
     return pb, theta, demos
 
 
-@pytest.fixture(scope="session")
-def box_quick_run(tmp_path_factory: pytest.TempPathFactory):
-    """``ikkt -v reproduce box-slide --quick --noise 0 --json J``, stdout and stderr piped
-    (about 15 s): the finished process and ``J``."""
-    tmp = tmp_path_factory.mktemp("box_quick")
-    out = tmp / "box.json"
-    box = ["reproduce", "box-slide", "--quick", "--noise", "0"]
-    proc = subprocess.run(
-        [sys.executable, "-m", "ikkt.cli", "-v", *box, "--json", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=900,
-        env={**os.environ, "TERM": "xterm"},
-    )
-    return proc, Path(out)
+# The slowest files first (seconds of one worker, measured on 2 busy cores; the list only orders
+# the files, every test runs). With `--dist loadfile --no-loadscope-reorder` (pyproject.toml) the
+# workers take whole files in collection order, so the long files start at once and the many
+# short ones fill the ends; pytest-xdist's own order (most tests first) left the minute-long
+# files with one or two tests for last, and one worker idle while the other finished them.
+# Files not listed keep their order after these.
+SLOW_FILES = (
+    "test_box_slide_quick_run.py",  # 110: the quick box-slide run and its figures
+    "test_viewer.py",  # 70: headless Chromium
+    "test_experiments_mismatch.py",  # 65
+    "test_experiments_drawer.py",  # 45
+    "test_examples.py",  # 45
+    "test_tutorial.py",  # 40
+    "test_robust.py",  # 40
+    "test_learning.py",  # 25
+    "test_bench_peers.py",  # 20
+    "test_robust_multi.py",  # 17
+    "test_properties.py",  # 13
+    "test_features.py",  # 11
+    "test_robust_start.py",  # 10
+    "test_experiments_box_slide.py",  # 9
+    "test_figures.py",  # 9
+    "test_hostile.py",  # 7
+)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """In a pytest-xdist worker: the files of :data:`SLOW_FILES` first, in its order (each
+    file's tests in their order; a stable sort keeps the rest as collected)."""
+    if not hasattr(config, "workerinput"):
+        return
+    rank = {name: i for i, name in enumerate(SLOW_FILES)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(SLOW_FILES)))
