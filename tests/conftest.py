@@ -39,10 +39,12 @@ def twins():
 # Files not listed keep their order after these.
 SLOW_FILES = (
     "test_box_slide_quick_run.py",  # 110: the quick box-slide run and its figures
-    "test_viewer.py",  # 70: headless Chromium
     "test_experiments_mismatch.py",  # 65
     "test_experiments_drawer.py",  # 45
     "test_examples.py",  # 45
+    # after the box-slide run, whose mesh figures render in Chromium too: the two browser
+    # loads would otherwise share the two cores at the start
+    "test_viewer.py",  # 70: headless Chromium
     "test_tutorial.py",  # 40
     "test_robust.py",  # 40
     "test_learning.py",  # 25
