@@ -267,13 +267,14 @@ def slopes(rows: list[dict[str, Any]]) -> dict[str, Any]:
 def format_table(rows: list[dict[str, Any]]) -> str:
     lines = [
         f"{'T':>5} {'median s':>10} {'iters':>6} {'s/iter':>10} {'floor':>10} {'ratio':>6} "
-        f"{'conv':>5} {'max viol':>9} {'RSS MB':>8} {'traced MB':>9}"
+        f"{'bare':>5} {'conv':>5} {'max viol':>9} {'RSS MB':>8} {'traced MB':>9}"
     ]
     for r in rows:
         lines.append(
             f"{r['T']:>5} {r['median_s']:>10.4f} {r['iterations']:>6} "
             f"{r['per_iteration_s']:>10.2e} {r['floor_s_per_iteration']:>10.2e} "
-            f"{r['floor_ratio']:>6.2f} {str(r['converged']):>5} {r['max_violation']:>9.1e} "
+            f"{r['floor_ratio']:>6.2f} {r['bare_ratio']:>5.2f} {str(r['converged']):>5} "
+            f"{r['max_violation']:>9.1e} "
             f"{r['peak_rss_mb']:>8.1f} {r['traced_peak_mb']:>9.2f}"
         )
     sl = slopes(rows)
