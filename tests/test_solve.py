@@ -312,11 +312,12 @@ def test_options_are_frozen_and_replaceable() -> None:
 def test_extrapolation_stops_where_an_active_row_is_released(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """``LineSearch.cap_at_release``: an extrapolated step never goes beyond the length at
-    which an obstacle row active at the full step leaves the active set (linear model between
-    α = 0 and 1). Extrapolating past it carries contact points off the obstacle, and the next
-    full step drives them back in: on the reaching problem at T = 200 the cap saves
-    iterations, to the same solution."""
+    """``LineSearch(cap_at_release=True)``: an extrapolated step never goes beyond the length
+    at which an obstacle row active at the full step leaves the active set (linear model
+    between α = 0 and 1). Extrapolating past it carries contact points off the obstacle, and
+    the next full step drives them back in: on the reaching problem from rest at T = 200 the
+    cap saves iterations, to the same solution (from other starts it can cost iterations,
+    hence off by default)."""
     from ikkt.solve import gauss_newton
 
     seen: list[float] = []
@@ -339,12 +340,12 @@ def test_extrapolation_stops_where_an_active_row_is_released(
     monkeypatch.setattr(gauss_newton, "_release", recorded)
     monkeypatch.setattr(gauss_newton, "line_search", searched)
     pb, y = reach_problem(200)
-    capped = ikkt.optimize(pb, y=y)
+    capped = ikkt.optimize(
+        pb, y=y, options=ikkt.OptimizerOptions(line_search=ikkt.LineSearch(cap_at_release=True))
+    )
     assert capped.converged
     assert accepted and all(a <= r for a, r in accepted)
     assert any(a == r for a, r in accepted)  # the cap decided some extrapolated steps
-    free = ikkt.optimize(
-        pb, y=y, options=ikkt.OptimizerOptions(line_search=ikkt.LineSearch(cap_at_release=False))
-    )
+    free = ikkt.optimize(pb, y=y)  # the default: no cap
     assert free.converged and np.max(np.abs(free.x - capped.x)) < 1e-6
     assert capped.iterations < free.iterations  # 38 against 44 when written

@@ -252,10 +252,7 @@ def test_solver_gives_the_same_solution_with_and_without_speedups() -> None:
     with speedups.switched_off(*speedups.NAMES):
         off = ikkt.optimize(pb, y=y, options=opts)
     assert on.converged and off.converged
-    # the same path up to rounding: the extrapolation's cap (the length at which an active row
-    # is released) is a ratio of contact residuals near 0, so rounding moves a capped length by
-    # ~1e-6 relative and can shift the last iteration (42 against 43 here)
-    assert abs(on.iterations - off.iterations) <= 2
+    assert on.iterations == off.iterations
     assert np.max(np.abs(on.x - off.x)) < 1e-6  # rounding only, amplified by the conditioning
 
 
@@ -297,7 +294,7 @@ def test_bench_forward_reports_the_floor_and_every_ablation_variant() -> None:
     assert row["bare_ratio"] == pytest.approx(
         row["bare_iteration_s"] / row["floor_s_per_iteration"]
     )
-    names = {"all_on", "no_endgame", "no_cap_at_release", "none"}
+    names = {"all_on", "no_endgame", "cap_at_release", "none"}
     names |= {f"no_{n}" for n in speedups.NAMES}
     assert set(row["ablation"]) == names
     for variant in row["ablation"].values():

@@ -18,12 +18,12 @@ its own subprocess so that its peak resident set size is its own) has
   timed the same way at the solution, and ``bare_ratio = bare_iteration_s /
   floor_s_per_iteration``: the least ``floor_ratio`` this implementation can reach;
 * with ``--ablation``, ``ablation``: the same solve with each speed-up of :mod:`ikkt.speedups`
-  switched off in turn, with the endgame off (:class:`ikkt.Endgame`), with the extrapolation's
-  cap off (:attr:`ikkt.LineSearch.cap_at_release`), and with all of them off (``"none"``), all
-  in one process, the variants alternating in every round: per variant
-  ``median_s``, ``iterations``, ``per_iteration_s``, ``time_ratio`` and ``per_iteration_ratio``
-  (variant / all on: the gain of the switched-off speed-up) and ``max_dx_rad`` (largest
-  difference of the solution from the all-on one).
+  switched off in turn, with the endgame off (:class:`ikkt.Endgame`), with all of them off
+  (``"none"``), and with the optional extrapolation cap on (``"cap_at_release"``,
+  :class:`ikkt.LineSearch`), all in one process, the variants alternating in every round: per
+  variant ``median_s``, ``iterations``, ``per_iteration_s``, ``time_ratio`` and
+  ``per_iteration_ratio`` (variant / all on: the gain of the switched-off speed-up) and
+  ``max_dx_rad`` (largest difference of the solution from the all-on one).
 
 ``slopes`` are log-log slopes in T (between 100 and 800 when both were run) of time per
 iteration, floor per iteration and traced memory: the banded solve is O(T·n·((k+1)n)²).
@@ -134,17 +134,17 @@ def _time_floor(ops: dict[str, Callable[[], Any]], samples: dict[str, list[float
 
 def _variants() -> dict[str, tuple[tuple[str, ...], ikkt.OptimizerOptions]]:
     """Variant name -> (speed-ups switched off, solver options): each speed-up off in turn,
-    the endgame off, the extrapolation's cap off, and all of these off (``none``)."""
+    the endgame off, all of these off (``none``), and the optional extrapolation cap on
+    (``cap_at_release``, :class:`ikkt.LineSearch`; off by default)."""
     on = ikkt.OptimizerOptions()
     no_endgame = ikkt.OptimizerOptions(endgame=ikkt.Endgame(enabled=False))
-    no_cap = ikkt.OptimizerOptions(line_search=ikkt.LineSearch(cap_at_release=False))
     out: dict[str, tuple[tuple[str, ...], ikkt.OptimizerOptions]] = {"all_on": ((), on)}
     out.update({f"no_{n}": ((n,), on) for n in speedups.NAMES})
     out["no_endgame"] = ((), no_endgame)
-    out["no_cap_at_release"] = ((), no_cap)
-    out["none"] = (
-        speedups.NAMES,
-        ikkt.OptimizerOptions(endgame=no_endgame.endgame, line_search=no_cap.line_search),
+    out["none"] = (speedups.NAMES, no_endgame)
+    out["cap_at_release"] = (
+        (),
+        ikkt.OptimizerOptions(line_search=ikkt.LineSearch(cap_at_release=True)),
     )
     return out
 

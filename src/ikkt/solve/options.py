@@ -139,14 +139,16 @@ class LineSearch:
             row active at the full step would become inactive (its shifted residual linear in
             the step length): an extrapolated step that carries contact points off an obstacle
             leaves the next Gauss–Newton model without them, and its full step drives them
-            back in. Changes the iterates, not the solutions (reach at T = 400: 41 instead of
-            50 iterations).
+            back in. Off by default: it changes the iterates (not the solutions) for better
+            or worse by problem. The reaching problem from rest takes 41 instead of 50
+            iterations at T = 400, but from an interpolated start 69 instead of 53 (205
+            instead of 129 at T = 800).
     """
 
     armijo: float = 1e-4
     max_backtracks: int = 30
     max_extrapolation: float = 20.0
-    cap_at_release: bool = True
+    cap_at_release: bool = False
 
     def __post_init__(self) -> None:
         check_fields(self, positive=("armijo", "max_extrapolation"), counts=("max_backtracks",))
