@@ -91,30 +91,16 @@ def floor_operations(
 
 def bare_iteration(pb: ikkt.MotionProblem, y: dict, sol: ikkt.Solution) -> Callable[[], Any]:
     """One Gauss–Newton iteration whose full step is accepted, at the solution ``sol`` with its
-    multipliers and the initial penalty: the values at the new point (one line-search trial),
-    their Jacobians, ``∇F``, the band and the damped solve. No backtracking, no
-    extrapolation, no endgame: what any iteration of this implementation costs at least."""
-    from ikkt.solve.augmented_lagrangian import penalty_scale
-    from ikkt.solve.gauss_newton import SolverState, damped_direction, initial_multipliers
+    multipliers and the solver's initial penalty (``start_state`` of the default start): the
+    values at the new point (one line-search trial), their Jacobians, ``∇F``, the band and
+    the damped solve. No backtracking, no extrapolation, no endgame: what any iteration of
+    this implementation costs at least."""
+    from ikkt.solve.augmented_lagrangian import start_state
+    from ikkt.solve.gauss_newton import damped_direction
 
+    env, x0 = pb.check_env(y), pb.initial_trajectory()
     opts = ikkt.OptimizerOptions()
-    env = pb.check_env(y)
-    weights = pb.cost_weights(None)
-    mu = opts.penalty.init * penalty_scale(pb.evaluate(pb.initial_trajectory(), env), weights)
-    lam, kap = initial_multipliers(pb, sol.multipliers)
-    state = SolverState(
-        problem=pb,
-        env=env,
-        options=opts,
-        theta=pb.theta_vector(None),
-        cost_weights=weights,
-        lam=lam,
-        kap=kap,
-        mu=mu,
-        nu=mu,
-        penalty_cap=opts.penalty.max,
-        damping=opts.damping.init,
-    )
+    state, _ = start_state(pb, pb.theta_vector(None), env, x0, opts, sol.multipliers)
 
     def iteration() -> None:
         merit = state.trial(sol.x).complete()

@@ -80,24 +80,7 @@ def optimize(
     theta_vec = problem.theta_vector(theta)
     env = problem.check_env(y)
     x = problem.initial_trajectory() if init is None else problem.check_trajectory(init, "init")
-    lam, kap = initial_multipliers(problem, multipliers)
-    state = SolverState(
-        problem=problem,
-        env=env,
-        options=opt,
-        theta=theta_vec,
-        cost_weights=problem.cost_weights(theta_vec),
-        lam=lam,
-        kap=kap,
-        mu=opt.penalty.init,
-        nu=opt.penalty.init,
-        penalty_cap=opt.penalty.max,
-        damping=opt.damping.init,
-    )
-    ev = state.evaluate(x)
-    scale = penalty_scale(ev, state.cost_weights)
-    state.mu = state.nu = opt.penalty.init * scale
-    state.penalty_cap = opt.penalty.max * scale
+    state, ev = start_state(problem, theta_vec, env, x, opt, multipliers)
     progress = _Progress(prev_violation=ev.max_violation(), feasible_kkt=[])
     converged, reason, outer = False, "outer iteration limit reached", 0
     for outer in range(1, opt.termination.max_outer + 1):
@@ -117,6 +100,38 @@ def optimize(
             break
         progress.prev_violation = ev.max_violation()
     return make_solution(state, ev, outer, converged, reason, time.perf_counter() - t_start)
+
+
+def start_state(
+    problem: MotionProblem,
+    theta_vec: NDArray[np.float64],
+    env: dict[str, NDArray[np.float64]],
+    x: NDArray[np.float64],
+    options: OptimizerOptions,
+    multipliers: Mapping[str, ArrayLike] | None = None,
+) -> tuple[SolverState, Evaluation]:
+    """The solver's state at its start and the evaluation at ``x``: the initial multipliers
+    (zeros, or ``multipliers``), the damping's initial value and the penalties at their
+    initial value times :func:`penalty_scale` at ``x`` (the inputs already checked)."""
+    lam, kap = initial_multipliers(problem, multipliers)
+    state = SolverState(
+        problem=problem,
+        env=env,
+        options=options,
+        theta=theta_vec,
+        cost_weights=problem.cost_weights(theta_vec),
+        lam=lam,
+        kap=kap,
+        mu=options.penalty.init,
+        nu=options.penalty.init,
+        penalty_cap=options.penalty.max,
+        damping=options.damping.init,
+    )
+    ev = state.evaluate(x)
+    scale = penalty_scale(ev, state.cost_weights)
+    state.mu = state.nu = options.penalty.init * scale
+    state.penalty_cap = options.penalty.max * scale
+    return state, ev
 
 
 def penalty_scale(ev: Evaluation, cost_weights: Sequence[NDArray[np.float64]]) -> float:

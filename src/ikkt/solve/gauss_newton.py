@@ -232,7 +232,7 @@ def line_search(
         if curv > 0:
             a_star = min(-slope / (2.0 * curv), ls.max_extrapolation)
             if a_star > 1.5 and ls.cap_at_release:  # not beyond where an active row is released
-                a_star = min(a_star, _release(state, merit, trial))
+                a_star = min(a_star, _release(merit, trial))
             if a_star > 1.5:
                 ext = state.trial(merit.ev.x + a_star * dx.reshape(merit.ev.x.shape))
                 if ext.F < trial.F:
@@ -240,7 +240,7 @@ def line_search(
     return trial.complete(), 1.0
 
 
-def _release(state: SolverState, merit: Merit, full: Merit) -> float:
+def _release(merit: Merit, full: Merit) -> float:
     """The step length beyond 1 at which the first inequality row active at the full step
     leaves the active set, its shifted residual ``g + λ/(2μ)`` linear in the step length
     between ``α = 0`` and ``α = 1`` (``inf`` when none leaves).
@@ -250,13 +250,14 @@ def _release(state: SolverState, merit: Merit, full: Merit) -> float:
     of an obstacle) leaves the next Gauss–Newton model without them, and its full step then
     drives those points back in (a crawl of tiny and extrapolated steps in turn)."""
     release = np.inf
-    for te, r1 in zip(merit.ev.terms, full.res, strict=True):
+    for te, r0, r1 in zip(merit.ev.terms, merit.res, full.res, strict=True):
         if te.term.kind != "ineq":
             continue
-        s0 = state.shifted(te)
-        leaving = (r1 > 0.0) & (s0 > r1)  # active at α = 1, and falling towards 0
+        # active at α = 1 and falling towards 0; there r0 > r1 > 0, so the merit's residuals
+        # max(0, g + λ/(2μ)) are the shifted residuals themselves
+        leaving = (r1 > 0.0) & (r0 > r1)
         if leaving.any():
-            a0 = s0[leaving]
+            a0 = r0[leaving]
             release = min(release, float(_min(a0 / (a0 - r1[leaving]), axis=None)))
     return release
 
