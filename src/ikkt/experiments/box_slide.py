@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import logging
 import time
+import weakref
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -55,7 +56,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ikkt import progress
+from ikkt import parallel, progress
 from ikkt.demos import Demonstration, add_noise
 from ikkt.errors import IkktError, InvalidInputError, LearningError
 from ikkt.features import (
@@ -354,8 +355,24 @@ def solve_scene(
     cost of two fixed starts makes the outcome depend on θ and y only, the same way for
     demonstrations and reproductions.
     """
-    inits = [None, initial_trajectory(problem, y)]
+    inits = [None, _start(problem, y)]
     return optimize_multistart(problem, theta, y, inits, options or DEMO_OPTIONS)
+
+
+#: :func:`initial_trajectory` per problem and scene: the re-plans of one scene with many θ
+#: (random draws) solve its inverse kinematics once per process
+_STARTS: weakref.WeakKeyDictionary[MotionProblem, dict[Any, Array]] = weakref.WeakKeyDictionary()
+
+
+def _start(problem: MotionProblem, y: Mapping[str, Array]) -> Array:
+    """:func:`initial_trajectory` (a copy), computed once per problem, start and scene."""
+    key = (np.asarray(problem.x0, dtype=float).tobytes(), problem.T) + tuple(
+        (k, np.asarray(y[k], dtype=float).tobytes()) for k in sorted(y)
+    )
+    known = _STARTS.setdefault(problem, {})
+    if key not in known:
+        known[key] = initial_trajectory(problem, y)
+    return known[key].copy()
 
 
 # ============================================================================ demonstrations
@@ -388,9 +405,11 @@ def generate_demos(
     theta = dict(THETA_TRUE if theta is None else theta)
     rng = rng or np.random.default_rng(0)
     demos, sols = [], []
-    for pl in progress.track(placements, label, unit="demo"):
-        y = scene_env(pl)
-        sol = solve_scene(problem, theta, y, options)
+    envs = [scene_env(pl) for pl in placements]
+    solved = parallel.ordered_map(lambda y: solve_scene(problem, theta, y, options), envs)
+    for pl, y, sol in zip(
+        progress.track(placements, label, unit="demo"), envs, solved, strict=True
+    ):
         if not sol.converged:
             raise IkktError(f"box-slide demonstration {pl.name!r} did not converge: {sol.reason}")
         demos.append(Demonstration.from_solution(problem, sol, y, name=pl.name))

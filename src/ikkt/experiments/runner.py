@@ -13,8 +13,15 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from ikkt import parallel
 from ikkt.cli import extras
-from ikkt.cli.args import ArgumentParser, nonnegative_float, nonnegative_int, output_path
+from ikkt.cli.args import (
+    ArgumentParser,
+    nonnegative_float,
+    nonnegative_int,
+    output_path,
+    positive_int,
+)
 from ikkt.files import write_json_atomic
 
 from .keyframes import MODES
@@ -32,7 +39,8 @@ def run_experiment(
     noise_help: str,
     quick_help: str,
 ) -> int:
-    """Parse ``--json/--plots/--noise/--seed/--quick``, run, print, write; 0 if accepted."""
+    """Parse ``--json/--plots/--noise/--seed/--quick/--workers``, run, print, write; 0 if
+    accepted."""
     ap = ArgumentParser(prog=prog, description=description)
     ap.add_argument("--json", type=output_path, metavar="PATH", help="write the result as JSON")
     ap.add_argument("--plots", type=output_path, metavar="DIR", help="write PNG figures into DIR")
@@ -52,6 +60,15 @@ def run_experiment(
     )
     ap.add_argument("--seed", type=nonnegative_int, default=0, help="random seed of the noise")
     ap.add_argument("--quick", action="store_true", help=quick_help)
+    ap.add_argument(
+        "--workers",
+        type=positive_int,
+        default=parallel.available(),
+        metavar="N",
+        help="processes that plan independent scenes (demonstrations, held-out re-plans, "
+        "random θ draws); the results do not depend on it (default: the CPUs available, "
+        f"{parallel.available()} here)",
+    )
     args = ap.parse_args(list(argv or []))
     mode = args.robot_figures
     if args.plots:  # the optional packages first, before any work
@@ -62,7 +79,8 @@ def run_experiment(
     from .heldout_tables import warn_missing_baselines
 
     warn_missing_baselines()
-    result = reproduce(quick=args.quick, noise_sigma=args.noise, seed=args.seed)
+    with parallel.workers(args.workers):
+        result = reproduce(quick=args.quick, noise_sigma=args.noise, seed=args.seed)
     print(format_table(result), flush=True)
     if args.json:
         write_json_atomic(args.json, result)

@@ -20,14 +20,14 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import progress
+from .. import parallel, progress
 from ..demos import Demonstration
 from ..errors import IkktError, InvalidInputError
 from ..problem import MotionProblem
@@ -204,6 +204,7 @@ class _Context:
     cache: dict[Any, Solution]
     demo_tips: list[Array]
     bar: progress.Task | None = None
+    workers: int | None = None  # processes for the plans (None: ikkt.parallel.current())
 
     def step(self, n: int = 1) -> None:
         """``n`` more rows (plans or predictions) done."""
@@ -213,11 +214,25 @@ class _Context:
     def tips(self, x: Array) -> Array:
         return self.problem.robot.frame_kinematics(x, [self.frame]).position[:, 0]
 
-    def planned(self, theta: Theta, demo: Demonstration) -> Solution:
-        key = (_y_key(demo.y), tuple(map(float, self.problem.theta_vector(theta))))
-        if key not in self.cache:
-            self.cache[key] = self.solve(self.problem, theta, demo.y)
-        return self.cache[key]
+    def _key(self, theta: Theta, demo: Demonstration) -> tuple[Any, ...]:
+        return (_y_key(demo.y), tuple(map(float, self.problem.theta_vector(theta))))
+
+    def plans(self, pairs: Sequence[tuple[Theta, Demonstration]]) -> Iterator[Solution]:
+        """The solution for each ``(θ, scene)``, in order: from the cache, else planned (in
+        :attr:`workers` processes, :func:`ikkt.parallel.ordered_map`) and cached."""
+        keys = [self._key(th, d) for th, d in pairs]
+        first = {k: i for i, k in reversed(list(enumerate(keys))) if k not in self.cache}
+        todo = sorted(first.values())
+
+        def plan(i: int) -> Solution:
+            theta, demo = pairs[i]
+            return self.solve(self.problem, theta, demo.y)
+
+        fresh = parallel.ordered_map(plan, todo, self.workers)
+        for key in keys:
+            if key not in self.cache:
+                self.cache[key] = next(fresh)
+            yield self.cache[key]
 
     def row(
         self, method: str, i: int, x: Array, solution: Solution | None, status: str
@@ -277,6 +292,7 @@ def evaluate_generalisation(
     success: SuccessFn | None = None,
     measures: MeasureFn | None = None,
     cache: dict[Any, Solution] | None = None,
+    workers: int | None = None,
 ) -> HeldoutReport:
     """Re-plan every held-out scene with every method; distances to the held-out motions.
 
@@ -298,6 +314,9 @@ def evaluate_generalisation(
         success: the task's success criterion (default :func:`default_success`).
         measures: extra task measures per row (e.g. the box's final distance to its target).
         cache: a dict shared between calls: the same θ in the same scene is planned once.
+        workers: processes that plan the scenes of each method (all draws at once), default
+            :func:`ikkt.parallel.current` (1 unless set); the report is the same for every
+            count (:mod:`ikkt.parallel`).
 
     Returns:
         A :class:`HeldoutReport`.
@@ -320,6 +339,7 @@ def evaluate_generalisation(
         measures,
         {} if cache is None else cache,
         [],
+        workers=None if workers is None else parallel.check_workers(workers),
     )
     ctx.demo_tips = [ctx.tips(d.x) for d in ctx.heldout]
     report = HeldoutReport(rows=[], aggregate={})
@@ -353,21 +373,24 @@ def _run_theta(
     rec = th if recorded is None else recorded
     report.thetas[method] = {k: float(rec.get(k, 0.0)) for k in ctx.problem.parameters}
     report.motions[method] = {}
-    for i, d in enumerate(ctx.heldout):
-        sol = ctx.planned(th, d)
+    pairs = [(th, d) for d in ctx.heldout]
+    for i, (d, sol) in enumerate(zip(ctx.heldout, ctx.plans(pairs), strict=True)):
         report.rows.append(ctx.row(method, i, sol.x, sol, _status(sol)))
         report.motions[method][d.name] = sol.x
         ctx.step()
 
 
 def _run_draws(ctx: _Context, report: HeldoutReport, method: str, draws: list[Theta]) -> None:
+    where, pairs = [], []
     for j, theta in enumerate(draws):
         th = {k: float(theta.get(k, 0.0)) for k in ctx.problem.parameters}
         report.thetas[f"{method}/{j}"] = th
         for i, d in enumerate(ctx.heldout):
-            sol = ctx.planned(th, d)
-            report.rows.append({**ctx.row(method, i, sol.x, sol, _status(sol)), "draw": j})
-            ctx.step()
+            where.append((j, i))
+            pairs.append((th, d))
+    for (j, i), sol in zip(where, ctx.plans(pairs), strict=True):
+        report.rows.append({**ctx.row(method, i, sol.x, sol, _status(sol)), "draw": j})
+        ctx.step()
 
 
 def _run_learner(

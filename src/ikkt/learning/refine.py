@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import progress
+from .. import parallel, progress
 from ..checks import check_fields
 from ..demos import Demonstration
 from ..errors import InvalidInputError, LearningError
@@ -210,17 +210,20 @@ class _Matcher:
 
     def solve_all(self, z: Array, warm: Sequence[Solution] | None) -> list[Solution]:
         """Forward solves for every demonstration's scene (warm-started from ``warm``)."""
-        out = []
         tv = self.theta_of(z)
-        for i, (d, (x, _, env)) in enumerate(zip(self.demos, self.checked, strict=True)):
+
+        def solve(i: int) -> Solution:
+            x, _, env = self.checked[i]
             init = x if warm is None else warm[i].x
             mult = None if warm is None else warm[i].multipliers
-            sol = optimize(
+            return optimize(
                 self.problem, tv, env, init=init, options=self.opt.forward, multipliers=mult
             )
+
+        out = list(parallel.ordered_map(solve, range(len(self.demos))))
+        for d, sol in zip(self.demos, out, strict=True):
             if not sol.converged:
                 raise LearningError(f"refine: forward solve for {d.name!r} failed: {sol.reason}")
-            out.append(sol)
         return out
 
     def residual(self, sols: Sequence[Solution]) -> Array:
@@ -228,11 +231,16 @@ class _Matcher:
 
     def lm_step(self, sols: list[Solution], r: Array, mu: float) -> _Step:
         """One Levenberg–Marquardt iteration: raise ``mu`` until the residual decreases."""
-        blocks = []
-        for s, (_, _, env) in zip(sols, self.checked, strict=True):
-            S = trajectory_sensitivity(self.problem, s, env, self.opt.active_tol, self.opt.fd_step)
-            blocks.append(S[:, self.fi] * np.exp(self.z)[None, :])  # d x / d log θ
-        Sz = np.vstack(blocks)
+
+        def sensitivity(i: int) -> Array:
+            env = self.checked[i][2]
+            S = trajectory_sensitivity(
+                self.problem, sols[i], env, self.opt.active_tol, self.opt.fd_step
+            )
+            out: Array = S[:, self.fi] * np.exp(self.z)[None, :]  # d x / d log θ
+            return out
+
+        Sz = np.vstack(list(parallel.ordered_map(sensitivity, range(len(sols)))))
         g = Sz.T @ r
         H = Sz.T @ Sz
         f0 = float(r @ r)
