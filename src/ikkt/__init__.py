@@ -17,7 +17,7 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from . import features, robots
+    from . import features, parallel, robots
     from .demos import Demonstration, ValidationReport, add_noise, load_demonstrations
     from .errors import (
         DemonstrationError,
@@ -67,6 +67,7 @@ if TYPE_CHECKING:
 #: public name → the submodule that defines it (imported on first use, PEP 562)
 _LAZY = {
     "features": "ikkt.features",
+    "parallel": "ikkt.parallel",
     "robots": "ikkt.robots",
     "Demonstration": "ikkt.demos",
     "ValidationReport": "ikkt.demos",
@@ -172,6 +173,7 @@ __all__ = [
     "load_demonstrations",
     "optimize",
     "optimize_multistart",
+    "parallel",
     "refine_theta",
     "robots",
 ]

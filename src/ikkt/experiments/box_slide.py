@@ -732,10 +732,8 @@ def _figure_data(
     names = result["features"]
     theta_hat = {k: (v if v is not None else 0.0)
                  for k, v in zip(names, result["theta_learned"], strict=True)}  # fmt: skip
-    replanned = [
-        solve_scene(problem, theta_hat, d.y).x
-        for d in progress.track(shown, "training re-plans", unit="plan")
-    ]
+    plans = parallel.ordered_map(lambda d: solve_scene(problem, theta_hat, d.y).x, shown)
+    replanned = list(progress.track(plans, "training re-plans", total=len(shown), unit="plan"))
     rep, held, setup, cache = heldout
     C = contact_time(problem)
     return {

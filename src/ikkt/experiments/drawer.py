@@ -64,7 +64,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ikkt import progress
+from ikkt import parallel, progress
 from ikkt.demos import Demonstration
 from ikkt.errors import InvalidInputError
 from ikkt.features import (
@@ -703,9 +703,10 @@ def _solve_all(
 ) -> tuple[list[dict[str, Any]], dict[str, Solution]]:
     rows = []
     sols: dict[str, Solution] = {}
-    for dr in progress.track(drawers, "learned θ on every drawer", unit="drawer"):
+    solved = parallel.ordered_map(lambda d: solve_drawer(problem, theta, drawer_env(d)), drawers)
+    pairs = zip(drawers, solved, strict=True)
+    for dr, sol in progress.track(pairs, "learned θ on every drawer", len(drawers), "drawer"):
         y = drawer_env(dr)
-        sol = solve_drawer(problem, theta, y)
         sols[dr.name] = sol
         m = evaluate_drawer(problem, sol.x, y, sol)
         m = {"name": dr.name, "train": dr.name in TRAIN, **m}
