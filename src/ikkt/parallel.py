@@ -17,7 +17,9 @@ Worker processes are forked (Linux): the function and its items are inherited, n
 so closures and lambdas work; results are pickled back (:class:`ikkt.Solution` is plain data).
 Where ``fork`` is not safe (macOS, Windows) the loop runs in this process. An exception in a
 worker is raised here (re-created with its type when it pickles, else as a ``RuntimeError``
-naming it); the remaining items are cancelled. Inside a worker, nested loops run serially.
+naming it) and the workers are stopped, as they are on Ctrl-C (which only the caller
+handles) and when the caller stops reading the results. Inside a worker, nested loops run
+serially.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import pickle
+import signal
 import sys
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
@@ -98,16 +101,28 @@ def ordered_map(
         return
     _TASK.update(fn=fn, items=todo)
     pool = ProcessPoolExecutor(
-        max_workers=min(n, len(todo)), mp_context=multiprocessing.get_context("fork")
+        max_workers=min(n, len(todo)),
+        mp_context=multiprocessing.get_context("fork"),
+        initializer=_ignore_interrupts,
     )
     try:
         for kind, value in pool.map(_run, range(len(todo))):
             if kind == "raise":
                 raise value
             yield value
+    except BaseException:  # an error, Ctrl-C, or the caller stopped reading: stop the workers
+        procs = getattr(pool, "_processes", None) or {}  # not public before Python 3.14
+        for proc in list(procs.values()):
+            proc.terminate()
+        raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
         _TASK.clear()
+
+
+def _ignore_interrupts() -> None:
+    """In a worker: Ctrl-C is for the caller, which stops the workers (no traceback each)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _run(index: int) -> tuple[str, Any]:
