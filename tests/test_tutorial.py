@@ -65,3 +65,12 @@ def test_tutorial_runs_and_its_results_hold(tmp_path: Path) -> None:
     assert truth["noise_rad"] == 1e-4 and truth["jitter_ms"] == 0.5
     for k, v in truth["theta_normalised"].items():
         assert abs(model.theta[k] - v) <= 0.05 * v, (k, model.theta[k], v)
+
+    # what `ikkt learn` gives without --refine: the robust learner alone. On this seed's noise
+    # its fit used to end at transition = path = upright = 0, where no cost acts on the last
+    # wrist joint and the recording fits itself exactly there (χ²/dof 1.12, θ off by 100 %)
+    demos = [ikkt.Demonstration.load(p) for p in sorted((tmp_path / "demos").glob("*.npz"))]
+    robust = ikkt.learn_robust(task.problem(), demos)
+    assert robust.explained and abs(robust.misfit - 1.0) < 0.1, robust.summary()
+    for k, v in truth["theta_normalised"].items():
+        assert abs(robust.theta[k] - v) <= 0.05 * v, (k, robust.theta[k], v)

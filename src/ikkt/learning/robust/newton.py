@@ -34,6 +34,27 @@ def merit(theta: Array, costs: Array, violation: float, nu: float) -> float:
 
 
 # ------------------------------------------------------------------------------ the per-demo map
+class UndeterminedMotion(LearningError):
+    """Newton converged where the Lagrangian Hessian is singular on the constraints' null
+    space: ``x*(θ)`` is not a strict minimum, so θ does not determine the motion along some
+    direction (a joint that no cost with ``θ_j > 0`` acts on, e.g. with zero transition
+    weight). The recording then fits itself along that direction, exactly: the likelihood
+    rewards such a θ for explaining the noise away, so it is not a candidate (a trial θ of
+    Levenberg–Marquardt is rejected, a start fails and the next one is tried)."""
+
+    def __init__(self, demo: str, shift: float) -> None:
+        super().__init__(
+            f"demonstration {demo!r}: at this θ the optimal motion is not determined (the "
+            f"Lagrangian Hessian needs a shift {shift:.1e} to be positive definite on the "
+            "constraints' null space: some direction of the motion has no cost, e.g. zero "
+            "transition weight)"
+        )
+        self.demo, self.shift = demo, shift
+
+    def __reduce__(self) -> tuple[type, tuple[str, float]]:
+        return UndeterminedMotion, (self.demo, self.shift)
+
+
 @dataclass
 class DemoState:
     """What a demonstration's worker keeps between calls.
@@ -113,6 +134,8 @@ def demo_reduction(
         return step.size <= x_tol or (C > 0 and 10.0 * C * step.size**2 <= x_tol)
 
     def done() -> tuple[DemoReduction, DemoState]:  # only the last step is reduced
+        if step.kkt.shift > 0.0:
+            raise UndeterminedMotion(demo.name, step.kkt.shift)
         red, sol = reduction(lin, demo, theta, step, fisher)
         return red, DemoState(lin, sol, C)
 
