@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -205,3 +206,37 @@ def test_from_csv_accepts_jitter_ms_times_and_semicolons(tmp_path) -> None:
     )
     with pytest.raises(DemonstrationError, match="not evenly spaced.*to_demonstration"):
         Demonstration.from_csv(p)
+
+
+def test_errors_about_a_loaded_demonstration_name_its_file(setup, tmp_path) -> None:
+    """With ``demos/*.npz`` the header's name alone does not say which file is wrong."""
+    pb, y, demo = setup
+
+    def named(path, what: str) -> str:
+        return "^" + re.escape(f"{path} (demonstration 'reach0'): {what}")
+
+    x = demo.x.copy()
+    x[2, 3] = np.nan
+    header = {"format": "ikkt-demonstration", "version": 1, "name": "reach0"}
+    np.savez(tmp_path / "nan.npz", x=x, header=np.array(json.dumps(header)))
+    with pytest.raises(DemonstrationError, match=named(tmp_path / "nan.npz", "x contains NaN")):
+        Demonstration.load(tmp_path / "nan.npz")
+    short = demo.copy(x=demo.x[:-1], tau=None).save(tmp_path / "short.npz")
+    with pytest.raises(DemonstrationError, match=named(short, "x has T=9")):
+        Demonstration.load(short, pb)
+    narrow = demo.copy(x=demo.x[:, :6], prefix=None, joint_names=None).save(tmp_path / "n.npz")
+    with pytest.raises(DemonstrationError, match=named(narrow, "x has 6 columns")):
+        load_demonstrations([demo.save(tmp_path / "ok.npz"), narrow], pb)
+    csv = demo.copy(x=demo.x[:-1]).to_csv(tmp_path / "short.csv")
+    with pytest.raises(DemonstrationError, match=re.escape(f"{csv} (demonstration 'short')")):
+        Demonstration.from_csv(csv, y=y).check(pb)
+    with pytest.raises(DemonstrationError, match=r"^demonstration 'reach0': x has T=9"):
+        demo.copy(x=demo.x[:-1], tau=None).check(pb)  # in memory: no file to name
+    assert Demonstration.load(short).copy().source == short
+    off = demo.x.copy()
+    off[-1, 0] += 0.2  # the hand misses the target: learning refuses the demonstration
+    moved = demo.copy(x=off).save(tmp_path / "moved.npz")
+    with pytest.raises(
+        DemonstrationError, match=re.escape(f"{moved} (demonstration 'reach0') violates")
+    ):
+        ikkt.learn(pb, [Demonstration.load(moved)])

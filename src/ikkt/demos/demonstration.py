@@ -62,6 +62,8 @@ class Demonstration:
         joint_names: names of the columns of ``x``; when given they are matched to the robot's
             joints (columns are reordered if needed).
         metadata: free JSON-friendly information (operator, date, ...), kept in files.
+        source: the file it was read from (set by :meth:`load` and :meth:`from_csv`); error
+            messages name it with the demonstration (:attr:`label`). Not kept in files.
 
     Raises:
         DemonstrationError: ``x`` not 2-D, NaN/inf anywhere, bad ``tau``, or
@@ -77,24 +79,22 @@ class Demonstration:
         tau: float | None = None,
         joint_names: Sequence[str] | None = None,
         metadata: Mapping[str, Any] | None = None,
+        *,
+        source: str | Path | None = None,
     ) -> None:
         self.name = str(name)
-        self.x: Array = _finite_array(x, f"demonstration {self.name!r}: x", ndim=2)
+        self.source: Path | None = None if source is None else Path(source)
+        who = self.label
+        self.x: Array = _finite_array(x, f"{who}: x", ndim=2)
         if self.x.shape[0] < 1 or self.x.shape[1] < 1:
-            raise DemonstrationError(
-                f"demonstration {self.name!r}: x must be (T, n) with T, n ≥ 1, got {self.x.shape}"
-            )
+            raise DemonstrationError(f"{who}: x must be (T, n) with T, n ≥ 1, got {self.x.shape}")
         self.prefix: Array | None = (
-            None
-            if prefix is None
-            else _finite_array(prefix, f"demonstration {self.name!r}: prefix", ndim=2)
+            None if prefix is None else _finite_array(prefix, f"{who}: prefix", ndim=2)
         )
         if self.prefix is not None and self.prefix.shape[1] != self.x.shape[1]:
             raise DemonstrationError(
-                f"demonstration {self.name!r}: prefix has {self.prefix.shape[1]} columns but x "
-                f"has {self.x.shape[1]}"
+                f"{who}: prefix has {self.prefix.shape[1]} columns but x has {self.x.shape[1]}"
             )
-        who = f"demonstration {self.name!r}"
         if y is not None and not isinstance(y, Mapping):
             raise DemonstrationError(
                 f"{who}: y must map environment names to values, got {type(y).__name__}"
@@ -125,19 +125,23 @@ class Demonstration:
             names = tuple(str(j) for j in joint_names)
             if len(names) != self.x.shape[1]:
                 raise DemonstrationError(
-                    f"demonstration {self.name!r}: {len(names)} joint names for "
-                    f"{self.x.shape[1]} columns of x"
+                    f"{who}: {len(names)} joint names for {self.x.shape[1]} columns of x"
                 )
             if len(set(names)) != len(names):
-                raise DemonstrationError(
-                    f"demonstration {self.name!r}: joint names repeat: {list(names)}"
-                )
+                raise DemonstrationError(f"{who}: joint names repeat: {list(names)}")
             self.joint_names: tuple[str, ...] | None = names
         else:
             self.joint_names = None
         self.metadata: dict[str, Any] = dict(metadata or {})
 
     # ------------------------------------------------------------------ basics
+    @property
+    def label(self) -> str:
+        """How messages name it: ``demonstration 'name'``, after the file it was read from
+        (``demos/a.npz (demonstration 'name')``) when there is one."""
+        who = f"demonstration {self.name!r}"
+        return who if self.source is None else f"{self.source} ({who})"
+
     @property
     def T(self) -> int:
         """Number of configurations ``x_1..x_T``."""
@@ -161,6 +165,7 @@ class Demonstration:
             "tau": self.tau,
             "joint_names": self.joint_names,
             "metadata": self.metadata,
+            "source": self.source,
         }
         args.update(changes)
         return Demonstration(**args)
@@ -193,7 +198,7 @@ class Demonstration:
                 wrong shape, a time step other than the problem's, or a missing/ill-shaped
                 environment value. The message names the demonstration and the fix.
         """
-        who = f"demonstration {self.name!r}"
+        who = self.label
         if not isinstance(problem, MotionProblem):
             raise DemonstrationError(
                 f"{who}: check needs a MotionProblem, got {type(problem).__name__}"
@@ -385,6 +390,7 @@ class Demonstration:
                 tau=header.get("tau"),
                 joint_names=header.get("joint_names"),
                 metadata=header.get("metadata") or {},
+                source=p,
             )
         if problem is not None:
             demo.check(problem)
@@ -452,7 +458,9 @@ class Demonstration:
                     "problem's grid with ikkt.demos.recordings.to_demonstration"
                 )
             tau = float(facts["step_s"]) if tau is None else tau
-        return cls(data, y, prefix=prefix, name=name or p.stem, tau=tau, joint_names=names)
+        return cls(
+            data, y, prefix=prefix, name=name or p.stem, tau=tau, joint_names=names, source=p
+        )
 
 
 def _interp_rows(s_new: Array, s_old: Array, pts: Array) -> Array:

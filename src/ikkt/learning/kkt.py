@@ -264,7 +264,7 @@ def kkt_system(
     x, prefix, env = demo.check(problem)
     ev = problem.evaluate(x, env, env_checked=True, prefix=prefix)
     report = ev.constraint_report(opt.active_tol)
-    over = constraint_violations(demo.name, report, opt)
+    over = constraint_violations(demo.label, report, opt)
     M = ev.cost_gradient_matrix()
     rows = ev.active_rows(opt.active_tol)
     proj = ConstraintProjector(rows.sparse_rows, opt.rank_tol, opt.refine, opt.projection)
@@ -294,10 +294,11 @@ def kkt_system(
 
 
 def constraint_violations(
-    name: str, report: list[TermViolation], opt: LearnOptions
+    who: str, report: list[TermViolation], opt: LearnOptions
 ) -> list[TermViolation]:
     """The terms of a demonstration's :meth:`~ikkt.Evaluation.constraint_report` violated by
-    more than ``opt.constraint_tol``.
+    more than ``opt.constraint_tol`` (``who``: the demonstration's
+    :attr:`~ikkt.Demonstration.label`).
 
     Raises:
         DemonstrationError: with ``constraint_violations="error"``, naming the demonstration,
@@ -311,7 +312,7 @@ def constraint_violations(
         for v in over
     )
     msg = (
-        f"demonstration {name!r} violates the problem's constraints beyond "
+        f"{who} violates the problem's constraints beyond "
         f"LearnOptions.constraint_tol={opt.constraint_tol:g}: {where}"
     )
     if opt.constraint_violations == "error":

@@ -199,7 +199,7 @@ class _Matcher:
         for d, (_, prefix, _) in zip(self.demos, self.checked, strict=True):
             if not np.allclose(prefix, problem.prefix, rtol=0.0, atol=1e-12):
                 raise InvalidInputError(
-                    f"refine_theta: demonstration {d.name!r} starts elsewhere than the problem's "
+                    f"refine_theta: {d.label} starts elsewhere than the problem's "
                     "prefix; build the problem with that start (MotionProblem(..., prefix=...))"
                 )
 
