@@ -74,7 +74,7 @@ def test_bad_files(tmp_path) -> None:
         Demonstration.load(tmp_path / "none.npz")
     junk = tmp_path / "junk.npz"
     junk.write_bytes(b"not a zip")
-    with pytest.raises(DemonstrationError, match="cannot read"):
+    with pytest.raises(DemonstrationError, match="junk.npz' is not an .npz file"):
         Demonstration.load(junk)
     np.savez(tmp_path / "nohead.npz", x=np.zeros((3, 7)))
     with pytest.raises(DemonstrationError, match="header"):
@@ -240,3 +240,36 @@ def test_errors_about_a_loaded_demonstration_name_its_file(setup, tmp_path) -> N
         DemonstrationError, match=re.escape(f"{moved} (demonstration 'reach0') violates")
     ):
         ikkt.learn(pb, [Demonstration.load(moved)])
+
+
+def test_files_that_are_not_npz_archives_say_so(setup, tmp_path, capsys) -> None:
+    """Never numpy's advice to load a file with ``allow_pickle``; the CLI prints one line."""
+    _, _, demo = setup
+    whole = demo.save(tmp_path / "whole.npz").read_bytes()
+    crc = bytearray(whole)
+    crc[200:260] = b"x" * 60  # inside the first array's data: its checksum fails
+    cases = {
+        "text.npz": (b"hello, this is not an archive\n" * 3, "it is not a zip archive"),
+        "empty.npz": (b"", "it is empty"),
+        "half.npz": (whole[: len(whole) // 2], "damaged .npz (zip) archive, truncated or corrupt"),
+        "crc.npz": (bytes(crc), "damaged .npz (zip) archive, truncated or corrupt (Bad CRC"),
+    }
+    for name, (content, fragment) in cases.items():
+        (tmp_path / name).write_bytes(content)
+        with pytest.raises(DemonstrationError) as info:
+            Demonstration.load(tmp_path / name)
+        message = str(info.value)
+        assert name in message and fragment in message and "pickle" not in message, message
+    np.save(tmp_path / "one.npy", np.zeros(3))
+    (tmp_path / "one.npy").rename(tmp_path / "one.npz")
+    with pytest.raises(DemonstrationError, match="is not an .npz file .*single .npy array"):
+        Demonstration.load(tmp_path / "one.npz")
+    np.savez(tmp_path / "obj.npz", x=np.array([{"a": 1}], dtype=object), header=np.array("{}"))
+    with pytest.raises(DemonstrationError, match="obj.npz.*Python objects.*does not load"):
+        Demonstration.load(tmp_path / "obj.npz")
+    from ikkt.cli import main
+
+    assert main(["inspect", str(tmp_path / "text.npz")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and len(err.strip().splitlines()) == 1, err
+    assert "text.npz' is not an .npz file" in err and "allow_pickle" not in err, err

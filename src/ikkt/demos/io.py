@@ -18,6 +18,8 @@ from __future__ import annotations
 import functools
 import io
 import json
+import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -70,13 +72,7 @@ def read_npz(p: Path) -> tuple[dict[str, Array], dict[str, Any]]:
     if not p.is_file():
         state = "is not a file" if p.exists() else "does not exist"
         raise DemonstrationError(f"demonstration file {where} {state}")
-    try:
-        with np.load(p, allow_pickle=False) as data:
-            arrays = {k: np.array(data[k]) for k in data.files}
-    except Exception as exc:  # zip, pickle, format or truncation errors of any kind
-        raise DemonstrationError(
-            f"cannot read demonstration file {where}: {type(exc).__name__}: {exc}"
-        ) from None
+    arrays = _load_arrays(p, where)
     if "header" not in arrays or "x" not in arrays:
         raise DemonstrationError(
             f"{where} is not an ikkt demonstration: it needs arrays 'x' and 'header' "
@@ -110,6 +106,54 @@ def read_npz(p: Path) -> tuple[dict[str, Array], dict[str, Any]]:
         if k != "header" and arr.dtype.kind not in "fiub":
             raise DemonstrationError(f"{where}: array {k!r} must be numeric, got dtype {arr.dtype}")
     return arrays, header
+
+
+#: how a file starts: a zip archive (an .npz), a single numpy array (.npy)
+_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
+_NPY_MAGIC = b"\x93NUMPY"
+
+
+def _load_arrays(p: Path, where: str) -> dict[str, Array]:
+    """The arrays of the ``.npz`` file ``p``; numeric data only (no pickled objects).
+
+    Raises:
+        DemonstrationError: the file is not a zip archive (named as such, never numpy's advice
+            to load it with ``allow_pickle``), a damaged (truncated, corrupt) archive, or it
+            holds Python objects.
+    """
+    try:
+        with open(p, "rb") as fh:
+            magic = fh.read(6)
+    except OSError as exc:
+        raise DemonstrationError(f"cannot read demonstration file {where}: {exc}") from None
+    if not magic.startswith(_ZIP_MAGIC):
+        what = (
+            "it is empty"
+            if not magic
+            else "it holds a single .npy array"
+            if magic == _NPY_MAGIC
+            else "it is not a zip archive"
+        )
+        raise DemonstrationError(
+            f"{where} is not an .npz file (a zip archive of numpy arrays): {what}"
+        )
+    try:
+        with np.load(p, allow_pickle=False) as data:
+            return {k: np.array(data[k]) for k in data.files}
+    except ValueError as exc:
+        if "allow_pickle" not in str(exc) and "pickled" not in str(exc):
+            raise DemonstrationError(f"{where}: damaged .npz array ({exc})") from None
+        raise DemonstrationError(
+            f"{where}: an array holds Python objects (pickled data), which ikkt does not "
+            "load; a demonstration holds numeric arrays and a JSON string header"
+        ) from None
+    except Exception as exc:  # noqa: BLE001 - zip, zlib, format or truncation errors of any kind
+        known = isinstance(exc, (zipfile.BadZipFile, zlib.error, EOFError, OSError))
+        detail = "" if "not a zip file" in str(exc) else f" ({exc})" if known else f" ({exc!r})"
+        raise DemonstrationError(
+            f"{where} is a damaged .npz (zip) archive, truncated or corrupt{detail}; write or "
+            "copy it again"
+        ) from None
 
 
 def write_csv(path: str | Path, names: list[str], cols: Array) -> Path:
