@@ -319,3 +319,93 @@ def test_noisy_recordings_refined(recorded: Path, capsys: pytest.CaptureFixture[
         abs(data["refined"]["theta_kkt"][k] - v / total) / (v / total) for k, v in THETA.items()
     )
     assert err < 0.05 and err < plain, (err, plain)
+
+
+def test_fixes_name_the_flags_on_the_command_line(
+    recorded: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The library's hints say ``degrees=True``; the command says ``--degrees``."""
+    task, out = str(recorded / "task.toml"), str(recorded / "flags")
+    lines = (recorded / "rec" / "a.csv").read_text().splitlines()
+    rows = [[float(v) for v in line.split(",")] for line in lines[1:]]
+    deg = recorded / "deg.csv"
+    deg.write_text(
+        "\n".join(
+            [
+                lines[0],
+                *(",".join(f"{v:.12g}" for v in [r[0], *np.rad2deg(r[1:8]), r[8]]) for r in rows),
+            ]
+        )
+    )
+
+    def refused(*argv: str, says: str, not_says: str) -> None:
+        code, _, err = run(capsys, *argv)
+        assert code == 2 and err.startswith("error: ") and len(err.strip().splitlines()) == 1, err
+        assert says in err and not_says not in err, err
+
+    refused(
+        "import",
+        str(deg),
+        "--task",
+        task,
+        "-o",
+        out,
+        says="import it with --degrees",
+        not_says="degrees=True",
+    )
+    assert not Path(out).exists()  # refused: nothing written
+    assert main(["import", str(deg), "--task", task, "-o", out, "--degrees"]) == 0
+    capsys.readouterr()
+    ragged = recorded / "ragged.csv"
+    ragged.write_text("\n".join([*lines[:3], lines[3] + ",7", *lines[4:]]) + "\n")
+    refused(
+        "import",
+        str(ragged),
+        "--task",
+        task,
+        "-o",
+        out,
+        says="ikkt import --delimiter",
+        not_says="delimiter=",
+    )
+    text = recorded / "text.csv"
+    cells = lines[3].split(",")
+    cells[2] = "x"  # a joint column's cell is not a number
+    text.write_text("\n".join([*lines[:3], ",".join(cells), *lines[4:]]) + "\n")
+    refused("import", str(text), "--task", task, "-o", out, says="--joints", not_says="joints=[")
+    demo = ikkt.Demonstration.load(recorded / "demos" / "a.npz")
+    short = demo.copy(x=demo.x[:-3]).save(recorded / "short.npz")
+    refused(
+        "learn",
+        task,
+        str(short),
+        "-o",
+        str(recorded / "m.json"),
+        says=f"{short} (demonstration 'a'): x has T=",
+        not_says="resample(",
+    )
+    with pytest.raises(ikkt.DemonstrationError, match=r"resample\(\d+\)"):
+        ikkt.Demonstration.load(short, load_task(task).problem())  # Python keeps its wording
+    refused(
+        "import",
+        str(recorded / "demos" / "a.npz"),
+        "--task",
+        task,
+        "-o",
+        out,
+        says="give it to ikkt learn",
+        not_says="Demonstration.load",
+    )
+
+
+def test_an_error_carries_both_wordings_of_its_fix() -> None:
+    import pickle
+
+    from ikkt.errors import RecordingError
+
+    err = RecordingError("f.csv: bad", path="f.csv", hint="give x=1", cli_hint="give --x 1")
+    assert str(err) == "f.csv: bad; give x=1" and err.cli_message() == "f.csv: bad; give --x 1"
+    back = pickle.loads(pickle.dumps(err))  # errors cross process boundaries (ikkt.parallel)
+    assert (str(back), back.cli_message(), back.path) == (str(err), err.cli_message(), "f.csv")
+    plain = ikkt.InvalidInputError("no hint")
+    assert str(plain) == plain.cli_message() == "no hint"

@@ -1966,7 +1966,14 @@ CLI_CASES = [
     P(["bench", "solver", "--seed", "x"], "--seed", id="cli-bench-solver-seed"),
     P(["bench", "peers", "--json", ""], "--json", id="cli-bench-peers-json-empty"),
     P(["robots", "--joints"], "--joints", id="cli-robots-unknown-flag"),
-]
+    P(["learn", "t.toml", "d.npz", "-o", "m.json", "--sigma", "-1"], "--estimator plain",
+      id="cli-learn-sigma-negative"),
+    P(["learn", "t.toml", "d.npz", "-o", "m.json", "--sigma", "0"], "--sigma", id="cli-sigma-0"),
+    P(["learn", "t.toml", "d.npz", "-o", "m.json", "--ridge", "-1"], "--ridge",
+      id="cli-learn-ridge-negative"),
+    P(["import", "r.csv", "--task", "t.toml", "-o", "d", "--rest-tol", "-1"], "--rest-tol",
+      id="cli-import-rest-tol-negative"),
+]  # fmt: skip
 
 
 @pytest.mark.parametrize("argv,fragment", CLI_CASES)

@@ -80,6 +80,15 @@ def test_raw_unit_weights_miss_and_the_summary_says_so() -> None:
     text = sol.summary()
     assert "cost term 'end' ends far from its target" in text
     assert "dominated by cost term 'transition'" in text
+    assert 'or use scaling="auto"' in text  # the raw convention: auto scaling is a fix
+
+
+def test_a_scaled_term_that_misses_is_not_told_to_use_auto_scaling() -> None:
+    pb, y = wipe_problem("auto")
+    theta = {"transition": 1e4, "start": 1e-3, "path": 1.0, "end": 1e-3}
+    notes = ikkt.optimize(pb, theta, y).notes
+    missed = [n for n in notes if "ends far from its target" in n]
+    assert missed and all(n.endswith("raise its weight") for n in missed), notes
 
 
 def test_min_jerk_constants() -> None:

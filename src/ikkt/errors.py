@@ -2,13 +2,44 @@
 
 Every error the library raises on purpose derives from :class:`IkktError`, so a caller can catch
 one type. Messages name the offending item and, where there is one, the fix.
+
+A fix that reads differently in Python code and on the ``ikkt`` command line (``degrees=True``
+vs ``--degrees``) is given twice: ``hint`` for Python, ``cli_hint`` for the command. The
+message (``str(error)``) is ``cause; hint``; the command prints :meth:`IkktError.cli_message`,
+``cause; cli_hint``.
 """
 
 from __future__ import annotations
 
 
 class IkktError(Exception):
-    """Base class of all errors raised by ikkt."""
+    """Base class of all errors raised by ikkt.
+
+    Args:
+        *args: the message (the cause), as for :class:`Exception`.
+        hint: the fix, worded for Python code; appended to the message after ``"; "``.
+        cli_hint: the same fix worded for the ``ikkt`` command (its flags and task-file keys),
+            used by :meth:`cli_message`; ``None``: the Python wording fits both.
+
+    Attributes:
+        cause: the message without the hint.
+        hint: as given.
+        cli_hint: as given.
+    """
+
+    def __init__(self, *args: object, hint: str | None = None, cli_hint: str | None = None) -> None:
+        self.cause = str(args[0]) if args else ""
+        if hint and args:
+            args = (f"{args[0]}; {hint}", *args[1:])
+        super().__init__(*args)
+        self.hint = hint
+        self.cli_hint = cli_hint
+
+    def cli_message(self) -> str:
+        """The message for the command line: the cause and :attr:`cli_hint` (else the message)."""
+        if self.cli_hint is None:
+            return str(self)
+        return f"{self.cause}; {self.cli_hint}"
 
 
 class InvalidInputError(IkktError, ValueError):
@@ -55,6 +86,7 @@ class RecordingError(DemonstrationError):
 
     The message names the file, the column/topic/joint and the fix; the same facts are kept as
     attributes for programs (``path``, ``column``, ``topic``; ``None`` when not applicable).
+    ``hint``/``cli_hint``: as for :class:`IkktError`.
     """
 
     def __init__(
@@ -64,11 +96,21 @@ class RecordingError(DemonstrationError):
         path: str | None = None,
         column: str | None = None,
         topic: str | None = None,
+        hint: str | None = None,
+        cli_hint: str | None = None,
     ) -> None:
-        super().__init__(message)
+        super().__init__(message, hint=hint, cli_hint=cli_hint)
         self.path = path
         self.column = column
         self.topic = topic
+
+
+class DegreesError(RecordingError):
+    """Joint values that look like degrees (:func:`ikkt.demos.recordings.degrees_error`).
+
+    The readers only warn with it (``Recording.warnings``); ``ikkt import`` raises it unless
+    given ``--degrees``.
+    """
 
 
 class TaskError(InvalidInputError):

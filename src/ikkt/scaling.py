@@ -202,10 +202,15 @@ def solution_notes(ev: Evaluation, theta: Mapping[str, float]) -> list[str]:
         if norms[i] > FAR_FACTOR * s:
             missed.add(term.name)
             u = f" {rule.unit}" if rule.unit else ""
+            # scaling="auto" reads the same as a Python argument and as a task-file key
+            fix = (
+                "raise its weight"
+                if term.scale is not None
+                else ('raise its weight, or use scaling="auto"')
+            )
             notes.append(
                 f"cost term {term.name!r} ends far from its target: residual {norms[i]:.3g}{u} "
-                f"at t={int(term.times[i])}, {norms[i] / s:.0f}× its scale {s:.3g}{u}; raise its "
-                "weight, or use scaling='auto'"
+                f"at t={int(term.times[i])}, {norms[i] / s:.0f}× its scale {s:.3g}{u}; {fix}"
             )
     if missed and total > 0 and len(costs) > 1:
         name, c = max(costs.items(), key=lambda kv: kv[1])

@@ -176,7 +176,7 @@ def _run(args: argparse.Namespace) -> int:
     try:
         return int(args.func(args))
     except IkktError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {exc.cli_message()}", file=sys.stderr)
         return USAGE_ERROR
     except KeyboardInterrupt:
         return 130

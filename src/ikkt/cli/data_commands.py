@@ -3,19 +3,23 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import logging
 import math
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ikkt import Demonstration, LearnedModel, optimize, progress
-from ikkt.demos.recordings import read_recording, to_demonstration
-from ikkt.errors import InvalidInputError
+from ikkt.demos.recordings import degrees_error, read_recording, to_demonstration
+from ikkt.errors import DegreesError, InvalidInputError
 from ikkt.files import write_json_atomic, write_text_atomic
 from ikkt.task import Scene, Task, describe_task, load_scenes, load_task, scene_for
 
+from .args import nonnegative_float
 from .workflow import (
     Outcome,
     add_json,
@@ -158,8 +162,32 @@ def _reader_options(args: argparse.Namespace, task: Task, path: Path) -> dict[st
     return opts
 
 
+@contextlib.contextmanager
+def _degrees_refused() -> Iterator[None]:
+    """Hold back the readers' "looks like degrees" warnings: ``ikkt import`` raises instead."""
+
+    def keep(record: logging.LogRecord) -> bool:
+        args = record.args if isinstance(record.args, tuple) else ()
+        return not any(isinstance(a, DegreesError) for a in args)
+
+    logger = logging.getLogger("ikkt.recordings")
+    logger.addFilter(keep)
+    try:
+        yield
+    finally:
+        logger.removeFilter(keep)
+
+
 def _import_one(args: argparse.Namespace, task: Task, scenes: list[Scene] | None, src: str) -> dict:
     path = Path(src)
+    with contextlib.nullcontext() if args.degrees else _degrees_refused():
+        return _import_checked(args, task, scenes, path)
+
+
+def _import_checked(
+    args: argparse.Namespace, task: Task, scenes: list[Scene] | None, path: Path
+) -> dict:
+    src = str(path)
     rec = read_recording(path, **_reader_options(args, task, path))
     scene = scene_for(scenes, path.stem, str(path)) if scenes else None
     y = task.environment(scene)
@@ -180,6 +208,9 @@ def _import_one(args: argparse.Namespace, task: Task, scenes: list[Scene] | None
         joint_map=parse_pairs(args.joint_map, "--joint-map") or None,
         start_tol=1e-6 if args.start_tol is None else args.start_tol,
     )
+    deg = None if args.degrees else degrees_error(demo.x, pb.robot.joint_names, src, pb.robot)
+    if deg is not None:  # a warning in Python; on the command line nothing is written
+        raise deg
     meta = demo.metadata["recording"]
     if args.start_tol is not None and meta.get("start") == "first sample is problem.x0":
         meta["start"] = f"task's x0 (first sample within {args.start_tol:g} of it)"
@@ -352,7 +383,9 @@ def _import_parser(sub: Any) -> None:
         help="whether the first kept sample is x0",
     )
     p.add_argument("--no-trim", action="store_true", help="keep leading/trailing rest")
-    p.add_argument("--rest-tol", type=float, default=1e-3, help="rest threshold [rad or m]")
+    p.add_argument(
+        "--rest-tol", type=nonnegative_float, default=1e-3, help="rest threshold [rad or m]"
+    )
     p.add_argument(
         "--start-tol",
         type=float,

@@ -28,6 +28,7 @@ from ikkt.errors import InvalidInputError, LearningError
 from ikkt.learning import RefineResult
 from ikkt.task import Scene, Task, load_scenes, load_task
 
+from .args import finite_float, nonnegative_float
 from .workflow import Outcome, add_json, command, fmt_vec, parse_theta, split_list, theta_for
 
 # ----------------------------------------------------------------------------- learn
@@ -90,6 +91,16 @@ def learn_theta(
     except LearningError as exc:
         return Learned(result, None, str(exc))
     return Learned(result, robust)
+
+
+def noise_sigma(text: str) -> float:
+    """``--sigma``: a noise level > 0 [rad] (exact recordings are ``--estimator plain``'s)."""
+    value = finite_float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} must be > 0 [rad]; for exact demonstrations use --estimator plain"
+        )
+    return value
 
 
 def _robust_payload(learned: Learned) -> dict[str, Any] | None:
@@ -267,8 +278,8 @@ def register(sub: Any) -> None:
     p.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file (.json)")
     p.add_argument("--name", help="the model's name (default: the task's)")
     p.add_argument("--method", choices=["simplex", "sphere", "joint"], help="the QP variant")
-    p.add_argument("--ridge", type=float, help="ridge regularisation (LearnOptions.ridge)")
-    p.add_argument("--active-tol", type=float, help="inequality activity tolerance")
+    p.add_argument("--ridge", type=nonnegative_float, help="ridge regularisation (≥ 0)")
+    p.add_argument("--active-tol", type=nonnegative_float, help="inequality activity tolerance")
     p.add_argument("--exclude", help="parameters held at 0 (comma separated)")
     p.add_argument(
         "--estimator",
@@ -278,7 +289,7 @@ def register(sub: Any) -> None:
         "exact ones; plain: inverse KKT only",
     )
     p.add_argument(
-        "--sigma", type=float, help="the recordings' noise [rad] (robust; default: estimated)"
+        "--sigma", type=noise_sigma, help="the recordings' noise [rad] (robust; default: estimated)"
     )
     p.add_argument(
         "--refine",

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from typing import IO, Any
 
 from ikkt import progress
+from ikkt.errors import IkktError
 
 #: seconds a loop must run before its bar is drawn (short loops stay invisible)
 BAR_DELAY = 0.5
@@ -146,7 +147,10 @@ class _Handler(logging.Handler):
 
     def emit(self, record: logging.LogRecord) -> None:
         try:
-            msg = record.getMessage()
+            args = record.args if record.msg == "%s" else None
+            arg = args[0] if isinstance(args, tuple) and len(args) == 1 else None
+            # a warning given as an ikkt error carries its fix in the command's wording
+            msg = arg.cli_message() if isinstance(arg, IkktError) else record.getMessage()
             where = f" {record.name}" if self.detailed else ""
             text = f"{record.levelname.lower()}{where}: {msg}"
             if record.exc_info and self.detailed:

@@ -37,9 +37,10 @@ def command(fn: Callable[[argparse.Namespace], Outcome]) -> Callable[[argparse.N
         try:
             status, payload, text = fn(args)
         except IkktError as exc:
-            print(f"error: {exc}", file=sys.stderr)
+            message = exc.cli_message()  # the fix in the command's flags, not Python's
+            print(f"error: {message}", file=sys.stderr)
             if getattr(args, "json", False):
-                print(json.dumps({"ok": False, "error": str(exc)}), file=output.result_stream())
+                print(json.dumps({"ok": False, "error": message}), file=output.result_stream())
             return 2
         if getattr(args, "json", False):  # asked for: printed also under -q
             body = to_jsonable({"ok": status == 0, **payload})

@@ -221,8 +221,10 @@ class Demonstration:
             )
         if x.shape[0] != problem.T:
             raise DemonstrationError(
-                f"{who}: x has T={x.shape[0]} time steps but the problem has T={problem.T}; "
-                f"use demo.resample({problem.T})"
+                f"{who}: x has T={x.shape[0]} time steps but the problem has T={problem.T}",
+                hint=f"use demo.resample({problem.T})",
+                cli_hint="import the recording with ikkt import --task, which puts it on the "
+                "task's time grid",
             )
         if self.tau is not None and abs(self.tau - problem.tau) > 1e-9 * problem.tau:
             raise DemonstrationError(

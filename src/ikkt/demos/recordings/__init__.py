@@ -20,13 +20,14 @@ from pathlib import Path
 from typing import Any
 
 from ._bag import BAG_SUFFIXES, read_bag
-from ._base import Recording, RecordingError
+from ._base import Recording, RecordingError, degrees_error
 from ._convert import to_demonstration
 from ._csv import read_csv, time_column_unit
 
 __all__ = [
     "Recording",
     "RecordingError",
+    "degrees_error",
     "read_bag",
     "read_csv",
     "read_recording",
@@ -54,11 +55,15 @@ def read_recording(path: str | Path, **kwargs: Any) -> Recording:
     src = str(p)
     is_bag = p.is_dir() or p.suffix.lower() in BAG_SUFFIXES
     if not is_bag and p.suffix.lower() not in CSV_SUFFIXES:
-        hint = " (an ikkt demonstration: use Demonstration.load)" if p.suffix == ".npz" else ""
+        npz = p.suffix == ".npz"
         raise RecordingError(
-            f"{src}: unknown recording format {p.suffix!r}{hint}; recordings are CSV/TSV files "
-            f"({', '.join(CSV_SUFFIXES)}), ROS bags (.bag, ROS 2 bag folders) or .mcap files",
+            f"{src}: unknown recording format {p.suffix!r}"
+            + (" (an ikkt demonstration, not a recording)" if npz else "")
+            + f"; recordings are CSV/TSV files ({', '.join(CSV_SUFFIXES)}), ROS bags (.bag, ROS 2 "
+            "bag folders) or .mcap files",
             path=src,
+            hint="read it with Demonstration.load" if npz else None,
+            cli_hint="give it to ikkt learn, ikkt plan --init or ikkt inspect" if npz else None,
         )
     wrong = sorted(set(kwargs) & (_CSV_ONLY if is_bag else _BAG_ONLY))
     if wrong:

@@ -15,7 +15,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ._base import Array, Recording, RecordingError, Robot, degrees_warning, order_samples
+from ._base import Array, Recording, RecordingError, Robot, degrees_error, order_samples
 
 JOINT_STATE_TYPES = ("sensor_msgs/msg/JointState", "sensor_msgs/JointState")
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
@@ -148,9 +148,11 @@ def _pick_topic(topics: dict[str, Any], topic: str | None, src: str) -> tuple[st
     if topic is not None:
         if topic not in topics:
             raise RecordingError(
-                f"{src}: no topic {topic!r}; topics: {listing or 'none'}. Pick one with topic=",
+                f"{src}: no topic {topic!r}; topics: {listing or 'none'}",
                 path=src,
                 topic=topic,
+                hint="pick one with topic=",
+                cli_hint="pick one with ikkt import --topic",
             )
         if topics[topic].msgtype not in JOINT_STATE_TYPES:
             raise RecordingError(
@@ -168,9 +170,11 @@ def _pick_topic(topics: dict[str, Any], topic: str | None, src: str) -> tuple[st
             path=src,
         )
     raise RecordingError(
-        f"{src}: several JointState topics: {js}; pick one with topic= (e.g. topic={js[0]!r})",
+        f"{src}: several JointState topics: {js}",
         path=src,
         topic=js[0],
+        hint=f"pick one with topic= (e.g. topic={js[0]!r})",
+        cli_hint=f"pick one with ikkt import --topic (e.g. --topic {js[0]})",
     )
 
 
@@ -232,10 +236,12 @@ def _to_recording(
         raise RecordingError(
             f"{src}: no message on {topic} has positions for all of the joints {want}"
             + (f" (never seen: {missing})" if missing else "")
-            + f"; joints on the topic: {list(seen)}. Choose them with joints=[...]",
+            + f"; joints on the topic: {list(seen)}",
             path=src,
             topic=topic,
             column=missing[0] if missing else None,
+            hint="choose them with joints=[...]",
+            cli_hint="choose them with ikkt import --joints",
         )
     q = np.array([[m.position[m.names.index(j)] for j in want] for m in rows])
     zero = sum(1 for m in rows if m.stamp_ns == 0)
@@ -276,7 +282,7 @@ def _to_recording(
         )
     if dropped:
         rec.warn(f"{src}: dropped {dropped} repeated message(s) on {topic} (same stamp, values)")
-    msg = degrees_warning(rec.q, rec.joint_names, src, robot)
-    if msg:
-        rec.warn(msg)
+    deg = degrees_error(rec.q, rec.joint_names, src, robot)
+    if deg is not None:
+        rec.warn(deg)
     return rec

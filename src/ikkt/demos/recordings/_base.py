@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ...errors import InvalidInputError, RecordingError
+from ...errors import DegreesError, IkktError, InvalidInputError, RecordingError
 from ...problem import MotionProblem
 from ...robot import Robot
 
@@ -37,12 +37,13 @@ def prismatic_mask(robot: Robot) -> NDArray[np.bool_]:
 
 __all__ = [
     "Demonstration",
+    "IkktError",
     "InvalidInputError",
     "MotionProblem",
     "Recording",
     "RecordingError",
     "Robot",
-    "degrees_warning",
+    "degrees_error",
     "order_samples",
     "prismatic_mask",
 ]
@@ -176,10 +177,12 @@ class Recording:
             **self.metadata,
         }
 
-    def warn(self, message: str) -> None:
-        """Record a warning and log it (``logging.WARNING`` on ``ikkt.recordings``)."""
-        if message not in self.warnings:
-            self.warnings.append(message)
+    def warn(self, message: str | IkktError) -> None:
+        """Record a warning (its text) and log it (``logging.WARNING`` on ``ikkt.recordings``;
+        an error given as the warning is the log record's argument, so the command line can
+        print its :meth:`~ikkt.IkktError.cli_message`)."""
+        if str(message) not in self.warnings:
+            self.warnings.append(str(message))
             log.warning("%s", message)
 
     def to_demonstration(self, problem: MotionProblem, **kwargs: Any) -> Demonstration:
@@ -240,13 +243,13 @@ def order_samples(
     return tt[keep], qq[keep], int(same.size)
 
 
-def degrees_warning(
+def degrees_error(
     q: Array,
     names: Sequence[str],
     source: str,
     robot: Robot | None = None,
-) -> str | None:
-    """A message when joint values look like degrees, else ``None``.
+) -> DegreesError | None:
+    """The error to raise when joint values look like degrees, else ``None``.
 
     Rule: a column whose largest ``|q|`` exceeds ``max(2π, |limits|) + DEGREES_MARGIN`` [rad].
     Without ``robot`` every column is checked against 2π; with it only the robot's revolute
@@ -270,7 +273,10 @@ def degrees_warning(
             bad.append(f"{j!r} (|q| up to {big:.4g})")
     if not bad:
         return None
-    return (
+    return DegreesError(
         f"{source}: joint values look like degrees: {', '.join(bad)} is beyond the range of a "
-        "revolute joint in radians; read the file with degrees=True (ikkt works in radians)"
+        "revolute joint in radians (ikkt works in radians)",
+        path=source,
+        hint="read the file with degrees=True",
+        cli_hint="import it with --degrees",
     )

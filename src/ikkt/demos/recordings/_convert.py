@@ -50,12 +50,13 @@ from numpy.typing import ArrayLike
 from ._base import (
     Array,
     Demonstration,
+    IkktError,
     InvalidInputError,
     MotionProblem,
     Recording,
     RecordingError,
     Robot,
-    degrees_warning,
+    degrees_error,
     log,
 )
 
@@ -163,8 +164,8 @@ def _on_grid(
     notes: list[str] = []
     q, ignored_joints = _robot_columns(rec, robot, o.joint_map)
     q = _unwrap(q, robot, src, notes)
-    deg = degrees_warning(q, robot.joint_names, src, robot)
-    if deg and not any("look like degrees" in w for w in rec.warnings):
+    deg = degrees_error(q, robot.joint_names, src, robot)
+    if deg is not None and not any("look like degrees" in w for w in rec.warnings):
         _note(notes, deg)
     t, tinfo = time_model(rec.t, o.timing)
     s, e = _trim(q, o.rest_tol, src) if o.trim_rest else (0, rec.K - 1)
@@ -219,9 +220,9 @@ def _metadata(rec: Recording, facts: dict[str, Any], notes: list[str]) -> dict[s
     }
 
 
-def _note(notes: list[str], message: str) -> None:
-    if message not in notes:
-        notes.append(message)
+def _note(notes: list[str], message: str | IkktError) -> None:
+    if str(message) not in notes:
+        notes.append(str(message))
         log.warning("%s", message)
 
 
@@ -270,10 +271,13 @@ def _robot_columns(
     if missing:
         raise RecordingError(
             f"{src}: joint(s) {missing} of robot {robot.name!r} are not in the recording "
-            f"(recorded: {names}); record them, map recorded names with "
-            "joint_map={'recorded_name': 'robot_joint'}, or lock them in the robot model",
+            f"(recorded: {names})",
             path=src,
             column=missing[0],
+            hint="record them, map recorded names with joint_map={'recorded_name': "
+            "'robot_joint'}, or lock them in the robot model",
+            cli_hint="record them, map recorded names with ikkt import --joint-map "
+            "recorded_name=robot_joint, or lock them in the robot model",
         )
     idx = [names.index(j) for j in robot.joint_names]
     return rec.q[:, idx].copy(), [j for j in names if j not in robot.joint_names]

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._base import Array, Recording, RecordingError, Robot, degrees_warning, log, order_samples
+from ._base import Array, Recording, RecordingError, Robot, degrees_error, log, order_samples
 from ._base import prismatic_mask as _prismatic_mask
 
 UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
@@ -147,9 +147,9 @@ def read_csv(
     if time_names:
         _check_time_steps(rec, time_names, unit)
     if not converted:
-        msg = degrees_warning(rec.q, rec.joint_names, src, robot)
-        if msg:
-            rec.warn(msg)
+        deg = degrees_error(rec.q, rec.joint_names, src, robot)
+        if deg is not None:
+            rec.warn(deg)
     return rec
 
 
@@ -246,8 +246,10 @@ def _load_table(p: Path, delimiter: str | None) -> _Table:
         if len(r) != len(header):
             raise RecordingError(
                 f"{src}: line {no} has {len(r)} fields but the header has {len(header)} "
-                f"(delimiter {_DELIM_NAMES.get(delim, delim)!r}); fix the line or give delimiter=",
+                f"(delimiter {_DELIM_NAMES.get(delim, delim)!r})",
                 path=src,
+                hint="fix the line or give delimiter=",
+                cli_hint="fix the line or give ikkt import --delimiter",
             )
     if not rows:
         raise RecordingError(
@@ -312,10 +314,11 @@ def _parse_columns(table: _Table, src: str) -> dict[str, Array | str]:
         for i, (x, v) in enumerate(zip(cells, vals, strict=True)):
             if v is None and x.strip():
                 raise RecordingError(
-                    f"{src}: line {table.lines[i]}, column {name!r}: {x!r} is not a number; fix "
-                    "the cell, or choose the joint columns with joints=[...]",
+                    f"{src}: line {table.lines[i]}, column {name!r}: {x!r} is not a number",
                     path=src,
                     column=name,
+                    hint="fix the cell, or choose the joint columns with joints=[...]",
+                    cli_hint="fix the cell, or choose the joint columns with ikkt import --joints",
                 )
         out[name] = np.array([math.nan if v is None else v for v in vals], dtype=np.float64)
     return out
@@ -358,9 +361,11 @@ def _find_time(names: list[str], src: str) -> tuple[list[str], str | None]:
     found = [c for c in names if time_column_unit(c)[0]]
     if len(found) > 1:
         raise RecordingError(
-            f"{src}: several columns look like time: {found}; pick one with time_column=",
+            f"{src}: several columns look like time: {found}",
             path=src,
             column=found[0],
+            hint="pick one with time_column=",
+            cli_hint="pick one with ikkt import --time-column",
         )
     if found:
         return found, time_column_unit(found[0])[1]
@@ -390,9 +395,11 @@ def _time_axis(
         if rate is None:
             raise RecordingError(
                 f"{src}: no time column among {table.names} (looked for names like time, t, "
-                "time_s, time_ms, timestamp, stamp, sec); name it so, pass time_column=..., or "
-                "give rate=... [Hz] for evenly sampled rows",
+                "time_s, time_ms, timestamp, stamp, sec)",
                 path=src,
+                hint="name it so, pass time_column=..., or give rate=... [Hz] for evenly "
+                "sampled rows",
+                cli_hint="name it so, or give ikkt import --time-column NAME",
             )
         if not rate > 0 or not math.isfinite(rate):
             raise RecordingError(f"{src}: rate must be > 0 [Hz], got {rate!r}", path=src)
@@ -443,7 +450,8 @@ def _check_time_steps(rec: Recording, names: list[str], unit: str | None) -> Non
         rec.warn(
             f"{rec.source}: time column {names[0]!r} read in {unit} gives a median step of "
             f"{step:.4g} s ({1 / step:.4g} Hz), unusual for a joint recording; if the unit is "
-            "wrong, give time_unit='ms' (or 's', 'us', 'ns') or name the column e.g. time_ms"
+            "wrong, give its unit (time_unit='ms' in Python, ikkt import --time-unit ms; or 's', "
+            "'us', 'ns') or name the column e.g. time_ms"
         )
 
 
@@ -467,18 +475,21 @@ def _joint_columns(
         if missing:
             whose = "" if joints is not None or robot is None else f" of robot {robot.name!r}"
             raise RecordingError(
-                f"{src}: joint column(s) {missing}{whose} not in the file; columns: "
-                f"{table.names}. Rename the header, or choose the columns with joints=[...]",
+                f"{src}: joint column(s) {missing}{whose} not in the file; columns: {table.names}",
                 path=src,
                 column=missing[0],
+                hint="rename the header, or choose the columns with joints=[...]",
+                cli_hint="rename the header, or choose the columns with ikkt import --joints "
+                "(or map the names with --joint-map)",
             )
         clash = [j for j in want if j in time_names]
         if clash:
             raise RecordingError(
-                f"{src}: column {clash[0]!r} is both the time column and a joint; give "
-                "time_column= for the real time column",
+                f"{src}: column {clash[0]!r} is both the time column and a joint",
                 path=src,
                 column=clash[0],
+                hint="give time_column= for the real time column",
+                cli_hint="give ikkt import --time-column for the real time column",
             )
         return want
     used = [c for c in table.names if c not in time_names and not isinstance(columns[c], str)]
