@@ -409,3 +409,17 @@ def test_an_error_carries_both_wordings_of_its_fix() -> None:
     assert (str(back), back.cli_message(), back.path) == (str(err), err.cli_message(), "f.csv")
     plain = ikkt.InvalidInputError("no hint")
     assert str(plain) == plain.cli_message() == "no hint"
+
+
+def test_an_all_zero_theta_is_refused(recorded: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """θ = 0 is a constraint-only solve for ikkt.optimize; on the command line it is a mistake."""
+    zero = "transition=0,velocity=0,reach=0"
+    task = str(recorded / "task.toml")
+    for argv in (
+        ["plan", task, "--theta", zero],
+        ["simulate", task, "--env", str(recorded / "scenes.toml"), "--theta", zero],
+    ):
+        code, out, err = run(capsys, *argv, "-o", str(recorded / "zero"))
+        assert code == 2 and len(err.strip().splitlines()) == 1, err
+        assert err.startswith("error: --theta: every weight is zero, so nothing is optimised"), err
+    assert not list(recorded.glob("zero*"))

@@ -89,7 +89,15 @@ def theta_for(problem: Any, given: Mapping[str, float] | None) -> dict[str, floa
     if given is None:
         return dict.fromkeys(names, 1.0)
     problem.theta_vector(given)  # unknown or missing names are errors that list them
-    return {k: float(given[k]) for k in names}
+    theta = {k: float(given[k]) for k in names}
+    if names and not any(theta.values()):
+        # valid for ikkt.optimize (a feasible motion, no preference), never what a user means
+        raise InvalidInputError(
+            "--theta: every weight is zero, so nothing is optimised (any motion that meets the "
+            "constraints would be reported as converged with cost 0); give at least one "
+            "weight > 0"
+        )
+    return theta
 
 
 def split_list(text: str | None) -> list[str] | None:
