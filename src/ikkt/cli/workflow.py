@@ -37,9 +37,10 @@ def command(fn: Callable[[argparse.Namespace], Outcome]) -> Callable[[argparse.N
         try:
             status, payload, text = fn(args)
         except IkktError as exc:
-            print(f"error: {exc}", file=sys.stderr)
+            message = exc.cli_message()  # the fix in the command's flags, not Python's
+            print(f"error: {message}", file=sys.stderr)
             if getattr(args, "json", False):
-                print(json.dumps({"ok": False, "error": str(exc)}), file=output.result_stream())
+                print(json.dumps({"ok": False, "error": message}), file=output.result_stream())
             return 2
         if getattr(args, "json", False):  # asked for: printed also under -q
             body = to_jsonable({"ok": status == 0, **payload})
@@ -88,7 +89,15 @@ def theta_for(problem: Any, given: Mapping[str, float] | None) -> dict[str, floa
     if given is None:
         return dict.fromkeys(names, 1.0)
     problem.theta_vector(given)  # unknown or missing names are errors that list them
-    return {k: float(given[k]) for k in names}
+    theta = {k: float(given[k]) for k in names}
+    if names and not any(theta.values()):
+        # valid for ikkt.optimize (a feasible motion, no preference), never what a user means
+        raise InvalidInputError(
+            "--theta: every weight is zero, so nothing is optimised (any motion that meets the "
+            "constraints would be reported as converged with cost 0); give at least one "
+            "weight > 0"
+        )
+    return theta
 
 
 def split_list(text: str | None) -> list[str] | None:
