@@ -1997,6 +1997,21 @@ def test_cli_missing_extra_is_named(monkeypatch, capsys) -> None:
     assert "Traceback" not in err
 
 
+@pytest.mark.parametrize("installed", [True, False], ids=["peers-installed", "peers-missing"])
+def test_cli_bad_path_is_refused_before_a_missing_extra(
+    installed: bool, monkeypatch, capsys
+) -> None:
+    """``bench peers --json ''`` is the same usage error with and without the bench extra."""
+    from ikkt.cli import extras
+
+    monkeypatch.setattr(extras, "installed", lambda module: installed)
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", "peers", "--json", ""])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "--json" in err and "robotic" not in err, err
+
+
 def test_cli_internal_error_has_no_traceback_unless_vv(monkeypatch, capsys) -> None:
     import ikkt.experiments.reach as reach_module
 

@@ -155,6 +155,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         flags, items = output.split_flags(sys.argv[1:] if argv is None else argv)
     except ValueError as exc:
         build_parser().error(str(exc))
+    if items[:1] and items[0] in DELEGATING:  # a bad path is refused before a missing extra
+        _check_paths(ArgumentParser(prog="ikkt"), items)
     try:  # optional packages first: before any work, even before the parser imports numpy
         extras.check(items)
     except extras.MissingExtraError as exc:
@@ -202,6 +204,8 @@ def _run(args: argparse.Namespace) -> int:
         return _internal_error(exc, args.verbose)
 
 
+#: commands whose arguments their own module parses (``--json``/``--plots``: _check_paths)
+DELEGATING = ("reproduce", "bench")
 #: optional packages and the ikkt extra that installs them
 EXTRAS = {**extras.EXTRA_OF, "movement_primitives": "baselines"}
 
@@ -218,9 +222,12 @@ def _internal_error(exc: BaseException, verbose: int) -> int:
 
 
 def _check_paths(parser: argparse.ArgumentParser, rest: Sequence[str]) -> None:
-    """Reject an empty ``--json``/``--plots`` value before a delegated command runs."""
+    """Reject an empty ``--json``/``--plots`` value before a delegated command runs, even before
+    the optional packages it needs are looked up (from the words alone, no import)."""
     items = list(rest)
     for i, item in enumerate(items):
+        if item == "--":
+            break
         flag, eq, value = item.partition("=")
         if flag not in ("--json", "--plots"):
             continue
