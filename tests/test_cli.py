@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import argparse
 import json
+from pathlib import Path
 
 import pytest
 
@@ -51,3 +53,105 @@ def test_bench_forward_quick_single_row() -> None:
     row = measure(25, runs=1)
     assert set(row) >= {"T", "median_s", "iterations", "converged", "max_violation", "peak_rss_mb"}
     assert row["converged"] and row["max_violation"] <= 1e-5
+
+
+# ------------------------------------------------------------------------------ output paths
+#: command lines with an output that cannot be written ({file}: an existing file, {dir}: an
+#: existing folder) and what the one error line says; refused when the line is parsed
+BAD_OUTPUTS = [
+    (["reach", "--json", "{file}/r.json"], "{file} is a file, not a folder"),
+    (["reach", "--json", "{dir}"], "{dir} is a folder, not a file"),
+    (["reproduce", "box-slide", "--quick", "--json", "{file}/box.json"], "is a file, not a"),
+    (["reproduce", "drawer", "--plots", "{file}"], "{file} is a file, not a folder"),
+    (["bench", "forward", "--json", "{dir}"], "is a folder, not a file"),
+    (["bench", "learn", "--json", "{file}/l.json"], "is a file, not a folder"),
+    (["bench", "peers", "--json", "{file}/p.json"], "is a file, not a folder"),
+    (["bench", "solver", "--json", "{dir}"], "is a folder, not a file"),
+    (["bench", "keytimes", "--figure", "{dir}"], "is a folder, not a file"),
+    (["bench", "robust", "--plot", "{file}/r.png"], "is a file, not a folder"),
+    (["plot", "{file}", "--out", "{file}"], "{file} is a file, not a folder"),
+    (["init", "--robot", "panda", "-o", "{file}/m.toml"], "{file} is a file, not a folder"),
+    (["simulate", "t.toml", "--env", "s.toml", "-o", "{file}"], "is a file, not a folder"),
+    (["import", "r.csv", "--task", "t.toml", "-o", "{file}/d.npz"], "is a file, not a folder"),
+    (["import", "r.csv", "--task", "t.toml", "-o", "{file}"], "is a file, not a folder"),
+    (["learn", "t.toml", "d.npz", "-o", "{dir}"], "{dir} is a folder, not a file"),
+    (["plan", "m.json", "-o", "{file}/plan"], "{file} is a file, not a folder"),
+]
+
+
+@pytest.mark.parametrize(
+    "argv,reason",
+    BAD_OUTPUTS,
+    ids=["-".join(a[:2]) + f"-{i}" for i, (a, _) in enumerate(BAD_OUTPUTS)],
+)
+def test_an_unwritable_output_is_refused_before_any_work(
+    argv: list[str], reason: str, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "1")  # bench keytimes|peers: in this process
+    monkeypatch.chdir(tmp_path)
+    blocker = tmp_path / "wipe.toml"
+    blocker.write_text("x")
+    (tmp_path / "out").mkdir()
+    names = {"file": str(blocker), "dir": str(tmp_path / "out")}
+    with pytest.raises(SystemExit) as exc:
+        main([a.format(**names) for a in argv])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and len(err.strip().splitlines()) == 1, err
+    assert "cannot write" in err and reason.format(**names) in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "wipe.toml"]  # no probe left
+    assert blocker.read_text() == "x" and not any((tmp_path / "out").iterdir())
+
+
+def test_a_bad_output_of_box_slide_fails_before_solving(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    import ikkt.experiments.box_slide as box_slide
+
+    def solving(**kwargs: object) -> dict:
+        raise AssertionError("the experiment ran before its output path was checked")
+
+    monkeypatch.setattr(box_slide, "reproduce", solving)
+    blocker = tmp_path / "f.png"
+    blocker.write_text("x")
+    bad = [["--json", str(tmp_path)], ["--plots", str(blocker)], ["--json", f"{blocker}/b.json"]]
+    if Path("/proc/self").is_dir():  # not writable, also for root
+        bad.append(["--json", "/proc/box.json"])
+    for flags in bad:
+        with pytest.raises(SystemExit) as exc:  # through ikkt's command line
+            main(["reproduce", "box-slide", "--quick", *flags])
+        assert exc.value.code == 2
+        with pytest.raises(SystemExit) as exc:  # and the experiment's own parser
+            box_slide.main(["--quick", *flags])
+        assert exc.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 2 and all("cannot write" in line for line in err), err
+    if Path("/proc/self").is_dir():
+        assert err[0].endswith(": /proc is not writable (see ikkt reproduce box-slide --help)")
+
+
+def test_output_checks_say_why_and_leave_nothing(tmp_path: Path, monkeypatch) -> None:
+    from ikkt.cli import args
+
+    (tmp_path / "f").write_text("x")
+    assert args.unwritable(tmp_path / "new" / "sub" / "r.json") is None  # created when written
+    assert args.unwritable(tmp_path / "new", folder=True) is None
+    assert args.unwritable(tmp_path / "f") is None  # replaced when written
+    assert (
+        args.unwritable(tmp_path / "f" / "a" / "b.json")
+        == f"{tmp_path / 'f'} is a file, not a folder"
+    )
+    assert (
+        args.unwritable(tmp_path / "f", folder=True) == f"{tmp_path / 'f'} is a file, not a folder"
+    )
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f"]  # no folder made, no probe left
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(args.os, "open", _refuse)  # a folder where nothing can be created
+    assert args.unwritable(tmp_path / "new" / "r.json") == f"{tmp_path} is not writable"
+    assert args.unwritable("r.json") == f"the current folder ({tmp_path}) is not writable"
+    with pytest.raises(argparse.ArgumentTypeError, match="cannot write out: the current folder"):
+        args.output_dir("out")
+
+
+def _refuse(*a: object, **kw: object) -> int:
+    raise PermissionError(13, "Permission denied")

@@ -1980,8 +1980,13 @@ def test_cli_bad_input_is_one_error_line(argv: list[str], fragment: str, capsys)
     assert fragment in err, err
 
 
-def test_cli_library_error_is_one_line(tmp_path: Path, capsys) -> None:
+def test_cli_library_error_is_one_line(tmp_path: Path, monkeypatch, capsys) -> None:
+    from ikkt.cli import args
+
     blocker = write(tmp_path, "file", "x")
+    # the path passes the check when the line is parsed (the folder changed since): the write's
+    # own error is still one line
+    monkeypatch.setattr(args, "unwritable", lambda path, folder=False: None)
     assert main(["reach", "--T", "5", "--json", str(blocker / "out.json")]) in (2,)
     err = capsys.readouterr().err
     assert err.startswith("error: cannot write") and "out.json" in err and "Traceback" not in err

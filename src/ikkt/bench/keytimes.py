@@ -40,7 +40,6 @@ a loaded 2-core machine). Timings on a shared machine are noisy: compare the rat
 
 from __future__ import annotations
 
-import argparse
 import os
 import statistics
 import subprocess
@@ -53,6 +52,7 @@ from typing import Any
 
 import numpy as np
 
+from ikkt.cli.args import ArgumentParser, output_path
 from ikkt.demos import Demonstration, add_noise
 from ikkt.experiments import box_slide, drawer
 from ikkt.experiments import keytimes as ek
@@ -339,10 +339,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         args_list = list(sys.argv[1:] if argv is None else argv)
         cmd = [sys.executable, "-m", "ikkt.cli", "bench", "keytimes", *args_list]
         return subprocess.call(cmd, env=env)
-    ap = argparse.ArgumentParser(prog="ikkt bench keytimes", description=__doc__.split("\n")[0])
-    ap.add_argument("--json", metavar="PATH", help="write the rows as JSON")
+    ap = ArgumentParser(prog="ikkt bench keytimes", description=__doc__.split("\n")[0])
+    ap.add_argument("--json", type=output_path, metavar="PATH", help="write the rows as JSON")
     ap.add_argument("--quick", action="store_true", help="reduced version (about a minute)")
-    ap.add_argument("--figure", metavar="PNG", help="write the rbf case's w(t) plot")
+    ap.add_argument(
+        "--figure", type=output_path, metavar="PNG", help="write the rbf case's w(t) plot"
+    )
     args = ap.parse_args(argv)
     rows = run(quick=args.quick, json_path=args.json, figure=args.figure)
     print(format_table(rows))

@@ -48,7 +48,6 @@ and results.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import functools
 import io
@@ -69,6 +68,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from ikkt import progress
+from ikkt.cli.args import ArgumentParser, output_path
 from ikkt.errors import IkktError
 
 Array = NDArray[np.float64]
@@ -1384,8 +1384,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         flags = output.current().argv()  # -v/-q of this command
         cmd = [sys.executable, "-m", "ikkt.cli", *flags, "bench", "peers", *args_list]
         return subprocess.call(cmd, env=env)
-    ap = argparse.ArgumentParser(prog="ikkt bench peers", description=__doc__.split("\n")[0])
-    ap.add_argument("--json", metavar="PATH", help="write the rows as JSON")
+    ap = ArgumentParser(prog="ikkt bench peers", description=__doc__.split("\n")[0])
+    ap.add_argument("--json", type=output_path, metavar="PATH", help="write the rows as JSON")
     ap.add_argument("--quick", action="store_true", help="reduced version (< 1 minute)")
     args = ap.parse_args(argv)
     rows = run(quick=args.quick, json_path=args.json)

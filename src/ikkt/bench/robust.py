@@ -36,7 +36,6 @@ noisy: compare ratios from one run.
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import time
@@ -48,6 +47,7 @@ from typing import Any
 import numpy as np
 
 import ikkt
+from ikkt.cli.args import ArgumentParser, output_path
 from ikkt.demos import Demonstration, add_noise
 from ikkt.errors import IkktError
 from ikkt.experiments import box_slide as bs
@@ -608,11 +608,11 @@ def _writer(path: Path) -> Callable[[dict[str, Any]], None]:
 def main(argv: Sequence[str] | None = None) -> int:
     """``ikkt bench robust [--quick] [--seeds S] [--sigmas ...] [--methods ...] [--tasks ...]
     [--json PATH] [--plot PNG] [--from-json PATH]``."""
-    ap = argparse.ArgumentParser(
+    ap = ArgumentParser(
         prog="ikkt bench robust",
         description="Learning from noisy demonstrations: plain inverse KKT, refine, robust",
     )
-    ap.add_argument("--json", type=Path, help="write the results to this file")
+    ap.add_argument("--json", type=output_path, help="write the results to this file")
     ap.add_argument("--quick", action="store_true", help="reduced version (seconds)")
     ap.add_argument("--seeds", type=int, help="noise draws per σ (default 10; quick 1)")
     ap.add_argument("--sigmas", type=float, nargs="+", help="noise levels [rad]")
@@ -630,7 +630,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         type=int,
         help="run refine on the first S noise draws only (default: all; its rows say how many)",
     )
-    ap.add_argument("--plot", type=Path, help="write the error-vs-σ figure (PNG) here")
+    ap.add_argument("--plot", type=output_path, help="write the error-vs-σ figure (PNG) here")
     ap.add_argument("--from-json", type=Path, help="plot/print an earlier run's JSON instead")
     args = ap.parse_args(argv)
     if args.seeds is not None and args.seeds < 1:

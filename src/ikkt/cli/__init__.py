@@ -18,7 +18,8 @@ to report it; ``-vv`` adds the traceback); 130 interrupted; 141 the output pipe 
 
 ``-v`` (one line per stage), ``-vv`` (solver detail) and ``-q`` (only errors) go anywhere on the
 line; progress bars are drawn on a terminal only (cli/output.py). Optional packages a command
-needs are checked before any work starts (cli/extras.py).
+needs are checked before any work starts (cli/extras.py), and so is every output path: a file
+or folder that cannot be written is refused when the line is parsed (cli/args.py).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from ikkt.cli import extras, output, plot_command, workflow
 from ikkt.cli.args import (
     USAGE_ERROR,
     ArgumentParser,
+    output_dir,
     output_path,
     positive_float,
     positive_int,
@@ -86,6 +88,20 @@ def _delegate(module: str, attr: str = "main") -> Callable[[argparse.Namespace],
     return run
 
 
+#: the commands whose module parses its own arguments: command → subcommand → module
+DELEGATED = {
+    "reproduce": {
+        "box-slide": "ikkt.experiments.box_slide",
+        "drawer": "ikkt.experiments.drawer",
+        "mismatch": "ikkt.experiments.mismatch",
+    },
+    "bench": {
+        name: f"ikkt.bench.{name}"
+        for name in ("forward", "keytimes", "learn", "peers", "robust", "solver")
+    },
+}
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = ArgumentParser(
         prog="ikkt",
@@ -124,11 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     rep = sub.add_parser("reproduce", help="reproduce the paper's experiments")
     rsub = rep.add_subparsers(dest="experiment", required=True)
-    for name, module in (
-        ("box-slide", "ikkt.experiments.box_slide"),
-        ("drawer", "ikkt.experiments.drawer"),
-        ("mismatch", "ikkt.experiments.mismatch"),
-    ):
+    for name, module in DELEGATED["reproduce"].items():
         q = rsub.add_parser(
             name, help=f"the {name} experiment (--help for options)", add_help=False
         )
@@ -136,14 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="benchmarks (JSON output)")
     bsub = bench.add_subparsers(dest="bench", required=True)
-    for name, module in (
-        ("forward", "ikkt.bench.forward"),
-        ("keytimes", "ikkt.bench.keytimes"),
-        ("learn", "ikkt.bench.learn"),
-        ("peers", "ikkt.bench.peers"),
-        ("robust", "ikkt.bench.robust"),
-        ("solver", "ikkt.bench.solver"),
-    ):
+    for name, module in DELEGATED["bench"].items():
         q = bsub.add_parser(name, help=f"the {name} benchmark (--help for options)", add_help=False)
         q.set_defaults(func=_delegate(module))
     return ap
@@ -155,8 +160,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         flags, items = output.split_flags(sys.argv[1:] if argv is None else argv)
     except ValueError as exc:
         build_parser().error(str(exc))
-    if items[:1] and items[0] in DELEGATING:  # a bad path is refused before a missing extra
-        _check_paths(ArgumentParser(prog="ikkt"), items)
+    if items[:1] and items[0] in DELEGATED:  # a bad path is refused before a missing extra
+        known = len(items) > 1 and items[1] in DELEGATED[items[0]]
+        _check_paths(
+            ArgumentParser(prog=" ".join(["ikkt", *items[:2]]) if known else "ikkt"), items
+        )
     try:  # optional packages first: before any work, even before the parser imports numpy
         extras.check(items)
     except extras.MissingExtraError as exc:
@@ -204,8 +212,6 @@ def _run(args: argparse.Namespace) -> int:
         return _internal_error(exc, args.verbose)
 
 
-#: commands whose arguments their own module parses (``--json``/``--plots``: _check_paths)
-DELEGATING = ("reproduce", "bench")
 #: optional packages and the ikkt extra that installs them
 EXTRAS = {**extras.EXTRA_OF, "movement_primitives": "baselines"}
 
@@ -222,8 +228,9 @@ def _internal_error(exc: BaseException, verbose: int) -> int:
 
 
 def _check_paths(parser: argparse.ArgumentParser, rest: Sequence[str]) -> None:
-    """Reject an empty ``--json``/``--plots`` value before a delegated command runs, even before
-    the optional packages it needs are looked up (from the words alone, no import)."""
+    """Reject a ``--json`` file or ``--plots`` folder that cannot be written (empty, a folder
+    for a file, under a file, not writable: cli.args.output_path) before a delegated command
+    runs, even before the optional packages it needs are looked up (from the words alone)."""
     items = list(rest)
     for i, item in enumerate(items):
         if item == "--":
@@ -233,8 +240,12 @@ def _check_paths(parser: argparse.ArgumentParser, rest: Sequence[str]) -> None:
             continue
         if not eq:
             value = items[i + 1] if i + 1 < len(items) else ""
-        if not value.strip():
-            parser.error(f"argument {flag}: the path is empty; give a file name")
+            if value.startswith("-"):
+                continue  # a missing value: the command's parser says so
+        try:
+            (output_dir if flag == "--plots" else output_path)(value)
+        except argparse.ArgumentTypeError as exc:
+            parser.error(f"argument {flag}: {exc}")
 
 
 if __name__ == "__main__":

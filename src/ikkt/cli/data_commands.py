@@ -16,6 +16,7 @@ from ikkt.errors import InvalidInputError
 from ikkt.files import write_json_atomic, write_text_atomic
 from ikkt.task import Scene, Task, describe_task, load_scenes, load_task, scene_for
 
+from .args import output_dir, output_path
 from .workflow import (
     Outcome,
     add_json,
@@ -330,12 +331,25 @@ def _inspect(args: argparse.Namespace) -> Outcome:
 
 
 # ----------------------------------------------------------------------------- parsers
+def _import_output(text: str) -> str:
+    """``ikkt import -o``: one ``.npz`` file, or a folder."""
+    is_file = text.endswith(".npz") and not Path(text).is_dir()
+    return output_path(text) if is_file else output_dir(text)
+
+
 def _import_parser(sub: Any) -> None:
     p = sub.add_parser("import", help="recordings (CSV/TSV, ROS bags, MCAP) → demonstrations")
     p.add_argument("recordings", nargs="+", metavar="RECORDING")
     p.add_argument("--task", required=True, metavar="TASK", help="the task file")
     p.add_argument("--env", metavar="SCENES", help="scene file; scenes named like recordings")
-    p.add_argument("-o", "--output", required=True, metavar="OUT", help="folder (or one .npz)")
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        type=_import_output,
+        metavar="OUT",
+        help="folder (or one .npz)",
+    )
     p.add_argument("--joints", help="read these columns/joints (comma separated)")
     p.add_argument("--joint-map", help="recorded=robot joint names, e.g. j1=shoulder_pan_joint")
     p.add_argument("--degrees", action="store_true", help="joint values are in degrees")
@@ -376,7 +390,9 @@ def register(sub: Any) -> None:
     p.add_argument("--extra-columns", help="extra columns (e.g. gripper), comma separated")
     p.add_argument("--time-unit", choices=["s", "ms"], default="s", help="time column unit")
     p.add_argument("--seed", type=int, default=0, help="random seed")
-    p.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder")
+    p.add_argument(
+        "-o", "--output", required=True, type=output_dir, metavar="DIR", help="output folder"
+    )
     add_json(p)
     p.set_defaults(func=command(_simulate))
 

@@ -28,6 +28,7 @@ from ikkt.errors import InvalidInputError, LearningError
 from ikkt.learning import RefineResult
 from ikkt.task import Scene, Task, load_scenes, load_task
 
+from .args import output_path
 from .workflow import Outcome, add_json, command, fmt_vec, parse_theta, split_list, theta_for
 
 # ----------------------------------------------------------------------------- learn
@@ -217,6 +218,22 @@ def _targets(pb: MotionProblem, sol: Any, y: dict[str, Any]) -> dict[str, float]
     }
 
 
+def _plan_files(output: str) -> tuple[Path, Path]:
+    """The files ``ikkt plan -o PLAN`` writes: ``PLAN.npz`` and ``PLAN.csv``."""
+    base = Path(output)
+    base = base.with_suffix("") if base.suffix in (".npz", ".csv") else base
+    return base.with_name(base.name + ".npz"), base.with_name(base.name + ".csv")
+
+
+def _plan_output(text: str) -> str:
+    """``ikkt plan -o``: both of its files can be written."""
+    if not text.strip() or "\0" in text:
+        return output_path(text)  # its error
+    for f in _plan_files(text):
+        output_path(str(f))
+    return text
+
+
 def _plan(args: argparse.Namespace) -> Outcome:
     task, theta, origin = _source(args)
     scene = _scene(args)
@@ -240,10 +257,9 @@ def _plan(args: argparse.Namespace) -> Outcome:
         "cost": sol.cost,
         "notes": sol.notes,
     }
-    base = Path(args.output)
-    base = base.with_suffix("") if base.suffix in (".npz", ".csv") else base
-    npz = demo.save(base.with_name(base.name + ".npz"))
-    csv = demo.to_csv(base.with_name(base.name + ".csv"))
+    npz_path, csv_path = _plan_files(args.output)
+    npz = demo.save(npz_path)
+    csv = demo.to_csv(csv_path)
     residuals = _targets(pb, sol, y)
     payload = {"plan": str(npz), "csv": str(csv), **demo.metadata["plan"], "residuals": residuals}
     lines = [f"planned {task.name!r} from {origin} in scene {payload['scene'] or '(defaults)'}"]
@@ -264,7 +280,14 @@ def register(sub: Any) -> None:
     p = sub.add_parser("learn", help="learn θ from demonstrations; write a model file")
     p.add_argument("task", metavar="TASK")
     p.add_argument("demos", nargs="+", metavar="DEMO", help="demonstration files (.npz)")
-    p.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file (.json)")
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        type=output_path,
+        metavar="MODEL",
+        help="model file (.json)",
+    )
     p.add_argument("--name", help="the model's name (default: the task's)")
     p.add_argument("--method", choices=["simplex", "sphere", "joint"], help="the QP variant")
     p.add_argument("--ridge", type=float, help="ridge regularisation (LearnOptions.ridge)")
@@ -297,7 +320,12 @@ def register(sub: Any) -> None:
     p.add_argument("--theta", help="with a task file: θ as name=value,... (default: all 1)")
     p.add_argument("--init", metavar="DEMO", help="start the solver from this trajectory")
     p.add_argument(
-        "-o", "--output", required=True, metavar="PLAN", help="writes PLAN.npz, PLAN.csv"
+        "-o",
+        "--output",
+        required=True,
+        type=_plan_output,
+        metavar="PLAN",
+        help="writes PLAN.npz, PLAN.csv",
     )
     add_json(p)
     p.set_defaults(func=command(_plan))

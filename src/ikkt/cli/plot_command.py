@@ -15,7 +15,7 @@ from typing import Any
 
 from ikkt.errors import InvalidInputError
 
-from .args import output_path
+from .args import output_dir
 
 
 def register(sub: Any) -> None:
@@ -30,7 +30,7 @@ def register(sub: Any) -> None:
     p.add_argument("file", metavar="FILE", help="the experiment's JSON")
     p.add_argument(
         "--out",
-        type=output_path,
+        type=output_dir,
         metavar="DIR",
         help="folder for the PNG files (default: the folder of FILE)",
     )

@@ -17,6 +17,7 @@ from ikkt.errors import InvalidInputError
 from ikkt.files import write_text_atomic
 from ikkt.task import describe_task, load_task
 
+from .args import output_path
 from .workflow import Outcome, add_json, command, fmt_vec, parse_pairs, split_list
 
 TOOL_WORDS = ("tcp", "tool", "ee", "end_effector", "flange", "hand", "gripper", "grasp", "tip")
@@ -285,7 +286,9 @@ def register(sub: Any) -> None:
     p.add_argument("--joints", help="with --urdf: the moving joints (comma separated)")
     p.add_argument("--option", help="bundled robot options, e.g. finger_width=0.04")
     p.add_argument("--frame", help="the tool frame (default: a frame on the last link)")
-    p.add_argument("-o", "--output", required=True, metavar="TASK", help="the task file")
+    p.add_argument(
+        "-o", "--output", required=True, type=output_path, metavar="TASK", help="the task file"
+    )
     p.add_argument("--force", action="store_true", help="overwrite an existing file")
     add_json(p)
     p.set_defaults(func=command(_init))

@@ -19,6 +19,7 @@ from ikkt.cli.args import (
     ArgumentParser,
     nonnegative_float,
     nonnegative_int,
+    output_dir,
     output_path,
     positive_int,
 )
@@ -43,7 +44,7 @@ def run_experiment(
     accepted."""
     ap = ArgumentParser(prog=prog, description=description)
     ap.add_argument("--json", type=output_path, metavar="PATH", help="write the result as JSON")
-    ap.add_argument("--plots", type=output_path, metavar="DIR", help="write PNG figures into DIR")
+    ap.add_argument("--plots", type=output_dir, metavar="DIR", help="write PNG figures into DIR")
     ap.add_argument(
         "--robot-figures",
         choices=MODES,

@@ -14,6 +14,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from ikkt.cli.args import output_path
 from ikkt.errors import IkktError
 
 from .scene import MISSING_EXTRA
@@ -53,10 +54,14 @@ def build_parser() -> argparse.ArgumentParser:
         "(default: recognised from the files' environment values)",
     )
     p.add_argument(
-        "--html", metavar="PATH", help="write a self-contained HTML file (opens offline) and exit"
+        "--html",
+        type=output_path,
+        metavar="PATH",
+        help="write a self-contained HTML file (opens offline) and exit",
     )
     p.add_argument(
         "--png",
+        type=output_path,
         metavar="PATH",
         help="write a picture of the first file's motion at key frames (robot meshes, rendered "
         "in headless Chromium) and exit",
