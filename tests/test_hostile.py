@@ -1966,6 +1966,14 @@ CLI_CASES = [
     P(["bench", "solver", "--seed", "x"], "--seed", id="cli-bench-solver-seed"),
     P(["bench", "peers", "--json", ""], "--json", id="cli-bench-peers-json-empty"),
     P(["robots", "--joints"], "--joints", id="cli-robots-unknown-flag"),
+    P(["simulate", "t.toml", "--rate", "0"], "argument --rate", id="cli-simulate-rate-zero"),
+    P(["simulate", "t.toml", "--rate", "-100"], "argument --rate", id="cli-simulate-rate-negative"),
+    P(
+        ["simulate", "t.toml", "--noise", "-1"],
+        "argument --noise",
+        id="cli-simulate-noise-negative",
+    ),
+    P(["simulate", "t.toml", "--jitter", "nan"], "argument --jitter", id="cli-simulate-jitter-nan"),
 ]
 
 

@@ -16,7 +16,7 @@ from ikkt.errors import InvalidInputError
 from ikkt.files import write_json_atomic, write_text_atomic
 from ikkt.task import Scene, Task, describe_task, load_scenes, load_task, scene_for
 
-from .args import output_dir, output_path
+from .args import nonnegative_float, output_dir, output_path, positive_float
 from .workflow import (
     Outcome,
     add_json,
@@ -66,7 +66,7 @@ def _simulate_one(task: Task, scene: Scene, theta: dict[str, float], args: Any, 
     sol = optimize(pb, theta, y)
     if not sol.converged:
         raise InvalidInputError(f"scene {scene.name!r}: the solve did not converge ({sol.reason})")
-    rate = args.rate or 1.0 / pb.tau
+    rate = args.rate if args.rate is not None else 1.0 / pb.tau
     points = pb.extended(sol.x, sol.prefix) if pb.order else np.vstack([pb.x0, sol.x])
     t, q = sample_motion(points, pb.T, pb.tau, rate)
     stamps = t + args.jitter * 1e-3 * rng.uniform(-1.0, 1.0, t.size)
@@ -100,7 +100,7 @@ def _simulate(args: argparse.Namespace) -> Outcome:
     for name, v in (("--noise", args.noise), ("--jitter", args.jitter)):
         if not (math.isfinite(v) and v >= 0):
             raise InvalidInputError(f"{name} must be ≥ 0, got {v}")
-    rate = args.rate or 1.0 / pb.tau
+    rate = args.rate if args.rate is not None else 1.0 / pb.tau  # --rate 0 is refused, not 1/τ
     if not rate > 0:
         raise InvalidInputError(f"--rate must be > 0 Hz, got {rate}")
     if args.jitter * 1e-3 >= 0.5 / rate:
@@ -384,9 +384,11 @@ def register(sub: Any) -> None:
     p.add_argument("task", metavar="TASK")
     p.add_argument("--env", required=True, metavar="SCENES", help="scene file: one recording each")
     p.add_argument("--theta", help="θ as name=value,... (default: all 1)")
-    p.add_argument("--noise", type=float, default=0.0, help="joint noise σ [rad]")
-    p.add_argument("--jitter", type=float, default=0.0, help="timestamp jitter ± [ms]")
-    p.add_argument("--rate", type=float, help="sampling rate [Hz] (default: the task's)")
+    p.add_argument("--noise", type=nonnegative_float, default=0.0, help="joint noise σ [rad]")
+    p.add_argument("--jitter", type=nonnegative_float, default=0.0, help="timestamp jitter ± [ms]")
+    p.add_argument(
+        "--rate", type=positive_float, help="sampling rate [Hz], > 0 (default: the task's)"
+    )
     p.add_argument("--extra-columns", help="extra columns (e.g. gripper), comma separated")
     p.add_argument("--time-unit", choices=["s", "ms"], default="s", help="time column unit")
     p.add_argument("--seed", type=int, default=0, help="random seed")

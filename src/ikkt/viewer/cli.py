@@ -14,7 +14,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from ikkt.cli.args import output_path
+from ikkt.cli.args import output_path, positive_float, positive_int
 from ikkt.errors import IkktError
 
 from .scene import MISSING_EXTRA
@@ -67,14 +67,18 @@ def build_parser() -> argparse.ArgumentParser:
         "in headless Chromium) and exit",
     )
     p.add_argument(
-        "--keyframes", type=int, default=5, metavar="N", help="key frames of --png (default 5)"
+        "--keyframes",
+        type=positive_int,
+        default=5,
+        metavar="N",
+        help="key frames of --png (default 5)",
     )
     p.add_argument(
         "--port", type=int, default=8080, help="port of the live viewer on 127.0.0.1 (default 8080)"
     )
     p.add_argument(
         "--tau",
-        type=float,
+        type=positive_float,
         metavar="SECONDS",
         help="time step for files that do not give one (default 0.1 s)",
     )
