@@ -1966,6 +1966,16 @@ CLI_CASES = [
     P(["bench", "solver", "--seed", "x"], "--seed", id="cli-bench-solver-seed"),
     P(["bench", "peers", "--json", ""], "--json", id="cli-bench-peers-json-empty"),
     P(["robots", "--joints"], "--joints", id="cli-robots-unknown-flag"),
+    P(["show", "--robot", "ur5", "x.npz"], "--robot", id="cli-show-unknown-robot"),
+    P(
+        ["show", "x.npz", "--robot", "panda", "--urdf", "a.urdf"],
+        "--urdf",
+        id="cli-show-robot-urdf",
+    ),
+    P(["show"], "FILE", id="cli-show-no-file"),
+    P(["show", "x.npz", "--tau", "0"], "argument --tau", id="cli-show-tau-zero"),
+    P(["show", "x.npz", "--keyframes", "0"], "--keyframes", id="cli-show-keyframes-zero"),
+    P(["show", "x.npz", "--html", ""], "--html", id="cli-show-html-empty"),
     P(["simulate", "t.toml", "--rate", "0"], "argument --rate", id="cli-simulate-rate-zero"),
     P(["simulate", "t.toml", "--rate", "-100"], "argument --rate", id="cli-simulate-rate-negative"),
     P(

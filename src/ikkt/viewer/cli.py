@@ -14,7 +14,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from ikkt.cli.args import output_path, positive_float, positive_int
+from ikkt.cli.args import ArgumentParser, output_path, positive_float, positive_int
 from ikkt.errors import IkktError
 
 from .scene import MISSING_EXTRA
@@ -24,7 +24,7 @@ log = logging.getLogger(__name__)
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser of ``ikkt show``."""
-    p = argparse.ArgumentParser(
+    p = ArgumentParser(
         prog="ikkt show",
         description="Show motions in 3D in the browser: the robot with its meshes, a time "
         "slider, the tool path and the scene. Live on 127.0.0.1, or --html for one offline file.",
