@@ -30,6 +30,16 @@ def test_bad_input_is_one_line_error(capsys) -> None:
     assert len(err.strip().splitlines()) == 1
 
 
+def test_version(capsys) -> None:
+    import ikkt
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr() == (f"ikkt {ikkt.__version__}\n", "")
+    assert ikkt.__version__ == "0.1.0"
+
+
 def test_unknown_option_is_rejected() -> None:
     with pytest.raises(SystemExit) as exc:
         main(["reach", "--bogus"])

@@ -32,6 +32,7 @@ import sys
 import traceback
 from collections.abc import Callable, Sequence
 
+import ikkt
 from ikkt.cli import extras, output, plot_command, workflow
 from ikkt.cli.args import (
     USAGE_ERROR,
@@ -120,6 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "-q", "--quiet", action="store_true", help="only errors (files asked for are written)"
     )
+    ap.add_argument("--version", action="version", version=f"ikkt {ikkt.__version__}")
     sub = ap.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("reach", help="Panda reaching example with an obstacle")
