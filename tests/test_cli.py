@@ -15,7 +15,7 @@ def test_reach_example_writes_json(tmp_path, capsys) -> None:
     out = tmp_path / "reach.json"
     assert main(["reach", "--T", "30", "--json", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "converged" in text
+    assert "converged" in text and f"wrote {out}" in text
     data = json.loads(out.read_text())
     assert data["converged"] and data["target_error_m"] < 1e-4
     assert len(data["x"]) == 30
@@ -165,3 +165,73 @@ def test_output_checks_say_why_and_leave_nothing(tmp_path: Path, monkeypatch) ->
 
 def _refuse(*a: object, **kw: object) -> int:
     raise PermissionError(13, "Permission denied")
+
+
+# ------------------------------------------------------------------------------ help texts
+def _command_lines() -> list[list[str]]:
+    """Every command and subcommand of ``ikkt`` (read from its parser)."""
+    from ikkt.cli import DELEGATED, build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    lines: list[list[str]] = [[]]
+    for name in sub.choices:
+        lines.append([name])
+        lines += [[name, s] for s in DELEGATED.get(name, {})]
+    return lines
+
+
+MARKUP = (":mod:`", ":class:`", ":func:`", ":meth:`", ":data:`", ":attr:`", "``", "`_")
+
+
+@pytest.mark.parametrize("argv", _command_lines(), ids=lambda a: " ".join(a) or "ikkt")
+def test_every_help_is_plain_text(argv: list[str], monkeypatch, capsys) -> None:
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "1")  # bench keytimes|peers: in this process
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    assert text.startswith("usage: ikkt"), text
+    assert not [m for m in MARKUP if m in text], text
+
+
+def test_every_positional_argument_is_explained() -> None:
+    from ikkt.cli import build_parser
+    from ikkt.viewer.cli import build_parser as show_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    parsers = {**sub.choices, "show": show_parser()}
+    missing = [
+        f"{name} {a.metavar or a.dest}"
+        for name, p in parsers.items()
+        for a in p._actions
+        if not a.option_strings and not isinstance(a, argparse._SubParsersAction) and not a.help
+    ]
+    assert missing == []
+
+
+def test_bench_peers_help_names_every_peer(monkeypatch, capsys) -> None:
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "1")
+    with pytest.raises(SystemExit):
+        main(["bench", "peers", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for peer in ("KOMO", "crocoddyl", "mim-solvers", "CasADi", "IPOPT", "SciPy", "CMA-ES", "Adam"):
+        assert peer in text, peer
+
+
+def test_reproduce_says_what_it_wrote(tmp_path: Path, capsys) -> None:
+    from ikkt.experiments.runner import run_experiment
+
+    out = tmp_path / "r.json"
+    rc = run_experiment(
+        ["--json", str(out), "--workers", "1"],
+        prog="ikkt reproduce fake",
+        description="a fake experiment",
+        reproduce=lambda **kwargs: {"a": 1},
+        format_table=lambda result: "the table",
+        accepted=lambda result: True,
+        noise_default=0.0,
+        noise_help="noise",
+        quick_help="quick",
+    )
+    assert rc == 0 and json.loads(out.read_text()) == {"a": 1}
+    assert capsys.readouterr().out.splitlines() == ["the table", f"wrote {out}"]

@@ -281,7 +281,11 @@ def format_table(rows: list[dict[str, Any]]) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = ArgumentParser(prog="ikkt bench forward", description=__doc__)
+    ap = ArgumentParser(
+        prog="ikkt bench forward",
+        description=__doc__,  # its lists as written (plain text: no reST markup)
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     ap.add_argument("--json", type=output_path, metavar="PATH", help="write the results as JSON")
     ap.add_argument("--runs", type=positive_int, default=5, help="solves per horizon (median)")
     ap.add_argument("--quick", action="store_true", help="only T = 25, 50, 100")

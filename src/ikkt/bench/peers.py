@@ -1,4 +1,6 @@
-"""Peer comparisons: ikkt against KOMO (rai's ``robotic`` 0.4.2), SciPy and generic learners.
+"""Peer comparisons: ikkt's solver against KOMO (rai's ``robotic`` 0.4.2), crocoddyl +
+mim-solvers (CSQP), CasADi + IPOPT and SciPy SLSQP; its learning against bilevel CMA-ES and a
+KKT-residual Adam.
 
 Run ``python benchmarks/bench_peers.py [--json PATH] [--quick]`` (or ``ikkt bench peers``). Returns
 and writes a JSON list of rows::
@@ -1384,7 +1386,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         flags = output.current().argv()  # -v/-q of this command
         cmd = [sys.executable, "-m", "ikkt.cli", *flags, "bench", "peers", *args_list]
         return subprocess.call(cmd, env=env)
-    ap = ArgumentParser(prog="ikkt bench peers", description=__doc__.split("\n")[0])
+    ap = ArgumentParser(prog="ikkt bench peers", description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", type=output_path, metavar="PATH", help="write the rows as JSON")
     ap.add_argument("--quick", action="store_true", help="reduced version (< 1 minute)")
     args = ap.parse_args(argv)

@@ -61,7 +61,7 @@ def _reach(args: argparse.Namespace) -> int:
     print(sol.summary())
     print(f"  final hand position error {err:.2e} m; obstacle rows active: {act}")
     if args.json:
-        write_json_atomic(args.json, reach_result(pb, y, sol))
+        print(f"wrote {write_json_atomic(args.json, reach_result(pb, y, sol))}")
     return 0 if sol.converged else 1
 
 

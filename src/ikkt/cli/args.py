@@ -19,21 +19,54 @@ import argparse
 import contextlib
 import math
 import os
+import re
 import secrets
 import sys
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 #: exit status of every user error (bad flag, value, path, missing extra)
 USAGE_ERROR = 2
 
 
 class ArgumentParser(argparse.ArgumentParser):
-    """:class:`argparse.ArgumentParser` whose errors are one ``error: ...`` line, status 2."""
+    """:class:`argparse.ArgumentParser` whose errors are one ``error: ...`` line, status 2, and
+    whose ``--help`` is plain text (:func:`plain_text`: a module docstring used as the
+    description shows no reST markup)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        for key in ("description", "epilog"):
+            if kwargs.get(key):
+                kwargs[key] = plain_text(kwargs[key])
+        super().__init__(*args, **kwargs)
+
+    def format_help(self) -> str:
+        return plain_text(super().format_help())
 
     def error(self, message: str) -> NoReturn:
         print(f"error: {self.prog}: {message} (see {self.prog} --help)", file=sys.stderr)
         raise SystemExit(USAGE_ERROR)
+
+
+#: ``:role:`~a.b.c``` / ``:role:`a.b``` (Sphinx cross references)
+_ROLE = re.compile(r":[a-z]+(?::[a-z]+)?:`(~?)([^`<]*?)(?:\s*<[^`]*>)?`")
+#: ```text <https://...>`_`` links
+_LINK = re.compile(r"`([^`<]+?)\s*<[^`>]+>`__?")
+
+
+def plain_text(text: str) -> str:
+    """``text`` without reST markup: roles (``:class:`~ikkt.Endgame``` → ``Endgame``,
+    ``:mod:`ikkt.speedups``` → ``ikkt.speedups``), double backticks, links (the text is
+    kept) and ``**bold**``; a paragraph-ending ``::`` becomes ``:``."""
+
+    def role(m: re.Match[str]) -> str:
+        target = m.group(2).strip()
+        return target.rsplit(".", 1)[-1] if m.group(1) else target
+
+    text = _ROLE.sub(role, text)
+    text = _LINK.sub(r"\1", text)
+    text = text.replace("``", "").replace("**", "")
+    return re.sub(r"(\S)::(\s*\n|\s*$)", r"\1:\2", text)
 
 
 def finite_float(text: str) -> float:

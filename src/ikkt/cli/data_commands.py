@@ -339,7 +339,12 @@ def _import_output(text: str) -> str:
 
 def _import_parser(sub: Any) -> None:
     p = sub.add_parser("import", help="recordings (CSV/TSV, ROS bags, MCAP) → demonstrations")
-    p.add_argument("recordings", nargs="+", metavar="RECORDING")
+    p.add_argument(
+        "recordings",
+        nargs="+",
+        metavar="RECORDING",
+        help="recording files: CSV/TSV of joint values over time, ROS 1/2 bags or MCAP",
+    )
     p.add_argument("--task", required=True, metavar="TASK", help="the task file")
     p.add_argument("--env", metavar="SCENES", help="scene file; scenes named like recordings")
     p.add_argument(
@@ -381,7 +386,7 @@ def _import_parser(sub: Any) -> None:
 
 def register(sub: Any) -> None:
     p = sub.add_parser("simulate", help="synthetic CSV recordings of a task (for tutorials)")
-    p.add_argument("task", metavar="TASK")
+    p.add_argument("task", metavar="TASK", help="the task file (TOML) to solve")
     p.add_argument("--env", required=True, metavar="SCENES", help="scene file: one recording each")
     p.add_argument("--theta", help="θ as name=value,... (default: all 1)")
     p.add_argument("--noise", type=nonnegative_float, default=0.0, help="joint noise σ [rad]")
@@ -401,6 +406,11 @@ def register(sub: Any) -> None:
     _import_parser(sub)
 
     p = sub.add_parser("inspect", help="what a demo, plan, model, task, scene or recording holds")
-    p.add_argument("file", metavar="FILE")
+    p.add_argument(
+        "file",
+        metavar="FILE",
+        help="a demonstration or plan (.npz), model (.json), task or scene file (.toml), or a "
+        "recording",
+    )
     add_json(p)
     p.set_defaults(func=command(_inspect))

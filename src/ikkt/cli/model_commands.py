@@ -278,7 +278,7 @@ def _plan(args: argparse.Namespace) -> Outcome:
 
 def register(sub: Any) -> None:
     p = sub.add_parser("learn", help="learn θ from demonstrations; write a model file")
-    p.add_argument("task", metavar="TASK")
+    p.add_argument("task", metavar="TASK", help="the task file (TOML) the demonstrations are of")
     p.add_argument("demos", nargs="+", metavar="DEMO", help="demonstration files (.npz)")
     p.add_argument(
         "-o",

@@ -84,11 +84,12 @@ def run_experiment(
         result = reproduce(quick=args.quick, noise_sigma=args.noise, seed=args.seed)
     print(format_table(result), flush=True)
     if args.json:
-        write_json_atomic(args.json, result)
+        print(f"wrote {write_json_atomic(args.json, result)}", flush=True)
     if args.plots:
         from .figures import plot_result
 
         result["plots"] = plot_result(result, args.plots, robot_figures=mode)
+        print(f"wrote {len(result['plots'])} figures into {args.plots}")
         if args.json:
             write_json_atomic(args.json, result)
     return 0 if accepted(result) else 1
