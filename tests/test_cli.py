@@ -235,3 +235,15 @@ def test_reproduce_says_what_it_wrote(tmp_path: Path, capsys) -> None:
     )
     assert rc == 0 and json.loads(out.read_text()) == {"a": 1}
     assert capsys.readouterr().out.splitlines() == ["the table", f"wrote {out}"]
+
+
+def test_a_failed_import_of_robotic_names_its_system_library(monkeypatch, capsys) -> None:
+    """Past the check (installed, but its import fails): the hint still names liblapack3."""
+    from ikkt.cli import _run
+
+    def run(args: argparse.Namespace) -> int:
+        raise ModuleNotFoundError("No module named 'robotic'", name="robotic")
+
+    assert _run(argparse.Namespace(func=run, verbose=0)) == 2
+    err = capsys.readouterr().err
+    assert "'robotic'" in err and "ikkt[bench]" in err and "liblapack3" in err, err

@@ -196,3 +196,4 @@ def test_plot_and_show_check_their_extras(tmp_path: Path) -> None:
     assert proc.returncode == 2 and "pip install 'ikkt[viewer]'" in proc.stderr
     proc = _blocked("robotic", ["bench", "peers", "--quick"], tmp_path)
     assert proc.returncode == 2 and "pip install 'ikkt[bench]'" in proc.stderr
+    assert "liblapack3" in proc.stderr

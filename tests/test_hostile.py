@@ -2017,7 +2017,8 @@ def test_cli_missing_extra_is_named(monkeypatch, capsys) -> None:
     assert main(["bench", "peers", "--quick"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error:") and "robotic" in err and "[bench]" in err
-    assert "Traceback" not in err
+    assert "apt-get install -y liblapack3" in err  # the system library pip does not install
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize("installed", [True, False], ids=["peers-installed", "peers-missing"])

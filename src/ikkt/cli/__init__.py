@@ -204,6 +204,7 @@ def _run(args: argparse.Namespace) -> int:
             return _internal_error(exc, args.verbose)
         extra = EXTRAS.get(missing)
         hint = f"pip install 'ikkt[{extra}]'" if extra else f"pip install {missing}"
+        hint += extras.SYSTEM_HINT.get(missing, "")
         print(
             f"error: this command needs the optional package {missing!r}, which is not "
             f"installed: {hint}",

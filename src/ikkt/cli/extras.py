@@ -24,17 +24,28 @@ from ikkt.errors import IkktError
 
 @dataclass(frozen=True)
 class Need:
-    """An optional package: the module to find, the ikkt extra that installs it, and why."""
+    """An optional package: the module to find, the ikkt extra that installs it, why, and the
+    system library it needs that pip does not install (a Debian package name, or "")."""
 
     module: str
     extra: str
     why: str
+    system: str = ""
 
     def message(self, what: str, state: str = "is not installed") -> str:
         return (
             f"{what} needs {self.module} ({self.why}), which {state}: "
             f"pip install 'ikkt[{self.extra}]' "
-            f"(in a clone of ikkt: pip install -e '.[{self.extra}]')"
+            f"(in a clone of ikkt: pip install -e '.[{self.extra}]')" + self.system_hint()
+        )
+
+    def system_hint(self) -> str:
+        """``"; it also needs ..."`` for a package that needs a system library, else ``""``."""
+        if not self.system:
+            return ""
+        return (
+            f"; {self.module} also needs the system library {self.system}, which pip does not "
+            f"install (Debian/Ubuntu: apt-get install -y {self.system})"
         )
 
 
@@ -45,12 +56,14 @@ class MissingExtraError(IkktError):
 PLOT = Need("matplotlib", "plot", "for the figures")
 VIEWER = Need("viser", "viewer", "the 3D viewer")
 PEERS = (
-    Need("robotic", "bench", "rai's KOMO, a benchmark peer"),
+    Need("robotic", "bench", "rai's KOMO, a benchmark peer", system="liblapack3"),
     Need("cma", "bench", "CMA-ES, a benchmark peer"),
     Need("lxml", "bench", "rai's URDF importer"),
 )
 #: the ikkt extra that installs an importable top-level module (the CLI's ImportError hint)
 EXTRA_OF = {n.module: n.extra for n in (PLOT, VIEWER, *PEERS)}
+#: the system libraries they need beside (the CLI's ImportError hint)
+SYSTEM_HINT = {n.module: n.system_hint() for n in (PLOT, VIEWER, *PEERS) if n.system}
 
 
 #: the experiments of ``ikkt reproduce`` (their ``--plots`` needs matplotlib)
