@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import argparse
 import json
+from pathlib import Path
 
 import pytest
 
@@ -13,7 +15,7 @@ def test_reach_example_writes_json(tmp_path, capsys) -> None:
     out = tmp_path / "reach.json"
     assert main(["reach", "--T", "30", "--json", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "converged" in text
+    assert "converged" in text and f"wrote {out}" in text
     data = json.loads(out.read_text())
     assert data["converged"] and data["target_error_m"] < 1e-4
     assert len(data["x"]) == 30
@@ -26,6 +28,16 @@ def test_bad_input_is_one_line_error(capsys) -> None:
     err = capsys.readouterr().err
     assert err.startswith("error: ikkt reach: argument --T:") and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_version(capsys) -> None:
+    import ikkt
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr() == (f"ikkt {ikkt.__version__}\n", "")
+    assert ikkt.__version__ == "0.1.0"
 
 
 def test_unknown_option_is_rejected() -> None:
@@ -51,3 +63,187 @@ def test_bench_forward_quick_single_row() -> None:
     row = measure(25, runs=1)
     assert set(row) >= {"T", "median_s", "iterations", "converged", "max_violation", "peak_rss_mb"}
     assert row["converged"] and row["max_violation"] <= 1e-5
+
+
+# ------------------------------------------------------------------------------ output paths
+#: command lines with an output that cannot be written ({file}: an existing file, {dir}: an
+#: existing folder) and what the one error line says; refused when the line is parsed
+BAD_OUTPUTS = [
+    (["reach", "--json", "{file}/r.json"], "{file} is a file, not a folder"),
+    (["reach", "--json", "{dir}"], "{dir} is a folder, not a file"),
+    (["reproduce", "box-slide", "--quick", "--json", "{file}/box.json"], "is a file, not a"),
+    (["reproduce", "drawer", "--plots", "{file}"], "{file} is a file, not a folder"),
+    (["bench", "forward", "--json", "{dir}"], "is a folder, not a file"),
+    (["bench", "learn", "--json", "{file}/l.json"], "is a file, not a folder"),
+    (["bench", "peers", "--json", "{file}/p.json"], "is a file, not a folder"),
+    (["bench", "solver", "--json", "{dir}"], "is a folder, not a file"),
+    (["bench", "keytimes", "--figure", "{dir}"], "is a folder, not a file"),
+    (["bench", "robust", "--plot", "{file}/r.png"], "is a file, not a folder"),
+    (["plot", "{file}", "--out", "{file}"], "{file} is a file, not a folder"),
+    (["init", "--robot", "panda", "-o", "{file}/m.toml"], "{file} is a file, not a folder"),
+    (["simulate", "t.toml", "--env", "s.toml", "-o", "{file}"], "is a file, not a folder"),
+    (["import", "r.csv", "--task", "t.toml", "-o", "{file}/d.npz"], "is a file, not a folder"),
+    (["import", "r.csv", "--task", "t.toml", "-o", "{file}"], "is a file, not a folder"),
+    (["learn", "t.toml", "d.npz", "-o", "{dir}"], "{dir} is a folder, not a file"),
+    (["plan", "m.json", "-o", "{file}/plan"], "{file} is a file, not a folder"),
+]
+
+
+@pytest.mark.parametrize(
+    "argv,reason",
+    BAD_OUTPUTS,
+    ids=["-".join(a[:2]) + f"-{i}" for i, (a, _) in enumerate(BAD_OUTPUTS)],
+)
+def test_an_unwritable_output_is_refused_before_any_work(
+    argv: list[str], reason: str, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "1")  # bench keytimes|peers: in this process
+    monkeypatch.chdir(tmp_path)
+    blocker = tmp_path / "wipe.toml"
+    blocker.write_text("x")
+    (tmp_path / "out").mkdir()
+    names = {"file": str(blocker), "dir": str(tmp_path / "out")}
+    with pytest.raises(SystemExit) as exc:
+        main([a.format(**names) for a in argv])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and len(err.strip().splitlines()) == 1, err
+    assert "cannot write" in err and reason.format(**names) in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "wipe.toml"]  # no probe left
+    assert blocker.read_text() == "x" and not any((tmp_path / "out").iterdir())
+
+
+def test_a_bad_output_of_box_slide_fails_before_solving(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    import ikkt.experiments.box_slide as box_slide
+
+    def solving(**kwargs: object) -> dict:
+        raise AssertionError("the experiment ran before its output path was checked")
+
+    monkeypatch.setattr(box_slide, "reproduce", solving)
+    blocker = tmp_path / "f.png"
+    blocker.write_text("x")
+    bad = [["--json", str(tmp_path)], ["--plots", str(blocker)], ["--json", f"{blocker}/b.json"]]
+    if Path("/proc/self").is_dir():  # not writable, also for root
+        bad.append(["--json", "/proc/box.json"])
+    for flags in bad:
+        with pytest.raises(SystemExit) as exc:  # through ikkt's command line
+            main(["reproduce", "box-slide", "--quick", *flags])
+        assert exc.value.code == 2
+        with pytest.raises(SystemExit) as exc:  # and the experiment's own parser
+            box_slide.main(["--quick", *flags])
+        assert exc.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 2 and all("cannot write" in line for line in err), err
+    if Path("/proc/self").is_dir():
+        assert err[0].endswith(": /proc is not writable (see ikkt reproduce box-slide --help)")
+
+
+def test_output_checks_say_why_and_leave_nothing(tmp_path: Path, monkeypatch) -> None:
+    from ikkt.cli import args
+
+    (tmp_path / "f").write_text("x")
+    assert args.unwritable(tmp_path / "new" / "sub" / "r.json") is None  # created when written
+    assert args.unwritable(tmp_path / "new", folder=True) is None
+    assert args.unwritable(tmp_path / "f") is None  # replaced when written
+    assert (
+        args.unwritable(tmp_path / "f" / "a" / "b.json")
+        == f"{tmp_path / 'f'} is a file, not a folder"
+    )
+    assert (
+        args.unwritable(tmp_path / "f", folder=True) == f"{tmp_path / 'f'} is a file, not a folder"
+    )
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f"]  # no folder made, no probe left
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(args.os, "open", _refuse)  # a folder where nothing can be created
+    assert args.unwritable(tmp_path / "new" / "r.json") == f"{tmp_path} is not writable"
+    assert args.unwritable("r.json") == f"the current folder ({tmp_path}) is not writable"
+    with pytest.raises(argparse.ArgumentTypeError, match="cannot write out: the current folder"):
+        args.output_dir("out")
+
+
+def _refuse(*a: object, **kw: object) -> int:
+    raise PermissionError(13, "Permission denied")
+
+
+# ------------------------------------------------------------------------------ help texts
+def _command_lines() -> list[list[str]]:
+    """Every command and subcommand of ``ikkt`` (read from its parser)."""
+    from ikkt.cli import DELEGATED, build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    lines: list[list[str]] = [[]]
+    for name in sub.choices:
+        lines.append([name])
+        lines += [[name, s] for s in DELEGATED.get(name, {})]
+    return lines
+
+
+MARKUP = (":mod:`", ":class:`", ":func:`", ":meth:`", ":data:`", ":attr:`", "``", "`_")
+
+
+@pytest.mark.parametrize("argv", _command_lines(), ids=lambda a: " ".join(a) or "ikkt")
+def test_every_help_is_plain_text(argv: list[str], monkeypatch, capsys) -> None:
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "1")  # bench keytimes|peers: in this process
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    assert text.startswith("usage: ikkt"), text
+    assert not [m for m in MARKUP if m in text], text
+
+
+def test_every_positional_argument_is_explained() -> None:
+    from ikkt.cli import build_parser
+    from ikkt.viewer.cli import build_parser as show_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    parsers = {**sub.choices, "show": show_parser()}
+    missing = [
+        f"{name} {a.metavar or a.dest}"
+        for name, p in parsers.items()
+        for a in p._actions
+        if not a.option_strings and not isinstance(a, argparse._SubParsersAction) and not a.help
+    ]
+    assert missing == []
+
+
+def test_bench_peers_help_names_every_peer(monkeypatch, capsys) -> None:
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "1")
+    with pytest.raises(SystemExit):
+        main(["bench", "peers", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for peer in ("KOMO", "crocoddyl", "mim-solvers", "CasADi", "IPOPT", "SciPy", "CMA-ES", "Adam"):
+        assert peer in text, peer
+
+
+def test_reproduce_says_what_it_wrote(tmp_path: Path, capsys) -> None:
+    from ikkt.experiments.runner import run_experiment
+
+    out = tmp_path / "r.json"
+    rc = run_experiment(
+        ["--json", str(out), "--workers", "1"],
+        prog="ikkt reproduce fake",
+        description="a fake experiment",
+        reproduce=lambda **kwargs: {"a": 1},
+        format_table=lambda result: "the table",
+        accepted=lambda result: True,
+        noise_default=0.0,
+        noise_help="noise",
+        quick_help="quick",
+    )
+    assert rc == 0 and json.loads(out.read_text()) == {"a": 1}
+    assert capsys.readouterr().out.splitlines() == ["the table", f"wrote {out}"]
+
+
+def test_a_failed_import_of_robotic_names_its_system_library(monkeypatch, capsys) -> None:
+    """Past the check (installed, but its import fails): the hint still names liblapack3."""
+    from ikkt.cli import _run
+
+    def run(args: argparse.Namespace) -> int:
+        raise ModuleNotFoundError("No module named 'robotic'", name="robotic")
+
+    assert _run(argparse.Namespace(func=run, verbose=0)) == 2
+    err = capsys.readouterr().err
+    assert "'robotic'" in err and "ikkt[bench]" in err and "liblapack3" in err, err

@@ -1973,6 +1973,24 @@ CLI_CASES = [
       id="cli-learn-ridge-negative"),
     P(["import", "r.csv", "--task", "t.toml", "-o", "d", "--rest-tol", "-1"], "--rest-tol",
       id="cli-import-rest-tol-negative"),
+    P(["show", "--robot", "ur5", "x.npz"], "--robot", id="cli-show-unknown-robot"),
+    P(
+        ["show", "x.npz", "--robot", "panda", "--urdf", "a.urdf"],
+        "--urdf",
+        id="cli-show-robot-urdf",
+    ),
+    P(["show"], "FILE", id="cli-show-no-file"),
+    P(["show", "x.npz", "--tau", "0"], "argument --tau", id="cli-show-tau-zero"),
+    P(["show", "x.npz", "--keyframes", "0"], "--keyframes", id="cli-show-keyframes-zero"),
+    P(["show", "x.npz", "--html", ""], "--html", id="cli-show-html-empty"),
+    P(["simulate", "t.toml", "--rate", "0"], "argument --rate", id="cli-simulate-rate-zero"),
+    P(["simulate", "t.toml", "--rate", "-100"], "argument --rate", id="cli-simulate-rate-negative"),
+    P(
+        ["simulate", "t.toml", "--noise", "-1"],
+        "argument --noise",
+        id="cli-simulate-noise-negative",
+    ),
+    P(["simulate", "t.toml", "--jitter", "nan"], "argument --jitter", id="cli-simulate-jitter-nan"),
 ]  # fmt: skip
 
 
@@ -1987,8 +2005,13 @@ def test_cli_bad_input_is_one_error_line(argv: list[str], fragment: str, capsys)
     assert fragment in err, err
 
 
-def test_cli_library_error_is_one_line(tmp_path: Path, capsys) -> None:
+def test_cli_library_error_is_one_line(tmp_path: Path, monkeypatch, capsys) -> None:
+    from ikkt.cli import args
+
     blocker = write(tmp_path, "file", "x")
+    # the path passes the check when the line is parsed (the folder changed since): the write's
+    # own error is still one line
+    monkeypatch.setattr(args, "unwritable", lambda path, folder=False: None)
     assert main(["reach", "--T", "5", "--json", str(blocker / "out.json")]) in (2,)
     err = capsys.readouterr().err
     assert err.startswith("error: cannot write") and "out.json" in err and "Traceback" not in err
@@ -2001,7 +2024,23 @@ def test_cli_missing_extra_is_named(monkeypatch, capsys) -> None:
     assert main(["bench", "peers", "--quick"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error:") and "robotic" in err and "[bench]" in err
-    assert "Traceback" not in err
+    assert "apt-get install -y liblapack3" in err  # the system library pip does not install
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("installed", [True, False], ids=["peers-installed", "peers-missing"])
+def test_cli_bad_path_is_refused_before_a_missing_extra(
+    installed: bool, monkeypatch, capsys
+) -> None:
+    """``bench peers --json ''`` is the same usage error with and without the bench extra."""
+    from ikkt.cli import extras
+
+    monkeypatch.setattr(extras, "installed", lambda module: installed)
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", "peers", "--json", ""])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "--json" in err and "robotic" not in err, err
 
 
 def test_cli_internal_error_has_no_traceback_unless_vv(monkeypatch, capsys) -> None:

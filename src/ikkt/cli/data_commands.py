@@ -19,7 +19,7 @@ from ikkt.errors import DegreesError, InvalidInputError
 from ikkt.files import write_json_atomic, write_text_atomic
 from ikkt.task import Scene, Task, describe_task, load_scenes, load_task, scene_for
 
-from .args import nonnegative_float
+from .args import nonnegative_float, output_dir, output_path, positive_float
 from .workflow import (
     Outcome,
     add_json,
@@ -69,7 +69,7 @@ def _simulate_one(task: Task, scene: Scene, theta: dict[str, float], args: Any, 
     sol = optimize(pb, theta, y)
     if not sol.converged:
         raise InvalidInputError(f"scene {scene.name!r}: the solve did not converge ({sol.reason})")
-    rate = args.rate or 1.0 / pb.tau
+    rate = args.rate if args.rate is not None else 1.0 / pb.tau
     points = pb.extended(sol.x, sol.prefix) if pb.order else np.vstack([pb.x0, sol.x])
     t, q = sample_motion(points, pb.T, pb.tau, rate)
     stamps = t + args.jitter * 1e-3 * rng.uniform(-1.0, 1.0, t.size)
@@ -103,7 +103,7 @@ def _simulate(args: argparse.Namespace) -> Outcome:
     for name, v in (("--noise", args.noise), ("--jitter", args.jitter)):
         if not (math.isfinite(v) and v >= 0):
             raise InvalidInputError(f"{name} must be ≥ 0, got {v}")
-    rate = args.rate or 1.0 / pb.tau
+    rate = args.rate if args.rate is not None else 1.0 / pb.tau  # --rate 0 is refused, not 1/τ
     if not rate > 0:
         raise InvalidInputError(f"--rate must be > 0 Hz, got {rate}")
     if args.jitter * 1e-3 >= 0.5 / rate:
@@ -361,12 +361,30 @@ def _inspect(args: argparse.Namespace) -> Outcome:
 
 
 # ----------------------------------------------------------------------------- parsers
+def _import_output(text: str) -> str:
+    """``ikkt import -o``: one ``.npz`` file, or a folder."""
+    is_file = text.endswith(".npz") and not Path(text).is_dir()
+    return output_path(text) if is_file else output_dir(text)
+
+
 def _import_parser(sub: Any) -> None:
     p = sub.add_parser("import", help="recordings (CSV/TSV, ROS bags, MCAP) → demonstrations")
-    p.add_argument("recordings", nargs="+", metavar="RECORDING")
+    p.add_argument(
+        "recordings",
+        nargs="+",
+        metavar="RECORDING",
+        help="recording files: CSV/TSV of joint values over time, ROS 1/2 bags or MCAP",
+    )
     p.add_argument("--task", required=True, metavar="TASK", help="the task file")
     p.add_argument("--env", metavar="SCENES", help="scene file; scenes named like recordings")
-    p.add_argument("-o", "--output", required=True, metavar="OUT", help="folder (or one .npz)")
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        type=_import_output,
+        metavar="OUT",
+        help="folder (or one .npz)",
+    )
     p.add_argument("--joints", help="read these columns/joints (comma separated)")
     p.add_argument("--joint-map", help="recorded=robot joint names, e.g. j1=shoulder_pan_joint")
     p.add_argument("--degrees", action="store_true", help="joint values are in degrees")
@@ -400,22 +418,31 @@ def _import_parser(sub: Any) -> None:
 
 def register(sub: Any) -> None:
     p = sub.add_parser("simulate", help="synthetic CSV recordings of a task (for tutorials)")
-    p.add_argument("task", metavar="TASK")
+    p.add_argument("task", metavar="TASK", help="the task file (TOML) to solve")
     p.add_argument("--env", required=True, metavar="SCENES", help="scene file: one recording each")
     p.add_argument("--theta", help="θ as name=value,... (default: all 1)")
-    p.add_argument("--noise", type=float, default=0.0, help="joint noise σ [rad]")
-    p.add_argument("--jitter", type=float, default=0.0, help="timestamp jitter ± [ms]")
-    p.add_argument("--rate", type=float, help="sampling rate [Hz] (default: the task's)")
+    p.add_argument("--noise", type=nonnegative_float, default=0.0, help="joint noise σ [rad]")
+    p.add_argument("--jitter", type=nonnegative_float, default=0.0, help="timestamp jitter ± [ms]")
+    p.add_argument(
+        "--rate", type=positive_float, help="sampling rate [Hz], > 0 (default: the task's)"
+    )
     p.add_argument("--extra-columns", help="extra columns (e.g. gripper), comma separated")
     p.add_argument("--time-unit", choices=["s", "ms"], default="s", help="time column unit")
     p.add_argument("--seed", type=int, default=0, help="random seed")
-    p.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder")
+    p.add_argument(
+        "-o", "--output", required=True, type=output_dir, metavar="DIR", help="output folder"
+    )
     add_json(p)
     p.set_defaults(func=command(_simulate))
 
     _import_parser(sub)
 
     p = sub.add_parser("inspect", help="what a demo, plan, model, task, scene or recording holds")
-    p.add_argument("file", metavar="FILE")
+    p.add_argument(
+        "file",
+        metavar="FILE",
+        help="a demonstration or plan (.npz), model (.json), task or scene file (.toml), or a "
+        "recording",
+    )
     add_json(p)
     p.set_defaults(func=command(_inspect))

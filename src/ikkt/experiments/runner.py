@@ -19,6 +19,7 @@ from ikkt.cli.args import (
     ArgumentParser,
     nonnegative_float,
     nonnegative_int,
+    output_dir,
     output_path,
     positive_int,
 )
@@ -43,7 +44,7 @@ def run_experiment(
     accepted."""
     ap = ArgumentParser(prog=prog, description=description)
     ap.add_argument("--json", type=output_path, metavar="PATH", help="write the result as JSON")
-    ap.add_argument("--plots", type=output_path, metavar="DIR", help="write PNG figures into DIR")
+    ap.add_argument("--plots", type=output_dir, metavar="DIR", help="write PNG figures into DIR")
     ap.add_argument(
         "--robot-figures",
         choices=MODES,
@@ -83,11 +84,12 @@ def run_experiment(
         result = reproduce(quick=args.quick, noise_sigma=args.noise, seed=args.seed)
     print(format_table(result), flush=True)
     if args.json:
-        write_json_atomic(args.json, result)
+        print(f"wrote {write_json_atomic(args.json, result)}", flush=True)
     if args.plots:
         from .figures import plot_result
 
         result["plots"] = plot_result(result, args.plots, robot_figures=mode)
+        print(f"wrote {len(result['plots'])} figures into {args.plots}")
         if args.json:
             write_json_atomic(args.json, result)
     return 0 if accepted(result) else 1

@@ -14,6 +14,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from ikkt.cli.args import ArgumentParser, output_path, positive_float, positive_int
 from ikkt.errors import IkktError
 
 from .scene import MISSING_EXTRA
@@ -23,7 +24,7 @@ log = logging.getLogger(__name__)
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser of ``ikkt show``."""
-    p = argparse.ArgumentParser(
+    p = ArgumentParser(
         prog="ikkt show",
         description="Show motions in 3D in the browser: the robot with its meshes, a time "
         "slider, the tool path and the scene. Live on 127.0.0.1, or --html for one offline file.",
@@ -53,23 +54,31 @@ def build_parser() -> argparse.ArgumentParser:
         "(default: recognised from the files' environment values)",
     )
     p.add_argument(
-        "--html", metavar="PATH", help="write a self-contained HTML file (opens offline) and exit"
+        "--html",
+        type=output_path,
+        metavar="PATH",
+        help="write a self-contained HTML file (opens offline) and exit",
     )
     p.add_argument(
         "--png",
+        type=output_path,
         metavar="PATH",
         help="write a picture of the first file's motion at key frames (robot meshes, rendered "
         "in headless Chromium) and exit",
     )
     p.add_argument(
-        "--keyframes", type=int, default=5, metavar="N", help="key frames of --png (default 5)"
+        "--keyframes",
+        type=positive_int,
+        default=5,
+        metavar="N",
+        help="key frames of --png (default 5)",
     )
     p.add_argument(
         "--port", type=int, default=8080, help="port of the live viewer on 127.0.0.1 (default 8080)"
     )
     p.add_argument(
         "--tau",
-        type=float,
+        type=positive_float,
         metavar="SECONDS",
         help="time step for files that do not give one (default 0.1 s)",
     )
