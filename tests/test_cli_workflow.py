@@ -194,6 +194,8 @@ def test_import_learn_plan_inspect(recorded: Path, capsys: pytest.CaptureFixture
         assert code == 0 and facts["kind"] == kind, f
     code, out, _ = run(capsys, "inspect", str(recorded / "model.json"))
     assert "θ reach" in out and "re-plan it with" in out
+    # which estimate the model holds: ikkt learn saves the robust fit's θ
+    assert "(3 demonstrations, inverse KKT (simplex) → robust fit; θ from the last)" in out
 
 
 def test_plan_that_does_not_converge_exits_1(
@@ -319,3 +321,5 @@ def test_noisy_recordings_refined(recorded: Path, capsys: pytest.CaptureFixture[
         abs(data["refined"]["theta_kkt"][k] - v / total) / (v / total) for k, v in THETA.items()
     )
     assert err < 0.05 and err < plain, (err, plain)
+    code, out, _ = run(capsys, "inspect", str(recorded / "noisy.json"))
+    assert "inverse KKT (simplex) → robust fit → trajectory matching; θ from the last" in out

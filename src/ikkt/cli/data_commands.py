@@ -256,11 +256,18 @@ def _inspect_npz(path: Path) -> tuple[dict[str, Any], str]:
 
 
 def _model_text(path: Path, m: LearnedModel) -> list[str]:
-    how = str(m.provenance.get("method"))
+    # the steps that made θ, in order; θ is the last one's (ikkt learn: plain, robust, refined)
+    steps = [f"inverse KKT ({m.provenance.get('method')})"]
+    estimator = str(m.provenance.get("estimator", ""))
+    if estimator == "robust":
+        steps.append("robust fit")
+    elif estimator == "plain (robust failed)":
+        steps[0] += " (the robust fit failed)"
     if m.provenance.get("refined"):
-        how += " + trajectory matching"
+        steps.append("trajectory matching")
+    how = " → ".join(steps) + ("; θ from the last" if len(steps) > 1 else "")
     n = len(m.provenance.get("demonstrations", []))
-    lines = [f"{path}: learned model ({how}, {n} demonstrations)"]
+    lines = [f"{path}: learned model ({n} demonstrations, {how})"]
     for k in m.parameters:
         tag = "" if m.identifiable.get(k) else "  (NOT identifiable)"
         lines.append(f"  θ {k:<16} = {m.theta[k]:.6g}{tag}")
