@@ -151,6 +151,30 @@ def test_urdf_robot_and_meshes_cached_per_urdf(tmp_path, panda) -> None:
     assert hand.joint == r.model.getJointId("panda_joint7")  # fused onto the last moving joint
 
 
+def test_copied_urdf_finds_example_robot_data_meshes(tmp_path) -> None:
+    """The tutorial's UR5: its URDF copied out of example-robot-data, without the meshes, still
+    names them package://example-robot-data/...; the installed package provides them."""
+    from ikkt import Robot
+    from ikkt.viewer import geometry
+
+    text = (robots.robots_dir() / "ur_description/urdf/ur5_robot.urdf").read_text()
+    assert "package://example-robot-data/robots/ur_description/meshes" in text
+    (tmp_path / "urdf").mkdir()
+    urdf = tmp_path / "urdf" / "ur5_robot.urdf"
+    urdf.write_text(text)
+    parts = geometry.visual_parts(Robot.from_urdf(urdf))
+    assert {p.name for p in parts} >= {"base_link_0", "wrist_3_link_0"}
+    # a package nobody provides: the error says what --package-dir must hold
+    other = tmp_path / "urdf" / "mine.urdf"
+    other.write_text(
+        text.replace("package://example-robot-data/robots/ur_description", "package://my_arm")
+    )
+    with pytest.raises(
+        RobotModelError, match="holds a folder named 'my_arm' with --package-dir DIR"
+    ):
+        geometry.visual_parts(Robot.from_urdf(other))
+
+
 # ------------------------------------------------------------------ shapes
 def test_shape_vocabulary_and_colours() -> None:
     assert parse_color("tab:green") == (44, 160, 44)

@@ -10,6 +10,7 @@ Loaded parts are cached per URDF source (file, kept joints, locked values, packa
 from __future__ import annotations
 
 import logging
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -86,6 +87,7 @@ def visual_parts(
             f"robot {robot.name!r} has no URDF source; build it with Robot.from_urdf to view it"
         )
     dirs = tuple(str(d) for d in (package_dirs or package_dirs_of(robot)))
+    dirs += tuple(d for d in installed_package_dirs(str(urdf)) if d not in dirs)
     joints = tuple(str(j) for j in robot.joint_names)
     locked = robot.source.get("locked") or {}
     locked_t = tuple(sorted((str(k), float(v)) for k, v in dict(locked).items()))  # type: ignore[call-overload]
@@ -101,12 +103,42 @@ _CACHE_SIZE = 8
 _CACHE: dict[tuple[object, ...], tuple[VisualPart, ...]] = {}
 
 
+#: ``package://`` names that the installed example-robot-data provides
+_ROBOT_DATA = "example-robot-data"
+
+
+def installed_package_dirs(urdf: str) -> list[str]:
+    """Folders of installed packages that ``urdf``'s ``package://`` URIs name.
+
+    A URDF copied out of example-robot-data (the tutorial's UR5) still names its meshes
+    ``package://example-robot-data/robots/...``: that package resolves against the installed
+    example-robot-data's share folder (the parent of its ``example-robot-data`` folder).
+    """
+    try:
+        text = Path(urdf).read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return []
+    if f"package://{_ROBOT_DATA}/" not in text:
+        return []
+    try:
+        from ikkt.robots import robots_dir
+
+        share = robots_dir().parent.parent
+    except Exception:  # noqa: BLE001 - example-robot-data missing: nothing to add
+        return []
+    return [str(share)] if (share / _ROBOT_DATA).is_dir() else []
+
+
 def _load_parts(urdf: str, dirs: tuple[str, ...], model: pin.Model) -> tuple[VisualPart, ...]:
     try:
         gm = pin.buildGeomFromUrdf(model, urdf, pin.GeometryType.VISUAL, package_dirs=list(dirs))
     except Exception as exc:  # pinocchio raises plain ValueError/RuntimeError
+        found = re.search(r"package://([^/\s]+)/", str(exc))
+        holds = f"a folder named {found.group(1)!r}" if found else "the packages' folders"
         raise RobotModelError(
-            f"cannot load the visual meshes of {urdf!r} (package folders {list(dirs)}): {exc}"
+            f"cannot load the visual meshes of {urdf!r} (package folders {list(dirs)}): {exc} "
+            f"Give the folder that holds {holds} with --package-dir DIR "
+            "(package_dirs= in Python)"
         ) from exc
     parts = []
     for go in gm.geometryObjects:
