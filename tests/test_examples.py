@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import re
 import subprocess
 import sys
@@ -90,3 +91,40 @@ def test_gallery_shows_every_example_with_its_figures() -> None:
         assert any(Path(f).name.startswith(p.name[:3]) for f in figures), p.name
     missing = [f for f in figures if not (gallery.parent / f).is_file()]
     assert not missing, f"docs/gallery.md shows figures that do not exist: {missing}"
+
+
+def _doc_python_blocks() -> list[tuple[str, str]]:
+    docs = [README, *sorted((ROOT / "docs").glob("*.md"))]
+    return [
+        (f"{p.name}:{p.read_text(encoding='utf-8')[: m.start()].count(chr(10)) + 1}", m.group(1))
+        for p in docs
+        for m in re.finditer(r"^```python\n(.*?)^```", p.read_text(encoding="utf-8"), re.M | re.S)
+    ]
+
+
+def test_doc_python_blocks_import_what_they_use() -> None:
+    """Every ```python block of README.md and docs/*.md parses, imports ``ikkt`` when it reads
+    ``ikkt.…`` (README's blocks continue its first one), and names only things that exist in
+    its ``from ikkt… import`` lines. Free names such as ``problem`` or ``demos`` are the
+    reader's own (the prose says what they are)."""
+    import importlib
+
+    blocks = _doc_python_blocks()
+    assert len(blocks) >= 10
+    readme_imports = False
+    for where, code in blocks:
+        tree = ast.parse(code, where)
+        imports = {
+            a.asname or a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names
+        }
+        if where.startswith("README.md"):
+            readme_imports = readme_imports or "ikkt" in imports
+            imports |= {"ikkt"} if readme_imports else set()
+        reads = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)}
+        assert "ikkt" not in reads or "ikkt" in imports, f"{where}: uses ikkt. without import ikkt"
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("ikkt"):
+                module = importlib.import_module(str(node.module))
+                for a in node.names:
+                    if not hasattr(module, a.name):  # a submodule: from ikkt import viewer
+                        importlib.import_module(f"{node.module}.{a.name}")
