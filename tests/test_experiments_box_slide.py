@@ -108,3 +108,24 @@ def test_refine_recovers_theta_from_a_wrong_start(problem, demos) -> None:
     assert ref.converged
     assert ref.rms < 1e-6
     assert max_relative_error(ref.theta, bs.THETA_TRUE, free) <= 1e-4
+
+
+def test_noisy_demonstrations_say_once_why_they_violate_the_constraints(
+    problem, demos, caplog
+) -> None:
+    """ikkt reproduce box-slide: a note that σ-level violations are expected, then each
+    violation once, although two learners read the same noisy demonstrations."""
+    from ikkt.demos import add_noise
+    from ikkt.learning import violations_warned_once
+
+    assert bs.note_noise_violations(problem, demos[0], 1e-3) < 1e-6  # exact: no note
+    noisy = add_noise(demos[0], 5e-3, np.random.default_rng(0))
+    with caplog.at_level("WARNING", logger="ikkt"), violations_warned_once():
+        worst = bs.note_noise_violations(problem, noisy, 5e-3)
+        for _ in range(2):
+            learn(problem, noisy, bs.learn_options(noisy=True))
+    lines = [r.getMessage() for r in caplog.records]
+    assert worst > 1e-3
+    assert sum("about the noise level, as expected" in m for m in lines) == 1
+    violations = [m for m in lines if "violates the problem's constraints" in m]
+    assert violations and len(violations) == len(set(violations))

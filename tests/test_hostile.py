@@ -2120,6 +2120,32 @@ def test_violating_demo_can_be_reported_instead(caplog) -> None:
     assert "wrong-target" in caplog.text
 
 
+def test_violation_warned_once_per_run(caplog) -> None:
+    """Several learners on the same demonstrations (ikkt learn, an experiment) warn about each
+    violation once inside violations_warned_once(); outside it, every learn warns."""
+    from ikkt.learning import violations_warned_once
+
+    opts = ikkt.LearnOptions(constraint_violations="report")
+    demos = [learn_demo(), violating_demo()]
+
+    def warnings() -> int:
+        return sum(
+            "wrong-target" in r.getMessage() for r in caplog.records if r.levelname == "WARNING"
+        )
+
+    with caplog.at_level("DEBUG", logger="ikkt"):
+        with violations_warned_once():
+            for _ in range(3):
+                res = ikkt.learn(learn_pb(), demos, opts)
+        assert warnings() == 1
+        assert [v.term for v in res.demos[1].constraint_violations] == ["reach"]  # still reported
+        assert "(again)" in caplog.text
+        caplog.clear()
+        for _ in range(2):
+            ikkt.learn(learn_pb(), demos, opts)
+        assert warnings() == 2
+
+
 def test_violation_within_tolerance_is_accepted() -> None:
     shifted = learn_demo().copy(y={"target": np.array(SCENE["target"]) + 1e-4})
     res = ikkt.learn(learn_pb(), [shifted])  # 1e-4 m < constraint_tol = 1e-3 m

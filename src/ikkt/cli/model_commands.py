@@ -25,7 +25,7 @@ from ikkt import (
     refine_theta,
 )
 from ikkt.errors import InvalidInputError, LearningError
-from ikkt.learning import RefineResult
+from ikkt.learning import RefineResult, violations_warned_once
 from ikkt.task import Scene, Task, load_scenes, load_task
 
 from .workflow import Outcome, add_json, command, fmt_vec, parse_theta, split_list, theta_for
@@ -138,7 +138,8 @@ def _learn(args: argparse.Namespace) -> Outcome:
         active_tol=args.active_tol,
         exclude=tuple(split_list(args.exclude) or ()) or None,
     )
-    learned = learn_theta(pb, demos, options, args.estimator, args.sigma)
+    with violations_warned_once():  # plain inverse KKT and the robust fit's start read them
+        learned = learn_theta(pb, demos, options, args.estimator, args.sigma)
     result = learned.plain
     model = result.model(args.name or task.name)
     model.task, model.task_dir = task.to_dict(), None  # the task as written, absolute paths

@@ -577,6 +577,7 @@ def _heldout_tables(
         {"name": p.name, "box": list(p.box), "target": list(p.target)} for p in held_pl
     ]
     if noisy_demos:
+        note_noise_violations(problem, noisy_demos, out["noise_sigma"])
         with progress.stage(f"noise σ = {out['noise_sigma']:g} rad"):
             out["noisy"], ref = _noisy_run(problem, noisy_demos, ident, out["noise_sigma"], seed)
         with progress.stage("robust learning on the noisy demonstrations"):
@@ -675,6 +676,23 @@ def _robust_run(
         robust_verdict=getattr(result, "verdict", None),
     )
     return lambda pb, train: result
+
+
+def note_noise_violations(
+    problem: MotionProblem, demos: Sequence[Demonstration], sigma: float
+) -> float:
+    """Say once, before the learners' warnings, that noisy demonstrations violate the
+    constraints by about the noise, as expected; returns their largest violation."""
+    worst = max(d.validate(problem).max_violation for d in demos)
+    tol = learn_options(noisy=True).constraint_tol
+    if worst > tol:
+        log.warning(
+            "the demonstrations with σ = %g rad of joint noise violate the constraints by up "
+            "to %.3g (%.1f σ): about the noise level, as expected. Each violation beyond "
+            "LearnOptions.constraint_tol=%g is listed once; the learners use them anyway",
+            sigma, worst, worst / sigma, tol,
+        )  # fmt: skip
+    return float(worst)
 
 
 def _noisy_run(

@@ -79,7 +79,9 @@ def run_experiment(
     from .heldout_tables import warn_missing_baselines
 
     warn_missing_baselines()
-    with parallel.workers(args.workers):
+    from ikkt.learning import violations_warned_once
+
+    with parallel.workers(args.workers), violations_warned_once():  # one warning per violation
         result = reproduce(quick=args.quick, noise_sigma=args.noise, seed=args.seed)
     print(format_table(result), flush=True)
     if args.json:

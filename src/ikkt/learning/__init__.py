@@ -29,7 +29,7 @@ from .keytimes import (
     KeyTimeResult,
     scan_key_times,
 )
-from .kkt import ConstraintProjector, DemoKKT, kkt_system
+from .kkt import ConstraintProjector, DemoKKT, kkt_system, violations_warned_once
 from .learner import learn
 from .metrics import max_relative_error, normalised, relative_error
 from .model_io import LearnedModel
@@ -89,4 +89,5 @@ __all__ = [
     "robust_learner",
     "trajectory_sensitivity",
     "uniform_theta",
+    "violations_warned_once",
 ]

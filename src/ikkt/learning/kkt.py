@@ -19,7 +19,10 @@ memory is ``O(N·(p + a))`` per demonstration and is released before the next on
 
 from __future__ import annotations
 
+import contextlib
 import logging
+from collections.abc import Iterator
+from contextvars import ContextVar
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -293,6 +296,26 @@ def kkt_system(
     )
 
 
+#: the violation warnings already logged in the current :func:`violations_warned_once` scope
+_WARNED: ContextVar[set[str] | None] = ContextVar("ikkt_violations_warned", default=None)
+
+
+@contextlib.contextmanager
+def violations_warned_once() -> Iterator[None]:
+    """One run: inside, each constraint-violation warning of a demonstration (the same
+    demonstration, term, size and place) is logged once; repeats go to the debug log.
+
+    A run that learns the same noisy demonstrations with several learners (``ikkt learn``: plain
+    inverse KKT, then the robust fit's start; an experiment: each of its learners) would
+    otherwise print every violation once per learner. Outside a scope every learn warns.
+    """
+    token = _WARNED.set(set())
+    try:
+        yield
+    finally:
+        _WARNED.reset(token)
+
+
 def constraint_violations(
     name: str, report: list[TermViolation], opt: LearnOptions
 ) -> list[TermViolation]:
@@ -319,6 +342,12 @@ def constraint_violations(
             f"{msg}; fix the demonstration or the problem, raise constraint_tol to the "
             "recording's noise, or set LearnOptions(constraint_violations='report')"
         )
+    warned = _WARNED.get()
+    if warned is not None and msg in warned:
+        log.debug("%s (again)", msg)
+        return over
+    if warned is not None:
+        warned.add(msg)
     log.warning("%s (learning anyway: constraint_violations='report')", msg)
     return over
 
