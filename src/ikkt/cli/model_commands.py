@@ -25,7 +25,7 @@ from ikkt import (
     refine_theta,
 )
 from ikkt.errors import InvalidInputError, LearningError
-from ikkt.learning import RefineResult
+from ikkt.learning import RefineResult, violations_warned_once
 from ikkt.task import Scene, Task, load_scenes, load_task
 
 from .args import finite_float, nonnegative_float, output_path
@@ -149,7 +149,8 @@ def _learn(args: argparse.Namespace) -> Outcome:
         active_tol=args.active_tol,
         exclude=tuple(split_list(args.exclude) or ()) or None,
     )
-    learned = learn_theta(pb, demos, options, args.estimator, args.sigma)
+    with violations_warned_once():  # plain inverse KKT and the robust fit's start read them
+        learned = learn_theta(pb, demos, options, args.estimator, args.sigma)
     result = learned.plain
     model = result.model(args.name or task.name)
     model.task, model.task_dir = task.to_dict(), None  # the task as written, absolute paths
