@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import HealthCheck, example, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 import ikkt  # noqa: E402
@@ -275,29 +275,38 @@ def independent_check(
     pb: ikkt.MotionProblem, sol: ikkt.Solution, y: dict[str, Any]
 ) -> dict[str, Any]:
     """Feasibility and stationarity at ``sol.x`` from a fresh evaluation, with least-squares
-    multipliers over the equality rows and the inequality rows within 1e-5 of active."""
+    multipliers over the equality rows and the inequality rows within 1e-5 of active, those of
+    the inequalities ≥ 0 (bounded least squares: where the active rows are dependent — the
+    final step's position equality and a contact there — the minimum-norm multipliers can be
+    negative although a nonnegative set gives the same residual)."""
+    from scipy.optimize import lsq_linear
+
     ev = pb.evaluate(sol.x, y)
     rows = ev.active_rows(1e-5)
     lam = {t.name: np.zeros((t.times.size, t.feature.dim)) for t in pb.terms if t.kind != "cost"}
-    smallest = 0.0
     if rows.size:
         grad = ev.cost_gradient(sol.theta)
-        mult = np.linalg.lstsq(rows.jacobian.T.toarray(), -grad, rcond=None)[0]
+        lower = np.where(rows.inequality, 0.0, -np.inf)
+        fit = lsq_linear(rows.jacobian.T.toarray(), -grad, bounds=(lower, np.inf), tol=1e-14)
         for k in range(rows.size):
-            lam[pb.terms[int(rows.term[k])].name][rows.step[k], rows.row[k]] = mult[k]
-        ineq = mult[rows.inequality]
-        if ineq.size and ineq.min() < -1e-6 * np.abs(mult).max():
-            smallest = float(ineq.min())
+            lam[pb.terms[int(rows.term[k])].name][rows.step[k], rows.row[k]] = fit.x[k]
     st_ = ev.stationarity(sol.theta, lam)
     term = ikkt.Termination()
     return {
         "violations": ev.violations(),
         "feasible": ev.max_violation() <= term.tol_violation * (1 + 1e-9),
-        "stationary": st_.relative <= term.acceptable_stationarity and smallest == 0.0,
+        "stationary": st_.relative <= term.acceptable_stationarity,
     }
 
 
 @SOLVER
+@example(  # dependent active rows at the last step (a CI run drew it)
+    target=(0.3, 0.22046694293811497, 0.1),
+    offset=(0.220703125, 0.220703125, 0.0),
+    along=0.7381937992967623,
+    scale=1e-4,
+    far=False,
+)
 @given(
     target=st.tuples(st.floats(0.3, 0.65), st.floats(-0.45, 0.45), st.floats(0.1, 0.7)),
     offset=st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1)),
