@@ -437,6 +437,20 @@ def test_benchmark_quick_runs_and_reports() -> None:
     json.dumps(out)
 
 
+def test_benchmark_says_where_it_wrote_instead_of_printing_the_json(
+    tmp_path, monkeypatch, capsys
+) -> None:
+    from ikkt.bench import learn as bench_learn
+
+    monkeypatch.setattr(bench_learn, "run", lambda quick: {"noise": [1, 2, 3]})
+    path = tmp_path / "learn.json"
+    assert bench_learn.main(["--json", str(path)]) == 0
+    assert capsys.readouterr().out.strip() == f"wrote {path}"
+    assert json.loads(path.read_text()) == {"noise": [1, 2, 3]}
+    assert bench_learn.main([]) == 0  # without --json the result is the output
+    assert json.loads(capsys.readouterr().out) == {"noise": [1, 2, 3]}
+
+
 def test_ridge_picks_the_minimum_norm_point_of_a_flat_set(twins) -> None:
     """Twins share their weight evenly under a ridge; identifiable ratios barely move."""
     pb, _, demos = twins

@@ -261,7 +261,8 @@ def run(quick: bool = False) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Command line: ``--json PATH`` writes the result; ``--quick`` runs the reduced version."""
+    """Command line: ``--json PATH`` writes the result (else it is printed as JSON); ``--quick``
+    runs the reduced version."""
     ap = ArgumentParser(
         prog="ikkt bench learn", description=__doc__.splitlines()[0] if __doc__ else None
     )
@@ -274,9 +275,10 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(_measure(spec["T"], spec["D"], spec["paths"])))
         return 0
     result = run(quick=args.quick)
-    if args.json:
-        write_json_atomic(args.json, result)
-    print(json.dumps(result, indent=2))
+    if args.json:  # the file holds the result; the terminal is told where (no 70-line dump)
+        print(f"wrote {write_json_atomic(args.json, result)}")
+    else:
+        print(json.dumps(result, indent=2))
     return 0
 
 
