@@ -82,7 +82,7 @@ from ikkt.learning import (
     refine_theta,
     robust_learner,
 )
-from ikkt.learning.heldout import Learner
+from ikkt.learning.heldout import Learner, scene_key
 from ikkt.problem import MotionProblem
 from ikkt.robot import Robot
 from ikkt.robots import panda
@@ -366,9 +366,7 @@ _STARTS: weakref.WeakKeyDictionary[MotionProblem, dict[Any, Array]] = weakref.We
 
 def _start(problem: MotionProblem, y: Mapping[str, Array]) -> Array:
     """:func:`initial_trajectory` (a copy), computed once per problem, start and scene."""
-    key = (np.asarray(problem.x0, dtype=float).tobytes(), problem.T) + tuple(
-        (k, np.asarray(y[k], dtype=float).tobytes()) for k in sorted(y)
-    )
+    key = (np.asarray(problem.x0, dtype=float).tobytes(), problem.T, scene_key(y))
     known = _STARTS.setdefault(problem, {})
     if key not in known:
         known[key] = initial_trajectory(problem, y)

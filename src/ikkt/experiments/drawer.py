@@ -703,10 +703,10 @@ def _solve_all(
 ) -> tuple[list[dict[str, Any]], dict[str, Solution]]:
     rows = []
     sols: dict[str, Solution] = {}
-    solved = parallel.ordered_map(lambda d: solve_drawer(problem, theta, drawer_env(d)), drawers)
-    pairs = zip(drawers, solved, strict=True)
-    for dr, sol in progress.track(pairs, "learned θ on every drawer", len(drawers), "drawer"):
-        y = drawer_env(dr)
+    envs = [drawer_env(dr) for dr in drawers]
+    solved = parallel.ordered_map(lambda y: solve_drawer(problem, theta, y), envs)
+    triples = zip(drawers, envs, solved, strict=True)
+    for dr, y, sol in progress.track(triples, "learned θ on every drawer", len(drawers), "drawer"):
         sols[dr.name] = sol
         m = evaluate_drawer(problem, sol.x, y, sol)
         m = {"name": dr.name, "train": dr.name in TRAIN, **m}

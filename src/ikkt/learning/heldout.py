@@ -215,7 +215,7 @@ class _Context:
         return self.problem.robot.frame_kinematics(x, [self.frame]).position[:, 0]
 
     def _key(self, theta: Theta, demo: Demonstration) -> tuple[Any, ...]:
-        return (_y_key(demo.y), tuple(map(float, self.problem.theta_vector(theta))))
+        return (scene_key(demo.y), tuple(map(float, self.problem.theta_vector(theta))))
 
     def plans(self, pairs: Sequence[tuple[Theta, Demonstration]]) -> Iterator[Solution]:
         """The solution for each ``(θ, scene)``, in order: from the cache, else planned (in
@@ -271,7 +271,9 @@ class _Context:
         ]
 
 
-def _y_key(y: Mapping[str, Any]) -> tuple[Any, ...]:
+def scene_key(y: Mapping[str, Any]) -> tuple[Any, ...]:
+    """A hashable key of the environment values ``y`` (by name, as float bytes): caches of
+    per-scene work key on it."""
     return tuple((k, np.asarray(y[k], dtype=float).tobytes()) for k in sorted(y))
 
 
