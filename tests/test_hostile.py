@@ -1991,7 +1991,53 @@ CLI_CASES = [
         id="cli-simulate-noise-negative",
     ),
     P(["simulate", "t.toml", "--jitter", "nan"], "argument --jitter", id="cli-simulate-jitter-nan"),
+    P(["simulate", "t.toml", "--seed", "-3"], "argument --seed", id="cli-simulate-seed-negative"),
+    P(["import", "r.csv", "--task", "t.toml", "-o", "d", "--start-tol", "nan"], "--start-tol",
+      id="cli-import-start-tol-nan"),
+    P(["import", "r.csv", "--task", "t.toml", "-o", "d", "--start-tol", "-1"], "--start-tol",
+      id="cli-import-start-tol-negative"),
+    P(["learn", "t.toml", "d.npz", "-o", "m.json", "--refine-tol", "0"], "--refine-tol",
+      id="cli-learn-refine-tol-zero"),
+    P(["learn", "t.toml", "d.npz", "-o", "m.json", "--refine-tol", "inf"], "--refine-tol",
+      id="cli-learn-refine-tol-inf"),
+    P(["show", "x.npz", "--port", "70000"], "--port", id="cli-show-port-too-large"),
+    P(["show", "x.npz", "--port", "0"], "--port", id="cli-show-port-zero"),
+    P(["show", "x.npz", "--view", "nan", "10"], "--view", id="cli-show-view-nan"),
+    P(["bench", "robust", "--seeds", "0"], "--seeds", id="cli-bench-robust-seeds-zero"),
+    P(["bench", "robust", "--sigmas", "-1e-3"], "--sigmas", id="cli-bench-robust-sigma-negative"),
+    P(["bench", "robust", "--refine-max-iterations", "0"], "--refine-max-iterations",
+      id="cli-bench-robust-refine-iterations-zero"),
 ]  # fmt: skip
+
+
+def test_every_numeric_flag_is_checked() -> None:
+    """No ``add_argument(..., type=float|int)`` anywhere in the package: a plain ``float``
+    takes ``nan`` and ``inf``, a plain ``int`` takes negative counts; every numeric flag uses
+    a checked type of :mod:`ikkt.cli.args` (an AST scan, so new flags are covered too)."""
+    import ast
+
+    import ikkt
+
+    root = Path(ikkt.__file__).parent
+    raw = []
+    for path in sorted(root.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not (
+                isinstance(node, ast.Call) and getattr(node.func, "attr", "") == "add_argument"
+            ):
+                continue
+            for kw in node.keywords:
+                if (
+                    kw.arg == "type"
+                    and isinstance(kw.value, ast.Name)
+                    and kw.value.id
+                    in (
+                        "float",
+                        "int",
+                    )
+                ):
+                    raw.append(f"{path.relative_to(root)}:{node.lineno}")
+    assert raw == []
 
 
 @pytest.mark.parametrize("argv,fragment", CLI_CASES)

@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 
 import ikkt
-from ikkt.cli.args import ArgumentParser, output_path
+from ikkt.cli.args import ArgumentParser, nonnegative_float, output_path, positive_int
 from ikkt.demos import Demonstration, add_noise
 from ikkt.errors import IkktError
 from ikkt.experiments import box_slide as bs
@@ -614,29 +614,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     ap.add_argument("--json", type=output_path, help="write the results to this file")
     ap.add_argument("--quick", action="store_true", help="reduced version (seconds)")
-    ap.add_argument("--seeds", type=int, help="noise draws per σ (default 10; quick 1)")
-    ap.add_argument("--sigmas", type=float, nargs="+", help="noise levels [rad]")
+    ap.add_argument("--seeds", type=positive_int, help="noise draws per σ (default 10; quick 1)")
+    ap.add_argument("--sigmas", type=nonnegative_float, nargs="+", help="noise levels [rad]")
     ap.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
     ap.add_argument(
         "--tasks", nargs="+", choices=("box-slide", "table-press", "box-slide+candidates")
     )
     ap.add_argument(
         "--refine-max-iterations",
-        type=int,
+        type=positive_int,
         help="Levenberg–Marquardt iterations of refine (default RefineOptions' 30; quick 1)",
     )
     ap.add_argument(
         "--refine-seeds",
-        type=int,
+        type=positive_int,
         help="run refine on the first S noise draws only (default: all; its rows say how many)",
     )
     ap.add_argument("--plot", type=output_path, help="write the error-vs-σ figure (PNG) here")
     ap.add_argument("--from-json", type=Path, help="plot/print an earlier run's JSON instead")
     args = ap.parse_args(argv)
-    if args.seeds is not None and args.seeds < 1:
-        ap.error("--seeds must be ≥ 1")
-    if args.refine_seeds is not None and args.refine_seeds < 1:
-        ap.error("--refine-seeds must be ≥ 1")
     if args.from_json:
         result = json.loads(Path(args.from_json).read_text(encoding="utf-8"))
     else:

@@ -116,6 +116,14 @@ def nonnegative_int(text: str) -> int:
     return _int_at_least(text, 0)
 
 
+def tcp_port(text: str) -> int:
+    """A TCP port number, 1–65535."""
+    value = _int_at_least(text, 1)
+    if value > 65535:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a port number (1–65535)")
+    return value
+
+
 def output_path(text: str) -> str:
     """A file that can be written: not empty, not a folder, in a folder that can be written."""
     return _output(text, folder=False)

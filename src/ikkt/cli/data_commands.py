@@ -19,7 +19,7 @@ from ikkt.errors import DegreesError, InvalidInputError
 from ikkt.files import write_json_atomic, write_text_atomic
 from ikkt.task import Scene, Task, describe_task, load_scenes, load_task, scene_for
 
-from .args import nonnegative_float, output_dir, output_path, positive_float
+from .args import nonnegative_float, nonnegative_int, output_dir, output_path, positive_float
 from .workflow import (
     Outcome,
     add_json,
@@ -413,7 +413,7 @@ def _import_parser(sub: Any) -> None:
     )
     p.add_argument(
         "--start-tol",
-        type=float,
+        type=nonnegative_float,
         help="a first sample within this of the task's x0 [rad or m] is taken as exactly x0 "
         "(the robot started at its commanded start; the difference is sensor noise)",
     )
@@ -435,7 +435,7 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--extra-columns", help="extra columns (e.g. gripper), comma separated")
     p.add_argument("--time-unit", choices=["s", "ms"], default="s", help="time column unit")
-    p.add_argument("--seed", type=int, default=0, help="random seed")
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="random seed")
     p.add_argument(
         "-o", "--output", required=True, type=output_dir, metavar="DIR", help="output folder"
     )

@@ -28,7 +28,7 @@ from ikkt.errors import InvalidInputError, LearningError
 from ikkt.learning import RefineResult, violations_warned_once
 from ikkt.task import Scene, Task, load_scenes, load_task
 
-from .args import finite_float, nonnegative_float, output_path
+from .args import finite_float, nonnegative_float, output_path, positive_float
 from .workflow import Outcome, add_json, command, fmt_vec, parse_theta, split_list, theta_for
 
 # ----------------------------------------------------------------------------- learn
@@ -320,7 +320,9 @@ def register(sub: Any) -> None:
         help="then match the optimal motions to the demonstrations (accurate on noisy data; "
         "needs demonstrations that start at the task's x0)",
     )
-    p.add_argument("--refine-tol", type=float, default=1e-4, help="refinement step tolerance")
+    p.add_argument(
+        "--refine-tol", type=positive_float, default=1e-4, help="refinement step tolerance"
+    )
     add_json(p)
     p.set_defaults(func=command(_learn))
 

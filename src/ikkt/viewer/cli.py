@@ -14,7 +14,14 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from ikkt.cli.args import ArgumentParser, output_path, positive_float, positive_int
+from ikkt.cli.args import (
+    ArgumentParser,
+    finite_float,
+    output_path,
+    positive_float,
+    positive_int,
+    tcp_port,
+)
 from ikkt.errors import IkktError
 
 from .scene import MISSING_EXTRA
@@ -74,7 +81,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="key frames of --png (default 5)",
     )
     p.add_argument(
-        "--port", type=int, default=8080, help="port of the live viewer on 127.0.0.1 (default 8080)"
+        "--port",
+        type=tcp_port,
+        default=8080,
+        help="port of the live viewer on 127.0.0.1 (default 8080)",
     )
     p.add_argument(
         "--tau",
@@ -85,7 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tool", metavar="FRAME", help="frame whose path is drawn")
     p.add_argument(
         "--view",
-        type=float,
+        type=finite_float,
         nargs=2,
         metavar=("AZIMUTH", "ELEVATION"),
         help="camera direction from the scene's centre [deg] (azimuth from +x towards +y)",
