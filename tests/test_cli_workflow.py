@@ -427,3 +427,27 @@ def test_an_all_zero_theta_is_refused(recorded: Path, capsys: pytest.CaptureFixt
         assert code == 2 and len(err.strip().splitlines()) == 1, err
         assert err.startswith("error: --theta: every weight is zero, so nothing is optimised"), err
     assert not list(recorded.glob("zero*"))
+
+
+def test_import_prints_each_warning_once(
+    recorded: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A reader's warning appears once: in the summary (not also logged on stderr); when the
+    import then fails, it is logged before the error instead."""
+    task, out = str(recorded / "task.toml"), str(recorded / "once")
+    lines = (recorded / "rec" / "a.csv").read_text().splitlines()
+    repeated = recorded / "repeated.csv"
+    repeated.write_text("\n".join([*lines[:5], lines[4], *lines[5:]]) + "\n")
+    code, stdout, err = run(capsys, "import", str(repeated), "--task", task, "-o", out)
+    said = "dropped 1 repeated row(s)"
+    assert code == 0 and stdout.count(said) == 1 and said not in err, (stdout, err)
+    # the same rows at two thirds of the speed: refused with --duration error
+    rows = [line.split(",") for line in [*lines[1:5], lines[4], *lines[5:]]]
+    slow = recorded / "slow.csv"
+    slow.write_text(
+        "\n".join([lines[0], *(",".join([f"{1.5 * float(r[0]):.6f}", *r[1:]]) for r in rows)])
+    )
+    argv = ["import", str(slow), "--task", task, "-o", out, "--duration", "error"]
+    code, stdout, err = run(capsys, *argv)
+    assert code == 2 and said in err and "error: " in err and stdout == "", (stdout, err)
+    assert err.index(said) < err.index("error: ")

@@ -163,25 +163,35 @@ def _reader_options(args: argparse.Namespace, task: Task, path: Path) -> dict[st
 
 
 @contextlib.contextmanager
-def _degrees_refused() -> Iterator[None]:
-    """Hold back the readers' "looks like degrees" warnings: ``ikkt import`` raises instead."""
+def _warnings_in_summary(degrees: bool) -> Iterator[None]:
+    """Hold back the readers' warnings (``ikkt.recordings``): ``ikkt import``'s summary (or
+    its JSON) lists them, so logging them too printed each twice. If the import fails they are
+    logged after all, before the error. Without ``--degrees`` the "looks like degrees"
+    warnings are dropped: ``ikkt import`` raises instead."""
+    held: list[logging.LogRecord] = []
 
-    def keep(record: logging.LogRecord) -> bool:
+    def hold(record: logging.LogRecord) -> bool:
         args = record.args if isinstance(record.args, tuple) else ()
-        return not any(isinstance(a, DegreesError) for a in args)
+        if degrees or not any(isinstance(a, DegreesError) for a in args):
+            held.append(record)
+        return False
 
     logger = logging.getLogger("ikkt.recordings")
-    logger.addFilter(keep)
+    logger.addFilter(hold)
     try:
         yield
+    except BaseException:
+        logger.removeFilter(hold)
+        for record in held:
+            logger.handle(record)
+        raise
     finally:
-        logger.removeFilter(keep)
+        logger.removeFilter(hold)
 
 
 def _import_one(args: argparse.Namespace, task: Task, scenes: list[Scene] | None, src: str) -> dict:
-    path = Path(src)
-    with contextlib.nullcontext() if args.degrees else _degrees_refused():
-        return _import_checked(args, task, scenes, path)
+    with _warnings_in_summary(args.degrees):
+        return _import_checked(args, task, scenes, Path(src))
 
 
 def _import_checked(
@@ -233,7 +243,8 @@ def _import_checked(
 
 def _import_text(r: dict[str, Any]) -> str:
     jitter = r.get("jitter_s")
-    jit = f", jitter {1e3 * jitter:.2g} ms" if jitter is not None else ""
+    # a clock with jitter below 1 ns is uniform (what remains is rounding of the stamps)
+    jit = f", jitter {1e3 * jitter:.2g} ms" if jitter is not None and jitter >= 1e-9 else ""
     text = (
         f"{r['recording']} → {r['demonstration']}: {r['samples']} samples at "
         f"{r['rate_hz']:.4g} Hz ({r['timing']} timing{jit}), start: {r['start']}, "
