@@ -318,9 +318,14 @@ def test_noisy_recordings_refined(recorded: Path, capsys: pytest.CaptureFixture[
     total = sum(THETA.values())
     err = max(abs(data["theta"][k] - v / total) / (v / total) for k, v in THETA.items())
     plain = max(
-        abs(data["refined"]["theta_kkt"][k] - v / total) / (v / total) for k, v in THETA.items()
+        abs(data["robust"]["theta_kkt"][k] - v / total) / (v / total) for k, v in THETA.items()
     )
     assert err < 0.05 and err < plain, (err, plain)
+    # refinement started from the robust θ (not plain inverse KKT's), and says so
+    assert data["refined"]["start"] == data["estimator"] == "robust"
+    model = json.loads((recorded / "noisy.json").read_text())
+    assert model["provenance"]["refined"]["theta_start"] == data["refined"]["theta_start"]
+    assert data["refined"]["theta_start"] != data["robust"]["theta_kkt"]
     code, out, _ = run(capsys, "inspect", str(recorded / "noisy.json"))
     assert "inverse KKT (simplex) → robust fit → trajectory matching; θ from the last" in out
 

@@ -164,7 +164,9 @@ def _learn(args: argparse.Namespace) -> Outcome:
     refined: dict[str, Any] | None = None
     if args.refine:
         rr = refine(pb, demos, result, args.refine_tol, learned.theta)
-        refined = {"theta_kkt": result.theta, "rms_start": rr.rms_start, "rms": rr.rms}
+        # the θ refinement started from: the robust fit's, or plain inverse KKT's if it failed
+        refined = {"theta_start": dict(learned.theta), "start": learned.estimator}
+        refined.update(rms_start=rr.rms_start, rms=rr.rms)
         refined.update(iterations=rr.iterations, converged=rr.converged, seconds=rr.seconds)
         model.theta = dict(rr.theta)
         model.provenance["refined"] = refined
