@@ -247,3 +247,29 @@ def test_a_failed_import_of_robotic_names_its_system_library(monkeypatch, capsys
     assert _run(argparse.Namespace(func=run, verbose=0)) == 2
     err = capsys.readouterr().err
     assert "'robotic'" in err and "ikkt[bench]" in err and "liblapack3" in err, err
+
+
+@pytest.mark.parametrize("name", ["forward", "solver", "robust", "keytimes", "peers"])
+def test_every_benchmark_says_where_it_wrote(
+    name: str, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    """``--json PATH`` (and a figure) end the output with ``wrote PATH``; the table stays."""
+    import importlib
+
+    mod = importlib.import_module(f"ikkt.bench.{name}")
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "1")  # peers: no re-exec in a child process
+    result = {"summary": {"accepted": True}}
+    monkeypatch.setattr(mod, "run", lambda *a, **kw: result)
+    for fmt in ("format_table", "format_summary"):
+        if hasattr(mod, fmt):
+            monkeypatch.setattr(mod, fmt, lambda r: "the table")
+    if name == "forward":
+        monkeypatch.setattr(mod, "slopes", lambda rows: {})
+    out = tmp_path / "b.json"
+    assert mod.main(["--json", str(out)]) == 0
+    assert capsys.readouterr().out.splitlines() == ["the table", f"wrote {out}"]
+    if name == "robust":
+        monkeypatch.setattr(mod, "plot_errors", lambda r, p: Path(p))
+        assert mod.main(["--json", str(out), "--plot", str(tmp_path / "e.png")]) == 0
+        said = capsys.readouterr().out.splitlines()
+        assert said == ["the table", f"wrote {out}", f"wrote {tmp_path / 'e.png'}"]

@@ -302,7 +302,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     rows = run(QUICK_HORIZONS if args.quick else HORIZONS, args.runs, args.ablation)
     print(format_table(rows))
     if args.json:
-        write_json_atomic(args.json, {"rows": rows, "slopes": slopes(rows)})
+        print(f"wrote {write_json_atomic(args.json, {'rows': rows, 'slopes': slopes(rows)})}")
     return 0
 
 

@@ -348,6 +348,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     rows = run(quick=args.quick, json_path=args.json, figure=args.figure)
     print(format_table(rows))
+    print("".join(f"wrote {p}\n" for p in (args.json, args.figure) if p), end="")
     return 0
 
 

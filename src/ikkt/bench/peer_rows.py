@@ -131,6 +131,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         write_json_atomic(Path(args.json), rows)
     print(format_table(rows))
+    if args.json:
+        print(f"wrote {args.json}")
     return 0
 
 

@@ -1392,6 +1392,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     rows = run(quick=args.quick, json_path=args.json)
     print(format_table(rows))
+    if args.json:
+        print(f"wrote {args.json}")
     return 0
 
 

@@ -651,6 +651,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.plot:
         plot_errors(result, args.plot)
     print(format_table(result))
+    print("".join(f"wrote {p}\n" for p in (args.json, args.plot) if p), end="")
     return 0
 
 

@@ -341,7 +341,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     result = run(scenes, QUICK_SCALES if args.quick else SCALES, args.seed)
     print(format_summary(result))
     if args.json:
-        write_json_atomic(args.json, result)
+        print(f"wrote {write_json_atomic(args.json, result)}")
     return 0 if result["summary"]["accepted"] else 1
 
 
