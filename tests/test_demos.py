@@ -273,3 +273,22 @@ def test_files_that_are_not_npz_archives_say_so(setup, tmp_path, capsys) -> None
     err = capsys.readouterr().err
     assert err.startswith("error: ") and len(err.strip().splitlines()) == 1, err
     assert "text.npz' is not an .npz file" in err and "allow_pickle" not in err, err
+
+
+@pytest.mark.parametrize("with_prefix", [True, False])
+@pytest.mark.parametrize("T_rec,tau", [(8, 0.125), (8, 0.08), (10, 0.08), (6, 0.2)])
+def test_the_grid_hint_is_code_that_fixes_it(setup, T_rec, tau, with_prefix) -> None:
+    """A demonstration off the problem's grid (T = 10, τ = 0.1: 1 s) names the call that puts
+    it there; following the hint passes the check. resample alone keeps the duration, so a
+    0.64 s recording also needs copy(tau=) (it said resample(10), then refused τ = 0.064)."""
+    pb, y, _ = setup
+    x = pb.x0 + np.outer(np.arange(1, T_rec + 1) / T_rec, np.linspace(0.01, 0.07, pb.n))
+    demo = Demonstration(x, prefix=pb.prefix if with_prefix else None, tau=tau, y=y)
+    with pytest.raises(DemonstrationError) as info:
+        demo.check(pb)
+    hint = info.value.hint
+    assert hint is not None and hint.startswith("use demo")
+    code = hint.removeprefix("use ").split(":")[0].replace("problem.x0", "pb.x0")
+    fixed = eval(code, {"demo": demo, "pb": pb})
+    fixed.check(pb)
+    assert ("copy(tau=0.1)" in code) == (abs(T_rec * tau - 1.0) > 1e-9)
