@@ -2177,6 +2177,28 @@ def test_readme_scene_converges_at_every_cost_scale_to_the_same_x() -> None:
         np.testing.assert_allclose(sol.x, sols[1.0].x, atol=1e-6)
 
 
+def test_a_start_at_rest_is_solved_the_same_at_every_cost_scale() -> None:
+    """At the start (at rest) the acceleration cost is flat: its gradient is 0. The inner
+    solve judged that absolutely, as if there were no cost, and at θ = 1e-6 stopped before its
+    first step; the run then reported a feasible scene "infeasible" (reach violated by 0.35).
+    Now every scale takes the same steps to the same x."""
+    r = panda()
+    pb = ikkt.MotionProblem(r, T=10, tau=0.2, order=2)
+    pb.add_cost(JointAcceleration(r), "all", param="transition")
+    pb.add_eq(FramePosition(r, HAND, target="target"), "final", name="reach")
+    pb.add_ineq(
+        SphereDistance(r, ("panda_hand", 0.06), center="obstacle", radius_b=0.08),
+        "all",
+        name="obstacle",
+    )
+    pb.add_ineq(JointLimits(r), "all")
+    sols = {s: ikkt.optimize(pb, [s], SCENE) for s in (1e-10, 1e-8, 1e-6, 1e-4, 1.0, 1e4)}
+    for s, sol in sols.items():
+        assert sol.converged, (s, sol.reason)
+        assert sol.iterations == sols[1.0].iterations, s
+        np.testing.assert_allclose(sol.x, sols[1.0].x, atol=1e-9)
+
+
 @pytest.mark.parametrize("theta", [0.0, None], ids=["theta-zero", "constraint-only"])
 def test_feasible_problem_without_cost_gradient_is_not_stalled(theta: float | None) -> None:
     r = panda()

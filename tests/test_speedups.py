@@ -252,7 +252,10 @@ def test_solver_gives_the_same_solution_with_and_without_speedups() -> None:
     with speedups.switched_off(*speedups.NAMES):
         off = ikkt.optimize(pb, y=y, options=opts)
     assert on.converged and off.converged
-    assert on.iterations == off.iterations
+    # the same steps; rounding (which differs between CPUs' BLAS kernels) may move the last
+    # inner test by one iteration: 42 against 43 at T = 30 on one machine, equal on another
+    assert [h["outer"] for h in on.history] == [h["outer"] for h in off.history]
+    assert abs(on.iterations - off.iterations) <= 1
     assert np.max(np.abs(on.x - off.x)) < 1e-6  # rounding only, amplified by the conditioning
 
 

@@ -12,6 +12,7 @@ backtracks (:func:`line_search`); the damping ``δ`` adapts to the accepted step
 
 from __future__ import annotations
 
+import functools
 import logging
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -73,6 +74,11 @@ class SolverState:
     endgame_rho: float = 0.0
     history: list[dict[str, float]] = field(default_factory=list)
 
+    @functools.cached_property
+    def has_cost(self) -> bool:
+        """Whether some cost row has a non-zero weight (θ = 0 or no cost terms: no)."""
+        return any(bool(np.any(w)) for w in self.cost_weights)
+
     @property
     def multipliers(self) -> dict[str, Array]:
         """All constraint multipliers by term name."""
@@ -129,6 +135,7 @@ class Merit:
             # (w·r)·r as with the weight arrays of wts: the same products, the same F
             F += float(_sum(w * r * r, axis=None))
         self.res = res
+        self._has_cost = state.has_cost
         self._scales = scales
         self._wts: list[Array] | None = None
         self.F = F
@@ -175,8 +182,12 @@ class Merit:
             if te.term.kind == "cost":
                 cost_part = max(cost_part, part)
             g += gt
-        # without a cost gradient the penalty terms alone are minimised: judge absolutely
-        return g[first:], largest if cost_part > 0.0 else 1.0
+        # without cost terms (θ = 0 or none) the penalty terms alone are minimised: judge
+        # absolutely. A cost that is merely flat here (a start at rest under an acceleration
+        # cost) is not that case: judged absolutely, a small cost scale (θ = 1e-6) ended the
+        # inner solve before its first step
+        flat = cost_part == 0.0 and not self._has_cost
+        return g[first:], 1.0 if flat else largest
 
     def gauss_newton_matrix(self) -> Array:
         """``2 Σ Jᵀ W J`` in lower banded storage ``(b + 1, N)``."""
