@@ -132,3 +132,59 @@ def test_vectorised_kinematics_equal_pinocchio(make) -> None:
     np.testing.assert_allclose(fast.position, ref.position, atol=1e-12)
     np.testing.assert_allclose(fast.rotation, ref.rotation, atol=1e-12)
     np.testing.assert_allclose(fast.jacobian, ref.jacobian, atol=1e-12)
+
+
+# ------------------------------------------------------------------------------ mimic joints
+def test_mimic_joints_are_not_moving_joints_and_a_moving_master_is_warned(caplog) -> None:
+    """panda.urdf's second finger mimics the first: by default it is not a degree of freedom
+    (it moved on its own before), and the held mimic joint of a moving master is named."""
+    urdf = robots_dir() / "panda_description/urdf/panda.urdf"
+    with caplog.at_level("WARNING", logger="ikkt.robot"):
+        r = ikkt.Robot.from_urdf(urdf)
+    assert "panda_finger_joint1" in r.joint_names
+    assert "panda_finger_joint2" not in r.joint_names
+    said = " ".join(m.getMessage() for m in caplog.records)
+    assert "panda_finger_joint1 moves" in said and "panda_finger_joint2" in said
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="ikkt.robot"):
+        panda()  # both fingers locked: nothing to warn about
+    assert not caplog.records
+
+
+def test_a_mimic_joint_of_a_held_master_follows_it() -> None:
+    """Talos's gripper: six joints mimic gripper_left_joint (multiplier ±1). Holding the master
+    at −0.5 puts them at ∓0.5 (clipped into their limits), as if each were locked there."""
+    urdf = robots_dir() / "talos_data/robots/talos_full_v2.urdf"
+    arm = [f"arm_left_{i}_joint" for i in range(1, 8)]
+    held = ikkt.Robot.from_urdf(urdf, joints=arm, locked={"gripper_left_joint": -0.5})
+    from pathlib import Path
+
+    from ikkt.robot.mimic import mimic_joints
+
+    full = pin.buildModelFromUrdf(str(urdf))
+    values = {"gripper_left_joint": -0.5}
+    for name, mm in mimic_joints(Path(urdf)).items():
+        if mm.master == "gripper_left_joint":
+            j = full.joints[full.getJointId(name)]
+            lo, hi = full.lowerPositionLimit[j.idx_q], full.upperPositionLimit[j.idx_q]
+            values[name] = float(np.clip(mm.multiplier * -0.5 + mm.offset, lo, hi))
+    assert len(values) == 7 and any(
+        v != 0.0 for k, v in values.items() if k != "gripper_left_joint"
+    )
+    explicit = ikkt.Robot.from_urdf(urdf, joints=arm, locked=values)
+    q = np.zeros(7)
+    for frame in ("gripper_left_fingertip_1_link", "gripper_left_fingertip_3_link"):
+        np.testing.assert_allclose(held.frame_pose(q, frame)[0], explicit.frame_pose(q, frame)[0])
+    free = ikkt.Robot.from_urdf(
+        urdf,
+        joints=arm,
+        locked={
+            "gripper_left_joint": -0.5,
+            **{k: 0.0 for k in values if k != "gripper_left_joint"},
+        },
+    )
+    moved = np.abs(
+        held.frame_pose(q, "gripper_left_fingertip_1_link")[0]
+        - free.frame_pose(q, "gripper_left_fingertip_1_link")[0]
+    ).max()
+    assert moved > 1e-3  # the mimic value matters: it is not the old "0, clipped"

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from pathlib import Path
 from typing import Literal
 
@@ -28,6 +28,7 @@ from .kinematics import (
     pinocchio_frame_kinematics,
     pinocchio_matrix,
 )
+from .mimic import hold_mimic_joints, mimic_joints
 from .trajectory import TrajectoryKinematics
 
 log = logging.getLogger(__name__)
@@ -143,9 +144,9 @@ class Robot:
         Args:
             urdf: path of the URDF file.
             joints: names of the joints to move, in kinematic-tree (URDF model) order. ``None``
-                keeps all one-dof joints.
+                keeps all one-dof joints except mimic joints (:mod:`ikkt.robot.mimic`).
             locked: values [rad or m] of locked joints; unlisted locked joints use 0
-                (clipped into their limits).
+                (clipped into their limits; a mimic joint of a held master: its mimic value).
             package_dirs: folders that ``package://`` URIs resolve against; kept in
                 :attr:`package_dirs` for loading the meshes (the viewer); kinematics does not
                 need them.
@@ -177,8 +178,10 @@ class Robot:
             raise RobotModelError(f"cannot parse URDF {str(path)!r}: {exc}") from exc
         all_names = [full.names[j] for j in range(1, full.njoints)]
         locked = dict(locked or {})
-        keep = _moving_joints(full, path.name, all_names, joints, locked)
+        mimics = mimic_joints(path)
+        keep = _moving_joints(full, path.name, all_names, joints, locked, set(mimics))
         q_ref = _locked_configuration(full, keep, locked)
+        q_ref = hold_mimic_joints(full, q_ref, mimics, keep, locked, path.name)
         lock_ids = [full.getJointId(jn) for jn in all_names if jn not in keep]
         model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
         source: dict[str, object] = {
@@ -428,8 +431,10 @@ def _moving_joints(
     all_names: list[str],
     joints: Sequence[str] | None,
     locked: Mapping[str, float],
+    mimic: Collection[str] = (),
 ) -> list[str]:
-    """The joints to keep moving, checked: known names, no repeats, kinematic-tree order."""
+    """The joints to keep moving, checked: known names, no repeats, kinematic-tree order
+    (by default every one-dof joint that is not locked and not a ``mimic`` joint)."""
     if isinstance(joints, str):
         raise InvalidInputError(f"joints must be a list of joint names, not the string {joints!r}")
     for jn in list(locked) + list(joints or []):
@@ -439,7 +444,9 @@ def _moving_joints(
             )
     if joints is None:
         return [
-            jn for jn in all_names if full.joints[full.getJointId(jn)].nv == 1 and jn not in locked
+            jn
+            for jn in all_names
+            if full.joints[full.getJointId(jn)].nv == 1 and jn not in locked and jn not in mimic
         ]
     keep = list(joints)
     if len(set(keep)) != len(keep):
