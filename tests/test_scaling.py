@@ -146,3 +146,21 @@ def test_auto_normalises_by_scale_and_steps_and_none_is_raw() -> None:
         ikkt.MotionProblem(rob, T=5, scaling="yes")  # type: ignore[arg-type]
     with pytest.raises(ikkt.InvalidInputError, match="scale must be > 0"):
         pb.add_cost(JointVelocity(rob), "all", scale=0.0)
+
+
+def test_an_unreachable_target_is_not_told_to_raise_its_weight() -> None:
+    """A target 3 m from a Panda: its term already carries nearly all of the cost, so more
+    weight cannot help; the note says the target may be out of reach (it said "raise its
+    weight" before)."""
+    rob = ikkt.robots.panda()
+    pb = ikkt.MotionProblem(rob, T=20, tau=0.1, scaling="auto")
+    pb.add_cost(JointAcceleration(rob), "all", param="transition")
+    pb.add_cost(FramePosition(rob, "panda_hand_tcp", target="target"), "final", param="reach")
+    pb.add_ineq(ikkt.features.JointLimits(rob), "all")
+    sol = ikkt.optimize(pb, {"transition": 1.0, "reach": 1.0}, {"target": [3.0, 0.0, 0.5]})
+    missed = [n for n in sol.notes if "'reach' ends far from its target" in n]
+    assert missed and "out of reach" in missed[0] and "raise its weight" not in missed[0], sol.notes
+    # a reachable target under a dominating smoothness cost still gets "raise its weight"
+    sol = ikkt.optimize(pb, {"transition": 1e6, "reach": 1e-3}, {"target": [0.5, 0.2, 0.4]})
+    missed = [n for n in sol.notes if "'reach' ends far from its target" in n]
+    assert missed and missed[0].endswith("raise its weight"), sol.notes

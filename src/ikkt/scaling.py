@@ -88,6 +88,9 @@ MIN_JERK_RMS = {1: math.sqrt(10.0 / 7.0), 2: math.sqrt(120.0 / 7.0)}
 FAR_FACTOR = 5.0
 #: a term with at least this share of the total cost dominates the result
 DOMINANT_SHARE = 0.99
+#: a missed target is held back by the other costs (raise its weight) when their gradient is at
+#: least this fraction of the target term's pull (:func:`_held_back_by_costs`)
+HELD_BACK = 0.1
 
 _POSITION_TARGETS = (FramePosition, RelativePosition, AxisCoordinates, PlaneDistance)
 _CLEARANCES = (HalfSpace, SphereDistance, BoxClearance)
@@ -202,12 +205,18 @@ def solution_notes(ev: Evaluation, theta: Mapping[str, float]) -> list[str]:
         if norms[i] > FAR_FACTOR * s:
             missed.add(term.name)
             u = f" {rule.unit}" if rule.unit else ""
-            # scaling="auto" reads the same as a Python argument and as a task-file key
-            fix = (
-                "raise its weight"
-                if term.scale is not None
-                else ('raise its weight, or use scaling="auto"')
-            )
+            if not _held_back_by_costs(ev, theta, term.name):
+                # not the other costs: more weight will not bring it closer
+                fix = (
+                    "the other costs barely hold it back, so the target may be out of reach or "
+                    "blocked by a constraint (joint limits, obstacles): check the target and "
+                    "the tool frame"
+                )
+            elif term.scale is not None:
+                fix = "raise its weight"
+            else:  # scaling="auto" reads the same as a Python argument and as a task-file key
+                fix = 'raise its weight, or use scaling="auto"'
+
             notes.append(
                 f"cost term {term.name!r} ends far from its target: residual {norms[i]:.3g}{u} "
                 f"at t={int(term.times[i])}, {norms[i] / s:.0f}× its scale {s:.3g}{u}; {fix}"
@@ -221,3 +230,27 @@ def solution_notes(ev: Evaluation, theta: Mapping[str, float]) -> list[str]:
                 "cost): the other terms barely act",
             )
     return notes
+
+
+def _held_back_by_costs(ev: Evaluation, theta: Mapping[str, float], name: str) -> bool:
+    """Whether the other cost terms are what keeps cost term ``name`` from its target (more
+    weight then helps), not the constraints or the robot's reach.
+
+    At a minimum the term's pull ``∇f_name`` is balanced by the other costs' gradient and the
+    constraint forces. The other costs hold it back when ``‖∇f_other‖`` is at least
+    :data:`HELD_BACK` of the pull's scale ``Σ_rows 2w|φ|·‖J_row‖`` (an arm stretched towards a
+    target out of reach: the pull's scale is large, ``∇f_other`` small). True when the
+    evaluation has no Jacobians (the solver's final one has)."""
+    if not ev.has_jacobians:
+        return True
+    pb = ev.problem
+    size, first = pb.extended_size, pb.first_free
+    other = np.zeros(size - first)
+    pull = 0.0
+    for te, w in zip(ev.of_kind("cost"), pb.cost_weights(dict(theta)), strict=True):
+        rw = 2.0 * w * te.value
+        if te.term.name == name:
+            pull = float(np.sum(np.abs(rw) * np.linalg.norm(te.blocks.jac, axis=-1)))
+        else:
+            other += te.blocks.rmatvec(rw, size)[first:]
+    return pull > 0.0 and float(np.linalg.norm(other)) >= HELD_BACK * pull
