@@ -456,3 +456,21 @@ def test_import_prints_each_warning_once(
     code, stdout, err = run(capsys, *argv)
     assert code == 2 and said in err and "error: " in err and stdout == "", (stdout, err)
     assert err.index(said) < err.index("error: ")
+
+
+def test_init_of_a_mobile_manipulator_aims_at_the_arm_and_notes_the_joints(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Tiago: the last joint in tree order is a wheel; the tool frame is now at the tip of the
+    longest chain (the arm's hand), and 48 moving joints get a note naming --joints."""
+    from ikkt.robots import robots_dir
+
+    urdf = robots_dir() / "tiago_description/robots/tiago.urdf"
+    code, out, _ = run(capsys, "init", "--urdf", str(urdf), "-o", str(tmp_path / "t.toml"))
+    assert code == 0 and "pass --joints" in out
+    frame = load_task(tmp_path / "t.toml").to_dict()["terms"][1]["args"]["frame"]
+    assert "wheel" not in frame and frame.startswith(("hand", "arm", "gripper", "wrist")), frame
+    ur5 = robots_dir() / "ur_description/urdf/ur5_robot.urdf"
+    code, out, _ = run(capsys, "init", "--urdf", str(ur5), "-o", str(tmp_path / "u.toml"))
+    assert code == 0 and "--joints" not in out  # six joints: no note
+    assert load_task(tmp_path / "u.toml").to_dict()["terms"][1]["args"]["frame"] == "tool0"

@@ -37,10 +37,21 @@ def load_robot(urdf: str | None, bundled: str | None, joints: str | None = None)
     return robots.BUNDLED[bundled]()  # type: ignore[operator]
 
 
+#: ``ikkt init --urdf`` without ``--joints`` notes a robot with more moving joints than this
+MANY_JOINTS = 12
+
+
 def tool_frames(robot: Robot) -> list[str]:
-    """Frames on the last moving link, tool-like names first (the end-effector candidates)."""
+    """Frames on the tip of the longest chain of moving joints, tool-like names first (the
+    end-effector candidates). The longest chain, not the last joint: a mobile manipulator's
+    last joint in tree order can be a wheel."""
     model = robot.model
-    last = model.njoints - 1
+    depth = [0] * model.njoints
+    for j in range(1, model.njoints):
+        depth[j] = depth[model.parents[j]] + 1
+    parents = {int(model.parents[j]) for j in range(1, model.njoints)}
+    leaves = [j for j in range(1, model.njoints) if j not in parents] or [model.njoints - 1]
+    last = max(leaves, key=lambda j: (depth[j], j))
     joint_frames = (pin.FrameType.JOINT, pin.FrameType.FIXED_JOINT)
     on_tip = [f.name for f in model.frames if f.parentJoint == last and f.type not in joint_frames]
     words = re.compile("|".join(TOOL_WORDS), re.IGNORECASE)
@@ -227,6 +238,12 @@ def _init(args: argparse.Namespace) -> Outcome:
     msg = (
         f"wrote {dest}: {len(task.terms)} terms for {robot.name}; check it with `ikkt check {dest}`"
     )
+    if args.urdf and not args.joints and robot.n > MANY_JOINTS:
+        msg += (
+            f"\nnote: all {robot.n} one-dof joints of the URDF move (a whole mobile manipulator "
+            "or humanoid?); for an arm pass --joints with its joints in tree order "
+            "(`ikkt robots --urdf FILE` lists them)"
+        )
     return 0, {"task": str(dest), "robot": robot.name, "terms": len(task.terms)}, msg
 
 
