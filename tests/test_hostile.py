@@ -2405,3 +2405,14 @@ def test_every_writer_goes_through_the_atomic_writer(tmp_path: Path, monkeypatch
 
     plot_weights(["a", "b"], [0.5, 0.5], [0.4, 0.6], tmp_path / "w.png")
     assert seen == [".npz", ".csv", ".json", ".png"]
+
+
+def test_a_name_given_twice_on_the_command_line_is_refused(capsys) -> None:
+    """``--theta a=1,a=2`` kept the last value silently."""
+    from ikkt.cli.workflow import parse_pairs, parse_theta
+
+    with pytest.raises(ikkt.IkktError, match="'transition' is given twice"):
+        parse_theta("transition=1,reach=2,transition=3")
+    with pytest.raises(ikkt.IkktError, match="--joint-map: 'j1' is given twice"):
+        parse_pairs("j1=a,j1=b", "--joint-map")
+    assert parse_theta("transition=1, reach=2") == {"transition": 1.0, "reach": 2.0}

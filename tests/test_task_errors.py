@@ -218,3 +218,6 @@ def test_bad_scenes_name_the_scene_key_and_fix(tmp_path: Path) -> None:
     (tmp_path / "bad.toml").write_text("[scenes]\nfirst = 3\n")
     with pytest.raises(TaskError, match=r"scenes\.first: must be a table"):
         load_scenes(tmp_path / "bad.toml")
+    (tmp_path / "empty.toml").write_text("# nothing yet\n")
+    with pytest.raises(TaskError, match=r"empty\.toml: the scene file is empty"):
+        load_scenes(tmp_path / "empty.toml")  # it was one scene of defaults, silently

@@ -66,6 +66,8 @@ def parse_pairs(text: str | None, what: str) -> dict[str, str]:
         if "=" not in item:
             raise InvalidInputError(f"{what}: expected name=value pairs, got {item!r}")
         k, v = item.split("=", 1)
+        if k.strip() in out:
+            raise InvalidInputError(f"{what}: {k.strip()!r} is given twice ({text!r})")
         out[k.strip()] = v.strip()
     return out
 

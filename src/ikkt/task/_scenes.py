@@ -114,6 +114,11 @@ def load_scenes(path: str | Path) -> list[Scene]:
         TaskError: a missing or invalid file, or ``scenes`` that is not a table of tables.
     """
     data, source = read_file(path, "scene file")
+    if not data:
+        raise TaskError(
+            f"{path}: the scene file is empty; give the scene's values (name = value) or "
+            "[scenes.<name>] tables (docs/tasks.md)"
+        )
     if "scenes" not in data:
         return [_scene(Path(path).stem, data, source)]
     scenes = data["scenes"]
