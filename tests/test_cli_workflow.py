@@ -182,6 +182,10 @@ def test_import_learn_plan_inspect(recorded: Path, capsys: pytest.CaptureFixture
     assert plan.validate(pb).max_violation <= 1e-5
     header = (recorded / "new_plan.csv").read_text().splitlines()[0].split(",")
     assert header == ["time", *pb.robot.joint_names]
+    # plans and imported demonstrations hold their task (for ikkt show's scene)
+    for held in (plan, demo):
+        task = ikkt.task.Task(held.metadata["task"])
+        assert task.name == "reach" and task.problem().describe() == pb.describe()
     for f, kind in (
         ("new_plan.npz", "plan"),
         ("demos/a.npz", "demonstration"),

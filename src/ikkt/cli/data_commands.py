@@ -227,6 +227,8 @@ def _import_checked(
         demo = demo.copy(prefix=pb.prefix)  # the difference is sensor noise: start exactly at x0
     out = Path(args.output)
     dest = out if (len(args.recordings) == 1 and out.suffix == ".npz") else out / f"{path.stem}.npz"
+    # the task it was imported for (paths relative to the file): ikkt show draws its scene
+    demo.metadata["task"] = task.to_dict(dest.resolve().parent)
     demo.save(dest)
     report = demo.validate(pb)
     return {

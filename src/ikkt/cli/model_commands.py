@@ -271,6 +271,8 @@ def _plan(args: argparse.Namespace) -> Outcome:
         "notes": sol.notes,
     }
     npz_path, csv_path = _plan_files(args.output)
+    # the task the plan solved (paths relative to the plan): ikkt show draws its scene
+    demo.metadata["task"] = task.to_dict(npz_path.resolve().parent)
     npz = demo.save(npz_path)
     csv = demo.to_csv(csv_path)
     residuals = _targets(pb, sol, y)
