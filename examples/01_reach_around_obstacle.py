@@ -87,5 +87,5 @@ from ikkt import viewer  # noqa: E402
 if viewer.available() and not args.quick:
     view = viewer.Scene(robot, view=(-60.0, 20.0), title="Panda reaching around an obstacle")
     view.add_motion(sol.x, prefix=pb.prefix, tau=pb.tau, label="reach")
-    view.add_shapes(viewer.scene_for(scene)[0])  # the obstacle and the target
+    view.add_shapes(viewer.scene_for(scene, "reach")[0])  # the obstacle and the target
     print("wrote", view.export_html(out / "reach.html"), "(open it in a browser)")

@@ -17,7 +17,8 @@ The robot is drawn with its URDF's visual meshes (loaded by pinocchio, cached pe
 motion in its own colour (later ones translucent) with the path of its tool frame; all motions
 share one timeline (frame ``i`` of a motion at ``i·τ``). Shapes are plain dicts, see
 :mod:`ikkt.viewer.shapes`; :mod:`ikkt.viewer.experiments` draws the bundled experiments'
-scenes from their environment values. The command line is ``ikkt show`` (docs/viewer.md).
+scenes from their environment values and :mod:`ikkt.viewer.tasks` a task file's (and picks
+each file's task). The command line is ``ikkt show`` (docs/viewer.md).
 
 Why viser (and not meshcat). Both were tried on the Panda box-slide scene (docs/viewer.md):
 

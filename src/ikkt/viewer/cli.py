@@ -1,9 +1,11 @@
 """``ikkt show FILE... [--robot NAME | --urdf PATH] [--task TASK] [--html PATH] [--png PATH]``.
 
 Several files overlay on one timeline (the first opaque, the others translucent, each in its
-own colour with its tool path). The environment (table, box, target, shelf, obstacles) is drawn
-from the files' environment values; ``--task`` names the experiment when the file does not
-carry them (``ikkt reach --json`` output: ``--task reach``).
+own colour with its tool path). The scene (table, box, target, shelf, obstacles) is each file's
+environment values drawn by its task: ``--task`` (a task or model file, or a bundled
+experiment), else the task the file holds (``ikkt plan``, ``ikkt import``), the experiment it
+says it comes from (``ikkt reach --json``) or the box-slide and drawer experiments' value
+names (:mod:`ikkt.viewer.tasks`). Without any, no scene is drawn and a warning says so.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import argparse
 import logging
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,6 +28,12 @@ from ikkt.cli.args import (
 from ikkt.errors import IkktError
 
 from .scene import MISSING_EXTRA
+
+if TYPE_CHECKING:
+    from ikkt.robot import Robot
+
+    from .experiments import SceneHook
+    from .files import Motion
 
 log = logging.getLogger(__name__)
 
@@ -46,7 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
     who.add_argument(
         "--robot",
         choices=("panda", "pr2_right_arm"),
-        help="bundled robot (default: from the files' joint names or --task)",
+        help="bundled robot (default: a task file's robot, else recognised from the files' "
+        "joint names, else the experiment's)",
     )
     who.add_argument("--urdf", metavar="PATH", help="robot from a URDF file")
     p.add_argument(
@@ -57,8 +67,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--task",
-        help="experiment whose scene to draw: box-slide, drawer, reach "
-        "(default: recognised from the files' environment values)",
+        metavar="TASK",
+        help="the task whose scene to draw, for every file: a task file (TOML, docs/tasks.md), "
+        "a model file (its task) or a bundled experiment: box-slide, drawer, reach (default: "
+        "each file's own: the task a plan or imported demonstration holds, the experiment a "
+        "file comes from, or the box-slide/drawer value names; else no scene, with a warning)",
     )
     p.add_argument(
         "--html",
@@ -124,35 +137,35 @@ def run(args: argparse.Namespace) -> int:
 
         if find_chromium() is None:
             raise IkktError(CHROMIUM_MISSING)
-    from .experiments import hook, moving_shapes
-    from .files import load_motion, robot_for
+    from .experiments import moving_shapes, static_shapes
+    from .files import load_motion
     from .scene import Scene, motion_frames
+    from .tasks import scene_hooks
 
     motions = [load_motion(f) for f in args.files]
-    h = (
-        hook(args.task, None)
-        if args.task
-        else next((hk for m in motions if (hk := hook(None, m.y)) is not None), None)
-    )
-    robot = robot_for(motions, args.robot, args.urdf, h.robot if h else None, args.package_dir)
-    if h is not None and h.default_env is not None:
-        for m in motions:
-            if not m.y:
-                m.y = h.default_env()
-    view = (args.view[0], args.view[1]) if args.view else _VIEWS.get(getattr(h, "name", ""))
+    hooks = scene_hooks(args.task, motions)
+    known = next((h for h in hooks if h is not None), None)
+    robot = _robot(args, motions, known)
+    for m, h in zip(motions, hooks, strict=True):
+        if h is not None and h.default_env is not None and not m.y:
+            m.y = h.default_env()
+    view = (args.view[0], args.view[1]) if args.view else getattr(known, "view", None)
     scene = Scene(robot, tool_frame=args.tool, package_dirs=args.package_dir,
                   view=view or (-40.0, 25.0),
                   title="ikkt show: " + ", ".join(m.label for m in motions))  # fmt: skip
-    first_env = motions[0].y
-    if first_env:
-        scene.add_shapes(_static(first_env, h))
+    drawn: list[list[dict[str, Any]]] = []  # the static scenes drawn so far
     labels: set[str] = set()
-    for i, m in enumerate(motions):
+    for i, (m, h) in enumerate(zip(motions, hooks, strict=True)):
         x, prefix = m.for_robot(robot)
         frames = motion_frames(x, prefix, robot.n)
         shapes = list(moving_shapes(h, robot, frames, m.y)) if m.y else []
-        if m.y and i > 0 and not _same_env(m.y, first_env):
-            shapes += _static(m.y, h)
+        static = static_shapes(h, m.y) if h is not None and m.y else []
+        if static and not any(_same_shapes(static, d) for d in drawn):
+            if drawn:  # another scene: drawn with this motion (translucent)
+                shapes += static
+            else:
+                scene.add_shapes(static)
+            drawn.append(static)
         label = m.label if m.label not in labels else f"{m.label} ({i})"
         labels.add(label)
         if m.tau is None and args.tau is None:
@@ -175,17 +188,27 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-_VIEWS = {"box-slide": (45.0, 30.0), "drawer": (-60.0, 25.0), "reach": (-60.0, 20.0)}
+def _robot(args: argparse.Namespace, motions: Sequence[Motion], known: SceneHook | None) -> Robot:
+    """--robot or --urdf, else the scene's task's robot, else recognised from the files."""
+    from .files import robot_for
+
+    task_robot = None if known is None else known.robot
+    if task_robot is not None and not isinstance(task_robot, str):  # a task file's robot
+        if not (args.robot or args.urdf):
+            return task_robot
+        task_robot = None
+    return robot_for(motions, args.robot, args.urdf, task_robot, args.package_dir)
 
 
-def _static(y: Mapping[str, np.ndarray], h: object) -> list[dict[str, object]]:
-    from .experiments import scene_for
-
-    shapes, _ = scene_for(y, getattr(h, "name", None))
-    return shapes
-
-
-def _same_env(a: Mapping[str, np.ndarray], b: Mapping[str, np.ndarray]) -> bool:
-    return set(a) == set(b) and all(
-        np.shape(a[k]) == np.shape(b[k]) and np.allclose(a[k], b[k]) for k in a
+def _same_shapes(a: Sequence[Mapping[str, Any]], b: Sequence[Mapping[str, Any]]) -> bool:
+    """Whether two lists of normalised shapes draw the same."""
+    return len(a) == len(b) and all(
+        sa.keys() == sb.keys() and all(_same_value(sa[k], sb[k]) for k in sa)
+        for sa, sb in zip(a, b, strict=True)
     )
+
+
+def _same_value(u: Any, v: Any) -> bool:
+    if isinstance(u, str) or isinstance(v, str):
+        return bool(u == v)
+    return np.shape(u) == np.shape(v) and bool(np.allclose(u, v))

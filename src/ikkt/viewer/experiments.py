@@ -1,8 +1,11 @@
 """Scene hooks for the bundled experiments: environment values ``y`` → viewer shapes.
 
-A motion file carries its environment values by name (a demonstration's ``y``); the names tell
-which experiment it belongs to. :func:`scene_for` picks the hook whose required names are all
-present (or the one asked for with ``task=``) and returns
+A motion file carries its environment values by name (a demonstration's ``y``). The names of
+the box-slide and drawer experiments tell which one a file belongs to; the reach experiment's
+(``target``, ``obstacle``) are common words that any task may use, so reach is never
+recognised by names, only by the file saying so (``ikkt reach --json``'s ``"experiment"``) or by
+``--task reach``. :func:`scene_for` picks the hook asked for with ``task=``, else the one whose
+required names are all present (and that names may identify), and returns
 
 * static shapes (table, target square, shelf, obstacles), from the experiments' own scene
   functions (``box_slide.box_scene``, ``drawer.shelf_scene``), and
@@ -36,20 +39,24 @@ class SceneHook:
     """How to draw one experiment's environment.
 
     Attributes:
-        name: the task name (``--task`` of ``ikkt show``).
-        needs: environment names that identify it.
-        robot: name of the bundled robot it uses.
+        name: the task name (``--task`` of ``ikkt show``), or what a task file's hook is of.
+        needs: environment names it reads (those of a bundled experiment identify it).
+        robot: name of the bundled robot it uses, or a task's robot.
         static: ``static(y) -> shapes``.
         moving: ``moving(robot, frames_x, y) -> shapes`` with ``centers`` per frame.
         default_env: environment used when a file has none (e.g. ``ikkt reach --json``).
+        by_names: whether environment names alone identify it (:func:`hook`).
+        view: the camera direction (azimuth, elevation) [deg], or ``None`` (the viewer's).
     """
 
     name: str
     needs: tuple[str, ...]
-    robot: str
+    robot: str | Robot
     static: Callable[[Mapping[str, Array]], list[dict[str, Any]]]
     moving: Callable[[Robot, Array, Mapping[str, Array]], list[dict[str, Any]]] | None = None
     default_env: Callable[[], dict[str, Array]] | None = None
+    by_names: bool = True
+    view: tuple[float, float] | None = None
 
 
 def task_names() -> tuple[str, ...]:
@@ -58,7 +65,8 @@ def task_names() -> tuple[str, ...]:
 
 
 def hook(task: str | None = None, y: Mapping[str, ArrayLike] | None = None) -> SceneHook | None:
-    """The hook named ``task``, else the first whose environment names are all in ``y``.
+    """The hook named ``task``, else the first that names identify whose environment names are
+    all in ``y`` (box-slide, drawer; never reach, whose names are common words).
 
     Raises:
         InvalidInputError: ``task`` is not a known task name.
@@ -70,7 +78,7 @@ def hook(task: str | None = None, y: Mapping[str, ArrayLike] | None = None) -> S
         raise InvalidInputError(f"unknown task {task!r}; known tasks: {', '.join(task_names())}")
     names = set(y or {})
     for h in _HOOKS:
-        if set(h.needs) <= names:
+        if h.by_names and set(h.needs) <= names:
             return h
     return None
 
@@ -80,13 +88,20 @@ def scene_for(
 ) -> tuple[list[Shape], SceneHook | None]:
     """Static shapes of the environment ``y`` and the hook used (``None``: no known task)."""
     h = hook(task, y)
+    return ([], None) if h is None else (static_shapes(h, y), h)
+
+
+def static_shapes(h: SceneHook, y: Mapping[str, ArrayLike]) -> list[Shape]:
+    """The static shapes that hook ``h`` draws for the environment ``y``.
+
+    Raises:
+        InvalidInputError: ``y`` lacks a value that ``h`` needs.
+    """
     env = {k: np.asarray(v, dtype=np.float64) for k, v in y.items()}
-    if h is None:
-        return [], None
     if not set(h.needs) <= set(env):
         missing = sorted(set(h.needs) - set(env))
         raise InvalidInputError(f"task {h.name!r} needs environment values {missing}")
-    return normalize_shapes(h.static(env)), h
+    return normalize_shapes(h.static(env))
 
 
 def moving_shapes(
@@ -227,6 +242,7 @@ _HOOKS: tuple[SceneHook, ...] = (
         "panda",
         _box_slide_static,
         _box_slide_moving,
+        view=(45.0, 30.0),
     ),
     SceneHook(
         "drawer",
@@ -234,6 +250,15 @@ _HOOKS: tuple[SceneHook, ...] = (
         "pr2_right_arm",
         _drawer_static,
         _drawer_moving,
+        view=(-60.0, 25.0),
     ),
-    SceneHook("reach", ("target", "obstacle"), "panda", _reach_static, None, _reach_env),
+    SceneHook(
+        "reach",
+        ("target", "obstacle"),
+        "panda",
+        _reach_static,
+        default_env=_reach_env,
+        by_names=False,  # any task may name its values target and obstacle
+        view=(-60.0, 20.0),
+    ),
 )

@@ -1,11 +1,14 @@
 """Motion files for ``ikkt show``: demonstrations, CSV recordings, JSON results.
 
 * ``.npz``: an ikkt demonstration (:meth:`ikkt.Demonstration.load`): ``x``, ``prefix``, the
-  environment ``y``, joint names and ``τ``.
+  environment ``y``, joint names, ``τ`` and the task's tables when the file holds them
+  (``metadata["task"]``, written by ``ikkt plan`` and ``ikkt import``).
 * ``.csv``: a header row of joint names, optionally a first ``time`` column [s], one row per
   time step (:meth:`ikkt.Demonstration.from_csv`).
 * ``.json``: an object with ``"x"`` (``(T, n)`` list of lists, e.g. ``ikkt reach --json``) and
-  optionally ``"joint_names"``, ``"tau"`` [s], ``"prefix"``, ``"y"`` (name → list), ``"name"``.
+  optionally ``"joint_names"``, ``"tau"`` [s], ``"prefix"``, ``"y"`` (name → list), ``"name"``
+  and ``"experiment"`` (the bundled experiment it comes from); ``tau``, ``prefix`` and ``y``
+  missing at the top are read from ``"figure_data"`` (``ikkt reach --json``).
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -37,6 +41,8 @@ class Motion:
         joint_names: names of the columns of ``x``, or ``None``.
         y: environment values by name.
         path: the file.
+        task: the tables of the task the file holds (``metadata["task"]``), or ``None``.
+        experiment: the bundled experiment the file says it comes from, or ``None``.
     """
 
     label: str
@@ -46,6 +52,8 @@ class Motion:
     joint_names: tuple[str, ...] | None = None
     y: dict[str, Array] = field(default_factory=dict)
     path: str = ""
+    task: dict[str, Any] | None = None
+    experiment: str | None = None
 
     def for_robot(self, robot: Robot) -> tuple[Array, Array | None]:
         """``x`` and ``prefix`` with their columns in ``robot``'s joint order.
@@ -84,6 +92,7 @@ def load_motion(path: str | Path) -> Motion:
     suffix = p.suffix.lower()
     if suffix in (".npz", ".csv"):
         demo = Demonstration.load(p)
+        task = demo.metadata.get("task")
         return Motion(
             label=demo.name if suffix == ".npz" else p.stem,
             x=demo.x,
@@ -92,6 +101,7 @@ def load_motion(path: str | Path) -> Motion:
             joint_names=demo.joint_names,
             y=dict(demo.y),
             path=str(p),
+            task=dict(task) if isinstance(task, Mapping) else None,
         )
     if suffix == ".json":
         return _load_json(p)
@@ -109,18 +119,22 @@ def _load_json(p: Path) -> Motion:
     if not isinstance(data, Mapping) or "x" not in data:
         keys = ", ".join(sorted(data)) if isinstance(data, Mapping) else type(data).__name__
         raise InvalidInputError(f'{str(p)!r}: a motion JSON needs an "x" array; it has {keys}')
+    fig = data.get("figure_data")
+    fig = fig if isinstance(fig, Mapping) else {}
     try:
         demo = Demonstration(
             data["x"],
-            y=data.get("y") or {},
-            prefix=data.get("prefix"),
+            y=data.get("y") or fig.get("y") or {},
+            prefix=data.get("prefix", fig.get("prefix")),
             name=str(data.get("name") or p.stem),
-            tau=data.get("tau"),
+            tau=data.get("tau", fig.get("tau")),
             joint_names=data.get("joint_names"),
         )
     except DemonstrationError as exc:
         raise InvalidInputError(f"{str(p)!r}: {exc}") from exc
-    return Motion(demo.name, demo.x, demo.tau, demo.prefix, demo.joint_names, dict(demo.y), str(p))
+    kind = data.get("experiment")
+    return Motion(demo.name, demo.x, demo.tau, demo.prefix, demo.joint_names, dict(demo.y),
+                  str(p), experiment=kind if isinstance(kind, str) else None)  # fmt: skip
 
 
 # ------------------------------------------------------------------ which robot
