@@ -127,9 +127,10 @@ def scene_hooks(task: str | None, motions: Sequence[Motion]) -> list[SceneHook |
     ]
     if lost:
         log.warning(
-            "scene shapes not drawn for %s: no task is known for it; pass --task TASK.toml "
+            "scene shapes not drawn for %s: no task is known for %s; pass --task TASK.toml "
             "(a task file or model file, or one of %s)",
             ", ".join(lost),
+            "it" if len(lost) == 1 else "them",
             ", ".join(task_names()),
         )
     return hooks
