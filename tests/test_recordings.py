@@ -18,6 +18,7 @@ import ikkt
 from ikkt.demos.recordings import (
     Recording,
     RecordingError,
+    interpolation_matrix,
     read_csv,
     read_recording,
     to_demonstration,
@@ -189,6 +190,24 @@ def test_20hz_recording_for_a_50hz_problem(ref, tmp_path) -> None:
     assert err_cub < err_lin / 4
     assert any("method='cubic'" in w for w in lin.metadata["recording"]["warnings"])
     assert not cub.metadata["recording"]["warnings"]
+
+
+def test_a_sparse_recording_records_where_its_samples_lie(ref, tmp_path) -> None:
+    """A recording with fewer samples than the grid records ``sample_steps`` (the kept samples'
+    grid positions, 0 = x₀), and the import's interpolation matrix at them turns the samples
+    into the grid values (robust learning recovers the samples this way); a dense one not."""
+    pb, y, _ = reach()
+    t = np.arange(41) * 0.05
+    q = truth()(t)
+    demo = to_demonstration(read_csv(write_table(tmp_path / "slow.csv", ["time", *names()],
+                                                 [t, *q.T])), pb, y)  # fmt: skip
+    meta = demo.metadata["recording"]
+    kept = q[meta["trimmed_start"] : q.shape[0] - meta["trimmed_end"]]
+    steps = np.asarray(meta["sample_steps"])
+    np.testing.assert_allclose(steps, np.linspace(0, pb.T, kept.shape[0]), rtol=0, atol=1e-9)
+    A = interpolation_matrix(steps, np.arange(pb.T + 1.0), meta["method"])
+    np.testing.assert_allclose(A @ kept, np.vstack([demo.prefix[-1], demo.x]), atol=EXACT)
+    assert "sample_steps" not in ref.metadata["recording"]  # one sample per grid step
 
 
 def test_auto_method_is_linear_for_dense_recordings(ref, tmp_path) -> None:

@@ -21,13 +21,14 @@ from typing import Any
 
 from ._bag import BAG_SUFFIXES, read_bag
 from ._base import Recording, RecordingError, degrees_error
-from ._convert import to_demonstration
+from ._convert import interpolation_matrix, to_demonstration
 from ._csv import read_csv, time_column_unit
 
 __all__ = [
     "Recording",
     "RecordingError",
     "degrees_error",
+    "interpolation_matrix",
     "read_bag",
     "read_csv",
     "read_recording",

@@ -112,7 +112,9 @@ def to_demonstration(
         A :class:`Demonstration` with ``x`` ``(T, n)`` in the robot's joint order, its prefix,
         ``tau = problem.tau`` and ``metadata["recording"]``: source, format, samples, rate,
         timing and jitter, trimmed samples, start rule, duration and time scale, method,
-        ignored columns and joints, warnings.
+        ignored columns and joints, warnings; for a recording sparser than the grid also
+        ``sample_steps``, where its samples lie on the grid (in steps, 0 is ``x₀``: robust
+        learning measures the noise there).
 
     Raises:
         RecordingError: a robot joint missing from the recording, fewer than 2 samples, no
@@ -203,6 +205,8 @@ def _on_grid(
         "prefix": o.prefix,
         "ignored_joints": ignored_joints,
     }
+    if kt.size - 1 < problem.T:  # sparser than the grid: where the samples are, for learning
+        facts["sample_steps"] = [float(v) for v in (kt - t_a) * (problem.T / D)]
     return x, pre, _metadata(rec, facts, notes)
 
 
@@ -397,6 +401,13 @@ def _interpolate(kt: Array, kq: Array, grid: Array, method: Method) -> Array:
         out: Array = CubicSpline(kt, kq, axis=0, bc_type="not-a-knot")(grid)
         return out
     return np.column_stack([np.interp(grid, kt, kq[:, j]) for j in range(kq.shape[1])])
+
+
+def interpolation_matrix(knots: Array, at: Array, method: Method) -> Array:
+    """The import's interpolation as a matrix: ``(len(at), len(knots))`` ``A`` with
+    ``A @ q`` the values at ``at`` of the samples ``q`` taken at ``knots`` (``method``
+    ``"linear"`` or ``"cubic"``, as :func:`to_demonstration` interpolates)."""
+    return _interpolate(knots, np.eye(knots.size), at, method)
 
 
 def _prefix(x0: Array, x: Array, k: int, mode: PrefixMode) -> Array:
