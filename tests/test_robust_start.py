@@ -152,7 +152,9 @@ def test_attempts_defer_poor_one_step_starts_and_are_made_lazily(monkeypatch) ->
     monkeypatch.setattr(rpkg, "fit_one_step", fake)
     monkeypatch.setattr(rpkg, "POOR_START", 1.0)  # bound: 10 samples
     opt = RobustOptions()
-    setup = types.SimpleNamespace(opt=opt, data=[types.SimpleNamespace(x=np.zeros((5, 2)))])
+    setup = types.SimpleNamespace(
+        opt=opt, data=[types.SimpleNamespace(x=np.zeros((5, 2)), compared=10)]
+    )
     st = {k: FitState(np.ones(2) / 2, [k], [], []) for k in ("best", "a", "b", "c")}
     gen = rpkg._attempts(setup, st["best"], [st["a"], st["b"], st["c"]])  # type: ignore[arg-type]
     first = next(gen)

@@ -61,6 +61,7 @@ from .noise import NoiseEstimate, estimate_noise, noise_model
 from .options import RobustOptions
 from .problems import Problems, first_problem, per_demo_problems
 from .result import CramerRao, RobustDemoFit, RobustResult
+from .samples import recorded_samples, sparser_than_grid
 from .start import Ranking, Start, fit_one_step, reduce_start, starting_points
 from .state import FitSetup, FitState
 
@@ -131,8 +132,19 @@ def learn_robust(
     if not exact and noise.source == "differences" and opt.reweight:
         setup, state = reweight(setup, state)
     state = reduce_state(setup, state, fisher=True)
+    unrecovered = [
+        d.name
+        for d, dd in zip(demo_list, data, strict=True)
+        if dd.samples is None and sparser_than_grid(d)
+    ]
     return finish(
-        setup, state, reference=noise, theta_start=theta_start, unidentifiable=unident, t0=t0
+        setup,
+        state,
+        reference=noise,
+        theta_start=theta_start,
+        unidentifiable=unident,
+        t0=t0,
+        unrecovered=unrecovered,
     )
 
 
@@ -160,9 +172,10 @@ def _inputs(
     if p == 0:
         raise LearningError("the problem has no cost parameters: add cost terms to learn")
     demo_list = load_demos(demos)
-    noise = noise_model(problem, demo_list, opt)
-    data = demo_data(per_demo_problems(problems, len(demo_list)), demo_list, noise)
-    samples = sum(d.x.size for d in data)
+    recorded = [recorded_samples(d) for d in demo_list]
+    noise = noise_model(problem, demo_list, opt, recorded)
+    data = demo_data(per_demo_problems(problems, len(demo_list)), demo_list, noise, recorded)
+    samples = sum(d.compared for d in data)
     if samples <= p:
         raise LearningError(
             f"{samples} recorded values for {p} parameters: robust learning needs more samples "
@@ -314,7 +327,7 @@ def _attempts(
             yield states[k], False, not _has(states, k + 1)
             k += 1
         return
-    bound = POOR_START * sum(d.x.size for d in setup.data)
+    bound = POOR_START * sum(d.compared for d in setup.data)
     deferred: list[tuple[FitState, bool]] = []
     k = 0  # 0: the fixed point from best; k ≥ 1: the one-step of states[k − 1]
     while k == 0 or _has(states, k - 1):
@@ -369,7 +382,8 @@ def cramer_rao(
     th = th / th.sum()
     demo_list = load_demos(demos)
     noise = noise_model(problem, demo_list, RobustOptions(sigma=sigma))
-    data = demo_data(per_demo_problems(problems, len(demo_list)), demo_list, noise)
+    recorded = [recorded_samples(d) for d in demo_list]  # the information is at the samples
+    data = demo_data(per_demo_problems(problems, len(demo_list)), demo_list, noise, recorded)
     settings = StepSettings()
     F = np.zeros((len(names), len(names)))
     for d in data:

@@ -37,6 +37,7 @@ from .kkt import (
     r_factor,
     row_hessians,
 )
+from .samples import RecordedSamples
 from .terms import (
     constraint_hessians,
     constraint_table,
@@ -63,6 +64,9 @@ class DemoData:
         env: validated environment values.
         whiten: ``(n, n)`` ``L⁻¹`` with ``LLᵀ = Σ`` (noise covariance of one configuration).
         problem: this demonstration's problem (the per-demonstration functions take it).
+        samples: the recording's own samples when it was interpolated from a sparser
+            recording (the misfit is measured there: the likelihood of independent noise at
+            the samples), else ``None``.
     """
 
     name: str
@@ -71,6 +75,22 @@ class DemoData:
     env: Mapping[str, Array]
     whiten: Array
     problem: MotionProblem
+    samples: RecordedSamples | None = None
+
+    def residual(self, x: Array) -> Array:
+        """``x − x̂`` where the noise is independent: ``(T, n)``, or ``(m, n)`` at the
+        recording's ``m`` samples after ``x₀`` (:attr:`samples`)."""
+        return x - self.x if self.samples is None else self.samples.residual(x)
+
+    def at_samples(self, d: Array) -> Array:
+        """A ``(T, n, p)`` derivative of the trajectory where the residual is: ``(m, n, p)``
+        at the recorded samples (:attr:`samples`), else itself."""
+        return d if self.samples is None else np.einsum("mt,tjp->mjp", self.samples.read, d)
+
+    @property
+    def compared(self) -> int:
+        """The values the misfit compares (its expected size at the noise level)."""
+        return self.x.size if self.samples is None else self.samples.count * self.x.shape[1]
 
 
 @dataclass(frozen=True)
@@ -419,8 +439,8 @@ def reduction(
 
 
 def _whitened_residual(lin: Linearisation, demo: DemoData, sol: DemoSolution) -> Array:
-    """``ρ = Σ^{-1/2}(x̃ + dx − x̂)``, flat."""
-    return ((lin.x + sol.dx - demo.x) @ demo.whiten.T).ravel()
+    """``ρ = Σ^{-1/2}(x̃ + dx − x̂)``, flat (at the recorded samples, :meth:`DemoData.residual`)."""
+    return (demo.residual(lin.x + sol.dx) @ demo.whiten.T).ravel()
 
 
 def step_misfit(lin: Linearisation, demo: DemoData, step: QPStep) -> float:
@@ -455,13 +475,13 @@ def _sensitivities(
     sol = full[:N]
     dlam = np.zeros((lin.c.size, p))
     dlam[idx] = full[N:, :p]
-    Lw = demo.whiten
-    Jw = np.einsum("ij,tjp->tip", Lw, sol[:, :p].reshape(T, n, p)).reshape(N, p)
+    Lw, m = demo.whiten, demo.compared
+    Jw = np.einsum("ij,tjp->tip", Lw, demo.at_samples(sol[:, :p].reshape(T, n, p))).reshape(m, p)
     if fisher and frozen:
         F = Jw.T @ Jw
     elif fisher:
-        Dw = np.einsum("ij,tjp->tip", Lw, sol[:, p:].reshape(T, n, p)).reshape(N, p)
-        F = Dw.T @ Dw
+        Dw = np.einsum("ij,tjp->tip", Lw, demo.at_samples(sol[:, p:].reshape(T, n, p)))
+        F = Dw.reshape(m, p).T @ Dw.reshape(m, p)
     else:
         F = np.full((p, p), np.nan)
     return Jw, F, dlam

@@ -23,8 +23,10 @@ from .lm import LMStep, lm_step
 from .newton import DemoState, demo_reduction
 from .noise import NoiseEstimate
 from .result import RobustDemoFit, RobustResult
+from .samples import RecordedSamples
 from .start import TrialRejected, fit_one_step, reduce_all
 from .state import FitSetup, FitState
+from .verdict import Misfit, misfit_verdict
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -34,14 +36,14 @@ FIXED_POINT_NEWTON = 12
 
 def _residual_sigma(setup: FitSetup, state: FitState, floor: float) -> Array:
     """Per joint ``sqrt(Σ (x̃ − x̂)² / dof)`` [rad], ``(n,)``, at least ``floor``;
-    ``dof = (Σ N_d − (q − 1))/n`` per joint (``q`` fitted parameters)."""
+    ``dof = (Σ N_d − (q − 1))/n`` per joint (``q`` fitted parameters). ``x̃ − x̂`` is taken
+    where the noise is independent (:meth:`DemoData.residual`: at the recording's samples
+    for a demonstration interpolated from a sparser recording), ``N_d`` its values."""
     data = setup.data
     n = data[0].x.shape[1]
-    sq = sum(
-        np.sum((lin.x + s.dx - d.x) ** 2, axis=0)
-        for d, lin, s in zip(data, state.lins, state.sols, strict=True)
-    )
-    dof = max((sum(d.x.size for d in data) - (int(setup.fit.sum()) - 1)) / n, 1.0)
+    res = [d.residual(lin.x + s.dx) for d, lin, s in zip(data, state.lins, state.sols, strict=True)]
+    sq = sum(np.sum(r**2, axis=0) for r in res)
+    dof = max((sum(r.size for r in res) - (int(setup.fit.sum()) - 1)) / n, 1.0)
     return np.maximum(np.sqrt(np.asarray(sq) / dof), floor)
 
 
@@ -63,7 +65,9 @@ def reweight(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
     sig = _residual_sigma(setup, state, setup.opt.sigma_floor)
     if float(np.max(np.abs(np.log(sig / noise.sigma)))) <= np.log(1.25):
         return setup, state
-    new = NoiseEstimate(sig, np.diag(sig**2), "residual", True, noise.samples, noise.order)
+    new = NoiseEstimate(
+        sig, np.diag(sig**2), "residual", True, noise.samples, noise.order, noise.recorded
+    )
     whiten = np.diag(1.0 / sig)
     refit_setup = replace(setup, noise=new, data=[replace(d, whiten=whiten) for d in setup.data])
     try:
@@ -115,7 +119,7 @@ def iterate(
     """
     opt = setup.opt
     sigma, x_tol = _newton_tolerance(setup)
-    samples = sum(d.x.size for d in setup.data)
+    samples = sum(d.compared for d in setup.data)
     idx = np.flatnonzero(setup.fit)
     theta, reds, states = _first_solve(
         setup, state, x_tol, one_step, strict_start, fixed_point, started
@@ -216,7 +220,7 @@ def _first_solve(
     # a fixed-point start has a fallback: give up sooner (successful solves take <= 9 steps);
     # not the refit of the reweighting, nor any solve without a start after it
     cap = FIXED_POINT_NEWTON if started and fixed_point and strict_start else None
-    samples = sum(d.x.size for d in setup.data)
+    samples = sum(d.compared for d in setup.data)
     far = (
         max(10.0 * predicted, 100.0 * samples) if strict_start and (one_step or started) else np.inf
     )
@@ -282,15 +286,20 @@ def load_demos(demos: Sequence[Demonstration | str | Path] | Demonstration) -> l
 
 
 def demo_data(
-    problems: Sequence[MotionProblem], demos: Sequence[Demonstration], noise: NoiseEstimate
+    problems: Sequence[MotionProblem],
+    demos: Sequence[Demonstration],
+    noise: NoiseEstimate,
+    recorded: Sequence[RecordedSamples | None] | None = None,
 ) -> list[DemoData]:
-    """Each demonstration checked against its problem (``problems[i]`` for ``demos[i]``)."""
+    """Each demonstration checked against its problem (``problems[i]`` for ``demos[i]``),
+    with its recorded samples (``recorded[i]``, default none)."""
     L = sla.cholesky(noise.covariance, lower=True)
     whiten = sla.solve_triangular(L, np.eye(problems[0].n), lower=True)
     out = []
-    for pb, d in zip(problems, demos, strict=True):
+    recs = list(recorded) if recorded is not None else [None] * len(demos)
+    for pb, d, r in zip(problems, demos, recs, strict=True):
         x, prefix, env = d.check(pb)
-        out.append(DemoData(d.name, np.asarray(x, dtype=float), prefix, env, whiten, pb))
+        out.append(DemoData(d.name, np.asarray(x, dtype=float), prefix, env, whiten, pb, r))
     return out
 
 
@@ -337,6 +346,7 @@ def finish(
     theta_start: dict[str, float],
     unidentifiable: dict[str, str],
     t0: float,
+    unrecovered: Sequence[str] = (),
 ) -> RobustResult:
     """The result of a finished fit.
 
@@ -347,8 +357,10 @@ def finish(
         theta_start: plain inverse KKT's θ by name (uniform θ when plain was not used).
         unidentifiable: the parameters left out of the fit, with the reason.
         t0: :func:`time.perf_counter` at the start of learning [s].
+        unrecovered: names of demonstrations interpolated from sparser recordings whose
+            samples could not be recovered (their misfit is on the grid, correlated).
     """
-    problem, data, opt, fit = setup.problem, setup.data, setup.opt, setup.fit
+    problem, opt, fit = setup.problem, setup.opt, setup.fit
     theta = snap_zeros(state.theta)
     reds = state.reds
     names = problem.parameters
@@ -357,13 +369,8 @@ def finish(
     cov = tangent_covariance(F, fit)
     var = np.clip(np.diag(cov), 0.0, None)
     std = np.where(fit, np.sqrt(var), np.nan)
-    samples = sum(d.x.size for d in data)
-    dof = max(samples - (int(fit.sum()) - 1), 1)
-    fits, chi2 = _demo_fits(setup, state, reference)
-    misfit = chi2 / dof
-    # exact demonstrations satisfy the KKT conditions of θ: explained whatever the (tiny,
-    # floor-limited) difference-based σ̂ makes of their optimisation error
-    explained = state.exact or misfit <= opt.misfit_threshold
+    fits, m = _judge(setup, state, reference, unrecovered)
+    verdict = misfit_verdict(m)
     return RobustResult(
         parameters=names,
         theta=dict(zip(names, map(float, theta), strict=True)),
@@ -374,11 +381,11 @@ def finish(
         fisher=F,
         noise=setup.noise,
         noise_reference=reference,
-        sigma_model=_residual_sigma(setup, state, 0.0),
-        misfit=float(misfit),
-        dof=int(dof),
-        explained=bool(explained),
-        verdict=_verdict(misfit, explained, state.exact, reference),
+        sigma_model=m.sigma_model,
+        misfit=float(m.misfit),
+        dof=int(m.dof),
+        explained=bool(m.explained),
+        verdict=verdict,
         unsupported=[
             nm
             for j, nm in enumerate(names)
@@ -394,6 +401,30 @@ def finish(
         evaluations=float(np.mean([lin.evaluations for lin in state.lins])),
         exact=state.exact,
         history=state.history,
+    )
+
+
+def _judge(
+    setup: FitSetup, state: FitState, reference: NoiseEstimate, unrecovered: Sequence[str]
+) -> tuple[list[RobustDemoFit], Misfit]:
+    """The per-demonstration fits and what the verdict is made of (χ²/dof against the
+    reference, where the noise is independent)."""
+    fits, chi2 = _demo_fits(setup, state, reference)
+    n_fit = int(setup.fit.sum())
+    dof = max(sum(f.samples for f in fits) * setup.problem.n - (n_fit - 1), 1)
+    misfit = chi2 / dof
+    # exact demonstrations satisfy the KKT conditions of θ: explained whatever the (tiny,
+    # floor-limited) difference-based σ̂ makes of their optimisation error
+    explained = state.exact or misfit <= setup.opt.misfit_threshold
+    return fits, Misfit(
+        misfit,
+        dof,
+        explained,
+        state.exact,
+        reference,
+        _residual_sigma(setup, state, 0.0),
+        tuple(unrecovered),
+        sum(f.recorded for f in fits),
     )
 
 
@@ -415,14 +446,15 @@ def snap_zeros(theta: Array) -> Array:
 def _demo_fits(
     setup: FitSetup, state: FitState, reference: NoiseEstimate
 ) -> tuple[list[RobustDemoFit], float]:
-    """Per-demonstration fit against the reference noise level, and the total χ²."""
+    """Per-demonstration fit against the reference noise level, and the total χ² (both where
+    the noise is independent, :meth:`DemoData.residual`)."""
     L = sla.cholesky(reference.covariance, lower=True)
     whiten = sla.solve_triangular(L, np.eye(setup.problem.n), lower=True)
     sig_rms = float(np.sqrt(np.mean(reference.sigma**2)))
     fits, chi2 = [], 0.0
     for d, lin, s in zip(setup.data, state.lins, state.sols, strict=True):
         x = lin.x + s.dx
-        e = x - d.x
+        e = d.residual(x)
         c2 = float(np.sum((e @ whiten.T) ** 2))
         chi2 += c2
         rms = float(np.sqrt(np.mean(e * e)))
@@ -438,22 +470,8 @@ def _demo_fits(
                 n_active=int(s.active.sum()),
                 max_violation=lin.violation,
                 min_inequality_multiplier=float(np.min(s.lam[ineq], initial=np.inf)),
+                samples=int(e.shape[0]),
+                recorded=d.samples is not None,
             )
         )
     return fits, chi2
-
-
-def _verdict(misfit: float, explained: bool, exact: bool, reference: NoiseEstimate) -> str:
-    how = "given" if reference.source in ("given", "covariance") else "difference-estimated"
-    if exact:
-        return (
-            "the demonstrations satisfy the KKT conditions to numerical precision (exact "
-            "demonstrations): θ is inverse KKT's"
-        )
-    if explained:
-        return f"noise explains the residual (RMS {np.sqrt(misfit):.2f}× the {how} σ)"
-    return (
-        "no θ in this feature family explains these demonstrations: the residual is "
-        f"{np.sqrt(misfit):.1f}× the {how} noise level; add the missing features or check "
-        "the recordings"
-    )

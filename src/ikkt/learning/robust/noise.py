@@ -12,6 +12,7 @@ from ...demos import Demonstration
 from ...errors import InvalidInputError, LearningError
 from ...problem import MotionProblem
 from .options import RobustOptions
+from .samples import RecordedSamples, recorded_samples
 
 Array = NDArray[np.float64]
 
@@ -29,6 +30,9 @@ class NoiseEstimate:
         per_joint: the estimate is per joint (``False``: pooled over joints, too few samples).
         samples: number of differences per joint used (0 when given).
         order: difference order used.
+        recorded: demonstrations whose differences were taken at their recording's own
+            samples (imported from recordings sparser than the grid,
+            :func:`~ikkt.learning.robust.samples.recorded_samples`).
     """
 
     sigma: Array
@@ -37,6 +41,7 @@ class NoiseEstimate:
     per_joint: bool
     samples: int
     order: int
+    recorded: int = 0
 
 
 def estimate_noise(
@@ -44,6 +49,7 @@ def estimate_noise(
     order: int = 4,
     min_samples: int = 30,
     floor: float = 1e-9,
+    recorded: Sequence[RecordedSamples | None] | None = None,
 ) -> NoiseEstimate:
     """σ per joint from high-order differences of the recordings (no model needed).
 
@@ -51,18 +57,25 @@ def estimate_noise(
     ``Δ^q x`` of a smooth motion is ``O(τ^q)``: the robust scale (1.4826 × median absolute
     value) of ``Δ^q x̂`` divided by ``√C(2q, q)`` estimates σ, and the median ignores the few
     kinks (contacts, via points) of an optimal motion. Per joint when every joint has at least
-    ``min_samples`` differences, else pooled over joints.
+    ``min_samples`` differences, else pooled over joints. A demonstration imported from a
+    recording sparser than its grid is differenced at the recording's own samples: the
+    interpolated grid values hide the noise (a cubic spline has no 4th differences inside a
+    recording interval).
 
     Args:
         demos: demonstrations (same number of joints).
         order: difference order ``q``.
         min_samples: per-joint sample count needed for per-joint estimates.
         floor: smallest returned σ [rad].
+        recorded: per demonstration its recorded samples or ``None`` (default: found from
+            the metadata, :func:`~ikkt.learning.robust.samples.recorded_samples`).
 
     Raises:
         LearningError: fewer than ``order + 1`` time steps in every demonstration.
     """
-    diffs = [np.diff(d.x, n=order, axis=0) for d in demos if d.T > order]
+    found = [recorded_samples(d) for d in demos] if recorded is None else list(recorded)
+    values = [d.x if r is None else r.values for d, r in zip(demos, found, strict=True)]
+    diffs = [np.diff(v, n=order, axis=0) for v in values if v.shape[0] > order]
     if not diffs:
         raise LearningError(
             f"cannot estimate the noise: every demonstration has ≤ {order} time steps; give "
@@ -76,7 +89,10 @@ def estimate_noise(
     else:
         sig = np.full(stack.shape[1], 1.4826 * float(np.median(np.abs(stack))) / c)
     sig = np.maximum(sig, floor)
-    return NoiseEstimate(sig, np.diag(sig**2), "differences", per_joint, stack.shape[0], order)
+    n_rec = sum(r is not None for r in found)
+    return NoiseEstimate(
+        sig, np.diag(sig**2), "differences", per_joint, stack.shape[0], order, n_rec
+    )
 
 
 def _binom(n: int, k: int) -> float:
@@ -86,7 +102,10 @@ def _binom(n: int, k: int) -> float:
 
 
 def noise_model(
-    problem: MotionProblem, demos: Sequence[Demonstration], opt: RobustOptions
+    problem: MotionProblem,
+    demos: Sequence[Demonstration],
+    opt: RobustOptions,
+    recorded: Sequence[RecordedSamples | None] | None = None,
 ) -> NoiseEstimate:
     n = problem.n
     if opt.covariance is not None:
@@ -115,4 +134,4 @@ def noise_model(
                 "exact demonstrations use ikkt.learn"
             )
         return NoiseEstimate(sig, np.diag(sig**2), "given", True, 0, 0)
-    return estimate_noise(demos, opt.difference_order, floor=opt.sigma_floor)
+    return estimate_noise(demos, opt.difference_order, floor=opt.sigma_floor, recorded=recorded)

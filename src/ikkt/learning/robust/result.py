@@ -21,13 +21,21 @@ class RobustDemoFit:
     Attributes:
         name: the demonstration's name.
         x: ``(T, n)`` corrected trajectory ``x̃`` (a KKT point of the problem at θ̂).
-        rms: RMS of ``x̃ − x̂`` over joints and time steps [rad].
-        rms_over_sigma: ``rms`` divided by the RMS noise level σ̂ (≈ 1 when noise explains it).
-        chi2: ``‖x̃ − x̂‖²_{Σ⁻¹}``.
+        rms: RMS of ``x̃ − x̂`` over joints and time steps [rad] (over the recording's
+            samples when ``recorded``).
+        rms_over_sigma: ``rms`` divided by the RMS of the reference noise level
+            (:attr:`RobustResult.noise_reference`, the σ the misfit is judged by: ≈ 1 when
+            noise explains it).
+        chi2: ``‖x̃ − x̂‖²_{Σ⁻¹}`` against the reference noise level (the demonstration's part
+            of the misfit statistic).
         multipliers: per constraint term ``(nt, dim)`` at ``x̃`` (0 on inactive rows).
         n_active: active (working) constraint rows.
         max_violation: largest constraint violation at ``x̃``.
         min_inequality_multiplier: smallest active inequality multiplier (``inf`` with none).
+        samples: the configurations ``rms`` and ``chi2`` are over: the time steps ``T``, or
+            the recorded samples after ``x₀`` when ``recorded``.
+        recorded: the demonstration was interpolated from a recording sparser than its grid
+            and is compared at the recording's own samples (where its noise is independent).
     """
 
     name: str
@@ -39,6 +47,8 @@ class RobustDemoFit:
     n_active: int
     max_violation: float
     min_inequality_multiplier: float
+    samples: int = 0
+    recorded: bool = False
 
 
 @dataclass
@@ -62,10 +72,14 @@ class RobustResult:
         sigma_model: ``(n,)`` noise level per joint implied by the residual, ``sqrt(Σ (x̃ −
             x̂)²/dof)``.
         misfit: ``χ²/dof`` of the residual against ``noise_reference`` (≈ 1: noise explains
-            it; below 1 when the differences overestimate σ, e.g. on coarse time grids).
-        dof: degrees of freedom ``Σ_d N_d − (q − 1)`` (``q`` fitted parameters).
+            it; below 1 when the differences overestimate σ, e.g. on coarse time grids). A
+            demonstration interpolated from a recording sparser than its grid counts at the
+            recording's samples (on the grid its noise is correlated).
+        dof: degrees of freedom ``Σ_d N_d − (q − 1)`` (``N_d`` the values compared:
+            ``samples × n``; ``q`` fitted parameters).
         explained: ``misfit ≤ threshold``, or the demonstrations are exact.
-        verdict: the sentence printed by :meth:`summary`.
+        verdict: the sentence printed by :meth:`summary`
+            (:func:`~ikkt.learning.robust.verdict.misfit_verdict`).
         unsupported: parameters at θ = 0 or below ``support_sigmas`` standard deviations.
         unidentifiable: parameters the data do not determine, with the reason.
         fitted: parameters that were estimated.
@@ -122,6 +136,10 @@ class RobustResult:
             "residual": "estimated from the fit's residual",
         }
 
+        ref = self.noise_reference
+        if ref.recorded:  # differenced at the recordings' own samples
+            src["differences"] += f" of the recorded samples of {ref.recorded} upsampled demos"
+
         def fmt(v: Array) -> str:
             return ", ".join(f"{s:.2e}" for s in v)
 
@@ -131,8 +149,7 @@ class RobustResult:
             f"  noise σ̂ per joint [rad] ({src.get(self.noise.source, self.noise.source)}): "
             + fmt(self.noise.sigma),
         ]
-        if self.noise_reference is not self.noise:
-            ref = self.noise_reference
+        if ref is not self.noise:
             lines.append(
                 f"  reference σ per joint [rad] ({src.get(ref.source, ref.source)}): "
                 + fmt(ref.sigma)
@@ -153,10 +170,12 @@ class RobustResult:
         lines.append(f"  Cramér–Rao RMS of θ (Σθ = 1): {self.crb_rms:.3g}")
         if self.unsupported:
             lines.append("  unsupported (θ ≈ 0 within noise): " + ", ".join(self.unsupported))
+        which = "given" if ref.source in ("given", "covariance") else "difference-estimated"
         for d in self.demos:
+            at = f" at its {d.samples} recorded samples" if d.recorded else ""
             lines.append(
-                f"  demo {d.name}: RMS x̃ − x̂ {d.rms:.2e} rad = {d.rms_over_sigma:.2f} σ̂, "
-                f"{d.n_active} active rows, violation {d.max_violation:.1e}"
+                f"  demo {d.name}: RMS x̃ − x̂ {d.rms:.2e} rad{at} = {d.rms_over_sigma:.2f}× the "
+                f"{which} σ, {d.n_active} active rows, violation {d.max_violation:.1e}"
             )
         return "\n".join(lines)
 

@@ -250,7 +250,7 @@ def _one_step_fixed_point(
     theta, reds, sols = state.theta, state.reds, state.sols
     f0 = sum(r.misfit for r in reds)
     if enough is None:
-        enough = 1.5 * sum(d.x.size for d in setup.data)
+        enough = 1.5 * sum(d.compared for d in setup.data)
     best, since_best = (f0, theta, reds, sols), 0
     frozen_reds = None
     for _ in range(opt.max_inner):
@@ -312,7 +312,7 @@ def _one_step_lm(setup: FitSetup, state: FitState) -> FitState:
     idx = np.flatnonzero(setup.fit)
     theta, reds, sols = state.theta, state.reds, state.sols
     f0 = sum(r.misfit for r in reds)
-    enough = 1.5 * sum(d.x.size for d in setup.data)
+    enough = 1.5 * sum(d.compared for d in setup.data)
     mu, nu = 1e-4, 2.0
 
     def evaluate(th: Array, decrease: float) -> tuple[float, Any]:

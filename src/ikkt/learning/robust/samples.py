@@ -1,0 +1,118 @@
+"""Where a demonstration's noise is independent: the recording's own samples.
+
+A recording sparser than the task's grid (10 Hz onto a 25 Hz grid) is interpolated at import
+(:func:`ikkt.demos.recordings.to_demonstration`), so every grid value is a weighted sum of
+recorded samples: the noise on the grid is correlated and smoothed. Its 4th differences then
+miss most of the noise (a cubic spline's values have none inside a recording interval: 4.8e-6
+rad for noise of 1e-4 on the reach task), and an i.i.d. χ² over the grid counts each recorded
+value 2.5 times. The interpolation is linear in the samples and exact at them, so the samples
+are recovered from the grid values (least squares with the import's interpolation matrix,
+accepted only when it reproduces the grid: values edited or noised after the import are left
+on the grid), and the noise level (:func:`ikkt.learning.robust.estimate_noise`) and the misfit
+are measured at them: the fitted trajectory ``x̃`` is read there by a cubic spline through its
+grid values, whose error on the grid (a finer sampling than the recording's) is far below the
+noise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ...demos import Demonstration
+from ...demos.recordings import interpolation_matrix
+
+Array = NDArray[np.float64]
+#: the recovered samples must reproduce the grid values to this, relative to their size
+CONSISTENT = 1e-9
+
+
+@dataclass(frozen=True)
+class RecordedSamples:
+    """The samples of a recording that was interpolated onto a finer grid.
+
+    Attributes:
+        positions: ``(K,)`` where the samples lie on the grid, in steps (0 is ``x₀``, ``t`` is
+            ``x_t``), increasing.
+        values: ``(K, n)`` the recorded samples (recovered from the grid values).
+        read: ``(m, T)`` the values of a grid trajectory ``x_1..x_T`` at the ``m`` samples
+            after ``x₀`` (a cubic spline through the grid values).
+        rate_hz: the recording's sampling rate [Hz] (``None`` when not recorded).
+    """
+
+    positions: Array
+    values: Array
+    read: Array
+    rate_hz: float | None
+
+    @property
+    def count(self) -> int:
+        """The samples after ``x₀`` (the fitted ones; ``x₀`` is the fixed start)."""
+        return int(self.read.shape[0])
+
+    def residual(self, x: Array) -> Array:
+        """``(m, n)`` the trajectory ``x`` ``(T, n)`` minus the recording, at its samples."""
+        out: Array = self.read @ x - self.values[self.values.shape[0] - self.count :]
+        return out
+
+
+def recorded_samples(demo: Demonstration) -> RecordedSamples | None:
+    """The recorded samples of ``demo`` when it was imported from a recording sparser than
+    its grid (``metadata["recording"]``), else ``None`` (also when the grid values are not the
+    import's interpolation of any samples, e.g. noise was added after the import)."""
+    meta = demo.metadata.get("recording")
+    if not isinstance(meta, Mapping) or meta.get("method") not in ("linear", "cubic"):
+        return None
+    T = demo.T
+    pos = sample_positions(meta, T)
+    if pos is None or pos.size - 1 >= T or pos.size < 2:
+        return None
+    grid = np.arange(1, T + 1, dtype=np.float64)
+    A = interpolation_matrix(pos, grid, meta["method"])
+    q = np.asarray(np.linalg.lstsq(A, demo.x, rcond=None)[0], dtype=np.float64)
+    scale = max(1.0, float(np.max(np.abs(demo.x))))
+    if not float(np.max(np.abs(A @ q - demo.x))) <= CONSISTENT * scale:
+        return None
+    after = pos >= 1.0 - 1e-9
+    if T >= 3:
+        from scipy.interpolate import CubicSpline
+
+        read = CubicSpline(grid, np.eye(T), axis=0, bc_type="not-a-knot")(pos[after])
+    else:
+        read = interpolation_matrix(grid, pos[after], "linear")
+    rate = meta.get("rate_hz")
+    return RecordedSamples(pos, q, np.asarray(read), None if rate is None else float(rate))
+
+
+def sample_positions(meta: Mapping[str, Any], T: int) -> Array | None:
+    """Where the recording's kept samples lie on a grid of ``T`` steps: its ``sample_steps``
+    (imports since this release), else for uniform timing the kept samples spread evenly
+    over the horizon (the import maps the first kept sample to ``x₀`` and the last to
+    ``x_T``); ``None`` when unknown (stamped timing of an older import)."""
+    if "sample_steps" in meta:
+        return np.asarray(meta["sample_steps"], dtype=np.float64)
+    keys = ("samples", "trimmed_start", "trimmed_end", "start", "timing")
+    if any(k not in meta for k in keys) or meta["timing"] != "uniform":
+        return None
+    kept = int(meta["samples"]) - int(meta["trimmed_start"]) - int(meta["trimmed_end"])
+    kept += 1 if str(meta["start"]).startswith("x1 after") else 0
+    return np.linspace(0.0, float(T), kept) if kept >= 2 else None
+
+
+def sparser_than_grid(demo: Demonstration) -> bool:
+    """Whether ``demo`` was imported from a recording with fewer samples than its grid (its
+    metadata says so, whether or not the samples can be recovered)."""
+    meta = demo.metadata.get("recording")
+    if not isinstance(meta, Mapping):
+        return False
+    pos = sample_positions(meta, demo.T)
+    if pos is not None:
+        return bool(pos.size - 1 < demo.T)
+    rate, scale, tau = meta.get("rate_hz"), meta.get("time_scale"), demo.tau
+    if rate is None or scale is None or tau is None:
+        return False
+    return bool(float(rate) * float(tau) / float(scale) < 1.0 - 1e-9)
