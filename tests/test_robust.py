@@ -97,6 +97,37 @@ def test_given_sigma_and_covariance_are_used(box) -> None:
     assert 0.5 < by_sigma.misfit < 1.5
 
 
+def test_a_given_sigma_far_above_the_noise_is_flagged(box) -> None:
+    pb, demos, _ = box
+    noisy = _noisy(demos, 1e-4, seed=1)
+    right = learn_robust(pb, noisy, RobustOptions(sigma=1e-4))
+    assert not right.sigma_too_large and "noise explains" in right.verdict
+    big = learn_robust(pb, noisy, RobustOptions(sigma=0.1))  # 1000× the noise
+    assert big.sigma_too_large and big.misfit < 1e-5
+    assert big.verdict.startswith("the given σ is larger than the data's noise")
+    assert f"residual-implied σ {np.sqrt(np.mean(big.sigma_model**2)):.2e} rad" in big.verdict
+    assert "too pessimistic" in big.verdict and "leave σ to be estimated" in big.verdict
+    assert "noise explains" not in big.verdict
+    # θ̂ does not depend on σ's scale: refitted at the residual's level, not left at its start
+    # (the fit's tolerances scale with σ: plain inverse KKT's start was returned unchanged)
+    spread = max(right.std[k] for k in IDENT)
+    assert np.max(np.abs(big.theta_vector - right.theta_vector)) < 0.1 * spread
+    assert all(big.std[k] == pytest.approx(1e3 * right.std[k], rel=0.05) for k in IDENT)
+    text = big.summary()
+    assert big.unsupported and "not supported with the given σ, which is too large" in text
+
+
+def test_the_too_large_sigma_threshold_follows_the_chi2_distribution() -> None:
+    from scipy.stats import chi2
+
+    from ikkt.learning.robust.verdict import SIGMA_TOO_LARGE, SIGMA_TOO_LARGE_P, too_low
+
+    assert too_low(1000) == SIGMA_TOO_LARGE  # many dof: σ at least 2× the residual's
+    for dof in (2, 5, 10):  # few dof: the 0.1 % quantile of χ²_dof/dof, lower
+        assert too_low(dof) < SIGMA_TOO_LARGE
+        assert chi2.cdf(too_low(dof) * dof, dof) == pytest.approx(SIGMA_TOO_LARGE_P, rel=1e-6)
+
+
 def test_misfit_verdict_fires_only_without_a_fitting_theta(box) -> None:
     pb, demos, hidden = box
     ok = learn_robust(pb, _noisy(demos, 1e-4, seed=2))

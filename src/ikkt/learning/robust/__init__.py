@@ -22,8 +22,10 @@ least squares ``min Σ_d ‖Newton correction of x̂_d‖²`` (:func:`ikkt.learn
 
 On exact demonstrations the answer is plain inverse KKT's. The noise level is estimated from
 the data (:func:`estimate_noise`) unless given; the residual against that model-free level is
-the misfit statistic; the inverse Fisher information on the simplex's tangent space is θ's
-covariance, and :func:`cramer_rao` gives the bound at a known θ. See docs/robust-learning.md.
+the misfit statistic (:mod:`.verdict`; a demonstration interpolated from a sparser recording
+is fitted and judged at the recorded samples, :mod:`.samples`); the inverse Fisher
+information on the simplex's tangent space is θ's covariance, and :func:`cramer_rao` gives the
+bound at a known θ. See docs/robust-learning.md.
 """
 
 from __future__ import annotations
@@ -54,6 +56,7 @@ from .fit import (
     load_demos,
     mark_unidentifiable,
     reduce_state,
+    rescale_given,
     reweight,
     tangent_covariance,
 )
@@ -131,6 +134,8 @@ def learn_robust(
     state = _fit_from_starts(setup, lins, ranking, exact, preferred=starts[0])
     if not exact and noise.source == "differences" and opt.reweight:
         setup, state = reweight(setup, state)
+    elif not exact:  # a given σ far above the data's noise: its tolerances are too coarse
+        state = rescale_given(setup, state)
     state = reduce_state(setup, state, fisher=True)
     unrecovered = [
         d.name

@@ -26,7 +26,7 @@ from .result import RobustDemoFit, RobustResult
 from .samples import RecordedSamples
 from .start import TrialRejected, fit_one_step, reduce_all
 from .state import FitSetup, FitState
-from .verdict import Misfit, misfit_verdict
+from .verdict import Misfit, misfit_verdict, too_low
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -76,6 +76,44 @@ def reweight(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
         log.warning("robust: the refit with the residual's noise level failed (%s); kept", exc)
         return setup, state
     return refit_setup, replace(
+        refit,
+        iterations=state.iterations + refit.iterations,
+        history=state.history + refit.history,
+        exact=False,
+    )
+
+
+def rescale_given(setup: FitSetup, state: FitState) -> FitState:
+    """Refit at the residual's noise level when a given σ is far larger than the data's
+    noise (``χ²/dof`` below :func:`~.verdict.too_low`).
+
+    θ̂ does not depend on the scale of σ, but the fit's tolerances do (the Newton tolerance
+    is ``x_tol·σ``, the stop a χ² decrease of ``chi2_tol``): with σ 1000× the noise, plain
+    inverse KKT's start already has ``χ² ≈ 1e-3`` and was returned unchanged. The refit
+    whitens with the given covariance scaled by ``χ²/dof``; the caller keeps the given
+    setup, so θ's standard deviations stay those of the given σ (the verdict says they are
+    too pessimistic).
+
+    Returns:
+        ``state`` unchanged (also when the refit fails: logged as a warning), or the refitted
+        state, whose iterations and history continue the given state's.
+    """
+    noise = setup.noise
+    dof = max(sum(d.compared for d in setup.data) - (int(setup.fit.sum()) - 1), 1)
+    ratio = float(sum(r.misfit for r in state.reds)) / dof
+    if noise.source not in ("given", "covariance") or not ratio < too_low(dof):
+        return state
+    s = max(np.sqrt(ratio), setup.opt.sigma_floor / float(np.min(noise.sigma)))
+    scaled_noise = replace(noise, sigma=noise.sigma * s, covariance=noise.covariance * s**2)
+    scaled = replace(
+        setup, noise=scaled_noise, data=[replace(d, whiten=d.whiten / s) for d in setup.data]
+    )
+    try:
+        refit = iterate(scaled, reduce_state(scaled, state), one_step=False)
+    except LearningError as exc:
+        log.warning("robust: the refit at the residual's noise level failed (%s); kept", exc)
+        return state
+    return replace(
         refit,
         iterations=state.iterations + refit.iterations,
         history=state.history + refit.history,
@@ -370,7 +408,7 @@ def finish(
     var = np.clip(np.diag(cov), 0.0, None)
     std = np.where(fit, np.sqrt(var), np.nan)
     fits, m = _judge(setup, state, reference, unrecovered)
-    verdict = misfit_verdict(m)
+    verdict, too_large = misfit_verdict(m)
     return RobustResult(
         parameters=names,
         theta=dict(zip(names, map(float, theta), strict=True)),
@@ -401,6 +439,7 @@ def finish(
         evaluations=float(np.mean([lin.evaluations for lin in state.lins])),
         exact=state.exact,
         history=state.history,
+        sigma_too_large=too_large,
     )
 
 

@@ -92,6 +92,9 @@ class RobustResult:
         exact: the demonstrations were exact (KKT residual at numerical precision) and θ is
             plain inverse KKT's (see ``RobustOptions.exact_tol``).
         history: per iteration: inner steps, θ change, x̃ step, misfit, gain, violation.
+        sigma_too_large: the given σ is larger than the data's noise (``misfit`` far below 1:
+            :func:`~ikkt.learning.robust.verdict.too_low`); ``std`` and ``unsupported`` made
+            with it are too pessimistic.
     """
 
     parameters: tuple[str, ...]
@@ -119,6 +122,7 @@ class RobustResult:
     evaluations: float = 0.0
     exact: bool = False
     history: list[dict[str, float]] = field(default_factory=list, repr=False)
+    sigma_too_large: bool = False
 
     def planning_theta(self) -> dict[str, float]:
         """θ to plan new scenes with: :attr:`theta`, except that parameters that move no
@@ -162,6 +166,8 @@ class RobustResult:
             tag = ""
             if p in self.unidentifiable:
                 tag = f"  (NOT identifiable: {self.unidentifiable[p]})"
+            elif p in self.unsupported and self.sigma_too_large:
+                tag = "  (not supported with the given σ, which is too large: see the verdict)"
             elif p in self.unsupported:
                 tag = "  (not supported by the data)"
             std = self.std[p]
