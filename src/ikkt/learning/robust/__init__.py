@@ -22,8 +22,10 @@ least squares ``min Σ_d ‖Newton correction of x̂_d‖²`` (:func:`ikkt.learn
 
 On exact demonstrations the answer is plain inverse KKT's. The noise level is estimated from
 the data (:func:`estimate_noise`) unless given; the residual against that model-free level is
-the misfit statistic; the inverse Fisher information on the simplex's tangent space is θ's
-covariance, and :func:`cramer_rao` gives the bound at a known θ. See docs/robust-learning.md.
+the misfit statistic (:mod:`.verdict`; a demonstration interpolated from a sparser recording
+is fitted and judged at the recorded samples, :mod:`.samples`); the inverse Fisher
+information on the simplex's tangent space is θ's covariance, and :func:`cramer_rao` gives the
+bound at a known θ. See docs/robust-learning.md.
 """
 
 from __future__ import annotations
@@ -54,6 +56,7 @@ from .fit import (
     load_demos,
     mark_unidentifiable,
     reduce_state,
+    rescale_given,
     reweight,
     tangent_covariance,
 )
@@ -61,6 +64,7 @@ from .noise import NoiseEstimate, estimate_noise, noise_model
 from .options import RobustOptions
 from .problems import Problems, first_problem, per_demo_problems
 from .result import CramerRao, RobustDemoFit, RobustResult
+from .samples import recorded_samples, sparser_than_grid
 from .start import Ranking, Start, fit_one_step, reduce_start, starting_points
 from .state import FitSetup, FitState
 
@@ -130,9 +134,22 @@ def learn_robust(
     state = _fit_from_starts(setup, lins, ranking, exact, preferred=starts[0])
     if not exact and noise.source == "differences" and opt.reweight:
         setup, state = reweight(setup, state)
+    elif not exact:  # a given σ far above the data's noise: its tolerances are too coarse
+        state = rescale_given(setup, state)
     state = reduce_state(setup, state, fisher=True)
+    unrecovered = [
+        d.name
+        for d, dd in zip(demo_list, data, strict=True)
+        if dd.samples is None and sparser_than_grid(d)
+    ]
     return finish(
-        setup, state, reference=noise, theta_start=theta_start, unidentifiable=unident, t0=t0
+        setup,
+        state,
+        reference=noise,
+        theta_start=theta_start,
+        unidentifiable=unident,
+        t0=t0,
+        unrecovered=unrecovered,
     )
 
 
@@ -160,9 +177,10 @@ def _inputs(
     if p == 0:
         raise LearningError("the problem has no cost parameters: add cost terms to learn")
     demo_list = load_demos(demos)
-    noise = noise_model(problem, demo_list, opt)
-    data = demo_data(per_demo_problems(problems, len(demo_list)), demo_list, noise)
-    samples = sum(d.x.size for d in data)
+    recorded = [recorded_samples(d) for d in demo_list]
+    noise = noise_model(problem, demo_list, opt, recorded)
+    data = demo_data(per_demo_problems(problems, len(demo_list)), demo_list, noise, recorded)
+    samples = sum(d.compared for d in data)
     if samples <= p:
         raise LearningError(
             f"{samples} recorded values for {p} parameters: robust learning needs more samples "
@@ -314,7 +332,7 @@ def _attempts(
             yield states[k], False, not _has(states, k + 1)
             k += 1
         return
-    bound = POOR_START * sum(d.x.size for d in setup.data)
+    bound = POOR_START * sum(d.compared for d in setup.data)
     deferred: list[tuple[FitState, bool]] = []
     k = 0  # 0: the fixed point from best; k ≥ 1: the one-step of states[k − 1]
     while k == 0 or _has(states, k - 1):
@@ -369,7 +387,8 @@ def cramer_rao(
     th = th / th.sum()
     demo_list = load_demos(demos)
     noise = noise_model(problem, demo_list, RobustOptions(sigma=sigma))
-    data = demo_data(per_demo_problems(problems, len(demo_list)), demo_list, noise)
+    recorded = [recorded_samples(d) for d in demo_list]  # the information is at the samples
+    data = demo_data(per_demo_problems(problems, len(demo_list)), demo_list, noise, recorded)
     settings = StepSettings()
     F = np.zeros((len(names), len(names)))
     for d in data:
