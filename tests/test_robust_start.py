@@ -425,3 +425,17 @@ def test_fallbacks_evaluate_pending_starts_only_when_reached(noisy_box) -> None:
     assert len(fallbacks) == 3 and [misfit[id(th)] for th in rest] == sorted(
         misfit[id(th)] for th in rest
     )
+
+
+def test_a_start_on_unfitted_parameters_only_becomes_uniform_over_the_fitted() -> None:
+    """A start whose only weighted parameter is not fitted (unidentifiable) was divided by
+    its zero sum: θ = NaN, and the fit ended in "x contains NaN"."""
+    from types import SimpleNamespace
+
+    from ikkt.learning.robust import _start_state
+
+    setup = SimpleNamespace(fit=np.array([False, True, True]))
+    state = _start_state(setup, [], ([], [], np.array([1.0, 0.0, 0.0])), exact=False)  # type: ignore[arg-type]
+    np.testing.assert_array_equal(state.theta, [0.0, 0.5, 0.5])
+    state = _start_state(setup, [], ([], [], np.array([0.5, 0.25, 0.25])), exact=False)  # type: ignore[arg-type]
+    np.testing.assert_array_equal(state.theta, [0.0, 0.5, 0.5])

@@ -298,7 +298,10 @@ def _start_state(
     reds, sols, theta = start
     if not np.all(setup.fit[theta > 0]):
         theta = np.where(setup.fit, theta, 0.0)
-        theta /= theta.sum()
+        total = theta.sum()
+        # a start weighting only parameters that are not fitted (its one weighted parameter
+        # unidentifiable): uniform over the fitted ones (0/0 gave θ = NaN, "x contains NaN")
+        theta = theta / total if total > 0 else setup.fit / np.sum(setup.fit)
     return FitState(theta, lins, reds, sols, exact=exact)
 
 
