@@ -32,6 +32,7 @@ from ..demos import Demonstration
 from ..errors import IkktError, InvalidInputError
 from ..problem import MotionProblem
 from ..solve import Solution, optimize
+from .heldout_stats import aggregate_rows, format_aggregate
 from .learner import learn
 from .metrics import normalised
 from .options import LearnOptions
@@ -96,33 +97,6 @@ class HeldoutReport:
     def summary(self) -> str:
         """The aggregate table as text (distances: joint in rad, task in mm)."""
         return format_aggregate(self.aggregate)
-
-
-def format_aggregate(aggregate: Mapping[str, Mapping[str, Any]]) -> str:
-    """A text table of :attr:`HeldoutReport.aggregate` (random draws: median / best)."""
-    head = (
-        f"{'method':<14} {'scenes':>6} {'rms joint [rad]':>16} {'rms task [mm]':>14} "
-        f"{'success':>8} {'max violation':>14}"
-    )
-    lines = [head, "-" * len(head)]
-    for method, a in aggregate.items():
-        if "draws" in a:
-            for which in ("median", "best"):
-                lines.append(_aggregate_line(f"{method} {which}", a[which]))
-            continue
-        lines.append(_aggregate_line(method, a))
-    return "\n".join(lines)
-
-
-def _aggregate_line(label: str, a: Mapping[str, Any]) -> str:
-    def num(v: Any, scale: float = 1.0, fmt: str = ".2e") -> str:
-        return "—" if v is None else format(float(v) * scale, fmt)
-
-    return (
-        f"{label:<14} {a['scenes']:>6} {num(a['rms_joint_mean']):>16} "
-        f"{num(a['rms_task_mean'], 1e3, '.2f'):>14} "
-        f"{a['success_count']:>4}/{a['scenes']:<3} {num(a['max_violation']):>14}"
-    )
 
 
 def uniform_theta(problem: MotionProblem, names: Sequence[str] | None = None) -> dict[str, float]:
@@ -477,67 +451,6 @@ def _run_predictor(
         report.rows.append(ctx.row(method, i, x, None, "not planned (trajectory baseline)"))
         report.motions[method][d.name] = x
         ctx.step()
-
-
-def _mean(v: Sequence[float]) -> float | None:
-    return float(np.mean(v)) if v else None
-
-
-def _summary(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    ok = [r for r in rows if r["rms_joint"] is not None]
-    viol = [r["max_violation"] for r in ok]
-    return {
-        "scenes": len(rows),
-        "rms_joint_mean": _mean([r["rms_joint"] for r in ok]),
-        "rms_joint_max": max((r["rms_joint"] for r in ok), default=None),
-        "rms_task_mean": _mean([r["rms_task"] for r in ok]),
-        "rms_task_max": max((r["rms_task"] for r in ok), default=None),
-        "success_count": int(sum(bool(r["success"]) for r in rows)),
-        "success_rate": float(np.mean([bool(r["success"]) for r in rows])) if rows else 0.0,
-        "max_violation": max(viol, default=None),
-        "converged_count": int(sum(bool(r.get("converged")) for r in rows)),
-    }
-
-
-def aggregate_rows(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
-    """Per method (in order of appearance) :func:`_summary` of its rows; for methods with
-    ``draw`` rows: ``draws``, the ``median`` and ``best`` draw (ranked by mean ``rms_task``),
-    the median over draws of each mean distance and success rate, and per scene the
-    fraction of draws that succeed (``scene_success_rate``)."""
-    out: dict[str, dict[str, Any]] = {}
-    for method in dict.fromkeys(r["method"] for r in rows):
-        mine = [r for r in rows if r["method"] == method]
-        if "draw" not in mine[0]:
-            out[method] = _summary(mine)
-            continue
-        per = {}
-        for j in dict.fromkeys(r["draw"] for r in mine):
-            per[j] = _summary([r for r in mine if r["draw"] == j])
-        ranked = sorted(per, key=lambda j: _rank(per[j]))
-        scenes = list(dict.fromkeys(r["scene"] for r in mine))
-        out[method] = {
-            "draws": len(per),
-            "median": {**per[ranked[len(ranked) // 2]], "draw": ranked[len(ranked) // 2]},
-            "best": {**per[ranked[0]], "draw": ranked[0]},
-            "rms_task_mean_median": _median([per[j]["rms_task_mean"] for j in per]),
-            "rms_joint_mean_median": _median([per[j]["rms_joint_mean"] for j in per]),
-            "success_rate_median": _median([per[j]["success_rate"] for j in per]),
-            "scene_success_rate": {
-                s: float(np.mean([bool(r["success"]) for r in mine if r["scene"] == s]))
-                for s in scenes
-            },
-        }
-    return out
-
-
-def _rank(s: Mapping[str, Any]) -> float:
-    v = s["rms_task_mean"]
-    return math.inf if v is None else float(v)
-
-
-def _median(v: Sequence[float | None]) -> float | None:
-    vals = [float(x) for x in v if x is not None]
-    return float(np.median(vals)) if vals else None
 
 
 def cross_validate(
