@@ -152,3 +152,31 @@ def test_heldout_scenes_need_distinct_names(problem, demos) -> None:
         ikkt.evaluate_generalisation(problem, demos, [demos[0], demos[0]], frame=HAND)
     with pytest.raises(InvalidInputError, match="distinct names"):
         ikkt.evaluate_generalisation(problem, demos, [], frame=HAND)
+
+
+def test_a_theta_vector_plans_as_the_same_theta_by_name(problem, demos) -> None:
+    """A fixed θ may be ``(p,)`` numbers in ``problem.parameters`` order, as ``optimize``
+    takes it (it ended in AttributeError: 'float' object has no attribute 'get'); draws too."""
+    vec = [THETA[k] for k in problem.parameters]
+    common = {"frame": HAND, "solve": solve}
+    by_name = ikkt.evaluate_generalisation(problem, [], demos[2:3], thetas={"s": THETA}, **common)
+    as_vec = ikkt.evaluate_generalisation(
+        problem, [], demos[2:3], thetas={"s": vec, "d": [vec, np.array(vec)]}, **common
+    )
+    assert as_vec.thetas["s"] == by_name.thetas["s"] == as_vec.thetas["d/1"]
+    assert as_vec.rows[0]["rms_joint"] == by_name.rows[0]["rms_joint"] < 1e-6
+    assert [r.get("draw") for r in as_vec.rows] == [None, 0, 1]
+
+
+def test_heldout_demonstrations_in_another_joint_order_are_compared_joint_by_joint(
+    problem, demos
+) -> None:
+    """A held-out demonstration with its columns in another joint order (``joint_names``) is
+    checked as learn checks it and compared in the robot's order."""
+    d = demos[2]
+    names = list(problem.robot.joint_names)
+    swapped = d.copy(x=d.x[:, ::-1], joint_names=tuple(names[::-1]))
+    rep = ikkt.evaluate_generalisation(
+        problem, [], [swapped], frame=HAND, thetas={"s": THETA}, solve=solve
+    )
+    assert rep.rows[0]["rms_joint"] < 1e-6

@@ -1602,6 +1602,12 @@ def violating_demo() -> ikkt.Demonstration:
     )
 
 
+def heldout(demos: Any = None, **kw: Any) -> object:
+    """evaluate_generalisation on learn_pb() with the good demonstration held out."""
+    held = [learn_demo()] if demos is None else demos
+    return ikkt.evaluate_generalisation(learn_pb(), [], held, frame=HAND, **kw)
+
+
 LEARNING = [
     case(lambda t: ikkt.learn(reach(), None), LearningError, "no demonstrations", "learn-none"),
     case(lambda t: ikkt.learn(reach(), []), LearningError, "no demonstrations", "learn-empty"),
@@ -1666,6 +1672,51 @@ LEARNING = [
         LearningError,
         "no information",
         "learn-all-excluded",
+    ),
+    case(
+        lambda t: heldout(thetas={"star": {"transtion": 0.7, "velocity": 0.3}}),
+        UnknownParameterError,
+        "thetas['star']: unknown parameter(s) ['transtion']",
+        "heldout-theta-misspelled",
+    ),
+    case(
+        lambda t: heldout(thetas={"star": {"transition": 1.0}}),
+        UnknownParameterError,
+        "['velocity']",
+        "heldout-theta-missing-name",
+    ),
+    case(
+        lambda t: heldout(thetas={"draws": [LEARN_THETA, {"velocity": 1.0, "bogus": 0.0}]}),
+        UnknownParameterError,
+        "thetas['draws'][1]",
+        "heldout-draw-misspelled",
+    ),
+    case(
+        lambda t: heldout(thetas={"s": [0.7, 0.3, 0.1]}),
+        InvalidInputError,
+        "thetas['s']: theta must have shape (2)",
+        "heldout-theta-vector-length",
+    ),
+    case(
+        lambda t: heldout(thetas={"s": [0.7, -0.3]}),
+        InvalidInputError,
+        "thetas['s']: theta must be ≥ 0",
+        "heldout-theta-negative",
+    ),
+    case(
+        lambda t: heldout(thetas=[LEARN_THETA]),
+        InvalidInputError,
+        "thetas must map method names",
+        "heldout-thetas-not-mapping",
+    ),
+    case(
+        lambda t: heldout([learn_demo().copy(x=np.zeros((15, 7)), name="long")]),
+        DemonstrationError,
+        "'long': x has T=15",
+        "heldout-demo-wrong-T",
+    ),
+    case(
+        lambda t: heldout([5]), DemonstrationError, "demos[0]", "heldout-demo-not-a-demonstration"
     ),
 ]
 

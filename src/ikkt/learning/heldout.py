@@ -29,11 +29,11 @@ from numpy.typing import NDArray
 
 from .. import parallel, progress
 from ..demos import Demonstration
-from ..errors import IkktError, InvalidInputError
+from ..errors import IkktError, InvalidInputError, LearningError, UnknownParameterError
 from ..problem import MotionProblem
 from ..solve import Solution, optimize
 from .heldout_stats import aggregate_rows, format_aggregate
-from .learner import learn
+from .learner import demonstrations, learn
 from .metrics import normalised
 from .options import LearnOptions
 from .refine import RefineOptions, refine_theta
@@ -177,6 +177,7 @@ class _Context:
     measures: MeasureFn | None
     cache: dict[Any, Solution]
     demo_tips: list[Array]
+    demo_x: list[Array] = field(default_factory=list)  # checked: the robot's joint order
     bar: progress.Task | None = None
     workers: int | None = None  # processes for the plans (None: ikkt.parallel.current())
 
@@ -212,7 +213,7 @@ class _Context:
         self, method: str, i: int, x: Array, solution: Solution | None, status: str
     ) -> dict[str, Any]:
         demo = self.heldout[i]
-        dx = np.asarray(x, dtype=float) - demo.x
+        dx = np.asarray(x, dtype=float) - self.demo_x[i]
         dp = self.tips(x) - self.demo_tips[i]
         viol = float(self.problem.evaluate(x, demo.y).max_violation())
         out: dict[str, Any] = {
@@ -298,9 +299,50 @@ def evaluate_generalisation(
         A :class:`HeldoutReport`.
 
     Raises:
-        InvalidInputError: no held-out demonstrations, or two with the same name.
+        InvalidInputError: no held-out demonstrations, two with the same name, or a θ of
+            ``thetas`` that :func:`ikkt.optimize` would refuse (wrong length, NaN, < 0).
+        UnknownParameterError: a θ of ``thetas`` with a name the problem does not have, or
+            without a value for one of its parameters (as :func:`ikkt.optimize`).
+        DemonstrationError: a held-out demonstration that does not fit the problem (as
+            :func:`ikkt.learn` checks its demonstrations).
     """
-    names = [d.name for d in heldout]
+    ctx = _context(problem, heldout, frame, solve, success, measures, cache, workers)
+    fixed = checked_thetas(problem, thetas)
+    report = HeldoutReport(rows=[], aggregate={})
+    runs = len(learners or {}) + len(predictors or {})
+    runs += sum(1 if isinstance(th, Mapping) else len(th) for th in fixed.values())
+    with progress.task("re-planning", total=runs * len(ctx.heldout), unit="plan") as bar:
+        ctx.bar = bar
+        for method, learner in (learners or {}).items():
+            _run_learner(ctx, report, method, learner, train)
+        for method, th in fixed.items():
+            if isinstance(th, Mapping):
+                _run_theta(ctx, report, method, th)
+            else:
+                _run_draws(ctx, report, method, th)
+        for method, predict in (predictors or {}).items():
+            _run_predictor(ctx, report, method, predict, train)
+    report.aggregate = aggregate_rows(report.rows)
+    return report
+
+
+def _context(
+    problem: MotionProblem,
+    heldout: Sequence[Demonstration],
+    frame: str,
+    solve: SolveFn | None,
+    success: SuccessFn | None,
+    measures: MeasureFn | None,
+    cache: dict[Any, Solution] | None,
+    workers: int | None,
+) -> _Context:
+    """The evaluation's context, its held-out demonstrations checked against the problem
+    (distinct names; ``T``, joints, time step and scene as :func:`ikkt.learn` checks them)."""
+    try:
+        demos = demonstrations(heldout)
+    except LearningError:  # none given
+        demos = []
+    names = [d.name for d in demos]
     if not names or len(set(names)) != len(names):
         raise InvalidInputError(
             f"evaluate_generalisation needs held-out demonstrations with distinct names, got "
@@ -308,7 +350,7 @@ def evaluate_generalisation(
         )
     ctx = _Context(
         problem,
-        list(heldout),
+        demos,
         frame,
         solve or (lambda pb, th, y: optimize(pb, th, y)),
         success or default_success,
@@ -317,23 +359,57 @@ def evaluate_generalisation(
         [],
         workers=None if workers is None else parallel.check_workers(workers),
     )
-    ctx.demo_tips = [ctx.tips(d.x) for d in ctx.heldout]
-    report = HeldoutReport(rows=[], aggregate={})
-    runs = len(learners or {}) + len(predictors or {})
-    runs += sum(1 if isinstance(th, Mapping) else len(th) for th in (thetas or {}).values())
-    with progress.task("re-planning", total=runs * len(names), unit="plan") as bar:
-        ctx.bar = bar
-        for method, learner in (learners or {}).items():
-            _run_learner(ctx, report, method, learner, train)
-        for method, th in (thetas or {}).items():
-            if isinstance(th, Mapping):
-                _run_theta(ctx, report, method, th)
-            else:
-                _run_draws(ctx, report, method, list(th))
-        for method, predict in (predictors or {}).items():
-            _run_predictor(ctx, report, method, predict, train)
-    report.aggregate = aggregate_rows(report.rows)
-    return report
+    ctx.demo_x = [d.check(problem)[0] for d in demos]  # x in the robot's joint order
+    ctx.demo_tips = [ctx.tips(x) for x in ctx.demo_x]
+    return ctx
+
+
+def checked_thetas(
+    problem: MotionProblem, thetas: Mapping[str, Any] | None
+) -> dict[str, dict[str, float] | list[dict[str, float]]]:
+    """The fixed θ of :func:`evaluate_generalisation` by method, each checked as
+    :func:`ikkt.optimize` checks its θ (:meth:`ikkt.MotionProblem.theta_vector`: every
+    parameter by name, or ``(p,)`` numbers in ``problem.parameters`` order) and returned by
+    name; a sequence of such θ (random draws) gives a list.
+
+    Raises:
+        InvalidInputError, UnknownParameterError: as :meth:`~ikkt.MotionProblem.theta_vector`,
+            the message starting with ``thetas['<method>']`` (and ``[<draw>]``).
+    """
+    if thetas is None:
+        return {}
+    if not isinstance(thetas, Mapping):
+        raise InvalidInputError(
+            f"thetas must map method names to θ, got {type(thetas).__name__}; e.g. "
+            "thetas={'uniform': ikkt.learning.uniform_theta(problem)}"
+        )
+    out: dict[str, dict[str, float] | list[dict[str, float]]] = {}
+    for method, th in thetas.items():
+        what = f"thetas[{method!r}]"
+        if _is_draws(th):
+            out[method] = [_theta_by_name(problem, f"{what}[{j}]", t) for j, t in enumerate(th)]
+        else:
+            out[method] = _theta_by_name(problem, what, th)
+    return out
+
+
+def _is_draws(theta: Any) -> bool:
+    """A sequence of θ (each a mapping or a row of numbers), not one θ."""
+    if isinstance(theta, (Mapping, str, bytes)) or np.ndim(theta) == 0:
+        return False
+    try:
+        items = list(theta)
+    except TypeError:
+        return False
+    return bool(items) and all(isinstance(t, Mapping) or np.ndim(t) == 1 for t in items)
+
+
+def _theta_by_name(problem: MotionProblem, what: str, theta: Any) -> dict[str, float]:
+    try:
+        vec = problem.theta_vector(theta)
+    except (InvalidInputError, UnknownParameterError) as exc:
+        raise type(exc)(f"{what}: {exc.cause}", hint=exc.hint, cli_hint=exc.cli_hint) from None
+    return dict(zip(problem.parameters, map(float, vec), strict=True))
 
 
 def _run_theta(
@@ -356,7 +432,7 @@ def _run_theta(
         ctx.step()
 
 
-def _run_draws(ctx: _Context, report: HeldoutReport, method: str, draws: list[Theta]) -> None:
+def _run_draws(ctx: _Context, report: HeldoutReport, method: str, draws: Sequence[Theta]) -> None:
     where, pairs = [], []
     for j, theta in enumerate(draws):
         th = {k: float(theta.get(k, 0.0)) for k in ctx.problem.parameters}

@@ -65,7 +65,7 @@ def learn(
         raise LearningError(
             "the problem has no cost parameters: add cost terms (problem.add_cost) to learn"
         )
-    systems, R_all = _kkt_systems(problem, _demonstrations(demos), opt)
+    systems, R_all = _kkt_systems(problem, demonstrations(demos), opt)
     return fit_systems([problem] * len(systems), systems, R_all, opt, t0)
 
 
@@ -164,10 +164,17 @@ def _kkt_systems(
     return systems, R_all
 
 
-def _demonstrations(
+def demonstrations(
     demos: Sequence[Demonstration | str | Path] | Demonstration | str | Path,
 ) -> list[Demonstration]:
-    """The demonstrations as objects (files loaded), or a named error."""
+    """The demonstrations as objects: one or a sequence of :class:`Demonstration` objects or
+    file paths (loaded), as :func:`learn` takes them.
+
+    Raises:
+        LearningError: none given (``None`` or empty).
+        InvalidInputError: not a demonstration, a path or a sequence of them.
+        DemonstrationError: an item that is neither, or a file that cannot be read.
+    """
     if demos is None:
         raise LearningError("no demonstrations given (demos is None)")
     if isinstance(demos, (str, Path, Demonstration)):
