@@ -1221,7 +1221,42 @@ SOLVE = [
         "at least one start",
         "multistart-empty",
     ),
+    case(
+        lambda t: ikkt.optimize(reach(), None, SCENE, multipliers=[np.zeros((1, 3))]),
+        InvalidInputError,
+        "multipliers must map constraint term names",
+        "optimize-multipliers-list",
+    ),
+    case(
+        lambda t: reach_eval().stationarity({"transition": 1.0}, {"rech": np.zeros((1, 3))}),
+        InvalidInputError,
+        "multipliers given for 'rech', which is not a constraint term",
+        "stationarity-multiplier-misspelled",
+    ),
+    case(
+        lambda t: reach_eval().stationarity({"transition": 1.0}, [np.zeros((1, 3))]),
+        InvalidInputError,
+        "multipliers must map",
+        "stationarity-multipliers-list",
+    ),
+    case(
+        lambda t: reach_eval().stationarity({"transition": 1.0}, {"reach": np.zeros(5)}),
+        InvalidInputError,
+        "multipliers['reach'] must have shape (1, 3)",
+        "stationarity-multiplier-shape",
+    ),
+    case(
+        lambda t: reach_eval().lagrangian_gradient({"transition": 1.0}, {"reach": "a"}),
+        InvalidInputError,
+        "multipliers['reach'] must be numeric",
+        "lagrangian-gradient-multiplier-text",
+    ),
 ]
+
+
+def reach_eval() -> ikkt.Evaluation:
+    return reach().evaluate(reach_demo().x, SCENE)
+
 
 DEMOS = [
     case(

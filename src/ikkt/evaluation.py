@@ -426,7 +426,17 @@ class Evaluation:
         return gf + gc
 
     def stationarity(self, theta: Theta, multipliers: Mapping[str, ArrayLike]) -> Stationarity:
-        """``‖∇ₓL‖∞`` and its relative size (see :class:`Stationarity`)."""
+        """``‖∇ₓL‖∞`` and its relative size (see :class:`Stationarity`).
+
+        Args:
+            theta: cost parameters.
+            multipliers: ``(nt, dim)`` multipliers per constraint term name (as
+                :attr:`ikkt.Solution.multipliers`); terms not given count as 0.
+
+        Raises:
+            InvalidInputError: ``multipliers`` is not a mapping, names a term that is not a
+                constraint term of the problem, or holds an array of another size.
+        """
         theta_vec = self.problem.theta_vector(theta)
         gf, gc, largest = self._gradients(theta_vec, multipliers)
         kkt = float(np.abs(gf + gc).max(initial=0.0))
@@ -446,6 +456,8 @@ class Evaluation:
     ) -> tuple[Array, Array, float]:
         """Cost gradient, constraint part ``Σ J_cᵀλ`` and the largest per-term gradient."""
         pb = self.problem
+        if not costs_only:
+            check_multiplier_names(pb, multipliers)
         size, first = pb.extended_size, pb.first_free
         gf = np.zeros(size)
         gc = np.zeros(size)
@@ -459,10 +471,49 @@ class Evaluation:
             elif costs_only or t.name not in multipliers:
                 continue
             else:
-                lam = np.asarray(multipliers[t.name], dtype=float).reshape(te.value.shape)
+                lam = _multiplier_values(t.name, multipliers[t.name], te.value.shape)
                 gt = te.blocks.rmatvec(lam, size)
                 gc += gt
             largest = max(
                 largest, float(np.maximum.reduce(np.abs(gt[first:]), axis=None, initial=0.0))
             )
         return gf[first:], gc[first:], largest
+
+
+def check_multiplier_names(problem: MotionProblem, multipliers: object) -> Mapping[str, object]:
+    """``multipliers`` as :func:`ikkt.optimize` and :meth:`Evaluation.stationarity` take them:
+    a mapping from constraint term names to ``(nt, dim)`` multipliers (``None``: none).
+
+    Raises:
+        InvalidInputError: not a mapping, or a name that is not a constraint term of the
+            problem (a misspelled name would otherwise count as 0 without a word).
+    """
+    if multipliers is None:
+        return {}
+    if not isinstance(multipliers, Mapping):
+        raise InvalidInputError(
+            "multipliers must map constraint term names to (nt, dim) arrays (as "
+            f"Solution.multipliers), got {type(multipliers).__name__}"
+        )
+    for name in multipliers:
+        term = next((t for t in problem.terms if t.name == name), None)
+        if term is None or term.kind == "cost":
+            names = [t.name for t in problem.terms if t.kind != "cost"]
+            raise InvalidInputError(
+                f"multipliers given for {name!r}, which is not a constraint term of the problem; "
+                f"its constraint terms are {names}"
+            )
+    return multipliers
+
+
+def _multiplier_values(name: str, value: object, shape: tuple[int, ...]) -> Array:
+    """One term's multipliers as an array of ``shape`` (NaN passes: the solver reports it)."""
+    try:
+        lam = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInputError(
+            f"multipliers[{name!r}] must be numeric, got {type(value).__name__}"
+        ) from None
+    if lam.size != int(np.prod(shape)):
+        raise InvalidInputError(f"multipliers[{name!r}] must have shape {shape}, got {lam.shape}")
+    return lam.reshape(shape)

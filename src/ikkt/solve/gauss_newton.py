@@ -21,8 +21,7 @@ from numpy.typing import NDArray
 
 from .. import speedups
 from ..checks import as_float_array
-from ..errors import InvalidInputError
-from ..evaluation import Evaluation, TermEvaluation
+from ..evaluation import Evaluation, TermEvaluation, check_multiplier_names
 from ..linalg.banded import NotPositiveDefiniteError, cholesky_banded_lower, solve_banded_cholesky
 from ..problem import MotionProblem
 from .options import OptimizerOptions
@@ -407,12 +406,8 @@ def initial_multipliers(
         t.name: np.zeros((t.times.size, t.feature.dim)) for t in problem.terms if t.kind == "ineq"
     }
     kap = {t.name: np.zeros((t.times.size, t.feature.dim)) for t in problem.terms if t.kind == "eq"}
-    for tname, val in (given or {}).items():
-        store = lam if tname in lam else kap if tname in kap else None
-        if store is None:
-            raise InvalidInputError(
-                f"multipliers given for {tname!r}, which is not a constraint term of the problem"
-            )
+    for tname, val in check_multiplier_names(problem, given).items():
+        store = lam if tname in lam else kap
         arr = as_float_array(val, f"multipliers[{tname!r}]", store[tname].shape)  # type: ignore[arg-type]
         store[tname] = np.maximum(arr, 0.0) if store is lam else arr
     return lam, kap
