@@ -1380,6 +1380,42 @@ DEMOS = [
         "sigma",
         "noise-nan",
     ),
+    case(
+        lambda t: ikkt.add_noise([reach_demo()], 1e-3, "seed"),
+        DemonstrationError,
+        "rng must be a numpy Generator or an integer seed",
+        "noise-rng-text",
+    ),
+    case(
+        lambda t: ikkt.add_noise([reach_demo()], 1e-3, -1),
+        DemonstrationError,
+        "rng must be",
+        "noise-rng-negative-seed",
+    ),
+    case(
+        lambda t: ikkt.add_noise([reach_demo()], [1e-3] * 3, 0),
+        DemonstrationError,
+        "sigma has 3 entries (one per joint) but demonstration 'good' has n=7",
+        "noise-sigma-per-joint-length",
+    ),
+    case(
+        lambda t: ikkt.add_noise([reach_demo()], np.ones((2, 7)), 0),
+        DemonstrationError,
+        "sigma",
+        "noise-sigma-matrix",
+    ),
+    case(
+        lambda t: ikkt.add_noise([reach_demo()], "loud", 0),
+        DemonstrationError,
+        "sigma",
+        "noise-sigma-text",
+    ),
+    case(
+        lambda t: ikkt.add_noise([5], 1e-3, 0),
+        DemonstrationError,
+        "demos[0]",
+        "noise-demo-int",
+    ),
 ]
 
 DEMO_FILES = [
@@ -1753,6 +1789,100 @@ LEARNING = [
     case(
         lambda t: heldout([5]), DemonstrationError, "demos[0]", "heldout-demo-not-a-demonstration"
     ),
+    case(
+        lambda t: ikkt.refine_theta(learn_pb(), [], LEARN_THETA),
+        LearningError,
+        "no demonstrations",
+        "refine-no-demos",
+    ),
+    case(
+        lambda t: ikkt.refine_theta(learn_pb(), None, LEARN_THETA),
+        LearningError,
+        "no demonstrations",
+        "refine-demos-none",
+    ),
+    case(
+        lambda t: ikkt.refine_theta(learn_pb(), [learn_demo()], LEARN_THETA, free=[]),
+        InvalidInputError,
+        "free is empty",
+        "refine-free-empty",
+    ),
+    case(
+        lambda t: ikkt.refine_theta(learn_pb(), [learn_demo()], LEARN_THETA, free="velocity"),
+        InvalidInputError,
+        "free must be a list of parameter names",
+        "refine-free-string",
+    ),
+    case(
+        lambda t: ikkt.refine_theta(learn_pb(), [learn_demo()], LEARN_THETA, free=["bogus"]),
+        UnknownParameterError,
+        "'bogus'",
+        "refine-free-unknown",
+    ),
+    case(
+        lambda t: ikkt.refine_theta(
+            learn_pb(), [learn_demo()], LEARN_THETA, options=ikkt.LearnOptions()
+        ),
+        InvalidInputError,
+        "options must be RefineOptions, got LearnOptions",
+        "refine-learn-options",
+    ),
+    case(
+        lambda t: ikkt.refine_theta("problem", [learn_demo()], LEARN_THETA),
+        InvalidInputError,
+        "MotionProblem",
+        "refine-not-problem",
+    ),
+    case(
+        lambda t: ikkt.refine_theta(learn_pb(), [5], LEARN_THETA),
+        DemonstrationError,
+        "demos[0]",
+        "refine-demo-int",
+    ),
+    case(
+        lambda t: ikkt.refine_theta(
+            learn_pb(), [learn_demo()], {"transition": 0.0, "velocity": 0.0}
+        ),
+        InvalidInputError,
+        "theta0 is zero on every parameter",
+        "refine-theta0-all-zero",
+    ),
+    case(
+        lambda t: ikkt.learn_robust(learn_pb(), None),
+        LearningError,
+        "no demonstrations",
+        "robust-demos-none",
+    ),
+    case(
+        lambda t: ikkt.learn_robust(learn_pb(), [learn_demo()], ikkt.LearnOptions()),
+        InvalidInputError,
+        "options must be RobustOptions, got LearnOptions",
+        "robust-learn-options",
+    ),
+    case(
+        lambda t: ikkt.RobustOptions(sigma="a"),
+        InvalidInputError,
+        "RobustOptions.sigma must be numeric",
+        "robust-options-sigma-text",
+    ),
+    case(
+        lambda t: ikkt.RobustOptions(sigma=1e200),
+        InvalidInputError,
+        "RobustOptions.sigma must be in",
+        "robust-options-sigma-overflows",
+    ),
+    case(
+        lambda t: ikkt.estimate_noise([learn_demo(), ikkt.Demonstration(np.zeros((10, 3)))]),
+        InvalidInputError,
+        "same joints: demonstration 'good' has 7 joints",
+        "estimate-noise-joint-counts",
+    ),
+    case(
+        lambda t: ikkt.estimate_noise([learn_demo()], order=0),
+        InvalidInputError,
+        "order",
+        "estimate-noise-order",
+    ),
 ]
 
 MODELS = [
@@ -2055,6 +2185,10 @@ CLI_CASES = [
     P(["learn", "t.toml", "d.npz", "-o", "m.json", "--sigma", "-1"], "--estimator plain",
       id="cli-learn-sigma-negative"),
     P(["learn", "t.toml", "d.npz", "-o", "m.json", "--sigma", "0"], "--sigma", id="cli-sigma-0"),
+    P(["learn", "t.toml", "d.npz", "-o", "m.json", "--sigma", "1e155"], "--sigma",
+      id="cli-sigma-overflows"),
+    P(["learn", "t.toml", "d.npz", "-o", "m.json", "--sigma", "1e-160"], "--sigma",
+      id="cli-sigma-underflows"),
     P(["learn", "t.toml", "d.npz", "-o", "m.json", "--ridge", "-1"], "--ridge",
       id="cli-learn-ridge-negative"),
     P(["import", "r.csv", "--task", "t.toml", "-o", "d", "--rest-tol", "-1"], "--rest-tol",
@@ -2469,3 +2603,26 @@ def test_every_writer_goes_through_the_atomic_writer(tmp_path: Path, monkeypatch
 
     plot_weights(["a", "b"], [0.5, 0.5], [0.4, 0.6], tmp_path / "w.png")
     assert seen == [".npz", ".csv", ".json", ".png"]
+
+
+def test_refine_theta_takes_demonstrations_as_learn_does(tmp_path: Path) -> None:
+    """One Demonstration, or files (TypeError and AttributeError before): as ikkt.learn."""
+    path = learn_demo().save(tmp_path / "good.npz")
+    one = ikkt.refine_theta(learn_pb(), learn_demo(), LEARN_THETA)
+    files = ikkt.refine_theta(learn_pb(), [path], LEARN_THETA)
+    assert one.theta == pytest.approx(LEARN_THETA, abs=1e-9)
+    assert files.theta == one.theta and files.rms == one.rms
+
+
+def test_add_noise_takes_a_seed_and_a_sigma_per_joint() -> None:
+    """An int seed is a new Generator's (AttributeError before); σ per joint scales each
+    joint's noise (TypeError before)."""
+    demo = reach_demo()
+    seeded = ikkt.add_noise([demo], 1e-3, 7)[0]
+    generated = ikkt.add_noise([demo], 1e-3, np.random.default_rng(7))[0]
+    np.testing.assert_array_equal(seeded.x, generated.x)
+    sigma = np.array([1e-3] * 6 + [0.0])
+    noisy = ikkt.add_noise(demo, sigma, 7)[0]
+    np.testing.assert_array_equal(noisy.x[:, 6], demo.x[:, 6])
+    assert np.all(noisy.x[:, :6] != demo.x[:, :6])
+    assert noisy.metadata["noise_sigma"] == sigma.tolist()

@@ -157,21 +157,48 @@ def test_irrelevant_candidates_get_no_weight_and_are_reported() -> None:
 @pytest.mark.parametrize(
     "options, error",
     [
-        (RobustOptions(sigma=0.0), InvalidInputError),
-        (RobustOptions(sigma=-1e-3), InvalidInputError),
-        (RobustOptions(sigma=float("nan")), InvalidInputError),
-        (RobustOptions(sigma=[1e-3, 1e-3]), InvalidInputError),
-        (RobustOptions(covariance=np.eye(3)), InvalidInputError),
-        (RobustOptions(covariance=-np.eye(7)), InvalidInputError),
-        (RobustOptions(sigma=1e-3, covariance=np.eye(7)), InvalidInputError),
-        (RobustOptions(exclude=("nope",)), UnknownParameterError),
-        (RobustOptions(x_tol=0.0), InvalidInputError),
+        ({"sigma": [1e-3, 1e-3]}, InvalidInputError),  # shapes: against the robot
+        ({"covariance": np.eye(3)}, InvalidInputError),
+        ({"exclude": ("nope",)}, UnknownParameterError),
     ],
 )
-def test_bad_options_are_named_errors(box, options: RobustOptions, error: type) -> None:
+def test_bad_options_are_named_errors(box, options: dict, error: type) -> None:
     pb, demos, _ = box
     with pytest.raises(error):
-        learn_robust(pb, demos, options)
+        learn_robust(pb, demos, RobustOptions(**options))
+
+
+@pytest.mark.parametrize(
+    "options, fragment",
+    [
+        ({"sigma": 0.0}, "RobustOptions.sigma must be > 0"),
+        ({"sigma": -1e-3}, "RobustOptions.sigma must be > 0"),
+        ({"sigma": float("nan")}, "RobustOptions.sigma contains NaN"),
+        ({"sigma": "a"}, "RobustOptions.sigma must be numeric"),
+        ({"sigma": 1e200}, "RobustOptions.sigma must be in [1e-100, 1e+100]"),
+        ({"sigma": 1e-160}, "RobustOptions.sigma must be in [1e-100, 1e+100]"),
+        ({"sigma": np.ones((2, 2))}, "scalar or (n,) per joint"),
+        ({"covariance": -np.eye(7)}, "positive definite"),
+        ({"covariance": np.ones((2, 3))}, "square"),
+        ({"covariance": np.eye(7) * 1e250}, "variances"),
+        ({"sigma": 1e-3, "covariance": np.eye(7)}, "not both"),
+        ({"x_tol": 0.0}, "RobustOptions.x_tol"),
+        ({"chi2_tol": "a"}, "RobustOptions.chi2_tol"),
+        ({"max_inner": 0}, "RobustOptions.max_inner"),
+        ({"curvature": "yes"}, "RobustOptions.curvature"),
+        ({"difference_order": 9}, "RobustOptions.difference_order"),
+        ({"curvature_refresh": -1}, "RobustOptions.curvature_refresh"),
+        ({"init": "random"}, "RobustOptions.init"),
+        ({"exclude": "transition"}, "RobustOptions.exclude"),
+    ],
+)
+def test_robust_options_are_checked_when_built(options: dict, fragment: str) -> None:
+    """As the other options classes: a bad field is refused by RobustOptions(...) itself (it
+    was refused, if at all, by learn_robust: sigma='a' as a bare ValueError, 1e200 as
+    'array must not contain infs or NaNs')."""
+    with pytest.raises(InvalidInputError) as info:
+        RobustOptions(**options)
+    assert fragment in str(info.value)
 
 
 def test_fewer_samples_than_parameters_is_an_error() -> None:

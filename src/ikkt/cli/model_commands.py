@@ -26,6 +26,7 @@ from ikkt import (
 )
 from ikkt.errors import InvalidInputError, LearningError
 from ikkt.learning import RefineResult, violations_warned_once
+from ikkt.learning.robust.options import SIGMA_RANGE
 from ikkt.task import Scene, Task, load_scenes, load_task
 
 from .args import finite_float, nonnegative_float, output_path, positive_float
@@ -99,6 +100,12 @@ def noise_sigma(text: str) -> float:
     if value <= 0:
         raise argparse.ArgumentTypeError(
             f"{text!r} must be > 0 [rad]; for exact demonstrations use --estimator plain"
+        )
+    lo, hi = SIGMA_RANGE
+    if not lo <= value <= hi:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} must be in [{lo:g}, {hi:g}] rad: σ² and 1/σ² (the noise covariance and "
+            "its inverse) must stay far from double precision's overflow and underflow"
         )
     return value
 

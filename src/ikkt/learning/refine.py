@@ -17,6 +17,7 @@ import logging
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,9 +25,10 @@ from numpy.typing import NDArray
 from .. import parallel, progress
 from ..checks import check_fields
 from ..demos import Demonstration
-from ..errors import InvalidInputError, LearningError
+from ..errors import InvalidInputError, LearningError, UnknownParameterError
 from ..problem import MotionProblem
 from ..solve import OptimizerOptions, Solution, optimize
+from .learner import demonstrations
 from .sensitivity import trajectory_sensitivity
 
 log = logging.getLogger(__name__)
@@ -97,7 +99,7 @@ class RefineResult:
 
 def refine_theta(
     problem: MotionProblem,
-    demos: Sequence[Demonstration],
+    demos: Sequence[Demonstration | str | Path] | Demonstration | str | Path,
     theta0: Mapping[str, float],
     free: Sequence[str] | None = None,
     options: RefineOptions | None = None,
@@ -112,19 +114,31 @@ def refine_theta(
 
     Args:
         problem: the problem.
-        demos: the demonstrations.
+        demos: the demonstrations (or their files; one or a list, as :func:`ikkt.learn`).
         theta0: the start (every parameter; free ones are floored at ``floor · max θ``).
         free: parameters to fit (default: all); the others are held at ``theta0``.
         options: settings.
 
     Raises:
-        LearningError: a forward solve does not converge.
-        InvalidInputError: a demonstration starts elsewhere than the problem's prefix, or
-            ``free`` names an unknown parameter.
+        LearningError: no demonstrations, or a forward solve does not converge.
+        InvalidInputError: a demonstration starts elsewhere than the problem's prefix, ``free``
+            is empty or not a list of names, ``theta0`` is zero everywhere, or ``options`` is
+            not :class:`RefineOptions`.
+        UnknownParameterError: ``free`` or ``theta0`` names an unknown parameter.
+        DemonstrationError: a demonstration that does not fit the problem.
     """
     t0 = time.perf_counter()
+    if not isinstance(problem, MotionProblem):
+        raise InvalidInputError(
+            f"refine_theta needs a MotionProblem first, got {type(problem).__name__}"
+        )
+    if options is not None and not isinstance(options, RefineOptions):
+        raise InvalidInputError(
+            f"refine_theta options must be RefineOptions, got {type(options).__name__} "
+            "(LearnOptions are ikkt.learn's, RobustOptions ikkt.learn_robust's)"
+        )
     opt = options or RefineOptions()
-    m = _Matcher(problem, demos, theta0, free, opt)
+    m = _Matcher(problem, demonstrations(demos), theta0, _free(problem, free), opt)
     sols = m.solve_all(m.z, None)
     r = m.residual(sols)
     rms_start = float(np.sqrt(np.mean(r * r)))
@@ -157,6 +171,29 @@ def refine_theta(
     )
 
 
+def _free(problem: MotionProblem, free: Sequence[str] | None) -> tuple[str, ...]:
+    """The parameters to fit: all (``None``), or at least one name of the problem's."""
+    names = problem.parameters
+    if free is None:
+        return tuple(names)
+    if isinstance(free, str) or not isinstance(free, (Sequence, set, frozenset)):
+        raise InvalidInputError(
+            f"refine_theta: free must be a list of parameter names, got {free!r}"
+        )
+    unknown = [f for f in free if f not in names]
+    if unknown:
+        raise UnknownParameterError(
+            f"refine_theta: free names unknown parameter(s) {unknown}; the problem's "
+            f"parameters are {list(names)}"
+        )
+    if not free:
+        raise InvalidInputError(
+            "refine_theta: free is empty, nothing to fit; name at least one parameter "
+            f"(default None: all of {list(names)})"
+        )
+    return tuple(f for f in names if f in free)
+
+
 @dataclass
 class _Step:
     """The outcome of one Levenberg–Marquardt iteration of :class:`_Matcher`."""
@@ -176,20 +213,19 @@ class _Matcher:
         problem: MotionProblem,
         demos: Sequence[Demonstration],
         theta0: Mapping[str, float],
-        free: Sequence[str] | None,
+        free: tuple[str, ...],
         opt: RefineOptions,
     ) -> None:
         names = problem.parameters
         self.problem, self.demos, self.opt = problem, list(demos), opt
-        self.free = tuple(names if free is None else free)
-        unknown = [f for f in self.free if f not in names]
-        if unknown:
-            raise InvalidInputError(
-                f"refine_theta: free names unknown parameter(s) {unknown}; the problem's "
-                f"parameters are {list(names)}"
-            )
+        self.free = free
         self.fi = [names.index(f) for f in self.free]
         th = problem.theta_vector(theta0).astype(float)
+        if not th.max() > 0:
+            raise InvalidInputError(
+                "refine_theta: theta0 is zero on every parameter; start from a θ with some "
+                "weight, e.g. inverse KKT's (ikkt.learn(problem, demos).theta) or uniform θ"
+            )
         th /= th.max()
         th[self.fi] = np.maximum(th[self.fi], opt.floor)
         self.th = th

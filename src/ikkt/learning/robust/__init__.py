@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ...demos import Demonstration
-from ...errors import LearningError, UnknownParameterError
+from ...errors import InvalidInputError, LearningError, UnknownParameterError
 from ...problem import MotionProblem
 from .demo import (
     DemoData,
@@ -107,6 +107,11 @@ def learn_robust(
         DemonstrationError: a demonstration that does not fit the problem.
     """
     t0 = time.perf_counter()
+    if options is not None and not isinstance(options, RobustOptions):
+        raise InvalidInputError(
+            f"learn_robust options must be RobustOptions, got {type(options).__name__} "
+            "(LearnOptions are ikkt.learn's, RefineOptions ikkt.refine_theta's)"
+        )
     opt = options or RobustOptions()
     problems, problem = problem, first_problem(problem)  # one, or one per demonstration
     opt.validate(problem)

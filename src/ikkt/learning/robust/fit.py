@@ -16,8 +16,9 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from ...demos import Demonstration
-from ...errors import DemonstrationError, LearningError
+from ...errors import LearningError
 from ...problem import MotionProblem
+from ..learner import demonstrations
 from .demo import DemoData, DemoReduction, multipliers_by_term
 from .lm import LMStep, lm_step
 from .newton import DemoState, demo_reduction
@@ -270,15 +271,9 @@ def reduce_state(setup: FitSetup, state: FitState, fisher: bool = False) -> FitS
 
 
 def load_demos(demos: Sequence[Demonstration | str | Path] | Demonstration) -> list[Demonstration]:
-    if isinstance(demos, (str, Path, Demonstration)):
-        demos = [demos]
-    out = [d if isinstance(d, Demonstration) else Demonstration.load(d) for d in demos]
-    if not out:
-        raise LearningError("no demonstrations given")
-    for d in out:
-        if not isinstance(d, Demonstration):
-            raise DemonstrationError(f"expected Demonstration objects, got {type(d).__name__}")
-    return out
+    """The demonstrations as objects, as :func:`ikkt.learn` takes them
+    (:func:`ikkt.learning.learner.demonstrations`: one or a list, objects or file paths)."""
+    return demonstrations(demos)
 
 
 def demo_data(

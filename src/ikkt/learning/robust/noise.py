@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -11,6 +12,7 @@ from numpy.typing import NDArray
 from ...demos import Demonstration
 from ...errors import InvalidInputError, LearningError
 from ...problem import MotionProblem
+from ..learner import demonstrations
 from .options import RobustOptions
 
 Array = NDArray[np.float64]
@@ -40,7 +42,7 @@ class NoiseEstimate:
 
 
 def estimate_noise(
-    demos: Sequence[Demonstration],
+    demos: Sequence[Demonstration | str | Path] | Demonstration,
     order: int = 4,
     min_samples: int = 30,
     floor: float = 1e-9,
@@ -54,14 +56,27 @@ def estimate_noise(
     ``min_samples`` differences, else pooled over joints.
 
     Args:
-        demos: demonstrations (same number of joints).
+        demos: demonstrations (same number of joints), or their files (as :func:`ikkt.learn`).
         order: difference order ``q``.
         min_samples: per-joint sample count needed for per-joint estimates.
         floor: smallest returned σ [rad].
 
     Raises:
-        LearningError: fewer than ``order + 1`` time steps in every demonstration.
+        LearningError: no demonstrations, or fewer than ``order + 1`` time steps in every
+            demonstration.
+        InvalidInputError: demonstrations with different numbers of joints, or an ``order``
+            that is not an integer ≥ 1.
     """
+    demos = demonstrations(demos)
+    if isinstance(order, bool) or not isinstance(order, int) or order < 1:
+        raise InvalidInputError(f"estimate_noise: order must be an integer ≥ 1, got {order!r}")
+    widths = {d.x.shape[1]: d for d in demos}
+    if len(widths) > 1:
+        shown = ", ".join(f"{d.label} has {n} joints" for n, d in widths.items())
+        raise InvalidInputError(
+            f"estimate_noise needs demonstrations with the same joints: {shown}; estimate "
+            "each robot's noise separately"
+        )
     diffs = [np.diff(d.x, n=order, axis=0) for d in demos if d.T > order]
     if not diffs:
         raise LearningError(
@@ -89,30 +104,21 @@ def noise_model(
     problem: MotionProblem, demos: Sequence[Demonstration], opt: RobustOptions
 ) -> NoiseEstimate:
     n = problem.n
-    if opt.covariance is not None:
+    if opt.covariance is not None:  # finite, symmetric, positive definite: RobustOptions
         cov = np.asarray(opt.covariance, dtype=float)
         if cov.shape != (n, n):
             raise InvalidInputError(
                 f"RobustOptions.covariance must be ({n}, {n}) (one configuration of "
                 f"{problem.robot.name!r}), got shape {cov.shape}"
             )
-        if not np.all(np.isfinite(cov)) or not np.allclose(cov, cov.T, rtol=1e-10, atol=0):
-            raise InvalidInputError("RobustOptions.covariance must be finite and symmetric")
-        if np.min(np.linalg.eigvalsh(cov)) <= 0:
-            raise InvalidInputError("RobustOptions.covariance must be positive definite")
         return NoiseEstimate(np.sqrt(np.diag(cov)), cov, "covariance", True, 0, 0)
-    if opt.sigma is not None:
+    if opt.sigma is not None:  # finite, > 0 and in range: RobustOptions
         sig = np.asarray(opt.sigma, dtype=float)
         if sig.ndim == 0:
             sig = np.full(n, float(sig))
         if sig.shape != (n,):
             raise InvalidInputError(
                 f"RobustOptions.sigma must be a scalar or ({n},) per joint, got shape {sig.shape}"
-            )
-        if not np.all(np.isfinite(sig)) or np.any(sig <= 0):
-            raise InvalidInputError(
-                f"RobustOptions.sigma must be finite and > 0 [rad], got {sig.tolist()}; for "
-                "exact demonstrations use ikkt.learn"
             )
         return NoiseEstimate(sig, np.diag(sig**2), "given", True, 0, 0)
     return estimate_noise(demos, opt.difference_order, floor=opt.sigma_floor)

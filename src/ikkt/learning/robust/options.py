@@ -7,8 +7,14 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ...checks import as_float_array, check_fields
 from ...errors import InvalidInputError, UnknownParameterError
 from ...problem import MotionProblem
+
+#: the noise levels σ [rad, m] robust learning accepts: σ² (the covariance) and 1/σ² (the
+#: whitening) stay far from double precision's overflow and underflow (σ = 1e155 overflowed σ²
+#: to inf, σ = 1e-160 made every KKT system singular, 1e-200 failed a Cholesky factorisation)
+SIGMA_RANGE = (1e-100, 1e100)
 
 
 # ---------------------------------------------------------------------------------- options
@@ -93,36 +99,111 @@ class RobustOptions:
     init: str = "plain"
     exact_tol: float = 1e-16
 
+    def __post_init__(self) -> None:
+        self.check()
+
+    def check(self) -> None:
+        """Check the values that need no problem; called on construction (as the other
+        options classes do, :func:`ikkt.checks.check_fields`).
+
+        Raises:
+            InvalidInputError: a bad value (names ``RobustOptions.<field>``).
+        """
+        check_fields(
+            self,
+            positive=(
+                "start_tol",
+                "chi2_tol",
+                "x_tol",
+                "fd_step",
+                "misfit_threshold",
+                "sigma_floor",
+            ),
+            nonnegative=("active_sigmas", "feasibility_tol", "support_sigmas", "exact_tol"),
+            counts=("max_iterations", "max_inner"),
+        )
+        for name in ("curvature", "one_step_start", "reweight", "prune"):
+            if not isinstance(getattr(self, name), bool):
+                raise InvalidInputError(
+                    f"RobustOptions.{name} must be True or False, got {getattr(self, name)!r}"
+                )
+        for name, lo, hi in (("difference_order", 2, 8), ("curvature_refresh", 0, None)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo or (hi and v > hi):
+                want = f"in {lo}..{hi}" if hi else f"≥ {lo}"
+                raise InvalidInputError(
+                    f"RobustOptions.{name} must be an integer {want}, got {v!r}"
+                )
+        if self.init not in ("plain", "uniform"):
+            raise InvalidInputError(
+                f"RobustOptions.init must be 'plain' or 'uniform', got {self.init!r}"
+            )
+        if isinstance(self.exclude, str) or not isinstance(self.exclude, (tuple, list)):
+            raise InvalidInputError(
+                f"RobustOptions.exclude must be a list of parameter names, got {self.exclude!r}"
+            )
+        if self.sigma is not None and self.covariance is not None:
+            raise InvalidInputError("RobustOptions: give sigma or covariance, not both")
+        if self.sigma is not None:
+            _check_sigma(self.sigma)
+        if self.covariance is not None:
+            _check_covariance(self.covariance)
+
     def validate(self, problem: MotionProblem) -> None:
-        """Check the values against ``problem``.
+        """Check the values against ``problem`` (:meth:`check`, then ``exclude``; the shapes of
+        ``sigma`` and ``covariance`` are checked against the robot when the noise model is
+        built).
 
         Raises:
             InvalidInputError: a bad value or shape.
             UnknownParameterError: ``exclude`` names an unknown parameter.
         """
-        if self.sigma is not None and self.covariance is not None:
-            raise InvalidInputError("RobustOptions: give sigma or covariance, not both")
-        for name in ("chi2_tol", "x_tol", "fd_step", "misfit_threshold", "sigma_floor"):
-            v = float(getattr(self, name))
-            if not np.isfinite(v) or v <= 0:
-                raise InvalidInputError(f"RobustOptions.{name} must be finite and > 0, got {v}")
-        for name in ("active_sigmas", "feasibility_tol", "support_sigmas"):
-            v = float(getattr(self, name))
-            if not np.isfinite(v) or v < 0:
-                raise InvalidInputError(f"RobustOptions.{name} must be finite and ≥ 0, got {v}")
-        if int(self.max_iterations) < 1:
-            raise InvalidInputError("RobustOptions.max_iterations must be ≥ 1")
-        if int(self.difference_order) not in (2, 3, 4, 5, 6, 7, 8):
-            raise InvalidInputError("RobustOptions.difference_order must be in 2..8")
-        if self.init not in ("plain", "uniform"):
-            raise InvalidInputError(
-                f"RobustOptions.init must be 'plain' or 'uniform', got {self.init!r}"
-            )
-        if isinstance(self.exclude, str):
-            raise InvalidInputError("RobustOptions.exclude must be a sequence of names, not a str")
+        self.check()
         unknown = [e for e in self.exclude if e not in problem.parameters]
         if unknown:
             raise UnknownParameterError(
                 f"RobustOptions.exclude names unknown parameter(s) {unknown}; the problem's "
                 f"parameters are {list(problem.parameters)}"
             )
+
+
+def _check_sigma(sigma: object) -> None:
+    """σ: finite numbers in :data:`SIGMA_RANGE`, a scalar or one per joint."""
+    sig = as_float_array(sigma, "RobustOptions.sigma")  # type: ignore[arg-type]
+    if sig.ndim > 1 or sig.size == 0:
+        raise InvalidInputError(
+            f"RobustOptions.sigma must be a scalar or (n,) per joint, got shape {sig.shape}"
+        )
+    if np.any(sig <= 0):
+        raise InvalidInputError(
+            f"RobustOptions.sigma must be > 0 [rad], got {sig.tolist()}; for exact "
+            "demonstrations use ikkt.learn",
+            cli_hint="for exact demonstrations use --estimator plain",
+        )
+    lo, hi = SIGMA_RANGE
+    if np.any(sig < lo) or np.any(sig > hi):
+        raise InvalidInputError(
+            f"RobustOptions.sigma must be in [{lo:g}, {hi:g}] rad, got {sig.tolist()}: σ² and "
+            "1/σ² (the noise covariance and its inverse) must stay far from double precision's "
+            "overflow and underflow"
+        )
+
+
+def _check_covariance(covariance: object) -> None:
+    """A finite, symmetric, positive definite square matrix with variances in range."""
+    cov = as_float_array(covariance, "RobustOptions.covariance", (None, None))  # type: ignore[arg-type]
+    if cov.shape[0] != cov.shape[1] or cov.shape[0] == 0:
+        raise InvalidInputError(
+            f"RobustOptions.covariance must be a square (n, n) matrix, got shape {cov.shape}"
+        )
+    if not np.allclose(cov, cov.T, rtol=1e-10, atol=0):
+        raise InvalidInputError("RobustOptions.covariance must be symmetric")
+    if np.min(np.linalg.eigvalsh(cov)) <= 0:
+        raise InvalidInputError("RobustOptions.covariance must be positive definite")
+    lo, hi = SIGMA_RANGE
+    var = np.diag(cov)
+    if np.any(var < lo * lo) or np.any(var > hi * hi):
+        raise InvalidInputError(
+            f"RobustOptions.covariance: the variances (its diagonal) must be in "
+            f"[{lo * lo:g}, {hi * hi:g}] rad², got {var.tolist()} (as σ in RobustOptions.sigma)"
+        )
