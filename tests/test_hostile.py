@@ -1135,6 +1135,18 @@ OPTIONS = [
         "learn-constraint-tol",
     ),
     case(
+        lambda t: ikkt.OptimizerOptions.with_tolerances(violation=1e-300, stationarity=1e-9),
+        InvalidInputError,
+        "Termination.tol_violation must be ≥ 2.22e-16 (double precision's machine epsilon",
+        "termination-violation-below-epsilon",
+    ),
+    case(
+        lambda t: ikkt.Termination(tol_stationarity=1e-17),
+        InvalidInputError,
+        "Termination.tol_stationarity must be ≥ 2.22e-16",
+        "termination-stationarity-below-epsilon",
+    ),
+    case(
         lambda t: ikkt.RefineOptions(max_iterations=0),
         InvalidInputError,
         "RefineOptions.max_iterations",
@@ -1160,6 +1172,12 @@ SOLVE = [
         InvalidInputError,
         "theta",
         "optimize-theta-length",
+    ),
+    case(
+        lambda t: ikkt.optimize(reach(), [1e307], SCENE),
+        InvalidInputError,
+        "theta's weights overflow: θ = [1e+307]",
+        "optimize-theta-overflows",
     ),
     case(
         lambda t: ikkt.optimize(reach(), {"bogus": 1.0}, SCENE),

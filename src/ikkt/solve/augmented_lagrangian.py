@@ -12,6 +12,7 @@ feasible, when the penalties reach their cap while infeasible, or at the iterati
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -128,7 +129,15 @@ def start_state(
         damping=options.damping.init,
     )
     ev = state.evaluate(x)
-    scale = penalty_scale(ev, state.cost_weights)
+    with np.errstate(over="ignore", invalid="ignore"):  # overflowing weights: refused below
+        scale = penalty_scale(ev, state.cost_weights)
+        finite = np.isfinite(scale) and np.isfinite(ev.cost(theta_vec))
+    if not finite:
+        raise InvalidInputError(
+            f"theta's weights overflow: θ = {theta_vec.tolist()} makes the cost or its "
+            "curvature at the start infinite in double precision; scale θ down (only its "
+            "ratios change the motion, e.g. θ / sum(θ))"
+        )
     state.mu = state.nu = options.penalty.init * scale
     state.penalty_cap = options.penalty.max * scale
     return state, ev
@@ -157,7 +166,9 @@ def penalty_scale(ev: Evaluation, cost_weights: Sequence[NDArray[np.float64]]) -
         return 1.0
     hc = float(np.mean(ev.gauss_newton_matrix(cost_w)[0]))
     hk = float(np.mean(ev.gauss_newton_matrix(cons_w)[0]))
-    if not (np.isfinite(hc) and np.isfinite(hk)) or hc <= 0.0 or hk <= 0.0:
+    if not np.isfinite(hc):
+        return math.inf  # the cost weights overflow (start_state refuses them)
+    if not np.isfinite(hk) or hc <= 0.0 or hk <= 0.0:
         return 1.0
     return hc / hk
 

@@ -9,10 +9,17 @@ the group you need::
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field, fields
 
 from ..checks import check_fields
 from ..errors import InvalidInputError
+
+#: the smallest ``tol_violation`` and ``tol_stationarity``: double precision's machine epsilon.
+#: A violation of an O(1) feature (m, rad) and a relative KKT residual are rounded at this
+#: level, so a smaller tolerance cannot be met (``violation=1e-300`` reported a feasible motion
+#: as infeasible at a violation of 1.1e-16)
+MIN_TOLERANCE = sys.float_info.epsilon
 
 
 @dataclass(frozen=True)
@@ -23,9 +30,11 @@ class Termination:
         max_iterations: total Gauss–Newton steps (linear solves) over all outer iterations.
         max_outer: Augmented Lagrangian multiplier updates.
         max_inner: Gauss–Newton steps per outer iteration.
-        tol_violation: feasibility tolerance on ``max(|h|, max(g, 0))`` [the features' units].
+        tol_violation: feasibility tolerance on ``max(|h|, max(g, 0))`` [the features' units],
+            at least :data:`MIN_TOLERANCE`.
         tol_stationarity: tolerance on the relative KKT residual
-            (:attr:`ikkt.Solution.kkt_residual_rel`), for the final inner solves and at the end.
+            (:attr:`ikkt.Solution.kkt_residual_rel`), for the final inner solves and at the end;
+            at least :data:`MIN_TOLERANCE`.
         acceptable_stationarity: when the KKT residual stalls above ``tol_stationarity`` (the
             floating-point floor of long, finely discretised horizons is ~1e-7) but below this,
             the solution is reported converged, with the reason saying so.
@@ -59,6 +68,13 @@ class Termination:
                 "tol_step",
             ),
         )
+        for name in ("tol_violation", "tol_stationarity"):
+            if getattr(self, name) < MIN_TOLERANCE:
+                raise InvalidInputError(
+                    f"Termination.{name} must be ≥ {MIN_TOLERANCE:.3g} (double precision's "
+                    f"machine epsilon: values and residuals are rounded at that level, so a "
+                    f"smaller tolerance cannot be met), got {getattr(self, name)!r}"
+                )
         if self.acceptable_stationarity < self.tol_stationarity:
             raise InvalidInputError(
                 "Termination.acceptable_stationarity must be ≥ tol_stationarity, got "
@@ -241,7 +257,12 @@ class OptimizerOptions:
 
     @classmethod
     def with_tolerances(cls, violation: float, stationarity: float) -> OptimizerOptions:
-        """Default options with the feasibility and relative-stationarity tolerances set."""
+        """Default options with the feasibility and relative-stationarity tolerances set.
+
+        Raises:
+            InvalidInputError: a tolerance ≤ 0 or below :data:`MIN_TOLERANCE` (named as the
+                :class:`Termination` field it sets).
+        """
         return cls(
             termination=Termination(
                 tol_violation=violation,
