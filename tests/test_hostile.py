@@ -2476,6 +2476,39 @@ def test_violation_warned_once_per_run(caplog) -> None:
         assert warnings() == 2
 
 
+@functools.lru_cache(maxsize=1)
+def second_demo() -> ikkt.Demonstration:
+    """learn_pb()'s optimum for LEARN_THETA in another scene."""
+    y = {"target": np.array([0.4, 0.3, 0.3])}
+    sol = ikkt.optimize(learn_pb(), LEARN_THETA, y)
+    return ikkt.Demonstration.from_solution(learn_pb(), sol, y, name="second")
+
+
+def test_learn_warns_about_a_repeated_demonstration(caplog) -> None:
+    """The same demonstration twice (same x and scene, any name) counts double in Q: learn
+    says so in one warning line naming both; distinct demonstrations give no such line."""
+    again = learn_demo().copy(name="again")
+    with caplog.at_level("WARNING", logger="ikkt"):
+        res = ikkt.learn(learn_pb(), [learn_demo(), second_demo(), again])
+        ikkt.learn(learn_pb(), [learn_demo(), second_demo()])
+    lines = [r.getMessage() for r in caplog.records if "same demonstration" in r.getMessage()]
+    assert len(lines) == 1 and "\n" not in lines[0], lines
+    assert "'good'" in lines[0] and "'again'" in lines[0] and "demos[0] and demos[2]" in lines[0]
+    assert caplog.records[0].name == "ikkt.learning.learner"
+    assert res.theta == pytest.approx(LEARN_THETA, abs=1e-6)  # θ itself is unchanged
+
+
+def test_cross_validation_refuses_the_same_demonstration_twice() -> None:
+    """Folds of [D, D] would train and test on one scene (rms 4e-16, 'success')."""
+    with pytest.raises(InvalidInputError, match=r"demos\[0\] and demos\[2\].*same demonstration"):
+        ikkt.cross_validate(
+            learn_pb(),
+            [learn_demo(), second_demo(), learn_demo().copy(name="copy")],
+            frame=HAND,
+            learners={"kkt": ikkt.learning.kkt_learner()},
+        )
+
+
 def test_violation_within_tolerance_is_accepted() -> None:
     shifted = learn_demo().copy(y={"target": np.array(SCENE["target"]) + 1e-4})
     res = ikkt.learn(learn_pb(), [shifted])  # 1e-4 m < constraint_tol = 1e-3 m

@@ -33,7 +33,7 @@ from ..errors import IkktError, InvalidInputError, LearningError, UnknownParamet
 from ..problem import MotionProblem
 from ..solve import Solution, optimize
 from .heldout_stats import aggregate_rows, format_aggregate
-from .learner import demonstrations, learn
+from .learner import demonstrations, identical_pairs, learn
 from .metrics import normalised
 from .options import LearnOptions
 from .refine import RefineOptions, refine_theta
@@ -548,11 +548,22 @@ def cross_validate(
         keyed ``"<method>/<fold>"``.
 
     Raises:
-        InvalidInputError: fewer than two demonstrations.
+        InvalidInputError: fewer than two demonstrations, or two that are the same (same
+            ``x`` and scene ``y``).
+        LearningError: no demonstrations.
     """
+    demos = demonstrations(demos)
     if len(demos) < 2:
         raise InvalidInputError(
             f"cross_validate needs at least two demonstrations, got {len(demos)}"
+        )
+    same = identical_pairs(demos)
+    if same:
+        i, j = same[0]
+        raise InvalidInputError(
+            f"cross_validate: demos[{i}] and demos[{j}] ({demos[i].label} and {demos[j].label}) "
+            "are the same demonstration (same x and scene): its folds would train on the scene "
+            "they test; pass each demonstration once"
         )
     out = HeldoutReport(rows=[], aggregate={})
     for i, left_out in enumerate(progress.track(demos, "cross-validation folds", unit="fold")):

@@ -65,7 +65,17 @@ def learn(
         raise LearningError(
             "the problem has no cost parameters: add cost terms (problem.add_cost) to learn"
         )
-    systems, R_all = _kkt_systems(problem, demonstrations(demos), opt)
+    demo_list = demonstrations(demos)
+    for i, j in identical_pairs(demo_list):
+        log.warning(
+            "%s and %s (demos[%d] and demos[%d]) are the same demonstration (same x and scene): "
+            "it counts twice in Q, weighing its scene double; pass it once unless that is meant",
+            demo_list[i].label,
+            demo_list[j].label,
+            i,
+            j,
+        )
+    systems, R_all = _kkt_systems(problem, demo_list, opt)
     return fit_systems([problem] * len(systems), systems, R_all, opt, t0)
 
 
@@ -198,6 +208,25 @@ def demonstrations(
             )
     if not out:
         raise LearningError("no demonstrations given")
+    return out
+
+
+def identical_pairs(demos: Sequence[Demonstration]) -> list[tuple[int, int]]:
+    """Index pairs ``(i, j)``, ``i < j``, of demonstrations with the same motion ``x`` and the
+    same scene ``y`` (bit for bit): ``j`` repeats the first ``i`` it equals."""
+    first: dict[tuple[object, ...], int] = {}
+    out = []
+    for j, d in enumerate(demos):
+        x = np.asarray(d.x, dtype=float)
+        key = (
+            x.shape,
+            x.tobytes(),
+            *((k, np.asarray(d.y[k], dtype=float).tobytes()) for k in sorted(d.y)),
+        )
+        if key in first:
+            out.append((first[key], j))
+        else:
+            first[key] = j
     return out
 
 
