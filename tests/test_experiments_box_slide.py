@@ -77,6 +77,8 @@ def test_demonstrations_push_the_box_to_the_target(problem, demos) -> None:
 
 def test_noise_free_inverse_kkt_recovers_theta(problem, demos) -> None:
     res = learn(problem, demos[0], bs.learn_options(noisy=False))
+    assert res.inconsistent == [] and "NOT OPTIMAL" not in res.summary()  # optimal demos
+    assert max(d.kkt_relative_after for d in res.demos) < 1e-6
     assert res.unidentifiable == ["pos C"]  # fixed by the touch equality
     ident = [k for k in problem.parameters if k != "pos C"]
     assert max_relative_error(res.theta, bs.THETA_TRUE, ident) <= 1e-6

@@ -2498,6 +2498,56 @@ def test_learn_warns_about_a_repeated_demonstration(caplog) -> None:
     assert res.theta == pytest.approx(LEARN_THETA, abs=1e-6)  # θ itself is unchanged
 
 
+@functools.lru_cache(maxsize=1)
+def contradicting_demos() -> tuple[ikkt.Demonstration, ikkt.Demonstration]:
+    """Optima of learn_pb() for θ = [1, 0] ('acc') and θ = [0, 1] ('vel') in two scenes."""
+    out = []
+    for name, theta, target in (
+        ("acc", {"transition": 1.0, "velocity": 0.0}, SCENE["target"]),
+        ("vel", {"transition": 0.0, "velocity": 1.0}, [0.4, 0.3, 0.3]),
+    ):
+        y = {"target": np.array(target)}
+        sol = ikkt.optimize(learn_pb(), theta, y)
+        assert sol.converged, sol.reason
+        out.append(ikkt.Demonstration.from_solution(learn_pb(), sol, y, name=name))
+    return out[0], out[1]
+
+
+def test_learn_says_when_no_theta_makes_the_demonstrations_optimal(caplog) -> None:
+    """Demonstrations of θ = [1, 0] and [0, 1] give θ ≈ [0, 1] and 'acc''s residual grows
+    (2.06e-01 → 2.93e-01): the result names them (inconsistent, the summary and one warning
+    line pointing to learn_robust); θ is the same as without the flag."""
+    from ikkt.learning.learner import learn_quietly
+    from ikkt.learning.result import INCONSISTENT_RESIDUAL
+
+    demos = list(contradicting_demos())
+    with caplog.at_level("WARNING", logger="ikkt"):
+        res = ikkt.learn(learn_pb(), demos)
+    assert res.inconsistent == ["acc", "vel"]
+    assert all(d.kkt_relative_after > INCONSISTENT_RESIDUAL for d in res.demos)
+    lines = [
+        r.getMessage() for r in caplog.records if "no θ of this feature family" in r.getMessage()
+    ]
+    assert len(lines) == 1 and "\n" not in lines[0]
+    for text in (lines[0], res.summary()):
+        assert "'acc' (2.93e-01)" in text and "'vel'" in text and "ikkt.learn_robust" in text
+    assert "NOT OPTIMAL" in res.summary()
+    np.testing.assert_array_equal(res.theta_vector, learn_quietly(learn_pb(), demos).theta_vector)
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="ikkt"):
+        exact = ikkt.learn(learn_pb(), [learn_demo(), second_demo()])
+    assert exact.inconsistent == [] and "NOT OPTIMAL" not in exact.summary()
+    assert max(d.kkt_relative_after for d in exact.demos) < 1e-6
+    assert not [r for r in caplog.records if r.levelname == "WARNING"]
+    from ikkt.learning import violations_warned_once
+
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="ikkt"), violations_warned_once():
+        for _ in range(2):  # one run, two learners on the same demonstrations: warned once
+            ikkt.learn(learn_pb(), demos)
+    assert sum("no θ of this feature family" in r.getMessage() for r in caplog.records) == 1
+
+
 def test_cross_validation_refuses_the_same_demonstration_twice() -> None:
     """Folds of [D, D] would train and test on one scene (rms 4e-16, 'success')."""
     with pytest.raises(InvalidInputError, match=r"demos\[0\] and demos\[2\].*same demonstration"):

@@ -26,6 +26,7 @@ from ikkt import (
 )
 from ikkt.errors import InvalidInputError, LearningError
 from ikkt.learning import RefineResult, violations_warned_once
+from ikkt.learning.learner import learn_quietly
 from ikkt.learning.robust.options import SIGMA_RANGE
 from ikkt.task import Scene, Task, load_scenes, load_task
 
@@ -84,7 +85,9 @@ def learn_theta(
     """
     if estimator == "plain":
         return Learned(ikkt.learn(problem, demos, options))
-    result = ikkt.learn(problem, demos, replace(options, constraint_violations="report"))
+    # the robust fit judges the demonstrations' fit itself (and warns about repeats): plain
+    # inverse KKT's warnings would point to the estimator that runs next
+    result = learn_quietly(problem, demos, replace(options, constraint_violations="report"))
     try:
         robust = ikkt.learn_robust(
             problem, demos, RobustOptions(sigma=sigma, exclude=tuple(options.exclude))

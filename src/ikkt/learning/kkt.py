@@ -302,12 +302,13 @@ _WARNED: ContextVar[set[str] | None] = ContextVar("ikkt_violations_warned", defa
 
 @contextlib.contextmanager
 def violations_warned_once() -> Iterator[None]:
-    """One run: inside, each constraint-violation warning of a demonstration (the same
-    demonstration, term, size and place) is logged once; repeats go to the debug log.
+    """One run: inside, each warning about demonstrations (:func:`warn_once`: a constraint
+    violation — the same demonstration, term, size and place —, a repeated demonstration, or
+    demonstrations no θ makes optimal) is logged once; repeats go to the debug log.
 
     A run that learns the same noisy demonstrations with several learners (``ikkt learn``: plain
     inverse KKT, then the robust fit's start; an experiment: each of its learners) would
-    otherwise print every violation once per learner. Outside a scope every learn warns.
+    otherwise print every warning once per learner. Outside a scope every learn warns.
     """
     token = _WARNED.set(set())
     try:
@@ -343,14 +344,20 @@ def constraint_violations(
             f"{msg}; fix the demonstration or the problem, raise constraint_tol to the "
             "recording's noise, or set LearnOptions(constraint_violations='report')"
         )
+    warn_once(log, f"{msg} (learning anyway: constraint_violations='report')")
+    return over
+
+
+def warn_once(logger: logging.Logger, msg: str) -> None:
+    """``logger.warning(msg)``, once per :func:`violations_warned_once` scope (a repeat goes to
+    the debug log); every time outside one."""
     warned = _WARNED.get()
     if warned is not None and msg in warned:
-        log.debug("%s (again)", msg)
-        return over
+        logger.debug("%s (again)", msg)
+        return
     if warned is not None:
         warned.add(msg)
-    log.warning("%s (learning anyway: constraint_violations='report')", msg)
-    return over
+    logger.warning("%s", msg)
 
 
 def qr_r(X: Array) -> Array:

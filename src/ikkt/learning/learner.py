@@ -22,7 +22,7 @@ from ..demos import Demonstration
 from ..errors import DemonstrationError, InvalidInputError, LearningError
 from ..problem import MotionProblem
 from .identifiability import excitation_analysis, identifiability_report
-from .kkt import DemoKKT, kkt_system, qr_r
+from .kkt import DemoKKT, kkt_system, qr_r, warn_once
 from .options import LearnOptions
 from .qp import simplex_qp, solve_joint, sphere_qp
 from .result import LearnResult, demo_result
@@ -56,7 +56,28 @@ def learn(
             its constraints by more than ``options.constraint_tol`` (names the demonstration,
             the term and the time step; ``constraint_violations="report"`` learns anyway).
         UnknownParameterError: ``options.exclude`` names an unknown parameter.
+
+    Two warnings are logged (each one line): a demonstration given twice (it counts double),
+    and demonstrations that no θ of the family makes optimal (:attr:`LearnResult.inconsistent`:
+    their relative KKT residual stays above :data:`~ikkt.learning.result.INCONSISTENT_RESIDUAL`
+    after learning; the summary says so too).
     """
+    demo_list = demonstrations(demos)
+    warn_repeats(demo_list)
+    result = learn_quietly(problem, demo_list, options)
+    note = result.inconsistency_note()
+    if note:
+        warn_once(log, note)
+    return result
+
+
+def learn_quietly(
+    problem: MotionProblem,
+    demos: Sequence[Demonstration | str | Path] | Demonstration | str | Path,
+    options: LearnOptions | None = None,
+) -> LearnResult:
+    """:func:`learn` without its two warnings, for estimators that start from it and judge the
+    fit themselves (the robust learner; ``ikkt learn``'s default, which warns once itself)."""
     t0 = time.perf_counter()
     opt = _checked_options(problem, options)
     names = problem.parameters
@@ -65,18 +86,19 @@ def learn(
         raise LearningError(
             "the problem has no cost parameters: add cost terms (problem.add_cost) to learn"
         )
-    demo_list = demonstrations(demos)
-    for i, j in identical_pairs(demo_list):
-        log.warning(
-            "%s and %s (demos[%d] and demos[%d]) are the same demonstration (same x and scene): "
-            "it counts twice in Q, weighing its scene double; pass it once unless that is meant",
-            demo_list[i].label,
-            demo_list[j].label,
-            i,
-            j,
-        )
-    systems, R_all = _kkt_systems(problem, demo_list, opt)
+    systems, R_all = _kkt_systems(problem, demonstrations(demos), opt)
     return fit_systems([problem] * len(systems), systems, R_all, opt, t0)
+
+
+def warn_repeats(demos: Sequence[Demonstration]) -> None:
+    """One warning line per demonstration given again (:func:`identical_pairs`)."""
+    for i, j in identical_pairs(demos):
+        warn_once(
+            log,
+            f"{demos[i].label} and {demos[j].label} (demos[{i}] and demos[{j}]) are the same "
+            "demonstration (same x and scene): it counts twice in Q, weighing its scene double; "
+            "pass it once unless that is meant",
+        )
 
 
 def fit_systems(

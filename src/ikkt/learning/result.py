@@ -22,6 +22,16 @@ from .options import LearnOptions
 Array = NDArray[np.float64]
 log = logging.getLogger(__name__)
 
+#: a demonstration whose relative KKT residual after learning (``kkt_relative_after``) stays
+#: above this is optimal for no θ of the problem's feature family
+#: (:attr:`LearnResult.inconsistent`). Optimal demonstrations reach the solver's precision:
+#: ≈1e-8 for the tests' and experiments' noise-free demonstrations, ≈1e-7 for recordings
+#: resampled onto a task's grid. 1e-2 (1 % of the cost gradient unexplained) leaves that
+#: numerical floor five orders of magnitude and flags demonstrations that are noisy,
+#: suboptimal or contradict each other (two made with θ = [1, 0] and [0, 1] keep 2.9e-1 and
+#: 1.3e-2).
+INCONSISTENT_RESIDUAL = 1e-2
+
 
 @dataclass
 class DemoResult:
@@ -124,6 +134,31 @@ class LearnResult:
         """
         return fill_weights(self.theta, self.identifiability.zero_features)
 
+    @property
+    def inconsistent(self) -> list[str]:
+        """Demonstrations that no θ of the family makes optimal: their relative KKT residual
+        after learning is above :data:`INCONSISTENT_RESIDUAL` (θ is then a compromise that none
+        of them supports: they are noisy, suboptimal or disagree with each other)."""
+        return [d.name for d in self._inconsistent()]
+
+    def _inconsistent(self) -> list[DemoResult]:
+        return [d for d in self.demos if d.kkt_relative_after > INCONSISTENT_RESIDUAL]
+
+    def inconsistency_note(self) -> str:
+        """One line on :attr:`inconsistent` demonstrations (``""`` when there are none)."""
+        bad = self._inconsistent()
+        if not bad:
+            return ""
+        named = ", ".join(f"{d.name!r} ({d.kkt_relative_after:.2e})" for d in bad)
+        return (
+            f"no θ of this feature family makes demonstration(s) {named} optimal: their relative "
+            f"KKT residual stays above {INCONSISTENT_RESIDUAL:g} after learning (optimal "
+            "demonstrations reach ~1e-8); they are noisy, suboptimal or disagree with each other, "
+            "and θ is a compromise none of them supports; ikkt.learn_robust (ikkt learn's "
+            "default estimator, without --estimator plain) models their noise and says whether "
+            "it explains the residual"
+        )
+
     def theta_identifiable(self) -> dict[str, float]:
         """θ of the identifiable parameters only, renormalised to sum 1."""
         names = [p for p in self.parameters if self.identifiability.identifiable[p]]
@@ -170,6 +205,9 @@ class LearnResult:
                 f"{d.kkt_relative_after:.2e} (relative), {d.n_active} active rows"
                 + (f", {d.negative_multipliers} negative λ" if d.negative_multipliers else "")
             )
+        note = self.inconsistency_note()
+        if note:
+            lines.append(f"  NOT OPTIMAL: {note}")
         return "\n".join(lines)
 
 

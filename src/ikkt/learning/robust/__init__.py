@@ -40,6 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 from ...demos import Demonstration
 from ...errors import InvalidInputError, LearningError, UnknownParameterError
 from ...problem import MotionProblem
+from ..learner import warn_repeats
 from .demo import (
     DemoData,
     Linearisation,
@@ -165,6 +166,7 @@ def _inputs(
     if p == 0:
         raise LearningError("the problem has no cost parameters: add cost terms to learn")
     demo_list = load_demos(demos)
+    warn_repeats(demo_list)
     noise = noise_model(problem, demo_list, opt)
     data = demo_data(per_demo_problems(problems, len(demo_list)), demo_list, noise)
     samples = sum(d.x.size for d in data)

@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 from ...demos import Demonstration
 from ...errors import LearningError
 from ...problem import MotionProblem
-from ..learner import learn
+from ..learner import learn_quietly
 from ..multi import learn_multi
 from ..options import LearnOptions
 from . import _adapter as ad
@@ -202,7 +202,7 @@ def starting_points(
         exact = False
         try:
             one = all(pb is problems[0] for pb in problems)
-            res = learn(problems[0], demos, lo) if one else learn_multi(problems, demos, lo)
+            res = learn_quietly(problems[0], demos, lo) if one else learn_multi(problems, demos, lo)
             th = np.where(fit, res.theta_vector, 0.0)
             if th.sum() > 0:
                 plain = th / th.sum()
