@@ -1135,6 +1135,18 @@ OPTIONS = [
         "learn-constraint-tol",
     ),
     case(
+        lambda t: ikkt.OptimizerOptions.with_tolerances(violation=1e-300, stationarity=1e-9),
+        InvalidInputError,
+        "Termination.tol_violation must be ≥ 2.22e-16 (double precision's machine epsilon",
+        "termination-violation-below-epsilon",
+    ),
+    case(
+        lambda t: ikkt.Termination(tol_stationarity=1e-17),
+        InvalidInputError,
+        "Termination.tol_stationarity must be ≥ 2.22e-16",
+        "termination-stationarity-below-epsilon",
+    ),
+    case(
         lambda t: ikkt.RefineOptions(max_iterations=0),
         InvalidInputError,
         "RefineOptions.max_iterations",
@@ -1160,6 +1172,12 @@ SOLVE = [
         InvalidInputError,
         "theta",
         "optimize-theta-length",
+    ),
+    case(
+        lambda t: ikkt.optimize(reach(), [1e307], SCENE),
+        InvalidInputError,
+        "theta's weights overflow: θ = [1e+307]",
+        "optimize-theta-overflows",
     ),
     case(
         lambda t: ikkt.optimize(reach(), {"bogus": 1.0}, SCENE),
@@ -1221,7 +1239,42 @@ SOLVE = [
         "at least one start",
         "multistart-empty",
     ),
+    case(
+        lambda t: ikkt.optimize(reach(), None, SCENE, multipliers=[np.zeros((1, 3))]),
+        InvalidInputError,
+        "multipliers must map constraint term names",
+        "optimize-multipliers-list",
+    ),
+    case(
+        lambda t: reach_eval().stationarity({"transition": 1.0}, {"rech": np.zeros((1, 3))}),
+        InvalidInputError,
+        "multipliers given for 'rech', which is not a constraint term",
+        "stationarity-multiplier-misspelled",
+    ),
+    case(
+        lambda t: reach_eval().stationarity({"transition": 1.0}, [np.zeros((1, 3))]),
+        InvalidInputError,
+        "multipliers must map",
+        "stationarity-multipliers-list",
+    ),
+    case(
+        lambda t: reach_eval().stationarity({"transition": 1.0}, {"reach": np.zeros(5)}),
+        InvalidInputError,
+        "multipliers['reach'] must have shape (1, 3)",
+        "stationarity-multiplier-shape",
+    ),
+    case(
+        lambda t: reach_eval().lagrangian_gradient({"transition": 1.0}, {"reach": "a"}),
+        InvalidInputError,
+        "multipliers['reach'] must be numeric",
+        "lagrangian-gradient-multiplier-text",
+    ),
 ]
+
+
+def reach_eval() -> ikkt.Evaluation:
+    return reach().evaluate(reach_demo().x, SCENE)
+
 
 DEMOS = [
     case(
@@ -1344,6 +1397,42 @@ DEMOS = [
         DemonstrationError,
         "sigma",
         "noise-nan",
+    ),
+    case(
+        lambda t: ikkt.add_noise([reach_demo()], 1e-3, "seed"),
+        DemonstrationError,
+        "rng must be a numpy Generator or an integer seed",
+        "noise-rng-text",
+    ),
+    case(
+        lambda t: ikkt.add_noise([reach_demo()], 1e-3, -1),
+        DemonstrationError,
+        "rng must be",
+        "noise-rng-negative-seed",
+    ),
+    case(
+        lambda t: ikkt.add_noise([reach_demo()], [1e-3] * 3, 0),
+        DemonstrationError,
+        "sigma has 3 entries (one per joint) but demonstration 'good' has n=7",
+        "noise-sigma-per-joint-length",
+    ),
+    case(
+        lambda t: ikkt.add_noise([reach_demo()], np.ones((2, 7)), 0),
+        DemonstrationError,
+        "sigma",
+        "noise-sigma-matrix",
+    ),
+    case(
+        lambda t: ikkt.add_noise([reach_demo()], "loud", 0),
+        DemonstrationError,
+        "sigma",
+        "noise-sigma-text",
+    ),
+    case(
+        lambda t: ikkt.add_noise([5], 1e-3, 0),
+        DemonstrationError,
+        "demos[0]",
+        "noise-demo-int",
     ),
 ]
 
@@ -1602,6 +1691,12 @@ def violating_demo() -> ikkt.Demonstration:
     )
 
 
+def heldout(demos: Any = None, **kw: Any) -> object:
+    """evaluate_generalisation on learn_pb() with the good demonstration held out."""
+    held = [learn_demo()] if demos is None else demos
+    return ikkt.evaluate_generalisation(learn_pb(), [], held, frame=HAND, **kw)
+
+
 LEARNING = [
     case(lambda t: ikkt.learn(reach(), None), LearningError, "no demonstrations", "learn-none"),
     case(lambda t: ikkt.learn(reach(), []), LearningError, "no demonstrations", "learn-empty"),
@@ -1666,6 +1761,145 @@ LEARNING = [
         LearningError,
         "no information",
         "learn-all-excluded",
+    ),
+    case(
+        lambda t: heldout(thetas={"star": {"transtion": 0.7, "velocity": 0.3}}),
+        UnknownParameterError,
+        "thetas['star']: unknown parameter(s) ['transtion']",
+        "heldout-theta-misspelled",
+    ),
+    case(
+        lambda t: heldout(thetas={"star": {"transition": 1.0}}),
+        UnknownParameterError,
+        "['velocity']",
+        "heldout-theta-missing-name",
+    ),
+    case(
+        lambda t: heldout(thetas={"draws": [LEARN_THETA, {"velocity": 1.0, "bogus": 0.0}]}),
+        UnknownParameterError,
+        "thetas['draws'][1]",
+        "heldout-draw-misspelled",
+    ),
+    case(
+        lambda t: heldout(thetas={"s": [0.7, 0.3, 0.1]}),
+        InvalidInputError,
+        "thetas['s']: theta must have shape (2)",
+        "heldout-theta-vector-length",
+    ),
+    case(
+        lambda t: heldout(thetas={"s": [0.7, -0.3]}),
+        InvalidInputError,
+        "thetas['s']: theta must be ≥ 0",
+        "heldout-theta-negative",
+    ),
+    case(
+        lambda t: heldout(thetas=[LEARN_THETA]),
+        InvalidInputError,
+        "thetas must map method names",
+        "heldout-thetas-not-mapping",
+    ),
+    case(
+        lambda t: heldout([learn_demo().copy(x=np.zeros((15, 7)), name="long")]),
+        DemonstrationError,
+        "'long': x has T=15",
+        "heldout-demo-wrong-T",
+    ),
+    case(
+        lambda t: heldout([5]), DemonstrationError, "demos[0]", "heldout-demo-not-a-demonstration"
+    ),
+    case(
+        lambda t: ikkt.refine_theta(learn_pb(), [], LEARN_THETA),
+        LearningError,
+        "no demonstrations",
+        "refine-no-demos",
+    ),
+    case(
+        lambda t: ikkt.refine_theta(learn_pb(), None, LEARN_THETA),
+        LearningError,
+        "no demonstrations",
+        "refine-demos-none",
+    ),
+    case(
+        lambda t: ikkt.refine_theta(learn_pb(), [learn_demo()], LEARN_THETA, free=[]),
+        InvalidInputError,
+        "free is empty",
+        "refine-free-empty",
+    ),
+    case(
+        lambda t: ikkt.refine_theta(learn_pb(), [learn_demo()], LEARN_THETA, free="velocity"),
+        InvalidInputError,
+        "free must be a list of parameter names",
+        "refine-free-string",
+    ),
+    case(
+        lambda t: ikkt.refine_theta(learn_pb(), [learn_demo()], LEARN_THETA, free=["bogus"]),
+        UnknownParameterError,
+        "'bogus'",
+        "refine-free-unknown",
+    ),
+    case(
+        lambda t: ikkt.refine_theta(
+            learn_pb(), [learn_demo()], LEARN_THETA, options=ikkt.LearnOptions()
+        ),
+        InvalidInputError,
+        "options must be RefineOptions, got LearnOptions",
+        "refine-learn-options",
+    ),
+    case(
+        lambda t: ikkt.refine_theta("problem", [learn_demo()], LEARN_THETA),
+        InvalidInputError,
+        "MotionProblem",
+        "refine-not-problem",
+    ),
+    case(
+        lambda t: ikkt.refine_theta(learn_pb(), [5], LEARN_THETA),
+        DemonstrationError,
+        "demos[0]",
+        "refine-demo-int",
+    ),
+    case(
+        lambda t: ikkt.refine_theta(
+            learn_pb(), [learn_demo()], {"transition": 0.0, "velocity": 0.0}
+        ),
+        InvalidInputError,
+        "theta0 is zero on every parameter",
+        "refine-theta0-all-zero",
+    ),
+    case(
+        lambda t: ikkt.learn_robust(learn_pb(), None),
+        LearningError,
+        "no demonstrations",
+        "robust-demos-none",
+    ),
+    case(
+        lambda t: ikkt.learn_robust(learn_pb(), [learn_demo()], ikkt.LearnOptions()),
+        InvalidInputError,
+        "options must be RobustOptions, got LearnOptions",
+        "robust-learn-options",
+    ),
+    case(
+        lambda t: ikkt.RobustOptions(sigma="a"),
+        InvalidInputError,
+        "RobustOptions.sigma must be numeric",
+        "robust-options-sigma-text",
+    ),
+    case(
+        lambda t: ikkt.RobustOptions(sigma=1e200),
+        InvalidInputError,
+        "RobustOptions.sigma must be in",
+        "robust-options-sigma-overflows",
+    ),
+    case(
+        lambda t: ikkt.estimate_noise([learn_demo(), ikkt.Demonstration(np.zeros((10, 3)))]),
+        InvalidInputError,
+        "same joints: demonstration 'good' has 7 joints",
+        "estimate-noise-joint-counts",
+    ),
+    case(
+        lambda t: ikkt.estimate_noise([learn_demo()], order=0),
+        InvalidInputError,
+        "order",
+        "estimate-noise-order",
     ),
 ]
 
@@ -1969,6 +2203,10 @@ CLI_CASES = [
     P(["learn", "t.toml", "d.npz", "-o", "m.json", "--sigma", "-1"], "--estimator plain",
       id="cli-learn-sigma-negative"),
     P(["learn", "t.toml", "d.npz", "-o", "m.json", "--sigma", "0"], "--sigma", id="cli-sigma-0"),
+    P(["learn", "t.toml", "d.npz", "-o", "m.json", "--sigma", "1e155"], "--sigma",
+      id="cli-sigma-overflows"),
+    P(["learn", "t.toml", "d.npz", "-o", "m.json", "--sigma", "1e-160"], "--sigma",
+      id="cli-sigma-underflows"),
     P(["learn", "t.toml", "d.npz", "-o", "m.json", "--ridge", "-1"], "--ridge",
       id="cli-learn-ridge-negative"),
     P(["import", "r.csv", "--task", "t.toml", "-o", "d", "--rest-tol", "-1"], "--rest-tol",
@@ -2260,6 +2498,89 @@ def test_violation_warned_once_per_run(caplog) -> None:
         assert warnings() == 2
 
 
+@functools.lru_cache(maxsize=1)
+def second_demo() -> ikkt.Demonstration:
+    """learn_pb()'s optimum for LEARN_THETA in another scene."""
+    y = {"target": np.array([0.4, 0.3, 0.3])}
+    sol = ikkt.optimize(learn_pb(), LEARN_THETA, y)
+    return ikkt.Demonstration.from_solution(learn_pb(), sol, y, name="second")
+
+
+def test_learn_warns_about_a_repeated_demonstration(caplog) -> None:
+    """The same demonstration twice (same x and scene, any name) counts double in Q: learn
+    says so in one warning line naming both; distinct demonstrations give no such line."""
+    again = learn_demo().copy(name="again")
+    with caplog.at_level("WARNING", logger="ikkt"):
+        res = ikkt.learn(learn_pb(), [learn_demo(), second_demo(), again])
+        ikkt.learn(learn_pb(), [learn_demo(), second_demo()])
+    lines = [r.getMessage() for r in caplog.records if "same demonstration" in r.getMessage()]
+    assert len(lines) == 1 and "\n" not in lines[0], lines
+    assert "'good'" in lines[0] and "'again'" in lines[0] and "demos[0] and demos[2]" in lines[0]
+    assert caplog.records[0].name == "ikkt.learning.learner"
+    assert res.theta == pytest.approx(LEARN_THETA, abs=1e-6)  # θ itself is unchanged
+
+
+@functools.lru_cache(maxsize=1)
+def contradicting_demos() -> tuple[ikkt.Demonstration, ikkt.Demonstration]:
+    """Optima of learn_pb() for θ = [1, 0] ('acc') and θ = [0, 1] ('vel') in two scenes."""
+    out = []
+    for name, theta, target in (
+        ("acc", {"transition": 1.0, "velocity": 0.0}, SCENE["target"]),
+        ("vel", {"transition": 0.0, "velocity": 1.0}, [0.4, 0.3, 0.3]),
+    ):
+        y = {"target": np.array(target)}
+        sol = ikkt.optimize(learn_pb(), theta, y)
+        assert sol.converged, sol.reason
+        out.append(ikkt.Demonstration.from_solution(learn_pb(), sol, y, name=name))
+    return out[0], out[1]
+
+
+def test_learn_says_when_no_theta_makes_the_demonstrations_optimal(caplog) -> None:
+    """Demonstrations of θ = [1, 0] and [0, 1] give θ ≈ [0, 1] and 'acc''s residual grows
+    (2.06e-01 → 2.93e-01): the result names them (inconsistent, the summary and one warning
+    line pointing to learn_robust); θ is the same as without the flag."""
+    from ikkt.learning.learner import learn_quietly
+    from ikkt.learning.result import INCONSISTENT_RESIDUAL
+
+    demos = list(contradicting_demos())
+    with caplog.at_level("WARNING", logger="ikkt"):
+        res = ikkt.learn(learn_pb(), demos)
+    assert res.inconsistent == ["acc", "vel"]
+    assert all(d.kkt_relative_after > INCONSISTENT_RESIDUAL for d in res.demos)
+    lines = [
+        r.getMessage() for r in caplog.records if "no θ of this feature family" in r.getMessage()
+    ]
+    assert len(lines) == 1 and "\n" not in lines[0]
+    for text in (lines[0], res.summary()):
+        assert "'acc' (2.93e-01)" in text and "'vel'" in text and "ikkt.learn_robust" in text
+    assert "NOT OPTIMAL" in res.summary()
+    np.testing.assert_array_equal(res.theta_vector, learn_quietly(learn_pb(), demos).theta_vector)
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="ikkt"):
+        exact = ikkt.learn(learn_pb(), [learn_demo(), second_demo()])
+    assert exact.inconsistent == [] and "NOT OPTIMAL" not in exact.summary()
+    assert max(d.kkt_relative_after for d in exact.demos) < 1e-6
+    assert not [r for r in caplog.records if r.levelname == "WARNING"]
+    from ikkt.learning import violations_warned_once
+
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="ikkt"), violations_warned_once():
+        for _ in range(2):  # one run, two learners on the same demonstrations: warned once
+            ikkt.learn(learn_pb(), demos)
+    assert sum("no θ of this feature family" in r.getMessage() for r in caplog.records) == 1
+
+
+def test_cross_validation_refuses_the_same_demonstration_twice() -> None:
+    """Folds of [D, D] would train and test on one scene (rms 4e-16, 'success')."""
+    with pytest.raises(InvalidInputError, match=r"demos\[0\] and demos\[2\].*same demonstration"):
+        ikkt.cross_validate(
+            learn_pb(),
+            [learn_demo(), second_demo(), learn_demo().copy(name="copy")],
+            frame=HAND,
+            learners={"kkt": ikkt.learning.kkt_learner()},
+        )
+
+
 def test_violation_within_tolerance_is_accepted() -> None:
     shifted = learn_demo().copy(y={"target": np.array(SCENE["target"]) + 1e-4})
     res = ikkt.learn(learn_pb(), [shifted])  # 1e-4 m < constraint_tol = 1e-3 m
@@ -2416,3 +2737,26 @@ def test_a_name_given_twice_on_the_command_line_is_refused(capsys) -> None:
     with pytest.raises(ikkt.IkktError, match="--joint-map: 'j1' is given twice"):
         parse_pairs("j1=a,j1=b", "--joint-map")
     assert parse_theta("transition=1, reach=2") == {"transition": 1.0, "reach": 2.0}
+
+
+def test_refine_theta_takes_demonstrations_as_learn_does(tmp_path: Path) -> None:
+    """One Demonstration, or files (TypeError and AttributeError before): as ikkt.learn."""
+    path = learn_demo().save(tmp_path / "good.npz")
+    one = ikkt.refine_theta(learn_pb(), learn_demo(), LEARN_THETA)
+    files = ikkt.refine_theta(learn_pb(), [path], LEARN_THETA)
+    assert one.theta == pytest.approx(LEARN_THETA, abs=1e-9)
+    assert files.theta == one.theta and files.rms == one.rms
+
+
+def test_add_noise_takes_a_seed_and_a_sigma_per_joint() -> None:
+    """An int seed is a new Generator's (AttributeError before); σ per joint scales each
+    joint's noise (TypeError before)."""
+    demo = reach_demo()
+    seeded = ikkt.add_noise([demo], 1e-3, 7)[0]
+    generated = ikkt.add_noise([demo], 1e-3, np.random.default_rng(7))[0]
+    np.testing.assert_array_equal(seeded.x, generated.x)
+    sigma = np.array([1e-3] * 6 + [0.0])
+    noisy = ikkt.add_noise(demo, sigma, 7)[0]
+    np.testing.assert_array_equal(noisy.x[:, 6], demo.x[:, 6])
+    assert np.all(noisy.x[:, :6] != demo.x[:, :6])
+    assert noisy.metadata["noise_sigma"] == sigma.tolist()

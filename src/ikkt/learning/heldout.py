@@ -29,10 +29,11 @@ from numpy.typing import NDArray
 
 from .. import parallel, progress
 from ..demos import Demonstration
-from ..errors import IkktError, InvalidInputError
+from ..errors import IkktError, InvalidInputError, LearningError, UnknownParameterError
 from ..problem import MotionProblem
 from ..solve import Solution, optimize
-from .learner import learn
+from .heldout_stats import aggregate_rows, format_aggregate
+from .learner import demonstrations, identical_pairs, learn
 from .metrics import normalised
 from .options import LearnOptions
 from .refine import RefineOptions, refine_theta
@@ -96,33 +97,6 @@ class HeldoutReport:
     def summary(self) -> str:
         """The aggregate table as text (distances: joint in rad, task in mm)."""
         return format_aggregate(self.aggregate)
-
-
-def format_aggregate(aggregate: Mapping[str, Mapping[str, Any]]) -> str:
-    """A text table of :attr:`HeldoutReport.aggregate` (random draws: median / best)."""
-    head = (
-        f"{'method':<14} {'scenes':>6} {'rms joint [rad]':>16} {'rms task [mm]':>14} "
-        f"{'success':>8} {'max violation':>14}"
-    )
-    lines = [head, "-" * len(head)]
-    for method, a in aggregate.items():
-        if "draws" in a:
-            for which in ("median", "best"):
-                lines.append(_aggregate_line(f"{method} {which}", a[which]))
-            continue
-        lines.append(_aggregate_line(method, a))
-    return "\n".join(lines)
-
-
-def _aggregate_line(label: str, a: Mapping[str, Any]) -> str:
-    def num(v: Any, scale: float = 1.0, fmt: str = ".2e") -> str:
-        return "—" if v is None else format(float(v) * scale, fmt)
-
-    return (
-        f"{label:<14} {a['scenes']:>6} {num(a['rms_joint_mean']):>16} "
-        f"{num(a['rms_task_mean'], 1e3, '.2f'):>14} "
-        f"{a['success_count']:>4}/{a['scenes']:<3} {num(a['max_violation']):>14}"
-    )
 
 
 def uniform_theta(problem: MotionProblem, names: Sequence[str] | None = None) -> dict[str, float]:
@@ -203,6 +177,7 @@ class _Context:
     measures: MeasureFn | None
     cache: dict[Any, Solution]
     demo_tips: list[Array]
+    demo_x: list[Array] = field(default_factory=list)  # checked: the robot's joint order
     bar: progress.Task | None = None
     workers: int | None = None  # processes for the plans (None: ikkt.parallel.current())
 
@@ -238,7 +213,7 @@ class _Context:
         self, method: str, i: int, x: Array, solution: Solution | None, status: str
     ) -> dict[str, Any]:
         demo = self.heldout[i]
-        dx = np.asarray(x, dtype=float) - demo.x
+        dx = np.asarray(x, dtype=float) - self.demo_x[i]
         dp = self.tips(x) - self.demo_tips[i]
         viol = float(self.problem.evaluate(x, demo.y).max_violation())
         out: dict[str, Any] = {
@@ -324,9 +299,50 @@ def evaluate_generalisation(
         A :class:`HeldoutReport`.
 
     Raises:
-        InvalidInputError: no held-out demonstrations, or two with the same name.
+        InvalidInputError: no held-out demonstrations, two with the same name, or a θ of
+            ``thetas`` that :func:`ikkt.optimize` would refuse (wrong length, NaN, < 0).
+        UnknownParameterError: a θ of ``thetas`` with a name the problem does not have, or
+            without a value for one of its parameters (as :func:`ikkt.optimize`).
+        DemonstrationError: a held-out demonstration that does not fit the problem (as
+            :func:`ikkt.learn` checks its demonstrations).
     """
-    names = [d.name for d in heldout]
+    ctx = _context(problem, heldout, frame, solve, success, measures, cache, workers)
+    fixed = checked_thetas(problem, thetas)
+    report = HeldoutReport(rows=[], aggregate={})
+    runs = len(learners or {}) + len(predictors or {})
+    runs += sum(1 if isinstance(th, Mapping) else len(th) for th in fixed.values())
+    with progress.task("re-planning", total=runs * len(ctx.heldout), unit="plan") as bar:
+        ctx.bar = bar
+        for method, learner in (learners or {}).items():
+            _run_learner(ctx, report, method, learner, train)
+        for method, th in fixed.items():
+            if isinstance(th, Mapping):
+                _run_theta(ctx, report, method, th)
+            else:
+                _run_draws(ctx, report, method, th)
+        for method, predict in (predictors or {}).items():
+            _run_predictor(ctx, report, method, predict, train)
+    report.aggregate = aggregate_rows(report.rows)
+    return report
+
+
+def _context(
+    problem: MotionProblem,
+    heldout: Sequence[Demonstration],
+    frame: str,
+    solve: SolveFn | None,
+    success: SuccessFn | None,
+    measures: MeasureFn | None,
+    cache: dict[Any, Solution] | None,
+    workers: int | None,
+) -> _Context:
+    """The evaluation's context, its held-out demonstrations checked against the problem
+    (distinct names; ``T``, joints, time step and scene as :func:`ikkt.learn` checks them)."""
+    try:
+        demos = demonstrations(heldout)
+    except LearningError:  # none given
+        demos = []
+    names = [d.name for d in demos]
     if not names or len(set(names)) != len(names):
         raise InvalidInputError(
             f"evaluate_generalisation needs held-out demonstrations with distinct names, got "
@@ -334,7 +350,7 @@ def evaluate_generalisation(
         )
     ctx = _Context(
         problem,
-        list(heldout),
+        demos,
         frame,
         solve or (lambda pb, th, y: optimize(pb, th, y)),
         success or default_success,
@@ -343,23 +359,57 @@ def evaluate_generalisation(
         [],
         workers=None if workers is None else parallel.check_workers(workers),
     )
-    ctx.demo_tips = [ctx.tips(d.x) for d in ctx.heldout]
-    report = HeldoutReport(rows=[], aggregate={})
-    runs = len(learners or {}) + len(predictors or {})
-    runs += sum(1 if isinstance(th, Mapping) else len(th) for th in (thetas or {}).values())
-    with progress.task("re-planning", total=runs * len(names), unit="plan") as bar:
-        ctx.bar = bar
-        for method, learner in (learners or {}).items():
-            _run_learner(ctx, report, method, learner, train)
-        for method, th in (thetas or {}).items():
-            if isinstance(th, Mapping):
-                _run_theta(ctx, report, method, th)
-            else:
-                _run_draws(ctx, report, method, list(th))
-        for method, predict in (predictors or {}).items():
-            _run_predictor(ctx, report, method, predict, train)
-    report.aggregate = aggregate_rows(report.rows)
-    return report
+    ctx.demo_x = [d.check(problem)[0] for d in demos]  # x in the robot's joint order
+    ctx.demo_tips = [ctx.tips(x) for x in ctx.demo_x]
+    return ctx
+
+
+def checked_thetas(
+    problem: MotionProblem, thetas: Mapping[str, Any] | None
+) -> dict[str, dict[str, float] | list[dict[str, float]]]:
+    """The fixed θ of :func:`evaluate_generalisation` by method, each checked as
+    :func:`ikkt.optimize` checks its θ (:meth:`ikkt.MotionProblem.theta_vector`: every
+    parameter by name, or ``(p,)`` numbers in ``problem.parameters`` order) and returned by
+    name; a sequence of such θ (random draws) gives a list.
+
+    Raises:
+        InvalidInputError, UnknownParameterError: as :meth:`~ikkt.MotionProblem.theta_vector`,
+            the message starting with ``thetas['<method>']`` (and ``[<draw>]``).
+    """
+    if thetas is None:
+        return {}
+    if not isinstance(thetas, Mapping):
+        raise InvalidInputError(
+            f"thetas must map method names to θ, got {type(thetas).__name__}; e.g. "
+            "thetas={'uniform': ikkt.learning.uniform_theta(problem)}"
+        )
+    out: dict[str, dict[str, float] | list[dict[str, float]]] = {}
+    for method, th in thetas.items():
+        what = f"thetas[{method!r}]"
+        if _is_draws(th):
+            out[method] = [_theta_by_name(problem, f"{what}[{j}]", t) for j, t in enumerate(th)]
+        else:
+            out[method] = _theta_by_name(problem, what, th)
+    return out
+
+
+def _is_draws(theta: Any) -> bool:
+    """A sequence of θ (each a mapping or a row of numbers), not one θ."""
+    if isinstance(theta, (Mapping, str, bytes)) or np.ndim(theta) == 0:
+        return False
+    try:
+        items = list(theta)
+    except TypeError:
+        return False
+    return bool(items) and all(isinstance(t, Mapping) or np.ndim(t) == 1 for t in items)
+
+
+def _theta_by_name(problem: MotionProblem, what: str, theta: Any) -> dict[str, float]:
+    try:
+        vec = problem.theta_vector(theta)
+    except (InvalidInputError, UnknownParameterError) as exc:
+        raise type(exc)(f"{what}: {exc.cause}", hint=exc.hint, cli_hint=exc.cli_hint) from None
+    return dict(zip(problem.parameters, map(float, vec), strict=True))
 
 
 def _run_theta(
@@ -382,7 +432,7 @@ def _run_theta(
         ctx.step()
 
 
-def _run_draws(ctx: _Context, report: HeldoutReport, method: str, draws: list[Theta]) -> None:
+def _run_draws(ctx: _Context, report: HeldoutReport, method: str, draws: Sequence[Theta]) -> None:
     where, pairs = [], []
     for j, theta in enumerate(draws):
         th = {k: float(theta.get(k, 0.0)) for k in ctx.problem.parameters}
@@ -479,67 +529,6 @@ def _run_predictor(
         ctx.step()
 
 
-def _mean(v: Sequence[float]) -> float | None:
-    return float(np.mean(v)) if v else None
-
-
-def _summary(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    ok = [r for r in rows if r["rms_joint"] is not None]
-    viol = [r["max_violation"] for r in ok]
-    return {
-        "scenes": len(rows),
-        "rms_joint_mean": _mean([r["rms_joint"] for r in ok]),
-        "rms_joint_max": max((r["rms_joint"] for r in ok), default=None),
-        "rms_task_mean": _mean([r["rms_task"] for r in ok]),
-        "rms_task_max": max((r["rms_task"] for r in ok), default=None),
-        "success_count": int(sum(bool(r["success"]) for r in rows)),
-        "success_rate": float(np.mean([bool(r["success"]) for r in rows])) if rows else 0.0,
-        "max_violation": max(viol, default=None),
-        "converged_count": int(sum(bool(r.get("converged")) for r in rows)),
-    }
-
-
-def aggregate_rows(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
-    """Per method (in order of appearance) :func:`_summary` of its rows; for methods with
-    ``draw`` rows: ``draws``, the ``median`` and ``best`` draw (ranked by mean ``rms_task``),
-    the median over draws of each mean distance and success rate, and per scene the
-    fraction of draws that succeed (``scene_success_rate``)."""
-    out: dict[str, dict[str, Any]] = {}
-    for method in dict.fromkeys(r["method"] for r in rows):
-        mine = [r for r in rows if r["method"] == method]
-        if "draw" not in mine[0]:
-            out[method] = _summary(mine)
-            continue
-        per = {}
-        for j in dict.fromkeys(r["draw"] for r in mine):
-            per[j] = _summary([r for r in mine if r["draw"] == j])
-        ranked = sorted(per, key=lambda j: _rank(per[j]))
-        scenes = list(dict.fromkeys(r["scene"] for r in mine))
-        out[method] = {
-            "draws": len(per),
-            "median": {**per[ranked[len(ranked) // 2]], "draw": ranked[len(ranked) // 2]},
-            "best": {**per[ranked[0]], "draw": ranked[0]},
-            "rms_task_mean_median": _median([per[j]["rms_task_mean"] for j in per]),
-            "rms_joint_mean_median": _median([per[j]["rms_joint_mean"] for j in per]),
-            "success_rate_median": _median([per[j]["success_rate"] for j in per]),
-            "scene_success_rate": {
-                s: float(np.mean([bool(r["success"]) for r in mine if r["scene"] == s]))
-                for s in scenes
-            },
-        }
-    return out
-
-
-def _rank(s: Mapping[str, Any]) -> float:
-    v = s["rms_task_mean"]
-    return math.inf if v is None else float(v)
-
-
-def _median(v: Sequence[float | None]) -> float | None:
-    vals = [float(x) for x in v if x is not None]
-    return float(np.median(vals)) if vals else None
-
-
 def cross_validate(
     problem: MotionProblem,
     demos: Sequence[Demonstration],
@@ -559,11 +548,22 @@ def cross_validate(
         keyed ``"<method>/<fold>"``.
 
     Raises:
-        InvalidInputError: fewer than two demonstrations.
+        InvalidInputError: fewer than two demonstrations, or two that are the same (same
+            ``x`` and scene ``y``).
+        LearningError: no demonstrations.
     """
+    demos = demonstrations(demos)
     if len(demos) < 2:
         raise InvalidInputError(
             f"cross_validate needs at least two demonstrations, got {len(demos)}"
+        )
+    same = identical_pairs(demos)
+    if same:
+        i, j = same[0]
+        raise InvalidInputError(
+            f"cross_validate: demos[{i}] and demos[{j}] ({demos[i].label} and {demos[j].label}) "
+            "are the same demonstration (same x and scene): its folds would train on the scene "
+            "they test; pass each demonstration once"
         )
     out = HeldoutReport(rows=[], aggregate={})
     for i, left_out in enumerate(progress.track(demos, "cross-validation folds", unit="fold")):

@@ -22,7 +22,7 @@ from ..demos import Demonstration
 from ..errors import DemonstrationError, InvalidInputError, LearningError
 from ..problem import MotionProblem
 from .identifiability import excitation_analysis, identifiability_report
-from .kkt import DemoKKT, kkt_system, qr_r
+from .kkt import DemoKKT, kkt_system, qr_r, warn_once
 from .options import LearnOptions
 from .qp import simplex_qp, solve_joint, sphere_qp
 from .result import LearnResult, demo_result
@@ -56,7 +56,28 @@ def learn(
             its constraints by more than ``options.constraint_tol`` (names the demonstration,
             the term and the time step; ``constraint_violations="report"`` learns anyway).
         UnknownParameterError: ``options.exclude`` names an unknown parameter.
+
+    Two warnings are logged (each one line): a demonstration given twice (it counts double),
+    and demonstrations that no θ of the family makes optimal (:attr:`LearnResult.inconsistent`:
+    their relative KKT residual stays above :data:`~ikkt.learning.result.INCONSISTENT_RESIDUAL`
+    after learning; the summary says so too).
     """
+    demo_list = demonstrations(demos)
+    warn_repeats(demo_list)
+    result = learn_quietly(problem, demo_list, options)
+    note = result.inconsistency_note()
+    if note:
+        warn_once(log, note)
+    return result
+
+
+def learn_quietly(
+    problem: MotionProblem,
+    demos: Sequence[Demonstration | str | Path] | Demonstration | str | Path,
+    options: LearnOptions | None = None,
+) -> LearnResult:
+    """:func:`learn` without its two warnings, for estimators that start from it and judge the
+    fit themselves (the robust learner; ``ikkt learn``'s default, which warns once itself)."""
     t0 = time.perf_counter()
     opt = _checked_options(problem, options)
     names = problem.parameters
@@ -65,8 +86,19 @@ def learn(
         raise LearningError(
             "the problem has no cost parameters: add cost terms (problem.add_cost) to learn"
         )
-    systems, R_all = _kkt_systems(problem, _demonstrations(demos), opt)
+    systems, R_all = _kkt_systems(problem, demonstrations(demos), opt)
     return fit_systems([problem] * len(systems), systems, R_all, opt, t0)
+
+
+def warn_repeats(demos: Sequence[Demonstration]) -> None:
+    """One warning line per demonstration given again (:func:`identical_pairs`)."""
+    for i, j in identical_pairs(demos):
+        warn_once(
+            log,
+            f"{demos[i].label} and {demos[j].label} (demos[{i}] and demos[{j}]) are the same "
+            "demonstration (same x and scene): it counts twice in Q, weighing its scene double; "
+            "pass it once unless that is meant",
+        )
 
 
 def fit_systems(
@@ -164,10 +196,17 @@ def _kkt_systems(
     return systems, R_all
 
 
-def _demonstrations(
+def demonstrations(
     demos: Sequence[Demonstration | str | Path] | Demonstration | str | Path,
 ) -> list[Demonstration]:
-    """The demonstrations as objects (files loaded), or a named error."""
+    """The demonstrations as objects: one or a sequence of :class:`Demonstration` objects or
+    file paths (loaded), as :func:`learn` takes them.
+
+    Raises:
+        LearningError: none given (``None`` or empty).
+        InvalidInputError: not a demonstration, a path or a sequence of them.
+        DemonstrationError: an item that is neither, or a file that cannot be read.
+    """
     if demos is None:
         raise LearningError("no demonstrations given (demos is None)")
     if isinstance(demos, (str, Path, Demonstration)):
@@ -191,6 +230,25 @@ def _demonstrations(
             )
     if not out:
         raise LearningError("no demonstrations given")
+    return out
+
+
+def identical_pairs(demos: Sequence[Demonstration]) -> list[tuple[int, int]]:
+    """Index pairs ``(i, j)``, ``i < j``, of demonstrations with the same motion ``x`` and the
+    same scene ``y`` (bit for bit): ``j`` repeats the first ``i`` it equals."""
+    first: dict[tuple[object, ...], int] = {}
+    out = []
+    for j, d in enumerate(demos):
+        x = np.asarray(d.x, dtype=float)
+        key = (
+            x.shape,
+            x.tobytes(),
+            *((k, np.asarray(d.y[k], dtype=float).tobytes()) for k in sorted(d.y)),
+        )
+        if key in first:
+            out.append((first[key], j))
+        else:
+            first[key] = j
     return out
 
 

@@ -40,8 +40,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ...demos import Demonstration
-from ...errors import LearningError, UnknownParameterError
+from ...errors import InvalidInputError, LearningError, UnknownParameterError
 from ...problem import MotionProblem
+from ..learner import warn_repeats
 from .demo import (
     DemoData,
     Linearisation,
@@ -111,6 +112,11 @@ def learn_robust(
         DemonstrationError: a demonstration that does not fit the problem.
     """
     t0 = time.perf_counter()
+    if options is not None and not isinstance(options, RobustOptions):
+        raise InvalidInputError(
+            f"learn_robust options must be RobustOptions, got {type(options).__name__} "
+            "(LearnOptions are ikkt.learn's, RefineOptions ikkt.refine_theta's)"
+        )
     opt = options or RobustOptions()
     problems, problem = problem, first_problem(problem)  # one, or one per demonstration
     opt.validate(problem)
@@ -177,6 +183,7 @@ def _inputs(
     if p == 0:
         raise LearningError("the problem has no cost parameters: add cost terms to learn")
     demo_list = load_demos(demos)
+    warn_repeats(demo_list)
     recorded = [recorded_samples(d) for d in demo_list]
     noise = noise_model(problem, demo_list, opt, recorded)
     data = demo_data(per_demo_problems(problems, len(demo_list)), demo_list, noise, recorded)
