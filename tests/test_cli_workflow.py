@@ -298,12 +298,29 @@ def test_noisy_recordings_refined(recorded: Path, capsys: pytest.CaptureFixture[
         str(recorded / "task.toml"),
         "--env",
         str(recorded / "scenes.toml"),
-        "--start-tol",
-        "1e-3",
         "-o",
         str(recorded / "noisy_demos"),
     )
-    assert code == 0 and all("task's x0" in d["start"] for d in data["demonstrations"])
+    # the default --start-tol auto: a first row within 5 σ̂ of the task's x0 is x0
+    starts = [d["start"] for d in data["demonstrations"]]
+    assert code == 0 and all(
+        s.startswith("task's x0 (first sample within ") and "sensor noise σ̂ ≈" in s for s in starts
+    ), starts
+    pb = load_task(recorded / "task.toml").problem()
+    for d in data["demonstrations"]:  # the prefix holds no noise; Python imports the same
+        demo = ikkt.Demonstration.load(d["demonstration"])
+        np.testing.assert_array_equal(demo.prefix, pb.prefix)
+        rec = ikkt.demos.recordings.read_recording(d["recording"], robot=pb.robot)
+        same = ikkt.demos.recordings.to_demonstration(rec, pb, demo.y)
+        np.testing.assert_array_equal(same.x, demo.x)
+        np.testing.assert_array_equal(same.prefix, demo.prefix)
+    code, data = run_json(
+        capsys, "import", files[0], "--task", str(recorded / "task.toml"), "--env",
+        str(recorded / "scenes.toml"), "--start-tol", "1e-3", "-o", str(recorded / "tol_demos"),
+    )  # fmt: skip
+    assert code == 0 and data["demonstrations"][0]["start"] == (
+        "task's x0 (first sample within 0.001 of it)"
+    )
     demos = [str(p) for p in sorted((recorded / "noisy_demos").glob("*.npz"))]
     code, data = run_json(
         capsys,

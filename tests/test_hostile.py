@@ -1996,6 +1996,8 @@ CLI_CASES = [
       id="cli-import-start-tol-nan"),
     P(["import", "r.csv", "--task", "t.toml", "-o", "d", "--start-tol", "-1"], "--start-tol",
       id="cli-import-start-tol-negative"),
+    P(["import", "r.csv", "--task", "t.toml", "-o", "d", "--start-tol", "loose"], "--start-tol",
+      id="cli-import-start-tol-word"),
     P(["learn", "t.toml", "d.npz", "-o", "m.json", "--refine-tol", "0"], "--refine-tol",
       id="cli-learn-refine-tol-zero"),
     P(["learn", "t.toml", "d.npz", "-o", "m.json", "--refine-tol", "inf"], "--refine-tol",

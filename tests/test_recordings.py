@@ -137,7 +137,10 @@ def test_csv_variant_imports_to_the_clean_demonstration(kind: str, ref, tmp_path
         assert meta["ignored_joints"] == [GRIPPER]
     if kind == "rest_before_and_after":
         assert (meta["trimmed_start"], meta["trimmed_end"]) == (25, 20)
-        assert meta["start"] == "last rest sample is x0"
+        assert meta["start"] == "task's x0 (last rest sample equals it)"
+        assert meta["trim"].startswith("rest ends where a joint leaves it by more than")
+    else:
+        assert meta["trim"].startswith("kept: the recording spans the horizon"), meta["trim"]
     if kind == "jitter_0.5ms":
         assert meta["timing"] == "uniform" and 2e-4 < meta["jitter_s"] <= 1e-3
 

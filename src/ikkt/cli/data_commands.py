@@ -216,15 +216,12 @@ def _import_checked(
         timing=args.timing,
         prefix=args.prefix,
         joint_map=parse_pairs(args.joint_map, "--joint-map") or None,
-        start_tol=1e-6 if args.start_tol is None else args.start_tol,
+        start_tol=args.start_tol,
     )
     deg = None if args.degrees else degrees_error(demo.x, pb.robot.joint_names, src, pb.robot)
     if deg is not None:  # a warning in Python; on the command line nothing is written
         raise deg
     meta = demo.metadata["recording"]
-    if args.start_tol is not None and meta.get("start") == "first sample is problem.x0":
-        meta["start"] = f"task's x0 (first sample within {args.start_tol:g} of it)"
-        demo = demo.copy(prefix=pb.prefix)  # the difference is sensor noise: start exactly at x0
     out = Path(args.output)
     dest = out if (len(args.recordings) == 1 and out.suffix == ".npz") else out / f"{path.stem}.npz"
     demo.save(dest)
@@ -234,7 +231,8 @@ def _import_checked(
         "demonstration": str(dest),
         "scene": None if scene is None else scene.name,
         "max_violation": report.max_violation,
-        **{k: meta.get(k) for k in ("samples", "rate_hz", "timing", "jitter_s", "start")},
+        **{k: meta.get(k) for k in ("samples", "rate_hz", "timing", "jitter_s", "trim")},
+        **{k: meta.get(k) for k in ("trimmed_start", "trimmed_end", "noise_sigma", "start")},
         **{k: meta.get(k) for k in ("method", "time_scale", "x0_offset")},
         "ignored": [*meta.get("ignored_columns", []), *meta.get("ignored_joints", [])],
         "warnings": meta.get("warnings", []),
@@ -247,13 +245,20 @@ def _import_text(r: dict[str, Any]) -> str:
     jit = f", jitter {1e3 * jitter:.2g} ms" if jitter is not None and jitter >= 1e-9 else ""
     text = (
         f"{r['recording']} → {r['demonstration']}: {r['samples']} samples at "
-        f"{r['rate_hz']:.4g} Hz ({r['timing']} timing{jit}), start: {r['start']}, "
-        f"{r['method']} interpolation, time scale {r['time_scale']:.4g}"
+        f"{r['rate_hz']:.4g} Hz ({r['timing']} timing{jit}), {_trim_text(r)}, "
+        f"start: {r['start']}, {r['method']} interpolation, time scale {r['time_scale']:.4g}"
     )
     if r["ignored"]:
         text += f"; ignored: {', '.join(r['ignored'])}"
     text += f"; max constraint violation {r['max_violation']:.2e}"
     return "\n".join([text, *(f"  warning: {w}" for w in r["warnings"])])
+
+
+def _trim_text(r: dict[str, Any]) -> str:
+    rule = str(r.get("trim") or "")
+    if rule.startswith("rest ends"):
+        return f"rest trimmed {r['trimmed_start']}+{r['trimmed_end']} samples ({rule})"
+    return "rest kept (--no-trim)" if "trim_rest=False" in rule else f"rest {rule}"
 
 
 def _import(args: argparse.Namespace) -> Outcome:
@@ -379,6 +384,11 @@ def _inspect(args: argparse.Namespace) -> Outcome:
 
 
 # ----------------------------------------------------------------------------- parsers
+def start_tolerance(text: str) -> float | str:
+    """``--start-tol``: ``auto`` or a number ≥ 0 [rad or m]."""
+    return "auto" if text.strip().lower() == "auto" else nonnegative_float(text)
+
+
 def _import_output(text: str) -> str:
     """``ikkt import -o``: one ``.npz`` file, or a folder."""
     is_file = text.endswith(".npz") and not Path(text).is_dir()
@@ -424,9 +434,11 @@ def _import_parser(sub: Any) -> None:
     )
     p.add_argument(
         "--start-tol",
-        type=nonnegative_float,
-        help="a first sample within this of the task's x0 [rad or m] is taken as exactly x0 "
-        "(the robot started at its commanded start; the difference is sensor noise)",
+        type=start_tolerance,
+        default="auto",
+        help="a start sample within this of the task's x0 [rad or m] is taken as exactly x0 "
+        "(the robot started at its commanded start; the difference is sensor noise); "
+        "default auto: 5 σ̂ per joint, σ̂ the recording's noise (at least 1e-6)",
     )
     p.add_argument("--duration", choices=["scale", "error"], default="scale")
     p.add_argument("--prefix", choices=["rest", "extrapolate"], default="rest")

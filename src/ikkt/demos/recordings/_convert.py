@@ -9,15 +9,20 @@ The steps, in order (docs/recordings.md explains each with its reason):
    ``t_i = a + b·i`` (the samples were taken evenly, the stamps carry jitter); ``"stamps"``
    uses the stamps as the true sample times; ``"auto"`` is uniform when every stamp is within
    a quarter step of that line, else stamps.
-3. **Rest** (``trim_rest``): the motion starts where any joint leaves its first value by more
-   than ``rest_tol``, moved back along the samples as long as the deviation keeps shrinking
-   (so a smooth start from rest is not cut); the last rest sample is kept as ``x₀``. The end
-   is found the same way from the last sample; the first sample of the final rest is ``x_T``.
+3. **Rest** (``trim_rest``): a recording whose span already equals the horizon ``T·τ``
+   (within ``duration_tol``) is not trimmed: its rest is part of the motion. Otherwise the
+   motion starts where any joint leaves its first value by more than ``rest_tol``, moved back
+   along the samples while any joint is outside the noise band (3 σ̂, :func:`._rest.noise_sigma`)
+   of the rest, so a smooth start from rest is not cut; the last rest sample is kept as ``x₀``.
+   The end is found the same way from the last sample; the first sample of the final rest is
+   ``x_T``.
 4. **Start** (``includes_start``): ``True``: the first kept sample is ``x₀``. ``False``: it is
-   ``x₁`` and ``x₀ = problem.x0`` lies one sampling step before it. ``"auto"``: ``x₁`` only
-   when the file follows ikkt's own CSV convention (no leading rest, the first row is not
+   ``x₁`` and ``x₀ = problem.x0`` lies one sampling step before it. ``"auto"``: the kept
+   sample is ``x₀``, replaced by ``problem.x0`` when within ``start_tol`` of it (``"auto"``:
+   5 σ̂ per joint, at least 1e-6: the offset is sensor noise); the first row is ``x₁`` when
+   the file follows ikkt's own CSV convention (no leading rest, the first row is not
    ``problem.x0``, the time column starts at one step — time 0 is ``x₀``'s — and the first row
-   is within a few steps of ``problem.x0``); otherwise ``x₀``.
+   is within a few steps of ``problem.x0``).
 5. **Duration** (``duration``): the motion from ``x₀`` to ``x_T`` is mapped onto the horizon
    ``T·τ``: ``x_t`` is read at ``t_a + t·D/T`` (``D`` the recorded motion duration), so ``x₀``
    and ``x_T`` are recorded samples exactly. ``"scale"`` accepts any ``D`` and warns when
@@ -59,6 +64,7 @@ from ._base import (
     degrees_error,
     log,
 )
+from ._rest import noise_sigma, start_rule, trim
 
 Method = Literal["auto", "linear", "cubic"]
 Timing = Literal["auto", "uniform", "stamps"]
@@ -87,7 +93,7 @@ def to_demonstration(
     timing: Timing = "auto",
     prefix: PrefixMode = "rest",
     joint_map: Mapping[str, str] | None = None,
-    start_tol: float = 1e-6,
+    start_tol: float | Literal["auto"] = "auto",
 ) -> Demonstration:
     """The recording as a demonstration on ``problem``'s grid (steps: the module docstring).
 
@@ -106,13 +112,15 @@ def to_demonstration(
         timing: ``"auto"``, ``"uniform"`` or ``"stamps"``.
         prefix: ``"rest"`` or ``"extrapolate"``.
         joint_map: recorded name → robot joint name, for recordings that name joints otherwise.
-        start_tol: the first sample is ``problem.x0`` when within this [rad or m] (``"auto"``).
+        start_tol: with ``includes_start="auto"``, the recorded ``x₀`` is replaced by
+            ``problem.x0`` when every joint is within this of it [rad or m]; ``"auto"``: 5 σ̂
+            per joint (the recording's noise, from its high-order differences), at least 1e-6.
 
     Returns:
         A :class:`Demonstration` with ``x`` ``(T, n)`` in the robot's joint order, its prefix,
         ``tau = problem.tau`` and ``metadata["recording"]``: source, format, samples, rate,
-        timing and jitter, trimmed samples, start rule, duration and time scale, method,
-        ignored columns and joints, warnings.
+        timing and jitter, noise σ̂, trim rule and trimmed samples, start rule, duration and
+        time scale, method, ignored columns and joints, warnings.
 
     Raises:
         RecordingError: a robot joint missing from the recording, fewer than 2 samples, no
@@ -121,9 +129,10 @@ def to_demonstration(
         DemonstrationError: ``y`` does not fit the problem.
     """
     _check_options(method, includes_start, duration, timing, prefix, rest_tol, duration_tol)
+    tol = "auto" if start_tol == "auto" else _number("start_tol", start_tol)
     opts = _Options(
         method, includes_start, trim_rest, float(rest_tol), duration, float(duration_tol),
-        timing, prefix, dict(joint_map or {}), float(start_tol),
+        timing, prefix, dict(joint_map or {}), tol,
     )  # fmt: skip
     x, pre, meta = _on_grid(recording, problem, opts)
     demo = Demonstration(
@@ -151,7 +160,7 @@ class _Options:
     timing: Timing
     prefix: PrefixMode
     joint_map: dict[str, str]
-    start_tol: float
+    start_tol: float | str
 
 
 def _on_grid(
@@ -168,15 +177,22 @@ def _on_grid(
     if deg is not None and not any("look like degrees" in w for w in rec.warnings):
         _note(notes, deg)
     t, tinfo = time_model(rec.t, o.timing)
-    s, e = _trim(q, o.rest_tol, src) if o.trim_rest else (0, rec.K - 1)
+    sigma = noise_sigma(q)
+    H = problem.T * problem.tau
+    cut = trim(rec, q, sigma, o.rest_tol, H, o.duration_tol) if o.trim_rest else None
+    s, e = (cut.start, cut.end) if cut else (0, rec.K - 1)
     step = float(tinfo["step_s"])
-    rule = _start_rule(rec, q, s, problem.x0, o.includes_start, step, o.start_tol, o.rest_tol)
+    rule, snapped = start_rule(
+        rec, q, s, problem, o.includes_start, step, o.start_tol, sigma, o.rest_tol
+    )
+    kt, kq = t[s : e + 1], q[s : e + 1].copy()
     if rule == "x1 after problem.x0":
-        t_a = float(t[s]) - step
-        kt, kq = np.concatenate([[t_a], t[s : e + 1]]), np.vstack([problem.x0, q[s : e + 1]])
-    else:
-        t_a, kt, kq = float(t[s]), t[s : e + 1], q[s : e + 1]
-    D, H = float(t[e]) - t_a, problem.T * problem.tau
+        kt, kq = np.concatenate([[float(t[s]) - step], kt]), np.vstack([problem.x0, kq])
+    offset = float(np.max(np.abs(kq[0] - problem.x0)))
+    if snapped:
+        kq[0] = problem.x0
+    t_a = float(kt[0])
+    D = float(t[e]) - t_a
     _check_duration(src, D, H, problem, o.duration, o.duration_tol, s, rec.K - 1 - e, notes)
     grid: Array = t_a + np.arange(problem.T + 1, dtype=np.float64) * (D / problem.T)
     grid[0], grid[-1] = t_a, float(t[e])
@@ -184,14 +200,15 @@ def _on_grid(
     if o.method == "auto":
         chosen = "linear" if np.median(np.diff(kt)) <= DENSE * D / problem.T else "cubic"
     vals = _interpolate(kt, kq, grid, chosen)
-    x0, x = vals[0], vals[1:]
+    x0, x = (problem.x0.copy() if snapped else vals[0]), vals[1:]
     pre = _prefix(x0, x, problem.order, o.prefix)
     _hints(rec, x0, x, kt, D / problem.T, o.method, o.prefix, rule, o.rest_tol, tinfo, notes)
-    offset = float(np.max(np.abs(x0 - problem.x0)))
-    if offset > o.rest_tol:
+    if not snapped and offset > o.rest_tol:
         log.info("%s: starts %.3g from problem.x0; its prefix is its own start", src, offset)
     facts = {
         **{k: v for k, v in tinfo.items() if k != "step_s"},
+        "noise_sigma": [float(v) for v in sigma],
+        "trim": cut.rule if cut else "kept (trim_rest=False)",
         "trimmed_start": int(s),
         "trimmed_end": int(rec.K - 1 - e),
         "start": rule,
@@ -246,8 +263,15 @@ def _check_options(
         if not any(value is a or (isinstance(a, str) and value == a) for a in allowed):
             raise InvalidInputError(f"{what} must be one of {list(allowed)}, got {value!r}")
     for what, v in (("rest_tol", rest_tol), ("duration_tol", duration_tol)):
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-            raise InvalidInputError(f"{what} must be a number ≥ 0, got {v!r}")
+        _number(what, v)
+
+
+def _number(what: str, v: object) -> float:
+    """``v`` as a float ≥ 0, or an error naming the option."""
+    if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+        extra = ' or "auto"' if what == "start_tol" else ""
+        raise InvalidInputError(f"{what} must be a number ≥ 0{extra}, got {v!r}")
+    return float(v)
 
 
 def _robot_columns(
@@ -307,57 +331,6 @@ def time_model(t: Array, timing: Timing = "auto") -> tuple[Array, dict[str, Any]
     if timing == "uniform" or (timing == "auto" and jitter <= UNIFORM_JITTER * b):
         return a + b * i, {"timing": "uniform", "jitter_s": jitter, "step_s": float(b)}
     return t, {"timing": "stamps", "jitter_s": jitter, "step_s": median}
-
-
-def _trim(q: Array, tol: float, src: str) -> tuple[int, int]:
-    """Index of the last leading-rest sample and of the first trailing-rest sample."""
-    dev = np.max(np.abs(q - q[0]), axis=1)
-    moving = np.flatnonzero(dev > tol)
-    if not moving.size:
-        raise RecordingError(
-            f"{src}: no joint moves by more than rest_tol={tol:g}; the recording holds no "
-            "motion (lower rest_tol, or pass trim_rest=False to keep it as it is)",
-            path=src,
-        )
-    s = max(int(moving[0]) - 1, 0)
-    while s > 0 and dev[s - 1] < dev[s]:
-        s -= 1
-    dev_e = np.max(np.abs(q - q[-1]), axis=1)
-    e = min(int(np.flatnonzero(dev_e > tol)[-1]) + 1, q.shape[0] - 1)
-    while e < q.shape[0] - 1 and dev_e[e + 1] < dev_e[e]:
-        e += 1
-    if e <= s:
-        raise RecordingError(
-            f"{src}: after trimming rest (rest_tol={tol:g}) fewer than 2 samples remain; "
-            "pass trim_rest=False",
-            path=src,
-        )
-    return s, e
-
-
-def _start_rule(
-    rec: Recording,
-    q: Array,
-    s: int,
-    x0: Array,
-    includes_start: bool | str,
-    step: float,
-    start_tol: float,
-    rest_tol: float,
-) -> str:
-    if includes_start is True:
-        return "first sample is x0 (includes_start=True)"
-    if includes_start is False:
-        return "x1 after problem.x0"
-    if s > 0:
-        return "last rest sample is x0"
-    d0 = float(np.max(np.abs(q[0] - x0)))
-    if d0 <= start_tol:
-        return "first sample is problem.x0"
-    first_step = float(np.max(np.abs(q[1] - q[0])))
-    if abs(rec.t_start - step) <= UNIFORM_JITTER * step and d0 <= 3 * first_step + rest_tol:
-        return "x1 after problem.x0"
-    return "first sample is x0"
 
 
 def _check_duration(

@@ -1,0 +1,169 @@
+"""Rest trimming and the start ``x₀`` of a recording (steps 3 and 4 of :mod:`._convert`).
+
+Both need the recording's noise level: :func:`noise_sigma` estimates it per joint from the
+high-frequency content of the samples, so that a sample within the noise of the rest (or of
+the task's ``x0``) is told from one that moved.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._base import Array, MotionProblem, Recording, RecordingError
+
+#: a joint whose deviation from the rest exceeds this many σ̂ has left the rest (the back-off
+#: of the trimming stops at the first sample, going back, where every joint is within it)
+REST_SIGMAS = 3.0
+#: ``start_tol="auto"``: the first sample is the task's ``x0`` when every joint is within this
+#: many σ̂ of it (or within :data:`START_FLOOR`)
+START_SIGMAS = 5.0
+#: ``start_tol="auto"``: offsets this small are always taken as the task's ``x0``
+START_FLOOR = 1e-6
+#: the noise band never goes below this [rad or m] (rounding of noise-free files)
+BAND_FLOOR = 1e-9
+#: difference orders of :func:`noise_sigma` (the smaller estimate wins)
+ORDERS = (4, 6)
+#: fewer differences per joint than this: one σ̂ pooled over the joints
+MIN_PER_JOINT = 30
+
+
+def noise_sigma(q: Array) -> Array:
+    """``(n,)`` noise σ̂ per joint of the samples ``q`` ``(K, n)`` [rad or m].
+
+    For white noise of σ, ``Δ^m q`` has standard deviation ``√C(2m, m)·σ``, while a smooth
+    motion's ``Δ^m q`` shrinks like ``step^m``: the robust scale ``1.4826·median|Δ^m q|`` divided
+    by ``√C(2m, m)`` estimates σ, and the median ignores the few kinks of a motion (a stop, a
+    contact). Of the 4th- and 6th-difference estimates the smaller is taken (the 6th is less
+    inflated by fast motion at low rates). Per joint when there are at least
+    :data:`MIN_PER_JOINT` differences, else pooled; zeros where there are too few samples.
+    """
+    K, n = q.shape
+    best = np.full(n, np.inf)
+    for m in ORDERS:
+        if K <= m:
+            continue
+        d = np.abs(np.diff(q, n=m, axis=0))
+        scale = 1.4826 / math.sqrt(math.comb(2 * m, m))
+        est = scale * (np.median(d, axis=0) if d.shape[0] >= MIN_PER_JOINT else np.median(d))
+        best = np.minimum(best, est)
+    out: Array = np.where(np.isfinite(best), best, 0.0)
+    return out
+
+
+@dataclass(frozen=True)
+class Trim:
+    """Where the motion starts and ends, and why."""
+
+    start: int  # index of x₀ (the last leading-rest sample)
+    end: int  # index of x_T (the first trailing-rest sample)
+    rule: str  # for metadata["recording"]["trim"]
+
+
+def trim(
+    rec: Recording, q: Array, sigma: Array, tol: float, horizon: float, duration_tol: float
+) -> Trim:
+    """The motion between the leading and the trailing rest (docs/recordings.md, step 3).
+
+    A recording whose span already equals ``horizon`` (within ``duration_tol``) is not
+    trimmed: it has the horizon's duration, and its rest is part of the motion.
+    """
+    K, src = q.shape[0], rec.source
+    span = float(rec.t[-1] - rec.t[0])
+    if horizon > 0 and abs(span / horizon - 1) <= duration_tol:
+        return Trim(0, K - 1, f"kept: the recording spans the horizon T·τ = {horizon:.6g} s")
+    band = np.maximum(REST_SIGMAS * sigma, BAND_FLOOR)
+    s, e = _onset(q, tol, band, src), K - 1 - _onset(q[::-1], tol, band, src)
+    if e <= s:
+        raise RecordingError(
+            f"{src}: after trimming rest (rest_tol={tol:g}) fewer than 2 samples remain",
+            path=src,
+            hint="pass trim_rest=False",
+            cli_hint="pass --no-trim",
+        )
+    rule = (
+        f"rest ends where a joint leaves it by more than rest_tol = {tol:g}, backed off to "
+        f"within {REST_SIGMAS:g} σ̂ (σ̂ ≤ {sci(float(np.max(sigma)))})"
+    )
+    return Trim(s, e, rule)
+
+
+def _onset(q: Array, tol: float, band: Array, src: str) -> int:
+    """Index of the last rest sample before the motion (the rest is ``q``'s first sample).
+
+    The motion starts at the first sample that leaves ``q[0]`` by more than ``tol``; from
+    there the start moves back while any joint is outside ``band`` of the rest value (the
+    median of the first half of the samples before that point: the rest with less noise than
+    one sample), so a smooth start from rest that stays below ``tol`` for a while is kept.
+    """
+    moving = np.flatnonzero(np.max(np.abs(q - q[0]), axis=1) > tol)
+    if not moving.size:
+        raise RecordingError(
+            f"{src}: no joint moves by more than rest_tol={tol:g}; the recording holds no motion",
+            path=src,
+            hint="lower rest_tol, or pass trim_rest=False to keep it as it is",
+            cli_hint="lower --rest-tol, or pass --no-trim to keep it as it is",
+        )
+    first = int(moving[0])
+    rest = np.median(q[: max(1, first // 2)], axis=0)
+    s = max(first - 1, 0)
+    while s > 0 and np.any(np.abs(q[s] - rest) > band):
+        s -= 1
+    return s
+
+
+def snap_tolerance(start_tol: float | str, sigma: Array) -> Array:
+    """``(n,)`` largest offset per joint of a sample taken as the task's ``x0``."""
+    if start_tol == "auto":
+        return np.maximum(START_SIGMAS * sigma, START_FLOOR)
+    return np.full(sigma.shape, float(start_tol))
+
+
+def start_rule(
+    rec: Recording,
+    q: Array,
+    s: int,
+    problem: MotionProblem,
+    includes_start: bool | str,
+    step: float,
+    start_tol: float | str,
+    sigma: Array,
+    rest_tol: float,
+) -> tuple[str, bool]:
+    """``(rule, snapped)``: which sample is ``x₀`` (docs/recordings.md, step 4) and whether it
+    is replaced by the task's ``x0`` (its offset is sensor noise)."""
+    if includes_start is True:
+        return "first sample is x0 (includes_start=True)", False
+    if includes_start is False:
+        return "x1 after problem.x0", False
+    off = np.abs(q[s] - problem.x0)
+    d0 = float(np.max(off))
+    which = "last rest sample" if s > 0 else "first sample"
+    within = bool(np.all(off <= snap_tolerance(start_tol, sigma)))
+    exact = d0 <= (START_FLOOR if start_tol == "auto" else float(start_tol))
+    if s == 0 and not exact:
+        first_step = float(np.max(np.abs(q[1] - q[0])))
+        ikkt_csv = abs(rec.t_start - step) <= 0.25 * step  # ikkt's own CSV: time 0 is x₀'s
+        if ikkt_csv and d0 <= 3 * first_step + rest_tol:
+            return "x1 after problem.x0", False
+    if within:
+        return _snapped(which, d0, start_tol, sigma), True
+    return ("last rest sample is x0" if s > 0 else "first sample is x0"), False
+
+
+def _snapped(which: str, d0: float, start_tol: float | str, sigma: Array) -> str:
+    if d0 == 0:
+        return f"task's x0 ({which} equals it)"
+    if start_tol != "auto":
+        return f"task's x0 ({which} within {float(start_tol):g} of it)"
+    if d0 <= START_FLOOR:
+        return f"task's x0 ({which} within {sci(d0)} of it)"
+    return f"task's x0 ({which} within {sci(d0)} of it: sensor noise σ̂ ≈ {sci(np.max(sigma))})"
+
+
+def sci(v: float) -> str:
+    """``v`` with two significant digits, as ``2.1e-4`` (no exponent padding)."""
+    m, _, e = f"{float(v):.1e}".partition("e")
+    return f"{m.removesuffix('.0')}e{int(e)}"

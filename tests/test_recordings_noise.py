@@ -1,0 +1,113 @@
+"""Noisy recordings → Demonstration: rest trimming and the start x₀ know the sensor noise.
+
+The reference is the Panda reach of tests/recording_data.py (T = 100, τ = 0.02 s), sampled
+from its spline at 50 or 200 Hz with σ = 1e-4 rad of encoder noise on every joint, with or
+without 0.5 s of rest before and after.
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+import ikkt
+from ikkt.demos.recordings import Recording, to_demonstration
+from recording_data import grid_motion, reach, truth
+
+SIGMA = 1e-4
+
+
+def noisy(rate: float, pad: float = 0.0, seed: int = 0, sigma: float = SIGMA) -> Recording:
+    """The reference motion sampled at ``rate`` [Hz] from x₀ (time 0) to x_T (2 s), with
+    ``pad`` seconds of rest before and after and white noise of ``sigma``."""
+    pb = reach()[0]
+    t = np.arange(int(round(2 * rate)) + 1) / rate
+    X = truth()(t)
+    n = int(round(pad * rate))
+    q = np.vstack([np.tile(X[0], (n, 1)), X, np.tile(X[-1], (n, 1))])
+    q = q + sigma * np.random.default_rng(seed).standard_normal(q.shape)
+    return Recording(np.arange(q.shape[0]) / rate, q, pb.robot.joint_names, source="noisy.csv")
+
+
+def test_noise_sigma_from_high_order_differences() -> None:
+    from ikkt.demos.recordings._rest import noise_sigma
+
+    rec = noisy(200)
+    sig = noise_sigma(rec.q)
+    assert sig.shape == (7,) and np.all(np.abs(sig / SIGMA - 1) < 0.2), sig
+    assert np.max(noise_sigma(noisy(200, sigma=0).q)) < 1e-9  # a smooth motion: no noise
+    assert np.max(noise_sigma(noisy(20, sigma=0).q)) < 1e-6  # ... also at 20 Hz
+    demo = to_demonstration(rec, reach()[0])
+    np.testing.assert_allclose(demo.metadata["recording"]["noise_sigma"], sig)
+
+
+@pytest.mark.parametrize("rate", [50, 200])
+def test_a_noisy_recording_spanning_the_horizon_is_not_trimmed(rate: int) -> None:
+    """Its smooth start stays below rest_tol for a while; it is motion, not rest (the horizon
+    is the recording's duration): nothing is cut and nothing is time-scaled."""
+    pb, y, _ = reach()
+    for seed in range(5):
+        meta = to_demonstration(noisy(rate, seed=seed), pb, y).metadata["recording"]
+        assert (meta["trimmed_start"], meta["trimmed_end"]) == (0, 0), (seed, meta["trim"])
+        assert meta["time_scale"] == pytest.approx(1, abs=1e-12) and not meta["warnings"]
+        assert meta["trim"] == "kept: the recording spans the horizon T·τ = 2 s"
+    rec = noisy(rate, pad=0.1)  # 2.2 s: longer than the horizon, trimmed
+    meta = to_demonstration(rec, pb, y).metadata["recording"]
+    assert meta["trim"].startswith("rest ends where a joint leaves it by more than rest_tol")
+
+
+@pytest.mark.parametrize("rate", [50, 200])
+def test_trimming_backs_off_to_the_noise_band(rate: int) -> None:
+    """0.5 s of noisy rest before and after: the start is found within the noise band of the
+    rest, not where the motion passes rest_tol; the end exactly (the motion ends moving)."""
+    pb, y, _ = reach()
+    n = rate // 2
+    starts, ends, rules = [], [], []
+    for seed in range(10):
+        meta = to_demonstration(noisy(rate, 0.5, seed), pb, y).metadata["recording"]
+        starts.append(meta["trimmed_start"] - n)  # samples of motion cut at the start
+        ends.append(meta["trimmed_end"] - n)  # < 0: rest kept as motion at the end
+        rules.append(meta.get("trim"))
+    assert ends == [0] * 10, ends  # "while the deviation shrinks" stopped at noise: -1, -2
+    assert min(starts) >= 0 and max(starts) <= (1 if rate == 50 else 5), starts
+    assert np.mean(starts) <= (0.2 if rate == 50 else 3.5), starts  # it was 5.2 at 200 Hz
+    said = re.compile(r"backed off to within 3 σ̂ \(σ̂ ≤ (1(\.\d)?e-4|9\.\de-5)\)$")
+    assert all(said.search(str(r)) for r in rules), rules
+
+
+def test_noisy_first_sample_is_the_task_x0() -> None:
+    """Within 5 σ̂ of problem.x0 the first sample is sensor noise around it: the start is
+    problem.x0 exactly (the prefix holds no noise), and the rule says why."""
+    pb, y, _ = reach()
+    rec = noisy(200)
+    demo = to_demonstration(rec, pb, y)
+    meta = demo.metadata["recording"]
+    assert meta["start"].startswith("task's x0 (first sample within "), meta["start"]
+    assert "of it: sensor noise σ̂ ≈ 1" in meta["start"] and "e-4)" in meta["start"]
+    assert meta["x0_offset"] == pytest.approx(np.max(np.abs(rec.q[0] - pb.x0)))
+    np.testing.assert_array_equal(demo.prefix, np.tile(pb.x0, (2, 1)))
+    assert not meta["warnings"]
+    for tol, start in ((0, "first sample is x0"), (1e-3, "task's x0 (first sample within 0.001")):
+        d = to_demonstration(rec, pb, y, start_tol=tol)
+        assert d.metadata["recording"]["start"].startswith(start)
+    ext = to_demonstration(rec, pb, y, prefix="extrapolate")  # from problem.x0, too
+    np.testing.assert_allclose(ext.prefix[-1], pb.x0, rtol=0, atol=0)
+    trimmed = to_demonstration(noisy(200, 0.5), pb, y).metadata["recording"]
+    assert trimmed["start"].startswith("task's x0 (last rest sample within ")
+    with pytest.raises(ikkt.InvalidInputError, match='start_tol must be a number ≥ 0 or "auto"'):
+        to_demonstration(rec, pb, y, start_tol="loose")  # type: ignore[arg-type]
+
+
+def test_exact_recordings_stay_exact() -> None:
+    """Without noise σ̂ ≈ 0: a start 1e-4 from problem.x0 is the recording's own start."""
+    pb, y, sol = reach()
+    t, X = grid_motion()
+    X = X.copy()
+    X[:, 0] += 1e-4
+    demo = to_demonstration(Recording(t, X, pb.robot.joint_names, source="off.csv"), pb, y)
+    meta = demo.metadata["recording"]
+    assert meta["start"] == "first sample is x0" and not meta["warnings"]
+    np.testing.assert_allclose(demo.prefix, np.tile(X[0], (2, 1)), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(demo.x, X[1:], rtol=0, atol=1e-12)
