@@ -473,3 +473,25 @@ def test_import_prints_each_warning_once(
     code, stdout, err = run(capsys, *argv)
     assert code == 2 and said in err and "error: " in err and stdout == "", (stdout, err)
     assert err.index(said) < err.index("error: ")
+
+
+def test_import_warns_about_a_far_start(recorded: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Swapped joint columns start far from the task's x0: the summary says so (it was only
+    ``x0_offset`` in --json)."""
+    task, out = str(recorded / "task.toml"), str(recorded / "warned")
+    lines = (recorded / "rec" / "a.csv").read_text().splitlines()
+    head = lines[0].split(",")
+    head[3], head[4] = head[4], head[3]  # panda_joint3 <-> panda_joint4
+    swapped = recorded / "swapped.csv"
+    swapped.write_text("\n".join([",".join(head), *lines[1:]]) + "\n")
+    code, stdout, _ = run(capsys, "import", str(swapped), "--task", task, "-o", out)
+    x0 = load_task(task).problem().x0
+    said = (
+        f"warning: {swapped}: starts {abs(x0[3] - x0[2]):.3g} rad from the task's x0 at "
+        "panda_joint3; if the robot started at x0, check the joint order/units; its prefix is "
+        "its own start"
+    )
+    assert code == 0 and "start: first sample is x0" in stdout and said in stdout, stdout
+    code, stdout, _ = run(capsys, "import", str(recorded / "rec" / "a.csv"), "--task", task,
+                          "-o", out)  # fmt: skip
+    assert code == 0 and "starts" not in stdout  # it starts at the task's x0

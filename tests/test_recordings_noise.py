@@ -2,7 +2,7 @@
 
 The reference is the Panda reach of tests/recording_data.py (T = 100, τ = 0.02 s), sampled
 from its spline at 50 or 200 Hz with σ = 1e-4 rad of encoder noise on every joint, with or
-without 0.5 s of rest before and after.
+without 0.5 s of rest before and after. Also: starts far from the task's x0.
 """
 
 from __future__ import annotations
@@ -111,3 +111,22 @@ def test_exact_recordings_stay_exact() -> None:
     assert meta["start"] == "first sample is x0" and not meta["warnings"]
     np.testing.assert_allclose(demo.prefix, np.tile(X[0], (2, 1)), rtol=0, atol=1e-15)
     np.testing.assert_allclose(demo.x, X[1:], rtol=0, atol=1e-12)
+
+
+def test_a_start_far_from_the_task_x0_warns() -> None:
+    """Radians marked as degrees, swapped columns: the start is 1.08 rad off at one joint."""
+    pb, y, _ = reach()
+    t, X = grid_motion()
+    X = X.copy()
+    X[:, 3] += 1.08
+    rec = Recording(t, X, pb.robot.joint_names, source="far.csv")
+    meta = to_demonstration(rec, pb, y).metadata["recording"]
+    assert meta["start"] == "first sample is x0" and meta["x0_offset"] == pytest.approx(1.08)
+    (w,) = meta["warnings"]
+    assert w == (
+        "far.csv: starts 1.08 rad from the task's x0 at panda_joint4; if the robot started at "
+        "x0, check the joint order/units; its prefix is its own start"
+    )
+    X[:, 3] -= 1.08 - 5e-4  # within rest_tol: a start of its own, not a warning
+    near = Recording(t, X, pb.robot.joint_names, source="near.csv")
+    assert not to_demonstration(near, pb, y).metadata["recording"]["warnings"]

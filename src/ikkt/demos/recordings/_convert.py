@@ -22,7 +22,8 @@ The steps, in order (docs/recordings.md explains each with its reason):
    5 σ̂ per joint, at least 1e-6: the offset is sensor noise); the first row is ``x₁`` when
    the file follows ikkt's own CSV convention (no leading rest, the first row is not
    ``problem.x0``, the time column starts at one step — time 0 is ``x₀``'s — and the first row
-   is within a few steps of ``problem.x0``).
+   is within a few steps of ``problem.x0``). A start farther than ``rest_tol`` from
+   ``problem.x0`` warns (joint order or units?).
 5. **Duration** (``duration``): the motion from ``x₀`` to ``x_T`` is mapped onto the horizon
    ``T·τ``: ``x_t`` is read at ``t_a + t·D/T`` (``D`` the recorded motion duration), so ``x₀``
    and ``x_T`` are recorded samples exactly. ``"scale"`` accepts any ``D`` and warns when
@@ -63,6 +64,7 @@ from ._base import (
     Robot,
     degrees_error,
     log,
+    prismatic_mask,
 )
 from ._rest import noise_sigma, start_rule, trim
 
@@ -203,8 +205,9 @@ def _on_grid(
     x0, x = (problem.x0.copy() if snapped else vals[0]), vals[1:]
     pre = _prefix(x0, x, problem.order, o.prefix)
     _hints(rec, x0, x, kt, D / problem.T, o.method, o.prefix, rule, o.rest_tol, tinfo, notes)
-    if not snapped and offset > o.rest_tol:
-        log.info("%s: starts %.3g from problem.x0; its prefix is its own start", src, offset)
+    looks_degrees = deg is not None or any("look like degrees" in w for w in rec.warnings)
+    if not snapped and offset > o.rest_tol and not looks_degrees:  # degrees: warned already
+        _far_start(src, robot, kq[0] - problem.x0, notes)
     facts = {
         **{k: v for k, v in tinfo.items() if k != "step_s"},
         "noise_sigma": [float(v) for v in sigma],
@@ -221,6 +224,18 @@ def _on_grid(
         "ignored_joints": ignored_joints,
     }
     return x, pre, _metadata(rec, facts, notes)
+
+
+def _far_start(src: str, robot: Robot, off: Array, notes: list[str]) -> None:
+    """Warn about a start far from the task's ``x0`` (joint order or units swapped?)."""
+    j = int(np.argmax(np.abs(off)))
+    unit = "m" if prismatic_mask(robot)[j] else "rad"
+    _note(
+        notes,
+        f"{src}: starts {abs(float(off[j])):.3g} {unit} from the task's x0 at "
+        f"{robot.joint_names[j]}; if the robot started at x0, check the joint order/units; "
+        "its prefix is its own start",
+    )
 
 
 def _metadata(rec: Recording, facts: dict[str, Any], notes: list[str]) -> dict[str, Any]:
