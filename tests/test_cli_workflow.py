@@ -495,3 +495,20 @@ def test_import_warns_about_a_far_start(recorded: Path, capsys: pytest.CaptureFi
     code, stdout, _ = run(capsys, "import", str(recorded / "rec" / "a.csv"), "--task", task,
                           "-o", out)  # fmt: skip
     assert code == 0 and "starts" not in stdout  # it starts at the task's x0
+
+
+def test_import_warns_about_a_recorded_locked_joint(
+    recorded: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The Panda model locks its fingers at 0 m; the recorded finger goes from 0 to 1: the
+    summary gives the difference (it only listed the column as ignored)."""
+    task, out = str(recorded / "task.toml"), str(recorded / "warned")
+    lines = (recorded / "rec" / "a.csv").read_text().splitlines()
+    finger = recorded / "finger.csv"
+    finger.write_text("\n".join([lines[0].replace("gripper", "panda_finger_joint1"), *lines[1:]]))
+    code, stdout, _ = run(capsys, "import", str(finger), "--task", task, "-o", out)
+    assert code == 0 and "ignored: panda_finger_joint1" in stdout, stdout
+    assert (
+        "joint panda_finger_joint1 is locked at 0 in the robot model but recorded at up to 1 "
+        "(a difference of 1)"
+    ) in stdout, stdout

@@ -131,10 +131,14 @@ def test_csv_variant_imports_to_the_clean_demonstration(kind: str, ref, tmp_path
     assert demo.tau == pb.tau and demo.joint_names == pb.robot.joint_names
     meta = demo.metadata["recording"]
     assert meta["source"] == str(path) and meta["time_scale"] == pytest.approx(1, abs=1e-3)
-    assert not meta["warnings"], meta["warnings"]
     if kind == "extra_columns_shuffled":
         assert set(rec.ignored_columns) == {"phase"}  # text column: not a joint
         assert meta["ignored_joints"] == [GRIPPER]
+        # the Panda model locks its fingers closed (0 m); the recording has them at 0.04 m
+        (w,) = meta["warnings"]
+        assert f"joint {GRIPPER} is locked at 0 " in w and "a difference of 0.04" in w, w
+    else:
+        assert not meta["warnings"], meta["warnings"]
     if kind == "rest_before_and_after":
         assert (meta["trimmed_start"], meta["trimmed_end"]) == (25, 20)
         assert meta["start"] == "task's x0 (last rest sample equals it)"
@@ -148,8 +152,9 @@ def test_csv_variant_imports_to_the_clean_demonstration(kind: str, ref, tmp_path
 def test_robot_selects_joint_columns_and_reports_the_rest(tmp_path) -> None:
     path, _ = _variant("extra_columns_shuffled", tmp_path)
     rec = read_csv(path, robot=reach()[0].robot)
-    assert rec.joint_names == tuple(names())
-    assert set(rec.ignored_columns) == {"phase", GRIPPER}
+    # the robot's joints, then the columns of joints it locks (to_demonstration checks them)
+    assert rec.joint_names == (*names(), GRIPPER)
+    assert set(rec.ignored_columns) == {"phase"}
     rec2 = read_csv(path, joints=[names()[2], GRIPPER])
     assert rec2.joint_names == (names()[2], GRIPPER) and rec2.q[0, 1] == 0.04
 

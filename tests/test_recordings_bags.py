@@ -79,7 +79,9 @@ def test_bag_imports_to_the_same_demonstration_as_the_csv(kind, csv_demo, tmp_pa
     np.testing.assert_allclose(demo.x, csv_demo.x, rtol=0, atol=1e-12)
     np.testing.assert_allclose(demo.prefix, csv_demo.prefix, rtol=0, atol=1e-12)
     meta = demo.metadata["recording"]
-    assert meta["ignored_joints"] == [GRIPPER] and not meta["warnings"]
+    assert meta["ignored_joints"] == [GRIPPER]
+    (w,) = meta["warnings"]  # the model locks the fingers at 0 m; recorded at 0.04 m
+    assert f"joint {GRIPPER} is locked at 0 " in w and "a difference of 0.04" in w, w
     expected = {
         "ros2-sqlite3": "rosbag2 (sqlite3)",
         "ros2-mcap": "rosbag2 (mcap)",
@@ -90,6 +92,19 @@ def test_bag_imports_to_the_same_demonstration_as_the_csv(kind, csv_demo, tmp_pa
     back = ikkt.Demonstration.load(demo.save(tmp_path / "demo"), pb)  # metadata is JSON
     assert back.metadata["recording"]["topic"] == TOPIC
     np.testing.assert_array_equal(back.x, demo.x)
+
+
+def test_robot_reads_its_locked_joints_for_their_check(csv_demo, tmp_path) -> None:
+    """The Panda model locks its fingers at 0 m: with robot= the finger carried by every
+    message is read after the arm's joints, and to_demonstration warns about its 0.04 m."""
+    pb, y, _ = reach()
+    path = write_bag(tmp_path / "rec", "ros2-mcap", {TOPIC: _messages()})
+    rec = read_bag(path, robot=pb.robot)
+    assert rec.joint_names == (*pb.robot.joint_names, GRIPPER) and rec.ignored_columns == ()
+    demo = to_demonstration(rec, pb, y)
+    np.testing.assert_allclose(demo.x, csv_demo.x, atol=1e-12)
+    (w,) = demo.metadata["recording"]["warnings"]
+    assert f"joint {GRIPPER} is locked at 0 " in w and "a difference of 0.04" in w, w
 
 
 @pytest.mark.parametrize("kind", ["ros2-mcap", "ros1"])

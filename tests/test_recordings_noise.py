@@ -2,7 +2,8 @@
 
 The reference is the Panda reach of tests/recording_data.py (T = 100, τ = 0.02 s), sampled
 from its spline at 50 or 200 Hz with σ = 1e-4 rad of encoder noise on every joint, with or
-without 0.5 s of rest before and after. Also: starts far from the task's x0.
+without 0.5 s of rest before and after. Also: starts far from the task's x0, recorded joints
+that the robot model locks.
 """
 
 from __future__ import annotations
@@ -13,8 +14,9 @@ import numpy as np
 import pytest
 
 import ikkt
-from ikkt.demos.recordings import Recording, to_demonstration
-from recording_data import grid_motion, reach, truth
+from ikkt.demos.recordings import Recording, read_csv, to_demonstration
+from ikkt.experiments.reach import reach_problem
+from recording_data import GRIPPER, grid_motion, reach, truth, write_table
 
 SIGMA = 1e-4
 
@@ -130,3 +132,28 @@ def test_a_start_far_from_the_task_x0_warns() -> None:
     X[:, 3] -= 1.08 - 5e-4  # within rest_tol: a start of its own, not a warning
     near = Recording(t, X, pb.robot.joint_names, source="near.csv")
     assert not to_demonstration(near, pb, y).metadata["recording"]["warnings"]
+
+
+def test_a_recorded_locked_joint_that_differs_from_its_lock_warns(tmp_path) -> None:
+    """The model locks the fingers at 0.01 m; the recording has them at 0.04 m."""
+    pb, y = reach_problem(T=100, duration=2.0, robot=ikkt.robots.panda(finger_width=0.02))
+    t, X = grid_motion()
+    J = list(pb.robot.joint_names)
+    for value, warned in ((0.04, True), (0.0105, False)):
+        path = write_table(
+            tmp_path / "grip.csv", ["time", *J, GRIPPER], [t, *X.T, np.full(t.size, value)]
+        )
+        rec = read_csv(path, robot=pb.robot)  # reads the locked joint's column too
+        assert rec.joint_names == (*J, GRIPPER) and rec.ignored_columns == ()
+        meta = to_demonstration(rec, pb, y).metadata["recording"]
+        assert meta["ignored_joints"] == [GRIPPER]
+        if warned:
+            (w,) = meta["warnings"]
+            assert w.startswith(
+                f"{path}: joint {GRIPPER} is locked at 0.01 in the robot model but recorded at "
+                "up to 0.04 (a difference of 0.03)"
+            ), w
+        else:
+            assert not meta["warnings"]
+    rec = read_csv(path, robot=pb.robot, degrees=True)  # the locked column is not converted
+    assert rec.q[0, -1] == 0.0105

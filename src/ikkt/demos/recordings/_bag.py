@@ -15,7 +15,15 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ._base import Array, Recording, RecordingError, Robot, degrees_error, order_samples
+from ._base import (
+    Array,
+    Recording,
+    RecordingError,
+    Robot,
+    degrees_error,
+    locked_joints,
+    order_samples,
+)
 
 JOINT_STATE_TYPES = ("sensor_msgs/msg/JointState", "sensor_msgs/JointState")
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
@@ -98,8 +106,9 @@ def read_bag(
             ``.mcap`` file (or a ``.db3`` file).
         topic: the JointState topic (default: the only one in the bag).
         joints: the joints to read, in this order (default: ``robot``'s joints when given,
-            else the name list that most messages carry). Messages that lack one of them are
-            skipped (reported); other joints in the messages are ignored (reported).
+            then those it locks if every message used carries them; else the name list that
+            most messages carry). Messages that lack one of them are skipped (reported);
+            other joints in the messages are ignored (reported).
         robot: the robot the recording is of (picks its joints; degree check).
         time_source: ``"header"`` (the messages' ``header.stamp``), ``"log"`` (the time the
             bag recorded each message) or ``"auto"``: the header stamps unless one of them is
@@ -243,6 +252,10 @@ def _to_recording(
             hint="choose them with joints=[...]",
             cli_hint="choose them with ikkt import --joints",
         )
+    asked = list(want)
+    if joints is None and robot is not None:  # its locked joints too, as recorded (checked)
+        locked = [j for j in locked_joints(robot) if j not in want]
+        want += [j for j in locked if all(j in m.names for m in rows)]
     q = np.array([[m.position[m.names.index(j)] for j in want] for m in rows])
     zero = sum(1 for m in rows if m.stamp_ns == 0)
     if time_source == "header" and zero:
@@ -278,7 +291,7 @@ def _to_recording(
     if skipped:
         rec.warn(
             f"{src}: skipped {skipped} of {len(msgs)} message(s) on {topic} without positions "
-            f"for all of {want} (e.g. a gripper published separately)"
+            f"for all of {asked} (e.g. a gripper published separately)"
         )
     if dropped:
         rec.warn(f"{src}: dropped {dropped} repeated message(s) on {topic} (same stamp, values)")

@@ -33,6 +33,13 @@ def prismatic_mask(robot: Robot) -> NDArray[np.bool_]:
     return out
 
 
+def locked_joints(robot: Robot) -> dict[str, float]:
+    """The joints the robot model locks by name (``Robot.from_urdf(locked=...)``, a task
+    file's ``[robot] locked``) and their values [rad or m]."""
+    locked = robot.source.get("locked") if isinstance(robot.source, dict) else None
+    return {str(k): float(v) for k, v in locked.items()} if isinstance(locked, dict) else {}
+
+
 # ----------------------------------------------------------------------------------------------
 
 __all__ = [
@@ -44,6 +51,7 @@ __all__ = [
     "RecordingError",
     "Robot",
     "degrees_error",
+    "locked_joints",
     "order_samples",
     "prismatic_mask",
 ]

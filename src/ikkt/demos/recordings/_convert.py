@@ -3,8 +3,10 @@
 The steps, in order (docs/recordings.md explains each with its reason):
 
 1. **Joints**: the robot's joints are taken by name (``joint_map`` renames recorded names);
-   other recorded joints are ignored and reported; a missing joint is an error. Continuous
-   joints whose recording wraps at ±π are unwrapped. Values that look like degrees warn.
+   other recorded joints are ignored and reported (a joint the robot model locks warns when
+   recorded more than ``rest_tol`` away from its locked value); a missing joint is an error.
+   Continuous joints whose recording wraps at ±π are unwrapped. Values that look like degrees
+   warn.
 2. **Timing** (``timing``): ``"uniform"`` replaces the stamps by the least-squares line
    ``t_i = a + b·i`` (the samples were taken evenly, the stamps carry jitter); ``"stamps"``
    uses the stamps as the true sample times; ``"auto"`` is uniform when every stamp is within
@@ -63,6 +65,7 @@ from ._base import (
     RecordingError,
     Robot,
     degrees_error,
+    locked_joints,
     log,
     prismatic_mask,
 )
@@ -178,6 +181,7 @@ def _on_grid(
     deg = degrees_error(q, robot.joint_names, src, robot)
     if deg is not None and not any("look like degrees" in w for w in rec.warnings):
         _note(notes, deg)
+    _check_locked(rec, robot, o.joint_map, o.rest_tol, notes)
     t, tinfo = time_model(rec.t, o.timing)
     sigma = noise_sigma(q)
     H = problem.T * problem.tau
@@ -236,6 +240,28 @@ def _far_start(src: str, robot: Robot, off: Array, notes: list[str]) -> None:
         f"{robot.joint_names[j]}; if the robot started at x0, check the joint order/units; "
         "its prefix is its own start",
     )
+
+
+def _check_locked(
+    rec: Recording, robot: Robot, joint_map: Mapping[str, str], tol: float, notes: list[str]
+) -> None:
+    """Warn about recorded joints that the robot model locks at another value."""
+    converted = list(rec.metadata.get("degrees_converted") or [])
+    for i, name in enumerate(rec.joint_names):
+        mapped = joint_map.get(name, name)
+        value = locked_joints(robot).get(mapped)
+        if value is None or (converted and name not in converted):
+            continue  # not locked, or units unknown (the others were converted from degrees)
+        k = int(np.argmax(np.abs(rec.q[:, i] - value)))
+        diff = abs(float(rec.q[k, i]) - value)
+        if diff > tol:
+            _note(
+                notes,
+                f"{rec.source}: joint {mapped} is locked at {value:g} in the robot model but "
+                f"recorded at up to {float(rec.q[k, i]):.6g} (a difference of {diff:.3g}); the "
+                "model's geometry differs from the recording: lock it at the recorded value "
+                "(Robot.from_urdf(locked=...), the task file's [robot] locked)",
+            )
 
 
 def _metadata(rec: Recording, facts: dict[str, Any], notes: list[str]) -> dict[str, Any]:

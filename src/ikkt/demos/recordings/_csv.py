@@ -32,7 +32,16 @@ from pathlib import Path
 
 import numpy as np
 
-from ._base import Array, Recording, RecordingError, Robot, degrees_error, log, order_samples
+from ._base import (
+    Array,
+    Recording,
+    RecordingError,
+    Robot,
+    degrees_error,
+    locked_joints,
+    log,
+    order_samples,
+)
 from ._base import prismatic_mask as _prismatic_mask
 
 UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
@@ -91,8 +100,9 @@ def read_csv(
         joints: the joint columns to read, in this order. Default: the columns named like
             ``robot``'s joints when ``robot`` is given, else every numeric column that is not
             the time column. Other columns are ignored and listed in ``ignored_columns``.
-        robot: the robot the recording is of: picks its joints' columns (all must be there)
-            and tells revolute from prismatic joints for the degree rules.
+        robot: the robot the recording is of: picks its joints' columns (all must be there),
+            then those of joints it locks, if present and as recorded (for their check), and
+            tells revolute from prismatic joints for the degree rules.
         time_column: the time column's name (default: found by name).
         time_unit: ``"s"``, ``"ms"``, ``"us"`` or ``"ns"`` (default: from the name or values).
         delimiter: a one-character delimiter or ``"whitespace"`` (default: sniffed).
@@ -119,9 +129,10 @@ def read_csv(
     columns = _parse_columns(table, src)
     time_names, t_rel, t_start, unit = _time_axis(table, columns, src, time_column, time_unit, rate)
     used = _joint_columns(table, columns, src, joints, robot, set(time_names))
+    converted = _degree_columns(used, robot, degrees, src)
+    used += _locked_columns(table, columns, joints, robot, used, time_names)
     q = np.column_stack([_numeric(columns, table, c, src) for c in used])
     ignored = tuple(c for c in table.names if c not in used and c not in time_names)
-    converted = _degree_columns(used, robot, degrees, src)
     for c in converted:
         q[:, used.index(c)] = np.deg2rad(q[:, used.index(c)])
     t, q, dropped = order_samples(t_rel, q, src, lambda i: f"line {table.lines[i]}")
@@ -499,6 +510,26 @@ def _joint_columns(
             path=src,
         )
     return used
+
+
+def _locked_columns(
+    table: _Table,
+    columns: dict[str, Array | str],
+    joints: Sequence[str] | None,
+    robot: Robot | None,
+    used: list[str],
+    time_names: Sequence[str],
+) -> list[str]:
+    """With ``robot`` (and no ``joints``), the numeric columns named like joints the robot
+    locks: read as recorded (never from degrees) for ``to_demonstration``'s check."""
+    if joints is not None or robot is None:
+        return []
+    return [
+        j
+        for j in locked_joints(robot)
+        if j in table.names and j not in used and j not in time_names
+        and not isinstance(columns[j], str)
+    ]  # fmt: skip
 
 
 def _degree_columns(
