@@ -512,3 +512,23 @@ def test_import_warns_about_a_recorded_locked_joint(
         "joint panda_finger_joint1 is locked at 0 in the robot model but recorded at up to 1 "
         "(a difference of 1)"
     ) in stdout, stdout
+
+
+def test_import_reads_a_csv_without_time_at_rate(
+    recorded: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    task, out = str(recorded / "task.toml"), str(recorded / "rated")
+    lines = (recorded / "rec" / "a.csv").read_text().splitlines()
+    untimed = recorded / "untimed.csv"
+    untimed.write_text("\n".join(line.split(",", 1)[1] for line in lines) + "\n")
+    code, _, err = run(capsys, "import", str(untimed), "--task", task, "-o", out)
+    assert code == 2 and "no time column" in err and "--rate HZ" in err, err
+    assert "rate=" not in err
+    code, data = run_json(capsys, "import", str(untimed), "--task", task, "-o", out, "--rate", "50")
+    (row,) = data["demonstrations"]
+    assert code == 0 and row["samples"] == 41 and row["rate_hz"] == pytest.approx(50)
+    timed = ikkt.Demonstration.load(recorded / "demos" / "a.npz")  # the same rows, with stamps
+    np.testing.assert_allclose(ikkt.Demonstration.load(row["demonstration"]).x, timed.x, atol=1e-4)
+    code, _, err = run(capsys, "import", str(recorded / "rec" / "a.csv"), "--task", task,
+                       "-o", out, "--rate", "50")  # fmt: skip
+    assert code == 2 and "--rate" in err and "drop" in err and "rate=" not in err, err

@@ -150,15 +150,14 @@ def _reader_options(args: argparse.Namespace, task: Task, path: Path) -> dict[st
     is_csv = path.is_file() and path.suffix.lower() in (".csv", ".tsv", ".txt", ".dat")
     if args.degrees:
         opts["degrees"] = True
-    for name in ("time_column", "time_unit", "delimiter") if is_csv else ("topic",):
+    csv_only = ("time_column", "time_unit", "delimiter", "rate")
+    for name in csv_only if is_csv else ("topic",):
         if getattr(args, name, None):
             opts[name] = getattr(args, name)
-    if (
-        not is_csv
-        and args.topic is None
-        and any(getattr(args, k) for k in ("time_column", "time_unit", "delimiter"))
-    ):
-        raise InvalidInputError(f"{path}: --time-column/--time-unit/--delimiter are for CSV files")
+    if not is_csv and args.topic is None and any(getattr(args, k) for k in csv_only):
+        raise InvalidInputError(
+            f"{path}: --time-column/--time-unit/--delimiter/--rate are for CSV files"
+        )
     return opts
 
 
@@ -419,6 +418,12 @@ def _import_parser(sub: Any) -> None:
     p.add_argument("--time-column", help="the time column's name (CSV)")
     p.add_argument("--time-unit", choices=["s", "ms", "us", "ns"], help="its unit (CSV)")
     p.add_argument("--delimiter", help="CSV delimiter (default: guessed)")
+    p.add_argument(
+        "--rate",
+        type=positive_float,
+        metavar="HZ",
+        help="sampling rate [Hz] of a CSV without a time column (rows evenly spaced)",
+    )
     p.add_argument("--topic", help="JointState topic (bags)")
     p.add_argument("--method", choices=["auto", "linear", "cubic"], default="auto")
     p.add_argument("--timing", choices=["auto", "uniform", "stamps"], default="auto")

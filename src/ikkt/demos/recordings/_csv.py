@@ -410,7 +410,8 @@ def _time_axis(
                 path=src,
                 hint="name it so, pass time_column=..., or give rate=... [Hz] for evenly "
                 "sampled rows",
-                cli_hint="name it so, or give ikkt import --time-column NAME",
+                cli_hint="name it so, give ikkt import --time-column NAME, or --rate HZ for "
+                "evenly sampled rows",
             )
         if not rate > 0 or not math.isfinite(rate):
             raise RecordingError(f"{src}: rate must be > 0 [Hz], got {rate!r}", path=src)
@@ -418,9 +419,10 @@ def _time_axis(
         return [], np.arange(k) / float(rate), 0.0, None
     if rate is not None:
         raise RecordingError(
-            f"{src}: the file has a time column {names[0]!r} and rate={rate} was given; "
-            "drop rate= (or the column)",
+            f"{src}: the file has a time column {names[0]!r} and a rate ({rate:g} Hz) was given",
             path=src,
+            hint="drop rate= (or the column)",
+            cli_hint="drop --rate (or the column)",
         )
     vals = [_numeric(columns, table, c, src) for c in names]
     idx = [table.names.index(c) for c in names]
