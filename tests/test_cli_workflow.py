@@ -532,3 +532,19 @@ def test_import_reads_a_csv_without_time_at_rate(
     code, _, err = run(capsys, "import", str(recorded / "rec" / "a.csv"), "--task", task,
                        "-o", out, "--rate", "50")  # fmt: skip
     assert code == 2 and "--rate" in err and "drop" in err and "rate=" not in err, err
+
+
+def test_import_duration_error_names_the_flag(
+    recorded: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    task, out = str(recorded / "task.toml"), str(recorded / "fast")
+    lines = (recorded / "rec" / "a.csv").read_text().splitlines()
+    fast = recorded / "fast.csv"
+    rows = [line.split(",") for line in lines[1:]]
+    fast.write_text(
+        "\n".join([lines[0], *(",".join([f"{0.5 * float(r[0]):.6f}", *r[1:]]) for r in rows)])
+    )
+    argv = ["import", str(fast), "--task", task, "-o", out, "--duration", "error"]
+    code, _, err = run(capsys, *argv)
+    assert code == 2 and "--duration scale" in err and "T = 10" in err, err
+    assert "duration='scale'" not in err and "[horizon]" in err, err

@@ -393,10 +393,15 @@ def _check_duration(
         f"T·τ = {problem.T}·{problem.tau:g} = {H:.6g} s"
     )
     if mode == "error":
+        T_fit = max(1, round(D / problem.tau))
         raise RecordingError(
-            f"{said}; build the problem with T = {max(1, round(D / problem.tau))} at "
-            f"τ = {problem.tau:g} s, or pass duration='scale' to time-scale the motion",
+            said,
             path=src,
+            hint=f"build the problem with T = {T_fit} at τ = {problem.tau:g} s, or pass "
+            "duration='scale' to time-scale the motion",
+            cli_hint=f"set the task's [horizon] to T = {T_fit} (duration = "
+            f"{T_fit * problem.tau:g} s at τ = {problem.tau:g} s), or pass --duration scale to "
+            "time-scale the motion",
         )
     unit = (
         " (a factor this far from 1 often means a wrong time unit)" if not 0.2 < H / D < 5 else ""
