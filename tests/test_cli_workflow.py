@@ -302,12 +302,29 @@ def test_noisy_recordings_refined(recorded: Path, capsys: pytest.CaptureFixture[
         str(recorded / "task.toml"),
         "--env",
         str(recorded / "scenes.toml"),
-        "--start-tol",
-        "1e-3",
         "-o",
         str(recorded / "noisy_demos"),
     )
-    assert code == 0 and all("task's x0" in d["start"] for d in data["demonstrations"])
+    # the default --start-tol auto: a first row within 5 σ̂ of the task's x0 is x0
+    starts = [d["start"] for d in data["demonstrations"]]
+    assert code == 0 and all(
+        s.startswith("task's x0 (first sample within ") and "sensor noise σ̂ ≈" in s for s in starts
+    ), starts
+    pb = load_task(recorded / "task.toml").problem()
+    for d in data["demonstrations"]:  # the prefix holds no noise; Python imports the same
+        demo = ikkt.Demonstration.load(d["demonstration"])
+        np.testing.assert_array_equal(demo.prefix, pb.prefix)
+        rec = ikkt.demos.recordings.read_recording(d["recording"], robot=pb.robot)
+        same = ikkt.demos.recordings.to_demonstration(rec, pb, demo.y)
+        np.testing.assert_array_equal(same.x, demo.x)
+        np.testing.assert_array_equal(same.prefix, demo.prefix)
+    code, data = run_json(
+        capsys, "import", files[0], "--task", str(recorded / "task.toml"), "--env",
+        str(recorded / "scenes.toml"), "--start-tol", "1e-3", "-o", str(recorded / "tol_demos"),
+    )  # fmt: skip
+    assert code == 0 and data["demonstrations"][0]["start"] == (
+        "task's x0 (first sample within 0.001 of it)"
+    )
     demos = [str(p) for p in sorted((recorded / "noisy_demos").glob("*.npz"))]
     code, data = run_json(
         capsys,
@@ -478,3 +495,78 @@ def test_init_of_a_mobile_manipulator_aims_at_the_arm_and_notes_the_joints(
     code, out, _ = run(capsys, "init", "--urdf", str(ur5), "-o", str(tmp_path / "u.toml"))
     assert code == 0 and "--joints" not in out  # six joints: no note
     assert load_task(tmp_path / "u.toml").to_dict()["terms"][1]["args"]["frame"] == "tool0"
+
+
+def test_import_warns_about_a_far_start(recorded: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Swapped joint columns start far from the task's x0: the summary says so (it was only
+    ``x0_offset`` in --json)."""
+    task, out = str(recorded / "task.toml"), str(recorded / "warned")
+    lines = (recorded / "rec" / "a.csv").read_text().splitlines()
+    head = lines[0].split(",")
+    head[3], head[4] = head[4], head[3]  # panda_joint3 <-> panda_joint4
+    swapped = recorded / "swapped.csv"
+    swapped.write_text("\n".join([",".join(head), *lines[1:]]) + "\n")
+    code, stdout, _ = run(capsys, "import", str(swapped), "--task", task, "-o", out)
+    x0 = load_task(task).problem().x0
+    said = (
+        f"warning: {swapped}: starts {abs(x0[3] - x0[2]):.3g} rad from the task's x0 at "
+        "panda_joint3; if the robot started at x0, check the joint order/units; its prefix is "
+        "its own start"
+    )
+    assert code == 0 and "start: first sample is x0" in stdout and said in stdout, stdout
+    code, stdout, _ = run(capsys, "import", str(recorded / "rec" / "a.csv"), "--task", task,
+                          "-o", out)  # fmt: skip
+    assert code == 0 and "starts" not in stdout  # it starts at the task's x0
+
+
+def test_import_warns_about_a_recorded_locked_joint(
+    recorded: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The Panda model locks its fingers at 0 m; the recorded finger goes from 0 to 1: the
+    summary gives the difference (it only listed the column as ignored)."""
+    task, out = str(recorded / "task.toml"), str(recorded / "warned")
+    lines = (recorded / "rec" / "a.csv").read_text().splitlines()
+    finger = recorded / "finger.csv"
+    finger.write_text("\n".join([lines[0].replace("gripper", "panda_finger_joint1"), *lines[1:]]))
+    code, stdout, _ = run(capsys, "import", str(finger), "--task", task, "-o", out)
+    assert code == 0 and "ignored: panda_finger_joint1" in stdout, stdout
+    assert (
+        "joint panda_finger_joint1 is locked at 0 in the robot model but recorded at up to 1 "
+        "(a difference of 1)"
+    ) in stdout, stdout
+
+
+def test_import_reads_a_csv_without_time_at_rate(
+    recorded: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    task, out = str(recorded / "task.toml"), str(recorded / "rated")
+    lines = (recorded / "rec" / "a.csv").read_text().splitlines()
+    untimed = recorded / "untimed.csv"
+    untimed.write_text("\n".join(line.split(",", 1)[1] for line in lines) + "\n")
+    code, _, err = run(capsys, "import", str(untimed), "--task", task, "-o", out)
+    assert code == 2 and "no time column" in err and "--rate HZ" in err, err
+    assert "rate=" not in err
+    code, data = run_json(capsys, "import", str(untimed), "--task", task, "-o", out, "--rate", "50")
+    (row,) = data["demonstrations"]
+    assert code == 0 and row["samples"] == 41 and row["rate_hz"] == pytest.approx(50)
+    timed = ikkt.Demonstration.load(recorded / "demos" / "a.npz")  # the same rows, with stamps
+    np.testing.assert_allclose(ikkt.Demonstration.load(row["demonstration"]).x, timed.x, atol=1e-4)
+    code, _, err = run(capsys, "import", str(recorded / "rec" / "a.csv"), "--task", task,
+                       "-o", out, "--rate", "50")  # fmt: skip
+    assert code == 2 and "--rate" in err and "drop" in err and "rate=" not in err, err
+
+
+def test_import_duration_error_names_the_flag(
+    recorded: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    task, out = str(recorded / "task.toml"), str(recorded / "fast")
+    lines = (recorded / "rec" / "a.csv").read_text().splitlines()
+    fast = recorded / "fast.csv"
+    rows = [line.split(",") for line in lines[1:]]
+    fast.write_text(
+        "\n".join([lines[0], *(",".join([f"{0.5 * float(r[0]):.6f}", *r[1:]]) for r in rows)])
+    )
+    argv = ["import", str(fast), "--task", task, "-o", out, "--duration", "error"]
+    code, _, err = run(capsys, *argv)
+    assert code == 2 and "--duration scale" in err and "T = 10" in err, err
+    assert "duration='scale'" not in err and "[horizon]" in err, err

@@ -150,15 +150,14 @@ def _reader_options(args: argparse.Namespace, task: Task, path: Path) -> dict[st
     is_csv = path.is_file() and path.suffix.lower() in (".csv", ".tsv", ".txt", ".dat")
     if args.degrees:
         opts["degrees"] = True
-    for name in ("time_column", "time_unit", "delimiter") if is_csv else ("topic",):
+    csv_only = ("time_column", "time_unit", "delimiter", "rate")
+    for name in csv_only if is_csv else ("topic",):
         if getattr(args, name, None):
             opts[name] = getattr(args, name)
-    if (
-        not is_csv
-        and args.topic is None
-        and any(getattr(args, k) for k in ("time_column", "time_unit", "delimiter"))
-    ):
-        raise InvalidInputError(f"{path}: --time-column/--time-unit/--delimiter are for CSV files")
+    if not is_csv and args.topic is None and any(getattr(args, k) for k in csv_only):
+        raise InvalidInputError(
+            f"{path}: --time-column/--time-unit/--delimiter/--rate are for CSV files"
+        )
     return opts
 
 
@@ -216,15 +215,12 @@ def _import_checked(
         timing=args.timing,
         prefix=args.prefix,
         joint_map=parse_pairs(args.joint_map, "--joint-map") or None,
-        start_tol=1e-6 if args.start_tol is None else args.start_tol,
+        start_tol=args.start_tol,
     )
     deg = None if args.degrees else degrees_error(demo.x, pb.robot.joint_names, src, pb.robot)
     if deg is not None:  # a warning in Python; on the command line nothing is written
         raise deg
     meta = demo.metadata["recording"]
-    if args.start_tol is not None and meta.get("start") == "first sample is problem.x0":
-        meta["start"] = f"task's x0 (first sample within {args.start_tol:g} of it)"
-        demo = demo.copy(prefix=pb.prefix)  # the difference is sensor noise: start exactly at x0
     out = Path(args.output)
     dest = out if (len(args.recordings) == 1 and out.suffix == ".npz") else out / f"{path.stem}.npz"
     # the task it was imported for (paths relative to the file): ikkt show draws its scene
@@ -236,7 +232,8 @@ def _import_checked(
         "demonstration": str(dest),
         "scene": None if scene is None else scene.name,
         "max_violation": report.max_violation,
-        **{k: meta.get(k) for k in ("samples", "rate_hz", "timing", "jitter_s", "start")},
+        **{k: meta.get(k) for k in ("samples", "rate_hz", "timing", "jitter_s", "trim")},
+        **{k: meta.get(k) for k in ("trimmed_start", "trimmed_end", "noise_sigma", "start")},
         **{k: meta.get(k) for k in ("method", "time_scale", "x0_offset")},
         "ignored": [*meta.get("ignored_columns", []), *meta.get("ignored_joints", [])],
         "warnings": meta.get("warnings", []),
@@ -249,13 +246,20 @@ def _import_text(r: dict[str, Any]) -> str:
     jit = f", jitter {1e3 * jitter:.2g} ms" if jitter is not None and jitter >= 1e-9 else ""
     text = (
         f"{r['recording']} → {r['demonstration']}: {r['samples']} samples at "
-        f"{r['rate_hz']:.4g} Hz ({r['timing']} timing{jit}), start: {r['start']}, "
-        f"{r['method']} interpolation, time scale {r['time_scale']:.4g}"
+        f"{r['rate_hz']:.4g} Hz ({r['timing']} timing{jit}), {_trim_text(r)}, "
+        f"start: {r['start']}, {r['method']} interpolation, time scale {r['time_scale']:.4g}"
     )
     if r["ignored"]:
         text += f"; ignored: {', '.join(r['ignored'])}"
     text += f"; max constraint violation {r['max_violation']:.2e}"
     return "\n".join([text, *(f"  warning: {w}" for w in r["warnings"])])
+
+
+def _trim_text(r: dict[str, Any]) -> str:
+    rule = str(r.get("trim") or "")
+    if rule.startswith("rest ends"):
+        return f"rest trimmed {r['trimmed_start']}+{r['trimmed_end']} samples ({rule})"
+    return "rest kept (--no-trim)" if "trim_rest=False" in rule else f"rest {rule}"
 
 
 def _import(args: argparse.Namespace) -> Outcome:
@@ -381,6 +385,11 @@ def _inspect(args: argparse.Namespace) -> Outcome:
 
 
 # ----------------------------------------------------------------------------- parsers
+def start_tolerance(text: str) -> float | str:
+    """``--start-tol``: ``auto`` or a number ≥ 0 [rad or m]."""
+    return "auto" if text.strip().lower() == "auto" else nonnegative_float(text)
+
+
 def _import_output(text: str) -> str:
     """``ikkt import -o``: one ``.npz`` file, or a folder."""
     is_file = text.endswith(".npz") and not Path(text).is_dir()
@@ -411,6 +420,12 @@ def _import_parser(sub: Any) -> None:
     p.add_argument("--time-column", help="the time column's name (CSV)")
     p.add_argument("--time-unit", choices=["s", "ms", "us", "ns"], help="its unit (CSV)")
     p.add_argument("--delimiter", help="CSV delimiter (default: guessed)")
+    p.add_argument(
+        "--rate",
+        type=positive_float,
+        metavar="HZ",
+        help="sampling rate [Hz] of a CSV without a time column (rows evenly spaced)",
+    )
     p.add_argument("--topic", help="JointState topic (bags)")
     p.add_argument("--method", choices=["auto", "linear", "cubic"], default="auto")
     p.add_argument("--timing", choices=["auto", "uniform", "stamps"], default="auto")
@@ -426,9 +441,11 @@ def _import_parser(sub: Any) -> None:
     )
     p.add_argument(
         "--start-tol",
-        type=nonnegative_float,
-        help="a first sample within this of the task's x0 [rad or m] is taken as exactly x0 "
-        "(the robot started at its commanded start; the difference is sensor noise)",
+        type=start_tolerance,
+        default="auto",
+        help="a start sample within this of the task's x0 [rad or m] is taken as exactly x0 "
+        "(the robot started at its commanded start; the difference is sensor noise); "
+        "default auto: 5 σ̂ per joint, σ̂ the recording's noise (at least 1e-6)",
     )
     p.add_argument("--duration", choices=["scale", "error"], default="scale")
     p.add_argument("--prefix", choices=["rest", "extrapolate"], default="rest")
