@@ -98,7 +98,10 @@ def test_upsampled_recordings_are_judged_at_their_recorded_samples(folder: Path)
     rows = np.loadtxt(folder / "rec_plain" / "a.csv", delimiter=",", skiprows=1)[:, 1:]
     rec = recorded_samples(loaded[0])
     assert rec is not None and rec.count == 20 and rec.rate_hz == 10.0
-    assert np.max(np.abs(rec.values - rows)) <= 1e-9
+    # the first sample, within --start-tol of the task's x0, was snapped to it (sensor noise)
+    np.testing.assert_allclose(rec.values[0], loaded[0].prefix[-1], atol=1e-9)
+    assert np.max(np.abs(rec.values[0] - rows[0])) <= 1e-3
+    assert np.max(np.abs(rec.values[1:] - rows[1:])) <= 1e-9
     # the grid's 4th differences see the spline, not the noise; the samples' see the noise
     assert np.all(estimate_noise(loaded, recorded=[None] * 3).sigma < 0.2 * SIGMA)
     ref = res.noise_reference
