@@ -192,3 +192,21 @@ def test_noise_added_after_the_import_stays_on_the_grid(folder: Path) -> None:
     assert recorded_samples(noisy[0]) is None  # no longer the import's interpolation
     resampled = loaded[0].resample(40)
     assert recorded_samples(resampled) is None
+
+
+def test_a_parameter_inert_at_plain_s_theta_is_kept(tmp_path: Path) -> None:
+    """Two noisy reach recordings at 50 Hz (σ = 1e-4, seed 3): plain inverse KKT gives
+    θ ≈ (transition 9e-6, reach 1), where reach's sensitivity is 9e-7 of the largest; judged
+    there alone, reach was dropped as "NOT identifiable" and the fit ended at transition = 1
+    with χ²/dof 5e5. Confirmed at every start, reach stays and noise explains the residual."""
+    _cli("init", "--robot", "panda", "-o", str(tmp_path / "t.toml"))  # the starter task
+    scenes = "[scenes.a]\ntarget = [0.35, 0.1, 0.35]\n[scenes.b]\ntarget = [0.3, 0.15, 0.4]\n"
+    (tmp_path / "s.toml").write_text(scenes)
+    env = ["--env", str(tmp_path / "s.toml")]
+    _cli("simulate", str(tmp_path / "t.toml"), *env, "--noise", str(SIGMA), "--rate", "50",
+         "--seed", "3", "-o", str(tmp_path / "rec"))  # fmt: skip
+    csvs = [str(p) for p in sorted((tmp_path / "rec").glob("*.csv"))]
+    _cli("import", *csvs, "--task", str(tmp_path / "t.toml"), *env, "-o", str(tmp_path / "d"))
+    res, _ = _learn(tmp_path, tmp_path / "d")
+    assert res.explained and "reach" not in res.unidentifiable, res.summary()
+    assert abs(res.theta["reach"] - 0.5) < 3 * res.std["reach"], res.summary()

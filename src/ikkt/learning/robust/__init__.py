@@ -135,7 +135,7 @@ def learn_robust(
     starts, theta_start, exact = starting_points(pbs, demo_list, opt, noise, fit)
     lins = [linearise(d.problem, d, d.x, None, settings) for d in data]
     ranking = reduce_start(problem, lins, data, starts, settings)
-    mark_unidentifiable(ranking.best[0], names, fit, unident)
+    _mark_unidentifiable(ranking, names, fit, unident)
     setup = FitSetup(problem, data, noise, opt, settings, fit)
     state = _fit_from_starts(setup, lins, ranking, exact, preferred=starts[0])
     if not exact and noise.source == "differences" and opt.reweight:
@@ -294,6 +294,22 @@ class _Fallbacks(Sequence[FitState]):
     def __len__(self) -> int:
         self._resolve()
         return len(self._states)
+
+
+def _mark_unidentifiable(
+    ranking: Ranking, names: Sequence[str], fit: NDArray[np.bool_], unident: dict[str, str]
+) -> None:
+    """Drop the parameters no optimal trajectory is sensitive to: judged at the best start,
+    and when that would drop one, confirmed at every start. Near the simplex's boundary a
+    parameter can look inert that is not: at plain inverse KKT's θ ≈ (transition 9e-6,
+    reach 1) of noisy reach recordings reach's sensitivity was 9e-7 of the largest, it was
+    dropped and the fit ended at transition = 1 with χ²/dof 5e5 (at uniform θ: 0.5 each,
+    χ²/dof 0.9)."""
+    trial_fit, trial = fit.copy(), dict(unident)
+    mark_unidentifiable(ranking.best[0], names, trial_fit, trial)
+    if np.array_equal(trial_fit, fit):
+        return
+    mark_unidentifiable([start[0] for start in ranking.ranked()], names, fit, unident)
 
 
 def _start_state(

@@ -9,7 +9,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import scipy.linalg as sla
@@ -337,21 +337,30 @@ def demo_data(
 
 
 def mark_unidentifiable(
-    reds: Sequence[DemoReduction],
+    reds: Sequence[DemoReduction] | Sequence[Sequence[DemoReduction]],
     names: Sequence[str],
     fit: NDArray[np.bool_],
     reasons: dict[str, str],
 ) -> None:
-    """Parameters whose trajectory sensitivity is zero at every demonstration leave the fit."""
-    F = sum((r.fisher for r in reds), np.zeros((len(names), len(names))))
-    d = np.sqrt(np.clip(np.diag(F), 0.0, None))
-    top = float(np.max(d[fit], initial=0.0))
+    """Parameters whose trajectory sensitivity is zero at every demonstration leave the fit.
+
+    ``reds``: the reductions at one θ, or a list of them at several θ (then a parameter leaves
+    only when it is inert at every one of them)."""
+    one_theta = bool(reds) and isinstance(reds[0], DemoReduction)
+    sets = cast("list[Sequence[DemoReduction]]", [reds] if one_theta else list(reds))
+    rel = np.zeros(len(names))
+    for one in sets:
+        F = sum((r.fisher for r in one), np.zeros((len(names), len(names))))
+        d = np.sqrt(np.clip(np.diag(F), 0.0, None))
+        top = float(np.max(d[fit], initial=0.0))
+        if top > 0.0:
+            rel = np.maximum(rel, d / top)
     for j, nm in enumerate(names):
-        if fit[j] and not d[j] > 1e-6 * top:
+        if fit[j] and not rel[j] > 1e-6:
             fit[j] = False
             reasons[nm] = (
                 "changing it does not move any optimal trajectory (the active constraints "
-                f"absorb its gradient; sensitivity {d[j] / max(top, 1e-300):.1e} of the largest)"
+                f"absorb its gradient; sensitivity {rel[j]:.1e} of the largest)"
             )
     if not np.any(fit):
         raise LearningError("no parameter changes the optimal trajectories: nothing to learn")
