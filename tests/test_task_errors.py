@@ -128,6 +128,37 @@ CASES = [
      'name = "reach"', ["a term named 'reach' exists already"]),
     ("feature order above horizon", "tau = 0.05", "tau = 0.05\norder = 1", "terms[0].feature",
      'feature = "JointAcceleration"', ["set order = 2"]),
+    # TOML reads nan and inf as numbers: refused at their key, wherever they are
+    ("horizon rate inf", "T = 20\ntau = 0.05", "T = 20\nrate = inf", "horizon.rate",
+     "rate = inf", ["must be a finite number, got inf"]),
+    ("horizon duration inf", "T = 20\ntau = 0.05", "duration = inf\nrate = 20",
+     "horizon.duration", "duration = inf", ["must be a finite number, got inf"]),
+    ("horizon duration nan", "T = 20\ntau = 0.05", "duration = nan\nrate = 20",
+     "horizon.duration", "duration = nan", ["must be a finite number, got nan"]),
+    ("horizon rate nan", "T = 20\ntau = 0.05", "duration = 1.0\nrate = nan", "horizon.rate",
+     "rate = nan", ["must be a finite number, got nan"]),
+    ("horizon tau nan", "tau = 0.05", "tau = nan", "horizon.tau", "tau = nan",
+     ["must be a finite number, got nan"]),
+    ("time phase nan", 'times = "final"', "times = { phase = nan }", "terms[1].times.phase",
+     "phase = nan", ["must be a finite number, got nan"]),
+    ("time seconds inf", 'times = "final"', "times = { seconds = inf }",
+     "terms[1].times.seconds", "seconds = inf", ["must be a finite number, got inf"]),
+    ("time phase range nan", 'times = "final"', "times = { phase = [0.5, nan] }",
+     "terms[1].times.phase[1]", "phase = [0.5, nan]", ["must be a finite number, got nan"]),
+    ("weight nan", 'times = "final"', 'times = "final"\nweight = nan', "terms[1].weight",
+     "weight = nan", ["must be a finite number, got nan"]),
+    ("feature arg inf", "radius_b = 0.08", "radius_b = -inf", "terms[2].args.radius_b",
+     "radius_b = -inf", ["must be a finite number, got -inf"]),
+    ("env default nan", "default = [0.45, 0.2, 0.35]", "default = [0.45, nan, 0.35]",
+     "env.target.default[1]", "default = [0.45, nan", ["must be a finite number, got nan"]),
+    ("horizon T too long", "T = 20", "T = 100000000", "horizon.T", "T = 100000000",
+     ["100000000 time steps", "T ≤ 100000"]),
+    ("horizon rate too high", "T = 20\ntau = 0.05", "duration = 2.0\nrate = 1e9",
+     "horizon.duration", "duration = 2.0", ["2000000000 time steps", "T ≤ 100000"]),
+    ("horizon step too short", "tau = 0.05", "tau = 1e-9", "horizon.tau", "tau = 1e-9",
+     ["a task's step is ≥ 1e-06 s"]),
+    ("horizon rate too low", "T = 20\ntau = 0.05", "T = 20\nrate = 5e-324", "horizon.rate",
+     "rate = 5e-324", ["gives no finite time step"]),
     ("learn key", LAST, LAST + '\n[learn]\nmethdo = "joint"\n',
      "learn.methdo", 'methdo = "joint"', ["did you mean 'method'?"]),
     ("learn value", LAST, LAST + '\n[learn]\nmethod = "simple"\n',
@@ -215,6 +246,9 @@ def test_bad_scenes_name_the_scene_key_and_fix(tmp_path: Path) -> None:
         task.environment(three)
     with pytest.raises(TaskError, match=r"gives no value for 'obstacle' .* default = \[\.\.\.\]"):
         task.environment(four)  # no default for obstacle: the missing-default case
+    (tmp_path / "nan.toml").write_text("[scenes.one]\ntarget = [0.4, inf, 0.3]\n")
+    with pytest.raises(TaskError, match=r"nan\.toml:2: scenes\.one\.target\[1\]: must be a finite"):
+        load_scenes(tmp_path / "nan.toml")  # TOML reads inf as a number
     (tmp_path / "bad.toml").write_text("[scenes]\nfirst = 3\n")
     with pytest.raises(TaskError, match=r"scenes\.first: must be a table"):
         load_scenes(tmp_path / "bad.toml")

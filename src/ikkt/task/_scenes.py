@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import TaskError
-from ._schema import Table, number_array
+from ._schema import Table, check_finite, number_array
 from ._source import Source, read_file, suggest
 from ._toml import dumps
 
@@ -114,6 +114,7 @@ def load_scenes(path: str | Path) -> list[Scene]:
         TaskError: a missing or invalid file, or ``scenes`` that is not a table of tables.
     """
     data, source = read_file(path, "scene file")
+    check_finite(data, source)
     if "scenes" not in data:
         return [_scene(Path(path).stem, data, source)]
     scenes = data["scenes"]

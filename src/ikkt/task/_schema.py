@@ -138,6 +138,25 @@ def _numeric(raw: object) -> NDArray[Any] | None:
     return arr
 
 
+def check_finite(data: object, source: Source, key: Key = ()) -> None:
+    """Refuse NaN and ±inf anywhere in a task or scene file's tables (TOML reads ``nan`` and
+    ``inf`` as numbers; no value of a task can be one), naming the key.
+
+    Raises:
+        TaskError: the first non-finite number, at its key path and line.
+    """
+    if isinstance(data, float) and not math.isfinite(data):
+        raise source.error(key, f"must be a finite number, got {data}")
+    if isinstance(data, np.ndarray) and data.dtype.kind in "fc" and not np.isfinite(data).all():
+        raise source.error(key, "must hold finite numbers, got NaN or inf")
+    if isinstance(data, Mapping):
+        for k, v in data.items():
+            check_finite(v, source, (*key, str(k)))
+    elif isinstance(data, (list, tuple)):
+        for i, v in enumerate(data):
+            check_finite(v, source, (*key, i))
+
+
 def _has_bool(raw: object) -> bool:
     if isinstance(raw, bool):
         return True
@@ -147,6 +166,14 @@ def _has_bool(raw: object) -> bool:
 
 
 # ----------------------------------------------------------------------------- horizon
+#: the longest horizon a task file may give (steps): far beyond any motion of a robot arm
+#: (100000 steps are 100 s at 1 kHz), and a bound that keeps a typo (``T = 1e8``, ``rate =
+#: 1e9``) a named error instead of an out-of-memory crash
+MAX_T = 100_000
+#: the shortest time step a task file may give [s] (a 1 MHz rate)
+MIN_TAU = 1e-6
+
+
 @dataclass(frozen=True)
 class Horizon:
     """``T`` steps of ``tau`` seconds and the order ``k``."""
@@ -157,7 +184,10 @@ class Horizon:
 
 
 def read_horizon(table: Table) -> Horizon:
-    """``[horizon]``: ``T`` and ``tau``, or two of ``T``, ``duration`` [s], ``rate`` [Hz]."""
+    """``[horizon]``: ``T`` and ``tau``, or two of ``T``, ``duration`` [s], ``rate`` [Hz].
+
+    Every number is finite and > 0, ``T ≤`` :data:`MAX_T` and ``tau ≥`` :data:`MIN_TAU`.
+    """
     table.only(("T", "tau", "duration", "rate", "order"), "[horizon]")
     T = table.get("T", int, None)
     tau = table.get("tau", float, None)
@@ -167,24 +197,29 @@ def read_horizon(table: Table) -> Horizon:
     if order not in (0, 1, 2):
         raise table.error("order", f"must be 0, 1 or 2 (the highest feature order), got {order}")
     for name, v in (("tau", tau), ("duration", duration), ("rate", rate)):
-        if v is not None and v <= 0:
-            raise table.error(name, f"must be > 0, got {v}")
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise table.error(name, f"must be a finite number > 0, got {v}")
     if T is not None and T < 1:
         raise table.error("T", f"must be ≥ 1, got {T}")
     if tau is not None and rate is not None:
         raise table.error("rate", "give tau or rate, not both (rate = 1/tau)")
+    step = "rate" if rate is not None else "tau"
     if rate is not None:
         tau = 1.0 / rate
+        if not math.isfinite(tau):
+            raise table.error("rate", f"{rate:g} Hz gives no finite time step (1/rate); raise it")
     if T is not None and tau is not None:
         if duration is not None and not math.isclose(duration, T * tau, rel_tol=1e-9):
             raise table.error("duration", f"T·tau = {T * tau:g} s differs from {duration:g} s")
-        return Horizon(T, tau, order)
+        return _horizon(table, ("T", step), T, tau, order)
     if duration is None or (T is None and tau is None):
         raise table.error(None, "give T and tau (or rate), or duration with T, tau or rate")
     if T is not None:
-        return Horizon(T, duration / T, order)
+        return _horizon(table, ("T", "duration"), T, duration / T, order)
     assert tau is not None
     steps = duration / tau
+    if steps > MAX_T:
+        return _horizon(table, ("duration", step), math.ceil(steps), tau, order)
     if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
         lo, hi = math.floor(steps) * tau, math.ceil(steps) * tau
         raise table.error(
@@ -192,7 +227,24 @@ def read_horizon(table: Table) -> Horizon:
             f"{duration:g} s is {steps:.6g} steps of {tau:g} s, not a whole number; use "
             f"duration = {lo:g} or {hi:g}",
         )
-    return Horizon(int(round(steps)), tau, order)
+    return _horizon(table, ("duration", step), int(round(steps)), tau, order)
+
+
+def _horizon(table: Table, keys: tuple[str, str], T: int, tau: float, order: int) -> Horizon:
+    """The horizon, once its step is a usable number and it is at most :data:`MAX_T` steps
+    (``keys``: the keys that gave ``T`` and ``tau``, for the error)."""
+    if T > MAX_T:
+        where = "" if keys[0] == "T" else f" of {tau:g} s"
+        raise table.error(
+            keys[0],
+            f"{T} time steps{where} are more than a task may have (T ≤ {MAX_T}); use a "
+            "shorter duration or a lower rate",
+        )
+    if not (math.isfinite(tau) and tau >= MIN_TAU):
+        raise table.error(
+            keys[1], f"gives a time step tau = {tau:g} s; a task's step is ≥ {MIN_TAU:g} s"
+        )
+    return Horizon(T, tau, order)
 
 
 # ----------------------------------------------------------------------------- times

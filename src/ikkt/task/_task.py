@@ -23,7 +23,16 @@ from ..scaling import SCALINGS
 from ..timebasis import basis_from_spec
 from ._features import build_feature, feature_args, feature_class
 from ._robot import read_robot
-from ._schema import EnvValue, Horizon, Table, number_array, read_env, read_horizon, read_times
+from ._schema import (
+    EnvValue,
+    Horizon,
+    Table,
+    check_finite,
+    number_array,
+    read_env,
+    read_horizon,
+    read_times,
+)
 from ._source import Source, read_file, suggest
 from ._toml import dumps
 
@@ -130,6 +139,7 @@ class Task:
 
     # ------------------------------------------------------------------ checks
     def _compile(self) -> None:
+        check_finite(self.data, self.source)  # TOML reads nan and inf: no task value is one
         root = Table(self.data, self.source)
         root.only(TOP_KEYS, "a task file")
         if root.get("format", str, FORMAT) != FORMAT:
