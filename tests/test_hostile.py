@@ -2383,3 +2383,50 @@ def test_every_writer_goes_through_the_atomic_writer(tmp_path: Path, monkeypatch
 
     plot_weights(["a", "b"], [0.5, 0.5], [0.4, 0.6], tmp_path / "w.png")
     assert seen == [".npz", ".csv", ".json", ".png"]
+
+
+# ================================================================================ text files
+def _with_bom(path: Path, bom: bytes = b"\xef\xbb\xbf") -> Path:
+    """``path`` rewritten with a byte-order mark first (as Windows editors and Excel save)."""
+    text = path.read_text(encoding="utf-8")
+    path.write_bytes(bom + (text.encode("utf-16-le" if bom == b"\xff\xfe" else "utf-8")))
+    return path
+
+
+@pytest.mark.parametrize("bom", [b"\xef\xbb\xbf", b"\xff\xfe"], ids=["utf8-bom", "utf16-bom"])
+def test_text_files_with_a_byte_order_mark_are_read(bom: bytes, tmp_path: Path) -> None:
+    """A BOM is no TOML statement, no JSON value and no part of a CSV's first column name
+    (it hid the time column: "rate=1.0 was given" though none was)."""
+    from ikkt.task import load_scenes, load_task
+    from ikkt.viewer.files import load_motion
+
+    task = reach().to_task()
+    assert load_task(_with_bom(task.save(tmp_path / "t.toml"), bom)).horizon.T == 10
+    (tmp_path / "t.json").write_text(json.dumps(task.to_dict()))
+    assert load_task(_with_bom(tmp_path / "t.json", bom)).horizon.T == 10
+    (tmp_path / "s.toml").write_text("[scenes.a]\ntarget = [0.4, 0.1, 0.3]\n")
+    assert [s.name for s in load_scenes(_with_bom(tmp_path / "s.toml", bom))] == ["a"]
+    model = _with_bom(learned_model(dict(panda().identity)).save(tmp_path / "m.json"), bom)
+    assert LearnedModel.load(model).theta == {"a": 0.5, "b": 0.5}
+    (tmp_path / "x.json").write_text(json.dumps({"x": [[0.0, 1.0], [0.5, 1.5]], "tau": 0.1}))
+    assert load_motion(_with_bom(tmp_path / "x.json", bom)).tau == 0.1
+    demo = reach_demo()
+    csv = _with_bom(demo.to_csv(tmp_path / "d.csv"), bom)
+    back = ikkt.Demonstration.load(csv)
+    assert back.joint_names == tuple(PANDA_JOINTS) and back.tau == pytest.approx(demo.tau)
+    np.testing.assert_allclose(back.x, demo.x)
+
+
+def test_a_demonstration_csv_may_start_with_comment_lines(tmp_path: Path) -> None:
+    """``#`` lines are skipped as the recording reader skips them (``ikkt import``), and a
+    ``# time,joint,...`` header (numpy.savetxt's) is the header: before, the first line was
+    taken as the header, so a comment hid the time column."""
+    demo = reach_demo()
+    text = demo.to_csv(tmp_path / "d.csv").read_text()
+    (tmp_path / "c.csv").write_text("# recorded on the lab's Panda\n\n" + text)
+    (tmp_path / "h.csv").write_text("# " + text)  # the header itself as a comment
+    for name in ("c.csv", "h.csv"):
+        back = ikkt.Demonstration.load(tmp_path / name)
+        assert back.joint_names == tuple(PANDA_JOINTS), name
+        assert back.tau == pytest.approx(demo.tau), name
+        np.testing.assert_allclose(back.x, demo.x)

@@ -14,13 +14,16 @@ Writing (:func:`write_bytes_atomic`, :func:`write_text_atomic`, :func:`write_jso
   them up; a temporary file left behind by a killed process is removed by the next write into
   the same folder (its process is gone, or it is older than a day).
 
-Reading: :func:`check_header` is the one check of the ``format``/``version`` header of every
-ikkt file (demonstrations, learned models), and :func:`header_field` reads a typed header field
-with a message naming the file and the field.
+Reading: :func:`read_text` reads every text file a user gives (task, scene, model, result
+files): UTF-8 with or without a byte-order mark (BOM, which Windows editors and Excel write),
+or UTF-16 with one. :func:`check_header` is the one check of the ``format``/``version``
+header of every ikkt file (demonstrations, learned models), and :func:`header_field` reads a
+typed header field with a message naming the file and the field.
 """
 
 from __future__ import annotations
 
+import codecs
 import contextlib
 import io
 import json
@@ -214,6 +217,24 @@ def _process_alive(pid: int) -> bool:
     except (PermissionError, OSError):
         return True
     return True
+
+
+# ---------------------------------------------------------------------------------- reading
+def read_text(path: str | Path) -> str:
+    """The text of a user's file: UTF-8 (a BOM is dropped) or UTF-16 with a BOM.
+
+    Raises:
+        OSError: the file cannot be read (as :func:`open`).
+        UnicodeDecodeError: the bytes are not text in those encodings.
+    """
+    return decode_text(Path(path).read_bytes())
+
+
+def decode_text(data: bytes) -> str:
+    """``data`` as text: UTF-16 when it starts with a UTF-16 BOM, else UTF-8 (BOM dropped)."""
+    if data[:2] in (codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE):
+        return data.decode("utf-16")
+    return data.decode("utf-8-sig")
 
 
 # ---------------------------------------------------------------------------------- headers

@@ -16,7 +16,7 @@ import numpy as np
 from ikkt import Demonstration, LearnedModel, optimize, progress
 from ikkt.demos.recordings import degrees_error, read_recording, to_demonstration
 from ikkt.errors import DegreesError, InvalidInputError
-from ikkt.files import write_json_atomic, write_text_atomic
+from ikkt.files import read_text, write_json_atomic, write_text_atomic
 from ikkt.task import Scene, Task, describe_task, load_scenes, load_task, scene_for
 
 from .args import nonnegative_float, nonnegative_int, output_dir, output_path, positive_float
@@ -318,7 +318,7 @@ def _model_text(path: Path, m: LearnedModel) -> list[str]:
 
 def _inspect_json(path: Path) -> tuple[dict[str, Any], str]:
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        data = json.loads(read_text(path))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InvalidInputError(f"{path}: not a readable JSON file ({exc})") from None
     if not (isinstance(data, dict) and data.get("format") == "ikkt-learned-model"):
@@ -343,8 +343,8 @@ def _inspect_json(path: Path) -> tuple[dict[str, Any], str]:
 def _inspect_toml(path: Path) -> tuple[dict[str, Any], str]:
     from .task_commands import check_text
 
-    text = path.read_text(encoding="utf-8") if path.suffix == ".toml" else ""
-    if "[[terms]]" in text or path.suffix == ".json" and '"terms"' in path.read_text():
+    text = read_text(path)
+    if ("[[terms]]" if path.suffix == ".toml" else '"terms"') in text:
         d = describe_task(load_task(path))
         return {"kind": "task", **d}, check_text(d)
     scenes = load_scenes(path)

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ikkt.errors import InvalidInputError
+from ikkt.files import read_text
 
 from .args import output_dir
 
@@ -56,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
 
     path = Path(args.file)
     try:
-        result = json.loads(path.read_text(encoding="utf-8"))
+        result = json.loads(read_text(path))
     except FileNotFoundError:
         raise InvalidInputError(f"{path}: no such file") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:

@@ -461,9 +461,13 @@ class Demonstration:
         """
         from .recordings import read_csv, time_column_unit  # recordings build on this module
         from .recordings._convert import time_model
+        from .recordings._csv import csv_columns
 
         p = Path(path)
-        header = demo_io.csv_header(p)
+        if not p.is_file():
+            state = "is not a file" if p.exists() else "does not exist"
+            raise DemonstrationError(f"demonstration file {str(p)!r} {state}")
+        header = csv_columns(p)  # the reader's own header: after a BOM and # comment lines
         has_time = any(time_column_unit(c)[0] for c in header)
         rec = read_csv(p) if has_time else read_csv(p, rate=1.0)
         if rec.ignored_columns:

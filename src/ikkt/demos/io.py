@@ -161,23 +161,3 @@ def write_csv(path: str | Path, names: list[str], cols: Array) -> Path:
     buf = io.StringIO()
     np.savetxt(buf, cols, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
     return write_text_atomic(path, buf.getvalue())
-
-
-def csv_header(p: Path) -> list[str]:
-    """The column names of a CSV file's first row (any of ``,;|`` or tab as delimiter).
-
-    Raises:
-        DemonstrationError: missing or unreadable file.
-    """
-    if not p.is_file():
-        state = "is not a file" if p.exists() else "does not exist"
-        raise DemonstrationError(f"demonstration file {str(p)!r} {state}")
-    try:
-        with open(p, encoding="utf-8", errors="replace") as fh:
-            first = fh.readline().strip().lstrip("#").strip()
-    except OSError as exc:
-        raise DemonstrationError(f"cannot read {str(p)!r}: {exc}") from exc
-    for sep in ("\t", ";", ",", "|"):
-        if sep in first:
-            return [c.strip() for c in first.split(sep)]
-    return first.split()

@@ -11,7 +11,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..errors import InvalidInputError, UnknownParameterError
-from ..files import check_header, check_path, header_field, to_jsonable, write_json_atomic
+from ..files import (
+    check_header,
+    check_path,
+    header_field,
+    read_text,
+    to_jsonable,
+    write_json_atomic,
+)
 from ..problem import MotionProblem
 
 if TYPE_CHECKING:
@@ -182,7 +189,7 @@ class LearnedModel:
             state = "is not a file" if p.exists() else "does not exist"
             raise InvalidInputError(f"model file {where} {state}")
         try:
-            data = json.loads(p.read_bytes().decode("utf-8"))
+            data = json.loads(read_text(p))
         except UnicodeDecodeError as exc:
             raise InvalidInputError(
                 f"model file {where} is not UTF-8 JSON (byte {exc.start})"

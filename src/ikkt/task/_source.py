@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import TaskError
+from ..files import read_text
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -110,7 +111,7 @@ def read_file(path: str | Path, what: str) -> tuple[dict[str, Any], Source]:
         hint = " (it is a folder)" if p.is_dir() else ""
         raise TaskError(f"{what} {str(p)!r} does not exist{hint}", path=str(p))
     try:
-        text = p.read_text(encoding="utf-8")
+        text = read_text(p)  # a BOM (Windows editors write one) is not a TOML statement
     except (OSError, UnicodeDecodeError) as exc:
         raise TaskError(f"cannot read {what} {str(p)!r}: {exc}", path=str(p)) from exc
     if p.suffix.lower() == ".json":

@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from ikkt.demos import Demonstration
 from ikkt.errors import DemonstrationError, InvalidInputError, RobotModelError
+from ikkt.files import read_text
 from ikkt.robot import Robot
 
 Array = NDArray[np.float64]
@@ -103,7 +104,7 @@ def load_motion(path: str | Path) -> Motion:
 
 def _load_json(p: Path) -> Motion:
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
+        data = json.loads(read_text(p))
     except (OSError, ValueError) as exc:
         raise InvalidInputError(f"{str(p)!r}: not readable JSON ({exc})") from exc
     if not isinstance(data, Mapping) or "x" not in data:

@@ -153,6 +153,16 @@ def read_csv(
     return rec
 
 
+def csv_columns(path: str | Path, delimiter: str | None = None) -> list[str]:
+    """The column names of a CSV file, found as :func:`read_csv` finds them (a BOM, ``#``
+    comment lines and a ``# name,...`` header line; the module docstring).
+
+    Raises:
+        RecordingError: as :func:`read_csv` for a file it cannot read as a table.
+    """
+    return _load_table(Path(path), delimiter).names
+
+
 # ---------------------------------------------------------------------------------- text
 def _decode(p: Path) -> str:
     src = str(p)
