@@ -2387,34 +2387,36 @@ def test_every_writer_goes_through_the_atomic_writer(tmp_path: Path, monkeypatch
 
 # ================================================================================ text files
 def _with_bom(path: Path, bom: bytes = b"\xef\xbb\xbf") -> Path:
-    """``path`` rewritten with a byte-order mark first (as Windows editors and Excel save)."""
+    """``path`` rewritten with a byte-order mark first (as Windows editors save)."""
     text = path.read_text(encoding="utf-8")
     path.write_bytes(bom + (text.encode("utf-16-le" if bom == b"\xff\xfe" else "utf-8")))
     return path
 
 
-@pytest.mark.parametrize("bom", [b"\xef\xbb\xbf", b"\xff\xfe"], ids=["utf8-bom", "utf16-bom"])
-def test_text_files_with_a_byte_order_mark_are_read(bom: bytes, tmp_path: Path) -> None:
+def test_text_files_with_a_byte_order_mark_are_read(tmp_path: Path) -> None:
     """A BOM is no TOML statement, no JSON value and no part of a CSV's first column name
     (it hid the time column: "rate=1.0 was given" though none was)."""
     from ikkt.task import load_scenes, load_task
     from ikkt.viewer.files import load_motion
 
     task = reach().to_task()
-    assert load_task(_with_bom(task.save(tmp_path / "t.toml"), bom)).horizon.T == 10
+    assert load_task(_with_bom(task.save(tmp_path / "t.toml"))).horizon.T == 10
     (tmp_path / "t.json").write_text(json.dumps(task.to_dict()))
-    assert load_task(_with_bom(tmp_path / "t.json", bom)).horizon.T == 10
+    assert load_task(_with_bom(tmp_path / "t.json")).horizon.T == 10
     (tmp_path / "s.toml").write_text("[scenes.a]\ntarget = [0.4, 0.1, 0.3]\n")
-    assert [s.name for s in load_scenes(_with_bom(tmp_path / "s.toml", bom))] == ["a"]
-    model = _with_bom(learned_model(dict(panda().identity)).save(tmp_path / "m.json"), bom)
+    assert [s.name for s in load_scenes(_with_bom(tmp_path / "s.toml"))] == ["a"]
+    model = _with_bom(learned_model(dict(panda().identity)).save(tmp_path / "m.json"))
     assert LearnedModel.load(model).theta == {"a": 0.5, "b": 0.5}
     (tmp_path / "x.json").write_text(json.dumps({"x": [[0.0, 1.0], [0.5, 1.5]], "tau": 0.1}))
-    assert load_motion(_with_bom(tmp_path / "x.json", bom)).tau == 0.1
+    assert load_motion(_with_bom(tmp_path / "x.json")).tau == 0.1
     demo = reach_demo()
-    csv = _with_bom(demo.to_csv(tmp_path / "d.csv"), bom)
-    back = ikkt.Demonstration.load(csv)
-    assert back.joint_names == tuple(PANDA_JOINTS) and back.tau == pytest.approx(demo.tau)
-    np.testing.assert_allclose(back.x, demo.x)
+    for bom in (b"\xef\xbb\xbf", b"\xff\xfe"):  # CSV: UTF-16 too (Excel's Unicode text)
+        back = ikkt.Demonstration.load(_with_bom(demo.to_csv(tmp_path / "d.csv"), bom))
+        assert back.joint_names == tuple(PANDA_JOINTS) and back.tau == pytest.approx(demo.tau)
+        np.testing.assert_allclose(back.x, demo.x)
+    # TOML and JSON are UTF-8: a UTF-16 task file is named as such
+    with pytest.raises(ikkt.TaskError, match="UTF-16 text .* save it as UTF-8"):
+        load_task(_with_bom(task.save(tmp_path / "t16.toml"), b"\xff\xfe"))
 
 
 def test_a_demonstration_csv_may_start_with_comment_lines(tmp_path: Path) -> None:
@@ -2430,3 +2432,55 @@ def test_a_demonstration_csv_may_start_with_comment_lines(tmp_path: Path) -> Non
         assert back.joint_names == tuple(PANDA_JOINTS), name
         assert back.tau == pytest.approx(demo.tau), name
         np.testing.assert_allclose(back.x, demo.x)
+
+
+# ================================================================================ outputs
+def _cli_error(argv: list[str], capsys: Any) -> str:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and len(err.strip().splitlines()) == 1, err
+    return err
+
+
+def test_an_output_that_is_an_input_is_refused(tmp_path: Path, monkeypatch, capsys) -> None:
+    """``ikkt learn T.toml D.npz -o T.toml`` wrote the model over its own task (and ``plan
+    --init X.npz -o X.npz``, ``show X.npz --html X.npz`` likewise): refused before any work,
+    naming both paths, also through a symbolic link or ``./``; nothing changes."""
+    monkeypatch.chdir(tmp_path)
+    reach().to_task().save("t.toml")
+    reach_demo().save("d.npz")
+    (tmp_path / "link.toml").symlink_to("t.toml")
+    (tmp_path / "simulation.json").write_text(json.dumps(reach().to_task().to_dict()))
+    (tmp_path / "s.toml").write_text("[scenes.a]\ntarget = [0.4, 0.1, 0.3]\n")
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    runs = [
+        (["learn", "t.toml", "d.npz", "-o", "t.toml"], "the task file t.toml"),
+        (["learn", "link.toml", "d.npz", "-o", "./t.toml"], "the task file link.toml"),
+        (["learn", "t.toml", "d.npz", "-o", "d.npz"], "demonstration d.npz"),
+        (["plan", "t.toml", "--init", "d.npz", "-o", "d.npz"], "--init d.npz"),
+        (["plan", "t.toml", "--init", "d.npz", "-o", "d"], "--init d.npz"),
+        (["show", "d.npz", "--html", "d.npz"], "the motion file d.npz"),
+        (["init", "--urdf", "t.toml", "-o", "t.toml", "--force"], "the URDF t.toml"),
+        (["simulate", "simulation.json", "--env", "s.toml", "-o", "."], "the task file"),
+    ]
+    for argv, fragment in runs:
+        err = _cli_error(argv, capsys)
+        assert "would overwrite" in err and fragment in err, (argv, err)
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+
+
+def test_writing_through_a_symbolic_link_keeps_the_link(tmp_path: Path) -> None:
+    """The atomic writer renamed its temporary file onto the link, so the link became a plain
+    file and its target kept the old content; it now writes the link's target."""
+    target = write(tmp_path, "real.csv", "old")
+    link = tmp_path / "link.csv"
+    link.symlink_to("real.csv")
+    reach_demo().to_csv(link)
+    assert link.is_symlink() and os.readlink(link) == "real.csv"
+    assert target.read_text().startswith("time,")
+    (tmp_path / "sub").mkdir()
+    dangling = tmp_path / "sub" / "d.json"
+    dangling.symlink_to("../new.json")  # a link to a file not written yet: it is created
+    write_json_atomic(dangling, {"a": 1})
+    assert dangling.is_symlink() and json.loads((tmp_path / "new.json").read_text()) == {"a": 1}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link.csv", "new.json", "real.csv", "sub"]

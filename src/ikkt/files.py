@@ -15,8 +15,8 @@ Writing (:func:`write_bytes_atomic`, :func:`write_text_atomic`, :func:`write_jso
   the same folder (its process is gone, or it is older than a day).
 
 Reading: :func:`read_text` reads every text file a user gives (task, scene, model, result
-files): UTF-8 with or without a byte-order mark (BOM, which Windows editors and Excel write),
-or UTF-16 with one. :func:`check_header` is the one check of the ``format``/``version``
+files): UTF-8 with or without a byte-order mark (BOM, which Windows editors write), and a
+UTF-16 file is named as such. :func:`check_header` is the one check of the ``format``/``version``
 header of every ikkt file (demonstrations, learned models), and :func:`header_field` reads a
 typed header field with a message naming the file and the field.
 """
@@ -31,7 +31,7 @@ import math
 import os
 import secrets
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -108,13 +108,15 @@ def write_atomic(path: str | Path, write: Callable[[str], object], suffix: str =
     """
     del suffix
     dest = check_path(path)
-    folder = dest.parent
     try:
+        # a symbolic link stays one: its target is written (renaming onto the link replaced it)
+        target = Path(os.path.realpath(dest)) if dest.is_symlink() else dest
+        folder = target.parent
         folder.mkdir(parents=True, exist_ok=True)
-        if dest.is_dir():
+        if target.is_dir():
             raise IsADirectoryError(f"{dest} is a folder")
         _remove_stale_temporaries(folder)
-        tmp, mode = _create_temporary(folder, dest)
+        tmp, mode = _create_temporary(folder, target)
     except OSError as exc:
         raise IkktError(f"cannot write {dest}: {exc.strerror or exc}") from exc
     try:
@@ -122,7 +124,7 @@ def write_atomic(path: str | Path, write: Callable[[str], object], suffix: str =
         if mode is not None:
             os.chmod(tmp, mode)
         _fsync_path(tmp, os.O_RDONLY)
-        os.replace(tmp, dest)
+        os.replace(tmp, target)
         _fsync_path(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
     except BaseException as exc:
         with contextlib.suppress(OSError):
@@ -131,6 +133,41 @@ def write_atomic(path: str | Path, write: Callable[[str], object], suffix: str =
             raise IkktError(f"cannot write {dest}: {exc.strerror or exc}") from exc
         raise
     return dest
+
+
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """Whether ``a`` and ``b`` name the same file (after symbolic links and ``..``, or as hard
+    links of one file)."""
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them does not exist (yet)
+        return False
+
+
+def refuse_overwriting_inputs(
+    outputs: Iterable[tuple[str, str | Path]],
+    inputs: Iterable[tuple[str, str | Path | None]],
+) -> None:
+    """Refuse to write a command's output over one of its input files.
+
+    Args:
+        outputs: ``(what, path)`` of each file the command writes (``("-o", "m.json")``).
+        inputs: ``(what, path)`` of each file it reads (``("the task file", "t.toml")``);
+            ``None`` paths are skipped.
+
+    Raises:
+        InvalidInputError: an output that is an input, naming both (before anything is read).
+    """
+    given = [(what, p) for what, p in inputs if p is not None]
+    for what_out, out in outputs:
+        for what_in, inp in given:
+            if same_file(out, inp):
+                raise InvalidInputError(
+                    f"{what_out} {out} would overwrite {what_in} {inp}, an input of the "
+                    "command; give another output path"
+                )
 
 
 def is_temporary(path: str | Path) -> bool:
@@ -221,19 +258,30 @@ def _process_alive(pid: int) -> bool:
 
 # ---------------------------------------------------------------------------------- reading
 def read_text(path: str | Path) -> str:
-    """The text of a user's file: UTF-8 (a BOM is dropped) or UTF-16 with a BOM.
+    """The text of a user's file: UTF-8, after a byte-order mark (BOM) if there is one.
 
     Raises:
         OSError: the file cannot be read (as :func:`open`).
-        UnicodeDecodeError: the bytes are not text in those encodings.
+        UnicodeDecodeError: the bytes are not UTF-8 (a UTF-16 file is named as such).
     """
     return decode_text(Path(path).read_bytes())
 
 
 def decode_text(data: bytes) -> str:
-    """``data`` as text: UTF-16 when it starts with a UTF-16 BOM, else UTF-8 (BOM dropped)."""
+    """``data`` as UTF-8 text, without its BOM (TOML and JSON files are UTF-8; Windows
+    editors start them with a BOM).
+
+    Raises:
+        UnicodeDecodeError: not UTF-8; the message of a UTF-16 text (a UTF-16 BOM) says so.
+    """
     if data[:2] in (codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE):
-        return data.decode("utf-16")
+        raise UnicodeDecodeError(
+            "utf-8",
+            data,
+            0,
+            2,
+            "the file is UTF-16 text (it starts with a UTF-16 BOM); save it as UTF-8",
+        )
     return data.decode("utf-8-sig")
 
 

@@ -16,7 +16,12 @@ import numpy as np
 from ikkt import Demonstration, LearnedModel, optimize, progress
 from ikkt.demos.recordings import degrees_error, read_recording, to_demonstration
 from ikkt.errors import DegreesError, InvalidInputError
-from ikkt.files import read_text, write_json_atomic, write_text_atomic
+from ikkt.files import (
+    read_text,
+    refuse_overwriting_inputs,
+    write_json_atomic,
+    write_text_atomic,
+)
 from ikkt.task import Scene, Task, describe_task, load_scenes, load_task, scene_for
 
 from .args import nonnegative_float, nonnegative_int, output_dir, output_path, positive_float
@@ -98,6 +103,12 @@ def _simulate_one(task: Task, scene: Scene, theta: dict[str, float], args: Any, 
 def _simulate(args: argparse.Namespace) -> Outcome:
     task = load_task(args.task)
     scenes = load_scenes(args.env)
+    out = Path(args.output)
+    refuse_overwriting_inputs(
+        [("the recording", out / f"{s.name}.csv") for s in scenes]
+        + [("the facts file", out / SIMULATION_FILE)],
+        [("the task file", args.task), ("the scene file", args.env)],
+    )
     pb = task.problem()
     theta = theta_for(pb, parse_theta(args.theta))
     for name, v in (("--noise", args.noise), ("--jitter", args.jitter)):

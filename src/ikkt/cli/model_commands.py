@@ -25,6 +25,7 @@ from ikkt import (
     refine_theta,
 )
 from ikkt.errors import InvalidInputError, LearningError
+from ikkt.files import refuse_overwriting_inputs
 from ikkt.learning import RefineResult, violations_warned_once
 from ikkt.task import Scene, Task, load_scenes, load_task
 
@@ -140,6 +141,8 @@ def refine(
 
 
 def _learn(args: argparse.Namespace) -> Outcome:
+    inputs = [("the task file", args.task), *(("demonstration", d) for d in args.demos)]
+    refuse_overwriting_inputs([("-o", args.output)], inputs)
     task = load_task(args.task)
     pb = task.problem()
     demos = [Demonstration.load(d, pb) for d in args.demos]
@@ -248,6 +251,10 @@ def _plan_output(text: str) -> str:
 
 
 def _plan(args: argparse.Namespace) -> Outcome:
+    refuse_overwriting_inputs(
+        [("the plan file", f) for f in _plan_files(args.output)],
+        [("the source", args.source), ("the scene file", args.env), ("--init", args.init)],
+    )
     task, theta, origin = _source(args)
     scene = _scene(args)
     pb = task.problem()

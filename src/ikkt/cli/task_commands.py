@@ -14,7 +14,7 @@ import pinocchio as pin
 
 from ikkt import Robot, robots
 from ikkt.errors import InvalidInputError
-from ikkt.files import write_text_atomic
+from ikkt.files import refuse_overwriting_inputs, write_text_atomic
 from ikkt.task import describe_task, load_task
 
 from .args import output_path
@@ -212,6 +212,7 @@ def starter_task(robot: Robot, urdf: str | None, task_dir: Path, frame: str | No
 
 def _init(args: argparse.Namespace) -> Outcome:
     dest = Path(args.output)
+    refuse_overwriting_inputs([("-o", dest)], [("the URDF", args.urdf)])
     if dest.exists() and not args.force:
         raise InvalidInputError(f"{dest} exists; pass --force to overwrite it")
     options = {k: float(v) for k, v in parse_pairs(args.option, "--option").items()}

@@ -23,6 +23,7 @@ from ikkt.cli.args import (
     tcp_port,
 )
 from ikkt.errors import IkktError
+from ikkt.files import refuse_overwriting_inputs
 
 from .scene import MISSING_EXTRA
 
@@ -115,6 +116,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``ikkt show``; 0 on success (library errors propagate as :class:`IkktError`)."""
+    refuse_overwriting_inputs(
+        [(flag, path) for flag, path in (("--html", args.html), ("--png", args.png)) if path],
+        [*(("the motion file", f) for f in args.files), ("the URDF", args.urdf)],
+    )
     try:  # the extra first, before any work
         import viser  # noqa: F401
     except ImportError:
