@@ -2484,3 +2484,27 @@ def test_writing_through_a_symbolic_link_keeps_the_link(tmp_path: Path) -> None:
     write_json_atomic(dangling, {"a": 1})
     assert dangling.is_symlink() and json.loads((tmp_path / "new.json").read_text()) == {"a": 1}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["link.csv", "new.json", "real.csv", "sub"]
+
+
+@pytest.mark.parametrize(
+    "extra,why",
+    [
+        ("gripper,panda_joint1", "'panda_joint1' is a joint"),
+        ("time", "'time' would be read as a time column"),
+        ("stamp_ns", "'stamp_ns' would be read as a time column"),
+        ("g,g", "'g' is given twice"),
+    ],
+)
+def test_simulate_extra_columns_that_import_would_refuse_are_refused(
+    extra: str, why: str, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    """``--extra-columns panda_joint1`` (or ``time``) wrote recordings that ``ikkt import``
+    refused ("appear more than once"): refused before any solve, nothing written."""
+    monkeypatch.chdir(tmp_path)
+    reach().to_task().save("t.toml")
+    (tmp_path / "s.toml").write_text("[scenes.a]\ntarget = [0.4, 0.1, 0.3]\n")
+    err = _cli_error(
+        ["simulate", "t.toml", "--env", "s.toml", "--extra-columns", extra, "-o", "out"], capsys
+    )
+    assert f"--extra-columns: {why}" in err and "ikkt import would refuse" in err, err
+    assert not (tmp_path / "out").exists()

@@ -14,7 +14,12 @@ from typing import Any
 import numpy as np
 
 from ikkt import Demonstration, LearnedModel, optimize, progress
-from ikkt.demos.recordings import degrees_error, read_recording, to_demonstration
+from ikkt.demos.recordings import (
+    degrees_error,
+    read_recording,
+    time_column_unit,
+    to_demonstration,
+)
 from ikkt.errors import DegreesError, InvalidInputError
 from ikkt.files import (
     read_text,
@@ -100,8 +105,31 @@ def _simulate_one(task: Task, scene: Scene, theta: dict[str, float], args: Any, 
     }
 
 
+def _extra_columns(text: str | None, joints: tuple[str, ...]) -> list[str]:
+    """``--extra-columns``: names that are no joint, no time column and not repeated, so that
+    ``ikkt import`` reads the recordings written with them."""
+    names = split_list(text) or []
+    for i, name in enumerate(names):
+        why = (
+            "is a joint of the task's robot (its column is written already)"
+            if name in joints
+            else "would be read as a time column (the recording has one already)"
+            if time_column_unit(name)[0]
+            else "is given twice"
+            if name in names[:i]
+            else None
+        )
+        if why is not None:
+            raise InvalidInputError(
+                f"--extra-columns: {name!r} {why}; ikkt import would refuse the recording: "
+                "give other names"
+            )
+    return names
+
+
 def _simulate(args: argparse.Namespace) -> Outcome:
     task = load_task(args.task)
+    _extra_columns(args.extra_columns, task.robot.joint_names)
     scenes = load_scenes(args.env)
     out = Path(args.output)
     refuse_overwriting_inputs(
