@@ -39,6 +39,7 @@ from ikkt import (
     UnknownParameterError,
 )
 from ikkt.cli import main
+from ikkt.demos.recordings import Recording
 from ikkt.features import (
     AxisCoordinates,
     BoxClearance,
@@ -844,6 +845,12 @@ TERMS = [
         "custom-returns-nan",
     ),
     case(
+        lambda t: evaluate_custom(lambda w, e: complex(1.0, 0.0)),
+        InvalidInputError,
+        "custom feature 'mine': fn holds complex numbers (complex128, imaginary parts 0)",
+        "custom-complex",
+    ),
+    case(
         lambda t: evaluate_custom(lambda w, e: 1 / 0),
         InvalidInputError,
         "ZeroDivisionError",
@@ -870,6 +877,12 @@ PROBLEMS = [
     case(lambda t: ikkt.MotionProblem(panda(), T="10"), InvalidInputError, "horizon T", "T-text"),
     case(lambda t: ikkt.MotionProblem(panda(), T=True), InvalidInputError, "horizon T", "T-bool"),
     case(lambda t: ikkt.MotionProblem(panda(), T=5, tau=0.0), InvalidInputError, "tau", "tau-zero"),
+    case(
+        lambda t: ikkt.MotionProblem(panda(), T=5, x0=panda().home + 0j),
+        InvalidInputError,
+        "x0 holds complex numbers (complex128",
+        "x0-complex",
+    ),
     case(
         lambda t: ikkt.MotionProblem(panda(), T=5, tau=-0.1),
         InvalidInputError,
@@ -1150,6 +1163,24 @@ OPTIONS = [
 
 SOLVE = [
     case(
+        lambda t: ikkt.optimize(reach(), {"transition": 1 + 1j}, SCENE),
+        InvalidInputError,
+        "theta holds complex numbers",
+        "theta-complex",
+    ),
+    case(
+        lambda t: ikkt.optimize(reach(), None, {**SCENE, "target": np.add(SCENE["target"], 0j)}),
+        InvalidInputError,
+        "y['target'] holds complex numbers",
+        "y-complex",
+    ),
+    case(
+        lambda t: ikkt.optimize(reach(), None, SCENE, init=reach().initial_trajectory() + 0j),
+        InvalidInputError,
+        "init holds complex numbers",
+        "init-complex",
+    ),
+    case(
         lambda t: ikkt.optimize("problem"),
         InvalidInputError,
         "MotionProblem",
@@ -1232,6 +1263,24 @@ DEMOS = [
     ),
     case(lambda t: demo_cfg(x=[[0.0, np.nan]]), DemonstrationError, "x contains NaN", "demo-x-nan"),
     case(lambda t: demo_cfg(x="abc"), DemonstrationError, "x must be numeric", "demo-x-text"),
+    case(
+        lambda t: demo_cfg(x=np.zeros((3, 2)) + 1j),
+        DemonstrationError,
+        "x holds complex numbers",
+        "demo-x-complex",
+    ),
+    case(
+        lambda t: demo_cfg(x=[[0.0, 0.0], [0.0, 2 + 1e-9j]]),
+        DemonstrationError,
+        "x holds complex numbers (first at index (1, 1): (2+1e-09j))",
+        "demo-x-python-complex",
+    ),
+    case(
+        lambda t: Recording(np.arange(3.0) + 0j, np.zeros((3, 1)), ("j",)),
+        DemonstrationError,
+        "t holds complex numbers",
+        "recording-t-complex",
+    ),
     case(lambda t: demo_cfg(x=np.zeros((0, 2))), DemonstrationError, "T, n ≥ 1", "demo-x-empty"),
     case(
         lambda t: demo_cfg(prefix=np.zeros((2, 3))),

@@ -8,11 +8,12 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from collections.abc import Set as AbstractSet
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import InvalidInputError
+from .errors import IkktError, InvalidInputError
 
 
 def as_float_array(
@@ -26,10 +27,15 @@ def as_float_array(
         shape: expected shape; ``None`` entries match any size.
 
     Raises:
-        InvalidInputError: not numeric, wrong shape, or containing NaN/inf.
+        InvalidInputError: not numeric, complex, wrong shape, or containing NaN/inf.
     """
     try:
-        arr = np.asarray(value, dtype=np.float64)
+        raw = np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{name} must be numeric, got {type(value).__name__}") from exc
+    check_real(raw, name)
+    try:
+        arr = raw.astype(np.float64, copy=False)
     except (TypeError, ValueError) as exc:
         raise InvalidInputError(f"{name} must be numeric, got {type(value).__name__}") from exc
     if shape is not None:
@@ -46,6 +52,34 @@ def as_float_array(
             f"{name} contains NaN or inf (first at index {where}); give finite values"
         )
     return arr
+
+
+def check_real(arr: NDArray[Any], name: str, error: type[IkktError] = InvalidInputError) -> None:
+    """Refuse complex numbers in ``arr`` (numpy would drop their imaginary parts silently, with
+    only a ``ComplexWarning``), naming ``name`` and the first complex entry.
+
+    Raises:
+        error: a complex array, or an object array holding a complex number.
+    """
+    if arr.dtype.kind == "c":
+        if not np.any(arr.imag):
+            raise error(
+                f"{name} holds complex numbers ({arr.dtype}, imaginary parts 0); give real "
+                "values (take .real)"
+            )
+        flat = int(np.flatnonzero(arr.imag)[0])
+    elif arr.dtype.kind == "O":
+        hits = [i for i, v in enumerate(arr.flat) if isinstance(v, (complex, np.complexfloating))]
+        if not hits:
+            return
+        flat = hits[0]
+    else:
+        return
+    where = tuple(int(i) for i in np.unravel_index(flat, arr.shape)) if arr.ndim else ()
+    raise error(
+        f"{name} holds complex numbers (first at index {where}: {arr.flat[flat]}); give real "
+        "values (take .real if the imaginary parts are rounding noise)"
+    )
 
 
 def check_fields(

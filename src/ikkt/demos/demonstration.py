@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..checks import check_real
 from ..errors import DemonstrationError, IkktError
 from ..files import check_path
 from ..problem import MotionProblem
@@ -35,7 +36,11 @@ Array = NDArray[np.float64]
 def _finite_array(value: ArrayLike, what: str, ndim: int | None = None) -> Array:
     """``value`` as a finite float array, or :class:`DemonstrationError` naming ``what``."""
     try:
-        arr = np.array(value, dtype=np.float64)
+        raw = np.asarray(value)
+        check_real(raw, what, DemonstrationError)
+        arr = np.array(raw, dtype=np.float64)
+    except DemonstrationError:
+        raise
     except (TypeError, ValueError) as exc:
         raise DemonstrationError(f"{what} must be numeric ({exc})") from exc
     if ndim is not None and arr.ndim != ndim:

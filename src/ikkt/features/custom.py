@@ -7,6 +7,7 @@ from collections.abc import Callable, Mapping, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from ..checks import check_real
 from ..errors import InvalidInputError
 from ..robot import Robot
 from .base import Array, Context, Feature
@@ -92,7 +93,11 @@ class CustomFeature(Feature):
 
     def _check(self, out: object, shape: tuple[int, ...], what: str) -> Array:
         try:
-            arr = np.asarray(out, dtype=np.float64)
+            raw = np.asarray(out)
+            check_real(raw, f"custom feature {self.name!r}: {what}")
+            arr = raw.astype(np.float64, copy=False)
+        except InvalidInputError:
+            raise
         except (TypeError, ValueError):
             raise InvalidInputError(
                 f"custom feature {self.name!r}: {what} returned {type(out).__name__}, "

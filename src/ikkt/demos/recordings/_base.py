@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ...checks import check_real
 from ...errors import DegreesError, IkktError, InvalidInputError, RecordingError
 from ...problem import MotionProblem
 from ...robot import Robot
@@ -90,6 +91,8 @@ class Recording:
 
     def __post_init__(self) -> None:
         who = self.source
+        check_real(np.asarray(self.t), f"{who}: t", RecordingError)
+        check_real(np.asarray(self.q), f"{who}: q", RecordingError)
         t = np.asarray(self.t, dtype=np.float64)
         q = np.asarray(self.q, dtype=np.float64)
         names = tuple(str(j) for j in self.joint_names)
