@@ -878,6 +878,24 @@ PROBLEMS = [
     case(lambda t: ikkt.MotionProblem(panda(), T=True), InvalidInputError, "horizon T", "T-bool"),
     case(lambda t: ikkt.MotionProblem(panda(), T=5, tau=0.0), InvalidInputError, "tau", "tau-zero"),
     case(
+        lambda t: ikkt.MotionProblem(panda(), T=5, x0=np.zeros(7)),
+        InvalidInputError,
+        "x0[3] = 0 for joint 'panda_joint4' of robot 'panda' is outside its limits [-3.0718",
+        "x0-outside-limits",
+    ),
+    case(
+        lambda t: ikkt.MotionProblem(panda(), T=5, order=1, prefix=np.zeros((1, 7))),
+        InvalidInputError,
+        "prefix[0][3] = 0 for joint 'panda_joint4'",
+        "prefix-outside-limits",
+    ),
+    case(
+        lambda t: ikkt.MotionProblem(panda(), T=5).set_prefix(x0=panda().upper + 0.1),
+        InvalidInputError,
+        "x0[0] = 2.9973 for joint 'panda_joint1'",
+        "set-prefix-outside-limits",
+    ),
+    case(
         lambda t: ikkt.MotionProblem(panda(), T=5, x0=panda().home + 0j),
         InvalidInputError,
         "x0 holds complex numbers (complex128",

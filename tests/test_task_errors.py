@@ -79,6 +79,10 @@ CASES = [
      ["must be 0, 1 or 2"]),
     ("x0 length", "tau = 0.05\n", "tau = 0.05\n\n[start]\nx0 = [0, 0, 0]\n", "start.x0",
      "x0 = [0, 0, 0]", ["must have shape [7]"]),
+    ("x0 outside the joint limits", "tau = 0.05\n",
+     "tau = 0.05\n\n[start]\nx0 = [0, 0, 0, 0, 0, 0, 0]\n", "start.x0",
+     "x0 = [0, 0, 0, 0, 0, 0, 0]",
+     ["x0[3] = 0 for joint 'panda_joint4'", "outside its limits [-3.0718, -0.0698]"]),
     ("env default shape", 'default = [0.45, 0.2, 0.35]', "default = [0.45, 0.2]",
      "env.target.default", "default = [0.45, 0.2]", ["must have shape [3]"]),
     ("env shape vs feature", "shape = [3]\ndefault", "shape = [2]\ndefault", "env.target.default",
@@ -246,6 +250,9 @@ def test_bad_scenes_name_the_scene_key_and_fix(tmp_path: Path) -> None:
         task.environment(three)
     with pytest.raises(TaskError, match=r"gives no value for 'obstacle' .* default = \[\.\.\.\]"):
         task.environment(four)  # no default for obstacle: the missing-default case
+    (tmp_path / "x0.toml").write_text("[scenes.one]\nx0 = [0, 0, 0, 0, 0, 0, 0]\n")
+    with pytest.raises(TaskError, match=r"x0\.toml:2: scenes\.one\.x0: .*'panda_joint4'.* limits"):
+        load_scenes(tmp_path / "x0.toml")[0].start_for(task)
     (tmp_path / "nan.toml").write_text("[scenes.one]\ntarget = [0.4, inf, 0.3]\n")
     with pytest.raises(TaskError, match=r"nan\.toml:2: scenes\.one\.target\[1\]: must be a finite"):
         load_scenes(tmp_path / "nan.toml")  # TOML reads inf as a number

@@ -172,7 +172,8 @@ class MotionProblem:
         task: the :class:`ikkt.task.Task` the problem was built from, if any.
 
     Raises:
-        InvalidInputError: T < 1, tau ≤ 0, order outside 0..2, or bad x0/prefix shapes/values.
+        InvalidInputError: T < 1, tau ≤ 0, order outside 0..2, or bad x0/prefix shapes/values
+            (NaN/inf, complex, or a configuration outside the joint limits).
     """
 
     def __init__(
@@ -244,20 +245,24 @@ class MotionProblem:
         return (self.order + 1) * self.n - 1
 
     def set_prefix(self, x0: ArrayLike | None = None, prefix: ArrayLike | None = None) -> None:
-        """Set the fixed configurations before ``x_1`` (see the class docstring)."""
+        """Set the fixed configurations before ``x_1`` (see the class docstring).
+
+        Raises:
+            InvalidInputError: a wrong shape, NaN/inf, or a configuration outside the joint
+                limits (naming the joint, its value and its limits; as ``Robot(home=...)``).
+        """
         k, n = self.order, self.n
+        start = self.robot.home if x0 is None else self.robot.check_configuration(x0, "x0")
         if prefix is not None:
-            self.prefix = as_float_array(prefix, "prefix", (k, n))
+            pre = as_float_array(prefix, "prefix", (k, n))
+            for i, row in enumerate(pre):
+                self.robot.check_limits(row, f"prefix[{i}]")
         else:
-            start = self.robot.home if x0 is None else self.robot.check_configuration(x0, "x0")
-            self.prefix = np.tile(start, (k, 1))
-        self.x0 = (
-            self.prefix[-1].copy()
-            if k > 0
-            else (
-                self.robot.home.copy() if x0 is None else self.robot.check_configuration(x0, "x0")
-            )
-        )
+            pre = np.tile(start, (k, 1))
+        if k == 0 or prefix is None:
+            self.robot.check_limits(start, "x0")
+        self.prefix = pre
+        self.x0 = pre[-1].copy() if k > 0 else start.copy()
 
     def resolve_times(self, times: TimeSpec) -> NDArray[np.intp]:
         """Time steps of a selection.

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import TaskError
+from ..errors import IkktError, TaskError
 from ._schema import Table, check_finite, number_array
 from ._source import Source, read_file, suggest
 from ._toml import dumps
@@ -84,11 +84,16 @@ class Scene:
         if "x0" in self.start and "prefix" in self.start:
             raise t.error("prefix", f"scene {self.name!r}: give x0 or prefix, not both")
         n, k = task.robot.n, task.horizon.order
-        if "prefix" in self.start:
-            return None, number_array(t, "prefix", (k, n)).astype(float)
-        if "x0" in self.start:
-            return number_array(t, "x0", (n,)).astype(float), None
-        return None, None
+        key = "prefix" if "prefix" in self.start else "x0" if "x0" in self.start else None
+        if key is None:
+            return None, None
+        value = number_array(t, key, (k, n) if key == "prefix" else (n,)).astype(float)
+        for i, row in enumerate(value if key == "prefix" else [value]):
+            try:
+                task.robot.check_limits(row, f"{key}[{i}]" if key == "prefix" else key)
+            except IkktError as exc:
+                raise t.error(key, f"scene {self.name!r}: {exc}") from None
+        return (None, value) if key == "prefix" else (value, None)
 
     def to_dict(self) -> dict[str, Any]:
         """The scene's table."""

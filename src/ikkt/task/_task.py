@@ -265,7 +265,9 @@ class Task:
                 scaling=self.scaling,  # type: ignore[arg-type]
             )
         except IkktError as exc:
-            raise self.source.error(("start",), str(exc)) from None
+            given = self.data.get("start")
+            keys = [k for k in ("prefix", "x0") if isinstance(given, Mapping) and k in given]
+            raise self.source.error(("start", *keys[:1]), str(exc)) from None
         for s in self.terms:
             try:
                 if s.kind == "cost":
