@@ -2575,3 +2575,71 @@ def test_simulate_extra_columns_that_import_would_refuse_are_refused(
     )
     assert f"--extra-columns: {why}" in err and "ikkt import would refuse" in err, err
     assert not (tmp_path / "out").exists()
+
+
+# ================================================================================ all or nothing
+def test_all_or_nothing_writes_every_file_or_none(tmp_path: Path) -> None:
+    from ikkt.files import all_or_nothing
+
+    old = write_text_atomic(tmp_path / "old.txt", "old")
+    with pytest.raises(InvalidInputError, match="b.json"):
+        with all_or_nothing():
+            write_text_atomic(tmp_path / "new" / "deep" / "a.txt", "a")
+            write_text_atomic(old, "new")
+            assert old.read_text() == "old"  # renamed at the end only
+            write_json_atomic(tmp_path / "b.json", {"x": float("nan")})
+    assert old.read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["old.txt"]  # no folder, no temp
+    with pytest.raises(KeyboardInterrupt), all_or_nothing():
+        write_text_atomic(tmp_path / "a.txt", "a")
+        raise KeyboardInterrupt
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["old.txt"]
+    with all_or_nothing():
+        write_text_atomic(tmp_path / "new" / "a.txt", "a")
+        with all_or_nothing():  # nested: part of the outer block
+            write_text_atomic(old, "new")
+        assert old.read_text() == "old"
+    assert old.read_text() == "new" and (tmp_path / "new" / "a.txt").read_text() == "a"
+    assert not [p for p in tmp_path.rglob("*") if is_temporary(p)]
+
+
+def _reach_files(tmp_path: Path) -> None:
+    reach().to_task().save(tmp_path / "t.toml")
+    good = f"target = {SCENE['target']}\nobstacle = {SCENE['obstacle']}\n"
+    (tmp_path / "s.toml").write_text(
+        f"[scenes.a]\n{good}\n[scenes.b]\ntarget = [0.4, 0.1]\nobstacle = [0.4, 0.0, 0.6]\n"
+    )
+
+
+def test_simulate_writes_nothing_when_a_later_scene_fails(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    """Scene a was solved and written, then scene b failed: out/a.csv stayed, without
+    simulation.json. Now nothing is written, and the error says so."""
+    monkeypatch.chdir(tmp_path)
+    _reach_files(tmp_path)
+    err = _cli_error(["simulate", "t.toml", "--env", "s.toml", "-o", "out"], capsys)
+    assert "scenes.b.target: must have shape [3]" in err and err.strip().endswith(
+        "nothing written"
+    ), err
+    assert not (tmp_path / "out").exists()
+
+
+def test_import_writes_nothing_when_a_later_recording_fails(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    """``ikkt import a.csv b.csv -o d`` left d/a.npz (unmentioned) when b.csv failed."""
+    monkeypatch.chdir(tmp_path)
+    _reach_files(tmp_path)
+    (tmp_path / "s.toml").write_text(
+        f"target = {SCENE['target']}\nobstacle = {SCENE['obstacle']}\n"
+    )
+    assert main(["simulate", "t.toml", "--env", "s.toml", "-o", "rec"]) == 0
+    (tmp_path / "rec" / "b.csv").write_text("time,panda_joint1\n0,0\n0.1,0\n")
+    capsys.readouterr()
+    argv = ["import", "rec/s.csv", "rec/b.csv", "--task", "t.toml", "--env", "s.toml"]
+    err = _cli_error([*argv, "-o", "d"], capsys)
+    assert "b.csv" in err and err.strip().endswith("nothing written"), err
+    assert not (tmp_path / "d").exists()
+    assert main(["import", "rec/s.csv", "--task", "t.toml", "--env", "s.toml", "-o", "d"]) == 0
+    assert sorted(p.name for p in (tmp_path / "d").iterdir()) == ["s.npz"]

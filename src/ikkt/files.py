@@ -1,7 +1,7 @@
 """Every file ikkt writes goes through here; every ikkt file format's header is checked here.
 
 Writing (:func:`write_bytes_atomic`, :func:`write_text_atomic`, :func:`write_json_atomic`,
-:func:`write_atomic`):
+:func:`write_atomic`; several files all or none: :func:`all_or_nothing`):
 
 * atomic: the content goes to a temporary file in the destination's folder, which is flushed
   to disk (``fsync``) and renamed over the destination (``os.replace``); the folder is
@@ -25,13 +25,15 @@ from __future__ import annotations
 
 import codecs
 import contextlib
+import contextvars
 import io
 import json
 import math
 import os
 import secrets
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -108,10 +110,13 @@ def write_atomic(path: str | Path, write: Callable[[str], object], suffix: str =
     """
     del suffix
     dest = check_path(path)
+    batch = _BATCH.get()
     try:
         # a symbolic link stays one: its target is written (renaming onto the link replaced it)
         target = Path(os.path.realpath(dest)) if dest.is_symlink() else dest
         folder = target.parent
+        if batch is not None:  # folders made for the batch go again when it fails
+            batch.folders += [d for d in (folder, *folder.parents) if not d.exists()][::-1]
         folder.mkdir(parents=True, exist_ok=True)
         if target.is_dir():
             raise IsADirectoryError(f"{dest} is a folder")
@@ -124,6 +129,9 @@ def write_atomic(path: str | Path, write: Callable[[str], object], suffix: str =
         if mode is not None:
             os.chmod(tmp, mode)
         _fsync_path(tmp, os.O_RDONLY)
+        if batch is not None:  # inside all_or_nothing(): renamed when the block ends
+            batch.writes.append((tmp, target, dest))
+            return dest
         os.replace(tmp, target)
         _fsync_path(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
     except BaseException as exc:
@@ -133,6 +141,73 @@ def write_atomic(path: str | Path, write: Callable[[str], object], suffix: str =
             raise IkktError(f"cannot write {dest}: {exc.strerror or exc}") from exc
         raise
     return dest
+
+
+@dataclass
+class _Batch:
+    """The writes of an :func:`all_or_nothing` block: ``(temporary, target, destination)``,
+    and the folders created for them (parents first)."""
+
+    writes: list[tuple[Path, Path, Path]] = field(default_factory=list)
+    folders: list[Path] = field(default_factory=list)
+
+    def discard(self, start: int = 0) -> None:
+        """Remove the temporary files from ``writes[start:]``, and the folders made for the
+        batch when nothing was renamed (and they are empty)."""
+        for tmp, _, _ in self.writes[start:]:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        if start == 0:
+            for folder in reversed(self.folders):
+                with contextlib.suppress(OSError):
+                    folder.rmdir()
+
+
+_BATCH: contextvars.ContextVar[_Batch | None] = contextvars.ContextVar("ikkt_batch", default=None)
+
+
+@contextlib.contextmanager
+def all_or_nothing() -> Iterator[None]:
+    """Make the writes inside the block one: all of them, or none.
+
+    Every write in the block goes to its temporary file as usual (content written and flushed
+    to disk) but is renamed onto its destination only when the block ends without an error;
+    an error (or an interrupt) removes the temporary files, so nothing is written. A command
+    that writes several files computes and writes them inside one block. Inside the block a
+    destination still holds its old content (read nothing back that the block wrote). Nested
+    blocks join the outermost one.
+
+    Raises:
+        IkktError: a rename failed at the end (the message names the file and the files
+            renamed before it).
+    """
+    if _BATCH.get() is not None:
+        yield
+        return
+    batch = _Batch()
+    token = _BATCH.set(batch)
+    try:
+        yield
+    except BaseException:
+        batch.discard()
+        raise
+    finally:
+        _BATCH.reset(token)
+    _commit(batch)
+
+
+def _commit(batch: _Batch) -> None:
+    done: list[str] = []
+    for i, (tmp, target, dest) in enumerate(batch.writes):
+        try:
+            os.replace(tmp, target)
+        except OSError as exc:
+            batch.discard(i)
+            before = f" (written before it: {', '.join(done)})" if done else ""
+            raise IkktError(f"cannot write {dest}: {exc.strerror or exc}{before}") from exc
+        done.append(str(dest))
+    for folder in dict.fromkeys(target.parent for _, target, _ in batch.writes):
+        _fsync_path(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
 
 
 def same_file(a: str | Path, b: str | Path) -> bool:

@@ -33,6 +33,7 @@ from .args import nonnegative_float, nonnegative_int, output_dir, output_path, p
 from .workflow import (
     Outcome,
     add_json,
+    all_or_nothing,
     command,
     fmt_vec,
     parse_pairs,
@@ -127,6 +128,25 @@ def _extra_columns(text: str | None, joints: tuple[str, ...]) -> list[str]:
     return names
 
 
+def _simulation_facts(
+    args: argparse.Namespace, theta: dict[str, float], rate: float, rows: list[dict]
+) -> dict[str, Any]:
+    """The content of ``simulation.json``: how the recordings were made."""
+    total = sum(theta.values())
+    return {
+        "task": str(Path(args.task).resolve()),
+        "theta": theta,
+        "theta_normalised": {k: v / total for k, v in theta.items()},
+        "noise_rad": args.noise,
+        "jitter_ms": args.jitter,
+        "rate_hz": rate,
+        "time_unit": args.time_unit,
+        "extra_columns": split_list(args.extra_columns) or [],
+        "seed": args.seed,
+        "recordings": rows,
+    }
+
+
 def _simulate(args: argparse.Namespace) -> Outcome:
     task = load_task(args.task)
     _extra_columns(args.extra_columns, task.robot.joint_names)
@@ -151,24 +171,13 @@ def _simulate(args: argparse.Namespace) -> Outcome:
             f"({500 / rate:g} ms): the samples would change order"
         )
     rng = np.random.default_rng(args.seed)
-    rows = [
-        _simulate_one(task, s, theta, args, rng)
-        for s in progress.track(scenes, "simulated recordings", unit="scene")
-    ]
-    total = sum(theta.values())
-    facts = {
-        "task": str(Path(args.task).resolve()),
-        "theta": theta,
-        "theta_normalised": {k: v / total for k, v in theta.items()},
-        "noise_rad": args.noise,
-        "jitter_ms": args.jitter,
-        "rate_hz": rate,
-        "time_unit": args.time_unit,
-        "extra_columns": split_list(args.extra_columns) or [],
-        "seed": args.seed,
-        "recordings": rows,
-    }
-    write_json_atomic(Path(args.output) / SIMULATION_FILE, facts)
+    with all_or_nothing():  # a scene that fails leaves no recording of the others
+        rows = [
+            _simulate_one(task, s, theta, args, rng)
+            for s in progress.track(scenes, "simulated recordings", unit="scene")
+        ]
+        facts = _simulation_facts(args, theta, rate, rows)
+        write_json_atomic(out / SIMULATION_FILE, facts)
     lines = [
         f"{r['file']}: {r['samples']} samples at {r['rate_hz']:g} Hz (scene {r['scene']}, "
         f"max violation {r['max_violation']:.1e})"
@@ -298,10 +307,11 @@ def _import_text(r: dict[str, Any]) -> str:
 def _import(args: argparse.Namespace) -> Outcome:
     task = load_task(args.task)
     scenes = load_scenes(args.env) if args.env else None
-    rows = [
-        _import_one(args, task, scenes, r)
-        for r in progress.track(args.recordings, "recordings", unit="file")
-    ]
+    with all_or_nothing():  # a recording that fails leaves no demonstration of the others
+        rows = [
+            _import_one(args, task, scenes, r)
+            for r in progress.track(args.recordings, "recordings", unit="file")
+        ]
     return 0, {"demonstrations": rows}, "\n".join(_import_text(r) for r in rows)
 
 

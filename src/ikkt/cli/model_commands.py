@@ -30,7 +30,16 @@ from ikkt.learning import RefineResult, violations_warned_once
 from ikkt.task import Scene, Task, load_scenes, load_task
 
 from .args import finite_float, nonnegative_float, output_path, positive_float
-from .workflow import Outcome, add_json, command, fmt_vec, parse_theta, split_list, theta_for
+from .workflow import (
+    Outcome,
+    add_json,
+    all_or_nothing,
+    command,
+    fmt_vec,
+    parse_theta,
+    split_list,
+    theta_for,
+)
 
 # ----------------------------------------------------------------------------- learn
 #: the estimators of ``ikkt learn``; the default is robust (docs/learning.md, "The default")
@@ -278,8 +287,9 @@ def _plan(args: argparse.Namespace) -> Outcome:
         "notes": sol.notes,
     }
     npz_path, csv_path = _plan_files(args.output)
-    npz = demo.save(npz_path)
-    csv = demo.to_csv(csv_path)
+    with all_or_nothing():
+        npz = demo.save(npz_path)
+        csv = demo.to_csv(csv_path)
     residuals = _targets(pb, sol, y)
     payload = {"plan": str(npz), "csv": str(csv), **demo.metadata["plan"], "residuals": residuals}
     lines = [f"planned {task.name!r} from {origin} in scene {payload['scene'] or '(defaults)'}"]

@@ -11,17 +11,21 @@
 
 Every command takes ``--json`` (one JSON object on stdout, for scripts) and exits with status 2
 and ``error: ...`` on stderr on bad input (with ``--json`` also ``{"error": ...}`` on stdout).
+A command that writes several files (``simulate``, ``import``, ``plan``) writes all of them or,
+when one item fails, none ("...; nothing written"); no output may be one of its inputs.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
+from ikkt import files
 from ikkt.cli import output
 from ikkt.errors import IkktError, InvalidInputError
 from ikkt.files import to_jsonable
@@ -51,6 +55,21 @@ def command(fn: Callable[[argparse.Namespace], Outcome]) -> Callable[[argparse.N
 
     run.__doc__ = fn.__doc__
     return run
+
+
+@contextlib.contextmanager
+def all_or_nothing() -> Iterator[None]:
+    """The files a command writes in the block are written all or none
+    (:func:`ikkt.files.all_or_nothing`); an error's message then ends with "nothing written"."""
+    try:
+        with files.all_or_nothing():
+            yield
+    except IkktError as exc:
+        note = "nothing written"
+        exc.args = (f"{exc.args[0]}; {note}" if exc.args else note, *exc.args[1:])
+        if exc.cli_hint is not None:
+            exc.cli_hint = f"{exc.cli_hint}; {note}"
+        raise
 
 
 def add_json(p: argparse.ArgumentParser) -> None:
