@@ -1416,6 +1416,18 @@ DEMOS = [
 
 DEMO_FILES = [
     case(
+        lambda t: reach_demo().save(t / "x.csv"),
+        InvalidInputError,
+        "names a .csv file; write CSV with demo.to_csv(path)",
+        "demo-save-csv-name",
+    ),
+    case(
+        lambda t: reach_demo().to_csv(t / "y.npz"),
+        InvalidInputError,
+        "names an .npz file; write .npz with demo.save(path)",
+        "demo-to-csv-npz-name",
+    ),
+    case(
         lambda t: ikkt.Demonstration.load(t / "missing.npz"),
         DemonstrationError,
         "does not exist",
@@ -2005,6 +2017,7 @@ CLI_CASES = [
     P(["reach", "--T", "0"], "--T", id="cli-T-zero"),
     P(["reach", "--T", "abc"], "--T", id="cli-T-text"),
     P(["reach", "--T", "2.5"], "--T", id="cli-T-float"),
+    P(["reach", "--T", "100001"], "T ≤ 100000", id="cli-T-too-large"),
     P(["reach", "--duration", "-1"], "--duration", id="cli-duration-negative"),
     P(["reach", "--duration", "nan"], "--duration", id="cli-duration-nan"),
     P(["reach", "--duration", "inf"], "--duration", id="cli-duration-inf"),
@@ -2643,3 +2656,46 @@ def test_import_writes_nothing_when_a_later_recording_fails(
     assert not (tmp_path / "d").exists()
     assert main(["import", "rec/s.csv", "--task", "t.toml", "--env", "s.toml", "-o", "d"]) == 0
     assert sorted(p.name for p in (tmp_path / "d").iterdir()) == ["s.npz"]
+
+
+def test_a_wrongly_named_demonstration_file_is_not_written(tmp_path: Path) -> None:
+    """``save("x.csv")`` wrote ``x.csv.npz`` and ``to_csv("y.npz")`` CSV text into y.npz."""
+    for call in (
+        lambda: reach_demo().save(tmp_path / "x.CSV"),
+        lambda: reach_demo().to_csv(tmp_path / "y.npz"),
+    ):
+        with pytest.raises(InvalidInputError):
+            call()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_running_out_of_memory_is_a_one_line_user_error(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    """A MemoryError (an input too large: T, rate) was "internal error ... this is a bug"
+    (exit 3); it is a one-line error naming the size, exit 2. Too many samples for simulate
+    are refused before any work."""
+    from ikkt.cli import data_commands
+    from ikkt.experiments import reach as reach_module
+
+    monkeypatch.chdir(tmp_path)
+    _reach_files(tmp_path)
+    (tmp_path / "s.toml").write_text(
+        f"target = {SCENE['target']}\nobstacle = {SCENE['obstacle']}\n"
+    )
+    err = _cli_error(
+        ["simulate", "t.toml", "--env", "s.toml", "--rate", "5.5e6", "-o", "o"], capsys
+    )
+    assert "--rate 5.5e+06 Hz gives 11000001 samples" in err and "≤ 10000000" in err, err
+
+    def too_large(*args: Any, **kw: Any) -> Any:
+        raise MemoryError
+
+    monkeypatch.setattr(data_commands, "optimize", too_large)
+    err = _cli_error(["simulate", "t.toml", "--env", "s.toml", "--rate", "50", "-o", "o"], capsys)
+    assert err.startswith("error: ran out of memory (T = 10 steps, 101 samples per recording"), err
+    assert "use a smaller horizon" in err and "bug" not in err, err
+    monkeypatch.setattr(reach_module, "reach_problem", too_large)
+    err = _cli_error(["reach", "--T", "10"], capsys)
+    assert err.startswith("error: ran out of memory;") and "bug" not in err, err
+    assert not (tmp_path / "o").exists()

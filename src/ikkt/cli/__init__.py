@@ -11,10 +11,11 @@
 
 The command never prints a traceback. Exit status: 0 success; 1 a run that finished but did
 not meet its goal (e.g. the solver did not converge); 2 a user error: a bad flag, value or
-path, a library error (``error: ...`` on one line) or a missing optional package (the message
-names the extra to install); 3 an internal error (``error: internal error ...``, with a hint
-to report it; ``-vv`` adds the traceback); 130 interrupted; 141 the output pipe was closed
-(``ikkt robots | head``), which ends the command quietly.
+path, a library error (``error: ...`` on one line), a missing optional package (the message
+names the extra to install) or an input too large for the memory ("ran out of memory"); 3 an
+internal error (``error: internal error ...``, with a hint to report it; ``-vv`` adds the
+traceback); 130 interrupted; 141 the output pipe was closed (``ikkt robots | head``), which
+ends the command quietly.
 
 ``-v`` (one line per stage), ``-vv`` (solver detail) and ``-q`` (only errors) go anywhere on the
 line; progress bars are drawn on a terminal only (cli/output.py). Optional packages a command
@@ -37,10 +38,10 @@ from ikkt.cli import extras, output, plot_command, workflow
 from ikkt.cli.args import (
     USAGE_ERROR,
     ArgumentParser,
+    horizon_steps,
     output_dir,
     output_path,
     positive_float,
-    positive_int,
 )
 from ikkt.errors import IkktError
 
@@ -125,7 +126,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("reach", help="Panda reaching example with an obstacle")
-    p.add_argument("--T", type=positive_int, default=100, help="number of time steps (default 100)")
+    p.add_argument(
+        "--T", type=horizon_steps, default=100, help="number of time steps (default 100)"
+    )
     p.add_argument("--duration", type=positive_float, default=2.0, help="motion duration [s]")
     p.add_argument("--json", type=output_path, metavar="PATH", help="write the result as JSON")
     p.set_defaults(func=_reach)
@@ -185,10 +188,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
+    workflow.note_size(None)
     try:
         return int(args.func(args))
     except IkktError as exc:
         print(f"error: {exc.cli_message()}", file=sys.stderr)
+        return USAGE_ERROR
+    except MemoryError:  # too large an input (--T 1e9): a user error, said in one line
+        print(f"error: {workflow.out_of_memory()}", file=sys.stderr)
         return USAGE_ERROR
     except KeyboardInterrupt:
         return 130

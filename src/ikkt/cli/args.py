@@ -111,6 +111,18 @@ def positive_int(text: str) -> int:
     return _int_at_least(text, 1)
 
 
+def horizon_steps(text: str) -> int:
+    """A number of time steps T: 1..``ikkt.task.MAX_T`` (the bound of task files)."""
+    from ikkt.task import MAX_T
+
+    value = _int_at_least(text, 1)
+    if value > MAX_T:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} time steps are more than a horizon may have (T ≤ {MAX_T})"
+        )
+    return value
+
+
 def nonnegative_int(text: str) -> int:
     """An integer ≥ 0 (e.g. a random seed)."""
     return _int_at_least(text, 0)

@@ -36,6 +36,7 @@ from .workflow import (
     all_or_nothing,
     command,
     fmt_vec,
+    note_size,
     parse_pairs,
     parse_theta,
     split_list,
@@ -43,6 +44,8 @@ from .workflow import (
 )
 
 SIMULATION_FILE = "simulation.json"
+#: the most samples ``ikkt simulate`` writes per recording (~3 h at 1 kHz; a CSV of ~1 GB)
+MAX_SAMPLES = 10_000_000
 
 
 # ----------------------------------------------------------------------------- simulate
@@ -165,6 +168,13 @@ def _simulate(args: argparse.Namespace) -> Outcome:
     rate = args.rate if args.rate is not None else 1.0 / pb.tau  # --rate 0 is refused, not 1/τ
     if not rate > 0:
         raise InvalidInputError(f"--rate must be > 0 Hz, got {rate}")
+    samples = pb.T * pb.tau * rate + 1
+    note_size(f"T = {pb.T} steps, {samples:.0f} samples per recording at {rate:g} Hz")
+    if samples > MAX_SAMPLES:
+        raise InvalidInputError(
+            f"--rate {rate:g} Hz gives {samples:.0f} samples per recording of {pb.T * pb.tau:g} "
+            f"s, more than simulate writes (≤ {MAX_SAMPLES}); use a lower --rate"
+        )
     if args.jitter * 1e-3 >= 0.5 / rate:
         raise InvalidInputError(
             f"--jitter {args.jitter:g} ms is not below half the sampling step "
@@ -306,6 +316,7 @@ def _import_text(r: dict[str, Any]) -> str:
 
 def _import(args: argparse.Namespace) -> Outcome:
     task = load_task(args.task)
+    note_size(f"T = {task.horizon.T} steps")
     scenes = load_scenes(args.env) if args.env else None
     with all_or_nothing():  # a recording that fails leaves no demonstration of the others
         rows = [

@@ -36,6 +36,7 @@ from .workflow import (
     all_or_nothing,
     command,
     fmt_vec,
+    note_size,
     parse_theta,
     split_list,
     theta_for,
@@ -154,6 +155,7 @@ def _learn(args: argparse.Namespace) -> Outcome:
     refuse_overwriting_inputs([("-o", args.output)], inputs)
     task = load_task(args.task)
     pb = task.problem()
+    note_size(f"T = {pb.T} steps, {len(args.demos)} demonstrations")
     demos = [Demonstration.load(d, pb) for d in args.demos]
     options = task.learn_options(
         method=args.method,
@@ -267,6 +269,7 @@ def _plan(args: argparse.Namespace) -> Outcome:
     task, theta, origin = _source(args)
     scene = _scene(args)
     pb = task.problem()
+    note_size(f"T = {pb.T} steps")
     if scene is not None:
         x0, prefix = scene.start_for(task)
         if x0 is not None or prefix is not None:

@@ -38,10 +38,12 @@ def command(fn: Callable[[argparse.Namespace], Outcome]) -> Callable[[argparse.N
     """Wrap ``fn``: print its text (or its JSON with ``--json``); errors → status 2."""
 
     def run(args: argparse.Namespace) -> int:
+        note_size(None)
         try:
             status, payload, text = fn(args)
-        except IkktError as exc:
-            message = exc.cli_message()  # the fix in the command's flags, not Python's
+        except (IkktError, MemoryError) as exc:
+            # the fix in the command's flags, not Python's
+            message = exc.cli_message() if isinstance(exc, IkktError) else out_of_memory()
             print(f"error: {message}", file=sys.stderr)
             if getattr(args, "json", False):
                 print(json.dumps({"ok": False, "error": message}), file=output.result_stream())
@@ -55,6 +57,25 @@ def command(fn: Callable[[argparse.Namespace], Outcome]) -> Callable[[argparse.N
 
     run.__doc__ = fn.__doc__
     return run
+
+
+#: the size of the work a command is doing (``note_size``), for an out-of-memory error
+_SIZE: list[str] = []
+
+
+def note_size(text: str | None) -> None:
+    """Say how large the command's work is (``"T = 50 steps, 2001 samples at 1000 Hz"``): an
+    out-of-memory error names it (``None``: forget it, as each command starts)."""
+    _SIZE[:] = [text] if text else []
+
+
+def out_of_memory() -> str:
+    """The one-line message of a :class:`MemoryError` (the input was too large, no bug)."""
+    size = f" ({_SIZE[0]})" if _SIZE else ""
+    return (
+        f"ran out of memory{size}; use a smaller horizon (T, or duration and rate in the task "
+        "file) or a lower rate"
+    )
 
 
 @contextlib.contextmanager

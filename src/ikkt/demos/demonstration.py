@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..checks import check_real
-from ..errors import DemonstrationError, IkktError
+from ..errors import DemonstrationError, IkktError, InvalidInputError
 from ..files import check_path
 from ..problem import MotionProblem
 from . import io as demo_io
@@ -52,6 +52,10 @@ def _finite_array(value: ArrayLike, what: str, ndim: int | None = None) -> Array
             "fill or cut the gap in the recording"
         )
     return arr
+
+
+#: suffixes of the text tables :meth:`Demonstration.to_csv` writes (not :meth:`~Demonstration.save`)
+_CSV_SUFFIXES = (".csv", ".tsv")
 
 
 class Demonstration:
@@ -375,8 +379,16 @@ class Demonstration:
 
         Returns:
             The path written (``.npz`` is appended when missing).
+
+        Raises:
+            InvalidInputError: a ``.csv`` path (that is :meth:`to_csv`'s format).
         """
         dest = check_path(path)
+        if dest.suffix.lower() in _CSV_SUFFIXES:
+            raise InvalidInputError(
+                f"save writes an .npz file, but {str(dest)!r} names a {dest.suffix} file",
+                hint="write CSV with demo.to_csv(path), or give an .npz path to save",
+            )
         if dest.suffix != ".npz":
             dest = dest.with_name(dest.name + ".npz")
         header = {
@@ -428,13 +440,22 @@ class Demonstration:
         """Write ``x`` as CSV: header row of joint names (and ``time`` [s] first when known).
 
         The environment and prefix are not in the CSV; use :meth:`save` to keep everything.
+
+        Raises:
+            InvalidInputError: an ``.npz`` path (that is :meth:`save`'s format).
         """
+        dest = check_path(path)
+        if dest.suffix.lower() == ".npz":
+            raise InvalidInputError(
+                f"to_csv writes CSV text, but {str(dest)!r} names an .npz file",
+                hint="write .npz with demo.save(path), or give a .csv path to to_csv",
+            )
         names = list(self.joint_names or [f"q{i}" for i in range(self.n)])
         cols = self.x
         if time_column and self.tau is not None:
             names = ["time", *names]
             cols = np.column_stack([self.tau * np.arange(1, self.T + 1), self.x])
-        return demo_io.write_csv(path, names, cols)
+        return demo_io.write_csv(dest, names, cols)
 
     @classmethod
     def from_csv(

@@ -20,7 +20,7 @@ from ._features import feature_classes
 from ._report import describe_task, task_warnings
 from ._robot import base_table
 from ._scenes import Scene, dump_scenes, load_scenes, scene_for
-from ._schema import TIME_FORMS, EnvValue, Horizon
+from ._schema import MAX_T, MIN_TAU, TIME_FORMS, EnvValue, Horizon
 from ._source import format_key, key_lines
 from ._task import (
     FORMAT,
@@ -36,6 +36,8 @@ from ._toml import dumps as to_toml
 
 __all__ = [
     "FORMAT",
+    "MAX_T",
+    "MIN_TAU",
     "TIME_FORMS",
     "VERSION",
     "EnvValue",
