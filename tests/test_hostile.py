@@ -2699,3 +2699,9 @@ def test_running_out_of_memory_is_a_one_line_user_error(
     err = _cli_error(["reach", "--T", "10"], capsys)
     assert err.startswith("error: ran out of memory;") and "bug" not in err, err
     assert not (tmp_path / "o").exists()
+
+
+def test_bench_robust_from_json_names_a_missing_file(tmp_path: Path, capsys) -> None:
+    """``bench robust --from-json`` of a missing file was an internal error (exit 3)."""
+    err = _cli_error(["bench", "robust", "--from-json", str(tmp_path / "no.json")], capsys)
+    assert "--from-json" in err and "not a readable JSON file" in err, err

@@ -58,7 +58,7 @@ from ikkt.features import (
     JointPosition,
     JointVelocity,
 )
-from ikkt.files import write_json_atomic
+from ikkt.files import read_text, write_json_atomic
 from ikkt.learning import (
     LearnOptions,
     RefineOptions,
@@ -634,7 +634,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--from-json", type=Path, help="plot/print an earlier run's JSON instead")
     args = ap.parse_args(argv)
     if args.from_json:
-        result = json.loads(Path(args.from_json).read_text(encoding="utf-8"))
+        try:
+            result = json.loads(read_text(args.from_json))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            what = f"--from-json {args.from_json}: not a readable JSON file"
+            raise IkktError(f"{what} ({exc})") from None
     else:
         result = run(
             args.quick,
