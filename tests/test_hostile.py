@@ -39,6 +39,7 @@ from ikkt import (
     UnknownParameterError,
 )
 from ikkt.cli import main
+from ikkt.demos.recordings import Recording
 from ikkt.features import (
     AxisCoordinates,
     BoxClearance,
@@ -844,6 +845,12 @@ TERMS = [
         "custom-returns-nan",
     ),
     case(
+        lambda t: evaluate_custom(lambda w, e: complex(1.0, 0.0)),
+        InvalidInputError,
+        "custom feature 'mine': fn holds complex numbers (complex128, imaginary parts 0)",
+        "custom-complex",
+    ),
+    case(
         lambda t: evaluate_custom(lambda w, e: 1 / 0),
         InvalidInputError,
         "ZeroDivisionError",
@@ -870,6 +877,30 @@ PROBLEMS = [
     case(lambda t: ikkt.MotionProblem(panda(), T="10"), InvalidInputError, "horizon T", "T-text"),
     case(lambda t: ikkt.MotionProblem(panda(), T=True), InvalidInputError, "horizon T", "T-bool"),
     case(lambda t: ikkt.MotionProblem(panda(), T=5, tau=0.0), InvalidInputError, "tau", "tau-zero"),
+    case(
+        lambda t: ikkt.MotionProblem(panda(), T=5, x0=np.zeros(7)),
+        InvalidInputError,
+        "x0[3] = 0 for joint 'panda_joint4' of robot 'panda' is outside its limits [-3.0718",
+        "x0-outside-limits",
+    ),
+    case(
+        lambda t: ikkt.MotionProblem(panda(), T=5, order=1, prefix=np.zeros((1, 7))),
+        InvalidInputError,
+        "prefix[0][3] = 0 for joint 'panda_joint4'",
+        "prefix-outside-limits",
+    ),
+    case(
+        lambda t: ikkt.MotionProblem(panda(), T=5).set_prefix(x0=panda().upper + 0.1),
+        InvalidInputError,
+        "x0[0] = 2.9973 for joint 'panda_joint1'",
+        "set-prefix-outside-limits",
+    ),
+    case(
+        lambda t: ikkt.MotionProblem(panda(), T=5, x0=panda().home + 0j),
+        InvalidInputError,
+        "x0 holds complex numbers (complex128",
+        "x0-complex",
+    ),
     case(
         lambda t: ikkt.MotionProblem(panda(), T=5, tau=-0.1),
         InvalidInputError,
@@ -1162,6 +1193,24 @@ OPTIONS = [
 
 SOLVE = [
     case(
+        lambda t: ikkt.optimize(reach(), {"transition": 1 + 1j}, SCENE),
+        InvalidInputError,
+        "theta holds complex numbers",
+        "theta-complex",
+    ),
+    case(
+        lambda t: ikkt.optimize(reach(), None, {**SCENE, "target": np.add(SCENE["target"], 0j)}),
+        InvalidInputError,
+        "y['target'] holds complex numbers",
+        "y-complex",
+    ),
+    case(
+        lambda t: ikkt.optimize(reach(), None, SCENE, init=reach().initial_trajectory() + 0j),
+        InvalidInputError,
+        "init holds complex numbers",
+        "init-complex",
+    ),
+    case(
         lambda t: ikkt.optimize("problem"),
         InvalidInputError,
         "MotionProblem",
@@ -1285,6 +1334,24 @@ DEMOS = [
     ),
     case(lambda t: demo_cfg(x=[[0.0, np.nan]]), DemonstrationError, "x contains NaN", "demo-x-nan"),
     case(lambda t: demo_cfg(x="abc"), DemonstrationError, "x must be numeric", "demo-x-text"),
+    case(
+        lambda t: demo_cfg(x=np.zeros((3, 2)) + 1j),
+        DemonstrationError,
+        "x holds complex numbers",
+        "demo-x-complex",
+    ),
+    case(
+        lambda t: demo_cfg(x=[[0.0, 0.0], [0.0, 2 + 1e-9j]]),
+        DemonstrationError,
+        "x holds complex numbers (first at index (1, 1): (2+1e-09j))",
+        "demo-x-python-complex",
+    ),
+    case(
+        lambda t: Recording(np.arange(3.0) + 0j, np.zeros((3, 1)), ("j",)),
+        DemonstrationError,
+        "t holds complex numbers",
+        "recording-t-complex",
+    ),
     case(lambda t: demo_cfg(x=np.zeros((0, 2))), DemonstrationError, "T, n ≥ 1", "demo-x-empty"),
     case(
         lambda t: demo_cfg(prefix=np.zeros((2, 3))),
@@ -1437,6 +1504,18 @@ DEMOS = [
 ]
 
 DEMO_FILES = [
+    case(
+        lambda t: reach_demo().save(t / "x.csv"),
+        InvalidInputError,
+        "names a .csv file; write CSV with demo.to_csv(path)",
+        "demo-save-csv-name",
+    ),
+    case(
+        lambda t: reach_demo().to_csv(t / "y.npz"),
+        InvalidInputError,
+        "names an .npz file; write .npz with demo.save(path)",
+        "demo-to-csv-npz-name",
+    ),
     case(
         lambda t: ikkt.Demonstration.load(t / "missing.npz"),
         DemonstrationError,
@@ -2172,6 +2251,7 @@ CLI_CASES = [
     P(["reach", "--T", "0"], "--T", id="cli-T-zero"),
     P(["reach", "--T", "abc"], "--T", id="cli-T-text"),
     P(["reach", "--T", "2.5"], "--T", id="cli-T-float"),
+    P(["reach", "--T", "100001"], "T ≤ 100000", id="cli-T-too-large"),
     P(["reach", "--duration", "-1"], "--duration", id="cli-duration-negative"),
     P(["reach", "--duration", "nan"], "--duration", id="cli-duration-nan"),
     P(["reach", "--duration", "inf"], "--duration", id="cli-duration-inf"),
@@ -2766,3 +2846,245 @@ def test_add_noise_takes_a_seed_and_a_sigma_per_joint() -> None:
     np.testing.assert_array_equal(noisy.x[:, 6], demo.x[:, 6])
     assert np.all(noisy.x[:, :6] != demo.x[:, :6])
     assert noisy.metadata["noise_sigma"] == sigma.tolist()
+
+
+# ================================================================================ text files
+def _with_bom(path: Path, bom: bytes = b"\xef\xbb\xbf") -> Path:
+    """``path`` rewritten with a byte-order mark first (as Windows editors save)."""
+    text = path.read_text(encoding="utf-8")
+    path.write_bytes(bom + (text.encode("utf-16-le" if bom == b"\xff\xfe" else "utf-8")))
+    return path
+
+
+def test_text_files_with_a_byte_order_mark_are_read(tmp_path: Path) -> None:
+    """A BOM is no TOML statement, no JSON value and no part of a CSV's first column name
+    (it hid the time column: "rate=1.0 was given" though none was)."""
+    from ikkt.task import load_scenes, load_task
+    from ikkt.viewer.files import load_motion
+
+    task = reach().to_task()
+    assert load_task(_with_bom(task.save(tmp_path / "t.toml"))).horizon.T == 10
+    (tmp_path / "t.json").write_text(json.dumps(task.to_dict()))
+    assert load_task(_with_bom(tmp_path / "t.json")).horizon.T == 10
+    (tmp_path / "s.toml").write_text("[scenes.a]\ntarget = [0.4, 0.1, 0.3]\n")
+    assert [s.name for s in load_scenes(_with_bom(tmp_path / "s.toml"))] == ["a"]
+    model = _with_bom(learned_model(dict(panda().identity)).save(tmp_path / "m.json"))
+    assert LearnedModel.load(model).theta == {"a": 0.5, "b": 0.5}
+    (tmp_path / "x.json").write_text(json.dumps({"x": [[0.0, 1.0], [0.5, 1.5]], "tau": 0.1}))
+    assert load_motion(_with_bom(tmp_path / "x.json")).tau == 0.1
+    demo = reach_demo()
+    for bom in (b"\xef\xbb\xbf", b"\xff\xfe"):  # CSV: UTF-16 too (Excel's Unicode text)
+        back = ikkt.Demonstration.load(_with_bom(demo.to_csv(tmp_path / "d.csv"), bom))
+        assert back.joint_names == tuple(PANDA_JOINTS) and back.tau == pytest.approx(demo.tau)
+        np.testing.assert_allclose(back.x, demo.x)
+    # TOML and JSON are UTF-8: a UTF-16 task file is named as such
+    with pytest.raises(ikkt.TaskError, match="UTF-16 text .* save it as UTF-8"):
+        load_task(_with_bom(task.save(tmp_path / "t16.toml"), b"\xff\xfe"))
+
+
+def test_a_demonstration_csv_may_start_with_comment_lines(tmp_path: Path) -> None:
+    """``#`` lines are skipped as the recording reader skips them (``ikkt import``), and a
+    ``# time,joint,...`` header (numpy.savetxt's) is the header: before, the first line was
+    taken as the header, so a comment hid the time column."""
+    demo = reach_demo()
+    text = demo.to_csv(tmp_path / "d.csv").read_text()
+    (tmp_path / "c.csv").write_text("# recorded on the lab's Panda\n\n" + text)
+    (tmp_path / "h.csv").write_text("# " + text)  # the header itself as a comment
+    for name in ("c.csv", "h.csv"):
+        back = ikkt.Demonstration.load(tmp_path / name)
+        assert back.joint_names == tuple(PANDA_JOINTS), name
+        assert back.tau == pytest.approx(demo.tau), name
+        np.testing.assert_allclose(back.x, demo.x)
+
+
+# ================================================================================ outputs
+def _cli_error(argv: list[str], capsys: Any) -> str:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and len(err.strip().splitlines()) == 1, err
+    return err
+
+
+def test_an_output_that_is_an_input_is_refused(tmp_path: Path, monkeypatch, capsys) -> None:
+    """``ikkt learn T.toml D.npz -o T.toml`` wrote the model over its own task (and ``plan
+    --init X.npz -o X.npz``, ``show X.npz --html X.npz`` likewise): refused before any work,
+    naming both paths, also through a symbolic link or ``./``; nothing changes."""
+    monkeypatch.chdir(tmp_path)
+    reach().to_task().save("t.toml")
+    reach_demo().save("d.npz")
+    (tmp_path / "link.toml").symlink_to("t.toml")
+    (tmp_path / "simulation.json").write_text(json.dumps(reach().to_task().to_dict()))
+    (tmp_path / "s.toml").write_text("[scenes.a]\ntarget = [0.4, 0.1, 0.3]\n")
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    runs = [
+        (["learn", "t.toml", "d.npz", "-o", "t.toml"], "the task file t.toml"),
+        (["learn", "link.toml", "d.npz", "-o", "./t.toml"], "the task file link.toml"),
+        (["learn", "t.toml", "d.npz", "-o", "d.npz"], "demonstration d.npz"),
+        (["plan", "t.toml", "--init", "d.npz", "-o", "d.npz"], "--init d.npz"),
+        (["plan", "t.toml", "--init", "d.npz", "-o", "d"], "--init d.npz"),
+        (["show", "d.npz", "--html", "d.npz"], "the motion file d.npz"),
+        (["init", "--urdf", "t.toml", "-o", "t.toml", "--force"], "the URDF t.toml"),
+        (["simulate", "simulation.json", "--env", "s.toml", "-o", "."], "the task file"),
+    ]
+    for argv, fragment in runs:
+        err = _cli_error(argv, capsys)
+        assert "would overwrite" in err and fragment in err, (argv, err)
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+
+
+def test_writing_through_a_symbolic_link_keeps_the_link(tmp_path: Path) -> None:
+    """The atomic writer renamed its temporary file onto the link, so the link became a plain
+    file and its target kept the old content; it now writes the link's target."""
+    target = write(tmp_path, "real.csv", "old")
+    link = tmp_path / "link.csv"
+    link.symlink_to("real.csv")
+    reach_demo().to_csv(link)
+    assert link.is_symlink() and os.readlink(link) == "real.csv"
+    assert target.read_text().startswith("time,")
+    (tmp_path / "sub").mkdir()
+    dangling = tmp_path / "sub" / "d.json"
+    dangling.symlink_to("../new.json")  # a link to a file not written yet: it is created
+    write_json_atomic(dangling, {"a": 1})
+    assert dangling.is_symlink() and json.loads((tmp_path / "new.json").read_text()) == {"a": 1}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link.csv", "new.json", "real.csv", "sub"]
+
+
+@pytest.mark.parametrize(
+    "extra,why",
+    [
+        ("gripper,panda_joint1", "'panda_joint1' is a joint"),
+        ("time", "'time' would be read as a time column"),
+        ("stamp_ns", "'stamp_ns' would be read as a time column"),
+        ("g,g", "'g' is given twice"),
+    ],
+)
+def test_simulate_extra_columns_that_import_would_refuse_are_refused(
+    extra: str, why: str, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    """``--extra-columns panda_joint1`` (or ``time``) wrote recordings that ``ikkt import``
+    refused ("appear more than once"): refused before any solve, nothing written."""
+    monkeypatch.chdir(tmp_path)
+    reach().to_task().save("t.toml")
+    (tmp_path / "s.toml").write_text("[scenes.a]\ntarget = [0.4, 0.1, 0.3]\n")
+    err = _cli_error(
+        ["simulate", "t.toml", "--env", "s.toml", "--extra-columns", extra, "-o", "out"], capsys
+    )
+    assert f"--extra-columns: {why}" in err and "ikkt import would refuse" in err, err
+    assert not (tmp_path / "out").exists()
+
+
+# ================================================================================ all or nothing
+def test_all_or_nothing_writes_every_file_or_none(tmp_path: Path) -> None:
+    from ikkt.files import all_or_nothing
+
+    old = write_text_atomic(tmp_path / "old.txt", "old")
+    with pytest.raises(InvalidInputError, match="b.json"):
+        with all_or_nothing():
+            write_text_atomic(tmp_path / "new" / "deep" / "a.txt", "a")
+            write_text_atomic(old, "new")
+            assert old.read_text() == "old"  # renamed at the end only
+            write_json_atomic(tmp_path / "b.json", {"x": float("nan")})
+    assert old.read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["old.txt"]  # no folder, no temp
+    with pytest.raises(KeyboardInterrupt), all_or_nothing():
+        write_text_atomic(tmp_path / "a.txt", "a")
+        raise KeyboardInterrupt
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["old.txt"]
+    with all_or_nothing():
+        write_text_atomic(tmp_path / "new" / "a.txt", "a")
+        with all_or_nothing():  # nested: part of the outer block
+            write_text_atomic(old, "new")
+        assert old.read_text() == "old"
+    assert old.read_text() == "new" and (tmp_path / "new" / "a.txt").read_text() == "a"
+    assert not [p for p in tmp_path.rglob("*") if is_temporary(p)]
+
+
+def _reach_files(tmp_path: Path) -> None:
+    reach().to_task().save(tmp_path / "t.toml")
+    good = f"target = {SCENE['target']}\nobstacle = {SCENE['obstacle']}\n"
+    (tmp_path / "s.toml").write_text(
+        f"[scenes.a]\n{good}\n[scenes.b]\ntarget = [0.4, 0.1]\nobstacle = [0.4, 0.0, 0.6]\n"
+    )
+
+
+def test_simulate_writes_nothing_when_a_later_scene_fails(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    """Scene a was solved and written, then scene b failed: out/a.csv stayed, without
+    simulation.json. Now nothing is written, and the error says so."""
+    monkeypatch.chdir(tmp_path)
+    _reach_files(tmp_path)
+    err = _cli_error(["simulate", "t.toml", "--env", "s.toml", "-o", "out"], capsys)
+    assert "scenes.b.target: must have shape [3]" in err and err.strip().endswith(
+        "nothing written"
+    ), err
+    assert not (tmp_path / "out").exists()
+
+
+def test_import_writes_nothing_when_a_later_recording_fails(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    """``ikkt import a.csv b.csv -o d`` left d/a.npz (unmentioned) when b.csv failed."""
+    monkeypatch.chdir(tmp_path)
+    _reach_files(tmp_path)
+    (tmp_path / "s.toml").write_text(
+        f"target = {SCENE['target']}\nobstacle = {SCENE['obstacle']}\n"
+    )
+    assert main(["simulate", "t.toml", "--env", "s.toml", "-o", "rec"]) == 0
+    (tmp_path / "rec" / "b.csv").write_text("time,panda_joint1\n0,0\n0.1,0\n")
+    capsys.readouterr()
+    argv = ["import", "rec/s.csv", "rec/b.csv", "--task", "t.toml", "--env", "s.toml"]
+    err = _cli_error([*argv, "-o", "d"], capsys)
+    assert "b.csv" in err and err.strip().endswith("nothing written"), err
+    assert not (tmp_path / "d").exists()
+    assert main(["import", "rec/s.csv", "--task", "t.toml", "--env", "s.toml", "-o", "d"]) == 0
+    assert sorted(p.name for p in (tmp_path / "d").iterdir()) == ["s.npz"]
+
+
+def test_a_wrongly_named_demonstration_file_is_not_written(tmp_path: Path) -> None:
+    """``save("x.csv")`` wrote ``x.csv.npz`` and ``to_csv("y.npz")`` CSV text into y.npz."""
+    for call in (
+        lambda: reach_demo().save(tmp_path / "x.CSV"),
+        lambda: reach_demo().to_csv(tmp_path / "y.npz"),
+    ):
+        with pytest.raises(InvalidInputError):
+            call()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_running_out_of_memory_is_a_one_line_user_error(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    """A MemoryError (an input too large: T, rate) was "internal error ... this is a bug"
+    (exit 3); it is a one-line error naming the size, exit 2. Too many samples for simulate
+    are refused before any work."""
+    from ikkt.cli import data_commands
+    from ikkt.experiments import reach as reach_module
+
+    monkeypatch.chdir(tmp_path)
+    _reach_files(tmp_path)
+    (tmp_path / "s.toml").write_text(
+        f"target = {SCENE['target']}\nobstacle = {SCENE['obstacle']}\n"
+    )
+    err = _cli_error(
+        ["simulate", "t.toml", "--env", "s.toml", "--rate", "5.5e6", "-o", "o"], capsys
+    )
+    assert "--rate 5.5e+06 Hz gives 11000001 samples" in err and "≤ 10000000" in err, err
+
+    def too_large(*args: Any, **kw: Any) -> Any:
+        raise MemoryError
+
+    monkeypatch.setattr(data_commands, "optimize", too_large)
+    err = _cli_error(["simulate", "t.toml", "--env", "s.toml", "--rate", "50", "-o", "o"], capsys)
+    assert err.startswith("error: ran out of memory (T = 10 steps, 101 samples per recording"), err
+    assert "use a smaller horizon" in err and "bug" not in err, err
+    monkeypatch.setattr(reach_module, "reach_problem", too_large)
+    err = _cli_error(["reach", "--T", "10"], capsys)
+    assert err.startswith("error: ran out of memory;") and "bug" not in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_bench_robust_from_json_names_a_missing_file(tmp_path: Path, capsys) -> None:
+    """``bench robust --from-json`` of a missing file was an internal error (exit 3)."""
+    err = _cli_error(["bench", "robust", "--from-json", str(tmp_path / "no.json")], capsys)
+    assert "--from-json" in err and "not a readable JSON file" in err, err

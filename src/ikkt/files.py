@@ -1,7 +1,7 @@
 """Every file ikkt writes goes through here; every ikkt file format's header is checked here.
 
 Writing (:func:`write_bytes_atomic`, :func:`write_text_atomic`, :func:`write_json_atomic`,
-:func:`write_atomic`):
+:func:`write_atomic`; several files all or none: :func:`all_or_nothing`):
 
 * atomic: the content goes to a temporary file in the destination's folder, which is flushed
   to disk (``fsync``) and renamed over the destination (``os.replace``); the folder is
@@ -14,21 +14,26 @@ Writing (:func:`write_bytes_atomic`, :func:`write_text_atomic`, :func:`write_jso
   them up; a temporary file left behind by a killed process is removed by the next write into
   the same folder (its process is gone, or it is older than a day).
 
-Reading: :func:`check_header` is the one check of the ``format``/``version`` header of every
-ikkt file (demonstrations, learned models), and :func:`header_field` reads a typed header field
-with a message naming the file and the field.
+Reading: :func:`read_text` reads every text file a user gives (task, scene, model, result
+files): UTF-8 with or without a byte-order mark (BOM, which Windows editors write), and a
+UTF-16 file is named as such. :func:`check_header` is the one check of the ``format``/``version``
+header of every ikkt file (demonstrations, learned models), and :func:`header_field` reads a
+typed header field with a message naming the file and the field.
 """
 
 from __future__ import annotations
 
+import codecs
 import contextlib
+import contextvars
 import io
 import json
 import math
 import os
 import secrets
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -105,13 +110,18 @@ def write_atomic(path: str | Path, write: Callable[[str], object], suffix: str =
     """
     del suffix
     dest = check_path(path)
-    folder = dest.parent
+    batch = _BATCH.get()
     try:
+        # a symbolic link stays one: its target is written (renaming onto the link replaced it)
+        target = Path(os.path.realpath(dest)) if dest.is_symlink() else dest
+        folder = target.parent
+        if batch is not None:  # folders made for the batch go again when it fails
+            batch.folders += [d for d in (folder, *folder.parents) if not d.exists()][::-1]
         folder.mkdir(parents=True, exist_ok=True)
-        if dest.is_dir():
+        if target.is_dir():
             raise IsADirectoryError(f"{dest} is a folder")
         _remove_stale_temporaries(folder)
-        tmp, mode = _create_temporary(folder, dest)
+        tmp, mode = _create_temporary(folder, target)
     except OSError as exc:
         raise IkktError(f"cannot write {dest}: {exc.strerror or exc}") from exc
     try:
@@ -119,7 +129,10 @@ def write_atomic(path: str | Path, write: Callable[[str], object], suffix: str =
         if mode is not None:
             os.chmod(tmp, mode)
         _fsync_path(tmp, os.O_RDONLY)
-        os.replace(tmp, dest)
+        if batch is not None:  # inside all_or_nothing(): renamed when the block ends
+            batch.writes.append((tmp, target, dest))
+            return dest
+        os.replace(tmp, target)
         _fsync_path(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
     except BaseException as exc:
         with contextlib.suppress(OSError):
@@ -128,6 +141,108 @@ def write_atomic(path: str | Path, write: Callable[[str], object], suffix: str =
             raise IkktError(f"cannot write {dest}: {exc.strerror or exc}") from exc
         raise
     return dest
+
+
+@dataclass
+class _Batch:
+    """The writes of an :func:`all_or_nothing` block: ``(temporary, target, destination)``,
+    and the folders created for them (parents first)."""
+
+    writes: list[tuple[Path, Path, Path]] = field(default_factory=list)
+    folders: list[Path] = field(default_factory=list)
+
+    def discard(self, start: int = 0) -> None:
+        """Remove the temporary files from ``writes[start:]``, and the folders made for the
+        batch when nothing was renamed (and they are empty)."""
+        for tmp, _, _ in self.writes[start:]:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        if start == 0:
+            for folder in reversed(self.folders):
+                with contextlib.suppress(OSError):
+                    folder.rmdir()
+
+
+_BATCH: contextvars.ContextVar[_Batch | None] = contextvars.ContextVar("ikkt_batch", default=None)
+
+
+@contextlib.contextmanager
+def all_or_nothing() -> Iterator[None]:
+    """Make the writes inside the block one: all of them, or none.
+
+    Every write in the block goes to its temporary file as usual (content written and flushed
+    to disk) but is renamed onto its destination only when the block ends without an error;
+    an error (or an interrupt) removes the temporary files, so nothing is written. A command
+    that writes several files computes and writes them inside one block. Inside the block a
+    destination still holds its old content (read nothing back that the block wrote). Nested
+    blocks join the outermost one.
+
+    Raises:
+        IkktError: a rename failed at the end (the message names the file and the files
+            renamed before it).
+    """
+    if _BATCH.get() is not None:
+        yield
+        return
+    batch = _Batch()
+    token = _BATCH.set(batch)
+    try:
+        yield
+    except BaseException:
+        batch.discard()
+        raise
+    finally:
+        _BATCH.reset(token)
+    _commit(batch)
+
+
+def _commit(batch: _Batch) -> None:
+    done: list[str] = []
+    for i, (tmp, target, dest) in enumerate(batch.writes):
+        try:
+            os.replace(tmp, target)
+        except OSError as exc:
+            batch.discard(i)
+            before = f" (written before it: {', '.join(done)})" if done else ""
+            raise IkktError(f"cannot write {dest}: {exc.strerror or exc}{before}") from exc
+        done.append(str(dest))
+    for folder in dict.fromkeys(target.parent for _, target, _ in batch.writes):
+        _fsync_path(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+
+
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """Whether ``a`` and ``b`` name the same file (after symbolic links and ``..``, or as hard
+    links of one file)."""
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them does not exist (yet)
+        return False
+
+
+def refuse_overwriting_inputs(
+    outputs: Iterable[tuple[str, str | Path]],
+    inputs: Iterable[tuple[str, str | Path | None]],
+) -> None:
+    """Refuse to write a command's output over one of its input files.
+
+    Args:
+        outputs: ``(what, path)`` of each file the command writes (``("-o", "m.json")``).
+        inputs: ``(what, path)`` of each file it reads (``("the task file", "t.toml")``);
+            ``None`` paths are skipped.
+
+    Raises:
+        InvalidInputError: an output that is an input, naming both (before anything is read).
+    """
+    given = [(what, p) for what, p in inputs if p is not None]
+    for what_out, out in outputs:
+        for what_in, inp in given:
+            if same_file(out, inp):
+                raise InvalidInputError(
+                    f"{what_out} {out} would overwrite {what_in} {inp}, an input of the "
+                    "command; give another output path"
+                )
 
 
 def is_temporary(path: str | Path) -> bool:
@@ -214,6 +329,35 @@ def _process_alive(pid: int) -> bool:
     except (PermissionError, OSError):
         return True
     return True
+
+
+# ---------------------------------------------------------------------------------- reading
+def read_text(path: str | Path) -> str:
+    """The text of a user's file: UTF-8, after a byte-order mark (BOM) if there is one.
+
+    Raises:
+        OSError: the file cannot be read (as :func:`open`).
+        UnicodeDecodeError: the bytes are not UTF-8 (a UTF-16 file is named as such).
+    """
+    return decode_text(Path(path).read_bytes())
+
+
+def decode_text(data: bytes) -> str:
+    """``data`` as UTF-8 text, without its BOM (TOML and JSON files are UTF-8; Windows
+    editors start them with a BOM).
+
+    Raises:
+        UnicodeDecodeError: not UTF-8; the message of a UTF-16 text (a UTF-16 BOM) says so.
+    """
+    if data[:2] in (codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE):
+        raise UnicodeDecodeError(
+            "utf-8",
+            data,
+            0,
+            2,
+            "the file is UTF-16 text (it starts with a UTF-16 BOM); save it as UTF-8",
+        )
+    return data.decode("utf-8-sig")
 
 
 # ---------------------------------------------------------------------------------- headers

@@ -14,17 +14,29 @@ from typing import Any
 import numpy as np
 
 from ikkt import Demonstration, LearnedModel, optimize, progress
-from ikkt.demos.recordings import degrees_error, read_recording, to_demonstration
+from ikkt.demos.recordings import (
+    degrees_error,
+    read_recording,
+    time_column_unit,
+    to_demonstration,
+)
 from ikkt.errors import DegreesError, InvalidInputError
-from ikkt.files import write_json_atomic, write_text_atomic
+from ikkt.files import (
+    read_text,
+    refuse_overwriting_inputs,
+    write_json_atomic,
+    write_text_atomic,
+)
 from ikkt.task import Scene, Task, describe_task, load_scenes, load_task, scene_for
 
 from .args import nonnegative_float, nonnegative_int, output_dir, output_path, positive_float
 from .workflow import (
     Outcome,
     add_json,
+    all_or_nothing,
     command,
     fmt_vec,
+    note_size,
     parse_pairs,
     parse_theta,
     split_list,
@@ -32,6 +44,8 @@ from .workflow import (
 )
 
 SIMULATION_FILE = "simulation.json"
+#: the most samples ``ikkt simulate`` writes per recording (~3 h at 1 kHz; a CSV of ~1 GB)
+MAX_SAMPLES = 10_000_000
 
 
 # ----------------------------------------------------------------------------- simulate
@@ -95,29 +109,34 @@ def _simulate_one(task: Task, scene: Scene, theta: dict[str, float], args: Any, 
     }
 
 
-def _simulate(args: argparse.Namespace) -> Outcome:
-    task = load_task(args.task)
-    scenes = load_scenes(args.env)
-    pb = task.problem()
-    theta = theta_for(pb, parse_theta(args.theta))
-    for name, v in (("--noise", args.noise), ("--jitter", args.jitter)):
-        if not (math.isfinite(v) and v >= 0):
-            raise InvalidInputError(f"{name} must be ≥ 0, got {v}")
-    rate = args.rate if args.rate is not None else 1.0 / pb.tau  # --rate 0 is refused, not 1/τ
-    if not rate > 0:
-        raise InvalidInputError(f"--rate must be > 0 Hz, got {rate}")
-    if args.jitter * 1e-3 >= 0.5 / rate:
-        raise InvalidInputError(
-            f"--jitter {args.jitter:g} ms is not below half the sampling step "
-            f"({500 / rate:g} ms): the samples would change order"
+def _extra_columns(text: str | None, joints: tuple[str, ...]) -> list[str]:
+    """``--extra-columns``: names that are no joint, no time column and not repeated, so that
+    ``ikkt import`` reads the recordings written with them."""
+    names = split_list(text) or []
+    for i, name in enumerate(names):
+        why = (
+            "is a joint of the task's robot (its column is written already)"
+            if name in joints
+            else "would be read as a time column (the recording has one already)"
+            if time_column_unit(name)[0]
+            else "is given twice"
+            if name in names[:i]
+            else None
         )
-    rng = np.random.default_rng(args.seed)
-    rows = [
-        _simulate_one(task, s, theta, args, rng)
-        for s in progress.track(scenes, "simulated recordings", unit="scene")
-    ]
+        if why is not None:
+            raise InvalidInputError(
+                f"--extra-columns: {name!r} {why}; ikkt import would refuse the recording: "
+                "give other names"
+            )
+    return names
+
+
+def _simulation_facts(
+    args: argparse.Namespace, theta: dict[str, float], rate: float, rows: list[dict]
+) -> dict[str, Any]:
+    """The content of ``simulation.json``: how the recordings were made."""
     total = sum(theta.values())
-    facts = {
+    return {
         "task": str(Path(args.task).resolve()),
         "theta": theta,
         "theta_normalised": {k: v / total for k, v in theta.items()},
@@ -129,7 +148,46 @@ def _simulate(args: argparse.Namespace) -> Outcome:
         "seed": args.seed,
         "recordings": rows,
     }
-    write_json_atomic(Path(args.output) / SIMULATION_FILE, facts)
+
+
+def _simulate(args: argparse.Namespace) -> Outcome:
+    task = load_task(args.task)
+    _extra_columns(args.extra_columns, task.robot.joint_names)
+    scenes = load_scenes(args.env)
+    out = Path(args.output)
+    refuse_overwriting_inputs(
+        [("the recording", out / f"{s.name}.csv") for s in scenes]
+        + [("the facts file", out / SIMULATION_FILE)],
+        [("the task file", args.task), ("the scene file", args.env)],
+    )
+    pb = task.problem()
+    theta = theta_for(pb, parse_theta(args.theta))
+    for name, v in (("--noise", args.noise), ("--jitter", args.jitter)):
+        if not (math.isfinite(v) and v >= 0):
+            raise InvalidInputError(f"{name} must be ≥ 0, got {v}")
+    rate = args.rate if args.rate is not None else 1.0 / pb.tau  # --rate 0 is refused, not 1/τ
+    if not rate > 0:
+        raise InvalidInputError(f"--rate must be > 0 Hz, got {rate}")
+    samples = pb.T * pb.tau * rate + 1
+    note_size(f"T = {pb.T} steps, {samples:.0f} samples per recording at {rate:g} Hz")
+    if samples > MAX_SAMPLES:
+        raise InvalidInputError(
+            f"--rate {rate:g} Hz gives {samples:.0f} samples per recording of {pb.T * pb.tau:g} "
+            f"s, more than simulate writes (≤ {MAX_SAMPLES}); use a lower --rate"
+        )
+    if args.jitter * 1e-3 >= 0.5 / rate:
+        raise InvalidInputError(
+            f"--jitter {args.jitter:g} ms is not below half the sampling step "
+            f"({500 / rate:g} ms): the samples would change order"
+        )
+    rng = np.random.default_rng(args.seed)
+    with all_or_nothing():  # a scene that fails leaves no recording of the others
+        rows = [
+            _simulate_one(task, s, theta, args, rng)
+            for s in progress.track(scenes, "simulated recordings", unit="scene")
+        ]
+        facts = _simulation_facts(args, theta, rate, rows)
+        write_json_atomic(out / SIMULATION_FILE, facts)
     lines = [
         f"{r['file']}: {r['samples']} samples at {r['rate_hz']:g} Hz (scene {r['scene']}, "
         f"max violation {r['max_violation']:.1e})"
@@ -264,11 +322,13 @@ def _trim_text(r: dict[str, Any]) -> str:
 
 def _import(args: argparse.Namespace) -> Outcome:
     task = load_task(args.task)
+    note_size(f"T = {task.horizon.T} steps")
     scenes = load_scenes(args.env) if args.env else None
-    rows = [
-        _import_one(args, task, scenes, r)
-        for r in progress.track(args.recordings, "recordings", unit="file")
-    ]
+    with all_or_nothing():  # a recording that fails leaves no demonstration of the others
+        rows = [
+            _import_one(args, task, scenes, r)
+            for r in progress.track(args.recordings, "recordings", unit="file")
+        ]
     return 0, {"demonstrations": rows}, "\n".join(_import_text(r) for r in rows)
 
 
@@ -324,7 +384,7 @@ def _model_text(path: Path, m: LearnedModel) -> list[str]:
 
 def _inspect_json(path: Path) -> tuple[dict[str, Any], str]:
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        data = json.loads(read_text(path))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InvalidInputError(f"{path}: not a readable JSON file ({exc})") from None
     if not (isinstance(data, dict) and data.get("format") == "ikkt-learned-model"):
@@ -349,8 +409,8 @@ def _inspect_json(path: Path) -> tuple[dict[str, Any], str]:
 def _inspect_toml(path: Path) -> tuple[dict[str, Any], str]:
     from .task_commands import check_text
 
-    text = path.read_text(encoding="utf-8") if path.suffix == ".toml" else ""
-    if "[[terms]]" in text or path.suffix == ".json" and '"terms"' in path.read_text():
+    text = read_text(path)
+    if ("[[terms]]" if path.suffix == ".toml" else '"terms"') in text:
         d = describe_task(load_task(path))
         return {"kind": "task", **d}, check_text(d)
     scenes = load_scenes(path)

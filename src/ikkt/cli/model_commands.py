@@ -25,13 +25,24 @@ from ikkt import (
     refine_theta,
 )
 from ikkt.errors import InvalidInputError, LearningError
+from ikkt.files import refuse_overwriting_inputs
 from ikkt.learning import RefineResult, violations_warned_once
 from ikkt.learning.learner import learn_quietly
 from ikkt.learning.robust.options import SIGMA_RANGE
 from ikkt.task import Scene, Task, load_scenes, load_task
 
 from .args import finite_float, nonnegative_float, output_path, positive_float
-from .workflow import Outcome, add_json, command, fmt_vec, parse_theta, split_list, theta_for
+from .workflow import (
+    Outcome,
+    add_json,
+    all_or_nothing,
+    command,
+    fmt_vec,
+    note_size,
+    parse_theta,
+    split_list,
+    theta_for,
+)
 
 # ----------------------------------------------------------------------------- learn
 #: the estimators of ``ikkt learn``; the default is robust (docs/learning.md, "The default")
@@ -150,8 +161,11 @@ def refine(
 
 
 def _learn(args: argparse.Namespace) -> Outcome:
+    inputs = [("the task file", args.task), *(("demonstration", d) for d in args.demos)]
+    refuse_overwriting_inputs([("-o", args.output)], inputs)
     task = load_task(args.task)
     pb = task.problem()
+    note_size(f"T = {pb.T} steps, {len(args.demos)} demonstrations")
     demos = [Demonstration.load(d, pb) for d in args.demos]
     options = task.learn_options(
         method=args.method,
@@ -258,9 +272,14 @@ def _plan_output(text: str) -> str:
 
 
 def _plan(args: argparse.Namespace) -> Outcome:
+    refuse_overwriting_inputs(
+        [("the plan file", f) for f in _plan_files(args.output)],
+        [("the source", args.source), ("the scene file", args.env), ("--init", args.init)],
+    )
     task, theta, origin = _source(args)
     scene = _scene(args)
     pb = task.problem()
+    note_size(f"T = {pb.T} steps")
     if scene is not None:
         x0, prefix = scene.start_for(task)
         if x0 is not None or prefix is not None:
@@ -283,8 +302,9 @@ def _plan(args: argparse.Namespace) -> Outcome:
     npz_path, csv_path = _plan_files(args.output)
     # the task the plan solved (paths relative to the plan): ikkt show draws its scene
     demo.metadata["task"] = task.to_dict(npz_path.resolve().parent)
-    npz = demo.save(npz_path)
-    csv = demo.to_csv(csv_path)
+    with all_or_nothing():
+        npz = demo.save(npz_path)
+        csv = demo.to_csv(csv_path)
     residuals = _targets(pb, sol, y)
     payload = {"plan": str(npz), "csv": str(csv), **demo.metadata["plan"], "residuals": residuals}
     lines = [f"planned {task.name!r} from {origin} in scene {payload['scene'] or '(defaults)'}"]

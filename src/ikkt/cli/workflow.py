@@ -11,17 +11,21 @@
 
 Every command takes ``--json`` (one JSON object on stdout, for scripts) and exits with status 2
 and ``error: ...`` on stderr on bad input (with ``--json`` also ``{"error": ...}`` on stdout).
+A command that writes several files (``simulate``, ``import``, ``plan``) writes all of them or,
+when one item fails, none ("...; nothing written"); no output may be one of its inputs.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
+from ikkt import files
 from ikkt.cli import output
 from ikkt.errors import IkktError, InvalidInputError
 from ikkt.files import to_jsonable
@@ -34,10 +38,12 @@ def command(fn: Callable[[argparse.Namespace], Outcome]) -> Callable[[argparse.N
     """Wrap ``fn``: print its text (or its JSON with ``--json``); errors → status 2."""
 
     def run(args: argparse.Namespace) -> int:
+        note_size(None)
         try:
             status, payload, text = fn(args)
-        except IkktError as exc:
-            message = exc.cli_message()  # the fix in the command's flags, not Python's
+        except (IkktError, MemoryError) as exc:
+            # the fix in the command's flags, not Python's
+            message = exc.cli_message() if isinstance(exc, IkktError) else out_of_memory()
             print(f"error: {message}", file=sys.stderr)
             if getattr(args, "json", False):
                 print(json.dumps({"ok": False, "error": message}), file=output.result_stream())
@@ -51,6 +57,40 @@ def command(fn: Callable[[argparse.Namespace], Outcome]) -> Callable[[argparse.N
 
     run.__doc__ = fn.__doc__
     return run
+
+
+#: the size of the work a command is doing (``note_size``), for an out-of-memory error
+_SIZE: list[str] = []
+
+
+def note_size(text: str | None) -> None:
+    """Say how large the command's work is (``"T = 50 steps, 2001 samples at 1000 Hz"``): an
+    out-of-memory error names it (``None``: forget it, as each command starts)."""
+    _SIZE[:] = [text] if text else []
+
+
+def out_of_memory() -> str:
+    """The one-line message of a :class:`MemoryError` (the input was too large, no bug)."""
+    size = f" ({_SIZE[0]})" if _SIZE else ""
+    return (
+        f"ran out of memory{size}; use a smaller horizon (T, or duration and rate in the task "
+        "file) or a lower rate"
+    )
+
+
+@contextlib.contextmanager
+def all_or_nothing() -> Iterator[None]:
+    """The files a command writes in the block are written all or none
+    (:func:`ikkt.files.all_or_nothing`); an error's message then ends with "nothing written"."""
+    try:
+        with files.all_or_nothing():
+            yield
+    except IkktError as exc:
+        note = "nothing written"
+        exc.args = (f"{exc.args[0]}; {note}" if exc.args else note, *exc.args[1:])
+        if exc.cli_hint is not None:
+            exc.cli_hint = f"{exc.cli_hint}; {note}"
+        raise
 
 
 def add_json(p: argparse.ArgumentParser) -> None:

@@ -22,7 +22,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import DemonstrationError, IkktError
+from ..checks import check_real
+from ..errors import DemonstrationError, IkktError, InvalidInputError
 from ..files import check_path
 from ..problem import MotionProblem
 from . import io as demo_io
@@ -35,7 +36,11 @@ Array = NDArray[np.float64]
 def _finite_array(value: ArrayLike, what: str, ndim: int | None = None) -> Array:
     """``value`` as a finite float array, or :class:`DemonstrationError` naming ``what``."""
     try:
-        arr = np.array(value, dtype=np.float64)
+        raw = np.asarray(value)
+        check_real(raw, what, DemonstrationError)
+        arr = np.array(raw, dtype=np.float64)
+    except DemonstrationError:
+        raise
     except (TypeError, ValueError) as exc:
         raise DemonstrationError(f"{what} must be numeric ({exc})") from exc
     if ndim is not None and arr.ndim != ndim:
@@ -47,6 +52,10 @@ def _finite_array(value: ArrayLike, what: str, ndim: int | None = None) -> Array
             "fill or cut the gap in the recording"
         )
     return arr
+
+
+#: suffixes of the text tables :meth:`Demonstration.to_csv` writes (not :meth:`~Demonstration.save`)
+_CSV_SUFFIXES = (".csv", ".tsv")
 
 
 class Demonstration:
@@ -370,8 +379,16 @@ class Demonstration:
 
         Returns:
             The path written (``.npz`` is appended when missing).
+
+        Raises:
+            InvalidInputError: a ``.csv`` path (that is :meth:`to_csv`'s format).
         """
         dest = check_path(path)
+        if dest.suffix.lower() in _CSV_SUFFIXES:
+            raise InvalidInputError(
+                f"save writes an .npz file, but {str(dest)!r} names a {dest.suffix} file",
+                hint="write CSV with demo.to_csv(path), or give an .npz path to save",
+            )
         if dest.suffix != ".npz":
             dest = dest.with_name(dest.name + ".npz")
         header = {
@@ -423,13 +440,22 @@ class Demonstration:
         """Write ``x`` as CSV: header row of joint names (and ``time`` [s] first when known).
 
         The environment and prefix are not in the CSV; use :meth:`save` to keep everything.
+
+        Raises:
+            InvalidInputError: an ``.npz`` path (that is :meth:`save`'s format).
         """
+        dest = check_path(path)
+        if dest.suffix.lower() == ".npz":
+            raise InvalidInputError(
+                f"to_csv writes CSV text, but {str(dest)!r} names an .npz file",
+                hint="write .npz with demo.save(path), or give a .csv path to to_csv",
+            )
         names = list(self.joint_names or [f"q{i}" for i in range(self.n)])
         cols = self.x
         if time_column and self.tau is not None:
             names = ["time", *names]
             cols = np.column_stack([self.tau * np.arange(1, self.T + 1), self.x])
-        return demo_io.write_csv(path, names, cols)
+        return demo_io.write_csv(dest, names, cols)
 
     @classmethod
     def from_csv(
@@ -461,9 +487,13 @@ class Demonstration:
         """
         from .recordings import read_csv, time_column_unit  # recordings build on this module
         from .recordings._convert import time_model
+        from .recordings._csv import csv_columns
 
         p = Path(path)
-        header = demo_io.csv_header(p)
+        if not p.is_file():
+            state = "is not a file" if p.exists() else "does not exist"
+            raise DemonstrationError(f"demonstration file {str(p)!r} {state}")
+        header = csv_columns(p)  # the reader's own header: after a BOM and # comment lines
         has_time = any(time_column_unit(c)[0] for c in header)
         rec = read_csv(p) if has_time else read_csv(p, rate=1.0)
         if rec.ignored_columns:
