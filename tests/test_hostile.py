@@ -2653,7 +2653,12 @@ def test_learn_says_when_no_theta_makes_the_demonstrations_optimal(caplog) -> No
     with caplog.at_level("WARNING", logger="ikkt"), violations_warned_once():
         for _ in range(2):  # one run, two learners on the same demonstrations: warned once
             ikkt.learn(learn_pb(), demos)
-    assert sum("no θ of this feature family" in r.getMessage() for r in caplog.records) == 1
+        # another subset of them (a cross-validation fold) in the same run: still once
+        ikkt.learn(learn_pb(), [*demos, demos[0].copy(name="again", x=demos[0].x + 1e-4)])
+    said = [
+        r.getMessage() for r in caplog.records if "no θ of this feature family" in r.getMessage()
+    ]
+    assert len(said) == 1 and said[0].endswith("(said once for this run)"), said
 
 
 def test_cross_validation_refuses_the_same_demonstration_twice() -> None:

@@ -348,15 +348,21 @@ def constraint_violations(
     return over
 
 
-def warn_once(logger: logging.Logger, msg: str) -> None:
+def warn_once(logger: logging.Logger, msg: str, kind: str | None = None) -> None:
     """``logger.warning(msg)``, once per :func:`violations_warned_once` scope (a repeat goes to
-    the debug log); every time outside one."""
+    the debug log); every time outside one. With ``kind``, once per kind: the first message of
+    that kind is logged (saying that later ones are not), the others go to the debug log (an
+    experiment's cross-validation learns many subsets of the same demonstrations: the drawer
+    printed seven "no θ makes them optimal" lines)."""
     warned = _WARNED.get()
-    if warned is not None and msg in warned:
+    key = msg if kind is None else f"kind:{kind}"
+    if warned is not None and key in warned:
         logger.debug("%s (again)", msg)
         return
     if warned is not None:
-        warned.add(msg)
+        warned.add(key)
+        if kind is not None:
+            msg += " (said once for this run)"
     logger.warning("%s", msg)
 
 

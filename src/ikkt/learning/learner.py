@@ -67,7 +67,7 @@ def learn(
     result = learn_quietly(problem, demo_list, options)
     note = result.inconsistency_note()
     if note:
-        warn_once(log, note)
+        warn_once(log, note, kind="inconsistent")
     return result
 
 
