@@ -242,7 +242,7 @@ def _warnings_in_summary(degrees: bool) -> Iterator[None]:
         for record in held:
             logger.handle(record)
         raise
-    finally:
+    else:
         logger.removeFilter(hold)
 
 

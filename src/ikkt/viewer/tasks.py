@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from ikkt.errors import IkktError, InvalidInputError
+from ikkt.files import read_text
 from ikkt.learning.model_io import MODEL_FORMAT
 from ikkt.task import Task, load_task
 
@@ -67,7 +68,7 @@ def read_task(path: str | Path) -> Task:
     p = Path(path)
     if p.suffix.lower() == ".json":
         try:
-            data = json.loads(p.read_text(encoding="utf-8"))
+            data = json.loads(read_text(p))
         except (OSError, ValueError):
             data = None  # load_task says what is wrong with it
         if isinstance(data, Mapping) and data.get("format") == MODEL_FORMAT:

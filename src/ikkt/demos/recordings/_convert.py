@@ -181,7 +181,8 @@ def _on_grid(
     q, ignored_joints = _robot_columns(rec, robot, o.joint_map)
     q = _unwrap(q, robot, src, notes)
     deg = degrees_error(q, robot.joint_names, src, robot)
-    if deg is not None and not any("look like degrees" in w for w in rec.warnings):
+    reader_degrees = any("look like degrees" in w for w in rec.warnings)  # the reader warned
+    if deg is not None and not reader_degrees:
         _note(notes, deg)
     _check_locked(rec, robot, o.joint_map, o.rest_tol, notes)
     t, tinfo = time_model(rec.t, o.timing)
@@ -211,7 +212,7 @@ def _on_grid(
     x0, x = (problem.x0.copy() if snapped else vals[0]), vals[1:]
     pre = _prefix(x0, x, problem.order, o.prefix)
     _hints(rec, x0, x, kt, D / problem.T, o.method, o.prefix, rule, o.rest_tol, tinfo, notes)
-    looks_degrees = deg is not None or any("look like degrees" in w for w in rec.warnings)
+    looks_degrees = deg is not None or reader_degrees
     if not snapped and offset > o.rest_tol and not looks_degrees:  # degrees: warned already
         _far_start(src, robot, kq[0] - problem.x0, notes)
     facts = {
@@ -251,9 +252,10 @@ def _check_locked(
 ) -> None:
     """Warn about recorded joints that the robot model locks at another value."""
     converted = list(rec.metadata.get("degrees_converted") or [])
+    locked = locked_joints(robot)
     for i, name in enumerate(rec.joint_names):
         mapped = joint_map.get(name, name)
-        value = locked_joints(robot).get(mapped)
+        value = locked.get(mapped)
         if value is None or (converted and name not in converted):
             continue  # not locked, or units unknown (the others were converted from degrees)
         k = int(np.argmax(np.abs(rec.q[:, i] - value)))

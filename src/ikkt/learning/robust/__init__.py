@@ -306,7 +306,7 @@ def _mark_unidentifiable(
     dropped and the fit ended at transition = 1 with χ²/dof 5e5 (at uniform θ: 0.5 each,
     χ²/dof 0.9)."""
     trial_fit, trial = fit.copy(), dict(unident)
-    mark_unidentifiable(ranking.best[0], names, trial_fit, trial)
+    mark_unidentifiable([ranking.best[0]], names, trial_fit, trial)
     if np.array_equal(trial_fit, fit):
         return
     mark_unidentifiable([start[0] for start in ranking.ranked()], names, fit, unident)

@@ -9,7 +9,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -84,6 +84,12 @@ def reweight(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
     )
 
 
+def _dof(setup: FitSetup) -> int:
+    """Degrees of freedom of the misfit: the values compared (where the noise is independent,
+    :attr:`DemoData.compared`) less the fitted parameters on the simplex (at least 1)."""
+    return max(sum(d.compared for d in setup.data) - (int(setup.fit.sum()) - 1), 1)
+
+
 def rescale_given(setup: FitSetup, state: FitState) -> FitState:
     """Refit at the residual's noise level when a given σ is far larger than the data's
     noise (``χ²/dof`` below :func:`~.verdict.too_low`).
@@ -100,7 +106,7 @@ def rescale_given(setup: FitSetup, state: FitState) -> FitState:
         state, whose iterations and history continue the given state's.
     """
     noise = setup.noise
-    dof = max(sum(d.compared for d in setup.data) - (int(setup.fit.sum()) - 1), 1)
+    dof = _dof(setup)
     ratio = float(sum(r.misfit for r in state.reds)) / dof
     if noise.source not in ("given", "covariance") or not ratio < too_low(dof):
         return state
@@ -337,17 +343,15 @@ def demo_data(
 
 
 def mark_unidentifiable(
-    reds: Sequence[DemoReduction] | Sequence[Sequence[DemoReduction]],
+    sets: Sequence[Sequence[DemoReduction]],
     names: Sequence[str],
     fit: NDArray[np.bool_],
     reasons: dict[str, str],
 ) -> None:
     """Parameters whose trajectory sensitivity is zero at every demonstration leave the fit.
 
-    ``reds``: the reductions at one θ, or a list of them at several θ (then a parameter leaves
-    only when it is inert at every one of them)."""
-    one_theta = bool(reds) and isinstance(reds[0], DemoReduction)
-    sets = cast("list[Sequence[DemoReduction]]", [reds] if one_theta else list(reds))
+    ``sets``: the reductions at one or more θ; a parameter leaves only when it is inert at
+    every one of them."""
     rel = np.zeros(len(names))
     for one in sets:
         F = sum((r.fisher for r in one), np.zeros((len(names), len(names))))
@@ -453,8 +457,7 @@ def _judge(
     """The per-demonstration fits and what the verdict is made of (χ²/dof against the
     reference, where the noise is independent)."""
     fits, chi2 = _demo_fits(setup, state, reference)
-    n_fit = int(setup.fit.sum())
-    dof = max(sum(f.samples for f in fits) * setup.problem.n - (n_fit - 1), 1)
+    dof = _dof(setup)
     misfit = chi2 / dof
     # exact demonstrations satisfy the KKT conditions of θ: explained whatever the (tiny,
     # floor-limited) difference-based σ̂ makes of their optimisation error

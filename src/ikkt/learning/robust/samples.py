@@ -78,12 +78,7 @@ def recorded_samples(demo: Demonstration) -> RecordedSamples | None:
     if not float(np.max(np.abs(A @ q - demo.x))) <= CONSISTENT * scale:
         return None
     after = pos >= 1.0 - 1e-9
-    if T >= 3:
-        from scipy.interpolate import CubicSpline
-
-        read = CubicSpline(grid, np.eye(T), axis=0, bc_type="not-a-knot")(pos[after])
-    else:
-        read = interpolation_matrix(grid, pos[after], "linear")
+    read = interpolation_matrix(grid, pos[after], "cubic")  # linear below 3 grid values
     rate = meta.get("rate_hz")
     return RecordedSamples(pos, q, np.asarray(read), None if rate is None else float(rate))
 
