@@ -2479,9 +2479,9 @@ def test_one_and_two_joint_urdfs_optimize_and_learn(joints: int, tmp_path: Path)
 
 
 # ================================================================================ honest status
-def readme_problem() -> ikkt.MotionProblem:
+def readme_problem(T: int = 100, tau: float = 0.02) -> ikkt.MotionProblem:
     r = panda()
-    pb = ikkt.MotionProblem(r, T=100, tau=0.02, order=2)
+    pb = ikkt.MotionProblem(r, T=T, tau=tau, order=2)
     pb.add_cost(JointAcceleration(r), "all", param="transition")
     pb.add_eq(FramePosition(r, HAND, target="target"), "final", name="reach")
     pb.add_ineq(
@@ -2506,16 +2506,7 @@ def test_a_start_at_rest_is_solved_the_same_at_every_cost_scale() -> None:
     solve judged that absolutely, as if there were no cost, and at θ = 1e-6 stopped before its
     first step; the run then reported a feasible scene "infeasible" (reach violated by 0.35).
     Now every scale takes the same steps to the same x."""
-    r = panda()
-    pb = ikkt.MotionProblem(r, T=10, tau=0.2, order=2)
-    pb.add_cost(JointAcceleration(r), "all", param="transition")
-    pb.add_eq(FramePosition(r, HAND, target="target"), "final", name="reach")
-    pb.add_ineq(
-        SphereDistance(r, ("panda_hand", 0.06), center="obstacle", radius_b=0.08),
-        "all",
-        name="obstacle",
-    )
-    pb.add_ineq(JointLimits(r), "all")
+    pb = readme_problem(T=10, tau=0.2)
     sols = {s: ikkt.optimize(pb, [s], SCENE) for s in (1e-10, 1e-8, 1e-6, 1e-4, 1.0, 1e4)}
     for s, sol in sols.items():
         assert sol.converged, (s, sol.reason)
