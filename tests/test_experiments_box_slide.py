@@ -112,6 +112,37 @@ def test_refine_recovers_theta_from_a_wrong_start(problem, demos) -> None:
     assert max_relative_error(ref.theta, bs.THETA_TRUE, free) <= 1e-4
 
 
+def test_refine_rejects_a_trial_whose_motion_is_not_a_strict_minimum(
+    problem, demos, monkeypatch
+) -> None:
+    """A trial θ that fits better but whose motion has no sensitivity (the Lagrangian's
+    Hessian singular on the constraints' null space: seen under mismatched demonstrations,
+    where refinement drove a weight to ≈ 0) is rejected like one that fits worse; the fit goes
+    on from the last good θ (it failed before: the next iteration could not linearise)."""
+    import ikkt.learning.refine as refine_mod
+    from ikkt.errors import LearningError
+
+    demo_list, _ = demos
+    free = [k for k in problem.parameters if k != "pos C"]
+    start = {k: 1.0 for k in problem.parameters}
+    calls = {"n": 0}
+    exact = refine_mod.trajectory_sensitivity
+
+    def first_trial_degenerate(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 3:  # the first accepted trial's first demonstration (2 at the start)
+            raise LearningError("not a strict local minimum (made so by the test)")
+        return exact(*args, **kwargs)
+
+    monkeypatch.setattr(refine_mod, "trajectory_sensitivity", first_trial_degenerate)
+    monkeypatch.setattr(refine_mod.parallel, "ordered_map", lambda f, xs: map(f, xs))
+    ref = refine_theta(problem, demo_list[:2], start, free=free)
+    assert calls["n"] > 3
+    assert ref.converged
+    assert ref.rms < 1e-6
+    assert max_relative_error(ref.theta, bs.THETA_TRUE, free) <= 1e-4
+
+
 def test_noisy_demonstrations_say_once_why_they_violate_the_constraints(
     problem, demos, caplog
 ) -> None:

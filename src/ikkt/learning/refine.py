@@ -120,7 +120,9 @@ def refine_theta(
         options: settings.
 
     Raises:
-        LearningError: no demonstrations, or a forward solve does not converge.
+        LearningError: no demonstrations, a forward solve at ``theta0`` does not converge, or
+            its motion is not a strict local minimum (trial θ whose solves fail either way are
+            rejected).
         InvalidInputError: a demonstration starts elsewhere than the problem's prefix, ``free``
             is empty or not a list of names, ``theta0`` is zero everywhere, or ``options`` is
             not :class:`RefineOptions`.
@@ -140,6 +142,7 @@ def refine_theta(
     opt = options or RefineOptions()
     m = _Matcher(problem, demonstrations(demos), theta0, _free(problem, free), opt)
     sols = m.solve_all(m.z, None)
+    S = m.sensitivities(m.z, sols)
     r = m.residual(sols)
     rms_start = float(np.sqrt(np.mean(r * r)))
     mu = opt.damping_init
@@ -147,10 +150,10 @@ def refine_theta(
     it = 0
     with progress.task("trajectory matching", total=opt.max_iterations, unit="it") as bar:
         for it in range(1, opt.max_iterations + 1):
-            step = m.lm_step(sols, r, mu)
+            step = m.lm_step(sols, S, r, mu)
             dz = step.dz
             if step.accepted:
-                m.z, sols, r = m.z + dz, step.sols, step.r
+                m.z, sols, r, S = m.z + dz, step.sols, step.r, step.S
             mu = step.mu
             rms = np.sqrt(np.mean(r * r))
             log.debug("refine %d: rms %.3e, max |dlog θ| %.2e", it, rms, dz.max())
@@ -203,6 +206,7 @@ class _Step:
     mu: float
     sols: list[Solution]
     r: Array
+    S: Array
 
 
 class _Matcher:
@@ -265,18 +269,29 @@ class _Matcher:
     def residual(self, sols: Sequence[Solution]) -> Array:
         return np.concatenate([s.x.ravel() for s in sols]) - self.x_hat
 
-    def lm_step(self, sols: list[Solution], r: Array, mu: float) -> _Step:
-        """One Levenberg–Marquardt iteration: raise ``mu`` until the residual decreases."""
+    def sensitivities(self, z: Array, sols: Sequence[Solution]) -> Array:
+        """``∂x*/∂z`` of every demonstration stacked, ``(Σ N_d, free)``, at ``z``'s solutions.
+
+        Raises:
+            LearningError: a solution is not a strict local minimum.
+        """
 
         def sensitivity(i: int) -> Array:
             env = self.checked[i][2]
             S = trajectory_sensitivity(
                 self.problem, sols[i], env, self.opt.active_tol, self.opt.fd_step
             )
-            out: Array = S[:, self.fi] * np.exp(self.z)[None, :]  # d x / d log θ
+            out: Array = S[:, self.fi] * np.exp(z)[None, :]  # d x / d log θ
             return out
 
-        Sz = np.vstack(list(parallel.ordered_map(sensitivity, range(len(sols)))))
+        return np.vstack(list(parallel.ordered_map(sensitivity, range(len(sols)))))
+
+    def lm_step(self, sols: list[Solution], Sz: Array, r: Array, mu: float) -> _Step:
+        """One Levenberg–Marquardt iteration from the solutions ``sols`` (their sensitivities
+        ``Sz``, residual ``r``): raise ``mu`` until the residual decreases at a trial θ whose
+        optimal motions are strict local minima (their sensitivities exist: a trial with a
+        degenerate motion, e.g. a vanishing transition weight under mismatched
+        demonstrations, is rejected like one that fits worse)."""
         g = Sz.T @ r
         H = Sz.T @ Sz
         f0 = float(r @ r)
@@ -289,11 +304,11 @@ class _Matcher:
                 dz *= self.opt.max_step / big
             try:
                 trial = self.solve_all(self.z + dz, sols)
-            except LearningError:
-                mu *= 10.0
-                continue
-            r_t = self.residual(trial)
-            if float(r_t @ r_t) < f0:
-                return _Step(True, dz, max(mu / 3.0, 1e-12), trial, r_t)
+                r_t = self.residual(trial)
+                if float(r_t @ r_t) < f0:
+                    S_t = self.sensitivities(self.z + dz, trial)
+                    return _Step(True, dz, max(mu / 3.0, 1e-12), trial, r_t, S_t)
+            except LearningError as exc:
+                log.debug("refine: trial rejected (%s)", exc)
             mu *= 10.0
-        return _Step(False, dz, mu, sols, r)
+        return _Step(False, dz, mu, sols, r, Sz)

@@ -21,7 +21,7 @@ from ...problem import MotionProblem
 from ..learner import demonstrations
 from .demo import DemoData, DemoReduction, multipliers_by_term
 from .lm import LMStep, lm_step
-from .newton import DemoState, demo_reduction
+from .newton import DemoState, UndeterminedMotion, demo_reduction, forward_state
 from .noise import NoiseEstimate
 from .result import RobustDemoFit, RobustResult
 from .samples import RecordedSamples
@@ -269,7 +269,9 @@ def _first_solve(
     far = (
         max(10.0 * predicted, 100.0 * samples) if strict_start and (one_step or started) else np.inf
     )
-    reds, states = _solve_all(setup, state.theta, states, x_tol, True, cap, far)
+    reds, states = _solve_all(
+        setup, state.theta, states, x_tol, True, cap, far, forward_fallback=not strict_start
+    )
     return state.theta, reds, states
 
 
@@ -282,6 +284,7 @@ def _solve_all(
     max_newton: int | None = None,
     far: float = np.inf,
     reject_above: float = np.inf,
+    forward_fallback: bool = False,
 ) -> tuple[list[DemoReduction], list[DemoState]]:
     """:func:`demo_reduction` for every demonstration (independent given θ: a map).
 
@@ -289,11 +292,25 @@ def _solve_all(
     ``max_newton``). ``far``: a misfit bound; once the demonstrations solved so far exceed it
     (the total would), the start is bad (:class:`LearningError`, the remaining ones are not
     solved). ``reject_above``: a trial's bound, the current misfit: once reached the trial is
-    rejected (:class:`TrialRejected`; the full sum would reject it too)."""
+    rejected (:class:`TrialRejected`; the full sum would reject it too). ``forward_fallback``:
+    a demonstration whose Newton solve fails starts again from the forward solver's optimal
+    motion from its recording (:func:`~.newton.forward_state`; the last start's first solve:
+    demonstrations far from every KKT point of this feature family, e.g. of a richer cost)."""
     steps = max_newton or (30 if first else 8)
     reds, out, total = [], [], 0.0
     for d, s in zip(setup.data, states, strict=True):
-        r, st = demo_reduction(d.problem, d, theta, s, setup.settings, x_tol, steps, False, first)
+        try:
+            r, st = demo_reduction(
+                d.problem, d, theta, s, setup.settings, x_tol, steps, False, first
+            )
+        except UndeterminedMotion:
+            raise
+        except LearningError as err:
+            if not forward_fallback:
+                raise
+            log.info("%s; solving the forward problem from the recording instead", err)
+            s = forward_state(d, theta, setup.settings)
+            r, st = demo_reduction(d.problem, d, theta, s, setup.settings, x_tol, steps)
         reds.append(r)
         out.append(st)
         total += r.misfit

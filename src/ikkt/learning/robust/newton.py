@@ -157,3 +157,25 @@ def demo_reduction(
         f"demonstration {demo.name!r}: Newton on the KKT conditions did not converge in "
         f"{max_newton} steps (last step {step.size:.1e} rad)"
     )
+
+
+def forward_state(demo: DemoData, theta: Array, settings: StepSettings) -> DemoState:
+    """The Newton state at the forward solver's optimal motion for ``θ`` started from the
+    recording (when Newton on the KKT conditions from ``x̂`` does not converge: far from
+    ``x*``, e.g. demonstrations of a richer cost than the problem's)."""
+    import copy
+
+    from ...solve import optimize
+
+    pb = demo.problem
+    if not np.array_equal(pb.prefix, demo.prefix):
+        pb = copy.copy(pb)
+        pb.set_prefix(prefix=demo.prefix)
+    sol = optimize(pb, theta, y=demo.env, init=demo.x)
+    if not sol.converged:
+        raise LearningError(
+            f"demonstration {demo.name!r}: Newton on the KKT conditions did not converge from "
+            f"the recording, nor did the forward solver from it ({sol.reason})"
+        )
+    lin = linearise(demo.problem, demo, sol.x, None, settings)
+    return DemoState(lin, qp_step(lin, demo, theta, pb.n, None, settings).sol)
