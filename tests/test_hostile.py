@@ -2652,6 +2652,27 @@ def test_learn_says_when_no_theta_makes_the_demonstrations_optimal(caplog) -> No
     assert len(said) == 1 and said[0].endswith("(said once for this run)"), said
 
 
+def test_learn_multi_warns_like_learn_when_no_theta_makes_the_demonstrations_optimal(
+    caplog,
+) -> None:
+    """learn_multi (a problem per demonstration) set LearnResult.inconsistent silently; it
+    warns with learn's line. The robust learner's start (learn_multi_quietly) stays quiet."""
+    from ikkt.learning.multi import learn_multi_quietly
+
+    demos = list(contradicting_demos())
+    problems = [learn_pb(), learn_pb()]
+    with caplog.at_level("WARNING", logger="ikkt"):
+        res = ikkt.learning.learn_multi(problems, demos)
+    lines = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert res.inconsistent == ["acc", "vel"]
+    assert lines == [res.inconsistency_note()] and "ikkt.learn_robust" in lines[0]
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="ikkt"):
+        quiet = learn_multi_quietly(problems, demos)
+    assert quiet.inconsistent == ["acc", "vel"]
+    assert not [r for r in caplog.records if r.levelname == "WARNING"]
+
+
 def test_cross_validation_refuses_the_same_demonstration_twice() -> None:
     """Folds of [D, D] would train and test on one scene (rms 4e-16, 'success')."""
     with pytest.raises(InvalidInputError, match=r"demos\[0\] and demos\[2\].*same demonstration"):

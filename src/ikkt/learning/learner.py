@@ -65,9 +65,7 @@ def learn(
     demo_list = demonstrations(demos)
     warn_repeats(demo_list)
     result = learn_quietly(problem, demo_list, options)
-    note = result.inconsistency_note()
-    if note:
-        warn_once(log, note, kind="inconsistent")
+    warn_inconsistent(result)
     return result
 
 
@@ -88,6 +86,14 @@ def learn_quietly(
         )
     systems, R_all = _kkt_systems(problem, demonstrations(demos), opt)
     return fit_systems([problem] * len(systems), systems, R_all, opt, t0)
+
+
+def warn_inconsistent(result: LearnResult) -> None:
+    """The warning line on demonstrations that no θ makes optimal, if any
+    (:meth:`LearnResult.inconsistency_note`; once per :func:`violations_warned_once` scope)."""
+    note = result.inconsistency_note()
+    if note:
+        warn_once(log, note, kind="inconsistent")
 
 
 def warn_repeats(demos: Sequence[Demonstration]) -> None:

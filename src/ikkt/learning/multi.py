@@ -25,7 +25,7 @@ from ..demos import Demonstration
 from ..errors import InvalidInputError, LearningError
 from ..problem import MotionProblem
 from .kkt import kkt_system, qr_r
-from .learner import fit_systems
+from .learner import fit_systems, warn_inconsistent
 from .options import LearnOptions
 from .result import LearnResult
 
@@ -53,7 +53,22 @@ def learn_multi(
     Raises:
         InvalidInputError: lengths differ, or problems with different parameters.
         LearningError: no demonstrations, or no information about θ.
+
+    Like :func:`ikkt.learn`, it warns (one line) about demonstrations that no θ of the family
+    makes optimal (:attr:`LearnResult.inconsistent`).
     """
+    result = learn_multi_quietly(problems, demos, options)
+    warn_inconsistent(result)
+    return result
+
+
+def learn_multi_quietly(
+    problems: Sequence[MotionProblem],
+    demos: Sequence[Demonstration],
+    options: LearnOptions | None = None,
+) -> LearnResult:
+    """:func:`learn_multi` without its warning, for estimators that judge the fit themselves
+    (the robust learner's start)."""
     t0 = time.perf_counter()
     pbs, ds = list(problems), list(demos)
     if not ds:

@@ -15,7 +15,7 @@ from ...demos import Demonstration
 from ...errors import LearningError
 from ...problem import MotionProblem
 from ..learner import learn_quietly
-from ..multi import learn_multi
+from ..multi import learn_multi_quietly
 from ..options import LearnOptions
 from . import _adapter as ad
 from .demo import (
@@ -201,8 +201,10 @@ def starting_points(
         )
         exact = False
         try:
-            one = all(pb is problems[0] for pb in problems)
-            res = learn_quietly(problems[0], demos, lo) if one else learn_multi(problems, demos, lo)
+            if all(pb is problems[0] for pb in problems):
+                res = learn_quietly(problems[0], demos, lo)
+            else:
+                res = learn_multi_quietly(problems, demos, lo)
             th = np.where(fit, res.theta_vector, 0.0)
             if th.sum() > 0:
                 plain = th / th.sum()
