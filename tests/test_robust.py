@@ -108,6 +108,19 @@ def test_a_given_sigma_far_above_the_noise_is_flagged(box) -> None:
     assert f"residual-implied σ {np.sqrt(np.mean(big.sigma_model**2)):.2e} rad" in big.verdict
     assert "too pessimistic" in big.verdict and "leave σ to be estimated" in big.verdict
     assert "noise explains" not in big.verdict
+    # every JSON that writes the verdict writes the flag too (heldout fits, the key-time
+    # benchmark's rows, the box-slide experiment; ikkt learn's: test_robust_upsampled)
+    from ikkt.bench.keytimes_robust import _status
+    from ikkt.experiments.box_slide import _robust_run
+    from ikkt.learning.heldout import fit_info
+
+    for res in (right, big):
+        assert fit_info(res)["sigma_too_large"] is res.sigma_too_large
+        assert _status(res, 1.0, None)["sigma_too_large"] is res.sigma_too_large
+        out: dict = {}
+        _robust_run(pb, noisy, [k for k in bs.PARAMETERS if k != "pos C"], lambda *a, r=res: r, out)
+        assert out["robust_sigma_too_large"] is res.sigma_too_large
+    assert _status(None, 1.0, "failed")["sigma_too_large"] is None
     # θ̂ does not depend on σ's scale: refitted at the residual's level, not left at its start
     # (the fit's tolerances scale with σ: plain inverse KKT's start was returned unchanged)
     spread = max(right.std[k] for k in IDENT)
@@ -272,6 +285,7 @@ def test_bench_quick_runs_and_reports(tmp_path) -> None:
     assert rows and all(keys <= set(r) for r in rows)
     assert {r["method"] for r in rows} == {"plain", "refine", "robust"}
     robust0 = [r for r in rows if r["method"] == "robust" and r["sigma"] == 0.0]
+    assert all(r["sigma_too_large_fraction"] == 0.0 for r in rows if r["method"] == "robust")
     assert robust0 and all(r["median_max_rel_error"] <= 1e-8 for r in robust0)
     # per-draw errors, and robust against refine on the draws both ran
     for r in rows:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 from pathlib import Path
 
 import numpy as np
@@ -115,6 +116,19 @@ def test_upsampled_recordings_are_judged_at_their_recorded_samples(folder: Path)
         assert fit.recorded and fit.samples == 20 and 0.6 < fit.rms_over_sigma < 1.5
         assert f"at its 20 recorded samples = {fit.rms_over_sigma:.2f}× the difference-" in text
     assert "σ̂, " not in text  # the per-demo ratios name the σ they are relative to
+
+
+def test_ikkt_learn_json_says_when_the_given_sigma_is_too_large(
+    folder: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """ikkt learn's JSON had the verdict but not RobustResult.sigma_too_large."""
+    demos = [str(p) for p in sorted(_recorded(folder, "plain", "t.toml").glob("*.npz"))]
+    for sigma, too_large in (("0.1", True), (str(SIGMA), False)):
+        argv = ["learn", str(folder / "t.toml"), *demos, "-o", str(folder / "m.json")]
+        assert main([*argv, "--sigma", sigma, "--json"]) == 0
+        robust = json.loads(capsys.readouterr().out)["robust"]
+        assert robust["sigma_too_large"] is too_large
+        assert robust["verdict"].startswith("the given σ is larger") is too_large
 
 
 def test_upsampled_recordings_still_flag_a_missing_feature(folder: Path) -> None:

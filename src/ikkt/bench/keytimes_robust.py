@@ -5,8 +5,9 @@ per-demonstration problems (default options: σ estimated from the data). Beside
 rows' errors each row has ``rms_error`` (RMS of ``θ̂ − θ*`` over the compared parameters, both
 normalised to Σ = 1 over them), ``crb_rms`` (:func:`ikkt.learning.robust.cramer_rao` at θ* from
 the noise-free demonstrations, over the same parameters), ``efficiency = rms_error / crb_rms``,
-``max_z`` (``max_j |θ̂_j − θ*_j| / √CRB_j``), ``seconds``, ``converged``, ``explained`` and
-``verdict``; a learning that raises gives ``"failed": message`` and ``None`` errors.
+``max_z`` (``max_j |θ̂_j − θ*_j| / √CRB_j``), ``seconds``, ``converged``, ``explained``,
+``verdict`` and ``sigma_too_large``; a learning that raises gives ``"failed": message`` and
+``None`` errors.
 
 * box slide with per-demonstration contact: θ from :func:`scan_key_times` with the robust
   learner (at the found ``C``) and from ``learn_robust`` at the known ``C``;
@@ -70,13 +71,20 @@ def _timed(fn: Callable[[], Any]) -> tuple[Any, float, str | None]:
 
 def _status(res: RobustResult | None, seconds: float, failed: str | None) -> Row:
     if res is None:
-        return {"seconds": seconds, "failed": failed, "converged": None, "explained": None}
+        return {
+            "seconds": seconds,
+            "failed": failed,
+            "converged": None,
+            "explained": None,
+            "sigma_too_large": None,
+        }
     return {
         "seconds": seconds,
         "failed": None,
         "converged": res.converged,
         "explained": res.explained,
         "verdict": res.verdict,
+        "sigma_too_large": res.sigma_too_large,
         "misfit": res.misfit,
     }
 

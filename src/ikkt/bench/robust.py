@@ -309,6 +309,7 @@ def run_method(
             "converged": rob.converged,
             "misfit": rob.misfit,
             "explained": rob.explained,
+            "sigma_too_large": rob.sigma_too_large,
             "sigma_ratio": float(np.median(rob.noise.sigma)) / sig_true,
             "evaluations_per_demo": rob.evaluations,
             "unsupported": list(rob.unsupported),
@@ -392,6 +393,7 @@ def _row(
     if method == "robust" and ok:
         row["misfit_median"] = float(np.median([r["misfit"] for r in ok]))
         row["explained_fraction"] = float(np.mean([bool(r["explained"]) for r in ok]))
+        row["sigma_too_large_fraction"] = float(np.mean([bool(r["sigma_too_large"]) for r in ok]))
         if sigma > 0:
             row["sigma_ratio_median"] = float(np.median([r["sigma_ratio"] for r in ok]))
         row["evaluations_per_demo"] = float(np.median([r["evaluations_per_demo"] for r in ok]))

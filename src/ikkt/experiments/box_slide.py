@@ -672,6 +672,7 @@ def _robust_run(
         max_rel_error_robust=max_relative_error(theta, THETA_TRUE, free),
         robust_seconds=time.perf_counter() - t0,
         robust_verdict=getattr(result, "verdict", None),
+        robust_sigma_too_large=getattr(result, "sigma_too_large", None),
     )
     return lambda pb, train: result
 

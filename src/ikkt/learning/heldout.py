@@ -481,7 +481,8 @@ def planning_theta(result: Any) -> Mapping[str, float]:
 def fit_info(result: Any) -> dict[str, Any]:
     """How well a learner's result explains its training data (JSON-ready).
 
-    ``misfit`` (a learner's own verdict, e.g. the robust learner's) is passed through;
+    ``misfit`` and ``sigma_too_large`` (a learner's own verdict, e.g. the robust learner's)
+    are passed through;
     inverse KKT gives ``objective_relative`` (share of the cost gradient left unexplained,
     ``θᵀQθ / θᵀGθ``; ``None`` where the cost gradient vanishes, as at an unconstrained
     optimum) and ``kkt_relative`` per demonstration; refinement gives ``rms_rad``.
@@ -489,6 +490,8 @@ def fit_info(result: Any) -> dict[str, Any]:
     out: dict[str, Any] = {}
     if hasattr(result, "misfit"):
         out["misfit"] = result.misfit
+    if hasattr(result, "sigma_too_large"):
+        out["sigma_too_large"] = bool(result.sigma_too_large)
     std = getattr(result, "std", None)  # a learner's standard deviations of θ, by name
     if isinstance(std, Mapping):
         out["theta_std"] = {str(k): _finite(v) for k, v in std.items()}
