@@ -14,7 +14,7 @@ import pytest
 from ikkt.cli import main
 from ikkt.demos import Demonstration, add_noise
 from ikkt.learning import estimate_noise, learn_robust
-from ikkt.learning.robust.samples import recorded_samples
+from ikkt.learning.robust.samples import recorded_samples, sparser_than_grid
 from ikkt.task import load_task
 
 TASK = """\
@@ -206,6 +206,43 @@ def test_noise_added_after_the_import_stays_on_the_grid(folder: Path) -> None:
     assert recorded_samples(noisy[0]) is None  # no longer the import's interpolation
     resampled = loaded[0].resample(40)
     assert recorded_samples(resampled) is None
+
+
+def test_a_demonstration_resampled_to_more_steps_is_judged_at_its_own_values(
+    folder: Path,
+) -> None:
+    """Demonstration.resample(T) to a larger T interpolates: its noise on the new grid is
+    correlated. It records where its values land (sample_steps, 'linear'), as the import does
+    for sparser recordings, so robust learning judges the fit there: χ²/dof 1.12 instead of
+    24 ("no θ in this feature family explains", or "the test does not apply" for an import)."""
+    # the 10 Hz recordings imported onto the 10 Hz grid: its values are the recorded samples
+    demos = _recorded(folder, "g10", "t.toml", onto="t10.toml")
+    loaded = [Demonstration.load(p) for p in sorted(demos.glob("*.npz"))]
+    problem = load_task(folder / "t.toml").problem()
+    made = [d.copy(metadata={}) for d in loaded]  # the same, made in Python: no record
+    for ds in (loaded, made):
+        up = [d.resample(problem.T) for d in ds]
+        meta = up[0].metadata["recording"]
+        assert meta["method"] == "linear" and meta["sample_steps"] == [2.5 * k for k in range(21)]
+        rec = recorded_samples(up[0])
+        assert rec is not None and rec.count == 20
+        np.testing.assert_allclose(rec.values[1:], ds[0].x, atol=1e-12)
+        res = learn_robust(problem, up)
+        assert all(f.recorded and f.samples == 20 for f in res.demos)
+        assert res.explained and 0.6 < res.misfit < 1.6, res.summary()
+
+
+def test_an_upsampled_import_resampled_again_says_its_samples_are_unrecovered(
+    folder: Path,
+) -> None:
+    """Interpolated twice (cubic at the import, linear by resample), the recorded samples are
+    not recovered; their positions move onto the new grid and still say 'sparser'."""
+    d = Demonstration.load(sorted(_recorded(folder, "plain", "t.toml").glob("*.npz"))[0])
+    up = d.resample(75)
+    steps = np.asarray(d.metadata["recording"]["sample_steps"])
+    np.testing.assert_allclose(up.metadata["recording"]["sample_steps"], 1.5 * steps)
+    assert up.metadata["recording"]["method"] == d.metadata["recording"]["method"]
+    assert recorded_samples(up) is None and sparser_than_grid(up)
 
 
 def test_a_parameter_inert_at_plain_s_theta_is_kept(tmp_path: Path) -> None:

@@ -27,6 +27,7 @@ from ..errors import DemonstrationError, IkktError, InvalidInputError
 from ..files import check_path
 from ..problem import MotionProblem
 from . import io as demo_io
+from .sampling import upsampled_recording
 from .validation import ValidationReport
 
 log = logging.getLogger(__name__)
@@ -329,6 +330,9 @@ class Demonstration:
         first and last samples are kept (``x_1`` at 0, ``x_T`` at 1) and ``tau`` becomes
         ``tau·(T_rec−1)/(T−1)``. A prefix at rest (all rows equal) stays at rest; another
         prefix is resampled on the same time axis (linearly extrapolated where needed).
+        To a larger ``T`` the new values interpolate the old ones, whose positions on the new
+        grid go to ``metadata["recording"]`` (:func:`ikkt.demos.sampling.upsampled_recording`):
+        robust learning judges the fit at them, as for an import of a sparser recording.
 
         Args:
             T: the new number of time steps (≥ 1), usually ``problem.T``.
@@ -343,7 +347,8 @@ class Demonstration:
             raise DemonstrationError(f"resample: T must be an integer ≥ 1, got {T!r}")
         T_rec, k_rec = self.T, 0 if self.prefix is None else self.prefix.shape[0]
         tau: float | None
-        if k_rec or start is not None:
+        start_known = bool(k_rec) or start is not None
+        if start_known:
             if self.prefix is not None and k_rec:
                 before = self.prefix
             else:
@@ -371,6 +376,12 @@ class Demonstration:
             else:
                 prefix_new = np.zeros((0, self.n))
         meta = {**self.metadata, "resampled_from_T": T_rec}
+        if T > T_rec:  # the new values interpolate the old ones: record where those lie
+            rec = upsampled_recording(
+                self.metadata.get("recording"), T_rec, T, self.tau, start_known
+            )
+            if rec is not None:
+                meta["recording"] = rec
         return self.copy(x=x_new, prefix=prefix_new, tau=tau, metadata=meta)
 
     # ------------------------------------------------------------------ files

@@ -11,20 +11,21 @@ accepted only when it reproduces the grid: values edited or noised after the imp
 on the grid), and the noise level (:func:`ikkt.learning.robust.estimate_noise`) and the misfit
 are measured at them: the fitted trajectory ``x̃`` is read there by a cubic spline through its
 grid values, whose error on the grid (a finer sampling than the recording's) is far below the
-noise.
+noise. A demonstration resampled to more steps (:meth:`ikkt.Demonstration.resample`) is the
+linear interpolation of its old values, recovered the same way (:mod:`ikkt.demos.sampling`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ...demos import Demonstration
 from ...demos.recordings import interpolation_matrix
+from ...demos.sampling import sample_positions, sparser
 
 Array = NDArray[np.float64]
 #: the recovered samples must reproduce the grid values to this, relative to their size
@@ -62,8 +63,8 @@ class RecordedSamples:
 
 def recorded_samples(demo: Demonstration) -> RecordedSamples | None:
     """The recorded samples of ``demo`` when it was imported from a recording sparser than
-    its grid (``metadata["recording"]``), else ``None`` (also when the grid values are not the
-    import's interpolation of any samples, e.g. noise was added after the import)."""
+    its grid or resampled to more steps (``metadata["recording"]``), else ``None`` (also when
+    the grid values are not the interpolation of any samples, e.g. noise was added after)."""
     meta = demo.metadata.get("recording")
     if not isinstance(meta, Mapping) or meta.get("method") not in ("linear", "cubic"):
         return None
@@ -83,31 +84,7 @@ def recorded_samples(demo: Demonstration) -> RecordedSamples | None:
     return RecordedSamples(pos, q, np.asarray(read), None if rate is None else float(rate))
 
 
-def sample_positions(meta: Mapping[str, Any], T: int) -> Array | None:
-    """Where the recording's kept samples lie on a grid of ``T`` steps: its ``sample_steps``
-    (imports since this release), else for uniform timing the kept samples spread evenly
-    over the horizon (the import maps the first kept sample to ``x₀`` and the last to
-    ``x_T``); ``None`` when unknown (stamped timing of an older import)."""
-    if "sample_steps" in meta:
-        return np.asarray(meta["sample_steps"], dtype=np.float64)
-    keys = ("samples", "trimmed_start", "trimmed_end", "start", "timing")
-    if any(k not in meta for k in keys) or meta["timing"] != "uniform":
-        return None
-    kept = int(meta["samples"]) - int(meta["trimmed_start"]) - int(meta["trimmed_end"])
-    kept += 1 if str(meta["start"]).startswith("x1 after") else 0
-    return np.linspace(0.0, float(T), kept) if kept >= 2 else None
-
-
 def sparser_than_grid(demo: Demonstration) -> bool:
-    """Whether ``demo`` was imported from a recording with fewer samples than its grid (its
-    metadata says so, whether or not the samples can be recovered)."""
-    meta = demo.metadata.get("recording")
-    if not isinstance(meta, Mapping):
-        return False
-    pos = sample_positions(meta, demo.T)
-    if pos is not None:
-        return bool(pos.size - 1 < demo.T)
-    rate, scale, tau = meta.get("rate_hz"), meta.get("time_scale"), demo.tau
-    if rate is None or scale is None or tau is None:
-        return False
-    return bool(float(rate) * float(tau) / float(scale) < 1.0 - 1e-9)
+    """Whether ``demo`` was interpolated from fewer samples than its grid has (its metadata
+    says so, whether or not the samples can be recovered: :func:`ikkt.demos.sampling.sparser`)."""
+    return sparser(demo.metadata.get("recording"), demo.T, demo.tau)
