@@ -876,6 +876,12 @@ PROBLEMS = [
     case(lambda t: ikkt.MotionProblem(panda(), T=2.5), InvalidInputError, "horizon T", "T-float"),
     case(lambda t: ikkt.MotionProblem(panda(), T="10"), InvalidInputError, "horizon T", "T-text"),
     case(lambda t: ikkt.MotionProblem(panda(), T=True), InvalidInputError, "horizon T", "T-bool"),
+    case(  # task files and the command line stop at MAX_T steps; Python did not
+        lambda t: ikkt.MotionProblem(panda(), T=10**9),
+        InvalidInputError,
+        "horizon T = 1000000000 time steps are more than a horizon may have (T ≤ 100000",
+        "T-huge",
+    ),
     case(lambda t: ikkt.MotionProblem(panda(), T=5, tau=0.0), InvalidInputError, "tau", "tau-zero"),
     case(
         lambda t: ikkt.MotionProblem(panda(), T=5, x0=np.zeros(7)),
@@ -1429,6 +1435,12 @@ DEMOS = [
     ),
     case(lambda t: reach_demo().resample(0), DemonstrationError, "T must be", "resample-zero"),
     case(lambda t: reach_demo().resample(2.5), DemonstrationError, "T must be", "resample-float"),
+    case(
+        lambda t: reach_demo().resample(10**9),
+        DemonstrationError,
+        "resample: T = 1000000000 time steps are more than a horizon may have (T ≤ 100000",
+        "resample-huge",
+    ),
     case(
         lambda t: reach_demo().copy(prefix=None).resample(20, start=[0.0]),
         DemonstrationError,

@@ -15,6 +15,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import IkktError, InvalidInputError
 
+#: the longest horizon (steps) of a problem, a task file, the command line and a resampled
+#: demonstration: far beyond any motion of a robot arm (100000 steps are 100 s at 1 kHz),
+#: and a bound that keeps a typo (``T = 1e8``, ``rate = 1e9``) a named error instead of an
+#: out-of-memory crash (re-exported as ``ikkt.task.MAX_T``)
+MAX_T = 100_000
+
 
 def as_float_array(
     value: ArrayLike, name: str, shape: Sequence[int | None] | None = None
@@ -118,6 +124,23 @@ def check_fields(
                 or not ok(v)
             ):
                 raise InvalidInputError(f"{cls}.{name} must be a finite number {what}, got {v!r}")
+
+
+def horizon_steps(T: object, what: str, error: type[IkktError] = InvalidInputError) -> int:
+    """``T`` as a number of time steps, an integer in ``1..``:data:`MAX_T` (``what`` names
+    it in the error, e.g. ``"horizon T"``).
+
+    Raises:
+        error: not an integer ≥ 1, or more than :data:`MAX_T` steps.
+    """
+    if not isinstance(T, (int, np.integer)) or isinstance(T, bool) or T < 1:
+        raise error(f"{what} must be an integer ≥ 1, got {T!r}")
+    if T > MAX_T:
+        raise error(
+            f"{what} = {T} time steps are more than a horizon may have (T ≤ {MAX_T}, as in "
+            "task files); use fewer steps (a shorter duration or a lower rate)"
+        )
+    return int(T)
 
 
 def time_steps(times: object, T: int) -> NDArray[np.intp]:

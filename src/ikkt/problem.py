@@ -26,7 +26,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
-from .checks import as_float_array, time_steps
+from .checks import as_float_array, horizon_steps, time_steps
 from .errors import (
     InvalidInputError,
     MissingEnvironmentError,
@@ -156,7 +156,7 @@ class MotionProblem:
 
     Args:
         robot: the robot model.
-        T: number of optimised configurations (≥ 1).
+        T: number of optimised configurations (1 ≤ T ≤ :data:`ikkt.task.MAX_T`).
         tau: time step [s] (> 0).
         order: k ∈ {0, 1, 2}: the highest feature order (velocities need 1, accelerations 2).
         x0: start configuration; the prefix is ``x0`` repeated ``k`` times (at rest).
@@ -194,8 +194,7 @@ class MotionProblem:
             )
         if not isinstance(name, str):
             raise InvalidInputError(f"problem name must be a string, got {name!r}")
-        if not isinstance(T, (int, np.integer)) or isinstance(T, bool) or T < 1:
-            raise InvalidInputError(f"horizon T must be an integer ≥ 1, got {T!r}")
+        T = horizon_steps(T, "horizon T")
         if not isinstance(order, (int, np.integer)) or order not in (0, 1, 2):
             raise InvalidInputError(f"order k must be 0, 1 or 2, got {order!r}")
         tau_f = float(as_float_array(tau, "tau", ()))
@@ -203,7 +202,7 @@ class MotionProblem:
             raise InvalidInputError(f"time step tau must be > 0, got {tau}")
         self.robot = robot
         self.n = robot.n
-        self.T = int(T)
+        self.T = T
         self.tau = tau_f
         self.order = int(order)
         self.name = name

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..checks import check_real
+from ..checks import check_real, horizon_steps
 from ..errors import DemonstrationError, IkktError, InvalidInputError
 from ..files import check_path
 from ..problem import MotionProblem
@@ -341,10 +341,9 @@ class Demonstration:
             prefix_len: number of prefix rows of the result (default: as recorded).
 
         Raises:
-            DemonstrationError: ``T < 1`` or a bad ``start``.
+            DemonstrationError: ``T < 1``, ``T >`` :data:`ikkt.task.MAX_T` or a bad ``start``.
         """
-        if not isinstance(T, (int, np.integer)) or isinstance(T, bool) or T < 1:
-            raise DemonstrationError(f"resample: T must be an integer ≥ 1, got {T!r}")
+        T = horizon_steps(T, "resample: T", DemonstrationError)
         T_rec, k_rec = self.T, 0 if self.prefix is None else self.prefix.shape[0]
         tau: float | None
         start_known = bool(k_rec) or start is not None

@@ -15,12 +15,13 @@ The layout (``[robot]``, ``[horizon]``, ``[start]``, ``[env.<name>]``, ``[[terms
 available by its class name except ``CustomFeature`` (Python code).
 """
 
+from ..checks import MAX_T
 from ..errors import TaskError
 from ._features import feature_classes
 from ._report import describe_task, task_warnings
 from ._robot import base_table
 from ._scenes import Scene, dump_scenes, load_scenes, scene_for
-from ._schema import MAX_T, MIN_TAU, TIME_FORMS, EnvValue, Horizon
+from ._schema import MIN_TAU, TIME_FORMS, EnvValue, Horizon
 from ._source import format_key, key_lines
 from ._task import (
     FORMAT,

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..checks import MAX_T
 from ..errors import TaskError
 from ._source import Key, Source, suggest
 
@@ -166,10 +167,6 @@ def _has_bool(raw: object) -> bool:
 
 
 # ----------------------------------------------------------------------------- horizon
-#: the longest horizon a task file may give (steps): far beyond any motion of a robot arm
-#: (100000 steps are 100 s at 1 kHz), and a bound that keeps a typo (``T = 1e8``, ``rate =
-#: 1e9``) a named error instead of an out-of-memory crash
-MAX_T = 100_000
 #: the shortest time step a task file may give [s] (a 1 MHz rate)
 MIN_TAU = 1e-6
 
