@@ -2332,6 +2332,10 @@ CLI_CASES = [
       id="cli-import-rate-zero"),
     P(["import", "r.csv", "--task", "t.toml", "-o", "d", "--rate", "nan"], "argument --rate",
       id="cli-import-rate-nan"),
+    P(["import", "r.csv", "--task", "t.toml", "-o", "d", "--delimiter", ""],
+      "argument --delimiter: '' is not a delimiter", id="cli-import-delimiter-empty"),
+    P(["import", "r.csv", "--task", "t.toml", "-o", "d", "--delimiter", ";;"],
+      "argument --delimiter: ';;' is not a delimiter", id="cli-import-delimiter-two"),
     P(["learn", "t.toml", "d.npz", "-o", "m.json", "--refine-tol", "0"], "--refine-tol",
       id="cli-learn-refine-tol-zero"),
     P(["learn", "t.toml", "d.npz", "-o", "m.json", "--refine-tol", "inf"], "--refine-tol",
@@ -3068,6 +3072,28 @@ def test_import_writes_nothing_when_a_later_recording_fails(
     assert not (tmp_path / "d").exists()
     assert main(["import", "rec/s.csv", "--task", "t.toml", "--env", "s.toml", "-o", "d"]) == 0
     assert sorted(p.name for p in (tmp_path / "d").iterdir()) == ["s.npz"]
+
+
+def test_import_refuses_a_reader_flag_the_file_does_not_use(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    """``--topic`` (ROS bags) on a CSV was dropped silently, as were the CSV flags on a bag
+    given with ``--topic``: each is refused, naming the flag and the kind of file."""
+    monkeypatch.chdir(tmp_path)
+    _reach_files(tmp_path)
+    (tmp_path / "s.toml").write_text(
+        f"target = {SCENE['target']}\nobstacle = {SCENE['obstacle']}\n"
+    )
+    assert main(["simulate", "t.toml", "--env", "s.toml", "-o", "rec"]) == 0
+    capsys.readouterr()
+    argv = ["import", "--task", "t.toml", "--env", "s.toml", "-o", "d"]
+    err = _cli_error([*argv, "rec/s.csv", "--topic", "/joint_states"], capsys)
+    assert "--topic applies to ROS bags; rec/s.csv is a CSV file" in err, err
+    bag = ["rec/r.bag", "--topic", "/joint_states", "--time-unit", "ms"]
+    err = _cli_error([*argv, *bag], capsys)
+    assert "--time-unit applies to CSV files; rec/r.bag is a ROS bag" in err, err
+    assert not (tmp_path / "d").exists()
+    assert main([*argv, "rec/s.csv", "--delimiter", ","]) == 0  # a flag it uses
 
 
 def test_a_wrongly_named_demonstration_file_is_not_written(tmp_path: Path) -> None:

@@ -123,6 +123,16 @@ def horizon_steps(text: str) -> int:
     return value
 
 
+def delimiter(text: str) -> str:
+    """``--delimiter``: one character, or ``whitespace`` (an empty one split nothing)."""
+    if len(text) == 1 or text == "whitespace":
+        return text
+    raise argparse.ArgumentTypeError(
+        f"{text!r} is not a delimiter: give one character (e.g. ';') or 'whitespace', or "
+        "leave --delimiter out to have it guessed"
+    )
+
+
 def nonnegative_int(text: str) -> int:
     """An integer ≥ 0 (e.g. a random seed)."""
     return _int_at_least(text, 0)

@@ -15,6 +15,8 @@ import numpy as np
 
 from ikkt import Demonstration, LearnedModel, optimize, progress
 from ikkt.demos.recordings import (
+    BAG_SUFFIXES,
+    CSV_SUFFIXES,
     degrees_error,
     read_recording,
     time_column_unit,
@@ -29,7 +31,14 @@ from ikkt.files import (
 )
 from ikkt.task import Scene, Task, describe_task, load_scenes, load_task, scene_for
 
-from .args import nonnegative_float, nonnegative_int, output_dir, output_path, positive_float
+from .args import (
+    delimiter,
+    nonnegative_float,
+    nonnegative_int,
+    output_dir,
+    output_path,
+    positive_float,
+)
 from .workflow import (
     Outcome,
     add_json,
@@ -205,18 +214,32 @@ def _reader_options(args: argparse.Namespace, task: Task, path: Path) -> dict[st
         opts["joints"] = joints
     elif not args.joint_map:
         opts["robot"] = task.robot  # robot joints by name; extra columns are reported
-    is_csv = path.is_file() and path.suffix.lower() in (".csv", ".tsv", ".txt", ".dat")
     if args.degrees:
         opts["degrees"] = True
-    csv_only = ("time_column", "time_unit", "delimiter", "rate")
-    for name in csv_only if is_csv else ("topic",):
-        if getattr(args, name, None):
-            opts[name] = getattr(args, name)
-    if not is_csv and args.topic is None and any(getattr(args, k) for k in csv_only):
-        raise InvalidInputError(
-            f"{path}: --time-column/--time-unit/--delimiter/--rate are for CSV files"
-        )
+    is_bag = path.is_dir() or path.suffix.lower() in BAG_SUFFIXES
+    if not is_bag and path.suffix.lower() not in CSV_SUFFIXES:
+        return opts  # read_recording names the unknown format
+    for key, flag in _READER_FLAGS:
+        value = getattr(args, key)
+        if value is None:
+            continue
+        if (key == "topic") != is_bag:  # a flag the file's reader does not have
+            raise InvalidInputError(
+                f"{flag} applies to {'ROS bags' if key == 'topic' else 'CSV files'}; {path} is "
+                f"{'a ROS bag' if is_bag else 'a CSV file'}: leave {flag} out for it"
+            )
+        opts[key] = value
     return opts
+
+
+#: the reader options of ``ikkt import`` and their flags (``--topic`` for bags, the rest CSV)
+_READER_FLAGS = (
+    ("time_column", "--time-column"),
+    ("time_unit", "--time-unit"),
+    ("delimiter", "--delimiter"),
+    ("rate", "--rate"),
+    ("topic", "--topic"),
+)
 
 
 @contextlib.contextmanager
@@ -479,7 +502,11 @@ def _import_parser(sub: Any) -> None:
     p.add_argument("--degrees", action="store_true", help="joint values are in degrees")
     p.add_argument("--time-column", help="the time column's name (CSV)")
     p.add_argument("--time-unit", choices=["s", "ms", "us", "ns"], help="its unit (CSV)")
-    p.add_argument("--delimiter", help="CSV delimiter (default: guessed)")
+    p.add_argument(
+        "--delimiter",
+        type=delimiter,
+        help="CSV delimiter: one character or 'whitespace' (default: guessed)",
+    )
     p.add_argument(
         "--rate",
         type=positive_float,
