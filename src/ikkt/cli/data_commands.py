@@ -83,7 +83,9 @@ def _csv_text(header: list[str], cols: np.ndarray, time_digits: int) -> str:
     return "\n".join(rows) + "\n"
 
 
-def _simulate_one(task: Task, scene: Scene, theta: dict[str, float], args: Any, rng: Any) -> dict:
+def _simulate_one(
+    task: Task, scene: Scene, theta: dict[str, float], args: Any, rng: Any, extras: list[str]
+) -> dict:
     pb = task.problem()
     x0, prefix = scene.start_for(task)
     if x0 is not None or prefix is not None:
@@ -98,7 +100,6 @@ def _simulate_one(task: Task, scene: Scene, theta: dict[str, float], args: Any, 
     stamps = t + args.jitter * 1e-3 * rng.uniform(-1.0, 1.0, t.size)
     stamps[0] = 0.0
     q = q + args.noise * rng.standard_normal(q.shape)
-    extras = split_list(args.extra_columns) or []
     ramp = np.clip(t / t[-1], 0.0, 1.0)
     cols = np.column_stack(
         [stamps * (1e3 if args.time_unit == "ms" else 1.0), q] + [ramp] * len(extras)
@@ -141,7 +142,11 @@ def _extra_columns(text: str | None, joints: tuple[str, ...]) -> list[str]:
 
 
 def _simulation_facts(
-    args: argparse.Namespace, theta: dict[str, float], rate: float, rows: list[dict]
+    args: argparse.Namespace,
+    theta: dict[str, float],
+    rate: float,
+    rows: list[dict],
+    extras: list[str],
 ) -> dict[str, Any]:
     """The content of ``simulation.json``: how the recordings were made."""
     total = sum(theta.values())
@@ -153,7 +158,7 @@ def _simulation_facts(
         "jitter_ms": args.jitter,
         "rate_hz": rate,
         "time_unit": args.time_unit,
-        "extra_columns": split_list(args.extra_columns) or [],
+        "extra_columns": extras,
         "seed": args.seed,
         "recordings": rows,
     }
@@ -161,7 +166,7 @@ def _simulation_facts(
 
 def _simulate(args: argparse.Namespace) -> Outcome:
     task = load_task(args.task)
-    _extra_columns(args.extra_columns, task.robot.joint_names)
+    extras = _extra_columns(args.extra_columns, task.robot.joint_names)
     scenes = load_scenes(args.env)
     out = Path(args.output)
     refuse_overwriting_inputs(
@@ -192,10 +197,10 @@ def _simulate(args: argparse.Namespace) -> Outcome:
     rng = np.random.default_rng(args.seed)
     with all_or_nothing():  # a scene that fails leaves no recording of the others
         rows = [
-            _simulate_one(task, s, theta, args, rng)
+            _simulate_one(task, s, theta, args, rng, extras)
             for s in progress.track(scenes, "simulated recordings", unit="scene")
         ]
-        facts = _simulation_facts(args, theta, rate, rows)
+        facts = _simulation_facts(args, theta, rate, rows, extras)
         write_json_atomic(out / SIMULATION_FILE, facts)
     lines = [
         f"{r['file']}: {r['samples']} samples at {r['rate_hz']:g} Hz (scene {r['scene']}, "

@@ -434,8 +434,8 @@ def _run_theta(
 
 def _run_draws(ctx: _Context, report: HeldoutReport, method: str, draws: Sequence[Theta]) -> None:
     where, pairs = [], []
-    for j, theta in enumerate(draws):
-        th = {k: float(theta.get(k, 0.0)) for k in ctx.problem.parameters}
+    for j, theta in enumerate(draws):  # complete: checked_thetas gave every parameter
+        th = {k: theta[k] for k in ctx.problem.parameters}
         report.thetas[f"{method}/{j}"] = th
         for i, d in enumerate(ctx.heldout):
             where.append((j, i))
