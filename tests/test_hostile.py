@@ -876,6 +876,12 @@ PROBLEMS = [
     case(lambda t: ikkt.MotionProblem(panda(), T=2.5), InvalidInputError, "horizon T", "T-float"),
     case(lambda t: ikkt.MotionProblem(panda(), T="10"), InvalidInputError, "horizon T", "T-text"),
     case(lambda t: ikkt.MotionProblem(panda(), T=True), InvalidInputError, "horizon T", "T-bool"),
+    case(  # task files and the command line stop at MAX_T steps; Python did not
+        lambda t: ikkt.MotionProblem(panda(), T=10**9),
+        InvalidInputError,
+        "horizon T = 1000000000 time steps are more than a horizon may have (T ≤ 100000",
+        "T-huge",
+    ),
     case(lambda t: ikkt.MotionProblem(panda(), T=5, tau=0.0), InvalidInputError, "tau", "tau-zero"),
     case(
         lambda t: ikkt.MotionProblem(panda(), T=5, x0=np.zeros(7)),
@@ -1429,6 +1435,12 @@ DEMOS = [
     ),
     case(lambda t: reach_demo().resample(0), DemonstrationError, "T must be", "resample-zero"),
     case(lambda t: reach_demo().resample(2.5), DemonstrationError, "T must be", "resample-float"),
+    case(
+        lambda t: reach_demo().resample(10**9),
+        DemonstrationError,
+        "resample: T = 1000000000 time steps are more than a horizon may have (T ≤ 100000",
+        "resample-huge",
+    ),
     case(
         lambda t: reach_demo().copy(prefix=None).resample(20, start=[0.0]),
         DemonstrationError,
@@ -2320,6 +2332,10 @@ CLI_CASES = [
       id="cli-import-rate-zero"),
     P(["import", "r.csv", "--task", "t.toml", "-o", "d", "--rate", "nan"], "argument --rate",
       id="cli-import-rate-nan"),
+    P(["import", "r.csv", "--task", "t.toml", "-o", "d", "--delimiter", ""],
+      "argument --delimiter: '' is not a delimiter", id="cli-import-delimiter-empty"),
+    P(["import", "r.csv", "--task", "t.toml", "-o", "d", "--delimiter", ";;"],
+      "argument --delimiter: ';;' is not a delimiter", id="cli-import-delimiter-two"),
     P(["learn", "t.toml", "d.npz", "-o", "m.json", "--refine-tol", "0"], "--refine-tol",
       id="cli-learn-refine-tol-zero"),
     P(["learn", "t.toml", "d.npz", "-o", "m.json", "--refine-tol", "inf"], "--refine-tol",
@@ -2650,6 +2666,27 @@ def test_learn_says_when_no_theta_makes_the_demonstrations_optimal(caplog) -> No
         r.getMessage() for r in caplog.records if "no θ of this feature family" in r.getMessage()
     ]
     assert len(said) == 1 and said[0].endswith("(said once for this run)"), said
+
+
+def test_learn_multi_warns_like_learn_when_no_theta_makes_the_demonstrations_optimal(
+    caplog,
+) -> None:
+    """learn_multi (a problem per demonstration) set LearnResult.inconsistent silently; it
+    warns with learn's line. The robust learner's start (learn_multi_quietly) stays quiet."""
+    from ikkt.learning.multi import learn_multi_quietly
+
+    demos = list(contradicting_demos())
+    problems = [learn_pb(), learn_pb()]
+    with caplog.at_level("WARNING", logger="ikkt"):
+        res = ikkt.learning.learn_multi(problems, demos)
+    lines = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert res.inconsistent == ["acc", "vel"]
+    assert lines == [res.inconsistency_note()] and "ikkt.learn_robust" in lines[0]
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="ikkt"):
+        quiet = learn_multi_quietly(problems, demos)
+    assert quiet.inconsistent == ["acc", "vel"]
+    assert not [r for r in caplog.records if r.levelname == "WARNING"]
 
 
 def test_cross_validation_refuses_the_same_demonstration_twice() -> None:
@@ -3035,6 +3072,28 @@ def test_import_writes_nothing_when_a_later_recording_fails(
     assert not (tmp_path / "d").exists()
     assert main(["import", "rec/s.csv", "--task", "t.toml", "--env", "s.toml", "-o", "d"]) == 0
     assert sorted(p.name for p in (tmp_path / "d").iterdir()) == ["s.npz"]
+
+
+def test_import_refuses_a_reader_flag_the_file_does_not_use(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    """``--topic`` (ROS bags) on a CSV was dropped silently, as were the CSV flags on a bag
+    given with ``--topic``: each is refused, naming the flag and the kind of file."""
+    monkeypatch.chdir(tmp_path)
+    _reach_files(tmp_path)
+    (tmp_path / "s.toml").write_text(
+        f"target = {SCENE['target']}\nobstacle = {SCENE['obstacle']}\n"
+    )
+    assert main(["simulate", "t.toml", "--env", "s.toml", "-o", "rec"]) == 0
+    capsys.readouterr()
+    argv = ["import", "--task", "t.toml", "--env", "s.toml", "-o", "d"]
+    err = _cli_error([*argv, "rec/s.csv", "--topic", "/joint_states"], capsys)
+    assert "--topic applies to ROS bags; rec/s.csv is a CSV file" in err, err
+    bag = ["rec/r.bag", "--topic", "/joint_states", "--time-unit", "ms"]
+    err = _cli_error([*argv, *bag], capsys)
+    assert "--time-unit applies to CSV files; rec/r.bag is a ROS bag" in err, err
+    assert not (tmp_path / "d").exists()
+    assert main([*argv, "rec/s.csv", "--delimiter", ","]) == 0  # a flag it uses
 
 
 def test_a_wrongly_named_demonstration_file_is_not_written(tmp_path: Path) -> None:

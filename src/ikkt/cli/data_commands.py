@@ -15,6 +15,8 @@ import numpy as np
 
 from ikkt import Demonstration, LearnedModel, optimize, progress
 from ikkt.demos.recordings import (
+    BAG_SUFFIXES,
+    CSV_SUFFIXES,
     degrees_error,
     read_recording,
     time_column_unit,
@@ -29,7 +31,14 @@ from ikkt.files import (
 )
 from ikkt.task import Scene, Task, describe_task, load_scenes, load_task, scene_for
 
-from .args import nonnegative_float, nonnegative_int, output_dir, output_path, positive_float
+from .args import (
+    delimiter,
+    nonnegative_float,
+    nonnegative_int,
+    output_dir,
+    output_path,
+    positive_float,
+)
 from .workflow import (
     Outcome,
     add_json,
@@ -74,7 +83,9 @@ def _csv_text(header: list[str], cols: np.ndarray, time_digits: int) -> str:
     return "\n".join(rows) + "\n"
 
 
-def _simulate_one(task: Task, scene: Scene, theta: dict[str, float], args: Any, rng: Any) -> dict:
+def _simulate_one(
+    task: Task, scene: Scene, theta: dict[str, float], args: Any, rng: Any, extras: list[str]
+) -> dict:
     pb = task.problem()
     x0, prefix = scene.start_for(task)
     if x0 is not None or prefix is not None:
@@ -89,7 +100,6 @@ def _simulate_one(task: Task, scene: Scene, theta: dict[str, float], args: Any, 
     stamps = t + args.jitter * 1e-3 * rng.uniform(-1.0, 1.0, t.size)
     stamps[0] = 0.0
     q = q + args.noise * rng.standard_normal(q.shape)
-    extras = split_list(args.extra_columns) or []
     ramp = np.clip(t / t[-1], 0.0, 1.0)
     cols = np.column_stack(
         [stamps * (1e3 if args.time_unit == "ms" else 1.0), q] + [ramp] * len(extras)
@@ -132,7 +142,11 @@ def _extra_columns(text: str | None, joints: tuple[str, ...]) -> list[str]:
 
 
 def _simulation_facts(
-    args: argparse.Namespace, theta: dict[str, float], rate: float, rows: list[dict]
+    args: argparse.Namespace,
+    theta: dict[str, float],
+    rate: float,
+    rows: list[dict],
+    extras: list[str],
 ) -> dict[str, Any]:
     """The content of ``simulation.json``: how the recordings were made."""
     total = sum(theta.values())
@@ -144,7 +158,7 @@ def _simulation_facts(
         "jitter_ms": args.jitter,
         "rate_hz": rate,
         "time_unit": args.time_unit,
-        "extra_columns": split_list(args.extra_columns) or [],
+        "extra_columns": extras,
         "seed": args.seed,
         "recordings": rows,
     }
@@ -152,7 +166,7 @@ def _simulation_facts(
 
 def _simulate(args: argparse.Namespace) -> Outcome:
     task = load_task(args.task)
-    _extra_columns(args.extra_columns, task.robot.joint_names)
+    extras = _extra_columns(args.extra_columns, task.robot.joint_names)
     scenes = load_scenes(args.env)
     out = Path(args.output)
     refuse_overwriting_inputs(
@@ -183,10 +197,10 @@ def _simulate(args: argparse.Namespace) -> Outcome:
     rng = np.random.default_rng(args.seed)
     with all_or_nothing():  # a scene that fails leaves no recording of the others
         rows = [
-            _simulate_one(task, s, theta, args, rng)
+            _simulate_one(task, s, theta, args, rng, extras)
             for s in progress.track(scenes, "simulated recordings", unit="scene")
         ]
-        facts = _simulation_facts(args, theta, rate, rows)
+        facts = _simulation_facts(args, theta, rate, rows, extras)
         write_json_atomic(out / SIMULATION_FILE, facts)
     lines = [
         f"{r['file']}: {r['samples']} samples at {r['rate_hz']:g} Hz (scene {r['scene']}, "
@@ -205,18 +219,32 @@ def _reader_options(args: argparse.Namespace, task: Task, path: Path) -> dict[st
         opts["joints"] = joints
     elif not args.joint_map:
         opts["robot"] = task.robot  # robot joints by name; extra columns are reported
-    is_csv = path.is_file() and path.suffix.lower() in (".csv", ".tsv", ".txt", ".dat")
     if args.degrees:
         opts["degrees"] = True
-    csv_only = ("time_column", "time_unit", "delimiter", "rate")
-    for name in csv_only if is_csv else ("topic",):
-        if getattr(args, name, None):
-            opts[name] = getattr(args, name)
-    if not is_csv and args.topic is None and any(getattr(args, k) for k in csv_only):
-        raise InvalidInputError(
-            f"{path}: --time-column/--time-unit/--delimiter/--rate are for CSV files"
-        )
+    is_bag = path.is_dir() or path.suffix.lower() in BAG_SUFFIXES
+    if not is_bag and path.suffix.lower() not in CSV_SUFFIXES:
+        return opts  # read_recording names the unknown format
+    for key, flag in _READER_FLAGS:
+        value = getattr(args, key)
+        if value is None:
+            continue
+        if (key == "topic") != is_bag:  # a flag the file's reader does not have
+            raise InvalidInputError(
+                f"{flag} applies to {'ROS bags' if key == 'topic' else 'CSV files'}; {path} is "
+                f"{'a ROS bag' if is_bag else 'a CSV file'}: leave {flag} out for it"
+            )
+        opts[key] = value
     return opts
+
+
+#: the reader options of ``ikkt import`` and their flags (``--topic`` for bags, the rest CSV)
+_READER_FLAGS = (
+    ("time_column", "--time-column"),
+    ("time_unit", "--time-unit"),
+    ("delimiter", "--delimiter"),
+    ("rate", "--rate"),
+    ("topic", "--topic"),
+)
 
 
 @contextlib.contextmanager
@@ -479,7 +507,11 @@ def _import_parser(sub: Any) -> None:
     p.add_argument("--degrees", action="store_true", help="joint values are in degrees")
     p.add_argument("--time-column", help="the time column's name (CSV)")
     p.add_argument("--time-unit", choices=["s", "ms", "us", "ns"], help="its unit (CSV)")
-    p.add_argument("--delimiter", help="CSV delimiter (default: guessed)")
+    p.add_argument(
+        "--delimiter",
+        type=delimiter,
+        help="CSV delimiter: one character or 'whitespace' (default: guessed)",
+    )
     p.add_argument(
         "--rate",
         type=positive_float,
