@@ -61,6 +61,7 @@ from .fit import (
     reweight,
     tangent_covariance,
 )
+from .newton import forward_motion
 from .noise import NoiseEstimate, estimate_noise, noise_model
 from .options import RobustOptions
 from .problems import Problems, first_problem, per_demo_problems
@@ -236,27 +237,75 @@ def _fit_from_starts(
     if exact:
         return reduce_state(setup, best)
     states = _Fallbacks(setup, lins, ranking, preferred if setup.opt.one_step_start else None)
+    tried: list[tuple[FitState, bool]] = []
     for i, (state, fixed_point, last) in enumerate(_attempts(setup, best, states)):
         try:
-            return iterate(
-                setup,
-                state,
-                one_step=not setup.opt.one_step_start,
-                strict_start=not last,
-                fixed_point=fixed_point,
-                started=setup.opt.one_step_start,
-            )
+            return _attempt(setup, state, fixed_point, strict=not last)
         except LearningError as exc:
+            tried.append((state, fixed_point))
             if last:
-                raise LearningError(
-                    f"robust learning found no optimal motion of this problem near the "
-                    f"demonstrations from any start ({exc}); either no θ in this feature "
-                    "family explains them (add the missing features) or the noise exceeds "
-                    "what the motion's nonlinearity allows (give RobustOptions(sigma=...) and "
-                    "check the recordings)"
-                ) from exc
+                return _from_forward_solutions(setup, tried, exc)
             log.info("robust: start %d failed (%s); trying the next", i, exc)
     raise LearningError("robust learning has no starting point")  # pragma: no cover
+
+
+def _attempt(
+    setup: FitSetup, state: FitState, fixed_point: bool, strict: bool, forward: bool = False
+) -> FitState:
+    """One attempt of :func:`_fit_from_starts` (``strict``: a start that lands far away
+    fails; ``forward``: with the forward solver's fallback, :func:`~.fit.iterate`)."""
+    return iterate(
+        setup,
+        state,
+        one_step=not setup.opt.one_step_start,
+        strict_start=strict,
+        fixed_point=fixed_point,
+        started=setup.opt.one_step_start,
+        forward_fallback=forward,
+    )
+
+
+def _from_forward_solutions(
+    setup: FitSetup, tried: list[tuple[FitState, bool]], failed: LearningError
+) -> FitState:
+    """Every start failed because Newton on the KKT conditions found no KKT point near some
+    recording: demonstrations far from every optimal motion of the family (a richer cost, a
+    teacher that is not optimal, large noise). The starts are tried again, the one whose
+    forward solutions from the recordings fit them best first, each demonstration whose
+    Newton solve fails starting from its forward solution; the fit then measures how far the
+    family is from the demonstrations. (The one-step misfits that rank the starts near the
+    recordings mean nothing this far from them.)"""
+    log.info("robust: every start failed (%s); starting from forward solutions", failed)
+    scored = sorted((_forward_misfit(setup, s.theta), i) for i, (s, _) in enumerate(tried))
+    errors = []
+    for score, i in scored:
+        if not np.isfinite(score):
+            break
+        try:
+            return _attempt(setup, *tried[i], strict=False, forward=True)
+        except LearningError as exc:
+            errors.append(str(exc))
+    why = errors[-1] if errors else "no forward solve converged at any start"
+    raise LearningError(
+        f"robust learning found no optimal motion of this problem near the demonstrations "
+        f"from any start ({failed}; from the forward solver's motions: {why}); either no θ "
+        "in this feature family explains them (add the missing features) or the noise "
+        "exceeds what the motion's nonlinearity allows (give RobustOptions(sigma=...) and "
+        "check the recordings)"
+    ) from failed
+
+
+def _forward_misfit(setup: FitSetup, theta: Array) -> float:
+    """``Σ_d ‖x_d(θ) − x̂_d‖²_{Σ⁻¹}`` with ``x_d(θ)`` the forward solver's motion from ``x̂_d``
+    (``inf`` when a solve fails)."""
+    total = 0.0
+    for d in setup.data:
+        try:
+            r = d.residual(forward_motion(d, theta)) @ d.whiten.T
+        except LearningError:
+            return float("inf")
+        total += float(np.sum(r * r))
+    return total
 
 
 class _Fallbacks(Sequence[FitState]):

@@ -135,6 +135,7 @@ def iterate(
     strict_start: bool = True,
     fixed_point: bool = True,
     started: bool = False,
+    forward_fallback: bool = False,
 ) -> FitState:
     """Levenberg–Marquardt on ``Φ(θ) = Σ_d ‖x*_d(θ) − x̂_d‖²_{Σ⁻¹}`` over the simplex.
 
@@ -155,6 +156,8 @@ def iterate(
             Levenberg–Marquardt with the exact derivative, see :func:`fit_one_step`).
         started: ``state`` is already a one-step start (made with ``fixed_point``): the
             first solve is checked as if ``one_step`` had made it.
+        forward_fallback: a demonstration whose first Newton solve fails starts again from
+            the forward solver's optimal motion from its recording (see :func:`_solve_all`).
 
     Returns:
         The fitted state: its iterations, convergence and history are this run's.
@@ -167,7 +170,7 @@ def iterate(
     samples = sum(d.compared for d in setup.data)
     idx = np.flatnonzero(setup.fit)
     theta, reds, states = _first_solve(
-        setup, state, x_tol, one_step, strict_start, fixed_point, started
+        setup, state, x_tol, one_step, strict_start, fixed_point, started, forward_fallback
     )
     f0 = sum(r.misfit for r in reds)
     history: list[dict[str, float]] = []
@@ -245,6 +248,7 @@ def _first_solve(
     strict_start: bool,
     fixed_point: bool = True,
     started: bool = False,
+    forward_fallback: bool = False,
 ) -> tuple[Array, list[DemoReduction], list[DemoState]]:
     """The one-step start (when enabled), then Newton to ``x*(θ)`` from the recordings.
 
@@ -270,7 +274,7 @@ def _first_solve(
         max(10.0 * predicted, 100.0 * samples) if strict_start and (one_step or started) else np.inf
     )
     reds, states = _solve_all(
-        setup, state.theta, states, x_tol, True, cap, far, forward_fallback=not strict_start
+        setup, state.theta, states, x_tol, True, cap, far, forward_fallback=forward_fallback
     )
     return state.theta, reds, states
 
@@ -294,8 +298,8 @@ def _solve_all(
     solved). ``reject_above``: a trial's bound, the current misfit: once reached the trial is
     rejected (:class:`TrialRejected`; the full sum would reject it too). ``forward_fallback``:
     a demonstration whose Newton solve fails starts again from the forward solver's optimal
-    motion from its recording (:func:`~.newton.forward_state`; the last start's first solve:
-    demonstrations far from every KKT point of this feature family, e.g. of a richer cost)."""
+    motion from its recording (:func:`~.newton.forward_state`: demonstrations far from every
+    KKT point of this feature family, e.g. of a richer cost)."""
     steps = max_newton or (30 if first else 8)
     reds, out, total = [], [], 0.0
     for d, s in zip(setup.data, states, strict=True):

@@ -159,10 +159,13 @@ def demo_reduction(
     )
 
 
-def forward_state(demo: DemoData, theta: Array, settings: StepSettings) -> DemoState:
-    """The Newton state at the forward solver's optimal motion for ``θ`` started from the
-    recording (when Newton on the KKT conditions from ``x̂`` does not converge: far from
-    ``x*``, e.g. demonstrations of a richer cost than the problem's)."""
+def forward_motion(demo: DemoData, theta: Array) -> Array:
+    """``(T, n)`` the forward solver's optimal motion for ``θ`` from the recording ``x̂`` (its
+    warm start), in the demonstration's scene and prefix.
+
+    Raises:
+        LearningError: the solver did not converge (its reason).
+    """
     import copy
 
     from ...solve import optimize
@@ -174,8 +177,15 @@ def forward_state(demo: DemoData, theta: Array, settings: StepSettings) -> DemoS
     sol = optimize(pb, theta, y=demo.env, init=demo.x)
     if not sol.converged:
         raise LearningError(
-            f"demonstration {demo.name!r}: Newton on the KKT conditions did not converge from "
-            f"the recording, nor did the forward solver from it ({sol.reason})"
+            f"demonstration {demo.name!r}: the forward solver from the recording did not "
+            f"converge ({sol.reason})"
         )
-    lin = linearise(demo.problem, demo, sol.x, None, settings)
-    return DemoState(lin, qp_step(lin, demo, theta, pb.n, None, settings).sol)
+    return sol.x
+
+
+def forward_state(demo: DemoData, theta: Array, settings: StepSettings) -> DemoState:
+    """The Newton state at :func:`forward_motion` (when Newton on the KKT conditions from
+    ``x̂`` does not converge: far from ``x*``, e.g. demonstrations of a richer cost than the
+    problem's)."""
+    lin = linearise(demo.problem, demo, forward_motion(demo, theta), None, settings)
+    return DemoState(lin, qp_step(lin, demo, theta, demo.problem.n, None, settings).sol)
