@@ -157,3 +157,35 @@ def demo_reduction(
         f"demonstration {demo.name!r}: Newton on the KKT conditions did not converge in "
         f"{max_newton} steps (last step {step.size:.1e} rad)"
     )
+
+
+def forward_motion(demo: DemoData, theta: Array) -> Array:
+    """``(T, n)`` the forward solver's optimal motion for ``θ`` from the recording ``x̂`` (its
+    warm start), in the demonstration's scene and prefix.
+
+    Raises:
+        LearningError: the solver did not converge (its reason).
+    """
+    import copy
+
+    from ...solve import optimize
+
+    pb = demo.problem
+    if not np.array_equal(pb.prefix, demo.prefix):
+        pb = copy.copy(pb)
+        pb.set_prefix(prefix=demo.prefix)
+    sol = optimize(pb, theta, y=demo.env, init=demo.x)
+    if not sol.converged:
+        raise LearningError(
+            f"demonstration {demo.name!r}: the forward solver from the recording did not "
+            f"converge ({sol.reason})"
+        )
+    return sol.x
+
+
+def forward_state(demo: DemoData, theta: Array, settings: StepSettings) -> DemoState:
+    """The Newton state at :func:`forward_motion` (when Newton on the KKT conditions from
+    ``x̂`` does not converge: far from ``x*``, e.g. demonstrations of a richer cost than the
+    problem's)."""
+    lin = linearise(demo.problem, demo, forward_motion(demo, theta), None, settings)
+    return DemoState(lin, qp_step(lin, demo, theta, demo.problem.n, None, settings).sol)
