@@ -63,3 +63,25 @@ def test_without_the_forward_fallback_every_start_fails(case, monkeypatch) -> No
     monkeypatch.setattr(robust_fit, "forward_state", no_fallback)
     with pytest.raises(LearningError, match="from any start"):
         ikkt.learn_robust(pb, train)
+
+
+def test_an_ik_tracked_teacher_gets_a_theta_and_the_verdict() -> None:
+    """The PR2 drawer teacher (minimum-jerk task path tracked by IK, smooth noise): no θ of
+    the family makes its demonstrations optimal. Newton from the recordings ends at saddles
+    (the Lagrangian Hessian indefinite on the constraints' null space) and the one-step
+    starts put weight 0 where the motion then is undetermined; from the ranked starts' own θ
+    the forward motions are strict minima, and the fit ends with the verdict (it raised
+    before)."""
+    from ikkt.experiments import drawer as dr
+
+    pb = dr.drawer_problem(T=25)
+    demos = dr.teacher_demos(pb, dr.default_drawers(), noise_sigma=dr.TEACHER_NOISE, seed=0)
+    train = [d for d in demos if d.name in dr.TRAIN]
+    res = ikkt.learn_robust(pb, train)
+    assert not res.explained and "no θ in this feature family explains" in res.verdict
+    assert res.theta["Transition"] > 0.0
+    for d, fit in zip(train, res.demos, strict=True):
+        x, _, env = d.check(pb)
+        sol = ikkt.optimize(pb, res.theta, y=env, init=fit.x)
+        assert sol.converged
+        assert np.max(np.abs(sol.x - fit.x)) < 1e-4  # x̃ is the optimal motion for θ̂

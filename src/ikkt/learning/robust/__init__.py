@@ -244,7 +244,8 @@ def _fit_from_starts(
         except LearningError as exc:
             tried.append((state, fixed_point))
             if last:
-                return _from_forward_solutions(setup, tried, exc)
+                raw = [(states[k], False) for k in range(len(states))]
+                return _from_forward_solutions(setup, tried + raw, exc)
             log.info("robust: start %d failed (%s); trying the next", i, exc)
     raise LearningError("robust learning has no starting point")  # pragma: no cover
 
@@ -270,8 +271,10 @@ def _from_forward_solutions(
 ) -> FitState:
     """Every start failed because Newton on the KKT conditions found no KKT point near some
     recording: demonstrations far from every optimal motion of the family (a richer cost, a
-    teacher that is not optimal, large noise). The starts are tried again, the one whose
-    forward solutions from the recordings fit them best first, each demonstration whose
+    teacher that is not optimal, large noise). The starts are tried again (the attempts'
+    one-step starts and the ranked starts themselves: a one-step start can have moved θ to a
+    weight of 0 that leaves a motion undetermined), the one whose forward solutions from the
+    recordings fit them best first, each demonstration whose
     Newton solve fails starting from its forward solution; the fit then measures how far the
     family is from the demonstrations. (The one-step misfits that rank the starts near the
     recordings mean nothing this far from them.)"""

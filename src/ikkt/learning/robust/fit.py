@@ -21,7 +21,7 @@ from ...problem import MotionProblem
 from ..learner import demonstrations
 from .demo import DemoData, DemoReduction, multipliers_by_term
 from .lm import LMStep, lm_step
-from .newton import DemoState, UndeterminedMotion, demo_reduction, forward_state
+from .newton import DemoState, demo_reduction, forward_state
 from .noise import NoiseEstimate
 from .result import RobustDemoFit, RobustResult
 from .samples import RecordedSamples
@@ -307,9 +307,7 @@ def _solve_all(
             r, st = demo_reduction(
                 d.problem, d, theta, s, setup.settings, x_tol, steps, False, first
             )
-        except UndeterminedMotion:
-            raise
-        except LearningError as err:
+        except LearningError as err:  # also UndeterminedMotion: Newton found a saddle
             if not forward_fallback:
                 raise
             log.info("%s; solving the forward problem from the recording instead", err)
