@@ -520,8 +520,8 @@ def reproduce(
         seed: random seed of the teacher and of the random θ draws.
         ridge: :attr:`ikkt.LearnOptions.ridge` of the default learner (``learned``).
         robust: the learner of the ``robust`` rows (default :func:`ikkt.learning.robust_learner`;
-            on the teacher's IK-tracked demonstrations it finds no optimal motion near them
-            and its rows say so: ``learning failed: ...``).
+            the teacher's IK-tracked demonstrations are optimal for no θ of the family: it
+            starts from the forward solver's motions and says so in its verdict).
         draws: random θ draws (default 50, quick 3).
 
     Returns:
