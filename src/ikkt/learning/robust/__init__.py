@@ -274,10 +274,10 @@ def _from_forward_solutions(
     teacher that is not optimal, large noise). The starts are tried again (the attempts'
     one-step starts and the ranked starts themselves: a one-step start can have moved θ to a
     weight of 0 that leaves a motion undetermined), the one whose forward solutions from the
-    recordings fit them best first, each demonstration whose
-    Newton solve fails starting from its forward solution; the fit then measures how far the
-    family is from the demonstrations. (The one-step misfits that rank the starts near the
-    recordings mean nothing this far from them.)"""
+    recordings fit them best first, each demonstration whose Newton solve fails starting from
+    its forward solution; the fit then measures how far the family is from the
+    demonstrations. (The one-step misfits that rank the starts near the recordings mean
+    nothing this far from them.)"""
     log.info("robust: every start failed (%s); starting from forward solutions", failed)
     scored = sorted((_forward_misfit(setup, s.theta), i) for i, (s, _) in enumerate(tried))
     errors = []

@@ -4,6 +4,7 @@ last one reduced (:func:`demo_reduction`, the map of robust learning's map-reduc
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -11,6 +12,7 @@ from numpy.typing import NDArray
 
 from ...errors import LearningError
 from ...problem import MotionProblem
+from ...solve import optimize
 from . import _adapter as ad
 from .demo import (
     DemoData,
@@ -166,10 +168,6 @@ def forward_motion(demo: DemoData, theta: Array) -> Array:
     Raises:
         LearningError: the solver did not converge (its reason).
     """
-    import copy
-
-    from ...solve import optimize
-
     pb = demo.problem
     if not np.array_equal(pb.prefix, demo.prefix):
         pb = copy.copy(pb)
