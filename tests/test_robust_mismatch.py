@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import ikkt
+from ikkt import progress
 from ikkt.demos import add_noise
 from ikkt.errors import LearningError
 from ikkt.experiments import box_slide as bs
@@ -27,6 +28,22 @@ def case():
     return bs.box_slide_problem(T=T), train
 
 
+class _Stages:
+    """A progress reporter that keeps the paths of the tasks started."""
+
+    def __init__(self) -> None:
+        self.started: list[tuple[str, ...]] = []
+
+    def start(self, task: progress.Task) -> None:
+        self.started.append(task.path)
+
+    def advance(self, task: progress.Task, n: int) -> None:
+        pass
+
+    def finish(self, task: progress.Task) -> None:
+        pass
+
+
 def _rms_to_recording(pb: ikkt.MotionProblem, theta: dict, demo: ikkt.Demonstration) -> float:
     x, _, env = demo.check(pb)
     sol = ikkt.optimize(pb, theta, y=env, init=x)
@@ -36,7 +53,11 @@ def _rms_to_recording(pb: ikkt.MotionProblem, theta: dict, demo: ikkt.Demonstrat
 
 def test_mismatched_demonstrations_get_the_best_theta_of_the_family(case) -> None:
     pb, train = case
-    res = ikkt.learn_robust(pb, train)
+    rec = _Stages()
+    with progress.reporting(rec):  # the longer way is told to the command line's bars
+        res = ikkt.learn_robust(pb, train)
+    assert ("robust learning from the forward solver's motions",) in rec.started
+    assert ("robust learning from the forward solver's motions", "robust fit") in rec.started
     assert res.converged
     assert not res.explained and "no θ in this feature family explains" in res.verdict
     assert res.misfit > 1e3  # the residual is far above the noise: the family misses a term

@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ... import progress
 from ...demos import Demonstration
 from ...errors import InvalidInputError, LearningError, UnknownParameterError
 from ...problem import MotionProblem
@@ -279,15 +280,19 @@ def _from_forward_solutions(
     demonstrations. (The one-step misfits that rank the starts near the recordings mean
     nothing this far from them.)"""
     log.info("robust: every start failed (%s); starting from forward solutions", failed)
-    scored = sorted((_forward_misfit(setup, s.theta), i) for i, (s, _) in enumerate(tried))
     errors = []
-    for score, i in scored:
-        if not np.isfinite(score):
-            break
-        try:
-            return _attempt(setup, *tried[i], strict=False, forward=True)
-        except LearningError as exc:
-            errors.append(str(exc))
+    with progress.stage("robust learning from the forward solver's motions"):
+        scored = sorted(
+            (_forward_misfit(setup, s.theta), i)
+            for i, (s, _) in enumerate(progress.track(tried, "scoring starts", unit="start"))
+        )
+        for score, i in scored:
+            if not np.isfinite(score):
+                break
+            try:
+                return _attempt(setup, *tried[i], strict=False, forward=True)
+            except LearningError as exc:
+                errors.append(str(exc))
     why = errors[-1] if errors else "no forward solve converged at any start"
     raise LearningError(
         f"robust learning found no optimal motion of this problem near the demonstrations "

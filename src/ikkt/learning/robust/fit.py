@@ -15,6 +15,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
+from ... import progress
 from ...demos import Demonstration
 from ...errors import LearningError
 from ...problem import MotionProblem
@@ -186,7 +187,7 @@ def iterate(
             return np.inf, None
         return sum(r.misfit for r in trial[0]), (*trial, tol)
 
-    for it in range(1, opt.max_iterations + 1):
+    for it in progress.track(range(1, opt.max_iterations + 1), "robust fit", unit="it"):
         step = lm_step(reds, idx, theta, f0, mu, nu, opt.chi2_tol, evaluate)
         mu, nu = step.mu, step.nu
         if step.status == "accepted":
