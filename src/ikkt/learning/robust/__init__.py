@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ... import progress
 from ...demos import Demonstration
 from ...errors import InvalidInputError, LearningError, UnknownParameterError
 from ...problem import MotionProblem
@@ -244,7 +245,8 @@ def _fit_from_starts(
         except LearningError as exc:
             tried.append((state, fixed_point))
             if last:
-                return _from_forward_solutions(setup, tried, exc)
+                raw = [(states[k], False) for k in range(len(states))]
+                return _from_forward_solutions(setup, tried + raw, exc)
             log.info("robust: start %d failed (%s); trying the next", i, exc)
     raise LearningError("robust learning has no starting point")  # pragma: no cover
 
@@ -270,21 +272,27 @@ def _from_forward_solutions(
 ) -> FitState:
     """Every start failed because Newton on the KKT conditions found no KKT point near some
     recording: demonstrations far from every optimal motion of the family (a richer cost, a
-    teacher that is not optimal, large noise). The starts are tried again, the one whose
-    forward solutions from the recordings fit them best first, each demonstration whose
-    Newton solve fails starting from its forward solution; the fit then measures how far the
-    family is from the demonstrations. (The one-step misfits that rank the starts near the
-    recordings mean nothing this far from them.)"""
+    teacher that is not optimal, large noise). The starts are tried again (the attempts'
+    one-step starts and the ranked starts themselves: a one-step start can have moved θ to a
+    weight of 0 that leaves a motion undetermined), the one whose forward solutions from the
+    recordings fit them best first, each demonstration whose Newton solve fails starting from
+    its forward solution; the fit then measures how far the family is from the
+    demonstrations. (The one-step misfits that rank the starts near the recordings mean
+    nothing this far from them.)"""
     log.info("robust: every start failed (%s); starting from forward solutions", failed)
-    scored = sorted((_forward_misfit(setup, s.theta), i) for i, (s, _) in enumerate(tried))
     errors = []
-    for score, i in scored:
-        if not np.isfinite(score):
-            break
-        try:
-            return _attempt(setup, *tried[i], strict=False, forward=True)
-        except LearningError as exc:
-            errors.append(str(exc))
+    with progress.stage("robust learning from the forward solver's motions"):
+        scored = sorted(
+            (_forward_misfit(setup, s.theta), i)
+            for i, (s, _) in enumerate(progress.track(tried, "scoring starts", unit="start"))
+        )
+        for score, i in scored:
+            if not np.isfinite(score):
+                break
+            try:
+                return _attempt(setup, *tried[i], strict=False, forward=True)
+            except LearningError as exc:
+                errors.append(str(exc))
     why = errors[-1] if errors else "no forward solve converged at any start"
     raise LearningError(
         f"robust learning found no optimal motion of this problem near the demonstrations "

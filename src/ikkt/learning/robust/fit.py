@@ -15,13 +15,14 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
+from ... import progress
 from ...demos import Demonstration
 from ...errors import LearningError
 from ...problem import MotionProblem
 from ..learner import demonstrations
 from .demo import DemoData, DemoReduction, multipliers_by_term
 from .lm import LMStep, lm_step
-from .newton import DemoState, UndeterminedMotion, demo_reduction, forward_state
+from .newton import DemoState, demo_reduction, forward_state
 from .noise import NoiseEstimate
 from .result import RobustDemoFit, RobustResult
 from .samples import RecordedSamples
@@ -186,7 +187,7 @@ def iterate(
             return np.inf, None
         return sum(r.misfit for r in trial[0]), (*trial, tol)
 
-    for it in range(1, opt.max_iterations + 1):
+    for it in progress.track(range(1, opt.max_iterations + 1), "robust fit", unit="it"):
         step = lm_step(reds, idx, theta, f0, mu, nu, opt.chi2_tol, evaluate)
         mu, nu = step.mu, step.nu
         if step.status == "accepted":
@@ -307,9 +308,7 @@ def _solve_all(
             r, st = demo_reduction(
                 d.problem, d, theta, s, setup.settings, x_tol, steps, False, first
             )
-        except UndeterminedMotion:
-            raise
-        except LearningError as err:
+        except LearningError as err:  # also UndeterminedMotion: Newton found a saddle
             if not forward_fallback:
                 raise
             log.info("%s; solving the forward problem from the recording instead", err)
