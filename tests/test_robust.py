@@ -68,7 +68,7 @@ def test_noisy_demonstrations_beat_plain_inverse_kkt(box) -> None:
     noisy = _noisy(demos, 1e-4)
     plain = learn(pb, noisy, bs.learn_options(noisy=True))
     res = learn_robust(pb, noisy)
-    assert res.converged
+    assert res.converged and not res.from_forward  # Newton from the recordings sufficed
     assert _err(plain.theta) > 0.1  # plain inverse KKT is off by tens of percent
     assert _err(res.theta) < 0.01
     assert _err(res.theta) < 0.1 * _err(plain.theta)

@@ -60,6 +60,7 @@ def test_mismatched_demonstrations_get_the_best_theta_of_the_family(case) -> Non
     assert ("robust learning from the forward solver's motions", "robust fit") in rec.started
     assert res.converged
     assert not res.explained and "no θ in this feature family explains" in res.verdict
+    assert res.from_forward and "started from the forward solver's motions" in res.verdict
     assert res.misfit > 1e3  # the residual is far above the noise: the family misses a term
     fit = res.demos[0]
     x, _, env = train[0].check(pb)
@@ -100,6 +101,7 @@ def test_an_ik_tracked_teacher_gets_a_theta_and_the_verdict() -> None:
     train = [d for d in demos if d.name in dr.TRAIN]
     res = ikkt.learn_robust(pb, train)
     assert not res.explained and "no θ in this feature family explains" in res.verdict
+    assert res.from_forward
     assert res.theta["Transition"] > 0.0
     for d, fit in zip(train, res.demos, strict=True):
         x, _, env = d.check(pb)

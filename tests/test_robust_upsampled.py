@@ -128,6 +128,7 @@ def test_ikkt_learn_json_says_when_the_given_sigma_is_too_large(
         assert main([*argv, "--sigma", sigma, "--json"]) == 0
         robust = json.loads(capsys.readouterr().out)["robust"]
         assert robust["sigma_too_large"] is too_large
+        assert robust["from_forward"] is False  # Newton from the recordings sufficed
         assert robust["verdict"].startswith("the given σ is larger") is too_large
 
 

@@ -34,6 +34,7 @@ import functools
 import logging
 import time
 from collections.abc import Callable, Iterator, Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -290,9 +291,11 @@ def _from_forward_solutions(
             if not np.isfinite(score):
                 break
             try:
-                return _attempt(setup, *tried[i], strict=False, forward=True)
+                state = _attempt(setup, *tried[i], strict=False, forward=True)
             except LearningError as exc:
                 errors.append(str(exc))
+                continue
+            return replace(state, from_forward=True)
     why = errors[-1] if errors else "no forward solve converged at any start"
     raise LearningError(
         f"robust learning found no optimal motion of this problem near the demonstrations "

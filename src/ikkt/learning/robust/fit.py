@@ -34,6 +34,13 @@ log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
 #: Newton steps at most of the first solve after the fixed-point start (it has a fallback)
 FIXED_POINT_NEWTON = 12
+#: what the verdict adds when the fit started from the forward solver's motions
+FROM_FORWARD = (
+    "Newton on the KKT conditions found no optimal motion of the family near the recordings "
+    "from any start; the fit started from the forward solver's motions: the demonstrations "
+    "are far from every optimum of these features, as with a richer cost, a teacher that is "
+    "not optimal, or noise far beyond what the motion's nonlinearity allows"
+)
 
 
 def _residual_sigma(setup: FitSetup, state: FitState, floor: float) -> Array:
@@ -82,6 +89,7 @@ def reweight(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
         iterations=state.iterations + refit.iterations,
         history=state.history + refit.history,
         exact=False,
+        from_forward=state.from_forward,
     )
 
 
@@ -126,6 +134,7 @@ def rescale_given(setup: FitSetup, state: FitState) -> FitState:
         iterations=state.iterations + refit.iterations,
         history=state.history + refit.history,
         exact=False,
+        from_forward=state.from_forward,
     )
 
 
@@ -437,6 +446,8 @@ def finish(
     std = np.where(fit, np.sqrt(var), np.nan)
     fits, m = _judge(setup, state, reference, unrecovered)
     verdict, too_large = misfit_verdict(m)
+    if state.from_forward and not m.explained:
+        verdict += f" ({FROM_FORWARD})"
     return RobustResult(
         parameters=names,
         theta=dict(zip(names, map(float, theta), strict=True)),
@@ -468,6 +479,7 @@ def finish(
         exact=state.exact,
         history=state.history,
         sigma_too_large=too_large,
+        from_forward=state.from_forward,
     )
 
 

@@ -95,6 +95,11 @@ class RobustResult:
         sigma_too_large: the given σ is larger than the data's noise (``misfit`` far below 1:
             :func:`~ikkt.learning.robust.verdict.too_low`); ``std`` and ``unsupported`` made
             with it are too pessimistic.
+        from_forward: Newton on the KKT conditions found no KKT point near the recordings
+            from any start, and the fit started from the forward solver's motions from them:
+            no optimal motion of the family lies near the demonstrations (a richer cost, a
+            teacher that is not optimal, or noise far beyond what the motion's nonlinearity
+            allows); the verdict says so.
     """
 
     parameters: tuple[str, ...]
@@ -123,6 +128,7 @@ class RobustResult:
     exact: bool = False
     history: list[dict[str, float]] = field(default_factory=list, repr=False)
     sigma_too_large: bool = False
+    from_forward: bool = False
 
     def planning_theta(self) -> dict[str, float]:
         """θ to plan new scenes with: :attr:`theta`, except that parameters that move no

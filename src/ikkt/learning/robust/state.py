@@ -62,6 +62,8 @@ class FitState:
         converged: whether the last Levenberg–Marquardt run converged.
         history: one record per accepted step (iteration, misfit, gain, ratio, μ, max |Δθ|).
         exact: the demonstrations are exact (θ is plain inverse KKT's, no iterations).
+        from_forward: the fit started from the forward solver's motions (every start from
+            the recordings failed; :attr:`RobustResult.from_forward`).
     """
 
     theta: Array
@@ -72,3 +74,4 @@ class FitState:
     converged: bool = True
     history: list[dict[str, float]] = field(default_factory=list)
     exact: bool = False
+    from_forward: bool = False
