@@ -47,6 +47,17 @@ from .workflow import (
 # ----------------------------------------------------------------------------- learn
 #: the estimators of ``ikkt learn``; the default is robust (docs/learning.md, "The default")
 ESTIMATORS = ("robust", "plain")
+#: what ``ikkt learn`` adds when the robust fit found no optimal motion of the family near the
+#: recordings (measured: tests/test_cli_learn_far.py, docs/experiments.md's drawer)
+FAR_NOTE = (
+    "warning: the robust fit found no optimal motion of this feature family near the "
+    "recordings; its θ fits them in joint space, which can trade the task for a posture the "
+    "features do not model (a Panda reach whose teacher also kept a home posture: robust's "
+    "plans missed the targets by 0.1 m, plain inverse KKT's by 0) or be the better θ (the PR2 "
+    "drawer teacher: 10 mm from the held-out demonstrations against plain's 241 mm). Compare "
+    "the plans of both (plain's θ: --estimator plain, or robust.theta_kkt in --json) and add "
+    "the missing features"
+)
 
 
 @dataclass
@@ -185,6 +196,8 @@ def _learn(args: argparse.Namespace) -> Outcome:
     text = result.summary()
     if learned.robust is not None:
         text += "\n" + learned.robust.summary()
+        if learned.robust.from_forward and not learned.robust.explained:
+            text += "\n" + FAR_NOTE
     elif learned.robust_error is not None:
         text += f"\nrobust fit failed, θ is plain inverse KKT's: {learned.robust_error}"
     refined: dict[str, Any] | None = None

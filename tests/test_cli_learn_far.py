@@ -1,0 +1,98 @@
+"""``ikkt learn`` on recordings of a richer cost than the task's features: the teacher also
+keeps a home posture, which the starter task (``ikkt init``) has no term for. The robust fit
+then finds no optimal motion of the family near the recordings, and its joint-space θ gives up
+the reach for the posture (on the PR2 drawer teacher the same situation makes robust's θ the
+better one: docs/experiments.md). ``ikkt learn`` says so and where plain's θ is."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ikkt
+from ikkt.cli import main
+from ikkt.task import load_scenes, load_task
+
+POSTURE = """
+[[terms]]
+name = "posture"
+feature = "JointPosition"
+args = { target = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785] }
+times = "all"
+"""
+SCENES = """\
+[scenes.a]
+target = [0.35, 0.1, 0.35]
+[scenes.b]
+target = [0.33, 0.15, 0.37]
+[scenes.c]
+target = [0.37, 0.05, 0.33]
+"""
+
+
+def _cli(*argv: str) -> str:
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(list(argv)) == 0
+    return out.getvalue()
+
+
+@pytest.fixture(scope="module")
+def learned(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    d = tmp_path_factory.mktemp("far")
+    task, teacher = d / "task.toml", d / "teacher.toml"
+    _cli("init", "--robot", "panda", "-o", str(task))
+    teacher.write_text(task.read_text() + POSTURE)
+    (d / "scenes.toml").write_text(SCENES)
+    scenes = str(d / "scenes.toml")
+    theta = "transition=1,reach=1,posture=0.3"
+    _cli("simulate", str(teacher), "--env", scenes, "--theta", theta, "--noise", "1e-4",
+         "--rate", "100", "-o", str(d / "rec"))  # fmt: skip
+    recs = sorted(str(p) for p in (d / "rec").glob("*.csv"))
+    _cli("import", *recs, "--task", str(task), "--env", scenes, "-o", str(d / "demos"))
+    demos = sorted(str(p) for p in (d / "demos").glob("*.npz"))
+    out = _cli("learn", str(task), *demos, "-o", str(d / "model.json"), "--json")
+    return d, json.loads(out)
+
+
+def _target_miss(d: Path, theta: dict[str, float]) -> float:
+    """Largest distance [m] of the planned final tool position from the scenes' targets."""
+    task = load_task(d / "task.toml")
+    pb = task.problem()
+    worst = 0.0
+    for sc in load_scenes(d / "scenes.toml"):
+        y = {k: np.asarray(v, dtype=float) for k, v in sc.values.items()}
+        sol = ikkt.optimize(pb, theta, y=y)
+        assert sol.converged
+        p = np.asarray(pb.robot.frame_pose(sol.x[-1], "panda_hand_tcp")[0])
+        worst = max(worst, float(np.linalg.norm(p - y["target"])))
+    return worst
+
+
+def test_robust_far_from_the_recordings_is_said_with_both_theta(learned) -> None:
+    d, out = learned
+    rob = out["robust"]
+    assert rob["from_forward"] is True and rob["explained"] is False
+    assert out["estimator"] == "robust"
+    model = json.loads((d / "model.json").read_text())
+    assert model["theta"] == pytest.approx(out["theta"])
+    plain = rob["theta_kkt"]
+    # what the warning says, measured: robust's θ gives up the reach for the posture,
+    # plain inverse KKT's θ reaches the targets
+    assert _target_miss(d, out["theta"]) > 0.05
+    assert _target_miss(d, plain) < 0.005
+
+
+def test_the_summary_says_why(learned, capsys: pytest.CaptureFixture[str]) -> None:
+    d, _ = learned
+    demos = sorted(str(p) for p in (d / "demos").glob("*.npz"))
+    assert main(["learn", str(d / "task.toml"), *demos, "-o", str(d / "m2.json")]) == 0
+    text = capsys.readouterr().out
+    assert "warning: the robust fit found no optimal motion of this feature family" in text
+    assert "--estimator plain, or robust.theta_kkt in --json" in text
+    assert "started from the forward solver's motions" in text
