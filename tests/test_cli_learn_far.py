@@ -2,7 +2,8 @@
 keeps a home posture, which the starter task (``ikkt init``) has no term for. The robust fit
 then finds no optimal motion of the family near the recordings, and its joint-space θ gives up
 the reach for the posture (on the PR2 drawer teacher the same situation makes robust's θ the
-better one: docs/experiments.md). ``ikkt learn`` says so and where plain's θ is."""
+better one: docs/experiments.md). ``ikkt learn`` keeps plain inverse KKT's θ, as it did when
+the robust fit failed, and says why and where robust's θ is."""
 
 from __future__ import annotations
 
@@ -74,18 +75,19 @@ def _target_miss(d: Path, theta: dict[str, float]) -> float:
     return worst
 
 
-def test_robust_far_from_the_recordings_is_said_with_both_theta(learned) -> None:
+def test_the_model_keeps_plain_theta_when_robust_is_far_from_the_recordings(learned) -> None:
     d, out = learned
     rob = out["robust"]
     assert rob["from_forward"] is True and rob["explained"] is False
-    assert out["estimator"] == "robust"
+    assert out["estimator"] == "plain (robust: no optimal motion near the recordings)"
     model = json.loads((d / "model.json").read_text())
     assert model["theta"] == pytest.approx(out["theta"])
-    plain = rob["theta_kkt"]
-    # what the warning says, measured: robust's θ gives up the reach for the posture,
-    # plain inverse KKT's θ reaches the targets
-    assert _target_miss(d, out["theta"]) > 0.05
-    assert _target_miss(d, plain) < 0.005
+    assert out["theta"] == pytest.approx(rob["theta_kkt"])
+    assert model["provenance"]["estimator"] == out["estimator"]
+    # what the note says, measured: robust's θ gives up the reach for the posture, plain
+    # inverse KKT's θ reaches the targets
+    assert _target_miss(d, rob["theta"]) > 0.05
+    assert _target_miss(d, out["theta"]) < 0.005
 
 
 def test_the_summary_says_why(learned, capsys: pytest.CaptureFixture[str]) -> None:
@@ -93,6 +95,6 @@ def test_the_summary_says_why(learned, capsys: pytest.CaptureFixture[str]) -> No
     demos = sorted(str(p) for p in (d / "demos").glob("*.npz"))
     assert main(["learn", str(d / "task.toml"), *demos, "-o", str(d / "m2.json")]) == 0
     text = capsys.readouterr().out
-    assert "warning: the robust fit found no optimal motion of this feature family" in text
-    assert "--estimator plain, or robust.theta_kkt in --json" in text
+    assert "θ is plain inverse KKT's, as when the robust fit fails" in text
+    assert "robust.theta in --json" in text
     assert "started from the forward solver's motions" in text

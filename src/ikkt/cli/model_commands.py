@@ -48,15 +48,16 @@ from .workflow import (
 #: the estimators of ``ikkt learn``; the default is robust (docs/learning.md, "The default")
 ESTIMATORS = ("robust", "plain")
 #: what ``ikkt learn`` adds when the robust fit found no optimal motion of the family near the
-#: recordings (measured: tests/test_cli_learn_far.py, docs/experiments.md's drawer)
+#: recordings and the model keeps plain's θ (measured: tests/test_cli_learn_far.py,
+#: docs/experiments.md's drawer)
 FAR_NOTE = (
-    "warning: the robust fit found no optimal motion of this feature family near the "
-    "recordings; its θ fits them in joint space, which can trade the task for a posture the "
-    "features do not model (a Panda reach whose teacher also kept a home posture: robust's "
-    "plans missed the targets by 0.1 m, plain inverse KKT's by 0) or be the better θ (the PR2 "
-    "drawer teacher: 10 mm from the held-out demonstrations against plain's 241 mm). Compare "
-    "the plans of both (plain's θ: --estimator plain, or robust.theta_kkt in --json) and add "
-    "the missing features"
+    "θ is plain inverse KKT's, as when the robust fit fails: the robust fit found no optimal "
+    "motion of this feature family near the recordings. Its θ (robust.theta in --json) fits "
+    "them better in joint space, which can trade the task for a posture the features do not "
+    "model (a Panda reach whose teacher also kept a home posture: its plans missed the "
+    "targets by 0.1 m, plain's by 0) or make it the better θ (the PR2 drawer teacher: 10 mm "
+    "from held-out demonstrations against plain's 241 mm). Compare the plans of both "
+    "(`ikkt plan`) and add the missing features"
 )
 
 
@@ -70,6 +71,10 @@ class Learned:
         robust: the maximum-likelihood fit (:func:`ikkt.learn_robust`), ``None`` with the
             plain estimator or when it failed.
         robust_error: why the robust fit failed (θ is then plain inverse KKT's).
+
+    When the robust fit found no optimal motion of the family near the recordings
+    (:attr:`far`) θ is plain inverse KKT's too, as it was before the robust learner could
+    start from forward solutions: neither θ is the better one in general (:data:`FAR_NOTE`).
     """
 
     plain: LearnResult
@@ -77,12 +82,22 @@ class Learned:
     robust_error: str | None = None
 
     @property
+    def far(self) -> bool:
+        """The robust fit found no optimal motion of the family near the recordings
+        (:attr:`RobustResult.from_forward`, not explained by noise)."""
+        return self.robust is not None and self.robust.from_forward and not self.robust.explained
+
+    @property
     def theta(self) -> dict[str, float]:
-        """The learned θ: the robust fit's, else plain inverse KKT's (Σθ = 1)."""
-        return dict((self.robust or self.plain).theta)
+        """The learned θ: the robust fit's, else (or when :attr:`far`) plain inverse KKT's
+        (Σθ = 1)."""
+        use = self.plain if self.robust is None or self.far else self.robust
+        return dict(use.theta)
 
     @property
     def estimator(self) -> str:
+        if self.far:
+            return "plain (robust: no optimal motion near the recordings)"
         if self.robust is not None:
             return "robust"
         return "plain" if self.robust_error is None else "plain (robust failed)"
@@ -142,6 +157,7 @@ def _robust_payload(learned: Learned) -> dict[str, Any] | None:
     return {
         "sigma": [float(v) for v in rob.noise.sigma],
         "sigma_source": rob.noise.source,
+        "theta": dict(rob.theta),
         "misfit": rob.misfit,
         "explained": rob.explained,
         "verdict": rob.verdict,
@@ -196,7 +212,7 @@ def _learn(args: argparse.Namespace) -> Outcome:
     text = result.summary()
     if learned.robust is not None:
         text += "\n" + learned.robust.summary()
-        if learned.robust.from_forward and not learned.robust.explained:
+        if learned.far:
             text += "\n" + FAR_NOTE
     elif learned.robust_error is not None:
         text += f"\nrobust fit failed, θ is plain inverse KKT's: {learned.robust_error}"
