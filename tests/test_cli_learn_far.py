@@ -2,14 +2,15 @@
 keeps a home posture, which the starter task (``ikkt init``) has no term for. The robust fit
 then finds no optimal motion of the family near the recordings, and its joint-space θ gives up
 the reach for the posture (on the PR2 drawer teacher the same situation makes robust's θ the
-better one: docs/experiments.md). ``ikkt learn`` keeps plain inverse KKT's θ, as it did when
-the robust fit failed, and says why and where robust's θ is."""
+better one: tests/test_robust_mismatch.py). ``ikkt learn`` compares the plans of both θ in the
+task's target features and keeps plain inverse KKT's here, and says why."""
 
 from __future__ import annotations
 
 import contextlib
 import io
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -79,7 +80,9 @@ def test_the_model_keeps_plain_theta_when_robust_is_far_from_the_recordings(lear
     d, out = learned
     rob = out["robust"]
     assert rob["from_forward"] is True and rob["explained"] is False
-    assert out["estimator"] == "plain (robust: no optimal motion near the recordings)"
+    assert out["estimator"] == "plain (closer to the demonstrations' targets than robust)"
+    dist = rob["target_distance"]
+    assert dist["plain"] < 1.0 < 5.0 < dist["robust"]  # 0.20 and 9.9 of the terms' scales
     model = json.loads((d / "model.json").read_text())
     assert model["theta"] == pytest.approx(out["theta"])
     assert out["theta"] == pytest.approx(rob["theta_kkt"])
@@ -95,6 +98,6 @@ def test_the_summary_says_why(learned, capsys: pytest.CaptureFixture[str]) -> No
     demos = sorted(str(p) for p in (d / "demos").glob("*.npz"))
     assert main(["learn", str(d / "task.toml"), *demos, "-o", str(d / "m2.json")]) == 0
     text = capsys.readouterr().out
-    assert "θ is plain inverse KKT's, as when the robust fit fails" in text
-    assert "robust.theta in --json" in text
+    assert "the robust fit found no optimal motion of this feature family" in text
+    assert re.search(r"best is kept .*: plain 0\.\d+, robust \d+(\.\d+)?: θ is plain", text)
     assert "started from the forward solver's motions" in text

@@ -15,6 +15,7 @@ from ikkt.errors import LearningError
 from ikkt.experiments import box_slide as bs
 from ikkt.experiments import mismatch as mm
 from ikkt.learning.robust import fit as robust_fit
+from ikkt.learning.task_fit import target_distance
 
 T = 20
 ALPHA = 0.05  # the hidden posture term's weight beside Σθ* = 1
@@ -108,3 +109,6 @@ def test_an_ik_tracked_teacher_gets_a_theta_and_the_verdict() -> None:
         sol = ikkt.optimize(pb, res.theta, y=env, init=fit.x)
         assert sol.converged
         assert np.max(np.abs(sol.x - fit.x)) < 1e-4  # x̃ is the optimal motion for θ̂
+    # here robust's θ is the better one in the task's terms (ikkt learn keeps the closer θ)
+    plain = ikkt.learn(pb, train, ikkt.LearnOptions(constraint_violations="report"))
+    assert target_distance(pb, res.theta, train) < 0.5 * target_distance(pb, plain.theta, train)

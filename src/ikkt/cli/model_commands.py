@@ -29,6 +29,7 @@ from ikkt.files import refuse_overwriting_inputs
 from ikkt.learning import RefineResult, violations_warned_once
 from ikkt.learning.learner import learn_quietly
 from ikkt.learning.robust.options import SIGMA_RANGE
+from ikkt.learning.task_fit import target_distance
 from ikkt.task import Scene, Task, load_scenes, load_task
 
 from .args import finite_float, nonnegative_float, output_path, positive_float
@@ -48,16 +49,12 @@ from .workflow import (
 #: the estimators of ``ikkt learn``; the default is robust (docs/learning.md, "The default")
 ESTIMATORS = ("robust", "plain")
 #: what ``ikkt learn`` adds when the robust fit found no optimal motion of the family near the
-#: recordings and the model keeps plain's θ (measured: tests/test_cli_learn_far.py,
-#: docs/experiments.md's drawer)
+#: recordings (measured: tests/test_cli_learn_far.py, docs/learning.md)
 FAR_NOTE = (
-    "θ is plain inverse KKT's, as when the robust fit fails: the robust fit found no optimal "
-    "motion of this feature family near the recordings. Its θ (robust.theta in --json) fits "
-    "them better in joint space, which can trade the task for a posture the features do not "
-    "model (a Panda reach whose teacher also kept a home posture: its plans missed the "
-    "targets by 0.1 m, plain's by 0) or make it the better θ (the PR2 drawer teacher: 10 mm "
-    "from held-out demonstrations against plain's 241 mm). Compare the plans of both "
-    "(`ikkt plan`) and add the missing features"
+    "the robust fit found no optimal motion of this feature family near the recordings: its "
+    "joint-space θ can trade the task for what the features do not model, or be the better "
+    "θ; so the θ whose plans of the demonstrations' scenes reproduce their target features "
+    "best is kept (ikkt.learning.task_fit.target_distance, in units of each term's scale): "
 )
 
 
@@ -73,13 +70,14 @@ class Learned:
         robust_error: why the robust fit failed (θ is then plain inverse KKT's).
 
     When the robust fit found no optimal motion of the family near the recordings
-    (:attr:`far`) θ is plain inverse KKT's too, as it was before the robust learner could
-    start from forward solutions: neither θ is the better one in general (:data:`FAR_NOTE`).
+    (:attr:`far`) neither θ is the better one in general: ``distances`` holds
+    :func:`~ikkt.learning.task_fit.target_distance` of both, and θ is the closer one's.
     """
 
     plain: LearnResult
     robust: RobustResult | None = None
     robust_error: str | None = None
+    distances: dict[str, float] | None = None
 
     @property
     def far(self) -> bool:
@@ -91,13 +89,20 @@ class Learned:
     def theta(self) -> dict[str, float]:
         """The learned θ: the robust fit's, else (or when :attr:`far`) plain inverse KKT's
         (Σθ = 1)."""
-        use = self.plain if self.robust is None or self.far else self.robust
+        use = self.plain if self.robust is None or self.plain_closer else self.robust
         return dict(use.theta)
 
     @property
+    def plain_closer(self) -> bool:
+        """When :attr:`far`: plain inverse KKT's plans reproduce the demonstrations' target
+        features better than robust's (:attr:`distances`)."""
+        d = self.distances
+        return self.far and d is not None and not d["robust"] <= d["plain"]
+
+    @property
     def estimator(self) -> str:
-        if self.far:
-            return "plain (robust: no optimal motion near the recordings)"
+        if self.plain_closer:
+            return "plain (closer to the demonstrations' targets than robust)"
         if self.robust is not None:
             return "robust"
         return "plain" if self.robust_error is None else "plain (robust failed)"
@@ -131,7 +136,13 @@ def learn_theta(
         )
     except LearningError as exc:
         return Learned(result, None, str(exc))
-    return Learned(result, robust)
+    learned = Learned(result, robust)
+    if learned.far:  # neither θ is the better one in general: compare their plans
+        learned.distances = {
+            k: target_distance(problem, fit.theta, demos)
+            for k, fit in (("plain", result), ("robust", robust))
+        }
+    return learned
 
 
 def noise_sigma(text: str) -> float:
@@ -158,6 +169,7 @@ def _robust_payload(learned: Learned) -> dict[str, Any] | None:
         "sigma": [float(v) for v in rob.noise.sigma],
         "sigma_source": rob.noise.source,
         "theta": dict(rob.theta),
+        "target_distance": learned.distances,
         "misfit": rob.misfit,
         "explained": rob.explained,
         "verdict": rob.verdict,
@@ -212,8 +224,10 @@ def _learn(args: argparse.Namespace) -> Outcome:
     text = result.summary()
     if learned.robust is not None:
         text += "\n" + learned.robust.summary()
-        if learned.far:
-            text += "\n" + FAR_NOTE
+        if learned.far and learned.distances is not None:
+            d = learned.distances
+            kept = "plain inverse KKT's" if learned.plain_closer else "robust's"
+            text += f"\n{FAR_NOTE}plain {d['plain']:.3g}, robust {d['robust']:.3g}: θ is {kept}"
     elif learned.robust_error is not None:
         text += f"\nrobust fit failed, θ is plain inverse KKT's: {learned.robust_error}"
     refined: dict[str, Any] | None = None
