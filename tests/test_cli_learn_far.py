@@ -19,6 +19,7 @@ import pytest
 import ikkt
 from ikkt.cli import main
 from ikkt.task import load_scenes, load_task
+from test_robust_upsampled import SCENES  # the starter reach's three scenes
 
 POSTURE = """
 [[terms]]
@@ -26,14 +27,6 @@ name = "posture"
 feature = "JointPosition"
 args = { target = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785] }
 times = "all"
-"""
-SCENES = """\
-[scenes.a]
-target = [0.35, 0.1, 0.35]
-[scenes.b]
-target = [0.33, 0.15, 0.37]
-[scenes.c]
-target = [0.37, 0.05, 0.33]
 """
 
 
