@@ -94,3 +94,28 @@ def test_the_summary_says_why(learned, capsys: pytest.CaptureFixture[str]) -> No
     assert "the robust fit found no optimal motion of this feature family" in text
     assert re.search(r"best is kept .*: plain 0\.\d+, robust \d+(\.\d+)?: θ is plain", text)
     assert "started from the forward solver's motions" in text
+
+
+@pytest.mark.parametrize(
+    ("distances", "plain_kept"),
+    [
+        ({"plain": 0.2, "robust": 9.9}, True),
+        ({"plain": 6.7, "robust": 0.41}, False),
+        ({"plain": float("nan"), "robust": float("nan")}, True),  # no target-type cost term
+        ({"plain": 1.0, "robust": float("inf")}, True),  # robust's plan did not converge
+        ({"plain": float("inf"), "robust": 1.0}, False),
+    ],
+)
+def test_the_closer_theta_is_kept(distances: dict[str, float], plain_kept: bool) -> None:
+    from types import SimpleNamespace
+
+    from ikkt.cli.model_commands import Learned
+
+    plain = SimpleNamespace(theta={"a": 0.5, "b": 0.5})
+    robust = SimpleNamespace(theta={"a": 0.9, "b": 0.1}, from_forward=True, explained=False)
+    learned = Learned(plain, robust, distances=distances)  # type: ignore[arg-type]
+    assert learned.plain_closer is plain_kept
+    assert learned.theta == (plain.theta if plain_kept else robust.theta)
+    assert learned.estimator.startswith("plain" if plain_kept else "robust")
+    explained = Learned(plain, SimpleNamespace(**{**vars(robust), "explained": True}), None)
+    assert explained.theta == robust.theta and not explained.far  # type: ignore[arg-type]

@@ -87,8 +87,8 @@ class Learned:
 
     @property
     def theta(self) -> dict[str, float]:
-        """The learned θ: the robust fit's, else (or when :attr:`far`) plain inverse KKT's
-        (Σθ = 1)."""
+        """The learned θ: the robust fit's, else (or when :attr:`plain_closer`) plain inverse
+        KKT's (Σθ = 1)."""
         use = self.plain if self.robust is None or self.plain_closer else self.robust
         return dict(use.theta)
 
@@ -169,7 +169,9 @@ def _robust_payload(learned: Learned) -> dict[str, Any] | None:
         "sigma": [float(v) for v in rob.noise.sigma],
         "sigma_source": rob.noise.source,
         "theta": dict(rob.theta),
-        "target_distance": learned.distances,
+        "target_distance": None
+        if learned.distances is None
+        else {k: (v if np.isfinite(v) else None) for k, v in learned.distances.items()},
         "misfit": rob.misfit,
         "explained": rob.explained,
         "verdict": rob.verdict,
