@@ -2611,6 +2611,11 @@ def test_learn_warns_about_a_repeated_demonstration(caplog) -> None:
     assert "'good'" in lines[0] and "'again'" in lines[0] and "demos[0] and demos[2]" in lines[0]
     assert caplog.records[0].name == "ikkt.learning.learner"
     assert res.theta == pytest.approx(LEARN_THETA, abs=1e-6)  # θ itself is unchanged
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="ikkt"):  # learn_multi says it too
+        ikkt.learning.learn_multi([learn_pb()] * 3, [learn_demo(), second_demo(), again])
+    lines = [r.getMessage() for r in caplog.records if "same demonstration" in r.getMessage()]
+    assert len(lines) == 1 and "demos[0] and demos[2]" in lines[0], lines
 
 
 @functools.lru_cache(maxsize=1)

@@ -25,7 +25,7 @@ from ..demos import Demonstration
 from ..errors import InvalidInputError, LearningError
 from ..problem import MotionProblem
 from .kkt import kkt_system, qr_r
-from .learner import fit_systems, warn_inconsistent
+from .learner import fit_systems, warn_inconsistent, warn_repeats
 from .options import LearnOptions
 from .result import LearnResult
 
@@ -55,8 +55,9 @@ def learn_multi(
         LearningError: no demonstrations, or no information about θ.
 
     Like :func:`ikkt.learn`, it warns (one line) about demonstrations that no θ of the family
-    makes optimal (:attr:`LearnResult.inconsistent`).
+    makes optimal (:attr:`LearnResult.inconsistent`) and about a demonstration given twice.
     """
+    warn_repeats(list(demos))
     result = learn_multi_quietly(problems, demos, options)
     warn_inconsistent(result)
     return result
