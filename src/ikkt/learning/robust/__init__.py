@@ -253,10 +253,15 @@ def _fit_from_starts(
 
 
 def _attempt(
-    setup: FitSetup, state: FitState, fixed_point: bool, strict: bool, forward: bool = False
+    setup: FitSetup,
+    state: FitState,
+    fixed_point: bool,
+    strict: bool,
+    forward: Sequence[Array] | None = None,
 ) -> FitState:
     """One attempt of :func:`_fit_from_starts` (``strict``: a start that lands far away
-    fails; ``forward``: with the forward solver's fallback, :func:`~.fit.iterate`)."""
+    fails; ``forward``: the forward solver's motions at its θ to fall back on,
+    :func:`~.fit.iterate`)."""
     return iterate(
         setup,
         state,
@@ -264,7 +269,7 @@ def _attempt(
         strict_start=strict,
         fixed_point=fixed_point,
         started=setup.opt.one_step_start,
-        forward_fallback=forward,
+        forward=forward,
     )
 
 
@@ -283,15 +288,16 @@ def _from_forward_solutions(
     log.info("robust: every start failed (%s); starting from forward solutions", failed)
     errors = []
     with progress.stage("robust learning from the forward solver's motions"):
-        scored = sorted(
-            (_forward_misfit(setup, s.theta), i)
-            for i, (s, _) in enumerate(progress.track(tried, "scoring starts", unit="start"))
-        )
+        fits = [
+            _forward_fit(setup, s.theta)
+            for s, _ in progress.track(tried, "scoring starts", unit="start")
+        ]
+        scored = sorted((score, i) for i, (score, _) in enumerate(fits))
         for score, i in scored:
             if not np.isfinite(score):
                 break
             try:
-                state = _attempt(setup, *tried[i], strict=False, forward=True)
+                state = _attempt(setup, *tried[i], strict=False, forward=fits[i][1])
             except LearningError as exc:
                 errors.append(str(exc))
                 continue
@@ -306,17 +312,18 @@ def _from_forward_solutions(
     ) from failed
 
 
-def _forward_misfit(setup: FitSetup, theta: Array) -> float:
-    """``Σ_d ‖x_d(θ) − x̂_d‖²_{Σ⁻¹}`` with ``x_d(θ)`` the forward solver's motion from ``x̂_d``
-    (``inf`` when a solve fails)."""
-    total = 0.0
+def _forward_fit(setup: FitSetup, theta: Array) -> tuple[float, list[Array]]:
+    """``Σ_d ‖x_d(θ) − x̂_d‖²_{Σ⁻¹}`` and the motions ``x_d(θ)``, the forward solver's from
+    ``x̂_d`` (``inf`` and the motions so far when a solve fails)."""
+    total, motions = 0.0, []
     for d in setup.data:
         try:
-            r = d.residual(forward_motion(d, theta)) @ d.whiten.T
+            motions.append(forward_motion(d, theta))
         except LearningError:
-            return float("inf")
+            return float("inf"), motions
+        r = d.residual(motions[-1]) @ d.whiten.T
         total += float(np.sum(r * r))
-    return total
+    return total, motions
 
 
 class _Fallbacks(Sequence[FitState]):

@@ -145,7 +145,7 @@ def iterate(
     strict_start: bool = True,
     fixed_point: bool = True,
     started: bool = False,
-    forward_fallback: bool = False,
+    forward: Sequence[Array] | None = None,
 ) -> FitState:
     """Levenberg–Marquardt on ``Φ(θ) = Σ_d ‖x*_d(θ) − x̂_d‖²_{Σ⁻¹}`` over the simplex.
 
@@ -166,8 +166,9 @@ def iterate(
             Levenberg–Marquardt with the exact derivative, see :func:`fit_one_step`).
         started: ``state`` is already a one-step start (made with ``fixed_point``): the
             first solve is checked as if ``one_step`` had made it.
-        forward_fallback: a demonstration whose first Newton solve fails starts again from
-            the forward solver's optimal motion from its recording (see :func:`_solve_all`).
+        forward: per demonstration the forward solver's optimal motion at ``state``'s θ from
+            its recording (:func:`~.newton.forward_motion`): a demonstration whose first
+            Newton solve fails starts again there (see :func:`_solve_all`).
 
     Returns:
         The fitted state: its iterations, convergence and history are this run's.
@@ -180,7 +181,7 @@ def iterate(
     samples = sum(d.compared for d in setup.data)
     idx = np.flatnonzero(setup.fit)
     theta, reds, states = _first_solve(
-        setup, state, x_tol, one_step, strict_start, fixed_point, started, forward_fallback
+        setup, state, x_tol, one_step, strict_start, fixed_point, started, forward
     )
     f0 = sum(r.misfit for r in reds)
     history: list[dict[str, float]] = []
@@ -258,7 +259,7 @@ def _first_solve(
     strict_start: bool,
     fixed_point: bool = True,
     started: bool = False,
-    forward_fallback: bool = False,
+    forward: Sequence[Array] | None = None,
 ) -> tuple[Array, list[DemoReduction], list[DemoState]]:
     """The one-step start (when enabled), then Newton to ``x*(θ)`` from the recordings.
 
@@ -283,9 +284,7 @@ def _first_solve(
     far = (
         max(10.0 * predicted, 100.0 * samples) if strict_start and (one_step or started) else np.inf
     )
-    reds, states = _solve_all(
-        setup, state.theta, states, x_tol, True, cap, far, forward_fallback=forward_fallback
-    )
+    reds, states = _solve_all(setup, state.theta, states, x_tol, True, cap, far, forward=forward)
     return state.theta, reds, states
 
 
@@ -298,7 +297,7 @@ def _solve_all(
     max_newton: int | None = None,
     far: float = np.inf,
     reject_above: float = np.inf,
-    forward_fallback: bool = False,
+    forward: Sequence[Array] | None = None,
 ) -> tuple[list[DemoReduction], list[DemoState]]:
     """:func:`demo_reduction` for every demonstration (independent given θ: a map).
 
@@ -306,22 +305,22 @@ def _solve_all(
     ``max_newton``). ``far``: a misfit bound; once the demonstrations solved so far exceed it
     (the total would), the start is bad (:class:`LearningError`, the remaining ones are not
     solved). ``reject_above``: a trial's bound, the current misfit: once reached the trial is
-    rejected (:class:`TrialRejected`; the full sum would reject it too). ``forward_fallback``:
-    a demonstration whose Newton solve fails starts again from the forward solver's optimal
-    motion from its recording (:func:`~.newton.forward_state`: demonstrations far from every
-    KKT point of this feature family, e.g. of a richer cost)."""
+    rejected (:class:`TrialRejected`; the full sum would reject it too). ``forward``: per
+    demonstration the forward solver's optimal motion at ``θ`` from its recording; a
+    demonstration whose Newton solve fails starts again there (:func:`~.newton.forward_state`:
+    demonstrations far from every KKT point of this feature family, e.g. of a richer cost)."""
     steps = max_newton or (30 if first else 8)
     reds, out, total = [], [], 0.0
-    for d, s in zip(setup.data, states, strict=True):
+    for k, (d, s) in enumerate(zip(setup.data, states, strict=True)):
         try:
             r, st = demo_reduction(
                 d.problem, d, theta, s, setup.settings, x_tol, steps, False, first
             )
         except LearningError as err:  # also UndeterminedMotion: Newton found a saddle
-            if not forward_fallback:
+            if forward is None:
                 raise
-            log.info("%s; solving the forward problem from the recording instead", err)
-            s = forward_state(d, theta, setup.settings)
+            log.info("%s; starting from the forward solver's motion instead", err)
+            s = forward_state(d, forward[k], theta, setup.settings)
             r, st = demo_reduction(d.problem, d, theta, s, setup.settings, x_tol, steps)
         reds.append(r)
         out.append(st)

@@ -181,9 +181,9 @@ def forward_motion(demo: DemoData, theta: Array) -> Array:
     return sol.x
 
 
-def forward_state(demo: DemoData, theta: Array, settings: StepSettings) -> DemoState:
-    """The Newton state at :func:`forward_motion` (when Newton on the KKT conditions from
-    ``x̂`` does not converge: far from ``x*``, e.g. demonstrations of a richer cost than the
-    problem's)."""
-    lin = linearise(demo.problem, demo, forward_motion(demo, theta), None, settings)
+def forward_state(demo: DemoData, x: Array, theta: Array, settings: StepSettings) -> DemoState:
+    """The Newton state at ``x``, :func:`forward_motion` at ``θ`` (when Newton on the KKT
+    conditions from ``x̂`` does not converge: far from ``x*``, e.g. demonstrations of a richer
+    cost than the problem's)."""
+    lin = linearise(demo.problem, demo, x, None, settings)
     return DemoState(lin, qp_step(lin, demo, theta, demo.problem.n, None, settings).sol)
