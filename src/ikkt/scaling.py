@@ -67,6 +67,7 @@ from .features import (
 
 if TYPE_CHECKING:
     from .evaluation import Evaluation
+    from .problem import Term
 
 Scaling = Literal["auto", "none"]
 SCALINGS: tuple[Scaling, ...] = ("auto", "none")
@@ -180,6 +181,12 @@ def term_scale_normaliser(scale: float, steps: int) -> float:
     return 1.0 / (steps * scale * scale)
 
 
+def term_scale(term: Term, rule: TypicalScale) -> float:
+    """A term's scale [its feature's unit]: its own (``scaling="auto"``, or given), else its
+    feature's typical one ``rule`` (:func:`typical_scale`)."""
+    return term.scale if term.scale is not None else rule.scale
+
+
 def solution_notes(ev: Evaluation, theta: Mapping[str, float]) -> list[str]:
     """Warnings about a solution: soft targets missed, a cost dominated by one term.
 
@@ -199,7 +206,7 @@ def solution_notes(ev: Evaluation, theta: Mapping[str, float]) -> list[str]:
         rule = typical_scale(term.feature, duration, pb.x0)
         if not rule.target:
             continue
-        s = term.scale if term.scale is not None else rule.scale
+        s = term_scale(term, rule)
         norms = np.linalg.norm(te.value, axis=1)
         i = int(np.argmax(norms))
         if norms[i] > FAR_FACTOR * s:

@@ -12,15 +12,15 @@ of its term's scale (the term's own under ``scaling="auto"``, else its feature's
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 
 from ..demos import Demonstration
 from ..problem import MotionProblem
-from ..scaling import typical_scale
+from ..scaling import term_scale, typical_scale
 from ..solve import optimize
+from .robust.problems import with_prefix
 
 __all__ = ["target_distance"]
 
@@ -39,10 +39,7 @@ def target_distance(
     parts: list[np.ndarray] = []
     for d in demos:
         x, prefix, env = d.check(problem)
-        pb = problem
-        if not np.array_equal(prefix, problem.prefix):
-            pb = copy.copy(problem)
-            pb.set_prefix(prefix=prefix)
+        pb = with_prefix(problem, prefix)
         sol = optimize(pb, theta, y=env)
         if not sol.converged:
             return float("inf")
@@ -51,7 +48,7 @@ def target_distance(
         for tp, td in zip(planned, shown, strict=True):
             rule = typical_scale(tp.term.feature, duration, pb.x0)
             if rule.target:
-                s = tp.term.scale if tp.term.scale is not None else rule.scale
+                s = term_scale(tp.term, rule)
                 parts.append(np.sum((tp.value - td.value) ** 2, axis=1) / s**2)
     if not parts:
         return float("nan")

@@ -4,7 +4,6 @@ last one reduced (:func:`demo_reduction`, the map of robust learning's map-reduc
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +23,7 @@ from .demo import (
     qp_step,
     reduction,
 )
+from .problems import with_prefix
 from .terms import merit_parts
 
 Array = NDArray[np.float64]
@@ -168,10 +168,7 @@ def forward_motion(demo: DemoData, theta: Array) -> Array:
     Raises:
         LearningError: the solver did not converge (its reason).
     """
-    pb = demo.problem
-    if not np.array_equal(pb.prefix, demo.prefix):
-        pb = copy.copy(pb)
-        pb.set_prefix(prefix=demo.prefix)
+    pb = with_prefix(demo.problem, demo.prefix)
     sol = optimize(pb, theta, y=demo.env, init=demo.x)
     if not sol.converged:
         raise LearningError(

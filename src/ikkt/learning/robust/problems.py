@@ -10,7 +10,11 @@ problems share: the parameter names and the configuration dimension ``n``.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
 
 from ...errors import InvalidInputError, LearningError
 from ...problem import MotionProblem
@@ -18,7 +22,17 @@ from ...problem import MotionProblem
 #: one problem for all demonstrations, or ``problems[i]`` for ``demos[i]``
 Problems = MotionProblem | Sequence[MotionProblem]
 
-__all__ = ["Problems", "first_problem", "per_demo_problems"]
+__all__ = ["Problems", "first_problem", "per_demo_problems", "with_prefix"]
+
+
+def with_prefix(problem: MotionProblem, prefix: NDArray[np.float64]) -> MotionProblem:
+    """``problem`` itself when its prefix is ``prefix`` (a demonstration's, checked), else a
+    shallow copy with that prefix (for planning the demonstration's own start)."""
+    if np.array_equal(problem.prefix, prefix):
+        return problem
+    pb = copy.copy(problem)
+    pb.set_prefix(prefix=prefix)
+    return pb
 
 
 def first_problem(problem: Problems) -> MotionProblem:
