@@ -3,6 +3,12 @@
 ``example-robot-data`` 6.x ships URDFs and meshes under
 ``<site-packages>/cmeel.prefix/share/example-robot-data/robots`` but no Python loader, so we find
 that folder ourselves. Set ``IKKT_ROBOTS_DIR`` to use another copy.
+
+A URDF can also be named by a ROS-style ``package://<package>/<path>`` URI
+(:func:`resolve_package_uri`): ``package://example-robot-data/robots/ur_description/urdf/
+ur5_robot.urdf`` is found in the installed example-robot-data on every machine, so task and
+model files that name it this way move between machines (a path into one machine's
+site-packages does not).
 """
 
 from __future__ import annotations
@@ -10,6 +16,7 @@ from __future__ import annotations
 import os
 import site
 import sys
+from collections.abc import Sequence
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -61,6 +68,64 @@ def robots_dir() -> Path:
         "example-robot-data's robots folder was not found; `pip install example-robot-data` "
         "or set IKKT_ROBOTS_DIR to a folder holding panda_description/ and pr2_description/"
     )
+
+
+#: how URDF references by package start (ROS convention); and example-robot-data's package name
+PACKAGE_URI = "package://"
+ROBOT_DATA_PACKAGE = "example-robot-data"
+
+
+def is_package_uri(ref: object) -> bool:
+    """Whether ``ref`` is a ``package://`` URI (a string)."""
+    return isinstance(ref, str) and ref.startswith(PACKAGE_URI)
+
+
+def resolve_package_uri(uri: str, package_dirs: Sequence[str | Path] = ()) -> Path:
+    """The file a ``package://<package>/<path>`` URI names.
+
+    ``<package>`` is looked up as a folder in each of ``package_dirs`` (in order, as ROS and
+    pinocchio resolve mesh URIs); ``example-robot-data`` also in the installed package
+    (:func:`robots_dir`), so ``package://example-robot-data/robots/ur_description/urdf/
+    ur5_robot.urdf`` works on any machine with example-robot-data.
+
+    Raises:
+        RobotModelError: a malformed URI, or no folder holds the file (names where it looked).
+    """
+    rest = uri[len(PACKAGE_URI) :] if is_package_uri(uri) else ""
+    package, _, inner = rest.partition("/")
+    if not package or not inner:
+        raise RobotModelError(
+            f"{uri!r} is not a package URI: write package://<package>/<path inside it>, e.g. "
+            f"package://{ROBOT_DATA_PACKAGE}/robots/ur_description/urdf/ur5_robot.urdf"
+        )
+    cands = [Path(d) / package / inner for d in package_dirs]
+    hint = (
+        f"give package_dirs (a task's [robot] package_dirs, Robot.from_urdf(package_dirs=...)) "
+        f"with the folder that holds the folder {package!r}, or the file's path"
+    )
+    if package == ROBOT_DATA_PACKAGE:
+        try:
+            installed = robots_dir()
+            hint = f"the installed example-robot-data ({installed}) has no such file"
+            if inner.startswith("robots/"):
+                cands.append(installed / inner[len("robots/") :])
+        except RobotModelError:
+            hint = "example-robot-data is not installed (`pip install example-robot-data`)"
+    for cand in cands:
+        if cand.is_file():
+            return cand
+    looked = f" (looked for {', '.join(str(c) for c in cands)})" if cands else ""
+    raise RobotModelError(f"{uri!r} names no file{looked}: {hint}")
+
+
+def package_uri(path: str | Path) -> str | None:
+    """The ``package://example-robot-data/...`` URI of a file inside the installed
+    example-robot-data (``None`` for any other file, or when it is not installed)."""
+    try:
+        inner = Path(path).resolve().relative_to(robots_dir().resolve())
+    except (RobotModelError, ValueError, OSError):
+        return None
+    return f"{PACKAGE_URI}{ROBOT_DATA_PACKAGE}/robots/{inner.as_posix()}"
 
 
 def _urdf(rel: str) -> Path:

@@ -141,9 +141,11 @@ def _limits_comment(robot: Robot) -> list[str]:
 def _robot_section(robot: Robot, urdf: str | None, task_dir: Path) -> list[str]:
     lines = ["[robot]"]
     if urdf:
-        rel = os.path.relpath(Path(urdf).resolve(), task_dir.resolve())
+        uri = str(robot.source.get("uri") or robots.package_uri(urdf) or "")
+        ref = uri or os.path.relpath(Path(urdf).resolve(), task_dir.resolve())
+        where = "found in the installed package" if uri else "relative to this file"
         lines += [
-            f'urdf = "{rel}"               # relative to this file',
+            f'urdf = "{ref}"               # {where}',
             f'name = "{robot.name}"',
             "# moving joints, in the order of x (radians; metres for prismatic joints):",
             *_limits_comment(robot),

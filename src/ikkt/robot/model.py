@@ -142,7 +142,10 @@ class Robot:
         """Load a URDF and keep only ``joints`` moving.
 
         Args:
-            urdf: path of the URDF file.
+            urdf: path of the URDF file, or a ``package://<package>/<path>`` URI
+                (:func:`ikkt.robots.resolve_package_uri`: looked up in ``package_dirs``, and
+                ``example-robot-data`` in the installed package); kept in :attr:`source`
+                (``"uri"``) so that task and model files name the robot that way.
             joints: names of the joints to move, in kinematic-tree (URDF model) order. ``None``
                 keeps all one-dof joints except mimic joints (:mod:`ikkt.robot.mimic`).
             locked: values [rad or m] of locked joints; unlisted locked joints use 0
@@ -164,6 +167,11 @@ class Robot:
         """
         if not isinstance(urdf, (str, Path)):
             raise InvalidInputError(f"urdf must be a file path, got {type(urdf).__name__}")
+        uri = str(urdf) if str(urdf).startswith("package://") else None
+        if uri is not None:
+            from ..robots import resolve_package_uri  # the package folders are found there
+
+            urdf = resolve_package_uri(uri, package_dirs or ())
         path = Path(urdf)
         if not path.is_file():
             state = "is not a file" if path.exists() else "does not exist"
@@ -190,6 +198,8 @@ class Robot:
             "locked": {k: float(v) for k, v in locked.items()},
             "package_dirs": [str(Path(d)) for d in (package_dirs or [])],
         }
+        if uri is not None:
+            source["uri"] = uri
         if base is not None:
             placement = _base_placement(base)
             _place_base(model, placement)

@@ -1,7 +1,8 @@
 """The ``[robot]`` table: a bundled robot by name, or a URDF file with its options.
 
 ``bundled = "panda"`` (+ ``options`` as the loader's keyword arguments), or ``urdf = "path"``
-(relative to the task file) with ``package_dirs``, ``joints``, ``locked``, ``name``, ``home``.
+(relative to the task file, or a ``package://`` URI: :func:`ikkt.robots.resolve_package_uri`)
+with ``package_dirs``, ``joints``, ``locked``, ``name``, ``home``.
 Both take ``base``: the pose of the robot's root in the world, ``{ position = [x, y, z],
 rpy = [roll, pitch, yaw] }`` (radians, pinocchio's ZYX convention), ``{ position, quaternion =
 [x, y, z, w] }`` or ``{ matrix = [[...]] }`` (4×4).
@@ -105,12 +106,18 @@ def _bundled(table: Table, base: NDArray[np.float64] | None) -> Robot:
 def _urdf(table: Table, base_dir: Path, base: NDArray[np.float64] | None) -> Robot:
     table.only(URDF_KEYS, "[robot] (urdf)")
     rel = table.get("urdf", str)
-    path = (base_dir / rel).resolve()
+    dirs = [str((base_dir / d).resolve()) for d in _strings(table, "package_dirs")]
+    if robots.is_package_uri(rel):
+        try:
+            path = robots.resolve_package_uri(rel, dirs).resolve()
+        except RobotModelError as exc:
+            raise table.error("urdf", str(exc)) from None
+    else:
+        path = (base_dir / rel).resolve()
     if not path.is_file():
         raise table.error(
             "urdf", f"URDF file {str(path)!r} does not exist (paths are relative to the task file)"
         )
-    dirs = [str((base_dir / d).resolve()) for d in _strings(table, "package_dirs")]
     joints = _strings(table, "joints") if "joints" in table.data else None
     locked_t = table.table("locked")
     locked = {k: locked_t.get(k, float) for k in locked_t.data} if locked_t else {}
@@ -125,7 +132,8 @@ def _urdf(table: Table, base_dir: Path, base: NDArray[np.float64] | None) -> Rob
     )
 
     def make() -> Robot:
-        return Robot.from_urdf(path, joints, locked, dirs, name, home, base)
+        ref = rel if robots.is_package_uri(rel) else path  # a URI is kept in robot.source
+        return Robot.from_urdf(ref, joints, locked, dirs, name, home, base)
 
     try:
         return _cached(key, make)
@@ -175,8 +183,10 @@ def robot_table(robot: Robot) -> dict[str, Any]:
     if isinstance(bundled, dict):
         out = {"bundled": bundled["name"], "options": dict(bundled.get("options", {}))}
     elif src.get("urdf"):
+        path = str(Path(str(src["urdf"])).resolve())
         out = {
-            "urdf": str(Path(str(src["urdf"])).resolve()),
+            # a package URI travels between machines; a path into site-packages does not
+            "urdf": str(src.get("uri") or robots.package_uri(path) or path),
             "name": robot.name,
             "joints": list(robot.joint_names),
         }

@@ -366,6 +366,8 @@ def rebase_paths(
 
 
 def _rebase(path: str, base: Path, relative_to: str | Path | None) -> str:
+    if path.startswith("package://"):  # found by package, wherever the file is written
+        return path
     absolute = (base / path).resolve()
     if relative_to is None:
         return str(absolute)
