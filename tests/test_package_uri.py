@@ -122,3 +122,33 @@ def test_init_and_model_files_use_the_uri(
     elsewhere.write_text(saved.read_text())
     assert ikkt.LearnedModel.load(elsewhere).build_problem().robot.identity == pb.robot.identity
     capsys.readouterr()
+
+
+def test_robots_available_lists_uris_that_load(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["robots", "--available", "--json"]) == 0
+    uris = json.loads(capsys.readouterr().out)["urdfs"]
+    assert UR5 in uris and all(u.startswith("package://example-robot-data/robots/") for u in uris)
+    assert all(resolve_package_uri(u).is_file() for u in uris)
+    with pytest.raises(RobotModelError, match=r"did you mean '.*so101\.urdf'"):
+        resolve_package_uri(
+            "package://example-robot-data/robots/so_arm_description/urdf/so_101.urdf"
+        )
+
+
+@pytest.mark.parametrize(
+    "urdf,frame",
+    [
+        ("so_arm_description/urdf/so101.urdf", "gripper_frame_link"),  # not the moving jaw
+        ("panda_description/urdf/panda.urdf", "panda_hand_tcp"),  # fingers move: not a finger
+        ("kinova_description/robots/kinova.urdf", "j2s6s200_end_effector"),  # not a fingertip
+        ("talos_data/robots/talos_left_arm.urdf", "wrist_left_ft_tool_link"),
+        ("ur_description/urdf/ur5_robot.urdf", "tool0"),
+    ],
+)
+def test_init_aims_at_the_arm_not_its_gripper_joints(urdf: str, frame: str) -> None:
+    """An arm whose gripper joint is a moving leaf joint: the tool frame sits on the link
+    that carries the gripper (the last arm joint), not on a finger or jaw."""
+    from ikkt.cli.task_commands import tool_frames
+
+    robot = ikkt.Robot.from_urdf(f"package://example-robot-data/robots/{urdf}")
+    assert tool_frames(robot)[0] == frame

@@ -13,6 +13,7 @@ site-packages does not).
 
 from __future__ import annotations
 
+import difflib
 import os
 import site
 import sys
@@ -107,6 +108,9 @@ def resolve_package_uri(uri: str, package_dirs: Sequence[str | Path] = ()) -> Pa
         try:
             installed = robots_dir()
             hint = f"the installed example-robot-data ({installed}) has no such file"
+            close = difflib.get_close_matches(uri, available_urdfs(), n=1, cutoff=0.6)
+            hint += f" (did you mean {close[0]!r}?)" if close else ""
+            hint += "; `ikkt robots --available` lists its URDFs"
             if inner.startswith("robots/"):
                 cands.append(installed / inner[len("robots/") :])
         except RobotModelError:
@@ -126,6 +130,17 @@ def package_uri(path: str | Path) -> str | None:
     except (RobotModelError, ValueError, OSError):
         return None
     return f"{PACKAGE_URI}{ROBOT_DATA_PACKAGE}/robots/{inner.as_posix()}"
+
+
+def available_urdfs() -> list[str]:
+    """The URDFs of the installed example-robot-data, as ``package://`` URIs, sorted (for
+    ``Robot.from_urdf``, a task's ``urdf`` and ``ikkt init --urdf``).
+
+    Raises:
+        RobotModelError: example-robot-data is not installed.
+    """
+    uris = (package_uri(p) for p in robots_dir().rglob("*.urdf"))
+    return sorted(u for u in uris if u is not None)
 
 
 def _urdf(rel: str) -> Path:

@@ -20,7 +20,14 @@ from ikkt.task import describe_task, load_task
 from .args import output_path
 from .workflow import Outcome, add_json, command, fmt_vec, parse_pairs, split_list
 
-TOOL_WORDS = ("tcp", "tool", "ee", "end_effector", "flange", "hand", "gripper", "grasp", "tip")
+#: tool-frame names, best first: a frame is ranked by the first group its name matches
+TOOL_RANKS = (
+    re.compile(r"tcp|tool|end_?effector|(^|_)ee($|_)|eef|flange|grasp", re.IGNORECASE),
+    re.compile(r"hand|gripper|tip", re.IGNORECASE),
+)
+#: joints of a gripper or a hand (fingers, jaws), not of the arm that carries them
+GRIPPER_JOINT = re.compile(r"finger|gripper|jaw|claw|thumb|knuckle|hand_", re.IGNORECASE)
+FINGER_FRAME = re.compile(r"finger|jaw|knuckle|thumb|claw", re.IGNORECASE)
 
 
 # ----------------------------------------------------------------------------- robots
@@ -42,20 +49,38 @@ MANY_JOINTS = 12
 
 
 def tool_frames(robot: Robot) -> list[str]:
-    """Frames on the tip of the longest chain of moving joints, tool-like names first (the
-    end-effector candidates). The longest chain, not the last joint: a mobile manipulator's
-    last joint in tree order can be a wheel."""
+    """The end-effector candidates: frames on the tip of the longest chain of moving joints
+    (not the last joint: a mobile manipulator's last joint in tree order can be a wheel),
+    where the tip is the last joint of the arm, before any gripper or hand joints (a finger or
+    a jaw is a leaf joint, the tool frame sits on the link that carries it); tool-like names
+    first (:data:`TOOL_RANKS`), finger frames last."""
     model = robot.model
     depth = [0] * model.njoints
     for j in range(1, model.njoints):
         depth[j] = depth[model.parents[j]] + 1
     parents = {int(model.parents[j]) for j in range(1, model.njoints)}
     leaves = [j for j in range(1, model.njoints) if j not in parents] or [model.njoints - 1]
-    last = max(leaves, key=lambda j: (depth[j], j))
+    tip = max(leaves, key=lambda j: (depth[j], j))
+    hand = []
+    while model.parents[tip] > 0 and GRIPPER_JOINT.search(model.names[tip]):
+        hand.append(tip)
+        tip = int(model.parents[tip])
     joint_frames = (pin.FrameType.JOINT, pin.FrameType.FIXED_JOINT)
-    on_tip = [f.name for f in model.frames if f.parentJoint == last and f.type not in joint_frames]
-    words = re.compile("|".join(TOOL_WORDS), re.IGNORECASE)
-    ranked = sorted(on_tip, key=lambda n: (not words.search(n), -on_tip.index(n)))
+    order = {j: k for k, j in enumerate([tip, *hand[::-1]])}
+    frames = [
+        (order[f.parentJoint], -i, f.name)
+        for i, f in enumerate(model.frames)
+        if f.parentJoint in order and f.type not in joint_frames
+    ]
+
+    def rank(item: tuple[int, int, str]) -> tuple[int, int, int]:
+        on, back, name = item
+        word = next((k for k, r in enumerate(TOOL_RANKS) if r.search(name)), len(TOOL_RANKS))
+        if FINGER_FRAME.search(name):  # a finger or jaw: after every other frame
+            word = len(TOOL_RANKS) + 1
+        return word, on, back
+
+    ranked = [name for *_, name in sorted(frames, key=rank)]
     return ranked or [robot.frame_names[-1]]
 
 
@@ -105,6 +130,11 @@ def extend_robots(p: argparse.ArgumentParser, bundled: Callable[[argparse.Namesp
     p.add_argument(
         "--data-dir", action="store_true", help="print example-robot-data's robots folder"
     )
+    p.add_argument(
+        "--available",
+        action="store_true",
+        help="list example-robot-data's URDFs as package:// URIs (for --urdf and task files)",
+    )
     add_json(p)
 
     @command
@@ -112,6 +142,13 @@ def extend_robots(p: argparse.ArgumentParser, bundled: Callable[[argparse.Namesp
         if args.data_dir:
             d = str(robots.robots_dir())
             return 0, {"data_dir": d}, d
+        if args.available:
+            uris = robots.available_urdfs()
+            text = "\n".join(
+                [f"{len(uris)} URDFs in example-robot-data ({robots.robots_dir()}):", *uris]
+                + ["describe one: ikkt robots --urdf URI; start a task: ikkt init --urdf URI"]
+            )
+            return 0, {"urdfs": uris}, text
         names = [args.urdf] if args.urdf else list(robots.BUNDLED)
         facts = [
             robot_facts(load_robot(args.urdf, None if args.urdf else n, args.joints)) for n in names
@@ -120,7 +157,7 @@ def extend_robots(p: argparse.ArgumentParser, bundled: Callable[[argparse.Namesp
         return 0, {"robots": facts}, text
 
     def run(args: argparse.Namespace) -> int:
-        if args.urdf or args.data_dir or args.json:
+        if args.urdf or args.data_dir or args.available or args.json:
             return describe(args)
         return bundled(args)
 
