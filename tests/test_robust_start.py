@@ -156,7 +156,7 @@ def test_attempts_defer_poor_one_step_starts_and_are_made_lazily(monkeypatch) ->
         opt=opt, data=[types.SimpleNamespace(x=np.zeros((5, 2)), compared=10)]
     )
     st = {k: FitState(np.ones(2) / 2, [k], [], []) for k in ("best", "a", "b", "c")}
-    gen = rpkg._attempts(setup, st["best"], [st["a"], st["b"], st["c"]])  # type: ignore[arg-type]
+    gen = rpkg._attempts(setup, st["best"], [st["a"], st["b"], st["c"]], [])  # type: ignore[arg-type]
     first = next(gen)
     assert made == [("best", True), ("a", False)]  # the poor fixed point waits; "a" is tried
     assert first[0].lins == ["a"] and first[1:] == (False, False)
@@ -166,8 +166,51 @@ def test_attempts_defer_poor_one_step_starts_and_are_made_lazily(monkeypatch) ->
     assert [a[2] for a in rest] == [False, False, True]
     # without the one-step start: the given states, the last flagged
     setup.opt = RobustOptions(one_step_start=False)
-    plain = list(rpkg._attempts(setup, st["best"], [st["a"], st["b"]]))  # type: ignore[arg-type]
+    plain = list(rpkg._attempts(setup, st["best"], [st["a"], st["b"]], []))  # type: ignore[arg-type]
     assert [(a[0].lins[0], a[1], a[2]) for a in plain] == [("a", False, False), ("b", False, True)]
+
+
+def test_a_one_step_start_that_fails_is_skipped(monkeypatch) -> None:
+    """A one-step start whose computation raises (a saddle at its θ: σ = 1e-2 on box-slide)
+    is not an attempt: its error is recorded and the next start's one-step is made."""
+    import types
+
+    import ikkt.learning.robust as rpkg
+    from ikkt.learning.robust.state import FitState
+
+    def fake(setup, state, fixed_point=True):  # type: ignore[no-untyped-def]
+        if state.lins[0] == "best":
+            raise LearningError("the Lagrangian Hessian is far from positive definite")
+        return FitState(state.theta, state.lins, [types.SimpleNamespace(misfit=1.0)], [])
+
+    monkeypatch.setattr(rpkg, "fit_one_step", fake)
+    setup = types.SimpleNamespace(
+        opt=RobustOptions(), data=[types.SimpleNamespace(x=np.zeros((5, 2)), compared=10)]
+    )
+    st = {k: FitState(np.ones(2) / 2, [k], [], []) for k in ("best", "a")}
+    failures: list[LearningError] = []
+    got = list(rpkg._attempts(setup, st["best"], [st["a"]], failures))  # type: ignore[arg-type]
+    assert [(a[0].lins[0], a[1], a[2]) for a in got] == [("a", False, True)]
+    assert len(failures) == 1 and "positive definite" in str(failures[0])
+
+
+def test_learn_robust_survives_a_failing_one_step_start(noisy_box, monkeypatch) -> None:
+    """The fixed point's one-step start raising does not end learn_robust (it did): the
+    ranked starts' one-steps follow and reach the θ of the fit without one-step starts."""
+    import ikkt.learning.robust as rpkg
+
+    pb, demos = noisy_box
+    orig = rpkg.fit_one_step
+
+    def failing_first(setup, state, fixed_point=True):  # type: ignore[no-untyped-def]
+        if fixed_point:
+            raise LearningError("the Lagrangian Hessian is far from positive definite")
+        return orig(setup, state, fixed_point)
+
+    monkeypatch.setattr(rpkg, "fit_one_step", failing_first)
+    res = rpkg.learn_robust(pb, demos, RobustOptions(sigma=1e-4))
+    reference = rpkg.learn_robust(pb, demos, RobustOptions(sigma=1e-4, one_step_start=False))
+    np.testing.assert_allclose(res.theta_vector, reference.theta_vector, rtol=0, atol=1e-4)
 
 
 def test_snap_zeros_removes_rounding_at_the_simplex_bound() -> None:

@@ -240,16 +240,18 @@ def _fit_from_starts(
         return reduce_state(setup, best)
     states = _Fallbacks(setup, lins, ranking, preferred if setup.opt.one_step_start else None)
     tried: list[tuple[FitState, bool]] = []
-    for i, (state, fixed_point, last) in enumerate(_attempts(setup, best, states)):
+    failures: list[LearningError] = []  # the attempts', and the one-step starts' that failed
+    for i, (state, fixed_point, last) in enumerate(_attempts(setup, best, states, failures)):
         try:
             return _attempt(setup, state, fixed_point, strict=not last)
         except LearningError as exc:
             tried.append((state, fixed_point))
+            failures.append(exc)
             if last:
-                raw = [(states[k], False) for k in range(len(states))]
-                return _from_forward_solutions(setup, tried + raw, exc)
+                break
             log.info("robust: start %d failed (%s); trying the next", i, exc)
-    raise LearningError("robust learning has no starting point")  # pragma: no cover
+    raw = [(states[k], False) for k in range(len(states))]
+    return _from_forward_solutions(setup, tried + raw, failures[-1])
 
 
 def _attempt(
@@ -405,7 +407,7 @@ def _has(states: Sequence[FitState], k: int) -> bool:
 
 
 def _attempts(
-    setup: FitSetup, best: FitState, states: Sequence[FitState]
+    setup: FitSetup, best: FitState, states: Sequence[FitState], failures: list[LearningError]
 ) -> Iterator[tuple[FitState, bool, bool]]:
     """The attempts of :func:`_fit_from_starts` in order, as ``(start, fixed point, last)``.
 
@@ -418,7 +420,9 @@ def _attempts(
     drops ``∂K/∂θ``) ends at 6e5–2.5e8 where the one-step from plain's θ reaches 3.6e3–7.8e3,
     and the one-steps from uniform θ and the midpoint reach 1.7e6–3e7 and then fail. Each item
     of ``states`` is asked for only when its attempt, or whether an attempt is the last one,
-    depends on it."""
+    depends on it. A one-step start that cannot be made (its Newton step meets a saddle: the
+    Lagrangian Hessian indefinite on the constraints' null space at that θ) is skipped, its
+    error added to ``failures`` (σ = 1e-2 on box-slide raised it out of learn_robust)."""
     if not setup.opt.one_step_start:
         k = 0
         while _has(states, k):
@@ -429,7 +433,15 @@ def _attempts(
     deferred: list[tuple[FitState, bool]] = []
     k = 0  # 0: the fixed point from best; k ≥ 1: the one-step of states[k − 1]
     while k == 0 or _has(states, k - 1):
-        start = fit_one_step(setup, best) if k == 0 else fit_one_step(setup, states[k - 1], False)
+        try:
+            start = (
+                fit_one_step(setup, best) if k == 0 else fit_one_step(setup, states[k - 1], False)
+            )
+        except LearningError as exc:  # no one-step start from here (a saddle at its θ)
+            log.info("robust: one-step start %d failed (%s)", k, exc)
+            failures.append(exc)
+            k += 1
+            continue
         if _misfit(start) > bound:
             log.debug("robust: one-step start %d misfit %.3g; deferred", k, _misfit(start))
             deferred.append((start, k == 0))
