@@ -31,7 +31,10 @@ of the candidates' share of Σθ̂. ``seconds_median`` is the median wall time o
 demonstrations and by the median time of one Gauss–Newton iteration of :func:`ikkt.optimize`
 on the same problem, measured in this run (the demonstrations' own solves and one forward
 solve before and after every σ block, the median of all). Timings on a shared machine are
-noisy: compare ratios from one run.
+noisy: compare ratios from one run. Robust rows also give ``converged_fraction``,
+``misfit_median``, ``explained_fraction``, ``sigma_too_large_fraction`` and
+``smoothed_start_fraction`` (the share of fits whose θ came from the restart from smoothed
+demonstrations, :attr:`RobustOptions.smoothed_start`).
 """
 
 from __future__ import annotations
@@ -310,6 +313,7 @@ def run_method(
             "misfit": rob.misfit,
             "explained": rob.explained,
             "sigma_too_large": rob.sigma_too_large,
+            "smoothed_start": rob.smoothed_start,
             "sigma_ratio": float(np.median(rob.noise.sigma)) / sig_true,
             "evaluations_per_demo": rob.evaluations,
             "unsupported": list(rob.unsupported),
@@ -394,6 +398,7 @@ def _row(
         row["misfit_median"] = float(np.median([r["misfit"] for r in ok]))
         row["explained_fraction"] = float(np.mean([bool(r["explained"]) for r in ok]))
         row["sigma_too_large_fraction"] = float(np.mean([bool(r["sigma_too_large"]) for r in ok]))
+        row["smoothed_start_fraction"] = float(np.mean([bool(r["smoothed_start"]) for r in ok]))
         if sigma > 0:
             row["sigma_ratio_median"] = float(np.median([r["sigma_ratio"] for r in ok]))
         row["evaluations_per_demo"] = float(np.median([r["evaluations_per_demo"] for r in ok]))

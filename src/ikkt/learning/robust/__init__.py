@@ -69,6 +69,7 @@ from .options import RobustOptions
 from .problems import Problems, first_problem, per_demo_problems
 from .result import CramerRao, RobustDemoFit, RobustResult
 from .samples import recorded_samples, sparser_than_grid
+from .smooth import NOISE_GAIN, smoothed
 from .start import Ranking, Start, fit_one_step, reduce_start, starting_points
 from .state import FitSetup, FitState
 
@@ -121,10 +122,29 @@ def learn_robust(
             "(LearnOptions are ikkt.learn's, RefineOptions ikkt.refine_theta's)"
         )
     opt = options or RobustOptions()
-    problems, problem = problem, first_problem(problem)  # one, or one per demonstration
-    opt.validate(problem)
+    opt.validate(first_problem(problem))
+    demo_list = load_demos(demos)
+    warn_repeats(demo_list)  # once (a restart fits them again)
+    result = _learn(problem, demo_list, opt, t0)
+    if opt.smoothed_start and not result.explained:
+        again = _from_smoothed(problem, demo_list, opt, result, t0)
+        if again is not None and again.explained:
+            return again
+    return result
+
+
+def _learn(
+    problems: Problems,
+    demo_list: list[Demonstration],
+    opt: RobustOptions,
+    t0: float,
+    start: Array | None = None,
+) -> RobustResult:
+    """One robust fit of ``demo_list`` (:func:`learn_robust` without the smoothed restart),
+    from the usual starting points, or from ``start`` (a θ over the fitted parameters)."""
+    problem = first_problem(problems)
     names = problem.parameters
-    demo_list, noise, data = _inputs(problems, demos, opt)
+    demo_list, noise, data = _inputs(problems, demo_list, opt)
     settings = StepSettings(
         curvature=opt.curvature,
         fd_step=opt.fd_step,
@@ -135,7 +155,11 @@ def learn_robust(
     fit = np.array([nm not in opt.exclude for nm in names])
     unident: dict[str, str] = {nm: "excluded by RobustOptions.exclude" for nm in opt.exclude}
     pbs = [d.problem for d in data]
-    starts, theta_start, exact = starting_points(pbs, demo_list, opt, noise, fit)
+    if start is None:
+        starts, theta_start, exact = starting_points(pbs, demo_list, opt, noise, fit)
+    else:
+        starts, exact = [np.where(fit, start, 0.0) / np.where(fit, start, 0.0).sum()], False
+        theta_start = dict(zip(names, map(float, starts[0]), strict=True))
     lins = [linearise(d.problem, d, d.x, None, settings) for d in data]
     ranking = reduce_start(problem, lins, data, starts, settings)
     _mark_unidentifiable(ranking, names, fit, unident)
@@ -159,6 +183,43 @@ def learn_robust(
         unidentifiable=unident,
         t0=t0,
         unrecovered=unrecovered,
+    )
+
+
+def _from_smoothed(
+    problems: Problems,
+    demo_list: list[Demonstration],
+    opt: RobustOptions,
+    first: RobustResult,
+    t0: float,
+) -> RobustResult | None:
+    """The fit of the recordings from the θ of their smoothed copies
+    (:attr:`RobustOptions.smoothed_start`), or ``None`` when it cannot be made. The smoothed
+    copies are fitted with the first fit's noise level times the filter's noise gain."""
+    pbs = per_demo_problems(problems, len(demo_list))
+    smooth = smoothed(demo_list, pbs)
+    if smooth is None:
+        return None
+    once = replace(opt, smoothed_start=False)
+    sigma = first.noise_reference.sigma * NOISE_GAIN
+    log.info("robust: χ²/dof %.3g not explained; fitting smoothed copies first", first.misfit)
+    try:
+        with progress.stage("robust learning from smoothed demonstrations"):
+            guide = _learn(problems, smooth, replace(once, sigma=sigma, covariance=None), t0)
+            again = _learn(problems, demo_list, once, t0, start=guide.theta_vector)
+    except LearningError as exc:
+        log.info("robust: the restart from smoothed demonstrations failed (%s)", exc)
+        return None
+    log.info("robust: from the smoothed θ χ²/dof %.3g (first fit %.3g)", again.misfit, first.misfit)
+    note = (
+        f" (fitted from the θ of the demonstrations smoothed in time: from the usual starts "
+        f"the fit stopped at χ²/dof {first.misfit:.3g})"
+    )
+    return replace(
+        again,
+        smoothed_start=True,
+        verdict=again.verdict + note,
+        seconds=time.perf_counter() - t0,
     )
 
 
@@ -186,7 +247,6 @@ def _inputs(
     if p == 0:
         raise LearningError("the problem has no cost parameters: add cost terms to learn")
     demo_list = load_demos(demos)
-    warn_repeats(demo_list)
     recorded = [recorded_samples(d) for d in demo_list]
     noise = noise_model(problem, demo_list, opt, recorded)
     data = demo_data(per_demo_problems(problems, len(demo_list)), demo_list, noise, recorded)

@@ -74,6 +74,17 @@ class RobustOptions:
             while trajectory matching would only reach the demonstrations' own optimisation
             error divided by the sensitivities (≈ 1e-8 relative on box-slide). Noise of 1e-7
             rad already gives ≥ 1e-13.
+        smoothed_start: when the fit is not explained by noise (``misfit`` above
+            ``misfit_threshold``), fit the demonstrations smoothed in time first (a
+            Savitzky–Golay filter, 7 samples, cubic) and fit the recordings again from that
+            θ; that fit is kept when noise explains it (:attr:`RobustResult.smoothed_start` then
+            says so). A lower misfit that noise does not explain is not kept: under a feature
+            family that misses part of the cost (the PR2 drawer's teacher) a lower misfit can
+            plan the held-out scenes worse (27 mm instead of 10 mm).
+            Large noise (σ = 1e-2 rad on box-slide with 7 candidate features) leaves the
+            recordings outside the basin where Newton finds ``x*(θ)`` at the usual starts,
+            and the fit stops in a local minimum of the misfit (χ²/dof 60–900); from the
+            smoothed demonstrations' θ 5 of 6 such draws reach the noise level (≈ 1).
     """
 
     sigma: float | ArrayLike | None = None
@@ -98,6 +109,7 @@ class RobustOptions:
     sigma_floor: float = 1e-9
     init: str = "plain"
     exact_tol: float = 1e-16
+    smoothed_start: bool = True
 
     def __post_init__(self) -> None:
         self.check()
@@ -122,7 +134,7 @@ class RobustOptions:
             nonnegative=("active_sigmas", "feasibility_tol", "support_sigmas", "exact_tol"),
             counts=("max_iterations", "max_inner"),
         )
-        for name in ("curvature", "one_step_start", "reweight", "prune"):
+        for name in ("curvature", "one_step_start", "reweight", "prune", "smoothed_start"):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidInputError(
                     f"RobustOptions.{name} must be True or False, got {getattr(self, name)!r}"

@@ -100,6 +100,9 @@ class RobustResult:
             no optimal motion of the family lies near the demonstrations (a richer cost, a
             teacher that is not optimal, or noise far beyond what the motion's nonlinearity
             allows); the verdict says so.
+        smoothed_start: the fit from the usual starts was not explained by noise, and this
+            fit of the recordings started from the θ of their copies smoothed in time, with a
+            lower misfit (:attr:`RobustOptions.smoothed_start`); the verdict says so.
     """
 
     parameters: tuple[str, ...]
@@ -129,6 +132,7 @@ class RobustResult:
     history: list[dict[str, float]] = field(default_factory=list, repr=False)
     sigma_too_large: bool = False
     from_forward: bool = False
+    smoothed_start: bool = False
 
     def planning_theta(self) -> dict[str, float]:
         """θ to plan new scenes with: :attr:`theta`, except that parameters that move no
