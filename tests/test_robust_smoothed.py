@@ -48,7 +48,7 @@ def test_the_filter_keeps_cubics_and_the_prefix_and_damps_white_noise(noisy_box)
 
 
 def test_an_unexplained_fit_is_restarted_from_the_smoothed_theta(noisy_box, monkeypatch) -> None:
-    """The first fit made unexplained (misfit raised): the smoothed copies are fitted with
+    """The first fit made unexplained (χ²/dof 500, below restart_misfit_max): the smoothed copies are fitted with
     the reference σ times the filter's gain, the recordings again from that θ, and the lower
     misfit is returned, flagged and said in the verdict. Without the option: one fit."""
     pb, demos = noisy_box
@@ -58,7 +58,7 @@ def test_an_unexplained_fit_is_restarted_from_the_smoothed_theta(noisy_box, monk
     def spy(problems, demo_list, opt, t0, start=None):  # type: ignore[no-untyped-def]
         calls.append((demo_list, opt, start))
         res = real(problems, demo_list, opt, t0, start)
-        return replace(res, explained=False, misfit=1e9) if len(calls) == 1 else res
+        return replace(res, explained=False, misfit=500.0) if len(calls) == 1 else res
 
     monkeypatch.setattr(rpkg, "_learn", spy)
     res = rpkg.learn_robust(pb, demos, RobustOptions())
@@ -69,10 +69,10 @@ def test_an_unexplained_fit_is_restarted_from_the_smoothed_theta(noisy_box, monk
     ref = real(pb, demos, RobustOptions(smoothed_start=False), 0.0).noise_reference.sigma
     np.testing.assert_allclose(sm_opt.sigma, ref * NOISE_GAIN)
     assert start is not None and start.sum() == pytest.approx(1.0)
-    assert res.smoothed_start and res.misfit < 1e9 and "smoothed in time" in res.verdict
+    assert res.smoothed_start and res.misfit < 500.0 and "smoothed in time" in res.verdict
     calls.clear()
     off = rpkg.learn_robust(pb, demos, RobustOptions(smoothed_start=False))
-    assert len(calls) == 1 and not off.smoothed_start and off.misfit == 1e9
+    assert len(calls) == 1 and not off.smoothed_start and off.misfit == 500.0
 
 
 @pytest.mark.parametrize("again_misfit", [7.0, 3.0])
@@ -108,3 +108,23 @@ def test_an_explained_fit_is_not_restarted(noisy_box, monkeypatch) -> None:
     monkeypatch.setattr(rpkg, "_learn", spy)
     res = rpkg.learn_robust(pb, demos, RobustOptions())
     assert res.explained and len(seen) == 1 and not res.smoothed_start
+
+
+def test_no_restart_far_above_the_noise_level(noisy_box, monkeypatch) -> None:
+    """χ²/dof above restart_misfit_max (a family missing part of the cost: 7e4–2e6 on the
+    mismatch experiment and the drawer): one fit, no restart; below it, the restart."""
+    pb, demos = noisy_box
+    real = rpkg._learn
+    seen: list[int] = []
+
+    def spy(problems, demo_list, opt, t0, start=None):  # type: ignore[no-untyped-def]
+        seen.append(1)
+        res = real(problems, demo_list, opt, t0, start)
+        return replace(res, explained=False, misfit=2e4) if len(seen) == 1 else res
+
+    monkeypatch.setattr(rpkg, "_learn", spy)
+    res = rpkg.learn_robust(pb, demos, RobustOptions())
+    assert len(seen) == 1 and res.misfit == 2e4 and not res.smoothed_start
+    seen.clear()
+    res = rpkg.learn_robust(pb, demos, RobustOptions(restart_misfit_max=1e5))
+    assert len(seen) == 3 and res.smoothed_start

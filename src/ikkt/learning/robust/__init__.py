@@ -126,7 +126,7 @@ def learn_robust(
     demo_list = load_demos(demos)
     warn_repeats(demo_list)  # once (a restart fits them again)
     result = _learn(problem, demo_list, opt, t0)
-    if opt.smoothed_start and not result.explained:
+    if opt.smoothed_start and not result.explained and result.misfit < opt.restart_misfit_max:
         again = _from_smoothed(problem, demo_list, opt, result, t0)
         if again is not None and again.explained:
             return again

@@ -85,6 +85,10 @@ class RobustOptions:
             recordings outside the basin where Newton finds ``x*(θ)`` at the usual starts,
             and the fit stops in a local minimum of the misfit (χ²/dof 60–900); from the
             smoothed demonstrations' θ 5 of 6 such draws reach the noise level (≈ 1).
+        restart_misfit_max: the restart is made only below this ``χ²/dof``: far above it
+            the family misses part of the cost (the mismatch experiment's 7e4–2e5, the
+            drawer's 2e6, a reach whose teacher also kept a posture 1.6e5), a restart is not
+            expected to reach the noise level, and it would cost two more fits.
     """
 
     sigma: float | ArrayLike | None = None
@@ -110,6 +114,7 @@ class RobustOptions:
     init: str = "plain"
     exact_tol: float = 1e-16
     smoothed_start: bool = True
+    restart_misfit_max: float = 1e4
 
     def __post_init__(self) -> None:
         self.check()
@@ -130,6 +135,7 @@ class RobustOptions:
                 "fd_step",
                 "misfit_threshold",
                 "sigma_floor",
+                "restart_misfit_max",
             ),
             nonnegative=("active_sigmas", "feasibility_tol", "support_sigmas", "exact_tol"),
             counts=("max_iterations", "max_inner"),
