@@ -1,7 +1,7 @@
 """The robust fit's restart from smoothed demonstrations (RobustOptions.smoothed_start).
 
 Under large noise the fit from the usual starts can stop in a local minimum of the misfit
-(box-slide with 7 candidate features at σ = 1e-2: 6 of 10 draws at χ²/dof 60–900, `ikkt bench
+(box-slide with 7 candidate features at σ = 1e-2: 6 of 10 draws at χ²/dof 107–1,370, `ikkt bench
 robust`); the θ fitted to copies smoothed in time is then a start from which the recordings
 reach the noise level. The real effect is measured by the benchmark (docs/robust-learning.md);
 here the mechanism and the filter."""

@@ -83,7 +83,7 @@ class RobustOptions:
             plan the held-out scenes worse (27 mm instead of 10 mm).
             Large noise (σ = 1e-2 rad on box-slide with 7 candidate features) leaves the
             recordings outside the basin where Newton finds ``x*(θ)`` at the usual starts,
-            and the fit stops in a local minimum of the misfit (χ²/dof 60–900); from the
+            and the fit stops in a local minimum of the misfit (χ²/dof 107–1,370); from the
             smoothed demonstrations' θ 5 of 6 such draws reach the noise level (≈ 1).
         restart_misfit_max: the restart is made only below this ``χ²/dof``: far above it
             the family misses part of the cost (the mismatch experiment's 7e4–2e5, the
