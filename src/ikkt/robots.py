@@ -100,26 +100,34 @@ def resolve_package_uri(uri: str, package_dirs: Sequence[str | Path] = ()) -> Pa
             f"package://{ROBOT_DATA_PACKAGE}/robots/ur_description/urdf/ur5_robot.urdf"
         )
     cands = [Path(d) / package / inner for d in package_dirs]
-    hint = (
-        f"give package_dirs (a task's [robot] package_dirs, Robot.from_urdf(package_dirs=...)) "
-        f"with the folder that holds the folder {package!r}, or the file's path"
-    )
+    installed: Path | None = None
     if package == ROBOT_DATA_PACKAGE:
         try:
             installed = robots_dir()
-            hint = f"the installed example-robot-data ({installed}) has no such file"
-            close = difflib.get_close_matches(uri, available_urdfs(), n=1, cutoff=0.6)
-            hint += f" (did you mean {close[0]!r}?)" if close else ""
-            hint += "; `ikkt robots --available` lists its URDFs"
-            if inner.startswith("robots/"):
-                cands.append(installed / inner[len("robots/") :])
         except RobotModelError:
-            hint = "example-robot-data is not installed (`pip install example-robot-data`)"
+            pass  # not installed: the error below says so
+        if installed is not None and inner.startswith("robots/"):
+            cands.append(installed / inner[len("robots/") :])
     for cand in cands:
         if cand.is_file():
             return cand
     looked = f" (looked for {', '.join(str(c) for c in cands)})" if cands else ""
-    raise RobotModelError(f"{uri!r} names no file{looked}: {hint}")
+    raise RobotModelError(f"{uri!r} names no file{looked}: {_uri_hint(uri, package, installed)}")
+
+
+def _uri_hint(uri: str, package: str, installed: Path | None) -> str:
+    """How to mend a package URI that names no file."""
+    if package != ROBOT_DATA_PACKAGE:
+        return (
+            f"give package_dirs (a task's [robot] package_dirs, Robot.from_urdf(package_dirs="
+            f"...)) with the folder that holds the folder {package!r}, or the file's path"
+        )
+    if installed is None:
+        return "example-robot-data is not installed (`pip install example-robot-data`)"
+    close = difflib.get_close_matches(uri, available_urdfs(), n=1, cutoff=0.6)
+    hint = f"the installed example-robot-data ({installed}) has no such file"
+    hint += f" (did you mean {close[0]!r}?)" if close else ""
+    return hint + "; `ikkt robots --available` lists its URDFs"
 
 
 def package_uri(path: str | Path) -> str | None:
