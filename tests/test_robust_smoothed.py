@@ -48,9 +48,10 @@ def test_the_filter_keeps_cubics_and_the_prefix_and_damps_white_noise(noisy_box)
 
 
 def test_an_unexplained_fit_is_restarted_from_the_smoothed_theta(noisy_box, monkeypatch) -> None:
-    """The first fit made unexplained (χ²/dof 500, below restart_misfit_max): the smoothed copies are fitted with
-    the reference σ times the filter's gain, the recordings again from that θ, and the lower
-    misfit is returned, flagged and said in the verdict. Without the option: one fit."""
+    """The first fit made unexplained (χ²/dof 500, below restart_misfit_max): the smoothed
+    copies are fitted with the reference σ times the filter's gain, the recordings again from
+    that θ, and that explained fit is returned, flagged and said in the verdict. Without the
+    option: one fit."""
     pb, demos = noisy_box
     calls: list[tuple[list[Demonstration], RobustOptions, object]] = []
     real = rpkg._learn
