@@ -27,6 +27,23 @@ def noisy_box() -> tuple[MotionProblem, list[Demonstration]]:
     return pb, add_noise(demos, 1e-4, np.random.default_rng(0))
 
 
+def _spy(monkeypatch, first_misfit: float, later_misfit: float | None = None) -> list[int]:  # type: ignore[no-untyped-def]
+    """Replace the one-fit function by one that makes the first fit unexplained at
+    ``first_misfit`` (and the later ones at ``later_misfit``, else as they come); returns the
+    list that grows by one per fit."""
+    real = rpkg._learn
+    seen: list[int] = []
+
+    def spy(problems, demo_list, opt, t0, start=None):  # type: ignore[no-untyped-def]
+        seen.append(1)
+        res = real(problems, demo_list, opt, t0, start)
+        misfit = first_misfit if len(seen) == 1 else later_misfit
+        return res if misfit is None else replace(res, explained=False, misfit=misfit)
+
+    monkeypatch.setattr(rpkg, "_learn", spy)
+    return seen
+
+
 def test_the_filter_keeps_cubics_and_the_prefix_and_damps_white_noise(noisy_box) -> None:
     pb, demos = noisy_box
     t = np.arange(pb.T, dtype=float)[:, None]
@@ -84,15 +101,7 @@ def test_a_restart_that_noise_does_not_explain_is_dropped(
     the PR2 drawer the lower misfit planned the held-out drawers 27 mm off instead of 10 mm):
     the first fit is returned."""
     pb, demos = noisy_box
-    real = rpkg._learn
-    seen: list[int] = []
-
-    def spy(problems, demo_list, opt, t0, start=None):  # type: ignore[no-untyped-def]
-        seen.append(1)
-        res = real(problems, demo_list, opt, t0, start)
-        return replace(res, explained=False, misfit=5.0 if len(seen) == 1 else again_misfit)
-
-    monkeypatch.setattr(rpkg, "_learn", spy)
+    seen = _spy(monkeypatch, 5.0, again_misfit)
     res = rpkg.learn_robust(pb, demos, RobustOptions())
     assert len(seen) == 3 and res.misfit == 5.0 and not res.smoothed_start
 
@@ -115,15 +124,7 @@ def test_no_restart_far_above_the_noise_level(noisy_box, monkeypatch) -> None:
     """χ²/dof above restart_misfit_max (a family missing part of the cost: 7e4–2e6 on the
     mismatch experiment and the drawer): one fit, no restart; below it, the restart."""
     pb, demos = noisy_box
-    real = rpkg._learn
-    seen: list[int] = []
-
-    def spy(problems, demo_list, opt, t0, start=None):  # type: ignore[no-untyped-def]
-        seen.append(1)
-        res = real(problems, demo_list, opt, t0, start)
-        return replace(res, explained=False, misfit=2e4) if len(seen) == 1 else res
-
-    monkeypatch.setattr(rpkg, "_learn", spy)
+    seen = _spy(monkeypatch, 2e4)
     res = rpkg.learn_robust(pb, demos, RobustOptions())
     assert len(seen) == 1 and res.misfit == 2e4 and not res.smoothed_start
     seen.clear()
