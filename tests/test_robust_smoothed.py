@@ -54,14 +54,13 @@ def test_the_filter_keeps_cubics_and_the_prefix_and_damps_white_noise(noisy_box)
     np.testing.assert_allclose(out.x, cubic, rtol=0, atol=1e-12)  # Savitzky–Golay: exact
     np.testing.assert_array_equal(out.prefix, pre)
     rng = np.random.default_rng(1)
-    noise = rng.normal(size=(4000, 2))
-    long_pb = type("P", (), {"prefix": np.zeros((2, 2))})()
-    noisy = Demonstration(noise, prefix=np.zeros((2, 2)))
-    (sm,) = smoothed([noisy], [long_pb])  # type: ignore[misc,list-item]
+    noise = rng.normal(size=(4000, pb.n))  # its own prefix: the problem's is not read
+    noisy = Demonstration(noise, prefix=np.zeros((2, pb.n)))
+    (sm,) = smoothed([noisy], [pb])  # type: ignore[misc]
     ratio = float(np.std(sm.x[10:-10]) / np.std(noise[10:-10]))
     assert ratio == pytest.approx(NOISE_GAIN, rel=0.05)  # 0.577
-    short = Demonstration(np.zeros((WINDOW - 3, 2)), prefix=np.zeros((2, 2)))
-    assert smoothed([short], [long_pb]) is None  # type: ignore[list-item]
+    short = Demonstration(np.zeros((WINDOW - 3, pb.n)), prefix=np.zeros((2, pb.n)))
+    assert smoothed([short], [pb]) is None
 
 
 def test_an_unexplained_fit_is_restarted_from_the_smoothed_theta(noisy_box, monkeypatch) -> None:

@@ -158,7 +158,8 @@ def _learn(
     if start is None:
         starts, theta_start, exact = starting_points(pbs, demo_list, opt, noise, fit)
     else:
-        starts, exact = [np.where(fit, start, 0.0) / np.where(fit, start, 0.0).sum()], False
+        given = np.where(fit, start, 0.0)
+        starts, exact = [given / given.sum()], False
         theta_start = dict(zip(names, map(float, starts[0]), strict=True))
     lins = [linearise(d.problem, d, d.x, None, settings) for d in data]
     ranking = reduce_start(problem, lins, data, starts, settings)
