@@ -10,6 +10,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -21,6 +23,7 @@ from ikkt.experiments.reach import reach_problem
 from ikkt.features import AxisCoordinates, BoxClearance, Context, Feature
 from ikkt.robot import Robot
 from test_features import CASES, build, random_env  # noqa: E402
+from test_hostile import urdf_text  # noqa: E402
 
 CURVED = [
     "frame_position_env",
@@ -190,6 +193,71 @@ def test_values_only_evaluation_completes_to_the_full_one() -> None:
         assert np.array_equal(a.value, b.value)
         assert np.allclose(a.blocks.jac, b.blocks.jac, rtol=0, atol=1e-14)
         assert np.array_equal(a.blocks.col0, b.blocks.col0)
+
+
+def test_some_rows_kinematics_equal_all_rows(tmp_path: Path) -> None:
+    """The Jacobians of a few rows, computed for them alone, are those of all rows, taken."""
+    mixed = tmp_path / "mixed.urdf"  # a prismatic joint and an axis off the coordinate axes
+    joints = [
+        {"name": "a"},
+        {"name": "b", "type": "prismatic", "axis": "1 0 0"},
+        {"name": "c", "axis": "0.6 0.8 0"},
+    ]
+    mixed.write_text(urdf_text(joints))
+    for robot in (ikkt.robots.panda(), ikkt.Robot.from_urdf(mixed)):
+        frames = tuple(robot.model.frames[i].name for i in (5, len(robot.model.frames) - 1))
+        ids = [robot.frame_id(f) for f in frames]
+        xs = np.random.default_rng(3).normal(size=(24, robot.n))
+        rows = np.array([2, 11, 23])
+        pts = np.random.default_rng(4).normal(size=(3, 3))
+        few, whole = (robot.trajectory_kinematics(xs, ids, frames) for _ in range(2))
+        whole._linear_all(), whole._angular_all(), whole._joint_frames()
+        for col in range(2):
+            for name, args in (
+                ("linear_jacobians", ()),
+                ("angular_jacobians", ()),
+                ("point_jacobians", (pts,)),
+            ):
+                a, b = getattr(few, name)(col, rows, *args), getattr(whole, name)(col, rows, *args)
+                # the same bits in the same memory layout (einsum rounds by layout)
+                assert np.array_equal(a, b) and a.strides == b.strides, name
+        assert few._lin is None and few._ang is None  # the Jacobians of all rows: not made
+        # joint axes for the rows alone along coordinate axes only (the Panda's), see
+        # TrajectoryKinematics._joint_frames_at
+        assert (few._axes is None) == (robot._chain.fused().axis_column is not None)
+
+
+def test_accepted_points_get_the_jacobians_of_weighted_rows_only() -> None:
+    """The merit's completion computes the obstacle's Jacobian rows where they have a weight
+    only; its ∇F and Gauss–Newton matrix are those of the full evaluation, and the
+    evaluation says it is partial until completed."""
+    from ikkt.solve.augmented_lagrangian import start_state
+
+    pb, y = reach_problem(40)
+    sol = ikkt.optimize(pb, y=y)
+    env = pb.check_env(y)
+    state, _ = start_state(
+        pb, pb.theta_vector(None), env, sol.x, ikkt.OptimizerOptions(), sol.multipliers
+    )
+    merit = state.trial(sol.x).complete()
+    with speedups.switched_off("active_jacobians"):
+        ref = state.trial(sol.x).complete()
+    assert ref.ev.has_jacobians and not merit.ev.has_jacobians
+    obstacle = merit.ev.term("obstacle")
+    steps = obstacle.jacobian_steps
+    assert steps is not None and 0 < steps.size < 10  # a few active steps of 40
+    with pytest.raises(IkktError, match="some time steps only"):
+        _ = obstacle.blocks
+    full = ref.ev.term("obstacle").blocks.jac
+    assert np.array_equal(obstacle.weighted_blocks.jac[steps], full[steps])
+    others = np.setdiff1d(np.arange(full.shape[0]), steps)
+    assert not obstacle.weighted_blocks.jac[others].any()
+    g, scale = merit.gradient()
+    g_ref, scale_ref = ref.gradient()
+    assert np.allclose(g, g_ref, rtol=0, atol=1e-13 * scale_ref) and scale == scale_ref
+    assert np.allclose(merit.gauss_newton_matrix(), ref.gauss_newton_matrix(), rtol=1e-14, atol=0)
+    done = merit.ev.complete()
+    assert done.has_jacobians and np.array_equal(done.term("obstacle").blocks.jac, full)
 
 
 def _weights(ev: ikkt.Evaluation, seed: int) -> list[np.ndarray]:

@@ -49,24 +49,44 @@ class TermEvaluation:
         jacobian_blocks: the Jacobian rows in block form (``None`` in a values-only
             evaluation); columns index the extended variable vector ``[prefix; x_1; …; x_T]``
             flattened.
+        jacobian_steps: ``None`` when ``jacobian_blocks`` holds every time step; else the
+            indices of the time steps it holds, its other blocks zero (the solver's
+            completion of an accepted point, :meth:`Evaluation.complete` with ``steps``).
     """
 
     term: Term
     value: Array
     jacobian_blocks: BlockRows | None = None
+    jacobian_steps: IntArray | None = None
 
     @property
     def blocks(self) -> BlockRows:
         """The Jacobian rows in block form.
 
         Raises:
+            IkktError: the evaluation was made without Jacobians, or with those of some time
+                steps only.
+        """
+        if self.jacobian_blocks is None or self.jacobian_steps is not None:
+            how = "without Jacobians (evaluate(..., jacobians=False))"
+            if self.jacobian_blocks is not None:
+                how = "with the Jacobians of some time steps only (complete(steps=...))"
+            raise IkktError(
+                f"term {self.term.name!r} was evaluated {how}; call Evaluation.complete() first"
+            )
+        return self.jacobian_blocks
+
+    @property
+    def weighted_blocks(self) -> BlockRows:
+        """The Jacobian blocks for products with row weights that vanish outside
+        :attr:`jacobian_steps` (the zero blocks there are then exact); all blocks when the
+        evaluation has them all.
+
+        Raises:
             IkktError: the evaluation was made without Jacobians.
         """
         if self.jacobian_blocks is None:
-            raise IkktError(
-                f"term {self.term.name!r} was evaluated without Jacobians "
-                "(evaluate(..., jacobians=False)); call Evaluation.complete() first"
-            )
+            return self.blocks  # raises
         return self.jacobian_blocks
 
 
@@ -235,14 +255,22 @@ class Evaluation:
 
     @property
     def has_jacobians(self) -> bool:
-        """True when every term's Jacobian is present."""
-        return all(te.jacobian_blocks is not None for te in self.terms)
+        """True when every term's Jacobian is present at every time step."""
+        return all(
+            te.jacobian_blocks is not None and te.jacobian_steps is None for te in self.terms
+        )
 
-    def complete(self) -> Evaluation:
+    def complete(self, steps: Sequence[IntArray | None] | None = None) -> Evaluation:
         """This evaluation with the Jacobians (itself when it has them already).
 
         The values and the kinematics already computed are reused: completing a values-only
         evaluation costs the Jacobians only.
+
+        Args:
+            steps: per term, the time steps (indices into the term's times) whose Jacobian
+                rows are needed, or ``None`` for all: the other blocks are left zero and
+                :attr:`TermEvaluation.jacobian_steps` says so (the solver's accepted points,
+                whose weights vanish on inactive inequality rows). Default: all of every term.
         """
         if self.has_jacobians:
             return self
@@ -250,8 +278,12 @@ class Evaluation:
         ctx = self.context
         if ctx is None:
             return pb.evaluate(self.x, self.env, env_checked=True, prefix=self.prefix)
+        done = [
+            te if te.jacobian_blocks is not None and te.jacobian_steps is None else None
+            for te in self.terms
+        ]
         values = [te.value for te in self.terms]
-        terms = pb.layout().term_evaluations(pb.terms, ctx, True, values)
+        terms = pb.layout().term_evaluations(pb.terms, ctx, True, values, steps, done)
         return Evaluation(pb, self.x, self.prefix, self.env, terms, context=ctx)
 
     # ------------------------------------------------------------------ values and Jacobians

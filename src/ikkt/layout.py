@@ -85,6 +85,8 @@ class Layout:
         ctx: Context,
         jacobians: bool,
         values: Sequence[Array] | None = None,
+        steps: Sequence[IntArray | None] | None = None,
+        done: Sequence[TermEvaluation | None] | None = None,
     ) -> list[TermEvaluation]:
         """Every term's values (and, with ``jacobians``, its block Jacobian) in ``ctx``.
 
@@ -93,6 +95,11 @@ class Layout:
             ctx: the evaluation context.
             jacobians: also compute the Jacobians.
             values: the values, when already known (completing a values-only evaluation).
+            steps: with ``values``, per term the time steps whose Jacobian rows are needed
+                (``None``: all; :meth:`Evaluation.complete`); a linear feature's cached
+                Jacobian is always whole.
+            done: per term, an evaluation with all its Jacobian rows to keep (``None``:
+                compute).
 
         Raises:
             InvalidInputError: a feature returned wrong shapes, NaN or inf.
@@ -100,22 +107,43 @@ class Layout:
         out = []
         cache = speedups.current().cached_bands
         for i, (term, rows, col0) in enumerate(zip(terms, self.rows, self.col0, strict=True)):
+            kept = None if done is None else done[i]
+            if kept is not None:
+                out.append(kept)
+                continue
             f = term.feature
             val = None if values is None else values[i]
             blocks = None
+            some = None if steps is None or val is None else steps[i]
             if not jacobians:
                 val = f.values(ctx, rows)
             elif f.linear and cache:
                 val = f.values(ctx, rows) if val is None else val
                 blocks = self._constant_blocks(i, term, ctx)
+                some = None
+            elif some is not None:
+                blocks = self._some_blocks(i, term, ctx, some)
             else:
                 v, jac = f.compute(ctx, rows)
                 blocks = _check_jacobian(term, rows, jac, col0, self.windows[i])
                 val = v if val is None else val
+            assert val is not None
             if values is None:
                 _check_values(term, rows, val)
-            out.append(TermEvaluation(term, val, blocks))
+            out.append(TermEvaluation(term, val, blocks, some))
         return out
+
+    def _some_blocks(self, i: int, term: Term, ctx: Context, steps: IntArray) -> BlockRows:
+        """The Jacobian blocks of term ``i`` at its time steps ``steps``, zero at the others."""
+        rows = self.rows[i]
+        f = term.feature
+        jac = np.zeros((rows.size, f.dim, (f.order + 1) * f.robot.n))
+        if steps.size:
+            sub = rows.take(steps)
+            _, part = f.compute(ctx, sub)
+            blk = _check_jacobian(term, sub, part, self.col0[i][steps], self.windows[i][steps])
+            jac[steps] = blk.jac
+        return BlockRows(jac, self.col0[i], window=self.windows[i])
 
     def _constant_blocks(self, i: int, term: Term, ctx: Context) -> BlockRows:
         """The Jacobian of linear term ``i``: computed once per environment, then reused."""

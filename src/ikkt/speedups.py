@@ -33,6 +33,10 @@ class Speedups:
         lean_kinematics: frame kinematics are computed on demand (positions always; rotations,
             linear and angular Jacobians only when a feature reads them), with a fused chain
             recursion, instead of all quantities for all frames.
+        active_jacobians: an accepted point's Jacobians are computed only at the time steps
+            whose rows have a weight in the inner objective (inactive inequality rows have
+            none: the obstacle rows away from the obstacle), those of all rows once per inner
+            solve, at its end.
         values_first: line-search trial points are evaluated without Jacobians; the Jacobians
             are computed only for the accepted point.
         skip_halvings: after a rejected full step the backtracking starts at the step length
@@ -46,6 +50,7 @@ class Speedups:
     cached_bands: bool = True
     active_rows: bool = True
     lean_kinematics: bool = True
+    active_jacobians: bool = True
     values_first: bool = True
     skip_halvings: bool = True
 

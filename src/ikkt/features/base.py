@@ -290,7 +290,8 @@ class Feature(ABC):
         Args:
             ctx: the evaluation context.
             rows: ``(nt,)`` rows of the current configurations ``x_t`` in ``ctx.x``; the feature
-                may read ``rows - j`` for ``j ≤ order``.
+                may read ``rows - j`` for ``j ≤ order``. Any subset of a term's rows may be
+                asked for (the solver computes the Jacobians of active constraint rows alone).
 
         Returns:
             ``value`` ``(nt, dim)`` and ``jac`` ``(nt, dim, order + 1, n)``, where

@@ -84,6 +84,7 @@ class TrajectoryKinematics:
         self._axes: Array | None = None
         self._origins: Array | None = None
         self._lin: Array | None = None
+        self._few_lin: tuple[IntArray, Array] | None = None
         self._ang: Array | None = None
 
     @property
@@ -121,6 +122,31 @@ class TrajectoryKinematics:
             self._axes = np.ascontiguousarray(W.transpose(2, 1, 0))
             self._origins = np.ascontiguousarray(T[:, :, :3, 3].transpose(2, 1, 0))
         return self._axes, self._origins
+
+    def _joint_frames_at(self, rows: IntArray) -> tuple[Array, Array]:
+        """World joint axes and origins at ``rows`` only, component-major ``(3, nt, J)``: taken
+        from :meth:`_joint_frames` once computed, else gathered for these rows alone (a few
+        rows of a long trajectory: the Jacobians of the active rows, or of a final time).
+
+        Only for axes along coordinate axes: the general axes' matrix product may round
+        differently for another number of rows (BLAS kernels by size), and the few rows must
+        get the same bits as all rows."""
+        c = self._c
+        cached = self._axes is not None and self._origins is not None
+        if cached or c.axis_column is None or not self._few(rows):
+            W, P = self._joint_frames()
+            return W.take(rows, axis=1), P.take(rows, axis=1)
+        T = self._T[1:].take(rows, axis=1)  # (J, nt, 4, 4)
+        Wr = T[np.arange(c.n_joints), :, :3, c.axis_column] * c.axis_sign[:, None, None]
+        # contiguous as the taken rows of all rows are: the products downstream (einsum) then
+        # see the same memory layout and round the same way
+        W = np.ascontiguousarray(Wr.transpose(2, 1, 0))
+        return W, np.ascontiguousarray(T[:, :, :3, 3].transpose(2, 1, 0))
+
+    def _few(self, rows: IntArray) -> bool:
+        """Whether ``rows`` are few enough (at most a quarter of the trajectory) that their
+        Jacobians are computed for them alone instead of for all rows and cached."""
+        return 4 * rows.size <= self._pos.shape[1]
 
     def _columns(self, W: Array, d: Array, mask: Array) -> Array:
         """Linear Jacobian columns ``w × d`` (revolute) or ``w`` (prismatic), masked.
@@ -166,22 +192,44 @@ class TrajectoryKinematics:
         return out
 
     def linear_jacobians(self, col: int, rows: IntArray) -> Array:
-        """``(nt, 3, n)`` linear Jacobians (world-aligned, at the frame origin)."""
+        """``(nt, 3, n)`` linear Jacobians (world-aligned, at the frame origin); for a few
+        rows (:meth:`_few`) computed for those alone, the same products."""
+        if self._lin is None and self._few(rows):
+            # contiguous per frame, as the rows taken from all rows are (the same layout)
+            few: Array = np.ascontiguousarray(self._linear_at(rows)[:, col]).transpose(1, 0, 2)
+            return few
         out: Array = self._linear_all()[:, col].take(rows, axis=1).transpose(1, 0, 2)
         return out
 
+    def _linear_at(self, rows: IntArray) -> Array:
+        """``(3, F, nt, J)`` linear Jacobians of the frame origins at ``rows`` alone, kept for
+        the next request with the same ``rows`` array (every frame of a feature at its active
+        rows: one computation instead of one per frame)."""
+        hit = self._few_lin
+        if hit is not None and hit[0] is rows:
+            return hit[1]
+        W, P = self._joint_frames_at(rows)
+        pos = self._pos.take(rows, axis=1).transpose(2, 0, 1)[..., None]  # (3, F, nt, 1)
+        lin = self._columns(W[:, None], pos - P[:, None], self._frame_support()[:, None, :])
+        self._few_lin = (rows, lin)
+        return lin
+
     def angular_jacobians(self, col: int, rows: IntArray) -> Array:
-        """``(nt, 3, n)`` angular Jacobians (world frame)."""
+        """``(nt, 3, n)`` angular Jacobians (world frame); for a few rows computed for those
+        alone."""
+        if self._ang is None and self._few(rows):
+            W, _ = self._joint_frames_at(rows)
+            mask = self._frame_support()[col] * self._c.revolute
+            few: Array = (W * mask).transpose(1, 0, 2)
+            return few
         out: Array = self._angular_all()[:, col].take(rows, axis=1).transpose(1, 0, 2)
         return out
 
     def point_jacobians(self, col: int, rows: IntArray, points: Array) -> Array:
         """``(nt, 3, n)`` linear Jacobians of world ``points`` ``(nt, 3)`` fixed in the frame."""
-        W, P = self._joint_frames()
-        d = points.T[:, :, None] - P.take(rows, axis=1)
-        out: Array = self._columns(W.take(rows, axis=1), d, self._frame_support()[col]).transpose(
-            1, 0, 2
-        )
+        W, P = self._joint_frames_at(rows)
+        d = points.T[:, :, None] - P
+        out: Array = self._columns(W, d, self._frame_support()[col]).transpose(1, 0, 2)
         return out
 
     def point_hessians(self, col: int, rows: IntArray, points: Array, weights: Array) -> Array:

@@ -158,13 +158,32 @@ class Merit:
         return self._wts
 
     def complete(self) -> Merit:
-        """This merit with the Jacobians of its evaluation (values and weights unchanged)."""
-        if self.ev.has_jacobians:
+        """This merit with the Jacobians of its evaluation (values and weights unchanged).
+
+        With the ``active_jacobians`` speed-up, a term whose weights vanish at most of its
+        time steps (inactive inequality rows) gets the Jacobian rows of the others only:
+        ``∇F`` and the Gauss–Newton matrix are the same (:meth:`Evaluation.complete`)."""
+        if all(te.jacobian_blocks is not None for te in self.ev.terms):  # (some rows: enough)
             return self
+        steps = self._weighted_steps()
         done = Merit.__new__(Merit)  # a shallow copy (copy.copy is several times slower)
         done.__dict__.update(self.__dict__)
-        done.ev = self.ev.complete()
+        done.ev = self.ev.complete(steps)
         return done
+
+    def _weighted_steps(self) -> list[NDArray[np.intp] | None] | None:
+        """Per term, the time steps with a non-zero weight when they are fewer than half of
+        the term's (``None``: all, and for linear features, whose Jacobian is cached whole),
+        or ``None`` without the ``active_jacobians`` speed-up."""
+        if not speedups.current().active_jacobians:
+            return None
+        out: list[NDArray[np.intp] | None] = []
+        for te, w in zip(self.ev.terms, self.wts, strict=True):
+            live = None
+            if w.shape[0] > 1 and not te.term.feature.linear:
+                live = np.flatnonzero(np.logical_or.reduce(w, axis=1))
+            out.append(live if live is not None and 2 * live.size < w.shape[0] else None)
+        return out
 
     def gradient(self) -> tuple[Array, float]:
         """``∇F`` over the free variables and the scale of the inner stationarity test: the
@@ -175,7 +194,7 @@ class Merit:
         largest = 0.0
         cost_part = 0.0
         for te, r, w in zip(self.ev.terms, self.res, self.wts, strict=True):
-            gt = te.blocks.rmatvec(2.0 * w * r, size)
+            gt = te.weighted_blocks.rmatvec(2.0 * w * r, size)
             part = float(_max(np.abs(gt[first:]), axis=None, initial=0.0))
             largest = max(largest, part)
             if te.term.kind == "cost":
@@ -190,7 +209,10 @@ class Merit:
 
     def gauss_newton_matrix(self) -> Array:
         """``2 Σ Jᵀ W J`` in lower banded storage ``(b + 1, N)``."""
-        return self.ev.gauss_newton_matrix([2.0 * w for w in self.wts])
+        pb = self.ev.problem
+        blocks = [te.weighted_blocks for te in self.ev.terms]
+        ab = pb.layout().accumulator.assemble(blocks, [2.0 * w for w in self.wts])
+        return ab[:, pb.first_free :]
 
 
 def damped_direction(state: SolverState, ab: Array, grad: Array) -> Array | None:
@@ -406,7 +428,7 @@ def inner_solve(state: SolverState, ev: Evaluation, inner_tol: float) -> Evaluat
         merit = trial
         if step_size <= term.tol_step:
             break
-    return merit.ev
+    return merit.ev.complete()  # all Jacobian rows (the accepted points may have some only)
 
 
 def initial_multipliers(
