@@ -273,6 +273,13 @@ def test_bad_inputs_exit_2(recorded: Path, capsys: pytest.CaptureFixture[str]) -
         str(recorded / "m.json"),
     )
     assert code == 2 and err.startswith("error: ")
+    # --task as `ikkt import` takes it, given to learn: the error says where the task goes
+    task, demo = str(recorded / "task.toml"), str(recorded / "rec" / "a.csv")
+    with pytest.raises(SystemExit) as exc:  # a usage error, from argparse
+        main(["learn", demo, "--task", task, "-o", str(recorded / "m.json")])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "only `ikkt import` takes --task" in err
+    assert "ikkt learn TASK" in err
 
 
 def test_noisy_recordings_refined(recorded: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -349,6 +356,14 @@ def test_noisy_recordings_refined(recorded: Path, capsys: pytest.CaptureFixture[
     assert data["refined"]["theta_start"] != data["robust"]["theta_kkt"]
     code, out, _ = run(capsys, "inspect", str(recorded / "noisy.json"))
     assert "inverse KKT (simplex) → robust fit → trajectory matching; θ from the last" in out
+    # the text: plain inverse KKT is the robust fit's start, without its advice to fit
+    # robustly (which the command does); with --estimator plain the warning is printed
+    task, out_model = str(recorded / "task.toml"), str(recorded / "noisy2.json")
+    code, out, _ = run(capsys, "learn", task, *demos, "-o", out_model)
+    assert code == 0 and out.startswith("plain inverse KKT (the robust fit's start):\n")
+    assert "NOT OPTIMAL" not in out and "the robust fit below models the noise" in out
+    code, out, _ = run(capsys, "learn", task, *demos, "--estimator", "plain", "-o", out_model)
+    assert code == 0 and "NOT OPTIMAL" in out and "robust fit's start" not in out
 
 
 def test_fixes_name_the_flags_on_the_command_line(

@@ -259,6 +259,13 @@ def test_bad_scenes_name_the_scene_key_and_fix(tmp_path: Path) -> None:
     (tmp_path / "bad.toml").write_text("[scenes]\nfirst = 3\n")
     with pytest.raises(TaskError, match=r"scenes\.first: must be a table"):
         load_scenes(tmp_path / "bad.toml")
+    # [[scene]] / [[scenes]] (arrays of tables) were read as one scene with a value 'scene'
+    (tmp_path / "arr.toml").write_text('[[scene]]\nname = "a"\ntarget = [0.4, 0.1, 0.3]\n')
+    with pytest.raises(TaskError, match=r"arr\.toml: scene: an array of tables .*\[scenes\.a\]"):
+        load_scenes(tmp_path / "arr.toml")
+    (tmp_path / "arr2.toml").write_text("[[scenes]]\ntarget = [0.4, 0.1, 0.3]\n")
+    with pytest.raises(TaskError, match=r"\(\[\[scenes\]\]\) .*\[scenes\.scene_1\]"):
+        load_scenes(tmp_path / "arr2.toml")
     (tmp_path / "empty.toml").write_text("# nothing yet\n")
     with pytest.raises(TaskError, match=r"empty\.toml: the scene file is empty"):
         load_scenes(tmp_path / "empty.toml")  # it was one scene of defaults, silently

@@ -44,6 +44,12 @@ class ArgumentParser(argparse.ArgumentParser):
         return plain_text(super().format_help())
 
     def error(self, message: str) -> NoReturn:
+        if message.startswith("unrecognized arguments") and "--task" in message.split():
+            # `ikkt import --task T` is the one command with the task as an option
+            message += (
+                "; only `ikkt import` takes --task: the other commands take the task file as "
+                "their first argument (ikkt learn TASK DEMO..., ikkt plan TASK ...)"
+            )
         print(f"error: {self.prog}: {message} (see {self.prog} --help)", file=sys.stderr)
         raise SystemExit(USAGE_ERROR)
 

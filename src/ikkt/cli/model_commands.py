@@ -226,6 +226,15 @@ def _learn(args: argparse.Namespace) -> Outcome:
     model.provenance["estimator"] = learned.estimator
     text = result.summary()
     if learned.robust is not None:
+        # plain inverse KKT is the robust fit's start: its warning that no θ makes noisy
+        # recordings optimal (and its advice to fit them robustly) would only mislead here
+        text = "plain inverse KKT (the robust fit's start):\n" + result.summary(note=False)
+        if result.inconsistent:
+            text += (
+                "\n  (it reads the recordings as exact optimal motions, so noise leaves KKT "
+                "residuals; the robust fit below models the noise and says whether it "
+                "explains them)"
+            )
         text += "\n" + learned.robust.summary()
         if learned.far and learned.distances is not None:
             d = learned.distances

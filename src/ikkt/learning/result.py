@@ -190,8 +190,9 @@ class LearnResult:
             task=_task_of(self.source_problem),
         )
 
-    def summary(self) -> str:
-        """Human-readable lines: θ with identifiability, fit quality per demonstration."""
+    def summary(self, note: bool = True) -> str:
+        """Human-readable lines: θ with identifiability, fit quality per demonstration, and
+        (with ``note``) the warning when no θ makes the demonstrations optimal."""
         lines = [
             f"learned θ ({self.method}, {len(self.demos)} demonstrations, {self.seconds:.3f} s); "
             f"unexplained gradient fraction {self.objective_relative:.2e}"
@@ -205,9 +206,9 @@ class LearnResult:
                 f"{d.kkt_relative_after:.2e} (relative), {d.n_active} active rows"
                 + (f", {d.negative_multipliers} negative λ" if d.negative_multipliers else "")
             )
-        note = self.inconsistency_note()
-        if note:
-            lines.append(f"  NOT OPTIMAL: {note}")
+        why = self.inconsistency_note() if note else None
+        if why:
+            lines.append(f"  NOT OPTIMAL: {why}")
         return "\n".join(lines)
 
 

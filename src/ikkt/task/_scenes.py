@@ -125,6 +125,7 @@ def load_scenes(path: str | Path) -> list[Scene]:
             f"{path}: the scene file is empty; give the scene's values (name = value) or "
             "[scenes.<name>] tables (docs/tasks.md)"
         )
+    _refuse_table_arrays(data, source)
     if "scenes" not in data:
         return [_scene(Path(path).stem, data, source)]
     scenes = data["scenes"]
@@ -141,6 +142,20 @@ def load_scenes(path: str | Path) -> list[Scene]:
             raise source.error(("scenes", name), "must be a table: [scenes.<name>]")
         out.append(_scene(name, raw, source.at(("scenes", name))))
     return out
+
+
+def _refuse_table_arrays(data: Mapping[str, Any], source: Source) -> None:
+    """An array of tables (``[[scene]]``, ``[[scenes]]``) is no scene value: several scenes
+    are named tables, and the error says how to write them."""
+    for key, value in data.items():
+        if isinstance(value, list) and value and all(isinstance(v, Mapping) for v in value):
+            names = [str(v.get("name", f"scene_{i + 1}")) for i, v in enumerate(value)]
+            raise source.error(
+                (key,),
+                f"an array of tables ([[{key}]]) is not a scene file's form; several scenes "
+                f"are named tables, [scenes.<name>], e.g. [scenes.{names[0]}] (the name is "
+                "the recording's file stem, docs/tasks.md)",
+            )
 
 
 def scene_for(scenes: list[Scene], name: str, what: str) -> Scene:
