@@ -312,7 +312,8 @@ def _import_checked(
     # the task it was imported for (paths relative to the file): ikkt show draws its scene
     demo.metadata["task"] = task.to_dict(dest.resolve().parent)
     demo.save(dest)
-    report = demo.validate(pb)
+    # --duration keep: validated on the task's problem for the demonstration's own horizon
+    report = demo.validate(task.with_horizon(demo.T, float(demo.tau or pb.tau)).problem())
     return {
         "recording": str(path),
         "demonstration": str(dest),
@@ -320,7 +321,8 @@ def _import_checked(
         "max_violation": report.max_violation,
         **{k: meta.get(k) for k in ("samples", "rate_hz", "timing", "jitter_s", "trim")},
         **{k: meta.get(k) for k in ("trimmed_start", "trimmed_end", "noise_sigma", "start")},
-        **{k: meta.get(k) for k in ("method", "time_scale", "x0_offset")},
+        **{k: meta.get(k) for k in ("method", "time_scale", "x0_offset", "steps", "tau_s")},
+        "own_horizon": args.duration == "keep",
         "ignored": [*meta.get("ignored_columns", []), *meta.get("ignored_joints", [])],
         "warnings": meta.get("warnings", []),
     }
@@ -335,6 +337,8 @@ def _import_text(r: dict[str, Any]) -> str:
         f"{r['rate_hz']:.4g} Hz ({r['timing']} timing{jit}), {_trim_text(r)}, "
         f"start: {r['start']}, {r['method']} interpolation, time scale {r['time_scale']:.4g}"
     )
+    if r.get("own_horizon"):
+        text += f", its own horizon T = {r['steps']} steps of {r['tau_s']:.4g} s"
     if r["ignored"]:
         text += f"; ignored: {', '.join(r['ignored'])}"
     text += f"; max constraint violation {r['max_violation']:.2e}"
@@ -378,7 +382,8 @@ def _inspect_npz(path: Path) -> tuple[dict[str, Any], str]:
         "metadata": meta,
     }
     dur = "" if d.tau is None else f" = {d.T * d.tau:g} s"
-    lines = [f"{path}: {kind} {d.name!r}, T = {d.T} steps of {d.tau} s{dur}, {d.n} joints"]
+    step = "unknown" if d.tau is None else f"{d.tau:.6g}"
+    lines = [f"{path}: {kind} {d.name!r}, T = {d.T} steps of {step} s{dur}, {d.n} joints"]
     lines.append(f"  joints: {', '.join(d.joint_names or [])}")
     lines += [f"  env {k} = {fmt_vec(v)}" for k, v in d.y.items()]
     if kind == "plan":
@@ -539,7 +544,15 @@ def _import_parser(sub: Any) -> None:
         "(the robot started at its commanded start; the difference is sensor noise); "
         "default auto: 5 σ̂ per joint, σ̂ the recording's noise (at least 1e-6)",
     )
-    p.add_argument("--duration", choices=["scale", "error"], default="scale")
+    p.add_argument(
+        "--duration",
+        choices=["scale", "error", "keep"],
+        default="scale",
+        help="a motion whose duration is not the task's horizon: scale (default) maps it onto "
+        "the horizon, which scales its velocities and accelerations and biases θ of motion "
+        "costs; keep gives it its own horizon (T = duration/τ steps; ikkt learn builds the "
+        "task's problem for it); error refuses it",
+    )
     p.add_argument("--prefix", choices=["rest", "extrapolate"], default="rest")
     add_json(p)
     p.set_defaults(func=command(_import))

@@ -28,6 +28,7 @@ from ikkt.errors import InvalidInputError, LearningError
 from ikkt.files import refuse_overwriting_inputs
 from ikkt.learning import RefineResult, violations_warned_once
 from ikkt.learning.learner import learn_quietly
+from ikkt.learning.multi import learn_multi, learn_multi_quietly
 from ikkt.learning.robust.options import SIGMA_RANGE
 from ikkt.learning.task_fit import target_distance
 from ikkt.task import Scene, Task, load_scenes, load_task
@@ -109,7 +110,7 @@ class Learned:
 
 
 def learn_theta(
-    problem: MotionProblem,
+    problem: MotionProblem | Sequence[MotionProblem],
     demos: Sequence[Demonstration],
     options: LearnOptions,
     estimator: str = "robust",
@@ -124,25 +125,51 @@ def learn_theta(
     is 2–14× smaller on table-press and 100–1000× on box-slide. Constraint violations of the
     recordings are reported, not refused: the robust fit corrects them. ``"plain"``: plain
     inverse KKT only.
+
+    ``problem`` may be one problem per demonstration (demonstrations on their own horizons,
+    ``ikkt import --duration keep``): inverse KKT sums their KKT systems
+    (:func:`~ikkt.learning.multi.learn_multi`), the robust fit takes them as they are.
     """
+    pbs = [problem] * len(demos) if isinstance(problem, MotionProblem) else list(problem)
+    shared = all(p is pbs[0] for p in pbs)
     if estimator == "plain":
-        return Learned(ikkt.learn(problem, demos, options))
+        if shared:
+            return Learned(ikkt.learn(pbs[0], demos, options))
+        return Learned(learn_multi(pbs, demos, options))
     # the robust fit judges the demonstrations' fit itself (and warns about repeats): plain
     # inverse KKT's warnings would point to the estimator that runs next
-    result = learn_quietly(problem, demos, replace(options, constraint_violations="report"))
+    quiet = replace(options, constraint_violations="report")
+    if shared:
+        result = learn_quietly(pbs[0], demos, quiet)
+    else:
+        result = learn_multi_quietly(pbs, demos, quiet)
     try:
         robust = ikkt.learn_robust(
-            problem, demos, RobustOptions(sigma=sigma, exclude=tuple(options.exclude))
+            pbs[0] if shared else pbs,
+            demos,
+            RobustOptions(sigma=sigma, exclude=tuple(options.exclude)),
         )
     except LearningError as exc:
         return Learned(result, None, str(exc))
     learned = Learned(result, robust)
     if learned.far:  # neither θ is the better one in general: compare their plans
         learned.distances = {
-            k: target_distance(problem, fit.theta, demos)
+            k: _target_distance(pbs, fit.theta, demos)
             for k, fit in (("plain", result), ("robust", robust))
         }
     return learned
+
+
+def _target_distance(
+    problems: Sequence[MotionProblem], theta: dict[str, float], demos: Sequence[Demonstration]
+) -> float:
+    """:func:`~ikkt.learning.task_fit.target_distance` over demonstrations with their own
+    problems: the RMS of the per-demonstration ones (the same number for one shared
+    problem when every demonstration has as many target rows)."""
+    if all(p is problems[0] for p in problems):
+        return target_distance(problems[0], theta, demos)
+    each = [target_distance(p, theta, [d]) for p, d in zip(problems, demos, strict=True)]
+    return float(np.sqrt(np.mean(np.square(each))))
 
 
 def noise_sigma(text: str) -> float:
@@ -204,13 +231,40 @@ def refine(
         ) from None
 
 
+def demos_on_horizons(
+    task: Task, problem: MotionProblem, paths: Sequence[str]
+) -> tuple[list[Demonstration], list[MotionProblem]]:
+    """The demonstrations and the problem of each: ``problem`` (the task's), or for one
+    imported with ``ikkt import --duration keep`` on another horizon the task built for its
+    own (:meth:`Task.with_horizon`). Each is checked against its problem (any other
+    demonstration of another ``T`` or time step: refused as before, a truncated file is no
+    demonstration of another duration)."""
+    demos, pbs = [], []
+    built: dict[tuple[int, float], MotionProblem] = {}
+    for path in paths:
+        demo = Demonstration.load(path)
+        tau = demo.tau
+        same = demo.T == problem.T and (tau is None or abs(tau - problem.tau) <= 1e-9 * tau)
+        kept = demo.metadata.get("recording", {}).get("duration_mode") == "keep"
+        pb = problem
+        if not same and tau is not None and kept:
+            key = (demo.T, float(tau))
+            if key not in built:
+                built[key] = task.with_horizon(*key).problem()
+            pb = built[key]
+        demo.check(pb)
+        demos.append(demo)
+        pbs.append(pb)
+    return demos, pbs
+
+
 def _learn(args: argparse.Namespace) -> Outcome:
     inputs = [("the task file", args.task), *(("demonstration", d) for d in args.demos)]
     refuse_overwriting_inputs([("-o", args.output)], inputs)
     task = load_task(args.task)
     pb = task.problem()
     note_size(f"T = {pb.T} steps, {len(args.demos)} demonstrations")
-    demos = [Demonstration.load(d, pb) for d in args.demos]
+    demos, pbs = demos_on_horizons(task, pb, args.demos)
     options = task.learn_options(
         method=args.method,
         ridge=args.ridge,
@@ -218,7 +272,7 @@ def _learn(args: argparse.Namespace) -> Outcome:
         exclude=tuple(split_list(args.exclude) or ()) or None,
     )
     with violations_warned_once():  # plain inverse KKT and the robust fit's start read them
-        learned = learn_theta(pb, demos, options, args.estimator, args.sigma)
+        learned = learn_theta(pbs, demos, options, args.estimator, args.sigma)
     result = learned.plain
     model = result.model(args.name or task.name)
     model.task, model.task_dir = task.to_dict(), None  # the task as written, absolute paths
@@ -242,8 +296,16 @@ def _learn(args: argparse.Namespace) -> Outcome:
             text += f"\n{FAR_NOTE}plain {d['plain']:.3g}, robust {d['robust']:.3g}: θ is {kept}"
     elif learned.robust_error is not None:
         text += f"\nrobust fit failed, θ is plain inverse KKT's: {learned.robust_error}"
+    own = sorted({d.name for d, p in zip(demos, pbs, strict=True) if p is not pb})
+    if own:
+        text = f"on their own horizons (imported with --duration keep): {', '.join(own)}\n" + text
     refined: dict[str, Any] | None = None
     if args.refine:
+        if own:
+            raise InvalidInputError(
+                f"--refine matches motions on the task's horizon; {', '.join(own)} have their "
+                "own (import them with --duration scale, or learn without --refine)"
+            )
         rr = refine(pb, demos, result, args.refine_tol, learned.theta)
         # the θ refinement started from: the robust fit's, or plain inverse KKT's if it failed
         refined = {"theta_start": dict(learned.theta), "start": learned.estimator}

@@ -291,6 +291,26 @@ class Task:
         pb.task = self
         return pb
 
+    def with_horizon(self, T: int, tau: float) -> Task:
+        """This task on another horizon: ``T`` steps of ``tau`` seconds, the order and
+        everything else unchanged, term times given in seconds or as a phase resolved anew
+        (a demonstration of its own duration: ``ikkt import --duration keep``).
+
+        Raises:
+            TaskError: a term time the horizon does not hold (a step or a time in seconds
+                beyond it); the message says which horizon.
+        """
+        if T == self.horizon.T and tau == self.horizon.tau:
+            return self
+        data = copy.deepcopy(self.data)
+        data["horizon"] = {"T": int(T), "tau": float(tau), "order": self.horizon.order}
+        try:
+            return Task(data, base_dir=self.base_dir, source=self.source)
+        except TaskError as exc:
+            raise TaskError(
+                f"on the horizon of T = {T} steps of {tau:.6g} s ({T * tau:.6g} s): {exc}"
+            ) from None
+
     def environment(self, scene: Any = None) -> dict[str, NDArray[np.float64]]:
         """The environment values ``y``: the scene's, else the declared defaults.
 

@@ -55,6 +55,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ...errors import DemonstrationError
 from ._base import (
     Array,
     Demonstration,
@@ -73,7 +74,7 @@ from ._rest import noise_sigma, start_rule, trim
 
 Method = Literal["auto", "linear", "cubic"]
 Timing = Literal["auto", "uniform", "stamps"]
-DurationMode = Literal["scale", "error"]
+DurationMode = Literal["scale", "error", "keep"]
 PrefixMode = Literal["rest", "extrapolate"]
 #: ``method="auto"`` interpolates linearly when the recording's median step is at most this
 #: fraction of the grid step, else with a cubic spline
@@ -112,7 +113,10 @@ def to_demonstration(
         includes_start: whether the first kept sample is ``x₀`` (``"auto"``: see above).
         trim_rest: cut leading and trailing rest.
         rest_tol: a joint moving by more than this [rad or m] ends the rest.
-        duration: ``"scale"`` or ``"error"`` when the motion's duration differs from ``T·τ``.
+        duration: ``"scale"`` or ``"error"`` when the motion's duration differs from ``T·τ``;
+            ``"keep"``: the demonstration keeps the motion's duration ``D`` on its own horizon,
+            ``T_d = round(D/τ)`` steps of ``D/T_d`` (learn it with the problem built for that
+            horizon, :meth:`ikkt.task.Task.with_horizon`; ``ikkt learn`` does).
         duration_tol: relative duration difference accepted silently.
         timing: ``"auto"``, ``"uniform"`` or ``"stamps"``.
         prefix: ``"rest"`` or ``"extrapolate"``.
@@ -122,8 +126,9 @@ def to_demonstration(
             per joint (the recording's noise, from its high-order differences), at least 1e-6.
 
     Returns:
-        A :class:`Demonstration` with ``x`` ``(T, n)`` in the robot's joint order, its prefix,
-        ``tau = problem.tau`` and ``metadata["recording"]``: source, format, samples, rate,
+        A :class:`Demonstration` with ``x`` ``(T, n)`` in the robot's joint order (``(T_d, n)``
+        with ``duration="keep"``), its prefix, ``tau = problem.tau`` (``D/T_d``) and
+        ``metadata["recording"]``: source, format, samples, rate,
         timing and jitter, noise σ̂, trim rule and trimmed samples, start rule, duration and
         time scale, method, ignored columns and joints, warnings; for a recording sparser than
         the grid also ``sample_steps``, where its samples lie on the grid (in steps, 0 is
@@ -147,12 +152,17 @@ def to_demonstration(
         y,
         prefix=pre,
         name=name or Path(recording.source).stem or "recording",
-        tau=problem.tau,
+        tau=float(meta["tau_s"]),
         joint_names=problem.robot.joint_names,
         metadata={"recording": meta},
     )
-    if y is not None:
+    if y is not None and x.shape[0] == problem.T and meta["tau_s"] == problem.tau:
         demo.check(problem)
+    elif y is not None:  # on its own horizon: the environment is the task's all the same
+        try:
+            problem.check_env(demo.y)
+        except IkktError as exc:
+            raise DemonstrationError(f"{demo.label}: {exc}") from exc
     return demo
 
 
@@ -202,16 +212,23 @@ def _on_grid(
         kq[0] = problem.x0
     t_a = float(kt[0])
     D = float(t[e]) - t_a
-    _check_duration(src, D, H, problem, o.duration, o.duration_tol, s, rec.K - 1 - e, notes)
-    grid: Array = t_a + np.arange(problem.T + 1, dtype=np.float64) * (D / problem.T)
+    if o.duration == "keep":
+        T = _own_horizon(src, D, H, problem, s, rec.K - 1 - e)
+    else:
+        T = problem.T
+        _check_duration(src, D, H, problem, o.duration, o.duration_tol, s, rec.K - 1 - e, notes)
+    grid: Array = t_a + np.arange(T + 1, dtype=np.float64) * (D / T)
     grid[0], grid[-1] = t_a, float(t[e])
     chosen: Method = o.method
     if o.method == "auto":
-        chosen = "linear" if np.median(np.diff(kt)) <= DENSE * D / problem.T else "cubic"
+        chosen = "linear" if np.median(np.diff(kt)) <= DENSE * D / T else "cubic"
     vals = _interpolate(kt, kq, grid, chosen)
     x0, x = (problem.x0.copy() if snapped else vals[0]), vals[1:]
     pre = _prefix(x0, x, problem.order, o.prefix)
-    _hints(rec, x0, x, kt, D / problem.T, o.method, o.prefix, rule, o.rest_tol, tinfo, notes)
+    _hints(rec, x0, x, kt, D / T, o.method, o.prefix, rule, o.rest_tol, tinfo, notes)
+    tau = problem.tau
+    if o.duration == "keep" and abs(D / T - tau) > 1e-9 * tau:  # exactly D over T_d steps
+        tau = D / T
     looks_degrees = deg is not None or reader_degrees
     if not snapped and offset > o.rest_tol and not looks_degrees:  # degrees: warned already
         _far_start(src, robot, kq[0] - problem.x0, notes)
@@ -224,14 +241,17 @@ def _on_grid(
         "start": rule,
         "x0_offset": offset,
         "motion_duration_s": D,
-        "time_scale": H / D,
+        "time_scale": 1.0 if o.duration == "keep" else H / D,  # keep: unscaled
+        "steps": T,
+        "tau_s": tau,
+        "duration_mode": o.duration,
         "method": chosen,
         "method_option": o.method,
         "prefix": o.prefix,
         "ignored_joints": ignored_joints,
     }
-    if kt.size - 1 < problem.T:  # sparser than the grid: where the samples are, for learning
-        facts["sample_steps"] = [float(v) for v in (kt - t_a) * (problem.T / D)]
+    if kt.size - 1 < T:  # sparser than the grid: where the samples are, for learning
+        facts["sample_steps"] = [float(v) for v in (kt - t_a) * (T / D)]
     return x, pre, _metadata(rec, facts, notes)
 
 
@@ -302,7 +322,7 @@ def _check_options(
     choices: list[tuple[str, object, tuple[object, ...]]] = [
         ("method", method, ("auto", "linear", "cubic")),
         ("includes_start", includes_start, ("auto", True, False)),
-        ("duration", duration, ("scale", "error")),
+        ("duration", duration, ("scale", "error", "keep")),
         ("timing", timing, ("auto", "uniform", "stamps")),
         ("prefix", prefix, ("rest", "extrapolate")),
     ]
@@ -412,7 +432,32 @@ def _check_duration(
     unit = (
         " (a factor this far from 1 often means a wrong time unit)" if not 0.2 < H / D < 5 else ""
     )
-    _note(notes, f"{said}; time-scaled by {H / D:.6g}{unit} (duration='error' refuses instead)")
+    _note(
+        notes,
+        f"{said}; time-scaled by {H / D:.6g}{unit}: its velocities and accelerations scale "
+        "with it, which biases θ of motion costs; duration='keep' (--duration keep) gives it "
+        "its own horizon, 'error' refuses it",
+    )
+
+
+def _own_horizon(
+    src: str, D: float, H: float, problem: MotionProblem, cut_start: int, cut_end: int
+) -> int:
+    """``T_d = round(D/τ)`` for ``duration="keep"``, refused beyond 5× the task's horizon
+    either way (a wrong time unit, or another task's recording)."""
+    T = max(1, round(D / problem.tau))
+    if not 0.2 < H / D < 5:
+        cut = cut_start + cut_end
+        trimmed = f" after trimming {cut_start}+{cut_end} rest samples" if cut else ""
+        raise RecordingError(
+            f"{src}: the motion lasts {D:.6g} s{trimmed}, {D / H:.3g}× the problem's horizon "
+            f"T·τ = {problem.T}·{problem.tau:g} = {H:.6g} s (a factor this far from 1 often "
+            "means a wrong time unit)",
+            path=src,
+            hint="check the recording's time unit (time_unit=...)",
+            cli_hint="check the recording's time unit (--time-unit)",
+        )
+    return T
 
 
 def _interpolate(kt: Array, kq: Array, grid: Array, method: Method) -> Array:
