@@ -98,6 +98,7 @@ def test_import_keep_then_learn_recovers_theta(folder: Path, capsys) -> None:
         assert main([*argv, "-o", str(folder / mode)]) == 0
     out = capsys.readouterr().out
     assert "its own horizon T = 16 steps of 0.04 s" in out  # a: 0.64 s
+    assert out.count("its own horizon T =") == 2  # c lasts the task's 0.8 s: on its horizon
     truth = np.array(list(THETA.values())) / sum(THETA.values())
     errors = {}
     for mode in ("keep", "scale"):

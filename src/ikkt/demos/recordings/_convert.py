@@ -116,7 +116,9 @@ def to_demonstration(
         duration: ``"scale"`` or ``"error"`` when the motion's duration differs from ``T·τ``;
             ``"keep"``: the demonstration keeps the motion's duration ``D`` on its own horizon,
             ``T_d = round(D/τ)`` steps of ``D/T_d`` (learn it with the problem built for that
-            horizon, :meth:`ikkt.task.Task.with_horizon`; ``ikkt learn`` does).
+            horizon, :meth:`ikkt.task.Task.with_horizon`; ``ikkt learn`` does), unless ``D`` is
+            the horizon's within ``duration_tol`` (then it is scaled onto it, as with
+            ``"scale"``).
         duration_tol: relative duration difference accepted silently.
         timing: ``"auto"``, ``"uniform"`` or ``"stamps"``.
         prefix: ``"rest"`` or ``"extrapolate"``.
@@ -156,14 +158,21 @@ def to_demonstration(
         joint_names=problem.robot.joint_names,
         metadata={"recording": meta},
     )
-    if y is not None and x.shape[0] == problem.T and meta["tau_s"] == problem.tau:
-        demo.check(problem)
-    elif y is not None:  # on its own horizon: the environment is the task's all the same
-        try:
-            problem.check_env(demo.y)
-        except IkktError as exc:
-            raise DemonstrationError(f"{demo.label}: {exc}") from exc
+    if y is not None:
+        _check(demo, problem)
     return demo
+
+
+def _check(demo: Demonstration, problem: MotionProblem) -> None:
+    """:meth:`Demonstration.check` on ``problem``; on its own horizon (``"keep"``) its
+    environment only, which is the task's all the same."""
+    if demo.T == problem.T and demo.tau == problem.tau:
+        demo.check(problem)
+        return
+    try:
+        problem.check_env(demo.y)
+    except IkktError as exc:
+        raise DemonstrationError(f"{demo.label}: {exc}") from exc
 
 
 @dataclass(frozen=True)
@@ -212,7 +221,8 @@ def _on_grid(
         kq[0] = problem.x0
     t_a = float(kt[0])
     D = float(t[e]) - t_a
-    if o.duration == "keep":
+    keep = o.duration == "keep" and abs(D / H - 1) > o.duration_tol  # else: the task's
+    if keep:
         T = _own_horizon(src, D, H, problem, s, rec.K - 1 - e)
     else:
         T = problem.T
@@ -227,7 +237,7 @@ def _on_grid(
     pre = _prefix(x0, x, problem.order, o.prefix)
     _hints(rec, x0, x, kt, D / T, o.method, o.prefix, rule, o.rest_tol, tinfo, notes)
     tau = problem.tau
-    if o.duration == "keep" and abs(D / T - tau) > 1e-9 * tau:  # exactly D over T_d steps
+    if keep and abs(D / T - tau) > 1e-9 * tau:  # exactly D over T_d steps
         tau = D / T
     looks_degrees = deg is not None or reader_degrees
     if not snapped and offset > o.rest_tol and not looks_degrees:  # degrees: warned already
@@ -241,7 +251,7 @@ def _on_grid(
         "start": rule,
         "x0_offset": offset,
         "motion_duration_s": D,
-        "time_scale": 1.0 if o.duration == "keep" else H / D,  # keep: unscaled
+        "time_scale": 1.0 if keep else H / D,  # keep: unscaled
         "steps": T,
         "tau_s": tau,
         "duration_mode": o.duration,
