@@ -17,6 +17,7 @@ its duration on its own horizon and is learned with the task's problem built for
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -115,6 +116,8 @@ def test_import_keep_then_learn_recovers_theta(folder: Path, capsys) -> None:
     # exact optimal motions: their own horizons give θ*; time-scaled, they are not optimal
     assert errors["keep"] < 1e-4 and errors["scale"] > 0.05, errors
     demos = [str(p) for p in sorted((folder / "keep").glob("*.npz"))]
+    assert main(["learn", task, *demos, "-o", str(folder / "k.json"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["own_horizons"] == ["a", "b"]
     argv = ["learn", task, *demos, "--refine", "-o", str(folder / "r.json")]
     assert main(argv) == 2
     assert "--refine matches motions on the task's horizon; a, b have their own" in (

@@ -325,6 +325,7 @@ def _learn(args: argparse.Namespace) -> Outcome:
         "estimator": learned.estimator,
         "robust": _robust_payload(learned),
         "refined": refined,
+        "own_horizons": own,  # imported with --duration keep on another horizon
         "theta_identifiable": result.theta_identifiable(),
         "identifiable": result.identifiable,
         "unidentifiable": result.unidentifiable,
