@@ -164,8 +164,7 @@ def _target_distance(
     problems: Sequence[MotionProblem], theta: dict[str, float], demos: Sequence[Demonstration]
 ) -> float:
     """:func:`~ikkt.learning.task_fit.target_distance` over demonstrations with their own
-    problems: the RMS of the per-demonstration ones (the same number for one shared
-    problem when every demonstration has as many target rows)."""
+    problems: the RMS of the per-demonstration ones."""
     if all(p is problems[0] for p in problems):
         return target_distance(problems[0], theta, demos)
     each = [target_distance(p, theta, [d]) for p, d in zip(problems, demos, strict=True)]
@@ -265,6 +264,12 @@ def _learn(args: argparse.Namespace) -> Outcome:
     pb = task.problem()
     note_size(f"T = {pb.T} steps, {len(args.demos)} demonstrations")
     demos, pbs = demos_on_horizons(task, pb, args.demos)
+    own = sorted({d.name for d, p in zip(demos, pbs, strict=True) if p is not pb})
+    if own and args.refine:  # before learning: refused either way
+        raise InvalidInputError(
+            f"--refine matches motions on the task's horizon; {', '.join(own)} have their "
+            "own (import them with --duration scale, or learn without --refine)"
+        )
     options = task.learn_options(
         method=args.method,
         ridge=args.ridge,
@@ -296,16 +301,10 @@ def _learn(args: argparse.Namespace) -> Outcome:
             text += f"\n{FAR_NOTE}plain {d['plain']:.3g}, robust {d['robust']:.3g}: θ is {kept}"
     elif learned.robust_error is not None:
         text += f"\nrobust fit failed, θ is plain inverse KKT's: {learned.robust_error}"
-    own = sorted({d.name for d, p in zip(demos, pbs, strict=True) if p is not pb})
     if own:
         text = f"on their own horizons (imported with --duration keep): {', '.join(own)}\n" + text
     refined: dict[str, Any] | None = None
     if args.refine:
-        if own:
-            raise InvalidInputError(
-                f"--refine matches motions on the task's horizon; {', '.join(own)} have their "
-                "own (import them with --duration scale, or learn without --refine)"
-            )
         rr = refine(pb, demos, result, args.refine_tol, learned.theta)
         # the θ refinement started from: the robust fit's, or plain inverse KKT's if it failed
         refined = {"theta_start": dict(learned.theta), "start": learned.estimator}
