@@ -114,7 +114,7 @@ class Layout:
             f = term.feature
             val = None if values is None else values[i]
             blocks = None
-            some = None if steps is None or val is None else steps[i]
+            some = None if steps is None or val is None or not jacobians else steps[i]
             if not jacobians:
                 val = f.values(ctx, rows)
             elif f.linear and cache:
