@@ -20,12 +20,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-from ikkt._io import write_json_atomic
 from scipy.interpolate import CubicSpline
 
 import ikkt
 from ikkt.demos.recordings import Recording, read_csv, to_demonstration
-from ikkt.experiments.reach import reach_problem  # re-point after the refactor (ikkt/experiments)
+from ikkt.experiments.reach import reach_problem
+from ikkt.files import write_json_atomic
 
 
 def _motion(x0: np.ndarray, x1: np.ndarray):  # noqa: ANN202 - t ↦ (len(t), n)

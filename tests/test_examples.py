@@ -50,6 +50,18 @@ def test_example_runs(script: Path, tmp_path: Path) -> None:
         assert len(list(out.glob("demo*.npz"))) == 3
 
 
+@pytest.mark.parametrize(
+    "script", sorted((ROOT / "benchmarks").glob("bench_*.py")), ids=lambda p: p.name
+)
+def test_benchmark_scripts_import_and_say_how_to_run(script: Path) -> None:
+    """Each script of benchmarks/ imports (one imported a module a refactor had removed, which
+    only running it showed) and answers --help."""
+    proc = subprocess.run(
+        [sys.executable, str(script), "--help"], capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0 and "usage:" in proc.stdout, proc.stderr[-2000:]
+
+
 def test_readme_links_every_example() -> None:
     text = README.read_text(encoding="utf-8")
     for p in EXAMPLES:
