@@ -1,0 +1,132 @@
+"""Recordings with rest before and after the motion: how well ``ikkt import`` finds the motion.
+
+Run: ``python benchmarks/bench_padded_recordings.py [-o out/padded.json] [--rates 25 100]``.
+
+Real recordings hold rest before and after the motion, and the recorder's clock is not the
+motion's: the motion starts between two samples. ``ikkt import`` trims the rest (rest ends
+where a joint leaves it by more than ``rest_tol``, backed off to within 3 σ̂) and maps what is
+left onto the horizon. This study makes such recordings from known optimal motions and
+measures what the import and the robust fit make of them:
+
+1. the task of ``tests/test_cli_workflow.py`` (Panda, 0.8 s at 25 Hz: acceleration,
+   velocity and final-position costs, a final height equality, joint limits), θ* =
+   (1, 0.5, 2); the optimal motion of each of its three scenes;
+2. per sampling rate: the motion as a cubic spline through its grid values (rest at ``x0``
+   before ``t = 0``, at ``x_T`` after the horizon), sampled from 0.5 s before to 0.5 s after
+   with a random clock offset (uniform within one sample), plus 1e-4 rad of noise;
+3. ``to_demonstration`` (defaults: ``duration="scale"``), then ``learn_robust``;
+4. the same with recordings that span exactly the horizon (``ikkt simulate``'s kind: no rest
+   to find) as the reference.
+
+Per rate and kind it reports the import's onset and end errors against the true ones [ms],
+the robust fit's χ²/dof, whether noise explains it, and θ's largest relative error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+import ikkt
+from ikkt.demos.recordings import Recording, to_demonstration
+from ikkt.files import write_json_atomic
+from ikkt.task import load_scenes, load_task
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from test_cli_workflow import SCENES, TASK, THETA  # noqa: E402
+
+NOISE = 1e-4
+PAD_S = 0.5
+
+
+def _motions(folder: Path) -> tuple[Any, list[tuple[Any, np.ndarray, dict]]]:
+    (folder / "task.toml").write_text(TASK)
+    (folder / "scenes.toml").write_text(SCENES)
+    task = load_task(folder / "task.toml")
+    pb = task.problem()
+    out = []
+    for scene in load_scenes(folder / "scenes.toml"):
+        y = task.environment(scene)
+        sol = ikkt.optimize(pb, THETA, y)
+        out.append((scene, np.vstack([pb.x0, pb.x0, sol.x]), y))
+    return pb, out
+
+
+def _recording(pb: Any, X: np.ndarray, rate: float, pad: bool, rng: Any) -> tuple[Recording, float]:
+    """The motion sampled at ``rate`` (with rest padding and a clock offset when ``pad``);
+    returns the recording and the true onset on its clock [s]."""
+    H = pb.T * pb.tau
+    spline = CubicSpline(np.arange(-1, pb.T + 1) * pb.tau, X, axis=0)
+    if pad:
+        offset = rng.uniform(0.0, 1.0 / rate)
+        t = np.arange(-PAD_S - offset, H + PAD_S, 1.0 / rate)
+    else:
+        t = np.linspace(0.0, H, round(H * rate) + 1)
+    inside = spline(np.clip(t, 0.0, H))
+    q = np.where(t[:, None] <= 0, X[1], np.where(t[:, None] >= H, X[-1], inside))
+    q = q + rng.normal(scale=NOISE, size=q.shape)
+    rec = Recording(t=t - t[0], q=q, joint_names=pb.robot.joint_names, source="padded.csv")
+    return rec, float(-t[0])
+
+
+def run(rates: list[float], seed: int = 0) -> list[dict[str, Any]]:
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        pb, motions = _motions(Path(tmp))
+        truth = np.array(list(THETA.values())) / sum(THETA.values())
+        for rate in rates:
+            for pad in (True, False):
+                rng = np.random.default_rng(seed)
+                demos, onset_ms, end_ms = [], [], []
+                for scene, X, y in motions:
+                    rec, t0 = _recording(pb, X, rate, pad, rng)
+                    d = to_demonstration(rec, pb, y, name=scene.name)
+                    meta = d.metadata["recording"]
+                    start = float(rec.t[meta["trimmed_start"]])
+                    onset_ms.append(1e3 * (start - t0))
+                    end_ms.append(1e3 * (start + meta["motion_duration_s"] - t0 - pb.T * pb.tau))
+                    demos.append(d)
+                res = ikkt.learn_robust(pb, demos)
+                est = np.array([res.theta[k] for k in THETA])
+                est = est / est.sum()
+                rows.append(
+                    {
+                        "rate_hz": rate,
+                        "kind": "padded" if pad else "spans the horizon",
+                        "onset_error_ms": onset_ms,
+                        "end_error_ms": end_ms,
+                        "misfit": res.misfit,
+                        "explained": res.explained,
+                        "theta_max_rel_error": float(np.max(np.abs(est - truth) / truth)),
+                    }
+                )
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("-o", "--output", help="write the rows as JSON")
+    ap.add_argument("--rates", type=float, nargs="+", default=[25.0, 100.0, 500.0])
+    args = ap.parse_args(argv)
+    rows = run(args.rates)
+    for r in rows:
+        on = ", ".join(f"{v:+.1f}" for v in r["onset_error_ms"])
+        end = ", ".join(f"{v:+.1f}" for v in r["end_error_ms"])
+        print(
+            f"{r['rate_hz']:5.0f} Hz {r['kind']:<18} onset [{on}] ms, end [{end}] ms: "
+            f"χ²/dof {r['misfit']:.3g} ({'explained' if r['explained'] else 'not explained'}), "
+            f"θ error {100 * r['theta_max_rel_error']:.1f} %"
+        )
+    if args.output:
+        print(write_json_atomic(args.output, {"rows": rows}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
