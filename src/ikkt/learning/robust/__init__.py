@@ -130,7 +130,28 @@ def learn_robust(
         again = _from_smoothed(problem, demo_list, opt, result, t0)
         if again is not None and again.explained:
             return again
-    return result
+    return _trimmed_note(result, demo_list)
+
+
+def _trimmed_note(result: RobustResult, demos: Sequence[Demonstration]) -> RobustResult:
+    """An unexplained fit of recordings that had rest trimmed says that their start and end
+    lie on recorded samples, milliseconds from the motion's own: alone enough for a χ²/dof in
+    the hundreds (docs/recordings.md, step 3; benchmarks/bench_padded_recordings.py)."""
+    cut = [
+        d.name
+        for d in demos
+        if isinstance(meta := d.metadata.get("recording"), dict)
+        and int(meta.get("trimmed_start") or 0) + int(meta.get("trimmed_end") or 0) > 0
+    ]
+    if result.explained or not cut:
+        return result
+    note = (
+        f"; {len(cut)} of the recordings ({', '.join(cut)}) had rest trimmed at import: their "
+        "start and end lie on recorded samples, a few ms from the motion's own, which alone "
+        "can leave χ²/dof in the hundreds — record the motion over the task's horizon, or cut "
+        "the recordings at the commanded start and end (docs/recordings.md, step 3)"
+    )
+    return replace(result, verdict=result.verdict + note)
 
 
 def _learn(
