@@ -312,8 +312,10 @@ def _import_checked(
     # the task it was imported for (paths relative to the file): ikkt show draws its scene
     demo.metadata["task"] = task.to_dict(dest.resolve().parent)
     demo.save(dest)
-    # --duration keep: validated on the task's problem for the demonstration's own horizon
-    report = demo.validate(task.with_horizon(demo.T, float(demo.tau or pb.tau)).problem())
+    own = (demo.T, demo.tau) != (pb.T, pb.tau)  # --duration keep: its own horizon's problem
+    report = demo.validate(
+        task.with_horizon(demo.T, float(demo.tau or pb.tau)).problem() if own else pb
+    )
     return {
         "recording": str(path),
         "demonstration": str(dest),
