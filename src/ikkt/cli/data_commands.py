@@ -324,7 +324,7 @@ def _import_checked(
         **{k: meta.get(k) for k in ("samples", "rate_hz", "timing", "jitter_s", "trim")},
         **{k: meta.get(k) for k in ("trimmed_start", "trimmed_end", "noise_sigma", "start")},
         **{k: meta.get(k) for k in ("method", "time_scale", "x0_offset", "steps", "tau_s")},
-        "own_horizon": (meta.get("steps"), meta.get("tau_s")) != (pb.T, pb.tau),
+        "own_horizon": own,
         "ignored": [*meta.get("ignored_columns", []), *meta.get("ignored_joints", [])],
         "warnings": meta.get("warnings", []),
     }

@@ -167,10 +167,10 @@ class Robot:
         """
         if not isinstance(urdf, (str, Path)):
             raise InvalidInputError(f"urdf must be a file path, got {type(urdf).__name__}")
-        uri = str(urdf) if str(urdf).startswith("package://") else None
-        if uri is not None:
-            from ..robots import resolve_package_uri  # the package folders are found there
+        from ..robots import is_package_uri, resolve_package_uri  # (ikkt.robots imports this)
 
+        uri = str(urdf) if is_package_uri(str(urdf)) else None
+        if uri is not None:
             urdf = resolve_package_uri(uri, package_dirs or ())
         path = Path(urdf)
         if not path.is_file():

@@ -19,6 +19,7 @@ from ..files import write_text_atomic
 from ..learning import LearnOptions
 from ..problem import KINDS, MotionProblem
 from ..robot import Robot
+from ..robots import is_package_uri
 from ..scaling import SCALINGS
 from ..timebasis import basis_from_spec
 from ._features import build_feature, feature_args, feature_class
@@ -386,7 +387,7 @@ def rebase_paths(
 
 
 def _rebase(path: str, base: Path, relative_to: str | Path | None) -> str:
-    if path.startswith("package://"):  # found by package, wherever the file is written
+    if is_package_uri(path):  # found by package, wherever the file is written
         return path
     absolute = (base / path).resolve()
     if relative_to is None:

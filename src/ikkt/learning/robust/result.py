@@ -101,8 +101,8 @@ class RobustResult:
             teacher that is not optimal, or noise far beyond what the motion's nonlinearity
             allows); the verdict says so.
         smoothed_start: the fit from the usual starts was not explained by noise, and this
-            fit of the recordings started from the θ of their copies smoothed in time, with a
-            lower misfit (:attr:`RobustOptions.smoothed_start`); the verdict says so.
+            fit of the recordings, started from the θ of their copies smoothed in time, is
+            (:attr:`RobustOptions.smoothed_start`); the verdict says so.
     """
 
     parameters: tuple[str, ...]
