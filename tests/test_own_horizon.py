@@ -25,8 +25,10 @@ import pytest
 
 import ikkt
 from ikkt.cli import main
+from ikkt.cli.model_commands import demos_on_horizons
 from ikkt.demos.recordings import Recording, to_demonstration
 from ikkt.errors import RecordingError, TaskError
+from ikkt.learning.task_fit import target_distance
 from ikkt.task import Task, load_scenes, load_task
 from test_cli_workflow import SCENES, TASK, THETA  # noqa: E402
 
@@ -116,6 +118,10 @@ def test_import_keep_then_learn_recovers_theta(folder: Path, capsys) -> None:
     # exact optimal motions: their own horizons give θ*; time-scaled, they are not optimal
     assert errors["keep"] < 1e-4 and errors["scale"] > 0.05, errors
     demos = [str(p) for p in sorted((folder / "keep").glob("*.npz"))]
+    # the plans of θ* on each demonstration's own horizon are the demonstrations
+    loaded, pbs = demos_on_horizons(load_task(task), load_task(task).problem(), demos)
+    assert [p.T for p in pbs] == [16, 24, 20]
+    assert target_distance(pbs, THETA, loaded) < 1e-6
     assert main(["learn", task, *demos, "-o", str(folder / "k.json"), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["own_horizons"] == ["a", "b"]
     argv = ["learn", task, *demos, "--refine", "-o", str(folder / "r.json")]

@@ -154,21 +154,10 @@ def learn_theta(
     learned = Learned(result, robust)
     if learned.far:  # neither θ is the better one in general: compare their plans
         learned.distances = {
-            k: _target_distance(pbs, fit.theta, demos)
+            k: target_distance(pbs, fit.theta, demos)
             for k, fit in (("plain", result), ("robust", robust))
         }
     return learned
-
-
-def _target_distance(
-    problems: Sequence[MotionProblem], theta: dict[str, float], demos: Sequence[Demonstration]
-) -> float:
-    """:func:`~ikkt.learning.task_fit.target_distance` over demonstrations with their own
-    problems: the RMS of the per-demonstration ones."""
-    if all(p is problems[0] for p in problems):
-        return target_distance(problems[0], theta, demos)
-    each = [target_distance(p, theta, [d]) for p, d in zip(problems, demos, strict=True)]
-    return float(np.sqrt(np.mean(np.square(each))))
 
 
 def noise_sigma(text: str) -> float:

@@ -17,29 +17,29 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from ..demos import Demonstration
-from ..problem import MotionProblem
 from ..scaling import term_scale, typical_scale
 from ..solve import optimize
-from .robust.problems import with_prefix
+from .robust.problems import Problems, per_demo_problems, with_prefix
 
 __all__ = ["target_distance"]
 
 
 def target_distance(
-    problem: MotionProblem, theta: Mapping[str, float], demos: Sequence[Demonstration]
+    problem: Problems, theta: Mapping[str, float], demos: Sequence[Demonstration]
 ) -> float:
     """RMS over the demonstrations, target-type cost terms and their time steps of
     ``‖φ(plan) − φ(demonstration)‖ / scale`` (``inf`` when a plan does not converge, ``nan``
-    when the problem has no target-type cost term).
+    when the problem has no target-type cost term). ``problem``: one for all demonstrations,
+    or one per demonstration (e.g. each on its own horizon).
 
     Raises:
-        DemonstrationError: a demonstration that does not fit the problem.
+        DemonstrationError: a demonstration that does not fit its problem.
     """
-    duration = problem.T * problem.tau
     parts: list[np.ndarray] = []
-    for d in demos:
-        x, prefix, env = d.check(problem)
-        pb = with_prefix(problem, prefix)
+    for d, problem_d in zip(demos, per_demo_problems(problem, len(demos)), strict=True):
+        x, prefix, env = d.check(problem_d)
+        duration = problem_d.T * problem_d.tau
+        pb = with_prefix(problem_d, prefix)
         sol = optimize(pb, theta, y=env)
         if not sol.converged:
             return float("inf")
