@@ -14,12 +14,15 @@ measures what the import and the robust fit make of them:
 2. per sampling rate: the motion as a cubic spline through its grid values (rest at ``x0``
    before ``t = 0``, at ``x_T`` after the horizon), sampled from 0.5 s before to 0.5 s after
    with a random clock offset (uniform within one sample), plus 1e-4 rad of noise;
-3. ``to_demonstration`` (defaults: ``duration="scale"``), then ``learn_robust``;
+3. ``to_demonstration`` (defaults: ``duration="scale"``), then ``learn_robust`` with the
+   motions' timing fitted at the recorded samples (``RobustOptions.timing="fit"``, the
+   default) and with the import's timing (``"import"``, the behaviour before);
 4. the same with recordings that span exactly the horizon (``ikkt simulate``'s kind: no rest
-   to find) as the reference.
+   to find, nothing trimmed, the timing known) as the reference.
 
-Per rate and kind it reports the import's onset and end errors against the true ones [ms],
-the robust fit's χ²/dof, whether noise explains it, and θ's largest relative error.
+Per rate, kind and timing it reports the import's onset and end errors against the true
+ones [ms], the fitted ones when fitted [µs], the robust fit's χ²/dof, whether noise explains
+it, and θ's largest relative error over its standard deviation.
 """
 
 from __future__ import annotations
@@ -83,30 +86,51 @@ def run(rates: list[float], seed: int = 0) -> list[dict[str, Any]]:
         for rate in rates:
             for pad in (True, False):
                 rng = np.random.default_rng(seed)
-                demos, onset_ms, end_ms = [], [], []
+                demos, truths, onset_ms, end_ms = [], [], [], []
                 for scene, X, y in motions:
                     rec, t0 = _recording(pb, X, rate, pad, rng)
                     d = to_demonstration(rec, pb, y, name=scene.name)
                     meta = d.metadata["recording"]
                     start = float(rec.t[meta["trimmed_start"]])
+                    truths.append(t0 - start)  # the true onset from the import's x₀ sample
                     onset_ms.append(1e3 * (start - t0))
                     end_ms.append(1e3 * (start + meta["motion_duration_s"] - t0 - pb.T * pb.tau))
                     demos.append(d)
-                res = ikkt.learn_robust(pb, demos)
-                est = np.array([res.theta[k] for k in THETA])
-                est = est / est.sum()
-                rows.append(
-                    {
-                        "rate_hz": rate,
-                        "kind": "padded" if pad else "spans the horizon",
-                        "onset_error_ms": onset_ms,
-                        "end_error_ms": end_ms,
-                        "misfit": res.misfit,
-                        "explained": res.explained,
-                        "theta_max_rel_error": float(np.max(np.abs(est - truth) / truth)),
-                    }
-                )
+                for timing in ("fit", "import") if pad else ("fit",):
+                    res = ikkt.learn_robust(pb, demos, ikkt.RobustOptions(timing=timing))
+                    rows.append(_row(res, pb, rate, pad, timing, truth, truths, onset_ms, end_ms))
     return rows
+
+
+def _row(
+    res: Any,
+    pb: Any,
+    rate: float,
+    pad: bool,
+    timing: str,
+    truth: np.ndarray,
+    onsets: list[float],
+    onset_ms: list[float],
+    end_ms: list[float],
+) -> dict[str, Any]:
+    est = np.array([res.theta[k] for k in THETA])
+    std = np.array([res.std[k] for k in THETA])
+    H = pb.T * pb.tau
+    fitted = [f for f in res.demos if f.onset_s is not None]
+    pairs = list(zip(fitted, onsets, strict=True)) if fitted else []
+    return {
+        "rate_hz": rate,
+        "kind": "padded" if pad else "spans the horizon",
+        "timing": timing if fitted or timing == "import" else "known",
+        "onset_error_ms": onset_ms,
+        "end_error_ms": end_ms,
+        "fitted_onset_error_us": [1e6 * (f.onset_s - o) for f, o in pairs],
+        "fitted_end_error_us": [1e6 * (f.onset_s + f.duration_s - o - H) for f, o in pairs],
+        "misfit": res.misfit,
+        "explained": res.explained,
+        "theta_max_rel_error": float(np.max(np.abs(est - truth) / truth)),
+        "theta_max_error_over_std": float(np.max(np.abs(est - truth) / std)),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -118,10 +142,16 @@ def main(argv: list[str] | None = None) -> int:
     for r in rows:
         on = ", ".join(f"{v:+.1f}" for v in r["onset_error_ms"])
         end = ", ".join(f"{v:+.1f}" for v in r["end_error_ms"])
+        fit = ""
+        if r["fitted_onset_error_us"]:
+            fon = ", ".join(f"{v:+.0f}" for v in r["fitted_onset_error_us"])
+            fend = ", ".join(f"{v:+.0f}" for v in r["fitted_end_error_us"])
+            fit = f"; fitted onset [{fon}] µs, end [{fend}] µs"
         print(
-            f"{r['rate_hz']:5.0f} Hz {r['kind']:<18} onset [{on}] ms, end [{end}] ms: "
-            f"χ²/dof {r['misfit']:.3g} ({'explained' if r['explained'] else 'not explained'}), "
-            f"θ error {100 * r['theta_max_rel_error']:.1f} %"
+            f"{r['rate_hz']:5.0f} Hz {r['kind']:<18} timing {r['timing']:<6}: import onset "
+            f"[{on}] ms, end [{end}] ms{fit}: χ²/dof {r['misfit']:.3g} "
+            f"({'explained' if r['explained'] else 'not explained'}), θ error "
+            f"{100 * r['theta_max_rel_error']:.1f} % ({r['theta_max_error_over_std']:.2g} σ)"
         )
     if args.output:
         print(write_json_atomic(args.output, {"rows": rows}))

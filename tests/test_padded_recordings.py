@@ -1,11 +1,14 @@
-"""Recordings with rest before and after the motion: the known limit is measured and said.
+"""Recordings with rest before and after the motion: the timing is fitted, θ recovered.
 
 The import puts a trimmed recording's start and end on recorded samples, milliseconds from
-the motion's own; that alone leaves χ²/dof in the hundreds at 1e-4 rad of noise
-(docs/recordings.md, step 3). ``benchmarks/bench_padded_recordings.py`` measures it; this
-test runs its 100 Hz case: the padded recordings are not explained and the verdict names the
-trimmed recordings and the cause, the same motions over exactly the horizon are explained
-without that note.
+the motion's own; at 1e-4 rad of noise that alone left χ²/dof in the hundreds and θ lost.
+Robust learning now compares such recordings at their recorded samples and fits each
+motion's onset and duration (:mod:`ikkt.learning.robust.timing`).
+``benchmarks/bench_padded_recordings.py`` measures it at 25–500 Hz; this test runs its 100 Hz
+case: with the timing fitted the padded recordings are explained, θ is within its standard
+deviations and the onsets and ends are found to a fraction of a millisecond (the import's are
+off by up to 9 ms); with the import's timing (``RobustOptions.timing="import"``) they are
+not explained and the verdict names the trimmed recordings and the cause.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import ikkt
 from ikkt.demos.recordings import to_demonstration
@@ -23,20 +27,105 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import bench_padded_recordings as bench  # noqa: E402
 
 
-def test_padded_recordings_are_not_explained_and_the_verdict_says_why() -> None:
+@pytest.fixture(scope="module")
+def padded() -> tuple[object, list[ikkt.Demonstration], list[float]]:
     with tempfile.TemporaryDirectory() as tmp:
         pb, motions = bench._motions(Path(tmp))
-    verdicts = {}
-    for pad in (True, False):
-        rng = np.random.default_rng(0)
-        demos = []
-        for scene, X, y in motions:
-            rec, _ = bench._recording(pb, X, 100.0, pad, rng)
-            demos.append(to_demonstration(rec, pb, y, name=scene.name))
-        res = ikkt.learn_robust(pb, demos)
-        verdicts[pad] = (res.explained, res.misfit, res.verdict)
-    explained, misfit, verdict = verdicts[True]
-    assert not explained and misfit > 50, verdicts[True]
-    assert "3 of the recordings (a, b, c) had rest trimmed at import" in verdict
-    explained, misfit, verdict = verdicts[False]
-    assert explained and misfit < 2 and "rest trimmed" not in verdict, verdicts[False]
+    rng = np.random.default_rng(0)
+    demos, onsets = [], []
+    for scene, X, y in motions:
+        rec, t0 = bench._recording(pb, X, 100.0, True, rng)
+        d = to_demonstration(rec, pb, y, name=scene.name)
+        onsets.append(t0 - float(rec.t[d.metadata["recording"]["trimmed_start"]]))
+        demos.append(d)
+    return pb, demos, onsets
+
+
+def test_fitted_timing_explains_padded_recordings_and_recovers_theta(padded) -> None:
+    pb, demos, onsets = padded
+    res = ikkt.learn_robust(pb, demos)
+    assert res.explained and res.misfit < 1.5, (res.misfit, res.verdict)
+    truth = np.array(list(bench.THETA.values())) / sum(bench.THETA.values())
+    est = np.array([res.theta[k] for k in bench.THETA])
+    std = np.array([res.std[k] for k in bench.THETA])
+    assert np.all(np.abs(est - truth) <= 3 * std), (est, truth, std)
+    H = pb.T * pb.tau
+    for fit, onset in zip(res.demos, onsets, strict=True):
+        assert fit.recorded and fit.onset_s is not None and fit.duration_s is not None
+        assert abs(fit.onset_s - onset) < 2e-4, (fit.name, fit.onset_s, onset)
+        assert abs(fit.duration_s - H) < 2e-4, (fit.name, fit.duration_s, H)
+    # the dof count the two timing parameters of each recording
+    compared = sum(f.samples for f in res.demos) * pb.n
+    assert res.dof == compared - (len(pb.parameters) - 1) - 2 * len(demos)
+    assert "motion from" in res.summary()
+
+
+def test_onset_only_leaves_the_import_duration(padded) -> None:
+    pb, demos, _ = padded
+    res = ikkt.learn_robust(pb, demos, ikkt.RobustOptions(timing="onset"))
+    for fit, d in zip(res.demos, demos, strict=True):
+        assert fit.duration_s == pytest.approx(d.metadata["recording"]["motion_duration_s"])
+    # one sample too long at 100 Hz, and no θ explains that
+    assert not res.explained
+
+
+def test_import_timing_is_not_explained_and_the_verdict_says_why(padded) -> None:
+    pb, demos, _ = padded
+    res = ikkt.learn_robust(pb, demos, ikkt.RobustOptions(timing="import"))
+    assert not res.explained and res.misfit > 50, (res.misfit, res.verdict)
+    assert "3 of the recordings (a, b, c) had rest trimmed at import" in res.verdict
+    assert "timing was not fitted" in res.verdict
+    assert all(f.onset_s is None for f in res.demos)
+
+
+def test_recordings_over_the_horizon_keep_their_grid() -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        pb, motions = bench._motions(Path(tmp))
+    rng = np.random.default_rng(0)
+    demos = []
+    for scene, X, y in motions:
+        rec, _ = bench._recording(pb, X, 100.0, False, rng)
+        demos.append(to_demonstration(rec, pb, y, name=scene.name))
+    assert all("timed" not in d.metadata["recording"] for d in demos)  # nothing trimmed
+    res = ikkt.learn_robust(pb, demos)
+    assert res.explained and res.misfit < 2 and "rest trimmed" not in res.verdict
+    assert all(f.onset_s is None for f in res.demos)
+
+
+def test_cli_simulates_padded_recordings_and_learn_fits_their_timing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import json
+
+    from ikkt.cli import main
+
+    (tmp_path / "task.toml").write_text(bench.TASK)
+    (tmp_path / "scenes.toml").write_text(bench.SCENES)
+    theta = ",".join(f"{k}={v}" for k, v in bench.THETA.items())
+    argv = ["simulate", str(tmp_path / "task.toml"), "--env", str(tmp_path / "scenes.toml")]
+    argv += ["--theta", theta, "--rate", "100", "--noise", "1e-4", "--rest", "0.5"]
+    assert main([*argv, "-o", str(tmp_path / "rec")]) == 0
+    capsys.readouterr()
+    facts = json.loads((tmp_path / "rec" / "simulation.json").read_text())
+    assert facts["rest_s"] == 0.5 and all(0.5 <= r["onset_s"] < 0.51 for r in facts["recordings"])
+    argv = ["import", *(str(p) for p in sorted((tmp_path / "rec").glob("*.csv")))]
+    argv += ["--task", str(tmp_path / "task.toml"), "--env", str(tmp_path / "scenes.toml")]
+    assert main([*argv, "-o", str(tmp_path / "demos"), "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)["demonstrations"]
+    assert all(r["trimmed_start"] > 0 and r["timed_samples"] > 80 for r in rows)
+    demos = sorted(map(str, (tmp_path / "demos").glob("*.npz")))
+    argv = ["learn", str(tmp_path / "task.toml"), *demos, "-o", str(tmp_path / "m.json")]
+    assert main([*argv, "--json"]) == 0
+    rob = json.loads(capsys.readouterr().out)["robust"]
+    assert rob["explained"] and rob["misfit"] < 1.5, rob["verdict"]
+    total = sum(bench.THETA.values())
+    for k, v in bench.THETA.items():
+        assert abs(rob["theta"][k] - v / total) <= 3 * rob["std"][k], k
+    timing = {t["name"]: t for t in rob["timing"]}
+    for r, made in zip(rows, facts["recordings"], strict=True):
+        fit = timing[Path(r["demonstration"]).stem]
+        start = r["trimmed_start"] / 100.0  # the import's x₀ sample on the file's clock
+        assert abs(start + fit["onset_s"] - made["onset_s"]) < 3e-4, (fit, made)
+        assert fit["duration_s"] == pytest.approx(0.8, abs=3e-4)
+    code = main(["inspect", demos[0]])
+    assert code == 0 and "fits the motion's onset and duration there" in capsys.readouterr().out

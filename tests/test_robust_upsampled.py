@@ -111,7 +111,7 @@ def test_upsampled_recordings_are_judged_at_their_recorded_samples(folder: Path)
     assert res.explained and 0.6 < res.misfit < 1.6, res.summary()
     assert "noise explains the residual" in res.verdict and "recordings' samples" in res.verdict
     text = res.summary()
-    assert "of the recorded samples of 3 upsampled demos" in text
+    assert "of the recorded samples of 3 demos" in text
     for fit in res.demos:
         assert fit.recorded and fit.samples == 20 and 0.6 < fit.rms_over_sigma < 1.5
         assert f"at its 20 recorded samples = {fit.rms_over_sigma:.2f}× the difference-" in text

@@ -58,12 +58,26 @@ MAX_SAMPLES = 10_000_000
 
 
 # ----------------------------------------------------------------------------- simulate
-def sample_motion(points: np.ndarray, T: int, tau: float, rate: float) -> tuple[Any, Any]:
+def sample_motion(
+    points: np.ndarray, T: int, tau: float, rate: float, rest: float = 0.0, offset: float = 0.0
+) -> tuple[Any, Any, float]:
     """Samples at ``rate`` [Hz] from time 0 (``x₀``) to ``T·τ`` of a cubic spline through
-    ``points`` = ``[prefix; x_1..x_T]`` (``(k + T, n)``, ``k ≥ 1``; row ``i`` at ``(i − k + 1)·τ``).
+    ``points`` = ``[prefix; x_1..x_T]`` (``(k + T, n)``, ``k ≥ 1``; row ``i`` at ``(i − k + 1)·τ``),
+    and the motion's onset on the samples' clock (0).
+
+    With ``rest`` [s]: ``rest`` seconds at ``x₀`` before and at ``x_T`` after the motion as well,
+    the clock starting ``offset`` [s] (within a sample) before that rest, so that the onset
+    falls between two samples as in a real recording; the times start at 0.
     """
     k = points.shape[0] - T
     steps = T * tau * rate
+    if rest > 0:
+        from scipy.interpolate import CubicSpline
+
+        H = T * tau
+        spline = CubicSpline((np.arange(points.shape[0]) - k + 1) * tau, points, axis=0)
+        t = np.arange(-rest - offset, H + rest + 1e-9 / rate, 1.0 / rate)
+        return t - t[0], spline(np.clip(t, 0.0, H)), float(-t[0])
     if abs(steps - round(steps)) > 1e-6:
         raise InvalidInputError(
             f"--rate {rate:g} Hz does not give a whole number of samples in the task's "
@@ -73,7 +87,7 @@ def sample_motion(points: np.ndarray, T: int, tau: float, rate: float) -> tuple[
     from scipy.interpolate import CubicSpline  # loaded when used (0.2 s at every start)
 
     spline = CubicSpline((np.arange(points.shape[0]) - k + 1) * tau, points, axis=0)
-    return t, spline(t)
+    return t, spline(t), 0.0
 
 
 def _csv_text(header: list[str], cols: np.ndarray, time_digits: int) -> str:
@@ -96,7 +110,8 @@ def _simulate_one(
         raise InvalidInputError(f"scene {scene.name!r}: the solve did not converge ({sol.reason})")
     rate = args.rate if args.rate is not None else 1.0 / pb.tau
     points = pb.extended(sol.x, sol.prefix) if pb.order else np.vstack([pb.x0, sol.x])
-    t, q = sample_motion(points, pb.T, pb.tau, rate)
+    offset = float(rng.uniform(0.0, 1.0 / rate)) if args.rest > 0 else 0.0
+    t, q, onset = sample_motion(points, pb.T, pb.tau, rate, args.rest, offset)
     stamps = t + args.jitter * 1e-3 * rng.uniform(-1.0, 1.0, t.size)
     stamps[0] = 0.0
     q = q + args.noise * rng.standard_normal(q.shape)
@@ -113,6 +128,7 @@ def _simulate_one(
         "scene": scene.name,
         "samples": int(t.size),
         "rate_hz": rate,
+        "onset_s": onset,  # where the motion leaves x₀, on the file's clock (before jitter)
         "converged": sol.converged,
         "max_violation": sol.max_violation,
         "cost": sol.cost,
@@ -156,6 +172,7 @@ def _simulation_facts(
         "theta_normalised": {k: v / total for k, v in theta.items()},
         "noise_rad": args.noise,
         "jitter_ms": args.jitter,
+        "rest_s": args.rest,
         "rate_hz": rate,
         "time_unit": args.time_unit,
         "extra_columns": extras,
@@ -176,13 +193,13 @@ def _simulate(args: argparse.Namespace) -> Outcome:
     )
     pb = task.problem()
     theta = theta_for(pb, parse_theta(args.theta))
-    for name, v in (("--noise", args.noise), ("--jitter", args.jitter)):
+    for name, v in (("--noise", args.noise), ("--jitter", args.jitter), ("--rest", args.rest)):
         if not (math.isfinite(v) and v >= 0):
             raise InvalidInputError(f"{name} must be ≥ 0, got {v}")
     rate = args.rate if args.rate is not None else 1.0 / pb.tau  # --rate 0 is refused, not 1/τ
     if not rate > 0:
         raise InvalidInputError(f"--rate must be > 0 Hz, got {rate}")
-    samples = pb.T * pb.tau * rate + 1
+    samples = (pb.T * pb.tau + 2 * args.rest) * rate + 1
     note_size(f"T = {pb.T} steps, {samples:.0f} samples per recording at {rate:g} Hz")
     if samples > MAX_SAMPLES:
         raise InvalidInputError(
@@ -325,6 +342,7 @@ def _import_checked(
         **{k: meta.get(k) for k in ("trimmed_start", "trimmed_end", "noise_sigma", "start")},
         **{k: meta.get(k) for k in ("method", "time_scale", "x0_offset", "steps", "tau_s")},
         "own_horizon": own,
+        "timed_samples": len(meta["timed"]["t_s"]) if "timed" in meta else 0,
         "ignored": [*meta.get("ignored_columns", []), *meta.get("ignored_joints", [])],
         "warnings": meta.get("warnings", []),
     }
@@ -341,6 +359,8 @@ def _import_text(r: dict[str, Any]) -> str:
     )
     if r.get("own_horizon"):
         text += f", its own horizon T = {r['steps']} steps of {r['tau_s']:.4g} s"
+    if r.get("timed_samples"):
+        text += f", {r['timed_samples']} samples kept (ikkt learn fits the motion's timing)"
     if r["ignored"]:
         text += f"; ignored: {', '.join(r['ignored'])}"
     text += f"; max constraint violation {r['max_violation']:.2e}"
@@ -395,6 +415,11 @@ def _inspect_npz(path: Path) -> tuple[dict[str, Any], str]:
     if "recording" in meta:
         r = meta["recording"]
         lines.append(f"  imported from {r.get('source')} ({r.get('samples')} samples)")
+        if isinstance(r.get("timed"), dict):
+            lines.append(
+                f"  {len(r['timed']['t_s'])} samples kept at their recorded times: robust "
+                "learning fits the motion's onset and duration there"
+            )
     return facts, "\n".join(lines)
 
 
@@ -569,6 +594,15 @@ def register(sub: Any) -> None:
     p.add_argument("--jitter", type=nonnegative_float, default=0.0, help="timestamp jitter ± [ms]")
     p.add_argument(
         "--rate", type=positive_float, help="sampling rate [Hz], > 0 (default: the task's)"
+    )
+    p.add_argument(
+        "--rest",
+        type=nonnegative_float,
+        default=0.0,
+        metavar="SECONDS",
+        help="rest before and after the motion, the clock's offset random within a sample, as "
+        "in real recordings (default 0: the recording spans the horizon); simulation.json "
+        "gives each motion's onset",
     )
     p.add_argument("--extra-columns", help="extra columns (e.g. gripper), comma separated")
     p.add_argument("--time-unit", choices=["s", "ms"], default="s", help="time column unit")

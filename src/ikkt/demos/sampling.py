@@ -10,6 +10,7 @@ larger ``T``, :meth:`ikkt.Demonstration.resample`) records where those samples l
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Mapping
 from typing import Any
 
@@ -90,3 +91,10 @@ def upsampled_recording(
         "method": "linear",
         "sample_steps": [float(v) for v in to_new(steps)],
     }
+
+
+def grid_digest(x: Array) -> str:
+    """A digest of grid values ``x`` (their float64 bytes): a record made for them (the
+    import's ``timed`` samples) is used only while the values are the same."""
+    data = np.ascontiguousarray(np.asarray(x, dtype=np.float64)).tobytes()
+    return hashlib.sha1(data, usedforsecurity=False).hexdigest()[:16]

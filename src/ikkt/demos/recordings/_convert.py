@@ -56,6 +56,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ...errors import DemonstrationError
+from ..sampling import grid_digest
 from ._base import (
     Array,
     Demonstration,
@@ -262,7 +263,30 @@ def _on_grid(
     }
     if kt.size - 1 < T:  # sparser than the grid: where the samples are, for learning
         facts["sample_steps"] = [float(v) for v in (kt - t_a) * (T / D)]
+    if s > 0 or e < rec.K - 1:  # rest trimmed: the motion's timing is a guess, fitted later
+        facts["timed"] = timed_record(t, q, s, e, t_a, D, x)
     return x, pre, _metadata(rec, facts, notes)
+
+
+#: the samples after the motion's end kept for robust learning's timing fit: this fraction
+#: of the motion's samples (at least :data:`TAIL_MIN`)
+TAIL_SHARE = 0.1
+TAIL_MIN = 2
+
+
+def timed_record(t: Array, q: Array, s: int, e: int, t_a: float, D: float, x: Array) -> dict:
+    """``metadata["recording"]["timed"]``: the samples from ``x₀``'s (index ``s``) to ``x_T``'s
+    (``e``) and a tail of the rest after it, their times from ``t_a`` (where ``x₀`` was put),
+    the imported duration ``D`` and the grid's digest (robust learning fits the motion's
+    onset and duration at these samples while the grid values are the import's:
+    :mod:`ikkt.learning.robust.timing`)."""
+    end = min(q.shape[0], e + 1 + max(TAIL_MIN, math.ceil(TAIL_SHARE * (e - s))))
+    return {
+        "t_s": [float(v) for v in t[s:end] - t_a],
+        "q": q[s:end].tolist(),
+        "duration_s": D,
+        "grid_digest": grid_digest(x),
+    }
 
 
 def _far_start(src: str, robot: Robot, off: Array, notes: list[str]) -> None:

@@ -68,6 +68,7 @@ from .noise import NoiseEstimate, estimate_noise, noise_model
 from .options import RobustOptions
 from .problems import Problems, first_problem, per_demo_problems
 from .result import CramerRao, RobustDemoFit, RobustResult
+from .retime import retime, timed, untimed_note
 from .samples import recorded_samples, sparser_than_grid
 from .smooth import NOISE_GAIN, smoothed
 from .start import Ranking, Start, fit_one_step, reduce_start, starting_points
@@ -130,28 +131,7 @@ def learn_robust(
         again = _from_smoothed(problem, demo_list, opt, result, t0)
         if again is not None and again.explained:
             return again
-    return _trimmed_note(result, demo_list)
-
-
-def _trimmed_note(result: RobustResult, demos: Sequence[Demonstration]) -> RobustResult:
-    """An unexplained fit of recordings that had rest trimmed says that their start and end
-    lie on recorded samples, milliseconds from the motion's own: alone enough for a χ²/dof in
-    the hundreds (docs/recordings.md, step 3; benchmarks/bench_padded_recordings.py)."""
-    cut = [
-        d.name
-        for d in demos
-        if isinstance(meta := d.metadata.get("recording"), dict)
-        and int(meta.get("trimmed_start") or 0) + int(meta.get("trimmed_end") or 0) > 0
-    ]
-    if result.explained or not cut:
-        return result
-    note = (
-        f"; {len(cut)} of the recordings ({', '.join(cut)}) had rest trimmed at import: their "
-        "start and end lie on recorded samples, a few ms from the motion's own, which alone "
-        "can leave χ²/dof in the hundreds — record the motion over the task's horizon, or cut "
-        "the recordings at the commanded start and end (docs/recordings.md, step 3)"
-    )
-    return replace(result, verdict=result.verdict + note)
+    return untimed_note(result, demo_list)
 
 
 def _learn(
@@ -187,10 +167,14 @@ def _learn(
     _mark_unidentifiable(ranking, names, fit, unident)
     setup = FitSetup(problem, data, noise, opt, settings, fit)
     state = _fit_from_starts(setup, lins, ranking, exact, preferred=starts[0])
+    if timed(setup) and not exact:
+        setup, state = retime(setup, state)
     if not exact and noise.source == "differences" and opt.reweight:
         setup, state = reweight(setup, state)
     elif not exact:  # a given σ far above the data's noise: its tolerances are too coarse
         state = rescale_given(setup, state)
+    if timed(setup) and not exact:  # the timing at the final noise model
+        setup, state = retime(setup, state)
     state = reduce_state(setup, state, fisher=True)
     unrecovered = [
         d.name
@@ -269,7 +253,7 @@ def _inputs(
     if p == 0:
         raise LearningError("the problem has no cost parameters: add cost terms to learn")
     demo_list = load_demos(demos)
-    recorded = [recorded_samples(d) for d in demo_list]
+    recorded = [recorded_samples(d, opt.timing) for d in demo_list]
     noise = noise_model(problem, demo_list, opt, recorded)
     data = demo_data(per_demo_problems(problems, len(demo_list)), demo_list, noise, recorded)
     samples = sum(d.compared for d in data)

@@ -46,6 +46,7 @@ from .terms import (
     parameter_hessians,
     row_blocks,
 )
+from .timing import TimedSamples
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -66,7 +67,8 @@ class DemoData:
         problem: this demonstration's problem (the per-demonstration functions take it).
         samples: the recording's own samples when it was interpolated from a sparser
             recording (the misfit is measured there: the likelihood of independent noise at
-            the samples), else ``None``.
+            the samples), or at their recorder times with the motion's timing fitted
+            (:mod:`.timing`), else ``None``.
     """
 
     name: str
@@ -75,17 +77,29 @@ class DemoData:
     env: Mapping[str, Array]
     whiten: Array
     problem: MotionProblem
-    samples: RecordedSamples | None = None
+    samples: RecordedSamples | TimedSamples | None = None
 
     def residual(self, x: Array) -> Array:
         """``x − x̂`` where the noise is independent: ``(T, n)``, or ``(m, n)`` at the
         recording's ``m`` samples after ``x₀`` (:attr:`samples`)."""
-        return x - self.x if self.samples is None else self.samples.residual(x)
+        return x - self.x if self.samples is None else self.samples.residual(x, self.prefix)
+
+    def project(self, whitened: Array, x: Array) -> Array:
+        """Rows ``(m·n, c)`` of whitened residuals at the samples less their part along the
+        fitted timing's directions at ``x`` (:meth:`TimedSamples.project`)."""
+        s = self.samples
+        return whitened if s is None else s.project(whitened, x, self.prefix, self.whiten)
 
     def at_samples(self, d: Array) -> Array:
         """A ``(T, n, p)`` derivative of the trajectory where the residual is: ``(m, n, p)``
         at the recorded samples (:attr:`samples`), else itself."""
         return d if self.samples is None else np.einsum("mt,tjp->mjp", self.samples.read, d)
+
+    @property
+    def timing_parameters(self) -> int:
+        """The fitted timing parameters of this demonstration (the onset, and the duration
+        when fitted, of :class:`TimedSamples`; else 0)."""
+        return 0 if self.samples is None else self.samples.timing_parameters
 
     @property
     def compared(self) -> int:
@@ -440,7 +454,9 @@ def reduction(
 
 def _whitened_residual(lin: Linearisation, demo: DemoData, sol: DemoSolution) -> Array:
     """``ρ = Σ^{-1/2}(x̃ + dx − x̂)``, flat (at the recorded samples, :meth:`DemoData.residual`)."""
-    return (demo.residual(lin.x + sol.dx) @ demo.whiten.T).ravel()
+    x = lin.x + sol.dx
+    rho = (demo.residual(x) @ demo.whiten.T).ravel()
+    return demo.project(rho[:, None], x)[:, 0]
 
 
 def step_misfit(lin: Linearisation, demo: DemoData, step: QPStep) -> float:
@@ -475,13 +491,15 @@ def _sensitivities(
     sol = full[:N]
     dlam = np.zeros((lin.c.size, p))
     dlam[idx] = full[N:, :p]
-    Lw, m = demo.whiten, demo.compared
+    Lw, m, x = demo.whiten, demo.compared, lin.x + dx.reshape(T, n)
     Jw = np.einsum("ij,tjp->tip", Lw, demo.at_samples(sol[:, :p].reshape(T, n, p))).reshape(m, p)
+    Jw = demo.project(Jw, x)
     if fisher and frozen:
         F = Jw.T @ Jw
     elif fisher:
         Dw = np.einsum("ij,tjp->tip", Lw, demo.at_samples(sol[:, p:].reshape(T, n, p)))
-        F = Dw.reshape(m, p).T @ Dw.reshape(m, p)
+        Dw = demo.project(Dw.reshape(m, p), x)
+        F = Dw.T @ Dw
     else:
         F = np.full((p, p), np.nan)
     return Jw, F, dlam

@@ -28,6 +28,7 @@ from .result import RobustDemoFit, RobustResult
 from .samples import RecordedSamples
 from .start import TrialRejected, fit_one_step, reduce_all
 from .state import FitSetup, FitState
+from .timing import TimedSamples
 from .verdict import Misfit, misfit_verdict, too_low
 
 log = logging.getLogger(__name__)
@@ -52,7 +53,7 @@ def _residual_sigma(setup: FitSetup, state: FitState, floor: float) -> Array:
     n = data[0].x.shape[1]
     res = [d.residual(lin.x + s.dx) for d, lin, s in zip(data, state.lins, state.sols, strict=True)]
     sq = sum(np.sum(r**2, axis=0) for r in res)
-    dof = max((sum(r.size for r in res) - (int(setup.fit.sum()) - 1)) / n, 1.0)
+    dof = max((sum(r.size for r in res) - _fitted(setup)) / n, 1.0)
     return np.maximum(np.sqrt(np.asarray(sq) / dof), floor)
 
 
@@ -93,10 +94,16 @@ def reweight(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
     )
 
 
+def _fitted(setup: FitSetup) -> int:
+    """The fitted parameters: θ's on the simplex and every recording's timing."""
+    return int(setup.fit.sum()) - 1 + sum(d.timing_parameters for d in setup.data)
+
+
 def _dof(setup: FitSetup) -> int:
     """Degrees of freedom of the misfit: the values compared (where the noise is independent,
-    :attr:`DemoData.compared`) less the fitted parameters on the simplex (at least 1)."""
-    return max(sum(d.compared for d in setup.data) - (int(setup.fit.sum()) - 1), 1)
+    :attr:`DemoData.compared`) less the fitted parameters (θ on the simplex, the recordings'
+    timing; at least 1)."""
+    return max(sum(d.compared for d in setup.data) - _fitted(setup), 1)
 
 
 def rescale_given(setup: FitSetup, state: FitState) -> FitState:
@@ -356,7 +363,7 @@ def demo_data(
     problems: Sequence[MotionProblem],
     demos: Sequence[Demonstration],
     noise: NoiseEstimate,
-    recorded: Sequence[RecordedSamples | None] | None = None,
+    recorded: Sequence[RecordedSamples | TimedSamples | None] | None = None,
 ) -> list[DemoData]:
     """Each demonstration checked against its problem (``problems[i]`` for ``demos[i]``),
     with its recorded samples (``recorded[i]``, default none)."""
@@ -366,6 +373,8 @@ def demo_data(
     recs = list(recorded) if recorded is not None else [None] * len(demos)
     for pb, d, r in zip(problems, demos, recs, strict=True):
         x, prefix, env = d.check(pb)
+        if isinstance(r, TimedSamples) and r.k != prefix.shape[0]:
+            r = replace(r, k=int(prefix.shape[0]))  # the problem's prefix (the file had none)
         out.append(DemoData(d.name, np.asarray(x, dtype=float), prefix, env, whiten, pb, r))
     return out
 
@@ -549,6 +558,8 @@ def _demo_fits(
                 min_inequality_multiplier=float(np.min(s.lam[ineq], initial=np.inf)),
                 samples=int(e.shape[0]),
                 recorded=d.samples is not None,
+                onset_s=d.samples.onset if isinstance(d.samples, TimedSamples) else None,
+                duration_s=d.samples.duration if isinstance(d.samples, TimedSamples) else None,
             )
         )
     return fits, chi2

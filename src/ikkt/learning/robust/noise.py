@@ -15,6 +15,7 @@ from ...problem import MotionProblem
 from ..learner import demonstrations
 from .options import RobustOptions
 from .samples import RecordedSamples, recorded_samples
+from .timing import TimedSamples
 
 Array = NDArray[np.float64]
 
@@ -51,7 +52,7 @@ def estimate_noise(
     order: int = 4,
     min_samples: int = 30,
     floor: float = 1e-9,
-    recorded: Sequence[RecordedSamples | None] | None = None,
+    recorded: Sequence[RecordedSamples | TimedSamples | None] | None = None,
 ) -> NoiseEstimate:
     """σ per joint from high-order differences of the recordings (no model needed).
 
@@ -120,7 +121,7 @@ def noise_model(
     problem: MotionProblem,
     demos: Sequence[Demonstration],
     opt: RobustOptions,
-    recorded: Sequence[RecordedSamples | None] | None = None,
+    recorded: Sequence[RecordedSamples | TimedSamples | None] | None = None,
 ) -> NoiseEstimate:
     n = problem.n
     if opt.covariance is not None:  # finite, symmetric, positive definite: RobustOptions

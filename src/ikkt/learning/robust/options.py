@@ -89,6 +89,13 @@ class RobustOptions:
             the family misses part of the cost (the mismatch experiment's 7e4–2e5, the
             drawer's 2e6, a reach whose teacher also kept a posture 1.6e5), a restart is not
             expected to reach the noise level, and it would cost two more fits.
+        timing: for recordings whose rest the import trimmed (it keeps their samples,
+            ``metadata["recording"]["timed"]``): ``"fit"`` (default) compares them at their
+            recorded samples and fits each motion's onset and duration on the recorder's
+            clock with θ (:mod:`ikkt.learning.robust.timing`); ``"onset"`` fits the onset
+            only (the import's duration); ``"import"`` keeps the import's timing and grid
+            values (the behaviour before: on recordings padded with rest χ²/dof 480–6,300
+            and θ off by 25–100 %, ``benchmarks/bench_padded_recordings.py``).
     """
 
     sigma: float | ArrayLike | None = None
@@ -115,6 +122,7 @@ class RobustOptions:
     exact_tol: float = 1e-16
     smoothed_start: bool = True
     restart_misfit_max: float = 1e4
+    timing: str = "fit"
 
     def __post_init__(self) -> None:
         self.check()
@@ -152,6 +160,10 @@ class RobustOptions:
                 raise InvalidInputError(
                     f"RobustOptions.{name} must be an integer {want}, got {v!r}"
                 )
+        if self.timing not in ("fit", "onset", "import"):
+            raise InvalidInputError(
+                f"RobustOptions.timing must be 'fit', 'onset' or 'import', got {self.timing!r}"
+            )
         if self.init not in ("plain", "uniform"):
             raise InvalidInputError(
                 f"RobustOptions.init must be 'plain' or 'uniform', got {self.init!r}"

@@ -34,8 +34,14 @@ class RobustDemoFit:
         min_inequality_multiplier: smallest active inequality multiplier (``inf`` with none).
         samples: the configurations ``rms`` and ``chi2`` are over: the time steps ``T``, or
             the recorded samples after ``x₀`` when ``recorded``.
-        recorded: the demonstration was interpolated from a recording sparser than its grid
-            and is compared at the recording's own samples (where its noise is independent).
+        recorded: the demonstration is compared at the recording's own samples (where its
+            noise is independent): a recording sparser than the grid, or one whose timing
+            was fitted.
+        onset_s: when the timing was fitted (:mod:`ikkt.learning.robust.timing`), where the
+            motion leaves ``x₀`` [s] on the recording's clock, from the sample the import
+            took as ``x₀``; else ``None``.
+        duration_s: with ``onset_s``, the motion's fitted duration on the recording's clock
+            [s] (its grid has ``T`` steps of ``duration_s/T``).
     """
 
     name: str
@@ -49,6 +55,8 @@ class RobustDemoFit:
     min_inequality_multiplier: float
     samples: int = 0
     recorded: bool = False
+    onset_s: float | None = None
+    duration_s: float | None = None
 
 
 @dataclass
@@ -152,7 +160,7 @@ class RobustResult:
 
         ref = self.noise_reference
         if ref.recorded:  # differenced at the recordings' own samples
-            src["differences"] += f" of the recorded samples of {ref.recorded} upsampled demos"
+            src["differences"] += f" of the recorded samples of {ref.recorded} demos"
 
         def fmt(v: Array) -> str:
             return ", ".join(f"{s:.2e}" for s in v)
@@ -189,6 +197,8 @@ class RobustResult:
         which = "given" if ref.source in ("given", "covariance") else "difference-estimated"
         for d in self.demos:
             at = f" at its {d.samples} recorded samples" if d.recorded else ""
+            if d.onset_s is not None and d.duration_s is not None:
+                at += f" (motion from {1e3 * d.onset_s:+.2f} ms, {d.duration_s:.5g} s)"
             lines.append(
                 f"  demo {d.name}: RMS x̃ − x̂ {d.rms:.2e} rad{at} = {d.rms_over_sigma:.2f}× the "
                 f"{which} σ, {d.n_active} active rows, violation {d.max_violation:.1e}"

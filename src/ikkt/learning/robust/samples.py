@@ -25,7 +25,8 @@ from numpy.typing import NDArray
 
 from ...demos import Demonstration
 from ...demos.recordings import interpolation_matrix
-from ...demos.sampling import sample_positions, sparser
+from ...demos.sampling import grid_digest, sample_positions, sparser
+from .timing import TimedSamples, timed_samples
 
 Array = NDArray[np.float64]
 #: the recovered samples must reproduce the grid values to this, relative to their size
@@ -55,17 +56,42 @@ class RecordedSamples:
         """The samples after ``x₀`` (the fitted ones; ``x₀`` is the fixed start)."""
         return int(self.read.shape[0])
 
-    def residual(self, x: Array) -> Array:
-        """``(m, n)`` the trajectory ``x`` ``(T, n)`` minus the recording, at its samples."""
+    #: no timing is fitted (the samples' positions are the import's)
+    timing_parameters = 0
+
+    def residual(self, x: Array, prefix: Array | None = None) -> Array:
+        """``(m, n)`` the trajectory ``x`` ``(T, n)`` minus the recording, at its samples
+        (``prefix``: not needed, the samples compared lie after ``x₀``)."""
         out: Array = self.read @ x - self.values[self.values.shape[0] - self.count :]
         return out
 
+    def project(self, whitened: Array, x: Array, prefix: Array, whiten: Array) -> Array:
+        """``whitened`` itself: no timing to project out (:meth:`TimedSamples.project`)."""
+        return whitened
 
-def recorded_samples(demo: Demonstration) -> RecordedSamples | None:
-    """The recorded samples of ``demo`` when it was imported from a recording sparser than
-    its grid or resampled to more steps (``metadata["recording"]``), else ``None`` (also when
-    the grid values are not the interpolation of any samples, e.g. noise was added after)."""
+
+def recorded_samples(
+    demo: Demonstration, timing: str = "fit"
+) -> RecordedSamples | TimedSamples | None:
+    """The recorded samples of ``demo`` at their recorder times when the import kept them
+    (``metadata["recording"]["timed"]``: the timing is fitted, :mod:`.timing`); else when it
+    was imported from a recording sparser than its grid or resampled to more steps, its
+    samples recovered from the grid; else ``None`` (also when the grid values are not the
+    interpolation of any samples, e.g. noise was added after). ``timing``
+    (:attr:`~ikkt.learning.robust.RobustOptions.timing`): ``"import"`` ignores the timed
+    samples, ``"onset"`` fits the onset only.
+
+    The timed samples are used only while the grid values are the import's (their digest
+    matches): a demonstration smoothed, resampled or edited after the import is compared on
+    its grid."""
     meta = demo.metadata.get("recording")
+    timed = meta.get("timed") if isinstance(meta, Mapping) else None
+    if (
+        timing != "import"
+        and isinstance(timed, Mapping)
+        and timed.get("grid_digest") == grid_digest(demo.x)
+    ):
+        return _timed(demo, timed, meta.get("rate_hz"), timing == "fit")  # type: ignore[union-attr]
     if not isinstance(meta, Mapping) or meta.get("method") not in ("linear", "cubic"):
         return None
     T = demo.T
@@ -88,3 +114,17 @@ def sparser_than_grid(demo: Demonstration) -> bool:
     """Whether ``demo`` was interpolated from fewer samples than its grid has (its metadata
     says so, whether or not the samples can be recovered: :func:`ikkt.demos.sampling.sparser`)."""
     return sparser(demo.metadata.get("recording"), demo.T, demo.tau)
+
+
+def _timed(demo: Demonstration, timed: Mapping, rate: object, duration: bool) -> TimedSamples:
+    """The kept samples of ``metadata["recording"]["timed"]`` (``t_s``, ``q``, ``duration_s``)."""
+    k = 1 if demo.prefix is None else int(demo.prefix.shape[0])
+    return timed_samples(
+        np.asarray(timed["t_s"], dtype=np.float64),
+        np.asarray(timed["q"], dtype=np.float64),
+        demo.T,
+        k,
+        float(timed["duration_s"]),
+        duration,
+        None if rate is None else float(rate),  # type: ignore[arg-type]
+    )

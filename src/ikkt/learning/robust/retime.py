@@ -1,0 +1,95 @@
+"""The timing loop of robust learning for recordings compared at their recorder times.
+
+The fit's Gauss–Newton system has each recording's timing projected out
+(:meth:`~.timing.TimedSamples.project`), so θ's steps already allow for it; after the fit
+converges, each timing takes the Gauss–Newton step of its residual at the fitted motion
+(:meth:`~.timing.TimedSamples.step_to`) and the fit continues from where it stopped, until no
+timing moves by more than :data:`SETTLED` steps (a variable-projection fit, alternated only
+in its nuisance update).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import replace
+
+from ...demos import Demonstration
+from ...errors import LearningError
+from .fit import iterate, reduce_state
+from .result import RobustResult
+from .state import FitSetup, FitState
+from .timing import TimedSamples
+
+log = logging.getLogger(__name__)
+#: the timing has settled when no onset moves by more than this many grid steps (and no
+#: duration by this fraction of a step over the horizon)
+SETTLED = 1e-4
+#: timing updates at most
+MAX_ROUNDS = 20
+
+
+def timed(setup: FitSetup) -> bool:
+    """Whether any demonstration of ``setup`` is compared at its recorder times."""
+    return any(isinstance(d.samples, TimedSamples) for d in setup.data)
+
+
+def retime(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
+    """``(setup, state)`` with every recording's timing fitted (see the module); unchanged
+    when none is timed."""
+    for rounds in range(1, MAX_ROUNDS + 1):
+        data, moved = [], 0.0
+        for d, lin, sol in zip(setup.data, state.lins, state.sols, strict=True):
+            if not isinstance(d.samples, TimedSamples):
+                data.append(d)
+                continue
+            step, new = d.samples.step_to(lin.x + sol.dx, d.prefix, d.whiten)
+            moved = max(moved, abs(float(step[0])), d.samples.T * abs(float(step[-1])))
+            data.append(replace(d, samples=new))
+        trial = replace(setup, data=data)
+        log.debug("robust: timing round %d moves it by %.3g steps", rounds, moved)
+        try:
+            reduced = reduce_state(trial, state)
+            if moved > SETTLED:
+                more = iterate(trial, reduced, one_step=False)
+                reduced = replace(
+                    more,
+                    iterations=state.iterations + more.iterations,
+                    history=state.history + more.history,
+                    from_forward=state.from_forward,
+                )
+        except LearningError as exc:  # keep the last timing that the fit converged at
+            log.warning("robust: the fit at the next timing failed (%s); kept the last", exc)
+            return setup, state
+        setup, state = trial, reduced
+        if moved <= SETTLED:
+            log.info("robust: timing settled after %d round(s)", rounds)
+            return setup, state
+    log.warning("robust: the timing still moved after %d rounds (kept the last)", MAX_ROUNDS)
+    return setup, state
+
+
+def untimed_note(result: RobustResult, demos: Sequence[Demonstration]) -> RobustResult:
+    """An unexplained fit of recordings that had rest trimmed and whose timing was not fitted
+    (``RobustOptions.timing="import"``, or files imported before the import kept the samples)
+    says that their start and end lie on recorded samples, milliseconds from the motion's own:
+    alone enough for a χ²/dof in the hundreds (docs/recordings.md, step 3;
+    benchmarks/bench_padded_recordings.py)."""
+    cut = [
+        d.name
+        for d, fit in zip(demos, result.demos, strict=True)
+        if isinstance(meta := d.metadata.get("recording"), dict)
+        and int(meta.get("trimmed_start") or 0) + int(meta.get("trimmed_end") or 0) > 0
+        and fit.onset_s is None  # its timing was not fitted
+    ]
+    if result.explained or not cut:
+        return result
+    note = (
+        f"; {len(cut)} of the recordings ({', '.join(cut)}) had rest trimmed at import: their "
+        "start and end lie on recorded samples, a few ms from the motion's own, which alone "
+        "can leave χ²/dof in the hundreds, and their timing was not fitted — fit it "
+        "(RobustOptions.timing='fit', the default, on recordings imported by this release: "
+        "re-import older files), or cut the recordings at the commanded start and end "
+        "(docs/recordings.md, step 3)"
+    )
+    return replace(result, verdict=result.verdict + note)

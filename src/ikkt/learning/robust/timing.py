@@ -1,0 +1,172 @@
+"""A recording's own samples at their recorder times, with the motion's timing fitted.
+
+Real recordings hold rest before and after the motion, and the recorder's clock is not the
+motion's: the motion leaves ``x₀`` between two samples. The import places ``x₀`` and ``x_T`` on
+recorded samples (:func:`ikkt.demos.recordings.to_demonstration`), which is off by up to a
+sample plus what stays within the noise band; at 0.5 rad/s a shift of 1 ms moves every grid
+value by 5e-4 rad, five times encoder noise (``benchmarks/bench_padded_recordings.py``).
+
+So the likelihood is taken where the noise is independent — at the recorded samples — and the
+motion's timing is estimated with θ. The motion of a demonstration is its grid trajectory
+``x_{1−k}..x_T`` (prefix and fitted values) joined by a cubic spline (not-a-knot, through the
+prefix: the motion leaves ``x₀`` at rest as the problem's prefix says), at rest at ``x₀`` before
+step 0 and at ``x_T`` after step ``T``. A sample recorded at time ``s`` lies at step
+``p = (s − t₀)/h``: ``t₀`` is the onset on the recorder's clock, ``h`` the recorder's time per
+grid step (the motion's duration over ``T``). Both are nuisance parameters of each
+demonstration, projected out of the misfit's Gauss–Newton system (variable projection:
+:meth:`TimedSamples.project`), then updated by the Gauss–Newton step of the fit's residual
+(:meth:`TimedSamples.step`) until they settle (:func:`ikkt.learning.robust.fit.retime`).
+
+The whole motion determines them: the onset to ≈ σ/(speed·√samples), far below a sample.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from functools import cached_property
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.interpolate import CubicSpline
+
+Array = NDArray[np.float64]
+#: the largest timing change of one Gauss–Newton step: the onset by a grid step, ``h`` by 5 %
+MAX_STEP = np.array([1.0, 0.05])
+
+
+@dataclass(frozen=True)
+class TimedSamples:
+    """The compared samples of one recording and where the motion lies on its clock.
+
+    Attributes:
+        times: ``(m,)`` recorder times of the samples [s], increasing (0 at the sample the
+            import took as ``x₀``).
+        values: ``(m, n)`` the recorded samples.
+        onset: ``t₀`` [s], where the motion leaves ``x₀`` (grid step 0).
+        step: ``h`` [s], the recorder's time per grid step.
+        T: the grid's steps; k: the prefix's rows (the problem's order).
+        duration_fitted: whether ``h`` is fitted (else only ``t₀``).
+        rate_hz: the recording's sampling rate [Hz] (``None`` when not uniform).
+    """
+
+    times: Array
+    values: Array
+    onset: float
+    step: float
+    T: int
+    k: int
+    duration_fitted: bool = True
+    rate_hz: float | None = None
+
+    @property
+    def count(self) -> int:
+        """The compared samples."""
+        return int(self.times.size)
+
+    @property
+    def timing_parameters(self) -> int:
+        """The fitted timing parameters: the onset, and ``h`` when the duration is fitted."""
+        return 2 if self.duration_fitted else 1
+
+    @property
+    def duration(self) -> float:
+        """The motion's duration on the recorder's clock [s]: ``T·h``."""
+        return self.T * self.step
+
+    @cached_property
+    def positions(self) -> Array:
+        """``(m,)`` where the samples lie, in grid steps (``p = (s − t₀)/h``)."""
+        out: Array = (self.times - self.onset) / self.step
+        return out
+
+    @cached_property
+    def _basis(self) -> tuple[Array, Array]:
+        """The spline's value and slope (per step) at the samples as ``(m, k + T)`` matrices
+        of the trajectory ``[prefix; x]``; both clipped to the rest outside ``[0, T]``."""
+        k, T = self.k, self.T
+        nodes = np.arange(1 - k, T + 1, dtype=np.float64)
+        if nodes.size < 2:
+            raise ValueError("a timed recording needs a grid of at least 2 nodes")
+        spline = CubicSpline(nodes, np.eye(nodes.size), axis=0)
+        p = self.positions
+        at = np.clip(p, 0.0, float(T))
+        value = np.asarray(spline(at))
+        slope = np.asarray(spline(at, 1))
+        slope[(p <= 0.0) | (p >= T)] = 0.0
+        return value, slope
+
+    @property
+    def read(self) -> Array:
+        """``(m, T)`` the values at the samples of a grid trajectory ``x_1..x_T`` (its part of
+        the motion; the prefix's is constant)."""
+        return self._basis[0][:, self.k :]
+
+    def motion(self, x: Array, prefix: Array) -> Array:
+        """``(m, n)`` the motion of the grid trajectory ``x`` ``(T, n)`` after ``prefix``
+        ``(k, n)`` at the samples."""
+        out: Array = self._basis[0] @ np.vstack([prefix, x])
+        return out
+
+    def residual(self, x: Array, prefix: Array) -> Array:
+        """``(m, n)`` the motion of ``x`` minus the recording, at its samples."""
+        return self.motion(x, prefix) - self.values
+
+    def jacobian(self, x: Array, prefix: Array) -> Array:
+        """``(m, n, q)`` the residual's derivative with respect to the fitted timing: the
+        onset in steps (``t₀/h``), then ``log h`` when the duration is fitted."""
+        slope = self._basis[1] @ np.vstack([prefix, x])  # dx/dp at the samples
+        cols = [-slope]
+        if self.duration_fitted:
+            cols.append(-self.positions[:, None] * slope)
+        return np.stack(cols, axis=2)
+
+    def project(self, whitened: Array, x: Array, prefix: Array, whiten: Array) -> Array:
+        """``whitened`` ``(m·n, c)`` (rows of whitened residuals at the samples) without its
+        part along the whitened timing directions at ``x``: the misfit minimised over the
+        timing to first order (variable projection)."""
+        G = np.einsum("ij,mjq->miq", whiten, self.jacobian(x, prefix))
+        Q = np.linalg.qr(G.reshape(whitened.shape[0], -1))[0]
+        out: Array = whitened - Q @ (Q.T @ whitened)
+        return out
+
+    def step_to(self, x: Array, prefix: Array, whiten: Array) -> tuple[Array, TimedSamples]:
+        """The Gauss–Newton step of the timing for the trajectory ``x`` (``(q,)``: onset in
+        steps, ``log h``; at most :data:`MAX_STEP`) and the samples retimed by it."""
+        G = np.einsum("ij,mjq->miq", whiten, self.jacobian(x, prefix))
+        r = self.residual(x, prefix) @ whiten.T
+        q = G.shape[2]
+        d = np.linalg.lstsq(G.reshape(-1, q), -r.ravel(), rcond=None)[0]
+        d = np.clip(d, -MAX_STEP[:q], MAX_STEP[:q])  # the linearisation holds within these
+        return d, self.retimed(d)
+
+    def retimed(self, d: Array) -> TimedSamples:
+        """These samples with the onset moved by ``d[0]`` steps and ``h`` scaled by
+        ``exp(d[1])`` (when the duration is fitted)."""
+        onset = self.onset + float(d[0]) * self.step
+        step = self.step * float(np.exp(d[1])) if self.duration_fitted else self.step
+        return replace(self, onset=onset, step=step)
+
+
+def timed_samples(
+    times: Array,
+    values: Array,
+    T: int,
+    k: int,
+    duration: float,
+    duration_fitted: bool = True,
+    rate_hz: float | None = None,
+) -> TimedSamples:
+    """The samples of a recording whose motion the import placed from time 0 (its ``x₀``
+    sample) over ``duration`` seconds, compared from the first sample after ``x₀``."""
+    t = np.asarray(times, dtype=np.float64)
+    after = t > 0.0
+    return TimedSamples(
+        times=t[after],
+        values=np.asarray(values, dtype=np.float64)[after],
+        onset=0.0,
+        step=float(duration) / T,
+        T=T,
+        k=k,
+        duration_fitted=duration_fitted,
+        rate_hz=rate_hz,
+    )

@@ -1,0 +1,134 @@
+"""The timed samples of a recording (:mod:`ikkt.learning.robust.timing`): the motion at the
+samples, its derivative with respect to the timing, the projection and the timing's step."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ikkt
+from ikkt.demos.recordings import Recording, to_demonstration
+from ikkt.demos.sampling import grid_digest
+from ikkt.learning.robust.samples import recorded_samples
+from ikkt.learning.robust.timing import TimedSamples, timed_samples
+
+T, K, N = 12, 2, 3
+MOVE = np.array([0.5, -0.3, 0.2, -0.4, 0.1, 0.3, -0.2])
+
+
+def _grid(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """A smooth grid trajectory ``x_1..x_T`` leaving ``x₀`` at rest, and its prefix."""
+    rng = np.random.default_rng(seed)
+    s = np.arange(1, T + 1) / T
+    shape = 3 * s**2 - 2 * s**3  # rest at both ends
+    x0 = rng.normal(size=N)
+    x = x0 + np.outer(shape, rng.normal(size=N))
+    return x, np.tile(x0, (K, 1))
+
+
+def _samples(onset: float, step: float, rate: float = 97.0, fitted: bool = True) -> TimedSamples:
+    times = np.arange(-0.05, T * 0.04 + 0.08, 1.0 / rate)
+    return TimedSamples(times, np.zeros((times.size, N)), onset, step, T, K, fitted)
+
+
+def test_samples_on_the_grid_read_its_values() -> None:
+    x, pre = _grid()
+    times = np.arange(0, T + 3) * 0.04  # steps 0..T and two after the end
+    ts = timed_samples(times, np.zeros((times.size, N)), T, K, T * 0.04)
+    assert ts.count == T + 2  # x₀'s sample (time 0) is not compared
+    assert ts.duration == pytest.approx(T * 0.04)
+    got = ts.motion(x, pre)
+    np.testing.assert_allclose(got[:T], x, atol=1e-12)
+    np.testing.assert_allclose(got[T:], np.tile(x[-1], (2, 1)), atol=1e-12)  # rest after
+
+
+def test_before_the_onset_the_motion_is_at_rest() -> None:
+    x, pre = _grid()
+    ts = _samples(onset=0.013, step=0.04)
+    before = ts.positions <= 0
+    assert np.any(before)
+    np.testing.assert_allclose(ts.motion(x, pre)[before], np.tile(pre[-1], (before.sum(), 1)))
+
+
+@pytest.mark.parametrize("fitted", [True, False])
+def test_timing_jacobian_matches_finite_differences(fitted: bool) -> None:
+    x, pre = _grid(1)
+    ts = _samples(onset=0.0071, step=0.0413, fitted=fitted)
+    ts = TimedSamples(ts.times, np.random.default_rng(2).normal(size=(ts.count, N)), *(
+        ts.onset, ts.step, T, K, fitted))  # fmt: skip
+    J = ts.jacobian(x, pre)
+    assert J.shape == (ts.count, N, 2 if fitted else 1)
+    eps = 1e-6
+    for j in range(J.shape[2]):
+        d = np.zeros(2)
+        d[j] = eps
+        up, down = ts.retimed(d).residual(x, pre), ts.retimed(-d).residual(x, pre)
+        np.testing.assert_allclose((up - down) / (2 * eps), J[:, :, j], atol=1e-6)
+    assert np.max(np.abs(J)) > 1e-2  # the samples inside the motion move with the timing
+
+
+def test_projection_removes_the_timing_directions() -> None:
+    x, pre = _grid(3)
+    ts = _samples(onset=0.004, step=0.04)
+    W = np.diag([2.0, 0.5, 1.0])
+    G = np.einsum("ij,mjq->miq", W, ts.jacobian(x, pre)).reshape(-1, 2)
+    A = np.random.default_rng(4).normal(size=(ts.count * N, 3))
+    P = ts.project(A, x, pre, W)
+    np.testing.assert_allclose(G.T @ P, 0.0, atol=1e-9)
+    np.testing.assert_allclose(ts.project(P, x, pre, W), P, atol=1e-12)
+
+
+def test_the_timing_step_finds_onset_and_duration() -> None:
+    x, pre = _grid(5)
+    true = _samples(onset=0.0123, step=0.0417)
+    rec = TimedSamples(true.times, true.motion(x, pre), 0.0, 0.04, T, K)  # exact samples
+    W = np.eye(N) / 1e-4
+    for _ in range(8):
+        d, rec = rec.step_to(x, pre, W)
+    assert abs(rec.onset - true.onset) < 1e-9 and abs(rec.step - true.step) < 1e-10
+    assert np.max(np.abs(d)) < 1e-8
+
+
+def test_the_import_keeps_the_samples_of_a_trimmed_recording() -> None:
+    robot = ikkt.robots.panda()
+    pb = ikkt.MotionProblem(robot, T=20, tau=0.04)
+    t = np.arange(0, 1.6, 0.01)
+    s = np.clip((t - 0.4) / 0.8, 0, 1)
+    q = pb.x0 + np.outer(3 * s**2 - 2 * s**3, MOVE)
+    q = q + np.random.default_rng(0).normal(scale=1e-4, size=q.shape)
+    rec = Recording(t=t, q=q, joint_names=robot.joint_names, source="rec.csv")
+    d = to_demonstration(rec, pb)
+    meta = d.metadata["recording"]
+    timed = meta["timed"]
+    assert meta["trimmed_start"] > 0 and meta["trimmed_end"] > 0
+    s0, e0 = meta["trimmed_start"], len(t) - 1 - meta["trimmed_end"]
+    assert timed["t_s"][0] == 0.0 and len(timed["t_s"]) > e0 - s0 + 1  # a tail of rest
+    np.testing.assert_allclose(timed["q"], q[s0 : s0 + len(timed["t_s"])])
+    assert timed["duration_s"] == pytest.approx(meta["motion_duration_s"])
+    assert timed["grid_digest"] == grid_digest(d.x)
+    ts = recorded_samples(d)
+    assert isinstance(ts, TimedSamples) and ts.count == len(timed["t_s"]) - 1
+    assert ts.step == pytest.approx(meta["motion_duration_s"] / 20)
+    assert recorded_samples(d, "import") is None
+    assert recorded_samples(d, "onset").duration_fitted is False  # type: ignore[union-attr]
+    # values changed after the import (noise, smoothing, edits): compared on the grid
+    assert not isinstance(recorded_samples(d.copy(x=d.x + 1e-6)), TimedSamples)
+
+
+def test_timed_samples_survive_a_file(tmp_path) -> None:
+    robot = ikkt.robots.panda()
+    pb = ikkt.MotionProblem(robot, T=20, tau=0.04)
+    t = np.arange(0, 1.6, 0.01)
+    s = np.clip((t - 0.4) / 0.8, 0, 1)
+    q = pb.x0 + np.outer(3 * s**2 - 2 * s**3, MOVE)
+    d = to_demonstration(Recording(t=t, q=q, joint_names=robot.joint_names, source="r"), pb)
+    back = ikkt.Demonstration.load(d.save(tmp_path / "d.npz"))
+    a, b = recorded_samples(d), recorded_samples(back)
+    assert isinstance(a, TimedSamples) and isinstance(b, TimedSamples)
+    np.testing.assert_array_equal(a.times, b.times)
+    np.testing.assert_array_equal(a.values, b.values)
+
+
+def test_timing_option_is_checked() -> None:
+    with pytest.raises(ikkt.InvalidInputError, match="RobustOptions.timing"):
+        ikkt.RobustOptions(timing="guess")
