@@ -1,6 +1,7 @@
 """Recordings with rest before and after the motion: how well ``ikkt import`` finds the motion.
 
-Run: ``python benchmarks/bench_padded_recordings.py [-o out/padded.json] [--rates 25 100]``.
+Run: ``python benchmarks/bench_padded_recordings.py [-o out/padded.json] [--rates 25 100]
+[--seeds 10]``.
 
 Real recordings hold rest before and after the motion, and the recorder's clock is not the
 motion's: the motion starts between two samples. ``ikkt import`` trims the rest (rest ends
@@ -22,7 +23,9 @@ measures what the import and the robust fit make of them:
 
 Per rate, kind and timing it reports the import's onset and end errors against the true
 ones [ms], the fitted ones when fitted [µs], the robust fit's χ²/dof, whether noise explains
-it, and θ's largest relative error over its standard deviation.
+it, and θ's largest relative error over its standard deviation. With ``--seeds N`` also the
+calibration of the timed fit over ``N`` noise draws and clock offsets per rate (how often
+noise explains it, χ²/dof, θ's errors in its reported standard deviations).
 """
 
 from __future__ import annotations
@@ -133,10 +136,55 @@ def _row(
     }
 
 
+def calibration(rates: list[float], seeds: int) -> list[dict[str, Any]]:
+    """Per rate, the padded recordings with the timing fitted over ``seeds`` noise draws and
+    clock offsets: how often noise explains the fit, its χ²/dof, and θ's errors in its own
+    standard deviations (``z``: mean ≈ 0 and RMS ≈ 1 when the reported σ are right)."""
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        pb, motions = _motions(Path(tmp))
+    truth = np.array(list(THETA.values())) / sum(THETA.values())
+    for rate in rates:
+        z, misfit, explained, err = [], [], 0, []
+        for seed in range(seeds):
+            rng = np.random.default_rng(100 + seed)
+            demos = [
+                to_demonstration(_recording(pb, X, rate, True, rng)[0], pb, y, name=sc.name)
+                for sc, X, y in motions
+            ]
+            res = ikkt.learn_robust(pb, demos)
+            est = np.array([res.theta[k] for k in THETA])
+            z.append((est - truth) / np.array([res.std[k] for k in THETA]))
+            misfit.append(res.misfit)
+            explained += bool(res.explained)
+            err.append(float(np.max(np.abs(est - truth) / truth)))
+        zz = np.array(z)
+        out.append(
+            {
+                "rate_hz": rate,
+                "seeds": seeds,
+                "explained": explained,
+                "misfit_median": float(np.median(misfit)),
+                "misfit_max": float(np.max(misfit)),
+                "z_mean": zz.mean(axis=0).tolist(),
+                "z_rms": np.sqrt((zz**2).mean(axis=0)).tolist(),
+                "theta_error_median": float(np.median(err)),
+                "theta_error_max": float(np.max(err)),
+            }
+        )
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("-o", "--output", help="write the rows as JSON")
     ap.add_argument("--rates", type=float, nargs="+", default=[25.0, 100.0, 500.0])
+    ap.add_argument(
+        "--seeds",
+        type=int,
+        default=0,
+        help="also the calibration over this many noise draws per rate (padded, timing fitted)",
+    )
     args = ap.parse_args(argv)
     rows = run(args.rates)
     for r in rows:
@@ -153,8 +201,17 @@ def main(argv: list[str] | None = None) -> int:
             f"({'explained' if r['explained'] else 'not explained'}), θ error "
             f"{100 * r['theta_max_rel_error']:.1f} % ({r['theta_max_error_over_std']:.2g} σ)"
         )
+    cal = calibration(args.rates, args.seeds) if args.seeds > 0 else []
+    for c in cal:
+        print(
+            f"{c['rate_hz']:5.0f} Hz calibration over {c['seeds']} draws: explained "
+            f"{c['explained']}/{c['seeds']}, χ²/dof median {c['misfit_median']:.3g} (max "
+            f"{c['misfit_max']:.3g}), θ z mean {np.round(c['z_mean'], 2).tolist()} RMS "
+            f"{np.round(c['z_rms'], 2).tolist()}, θ error median "
+            f"{100 * c['theta_error_median']:.1f} % (max {100 * c['theta_error_max']:.1f} %)"
+        )
     if args.output:
-        print(write_json_atomic(args.output, {"rows": rows}))
+        print(write_json_atomic(args.output, {"rows": rows, "calibration": cal}))
     return 0
 
 
