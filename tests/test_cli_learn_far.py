@@ -51,7 +51,11 @@ def learned(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
     recs = sorted(str(p) for p in (d / "rec").glob("*.csv"))
     _cli("import", *recs, "--task", str(task), "--env", scenes, "-o", str(d / "demos"))
     demos = sorted(str(p) for p in (d / "demos").glob("*.npz"))
-    out = _cli("learn", str(task), *demos, "-o", str(d / "model.json"), "--json")
+    # the grid values as imported (``--timing import``): the robust fit starts from the
+    # forward solver's motions and its θ gives up the reach
+    out = _cli(
+        "learn", str(task), *demos, "-o", str(d / "model.json"), "--json", "--timing", "import"
+    )
     return d, json.loads(out)
 
 
@@ -89,7 +93,8 @@ def test_the_model_keeps_plain_theta_when_robust_is_far_from_the_recordings(lear
 def test_the_summary_says_why(learned, capsys: pytest.CaptureFixture[str]) -> None:
     d, _ = learned
     demos = sorted(str(p) for p in (d / "demos").glob("*.npz"))
-    assert main(["learn", str(d / "task.toml"), *demos, "-o", str(d / "m2.json")]) == 0
+    argv = ["learn", str(d / "task.toml"), *demos, "-o", str(d / "m2.json"), "--timing", "import"]
+    assert main(argv) == 0
     text = capsys.readouterr().out
     assert "the robust fit found no optimal motion of this feature family" in text
     assert re.search(r"best is kept .*: plain 0\.\d+, robust \d+(\.\d+)?: θ is plain", text)
@@ -119,3 +124,22 @@ def test_the_closer_theta_is_kept(distances: dict[str, float], plain_kept: bool)
     assert learned.estimator.startswith("plain" if plain_kept else "robust")
     explained = Learned(plain, SimpleNamespace(**{**vars(robust), "explained": True}), None)
     assert explained.theta == robust.theta and not explained.far  # type: ignore[arg-type]
+
+
+def test_with_the_timing_fitted_the_closer_theta_is_kept_too(learned) -> None:
+    """At the recorded samples with the timing fitted (the default) the fit from the
+    recordings does not fail, but its misfit is far above the noise (χ²/dof > 1e4: the
+    family misses the posture): the plans of both θ are compared all the same, and the
+    kept θ reaches the targets."""
+    d, _ = learned
+    demos = sorted(str(p) for p in (d / "demos").glob("*.npz"))
+    out = json.loads(
+        _cli("learn", str(d / "task.toml"), *demos, "-o", str(d / "m3.json"), "--json")
+    )
+    rob = out["robust"]
+    assert rob["explained"] is False and rob["misfit"] > 1e4
+    dist = rob["target_distance"]
+    assert dist is not None and set(dist) == {"plain", "robust"}
+    kept = "plain" if out["estimator"].startswith("plain") else "robust"
+    assert dist[kept] <= min(dist.values())
+    assert _target_miss(d, out["theta"]) < 0.005

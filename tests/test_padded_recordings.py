@@ -78,7 +78,10 @@ def test_import_timing_is_not_explained_and_the_verdict_says_why(padded) -> None
     assert all(f.onset_s is None for f in res.demos)
 
 
-def test_recordings_over_the_horizon_keep_their_grid() -> None:
+def test_recordings_over_the_horizon_are_timed_too() -> None:
+    """A recording that spans the horizon (nothing trimmed) keeps its samples as well: a real
+    motion's timing is not its grid's either. On motions of the task's own grid (as here) the
+    fitted timing stays at the import's within a fraction of a millisecond."""
     with tempfile.TemporaryDirectory() as tmp:
         pb, motions = bench._motions(Path(tmp))
     rng = np.random.default_rng(0)
@@ -86,10 +89,12 @@ def test_recordings_over_the_horizon_keep_their_grid() -> None:
     for scene, X, y in motions:
         rec, _ = bench._recording(pb, X, 100.0, False, rng)
         demos.append(to_demonstration(rec, pb, y, name=scene.name))
-    assert all("timed" not in d.metadata["recording"] for d in demos)  # nothing trimmed
+    assert all(d.metadata["recording"]["trimmed_start"] == 0 for d in demos)
     res = ikkt.learn_robust(pb, demos)
     assert res.explained and res.misfit < 2 and "rest trimmed" not in res.verdict
-    assert all(f.onset_s is None for f in res.demos)
+    for fit in res.demos:
+        assert fit.onset_s is not None and abs(fit.onset_s) < 2e-4
+        assert abs(fit.duration_s - pb.T * pb.tau) < 2e-4
 
 
 def test_cli_simulates_padded_recordings_and_learn_fits_their_timing(

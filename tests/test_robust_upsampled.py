@@ -15,6 +15,7 @@ from ikkt.cli import main
 from ikkt.demos import Demonstration, add_noise
 from ikkt.learning import estimate_noise, learn_robust
 from ikkt.learning.robust.samples import recorded_samples, sparser_than_grid
+from ikkt.learning.robust.timing import TimedSamples
 from ikkt.task import load_task
 
 TASK = """\
@@ -93,11 +94,13 @@ def _learn(folder: Path, demos: Path, task: str = "t.toml", **opts: float):
 
 
 def test_upsampled_recordings_are_judged_at_their_recorded_samples(folder: Path) -> None:
+    """With the import's timing (``timing="import"``, and for files without the timed
+    samples): the samples recovered from the grid values."""
     demos = _recorded(folder, "plain", "t.toml")
-    res, loaded = _learn(folder, demos)
+    res, loaded = _learn(folder, demos, timing="import")
     # the samples are recovered exactly from the cubic interpolation of the import
     rows = np.loadtxt(folder / "rec_plain" / "a.csv", delimiter=",", skiprows=1)[:, 1:]
-    rec = recorded_samples(loaded[0])
+    rec = recorded_samples(loaded[0], "import")
     assert rec is not None and rec.count == 20 and rec.rate_hz == 10.0
     # the first sample, within --start-tol of the task's x0, was snapped to it (sensor noise)
     np.testing.assert_allclose(rec.values[0], loaded[0].prefix[-1], atol=1e-9)
@@ -116,6 +119,30 @@ def test_upsampled_recordings_are_judged_at_their_recorded_samples(folder: Path)
         assert fit.recorded and fit.samples == 20 and 0.6 < fit.rms_over_sigma < 1.5
         assert f"at its 20 recorded samples = {fit.rms_over_sigma:.2f}× the difference-" in text
     assert "σ̂, " not in text  # the per-demo ratios name the σ they are relative to
+
+
+def test_upsampled_recordings_with_their_timing_fitted(folder: Path) -> None:
+    """By default the same recordings are compared at their samples as the import kept them
+    (after the start, which was snapped to the task's x0), with each motion's onset and
+    duration fitted: explained, θ within its uncertainty of the truth."""
+    demos = _recorded(folder, "plain", "t.toml")
+    res, loaded = _learn(folder, demos)
+    rows = np.loadtxt(folder / "rec_plain" / "a.csv", delimiter=",", skiprows=1)[:, 1:]
+    rec = recorded_samples(loaded[0])
+    assert isinstance(rec, TimedSamples) and rec.count == 20
+    np.testing.assert_array_equal(rec.values, rows[1:])
+    assert res.dof == 3 * 20 * 7 - 1 - 3 * 2  # θ on the simplex, two timing parameters each
+    assert res.explained and 0.6 < res.misfit < 1.6, res.summary()
+    ref = res.noise_reference
+    assert ref.recorded == 3 and np.all(ref.sigma > 0.5 * SIGMA) and np.all(ref.sigma < 2 * SIGMA)
+    for fit in res.demos:
+        assert fit.recorded and fit.samples == 20 and abs(fit.onset_s) < 0.01
+        assert abs(fit.duration_s - 2.0) < 0.01
+    # the truth is θ = (0.5, 0.5); two timing parameters per 20 samples cost precision:
+    # std 0.12 against 0.044 with the import's timing taken as exact (measured)
+    assert abs(res.theta["reach"] - 0.5) < 2 * res.std["reach"]
+    grid, _ = _learn(folder, demos, timing="import")
+    assert grid.std["reach"] < res.std["reach"] < 4 * grid.std["reach"]
 
 
 def test_ikkt_learn_json_says_when_the_given_sigma_is_too_large(
@@ -190,8 +217,8 @@ def test_stamped_recordings_record_where_their_samples_lie(folder: Path) -> None
 
 def test_unrecoverable_upsampled_recordings_say_the_test_does_not_apply(folder: Path) -> None:
     loaded = _stamped(folder)
-    for d in loaded:  # an older import of stamped recordings: no sample positions
-        del d.metadata["recording"]["sample_steps"]
+    for d in loaded:  # an older import of stamped recordings: no sample positions or times
+        del d.metadata["recording"]["sample_steps"], d.metadata["recording"]["timed"]
     res = learn_robust(load_task(folder / "t.toml").problem(), loaded)
     assert not any(f.recorded for f in res.demos)
     assert not res.explained

@@ -84,9 +84,22 @@ def test_the_timing_step_finds_onset_and_duration() -> None:
     rec = TimedSamples(true.times, true.motion(x, pre), 0.0, 0.04, T, K)  # exact samples
     W = np.eye(N) / 1e-4
     for _ in range(8):
-        d, rec = rec.step_to(x, pre, W)
+        change, rec = rec.step_to(x, pre, W)
     assert abs(rec.onset - true.onset) < 1e-9 and abs(rec.step - true.step) < 1e-10
-    assert np.max(np.abs(d)) < 1e-8
+    assert change < 1e-3  # in the timing's standard deviations
+    assert not rec.at_bound
+
+
+def test_the_timing_stays_within_its_bound() -> None:
+    times = np.arange(0, 0.6, 0.01)
+    ts = timed_samples(times, np.zeros((times.size, N)), T, K, T * 0.04)
+    assert ts.bound == pytest.approx(3 * 0.01 + 0.04)  # 3 samples and a grid step
+    far = ts.retimed(np.array([50.0, 0.0]))  # 2 s later: clipped
+    assert far.onset == pytest.approx(ts.bound) and far.at_bound
+    assert far.onset + far.duration <= ts.imported + ts.bound + 1e-12
+    long = ts.retimed(np.array([0.0, 0.5]))  # 65 % longer: clipped at the end's bound
+    assert long.duration == pytest.approx(ts.imported + ts.bound) and long.at_bound
+    assert not ts.retimed(np.array([0.1, 0.01])).at_bound
 
 
 def test_the_import_keeps_the_samples_of_a_trimmed_recording() -> None:

@@ -82,9 +82,14 @@ class Learned:
 
     @property
     def far(self) -> bool:
-        """The robust fit found no optimal motion of the family near the recordings
-        (:attr:`RobustResult.from_forward`, not explained by noise)."""
-        return self.robust is not None and self.robust.from_forward and not self.robust.explained
+        """The robust fit found no optimal motion of the family near the recordings: not
+        explained by noise, and started from the forward solver's motions
+        (:attr:`RobustResult.from_forward`) or with a misfit far above the noise (χ²/dof above
+        :attr:`RobustOptions.restart_misfit_max`, where the family misses part of the cost)."""
+        rob = self.robust
+        if rob is None or rob.explained:
+            return False
+        return rob.from_forward or rob.misfit > RobustOptions().restart_misfit_max
 
     @property
     def theta(self) -> dict[str, float]:
@@ -115,6 +120,7 @@ def learn_theta(
     options: LearnOptions,
     estimator: str = "robust",
     sigma: float | None = None,
+    timing: str = "fit",
 ) -> Learned:
     """THE learner of ``ikkt learn``: the one place that chooses the default estimator.
 
@@ -124,7 +130,7 @@ def learn_theta(
     docs/benchmarks-robust.json: the same error); at 1e-4…1e-3 rad of noise its median error
     is 2–14× smaller on table-press and 100–1000× on box-slide. Constraint violations of the
     recordings are reported, not refused: the robust fit corrects them. ``"plain"``: plain
-    inverse KKT only.
+    inverse KKT only. ``timing``: :attr:`RobustOptions.timing`.
 
     ``problem`` may be one problem per demonstration (demonstrations on their own horizons,
     ``ikkt import --duration keep``): inverse KKT sums their KKT systems
@@ -147,7 +153,7 @@ def learn_theta(
         robust = ikkt.learn_robust(
             pbs[0] if shared else pbs,
             demos,
-            RobustOptions(sigma=sigma, exclude=tuple(options.exclude)),
+            RobustOptions(sigma=sigma, exclude=tuple(options.exclude), timing=timing),
         )
     except LearningError as exc:
         return Learned(result, None, str(exc))
@@ -271,7 +277,7 @@ def _learn(args: argparse.Namespace) -> Outcome:
         exclude=tuple(split_list(args.exclude) or ()) or None,
     )
     with violations_warned_once():  # plain inverse KKT and the robust fit's start read them
-        learned = learn_theta(pbs, demos, options, args.estimator, args.sigma)
+        learned = learn_theta(pbs, demos, options, args.estimator, args.sigma, args.timing)
     result = learned.plain
     model = result.model(args.name or task.name)
     model.task, model.task_dir = task.to_dict(), None  # the task as written, absolute paths
@@ -460,6 +466,13 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--sigma", type=noise_sigma, help="the recordings' noise [rad] (robust; default: estimated)"
+    )
+    p.add_argument(
+        "--timing",
+        choices=["fit", "onset", "import"],
+        default="fit",
+        help="robust: fit each recording's onset and duration at its samples (fit, default), "
+        "the onset only, or keep the import's timing and grid values (import)",
     )
     p.add_argument(
         "--refine",

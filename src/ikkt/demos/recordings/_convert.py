@@ -263,8 +263,9 @@ def _on_grid(
     }
     if kt.size - 1 < T:  # sparser than the grid: where the samples are, for learning
         facts["sample_steps"] = [float(v) for v in (kt - t_a) * (T / D)]
-    if s > 0 or e < rec.K - 1:  # rest trimmed: the motion's timing is a guess, fitted later
-        facts["timed"] = timed_record(t, q, s, e, t_a, D, x)
+    # the samples at their times: robust learning fits the motion's timing there (a trimmed
+    # recording's onset is a guess; a continuous motion's timing is not the grid's either)
+    facts["timed"] = timed_record(t, q, s, e, t_a, D, x)
     return x, pre, _metadata(rec, facts, notes)
 
 

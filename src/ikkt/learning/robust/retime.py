@@ -14,6 +14,8 @@ import logging
 from collections.abc import Sequence
 from dataclasses import replace
 
+import numpy as np
+
 from ...demos import Demonstration
 from ...errors import LearningError
 from .fit import iterate, reduce_state
@@ -22,9 +24,9 @@ from .state import FitSetup, FitState
 from .timing import TimedSamples
 
 log = logging.getLogger(__name__)
-#: the timing has settled when no onset moves by more than this many grid steps (and no
-#: duration by this fraction of a step over the horizon)
-SETTLED = 1e-4
+#: the timing has settled when no timing parameter moves by more than this fraction of its
+#: standard deviation
+SETTLED = 0.05
 #: timing updates at most
 MAX_ROUNDS = 20
 
@@ -36,37 +38,53 @@ def timed(setup: FitSetup) -> bool:
 
 def retime(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
     """``(setup, state)`` with every recording's timing fitted (see the module); unchanged
-    when none is timed."""
+    when none is timed. A round that would raise the misfit (a sample on the kink where the
+    motion meets the rest) ends the loop at the round before."""
+    best = _misfit(setup, state)
     for rounds in range(1, MAX_ROUNDS + 1):
         data, moved = [], 0.0
         for d, lin, sol in zip(setup.data, state.lins, state.sols, strict=True):
             if not isinstance(d.samples, TimedSamples):
                 data.append(d)
                 continue
-            step, new = d.samples.step_to(lin.x + sol.dx, d.prefix, d.whiten)
-            moved = max(moved, abs(float(step[0])), d.samples.T * abs(float(step[-1])))
+            change, new = d.samples.step_to(lin.x + sol.dx, d.prefix, d.whiten)
+            moved = max(moved, change)
             data.append(replace(d, samples=new))
-        trial = replace(setup, data=data)
-        log.debug("robust: timing round %d moves it by %.3g steps", rounds, moved)
-        try:
-            reduced = reduce_state(trial, state)
-            if moved > SETTLED:
-                more = iterate(trial, reduced, one_step=False)
-                reduced = replace(
-                    more,
-                    iterations=state.iterations + more.iterations,
-                    history=state.history + more.history,
-                    from_forward=state.from_forward,
-                )
-        except LearningError as exc:  # keep the last timing that the fit converged at
-            log.warning("robust: the fit at the next timing failed (%s); kept the last", exc)
-            return setup, state
-        setup, state = trial, reduced
         if moved <= SETTLED:
             log.info("robust: timing settled after %d round(s)", rounds)
             return setup, state
+        trial = replace(setup, data=data)
+        log.debug("robust: timing round %d moves it by %.3g σ", rounds, moved)
+        try:
+            more = iterate(trial, reduce_state(trial, state), one_step=False)
+        except LearningError as exc:  # keep the last timing that the fit converged at
+            log.warning("robust: the fit at the next timing failed (%s); kept the last", exc)
+            return setup, state
+        f = _misfit(trial, more)
+        if f > best:
+            log.info("robust: timing round %d raised the misfit; kept the round before", rounds)
+            return setup, state
+        best = f
+        setup, state = (
+            trial,
+            replace(
+                more,
+                iterations=state.iterations + more.iterations,
+                history=state.history + more.history,
+                from_forward=state.from_forward,
+            ),
+        )
     log.warning("robust: the timing still moved after %d rounds (kept the last)", MAX_ROUNDS)
     return setup, state
+
+
+def _misfit(setup: FitSetup, state: FitState) -> float:
+    """``Σ_d ‖Σ^{-1/2}(motion − recording)‖²`` at the recorded samples (not projected)."""
+    total = 0.0
+    for d, lin, sol in zip(setup.data, state.lins, state.sols, strict=True):
+        r = d.residual(lin.x + sol.dx) @ d.whiten.T
+        total += float(np.sum(r * r))
+    return total
 
 
 def untimed_note(result: RobustResult, demos: Sequence[Demonstration]) -> RobustResult:

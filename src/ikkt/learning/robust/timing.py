@@ -32,6 +32,11 @@ from scipy.interpolate import CubicSpline
 Array = NDArray[np.float64]
 #: the largest timing change of one Gauss–Newton step: the onset by a grid step, ``h`` by 5 %
 MAX_STEP = np.array([1.0, 0.05])
+#: the fitted onset and end stay within this many sample intervals (plus one grid step) of the
+#: import's: the import is off by a sample and what stays in the noise band, a continuous
+#: motion's timing differs from its grid's by a fraction of a step; a fit that wants more is
+#: warping the recording onto a motion of another kind
+BOUND_SAMPLES = 3.0
 
 
 @dataclass(frozen=True)
@@ -47,6 +52,9 @@ class TimedSamples:
         T: the grid's steps; k: the prefix's rows (the problem's order).
         duration_fitted: whether ``h`` is fitted (else only ``t₀``).
         rate_hz: the recording's sampling rate [Hz] (``None`` when not uniform).
+        imported: the import's duration [s] (its onset is 0).
+        bound: the onset and the end stay within this of the import's [s]
+            (:data:`BOUND_SAMPLES`).
     """
 
     times: Array
@@ -57,6 +65,8 @@ class TimedSamples:
     k: int
     duration_fitted: bool = True
     rate_hz: float | None = None
+    imported: float = float("nan")
+    bound: float = float("inf")
 
     @property
     def count(self) -> int:
@@ -129,22 +139,38 @@ class TimedSamples:
         out: Array = whitened - Q @ (Q.T @ whitened)
         return out
 
-    def step_to(self, x: Array, prefix: Array, whiten: Array) -> tuple[Array, TimedSamples]:
-        """The Gauss–Newton step of the timing for the trajectory ``x`` (``(q,)``: onset in
-        steps, ``log h``; at most :data:`MAX_STEP`) and the samples retimed by it."""
+    def step_to(self, x: Array, prefix: Array, whiten: Array) -> tuple[float, TimedSamples]:
+        """The Gauss–Newton step of the timing for the trajectory ``x`` (at most
+        :data:`MAX_STEP`, within :attr:`bound`): the samples retimed by it, and the largest
+        change it made in units of the timing's standard deviation."""
         G = np.einsum("ij,mjq->miq", whiten, self.jacobian(x, prefix))
         r = self.residual(x, prefix) @ whiten.T
         q = G.shape[2]
-        d = np.linalg.lstsq(G.reshape(-1, q), -r.ravel(), rcond=None)[0]
+        A = G.reshape(-1, q)
+        d = np.linalg.lstsq(A, -r.ravel(), rcond=None)[0]
         d = np.clip(d, -MAX_STEP[:q], MAX_STEP[:q])  # the linearisation holds within these
-        return d, self.retimed(d)
+        new = self.retimed(d)
+        done = np.array([(new.onset - self.onset) / self.step, np.log(new.step / self.step)])
+        std = np.sqrt(np.clip(np.diag(np.linalg.pinv(A.T @ A)), 1e-300, None))
+        return float(np.max(np.abs(done[:q]) / std)), new
 
     def retimed(self, d: Array) -> TimedSamples:
         """These samples with the onset moved by ``d[0]`` steps and ``h`` scaled by
-        ``exp(d[1])`` (when the duration is fitted)."""
-        onset = self.onset + float(d[0]) * self.step
+        ``exp(d[1])`` (when the duration is fitted), both kept within :attr:`bound`."""
+        b = self.bound
+        onset = float(np.clip(self.onset + float(d[0]) * self.step, -b, b))
         step = self.step * float(np.exp(d[1])) if self.duration_fitted else self.step
+        if np.isfinite(self.imported):
+            end = np.clip(onset + self.T * step, self.imported - b, self.imported + b)
+            step = (float(end) - onset) / self.T if self.duration_fitted else step
         return replace(self, onset=onset, step=step)
+
+    @property
+    def at_bound(self) -> bool:
+        """Whether the onset or the end is at :attr:`bound` (the fit wanted more)."""
+        b = self.bound * (1 - 1e-9)
+        end = self.onset + self.duration - self.imported
+        return bool(abs(self.onset) >= b or (self.duration_fitted and abs(end) >= b))
 
 
 def timed_samples(
@@ -160,6 +186,7 @@ def timed_samples(
     sample) over ``duration`` seconds, compared from the first sample after ``x₀``."""
     t = np.asarray(times, dtype=np.float64)
     after = t > 0.0
+    interval = float(np.median(np.diff(t))) if t.size > 1 else 0.0
     return TimedSamples(
         times=t[after],
         values=np.asarray(values, dtype=np.float64)[after],
@@ -169,4 +196,6 @@ def timed_samples(
         k=k,
         duration_fitted=duration_fitted,
         rate_hz=rate_hz,
+        imported=float(duration),
+        bound=BOUND_SAMPLES * interval + float(duration) / T,
     )
