@@ -6,6 +6,12 @@ recorded samples (:func:`ikkt.demos.recordings.to_demonstration`), which is off 
 sample plus what stays within the noise band; at 0.5 rad/s a shift of 1 ms moves every grid
 value by 5e-4 rad, five times encoder noise (``benchmarks/bench_padded_recordings.py``).
 
+A recording that spans the horizon has the same question at a smaller scale: a real motion is
+continuous, and the grid trajectory of the task's discrete model that fits it best starts and
+ends a fraction of a step away from the recording's first and last sample (on a Panda reach
+solved 4× finer than the task's grid and recorded over the horizon, the grid values as
+imported lose θ entirely: ``bench_padded_recordings.py --fine 4``).
+
 So the likelihood is taken where the noise is independent — at the recorded samples — and the
 motion's timing is estimated with θ. The motion of a demonstration is its grid trajectory
 ``x_{1−k}..x_T`` (prefix and fitted values) joined by a cubic spline (not-a-knot, through the
@@ -15,7 +21,8 @@ step 0 and at ``x_T`` after step ``T``. A sample recorded at time ``s`` lies at 
 grid step (the motion's duration over ``T``). Both are nuisance parameters of each
 demonstration, projected out of the misfit's Gauss–Newton system (variable projection:
 :meth:`TimedSamples.project`), then updated by the Gauss–Newton step of the fit's residual
-(:meth:`TimedSamples.step`) until they settle (:func:`ikkt.learning.robust.fit.retime`).
+(:meth:`TimedSamples.step_to`) until they settle (:func:`ikkt.learning.robust.retime.retime`),
+within :data:`BOUND_SAMPLES` samples of the import's.
 
 The whole motion determines them: the onset to ≈ σ/(speed·√samples), far below a sample.
 """
