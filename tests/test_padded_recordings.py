@@ -134,3 +134,20 @@ def test_cli_simulates_padded_recordings_and_learn_fits_their_timing(
         assert fit["duration_s"] == pytest.approx(0.8, abs=3e-4)
     code = main(["inspect", demos[0]])
     assert code == 0 and "fits the motion's onset and duration there" in capsys.readouterr().out
+    # held out: each scene planned with θ learned from the other two, against the baselines
+    code = main(["evaluate", str(tmp_path / "task.toml"), *demos, "--draws", "3", "--json"])
+    report = json.loads(capsys.readouterr().out)
+    assert code == 0 and report["folds"] == 3 and report["frame"] == "panda_hand_tcp"
+    agg = report["aggregate"]
+    assert set(agg) == {"robust", "plain", "uniform", "random"}
+    assert len([r for r in report["heldout"] if r["method"] == "robust"]) == 3
+    robust = agg["robust"]["rms_task_mean"]
+    assert (
+        robust < agg["uniform"]["rms_task_mean"]
+        and robust < agg["random"]["median"]["rms_task_mean"]
+    ), agg
+    assert agg["robust"]["success_count"] == 3
+    code = main(["evaluate", str(tmp_path / "task.toml"), demos[0]])
+    assert code == 2 and "needs at least 2, got 1" in capsys.readouterr().err
+    code = main(["evaluate", str(tmp_path / "task.toml"), *demos, "--frame", "panda_hnd"])
+    assert code == 2 and "has no frame 'panda_hnd'" in capsys.readouterr().err

@@ -6,6 +6,7 @@
 ``ikkt import``    recordings (CSV/TSV, ROS bags, MCAP) → demonstrations on the task's grid
 ``ikkt learn``     θ from demonstrations; writes a model file that holds its task
 ``ikkt plan``      a model (or a task) in a new scene → plan .npz + .csv
+``ikkt evaluate``  leave-one-out: learned θ against uniform and random θ on held-out scenes
 ``ikkt inspect``   what a demonstration, plan, model, task, scene or recording file holds
 ``ikkt robots --urdf PATH``  joints, limits and frames of any URDF
 
@@ -165,11 +166,12 @@ def fmt_vec(v: Any, digits: int = 4) -> str:
 
 def add_commands(sub: Any) -> None:
     """Register the workflow commands on the ``ikkt`` sub-parsers."""
-    from . import data_commands, model_commands, task_commands
+    from . import data_commands, evaluate_command, model_commands, task_commands
 
     task_commands.register(sub)
     data_commands.register(sub)
     model_commands.register(sub)
+    evaluate_command.register(sub)
 
 
 def extend_robots(p: argparse.ArgumentParser, bundled: Callable[[argparse.Namespace], int]) -> None:

@@ -542,8 +542,10 @@ def cross_validate(
     success: SuccessFn | None = None,
     measures: MeasureFn | None = None,
     cache: dict[Any, Solution] | None = None,
+    thetas: Mapping[str, Theta | Sequence[Theta]] | None = None,
 ) -> HeldoutReport:
-    """Leave-one-scene-out: learn from all demonstrations but one, evaluate on that one.
+    """Leave-one-scene-out: learn from all demonstrations but one, evaluate on that one
+    (``thetas``: fixed θ baselines, as :func:`evaluate_generalisation` takes them).
 
     Returns:
         A :class:`HeldoutReport` whose rows carry ``"fold"`` (the index of the left-out
@@ -577,6 +579,7 @@ def cross_validate(
             [left_out],
             frame=frame,
             learners=learners,
+            thetas=thetas,
             solve=solve,
             success=success,
             measures=measures,
