@@ -151,3 +151,28 @@ def test_cli_simulates_padded_recordings_and_learn_fits_their_timing(
     assert code == 2 and "needs at least 2, got 1" in capsys.readouterr().err
     code = main(["evaluate", str(tmp_path / "task.toml"), *demos, "--frame", "panda_hnd"])
     assert code == 2 and "has no frame 'panda_hnd'" in capsys.readouterr().err
+
+
+def test_heldout_distances_are_taken_at_the_samples_time_aligned(padded) -> None:
+    """The true motion of a padded recording is σ from it at its samples once aligned (the
+    recording's noise), while on the grid values as imported it is several σ away (the
+    import's timing); a motion of another θ stays far either way."""
+    from ikkt.learning.heldout_timing import aligned_distances, timed_heldout
+
+    pb, demos, _ = padded
+    d = demos[1]
+    true = ikkt.optimize(pb, bench.THETA, d.y).x
+    other = ikkt.optimize(pb, {"transition": 1.0, "velocity": 1.0, "reach": 0.05}, d.y).x
+
+    def tips(q: np.ndarray) -> np.ndarray:
+        return pb.robot.frame_kinematics(q, ["panda_hand_tcp"]).position[:, 0]
+
+    held = timed_heldout(pb, d, tips)
+    assert held is not None
+    joint, tool = aligned_distances(held, pb, true, tips)
+    assert 0.7e-4 < joint < 1.3e-4  # the noise, σ = 1e-4 rad
+    grid = float(np.sqrt(np.mean((true - d.x) ** 2)))
+    assert grid > 3 * joint, (grid, joint)
+    far, far_tool = aligned_distances(held, pb, other, tips)
+    assert far > 10 * joint and far_tool > 10 * tool
+    assert timed_heldout(pb, d.copy(x=d.x + 1e-6), tips) is None  # edited: the grid's

@@ -8,11 +8,12 @@ learned θ has to beat: uniform θ and random θ (Dirichlet draws; their median 
 :func:`ikkt.learning.heldout.cross_validate` does the work; the paper's experiments use the
 same tables (``ikkt reproduce ... --json``).
 
-The distances are to each demonstration's grid values as imported. For recordings padded with
-rest those carry the import's timing error (its ``x₀`` and ``x_T`` lie on recorded samples):
-on the tutorial's wipe task with 0.5 s of rest robust θ's plans are 0.97 mm from them, against
-0.09 mm — the recordings' noise — from recordings over the horizon; every method's distance
-has that floor.
+For demonstrations imported from recordings the distances are taken at the recorded samples,
+each plan's onset and duration aligned to the recording in the distance reported
+(:mod:`ikkt.learning.heldout_timing`): the recording's clock is not the plan's, and on the
+grid values as imported the import's timing put a floor of ≈ 1 mm under every method's tool
+distance on the tutorial's wipe task padded with 0.5 s of rest (robust θ: 0.97 mm there, 0.09
+mm aligned, as on recordings over the horizon).
 """
 
 from __future__ import annotations

@@ -33,6 +33,8 @@ from ..errors import IkktError, InvalidInputError, LearningError, UnknownParamet
 from ..problem import MotionProblem
 from ..solve import Solution, optimize
 from .heldout_stats import aggregate_rows, format_aggregate
+from .heldout_stats import dirichlet_thetas as dirichlet_thetas  # re-exported
+from .heldout_timing import TimedHeldout, aligned_distances, timed_heldout
 from .learner import demonstrations, identical_pairs, learn
 from .metrics import normalised
 from .options import LearnOptions
@@ -61,7 +63,9 @@ class HeldoutReport:
 
     Attributes:
         rows: one JSON-ready dict per method and scene (and draw): ``method``, ``scene``,
-            ``rms_joint`` [rad], ``rms_task`` [m], ``success``, ``max_violation``,
+            ``rms_joint`` [rad], ``rms_task`` [m] (``at_samples``: at the held-out
+            recording's samples after the best time alignment, :mod:`.heldout_timing`; else
+            over the grid), ``success``, ``max_violation``,
             ``converged`` (``None`` for predictors), ``status``, the extra measures, and
             ``draw`` for rows of a θ sequence. A method that failed to learn has rows with
             ``rms_* = None``, ``success = False`` and the error in ``status``.
@@ -103,21 +107,6 @@ def uniform_theta(problem: MotionProblem, names: Sequence[str] | None = None) ->
     """θ = 1/p on ``names`` (default: every parameter), 0 elsewhere."""
     keys = list(problem.parameters if names is None else names)
     return {k: (1.0 / len(keys) if k in keys else 0.0) for k in problem.parameters}
-
-
-def dirichlet_thetas(
-    problem: MotionProblem, n: int, seed: int = 0, names: Sequence[str] | None = None
-) -> list[dict[str, float]]:
-    """``n`` random θ drawn uniformly from the simplex (Dirichlet(1, …, 1)) over ``names``."""
-    keys = list(problem.parameters if names is None else names)
-    rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(int(n)):
-        w = rng.dirichlet(np.ones(len(keys)))
-        d = dict.fromkeys(problem.parameters, 0.0)
-        d.update(zip(keys, map(float, w), strict=True))
-        out.append(d)
-    return out
 
 
 def kkt_learner(options: LearnOptions | None = None) -> Learner:
@@ -178,6 +167,7 @@ class _Context:
     cache: dict[Any, Solution]
     demo_tips: list[Array]
     demo_x: list[Array] = field(default_factory=list)  # checked: the robot's joint order
+    timed: list[TimedHeldout | None] = field(default_factory=list)  # the recordings' samples
     bar: progress.Task | None = None
     workers: int | None = None  # processes for the plans (None: ikkt.parallel.current())
 
@@ -216,11 +206,16 @@ class _Context:
         dx = np.asarray(x, dtype=float) - self.demo_x[i]
         dp = self.tips(x) - self.demo_tips[i]
         viol = float(self.problem.evaluate(x, demo.y).max_violation())
+        rms = float(np.sqrt(np.mean(dx * dx))), float(np.sqrt(np.mean(np.sum(dp * dp, axis=1))))
+        held = self.timed[i] if self.timed else None
+        if held is not None:  # at the recording's samples, time-aligned (heldout_timing)
+            rms = aligned_distances(held, self.problem, np.asarray(x, dtype=float), self.tips)
         out: dict[str, Any] = {
             "method": method,
             "scene": demo.name,
-            "rms_joint": float(np.sqrt(np.mean(dx * dx))),
-            "rms_task": float(np.sqrt(np.mean(np.sum(dp * dp, axis=1)))),
+            "rms_joint": rms[0],
+            "rms_task": rms[1],
+            "at_samples": held is not None,
             "success": bool(self.success(self.problem, x, demo.y, solution)),
             "max_violation": viol,
             "converged": None if solution is None else bool(solution.converged),
@@ -361,6 +356,7 @@ def _context(
     )
     ctx.demo_x = [d.check(problem)[0] for d in demos]  # x in the robot's joint order
     ctx.demo_tips = [ctx.tips(x) for x in ctx.demo_x]
+    ctx.timed = [timed_heldout(problem, d, ctx.tips) for d in demos]
     return ctx
 
 

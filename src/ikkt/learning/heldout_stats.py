@@ -1,5 +1,6 @@
-"""The aggregate of held-out rows (:func:`aggregate_rows`) and its text table
-(:func:`format_aggregate`), for :mod:`ikkt.learning.heldout`."""
+"""The aggregate of held-out rows (:func:`aggregate_rows`), its text table
+(:func:`format_aggregate`) and the random θ baselines (:func:`dirichlet_thetas`), for
+:mod:`ikkt.learning.heldout`."""
 
 from __future__ import annotations
 
@@ -8,6 +9,8 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+
+from ..problem import MotionProblem
 
 
 def format_aggregate(aggregate: Mapping[str, Mapping[str, Any]]) -> str:
@@ -96,3 +99,18 @@ def _rank(s: Mapping[str, Any]) -> float:
 def _median(v: Sequence[float | None]) -> float | None:
     vals = [float(x) for x in v if x is not None]
     return float(np.median(vals)) if vals else None
+
+
+def dirichlet_thetas(
+    problem: MotionProblem, n: int, seed: int = 0, names: Sequence[str] | None = None
+) -> list[dict[str, float]]:
+    """``n`` random θ drawn uniformly from the simplex (Dirichlet(1, …, 1)) over ``names``."""
+    keys = list(problem.parameters if names is None else names)
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(int(n)):
+        w = rng.dirichlet(np.ones(len(keys)))
+        d = dict.fromkeys(problem.parameters, 0.0)
+        d.update(zip(keys, map(float, w), strict=True))
+        out.append(d)
+    return out
