@@ -176,3 +176,23 @@ def test_heldout_distances_are_taken_at_the_samples_time_aligned(padded) -> None
     far, far_tool = aligned_distances(held, pb, other, tips)
     assert far > 10 * joint and far_tool > 10 * tool
     assert timed_heldout(pb, d.copy(x=d.x + 1e-6), tips) is None  # edited: the grid's
+
+
+def test_a_glitch_is_left_out_and_named(padded) -> None:
+    """One sample 100 σ off (an encoder spike) made χ²/dof 7.1 and the verdict "no θ in this
+    feature family explains these demonstrations"; it is left out and named instead."""
+    pb, demos, _ = padded
+    d = demos[0]
+    timed = d.metadata["recording"]["timed"]
+    q = np.array(timed["q"])
+    q[30, 2] += 1e-2
+    meta = {**d.metadata, "recording": {**d.metadata["recording"], "timed": {**timed, "q": q}}}
+    spiked = [d.copy(metadata=meta), *demos[1:]]
+    res = ikkt.learn_robust(pb, spiked)
+    assert res.explained and res.misfit < 1.5, res.verdict
+    (gone,) = res.demos[0].dropped
+    assert gone["joint"] == pb.robot.joint_names[2] and gone["sigmas"] > 50
+    assert gone["time_s"] == pytest.approx(timed["t_s"][30])
+    assert all(not f.dropped for f in res.demos[1:])
+    assert "1 recorded sample(s) more than 8 σ from the fitted motion were left out" in res.verdict
+    assert "1 glitch sample(s) left out" in res.summary()

@@ -202,8 +202,8 @@ def _robust_payload(learned: Learned) -> dict[str, Any] | None:
         "std": {k: (v if np.isfinite(v) else None) for k, v in rob.std.items()},
         "unsupported": list(rob.unsupported),
         "theta_kkt": dict(learned.plain.theta),
-        "timing": [  # recordings whose motion's onset and duration were fitted
-            {"name": d.name, "onset_s": d.onset_s, "duration_s": d.duration_s}
+        "timing": [  # recordings whose timing was fitted (and their samples left out as glitches)
+            {"name": d.name, "onset_s": d.onset_s, "duration_s": d.duration_s, "dropped": d.dropped}
             for d in rob.demos
             if d.onset_s is not None
         ],

@@ -70,7 +70,7 @@ from .noise import NoiseEstimate, estimate_noise, noise_model
 from .options import RobustOptions
 from .problems import Problems, first_problem, per_demo_problems
 from .result import CramerRao, RobustDemoFit, RobustResult
-from .retime import retime, timed, untimed_note
+from .retime import drop_glitches, glitch_note, retime, timed, untimed_note
 from .samples import recorded_samples, sparser_than_grid
 from .smooth import NOISE_GAIN, smoothed
 from .start import Ranking, Start, fit_one_step, reduce_start, starting_points
@@ -133,7 +133,7 @@ def learn_robust(
         again = _from_smoothed(problem, demo_list, opt, result, t0)
         if again is not None and again.explained:
             return again
-    return untimed_note(result, demo_list)
+    return glitch_note(untimed_note(result, demo_list))
 
 
 def _learn(
@@ -170,7 +170,7 @@ def _learn(
     setup = FitSetup(problem, data, noise, opt, settings, fit)
     state = _fit_from_starts(setup, lins, ranking, exact, preferred=starts[0])
     if timed(setup) and not exact:
-        setup, state = retime(setup, state)
+        setup, state = drop_glitches(*retime(setup, state))
     if not exact and noise.source == "differences" and opt.reweight:
         setup, state = reweight(setup, state)
     elif not exact:  # a given σ far above the data's noise: its tolerances are too coarse

@@ -529,6 +529,14 @@ def snap_zeros(theta: Array) -> Array:
     return out / total if total > 0 else theta.copy()
 
 
+def _dropped(d: DemoData) -> list[dict[str, Any]]:
+    """The samples of ``d`` left out as glitches, JSON-ready (:attr:`RobustDemoFit.dropped`)."""
+    if not isinstance(d.samples, TimedSamples):
+        return []
+    names = d.problem.robot.joint_names
+    return [{"time_s": t, "joint": names[j], "sigmas": z} for t, j, z in d.samples.dropped]
+
+
 def _demo_fits(
     setup: FitSetup, state: FitState, reference: NoiseEstimate
 ) -> tuple[list[RobustDemoFit], float]:
@@ -560,6 +568,7 @@ def _demo_fits(
                 recorded=d.samples is not None,
                 onset_s=d.samples.onset if isinstance(d.samples, TimedSamples) else None,
                 duration_s=d.samples.duration if isinstance(d.samples, TimedSamples) else None,
+                dropped=_dropped(d),
             )
         )
     return fits, chi2

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -42,6 +43,9 @@ class RobustDemoFit:
             took as ``x₀``; else ``None``.
         duration_s: with ``onset_s``, the motion's fitted duration on the recording's clock
             [s] (its grid has ``T`` steps of ``duration_s/T``).
+        dropped: recorded samples left out as glitches, each ``{"time_s", "joint",
+            "sigmas"}`` (its time from the sample the import took as ``x₀``, the joint
+            furthest off and by how many noise standard deviations).
     """
 
     name: str
@@ -57,6 +61,7 @@ class RobustDemoFit:
     recorded: bool = False
     onset_s: float | None = None
     duration_s: float | None = None
+    dropped: list[dict[str, Any]] = field(default_factory=list)
 
 
 @dataclass
@@ -199,6 +204,8 @@ class RobustResult:
             at = f" at its {d.samples} recorded samples" if d.recorded else ""
             if d.onset_s is not None and d.duration_s is not None:
                 at += f" (motion from {1e3 * d.onset_s:+.2f} ms, {d.duration_s:.5g} s)"
+            if d.dropped:
+                at += f" ({len(d.dropped)} glitch sample(s) left out)"
             lines.append(
                 f"  demo {d.name}: RMS x̃ − x̂ {d.rms:.2e} rad{at} = {d.rms_over_sigma:.2f}× the "
                 f"{which} σ, {d.n_active} active rows, violation {d.max_violation:.1e}"

@@ -78,6 +78,66 @@ def retime(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
     return setup, state
 
 
+#: a recorded sample whose whitened residual exceeds this on any joint is a glitch (for
+#: Gaussian noise a value beyond 8 σ has probability 1e-15)
+GLITCH_SIGMAS = 8.0
+#: more glitches than this share of a recording's samples (and than :data:`GLITCH_MIN`): not
+#: glitches but a motion the family does not have (the verdict says so; nothing is left out)
+GLITCH_SHARE = 0.01
+GLITCH_MIN = 3
+
+
+def drop_glitches(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
+    """Leave out the recorded samples more than :data:`GLITCH_SIGMAS` noise standard
+    deviations from the fitted motion (a spike, a dropped packet) and fit again; unchanged
+    when there are none, or more than :data:`GLITCH_SHARE` of a recording's (at least
+    :data:`GLITCH_MIN`)."""
+    data, dropped = [], 0
+    for d, lin, sol in zip(setup.data, state.lins, state.sols, strict=True):
+        ts = d.samples
+        if not isinstance(ts, TimedSamples):
+            data.append(d)
+            continue
+        z = d.residual(lin.x + sol.dx) @ d.whiten.T
+        bad = np.max(np.abs(z), axis=1) > GLITCH_SIGMAS
+        if not np.any(bad) or bad.sum() > max(GLITCH_MIN, GLITCH_SHARE * ts.count):
+            data.append(d)
+            continue
+        data.append(replace(d, samples=ts.without(bad, z)))
+        dropped += int(bad.sum())
+    if not dropped:
+        return setup, state
+    log.info("robust: %d recorded sample(s) left out as glitches; fitting again", dropped)
+    trial = replace(setup, data=data)
+    try:
+        more = iterate(trial, reduce_state(trial, state), one_step=False)
+    except LearningError as exc:
+        log.warning("robust: the fit without the glitches failed (%s); kept them", exc)
+        return setup, state
+    return trial, replace(
+        more,
+        iterations=state.iterations + more.iterations,
+        history=state.history + more.history,
+        from_forward=state.from_forward,
+    )
+
+
+def glitch_note(result: RobustResult) -> RobustResult:
+    """The verdict names the samples left out as glitches (:func:`drop_glitches`)."""
+    gone = [(f.name, g) for f in result.demos for g in f.dropped]
+    if not gone:
+        return result
+    shown = ", ".join(
+        f"{name} at {g['time_s']:.4g} s ({g['joint']}, {g['sigmas']:.3g} σ)" for name, g in gone[:5]
+    )
+    more = f" and {len(gone) - 5} more" if len(gone) > 5 else ""
+    note = (
+        f"; {len(gone)} recorded sample(s) more than {GLITCH_SIGMAS:g} σ from the fitted motion "
+        f"were left out as glitches: {shown}{more}"
+    )
+    return replace(result, verdict=result.verdict + note)
+
+
 def _misfit(setup: FitSetup, state: FitState) -> float:
     """``Σ_d ‖Σ^{-1/2}(motion − recording)‖²`` at the recorded samples (not projected)."""
     total = 0.0

@@ -62,6 +62,8 @@ class TimedSamples:
         imported: the import's duration [s] (its onset is 0).
         bound: the onset and the end stay within this of the import's [s]
             (:data:`BOUND_SAMPLES`).
+        dropped: samples left out as glitches (:meth:`without`): per sample its time [s],
+            the joint furthest off and by how many noise standard deviations.
     """
 
     times: Array
@@ -74,6 +76,7 @@ class TimedSamples:
     rate_hz: float | None = None
     imported: float = float("nan")
     bound: float = float("inf")
+    dropped: tuple[tuple[float, int, float], ...] = ()
 
     @property
     def count(self) -> int:
@@ -171,6 +174,18 @@ class TimedSamples:
             end = np.clip(onset + self.T * step, self.imported - b, self.imported + b)
             step = (float(end) - onset) / self.T if self.duration_fitted else step
         return replace(self, onset=onset, step=step)
+
+    def without(self, bad: NDArray[np.bool_], z: Array) -> TimedSamples:
+        """These samples without the ``bad`` ones ``(m,)``, recorded in :attr:`dropped` with
+        their whitened residuals ``z`` ``(m, n)``."""
+        gone = tuple(
+            (float(self.times[i]), int(np.argmax(np.abs(z[i]))), float(np.max(np.abs(z[i]))))
+            for i in np.flatnonzero(bad)
+        )
+        keep = ~bad
+        return replace(
+            self, times=self.times[keep], values=self.values[keep], dropped=self.dropped + gone
+        )
 
     @property
     def at_bound(self) -> bool:
