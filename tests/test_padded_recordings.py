@@ -22,6 +22,7 @@ import pytest
 
 import ikkt
 from ikkt.demos.recordings import to_demonstration
+from ikkt.task import load_task
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import bench_padded_recordings as bench  # noqa: E402
@@ -196,3 +197,36 @@ def test_a_glitch_is_left_out_and_named(padded) -> None:
     assert all(not f.dropped for f in res.demos[1:])
     assert "1 recorded sample(s) more than 8 σ from the fitted motion were left out" in res.verdict
     assert "1 glitch sample(s) left out" in res.summary()
+
+
+def test_a_slow_start_far_inside_the_noise_band_is_found(tmp_path: Path, capsys) -> None:
+    """A 6 s reach starts so slowly that the import's onset (where a joint leaves the noise
+    band of the rest) is 0.13 s late at 500 Hz; the lead of rest the import keeps before x₀
+    (x₀ is the task's) lets the fit move the onset back to the true one."""
+    import json
+
+    from ikkt.cli import main
+    from test_robust_upsampled import SCENES as REACH
+    from test_robust_upsampled import TASK as REACH_TASK
+
+    (tmp_path / "t.toml").write_text(
+        REACH_TASK.format(rate=25, extra="").replace("duration = 2.0", "duration = 6.0")
+    )
+    (tmp_path / "s.toml").write_text(REACH)
+    argv = ["simulate", str(tmp_path / "t.toml"), "--env", str(tmp_path / "s.toml")]
+    argv += ["--noise", "1e-4", "--rate", "500", "--rest", "0.5"]
+    assert main([*argv, "-o", str(tmp_path / "r")]) == 0
+    recs = sorted(str(p) for p in (tmp_path / "r").glob("*.csv"))
+    argv = ["import", *recs, "--task", str(tmp_path / "t.toml"), "--env", str(tmp_path / "s.toml")]
+    assert main([*argv, "-o", str(tmp_path / "d"), "--json"]) == 0
+    capsys.readouterr()
+    made = json.loads((tmp_path / "r" / "simulation.json").read_text())["recordings"]
+    demos = [ikkt.Demonstration.load(tmp_path / "d" / f"{r['scene']}.npz") for r in made]
+    starts = [d.metadata["recording"]["trimmed_start"] / 500.0 for d in demos]
+    assert all(s - r["onset_s"] > 0.05 for s, r in zip(starts, made, strict=True))  # late
+    res = ikkt.learn_robust(load_task(tmp_path / "t.toml").problem(), demos)
+    assert res.explained and res.misfit < 1.5, res.verdict
+    for fit, s, r in zip(res.demos, starts, made, strict=True):
+        assert abs(s + fit.onset_s - r["onset_s"]) < 1e-3, (fit.name, s + fit.onset_s, r)
+        assert abs(fit.duration_s - 6.0) < 1e-3
+    assert abs(res.theta["reach"] - 0.5) < 3 * res.std["reach"]

@@ -123,20 +123,21 @@ def test_upsampled_recordings_are_judged_at_their_recorded_samples(folder: Path)
 
 def test_upsampled_recordings_with_their_timing_fitted(folder: Path) -> None:
     """By default the same recordings are compared at their samples as the import kept them
-    (after the start, which was snapped to the task's x0), with each motion's onset and
+    (the start, snapped to the task's x0, among them), with each motion's onset and
     duration fitted: explained, θ within its uncertainty of the truth."""
     demos = _recorded(folder, "plain", "t.toml")
     res, loaded = _learn(folder, demos)
     rows = np.loadtxt(folder / "rec_plain" / "a.csv", delimiter=",", skiprows=1)[:, 1:]
     rec = recorded_samples(loaded[0])
-    assert isinstance(rec, TimedSamples) and rec.count == 20
-    np.testing.assert_array_equal(rec.values, rows[1:])
-    assert res.dof == 3 * 20 * 7 - 1 - 3 * 2  # θ on the simplex, two timing parameters each
+    # all 21: the first sample, snapped to the task's x0, is an observation of the rest there
+    assert isinstance(rec, TimedSamples) and rec.count == 21
+    np.testing.assert_array_equal(rec.values, rows)
+    assert res.dof == 3 * 21 * 7 - 1 - 3 * 2  # θ on the simplex, two timing parameters each
     assert res.explained and 0.6 < res.misfit < 1.6, res.summary()
     ref = res.noise_reference
     assert ref.recorded == 3 and np.all(ref.sigma > 0.5 * SIGMA) and np.all(ref.sigma < 2 * SIGMA)
     for fit in res.demos:
-        assert fit.recorded and fit.samples == 20 and abs(fit.onset_s) < 0.01
+        assert fit.recorded and fit.samples == 21 and abs(fit.onset_s) < 0.01
         assert abs(fit.duration_s - 2.0) < 0.01
     # the truth is θ = (0.5, 0.5); two timing parameters per 20 samples cost precision:
     # std 0.12 against 0.044 with the import's timing taken as exact (measured)
@@ -177,7 +178,7 @@ def test_upsampled_uncertainty_is_that_of_the_recorded_samples(folder: Path) -> 
     (folder / "t50.toml").write_text(TASK.format(rate=50, extra=""))
     on25, _ = _learn(folder, _recorded(folder, "plain", "t.toml"))
     on50, _ = _learn(folder, _recorded(folder, "g50", "t50.toml", onto="t50.toml"), "t50.toml")
-    assert on50.explained and all(f.recorded and f.samples == 20 for f in on50.demos)
+    assert on50.explained and all(f.recorded and f.samples == 21 for f in on50.demos)
     ratio = on50.std["transition"] / on25.std["transition"]
     assert 0.85 < ratio < 1.18, (on25.std, on50.std)
 

@@ -115,12 +115,21 @@ def test_the_import_keeps_the_samples_of_a_trimmed_recording() -> None:
     timed = meta["timed"]
     assert meta["trimmed_start"] > 0 and meta["trimmed_end"] > 0
     s0, e0 = meta["trimmed_start"], len(t) - 1 - meta["trimmed_end"]
-    assert timed["t_s"][0] == 0.0 and len(timed["t_s"]) > e0 - s0 + 1  # a tail of rest
-    np.testing.assert_allclose(timed["q"], q[s0 : s0 + len(timed["t_s"])])
+    # x₀ snapped to the task's: a lead of rest before it and a tail after the end, 10 % each
+    assert meta["start"].startswith("task's x0") and timed["x0_is_sample"] is False
+    extra = max(2, int(np.ceil(0.1 * (e0 - s0))))
+    assert len(timed["t_s"]) == (e0 - s0 + 1) + 2 * extra
+    assert timed["t_s"][extra] == 0.0 and timed["t_s"][0] == pytest.approx(-extra * 0.01)
+    np.testing.assert_allclose(timed["q"], q[s0 - extra : e0 + 1 + extra])
     assert timed["duration_s"] == pytest.approx(meta["motion_duration_s"])
     assert timed["grid_digest"] == grid_digest(d.x)
     ts = recorded_samples(d)
-    assert isinstance(ts, TimedSamples) and ts.count == len(timed["t_s"]) - 1
+    assert isinstance(ts, TimedSamples) and ts.count == len(timed["t_s"])  # all compared
+    # x₀ taken from the recording: that sample is x₀ itself, not compared, no lead
+    own = to_demonstration(rec, pb, start_tol=0.0)
+    mine = own.metadata["recording"]["timed"]
+    assert mine["x0_is_sample"] is True and mine["t_s"][0] == 0.0
+    assert recorded_samples(own).count == len(mine["t_s"]) - 1  # type: ignore[union-attr]
     assert ts.step == pytest.approx(meta["motion_duration_s"] / 20)
     assert recorded_samples(d, "import") is None
     assert recorded_samples(d, "onset").duration_fitted is False  # type: ignore[union-attr]

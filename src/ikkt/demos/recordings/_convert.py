@@ -265,27 +265,35 @@ def _on_grid(
         facts["sample_steps"] = [float(v) for v in (kt - t_a) * (T / D)]
     # the samples at their times: robust learning fits the motion's timing there (a trimmed
     # recording's onset is a guess; a continuous motion's timing is not the grid's either)
-    facts["timed"] = timed_record(t, q, s, e, t_a, D, x)
+    facts["timed"] = timed_record(t, q, s, e, t_a, D, x, snapped or rule.startswith("x1 after"))
     return x, pre, _metadata(rec, facts, notes)
 
 
-#: the samples after the motion's end kept for robust learning's timing fit: this fraction
-#: of the motion's samples (at least :data:`TAIL_MIN`)
+#: the samples kept for robust learning's timing fit beyond the motion's ends: this fraction
+#: of the motion's samples (at least :data:`TAIL_MIN`) after its end, and as many before its
+#: start when ``x₀`` is known (the task's): a slow start stays within the noise band of the
+#: rest for long (a 10 s reach at 1 kHz: the import's onset 0.28 s late)
 TAIL_SHARE = 0.1
 TAIL_MIN = 2
 
 
-def timed_record(t: Array, q: Array, s: int, e: int, t_a: float, D: float, x: Array) -> dict:
-    """``metadata["recording"]["timed"]``: the samples from ``x₀``'s (index ``s``) to ``x_T``'s
-    (``e``) and a tail of the rest after it, their times from ``t_a`` (where ``x₀`` was put),
-    the imported duration ``D`` and the grid's digest (robust learning fits the motion's
-    onset and duration at these samples while the grid values are the import's:
-    :mod:`ikkt.learning.robust.timing`)."""
-    end = min(q.shape[0], e + 1 + max(TAIL_MIN, math.ceil(TAIL_SHARE * (e - s))))
+def timed_record(
+    t: Array, q: Array, s: int, e: int, t_a: float, D: float, x: Array, x0_known: bool
+) -> dict:
+    """``metadata["recording"]["timed"]``: the samples from ``x₀``'s (index ``s``; with
+    ``x0_known`` from a lead of rest before it) to ``x_T``'s (``e``) and a tail of the rest
+    after it, their times from ``t_a`` (where ``x₀`` was put), the imported duration ``D``,
+    whether ``x₀`` is the sample at ``t_a`` itself (``x0_is_sample``: then it is not
+    compared) and the grid's digest (robust learning fits the motion's onset and duration at
+    these samples while the grid values are the import's: :mod:`ikkt.learning.robust.timing`)."""
+    extra = max(TAIL_MIN, math.ceil(TAIL_SHARE * (e - s)))
+    first = max(0, s - extra) if x0_known else s
+    end = min(q.shape[0], e + 1 + extra)
     return {
-        "t_s": [float(v) for v in t[s:end] - t_a],
-        "q": q[s:end].tolist(),
+        "t_s": [float(v) for v in t[first:end] - t_a],
+        "q": q[first:end].tolist(),
         "duration_s": D,
+        "x0_is_sample": not x0_known,
         "grid_digest": grid_digest(x),
     }
 

@@ -93,7 +93,7 @@ class DemoData:
     def at_samples(self, d: Array) -> Array:
         """A ``(T, n, p)`` derivative of the trajectory where the residual is: ``(m, n, p)``
         at the recorded samples (:attr:`samples`), else itself."""
-        return d if self.samples is None else np.einsum("mt,tjp->mjp", self.samples.read, d)
+        return d if self.samples is None else self.samples.apply(d)
 
     @property
     def timing_parameters(self) -> int:

@@ -28,7 +28,9 @@ log = logging.getLogger(__name__)
 #: standard deviation
 SETTLED = 0.05
 #: timing updates at most
-MAX_ROUNDS = 20
+MAX_ROUNDS = 30
+#: halvings of a timing update that raised the misfit
+HALVINGS = 3
 
 
 def timed(setup: FitSetup) -> bool:
@@ -38,30 +40,35 @@ def timed(setup: FitSetup) -> bool:
 
 def retime(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
     """``(setup, state)`` with every recording's timing fitted (see the module); unchanged
-    when none is timed. A round that would raise the misfit (a sample on the kink where the
-    motion meets the rest) ends the loop at the round before."""
+    when none is timed. A round whose refit raises the misfit is halved (a sample on the kink
+    where the motion meets the rest, a step beyond the linearisation), at most
+    :data:`HALVINGS` times; then the loop ends at the round before."""
     best = _misfit(setup, state)
     for rounds in range(1, MAX_ROUNDS + 1):
-        data, moved = [], 0.0
+        old, new, moved = [], [], 0.0
         for d, lin, sol in zip(setup.data, state.lins, state.sols, strict=True):
-            if not isinstance(d.samples, TimedSamples):
-                data.append(d)
-                continue
-            change, new = d.samples.step_to(lin.x + sol.dx, d.prefix, d.whiten)
-            moved = max(moved, change)
-            data.append(replace(d, samples=new))
+            if isinstance(d.samples, TimedSamples):
+                change, ts = d.samples.step_to(lin.x + sol.dx, d.prefix, d.whiten)
+                moved = max(moved, change)
+                old.append(d.samples)
+                new.append(ts)
         if moved <= SETTLED:
             log.info("robust: timing settled after %d round(s)", rounds)
             return setup, state
-        trial = replace(setup, data=data)
         log.debug("robust: timing round %d moves it by %.3g σ", rounds, moved)
-        try:
-            more = iterate(trial, reduce_state(trial, state), one_step=False)
-        except LearningError as exc:  # keep the last timing that the fit converged at
-            log.warning("robust: the fit at the next timing failed (%s); kept the last", exc)
-            return setup, state
-        f = _misfit(trial, more)
-        if f > best:
+        for frac in 0.5 ** np.arange(HALVINGS + 1):
+            trial = _retimed(
+                setup, [_toward(a, b, float(frac)) for a, b in zip(old, new, strict=True)]
+            )
+            try:
+                more = iterate(trial, reduce_state(trial, state), one_step=False)
+            except LearningError as exc:  # keep the last timing that the fit converged at
+                log.warning("robust: the fit at the next timing failed (%s); kept the last", exc)
+                return setup, state
+            f = _misfit(trial, more)
+            if f <= best:
+                break
+        else:
             log.info("robust: timing round %d raised the misfit; kept the round before", rounds)
             return setup, state
         best = f
@@ -76,6 +83,25 @@ def retime(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
         )
     log.warning("robust: the timing still moved after %d rounds (kept the last)", MAX_ROUNDS)
     return setup, state
+
+
+def _toward(a: TimedSamples, b: TimedSamples, frac: float) -> TimedSamples:
+    """``a`` moved ``frac`` of the way to ``b``'s timing (onset linearly, ``h`` geometrically)."""
+    if frac == 1.0:
+        return b
+    return replace(
+        a, onset=a.onset + frac * (b.onset - a.onset), step=a.step * (b.step / a.step) ** frac
+    )
+
+
+def _retimed(setup: FitSetup, samples: list[TimedSamples]) -> FitSetup:
+    """``setup`` with its timed demonstrations' samples replaced, in order."""
+    it = iter(samples)
+    data = [
+        replace(d, samples=next(it)) if isinstance(d.samples, TimedSamples) else d
+        for d in setup.data
+    ]
+    return replace(setup, data=data)
 
 
 #: a recorded sample whose whitened residual exceeds this on any joint is a glitch (for

@@ -65,6 +65,10 @@ class RecordedSamples:
         out: Array = self.read @ x - self.values[self.values.shape[0] - self.count :]
         return out
 
+    def apply(self, d: Array) -> Array:
+        """``(m, n, p)`` a derivative ``d`` ``(T, n, p)`` of the grid trajectory at the samples."""
+        return np.asarray(np.einsum("mt,tjp->mjp", self.read, d))
+
     def project(self, whitened: Array, x: Array, prefix: Array, whiten: Array) -> Array:
         """``whitened`` itself: no timing to project out (:meth:`TimedSamples.project`)."""
         return whitened
@@ -127,4 +131,5 @@ def _timed(demo: Demonstration, timed: Mapping, rate: object, duration: bool) ->
         float(timed["duration_s"]),
         duration,
         None if rate is None else float(rate),  # type: ignore[arg-type]
+        bool(timed.get("x0_is_sample", True)),
     )

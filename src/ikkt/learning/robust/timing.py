@@ -37,13 +37,16 @@ from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
 
 Array = NDArray[np.float64]
-#: the largest timing change of one Gauss–Newton step: the onset by a grid step, ``h`` by 5 %
-MAX_STEP = np.array([1.0, 0.05])
+#: the largest timing change of one Gauss–Newton step: the onset by 3 grid steps, ``h`` by 5 %
+MAX_STEP = np.array([3.0, 0.05])
 #: the fitted onset and end stay within this many sample intervals (plus one grid step) of the
 #: import's: the import is off by a sample and what stays in the noise band, a continuous
 #: motion's timing differs from its grid's by a fraction of a step; a fit that wants more is
 #: warping the recording onto a motion of another kind
 BOUND_SAMPLES = 3.0
+#: ... or within this share of the motion's duration, when more (a slow start stays within the
+#: noise band of the rest for long: the import's onset of a 10 s reach was 0.28 s late)
+BOUND_SHARE = 0.1
 
 
 @dataclass(frozen=True)
@@ -99,33 +102,30 @@ class TimedSamples:
         out: Array = (self.times - self.onset) / self.step
         return out
 
-    @cached_property
-    def _basis(self) -> tuple[Array, Array]:
-        """The spline's value and slope (per step) at the samples as ``(m, k + T)`` matrices
-        of the trajectory ``[prefix; x]``; both clipped to the rest outside ``[0, T]``."""
-        k, T = self.k, self.T
-        nodes = np.arange(1 - k, T + 1, dtype=np.float64)
+    def _spline(self, values: Array) -> CubicSpline:
+        """The not-a-knot cubic spline through ``values`` ``(k + T, ...)`` at the nodes
+        ``1 − k … T`` (one banded solve, O(T) for any number of samples: no dense basis)."""
+        nodes = np.arange(1 - self.k, self.T + 1, dtype=np.float64)
         if nodes.size < 2:
             raise ValueError("a timed recording needs a grid of at least 2 nodes")
-        spline = CubicSpline(nodes, np.eye(nodes.size), axis=0)
-        p = self.positions
-        at = np.clip(p, 0.0, float(T))
-        value = np.asarray(spline(at))
-        slope = np.asarray(spline(at, 1))
-        slope[(p <= 0.0) | (p >= T)] = 0.0
-        return value, slope
+        return CubicSpline(nodes, values, axis=0)
 
-    @property
-    def read(self) -> Array:
-        """``(m, T)`` the values at the samples of a grid trajectory ``x_1..x_T`` (its part of
-        the motion; the prefix's is constant)."""
-        return self._basis[0][:, self.k :]
+    @cached_property
+    def _at(self) -> tuple[Array, NDArray[np.bool_]]:
+        """The samples' positions clipped to ``[0, T]`` (the rest outside), and which were."""
+        p = self.positions
+        return np.clip(p, 0.0, float(self.T)), (p <= 0.0) | (p >= self.T)
+
+    def apply(self, d: Array) -> Array:
+        """``(m, ...)`` a derivative ``d`` ``(T, ...)`` of the grid trajectory ``x_1..x_T`` at
+        the samples (the prefix is fixed: its part is 0; at rest after ``T``: ``d_T``)."""
+        zeros = np.zeros((self.k, *d.shape[1:]))
+        return np.asarray(self._spline(np.concatenate([zeros, d]))(self._at[0]))
 
     def motion(self, x: Array, prefix: Array) -> Array:
         """``(m, n)`` the motion of the grid trajectory ``x`` ``(T, n)`` after ``prefix``
         ``(k, n)`` at the samples."""
-        out: Array = self._basis[0] @ np.vstack([prefix, x])
-        return out
+        return np.asarray(self._spline(np.vstack([prefix, x]))(self._at[0]))
 
     def residual(self, x: Array, prefix: Array) -> Array:
         """``(m, n)`` the motion of ``x`` minus the recording, at its samples."""
@@ -134,7 +134,9 @@ class TimedSamples:
     def jacobian(self, x: Array, prefix: Array) -> Array:
         """``(m, n, q)`` the residual's derivative with respect to the fitted timing: the
         onset in steps (``t₀/h``), then ``log h`` when the duration is fitted."""
-        slope = self._basis[1] @ np.vstack([prefix, x])  # dx/dp at the samples
+        at, rest = self._at
+        slope = np.asarray(self._spline(np.vstack([prefix, x]))(at, 1))  # dx/dp at the samples
+        slope[rest] = 0.0
         cols = [-slope]
         if self.duration_fitted:
             cols.append(-self.positions[:, None] * slope)
@@ -158,7 +160,8 @@ class TimedSamples:
         q = G.shape[2]
         A = G.reshape(-1, q)
         d = np.linalg.lstsq(A, -r.ravel(), rcond=None)[0]
-        d = np.clip(d, -MAX_STEP[:q], MAX_STEP[:q])  # the linearisation holds within these
+        # scaled as a whole (clipping each part would leave the Gauss–Newton direction)
+        d = d * min(1.0, float(np.min(MAX_STEP[:q] / np.maximum(np.abs(d), 1e-300))))
         new = self.retimed(d)
         done = np.array([(new.onset - self.onset) / self.step, np.log(new.step / self.step)])
         std = np.sqrt(np.clip(np.diag(np.linalg.pinv(A.T @ A)), 1e-300, None))
@@ -203,15 +206,17 @@ def timed_samples(
     duration: float,
     duration_fitted: bool = True,
     rate_hz: float | None = None,
+    x0_is_sample: bool = True,
 ) -> TimedSamples:
-    """The samples of a recording whose motion the import placed from time 0 (its ``x₀``
-    sample) over ``duration`` seconds, compared from the first sample after ``x₀``."""
+    """The samples of a recording whose motion the import placed from time 0 (its ``x₀``)
+    over ``duration`` seconds; compared all but the one that is ``x₀`` itself
+    (``x0_is_sample``: the sample at time 0, and none before it is kept then)."""
     t = np.asarray(times, dtype=np.float64)
-    after = t > 0.0
+    keep = t > 0.0 if x0_is_sample else np.ones(t.size, dtype=bool)
     interval = float(np.median(np.diff(t))) if t.size > 1 else 0.0
     return TimedSamples(
-        times=t[after],
-        values=np.asarray(values, dtype=np.float64)[after],
+        times=t[keep],
+        values=np.asarray(values, dtype=np.float64)[keep],
         onset=0.0,
         step=float(duration) / T,
         T=T,
@@ -219,5 +224,5 @@ def timed_samples(
         duration_fitted=duration_fitted,
         rate_hz=rate_hz,
         imported=float(duration),
-        bound=BOUND_SAMPLES * interval + float(duration) / T,
+        bound=max(BOUND_SAMPLES * interval + float(duration) / T, BOUND_SHARE * float(duration)),
     )
