@@ -23,8 +23,8 @@ least squares ``min Σ_d ‖Newton correction of x̂_d‖²`` (:func:`ikkt.learn
 On exact demonstrations the answer is plain inverse KKT's. The noise level is estimated from
 the data (:func:`estimate_noise`) unless given; the residual against that model-free level is
 the misfit statistic (:mod:`.verdict`; a demonstration interpolated from a sparser recording
-is fitted and judged at the recorded samples, :mod:`.samples`, and a recording whose rest the
-import trimmed at its samples with the motion's onset and duration fitted, :mod:`.timing`,
+is fitted and judged at the recorded samples, :mod:`.samples`; an imported recording at its
+samples with the motion's onset and duration fitted and glitches left out, :mod:`.timing`,
 :mod:`.retime`); the inverse Fisher
 information on the simplex's tangent space is θ's covariance, and :func:`cramer_rao` gives the
 bound at a known θ. See docs/robust-learning.md.

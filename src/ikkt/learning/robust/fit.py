@@ -85,13 +85,7 @@ def reweight(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
     except LearningError as exc:  # keep the fit under the difference-based noise model
         log.warning("robust: the refit with the residual's noise level failed (%s); kept", exc)
         return setup, state
-    return refit_setup, replace(
-        refit,
-        iterations=state.iterations + refit.iterations,
-        history=state.history + refit.history,
-        exact=False,
-        from_forward=state.from_forward,
-    )
+    return refit_setup, state.continued_by(refit)
 
 
 def _fitted(setup: FitSetup) -> int:
@@ -136,13 +130,7 @@ def rescale_given(setup: FitSetup, state: FitState) -> FitState:
     except LearningError as exc:
         log.warning("robust: the refit at the residual's noise level failed (%s); kept", exc)
         return state
-    return replace(
-        refit,
-        iterations=state.iterations + refit.iterations,
-        history=state.history + refit.history,
-        exact=False,
-        from_forward=state.from_forward,
-    )
+    return state.continued_by(refit)
 
 
 def iterate(

@@ -1,11 +1,14 @@
-"""The timing loop of robust learning for recordings compared at their recorder times.
+"""The timing loop of robust learning for recordings compared at their recorder times, and
+the glitches it leaves out.
 
 The fit's Gauss–Newton system has each recording's timing projected out
 (:meth:`~.timing.TimedSamples.project`), so θ's steps already allow for it; after the fit
 converges, each timing takes the Gauss–Newton step of its residual at the fitted motion
 (:meth:`~.timing.TimedSamples.step_to`) and the fit continues from where it stopped, until no
-timing moves by more than :data:`SETTLED` steps (a variable-projection fit, alternated only
-in its nuisance update).
+timing moves by more than :data:`SETTLED` of its standard deviations (a variable-projection
+fit, alternated only in its nuisance update). Then samples far off the fitted motion are left
+out as glitches (:func:`drop_glitches`). The verdict's notes: :func:`untimed_note`,
+:func:`glitch_note`.
 """
 
 from __future__ import annotations
@@ -72,15 +75,7 @@ def retime(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
             log.info("robust: timing round %d raised the misfit; kept the round before", rounds)
             return setup, state
         best = f
-        setup, state = (
-            trial,
-            replace(
-                more,
-                iterations=state.iterations + more.iterations,
-                history=state.history + more.history,
-                from_forward=state.from_forward,
-            ),
-        )
+        setup, state = trial, state.continued_by(more)
     log.warning("robust: the timing still moved after %d rounds (kept the last)", MAX_ROUNDS)
     return setup, state
 
@@ -140,12 +135,7 @@ def drop_glitches(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]
     except LearningError as exc:
         log.warning("robust: the fit without the glitches failed (%s); kept them", exc)
         return setup, state
-    return trial, replace(
-        more,
-        iterations=state.iterations + more.iterations,
-        history=state.history + more.history,
-        from_forward=state.from_forward,
-    )
+    return trial, state.continued_by(more)
 
 
 def glitch_note(result: RobustResult) -> RobustResult:

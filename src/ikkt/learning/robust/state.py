@@ -9,7 +9,7 @@ state handed to a function is never changed behind the caller's back.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -75,3 +75,15 @@ class FitState:
     history: list[dict[str, float]] = field(default_factory=list)
     exact: bool = False
     from_forward: bool = False
+
+    def continued_by(self, refit: FitState) -> FitState:
+        """``refit`` (a fit started from this state: a refit at another noise level, timing
+        or sample set) with this state's iterations and history before its own, not exact,
+        and started from the forward motions when this state was."""
+        return replace(
+            refit,
+            iterations=self.iterations + refit.iterations,
+            history=self.history + refit.history,
+            exact=False,
+            from_forward=self.from_forward,
+        )

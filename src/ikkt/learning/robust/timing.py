@@ -22,7 +22,10 @@ grid step (the motion's duration over ``T``). Both are nuisance parameters of ea
 demonstration, projected out of the misfit's Gauss–Newton system (variable projection:
 :meth:`TimedSamples.project`), then updated by the Gauss–Newton step of the fit's residual
 (:meth:`TimedSamples.step_to`) until they settle (:func:`ikkt.learning.robust.retime.retime`),
-within :data:`BOUND_SAMPLES` samples of the import's.
+within :data:`BOUND_SAMPLES` samples and a grid step, or :data:`BOUND_SHARE` of the duration,
+of the import's. The import keeps a tail of the rest after the motion and, when ``x₀`` is the
+task's, a lead before it (:func:`ikkt.demos.recordings.to_demonstration`): a slow start stays
+inside the noise band of the rest for long, and the import's onset is late by that much.
 
 The whole motion determines them: the onset to ≈ σ/(speed·√samples), far below a sample.
 """
