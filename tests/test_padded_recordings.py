@@ -199,10 +199,15 @@ def test_a_glitch_is_left_out_and_named(padded) -> None:
     assert "1 glitch sample(s) left out" in res.summary()
 
 
-def test_a_slow_start_far_inside_the_noise_band_is_found(tmp_path: Path, capsys) -> None:
+@pytest.mark.parametrize("own_start", [False, True])
+def test_a_slow_start_far_inside_the_noise_band_is_found(
+    tmp_path: Path, capsys, own_start: bool
+) -> None:
     """A 6 s reach starts so slowly that the import's onset (where a joint leaves the noise
     band of the rest) is 0.13 s late at 500 Hz; the lead of rest the import keeps before x₀
-    (x₀ is the task's) lets the fit move the onset back to the true one."""
+    lets the fit move the onset back to the true one. With a start that is not the task's
+    (``own_start``) x₀ is the mean of the leading rest: taken as the last rest sample, it lay
+    inside the slow start, and θ came out 10 σ off with χ²/dof 1.9 ("explained")."""
     import json
 
     from ikkt.cli import main
@@ -212,7 +217,13 @@ def test_a_slow_start_far_inside_the_noise_band_is_found(tmp_path: Path, capsys)
     (tmp_path / "t.toml").write_text(
         REACH_TASK.format(rate=25, extra="").replace("duration = 2.0", "duration = 6.0")
     )
-    (tmp_path / "s.toml").write_text(REACH)
+    scenes = REACH
+    if own_start:  # each scene starts 1-3 cm·rad away from the task's home
+        home = np.array([0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398])
+        for i, name in enumerate("abc"):
+            x0 = home + 0.01 * (i + 1) * np.where(np.arange(7) % 2, 1.0, -1.0)
+            scenes = scenes.replace(f"[scenes.{name}]\n", f"[scenes.{name}]\nx0 = {x0.tolist()}\n")
+    (tmp_path / "s.toml").write_text(scenes)
     argv = ["simulate", str(tmp_path / "t.toml"), "--env", str(tmp_path / "s.toml")]
     argv += ["--noise", "1e-4", "--rate", "500", "--rest", "0.5"]
     assert main([*argv, "-o", str(tmp_path / "r")]) == 0
@@ -223,6 +234,8 @@ def test_a_slow_start_far_inside_the_noise_band_is_found(tmp_path: Path, capsys)
     made = json.loads((tmp_path / "r" / "simulation.json").read_text())["recordings"]
     demos = [ikkt.Demonstration.load(tmp_path / "d" / f"{r['scene']}.npz") for r in made]
     starts = [d.metadata["recording"]["trimmed_start"] / 500.0 for d in demos]
+    rule = demos[0].metadata["recording"]["start"]
+    assert rule.startswith("x0 is the mean of the leading rest" if own_start else "task's x0")
     assert all(s - r["onset_s"] > 0.05 for s, r in zip(starts, made, strict=True))  # late
     res = ikkt.learn_robust(load_task(tmp_path / "t.toml").problem(), demos)
     assert res.explained and res.misfit < 1.5, res.verdict

@@ -125,11 +125,18 @@ def test_the_import_keeps_the_samples_of_a_trimmed_recording() -> None:
     assert timed["grid_digest"] == grid_digest(d.x)
     ts = recorded_samples(d)
     assert isinstance(ts, TimedSamples) and ts.count == len(timed["t_s"])  # all compared
-    # x₀ taken from the recording: that sample is x₀ itself, not compared, no lead
+    # a start that is not the task's: x₀ is the mean of the first half of the leading rest
+    # (its noise σ/√N, far from a slow start), and the lead is kept as well
     own = to_demonstration(rec, pb, start_tol=0.0)
-    mine = own.metadata["recording"]["timed"]
+    head = (s0 + 2) // 2
+    assert own.metadata["recording"]["start"].startswith("x0 is the mean of the leading rest")
+    np.testing.assert_allclose(own.prefix[-1], q[:head].mean(axis=0), atol=1e-12)
+    assert own.metadata["recording"]["timed"]["x0_is_sample"] is False
+    # no leading rest to average (nothing trimmed): the first sample is x₀, not compared
+    first = to_demonstration(rec, pb, start_tol=0.0, trim_rest=False)
+    mine = first.metadata["recording"]["timed"]
     assert mine["x0_is_sample"] is True and mine["t_s"][0] == 0.0
-    assert recorded_samples(own).count == len(mine["t_s"]) - 1  # type: ignore[union-attr]
+    assert recorded_samples(first).count == len(mine["t_s"]) - 1  # type: ignore[union-attr]
     assert ts.step == pytest.approx(meta["motion_duration_s"] / 20)
     assert recorded_samples(d, "import") is None
     assert recorded_samples(d, "onset").duration_fitted is False  # type: ignore[union-attr]

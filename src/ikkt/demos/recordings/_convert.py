@@ -15,7 +15,8 @@ The steps, in order (docs/recordings.md explains each with its reason):
    (within ``duration_tol``) is not trimmed: its rest is part of the motion. Otherwise the
    motion starts where any joint leaves its first value by more than ``rest_tol``, moved back
    along the samples while any joint is outside the noise band (3 σ̂, :func:`._rest.noise_sigma`)
-   of the rest, so a smooth start from rest is not cut; the last rest sample is kept as ``x₀``.
+   of the rest, so a smooth start from rest is not cut; the motion starts at the last rest
+   sample (``x₀`` is the task's when within the noise, else the mean of the leading rest).
    The end is found the same way from the last sample; the first sample of the final rest is
    ``x_T``.
 4. **Start** (``includes_start``): ``True``: the first kept sample is ``x₀``. ``False``: it is
@@ -24,8 +25,10 @@ The steps, in order (docs/recordings.md explains each with its reason):
    5 σ̂ per joint, at least 1e-6: the offset is sensor noise); the first row is ``x₁`` when
    the file follows ikkt's own CSV convention (no leading rest, the first row is not
    ``problem.x0``, the time column starts at one step — time 0 is ``x₀``'s — and the first row
-   is within a few steps of ``problem.x0``). A start farther than ``rest_tol`` from
-   ``problem.x0`` warns (joint order or units?).
+   is within a few steps of ``problem.x0``); otherwise, after leading rest, ``x₀`` is the mean
+   of its first half (the recording's own start, its noise σ/√N; the last rest sample can
+   lie inside a slow start). A start farther than ``rest_tol`` from ``problem.x0`` warns
+   (joint order or units?).
 5. **Duration** (``duration``): the motion from ``x₀`` to ``x_T`` is mapped onto the horizon
    ``T·τ``: ``x_t`` is read at ``t_a + t·D/T`` (``D`` the recorded motion duration), so ``x₀``
    and ``x_T`` are recorded samples exactly. ``"scale"`` accepts any ``D`` and warns when
@@ -220,6 +223,9 @@ def _on_grid(
     offset = float(np.max(np.abs(kq[0] - problem.x0)))
     if snapped:
         kq[0] = problem.x0
+    rest_x0, rule = _rest_start(q, s, rule)
+    if rest_x0 is not None:
+        kq[0] = rest_x0
     t_a = float(kt[0])
     D = float(t[e]) - t_a
     keep = o.duration == "keep" and abs(D / H - 1) > o.duration_tol  # else: the task's
@@ -263,10 +269,21 @@ def _on_grid(
     }
     if kt.size - 1 < T:  # sparser than the grid: where the samples are, for learning
         facts["sample_steps"] = [float(v) for v in (kt - t_a) * (T / D)]
-    # the samples at their times: robust learning fits the motion's timing there (a trimmed
-    # recording's onset is a guess; a continuous motion's timing is not the grid's either)
-    facts["timed"] = timed_record(t, q, s, e, t_a, D, x, snapped or rule.startswith("x1 after"))
+    # the samples at their times: robust learning fits the motion's timing there (timed_record)
+    known = snapped or rest_x0 is not None or rule.startswith("x1 after")  # not a sample
+    facts["timed"] = timed_record(t, q, s, e, t_a, D, x, known)
     return x, pre, _metadata(rec, facts, notes)
+
+
+def _rest_start(q: Array, s: int, rule: str) -> tuple[Array | None, str]:
+    """``x₀`` of a start that is not the task's after leading rest (``s`` ≥ 1 samples): the
+    mean of the first half of that rest (noise σ/√N; the last rest sample can already lie
+    inside a slow start), and the rule that says so; else ``(None, rule)``."""
+    if rule != "last rest sample is x0" or s < 1:
+        return None, rule
+    head = q[: (s + 2) // 2]
+    rule = f"x0 is the mean of the leading rest's first {head.shape[0]} sample(s)"
+    return head.mean(axis=0), rule
 
 
 #: the samples kept for robust learning's timing fit beyond the motion's ends: this fraction
