@@ -127,6 +127,12 @@ def test_cli_simulates_padded_recordings_and_learn_fits_their_timing(
     total = sum(bench.THETA.values())
     for k, v in bench.THETA.items():
         assert abs(rob["theta"][k] - v / total) <= 3 * rob["std"][k], k
+    # trajectory matching compares the grid values as imported: farther, so not kept
+    argv = ["learn", str(tmp_path / "task.toml"), *demos, "-o", str(tmp_path / "r.json")]
+    assert main([*argv, "--refine", "--json"]) == 0
+    refined = json.loads(capsys.readouterr().out)
+    assert refined["refined"]["kept"] is False and refined["theta"] == rob["theta"]
+    assert refined["refined"]["rms"] > 1.5 * 1e-4
     timing = {t["name"]: t for t in rob["timing"]}
     for r, made in zip(rows, facts["recordings"], strict=True):
         fit = timing[Path(r["demonstration"]).stem]

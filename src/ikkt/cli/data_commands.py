@@ -431,9 +431,12 @@ def _model_text(path: Path, m: LearnedModel) -> list[str]:
         steps.append("robust fit")
     elif estimator == "plain (robust failed)":
         steps[0] += " (the robust fit failed)"
-    if m.provenance.get("refined"):
+    refined = m.provenance.get("refined")
+    if refined and refined.get("kept", True):
         steps.append("trajectory matching")
     how = " → ".join(steps) + ("; θ from the last" if len(steps) > 1 else "")
+    if refined and not refined.get("kept", True):
+        how += "; trajectory matching not kept (farther from the recordings)"
     n = len(m.provenance.get("demonstrations", []))
     lines = [f"{path}: learned model ({n} demonstrations, {how})"]
     for k in m.parameters:

@@ -211,6 +211,22 @@ def _robust_payload(learned: Learned) -> dict[str, Any] | None:
     }
 
 
+#: ``--refine``'s θ is kept when its RMS distance to the grid values is at most this times the
+#: robust fit's (explained by noise) at the recorded samples: on recordings padded with rest
+#: the grid values carry the import's timing (0.9 mm·rad) and matching them took θ to one
+#: term (end = 0.99997 on the tutorial's wipe task with 0.5 s of rest)
+REFINE_KEEP = 1.5
+
+
+def _robust_rms(learned: Learned) -> float | None:
+    """The explained robust fit's pooled RMS distance to the recordings [rad], or ``None``."""
+    rob = learned.robust
+    if rob is None or not rob.explained or not rob.demos:
+        return None
+    count = sum(max(d.samples, 1) for d in rob.demos)
+    return float(np.sqrt(sum(d.rms**2 * max(d.samples, 1) for d in rob.demos) / count))
+
+
 def refine(
     problem: MotionProblem,
     demos: Sequence[Demonstration],
@@ -310,13 +326,22 @@ def _learn(args: argparse.Namespace) -> Outcome:
         refined = {"theta_start": dict(learned.theta), "start": learned.estimator}
         refined.update(rms_start=rr.rms_start, rms=rr.rms)
         refined.update(iterations=rr.iterations, converged=rr.converged, seconds=rr.seconds)
-        model.theta = dict(rr.theta)
+        floor = _robust_rms(learned)
+        refined["kept"] = floor is None or rr.rms <= REFINE_KEEP * floor
+        if refined["kept"]:
+            model.theta = dict(rr.theta)
         model.provenance["refined"] = refined
         text += (
             f"\nrefined by trajectory matching ({rr.iterations} iterations, {rr.seconds:.1f} s):"
         )
         text += f" RMS distance to the demonstrations {rr.rms_start:.3g} -> {rr.rms:.3g} rad"
         text += "".join(f"\n  {k:>20s} = {v:.6g}" for k, v in rr.theta.items())
+        if not refined["kept"]:
+            text += (
+                f"\n  not kept: the robust fit is {floor:.3g} rad from the recordings at their "
+                "samples with their timing fitted, while trajectory matching compares the grid "
+                "values as imported (their timing is the import's): θ is robust's"
+            )
     dest = model.save(args.output)
     payload = {
         "model": str(dest),
