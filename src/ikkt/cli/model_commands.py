@@ -273,6 +273,38 @@ def demos_on_horizons(
     return demos, pbs
 
 
+def _refined(
+    args: argparse.Namespace,
+    pb: MotionProblem,
+    demos: Sequence[Demonstration],
+    learned: Learned,
+    model: Any,
+) -> tuple[dict[str, Any], str]:
+    """``--refine``: trajectory matching from the learned θ; the model takes its θ unless it
+    ended farther from the recordings than the robust fit (:data:`REFINE_KEEP`). Returns the
+    JSON record and the text to add."""
+    rr = refine(pb, demos, learned.plain, args.refine_tol, learned.theta)
+    # the θ refinement started from: the robust fit's, or plain inverse KKT's if it failed
+    refined: dict[str, Any] = {"theta_start": dict(learned.theta), "start": learned.estimator}
+    refined.update(rms_start=rr.rms_start, rms=rr.rms)
+    refined.update(iterations=rr.iterations, converged=rr.converged, seconds=rr.seconds)
+    floor = _robust_rms(learned)
+    refined["kept"] = floor is None or rr.rms <= REFINE_KEEP * floor
+    if refined["kept"]:
+        model.theta = dict(rr.theta)
+    model.provenance["refined"] = refined
+    text = f"\nrefined by trajectory matching ({rr.iterations} iterations, {rr.seconds:.1f} s):"
+    text += f" RMS distance to the demonstrations {rr.rms_start:.3g} -> {rr.rms:.3g} rad"
+    text += "".join(f"\n  {k:>20s} = {v:.6g}" for k, v in rr.theta.items())
+    if not refined["kept"]:
+        text += (
+            f"\n  not kept: the robust fit is {floor:.3g} rad from the recordings at their "
+            "samples with their timing fitted, while trajectory matching compares the grid "
+            "values as imported (their timing is the import's): θ is robust's"
+        )
+    return refined, text
+
+
 def _learn(args: argparse.Namespace) -> Outcome:
     inputs = [("the task file", args.task), *(("demonstration", d) for d in args.demos)]
     refuse_overwriting_inputs([("-o", args.output)], inputs)
@@ -319,29 +351,8 @@ def _learn(args: argparse.Namespace) -> Outcome:
         text += f"\nrobust fit failed, θ is plain inverse KKT's: {learned.robust_error}"
     if own:
         text = f"on their own horizons (imported with --duration keep): {', '.join(own)}\n" + text
-    refined: dict[str, Any] | None = None
-    if args.refine:
-        rr = refine(pb, demos, result, args.refine_tol, learned.theta)
-        # the θ refinement started from: the robust fit's, or plain inverse KKT's if it failed
-        refined = {"theta_start": dict(learned.theta), "start": learned.estimator}
-        refined.update(rms_start=rr.rms_start, rms=rr.rms)
-        refined.update(iterations=rr.iterations, converged=rr.converged, seconds=rr.seconds)
-        floor = _robust_rms(learned)
-        refined["kept"] = floor is None or rr.rms <= REFINE_KEEP * floor
-        if refined["kept"]:
-            model.theta = dict(rr.theta)
-        model.provenance["refined"] = refined
-        text += (
-            f"\nrefined by trajectory matching ({rr.iterations} iterations, {rr.seconds:.1f} s):"
-        )
-        text += f" RMS distance to the demonstrations {rr.rms_start:.3g} -> {rr.rms:.3g} rad"
-        text += "".join(f"\n  {k:>20s} = {v:.6g}" for k, v in rr.theta.items())
-        if not refined["kept"]:
-            text += (
-                f"\n  not kept: the robust fit is {floor:.3g} rad from the recordings at their "
-                "samples with their timing fitted, while trajectory matching compares the grid "
-                "values as imported (their timing is the import's): θ is robust's"
-            )
+    refined, more = _refined(args, pb, demos, learned, model) if args.refine else (None, "")
+    text += more
     dest = model.save(args.output)
     payload = {
         "model": str(dest),
