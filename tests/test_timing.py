@@ -161,3 +161,30 @@ def test_timed_samples_survive_a_file(tmp_path) -> None:
 def test_timing_option_is_checked() -> None:
     with pytest.raises(ikkt.InvalidInputError, match="RobustOptions.timing"):
         ikkt.RobustOptions(timing="guess")
+
+
+def test_glitches_leave_the_samples_and_are_recorded() -> None:
+    ts = _samples(onset=0.0, step=0.04)
+    z = np.zeros((ts.count, N))
+    bad = np.zeros(ts.count, dtype=bool)
+    bad[[3, 7]] = True
+    z[3, 1], z[7, 2] = 40.0, -90.0
+    out = ts.without(bad, z)
+    assert out.count == ts.count - 2 and not np.isin(ts.times[[3, 7]], out.times).any()
+    assert out.dropped == ((float(ts.times[3]), 1, 40.0), (float(ts.times[7]), 2, 90.0))
+    again = out.without(np.eye(out.count, dtype=bool)[0], np.full((out.count, N), 9.0))
+    assert len(again.dropped) == 3  # accumulated
+
+
+def test_a_halved_timing_step_lies_between() -> None:
+    import sys
+
+    import ikkt.learning.robust  # noqa: F401
+
+    toward = sys.modules["ikkt.learning.robust.retime"]._toward
+    a = _samples(onset=0.0, step=0.04)
+    b = a.retimed(np.array([0.8, 0.04]))
+    half = toward(a, b, 0.5)
+    assert half.onset == pytest.approx(0.5 * b.onset)
+    assert half.step == pytest.approx(np.sqrt(a.step * b.step))
+    assert toward(a, b, 1.0) is b
