@@ -70,24 +70,22 @@ def sample_motion(
     falls between two samples as in a real recording; the times start at 0.
     """
     k = points.shape[0] - T
-    steps = T * tau * rate
-    if rest > 0:
-        from scipy.interpolate import CubicSpline
-
-        H = T * tau
-        spline = CubicSpline((np.arange(points.shape[0]) - k + 1) * tau, points, axis=0)
+    H = T * tau
+    steps = H * rate
+    if rest > 0:  # at rest outside [0, H]
         t = np.arange(-rest - offset, H + rest + 1e-9 / rate, 1.0 / rate)
-        return t - t[0], spline(np.clip(t, 0.0, H)), float(-t[0])
-    if abs(steps - round(steps)) > 1e-6:
+    elif abs(steps - round(steps)) > 1e-6:
         raise InvalidInputError(
             f"--rate {rate:g} Hz does not give a whole number of samples in the task's "
             f"{T * tau:g} s ({steps:.6g}); pick a rate r with {T * tau:g}·r an integer"
         )
-    t = np.arange(int(round(steps)) + 1) / rate
+    else:
+        t = np.arange(int(round(steps)) + 1) / rate
     from scipy.interpolate import CubicSpline  # loaded when used (0.2 s at every start)
 
     spline = CubicSpline((np.arange(points.shape[0]) - k + 1) * tau, points, axis=0)
-    return t, spline(t), 0.0
+    q = spline(np.clip(t, 0.0, H) if rest > 0 else t)
+    return t - t[0], q, float(0.0 - t[0])  # (not -0.0 without rest)
 
 
 def _csv_text(header: list[str], cols: np.ndarray, time_digits: int) -> str:

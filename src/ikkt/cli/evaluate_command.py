@@ -71,7 +71,7 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
     note_size(f"{len(demos)} folds, T = {pb.T} steps")
     learners = {
         "robust": robust_learner(RobustOptions(timing=args.timing)),
-        "plain": kkt_learner(task.learn_options()),
+        "plain": kkt_learner(task.learn_options(), quiet=True),  # the table judges it
     }
     thetas: dict[str, Any] = {"uniform": uniform_theta(pb)}
     if args.draws > 0:

@@ -35,7 +35,7 @@ from ..solve import Solution, optimize
 from .heldout_stats import aggregate_rows, format_aggregate
 from .heldout_stats import dirichlet_thetas as dirichlet_thetas  # re-exported
 from .heldout_timing import TimedHeldout, aligned_distances, timed_heldout
-from .learner import demonstrations, identical_pairs, learn
+from .learner import demonstrations, identical_pairs, learn, learn_quietly
 from .metrics import normalised
 from .options import LearnOptions
 from .refine import RefineOptions, refine_theta
@@ -109,11 +109,12 @@ def uniform_theta(problem: MotionProblem, names: Sequence[str] | None = None) ->
     return {k: (1.0 / len(keys) if k in keys else 0.0) for k in problem.parameters}
 
 
-def kkt_learner(options: LearnOptions | None = None) -> Learner:
-    """Inverse KKT (:func:`ikkt.learn`) with ``options`` as a learner."""
+def kkt_learner(options: LearnOptions | None = None, quiet: bool = False) -> Learner:
+    """Inverse KKT (:func:`ikkt.learn`) with ``options`` as a learner (``quiet``: without its
+    warnings, :func:`~ikkt.learning.learner.learn_quietly`, where a table judges it)."""
 
     def run(problem: MotionProblem, train: Sequence[Demonstration]) -> Any:
-        return learn(problem, list(train), options)
+        return (learn_quietly if quiet else learn)(problem, list(train), options)
 
     return run
 
@@ -203,13 +204,14 @@ class _Context:
         self, method: str, i: int, x: Array, solution: Solution | None, status: str
     ) -> dict[str, Any]:
         demo = self.heldout[i]
-        dx = np.asarray(x, dtype=float) - self.demo_x[i]
-        dp = self.tips(x) - self.demo_tips[i]
         viol = float(self.problem.evaluate(x, demo.y).max_violation())
-        rms = float(np.sqrt(np.mean(dx * dx))), float(np.sqrt(np.mean(np.sum(dp * dp, axis=1))))
         held = self.timed[i] if self.timed else None
         if held is not None:  # at the recording's samples, time-aligned (heldout_timing)
             rms = aligned_distances(held, self.problem, np.asarray(x, dtype=float), self.tips)
+        else:
+            dx = np.asarray(x, dtype=float) - self.demo_x[i]
+            dp = self.tips(x) - self.demo_tips[i]
+            rms = float(np.sqrt(np.mean(dx * dx))), float(np.sqrt(np.mean(np.sum(dp**2, axis=1))))
         out: dict[str, Any] = {
             "method": method,
             "scene": demo.name,

@@ -69,14 +69,14 @@ def aligned_distances(
     prefix = problem.prefix
 
     def joints(ts: TimedSamples) -> Array:
-        return np.asarray((ts.motion(x, prefix) - ts.values) @ held.whiten.T).ravel()
+        return np.asarray(ts.residual(x, prefix) @ held.whiten.T).ravel()
 
     def tool(ts: TimedSamples) -> Array:
         return np.asarray(tips(ts.motion(x, prefix)) - held.tips).ravel()
 
     ts_j = _align(held.samples, joints)
     ts_t = _align(held.samples, tool)
-    dq = ts_j.motion(x, prefix) - ts_j.values
+    dq = ts_j.residual(x, prefix)
     dp = tips(ts_t.motion(x, prefix)) - held.tips
     return float(np.sqrt(np.mean(dq * dq))), float(np.sqrt(np.mean(np.sum(dp * dp, axis=1))))
 

@@ -95,7 +95,7 @@ def recorded_samples(
         and isinstance(timed, Mapping)
         and timed.get("grid_digest") == grid_digest(demo.x)
     ):
-        return _timed(demo, timed, meta.get("rate_hz"), timing == "fit")  # type: ignore[union-attr]
+        return _timed(demo, timed, timing == "fit")
     if not isinstance(meta, Mapping) or meta.get("method") not in ("linear", "cubic"):
         return None
     T = demo.T
@@ -120,7 +120,7 @@ def sparser_than_grid(demo: Demonstration) -> bool:
     return sparser(demo.metadata.get("recording"), demo.T, demo.tau)
 
 
-def _timed(demo: Demonstration, timed: Mapping, rate: object, duration: bool) -> TimedSamples:
+def _timed(demo: Demonstration, timed: Mapping, duration: bool) -> TimedSamples:
     """The kept samples of ``metadata["recording"]["timed"]`` (``t_s``, ``q``, ``duration_s``)."""
     k = 1 if demo.prefix is None else int(demo.prefix.shape[0])
     return timed_samples(
@@ -130,6 +130,5 @@ def _timed(demo: Demonstration, timed: Mapping, rate: object, duration: bool) ->
         k,
         float(timed["duration_s"]),
         duration,
-        None if rate is None else float(rate),  # type: ignore[arg-type]
         bool(timed.get("x0_is_sample", True)),
     )

@@ -64,7 +64,6 @@ class TimedSamples:
         step: ``h`` [s], the recorder's time per grid step.
         T: the grid's steps; k: the prefix's rows (the problem's order).
         duration_fitted: whether ``h`` is fitted (else only ``t₀``).
-        rate_hz: the recording's sampling rate [Hz] (``None`` when not uniform).
         imported: the import's duration [s] (its onset is 0).
         bound: the onset and the end stay within this of the import's [s]
             (:data:`BOUND_SAMPLES`).
@@ -79,7 +78,6 @@ class TimedSamples:
     T: int
     k: int
     duration_fitted: bool = True
-    rate_hz: float | None = None
     imported: float = float("nan")
     bound: float = float("inf")
     dropped: tuple[tuple[float, int, float], ...] = ()
@@ -208,7 +206,6 @@ def timed_samples(
     k: int,
     duration: float,
     duration_fitted: bool = True,
-    rate_hz: float | None = None,
     x0_is_sample: bool = True,
 ) -> TimedSamples:
     """The samples of a recording whose motion the import placed from time 0 (its ``x₀``)
@@ -225,7 +222,6 @@ def timed_samples(
         T=T,
         k=k,
         duration_fitted=duration_fitted,
-        rate_hz=rate_hz,
         imported=float(duration),
         bound=max(BOUND_SAMPLES * interval + float(duration) / T, BOUND_SHARE * float(duration)),
     )
