@@ -74,10 +74,12 @@ def _motions(folder: Path, fine: int = 1) -> tuple[Any, list[tuple[Any, np.ndarr
     return pb, out
 
 
-def _recording(pb: Any, X: np.ndarray, rate: float, pad: bool, rng: Any) -> tuple[Recording, float]:
+def _recording(
+    pb: Any, X: np.ndarray, rate: float, pad: bool, rng: Any, noise: float = NOISE
+) -> tuple[Recording, float]:
     """The motion ``X`` (nodes from −1 over the task's duration) sampled at ``rate`` (with
-    rest padding and a clock offset when ``pad``); returns the recording and the true onset
-    on its clock [s]."""
+    rest padding and a clock offset when ``pad``) with white noise of ``noise`` [rad];
+    returns the recording and the true onset on its clock [s]."""
     H = pb.T * pb.tau
     step = H / (X.shape[0] - 2)
     spline = CubicSpline(np.arange(-1, X.shape[0] - 1) * step, X, axis=0)
@@ -88,7 +90,7 @@ def _recording(pb: Any, X: np.ndarray, rate: float, pad: bool, rng: Any) -> tupl
         t = np.linspace(0.0, H, round(H * rate) + 1)
     inside = spline(np.clip(t, 0.0, H))
     q = np.where(t[:, None] <= 0, X[1], np.where(t[:, None] >= H, X[-1], inside))
-    q = q + rng.normal(scale=NOISE, size=q.shape)
+    q = q + rng.normal(scale=noise, size=q.shape)
     rec = Recording(t=t - t[0], q=q, joint_names=pb.robot.joint_names, source="padded.csv")
     return rec, float(-t[0])
 

@@ -142,7 +142,7 @@ def test_csv_variant_imports_to_the_clean_demonstration(kind: str, ref, tmp_path
         assert not meta["warnings"], meta["warnings"]
     if kind == "rest_before_and_after":
         assert (meta["trimmed_start"], meta["trimmed_end"]) == (25, 20)
-        assert meta["start"] == "task's x0 (last rest sample equals it)"
+        assert meta["start"] == "task's x0 (the leading rest's mean of 13 samples equals it)"
         assert meta["trim"].startswith("rest ends where a joint leaves it by more than")
     else:
         assert meta["trim"].startswith("kept: the recording spans the horizon"), meta["trim"]

@@ -97,9 +97,29 @@ def test_noisy_first_sample_is_the_task_x0() -> None:
     ext = to_demonstration(rec, pb, y, prefix="extrapolate")  # from problem.x0, too
     np.testing.assert_allclose(ext.prefix[-1], pb.x0, rtol=0, atol=0)
     trimmed = to_demonstration(noisy(200, 0.5), pb, y).metadata["recording"]
-    assert trimmed["start"].startswith("task's x0 (last rest sample within ")
+    assert trimmed["start"].startswith("task's x0 (the leading rest's mean of "), trimmed["start"]
     with pytest.raises(ikkt.InvalidInputError, match='start_tol must be a number ≥ 0 or "auto"'):
         to_demonstration(rec, pb, y, start_tol="loose")  # type: ignore[arg-type]
+
+
+def test_a_rest_off_the_task_x0_by_more_than_its_standard_error_is_its_own_start() -> None:
+    """A robot resting 2e-4 rad from its commanded start (a controller's steady-state error)
+    with 1e-4 rad of noise: one sample cannot tell, the mean of the first half of the
+    0.5 s rest can (≈ 50 samples: its standard error 1.4e-5 rad). Snapping it to the task's
+    x0 put that offset into every fitted motion; now the start is the rest's mean. Without
+    the offset it is the task's."""
+    pb, y, _ = reach()
+    rec = noisy(200, 0.5, seed=4)
+    on = to_demonstration(rec, pb, y)
+    assert on.metadata["recording"]["start"].startswith("task's x0 (the leading rest's mean of ")
+    np.testing.assert_array_equal(on.prefix[-1], pb.x0)
+    off = Recording(rec.t, rec.q + 2e-4, rec.joint_names, source="off.csv")
+    demo = to_demonstration(off, pb, y)
+    meta = demo.metadata["recording"]
+    assert meta["start"].startswith("x0 is the mean of the leading rest's first "), meta["start"]
+    # the rest's mean: within its standard error of the robot's rest, not the task's x0
+    assert np.max(np.abs(demo.prefix[-1] - (pb.x0 + 2e-4))) < 5 * SIGMA / np.sqrt(45)
+    assert not meta["warnings"]  # 2e-4 is below rest_tol: nothing to warn about
 
 
 def test_exact_recordings_stay_exact() -> None:

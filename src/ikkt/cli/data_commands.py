@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from ikkt import Demonstration, LearnedModel, optimize, progress
+from ikkt.demos.noise import quantize
 from ikkt.demos.recordings import (
     BAG_SUFFIXES,
     CSV_SUFFIXES,
@@ -113,6 +114,8 @@ def _simulate_one(
     stamps = t + args.jitter * 1e-3 * rng.uniform(-1.0, 1.0, t.size)
     stamps[0] = 0.0
     q = q + args.noise * rng.standard_normal(q.shape)
+    if args.resolution > 0:  # whole encoder counts, count 0 at a random angle per joint
+        q = quantize(q, args.resolution, rng.uniform(0.0, args.resolution, q.shape[1]))
     ramp = np.clip(t / t[-1], 0.0, 1.0)
     cols = np.column_stack(
         [stamps * (1e3 if args.time_unit == "ms" else 1.0), q] + [ramp] * len(extras)
@@ -170,6 +173,7 @@ def _simulation_facts(
         "theta_normalised": {k: v / total for k, v in theta.items()},
         "noise_rad": args.noise,
         "jitter_ms": args.jitter,
+        "resolution_rad": args.resolution,
         "rest_s": args.rest,
         "rate_hz": rate,
         "time_unit": args.time_unit,
@@ -191,7 +195,8 @@ def _simulate(args: argparse.Namespace) -> Outcome:
     )
     pb = task.problem()
     theta = theta_for(pb, parse_theta(args.theta))
-    for name, v in (("--noise", args.noise), ("--jitter", args.jitter), ("--rest", args.rest)):
+    checked = (("--noise", args.noise), ("--jitter", args.jitter), ("--rest", args.rest))
+    for name, v in (*checked, ("--resolution", args.resolution)):
         if not (math.isfinite(v) and v >= 0):
             raise InvalidInputError(f"{name} must be ≥ 0, got {v}")
     rate = args.rate if args.rate is not None else 1.0 / pb.tau  # --rate 0 is refused, not 1/τ
@@ -568,9 +573,10 @@ def _import_parser(sub: Any) -> None:
         "--start-tol",
         type=start_tolerance,
         default="auto",
-        help="a start sample within this of the task's x0 [rad or m] is taken as exactly x0 "
-        "(the robot started at its commanded start; the difference is sensor noise); "
-        "default auto: 5 σ̂ per joint, σ̂ the recording's noise (at least 1e-6)",
+        help="a start within this of the task's x0 [rad or m] is taken as exactly x0 (the "
+        "robot started at its commanded start; the difference is sensor noise); default auto: "
+        "5 standard errors per joint (σ̂ for one sample, σ̂/√N for the mean of N leading rest "
+        "samples; σ̂ the recording's noise; at least 1e-6)",
     )
     p.add_argument(
         "--duration",
@@ -593,6 +599,14 @@ def register(sub: Any) -> None:
     p.add_argument("--theta", help="θ as name=value,... (default: all 1)")
     p.add_argument("--noise", type=nonnegative_float, default=0.0, help="joint noise σ [rad]")
     p.add_argument("--jitter", type=nonnegative_float, default=0.0, help="timestamp jitter ± [ms]")
+    p.add_argument(
+        "--resolution",
+        type=nonnegative_float,
+        default=0.0,
+        metavar="RAD",
+        help="encoder resolution [rad or m]: readings rounded to whole counts after the noise, "
+        "as encoders report them (e.g. 2π/2^16 = 9.6e-5 for 16 bits; default 0: exact)",
+    )
     p.add_argument(
         "--rate", type=positive_float, help="sampling rate [Hz], > 0 (default: the task's)"
     )

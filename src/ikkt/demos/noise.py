@@ -79,3 +79,77 @@ def _noise_sigma(sigma: object) -> NDArray[np.float64]:
             f"noise sigma must be finite and ≥ 0 (a scalar or one per joint), got {sigma!r}"
         )
     return s
+
+
+def quantize(q: ArrayLike, step: float | ArrayLike, zero: ArrayLike = 0.0) -> NDArray[np.float64]:
+    """Readings of an encoder of resolution ``step`` [rad or m] (scalar or ``(n,)``) whose
+    count 0 lies at ``zero`` (``(n,)`` or scalar): ``q`` rounded to the nearest
+    ``zero + k·step``. ``step = 0`` leaves ``q`` as it is.
+
+    Raises:
+        DemonstrationError: ``step`` negative or not finite.
+    """
+    a = np.asarray(q, dtype=np.float64)
+    s = np.asarray(step, dtype=np.float64)
+    if not np.all(np.isfinite(s)) or np.any(s < 0):
+        raise DemonstrationError(f"quantize: step must be finite and ≥ 0, got {step!r}")
+    if not np.any(s):
+        return a.copy()
+    z = np.asarray(zero, dtype=np.float64)
+    safe = np.where(s > 0, s, 1.0)
+    out: NDArray[np.float64] = np.where(s > 0, np.round((a - z) / safe) * safe + z, a)
+    return out
+
+
+#: a quantised signal's error is uniform within a step: standard deviation step/√12
+QUANTIZATION_SIGMA = 1.0 / np.sqrt(12.0)
+#: the value gaps may deviate this much (in steps) from whole multiples of the step
+_LATTICE_TOL = 0.05
+#: fewer distinct values than this: no step is inferred (a chance lattice is then likely)
+_MIN_LEVELS = 6
+#: the fraction of samples that must repeat the previous reading exactly
+_MIN_REPEATS = 0.05
+#: the step is searched as the smallest gap between distinct values divided by 1 … this
+_MAX_DIVISOR = 64
+
+
+def quantization_step(q: ArrayLike) -> NDArray[np.float64]:
+    """``(n,)`` the resolution of each joint's readings ``q`` ``(K, n)``, 0 where none is seen.
+
+    Encoders report whole counts: every recorded value of a joint is ``c + k·s`` for one step
+    ``s`` and integers ``k``, and a joint at rest reads exactly the same value sample after
+    sample. The high-order differences that estimate the noise are then exactly zero over
+    the rest, and their median says "no noise" although each reading is off by up to
+    ``s/2`` (uniformly: a standard deviation of ``s/√12`` once the joint moves). A joint is
+    taken as quantised when it has at least :data:`_MIN_LEVELS` distinct values, repeats
+    its reading exactly from one sample to the next in at least :data:`_MIN_REPEATS` of the
+    samples (which is what deflates the differences; noisy continuous values never repeat)
+    and all gaps between its distinct values are whole multiples of one step (within 5 % of
+    it), the smallest gap divided by at most :data:`_MAX_DIVISOR` (a moving joint's readings
+    rarely include neighbouring counts); ``s`` is the largest such step, refined as the
+    gaps' sum over the steps they span. Continuous values fail the test at once. A joint
+    that reads one value throughout (it never moved by a count) gets the median step of the
+    joints where one is found: its reading is as far from the truth as theirs.
+    """
+    a = np.asarray(q, dtype=np.float64)
+    a = a.reshape(a.shape[0], -1) if a.ndim != 2 else a
+    out = np.zeros(a.shape[1])
+    for j in range(a.shape[1]):
+        col = a[:, j][np.isfinite(a[:, j])]
+        u = np.unique(col)
+        if u.size < _MIN_LEVELS or np.mean(col[1:] == col[:-1]) < _MIN_REPEATS:
+            continue
+        gaps = np.diff(u)
+        smallest = float(gaps.min())
+        for m in range(1, _MAX_DIVISOR + 1):  # the step divides the smallest gap
+            k = np.round(gaps * (m / smallest))
+            if float(np.max(np.abs(gaps * (m / smallest) - k))) <= _LATTICE_TOL:
+                out[j] = float(gaps.sum() / k.sum())
+                break
+    found = out[out > 0]
+    if found.size:  # a joint that never left its count reads on the same kind of encoder
+        still = np.array(
+            [np.unique(a[:, j][np.isfinite(a[:, j])]).size == 1 for j in range(a.shape[1])]
+        )
+        out[still] = float(np.median(found))
+    return out

@@ -21,8 +21,10 @@ The steps, in order (docs/recordings.md explains each with its reason):
    ``x_T``.
 4. **Start** (``includes_start``): ``True``: the first kept sample is ``x₀``. ``False``: it is
    ``x₁`` and ``x₀ = problem.x0`` lies one sampling step before it. ``"auto"``: the kept
-   sample is ``x₀``, replaced by ``problem.x0`` when within ``start_tol`` of it (``"auto"``:
-   5 σ̂ per joint, at least 1e-6: the offset is sensor noise); the first row is ``x₁`` when
+   sample (after leading rest: the mean of the rest's first half) is ``x₀``, replaced by
+   ``problem.x0`` when within ``start_tol`` of it (``"auto"``: 5 standard errors per joint,
+   σ̂/√N for the mean of N samples, at least 1e-6: the offset is sensor noise); the first row
+   is ``x₁`` when
    the file follows ikkt's own CSV convention (no leading rest, the first row is not
    ``problem.x0``, the time column starts at one step — time 0 is ``x₀``'s — and the first row
    is within a few steps of ``problem.x0``); otherwise, after leading rest, ``x₀`` is the mean
@@ -74,7 +76,7 @@ from ._base import (
     log,
     prismatic_mask,
 )
-from ._rest import noise_sigma, start_rule, trim
+from ._rest import noise_sigma, rest_head, rest_mean, start_rule, trim
 
 Method = Literal["auto", "linear", "cubic"]
 Timing = Literal["auto", "uniform", "stamps"]
@@ -128,8 +130,10 @@ def to_demonstration(
         prefix: ``"rest"`` or ``"extrapolate"``.
         joint_map: recorded name → robot joint name, for recordings that name joints otherwise.
         start_tol: with ``includes_start="auto"``, the recorded ``x₀`` is replaced by
-            ``problem.x0`` when every joint is within this of it [rad or m]; ``"auto"``: 5 σ̂
-            per joint (the recording's noise, from its high-order differences), at least 1e-6.
+            ``problem.x0`` when every joint is within this of it [rad or m]; ``"auto"``: 5
+            standard errors of the start per joint (σ̂, the recording's noise from its
+            high-order differences; σ̂/√N for the mean of N leading rest samples, not below an
+            encoder's step/√12), at least 1e-6.
 
     Returns:
         A :class:`Demonstration` with ``x`` ``(T, n)`` in the robot's joint order (``(T_d, n)``
@@ -281,9 +285,8 @@ def _rest_start(q: Array, s: int, rule: str) -> tuple[Array | None, str]:
     inside a slow start), and the rule that says so; else ``(None, rule)``."""
     if rule != "last rest sample is x0" or s < 1:
         return None, rule
-    head = q[: (s + 2) // 2]
-    rule = f"x0 is the mean of the leading rest's first {head.shape[0]} sample(s)"
-    return head.mean(axis=0), rule
+    rule = f"x0 is the mean of the leading rest's first {rest_head(s)} sample(s)"
+    return rest_mean(q, s), rule
 
 
 #: the samples kept for robust learning's timing fit beyond the motion's ends: this fraction

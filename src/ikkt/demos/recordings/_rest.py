@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..noise import QUANTIZATION_SIGMA, quantization_step
 from ._base import Array, MotionProblem, Recording, RecordingError
 
 #: a joint whose deviation from the rest exceeds this many σ̂ has left the rest (the back-off
@@ -39,6 +40,9 @@ def noise_sigma(q: Array) -> Array:
     contact). Of the 4th- and 6th-difference estimates the smaller is taken (the 6th is less
     inflated by fast motion at low rates). Per joint when there are at least
     :data:`MIN_PER_JOINT` differences, else pooled; zeros where there are too few samples.
+    Readings quantised by the encoder (:func:`~ikkt.demos.noise.quantization_step`) are off
+    by up to half a step even where the differences vanish (a joint at rest reads the same
+    count again and again): σ̂ is at least ``step/√12`` there.
     """
     K, n = q.shape
     best = np.full(n, np.inf)
@@ -50,7 +54,7 @@ def noise_sigma(q: Array) -> Array:
         est = scale * (np.median(d, axis=0) if d.shape[0] >= MIN_PER_JOINT else np.median(d))
         best = np.minimum(best, est)
     out: Array = np.where(np.isfinite(best), best, 0.0)
-    return out
+    return np.maximum(out, QUANTIZATION_SIGMA * quantization_step(q))
 
 
 @dataclass(frozen=True)
@@ -114,11 +118,36 @@ def _onset(q: Array, tol: float, band: Array, src: str) -> int:
     return s
 
 
-def snap_tolerance(start_tol: float | str, sigma: Array) -> Array:
-    """``(n,)`` largest offset per joint of a sample taken as the task's ``x0``."""
+def snap_tolerance(
+    start_tol: float | str, sigma: Array, n: int = 1, step: Array | None = None
+) -> Array:
+    """``(n,)`` largest offset per joint of a start taken as the task's ``x0``.
+
+    ``auto``: :data:`START_SIGMAS` standard errors of the start, at least :data:`START_FLOOR`:
+    ``σ̂/√n`` for a start that is the mean of ``n`` rest samples, but not below the
+    encoder's quantisation ``step/√12`` (a joint at rest reads the same count throughout:
+    that error does not average out)."""
     if start_tol == "auto":
-        return np.maximum(START_SIGMAS * sigma, START_FLOOR)
+        err = sigma / np.sqrt(max(n, 1))
+        if step is not None:
+            err = np.maximum(err, QUANTIZATION_SIGMA * step)
+        return np.maximum(START_SIGMAS * err, START_FLOOR)
     return np.full(sigma.shape, float(start_tol))
+
+
+def rest_head(s: int) -> int:
+    """How many of the leading rest's first samples make the start after ``s`` ≥ 1 rest
+    samples (the first half of the rest: the last rest samples can already lie inside a
+    slow start)."""
+    return (s + 2) // 2
+
+
+def rest_mean(q: Array, s: int) -> Array:
+    """The mean of the leading rest's first :func:`rest_head` samples, per joint; a joint
+    that reads one value throughout them keeps it bit for bit (no rounding of the sum)."""
+    head = q[: rest_head(s)]
+    out: Array = np.where(np.all(head == head[0], axis=0), head[0], head.mean(axis=0))
+    return out
 
 
 def start_rule(
@@ -133,15 +162,24 @@ def start_rule(
     rest_tol: float,
 ) -> tuple[str, bool]:
     """``(rule, snapped)``: which sample is ``x₀`` (docs/recordings.md, step 4) and whether it
-    is replaced by the task's ``x0`` (its offset is sensor noise)."""
+    is replaced by the task's ``x0`` (its offset is sensor noise).
+
+    After leading rest the start is the mean of the rest's first half, so its offset from
+    the task's ``x0`` is judged against that mean's standard error: a robot that rests
+    1e-4 rad from its commanded start (a controller's steady-state error, a calibration
+    offset) is told from one at the start with 1e-4 rad of noise, whose offset would bend
+    every fitted motion (θ off by tens of percent)."""
     if includes_start is True:
         return "first sample is x0 (includes_start=True)", False
     if includes_start is False:
         return "x1 after problem.x0", False
-    off = np.abs(q[s] - problem.x0)
+    n = rest_head(s) if s > 0 else 1
+    start = rest_mean(q, s) if s > 0 else q[s]
+    off = np.abs(start - problem.x0)
     d0 = float(np.max(off))
-    which = "last rest sample" if s > 0 else "first sample"
-    within = bool(np.all(off <= snap_tolerance(start_tol, sigma)))
+    which = f"the leading rest's mean of {n} samples" if s > 0 else "first sample"
+    tol = snap_tolerance(start_tol, sigma, n, quantization_step(q))
+    within = bool(np.all(off <= tol))
     exact = d0 <= (START_FLOOR if start_tol == "auto" else float(start_tol))
     if s == 0 and not exact:
         first_step = float(np.max(np.abs(q[1] - q[0])))
@@ -149,18 +187,21 @@ def start_rule(
         if ikkt_csv and d0 <= 3 * first_step + rest_tol:
             return "x1 after problem.x0", False
     if within:
-        return _snapped(which, d0, start_tol, sigma), True
+        return _snapped(which, d0, start_tol, sigma, float(np.max(tol))), True
     return ("last rest sample is x0" if s > 0 else "first sample is x0"), False
 
 
-def _snapped(which: str, d0: float, start_tol: float | str, sigma: Array) -> str:
+def _snapped(which: str, d0: float, start_tol: float | str, sigma: Array, tol: float) -> str:
     if d0 == 0:
         return f"task's x0 ({which} equals it)"
     if start_tol != "auto":
         return f"task's x0 ({which} within {float(start_tol):g} of it)"
     if d0 <= START_FLOOR:
         return f"task's x0 ({which} within {sci(d0)} of it)"
-    return f"task's x0 ({which} within {sci(d0)} of it: sensor noise σ̂ ≈ {sci(np.max(sigma))})"
+    return (
+        f"task's x0 ({which} within {sci(d0)} of it: sensor noise σ̂ ≈ {sci(np.max(sigma))}, "
+        f"tolerance {sci(tol)})"
+    )
 
 
 def sci(v: float) -> str:

@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...demos import Demonstration
+from ...demos.noise import QUANTIZATION_SIGMA, quantization_step
 from ...errors import InvalidInputError, LearningError
 from ...problem import MotionProblem
 from ..learner import demonstrations
@@ -63,7 +64,10 @@ def estimate_noise(
     ``min_samples`` differences, else pooled over joints. A demonstration imported from a
     recording sparser than its grid is differenced at the recording's own samples: the
     interpolated grid values hide the noise (a cubic spline has no 4th differences inside a
-    recording interval).
+    recording interval). Readings quantised by an encoder (a joint's values on a lattice of
+    one step ``s``, repeated at rest: :func:`~ikkt.demos.noise.quantization_step`) are off by
+    up to ``s/2`` even where their differences vanish: σ is at least ``s/√12`` there (the
+    largest step found over the demonstrations, per joint).
 
     Args:
         demos: demonstrations (same number of joints), or their files (as :func:`ikkt.learn`).
@@ -104,7 +108,8 @@ def estimate_noise(
         sig = 1.4826 * np.median(np.abs(stack), axis=0) / c
     else:
         sig = np.full(stack.shape[1], 1.4826 * float(np.median(np.abs(stack))) / c)
-    sig = np.maximum(sig, floor)
+    steps = np.max([quantization_step(v) for v in values], axis=0)
+    sig = np.maximum(np.maximum(sig, QUANTIZATION_SIGMA * steps), floor)
     n_rec = sum(r is not None for r in found)
     return NoiseEstimate(
         sig, np.diag(sig**2), "differences", per_joint, stack.shape[0], order, n_rec

@@ -1,0 +1,132 @@
+"""Encoder readings are quantised: a joint at rest reads the same count sample after sample.
+
+The noise estimate took the median of high-order differences, which vanish over such rest:
+on recordings of a 16-bit encoder (step 2π/2¹⁶ ≈ 9.6e-5 rad) with rest before and after the
+motion σ̂ was 0 (the 1e-9 floor), χ²/dof 6e8 and the verdict "no θ in this feature family
+explains these demonstrations" with θ 24 % off. The readings' lattice is now found
+(:func:`ikkt.demos.noise.quantization_step`) and σ̂ is at least step/√12.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ikkt
+from ikkt.demos.noise import QUANTIZATION_SIGMA, quantization_step, quantize
+from ikkt.demos.recordings import Recording, to_demonstration
+from ikkt.demos.recordings._rest import noise_sigma
+from ikkt.errors import DemonstrationError
+from ikkt.learning.robust.noise import estimate_noise
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import bench_padded_recordings as bench  # noqa: E402
+
+STEP = 2 * np.pi / 2**16
+
+
+def _signals(rng: np.random.Generator) -> np.ndarray:
+    t = np.linspace(0.0, 1.0, 400)
+    moving = np.where(t > 0.5, np.sin(3 * (t - 0.5)), 0.0)  # at rest, then moving
+    return np.stack([moving, 0.2 * moving + 0.3, np.full_like(t, 0.7)], axis=1)
+
+
+def test_the_step_of_quantised_readings_is_found() -> None:
+    rng = np.random.default_rng(0)
+    q = _signals(rng)
+    zero = rng.uniform(0, STEP, size=3)
+    got = quantization_step(quantize(q, STEP, zero))
+    np.testing.assert_allclose(got, STEP, rtol=1e-9)  # the still joint: the others' step
+    # written with 6 decimals the lattice survives (0.5 % of a step)
+    np.testing.assert_allclose(
+        quantization_step(np.round(quantize(q, STEP, zero), 6)), STEP, rtol=1e-3
+    )
+    # continuous values, noisy or not, have none
+    assert not np.any(quantization_step(q + 1e-4 * rng.standard_normal(q.shape)))
+    assert not np.any(quantization_step(q[:, :2]))  # exact, repeating at rest, but no lattice
+    # a ramp on an even grid is a lattice, but never repeats a reading: not taken as one
+    assert not np.any(quantization_step(np.linspace(0, 1, 50)[:, None]))
+    # fewer than six distinct values: no step inferred
+    assert not np.any(quantization_step(np.repeat([0.0, 0.1, 0.3, 0.4, 0.7], 4)[:, None]))
+
+
+def test_quantize_rounds_to_the_encoder_lattice() -> None:
+    q = np.array([[0.0, 1.0], [0.26, 1.24]])
+    np.testing.assert_allclose(quantize(q, 0.1, [0.05, 0.0]), [[0.05, 1.0], [0.25, 1.2]])
+    np.testing.assert_array_equal(quantize(q, 0.0), q)
+    np.testing.assert_allclose(quantize(q, [0.5, 0.0]), [[0.0, 1.0], [0.5, 1.24]])
+    with pytest.raises(DemonstrationError, match="step must be finite and ≥ 0"):
+        quantize(q, -0.1)
+
+
+def test_quantised_rest_gives_the_quantisation_noise_not_zero() -> None:
+    q = quantize(_signals(np.random.default_rng(1)), STEP, 0.01)
+    # more than half of the 4th differences are exactly 0 (rest, and the still joint)
+    assert np.mean(np.diff(q, 4, axis=0) == 0) > 0.5
+    assert np.all(noise_sigma(q) >= QUANTIZATION_SIGMA * STEP * (1 - 1e-9))
+
+
+@pytest.fixture(scope="module")
+def quantised() -> tuple[object, list[ikkt.Demonstration]]:
+    with tempfile.TemporaryDirectory() as tmp:
+        pb, motions = bench._motions(Path(tmp))
+    rng = np.random.default_rng(3)
+    demos = []
+    for scene, X, y in motions:
+        rec, _ = bench._recording(pb, X, 100.0, True, rng, noise=0.0)
+        zero = rng.uniform(0, STEP, size=pb.n)
+        read = Recording(rec.t, quantize(rec.q, STEP, zero), rec.joint_names, source=rec.source)
+        demos.append(to_demonstration(read, pb, y, name=scene.name))
+    return pb, demos
+
+
+def test_quantised_padded_recordings_are_explained_and_theta_recovered(quantised) -> None:
+    pb, demos = quantised
+    noise = estimate_noise(demos)
+    assert np.all(noise.sigma >= QUANTIZATION_SIGMA * STEP * (1 - 1e-9)), noise.sigma
+    res = ikkt.learn_robust(pb, demos)
+    assert res.explained and res.misfit < 1.5, (res.misfit, res.verdict)
+    truth = np.array(list(bench.THETA.values())) / sum(bench.THETA.values())
+    est = np.array([res.theta[k] for k in bench.THETA])
+    assert np.max(np.abs(est - truth) / truth) < 0.08, est
+
+
+def test_cli_simulates_encoder_readings_and_learn_explains_them(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``ikkt simulate --resolution``: whole counts of a 16-bit encoder, no other noise; the
+    import's σ̂ is the quantisation's (not 0), and ``ikkt learn`` explains the recordings."""
+    import json
+
+    from ikkt.cli import main
+
+    (tmp_path / "task.toml").write_text(bench.TASK)
+    (tmp_path / "scenes.toml").write_text(bench.SCENES)
+    theta = ",".join(f"{k}={v}" for k, v in bench.THETA.items())
+    argv = ["simulate", str(tmp_path / "task.toml"), "--env", str(tmp_path / "scenes.toml")]
+    argv += ["--theta", theta, "--rate", "100", "--rest", "0.5", "--resolution", str(STEP)]
+    assert main([*argv, "-o", str(tmp_path / "rec")]) == 0
+    capsys.readouterr()
+    facts = json.loads((tmp_path / "rec" / "simulation.json").read_text())
+    assert facts["resolution_rad"] == pytest.approx(STEP)
+    files = sorted((tmp_path / "rec").glob("*.csv"))
+    q = np.loadtxt(files[0], delimiter=",", skiprows=1)[:, 1:]
+    np.testing.assert_allclose(quantization_step(q), STEP, rtol=1e-6)
+    argv = ["import", *map(str, files), "--task", str(tmp_path / "task.toml")]
+    argv += ["--env", str(tmp_path / "scenes.toml"), "-o", str(tmp_path / "demos"), "--json"]
+    assert main(argv) == 0
+    rows = json.loads(capsys.readouterr().out)["demonstrations"]
+    for r in rows:
+        assert min(r["noise_sigma"]) >= QUANTIZATION_SIGMA * STEP * (1 - 1e-6), r["noise_sigma"]
+    demos = sorted(map(str, (tmp_path / "demos").glob("*.npz")))
+    argv = ["learn", str(tmp_path / "task.toml"), *demos, "-o", str(tmp_path / "m.json")]
+    assert main([*argv, "--json"]) == 0
+    rob = json.loads(capsys.readouterr().out)["robust"]
+    assert rob["explained"] and rob["misfit"] < 1.5, rob["verdict"]
+    total = sum(bench.THETA.values())
+    for k, v in bench.THETA.items():
+        assert abs(rob["theta"][k] - v / total) < 0.1 * v / total, (k, rob["theta"])
