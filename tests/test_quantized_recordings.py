@@ -4,7 +4,8 @@ The noise estimate took the median of high-order differences, which vanish over 
 on recordings of a 16-bit encoder (step 2π/2¹⁶ ≈ 9.6e-5 rad) with rest before and after the
 motion σ̂ was 0 (the 1e-9 floor), χ²/dof 6e8 and the verdict "no θ in this feature family
 explains these demonstrations" with θ 24 % off. The readings' lattice is now found
-(:func:`ikkt.demos.noise.quantization_step`) and σ̂ is at least step/√12.
+(:func:`ikkt.demos.noise.quantization_step`) and σ̂ is at least step/√12. A repeated count
+repeats its rounding error: a run of one count weighs as one reading.
 """
 
 from __future__ import annotations
@@ -127,6 +128,89 @@ def test_cli_simulates_encoder_readings_and_learn_explains_them(
     assert main([*argv, "--json"]) == 0
     rob = json.loads(capsys.readouterr().out)["robust"]
     assert rob["explained"] and rob["misfit"] < 1.5, rob["verdict"]
+    assert not rob["correlated"] and abs(rob["residual_correlation"]) < 0.1  # counted once
     total = sum(bench.THETA.values())
     for k, v in bench.THETA.items():
         assert abs(rob["theta"][k] - v / total) < 0.1 * v / total, (k, rob["theta"])
+
+
+def test_lag_correlation_tells_white_noise_from_correlated() -> None:
+    from ikkt.learning.robust.fit import lag_correlation
+    from ikkt.learning.robust.verdict import correlated
+
+    rng = np.random.default_rng(0)
+    white = rng.standard_normal((2000, 3))
+    assert abs(lag_correlation(white)) < 4 / np.sqrt(white.size)
+    ar = np.zeros_like(white)
+    for t in range(1, ar.shape[0]):  # AR(1) with ρ = 0.8
+        ar[t] = 0.8 * ar[t - 1] + white[t]
+    assert lag_correlation(ar) == pytest.approx(0.8, abs=0.03)
+    assert lag_correlation(white[:2]) == 0.0 and lag_correlation(np.zeros((5, 2))) == 0.0
+    assert correlated(0.3, 2000) and not correlated(0.05, 2000)
+    assert not correlated(0.3, 100)  # 4/√100 = 0.4: within what 100 white values give
+
+
+def test_repeated_counts_count_once(quantised) -> None:
+    """At rest and in slow motion an encoder repeats its count and its rounding error: taken
+    as independent readings, the residual was correlated (lag-1 ≈ 0.4) and θ's standard
+    deviations 1.6–5× too small (docs/sensor-models.json); each run of a repeated count now
+    weighs as one reading (``TimedSamples.weights``), on the joints whose noise is the
+    rounding (``NoiseEstimate.rounding``)."""
+    pb, demos = quantised
+    res = ikkt.learn_robust(pb, demos)
+    assert res.noise_reference.rounding is not None and res.noise_reference.rounding.all()
+    assert not res.correlated and abs(res.residual_correlation) < 0.1, res.residual_correlation
+    assert res.dof < 0.7 * sum(f.samples for f in res.demos) * pb.n  # the runs count once
+    assert "residual lag-1 correlation" in res.summary()
+    # taken as independent (the weights off), the residual is correlated, and the verdict
+    # says so and names the counts
+    plain = ikkt.learn_robust(pb, demos, ikkt.RobustOptions(sigma=res.noise_reference.sigma))
+    assert plain.correlated and plain.residual_correlation > 0.2, plain.residual_correlation
+    assert "the residual is correlated from sample to sample" in plain.verdict
+    # the same motions with white noise: nothing to say
+    with tempfile.TemporaryDirectory() as tmp:
+        pb, motions = bench._motions(Path(tmp))
+    rng = np.random.default_rng(5)
+    white = [
+        to_demonstration(bench._recording(pb, X, 100.0, True, rng)[0], pb, y, name=sc.name)
+        for sc, X, y in motions
+    ]
+    ok = ikkt.learn_robust(pb, white)
+    assert not ok.correlated and abs(ok.residual_correlation) < 0.05, ok.residual_correlation
+    assert "correlated" not in ok.verdict
+
+
+def test_filtered_readings_are_named_as_a_cause() -> None:
+    """Readings through a first-order low-pass (a driver's filter): the noise that 4th
+    differences see is a fraction of the error, the fit is not explained, and the verdict
+    says that the residual is correlated and what can make it so."""
+    from scipy.signal import lfilter
+
+    with tempfile.TemporaryDirectory() as tmp:
+        pb, motions = bench._motions(Path(tmp))
+    rng = np.random.default_rng(7)
+    a = np.exp(-2 * np.pi * 20.0 / 500.0)
+    demos = []
+    for scene, X, y in motions:
+        rec, _ = bench._recording(pb, X, 500.0, True, rng, noise=0.0)
+        e = lfilter([1 - a], [1, -a], rng.normal(scale=3e-4, size=rec.q.shape), axis=0)
+        read = Recording(rec.t, rec.q + e, rec.joint_names, source="filtered.csv")
+        demos.append(to_demonstration(read, pb, y, name=scene.name))
+    res = ikkt.learn_robust(pb, demos)
+    assert res.correlated and res.residual_correlation > 0.5, res.residual_correlation
+    assert "filtered readings" in res.verdict, res.verdict
+
+
+def test_the_verdict_names_an_encoders_counts_when_they_correlate() -> None:
+    from ikkt.learning.robust.noise import NoiseEstimate
+    from ikkt.learning.robust.verdict import Misfit, misfit_verdict
+
+    ref = NoiseEstimate(
+        np.full(2, 3e-5), np.eye(2), "differences", True, 99, 4, 0, np.full(2, STEP)
+    )
+    m = Misfit(0.9, 500, True, False, ref, np.full(2, 3e-5), (), 1, 0.4, 1000)
+    text, _ = misfit_verdict(m)
+    assert text.startswith("noise explains the residual")
+    assert "an encoder's whole counts (step 9.6e-05 rad)" in text and "≈ 1.5×" in text, text
+    plain = Misfit(0.9, 500, True, False, ref, np.full(2, 3e-5), (), 1, 0.05, 1000)
+    assert "correlated" not in misfit_verdict(plain)[0]

@@ -188,3 +188,45 @@ def test_a_halved_timing_step_lies_between() -> None:
     assert half.onset == pytest.approx(0.5 * b.onset)
     assert half.step == pytest.approx(np.sqrt(a.step * b.step))
     assert toward(a, b, 1.0) is b
+
+
+def test_run_weights_count_a_repeated_reading_once() -> None:
+    from ikkt.learning.robust.timing import run_weights
+
+    v = np.array([[1.0, 5.0], [1.0, 6.0], [1.0, 6.0], [2.0, 7.0], [3.0, 7.0], [3.0, 8.0]])
+    w = run_weights(v, np.array([True, True]))
+    np.testing.assert_allclose(w[:, 0], 1 / np.sqrt([3, 3, 3, 1, 2, 2]))
+    np.testing.assert_allclose(w[:, 1], 1 / np.sqrt([1, 2, 2, 2, 2, 1]))
+    assert np.allclose((w**2).sum(axis=0), [3, 4])  # one per run
+    np.testing.assert_array_equal(run_weights(v, np.array([False, True]))[:, 0], 1.0)
+
+
+def test_weighted_samples_weight_residual_derivatives_and_count() -> None:
+    """With weights the residual, its derivative in the trajectory (``apply``) and in the
+    timing (``jacobian``) are the unweighted ones times the weights (the timing's against
+    finite differences), and the independent values are Σ w²; glitches take their weights."""
+    x, pre = _grid(3)
+    base = _samples(onset=0.0071, step=0.0413)
+    vals = np.round(np.random.default_rng(4).normal(size=(base.count, N)), 0)  # repeats
+    ts = TimedSamples(base.times, vals, base.onset, base.step, T, K)
+    wts = ts.with_run_weights(np.array([True, False, True]))
+    assert wts.weights is not None and np.any(wts.weights < 1)
+    w = wts.weights
+    np.testing.assert_allclose(wts.residual(x, pre), w * ts.residual(x, pre))
+    d = np.random.default_rng(5).normal(size=(T, N, 2))
+    np.testing.assert_allclose(wts.apply(d), w[:, :, None] * ts.apply(d))
+    J = wts.jacobian(x, pre)
+    np.testing.assert_allclose(J, w[:, :, None] * ts.jacobian(x, pre))
+    for j in range(2):
+        e = np.zeros(2)
+        e[j] = 1e-6
+        fd = (wts.retimed(e).residual(x, pre) - wts.retimed(-e).residual(x, pre)) / 2e-6
+        np.testing.assert_allclose(fd, J[:, :, j], atol=1e-6)
+    assert wts.compared == ts.compared == ts.count * N
+    assert wts.independent == round(float(np.sum(w**2))) < ts.independent == ts.compared
+    assert ts.with_run_weights(np.zeros(N, dtype=bool)) is ts
+    bad = np.zeros(ts.count, dtype=bool)
+    bad[2] = True
+    out = wts.without(bad, np.zeros((ts.count, N)))
+    assert out.weights is not None
+    np.testing.assert_array_equal(out.weights, np.delete(w, 2, axis=0))

@@ -199,6 +199,8 @@ def _robust_payload(learned: Learned) -> dict[str, Any] | None:
         "sigma_too_large": rob.sigma_too_large,
         "from_forward": rob.from_forward,
         "smoothed_start": rob.smoothed_start,
+        "residual_correlation": rob.residual_correlation,
+        "correlated": rob.correlated,
         "std": {k: (v if np.isfinite(v) else None) for k, v in rob.std.items()},
         "unsupported": list(rob.unsupported),
         "theta_kkt": dict(learned.plain.theta),

@@ -75,6 +75,7 @@ from .samples import recorded_samples, sparser_than_grid
 from .smooth import NOISE_GAIN, smoothed
 from .start import Ranking, Start, fit_one_step, reduce_start, starting_points
 from .state import FitSetup, FitState
+from .timing import TimedSamples
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -257,6 +258,11 @@ def _inputs(
     demo_list = load_demos(demos)
     recorded = [recorded_samples(d, opt.timing) for d in demo_list]
     noise = noise_model(problem, demo_list, opt, recorded)
+    if noise.rounding is not None:  # an encoder's repeated count: one reading, not L
+        rounding = noise.rounding
+        recorded = [
+            r.with_run_weights(rounding) if isinstance(r, TimedSamples) else r for r in recorded
+        ]
     data = demo_data(per_demo_problems(problems, len(demo_list)), demo_list, noise, recorded)
     samples = sum(d.compared for d in data)
     if samples <= p:

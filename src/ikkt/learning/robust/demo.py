@@ -104,7 +104,7 @@ class DemoData:
     @property
     def compared(self) -> int:
         """The values the misfit compares (its expected size at the noise level)."""
-        return self.x.size if self.samples is None else self.samples.count * self.x.shape[1]
+        return self.x.size if self.samples is None else self.samples.compared
 
 
 @dataclass(frozen=True)

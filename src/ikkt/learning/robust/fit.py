@@ -48,12 +48,13 @@ def _residual_sigma(setup: FitSetup, state: FitState, floor: float) -> Array:
     """Per joint ``sqrt(Σ (x̃ − x̂)² / dof)`` [rad], ``(n,)``, at least ``floor``;
     ``dof = (Σ N_d − (q − 1))/n`` per joint (``q`` fitted parameters). ``x̃ − x̂`` is taken
     where the noise is independent (:meth:`DemoData.residual`: at the recording's samples
-    for a demonstration interpolated from a sparser recording), ``N_d`` its values."""
+    for a demonstration interpolated from a sparser recording), ``N_d`` its values
+    (:func:`independent`: a run of an encoder's repeated count as one)."""
     data = setup.data
     n = data[0].x.shape[1]
     res = [d.residual(lin.x + s.dx) for d, lin, s in zip(data, state.lins, state.sols, strict=True)]
     sq = sum(np.sum(r**2, axis=0) for r in res)
-    dof = max((sum(r.size for r in res) - _fitted(setup)) / n, 1.0)
+    dof = max((sum(map(independent, data)) - _fitted(setup)) / n, 1.0)
     return np.maximum(np.sqrt(np.asarray(sq) / dof), floor)
 
 
@@ -76,7 +77,15 @@ def reweight(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
     if float(np.max(np.abs(np.log(sig / noise.sigma)))) <= np.log(1.25):
         return setup, state
     new = NoiseEstimate(
-        sig, np.diag(sig**2), "residual", True, noise.samples, noise.order, noise.recorded
+        sig,
+        np.diag(sig**2),
+        "residual",
+        True,
+        noise.samples,
+        noise.order,
+        noise.recorded,
+        noise.steps,
+        noise.rounding,
     )
     whiten = np.diag(1.0 / sig)
     refit_setup = replace(setup, noise=new, data=[replace(d, whiten=whiten) for d in setup.data])
@@ -95,9 +104,15 @@ def _fitted(setup: FitSetup) -> int:
 
 def _dof(setup: FitSetup) -> int:
     """Degrees of freedom of the misfit: the values compared (where the noise is independent,
-    :attr:`DemoData.compared`) less the fitted parameters (θ on the simplex, the recordings'
+    :func:`independent`) less the fitted parameters (θ on the simplex, the recordings'
     timing; at least 1)."""
-    return max(sum(d.compared for d in setup.data) - _fitted(setup), 1)
+    return max(sum(map(independent, setup.data)) - _fitted(setup), 1)
+
+
+def independent(d: DemoData) -> int:
+    """The independent values ``d`` compares: :attr:`DemoData.compared`, an encoder's run of
+    a repeated count as one (:attr:`TimedSamples.independent`)."""
+    return d.samples.independent if isinstance(d.samples, TimedSamples) else d.compared
 
 
 def rescale_given(setup: FitSetup, state: FitState) -> FitState:
@@ -476,6 +491,8 @@ def finish(
         history=state.history,
         sigma_too_large=too_large,
         from_forward=state.from_forward,
+        residual_correlation=m.correlation,
+        correlated=m.correlated and not state.exact,
     )
 
 
@@ -490,6 +507,8 @@ def _judge(
     # exact demonstrations satisfy the KKT conditions of θ: explained whatever the (tiny,
     # floor-limited) difference-based σ̂ makes of their optimisation error
     explained = state.exact or misfit <= setup.opt.misfit_threshold
+    # Σ_d ρ_d·χ²_d / Σ_d χ²_d: the pooled lag-1 products over the pooled squares
+    rho = sum(f.residual_correlation * f.chi2 for f in fits) / max(chi2, 1e-300)
     return fits, Misfit(
         misfit,
         dof,
@@ -499,6 +518,8 @@ def _judge(
         _residual_sigma(setup, state, 0.0),
         tuple(unrecovered),
         sum(f.recorded for f in fits),
+        float(rho),
+        sum(f.samples for f in fits) * setup.problem.n,
     )
 
 
@@ -525,6 +546,17 @@ def _dropped(d: DemoData) -> list[dict[str, Any]]:
     return [{"time_s": t, "joint": names[j], "sigmas": z} for t, j, z in d.samples.dropped]
 
 
+def lag_correlation(w: Array) -> float:
+    """Lag-1 autocorrelation of the whitened residual ``w`` ``(N, n)`` along its samples,
+    pooled over the joints: ``Σ w_t·w_{t+1} / Σ w_t²`` (0 with fewer than 3 samples or a
+    zero residual). White noise gives ≈ 0 (within ±2/√(N·n)); filtered readings, an
+    encoder's repeated counts, an offset or a motion the features lack give much more."""
+    if w.shape[0] < 3:
+        return 0.0
+    den = float(np.sum(w * w))
+    return float(np.sum(w[1:] * w[:-1]) / den) if den > 0 else 0.0
+
+
 def _demo_fits(
     setup: FitSetup, state: FitState, reference: NoiseEstimate
 ) -> tuple[list[RobustDemoFit], float]:
@@ -537,7 +569,8 @@ def _demo_fits(
     for d, lin, s in zip(setup.data, state.lins, state.sols, strict=True):
         x = lin.x + s.dx
         e = d.residual(x)
-        c2 = float(np.sum((e @ whiten.T) ** 2))
+        w = e @ whiten.T
+        c2 = float(np.sum(w**2))
         chi2 += c2
         rms = float(np.sqrt(np.mean(e * e)))
         ineq = lin.inequality & s.active
@@ -557,6 +590,7 @@ def _demo_fits(
                 onset_s=d.samples.onset if isinstance(d.samples, TimedSamples) else None,
                 duration_s=d.samples.duration if isinstance(d.samples, TimedSamples) else None,
                 dropped=_dropped(d),
+                residual_correlation=lag_correlation(w),
             )
         )
     return fits, chi2

@@ -37,6 +37,13 @@ class NoiseEstimate:
         recorded: demonstrations whose differences were taken at their recording's own
             samples (imported from recordings sparser than the grid,
             :func:`~ikkt.learning.robust.samples.recorded_samples`).
+        steps: ``(n,)`` an encoder's step per joint where the values are whole counts
+            (:func:`~ikkt.demos.noise.quantization_step`; 0 elsewhere), ``None`` when not
+            looked for (σ given).
+        rounding: ``(n,)`` the joints whose noise is the encoder's rounding (the
+            differences' estimate at most :data:`ROUNDING_SHARE` × ``step/√12``): their
+            repeated counts repeat the error (:func:`~.timing.run_weights`); ``None`` when
+            not looked for.
     """
 
     sigma: Array
@@ -46,6 +53,13 @@ class NoiseEstimate:
     samples: int
     order: int
     recorded: int = 0
+    steps: Array | None = None
+    rounding: NDArray[np.bool_] | None = None
+
+
+#: a joint's noise is its encoder's rounding when the differences' σ̂ is at most this times
+#: ``step/√12`` (dithering noise of its own, as 1e-4 rad on 16-bit counts, is well above)
+ROUNDING_SHARE = 1.5
 
 
 def estimate_noise(
@@ -109,10 +123,19 @@ def estimate_noise(
     else:
         sig = np.full(stack.shape[1], 1.4826 * float(np.median(np.abs(stack))) / c)
     steps = np.max([quantization_step(v) for v in values], axis=0)
+    rounding = (steps > 0) & (sig <= ROUNDING_SHARE * QUANTIZATION_SIGMA * steps)
     sig = np.maximum(np.maximum(sig, QUANTIZATION_SIGMA * steps), floor)
     n_rec = sum(r is not None for r in found)
     return NoiseEstimate(
-        sig, np.diag(sig**2), "differences", per_joint, stack.shape[0], order, n_rec
+        sig,
+        np.diag(sig**2),
+        "differences",
+        per_joint,
+        stack.shape[0],
+        order,
+        n_rec,
+        steps,
+        rounding,
     )
 
 

@@ -46,6 +46,11 @@ class RobustDemoFit:
         dropped: recorded samples left out as glitches, each ``{"time_s", "joint",
             "sigmas"}`` (its time from the sample the import took as ``x₀``, the joint
             furthest off and by how many noise standard deviations).
+        residual_correlation: lag-1 autocorrelation of the whitened ``x̃ − x̂`` along its
+            samples, pooled over joints (``fit.lag_correlation``): ≈ 0 for white noise;
+            large when the noise is not white (filtered readings, an encoder's repeated
+            counts) or the residual is systematic (an offset, a missing feature), and then
+            θ's standard deviations are too small.
     """
 
     name: str
@@ -62,6 +67,7 @@ class RobustDemoFit:
     onset_s: float | None = None
     duration_s: float | None = None
     dropped: list[dict[str, Any]] = field(default_factory=list)
+    residual_correlation: float = 0.0
 
 
 @dataclass
@@ -116,6 +122,12 @@ class RobustResult:
         smoothed_start: the fit from the usual starts was not explained by noise, and this
             fit of the recordings, started from the θ of their copies smoothed in time, is
             (:attr:`RobustOptions.smoothed_start`); the verdict says so.
+        residual_correlation: lag-1 autocorrelation of the whitened residual along the
+            samples, pooled over joints and demonstrations (≈ 0 for white noise).
+        correlated: it is beyond white noise
+            (:func:`~ikkt.learning.robust.verdict.correlated`): the noise is not white or
+            the residual systematic, and ``misfit`` and ``std`` are optimistic; the verdict
+            says so.
     """
 
     parameters: tuple[str, ...]
@@ -146,6 +158,8 @@ class RobustResult:
     sigma_too_large: bool = False
     from_forward: bool = False
     smoothed_start: bool = False
+    residual_correlation: float = 0.0
+    correlated: bool = False
 
     def planning_theta(self) -> dict[str, float]:
         """θ to plan new scenes with: :attr:`theta`, except that parameters that move no
@@ -183,7 +197,8 @@ class RobustResult:
             )
         lines += [
             "  residual-implied σ per joint [rad]: " + fmt(self.sigma_model),
-            f"  misfit χ²/dof = {self.misfit:.3g} (dof {self.dof}): {self.verdict}",
+            f"  misfit χ²/dof = {self.misfit:.3g} (dof {self.dof}, residual lag-1 correlation "
+            f"{self.residual_correlation:.2f}): {self.verdict}",
         ]
         for p in self.parameters:
             tag = ""

@@ -56,6 +56,11 @@ class RecordedSamples:
         """The samples after ``x₀`` (the fitted ones; ``x₀`` is the fixed start)."""
         return int(self.read.shape[0])
 
+    @property
+    def compared(self) -> int:
+        """The values compared: ``count·n``."""
+        return self.count * int(self.values.shape[1])
+
     #: no timing is fitted (the samples' positions are the import's)
     timing_parameters = 0
 

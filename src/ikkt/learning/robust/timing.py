@@ -69,6 +69,10 @@ class TimedSamples:
             (:data:`BOUND_SAMPLES`).
         dropped: samples left out as glitches (:meth:`without`): per sample its time [s],
             the joint furthest off and by how many noise standard deviations.
+        weights: ``(m, n)`` factors on the residual per sample and joint, or ``None`` (all
+            1): ``1/√L`` on each of a run of ``L`` identical readings of a joint whose noise
+            is an encoder's rounding (:func:`run_weights`), so that the run counts as one
+            reading — its rounding error repeats with the count.
     """
 
     times: Array
@@ -81,11 +85,32 @@ class TimedSamples:
     imported: float = float("nan")
     bound: float = float("inf")
     dropped: tuple[tuple[float, int, float], ...] = ()
+    weights: Array | None = None
 
     @property
     def count(self) -> int:
         """The compared samples."""
         return int(self.times.size)
+
+    @property
+    def compared(self) -> int:
+        """The values compared: ``count·n``."""
+        return int(self.values.size)
+
+    @property
+    def independent(self) -> int:
+        """The independent values compared (the misfit's expected size at the noise
+        level): :attr:`compared`, a run of a repeated count as one (``Σ weights²``)."""
+        if self.weights is None:
+            return self.compared
+        return max(int(round(float(np.sum(self.weights**2)))), 1)
+
+    def _weighted(self, a: Array) -> Array:
+        """``a`` ``(m, n, ...)`` times :attr:`weights`."""
+        if self.weights is None:
+            return a
+        out: Array = a * self.weights.reshape(self.weights.shape + (1,) * (a.ndim - 2))
+        return out
 
     @property
     def timing_parameters(self) -> int:
@@ -121,7 +146,7 @@ class TimedSamples:
         """``(m, ...)`` a derivative ``d`` ``(T, ...)`` of the grid trajectory ``x_1..x_T`` at
         the samples (the prefix is fixed: its part is 0; at rest after ``T``: ``d_T``)."""
         zeros = np.zeros((self.k, *d.shape[1:]))
-        return np.asarray(self._spline(np.concatenate([zeros, d]))(self._at[0]))
+        return self._weighted(np.asarray(self._spline(np.concatenate([zeros, d]))(self._at[0])))
 
     def motion(self, x: Array, prefix: Array) -> Array:
         """``(m, n)`` the motion of the grid trajectory ``x`` ``(T, n)`` after ``prefix``
@@ -129,8 +154,9 @@ class TimedSamples:
         return np.asarray(self._spline(np.vstack([prefix, x]))(self._at[0]))
 
     def residual(self, x: Array, prefix: Array) -> Array:
-        """``(m, n)`` the motion of ``x`` minus the recording, at its samples."""
-        return self.motion(x, prefix) - self.values
+        """``(m, n)`` the motion of ``x`` minus the recording, at its samples (times
+        :attr:`weights`)."""
+        return self._weighted(self.motion(x, prefix) - self.values)
 
     def jacobian(self, x: Array, prefix: Array) -> Array:
         """``(m, n, q)`` the residual's derivative with respect to the fitted timing: the
@@ -141,7 +167,7 @@ class TimedSamples:
         cols = [-slope]
         if self.duration_fitted:
             cols.append(-self.positions[:, None] * slope)
-        return np.stack(cols, axis=2)
+        return self._weighted(np.stack(cols, axis=2))
 
     def project(self, whitened: Array, x: Array, prefix: Array, whiten: Array) -> Array:
         """``whitened`` ``(m·n, c)`` (rows of whitened residuals at the samples) without its
@@ -188,8 +214,18 @@ class TimedSamples:
         )
         keep = ~bad
         return replace(
-            self, times=self.times[keep], values=self.values[keep], dropped=self.dropped + gone
+            self,
+            times=self.times[keep],
+            values=self.values[keep],
+            dropped=self.dropped + gone,
+            weights=None if self.weights is None else self.weights[keep],
         )
+
+    def with_run_weights(self, joints: NDArray[np.bool_]) -> TimedSamples:
+        """These samples with :func:`run_weights` on ``joints`` ``(n,)`` (none: unchanged)."""
+        if not np.any(joints):
+            return self
+        return replace(self, weights=run_weights(self.values, joints))
 
     @property
     def at_bound(self) -> bool:
@@ -197,6 +233,21 @@ class TimedSamples:
         b = self.bound * (1 - 1e-9)
         end = self.onset + self.duration - self.imported
         return bool(abs(self.onset) >= b or (self.duration_fitted and abs(end) >= b))
+
+
+def run_weights(values: Array, joints: NDArray[np.bool_]) -> Array:
+    """``(m, n)`` ``1/√L`` on each sample of a run of ``L`` identical consecutive readings of
+    the ``joints`` ``(n,)``, 1 elsewhere: an encoder at rest (or in slow motion) repeats its
+    count and its rounding error with it, so the run holds one reading's information, not
+    ``L`` readings' (weighted equally, the runs of the rest before and after a motion made
+    θ's standard deviations 3–5× too small on 16- and 14-bit counts at 500 Hz)."""
+    m, n = values.shape
+    out = np.ones((m, n))
+    for j in np.flatnonzero(joints):
+        starts = np.flatnonzero(np.concatenate([[True], values[1:, j] != values[:-1, j]]))
+        lengths = np.diff(np.append(starts, m))
+        out[:, j] = np.repeat(1.0 / np.sqrt(lengths), lengths)
+    return out
 
 
 def timed_samples(

@@ -27,6 +27,14 @@ SIGMA_TOO_LARGE = 0.25
 SIGMA_TOO_LARGE_P = 1e-3
 
 
+#: a residual whose lag-1 autocorrelation exceeds this is not white (white noise: |ρ| ≲
+#: 2/√values; measured, docs/sensor-models.json: white noise, dropouts, time-stamp jitter and
+#: dithered encoder counts ≤ 0.03; an encoder's bare counts 0.3–0.4, filtered readings 0.8–0.9)
+CORRELATED = 0.1
+#: ... and exceeds this many of its white-noise spread 1/√values
+CORRELATED_SIGMAS = 4.0
+
+
 @dataclass(frozen=True)
 class Misfit:
     """What the verdict is made of.
@@ -41,6 +49,9 @@ class Misfit:
         unrecovered: demonstrations interpolated from sparser recordings whose samples could
             not be recovered.
         recorded: demonstrations compared at their recording's samples.
+        correlation: lag-1 autocorrelation of the whitened residual along the samples,
+            pooled over joints and demonstrations.
+        values: the number of residual values it is over.
     """
 
     misfit: float
@@ -51,6 +62,21 @@ class Misfit:
     sigma_model: Array
     unrecovered: tuple[str, ...] = ()
     recorded: int = 0
+    correlation: float = 0.0
+    values: int = 0
+
+    @property
+    def correlated(self) -> bool:
+        """The residual is correlated from sample to sample beyond what white noise gives
+        (:func:`correlated`)."""
+        return correlated(self.correlation, self.values)
+
+
+def correlated(rho: float, values: int) -> bool:
+    """Whether a lag-1 autocorrelation ``rho`` of ``values`` whitened residual values is
+    beyond white noise: above :data:`CORRELATED` and above :data:`CORRELATED_SIGMAS` of its
+    sampling spread ``1/√values`` under white noise."""
+    return rho > max(CORRELATED, CORRELATED_SIGMAS / np.sqrt(max(values, 1)))
 
 
 def too_low(dof: int) -> float:
@@ -64,7 +90,35 @@ def too_low(dof: int) -> float:
 
 def misfit_verdict(m: Misfit) -> tuple[str, bool]:
     """The sentence of :attr:`RobustResult.verdict`, and whether it says that the given σ is
-    too large."""
+    too large; a residual correlated from sample to sample adds what that means."""
+    text, too_large = _verdict(m)
+    if m.correlated and not m.exact:
+        text += "; " + _correlated(m)
+    return text, too_large
+
+
+def _correlated(m: Misfit) -> str:
+    rho = m.correlation
+    steps = m.reference.steps
+    step = float(np.max(steps)) if steps is not None and steps.size else 0.0
+    cause = (
+        f"the readings are an encoder's whole counts (step {step:.2g} rad): at rest and in "
+        "slow motion a count repeats, and its rounding error with it"
+        if step > 0
+        else "filtered readings (a driver's or a motion-capture pipeline's low-pass), an "
+        "encoder's repeated counts, an offset of the readings or a motion the features lack"
+    )
+    factor = float(np.sqrt((1 + rho) / max(1 - rho, 1e-12)))
+    return (
+        f"but the residual is correlated from sample to sample (lag-1 correlation {rho:.2f}, "
+        f"white noise ≈ 0 ± {1 / np.sqrt(max(m.values, 1)):.2g}): the noise is not white — "
+        f"{cause} — so χ²/dof and θ's standard deviations, which count every sample as "
+        f"independent, are optimistic (for noise of this correlation the standard deviations "
+        f"by ≈ {factor:.2g}×)"
+    )
+
+
+def _verdict(m: Misfit) -> tuple[str, bool]:
     given = m.reference.source in ("given", "covariance")
     how = "given" if given else "difference-estimated"
     ratio = float(np.sqrt(m.misfit))

@@ -1,0 +1,211 @@
+"""What real sensors do to robust learning: quantised encoders, offsets, filtered readings,
+clock jitter and dropouts, against white noise.
+
+Run: ``python benchmarks/bench_sensors.py [-o docs/sensor-models.json] [--rates 100 500]
+[--seeds 5] [--sensors white quantized ...]``.
+
+The motions are those of ``bench_padded_recordings.py`` (the workflow task of
+``tests/test_cli_workflow.py``, Panda, 0.8 s at 25 Hz, θ* = (1, 0.5, 2), three scenes),
+sampled at each rate from 0.5 s before to 0.5 s after the motion at a random clock offset,
+then read through a sensor model:
+
+* ``white``: white noise of σ = 1e-4 rad (the reference);
+* ``quantized``: a 16-bit encoder, whole counts of 2π/2¹⁶ ≈ 9.6e-5 rad, count 0 at a random
+  angle per joint, no other noise (rounding error σ = step/√12 = 2.8e-5 rad);
+* ``quantized+noise``: 1e-4 rad of white noise, then the 16-bit counts;
+* ``quantized14``: a 14-bit encoder (step 3.8e-4 rad, rounding σ 1.1e-4), no other noise;
+* ``quantized12``: a 12-bit encoder (4096 counts per turn, as hobby servos report: step
+  1.5e-3 rad, rounding σ 4.4e-4), no other noise;
+* ``offset``: white noise 1e-4 plus a constant calibration offset per joint, uniform in
+  ±1e-4 rad (the readings, not the motion, are off);
+* ``lowpass``: white noise of 3e-4 through a first-order low-pass at 20 Hz (a driver that
+  filters its positions: the noise is correlated from sample to sample);
+* ``jitter``: white noise 1e-4, the time stamps jittered uniformly by ±0.5 ms (the values
+  are at the true times);
+* ``dropout``: white noise 1e-4, 40 ms of samples missing in the middle of the motion.
+
+Each recording is imported with ``to_demonstration`` (defaults) and the three are learned
+with ``learn_robust`` (defaults: the timing fitted at the recorded samples). Per sensor and
+rate over ``--seeds`` draws (noise, clock offsets, encoder zeros) it reports how often noise
+explains the fit, χ²/dof (median, max), θ's largest relative error (median, max) and θ's
+errors in its own standard deviations (``z_rms`` per parameter: ≈ 1 when the reported σ are
+right), the noise σ̂ of the fit (median over joints and draws), the residual's lag-1
+correlation (``RobustResult.residual_correlation``: ≈ 0 for white noise; median and max) and
+how often the verdict calls the residual correlated (``RobustResult.correlated``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import tempfile
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.signal import lfilter
+
+import ikkt
+from ikkt.demos.noise import quantize
+from ikkt.demos.recordings import Recording, to_demonstration
+from ikkt.files import write_json_atomic
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bench_padded_recordings as padded  # noqa: E402
+
+STEP16 = 2 * np.pi / 2**16
+STEP14 = 2 * np.pi / 2**14
+STEP12 = 2 * np.pi / 2**12
+NOISE = 1e-4
+
+Sensor = Callable[[np.ndarray, np.ndarray, float, Any], tuple[np.ndarray, np.ndarray]]
+
+
+def _white(t: np.ndarray, q: np.ndarray, rate: float, rng: Any) -> tuple[np.ndarray, np.ndarray]:
+    return t, q + rng.normal(scale=NOISE, size=q.shape)
+
+
+def _encoder(step: float, noise: float) -> Sensor:
+    def read(t: np.ndarray, q: np.ndarray, rate: float, rng: Any) -> tuple[np.ndarray, np.ndarray]:
+        noisy = q + rng.normal(scale=noise, size=q.shape) if noise else q
+        return t, quantize(noisy, step, rng.uniform(0.0, step, size=q.shape[1]))
+
+    return read
+
+
+def _offset(t: np.ndarray, q: np.ndarray, rate: float, rng: Any) -> tuple[np.ndarray, np.ndarray]:
+    bias = rng.uniform(-NOISE, NOISE, size=q.shape[1])
+    return t, q + bias + rng.normal(scale=NOISE, size=q.shape)
+
+
+def _lowpass(t: np.ndarray, q: np.ndarray, rate: float, rng: Any) -> tuple[np.ndarray, np.ndarray]:
+    a = np.exp(-2 * np.pi * 20.0 / rate)
+    e = lfilter([1 - a], [1, -a], rng.normal(scale=3 * NOISE, size=q.shape), axis=0)
+    return t, q + e
+
+
+def _jitter(t: np.ndarray, q: np.ndarray, rate: float, rng: Any) -> tuple[np.ndarray, np.ndarray]:
+    stamps = t + rng.uniform(-0.5e-3, 0.5e-3, size=t.shape)
+    order = np.argsort(stamps)
+    return stamps[order], (q + rng.normal(scale=NOISE, size=q.shape))[order]
+
+
+def _dropout(t: np.ndarray, q: np.ndarray, rate: float, rng: Any) -> tuple[np.ndarray, np.ndarray]:
+    keep = ~((t > 0.30) & (t < 0.34))
+    return t[keep], (q + rng.normal(scale=NOISE, size=q.shape))[keep]
+
+
+SENSORS: dict[str, Sensor] = {
+    "white": _white,
+    "quantized": _encoder(STEP16, 0.0),
+    "quantized+noise": _encoder(STEP16, NOISE),
+    "quantized14": _encoder(STEP14, 0.0),
+    "quantized12": _encoder(STEP12, 0.0),
+    "offset": _offset,
+    "lowpass": _lowpass,
+    "jitter": _jitter,
+    "dropout": _dropout,
+}
+
+
+def _sampled(pb: Any, X: np.ndarray, rate: float, rng: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The motion ``X`` at ``rate`` with 0.5 s of rest each side at a random clock offset,
+    on the motion's clock (onset at 0), exact values."""
+    H = pb.T * pb.tau
+    step = H / (X.shape[0] - 2)
+    spline = CubicSpline(np.arange(-1, X.shape[0] - 1) * step, X, axis=0)
+    t = np.arange(-padded.PAD_S - rng.uniform(0.0, 1.0 / rate), H + padded.PAD_S, 1.0 / rate)
+    inside = spline(np.clip(t, 0.0, H))
+    q = np.where(t[:, None] <= 0, X[1], np.where(t[:, None] >= H, X[-1], inside))
+    return t, q
+
+
+def measure(sensor: str, rate: float, seeds: int, pb: Any, motions: list) -> dict[str, Any]:
+    truth = np.array(list(padded.THETA.values())) / sum(padded.THETA.values())
+    misfit, err, z, sig, rho, failed = [], [], [], [], [], []
+    explained = flagged = 0
+    for seed in range(seeds):
+        rng = np.random.default_rng(1000 + seed)
+        demos = []
+        for scene, X, y in motions:
+            t, q = _sampled(pb, X, rate, rng)
+            t, q = SENSORS[sensor](t, q, rate, rng)
+            rec = Recording(t - t[0], q, pb.robot.joint_names, source=f"{sensor}.csv")
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                demos.append(to_demonstration(rec, pb, y, name=scene.name))
+        try:
+            res = ikkt.learn_robust(pb, demos)
+        except ikkt.IkktError as exc:  # reported, not a number
+            failed.append(f"seed {seed}: {type(exc).__name__}: {exc}")
+            continue
+        est = np.array([res.theta[k] for k in padded.THETA])
+        std = np.array([res.std[k] for k in padded.THETA])
+        misfit.append(res.misfit)
+        explained += bool(res.explained)
+        err.append(float(np.max(np.abs(est - truth) / truth)))
+        z.append((est - truth) / std)
+        sig.append(float(np.median(res.noise.sigma)))
+        rho.append(res.residual_correlation)
+        flagged += bool(res.correlated)
+    zz = np.array(z) if z else np.zeros((0, truth.size))
+    done = len(misfit)
+    return {
+        "sensor": sensor,
+        "rate_hz": rate,
+        "seeds": seeds,
+        "fitted": done,
+        "failed": failed,
+        "explained": explained,
+        "correlated": flagged,
+        "misfit_median": float(np.median(misfit)) if done else None,
+        "misfit_max": float(np.max(misfit)) if done else None,
+        "theta_error_median": float(np.median(err)) if done else None,
+        "theta_error_max": float(np.max(err)) if done else None,
+        "z_rms": np.sqrt((zz**2).mean(axis=0)).tolist() if done else None,
+        "sigma_median": float(np.median(sig)) if done else None,
+        "residual_correlation_median": float(np.median(rho)) if done else None,
+        "residual_correlation_max": float(np.max(rho)) if done else None,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("-o", "--output", default="docs/sensor-models.json")
+    ap.add_argument("--rates", type=float, nargs="+", default=[100.0, 500.0])
+    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--sensors", nargs="+", default=list(SENSORS))
+    args = ap.parse_args(argv)
+    logging.getLogger("ikkt").setLevel(logging.ERROR)  # the import's notes, per recording
+    with tempfile.TemporaryDirectory() as tmp:
+        pb, motions = padded._motions(Path(tmp))
+    rows = []
+    head = f"{'sensor':>16} {'Hz':>5} {'expl':>5} {'χ²/dof':>9} {'max':>9} {'θ err':>7} {'max':>7}"
+    print(head + "  z RMS per parameter   σ̂ [rad]   ρ med   max  correlated")
+    for sensor in args.sensors:
+        for rate in args.rates:
+            r = measure(sensor, rate, args.seeds, pb, motions)
+            rows.append(r)
+            if not r["fitted"]:
+                print(f"{sensor:>16} {rate:>5.0f} failed: {r['failed'][0]}")
+                continue
+            zs = " ".join(f"{v:5.2f}" for v in r["z_rms"])
+            print(
+                f"{sensor:>16} {rate:>5.0f} {r['explained']:>2}/{r['fitted']:<2} "
+                f"{r['misfit_median']:>9.3g} {r['misfit_max']:>9.3g} "
+                f"{r['theta_error_median']:>7.3f} {r['theta_error_max']:>7.3f}  {zs}   "
+                f"{r['sigma_median']:.2e} {r['residual_correlation_median']:5.2f} "
+                f"{r['residual_correlation_max']:5.2f}  {r['correlated']:>2}/{r['fitted']}"
+                + (f"  ({len(r['failed'])} failed)" if r["failed"] else "")
+            )
+    write_json_atomic(Path(args.output), {"rows": rows, "noise_rad": NOISE, "theta": padded.THETA})
+    print(f"wrote {args.output}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
