@@ -214,3 +214,26 @@ def test_the_verdict_names_an_encoders_counts_when_they_correlate() -> None:
     assert "an encoder's whole counts (step 9.6e-05 rad)" in text and "≈ 1.5×" in text, text
     plain = Misfit(0.9, 500, True, False, ref, np.full(2, 3e-5), (), 1, 0.05, 1000)
     assert "correlated" not in misfit_verdict(plain)[0]
+
+
+def test_jittered_stamps_read_as_stamps_are_named_and_uniform_timing_explains() -> None:
+    """500 Hz with stamps jittered by ±0.5 ms around even sampling: the import reads the
+    samples at their stamps (jitter up to a quarter sample), the fit is not explained and the
+    verdict names the stamps; re-imported as evenly sampled it is explained."""
+    with tempfile.TemporaryDirectory() as tmp:
+        pb, motions = bench._motions(Path(tmp))
+    rng = np.random.default_rng(11)
+    recs = []
+    for scene, X, y in motions:
+        rec, _ = bench._recording(pb, X, 500.0, True, rng)
+        stamps = rec.t + rng.uniform(-0.5e-3, 0.5e-3, size=rec.t.shape)
+        stamps[0] = 0.0
+        recs.append((scene, y, Recording(stamps, rec.q, rec.joint_names, source="j.csv")))
+    demos = [to_demonstration(r, pb, y, name=sc.name) for sc, y, r in recs]
+    assert any(d.metadata["recording"]["timing"] == "stamps" for d in demos)
+    res = ikkt.learn_robust(pb, demos)
+    assert not res.explained and "were read at their time stamps" in res.verdict, res.verdict
+    assert "--timing uniform" in res.verdict
+    even = [to_demonstration(r, pb, y, name=sc.name, timing="uniform") for sc, y, r in recs]
+    ok = ikkt.learn_robust(pb, even)
+    assert ok.explained and "time stamps" not in ok.verdict, ok.verdict

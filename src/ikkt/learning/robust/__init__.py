@@ -70,7 +70,7 @@ from .noise import NoiseEstimate, estimate_noise, noise_model
 from .options import RobustOptions
 from .problems import Problems, first_problem, per_demo_problems
 from .result import CramerRao, RobustDemoFit, RobustResult
-from .retime import drop_glitches, glitch_note, retime, timed, untimed_note
+from .retime import drop_glitches, glitch_note, retime, stamps_note, timed, untimed_note
 from .samples import recorded_samples, sparser_than_grid
 from .smooth import NOISE_GAIN, smoothed
 from .start import Ranking, Start, fit_one_step, reduce_start, starting_points
@@ -134,7 +134,7 @@ def learn_robust(
         again = _from_smoothed(problem, demo_list, opt, result, t0)
         if again is not None and again.explained:
             return again
-    return glitch_note(untimed_note(result, demo_list))
+    return glitch_note(stamps_note(untimed_note(result, demo_list), demo_list))
 
 
 def _learn(

@@ -187,3 +187,34 @@ def untimed_note(result: RobustResult, demos: Sequence[Demonstration]) -> Robust
         "(docs/recordings.md, step 3)"
     )
     return replace(result, verdict=result.verdict + note)
+
+
+#: a recording read at its stamps whose stamps stray this share of a sample or more from even
+#: sampling is named when the fit is not explained (:func:`stamps_note`)
+STAMP_SHARE = 0.1
+
+
+def stamps_note(result: RobustResult, demos: Sequence[Demonstration]) -> RobustResult:
+    """An unexplained fit of recordings that the import read at their time stamps (the
+    stamps strayed more than a quarter sample from even sampling: ``timing="stamps"``) says
+    so: when the recorder sampled evenly and only the stamps jitter (a driver's or the
+    transport's latency), the stamps' error times the motion's speed is an error the fit
+    does not model (±0.5 ms at 500 Hz: χ²/dof 2.1, explained once the samples are taken as
+    even; docs/sensor-models.json)."""
+    read = []
+    for d in demos:
+        meta = d.metadata.get("recording")
+        if not isinstance(meta, dict) or meta.get("timing") != "stamps":
+            continue
+        jitter, rate = float(meta.get("jitter_s") or 0.0), float(meta.get("rate_hz") or 0.0)
+        if jitter * rate >= STAMP_SHARE:
+            read.append(f"{d.name} ±{1e3 * jitter:.2g} ms")
+    if result.explained or not read:
+        return result
+    note = (
+        f"; {len(read)} recording(s) were read at their time stamps, which stray from even "
+        f"sampling ({', '.join(read)}): if the recorder sampled evenly and only the stamps "
+        "jitter, the stamps' error times the motion's speed is an error the fit does not "
+        "model — re-import with --timing uniform (to_demonstration(timing='uniform'))"
+    )
+    return replace(result, verdict=result.verdict + note)
