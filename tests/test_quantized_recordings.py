@@ -181,23 +181,23 @@ def test_repeated_counts_count_once(quantised) -> None:
 
 
 def test_filtered_readings_are_named_as_a_cause() -> None:
-    """Readings through a first-order low-pass (a driver's filter): the noise that 4th
-    differences see is a fraction of the error, the fit is not explained, and the verdict
-    says that the residual is correlated and what can make it so."""
+    """Readings through a first-order low-pass (a driver's filter) at 100 Hz, whose rests
+    (25 samples each) are too short to show the correlation beyond doubt on most joints: the
+    verdict says that the residual is correlated and what can make it so."""
     from scipy.signal import lfilter
 
     with tempfile.TemporaryDirectory() as tmp:
         pb, motions = bench._motions(Path(tmp))
     rng = np.random.default_rng(7)
-    a = np.exp(-2 * np.pi * 20.0 / 500.0)
+    a = np.exp(-2 * np.pi * 20.0 / 100.0)
     demos = []
     for scene, X, y in motions:
-        rec, _ = bench._recording(pb, X, 500.0, True, rng, noise=0.0)
+        rec, _ = bench._recording(pb, X, 100.0, True, rng, noise=0.0)
         e = lfilter([1 - a], [1, -a], rng.normal(scale=3e-4, size=rec.q.shape), axis=0)
         read = Recording(rec.t, rec.q + e, rec.joint_names, source="filtered.csv")
         demos.append(to_demonstration(read, pb, y, name=scene.name))
     res = ikkt.learn_robust(pb, demos)
-    assert res.correlated and res.residual_correlation > 0.5, res.residual_correlation
+    assert res.correlated and res.residual_correlation > 0.15, res.residual_correlation
     assert "filtered readings" in res.verdict, res.verdict
 
 
@@ -237,3 +237,40 @@ def test_jittered_stamps_read_as_stamps_are_named_and_uniform_timing_explains() 
     even = [to_demonstration(r, pb, y, name=sc.name, timing="uniform") for sc, y, r in recs]
     ok = ikkt.learn_robust(pb, even)
     assert ok.explained and "time stamps" not in ok.verdict, ok.verdict
+
+
+def test_filtered_readings_with_rest_are_prewhitened_and_explained() -> None:
+    """Readings through a 20 Hz first-order low-pass at 500 Hz (noise AR(1) with φ ≈ 0.78):
+    the leading rests show the correlation without a model (``rest_noise``), the samples are
+    compared prewhitened, and the fit is explained with θ within a few percent (it was
+    χ²/dof ≈ 7.6, not explained; docs/sensor-models.json)."""
+    from scipy.signal import lfilter
+
+    from ikkt.learning.robust.noise import rest_correlation
+
+    with tempfile.TemporaryDirectory() as tmp:
+        pb, motions = bench._motions(Path(tmp))
+    rng = np.random.default_rng(12)
+    a = np.exp(-2 * np.pi * 20.0 / 500.0)
+    demos = []
+    for scene, X, y in motions:
+        rec, _ = bench._recording(pb, X, 500.0, True, rng, noise=0.0)
+        e = lfilter([1 - a], [1, -a], rng.normal(scale=3e-4, size=rec.q.shape), axis=0)
+        read = Recording(rec.t, rec.q + e, rec.joint_names, source="filtered.csv")
+        demos.append(to_demonstration(read, pb, y, name=scene.name))
+    found = rest_correlation(demos)
+    assert found is not None and np.all(np.abs(found[0] - a) < 0.08), found
+    res = ikkt.learn_robust(pb, demos)
+    assert res.noise.ar is not None and res.noise.ar_rests == 3
+    assert res.explained and not res.correlated, (res.misfit, res.residual_correlation)
+    truth = np.array(list(bench.THETA.values())) / sum(bench.THETA.values())
+    est = np.array([res.theta[k] for k in bench.THETA])
+    assert np.max(np.abs(est - truth) / truth) < 0.1, est
+    assert "compared prewhitened (AR(1))" in res.summary()
+    # white rests: no correlation found
+    rng = np.random.default_rng(13)
+    white = [
+        to_demonstration(bench._recording(pb, X, 500.0, True, rng)[0], pb, y, name=sc.name)
+        for sc, X, y in motions
+    ]
+    assert rest_correlation(white) is None

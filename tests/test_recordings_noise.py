@@ -177,3 +177,41 @@ def test_a_recorded_locked_joint_that_differs_from_its_lock_warns(tmp_path) -> N
             assert not meta["warnings"]
     rec = read_csv(path, robot=pb.robot, degrees=True)  # the locked column is not converted
     assert rec.q[0, -1] == 0.0105
+
+
+def test_a_noise_excursion_past_rest_tol_is_not_the_motion_start() -> None:
+    """Two samples 1.5e-3 rad off in the rest (past rest_tol = 1e-3), 0.4 s before the
+    motion: the motion starts where the recording leaves the rest and stays out, not there
+    (filtered readings of 2e-4 rad at 100 Hz strayed so: their motion came out 0.4 s long)."""
+    pb, y, _ = reach()
+    rec = noisy(200, 0.5, seed=2)
+    q = rec.q.copy()
+    q[20:22, 2] += 1.5e-3
+    clean = to_demonstration(rec, pb, y).metadata["recording"]
+    meta = to_demonstration(Recording(rec.t, q, rec.joint_names, source="s.csv"), pb, y)
+    got = meta.metadata["recording"]
+    assert got["trimmed_start"] == clean["trimmed_start"] > 90, got["trimmed_start"]
+
+
+def test_the_rest_measures_the_noise_and_its_correlation() -> None:
+    """``metadata["recording"]["rest_noise"]``: the first half of the leading rest's spread
+    and lag-1 autocorrelation, about 0 for white noise, φ for AR(1) noise, 0 (and σ 0) for a
+    joint that reads one value."""
+    from scipy.signal import lfilter
+
+    pb, y, _ = reach()
+    white = to_demonstration(noisy(200, 0.5, seed=3), pb, y).metadata["recording"]["rest_noise"]
+    assert white["samples"] >= 45
+    assert np.all(np.abs(np.array(white["sigma"]) / SIGMA - 1) < 0.35), white["sigma"]
+    assert abs(np.mean(white["lag1"])) < 0.15 and np.all(np.abs(white["lag1"]) < 0.45), white
+    rec = noisy(200, 0.5, seed=3, sigma=0.0)
+    rng = np.random.default_rng(3)
+    e = lfilter([1.0], [1.0, -0.8], rng.normal(scale=SIGMA, size=rec.q.shape), axis=0)
+    q = rec.q + e
+    q[:, 6] = rec.q[:, 6]  # one joint exact: at rest it reads one value
+    filt = to_demonstration(Recording(rec.t, q, rec.joint_names, source="f.csv"), pb, y)
+    got = filt.metadata["recording"]["rest_noise"]
+    assert np.mean(got["lag1"][:6]) > 0.5 and min(got["lag1"][:6]) > 0.1, got["lag1"]
+    assert got["lag1"][6] == 0.0 and got["sigma"][6] == 0.0
+    spanning = to_demonstration(noisy(200), pb, y).metadata["recording"]
+    assert spanning["rest_noise"] is None  # nothing trimmed: no rest to read

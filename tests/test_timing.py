@@ -230,3 +230,31 @@ def test_weighted_samples_weight_residual_derivatives_and_count() -> None:
     out = wts.without(bad, np.zeros((ts.count, N)))
     assert out.weights is not None
     np.testing.assert_array_equal(out.weights, np.delete(w, 2, axis=0))
+
+
+def test_prewhitened_samples_filter_residual_and_derivatives_alike() -> None:
+    """With ``ar`` = φ per joint the residual after its first sample is the AR(1)
+    innovation ``(r_i − φ r_{i−1})/√(1 − φ²)``; ``apply`` and ``jacobian`` are filtered the
+    same way (the timing's against finite differences)."""
+    x, pre = _grid(6)
+    base = _samples(onset=0.0053, step=0.0407)
+    vals = np.random.default_rng(7).normal(size=(base.count, N))
+    ts = TimedSamples(base.times, vals, base.onset, base.step, T, K)
+    phi = np.array([0.8, 0.0, 0.5])
+    ar = ts.with_ar(phi)
+    r = ts.residual(x, pre)
+    want = r.copy()
+    want[1:] = (r[1:] - phi * r[:-1]) / np.sqrt(1 - phi**2)
+    np.testing.assert_allclose(ar.residual(x, pre), want, rtol=1e-12, atol=1e-15)
+    d = np.random.default_rng(8).normal(size=(T, N, 2))
+    a = ts.apply(d)
+    np.testing.assert_allclose(
+        ar.apply(d)[1:], (a[1:] - phi[None, :, None] * a[:-1]) / np.sqrt(1 - phi**2)[None, :, None]
+    )
+    J = ar.jacobian(x, pre)
+    for j in range(2):
+        e = np.zeros(2)
+        e[j] = 1e-6
+        fd = (ar.retimed(e).residual(x, pre) - ar.retimed(-e).residual(x, pre)) / 2e-6
+        np.testing.assert_allclose(fd, J[:, :, j], atol=1e-6)
+    assert ts.with_ar(np.zeros(N)).ar is None and ts.with_ar(None).ar is None

@@ -199,6 +199,7 @@ def _robust_payload(learned: Learned) -> dict[str, Any] | None:
         "sigma_too_large": rob.sigma_too_large,
         "from_forward": rob.from_forward,
         "smoothed_start": rob.smoothed_start,
+        "noise_ar": None if rob.noise.ar is None else [float(v) for v in rob.noise.ar],
         "residual_correlation": rob.residual_correlation,
         "correlated": rob.correlated,
         "std": {k: (v if np.isfinite(v) else None) for k, v in rob.std.items()},

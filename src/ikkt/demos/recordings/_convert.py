@@ -76,7 +76,7 @@ from ._base import (
     log,
     prismatic_mask,
 )
-from ._rest import noise_sigma, rest_head, rest_mean, start_rule, trim
+from ._rest import noise_sigma, rest_head, rest_mean, rest_noise, start_rule, trim
 
 Method = Literal["auto", "linear", "cubic"]
 Timing = Literal["auto", "uniform", "stamps"]
@@ -250,12 +250,12 @@ def _on_grid(
     tau = problem.tau
     if keep and abs(D / T - tau) > 1e-9 * tau:  # exactly D over T_d steps
         tau = D / T
-    looks_degrees = deg is not None or reader_degrees
-    if not snapped and offset > o.rest_tol and not looks_degrees:  # degrees: warned already
+    if not snapped and offset > o.rest_tol and deg is None and not reader_degrees:
         _far_start(src, robot, kq[0] - problem.x0, notes)
     facts = {
         **{k: v for k, v in tinfo.items() if k != "step_s"},
         "noise_sigma": [float(v) for v in sigma],
+        "rest_noise": rest_noise(q, s) if cut else None,
         "trim": cut.rule if cut else "kept (trim_rest=False)",
         "trimmed_start": int(s),
         "trimmed_end": int(rec.K - 1 - e),

@@ -21,6 +21,11 @@ REST_SIGMAS = 3.0
 #: ``start_tol="auto"``: the first sample is the task's ``x0`` when every joint is within this
 #: many σ̂ of it (or within :data:`START_FLOOR`)
 START_SIGMAS = 5.0
+#: the motion's first sample beyond rest_tol is followed by this many beyond it, with itself
+PERSIST = 3
+#: a rest of at least this many samples (the first half of the leading one) measures the
+#: noise (:func:`rest_noise`)
+MIN_REST_SPREAD = 10
 #: ``start_tol="auto"``: offsets this small are always taken as the task's ``x0``
 START_FLOOR = 1e-6
 #: the noise band never goes below this [rad or m] (rounding of noise-free files)
@@ -97,12 +102,19 @@ def trim(
 def _onset(q: Array, tol: float, band: Array, src: str) -> int:
     """Index of the last rest sample before the motion (the rest is ``q``'s first sample).
 
-    The motion starts at the first sample that leaves ``q[0]`` by more than ``tol``; from
+    The motion starts at the first sample that leaves ``q[0]`` by more than ``tol`` and stays
+    out for :data:`PERSIST` samples (or, when none does, at the first that leaves it); from
     there the start moves back while any joint is outside ``band`` of the rest value (the
     median of the first half of the samples before that point: the rest with less noise than
     one sample), so a smooth start from rest that stays below ``tol`` for a while is kept.
     """
-    moving = np.flatnonzero(np.max(np.abs(q - q[0]), axis=1) > tol)
+    out = np.max(np.abs(q - q[0]), axis=1) > tol
+    # a motion stays out: noise that strays past tol for a sample or two is not its start
+    # (filtered readings of 2e-4 rad at 100 Hz did, 0.4 s before the motion)
+    held = out.copy()
+    for lag in range(1, PERSIST):
+        held[:-lag] &= out[lag:]
+    moving = np.flatnonzero(held) if np.any(held) else np.flatnonzero(out)
     if not moving.size:
         raise RecordingError(
             f"{src}: no joint moves by more than rest_tol={tol:g}; the recording holds no motion",
@@ -208,3 +220,23 @@ def sci(v: float) -> str:
     """``v`` with two significant digits, as ``2.1e-4`` (no exponent padding)."""
     m, _, e = f"{float(v):.1e}".partition("e")
     return f"{m.removesuffix('.0')}e{int(e)}"
+
+
+def rest_noise(q: Array, s: int) -> dict | None:
+    """The noise as the leading rest shows it, without a model: per joint the standard
+    deviation and the lag-1 autocorrelation of the first :func:`rest_head` samples of the
+    ``s`` ≥ 1 rest samples about their mean (``metadata["recording"]["rest_noise"]``), or
+    ``None`` below :data:`MIN_REST_SPREAD` samples. White noise has lag-1 ≈ 0; filtered
+    readings (a driver's low-pass) far more; an encoder at rest repeats one count (standard
+    deviation 0, lag-1 0)."""
+    n = rest_head(s) if s > 0 else 0
+    if n < MIN_REST_SPREAD:
+        return None
+    e = q[:n] - rest_mean(q, s)  # exactly 0 on a joint that reads one value
+    den = np.sum(e * e, axis=0)
+    lag = np.where(den > 0, np.sum(e[1:] * e[:-1], axis=0) / np.where(den > 0, den, 1.0), 0.0)
+    return {
+        "samples": n,
+        "sigma": [float(v) for v in np.sqrt(den / (n - 1))],
+        "lag1": [float(v) for v in lag],
+    }

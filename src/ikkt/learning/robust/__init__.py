@@ -66,7 +66,7 @@ from .fit import (
     tangent_covariance,
 )
 from .newton import forward_motion
-from .noise import NoiseEstimate, estimate_noise, noise_model
+from .noise import NoiseEstimate, estimate_noise, noise_model, with_rest_correlation
 from .options import RobustOptions
 from .problems import Problems, first_problem, per_demo_problems
 from .result import CramerRao, RobustDemoFit, RobustResult
@@ -257,12 +257,14 @@ def _inputs(
         raise LearningError("the problem has no cost parameters: add cost terms to learn")
     demo_list = load_demos(demos)
     recorded = [recorded_samples(d, opt.timing) for d in demo_list]
-    noise = noise_model(problem, demo_list, opt, recorded)
+    noise = with_rest_correlation(noise_model(problem, demo_list, opt, recorded), demo_list)
     if noise.rounding is not None:  # an encoder's repeated count: one reading, not L
         rounding = noise.rounding
         recorded = [
             r.with_run_weights(rounding) if isinstance(r, TimedSamples) else r for r in recorded
         ]
+    if noise.ar is not None:  # filtered readings, as their rests show: prewhitened
+        recorded = [r.with_ar(noise.ar) if isinstance(r, TimedSamples) else r for r in recorded]
     data = demo_data(per_demo_problems(problems, len(demo_list)), demo_list, noise, recorded)
     samples = sum(d.compared for d in data)
     if samples <= p:

@@ -86,6 +86,8 @@ def reweight(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
         noise.recorded,
         noise.steps,
         noise.rounding,
+        noise.ar,
+        noise.ar_rests,
     )
     whiten = np.diag(1.0 / sig)
     refit_setup = replace(setup, noise=new, data=[replace(d, whiten=whiten) for d in setup.data])

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +44,11 @@ class NoiseEstimate:
             differences' estimate at most :data:`ROUNDING_SHARE` × ``step/√12``): their
             repeated counts repeat the error (:func:`~.timing.run_weights`); ``None`` when
             not looked for.
+        ar: ``(n,)`` the noise's lag-1 autocorrelation per joint, measured in the leading
+            rest of recordings (:func:`rest_correlation`), when it is beyond white noise: the
+            recorded samples are compared prewhitened (:attr:`~.timing.TimedSamples.ar`) and
+            ``sigma`` is at least the rest's spread; ``None``: white.
+        ar_rests: the rests it was measured in.
     """
 
     sigma: Array
@@ -55,6 +60,8 @@ class NoiseEstimate:
     recorded: int = 0
     steps: Array | None = None
     rounding: NDArray[np.bool_] | None = None
+    ar: Array | None = None
+    ar_rests: int = 0
 
 
 #: a joint's noise is its encoder's rounding when the differences' σ̂ is at most this times
@@ -170,3 +177,52 @@ def noise_model(
             )
         return NoiseEstimate(sig, np.diag(sig**2), "given", True, 0, 0)
     return estimate_noise(demos, opt.difference_order, floor=opt.sigma_floor, recorded=recorded)
+
+
+#: the leading rests' pooled lag-1 autocorrelation of a joint above this (and above
+#: :data:`AR_SIGMAS` of its white-noise spread) makes its noise AR(1) (:func:`rest_correlation`)
+AR_MIN = 0.3
+AR_SIGMAS = 4.0
+#: the AR(1) coefficient is kept below this (a random walk has no stationary variance)
+AR_MAX = 0.95
+
+
+def rest_correlation(demos: Sequence[Demonstration]) -> tuple[Array, Array, int] | None:
+    """The noise's correlation from sample to sample as the recordings' leading rests show it
+    (``metadata["recording"]["rest_noise"]``, measured at import without a model): per joint
+    the pooled lag-1 autocorrelation φ (0 where it is within white noise) and the pooled
+    standard deviation, and the number of rests; ``None`` when no rest shows correlated
+    noise. The residual's own correlation cannot tell filtered noise from a motion the
+    features lack (both are smooth); the rest, where the robot does not move, can."""
+    rests = []
+    for d in demos:
+        meta = d.metadata.get("recording")
+        r = meta.get("rest_noise") if isinstance(meta, dict) else None
+        if isinstance(r, dict) and len(r.get("lag1", ())) == d.n:
+            rests.append(r)
+    if not rests:
+        return None
+    N = np.array([float(r["samples"]) for r in rests])
+    lag = np.array([r["lag1"] for r in rests], dtype=np.float64)
+    lag = lag + (1 + 4 * lag) / N[:, None]  # the lag-1 estimate about a mean is low by that
+    sig = np.array([r["sigma"] for r in rests], dtype=np.float64)
+    phi = (N[:, None] * lag).sum(axis=0) / N.sum()
+    beyond = (phi > AR_MIN) & (phi > AR_SIGMAS / np.sqrt(N.sum()))
+    if not np.any(beyond):
+        return None
+    pooled = np.sqrt(((N - 1)[:, None] * sig**2).sum(axis=0) / max(float((N - 1).sum()), 1.0))
+    return np.where(beyond, np.minimum(phi, AR_MAX), 0.0), pooled, len(rests)
+
+
+def with_rest_correlation(noise: NoiseEstimate, demos: Sequence[Demonstration]) -> NoiseEstimate:
+    """``noise`` with the AR(1) correlation of :func:`rest_correlation` (and σ at least the
+    rests' spread on its joints: the differences see only the noise's high frequencies), or
+    unchanged when the rests show none or σ was given."""
+    if noise.source in ("given", "covariance"):
+        return noise
+    found = rest_correlation(demos)
+    if found is None:
+        return noise
+    phi, spread, count = found
+    sig = np.where(phi > 0, np.maximum(noise.sigma, spread), noise.sigma)
+    return replace(noise, sigma=sig, covariance=np.diag(sig**2), ar=phi, ar_rests=count)

@@ -190,6 +190,13 @@ class RobustResult:
             f"  noise σ̂ per joint [rad] ({src.get(self.noise.source, self.noise.source)}): "
             + fmt(self.noise.sigma),
         ]
+        if self.noise.ar is not None:
+            lags = ", ".join(f"{v:.2f}" for v in self.noise.ar)
+            lines.append(
+                "  noise correlated from sample to sample (lag-1 per joint, from the leading rest "
+                f"of {self.noise.ar_rests} recording(s)): {lags}; the samples are compared "
+                "prewhitened (AR(1))"
+            )
         if ref is not self.noise:
             lines.append(
                 f"  reference σ per joint [rad] ({src.get(ref.source, ref.source)}): "

@@ -73,6 +73,10 @@ class TimedSamples:
             1): ``1/√L`` on each of a run of ``L`` identical readings of a joint whose noise
             is an encoder's rounding (:func:`run_weights`), so that the run counts as one
             reading — its rounding error repeats with the count.
+        ar: ``(n,)`` the noise's lag-1 autocorrelation per joint from sample to sample, or
+            ``None`` (white): the residual is prewhitened, ``(r_i − φ r_{i−1})/√(1 − φ²)``
+            after its first sample, so that noise correlated as an AR(1) process (filtered
+            readings) is compared as independent innovations of the same variance.
     """
 
     times: Array
@@ -86,6 +90,7 @@ class TimedSamples:
     bound: float = float("inf")
     dropped: tuple[tuple[float, int, float], ...] = ()
     weights: Array | None = None
+    ar: Array | None = None
 
     @property
     def count(self) -> int:
@@ -106,10 +111,16 @@ class TimedSamples:
         return max(int(round(float(np.sum(self.weights**2)))), 1)
 
     def _weighted(self, a: Array) -> Array:
-        """``a`` ``(m, n, ...)`` times :attr:`weights`."""
-        if self.weights is None:
+        """``a`` ``(m, n, ...)`` times :attr:`weights`, then prewhitened along the samples
+        with :attr:`ar` (both linear: residuals and their derivatives alike)."""
+        extra = (1,) * (a.ndim - 2)
+        if self.weights is not None:
+            a = a * self.weights.reshape(self.weights.shape + extra)
+        if self.ar is None:
             return a
-        out: Array = a * self.weights.reshape(self.weights.shape + (1,) * (a.ndim - 2))
+        phi = self.ar.reshape((1, -1) + extra)
+        out = a.copy()
+        out[1:] = (a[1:] - phi * a[:-1]) / np.sqrt(1.0 - phi**2)
         return out
 
     @property
@@ -220,6 +231,13 @@ class TimedSamples:
             dropped=self.dropped + gone,
             weights=None if self.weights is None else self.weights[keep],
         )
+
+    def with_ar(self, phi: Array | None) -> TimedSamples:
+        """These samples with the noise's lag-1 autocorrelation ``phi`` ``(n,)`` (``None``
+        or all 0: white)."""
+        if phi is None or not np.any(phi):
+            return replace(self, ar=None)
+        return replace(self, ar=np.asarray(phi, dtype=np.float64))
 
     def with_run_weights(self, joints: NDArray[np.bool_]) -> TimedSamples:
         """These samples with :func:`run_weights` on ``joints`` ``(n,)`` (none: unchanged)."""
