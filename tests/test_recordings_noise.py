@@ -215,3 +215,22 @@ def test_the_rest_measures_the_noise_and_its_correlation() -> None:
     assert got["lag1"][6] == 0.0 and got["sigma"][6] == 0.0
     spanning = to_demonstration(noisy(200), pb, y).metadata["recording"]
     assert spanning["rest_noise"] is None  # nothing trimmed: no rest to read
+
+
+def test_filtered_noise_does_not_walk_the_start_back_into_the_rest() -> None:
+    """Noise through a low-pass (AR(1), φ = 0.9, 2e-4 rad) hides from the 4th differences:
+    a band of 3 σ̂ is narrower than the rest's own spread and the walk-back ran deep into the
+    rest (the motion 0.1–0.2 s too long); the band is now the rest's spread."""
+    from scipy.signal import lfilter
+
+    pb, y, _ = reach()
+    n = 100  # 0.5 s of rest at 200 Hz
+    for seed in range(3):
+        rec = noisy(200, 0.5, seed=seed, sigma=0.0)
+        rng = np.random.default_rng(seed)
+        e = lfilter(
+            [np.sqrt(1 - 0.81)], [1.0, -0.9], rng.normal(scale=2e-4, size=rec.q.shape), axis=0
+        )
+        read = Recording(rec.t, rec.q + e, rec.joint_names, source="f.csv")
+        meta = to_demonstration(read, pb, y).metadata["recording"]
+        assert n - 3 <= meta["trimmed_start"] <= n + 8, (seed, meta["trimmed_start"])

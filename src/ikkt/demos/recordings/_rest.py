@@ -24,8 +24,11 @@ START_SIGMAS = 5.0
 #: the motion's first sample beyond rest_tol is followed by this many beyond it, with itself
 PERSIST = 3
 #: a rest of at least this many samples (the first half of the leading one) measures the
-#: noise (:func:`rest_noise`)
+#: noise (:func:`rest_noise`, :func:`_onset`)
 MIN_REST_SPREAD = 10
+#: the rest band widens to the rest's own spread when that is this much wider (white noise:
+#: within ≈ 25 % of 3 σ̂ at 10 samples)
+SPREAD_RATIO = 1.5
 #: ``start_tol="auto"``: offsets this small are always taken as the task's ``x0``
 START_FLOOR = 1e-6
 #: the noise band never goes below this [rad or m] (rounding of noise-free files)
@@ -107,6 +110,10 @@ def _onset(q: Array, tol: float, band: Array, src: str) -> int:
     there the start moves back while any joint is outside ``band`` of the rest value (the
     median of the first half of the samples before that point: the rest with less noise than
     one sample), so a smooth start from rest that stays below ``tol`` for a while is kept.
+    When the first half of the rest (at least :data:`MIN_REST_SPREAD` samples) spreads more
+    than :data:`SPREAD_RATIO` times that band, the band is its spread: the differences' σ̂
+    sees only the noise's high frequencies, and filtered readings' noise is mostly low (a
+    20 Hz low-pass at 500 Hz: the start walked back 0.15 s into the rest, and θ was lost).
     """
     out = np.max(np.abs(q - q[0]), axis=1) > tol
     # a motion stays out: noise that strays past tol for a sample or two is not its start
@@ -123,7 +130,11 @@ def _onset(q: Array, tol: float, band: Array, src: str) -> int:
             cli_hint="lower --rest-tol, or pass --no-trim to keep it as it is",
         )
     first = int(moving[0])
-    rest = np.median(q[: max(1, first // 2)], axis=0)
+    head = q[: max(1, first // 2)]
+    rest = np.median(head, axis=0)
+    if head.shape[0] >= MIN_REST_SPREAD:  # filtered noise: the rest's spread, not σ̂'s
+        spread = REST_SIGMAS * np.std(head, axis=0, ddof=1)
+        band = np.where(spread > SPREAD_RATIO * band, spread, band)
     s = max(first - 1, 0)
     while s > 0 and np.any(np.abs(q[s] - rest) > band):
         s -= 1
