@@ -123,6 +123,9 @@ def test_cli_simulates_encoder_readings_and_learn_explains_them(
     rows = json.loads(capsys.readouterr().out)["demonstrations"]
     for r in rows:
         assert min(r["noise_sigma"]) >= QUANTIZATION_SIGMA * STEP * (1 - 1e-6), r["noise_sigma"]
+        np.testing.assert_allclose(r["encoder_step"], STEP, rtol=1e-6)
+    assert main([*argv[:-1]]) == 0  # the text says what it saw
+    assert "readings are encoder counts (step 9.6e-05 rad)" in capsys.readouterr().out
     demos = sorted(map(str, (tmp_path / "demos").glob("*.npz")))
     argv = ["learn", str(tmp_path / "task.toml"), *demos, "-o", str(tmp_path / "m.json")]
     assert main([*argv, "--json"]) == 0

@@ -344,6 +344,7 @@ def _import_checked(
         **{k: meta.get(k) for k in ("samples", "rate_hz", "timing", "jitter_s", "trim")},
         **{k: meta.get(k) for k in ("trimmed_start", "trimmed_end", "noise_sigma", "start")},
         **{k: meta.get(k) for k in ("method", "time_scale", "x0_offset", "steps", "tau_s")},
+        **{k: meta.get(k) for k in ("encoder_step", "rest_noise")},
         "own_horizon": own,
         "timed_samples": len(meta["timed"]["t_s"]) if "timed" in meta else 0,
         "ignored": [*meta.get("ignored_columns", []), *meta.get("ignored_joints", [])],
@@ -364,10 +365,28 @@ def _import_text(r: dict[str, Any]) -> str:
         text += f", its own horizon T = {r['steps']} steps of {r['tau_s']:.4g} s"
     if r.get("timed_samples"):
         text += f", {r['timed_samples']} samples kept (ikkt learn fits the motion's timing)"
+    text += _noise_text(r)
     if r["ignored"]:
         text += f"; ignored: {', '.join(r['ignored'])}"
     text += f"; max constraint violation {r['max_violation']:.2e}"
     return "\n".join([text, *(f"  warning: {w}" for w in r["warnings"])])
+
+
+def _noise_text(r: dict[str, Any]) -> str:
+    """What the import saw of the sensor: encoder counts, noise correlated at rest."""
+    out = ""
+    steps = [v for v in r.get("encoder_step") or () if v > 1e-9]  # not a file's last digit
+    if steps:
+        out += f", readings are encoder counts (step {max(steps):.2g} rad)"
+    rest = r.get("rest_noise")
+    if isinstance(rest, dict) and rest.get("lag1"):
+        lag = float(np.mean(rest["lag1"]))
+        if lag > 0.3:
+            out += (
+                f", noise correlated at rest (lag-1 {lag:.2f} over {rest['samples']} samples: "
+                "filtered readings?)"
+            )
+    return out
 
 
 def _trim_text(r: dict[str, Any]) -> str:

@@ -76,7 +76,7 @@ from ._base import (
     log,
     prismatic_mask,
 )
-from ._rest import noise_sigma, rest_head, rest_mean, rest_noise, start_rule, trim
+from ._rest import noise_facts, noise_sigma, rest_head, rest_mean, start_rule, trim
 
 Method = Literal["auto", "linear", "cubic"]
 Timing = Literal["auto", "uniform", "stamps"]
@@ -254,8 +254,7 @@ def _on_grid(
         _far_start(src, robot, kq[0] - problem.x0, notes)
     facts = {
         **{k: v for k, v in tinfo.items() if k != "step_s"},
-        "noise_sigma": [float(v) for v in sigma],
-        "rest_noise": rest_noise(q, s) if cut else None,
+        **noise_facts(q, s, sigma, cut is not None),
         "trim": cut.rule if cut else "kept (trim_rest=False)",
         "trimmed_start": int(s),
         "trimmed_end": int(rec.K - 1 - e),

@@ -251,3 +251,15 @@ def rest_noise(q: Array, s: int) -> dict | None:
         "sigma": [float(v) for v in np.sqrt(den / (n - 1))],
         "lag1": [float(v) for v in lag],
     }
+
+
+def noise_facts(q: Array, s: int, sigma: Array, trimmed: bool) -> dict:
+    """The noise entries of ``metadata["recording"]``: ``noise_sigma`` (σ̂ per joint),
+    ``encoder_step`` (an encoder's step per joint where the readings are whole counts, 0
+    elsewhere: :func:`~ikkt.demos.noise.quantization_step`) and ``rest_noise``
+    (:func:`rest_noise`, when leading rest was trimmed)."""
+    return {
+        "noise_sigma": [float(v) for v in sigma],
+        "encoder_step": [float(v) for v in quantization_step(q)],
+        "rest_noise": rest_noise(q, s) if trimmed else None,
+    }
