@@ -183,22 +183,27 @@ def test_repeated_counts_count_once(quantised) -> None:
     assert "correlated" not in ok.verdict
 
 
+def _filtered(rate: float, seed: int) -> tuple[object, list[ikkt.Demonstration]]:
+    """The padded motions at ``rate`` read through the sensor study's 20 Hz first-order
+    low-pass (``benchmarks/bench_sensors.py``), imported."""
+    import bench_sensors as sensors
+
+    with tempfile.TemporaryDirectory() as tmp:
+        pb, motions = bench._motions(Path(tmp))
+    rng = np.random.default_rng(seed)
+    demos = []
+    for scene, X, y in motions:
+        t, q = sensors.SENSORS["lowpass"](*sensors._sampled(pb, X, rate, rng), rate, rng)
+        read = Recording(t - t[0], q, pb.robot.joint_names, source="filtered.csv")
+        demos.append(to_demonstration(read, pb, y, name=scene.name))
+    return pb, demos
+
+
 def test_filtered_readings_are_named_as_a_cause() -> None:
     """Readings through a first-order low-pass (a driver's filter) at 100 Hz, whose rests
     (25 samples each) are too short to show the correlation beyond doubt on most joints: the
     verdict says that the residual is correlated and what can make it so."""
-    from scipy.signal import lfilter
-
-    with tempfile.TemporaryDirectory() as tmp:
-        pb, motions = bench._motions(Path(tmp))
-    rng = np.random.default_rng(7)
-    a = np.exp(-2 * np.pi * 20.0 / 100.0)
-    demos = []
-    for scene, X, y in motions:
-        rec, _ = bench._recording(pb, X, 100.0, True, rng, noise=0.0)
-        e = lfilter([1 - a], [1, -a], rng.normal(scale=3e-4, size=rec.q.shape), axis=0)
-        read = Recording(rec.t, rec.q + e, rec.joint_names, source="filtered.csv")
-        demos.append(to_demonstration(read, pb, y, name=scene.name))
+    pb, demos = _filtered(100.0, seed=7)
     res = ikkt.learn_robust(pb, demos)
     assert res.correlated and res.residual_correlation > 0.15, res.residual_correlation
     assert "filtered readings" in res.verdict, res.verdict
@@ -247,20 +252,10 @@ def test_filtered_readings_with_rest_are_prewhitened_and_explained() -> None:
     the leading rests show the correlation without a model (``rest_noise``), the samples are
     compared prewhitened, and the fit is explained with θ within a few percent (it was
     χ²/dof ≈ 7.6, not explained; docs/sensor-models.json)."""
-    from scipy.signal import lfilter
-
     from ikkt.learning.robust.noise import rest_correlation
 
-    with tempfile.TemporaryDirectory() as tmp:
-        pb, motions = bench._motions(Path(tmp))
-    rng = np.random.default_rng(12)
-    a = np.exp(-2 * np.pi * 20.0 / 500.0)
-    demos = []
-    for scene, X, y in motions:
-        rec, _ = bench._recording(pb, X, 500.0, True, rng, noise=0.0)
-        e = lfilter([1 - a], [1, -a], rng.normal(scale=3e-4, size=rec.q.shape), axis=0)
-        read = Recording(rec.t, rec.q + e, rec.joint_names, source="filtered.csv")
-        demos.append(to_demonstration(read, pb, y, name=scene.name))
+    pb, demos = _filtered(500.0, seed=12)
+    a = np.exp(-2 * np.pi * 20.0 / 500.0)  # the filter's pole: the noise's lag-1 correlation
     found = rest_correlation(demos)
     assert found is not None and np.all(np.abs(found[0] - a) < 0.08), found
     res = ikkt.learn_robust(pb, demos)
@@ -271,6 +266,8 @@ def test_filtered_readings_with_rest_are_prewhitened_and_explained() -> None:
     assert np.max(np.abs(est - truth) / truth) < 0.1, est
     assert "compared prewhitened (AR(1))" in res.summary()
     # white rests: no correlation found
+    with tempfile.TemporaryDirectory() as tmp:
+        pb, motions = bench._motions(Path(tmp))
     rng = np.random.default_rng(13)
     white = [
         to_demonstration(bench._recording(pb, X, 500.0, True, rng)[0], pb, y, name=sc.name)
