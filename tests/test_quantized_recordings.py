@@ -138,7 +138,7 @@ def test_cli_simulates_encoder_readings_and_learn_explains_them(
 
 
 def test_lag_correlation_tells_white_noise_from_correlated() -> None:
-    from ikkt.learning.robust.fit import lag_correlation
+    from ikkt.learning.robust.judge import lag_correlation
     from ikkt.learning.robust.verdict import correlated
 
     rng = np.random.default_rng(0)

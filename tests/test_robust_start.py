@@ -17,6 +17,7 @@ from ikkt.learning import robust as rb
 from ikkt.learning.robust import _adapter as radapter
 from ikkt.learning.robust import demo as rdemo
 from ikkt.learning.robust import fit as rfit
+from ikkt.learning.robust import judge as rjudge
 from ikkt.learning.robust import kkt as rkkt
 from ikkt.learning.robust import start as rstart
 from ikkt.learning.robust import terms as rterms
@@ -217,13 +218,13 @@ def test_snap_zeros_removes_rounding_at_the_simplex_bound() -> None:
     """Entries below 1e-12 of the largest are 0 in the result (renormalised); others keep
     their ratios; an all-zero θ is returned as it is."""
     theta = np.array([2e-14, 0.6, 0.0, 0.4 - 2e-14, 3e-13])
-    out = rfit.snap_zeros(theta)
+    out = rjudge.snap_zeros(theta)
     assert out[0] == 0.0 and out[2] == 0.0 and out[4] == 0.0
     assert out.sum() == pytest.approx(1.0, abs=1e-15)
     assert out[1] / out[3] == pytest.approx(theta[1] / theta[3], rel=1e-14)
-    np.testing.assert_array_equal(rfit.snap_zeros(np.zeros(3)), np.zeros(3))
+    np.testing.assert_array_equal(rjudge.snap_zeros(np.zeros(3)), np.zeros(3))
     keep = np.array([1e-11, 1.0 - 1e-11])
-    np.testing.assert_array_equal(rfit.snap_zeros(keep), keep / keep.sum())
+    np.testing.assert_array_equal(rjudge.snap_zeros(keep), keep / keep.sum())
 
 
 def test_trials_are_rejected_once_the_partial_misfit_reaches_the_current_one(

@@ -56,15 +56,14 @@ from .demo import (
 )
 from .fit import (
     demo_data,
-    finish,
     iterate,
     load_demos,
     mark_unidentifiable,
     reduce_state,
     rescale_given,
     reweight,
-    tangent_covariance,
 )
+from .judge import finish, tangent_covariance
 from .newton import forward_motion
 from .noise import NoiseEstimate, estimate_noise, noise_model, with_rest_correlation
 from .options import RobustOptions
@@ -399,7 +398,7 @@ def _forward_fit(setup: FitSetup, theta: Array) -> tuple[float, list[Array]]:
             motions.append(forward_motion(d, theta))
         except LearningError:
             return float("inf"), motions
-        r = d.residual(motions[-1]) @ d.whiten.T
+        r = d.whitened(motions[-1])
         total += float(np.sum(r * r))
     return total, motions
 

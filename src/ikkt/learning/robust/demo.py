@@ -27,7 +27,6 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
-from ...evaluation import by_constraint_term
 from ...problem import MotionProblem
 from . import _adapter as ad
 from .kkt import (
@@ -83,6 +82,11 @@ class DemoData:
         """``x − x̂`` where the noise is independent: ``(T, n)``, or ``(m, n)`` at the
         recording's ``m`` samples after ``x₀`` (:attr:`samples`)."""
         return x - self.x if self.samples is None else self.samples.residual(x, self.prefix)
+
+    def whitened(self, x: Array) -> Array:
+        """:meth:`residual` in units of the noise: ``(x − x̂) L⁻ᵀ`` rows."""
+        out: Array = self.residual(x) @ self.whiten.T
+        return out
 
     def project(self, whitened: Array, x: Array) -> Array:
         """Rows ``(m·n, c)`` of whitened residuals at the samples less their part along the
@@ -455,7 +459,7 @@ def reduction(
 def _whitened_residual(lin: Linearisation, demo: DemoData, sol: DemoSolution) -> Array:
     """``ρ = Σ^{-1/2}(x̃ + dx − x̂)``, flat (at the recorded samples, :meth:`DemoData.residual`)."""
     x = lin.x + sol.dx
-    rho = (demo.residual(x) @ demo.whiten.T).ravel()
+    rho = demo.whitened(x).ravel()
     return demo.project(rho[:, None], x)[:, 0]
 
 
@@ -591,10 +595,3 @@ def _independent(jc: RowBlocks, act: BoolArray, rank_tol: float) -> BoolArray:
     out = act.copy()
     out[idx[~keep]] = False
     return out
-
-
-# ------------------------------------------------------------------------------ helpers
-def multipliers_by_term(problem: MotionProblem, lin: Linearisation, lam: Array) -> dict[str, Array]:
-    """Per constraint term ``(nt, dim)`` multipliers of the candidate rows (0 elsewhere)."""
-    term, step, row = lin.rows
-    return by_constraint_term(problem, term, step, row, lam)

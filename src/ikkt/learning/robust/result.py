@@ -47,7 +47,7 @@ class RobustDemoFit:
             "sigmas"}`` (its time from the sample the import took as ``x₀``, the joint
             furthest off and by how many noise standard deviations).
         residual_correlation: lag-1 autocorrelation of the whitened ``x̃ − x̂`` along its
-            samples, pooled over joints (``fit.lag_correlation``): ≈ 0 for white noise;
+            samples, pooled over joints (``judge.lag_correlation``): ≈ 0 for white noise;
             large when the noise is not white (filtered readings, an encoder's repeated
             counts) or the residual is systematic (an offset, a missing feature), and then
             θ's standard deviations are too small.

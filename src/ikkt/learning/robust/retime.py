@@ -119,7 +119,7 @@ def drop_glitches(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]
         if not isinstance(ts, TimedSamples):
             data.append(d)
             continue
-        z = d.residual(lin.x + sol.dx) @ d.whiten.T
+        z = d.whitened(lin.x + sol.dx)
         bad = np.max(np.abs(z), axis=1) > GLITCH_SIGMAS
         if not np.any(bad) or bad.sum() > max(GLITCH_MIN, GLITCH_SHARE * ts.count):
             data.append(d)
@@ -158,7 +158,7 @@ def _misfit(setup: FitSetup, state: FitState) -> float:
     """``Σ_d ‖Σ^{-1/2}(motion − recording)‖²`` at the recorded samples (not projected)."""
     total = 0.0
     for d, lin, sol in zip(setup.data, state.lins, state.sols, strict=True):
-        r = d.residual(lin.x + sol.dx) @ d.whiten.T
+        r = d.whitened(lin.x + sol.dx)
         total += float(np.sum(r * r))
     return total
 
