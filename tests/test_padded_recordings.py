@@ -249,3 +249,19 @@ def test_a_slow_start_far_inside_the_noise_band_is_found(
         assert abs(s + fit.onset_s - r["onset_s"]) < 1e-3, (fit.name, s + fit.onset_s, r)
         assert abs(fit.duration_s - 6.0) < 1e-3
     assert abs(res.theta["reach"] - 0.5) < 3 * res.std["reach"]
+
+
+def test_a_timing_at_its_bound_is_named(padded) -> None:
+    """The import's duration of one recording 25 % long (beyond the timing's bound of 10 %):
+    the fitted end sits at its bound, and the verdict names the recording and what to check."""
+    import copy
+
+    pb, demos, _ = padded
+    bad = copy.deepcopy(demos)
+    timed = bad[1].metadata["recording"]["timed"]
+    timed["duration_s"] = 1.25 * float(timed["duration_s"])
+    res = ikkt.learn_robust(pb, bad)
+    assert [f.timing_at_bound for f in res.demos] == [False, True, False]
+    assert "the fitted timing of 1 recording(s) (b) sits at its bound" in res.verdict, res.verdict
+    ok = ikkt.learn_robust(pb, demos)
+    assert not any(f.timing_at_bound for f in ok.demos) and "bound" not in ok.verdict

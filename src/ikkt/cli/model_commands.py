@@ -206,7 +206,13 @@ def _robust_payload(learned: Learned) -> dict[str, Any] | None:
         "unsupported": list(rob.unsupported),
         "theta_kkt": dict(learned.plain.theta),
         "timing": [  # recordings whose timing was fitted (and their samples left out as glitches)
-            {"name": d.name, "onset_s": d.onset_s, "duration_s": d.duration_s, "dropped": d.dropped}
+            {
+                "name": d.name,
+                "onset_s": d.onset_s,
+                "duration_s": d.duration_s,
+                "dropped": d.dropped,
+                "at_bound": d.timing_at_bound,
+            }
             for d in rob.demos
             if d.onset_s is not None
         ],

@@ -69,7 +69,15 @@ from .noise import NoiseEstimate, estimate_noise, noise_model, with_rest_correla
 from .options import RobustOptions
 from .problems import Problems, first_problem, per_demo_problems
 from .result import CramerRao, RobustDemoFit, RobustResult
-from .retime import drop_glitches, glitch_note, retime, stamps_note, timed, untimed_note
+from .retime import (
+    bound_note,
+    drop_glitches,
+    glitch_note,
+    retime,
+    stamps_note,
+    timed,
+    untimed_note,
+)
 from .samples import recorded_samples, sparser_than_grid
 from .smooth import NOISE_GAIN, smoothed
 from .start import Ranking, Start, fit_one_step, reduce_start, starting_points
@@ -133,7 +141,7 @@ def learn_robust(
         again = _from_smoothed(problem, demo_list, opt, result, t0)
         if again is not None and again.explained:
             return again
-    return glitch_note(stamps_note(untimed_note(result, demo_list), demo_list))
+    return bound_note(glitch_note(stamps_note(untimed_note(result, demo_list), demo_list)))
 
 
 def _learn(

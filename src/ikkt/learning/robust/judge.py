@@ -213,6 +213,7 @@ def _demo_fits(
                 duration_s=d.samples.duration if isinstance(d.samples, TimedSamples) else None,
                 dropped=_dropped(d),
                 residual_correlation=lag_correlation(w),
+                timing_at_bound=isinstance(d.samples, TimedSamples) and d.samples.at_bound,
             )
         )
     return fits, chi2

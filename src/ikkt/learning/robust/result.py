@@ -51,6 +51,9 @@ class RobustDemoFit:
             large when the noise is not white (filtered readings, an encoder's repeated
             counts) or the residual is systematic (an offset, a missing feature), and then
             θ's standard deviations are too small.
+        timing_at_bound: the fitted onset or end sits at its bound
+            (:attr:`~.timing.TimedSamples.bound`, a few samples or 10 % of the duration from
+            the import's): the fit would move it further; the verdict says so.
     """
 
     name: str
@@ -68,6 +71,7 @@ class RobustDemoFit:
     duration_s: float | None = None
     dropped: list[dict[str, Any]] = field(default_factory=list)
     residual_correlation: float = 0.0
+    timing_at_bound: bool = False
 
 
 @dataclass

@@ -218,3 +218,21 @@ def stamps_note(result: RobustResult, demos: Sequence[Demonstration]) -> RobustR
         "model — re-import with --timing uniform (to_demonstration(timing='uniform'))"
     )
     return replace(result, verdict=result.verdict + note)
+
+
+def bound_note(result: RobustResult) -> RobustResult:
+    """The verdict names the recordings whose fitted timing sits at its bound
+    (:attr:`RobustDemoFit.timing_at_bound`): the fit would move the onset or the end further
+    than a few samples (or 10 % of the duration) from the import's — the import's rest
+    trimming is off (a slow or filtered start it could not tell from rest), or the recording
+    is not this task's motion."""
+    names = [f.name for f in result.demos if f.timing_at_bound]
+    if not names:
+        return result
+    note = (
+        f"; the fitted timing of {len(names)} recording(s) ({', '.join(names)}) sits at its "
+        "bound (the onset or end a few samples or 10 % of the duration from the import's): the "
+        "fit would move it further — check the import's rest trimming (`ikkt inspect`, "
+        "--rest-tol) or whether the recording is this task's motion"
+    )
+    return replace(result, verdict=result.verdict + note)
