@@ -190,8 +190,9 @@ def start_rule(
     After leading rest the start is the mean of the rest's first half, so its offset from
     the task's ``x0`` is judged against that mean's standard error: a robot that rests
     1e-4 rad from its commanded start (a controller's steady-state error, a calibration
-    offset) is told from one at the start with 1e-4 rad of noise, whose offset would bend
-    every fitted motion (θ off by tens of percent)."""
+    offset) is told from one at the start with 1e-4 rad of noise. Snapped to the task's
+    ``x0``, a rest 2e-4 rad off put θ 17–19 % off (median of 5 draws, up to 55 %; χ²/dof ≈ 4)
+    on the padded workflow task at 100 and 500 Hz; as its own start, 3.1 / 0.5 %."""
     if includes_start is True:
         return "first sample is x0 (includes_start=True)", False
     if includes_start is False:

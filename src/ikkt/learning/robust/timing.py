@@ -166,7 +166,7 @@ class TimedSamples:
 
     def residual(self, x: Array, prefix: Array) -> Array:
         """``(m, n)`` the motion of ``x`` minus the recording, at its samples (times
-        :attr:`weights`)."""
+        :attr:`weights`, prewhitened with :attr:`ar`)."""
         return self._weighted(self.motion(x, prefix) - self.values)
 
     def jacobian(self, x: Array, prefix: Array) -> Array:

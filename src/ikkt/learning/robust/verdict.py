@@ -101,17 +101,18 @@ def _correlated(m: Misfit) -> str:
     rho = m.correlation
     steps = m.reference.steps
     step = float(np.max(steps)) if steps is not None and steps.size else 0.0
+    systematic = "an offset of the readings or a motion the features lack"
     cause = (
-        f"the readings are an encoder's whole counts (step {step:.2g} rad): at rest and in "
-        "slow motion a count repeats, and its rounding error with it"
+        f"the readings are an encoder's whole counts (step {step:.2g} rad), whose repeated "
+        f"counts repeat their rounding error, or {systematic}"
         if step > 0
         else "filtered readings (a driver's or a motion-capture pipeline's low-pass), an "
-        "encoder's repeated counts, an offset of the readings or a motion the features lack"
+        f"encoder's repeated counts, {systematic}"
     )
     factor = float(np.sqrt((1 + rho) / max(1 - rho, 1e-12)))
     return (
         f"but the residual is correlated from sample to sample (lag-1 correlation {rho:.2f}, "
-        f"white noise ≈ 0 ± {1 / np.sqrt(max(m.values, 1)):.2g}): the noise is not white — "
+        f"white noise ≈ 0 ± {1 / np.sqrt(max(m.values, 1)):.2g}): it is not white noise — "
         f"{cause} — so χ²/dof and θ's standard deviations, which count every sample as "
         f"independent, are optimistic (for noise of this correlation the standard deviations "
         f"by ≈ {factor:.2g}×)"
