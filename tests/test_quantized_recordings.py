@@ -117,6 +117,12 @@ def test_cli_simulates_encoder_readings_and_learn_explains_them(
     files = sorted((tmp_path / "rec").glob("*.csv"))
     q = np.loadtxt(files[0], delimiter=",", skiprows=1)[:, 1:]
     np.testing.assert_allclose(quantization_step(q), STEP, rtol=1e-6)
+    assert main(["inspect", str(files[0]), "--json"]) == 0
+    seen = json.loads(capsys.readouterr().out)
+    np.testing.assert_allclose(seen["encoder_step"], STEP, rtol=1e-6)
+    assert min(seen["noise_sigma"]) >= QUANTIZATION_SIGMA * STEP * (1 - 1e-6)
+    assert main(["inspect", str(files[0])]) == 0
+    assert "readings are encoder counts: step [9.6e-05" in capsys.readouterr().out
     argv = ["import", *map(str, files), "--task", str(tmp_path / "task.toml")]
     argv += ["--env", str(tmp_path / "scenes.toml"), "-o", str(tmp_path / "demos"), "--json"]
     assert main(argv) == 0

@@ -14,11 +14,12 @@ from typing import Any
 import numpy as np
 
 from ikkt import Demonstration, LearnedModel, optimize, progress
-from ikkt.demos.noise import quantize
+from ikkt.demos.noise import quantization_step, quantize
 from ikkt.demos.recordings import (
     BAG_SUFFIXES,
     CSV_SUFFIXES,
     degrees_error,
+    noise_sigma,
     read_recording,
     time_column_unit,
     to_demonstration,
@@ -519,14 +520,28 @@ def _inspect(args: argparse.Namespace) -> Outcome:
     elif suffix == ".toml":
         facts, text = _inspect_toml(path)
     else:
-        rec = read_recording(path)
-        facts = {"kind": "recording", **rec.describe()}
-        text = f"{path}: recording, {rec.K} samples over {rec.duration:.4g} s"
-        text += f" ({rec.rate:.4g} Hz)\n  columns read: {', '.join(rec.joint_names)}"
-        if rec.ignored_columns:
-            text += f"\n  ignored columns: {', '.join(rec.ignored_columns)}"
-        text += "".join(f"\n  warning: {w}" for w in rec.warnings)
+        facts, text = _inspect_recording(path)
     return 0, {"file": str(path), **facts}, text
+
+
+def _inspect_recording(path: Path) -> tuple[dict[str, Any], str]:
+    rec = read_recording(path)
+    sigma, step = noise_sigma(rec.q), quantization_step(rec.q)
+    facts = {
+        "kind": "recording",
+        **rec.describe(),
+        "noise_sigma": [float(v) for v in sigma],
+        "encoder_step": [float(v) for v in step],
+    }
+    text = f"{path}: recording, {rec.K} samples over {rec.duration:.4g} s"
+    text += f" ({rec.rate:.4g} Hz)\n  columns read: {', '.join(rec.joint_names)}"
+    if rec.ignored_columns:
+        text += f"\n  ignored columns: {', '.join(rec.ignored_columns)}"
+    text += f"\n  noise σ̂ per column (from high-order differences): {fmt_vec(sigma, 2)}"
+    if np.any(step > 1e-9):  # not a file's last digit
+        text += f"\n  readings are encoder counts: step {fmt_vec(step, 2)}"
+    text += "".join(f"\n  warning: {w}" for w in rec.warnings)
+    return facts, text
 
 
 # ----------------------------------------------------------------------------- parsers

@@ -23,12 +23,14 @@ from ._bag import BAG_SUFFIXES, read_bag
 from ._base import Recording, RecordingError, degrees_error
 from ._convert import interpolation_matrix, to_demonstration
 from ._csv import read_csv, time_column_unit
+from ._rest import noise_sigma
 
 __all__ = [
     "Recording",
     "RecordingError",
     "degrees_error",
     "interpolation_matrix",
+    "noise_sigma",
     "read_bag",
     "read_csv",
     "read_recording",
