@@ -31,7 +31,10 @@ explains the fit, χ²/dof (median, max), θ's largest relative error (median, m
 errors in its own standard deviations (``z_rms`` per parameter: ≈ 1 when the reported σ are
 right), the noise σ̂ of the fit (median over joints and draws), the residual's lag-1
 correlation (``RobustResult.residual_correlation``: ≈ 0 for white noise; median and max) and
-how often the verdict calls the residual correlated (``RobustResult.correlated``).
+how often the verdict calls the residual correlated (``RobustResult.correlated``). With
+``--heldout`` also, per draw, leave-one-out plans of each scene with θ learned from the other
+two against uniform θ (:func:`ikkt.learning.heldout.cross_validate`): the median over draws
+of the mean tool distance [mm] to the held-out recording.
 """
 
 from __future__ import annotations
@@ -124,9 +127,31 @@ def _sampled(pb: Any, X: np.ndarray, rate: float, rng: Any) -> tuple[np.ndarray,
     return t, q
 
 
-def measure(sensor: str, rate: float, seeds: int, pb: Any, motions: list) -> dict[str, Any]:
+#: the workflow task's tool frame (its reach term's)
+FRAME = "panda_hand_tcp"
+
+
+def _heldout_mm(pb: Any, demos: list) -> tuple[float, float]:
+    """Leave-one-out (:func:`ikkt.learning.heldout.cross_validate`): the mean tool distance
+    [mm] of the plans of each left-out scene to its recording, robust θ and uniform θ."""
+    from ikkt.learning.heldout import cross_validate, uniform_theta
+
+    report = cross_validate(
+        pb,
+        demos,
+        frame=FRAME,
+        learners={"robust": ikkt.learning.robust_learner()},
+        thetas={"uniform": uniform_theta(pb)},
+    )
+    agg = report.aggregate
+    return 1e3 * float(agg["robust"]["rms_task_mean"]), 1e3 * float(agg["uniform"]["rms_task_mean"])
+
+
+def measure(
+    sensor: str, rate: float, seeds: int, pb: Any, motions: list, heldout: bool = False
+) -> dict[str, Any]:
     truth = np.array(list(padded.THETA.values())) / sum(padded.THETA.values())
-    misfit, err, z, sig, rho, failed = [], [], [], [], [], []
+    misfit, err, z, sig, rho, failed, held = [], [], [], [], [], [], []
     explained = flagged = 0
     for seed in range(seeds):
         rng = np.random.default_rng(1000 + seed)
@@ -152,6 +177,8 @@ def measure(sensor: str, rate: float, seeds: int, pb: Any, motions: list) -> dic
         sig.append(float(np.median(res.noise.sigma)))
         rho.append(res.residual_correlation)
         flagged += bool(res.correlated)
+        if heldout:
+            held.append(_heldout_mm(pb, demos))
     zz = np.array(z) if z else np.zeros((0, truth.size))
     done = len(misfit)
     return {
@@ -170,6 +197,8 @@ def measure(sensor: str, rate: float, seeds: int, pb: Any, motions: list) -> dic
         "sigma_median": float(np.median(sig)) if done else None,
         "residual_correlation_median": float(np.median(rho)) if done else None,
         "residual_correlation_max": float(np.max(rho)) if done else None,
+        "heldout_robust_mm_median": float(np.median([h[0] for h in held])) if held else None,
+        "heldout_uniform_mm_median": float(np.median([h[1] for h in held])) if held else None,
     }
 
 
@@ -179,6 +208,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rates", type=float, nargs="+", default=[100.0, 500.0])
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--sensors", nargs="+", default=list(SENSORS))
+    ap.add_argument(
+        "--heldout",
+        action="store_true",
+        help="also leave-one-out plans per draw: robust θ against uniform θ [mm] (4× the time)",
+    )
     args = ap.parse_args(argv)
     logging.getLogger("ikkt").setLevel(logging.ERROR)  # the import's notes, per recording
     with tempfile.TemporaryDirectory() as tmp:
@@ -188,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
     print(head + "  z RMS per parameter   σ̂ [rad]   ρ med   max  correlated")
     for sensor in args.sensors:
         for rate in args.rates:
-            r = measure(sensor, rate, args.seeds, pb, motions)
+            r = measure(sensor, rate, args.seeds, pb, motions, args.heldout)
             rows.append(r)
             if not r["fitted"]:
                 print(f"{sensor:>16} {rate:>5.0f} failed: {r['failed'][0]}")
@@ -201,6 +235,12 @@ def main(argv: list[str] | None = None) -> int:
                 f"{r['sigma_median']:.2e} {r['residual_correlation_median']:5.2f} "
                 f"{r['residual_correlation_max']:5.2f}  {r['correlated']:>2}/{r['fitted']}"
                 + (f"  ({len(r['failed'])} failed)" if r["failed"] else "")
+                + (
+                    f"  held out: robust {r['heldout_robust_mm_median']:.3g} mm, uniform "
+                    f"{r['heldout_uniform_mm_median']:.3g} mm"
+                    if args.heldout and r["fitted"]
+                    else ""
+                )
             )
     write_json_atomic(Path(args.output), {"rows": rows, "noise_rad": NOISE, "theta": padded.THETA})
     print(f"wrote {args.output}")
