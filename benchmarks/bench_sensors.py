@@ -18,8 +18,12 @@ then read through a sensor model:
   1.5e-3 rad, rounding σ 4.4e-4), no other noise;
 * ``offset``: white noise 1e-4 plus a constant calibration offset per joint, uniform in
   ±1e-4 rad (the readings, not the motion, are off);
-* ``lowpass``: white noise of 3e-4 through a first-order low-pass at 20 Hz (a driver that
-  filters its positions: the noise is correlated from sample to sample);
+* ``colored``: white noise of 3e-4 through a first-order low-pass at 20 Hz added to the
+  motion (noise with dynamics of its own — correlated from sample to sample —, the motion
+  itself unfiltered);
+* ``filtered20``, ``filtered50``: the readings — motion and 3e-4 of white noise — through a
+  causal first-order low-pass at 20 / 50 Hz (a driver that filters its positions);
+  ``butter20``: through a causal 2nd-order Butterworth at 20 Hz;
 * ``jitter``: white noise 1e-4, the time stamps jittered uniformly by ±0.5 ms (the values
   are at the true times);
 * ``dropout``: white noise 1e-4, 40 ms of samples missing in the middle of the motion.
@@ -50,7 +54,7 @@ from typing import Any
 
 import numpy as np
 from scipy.interpolate import CubicSpline
-from scipy.signal import lfilter
+from scipy.signal import butter, lfilter, lfilter_zi
 
 import ikkt
 from ikkt.demos.noise import quantize
@@ -85,10 +89,37 @@ def _offset(t: np.ndarray, q: np.ndarray, rate: float, rng: Any) -> tuple[np.nda
     return t, q + bias + rng.normal(scale=NOISE, size=q.shape)
 
 
-def _lowpass(t: np.ndarray, q: np.ndarray, rate: float, rng: Any) -> tuple[np.ndarray, np.ndarray]:
+def _colored(t: np.ndarray, q: np.ndarray, rate: float, rng: Any) -> tuple[np.ndarray, np.ndarray]:
     a = np.exp(-2 * np.pi * 20.0 / rate)
     e = lfilter([1 - a], [1, -a], rng.normal(scale=3 * NOISE, size=q.shape), axis=0)
     return t, q + e
+
+
+def _filtered(b: np.ndarray, a: np.ndarray) -> Sensor:
+    """Readings (motion and noise) through the causal filter ``b/a``, at rest before."""
+
+    def read(t: np.ndarray, q: np.ndarray, rate: float, rng: Any) -> tuple[np.ndarray, np.ndarray]:
+        noisy = q + rng.normal(scale=3 * NOISE, size=q.shape)
+        state = lfilter_zi(b, a)[:, None] * noisy[0][None, :]
+        return t, lfilter(b, a, noisy, axis=0, zi=state)[0]
+
+    return read
+
+
+def _first_order(cut: float) -> Sensor:
+    def read(t: np.ndarray, q: np.ndarray, rate: float, rng: Any) -> tuple[np.ndarray, np.ndarray]:
+        a = np.exp(-2 * np.pi * cut / rate)
+        return _filtered(np.array([1 - a]), np.array([1.0, -a]))(t, q, rate, rng)
+
+    return read
+
+
+def _butter(cut: float) -> Sensor:
+    def read(t: np.ndarray, q: np.ndarray, rate: float, rng: Any) -> tuple[np.ndarray, np.ndarray]:
+        b, a = butter(2, cut / (rate / 2))
+        return _filtered(np.asarray(b), np.asarray(a))(t, q, rate, rng)
+
+    return read
 
 
 def _jitter(t: np.ndarray, q: np.ndarray, rate: float, rng: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -109,7 +140,10 @@ SENSORS: dict[str, Sensor] = {
     "quantized14": _encoder(STEP14, 0.0),
     "quantized12": _encoder(STEP12, 0.0),
     "offset": _offset,
-    "lowpass": _lowpass,
+    "colored": _colored,
+    "filtered20": _first_order(20.0),
+    "filtered50": _first_order(50.0),
+    "butter20": _butter(20.0),
     "jitter": _jitter,
     "dropout": _dropout,
 }

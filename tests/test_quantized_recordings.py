@@ -199,7 +199,7 @@ def _filtered(rate: float, seed: int) -> tuple[object, list[ikkt.Demonstration]]
     rng = np.random.default_rng(seed)
     demos = []
     for scene, X, y in motions:
-        t, q = sensors.SENSORS["lowpass"](*sensors._sampled(pb, X, rate, rng), rate, rng)
+        t, q = sensors.SENSORS["colored"](*sensors._sampled(pb, X, rate, rng), rate, rng)
         read = Recording(t - t[0], q, pb.robot.joint_names, source="filtered.csv")
         demos.append(to_demonstration(read, pb, y, name=scene.name))
     return pb, demos
@@ -271,6 +271,7 @@ def test_filtered_readings_with_rest_are_prewhitened_and_explained() -> None:
     est = np.array([res.theta[k] for k in bench.THETA])
     assert np.max(np.abs(est - truth) / truth) < 0.1, est
     assert "compared prewhitened (AR(1))" in res.summary()
+    assert "if the recorder filters its readings" in res.verdict, res.verdict
     # white rests: no correlation found
     with tempfile.TemporaryDirectory() as tmp:
         pb, motions = bench._motions(Path(tmp))

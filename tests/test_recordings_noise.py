@@ -234,3 +234,22 @@ def test_filtered_noise_does_not_walk_the_start_back_into_the_rest() -> None:
         read = Recording(rec.t, rec.q + e, rec.joint_names, source="f.csv")
         meta = to_demonstration(read, pb, y).metadata["recording"]
         assert n - 3 <= meta["trimmed_start"] <= n + 8, (seed, meta["trimmed_start"])
+
+
+def test_a_glitchy_first_sample_or_loud_noise_does_not_start_the_motion() -> None:
+    """The motion is where the recording leaves its first samples' median by more than
+    rest_tol and 8 σ̂: one first sample 1.5e-3 rad off (a filter's start, a glitch) made every
+    sample "moving" from the start; noise of 3e-4 rad past rest_tol = 1e-3 started it inside
+    the rest in 1 recording of 16."""
+    pb, y, _ = reach()
+    n = 100
+    for seed in range(4):
+        rec = noisy(200, 0.5, seed=seed)
+        q = rec.q.copy()
+        q[0, 1] += 1.5e-3
+        meta = to_demonstration(Recording(rec.t, q, rec.joint_names, source="g.csv"), pb, y)
+        assert n - 3 <= meta.metadata["recording"]["trimmed_start"] <= n + 8, seed
+        loud = to_demonstration(noisy(200, 0.5, seed=seed, sigma=3e-4), pb, y)
+        got = loud.metadata["recording"]
+        assert n - 3 <= got["trimmed_start"] <= n + 12, (seed, got["trimmed_start"])
+        assert "and 8 σ̂" in got["trim"], got["trim"]

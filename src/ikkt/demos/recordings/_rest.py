@@ -23,6 +23,12 @@ REST_SIGMAS = 3.0
 START_SIGMAS = 5.0
 #: the motion's first sample beyond rest_tol is followed by this many beyond it, with itself
 PERSIST = 3
+#: a joint leaves the rest by more than rest_tol and this many σ̂ (the difference of two noisy
+#: samples has √2 σ: at 3e-4 rad of noise, rest_tol = 1e-3 is 2.4 of those, and noise
+#: started the motion in the rest of 1 recording in 16)
+ONSET_SIGMAS = 8.0
+#: the reference the motion leaves: the median of this many first samples
+REF_SAMPLES = 5
 #: a rest of at least this many samples (the first half of the leading one) measures the
 #: noise (:func:`rest_noise`, :func:`_onset`)
 MIN_REST_SPREAD = 10
@@ -87,7 +93,8 @@ def trim(
     if horizon > 0 and abs(span / horizon - 1) <= duration_tol:
         return Trim(0, K - 1, f"kept: the recording spans the horizon T·τ = {horizon:.6g} s")
     band = np.maximum(REST_SIGMAS * sigma, BAND_FLOOR)
-    s, e = _onset(q, tol, band, src), K - 1 - _onset(q[::-1], tol, band, src)
+    above = np.maximum(tol, ONSET_SIGMAS * sigma)  # rest_tol, but above the noise
+    s, e = _onset(q, above, band, src), K - 1 - _onset(q[::-1], above, band, src)
     if e <= s:
         raise RecordingError(
             f"{src}: after trimming rest (rest_tol={tol:g}) fewer than 2 samples remain",
@@ -95,17 +102,20 @@ def trim(
             hint="pass trim_rest=False",
             cli_hint="pass --no-trim",
         )
+    noisy = f" and {ONSET_SIGMAS:g} σ̂" if np.any(above > tol) else ""
     rule = (
-        f"rest ends where a joint leaves it by more than rest_tol = {tol:g}, backed off to "
-        f"within {REST_SIGMAS:g} σ̂ (σ̂ ≤ {sci(float(np.max(sigma)))})"
+        f"rest ends where a joint leaves it by more than rest_tol = {tol:g}{noisy}, backed off "
+        f"to within {REST_SIGMAS:g} σ̂ (σ̂ ≤ {sci(float(np.max(sigma)))})"
     )
     return Trim(s, e, rule)
 
 
-def _onset(q: Array, tol: float, band: Array, src: str) -> int:
+def _onset(q: Array, tol: Array, band: Array, src: str) -> int:
     """Index of the last rest sample before the motion (the rest is ``q``'s first sample).
 
-    The motion starts at the first sample that leaves ``q[0]`` by more than ``tol`` and stays
+    The motion starts at the first sample that leaves the first samples (the median of
+    :data:`REF_SAMPLES`: one glitchy first sample is no reference) by more than ``tol`` (per
+    joint: ``rest_tol``, or :data:`ONSET_SIGMAS` σ̂ when that is more) and stays
     out for :data:`PERSIST` samples (or, when none does, at the first that leaves it); from
     there the start moves back while any joint is outside ``band`` of the rest value (the
     median of the first half of the samples before that point: the rest with less noise than
@@ -115,7 +125,8 @@ def _onset(q: Array, tol: float, band: Array, src: str) -> int:
     sees only the noise's high frequencies, and filtered readings' noise is mostly low (a
     20 Hz low-pass at 500 Hz: the start walked back 0.15 s into the rest, and θ was lost).
     """
-    out = np.max(np.abs(q - q[0]), axis=1) > tol
+    ref = np.median(q[:REF_SAMPLES], axis=0)  # one glitchy first sample is no reference
+    out = np.any(np.abs(q - ref) > tol, axis=1)
     # a motion stays out: noise that strays past tol for a sample or two is not its start
     # (filtered readings of 2e-4 rad at 100 Hz did, 0.4 s before the motion)
     held = out.copy()
@@ -124,7 +135,13 @@ def _onset(q: Array, tol: float, band: Array, src: str) -> int:
     moving = np.flatnonzero(held) if np.any(held) else np.flatnonzero(out)
     if not moving.size:
         raise RecordingError(
-            f"{src}: no joint moves by more than rest_tol={tol:g}; the recording holds no motion",
+            f"{src}: no joint moves by more than rest_tol={float(np.min(tol)):g}"
+            + (
+                f" (and {ONSET_SIGMAS:g} σ̂ of its noise, up to {float(np.max(tol)):.2g})"
+                if np.max(tol) > np.min(tol)
+                else ""
+            )
+            + "; the recording holds no motion",
             path=src,
             hint="lower rest_tol, or pass trim_rest=False to keep it as it is",
             cli_hint="lower --rest-tol, or pass --no-trim to keep it as it is",

@@ -94,7 +94,21 @@ def misfit_verdict(m: Misfit) -> tuple[str, bool]:
     text, too_large = _verdict(m)
     if m.correlated and not m.exact:
         text += "; " + _correlated(m)
+    if m.reference.ar is not None and not m.exact:
+        text += "; " + _filtered(m.reference)
     return text, too_large
+
+
+def _filtered(ref: NoiseEstimate) -> str:
+    ar = ref.ar if ref.ar is not None else np.zeros(1)
+    return (
+        f"the noise at rest is correlated from sample to sample (lag-1 up to "
+        f"{float(np.max(ar)):.2f} in the leading rest of {ref.ar_rests} recording(s)) and was "
+        "compared as AR(1) noise; if the recorder filters its readings — the motion with the "
+        "noise —, no noise model undoes that: θ is then biased (a 20 Hz low-pass at 500 Hz: "
+        "50 % off while χ²/dof says explained; plans of held-out scenes stay close: "
+        "docs/sensor-models.json); learn θ from unfiltered positions"
+    )
 
 
 def _correlated(m: Misfit) -> str:
