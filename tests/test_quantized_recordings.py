@@ -159,6 +159,18 @@ def test_lag_correlation_tells_white_noise_from_correlated() -> None:
     assert not correlated(0.3, 100)  # 4/√100 = 0.4: within what 100 white values give
 
 
+def _white(rate: float, seed: int) -> tuple[object, list[ikkt.Demonstration]]:
+    """The padded motions at ``rate`` with white noise of 1e-4 rad, imported."""
+    with tempfile.TemporaryDirectory() as tmp:
+        pb, motions = bench._motions(Path(tmp))
+    rng = np.random.default_rng(seed)
+    demos = [
+        to_demonstration(bench._recording(pb, X, rate, True, rng)[0], pb, y, name=sc.name)
+        for sc, X, y in motions
+    ]
+    return pb, demos
+
+
 def test_repeated_counts_count_once(quantised) -> None:
     """At rest and in slow motion an encoder repeats its count and its rounding error: taken
     as independent readings, the residual was correlated (lag-1 ≈ 0.4) and θ's standard
@@ -177,13 +189,7 @@ def test_repeated_counts_count_once(quantised) -> None:
     assert plain.correlated and plain.residual_correlation > 0.2, plain.residual_correlation
     assert "the residual is correlated from sample to sample" in plain.verdict
     # the same motions with white noise: nothing to say
-    with tempfile.TemporaryDirectory() as tmp:
-        pb, motions = bench._motions(Path(tmp))
-    rng = np.random.default_rng(5)
-    white = [
-        to_demonstration(bench._recording(pb, X, 100.0, True, rng)[0], pb, y, name=sc.name)
-        for sc, X, y in motions
-    ]
+    pb, white = _white(100.0, seed=5)
     ok = ikkt.learn_robust(pb, white)
     assert not ok.correlated and abs(ok.residual_correlation) < 0.05, ok.residual_correlation
     assert "correlated" not in ok.verdict
@@ -273,11 +279,5 @@ def test_filtered_readings_with_rest_are_prewhitened_and_explained() -> None:
     assert "compared prewhitened (AR(1))" in res.summary()
     assert "if the recorder filters its readings" in res.verdict, res.verdict
     # white rests: no correlation found
-    with tempfile.TemporaryDirectory() as tmp:
-        pb, motions = bench._motions(Path(tmp))
-    rng = np.random.default_rng(13)
-    white = [
-        to_demonstration(bench._recording(pb, X, 500.0, True, rng)[0], pb, y, name=sc.name)
-        for sc, X, y in motions
-    ]
+    pb, white = _white(500.0, seed=13)
     assert rest_correlation(white) is None
