@@ -265,3 +265,23 @@ def test_a_timing_at_its_bound_is_named(padded) -> None:
     assert "the fitted timing of 1 recording(s) (b) sits at its bound" in res.verdict, res.verdict
     ok = ikkt.learn_robust(pb, demos)
     assert not any(f.timing_at_bound for f in ok.demos) and "bound" not in ok.verdict
+
+
+def test_a_run_of_readings_off_the_motion_is_no_glitch(padded) -> None:
+    """Three consecutive samples 100 σ off are a motion the model lacks (the smoothed end of
+    filtered readings looked so), not a spike: they stay, and the fit is not explained; an
+    isolated one beside them would still be left out (``retime.isolated``)."""
+    from ikkt.learning.robust.retime import isolated
+
+    off = np.array([False, True, False, True, True, True, False, True])
+    np.testing.assert_array_equal(
+        isolated(off), [False, True, False, False, False, False, False, True]
+    )
+    pb, demos, _ = padded
+    d = demos[0]
+    timed = d.metadata["recording"]["timed"]
+    q = np.array(timed["q"])
+    q[30:33, 2] += 1e-2
+    meta = {**d.metadata, "recording": {**d.metadata["recording"], "timed": {**timed, "q": q}}}
+    res = ikkt.learn_robust(pb, [d.copy(metadata=meta), *demos[1:]])
+    assert not any(f.dropped for f in res.demos) and not res.explained, res.verdict

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ...demos import Demonstration
 from ...errors import LearningError
@@ -108,11 +109,21 @@ GLITCH_SHARE = 0.01
 GLITCH_MIN = 3
 
 
+def isolated(off: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """The samples of ``off`` whose neighbours are not: a glitch is one reading off the motion
+    (a spike); a run of readings off it is a motion the model lacks (readings through a
+    low-pass: the motion's end, smoothed, was 8–24 σ off over 3–5 consecutive samples)."""
+    out = off.copy()
+    out[1:] &= ~off[:-1]
+    out[:-1] &= ~off[1:]
+    return out
+
+
 def drop_glitches(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
     """Leave out the recorded samples more than :data:`GLITCH_SIGMAS` noise standard
-    deviations from the fitted motion (a spike, a dropped packet) and fit again; unchanged
-    when there are none, or more than :data:`GLITCH_SHARE` of a recording's (at least
-    :data:`GLITCH_MIN`)."""
+    deviations from the fitted motion whose neighbours are within it (a spike, :func:`isolated`)
+    and fit again; unchanged when there are none, or more than :data:`GLITCH_SHARE` of a
+    recording's (at least :data:`GLITCH_MIN`)."""
     data, dropped = [], 0
     for d, lin, sol in zip(setup.data, state.lins, state.sols, strict=True):
         ts = d.samples
@@ -120,7 +131,7 @@ def drop_glitches(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]
             data.append(d)
             continue
         z = d.whitened(lin.x + sol.dx)
-        bad = np.max(np.abs(z), axis=1) > GLITCH_SIGMAS
+        bad = isolated(np.max(np.abs(z), axis=1) > GLITCH_SIGMAS)
         if not np.any(bad) or bad.sum() > max(GLITCH_MIN, GLITCH_SHARE * ts.count):
             data.append(d)
             continue

@@ -106,7 +106,7 @@ def _filtered(ref: NoiseEstimate) -> str:
         f"{float(np.max(ar)):.2f} in the leading rest of {ref.ar_rests} recording(s)) and was "
         "compared as AR(1) noise; if the recorder filters its readings — the motion with the "
         "noise —, no noise model undoes that: θ is then biased (a 20 Hz low-pass at 500 Hz: "
-        "50 % off while χ²/dof says explained; plans of held-out scenes stay close: "
+        "35 % off while χ²/dof says explained; plans of held-out scenes stay close: "
         "docs/sensor-models.json); learn θ from unfiltered positions"
     )
 
