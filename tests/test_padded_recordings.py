@@ -98,9 +98,10 @@ def test_recordings_over_the_horizon_are_timed_too() -> None:
         assert abs(fit.duration_s - pb.T * pb.tau) < 2e-4
 
 
-def test_cli_simulates_padded_recordings_and_learn_fits_their_timing(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def simulate_workflow(tmp_path: Path, *options: str) -> tuple[list[Path], dict]:
+    """``ikkt simulate`` of the study's task and scenes at θ* into ``tmp_path / "rec"``
+    (``task.toml`` and ``scenes.toml`` written beside it) with ``options``: the recordings and
+    ``simulation.json``."""
     import json
 
     from ikkt.cli import main
@@ -109,12 +110,22 @@ def test_cli_simulates_padded_recordings_and_learn_fits_their_timing(
     (tmp_path / "scenes.toml").write_text(bench.SCENES)
     theta = ",".join(f"{k}={v}" for k, v in bench.THETA.items())
     argv = ["simulate", str(tmp_path / "task.toml"), "--env", str(tmp_path / "scenes.toml")]
-    argv += ["--theta", theta, "--rate", "100", "--noise", "1e-4", "--rest", "0.5"]
-    assert main([*argv, "-o", str(tmp_path / "rec")]) == 0
-    capsys.readouterr()
+    assert main([*argv, "--theta", theta, *options, "-o", str(tmp_path / "rec")]) == 0
     facts = json.loads((tmp_path / "rec" / "simulation.json").read_text())
+    return sorted((tmp_path / "rec").glob("*.csv")), facts
+
+
+def test_cli_simulates_padded_recordings_and_learn_fits_their_timing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import json
+
+    from ikkt.cli import main
+
+    files, facts = simulate_workflow(tmp_path, "--rate", "100", "--noise", "1e-4", "--rest", "0.5")
+    capsys.readouterr()
     assert facts["rest_s"] == 0.5 and all(0.5 <= r["onset_s"] < 0.51 for r in facts["recordings"])
-    argv = ["import", *(str(p) for p in sorted((tmp_path / "rec").glob("*.csv")))]
+    argv = ["import", *map(str, files)]
     argv += ["--task", str(tmp_path / "task.toml"), "--env", str(tmp_path / "scenes.toml")]
     assert main([*argv, "-o", str(tmp_path / "demos"), "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)["demonstrations"]

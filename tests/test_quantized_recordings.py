@@ -26,6 +26,7 @@ from ikkt.learning.robust.noise import estimate_noise
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import bench_padded_recordings as bench  # noqa: E402
+from test_padded_recordings import simulate_workflow  # noqa: E402
 
 STEP = 2 * np.pi / 2**16
 
@@ -105,16 +106,11 @@ def test_cli_simulates_encoder_readings_and_learn_explains_them(
 
     from ikkt.cli import main
 
-    (tmp_path / "task.toml").write_text(bench.TASK)
-    (tmp_path / "scenes.toml").write_text(bench.SCENES)
-    theta = ",".join(f"{k}={v}" for k, v in bench.THETA.items())
-    argv = ["simulate", str(tmp_path / "task.toml"), "--env", str(tmp_path / "scenes.toml")]
-    argv += ["--theta", theta, "--rate", "100", "--rest", "0.5", "--resolution", str(STEP)]
-    assert main([*argv, "-o", str(tmp_path / "rec")]) == 0
+    files, facts = simulate_workflow(
+        tmp_path, "--rate", "100", "--rest", "0.5", "--resolution", str(STEP)
+    )
     capsys.readouterr()
-    facts = json.loads((tmp_path / "rec" / "simulation.json").read_text())
     assert facts["resolution_rad"] == pytest.approx(STEP)
-    files = sorted((tmp_path / "rec").glob("*.csv"))
     q = np.loadtxt(files[0], delimiter=",", skiprows=1)[:, 1:]
     np.testing.assert_allclose(quantization_step(q), STEP, rtol=1e-6)
     assert main(["inspect", str(files[0]), "--json"]) == 0

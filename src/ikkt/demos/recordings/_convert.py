@@ -13,7 +13,8 @@ The steps, in order (docs/recordings.md explains each with its reason):
    a quarter step of that line, else stamps.
 3. **Rest** (``trim_rest``): a recording whose span already equals the horizon ``T·τ``
    (within ``duration_tol``) is not trimmed: its rest is part of the motion. Otherwise the
-   motion starts where any joint leaves its first value by more than ``rest_tol``, moved back
+   motion starts where any joint leaves its first samples (their median) by more than
+   ``rest_tol`` and 8 σ̂ and stays out for 3 samples (:func:`._rest.trim`), moved back
    along the samples while any joint is outside the noise band (3 σ̂, :func:`._rest.noise_sigma`)
    of the rest, so a smooth start from rest is not cut; the motion starts at the last rest
    sample (``x₀`` is the task's when within the noise, else the mean of the leading rest).

@@ -122,13 +122,13 @@ def _onset(q: Array, tol: Array, band: Array, src: str) -> int:
     one sample), so a smooth start from rest that stays below ``tol`` for a while is kept.
     When the first half of the rest (at least :data:`MIN_REST_SPREAD` samples) spreads more
     than :data:`SPREAD_RATIO` times that band, the band is its spread: the differences' σ̂
-    sees only the noise's high frequencies, and filtered readings' noise is mostly low (a
-    20 Hz low-pass at 500 Hz: the start walked back 0.15 s into the rest, and θ was lost).
+    sees only the noise's high frequencies, and correlated noise is mostly low (noise through
+    a 20 Hz low-pass at 500 Hz: the start walked back 0.15 s into the rest, and θ was lost).
     """
     ref = np.median(q[:REF_SAMPLES], axis=0)  # one glitchy first sample is no reference
     out = np.any(np.abs(q - ref) > tol, axis=1)
     # a motion stays out: noise that strays past tol for a sample or two is not its start
-    # (filtered readings of 2e-4 rad at 100 Hz did, 0.4 s before the motion)
+    # (noise of 2e-4 rad through a low-pass at 100 Hz did, 0.4 s before the motion)
     held = out.copy()
     for lag in range(1, PERSIST):
         held[:-lag] &= out[lag:]
@@ -149,7 +149,7 @@ def _onset(q: Array, tol: Array, band: Array, src: str) -> int:
     first = int(moving[0])
     head = q[: max(1, first // 2)]
     rest = np.median(head, axis=0)
-    if head.shape[0] >= MIN_REST_SPREAD:  # filtered noise: the rest's spread, not σ̂'s
+    if head.shape[0] >= MIN_REST_SPREAD:  # correlated noise: the rest's spread, not σ̂'s
         spread = REST_SIGMAS * np.std(head, axis=0, ddof=1)
         band = np.where(spread > SPREAD_RATIO * band, spread, band)
     s = max(first - 1, 0)

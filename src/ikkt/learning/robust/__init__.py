@@ -270,7 +270,7 @@ def _inputs(
         recorded = [
             r.with_run_weights(rounding) if isinstance(r, TimedSamples) else r for r in recorded
         ]
-    if noise.ar is not None:  # filtered readings, as their rests show: prewhitened
+    if noise.ar is not None:  # noise correlated from sample to sample at rest: prewhitened
         recorded = [r.with_ar(noise.ar) if isinstance(r, TimedSamples) else r for r in recorded]
     data = demo_data(per_demo_problems(problems, len(demo_list)), demo_list, noise, recorded)
     samples = sum(d.compared for d in data)

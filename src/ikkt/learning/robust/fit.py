@@ -67,19 +67,8 @@ def reweight(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
     sig = residual_sigma(setup, state, setup.opt.sigma_floor)
     if float(np.max(np.abs(np.log(sig / noise.sigma)))) <= np.log(1.25):
         return setup, state
-    new = NoiseEstimate(
-        sig,
-        np.diag(sig**2),
-        "residual",
-        True,
-        noise.samples,
-        noise.order,
-        noise.recorded,
-        noise.steps,
-        noise.rounding,
-        noise.ar,
-        noise.ar_rests,
-    )
+    # the residual's level; what the estimate found of the sensor (counts, AR(1)) stays
+    new = replace(noise, sigma=sig, covariance=np.diag(sig**2), source="residual", per_joint=True)
     whiten = np.diag(1.0 / sig)
     refit_setup = replace(setup, noise=new, data=[replace(d, whiten=whiten) for d in setup.data])
     try:

@@ -8,7 +8,7 @@ converges, each timing takes the Gauss–Newton step of its residual at the fitt
 timing moves by more than :data:`SETTLED` of its standard deviations (a variable-projection
 fit, alternated only in its nuisance update). Then samples far off the fitted motion are left
 out as glitches (:func:`drop_glitches`). The verdict's notes: :func:`untimed_note`,
-:func:`glitch_note`.
+:func:`glitch_note`, :func:`stamps_note`, :func:`bound_note`.
 """
 
 from __future__ import annotations

@@ -75,8 +75,9 @@ class TimedSamples:
             reading — its rounding error repeats with the count.
         ar: ``(n,)`` the noise's lag-1 autocorrelation per joint from sample to sample, or
             ``None`` (white): the residual is prewhitened, ``(r_i − φ r_{i−1})/√(1 − φ²)``
-            after its first sample, so that noise correlated as an AR(1) process (filtered
-            readings) is compared as independent innovations of the same variance.
+            after its first sample, so that noise correlated as an AR(1) process (noise
+            through a first-order low-pass) is compared as independent innovations of the same
+            variance. Readings whose motion is filtered too are not modelled by it.
     """
 
     times: Array

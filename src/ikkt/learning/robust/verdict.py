@@ -29,7 +29,8 @@ SIGMA_TOO_LARGE_P = 1e-3
 
 #: a residual whose lag-1 autocorrelation exceeds this is not white (white noise: |ρ| ≲
 #: 2/√values; measured, docs/sensor-models.json: white noise, dropouts, time-stamp jitter and
-#: dithered encoder counts ≤ 0.03; an encoder's bare counts 0.3–0.4, filtered readings 0.8–0.9)
+#: dithered encoder counts ≤ 0.03; an encoder's bare counts 0.3–0.4, noise through a 20 Hz
+#: low-pass at 500 Hz 0.8–0.9)
 CORRELATED = 0.1
 #: ... and exceeds this many of its white-noise spread 1/√values
 CORRELATED_SIGMAS = 4.0
