@@ -94,6 +94,17 @@ def nonnegative_float(text: str) -> float:
     return value
 
 
+def reading_filter_arg(text: str) -> Any:
+    """``--filter``: a :class:`~ikkt.demos.filters.ReadingFilter` in its text form."""
+    from ikkt.demos.filters import ReadingFilter
+    from ikkt.errors import InvalidInputError
+
+    try:
+        return ReadingFilter.parse(text)
+    except InvalidInputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def positive_float(text: str) -> float:
     """A finite number > 0."""
     value = finite_float(text)

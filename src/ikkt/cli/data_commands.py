@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from ikkt import Demonstration, LearnedModel, optimize, progress
+from ikkt.demos.filters import ReadingFilter
 from ikkt.demos.noise import quantization_step, quantize
 from ikkt.demos.recordings import (
     BAG_SUFFIXES,
@@ -40,6 +41,7 @@ from .args import (
     output_dir,
     output_path,
     positive_float,
+    reading_filter_arg,
 )
 from .workflow import (
     Outcome,
@@ -117,6 +119,8 @@ def _simulate_one(
     q = q + args.noise * rng.standard_normal(q.shape)
     if args.resolution > 0:  # whole encoder counts, count 0 at a random angle per joint
         q = quantize(q, args.resolution, rng.uniform(0.0, args.resolution, q.shape[1]))
+    if args.filter is not None:  # the driver's filter: the readings, motion and noise
+        q = args.filter.at_rate(rate).apply(q)
     ramp = np.clip(t / t[-1], 0.0, 1.0)
     cols = np.column_stack(
         [stamps * (1e3 if args.time_unit == "ms" else 1.0), q] + [ramp] * len(extras)
@@ -175,6 +179,7 @@ def _simulation_facts(
         "noise_rad": args.noise,
         "jitter_ms": args.jitter,
         "resolution_rad": args.resolution,
+        "filter": None if args.filter is None else args.filter.at_rate(rate).to_dict(),
         "rest_s": args.rest,
         "rate_hz": rate,
         "time_unit": args.time_unit,
@@ -210,6 +215,13 @@ def _simulate(args: argparse.Namespace) -> Outcome:
             f"--rate {rate:g} Hz gives {samples:.0f} samples per recording of {pb.T * pb.tau:g} "
             f"s, more than simulate writes (≤ {MAX_SAMPLES}); use a lower --rate"
         )
+    if args.filter is not None and args.filter.rate_hz not in (None, rate):
+        raise InvalidInputError(
+            f"--filter {args.filter.spec}: simulate filters at the recording's rate "
+            f"({rate:g} Hz); leave rate= out"
+        )
+    if args.filter is not None:
+        args.filter.at_rate(rate)  # its cutoff below half the rate
     if args.jitter * 1e-3 >= 0.5 / rate:
         raise InvalidInputError(
             f"--jitter {args.jitter:g} ms is not below half the sampling step "
@@ -323,6 +335,7 @@ def _import_checked(
         prefix=args.prefix,
         joint_map=parse_pairs(args.joint_map, "--joint-map") or None,
         start_tol=args.start_tol,
+        reading_filter=args.filter,
     )
     deg = None if args.degrees else degrees_error(demo.x, pb.robot.joint_names, src, pb.robot)
     if deg is not None:  # a warning in Python; on the command line nothing is written
@@ -345,7 +358,7 @@ def _import_checked(
         **{k: meta.get(k) for k in ("samples", "rate_hz", "timing", "jitter_s", "trim")},
         **{k: meta.get(k) for k in ("trimmed_start", "trimmed_end", "noise_sigma", "start")},
         **{k: meta.get(k) for k in ("method", "time_scale", "x0_offset", "steps", "tau_s")},
-        **{k: meta.get(k) for k in ("encoder_step", "rest_noise")},
+        **{k: meta.get(k) for k in ("encoder_step", "rest_noise", "reading_filter")},
         "own_horizon": own,
         "timed_samples": len(meta["timed"]["t_s"]) if "timed" in meta else 0,
         "ignored": [*meta.get("ignored_columns", []), *meta.get("ignored_joints", [])],
@@ -367,6 +380,10 @@ def _import_text(r: dict[str, Any]) -> str:
     if r.get("timed_samples"):
         text += f", {r['timed_samples']} samples kept (ikkt learn fits the motion's timing)"
     text += _noise_text(r)
+    declared = r.get("reading_filter")
+    if declared:
+        f = ReadingFilter.from_dict(declared)
+        text += f", readings filtered by a {f.describe()} (declared: ikkt learn models it)"
     if r["ignored"]:
         text += f"; ignored: {', '.join(r['ignored'])}"
     text += f"; max constraint violation {r['max_violation']:.2e}"
@@ -382,7 +399,7 @@ def _noise_text(r: dict[str, Any]) -> str:
     rest = r.get("rest_noise")
     if isinstance(rest, dict) and rest.get("lag1"):
         lag = float(np.mean(rest["lag1"]))
-        if lag > 0.3:
+        if lag > 0.3 and not r.get("reading_filter"):
             out += (
                 f", noise correlated at rest (lag-1 {lag:.2f} over {rest['samples']} samples: "
                 "filtered readings?)"
@@ -622,6 +639,15 @@ def _import_parser(sub: Any) -> None:
         "task's problem for it); error refuses it",
     )
     p.add_argument("--prefix", choices=["rest", "extrapolate"], default="rest")
+    p.add_argument(
+        "--filter",
+        type=reading_filter_arg,
+        metavar="SPEC",
+        help="the filter the recorder applied to its readings, so that ikkt learn reads the "
+        "fitted motion through it: lowpass:HZ (first order, as drivers filter), butterN:HZ "
+        "(Butterworth of order N), :zero-phase for forward-backward smoothing (motion capture), "
+        ":rate=HZ when it ran at another rate than the recording's; e.g. butter4:6:zero-phase",
+    )
     add_json(p)
     p.set_defaults(func=command(_import))
 
@@ -640,6 +666,13 @@ def register(sub: Any) -> None:
         metavar="RAD",
         help="encoder resolution [rad or m]: readings rounded to whole counts after the noise, "
         "as encoders report them (e.g. 2π/2^16 = 9.6e-5 for 16 bits; default 0: exact)",
+    )
+    p.add_argument(
+        "--filter",
+        type=reading_filter_arg,
+        metavar="SPEC",
+        help="readings (motion and noise) through this filter at the recording's rate, as a "
+        "driver's low-pass: lowpass:HZ, butterN:HZ[:zero-phase] (ikkt import --filter)",
     )
     p.add_argument(
         "--rate", type=positive_float, help="sampling rate [Hz], > 0 (default: the task's)"

@@ -212,6 +212,7 @@ def _robust_payload(learned: Learned) -> dict[str, Any] | None:
                 "duration_s": d.duration_s,
                 "dropped": d.dropped,
                 "at_bound": d.timing_at_bound,
+                "reading_filter": d.reading_filter,
             }
             for d in rob.demos
             if d.onset_s is not None

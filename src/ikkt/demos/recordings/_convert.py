@@ -62,7 +62,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ...errors import DemonstrationError
-from ..sampling import grid_digest
+from ..filters import ReadingFilter
 from ._base import (
     Array,
     Demonstration,
@@ -78,6 +78,7 @@ from ._base import (
     prismatic_mask,
 )
 from ._rest import noise_facts, noise_sigma, rest_head, rest_mean, start_rule, trim
+from ._timed import declare_filter, timed_record
 
 Method = Literal["auto", "linear", "cubic"]
 Timing = Literal["auto", "uniform", "stamps"]
@@ -107,6 +108,7 @@ def to_demonstration(
     prefix: PrefixMode = "rest",
     joint_map: Mapping[str, str] | None = None,
     start_tol: float | Literal["auto"] = "auto",
+    reading_filter: ReadingFilter | str | None = None,
 ) -> Demonstration:
     """The recording as a demonstration on ``problem``'s grid (steps: the module docstring).
 
@@ -135,15 +137,14 @@ def to_demonstration(
             standard errors of the start per joint (σ̂, the recording's noise from its
             high-order differences; σ̂/√N for the mean of N leading rest samples, not below an
             encoder's step/√12), at least 1e-6.
+        reading_filter: the recorder's filter of its readings (:class:`ReadingFilter` or its
+            text, ``"butter4:6:zero-phase"``; rate: the recording's unless given), for robust
+            learning to read the fitted motion through (``metadata["recording"]``).
 
     Returns:
         A :class:`Demonstration` with ``x`` ``(T, n)`` in the robot's joint order (``(T_d, n)``
         with ``duration="keep"``), its prefix, ``tau = problem.tau`` (``D/T_d``) and
-        ``metadata["recording"]``: source, format, samples, rate,
-        timing and jitter, noise σ̂, trim rule and trimmed samples, start rule, duration and
-        time scale, method, ignored columns and joints, warnings; for a recording sparser than
-        the grid also ``sample_steps``, where its samples lie on the grid (in steps, 0 is
-        ``x₀``: robust learning measures the noise there).
+        ``metadata["recording"]``: how it was read and imported (docs/recordings.md).
 
     Raises:
         RecordingError: a robot joint missing from the recording, fewer than 2 samples, no
@@ -158,6 +159,7 @@ def to_demonstration(
         timing, prefix, dict(joint_map or {}), tol,
     )  # fmt: skip
     x, pre, meta = _on_grid(recording, problem, opts)
+    declare_filter(meta, reading_filter)
     demo = Demonstration(
         x,
         y,
@@ -287,35 +289,6 @@ def _rest_start(q: Array, s: int, rule: str) -> tuple[Array | None, str]:
         return None, rule
     rule = f"x0 is the mean of the leading rest's first {rest_head(s)} sample(s)"
     return rest_mean(q, s), rule
-
-
-#: the samples kept for robust learning's timing fit beyond the motion's ends: this fraction
-#: of the motion's samples (at least :data:`TAIL_MIN`) after its end, and as many before its
-#: start when ``x₀`` is known (the task's): a slow start stays within the noise band of the
-#: rest for long (a 10 s reach at 1 kHz: the import's onset 0.28 s late)
-TAIL_SHARE = 0.1
-TAIL_MIN = 2
-
-
-def timed_record(
-    t: Array, q: Array, s: int, e: int, t_a: float, D: float, x: Array, x0_known: bool
-) -> dict:
-    """``metadata["recording"]["timed"]``: the samples from ``x₀``'s (index ``s``; with
-    ``x0_known`` from a lead of rest before it) to ``x_T``'s (``e``) and a tail of the rest
-    after it, their times from ``t_a`` (where ``x₀`` was put), the imported duration ``D``,
-    whether ``x₀`` is the sample at ``t_a`` itself (``x0_is_sample``: then it is not
-    compared) and the grid's digest (robust learning fits the motion's onset and duration at
-    these samples while the grid values are the import's: :mod:`ikkt.learning.robust.timing`)."""
-    extra = max(TAIL_MIN, math.ceil(TAIL_SHARE * (e - s)))
-    first = max(0, s - extra) if x0_known else s
-    end = min(q.shape[0], e + 1 + extra)
-    return {
-        "t_s": [float(v) for v in t[first:end] - t_a],
-        "q": q[first:end].tolist(),
-        "duration_s": D,
-        "x0_is_sample": not x0_known,
-        "grid_digest": grid_digest(x),
-    }
 
 
 def _far_start(src: str, robot: Robot, off: Array, notes: list[str]) -> None:

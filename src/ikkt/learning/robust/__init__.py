@@ -72,6 +72,7 @@ from .result import CramerRao, RobustDemoFit, RobustResult
 from .retime import (
     bound_note,
     drop_glitches,
+    filter_note,
     glitch_note,
     retime,
     stamps_note,
@@ -141,7 +142,8 @@ def learn_robust(
         again = _from_smoothed(problem, demo_list, opt, result, t0)
         if again is not None and again.explained:
             return again
-    return bound_note(glitch_note(stamps_note(untimed_note(result, demo_list), demo_list)))
+    result = filter_note(stamps_note(untimed_note(result, demo_list), demo_list), demo_list)
+    return bound_note(glitch_note(result))
 
 
 def _learn(

@@ -142,6 +142,7 @@ def _judge(
         sum(f.recorded for f in fits),
         float(rho),
         sum(f.samples for f in fits) * setup.problem.n,
+        sum(f.reading_filter is not None for f in fits),
     )
 
 
@@ -214,9 +215,16 @@ def _demo_fits(
                 dropped=_dropped(d),
                 residual_correlation=lag_correlation(w),
                 timing_at_bound=isinstance(d.samples, TimedSamples) and d.samples.at_bound,
+                reading_filter=_declared(d),
             )
         )
     return fits, chi2
+
+
+def _declared(d: DemoData) -> str | None:
+    """The text of the declared reading filter ``d``'s motion is read through, or ``None``."""
+    f = d.samples.filter if isinstance(d.samples, TimedSamples) else None
+    return None if f is None else f.spec
 
 
 def multipliers_by_term(problem: MotionProblem, lin: Linearisation, lam: Array) -> dict[str, Array]:

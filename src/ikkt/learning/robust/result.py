@@ -54,6 +54,9 @@ class RobustDemoFit:
         timing_at_bound: the fitted onset or end sits at its bound
             (:attr:`~.timing.TimedSamples.bound`, a few samples or 10 % of the duration from
             the import's): the fit would move it further; the verdict says so.
+        reading_filter: the declared filter of the recorder
+            (:class:`~ikkt.demos.filters.ReadingFilter`'s text) the fitted motion was read
+            through at the samples, or ``None``.
     """
 
     name: str
@@ -72,6 +75,7 @@ class RobustDemoFit:
     dropped: list[dict[str, Any]] = field(default_factory=list)
     residual_correlation: float = 0.0
     timing_at_bound: bool = False
+    reading_filter: str | None = None
 
 
 @dataclass

@@ -8,7 +8,7 @@ converges, each timing takes the Gauss–Newton step of its residual at the fitt
 timing moves by more than :data:`SETTLED` of its standard deviations (a variable-projection
 fit, alternated only in its nuisance update). Then samples far off the fitted motion are left
 out as glitches (:func:`drop_glitches`). The verdict's notes: :func:`untimed_note`,
-:func:`glitch_note`, :func:`stamps_note`, :func:`bound_note`.
+:func:`glitch_note`, :func:`stamps_note`, :func:`bound_note`, :func:`filter_note`.
 """
 
 from __future__ import annotations
@@ -196,6 +196,29 @@ def untimed_note(result: RobustResult, demos: Sequence[Demonstration]) -> Robust
         "(RobustOptions.timing='fit', the default, on recordings imported by this release: "
         "re-import older files), or cut the recordings at the commanded start and end "
         "(docs/recordings.md, step 3)"
+    )
+    return replace(result, verdict=result.verdict + note)
+
+
+def filter_note(result: RobustResult, demos: Sequence[Demonstration]) -> RobustResult:
+    """The verdict names recordings with a declared reading filter
+    (``metadata["recording"]["reading_filter"]``) whose motion was compared unfiltered: the
+    filter is modelled only at the recording's samples with the timing fitted, not with
+    ``RobustOptions.timing="import"`` or once the grid values were changed after the import."""
+    missed = [
+        d.name
+        for d, fit in zip(demos, result.demos, strict=True)
+        if isinstance(meta := d.metadata.get("recording"), dict)
+        and meta.get("reading_filter")
+        and fit.reading_filter is None
+    ]
+    if not missed:
+        return result
+    note = (
+        f"; {len(missed)} recording(s) ({', '.join(missed)}) declare a reading filter that was "
+        "not modelled (they were compared on their grid: timing='import', or values changed "
+        "after the import): their θ is biased by the filter's lag — learn them with the "
+        "timing fitted (the default) from the imported files"
     )
     return replace(result, verdict=result.verdict + note)
 

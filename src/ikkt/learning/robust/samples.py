@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...demos import Demonstration
+from ...demos.filters import ReadingFilter
 from ...demos.recordings import interpolation_matrix
 from ...demos.sampling import grid_digest, sample_positions, sparser
 from .timing import TimedSamples, timed_samples
@@ -126,8 +127,10 @@ def sparser_than_grid(demo: Demonstration) -> bool:
 
 
 def _timed(demo: Demonstration, timed: Mapping, duration: bool) -> TimedSamples:
-    """The kept samples of ``metadata["recording"]["timed"]`` (``t_s``, ``q``, ``duration_s``)."""
+    """The kept samples of ``metadata["recording"]["timed"]`` (``t_s``, ``q``, ``duration_s``;
+    ``filter``: the readings' declared filter, :class:`~ikkt.demos.filters.ReadingFilter`)."""
     k = 1 if demo.prefix is None else int(demo.prefix.shape[0])
+    declared = timed.get("filter")
     return timed_samples(
         np.asarray(timed["t_s"], dtype=np.float64),
         np.asarray(timed["q"], dtype=np.float64),
@@ -136,4 +139,5 @@ def _timed(demo: Demonstration, timed: Mapping, duration: bool) -> TimedSamples:
         float(timed["duration_s"]),
         duration,
         bool(timed.get("x0_is_sample", True)),
+        None if declared is None else ReadingFilter.from_dict(declared),
     )

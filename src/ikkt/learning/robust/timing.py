@@ -39,6 +39,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
 
+from ...demos.filters import ReadingFilter
+
 Array = NDArray[np.float64]
 #: the largest timing change of one Gauss–Newton step: the onset by 3 grid steps, ``h`` by 5 %
 MAX_STEP = np.array([3.0, 0.05])
@@ -78,6 +80,12 @@ class TimedSamples:
             after its first sample, so that noise correlated as an AR(1) process (noise
             through a first-order low-pass) is compared as independent innovations of the same
             variance. Readings whose motion is filtered too are not modelled by it.
+        filter: the filter the recorder applied to its readings — motion and noise —
+            (declared at import, :class:`~ikkt.demos.filters.ReadingFilter`, its rate set), or
+            ``None``: the motion is evaluated on the filter's grid (its rate, from its settling
+            time before the first sample — at rest at ``x₀`` there —, zero-phase also after
+            the last), filtered, and read at the samples by a cubic spline (exact for samples
+            on that grid), so the residual compares the filtered motion with the readings.
     """
 
     times: Array
@@ -92,6 +100,7 @@ class TimedSamples:
     dropped: tuple[tuple[float, int, float], ...] = ()
     weights: Array | None = None
     ar: Array | None = None
+    filter: ReadingFilter | None = None
 
     @property
     def count(self) -> int:
@@ -135,9 +144,30 @@ class TimedSamples:
         return self.T * self.step
 
     @cached_property
+    def _grid(self) -> Array:
+        """The times [s] at which the motion is evaluated: the samples', or with a
+        :attr:`filter` its grid at its rate around them (:attr:`filter`)."""
+        f = self.filter
+        if f is None:
+            return self.times
+        dt = 1.0 / float(f.rate_hz or 0.0)
+        n = f.settle()
+        last = int(np.ceil((self.times[-1] - self.times[0]) / dt - 1e-6))
+        return self.times[0] + dt * np.arange(-n, last + 1 + (n if f.zero_phase else 0))
+
+    def _read(self, a: Array) -> Array:
+        """``a`` ``(G, ...)`` (motion quantities at :attr:`_grid`) as the recorder read them
+        at the samples: through :attr:`filter` and at the sample times (linear)."""
+        if self.filter is None:
+            return a
+        out: Array = CubicSpline(self._grid, self.filter.apply(a), axis=0)(self.times)
+        return out
+
+    @cached_property
     def positions(self) -> Array:
-        """``(m,)`` where the samples lie, in grid steps (``p = (s − t₀)/h``)."""
-        out: Array = (self.times - self.onset) / self.step
+        """``(G,)`` where the motion is evaluated, in grid steps (``p = (s − t₀)/h``): the
+        samples (without a :attr:`filter`; else its grid's points)."""
+        out: Array = (self._grid - self.onset) / self.step
         return out
 
     def _spline(self, values: Array) -> CubicSpline:
@@ -150,7 +180,7 @@ class TimedSamples:
 
     @cached_property
     def _at(self) -> tuple[Array, NDArray[np.bool_]]:
-        """The samples' positions clipped to ``[0, T]`` (the rest outside), and which were."""
+        """:attr:`positions` clipped to ``[0, T]`` (the rest outside), and which were."""
         p = self.positions
         return np.clip(p, 0.0, float(self.T)), (p <= 0.0) | (p >= self.T)
 
@@ -158,12 +188,13 @@ class TimedSamples:
         """``(m, ...)`` a derivative ``d`` ``(T, ...)`` of the grid trajectory ``x_1..x_T`` at
         the samples (the prefix is fixed: its part is 0; at rest after ``T``: ``d_T``)."""
         zeros = np.zeros((self.k, *d.shape[1:]))
-        return self._weighted(np.asarray(self._spline(np.concatenate([zeros, d]))(self._at[0])))
+        at = np.asarray(self._spline(np.concatenate([zeros, d]))(self._at[0]))
+        return self._weighted(self._read(at))
 
     def motion(self, x: Array, prefix: Array) -> Array:
         """``(m, n)`` the motion of the grid trajectory ``x`` ``(T, n)`` after ``prefix``
-        ``(k, n)`` at the samples."""
-        return np.asarray(self._spline(np.vstack([prefix, x]))(self._at[0]))
+        ``(k, n)`` at the samples (as the recorder read it: through its :attr:`filter`)."""
+        return self._read(np.asarray(self._spline(np.vstack([prefix, x]))(self._at[0])))
 
     def residual(self, x: Array, prefix: Array) -> Array:
         """``(m, n)`` the motion of ``x`` minus the recording, at its samples (times
@@ -179,7 +210,7 @@ class TimedSamples:
         cols = [-slope]
         if self.duration_fitted:
             cols.append(-self.positions[:, None] * slope)
-        return self._weighted(np.stack(cols, axis=2))
+        return self._weighted(self._read(np.stack(cols, axis=2)))
 
     def project(self, whitened: Array, x: Array, prefix: Array, whiten: Array) -> Array:
         """``whitened`` ``(m·n, c)`` (rows of whitened residuals at the samples) without its
@@ -277,10 +308,12 @@ def timed_samples(
     duration: float,
     duration_fitted: bool = True,
     x0_is_sample: bool = True,
+    reading_filter: ReadingFilter | None = None,
 ) -> TimedSamples:
     """The samples of a recording whose motion the import placed from time 0 (its ``x₀``)
     over ``duration`` seconds; compared all but the one that is ``x₀`` itself
-    (``x0_is_sample``: the sample at time 0, and none before it is kept then)."""
+    (``x0_is_sample``: the sample at time 0, and none before it is kept then), read through
+    ``reading_filter`` (its rate set) when the recorder filtered them."""
     t = np.asarray(times, dtype=np.float64)
     keep = t > 0.0 if x0_is_sample else np.ones(t.size, dtype=bool)
     interval = float(np.median(np.diff(t))) if t.size > 1 else 0.0
@@ -294,4 +327,5 @@ def timed_samples(
         duration_fitted=duration_fitted,
         imported=float(duration),
         bound=max(BOUND_SAMPLES * interval + float(duration) / T, BOUND_SHARE * float(duration)),
+        filter=reading_filter,
     )

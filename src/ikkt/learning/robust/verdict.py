@@ -53,6 +53,8 @@ class Misfit:
         correlation: lag-1 autocorrelation of the whitened residual along the samples,
             pooled over joints and demonstrations.
         values: the number of residual values it is over.
+        filtered: demonstrations whose motion was read through their recorder's declared
+            filter (:class:`~ikkt.demos.filters.ReadingFilter`).
     """
 
     misfit: float
@@ -65,6 +67,7 @@ class Misfit:
     recorded: int = 0
     correlation: float = 0.0
     values: int = 0
+    filtered: int = 0
 
     @property
     def correlated(self) -> bool:
@@ -96,19 +99,26 @@ def misfit_verdict(m: Misfit) -> tuple[str, bool]:
     if m.correlated and not m.exact:
         text += "; " + _correlated(m)
     if m.reference.ar is not None and not m.exact:
-        text += "; " + _filtered(m.reference)
+        text += "; " + _filtered(m)
     return text, too_large
 
 
-def _filtered(ref: NoiseEstimate) -> str:
+def _filtered(m: Misfit) -> str:
+    ref = m.reference
     ar = ref.ar if ref.ar is not None else np.zeros(1)
-    return (
+    text = (
         f"the noise at rest is correlated from sample to sample (lag-1 up to "
         f"{float(np.max(ar)):.2f} in the leading rest of {ref.ar_rests} recording(s)) and was "
-        "compared as AR(1) noise; if the recorder filters its readings — the motion with the "
+        "compared as AR(1) noise"
+    )
+    if m.filtered and m.filtered >= m.recorded:
+        return text + "; the motion was read through the recorders' declared filters"
+    return text + (
+        "; if the recorder filters its readings — the motion with the "
         "noise —, no noise model undoes that: θ is then biased (a 20 Hz low-pass at 500 Hz: "
         "35 % off while χ²/dof says explained; plans of held-out scenes stay close: "
-        "docs/sensor-models.json); learn θ from unfiltered positions"
+        "docs/sensor-models.json); learn θ from unfiltered positions or declare the filter "
+        "(ikkt import --filter, to_demonstration(reading_filter=...))"
     )
 
 
