@@ -23,7 +23,12 @@ then read through a sensor model:
   itself unfiltered);
 * ``filtered20``, ``filtered50``: the readings — motion and 3e-4 of white noise — through a
   causal first-order low-pass at 20 / 50 Hz (a driver that filters its positions);
-  ``butter20``: through a causal 2nd-order Butterworth at 20 Hz;
+  ``butter20``: through a causal 2nd-order Butterworth at 20 Hz (each filter has run on the
+  rest long before the recording starts); ``zerophase10``: smoothed offline, a 4th-order
+  Butterworth at 10 Hz forwards and backwards (``scipy.signal.filtfilt`` with its defaults), as
+  motion-capture pipelines do; each of the four also ``+declared``: imported with the filter
+  declared (``to_demonstration(reading_filter=...)``: ``lowpass:20``, ``lowpass:50``,
+  ``butter2:20``, ``butter4:10:zero-phase``);
 * ``jitter``: white noise 1e-4, the time stamps jittered uniformly by ±0.5 ms (the values
   are at the true times);
 * ``dropout``: white noise 1e-4, 40 ms of samples missing in the middle of the motion.
@@ -54,7 +59,7 @@ from typing import Any
 
 import numpy as np
 from scipy.interpolate import CubicSpline
-from scipy.signal import butter, lfilter, lfilter_zi
+from scipy.signal import butter, filtfilt, lfilter, lfilter_zi
 
 import ikkt
 from ikkt.demos.noise import quantize
@@ -95,13 +100,20 @@ def _colored(t: np.ndarray, q: np.ndarray, rate: float, rng: Any) -> tuple[np.nd
     return t, q + e
 
 
+#: samples of rest the filters ran on before the recording starts (their state is the rest's,
+#: noise included: the filter of a driver has run long before)
+WARM = 2000
+
+
 def _filtered(b: np.ndarray, a: np.ndarray) -> Sensor:
-    """Readings (motion and noise) through the causal filter ``b/a``, at rest before."""
+    """Readings (motion and noise) through the causal filter ``b/a``, run on the rest long
+    before the recording starts."""
 
     def read(t: np.ndarray, q: np.ndarray, rate: float, rng: Any) -> tuple[np.ndarray, np.ndarray]:
+        q = np.vstack([np.repeat(q[:1], WARM, axis=0), q])
         noisy = q + rng.normal(scale=3 * NOISE, size=q.shape)
-        state = lfilter_zi(b, a)[:, None] * noisy[0][None, :]
-        return t, lfilter(b, a, noisy, axis=0, zi=state)[0]
+        state = lfilter_zi(b, a)[:, None] * q[0][None, :]
+        return t, lfilter(b, a, noisy, axis=0, zi=state)[0][WARM:]
 
     return read
 
@@ -118,6 +130,17 @@ def _butter(cut: float) -> Sensor:
     def read(t: np.ndarray, q: np.ndarray, rate: float, rng: Any) -> tuple[np.ndarray, np.ndarray]:
         b, a = butter(2, cut / (rate / 2))
         return _filtered(np.asarray(b), np.asarray(a))(t, q, rate, rng)
+
+    return read
+
+
+def _zero_phase(order: int, cut: float) -> Sensor:
+    """Readings (motion and noise) smoothed offline by ``scipy.signal.filtfilt`` of a
+    Butterworth low-pass, with its defaults (odd padding), as motion-capture pipelines do."""
+
+    def read(t: np.ndarray, q: np.ndarray, rate: float, rng: Any) -> tuple[np.ndarray, np.ndarray]:
+        b, a = butter(order, cut, fs=rate)
+        return t, filtfilt(b, a, q + rng.normal(scale=3 * NOISE, size=q.shape), axis=0)
 
     return read
 
@@ -144,8 +167,16 @@ SENSORS: dict[str, Sensor] = {
     "filtered20": _first_order(20.0),
     "filtered50": _first_order(50.0),
     "butter20": _butter(20.0),
+    "zerophase10": _zero_phase(4, 10.0),
     "jitter": _jitter,
     "dropout": _dropout,
+}
+#: the same readings imported with their filter declared (``to_demonstration(reading_filter=)``)
+DECLARED: dict[str, tuple[str, str]] = {
+    "filtered20+declared": ("filtered20", "lowpass:20"),
+    "filtered50+declared": ("filtered50", "lowpass:50"),
+    "butter20+declared": ("butter20", "butter2:20"),
+    "zerophase10+declared": ("zerophase10", "butter4:10:zero-phase"),
 }
 
 
@@ -192,11 +223,12 @@ def measure(
         demos = []
         for scene, X, y in motions:
             t, q = _sampled(pb, X, rate, rng)
-            t, q = SENSORS[sensor](t, q, rate, rng)
+            base, declared = DECLARED.get(sensor, (sensor, None))
+            t, q = SENSORS[base](t, q, rate, rng)
             rec = Recording(t - t[0], q, pb.robot.joint_names, source=f"{sensor}.csv")
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                demos.append(to_demonstration(rec, pb, y, name=scene.name))
+                demos.append(to_demonstration(rec, pb, y, name=scene.name, reading_filter=declared))
         try:
             res = ikkt.learn_robust(pb, demos)
         except ikkt.IkktError as exc:  # reported, not a number
@@ -241,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("-o", "--output", default="docs/sensor-models.json")
     ap.add_argument("--rates", type=float, nargs="+", default=[100.0, 500.0])
     ap.add_argument("--seeds", type=int, default=5)
-    ap.add_argument("--sensors", nargs="+", default=list(SENSORS))
+    ap.add_argument("--sensors", nargs="+", default=[*SENSORS, *DECLARED])
     ap.add_argument(
         "--heldout",
         action="store_true",

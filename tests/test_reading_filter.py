@@ -45,7 +45,7 @@ def test_the_text_form_round_trips_and_bad_text_is_named() -> None:
         ("lowpass:-3", "must be positive"),
         ("butter9:20", "order 9"),
         ("lowpass:20:causal", "unknown part 'causal'"),
-        ("lowpass:60:rate=100", "not below half the rate 100 Hz"),
+        ("butter2:60:rate=100", "not below half the rate 100 Hz"),
     ]:
         with pytest.raises(InvalidInputError, match=why):
             ReadingFilter.parse(bad)
@@ -130,14 +130,22 @@ def motions() -> tuple[object, list]:
         return bench._motions(Path(tmp))
 
 
-def _filtered_demos(pb, motions, spec: str, declare: bool, seed: int) -> list:
-    """The study's padded recordings at 500 Hz, the motion through ``spec``, then white noise."""
+def _filtered_demos(
+    pb, motions, spec: str, declare: bool, seed: int, through: bool = False
+) -> list:
+    """The study's padded recordings at 500 Hz, the motion through ``spec``, then white noise
+    (``through``: the noise first, 3e-4, then the filter, run long before on the rest)."""
     rng = np.random.default_rng(seed)
     filt = ReadingFilter.parse(spec).at_rate(500.0)
     demos = []
     for scene, X, y in motions:
         rec, _ = bench._recording(pb, X, 500.0, True, rng, noise=0.0)
-        q = filt.apply(rec.q) + rng.normal(scale=1e-4, size=rec.q.shape)
+        if through:
+            pad = filt.settle()
+            q = np.vstack([np.repeat(rec.q[:1], pad, axis=0), rec.q])
+            q = filt.apply(q + rng.normal(scale=3e-4, size=q.shape))[pad:]
+        else:
+            q = filt.apply(rec.q) + rng.normal(scale=1e-4, size=rec.q.shape)
         read = Recording(rec.t, q, rec.joint_names, source=rec.source)
         demos.append(
             to_demonstration(read, pb, y, name=scene.name, reading_filter=spec if declare else None)
@@ -167,6 +175,51 @@ def test_a_declared_filter_removes_its_bias_from_theta(motions) -> None:
     assert "declare a reading filter that was not modelled" in res.verdict
 
 
+def test_the_noise_predictor_whitens_filtered_noise() -> None:
+    from scipy.linalg import solve_toeplitz
+
+    from ikkt.demos.filters import predictor
+    from ikkt.learning.robust.timing import _innovations
+
+    lp = ReadingFilter.parse("lowpass:20:rate=500")
+    a = np.exp(-2 * np.pi * 20 / 500)
+    np.testing.assert_allclose(lp.noise_correlation(4), a ** np.arange(5), atol=1e-12)
+    np.testing.assert_allclose(lp.noise_correlation(2, 2 / 500), a ** np.array([0, 2, 4]))
+    bw = ReadingFilter.parse("butter2:20:rate=500")
+    rho = bw.noise_correlation(8)
+    phis, v = predictor(np.stack([rho, a ** np.arange(9)], axis=1), 6)
+    np.testing.assert_allclose(phis[5][:, 0], solve_toeplitz(rho[:6], rho[1:7]), rtol=1e-9)
+    np.testing.assert_allclose(phis[0][:, 1], [a])
+    np.testing.assert_allclose(phis[3][1:, 1], 0, atol=1e-12)
+    np.testing.assert_allclose(v[1:, 1], 1 - a * a)  # AR(1): exact from order 1 on
+    # white noise through the filter, whitened: unit variance, no correlation left
+    rng = np.random.default_rng(0)
+    e = bw.apply(rng.standard_normal((40000 + 200, 1)))[200:]
+    e /= np.std(e)
+    phis, v = predictor(bw.noise_correlation(16)[:, None], 16)
+    w = _innovations(e, phis, v)[16:, 0]
+    assert abs(np.std(w) - 1) < 0.02 and abs(np.corrcoef(w[1:], w[:-1])[0, 1]) < 0.03
+
+
+def test_noise_through_a_declared_filter_is_whitened_by_its_model(motions) -> None:
+    """A 2nd-order Butterworth at 20 Hz on the readings, noise included (the driver's filter
+    after the sensor's noise): the rests' lag-1 is the filter's, the samples are whitened with
+    its noise model — χ²/dof ≈ 1, no correlation left, θ within its standard deviations."""
+    pb, scenes = motions
+    truth = np.array(list(bench.THETA.values())) / sum(bench.THETA.values())
+    res = ikkt.learn_robust(pb, _filtered_demos(pb, scenes, "butter2:20", True, 2, through=True))
+    assert res.noise.floor is not None and np.all(res.noise.floor < 0.1), res.noise.floor
+    assert res.explained and 0.7 < res.misfit < 1.4 and abs(res.residual_correlation) < 0.1
+    est = np.array([res.theta[k] for k in bench.THETA])
+    std = np.array([res.std[k] for k in bench.THETA])
+    assert np.max(np.abs(est - truth) / std) < 3.0, (est, std)
+    assert "whitened with its noise model" in res.summary()
+    assert "compared as noise through the recorders' declared filter" in res.verdict
+    # white noise after the filter: the rests show it white, the noise is compared as white
+    res = ikkt.learn_robust(pb, _filtered_demos(pb, scenes, "butter2:20", True, 2))
+    assert res.noise.floor is None and "declared filter (" not in res.verdict
+
+
 def test_cli_imports_a_declared_filter_and_learn_models_it(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -189,7 +242,7 @@ def test_cli_imports_a_declared_filter_and_learn_models_it(
     out = capsys.readouterr().out
     assert "readings filtered by a first-order low-pass at 20 Hz (run at 500 Hz" in out
     assert "filtered readings?" not in out  # the import's guess, not when declared
-    assert main([*argv, "--filter", "lowpass:300"]) == 2
+    assert main([*argv, "--filter", "butter2:300"]) == 2
     assert "not below half the rate 500 Hz" in capsys.readouterr().err
     with pytest.raises(SystemExit) as usage:  # argparse: a usage error
         main([*argv, "--filter", "kalman"])

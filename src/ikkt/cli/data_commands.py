@@ -116,11 +116,7 @@ def _simulate_one(
     t, q, onset = sample_motion(points, pb.T, pb.tau, rate, args.rest, offset)
     stamps = t + args.jitter * 1e-3 * rng.uniform(-1.0, 1.0, t.size)
     stamps[0] = 0.0
-    q = q + args.noise * rng.standard_normal(q.shape)
-    if args.resolution > 0:  # whole encoder counts, count 0 at a random angle per joint
-        q = quantize(q, args.resolution, rng.uniform(0.0, args.resolution, q.shape[1]))
-    if args.filter is not None:  # the driver's filter: the readings, motion and noise
-        q = args.filter.at_rate(rate).apply(q)
+    q = _readings(q, args, rng, rate)
     ramp = np.clip(t / t[-1], 0.0, 1.0)
     cols = np.column_stack(
         [stamps * (1e3 if args.time_unit == "ms" else 1.0), q] + [ramp] * len(extras)
@@ -139,6 +135,19 @@ def _simulate_one(
         "max_violation": sol.max_violation,
         "cost": sol.cost,
     }
+
+
+def _readings(q: np.ndarray, args: Any, rng: Any, rate: float) -> np.ndarray:
+    """What a sensor reads of the motion ``q``: white noise, whole encoder counts (count 0 at
+    a random angle per joint), then the driver's filter — which ran long before (and, zero-phase,
+    after) on the rest: ``settle`` samples of it are read and left out."""
+    f = None if args.filter is None else args.filter.at_rate(rate)
+    pad = 0 if f is None else f.settle()
+    q = np.vstack([np.repeat(q[:1], pad, axis=0), q, np.repeat(q[-1:], pad, axis=0)])
+    q = q + args.noise * rng.standard_normal(q.shape)
+    if args.resolution > 0:
+        q = quantize(q, args.resolution, rng.uniform(0.0, args.resolution, q.shape[1]))
+    return q if f is None else f.apply(q)[pad : q.shape[0] - pad]
 
 
 def _extra_columns(text: str | None, joints: tuple[str, ...]) -> list[str]:

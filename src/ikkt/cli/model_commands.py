@@ -200,6 +200,9 @@ def _robust_payload(learned: Learned) -> dict[str, Any] | None:
         "from_forward": rob.from_forward,
         "smoothed_start": rob.smoothed_start,
         "noise_ar": None if rob.noise.ar is None else [float(v) for v in rob.noise.ar],
+        "noise_through_filter": None  # per joint the white share, None: not through it
+        if rob.noise.floor is None
+        else [float(v) if np.isfinite(v) else None for v in rob.noise.floor],
         "residual_correlation": rob.residual_correlation,
         "correlated": rob.correlated,
         "std": {k: (v if np.isfinite(v) else None) for k, v in rob.std.items()},

@@ -35,6 +35,8 @@ Kind = Literal["lowpass", "butterworth"]
 MAX_ORDER = 8
 #: a filter's transient has decayed below this share of its start after :meth:`settle` samples
 SETTLED = 1e-10
+#: :meth:`ReadingFilter.span`: the step response is this close to the step
+SPAN_SHARE = 0.01
 GRAMMAR = (
     "KIND:CUTOFF_HZ[:zero-phase][:rate=HZ] with KIND lowpass (first order) or butterN "
     "(Butterworth of order N), e.g. lowpass:20, butter2:20, butter4:6:zero-phase"
@@ -55,7 +57,7 @@ class ReadingFilter:
 
     Raises:
         InvalidInputError: an unknown kind, a cutoff that is not a positive number or not
-            below half the rate, an order outside 1…:data:`MAX_ORDER`.
+            below half the rate (Butterworth), an order outside 1…:data:`MAX_ORDER`.
     """
 
     kind: Kind
@@ -83,7 +85,8 @@ class ReadingFilter:
                 f"reading filter: order {self.order} for {self.kind}; a lowpass is of order 1, "
                 f"a Butterworth filter of order 1…{MAX_ORDER}"
             )
-        if self.rate_hz is not None and not self.cutoff_hz < 0.5 * self.rate_hz:
+        nyquist = self.rate_hz is not None and not self.cutoff_hz < 0.5 * self.rate_hz
+        if nyquist and self.kind == "butterworth":  # the lowpass's a = exp(−2π f_c/f_s) is any
             raise InvalidInputError(
                 f"reading filter {self.spec}: the cutoff {self.cutoff_hz:g} Hz is not below half "
                 f"the rate {self.rate_hz:g} Hz (a discrete filter has no frequency above it)",
@@ -166,6 +169,17 @@ class ReadingFilter:
         n = math.ceil(math.log(SETTLED) / math.log(r)) if 0.0 < r < 1.0 else 1
         return n + self.order
 
+    def span(self) -> float:
+        """How far [s] the filter moves a sudden step of the readings: until its step response
+        stays within :data:`SPAN_SHARE` of the step (zero-phase: on each side of it). The
+        import's rest trimming sees the filtered readings, whose onset and end lie that much
+        off the motion's."""
+        n = self.settle()
+        step = np.concatenate([np.zeros(n), np.ones(n + 1)])
+        y = self.apply(step)[n:]  # from the step on (zero-phase: symmetric about it)
+        off = np.flatnonzero(np.abs(y - 1.0) > SPAN_SHARE)
+        return float((off[-1] + 1) if off.size else 0) / self._rate()
+
     def apply(self, x: Array) -> Array:
         """``x`` ``(G, ...)`` sampled at :attr:`rate_hz` along its first axis, filtered, at
         steady state at its ends (the filter ran long before on the first value, and, zero-phase,
@@ -178,6 +192,21 @@ class ReadingFilter:
             return np.asarray(filtfilt(b, a, x, axis=0, padtype=None))
         zi = lfilter_zi(b, a).reshape((-1,) + (1,) * (x.ndim - 1)) * x[:1]
         return np.asarray(lfilter(b, a, x, axis=0, zi=zi)[0])
+
+    def noise_correlation(self, lags: int, interval_s: float | None = None) -> Array:
+        """``(lags + 1,)`` the autocorrelation ``ρ_0 = 1 … ρ_lags`` of white noise through this
+        filter, read every ``interval_s`` seconds (default: each of its samples; a recorder
+        slower than the filter reads every ``round(interval·rate)``-th)."""
+        from scipy.signal import lfilter
+
+        every = 1 if interval_s is None else max(1, round(interval_s * self._rate()))
+        b, a = self.coefficients()
+        n = self.settle() + every * lags + 1
+        delta = np.zeros(2 * n + 1 if self.zero_phase else n)
+        delta[n if self.zero_phase else 0] = 1.0
+        h = self.apply(delta) if self.zero_phase else lfilter(b, a, delta)
+        r = np.array([h[: h.size - k * every] @ h[k * every :] for k in range(lags + 1)])
+        return np.asarray(r / r[0], dtype=np.float64)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly (:meth:`from_dict` reads it back)."""
@@ -211,6 +240,25 @@ class ReadingFilter:
                 "which takes the recording's"
             )
         return float(self.rate_hz)
+
+
+def predictor(rho: Array, order: int) -> tuple[list[Array], Array]:
+    """The best linear predictors of a stationary series from its autocorrelation ``rho``
+    ``(≥ order + 1, ...)`` (Levinson–Durbin, per trailing column): for each order
+    ``j = 1 … order`` the coefficients ``(j, ...)`` predicting a value from the ``j`` before it
+    (nearest first), and ``(order + 1, ...)`` the prediction errors' variances relative to
+    the series' (1 for order 0). ``(x_i − Σ_k φ_k x_{i−k})/√v`` with order ``min(i, order)``
+    whitens an AR(order) series exactly and any other to its variance."""
+    rho = np.asarray(rho, dtype=np.float64)
+    phis: list[Array] = []
+    v = [np.ones(rho.shape[1:])]
+    phi = np.zeros((0, *rho.shape[1:]))
+    for j in range(1, order + 1):
+        k = (rho[j] - np.sum(phi * rho[j - 1 : 0 : -1], axis=0)) / v[-1]
+        phi = np.concatenate([phi - k * phi[::-1], k[None]])
+        phis.append(phi)
+        v.append(np.maximum(v[-1] * (1.0 - k * k), 1e-12))
+    return phis, np.array(v)
 
 
 def reading_filter(value: ReadingFilter | str | None) -> ReadingFilter | None:

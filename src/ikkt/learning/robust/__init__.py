@@ -273,7 +273,8 @@ def _inputs(
             r.with_run_weights(rounding) if isinstance(r, TimedSamples) else r for r in recorded
         ]
     if noise.ar is not None:  # noise correlated from sample to sample at rest: prewhitened
-        recorded = [r.with_ar(noise.ar) if isinstance(r, TimedSamples) else r for r in recorded]
+        ar, floor = noise.ar, noise.floor
+        recorded = [r.with_ar(ar, floor) if isinstance(r, TimedSamples) else r for r in recorded]
     data = demo_data(per_demo_problems(problems, len(demo_list)), demo_list, noise, recorded)
     samples = sum(d.compared for d in data)
     if samples <= p:

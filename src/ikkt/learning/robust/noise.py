@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -49,6 +50,11 @@ class NoiseEstimate:
             recorded samples are compared prewhitened (:attr:`~.timing.TimedSamples.ar`) and
             ``sigma`` is at least the rest's spread; ``None``: white.
         ar_rests: the rests it was measured in.
+        floor: ``(n,)`` when every rest was recorded through a declared reading filter
+            (:class:`~ikkt.demos.filters.ReadingFilter`): on the joints whose rest correlation
+            is that of noise through the filter (above half the filter's lag-1), the share of
+            the noise variance that is white (``1 − φ/ρ_F``), NaN elsewhere; their samples are
+            whitened with the filter's noise model (:attr:`~.timing.TimedSamples.floor`).
     """
 
     sigma: Array
@@ -62,6 +68,7 @@ class NoiseEstimate:
     rounding: NDArray[np.bool_] | None = None
     ar: Array | None = None
     ar_rests: int = 0
+    floor: Array | None = None
 
 
 #: a joint's noise is its encoder's rounding when the differences' σ̂ is at most this times
@@ -187,13 +194,10 @@ AR_SIGMAS = 4.0
 AR_MAX = 0.95
 
 
-def rest_correlation(demos: Sequence[Demonstration]) -> tuple[Array, Array, int] | None:
-    """The noise's correlation from sample to sample as the recordings' leading rests show it
-    (``metadata["recording"]["rest_noise"]``, measured at import without a model): per joint
-    the pooled lag-1 autocorrelation φ (0 where it is within white noise) and the pooled
-    standard deviation, and the number of rests; ``None`` when no rest shows correlated
-    noise. The residual's own correlation cannot tell filtered noise from a motion the
-    features lack (both are smooth); the rest, where the robot does not move, can."""
+def pooled_rests(demos: Sequence[Demonstration]) -> tuple[Array, Array, int, float] | None:
+    """The recordings' leading rests (``metadata["recording"]["rest_noise"]``, measured at
+    import without a model) pooled: per joint the lag-1 autocorrelation (bias-corrected) and
+    the standard deviation, the number of rests and of their samples; ``None``: no rest."""
     rests = []
     for d in demos:
         meta = d.metadata.get("recording")
@@ -207,22 +211,135 @@ def rest_correlation(demos: Sequence[Demonstration]) -> tuple[Array, Array, int]
     lag = lag + (1 + 4 * lag) / N[:, None]  # the lag-1 estimate about a mean is low by that
     sig = np.array([r["sigma"] for r in rests], dtype=np.float64)
     phi = (N[:, None] * lag).sum(axis=0) / N.sum()
-    beyond = (phi > AR_MIN) & (phi > AR_SIGMAS / np.sqrt(N.sum()))
-    if not np.any(beyond):
-        return None
     pooled = np.sqrt(((N - 1)[:, None] * sig**2).sum(axis=0) / max(float((N - 1).sum()), 1.0))
-    return np.where(beyond, np.minimum(phi, AR_MAX), 0.0), pooled, len(rests)
+    return phi, pooled, len(rests), float(N.sum())
+
+
+def _beyond(phi: Array, samples: float) -> NDArray[np.bool_]:
+    return np.asarray((phi > AR_MIN) & (phi > AR_SIGMAS / np.sqrt(samples)))
+
+
+def rest_correlation(demos: Sequence[Demonstration]) -> tuple[Array, Array, int] | None:
+    """The noise's correlation from sample to sample as the recordings' leading rests show it
+    (:func:`pooled_rests`): per joint the pooled lag-1 autocorrelation φ (0 where it is within
+    white noise) and the pooled standard deviation, and the number of rests; ``None`` when no
+    rest shows correlated noise. The residual's own correlation cannot tell filtered noise
+    from a motion the features lack (both are smooth); the rest, where the robot does not
+    move, can."""
+    found = pooled_rests(demos)
+    if found is None or not np.any(beyond := _beyond(found[0], found[3])):
+        return None
+    return np.where(beyond, found[0], 0.0), found[1], found[2]
 
 
 def with_rest_correlation(noise: NoiseEstimate, demos: Sequence[Demonstration]) -> NoiseEstimate:
-    """``noise`` with the AR(1) correlation of :func:`rest_correlation` (and σ at least the
-    rests' spread on its joints: the differences see only the noise's high frequencies), or
-    unchanged when the rests show none or σ was given."""
-    if noise.source in ("given", "covariance"):
-        return noise
-    found = rest_correlation(demos)
+    """``noise`` with the AR(1) correlation of :func:`rest_correlation`, or on joints whose
+    noise went through the recordings' declared filter that filter's (:func:`filter_floor`),
+    and σ at least the rests' spread on those joints (the differences see only the noise's
+    high frequencies); unchanged when the rests show none or σ was given."""
+    found = None if noise.source in ("given", "covariance") else pooled_rests(demos)
     if found is None:
         return noise
-    phi, spread, count = found
-    sig = np.where(phi > 0, np.maximum(noise.sigma, spread), noise.sigma)
-    return replace(noise, sigma=sig, covariance=np.diag(sig**2), ar=phi, ar_rests=count)
+    phi, spread, count, samples = found
+    beyond = _beyond(phi, samples)
+    floor = filter_floor(demos, phi, samples, noise)
+    through = np.zeros_like(beyond) if floor is None else np.isfinite(floor)
+    if not np.any(beyond | through):
+        return noise
+    sig = np.where(beyond | through, np.maximum(noise.sigma, spread), noise.sigma)
+    if floor is not None:  # the rests' spread, corrected for the filter's correlation
+        sig = np.where(through, filter_sigma(demos, floor), sig)
+    ar = np.where(beyond & ~through, np.minimum(phi, AR_MAX), 0.0)
+    return replace(noise, sigma=sig, covariance=np.diag(sig**2), ar=ar, ar_rests=count, floor=floor)
+
+
+def filter_floor(
+    demos: Sequence[Demonstration], phi: Array, samples: float, noise: NoiseEstimate
+) -> Array | None:
+    """:attr:`NoiseEstimate.floor`, or ``None`` unless every recording with a rest declares
+    its reading filter. A joint's noise went through the filter when the rests' pooled lag-1
+    ``phi`` ``(n,)`` over ``samples`` is nearer the filter's own ``ρ_F`` (white noise through
+    it) than 0 (white noise after it). When ``ρ_F`` is within :data:`AR_SIGMAS` of the
+    white-noise spread ``1/√samples`` of 0 the rests cannot tell; then every joint's noise is
+    taken to have gone through it, as a sensor's noise goes through its driver's filter (a
+    first-order 20 Hz low-pass at 100 Hz, ρ_F = 0.29, with rests of 0.25 s: the residual's
+    lag-1 0.26–0.30 taken as white, 0.03 so). The white share of such noise is what the
+    high-order differences (``noise``, :func:`estimate_noise`: they see white noise whole and
+    the filter's barely) leave of the rests' variance (:func:`white_share`)."""
+    rests = _declared_rests(demos)
+    with_rest = sum(
+        isinstance(m := d.metadata.get("recording"), dict) and isinstance(m.get("rest_noise"), dict)
+        for d in demos
+    )
+    if not rests or len(rests) < with_rest:
+        return None
+    expected = [f.noise_correlation(1, interval)[1] for _, f, interval in rests]
+    weights = [float(r["samples"]) for r, _, _ in rests]
+    r1 = float(np.average(expected, weights=weights))
+    through = phi > 0.5 * r1
+    if not r1 > AR_SIGMAS / np.sqrt(samples):  # the rests cannot tell: noise, then the filter
+        through = np.ones_like(phi, dtype=bool)
+    if not np.any(through):
+        return None
+    return np.where(through, white_share(rests, noise), np.nan)
+
+
+def white_share(rests: list[tuple[dict, Any, float | None]], noise: NoiseEstimate) -> Array:
+    """``(n,)`` the share of the noise variance that is white when the rest is noise through
+    the filter plus white noise: the rests' variance ``V`` (:func:`filter_sigma`) is
+    ``σ_F² + σ_w²``, the differences' estimate ``D = σ̂²`` (white-noise scaled) is
+    ``g·σ_F² + σ_w²`` with ``g`` the filter's gain on the differences (≪ 1 below the rate)."""
+    q = max(int(noise.order), 1)
+    c = np.array([(-1.0) ** k * _binom(q, k) for k in range(q + 1)])
+    cc = np.correlate(c, c, "full")[q:]  # lag 0..q
+    g = float(np.mean([cc @ f.noise_correlation(q, interval) for _, f, interval in rests]))
+    g /= float(cc[0])
+    D = np.asarray(noise.sigma, dtype=np.float64) ** 2
+    share = np.zeros_like(D)
+    for _ in range(2):  # V depends on the share a little (the rests' mean correlation)
+        V = filter_sigma_of(rests, share) ** 2
+        sf = np.clip((V - D) / max(1.0 - g, 1e-12), 0.0, V)
+        share = np.clip(1.0 - sf / np.maximum(V, 1e-300), 0.0, 0.99)
+    return share
+
+
+def _declared_rests(demos: Sequence[Demonstration]) -> list[tuple[dict, Any, float | None]]:
+    """Per recording with a leading rest and a declared filter: its ``rest_noise``, its
+    :class:`~ikkt.demos.filters.ReadingFilter` and its sample interval [s]."""
+    from ...demos.filters import ReadingFilter
+
+    out = []
+    for d in demos:
+        meta = d.metadata.get("recording")
+        if not isinstance(meta, dict) or not isinstance(meta.get("rest_noise"), dict):
+            continue
+        if meta.get("reading_filter"):
+            t = np.asarray((meta.get("timed") or {}).get("t_s") or [], dtype=np.float64)
+            interval = float(np.median(np.diff(t))) if t.size > 1 else None
+            f = ReadingFilter.from_dict(meta["reading_filter"])
+            out.append((meta["rest_noise"], f, interval))
+    return out
+
+
+def filter_sigma(demos: Sequence[Demonstration], floor: Array) -> Array:
+    """``(n,)`` the standard deviation of noise through the recordings' declared filter (white
+    share ``floor``) from their rests (:func:`filter_sigma_of`)."""
+    return filter_sigma_of(_declared_rests(demos), floor)
+
+
+def filter_sigma_of(rests: list[tuple[dict, Any, float | None]], floor: Array) -> Array:
+    """``(n,)`` the standard deviation of noise through the rests' declared filter (white share
+    ``floor``) from their spread about the rest's mean, which misses the part of it the mean
+    takes along: ``E s² = σ²·N(1 − ρ̄)/(N − 1)`` with ``ρ̄`` the mean correlation of the ``N``
+    samples (the filter's; at 10 Hz zero-phase read at 500 Hz over 0.25 s of rest the spread
+    is 0.89 of σ; corrected, 1.00)."""
+    f = np.nan_to_num(np.asarray(floor, dtype=np.float64), nan=0.0)
+    num, den = 0.0, 0.0
+    for rest, filt, interval in rests:
+        N = int(rest["samples"])
+        rho = filt.noise_correlation(N - 1, interval)
+        k = np.arange(1, N)
+        rbar = (1.0 + 2.0 * (1.0 - f) * np.sum((1.0 - k / N) * rho[1:])) / N
+        var = np.asarray(rest["sigma"], dtype=np.float64) ** 2 * (N - 1) / (N * (1.0 - rbar))
+        num, den = num + (N - 1) * var, den + (N - 1)
+    return np.asarray(np.sqrt(num / max(den, 1.0)), dtype=np.float64)

@@ -198,12 +198,19 @@ class RobustResult:
             f"  noise σ̂ per joint [rad] ({src.get(self.noise.source, self.noise.source)}): "
             + fmt(self.noise.sigma),
         ]
-        if self.noise.ar is not None:
+        if self.noise.ar is not None and np.any(self.noise.ar):
             lags = ", ".join(f"{v:.2f}" for v in self.noise.ar)
             lines.append(
                 "  noise correlated from sample to sample (lag-1 per joint, from the leading rest "
                 f"of {self.noise.ar_rests} recording(s)): {lags}; the samples are compared "
                 "prewhitened (AR(1))"
+            )
+        floor = self.noise.floor
+        if floor is not None:
+            share = ", ".join("-" if not np.isfinite(v) else f"{v:.2f}" for v in floor)
+            lines.append(
+                "  noise through the recorders' declared filter: the samples are whitened with "
+                f"its noise model (white share per joint, '-': not through it): {share}"
             )
         if ref is not self.noise:
             lines.append(

@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
 
-from ...demos.filters import ReadingFilter
+from ...demos.filters import ReadingFilter, predictor
 
 Array = NDArray[np.float64]
 #: the largest timing change of one Gauss–Newton step: the onset by 3 grid steps, ``h`` by 5 %
@@ -52,6 +52,14 @@ BOUND_SAMPLES = 3.0
 #: ... or within this share of the motion's duration, when more (a slow start stays within the
 #: noise band of the rest for long: the import's onset of a 10 s reach was 0.28 s late)
 BOUND_SHARE = 0.1
+#: the order of the predictor that whitens noise through a declared filter (its prediction
+#: error is within 10 % of its limit for a 2nd-order Butterworth at 20 Hz read at 500 Hz)
+NOISE_ORDER = 16
+#: ... at most the order whose prediction error is still this share of the noise variance:
+#: noise through a zero-phase filter far below the rate is nearly deterministic (a 4th-order
+#: Butterworth at 10 Hz, forwards and backwards, read at 500 Hz: the error of order 2 is 2e-5 of
+#: it), and its whitening would amplify every error of the motion's model by 1/√error
+V_MIN = 1e-3
 
 
 @dataclass(frozen=True)
@@ -86,6 +94,12 @@ class TimedSamples:
             time before the first sample — at rest at ``x₀`` there —, zero-phase also after
             the last), filtered, and read at the samples by a cubic spline (exact for samples
             on that grid), so the residual compares the filtered motion with the readings.
+        floor: ``(n,)`` with a :attr:`filter`, on the joints whose noise went through it (the
+            sensor's noise, then the filter), the share of the noise variance that is white
+            (added after the filter), NaN elsewhere; or ``None``. On those joints the residual
+            is whitened with the best linear predictor of that noise
+            (:func:`~ikkt.demos.filters.predictor`, order :data:`NOISE_ORDER`) in place of
+            :attr:`ar`.
     """
 
     times: Array
@@ -101,6 +115,7 @@ class TimedSamples:
     weights: Array | None = None
     ar: Array | None = None
     filter: ReadingFilter | None = None
+    floor: Array | None = None
 
     @property
     def count(self) -> int:
@@ -131,7 +146,27 @@ class TimedSamples:
         phi = self.ar.reshape((1, -1) + extra)
         out = a.copy()
         out[1:] = (a[1:] - phi * a[:-1]) / np.sqrt(1.0 - phi**2)
+        through = self._predictor
+        if through is not None:
+            out[:, through[0]] = _innovations(a[:, through[0]], *through[1:])
         return out
+
+    @cached_property
+    def _predictor(self) -> tuple[NDArray[np.bool_], list[Array], Array] | None:
+        """The joints whose noise went through :attr:`filter` and its predictors there
+        (:attr:`floor`), or ``None``."""
+        if self.filter is None or self.floor is None or not np.any(np.isfinite(self.floor)):
+            return None
+        on = np.isfinite(self.floor)
+        interval = float(np.median(np.diff(self.times))) if self.count > 1 else None
+        order = max(1, min(NOISE_ORDER, self.count - 1))
+        rho = self.filter.noise_correlation(order, interval)[:, None]
+        f = self.floor[on][None, :]
+        rho = (1.0 - f) * rho + f * (np.arange(order + 1) == 0)[:, None]
+        phis, v = predictor(rho, order)
+        # the order at which the prediction error still holds V_MIN of the variance (all joints)
+        order = max(1, int(np.sum(np.all(v[1:] >= V_MIN, axis=1))))
+        return on, phis[:order], v[: order + 1]
 
     @property
     def timing_parameters(self) -> int:
@@ -264,12 +299,16 @@ class TimedSamples:
             weights=None if self.weights is None else self.weights[keep],
         )
 
-    def with_ar(self, phi: Array | None) -> TimedSamples:
+    def with_ar(self, phi: Array | None, floor: Array | None = None) -> TimedSamples:
         """These samples with the noise's lag-1 autocorrelation ``phi`` ``(n,)`` (``None``
-        or all 0: white)."""
-        if phi is None or not np.any(phi):
-            return replace(self, ar=None)
-        return replace(self, ar=np.asarray(phi, dtype=np.float64))
+        or all 0: white) and, with a :attr:`filter`, its :attr:`floor` on the joints whose
+        noise went through it (there ``phi`` is not used)."""
+        floor = None if floor is None or self.filter is None else np.asarray(floor, float)
+        if floor is not None and phi is not None:
+            phi = np.where(np.isfinite(floor), 0.0, phi)
+        if phi is None or not (np.any(phi) or floor is not None):
+            return replace(self, ar=None, floor=None)
+        return replace(self, ar=np.asarray(phi, dtype=np.float64), floor=floor)
 
     def with_run_weights(self, joints: NDArray[np.bool_]) -> TimedSamples:
         """These samples with :func:`run_weights` on ``joints`` ``(n,)`` (none: unchanged)."""
@@ -283,6 +322,25 @@ class TimedSamples:
         b = self.bound * (1 - 1e-9)
         end = self.onset + self.duration - self.imported
         return bool(abs(self.onset) >= b or (self.duration_fitted and abs(end) >= b))
+
+
+def _innovations(a: Array, phis: list[Array], v: Array) -> Array:
+    """``a`` ``(m, c, ...)`` whitened along its samples per column ``c``: ``(a_i − Σ_k φ_k
+    a_{i−k})/√v`` with the predictor of order ``min(i, p)`` (:func:`predictor`'s output)."""
+    p = len(phis)
+    extra = (1,) * (a.ndim - 2)
+    out = np.empty_like(a)
+    out[0] = a[0]
+    for i in range(1, min(p, a.shape[0])):
+        phi = phis[i - 1].reshape(phis[i - 1].shape + extra)
+        out[i] = (a[i] - np.sum(phi * a[i - 1 :: -1][:i], axis=0)) / np.sqrt(v[i]).reshape(
+            v[i].shape + extra
+        )
+    if a.shape[0] > p:
+        phi = phis[-1].reshape(phis[-1].shape + extra)
+        pred = sum(phi[k - 1] * a[p - k : a.shape[0] - k] for k in range(1, p + 1))
+        out[p:] = (a[p:] - pred) / np.sqrt(v[p]).reshape(v[p].shape + extra)
+    return out
 
 
 def run_weights(values: Array, joints: NDArray[np.bool_]) -> Array:
@@ -313,7 +371,9 @@ def timed_samples(
     """The samples of a recording whose motion the import placed from time 0 (its ``x₀``)
     over ``duration`` seconds; compared all but the one that is ``x₀`` itself
     (``x0_is_sample``: the sample at time 0, and none before it is kept then), read through
-    ``reading_filter`` (its rate set) when the recorder filtered them."""
+    ``reading_filter`` (its rate set) when the recorder filtered them — the timing's bound
+    then wider by its :meth:`~ikkt.demos.filters.ReadingFilter.span`: the import trimmed the
+    filtered readings."""
     t = np.asarray(times, dtype=np.float64)
     keep = t > 0.0 if x0_is_sample else np.ones(t.size, dtype=bool)
     interval = float(np.median(np.diff(t))) if t.size > 1 else 0.0
@@ -326,6 +386,7 @@ def timed_samples(
         k=k,
         duration_fitted=duration_fitted,
         imported=float(duration),
-        bound=max(BOUND_SAMPLES * interval + float(duration) / T, BOUND_SHARE * float(duration)),
+        bound=max(BOUND_SAMPLES * interval + float(duration) / T, BOUND_SHARE * float(duration))
+        + (0.0 if reading_filter is None else reading_filter.span()),
         filter=reading_filter,
     )

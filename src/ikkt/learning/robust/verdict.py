@@ -105,12 +105,18 @@ def misfit_verdict(m: Misfit) -> tuple[str, bool]:
 
 def _filtered(m: Misfit) -> str:
     ref = m.reference
-    ar = ref.ar if ref.ar is not None else np.zeros(1)
-    text = (
-        f"the noise at rest is correlated from sample to sample (lag-1 up to "
-        f"{float(np.max(ar)):.2f} in the leading rest of {ref.ar_rests} recording(s)) and was "
-        "compared as AR(1) noise"
-    )
+    rests = f"the leading rest of {ref.ar_rests} recording(s)"
+    if ref.floor is not None:
+        text = (
+            "the noise was compared as noise through the recorders' declared filter ("
+            f"{rests} does not show it white)"
+        )
+    else:
+        lag = float(np.max(ref.ar)) if ref.ar is not None else 0.0
+        text = (
+            f"the noise at rest is correlated from sample to sample (lag-1 up to {lag:.2f} in "
+            f"{rests}) and was compared as AR(1) noise"
+        )
     if m.filtered and m.filtered >= m.recorded:
         return text + "; the motion was read through the recorders' declared filters"
     return text + (
