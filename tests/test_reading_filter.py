@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import sys
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -220,6 +221,46 @@ def test_noise_through_a_declared_filter_is_whitened_by_its_model(motions) -> No
     assert res.noise.floor is None and "declared filter (" not in res.verdict
 
 
+def _rest_demo(samples: int, lag1: float, spec: str | None, rate: float) -> ikkt.Demonstration:
+    """A demonstration whose metadata holds a leading rest's noise (``rest_noise``)."""
+    meta = {
+        "rest_noise": {"samples": samples, "sigma": [1e-4, 1e-4], "lag1": [lag1, lag1]},
+        "timed": {"t_s": list(np.arange(50) / rate)},
+        "reading_filter": None
+        if spec is None
+        else ReadingFilter.parse(spec).at_rate(rate).to_dict(),
+    }
+    return ikkt.Demonstration(np.zeros((5, 2)), metadata={"recording": meta})
+
+
+def test_the_rests_say_whether_the_noise_went_through_the_filter() -> None:
+    from ikkt.learning.robust.noise import NoiseEstimate, filter_floor, pooled_rests
+
+    noise = NoiseEstimate(np.full(2, 1e-9), np.eye(2) * 1e-18, "differences", True, 100, 4)
+
+    def floor(demos: list) -> np.ndarray | None:
+        phi, _, _, n = pooled_rests(demos)
+        return filter_floor(demos, phi, n, noise)
+
+    a = np.exp(-2 * np.pi * 20 / 500)  # the low-pass's lag-1 at 500 Hz
+    through = [_rest_demo(125, a - 0.02, "lowpass:20", 500.0) for _ in range(3)]
+    np.testing.assert_allclose(floor(through), 0.0, atol=1e-9)  # no white noise seen
+    assert floor([_rest_demo(125, 0.0, "lowpass:20", 500.0) for _ in range(3)]) is None  # white
+    # one rest without a declared filter: no filter model
+    assert floor([*through[:2], _rest_demo(125, a, None, 500.0)]) is None
+    # at 100 Hz the low-pass's lag-1 0.29 is within the spread of 3 rests of 26: through
+    slow = [_rest_demo(26, 0.05, "lowpass:20", 100.0) for _ in range(3)]
+    assert np.all(np.isfinite(floor(slow)))
+    # differences that see more than the filtered noise's part: white noise beside it, its
+    # share of the rests' variance the more, the more the differences see
+    phi, _, _, n = pooled_rests(through)
+    shares = [
+        filter_floor(through, phi, n, replace(noise, sigma=np.full(2, s)))[0]
+        for s in (0.8e-4, 0.85e-4, 0.9e-4)
+    ]
+    assert 0.0 < shares[0] < shares[1] < shares[2] < 0.99, shares
+
+
 def test_cli_imports_a_declared_filter_and_learn_models_it(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -248,6 +289,8 @@ def test_cli_imports_a_declared_filter_and_learn_models_it(
         main([*argv, "--filter", "kalman"])
     assert usage.value.code == 2 and "expected KIND:CUTOFF_HZ" in capsys.readouterr().err
     demos = sorted(map(str, (tmp_path / "demos").glob("*.npz")))
+    assert main(["inspect", demos[0]]) == 0
+    assert "readings filtered by a first-order low-pass at 20 Hz" in capsys.readouterr().out
     learn = ["learn", str(tmp_path / "task.toml"), *demos, "-o", str(tmp_path / "m.json")]
     assert main([*learn, "--json"]) == 0
     rob = json.loads(capsys.readouterr().out)["robust"]

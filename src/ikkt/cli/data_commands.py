@@ -469,6 +469,9 @@ def _inspect_npz(path: Path) -> tuple[dict[str, Any], str]:
                 f"  {len(r['timed']['t_s'])} samples kept at their recorded times: robust "
                 "learning fits the motion's onset and duration there"
             )
+        if r.get("reading_filter"):
+            f = ReadingFilter.from_dict(r["reading_filter"])
+            lines.append(f"  readings filtered by a {f.describe()}: robust learning models it")
     return facts, "\n".join(lines)
 
 

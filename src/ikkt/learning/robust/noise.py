@@ -53,8 +53,10 @@ class NoiseEstimate:
         floor: ``(n,)`` when every rest was recorded through a declared reading filter
             (:class:`~ikkt.demos.filters.ReadingFilter`): on the joints whose rest correlation
             is that of noise through the filter (above half the filter's lag-1), the share of
-            the noise variance that is white (``1 − φ/ρ_F``), NaN elsewhere; their samples are
-            whitened with the filter's noise model (:attr:`~.timing.TimedSamples.floor`).
+            the noise variance that is white (added after the filter: :func:`white_share`),
+            NaN elsewhere; their samples are whitened with the filter's noise model
+            (:attr:`~.timing.TimedSamples.floor`) and ``sigma`` is the rests' spread corrected
+            for the filter's correlation (:func:`filter_sigma`).
     """
 
     sigma: Array

@@ -87,7 +87,8 @@ class TimedSamples:
             ``None`` (white): the residual is prewhitened, ``(r_i − φ r_{i−1})/√(1 − φ²)``
             after its first sample, so that noise correlated as an AR(1) process (noise
             through a first-order low-pass) is compared as independent innovations of the same
-            variance. Readings whose motion is filtered too are not modelled by it.
+            variance. Readings whose motion is filtered too are not modelled by it (declare
+            the filter: :attr:`filter`).
         filter: the filter the recorder applied to its readings — motion and noise —
             (declared at import, :class:`~ikkt.demos.filters.ReadingFilter`, its rate set), or
             ``None``: the motion is evaluated on the filter's grid (its rate, from its settling
@@ -98,8 +99,10 @@ class TimedSamples:
             sensor's noise, then the filter), the share of the noise variance that is white
             (added after the filter), NaN elsewhere; or ``None``. On those joints the residual
             is whitened with the best linear predictor of that noise
-            (:func:`~ikkt.demos.filters.predictor`, order :data:`NOISE_ORDER`) in place of
-            :attr:`ar`.
+            (:func:`~ikkt.demos.filters.predictor`, of order at most :data:`NOISE_ORDER` and
+            while its error holds :data:`V_MIN` of the variance) in place of :attr:`ar`; it
+            takes the compared samples as consecutive (samples left out as glitches or lost
+            break that, as for :attr:`ar`).
     """
 
     times: Array
