@@ -122,7 +122,7 @@ def _filtered(m: Misfit) -> str:
     return text + (
         "; if the recorder filters its readings — the motion with the "
         "noise —, no noise model undoes that: θ is then biased (a 20 Hz low-pass at 500 Hz: "
-        "35 % off while χ²/dof says explained; plans of held-out scenes stay close: "
+        "28 % off while χ²/dof says explained, 3.6 % with the filter declared: "
         "docs/sensor-models.json); learn θ from unfiltered positions or declare the filter "
         "(ikkt import --filter, to_demonstration(reading_filter=...))"
     )
