@@ -31,6 +31,8 @@ from .robust.timing import TimedSamples
 Array = NDArray[np.float64]
 #: Gauss–Newton steps of an alignment at most (it settles in 2–4)
 ALIGN_STEPS = 12
+#: a step of an alignment that does not lower the distance is halved at most this often
+HALVINGS = 4
 #: finite-difference step of the tool alignment's Jacobian (onset in grid steps, log h)
 FD = 1e-5
 #: the noise level the joint alignment weighs joints by when the import recorded none [rad]
@@ -74,26 +76,48 @@ def aligned_distances(
     def tool(ts: TimedSamples) -> Array:
         return np.asarray(tips(ts.motion(x, prefix)) - held.tips).ravel()
 
-    ts_j = _align(held.samples, joints)
-    ts_t = _align(held.samples, tool)
+    ts_j = _align(_start(held.samples, joints, problem.tau), joints)
+    ts_t = _align(_start(held.samples, tool, problem.tau), tool)
     dq = ts_j.residual(x, prefix)
     dp = tips(ts_t.motion(x, prefix)) - held.tips
     return float(np.sqrt(np.mean(dq * dq))), float(np.sqrt(np.mean(np.sum(dp * dp, axis=1))))
 
 
+def _start(ts: TimedSamples, residual: Callable[[TimedSamples], Array], tau: float) -> TimedSamples:
+    """Where the alignment starts: the import's timing, or the onset within the bound (in
+    steps of ``tau``) at which the plan's own duration (``T·τ``; the import's onset-only)
+    lies closest, whichever is closer. Gauss–Newton from the import's timing alone stopped in
+    a local minimum 0.14 s off behind zero-phase smoothing (16 mm for a plan at θ*)."""
+
+    def cost(t: TimedSamples) -> float:
+        r = residual(t)
+        return float(r @ r)
+
+    scale = np.log(tau / ts.step) if ts.duration_fitted else 0.0
+    b = ts.bound if np.isfinite(ts.bound) else 0.0
+    shifts = np.arange(-b, b + 0.5 * tau, tau) / ts.step
+    return min([ts, *(ts.retimed(np.array([o, scale])) for o in shifts)], key=cost)
+
+
 def _align(ts: TimedSamples, residual: Callable[[TimedSamples], Array]) -> TimedSamples:
     """The timing that minimises ``‖residual‖²`` (Gauss–Newton with a finite-difference
-    Jacobian in the onset [steps] and ``log h``; a step is kept only when it lowers it)."""
+    Jacobian in the onset [steps] and ``log h``; a step that does not lower it is halved, up
+    to :data:`HALVINGS` times: far from the recording's timing — an import whose onset lies
+    0.14 s off, as behind zero-phase smoothing — the full step overshoots)."""
     r = residual(ts)
     best = float(r @ r)
     q = ts.timing_parameters
     for _ in range(ALIGN_STEPS):
         J = np.column_stack([(residual(ts.retimed(FD * e)) - r) / FD for e in np.eye(2)[:q]])
         d = np.zeros(2)
-        d[:q] = np.linalg.lstsq(J, -r, rcond=None)[0]
-        trial = ts.retimed(np.clip(d, -1.0, 1.0))
-        rt = residual(trial)
-        f = float(rt @ rt)
+        d[:q] = np.clip(np.linalg.lstsq(J, -r, rcond=None)[0], -1.0, 1.0)
+        for _ in range(HALVINGS + 1):
+            trial = ts.retimed(d)
+            rt = residual(trial)
+            f = float(rt @ rt)
+            if f < best:
+                break
+            d = 0.5 * d
         if not f < best:
             break
         ts, r, small, best = trial, rt, best - f <= 1e-9 * best, f
