@@ -194,6 +194,14 @@ def test_heldout_distances_are_taken_at_the_samples_time_aligned(padded) -> None
     far, far_tool = aligned_distances(held, pb, other, tips)
     assert far > 10 * joint and far_tool > 10 * tool
     assert timed_heldout(pb, d.copy(x=d.x + 1e-6), tips) is None  # edited: the grid's
+    # an import far off the motion's timing (behind zero-phase smoothing its onset lay 0.14 s
+    # early and its duration 25 % long): the alignment still finds the motion, at the noise
+    from dataclasses import replace
+
+    ts = held.samples
+    off = replace(ts, onset=ts.onset - 0.14, step=ts.step * 1.25, bound=0.25)
+    joint_off, tool_off = aligned_distances(replace(held, samples=off), pb, true, tips)
+    assert joint_off < 1.3e-4 and tool_off < 2 * tool, (joint_off, tool_off, tool)
 
 
 def test_a_glitch_is_left_out_and_named(padded) -> None:
