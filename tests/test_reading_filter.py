@@ -132,15 +132,16 @@ def motions() -> tuple[object, list]:
 
 
 def _filtered_demos(
-    pb, motions, spec: str, declare: bool, seed: int, through: bool = False
+    pb, motions, spec: str, declare: bool, seed: int, through: bool = False, rest: bool = True
 ) -> list:
-    """The study's padded recordings at 500 Hz, the motion through ``spec``, then white noise
-    (``through``: the noise first, 3e-4, then the filter, run long before on the rest)."""
+    """The study's padded recordings at 500 Hz (``rest``: else over the horizon only), the
+    motion through ``spec``, then white noise (``through``: the noise first, 3e-4, then the
+    filter, run long before on the rest)."""
     rng = np.random.default_rng(seed)
     filt = ReadingFilter.parse(spec).at_rate(500.0)
     demos = []
     for scene, X, y in motions:
-        rec, _ = bench._recording(pb, X, 500.0, True, rng, noise=0.0)
+        rec, _ = bench._recording(pb, X, 500.0, rest, rng, noise=0.0)
         if through:
             pad = filt.settle()
             q = np.vstack([np.repeat(rec.q[:1], pad, axis=0), rec.q])
@@ -233,8 +234,29 @@ def _rest_demo(samples: int, lag1: float, spec: str | None, rate: float) -> ikkt
     return ikkt.Demonstration(np.zeros((5, 2)), metadata={"recording": meta})
 
 
+def test_without_rests_the_differences_say_whether_the_noise_went_through(motions) -> None:
+    """Recordings over the horizon, no rest: the readings' 4th differences are white noise's
+    (lag-1 −0.8) or the filter's (≈ 0 for a 2nd-order Butterworth at 20 Hz read at 500 Hz)."""
+    from ikkt.learning.robust.filtered import _difference_gain
+
+    bw = ReadingFilter.parse("butter2:20:rate=500")
+    b, a = butter(2, 20, fs=500)
+    h = lfilter(b, a, np.r_[1.0, np.zeros(3000)])
+    exact = np.sum(np.diff(np.r_[np.zeros(4), h], 4) ** 2) / (70 * np.sum(h * h))
+    assert _difference_gain([(bw, None)], 4) == pytest.approx(exact, rel=1e-6)
+    pb, scenes = motions
+    res = ikkt.learn_robust(
+        pb, _filtered_demos(pb, scenes, "butter2:20", True, 0, through=True, rest=False)
+    )
+    assert res.noise.floor is not None and res.noise.ar_rests == 0
+    assert res.explained and res.misfit < 1.3 and abs(res.residual_correlation) < 0.1
+    res = ikkt.learn_robust(pb, _filtered_demos(pb, scenes, "butter2:20", True, 0, rest=False))
+    assert res.noise.floor is None and res.explained and res.misfit < 1.3
+
+
 def test_the_rests_say_whether_the_noise_went_through_the_filter() -> None:
-    from ikkt.learning.robust.noise import NoiseEstimate, filter_floor, pooled_rests
+    from ikkt.learning.robust.filtered import filter_floor
+    from ikkt.learning.robust.noise import NoiseEstimate, pooled_rests
 
     noise = NoiseEstimate(np.full(2, 1e-9), np.eye(2) * 1e-18, "differences", True, 100, 4)
 

@@ -251,23 +251,35 @@ def sci(v: float) -> str:
     return f"{m.removesuffix('.0')}e{int(e)}"
 
 
+#: the difference order of :func:`rest_noise`'s white-scaled σ̂ of the rest (4: ``C(8, 4) = 70``)
+REST_ORDER = 4
+
+
 def rest_noise(q: Array, s: int) -> dict | None:
     """The noise as the leading rest shows it, without a model: per joint the standard
     deviation and the lag-1 autocorrelation of the first :func:`rest_head` samples of the
     ``s`` ≥ 1 rest samples about their mean (``metadata["recording"]["rest_noise"]``), or
     ``None`` below :data:`MIN_REST_SPREAD` samples. White noise has lag-1 ≈ 0; filtered
     readings (a driver's low-pass) far more; an encoder at rest repeats one count (standard
-    deviation 0, lag-1 0)."""
+    deviation 0, lag-1 0). ``differences``: the robust σ̂ of its 4th differences, scaled as
+    for white noise (robust learning tells white noise after a declared filter from the
+    filter's own by it: no motion in them)."""
     n = rest_head(s) if s > 0 else 0
     if n < MIN_REST_SPREAD:
         return None
     e = q[:n] - rest_mean(q, s)  # exactly 0 on a joint that reads one value
     den = np.sum(e * e, axis=0)
     lag = np.where(den > 0, np.sum(e[1:] * e[:-1], axis=0) / np.where(den > 0, den, 1.0), 0.0)
+    d = np.abs(np.diff(q[:n], REST_ORDER, axis=0))  # the noise's high frequencies, no motion
     return {
         "samples": n,
         "sigma": [float(v) for v in np.sqrt(den / (n - 1))],
         "lag1": [float(v) for v in lag],
+        "differences": {
+            "order": REST_ORDER,
+            "count": int(d.shape[0]),
+            "sigma": [float(v) for v in 1.4826 * np.median(d, axis=0) / math.sqrt(70.0)],
+        },
     }
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,13 +49,13 @@ class NoiseEstimate:
             recorded samples are compared prewhitened (:attr:`~.timing.TimedSamples.ar`) and
             ``sigma`` is at least the rest's spread; ``None``: white.
         ar_rests: the rests it was measured in.
-        floor: ``(n,)`` when every rest was recorded through a declared reading filter
-            (:class:`~ikkt.demos.filters.ReadingFilter`): on the joints whose rest correlation
-            is that of noise through the filter (above half the filter's lag-1), the share of
-            the noise variance that is white (added after the filter: :func:`white_share`),
-            NaN elsewhere; their samples are whitened with the filter's noise model
-            (:attr:`~.timing.TimedSamples.floor`) and ``sigma`` is the rests' spread corrected
-            for the filter's correlation (:func:`filter_sigma`).
+        floor: ``(n,)`` when the recordings declare their reading filter
+            (:class:`~ikkt.demos.filters.ReadingFilter`) and their rests — or, without rests,
+            their differences — show noise through it: on those joints the share of the noise
+            variance that is white (added after the filter), NaN elsewhere; their samples are
+            whitened with the filter's noise model (:attr:`~.timing.TimedSamples.floor`) and
+            ``sigma`` is the rests' spread corrected for the filter's correlation
+            (:mod:`.filtered`).
     """
 
     sigma: Array
@@ -236,12 +235,16 @@ def rest_correlation(demos: Sequence[Demonstration]) -> tuple[Array, Array, int]
 
 def with_rest_correlation(noise: NoiseEstimate, demos: Sequence[Demonstration]) -> NoiseEstimate:
     """``noise`` with the AR(1) correlation of :func:`rest_correlation`, or on joints whose
-    noise went through the recordings' declared filter that filter's (:func:`filter_floor`),
-    and σ at least the rests' spread on those joints (the differences see only the noise's
-    high frequencies); unchanged when the rests show none or σ was given."""
-    found = None if noise.source in ("given", "covariance") else pooled_rests(demos)
-    if found is None:
+    noise went through the recordings' declared filter that filter's (:mod:`.filtered`), and
+    σ at least the rests' spread on those joints (the differences see only the noise's high
+    frequencies); unchanged when the rests show none or σ was given."""
+    from .filtered import filter_floor, filter_sigma, unrested
+
+    if noise.source in ("given", "covariance"):
         return noise
+    found = pooled_rests(demos)
+    if found is None:
+        return unrested(noise, demos)
     phi, spread, count, samples = found
     beyond = _beyond(phi, samples)
     floor = filter_floor(demos, phi, samples, noise)
@@ -253,95 +256,3 @@ def with_rest_correlation(noise: NoiseEstimate, demos: Sequence[Demonstration]) 
         sig = np.where(through, filter_sigma(demos, floor), sig)
     ar = np.where(beyond & ~through, np.minimum(phi, AR_MAX), 0.0)
     return replace(noise, sigma=sig, covariance=np.diag(sig**2), ar=ar, ar_rests=count, floor=floor)
-
-
-def filter_floor(
-    demos: Sequence[Demonstration], phi: Array, samples: float, noise: NoiseEstimate
-) -> Array | None:
-    """:attr:`NoiseEstimate.floor`, or ``None`` unless every recording with a rest declares
-    its reading filter. A joint's noise went through the filter when the rests' pooled lag-1
-    ``phi`` ``(n,)`` over ``samples`` is nearer the filter's own ``ρ_F`` (white noise through
-    it) than 0 (white noise after it). When ``ρ_F`` is within :data:`AR_SIGMAS` of the
-    white-noise spread ``1/√samples`` of 0 the rests cannot tell; then every joint's noise is
-    taken to have gone through it, as a sensor's noise goes through its driver's filter (a
-    first-order 20 Hz low-pass at 100 Hz, ρ_F = 0.29, with rests of 0.25 s: the residual's
-    lag-1 0.26–0.30 taken as white, 0.03 so). The white share of such noise is what the
-    high-order differences (``noise``, :func:`estimate_noise`: they see white noise whole and
-    the filter's barely) leave of the rests' variance (:func:`white_share`)."""
-    rests = _declared_rests(demos)
-    with_rest = sum(
-        isinstance(m := d.metadata.get("recording"), dict) and isinstance(m.get("rest_noise"), dict)
-        for d in demos
-    )
-    if not rests or len(rests) < with_rest:
-        return None
-    expected = [f.noise_correlation(1, interval)[1] for _, f, interval in rests]
-    weights = [float(r["samples"]) for r, _, _ in rests]
-    r1 = float(np.average(expected, weights=weights))
-    through = phi > 0.5 * r1
-    if not r1 > AR_SIGMAS / np.sqrt(samples):  # the rests cannot tell: noise, then the filter
-        through = np.ones_like(phi, dtype=bool)
-    if not np.any(through):
-        return None
-    return np.where(through, white_share(rests, noise), np.nan)
-
-
-def white_share(rests: list[tuple[dict, Any, float | None]], noise: NoiseEstimate) -> Array:
-    """``(n,)`` the share of the noise variance that is white when the rest is noise through
-    the filter plus white noise: the rests' variance ``V`` (:func:`filter_sigma`) is
-    ``σ_F² + σ_w²``, the differences' estimate ``D = σ̂²`` (white-noise scaled) is
-    ``g·σ_F² + σ_w²`` with ``g`` the filter's gain on the differences (≪ 1 below the rate)."""
-    q = max(int(noise.order), 1)
-    c = np.array([(-1.0) ** k * _binom(q, k) for k in range(q + 1)])
-    cc = np.correlate(c, c, "full")[q:]  # lag 0..q
-    g = float(np.mean([cc @ f.noise_correlation(q, interval) for _, f, interval in rests]))
-    g /= float(cc[0])
-    D = np.asarray(noise.sigma, dtype=np.float64) ** 2
-    share = np.zeros_like(D)
-    for _ in range(2):  # V depends on the share a little (the rests' mean correlation)
-        V = filter_sigma_of(rests, share) ** 2
-        sf = np.clip((V - D) / max(1.0 - g, 1e-12), 0.0, V)
-        share = np.clip(1.0 - sf / np.maximum(V, 1e-300), 0.0, 0.99)
-    return share
-
-
-def _declared_rests(demos: Sequence[Demonstration]) -> list[tuple[dict, Any, float | None]]:
-    """Per recording with a leading rest and a declared filter: its ``rest_noise``, its
-    :class:`~ikkt.demos.filters.ReadingFilter` and its sample interval [s]."""
-    from ...demos.filters import ReadingFilter
-
-    out = []
-    for d in demos:
-        meta = d.metadata.get("recording")
-        if not isinstance(meta, dict) or not isinstance(meta.get("rest_noise"), dict):
-            continue
-        if meta.get("reading_filter"):
-            t = np.asarray((meta.get("timed") or {}).get("t_s") or [], dtype=np.float64)
-            interval = float(np.median(np.diff(t))) if t.size > 1 else None
-            f = ReadingFilter.from_dict(meta["reading_filter"])
-            out.append((meta["rest_noise"], f, interval))
-    return out
-
-
-def filter_sigma(demos: Sequence[Demonstration], floor: Array) -> Array:
-    """``(n,)`` the standard deviation of noise through the recordings' declared filter (white
-    share ``floor``) from their rests (:func:`filter_sigma_of`)."""
-    return filter_sigma_of(_declared_rests(demos), floor)
-
-
-def filter_sigma_of(rests: list[tuple[dict, Any, float | None]], floor: Array) -> Array:
-    """``(n,)`` the standard deviation of noise through the rests' declared filter (white share
-    ``floor``) from their spread about the rest's mean, which misses the part of it the mean
-    takes along: ``E s² = σ²·N(1 − ρ̄)/(N − 1)`` with ``ρ̄`` the mean correlation of the ``N``
-    samples (the filter's; at 10 Hz zero-phase read at 500 Hz over 0.25 s of rest the spread
-    is 0.89 of σ; corrected, 1.00)."""
-    f = np.nan_to_num(np.asarray(floor, dtype=np.float64), nan=0.0)
-    num, den = 0.0, 0.0
-    for rest, filt, interval in rests:
-        N = int(rest["samples"])
-        rho = filt.noise_correlation(N - 1, interval)
-        k = np.arange(1, N)
-        rbar = (1.0 + 2.0 * (1.0 - f) * np.sum((1.0 - k / N) * rho[1:])) / N
-        var = np.asarray(rest["sigma"], dtype=np.float64) ** 2 * (N - 1) / (N * (1.0 - rbar))
-        num, den = num + (N - 1) * var, den + (N - 1)
-    return np.asarray(np.sqrt(num / max(den, 1.0)), dtype=np.float64)

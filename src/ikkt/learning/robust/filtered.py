@@ -1,0 +1,205 @@
+"""Noise through a recorder's declared reading filter (:class:`~ikkt.demos.filters.ReadingFilter`).
+
+A driver's filter after its encoder filters the noise with the motion: the noise is then
+correlated as the filter's impulse response says, and its whitening is known up to the
+share of white noise added after the filter (:attr:`~.noise.NoiseEstimate.floor`). The
+leading rests tell which it is (their lag-1 nearer the filter's own or 0), and how much is
+white (their 4th differences against the filter's gain on them); without rests the readings'
+own differences tell (:func:`unrested`). σ is the rests' spread corrected for the part of it
+the rest's mean takes along (:func:`filter_sigma_of`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ...demos import Demonstration
+from .noise import AR_SIGMAS, NoiseEstimate, _binom
+
+Array = NDArray[np.float64]
+
+
+def filter_floor(
+    demos: Sequence[Demonstration], phi: Array, samples: float, noise: NoiseEstimate
+) -> Array | None:
+    """:attr:`NoiseEstimate.floor`, or ``None`` unless every recording with a rest declares
+    its reading filter. A joint's noise went through the filter when the rests' pooled lag-1
+    ``phi`` ``(n,)`` over ``samples`` is nearer the filter's own ``ρ_F`` (white noise through
+    it) than 0 (white noise after it). When ``ρ_F`` is within :data:`AR_SIGMAS` of the
+    white-noise spread ``1/√samples`` of 0 the rests cannot tell; then every joint's noise is
+    taken to have gone through it, as a sensor's noise goes through its driver's filter (a
+    first-order 20 Hz low-pass at 100 Hz, ρ_F = 0.29, with rests of 0.25 s: the residual's
+    lag-1 0.26–0.30 taken as white, 0.03 so). The white share of such noise is what the
+    high-order differences (``noise``, :func:`estimate_noise`: they see white noise whole and
+    the filter's barely) leave of the rests' variance (:func:`white_share`)."""
+    rests = _declared_rests(demos)
+    with_rest = sum(
+        isinstance(m := d.metadata.get("recording"), dict) and isinstance(m.get("rest_noise"), dict)
+        for d in demos
+    )
+    if not rests or len(rests) < with_rest:
+        return None
+    expected = [f.noise_correlation(1, interval)[1] for _, f, interval in rests]
+    weights = [float(r["samples"]) for r, _, _ in rests]
+    r1 = float(np.average(expected, weights=weights))
+    through = phi > 0.5 * r1
+    if not r1 > AR_SIGMAS / np.sqrt(samples):  # the rests cannot tell: noise, then the filter
+        through = np.ones_like(phi, dtype=bool)
+    if not np.any(through):
+        return None
+    return np.where(through, white_share(rests, noise), np.nan)
+
+
+def white_share(rests: list[tuple[dict, Any, float | None]], noise: NoiseEstimate) -> Array:
+    """``(n,)`` the share of the noise variance that is white when the rest is noise through
+    the filter plus white noise: the rests' variance ``V`` (:func:`filter_sigma`) is
+    ``σ_F² + σ_w²``, their 4th differences' white-scaled variance ``D`` (``rest_noise``'s
+    ``differences``; else the fit's difference estimate, ``noise``) is ``g·σ_F² + σ_w²``
+    with ``g`` the filter's gain on the differences (≪ 1 below the rate). White noise after
+    the filter is taken as seen only where ``D`` exceeds ``g·V`` by :data:`SHARE_SIGMAS` of
+    its standard error: the whitening of noise that near deterministic turns on shares of
+    1e-4 (a 2nd-order Butterworth at 20 Hz read at 500 Hz: the residual's lag-1 0.01 with
+    none, 0.17 with a share of 1.5e-4 that the motion's own differences made)."""
+    g = _difference_gain([(f, interval) for _, f, interval in rests], noise.order)
+    stats = [r.get("differences") for r, _, _ in rests]
+    if all(isinstance(d, dict) and d.get("count") for d in stats):
+        M = np.array([float(d["count"]) for d in stats])  # type: ignore[index]
+        sd = np.array([d["sigma"] for d in stats], dtype=np.float64)  # type: ignore[index]
+        D, count = (M[:, None] * sd**2).sum(axis=0) / M.sum(), float(M.sum())
+    else:
+        D, count = np.asarray(noise.sigma, dtype=np.float64) ** 2, float(max(noise.samples, 1))
+    V = filter_sigma_of(rests, np.zeros_like(D)) ** 2
+    seen = D > g * V * (1.0 + SHARE_SIGMAS * MAD_VARIANCE_SE / np.sqrt(count))
+    sf = np.clip((V - D) / max(1.0 - g, 1e-12), 0.0, V)
+    share = np.where(seen, np.clip(1.0 - sf / np.maximum(V, 1e-300), 0.0, 0.99), 0.0)
+    V = filter_sigma_of(rests, share) ** 2  # V depends on the share a little
+    sf = np.clip((V - D) / max(1.0 - g, 1e-12), 0.0, V)
+    return np.where(seen, np.clip(1.0 - sf / np.maximum(V, 1e-300), 0.0, 0.99), 0.0)
+
+
+def _declared_rests(demos: Sequence[Demonstration]) -> list[tuple[dict, Any, float | None]]:
+    """Per recording with a leading rest and a declared filter: its ``rest_noise``, its
+    :class:`~ikkt.demos.filters.ReadingFilter` and its sample interval [s]."""
+    from ...demos.filters import ReadingFilter
+
+    out = []
+    for d in demos:
+        meta = d.metadata.get("recording")
+        if not isinstance(meta, dict) or not isinstance(meta.get("rest_noise"), dict):
+            continue
+        if meta.get("reading_filter"):
+            t = np.asarray((meta.get("timed") or {}).get("t_s") or [], dtype=np.float64)
+            interval = float(np.median(np.diff(t))) if t.size > 1 else None
+            f = ReadingFilter.from_dict(meta["reading_filter"])
+            out.append((meta["rest_noise"], f, interval))
+    return out
+
+
+#: white noise after a declared filter is seen when the differences exceed the filter's own
+#: by this many standard errors (:func:`white_share`)
+SHARE_SIGMAS = 3.0
+#: the relative standard error of a variance from the median absolute value of ``M`` normal
+#: values, times ``√M`` (the median's efficiency 2/π: ``2·√(π/2)·0.5/φ(0.674)/0.674``)
+MAD_VARIANCE_SE = 2.3
+
+
+#: without rests, the readings' differences tell noise through a declared filter from white
+#: noise after it when their predicted lag-1 correlations lie this far apart (a 2nd-order
+#: Butterworth at 20 Hz read at 500 Hz: 0.00 against −0.80; a first-order low-pass: −0.75,
+#: too close to tell, and its noise is compared as white)
+DIFFERENCE_SEPARATION = 0.3
+
+
+def _difference_lag(rho: Array, q: int) -> float:
+    """The lag-1 correlation of the ``q``-th differences of noise of autocorrelation ``rho``
+    ``(≥ q + 2,)``: ``Σ_jl c_j c_l ρ_|j−l−1| / Σ_jl c_j c_l ρ_|j−l|``."""
+    c = np.array([(-1.0) ** k * _binom(q, k) for k in range(q + 1)])
+    lag = np.subtract.outer(np.arange(q + 1), np.arange(q + 1))
+    return float(c @ rho[np.abs(lag - 1)] @ c) / float(c @ rho[np.abs(lag)] @ c)
+
+
+def _differences_filtered(
+    demos: Sequence[Demonstration], filters: list[tuple[Any, float | None]], order: int
+) -> bool:
+    """Whether the recordings' own ``order``-th differences (at their kept samples, pooled
+    over joints) are nearer in their lag-1 correlation to noise through the declared filters
+    than to white noise — and the two are :data:`DIFFERENCE_SEPARATION` apart."""
+    q = max(int(order), 1)
+    white = _difference_lag(np.r_[1.0, np.zeros(q + 1)], q)
+    through = float(
+        np.mean([_difference_lag(f.noise_correlation(q + 1, i), q) for f, i in filters])
+    )
+    if abs(through - white) < DIFFERENCE_SEPARATION:
+        return False
+    num = den = 0.0
+    for d in demos:
+        q_s = np.asarray(d.metadata["recording"]["timed"]["q"], dtype=np.float64)
+        e = np.diff(q_s, q, axis=0)
+        num += float(np.sum(e[1:] * e[:-1]))
+        den += float(np.sum(e * e))
+    measured = num / max(den, 1e-300)
+    return abs(measured - through) < abs(measured - white)
+
+
+def _difference_gain(filters: list[tuple[Any, float | None]], order: int) -> float:
+    """The variance of the ``order``-th differences of white noise through the filters (each
+    read every ``interval``), averaged, relative to white noise's (``C(2q, q)·σ²``)."""
+    q = max(int(order), 1)
+    c = np.array([(-1.0) ** k * _binom(q, k) for k in range(q + 1)])
+    cc = np.correlate(c, c, "full")[q:]  # lag 0..q
+    cc[1:] *= 2.0  # Σ_jl c_j c_l ρ_|j−l|: each lag k ≥ 1 twice
+    g = float(np.mean([cc @ f.noise_correlation(q, interval) for f, interval in filters]))
+    return g / float(cc[0])
+
+
+def unrested(noise: NoiseEstimate, demos: Sequence[Demonstration]) -> NoiseEstimate:
+    """``noise`` for recordings without a leading rest: unchanged, unless every one declares
+    its reading filter; then the noise is taken to have gone through it (a sensor's noise goes
+    through its driver's filter; without a rest nothing tells otherwise), whitened by its
+    model, with σ the differences' estimate over their gain on the filter's noise
+    (:func:`_difference_gain`: the differences see it barely)."""
+    from ...demos.filters import ReadingFilter
+
+    filters = []
+    for d in demos:
+        meta = d.metadata.get("recording")
+        if not isinstance(meta, dict) or not meta.get("reading_filter"):
+            return noise
+        t = np.asarray((meta.get("timed") or {}).get("t_s") or [], dtype=np.float64)
+        interval = float(np.median(np.diff(t))) if t.size > 1 else None
+        filters.append((ReadingFilter.from_dict(meta["reading_filter"]), interval))
+    if not _differences_filtered(demos, filters, noise.order):
+        return noise
+    g = _difference_gain(filters, noise.order)
+    sig = np.asarray(noise.sigma, dtype=np.float64) / np.sqrt(max(g, 1e-12))
+    zero = np.zeros_like(sig)
+    return replace(noise, sigma=sig, covariance=np.diag(sig**2), ar=zero, ar_rests=0, floor=zero)
+
+
+def filter_sigma(demos: Sequence[Demonstration], floor: Array) -> Array:
+    """``(n,)`` the standard deviation of noise through the recordings' declared filter (white
+    share ``floor``) from their rests (:func:`filter_sigma_of`)."""
+    return filter_sigma_of(_declared_rests(demos), floor)
+
+
+def filter_sigma_of(rests: list[tuple[dict, Any, float | None]], floor: Array) -> Array:
+    """``(n,)`` the standard deviation of noise through the rests' declared filter (white share
+    ``floor``) from their spread about the rest's mean, which misses the part of it the mean
+    takes along: ``E s² = σ²·N(1 − ρ̄)/(N − 1)`` with ``ρ̄`` the mean correlation of the ``N``
+    samples (the filter's; at 10 Hz zero-phase read at 500 Hz over 0.25 s of rest the spread
+    is 0.89 of σ; corrected, 1.00)."""
+    f = np.nan_to_num(np.asarray(floor, dtype=np.float64), nan=0.0)
+    num, den = 0.0, 0.0
+    for rest, filt, interval in rests:
+        N = int(rest["samples"])
+        rho = filt.noise_correlation(N - 1, interval)
+        k = np.arange(1, N)
+        rbar = (1.0 + 2.0 * (1.0 - f) * np.sum((1.0 - k / N) * rho[1:])) / N
+        var = np.asarray(rest["sigma"], dtype=np.float64) ** 2 * (N - 1) / (N * (1.0 - rbar))
+        num, den = num + (N - 1) * var, den + (N - 1)
+    return np.asarray(np.sqrt(num / max(den, 1.0)), dtype=np.float64)
