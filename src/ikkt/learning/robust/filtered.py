@@ -35,8 +35,8 @@ def filter_floor(
     taken to have gone through it, as a sensor's noise goes through its driver's filter (a
     first-order 20 Hz low-pass at 100 Hz, ρ_F = 0.29, with rests of 0.25 s: the residual's
     lag-1 0.26–0.30 taken as white, 0.03 so). The white share of such noise is what the
-    high-order differences (``noise``, :func:`estimate_noise`: they see white noise whole and
-    the filter's barely) leave of the rests' variance (:func:`white_share`)."""
+    rests' 4th differences (they see white noise whole and the filter's barely) leave of the
+    rests' variance (:func:`white_share`)."""
     rests = _declared_rests(demos)
     with_rest = sum(
         isinstance(m := d.metadata.get("recording"), dict) and isinstance(m.get("rest_noise"), dict)
@@ -65,14 +65,16 @@ def white_share(rests: list[tuple[dict, Any, float | None]], noise: NoiseEstimat
     its standard error: the whitening of noise that near deterministic turns on shares of
     1e-4 (a 2nd-order Butterworth at 20 Hz read at 500 Hz: the residual's lag-1 0.01 with
     none, 0.17 with a share of 1.5e-4 that the motion's own differences made)."""
-    g = _difference_gain([(f, interval) for _, f, interval in rests], noise.order)
     stats = [r.get("differences") for r, _, _ in rests]
+    order = noise.order
     if all(isinstance(d, dict) and d.get("count") for d in stats):
         M = np.array([float(d["count"]) for d in stats])  # type: ignore[index]
         sd = np.array([d["sigma"] for d in stats], dtype=np.float64)  # type: ignore[index]
         D, count = (M[:, None] * sd**2).sum(axis=0) / M.sum(), float(M.sum())
+        order = int(stats[0]["order"])  # type: ignore[index]
     else:
         D, count = np.asarray(noise.sigma, dtype=np.float64) ** 2, float(max(noise.samples, 1))
+    g = _difference_gain([(f, interval) for _, f, interval in rests], order)
     V = filter_sigma_of(rests, np.zeros_like(D)) ** 2
     seen = D > g * V * (1.0 + SHARE_SIGMAS * MAD_VARIANCE_SE / np.sqrt(count))
     sf = np.clip((V - D) / max(1.0 - g, 1e-12), 0.0, V)
@@ -104,7 +106,8 @@ def _declared_rests(demos: Sequence[Demonstration]) -> list[tuple[dict, Any, flo
 #: by this many standard errors (:func:`white_share`)
 SHARE_SIGMAS = 3.0
 #: the relative standard error of a variance from the median absolute value of ``M`` normal
-#: values, times ``√M`` (the median's efficiency 2/π: ``2·√(π/2)·0.5/φ(0.674)/0.674``)
+#: values, times ``√M``: ``1.4826·median|x|`` has variance ``1.36·σ²/M``, its square a
+#: relative standard error ``2·√1.36/√M``
 MAD_VARIANCE_SE = 2.3
 
 
@@ -138,8 +141,8 @@ def _differences_filtered(
         return False
     num = den = 0.0
     for d in demos:
-        q_s = np.asarray(d.metadata["recording"]["timed"]["q"], dtype=np.float64)
-        e = np.diff(q_s, q, axis=0)
+        timed = d.metadata["recording"].get("timed") or {}
+        e = np.diff(np.asarray(timed.get("q") or np.zeros((0, d.n)), dtype=np.float64), q, axis=0)
         num += float(np.sum(e[1:] * e[:-1]))
         den += float(np.sum(e * e))
     measured = num / max(den, 1e-300)
@@ -159,10 +162,10 @@ def _difference_gain(filters: list[tuple[Any, float | None]], order: int) -> flo
 
 def unrested(noise: NoiseEstimate, demos: Sequence[Demonstration]) -> NoiseEstimate:
     """``noise`` for recordings without a leading rest: unchanged, unless every one declares
-    its reading filter; then the noise is taken to have gone through it (a sensor's noise goes
-    through its driver's filter; without a rest nothing tells otherwise), whitened by its
-    model, with σ the differences' estimate over their gain on the filter's noise
-    (:func:`_difference_gain`: the differences see it barely)."""
+    its reading filter and their own differences show noise through it
+    (:func:`_differences_filtered`); then it is whitened by the filter's model, with σ the
+    differences' estimate over their gain on the filter's noise (:func:`_difference_gain`:
+    the differences see it barely)."""
     from ...demos.filters import ReadingFilter
 
     filters = []
