@@ -305,6 +305,11 @@ def test_cli_imports_a_declared_filter_and_learn_models_it(
     out = capsys.readouterr().out
     assert "readings filtered by a first-order low-pass at 20 Hz (run at 500 Hz" in out
     assert "filtered readings?" not in out  # the import's guess, not when declared
+    plain = [*argv[:-1], str(tmp_path / "undeclared")]
+    assert main(plain) == 0  # undeclared: the rest's correlation points to --filter
+    assert "filtered readings? if the driver filters its positions, declare it: --filter" in (
+        capsys.readouterr().out
+    )
     assert main([*argv, "--filter", "butter2:300"]) == 2
     assert "not below half the rate 500 Hz" in capsys.readouterr().err
     with pytest.raises(SystemExit) as usage:  # argparse: a usage error

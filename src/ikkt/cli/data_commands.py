@@ -411,7 +411,7 @@ def _noise_text(r: dict[str, Any]) -> str:
         if lag > 0.3 and not r.get("reading_filter"):
             out += (
                 f", noise correlated at rest (lag-1 {lag:.2f} over {rest['samples']} samples: "
-                "filtered readings?)"
+                "filtered readings? if the driver filters its positions, declare it: --filter)"
             )
     return out
 

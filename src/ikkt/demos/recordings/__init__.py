@@ -19,6 +19,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from ..filters import ReadingFilter
 from ._bag import BAG_SUFFIXES, read_bag
 from ._base import Recording, RecordingError, degrees_error
 from ._convert import interpolation_matrix, to_demonstration
@@ -26,6 +27,7 @@ from ._csv import read_csv, time_column_unit
 from ._rest import noise_sigma
 
 __all__ = [
+    "ReadingFilter",
     "Recording",
     "RecordingError",
     "degrees_error",
