@@ -4,7 +4,7 @@ Robot drivers low-pass their joint positions, motion-capture pipelines smooth th
 with a zero-phase Butterworth filter: the readings are then the *filtered motion* plus noise,
 and no noise model undoes that — a fit that compares the unfiltered motion with them warps θ
 and the timing onto the filter's lag and smoothing (a first-order low-pass at 20 Hz biased θ
-by 16–35 %, a 2nd-order Butterworth by ≈ 100 %, docs/sensor-models.json). The filter is
+by 20–28 %, a 2nd-order Butterworth by ≈ 100 %, docs/sensor-models.json). The filter is
 linear, so when it is known the fitted motion is read through it (robust learning's
 :class:`~ikkt.learning.robust.timing.TimedSamples`) and the comparison is exact again.
 
@@ -140,7 +140,7 @@ class ReadingFilter:
         else:
             what = f"{_ordinal(self.order)}-order Butterworth low-pass"
         out = f"{what} at {self.cutoff_hz:g} Hz"
-        extra = [s for s in ("zero-phase" if self.zero_phase else "",) if s]
+        extra = ["zero-phase"] if self.zero_phase else []
         if self.rate_hz is not None:
             extra.append(f"run at {self.rate_hz:g} Hz")
         return out + (f" ({', '.join(extra)})" if extra else "")
