@@ -188,6 +188,12 @@ class RobustResult:
         ref = self.noise_reference
         if ref.recorded:  # differenced at the recordings' own samples
             src["differences"] += f" of the recorded samples of {ref.recorded} demos"
+        if ref.floor is not None:  # those joints' σ: the noise through the filter's
+            src["differences"] += (
+                "; through the declared filter: the rests' spread, corrected for its correlation"
+                if ref.ar_rests
+                else "; through the declared filter: over the differences' gain on its noise"
+            )
 
         def fmt(v: Array) -> str:
             return ", ".join(f"{s:.2e}" for s in v)

@@ -140,6 +140,11 @@ def _correlated(m: Misfit) -> str:
         else "filtered readings (a driver's or a motion-capture pipeline's low-pass), an "
         f"encoder's repeated counts, {systematic}"
     )
+    if m.reference.floor is not None:
+        cause += (
+            "; noise through a declared filter is whitened only partly when it is very smooth "
+            "(the predictor stops before its error falls below 1e-3 of the variance)"
+        )
     factor = float(np.sqrt((1 + rho) / max(1 - rho, 1e-12)))
     return (
         f"but the residual is correlated from sample to sample (lag-1 correlation {rho:.2f}, "
