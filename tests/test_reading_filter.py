@@ -327,3 +327,28 @@ def test_cli_imports_a_declared_filter_and_learn_models_it(
     total = sum(bench.THETA.values())
     for k, v in bench.THETA.items():
         assert abs(rob["theta"][k] - v / total) < 0.1 * v / total, (k, rob["theta"])
+
+
+def test_zero_phase_smoothing_leaves_its_edge_transient_out(motions) -> None:
+    """``filtfilt`` starts the smoothed readings on the first reading: a first reading 3e-3
+    rad off (a glitch, or noise) leaves a transient the import took for the motion's onset.
+    With the zero-phase filter declared, the recording's first and last span are left out."""
+    pb, scenes = motions
+    scene, X, y = scenes[0]
+    rng = np.random.default_rng(5)
+    rec, onset = bench._recording(pb, X, 500.0, True, rng, noise=1e-4)
+    raw = rec.q.copy()
+    raw[0] += 3e-3
+    b, a = butter(4, 10, fs=500)
+    read = Recording(rec.t, filtfilt(b, a, raw, axis=0), rec.joint_names, source=rec.source)
+    plain = to_demonstration(read, pb, y, name=scene.name)
+    assert plain.metadata["recording"]["trimmed_start"] < 10  # the transient taken as onset
+    demo = to_demonstration(read, pb, y, name=scene.name, reading_filter="butter4:10:zero-phase")
+    meta = demo.metadata["recording"]
+    edge = meta["edges_left_out"]
+    assert edge == 60 and any(
+        "left out the first and last 60 samples" in w for w in meta["warnings"]
+    )
+    # the motion's onset found near the true one (0.5 s of rest before it, 0.12 s left out)
+    start = edge + meta["trimmed_start"]
+    assert abs(rec.t[start] - onset) < 0.15, (rec.t[start], onset)

@@ -78,7 +78,7 @@ from ._base import (
     prismatic_mask,
 )
 from ._rest import noise_facts, noise_sigma, rest_head, rest_mean, start_rule, trim
-from ._timed import declare_filter, timed_record
+from ._timed import declare_filter, timed_record, without_edges
 
 Method = Literal["auto", "linear", "cubic"]
 Timing = Literal["auto", "uniform", "stamps"]
@@ -158,7 +158,7 @@ def to_demonstration(
         method, includes_start, trim_rest, float(rest_tol), duration, float(duration_tol),
         timing, prefix, dict(joint_map or {}), tol,
     )  # fmt: skip
-    x, pre, meta = _on_grid(recording, problem, opts)
+    x, pre, meta = _on_grid(without_edges(recording, reading_filter), problem, opts)
     declare_filter(meta, reading_filter)
     demo = Demonstration(
         x,

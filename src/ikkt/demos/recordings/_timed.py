@@ -8,13 +8,14 @@ applied to them (:class:`~ikkt.demos.filters.ReadingFilter`).
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from ..filters import ReadingFilter, reading_filter
 from ..sampling import grid_digest
-from ._base import Array, IkktError, InvalidInputError
+from ._base import Array, IkktError, InvalidInputError, Recording
 
 #: the samples kept for robust learning's timing fit beyond the motion's ends: this fraction
 #: of the motion's samples (at least :data:`TAIL_MIN`) after its end, and as many before its
@@ -59,3 +60,35 @@ def declare_filter(meta: dict[str, Any], declared: ReadingFilter | str | None) -
         raise InvalidInputError(f"{meta['source']}: {exc}") from None
     meta["reading_filter"] = d
     meta["timed"]["filter"] = d
+
+
+def without_edges(rec: Recording, declared: ReadingFilter | str | None) -> Recording:
+    """``rec`` without the first and last :meth:`~ReadingFilter.span` of its samples when
+    its readings were smoothed forwards and backwards (a declared zero-phase filter): there
+    they are the smoothing's padding transient, not the filtered motion — ``filtfilt`` starts
+    the smoothed readings on the first noisy reading, and the import had taken that for the
+    motion's onset (1 of 10 draws, 3e-4 rad of noise at 500 Hz). Kept whole when shorter than
+    three spans, or the filter is not zero-phase."""
+    try:
+        f = reading_filter(declared)
+        if f is None or not f.zero_phase or rec.K < 3:
+            return rec
+        edge = math.ceil(f.at_rate(rec.rate).span() * rec.rate)
+    except IkktError:
+        return rec  # declare_filter names what is wrong with it
+    if edge < 1 or rec.K <= 6 * edge:
+        return rec
+    keep = slice(edge, rec.K - edge)
+    t = rec.t[keep]
+    note = (
+        f"{rec.source}: left out the first and last {edge} samples ({edge / rec.rate:.3g} s): "
+        f"the {f.describe()}'s transient at the recording's ends"
+    )
+    return replace(
+        rec,
+        t=t - t[0],
+        q=rec.q[keep],
+        t_start=rec.t_start + float(t[0]),
+        warnings=[*rec.warnings, note],
+        metadata={**rec.metadata, "edges_left_out": edge},
+    )
