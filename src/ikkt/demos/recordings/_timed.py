@@ -68,7 +68,7 @@ def without_edges(rec: Recording, declared: ReadingFilter | str | None) -> Recor
     they are the smoothing's padding transient, not the filtered motion — ``filtfilt`` starts
     the smoothed readings on the first noisy reading, and the import had taken that for the
     motion's onset (1 of 10 draws, 3e-4 rad of noise at 500 Hz). Kept whole when shorter than
-    three spans, or the filter is not zero-phase."""
+    six spans, or the filter is not zero-phase."""
     try:
         f = reading_filter(declared)
         if f is None or not f.zero_phase or rec.K < 3:
