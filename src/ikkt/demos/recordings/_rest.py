@@ -63,12 +63,18 @@ def noise_sigma(q: Array) -> Array:
     for m in ORDERS:
         if K <= m:
             continue
-        d = np.abs(np.diff(q, n=m, axis=0))
-        scale = 1.4826 / math.sqrt(math.comb(2 * m, m))
-        est = scale * (np.median(d, axis=0) if d.shape[0] >= MIN_PER_JOINT else np.median(d))
-        best = np.minimum(best, est)
+        best = np.minimum(best, difference_sigma(q, m, pooled=K - m < MIN_PER_JOINT))
     out: Array = np.where(np.isfinite(best), best, 0.0)
     return np.maximum(out, QUANTIZATION_SIGMA * quantization_step(q))
+
+
+def difference_sigma(q: Array, m: int, pooled: bool = False) -> Array:
+    """``(n,)`` σ̂ of white noise from the ``m``-th differences of ``q`` ``(K, n)``: the robust
+    scale ``1.4826·median|Δ^m q|`` over ``√C(2m, m)`` per joint (``pooled``: over all)."""
+    d = np.abs(np.diff(q, n=m, axis=0))
+    med = np.full(q.shape[1], np.median(d)) if pooled else np.median(d, axis=0)
+    out: Array = 1.4826 / math.sqrt(math.comb(2 * m, m)) * med
+    return out
 
 
 @dataclass(frozen=True)
@@ -251,7 +257,7 @@ def sci(v: float) -> str:
     return f"{m.removesuffix('.0')}e{int(e)}"
 
 
-#: the difference order of :func:`rest_noise`'s white-scaled σ̂ of the rest (4: ``C(8, 4) = 70``)
+#: the difference order of :func:`rest_noise`'s white-scaled σ̂ of the rest
 REST_ORDER = 4
 
 
@@ -270,15 +276,14 @@ def rest_noise(q: Array, s: int) -> dict | None:
     e = q[:n] - rest_mean(q, s)  # exactly 0 on a joint that reads one value
     den = np.sum(e * e, axis=0)
     lag = np.where(den > 0, np.sum(e[1:] * e[:-1], axis=0) / np.where(den > 0, den, 1.0), 0.0)
-    d = np.abs(np.diff(q[:n], REST_ORDER, axis=0))  # the noise's high frequencies, no motion
     return {
         "samples": n,
         "sigma": [float(v) for v in np.sqrt(den / (n - 1))],
         "lag1": [float(v) for v in lag],
-        "differences": {
+        "differences": {  # the noise's high frequencies, no motion in them
             "order": REST_ORDER,
-            "count": int(d.shape[0]),
-            "sigma": [float(v) for v in 1.4826 * np.median(d, axis=0) / math.sqrt(70.0)],
+            "count": n - REST_ORDER,
+            "sigma": [float(v) for v in difference_sigma(q[:n], REST_ORDER)],
         },
     }
 
