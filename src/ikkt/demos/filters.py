@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import cached_property
 from typing import Any, Literal
 
 import numpy as np
@@ -150,7 +151,12 @@ class ReadingFilter:
         return self if self.rate_hz is not None else replace(self, rate_hz=float(rate_hz))
 
     def coefficients(self) -> tuple[Array, Array]:
-        """``(b, a)`` of the discrete filter at :attr:`rate_hz`."""
+        """``(b, a)`` of the discrete filter at :attr:`rate_hz` (designed once: robust
+        learning filters at every evaluation, and the design costs more than the filtering)."""
+        return self._ba
+
+    @cached_property
+    def _ba(self) -> tuple[Array, Array]:
         rate = self._rate()
         if self.kind == "lowpass":
             a = math.exp(-2.0 * math.pi * self.cutoff_hz / rate)
@@ -164,6 +170,10 @@ class ReadingFilter:
         """Samples after which the filter's transient has decayed below :data:`SETTLED` (its
         slowest pole's): the rest the filtered motion needs around it to start and end at
         steady state."""
+        return self._settle
+
+    @cached_property
+    def _settle(self) -> int:
         _, a = self.coefficients()
         r = float(np.max(np.abs(np.roots(a)))) if a.size > 1 else 0.0
         n = math.ceil(math.log(SETTLED) / math.log(r)) if 0.0 < r < 1.0 else 1
@@ -197,14 +207,12 @@ class ReadingFilter:
         """``(lags + 1,)`` the autocorrelation ``ρ_0 = 1 … ρ_lags`` of white noise through this
         filter, read every ``interval_s`` seconds (default: each of its samples; a recorder
         slower than the filter reads every ``round(interval·rate)``-th)."""
-        from scipy.signal import lfilter
-
         every = 1 if interval_s is None else max(1, round(interval_s * self._rate()))
-        b, a = self.coefficients()
         n = self.settle() + every * lags + 1
-        delta = np.zeros(2 * n + 1 if self.zero_phase else n)
-        delta[n if self.zero_phase else 0] = 1.0
-        h = self.apply(delta) if self.zero_phase else lfilter(b, a, delta)
+        # the impulse response: at rest on 0 before the impulse (zero-phase: also after it)
+        delta = np.zeros(2 * n + 1 if self.zero_phase else n + 1)
+        delta[n if self.zero_phase else 1] = 1.0
+        h = self.apply(delta)
         r = np.array([h[: h.size - k * every] @ h[k * every :] for k in range(lags + 1)])
         return np.asarray(r / r[0], dtype=np.float64)
 
