@@ -38,11 +38,7 @@ def filter_floor(
     rests' 4th differences (they see white noise whole and the filter's barely) leave of the
     rests' variance (:func:`white_share`)."""
     rests = _declared_rests(demos)
-    with_rest = sum(
-        isinstance(m := d.metadata.get("recording"), dict) and isinstance(m.get("rest_noise"), dict)
-        for d in demos
-    )
-    if not rests or len(rests) < with_rest:
+    if not rests:
         return None
     expected = [f.noise_correlation(1, interval)[1] for _, f, interval in rests]
     weights = [float(r["samples"]) for r, _, _ in rests]
@@ -77,28 +73,41 @@ def white_share(rests: list[tuple[dict, Any, float | None]], noise: NoiseEstimat
     g = _difference_gain([(f, interval) for _, f, interval in rests], order)
     V = filter_sigma_of(rests, np.zeros_like(D)) ** 2
     seen = D > g * V * (1.0 + SHARE_SIGMAS * MAD_VARIANCE_SE / np.sqrt(count))
-    sf = np.clip((V - D) / max(1.0 - g, 1e-12), 0.0, V)
-    share = np.where(seen, np.clip(1.0 - sf / np.maximum(V, 1e-300), 0.0, 0.99), 0.0)
-    V = filter_sigma_of(rests, share) ** 2  # V depends on the share a little
-    sf = np.clip((V - D) / max(1.0 - g, 1e-12), 0.0, V)
-    return np.where(seen, np.clip(1.0 - sf / np.maximum(V, 1e-300), 0.0, 0.99), 0.0)
+
+    def share_at(V: Array) -> Array:
+        sf = np.clip((V - D) / max(1.0 - g, 1e-12), 0.0, V)
+        return np.where(seen, np.clip(1.0 - sf / np.maximum(V, 1e-300), 0.0, 0.99), 0.0)
+
+    # V depends on the share a little (the rests' mean correlation): once more at it
+    return share_at(filter_sigma_of(rests, share_at(V)) ** 2)
 
 
-def _declared_rests(demos: Sequence[Demonstration]) -> list[tuple[dict, Any, float | None]]:
-    """Per recording with a leading rest and a declared filter: its ``rest_noise``, its
-    :class:`~ikkt.demos.filters.ReadingFilter` and its sample interval [s]."""
+def _declared(d: Demonstration) -> tuple[Any, float | None] | None:
+    """``d``'s declared :class:`~ikkt.demos.filters.ReadingFilter` and the interval of its
+    kept samples [s], or ``None`` when it declares none."""
     from ...demos.filters import ReadingFilter
 
+    meta = d.metadata.get("recording")
+    if not isinstance(meta, dict) or not meta.get("reading_filter"):
+        return None
+    t = np.asarray((meta.get("timed") or {}).get("t_s") or [], dtype=np.float64)
+    interval = float(np.median(np.diff(t))) if t.size > 1 else None
+    return ReadingFilter.from_dict(meta["reading_filter"]), interval
+
+
+def _declared_rests(demos: Sequence[Demonstration]) -> list[tuple[dict, Any, float | None]] | None:
+    """Per recording with a leading rest: its ``rest_noise``, its declared filter and its
+    sample interval [s] (:func:`_declared`); ``None`` when one of them declares none."""
     out = []
     for d in demos:
         meta = d.metadata.get("recording")
-        if not isinstance(meta, dict) or not isinstance(meta.get("rest_noise"), dict):
+        rest = meta.get("rest_noise") if isinstance(meta, dict) else None
+        if not isinstance(rest, dict):
             continue
-        if meta.get("reading_filter"):
-            t = np.asarray((meta.get("timed") or {}).get("t_s") or [], dtype=np.float64)
-            interval = float(np.median(np.diff(t))) if t.size > 1 else None
-            f = ReadingFilter.from_dict(meta["reading_filter"])
-            out.append((meta["rest_noise"], f, interval))
+        found = _declared(d)
+        if found is None:
+            return None
+        out.append((rest, *found))
     return out
 
 
@@ -118,12 +127,19 @@ MAD_VARIANCE_SE = 2.3
 DIFFERENCE_SEPARATION = 0.3
 
 
+def _difference_covariance(rho: Array, q: int, lag: int) -> float:
+    """The lag-``lag`` covariance of the ``q``-th differences of noise of unit variance and
+    autocorrelation ``rho`` ``(≥ q + lag + 1,)``: ``Σ_jl c_j c_l ρ_|j−l−lag|`` with ``c`` the
+    ``q``-th difference's weights."""
+    c = np.array([(-1.0) ** k * _binom(q, k) for k in range(q + 1)])
+    shift = np.subtract.outer(np.arange(q + 1), np.arange(q + 1)) - lag
+    return float(c @ rho[np.abs(shift)] @ c)
+
+
 def _difference_lag(rho: Array, q: int) -> float:
     """The lag-1 correlation of the ``q``-th differences of noise of autocorrelation ``rho``
-    ``(≥ q + 2,)``: ``Σ_jl c_j c_l ρ_|j−l−1| / Σ_jl c_j c_l ρ_|j−l|``."""
-    c = np.array([(-1.0) ** k * _binom(q, k) for k in range(q + 1)])
-    lag = np.subtract.outer(np.arange(q + 1), np.arange(q + 1))
-    return float(c @ rho[np.abs(lag - 1)] @ c) / float(c @ rho[np.abs(lag)] @ c)
+    ``(≥ q + 2,)``."""
+    return _difference_covariance(rho, q, 1) / _difference_covariance(rho, q, 0)
 
 
 def _differences_filtered(
@@ -153,11 +169,8 @@ def _difference_gain(filters: list[tuple[Any, float | None]], order: int) -> flo
     """The variance of the ``order``-th differences of white noise through the filters (each
     read every ``interval``), averaged, relative to white noise's (``C(2q, q)·σ²``)."""
     q = max(int(order), 1)
-    c = np.array([(-1.0) ** k * _binom(q, k) for k in range(q + 1)])
-    cc = np.correlate(c, c, "full")[q:]  # lag 0..q
-    cc[1:] *= 2.0  # Σ_jl c_j c_l ρ_|j−l|: each lag k ≥ 1 twice
-    g = float(np.mean([cc @ f.noise_correlation(q, interval) for f, interval in filters]))
-    return g / float(cc[0])
+    g = [_difference_covariance(f.noise_correlation(q, i), q, 0) for f, i in filters]
+    return float(np.mean(g)) / _binom(2 * q, q)
 
 
 def unrested(noise: NoiseEstimate, demos: Sequence[Demonstration]) -> NoiseEstimate:
@@ -166,16 +179,10 @@ def unrested(noise: NoiseEstimate, demos: Sequence[Demonstration]) -> NoiseEstim
     (:func:`_differences_filtered`); then it is whitened by the filter's model, with σ the
     differences' estimate over their gain on the filter's noise (:func:`_difference_gain`:
     the differences see it barely)."""
-    from ...demos.filters import ReadingFilter
-
-    filters = []
-    for d in demos:
-        meta = d.metadata.get("recording")
-        if not isinstance(meta, dict) or not meta.get("reading_filter"):
-            return noise
-        t = np.asarray((meta.get("timed") or {}).get("t_s") or [], dtype=np.float64)
-        interval = float(np.median(np.diff(t))) if t.size > 1 else None
-        filters.append((ReadingFilter.from_dict(meta["reading_filter"]), interval))
+    found = [_declared(d) for d in demos]
+    filters = [f for f in found if f is not None]
+    if len(filters) < len(found):
+        return noise
     if not _differences_filtered(demos, filters, noise.order):
         return noise
     g = _difference_gain(filters, noise.order)
@@ -187,7 +194,7 @@ def unrested(noise: NoiseEstimate, demos: Sequence[Demonstration]) -> NoiseEstim
 def filter_sigma(demos: Sequence[Demonstration], floor: Array) -> Array:
     """``(n,)`` the standard deviation of noise through the recordings' declared filter (white
     share ``floor``) from their rests (:func:`filter_sigma_of`)."""
-    return filter_sigma_of(_declared_rests(demos), floor)
+    return filter_sigma_of(_declared_rests(demos) or [], floor)
 
 
 def filter_sigma_of(rests: list[tuple[dict, Any, float | None]], floor: Array) -> Array:
