@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .noise import NoiseEstimate
+from .timing import V_MIN
 
 Array = NDArray[np.float64]
 
@@ -143,7 +144,7 @@ def _correlated(m: Misfit) -> str:
     if m.reference.floor is not None:
         cause += (
             "; noise through a declared filter is whitened only partly when it is very smooth "
-            "(the predictor stops before its error falls below 1e-3 of the variance)"
+            f"(the predictor stops before its error falls below {V_MIN:g} of the variance)"
         )
     factor = float(np.sqrt((1 + rho) / max(1 - rho, 1e-12)))
     return (
