@@ -116,7 +116,7 @@ def _simulate_one(
     t, q, onset = sample_motion(points, pb.T, pb.tau, rate, args.rest, offset)
     stamps = t + args.jitter * 1e-3 * rng.uniform(-1.0, 1.0, t.size)
     stamps[0] = 0.0
-    q = _readings(q, args, rng, rate)
+    q = _readings(q, args, rng)
     ramp = np.clip(t / t[-1], 0.0, 1.0)
     cols = np.column_stack(
         [stamps * (1e3 if args.time_unit == "ms" else 1.0), q] + [ramp] * len(extras)
@@ -137,11 +137,11 @@ def _simulate_one(
     }
 
 
-def _readings(q: np.ndarray, args: Any, rng: Any, rate: float) -> np.ndarray:
+def _readings(q: np.ndarray, args: Any, rng: Any) -> np.ndarray:
     """What a sensor reads of the motion ``q``: white noise, whole encoder counts (count 0 at
     a random angle per joint), then the driver's filter — which ran long before (and, zero-phase,
     after) on the rest: ``settle`` samples of it are read and left out."""
-    f = None if args.filter is None else args.filter.at_rate(rate)
+    f = args.filter  # at the recording's rate (_simulate)
     pad = 0 if f is None else f.settle()
     q = np.vstack([np.repeat(q[:1], pad, axis=0), q, np.repeat(q[-1:], pad, axis=0)])
     q = q + args.noise * rng.standard_normal(q.shape)
@@ -188,7 +188,7 @@ def _simulation_facts(
         "noise_rad": args.noise,
         "jitter_ms": args.jitter,
         "resolution_rad": args.resolution,
-        "filter": None if args.filter is None else args.filter.at_rate(rate).to_dict(),
+        "filter": None if args.filter is None else args.filter.to_dict(),
         "rest_s": args.rest,
         "rate_hz": rate,
         "time_unit": args.time_unit,
@@ -229,8 +229,8 @@ def _simulate(args: argparse.Namespace) -> Outcome:
             f"--filter {args.filter.spec}: simulate filters at the recording's rate "
             f"({rate:g} Hz); leave rate= out"
         )
-    if args.filter is not None:
-        args.filter.at_rate(rate)  # its cutoff below half the rate
+    if args.filter is not None:  # at the recording's rate (its cutoff checked against it)
+        args.filter = args.filter.at_rate(rate)
     if args.jitter * 1e-3 >= 0.5 / rate:
         raise InvalidInputError(
             f"--jitter {args.jitter:g} ms is not below half the sampling step "
