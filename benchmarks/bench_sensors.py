@@ -31,7 +31,10 @@ then read through a sensor model:
   ``butter2:20``, ``butter4:10:zero-phase``);
 * ``jitter``: white noise 1e-4, the time stamps jittered uniformly by ±0.5 ms (the values
   are at the true times);
-* ``dropout``: white noise 1e-4, 40 ms of samples missing in the middle of the motion.
+* ``dropout``: white noise 1e-4, 40 ms of samples missing in the middle of the motion;
+* ``lossy``: white noise 1e-4 as a ROS bag over a loaded network holds it: the stamps
+  jittered by ±0.4 ms, 2 % of the samples lost one by one and 40 ms in the middle of the
+  motion; ``butter20+lossy`` the ``butter20`` readings so (and ``+declared``).
 
 Each recording is imported with ``to_demonstration`` (defaults) and the three are learned
 with ``learn_robust`` (defaults: the timing fitted at the recorded samples). Per sensor and
@@ -156,6 +159,21 @@ def _dropout(t: np.ndarray, q: np.ndarray, rate: float, rng: Any) -> tuple[np.nd
     return t[keep], (q + rng.normal(scale=NOISE, size=q.shape))[keep]
 
 
+def _lossy(base: Sensor) -> Sensor:
+    """``base``'s readings as a ROS bag over a loaded network holds them: stamps jittered by
+    ±0.4 ms (a fifth of a sample at 500 Hz), 2 % of the messages lost one by one at random and
+    40 ms lost in the middle of the motion."""
+
+    def read(t: np.ndarray, q: np.ndarray, rate: float, rng: Any) -> tuple[np.ndarray, np.ndarray]:
+        t, q = base(t, q, rate, rng)
+        keep = (rng.uniform(size=t.shape) > 0.02) & ~((t > 0.30) & (t < 0.34))
+        keep[[0, -1]] = True
+        stamps = t + rng.uniform(-0.4e-3, 0.4e-3, size=t.shape)
+        return stamps[keep], q[keep]
+
+    return read
+
+
 SENSORS: dict[str, Sensor] = {
     "white": _white,
     "quantized": _encoder(STEP16, 0.0),
@@ -170,6 +188,8 @@ SENSORS: dict[str, Sensor] = {
     "zerophase10": _zero_phase(4, 10.0),
     "jitter": _jitter,
     "dropout": _dropout,
+    "lossy": _lossy(_white),
+    "butter20+lossy": _lossy(_butter(20.0)),
 }
 #: the same readings imported with their filter declared (``to_demonstration(reading_filter=)``)
 DECLARED: dict[str, tuple[str, str]] = {
@@ -177,6 +197,7 @@ DECLARED: dict[str, tuple[str, str]] = {
     "filtered50+declared": ("filtered50", "lowpass:50"),
     "butter20+declared": ("butter20", "butter2:20"),
     "zerophase10+declared": ("zerophase10", "butter4:10:zero-phase"),
+    "butter20+lossy+declared": ("butter20+lossy", "butter2:20"),
 }
 
 

@@ -496,7 +496,7 @@ class Demonstration:
                 timestamps that are not evenly spaced.
         """
         from .recordings import read_csv, time_column_unit  # recordings build on this module
-        from .recordings._convert import time_model
+        from .recordings._clock import time_model
         from .recordings._csv import csv_columns
 
         p = Path(path)
@@ -514,11 +514,15 @@ class Demonstration:
         names, data = list(rec.joint_names), rec.q
         if rec.metadata.get("time_column") is not None and rec.K > 1:
             _, facts = time_model(rec.t)
-            if facts["timing"] != "uniform":
+            if facts["timing"] != "uniform" or facts.get("lost_samples"):
+                what = (
+                    f"{facts['lost_samples']} row(s) of its even grid are missing"
+                    if facts["timing"] == "uniform"
+                    else f"largest deviation {facts['jitter_s']:.3g} s from a uniform grid"
+                )
                 raise DemonstrationError(
-                    f"{str(p)!r}: the time column is not evenly spaced (largest deviation "
-                    f"{facts['jitter_s']:.3g} s from a uniform grid); resample it onto the "
-                    "problem's grid with ikkt.demos.recordings.to_demonstration"
+                    f"{str(p)!r}: the time column is not evenly spaced ({what}); resample it "
+                    "onto the problem's grid with ikkt.demos.recordings.to_demonstration"
                 )
             tau = float(facts["step_s"]) if tau is None else tau
         return cls(

@@ -8,9 +8,10 @@ The steps, in order (docs/recordings.md explains each with its reason):
    Continuous joints whose recording wraps at ±π are unwrapped. Values that look like degrees
    warn.
 2. **Timing** (``timing``): ``"uniform"`` replaces the stamps by the least-squares line
-   ``t_i = a + b·i`` (the samples were taken evenly, the stamps carry jitter); ``"stamps"``
-   uses the stamps as the true sample times; ``"auto"`` is uniform when every stamp is within
-   a quarter step of that line, else stamps.
+   ``t = a + b·n`` over the recorder's ticks ``n`` (the samples were taken evenly, the stamps
+   carry jitter; samples the recorder lost leave their ticks empty: :mod:`._clock`);
+   ``"stamps"`` uses the stamps as the true sample times; ``"auto"`` is uniform when every
+   stamp is within a quarter step of that line, else stamps.
 3. **Rest** (``trim_rest``): a recording whose span already equals the horizon ``T·τ``
    (within ``duration_tol``) is not trimmed: its rest is part of the motion. Otherwise the
    motion starts where any joint leaves its first samples (their median) by more than
@@ -77,19 +78,16 @@ from ._base import (
     log,
     prismatic_mask,
 )
+from ._clock import Timing, lost_ticks, time_model
 from ._rest import noise_facts, noise_sigma, rest_head, rest_mean, start_rule, trim
 from ._timed import declare_filter, timed_record, without_edges
 
 Method = Literal["auto", "linear", "cubic"]
-Timing = Literal["auto", "uniform", "stamps"]
 DurationMode = Literal["scale", "error", "keep"]
 PrefixMode = Literal["rest", "extrapolate"]
 #: ``method="auto"`` interpolates linearly when the recording's median step is at most this
 #: fraction of the grid step, else with a cubic spline
 DENSE = 0.5
-#: ``timing="auto"`` calls a stream uniform when every stamp is this fraction of a step or less
-#: from the fitted line
-UNIFORM_JITTER = 0.25
 
 
 def to_demonstration(
@@ -257,7 +255,8 @@ def _on_grid(
         _far_start(src, robot, kq[0] - problem.x0, notes)
     facts = {
         **{k: v for k, v in tinfo.items() if k != "step_s"},
-        **noise_facts(q, s, sigma, cut is not None),
+        **({"rate_hz": 1.0 / step} if tinfo["timing"] == "uniform" else {}),
+        **noise_facts(q, s, sigma, cut is not None, lost_ticks(t, tinfo)),
         "trim": cut.rule if cut else "kept (trim_rest=False)",
         "trimmed_start": int(s),
         "trimmed_end": int(rec.K - 1 - e),
@@ -422,20 +421,6 @@ def _unwrap(q: Array, robot: Robot, src: str, notes: list[str]) -> Array:
     return q
 
 
-def time_model(t: Array, timing: Timing = "auto") -> tuple[Array, dict[str, Any]]:
-    """Sample times to use, and facts: timing, jitter (largest distance to the line), step."""
-    K = t.size
-    i = np.arange(K, dtype=np.float64)
-    median = float(np.median(np.diff(t)))
-    if K < 3:
-        return t, {"timing": "stamps", "jitter_s": 0.0, "step_s": median}
-    b, a = np.polyfit(i, t, 1)
-    jitter = float(np.max(np.abs(t - (a + b * i))))
-    if timing == "uniform" or (timing == "auto" and jitter <= UNIFORM_JITTER * b):
-        return a + b * i, {"timing": "uniform", "jitter_s": jitter, "step_s": float(b)}
-    return t, {"timing": "stamps", "jitter_s": jitter, "step_s": median}
-
-
 def _check_duration(
     src: str,
     D: float,
@@ -544,6 +529,14 @@ def _hints(
                 "pass prefix='extrapolate'",
             )
     dt = np.diff(kt)
+    if tinfo.get("lost_samples"):
+        _note(
+            notes,
+            f"{src}: {tinfo['lost_samples']} sample(s) missing from the recorder's even clock "
+            f"in {tinfo['gaps']} gap(s), the longest {tinfo['longest_gap_s']:.4g} s (lost "
+            "messages?): the others are kept at their ticks and the grid is interpolated "
+            "across the gaps",
+        )
     if tinfo["timing"] == "stamps" and dt.size >= 2 and dt.max() > 3 * np.median(dt):
         i = int(np.argmax(dt))
         _note(

@@ -68,10 +68,14 @@ def noise_sigma(q: Array) -> Array:
     return np.maximum(out, QUANTIZATION_SIGMA * quantization_step(q))
 
 
-def difference_sigma(q: Array, m: int, pooled: bool = False) -> Array:
+def difference_sigma(q: Array, m: int, pooled: bool = False, ticks: Array | None = None) -> Array:
     """``(n,)`` σ̂ of white noise from the ``m``-th differences of ``q`` ``(K, n)``: the robust
-    scale ``1.4826·median|Δ^m q|`` over ``√C(2m, m)`` per joint (``pooled``: over all)."""
+    scale ``1.4826·median|Δ^m q|`` over ``√C(2m, m)`` per joint (``pooled``: over all); with
+    the samples' ``ticks`` ``(K,)`` (samples lost between them), of consecutive samples only."""
     d = np.abs(np.diff(q, n=m, axis=0))
+    if ticks is not None and d.shape[0]:
+        whole = ticks[m:] - ticks[:-m] == m
+        d = d[whole] if np.any(whole) else d
     med = np.full(q.shape[1], np.median(d)) if pooled else np.median(d, axis=0)
     out: Array = 1.4826 / math.sqrt(math.comb(2 * m, m)) * med
     return out
@@ -261,7 +265,7 @@ def sci(v: float) -> str:
 REST_ORDER = 4
 
 
-def rest_noise(q: Array, s: int) -> dict | None:
+def rest_noise(q: Array, s: int, ticks: Array | None = None) -> dict | None:
     """The noise as the leading rest shows it, without a model: per joint the standard
     deviation and the lag-1 autocorrelation of the first :func:`rest_head` samples of the
     ``s`` ≥ 1 rest samples about their mean (``metadata["recording"]["rest_noise"]``), or
@@ -269,13 +273,17 @@ def rest_noise(q: Array, s: int) -> dict | None:
     readings (a driver's low-pass) far more; an encoder at rest repeats one count (standard
     deviation 0, lag-1 0). ``differences``: the robust σ̂ of its 4th differences, scaled as
     for white noise (robust learning tells white noise after a declared filter from the
-    filter's own by it: no motion in them)."""
+    filter's own by it: no motion in them). With the samples' ``ticks`` (samples lost), the
+    lag-1 products and the differences are of consecutive samples only."""
     n = rest_head(s) if s > 0 else 0
     if n < MIN_REST_SPREAD:
         return None
     e = q[:n] - rest_mean(q, s)  # exactly 0 on a joint that reads one value
     den = np.sum(e * e, axis=0)
-    lag = np.where(den > 0, np.sum(e[1:] * e[:-1], axis=0) / np.where(den > 0, den, 1.0), 0.0)
+    pairs = np.ones(n - 1, dtype=bool) if ticks is None else np.diff(ticks[:n]) == 1
+    num = np.sum((e[1:] * e[:-1])[pairs], axis=0) * (n - 1) / max(int(np.sum(pairs)), 1)
+    lag = np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+    head = None if ticks is None else ticks[:n]
     return {
         "samples": n,
         "sigma": [float(v) for v in np.sqrt(den / (n - 1))],
@@ -283,18 +291,19 @@ def rest_noise(q: Array, s: int) -> dict | None:
         "differences": {  # the noise's high frequencies, no motion in them
             "order": REST_ORDER,
             "count": n - REST_ORDER,
-            "sigma": [float(v) for v in difference_sigma(q[:n], REST_ORDER)],
+            "sigma": [float(v) for v in difference_sigma(q[:n], REST_ORDER, ticks=head)],
         },
     }
 
 
-def noise_facts(q: Array, s: int, sigma: Array, trimmed: bool) -> dict:
+def noise_facts(q: Array, s: int, sigma: Array, trimmed: bool, ticks: Array | None = None) -> dict:
     """The noise entries of ``metadata["recording"]``: ``noise_sigma`` (σ̂ per joint),
     ``encoder_step`` (an encoder's step per joint where the readings are whole counts, 0
     elsewhere: :func:`~ikkt.demos.noise.quantization_step`) and ``rest_noise``
-    (:func:`rest_noise`, when leading rest was trimmed)."""
+    (:func:`rest_noise`, when leading rest was trimmed; ``ticks``: the samples' on the
+    recorder's clock when it lost some)."""
     return {
         "noise_sigma": [float(v) for v in sigma],
         "encoder_step": [float(v) for v in quantization_step(q)],
-        "rest_noise": rest_noise(q, s) if trimmed else None,
+        "rest_noise": rest_noise(q, s, ticks) if trimmed else None,
     }

@@ -159,10 +159,25 @@ def _differences_filtered(
     for d in demos:
         timed = d.metadata["recording"].get("timed") or {}
         e = np.diff(np.asarray(timed.get("q") or np.zeros((0, d.n)), dtype=np.float64), q, axis=0)
+        whole = _consecutive(np.asarray(timed.get("t_s") or [], dtype=np.float64), q + 1)
+        if whole is not None and whole.size == e.shape[0]:  # samples lost: theirs left out
+            num += float(np.sum((e[1:] * e[:-1])[whole[1:] & whole[:-1]]))
+            den += float(np.sum(e[whole] ** 2))
+            continue
         num += float(np.sum(e[1:] * e[:-1]))
         den += float(np.sum(e * e))
     measured = num / max(den, 1e-300)
     return abs(measured - through) < abs(measured - white)
+
+
+def _consecutive(t: Array, width: int) -> NDArray[np.bool_] | None:
+    """``(K − width + 1,)`` whether each run of ``width`` samples at times ``t`` ``(K,)`` lies
+    on consecutive ticks of the recorder (its median interval), or ``None`` when all do."""
+    if t.size <= width:
+        return None
+    ticks = np.round((t - t[0]) / float(np.median(np.diff(t))))
+    whole = ticks[width - 1 :] - ticks[: t.size - width + 1] == width - 1
+    return None if np.all(whole) else whole
 
 
 def _difference_gain(filters: list[tuple[Any, float | None]], order: int) -> float:

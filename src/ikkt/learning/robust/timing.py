@@ -60,6 +60,9 @@ NOISE_ORDER = 16
 #: Butterworth at 10 Hz, forwards and backwards, read at 500 Hz: the error of order 2 is 2e-5 of
 #: it), and its whitening would amplify every error of the motion's model by 1/√error
 V_MIN = 1e-3
+#: noise through a filter is taken uncorrelated over more than this many samples beyond the
+#: predictor's order (a gap that long leaves nothing of the noise before it to predict from)
+LAG_CAP = 2000
 
 
 @dataclass(frozen=True)
@@ -100,9 +103,9 @@ class TimedSamples:
             (added after the filter), NaN elsewhere; or ``None``. On those joints the residual
             is whitened with the best linear predictor of that noise
             (:func:`~ikkt.demos.filters.predictor`, of order at most :data:`NOISE_ORDER` and
-            while its error holds :data:`V_MIN` of the variance) in place of :attr:`ar`; it
-            takes the compared samples as consecutive (samples left out as glitches or lost
-            break that, as for :attr:`ar`).
+            while its error holds :data:`V_MIN` of the variance) in place of :attr:`ar`,
+            per run of consecutive samples (:attr:`_gaps`: samples lost or left out as
+            glitches start a new run).
     """
 
     times: Array
@@ -148,28 +151,61 @@ class TimedSamples:
             return a
         phi = self.ar.reshape((1, -1) + extra)
         out = a.copy()
-        out[1:] = (a[1:] - phi * a[:-1]) / np.sqrt(1.0 - phi**2)
+        gaps = self._gaps
+        if gaps is None:
+            out[1:] = (a[1:] - phi * a[:-1]) / np.sqrt(1.0 - phi**2)
+        else:  # g ticks apart: correlated by φ^g (AR(1) sampled with samples missing)
+            phig = phi ** gaps.reshape((-1, 1) + extra)
+            out[1:] = (a[1:] - phig * a[:-1]) / np.sqrt(1.0 - phig**2)
         through = self._predictor
         if through is not None:
-            out[:, through[0]] = _innovations(a[:, through[0]], *through[1:])
+            on, phis, v, gapped = through
+            out[:, on] = _innovations(a[:, on], phis, v)
+            for idx, phi_g, v_g in gapped:  # after a gap: predicted from the samples there are
+                lags = idx[:, None] - np.arange(1, phi_g.shape[1] + 1)
+                phi_g = phi_g.reshape(phi_g.shape + extra)
+                pred = np.sum(phi_g * a[lags][:, :, on], axis=1)
+                out[idx[:, None], np.flatnonzero(on)[None, :]] = (a[idx][:, on] - pred) / np.sqrt(
+                    v_g
+                ).reshape(v_g.shape + extra)
         return out
 
     @cached_property
-    def _predictor(self) -> tuple[NDArray[np.bool_], list[Array], Array] | None:
-        """The joints whose noise went through :attr:`filter` and its predictors there
-        (:attr:`floor`), or ``None``."""
+    def _gaps(self) -> Array | None:
+        """``(m − 1,)`` the recorder's ticks (its median interval) from each compared
+        sample to the next, or ``None`` when all are consecutive: samples the recorder lost
+        or the fit left out as glitches. AR(1) noise is whitened over them exactly
+        (``φ^g`` over ``g`` ticks), noise through a declared filter by the best predictor
+        from the samples before a gap at their ticks (:func:`_gapped_predictors`)."""
+        if self.count < 3:
+            return None
+        dt = np.diff(self.times)
+        g = np.maximum(np.round(dt / float(np.median(dt))), 1.0)
+        return g if np.any(g > 1) else None
+
+    @cached_property
+    def _predictor(
+        self,
+    ) -> tuple[NDArray[np.bool_], list[Array], Array, list[tuple[Array, Array, Array]]] | None:
+        """The joints whose noise went through :attr:`filter`, its predictors there
+        (:attr:`floor`) and, after gaps (:attr:`_gaps`), the samples' own
+        (:func:`_gapped_predictors`); or ``None``."""
         if self.filter is None or self.floor is None or not np.any(np.isfinite(self.floor)):
             return None
         on = np.isfinite(self.floor)
         interval = float(np.median(np.diff(self.times))) if self.count > 1 else None
         order = max(1, min(NOISE_ORDER, self.count - 1))
-        rho = self.filter.noise_correlation(order, interval)[:, None]
+        gaps = self._gaps
+        ticks = None if gaps is None else np.concatenate([[0.0], np.cumsum(gaps)]).astype(int)
+        longest = order if ticks is None else min(int(ticks[-1]), order + LAG_CAP)
+        rho = self.filter.noise_correlation(longest, interval)[:, None]
         f = self.floor[on][None, :]
-        rho = (1.0 - f) * rho + f * (np.arange(order + 1) == 0)[:, None]
-        phis, v = predictor(rho, order)
+        rho = (1.0 - f) * rho + f * (np.arange(longest + 1) == 0)[:, None]
+        phis, v = predictor(rho[: order + 1], order)
         # the order at which the prediction error still holds V_MIN of the variance (all joints)
         order = max(1, int(np.sum(np.all(v[1:] >= V_MIN, axis=1))))
-        return on, phis[:order], v[: order + 1]
+        gapped = [] if ticks is None else _gapped_predictors(ticks, order, rho)
+        return on, phis[:order], v[: order + 1], gapped
 
     @property
     def timing_parameters(self) -> int:
@@ -325,6 +361,34 @@ class TimedSamples:
         b = self.bound * (1 - 1e-9)
         end = self.onset + self.duration - self.imported
         return bool(abs(self.onset) >= b or (self.duration_fitted and abs(end) >= b))
+
+
+def _gapped_predictors(
+    ticks: NDArray[np.int_], order: int, rho: Array
+) -> list[tuple[Array, Array, Array]]:
+    """The best linear predictors of the samples at ``ticks`` ``(m,)`` whose ``min(i,
+    order)`` samples before are not on consecutive ticks (after a gap), from those samples at
+    their ticks, for noise of autocorrelation ``rho`` ``(L + 1, c)`` per column (0 beyond
+    lag ``L``): groups of ``(samples (N,), coefficients (N, k, c) nearest first, prediction
+    error variances (N, c))``, one per ``k``. Exact for an AR process of order ``k``, as
+    Levinson–Durbin's predictors on consecutive samples."""
+    m, L = ticks.size, rho.shape[0] - 1
+    i = np.arange(m)
+    k = np.minimum(i, order)
+    after = np.flatnonzero((k > 0) & (ticks - ticks[i - k] != k))
+    out = []
+    for kk in np.unique(k[after]):
+        idx = after[k[after] == kk]
+        prev = ticks[idx[:, None] - np.arange(1, kk + 1)]  # (N, k) nearest first
+        lag_r = np.minimum(ticks[idx][:, None] - prev, L + 1)
+        lag_R = np.minimum(np.abs(prev[:, :, None] - prev[:, None, :]), L + 1)
+        ext = np.vstack([rho, np.zeros((1, rho.shape[1]))])  # lag L + 1 stands for beyond L
+        r = np.moveaxis(ext[lag_r], 2, 1)  # (N, c, k)
+        R = np.moveaxis(ext[lag_R], 3, 1)  # (N, c, k, k)
+        phi = np.linalg.solve(R, r[..., None])[..., 0]  # (N, c, k)
+        v = np.maximum(1.0 - np.sum(phi * r, axis=2), 1e-12)
+        out.append((idx, np.moveaxis(phi, 1, 2), v))
+    return out
 
 
 def _innovations(a: Array, phis: list[Array], v: Array) -> Array:

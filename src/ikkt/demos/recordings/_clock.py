@@ -1,0 +1,71 @@
+"""The recorder's clock: sample times from time stamps, and the samples it lost.
+
+An evenly sampling recorder numbers its samples by ticks of its step; a lost sample (a dropped
+message, a missed control cycle) leaves its tick empty, and its stamps carry jitter (the
+driver's or the transport's latency). :func:`time_model` chooses the times the import uses
+(docs/recordings.md, step 2).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+Timing = Literal["auto", "uniform", "stamps"]
+#: ``timing="auto"`` calls a stream uniform when every stamp is this fraction of a step or less
+#: from the fitted line
+UNIFORM_JITTER = 0.25
+
+
+def time_model(t: Array, timing: Timing = "auto") -> tuple[Array, dict[str, Any]]:
+    """Sample times to use, and facts: timing, jitter (largest distance to the line), step,
+    and the samples lost between the kept ones (``lost_samples``, ``gaps``).
+
+    An evenly sampling recorder numbers its samples by ticks of its step; a sample it lost
+    (a dropped message, a missed control cycle) leaves its tick empty. The ticks are the
+    stamps' distances from the first in steps, rounded (:func:`sample_ticks`); the line is
+    ``t = a + b·n`` fitted over them. Without lost samples the ticks are the indices."""
+    K = t.size
+    median = float(np.median(np.diff(t))) if K > 1 else 0.0
+    if K < 3:
+        return t, {"timing": "stamps", "jitter_s": 0.0, "step_s": median}
+    n = sample_ticks(t, median)
+    if n is None:  # stamps closer than half a step: no ticks; the line over the indices
+        n = np.arange(K, dtype=np.float64)
+    b, a = np.polyfit(n, t, 1)
+    jitter = float(np.max(np.abs(t - (a + b * n))))
+    if timing == "uniform" or (timing == "auto" and jitter <= UNIFORM_JITTER * b):
+        facts: dict[str, Any] = {"timing": "uniform", "jitter_s": jitter, "step_s": float(b)}
+        lost = int(n[-1]) - (K - 1)
+        if lost:
+            jumps = np.diff(n) - 1
+            facts.update(lost_samples=lost, gaps=int(np.count_nonzero(jumps)))
+            facts["longest_gap_s"] = float(b * np.max(jumps))
+        return a + b * n, facts
+    return t, {"timing": "stamps", "jitter_s": jitter, "step_s": median}
+
+
+def sample_ticks(t: Array, step: float) -> Array | None:
+    """``(K,)`` the tick of each stamp ``t`` on a clock of about ``step`` (0 at the first):
+    each interval rounded in steps (a clock a little off ``step`` keeps its ticks over long
+    recordings), then every stamp rounded on the line through those ticks; ``None`` when an
+    interval is under half a step (no even clock)."""
+    if not step > 0.0:
+        return None
+    n = np.concatenate([[0.0], np.cumsum(np.round(np.diff(t) / step))])
+    if n[-1] >= 2 and np.all(np.diff(n) >= 1):
+        b, a = np.polyfit(n, t, 1)
+        n = np.round((t - a) / b)
+        n -= n[0]
+    return n if np.all(np.diff(n) >= 1) else None
+
+
+def lost_ticks(t: Array, tinfo: dict[str, Any]) -> Array | None:
+    """The samples' ticks on the recorder's even clock when it lost some (else ``None``)."""
+    if not tinfo.get("lost_samples"):
+        return None
+    out: Array = np.round((t - t[0]) / float(tinfo["step_s"]))
+    return out
