@@ -2321,6 +2321,7 @@ CLI_CASES = [
         id="cli-simulate-noise-negative",
     ),
     P(["simulate", "t.toml", "--jitter", "nan"], "argument --jitter", id="cli-simulate-jitter-nan"),
+    P(["simulate", "t.toml", "--lose", "nan"], "argument --lose", id="cli-simulate-lose-nan"),
     P(["simulate", "t.toml", "--seed", "-3"], "argument --seed", id="cli-simulate-seed-negative"),
     P(["import", "r.csv", "--task", "t.toml", "-o", "d", "--start-tol", "nan"], "--start-tol",
       id="cli-import-start-tol-nan"),

@@ -30,6 +30,7 @@ from ikkt.learning.robust.timing import TimedSamples
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import bench_padded_recordings as bench  # noqa: E402
+from test_padded_recordings import simulate_workflow  # noqa: E402
 
 
 def _lossy_clock(K: int, step: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -187,3 +188,42 @@ def test_filtered_readings_with_lost_messages_are_explained() -> None:
     truth = np.array(list(bench.THETA.values())) / sum(bench.THETA.values())
     est = np.array([res.theta[k] for k in bench.THETA])
     assert np.max(np.abs(est - truth) / truth) < 0.15, est
+
+
+def test_cli_simulates_lost_samples_and_imports_them_at_their_ticks(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``ikkt simulate --lose`` (jittered stamps, 5 % of the samples lost), ``ikkt inspect``
+    and ``ikkt import``: an even clock, the samples lost counted and named, ``ikkt learn``
+    explained; a share the clock could not tell is refused."""
+    import json
+
+    from ikkt.cli import main
+
+    opts = ["--rate", "200", "--noise", "1e-4", "--rest", "0.3", "--jitter", "0.8"]
+    files, facts = simulate_workflow(tmp_path, *opts, "--lose", "0.05")
+    capsys.readouterr()
+    assert facts["lost_share"] == 0.05
+    lost = {Path(r["file"]).stem: r["lost_samples"] for r in facts["recordings"]}
+    assert all(v > 0 for v in lost.values()), lost
+    assert main(["inspect", str(files[0])]) == 0
+    out = capsys.readouterr().out
+    assert "(200 Hz, an even clock)" in out
+    assert f"{lost[files[0].stem]} sample(s) missing from the even clock" in out
+    argv = ["import", *map(str, files), "--task", str(tmp_path / "task.toml")]
+    argv += ["--env", str(tmp_path / "scenes.toml"), "-o", str(tmp_path / "demos"), "--json"]
+    assert main(argv) == 0
+    rows = json.loads(capsys.readouterr().out)["demonstrations"]
+    for r in rows:
+        assert r["timing"] == "uniform", r
+        assert any(
+            f"{lost[Path(r['recording']).stem]} sample(s) missing" in w for w in r["warnings"]
+        )
+    demos = sorted(map(str, (tmp_path / "demos").glob("*.npz")))
+    learn = ["learn", str(tmp_path / "task.toml"), *demos, "-o", str(tmp_path / "m.json")]
+    assert main([*learn, "--json"]) == 0
+    rob = json.loads(capsys.readouterr().out)["robust"]
+    assert rob["explained"] and rob["misfit"] < 1.5, rob["verdict"]
+    bad = ["simulate", str(tmp_path / "task.toml"), "--env", str(tmp_path / "scenes.toml")]
+    assert main([*bad, "--lose", "0.7", "-o", str(tmp_path / "x")]) == 2
+    assert "share of samples lost must be in [0, 0.5]" in capsys.readouterr().err

@@ -23,6 +23,7 @@ from ikkt.demos.recordings import (
     noise_sigma,
     read_recording,
     time_column_unit,
+    time_model,
     to_demonstration,
 )
 from ikkt.errors import DegreesError, InvalidInputError
@@ -117,6 +118,11 @@ def _simulate_one(
     stamps = t + args.jitter * 1e-3 * rng.uniform(-1.0, 1.0, t.size)
     stamps[0] = 0.0
     q = _readings(q, args, rng)
+    kept = np.ones(t.size, dtype=bool)
+    if args.lose > 0:  # lost messages (never the first or last); no draw without: same files
+        kept = rng.uniform(size=t.size) >= args.lose
+        kept[[0, -1]] = True
+        t, stamps, q = t[kept], stamps[kept], q[kept]
     ramp = np.clip(t / t[-1], 0.0, 1.0)
     cols = np.column_stack(
         [stamps * (1e3 if args.time_unit == "ms" else 1.0), q] + [ramp] * len(extras)
@@ -129,6 +135,7 @@ def _simulate_one(
         "file": str(dest),
         "scene": scene.name,
         "samples": int(t.size),
+        "lost_samples": int(np.count_nonzero(~kept)),
         "rate_hz": rate,
         "onset_s": onset,  # where the motion leaves x₀, on the file's clock (before jitter)
         "converged": sol.converged,
@@ -188,6 +195,7 @@ def _simulation_facts(
         "noise_rad": args.noise,
         "jitter_ms": args.jitter,
         "resolution_rad": args.resolution,
+        "lost_share": args.lose,
         "filter": None if args.filter is None else args.filter.to_dict(),
         "rest_s": args.rest,
         "rate_hz": rate,
@@ -235,6 +243,11 @@ def _simulate(args: argparse.Namespace) -> Outcome:
         raise InvalidInputError(
             f"--jitter {args.jitter:g} ms is not below half the sampling step "
             f"({500 / rate:g} ms): the samples would change order"
+        )
+    if not 0.0 <= args.lose <= 0.5:
+        raise InvalidInputError(
+            f"--lose {args.lose:g}: the share of samples lost must be in [0, 0.5] (a recorder "
+            "that loses more has no even clock to tell)"
         )
     rng = np.random.default_rng(args.seed)
     with all_or_nothing():  # a scene that fails leaves no recording of the others
@@ -562,8 +575,18 @@ def _inspect_recording(path: Path) -> tuple[dict[str, Any], str]:
         "noise_sigma": [float(v) for v in sigma],
         "encoder_step": [float(v) for v in step],
     }
+    _, clock = time_model(rec.t)
+    facts["clock"] = clock
+    even = clock["timing"] == "uniform"
+    rate = 1.0 / clock["step_s"] if even else rec.rate
     text = f"{path}: recording, {rec.K} samples over {rec.duration:.4g} s"
-    text += f" ({rec.rate:.4g} Hz)\n  columns read: {', '.join(rec.joint_names)}"
+    text += f" ({rate:.4g} Hz{', an even clock' if even else ''})"
+    text += f"\n  columns read: {', '.join(rec.joint_names)}"
+    if clock.get("lost_samples"):
+        text += (
+            f"\n  {clock['lost_samples']} sample(s) missing from the even clock in "
+            f"{clock['gaps']} gap(s), the longest {clock['longest_gap_s']:.4g} s (lost messages?)"
+        )
     if rec.ignored_columns:
         text += f"\n  ignored columns: {', '.join(rec.ignored_columns)}"
     text += f"\n  noise σ̂ per column (from high-order differences): {fmt_vec(sigma, 2)}"
@@ -688,6 +711,13 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--rate", type=positive_float, help="sampling rate [Hz], > 0 (default: the task's)"
+    )
+    p.add_argument(
+        "--lose",
+        type=nonnegative_float,
+        default=0.0,
+        metavar="SHARE",
+        help="share of the samples lost at random, as dropped messages (0 to 0.5; default 0)",
     )
     p.add_argument(
         "--rest",
