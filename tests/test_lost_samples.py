@@ -57,6 +57,16 @@ def test_the_ticks_of_lost_samples_are_found() -> None:
     assert facts["step_s"] == pytest.approx(1.004 * step, rel=1e-4)
     # the times are the clock's: within the jitter's standard error of the true line
     assert np.max(np.abs(times - (3.0 + 1.004 * step * n))) < 0.02 * step
+    # a long gap read with the intervals' median (raised by the losses) came out a tick short
+    # in 1 of 10 draws of the sensor study: the step is the short intervals' pooled slope
+    for seed in range(40):
+        r = np.random.default_rng(seed)
+        ticks = np.flatnonzero(r.uniform(size=900) > 0.04)
+        ticks = ticks[(ticks < 400) | (ticks > 420)]
+        stamps = step * ticks + r.uniform(-0.2, 0.2, ticks.size) * step
+        np.testing.assert_array_equal(
+            sample_ticks(stamps, float(np.median(np.diff(stamps)))), ticks - ticks[0]
+        )
     # without losses: the line over the indices, as before
     t0 = 3.0 + step * np.arange(50) + rng.uniform(-0.2, 0.2, 50) * step
     times, facts = time_model(t0)

@@ -18,6 +18,10 @@ Timing = Literal["auto", "uniform", "stamps"]
 #: ``timing="auto"`` calls a stream uniform when every stamp is this fraction of a step or less
 #: from the fitted line
 UNIFORM_JITTER = 0.25
+#: the most times the ticks are rounded again on their fitted line (they settle in 1–2)
+TICK_PASSES = 5
+#: intervals longer than this many steps are gaps whose ticks wait for the clock's step
+LONG_GAP = 2.5
 
 
 def time_model(t: Array, timing: Timing = "auto") -> tuple[Array, dict[str, Any]]:
@@ -49,18 +53,46 @@ def time_model(t: Array, timing: Timing = "auto") -> tuple[Array, dict[str, Any]
 
 
 def sample_ticks(t: Array, step: float) -> Array | None:
-    """``(K,)`` the tick of each stamp ``t`` on a clock of about ``step`` (0 at the first):
-    each interval rounded in steps (a clock a little off ``step`` keeps its ticks over long
-    recordings), then every stamp rounded on the line through those ticks; ``None`` when an
-    interval is under half a step (no even clock)."""
-    if not step > 0.0:
+    """``(K,)`` the tick of each stamp ``t`` on a clock of about ``step`` (0 at the first), or
+    ``None`` when an interval is under half a step (no even clock).
+
+    Short intervals (up to :data:`LONG_GAP` steps) are rounded in steps; they give the clock's
+    step as the slope of the stamps over their ticks, pooled over the runs between longer gaps
+    (``step`` — the intervals' median — is raised by lost samples, and 2 % off it a 40 ms gap at
+    500 Hz was one tick short); the long gaps are rounded in that step; then every stamp is
+    rounded on the line through the ticks until they settle."""
+    if not step > 0.0 or t.size < 2:
         return None
-    n = np.concatenate([[0.0], np.cumsum(np.round(np.diff(t) / step))])
-    if n[-1] >= 2 and np.all(np.diff(n) >= 1):
+    d = np.diff(t)
+    long = d > LONG_GAP * step
+    short = np.round(d / step)
+    run = np.concatenate([[0], np.cumsum(long)])  # the run of consecutive-ish samples of each
+    n = np.concatenate([[0.0], np.cumsum(np.where(long, 0.0, short))])  # ticks within runs
+    b = _pooled_slope(n, t, run)
+    if b is None or not b > 0.5 * step:
+        return None
+    n = np.concatenate([[0.0], np.cumsum(np.where(long, np.round(d / b), short))])
+    for _ in range(TICK_PASSES):
+        if n[-1] < 2 or not np.all(np.diff(n) >= 1):
+            break
         b, a = np.polyfit(n, t, 1)
-        n = np.round((t - a) / b)
-        n -= n[0]
+        new = np.round((t - a) / b)
+        new -= new[0]
+        if np.array_equal(new, n):
+            break
+        n = new
     return n if np.all(np.diff(n) >= 1) else None
+
+
+def _pooled_slope(n: Array, t: Array, run: NDArray[np.int_]) -> float | None:
+    """The slope of ``t`` over ``n`` with an intercept per ``run`` (least squares), or
+    ``None`` when no run has two samples."""
+    counts = np.bincount(run).astype(np.float64)
+    mean_n = np.bincount(run, n) / counts
+    mean_t = np.bincount(run, t) / counts
+    dn, dt = n - mean_n[run], t - mean_t[run]
+    den = float(dn @ dn)
+    return float(dn @ dt) / den if den > 0 else None
 
 
 def lost_ticks(t: Array, tinfo: dict[str, Any]) -> Array | None:
