@@ -19,9 +19,14 @@ from ikkt.demos.noise import quantization_step, quantize
 from ikkt.demos.recordings import (
     BAG_SUFFIXES,
     CSV_SUFFIXES,
+    MIN_REST_S,
+    Motion,
+    Recording,
     degrees_error,
+    find_motions,
     noise_sigma,
     read_recording,
+    split_motions,
     time_column_unit,
     time_model,
     to_demonstration,
@@ -329,17 +334,73 @@ def _warnings_in_summary(degrees: bool) -> Iterator[None]:
         logger.removeFilter(hold)
 
 
-def _import_one(args: argparse.Namespace, task: Task, scenes: list[Scene] | None, src: str) -> dict:
+def _import_one(
+    args: argparse.Namespace, task: Task, scenes: list[Scene] | None, src: str
+) -> list[dict]:
     with _warnings_in_summary(args.degrees):
-        return _import_checked(args, task, scenes, Path(src))
+        path = Path(src)
+        rec = read_recording(path, **_reader_options(args, task, path))
+        if args.split is None:
+            found = find_motions(rec, rest_tol=args.rest_tol)
+            if len(found) > 1:
+                rec.warn(_several_motions(rec, found))
+            return [_import_checked(args, task, scenes, path, rec, path.stem)]
+        pieces = _chosen_motions(args, rec, split_motions(rec, args.split, args.rest_tol))
+        if Path(args.output).suffix == ".npz" and len(pieces) > 1:
+            raise InvalidInputError(
+                f"-o {args.output}: {src} holds {len(pieces)} motions; give a folder for their "
+                "demonstrations (or choose one with --motions)"
+            )
+        return [
+            _import_checked(
+                args, task, scenes, path, p, f"{path.stem}_{p.metadata['motion']['index']}"
+            )
+            for p in pieces
+        ]
+
+
+def _several_motions(rec: Recording, found: list[Motion]) -> str:
+    spans = ", ".join(f"{rec.t[m.first]:.4g}–{rec.t[m.last]:.4g} s" for m in found[:6])
+    more = ", ..." if len(found) > 6 else ""
+    return (
+        f"{rec.source}: holds {len(found)} motions separated by rest of at least "
+        f"{MIN_REST_S:g} s ({spans}{more}); if each is a demonstration, import them one by "
+        "one with --split"
+    )
+
+
+def _chosen_motions(
+    args: argparse.Namespace, rec: Recording, pieces: list[Recording]
+) -> list[Recording]:
+    """``--motions``: the pieces kept (1-based), all by default; an index beyond them is
+    refused naming how many there are."""
+    if args.motions is None:
+        return pieces
+    wanted = [int(v) for v in split_list(args.motions) or []]
+    bad = [k for k in wanted if not 1 <= k <= len(pieces)]
+    if bad or not wanted:
+        spans = "; ".join(
+            f"{p.metadata['motion']['index']}: {p.metadata['motion']['from_s']:.4g}–"
+            f"{p.metadata['motion']['to_s']:.4g} s"
+            for p in pieces
+        )
+        raise InvalidInputError(
+            f"--motions {args.motions}: {rec.source} holds {len(pieces)} motion(s) between "
+            f"rests of at least {args.split:g} s ({spans}); give indices from 1 to {len(pieces)}"
+        )
+    return [pieces[k - 1] for k in dict.fromkeys(wanted)]
 
 
 def _import_checked(
-    args: argparse.Namespace, task: Task, scenes: list[Scene] | None, path: Path
+    args: argparse.Namespace,
+    task: Task,
+    scenes: list[Scene] | None,
+    path: Path,
+    rec: Recording,
+    name: str,
 ) -> dict:
-    src = str(path)
-    rec = read_recording(path, **_reader_options(args, task, path))
-    scene = scene_for(scenes, path.stem, str(path)) if scenes else None
+    src = rec.source
+    scene = scene_for(scenes, name, src) if scenes else None
     y = task.environment(scene)
     pb = task.problem()
     includes: Any = {"auto": "auto", "yes": True, "no": False}[args.includes_start]
@@ -347,7 +408,7 @@ def _import_checked(
         rec,
         pb,
         y,
-        name=path.stem,
+        name=name,
         method=args.method,
         includes_start=includes,
         trim_rest=not args.no_trim,
@@ -364,7 +425,7 @@ def _import_checked(
         raise deg
     meta = demo.metadata["recording"]
     out = Path(args.output)
-    dest = out if (len(args.recordings) == 1 and out.suffix == ".npz") else out / f"{path.stem}.npz"
+    dest = out if (len(args.recordings) == 1 and out.suffix == ".npz") else out / f"{name}.npz"
     # the task it was imported for (paths relative to the file): ikkt show draws its scene
     demo.metadata["task"] = task.to_dict(dest.resolve().parent)
     demo.save(dest)
@@ -373,7 +434,8 @@ def _import_checked(
         task.with_horizon(demo.T, float(demo.tau or pb.tau)).problem() if own else pb
     )
     return {
-        "recording": str(path),
+        "recording": src,
+        "motion": rec.metadata.get("motion"),
         "demonstration": str(dest),
         "scene": None if scene is None else scene.name,
         "max_violation": report.max_violation,
@@ -437,13 +499,19 @@ def _trim_text(r: dict[str, Any]) -> str:
 
 
 def _import(args: argparse.Namespace) -> Outcome:
+    if args.motions is not None and args.split is None:
+        raise InvalidInputError(
+            "--motions chooses among the motions that --split cuts a recording into: give "
+            "--split too"
+        )
     task = load_task(args.task)
     note_size(f"T = {task.horizon.T} steps")
     scenes = load_scenes(args.env) if args.env else None
     with all_or_nothing():  # a recording that fails leaves no demonstration of the others
         rows = [
-            _import_one(args, task, scenes, r)
+            row
             for r in progress.track(args.recordings, "recordings", unit="file")
+            for row in _import_one(args, task, scenes, r)
         ]
     return 0, {"demonstrations": rows}, "\n".join(_import_text(r) for r in rows)
 
@@ -589,6 +657,10 @@ def _inspect_recording(path: Path) -> tuple[dict[str, Any], str]:
         )
     if rec.ignored_columns:
         text += f"\n  ignored columns: {', '.join(rec.ignored_columns)}"
+    found = find_motions(rec)
+    facts["motions"] = [[float(rec.t[m.first]), float(rec.t[m.last])] for m in found]
+    if len(found) > 1:
+        text += f"\n  {_several_motions(rec, found).split(': ', 1)[1]}"
     text += f"\n  noise σ̂ per column (from high-order differences): {fmt_vec(sigma, 2)}"
     if np.any(step > 1e-9):  # not a file's last digit
         text += f"\n  readings are encoder counts: step {fmt_vec(step, 2)}"
@@ -674,6 +746,22 @@ def _import_parser(sub: Any) -> None:
         "task's problem for it); error refuses it",
     )
     p.add_argument("--prefix", choices=["rest", "extrapolate"], default="rest")
+    p.add_argument(
+        "--split",
+        type=positive_float,
+        nargs="?",
+        const=MIN_REST_S,
+        metavar="SECONDS",
+        help="a recording holds several motions (a teaching session): cut it at rests of at "
+        f"least SECONDS (default {MIN_REST_S:g}) into one demonstration per motion, "
+        "OUT/STEM_1.npz, OUT/STEM_2.npz, ... (scenes named STEM_1, STEM_2, ...)",
+    )
+    p.add_argument(
+        "--motions",
+        metavar="LIST",
+        help="with --split: the motions to keep, 1-based, comma separated (e.g. 1,3,5 leaves "
+        "out the returns to the start)",
+    )
     p.add_argument(
         "--filter",
         type=reading_filter_arg,

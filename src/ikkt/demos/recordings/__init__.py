@@ -26,17 +26,22 @@ from ._clock import time_model
 from ._convert import interpolation_matrix, to_demonstration
 from ._csv import read_csv, time_column_unit
 from ._rest import noise_sigma
+from ._split import MIN_REST_S, Motion, find_motions, split_motions
 
 __all__ = [
+    "MIN_REST_S",
+    "Motion",
     "ReadingFilter",
     "Recording",
     "RecordingError",
     "degrees_error",
+    "find_motions",
     "interpolation_matrix",
     "noise_sigma",
     "read_bag",
     "read_csv",
     "read_recording",
+    "split_motions",
     "time_column_unit",
     "time_model",
     "to_demonstration",

@@ -88,10 +88,10 @@ class TimedSamples:
             reading — its rounding error repeats with the count.
         ar: ``(n,)`` the noise's lag-1 autocorrelation per joint from sample to sample, or
             ``None`` (white): the residual is prewhitened, ``(r_i − φ r_{i−1})/√(1 − φ²)``
-            after its first sample, so that noise correlated as an AR(1) process (noise
-            through a first-order low-pass) is compared as independent innovations of the same
-            variance. Readings whose motion is filtered too are not modelled by it (declare
-            the filter: :attr:`filter`).
+            after its first sample (``φ^g`` for ``φ`` across ``g`` ticks of a gap), so that
+            noise correlated as an AR(1) process (noise through a first-order low-pass) is
+            compared as independent innovations of the same variance. Readings whose motion
+            is filtered too are not modelled by it (declare the filter: :attr:`filter`).
         filter: the filter the recorder applied to its readings — motion and noise —
             (declared at import, :class:`~ikkt.demos.filters.ReadingFilter`, its rate set), or
             ``None``: the motion is evaluated on the filter's grid (its rate, from its settling
@@ -103,9 +103,9 @@ class TimedSamples:
             (added after the filter), NaN elsewhere; or ``None``. On those joints the residual
             is whitened with the best linear predictor of that noise
             (:func:`~ikkt.demos.filters.predictor`, of order at most :data:`NOISE_ORDER` and
-            while its error holds :data:`V_MIN` of the variance) in place of :attr:`ar`,
-            per run of consecutive samples (:attr:`_gaps`: samples lost or left out as
-            glitches start a new run).
+            while its error holds :data:`V_MIN` of the variance) in place of :attr:`ar`;
+            after a gap (:attr:`_gaps`: samples lost, or left out as glitches) by the best
+            predictor from the samples before it at their ticks.
     """
 
     times: Array
