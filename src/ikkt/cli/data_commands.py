@@ -746,6 +746,14 @@ def _import_parser(sub: Any) -> None:
         "task's problem for it); error refuses it",
     )
     p.add_argument("--prefix", choices=["rest", "extrapolate"], default="rest")
+    _recorder_args(p)
+    add_json(p)
+    p.set_defaults(func=command(_import))
+
+
+def _recorder_args(p: Any) -> None:
+    """``ikkt import``'s options about how the recorder recorded: a session of several
+    motions (``--split``, ``--motions``), the filter it applied (``--filter``)."""
     p.add_argument(
         "--split",
         type=positive_float,
@@ -771,8 +779,6 @@ def _import_parser(sub: Any) -> None:
         "(Butterworth of order N), :zero-phase for forward-backward smoothing (motion capture), "
         ":rate=HZ when it ran at another rate than the recording's; e.g. butter4:6:zero-phase",
     )
-    add_json(p)
-    p.set_defaults(func=command(_import))
 
 
 def register(sub: Any) -> None:
