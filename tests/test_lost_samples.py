@@ -6,8 +6,8 @@ look 16 ms off that line: the recording was read at its jittered stamps ("stamps
 robust learning said "no θ explains" (χ²/dof 5.1 on a Kinova reach) and advised
 ``--timing uniform``, which would have put every sample after the gap 30 ms early. Noise through a
 declared filter was whitened as if the samples were consecutive: after a gap its predictor read
-the wrong samples (a 2nd-order Butterworth at 20 Hz read at 500 Hz: innovation variance 1.8e4×,
-θ 258 % off, χ²/dof 1.6e5 with 2 % of the messages lost). Now the import finds the ticks
+the wrong samples (a 2nd-order Butterworth at 20 Hz read at 500 Hz: innovation variance 1.8e4×;
+with 2 % of the messages lost θ 322 % off, χ²/dof 1.4e5 in the sensor study's median). Now the import finds the ticks
 (:func:`ikkt.demos.recordings._clock.sample_ticks`), and learning whitens across gaps.
 """
 
@@ -189,7 +189,7 @@ def test_filtered_readings_with_lost_messages_are_explained() -> None:
     """Readings through a 2nd-order Butterworth at 20 Hz (declared) at 500 Hz, 2 % of the
     messages lost and 40 ms in a row, stamps jittered by ±0.4 ms: read at their ticks and
     whitened across the gaps, noise explains the fit and θ is within a few percent (before:
-    χ²/dof 1.6e5, θ 258 % off)."""
+    χ²/dof 1.4e5, θ 322 % off, the sensor study's median)."""
     pb, demos = _lossy_recordings(500.0, 3, "butter2:20")
     assert all(d.metadata["recording"]["timing"] == "uniform" for d in demos)
     assert all(d.metadata["recording"]["lost_samples"] > 10 for d in demos)
