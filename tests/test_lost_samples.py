@@ -7,8 +7,9 @@ robust learning said "no θ explains" (χ²/dof 5.1 on a Kinova reach) and advis
 ``--timing uniform``, which would have put every sample after the gap 30 ms early. Noise through a
 declared filter was whitened as if the samples were consecutive: after a gap its predictor read
 the wrong samples (a 2nd-order Butterworth at 20 Hz read at 500 Hz: innovation variance 1.8e4×;
-with 2 % of the messages lost θ 322 % off, χ²/dof 1.4e5 in the sensor study's median). Now the import finds the ticks
-(:func:`ikkt.demos.recordings._clock.sample_ticks`), and learning whitens across gaps.
+with 2 % of the messages lost θ 322 % off, χ²/dof 1.4e5 in the sensor study's median). Now the
+import finds the ticks (:func:`ikkt.demos.recordings._clock.sample_ticks`), and learning
+whitens across gaps. Rows of a CSV with empty joint cells are samples not recorded.
 """
 
 from __future__ import annotations
@@ -237,3 +238,37 @@ def test_cli_simulates_lost_samples_and_imports_them_at_their_ticks(
     bad = ["simulate", str(tmp_path / "task.toml"), "--env", str(tmp_path / "scenes.toml")]
     assert main([*bad, "--lose", "0.7", "-o", str(tmp_path / "x")]) == 2
     assert "share of samples lost must be in [0, 0.5]" in capsys.readouterr().err
+
+
+def test_rows_with_empty_joint_cells_are_samples_not_recorded(tmp_path: Path) -> None:
+    """A CSV that joins two topics (as PlotJuggler exports them): rows of the other topic have
+    empty joint cells. They are left out with a warning; the joint samples keep their
+    times, and a lost one is found on the clock. ``empty_cells="error"`` refuses them; a joint
+    empty on every row is an error."""
+    from ikkt.demos.recordings import RecordingError, read_csv
+
+    t = 0.01 * np.arange(40)
+    lines = ["time,j1,j2,gripper"]
+    for i, v in enumerate(t):
+        if i != 17:  # one joint sample lost
+            lines.append(f"{v:.4f},{np.sin(v):.6f},{np.cos(v):.6f},")
+        if i % 10 == 3:  # the gripper's own topic, at its own times
+            lines.append(f"{v + 0.004:.4f},,,0.04")
+    path = tmp_path / "joined.csv"
+    path.write_text("\n".join(lines) + "\n")
+    rec = read_csv(path, joints=["j1", "j2"])
+    assert rec.K == 39
+    assert any(
+        "left out 4 of 43 sample(s) with an empty or NaN joint value" in w for w in rec.warnings
+    )
+    _, facts = time_model(rec.t)
+    assert facts["timing"] == "uniform" and facts["lost_samples"] == 1
+    with pytest.raises(RecordingError, match=r"line 6, column 'j1' is empty"):
+        read_csv(path, joints=["j1", "j2"], empty_cells="error")
+    with pytest.raises(RecordingError, match="every sample has a joint that is empty or NaN"):
+        read_csv(path, joints=["j1", "gripper"])
+    (tmp_path / "never.csv").write_text("time,j1,j2\n0,1,\n0.01,2,\n0.02,3,\n")
+    with pytest.raises(RecordingError, match=r"joint\(s\) \['j2'\] are empty or NaN"):
+        read_csv(tmp_path / "never.csv")
+    with pytest.raises(RecordingError, match="empty_cells must be 'skip' or 'error'"):
+        read_csv(path, joints=["j1"], empty_cells="fill")

@@ -347,8 +347,16 @@ def _bad(kind: str) -> tuple[bytes, list[str], dict]:
         "only_comments": ("# nothing\n# here\n", ["empty"], {}),
         "no_header": (text(L[1:]), ["line 1", "header"], {}),
         "header_only": (L[0], ["no data rows"], {}),
-        "nan_cell": (text([*L[:3], with_cell(3, 3, "nan"), *L[4:]]), ["line 4", repr(J[2])], {}),
-        "empty_cell": (text([*L[:3], with_cell(3, 3, ""), *L[4:]]), ["line 4", repr(J[2])], {}),
+        "nan_cell": (
+            text([*L[:3], with_cell(3, 3, "nan"), *L[4:]]),
+            ["line 4", repr(J[2])],
+            {"empty_cells": "error"},
+        ),
+        "empty_cell": (
+            text([*L[:3], with_cell(3, 3, ""), *L[4:]]),
+            ["line 4", repr(J[2])],
+            {"empty_cells": "error"},
+        ),
         "text_cell": (text([*L[:2], with_cell(2, 5, "oops"), *L[3:]]), ["line 3", repr(J[4])], {}),
         "time_backwards": (text([L[0], L[1], L[3], L[2], *L[4:]]), ["backwards", "line 4"], {}),
         "same_time": (text([*L[:3], with_cell(3, 0, cells(2)[0]), *L[4:]]), ["same time"], {}),

@@ -203,3 +203,18 @@ def test_missing_rosbags_extra_names_the_install_command(tmp_path, monkeypatch) 
     with pytest.raises(RecordingError, match=r"x: reading ROS bags .*pip install 'ikkt\[bags\]'"):
         read_recording(path)
     assert Path(path).is_dir()
+
+
+def test_a_message_with_a_nan_position_is_a_sample_not_recorded(csv_demo, tmp_path) -> None:
+    """A driver that publishes NaN for a joint it could not read: that message is left out
+    with a warning naming it, the others import as before (the timing finds the lost tick)."""
+    pb, y, _ = reach()
+    msgs = _messages()
+    log_ns, stamp, names, pos = msgs[7]
+    msgs[7] = (log_ns, stamp, names, [np.nan, *pos[1:]])
+    rec = read_bag(write_bag(tmp_path / "nan.bag", "ros1", {TOPIC: msgs}))
+    assert rec.K == len(msgs) - 1
+    assert any("left out 1 of" in w and "message 7 on /joint_states" in w for w in rec.warnings)
+    demo = to_demonstration(rec, pb, y)
+    assert demo.metadata["recording"]["lost_samples"] == 1
+    np.testing.assert_allclose(demo.x, csv_demo.x, atol=2e-3)  # linear across the lost step

@@ -497,7 +497,7 @@ class Demonstration:
         """
         from .recordings import read_csv, time_column_unit  # recordings build on this module
         from .recordings._clock import time_model
-        from .recordings._csv import csv_columns
+        from .recordings._table import csv_columns
 
         p = Path(path)
         if not p.is_file():
@@ -505,7 +505,8 @@ class Demonstration:
             raise DemonstrationError(f"demonstration file {str(p)!r} {state}")
         header = csv_columns(p)  # the reader's own header: after a BOM and # comment lines
         has_time = any(time_column_unit(c)[0] for c in header)
-        rec = read_csv(p) if has_time else read_csv(p, rate=1.0)
+        opts: dict[str, Any] = {} if has_time else {"rate": 1.0}
+        rec = read_csv(p, empty_cells="error", **opts)  # a demonstration holds every value
         if rec.ignored_columns:
             raise DemonstrationError(
                 f"{str(p)!r}: non-numeric cells in column(s) {list(rec.ignored_columns)}; a "

@@ -23,6 +23,7 @@ from ._base import (
     degrees_error,
     locked_joints,
     order_samples,
+    without_empty_rows,
 )
 
 JOINT_STATE_TYPES = ("sensor_msgs/msg/JointState", "sensor_msgs/JointState")
@@ -219,6 +220,15 @@ def _default_joints(msgs: list[_Msg]) -> list[str]:
     return []  # pragma: no cover
 
 
+def _wanted(msgs: list[_Msg], joints: Sequence[str] | None, robot: Robot | None) -> list[str]:
+    """The joints to read: ``joints``, else ``robot``'s, else what most messages carry."""
+    if isinstance(joints, str):
+        return [joints]
+    if joints is not None:
+        return list(joints)
+    return list(robot.joint_names) if robot is not None else _default_joints(msgs)
+
+
 def _to_recording(
     msgs: list[_Msg],
     src: str,
@@ -227,15 +237,7 @@ def _to_recording(
     robot: Robot | None,
     time_source: TimeSource,
 ) -> Recording:
-    if isinstance(joints, str):
-        joints = [joints]
-    want = (
-        list(joints)
-        if joints is not None
-        else list(robot.joint_names)
-        if robot is not None
-        else _default_joints(msgs)
-    )
+    want = _wanted(msgs, joints, robot)
     seen: dict[str, None] = {}
     for m in msgs:
         seen.update(dict.fromkeys(m.names))
@@ -269,6 +271,10 @@ def _to_recording(
     ns = [m.log_ns if use_log else m.stamp_ns for m in rows]
     t0 = min(ns)
     rel = np.array([v - t0 for v in ns], dtype=np.float64) * 1e-9
+    skipped = len(msgs) - len(rows)  # without all the joints
+    rel, q, rows, unrecorded = without_empty_rows(
+        rel, q, rows, want, src, lambda m: f"message {m.index} on {topic}"
+    )
     t, q, dropped = order_samples(
         rel, q, src, lambda i: f"message {rows[i].index} on {topic}", sort=True
     )
@@ -287,15 +293,21 @@ def _to_recording(
     )
     if time_source == "auto" and zero:
         rec.warn(f"{src}: {zero} message(s) on {topic} have no header stamp; using log time")
-    skipped = len(msgs) - len(rows)
-    if skipped:
-        rec.warn(
-            f"{src}: skipped {skipped} of {len(msgs)} message(s) on {topic} without positions "
-            f"for all of {asked} (e.g. a gripper published separately)"
-        )
+    _skipped(rec, topic, len(msgs), skipped, asked)
+    if unrecorded:
+        rec.warn(unrecorded)
     if dropped:
         rec.warn(f"{src}: dropped {dropped} repeated message(s) on {topic} (same stamp, values)")
     deg = degrees_error(rec.q, rec.joint_names, src, robot)
     if deg is not None:
         rec.warn(deg)
     return rec
+
+
+def _skipped(rec: Recording, topic: str, total: int, skipped: int, asked: list[str]) -> None:
+    """Warn about the messages skipped for lacking one of the ``asked`` joints."""
+    if skipped > 0:
+        rec.warn(
+            f"{rec.source}: skipped {skipped} of {total} message(s) on {topic} without "
+            f"positions for all of {asked} (e.g. a gripper published separately)"
+        )

@@ -6,7 +6,7 @@ import logging
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -54,9 +54,11 @@ __all__ = [
     "degrees_error",
     "locked_joints",
     "order_samples",
+    "without_empty_rows",
     "prismatic_mask",
 ]
 
+T_ = TypeVar("T_")
 log = logging.getLogger("ikkt.recordings")
 Array = NDArray[np.float64]
 
@@ -291,3 +293,39 @@ def degrees_error(
         hint="read the file with degrees=True",
         cli_hint="import it with --degrees",
     )
+
+
+def without_empty_rows(
+    t: Array,
+    q: Array,
+    rows: list[T_],
+    used: Sequence[str],
+    src: str,
+    label: Callable[[T_], str],
+) -> tuple[Array, Array, list[T_], str | None]:
+    """The samples without a NaN joint value (an empty cell, a NaN position: samples not
+    recorded), their ``rows`` (line numbers, messages), and the warning that says how many
+    were left out (``None``: none; ``label`` names a row); a joint with no value on any row,
+    or no row with every joint, is an error."""
+    empty = np.isnan(q)
+    if not np.any(empty):
+        return t, q, rows, None
+    never = [c for c, e in zip(used, empty.T, strict=True) if np.all(e)]
+    if never or np.all(np.any(empty, axis=1)):
+        what = f"joint(s) {never} are" if never else "every sample has a joint that is"
+        raise RecordingError(
+            f"{src}: {what} empty or NaN: no sample of all the joints; choose the joints "
+            "(joints=[...]) or fill the values",
+            path=src,
+            column=never[0] if never else None,
+        )
+    gone = np.any(empty, axis=1)
+    first = ", ".join(label(rows[i]) for i in np.flatnonzero(gone)[:5])
+    more = ", ..." if np.count_nonzero(gone) > 5 else ""
+    keep = ~gone
+    note = (
+        f"{src}: left out {np.count_nonzero(gone)} of {gone.size} sample(s) with an empty or NaN "
+        f"joint value ({first}{more}): samples the recorder did not record (a row of "
+        "another topic, a missed value)"
+    )
+    return t[keep], q[keep], [v for v, k in zip(rows, keep, strict=True) if k], note

@@ -22,12 +22,9 @@ Rules (docs/recordings.md has them with examples):
 
 from __future__ import annotations
 
-import codecs
-import csv
 import math
 import re
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -41,8 +38,17 @@ from ._base import (
     locked_joints,
     log,
     order_samples,
+    without_empty_rows,
 )
 from ._base import prismatic_mask as _prismatic_mask
+from ._table import (
+    DELIM_NAMES,
+    Table,
+    empty_cells_option,
+    load_table,
+    numeric_column,
+    parse_columns,
+)
 
 UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 _UNIT_WORDS = {
@@ -60,17 +66,6 @@ _TIME_RE = re.compile(
 )
 _PAIR_SEC = re.compile(r"^(?P<p>.*?)(?:secs|sec)$")
 _INT_RE = re.compile(r"^[+-]?\d+$")
-_DELIMITERS = ("\t", ";", ",", "|")
-_SNIFF_ROWS = 50
-_DELIM_NAMES: dict[str | None, str | None] = {"\t": "tab", None: "whitespace"}
-
-
-@dataclass
-class _Table:
-    names: list[str]
-    rows: list[list[str]]
-    lines: list[int]  # file line number of each row
-    delimiter: str | None
 
 
 def time_column_unit(name: str) -> tuple[bool, str | None]:
@@ -92,6 +87,7 @@ def read_csv(
     delimiter: str | None = None,
     degrees: bool | Sequence[str] = False,
     rate: float | None = None,
+    empty_cells: str = "skip",
 ) -> Recording:
     """Read a recording from a CSV/TSV file with a header row (rules: the module docstring).
 
@@ -109,6 +105,10 @@ def read_csv(
         degrees: ``True``: the joint columns are in degrees (with ``robot``: all but its
             prismatic joints); or the names of the columns in degrees.
         rate: sampling rate [Hz] of a file without a time column (rows evenly spaced).
+        empty_cells: ``"skip"``: a row with an empty or NaN cell in a joint column is a
+            sample the recorder did not record (a row of another topic in a CSV that joins
+            several, as PlotJuggler exports them; a missed value): left out, with a warning
+            naming how many and the first lines; ``"error"``: refused.
 
     Returns:
         The :class:`Recording` (times relative to the first row, values in rad/m).
@@ -116,8 +116,9 @@ def read_csv(
     Raises:
         RecordingError: the file is missing, not text, has no header or no rows, a row with
             the wrong number of fields, a missing/ambiguous time column, a missing joint
-            column, a non-numeric, empty or NaN cell in a used column, or times that go
-            backwards. The message names the file, the line and the column and says the fix.
+            column, a non-numeric or infinite cell in a used column, an empty or NaN time or
+            (``empty_cells="error"``, or every row) joint cell, or times that go backwards.
+            The message names the file, the line and the column and says the fix.
     """
     p = Path(path)
     src = str(p)
@@ -125,36 +126,29 @@ def read_csv(
         raise RecordingError(
             f"{src}: time_unit must be one of {sorted(UNITS)}, got {time_unit!r}", path=src
         )
-    table = _load_table(p, delimiter)
-    columns = _parse_columns(table, src)
+    table = load_table(p, delimiter)
+    columns = parse_columns(table, src)
     time_names, t_rel, t_start, unit = _time_axis(table, columns, src, time_column, time_unit, rate)
     used = _joint_columns(table, columns, src, joints, robot, set(time_names))
     converted = _degree_columns(used, robot, degrees, src)
     used += _locked_columns(table, columns, joints, robot, used, time_names)
-    q = np.column_stack([_numeric(columns, table, c, src) for c in used])
+    skip = empty_cells_option(empty_cells, src)
+    t, q, dropped, missing = _samples(table, columns, src, used, converted, t_rel, skip)
     ignored = tuple(c for c in table.names if c not in used and c not in time_names)
-    for c in converted:
-        q[:, used.index(c)] = np.deg2rad(q[:, used.index(c)])
-    t, q, dropped = order_samples(t_rel, q, src, lambda i: f"line {table.lines[i]}")
-    rec = Recording(
-        t,
-        q,
-        tuple(used),
-        source=src,
-        t_start=t_start,
-        ignored_columns=ignored,
-        metadata={
-            "format": "csv",
-            "delimiter": _DELIM_NAMES.get(table.delimiter, table.delimiter),
-            "time_column": "+".join(time_names) if time_names else None,
-            "time_unit": unit,
-            "degrees_converted": converted,
-        },
-    )
+    meta = {
+        "format": "csv",
+        "delimiter": DELIM_NAMES.get(table.delimiter, table.delimiter),
+        "time_column": "+".join(time_names) if time_names else None,
+        "time_unit": unit,
+        "degrees_converted": converted,
+    }
+    rec = Recording(t, q, tuple(used), src, t_start, ignored, metadata=meta)
     if ignored:
         log.info("%s: columns not read as joints: %s", src, list(ignored))
     if dropped:
         rec.warn(f"{src}: dropped {dropped} repeated row(s) (same time, same values)")
+    if missing:
+        rec.warn(missing)
     if time_names:
         _check_time_steps(rec, time_names, unit)
     if not converted:
@@ -164,208 +158,25 @@ def read_csv(
     return rec
 
 
-def csv_columns(path: str | Path, delimiter: str | None = None) -> list[str]:
-    """The column names of a CSV file, found as :func:`read_csv` finds them (a BOM, ``#``
-    comment lines and a ``# name,...`` header line; the module docstring).
-
-    Raises:
-        RecordingError: as :func:`read_csv` for a file it cannot read as a table.
-    """
-    return _load_table(Path(path), delimiter).names
-
-
-# ---------------------------------------------------------------------------------- text
-def _decode(p: Path) -> str:
-    src = str(p)
-    if not p.exists():
-        raise RecordingError(f"{src}: no such file", path=src)
-    if p.is_dir():
-        raise RecordingError(
-            f"{src} is a folder, not a CSV file (a ROS 2 bag folder is read with read_bag)",
-            path=src,
-        )
-    data = p.read_bytes()
-    enc = "utf-16" if data[:2] in (codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE) else "utf-8-sig"
-    try:
-        return data.decode(enc)
-    except UnicodeDecodeError as exc:
-        line = data.count(b"\n", 0, exc.start) + 1
-        raise RecordingError(
-            f"{src}: line {line} is not valid {'UTF-16' if enc == 'utf-16' else 'UTF-8'} "
-            f"text (byte {data[exc.start]:#04x} at offset {exc.start}); save the file as "
-            "UTF-8 (e.g. `iconv -f latin1 -t utf-8`)",
-            path=src,
-        ) from None
-
-
-def _split(line: str, delimiter: str | None) -> list[str]:
-    return _split_all([line], delimiter)[0]
-
-
-def _split_all(lines: list[str], delimiter: str | None) -> list[list[str]]:
-    """Fields of each line (``None``: runs of whitespace); quotes as in the csv module."""
-    if delimiter is None:
-        return [line.split() for line in lines]
-    quoted = any('"' in line for line in lines)
-    if not quoted:  # the common case, much faster than csv.reader
-        return [[c.strip() for c in line.split(delimiter)] for line in lines]
-    return [[c.strip() for c in next(csv.reader([line], delimiter=delimiter))] for line in lines]
-
-
-def _load_table(p: Path, delimiter: str | None) -> _Table:
-    src = str(p)
-    entries: list[tuple[int, str]] = []
-    comment: tuple[int, str] | None = None
-    for no, raw in enumerate(_decode(p).splitlines(), 1):
-        s = raw.strip()
-        if not s:
-            continue
-        if s.startswith("#"):
-            if not entries:
-                comment = (no, s[1:].strip())
-            continue
-        entries.append((no, raw))
-    if not entries:
-        raise RecordingError(
-            f"{src}: the file is empty (no header row, no data); a recording needs a header "
-            "row naming the columns (time, then joints) and one row per sample",
-            path=src,
-        )
-    delim = _pick_delimiter(src, entries, delimiter)
-    header = _split(entries[0][1], delim)
-    body = entries[1:]
-    if all(_is_number(c) for c in header):
-        if comment is not None and len(_split(comment[1], delim)) == len(header):
-            cand = _split(comment[1], delim)
-            if not all(_is_number(c) for c in cand):
-                header, body = cand, entries
-        if body is not entries:
-            raise RecordingError(
-                f"{src}: line {entries[0][0]} holds numbers, not column names; the first row "
-                "must be a header naming the columns (e.g. time,joint1,joint2,...)",
-                path=src,
-            )
-    rows = _split_all([raw for _, raw in body], delim)
-    lines = [no for no, _ in body]
-    if header and header[-1] == "" and all(r and r[-1] == "" for r in rows):
-        header, rows = header[:-1], [r[:-1] for r in rows]  # trailing delimiter on every line
-    for i, name in enumerate(header):
-        if not name:
-            raise RecordingError(
-                f"{src}: column {i + 1} of the header (line {entries[0][0]}) has no name; name "
-                "every column",
-                path=src,
-            )
-    dup = sorted({c for c in header if header.count(c) > 1})
-    if dup:
-        raise RecordingError(
-            f"{src}: column name(s) {dup} appear more than once in the header; rename them",
-            path=src,
-            column=dup[0],
-        )
-    for r, no in zip(rows, lines, strict=True):
-        if len(r) != len(header):
-            raise RecordingError(
-                f"{src}: line {no} has {len(r)} fields but the header has {len(header)} "
-                f"(delimiter {_DELIM_NAMES.get(delim, delim)!r})",
-                path=src,
-                hint="fix the line or give delimiter=",
-                cli_hint="fix the line or give ikkt import --delimiter",
-            )
-    if not rows:
-        raise RecordingError(
-            f"{src}: no data rows after the header; the recording is empty", path=src
-        )
-    return _Table(header, rows, lines, delim)
-
-
-def _pick_delimiter(src: str, entries: list[tuple[int, str]], given: str | None) -> str | None:
-    if given is not None:
-        if given in ("whitespace", " "):
-            return None
-        if len(given) != 1:
-            raise RecordingError(
-                f"{src}: delimiter must be one character or 'whitespace', got {given!r}", path=src
-            )
-        return given
-    sample = [raw for _, raw in entries[: _SNIFF_ROWS + 1]]
-    for d in (*_DELIMITERS, None):
-        counts = {len(_split(raw, d)) for raw in sample}
-        if len(counts) == 1 and counts.pop() >= 2:
-            return d
-    for d in (*_DELIMITERS, None):  # one column, or inconsistent lines: the header's split
-        if len(_split(sample[0], d)) >= 2:
-            return d
-    return ","
-
-
-def _is_number(cell: str) -> bool:
-    return _to_float(cell) is not None
-
-
-def _to_float(cell: str, decimal_comma: bool = False) -> float | None:
-    s = cell.strip()
-    if decimal_comma and s.count(",") == 1 and "." not in s:
-        s = s.replace(",", ".")
-    if not s:
-        return None
-    try:
-        return float(s)
-    except ValueError:
-        return None
-
-
-# ---------------------------------------------------------------------------------- columns
-def _parse_columns(table: _Table, src: str) -> dict[str, Array | str]:
-    """Per column: float values (NaN where empty), or ``"text"`` when no cell is a number."""
-    out: dict[str, Array | str] = {}
-    comma = table.delimiter != ","
-    for c, name in enumerate(table.names):
-        cells = [r[c] for r in table.rows]
-        if not comma or not any("," in x for x in cells):
-            try:  # fast path: every cell a number
-                out[name] = np.array(cells, dtype=np.float64)
-                continue
-            except ValueError:
-                pass
-        vals = [_to_float(x, comma) for x in cells]
-        if all(v is None for v in vals) and any(x.strip() for x in cells):
-            out[name] = "text"
-            continue
-        for i, (x, v) in enumerate(zip(cells, vals, strict=True)):
-            if v is None and x.strip():
-                raise RecordingError(
-                    f"{src}: line {table.lines[i]}, column {name!r}: {x!r} is not a number",
-                    path=src,
-                    column=name,
-                    hint="fix the cell, or choose the joint columns with joints=[...]",
-                    cli_hint="fix the cell, or choose the joint columns with ikkt import --joints",
-                )
-        out[name] = np.array([math.nan if v is None else v for v in vals], dtype=np.float64)
-    return out
-
-
-def _numeric(columns: dict[str, Array | str], table: _Table, name: str, src: str) -> Array:
-    col = columns[name]
-    if isinstance(col, str):
-        raise RecordingError(
-            f"{src}: column {name!r} holds text, not numbers (line {table.lines[0]}: "
-            f"{table.rows[0][table.names.index(name)]!r}); choose numeric joint columns",
-            path=src,
-            column=name,
-        )
-    bad = np.flatnonzero(~np.isfinite(col))
-    if bad.size:
-        i = int(bad[0])
-        cell = table.rows[i][table.names.index(name)]
-        what = "is empty" if not cell.strip() else f"is {cell!r}"
-        raise RecordingError(
-            f"{src}: line {table.lines[i]}, column {name!r} {what} (NaN/inf); fill the gap or "
-            "cut the rows, a recording needs every value",
-            path=src,
-            column=name,
-        )
-    return col
+def _samples(
+    table: Table,
+    columns: dict[str, Array | str],
+    src: str,
+    used: list[str],
+    converted: list[str],
+    t_rel: Array,
+    skip: bool,
+) -> tuple[Array, Array, int, str | None]:
+    """The joint values of the ``used`` columns (``converted`` from degrees) in time order:
+    ``(t, q, rows dropped as repeated, the warning about rows left out as not recorded)``."""
+    q = np.column_stack([numeric_column(columns, table, c, src, gaps=skip) for c in used])
+    for c in converted:
+        q[:, used.index(c)] = np.deg2rad(q[:, used.index(c)])
+    t_rel, q, lines, missing = without_empty_rows(
+        t_rel, q, table.lines, used, src, lambda v: f"line {v}"
+    )
+    t, q, dropped = order_samples(t_rel, q, src, lambda i: f"line {lines[i]}")
+    return t, q, dropped, missing
 
 
 def _find_time(names: list[str], src: str) -> tuple[list[str], str | None]:
@@ -394,7 +205,7 @@ def _find_time(names: list[str], src: str) -> tuple[list[str], str | None]:
 
 
 def _time_axis(
-    table: _Table,
+    table: Table,
     columns: dict[str, Array | str],
     src: str,
     time_column: str | None,
@@ -434,7 +245,7 @@ def _time_axis(
             hint="drop rate= (or the column)",
             cli_hint="drop --rate (or the column)",
         )
-    vals = [_numeric(columns, table, c, src) for c in names]
+    vals = [numeric_column(columns, table, c, src) for c in names]
     idx = [table.names.index(c) for c in names]
     cells = [[r[i].strip() for r in table.rows] for i in idx]
     exact = all(_INT_RE.match(x) for col in cells for x in col)
@@ -479,7 +290,7 @@ def _check_time_steps(rec: Recording, names: list[str], unit: str | None) -> Non
 
 
 def _joint_columns(
-    table: _Table,
+    table: Table,
     columns: dict[str, Array | str],
     src: str,
     joints: Sequence[str] | None,
@@ -525,7 +336,7 @@ def _joint_columns(
 
 
 def _locked_columns(
-    table: _Table,
+    table: Table,
     columns: dict[str, Array | str],
     joints: Sequence[str] | None,
     robot: Robot | None,
