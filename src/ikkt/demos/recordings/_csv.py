@@ -18,6 +18,10 @@ Rules (docs/recordings.md has them with examples):
   unit comes from ``time_unit``, else from the name, else from the first value's magnitude:
   ≥ 1e17 → ns, ≥ 1e14 → µs, ≥ 1e11 → ms (epoch clocks), otherwise seconds. A file without a
   time column needs ``rate`` [Hz].
+* **Empty cells**: a row with an empty or NaN joint cell is a sample not recorded, left out
+  with a warning (``empty_cells="error"`` refuses it).
+* **``rostopic echo -p`` tables** of a ``JointState`` topic are read as its messages
+  (:mod:`._rostopic`).
 """
 
 from __future__ import annotations
@@ -41,6 +45,7 @@ from ._base import (
     without_empty_rows,
 )
 from ._base import prismatic_mask as _prismatic_mask
+from ._rostopic import joint_state_table
 from ._table import (
     DELIM_NAMES,
     Table,
@@ -127,6 +132,9 @@ def read_csv(
             f"{src}: time_unit must be one of {sorted(UNITS)}, got {time_unit!r}", path=src
         )
     table = load_table(p, delimiter)
+    echoed = joint_state_table(table)  # rostopic echo -p of a JointState topic
+    if echoed is not None:
+        table = echoed[0]
     columns = parse_columns(table, src)
     time_names, t_rel, t_start, unit = _time_axis(table, columns, src, time_column, time_unit, rate)
     used = _joint_columns(table, columns, src, joints, robot, set(time_names))
@@ -135,8 +143,9 @@ def read_csv(
     skip = empty_cells_option(empty_cells, src)
     t, q, dropped, missing = _samples(table, columns, src, used, converted, t_rel, skip)
     ignored = tuple(c for c in table.names if c not in used and c not in time_names)
+    ignored += tuple(echoed[1]) if echoed is not None else ()
     meta = {
-        "format": "csv",
+        "format": "csv" if echoed is None else "csv (rostopic echo -p)",
         "delimiter": DELIM_NAMES.get(table.delimiter, table.delimiter),
         "time_column": "+".join(time_names) if time_names else None,
         "time_unit": unit,
@@ -145,14 +154,30 @@ def read_csv(
     rec = Recording(t, q, tuple(used), src, t_start, ignored, metadata=meta)
     if ignored:
         log.info("%s: columns not read as joints: %s", src, list(ignored))
-    if dropped:
-        rec.warn(f"{src}: dropped {dropped} repeated row(s) (same time, same values)")
-    if missing:
-        rec.warn(missing)
+    notes = [
+        f"{src}: dropped {dropped} repeated row(s) (same time, same values)" if dropped else None,
+        missing,
+        f"{src}: {echoed[2]}" if echoed is not None and echoed[2] else None,
+    ]
+    return _checked(rec, [n for n in notes if n], time_names, unit, bool(converted), robot)
+
+
+def _checked(
+    rec: Recording,
+    notes: list[str],
+    time_names: list[str],
+    unit: str | None,
+    converted: bool,
+    robot: Robot | None,
+) -> Recording:
+    """``rec`` with the reader's ``notes`` and the checks of its time steps and (unless
+    ``converted`` from degrees) of values that look like degrees, as warnings."""
+    for note in notes:
+        rec.warn(note)
     if time_names:
         _check_time_steps(rec, time_names, unit)
     if not converted:
-        deg = degrees_error(rec.q, rec.joint_names, src, robot)
+        deg = degrees_error(rec.q, rec.joint_names, rec.source, robot)
         if deg is not None:
             rec.warn(deg)
     return rec
