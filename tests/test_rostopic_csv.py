@@ -89,3 +89,29 @@ def test_a_nan_position_in_an_echoed_table_is_a_sample_not_recorded(tmp_path: Pa
     rec = read_csv(_echoed(tmp_path / "nan.csv", nan_at=9), robot=pb.robot)
     assert rec.K == T and any("left out 1 of" in w for w in rec.warnings)
     assert to_demonstration(rec, pb, y).metadata["recording"]["lost_samples"] == 1
+
+
+def test_namespaced_columns_are_read_as_the_robots_joints(plain, tmp_path: Path) -> None:
+    """Columns named with a namespace or a path (``arm/panda_joint1``, PlotJuggler's
+    ``/joint_states/panda_joint1/position`` beside ``…/velocity``) are the robot's joints when
+    exactly one position-like column has the joint's name as a part; several candidates are an
+    error naming them."""
+    from ikkt.demos.recordings import RecordingError
+
+    pb, y, _ = reach()
+    _, X = grid_motion()
+    J = pb.robot.joint_names
+    head = ["timestamp", *(f"/joint_states/{j}/position" for j in J)]
+    head += [f"/joint_states/{j}/velocity" for j in J]
+    cols = [_stamps(), *X.T, *np.zeros_like(X).T]
+    rec = read_csv(write_csv(tmp_path / "pj.csv", head, cols), robot=pb.robot)
+    assert rec.joint_names[: pb.n] == J
+    assert rec.metadata["columns_renamed"][f"/joint_states/{J[0]}/position"] == J[0]
+    assert any("columns read as the robot's joints" in w for w in rec.warnings)
+    np.testing.assert_allclose(to_demonstration(rec, pb, y).x, plain.x, atol=1e-12)
+    both = ["timestamp", *(f"left/{j}" for j in J), *(f"right/{j}" for j in J)]
+    path = write_csv(tmp_path / "two.csv", both, [_stamps(), *X.T, *X.T])
+    with pytest.raises(RecordingError, match=rf"joint '{J[0]}' could be any of the columns"):
+        read_csv(path, robot=pb.robot)
+    # named columns are read by their names (joints= chooses), without renaming
+    assert read_csv(path, joints=[f"left/{j}" for j in J]).joint_names[0] == f"left/{J[0]}"

@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -53,6 +54,7 @@ from ._table import (
     load_table,
     numeric_column,
     parse_columns,
+    with_joint_names,
 )
 
 UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
@@ -131,10 +133,7 @@ def read_csv(
         raise RecordingError(
             f"{src}: time_unit must be one of {sorted(UNITS)}, got {time_unit!r}", path=src
         )
-    table = load_table(p, delimiter)
-    echoed = joint_state_table(table)  # rostopic echo -p of a JointState topic
-    if echoed is not None:
-        table = echoed[0]
+    table, layout = _layout(load_table(p, delimiter), joints, robot, src)
     columns = parse_columns(table, src)
     time_names, t_rel, t_start, unit = _time_axis(table, columns, src, time_column, time_unit, rate)
     used = _joint_columns(table, columns, src, joints, robot, set(time_names))
@@ -143,13 +142,14 @@ def read_csv(
     skip = empty_cells_option(empty_cells, src)
     t, q, dropped, missing = _samples(table, columns, src, used, converted, t_rel, skip)
     ignored = tuple(c for c in table.names if c not in used and c not in time_names)
-    ignored += tuple(echoed[1]) if echoed is not None else ()
+    ignored += tuple(layout.ignored)
     meta = {
-        "format": "csv" if echoed is None else "csv (rostopic echo -p)",
+        "format": layout.format,
         "delimiter": DELIM_NAMES.get(table.delimiter, table.delimiter),
         "time_column": "+".join(time_names) if time_names else None,
         "time_unit": unit,
         "degrees_converted": converted,
+        **({"columns_renamed": layout.renamed} if layout.renamed else {}),
     }
     rec = Recording(t, q, tuple(used), src, t_start, ignored, metadata=meta)
     if ignored:
@@ -157,9 +157,39 @@ def read_csv(
     notes = [
         f"{src}: dropped {dropped} repeated row(s) (same time, same values)" if dropped else None,
         missing,
-        f"{src}: {echoed[2]}" if echoed is not None and echoed[2] else None,
+        *layout.notes,
     ]
     return _checked(rec, [n for n in notes if n], time_names, unit, bool(converted), robot)
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """How the table's columns were laid out: its format, columns not read, names changed."""
+
+    format: str = "csv"
+    ignored: tuple[str, ...] = ()
+    renamed: dict[str, str] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+
+
+def _layout(
+    table: Table, joints: Sequence[str] | None, robot: Robot | None, src: str
+) -> tuple[Table, _Layout]:
+    """``table`` with one column per joint: an echoed JointState topic's
+    (:func:`~._rostopic.joint_state_table`), namespaced columns renamed to ``robot``'s joints
+    (:func:`~._table.with_joint_names`, when no ``joints`` are given)."""
+    fmt: str = "csv"
+    ignored: tuple[str, ...] = ()
+    notes: list[str] = []
+    echoed = joint_state_table(table)  # rostopic echo -p of a JointState topic
+    if echoed is not None:
+        table, fmt, ignored = echoed[0], "csv (rostopic echo -p)", tuple(echoed[1])
+        notes += [f"{src}: {echoed[2]}"] if echoed[2] else []
+    renamed: dict[str, str] = {}
+    if joints is None and robot is not None:  # namespaced columns: arm/j1, /joint_states/j1/…
+        table, renamed = with_joint_names(table, list(robot.joint_names), src)
+        notes += [f"{src}: columns read as the robot's joints: {renamed}"] if renamed else []
+    return table, _Layout(fmt, ignored, renamed, tuple(notes))
 
 
 def _checked(

@@ -6,6 +6,7 @@ from __future__ import annotations
 import codecs
 import csv
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -240,3 +241,42 @@ def numeric_column(
             column=name,
         )
     return col
+
+
+#: name parts of columns that hold no positions (PlotJuggler's ``/joint_states/j1/velocity``)
+_NOT_POSITION = {"velocity", "velocities", "vel", "effort", "efforts", "eff", "torque"}
+
+
+def with_joint_names(table: Table, joints: list[str], src: str) -> tuple[Table, dict[str, str]]:
+    """``table`` with columns renamed to the ``joints`` they hold when the file names them with
+    a namespace or a path (``arm/panda_joint1``, ``/joint_states/panda_joint1/position``): a
+    joint that no column is named exactly like is the column with it as one of its parts
+    (split at ``/``, ``.`` and ``:``; no part a velocity or an effort), when there is exactly
+    one such column. Returns the table and ``{column: joint}`` of the renamed.
+
+    Raises:
+        RecordingError: a joint that several such columns could be.
+    """
+    renamed: dict[str, str] = {}
+    for j in joints:
+        if j in table.names:
+            continue
+        found = [
+            c
+            for c in table.names
+            if j in (parts := set(re.split(r"[/.:]", c))) and not parts & _NOT_POSITION
+        ]
+        if len(found) > 1:
+            raise RecordingError(
+                f"{src}: joint {j!r} could be any of the columns {found}; choose them with "
+                "joints=[...] (or rename the header)",
+                path=src,
+                column=j,
+                cli_hint="choose them with ikkt import --joints, or map one with --joint-map",
+            )
+        if found and found[0] not in renamed:
+            renamed[found[0]] = j
+    if not renamed:
+        return table, {}
+    names = [renamed.get(c, c) for c in table.names]
+    return Table(names, table.rows, table.lines, table.delimiter), renamed
