@@ -77,9 +77,9 @@ def _moving(smooth: Array, a: int, b: int, half: Array) -> tuple[int, int]:
     seg = smooth[a : b + 1]
     out_start = np.flatnonzero(np.any(np.abs(seg - seg[0]) > half, axis=1))
     out_end = np.flatnonzero(np.any(np.abs(seg - seg[-1]) > half, axis=1))
-    if not out_start.size:
-        return int(a), int(b)
-    return int(a + out_start[0]), int(a + out_end[-1])
+    first = int(a + out_start[0]) if out_start.size else int(a)
+    last = int(a + out_end[-1]) if out_end.size else int(b)
+    return first, max(first, last)
 
 
 def _still(q: Array, width: int, band: Array) -> np.ndarray:

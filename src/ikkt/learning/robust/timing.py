@@ -197,7 +197,7 @@ class TimedSamples:
         order = max(1, min(NOISE_ORDER, self.count - 1))
         gaps = self._gaps
         ticks = None if gaps is None else np.concatenate([[0.0], np.cumsum(gaps)]).astype(int)
-        longest = order if ticks is None else min(int(ticks[-1]), order + LAG_CAP)
+        longest = order if ticks is None else min(_longest_lag(ticks, order), order + LAG_CAP)
         rho = self.filter.noise_correlation(longest, interval)[:, None]
         f = self.floor[on][None, :]
         rho = (1.0 - f) * rho + f * (np.arange(longest + 1) == 0)[:, None]
@@ -363,6 +363,12 @@ class TimedSamples:
         return bool(abs(self.onset) >= b or (self.duration_fitted and abs(end) >= b))
 
 
+def _longest_lag(ticks: NDArray[np.int_], order: int) -> int:
+    """The most ticks that a sample's ``min(i, order)`` predecessors span."""
+    i = np.arange(ticks.size)
+    return int(np.max(ticks - ticks[i - np.minimum(i, order)]))
+
+
 def _gapped_predictors(
     ticks: NDArray[np.int_], order: int, rho: Array
 ) -> list[tuple[Array, Array, Array]]:
@@ -385,7 +391,10 @@ def _gapped_predictors(
         ext = np.vstack([rho, np.zeros((1, rho.shape[1]))])  # lag L + 1 stands for beyond L
         r = np.moveaxis(ext[lag_r], 2, 1)  # (N, c, k)
         R = np.moveaxis(ext[lag_R], 3, 1)  # (N, c, k, k)
-        phi = np.linalg.solve(R, r[..., None])[..., 0]  # (N, c, k)
+        try:
+            phi = np.linalg.solve(R, r[..., None])[..., 0]  # (N, c, k)
+        except np.linalg.LinAlgError:  # noise so smooth that lags repeat it: least squares
+            phi = (np.linalg.pinv(R) @ r[..., None])[..., 0]
         v = np.maximum(1.0 - np.sum(phi * r, axis=2), 1e-12)
         out.append((idx, np.moveaxis(phi, 1, 2), v))
     return out
