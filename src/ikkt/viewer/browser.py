@@ -28,6 +28,8 @@ from ikkt.errors import IkktError
 
 #: where Debian's ``chromium`` package puts the browser
 CHROMIUM = "/usr/bin/chromium"
+#: a page that stays blank (one colour) this long [s] is taken as rendered: an empty scene
+BLANK_WAIT = 5.0
 FLAGS = (
     "--headless",
     "--no-sandbox",
@@ -157,13 +159,18 @@ class Browser:
         return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
 
     def stable_screenshot(self, timeout: float = 60.0, pause: float = 0.3) -> np.ndarray:
-        """A screenshot once two in a row agree (the scene has finished loading and fading)."""
+        """A screenshot once two in a row agree (the scene has finished loading and fading);
+        two blank ones in a row only after :data:`BLANK_WAIT` seconds (on a loaded machine
+        the page stayed blank for longer than a pause before the scene's meshes came)."""
         prev = self.screenshot()
-        deadline = time.monotonic() + timeout
+        start = time.monotonic()
+        deadline = start + timeout
         while time.monotonic() < deadline:
             time.sleep(pause)
             img = self.screenshot()
-            if (np.abs(img.astype(int) - prev).max(axis=2) > 8).mean() < 2e-4:
+            if _agree(img, prev) and (
+                not _agree(img, img[:1, :1]) or (time.monotonic() - start > BLANK_WAIT)
+            ):
                 return img
             prev = img
         return prev
@@ -192,3 +199,9 @@ class Browser:
                 self.proc.kill()
                 self.proc.wait(10)
         shutil.rmtree(self.profile, ignore_errors=True)
+
+
+def _agree(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether the pictures ``a`` and ``b`` (or ``a`` and one colour ``b``) differ on
+    almost no pixels."""
+    return bool((np.abs(a.astype(int) - b.astype(int)).max(axis=2) > 8).mean() < 2e-4)
