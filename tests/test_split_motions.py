@@ -145,4 +145,8 @@ def test_cli_imports_a_session_as_one_demonstration_per_motion(
     assert "give --split too" in capsys.readouterr().err
     assert main([*argv, "--split", "-o", str(tmp_path / "one.npz")]) == 2
     assert "give a folder" in capsys.readouterr().err
+    plain = [*argv[:-1], str(tmp_path / "scenes.toml"), "--split", "-o", str(tmp_path / "x")]
+    assert main(plain) == 2  # scenes named like the recordings, not like the motions
+    assert "no scene named 'session_1'" in (err := capsys.readouterr().err)
+    assert "name the scene like the motion ('session_1'" in err
     assert not (tmp_path / "x").exists() or not list((tmp_path / "x").glob("*.npz"))

@@ -400,7 +400,9 @@ def _import_checked(
     name: str,
 ) -> dict:
     src = rec.source
-    scene = scene_for(scenes, name, src) if scenes else None
+    piece = "motion" in rec.metadata
+    like = f"the motion ({name!r}: the file stem, _, the motion's number)" if piece else None
+    scene = scene_for(scenes, name, src, *([like] if like else [])) if scenes else None
     y = task.environment(scene)
     pb = task.problem()
     includes: Any = {"auto": "auto", "yes": True, "no": False}[args.includes_start]

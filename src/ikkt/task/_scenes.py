@@ -158,8 +158,11 @@ def _refuse_table_arrays(data: Mapping[str, Any], source: Source) -> None:
             )
 
 
-def scene_for(scenes: list[Scene], name: str, what: str) -> Scene:
-    """The scene called ``name``, or the only scene; a named error otherwise."""
+def scene_for(
+    scenes: list[Scene], name: str, what: str, like: str = "the recording's file stem"
+) -> Scene:
+    """The scene called ``name``, or the only scene; a named error otherwise (saying to name
+    the scene ``like``)."""
     if len(scenes) == 1:
         return scenes[0]
     for s in scenes:
@@ -168,7 +171,7 @@ def scene_for(scenes: list[Scene], name: str, what: str) -> Scene:
     names = [s.name for s in scenes]
     raise TaskError(
         f"{what}: no scene named {name!r}{suggest(name, names)} (scenes: {', '.join(names)}); "
-        "name the scene like the recording's file stem"
+        f"name the scene like {like}"
     )
 
 
