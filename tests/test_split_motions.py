@@ -149,4 +149,17 @@ def test_cli_imports_a_session_as_one_demonstration_per_motion(
     assert main(plain) == 2  # scenes named like the recordings, not like the motions
     assert "no scene named 'session_1'" in (err := capsys.readouterr().err)
     assert "name the scene like the motion ('session_1'" in err
+    # or the scene file's scenes in their order, one per motion kept
+    ordered = tmp_path / "ordered"
+    assert main([*plain[:-1], str(ordered), "--motions", "1,3,5", "--scene-order"]) == 0
+    capsys.readouterr()
+    for k in (1, 3, 5):
+        got = ikkt.Demonstration.load(ordered / f"session_{k}.npz")
+        want = ikkt.Demonstration.load(out / f"session_{k}.npz")  # by name: the same scene
+        for key in want.y:
+            np.testing.assert_array_equal(got.y[key], want.y[key])
+    assert main([*plain, "--scene-order"]) == 2  # 6 motions, 3 scenes
+    assert "has 6 motion(s) to import but the scene file 3 scene(s)" in capsys.readouterr().err
+    assert main([*argv[:-2], "--scene-order", "-o", str(tmp_path / "x")]) == 2
+    assert "give --split too" in capsys.readouterr().err
     assert not (tmp_path / "x").exists() or not list((tmp_path / "x").glob("*.npz"))

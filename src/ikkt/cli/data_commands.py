@@ -351,12 +351,36 @@ def _import_one(
                 f"-o {args.output}: {src} holds {len(pieces)} motions; give a folder for their "
                 "demonstrations (or choose one with --motions)"
             )
+        order = _scenes_in_order(args, scenes, rec, pieces)
         return [
             _import_checked(
-                args, task, scenes, path, p, f"{path.stem}_{p.metadata['motion']['index']}"
+                args,
+                task,
+                scenes if order is None else [order[i]],
+                path,
+                p,
+                f"{path.stem}_{p.metadata['motion']['index']}",
             )
-            for p in pieces
+            for i, p in enumerate(pieces)
         ]
+
+
+def _scenes_in_order(
+    args: argparse.Namespace, scenes: list[Scene] | None, rec: Recording, pieces: list[Recording]
+) -> list[Scene] | None:
+    """``--scene-order``: the scene file's scenes, one per motion kept, in order (``None``
+    without the flag); counts that differ are refused naming both."""
+    if not args.scene_order:
+        return None
+    if not scenes:
+        raise InvalidInputError("--scene-order gives the motions the scenes of --env: give --env")
+    if len(scenes) != len(pieces):
+        raise InvalidInputError(
+            f"--scene-order: {rec.source} has {len(pieces)} motion(s) to import but the scene "
+            f"file {len(scenes)} scene(s) ({', '.join(s.name for s in scenes)}); choose the "
+            "motions with --motions"
+        )
+    return scenes
 
 
 def _several_motions(rec: Recording, found: list[Motion]) -> str:
@@ -501,10 +525,16 @@ def _trim_text(r: dict[str, Any]) -> str:
 
 
 def _import(args: argparse.Namespace) -> Outcome:
-    if args.motions is not None and args.split is None:
+    for flag, value in (("--motions", args.motions), ("--scene-order", args.scene_order or None)):
+        if value is not None and args.split is None:
+            raise InvalidInputError(
+                f"{flag} applies to the motions that --split cuts a recording into: give "
+                "--split too"
+            )
+    if args.scene_order and len(args.recordings) > 1:
         raise InvalidInputError(
-            "--motions chooses among the motions that --split cuts a recording into: give "
-            "--split too"
+            "--scene-order gives one recording's motions the scene file's scenes in order: "
+            "import one recording at a time"
         )
     task = load_task(args.task)
     note_size(f"T = {task.horizon.T} steps")
@@ -771,6 +801,12 @@ def _recorder_args(p: Any) -> None:
         metavar="LIST",
         help="with --split: the motions to keep, 1-based, comma separated (e.g. 1,3,5 leaves "
         "out the returns to the start)",
+    )
+    p.add_argument(
+        "--scene-order",
+        action="store_true",
+        help="with --split: the motions kept take the --env file's scenes in their order (as "
+        "many as there are), instead of scenes named STEM_1, STEM_2, ...",
     )
     p.add_argument(
         "--filter",
