@@ -163,3 +163,35 @@ def test_cli_imports_a_session_as_one_demonstration_per_motion(
     assert main([*argv[:-2], "--scene-order", "-o", str(tmp_path / "x")]) == 2
     assert "give --split too" in capsys.readouterr().err
     assert not (tmp_path / "x").exists() or not list((tmp_path / "x").glob("*.npz"))
+
+
+def test_cli_simulates_a_session_that_import_takes_apart(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``ikkt simulate --session``: one file, each scene's motion and its return; the motions
+    start where simulation.json says, and ``--split --motions 1,3,5 --scene-order`` recovers
+    each scene's motion (θ within 10 %); a rest too short to split at is refused."""
+    from ikkt.cli import main
+
+    opts = ["--rate", "100", "--noise", "1e-4", "--rest", "0.5", "--session", "teach"]
+    files, facts = simulate_workflow(tmp_path, *opts)
+    assert [f.name for f in files] == ["teach.csv"]
+    assert [r["kind"] for r in facts["recordings"]] == ["motion", "return"] * 3
+    rec = read_recording(files[0])
+    found = find_motions(rec)
+    assert len(found) == 6
+    for m, r in zip(found, facts["recordings"], strict=True):  # found within 0.3 s of onset
+        assert r["onset_s"] <= rec.t[m.first] < r["onset_s"] + 0.3, (m, r)
+    argv = ["import", str(files[0]), "--task", str(tmp_path / "task.toml")]
+    argv += ["--env", str(tmp_path / "scenes.toml"), "--split", "--motions", "1,3,5"]
+    assert main([*argv, "--scene-order", "-o", str(tmp_path / "d")]) == 0
+    capsys.readouterr()
+    learn = ["learn", str(tmp_path / "task.toml"), *map(str, sorted((tmp_path / "d").glob("*")))]
+    assert main([*learn, "-o", str(tmp_path / "m.json"), "--json"]) == 0
+    rob = json.loads(capsys.readouterr().out)["robust"]
+    total = sum(bench.THETA.values())
+    for k, v in bench.THETA.items():
+        assert abs(rob["theta"][k] - v / total) < 0.1 * v / total, (k, rob["theta"])
+    bad = ["simulate", str(tmp_path / "task.toml"), "--env", str(tmp_path / "scenes.toml")]
+    assert main([*bad, "--session", "s", "--rest", "0.1", "-o", str(tmp_path / "x")]) == 2
+    assert "--session needs --rest ≥ 0.25 s" in capsys.readouterr().err

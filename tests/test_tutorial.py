@@ -74,3 +74,13 @@ def test_tutorial_runs_and_its_results_hold(tmp_path: Path) -> None:
     assert robust.explained and abs(robust.misfit - 1.0) < 0.1, robust.summary()
     for k, v in truth["theta_normalised"].items():
         assert abs(robust.theta[k] - v) <= 0.05 * v, (k, robust.theta[k], v)
+
+    # section 8: the session's wipes, cut out of one recording, learn the same θ
+    session = ikkt.LearnedModel.load(tmp_path / "session_model.json")
+    scenes = {d.name: d.y for d in map(ikkt.Demonstration.load, (tmp_path / "demos").glob("*"))}
+    cut = sorted((tmp_path / "session_demos").glob("*.npz"))
+    assert [p.stem for p in cut] == ["session_1", "session_3", "session_5", "session_7"]
+    for p, name in zip(cut, sorted(scenes), strict=True):  # the scenes in the file's order
+        np.testing.assert_array_equal(ikkt.Demonstration.load(p).y["end"], scenes[name]["end"])
+    for k, v in truth["theta_normalised"].items():
+        assert abs(session.theta[k] - v) <= 0.05 * v, (k, session.theta[k], v)

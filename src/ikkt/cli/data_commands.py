@@ -49,6 +49,7 @@ from .args import (
     positive_float,
     reading_filter_arg,
 )
+from .session import check_session, simulate_session
 from .workflow import (
     Outcome,
     add_json,
@@ -105,9 +106,11 @@ def _csv_text(header: list[str], cols: np.ndarray, time_digits: int) -> str:
     return "\n".join(rows) + "\n"
 
 
-def _simulate_one(
-    task: Task, scene: Scene, theta: dict[str, float], args: Any, rng: Any, extras: list[str]
-) -> dict:
+def _scene_motion(
+    task: Task, scene: Scene, theta: dict[str, float], args: Any, rng: Any
+) -> tuple[Any, Any, float, np.ndarray, np.ndarray, float]:
+    """The scene's optimal motion sampled at the recording's rate (exact values):
+    ``(problem, solution, rate, t, q, onset)``."""
     pb = task.problem()
     x0, prefix = scene.start_for(task)
     if x0 is not None or prefix is not None:
@@ -120,26 +123,50 @@ def _simulate_one(
     points = pb.extended(sol.x, sol.prefix) if pb.order else np.vstack([pb.x0, sol.x])
     offset = float(rng.uniform(0.0, 1.0 / rate)) if args.rest > 0 else 0.0
     t, q, onset = sample_motion(points, pb.T, pb.tau, rate, args.rest, offset)
+    return pb, sol, rate, t, q, onset
+
+
+def read_motion(
+    t: np.ndarray, q: np.ndarray, args: Any, rng: Any
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What the recorder writes of the exact samples ``(t, q)``: jittered stamps (the first
+    at 0), the sensor's readings (:func:`_readings`) and, with ``--lose``, samples lost
+    (never the first or last); returns ``(stamps, readings, kept)``."""
     stamps = t + args.jitter * 1e-3 * rng.uniform(-1.0, 1.0, t.size)
     stamps[0] = 0.0
     q = _readings(q, args, rng)
     kept = np.ones(t.size, dtype=bool)
-    if args.lose > 0:  # lost messages (never the first or last); no draw without: same files
+    if args.lose > 0:  # no draw without: the same files as before the option
         kept = rng.uniform(size=t.size) >= args.lose
         kept[[0, -1]] = True
-        t, stamps, q = t[kept], stamps[kept], q[kept]
+    return stamps[kept], q[kept], kept
+
+
+def recording_text(
+    t: np.ndarray, stamps: np.ndarray, q: np.ndarray, args: Any, joints: Any, extras: list[str]
+) -> str:
+    """The CSV of a recording: the time column (``stamps``) in ``--time-unit``, the joints,
+    the extras (a ramp from 0 to 1 over the exact times ``t``)."""
     ramp = np.clip(t / t[-1], 0.0, 1.0)
     cols = np.column_stack(
         [stamps * (1e3 if args.time_unit == "ms" else 1.0), q] + [ramp] * len(extras)
     )
     time_name = "time_ms" if args.time_unit == "ms" else "time"
-    header = [time_name, *pb.robot.joint_names, *extras]
+    return _csv_text([time_name, *joints, *extras], cols, 3 if args.time_unit == "ms" else 6)
+
+
+def _simulate_one(
+    task: Task, scene: Scene, theta: dict[str, float], args: Any, rng: Any, extras: list[str]
+) -> dict:
+    pb, sol, rate, t, q, onset = _scene_motion(task, scene, theta, args, rng)
+    stamps, q, kept = read_motion(t, q, args, rng)
     dest = Path(args.output) / f"{scene.name}.csv"
-    write_text_atomic(dest, _csv_text(header, cols, 3 if args.time_unit == "ms" else 6))
+    text = recording_text(t[kept], stamps, q, args, pb.robot.joint_names, extras)
+    write_text_atomic(dest, text)
     return {
         "file": str(dest),
         "scene": scene.name,
-        "samples": int(t.size),
+        "samples": int(kept.sum()),
         "lost_samples": int(np.count_nonzero(~kept)),
         "rate_hz": rate,
         "onset_s": onset,  # where the motion leaves x₀, on the file's clock (before jitter)
@@ -216,8 +243,10 @@ def _simulate(args: argparse.Namespace) -> Outcome:
     extras = _extra_columns(args.extra_columns, task.robot.joint_names)
     scenes = load_scenes(args.env)
     out = Path(args.output)
+    check_session(args)
+    names = [s.name for s in scenes] if args.session is None else [args.session]
     refuse_overwriting_inputs(
-        [("the recording", out / f"{s.name}.csv") for s in scenes]
+        [("the recording", out / f"{n}.csv") for n in names]
         + [("the facts file", out / SIMULATION_FILE)],
         [("the task file", args.task), ("the scene file", args.env)],
     )
@@ -256,15 +285,19 @@ def _simulate(args: argparse.Namespace) -> Outcome:
         )
     rng = np.random.default_rng(args.seed)
     with all_or_nothing():  # a scene that fails leaves no recording of the others
-        rows = [
-            _simulate_one(task, s, theta, args, rng, extras)
-            for s in progress.track(scenes, "simulated recordings", unit="scene")
-        ]
+        if args.session is not None:
+            rows = simulate_session(task, scenes, theta, args, rng, extras)
+        else:
+            rows = [
+                _simulate_one(task, s, theta, args, rng, extras)
+                for s in progress.track(scenes, "simulated recordings", unit="scene")
+            ]
         facts = _simulation_facts(args, theta, rate, rows, extras)
         write_json_atomic(out / SIMULATION_FILE, facts)
     lines = [
         f"{r['file']}: {r['samples']} samples at {r['rate_hz']:g} Hz (scene {r['scene']}, "
-        f"max violation {r['max_violation']:.1e})"
+        + (f"motion {r['motion']}: {r['kind']}, " if "motion" in r else "")
+        + f"max violation {r['max_violation']:.1e})"
         for r in rows
     ]
     lines.append(f"θ used: {theta}; facts in {Path(args.output) / SIMULATION_FILE}")
@@ -859,6 +892,12 @@ def register(sub: Any) -> None:
         help="rest before and after the motion, the clock's offset random within a sample, as "
         "in real recordings (default 0: the recording spans the horizon); simulation.json "
         "gives each motion's onset",
+    )
+    p.add_argument(
+        "--session",
+        metavar="NAME",
+        help="one recording NAME.csv of the whole session: each scene's motion, then its return "
+        "to the start, with --rest around each (ikkt import --split takes it apart)",
     )
     p.add_argument("--extra-columns", help="extra columns (e.g. gripper), comma separated")
     p.add_argument("--time-unit", choices=["s", "ms"], default="s", help="time column unit")
