@@ -29,9 +29,9 @@ def time_model(t: Array, timing: Timing = "auto") -> tuple[Array, dict[str, Any]
     and the samples lost between the kept ones (``lost_samples``, ``gaps``).
 
     An evenly sampling recorder numbers its samples by ticks of its step; a sample it lost
-    (a dropped message, a missed control cycle) leaves its tick empty. The ticks are the
-    stamps' distances from the first in steps, rounded (:func:`sample_ticks`); the line is
-    ``t = a + b·n`` fitted over them. Without lost samples the ticks are the indices."""
+    (a dropped message, a missed control cycle) leaves its tick empty. The ticks are found
+    by :func:`sample_ticks` (the indices when stamps fall closer than half a step); the line
+    is ``t = a + b·n`` fitted over them. Without lost samples the ticks are the indices."""
     K = t.size
     median = float(np.median(np.diff(t))) if K > 1 else 0.0
     if K < 3:
