@@ -456,8 +456,9 @@ def _check_duration(
     _note(
         notes,
         f"{said}; time-scaled by {H / D:.6g}{unit}: its velocities and accelerations scale "
-        "with it, which biases θ of motion costs; duration='keep' (--duration keep) gives it "
-        "its own horizon, 'error' refuses it",
+        "with it, which biases θ of motion costs in plain inverse KKT (robust learning "
+        "re-estimates the duration at the recorded samples, a little way from the imported "
+        "one); duration='keep' (--duration keep) gives it its own horizon, 'error' refuses it",
     )
 
 
