@@ -95,9 +95,18 @@ def _pooled_slope(n: Array, t: Array, run: NDArray[np.int_]) -> float | None:
     return float(dn @ dt) / den if den > 0 else None
 
 
+def clock_ticks(t: Array, step: float | None = None) -> Array:
+    """``(K,)`` the tick of each sample at times ``t`` (increasing, on an even clock: the
+    import's or its own) on a clock of ``step`` (default: the median interval), 0 at the
+    first: each interval rounded in steps, at least one."""
+    if t.size < 2:
+        return np.zeros(t.size)
+    dt = np.diff(t)
+    step = float(np.median(dt)) if step is None else step
+    out: Array = np.concatenate([[0.0], np.cumsum(np.maximum(np.round(dt / step), 1.0))])
+    return out
+
+
 def lost_ticks(t: Array, tinfo: dict[str, Any]) -> Array | None:
     """The samples' ticks on the recorder's even clock when it lost some (else ``None``)."""
-    if not tinfo.get("lost_samples"):
-        return None
-    out: Array = np.round((t - t[0]) / float(tinfo["step_s"]))
-    return out
+    return clock_ticks(t, float(tinfo["step_s"])) if tinfo.get("lost_samples") else None

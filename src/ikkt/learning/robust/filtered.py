@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...demos import Demonstration
+from ...demos.recordings._clock import clock_ticks
 from .noise import AR_SIGMAS, NoiseEstimate, _binom
 
 Array = NDArray[np.float64]
@@ -175,7 +176,7 @@ def _consecutive(t: Array, width: int) -> NDArray[np.bool_] | None:
     on consecutive ticks of the recorder (its median interval), or ``None`` when all do."""
     if t.size <= width:
         return None
-    ticks = np.round((t - t[0]) / float(np.median(np.diff(t))))
+    ticks = clock_ticks(t)
     whole = ticks[width - 1 :] - ticks[: t.size - width + 1] == width - 1
     return None if np.all(whole) else whole
 

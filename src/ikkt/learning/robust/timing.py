@@ -40,6 +40,7 @@ from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
 
 from ...demos.filters import ReadingFilter, predictor
+from ...demos.recordings._clock import clock_ticks
 
 Array = NDArray[np.float64]
 #: the largest timing change of one Gauss–Newton step: the onset by 3 grid steps, ``h`` by 5 %
@@ -151,12 +152,9 @@ class TimedSamples:
             return a
         phi = self.ar.reshape((1, -1) + extra)
         out = a.copy()
-        gaps = self._gaps
-        if gaps is None:
-            out[1:] = (a[1:] - phi * a[:-1]) / np.sqrt(1.0 - phi**2)
-        else:  # g ticks apart: correlated by φ^g (AR(1) sampled with samples missing)
-            phig = phi ** gaps.reshape((-1, 1) + extra)
-            out[1:] = (a[1:] - phig * a[:-1]) / np.sqrt(1.0 - phig**2)
+        gaps = self._gaps  # g ticks apart: correlated by φ^g (AR(1) with samples missing)
+        phi = phi ** (1.0 if gaps is None else gaps.reshape((-1, 1) + extra))
+        out[1:] = (a[1:] - phi * a[:-1]) / np.sqrt(1.0 - phi**2)
         through = self._predictor
         if through is not None:
             on, phis, v, gapped = through
@@ -179,8 +177,7 @@ class TimedSamples:
         from the samples before a gap at their ticks (:func:`_gapped_predictors`)."""
         if self.count < 3:
             return None
-        dt = np.diff(self.times)
-        g = np.maximum(np.round(dt / float(np.median(dt))), 1.0)
+        g = np.diff(clock_ticks(self.times))
         return g if np.any(g > 1) else None
 
     @cached_property
@@ -195,8 +192,7 @@ class TimedSamples:
         on = np.isfinite(self.floor)
         interval = float(np.median(np.diff(self.times))) if self.count > 1 else None
         order = max(1, min(NOISE_ORDER, self.count - 1))
-        gaps = self._gaps
-        ticks = None if gaps is None else np.concatenate([[0.0], np.cumsum(gaps)]).astype(int)
+        ticks = None if self._gaps is None else clock_ticks(self.times).astype(int)
         longest = order if ticks is None else min(_longest_lag(ticks, order), order + LAG_CAP)
         rho = self.filter.noise_correlation(longest, interval)[:, None]
         f = self.floor[on][None, :]
