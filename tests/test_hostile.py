@@ -3119,7 +3119,7 @@ def test_running_out_of_memory_is_a_one_line_user_error(
     """A MemoryError (an input too large: T, rate) was "internal error ... this is a bug"
     (exit 3); it is a one-line error naming the size, exit 2. Too many samples for simulate
     are refused before any work."""
-    from ikkt.cli import data_commands
+    from ikkt.cli import simulated
     from ikkt.experiments import reach as reach_module
 
     monkeypatch.chdir(tmp_path)
@@ -3135,7 +3135,7 @@ def test_running_out_of_memory_is_a_one_line_user_error(
     def too_large(*args: Any, **kw: Any) -> Any:
         raise MemoryError
 
-    monkeypatch.setattr(data_commands, "optimize", too_large)
+    monkeypatch.setattr(simulated, "optimize", too_large)  # simulate's solve of each scene
     err = _cli_error(["simulate", "t.toml", "--env", "s.toml", "--rate", "50", "-o", "o"], capsys)
     assert err.startswith("error: ran out of memory (T = 10 steps, 101 samples per recording"), err
     assert "use a smaller horizon" in err and "bug" not in err, err

@@ -16,6 +16,8 @@ from ikkt.errors import InvalidInputError
 from ikkt.files import write_text_atomic
 from ikkt.task import Scene, Task
 
+from .simulated import read_motion, recording_text, scene_motion
+
 #: the least ``--rest`` of a session [s]: the rest between two motions (twice it) is then as
 #: long as the shortest rest ``ikkt import --split`` cuts at by default
 MIN_SESSION_REST = 0.25
@@ -36,8 +38,6 @@ def simulate_session(
     """Write ``OUT/NAME.csv`` (module docstring); one fact row per motion, numbered as
     ``ikkt import --split`` numbers them (``motion``; ``kind`` "motion" or "return";
     ``onset_s`` where it leaves its rest on the file's clock)."""
-    from .data_commands import _scene_motion, read_motion, recording_text
-
     times: list[np.ndarray] = []
     stamps: list[np.ndarray] = []
     values: list[np.ndarray] = []
@@ -45,7 +45,7 @@ def simulate_session(
     start = 0.0
     joints: Any = None
     for scene in scenes:
-        pb, sol, rate, t, q, onset = _scene_motion(task, scene, theta, args, rng)
+        pb, sol, rate, t, q, onset = scene_motion(task, scene, theta, args, rng)
         joints = pb.robot.joint_names
         H = pb.T * pb.tau
         for kind, block, leaves in (("motion", q, onset), ("return", q[::-1], t[-1] - onset - H)):

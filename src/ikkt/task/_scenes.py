@@ -158,9 +158,11 @@ def _refuse_table_arrays(data: Mapping[str, Any], source: Source) -> None:
             )
 
 
-def scene_for(
-    scenes: list[Scene], name: str, what: str, like: str = "the recording's file stem"
-) -> Scene:
+#: how a recording's scene is named, unless the caller says otherwise (:func:`scene_for`)
+FILE_STEM = "the recording's file stem"
+
+
+def scene_for(scenes: list[Scene], name: str, what: str, like: str | None = None) -> Scene:
     """The scene called ``name``, or the only scene; a named error otherwise (saying to name
     the scene ``like``)."""
     if len(scenes) == 1:
@@ -171,7 +173,7 @@ def scene_for(
     names = [s.name for s in scenes]
     raise TaskError(
         f"{what}: no scene named {name!r}{suggest(name, names)} (scenes: {', '.join(names)}); "
-        f"name the scene like {like}"
+        f"name the scene like {like or FILE_STEM}"
     )
 
 
