@@ -31,6 +31,8 @@ then read through a sensor model:
   ``butter2:20``, ``butter4:10:zero-phase``);
 * ``jitter``: white noise 1e-4, the time stamps jittered uniformly by ±0.5 ms (the values
   are at the true times);
+* ``irregular``: white noise 1e-4, the samples taken unevenly (up to a fifth of a step early
+  or late, as a polling loop takes them) and stamped at their true times;
 * ``dropout``: white noise 1e-4, 40 ms of samples missing in the middle of the motion;
 * ``lossy``: white noise 1e-4 as a ROS bag over a loaded network holds it: the stamps
   jittered by ±0.4 ms, 2 % of the samples lost one by one and 40 ms in the middle of the
@@ -154,6 +156,16 @@ def _jitter(t: np.ndarray, q: np.ndarray, rate: float, rng: Any) -> tuple[np.nda
     return stamps[order], (q + rng.normal(scale=NOISE, size=q.shape))[order]
 
 
+def _irregular(
+    t: np.ndarray, at: Callable[[np.ndarray], np.ndarray], rate: float, rng: Any
+) -> tuple[np.ndarray, np.ndarray]:
+    """Samples taken unevenly (a polling loop: each up to a fifth of a step early or late) and
+    stamped exactly: the motion ``at`` the stamps, white noise 1e-4."""
+    stamps = t + rng.uniform(-0.2 / rate, 0.2 / rate, size=t.shape)
+    q = at(stamps)
+    return stamps, q + rng.normal(scale=NOISE, size=q.shape)
+
+
 def _dropout(t: np.ndarray, q: np.ndarray, rate: float, rng: Any) -> tuple[np.ndarray, np.ndarray]:
     keep = ~((t > 0.30) & (t < 0.34))
     return t[keep], (q + rng.normal(scale=NOISE, size=q.shape))[keep]
@@ -191,6 +203,11 @@ SENSORS: dict[str, Sensor] = {
     "lossy": _lossy(_white),
     "butter20+lossy": _lossy(_butter(20.0)),
 }
+#: sensors that take their samples at their own times: given the even times and the motion
+Timed = Callable[
+    [np.ndarray, Callable[[np.ndarray], np.ndarray], float, Any], tuple[np.ndarray, np.ndarray]
+]
+TIMED: dict[str, Timed] = {"irregular": _irregular}
 #: the same readings imported with their filter declared (``to_demonstration(reading_filter=)``)
 DECLARED: dict[str, tuple[str, str]] = {
     "filtered20+declared": ("filtered20", "lowpass:20"),
@@ -201,16 +218,32 @@ DECLARED: dict[str, tuple[str, str]] = {
 }
 
 
-def _sampled(pb: Any, X: np.ndarray, rate: float, rng: Any) -> tuple[np.ndarray, np.ndarray]:
-    """The motion ``X`` at ``rate`` with 0.5 s of rest each side at a random clock offset,
-    on the motion's clock (onset at 0), exact values."""
+def _sampled(
+    pb: Any, X: np.ndarray, rate: float, rng: Any
+) -> tuple[np.ndarray, Callable[[np.ndarray], np.ndarray]]:
+    """The sample times at ``rate`` with 0.5 s of rest each side of the motion ``X`` at a random
+    clock offset (on the motion's clock: onset at 0), and the motion's exact values at any
+    times."""
     H = pb.T * pb.tau
     step = H / (X.shape[0] - 2)
     spline = CubicSpline(np.arange(-1, X.shape[0] - 1) * step, X, axis=0)
     t = np.arange(-padded.PAD_S - rng.uniform(0.0, 1.0 / rate), H + padded.PAD_S, 1.0 / rate)
-    inside = spline(np.clip(t, 0.0, H))
-    q = np.where(t[:, None] <= 0, X[1], np.where(t[:, None] >= H, X[-1], inside))
-    return t, q
+
+    def at(times: np.ndarray) -> np.ndarray:
+        inside = spline(np.clip(times, 0.0, H))
+        return np.where(times[:, None] <= 0, X[1], np.where(times[:, None] >= H, X[-1], inside))
+
+    return t, at
+
+
+def reading(
+    sensor: str, pb: Any, X: np.ndarray, rate: float, rng: Any
+) -> tuple[np.ndarray, np.ndarray]:
+    """The motion ``X`` sampled at ``rate`` (:func:`_sampled`) and read through ``sensor``."""
+    t, at = _sampled(pb, X, rate, rng)
+    return (
+        TIMED[sensor](t, at, rate, rng) if sensor in TIMED else SENSORS[sensor](t, at(t), rate, rng)
+    )
 
 
 #: the workflow task's tool frame (its reach term's)
@@ -243,9 +276,8 @@ def measure(
         rng = np.random.default_rng(1000 + seed)
         demos = []
         for scene, X, y in motions:
-            t, q = _sampled(pb, X, rate, rng)
             base, declared = DECLARED.get(sensor, (sensor, None))
-            t, q = SENSORS[base](t, q, rate, rng)
+            t, q = reading(base, pb, X, rate, rng)
             rec = Recording(t - t[0], q, pb.robot.joint_names, source=f"{sensor}.csv")
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -294,7 +326,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("-o", "--output", default="docs/sensor-models.json")
     ap.add_argument("--rates", type=float, nargs="+", default=[100.0, 500.0])
     ap.add_argument("--seeds", type=int, default=5)
-    ap.add_argument("--sensors", nargs="+", default=[*SENSORS, *DECLARED])
+    ap.add_argument("--sensors", nargs="+", default=[*SENSORS, *TIMED, *DECLARED])
     ap.add_argument(
         "--heldout",
         action="store_true",

@@ -180,7 +180,7 @@ def _lossy_recordings(rate: float, seed: int, declared: str | None) -> tuple[obj
     name = "butter20+lossy" if declared else "lossy"
     demos = []
     for scene, X, y in motions:
-        t, q = sensors.SENSORS[name](*sensors._sampled(pb, X, rate, rng), rate, rng)
+        t, q = sensors.reading(name, pb, X, rate, rng)
         rec = Recording(t - t[0], q, pb.robot.joint_names, source=f"{name}.csv")
         demos.append(to_demonstration(rec, pb, y, name=scene.name, reading_filter=declared))
     return pb, demos

@@ -201,7 +201,7 @@ def _filtered(rate: float, seed: int) -> tuple[object, list[ikkt.Demonstration]]
     rng = np.random.default_rng(seed)
     demos = []
     for scene, X, y in motions:
-        t, q = sensors.SENSORS["colored"](*sensors._sampled(pb, X, rate, rng), rate, rng)
+        t, q = sensors.reading("colored", pb, X, rate, rng)
         read = Recording(t - t[0], q, pb.robot.joint_names, source="filtered.csv")
         demos.append(to_demonstration(read, pb, y, name=scene.name))
     return pb, demos
@@ -232,10 +232,12 @@ def test_the_verdict_names_an_encoders_counts_when_they_correlate() -> None:
     assert "correlated" not in misfit_verdict(plain)[0]
 
 
-def test_jittered_stamps_read_as_stamps_are_named_and_uniform_timing_explains() -> None:
-    """500 Hz with stamps jittered by ±0.5 ms around even sampling: the import reads the
-    samples at their stamps (jitter up to a quarter sample), the fit is not explained and the
-    verdict names the stamps; re-imported as evenly sampled it is explained."""
+def test_jittered_stamps_are_read_on_the_clock_the_readings_are_smoother_at() -> None:
+    """500 Hz with stamps jittered by ±0.5 ms around even sampling (up to a quarter sample):
+    the readings are smoother on the recorder's clock than at the stamps, so the import reads
+    them there (with a note) and the fit is explained (read at the stamps, as the quarter-step
+    rule alone did in 8 of 10 study draws: χ²/dof 2.1). Forced to the stamps, the fit is not
+    explained and the verdict names the stamps and ``--timing uniform``."""
     with tempfile.TemporaryDirectory() as tmp:
         pb, motions = bench._motions(Path(tmp))
     rng = np.random.default_rng(11)
@@ -246,13 +248,18 @@ def test_jittered_stamps_read_as_stamps_are_named_and_uniform_timing_explains() 
         stamps[0] = 0.0
         recs.append((scene, y, Recording(stamps, rec.q, rec.joint_names, source="j.csv")))
     demos = [to_demonstration(r, pb, y, name=sc.name) for sc, y, r in recs]
-    assert any(d.metadata["recording"]["timing"] == "stamps" for d in demos)
-    res = ikkt.learn_robust(pb, demos)
+    meta = [d.metadata["recording"] for d in demos]
+    assert all(m["timing"] == "uniform" for m in meta), meta
+    assert all(m["timing_test"]["roughness_ratio"] > 1.2 for m in meta), meta
+    assert any(m["jitter_s"] > 0.25 * 2e-3 for m in meta), "the quarter-step rule said stamps"
+    late = [m for m in meta if m["jitter_s"] > 0.25 * 2e-3]
+    assert all(any("smoother on the clock" in w for w in m["warnings"]) for m in late)
+    ok = ikkt.learn_robust(pb, demos)
+    assert ok.explained and "time stamps" not in ok.verdict, ok.verdict
+    forced = [to_demonstration(r, pb, y, name=sc.name, timing="stamps") for sc, y, r in recs]
+    res = ikkt.learn_robust(pb, forced)
     assert not res.explained and "were read at their time stamps" in res.verdict, res.verdict
     assert "--timing uniform" in res.verdict
-    even = [to_demonstration(r, pb, y, name=sc.name, timing="uniform") for sc, y, r in recs]
-    ok = ikkt.learn_robust(pb, even)
-    assert ok.explained and "time stamps" not in ok.verdict, ok.verdict
 
 
 def test_filtered_readings_with_rest_are_prewhitened_and_explained() -> None:

@@ -29,6 +29,7 @@ from ikkt.demos.recordings import (
     split_motions,
     time_column_unit,
     time_model,
+    timing_note,
     to_demonstration,
 )
 from ikkt.errors import DegreesError, InvalidInputError
@@ -603,20 +604,23 @@ def _inspect(args: argparse.Namespace) -> Outcome:
 
 def _inspect_recording(path: Path) -> tuple[dict[str, Any], str]:
     rec = read_recording(path)
-    sigma, step = noise_sigma(rec.q), quantization_step(rec.q)
+    _, clock = time_model(rec.t, q=rec.q)
+    sigma = noise_sigma(rec.q, rec.t if clock["timing"] == "stamps" else None)
+    step = quantization_step(rec.q)
     facts = {
         "kind": "recording",
         **rec.describe(),
         "noise_sigma": [float(v) for v in sigma],
         "encoder_step": [float(v) for v in step],
     }
-    _, clock = time_model(rec.t)
     facts["clock"] = clock
     even = clock["timing"] == "uniform"
     rate = 1.0 / clock["step_s"] if even else rec.rate
     text = f"{path}: recording, {rec.K} samples over {rec.duration:.4g} s"
     text += f" ({rate:.4g} Hz{', an even clock' if even else ''})"
     text += f"\n  columns read: {', '.join(rec.joint_names)}"
+    if (said := timing_note(clock)) is not None:
+        text += f"\n  {said}"
     if clock.get("lost_samples"):
         text += (
             f"\n  {clock['lost_samples']} sample(s) missing from the even clock in "

@@ -1,4 +1,6 @@
-"""Synthetic sensor noise on demonstrations (:func:`add_noise`)."""
+"""Synthetic sensor noise on demonstrations (:func:`add_noise`), encoder counts
+(:func:`quantize`, :func:`quantization_step`) and the noise of readings at uneven times
+(:func:`prediction_errors`)."""
 
 from __future__ import annotations
 
@@ -152,4 +154,29 @@ def quantization_step(q: ArrayLike) -> NDArray[np.float64]:
             [np.unique(a[:, j][np.isfinite(a[:, j])]).size == 1 for j in range(a.shape[1])]
         )
         out[still] = float(np.median(found))
+    return out
+
+
+#: the neighbours that predict a reading in :func:`prediction_errors` (two on each side)
+NEIGHBOURS = np.array([-2, -1, 1, 2])
+
+
+def prediction_errors(
+    times: NDArray[np.float64], q: NDArray[np.float64], i: NDArray[np.int_] | None = None
+) -> NDArray[np.float64]:
+    """``(m, n)`` each reading ``q[i]`` (``q`` ``(K, n)`` at ``times`` ``(K,)``) minus the cubic
+    through its two neighbours on each side, over the prediction's noise gain ``√(1 + Σw²)``
+    (``w`` the cubic's weights): for white noise of σ on a smooth motion its standard
+    deviation is σ at any spacing of the times. At even times it is the 4th difference over
+    ``√70``. ``i`` (default all with two neighbours each side) must lie in ``2..K−3``."""
+    idx = np.arange(2, q.shape[0] - 2) if i is None else i
+    nb = idx[:, None] + NEIGHBOURS[None, :]
+    nodes, x = times[nb], times[idx]
+    w = np.ones(nodes.shape)
+    for a in range(4):
+        for c in range(4):
+            if a != c:
+                w[:, a] *= (x - nodes[:, c]) / (nodes[:, a] - nodes[:, c])
+    r = q[idx] - np.einsum("ma,man->mn", w, q[nb])
+    out: NDArray[np.float64] = r / np.sqrt(1.0 + np.sum(w * w, axis=1))[:, None]
     return out

@@ -22,7 +22,7 @@ from typing import Any
 from ..filters import ReadingFilter
 from ._bag import BAG_SUFFIXES, read_bag
 from ._base import Recording, RecordingError, degrees_error
-from ._clock import time_model
+from ._clock import time_model, timing_note
 from ._convert import interpolation_matrix, to_demonstration
 from ._csv import read_csv, time_column_unit
 from ._rest import noise_sigma
@@ -44,6 +44,7 @@ __all__ = [
     "split_motions",
     "time_column_unit",
     "time_model",
+    "timing_note",
     "to_demonstration",
 ]
 

@@ -3,7 +3,9 @@
 An evenly sampling recorder numbers its samples by ticks of its step; a lost sample (a dropped
 message, a missed control cycle) leaves its tick empty, and its stamps carry jitter (the
 driver's or the transport's latency). :func:`time_model` chooses the times the import uses
-(docs/recordings.md, step 2).
+(docs/recordings.md, step 2): on that clock or at the stamps, by which of the two the readings
+are smoother at (:func:`smoother_at`), and by the stamps' distance to the clock when the
+readings cannot tell (a recording at rest).
 """
 
 from __future__ import annotations
@@ -12,6 +14,8 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
+
+from ..noise import prediction_errors
 
 Array = NDArray[np.float64]
 Timing = Literal["auto", "uniform", "stamps"]
@@ -22,16 +26,26 @@ UNIFORM_JITTER = 0.25
 TICK_PASSES = 5
 #: intervals longer than this many steps are gaps whose ticks wait for the clock's step
 LONG_GAP = 2.5
+#: :func:`smoother_at` decides when the readings' roughness at one of the two timings is this
+#: factor of the other's or more (noise alone moves the ratio by a few per cent)
+SMOOTHER_RATIO = 1.1
 
 
-def time_model(t: Array, timing: Timing = "auto") -> tuple[Array, dict[str, Any]]:
+def time_model(
+    t: Array, timing: Timing = "auto", q: Array | None = None
+) -> tuple[Array, dict[str, Any]]:
     """Sample times to use, and facts: timing, jitter (largest distance to the line), step,
     and the samples lost between the kept ones (``lost_samples``, ``gaps``).
 
     An evenly sampling recorder numbers its samples by ticks of its step; a sample it lost
     (a dropped message, a missed control cycle) leaves its tick empty. The ticks are found
     by :func:`sample_ticks` (the indices when stamps fall closer than half a step); the line
-    is ``t = a + b·n`` fitted over them. Without lost samples the ticks are the indices."""
+    is ``t = a + b·n`` fitted over them. Without lost samples the ticks are the indices.
+
+    ``timing="auto"`` with the readings ``q`` (``(K, n)``) takes the times at which they are
+    smoother (:func:`smoother_at`: ``timing_test`` in the facts); when they cannot tell (at
+    rest), or without ``q``, the clock when every stamp is within
+    :data:`UNIFORM_JITTER` of a step from it."""
     K = t.size
     median = float(np.median(np.diff(t))) if K > 1 else 0.0
     if K < 3:
@@ -40,16 +54,88 @@ def time_model(t: Array, timing: Timing = "auto") -> tuple[Array, dict[str, Any]
     if n is None:  # stamps closer than half a step: no ticks; the line over the indices
         n = np.arange(K, dtype=np.float64)
     b, a = np.polyfit(n, t, 1)
-    jitter = float(np.max(np.abs(t - (a + b * n))))
-    if timing == "uniform" or (timing == "auto" and jitter <= UNIFORM_JITTER * b):
+    line = a + b * n
+    jitter = float(np.max(np.abs(t - line)))
+    uniform, test = timing == "uniform", None
+    if timing == "auto":
+        test = None if q is None else smoother_at(t, line, n, q)
+        uniform = jitter <= UNIFORM_JITTER * b if test is None or test[0] is None else test[0]
+    extra = {} if test is None else {"timing_test": test[1]}
+    if uniform:
         facts: dict[str, Any] = {"timing": "uniform", "jitter_s": jitter, "step_s": float(b)}
+        facts.update(extra)
         lost = int(n[-1]) - (K - 1)
         if lost:
             jumps = np.diff(n) - 1
             facts.update(lost_samples=lost, gaps=int(np.count_nonzero(jumps)))
             facts["longest_gap_s"] = float(b * np.max(jumps))
-        return a + b * n, facts
-    return t, {"timing": "stamps", "jitter_s": jitter, "step_s": median}
+        return line, facts
+    return t, {"timing": "stamps", "jitter_s": jitter, "step_s": median, **extra}
+
+
+def smoother_at(
+    stamps: Array, line: Array, n: Array, q: Array
+) -> tuple[bool | None, dict[str, Any]]:
+    """Whether the readings ``q`` (``(K, n)``) are smoother on the clock's ``line`` (``True``)
+    than at the ``stamps`` (``False``), or ``None`` when they cannot tell; and the facts.
+
+    Read at the wrong times a moving joint is off by its velocity times the timing error. Each
+    reading is predicted by the cubic through its two neighbours on each side (at the times
+    tested; only where the five samples are on consecutive ticks ``n``), and its error
+    divided by the prediction's noise gain ``√(1 + Σw²)``: at the right times it is the
+    sensor's noise alone (and the motion's fourth derivative, about equal at both), at the
+    wrong ones the velocity times the timing errors on top. The sums of the squared errors
+    over samples and joints decide when one is :data:`SMOOTHER_RATIO` times the other or more
+    (``roughness_ratio`` = stamps' / clock's in the facts); a recording at rest, or stamps
+    within the noise of the clock, leave it undecided."""
+    K = stamps.size
+    i = np.arange(2, K - 2)
+    if q.ndim != 2 or q.shape[0] != K or i.size == 0:
+        return None, {"roughness_ratio": 1.0, "samples": 0}
+    i = i[(n[i + 2] - n[i - 2]) == 4]  # five consecutive ticks
+    on_line, at_stamps = (
+        float(np.sum(_roughness(line, q, i))),
+        float(np.sum(_roughness(stamps, q, i))),
+    )
+    if not (on_line > 0.0 and at_stamps > 0.0 and np.isfinite(on_line + at_stamps)):
+        return None, {"roughness_ratio": 1.0, "samples": int(i.size)}
+    ratio = at_stamps / on_line
+    facts = {"roughness_ratio": ratio, "samples": int(i.size)}
+    if 1.0 / SMOOTHER_RATIO < ratio < SMOOTHER_RATIO:
+        return None, facts
+    return ratio > 1.0, facts
+
+
+def timing_note(tinfo: dict[str, Any]) -> str | None:
+    """What the import says when the readings chose the timing against the stamps' distance
+    to the clock (:func:`time_model`), else ``None``."""
+    test, step = tinfo.get("timing_test"), float(tinfo["step_s"])
+    if not test or not step > 0.0:
+        return None
+    ratio, share = float(test["roughness_ratio"]), float(tinfo["jitter_s"]) / step
+    if tinfo["timing"] == "uniform" and share > UNIFORM_JITTER:
+        return (
+            f"its stamps stray up to {1e3 * tinfo['jitter_s']:.3g} ms ({share:.2g} of a "
+            f"sample) from the recorder's even clock, but the readings are smoother on the "
+            f"clock ({ratio:.3g}× rougher at the stamps): read on the clock, the stamps' "
+            "jitter taken as latency (timing='stamps' to use them)"
+        )
+    if tinfo["timing"] == "stamps" and share <= UNIFORM_JITTER:
+        return (
+            f"the readings are smoother at their stamps than on an even clock "
+            f"({1.0 / ratio:.3g}× rougher on the clock): the recorder sampled unevenly "
+            "(a polling loop?) and its stamps are the sample times — read at the stamps "
+            "(timing='uniform' to take the samples as even)"
+        )
+    return None
+
+
+def _roughness(times: Array, q: Array, i: NDArray[np.int_]) -> Array:
+    """``(m,)`` the squared cubic-prediction errors of the readings ``i`` at ``times``
+    (:func:`~ikkt.demos.noise.prediction_errors`), summed over joints."""
+    r = prediction_errors(times, q, i)
+    out: Array = np.sum(r * r, axis=1)
+    return out
 
 
 def sample_ticks(t: Array, step: float) -> Array | None:

@@ -10,8 +10,10 @@ The steps, in order (docs/recordings.md explains each with its reason):
 2. **Timing** (``timing``): ``"uniform"`` replaces the stamps by the least-squares line
    ``t = a + b·n`` over the recorder's ticks ``n`` (the samples were taken evenly, the stamps
    carry jitter; samples the recorder lost leave their ticks empty: :mod:`._clock`);
-   ``"stamps"`` uses the stamps as the true sample times; ``"auto"`` is uniform when every
-   stamp is within a quarter step of that line, else stamps.
+   ``"stamps"`` uses the stamps as the true sample times; ``"auto"`` takes the one of the two
+   that the readings are smoother at (a moving joint read at wrong times is off by its
+   velocity times their error: :func:`._clock.smoother_at`), and when they cannot tell (at
+   rest) uniform when every stamp is within a quarter step of the line, else stamps.
 3. **Rest** (``trim_rest``): a recording whose span already equals the horizon ``T·τ``
    (within ``duration_tol``) is not trimmed: its rest is part of the motion. Otherwise the
    motion starts where any joint leaves its first samples (their median) by more than
@@ -78,7 +80,7 @@ from ._base import (
     log,
     prismatic_mask,
 )
-from ._clock import Timing, lost_ticks, time_model
+from ._clock import Timing, lost_ticks, time_model, timing_note
 from ._rest import noise_facts, noise_sigma, rest_head, rest_mean, start_rule, trim
 from ._timed import declare_filter, timed_record, without_edges
 
@@ -213,8 +215,8 @@ def _on_grid(
     if deg is not None and not reader_degrees:
         _note(notes, deg)
     _check_locked(rec, robot, o.joint_map, o.rest_tol, notes)
-    t, tinfo = time_model(rec.t, o.timing)
-    sigma = noise_sigma(q)
+    t, tinfo = time_model(rec.t, o.timing, q)
+    sigma = noise_sigma(q, t if tinfo["timing"] == "stamps" else None)
     H = problem.T * problem.tau
     cut = trim(rec, q, sigma, o.rest_tol, H, o.duration_tol) if o.trim_rest else None
     s, e = (cut.start, cut.end) if cut else (0, rec.K - 1)
@@ -530,6 +532,8 @@ def _hints(
                 "pass prefix='extrapolate'",
             )
     dt = np.diff(kt)
+    if (said := timing_note(tinfo)) is not None:
+        _note(notes, f"{src}: {said}")
     if tinfo.get("lost_samples"):
         _note(
             notes,

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..noise import QUANTIZATION_SIGMA, quantization_step
+from ..noise import QUANTIZATION_SIGMA, prediction_errors, quantization_step
 from ._base import Array, MotionProblem, Recording, RecordingError
 
 #: a joint whose deviation from the rest exceeds this many σ̂ has left the rest (the back-off
@@ -45,7 +45,7 @@ ORDERS = (4, 6)
 MIN_PER_JOINT = 30
 
 
-def noise_sigma(q: Array) -> Array:
+def noise_sigma(q: Array, times: Array | None = None) -> Array:
     """``(n,)`` noise σ̂ per joint of the samples ``q`` ``(K, n)`` [rad or m].
 
     For white noise of σ, ``Δ^m q`` has standard deviation ``√C(2m, m)·σ``, while a smooth
@@ -56,7 +56,9 @@ def noise_sigma(q: Array) -> Array:
     :data:`MIN_PER_JOINT` differences, else pooled; zeros where there are too few samples.
     Readings quantised by the encoder (:func:`~ikkt.demos.noise.quantization_step`) are off
     by up to half a step even where the differences vanish (a joint at rest reads the same
-    count again and again): σ̂ is at least ``step/√12`` there.
+    count again and again): σ̂ is at least ``step/√12`` there. With the samples' ``times``
+    (read at uneven stamps), also the scale of their cubic-prediction errors at those times
+    (:func:`~ikkt.demos.noise.prediction_errors`, which the motion does not inflate there).
     """
     K, n = q.shape
     best = np.full(n, np.inf)
@@ -64,6 +66,10 @@ def noise_sigma(q: Array) -> Array:
         if K <= m:
             continue
         best = np.minimum(best, difference_sigma(q, m, pooled=K - m < MIN_PER_JOINT))
+    if times is not None and K > 4:
+        e = np.abs(prediction_errors(times, q))
+        pooled = K - 4 < MIN_PER_JOINT
+        best = np.minimum(best, 1.4826 * (np.median(e) if pooled else np.median(e, axis=0)))
     out: Array = np.where(np.isfinite(best), best, 0.0)
     return np.maximum(out, QUANTIZATION_SIGMA * quantization_step(q))
 

@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...demos import Demonstration
-from ...demos.noise import QUANTIZATION_SIGMA, quantization_step
+from ...demos.noise import QUANTIZATION_SIGMA, prediction_errors, quantization_step
 from ...errors import InvalidInputError, LearningError
 from ...problem import MotionProblem
 from ..learner import demonstrations
@@ -93,10 +93,14 @@ def estimate_noise(
     ``min_samples`` differences, else pooled over joints. A demonstration imported from a
     recording sparser than its grid is differenced at the recording's own samples: the
     interpolated grid values hide the noise (a cubic spline has no 4th differences inside a
-    recording interval). Readings quantised by an encoder (a joint's values on a lattice of
-    one step ``s``, repeated at rest: :func:`~ikkt.demos.noise.quantization_step`) are off by
-    up to ``s/2`` even where their differences vanish: σ is at least ``s/√12`` there (the
-    largest step found over the demonstrations, per joint).
+    recording interval). Samples read at uneven stamps (a recorder that sampled unevenly,
+    :func:`~ikkt.demos.recordings.time_model`) give σ̂ also from their cubic-prediction
+    errors at the stamps, and the smaller per joint is taken: each estimate is inflated by the
+    motion only when its timing is wrong. Readings quantised by an encoder (a joint's values
+    on a lattice of one step ``s``, repeated at rest:
+    :func:`~ikkt.demos.noise.quantization_step`) are off by up to ``s/2`` even where their
+    differences vanish: σ is at least ``s/√12`` there (the largest step found over the
+    demonstrations, per joint).
 
     Args:
         demos: demonstrations (same number of joints), or their files (as :func:`ikkt.learn`).
@@ -124,34 +128,61 @@ def estimate_noise(
         )
     found = [recorded_samples(d) for d in demos] if recorded is None else list(recorded)
     values = [d.x if r is None else r.values for d, r in zip(demos, found, strict=True)]
-    diffs = [np.diff(v, n=order, axis=0) for v in values if v.shape[0] > order]
-    if not diffs:
+    pairs = [(v, r) for v, r in zip(values, found, strict=True) if v.shape[0] > order]
+    if not pairs:
         raise LearningError(
             f"cannot estimate the noise: every demonstration has ≤ {order} time steps; give "
             "RobustOptions(sigma=...)"
         )
+    diffs = [np.diff(v, n=order, axis=0) for v, _ in pairs]
     stack = np.vstack(diffs)
     c = float(np.sqrt(sum(_binom(order, i) ** 2 for i in range(order + 1))))
     per_joint = stack.shape[0] >= min_samples
-    if per_joint:
-        sig = 1.4826 * np.median(np.abs(stack), axis=0) / c
-    else:
-        sig = np.full(stack.shape[1], 1.4826 * float(np.median(np.abs(stack))) / c)
+    sig = _robust_scale(stack, per_joint) / c
+    at_times = [_uneven_differences(v, r, order) for v, r in pairs]
+    if any(u is not None for u in at_times):  # the smaller: each estimate's timing right
+        timed = np.vstack([d if u is None else u for d, u in zip(diffs, at_times, strict=True)])
+        sig = np.minimum(sig, _robust_scale(timed, per_joint) / c)
     steps = np.max([quantization_step(v) for v in values], axis=0)
     rounding = (steps > 0) & (sig <= ROUNDING_SHARE * QUANTIZATION_SIGMA * steps)
     sig = np.maximum(np.maximum(sig, QUANTIZATION_SIGMA * steps), floor)
-    n_rec = sum(r is not None for r in found)
+    n_rec, cov = sum(r is not None for r in found), np.diag(sig**2)
     return NoiseEstimate(
-        sig,
-        np.diag(sig**2),
-        "differences",
-        per_joint,
-        stack.shape[0],
-        order,
-        n_rec,
-        steps,
-        rounding,
-    )
+        sig, cov, "differences", per_joint, stack.shape[0], order, n_rec, steps, rounding
+    )  # fmt: skip
+
+
+def _robust_scale(stack: Array, per_joint: bool) -> Array:
+    """``(n,)`` 1.4826 × the median absolute value per column of ``stack`` (or of all)."""
+    if per_joint:
+        out: Array = 1.4826 * np.median(np.abs(stack), axis=0)
+        return out
+    return np.full(stack.shape[1], 1.4826 * float(np.median(np.abs(stack))))
+
+
+def _uneven_differences(
+    v: Array, r: RecordedSamples | TimedSamples | None, order: int
+) -> Array | None:
+    """Of samples ``v`` at uneven times (stamps of a recorder that sampled unevenly), the
+    readings' cubic-prediction errors at their times times ``√70``
+    (:func:`~ikkt.demos.noise.prediction_errors`: the 4th difference at even times), which the
+    motion does not inflate (its 4th differences at times up to a fifth of a step uneven
+    doubled σ̂ at 100 Hz); ``None`` for samples on an even clock or another ``order``."""
+    times = getattr(r, "times", None)
+    if order != 4 or times is None or _on_a_clock(times):
+        return None
+    out: Array = prediction_errors(times, v) * np.sqrt(70.0)
+    return out
+
+
+def _on_a_clock(times: Array) -> bool:
+    """Whether every interval of ``times`` is a whole number of the shortest (samples on an
+    even clock, some perhaps lost), to 1e-6 of it."""
+    d = np.diff(times)
+    if d.size == 0 or not d.min() > 0.0:
+        return True
+    k = d / d.min()
+    return bool(np.all(np.abs(k - np.round(k)) <= 1e-6))
 
 
 def _binom(n: int, k: int) -> float:

@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...demos import Demonstration
+from ...demos.recordings._clock import SMOOTHER_RATIO
 from ...errors import LearningError
 from .fit import iterate, reduce_state
 from .result import RobustResult
@@ -230,7 +231,8 @@ STAMP_SHARE = 0.1
 
 def stamps_note(result: RobustResult, demos: Sequence[Demonstration]) -> RobustResult:
     """An unexplained fit of recordings that the import read at their time stamps (the
-    stamps strayed more than a quarter sample from even sampling: ``timing="stamps"``) says
+    stamps strayed more than a quarter sample from even sampling and the readings could not
+    tell: ``timing="stamps"``; not those whose readings are smoother at their stamps) says
     so: when the recorder sampled evenly and only the stamps jitter (a driver's or the
     transport's latency), the stamps' error times the motion's speed is an error the fit
     does not model (±0.5 ms at 500 Hz: χ²/dof 2.1, explained once the samples are taken as
@@ -239,6 +241,9 @@ def stamps_note(result: RobustResult, demos: Sequence[Demonstration]) -> RobustR
     for d in demos:
         meta = d.metadata.get("recording")
         if not isinstance(meta, dict) or meta.get("timing") != "stamps":
+            continue
+        ratio = (meta.get("timing_test") or {}).get("roughness_ratio", 1.0)
+        if ratio <= 1.0 / SMOOTHER_RATIO:  # the readings themselves are smoother at the stamps
             continue
         jitter, rate = float(meta.get("jitter_s") or 0.0), float(meta.get("rate_hz") or 0.0)
         if jitter * rate >= STAMP_SHARE:
