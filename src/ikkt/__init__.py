@@ -33,6 +33,7 @@ if TYPE_CHECKING:
         UnknownParameterError,
     )
     from .evaluation import ActiveSet, Evaluation, Stationarity, TermEvaluation, TermViolation
+    from .jacobian_check import JacobianCheck, TermJacobianCheck, check_jacobians
     from .learning import (
         HeldoutReport,
         IdentifiabilityReport,
@@ -89,6 +90,9 @@ _LAZY = {
     "Stationarity": "ikkt.evaluation",
     "TermEvaluation": "ikkt.evaluation",
     "TermViolation": "ikkt.evaluation",
+    "JacobianCheck": "ikkt.jacobian_check",
+    "TermJacobianCheck": "ikkt.jacobian_check",
+    "check_jacobians": "ikkt.jacobian_check",
     "HeldoutReport": "ikkt.learning",
     "IdentifiabilityReport": "ikkt.learning",
     "LearnedModel": "ikkt.learning",
@@ -134,6 +138,7 @@ __all__ = [
     "IdentifiabilityReport",
     "IkktError",
     "InvalidInputError",
+    "JacobianCheck",
     "LearnOptions",
     "LearnResult",
     "LearnedModel",
@@ -154,6 +159,7 @@ __all__ = [
     "TaskError",
     "Term",
     "TermEvaluation",
+    "TermJacobianCheck",
     "TermViolation",
     "Termination",
     "UnknownFrameError",
@@ -163,6 +169,7 @@ __all__ = [
     "ValidationReport",
     "__version__",
     "add_noise",
+    "check_jacobians",
     "cramer_rao",
     "cross_validate",
     "estimate_noise",

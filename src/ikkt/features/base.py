@@ -33,6 +33,7 @@ from ..files import to_jsonable
 from ..robot.kinematics import log3_hessians, vector_hessians
 
 if TYPE_CHECKING:
+    from ..jacobian_check import JacobianCheck
     from ..robot import FrameKinematics, Robot
     from ..robot.trajectory import TrajectoryKinematics
 
@@ -322,6 +323,31 @@ class Feature(ABC):
             :meth:`compute` (oldest configuration first).
         """
         return None
+
+    def check_jacobian(
+        self,
+        y: Mapping[str, ArrayLike] | None = None,
+        x: ArrayLike | None = None,
+        **options: Any,
+    ) -> JacobianCheck:
+        """Compare :meth:`compute`'s Jacobian with central finite differences of its values.
+
+        The feature is checked as the only term of a small problem (``T = 4`` or ``len(x)``
+        steps after a prefix at the robot's home): :func:`ikkt.check_jacobians` with this
+        feature, e.g. ``assert f.check_jacobian(y={"goal": g}).passed``.
+
+        Args:
+            y: the environment values the feature reads.
+            x: ``(T, n)`` configurations to check at (default: home plus noise).
+            **options: ``tol``, ``step``, ``seed``, ``spread``, ``tau`` of
+                :func:`ikkt.check_jacobians`.
+
+        Returns:
+            the :class:`ikkt.JacobianCheck` (``passed``, ``summary()``, ``to_dict()``).
+        """
+        from ..jacobian_check import check_jacobians
+
+        return check_jacobians(self, x, y, **options)
 
     def describe(self) -> dict[str, object]:
         """The type and constructor arguments, JSON-friendly (for model files and reports)."""

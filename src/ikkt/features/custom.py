@@ -10,6 +10,7 @@ from numpy.typing import NDArray
 from ..checks import check_real
 from ..errors import InvalidInputError
 from ..robot import Robot
+from ._differences import TOL, compare_rows, window_differences
 from .base import Array, Context, Feature
 
 FeatureFn = Callable[[Array, Mapping[str, Array]], object]
@@ -25,6 +26,15 @@ class CustomFeature(Feature):
     finite differences with step ``fd_step`` are used (``2 (order + 1) n`` calls of ``fn`` per
     time step). Returned values are checked for shape and finiteness.
 
+    A wrong ``jacobian`` does not stop the solver: it converges to a wrong point, and learning
+    returns wrong weights, without a word. Check it with :meth:`Feature.check_jacobian`
+    (``feature.check_jacobian(y=...)``) or :func:`ikkt.check_jacobians` on the whole problem,
+    or pass ``check=True``: the first evaluation then compares ``jacobian`` with central
+    differences of ``fn`` at up to three of its time steps (``6 (order + 1) n`` calls of
+    ``fn``, once) and raises :class:`~ikkt.InvalidInputError` naming the entry when they
+    disagree by more than 1e-4 (relative to the row's size; rows on a kink of ``fn`` are
+    skipped).
+
     Args:
         robot: the robot.
         fn: the feature function.
@@ -36,6 +46,7 @@ class CustomFeature(Feature):
             are checked against the robot.
         name: label for reports and error messages.
         fd_step: finite-difference step [rad or m].
+        check: check ``jacobian`` against finite differences at the first evaluation.
     """
 
     def __init__(
@@ -50,6 +61,7 @@ class CustomFeature(Feature):
         frames: Sequence[str] = (),
         name: str = "custom",
         fd_step: float = 1e-6,
+        check: bool = False,
     ) -> None:
         if not callable(fn):
             raise InvalidInputError(f"custom feature {name!r}: fn must be callable")
@@ -77,6 +89,10 @@ class CustomFeature(Feature):
         self.order = int(order)
         self.name = name
         self.fd_step = float(fd_step)
+        if not isinstance(check, (bool, np.bool_)):
+            raise InvalidInputError(f"custom feature {name!r}: check must be True or False")
+        self.check = bool(check) and jacobian is not None
+        self._checked = False
         self.use_frames(*((frames,) if isinstance(frames, str) else tuple(frames)))
         self._env: dict[str, tuple[int, ...]] = {}
         for key, shape in (env or {}).items():
@@ -147,4 +163,54 @@ class CustomFeature(Feature):
                     plus = self._value(w, env)
                     w[j, k] -= 2 * h
                     jac[i, :, j, k] = (plus - self._value(w, env)) / (2 * h)
+        if self.check and not self._checked:
+            self._checked = self._check_jacobian(ctx, rows, env, val, jac)
         return val, jac
+
+    def values(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
+        o = self.order
+        env = {key: ctx.env_value(key) for key in self._env}
+        val = np.empty((rows.size, self.dim))
+        for i, r in enumerate(rows):
+            val[i] = self._value(ctx.x[r - o : r + 1].copy(), env)
+        return val
+
+    def _check_jacobian(
+        self,
+        ctx: Context,
+        rows: NDArray[np.intp],
+        env: Mapping[str, Array],
+        val: Array,
+        jac: Array,
+    ) -> bool:
+        """``check=True``: ``jacobian`` against central differences of ``fn`` at the first,
+        middle and last of ``rows``; True when some row was smooth enough to judge.
+
+        Raises:
+            InvalidInputError: names the time step, row and entry that disagree.
+        """
+        o, n = self.order, ctx.x.shape[1]
+        judged = False
+        for i in sorted({0, rows.size // 2, rows.size - 1} if rows.size else set()):
+            r = int(rows[i])
+            window = ctx.x[r - o : r + 1].copy()
+            diffs = window_differences(lambda w: self._value(w, env), window, val[i], self.fd_step)
+            analytic = jac[i].reshape(self.dim, -1)
+            err = compare_rows(analytic, *diffs)
+            judged |= bool((~err.non_smooth).any())
+            bad = err.failing(TOL)
+            if not bad.any():
+                continue
+            d = int(np.argmax(np.where(bad, err.relative, -1.0)))
+            c = int(err.column[d])
+            j, q = divmod(c, n)
+            t = r - ctx.prefix_len + 1
+            raise InvalidInputError(
+                f"custom feature {self.name!r}: its jacobian disagrees with finite differences "
+                f"of fn at t={t}, row {d}, d/dx_{t - o + j}[{ctx.robot.joint_names[q]}]: "
+                f"jacobian {analytic[d, c]:.6g}, finite differences {diffs[0][d, c]:.6g} "
+                f"(off by {err.relative[d]:.3g} relative to the row, more than {TOL:g})",
+                hint="fix the jacobian function, or pass jacobian=None to use finite "
+                "differences (check=False turns this check off)",
+            )
+        return judged
