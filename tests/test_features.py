@@ -205,6 +205,20 @@ def test_jacobian_matches_finite_differences(robot_name: str, case: str, seed: i
     assert jacobian_error(robot, feature, x_ext, env) <= TOL
 
 
+@pytest.mark.parametrize("case", list(CASES))
+def test_the_public_check_passes_every_case(case: str) -> None:
+    """Feature.check_jacobian (ikkt.check_jacobians) at the same trajectory and environment."""
+    robot, feature = build("panda", case)
+    x_ext = random_trajectory(robot, 0)
+    env = random_env(robot, feature, x_ext, 0)
+    o = feature.order
+    check = feature.check_jacobian(
+        y=env, x=x_ext[ROWS], prefix=x_ext[ROWS[0] - o : ROWS[0]], tau=TAU
+    )
+    assert check.passed, check.summary()
+    assert check.terms[0].rows == ROWS.size * feature.dim
+
+
 @pytest.mark.parametrize(
     "case", ["frame_orientation_env", "relative_position_in_b", "sphere_frames", "joint_torques"]
 )

@@ -80,6 +80,8 @@ def test_box_clearance_jacobian(robot_name: str, where: str) -> None:
         margin=0.005,
     )
     assert jacobian_error(robot, feature, x_ext, {"c": b["c"], "R": b["R"]}) <= 1e-5
+    check = feature.check_jacobian(y={"c": b["c"], "R": b["R"]}, x=x_ext[2:])  # the public one
+    assert check.passed and check.terms[0].non_smooth_rows == 0, check.summary()
 
 
 def test_axis_frame_is_right_handed_and_horizontal() -> None:

@@ -749,6 +749,36 @@ FEATURES = [
         "name",
         "custom-empty-name",
     ),
+    case(
+        lambda t: CustomFeature(panda(), lambda w, e: 0.0, dim=1, check=1),
+        InvalidInputError,
+        "check must be True or False",
+        "custom-check-int",
+    ),
+    case(
+        lambda t: ikkt.check_jacobians(reach(), np.zeros((3, 7)), SCENE),
+        InvalidInputError,
+        "x must have shape",
+        "check-jacobians-x-shape",
+    ),
+    case(
+        lambda t: ikkt.check_jacobians(reach(), np.full((reach().T, 7), np.inf), SCENE),
+        InvalidInputError,
+        "NaN or inf",
+        "check-jacobians-x-inf",
+    ),
+    case(
+        lambda t: ikkt.check_jacobians(reach(), y=SCENE, step=-1e-6),
+        InvalidInputError,
+        "step must be finite and > 0",
+        "check-jacobians-step",
+    ),
+    case(
+        lambda t: ikkt.check_jacobians(reach(), y={}),
+        MissingEnvironmentError,
+        "'target'",
+        "check-jacobians-missing-y",
+    ),
 ]
 
 
