@@ -232,7 +232,9 @@ def test_custom_feature_check_passes_once_for_a_right_jacobian() -> None:
         (lambda pb: ikkt.check_jacobians(pb, y=Y, step="small"), "step"),
         (lambda pb: ikkt.check_jacobians(pb, y=Y, tau=0.1), "tau"),
         (lambda pb: ikkt.check_jacobians("problem", y=Y), "MotionProblem or a Feature"),
-        (lambda pb: pb.terms[0].feature.check_jacobian(x=np.zeros(7)), "x must be a"),
+        (lambda pb: pb.terms[0].feature.check_jacobian(x=np.zeros(7)), r"x \(a \(T, n\)"),
+        (lambda pb: pb.terms[0].feature.check_jacobian(x=[[0.0] * 7, [0.0]]), "numeric"),
+        (lambda pb: ikkt.check_jacobians(pb, y=Y, seed=-1), "seed"),
         (lambda pb: elbow_feature(check="yes"), "check must be True or False"),
     ],
 )

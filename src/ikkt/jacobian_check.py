@@ -230,10 +230,13 @@ def check_jacobians(
 
     Raises:
         InvalidInputError: ``x``, ``prefix`` of the wrong shape or not finite, unknown term
-            names, bad ``tol``/``step``/``spread``; a feature returning NaN or wrong shapes.
+            names, bad ``tol``/``step``/``spread``/``seed``; a feature returning NaN or wrong
+            shapes.
         MissingEnvironmentError: ``y`` lacks a value a feature reads.
     """
     start = time.perf_counter()
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InvalidInputError(f"seed must be an int ≥ 0, got {seed!r}")
     tol, step, spread = (_positive(v, what) for v, what in _settings(tol, step, spread))
     pb = _as_problem(problem, x, tau)
     xe, env = _inputs(pb, x, y, prefix, seed, spread)
@@ -270,12 +273,9 @@ def _as_problem(problem: object, x: ArrayLike | None, tau: float | None) -> Moti
         )
     T = 4
     if x is not None:
-        shape = np.shape(x)
-        if len(shape) != 2 or shape[0] < 1:
-            raise InvalidInputError(
-                f"x must be a (T, n) trajectory, T ≥ 1, n = {problem.robot.n}, got shape {shape}"
-            )
-        T = int(shape[0])
+        T = as_float_array(x, "x (a (T, n) trajectory)", (None, problem.robot.n)).shape[0]
+        if T < 1:
+            raise InvalidInputError("x (a (T, n) trajectory) must have at least one row")
     step = 0.1 if tau is None else _positive(tau, "tau")
     pb = MotionProblem(problem.robot, T=T, tau=step, order=problem.order, name=problem.name)
     pb.add_eq(problem, "all", name=problem.name)
