@@ -69,6 +69,25 @@ def test_unidentifiable_parameter_named_and_not_fitted(basic) -> None:
     assert max(err.values()) <= 1e-4
 
 
+def test_constraint_explained_parameter_is_planned_with_the_mean_weight(basic, twins) -> None:
+    """A cost the final-position equality holds (``bogus``, gradient explained by the
+    constraints) moves no optimal trajectory: re-planning gives it the mean learned weight, as
+    robust learning does (it was left at 0, so the two learners planned differently)."""
+    pb, _, demos, _ = basic
+    res = learn(pb, demos)
+    assert res.identifiability.inert == ["bogus"] and res.identifiability.zero_features == []
+    plan = res.planning_theta()
+    learned = [v for k, v in res.theta.items() if k != "bogus" and v > 0]
+    assert plan["bogus"] == pytest.approx(np.mean(learned)) and plan["bogus"] > 0
+    assert all(plan[k] == v for k, v in res.theta.items() if k != "bogus")
+    excluded = learn(pb, demos, LearnOptions(exclude=("bogus",)))
+    assert excluded.identifiability.inert == [] and excluded.planning_theta() == excluded.theta
+    # trade-offs are fitted (only their combination is determined): planned as learned
+    tw = learn(twins[0], twins[2])
+    assert {"vel_twin_a", "vel_twin_b"} <= set(tw.unidentifiable)
+    assert tw.identifiability.inert == [] and tw.planning_theta() == tw.theta
+
+
 def test_tradeoff_between_identical_terms_is_reported(twins) -> None:
     """Two parameters on the same feature: only their sum is determined."""
     pb, theta, demos = twins
@@ -396,14 +415,17 @@ def test_all_zero_features_are_an_error(basic) -> None:
     res = learn(pb, demos, LearnOptions(zero_features="report"))
     assert "silent" in res.unidentifiable and res.theta["silent"] == 0.0
     assert "zero" in res.identifiability.reasons["silent"]
-    # re-planning: the zero-feature weight takes the mean of the learned ones; others unchanged
+    # re-planning: the zero-feature weight (and bogus's, which the equality explains) takes
+    # the mean of the learned ones; others unchanged
     assert res.identifiability.zero_features == ["silent"]
+    inert = res.identifiability.inert
+    assert sorted(inert) == ["bogus", "silent"]
     plan = res.planning_theta()
-    learned = [v for k, v in res.theta.items() if k != "silent" and v > 0]
+    learned = [v for k, v in res.theta.items() if k not in inert and v > 0]
     assert plan["silent"] == pytest.approx(np.mean(learned)) and plan["silent"] > 0
-    assert all(plan[k] == v for k, v in res.theta.items() if k != "silent")
+    assert all(plan[k] == v for k, v in res.theta.items() if k not in inert)
     excluded = learn(pb, demos, LearnOptions(zero_features="report", exclude=("silent",)))
-    assert excluded.planning_theta() == excluded.theta  # an excluded parameter stays at 0
+    assert excluded.planning_theta()["silent"] == 0.0  # an excluded parameter stays at 0
 
 
 def test_no_information_is_an_error_not_uniform(basic) -> None:

@@ -55,6 +55,22 @@ def test_exact_demonstrations_give_plain_inverse_kkt(box) -> None:
     assert abs(plan["pos C"] - plain_plan["pos C"]) <= 1e-8
 
 
+def test_plain_and_robust_plan_with_the_same_filled_parameters(basic) -> None:
+    """Noisy demonstrations of a problem with a cost the final-position equality holds: both
+    learners call it inert and re-plan with it at the mean weight (plain inverse KKT filled
+    only zero features and left it at 0)."""
+    pb, _, demos, _ = basic
+    noisy = _noisy(demos, 1e-4)
+    plain = learn(pb, noisy, ikkt.LearnOptions(constraint_violations="report"))
+    res = learn_robust(pb, noisy)
+    assert res.inert == plain.identifiability.inert == ["bogus"]
+    for fit in (plain, res):
+        plan = fit.planning_theta()
+        assert fit.theta["bogus"] == 0.0 and plan["bogus"] > 0
+    excluded = learn_robust(pb, noisy, RobustOptions(exclude=("bogus",)))
+    assert excluded.inert == [] and excluded.planning_theta() == excluded.theta
+
+
 def test_exact_demonstrations_by_likelihood_alone_are_recovered(box) -> None:
     pb, demos, _ = box
     res = learn_robust(pb, demos, RobustOptions(exact_tol=0.0, sigma=1e-6))

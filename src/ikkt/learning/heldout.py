@@ -126,10 +126,11 @@ def refine_learner(
     parameters, started halfway between the KKT estimate and uniform θ (the noisy KKT estimate
     may put zero weight on a parameter that log-parametrised refinement cannot revive).
 
-    The zero-feature parameters (:meth:`ikkt.LearnResult.planning_theta`) are held at the mean
-    weight rather than at 0: their term shapes the warm-started forward solves' path (held
-    at 0, the box-slide refinement from noise-free demonstrations re-planned the held-out
-    scenes to 3.3e-3 rad instead of 2.7e-8 rad, and the drawer's to 0.25 instead of 0.07 rad).
+    The inert parameters (zero features, or a gradient the constraints explain:
+    :meth:`ikkt.LearnResult.planning_theta`) are held at the mean weight rather than at 0:
+    their term shapes the warm-started forward solves' path (held at 0, the box-slide
+    refinement from noise-free demonstrations re-planned the held-out scenes to 3.3e-3 rad
+    instead of 2.7e-8 rad, and the drawer's to 0.25 instead of 0.07 rad).
     """
 
     def run(problem: MotionProblem, train: Sequence[Demonstration]) -> Any:

@@ -26,6 +26,8 @@ Array = NDArray[np.float64]
 
 #: the reason of a parameter whose cost features vanish at every demonstration
 ZERO_FEATURES = "its cost features are zero at every demonstration"
+#: the reason of a parameter the options hold at θ = 0
+EXCLUDED = "excluded by LearnOptions.exclude (held at θ = 0)"
 
 
 @dataclass
@@ -66,6 +68,20 @@ class IdentifiabilityReport:
         """Parameters whose cost features are zero at every demonstration (e.g. held at zero
         by an equality constraint): any weight on them leaves every demonstration optimal."""
         return [p for p in self.parameters if self.reasons.get(p) == ZERO_FEATURES]
+
+    @property
+    def inert(self) -> list[str]:
+        """Parameters left out of the fit because no weight on them changes whether a
+        demonstration is optimal: zero features, or a feature gradient the active constraints
+        explain entirely (a cost on the final hand position an equality fixes). Not the
+        excluded ones (held at 0 by the options), nor the trade-offs of near-null directions
+        (fitted; only a combination of them is determined). These are the parameters
+        :meth:`ikkt.LearnResult.planning_theta` fills."""
+        return [
+            p
+            for p in self.parameters
+            if p not in self.fitted and self.reasons.get(p, EXCLUDED) != EXCLUDED
+        ]
 
     @property
     def condition(self) -> float:
@@ -152,7 +168,7 @@ def excitation_analysis(
     for j, name in enumerate(names):
         if name in opt.exclude:
             excitation[name] = float("nan")
-            reasons[name] = "excluded by LearnOptions.exclude (held at θ = 0)"
+            reasons[name] = EXCLUDED
         elif name in zero:
             excitation[name] = float("nan")
             reasons[name] = ZERO_FEATURES

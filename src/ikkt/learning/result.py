@@ -123,16 +123,21 @@ class LearnResult:
         return self.identifiability.unidentifiable
 
     def planning_theta(self) -> dict[str, float]:
-        """θ to plan new scenes with: :attr:`theta`, except that parameters whose cost features
-        are zero at every demonstration take the mean weight of the other learned ones.
+        """θ to plan new scenes with: :attr:`theta`, except that the parameters that move no
+        optimal trajectory (:attr:`IdentifiabilityReport.inert
+        <ikkt.learning.identifiability.IdentifiabilityReport.inert>`: zero features, or a
+        gradient the active constraints explain; not the excluded ones) take the mean weight
+        of the other learned ones.
 
         Their weight is 0 in :attr:`theta` (the data say nothing about it), and any value leaves
         the demonstrations optimal; but such a term (e.g. a position cost that an equality
         holds at zero on the feasible set) still shapes the solver's path from an infeasible
         start, and with weight 0 the optimizer can end in another local minimum (measured on
-        box sliding: a 5× costlier motion in one of four held-out scenes).
+        box sliding: a 5× costlier motion in one of four held-out scenes). The same rule as
+        :meth:`ikkt.RobustResult.planning_theta`; a saved model plans with it
+        (:meth:`ikkt.LearnedModel.theta_for`).
         """
-        return fill_weights(self.theta, self.identifiability.zero_features)
+        return fill_weights(self.theta, self.identifiability.inert)
 
     @property
     def inconsistent(self) -> list[str]:

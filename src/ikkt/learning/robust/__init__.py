@@ -68,7 +68,7 @@ from .newton import forward_motion
 from .noise import NoiseEstimate, estimate_noise, noise_model, with_rest_correlation
 from .options import RobustOptions
 from .problems import Problems, first_problem, per_demo_problems
-from .result import CramerRao, RobustDemoFit, RobustResult
+from .result import EXCLUDED, CramerRao, RobustDemoFit, RobustResult
 from .retime import (
     bound_note,
     drop_glitches,
@@ -166,7 +166,7 @@ def _learn(
         curvature_refresh=int(opt.curvature_refresh),
     )
     fit = np.array([nm not in opt.exclude for nm in names])
-    unident: dict[str, str] = {nm: "excluded by RobustOptions.exclude" for nm in opt.exclude}
+    unident: dict[str, str] = {nm: EXCLUDED for nm in opt.exclude}
     pbs = [d.problem for d in data]
     if start is None:
         starts, theta_start, exact = starting_points(pbs, demo_list, opt, noise, fit)

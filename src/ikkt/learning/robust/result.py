@@ -12,6 +12,9 @@ from ..metrics import fill_weights
 from .noise import NoiseEstimate
 
 Array = NDArray[np.float64]
+#: the reason of a parameter :attr:`RobustOptions.exclude <.options.RobustOptions.exclude>` holds
+#: at θ = 0
+EXCLUDED = "excluded by RobustOptions.exclude"
 
 
 # ---------------------------------------------------------------------------------- result
@@ -169,12 +172,17 @@ class RobustResult:
     residual_correlation: float = 0.0
     correlated: bool = False
 
+    @property
+    def inert(self) -> list[str]:
+        """Parameters that move no optimal trajectory (:attr:`unidentifiable`, not excluded by
+        the options): the ones :meth:`planning_theta` fills."""
+        return [k for k, why in self.unidentifiable.items() if why != EXCLUDED]
+
     def planning_theta(self) -> dict[str, float]:
-        """θ to plan new scenes with: :attr:`theta`, except that parameters that move no
-        optimal trajectory (:attr:`unidentifiable`, not excluded by the options) take the mean
-        weight of the fitted ones (see :meth:`ikkt.LearnResult.planning_theta`)."""
-        free = [k for k, why in self.unidentifiable.items() if not why.startswith("excluded")]
-        return fill_weights(self.theta, free)
+        """θ to plan new scenes with: :attr:`theta`, except that the :attr:`inert` parameters
+        take the mean weight of the fitted ones (see :meth:`ikkt.LearnResult.planning_theta`;
+        a saved model plans with it, :meth:`ikkt.LearnedModel.theta_for`)."""
+        return fill_weights(self.theta, self.inert)
 
     def summary(self) -> str:
         """σ̂, per-demo fit, θ ± std, the misfit verdict and the unsupported parameters."""
