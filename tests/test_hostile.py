@@ -2033,10 +2033,22 @@ MODELS = [
         "model-format",
     ),
     case(
-        lambda t: LearnedModel.load(model_file(t, model_data(version=3))),
+        lambda t: LearnedModel.load(model_file(t, model_data(version=4))),
         InvalidInputError,
         "newer",
         "model-version-new",
+    ),
+    case(
+        lambda t: LearnedModel.load(model_file(t, model_data(version=3))),
+        InvalidInputError,
+        "'inert'",
+        "model-v3-without-inert",
+    ),
+    case(
+        lambda t: LearnedModel.load(model_file(t, model_data(version=3, inert=["a"]))),
+        InvalidInputError,
+        "not unidentifiable parameters",
+        "model-inert-identifiable",
     ),
     case(
         lambda t: LearnedModel.load(model_file(t, model_data(version="2"))),
@@ -2736,7 +2748,7 @@ def test_model_file_carries_the_robot_identity(tmp_path: Path) -> None:
     assert res.theta == pytest.approx(LEARN_THETA, rel=1e-4)
     path = res.model().save(tmp_path / "m.json")
     data = json.loads(path.read_text())
-    assert data["version"] == 2 and data["robot"] == panda().identity
+    assert data["version"] == 3 and data["robot"] == panda().identity
     model = LearnedModel.load(path)
     assert model.theta_for(learn_pb()) == pytest.approx(res.theta)
     other = learn_pb().describe()  # the same terms on the PR2 would be refused:

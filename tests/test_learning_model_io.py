@@ -64,3 +64,34 @@ def test_learn_reads_demonstration_files(basic, tmp_path) -> None:
     assert [d.name for d in res.demos] == [d.name for d in demos]
     err = relative_error(res.theta_identifiable(), theta, list(res.theta_identifiable()))
     assert max(err.values()) <= 1e-4
+
+
+def test_a_model_plans_its_inert_parameters_as_planning_theta(basic, tmp_path) -> None:
+    """``bogus`` (a cost the final-position equality holds) is 0 in θ; the saved model plans
+    it at the mean weight, exactly as ``planning_theta()`` and the held-out evaluation do."""
+    pb, _, demos, _ = basic
+    res = learn(pb, demos)
+    path = res.model("reach").save(tmp_path / "model.json")
+    data = json.loads(path.read_text())
+    assert data["version"] == 3 and data["inert"] == ["bogus"] and data["theta"]["bogus"] == 0
+    loaded = LearnedModel.load(path)
+    assert loaded.theta == res.theta and loaded.inert == ("bogus",)
+    plan = loaded.theta_for(pb)
+    assert plan == res.planning_theta() and plan["bogus"] > 0
+    assert list(plan) == list(pb.parameters)
+    with pytest.raises(InvalidInputError, match="not among its parameters"):
+        LearnedModel(**{**vars(loaded), "inert": ("nope",)}).to_json()
+
+
+def test_a_version_2_model_still_loads_and_plans_as_saved(basic, tmp_path, caplog) -> None:
+    """Files written before ``inert`` existed: θ as saved (0 for ``bogus``), said in the log."""
+    pb, _, demos, _ = basic
+    data = learn(pb, demos).model("reach").to_json()
+    data["version"] = 2
+    del data["inert"]
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps(data))
+    with caplog.at_level("WARNING", logger="ikkt.learning.model_io"):
+        old = LearnedModel.load(path)
+    assert old.inert == () and old.theta_for(pb) == old.theta and old.theta["bogus"] == 0.0
+    assert "version 2 model" in caplog.text and "'bogus'" in caplog.text

@@ -20,12 +20,13 @@ from ..files import (
     write_json_atomic,
 )
 from ..problem import MotionProblem
+from .metrics import fill_weights
 
 if TYPE_CHECKING:
     from ..task import Task
 
 MODEL_FORMAT = "ikkt-learned-model"
-MODEL_VERSION = 2
+MODEL_VERSION = 3
 
 log = logging.getLogger(__name__)
 
@@ -34,14 +35,18 @@ log = logging.getLogger(__name__)
 class LearnedModel:
     """A learned θ with what it belongs to, as saved in a JSON model file.
 
-    File (``format`` ``"ikkt-learned-model"``, ``version`` 2): ``parameters`` (names, θ order),
-    ``theta`` (by name, ``Σθ = 1``), ``identifiable`` (by name), ``robot`` (the identity of the
-    robot learned on: name, joint names and a hash of the reduced model, see
-    :attr:`ikkt.Robot.identity`), ``problem`` (the problem's ``describe()``: robot, T, τ,
-    terms...) and ``provenance`` (ikkt version, UTC date, method, demonstration names, options).
-    Version 1 files (without ``robot``) are still read; their robot is not checked. When the
-    problem can be written as a task file, ``task`` holds the task's tables (docs/tasks.md;
-    paths relative to the model file): ``model.build_problem()`` rebuilds the problem and
+    File (``format`` ``"ikkt-learned-model"``, ``version`` 3): ``parameters`` (names, θ order),
+    ``theta`` (by name, ``Σθ = 1``: the learner's ``theta``), ``identifiable`` (by name),
+    ``inert`` (the parameters that move no optimal trajectory, which planning fills:
+    :meth:`planning_theta`), ``robot`` (the identity of the robot learned on: name, joint
+    names and a hash of the reduced model, see :attr:`ikkt.Robot.identity`), ``problem`` (the
+    problem's ``describe()``: robot, T, τ, terms...) and ``provenance`` (ikkt version, UTC
+    date, method — ``"simplex"``... for inverse KKT, ``"robust"`` for :func:`ikkt.learn_robust`
+    with its noise level and verdict —, demonstration names, options). Version 2 files
+    (without ``inert``) and version 1 files (without ``robot`` either; their robot is not
+    checked) are still read, and plan with θ as saved. When the problem can be written as a
+    task file, ``task`` holds the task's tables (docs/tasks.md; paths relative to the model
+    file): ``model.build_problem()`` rebuilds the problem and
     ``optimize(problem, model.theta_for(problem), y)`` solves it. Files without ``task``
     (older ones, or problems with a ``CustomFeature``) load as before; build their problem in
     code.
@@ -55,6 +60,9 @@ class LearnedModel:
         robot: identity of the robot learned on (``None``: unknown, an old file).
         task: the task's tables (``None`` when the problem cannot be written as a task).
         task_dir: the folder the task's relative paths resolve against (the model file's).
+        inert: parameters that move no optimal trajectory (not identifiable, not excluded):
+            :meth:`planning_theta` gives them the mean weight of the others, as the learner's
+            ``planning_theta()`` and the held-out evaluation do (empty for older files).
     """
 
     parameters: tuple[str, ...]
@@ -65,6 +73,7 @@ class LearnedModel:
     robot: dict[str, Any] | None = None
     task: dict[str, Any] | None = None
     task_dir: Path | None = None
+    inert: tuple[str, ...] = ()
 
     def get_task(self) -> Task:
         """The :class:`ikkt.task.Task` the model was learned on.
@@ -87,8 +96,18 @@ class LearnedModel:
         """The problem the model was learned on, rebuilt from its task (:meth:`get_task`)."""
         return self.get_task().problem()
 
+    def planning_theta(self) -> dict[str, float]:
+        """θ to plan with, by name: :attr:`theta` with the :attr:`inert` parameters at the
+        mean weight of the other positive ones — the rule of
+        :meth:`ikkt.LearnResult.planning_theta` and :meth:`ikkt.RobustResult.planning_theta`,
+        so the model plans with the θ the held-out evaluation
+        (:func:`ikkt.evaluate_generalisation`, ``ikkt evaluate``) judged. With weight 0 such a
+        term can leave the solver in another local minimum."""
+        return fill_weights(self.theta, self.inert)
+
     def theta_for(self, problem: MotionProblem, check_terms: bool = False) -> dict[str, float]:
-        """θ by name for ``problem``, checking its robot and that its parameters are the model's.
+        """θ to plan ``problem`` with (:meth:`planning_theta`), by name in the problem's order,
+        checking its robot and that its parameters are the model's.
 
         Args:
             problem: the problem to solve with this θ.
@@ -127,7 +146,8 @@ class LearnedModel:
                 raise InvalidInputError(
                     "the problem's terms differ from those the model was learned on"
                 )
-        return {k: float(self.theta[k]) for k in theirs_p}
+        plan = self.planning_theta()
+        return {k: float(plan[k]) for k in theirs_p}
 
     def to_json(self, task_dir: Path | None = None) -> dict[str, Any]:
         """The JSON object written by :meth:`save` (task paths relative to ``task_dir``).
@@ -141,12 +161,19 @@ class LearnedModel:
                 raise InvalidInputError(
                     f"cannot save the model: theta[{k!r}] = {v!r} is not a finite number ≥ 0"
                 )
+        unknown = sorted(set(self.inert) - set(self.parameters))
+        if unknown:
+            raise InvalidInputError(
+                f"cannot save the model: inert parameters {unknown} are not among its "
+                f"parameters {list(self.parameters)}"
+            )
         out = {
             "format": MODEL_FORMAT,
             "version": MODEL_VERSION,
             "parameters": list(self.parameters),
             "theta": {k: float(self.theta[k]) for k in self.parameters},
             "identifiable": {k: bool(self.identifiable.get(k, False)) for k in self.parameters},
+            "inert": [k for k in self.parameters if k in self.inert],
             "problem": to_jsonable(self.problem),
             "provenance": to_jsonable(self.provenance),
         }
@@ -218,6 +245,7 @@ class LearnedModel:
         problem = field("problem", dict, default={})
         provenance = field("provenance", dict, default={})
         robot = field("robot", dict, default=None)
+        inert = field("inert", list, items=str) if data["version"] >= 3 else []
         if len(set(params)) != len(params):
             raise InvalidInputError(f"{where}: 'parameters' lists a name twice: {params}")
         if set(params) != set(theta):
@@ -233,9 +261,12 @@ class LearnedModel:
             for key, types in (("name", str), ("joints", list), ("model_sha256", str)):
                 header_field(robot, key, types, where=f"{where} 'robot'", error=InvalidInputError)
         elif data["version"] >= 2:
-            raise InvalidInputError(f"{where}: a version 2 model needs the 'robot' identity")
+            raise InvalidInputError(
+                f"{where}: a version {data['version']} model needs the 'robot' identity"
+            )
         else:
             log.warning("%s: a version 1 model without robot identity; robot not checked", where)
+        _check_inert(data["version"], where, params, theta, identifiable, inert)
         return cls(
             parameters=tuple(params),
             theta={k: float(theta[k]) for k in params},
@@ -243,6 +274,7 @@ class LearnedModel:
             problem=dict(problem),
             provenance=dict(provenance),
             robot=None if robot is None else dict(robot),
+            inert=tuple(inert),
         )
 
 
@@ -254,6 +286,35 @@ def package_version() -> str:
         return version("ikkt")
     except Exception:  # noqa: BLE001 - not installed as a distribution
         return "unknown"
+
+
+def _check_inert(
+    version: int,
+    where: str,
+    params: list[str],
+    theta: dict[str, float],
+    identifiable: dict[str, bool],
+    inert: list[str],
+) -> None:
+    """``inert`` names parameters of the model that are not identifiable; a file older than
+    version 3 has none, and its unidentifiable parameters at θ = 0 are planned at 0 (said)."""
+    wrong = [k for k in inert if k not in params or identifiable.get(k, False)]
+    if wrong:
+        raise InvalidInputError(
+            f"{where}: 'inert' lists {wrong}, which are not unidentifiable parameters of the "
+            f"model {params}"
+        )
+    zero = [k for k in params if not identifiable.get(k, True) and theta[k] == 0]
+    if version < 3 and zero:
+        log.warning(
+            "%s: a version %d model does not say which unidentifiable parameters move no "
+            "optimal trajectory; %s are planned at their saved θ = 0, not at the mean weight "
+            "the held-out evaluation and newer model files use (learn it again to plan as "
+            "evaluated)",
+            where,
+            version,
+            zero,
+        )
 
 
 def _task_table(path: Path, task: object) -> dict[str, Any] | None:

@@ -193,6 +193,7 @@ class LearnResult:
                 "unidentifiable": self.unidentifiable,
             },
             task=_task_of(self.source_problem),
+            inert=tuple(self.identifiability.inert),
         )
 
     def summary(self, note: bool = True) -> str:
