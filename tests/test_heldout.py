@@ -180,3 +180,91 @@ def test_heldout_demonstrations_in_another_joint_order_are_compared_joint_by_joi
         problem, [], [swapped], frame=HAND, thetas={"s": THETA}, solve=solve
     )
     assert rep.rows[0]["rms_joint"] < 1e-6
+
+
+def test_a_saved_model_plans_what_the_evaluation_judged(basic, tmp_path: Path) -> None:
+    """A cost the final-position equality holds (``bogus``: θ = 0, inert) and noisy training
+    demonstrations: the model each learner saves re-plans the held-out scene exactly as the
+    held-out report did (it planned with θ = 0 for ``bogus`` while the report judged the mean
+    weight, and the robust learner had no model at all)."""
+    pb, _, demos, _ = basic
+    train = ikkt.add_noise(demos[:3], 1e-4, np.random.default_rng(0))
+    held = demos[3:]
+    fits: dict[str, object] = {}
+
+    def keep(name: str, learner):  # the learner's result, for its model
+        return lambda p, d: fits.setdefault(name, learner(p, d))
+
+    learners = {
+        "robust": keep("robust", ikkt.learning.robust_learner()),
+        "plain": keep("plain", kkt_learner(ikkt.LearnOptions(constraint_violations="report"))),
+    }
+    rep = ikkt.evaluate_generalisation(pb, train, held, frame="panda_hand_tcp", learners=learners)
+    for name, fit in fits.items():
+        assert fit.theta["bogus"] == 0.0  # type: ignore[attr-defined]
+        path = fit.model(name).save(tmp_path / f"{name}.json")  # type: ignore[attr-defined]
+        model = ikkt.LearnedModel.load(path)
+        theta = model.theta_for(pb)
+        assert theta["bogus"] > 0 and theta == fit.planning_theta()  # type: ignore[attr-defined]
+        sol = ikkt.optimize(pb, theta, held[0].y)
+        np.testing.assert_array_equal(sol.x, rep.motions[name][held[0].name])
+
+
+def _xarm_reach() -> ikkt.MotionProblem:
+    """The audit's case: an xArm7 reaching past a sphere, with a cost on the final position
+    that the ``reach`` equality holds (``final_pos``: inert)."""
+    from ikkt.features import JointVelocity, SphereDistance
+
+    uri = "package://example-robot-data/robots/xarm_description/urdf/xarm7.urdf"
+    rob = ikkt.Robot.from_urdf(uri, home=[0, -0.5, 0, 1.0, 0, 1.5, 0])
+    pb = ikkt.MotionProblem(rob, T=40, tau=0.05, order=2, scaling="auto")
+    pb.add_cost(JointAcceleration(rob), "all", param="transition")
+    pb.add_cost(JointVelocity(rob), "all", param="velocity")
+    pb.add_cost(FramePosition(rob, "link_eef", target="via"), 20, param="via")
+    pb.add_eq(FramePosition(rob, "link_eef", target="target"), "final", name="reach")
+    sphere = SphereDistance(rob, ("link_eef", 0.05), center="obstacle", radius_b=0.08)
+    pb.add_ineq(sphere, "all", name="obstacle")
+    pb.add_ineq(JointLimits(rob), "all")
+    pb.add_cost(FramePosition(rob, "link_eef", target="target"), "final", param="final_pos")
+    return pb
+
+
+def _xarm_scene(i: int) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(100 + i)
+    return {
+        "target": np.array([0.45, 0.25, 0.25]) + rng.uniform(-0.08, 0.08, 3),
+        "via": np.array([0.35, 0.0, 0.45]) + rng.uniform(-0.08, 0.08, 3),
+        "obstacle": np.array([0.40, 0.10, 0.30]) + rng.uniform(-0.03, 0.03, 3),
+    }
+
+
+def test_the_robust_model_plans_the_local_minimum_the_evaluation_judged(tmp_path: Path) -> None:
+    """Planned with θ as learned (``final_pos`` = 0) the held-out scene ends in another local
+    minimum, 0.1 rad from its demonstration (cost 1.31 against 1.04), while the report
+    measured 3e-6 rad: the saved model must plan the report's motion."""
+    pb = _xarm_reach()
+    theta = {"transition": 1.0, "velocity": 0.5, "via": 2.0, "final_pos": 1.0}
+
+    def demo(i: int) -> Demonstration:
+        y = _xarm_scene(i)
+        return Demonstration.from_solution(pb, ikkt.optimize(pb, theta, y), y, name=f"s{i}")
+
+    train = ikkt.add_noise([demo(i) for i in range(5)], 1e-4, 0)
+    held = demo(5)
+    fits: list[ikkt.RobustResult] = []
+
+    def robust(p: ikkt.MotionProblem, d: list[Demonstration]) -> ikkt.RobustResult:
+        fits.append(ikkt.learn_robust(p, d))
+        return fits[-1]
+
+    rep = ikkt.evaluate_generalisation(
+        pb, train, [held], frame="link_eef", learners={"robust": robust}
+    )
+    assert rep.aggregate["robust"]["rms_joint_max"] < 1e-4
+    path = fits[0].model("xarm").save(tmp_path / "xarm.json")
+    model = ikkt.LearnedModel.load(path)
+    assert model.theta["final_pos"] == 0.0 and model.inert == ("final_pos",)
+    sol = ikkt.optimize(pb, model.theta_for(pb), held.y)
+    np.testing.assert_array_equal(sol.x, rep.motions["robust"][held.name])
+    as_learned = ikkt.optimize(pb, model.theta, held.y)  # what a model planned before
+    assert np.sqrt(np.mean((as_learned.x - held.x) ** 2)) > 1e-2

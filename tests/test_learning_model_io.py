@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -95,3 +96,29 @@ def test_a_version_2_model_still_loads_and_plans_as_saved(basic, tmp_path, caplo
         old = LearnedModel.load(path)
     assert old.inert == () and old.theta_for(pb) == old.theta and old.theta["bogus"] == 0.0
     assert "version 2 model" in caplog.text and "'bogus'" in caplog.text
+
+
+def test_a_robust_model_says_what_it_is(basic, tmp_path) -> None:
+    """``RobustResult.model``: robust's θ, identifiability and inert parameters, and a
+    provenance that names the method with its σ̂, misfit and verdict (JSON without NaN)."""
+    pb, _, demos, _ = basic
+    noisy = ikkt.add_noise(demos, 1e-4, np.random.default_rng(0))
+    rr = ikkt.learn_robust(pb, noisy)
+    path = rr.model("robust-reach").save(tmp_path / "robust.json")
+    text = path.read_text()
+    data = json.loads(text)
+    prov = data["provenance"]
+    assert prov["method"] == "robust" and prov["name"] == "robust-reach"
+    assert prov["demonstrations"] == [d.name for d in noisy]
+    assert prov["sigma"] == pytest.approx(list(rr.noise.sigma)) and prov["sigma_source"]
+    assert (prov["misfit"], prov["verdict"]) == (rr.misfit, rr.verdict)
+    assert prov["explained"] is rr.explained and prov["unidentifiable"] == rr.unidentifiable
+    assert prov["std"]["bogus"] is None and prov["options"]["timing"] == "fit"
+    assert "NaN" not in text and "Infinity" not in text
+    assert data["identifiable"] == {k: k != "bogus" for k in pb.parameters}
+    assert data["inert"] == ["bogus"]
+    loaded = LearnedModel.load(path)
+    assert loaded.theta == rr.theta and loaded.theta_for(pb) == rr.planning_theta()
+    assert loaded.identifiable["bogus"] is False and loaded.provenance == prov
+    with pytest.raises(InvalidInputError, match="holds no problem"):
+        dataclasses.replace(rr, source_problem=None).model()

@@ -468,8 +468,10 @@ def _run_learner(
 
 def planning_theta(result: Any) -> Mapping[str, float]:
     """θ by name to re-plan with from a learner's result: a mapping itself, else the result's
-    ``planning_theta()`` where it has one (:meth:`ikkt.LearnResult.planning_theta`: weights of
-    zero-feature parameters filled in), else its ``.theta``."""
+    ``planning_theta()`` where it has one (:meth:`ikkt.LearnResult.planning_theta`,
+    :meth:`ikkt.RobustResult.planning_theta`: the weights of the inert parameters filled in —
+    the θ its saved model plans with, ``result.model().theta_for(problem)``), else its
+    ``.theta``."""
     if isinstance(result, Mapping):
         return result
     if hasattr(result, "planning_theta"):

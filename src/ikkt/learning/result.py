@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import logging
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -176,15 +177,14 @@ class LearnResult:
         It holds the problem's task (:meth:`ikkt.MotionProblem.to_task`) when a task file can
         express the problem, so the model file alone re-plans.
         """
-        return LearnedModel(
+        return new_model(
+            self.problem,
+            self.source_problem,
             parameters=self.parameters,
-            theta=dict(self.theta),
+            theta=self.theta,
             identifiable=self.identifiable,
-            problem=self.problem,
-            robot=_robot_identity(self.problem),
+            inert=self.identifiability.inert,
             provenance={
-                "ikkt_version": package_version(),
-                "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
                 "name": name or str(self.problem.get("name", "model")),
                 "method": self.method,
                 "demonstrations": [d.name for d in self.demos],
@@ -192,8 +192,6 @@ class LearnResult:
                 "objective_relative": self.objective_relative,
                 "unidentifiable": self.unidentifiable,
             },
-            task=_task_of(self.source_problem),
-            inert=tuple(self.identifiability.inert),
         )
 
     def summary(self, note: bool = True) -> str:
@@ -216,6 +214,37 @@ class LearnResult:
         if why:
             lines.append(f"  NOT OPTIMAL: {why}")
         return "\n".join(lines)
+
+
+def new_model(
+    problem: dict[str, Any],
+    source: MotionProblem | None,
+    *,
+    parameters: Sequence[str],
+    theta: dict[str, float],
+    identifiable: dict[str, bool],
+    inert: Sequence[str],
+    provenance: dict[str, Any],
+) -> LearnedModel:
+    """The :class:`LearnedModel` of a learner's result (:meth:`LearnResult.model`,
+    :meth:`ikkt.RobustResult.model`): its θ, identifiability and inert parameters, the
+    problem's description, robot identity and task (when a task can express ``source``), and
+    ``provenance`` after the ikkt version and the UTC date."""
+    names = tuple(parameters)
+    return LearnedModel(
+        parameters=names,
+        theta={k: float(theta[k]) for k in names},
+        identifiable={k: bool(identifiable[k]) for k in names},
+        problem=problem,
+        robot=_robot_identity(problem),
+        provenance={
+            "ikkt_version": package_version(),
+            "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            **provenance,
+        },
+        task=_task_of(source),
+        inert=tuple(k for k in names if k in inert),
+    )
 
 
 def _task_of(problem: MotionProblem | None) -> dict[str, Any] | None:

@@ -115,6 +115,8 @@ def finish(
         from_forward=state.from_forward,
         residual_correlation=m.correlation,
         correlated=m.correlated and not state.exact,
+        options=opt,
+        source_problem=problem,
     )
 
 

@@ -2,14 +2,21 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ...errors import InvalidInputError
+from ...files import to_jsonable
 from ..metrics import fill_weights
+from ..model_io import LearnedModel
 from .noise import NoiseEstimate
+
+if TYPE_CHECKING:
+    from ...problem import MotionProblem
+    from .options import RobustOptions
 
 Array = NDArray[np.float64]
 #: the reason of a parameter :attr:`RobustOptions.exclude <.options.RobustOptions.exclude>` holds
@@ -139,6 +146,9 @@ class RobustResult:
             (:func:`~ikkt.learning.robust.verdict.correlated`): the noise is not white or
             the residual systematic, and ``misfit`` and ``std`` are optimistic; the verdict
             says so.
+        options: the settings of the fit (for the model file's provenance).
+        source_problem: the problem learned on (the first one, with one per
+            demonstration): :meth:`model` writes its description and task.
     """
 
     parameters: tuple[str, ...]
@@ -171,6 +181,8 @@ class RobustResult:
     smoothed_start: bool = False
     residual_correlation: float = 0.0
     correlated: bool = False
+    options: RobustOptions | None = field(default=None, repr=False, compare=False)
+    source_problem: MotionProblem | None = field(default=None, repr=False, compare=False)
 
     @property
     def inert(self) -> list[str]:
@@ -183,6 +195,71 @@ class RobustResult:
         take the mean weight of the fitted ones (see :meth:`ikkt.LearnResult.planning_theta`;
         a saved model plans with it, :meth:`ikkt.LearnedModel.theta_for`)."""
         return fill_weights(self.theta, self.inert)
+
+    def model(self, name: str | None = None) -> LearnedModel:
+        """A :class:`~ikkt.LearnedModel` of this fit to save (``.save(path)``) and plan with
+        (``optimize(problem, model.theta_for(problem), y)``, which fills the :attr:`inert`
+        parameters as :meth:`planning_theta` does).
+
+        Its ``identifiable`` is this fit's (not :attr:`unidentifiable`), its provenance says
+        ``"method": "robust"`` with the noise level σ̂ per joint and where it comes from, the
+        misfit and its verdict, θ's standard deviations and the unsupported parameters; the
+        task is written when a task file can express the problem (as
+        :meth:`ikkt.LearnResult.model`).
+
+        Raises:
+            InvalidInputError: the result holds no problem (not made by
+                :func:`~ikkt.learn_robust`).
+        """
+        from ..result import new_model
+
+        problem = self.source_problem
+        if problem is None:
+            raise InvalidInputError(
+                "this RobustResult holds no problem (source_problem), so it cannot make a "
+                "model: use the result of ikkt.learn_robust"
+            )
+        desc = problem.describe()
+        return new_model(
+            desc,
+            problem,
+            parameters=self.parameters,
+            theta=self.theta,
+            identifiable={k: k not in self.unidentifiable for k in self.parameters},
+            inert=self.inert,
+            provenance={
+                "name": name or str(desc.get("name", "model")),
+                "method": "robust",
+                "demonstrations": [d.name for d in self.demos],
+                "options": None if self.options is None else to_jsonable(asdict(self.options)),
+                "unidentifiable": dict(self.unidentifiable),
+                **self._fit_record(),
+            },
+        )
+
+    def _fit_record(self) -> dict[str, Any]:
+        """The fit's noise level, misfit and verdict, JSON-ready (the model's provenance)."""
+        return to_jsonable(
+            {
+                "sigma": self.noise.sigma,
+                "sigma_source": self.noise.source,
+                "sigma_reference": self.noise_reference.sigma,
+                "sigma_reference_source": self.noise_reference.source,
+                "misfit": self.misfit,
+                "dof": self.dof,
+                "explained": self.explained,
+                "verdict": self.verdict,
+                "sigma_too_large": self.sigma_too_large,
+                "correlated": self.correlated,
+                "exact": self.exact,
+                "converged": self.converged,
+                "from_forward": self.from_forward,
+                "smoothed_start": self.smoothed_start,
+                "std": self.std,
+                "unsupported": list(self.unsupported),
+                "theta_start": self.theta_start,
+            }
+        )
 
     def summary(self) -> str:
         """σ̂, per-demo fit, θ ± std, the misfit verdict and the unsupported parameters."""
