@@ -202,6 +202,50 @@ def test_import_learn_plan_inspect(recorded: Path, capsys: pytest.CaptureFixture
     assert "(3 demonstrations, inverse KKT (simplex) → robust fit; θ from the last)" in out
 
 
+#: the task with a cost the ``height`` equality holds at zero: ``level`` moves no optimal motion
+HELD_TASK = (
+    TASK
+    + """[[terms]]
+name = "level"
+feature = "PlaneDistance"
+args = { frame = "panda_hand_tcp", normal = [0, 0, 1], offset = "height" }
+times = "final"
+"""
+)
+
+
+def test_learn_writes_the_robust_model_and_plan_uses_the_evaluated_theta(
+    recorded: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``ikkt learn`` saves the robust fit's own model (method, σ̂, verdict, its identifiability);
+    ``ikkt plan`` gives its inert ``level`` the mean weight, as the held-out evaluation's robust
+    learner does (``RobustResult.planning_theta``; the plan used θ = 0 for it)."""
+    task = recorded / "held.toml"
+    task.write_text(HELD_TASK)
+    demos = sorted((recorded / "demos").glob("*.npz"))
+    out_model = recorded / "held_model.json"
+    code, data = run_json(capsys, "learn", str(task), *map(str, demos), "-o", str(out_model))
+    assert code == 0 and data["estimator"] == "robust" and data["method"] == "robust"
+    assert data["inert"] == ["level"] and data["unidentifiable"] == ["level"]
+    assert not data["identifiable"]["level"] and data["theta"]["level"] == 0.0
+    saved = json.loads(out_model.read_text())
+    prov = saved["provenance"]
+    assert prov["method"] == "robust" and prov["estimator"] == "robust"
+    assert prov["sigma"] == data["robust"]["sigma"] and prov["verdict"] == data["robust"]["verdict"]
+    assert prov["inverse_kkt"]["method"] == "simplex" and saved["inert"] == ["level"]
+    code, plan = run_json(
+        capsys, "plan", str(out_model), "--env", str(recorded / "new.toml"), "-o",
+        str(recorded / "held_plan"),
+    )  # fmt: skip
+    pb = load_task(task).problem()
+    robust = ikkt.learn_robust(pb, [ikkt.Demonstration.load(d) for d in demos])
+    assert code == 0 and plan["theta"]["level"] > 0
+    assert plan["theta"] == pytest.approx(robust.planning_theta(), rel=1e-12, abs=1e-15)
+    code, out, _ = run(capsys, "inspect", str(out_model))
+    assert "inverse KKT (simplex) → robust fit; θ from the last" in out
+    assert "level" in out and "moves no optimal motion: planned at" in out
+
+
 def test_plan_that_does_not_converge_exits_1(
     recorded: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -525,9 +525,15 @@ def _inspect_npz(path: Path) -> tuple[dict[str, Any], str]:
 
 def _model_text(path: Path, m: LearnedModel) -> list[str]:
     # the steps that made θ, in order; θ is the last one's (ikkt learn: plain, robust, refined)
-    steps = [f"inverse KKT ({m.provenance.get('method')})"]
+    method = m.provenance.get("method")
+    start = m.provenance.get("inverse_kkt")  # the robust fit's start, as ikkt learn records it
+    if method == "robust":  # RobustResult.model (ikkt learn since model files version 3)
+        steps = [f"inverse KKT ({start.get('method')})"] if isinstance(start, dict) else []
+        steps.append("robust fit")
+    else:
+        steps = [f"inverse KKT ({method})"]
     estimator = str(m.provenance.get("estimator", ""))
-    if estimator == "robust":
+    if estimator == "robust" and method != "robust":  # older files: plain's model, robust's θ
         steps.append("robust fit")
     elif estimator == "plain (robust failed)":
         steps[0] += " (the robust fit failed)"
@@ -539,8 +545,13 @@ def _model_text(path: Path, m: LearnedModel) -> list[str]:
         how += "; trajectory matching not kept (farther from the recordings)"
     n = len(m.provenance.get("demonstrations", []))
     lines = [f"{path}: learned model ({n} demonstrations, {how})"]
+    if method == "robust" and m.provenance.get("verdict"):
+        lines.append(f"  misfit χ²/dof {m.provenance.get('misfit'):.3g}: {m.provenance['verdict']}")
+    plan = m.planning_theta()
     for k in m.parameters:
         tag = "" if m.identifiable.get(k) else "  (NOT identifiable)"
+        if k in m.inert:
+            tag = f"  (NOT identifiable; moves no optimal motion: planned at {plan[k]:.6g})"
         lines.append(f"  θ {k:<16} = {m.theta[k]:.6g}{tag}")
     return lines
 
@@ -554,6 +565,7 @@ def _inspect_json(path: Path) -> tuple[dict[str, Any], str]:
         return _inspect_toml(path)
     m = LearnedModel.load(path)
     facts: dict[str, Any] = {"kind": "model", "theta": m.theta, "identifiable": m.identifiable}
+    facts["inert"], facts["planning_theta"] = list(m.inert), m.planning_theta()
     facts["provenance"] = m.provenance
     facts["has_task"] = m.task is not None
     lines = _model_text(path, m)

@@ -1,7 +1,9 @@
 """``ikkt evaluate``: how well θ learned from your demonstrations plans your held-out scenes.
 
 Leave one demonstration out, learn θ from the others (robust, the default of ``ikkt learn``,
-and plain inverse KKT), plan the left-out scene with it and compare the plan with the
+and plain inverse KKT), plan the left-out scene with it — with the θ the model file ``ikkt
+learn`` writes plans with (``planning_theta()``: the parameters that move no optimal motion at
+the mean weight, ``LearnedModel.theta_for``) — and compare the plan with the
 demonstration: the RMS joint distance [rad] and the RMS distance of the tool frame [mm] over
 the horizon, and whether the plan meets the scene's constraints. The same for the baselines a
 learned θ has to beat: uniform θ and random θ (Dirichlet draws; their median and best draw).

@@ -92,11 +92,16 @@ class Learned:
         return rob.from_forward or rob.misfit > RobustOptions().restart_misfit_max
 
     @property
+    def fit(self) -> LearnResult | RobustResult:
+        """The fit θ is from: the robust one, else (or when :attr:`plain_closer`) plain
+        inverse KKT; its :meth:`~ikkt.RobustResult.model` is the model file ``ikkt learn``
+        writes (what ``ikkt evaluate`` judges it by: its ``planning_theta()``)."""
+        return self.plain if self.robust is None or self.plain_closer else self.robust
+
+    @property
     def theta(self) -> dict[str, float]:
-        """The learned θ: the robust fit's, else (or when :attr:`plain_closer`) plain inverse
-        KKT's (Σθ = 1)."""
-        use = self.plain if self.robust is None or self.plain_closer else self.robust
-        return dict(use.theta)
+        """The learned θ (:attr:`fit`'s, Σθ = 1)."""
+        return dict(self.fit.theta)
 
     @property
     def plain_closer(self) -> bool:
@@ -340,10 +345,12 @@ def _learn(args: argparse.Namespace) -> Outcome:
     with violations_warned_once():  # plain inverse KKT and the robust fit's start read them
         learned = learn_theta(pbs, demos, options, args.estimator, args.sigma, args.timing)
     result = learned.plain
-    model = result.model(args.name or task.name)
+    # the model of the fit θ is from: its identifiability and inert parameters, its provenance
+    model = learned.fit.model(args.name or task.name)
     model.task, model.task_dir = task.to_dict(), None  # the task as written, absolute paths
-    model.theta = learned.theta
     model.provenance["estimator"] = learned.estimator
+    if learned.fit is not result:  # the robust fit's start
+        model.provenance["inverse_kkt"] = {"method": result.method, "theta": result.theta}
     text = result.summary()
     if learned.robust is not None:
         # plain inverse KKT is the robust fit's start: its warning that no θ makes noisy
@@ -374,9 +381,8 @@ def _learn(args: argparse.Namespace) -> Outcome:
         "robust": _robust_payload(learned),
         "refined": refined,
         "own_horizons": own,  # imported with --duration keep on another horizon
-        "theta_identifiable": result.theta_identifiable(),
-        "identifiable": result.identifiable,
-        "unidentifiable": result.unidentifiable,
+        "method": model.provenance["method"],
+        **_identifiability(model),
         "objective_relative": result.objective_relative,
         "demos": [
             {"name": d.name, "kkt_relative": d.kkt_relative_after, "active_rows": d.n_active}
@@ -384,6 +390,19 @@ def _learn(args: argparse.Namespace) -> Outcome:
         ],
     }
     return 0, payload, text + f"\nwrote {dest}"
+
+
+def _identifiability(model: LearnedModel) -> dict[str, Any]:
+    """What ``ikkt learn --json`` says of the saved model's parameters: θ renormalised over
+    the identifiable ones, which are, and the inert ones (planned at the mean weight)."""
+    known = [k for k in model.parameters if model.identifiable.get(k, False)]
+    total = sum(model.theta[k] for k in known)
+    return {
+        "theta_identifiable": {k: model.theta[k] / total if total > 0 else 0.0 for k in known},
+        "identifiable": dict(model.identifiable),
+        "unidentifiable": [k for k in model.parameters if k not in known],
+        "inert": list(model.inert),
+    }
 
 
 # ----------------------------------------------------------------------------- plan
