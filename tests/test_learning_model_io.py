@@ -122,3 +122,18 @@ def test_a_robust_model_says_what_it_is(basic, tmp_path) -> None:
     assert loaded.identifiable["bogus"] is False and loaded.provenance == prov
     with pytest.raises(InvalidInputError, match="holds no problem"):
         dataclasses.replace(rr, source_problem=None).model()
+
+
+def test_a_version_2_model_with_an_excluded_parameter_loads_quietly(basic, tmp_path, caplog):
+    """An excluded parameter stays at 0 in every version: no warning about it."""
+    pb, _, demos, _ = basic
+    res = learn(pb, demos, ikkt.LearnOptions(exclude=("bogus",)))
+    data = res.model().to_json()
+    assert data["inert"] == []
+    data["version"] = 2
+    del data["inert"]
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps(data))
+    with caplog.at_level("WARNING", logger="ikkt.learning.model_io"):
+        old = LearnedModel.load(path)
+    assert old.theta_for(pb)["bogus"] == 0.0 and "version 2 model" not in caplog.text

@@ -545,8 +545,9 @@ def _model_text(path: Path, m: LearnedModel) -> list[str]:
         how += "; trajectory matching not kept (farther from the recordings)"
     n = len(m.provenance.get("demonstrations", []))
     lines = [f"{path}: learned model ({n} demonstrations, {how})"]
-    if method == "robust" and m.provenance.get("verdict"):
-        lines.append(f"  misfit χ²/dof {m.provenance.get('misfit'):.3g}: {m.provenance['verdict']}")
+    misfit, verdict = m.provenance.get("misfit"), m.provenance.get("verdict")
+    if method == "robust" and isinstance(misfit, (int, float)) and verdict:
+        lines.append(f"  misfit χ²/dof {misfit:.3g}: {verdict}")
     plan = m.planning_theta()
     for k in m.parameters:
         tag = "" if m.identifiable.get(k) else "  (NOT identifiable)"

@@ -266,7 +266,9 @@ class LearnedModel:
             )
         else:
             log.warning("%s: a version 1 model without robot identity; robot not checked", where)
-        _check_inert(data["version"], where, params, theta, identifiable, inert)
+        options = provenance.get("options")  # the learner's: its exclude stays at 0
+        held = options.get("exclude") if isinstance(options, dict) else None
+        _check_inert(data["version"], where, params, theta, identifiable, inert, held)
         return cls(
             parameters=tuple(params),
             theta={k: float(theta[k]) for k in params},
@@ -295,16 +297,19 @@ def _check_inert(
     theta: dict[str, float],
     identifiable: dict[str, bool],
     inert: list[str],
+    excluded: object,
 ) -> None:
     """``inert`` names parameters of the model that are not identifiable; a file older than
-    version 3 has none, and its unidentifiable parameters at θ = 0 are planned at 0 (said)."""
+    version 3 has none, and its unidentifiable parameters at θ = 0 (not ``excluded`` by its
+    options, which stay at 0 anyway) are planned at 0 (said)."""
     wrong = [k for k in inert if k not in params or identifiable.get(k, False)]
     if wrong:
         raise InvalidInputError(
             f"{where}: 'inert' lists {wrong}, which are not unidentifiable parameters of the "
             f"model {params}"
         )
-    zero = [k for k in params if not identifiable.get(k, True) and theta[k] == 0]
+    held = set(excluded) if isinstance(excluded, list) else set()
+    zero = [k for k in params if not identifiable.get(k, True) and theta[k] == 0 and k not in held]
     if version < 3 and zero:
         log.warning(
             "%s: a version %d model does not say which unidentifiable parameters move no "
