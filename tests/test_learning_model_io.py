@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -64,3 +65,75 @@ def test_learn_reads_demonstration_files(basic, tmp_path) -> None:
     assert [d.name for d in res.demos] == [d.name for d in demos]
     err = relative_error(res.theta_identifiable(), theta, list(res.theta_identifiable()))
     assert max(err.values()) <= 1e-4
+
+
+def test_a_model_plans_its_inert_parameters_as_planning_theta(basic, tmp_path) -> None:
+    """``bogus`` (a cost the final-position equality holds) is 0 in θ; the saved model plans
+    it at the mean weight, exactly as ``planning_theta()`` and the held-out evaluation do."""
+    pb, _, demos, _ = basic
+    res = learn(pb, demos)
+    path = res.model("reach").save(tmp_path / "model.json")
+    data = json.loads(path.read_text())
+    assert data["version"] == 3 and data["inert"] == ["bogus"] and data["theta"]["bogus"] == 0
+    loaded = LearnedModel.load(path)
+    assert loaded.theta == res.theta and loaded.inert == ("bogus",)
+    plan = loaded.theta_for(pb)
+    assert plan == res.planning_theta() and plan["bogus"] > 0
+    assert list(plan) == list(pb.parameters)
+    with pytest.raises(InvalidInputError, match="not among its parameters"):
+        LearnedModel(**{**vars(loaded), "inert": ("nope",)}).to_json()
+
+
+def test_a_version_2_model_still_loads_and_plans_as_saved(basic, tmp_path, caplog) -> None:
+    """Files written before ``inert`` existed: θ as saved (0 for ``bogus``), said in the log."""
+    pb, _, demos, _ = basic
+    data = learn(pb, demos).model("reach").to_json()
+    data["version"] = 2
+    del data["inert"]
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps(data))
+    with caplog.at_level("WARNING", logger="ikkt.learning.model_io"):
+        old = LearnedModel.load(path)
+    assert old.inert == () and old.theta_for(pb) == old.theta and old.theta["bogus"] == 0.0
+    assert "version 2 model" in caplog.text and "'bogus'" in caplog.text
+
+
+def test_a_robust_model_says_what_it_is(basic, tmp_path) -> None:
+    """``RobustResult.model``: robust's θ, identifiability and inert parameters, and a
+    provenance that names the method with its σ̂, misfit and verdict (JSON without NaN)."""
+    pb, _, demos, _ = basic
+    noisy = ikkt.add_noise(demos, 1e-4, np.random.default_rng(0))
+    rr = ikkt.learn_robust(pb, noisy)
+    path = rr.model("robust-reach").save(tmp_path / "robust.json")
+    text = path.read_text()
+    data = json.loads(text)
+    prov = data["provenance"]
+    assert prov["method"] == "robust" and prov["name"] == "robust-reach"
+    assert prov["demonstrations"] == [d.name for d in noisy]
+    assert prov["sigma"] == pytest.approx(list(rr.noise.sigma)) and prov["sigma_source"]
+    assert (prov["misfit"], prov["verdict"]) == (rr.misfit, rr.verdict)
+    assert prov["explained"] is rr.explained and prov["unidentifiable"] == rr.unidentifiable
+    assert prov["std"]["bogus"] is None and prov["options"]["timing"] == "fit"
+    assert "NaN" not in text and "Infinity" not in text
+    assert data["identifiable"] == {k: k != "bogus" for k in pb.parameters}
+    assert data["inert"] == ["bogus"]
+    loaded = LearnedModel.load(path)
+    assert loaded.theta == rr.theta and loaded.theta_for(pb) == rr.planning_theta()
+    assert loaded.identifiable["bogus"] is False and loaded.provenance == prov
+    with pytest.raises(InvalidInputError, match="holds no problem"):
+        dataclasses.replace(rr, source_problem=None).model()
+
+
+def test_a_version_2_model_with_an_excluded_parameter_loads_quietly(basic, tmp_path, caplog):
+    """An excluded parameter stays at 0 in every version: no warning about it."""
+    pb, _, demos, _ = basic
+    res = learn(pb, demos, ikkt.LearnOptions(exclude=("bogus",)))
+    data = res.model().to_json()
+    assert data["inert"] == []
+    data["version"] = 2
+    del data["inert"]
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps(data))
+    with caplog.at_level("WARNING", logger="ikkt.learning.model_io"):
+        old = LearnedModel.load(path)
+    assert old.theta_for(pb)["bogus"] == 0.0 and "version 2 model" not in caplog.text

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import logging
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -123,16 +124,21 @@ class LearnResult:
         return self.identifiability.unidentifiable
 
     def planning_theta(self) -> dict[str, float]:
-        """θ to plan new scenes with: :attr:`theta`, except that parameters whose cost features
-        are zero at every demonstration take the mean weight of the other learned ones.
+        """θ to plan new scenes with: :attr:`theta`, except that the parameters that move no
+        optimal trajectory (:attr:`IdentifiabilityReport.inert
+        <ikkt.learning.identifiability.IdentifiabilityReport.inert>`: zero features, or a
+        gradient the active constraints explain; not the excluded ones) take the mean weight
+        of the other learned ones.
 
         Their weight is 0 in :attr:`theta` (the data say nothing about it), and any value leaves
         the demonstrations optimal; but such a term (e.g. a position cost that an equality
         holds at zero on the feasible set) still shapes the solver's path from an infeasible
         start, and with weight 0 the optimizer can end in another local minimum (measured on
-        box sliding: a 5× costlier motion in one of four held-out scenes).
+        box sliding: a 5× costlier motion in one of four held-out scenes). The same rule as
+        :meth:`ikkt.RobustResult.planning_theta`; a saved model plans with it
+        (:meth:`ikkt.LearnedModel.theta_for`).
         """
-        return fill_weights(self.theta, self.identifiability.zero_features)
+        return fill_weights(self.theta, self.identifiability.inert)
 
     @property
     def inconsistent(self) -> list[str]:
@@ -171,15 +177,14 @@ class LearnResult:
         It holds the problem's task (:meth:`ikkt.MotionProblem.to_task`) when a task file can
         express the problem, so the model file alone re-plans.
         """
-        return LearnedModel(
+        return new_model(
+            self.problem,
+            self.source_problem,
             parameters=self.parameters,
-            theta=dict(self.theta),
+            theta=self.theta,
             identifiable=self.identifiable,
-            problem=self.problem,
-            robot=_robot_identity(self.problem),
+            inert=self.identifiability.inert,
             provenance={
-                "ikkt_version": package_version(),
-                "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
                 "name": name or str(self.problem.get("name", "model")),
                 "method": self.method,
                 "demonstrations": [d.name for d in self.demos],
@@ -187,7 +192,6 @@ class LearnResult:
                 "objective_relative": self.objective_relative,
                 "unidentifiable": self.unidentifiable,
             },
-            task=_task_of(self.source_problem),
         )
 
     def summary(self, note: bool = True) -> str:
@@ -210,6 +214,37 @@ class LearnResult:
         if why:
             lines.append(f"  NOT OPTIMAL: {why}")
         return "\n".join(lines)
+
+
+def new_model(
+    problem: dict[str, Any],
+    source: MotionProblem | None,
+    *,
+    parameters: Sequence[str],
+    theta: dict[str, float],
+    identifiable: dict[str, bool],
+    inert: Sequence[str],
+    provenance: dict[str, Any],
+) -> LearnedModel:
+    """The :class:`LearnedModel` of a learner's result (:meth:`LearnResult.model`,
+    :meth:`ikkt.RobustResult.model`): its θ, identifiability and inert parameters, the
+    problem's description, robot identity and task (when a task can express ``source``), and
+    ``provenance`` after the ikkt version and the UTC date."""
+    names = tuple(parameters)
+    return LearnedModel(
+        parameters=names,
+        theta={k: float(theta[k]) for k in names},
+        identifiable={k: bool(identifiable[k]) for k in names},
+        problem=problem,
+        robot=_robot_identity(problem),
+        provenance={
+            "ikkt_version": package_version(),
+            "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            **provenance,
+        },
+        task=_task_of(source),
+        inert=tuple(k for k in names if k in inert),
+    )
 
 
 def _task_of(problem: MotionProblem | None) -> dict[str, Any] | None:
