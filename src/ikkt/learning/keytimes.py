@@ -30,7 +30,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -41,6 +41,15 @@ from ..errors import InvalidInputError, LearningError
 from ..problem import MotionProblem, Term
 from ..scaling import term_scale_normaliser
 from .identifiability import excitation_analysis
+from .keylikelihood import Likelihood, noise_covariance, refine, refines
+from .keyprofile import (
+    Criterion,
+    KeyTimeProfile,
+    kkt_profile,
+    likelihood_profile,
+    undetermined_warning,
+    with_key_time_note,
+)
 from .keyscan import (
     CandidatePlan,
     DemoScan,
@@ -80,6 +89,18 @@ class KeyTimeOptions:
             demonstration; the Jacobians are evaluated at the feasible candidates' steps), the
             others' loss is NaN; ``"all"``: the loss at every candidate (the full profile;
             the superset then holds every candidate's steps, which costs a few learnings).
+        refine: ``"auto"`` (default): when the learner's result is a robust learner's (it
+            has a noise model) and not exact, and some demonstration has more than one
+            feasible candidate, the key times are refined by the demonstrations' likelihood
+            (:mod:`ikkt.learning.keylikelihood`: the robust learner's criterion, one forward
+            solve per demonstration and scored candidate); ``"likelihood"``: also with other
+            learners (noise estimated from differences); ``"none"``: the inverse KKT loss
+            decides.
+        window: candidates either side of each key time re-scored in the likelihood
+            refinement's later rounds (its first round scores every feasible candidate).
+        min_confidence: with the inverse KKT loss, a key time whose runner-up is within
+            ``1/(1 − min_confidence)`` of its loss (``confidence`` below this) is reported
+            as not determined (the likelihood uses a χ² test instead).
     """
 
     candidates: tuple[int, ...] | None = None
@@ -87,44 +108,27 @@ class KeyTimeOptions:
     rounds: int = 5
     violation_tol: float | None = None
     profile: Literal["feasible", "all"] = "feasible"
+    refine: Literal["auto", "likelihood", "none"] = "auto"
+    window: int = 3
+    min_confidence: float = 0.5
 
     def __post_init__(self) -> None:
         if self.profile not in ("feasible", "all"):
             raise InvalidInputError(
                 f"KeyTimeOptions.profile must be 'feasible' or 'all', got {self.profile!r}"
             )
-
-
-@dataclass(frozen=True)
-class KeyTimeProfile:
-    """One demonstration's loss over the candidate key times.
-
-    Attributes:
-        demo: the demonstration's name.
-        candidates: ``(c,)`` the candidate key times.
-        loss: ``(c,)`` the inverse KKT loss ``θᵀQ_d(t)θ`` at the final θ (NaN where not
-            computed: infeasible candidates with ``profile="feasible"``).
-        feasible: ``(c,)`` the demonstration satisfies candidate ``t``'s constraints within
-            ``KeyTimeOptions.violation_tol``.
-        found: the feasible key time with the lowest loss.
-        second: the feasible candidate with the next lowest loss (``None``: only one is
-            feasible).
-        confidence: ``1 − loss(found)/loss(second)`` in [0, 1]: 1 = the runner-up is much
-            worse (or there is none), 0 = a tie.
-        loss_rank: how many candidates (feasible or not) have a lower loss than ``found``:
-            0 means the stationarity loss alone picks it; under noise infeasible candidates
-            can score lower (their extra constraint rows absorb residual), which is why
-            feasibility is part of the choice.
-    """
-
-    demo: str
-    candidates: IntArray
-    loss: Array
-    feasible: NDArray[np.bool_]
-    found: int
-    second: int | None
-    confidence: float
-    loss_rank: int
+        if self.refine not in ("auto", "likelihood", "none"):
+            raise InvalidInputError(
+                f"KeyTimeOptions.refine must be 'auto', 'likelihood' or 'none', got {self.refine!r}"
+            )
+        if not isinstance(self.window, int) or self.window < 1:
+            raise InvalidInputError(
+                f"KeyTimeOptions.window must be an integer ≥ 1, got {self.window}"
+            )
+        if not 0.0 < self.min_confidence < 1.0:
+            raise InvalidInputError(
+                f"KeyTimeOptions.min_confidence must be in (0, 1), got {self.min_confidence}"
+            )
 
 
 @dataclass
@@ -139,7 +143,17 @@ class KeyTimeResult:
         problems: each demonstration's problem at its found key time.
         rounds: alternations used.
         scan_seconds: time of the scan (evaluations, candidate systems, alternation).
-        learn_seconds: time of the final learning at the found key times.
+        learn_seconds: time of the final learning at the found key times (with the
+            likelihood refinement: every learning).
+        criterion: what chose the key times: ``"kkt"`` (the inverse KKT loss) or
+            ``"likelihood"`` (refined by the demonstrations' likelihood,
+            ``KeyTimeOptions.refine``).
+        kkt_found: the inverse KKT loss's key times (before the refinement).
+        warnings: what the scan warns about (also logged): a key time some demonstrations
+            do not determine, naming them and the candidates that fit as well; with a robust
+            learner its result's verdict starts with it.
+        refine_seconds: time of the likelihood refinement's forward solves and learnings.
+        solves: forward solves of the likelihood refinement.
     """
 
     found: list[int]
@@ -150,6 +164,11 @@ class KeyTimeResult:
     rounds: int
     scan_seconds: float
     learn_seconds: float
+    criterion: Criterion = "kkt"
+    kkt_found: list[int] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    refine_seconds: float = 0.0
+    solves: int = 0
 
 
 @dataclass(frozen=True)
@@ -313,26 +332,57 @@ def scan_key_times(
     names = ref.parameters
     R, gram, feasible = _demo_systems(ref, cand_terms, ds, lopt, tol, opt.profile)
     idx, theta, rounds = _alternate(names, R, gram, feasible, lopt, opt.rounds)
-    profiles = [_profile(d.name, cands, R[i], feasible[i], theta) for i, d in enumerate(ds)]
-    built: dict[int, MotionProblem] = {}
-    for j in idx:
-        if int(j) not in built:
-            built[int(j)] = build(int(cands[j]))
-    found_pbs = [built[int(j)] for j in idx]
+    lik = Likelihood(build, cands, ds, feasible)
+    kkt_found = [int(cands[j]) for j in idx]
     scan_s = time.perf_counter() - t0
     t1 = time.perf_counter()
-    learned = (learner or multi_learner(lopt))(found_pbs, ds)
+    learn = learner or multi_learner(lopt)
+    learned = learn([lik.problem(int(j)) for j in idx], ds)
     learn_s = time.perf_counter() - t1
+    refined = None
+    if refines(opt.refine, learned, feasible):
+        lik.set_noise(noise_covariance(learned, ds))
+        refined = refine(
+            lik,
+            lambda ix: learn([lik.problem(int(j)) for j in ix], ds),
+            ref,
+            idx,
+            learned,
+            opt.rounds,
+            opt.window,
+        )
+        idx, learned = refined.idx, refined.learned
+        theta = theta_of(learned, ref)
+    refine_s = time.perf_counter() - t1 - learn_s
+    profiles = [
+        kkt_profile(d.name, cands, R[i], feasible[i], theta, opt.min_confidence)
+        for i, d in enumerate(ds)
+    ]
+    if refined is not None:
+        profiles = [
+            likelihood_profile(p, refined.chi2[i], int(idx[i]), lik.values(i))
+            for i, p in enumerate(profiles)
+        ]
+    key = build.key.name if isinstance(build, KeyedProblem) else "t"
+    warned = undetermined_warning(key, profiles)
+    if warned is not None:
+        log.warning("%s", warned)
+        learned = with_key_time_note(learned, warned)
     th = theta_of(learned, ref)
     return KeyTimeResult(
         found=[int(cands[j]) for j in idx],
         profiles=profiles,
         theta=dict(zip(names, map(float, th), strict=True)),
         learned=learned,
-        problems=found_pbs,
+        problems=[lik.problem(int(j)) for j in idx],
         rounds=rounds,
         scan_seconds=scan_s,
-        learn_seconds=learn_s,
+        learn_seconds=learn_s + (0.0 if refined is None else refine_s),
+        criterion="kkt" if refined is None else "likelihood",
+        kkt_found=kkt_found,
+        warnings=[] if warned is None else [warned],
+        refine_seconds=0.0 if refined is None else refine_s,
+        solves=0 if refined is None else refined.solves,
     )
 
 
@@ -534,32 +584,6 @@ def _losses(R: list[Array], feasible: NDArray[np.bool_], theta: Array) -> Array:
     out = np.array([float(np.sum((r @ theta) ** 2)) for r in R])
     out[~feasible] = np.inf
     return out
-
-
-def _profile(
-    name: str, cands: IntArray, R: list[Array], feasible: NDArray[np.bool_], theta: Array
-) -> KeyTimeProfile:
-    loss = np.array([float(np.sum((r @ theta) ** 2)) for r in R])
-    best = int(np.argmin(np.where(feasible, loss, np.inf)))
-    others = np.flatnonzero(feasible)
-    others = others[others != best]
-    second = int(others[np.argmin(loss[others])]) if others.size else None
-    conf = 1.0
-    if second is not None:
-        conf = (
-            float(np.clip(1.0 - loss[best] / loss[second], 0.0, 1.0)) if loss[second] > 0 else 0.0
-        )
-    rank = int(np.sum(loss < loss[best]))
-    return KeyTimeProfile(
-        name,
-        cands,
-        loss,
-        feasible.copy(),
-        int(cands[best]),
-        None if second is None else int(cands[second]),
-        conf,
-        rank,
-    )
 
 
 def _reporting(opt: LearnOptions) -> LearnOptions:
