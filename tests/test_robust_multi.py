@@ -89,6 +89,9 @@ def test_scan_key_times_with_the_robust_learner(two_c) -> None:
         learner=robust_learner(RobustOptions(sigma=1e-4)),
     )
     assert res.found == [8, 12]
+    # the contact's constraints leave one feasible candidate: no likelihood refinement
+    assert res.criterion == "kkt" and res.solves == 0 and not res.warnings
+    assert all(p.determined and p.confidence == 1.0 for p in res.profiles)
     assert res.learned.converged and not res.learned.exact
     assert all(res.learned.std[k] > 0 for k in res.learned.fitted)
     assert max_relative_error(res.theta, bs.THETA_TRUE, IDENT) < 0.05

@@ -170,8 +170,9 @@ def undetermined_warning(key: str, profiles: Sequence[KeyTimeProfile]) -> str | 
     )
     why = (
         "by the inverse KKT loss, which under noise cannot tell key times that move only a "
-        "cost (its noise part Hε ties the neighbours; scan with learner=robust_learner(), "
-        "which compares the candidates by the demonstrations' likelihood)"
+        "cost (its noise part Hε ties the neighbours; scan with learner=robust_learner() and "
+        "KeyTimeOptions(refine='auto'), which compare the candidates by the demonstrations' "
+        "likelihood)"
         if crit == "kkt"
         else "by the demonstrations' likelihood at the learned θ"
     )
