@@ -197,6 +197,24 @@ def refines(mode: str, learned: object, feasible: list[NDArray[np.bool_]]) -> bo
     return mode == "likelihood" or getattr(learned, "noise_reference", None) is not None
 
 
+def refine_key_times(
+    mode: str,
+    lik: Likelihood,
+    learn: Callable[[IntArray], object],
+    ref: MotionProblem,
+    idx: IntArray,
+    learned: object,
+    rounds: int,
+    window: int,
+) -> Refined | None:
+    """:func:`refine` when :func:`refines` says so (``mode``: ``KeyTimeOptions.refine``),
+    against the learner's noise model; ``None`` otherwise."""
+    if not refines(mode, learned, list(lik.feasible)):
+        return None
+    lik.set_noise(noise_covariance(learned, lik.ds))
+    return refine(lik, learn, ref, idx, learned, rounds, window)
+
+
 def noise_covariance(learned: object, ds: Sequence[Demonstration]) -> Array:
     """The noise model a robust learner judged its misfit by (its ``noise_reference``), or
     the difference-based estimate from the demonstrations."""

@@ -135,6 +135,27 @@ def likelihood_profile(kkt: KeyTimeProfile, chi2: Array, best: int, values: int)
     )
 
 
+def scan_profiles(
+    names: Sequence[str],
+    cands: IntArray,
+    R: Sequence[list[Array]],
+    feasible: Sequence[NDArray[np.bool_]],
+    theta: Array,
+    min_confidence: float,
+    likelihood: tuple[Sequence[Array], IntArray, Sequence[int]] | None = None,
+) -> list[KeyTimeProfile]:
+    """Every demonstration's profile: by the inverse KKT loss at ``θ``, or — with
+    ``likelihood = (χ² per demonstration, found indices, compared values)`` — by ``χ²``."""
+    out = [
+        kkt_profile(nm, cands, R[i], feasible[i], theta, min_confidence)
+        for i, nm in enumerate(names)
+    ]
+    if likelihood is None:
+        return out
+    chi2, idx, values = likelihood
+    return [likelihood_profile(p, chi2[i], int(idx[i]), values[i]) for i, p in enumerate(out)]
+
+
 def _runner_up(score: Array, feasible: NDArray[np.bool_], best: int) -> int | None:
     others = np.flatnonzero(feasible & np.isfinite(score))
     others = others[others != best]

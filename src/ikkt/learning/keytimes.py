@@ -41,12 +41,11 @@ from ..errors import InvalidInputError, LearningError
 from ..problem import MotionProblem, Term
 from ..scaling import term_scale_normaliser
 from .identifiability import excitation_analysis
-from .keylikelihood import Likelihood, noise_covariance, refine, refines
+from .keylikelihood import Likelihood, refine_key_times
 from .keyprofile import (
     Criterion,
     KeyTimeProfile,
-    kkt_profile,
-    likelihood_profile,
+    scan_profiles,
     undetermined_warning,
     with_key_time_note,
 )
@@ -339,30 +338,23 @@ def scan_key_times(
     learn = learner or multi_learner(lopt)
     learned = learn([lik.problem(int(j)) for j in idx], ds)
     learn_s = time.perf_counter() - t1
-    refined = None
-    if refines(opt.refine, learned, feasible):
-        lik.set_noise(noise_covariance(learned, ds))
-        refined = refine(
-            lik,
-            lambda ix: learn([lik.problem(int(j)) for j in ix], ds),
-            ref,
-            idx,
-            learned,
-            opt.rounds,
-            opt.window,
-        )
+    refined = refine_key_times(
+        opt.refine, lik, lambda ix: learn([lik.problem(int(j)) for j in ix], ds), ref, idx,
+        learned, opt.rounds, opt.window,
+    )  # fmt: skip
+    if refined is not None:
         idx, learned = refined.idx, refined.learned
         theta = theta_of(learned, ref)
     refine_s = time.perf_counter() - t1 - learn_s
-    profiles = [
-        kkt_profile(d.name, cands, R[i], feasible[i], theta, opt.min_confidence)
-        for i, d in enumerate(ds)
-    ]
-    if refined is not None:
-        profiles = [
-            likelihood_profile(p, refined.chi2[i], int(idx[i]), lik.values(i))
-            for i, p in enumerate(profiles)
-        ]
+    profiles = scan_profiles(
+        [d.name for d in ds],
+        cands,
+        R,
+        feasible,
+        theta,
+        opt.min_confidence,
+        None if refined is None else (refined.chi2, idx, [lik.values(i) for i in range(len(ds))]),
+    )
     key = build.key.name if isinstance(build, KeyedProblem) else "t"
     warned = undetermined_warning(key, profiles)
     if warned is not None:
