@@ -169,20 +169,38 @@ def refine(
     window: int,
 ) -> Refined:
     """Maximum likelihood over θ and the key times (module doc): from the learner's θ at the
-    plain scan's key times ``idx``, then — unless that fit is explained — from uniform θ."""
+    plain scan's key times ``idx``; unless that fit is explained, from uniform θ, then from
+    the best key times all shifted by −1 and +1 (the lowest ``Σχ²`` wins)."""
     values = sum(lik.values(i) for i in range(len(lik.ds)))
     best = _descend(lik, learn, ref, idx, theta_of(learned, ref), learned, rounds, window)
     if explained(best, values):
         return best
     p = len(ref.parameters)
     other = _descend(lik, learn, ref, idx, np.full(p, 1.0 / p), None, rounds, window)
-    log.info(
-        "key-time likelihood: Σχ² %.4g from the learner's θ, %.4g from uniform θ",
-        best.total,
-        other.total,
-    )
-    out = other if other.total < best.total else best
-    out.solves = lik.solves
+    best = other if other.total < best.total else best
+    for shift in (-1, 1):  # every key time one step off, with a θ that compensates
+        if explained(best, values):
+            break
+        moved = _shifted(best.idx, shift, lik.feasible)
+        if np.array_equal(moved, best.idx):
+            continue
+        got = learn(moved)
+        trial = _descend(lik, learn, ref, moved, theta_of(got, ref), got, rounds, window)
+        log.info(
+            "key-time likelihood: Σχ² %.4g, shifted by %+d: %.4g", best.total, shift, trial.total
+        )
+        best = trial if trial.total < best.total else best
+    best.solves = lik.solves
+    return best
+
+
+def _shifted(idx: IntArray, shift: int, feasible: Sequence[NDArray[np.bool_]]) -> IntArray:
+    """``idx + shift`` where that candidate is feasible, else ``idx``."""
+    out = idx.copy()
+    for i, ok in enumerate(feasible):
+        j = int(idx[i]) + shift
+        if 0 <= j < ok.size and ok[j]:
+            out[i] = j
     return out
 
 
@@ -213,6 +231,25 @@ def refine_key_times(
         return None
     lik.set_noise(noise_covariance(learned, lik.ds))
     return refine(lik, learn, ref, idx, learned, rounds, window)
+
+
+def unexplained_warning(
+    key: str, r: Refined | None, lik: Likelihood, found: list[int]
+) -> str | None:
+    """With the refinement, when no θ explains the demonstrations at the key times it found,
+    the sentence saying that they may be wrong (its confidences are conditional on θ)."""
+    if r is None or explained(r, sum(lik.values(i) for i in range(len(lik.ds)))):
+        return None
+    misfit = getattr(r.learned, "misfit", None)
+    level = "" if misfit is None else f" (χ²/dof {float(misfit):.3g})"
+    return (
+        f"key time {key}: the demonstrations' likelihood chose {found}, but no θ explains the "
+        f"demonstrations at these key times{level}; the key times may be wrong — the "
+        "alternation of θ and key times can stop where every key time is off with a θ that "
+        "compensates, and each profile's confidence holds only at that θ — check them "
+        "(e.g. scan_key_times with KeyTimeOptions(candidates=...) around them) before "
+        "blaming the recordings or the features"
+    )
 
 
 def noise_covariance(learned: object, ds: Sequence[Demonstration]) -> Array:

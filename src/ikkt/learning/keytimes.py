@@ -22,7 +22,10 @@ Noise: the loss is the plain inverse KKT loss (what the paper's formulation give
 the joints adds ``H ε`` to every candidate's residual (H the Lagrangian Hessian, ∝ 1/τ⁴ for an
 acceleration cost): it raises the whole profile roughly equally, so the gap between the true
 key time and its neighbours shrinks as σ grows; :attr:`KeyTimeProfile.confidence` reports that
-gap. The learner of the final θ is pluggable (``learner``), e.g. a robust learner.
+gap. The learner of the final θ is pluggable (``learner``), e.g. a robust learner; with one, key
+times that the constraints leave open (a via point's step) are refined by the demonstrations'
+likelihood (:mod:`.keylikelihood`), and a key time no criterion determines is reported
+(:attr:`KeyTimeResult.warnings`, :mod:`.keyprofile`).
 """
 
 from __future__ import annotations
@@ -41,7 +44,7 @@ from ..errors import InvalidInputError, LearningError
 from ..problem import MotionProblem, Term
 from ..scaling import term_scale_normaliser
 from .identifiability import excitation_analysis
-from .keylikelihood import Likelihood, refine_key_times
+from .keylikelihood import Likelihood, refine_key_times, unexplained_warning
 from .keyprofile import (
     Criterion,
     KeyTimeProfile,
@@ -356,13 +359,14 @@ def scan_key_times(
         None if refined is None else (refined.chi2, idx, [lik.values(i) for i in range(len(ds))]),
     )
     key = build.key.name if isinstance(build, KeyedProblem) else "t"
-    warned = undetermined_warning(key, profiles)
+    found = [int(cands[j]) for j in idx]
+    warned = undetermined_warning(key, profiles) or unexplained_warning(key, refined, lik, found)
     if warned is not None:
         log.warning("%s", warned)
         learned = with_key_time_note(learned, warned)
     th = theta_of(learned, ref)
     return KeyTimeResult(
-        found=[int(cands[j]) for j in idx],
+        found=found,
         profiles=profiles,
         theta=dict(zip(names, map(float, th), strict=True)),
         learned=learned,
