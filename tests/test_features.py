@@ -391,6 +391,38 @@ def test_custom_feature_with_and_without_jacobian_agree() -> None:
         np.testing.assert_allclose(va[r], _custom2_fn(x_ext[row - 2 : row + 1], {}))
 
 
+@pytest.mark.parametrize("analytic", [False, True])
+def test_custom_feature_values_only_calls_fn_once_per_step(analytic: bool) -> None:
+    """A values-only evaluation (the solver's line-search trials) calls fn once per time step,
+    never the Jacobian function or the 2(order+1)n finite-difference calls; completing it to
+    the Jacobians reuses those values (fn is then called for the differences alone)."""
+    import ikkt
+
+    robot = get_robot("panda")
+    calls = {"fn": 0, "jacobian": 0}
+
+    def fn(w: np.ndarray, env: Mapping[str, np.ndarray]) -> np.ndarray:
+        calls["fn"] += 1
+        return _custom2_fn(w, env)
+
+    def jac(w: np.ndarray, env: Mapping[str, np.ndarray]) -> np.ndarray:
+        calls["jacobian"] += 1
+        return _custom2_jac(w, env)
+
+    feature = CustomFeature(robot, fn, dim=1, order=2, jacobian=jac if analytic else None)
+    pb = ikkt.MotionProblem(robot, T=12, tau=0.1, order=2)
+    pb.add_cost(feature, "all", param="c")
+    x = pb.initial_trajectory() + 0.01 * np.arange(12)[:, None]
+    trial = pb.evaluate(x, {}, jacobians=False)
+    assert calls == {"fn": 12, "jacobian": 0}
+    full = trial.complete()
+    per_step = 0 if analytic else 2 * 3 * robot.n
+    assert calls == {"fn": 12 + 12 * per_step, "jacobian": 12 if analytic else 0}
+    ref = pb.evaluate(x, {})
+    np.testing.assert_array_equal(trial.terms[0].value, ref.terms[0].value)
+    np.testing.assert_array_equal(full.terms[0].value, ref.terms[0].value)
+
+
 def test_custom_feature_wrong_shape_raises() -> None:
     robot = get_robot("panda")
     x_ext = random_trajectory(robot, 0)

@@ -134,6 +134,36 @@ def test_vectorised_kinematics_equal_pinocchio(make) -> None:
     np.testing.assert_allclose(fast.jacobian, ref.jacobian, atol=1e-12)
 
 
+@pytest.mark.parametrize("make", [panda, pr2_right_arm])
+def test_single_pose_and_jacobian_skip_the_batched_chain(make, monkeypatch) -> None:
+    """frame_pose / frame_jacobian (what a CustomFeature's fn calls at every time step) answer
+    from pinocchio's one-configuration kinematics (~10 µs), not the batched chain that pays its
+    numpy overhead per joint (~0.4 ms for one configuration); same numbers to 1e-12."""
+    from ikkt.robot.kinematics import ChainKinematics
+
+    r = make()
+    rng = np.random.default_rng(4)
+    xs = np.stack([r.random_configuration(rng) for _ in range(4)])
+    xs[:, r.continuous] += 7.0
+    frames = [r.joint_names[-1].replace("_joint", "_link"), r.frame_names[-1]]
+    frames = [f for f in frames if f in r.frame_names]
+    ref = r.frame_kinematics(xs, frames)
+
+    def no_chain(*args, **kwargs):
+        raise AssertionError("frame_pose ran the batched chain for one configuration")
+
+    monkeypatch.setattr(ChainKinematics, "frames", no_chain)
+    for k, x in enumerate(xs):
+        for f, frame in enumerate(frames):
+            p, R = r.frame_pose(x, frame)
+            np.testing.assert_allclose(p, ref.position[k, f], atol=1e-12)
+            np.testing.assert_allclose(R, ref.rotation[k, f], atol=1e-12)
+            J = r.frame_jacobian(x, frame)
+            np.testing.assert_allclose(J, ref.jacobian[k, f], atol=1e-12)
+    p[0] += 1.0  # the results are copies, not views of the shared pinocchio data
+    assert r.frame_pose(xs[-1], frames[-1])[0][0] == pytest.approx(ref.position[-1, -1, 0])
+
+
 # ------------------------------------------------------------------------------ mimic joints
 def test_mimic_joints_are_not_moving_joints_and_a_moving_master_is_warned(caplog) -> None:
     """panda.urdf's second finger mimics the first: by default it is not a degree of freedom

@@ -23,7 +23,11 @@ class CustomFeature(Feature):
     ``(dim,)`` feature value (a scalar is accepted when ``dim`` is 1). ``jacobian(window, env)``,
     if given, returns the ``(dim, order + 1, n)`` derivative w.r.t. ``window``; otherwise central
     finite differences with step ``fd_step`` are used (``2 (order + 1) n`` calls of ``fn`` per
-    time step). Returned values are checked for shape and finiteness.
+    time step). A values-only evaluation (the solver's line-search trials,
+    ``problem.evaluate(x, y, jacobians=False)``) calls ``fn`` once per time step and neither
+    the Jacobian function nor the finite differences. Returned values are checked for shape and
+    finiteness. ``fn`` must be a deterministic function of its arguments: the values of a
+    trial point are reused when its Jacobians are asked for next.
 
     Args:
         robot: the robot.
@@ -126,16 +130,28 @@ class CustomFeature(Feature):
     def _value(self, window: Array, env: Mapping[str, Array]) -> Array:
         return self._check(self._call(self.fn, "fn", window, env), (self.dim,), "fn")
 
+    def values(self, ctx: Context, rows: NDArray[np.intp]) -> Array:
+        o = self.order
+        env = {key: ctx.env_value(key) for key in self._env}
+        val = np.empty((rows.size, self.dim))
+        for i, r in enumerate(rows):  # user code: one time step at a time, no Jacobian
+            val[i] = self._value(ctx.x[r - o : r + 1].copy(), env)
+        ctx.memo[id(self)] = (rows, val)  # for compute in the same context
+        return val
+
     def compute(self, ctx: Context, rows: NDArray[np.intp]) -> tuple[Array, Array]:
         o, n = self.order, ctx.x.shape[1]
         env = {key: ctx.env_value(key) for key in self._env}
         jshape = (self.dim, o + 1, n)
-        val = np.empty((rows.size, self.dim))
+        memo = ctx.memo.get(id(self))
+        known = memo[1] if memo is not None and memo[0] is rows else None  # values() ran
+        val = np.empty((rows.size, self.dim)) if known is None else known.copy()
         jac = np.empty((rows.size, *jshape))
         h = self.fd_step
         for i, r in enumerate(rows):  # user code: one time step at a time
             window = ctx.x[r - o : r + 1].copy()
-            val[i] = self._value(window, env)
+            if known is None:
+                val[i] = self._value(window, env)
             if self.jacobian_fn is not None:
                 out = self._call(self.jacobian_fn, "jacobian", window, env)
                 jac[i] = self._check(out, jshape, "jacobian")

@@ -361,14 +361,25 @@ class Robot:
     def frame_pose(
         self, x: ArrayLike, frame: str
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """World position ``(3,)`` and rotation ``(3, 3)`` of ``frame`` at configuration ``x``."""
-        kin = self.frame_kinematics(np.atleast_2d(self.check_configuration(x)), [frame])
-        return kin.position[0, 0], kin.rotation[0, 0]
+        """World position ``(3,)`` and rotation ``(3, 3)`` of ``frame`` at configuration ``x``.
+
+        One configuration: pinocchio's forward kinematics (a few µs; the batched chain of
+        :meth:`frame_kinematics` pays its numpy overhead per joint and frame, ~0.4 ms), so a
+        :class:`~ikkt.features.CustomFeature` may call it at every time step."""
+        xa = self.check_configuration(x)
+        fid = self.frame_id(frame)
+        pin.forwardKinematics(self.model, self.data, self.configuration(xa))
+        oMf = pin.updateFramePlacement(self.model, self.data, fid)
+        return np.array(oMf.translation), np.array(oMf.rotation)
 
     def frame_jacobian(self, x: ArrayLike, frame: str) -> NDArray[np.float64]:
-        """``(6, n)`` world-aligned Jacobian (linear rows first) of ``frame`` at ``x``."""
-        kin = self.frame_kinematics(np.atleast_2d(self.check_configuration(x)), [frame])
-        return kin.jacobian[0, 0]
+        """``(6, n)`` world-aligned Jacobian (linear rows first) of ``frame`` at ``x`` (one
+        configuration, pinocchio directly as :meth:`frame_pose`)."""
+        xa = self.check_configuration(x)
+        fid = self.frame_id(frame)
+        q = self.configuration(xa)
+        jac = pin.computeFrameJacobian(self.model, self.data, q, fid, pin.LOCAL_WORLD_ALIGNED)
+        return pinocchio_matrix(jac, 6, self.n).copy()
 
     # ------------------------------------------------------------------ dynamics
     def inverse_dynamics(self, x: ArrayLike, v: ArrayLike, a: ArrayLike) -> NDArray[np.float64]:
