@@ -144,6 +144,38 @@ def test_check_against_the_problem(setup) -> None:
         Demonstration(np.zeros((3, 7)), joint_names=["a"])
 
 
+def test_nan_written_after_construction_is_named_by_learning_and_save(setup, tmp_path) -> None:
+    """demo.x is writable: a NaN written into it later reaches neither learning (which named no
+    demonstration, or failed inside scipy) nor a file that load would refuse."""
+    pb, y, demo = setup
+    bad = demo.copy(name="cleaned")
+    bad.x = bad.x.copy()
+    bad.x[4, 2] = np.nan
+    said = r"demonstration 'cleaned': x\[4, 2\] is nan \(time step t=5, joint 'panda_joint3'\)"
+    for learn in (
+        lambda: ikkt.learn(pb, [demo, bad]),
+        lambda: ikkt.learn_robust(pb, [demo, bad]),
+        lambda: ikkt.learning.learn_multi([pb, pb], [demo, bad]),
+        lambda: bad.check(pb),
+    ):
+        with pytest.raises(DemonstrationError, match=said):
+            learn()
+    for write, path in ((bad.save, tmp_path / "bad.npz"), (bad.to_csv, tmp_path / "bad.csv")):
+        with pytest.raises(DemonstrationError, match="cannot (save|write CSV): x\\[4, 2\\]"):
+            write(path)
+    assert list(tmp_path.iterdir()) == []  # nothing written
+    pre = demo.copy(name="p")
+    assert pre.prefix is not None
+    pre.prefix = pre.prefix.copy()
+    pre.prefix[-1, 0] = np.inf
+    with pytest.raises(DemonstrationError, match=r"prefix\[1, 0\] is inf \(time step t=0"):
+        pre.check(pb)
+    env = demo.copy(name="e")
+    env.y["floor"] = np.array([np.nan])
+    with pytest.raises(DemonstrationError, match=r"'e': y\['floor'\] holds NaN"):
+        ikkt.learn(pb, [env])
+
+
 def test_validate_reports_per_term(setup) -> None:
     pb, y, demo = setup
     rep = demo.validate(pb)

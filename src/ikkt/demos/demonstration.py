@@ -28,7 +28,7 @@ from ..files import check_path
 from ..problem import MotionProblem
 from . import io as demo_io
 from .sampling import upsampled_recording
-from .validation import ValidationReport
+from .validation import ValidationReport, nonfinite_entry
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -196,6 +196,19 @@ class Demonstration:
         )
 
     # ------------------------------------------------------------------ checks
+    def check_finite(self, action: str = "") -> None:
+        """Raise :class:`DemonstrationError` when ``x``, the prefix or ``y`` holds NaN or inf
+        (written after the demonstration was made: its arrays are writable), naming the time
+        step and the joint. ``action`` ("cannot save", ...) starts the reason."""
+        where = nonfinite_entry(self.x, self.prefix, self.y, self.joint_names)
+        if where is not None:
+            lead = f"{action}: " if action else ""
+            raise DemonstrationError(
+                f"{self.label}: {lead}{where}; a demonstration's values must be finite (its "
+                "arrays were changed after it was made)",
+                hint="fill or cut the gap in the recording, e.g. demo.copy(x=fixed_x)",
+            )
+
     def check(self, problem: MotionProblem) -> tuple[Array, Array, dict[str, Array]]:
         """Check the demonstration against ``problem`` and return its arrays.
 
@@ -205,14 +218,16 @@ class Demonstration:
 
         Raises:
             DemonstrationError: wrong T or n, unknown or missing joint names, a prefix of the
-                wrong shape, a time step other than the problem's, or a missing/ill-shaped
-                environment value. The message names the demonstration and the fix.
+                wrong shape, a time step other than the problem's, a missing/ill-shaped
+                environment value, or NaN/inf written into the arrays after construction
+                (:meth:`check_finite`). The message names the demonstration and the fix.
         """
         who = self.label
         if not isinstance(problem, MotionProblem):
             raise DemonstrationError(
                 f"{who}: check needs a MotionProblem, got {type(problem).__name__}"
             )
+        self.check_finite()
         x = self.x
         robot_joints = tuple(problem.robot.joint_names)
         if self.joint_names is not None and self.joint_names != robot_joints:
@@ -392,8 +407,11 @@ class Demonstration:
 
         Raises:
             InvalidInputError: a ``.csv`` path (that is :meth:`to_csv`'s format).
+            DemonstrationError: NaN or inf in ``x``, the prefix or ``y`` (:meth:`check_finite`;
+                :meth:`load` would refuse the file); nothing is written.
         """
         dest = check_path(path)
+        self.check_finite("cannot save")
         if dest.suffix.lower() in _CSV_SUFFIXES:
             raise InvalidInputError(
                 f"save writes an .npz file, but {str(dest)!r} names a {dest.suffix} file",
@@ -453,8 +471,10 @@ class Demonstration:
 
         Raises:
             InvalidInputError: an ``.npz`` path (that is :meth:`save`'s format).
+            DemonstrationError: NaN or inf in ``x`` (:meth:`check_finite`); nothing is written.
         """
         dest = check_path(path)
+        self.check_finite("cannot write CSV")
         if dest.suffix.lower() == ".npz":
             raise InvalidInputError(
                 f"to_csv writes CSV text, but {str(dest)!r} names an .npz file",

@@ -1,10 +1,51 @@
-"""What :meth:`ikkt.Demonstration.validate` reports: constraint violations and joint limits."""
+"""What :meth:`ikkt.Demonstration.validate` reports: constraint violations and joint limits;
+where a demonstration's arrays stopped being finite (:func:`nonfinite_entry`)."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
+from numpy.typing import NDArray
+
 from ..evaluation import TermViolation
+
+
+def nonfinite_entry(
+    x: NDArray[np.float64],
+    prefix: NDArray[np.float64] | None,
+    y: Mapping[str, NDArray[np.float64]],
+    joint_names: Sequence[str] | None,
+) -> str | None:
+    """Where the first NaN or inf of a demonstration is, in words (``None``: all finite).
+
+    ``x`` rows are ``x_1..x_T``, ``prefix`` rows ``x_{1−k}..x_0``; a column is named by
+    ``joint_names`` when known. The arrays are checked when a demonstration is made, but they
+    are writable (``demo.x[t, j] = nan``): learning and saving check them again.
+    """
+
+    def joint(col: int) -> str:
+        return f"joint {joint_names[col]!r}" if joint_names is not None else f"column {col}"
+
+    for what, arr, first_t in (("x", x, 1), ("prefix", prefix, None)):
+        if arr is None:
+            continue
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            row, col = (int(i) for i in np.argwhere(bad)[0])
+            t = row + (first_t if first_t is not None else 1 - arr.shape[0])
+            more = f" ({int(bad.sum())} non-finite values in all)" if bad.sum() > 1 else ""
+            return f"{what}[{row}, {col}] is {arr[row, col]} (time step t={t}, {joint(col)}){more}"
+    for key, value in y.items():
+        try:
+            bad = ~np.isfinite(np.asarray(value, dtype=np.float64))
+        except (TypeError, ValueError):  # not numeric: MotionProblem.check_env names it
+            continue
+        if bad.any():
+            at = tuple(int(i) for i in np.argwhere(bad)[0]) if bad.ndim else ()
+            return f"y[{key!r}] holds NaN or inf (first at index {at})"
+    return None
 
 
 @dataclass

@@ -211,7 +211,8 @@ def demonstrations(
     Raises:
         LearningError: none given (``None`` or empty).
         InvalidInputError: not a demonstration, a path or a sequence of them.
-        DemonstrationError: an item that is neither, or a file that cannot be read.
+        DemonstrationError: an item that is neither, a file that cannot be read, or NaN/inf
+            written into a demonstration's arrays (:meth:`Demonstration.check_finite`).
     """
     if demos is None:
         raise LearningError("no demonstrations given (demos is None)")
@@ -227,6 +228,7 @@ def demonstrations(
     out = []
     for i, d in enumerate(items):
         if isinstance(d, Demonstration):
+            d.check_finite()
             out.append(d)
         elif isinstance(d, (str, Path)):
             out.append(Demonstration.load(d))
