@@ -176,6 +176,28 @@ def test_nan_written_after_construction_is_named_by_learning_and_save(setup, tmp
         ikkt.learn(pb, [env])
 
 
+def test_from_solution_refuses_another_problems_solution(setup) -> None:
+    """A PR2 motion (7 joints, same T and k) was labelled with the Panda's joint names and
+    passed check(pb); a solution of another horizon was wrapped too."""
+    pb, y, demo = setup
+    pr2 = ikkt.robots.pr2_right_arm()
+    other = MotionProblem(pr2, T=pb.T, tau=pb.tau, order=2)
+    other.add_cost(JointAcceleration(pr2), "all", param="acc")
+    sol = ikkt.optimize(other, None, {})
+    with pytest.raises(DemonstrationError, match=r"'cross'\): the solution moves robot 'pr2"):
+        Demonstration.from_solution(pb, sol, y, name="cross")
+    longer = MotionProblem(pb.robot, T=pb.T + 2, tau=pb.tau, order=2)
+    longer.add_cost(JointAcceleration(pb.robot), "all", param="acc")
+    sol = ikkt.optimize(longer, None, {})
+    with pytest.raises(DemonstrationError, match=r"x has shape \(12, 7\) but .* \(10, 7\)"):
+        Demonstration.from_solution(pb, sol, y)
+    with pytest.raises(DemonstrationError, match="must be an ikkt.Solution .* got ndarray"):
+        Demonstration.from_solution(pb, demo.x, y)
+    same = MotionProblem(pb.robot, T=pb.T, tau=pb.tau, order=2)  # another problem, same robot
+    same.add_cost(JointAcceleration(pb.robot), "all", param="acc")
+    assert Demonstration.from_solution(pb, ikkt.optimize(same, None, {}), y).T == pb.T
+
+
 def test_validate_reports_per_term(setup) -> None:
     pb, y, demo = setup
     rep = demo.validate(pb)

@@ -28,7 +28,7 @@ from ..files import check_path
 from ..problem import MotionProblem
 from . import io as demo_io
 from .sampling import upsampled_recording
-from .validation import ValidationReport, nonfinite_entry
+from .validation import ValidationReport, check_solution_fits, nonfinite_entry
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -184,7 +184,15 @@ class Demonstration:
     def from_solution(
         cls, problem: MotionProblem, solution: Any, y: Mapping[str, ArrayLike], name: str = "demo"
     ) -> Demonstration:
-        """A demonstration from an :class:`ikkt.Solution` of ``problem`` in environment ``y``."""
+        """A demonstration from an :class:`ikkt.Solution` of ``problem`` in environment ``y``.
+
+        Raises:
+            DemonstrationError: ``solution`` is not a Solution, or it is the solution of
+                another problem: its robot (:attr:`ikkt.Solution.robot`), its ``x`` ``(T, n)``
+                or its prefix ``(k, n)`` differ from ``problem``'s (the demonstration would
+                get ``problem``'s joint names for another motion).
+        """
+        check_solution_fits(problem, solution, f"from_solution (demonstration {name!r})")
         return cls(
             solution.x,
             y,

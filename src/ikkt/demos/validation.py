@@ -1,15 +1,59 @@
 """What :meth:`ikkt.Demonstration.validate` reports: constraint violations and joint limits;
-where a demonstration's arrays stopped being finite (:func:`nonfinite_entry`)."""
+where a demonstration's arrays stopped being finite (:func:`nonfinite_entry`); whether a
+solution belongs to a problem (:func:`check_solution_fits`)."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import DemonstrationError
 from ..evaluation import TermViolation
+
+if TYPE_CHECKING:
+    from ..problem import MotionProblem
+
+
+def check_solution_fits(problem: MotionProblem, solution: object, who: str) -> None:
+    """Raise :class:`DemonstrationError` (starting with ``who``) unless ``solution`` is an
+    :class:`ikkt.Solution` of a problem like ``problem``: the same robot
+    (:attr:`ikkt.Solution.robot`: joints and model hash) and the same ``x`` ``(T, n)`` and
+    prefix ``(k, n)`` shapes, so the demonstration does not label another motion with
+    ``problem``'s joint names."""
+    from ..solve.solution import Solution
+
+    if not isinstance(solution, Solution):
+        raise DemonstrationError(
+            f"{who}: solution must be an ikkt.Solution (the result of ikkt.optimize), got "
+            f"{type(solution).__name__}",
+            hint="wrap a motion array with Demonstration(x, y, tau=..., joint_names=...)",
+        )
+    robot, theirs = problem.robot, solution.robot
+    if theirs and (
+        theirs.get("joints") != list(robot.joint_names)
+        or theirs.get("model_sha256") != robot.identity["model_sha256"]
+    ):
+        joints = theirs.get("joints")
+        raise DemonstrationError(
+            f"{who}: the solution moves robot {theirs.get('name')!r} (joints "
+            f"{', '.join(map(str, joints if isinstance(joints, list) else []))}) but the "
+            f"problem is for robot {robot.name!r} (joints {', '.join(robot.joint_names)})",
+            hint="pass the problem the solution was optimised for, or optimise this problem",
+        )
+    want = {"x": (problem.T, problem.n), "prefix": (problem.prefix_len, problem.n)}
+    for what, shape in want.items():
+        got = np.shape(getattr(solution, what))
+        if got != shape:
+            raise DemonstrationError(
+                f"{who}: the solution's {what} has shape {got} but this problem's is {shape} "
+                f"(T={problem.T}, k={problem.order}, n={problem.n}): it is the solution of "
+                "another problem",
+                hint="pass the problem the solution was optimised for",
+            )
 
 
 def nonfinite_entry(

@@ -40,6 +40,9 @@ class Solution:
         seconds: wall time.
         notes: warnings about the result (:func:`ikkt.scaling.solution_notes`): soft targets
             missed by far, a cost dominated by one term.
+        robot: the :attr:`~ikkt.Robot.identity` of the robot the problem moves (name, joints,
+            model hash), so :meth:`ikkt.Demonstration.from_solution` can refuse the solution
+            of another robot's problem; empty when unknown.
     """
 
     x: Array
@@ -62,6 +65,7 @@ class Solution:
     seconds: float
     history: list[dict[str, float]] = field(default_factory=list, repr=False)
     notes: list[str] = field(default_factory=list)
+    robot: dict[str, object] = field(default_factory=dict)
 
     def summary(self) -> str:
         """A few human-readable lines."""
@@ -135,4 +139,5 @@ def make_solution(
         seconds=seconds,
         history=state.history,
         notes=solution_notes(ev, theta),
+        robot=problem.robot.identity,
     )
