@@ -226,6 +226,27 @@ def test_bad_solve_arguments(robot: ikkt.Robot) -> None:
         JointPosition(robot, joints=["panda_joint9"])
 
 
+def test_an_all_zero_theta_is_refused(robot: ikkt.Robot) -> None:
+    """θ = 0 on every parameter leaves no cost: optimize reported "converged", cost 0, for any
+    motion meeting the constraints. The API refuses it, as the CLI does; a problem without
+    cost parameters (a constraint-only solve) still solves."""
+    pb, y = reach_problem(T=10, robot=robot)
+    pb.add_cost(JointPosition(robot, target=robot.home), "all", param="posture")
+    said = r"theta is zero for every parameter \(transition, posture\), so nothing is optimised"
+    for zero in ({"transition": 0.0, "posture": 0.0}, [0.0, 0.0], np.zeros(2)):
+        with pytest.raises(ikkt.InvalidInputError, match=said):
+            ikkt.optimize(pb, zero, y)
+    with pytest.raises(ikkt.InvalidInputError, match=said):
+        ikkt.optimize_multistart(pb, [0.0, 0.0], y, [None])
+    assert ikkt.optimize(pb, {"transition": 0.0, "posture": 1.0}, y).converged  # one is enough
+    demo = ikkt.Demonstration.from_solution(pb, ikkt.optimize(pb, None, y), y, name="d")
+    with pytest.raises(ikkt.InvalidInputError, match=r"thetas\['zero'\]: theta is zero"):
+        ikkt.evaluate_generalisation(pb, [demo], [demo], frame=HAND, thetas={"zero": [0.0, 0.0]})
+    bare = ikkt.MotionProblem(robot, T=10, tau=0.1, order=2)
+    bare.add_eq(FramePosition(robot, HAND, target="target"), "final", name="reach")
+    assert bare.parameters == () and ikkt.optimize(bare, None, y).converged
+
+
 def test_multistart_keeps_the_lowest_cost_converged_run(robot: ikkt.Robot) -> None:
     pb, y = reach_problem(T=20, robot=robot)
     far = np.tile(robot.home + np.array([2.0, 0, 0, 0, 0, 0, 0]), (20, 1))

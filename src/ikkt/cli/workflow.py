@@ -134,7 +134,7 @@ def theta_for(problem: Any, given: Mapping[str, float] | None) -> dict[str, floa
     problem.theta_vector(given)  # unknown or missing names are errors that list them
     theta = {k: float(given[k]) for k in names}
     if names and not any(theta.values()):
-        # valid for ikkt.optimize (a feasible motion, no preference), never what a user means
+        # ikkt.optimize refuses it too (solve.augmented_lagrangian.solve_theta); worded for --theta
         raise InvalidInputError(
             "--theta: every weight is zero, so nothing is optimised (any motion that meets the "
             "constraints would be reported as converged with cost 0); give at least one "

@@ -32,6 +32,7 @@ from ..demos import Demonstration
 from ..errors import IkktError, InvalidInputError, LearningError, UnknownParameterError
 from ..problem import MotionProblem
 from ..solve import Solution, optimize
+from ..solve.augmented_lagrangian import solve_theta
 from .heldout_stats import aggregate_rows, format_aggregate
 from .heldout_stats import dirichlet_thetas as dirichlet_thetas  # re-exported
 from .heldout_timing import TimedHeldout, aligned_distances, timed_heldout
@@ -297,7 +298,8 @@ def evaluate_generalisation(
 
     Raises:
         InvalidInputError: no held-out demonstrations, two with the same name, or a θ of
-            ``thetas`` that :func:`ikkt.optimize` would refuse (wrong length, NaN, < 0).
+            ``thetas`` that :func:`ikkt.optimize` would refuse (wrong length, NaN, < 0, zero on
+            every parameter).
         UnknownParameterError: a θ of ``thetas`` with a name the problem does not have, or
             without a value for one of its parameters (as :func:`ikkt.optimize`).
         DemonstrationError: a held-out demonstration that does not fit the problem (as
@@ -404,7 +406,7 @@ def _is_draws(theta: Any) -> bool:
 
 def _theta_by_name(problem: MotionProblem, what: str, theta: Any) -> dict[str, float]:
     try:
-        vec = problem.theta_vector(theta)
+        vec = solve_theta(problem, theta)  # as optimize checks it (also: not all zero)
     except (InvalidInputError, UnknownParameterError) as exc:
         raise type(exc)(f"{what}: {exc.cause}", hint=exc.hint, cli_hint=exc.cli_hint) from None
     return dict(zip(problem.parameters, map(float, vec), strict=True))

@@ -56,7 +56,7 @@ def optimize(
     Args:
         problem: the problem.
         theta: cost parameters (mapping by name, or ``(p,)`` in ``problem.parameters`` order);
-            default all ones.
+            default all ones. Not zero on every parameter (:func:`solve_theta`).
         y: environment values by name.
         init: ``(T, n)`` initial trajectory (warm start); default ``x0`` repeated.
         options: solver settings (:class:`~ikkt.solve.options.OptimizerOptions`).
@@ -68,7 +68,8 @@ def optimize(
         ``converged=False`` and a reason, not an exception.
 
     Raises:
-        InvalidInputError, UnknownParameterError, MissingEnvironmentError: bad inputs.
+        InvalidInputError, UnknownParameterError, MissingEnvironmentError: bad inputs, e.g.
+            θ = 0 on every parameter of a problem with cost parameters.
     """
     t_start = time.perf_counter()
     if not isinstance(problem, MotionProblem):
@@ -78,7 +79,7 @@ def optimize(
     opt = options or OptimizerOptions()
     if not isinstance(opt, OptimizerOptions):
         raise InvalidInputError(f"options must be OptimizerOptions, got {type(opt).__name__}")
-    theta_vec = problem.theta_vector(theta)
+    theta_vec = solve_theta(problem, theta)
     env = problem.check_env(y)
     x = problem.initial_trajectory() if init is None else problem.check_trajectory(init, "init")
     state, ev = start_state(problem, theta_vec, env, x, opt, multipliers)
@@ -101,6 +102,30 @@ def optimize(
             break
         progress.prev_violation = ev.max_violation()
     return make_solution(state, ev, outer, converged, reason, time.perf_counter() - t_start)
+
+
+def solve_theta(
+    problem: MotionProblem, theta: ArrayLike | Mapping[str, float] | None
+) -> NDArray[np.float64]:
+    """θ as :func:`optimize` takes it: :meth:`MotionProblem.theta_vector`, and not zero on
+    every parameter. With θ = 0 there is no cost: any motion that meets the constraints is
+    "converged" with cost 0, never what a caller means (no part of ikkt solves with it: the
+    learners' θ lie on the simplex ``Σθ = 1``).
+
+    Raises:
+        InvalidInputError: θ = 0 on every parameter (naming them), or as
+            :meth:`~MotionProblem.theta_vector`.
+        UnknownParameterError: as :meth:`~MotionProblem.theta_vector`.
+    """
+    vec = problem.theta_vector(theta)
+    if vec.size and not np.any(vec):
+        raise InvalidInputError(
+            f"theta is zero for every parameter ({', '.join(problem.parameters)}), so nothing "
+            "is optimised: any motion that meets the constraints would be reported as "
+            "converged with cost 0",
+            hint="give at least one weight > 0 (theta=None weighs every parameter 1)",
+        )
+    return vec
 
 
 def start_state(
