@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +27,7 @@ from .kkt import DemoKKT, kkt_system, qr_r, warn_once
 from .options import LearnOptions
 from .qp import simplex_qp, solve_joint, sphere_qp
 from .result import LearnResult, demo_result
+from .starts import start_jump_note
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -57,10 +59,11 @@ def learn(
             the term and the time step; ``constraint_violations="report"`` learns anyway).
         UnknownParameterError: ``options.exclude`` names an unknown parameter.
 
-    Two warnings are logged (each one line): a demonstration given twice (it counts double),
-    and demonstrations that no θ of the family makes optimal (:attr:`LearnResult.inconsistent`:
+    Warnings are logged (each one line): a demonstration given twice (it counts double),
+    demonstrations that no θ of the family makes optimal (:attr:`LearnResult.inconsistent`:
     their relative KKT residual stays above :data:`~ikkt.learning.result.INCONSISTENT_RESIDUAL`
-    after learning; the summary says so too).
+    after learning; the summary says so too), and demonstrations whose first step jumps from
+    ``x₀`` (:attr:`LearnResult.notes`, :mod:`ikkt.learning.starts`: a missing prefix).
     """
     demo_list = demonstrations(demos)
     warn_repeats(demo_list)
@@ -84,16 +87,22 @@ def learn_quietly(
         raise LearningError(
             "the problem has no cost parameters: add cost terms (problem.add_cost) to learn"
         )
-    systems, R_all = _kkt_systems(problem, demonstrations(demos), opt)
-    return fit_systems([problem] * len(systems), systems, R_all, opt, t0)
+    demo_list = demonstrations(demos)
+    systems, R_all = _kkt_systems(problem, demo_list, opt)
+    result = fit_systems([problem] * len(systems), systems, R_all, opt, t0)
+    note = start_jump_note([problem] * len(demo_list), demo_list)
+    return replace(result, notes=[note]) if note else result
 
 
 def warn_inconsistent(result: LearnResult) -> None:
     """The warning line on demonstrations that no θ makes optimal, if any
-    (:meth:`LearnResult.inconsistency_note`; once per :func:`violations_warned_once` scope)."""
+    (:meth:`LearnResult.inconsistency_note`; once per :func:`violations_warned_once` scope),
+    else one per :attr:`LearnResult.notes`."""
     note = result.inconsistency_note()
     if note:
         warn_once(log, note, kind="inconsistent")
+    for other in [] if note else result.notes:
+        warn_once(log, other, kind="start_jump")
 
 
 def warn_repeats(demos: Sequence[Demonstration]) -> None:

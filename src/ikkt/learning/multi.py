@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -28,6 +29,7 @@ from .kkt import kkt_system, qr_r
 from .learner import fit_systems, warn_inconsistent, warn_repeats
 from .options import LearnOptions
 from .result import LearnResult
+from .starts import start_jump_note
 
 Array = NDArray[np.float64]
 #: ``(problems, demos) → LearnResult | (p,) θ``: problems[i] is demos[i]'s problem
@@ -90,7 +92,9 @@ def learn_multi_quietly(
     for pb in pbs:
         opt.validate(pb)
     systems = [kkt_system(pb, d, opt, keep_matrices=False) for pb, d in zip(pbs, ds, strict=True)]
-    return fit_systems(pbs, systems, qr_r(np.vstack([s.R for s in systems])), opt, t0)
+    result = fit_systems(pbs, systems, qr_r(np.vstack([s.R for s in systems])), opt, t0)
+    note = start_jump_note(pbs, ds)
+    return replace(result, notes=[note]) if note else result
 
 
 def multi_learner(options: LearnOptions | None = None) -> MultiLearner:

@@ -96,6 +96,8 @@ class LearnResult:
         problem: the problem's description (``problem.describe()``).
         seconds: wall time.
         source_problem: the problem learned on (kept to write its task into model files).
+        notes: warnings about the demonstrations themselves, e.g. a first step far larger than
+            any later one (:func:`ikkt.learning.starts.start_jump_note`: a missing prefix).
     """
 
     parameters: tuple[str, ...]
@@ -111,6 +113,7 @@ class LearnResult:
     problem: dict[str, Any]
     seconds: float
     source_problem: MotionProblem | None = field(default=None, repr=False, compare=False)
+    notes: list[str] = field(default_factory=list)
 
     @property
     def identifiable(self) -> dict[str, bool]:
@@ -145,12 +148,14 @@ class LearnResult:
         return [d for d in self.demos if d.kkt_relative_after > INCONSISTENT_RESIDUAL]
 
     def inconsistency_note(self) -> str:
-        """One line on :attr:`inconsistent` demonstrations (``""`` when there are none)."""
+        """One line on :attr:`inconsistent` demonstrations (``""`` when there are none); it
+        starts with the :attr:`notes` (their likely cause) when there are any."""
         bad = self._inconsistent()
         if not bad:
             return ""
         named = ", ".join(f"{d.name!r} ({d.kkt_relative_after:.2e})" for d in bad)
-        return (
+        first = "".join(f"{n}; " for n in self.notes)
+        return first + (
             f"no θ of this feature family makes demonstration(s) {named} optimal: their relative "
             f"KKT residual stays above {INCONSISTENT_RESIDUAL:g} after learning (optimal "
             "demonstrations reach ~1e-8); they are noisy, suboptimal or disagree with each other, "
@@ -209,6 +214,8 @@ class LearnResult:
         why = self.inconsistency_note() if note else None
         if why:
             lines.append(f"  NOT OPTIMAL: {why}")
+        elif note:
+            lines += [f"  note: {n}" for n in self.notes]
         return "\n".join(lines)
 
 

@@ -69,16 +69,7 @@ from .noise import NoiseEstimate, estimate_noise, noise_model, with_rest_correla
 from .options import RobustOptions
 from .problems import Problems, first_problem, per_demo_problems
 from .result import CramerRao, RobustDemoFit, RobustResult
-from .retime import (
-    bound_note,
-    drop_glitches,
-    filter_note,
-    glitch_note,
-    retime,
-    stamps_note,
-    timed,
-    untimed_note,
-)
+from .retime import drop_glitches, retime, timed, verdict_notes
 from .samples import recorded_samples, sparser_than_grid
 from .smooth import NOISE_GAIN, smoothed
 from .start import Ranking, Start, fit_one_step, reduce_start, starting_points
@@ -142,8 +133,7 @@ def learn_robust(
         again = _from_smoothed(problem, demo_list, opt, result, t0)
         if again is not None and again.explained:
             return again
-    result = filter_note(stamps_note(untimed_note(result, demo_list), demo_list), demo_list)
-    return bound_note(glitch_note(result))
+    return verdict_notes(result, demo_list, problem)
 
 
 def _learn(

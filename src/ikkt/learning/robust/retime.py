@@ -7,8 +7,9 @@ converges, each timing takes the Gauss–Newton step of its residual at the fitt
 (:meth:`~.timing.TimedSamples.step_to`) and the fit continues from where it stopped, until no
 timing moves by more than :data:`SETTLED` of its standard deviations (a variable-projection
 fit, alternated only in its nuisance update). Then samples far off the fitted motion are left
-out as glitches (:func:`drop_glitches`). The verdict's notes: :func:`untimed_note`,
-:func:`glitch_note`, :func:`stamps_note`, :func:`bound_note`, :func:`filter_note`.
+out as glitches (:func:`drop_glitches`). The verdict's notes (:func:`verdict_notes`):
+:func:`untimed_note`, :func:`glitch_note`, :func:`stamps_note`, :func:`bound_note`,
+:func:`filter_note`, and a first step that jumps (:func:`ikkt.learning.starts.start_jump_note`).
 """
 
 from __future__ import annotations
@@ -22,7 +23,9 @@ from numpy.typing import NDArray
 
 from ...demos import Demonstration
 from ...errors import LearningError
+from ..starts import start_jump_note
 from .fit import iterate, reduce_state
+from .problems import Problems, per_demo_problems
 from .result import RobustResult
 from .state import FitSetup, FitState
 from .timing import TimedSamples
@@ -270,3 +273,16 @@ def bound_note(result: RobustResult) -> RobustResult:
         "--rest-tol) or whether the recording is this task's motion"
     )
     return replace(result, verdict=result.verdict + note)
+
+
+def verdict_notes(
+    result: RobustResult, demos: Sequence[Demonstration], problems: Problems
+) -> RobustResult:
+    """The verdict with every note that applies: :func:`untimed_note`, :func:`stamps_note`,
+    :func:`filter_note`, :func:`glitch_note`, :func:`bound_note`, and demonstrations whose
+    first step jumps from ``x₀`` (:func:`~ikkt.learning.starts.start_jump_note`: a missing
+    prefix)."""
+    result = filter_note(stamps_note(untimed_note(result, demos), demos), demos)
+    result = bound_note(glitch_note(result))
+    jump = start_jump_note(per_demo_problems(problems, len(demos)), demos)
+    return replace(result, verdict=f"{result.verdict}; {jump}") if jump else result

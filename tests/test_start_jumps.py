@@ -1,0 +1,94 @@
+"""Demonstrations wrapped without their prefix: the learners name the jump from x₀."""
+
+from __future__ import annotations
+
+import logging
+import re
+
+import numpy as np
+import pytest
+
+import ikkt
+from ikkt.experiments.reach import reach_problem
+from ikkt.features import JointVelocity
+from ikkt.learning.starts import start_jumps
+
+THETA = {"transition": 1.0, "velocity": 0.5}
+OFFSETS = ([0.2, 0, 0, 0, 0, 0, 0], [0, 0.15, 0, -0.15, 0, 0, 0], [0, 0, 0.1, 0, 0.1, 0, 0])
+
+
+def problem(x0: np.ndarray | None = None, prefix: np.ndarray | None = None):
+    pb, y = reach_problem(T=20)
+    pb.add_cost(JointVelocity(pb.robot), "all", param="velocity")
+    if x0 is not None or prefix is not None:
+        pb.set_prefix(x0=x0, prefix=prefix)
+    return pb, y
+
+
+def scene(i: int, y: dict) -> dict:
+    return {**y, "target": y["target"] + 0.04 * np.array([np.sin(i), np.cos(i), 0.5])}
+
+
+@pytest.fixture(scope="module")
+def cases():
+    """Motions from other starts, with their prefix and wrapped without it."""
+    pb, y = problem()
+    kept, wrapped = [], []
+    for i, off in enumerate(OFFSETS):
+        pbi, _ = problem(x0=pb.x0 + np.array(off))
+        yi = scene(i, y)
+        sol = ikkt.optimize(pbi, THETA, yi)
+        assert sol.converged, sol.reason
+        kept.append(ikkt.Demonstration.from_solution(pbi, sol, yi, name=f"kept{i}"))
+        wrapped.append(
+            ikkt.Demonstration(
+                sol.x, yi, name=f"d{i}", tau=pb.tau, joint_names=pb.robot.joint_names
+            )
+        )
+    return pb, kept, wrapped
+
+
+def test_plain_learning_names_the_jump_from_x0(cases, caplog) -> None:
+    """Plain learn gave the transition weight 0 and blamed noise or suboptimality; now its
+    notes, warning and summary name each demonstration, the joint and the jump."""
+    pb, _, wrapped = cases
+    with caplog.at_level(logging.WARNING, logger="ikkt"):
+        res = ikkt.learn(pb, wrapped)
+    assert len(res.notes) == 1
+    note = res.notes[0]
+    for i in range(3):
+        assert re.search(rf"'d{i}' \(\|x₁ − x₀\| = 0\.(2|15|1)\d* at joint 'panda_joint", note)
+    assert "its first change of step is" in note
+    assert "jump at their first step x₁ − x₀, from the problem's x0" in note
+    assert "wrapped without their prefix" in note
+    said = " ".join(r.getMessage() for r in caplog.records)
+    assert "'d1' (|x₁ − x₀| = 0.15" in said
+    assert note in res.summary() and res.inconsistency_note().startswith(note)
+    multi = ikkt.learning.learn_multi([pb] * len(wrapped), wrapped)
+    assert multi.notes == res.notes
+
+
+def test_robust_verdict_names_the_jump_from_x0(cases) -> None:
+    """The robust verdict said "residual 1.9e7× the noise … filtered readings"; it now also
+    names the demonstrations whose first step jumps."""
+    pb, _, wrapped = cases
+    res = ikkt.learn_robust(pb, wrapped)
+    assert "jump at their first step x₁ − x₀" in res.verdict
+    assert "'d0' (|x₁ − x₀| = 0.2" in res.verdict and "'d2'" in res.verdict
+
+
+def test_demonstrations_with_their_start_are_not_flagged(cases) -> None:
+    """The same motions with their prefix, or learned with a problem per start, are fine; so is
+    a motion that continues a moving prefix (its first step equals the prefix's step)."""
+    pb, kept, wrapped = cases
+    assert ikkt.learn(pb, kept).notes == []
+    own = [problem(x0=d.prefix[-1])[0] for d in kept]
+    assert ikkt.learning.learn_multi(own, wrapped).notes == []
+    x0 = pb.x0
+    step = 0.02 * np.ones(pb.n)
+    moving, y = problem(prefix=np.stack([x0 - step, x0]))
+    sol = ikkt.optimize(moving, THETA, scene(0, y))
+    demo = ikkt.Demonstration.from_solution(moving, sol, scene(0, y), name="moving")
+    assert np.abs(sol.x[0] - x0).max() > 0.01  # a large first step, but no jump
+    assert start_jumps([moving], [demo]) == []
+    assert start_jumps([pb], [demo.copy(prefix=None)])  # the same motion from x0 at rest
