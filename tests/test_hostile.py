@@ -2533,13 +2533,25 @@ def test_a_start_at_rest_is_solved_the_same_at_every_cost_scale() -> None:
 
 @pytest.mark.parametrize("theta", [0.0, None], ids=["theta-zero", "constraint-only"])
 def test_feasible_problem_without_cost_gradient_is_not_stalled(theta: float | None) -> None:
+    """A cost term with θ = 0 (optimize refuses that θ for callers: the solver loop on checked
+    inputs, solve_checked, still handles it) and a problem without cost terms."""
+    from ikkt.solve import OptimizerOptions
+    from ikkt.solve.augmented_lagrangian import solve_checked
+
     r = panda()
     pb = ikkt.MotionProblem(r, T=10, tau=0.1)
     if theta is not None:
         pb.add_cost(JointAcceleration(r), param="transition")
     pb.add_eq(FramePosition(r, HAND, target="target"), "final", name="reach")
     pb.add_ineq(JointLimits(r), "all")
-    sol = ikkt.optimize(pb, None if theta is None else [theta], {"target": SCENE["target"]})
+    if theta is None:
+        sol = ikkt.optimize(pb, None, {"target": SCENE["target"]})
+    else:
+        with pytest.raises(InvalidInputError, match="theta is zero for every parameter"):
+            ikkt.optimize(pb, [theta], {"target": SCENE["target"]})
+        env = pb.check_env({"target": SCENE["target"]})
+        x0 = pb.initial_trajectory()
+        sol = solve_checked(pb, np.array([theta]), env, x0, OptimizerOptions())
     assert sol.converged, sol.reason
     assert sol.max_violation <= 1e-6
     st = pb.evaluate(sol.x, {"target": SCENE["target"]}).stationarity(

@@ -82,6 +82,24 @@ def optimize(
     theta_vec = solve_theta(problem, theta)
     env = problem.check_env(y)
     x = problem.initial_trajectory() if init is None else problem.check_trajectory(init, "init")
+    return solve_checked(problem, theta_vec, env, x, opt, multipliers, t_start)
+
+
+def solve_checked(
+    problem: MotionProblem,
+    theta_vec: NDArray[np.float64],
+    env: dict[str, NDArray[np.float64]],
+    x: NDArray[np.float64],
+    opt: OptimizerOptions,
+    multipliers: Mapping[str, ArrayLike] | None = None,
+    t_start: float | None = None,
+) -> Solution:
+    """The solver loop of :func:`optimize` on inputs it has checked (``theta_vec`` from
+    :func:`solve_theta`, ``env`` from :meth:`~MotionProblem.check_env`, ``x`` ``(T, n)``).
+
+    Any θ ≥ 0 runs here, also θ = 0 (cost rows without weight: the solver's tests of a
+    problem without cost gradient); :func:`optimize` refuses that for callers."""
+    t_start = time.perf_counter() if t_start is None else t_start
     state, ev = start_state(problem, theta_vec, env, x, opt, multipliers)
     progress = _Progress(prev_violation=ev.max_violation(), feasible_kkt=[])
     converged, reason, outer = False, "outer iteration limit reached", 0
