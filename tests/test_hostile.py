@@ -2244,8 +2244,58 @@ FILES = [
     ),
 ]
 
+# the audit's small messages: each names the cause, not a symptom of it
+MESSAGES = [
+    case(
+        lambda t: FrameOrientation(panda(), HAND, target=np.diag([1.0, 1.0, -1.0])),
+        InvalidInputError,
+        "orthonormal but det R = -1: a reflection",
+        "rotation-target-reflection",
+    ),
+    case(
+        lambda t: ikkt.Robot.from_urdf(panda_urdf(), base=np.diag([1.0, -1.0, 1.0, 1.0])),
+        InvalidInputError,
+        "det R = -1",
+        "base-pose-reflection",
+    ),
+    case(
+        lambda t: ikkt.optimize(
+            reach(), None, {"targte": SCENE["target"], "obstacle": SCENE["obstacle"]}
+        ),
+        MissingEnvironmentError,
+        "y also has 'targte' (did you mean 'target'?), which no term reads",
+        "y-typo-names-the-given-key",
+    ),
+    case(
+        lambda t: ikkt.optimize(reach(), None, SCENE).multipliers["obstacel"],
+        KeyError,
+        "has no term 'obstacel' (did you mean 'obstacle'?); its terms: reach, obstacle, joint",
+        "solution-multipliers-typo",
+    ),
+    case(
+        lambda t: LearnedModel(
+            ("transition", "via"), {"transition": 1.0, "vai": 0.3}, {}, {}, {}
+        ).save(t / "m.json"),
+        UnknownParameterError,
+        "theta has ['vai'] (did you mean 'via'?), not among its parameters",
+        "model-save-unknown-theta",
+    ),
+    case(
+        lambda t: ikkt.learn([learn_pb(), learn_pb()], [learn_demo(), learn_demo()]),
+        InvalidInputError,
+        "use ikkt.learning.learn_multi(problems, demos)",
+        "learn-list-of-problems",
+    ),
+    case(
+        lambda t: ikkt.learning.KeyTime("C", at=["via", 3]),
+        InvalidInputError,
+        "at must be term names",
+        "keytime-at-not-names",
+    ),
+]
+
 CASES = ROBOTS + FEATURES + TERMS + PROBLEMS + OPTIONS + SOLVE + DEMOS + DEMO_FILES + LEARNING
-CASES += MODELS + FILES
+CASES += MODELS + FILES + MESSAGES
 
 
 @pytest.mark.parametrize("call,error,fragment", CASES)
@@ -2753,6 +2803,42 @@ def test_model_file_carries_the_robot_identity(tmp_path: Path) -> None:
     assert model.theta_for(learn_pb()) == pytest.approx(res.theta)
     other = learn_pb().describe()  # the same terms on the PR2 would be refused:
     assert other["robot"]["identity"] == model.robot
+
+
+def test_solution_tables_name_a_missing_term(tmp_path: Path) -> None:
+    """sol.multipliers["typo"] was a bare KeyError; every table by term name now raises an
+    ikkt error that is still a KeyError (and .get/in work as for a dict), also after pickling
+    (worker processes send Solutions back pickled)."""
+    import pickle
+
+    sol = ikkt.optimize(reach(), None, SCENE)
+    for table, name in (
+        (sol.multipliers, "multipliers"),
+        (sol.active, "active"),
+        (sol.constraint_values, "constraint_values"),
+        (sol.cost_terms, "cost_terms"),
+        (sol.violations, "violations"),
+    ):
+        with pytest.raises(KeyError, match=f"Solution.{name} has no term 'nope'; its terms: "):
+            table["nope"]
+    with pytest.raises(IkktError, match="did you mean 'obstacle'"):
+        sol.multipliers["obstacel"]
+    assert sol.multipliers.get("nope") is None and "reach" in sol.multipliers
+    back = pickle.loads(pickle.dumps(sol))
+    np.testing.assert_array_equal(back.multipliers["reach"], sol.multipliers["reach"])
+    with pytest.raises(KeyError, match="its terms: reach, obstacle, joint_limits"):
+        back.multipliers["nope"]
+
+
+def test_model_save_refuses_theta_names_that_are_not_parameters(tmp_path: Path) -> None:
+    """LearnedModel.save dropped a θ entry that is not a parameter without a word."""
+    model = ikkt.learn(learn_pb(), [learn_demo()]).model()
+    model.theta["vai"] = 0.3
+    with pytest.raises(UnknownParameterError, match=r"theta has \['vai'\]"):
+        model.save(tmp_path / "m.json")
+    assert list(tmp_path.iterdir()) == []
+    del model.theta["vai"]
+    assert LearnedModel.load(model.save(tmp_path / "m.json")).theta == model.theta
 
 
 def test_version_1_model_without_robot_is_still_read(tmp_path: Path) -> None:

@@ -113,6 +113,17 @@ def test_key_time_errors(slide) -> None:
         scan_key_times(keyed, demos, KeyTimeOptions(rounds=0))
 
 
+def test_a_single_term_name_is_one_name_not_its_characters(slide) -> None:
+    """KeyTime(at="touch") was iterated by character ("no term 't'")."""
+    robot, _, keyed = slide
+    pb = box_slide.box_slide_problem(T, robot=robot)
+    one = KeyTime("C", at="touch", after="contact")
+    assert one == KeyTime("C", at=("touch",), after=("contact",))
+    moved = KeyedProblem(pb, one, 25)(27)
+    assert list(moved.term("touch").times) == list(keyed(27).term("touch").times)
+    assert KeyTime("C", before=["contact"]).before == ("contact",)
+
+
 def test_learners_plug_in_and_check_their_problems(slide) -> None:
     robot, demos, keyed = slide
     calls = []

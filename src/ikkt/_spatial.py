@@ -17,6 +17,22 @@ def skew(v: Array) -> Array:
     return s
 
 
+def rotation_defect(rot: Array, tol: float) -> str | None:
+    """Why the ``(3, 3)`` matrix ``rot`` is not a rotation (``None`` when it is one): not
+    orthonormal (``RᵀR`` farther than ``tol`` from ``I``), or a reflection (``det = −1``: an
+    orthonormal frame that is left-handed)."""
+    err = float(np.abs(rot.T @ rot - np.eye(3)).max())
+    if err > tol:
+        return f"RᵀR deviates from I by {err:.2g}"
+    det = float(np.linalg.det(rot))
+    if det <= 0:
+        return (
+            f"it is orthonormal but det R = {det:.3g}: a reflection (a left-handed frame, e.g. "
+            "one axis flipped), not a rotation; check the axes' handedness (z = x × y)"
+        )
+    return None
+
+
 #: below this rotation angle [rad] the coefficients of :func:`log3_jacobians` use their series
 _SMALL_ANGLE = 0.1
 

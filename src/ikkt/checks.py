@@ -5,6 +5,7 @@ Shapes and finiteness, with messages that name the input.
 
 from __future__ import annotations
 
+import difflib
 import math
 from collections.abc import Iterable, Sequence
 from collections.abc import Set as AbstractSet
@@ -20,6 +21,28 @@ from .errors import IkktError, InvalidInputError
 #: and a bound that keeps a typo (``T = 1e8``, ``rate = 1e9``) a named error instead of an
 #: out-of-memory crash (re-exported as ``ikkt.task.MAX_T``)
 MAX_T = 100_000
+
+
+def did_you_mean(word: str, choices: Iterable[str]) -> str:
+    """``" (did you mean 'x'?)"`` for close matches of ``word`` among ``choices``, else ``""``."""
+    close = difflib.get_close_matches(str(word), [str(c) for c in choices], n=3, cutoff=0.6)
+    return f" (did you mean {' or '.join(repr(c) for c in close)}?)" if close else ""
+
+
+def unread_names(given: Iterable[str], needed: Iterable[str]) -> str:
+    """``"; y also has 'targte' (did you mean 'target'?), which no term reads"`` for the names
+    of ``given`` that are not ``needed`` but close to a needed name missing from ``given`` (a
+    typo of it), else ``""``: a missing-name error then names the given key too."""
+    have, want = [str(g) for g in given], [str(n) for n in needed]
+    missing = [n for n in want if n not in have]
+    typos = []
+    for g in have:
+        hint = did_you_mean(g, missing) if g not in want else ""
+        if hint:
+            typos.append(f"{g!r}{hint}")
+    if not typos:
+        return ""
+    return f"; y also has {', '.join(typos)}, which no term reads"
 
 
 def as_float_array(

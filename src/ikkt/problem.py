@@ -26,7 +26,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
-from .checks import as_float_array, horizon_steps, time_steps
+from .checks import as_float_array, horizon_steps, time_steps, unread_names
 from .errors import (
     InvalidInputError,
     MissingEnvironmentError,
@@ -460,7 +460,8 @@ class MotionProblem:
         """Validate ``y`` against :meth:`env_spec` and convert to float arrays.
 
         Raises:
-            MissingEnvironmentError: a needed value is missing (names it and the terms using it).
+            MissingEnvironmentError: a needed value is missing (names it, the terms using it and
+                a given name close to it, a likely typo).
             InvalidInputError: wrong shape or NaN/inf.
         """
         if y is not None and not isinstance(y, Mapping):
@@ -474,7 +475,7 @@ class MotionProblem:
                 users = [t.name for t in self.terms if k in t.feature.env_spec()]
                 raise MissingEnvironmentError(
                     f"environment value {k!r} (shape {shape}) is needed by term(s) {users} "
-                    "but missing from y"
+                    f"but missing from y{unread_names(y, self.env_spec())}"
                 )
             out[k] = as_float_array(y[k], f"y[{k!r}]", shape)
         extra = [k for k in y if k not in out]

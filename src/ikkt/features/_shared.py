@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._spatial import rotation_defect
 from ..checks import as_float_array
 from ..errors import InvalidInputError
 from .base import Array, Context, Target
@@ -59,12 +60,9 @@ def point_hessian(
 def check_rotation(value: ArrayLike, what: str) -> Array:
     """``value`` as a ``(3, 3)`` rotation matrix, or :class:`InvalidInputError`."""
     rot = as_float_array(value, what, (3, 3))
-    err = float(np.abs(rot.T @ rot - np.eye(3)).max())
-    if err > _ROTATION_TOL or np.linalg.det(rot) <= 0:
-        raise InvalidInputError(
-            f"{what} must be a rotation matrix (orthonormal, det +1); "
-            f"RᵀR deviates from I by {err:.2g}"
-        )
+    why = rotation_defect(rot, _ROTATION_TOL)
+    if why is not None:
+        raise InvalidInputError(f"{what} must be a rotation matrix (orthonormal, det +1); {why}")
     return rot
 
 

@@ -186,9 +186,18 @@ def fit_systems(
 def _checked_options(problem: MotionProblem, options: LearnOptions | None) -> LearnOptions:
     """The settings, validated against the problem (which must be a MotionProblem)."""
     if not isinstance(problem, MotionProblem):
+        several = isinstance(problem, (list, tuple)) and all(
+            isinstance(p, MotionProblem) for p in problem
+        )
         raise InvalidInputError(
             f"learn needs a MotionProblem first, got {type(problem).__name__}: "
-            "learn(problem, demos, options)"
+            "learn(problem, demos, options)",
+            hint=(
+                "for one problem per demonstration use ikkt.learning.learn_multi(problems, "
+                "demos) (or ikkt.learn_robust(problems, demos))"
+                if several
+                else None
+            ),
         )
     if options is not None and not isinstance(options, LearnOptions):
         raise InvalidInputError(f"options must be LearnOptions, got {type(options).__name__}")

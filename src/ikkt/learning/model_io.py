@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ..checks import did_you_mean
 from ..errors import InvalidInputError, UnknownParameterError
 from ..files import (
     check_header,
@@ -134,7 +135,16 @@ class LearnedModel:
 
         Raises:
             InvalidInputError: a θ value that is NaN, infinite or negative (names it).
+            UnknownParameterError: a θ name that is not one of :attr:`parameters` (it would be
+                dropped from the file; names the close matches).
         """
+        unknown = [k for k in self.theta if k not in self.parameters]
+        if unknown:
+            hints = "".join(did_you_mean(k, self.parameters) for k in unknown[:1])
+            raise UnknownParameterError(
+                f"cannot save the model: theta has {unknown}{hints}, not among its parameters "
+                f"{list(self.parameters)} (the file would drop them)"
+            )
         for k in self.parameters:
             v = self.theta.get(k)
             if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
@@ -170,6 +180,7 @@ class LearnedModel:
 
         Raises:
             InvalidInputError: NaN or negative θ, or content that is not JSON data.
+            UnknownParameterError: a θ name that is not a parameter (nothing is written).
         """
         dest = check_path(path)
         return write_json_atomic(dest, self.to_json(dest.resolve().parent))

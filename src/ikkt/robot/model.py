@@ -20,6 +20,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from .._spatial import rotation_defect
 from ..checks import as_float_array
 from ..errors import InvalidInputError, RobotModelError, UnknownFrameError, UnknownJointError
 from .kinematics import (
@@ -425,11 +426,13 @@ def _base_placement(base: ArrayLike) -> pin.SE3:
     """``base`` (a ``(4, 4)`` homogeneous matrix) as an SE3, checked to be a rigid transform."""
     H = as_float_array(base, "base pose", (4, 4))
     R = H[:3, :3]
-    err = float(np.abs(R.T @ R - np.eye(3)).max())
-    if err > 1e-6 or np.linalg.det(R) <= 0 or np.abs(H[3] - [0, 0, 0, 1]).max() > 1e-12:
+    why = rotation_defect(R, 1e-6)
+    if np.abs(H[3] - [0, 0, 0, 1]).max() > 1e-12:
+        why = f"its last row is {H[3].tolist()}"
+    if why is not None:
         raise InvalidInputError(
-            "base pose must be a (4, 4) rigid transform [[R, p], [0, 0, 0, 1]] with R a "
-            f"rotation (RᵀR deviates from I by {err:.2g})"
+            f"base pose must be a (4, 4) rigid transform [[R, p], [0, 0, 0, 1]] with R a "
+            f"rotation; {why}"
         )
     return pin.SE3(R, H[:3, 3].copy())
 

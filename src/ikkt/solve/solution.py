@@ -2,21 +2,51 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ..checks import did_you_mean
+from ..errors import UnknownNameError
 from ..evaluation import Evaluation
 from ..scaling import solution_notes
 from .gauss_newton import SolverState
 
 Array = NDArray[np.float64]
+V = TypeVar("V")
+
+
+class ByTerm(dict[str, V]):
+    """A dict by term name (:attr:`Solution.multipliers`, ...) whose missing name raises
+    :class:`~ikkt.errors.UnknownNameError` (a ``KeyError``) naming the close matches and every
+    term it has, instead of a bare ``KeyError``.
+
+    Args:
+        items: the entries.
+        what: the attribute's name, for the message.
+    """
+
+    def __init__(self, items: Iterable[tuple[str, V]] = (), what: str = "terms") -> None:
+        super().__init__(items)
+        self.what = what
+
+    def __missing__(self, key: str) -> V:
+        raise UnknownNameError(
+            f"Solution.{self.what} has no term {key!r}{did_you_mean(str(key), self)}; its "
+            f"terms: {', '.join(self) or 'none'}"
+        )
 
 
 @dataclass
 class Solution:
     """Result of :func:`optimize`.
+
+    The dicts by term name (``multipliers``, ``active``, ``constraint_values``,
+    ``cost_terms``, ``violations``) raise :class:`~ikkt.errors.UnknownNameError` (a
+    ``KeyError``) listing their terms for a name they do not have (:class:`ByTerm`).
 
     Attributes:
         x: ``(T, n)`` optimised configurations ``x_1..x_T``.
@@ -120,15 +150,18 @@ def make_solution(
         x=ev.x.copy(),
         prefix=ev.prefix.copy(),
         theta=theta,
-        multipliers={t.name: mult[t.name] for t in problem.terms if t.kind != "cost"},
-        active=active,
-        constraint_values={
-            te.term.name: te.value.copy() for te in ev.terms if te.term.kind != "cost"
-        },
+        multipliers=ByTerm(
+            ((t.name, mult[t.name]) for t in problem.terms if t.kind != "cost"), "multipliers"
+        ),
+        active=ByTerm(active.items(), "active"),
+        constraint_values=ByTerm(
+            ((te.term.name, te.value.copy()) for te in ev.terms if te.term.kind != "cost"),
+            "constraint_values",
+        ),
         cost=float(sum(cost_terms.values())),
-        cost_terms=cost_terms,
+        cost_terms=ByTerm(cost_terms.items(), "cost_terms"),
         max_violation=viol,
-        violations=per,
+        violations=ByTerm(per.items(), "violations"),
         kkt_residual=st.residual,
         kkt_residual_rel=st.relative,
         cost_gradient_norm=st.cost_gradient,
