@@ -220,7 +220,8 @@ def test_a_terminal_shows_a_progress_bar_per_stage(quick_run) -> None:
     assert rc == 0, err[-2000:]
     assert not any(c in out for c in CONTROL)  # stdout is a pipe: plain
     # a counted loop at the top (a stage), and one inside a stage without a count (labelled
-    # with the stage's name)
-    for bar in ("teacher demonstrations: 100%", "held-out table › re-planning: 100%"):
+    # with the stage's name); bars show after BAR_DELAY (0.5 s): the teacher demonstrations
+    # take less since Robot.frame_pose is pinocchio's (10 µs, was 0.4 ms), the figures ~4 s
+    for bar in ("figures: 100%", "held-out table › re-planning: 100%"):
         assert bar in err, err[-3000:]
     assert "\r" in err and "|" in err
