@@ -144,6 +144,60 @@ def test_check_against_the_problem(setup) -> None:
         Demonstration(np.zeros((3, 7)), joint_names=["a"])
 
 
+def test_nan_written_after_construction_is_named_by_learning_and_save(setup, tmp_path) -> None:
+    """demo.x is writable: a NaN written into it later reaches neither learning (which named no
+    demonstration, or failed inside scipy) nor a file that load would refuse."""
+    pb, y, demo = setup
+    bad = demo.copy(name="cleaned")
+    bad.x = bad.x.copy()
+    bad.x[4, 2] = np.nan
+    said = r"demonstration 'cleaned': x\[4, 2\] is nan \(time step t=5, joint 'panda_joint3'\)"
+    for learn in (
+        lambda: ikkt.learn(pb, [demo, bad]),
+        lambda: ikkt.learn_robust(pb, [demo, bad]),
+        lambda: ikkt.learning.learn_multi([pb, pb], [demo, bad]),
+        lambda: bad.check(pb),
+    ):
+        with pytest.raises(DemonstrationError, match=said):
+            learn()
+    for write, path in ((bad.save, tmp_path / "bad.npz"), (bad.to_csv, tmp_path / "bad.csv")):
+        with pytest.raises(DemonstrationError, match="cannot (save|write CSV): x\\[4, 2\\]"):
+            write(path)
+    assert list(tmp_path.iterdir()) == []  # nothing written
+    pre = demo.copy(name="p")
+    assert pre.prefix is not None
+    pre.prefix = pre.prefix.copy()
+    pre.prefix[-1, 0] = np.inf
+    with pytest.raises(DemonstrationError, match=r"prefix\[1, 0\] is inf \(time step t=0"):
+        pre.check(pb)
+    env = demo.copy(name="e")
+    env.y["floor"] = np.array([np.nan])
+    with pytest.raises(DemonstrationError, match=r"'e': y\['floor'\] holds NaN"):
+        ikkt.learn(pb, [env])
+
+
+def test_from_solution_refuses_another_problems_solution(setup) -> None:
+    """A PR2 motion (7 joints, same T and k) was labelled with the Panda's joint names and
+    passed check(pb); a solution of another horizon was wrapped too."""
+    pb, y, demo = setup
+    pr2 = ikkt.robots.pr2_right_arm()
+    other = MotionProblem(pr2, T=pb.T, tau=pb.tau, order=2)
+    other.add_cost(JointAcceleration(pr2), "all", param="acc")
+    sol = ikkt.optimize(other, None, {})
+    with pytest.raises(DemonstrationError, match=r"'cross'\): the solution moves robot 'pr2"):
+        Demonstration.from_solution(pb, sol, y, name="cross")
+    longer = MotionProblem(pb.robot, T=pb.T + 2, tau=pb.tau, order=2)
+    longer.add_cost(JointAcceleration(pb.robot), "all", param="acc")
+    sol = ikkt.optimize(longer, None, {})
+    with pytest.raises(DemonstrationError, match=r"x has shape \(12, 7\) but .* \(10, 7\)"):
+        Demonstration.from_solution(pb, sol, y)
+    with pytest.raises(DemonstrationError, match="must be an ikkt.Solution .* got ndarray"):
+        Demonstration.from_solution(pb, demo.x, y)
+    same = MotionProblem(pb.robot, T=pb.T, tau=pb.tau, order=2)  # another problem, same robot
+    same.add_cost(JointAcceleration(pb.robot), "all", param="acc")
+    assert Demonstration.from_solution(pb, ikkt.optimize(same, None, {}), y).T == pb.T
+
+
 def test_validate_reports_per_term(setup) -> None:
     pb, y, demo = setup
     rep = demo.validate(pb)

@@ -2286,8 +2286,58 @@ FILES = [
     ),
 ]
 
+# the audit's small messages: each names the cause, not a symptom of it
+MESSAGES = [
+    case(
+        lambda t: FrameOrientation(panda(), HAND, target=np.diag([1.0, 1.0, -1.0])),
+        InvalidInputError,
+        "orthonormal but det R = -1: a reflection",
+        "rotation-target-reflection",
+    ),
+    case(
+        lambda t: ikkt.Robot.from_urdf(panda_urdf(), base=np.diag([1.0, -1.0, 1.0, 1.0])),
+        InvalidInputError,
+        "det R = -1",
+        "base-pose-reflection",
+    ),
+    case(
+        lambda t: ikkt.optimize(
+            reach(), None, {"targte": SCENE["target"], "obstacle": SCENE["obstacle"]}
+        ),
+        MissingEnvironmentError,
+        "y also has 'targte' (did you mean 'target'?), which no term reads",
+        "y-typo-names-the-given-key",
+    ),
+    case(
+        lambda t: ikkt.optimize(reach(), None, SCENE).multipliers["obstacel"],
+        KeyError,
+        "has no term 'obstacel' (did you mean 'obstacle'?); its terms: reach, obstacle, joint",
+        "solution-multipliers-typo",
+    ),
+    case(
+        lambda t: LearnedModel(
+            ("transition", "via"), {"transition": 1.0, "vai": 0.3}, {}, {}, {}
+        ).save(t / "m.json"),
+        UnknownParameterError,
+        "theta has ['vai'] (did you mean 'via'?), not among its parameters",
+        "model-save-unknown-theta",
+    ),
+    case(
+        lambda t: ikkt.learn([learn_pb(), learn_pb()], [learn_demo(), learn_demo()]),
+        InvalidInputError,
+        "use ikkt.learning.learn_multi(problems, demos)",
+        "learn-list-of-problems",
+    ),
+    case(
+        lambda t: ikkt.learning.KeyTime("C", at=["via", 3]),
+        InvalidInputError,
+        "at must be term names",
+        "keytime-at-not-names",
+    ),
+]
+
 CASES = ROBOTS + FEATURES + TERMS + PROBLEMS + OPTIONS + SOLVE + DEMOS + DEMO_FILES + LEARNING
-CASES += MODELS + FILES
+CASES += MODELS + FILES + MESSAGES
 
 
 @pytest.mark.parametrize("call,error,fragment", CASES)
@@ -2575,13 +2625,25 @@ def test_a_start_at_rest_is_solved_the_same_at_every_cost_scale() -> None:
 
 @pytest.mark.parametrize("theta", [0.0, None], ids=["theta-zero", "constraint-only"])
 def test_feasible_problem_without_cost_gradient_is_not_stalled(theta: float | None) -> None:
+    """A cost term with θ = 0 (optimize refuses that θ for callers: the solver loop on checked
+    inputs, solve_checked, still handles it) and a problem without cost terms."""
+    from ikkt.solve import OptimizerOptions
+    from ikkt.solve.augmented_lagrangian import solve_checked
+
     r = panda()
     pb = ikkt.MotionProblem(r, T=10, tau=0.1)
     if theta is not None:
         pb.add_cost(JointAcceleration(r), param="transition")
     pb.add_eq(FramePosition(r, HAND, target="target"), "final", name="reach")
     pb.add_ineq(JointLimits(r), "all")
-    sol = ikkt.optimize(pb, None if theta is None else [theta], {"target": SCENE["target"]})
+    if theta is None:
+        sol = ikkt.optimize(pb, None, {"target": SCENE["target"]})
+    else:
+        with pytest.raises(InvalidInputError, match="theta is zero for every parameter"):
+            ikkt.optimize(pb, [theta], {"target": SCENE["target"]})
+        env = pb.check_env({"target": SCENE["target"]})
+        x0 = pb.initial_trajectory()
+        sol = solve_checked(pb, np.array([theta]), env, x0, OptimizerOptions())
     assert sol.converged, sol.reason
     assert sol.max_violation <= 1e-6
     st = pb.evaluate(sol.x, {"target": SCENE["target"]}).stationarity(
@@ -2783,6 +2845,42 @@ def test_model_file_carries_the_robot_identity(tmp_path: Path) -> None:
     assert model.theta_for(learn_pb()) == pytest.approx(res.theta)
     other = learn_pb().describe()  # the same terms on the PR2 would be refused:
     assert other["robot"]["identity"] == model.robot
+
+
+def test_solution_tables_name_a_missing_term(tmp_path: Path) -> None:
+    """sol.multipliers["typo"] was a bare KeyError; every table by term name now raises an
+    ikkt error that is still a KeyError (and .get/in work as for a dict), also after pickling
+    (worker processes send Solutions back pickled)."""
+    import pickle
+
+    sol = ikkt.optimize(reach(), None, SCENE)
+    for table, name in (
+        (sol.multipliers, "multipliers"),
+        (sol.active, "active"),
+        (sol.constraint_values, "constraint_values"),
+        (sol.cost_terms, "cost_terms"),
+        (sol.violations, "violations"),
+    ):
+        with pytest.raises(KeyError, match=f"Solution.{name} has no term 'nope'; its terms: "):
+            table["nope"]
+    with pytest.raises(IkktError, match="did you mean 'obstacle'"):
+        sol.multipliers["obstacel"]
+    assert sol.multipliers.get("nope") is None and "reach" in sol.multipliers
+    back = pickle.loads(pickle.dumps(sol))
+    np.testing.assert_array_equal(back.multipliers["reach"], sol.multipliers["reach"])
+    with pytest.raises(KeyError, match="its terms: reach, obstacle, joint_limits"):
+        back.multipliers["nope"]
+
+
+def test_model_save_refuses_theta_names_that_are_not_parameters(tmp_path: Path) -> None:
+    """LearnedModel.save dropped a θ entry that is not a parameter without a word."""
+    model = ikkt.learn(learn_pb(), [learn_demo()]).model()
+    model.theta["vai"] = 0.3
+    with pytest.raises(UnknownParameterError, match=r"theta has \['vai'\]"):
+        model.save(tmp_path / "m.json")
+    assert list(tmp_path.iterdir()) == []
+    del model.theta["vai"]
+    assert LearnedModel.load(model.save(tmp_path / "m.json")).theta == model.theta
 
 
 def test_version_1_model_without_robot_is_still_read(tmp_path: Path) -> None:

@@ -61,6 +61,7 @@ from .keyscan import (
     superset_problem,
     violations,
 )
+from .keyspec import KeyTime
 from .kkt import qr_r
 from .multi import MultiLearner, multi_learner, theta_of
 from .options import LearnOptions
@@ -171,23 +172,6 @@ class KeyTimeResult:
     warnings: list[str] = field(default_factory=list)
     refine_seconds: float = 0.0
     solves: int = 0
-
-
-@dataclass(frozen=True)
-class KeyTime:
-    """A named key time of a problem and the terms placed relative to it.
-
-    Attributes:
-        name: the key time's name (e.g. ``"C"``), for reports.
-        at: terms at one step ``K + δ`` (``δ`` as in the reference problem).
-        after: terms from ``K + δ`` to ``T``.
-        before: terms from 1 to ``K + δ``.
-    """
-
-    name: str
-    at: tuple[str, ...] = ()
-    after: tuple[str, ...] = ()
-    before: tuple[str, ...] = ()
 
 
 class KeyedProblem:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +27,7 @@ from .kkt import DemoKKT, kkt_system, qr_r, warn_once
 from .options import LearnOptions
 from .qp import simplex_qp, solve_joint, sphere_qp
 from .result import LearnResult, demo_result
+from .starts import start_jump_note
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -57,10 +59,11 @@ def learn(
             the term and the time step; ``constraint_violations="report"`` learns anyway).
         UnknownParameterError: ``options.exclude`` names an unknown parameter.
 
-    Two warnings are logged (each one line): a demonstration given twice (it counts double),
-    and demonstrations that no θ of the family makes optimal (:attr:`LearnResult.inconsistent`:
+    Warnings are logged (each one line): a demonstration given twice (it counts double),
+    demonstrations that no θ of the family makes optimal (:attr:`LearnResult.inconsistent`:
     their relative KKT residual stays above :data:`~ikkt.learning.result.INCONSISTENT_RESIDUAL`
-    after learning; the summary says so too).
+    after learning; the summary says so too), and demonstrations whose first step jumps from
+    ``x₀`` (:attr:`LearnResult.notes`, :mod:`ikkt.learning.starts`: a missing prefix).
     """
     demo_list = demonstrations(demos)
     warn_repeats(demo_list)
@@ -84,16 +87,22 @@ def learn_quietly(
         raise LearningError(
             "the problem has no cost parameters: add cost terms (problem.add_cost) to learn"
         )
-    systems, R_all = _kkt_systems(problem, demonstrations(demos), opt)
-    return fit_systems([problem] * len(systems), systems, R_all, opt, t0)
+    demo_list = demonstrations(demos)
+    systems, R_all = _kkt_systems(problem, demo_list, opt)
+    result = fit_systems([problem] * len(systems), systems, R_all, opt, t0)
+    note = start_jump_note([problem] * len(demo_list), demo_list)
+    return replace(result, notes=[note]) if note else result
 
 
 def warn_inconsistent(result: LearnResult) -> None:
     """The warning line on demonstrations that no θ makes optimal, if any
-    (:meth:`LearnResult.inconsistency_note`; once per :func:`violations_warned_once` scope)."""
+    (:meth:`LearnResult.inconsistency_note`; once per :func:`violations_warned_once` scope),
+    else one per :attr:`LearnResult.notes`."""
     note = result.inconsistency_note()
     if note:
         warn_once(log, note, kind="inconsistent")
+    for other in [] if note else result.notes:
+        warn_once(log, other, kind="start_jump")
 
 
 def warn_repeats(demos: Sequence[Demonstration]) -> None:
@@ -177,9 +186,18 @@ def fit_systems(
 def _checked_options(problem: MotionProblem, options: LearnOptions | None) -> LearnOptions:
     """The settings, validated against the problem (which must be a MotionProblem)."""
     if not isinstance(problem, MotionProblem):
+        several = isinstance(problem, (list, tuple)) and all(
+            isinstance(p, MotionProblem) for p in problem
+        )
         raise InvalidInputError(
             f"learn needs a MotionProblem first, got {type(problem).__name__}: "
-            "learn(problem, demos, options)"
+            "learn(problem, demos, options)",
+            hint=(
+                "for one problem per demonstration use ikkt.learning.learn_multi(problems, "
+                "demos) (or ikkt.learn_robust(problems, demos))"
+                if several
+                else None
+            ),
         )
     if options is not None and not isinstance(options, LearnOptions):
         raise InvalidInputError(f"options must be LearnOptions, got {type(options).__name__}")
@@ -211,7 +229,8 @@ def demonstrations(
     Raises:
         LearningError: none given (``None`` or empty).
         InvalidInputError: not a demonstration, a path or a sequence of them.
-        DemonstrationError: an item that is neither, or a file that cannot be read.
+        DemonstrationError: an item that is neither, a file that cannot be read, or NaN/inf
+            written into a demonstration's arrays (:meth:`Demonstration.check_finite`).
     """
     if demos is None:
         raise LearningError("no demonstrations given (demos is None)")
@@ -227,6 +246,7 @@ def demonstrations(
     out = []
     for i, d in enumerate(items):
         if isinstance(d, Demonstration):
+            d.check_finite()
             out.append(d)
         elif isinstance(d, (str, Path)):
             out.append(Demonstration.load(d))

@@ -56,7 +56,7 @@ def optimize(
     Args:
         problem: the problem.
         theta: cost parameters (mapping by name, or ``(p,)`` in ``problem.parameters`` order);
-            default all ones.
+            default all ones. Not zero on every parameter (:func:`solve_theta`).
         y: environment values by name.
         init: ``(T, n)`` initial trajectory (warm start); default ``x0`` repeated.
         options: solver settings (:class:`~ikkt.solve.options.OptimizerOptions`).
@@ -68,7 +68,8 @@ def optimize(
         ``converged=False`` and a reason, not an exception.
 
     Raises:
-        InvalidInputError, UnknownParameterError, MissingEnvironmentError: bad inputs.
+        InvalidInputError, UnknownParameterError, MissingEnvironmentError: bad inputs, e.g.
+            θ = 0 on every parameter of a problem with cost parameters.
     """
     t_start = time.perf_counter()
     if not isinstance(problem, MotionProblem):
@@ -78,9 +79,27 @@ def optimize(
     opt = options or OptimizerOptions()
     if not isinstance(opt, OptimizerOptions):
         raise InvalidInputError(f"options must be OptimizerOptions, got {type(opt).__name__}")
-    theta_vec = problem.theta_vector(theta)
+    theta_vec = solve_theta(problem, theta)
     env = problem.check_env(y)
     x = problem.initial_trajectory() if init is None else problem.check_trajectory(init, "init")
+    return solve_checked(problem, theta_vec, env, x, opt, multipliers, t_start)
+
+
+def solve_checked(
+    problem: MotionProblem,
+    theta_vec: NDArray[np.float64],
+    env: dict[str, NDArray[np.float64]],
+    x: NDArray[np.float64],
+    opt: OptimizerOptions,
+    multipliers: Mapping[str, ArrayLike] | None = None,
+    t_start: float | None = None,
+) -> Solution:
+    """The solver loop of :func:`optimize` on inputs it has checked (``theta_vec`` from
+    :func:`solve_theta`, ``env`` from :meth:`~MotionProblem.check_env`, ``x`` ``(T, n)``).
+
+    Any θ ≥ 0 runs here, also θ = 0 (cost rows without weight: the solver's tests of a
+    problem without cost gradient); :func:`optimize` refuses that for callers."""
+    t_start = time.perf_counter() if t_start is None else t_start
     state, ev = start_state(problem, theta_vec, env, x, opt, multipliers)
     progress = _Progress(prev_violation=ev.max_violation(), feasible_kkt=[])
     converged, reason, outer = False, "outer iteration limit reached", 0
@@ -101,6 +120,30 @@ def optimize(
             break
         progress.prev_violation = ev.max_violation()
     return make_solution(state, ev, outer, converged, reason, time.perf_counter() - t_start)
+
+
+def solve_theta(
+    problem: MotionProblem, theta: ArrayLike | Mapping[str, float] | None
+) -> NDArray[np.float64]:
+    """θ as :func:`optimize` takes it: :meth:`MotionProblem.theta_vector`, and not zero on
+    every parameter. With θ = 0 there is no cost: any motion that meets the constraints is
+    "converged" with cost 0, never what a caller means (no part of ikkt solves with it: the
+    learners' θ lie on the simplex ``Σθ = 1``).
+
+    Raises:
+        InvalidInputError: θ = 0 on every parameter (naming them), or as
+            :meth:`~MotionProblem.theta_vector`.
+        UnknownParameterError: as :meth:`~MotionProblem.theta_vector`.
+    """
+    vec = problem.theta_vector(theta)
+    if vec.size and not np.any(vec):
+        raise InvalidInputError(
+            f"theta is zero for every parameter ({', '.join(problem.parameters)}), so nothing "
+            "is optimised: any motion that meets the constraints would be reported as "
+            "converged with cost 0",
+            hint="give at least one weight > 0 (theta=None weighs every parameter 1)",
+        )
+    return vec
 
 
 def start_state(
