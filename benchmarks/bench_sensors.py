@@ -36,7 +36,9 @@ then read through a sensor model:
 * ``dropout``: white noise 1e-4, 40 ms of samples missing in the middle of the motion;
 * ``lossy``: white noise 1e-4 as a ROS bag over a loaded network holds it: the stamps
   jittered by ±0.4 ms, 2 % of the samples lost one by one and 40 ms in the middle of the
-  motion; ``butter20+lossy`` the ``butter20`` readings so (and ``+declared``).
+  motion; ``butter20+lossy`` the ``butter20`` readings so (and ``+declared``);
+  ``lossy+late``: the same losses, the stamps jittered by ±0.4 of a step (±4 ms at 100 Hz,
+  ±0.8 ms at 500 Hz: a loaded machine's latency);
 
 Each recording is imported with ``to_demonstration`` (defaults) and the three are learned
 with ``learn_robust`` (defaults: the timing fitted at the recorded samples). Per sensor and
@@ -186,6 +188,18 @@ def _lossy(base: Sensor) -> Sensor:
     return read
 
 
+def _lossy_late(
+    t: np.ndarray, q: np.ndarray, rate: float, rng: Any
+) -> tuple[np.ndarray, np.ndarray]:
+    """``lossy``'s losses with stamps jittered by ±0.4 of a step (a loaded machine's latency:
+    the intervals round a tick off)."""
+    q = q + rng.normal(scale=NOISE, size=q.shape)
+    keep = (rng.uniform(size=t.shape) > 0.02) & ~((t > 0.30) & (t < 0.34))
+    keep[[0, -1]] = True
+    stamps = t + rng.uniform(-0.4 / rate, 0.4 / rate, size=t.shape)
+    return stamps[keep], q[keep]
+
+
 SENSORS: dict[str, Sensor] = {
     "white": _white,
     "quantized": _encoder(STEP16, 0.0),
@@ -201,6 +215,7 @@ SENSORS: dict[str, Sensor] = {
     "jitter": _jitter,
     "dropout": _dropout,
     "lossy": _lossy(_white),
+    "lossy+late": _lossy_late,
     "butter20+lossy": _lossy(_butter(20.0)),
 }
 #: sensors that take their samples at their own times: given the even times and the motion

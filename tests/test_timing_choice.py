@@ -92,15 +92,17 @@ def test_even_stamps_are_unchanged_by_the_readings() -> None:
         np.testing.assert_array_equal(forced, time_model(stamps - stamps[0], timing)[0])
 
 
-def test_lost_samples_and_latency_stamps() -> None:
-    """Even samples with 0.2-step stamp jitter and 12 samples lost in a row during the motion:
-    read on the clock, the loss found, the test skipping the windows across the gap."""
+@pytest.mark.parametrize("spread", [0.2, 0.4])
+def test_lost_samples_and_latency_stamps(spread: float) -> None:
+    """Even samples with stamps jittered by 0.2 / 0.4 of a step and 12 samples lost in a row
+    during the motion: read on the clock, the loss found, the test skipping the windows across
+    the gap (at 0.4 the intervals round a tick off: the clock locked on the stamps' phase)."""
     rng = np.random.default_rng(7)
     t = _clock(500.0)
     q = _motion(t) + rng.normal(scale=NOISE, size=(t.size, 7))
     keep = np.ones(t.size, bool)
     keep[400:412] = False
-    stamps = (t + rng.uniform(-0.2, 0.2, size=t.size) / 500.0)[keep]
+    stamps = (t + rng.uniform(-spread, spread, size=t.size) / 500.0)[keep]
     times, facts = time_model(stamps - stamps[0], "auto", q[keep])
     assert facts["timing"] == "uniform" and facts["lost_samples"] == 12, facts
     assert facts["timing_test"]["samples"] == keep.sum() - 4 - 4  # 4 windows hold the gap
@@ -180,3 +182,33 @@ def test_inspect_names_readings_smoother_at_uneven_stamps(
     assert main(["inspect", str(path)]) == 0
     out = capsys.readouterr().out
     assert "Hz, an even clock" not in out and "sampled unevenly" in out, out
+
+
+@pytest.mark.parametrize("rate", [200.0, 1000.0])
+@pytest.mark.parametrize("seed", range(4))
+def test_ticks_of_stamps_jittered_nearly_half_a_step(rate: float, seed: int) -> None:
+    """Stamps jittered by ±0.4 of a step (their intervals round a tick off in 14 % of
+    cases) with 2 % of the samples lost one by one and 20 in a row: every tick found."""
+    from ikkt.demos.recordings._clock import sample_ticks
+
+    rng = np.random.default_rng(20 + seed)
+    t = np.arange(int(4 * rate)) / rate
+    keep = rng.uniform(size=t.size) > 0.02
+    keep[[0, -1]] = True
+    keep[t.size // 2 : t.size // 2 + 20] = False
+    stamps = (t + rng.uniform(-0.4, 0.4, size=t.size) / rate)[keep]
+    n = sample_ticks(stamps - stamps[0], float(np.median(np.diff(stamps))))
+    assert n is not None
+    np.testing.assert_array_equal(n, np.round((t[keep] - t[keep][0]) * rate))
+
+
+def test_samples_at_random_intervals_are_on_no_clock() -> None:
+    """Samples at intervals uniform in 0.3..1.7 of a step: no ticks, read at the stamps."""
+    from ikkt.demos.recordings._clock import sample_ticks
+
+    rng = np.random.default_rng(30)
+    stamps = np.cumsum(rng.uniform(0.3, 1.7, size=900)) / 500.0
+    assert sample_ticks(stamps - stamps[0], float(np.median(np.diff(stamps)))) is None
+    q = _motion(stamps - 0.5) + rng.normal(scale=NOISE, size=(stamps.size, 7))
+    _, facts = time_model(stamps - stamps[0], "auto", q)
+    assert facts["timing"] == "stamps"

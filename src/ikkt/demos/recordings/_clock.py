@@ -26,6 +26,10 @@ UNIFORM_JITTER = 0.25
 TICK_PASSES = 5
 #: intervals longer than this many steps are gaps whose ticks wait for the clock's step
 LONG_GAP = 2.5
+#: a clock locked on jittered stamps (:func:`_locked_ticks`) searches its step first on this
+#: many samples, within ±:data:`LOCK_WIDTH` of the intervals' median
+LOCK_SPAN = 1024
+LOCK_WIDTH = 0.05
 #: :func:`smoother_at` decides when the readings' roughness at one of the two timings is this
 #: factor of the other's or more (noise alone moves the ratio by a few per cent)
 SMOOTHER_RATIO = 1.1
@@ -140,7 +144,16 @@ def _roughness(times: Array, q: Array, i: NDArray[np.int_]) -> Array:
 
 def sample_ticks(t: Array, step: float) -> Array | None:
     """``(K,)`` the tick of each stamp ``t`` on a clock of about ``step`` (0 at the first), or
-    ``None`` when an interval is under half a step (no even clock).
+    ``None`` when the stamps are on no even clock: by rounding the intervals
+    (:func:`_rounded_ticks`), else — stamps that jitter more than a quarter step, whose
+    intervals round a tick off — by a clock locked on the stamps (:func:`_locked_ticks`)."""
+    n = _rounded_ticks(t, step)
+    return _locked_ticks(t, step) if n is None and step > 0.0 and t.size > 2 else n
+
+
+def _rounded_ticks(t: Array, step: float) -> Array | None:
+    """``(K,)`` the ticks of the stamps ``t`` from their intervals, or ``None`` when an
+    interval is under half a step.
 
     Short intervals (up to :data:`LONG_GAP` steps) are rounded in steps; they give the clock's
     step as the slope of the stamps over their ticks, pooled over the runs between longer gaps
@@ -168,6 +181,42 @@ def sample_ticks(t: Array, step: float) -> Array | None:
             break
         n = new
     return n if np.all(np.diff(n) >= 1) else None
+
+
+def _locked_ticks(t: Array, step: float) -> Array | None:
+    """``(K,)`` the ticks of stamps ``t`` that jitter up to nearly half a ``step``, or ``None``.
+
+    Stamps ``t = a + b·n + δ`` with ``|δ| < b/2`` cluster in phase on a clock of the right step
+    ``b``: ``|mean exp(2πi t/b)|`` peaks there (for jitter uniform in ±0.4 steps at 0.23,
+    against ``1/√K`` elsewhere). ``b`` is searched around ``step`` on the first
+    :data:`LOCK_SPAN` samples, then on four times as many within the last search's
+    resolution, up to all; ``a`` is the phase of the peak. The ticks are the stamps rounded on
+    that line (the peak's ``b`` can be a tenth of a step off over the recording, a few stamps
+    a tick), then on the least-squares line through them until they settle. A stamp half a
+    step or more off the final line: ``None`` (no even clock)."""
+    t0 = t - t[0]
+    b, m, width = step, min(t.size, LOCK_SPAN), LOCK_WIDTH
+    while True:
+        span = max(float(t0[m - 1]) / b, 1.0)  # ticks the samples searched span
+        grid = b * (1.0 + np.linspace(-width, width, 2 * int(np.ceil(8.0 * width * span)) + 1))
+        power = np.abs(np.exp(2j * np.pi * t0[None, :m] / grid[:, None]).mean(axis=1))
+        b = float(grid[int(np.argmax(power))])
+        if m == t.size:
+            break
+        width, m = 2.0 / (8.0 * span), min(t.size, 4 * m)
+    a = b * float(np.angle(np.exp(2j * np.pi * t0 / b).mean())) / (2.0 * np.pi)
+    n = np.round((t0 - a) / b)
+    for _ in range(TICK_PASSES):  # the line through the ticks, the stamps rounded on it
+        b, a = np.polyfit(n, t0, 1)
+        new = np.round((t0 - a) / b)
+        if np.array_equal(new, n):
+            break
+        n = new
+    n -= n[0]
+    b, a = np.polyfit(n, t, 1)
+    if not (b > 0.0 and np.all(np.diff(n) >= 1) and np.max(np.abs(t - a - b * n)) < 0.5 * b):
+        return None
+    return n
 
 
 def _pooled_slope(n: Array, t: Array, run: NDArray[np.int_]) -> float | None:
