@@ -212,3 +212,35 @@ def test_samples_at_random_intervals_are_on_no_clock() -> None:
     q = _motion(stamps - 0.5) + rng.normal(scale=NOISE, size=(stamps.size, 7))
     _, facts = time_model(stamps - stamps[0], "auto", q)
     assert facts["timing"] == "stamps"
+
+
+def test_ticks_of_a_short_jittered_recording() -> None:
+    """180 samples at 100 Hz, stamps ±0.4 of a step, 2 % lost and 4 in a row, 20 draws: every
+    tick found (of few samples a noise peak of the phase search can be the highest: the
+    next peaks are tried; the intervals' median can be 7 % off the step). Measured over 400
+    draws: 4 give no clock (read at the stamps), none a wrong tick."""
+    from ikkt.demos.recordings._clock import sample_ticks
+
+    for seed in range(20):
+        rng = np.random.default_rng(40 + seed)
+        t = np.arange(180) / 100.0
+        keep = rng.uniform(size=t.size) > 0.02
+        keep[[0, -1]] = True
+        keep[80:84] = False
+        stamps = (t + rng.uniform(-0.4, 0.4, size=t.size) / 100.0)[keep]
+        n = sample_ticks(stamps - stamps[0], float(np.median(np.diff(stamps))))
+        assert n is not None, seed
+        np.testing.assert_array_equal(n, np.round((t[keep] - t[keep][0]) * 100.0))
+
+
+def test_no_clock_and_lost_samples_are_read_at_the_stamps() -> None:
+    """Stamps on no clock (intervals 0.3–1.7 steps) with 30 samples missing: the indices'
+    line is half a step and more off the stamps, so it is not offered to the readings."""
+    rng = np.random.default_rng(31)
+    stamps = np.cumsum(rng.uniform(0.3, 1.7, size=900)) / 500.0
+    keep = np.ones(stamps.size, bool)
+    keep[400:430] = False
+    q = _motion(stamps - 0.5) + rng.normal(scale=NOISE, size=(stamps.size, 7))
+    times, facts = time_model(stamps[keep] - stamps[0], "auto", q[keep])
+    assert facts["timing"] == "stamps" and "timing_test" not in facts, facts
+    np.testing.assert_array_equal(times, stamps[keep] - stamps[0])

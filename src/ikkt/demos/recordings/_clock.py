@@ -29,7 +29,9 @@ LONG_GAP = 2.5
 #: a clock locked on jittered stamps (:func:`_locked_ticks`) searches its step first on this
 #: many samples, within ±:data:`LOCK_WIDTH` of the intervals' median
 LOCK_SPAN = 1024
-LOCK_WIDTH = 0.05
+LOCK_WIDTH = 0.1
+#: … trying its highest peaks in turn, this many at most
+LOCK_PEAKS = 8
 #: :func:`smoother_at` decides when the readings' roughness at one of the two timings is this
 #: factor of the other's or more (noise alone moves the ratio by a few per cent)
 SMOOTHER_RATIO = 1.1
@@ -43,26 +45,30 @@ def time_model(
 
     An evenly sampling recorder numbers its samples by ticks of its step; a sample it lost
     (a dropped message, a missed control cycle) leaves its tick empty. The ticks are found
-    by :func:`sample_ticks` (the indices when stamps fall closer than half a step); the line
-    is ``t = a + b·n`` fitted over them. Without lost samples the ticks are the indices.
+    by :func:`sample_ticks` (the indices when the stamps are on no clock); the line is
+    ``t = a + b·n`` fitted over them. Without lost samples the ticks are the indices.
 
     ``timing="auto"`` with the readings ``q`` (``(K, n)``) takes the times at which they are
     smoother (:func:`smoother_at`: ``timing_test`` in the facts); when they cannot tell (at
-    rest), or without ``q``, the clock when every stamp is within
-    :data:`UNIFORM_JITTER` of a step from it."""
+    rest), or without ``q``, the clock when every stamp is within :data:`UNIFORM_JITTER` of a
+    step from it. Without ticks the indices' line is compared only when every stamp is within
+    half a step of it (else samples were lost: the stamps)."""
     K = t.size
     median = float(np.median(np.diff(t))) if K > 1 else 0.0
     if K < 3:
         return t, {"timing": "stamps", "jitter_s": 0.0, "step_s": median}
     n = sample_ticks(t, median)
-    if n is None:  # stamps closer than half a step: no ticks; the line over the indices
+    ticked = n is not None
+    if n is None:  # no even clock found: the line over the indices
         n = np.arange(K, dtype=np.float64)
     b, a = np.polyfit(n, t, 1)
     line = a + b * n
     jitter = float(np.max(np.abs(t - line)))
     uniform, test = timing == "uniform", None
+    # the indices' line is no clock when stamps stray half a step off it (samples lost)
+    if timing == "auto" and q is not None and (ticked or jitter < 0.5 * b):
+        test = smoother_at(t, line, n, q)
     if timing == "auto":
-        test = None if q is None else smoother_at(t, line, n, q)
         uniform = jitter <= UNIFORM_JITTER * b if test is None or test[0] is None else test[0]
     extra = {} if test is None else {"timing_test": test[1]}
     if uniform:
@@ -189,21 +195,43 @@ def _locked_ticks(t: Array, step: float) -> Array | None:
     Stamps ``t = a + b·n + δ`` with ``|δ| < b/2`` cluster in phase on a clock of the right step
     ``b``: ``|mean exp(2πi t/b)|`` peaks there (for jitter uniform in ±0.4 steps at 0.23,
     against ``1/√K`` elsewhere). ``b`` is searched around ``step`` on the first
-    :data:`LOCK_SPAN` samples, then on four times as many within the last search's
-    resolution, up to all; ``a`` is the phase of the peak. The ticks are the stamps rounded on
-    that line (the peak's ``b`` can be a tenth of a step off over the recording, a few stamps
-    a tick), then on the least-squares line through them until they settle. A stamp half a
-    step or more off the final line: ``None`` (no even clock)."""
+    :data:`LOCK_SPAN` samples (of few samples a noise peak can be higher: the
+    :data:`LOCK_PEAKS` highest peaks are tried in turn), then on four times as many within
+    the last search's resolution, up to all; ``a`` is the phase of the peak. The ticks are the
+    stamps rounded on that line (the peak's ``b`` can be a tenth of a step off over the
+    recording, a few stamps a tick), then on the least-squares line through them until they
+    settle. A stamp half a step or more off the final line rejects the peak; none left:
+    ``None`` (no even clock)."""
     t0 = t - t[0]
-    b, m, width = step, min(t.size, LOCK_SPAN), LOCK_WIDTH
-    while True:
-        span = max(float(t0[m - 1]) / b, 1.0)  # ticks the samples searched span
-        grid = b * (1.0 + np.linspace(-width, width, 2 * int(np.ceil(8.0 * width * span)) + 1))
-        power = np.abs(np.exp(2j * np.pi * t0[None, :m] / grid[:, None]).mean(axis=1))
-        b = float(grid[int(np.argmax(power))])
-        if m == t.size:
-            break
-        width, m = 2.0 / (8.0 * span), min(t.size, 4 * m)
+    m = min(t.size, LOCK_SPAN)
+    span = max(float(t0[m - 1]) / step, 1.0)  # ticks the samples searched span
+    grid = step * (
+        1.0 + LOCK_WIDTH * np.linspace(-1, 1, 2 * int(np.ceil(8 * LOCK_WIDTH * span)) + 1)
+    )
+    power = _phase_power(t0[:m], grid)
+    peak = (power[1:-1] >= power[:-2]) & (power[1:-1] >= power[2:])
+    tops = 1 + np.flatnonzero(peak)
+    for i in tops[np.argsort(-power[tops])][:LOCK_PEAKS]:
+        n = _ticks_at(t0, float(grid[i]), m, span)
+        if n is not None:
+            return n
+    return None
+
+
+def _phase_power(t: Array, steps: Array) -> Array:
+    """``|mean exp(2πi t/b)|`` for each step ``b`` in ``steps``."""
+    out: Array = np.abs(np.exp(2j * np.pi * t[None, :] / steps[:, None]).mean(axis=1))
+    return out
+
+
+def _ticks_at(t0: Array, b: float, m: int, span: float) -> Array | None:
+    """:func:`_locked_ticks` from the peak ``b`` found on ``m`` samples spanning ``span``
+    ticks: refined on four times as many in turn, rounded, settled, checked."""
+    while m < t0.size:
+        width, m = 2.0 / (8.0 * span), min(t0.size, 4 * m)
+        span = max(float(t0[m - 1]) / b, 1.0)
+        grid = b * (1.0 + width * np.linspace(-1, 1, 2 * int(np.ceil(8 * width * span)) + 1))
+        b = float(grid[int(np.argmax(_phase_power(t0[:m], grid)))])
     a = b * float(np.angle(np.exp(2j * np.pi * t0 / b).mean())) / (2.0 * np.pi)
     n = np.round((t0 - a) / b)
     for _ in range(TICK_PASSES):  # the line through the ticks, the stamps rounded on it
@@ -213,8 +241,8 @@ def _locked_ticks(t: Array, step: float) -> Array | None:
             break
         n = new
     n -= n[0]
-    b, a = np.polyfit(n, t, 1)
-    if not (b > 0.0 and np.all(np.diff(n) >= 1) and np.max(np.abs(t - a - b * n)) < 0.5 * b):
+    b, a = np.polyfit(n, t0, 1)
+    if not (b > 0.0 and np.all(np.diff(n) >= 1) and np.max(np.abs(t0 - a - b * n)) < 0.5 * b):
         return None
     return n
 
