@@ -92,3 +92,17 @@ def test_demonstrations_with_their_start_are_not_flagged(cases) -> None:
     assert np.abs(sol.x[0] - x0).max() > 0.01  # a large first step, but no jump
     assert start_jumps([moving], [demo]) == []
     assert start_jumps([pb], [demo.copy(prefix=None)])  # the same motion from x0 at rest
+
+
+def test_a_spike_in_a_grid_demonstration_is_named_in_the_verdict() -> None:
+    """One time step 0.05 rad off in a demonstration built in Python (compared on its grid,
+    where no sample is left out): the unexplained verdict names the demonstration, the time
+    step and the joint instead of only "add the missing features"."""
+    pb, y = reach_problem(30)
+    sol = ikkt.optimize(pb, y=y)
+    exact = [ikkt.Demonstration.from_solution(pb, sol, y, name=f"d{k}") for k in range(3)]
+    demos = ikkt.add_noise(exact, 1e-4, 3)
+    demos[1].x[14, 2] += 0.05
+    res = ikkt.learn_robust(pb, demos)
+    assert not res.explained
+    assert "'d1' at t=15 (joint 'panda_joint3'" in res.verdict, res.verdict

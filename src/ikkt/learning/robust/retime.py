@@ -280,14 +280,44 @@ def bound_note(result: RobustResult) -> RobustResult:
     return replace(result, verdict=result.verdict + note)
 
 
+def spike_note(result: RobustResult, demos: Sequence[Demonstration]) -> RobustResult:
+    """An unexplained fit names the spikes of demonstrations compared on their grid (built in
+    Python, or edited after the import: recorded samples are left out by
+    :func:`drop_glitches` instead) — a time step more than :data:`GLITCH_SIGMAS` noise
+    standard deviations from the fitted motion whose neighbours are within it."""
+    if result.explained:
+        return result
+    sigma = np.maximum(np.asarray(result.noise_reference.sigma, dtype=np.float64), 1e-300)
+    found = []
+    for fit, d in zip(result.demos, demos, strict=True):
+        if fit.recorded or fit.x.shape != d.x.shape:
+            continue
+        z = np.abs(fit.x - d.x) / sigma
+        off = isolated(np.max(z, axis=1) > GLITCH_SIGMAS)
+        for t in np.flatnonzero(off)[:3]:
+            j = int(np.argmax(z[t]))
+            joint = repr(d.joint_names[j]) if d.joint_names else str(j)
+            found.append(f"{d.name!r} at t={t + 1} (joint {joint}, {z[t, j]:.3g} σ)")
+    if not found:
+        return result
+    note = (
+        f"; single time steps far off the fitted motion, their neighbours within the noise "
+        f"(spikes?): {', '.join(found[:5])}{' and more' if len(found) > 5 else ''} — a "
+        "demonstration compared on its grid keeps them (imported recordings leave such "
+        "samples out); remove or repair them"
+    )
+    return replace(result, verdict=result.verdict + note)
+
+
 def verdict_notes(
     result: RobustResult, demos: Sequence[Demonstration], problems: Problems
 ) -> RobustResult:
     """The verdict with every note that applies: :func:`untimed_note`, :func:`stamps_note`,
-    :func:`filter_note`, :func:`glitch_note`, :func:`bound_note`, and demonstrations whose
+    :func:`filter_note`, :func:`glitch_note`, :func:`bound_note`, :func:`spike_note`, and
+    demonstrations whose
     first step jumps from ``x₀`` (:func:`~ikkt.learning.starts.start_jump_note`: a missing
     prefix)."""
     result = filter_note(stamps_note(untimed_note(result, demos), demos), demos)
-    result = bound_note(glitch_note(result))
+    result = spike_note(bound_note(glitch_note(result)), demos)
     jump = start_jump_note(per_demo_problems(problems, len(demos)), demos)
     return replace(result, verdict=f"{result.verdict}; {jump}") if jump else result
