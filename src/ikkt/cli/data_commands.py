@@ -365,6 +365,7 @@ def _import_checked(
     scene = scene_for(scenes, name, src, like) if scenes else None
     y = task.environment(scene)
     pb = task.problem()
+    start_name = _scene_start(task, scene, pb)
     includes: Any = {"auto": "auto", "yes": True, "no": False}[args.includes_start]
     demo = to_demonstration(
         rec,
@@ -381,6 +382,7 @@ def _import_checked(
         joint_map=parse_pairs(args.joint_map, "--joint-map") or None,
         start_tol=args.start_tol,
         reading_filter=args.filter,
+        start_name=start_name,
     )
     deg = None if args.degrees else degrees_error(demo.x, pb.robot.joint_names, src, pb.robot)
     if deg is not None:  # a warning in Python; on the command line nothing is written
@@ -392,14 +394,16 @@ def _import_checked(
     demo.metadata["task"] = task.to_dict(dest.resolve().parent)
     demo.save(dest)
     own = (demo.T, demo.tau) != (pb.T, pb.tau)  # --duration keep: its own horizon's problem
-    report = demo.validate(
-        task.with_horizon(demo.T, float(demo.tau or pb.tau)).problem() if own else pb
-    )
+    check = task.with_horizon(demo.T, float(demo.tau or pb.tau)).problem() if own else pb
+    _scene_start(task, scene, check)
+    report = demo.validate(check)
     return {
         "recording": src,
         "motion": rec.metadata.get("motion"),
         "demonstration": str(dest),
         "scene": None if scene is None else scene.name,
+        # the file's only scene, given to a recording that no scene is named like
+        "scene_unnamed": scene is not None and scene.name != name,
         "max_violation": report.max_violation,
         **{k: meta.get(k) for k in ("samples", "rate_hz", "timing", "jitter_s", "trim")},
         **{k: meta.get(k) for k in ("trimmed_start", "trimmed_end", "noise_sigma", "start")},
@@ -410,6 +414,33 @@ def _import_checked(
         "ignored": [*meta.get("ignored_columns", []), *meta.get("ignored_joints", [])],
         "warnings": meta.get("warnings", []),
     }
+
+
+def _scene_start(task: Task, scene: Scene | None, pb: Any) -> str:
+    """Give ``pb`` the scene's own start, if it declares one; what ``pb.x0`` is called in the
+    import's messages."""
+    x0, prefix = scene.start_for(task) if scene is not None else (None, None)
+    if x0 is None and prefix is None:
+        return "the task's x0"
+    pb.set_prefix(x0=x0, prefix=prefix)
+    return f"scene {scene.name}'s x0" if scene is not None else "x0"
+
+
+def _one_scene_warning(env: str, scenes: list[Scene] | None, rows: list[dict]) -> list[str]:
+    """A scene file of one scene gives it to every recording: with several recordings, a
+    warning when any is named otherwise (recorded in other scenes?)."""
+    if not scenes or len(scenes) != 1 or len(rows) < 2:
+        return []
+    odd = [Path(r["demonstration"]).stem for r in rows if r["scene_unnamed"]]
+    if not odd:
+        return []
+    name = scenes[0].name
+    return [
+        f"{env} holds one scene, {name!r}, and it was given to every recording, also to "
+        f"{', '.join(repr(n) for n in odd)}, named otherwise: if they were recorded in other "
+        "scenes, give each its scene ([scenes.<name>] tables named like the recordings, "
+        "docs/tasks.md)"
+    ]
 
 
 def _import_text(r: dict[str, Any]) -> str:
@@ -433,6 +464,9 @@ def _import_text(r: dict[str, Any]) -> str:
     if r["ignored"]:
         text += f"; ignored: {', '.join(r['ignored'])}"
     text += f"; max constraint violation {r['max_violation']:.2e}"
+    if r.get("scene_unnamed"):
+        stem = Path(r["demonstration"]).stem
+        text += f"; scene {r['scene']!r}: the scene file's only scene (none is named {stem!r})"
     return "\n".join([text, *(f"  warning: {w}" for w in r["warnings"])])
 
 
@@ -481,7 +515,9 @@ def _import(args: argparse.Namespace) -> Outcome:
             for r in progress.track(args.recordings, "recordings", unit="file")
             for row in _import_one(args, task, scenes, r)
         ]
-    return 0, {"demonstrations": rows}, "\n".join(_import_text(r) for r in rows)
+    warned = _one_scene_warning(args.env, scenes, rows)
+    text = "\n".join([*(_import_text(r) for r in rows), *(f"warning: {w}" for w in warned)])
+    return 0, {"demonstrations": rows, "warnings": warned}, text
 
 
 # ----------------------------------------------------------------------------- inspect

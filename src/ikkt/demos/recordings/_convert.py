@@ -109,6 +109,7 @@ def to_demonstration(
     joint_map: Mapping[str, str] | None = None,
     start_tol: float | Literal["auto"] = "auto",
     reading_filter: ReadingFilter | str | None = None,
+    start_name: str = "the task's x0",
 ) -> Demonstration:
     """The recording as a demonstration on ``problem``'s grid (steps: the module docstring).
 
@@ -140,6 +141,7 @@ def to_demonstration(
         reading_filter: the recorder's filter of its readings (:class:`ReadingFilter` or its
             text, ``"butter4:6:zero-phase"``; rate: the recording's unless given), for robust
             learning to read the fitted motion through (``metadata["recording"]``).
+        start_name: what ``problem.x0`` is called in messages (a scene's own: "scene s1's x0").
 
     Returns:
         A :class:`Demonstration` with ``x`` ``(T, n)`` in the robot's joint order (``(T_d, n)``
@@ -153,22 +155,18 @@ def to_demonstration(
         DemonstrationError: ``y`` does not fit the problem.
     """
     _check_options(method, includes_start, duration, timing, prefix, rest_tol, duration_tol)
-    tol = "auto" if start_tol == "auto" else _number("start_tol", start_tol)
     opts = _Options(
         method, includes_start, trim_rest, float(rest_tol), duration, float(duration_tol),
-        timing, prefix, dict(joint_map or {}), tol,
+        timing, prefix, dict(joint_map or {}),
+        "auto" if start_tol == "auto" else _number("start_tol", start_tol), start_name,
     )  # fmt: skip
     x, pre, meta = _on_grid(without_edges(recording, reading_filter), problem, opts)
     declare_filter(meta, reading_filter)
+    label = name or Path(recording.source).stem or "recording"
     demo = Demonstration(
-        x,
-        y,
-        prefix=pre,
-        name=name or Path(recording.source).stem or "recording",
-        tau=float(meta["tau_s"]),
-        joint_names=problem.robot.joint_names,
-        metadata={"recording": meta},
-    )
+        x, y, prefix=pre, name=label, tau=float(meta["tau_s"]),
+        joint_names=problem.robot.joint_names, metadata={"recording": meta},
+    )  # fmt: skip
     if y is not None:
         _check(demo, problem)
     return demo
@@ -198,6 +196,7 @@ class _Options:
     prefix: PrefixMode
     joint_map: dict[str, str]
     start_tol: float | str
+    start_name: str = "the task's x0"
 
 
 def _on_grid(
@@ -221,9 +220,8 @@ def _on_grid(
     cut = trim(rec, q, sigma, o.rest_tol, H, o.duration_tol) if o.trim_rest else None
     s, e = (cut.start, cut.end) if cut else (0, rec.K - 1)
     step = float(tinfo["step_s"])
-    rule, snapped = start_rule(
-        rec, q, s, problem, o.includes_start, step, o.start_tol, sigma, o.rest_tol
-    )
+    found = start_rule(rec, q, s, problem, o.includes_start, step, o.start_tol, sigma, o.rest_tol)
+    rule, snapped = _named(found, o.start_name)
     kt, kq = t[s : e + 1], q[s : e + 1].copy()
     if rule == "x1 after problem.x0":
         kt, kq = np.concatenate([[float(t[s]) - step], kt]), np.vstack([problem.x0, kq])
@@ -254,7 +252,7 @@ def _on_grid(
     if keep and abs(D / T - tau) > 1e-9 * tau:  # exactly D over T_d steps
         tau = D / T
     if not snapped and offset > o.rest_tol and deg is None and not reader_degrees:
-        _far_start(src, robot, kq[0] - problem.x0, notes)
+        _far_start(src, robot, kq[0] - problem.x0, o.start_name, notes)
     facts = {
         **{k: v for k, v in tinfo.items() if k != "step_s"},
         **({"rate_hz": 1.0 / step} if tinfo["timing"] == "uniform" else {}),
@@ -282,6 +280,14 @@ def _on_grid(
     return x, pre, _metadata(rec, facts, notes)
 
 
+def _named(found: tuple[str, bool], start_name: str) -> tuple[str, bool]:
+    """:func:`start_rule`'s ``(rule, snapped)`` with ``problem.x0`` called ``start_name``."""
+    rule, snapped = found
+    if rule.startswith("task's x0") and start_name != "the task's x0":
+        rule = start_name.removeprefix("the ") + rule.removeprefix("task's x0")
+    return rule, snapped
+
+
 def _rest_start(q: Array, s: int, rule: str) -> tuple[Array | None, str]:
     """``x₀`` of a start that is not the task's after leading rest (``s`` ≥ 1 samples): the
     mean of the first half of that rest (noise σ/√N; the last rest sample can already lie
@@ -292,13 +298,14 @@ def _rest_start(q: Array, s: int, rule: str) -> tuple[Array | None, str]:
     return rest_mean(q, s), rule
 
 
-def _far_start(src: str, robot: Robot, off: Array, notes: list[str]) -> None:
-    """Warn about a start far from the task's ``x0`` (joint order or units swapped?)."""
+def _far_start(src: str, robot: Robot, off: Array, start: str, notes: list[str]) -> None:
+    """Warn about a start far from ``problem.x0`` (the task's, or its scene's: ``start``;
+    joint order or units swapped?)."""
     j = int(np.argmax(np.abs(off)))
     unit = "m" if prismatic_mask(robot)[j] else "rad"
     _note(
         notes,
-        f"{src}: starts {abs(float(off[j])):.3g} {unit} from the task's x0 at "
+        f"{src}: starts {abs(float(off[j])):.3g} {unit} from {start} at "
         f"{robot.joint_names[j]}; if the robot started at x0, check the joint order/units; "
         "its prefix is its own start",
     )
