@@ -18,7 +18,6 @@ which plan no cost at all) — and measures, per scene and aggregated per method
 from __future__ import annotations
 
 import logging
-import math
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -29,12 +28,14 @@ from numpy.typing import NDArray
 
 from .. import parallel, progress
 from ..demos import Demonstration
-from ..errors import IkktError, InvalidInputError, LearningError, UnknownParameterError
+from ..errors import IkktError, InvalidInputError, LearningError
 from ..problem import MotionProblem
 from ..solve import Solution, optimize
-from ..solve.augmented_lagrangian import solve_theta
 from .heldout_stats import aggregate_rows, format_aggregate
 from .heldout_stats import dirichlet_thetas as dirichlet_thetas  # re-exported
+from .heldout_thetas import checked_thetas as checked_thetas  # re-exported
+from .heldout_thetas import fit_info as fit_info  # re-exported
+from .heldout_thetas import planning_theta as planning_theta  # re-exported
 from .heldout_timing import TimedHeldout, aligned_distances, timed_heldout
 from .learner import demonstrations, identical_pairs, learn, learn_quietly
 from .metrics import normalised
@@ -365,54 +366,6 @@ def _context(
     return ctx
 
 
-def checked_thetas(
-    problem: MotionProblem, thetas: Mapping[str, Any] | None
-) -> dict[str, dict[str, float] | list[dict[str, float]]]:
-    """The fixed θ of :func:`evaluate_generalisation` by method, each checked as
-    :func:`ikkt.optimize` checks its θ (:meth:`ikkt.MotionProblem.theta_vector`: every
-    parameter by name, or ``(p,)`` numbers in ``problem.parameters`` order) and returned by
-    name; a sequence of such θ (random draws) gives a list.
-
-    Raises:
-        InvalidInputError, UnknownParameterError: as :meth:`~ikkt.MotionProblem.theta_vector`,
-            the message starting with ``thetas['<method>']`` (and ``[<draw>]``).
-    """
-    if thetas is None:
-        return {}
-    if not isinstance(thetas, Mapping):
-        raise InvalidInputError(
-            f"thetas must map method names to θ, got {type(thetas).__name__}; e.g. "
-            "thetas={'uniform': ikkt.learning.uniform_theta(problem)}"
-        )
-    out: dict[str, dict[str, float] | list[dict[str, float]]] = {}
-    for method, th in thetas.items():
-        what = f"thetas[{method!r}]"
-        if _is_draws(th):
-            out[method] = [_theta_by_name(problem, f"{what}[{j}]", t) for j, t in enumerate(th)]
-        else:
-            out[method] = _theta_by_name(problem, what, th)
-    return out
-
-
-def _is_draws(theta: Any) -> bool:
-    """A sequence of θ (each a mapping or a row of numbers), not one θ."""
-    if isinstance(theta, (Mapping, str, bytes)) or np.ndim(theta) == 0:
-        return False
-    try:
-        items = list(theta)
-    except TypeError:
-        return False
-    return bool(items) and all(isinstance(t, Mapping) or np.ndim(t) == 1 for t in items)
-
-
-def _theta_by_name(problem: MotionProblem, what: str, theta: Any) -> dict[str, float]:
-    try:
-        vec = solve_theta(problem, theta)  # as optimize checks it (also: not all zero)
-    except (InvalidInputError, UnknownParameterError) as exc:
-        raise type(exc)(f"{what}: {exc.cause}", hint=exc.hint, cli_hint=exc.cli_hint) from None
-    return dict(zip(problem.parameters, map(float, vec), strict=True))
-
-
 def _run_theta(
     ctx: _Context,
     report: HeldoutReport,
@@ -466,52 +419,6 @@ def _run_learner(
     report.fits[method] = fit_info(result)
     learned = result if isinstance(result, Mapping) else result.theta
     _run_theta(ctx, report, method, planning_theta(result), recorded=learned)
-
-
-def planning_theta(result: Any) -> Mapping[str, float]:
-    """θ by name to re-plan with from a learner's result: a mapping itself, else the result's
-    ``planning_theta()`` where it has one (:meth:`ikkt.LearnResult.planning_theta`,
-    :meth:`ikkt.RobustResult.planning_theta`: the weights of the inert parameters filled in —
-    the θ its saved model plans with, ``result.model().theta_for(problem)``), else its
-    ``.theta``."""
-    if isinstance(result, Mapping):
-        return result
-    if hasattr(result, "planning_theta"):
-        return dict(result.planning_theta())
-    return dict(result.theta)
-
-
-def fit_info(result: Any) -> dict[str, Any]:
-    """How well a learner's result explains its training data (JSON-ready).
-
-    ``misfit`` and ``sigma_too_large`` (a learner's own verdict, e.g. the robust learner's)
-    are passed through;
-    inverse KKT gives ``objective_relative`` (share of the cost gradient left unexplained,
-    ``θᵀQθ / θᵀGθ``; ``None`` where the cost gradient vanishes, as at an unconstrained
-    optimum) and ``kkt_relative`` per demonstration; refinement gives ``rms_rad``.
-    """
-    out: dict[str, Any] = {}
-    if hasattr(result, "misfit"):
-        out["misfit"] = result.misfit
-    if hasattr(result, "sigma_too_large"):
-        out["sigma_too_large"] = bool(result.sigma_too_large)
-    std = getattr(result, "std", None)  # a learner's standard deviations of θ, by name
-    if isinstance(std, Mapping):
-        out["theta_std"] = {str(k): _finite(v) for k, v in std.items()}
-    if hasattr(result, "objective_relative"):
-        out["objective"] = _finite(result.objective)
-        out["objective_relative"] = _finite(result.objective_relative)
-        out["kkt_relative"] = {d.name: _finite(d.kkt_relative_after) for d in result.demos}
-    if hasattr(result, "rms") and hasattr(result, "rms_start"):
-        out["rms_rad"] = float(result.rms)
-        out["rms_start_rad"] = float(result.rms_start)
-    return out
-
-
-def _finite(v: Any) -> float | None:
-    """``float(v)``, or ``None`` when it is not finite (JSON has no NaN)."""
-    f = float(v)
-    return f if math.isfinite(f) else None
 
 
 def _run_predictor(
