@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 from pathlib import Path
 
@@ -175,7 +176,9 @@ def test_heldout_demonstrations_in_another_joint_order_are_compared_joint_by_joi
     checked as learn checks it and compared in the robot's order."""
     d = demos[2]
     names = list(problem.robot.joint_names)
-    swapped = d.copy(x=d.x[:, ::-1], joint_names=tuple(names[::-1]))
+    swapped = d.copy(  # the prefix in the same order (it is the scene's start)
+        x=d.x[:, ::-1], prefix=d.prefix[:, ::-1], joint_names=tuple(names[::-1])
+    )
     rep = ikkt.evaluate_generalisation(
         problem, [], [swapped], frame=HAND, thetas={"s": THETA}, solve=solve
     )
@@ -268,3 +271,39 @@ def test_the_robust_model_plans_the_local_minimum_the_evaluation_judged(tmp_path
     np.testing.assert_array_equal(sol.x, rep.motions["robust"][held.name])
     as_learned = ikkt.optimize(pb, model.theta, held.y)  # what a model planned before
     assert np.sqrt(np.mean((as_learned.x - held.x) ** 2)) > 1e-2
+
+
+def _started(problem: ikkt.MotionProblem, x0: np.ndarray) -> ikkt.MotionProblem:
+    pb = copy.copy(problem)
+    pb.set_prefix(x0=x0)
+    return pb
+
+
+@pytest.fixture(scope="module")
+def own_starts(problem) -> list[Demonstration]:
+    """The scenes of ``demos``, each demonstrated from its own start (a scene's ``x0``)."""
+    out = []
+    for i, (name, goal) in enumerate(GOALS.items()):
+        y = {"goal": np.array(goal)}
+        pb = _started(problem, problem.robot.home + 0.15 * (i + 1) * np.sign(np.sin(i + 1.0)))
+        out.append(Demonstration.from_solution(pb, solve(pb, THETA, y), y, name=name))
+    return out
+
+
+def test_each_heldout_scene_is_planned_from_its_own_start(problem, own_starts) -> None:
+    """θ* re-plans held-out scenes demonstrated from their own starts exactly (planned from the
+    task's x0 instead, the audit's report said 42.7 mm where the scene's start gives 0.29)."""
+    seen = []
+
+    def recording(pb, theta, y):
+        seen.append(pb.x0.copy())
+        return solve(pb, theta, y)
+
+    rep = ikkt.evaluate_generalisation(
+        problem, [], own_starts, frame=HAND, thetas={"s": THETA}, solve=recording
+    )
+    assert all(r["rms_joint"] < 1e-6 and r["rms_task"] < 1e-6 for r in rep.rows)
+    for x0, d in zip(seen, own_starts, strict=True):
+        np.testing.assert_array_equal(x0, d.prefix[-1])
+    cv = ikkt.cross_validate(problem, own_starts, frame=HAND, learners={}, thetas={"s": THETA})
+    assert max(r["rms_joint"] for r in cv.rows) < 1e-6

@@ -41,6 +41,7 @@ from .learner import demonstrations, identical_pairs, learn, learn_quietly
 from .metrics import normalised
 from .options import LearnOptions
 from .refine import RefineOptions, refine_theta
+from .robust.problems import with_prefix
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -171,6 +172,8 @@ class _Context:
     cache: dict[Any, Solution]
     demo_tips: list[Array]
     demo_x: list[Array] = field(default_factory=list)  # checked: the robot's joint order
+    #: per held-out scene: the problem with that demonstration's own start (its prefix)
+    scene_problems: list[MotionProblem] = field(default_factory=list)
     timed: list[TimedHeldout | None] = field(default_factory=list)  # the recordings' samples
     bar: progress.Task | None = None
     workers: int | None = None  # processes for the plans (None: ikkt.parallel.current())
@@ -183,19 +186,22 @@ class _Context:
     def tips(self, x: Array) -> Array:
         return self.problem.robot.frame_kinematics(x, [self.frame]).position[:, 0]
 
-    def _key(self, theta: Theta, demo: Demonstration) -> tuple[Any, ...]:
-        return (scene_key(demo.y), tuple(map(float, self.problem.theta_vector(theta))))
+    def _key(self, theta: Theta, i: int) -> tuple[Any, ...]:
+        start = self.scene_problems[i].prefix.tobytes()
+        th = tuple(map(float, self.problem.theta_vector(theta)))
+        return (scene_key(self.heldout[i].y), start, th)
 
-    def plans(self, pairs: Sequence[tuple[Theta, Demonstration]]) -> Iterator[Solution]:
-        """The solution for each ``(θ, scene)``, in order: from the cache, else planned (in
-        :attr:`workers` processes, :func:`ikkt.parallel.ordered_map`) and cached."""
-        keys = [self._key(th, d) for th, d in pairs]
+    def plans(self, pairs: Sequence[tuple[Theta, int]]) -> Iterator[Solution]:
+        """The solution for each ``(θ, held-out scene i)``, in order, planned from that
+        demonstration's own start: from the cache, else planned (in :attr:`workers`
+        processes, :func:`ikkt.parallel.ordered_map`) and cached."""
+        keys = [self._key(th, i) for th, i in pairs]
         first = {k: i for i, k in reversed(list(enumerate(keys))) if k not in self.cache}
         todo = sorted(first.values())
 
         def plan(i: int) -> Solution:
-            theta, demo = pairs[i]
-            return self.solve(self.problem, theta, demo.y)
+            theta, j = pairs[i]
+            return self.solve(self.scene_problems[j], theta, self.heldout[j].y)
 
         fresh = parallel.ordered_map(plan, todo, self.workers)
         for key in keys:
@@ -206,11 +212,11 @@ class _Context:
     def row(
         self, method: str, i: int, x: Array, solution: Solution | None, status: str
     ) -> dict[str, Any]:
-        demo = self.heldout[i]
-        viol = float(self.problem.evaluate(x, demo.y).max_violation())
+        demo, pb = self.heldout[i], self.scene_problems[i]
+        viol = float(pb.evaluate(x, demo.y).max_violation())
         held = self.timed[i] if self.timed else None
         if held is not None:  # at the recording's samples, time-aligned (heldout_timing)
-            rms = aligned_distances(held, self.problem, np.asarray(x, dtype=float), self.tips)
+            rms = aligned_distances(held, pb, np.asarray(x, dtype=float), self.tips)
         else:
             dx = np.asarray(x, dtype=float) - self.demo_x[i]
             dp = self.tips(x) - self.demo_tips[i]
@@ -221,13 +227,13 @@ class _Context:
             "rms_joint": rms[0],
             "rms_task": rms[1],
             "at_samples": held is not None,
-            "success": bool(self.success(self.problem, x, demo.y, solution)),
+            "success": bool(self.success(pb, x, demo.y, solution)),
             "max_violation": viol,
             "converged": None if solution is None else bool(solution.converged),
             "status": status,
         }
         if self.measures is not None:
-            out.update(self.measures(self.problem, x, demo.y))
+            out.update(self.measures(pb, x, demo.y))
         return out
 
     def failed_rows(self, method: str, why: str) -> list[dict[str, Any]]:
@@ -287,7 +293,11 @@ def evaluate_generalisation(
         predictors: ``(problem, train, y) → (T, n)`` motions that are not planned (movement
             primitives); their ``max_violation`` says where they break the scene's
             constraints.
-        solve: how a scene is planned (default :func:`ikkt.optimize` from rest).
+        solve: how a scene is planned (default :func:`ikkt.optimize` from rest). Every
+            held-out scene is planned (and predicted, and judged) from its demonstration's
+            own start: the problem passed has that demonstration's prefix (its ``x0``; the
+            problem's own where the demonstration has none), as ``ikkt plan --scene`` plans
+            a scene from its ``x0``.
         success: the task's success criterion (default :func:`default_success`).
         measures: extra task measures per row (e.g. the box's final distance to its target).
         cache: a dict shared between calls: the same θ in the same scene is planned once.
@@ -360,9 +370,13 @@ def _context(
         [],
         workers=None if workers is None else parallel.check_workers(workers),
     )
-    ctx.demo_x = [d.check(problem)[0] for d in demos]  # x in the robot's joint order
+    checked = [d.check(problem) for d in demos]
+    ctx.demo_x = [x for x, _, _ in checked]  # x in the robot's joint order
+    # each scene planned from its demonstration's own start (as ikkt plan --scene does)
+    ctx.scene_problems = [with_prefix(problem, pre) for _, pre, _ in checked]
     ctx.demo_tips = [ctx.tips(x) for x in ctx.demo_x]
-    ctx.timed = [timed_heldout(problem, d, ctx.tips) for d in demos]
+    pairs = zip(ctx.scene_problems, demos, strict=True)
+    ctx.timed = [timed_heldout(pb, d, ctx.tips) for pb, d in pairs]
     return ctx
 
 
@@ -379,7 +393,7 @@ def _run_theta(
     rec = th if recorded is None else recorded
     report.thetas[method] = {k: float(rec.get(k, 0.0)) for k in ctx.problem.parameters}
     report.motions[method] = {}
-    pairs = [(th, d) for d in ctx.heldout]
+    pairs = [(th, i) for i in range(len(ctx.heldout))]
     for i, (d, sol) in enumerate(zip(ctx.heldout, ctx.plans(pairs), strict=True)):
         report.rows.append(ctx.row(method, i, sol.x, sol, _status(sol)))
         report.motions[method][d.name] = sol.x
@@ -391,9 +405,9 @@ def _run_draws(ctx: _Context, report: HeldoutReport, method: str, draws: Sequenc
     for j, theta in enumerate(draws):  # complete: checked_thetas gave every parameter
         th = {k: theta[k] for k in ctx.problem.parameters}
         report.thetas[f"{method}/{j}"] = th
-        for i, d in enumerate(ctx.heldout):
+        for i in range(len(ctx.heldout)):
             where.append((j, i))
-            pairs.append((th, d))
+            pairs.append((th, i))
     for (j, i), sol in zip(where, ctx.plans(pairs), strict=True):
         report.rows.append({**ctx.row(method, i, sol.x, sol, _status(sol)), "draw": j})
         ctx.step()
@@ -431,7 +445,7 @@ def _run_predictor(
     report.motions[method] = {}
     for i, d in enumerate(ctx.heldout):
         try:
-            x = np.asarray(predict(ctx.problem, train, d.y), dtype=float)
+            x = np.asarray(predict(ctx.scene_problems[i], train, d.y), dtype=float)
         except IkktError as exc:
             log.warning("predictor %s failed on %s: %s", method, d.name, exc)
             report.rows += [r for r in ctx.failed_rows(method, str(exc)) if r["scene"] == d.name]
