@@ -307,3 +307,63 @@ def test_each_heldout_scene_is_planned_from_its_own_start(problem, own_starts) -
         np.testing.assert_array_equal(x0, d.prefix[-1])
     cv = ikkt.cross_validate(problem, own_starts, frame=HAND, learners={}, thetas={"s": THETA})
     assert max(r["rms_joint"] for r in cv.rows) < 1e-6
+
+
+@pytest.mark.parametrize(
+    ("bad", "why"),
+    [
+        ({"transiton": 0.2, "goal": 0.5, "posture": 0.3}, "transiton"),
+        ({"goal": 1.0}, "transition"),
+        ({"transition": -1.0, "goal": 0.5, "posture": 0.3}, "transition"),
+        ({"transition": float("nan"), "goal": 0.5, "posture": 0.3}, "transition"),
+    ],
+)
+def test_a_learners_bad_theta_is_that_methods_failure(problem, demos, bad, why) -> None:
+    """A learner's θ is checked as fixed θ are (a misspelt key was planned with weight 0, a
+    negative or NaN θ aborted the whole evaluation without naming the method)."""
+    rep = ikkt.evaluate_generalisation(
+        problem,
+        demos[:2],
+        demos[2:],
+        frame=HAND,
+        learners={"mine": lambda pb, train: bad},
+        thetas={"s": THETA},
+        solve=solve,
+    )
+    mine = [r for r in rep.rows if r["method"] == "mine"]
+    assert len(mine) == 2 and all(r["rms_task"] is None for r in mine)
+    assert "learners['mine']" in mine[0]["status"] and why in mine[0]["status"]
+    assert "mine" not in rep.thetas and "learners['mine']" in rep.fits["mine"]["error"]
+    assert rep.aggregate["mine"]["failed"] == 2 and rep.aggregate["s"]["failed"] == 0
+
+
+def test_user_code_failing_is_reported_per_method(problem, demos) -> None:
+    """A learner or predictor raising a non-ikkt error, or a predictor returning a wrong shape
+    or NaN, is that method's failure, named (it aborted the evaluation)."""
+
+    def singular(pb, train, y):
+        raise np.linalg.LinAlgError("singular matrix")
+
+    def crash(pb, train):
+        raise ZeroDivisionError("oops")
+
+    rep = ikkt.evaluate_generalisation(
+        problem,
+        demos[:2],
+        demos[2:3],
+        frame=HAND,
+        learners={"crash": crash},
+        predictors={
+            "boom": singular,
+            "short": lambda pb, train, y: np.zeros((3, pb.n)),
+            "nan": lambda pb, train, y: np.full((pb.T, pb.n), np.nan),
+            "ok": lambda pb, train, y: np.tile(pb.x0, (pb.T, 1)),
+        },
+        solve=solve,
+    )
+    status = {r["method"]: r["status"] for r in rep.rows}
+    assert "ZeroDivisionError: oops" in status["crash"]
+    assert "LinAlgError: singular matrix" in status["boom"]
+    assert "predictors['short']" in status["short"] and "shape (3, 7)" in status["short"]
+    assert "predictors['nan']" in status["nan"] and "NaN" in status["nan"]
+    assert rep.aggregate["ok"]["failed"] == 0 and rep.aggregate["boom"]["failed"] == 1

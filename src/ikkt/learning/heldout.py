@@ -28,11 +28,12 @@ from numpy.typing import NDArray
 
 from .. import parallel, progress
 from ..demos import Demonstration
-from ..errors import IkktError, InvalidInputError, LearningError
+from ..errors import InvalidInputError, LearningError
 from ..problem import MotionProblem
 from ..solve import Solution, optimize
 from .heldout_stats import aggregate_rows, format_aggregate
 from .heldout_stats import dirichlet_thetas as dirichlet_thetas  # re-exported
+from .heldout_thetas import checked_motion, failure, learned_theta
 from .heldout_thetas import checked_thetas as checked_thetas  # re-exported
 from .heldout_thetas import fit_info as fit_info  # re-exported
 from .heldout_thetas import planning_theta as planning_theta  # re-exported
@@ -288,11 +289,14 @@ def evaluate_generalisation(
         thetas: fixed θ by method name (θ*, uniform...); a sequence of θ (random draws)
             gives one row per scene and draw, with ``"draw": i``.
         learners: ``(problem, train) → θ`` by method name (:func:`kkt_learner`,
-            :func:`refine_learner`, the robust learner...). A learner that raises an
-            :class:`ikkt.IkktError` gets rows saying so.
+            :func:`refine_learner`, the robust learner...). A learner that raises (any
+            exception: its type and message) or returns a θ that fixed ``thetas`` would be
+            refused for (a misspelt or missing name, NaN, < 0, all zero) gets failed rows
+            saying so (``status``; ``rms_* = None``): that method failed, the rest runs.
         predictors: ``(problem, train, y) → (T, n)`` motions that are not planned (movement
             primitives); their ``max_violation`` says where they break the scene's
-            constraints.
+            constraints. A predictor that raises or returns another shape or NaN/inf gets a
+            failed row for that scene, as a failed learner.
         solve: how a scene is planned (default :func:`ikkt.optimize` from rest). Every
             held-out scene is planned (and predicted, and judged) from its demonstration's
             own start: the problem passed has that demonstration's prefix (its ``x0``; the
@@ -421,18 +425,20 @@ def _run_learner(
     train: Sequence[Demonstration],
 ) -> None:
     t0 = time.perf_counter()
-    try:
+    try:  # user code: whatever it raises or returns wrong is this method's failure
         result = learner(ctx.problem, train)
-    except IkktError as exc:
-        log.warning("learner %s failed: %s", method, exc)
-        report.rows += ctx.failed_rows(method, f"learning failed: {exc}")
-        report.fits[method] = {"error": str(exc)}
+        theta, recorded = learned_theta(ctx.problem, method, result)
+        fit = fit_info(result)
+    except Exception as exc:
+        why = failure(exc)
+        log.warning("learner %s failed: %s", method, why)
+        report.rows += ctx.failed_rows(method, f"learning failed: {why}")
+        report.fits[method] = {"error": why}
         ctx.step(len(ctx.heldout))
         return
     report.seconds[method] = time.perf_counter() - t0
-    report.fits[method] = fit_info(result)
-    learned = result if isinstance(result, Mapping) else result.theta
-    _run_theta(ctx, report, method, planning_theta(result), recorded=learned)
+    report.fits[method] = fit
+    _run_theta(ctx, report, method, theta, recorded=recorded)
 
 
 def _run_predictor(
@@ -444,11 +450,14 @@ def _run_predictor(
 ) -> None:
     report.motions[method] = {}
     for i, d in enumerate(ctx.heldout):
-        try:
-            x = np.asarray(predict(ctx.scene_problems[i], train, d.y), dtype=float)
-        except IkktError as exc:
-            log.warning("predictor %s failed on %s: %s", method, d.name, exc)
-            report.rows += [r for r in ctx.failed_rows(method, str(exc)) if r["scene"] == d.name]
+        try:  # user code: an exception or a wrong motion is this scene's failure
+            pb = ctx.scene_problems[i]
+            x = checked_motion(pb, method, d.name, predict(pb, train, d.y))
+        except Exception as exc:
+            why = failure(exc)
+            log.warning("predictor %s failed on %s: %s", method, d.name, why)
+            rows = ctx.failed_rows(method, f"prediction failed: {why}")
+            report.rows += [r for r in rows if r["scene"] == d.name]
             ctx.step()
             continue
         report.rows.append(ctx.row(method, i, x, None, "not planned (trajectory baseline)"))

@@ -16,8 +16,8 @@ from ..problem import MotionProblem
 def format_aggregate(aggregate: Mapping[str, Mapping[str, Any]]) -> str:
     """A text table of :attr:`HeldoutReport.aggregate` (random draws: median / best)."""
     head = (
-        f"{'method':<14} {'scenes':>6} {'rms joint [rad]':>16} {'rms task [mm]':>14} "
-        f"{'success':>8} {'max violation':>14}"
+        f"{'method':<14} {'scenes':>6} {'failed':>6} {'rms joint [rad]':>16} "
+        f"{'rms task [mm]':>14} {'success':>8} {'max violation':>14}"
     )
     lines = [head, "-" * len(head)]
     for method, a in aggregate.items():
@@ -26,7 +26,18 @@ def format_aggregate(aggregate: Mapping[str, Mapping[str, Any]]) -> str:
                 lines.append(_aggregate_line(f"{method} {which}", a[which]))
             continue
         lines.append(_aggregate_line(method, a))
+    if any(_failed(a) for a in aggregate.values()):
+        lines.append(
+            "failed: scenes where the method gave no motion (its learner or predictor failed: "
+            "the rows' status says why); its means are over the scenes it ran"
+        )
     return "\n".join(lines)
+
+
+def _failed(a: Mapping[str, Any]) -> int:
+    if "draws" in a:
+        return max(int(a[w].get("failed", 0)) for w in ("median", "best"))
+    return int(a.get("failed", 0))
 
 
 def _aggregate_line(label: str, a: Mapping[str, Any]) -> str:
@@ -34,7 +45,7 @@ def _aggregate_line(label: str, a: Mapping[str, Any]) -> str:
         return "—" if v is None else format(float(v) * scale, fmt)
 
     return (
-        f"{label:<14} {a['scenes']:>6} {num(a['rms_joint_mean']):>16} "
+        f"{label:<14} {a['scenes']:>6} {a.get('failed', 0):>6} {num(a['rms_joint_mean']):>16} "
         f"{num(a['rms_task_mean'], 1e3, '.2f'):>14} "
         f"{a['success_count']:>4}/{a['scenes']:<3} {num(a['max_violation']):>14}"
     )
@@ -49,6 +60,7 @@ def _summary(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     viol = [r["max_violation"] for r in ok]
     return {
         "scenes": len(rows),
+        "failed": len(rows) - len(ok),  # the method gave no motion (the means are without)
         "rms_joint_mean": _mean([r["rms_joint"] for r in ok]),
         "rms_joint_max": max((r["rms_joint"] for r in ok), default=None),
         "rms_task_mean": _mean([r["rms_task"] for r in ok]),

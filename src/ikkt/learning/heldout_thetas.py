@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InvalidInputError, UnknownParameterError
+from ..errors import IkktError, InvalidInputError, UnknownParameterError
 from ..problem import MotionProblem
 from ..solve.augmented_lagrangian import solve_theta
 
@@ -56,11 +56,28 @@ def _is_draws(theta: Any) -> bool:
 
 
 def checked_theta(problem: MotionProblem, what: str, theta: Any) -> dict[str, float]:
+    """``theta`` by name, checked as :func:`ikkt.optimize` checks it; errors start with
+    ``what`` (and name the parameters of a mapping whose weight is NaN, inf or < 0)."""
     try:
         vec = solve_theta(problem, theta)  # as optimize checks it (also: not all zero)
     except (InvalidInputError, UnknownParameterError) as exc:
-        raise type(exc)(f"{what}: {exc.cause}", hint=exc.hint, cli_hint=exc.cli_hint) from None
+        cause = exc.cause
+        if isinstance(theta, Mapping) and isinstance(exc, InvalidInputError):
+            bad = {k: v for k, v in theta.items() if not _weight(v)}
+            cause = (
+                f"{', '.join(f'{k} = {v!r}' for k, v in bad.items())}: {cause}" if bad else cause
+            )
+        raise type(exc)(f"{what}: {cause}", hint=exc.hint, cli_hint=exc.cli_hint) from None
     return dict(zip(problem.parameters, map(float, vec), strict=True))
+
+
+def _weight(v: Any) -> bool:
+    """A finite weight ≥ 0."""
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return False
+    return math.isfinite(f) and f >= 0
 
 
 def planning_theta(result: Any) -> Mapping[str, float]:
@@ -107,3 +124,59 @@ def _finite(v: Any) -> float | None:
     """``float(v)``, or ``None`` when it is not finite (JSON has no NaN)."""
     f = float(v)
     return f if math.isfinite(f) else None
+
+
+def learned_theta(
+    problem: MotionProblem, method: str, result: Any
+) -> tuple[dict[str, float], dict[str, float]]:
+    """The θ a learner's ``result`` plans with and the θ it reports, both checked as fixed
+    ``thetas=`` are (every parameter by name, finite, ≥ 0, not all zero: a misspelt or
+    missing name is refused, not planned with weight 0).
+
+    Raises:
+        InvalidInputError, UnknownParameterError: naming ``learners[<method>]``.
+    """
+    what = f"learners[{method!r}] returned θ"
+    if not isinstance(result, Mapping) and not hasattr(result, "theta"):
+        raise InvalidInputError(
+            f"learners[{method!r}] returned {type(result).__name__}, not θ: a learner returns "
+            "θ by parameter name (a dict) or a result with .theta (ikkt.LearnResult...)"
+        )
+    plan = checked_theta(problem, what, planning_theta(result))
+    if isinstance(result, Mapping):
+        return plan, plan
+    try:  # the learner's own θ (its inert parameters at 0), by name
+        vec = problem.theta_vector(result.theta)
+    except (InvalidInputError, UnknownParameterError) as exc:
+        raise type(exc)(f"{what}: {exc.cause}", hint=exc.hint) from None
+    return plan, dict(zip(problem.parameters, map(float, vec), strict=True))
+
+
+def checked_motion(problem: MotionProblem, method: str, scene: str, x: Any) -> Any:
+    """A predictor's motion ``(T, n)`` as float, finite.
+
+    Raises:
+        InvalidInputError: another shape, or NaN/inf (naming ``predictors[<method>]``).
+    """
+    want = (problem.T, problem.n)
+    arr = np.asarray(x, dtype=float)
+    if arr.shape != want:
+        raise InvalidInputError(
+            f"predictors[{method!r}] returned a motion of shape {arr.shape} for scene "
+            f"{scene!r}; a predictor returns x of shape (T, n) = {want}"
+        )
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))[0]
+        raise InvalidInputError(
+            f"predictors[{method!r}] returned NaN/inf for scene {scene!r} (first at step "
+            f"{int(bad[0]) + 1}, joint {problem.robot.joint_names[int(bad[1])]!r})"
+        )
+    return arr
+
+
+def failure(exc: BaseException) -> str:
+    """What a user's learner or predictor raised, for a report's ``status`` (the exception's
+    type named unless it is an ikkt error, whose message says what it is)."""
+    if isinstance(exc, IkktError):
+        return str(exc)
+    return f"{type(exc).__name__}: {exc}"
