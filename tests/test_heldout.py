@@ -367,3 +367,18 @@ def test_user_code_failing_is_reported_per_method(problem, demos) -> None:
     assert "predictors['short']" in status["short"] and "shape (3, 7)" in status["short"]
     assert "predictors['nan']" in status["nan"] and "NaN" in status["nan"]
     assert rep.aggregate["ok"]["failed"] == 0 and rep.aggregate["boom"]["failed"] == 1
+
+
+def test_cross_validation_checks_every_demonstration_first(problem, demos) -> None:
+    """A demonstration of another duration is refused up front, named (it failed every fold
+    that trained on it, then raised on its own fold)."""
+    calls = []
+
+    def counting(pb, train):
+        calls.append(1)
+        return THETA
+
+    long = demos[0].copy(x=np.vstack([demos[0].x, demos[0].x[-2:]]), name="long")
+    with pytest.raises(ikkt.DemonstrationError, match=r"cross_validate.*long.*T=12"):
+        ikkt.cross_validate(problem, demos[1:] + [long], frame=HAND, learners={"c": counting})
+    assert not calls

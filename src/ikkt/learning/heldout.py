@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from .. import parallel, progress
 from ..demos import Demonstration
-from ..errors import InvalidInputError, LearningError
+from ..errors import DemonstrationError, InvalidInputError, LearningError
 from ..problem import MotionProblem
 from ..solve import Solution, optimize
 from .heldout_stats import aggregate_rows, format_aggregate
@@ -488,6 +488,8 @@ def cross_validate(
     Raises:
         InvalidInputError: fewer than two demonstrations, or two that are the same (same
             ``x`` and scene ``y``).
+        DemonstrationError: a demonstration that does not fit the problem (another ``T``,
+            time step, joints or scene), named, before any fold runs.
         LearningError: no demonstrations.
     """
     demos = demonstrations(demos)
@@ -495,6 +497,16 @@ def cross_validate(
         raise InvalidInputError(
             f"cross_validate needs at least two demonstrations, got {len(demos)}"
         )
+    for d in demos:  # up front: a misfit would fail every fold that trains on it
+        try:
+            d.check(problem)
+        except DemonstrationError as exc:
+            raise DemonstrationError(
+                f"cross_validate: every demonstration is trained on or held out in each fold, "
+                f"so each must fit the problem: {exc.cause}",
+                hint=exc.hint,
+                cli_hint=exc.cli_hint,
+            ) from None
     same = identical_pairs(demos)
     if same:
         i, j = same[0]
