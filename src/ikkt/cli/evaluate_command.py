@@ -21,10 +21,15 @@ mm aligned, as on recordings over the horizon).
 from __future__ import annotations
 
 import argparse
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from typing import Any
+
+import numpy as np
 
 from ikkt.errors import InvalidInputError
 from ikkt.learning.heldout import (
+    Learner,
     cross_validate,
     dirichlet_thetas,
     kkt_learner,
@@ -71,10 +76,7 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
         )
     frame = tool_frame(task, args.frame)
     note_size(f"{len(demos)} folds, T = {pb.T} steps")
-    learners = {
-        "robust": robust_learner(RobustOptions(timing=args.timing)),
-        "plain": kkt_learner(task.learn_options(), quiet=True),  # the table judges it
-    }
+    learners = evaluate_learners(task, args.timing)
     thetas: dict[str, Any] = {"uniform": uniform_theta(pb)}
     if args.draws > 0:
         thetas["random"] = dirichlet_thetas(pb, args.draws, seed=args.seed)
@@ -84,39 +86,88 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
         f"leave-one-out over {len(demos)} demonstrations (plans of each left-out scene against "
         f"its demonstration; tool frame {frame}):\n" + format_aggregate(report.aggregate)
     )
-    verdict = _verdict(report.aggregate)
+    verdict = _verdict(report.rows, report.aggregate)
     if verdict:
         text += "\n" + verdict
     return 0, payload, text
 
 
-def _verdict(aggregate: dict[str, dict[str, Any]]) -> str:
+def evaluate_learners(task: Task, timing: str) -> dict[str, Learner]:
+    """The learners ``ikkt evaluate`` judges: ``ikkt learn``'s two, with its options — the
+    robust fit and plain inverse KKT, constraint violations of the demonstrations reported,
+    not refused, as ``ikkt learn`` learns (with the task's default ``'error'`` the plain
+    learner failed where ``ikkt learn`` learned)."""
+    return {
+        "robust": robust_learner(RobustOptions(timing=timing)),
+        "plain": kkt_learner(  # quiet: the table judges it
+            replace(task.learn_options(), constraint_violations="report"), quiet=True
+        ),
+    }
+
+
+#: a learner this close to a baseline's distance (relative) is no better than it
+TIE = 0.05
+
+
+def _verdict(rows: Sequence[Mapping[str, Any]], aggregate: Mapping[str, Any]) -> str:
     """A line per learner: its mean tool distance against the baselines' (the random θ's
-    median draw, as in the table)."""
-
-    def task_mm(a: dict[str, Any] | None) -> float | None:
-        if a is not None and "draws" in a:
-            a = a["median"]
-        v = None if a is None else a.get("rms_task_mean")
-        return None if v is None else 1e3 * float(v)
-
-    base = {"uniform θ": task_mm(aggregate.get("uniform"))}
-    base["random θ (median draw)"] = task_mm(aggregate.get("random"))
+    median draw, as in the table), each over the scenes where both ran; within 5 % or within
+    the spread over the folds (one standard error of the paired difference) it is no better
+    than the baseline."""
+    rand = aggregate.get("random")
+    draw = rand["median"]["draw"] if rand is not None and "draws" in rand else None
+    base = {
+        "uniform θ": _distances(rows, "uniform"),
+        "random θ (median draw)": _distances(rows, "random", draw),
+    }
     lines = []
     for method in ("robust", "plain"):
-        mine = task_mm(aggregate.get(method))
-        if mine is None:
+        mine = _distances(rows, method)
+        if not mine:
             continue
-        parts = []
-        for name, v in base.items():
-            if v is None or mine <= 0:
-                continue
-            ratio = v / mine
-            how = f"{ratio:.3g}× closer than" if ratio >= 1 else f"{1 / ratio:.3g}× farther than"
-            parts.append(f"{how} {name} ({v:.3g} mm)")
-        if parts:
-            lines.append(f"{method}: {mine:.3g} mm from the held-out motions, " + ", ".join(parts))
+        failed = sum(v is None for v in mine.values())
+        ran = {k: v for k, v in mine.items() if v is not None}
+        if not ran:
+            lines.append(f"{method}: failed in every fold (the rows' status says why)")
+            continue
+        note = f" (failed in {failed} of {len(mine)} folds)" if failed else ""
+        parts = [_against(ran, name, b) for name, b in base.items() if b]
+        mm = 1e3 * float(np.mean(list(ran.values())))
+        line = f"{method}{note}: {mm:.3g} mm from the held-out motions"
+        lines.append(", ".join([line, *(p for p in parts if p)]))
     return "\n".join(lines)
+
+
+def _distances(
+    rows: Sequence[Mapping[str, Any]], method: str, draw: int | None = None
+) -> dict[tuple[Any, Any], float | None]:
+    """``rms_task`` [m] of ``method``'s rows by (fold, scene) (``None``: failed)."""
+    return {
+        (r.get("fold"), r["scene"]): r["rms_task"]
+        for r in rows
+        if r["method"] == method and r.get("draw") == draw
+    }
+
+
+def _against(mine: Mapping[Any, float], name: str, base: Mapping[Any, float | None]) -> str | None:
+    """``mine`` against a baseline over the scenes where both ran."""
+    common = [k for k in mine if base.get(k) is not None]
+    if not common:
+        return f"no scene where {name} also ran"
+    a = np.array([mine[k] for k in common]) * 1e3
+    b = np.array([base[k] for k in common], dtype=float) * 1e3
+    over = (
+        "" if len(common) == len(mine) == len(base) else f" over the {len(common)} scenes both ran"
+    )
+    spread = float(np.std(b - a, ddof=1) / np.sqrt(len(a))) if len(a) > 1 else 0.0
+    m, v = float(np.mean(a)), float(np.mean(b))
+    if abs(v - m) <= TIE * max(m, v) or abs(v - m) <= spread:
+        return f"no better than {name} ({v:.3g} mm{over}: within 5 % or the spread over folds)"
+    if m <= 0:
+        return None
+    how = f"{v / m:.3g}× closer than" if v > m else f"{m / v:.3g}× farther than"
+    mine_mm = f"; {m:.3g} mm there" if over else ""
+    return f"{how} {name} ({v:.3g} mm{over}{mine_mm})"
 
 
 def register(sub: Any) -> None:

@@ -1,0 +1,78 @@
+"""``ikkt evaluate``'s learners and verdict (src/ikkt/cli/evaluate_command.py)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from ikkt.cli.evaluate_command import _verdict, evaluate_learners
+from ikkt.learning import heldout
+from ikkt.learning.heldout_stats import aggregate_rows, format_aggregate
+from ikkt.task import load_task
+
+TASK = """
+name = "reach"
+[robot]
+bundled = "panda"
+[horizon]
+duration = 1.0
+rate = 10
+order = 2
+[env.target]
+shape = [3]
+default = [0.3, 0.1, 0.4]
+[[terms]]
+name = "transition"
+feature = "JointAcceleration"
+[[terms]]
+name = "reach"
+feature = "FramePosition"
+args = { frame = "panda_hand_tcp", target = "target" }
+times = "final"
+"""
+
+
+def _rows(method: str, mm: list[float | None], **extra: Any) -> list[dict[str, Any]]:
+    return [
+        {
+            "method": method,
+            "scene": f"s{i}",
+            "fold": i,
+            "rms_task": None if v is None else v / 1e3,
+            "rms_joint": None if v is None else v / 1e2,
+            "success": v is not None,
+            "max_violation": None if v is None else 0.0,
+            **extra,
+        }
+        for i, v in enumerate(mm)
+    ]
+
+
+def test_evaluates_plain_learner_reports_violations_as_ikkt_learn(tmp_path: Path, monkeypatch):
+    """The plain learner learns as ``ikkt learn`` does: constraint violations reported (with
+    the task's default 'error' it failed where ``ikkt learn`` learned)."""
+    (tmp_path / "t.toml").write_text(TASK)
+    seen = []
+    monkeypatch.setattr(heldout, "learn_quietly", lambda pb, d, opts: seen.append(opts))
+    evaluate_learners(load_task(tmp_path / "t.toml"), "fit")["plain"](None, [])  # type: ignore[arg-type]
+    assert seen[0].constraint_violations == "report"
+
+
+def test_the_verdict_compares_over_the_scenes_both_ran_and_counts_failures() -> None:
+    """A learner failing in 4 of 5 folds: said, and compared on its one scene (it read '1.58×
+    closer than uniform' from 1 scene against 5)."""
+    rows = _rows("plain", [1.0, None, None, None, None]) + _rows("uniform", [2.0, 1, 1, 1, 1])
+    agg = aggregate_rows(rows)
+    assert agg["plain"]["failed"] == 4 and agg["uniform"]["failed"] == 0
+    assert "failed" in format_aggregate(agg).splitlines()[0]
+    text = _verdict(rows, agg)
+    assert "failed in 4 of 5 folds" in text
+    assert "2× closer than uniform θ (2 mm over the 1 scenes both ran" in text
+
+
+def test_a_tie_with_uniform_is_no_better() -> None:
+    """Equal distances: 'no better than uniform θ' (it said '1× farther than uniform θ')."""
+    rows = _rows("robust", [1.0, 2.0, 3.0]) + _rows("uniform", [1.01, 2.02, 2.99])
+    assert "no better than uniform θ" in _verdict(rows, aggregate_rows(rows))
+    rows = _rows("robust", [0.1, 0.2, 0.3]) + _rows("uniform", [1.0, 2.0, 3.0])
+    assert "10× closer than uniform θ (2 mm)" in _verdict(rows, aggregate_rows(rows))
