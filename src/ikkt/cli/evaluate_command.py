@@ -3,7 +3,8 @@
 Leave one demonstration out, learn θ from the others (robust, the default of ``ikkt learn``,
 and plain inverse KKT), plan the left-out scene with it — with the θ the model file ``ikkt
 learn`` writes plans with (``planning_theta()``: the parameters that move no optimal motion at
-the mean weight, ``LearnedModel.theta_for``) — and compare the plan with the
+the mean weight, ``LearnedModel.theta_for``), from the left-out demonstration's own start (its
+prefix: the scene's ``x0``, as ``ikkt plan --scene``) — and compare the plan with the
 demonstration: the RMS joint distance [rad] and the RMS distance of the tool frame [mm] over
 the horizon, and whether the plan meets the scene's constraints. The same for the baselines a
 learned θ has to beat: uniform θ and random θ (Dirichlet draws; their median and best draw).
