@@ -382,3 +382,21 @@ def test_cross_validation_checks_every_demonstration_first(problem, demos) -> No
     with pytest.raises(ikkt.DemonstrationError, match=r"cross_validate.*long.*T=12"):
         ikkt.cross_validate(problem, demos[1:] + [long], frame=HAND, learners={"c": counting})
     assert not calls
+
+
+def test_cross_validation_counts_the_folds_a_learner_failed(problem, demos) -> None:
+    """A learner failing in some folds: its aggregate says how many (the table said 'scenes 4'
+    with a mean over the folds that ran)."""
+    calls = []
+
+    def flaky(pb, train):
+        calls.append(1)
+        if len(calls) % 2 == 0:
+            raise RuntimeError("simulated failure")
+        return THETA
+
+    rep = ikkt.cross_validate(problem, demos, frame=HAND, learners={"flaky": flaky}, solve=solve)
+    agg = rep.aggregate["flaky"]
+    assert agg["scenes"] == 4 and agg["failed"] == 2 and agg["success_count"] == 2
+    assert "RuntimeError: simulated failure" in rep.rows[1]["status"]
+    assert rep.summary().splitlines()[2].split()[:3] == ["flaky", "4", "2"]
