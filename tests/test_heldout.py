@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 from pathlib import Path
 
@@ -175,7 +176,9 @@ def test_heldout_demonstrations_in_another_joint_order_are_compared_joint_by_joi
     checked as learn checks it and compared in the robot's order."""
     d = demos[2]
     names = list(problem.robot.joint_names)
-    swapped = d.copy(x=d.x[:, ::-1], joint_names=tuple(names[::-1]))
+    swapped = d.copy(  # the prefix in the same order (it is the scene's start)
+        x=d.x[:, ::-1], prefix=d.prefix[:, ::-1], joint_names=tuple(names[::-1])
+    )
     rep = ikkt.evaluate_generalisation(
         problem, [], [swapped], frame=HAND, thetas={"s": THETA}, solve=solve
     )
@@ -268,3 +271,132 @@ def test_the_robust_model_plans_the_local_minimum_the_evaluation_judged(tmp_path
     np.testing.assert_array_equal(sol.x, rep.motions["robust"][held.name])
     as_learned = ikkt.optimize(pb, model.theta, held.y)  # what a model planned before
     assert np.sqrt(np.mean((as_learned.x - held.x) ** 2)) > 1e-2
+
+
+def _started(problem: ikkt.MotionProblem, x0: np.ndarray) -> ikkt.MotionProblem:
+    pb = copy.copy(problem)
+    pb.set_prefix(x0=x0)
+    return pb
+
+
+@pytest.fixture(scope="module")
+def own_starts(problem) -> list[Demonstration]:
+    """The scenes of ``demos``, each demonstrated from its own start (a scene's ``x0``)."""
+    out = []
+    for i, (name, goal) in enumerate(GOALS.items()):
+        y = {"goal": np.array(goal)}
+        pb = _started(problem, problem.robot.home + 0.15 * (i + 1) * np.sign(np.sin(i + 1.0)))
+        out.append(Demonstration.from_solution(pb, solve(pb, THETA, y), y, name=name))
+    return out
+
+
+def test_each_heldout_scene_is_planned_from_its_own_start(problem, own_starts) -> None:
+    """θ* re-plans held-out scenes demonstrated from their own starts exactly (planned from the
+    task's x0 instead, the audit's report said 42.7 mm where the scene's start gives 0.29)."""
+    seen = []
+
+    def recording(pb, theta, y):
+        seen.append(pb.x0.copy())
+        return solve(pb, theta, y)
+
+    rep = ikkt.evaluate_generalisation(
+        problem, [], own_starts, frame=HAND, thetas={"s": THETA}, solve=recording
+    )
+    assert all(r["rms_joint"] < 1e-6 and r["rms_task"] < 1e-6 for r in rep.rows)
+    for x0, d in zip(seen, own_starts, strict=True):
+        np.testing.assert_array_equal(x0, d.prefix[-1])
+    cv = ikkt.cross_validate(problem, own_starts, frame=HAND, learners={}, thetas={"s": THETA})
+    assert max(r["rms_joint"] for r in cv.rows) < 1e-6
+
+
+@pytest.mark.parametrize(
+    ("bad", "why"),
+    [
+        ({"transiton": 0.2, "goal": 0.5, "posture": 0.3}, "transiton"),
+        ({"goal": 1.0}, "transition"),
+        ({"transition": -1.0, "goal": 0.5, "posture": 0.3}, "transition"),
+        ({"transition": float("nan"), "goal": 0.5, "posture": 0.3}, "transition"),
+    ],
+)
+def test_a_learners_bad_theta_is_that_methods_failure(problem, demos, bad, why) -> None:
+    """A learner's θ is checked as fixed θ are (a misspelt key was planned with weight 0, a
+    negative or NaN θ aborted the whole evaluation without naming the method)."""
+    rep = ikkt.evaluate_generalisation(
+        problem,
+        demos[:2],
+        demos[2:],
+        frame=HAND,
+        learners={"mine": lambda pb, train: bad},
+        thetas={"s": THETA},
+        solve=solve,
+    )
+    mine = [r for r in rep.rows if r["method"] == "mine"]
+    assert len(mine) == 2 and all(r["rms_task"] is None for r in mine)
+    assert "learners['mine']" in mine[0]["status"] and why in mine[0]["status"]
+    assert "mine" not in rep.thetas and "learners['mine']" in rep.fits["mine"]["error"]
+    assert rep.aggregate["mine"]["failed"] == 2 and rep.aggregate["s"]["failed"] == 0
+
+
+def test_user_code_failing_is_reported_per_method(problem, demos) -> None:
+    """A learner or predictor raising a non-ikkt error, or a predictor returning a wrong shape
+    or NaN, is that method's failure, named (it aborted the evaluation)."""
+
+    def singular(pb, train, y):
+        raise np.linalg.LinAlgError("singular matrix")
+
+    def crash(pb, train):
+        raise ZeroDivisionError("oops")
+
+    rep = ikkt.evaluate_generalisation(
+        problem,
+        demos[:2],
+        demos[2:3],
+        frame=HAND,
+        learners={"crash": crash},
+        predictors={
+            "boom": singular,
+            "short": lambda pb, train, y: np.zeros((3, pb.n)),
+            "nan": lambda pb, train, y: np.full((pb.T, pb.n), np.nan),
+            "ok": lambda pb, train, y: np.tile(pb.x0, (pb.T, 1)),
+        },
+        solve=solve,
+    )
+    status = {r["method"]: r["status"] for r in rep.rows}
+    assert "ZeroDivisionError: oops" in status["crash"]
+    assert "LinAlgError: singular matrix" in status["boom"]
+    assert "predictors['short']" in status["short"] and "shape (3, 7)" in status["short"]
+    assert "predictors['nan']" in status["nan"] and "NaN" in status["nan"]
+    assert rep.aggregate["ok"]["failed"] == 0 and rep.aggregate["boom"]["failed"] == 1
+
+
+def test_cross_validation_checks_every_demonstration_first(problem, demos) -> None:
+    """A demonstration of another duration is refused up front, named (it failed every fold
+    that trained on it, then raised on its own fold)."""
+    calls = []
+
+    def counting(pb, train):
+        calls.append(1)
+        return THETA
+
+    long = demos[0].copy(x=np.vstack([demos[0].x, demos[0].x[-2:]]), name="long")
+    with pytest.raises(ikkt.DemonstrationError, match=r"cross_validate.*long.*T=12"):
+        ikkt.cross_validate(problem, demos[1:] + [long], frame=HAND, learners={"c": counting})
+    assert not calls
+
+
+def test_cross_validation_counts_the_folds_a_learner_failed(problem, demos) -> None:
+    """A learner failing in some folds: its aggregate says how many (the table said 'scenes 4'
+    with a mean over the folds that ran)."""
+    calls = []
+
+    def flaky(pb, train):
+        calls.append(1)
+        if len(calls) % 2 == 0:
+            raise RuntimeError("simulated failure")
+        return THETA
+
+    rep = ikkt.cross_validate(problem, demos, frame=HAND, learners={"flaky": flaky}, solve=solve)
+    agg = rep.aggregate["flaky"]
+    assert agg["scenes"] == 4 and agg["failed"] == 2 and agg["success_count"] == 2
+    assert "RuntimeError: simulated failure" in rep.rows[1]["status"]
+    assert rep.summary().splitlines()[2].split()[:3] == ["flaky", "4", "2"]

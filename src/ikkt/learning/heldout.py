@@ -18,7 +18,6 @@ which plan no cost at all) — and measures, per scene and aggregated per method
 from __future__ import annotations
 
 import logging
-import math
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -29,17 +28,21 @@ from numpy.typing import NDArray
 
 from .. import parallel, progress
 from ..demos import Demonstration
-from ..errors import IkktError, InvalidInputError, LearningError, UnknownParameterError
+from ..errors import DemonstrationError, InvalidInputError, LearningError
 from ..problem import MotionProblem
 from ..solve import Solution, optimize
-from ..solve.augmented_lagrangian import solve_theta
 from .heldout_stats import aggregate_rows, format_aggregate
 from .heldout_stats import dirichlet_thetas as dirichlet_thetas  # re-exported
+from .heldout_thetas import checked_motion, failure, learned_theta
+from .heldout_thetas import checked_thetas as checked_thetas  # re-exported
+from .heldout_thetas import fit_info as fit_info  # re-exported
+from .heldout_thetas import planning_theta as planning_theta  # re-exported
 from .heldout_timing import TimedHeldout, aligned_distances, timed_heldout
 from .learner import demonstrations, identical_pairs, learn, learn_quietly
 from .metrics import normalised
 from .options import LearnOptions
 from .refine import RefineOptions, refine_theta
+from .robust.problems import with_prefix
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -170,6 +173,8 @@ class _Context:
     cache: dict[Any, Solution]
     demo_tips: list[Array]
     demo_x: list[Array] = field(default_factory=list)  # checked: the robot's joint order
+    #: per held-out scene: the problem with that demonstration's own start (its prefix)
+    scene_problems: list[MotionProblem] = field(default_factory=list)
     timed: list[TimedHeldout | None] = field(default_factory=list)  # the recordings' samples
     bar: progress.Task | None = None
     workers: int | None = None  # processes for the plans (None: ikkt.parallel.current())
@@ -182,19 +187,22 @@ class _Context:
     def tips(self, x: Array) -> Array:
         return self.problem.robot.frame_kinematics(x, [self.frame]).position[:, 0]
 
-    def _key(self, theta: Theta, demo: Demonstration) -> tuple[Any, ...]:
-        return (scene_key(demo.y), tuple(map(float, self.problem.theta_vector(theta))))
+    def _key(self, theta: Theta, i: int) -> tuple[Any, ...]:
+        start = self.scene_problems[i].prefix.tobytes()
+        th = tuple(map(float, self.problem.theta_vector(theta)))
+        return (scene_key(self.heldout[i].y), start, th)
 
-    def plans(self, pairs: Sequence[tuple[Theta, Demonstration]]) -> Iterator[Solution]:
-        """The solution for each ``(θ, scene)``, in order: from the cache, else planned (in
-        :attr:`workers` processes, :func:`ikkt.parallel.ordered_map`) and cached."""
-        keys = [self._key(th, d) for th, d in pairs]
+    def plans(self, pairs: Sequence[tuple[Theta, int]]) -> Iterator[Solution]:
+        """The solution for each ``(θ, held-out scene i)``, in order, planned from that
+        demonstration's own start: from the cache, else planned (in :attr:`workers`
+        processes, :func:`ikkt.parallel.ordered_map`) and cached."""
+        keys = [self._key(th, i) for th, i in pairs]
         first = {k: i for i, k in reversed(list(enumerate(keys))) if k not in self.cache}
         todo = sorted(first.values())
 
         def plan(i: int) -> Solution:
-            theta, demo = pairs[i]
-            return self.solve(self.problem, theta, demo.y)
+            theta, j = pairs[i]
+            return self.solve(self.scene_problems[j], theta, self.heldout[j].y)
 
         fresh = parallel.ordered_map(plan, todo, self.workers)
         for key in keys:
@@ -205,11 +213,11 @@ class _Context:
     def row(
         self, method: str, i: int, x: Array, solution: Solution | None, status: str
     ) -> dict[str, Any]:
-        demo = self.heldout[i]
-        viol = float(self.problem.evaluate(x, demo.y).max_violation())
+        demo, pb = self.heldout[i], self.scene_problems[i]
+        viol = float(pb.evaluate(x, demo.y).max_violation())
         held = self.timed[i] if self.timed else None
         if held is not None:  # at the recording's samples, time-aligned (heldout_timing)
-            rms = aligned_distances(held, self.problem, np.asarray(x, dtype=float), self.tips)
+            rms = aligned_distances(held, pb, np.asarray(x, dtype=float), self.tips)
         else:
             dx = np.asarray(x, dtype=float) - self.demo_x[i]
             dp = self.tips(x) - self.demo_tips[i]
@@ -220,13 +228,13 @@ class _Context:
             "rms_joint": rms[0],
             "rms_task": rms[1],
             "at_samples": held is not None,
-            "success": bool(self.success(self.problem, x, demo.y, solution)),
+            "success": bool(self.success(pb, x, demo.y, solution)),
             "max_violation": viol,
             "converged": None if solution is None else bool(solution.converged),
             "status": status,
         }
         if self.measures is not None:
-            out.update(self.measures(self.problem, x, demo.y))
+            out.update(self.measures(pb, x, demo.y))
         return out
 
     def failed_rows(self, method: str, why: str) -> list[dict[str, Any]]:
@@ -281,12 +289,19 @@ def evaluate_generalisation(
         thetas: fixed θ by method name (θ*, uniform...); a sequence of θ (random draws)
             gives one row per scene and draw, with ``"draw": i``.
         learners: ``(problem, train) → θ`` by method name (:func:`kkt_learner`,
-            :func:`refine_learner`, the robust learner...). A learner that raises an
-            :class:`ikkt.IkktError` gets rows saying so.
+            :func:`refine_learner`, the robust learner...). A learner that raises (any
+            exception: its type and message) or returns a θ that fixed ``thetas`` would be
+            refused for (a misspelt or missing name, NaN, < 0, all zero) gets failed rows
+            saying so (``status``; ``rms_* = None``): that method failed, the rest runs.
         predictors: ``(problem, train, y) → (T, n)`` motions that are not planned (movement
             primitives); their ``max_violation`` says where they break the scene's
-            constraints.
-        solve: how a scene is planned (default :func:`ikkt.optimize` from rest).
+            constraints. A predictor that raises or returns another shape or NaN/inf gets a
+            failed row for that scene, as a failed learner.
+        solve: how a scene is planned (default :func:`ikkt.optimize` from rest). Every
+            held-out scene is planned (and predicted, and judged) from its demonstration's
+            own start: the problem passed has that demonstration's prefix (its ``x0``; the
+            problem's own where the demonstration has none), as ``ikkt plan --scene`` plans
+            a scene from its ``x0``.
         success: the task's success criterion (default :func:`default_success`).
         measures: extra task measures per row (e.g. the box's final distance to its target).
         cache: a dict shared between calls: the same θ in the same scene is planned once.
@@ -359,58 +374,14 @@ def _context(
         [],
         workers=None if workers is None else parallel.check_workers(workers),
     )
-    ctx.demo_x = [d.check(problem)[0] for d in demos]  # x in the robot's joint order
+    checked = [d.check(problem) for d in demos]
+    ctx.demo_x = [x for x, _, _ in checked]  # x in the robot's joint order
+    # each scene planned from its demonstration's own start (as ikkt plan --scene does)
+    ctx.scene_problems = [with_prefix(problem, pre) for _, pre, _ in checked]
     ctx.demo_tips = [ctx.tips(x) for x in ctx.demo_x]
-    ctx.timed = [timed_heldout(problem, d, ctx.tips) for d in demos]
+    pairs = zip(ctx.scene_problems, demos, strict=True)
+    ctx.timed = [timed_heldout(pb, d, ctx.tips) for pb, d in pairs]
     return ctx
-
-
-def checked_thetas(
-    problem: MotionProblem, thetas: Mapping[str, Any] | None
-) -> dict[str, dict[str, float] | list[dict[str, float]]]:
-    """The fixed θ of :func:`evaluate_generalisation` by method, each checked as
-    :func:`ikkt.optimize` checks its θ (:meth:`ikkt.MotionProblem.theta_vector`: every
-    parameter by name, or ``(p,)`` numbers in ``problem.parameters`` order) and returned by
-    name; a sequence of such θ (random draws) gives a list.
-
-    Raises:
-        InvalidInputError, UnknownParameterError: as :meth:`~ikkt.MotionProblem.theta_vector`,
-            the message starting with ``thetas['<method>']`` (and ``[<draw>]``).
-    """
-    if thetas is None:
-        return {}
-    if not isinstance(thetas, Mapping):
-        raise InvalidInputError(
-            f"thetas must map method names to θ, got {type(thetas).__name__}; e.g. "
-            "thetas={'uniform': ikkt.learning.uniform_theta(problem)}"
-        )
-    out: dict[str, dict[str, float] | list[dict[str, float]]] = {}
-    for method, th in thetas.items():
-        what = f"thetas[{method!r}]"
-        if _is_draws(th):
-            out[method] = [_theta_by_name(problem, f"{what}[{j}]", t) for j, t in enumerate(th)]
-        else:
-            out[method] = _theta_by_name(problem, what, th)
-    return out
-
-
-def _is_draws(theta: Any) -> bool:
-    """A sequence of θ (each a mapping or a row of numbers), not one θ."""
-    if isinstance(theta, (Mapping, str, bytes)) or np.ndim(theta) == 0:
-        return False
-    try:
-        items = list(theta)
-    except TypeError:
-        return False
-    return bool(items) and all(isinstance(t, Mapping) or np.ndim(t) == 1 for t in items)
-
-
-def _theta_by_name(problem: MotionProblem, what: str, theta: Any) -> dict[str, float]:
-    try:
-        vec = solve_theta(problem, theta)  # as optimize checks it (also: not all zero)
-    except (InvalidInputError, UnknownParameterError) as exc:
-        raise type(exc)(f"{what}: {exc.cause}", hint=exc.hint, cli_hint=exc.cli_hint) from None
-    return dict(zip(problem.parameters, map(float, vec), strict=True))
 
 
 def _run_theta(
@@ -426,7 +397,7 @@ def _run_theta(
     rec = th if recorded is None else recorded
     report.thetas[method] = {k: float(rec.get(k, 0.0)) for k in ctx.problem.parameters}
     report.motions[method] = {}
-    pairs = [(th, d) for d in ctx.heldout]
+    pairs = [(th, i) for i in range(len(ctx.heldout))]
     for i, (d, sol) in enumerate(zip(ctx.heldout, ctx.plans(pairs), strict=True)):
         report.rows.append(ctx.row(method, i, sol.x, sol, _status(sol)))
         report.motions[method][d.name] = sol.x
@@ -438,9 +409,9 @@ def _run_draws(ctx: _Context, report: HeldoutReport, method: str, draws: Sequenc
     for j, theta in enumerate(draws):  # complete: checked_thetas gave every parameter
         th = {k: theta[k] for k in ctx.problem.parameters}
         report.thetas[f"{method}/{j}"] = th
-        for i, d in enumerate(ctx.heldout):
+        for i in range(len(ctx.heldout)):
             where.append((j, i))
-            pairs.append((th, d))
+            pairs.append((th, i))
     for (j, i), sol in zip(where, ctx.plans(pairs), strict=True):
         report.rows.append({**ctx.row(method, i, sol.x, sol, _status(sol)), "draw": j})
         ctx.step()
@@ -454,64 +425,20 @@ def _run_learner(
     train: Sequence[Demonstration],
 ) -> None:
     t0 = time.perf_counter()
-    try:
+    try:  # user code: whatever it raises or returns wrong is this method's failure
         result = learner(ctx.problem, train)
-    except IkktError as exc:
-        log.warning("learner %s failed: %s", method, exc)
-        report.rows += ctx.failed_rows(method, f"learning failed: {exc}")
-        report.fits[method] = {"error": str(exc)}
+        theta, recorded = learned_theta(ctx.problem, method, result)
+        fit = fit_info(result)
+    except Exception as exc:
+        why = failure(exc)
+        log.warning("learner %s failed: %s", method, why)
+        report.rows += ctx.failed_rows(method, f"learning failed: {why}")
+        report.fits[method] = {"error": why}
         ctx.step(len(ctx.heldout))
         return
     report.seconds[method] = time.perf_counter() - t0
-    report.fits[method] = fit_info(result)
-    learned = result if isinstance(result, Mapping) else result.theta
-    _run_theta(ctx, report, method, planning_theta(result), recorded=learned)
-
-
-def planning_theta(result: Any) -> Mapping[str, float]:
-    """θ by name to re-plan with from a learner's result: a mapping itself, else the result's
-    ``planning_theta()`` where it has one (:meth:`ikkt.LearnResult.planning_theta`,
-    :meth:`ikkt.RobustResult.planning_theta`: the weights of the inert parameters filled in —
-    the θ its saved model plans with, ``result.model().theta_for(problem)``), else its
-    ``.theta``."""
-    if isinstance(result, Mapping):
-        return result
-    if hasattr(result, "planning_theta"):
-        return dict(result.planning_theta())
-    return dict(result.theta)
-
-
-def fit_info(result: Any) -> dict[str, Any]:
-    """How well a learner's result explains its training data (JSON-ready).
-
-    ``misfit`` and ``sigma_too_large`` (a learner's own verdict, e.g. the robust learner's)
-    are passed through;
-    inverse KKT gives ``objective_relative`` (share of the cost gradient left unexplained,
-    ``θᵀQθ / θᵀGθ``; ``None`` where the cost gradient vanishes, as at an unconstrained
-    optimum) and ``kkt_relative`` per demonstration; refinement gives ``rms_rad``.
-    """
-    out: dict[str, Any] = {}
-    if hasattr(result, "misfit"):
-        out["misfit"] = result.misfit
-    if hasattr(result, "sigma_too_large"):
-        out["sigma_too_large"] = bool(result.sigma_too_large)
-    std = getattr(result, "std", None)  # a learner's standard deviations of θ, by name
-    if isinstance(std, Mapping):
-        out["theta_std"] = {str(k): _finite(v) for k, v in std.items()}
-    if hasattr(result, "objective_relative"):
-        out["objective"] = _finite(result.objective)
-        out["objective_relative"] = _finite(result.objective_relative)
-        out["kkt_relative"] = {d.name: _finite(d.kkt_relative_after) for d in result.demos}
-    if hasattr(result, "rms") and hasattr(result, "rms_start"):
-        out["rms_rad"] = float(result.rms)
-        out["rms_start_rad"] = float(result.rms_start)
-    return out
-
-
-def _finite(v: Any) -> float | None:
-    """``float(v)``, or ``None`` when it is not finite (JSON has no NaN)."""
-    f = float(v)
-    return f if math.isfinite(f) else None
+    report.fits[method] = fit
+    _run_theta(ctx, report, method, theta, recorded=recorded)
 
 
 def _run_predictor(
@@ -523,11 +450,14 @@ def _run_predictor(
 ) -> None:
     report.motions[method] = {}
     for i, d in enumerate(ctx.heldout):
-        try:
-            x = np.asarray(predict(ctx.problem, train, d.y), dtype=float)
-        except IkktError as exc:
-            log.warning("predictor %s failed on %s: %s", method, d.name, exc)
-            report.rows += [r for r in ctx.failed_rows(method, str(exc)) if r["scene"] == d.name]
+        try:  # user code: an exception or a wrong motion is this scene's failure
+            pb = ctx.scene_problems[i]
+            x = checked_motion(pb, method, d.name, predict(pb, train, d.y))
+        except Exception as exc:
+            why = failure(exc)
+            log.warning("predictor %s failed on %s: %s", method, d.name, why)
+            rows = ctx.failed_rows(method, f"prediction failed: {why}")
+            report.rows += [r for r in rows if r["scene"] == d.name]
             ctx.step()
             continue
         report.rows.append(ctx.row(method, i, x, None, "not planned (trajectory baseline)"))
@@ -558,6 +488,8 @@ def cross_validate(
     Raises:
         InvalidInputError: fewer than two demonstrations, or two that are the same (same
             ``x`` and scene ``y``).
+        DemonstrationError: a demonstration that does not fit the problem (another ``T``,
+            time step, joints or scene), named, before any fold runs.
         LearningError: no demonstrations.
     """
     demos = demonstrations(demos)
@@ -565,6 +497,16 @@ def cross_validate(
         raise InvalidInputError(
             f"cross_validate needs at least two demonstrations, got {len(demos)}"
         )
+    for d in demos:  # up front: a misfit would fail every fold that trains on it
+        try:
+            d.check(problem)
+        except DemonstrationError as exc:
+            raise DemonstrationError(
+                f"cross_validate: every demonstration is trained on or held out in each fold, "
+                f"so each must fit the problem: {exc.cause}",
+                hint=exc.hint,
+                cli_hint=exc.cli_hint,
+            ) from None
     same = identical_pairs(demos)
     if same:
         i, j = same[0]
