@@ -232,7 +232,9 @@ def test_a_slow_start_far_inside_the_noise_band_is_found(
     band of the rest) is 0.13 s late at 500 Hz; the lead of rest the import keeps before x₀
     lets the fit move the onset back to the true one. With a start that is not the task's
     (``own_start``) x₀ is the mean of the leading rest: taken as the last rest sample, it lay
-    inside the slow start, and θ came out 10 σ off with χ²/dof 1.9 ("explained")."""
+    inside the slow start, and θ came out 10 σ off with χ²/dof 1.9 ("explained"). The
+    recordings are imported with scenes that do not declare those starts (a declared start is
+    the import's own: tests/test_cli_import_scenes.py)."""
     import json
 
     from ikkt.cli import main
@@ -248,8 +250,9 @@ def test_a_slow_start_far_inside_the_noise_band_is_found(
         for i, name in enumerate("abc"):
             x0 = home + 0.01 * (i + 1) * np.where(np.arange(7) % 2, 1.0, -1.0)
             scenes = scenes.replace(f"[scenes.{name}]\n", f"[scenes.{name}]\nx0 = {x0.tolist()}\n")
-    (tmp_path / "s.toml").write_text(scenes)
-    argv = ["simulate", str(tmp_path / "t.toml"), "--env", str(tmp_path / "s.toml")]
+    (tmp_path / "s.toml").write_text(REACH)  # imported without the starts: the user's scenes
+    (tmp_path / "sim.toml").write_text(scenes)  # (a declared start is the import's own)
+    argv = ["simulate", str(tmp_path / "t.toml"), "--env", str(tmp_path / "sim.toml")]
     argv += ["--noise", "1e-4", "--rate", "500", "--rest", "0.5"]
     assert main([*argv, "-o", str(tmp_path / "r")]) == 0
     recs = sorted(str(p) for p in (tmp_path / "r").glob("*.csv"))
