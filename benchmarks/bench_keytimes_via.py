@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -51,9 +52,11 @@ def problem(robot: ikkt.Robot, C: int) -> ikkt.MotionProblem:
     return pb
 
 
-def demos(robot: ikkt.Robot) -> list[ikkt.Demonstration]:
+def demos(robot: ikkt.Robot, contacts: Sequence[int] = CONTACTS) -> list[ikkt.Demonstration]:
+    """Exact demonstrations with the via point at each of ``contacts`` (targets drawn per
+    demonstration, seeds 100, 101, ...; tests/test_keytime_likelihood.py uses them too)."""
     out = []
-    for i, C in enumerate(CONTACTS):
+    for i, C in enumerate(contacts):
         rng = np.random.default_rng(100 + i)
         y = {
             "target": np.array([0.45, 0.25, 0.25]) + rng.uniform(-0.08, 0.08, 3),

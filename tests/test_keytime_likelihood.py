@@ -4,13 +4,14 @@ KKT loss cannot tell them (and the scan says so); the likelihood refinement find
 from __future__ import annotations
 
 import logging
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import ikkt
 from ikkt.errors import InvalidInputError
-from ikkt.features import FramePosition, JointAcceleration, JointLimits, JointVelocity
 from ikkt.learning import (
     KeyedProblem,
     KeyTime,
@@ -22,38 +23,20 @@ from ikkt.learning import (
 from ikkt.learning.keyprofile import kkt_profile, likelihood_profile, spans
 from ikkt.robots import panda
 
-T = 30
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import bench_keytimes_via as via_bench  # noqa: E402  (the benchmark's problem and demonstrations)
+
 CONTACTS = [10, 15, 19]
-THETA = {"transition": 1.0, "velocity": 0.5, "via": 2.0}
+THETA = via_bench.THETA
 CANDIDATES = range(5, 25)
-
-
-def _problem(robot: ikkt.Robot, C: int) -> ikkt.MotionProblem:
-    pb = ikkt.MotionProblem(robot, T=T, tau=0.05, order=2, scaling="auto")
-    pb.add_cost(JointAcceleration(robot), "all", param="transition")
-    pb.add_cost(JointVelocity(robot), "all", param="velocity")
-    pb.add_cost(FramePosition(robot, "panda_hand_tcp", target="via"), C, param="via")
-    pb.add_eq(FramePosition(robot, "panda_hand_tcp", target="target"), "final", name="reach")
-    pb.add_ineq(JointLimits(robot), "all")
-    return pb
 
 
 @pytest.fixture(scope="module")
 def via():
     """Three σ = 1e-4 rad demonstrations with the via point at C = 10, 15, 19 (seed 1)."""
     robot = panda()
-    demos = []
-    for i, C in enumerate(CONTACTS):
-        rng = np.random.default_rng(100 + i)
-        y = {
-            "target": np.array([0.45, 0.25, 0.25]) + rng.uniform(-0.08, 0.08, 3),
-            "via": np.array([0.35, 0.0, 0.45]) + rng.uniform(-0.08, 0.08, 3),
-        }
-        pb = _problem(robot, C)
-        sol = ikkt.optimize(pb, THETA, y)
-        assert sol.converged
-        demos.append(ikkt.Demonstration.from_solution(pb, sol, y, name=f"C{C}"))
-    keyed = KeyedProblem(_problem(robot, 15), KeyTime("C", at=("via",)), reference=15)
+    demos = via_bench.demos(robot, CONTACTS)
+    keyed = KeyedProblem(via_bench.problem(robot, 15), KeyTime("C", at=("via",)), reference=15)
     return keyed, ikkt.add_noise(demos, 1e-4, 1)
 
 
