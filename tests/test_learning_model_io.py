@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -84,16 +85,20 @@ def test_a_model_plans_its_inert_parameters_as_planning_theta(basic, tmp_path) -
         LearnedModel(**{**vars(loaded), "inert": ("nope",)}).to_json()
 
 
+def _as_version_2(data: dict, folder: Path) -> LearnedModel:
+    """``data`` (a version 3 model's JSON) written as a version 2 file, without ``inert``,
+    and loaded."""
+    data = {k: v for k, v in data.items() if k != "inert"} | {"version": 2}
+    path = folder / "old.json"
+    path.write_text(json.dumps(data))
+    return LearnedModel.load(path)
+
+
 def test_a_version_2_model_still_loads_and_plans_as_saved(basic, tmp_path, caplog) -> None:
     """Files written before ``inert`` existed: θ as saved (0 for ``bogus``), said in the log."""
     pb, _, demos, _ = basic
-    data = learn(pb, demos).model("reach").to_json()
-    data["version"] = 2
-    del data["inert"]
-    path = tmp_path / "old.json"
-    path.write_text(json.dumps(data))
     with caplog.at_level("WARNING", logger="ikkt.learning.model_io"):
-        old = LearnedModel.load(path)
+        old = _as_version_2(learn(pb, demos).model("reach").to_json(), tmp_path)
     assert old.inert == () and old.theta_for(pb) == old.theta and old.theta["bogus"] == 0.0
     assert "version 2 model" in caplog.text and "'bogus'" in caplog.text
 
@@ -130,10 +135,6 @@ def test_a_version_2_model_with_an_excluded_parameter_loads_quietly(basic, tmp_p
     res = learn(pb, demos, ikkt.LearnOptions(exclude=("bogus",)))
     data = res.model().to_json()
     assert data["inert"] == []
-    data["version"] = 2
-    del data["inert"]
-    path = tmp_path / "old.json"
-    path.write_text(json.dumps(data))
     with caplog.at_level("WARNING", logger="ikkt.learning.model_io"):
-        old = LearnedModel.load(path)
+        old = _as_version_2(data, tmp_path)
     assert old.theta_for(pb)["bogus"] == 0.0 and "version 2 model" not in caplog.text
