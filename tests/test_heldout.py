@@ -400,3 +400,49 @@ def test_cross_validation_counts_the_folds_a_learner_failed(problem, demos) -> N
     assert agg["scenes"] == 4 and agg["failed"] == 2 and agg["success_count"] == 2
     assert "RuntimeError: simulated failure" in rep.rows[1]["status"]
     assert rep.summary().splitlines()[2].split()[:3] == ["flaky", "4", "2"]
+
+
+def test_cross_validation_warns_once_per_violated_term_not_per_fold(problem, demos, caplog):
+    """Two demonstrations beyond a joint limit, learned anyway: one line for the term over
+    the folds (it was a line per fold and training demonstration: 6 here, 11 in a user's
+    audit, their sizes differing in the third digit)."""
+    hi = problem.robot.upper[0]
+    bad = []
+    for d, over in zip(demos[:2], (0.010, 0.012), strict=True):
+        x = d.x.copy()
+        x[4, 0] = hi + over
+        bad.append(d.copy(x=x))
+    opts = ikkt.LearnOptions(constraint_violations="report")
+    with caplog.at_level("WARNING"):
+        ikkt.cross_validate(
+            problem, bad + demos[2:], frame=HAND, learners={"k": kkt_learner(opts)}, solve=solve
+        )
+    lines = [r.getMessage() for r in caplog.records if "violate" in r.getMessage()]
+    assert len(lines) == 1, lines
+    assert lines[0].startswith("in 4 of 4 folds, 2 training demonstrations violate")
+    assert "term 'joint_limits' (ineq) by 0.01–0.012; demonstration 'b', demonstration 'a';" in (
+        lines[0]
+    )
+
+
+def test_a_failed_learner_says_why_where_its_theta_would_be(problem, demos) -> None:
+    """``report.thetas`` has no θ for a learner that failed (a loop over the methods met a
+    KeyError): ``report.failed`` and ``report.theta(name)`` say why; the JSON has both."""
+
+    def broken(pb, train):
+        raise RuntimeError("no luck")
+
+    rep = ikkt.cross_validate(
+        problem, demos[:2], frame=HAND, learners={"broken": broken, "ok": lambda pb, t: THETA},
+        solve=solve,
+    )  # fmt: skip
+    assert "broken/0" not in rep.thetas and set(rep.failed) == {"broken/0", "broken/1"}
+    assert rep.failed["broken/1"] == "learning failed: RuntimeError: no luck"
+    with pytest.raises(LearningError, match=r"broken/0 has no θ: learning failed: .*no luck"):
+        rep.theta("broken/0")
+    assert rep.theta("ok/1") == rep.thetas["ok/1"]
+    with pytest.raises(InvalidInputError, match=r"'nope' is not in the report.*ok/0, ok/1"):
+        rep.theta("nope")
+    assert json.loads(json.dumps(rep.to_json()))["failed"] == rep.failed
+    # the planned motions per fold, for plots and plans files (keyed as thetas)
+    assert set(rep.motions) == {"ok/0", "ok/1"} and set(rep.motions["ok/1"]) == {"b"}

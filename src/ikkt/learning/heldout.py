@@ -31,6 +31,7 @@ from ..demos import Demonstration
 from ..errors import DemonstrationError, InvalidInputError, LearningError
 from ..problem import MotionProblem
 from ..solve import Solution, optimize
+from .heldout_notes import violation_summary
 from .heldout_stats import aggregate_rows, format_aggregate
 from .heldout_stats import dirichlet_thetas as dirichlet_thetas  # re-exported
 from .heldout_thetas import checked_motion, failure, learned_theta
@@ -38,6 +39,7 @@ from .heldout_thetas import checked_thetas as checked_thetas  # re-exported
 from .heldout_thetas import fit_info as fit_info  # re-exported
 from .heldout_thetas import planning_theta as planning_theta  # re-exported
 from .heldout_timing import TimedHeldout, aligned_distances, timed_heldout
+from .kkt import ViolationNote, violations_collected
 from .learner import demonstrations, identical_pairs, learn, learn_quietly
 from .metrics import normalised
 from .options import LearnOptions
@@ -76,31 +78,56 @@ class HeldoutReport:
         aggregate: per method: scene counts, mean/max distances, success count and rate,
             the largest violation; for θ sequences (random draws) the median and best draw.
         thetas: the θ each learner produced and each fixed θ, by method (draw ``j`` of a θ
-            sequence as ``"<method>/<j>"``).
+            sequence as ``"<method>/<j>"``). Only methods that gave a θ: a learner that
+            failed has none (its cause is in :attr:`failed`), a predictor plans no θ;
+            :meth:`theta` says which.
+        failed: per learner that failed, why (``"learning failed: <error>"``, as its rows'
+            ``status``), keyed as :attr:`thetas`.
         fits: per learner, how well its θ explains the training data (``objective_relative``
             and per-demonstration KKT residuals of inverse KKT, ``rms_rad`` of refinement, or
             the learner's own ``misfit``).
         seconds: learning time per learner [s].
         motions: ``{method: {scene: (T, n) x}}`` for methods that are not θ sequences (for
-            plots; not part of the JSON).
+            plots; not part of the JSON; :func:`cross_validate` keys them ``"<method>/<fold>"``).
     """
 
     rows: list[dict[str, Any]]
     aggregate: dict[str, dict[str, Any]]
     thetas: dict[str, dict[str, float]] = field(default_factory=dict)
+    failed: dict[str, str] = field(default_factory=dict)
     fits: dict[str, dict[str, Any]] = field(default_factory=dict)
     seconds: dict[str, float] = field(default_factory=dict)
     motions: dict[str, dict[str, Array]] = field(default_factory=dict, repr=False)
 
     def to_json(self) -> dict[str, Any]:
-        """``{"heldout": rows, "aggregate": ..., "thetas": ..., "fits": ..., "seconds": ...}``."""
+        """``{"heldout": rows, "aggregate": ..., "thetas": ..., "failed": ..., "fits": ...,
+        "seconds": ...}``."""
         return {
             "heldout": self.rows,
             "aggregate": self.aggregate,
             "thetas": self.thetas,
+            "failed": self.failed,
             "fits": self.fits,
             "seconds": self.seconds,
         }
+
+    def theta(self, method: str) -> dict[str, float]:
+        """The θ of ``method`` (a key of :attr:`thetas`: ``"robust/3"`` in a cross-validation).
+
+        Raises:
+            LearningError: the learner failed there (says why, :attr:`failed`).
+            InvalidInputError: a method without a θ (a predictor, or not in the report),
+                listing the methods that have one.
+        """
+        if method in self.thetas:
+            return self.thetas[method]
+        if method in self.failed:
+            raise LearningError(f"{method} has no θ: {self.failed[method]}")
+        have = ", ".join(self.thetas) or "none"
+        planned = {r["method"] for r in self.rows}
+        predictor = method in planned or method.rsplit("/", 1)[0] in planned
+        what = "a predictor (it plans no θ)" if predictor else "not in the report"
+        raise InvalidInputError(f"{method!r} is {what}; the methods with a θ: {have}")
 
     def summary(self) -> str:
         """The aggregate table as text (distances: joint in rad, task in mm)."""
@@ -433,6 +460,7 @@ def _run_learner(
         why = failure(exc)
         log.warning("learner %s failed: %s", method, why)
         report.rows += ctx.failed_rows(method, f"learning failed: {why}")
+        report.failed[method] = f"learning failed: {why}"
         report.fits[method] = {"error": why}
         ctx.step(len(ctx.heldout))
         return
@@ -465,6 +493,21 @@ def _run_predictor(
         ctx.step()
 
 
+def _add_fold(out: HeldoutReport, rep: HeldoutReport, i: int) -> None:
+    """Fold ``i``'s report into ``out``: rows with ``"fold"``, the rest keyed ``<method>/<i>``."""
+    out.rows += [{**r, "fold": i} for r in rep.rows]
+    pairs: list[tuple[dict[str, Any], Mapping[str, Any]]] = [
+        (out.thetas, rep.thetas),
+        (out.failed, rep.failed),
+        (out.motions, rep.motions),
+        (out.fits, rep.fits),
+        (out.seconds, rep.seconds),
+    ]
+    for mine, theirs in pairs:
+        for m, v in theirs.items():
+            mine[f"{m}/{i}"] = v
+
+
 def cross_validate(
     problem: MotionProblem,
     demos: Sequence[Demonstration],
@@ -480,10 +523,16 @@ def cross_validate(
     """Leave-one-scene-out: learn from all demonstrations but one, evaluate on that one
     (``thetas``: fixed θ baselines, as :func:`evaluate_generalisation` takes them).
 
+    A demonstration that violates the problem's constraints (learned anyway, with a
+    learner's ``constraint_violations='report'``) is warned about once for all folds: one
+    line per violated term, with the number of folds, the range of the violations and the
+    demonstrations (:func:`ikkt.learning.heldout_notes.violation_summary`), not once per
+    fold and learner.
+
     Returns:
         A :class:`HeldoutReport` whose rows carry ``"fold"`` (the index of the left-out
-        demonstration) and whose aggregate is over all folds; ``thetas`` and ``fits`` are
-        keyed ``"<method>/<fold>"``.
+        demonstration) and whose aggregate is over all folds; ``thetas``, ``failed``,
+        ``fits``, ``seconds`` and ``motions`` are keyed ``"<method>/<fold>"``.
 
     Raises:
         InvalidInputError: fewer than two demonstrations, or two that are the same (same
@@ -516,26 +565,25 @@ def cross_validate(
             "they test; pass each demonstration once"
         )
     out = HeldoutReport(rows=[], aggregate={})
+    violations: list[list[ViolationNote]] = []  # said once for all folds (heldout_notes)
     for i, left_out in enumerate(progress.track(demos, "cross-validation folds", unit="fold")):
         rest = [d for j, d in enumerate(demos) if j != i]
-        rep = evaluate_generalisation(
-            problem,
-            rest,
-            [left_out],
-            frame=frame,
-            learners=learners,
-            thetas=thetas,
-            solve=solve,
-            success=success,
-            measures=measures,
-            cache=cache,
-        )
-        out.rows += [{**r, "fold": i} for r in rep.rows]
-        for m in rep.thetas:
-            out.thetas[f"{m}/{i}"] = rep.thetas[m]
-        for m in rep.fits:
-            out.fits[f"{m}/{i}"] = rep.fits[m]
-        for m in rep.seconds:
-            out.seconds[f"{m}/{i}"] = rep.seconds[m]
+        with violations_collected() as notes:
+            rep = evaluate_generalisation(
+                problem,
+                rest,
+                [left_out],
+                frame=frame,
+                learners=learners,
+                thetas=thetas,
+                solve=solve,
+                success=success,
+                measures=measures,
+                cache=cache,
+            )
+        violations.append(notes)
+        _add_fold(out, rep, i)
+    for line in violation_summary(violations):
+        log.warning("%s", line)
     out.aggregate = aggregate_rows(out.rows)
     return out

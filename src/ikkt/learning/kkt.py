@@ -317,6 +317,38 @@ def violations_warned_once() -> Iterator[None]:
         _WARNED.reset(token)
 
 
+@dataclass(frozen=True)
+class ViolationNote:
+    """One demonstration's constraint term violated beyond ``tol``, as
+    :func:`constraint_violations` would warn about it (``who``: the demonstration's label)."""
+
+    who: str
+    term: str
+    kind: str
+    size: float
+    tol: float
+
+
+#: where :func:`constraint_violations` records its warnings (:func:`violations_collected`)
+_COLLECTED: ContextVar[list[ViolationNote] | None] = ContextVar(
+    "ikkt_violations_collected", default=None
+)
+
+
+@contextlib.contextmanager
+def violations_collected() -> Iterator[list[ViolationNote]]:
+    """Inside, the warnings on demonstrations that violate constraints (learning anyway:
+    ``constraint_violations='report'``) are recorded in the yielded list instead of logged,
+    for a caller that summarises them (:func:`ikkt.cross_validate`: one line per cause over
+    its folds, where each fold warned again with a slightly different set)."""
+    notes: list[ViolationNote] = []
+    token = _COLLECTED.set(notes)
+    try:
+        yield notes
+    finally:
+        _COLLECTED.reset(token)
+
+
 def constraint_violations(
     who: str, report: list[TermViolation], opt: LearnOptions
 ) -> list[TermViolation]:
@@ -344,6 +376,11 @@ def constraint_violations(
             f"{msg}; fix the demonstration or the problem, raise constraint_tol to the "
             "recording's noise, or set LearnOptions(constraint_violations='report')"
         )
+    collected = _COLLECTED.get()
+    if collected is not None:
+        tol = opt.constraint_tol
+        collected += [ViolationNote(who, v.term, v.kind, v.max_violation, tol) for v in over]
+        return over
     warn_once(log, f"{msg} (learning anyway: constraint_violations='report')")
     return over
 
