@@ -446,11 +446,8 @@ def plot_heldout_paths(
     *,
     demo_label: str = "held-out demonstration",
 ) -> Path:
-    """Tool position over time on held-out scenes: the demonstration and every method.
-
-    One row per scene: x, y, z [m] of ``frame`` against time [s], and the distance of each
-    method's tool position from the demonstration's [mm]; the demonstration as black dots,
-    each method in its :data:`METHOD_STYLES` style; one legend for the figure.
+    """Tool position over time on held-out scenes: the demonstration and every method
+    (:func:`plot_tool_positions` of ``frame``'s positions along the joint motions).
 
     Args:
         robot: the robot model.
@@ -462,11 +459,49 @@ def plot_heldout_paths(
         title: figure title.
         demo_label: legend text of the dots.
     """
-    scenes = list(demos_x)
+    demos_p = {s: frame_positions(robot, x, frame) for s, x in demos_x.items()}
+    motions_p = {
+        m: {s: frame_positions(robot, x, frame) for s, x in per.items()}
+        for m, per in motions.items()
+    }
+    return plot_tool_positions(
+        demos_p, motions_p, path, tau, title, demo_label=demo_label, same=_same_motions(motions)
+    )
+
+
+def plot_tool_positions(
+    demos_p: Mapping[str, ArrayLike],
+    motions_p: Mapping[str, Mapping[str, ArrayLike]],
+    path: str | Path,
+    tau: float,
+    title: str | None = None,
+    *,
+    demo_label: str = "held-out demonstration",
+    same: Mapping[str, str] | None = None,
+) -> Path:
+    """Tool position over time on held-out scenes: the demonstration and every method.
+
+    One row per scene: x, y, z [m] of the tool against time [s], and the distance of each
+    method's tool position from the demonstration's [mm]; the demonstration as black dots,
+    each method in its :data:`METHOD_STYLES` style (any other name: the next colour); one
+    legend for the figure.
+
+    Args:
+        demos_p: ``{scene: (T, 3)}`` the demonstrations' tool positions [m].
+        motions_p: ``{method: {scene: (T, 3)}}`` each method's tool positions (a scene
+            missing: the method gave no motion there).
+        path: PNG file to write.
+        tau: time step [s].
+        title: figure title.
+        demo_label: legend text of the dots.
+        same: ``{method: earlier method}`` whose motions are the same (drawn once, named in
+            the earlier one's legend entry); default: those whose positions are equal.
+    """
+    scenes = list(demos_p)
     if not scenes:
         raise InvalidInputError("plot_heldout_paths: no held-out scenes")
-    same = _same_motions(motions)  # a method whose motions repeat another's is not drawn again
-    methods = [m for m in motions if m not in same]
+    same = _same_motions(motions_p) if same is None else same
+    methods = [m for m in motions_p if m not in same]
     labels = {m: METHOD_LABELS.get(m, m) for m in methods}
     for m, first in same.items():
         labels[first] += f" = {METHOD_LABELS.get(m, m)}"
@@ -474,33 +509,22 @@ def plot_heldout_paths(
         fig = new_figure(15.0, 2.5 * len(scenes) + 1.6)
         axes = fig.subplots(len(scenes), 4, squeeze=False, sharex=True)
         for i, scene in enumerate(scenes):
-            pd = frame_positions(robot, demos_x[scene], frame)
+            pd = np.asarray(demos_p[scene], dtype=float)
             t = tau * np.arange(1, pd.shape[0] + 1)
             lowest = np.inf
             for c in range(3):
                 axes[i, c].plot(t, pd[:, c], "k.", ms=3.5, zorder=5)
             for k, m in enumerate(methods):
-                if scene not in motions[m]:
+                if scene not in motions_p[m]:
                     continue
-                pm = frame_positions(robot, motions[m][scene], frame)
+                pm = np.asarray(motions_p[m][scene], dtype=float)
                 st = method_style(m, k)
                 for c in range(3):
                     axes[i, c].plot(t, pm[:, c], **st)
                 dist = 1e3 * np.linalg.norm(pm - pd, axis=1)
                 axes[i, 3].plot(t, np.maximum(dist, DISTANCE_FLOOR_MM), **st)
                 lowest = min(lowest, float(np.min(dist[1:], initial=np.inf)))
-            for c, label in enumerate(("x [m]", "y [m]", "z [m]", "distance [mm]")):
-                axes[i, c].set_ylabel(label)
-                if c < 3:
-                    axes[i, c].locator_params(axis="y", nbins=5)
-            axes[i, 3].set_yscale("log")
-            axes[i, 3].set_ylim(bottom=0.5 * max(DISTANCE_FLOOR_MM, min(lowest, 1e3)))
-            axes[i, 0].set_title(f"{scene}: tool position", loc="left")
-            axes[i, 3].set_title(
-                f"distance to the demonstration (log; < {DISTANCE_FLOOR_MM:g} mm drawn at it)",
-                loc="left",
-                fontsize=9,
-            )
+            _tool_row_labels(axes[i], scene, lowest)
         for c in range(4):
             axes[-1, c].set_xlabel("time t [s]")
         entries = [LegendEntry(demo_label, "k", style={"marker": ".", "ls": "none", "ms": 7})]
@@ -512,6 +536,22 @@ def plot_heldout_paths(
         if title:
             fig.suptitle(tex(title))
         return save_figure(fig, path)
+
+
+def _tool_row_labels(row: Sequence[Axes], scene: str, lowest: float) -> None:
+    """The axis labels and titles of one scene's row of :func:`plot_tool_positions`."""
+    for c, label in enumerate(("x [m]", "y [m]", "z [m]", "distance [mm]")):
+        row[c].set_ylabel(label)
+        if c < 3:
+            row[c].locator_params(axis="y", nbins=5)
+    row[3].set_yscale("log")
+    row[3].set_ylim(bottom=0.5 * max(DISTANCE_FLOOR_MM, min(lowest, 1e3)))
+    row[0].set_title(f"{scene}: tool position", loc="left")
+    row[3].set_title(
+        f"distance to the demonstration (log; < {DISTANCE_FLOOR_MM:g} mm drawn at it)",
+        loc="left",
+        fontsize=9,
+    )
 
 
 def _same_motions(motions: Mapping[str, Mapping[str, ArrayLike]]) -> dict[str, str]:
