@@ -420,8 +420,9 @@ def test_cross_validation_warns_once_per_violated_term_not_per_fold(problem, dem
     lines = [r.getMessage() for r in caplog.records if "violate" in r.getMessage()]
     assert len(lines) == 1, lines
     assert lines[0].startswith("in 4 of 4 folds, 2 training demonstrations violate")
-    assert "term 'joint_limits' (ineq) by 0.01–0.012; demonstration 'b', demonstration 'a';" in (
-        lines[0]
+    assert (
+        "term 'joint_limits' (ineq) by 0.01–0.012; demonstration 'b', demonstration 'a';"
+        in (lines[0])
     )
 
 

@@ -73,7 +73,7 @@ def write_text_atomic(path: str | Path, text: str) -> Path:
     return write_bytes_atomic(path, text.encode("utf-8"))
 
 
-def write_json_atomic(path: str | Path, obj: Any, indent: int = 2) -> Path:
+def write_json_atomic(path: str | Path, obj: Any, indent: int | None = 2) -> Path:
     """Serialise ``obj`` as JSON atomically (see :func:`to_jsonable`).
 
     Raises:

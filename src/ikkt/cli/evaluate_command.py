@@ -11,6 +11,15 @@ learned θ has to beat: uniform θ and random θ (Dirichlet draws; their median 
 :func:`ikkt.learning.heldout.cross_validate` does the work; the paper's experiments use the
 same tables (``ikkt reproduce ... --json``).
 
+The table's ``feasible`` column counts the plans that converged and meet the scene's
+constraints (within 1e-4): no task goal, which uniform and random θ meet as well; its note says
+so, and that the random rows are single draws (ranked by mean tool distance), beside the median
+of the draws' means. ``--plans PATH`` also writes every held-out plan beside its demonstration
+(joints and the tool's path, with the whole report) to one JSON file, atomically once every
+fold is done, that ``ikkt plot PATH`` draws (:mod:`ikkt.cli.evaluate_plans`). A warning about
+the demonstrations is said once for the run, not per fold (a violated constraint: one line per
+term with the number of folds and the range of the violations).
+
 For demonstrations imported from recordings the distances are taken at the recorded samples,
 each plan's onset and duration aligned to the recording in the distance reported
 (:mod:`ikkt.learning.heldout_timing`): the recording's clock is not the plan's, and on the
@@ -29,6 +38,8 @@ from typing import Any
 import numpy as np
 
 from ikkt.errors import InvalidInputError
+from ikkt.files import refuse_overwriting_inputs
+from ikkt.learning import violations_warned_once
 from ikkt.learning.heldout import (
     Learner,
     cross_validate,
@@ -36,11 +47,11 @@ from ikkt.learning.heldout import (
     kkt_learner,
     uniform_theta,
 )
-from ikkt.learning.heldout_stats import format_aggregate
 from ikkt.learning.robust import RobustOptions, robust_learner
 from ikkt.task import Task, load_task
 
-from .args import nonnegative_int
+from .args import nonnegative_int, output_path
+from .evaluate_plans import table, write_plans
 from .model_commands import demos_on_horizons
 from .workflow import Outcome, add_json, command, note_size
 
@@ -61,6 +72,7 @@ def tool_frame(task: Task, given: str | None) -> str:
 
 
 def _evaluate(args: argparse.Namespace) -> Outcome:
+    refuse_plans_over_inputs(args)
     task = load_task(args.task)
     pb = task.problem()
     demos, pbs = demos_on_horizons(task, pb, args.demos)
@@ -81,16 +93,32 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
     thetas: dict[str, Any] = {"uniform": uniform_theta(pb)}
     if args.draws > 0:
         thetas["random"] = dirichlet_thetas(pb, args.draws, seed=args.seed)
-    report = cross_validate(pb, demos, frame=frame, learners=learners, thetas=thetas)
+    cache: dict[Any, Any] = {}  # the plans file takes the random draws' plans from it
+    with violations_warned_once():  # each warning on the demonstrations once, not per fold
+        report = cross_validate(
+            pb, demos, frame=frame, learners=learners, thetas=thetas, cache=cache
+        )
     payload = {"frame": frame, "folds": len(demos), **report.to_json()}
     text = (
         f"leave-one-out over {len(demos)} demonstrations (plans of each left-out scene against "
-        f"its demonstration; tool frame {frame}):\n" + format_aggregate(report.aggregate)
+        f"its demonstration; tool frame {frame}):\n" + table(report.aggregate)
     )
     verdict = _verdict(report.rows, report.aggregate)
     if verdict:
         text += "\n" + verdict
+    if args.plans is not None:
+        header = {"task": str(args.task), "frame": frame, "folds": len(demos)}
+        write_plans(args.plans, pb, demos, report, header, cache)
+        payload["plans"] = str(args.plans)
+        text += f"\nwrote the held-out plans to {args.plans} (ikkt plot {args.plans} draws them)"
     return 0, payload, text
+
+
+def refuse_plans_over_inputs(args: argparse.Namespace) -> None:
+    """``--plans`` must not be the task file or a demonstration."""
+    if args.plans is not None:
+        inputs = [("the task file", args.task), *(("demonstration", d) for d in args.demos)]
+        refuse_overwriting_inputs([("--plans", args.plans)], inputs)
 
 
 def evaluate_learners(task: Task, timing: str) -> dict[str, Learner]:
@@ -188,6 +216,13 @@ def register(sub: Any) -> None:
         choices=["fit", "onset", "import"],
         default="fit",
         help="the robust learner's RobustOptions.timing (as ikkt learn --timing)",
+    )
+    p.add_argument(
+        "--plans",
+        type=output_path,
+        metavar="PATH",
+        help="also write every held-out plan beside its demonstration to this JSON file "
+        "(the report, joint motions and tool paths; ikkt plot PATH draws them)",
     )
     add_json(p)
     p.set_defaults(func=command(_evaluate))

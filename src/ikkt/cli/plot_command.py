@@ -1,7 +1,7 @@
 """``ikkt plot FILE [--out DIR] [--robot-figures auto|mesh|stick] [--only NAMES]``: figures.
 
-``FILE`` is the JSON that ``ikkt reproduce box-slide|drawer|mismatch --json FILE`` or
-``ikkt reach --json FILE`` wrote; the
+``FILE`` is the JSON that ``ikkt reproduce box-slide|drawer|mismatch --json FILE``,
+``ikkt reach --json FILE`` or ``ikkt evaluate ... --plans FILE`` wrote; the
 figures are drawn from it alone (:func:`ikkt.experiments.figures.plot_result`), nothing is
 solved again, so changing a figure's look takes seconds.
 """
@@ -23,10 +23,11 @@ def register(sub: Any) -> None:
     """Add ``ikkt plot`` to the sub-parsers."""
     p = sub.add_parser(
         "plot",
-        help="the figures of an experiment's JSON (ikkt reproduce ... --json, ikkt reach --json)",
+        help="the figures of an experiment's JSON (ikkt reproduce ... --json, ikkt reach --json) "
+        "or of ikkt evaluate --plans FILE",
         description="Draw the figures of an experiment result (the JSON of `ikkt reproduce "
-        "box-slide|drawer|mismatch --json FILE` or `ikkt reach --json FILE`) without running "
-        "anything again.",
+        "box-slide|drawer|mismatch --json FILE` or `ikkt reach --json FILE`) or of a held-out "
+        "evaluation (`ikkt evaluate ... --plans FILE`) without running anything again.",
     )
     p.add_argument("file", metavar="FILE", help="the experiment's JSON")
     p.add_argument(
@@ -46,7 +47,7 @@ def register(sub: Any) -> None:
         "--only",
         metavar="NAMES",
         help="comma-separated figures to draw (e.g. weights,heldout; robot* for every key-frame "
-        "figure); default all",
+        "figure; tool,joints,errors of an evaluation); default all",
     )
     p.set_defaults(func=run)
 

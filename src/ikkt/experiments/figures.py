@@ -18,6 +18,10 @@ drawer         ``drawer_weights``, ``drawer_paths`` (top and side views, trainin
 mismatch       ``mismatch_heldout`` (at the main α), ``mismatch_degradation`` (per α)
 reach          ``reach_paths`` (the hand's path from above and from the side), ``reach_robot``
                (key frames); the JSON of ``ikkt reach --json PATH``
+evaluate       ``evaluate_tool``, ``evaluate_joints`` (every method's plan of each held-out
+               scene against its demonstration), ``evaluate_errors`` (the table's distances
+               per method); the file of ``ikkt evaluate ... --plans PATH``
+               (:mod:`ikkt.experiments.evaluation_figures`)
 =============  =================================================================================
 """
 
@@ -32,7 +36,7 @@ import numpy as np
 from ikkt import progress
 from ikkt.errors import InvalidInputError
 
-from . import plots
+from . import evaluation_figures, plots
 from .keyframes import plot_keyframes, resolve_mode
 from .plots import LegendEntry, PathItem, PathPanel
 
@@ -51,7 +55,8 @@ def plot_result(
     """Write the figures of an experiment ``result`` (a ``reproduce()`` result or its JSON).
 
     Args:
-        result: the result, with ``experiment`` and ``figure_data``.
+        result: the result, with ``experiment`` and ``figure_data`` (or an ``ikkt evaluate``
+            plans file: ``"format": "ikkt-evaluation"``).
         folder: where the PNG files go (created).
         robot_figures: key frames from the robot's meshes (``mesh``), as stick drawings
             (``stick``), or meshes when the viewer and Chromium are there (``auto``).
@@ -63,30 +68,43 @@ def plot_result(
         ``{figure: path}``.
 
     Raises:
-        InvalidInputError: not an experiment result, or one without figure data (the message
-            says how to make one).
+        InvalidInputError: not an experiment result or an ``ikkt evaluate`` plans file, or one
+            without figure data (the message says how to make one).
     """
-    kind = result.get("experiment") if isinstance(result, Mapping) else None
-    makers = {"box-slide": _box_slide, "drawer": _drawer, "mismatch": _mismatch, "reach": _reach}
-    if kind not in makers:
-        raise InvalidInputError(
-            f"not an experiment result (its 'experiment' is {kind!r}); give the JSON written by "
-            "`ikkt reproduce box-slide|drawer|mismatch --json PATH` or `ikkt reach --json PATH`"
-        )
-    if "figure_data" not in result:
-        raise InvalidInputError(
-            f"this {kind} result has no 'figure_data' (written by an older ikkt); run "
-            f"`{_command(kind)} --json PATH` again and plot that file"
-        )
     out = Path(folder)
-    mode = resolve_mode(robot_figures)
-    jobs = makers[kind](result, out, mode)
+    if isinstance(result, Mapping) and result.get("format") == evaluation_figures.FORMAT:
+        kind, jobs = "evaluate", evaluation_figures.evaluation_jobs(result, out)
+    else:
+        kind, jobs = _experiment_jobs(result, out, robot_figures)
     if only is not None:
         jobs = _select(jobs, only, kind)
     files: dict[str, str] = {}
     for name, make in progress.track(jobs, "figures", unit="figure"):
         files[name] = str(make())
     return files
+
+
+def _experiment_jobs(result: Result, out: Path, robot_figures: str) -> tuple[str, list[Job]]:
+    """The experiment's name and its figure jobs; a clear error for any other JSON."""
+    kind = result.get("experiment") if isinstance(result, Mapping) else None
+    makers = {"box-slide": _box_slide, "drawer": _drawer, "mismatch": _mismatch, "reach": _reach}
+    if kind is None and isinstance(result, Mapping) and {"heldout", "aggregate"} <= set(result):
+        raise InvalidInputError(
+            "this is the report of `ikkt evaluate --json`, which holds no plans; run `ikkt "
+            "evaluate TASK DEMO... --plans PATH` and plot PATH (its scenes' plans and errors)"
+        )
+    if kind not in makers:
+        raise InvalidInputError(
+            f"not an experiment result (its 'experiment' is {kind!r}); give the JSON written by "
+            "`ikkt reproduce box-slide|drawer|mismatch --json PATH`, `ikkt reach --json PATH` "
+            "or `ikkt evaluate ... --plans PATH`"
+        )
+    if "figure_data" not in result:
+        raise InvalidInputError(
+            f"this {kind} result has no 'figure_data' (written by an older ikkt); run "
+            f"`{_command(kind)} --json PATH` again and plot that file"
+        )
+    return str(kind), makers[kind](result, out, resolve_mode(robot_figures))
 
 
 def _command(kind: str) -> str:

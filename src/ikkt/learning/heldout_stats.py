@@ -13,11 +13,13 @@ import numpy as np
 from ..problem import MotionProblem
 
 
-def format_aggregate(aggregate: Mapping[str, Mapping[str, Any]]) -> str:
-    """A text table of :attr:`HeldoutReport.aggregate` (random draws: median / best)."""
+def format_aggregate(aggregate: Mapping[str, Mapping[str, Any]], success: str = "success") -> str:
+    """A text table of :attr:`HeldoutReport.aggregate` (random draws: median / best;
+    ``success``: the heading of the success count, e.g. ``"feasible"`` for the default
+    criterion)."""
     head = (
         f"{'method':<14} {'scenes':>6} {'failed':>6} {'rms joint [rad]':>16} "
-        f"{'rms task [mm]':>14} {'success':>8} {'max violation':>14}"
+        f"{'rms task [mm]':>14} {success:>8} {'max violation':>14}"
     )
     lines = [head, "-" * len(head)]
     for method, a in aggregate.items():

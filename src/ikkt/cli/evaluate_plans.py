@@ -1,0 +1,156 @@
+"""What ``ikkt evaluate`` writes and says beside its table: the plans file and the table's note.
+
+``ikkt evaluate ... --plans PATH`` writes one JSON file (atomically, when every fold is done:
+an error before leaves no file) that ``ikkt plot PATH`` draws and a script reads
+(``json.load``): the whole ``--json`` report (rows, aggregate, θ, failures, fits) and, per
+held-out scene, the demonstration's motion and each method's planned motion (joint values,
+``(T, n)`` in the order of ``joints``) with the tool frame's path (``(T, 3)`` [m]), so that
+figures need neither the robot nor a solve:
+
+.. code-block:: text
+
+    {"format": "ikkt-evaluation", "version": 1, "task": "wipe.toml", "robot": "ur5",
+     "frame": "tool0", "tau": 0.05, "T": 60, "joints": [...], "folds": 4,
+     "heldout": [...rows...], "aggregate": {...}, "thetas": {...}, "failed": {...}, ...,
+     "scenes": [{"name": "wipe_1", "fold": 0, "demo": {"x": [[...]], "tool": [[...]]},
+                 "plans": {"robust": {"x": ..., "tool": ..., "status": "converged"},
+                           "uniform": ..., "random (median)": ..., "random (best)": ...}}]}
+
+A method that gave no motion in a fold (its learner failed) has no plan there. Random θ is
+represented by its median and best draw of the table (the same draw in every fold).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ikkt.demos import Demonstration
+from ikkt.files import write_json_atomic
+from ikkt.learning.heldout import HeldoutReport, evaluate_generalisation
+from ikkt.learning.heldout_stats import format_aggregate
+from ikkt.problem import MotionProblem
+from ikkt.solve import Solution
+
+#: the plans file's header
+FORMAT = "ikkt-evaluation"
+VERSION = 1
+
+
+def table(aggregate: Mapping[str, Mapping[str, Any]]) -> str:
+    """The aggregate table, its success column called what it is here ("feasible"), and
+    the note that says what "feasible" and the random θ rows are."""
+    text = format_aggregate(aggregate, success="feasible")
+    return text + "\n" + table_note(aggregate)
+
+
+def table_note(aggregate: Mapping[str, Mapping[str, Any]]) -> str:
+    """What the "feasible" column and the random θ rows of ``ikkt evaluate``'s table are."""
+    note = (
+        "feasible: plans that converged and meet every constraint within 1e-4 (no task goal: "
+        "uniform and random θ meet it too; the distances are the measure)"
+    )
+    rand = aggregate.get("random")
+    if rand is not None and "draws" in rand:
+        n = int(rand["draws"])
+        med = rand.get("rms_task_mean_median")
+        means = "" if med is None else f"; the median of the {n} draws' means: {1e3 * med:.2f} mm"
+        note += (
+            f"\nrandom median: the one draw of the {n} random θ whose mean tool distance ranks "
+            f"{_ordinal(n // 2 + 1)} of {n}, random best: the one that ranks 1st; each row is "
+            f"that draw's{means}"
+        )
+    return note
+
+
+def _ordinal(k: int) -> str:
+    suffix = "th" if 10 <= k % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(k % 10, "th")
+    return f"{k}{suffix}"
+
+
+def write_plans(
+    path: str | Path,
+    problem: MotionProblem,
+    demos: Sequence[Demonstration],
+    report: HeldoutReport,
+    header: Mapping[str, Any],
+    cache: dict[Any, Solution],
+) -> Path:
+    """Write the plans file of a cross-validation (see the module docstring) atomically.
+
+    Args:
+        path: the JSON file.
+        problem: the task's problem (its robot gives the tool paths).
+        demos: the demonstrations, in the folds' order (fold ``i`` holds out ``demos[i]``).
+        report: :func:`ikkt.cross_validate`'s report over ``demos``.
+        header: what the file says about the run (``task``, ``frame``, ``folds``...).
+        cache: the plans' cache the cross-validation filled (the random draws' plans are
+            taken from it, not solved again).
+    """
+    frame = str(header["frame"])
+    body = {
+        "format": FORMAT,
+        "version": VERSION,
+        **header,
+        "robot": problem.robot.name,
+        "tau": problem.tau,
+        "T": problem.T,
+        "joints": list(problem.robot.joint_names),
+        **report.to_json(),
+        "scenes": scene_plans(problem, demos, report, frame, cache),
+    }
+    return write_json_atomic(path, body, indent=None)  # mostly numbers: compact
+
+
+def scene_plans(
+    problem: MotionProblem,
+    demos: Sequence[Demonstration],
+    report: HeldoutReport,
+    frame: str,
+    cache: dict[Any, Solution],
+) -> list[dict[str, Any]]:
+    """Per fold: the held-out demonstration and every method's plan (``x``, ``tool``)."""
+
+    def tool(x: Any) -> Any:
+        return problem.robot.frame_kinematics(np.asarray(x), [frame]).position[:, 0]
+
+    status = {(r["method"], r.get("fold")): r["status"] for r in report.rows if "draw" not in r}
+    out = []
+    for i, demo in enumerate(demos):
+        x, _, _ = demo.check(problem)  # the robot's joint order
+        plans: dict[str, Any] = {}
+        for key, per in report.motions.items():
+            method, _, fold = key.rpartition("/")
+            if fold == str(i) and demo.name in per:
+                xm = per[demo.name]
+                st = status.get((method, i))
+                plans[method] = {"x": xm, "tool": tool(xm), "status": st}
+        for which, th in _draws(report, i).items():
+            rep = evaluate_generalisation(
+                problem, [], [demo], frame=frame, thetas={"x": th}, cache=cache
+            )
+            xm = rep.motions["x"][demo.name]
+            plans[f"random ({which})"] = {
+                "x": xm,
+                "tool": tool(xm),
+                "status": rep.rows[0]["status"],
+            }
+        entry = {"name": demo.name, "fold": i, "demo": {"x": x, "tool": tool(x)}, "plans": plans}
+        out.append(entry)
+    return out
+
+
+def _draws(report: HeldoutReport, fold: int) -> dict[str, Mapping[str, float]]:
+    """The θ of the random median and best draw (the table's rows) in ``fold``."""
+    rand = report.aggregate.get("random")
+    if rand is None or "draws" not in rand:
+        return {}
+    out: dict[str, Mapping[str, float]] = {}
+    for which in ("median", "best"):
+        key = f"random/{rand[which]['draw']}/{fold}"
+        if key in report.thetas:
+            out[which] = report.thetas[key]
+    return out

@@ -1,0 +1,175 @@
+"""``ikkt evaluate --plans PATH`` and ``ikkt plot PATH``: the held-out plans a user can see.
+
+The plans file holds, per held-out scene, the demonstration and each method's plan (joints and
+the tool's path); ``ikkt plot`` draws them and the table's distances from the file alone, for
+any method names in it (ProMP, DMP, a user's own).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ikkt
+from ikkt.cli import main
+from ikkt.cli.evaluate_plans import table, table_note
+from ikkt.learning.heldout_stats import aggregate_rows
+from ikkt.task import load_task
+
+TASK = """
+name = "reach"
+[robot]
+bundled = "panda"
+[horizon]
+duration = 1.0
+rate = 10
+order = 2
+[env.target]
+shape = [3]
+default = [0.3, 0.1, 0.4]
+[[terms]]
+name = "transition"
+feature = "JointAcceleration"
+[[terms]]
+name = "reach"
+feature = "FramePosition"
+args = { frame = "panda_hand_tcp", target = "target" }
+times = "final"
+[[terms]]
+name = "posture"
+feature = "JointPosition"
+"""
+TARGETS = {"a": (0.45, 0.10, 0.40), "b": (0.40, -0.15, 0.45), "c": (0.55, 0.05, 0.30)}
+
+
+@pytest.fixture(scope="module")
+def evaluated(tmp_path_factory) -> tuple[Path, list[str]]:
+    """A task, three optimal demonstrations of it, their evaluation's plans file."""
+    tmp = tmp_path_factory.mktemp("evaluate")
+    (tmp / "task.toml").write_text(TASK)
+    task = load_task(tmp / "task.toml")
+    pb = task.problem()
+    theta = {"transition": 0.2, "reach": 0.5, "posture": 0.3}
+    demos = []
+    for name, target in TARGETS.items():
+        y = {"target": np.array(target)}
+        sol = ikkt.optimize(pb, theta, y)
+        path = tmp / f"{name}.npz"
+        ikkt.Demonstration.from_solution(pb, sol, y, name=name).save(path)
+        demos.append(str(path))
+    return tmp, demos
+
+
+def test_evaluate_writes_the_plans_of_every_scene_and_method(evaluated, capsys) -> None:
+    tmp, demos = evaluated
+    plans = tmp / "plans.json"
+    code = main(["evaluate", str(tmp / "task.toml"), *demos, "--draws", "3",
+                 "--plans", str(plans), "--json"])  # fmt: skip
+    payload = json.loads(capsys.readouterr().out)
+    assert code == 0 and payload["plans"] == str(plans)
+    body = json.loads(plans.read_text())
+    assert body["format"] == "ikkt-evaluation" and body["version"] == 1
+    assert body["aggregate"] == payload["aggregate"] and body["T"] == 10
+    assert [s["name"] for s in body["scenes"]] == ["a", "b", "c"]
+    want = {"robust", "plain", "uniform", "random (median)", "random (best)"}
+    for i, scene in enumerate(body["scenes"]):
+        assert scene["fold"] == i and set(scene["plans"]) == want
+        assert np.shape(scene["demo"]["x"]) == (10, 7) and np.shape(scene["demo"]["tool"]) == (
+            10,
+            3,
+        )
+        # the plan's tool path is the one the table measured (the grid: optimal demonstrations)
+        for method in ("uniform", "plain"):
+            plan = scene["plans"][method]
+            row = next(r for r in body["heldout"] if r["method"] == method and r["fold"] == i)
+            d = np.asarray(plan["tool"]) - np.asarray(scene["demo"]["tool"])
+            rms = np.sqrt(np.mean(np.sum(d**2, axis=1)))
+            assert rms == pytest.approx(row["rms_task"], rel=1e-9, abs=1e-12)
+    # the random rows' plans are the median and best draws of the table
+    med = body["aggregate"]["random"]["median"]
+    rows = [r for r in body["heldout"] if r["method"] == "random" and r["draw"] == med["draw"]]
+    tips = [np.asarray(s["plans"]["random (median)"]["tool"]) for s in body["scenes"]]
+    got = [np.sqrt(np.mean(np.sum((p - np.asarray(s["demo"]["tool"])) ** 2, axis=1)))
+           for p, s in zip(tips, body["scenes"], strict=True)]  # fmt: skip
+    np.testing.assert_allclose(got, [r["rms_task"] for r in rows], rtol=1e-9, atol=1e-12)
+
+    capsys.readouterr()
+    assert main(["plot", str(plans), "--out", str(tmp / "figs")]) == 0
+    printed = capsys.readouterr().out
+    for name in ("tool", "joints", "errors"):
+        png = tmp / "figs" / f"evaluate_{name}.png"
+        assert f"{name}: {png}" in printed and png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_plans_over_an_input_and_the_json_report_are_refused(evaluated, capsys) -> None:
+    tmp, demos = evaluated
+    code = main(["evaluate", str(tmp / "task.toml"), *demos, "--plans", demos[0]])
+    assert code == 2 and f"--plans {demos[0]} would overwrite demonstration" in (
+        capsys.readouterr().err
+    )
+    plans = tmp / "never.json"  # an evaluation that fails writes nothing
+    assert main(["evaluate", str(tmp / "task.toml"), demos[0], "--plans", str(plans)]) == 2
+    assert "needs at least 2" in capsys.readouterr().err and not plans.exists()
+    report = tmp / "report.json"  # what --json prints: no plans in it
+    report.write_text(json.dumps({"ok": True, "frame": "f", "heldout": [], "aggregate": {}}))
+    assert main(["plot", str(report)]) == 2
+    err = capsys.readouterr().err
+    assert "the report of `ikkt evaluate --json`, which holds no plans" in err
+    assert "--plans PATH" in err
+
+
+def _plans_file(methods: list[str]) -> dict:
+    """A small plans file with ``methods`` (their rows and plans), no run needed."""
+    T = 6
+    t = np.linspace(0, 1, T)
+    rows, scenes = [], []
+    for i, name in enumerate(("s0", "s1")):
+        demo = np.stack([t, t**2], axis=1)
+        plans = {}
+        for k, m in enumerate(methods):
+            x = demo + 0.01 * (k + 1)
+            plans[m] = {"x": x.tolist(), "tool": np.c_[x, x[:, :1]].tolist(), "status": "ok"}
+            rows.append({"method": m, "scene": name, "fold": i, "rms_task": 1e-3 * (k + 1),
+                         "rms_joint": 0.01 * (k + 1), "success": True,
+                         "max_violation": 0.0})  # fmt: skip
+        tool = np.c_[demo, demo[:, :1]]
+        scenes.append({"name": name, "fold": i, "demo": {"x": demo.tolist(), "tool": tool.tolist()},
+                       "plans": plans})  # fmt: skip
+    rows[-1].update(rms_task=None, rms_joint=None, success=False)  # a failed scene
+    return {"format": "ikkt-evaluation", "version": 1, "task": "t.toml", "frame": "tool",
+            "tau": 0.1, "T": T, "joints": ["j1", "j2"], "heldout": rows,
+            "aggregate": aggregate_rows(rows), "scenes": scenes}  # fmt: skip
+
+
+def test_the_plot_draws_any_method_named_in_the_file(tmp_path: Path) -> None:
+    """ProMP, DMP (the other helper's rows) and a user's own name draw like the learners."""
+    from ikkt.experiments.evaluation_figures import method_distances
+    from ikkt.experiments.figures import plot_result
+
+    body = _plans_file(["robust", "promp", "dmp", "my own"])
+    files = plot_result(body, tmp_path, only=["errors", "tool"])
+    assert set(files) == {"errors", "tool"}
+    d = method_distances(body)
+    assert list(d) == ["robust", "promp", "dmp", "my own"]
+    assert d["my own"]["failed"] == [1.0] and d["my own"]["task_mm"] == [4.0]
+    (tmp_path / "p.json").write_text(json.dumps({**body, "version": 2}))
+    assert main(["plot", str(tmp_path / "p.json")]) == 2
+
+
+def test_the_table_says_what_feasible_and_the_random_rows_are() -> None:
+    """'success' was converged-and-feasible, which uniform θ meets too, and 'random median'
+    the 6th-ranked of 10 draws, not the median of their means: the table says so."""
+    rows = []
+    for j in range(10):
+        rows += [{"method": "random", "draw": j, "scene": "s", "rms_task": 1e-3 * (j + 1),
+                  "rms_joint": 0.0, "success": True, "max_violation": 0.0}]  # fmt: skip
+    agg = aggregate_rows(rows)
+    text = table(agg)
+    assert text.splitlines()[0].split()[-3:] == ["feasible", "max", "violation"]
+    note = table_note(agg)
+    assert "whose mean tool distance ranks 6th of 10" in note
+    assert "the median of the 10 draws' means: 5.50 mm" in note
+    assert agg["random"]["median"]["rms_task_mean"] == pytest.approx(6e-3)
