@@ -60,6 +60,13 @@ def test_tutorial_runs_and_its_results_hold(tmp_path: Path) -> None:
     (scene,) = load_scenes(tmp_path / "new_scene.toml")
     np.testing.assert_allclose(new.y["end"], task.environment(scene)["end"])
 
+    # section 5: `ikkt evaluate --plans` saved every held-out plan beside its demonstration
+    plans = json.loads((tmp_path / "eval_plans.json").read_text())
+    assert plans["format"] == "ikkt-evaluation" and len(plans["scenes"]) == 4
+    assert set(plans["scenes"][0]["plans"]) == {
+        "robust", "plain", "uniform", "random (median)", "random (best)"
+    }  # fmt: skip
+
     truth = json.loads((tmp_path / "recordings" / "simulation.json").read_text())
     model = ikkt.LearnedModel.load(tmp_path / "wipe_model.json")
     assert truth["noise_rad"] == 1e-4 and truth["jitter_ms"] == 0.5
