@@ -3,7 +3,8 @@ key times and θ that ``scan_key_times(..., learner=robust_learner())`` finds by
 loss alone (``KeyTimeOptions(refine="none")``) and with the likelihood refinement (default).
 
 Run: ``OPENBLAS_NUM_THREADS=1 python benchmarks/bench_keytimes_via.py [-o out.json]
-[--seeds 3 4 5 6 7] [--sigma 1e-4]``.
+[--seeds 3 4 5 6 7] [--sigma 1e-4] [--workers 2] [--modes none auto]`` (``--workers``: the
+refinement's forward solves in that many processes, :func:`ikkt.parallel.workers`).
 
 Problem (Panda, T = 30, τ = 0.05 s): joint acceleration, joint velocity and the hand's
 position at the via point at ``C`` as costs (θ* = 1, 0.5, 2), a final reach equality, joint
@@ -97,6 +98,10 @@ def main() -> None:
     ap.add_argument("-o", "--out", type=Path, default=None)
     ap.add_argument("--seeds", type=int, nargs="+", default=[3, 4, 5, 6, 7])
     ap.add_argument("--sigma", type=float, default=1e-4)
+    ap.add_argument(
+        "--workers", type=int, default=1, help="processes for the refinement's forward solves"
+    )
+    ap.add_argument("--modes", nargs="+", default=["none", "auto"], choices=["none", "auto"])
     args = ap.parse_args()
     robot = panda()
     clean = demos(robot)
@@ -104,11 +109,12 @@ def main() -> None:
     rows = []
     for seed in args.seeds:
         noisy = ikkt.add_noise(clean, args.sigma, seed)
-        for mode in ("none", "auto"):
+        for mode in args.modes:
             t0 = time.perf_counter()
-            res = scan_key_times(
-                keyed, noisy, KeyTimeOptions(refine=mode), learner=robust_learner()
-            )
+            with ikkt.parallel.workers(args.workers):
+                res = scan_key_times(
+                    keyed, noisy, KeyTimeOptions(refine=mode), learner=robust_learner()
+                )
             rows.append(row(res, seed, mode, time.perf_counter() - t0))
             r = rows[-1]
             print(

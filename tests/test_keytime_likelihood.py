@@ -20,6 +20,7 @@ from ikkt.learning import (
     robust_learner,
     scan_key_times,
 )
+from ikkt.learning.keylikelihood import Likelihood
 from ikkt.learning.keyprofile import kkt_profile, likelihood_profile, spans
 from ikkt.robots import panda
 
@@ -72,6 +73,35 @@ def test_the_likelihood_finds_it_with_the_robust_learner(via) -> None:
     for p, c in zip(res.profiles, CONTACTS, strict=True):
         assert p.determined and p.plausible == (c,) and p.confidence > 0.99
         assert p.misfit is not None and np.nanargmin(p.misfit) == list(p.candidates).index(c)
+
+
+def test_the_likelihood_profiles_are_the_same_in_worker_processes(via, monkeypatch) -> None:
+    keyed, noisy = via
+    forked_items: list[int] = []
+    ordered_map = ikkt.parallel.ordered_map
+
+    def recording(fn, items, workers=None):
+        items = list(items)
+        forked_items.append(len(items) if ikkt.parallel.current() > 1 else 0)
+        return ordered_map(fn, items, workers)
+
+    monkeypatch.setattr(ikkt.parallel, "ordered_map", recording)
+    cands = np.arange(13, 18, dtype=np.intp)
+    feasible = [np.ones(cands.size, dtype=bool), cands != 15]
+    theta = np.array([1.0, 0.5, 2.0]) / 3.5
+    serial = Likelihood(keyed, cands, noisy[:2], feasible)
+    serial.set_noise(np.eye(7) * 1e-8)
+    one = serial.profiles(theta, np.array([1, 3]), 1)
+    assert serial.solves == 3 + 2  # candidates 13..15, and 16..17 (15 infeasible for the 2nd)
+    forked = Likelihood(keyed, cands, noisy[:2], feasible)
+    forked.set_noise(np.eye(7) * 1e-8)
+    with ikkt.parallel.workers(2):
+        two = forked.profiles(theta, np.array([1, 3]), 1)
+    assert forked.solves == serial.solves and forked_items == [0, 5]  # one map, 5 solves
+    for a, b in zip(one, two, strict=True):
+        np.testing.assert_array_equal(a, b)  # the same numbers, NaN where not scored
+    assert np.isnan(one[0][3:]).all() and np.isnan(one[1][:3]).all()
+    assert np.isfinite(one[0][:3]).all() and np.isfinite(one[1][3:]).all()
 
 
 def test_profile_determinacy_and_option_errors() -> None:

@@ -30,6 +30,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
+from .. import parallel
 from ..demos import Demonstration
 from ..errors import LearningError
 from ..problem import MotionProblem
@@ -89,11 +90,11 @@ class Likelihood:
         return int(self.ds[i].x.size)
 
     def chi2(self, i: int, j: int, theta: Array) -> float:
-        """``χ²`` of demonstration ``i`` at candidate ``j`` (``inf``: the solver failed)."""
+        """``χ²`` of demonstration ``i`` at candidate ``j`` (``inf``: the solver failed); one
+        forward solve (counted by :meth:`profiles`)."""
         pb, d = self.problem(j), self.ds[i]
         x, prefix, env = d.check(pb)
         data = DemoData(d.name, np.asarray(x, dtype=float), prefix, env, self.whiten, pb)
-        self.solves += 1
         try:
             r = data.whitened(forward_motion(data, theta))
         except LearningError as exc:
@@ -103,16 +104,22 @@ class Likelihood:
 
     def profiles(self, theta: Array, around: IntArray | None, window: int) -> list[Array]:
         """Per demonstration ``χ²`` at its feasible candidates (all, or those within
-        ``window`` of ``around[i]``), NaN elsewhere."""
-        out = []
+        ``window`` of ``around[i]``), NaN elsewhere. The solves are independent: they run in
+        :func:`ikkt.parallel.current` processes (``with ikkt.parallel.workers(n):``), with
+        the same numbers as in one."""
+        todo: list[tuple[int, int]] = []
         for i, ok in enumerate(self.feasible):
-            prof = np.full(self.cands.size, np.nan)
-            todo = np.flatnonzero(ok)
+            js = np.flatnonzero(ok)
             if around is not None:
-                todo = todo[np.abs(todo - around[i]) <= window]
-            for j in todo:
-                prof[j] = self.chi2(i, int(j), theta)
-            out.append(prof)
+                js = js[np.abs(js - around[i]) <= window]
+            todo += [(i, int(j)) for j in js]
+        for j in sorted({j for _, j in todo}):
+            self.problem(j)  # built here, inherited by the worker processes
+        out = [np.full(self.cands.size, np.nan) for _ in self.feasible]
+        values = parallel.ordered_map(lambda ij: self.chi2(ij[0], ij[1], theta), todo)
+        for (i, j), value in zip(todo, values, strict=True):
+            out[i][j] = value
+        self.solves += len(todo)
         return out
 
 
