@@ -138,3 +138,24 @@ def test_a_failing_learner_is_named_in_the_table(problem, demos) -> None:
     assert rows and not any(r["success"] for r in rows)
     text = heldout_tables.format_table(heldout_tables.table_json(rep))
     assert "bad: learning failed (no optimal motion near the demonstrations)" in text
+
+
+def test_task_keyframes_are_the_tools_targets_at_the_ends_of_their_runs(problem) -> None:
+    """A pose target (position and rotation at the same step) gives a 6-D keyframe; an
+    equality over a run of steps gives its first and last; a position with an offset, on
+    another frame, or with a constant target is not the scene's keyframe."""
+    y = {**scene(GOALS["a"]), "via": np.array([0.4, 0.0, 0.5])}
+    ((t, p, R),) = primitives.task_keyframes(problem, HAND)(problem, y)  # type: ignore[misc]
+    assert t == T and np.array_equal(p, y["goal"]) and np.array_equal(R, DOWN)
+    rob = problem.robot
+    pb = ikkt.MotionProblem(rob, T=T, tau=0.1, order=2)
+    pb.add_cost(JointAcceleration(rob), "all", param="transition")
+    pb.add_eq(FramePosition(rob, HAND, target="via"), [4, 5, 6, 9])
+    pb.add_cost(FramePosition(rob, HAND, target="goal", offset=[0, 0, 0.1]), T, param="o")
+    pb.add_cost(FramePosition(rob, "panda_link5", target="goal"), T, param="other")
+    pb.add_cost(FramePosition(rob, HAND, target=[0.3, 0.0, 0.3]), T, param="fixed")
+    pb.add_cost(FrameOrientation(rob, HAND, target=DOWN), [4, 5], param="rot")
+    kfs = primitives.task_keyframes(pb, HAND)(pb, y)  # type: ignore[misc]
+    assert [(t, R is not None) for t, _, R in kfs] == [(4, True), (6, False), (9, False)]
+    assert all(np.array_equal(p, y["via"]) for _, p, _ in kfs)
+    assert primitives.task_keyframes(pb, "panda_link3") is None

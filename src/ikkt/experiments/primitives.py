@@ -5,9 +5,14 @@ work in the **task space of the tool frame**: the pose ``[p; log(R₀ᵀR)]`` (p
 rotation vector [rad] relative to the start orientation ``R₀``), learned from the training
 demonstrations' tool poses, conditioned on the held-out scene's start (the pose at ``x0``,
 ``t = 0``) and its task keyframes (e.g. the contact pose at ``C`` and the goal pose at ``T``,
-given by the experiment), then tracked by damped least-squares inverse kinematics
+given by the experiment; for a user's task, :func:`task_keyframes` reads them from the task's
+own tool-frame targets), then tracked by damped least-squares inverse kinematics
 (:func:`ikkt.experiments.teacher.solve_ik`, warm-started step by step, null-space pull to
-``x0``). They know no constraints; :func:`ikkt.evaluate_generalisation` reports where their
+``x0``). Keyframes without a rotation (a position-only target) make both baselines work in
+the tool's **position** alone (3-D, position-only IK): a 6-D pose there would condition on a
+rotation no target gave, and a 5-joint arm's IK misses poses it cannot reach. The training
+demonstrations' poses are taken from their own starts, each rotation relative to its start's.
+They know no constraints; :func:`ikkt.evaluate_generalisation` reports where their
 motions violate the scene's.
 
 * **ProMP** (``movement_primitives.promp.ProMP``, ``PROMP_WEIGHTS`` = 5 radial basis functions
@@ -22,7 +27,8 @@ motions violate the scene's.
   DMP has no via points, so the motion is split at the keyframes into segments, one DMP each;
   a segment's forcing weights are the mean of the training demonstrations' (``imitate`` per
   demonstration), it starts where the previous one ended and ends at the keyframe with the
-  demonstrations' mean velocity there.
+  demonstrations' mean velocity there. After a last keyframe before ``T``, a final segment
+  ends at that keyframe plus the demonstrations' mean move over the remaining steps.
 
 ``movement_primitives`` is imported when a baseline is built; without it :func:`unavailable`
 says why and the experiments skip these rows by name.
@@ -40,14 +46,20 @@ from numpy.typing import NDArray
 
 from ikkt.demos import Demonstration
 from ikkt.errors import IkktError
+from ikkt.features import FrameOrientation, FramePosition
+from ikkt.features.base import Target
+from ikkt.learning.heldout import Predictor
 from ikkt.problem import MotionProblem
 
 from .teacher import solve_ik
 
 Array = NDArray[np.float64]
-#: ``(problem, y) → [(t, position (3,), rotation (3, 3)), ...]``: a scene's task keyframes,
-#: increasing ``t`` in ``1..T``, the last at ``T``
-Keyframes = Callable[[MotionProblem, Mapping[str, Array]], Sequence[tuple[int, Array, Array]]]
+#: ``(problem, y) → [(t, position (3,), rotation (3, 3) or None), ...]``: a scene's task
+#: keyframes, increasing ``t`` in ``1..T``; without a rotation at every one of them the
+#: baselines work in the tool's position only (3-D)
+Keyframes = Callable[
+    [MotionProblem, Mapping[str, Array]], Sequence[tuple[int, Array, Array | None]]
+]
 #: basis functions of the ProMP per dimension
 PROMP_WEIGHTS = 5
 #: forcing-term weights of each DMP per dimension (the package's default)
@@ -69,38 +81,67 @@ def unavailable() -> str | None:
     return None
 
 
-def _tool_poses(problem: MotionProblem, frame: str, x: Array) -> tuple[Array, Array]:
-    """``(T+1, 6)`` task-space poses of ``[x0; x]`` and the start rotation ``R₀``."""
-    xs = np.vstack([problem.x0, x])
-    kin = problem.robot.frame_kinematics(xs, [frame])
+def _tool_poses(problem: MotionProblem, frame: str, xs: Array, R0: Array) -> Array:
+    """``(len(xs), 6)`` task-space poses ``[p; log(R₀ᵀR)]`` of the configurations ``xs``."""
+    kin = problem.robot.frame_kinematics(np.atleast_2d(xs), [frame])
     p, R = kin.position[:, 0], kin.rotation[:, 0]
-    R0 = R[0]
     rv = np.array([pin.log3(R0.T @ Rt) for Rt in R])
-    return np.hstack([p, rv]), R0
+    return np.hstack([p, rv])
 
 
-def _pose_vector(p: Array, R: Array, R0: Array) -> Array:
-    return np.concatenate([np.asarray(p, float), pin.log3(R0.T @ np.asarray(R, float))])
+def _start(problem: MotionProblem, frame: str) -> tuple[Array, Array]:
+    """The scene's start pose ``(6,)`` (rotation vector 0) and its rotation ``R₀``."""
+    _, R0 = problem.robot.frame_pose(problem.x0, frame)
+    return _tool_poses(problem, frame, problem.x0, R0)[0], np.asarray(R0, dtype=float)
+
+
+def _pose_vector(p: Array, R: Array | None, R0: Array) -> Array:
+    """``[p; log(R₀ᵀR)]``, or ``p`` without a rotation."""
+    p = np.asarray(p, dtype=float)
+    if R is None:
+        return p
+    return np.concatenate([p, pin.log3(R0.T @ np.asarray(R, dtype=float))])
 
 
 def track(problem: MotionProblem, frame: str, poses: Array, R0: Array) -> Array:
-    """``(T, n)`` joint path tracking task-space ``poses`` ``(T+1, 6)`` (row 0 = start) by IK."""
+    """``(T, n)`` joint path tracking task-space ``poses`` ``(T+1, 6)`` (row 0 = start) by IK;
+    ``(T+1, 3)`` positions: position-only IK."""
     x = problem.x0.copy()
     out = np.empty((problem.T, problem.n))
     for t in range(1, problem.T + 1):
-        R = R0 @ pin.exp3(poses[t, 3:])
+        R = R0 @ pin.exp3(poses[t, 3:]) if poses.shape[1] == 6 else None
         x = solve_ik(problem.robot, frame, poses[t, :3], R, x0=x, rest=problem.x0).x
         out[t - 1] = x
     return out
 
 
 def _training(
-    problem: MotionProblem, frame: str, train: Sequence[Demonstration]
-) -> tuple[Array, Array]:
+    problem: MotionProblem, frame: str, train: Sequence[Demonstration], dims: int
+) -> Array:
+    """``(D, T+1, dims)`` the training demonstrations' tool poses from their own starts, each
+    rotation relative to its start's."""
     if not train:
         raise IkktError("movement-primitive baselines need at least one training demonstration")
-    poses = [_tool_poses(problem, frame, d.x) for d in train]
-    return np.stack([p for p, _ in poses]), poses[0][1]
+    out = []
+    for d in train:
+        x, prefix, _ = d.check(problem)  # the robot's joint order; the demonstration's start
+        xs = np.vstack([prefix[-1], x])
+        _, R0 = problem.robot.frame_pose(xs[0], frame)
+        out.append(_tool_poses(problem, frame, xs, np.asarray(R0, dtype=float))[:, :dims])
+    return np.stack(out)
+
+
+def _conditions(
+    problem: MotionProblem, keyframes: Keyframes, y: Mapping[str, Array], R0: Array
+) -> list[tuple[int, Array]]:
+    """The scene's keyframes as ``(t, pose)``: 6-D when every keyframe has a rotation, else
+    positions only (3-D)."""
+    kfs = list(keyframes(problem, y))
+    ts = [int(t) for t, _, _ in kfs]
+    if not kfs or ts != sorted(set(ts)) or ts[0] < 1 or ts[-1] > problem.T:
+        raise IkktError(f"keyframe times must increase within 1..T = {problem.T}, got {ts}")
+    full = all(R is not None for _, _, R in kfs)
+    return [(int(t), _pose_vector(p, R if full else None, R0)) for t, p, R in kfs]
 
 
 def promp_predictor(
@@ -119,17 +160,18 @@ def promp_predictor(
     def predict(
         problem: MotionProblem, train: Sequence[Demonstration], y: Mapping[str, Array]
     ) -> Array:
-        Ys, R0 = _training(problem, frame, train)
+        start, R0 = _start(problem, frame)
+        cond = _conditions(problem, keyframes, y, R0)
+        dims = cond[0][1].size
+        Ys = _training(problem, frame, train, dims)
         ts = np.linspace(0.0, 1.0, problem.T + 1)
-        promp = ProMP(n_dims=6, n_weights_per_dim=PROMP_WEIGHTS)
+        promp = ProMP(n_dims=dims, n_weights_per_dim=PROMP_WEIGHTS)
         promp.imitate(np.tile(ts, (len(Ys), 1)), Ys)
         promp.weight_cov = promp.weight_cov + PROMP_PRIOR * np.eye(promp.n_weights)
-        start = _tool_poses(problem, frame, problem.x0[None, :])[0][0]
-        cond = [(0.0, start)] + [
-            (t / problem.T, _pose_vector(p, R, R0)) for t, p, R in keyframes(problem, y)
-        ]
-        for t, pose in cond:
-            promp = promp.condition_position(pose, y_cov=1e-10 * np.eye(6), t=t, t_max=1.0)
+        for t, pose in [(0, start[:dims]), *cond]:
+            promp = promp.condition_position(
+                pose, y_cov=1e-10 * np.eye(dims), t=t / problem.T, t_max=1.0
+            )
         return track(problem, frame, promp.mean_trajectory(ts), R0)
 
     return predict
@@ -146,34 +188,47 @@ def dmp_predictor(
     why = unavailable()
     if why is not None:
         raise IkktError(why)
-    from movement_primitives.dmp import DMPWithFinalVelocity
 
     def predict(
         problem: MotionProblem, train: Sequence[Demonstration], y: Mapping[str, Array]
     ) -> Array:
-        Ys, R0 = _training(problem, frame, train)
-        tau = problem.tau
-        poses = np.empty((problem.T + 1, 6))
-        poses[0] = _tool_poses(problem, frame, problem.x0[None, :])[0][0]
+        start, R0 = _start(problem, frame)
+        cond = _conditions(problem, keyframes, y, R0)
+        dims = cond[0][1].size
+        Ys = _training(problem, frame, train, dims)
+        T = problem.T
+        if cond[-1][0] < T:  # after the last keyframe: the demonstrations' mean remaining move
+            t_last, last = cond[-1]
+            cond.append((T, last + np.mean(Ys[:, T] - Ys[:, t_last], axis=0)))
+        poses = np.empty((T + 1, dims))
+        poses[0] = start[:dims]
         t0 = 0
-        for t1, p, R in keyframes(problem, y):
-            seg = Ys[:, t0 : t1 + 1]
-            dmp = DMPWithFinalVelocity(
-                n_dims=6, execution_time=(t1 - t0) * tau, dt=tau, n_weights_per_dim=DMP_WEIGHTS
-            )
-            weights = []
-            for Y in seg:
-                dmp.imitate(np.arange(t1 - t0 + 1) * tau, Y)
-                weights.append(dmp.get_weights().copy())
-            dmp.set_weights(np.mean(weights, axis=0))
-            goal_v = np.mean((seg[:, -1] - seg[:, -2]) / tau, axis=0)
-            dmp.configure(start_y=poses[t0], goal_y=_pose_vector(p, R, R0), goal_yd=goal_v)
-            _, out = dmp.open_loop()
-            poses[t0 + 1 : t1 + 1] = _steps(out, t1 - t0)
+        for t1, goal in cond:
+            poses[t0 + 1 : t1 + 1] = _segment(Ys[:, t0 : t1 + 1], poses[t0], goal, problem.tau)
             t0 = t1
         return track(problem, frame, poses, R0)
 
     return predict
+
+
+def _segment(seg: Array, start: Array, goal: Array, tau: float) -> Array:
+    """Rows 1..k of one DMP from ``start`` to ``goal`` over the training segments ``seg``
+    ``(D, k+1, dims)``: their mean forcing weights, ending with their mean velocity."""
+    from movement_primitives.dmp import DMPWithFinalVelocity
+
+    k, dims = seg.shape[1] - 1, seg.shape[2]
+    dmp = DMPWithFinalVelocity(
+        n_dims=dims, execution_time=k * tau, dt=tau, n_weights_per_dim=DMP_WEIGHTS
+    )
+    weights = []
+    for Y in seg:
+        dmp.imitate(np.arange(k + 1) * tau, Y)
+        weights.append(dmp.get_weights().copy())
+    dmp.set_weights(np.mean(weights, axis=0))
+    goal_v = np.mean((seg[:, -1] - seg[:, -2]) / tau, axis=0)
+    dmp.configure(start_y=start, goal_y=goal, goal_yd=goal_v)
+    _, out = dmp.open_loop()
+    return _steps(out, k)
 
 
 def _steps(out: Any, k: int) -> Array:
@@ -182,3 +237,76 @@ def _steps(out: Any, k: int) -> Array:
     if arr.shape[0] < k + 1:  # the last step can be dropped by floating-point time
         arr = np.vstack([arr, np.repeat(arr[-1:], k + 1 - arr.shape[0], axis=0)])
     return arr[1 : k + 1]
+
+
+def task_keyframes(problem: MotionProblem, frame: str) -> Keyframes | None:
+    """A task's own keyframes of ``frame``, for users' tasks (``ikkt evaluate``).
+
+    The keyframes are the targets the scene gives the tool: every :class:`FramePosition` cost
+    or equality on ``frame`` (at its origin, no ``offset``) whose target is read from the
+    scene ``y``, at the first and last step of each run of its times. A
+    :class:`FrameOrientation` cost or equality on ``frame`` at such a step adds that target
+    rotation (constant or read from ``y``). With a rotation at every keyframe the baselines
+    work in the 6-D pose, else in the 3-D position. Only the held-out scene's parameters are
+    read, never its demonstration. ``None``: the task has no such target.
+    """
+    where: dict[int, Target] = {}
+    turns: dict[int, Target] = {}
+    for term in problem.terms:
+        f = term.feature
+        if term.kind == "ineq" or getattr(f, "frame", None) != frame:
+            continue
+        if isinstance(f, FramePosition) and f.offset is None and f.target.name is not None:
+            for t in _run_ends(term.times):
+                where.setdefault(t, f.target)
+        elif isinstance(f, FrameOrientation):
+            for t in term.times:
+                turns.setdefault(int(t), f.target)
+    if not where:
+        return None
+    times = sorted(where)
+
+    def keyframes(pb: MotionProblem, y: Mapping[str, Array]) -> list[tuple[int, Array, Any]]:
+        return [
+            (t, _value(where[t], y), _value(turns[t], y) if t in turns else None) for t in times
+        ]
+
+    return keyframes
+
+
+def _run_ends(times: NDArray[np.intp]) -> list[int]:
+    """The first and last step of each run of consecutive steps in ``times``."""
+    ts = [int(t) for t in times]
+    ends = set()
+    for i, t in enumerate(ts):
+        if i == 0 or ts[i - 1] != t - 1:
+            ends.add(t)
+        if i == len(ts) - 1 or ts[i + 1] != t + 1:
+            ends.add(t)
+    return sorted(ends)
+
+
+def _value(target: Target, y: Mapping[str, Array]) -> Array:
+    """The target's value in scene ``y`` (an environment value checked as the feature reads it)."""
+    if target.name is None:
+        assert target.const is not None
+        return target.const
+    value = np.asarray(y[target.name], dtype=float)
+    return value if target.check is None else target.check(value, target.what)
+
+
+def task_predictors(
+    problem: MotionProblem, frame: str
+) -> tuple[dict[str, Predictor], dict[str, str]]:
+    """``{"promp": ..., "dmp": ...}`` conditioned on :func:`task_keyframes`, and why a method
+    is skipped (``movement_primitives`` missing, or no target of ``frame`` in the task)."""
+    why = unavailable()
+    kfs = task_keyframes(problem, frame)
+    if why is None and kfs is None:
+        why = (
+            f"the task gives the tool frame {frame} no target from the scene (a FramePosition "
+            "cost or equality on it with an environment target) to condition them on"
+        )
+    if why is not None or kfs is None:
+        return {}, {"promp": why or "", "dmp": why or ""}
+    return {"promp": promp_predictor(frame, kfs), "dmp": dmp_predictor(frame, kfs)}, {}
