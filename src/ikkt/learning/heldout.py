@@ -476,9 +476,13 @@ def cross_validate(
     measures: MeasureFn | None = None,
     cache: dict[Any, Solution] | None = None,
     thetas: Mapping[str, Theta | Sequence[Theta]] | None = None,
+    predictors: Mapping[str, Predictor] | None = None,
 ) -> HeldoutReport:
     """Leave-one-scene-out: learn from all demonstrations but one, evaluate on that one
-    (``thetas``: fixed θ baselines, as :func:`evaluate_generalisation` takes them).
+    (``thetas``: fixed θ baselines; ``predictors``: ``(problem, train, y) → (T, n)`` motions
+    such as movement primitives, given the fold's training demonstrations and the left-out
+    scene ``y``; both as :func:`evaluate_generalisation` takes them: a predictor that raises
+    or returns a bad motion is that method's failure in that fold).
 
     Returns:
         A :class:`HeldoutReport` whose rows carry ``"fold"`` (the index of the left-out
@@ -525,6 +529,7 @@ def cross_validate(
             frame=frame,
             learners=learners,
             thetas=thetas,
+            predictors=predictors,
             solve=solve,
             success=success,
             measures=measures,
