@@ -76,3 +76,19 @@ def test_a_tie_with_uniform_is_no_better() -> None:
     assert "no better than uniform θ" in _verdict(rows, aggregate_rows(rows))
     rows = _rows("robust", [0.1, 0.2, 0.3]) + _rows("uniform", [1.0, 2.0, 3.0])
     assert "10× closer than uniform θ (2 mm)" in _verdict(rows, aggregate_rows(rows))
+
+
+def test_the_verdict_compares_with_the_movement_primitives() -> None:
+    """ProMP and DMP rows are baselines of the verdict; a failed fold of one is left out of
+    its comparison, and a method with no rows is not compared."""
+    rows = _rows("robust", [0.1, 0.2, 0.3]) + _rows("promp", [2.0, None, 4.0])
+    text = _verdict(rows, aggregate_rows(rows))
+    assert "15× closer than ProMP (3 mm over the 2 scenes both ran; 0.2 mm there)" in text
+    assert "DMP" not in text
+
+
+def test_a_baseline_at_zero_distance_is_no_division_by_zero() -> None:
+    """Uniform θ reproducing the held-out motions exactly (the demonstrator's θ was uniform):
+    'farther than' (it raised ZeroDivisionError)."""
+    rows = _rows("robust", [0.1, 0.2]) + _rows("uniform", [0.0, 0.0])
+    assert "farther than uniform θ (0 mm)" in _verdict(rows, aggregate_rows(rows))

@@ -157,7 +157,7 @@ def test_cli_simulates_padded_recordings_and_learn_fits_their_timing(
     report = json.loads(capsys.readouterr().out)
     assert code == 0 and report["folds"] == 3 and report["frame"] == "panda_hand_tcp"
     agg = report["aggregate"]
-    assert set(agg) == {"robust", "plain", "uniform", "random"}
+    assert set(agg) == {"robust", "plain", "uniform", "random", "promp", "dmp"}
     assert len([r for r in report["heldout"] if r["method"] == "robust"]) == 3
     robust = agg["robust"]["rms_task_mean"]
     assert (

@@ -7,7 +7,12 @@ the mean weight, ``LearnedModel.theta_for``), from the left-out demonstration's 
 prefix: the scene's ``x0``, as ``ikkt plan --scene``) — and compare the plan with the
 demonstration: the RMS joint distance [rad] and the RMS distance of the tool frame [mm] over
 the horizon, and whether the plan meets the scene's constraints. The same for the baselines a
-learned θ has to beat: uniform θ and random θ (Dirichlet draws; their median and best draw).
+learned θ has to beat: uniform θ and random θ (Dirichlet draws; their median and best draw),
+and the movement primitives a user would pick instead of a cost, ProMP and DMP
+(:func:`ikkt.experiments.primitives.task_predictors`: learned from the fold's training
+demonstrations, conditioned on the left-out scene's start and the task's own tool-frame
+targets; ``--no-primitives`` leaves them out; without ``movement-primitives``, or without a
+target to condition on, they are skipped by name with the reason).
 :func:`ikkt.learning.heldout.cross_validate` does the work; the paper's experiments use the
 same tables (``ikkt reproduce ... --json``).
 
@@ -31,6 +36,7 @@ import numpy as np
 from ikkt.errors import InvalidInputError
 from ikkt.learning.heldout import (
     Learner,
+    Predictor,
     cross_validate,
     dirichlet_thetas,
     kkt_learner,
@@ -38,6 +44,7 @@ from ikkt.learning.heldout import (
 )
 from ikkt.learning.heldout_stats import format_aggregate
 from ikkt.learning.robust import RobustOptions, robust_learner
+from ikkt.problem import MotionProblem
 from ikkt.task import Task, load_task
 
 from .args import nonnegative_int
@@ -81,16 +88,29 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
     thetas: dict[str, Any] = {"uniform": uniform_theta(pb)}
     if args.draws > 0:
         thetas["random"] = dirichlet_thetas(pb, args.draws, seed=args.seed)
-    report = cross_validate(pb, demos, frame=frame, learners=learners, thetas=thetas)
-    payload = {"frame": frame, "folds": len(demos), **report.to_json()}
+    predictors, skipped = ({}, {}) if args.no_primitives else _primitives(pb, frame)
+    report = cross_validate(
+        pb, demos, frame=frame, learners=learners, thetas=thetas, predictors=predictors
+    )
+    payload = {"frame": frame, "folds": len(demos), **report.to_json(), "skipped": skipped}
     text = (
         f"leave-one-out over {len(demos)} demonstrations (plans of each left-out scene against "
         f"its demonstration; tool frame {frame}):\n" + format_aggregate(report.aggregate)
     )
+    for why in sorted(set(skipped.values())):
+        names = ", ".join(m for m, w in skipped.items() if w == why)
+        text += f"\n{names}: skipped: {why}"
     verdict = _verdict(report.rows, report.aggregate)
     if verdict:
         text += "\n" + verdict
     return 0, payload, text
+
+
+def _primitives(pb: MotionProblem, frame: str) -> tuple[dict[str, Predictor], dict[str, str]]:
+    """ProMP and DMP on the task's own keyframes, or why each is skipped."""
+    from ikkt.experiments.primitives import task_predictors
+
+    return task_predictors(pb, frame)
 
 
 def evaluate_learners(task: Task, timing: str) -> dict[str, Learner]:
@@ -120,6 +140,8 @@ def _verdict(rows: Sequence[Mapping[str, Any]], aggregate: Mapping[str, Any]) ->
     base = {
         "uniform θ": _distances(rows, "uniform"),
         "random θ (median draw)": _distances(rows, "random", draw),
+        "ProMP": _distances(rows, "promp"),
+        "DMP": _distances(rows, "dmp"),
     }
     lines = []
     for method in ("robust", "plain"):
@@ -164,17 +186,20 @@ def _against(mine: Mapping[Any, float], name: str, base: Mapping[Any, float | No
     m, v = float(np.mean(a)), float(np.mean(b))
     if abs(v - m) <= TIE * max(m, v) or abs(v - m) <= spread:
         return f"no better than {name} ({v:.3g} mm{over}: within 5 % or the spread over folds)"
-    if m <= 0:
-        return None
-    how = f"{v / m:.3g}× closer than" if v > m else f"{m / v:.3g}× farther than"
     mine_mm = f"; {m:.3g} mm there" if over else ""
+    if m <= 0:
+        return f"closer than {name} ({v:.3g} mm{over}{mine_mm})"
+    if v <= 0:  # the baseline reproduces the held-out motions exactly
+        return f"farther than {name} ({v:.3g} mm{over}{mine_mm})"
+    how = f"{v / m:.3g}× closer than" if v > m else f"{m / v:.3g}× farther than"
     return f"{how} {name} ({v:.3g} mm{over}{mine_mm})"
 
 
 def register(sub: Any) -> None:
     p = sub.add_parser(
         "evaluate",
-        help="leave-one-out: learned θ against uniform and random θ on your held-out scenes",
+        help="leave-one-out: learned θ against uniform and random θ and movement primitives on "
+        "your held-out scenes",
     )
     p.add_argument("task", metavar="TASK", help="the task file (TOML) the demonstrations are of")
     p.add_argument("demos", nargs="+", metavar="DEMO", help="demonstration files (.npz), ≥ 2")
@@ -188,6 +213,11 @@ def register(sub: Any) -> None:
         choices=["fit", "onset", "import"],
         default="fit",
         help="the robust learner's RobustOptions.timing (as ikkt learn --timing)",
+    )
+    p.add_argument(
+        "--no-primitives",
+        action="store_true",
+        help="leave out the ProMP and DMP baselines (movement primitives)",
     )
     add_json(p)
     p.set_defaults(func=command(_evaluate))
