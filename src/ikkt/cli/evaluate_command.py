@@ -131,10 +131,10 @@ TIE = 0.05
 
 
 def _verdict(rows: Sequence[Mapping[str, Any]], aggregate: Mapping[str, Any]) -> str:
-    """A line per learner: its mean tool distance against the baselines' (the random θ's
-    median draw, as in the table), each over the scenes where both ran; within 5 % or within
-    the spread over the folds (one standard error of the paired difference) it is no better
-    than the baseline."""
+    """A line per learner: its mean tool distance against the baselines' (uniform θ, the random
+    θ's median draw as in the table, ProMP and DMP), each over the scenes where both ran;
+    within 5 % or within the spread over the folds (one standard error of the paired
+    difference) it is no better than the baseline."""
     rand = aggregate.get("random")
     draw = rand["median"]["draw"] if rand is not None and "draws" in rand else None
     base = {
