@@ -75,6 +75,7 @@ def test_evaluate_writes_the_plans_of_every_scene_and_method(evaluated, capsys) 
     assert body["aggregate"] == payload["aggregate"] and body["T"] == 10
     assert [s["name"] for s in body["scenes"]] == ["a", "b", "c"]
     want = {"robust", "plain", "uniform", "random (median)", "random (best)"}
+    want |= {"promp", "dmp"} - set(payload["skipped"])  # predictors' motions too
     for i, scene in enumerate(body["scenes"]):
         assert scene["fold"] == i and set(scene["plans"]) == want
         assert np.shape(scene["demo"]["x"]) == (10, 7) and np.shape(scene["demo"]["tool"]) == (

@@ -64,7 +64,7 @@ def test_tutorial_runs_and_its_results_hold(tmp_path: Path) -> None:
     plans = json.loads((tmp_path / "eval_plans.json").read_text())
     assert plans["format"] == "ikkt-evaluation" and len(plans["scenes"]) == 4
     assert set(plans["scenes"][0]["plans"]) == {
-        "robust", "plain", "uniform", "random (median)", "random (best)"
+        "robust", "plain", "uniform", "random (median)", "random (best)", "promp", "dmp"
     }  # fmt: skip
 
     truth = json.loads((tmp_path / "recordings" / "simulation.json").read_text())

@@ -50,8 +50,8 @@ def table(aggregate: Mapping[str, Mapping[str, Any]]) -> str:
 def table_note(aggregate: Mapping[str, Mapping[str, Any]]) -> str:
     """What the "feasible" column and the random θ rows of ``ikkt evaluate``'s table are."""
     note = (
-        "feasible: plans that converged and meet every constraint within 1e-4 (no task goal: "
-        "uniform and random θ meet it too; the distances are the measure)"
+        "feasible: motions that meet every constraint within 1e-4, planned ones converged (no "
+        "task goal: uniform and random θ meet it too; the distances are the measure)"
     )
     rand = aggregate.get("random")
     if rand is not None and "draws" in rand:

@@ -508,39 +508,8 @@ def _add_fold(out: HeldoutReport, rep: HeldoutReport, i: int) -> None:
             mine[f"{m}/{i}"] = v
 
 
-def cross_validate(
-    problem: MotionProblem,
-    demos: Sequence[Demonstration],
-    *,
-    frame: str,
-    learners: Mapping[str, Learner],
-    solve: SolveFn | None = None,
-    success: SuccessFn | None = None,
-    measures: MeasureFn | None = None,
-    cache: dict[Any, Solution] | None = None,
-    thetas: Mapping[str, Theta | Sequence[Theta]] | None = None,
-) -> HeldoutReport:
-    """Leave-one-scene-out: learn from all demonstrations but one, evaluate on that one
-    (``thetas``: fixed θ baselines, as :func:`evaluate_generalisation` takes them).
-
-    A demonstration that violates the problem's constraints (learned anyway, with a
-    learner's ``constraint_violations='report'``) is warned about once for all folds: one
-    line per violated term, with the number of folds, the range of the violations and the
-    demonstrations (:func:`ikkt.learning.heldout_notes.violation_summary`), not once per
-    fold and learner.
-
-    Returns:
-        A :class:`HeldoutReport` whose rows carry ``"fold"`` (the index of the left-out
-        demonstration) and whose aggregate is over all folds; ``thetas``, ``failed``,
-        ``fits``, ``seconds`` and ``motions`` are keyed ``"<method>/<fold>"``.
-
-    Raises:
-        InvalidInputError: fewer than two demonstrations, or two that are the same (same
-            ``x`` and scene ``y``).
-        DemonstrationError: a demonstration that does not fit the problem (another ``T``,
-            time step, joints or scene), named, before any fold runs.
-        LearningError: no demonstrations.
-    """
+def _checked_demos(problem: MotionProblem, demos: Sequence[Demonstration]) -> list[Demonstration]:
+    """:func:`cross_validate`'s demonstrations, each checked against the problem up front."""
     demos = demonstrations(demos)
     if len(demos) < 2:
         raise InvalidInputError(
@@ -564,6 +533,47 @@ def cross_validate(
             "are the same demonstration (same x and scene): its folds would train on the scene "
             "they test; pass each demonstration once"
         )
+    return demos
+
+
+def cross_validate(
+    problem: MotionProblem,
+    demos: Sequence[Demonstration],
+    *,
+    frame: str,
+    learners: Mapping[str, Learner],
+    solve: SolveFn | None = None,
+    success: SuccessFn | None = None,
+    measures: MeasureFn | None = None,
+    cache: dict[Any, Solution] | None = None,
+    thetas: Mapping[str, Theta | Sequence[Theta]] | None = None,
+    predictors: Mapping[str, Predictor] | None = None,
+) -> HeldoutReport:
+    """Leave-one-scene-out: learn from all demonstrations but one, evaluate on that one
+    (``thetas``: fixed θ baselines; ``predictors``: ``(problem, train, y) → (T, n)`` motions
+    such as movement primitives, given the fold's training demonstrations and the left-out
+    scene ``y``; both as :func:`evaluate_generalisation` takes them: a predictor that raises
+    or returns a bad motion is that method's failure in that fold).
+
+    A demonstration that violates the problem's constraints (learned anyway, with a
+    learner's ``constraint_violations='report'``) is warned about once for all folds: one
+    line per violated term, with the number of folds, the range of the violations and the
+    demonstrations (:func:`ikkt.learning.heldout_notes.violation_summary`), not once per
+    fold and learner.
+
+    Returns:
+        A :class:`HeldoutReport` whose rows carry ``"fold"`` (the index of the left-out
+        demonstration) and whose aggregate is over all folds; ``thetas``, ``failed``,
+        ``fits``, ``seconds`` and ``motions`` are keyed ``"<method>/<fold>"``.
+
+    Raises:
+        InvalidInputError: fewer than two demonstrations, or two that are the same (same
+            ``x`` and scene ``y``).
+        DemonstrationError: a demonstration that does not fit the problem (another ``T``,
+            time step, joints or scene), named, before any fold runs.
+        LearningError: no demonstrations.
+    """
+    demos = _checked_demos(problem, demos)
     out = HeldoutReport(rows=[], aggregate={})
     violations: list[list[ViolationNote]] = []  # said once for all folds (heldout_notes)
     for i, left_out in enumerate(progress.track(demos, "cross-validation folds", unit="fold")):
@@ -576,6 +586,7 @@ def cross_validate(
                 frame=frame,
                 learners=learners,
                 thetas=thetas,
+                predictors=predictors,
                 solve=solve,
                 success=success,
                 measures=measures,
