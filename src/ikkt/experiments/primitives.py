@@ -7,13 +7,36 @@ demonstrations' tool poses, conditioned on the held-out scene's start (the pose 
 ``t = 0``) and its task keyframes (e.g. the contact pose at ``C`` and the goal pose at ``T``,
 given by the experiment; for a user's task, :func:`task_keyframes` reads them from the task's
 own tool-frame targets), then tracked by damped least-squares inverse kinematics
-(:func:`ikkt.experiments.teacher.solve_ik`, warm-started step by step, null-space pull to
-``x0``). Keyframes without a rotation (a position-only target) make both baselines work in
-the tool's **position** alone (3-D, position-only IK): a 6-D pose there would condition on a
-rotation no target gave, and a 5-joint arm's IK misses poses it cannot reach. The training
-demonstrations' poses are taken from their own starts, each rotation relative to its start's.
-They know no constraints; :func:`ikkt.evaluate_generalisation` reports where their
-motions violate the scene's.
+(:func:`ikkt.experiments.teacher.solve_ik`, warm-started step by step). Keyframes without a
+rotation (a position-only target) make both baselines work in the tool's **position** alone
+(3-D, position-only IK): a 6-D pose there would condition on a rotation no target gave, and a
+5-joint arm's IK misses poses it cannot reach. The training demonstrations' poses are taken
+from their own starts, each rotation relative to its start's.
+
+What the IK does with the joints the tracked path leaves free:
+
+* **6-D** (a pose path): only a redundant arm's self-motion is free; it is pulled towards
+  ``x0`` in the null space (``solve_ik``'s default ``rest_gain`` 0.05, stopping once the
+  pose is reached).
+* **3-D** (a position path): the tool's orientation is free too, and pulled towards ``x0``
+  it stayed as at the start while the demonstrations turn it (the tutorial's wipe: 35° of
+  tilt, 0.35 rad RMS from the held-out motions). A user of movement primitives keeps the
+  demonstrated posture: each step takes the configuration nearest (locally) to
+  :func:`demo_posture` at that step — ``x0`` plus the training demonstrations' mean joint
+  motion from their own starts, at the same step — that reaches the position (null-space
+  pull with gain 1 iterated to convergence, ``rest_tol``). On the tutorial's wipe this gives
+  0.05 rad and 4–5° from the held-out motions; the position path, and so the task distance,
+  is the same. Measured alternatives on the same folds: a joint-space ProMP (conditioned on
+  ``x0`` and on an IK solution of each keyframe seeded from its mean there) about the same
+  (0.05 rad; 37 against 40 mm at the grid); tracking the demonstrations' mean tool rotation
+  second to the position worse (ProMP 0.06, DMP 0.09 rad). The demonstrations' posture in
+  6-D instead of ``x0`` was measured too and was farther in joint space (ProMP on the box
+  slide 0.171 → 0.181 rad, on the drawer 0.094 → 0.123 rad; the same task distance), so 6-D
+  keeps ``x0``.
+
+Only the training demonstrations and the held-out scene's parameters ``y`` and start enter a
+prediction, never the held-out demonstration's motion. They know no constraints;
+:func:`ikkt.evaluate_generalisation` reports where their motions violate the scene's.
 
 * **ProMP** (``movement_primitives.promp.ProMP``, ``PROMP_WEIGHTS`` = 5 radial basis functions
   per dimension; the package's examples use 10–50 with many demonstrations, but with two
@@ -66,6 +89,9 @@ PROMP_WEIGHTS = 5
 DMP_WEIGHTS = 10
 #: variance added to the ProMP weight covariance (task-space units, m and rad)
 PROMP_PRIOR = 1e-4
+#: position-only tracking: iterate until the null-space step towards the posture is below
+#: this [rad]
+POSTURE_TOL = 1e-6
 INSTALL_HINT = "pip install 'ikkt[baselines]' (movement-primitives and pytransform3d)"
 
 
@@ -103,16 +129,48 @@ def _pose_vector(p: Array, R: Array | None, R0: Array) -> Array:
     return np.concatenate([p, pin.log3(R0.T @ np.asarray(R, dtype=float))])
 
 
-def track(problem: MotionProblem, frame: str, poses: Array, R0: Array) -> Array:
-    """``(T, n)`` joint path tracking task-space ``poses`` ``(T+1, 6)`` (row 0 = start) by IK;
-    ``(T+1, 3)`` positions: position-only IK."""
+def track(
+    problem: MotionProblem, frame: str, poses: Array, R0: Array, posture: Array | None = None
+) -> Array:
+    """``(T, n)`` joint path tracking task-space ``poses`` ``(T+1, 6)`` (row 0 = start) by IK,
+    warm-started step by step, pulled towards ``x0`` in the null space; ``(T+1, 3)``
+    positions: position-only IK. ``posture`` ``(T+1, n)``: at each step the configuration
+    nearest (locally) ``posture[t]`` that reaches the pose (the null-space pull iterated to
+    convergence) instead."""
     x = problem.x0.copy()
     out = np.empty((problem.T, problem.n))
     for t in range(1, problem.T + 1):
         R = R0 @ pin.exp3(poses[t, 3:]) if poses.shape[1] == 6 else None
-        x = solve_ik(problem.robot, frame, poses[t, :3], R, x0=x, rest=problem.x0).x
+        if posture is None:
+            x = solve_ik(problem.robot, frame, poses[t, :3], R, x0=x, rest=problem.x0).x
+        else:
+            x = solve_ik(
+                problem.robot, frame, poses[t, :3], R, x0=x, rest=posture[t],
+                rest_gain=1.0, rest_tol=POSTURE_TOL,
+            ).x  # fmt: skip
         out[t - 1] = x
     return out
+
+
+def demo_posture(problem: MotionProblem, train: Sequence[Demonstration]) -> Array:
+    """``(T+1, n)`` the posture the training demonstrations show, from the scene's start:
+    ``x0 + mean_d (x_d(t) − x_d(0))``, each demonstration's joint motion from its own start
+    (the robot's joint order)."""
+    moves = []
+    for d in train:
+        x, prefix, _ = d.check(problem)
+        moves.append(np.vstack([prefix[-1], x]) - prefix[-1])
+    out: Array = problem.x0 + np.mean(moves, axis=0)
+    return out
+
+
+def _tracked(
+    problem: MotionProblem, frame: str, poses: Array, R0: Array, train: Sequence[Demonstration]
+) -> Array:
+    """:func:`track` of ``poses``: a 6-D pose path pulled towards ``x0``, a 3-D position path
+    towards the demonstrations' posture (:func:`demo_posture`)."""
+    posture = demo_posture(problem, train) if poses.shape[1] == 3 else None
+    return track(problem, frame, poses, R0, posture)
 
 
 def _training(
@@ -172,7 +230,7 @@ def promp_predictor(
             promp = promp.condition_position(
                 pose, y_cov=1e-10 * np.eye(dims), t=t / problem.T, t_max=1.0
             )
-        return track(problem, frame, promp.mean_trajectory(ts), R0)
+        return _tracked(problem, frame, promp.mean_trajectory(ts), R0, train)
 
     return predict
 
@@ -206,7 +264,7 @@ def dmp_predictor(
         for t1, goal in cond:
             poses[t0 + 1 : t1 + 1] = _segment(Ys[:, t0 : t1 + 1], poses[t0], goal, problem.tau)
             t0 = t1
-        return track(problem, frame, poses, R0)
+        return _tracked(problem, frame, poses, R0, train)
 
     return predict
 

@@ -85,6 +85,7 @@ def solve_ik(
     tol_position: float = 1e-6,
     tol_rotation: float = 1e-5,
     limit_margin: float = 1e-3,
+    rest_tol: float | None = None,
 ) -> IKResult:
     """Damped least-squares inverse kinematics for one frame pose.
 
@@ -105,6 +106,9 @@ def solve_ik(
         tol_position: position tolerance [m].
         tol_rotation: rotation tolerance [rad].
         limit_margin: distance [rad] kept from joint limits.
+        rest_tol: once the pose is reached, go on until the last step is below this [rad]
+            (with ``rest_gain = 1``: the configuration nearest ``rest``, locally, that
+            reaches the pose); ``None``: stop as soon as the pose is reached.
     """
     tgt_p = as_float_array(position, "IK position", (3,))
     tgt_r = None if rotation is None else as_float_array(rotation, "IK rotation", (3, 3))
@@ -115,13 +119,14 @@ def solve_ik(
     w = np.ones(3 if tgt_r is None else 6)
     if tgt_r is not None:
         w[3:] = rotation_weight
-    ep = er = np.inf
+    ep = er = step = np.inf
     it = 0
     for it in range(1, max_iterations + 1):  # noqa: B007 - reported below
         e, J = pose_error(robot, x, frame, tgt_p, tgt_r)
         ep = float(np.linalg.norm(e[:3]))
         er = float(np.linalg.norm(e[3:])) if tgt_r is not None else 0.0
-        if ep <= tol_position and er <= tol_rotation:
+        reached = ep <= tol_position and er <= tol_rotation
+        if reached and (rest_tol is None or step <= rest_tol):
             break
         Jw, ew = J * w[:, None], e * w
         A = Jw @ Jw.T + damping**2 * np.eye(Jw.shape[0])
