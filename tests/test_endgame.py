@@ -155,3 +155,24 @@ def test_endgame_converges_fast_where_costs_keep_residuals() -> None:
     assert sol.converged and sol.reason == "feasible and stationary"
     assert _endgame_steps(sol) <= 12
     assert sol.iterations <= 30
+
+
+def test_an_unreachable_target_converges_by_newton_steps_without_active_rows() -> None:
+    """A target 3 m from a Panda, no constraint active: Gauss–Newton crawls (the reach cost
+    keeps a 2 m residual; it stalled after 1600 iterations with a KKT residual of 0.9). When
+    an inner solve uses all its steps at a feasible point the endgame takes Newton steps
+    without active rows: the same notes, converged in a few more iterations."""
+    rob = ikkt.robots.panda()
+    pb = ikkt.MotionProblem(rob, T=20, tau=0.1, scaling="auto")
+    pb.add_cost(JointAcceleration(rob), "all", param="transition")
+    pb.add_cost(FramePosition(rob, "panda_hand_tcp", target="target"), "final", param="reach")
+    pb.add_ineq(JointLimits(rob), "all")
+    y = {"target": [3.0, 0.0, 0.5]}
+    on = ikkt.optimize(pb, y=y)
+    assert on.converged and on.reason == "feasible and stationary", on.reason
+    inner = ikkt.OptimizerOptions().termination.max_inner
+    assert inner < on.iterations <= inner + 20 and _endgame_steps(on) > 0
+    assert any("'reach' ends far from its target" in n and "out of reach" in n for n in on.notes)
+    term = dataclasses.replace(OFF.termination, max_iterations=2 * inner)
+    off = ikkt.optimize(pb, y=y, options=dataclasses.replace(OFF, termination=term))
+    assert not off.converged and on.cost <= off.cost  # the plain loop: still crawling

@@ -107,14 +107,16 @@ def solve_checked(
         # inexact inner solves while far from feasible (tightened as the violation shrinks)
         term = opt.termination
         inner_tol = max(term.tol_stationarity, min(term.inner_tol_max, progress.prev_violation))
+        before = state.iterations
         ev = inner_solve(state, ev, inner_tol)
+        crawled = state.iterations - before >= term.max_inner  # at its cap: not converging
         viol = ev.max_violation()
         _update_multipliers(state, ev)
         kkt_rel = ev.stationarity(state.theta, state.multipliers).relative
         _record(state, ev, outer, viol, kkt_rel)
         done = _termination(state, progress, viol, kkt_rel)
         if done is None:
-            ev, done = _try_endgame(state, progress, ev, outer, viol)
+            ev, done = _try_endgame(state, progress, ev, outer, viol, crawled)
         if done is not None:
             converged, reason = done
             break
@@ -217,14 +219,26 @@ def penalty_scale(ev: Evaluation, cost_weights: Sequence[NDArray[np.float64]]) -
 
 
 def _try_endgame(
-    state: SolverState, progress: _Progress, ev: Evaluation, outer: int, viol: float
+    state: SolverState,
+    progress: _Progress,
+    ev: Evaluation,
+    outer: int,
+    viol: float,
+    crawled: bool = False,
 ) -> tuple[Evaluation, tuple[bool, str] | None]:
     """The constrained endgame from ``ev`` when enabled and due (:mod:`ikkt.solve.endgame`);
-    the point to continue from and, if the solver should stop, ``(converged, reason)``."""
+    the point to continue from and, if the solver should stop, ``(converged, reason)``.
+
+    Due with 1 to ``max_rows`` active rows; with none only when the inner solve ``crawled``
+    (used all ``max_inner`` steps) at a feasible point: Gauss–Newton converges only linearly
+    where the costs keep large residuals (a target out of reach: thousands of steps), the
+    endgame's Newton steps, with the residuals' curvature, in a few."""
     eg = state.options.endgame
     if not eg.enabled or viol > eg.retry_shrink * progress.endgame_failed_at:
         return ev, None
-    if not 0 < active_row_count(state, ev) <= eg.max_rows:
+    rows = active_row_count(state, ev)
+    free = rows == 0 and crawled and viol <= state.options.termination.tol_violation
+    if not (0 < rows <= eg.max_rows or free):
         return ev, None
     res = run_endgame(state, ev)
     if not res.improved:

@@ -20,7 +20,9 @@ factor ``H = LLᵀ``, ``W = L⁻¹J_𝒜ᵀ``, ``w = L⁻¹∇f`` and the small 
 ``S = WᵀW = J_𝒜H⁻¹J_𝒜ᵀ``: ``S ν' = c_𝒜 − Wᵀw``, ``Δ = −L⁻ᵀ(w + Wν')``. A small
 active-set loop solves the inequality part of the QP: the most negative inequality
 multiplier leaves the working set, and a row the linearised step would violate enters it.
-``O(N·b·a)`` per step for ``a`` active rows; no ``N × N`` matrix.
+``O(N·b·a)`` per step for ``a`` active rows; no ``N × N`` matrix. With no active row (the outer
+loop asks for that only when Gauss–Newton crawls at a feasible point) the step is the Newton
+step ``Δ = −H⁻¹∇f``, or the constrained one when it would violate an inactive inequality.
 
 A step is judged by ``e = max(violation / tol_violation, KKT / tol_stationarity)``, the KKT
 residual taken with least-squares multipliers on the active rows (so ``e ≤ 1`` is the
@@ -273,7 +275,17 @@ def _step(
     masks = _masks(state, ev, mult)
     J, c, ineq, where = _rows(ev, masks)
     max_rows = state.options.endgame.max_rows
-    if J.shape[0] == 0 or J.shape[0] > max_rows:
+    if J.shape[0] == 0:  # no active rows (the outer loop asks only when Gauss–Newton crawls)
+        free = _free_step(state, ev, point.cost_gradient, mult)
+        if free is None:
+            return None
+        added = _violated(ev, masks, free)
+        if not added:
+            return free, mult, masks
+        for i, st, rw in added:  # rows the Newton step would violate: the constrained step
+            masks[i][st, rw] = True
+        J, c, ineq, where = _rows(ev, masks)
+    if J.shape[0] > max_rows:
         return None
     curved = np.concatenate([mult[i][s, r] != 0.0 for i, s, r in where])
     factor, rho = _factor(state, ev, mult, state.endgame_rho)
@@ -322,6 +334,20 @@ def _step(
     if not np.all(np.isfinite(dx)):
         return None
     return dx, _scatter(ev, where, nu), masks
+
+
+def _free_step(
+    state: SolverState, ev: Evaluation, cost_gradient: Array, mult: Multipliers
+) -> Array | None:
+    """The Newton step ``Δ = −H⁻¹∇f`` of the costs alone (no active rows), or ``None`` when
+    ``H`` does not factorise or the step is not finite."""
+    factor, rho = _factor(state, ev, mult, state.endgame_rho)
+    if factor is None:
+        return None
+    state.endgame_rho = rho
+    w = solve_banded_triangular(factor, cost_gradient)
+    dx = -solve_banded_triangular(factor, w, transpose=True)
+    return dx if np.all(np.isfinite(dx)) else None
 
 
 def _violated(ev: Evaluation, masks: Masks, dx: Array) -> list[tuple]:

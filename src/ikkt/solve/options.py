@@ -191,7 +191,10 @@ class Endgame:
     (:meth:`ikkt.features.Feature.curvature`); the multipliers come out of the step. A step is
     kept when it lowers ``max(violation/tol_violation, KKT/tol_stationarity)`` (KKT with
     least-squares multipliers) within ``patience`` steps; otherwise the solver returns to
-    the best point and the Augmented Lagrangian loop continues from it.
+    the best point and the Augmented Lagrangian loop continues from it. Without active rows
+    the endgame runs only after an inner solve that used all ``max_inner`` steps at a feasible
+    point: its steps are then Newton steps on the costs (Gauss–Newton crawls where the costs
+    keep large residuals, e.g. a target out of reach).
 
     Attributes:
         enabled: try the endgame after every multiplier update.
