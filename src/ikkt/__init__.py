@@ -60,9 +60,11 @@ if TYPE_CHECKING:
         OptimizerOptions,
         Penalty,
         Solution,
+        StartViolation,
         Termination,
         optimize,
         optimize_multistart,
+        start_violations,
     )
 
 #: public name → the submodule that defines it (imported on first use, PEP 562)
@@ -119,9 +121,11 @@ _LAZY = {
     "OptimizerOptions": "ikkt.solve",
     "Penalty": "ikkt.solve",
     "Solution": "ikkt.solve",
+    "StartViolation": "ikkt.solve",
     "Termination": "ikkt.solve",
     "optimize": "ikkt.solve",
     "optimize_multistart": "ikkt.solve",
+    "start_violations": "ikkt.solve",
 }
 
 __version__ = "0.1.0"
@@ -154,6 +158,7 @@ __all__ = [
     "RobustOptions",
     "RobustResult",
     "Solution",
+    "StartViolation",
     "Stationarity",
     "Structure",
     "TaskError",
@@ -183,6 +188,7 @@ __all__ = [
     "parallel",
     "refine_theta",
     "robots",
+    "start_violations",
 ]
 
 

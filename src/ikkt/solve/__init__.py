@@ -2,12 +2,13 @@
 
 ``augmented_lagrangian`` holds :func:`optimize` (the outer loop), ``gauss_newton`` the inner
 loop (step, line search, the state they share), ``options`` the grouped settings and
-``solution`` the result.
+``solution`` the result, ``start`` the constraints a start violates.
 """
 
 from .augmented_lagrangian import optimize, optimize_multistart, penalty_scale
 from .options import Damping, Endgame, LineSearch, OptimizerOptions, Penalty, Termination
 from .solution import Solution
+from .start import StartViolation, start_violations
 
 __all__ = [
     "Damping",
@@ -16,8 +17,10 @@ __all__ = [
     "OptimizerOptions",
     "Penalty",
     "Solution",
+    "StartViolation",
     "Termination",
     "optimize",
     "optimize_multistart",
     "penalty_scale",
+    "start_violations",
 ]

@@ -14,6 +14,7 @@ from ..errors import UnknownNameError
 from ..evaluation import Evaluation
 from ..scaling import solution_notes
 from .gauss_newton import SolverState
+from .start import StartViolation, start_notes, violations_before_start
 
 Array = NDArray[np.float64]
 V = TypeVar("V")
@@ -68,8 +69,11 @@ class Solution:
         converged: feasibility and stationarity tolerances both met.
         reason: why the solver stopped, naming violated terms when infeasible.
         seconds: wall time.
-        notes: warnings about the result (:func:`ikkt.scaling.solution_notes`): soft targets
-            missed by far, a cost dominated by one term.
+        notes: warnings about the result: a start that violates a constraint imposed from
+            ``t = 1`` (:mod:`ikkt.solve.start`), soft targets missed by far, a cost dominated
+            by one term (:func:`ikkt.scaling.solution_notes`).
+        start_violations: the constraint terms the start violates
+            (:func:`ikkt.solve.start_violations`), worst first; empty when it violates none.
         robot: the :attr:`~ikkt.Robot.identity` of the robot the problem moves (name, joints,
             model hash), so :meth:`ikkt.Demonstration.from_solution` can refuse the solution
             of another robot's problem; empty when unknown.
@@ -95,6 +99,7 @@ class Solution:
     seconds: float
     history: list[dict[str, float]] = field(default_factory=list, repr=False)
     notes: list[str] = field(default_factory=list)
+    start_violations: list[StartViolation] = field(default_factory=list)
     robot: dict[str, object] = field(default_factory=dict)
 
     def summary(self) -> str:
@@ -141,6 +146,7 @@ def make_solution(
                 f"{opt.termination.tol_stationarity:.1e}"
             )
     mult = state.multipliers
+    at_start = violations_before_start(problem, state.env, opt.termination.tol_violation)
     theta = dict(zip(problem.parameters, map(float, state.theta), strict=True))
     active = {
         te.term.name: (state.lam[te.term.name] > 0) | (te.value >= -opt.active_tol)
@@ -171,6 +177,7 @@ def make_solution(
         reason=reason,
         seconds=seconds,
         history=state.history,
-        notes=solution_notes(ev, theta),
+        notes=start_notes(problem, at_start, ev.x) + solution_notes(ev, theta),
+        start_violations=at_start,
         robot=problem.robot.identity,
     )
