@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -458,6 +458,16 @@ def _plan_output(text: str) -> str:
     return text
 
 
+def _init(path: str, pb: MotionProblem, y: dict[str, Any]) -> np.ndarray:
+    """``ikkt plan --init``: the trajectory of a demonstration or plan file (only ``x``: a
+    CSV holds no environment, the plan's ``y`` stands in); a plan's CSV starts with the
+    start ``x0`` at time 0 (``T + 1`` rows): its rows after the first."""
+    demo = Demonstration.load(path).copy(y=y)
+    if Path(path).suffix.lower() == ".csv" and demo.T == pb.T + 1 and pb.order > 0:
+        demo = demo.copy(x=demo.x[1:])
+    return demo.check(pb)[0]  # in the robot's joint order
+
+
 def _plan(args: argparse.Namespace) -> Outcome:
     refuse_overwriting_inputs(
         [("the plan file", f) for f in _plan_files(args.output)],
@@ -472,8 +482,7 @@ def _plan(args: argparse.Namespace) -> Outcome:
         if x0 is not None or prefix is not None:
             pb.set_prefix(x0=x0, prefix=prefix)
     y = task.environment(scene)
-    init = None if args.init is None else Demonstration.load(args.init, pb).x
-    sol = optimize(pb, theta, y, init=init)
+    sol = optimize(pb, theta, y, init=None if args.init is None else _init(args.init, pb, y))
     name = Path(args.output).stem
     demo = Demonstration.from_solution(pb, sol, y, name=name)
     demo.metadata["plan"] = {
@@ -485,19 +494,21 @@ def _plan(args: argparse.Namespace) -> Outcome:
         "max_violation": sol.max_violation,
         "cost": sol.cost,
         "notes": sol.notes,
+        "start_violations": [asdict(v) for v in sol.start_violations],
     }
     npz_path, csv_path = _plan_files(args.output)
     # the task the plan solved (paths relative to the plan): ikkt show draws its scene
     demo.metadata["task"] = task.to_dict(npz_path.resolve().parent)
     with all_or_nothing():
         npz = demo.save(npz_path)
-        csv = demo.to_csv(csv_path)
+        csv = demo.to_csv(csv_path, start=pb.order > 0)  # a whole motion: from x0 at t = 0
     residuals = _targets(pb, sol, y)
     payload = {"plan": str(npz), "csv": str(csv), **demo.metadata["plan"], "residuals": residuals}
     lines = [f"planned {task.name!r} from {origin} in scene {payload['scene'] or '(defaults)'}"]
     lines += [sol.summary(), f"  final x {fmt_vec(sol.x[-1])}"]
     lines += [f"  cost term {k}: largest residual {v:.3g}" for k, v in residuals.items()]
-    lines.append(f"wrote {npz} and {csv}")
+    first = " (its first row, time 0, is the start x0)" if pb.order > 0 else ""
+    lines.append(f"wrote {npz} and {csv}{first}")
     if not sol.converged:
         print(
             f"error: the solve did not converge ({sol.reason}); the plan was written to {npz} "

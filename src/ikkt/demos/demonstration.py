@@ -472,10 +472,14 @@ class Demonstration:
             demo.check(problem)
         return demo
 
-    def to_csv(self, path: str | Path, time_column: bool = True) -> Path:
-        """Write ``x`` as CSV: header row of joint names (and ``time`` [s] first when known).
+    def to_csv(self, path: str | Path, time_column: bool = True, start: bool = False) -> Path:
+        """Write ``x`` as CSV: header row of joint names (and ``time`` [s] first when known),
+        one row per configuration, ``x_t`` at time ``t·τ`` (times with 12 significant digits).
 
-        The environment and prefix are not in the CSV; use :meth:`save` to keep everything.
+        With ``start`` the first row is the start ``x_0`` (the prefix's last configuration,
+        time 0), then ``x_1..x_T``: a whole motion to play back (``ikkt plan``'s CSV);
+        :meth:`from_csv` reads every row as it is (``T + 1`` of them). The environment and
+        the prefix before ``x_0`` are not in the CSV; use :meth:`save` to keep everything.
 
         Raises:
             InvalidInputError: an ``.npz`` path (that is :meth:`save`'s format).
@@ -489,11 +493,19 @@ class Demonstration:
                 hint="write .npz with demo.save(path), or give a .csv path to to_csv",
             )
         names = list(self.joint_names or [f"q{i}" for i in range(self.n)])
-        cols = self.x
+        cols, first = self.x, 1
+        if start:
+            if self.prefix is None or not len(self.prefix):
+                raise InvalidInputError(
+                    f"{self.label}: to_csv(start=True) writes the start x_0, the prefix's last "
+                    "row, but the demonstration has no prefix"
+                )
+            cols, first = np.vstack([self.prefix[-1], self.x]), 0
+        timed = False
         if time_column and self.tau is not None:
-            names = ["time", *names]
-            cols = np.column_stack([self.tau * np.arange(1, self.T + 1), self.x])
-        return demo_io.write_csv(dest, names, cols)
+            names, timed = ["time", *names], True
+            cols = np.column_stack([self.tau * np.arange(first, self.T + 1), cols])
+        return demo_io.write_csv(dest, names, cols, time_column=timed)
 
     @classmethod
     def from_csv(

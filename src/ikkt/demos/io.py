@@ -156,8 +156,12 @@ def _load_arrays(p: Path, where: str) -> dict[str, Array]:
         ) from None
 
 
-def write_csv(path: str | Path, names: list[str], cols: Array) -> Path:
-    """Write a table with a header row of ``names`` atomically (17 significant digits)."""
+def write_csv(path: str | Path, names: list[str], cols: Array, time_column: bool = False) -> Path:
+    """Write a table with a header row of ``names`` atomically (17 significant digits; with
+    ``time_column`` the first column [s] with 12, so ``3·0.05`` reads ``0.15``)."""
     buf = io.StringIO()
-    np.savetxt(buf, cols, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+    fmt: str | list[str] = "%.17g"
+    if time_column:
+        fmt = ["%.12g"] + ["%.17g"] * (cols.shape[1] - 1)
+    np.savetxt(buf, cols, delimiter=",", header=",".join(names), comments="", fmt=fmt)
     return write_text_atomic(path, buf.getvalue())
