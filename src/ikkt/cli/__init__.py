@@ -134,7 +134,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_reach)
 
     p = sub.add_parser("robots", help="list bundled robot models (or any URDF: --urdf)")
-    p.add_argument("--frames", action="store_true", help="also list every frame name")
+    p.add_argument(
+        "--frames",
+        action="store_true",
+        help="the bundled robots: also list every frame name (--urdf always lists them)",
+    )
     p.set_defaults(func=_robots)
     workflow.extend_robots(p, _robots)
     workflow.add_commands(sub)
@@ -249,7 +253,9 @@ def _check_paths(parser: argparse.ArgumentParser, rest: Sequence[str]) -> None:
         if flag not in ("--json", "--plots"):
             continue
         if not eq:
-            value = items[i + 1] if i + 1 < len(items) else ""
+            if i + 1 == len(items):
+                parser.error(f"argument {flag}: expected a path after it")
+            value = items[i + 1]
             if value.startswith("-"):
                 continue  # a missing value: the command's parser says so
         try:

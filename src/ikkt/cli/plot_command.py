@@ -56,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
     from ikkt.experiments.figures import plot_result
 
     path = Path(args.file)
+    _not_a_motion(path)
     try:
         result = json.loads(read_text(path))
     except FileNotFoundError:
@@ -71,3 +72,22 @@ def run(args: argparse.Namespace) -> int:
     for name, f in files.items():
         print(f"{name}: {f}")
     return 0
+
+
+#: files ``ikkt plot`` does not draw, and the command that shows them
+_MOTION_FILES = {
+    ".npz": "a demonstration or plan (.npz)",
+    ".csv": "a table (.csv)",
+}
+
+
+def _not_a_motion(path: Path) -> None:
+    """Refuse a demonstration, plan or CSV motion file by its suffix, naming what ``ikkt plot``
+    takes and what shows the file instead (``ikkt show``, ``ikkt inspect``)."""
+    what = _MOTION_FILES.get(path.suffix.lower())
+    if what is not None:
+        raise InvalidInputError(
+            f"{path}: ikkt plot draws the figures of an experiment's JSON (ikkt reproduce "
+            f"... --json FILE, ikkt reach --json FILE), not {what}",
+            hint=f"to look at {path.name}: ikkt show {path} (3D viewer) or ikkt inspect {path}",
+        )

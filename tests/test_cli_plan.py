@@ -1,0 +1,120 @@
+"""``ikkt plan``'s outputs: a start inside a constraint said so, the CSV from the start x0 at
+time 0 with clean times, its CSV read back (``--init``, ``ikkt import``); small CLI messages."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ikkt
+from ikkt.cli import main
+
+TASK = """\
+name = "dodge"
+[robot]
+bundled = "panda"
+[horizon]
+duration = 0.6
+rate = 20
+[env.target]
+default = [0.45, 0.25, 0.35]
+unit = "m"
+[env.ball]
+default = [0.0, -0.5, 0.3]
+unit = "m"
+[[terms]]
+name = "transition"
+feature = "JointAcceleration"
+[[terms]]
+name = "reach"
+feature = "FramePosition"
+args = { frame = "panda_hand_tcp", target = "target" }
+times = "final"
+[[terms]]
+name = "ball"
+feature = "SphereDistance"
+kind = "ineq"
+args = { spheres = [["panda_hand_tcp", 0.05]], center = "ball", radius_b = 0.05 }
+"""
+
+
+def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, dict]:
+    code = main([*argv, "--json"])
+    return code, json.loads(capsys.readouterr().out)
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("plan")
+    (d / "task.toml").write_text(TASK)
+    rob = ikkt.robots.panda()
+    tool, _ = rob.frame_pose(rob.home, "panda_hand_tcp")
+    (d / "inside.toml").write_text(f"ball = {tool.tolist()}\n")  # the ball on the tool
+    return d
+
+
+def test_a_start_inside_an_obstacle_is_reported(folder: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    task, scene = str(folder / "task.toml"), str(folder / "inside.toml")
+    code, data = _run(capsys, "plan", task, "--env", scene, "-o", str(folder / "in"))
+    assert code == 0 and data["converged"]  # the constraints hold at t ≥ 1
+    (v,) = data["start_violations"]
+    assert (v["term"], v["kind"], v["time"], v["unit"]) == ("ball", "ineq", 0, "m")
+    assert v["violation"] == pytest.approx(0.10)
+    assert data["notes"][0].startswith("the start x0 (t=0) violates inequality term 'ball'")
+    assert main(["plan", task, "--env", scene, "-o", str(folder / "in")]) == 0
+    assert "note: the start x0 (t=0) violates inequality term 'ball' by 0.1 m" in (
+        capsys.readouterr().out
+    )
+    code, data = _run(capsys, "plan", task, "-o", str(folder / "clear"))
+    assert code == 0 and data["start_violations"] == [] and data["notes"] == []
+
+
+def test_the_plan_csv_starts_at_x0_at_time_0_with_clean_times(folder: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    assert main(["plan", str(folder / "task.toml"), "-o", str(folder / "p")]) == 0
+    out = capsys.readouterr().out
+    assert "(its first row, time 0, is the start x0)" in out
+    plan = ikkt.Demonstration.load(folder / "p.npz")
+    lines = (folder / "p.csv").read_text().splitlines()
+    assert lines[0].split(",") == ["time", *plan.joint_names]
+    assert len(lines) == 1 + 1 + plan.T  # header, x0, x_1..x_T
+    times = [row.split(",")[0] for row in lines[1:]]
+    assert times[:4] == ["0", "0.05", "0.1", "0.15"] and times[-1] == "0.6"
+    table = np.loadtxt(folder / "p.csv", delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(table[0, 1:], plan.prefix[-1])
+    np.testing.assert_array_equal(table[1:, 1:], plan.x)
+
+
+def test_the_plan_csv_is_read_back(folder: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    task = str(folder / "task.toml")
+    assert main(["plan", task, "-o", str(folder / "q")]) == 0
+    capsys.readouterr()
+    # --init takes the CSV's rows after x0 (it failed on a CSV before: no environment in it)
+    code, data = _run(capsys, "plan", task, "--init", str(folder / "q.csv"), "-o", str(folder / "r"))
+    assert code == 0 and data["converged"]
+    np.testing.assert_allclose(
+        ikkt.Demonstration.load(folder / "r.npz").x, ikkt.Demonstration.load(folder / "q.npz").x,
+        atol=1e-6,
+    )  # fmt: skip
+    imported = str(folder / "imported.npz")
+    assert main(["import", str(folder / "q.csv"), "--task", task, "-o", imported]) == 0
+    capsys.readouterr()
+    demo = ikkt.Demonstration.load(imported)
+    np.testing.assert_allclose(demo.x, ikkt.Demonstration.load(folder / "q.npz").x, atol=1e-6)
+
+
+def test_plot_refuses_a_motion_file_naming_what_shows_it(folder: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    (folder / "m.npz").write_bytes(b"PK\x03\x04\xa9 not json")
+    assert main(["plot", str(folder / "m.npz")]) != 0
+    err = capsys.readouterr().err
+    assert "ikkt plot draws the figures of an experiment's JSON" in err
+    assert "ikkt show" in err and "decode" not in err
+
+
+def test_json_without_a_path_says_a_path_is_expected(capsys) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(SystemExit) as exc:
+        main(["show", "--json"])
+    assert exc.value.code == 2
+    assert "argument --json: expected a path after it" in capsys.readouterr().err
