@@ -92,7 +92,9 @@ def test_the_plan_csv_is_read_back(folder: Path, capsys) -> None:  # type: ignor
     assert main(["plan", task, "-o", str(folder / "q")]) == 0
     capsys.readouterr()
     # --init takes the CSV's rows after x0 (it failed on a CSV before: no environment in it)
-    code, data = _run(capsys, "plan", task, "--init", str(folder / "q.csv"), "-o", str(folder / "r"))
+    code, data = _run(
+        capsys, "plan", task, "--init", str(folder / "q.csv"), "-o", str(folder / "r")
+    )
     assert code == 0 and data["converged"]
     np.testing.assert_allclose(
         ikkt.Demonstration.load(folder / "r.npz").x, ikkt.Demonstration.load(folder / "q.npz").x,
