@@ -357,7 +357,13 @@ def _bad(kind: str) -> tuple[bytes, list[str], dict]:
             ["line 4", repr(J[2])],
             {"empty_cells": "error"},
         ),
-        "text_cell": (text([*L[:2], with_cell(2, 5, "oops"), *L[3:]]), ["line 3", repr(J[4])], {}),
+        # a joint column used (the robot's) with a text cell; without robot= or joints= it is
+        # left out with a warning (test_import_audit.py)
+        "text_cell": (
+            text([*L[:2], with_cell(2, 5, "oops"), *L[3:]]),
+            ["line 3", repr(J[4]), "'oops' is not a number"],
+            {"robot": True},
+        ),
         "time_backwards": (text([L[0], L[1], L[3], L[2], *L[4:]]), ["backwards", "line 4"], {}),
         "same_time": (text([*L[:3], with_cell(3, 0, cells(2)[0]), *L[4:]]), ["same time"], {}),
         "short_row": (text([*L[:3], ",".join(cells(3)[:-1]), *L[4:]]), ["line 4 has 7"], {}),

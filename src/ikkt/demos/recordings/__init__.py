@@ -24,7 +24,7 @@ from ._bag import BAG_SUFFIXES, read_bag
 from ._base import Recording, RecordingError, degrees_error
 from ._clock import time_model, timing_note
 from ._convert import interpolation_matrix, to_demonstration
-from ._csv import read_csv, time_column_unit
+from ._csv import fitting_time_unit, read_csv, time_column_unit
 from ._rest import noise_sigma
 from ._split import MIN_REST_S, Motion, find_motions, split_motions
 
@@ -36,6 +36,7 @@ __all__ = [
     "RecordingError",
     "degrees_error",
     "find_motions",
+    "fitting_time_unit",
     "interpolation_matrix",
     "noise_sigma",
     "read_bag",

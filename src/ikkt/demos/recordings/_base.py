@@ -323,9 +323,10 @@ def without_empty_rows(
     first = ", ".join(label(rows[i]) for i in np.flatnonzero(gone)[:5])
     more = ", ..." if np.count_nonzero(gone) > 5 else ""
     keep = ~gone
+    where = ", ".join(repr(c) for c, e in zip(used, empty.T, strict=True) if np.any(e))
     note = (
         f"{src}: left out {np.count_nonzero(gone)} of {gone.size} sample(s) with an empty or NaN "
-        f"joint value ({first}{more}): samples the recorder did not record (a row of "
-        "another topic, a missed value)"
+        f"joint value (of {where}: {first}{more}): samples the recorder did not record (a row "
+        "of another topic, a missed value)"
     )
     return t[keep], q[keep], [v for v, k in zip(rows, keep, strict=True) if k], note

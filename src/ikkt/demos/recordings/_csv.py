@@ -49,9 +49,13 @@ from ._base import prismatic_mask as _prismatic_mask
 from ._rostopic import joint_state_table
 from ._table import (
     DELIM_NAMES,
+    Columns,
     Table,
     empty_cells_option,
     load_table,
+    missing_columns_hint,
+    mixed_note,
+    near_columns,
     numeric_column,
     parse_columns,
     with_joint_names,
@@ -141,8 +145,8 @@ def read_csv(
     used += _locked_columns(table, columns, joints, robot, used, time_names)
     skip = empty_cells_option(empty_cells, src)
     t, q, dropped, missing = _samples(table, columns, src, used, converted, t_rel, skip)
-    ignored = tuple(c for c in table.names if c not in used and c not in time_names)
-    ignored += tuple(layout.ignored)
+    unread = tuple(c for c in table.names if c not in used and c not in time_names)
+    ignored = unread + tuple(layout.ignored)
     meta = {
         "format": layout.format,
         "delimiter": DELIM_NAMES.get(table.delimiter, table.delimiter),
@@ -154,12 +158,20 @@ def read_csv(
     rec = Recording(t, q, tuple(used), src, t_start, ignored, metadata=meta)
     if ignored:
         log.info("%s: columns not read as joints: %s", src, list(ignored))
+    default = joints is None and robot is None  # every numeric column is read as a joint
     notes = [
         f"{src}: dropped {dropped} repeated row(s) (same time, same values)" if dropped else None,
-        missing,
+        missing + _EVERY_COLUMN if missing and default else missing,
+        mixed_note(columns, table, src, unread) if default else None,
         *layout.notes,
     ]
     return _checked(rec, [n for n in notes if n], time_names, unit, bool(converted), robot)
+
+
+_EVERY_COLUMN = (
+    "; without joints= or robot= every numeric column is read as a joint: name the joints to "
+    "leave the others out"
+)
 
 
 @dataclass(frozen=True)
@@ -215,7 +227,7 @@ def _checked(
 
 def _samples(
     table: Table,
-    columns: dict[str, Array | str],
+    columns: Columns,
     src: str,
     used: list[str],
     converted: list[str],
@@ -261,7 +273,7 @@ def _find_time(names: list[str], src: str) -> tuple[list[str], str | None]:
 
 def _time_axis(
     table: Table,
-    columns: dict[str, Array | str],
+    columns: Columns,
     src: str,
     time_column: str | None,
     time_unit: str | None,
@@ -331,22 +343,63 @@ def _unit_from_magnitude(first: float) -> str:
     return "s"
 
 
+#: median sampling steps of joint recordings [s] (1 Hz to 100 kHz)
+STEP_RANGE = (1e-5, 1.0)
+#: a motion this many times longer or shorter than the horizon points at a wrong time unit
+UNIT_FACTOR = 5.0
+
+
+def fitting_time_unit(
+    step_s: float,
+    unit: str | None,
+    duration_s: float | None = None,
+    horizon_s: float | None = None,
+) -> tuple[str, float] | None:
+    """The time unit that makes a recording read in ``unit`` (median step ``step_s`` [s], a
+    motion of ``duration_s`` for a horizon of ``horizon_s``) look like a joint recording, and
+    the factor it multiplies the times by, when ``unit`` does not: a step in
+    :data:`STEP_RANGE` and, with the durations, a motion within :data:`UNIT_FACTOR` times
+    the horizon. ``None`` when ``unit`` fits, or no other unit does (or ``unit`` is no
+    scale: ``None``, ``"s+ns"``)."""
+    if unit not in UNITS or not step_s > 0:
+        return None
+
+    def fits(f: float) -> bool:
+        step = STEP_RANGE[0] <= step_s * f <= STEP_RANGE[1]
+        if duration_s is None or horizon_s is None or not duration_s > 0:
+            return step
+        return step and 1 / UNIT_FACTOR < horizon_s / (duration_s * f) < UNIT_FACTOR
+
+    if fits(1.0):
+        return None
+    other = [(u, UNITS[u] / UNITS[unit]) for u in UNITS if u != unit]
+    good = [(abs(math.log10(step_s * f / 1e-2)), u, f) for u, f in other if fits(f)]
+    return (min(good)[1], min(good)[2]) if good else None
+
+
 def _check_time_steps(rec: Recording, names: list[str], unit: str | None) -> None:
     if rec.K < 2:
         return
     step = float(np.median(np.diff(rec.t)))
-    if step > 1.0 or step < 1e-5:
+    if step > STEP_RANGE[1] or step < STEP_RANGE[0]:
+        fit = fitting_time_unit(step, unit)
+        better = (
+            f"read in {fit[0]} it gives {step * fit[1]:.4g} s ({1 / (step * fit[1]):.4g} Hz): "
+            f"give that unit (time_unit={fit[0]!r} in Python, ikkt import --time-unit {fit[0]})"
+            if fit is not None
+            else "if the unit is wrong, give its unit (time_unit='ms' in Python, ikkt import "
+            "--time-unit ms; or 's', 'us', 'ns')"
+        )
         rec.warn(
             f"{rec.source}: time column {names[0]!r} read in {unit} gives a median step of "
-            f"{step:.4g} s ({1 / step:.4g} Hz), unusual for a joint recording; if the unit is "
-            "wrong, give its unit (time_unit='ms' in Python, ikkt import --time-unit ms; or 's', "
-            "'us', 'ns') or name the column e.g. time_ms"
+            f"{step:.4g} s ({1 / step:.4g} Hz), unusual for a joint recording; {better} or name "
+            "the column e.g. time_ms"
         )
 
 
 def _joint_columns(
     table: Table,
-    columns: dict[str, Array | str],
+    columns: Columns,
     src: str,
     joints: Sequence[str] | None,
     robot: Robot | None,
@@ -362,15 +415,8 @@ def _joint_columns(
             raise RecordingError(f"{src}: joints= is empty; name at least one column", path=src)
         missing = [j for j in want if j not in table.names]
         if missing:
-            whose = "" if joints is not None or robot is None else f" of robot {robot.name!r}"
-            raise RecordingError(
-                f"{src}: joint column(s) {missing}{whose} not in the file; columns: {table.names}",
-                path=src,
-                column=missing[0],
-                hint="rename the header, or choose the columns with joints=[...]",
-                cli_hint="rename the header, or choose the columns with ikkt import --joints "
-                "(or map the names with --joint-map)",
-            )
+            others = [c for c in table.names if c not in want]  # the columns it could be
+            raise _missing_columns(src, missing, others, table.names, joints is None, robot)
         clash = [j for j in want if j in time_names]
         if clash:
             raise RecordingError(
@@ -381,7 +427,7 @@ def _joint_columns(
                 cli_hint="give ikkt import --time-column for the real time column",
             )
         return want
-    used = [c for c in table.names if c not in time_names and not isinstance(columns[c], str)]
+    used = [c for c in table.names if c not in time_names and columns.numeric(c)]
     if not used:
         raise RecordingError(
             f"{src}: no numeric joint column besides the time column; columns: {table.names}",
@@ -390,9 +436,44 @@ def _joint_columns(
     return used
 
 
+def _missing_columns(
+    src: str,
+    missing: list[str],
+    others: list[str],
+    names: list[str],
+    robots: bool,
+    robot: Robot | None,
+) -> RecordingError:
+    """The error for joint columns not in the file (``names``): the robot's (``robots``), or
+    those asked for, suggesting ``others`` that are near; renaming them takes a joint map
+    (``--joints`` only chooses columns)."""
+    whose = f" of robot {robot.name!r}" if robots and robot is not None else ""
+    near = missing_columns_hint(missing, others)
+    guess = near_columns(missing[:1], others)
+    example = f"{guess.get(missing[0], 'RECORDED')}={missing[0]}"
+    if not robots:
+        return RecordingError(
+            f"{src}: joint column(s) {missing} not in the file{near}; columns: {names}",
+            path=src,
+            column=missing[0],
+            hint="name the file's columns in joints=[...]",
+            cli_hint="--joints and the recorded names of --joint-map name the file's columns (a "
+            "robot joint that --joint-map does not map is read from the column of its name)",
+        )
+    return RecordingError(
+        f"{src}: joint column(s) {missing}{whose} not in the file{near}; columns: {names}",
+        path=src,
+        column=missing[0],
+        hint="rename the header, or read the columns with joints=[...] and name them with "
+        "to_demonstration's joint_map={'recorded_name': 'robot_joint'}",
+        cli_hint="map the recorded names onto the robot's joints with ikkt import --joint-map "
+        f"{example},... (a pair for each joint named otherwise), or rename the header",
+    )
+
+
 def _locked_columns(
     table: Table,
-    columns: dict[str, Array | str],
+    columns: Columns,
     joints: Sequence[str] | None,
     robot: Robot | None,
     used: list[str],
@@ -405,9 +486,8 @@ def _locked_columns(
     return [
         j
         for j in locked_joints(robot)
-        if j in table.names and j not in used and j not in time_names
-        and not isinstance(columns[j], str)
-    ]  # fmt: skip
+        if j in table.names and j not in used and j not in time_names and columns.numeric(j)
+    ]
 
 
 def _degree_columns(

@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import codecs
 import csv
+import difflib
 import math
 import re
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -179,33 +181,84 @@ def _to_float(cell: str, decimal_comma: bool = False) -> float | None:
 
 
 # ---------------------------------------------------------------------------------- columns
-def parse_columns(table: Table, src: str) -> dict[str, Array | str]:
-    """Per column: float values (NaN where empty), or ``"text"`` when no cell is a number."""
-    out: dict[str, Array | str] = {}
+#: what a column that is not all numbers holds: no finite number (a label such as
+#: ``IDLE``/``MOVING``, perhaps with ``nan`` for a missing one), or numbers and text
+TEXT, MIXED = "text", "mixed"
+
+
+class Columns(Mapping[str, "Array | str"]):
+    """The table's columns, each parsed when first read: float values (NaN where empty), or
+    :data:`TEXT` when no cell is a finite number, or :data:`MIXED` when some cells are
+    numbers and others text. Only the columns a recording uses are parsed, so a status
+    column of text and numbers (``0``, ``MOVING``) blocks nothing unless it is read."""
+
+    def __init__(self, table: Table) -> None:
+        self._table = table
+        self._parsed: dict[str, Array | str] = {}
+
+    def __getitem__(self, name: str) -> Array | str:
+        if name not in self._parsed:
+            if name not in self._table.names:
+                raise KeyError(name)
+            c = self._table.names.index(name)
+            self._parsed[name] = _parse_column([r[c] for r in self._table.rows], self._table)
+        return self._parsed[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._table.names)
+
+    def __len__(self) -> int:
+        return len(self._table.names)
+
+    def numeric(self, name: str) -> bool:
+        """Whether every cell of column ``name`` is a number (or empty)."""
+        return not isinstance(self[name], str)
+
+    def mixed(self, name: str) -> bool:
+        """Whether column ``name`` holds numbers and text."""
+        col = self[name]
+        return isinstance(col, str) and col == MIXED
+
+
+def parse_columns(table: Table, src: str = "") -> Columns:
+    """The table's columns, parsed when read (:class:`Columns`)."""
+    return Columns(table)
+
+
+def _parse_column(cells: list[str], table: Table) -> Array | str:
     comma = table.delimiter != ","
-    for c, name in enumerate(table.names):
-        cells = [r[c] for r in table.rows]
-        if not comma or not any("," in x for x in cells):
-            try:  # fast path: every cell a number
-                out[name] = np.array(cells, dtype=np.float64)
-                continue
-            except ValueError:
-                pass
-        vals = [_to_float(x, comma) for x in cells]
-        if all(v is None for v in vals) and any(x.strip() for x in cells):
-            out[name] = "text"
-            continue
-        for i, (x, v) in enumerate(zip(cells, vals, strict=True)):
-            if v is None and x.strip():
-                raise RecordingError(
-                    f"{src}: line {table.lines[i]}, column {name!r}: {x!r} is not a number",
-                    path=src,
-                    column=name,
-                    hint="fix the cell, or choose the joint columns with joints=[...]",
-                    cli_hint="fix the cell, or choose the joint columns with ikkt import --joints",
-                )
-        out[name] = np.array([math.nan if v is None else v for v in vals], dtype=np.float64)
-    return out
+    if not comma or not any("," in x for x in cells):
+        try:  # fast path: every cell a number
+            return np.array(cells, dtype=np.float64)
+        except ValueError:
+            pass
+    vals = [_to_float(x, comma) for x in cells]
+    if all(v is not None or not x.strip() for x, v in zip(cells, vals, strict=True)):
+        return np.array([math.nan if v is None else v for v in vals], dtype=np.float64)
+    return MIXED if any(v is not None and math.isfinite(v) for v in vals) else TEXT
+
+
+def _first_text(table: Table, name: str) -> tuple[int, str]:
+    """The first cell of column ``name`` that is not a number: ``(its line, its text)``."""
+    c, comma = table.names.index(name), table.delimiter != ","
+    for row, line in zip(table.rows, table.lines, strict=True):
+        if row[c].strip() and _to_float(row[c], comma) is None:
+            return line, row[c]
+    return table.lines[0], table.rows[0][c]
+
+
+def mixed_note(columns: Columns, table: Table, src: str, names: Sequence[str]) -> str | None:
+    """The warning about the columns ``names`` that mix numbers and text, left out when every
+    numeric column is read as a joint (a status column, or a joint column with a bad cell)."""
+    mixed = [c for c in names if columns.mixed(c)]
+    if not mixed:
+        return None
+    cells = [(c, *_first_text(table, c)) for c in mixed]
+    said = ", ".join(f"{c!r} (line {line}: {cell!r})" for c, line, cell in cells)
+    return (
+        f"{src}: column(s) {said} hold numbers and text: not read as joints (without "
+        "joints= or robot=, the numeric columns are); if one is a joint, fix its cells"
+    )
 
 
 def empty_cells_option(value: object, src: str) -> bool:
@@ -217,18 +270,22 @@ def empty_cells_option(value: object, src: str) -> bool:
 
 
 def numeric_column(
-    columns: dict[str, Array | str], table: Table, name: str, src: str, gaps: bool = False
+    columns: Mapping[str, Array | str], table: Table, name: str, src: str, gaps: bool = False
 ) -> Array:
-    """The numbers of column ``name``; an empty, NaN or infinite cell is an error (``gaps``:
-    empty and NaN cells stay NaN, samples not recorded)."""
+    """The numbers of column ``name``; a cell that is not a number, or an empty, NaN or
+    infinite one, is an error (``gaps``: empty and NaN cells stay NaN, samples not
+    recorded)."""
     col = columns[name]
     if isinstance(col, str):
-        raise RecordingError(
-            f"{src}: column {name!r} holds text, not numbers (line {table.lines[0]}: "
-            f"{table.rows[0][table.names.index(name)]!r}); choose numeric joint columns",
-            path=src,
-            column=name,
+        line, cell = _first_text(table, name)
+        said = (
+            f"column {name!r} holds text, not numbers (line {line}: {cell!r}); choose numeric "
+            "joint columns"
+            if col == TEXT
+            else f"line {line}, column {name!r}: {cell!r} is not a number; fix the cell or cut "
+            "the row"
         )
+        raise RecordingError(f"{src}: {said}", path=src, column=name)
     bad = np.flatnonzero(np.isinf(col) if gaps else ~np.isfinite(col))
     if bad.size:
         i = int(bad[0])
@@ -249,10 +306,12 @@ _NOT_POSITION = {"velocity", "velocities", "vel", "effort", "efforts", "eff", "t
 
 def with_joint_names(table: Table, joints: list[str], src: str) -> tuple[Table, dict[str, str]]:
     """``table`` with columns renamed to the ``joints`` they hold when the file names them with
-    a namespace or a path (``arm/panda_joint1``, ``/joint_states/panda_joint1/position``): a
-    joint that no column is named exactly like is the column with it as one of its parts
-    (split at ``/``, ``.`` and ``:``; no part a velocity or an effort), when there is exactly
-    one such column. Returns the table and ``{column: joint}`` of the renamed.
+    a namespace, a path or a prefix (``arm/panda_joint1``, ``/joint_states/panda_joint1/
+    position``, a tf_prefix's ``ur10_shoulder_pan_joint``): a joint that no column is named
+    exactly like is the column with it as one of its parts (split at ``/``, ``.`` and ``:``),
+    or with a part that is it after a prefix and ``_``, when there is exactly one such column
+    (no part a velocity or an effort, no column named like another joint). Returns the table
+    and ``{column: joint}`` of the renamed.
 
     Raises:
         RecordingError: a joint that several such columns could be.
@@ -261,18 +320,16 @@ def with_joint_names(table: Table, joints: list[str], src: str) -> tuple[Table, 
     for j in joints:
         if j in table.names:
             continue
-        found = [
-            c
-            for c in table.names
-            if j in (parts := set(re.split(r"[/.:]", c))) and not parts & _NOT_POSITION
-        ]
+        found = [c for c in table.names if c not in joints and _holds(c, j)]
         if len(found) > 1:
             raise RecordingError(
-                f"{src}: joint {j!r} could be any of the columns {found}; choose them with "
-                "joints=[...] (or rename the header)",
+                f"{src}: joint {j!r} could be any of the columns {found}",
                 path=src,
                 column=j,
-                cli_hint="choose them with ikkt import --joints, or map one with --joint-map",
+                hint="read the one it is with joints=[...] and name it with to_demonstration's "
+                f"joint_map={{{found[0]!r}: {j!r}}} (or rename the header)",
+                cli_hint=f"map the one it is onto the joint with ikkt import --joint-map "
+                f"COLUMN={j} (e.g. --joint-map {found[0]}={j})",
             )
         if found and found[0] not in renamed:
             renamed[found[0]] = j
@@ -280,3 +337,36 @@ def with_joint_names(table: Table, joints: list[str], src: str) -> tuple[Table, 
         return table, {}
     names = [renamed.get(c, c) for c in table.names]
     return Table(names, table.rows, table.lines, table.delimiter), renamed
+
+
+def _holds(column: str, joint: str) -> bool:
+    """Whether ``column``'s name says it holds ``joint``'s positions (:func:`with_joint_names`)."""
+    parts = re.split(r"[/.:]", column)
+    if set(parts) & _NOT_POSITION:
+        return False
+    for p in parts:
+        if p == joint:
+            return True
+        head = p[: -len(joint) - 1] if p.endswith("_" + joint) else ""
+        if head and not set(head.split("_")) & _NOT_POSITION:
+            return True
+    return False
+
+
+def near_columns(missing: Sequence[str], names: Sequence[str]) -> dict[str, str]:
+    """``{missing name: the column among names that is likely it}``: a column that ends
+    with it (a prefix), else a close match (a typo)."""
+    out: dict[str, str] = {}
+    for m in missing:
+        near = [c for c in names if c.endswith(m) and c != m]
+        near += difflib.get_close_matches(m, [c for c in names if c not in near], n=1, cutoff=0.75)
+        if near:
+            out[m] = near[0]
+    return out
+
+
+def missing_columns_hint(missing: Sequence[str], names: Sequence[str]) -> str:
+    """``" (did you mean 'ur10_shoulder_pan_joint' for 'shoulder_pan_joint'?)"`` for the
+    columns close to the ``missing`` ones among ``names`` (up to three), else ``""``."""
+    said = [f"{c!r} for {m!r}" for m, c in near_columns(missing, names).items()]
+    return f" (did you mean {', '.join(said[:3])}?)" if said else ""
