@@ -82,6 +82,7 @@ from ._base import (
 )
 from ._clock import Timing, lost_ticks, time_model, timing_note
 from ._rest import noise_facts, noise_sigma, rest_head, rest_mean, start_rule, trim
+from ._table import missing_columns_hint
 from ._timed import declare_filter, timed_record, without_edges
 
 Method = Literal["auto", "linear", "cubic"]
@@ -90,6 +91,9 @@ PrefixMode = Literal["rest", "extrapolate"]
 #: ``method="auto"`` interpolates linearly when the recording's median step is at most this
 #: fraction of the grid step, else with a cubic spline
 DENSE = 0.5
+#: a far start that is ``x0`` scaled by π/180 (or 180/π) within this [rad] on every
+#: revolute joint, one of them beyond it, is taken as a units mistake
+SCALED_START = 0.05
 
 
 def to_demonstration(
@@ -252,7 +256,7 @@ def _on_grid(
     if keep and abs(D / T - tau) > 1e-9 * tau:  # exactly D over T_d steps
         tau = D / T
     if not snapped and offset > o.rest_tol and deg is None and not reader_degrees:
-        _far_start(src, robot, kq[0] - problem.x0, o.start_name, notes)
+        _far_start(src, robot, problem.x0, kq[0], o.start_name, notes)
     facts = {
         **{k: v for k, v in tinfo.items() if k != "step_s"},
         **({"rate_hz": 1.0 / step} if tinfo["timing"] == "uniform" else {}),
@@ -298,17 +302,41 @@ def _rest_start(q: Array, s: int, rule: str) -> tuple[Array | None, str]:
     return rest_mean(q, s), rule
 
 
-def _far_start(src: str, robot: Robot, off: Array, start: str, notes: list[str]) -> None:
-    """Warn about a start far from ``problem.x0`` (the task's, or its scene's: ``start``;
-    joint order or units swapped?)."""
+def _far_start(
+    src: str, robot: Robot, x0: Array, first: Array, start: str, notes: list[str]
+) -> None:
+    """Warn about a start ``first`` far from ``x0`` (the task's, or its scene's: ``start``;
+    joint order or units swapped? A start that is ``x0`` scaled by π/180 or 180/π: units)."""
+    off = first - x0
     j = int(np.argmax(np.abs(off)))
-    unit = "m" if prismatic_mask(robot)[j] else "rad"
-    _note(
-        notes,
-        f"{src}: starts {abs(float(off[j])):.3g} {unit} from {start} at "
-        f"{robot.joint_names[j]}; if the robot started at x0, check the joint order/units; "
-        "its prefix is its own start",
+    prism = prismatic_mask(robot)
+    said = (
+        f"{src}: starts {abs(float(off[j])):.3g} {'m' if prism[j] else 'rad'} from {start} at "
+        f"{robot.joint_names[j]}"
     )
+    rev = ~prism
+    informative = bool(np.any(np.abs(x0[rev]) > SCALED_START))  # not all 0 (both scalings fit)
+    for f, scale, why in _SCALINGS:
+        if informative and np.all(np.abs(first[rev] * f - x0[rev]) < SCALED_START):
+            _note(notes, f"{said}; it is {start} times {scale}: {why}")
+            return
+    tail = "if the robot started at x0, check the joint order/units; its prefix is its own start"
+    _note(notes, f"{said}; {tail}")
+
+
+#: a far start that is ``x0`` times ``1/f`` (``f`` the first entry): what it says, what to do
+_SCALINGS = (
+    (
+        180 / math.pi,
+        "π/180 (1/57.3)",
+        "radians read as degrees? read it without degrees=True (ikkt import without --degrees)",
+    ),
+    (
+        math.pi / 180,
+        "180/π (57.3)",
+        "degrees read as radians? read it with degrees=True (ikkt import --degrees)",
+    ),
+)
 
 
 def _check_locked(
@@ -405,8 +433,9 @@ def _robot_columns(
     missing = [j for j in robot.joint_names if j not in names]
     if missing:
         raise RecordingError(
-            f"{src}: joint(s) {missing} of robot {robot.name!r} are not in the recording "
-            f"(recorded: {names})",
+            f"{src}: joint(s) {missing} of robot {robot.name!r} are not in the recording"
+            f"{missing_columns_hint(missing, [j for j in names if j not in robot.joint_names])}"
+            f" (recorded: {names})",
             path=src,
             column=missing[0],
             hint="record them, map recorded names with joint_map={'recorded_name': "
