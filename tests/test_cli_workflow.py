@@ -461,7 +461,10 @@ def test_fixes_name_the_flags_on_the_command_line(
     cells = lines[3].split(",")
     cells[2] = "x"  # a joint column's cell is not a number
     text.write_text("\n".join([*lines[:3], ",".join(cells), *lines[4:]]) + "\n")
-    refused("import", str(text), "--task", task, "-o", out, says="--joints", not_says="joints=[")
+    # --joints chooses columns and cannot fix a cell of the robot's joint: it is not offered
+    refused(
+        "import", str(text), "--task", task, "-o", out, says="fix the cell", not_says="--joints"
+    )
     demo = ikkt.Demonstration.load(recorded / "demos" / "a.npz")
     short = demo.copy(x=demo.x[:-3]).save(recorded / "short.npz")
     refused(

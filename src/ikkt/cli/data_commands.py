@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from ikkt import Demonstration, LearnedModel, progress
+from ikkt import Demonstration, LearnedModel, ValidationReport, progress
+from ikkt.checks import did_you_mean
 from ikkt.demos.filters import ReadingFilter
 from ikkt.demos.noise import quantization_step
 from ikkt.demos.recordings import (
@@ -24,6 +25,7 @@ from ikkt.demos.recordings import (
     Recording,
     degrees_error,
     find_motions,
+    fitting_time_unit,
     noise_sigma,
     read_recording,
     split_motions,
@@ -32,7 +34,7 @@ from ikkt.demos.recordings import (
     timing_note,
     to_demonstration,
 )
-from ikkt.errors import DegreesError, InvalidInputError
+from ikkt.errors import DegreesError, IkktError, InvalidInputError
 from ikkt.files import (
     read_text,
     refuse_overwriting_inputs,
@@ -213,7 +215,9 @@ def _reader_options(args: argparse.Namespace, task: Task, path: Path) -> dict[st
     joints = split_list(args.joints)
     if joints:
         opts["joints"] = joints
-    elif not args.joint_map:
+    elif args.joint_map:  # the robot's joints under their recorded names: no other column
+        opts["joints"] = _mapped_columns(task, args.joint_map)
+    else:
         opts["robot"] = task.robot  # robot joints by name; extra columns are reported
     if args.degrees:
         opts["degrees"] = True
@@ -233,6 +237,35 @@ def _reader_options(args: argparse.Namespace, task: Task, path: Path) -> dict[st
     return opts
 
 
+def _mapped_columns(task: Task, text: str) -> list[str]:
+    """``--joint-map``: the recorded names of the robot's joints (its own name for a joint the
+    map leaves out) and of the locked joints it maps, for the reader to read those columns
+    only; a name on the robot's side that is none of its joints is refused (did you mean)."""
+    robot = task.robot
+    pairs = parse_pairs(text, "--joint-map")
+    source: Any = robot.source if isinstance(robot.source, dict) else {}
+    locked = [str(j) for j in source.get("locked") or {}]
+    known = [*robot.joint_names, *locked]
+    for recorded, joint in pairs.items():
+        if joint not in known:
+            raise InvalidInputError(
+                f"--joint-map {recorded}={joint}: {joint!r} is not a joint of robot "
+                f"{robot.name!r}{did_you_mean(joint, known)}; its joints: "
+                f"{', '.join(robot.joint_names)} (RECORDED=JOINT: the file's name first)"
+            )
+    onto = [j for j in pairs.values() if list(pairs.values()).count(j) > 1]
+    if onto:
+        both = [r for r, j in pairs.items() if j == onto[0]]
+        raise InvalidInputError(
+            f"--joint-map maps {' and '.join(repr(r) for r in both)} onto the same joint "
+            f"{onto[0]!r}: map each recorded name onto its own joint"
+        )
+    inverse = {joint: recorded for recorded, joint in pairs.items()}
+    return [inverse.get(j, j) for j in robot.joint_names] + [
+        inverse[j] for j in locked if j in inverse
+    ]
+
+
 #: the reader options of ``ikkt import`` and their flags (``--topic`` for bags, the rest CSV)
 _READER_FLAGS = (
     ("time_column", "--time-column"),
@@ -244,15 +277,19 @@ _READER_FLAGS = (
 
 
 @contextlib.contextmanager
-def _warnings_in_summary(degrees: bool) -> Iterator[None]:
+def _warnings_in_summary(degrees: bool) -> Iterator[dict[str, str]]:
     """Hold back the readers' warnings (``ikkt.recordings``): ``ikkt import``'s summary (or
-    its JSON) lists them, so logging them too printed each twice. If the import fails they are
-    logged after all, before the error. Without ``--degrees`` the "looks like degrees"
-    warnings are dropped: ``ikkt import`` raises instead."""
+    its JSON) and ``ikkt inspect`` list them, so logging them too printed each twice. If the
+    command fails they are logged after all, before the error. Without ``--degrees`` the
+    "looks like degrees" warnings are dropped: ``ikkt import`` raises instead. Yields the
+    command-line wording (:meth:`~ikkt.IkktError.cli_message`) of the warnings that were
+    errors, by their text."""
     held: list[logging.LogRecord] = []
+    cli: dict[str, str] = {}
 
     def hold(record: logging.LogRecord) -> bool:
         args = record.args if isinstance(record.args, tuple) else ()
+        cli.update((str(a), a.cli_message()) for a in args if isinstance(a, IkktError))
         if degrees or not any(isinstance(a, DegreesError) for a in args):
             held.append(record)
         return False
@@ -260,7 +297,7 @@ def _warnings_in_summary(degrees: bool) -> Iterator[None]:
     logger = logging.getLogger("ikkt.recordings")
     logger.addFilter(hold)
     try:
-        yield
+        yield cli
     except BaseException:
         logger.removeFilter(hold)
         for record in held:
@@ -273,32 +310,43 @@ def _warnings_in_summary(degrees: bool) -> Iterator[None]:
 def _import_one(
     args: argparse.Namespace, task: Task, scenes: list[Scene] | None, src: str
 ) -> list[dict]:
-    with _warnings_in_summary(args.degrees):
-        path = Path(src)
-        rec = read_recording(path, **_reader_options(args, task, path))
-        if args.split is None:
-            found = find_motions(rec, rest_tol=args.rest_tol)
-            if len(found) > 1:
-                rec.warn(_several_motions(rec, found))
-            return [_import_checked(args, task, scenes, path, rec, path.stem)]
-        pieces = _chosen_motions(args, rec, split_motions(rec, args.split, args.rest_tol))
-        if Path(args.output).suffix == ".npz" and len(pieces) > 1:
-            raise InvalidInputError(
-                f"-o {args.output}: {src} holds {len(pieces)} motions; give a folder for their "
-                "demonstrations (or choose one with --motions)"
-            )
-        order = _scenes_in_order(args, scenes, rec, pieces)
-        return [
-            _import_checked(
-                args,
-                task,
-                scenes if order is None else [order[i]],
-                path,
-                p,
-                f"{path.stem}_{p.metadata['motion']['index']}",
-            )
-            for i, p in enumerate(pieces)
-        ]
+    with _warnings_in_summary(args.degrees) as cli:
+        rows = _import_pieces(args, task, scenes, src)
+    for row in rows:  # the command line's wording of the warnings
+        row["warnings"] = [cli.get(w, w) for w in row["warnings"]]
+    return rows
+
+
+def _import_pieces(
+    args: argparse.Namespace, task: Task, scenes: list[Scene] | None, src: str
+) -> list[dict]:
+    """:func:`_import_one`: the recording's demonstrations (one per motion with --split)."""
+    path = Path(src)
+    rec = read_recording(path, **_reader_options(args, task, path))
+    if args.split is None:
+        found = find_motions(rec, rest_tol=args.rest_tol)
+        if len(found) > 1:
+            rec.warn(_several_motions(rec, found))
+        return [_import_checked(args, task, scenes, path, rec, path.stem)]
+    pieces = _chosen_motions(args, rec, split_motions(rec, args.split, args.rest_tol))
+    out = Path(args.output)
+    if out.suffix == ".npz" and not out.is_dir() and len(pieces) > 1:
+        raise InvalidInputError(
+            f"-o {args.output}: {src} holds {len(pieces)} motions; give a folder for their "
+            "demonstrations (or choose one with --motions)"
+        )
+    order = _scenes_in_order(args, scenes, rec, pieces)
+    return [
+        _import_checked(
+            args,
+            task,
+            scenes if order is None else [order[i]],
+            path,
+            p,
+            f"{path.stem}_{p.metadata['motion']['index']}",
+        )
+        for i, p in enumerate(pieces)
+    ]
 
 
 def _scenes_in_order(
@@ -387,20 +435,24 @@ def _import_checked(
     deg = None if args.degrees else degrees_error(demo.x, pb.robot.joint_names, src, pb.robot)
     if deg is not None:  # a warning in Python; on the command line nothing is written
         raise deg
+    _refuse_time_unit(rec, demo.metadata["recording"], pb.T * pb.tau)
     meta = demo.metadata["recording"]
     out = Path(args.output)
-    dest = out if (len(args.recordings) == 1 and out.suffix == ".npz") else out / f"{name}.npz"
+    one = len(args.recordings) == 1 and out.suffix == ".npz" and not out.is_dir()
+    dest = out if one else out / f"{name}.npz"
     # the task it was imported for (paths relative to the file): ikkt show draws its scene
     demo.metadata["task"] = task.to_dict(dest.resolve().parent)
-    demo.save(dest)
     own = (demo.T, demo.tau) != (pb.T, pb.tau)  # --duration keep: its own horizon's problem
     check = task.with_horizon(demo.T, float(demo.tau or pb.tau)).problem() if own else pb
     _scene_start(task, scene, check)
     report = demo.validate(check)
+    meta["warnings"] = [*meta.get("warnings", []), *_violations(src, report, demo.tau or pb.tau)]
+    demo.save(dest)
     return {
         "recording": src,
         "motion": rec.metadata.get("motion"),
         "demonstration": str(dest),
+        "name": name,  # what its scene is matched by: the recording's stem (_k for a motion)
         "scene": None if scene is None else scene.name,
         # the file's only scene, given to a recording that no scene is named like
         "scene_unnamed": scene is not None and scene.name != name,
@@ -414,6 +466,73 @@ def _import_checked(
         "ignored": [*meta.get("ignored_columns", []), *meta.get("ignored_joints", [])],
         "warnings": meta.get("warnings", []),
     }
+
+
+#: a demonstration that violates a constraint by more than this [the feature's unit: m, rad]
+#: warns (recorded motions are feasible up to their noise, ~1e-4) …
+VIOLATION_WARN = 1e-3
+#: … and by more than this the warning names a joint mapping or unit mistake as a cause
+VIOLATION_LARGE = 1e-2
+
+
+def _violations(src: str, report: ValidationReport, tau: float) -> list[str]:
+    """Warnings for the constraints (and joint limits) the demonstration violates beyond
+    :data:`VIOLATION_WARN`: the term, the time and the amount (a swapped joint pair, both at
+    the same angle at the start, shows only there)."""
+    limits = {j: v for j, (v, _) in report.joint_limit_violations.items() if v > VIOLATION_WARN}
+    said: list[tuple[float, str]] = []
+    for c in report.constraints:
+        if c.max_violation <= VIOLATION_WARN:
+            continue
+        which = [j for j, v in limits.items() if math.isclose(v, c.max_violation, rel_tol=1e-9)]
+        for j in which:  # the joint-limit term: name the joint there, once
+            del limits[j]
+        joint = f", joint {which[0]!r} outside its limits" if which else ""
+        at = f"at step t={c.time} ({c.time * tau:.4g} s)"
+        said.append(
+            (
+                c.max_violation,
+                f"constraint {c.term!r} ({c.kind}{joint}) by {c.max_violation:.3g} {at}",
+            )
+        )
+    said += [
+        (v, f"the limits of joint {j!r} by {v:.3g} at step t={t} ({t * tau:.4g} s)")
+        for j, (v, t) in report.joint_limit_violations.items()
+        if j in limits
+    ]
+    if not said:
+        return []
+    worst = max(v for v, _ in said)
+    why = (
+        "; a recorded motion that far inside a constraint is often a mapping mistake: check "
+        "the joint order (--joint-map) and the units (--degrees, --time-unit)"
+        if worst > VIOLATION_LARGE
+        else ""
+    )
+    return [
+        f"{src}: the demonstration violates {'; '.join(t for _, t in said)} (in the units "
+        f"of the term's feature){why}"
+    ]
+
+
+def _refuse_time_unit(rec: Recording, meta: dict[str, Any], horizon: float) -> None:
+    """Refuse a recording whose time unit another one fits (:func:`fitting_time_unit`: its
+    rate and its motion's duration far from a joint recording's and the horizon, another
+    unit's within them): a warning in Python, as a degrees mistake; here nothing is written.
+    A motion that truly lasts that long needs a task whose horizon fits it."""
+    unit, step = rec.metadata.get("time_unit"), 1.0 / rec.rate if rec.K > 1 else 0.0
+    D = float(meta.get("motion_duration_s") or 0.0)
+    fit = fitting_time_unit(step, unit, D, horizon)
+    if fit is None:
+        return
+    other, f = fit
+    raise InvalidInputError(
+        f"{rec.source}: read in {unit}, its time column {rec.metadata.get('time_column')!r} "
+        f"gives {1 / step:.4g} Hz and a motion of {D:.4g} s for the task's horizon of "
+        f"{horizon:g} s: a wrong time unit; read in {other} it gives {1 / (step * f):.4g} Hz "
+        f"and {D * f:.4g} s: import it with --time-unit {other} (if {unit} is right, the "
+        "task's [horizon] must fit the motion)"
+    )
 
 
 def _scene_start(task: Task, scene: Scene | None, pb: Any) -> str:
@@ -431,7 +550,7 @@ def _one_scene_warning(env: str, scenes: list[Scene] | None, rows: list[dict]) -
     warning when any is named otherwise (recorded in other scenes?)."""
     if not scenes or len(scenes) != 1 or len(rows) < 2:
         return []
-    odd = [Path(r["demonstration"]).stem for r in rows if r["scene_unnamed"]]
+    odd = [r["name"] for r in rows if r["scene_unnamed"]]
     if not odd:
         return []
     name = scenes[0].name
@@ -444,9 +563,11 @@ def _one_scene_warning(env: str, scenes: list[Scene] | None, rows: list[dict]) -
 
 
 def _import_text(r: dict[str, Any]) -> str:
-    jitter = r.get("jitter_s")
+    jitter = float(r.get("jitter_s") or 0.0)
     # a clock with jitter below 1 ns is uniform (what remains is rounding of the stamps)
-    jit = f", jitter {1e3 * jitter:.2g} ms" if jitter is not None and jitter >= 1e-9 else ""
+    jit = f", jitter {1e3 * jitter:.2g} ms" if jitter >= 1e-9 else ""
+    if jit and r["timing"] == "stamps":  # read at the stamps: their drift from an even clock
+        jit = f", the stamps up to {1e3 * jitter:.2g} ms off an even clock"
     text = (
         f"{r['recording']} → {r['demonstration']}: {r['samples']} samples at "
         f"{r['rate_hz']:.4g} Hz ({r['timing']} timing{jit}), {_trim_text(r)}, "
@@ -465,8 +586,7 @@ def _import_text(r: dict[str, Any]) -> str:
         text += f"; ignored: {', '.join(r['ignored'])}"
     text += f"; max constraint violation {r['max_violation']:.2e}"
     if r.get("scene_unnamed"):
-        stem = Path(r["demonstration"]).stem
-        text += f"; scene {r['scene']!r}: the scene file's only scene (none is named {stem!r})"
+        text += f"; scene {r['scene']!r}: the scene file's only scene (none is named {r['name']!r})"
     return "\n".join([text, *(f"  warning: {w}" for w in r["warnings"])])
 
 
@@ -505,6 +625,12 @@ def _import(args: argparse.Namespace) -> Outcome:
         raise InvalidInputError(
             "--scene-order gives one recording's motions the scene file's scenes in order: "
             "import one recording at a time"
+        )
+    out = Path(args.output)
+    if out.suffix == ".npz" and not out.is_dir() and len(args.recordings) > 1:
+        raise InvalidInputError(
+            f"-o {args.output}: {len(args.recordings)} recordings give one demonstration file "
+            f"each; give a folder for them (e.g. -o {out.with_suffix('')})"
         )
     task = load_task(args.task)
     note_size(f"T = {task.horizon.T} steps")
@@ -652,7 +778,8 @@ def _inspect(args: argparse.Namespace) -> Outcome:
 
 
 def _inspect_recording(path: Path) -> tuple[dict[str, Any], str]:
-    rec = read_recording(path)
+    with _warnings_in_summary(True) as cli:  # listed below, not logged too
+        rec = read_recording(path)
     _, clock = time_model(rec.t, q=rec.q)
     sigma = noise_sigma(rec.q, rec.t if clock["timing"] == "stamps" else None)
     step = quantization_step(rec.q)
@@ -684,7 +811,7 @@ def _inspect_recording(path: Path) -> tuple[dict[str, Any], str]:
     text += f"\n  noise σ̂ per column (from high-order differences): {fmt_vec(sigma, 2)}"
     if np.any(step > 1e-9):  # not a file's last digit
         text += f"\n  readings are encoder counts: step {fmt_vec(step, 2)}"
-    text += "".join(f"\n  warning: {w}" for w in rec.warnings)
+    text += "".join(f"\n  warning: {cli.get(w, w)}" for w in rec.warnings)
     return facts, text
 
 
