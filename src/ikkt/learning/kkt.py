@@ -342,10 +342,17 @@ def constraint_violations(
     if opt.constraint_violations == "error":
         raise DemonstrationError(
             f"{msg}; fix the demonstration or the problem, raise constraint_tol to the "
-            "recording's noise, or set LearnOptions(constraint_violations='report')"
+            f"recording's noise, or set LearnOptions(constraint_violations='report') ({TASK_KEYS})"
         )
-    warn_once(log, f"{msg} (learning anyway: constraint_violations='report')")
+    warn_once(log, f"{msg} (learning anyway: constraint_violations='report'; {TASK_KEYS})")
     return over
+
+
+#: where a command-line user sets the options the violation messages name
+TASK_KEYS = (
+    "from the command line both are keys of the task file's [learn] table: "
+    'constraint_tol = 0.05, constraint_violations = "report" (docs/tasks.md)'
+)
 
 
 def warn_once(logger: logging.Logger, msg: str, kind: str | None = None) -> None:
