@@ -133,6 +133,9 @@ def learn_robust(
         again = _from_smoothed(problem, demo_list, opt, result, t0)
         if again is not None and again.explained:
             return again
+        if again is not None:  # its time is the learning's (hidden: 1.2 s printed, 30 s run)
+            times = ("seconds", "restart_seconds", "restart_misfit")
+            result = replace(result, **{k: getattr(again, k) for k in times})
     return verdict_notes(result, demo_list, problem)
 
 
@@ -202,8 +205,11 @@ def _from_smoothed(
     t0: float,
 ) -> RobustResult | None:
     """The fit of the recordings from the θ of their smoothed copies
-    (:attr:`RobustOptions.smoothed_start`), or ``None`` when it cannot be made. The smoothed
-    copies are fitted with the first fit's noise level times the filter's noise gain."""
+    (:attr:`RobustOptions.smoothed_start`), ``first`` with ``restart_misfit`` NaN when it
+    failed, or ``None`` when it cannot be made; either way with the restart's time. The
+    smoothed copies are fitted with the first fit's noise level times the filter's noise
+    gain."""
+    t1 = time.perf_counter()
     pbs = per_demo_problems(problems, len(demo_list))
     smooth = smoothed(demo_list, pbs)
     if smooth is None:
@@ -217,7 +223,8 @@ def _from_smoothed(
             again = _learn(problems, demo_list, once, t0, start=guide.theta_vector)
     except LearningError as exc:
         log.info("robust: the restart from smoothed demonstrations failed (%s)", exc)
-        return None
+        now = time.perf_counter()
+        return replace(first, seconds=now - t0, restart_seconds=now - t1, restart_misfit=np.nan)
     log.info("robust: from the smoothed θ χ²/dof %.3g (first fit %.3g)", again.misfit, first.misfit)
     note = (
         f" (fitted from the θ of the demonstrations smoothed in time: from the usual starts "
@@ -228,6 +235,8 @@ def _from_smoothed(
         smoothed_start=True,
         verdict=again.verdict + note,
         seconds=time.perf_counter() - t0,
+        restart_seconds=time.perf_counter() - t1,
+        restart_misfit=again.misfit,
     )
 
 

@@ -23,6 +23,7 @@ from .demo import DemoData, DemoReduction
 from .lm import LMStep, lm_step
 from .newton import DemoState, demo_reduction, forward_state
 from .noise import NoiseEstimate
+from .resolution import SOLVE_PRECISION
 from .samples import RecordedSamples
 from .start import TrialRejected, fit_one_step, reduce_all
 from .state import FitSetup, FitState
@@ -45,7 +46,7 @@ def residual_sigma(setup: FitSetup, state: FitState, floor: float) -> Array:
     n = data[0].x.shape[1]
     res = [d.residual(lin.x + s.dx) for d, lin, s in zip(data, state.lins, state.sols, strict=True)]
     sq = sum(np.sum(r**2, axis=0) for r in res)
-    dof = max((sum(map(independent, data)) - _fitted(setup)) / n, 1.0)
+    dof = max((sum(map(independent, data)) - fitted_count(setup)) / n, 1.0)
     return np.maximum(np.sqrt(np.asarray(sq) / dof), floor)
 
 
@@ -79,7 +80,7 @@ def reweight(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
     return refit_setup, state.continued_by(refit)
 
 
-def _fitted(setup: FitSetup) -> int:
+def fitted_count(setup: FitSetup) -> int:
     """The fitted parameters: θ's on the simplex and every recording's timing."""
     return int(setup.fit.sum()) - 1 + sum(d.timing_parameters for d in setup.data)
 
@@ -88,7 +89,7 @@ def misfit_dof(setup: FitSetup) -> int:
     """Degrees of freedom of the misfit: the values compared (where the noise is independent,
     :func:`independent`) less the fitted parameters (θ on the simplex, the recordings'
     timing; at least 1)."""
-    return max(sum(map(independent, setup.data)) - _fitted(setup), 1)
+    return max(sum(map(independent, setup.data)) - fitted_count(setup), 1)
 
 
 def independent(d: DemoData) -> int:
@@ -169,7 +170,7 @@ def iterate(
         LearningError: a bad start (with ``strict_start``) or a singular KKT system.
     """
     opt = setup.opt
-    sigma, x_tol = _newton_tolerance(setup)
+    sigma, x_tol = newton_tolerance(setup)
     samples = sum(d.compared for d in setup.data)
     idx = np.flatnonzero(setup.fit)
     theta, reds, states = _first_solve(
@@ -223,11 +224,11 @@ def _history_entry(it: int, step: LMStep, f0: float, theta: Array) -> dict[str, 
     }
 
 
-def _newton_tolerance(setup: FitSetup) -> tuple[float, float]:
+def newton_tolerance(setup: FitSetup) -> tuple[float, float]:
     """The smallest noise level σ [rad] and the Newton tolerance ``opt.x_tol·σ``, at least
     1e-10 rad: the banded solves' own precision (a Newton step cannot shrink below it)."""
     sigma = float(np.min(setup.noise.sigma))
-    return sigma, max(setup.opt.x_tol * sigma, 1e-10)
+    return sigma, max(setup.opt.x_tol * sigma, SOLVE_PRECISION)
 
 
 def _trial_tolerance(x_tol: float, sigma: float, decrease: float, f0: float, samples: int) -> float:

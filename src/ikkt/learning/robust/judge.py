@@ -15,8 +15,9 @@ from numpy.typing import NDArray
 from ...evaluation import by_constraint_term
 from ...problem import MotionProblem
 from .demo import DemoData, Linearisation
-from .fit import misfit_dof, residual_sigma
+from .fit import fitted_count, misfit_dof, newton_tolerance, residual_sigma
 from .noise import NoiseEstimate
+from .resolution import AtResolution, at_resolution
 from .result import RobustDemoFit, RobustResult
 from .state import FitSetup, FitState
 from .timing import TimedSamples
@@ -113,6 +114,7 @@ def finish(
         history=state.history,
         sigma_too_large=too_large,
         from_forward=state.from_forward,
+        resolution_misfit=None if m.resolution is None else m.resolution.misfit,
         residual_correlation=m.correlation,
         correlated=m.correlated and not state.exact,
         options=opt,
@@ -131,6 +133,9 @@ def _judge(
     # exact demonstrations satisfy the KKT conditions of θ: explained whatever the (tiny,
     # floor-limited) difference-based σ̂ makes of their optimisation error
     explained = state.exact or misfit <= setup.opt.misfit_threshold
+    floor = None if explained else _at_resolution(setup, state, reference)
+    if floor is not None and floor.misfit <= setup.opt.misfit_threshold:
+        explained = True  # exact to the recordings' resolution (:mod:`.resolution`)
     # Σ_d ρ_d·χ²_d / Σ_d χ²_d: the pooled lag-1 products over the pooled squares
     rho = sum(f.residual_correlation * f.chi2 for f in fits) / max(chi2, 1e-300)
     return fits, Misfit(
@@ -145,7 +150,17 @@ def _judge(
         float(rho),
         sum(f.samples for f in fits) * setup.problem.n,
         sum(f.reading_filter is not None for f in fits),
+        floor,
     )
+
+
+def _at_resolution(setup: FitSetup, state: FitState, reference: NoiseEstimate) -> AtResolution:
+    """The residual against the recordings' resolution (:func:`~.resolution.at_resolution`),
+    over the values compared less the fitted parameters."""
+    xs = [lin.x + s.dx for lin, s in zip(state.lins, state.sols, strict=True)]
+    values = sum(d.residual(x).size for d, x in zip(setup.data, xs, strict=True))
+    dof = max(values - fitted_count(setup), 1)
+    return at_resolution(setup.data, xs, newton_tolerance(setup)[1], dof, reference.steps)
 
 
 #: θ entries below this share of the largest are the simplex solver's rounding, reported as 0

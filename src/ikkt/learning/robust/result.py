@@ -124,7 +124,7 @@ class RobustResult:
         demos: per demonstration.
         iterations: SQP iterations.
         converged: the tolerances were met.
-        seconds: wall time.
+        seconds: wall time of the whole learning (a restart from smoothed copies included).
         evaluations: problem evaluations per demonstration (cost unit for benchmarks).
         exact: the demonstrations were exact (KKT residual at numerical precision) and θ is
             plain inverse KKT's (see ``RobustOptions.exact_tol``).
@@ -140,6 +140,13 @@ class RobustResult:
         smoothed_start: the fit from the usual starts was not explained by noise, and this
             fit of the recordings, started from the θ of their copies smoothed in time, is
             (:attr:`RobustOptions.smoothed_start`); the verdict says so.
+        resolution_misfit: when noise did not explain the residual, its ``χ²/dof`` against
+            the recordings' resolution (:mod:`~ikkt.learning.robust.resolution`: the readings'
+            and stamps' steps, the KKT solves' tolerance); at most the threshold: the fit is
+            exact to that resolution and ``explained``. ``None`` when not needed.
+        restart_seconds: wall time of the restart from smoothed copies (0: none was made),
+            part of ``seconds``; :meth:`summary` names it.
+        restart_misfit: that restart's ``χ²/dof`` (NaN: it failed; ``None``: none was made).
         residual_correlation: lag-1 autocorrelation of the whitened residual along the
             samples, pooled over joints and demonstrations (≈ 0 for white noise).
         correlated: it is beyond white noise
@@ -179,6 +186,9 @@ class RobustResult:
     sigma_too_large: bool = False
     from_forward: bool = False
     smoothed_start: bool = False
+    resolution_misfit: float | None = None
+    restart_seconds: float = 0.0
+    restart_misfit: float | None = None
     residual_correlation: float = 0.0
     correlated: bool = False
     options: RobustOptions | None = field(default=None, repr=False, compare=False)
@@ -255,6 +265,10 @@ class RobustResult:
                 "converged": self.converged,
                 "from_forward": self.from_forward,
                 "smoothed_start": self.smoothed_start,
+                "resolution_misfit": self.resolution_misfit,
+                "seconds": self.seconds,
+                "restart_seconds": self.restart_seconds,
+                "restart_misfit": self.restart_misfit,
                 "std": self.std,
                 "unsupported": list(self.unsupported),
                 "theta_start": self.theta_start,
@@ -285,7 +299,8 @@ class RobustResult:
 
         lines = [
             f"robust θ ({len(self.demos)} demonstrations, {self.iterations} iterations, "
-            f"{'converged' if self.converged else 'NOT converged'}, {self.seconds:.2f} s)",
+            f"{'converged' if self.converged else 'NOT converged'}, {self.seconds:.2f} s"
+            f"{self._restart_text()})",
             f"  noise σ̂ per joint [rad] ({src.get(self.noise.source, self.noise.source)}): "
             + fmt(self.noise.sigma),
         ]
@@ -339,6 +354,17 @@ class RobustResult:
                 f"{which} σ, {d.n_active} active rows, violation {d.max_violation:.1e}"
             )
         return "\n".join(lines)
+
+    def _restart_text(self) -> str:
+        """What :meth:`summary`'s first line says of the restart from smoothed copies."""
+        if self.restart_misfit is None:
+            return ""
+        took = f", of which {self.restart_seconds:.2f} s the restart from smoothed copies"
+        if self.smoothed_start:
+            return took
+        if not np.isfinite(self.restart_misfit):
+            return took + ", which failed"
+        return took + f", which did not explain them (χ²/dof {self.restart_misfit:.3g})"
 
 
 @dataclass

@@ -25,8 +25,9 @@ from ...demos import Demonstration
 from ...demos.recordings._clock import SMOOTHER_RATIO
 from ...errors import LearningError
 from ..starts import start_jump_note
-from .fit import iterate, reduce_state
+from .fit import iterate, newton_tolerance, reduce_state
 from .problems import Problems, per_demo_problems
+from .resolution import demo_floor, raw_residual
 from .result import RobustResult
 from .state import FitSetup, FitState
 from .timing import TimedSamples
@@ -126,16 +127,24 @@ def isolated(off: NDArray[np.bool_]) -> NDArray[np.bool_]:
 def drop_glitches(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]:
     """Leave out the recorded samples more than :data:`GLITCH_SIGMAS` noise standard
     deviations from the fitted motion whose neighbours are within it (a spike, :func:`isolated`)
-    and fit again; unchanged when there are none, or more than :data:`GLITCH_SHARE` of a
-    recording's (at least :data:`GLITCH_MIN`)."""
+    and fit again — off by more than :data:`GLITCH_SIGMAS` times the recording's resolution
+    floor too (:func:`~.resolution.demo_floor`: on noise-free recordings the difference-based σ
+    is below the stamps' rounding times the speed, and 8 σ of 1e-8 rad left out five samples
+    within 2.5 floors of the motion); unchanged when there are none, or more than
+    :data:`GLITCH_SHARE` of a recording's (at least :data:`GLITCH_MIN`)."""
     data, dropped = [], 0
+    precision = newton_tolerance(setup)[1]
     for d, lin, sol in zip(setup.data, state.lins, state.sols, strict=True):
         ts = d.samples
         if not isinstance(ts, TimedSamples):
             data.append(d)
             continue
-        z = d.whitened(lin.x + sol.dx)
-        bad = isolated(np.max(np.abs(z), axis=1) > GLITCH_SIGMAS)
+        x = lin.x + sol.dx
+        z = d.whitened(x)
+        # off the motion beyond the noise and beyond the recording's resolution (:mod:`.resolution`)
+        floor = demo_floor(d, x, precision, setup.noise.steps).sd
+        off = (np.abs(z) > GLITCH_SIGMAS) & (np.abs(raw_residual(d, x)) > GLITCH_SIGMAS * floor)
+        bad = isolated(np.any(off, axis=1))
         if not np.any(bad) or bad.sum() > max(GLITCH_MIN, GLITCH_SHARE * ts.count):
             data.append(d)
             continue

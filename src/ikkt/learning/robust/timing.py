@@ -266,6 +266,15 @@ class TimedSamples:
         ``(k, n)`` at the samples (as the recorder read it: through its :attr:`filter`)."""
         return self._read(np.asarray(self._spline(np.vstack([prefix, x]))(self._at[0])))
 
+    def speed(self, x: Array, prefix: Array) -> Array:
+        """``(m, n)`` the speed ``|dx/ds|`` [rad/s] on the recorder's clock of the motion of
+        ``x`` ``(T, n)`` after ``prefix`` at the samples (0 at rest; through the :attr:`filter`
+        as :meth:`motion`): what an error of a sample's time stamp moves its value by."""
+        at, rest = self._at
+        slope = np.asarray(self._spline(np.vstack([prefix, x]))(at, 1))
+        slope[rest] = 0.0
+        return np.abs(self._read(slope)) / self.step
+
     def residual(self, x: Array, prefix: Array) -> Array:
         """``(m, n)`` the motion of ``x`` minus the recording, at its samples (times
         :attr:`weights`, prewhitened with :attr:`ar`)."""

@@ -4,6 +4,9 @@
 * far above: no θ of the feature family explains the demonstrations — unless some were
   interpolated from recordings sparser than the grid whose samples could not be recovered:
   their noise on the grid is correlated and smoothed, the χ² test does not apply to them;
+* above the threshold but at the recordings' resolution (:mod:`.resolution`: the readings'
+  and stamps' steps, the KKT solves' tolerance): exact to that resolution — the noise is
+  below what the recordings resolve, the fit is explained;
 * far below 1 with a *given* σ (below :func:`too_low`): σ is larger than the data's noise, and
   θ's standard deviations and the "not supported" judgements made with it are too pessimistic.
 """
@@ -16,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .noise import NoiseEstimate
+from .resolution import AtResolution
 from .timing import V_MIN
 
 Array = NDArray[np.float64]
@@ -56,6 +60,8 @@ class Misfit:
         values: the number of residual values it is over.
         filtered: demonstrations whose motion was read through their recorder's declared
             filter (:class:`~ikkt.demos.filters.ReadingFilter`).
+        resolution: the residual against the recordings' resolution, when noise did not
+            explain it (:func:`~.resolution.at_resolution`), else ``None``.
     """
 
     misfit: float
@@ -69,6 +75,7 @@ class Misfit:
     correlation: float = 0.0
     values: int = 0
     filtered: int = 0
+    resolution: AtResolution | None = None
 
     @property
     def correlated(self) -> bool:
@@ -98,7 +105,7 @@ def misfit_verdict(m: Misfit) -> tuple[str, bool]:
     too large; a residual correlated from sample to sample adds what that means."""
     text, too_large = _verdict(m)
     if m.correlated and not m.exact:
-        text += "; " + _correlated(m)
+        text += "; " + (_rounding_repeats(m) if _by_resolution(m) else _correlated(m))
     if m.reference.ar is not None and not m.exact:
         text += "; " + _filtered(m)
     return text, too_large
@@ -126,6 +133,23 @@ def _filtered(m: Misfit) -> str:
         "28 % off while χ²/dof says explained, 3.6 % with the filter declared: "
         "docs/sensor-models.json); learn θ from unfiltered positions or declare the filter "
         "(ikkt import --filter, to_demonstration(reading_filter=...))"
+    )
+
+
+def _by_resolution(m: Misfit) -> bool:
+    """The fit is explained by the recordings' resolution, not by noise."""
+    return m.explained and m.resolution is not None
+
+
+def _rounding_repeats(m: Misfit) -> str:
+    """The residual's correlation when it is the recordings' rounding: a reading rounded
+    the same way sample after sample where the motion rests or is slow."""
+    rho = m.correlation
+    factor = float(np.sqrt((1 + rho) / max(1 - rho, 1e-12)))
+    return (
+        f"the residual is correlated from sample to sample (lag-1 correlation {rho:.2f}): "
+        "where the motion rests or is slow a reading repeats its rounding, so θ's standard "
+        f"deviations, which count every sample as independent, are optimistic (≈ {factor:.2g}×)"
     )
 
 
@@ -169,16 +193,33 @@ def _verdict(m: Misfit) -> tuple[str, bool]:
     if given and m.misfit < too_low(m.dof):
         return _sigma_too_large(m, ratio), True
     where = " at the recordings' samples" if m.recorded else ""
+    if _by_resolution(m):
+        return _at_resolution(m, ratio, how, where), False
     if m.explained:
         return f"noise explains the residual (RMS {ratio:.2f}× the {how} σ{where})", False
     if m.unrecovered:
         return _not_applicable(m, ratio, how), False
     text = (
         "no θ in this feature family explains these demonstrations: the residual is "
-        f"{ratio:.1f}× the {how} noise level{where}; add the missing features or check the "
-        "recordings"
+        f"{ratio:.1f}× the {how} noise level{where}; "
     )
-    return text, False
+    if ratio >= FAR_RATIO:
+        return text + _far(), False
+    return text + "add the missing features or check the recordings", False
+
+
+#: a residual this many times the noise level (RMS) is first of all a question of the import
+#: (two wrist joints swapped in the joint map: 1395×, χ²/dof 1.95e6)
+FAR_RATIO = 100.0
+
+
+def _far() -> str:
+    return (
+        "at hundreds of noise levels and more, first check that the recordings are this "
+        "task's motion as imported — the joint order and the units (ikkt import --joint-map, "
+        "--degrees; ikkt inspect RECORDING lists its columns) —, then the missing features; "
+        "the notes that follow, on the sensor, apply only once the import is right"
+    )
 
 
 def _sigma_too_large(m: Misfit, ratio: float) -> str:
@@ -204,4 +245,25 @@ def _not_applicable(m: Misfit, ratio: float, how: str) -> str:
         "an i.i.d. χ² counts every recorded value several times; the residual "
         f"({ratio:.1f}× the {how} noise level) is no evidence of missing features: re-import "
         "the recordings (the import now records where the samples lie) or give σ"
+    )
+
+
+def _at_resolution(m: Misfit, ratio: float, how: str, where: str) -> str:
+    res = m.resolution
+    assert res is not None
+    parts = []
+    if res.step > 0:
+        parts.append(f"readings in steps of {res.step:.3g} rad")
+    if res.stamp > 0:
+        parts.append(
+            f"time stamps in steps of {res.stamp:.3g} s (a stamp's rounding times the motion's "
+            "speed)"
+        )
+    parts.append(f"the KKT solves' tolerance {res.precision:.1g} rad")
+    return (
+        "exact to the recordings' resolution: the residual, "
+        f"{ratio:.2f}× the {how} σ{where}, is what the recordings' resolution leaves "
+        f"(χ²/dof {res.misfit:.2f} against it: {', '.join(parts)}; docs/robust-learning.md, "
+        "'Recordings without noise'), so no noise is left to explain and θ is as exact as "
+        "the recordings allow"
     )
