@@ -199,6 +199,7 @@ def _robust_payload(learned: Learned) -> dict[str, Any] | None:
         if learned.distances is None
         else {k: (v if np.isfinite(v) else None) for k, v in learned.distances.items()},
         "misfit": rob.misfit,
+        "resolution_misfit": rob.resolution_misfit,  # against the recordings' resolution
         "explained": rob.explained,
         "verdict": rob.verdict,
         "sigma_too_large": rob.sigma_too_large,
@@ -225,7 +226,8 @@ def _robust_payload(learned: Learned) -> dict[str, Any] | None:
             for d in rob.demos
             if d.onset_s is not None
         ],
-        "seconds": rob.seconds,
+        "seconds": rob.seconds,  # the whole robust learning's, a restart included
+        "restart_seconds": rob.restart_seconds,
     }
 
 
