@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from .kkt import ViolationNote
+from .kkt import TASK_KEYS, ViolationNote
 
 #: demonstrations named in one summary line (the rest are counted)
 NAMED = 4
@@ -52,6 +52,6 @@ def violation_summary(per_fold: Sequence[Sequence[ViolationNote]]) -> list[str]:
         lines.append(
             f"in {where} of {folds} folds, {demos} the problem's constraints beyond "
             f"LearnOptions.constraint_tol={tol:g}: term {term!r} ({kind}) by {size}; "
-            f"{named}; learning anyway (constraint_violations='report')"
+            f"{named}; learning anyway (constraint_violations='report'; {TASK_KEYS})"
         )
     return lines
