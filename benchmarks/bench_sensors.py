@@ -49,7 +49,7 @@ right), the noise σ̂ of the fit (median over joints and draws), the residual's
 correlation (``RobustResult.residual_correlation``: ≈ 0 for white noise; median and max) and
 how often the verdict calls the residual correlated (``RobustResult.correlated``). With
 ``--heldout`` also, per draw, leave-one-out plans of each scene with θ learned from the other
-two against uniform θ (:func:`ikkt.learning.heldout.cross_validate`): the median over draws
+two against uniform θ (:func:`ikkt.learning.crossval.cross_validate`): the median over draws
 of the mean tool distance [mm] to the held-out recording.
 """
 
@@ -266,9 +266,10 @@ FRAME = "panda_hand_tcp"
 
 
 def _heldout_mm(pb: Any, demos: list) -> tuple[float, float]:
-    """Leave-one-out (:func:`ikkt.learning.heldout.cross_validate`): the mean tool distance
+    """Leave-one-out (:func:`ikkt.learning.crossval.cross_validate`): the mean tool distance
     [mm] of the plans of each left-out scene to its recording, robust θ and uniform θ."""
-    from ikkt.learning.heldout import cross_validate, uniform_theta
+    from ikkt.learning.crossval import cross_validate
+    from ikkt.learning.heldout import uniform_theta
 
     report = cross_validate(
         pb,

@@ -447,3 +447,14 @@ def test_a_failed_learner_says_why_where_its_theta_would_be(problem, demos) -> N
     assert json.loads(json.dumps(rep.to_json()))["failed"] == rep.failed
     # the planned motions per fold, for plots and plans files (keyed as thetas)
     assert set(rep.motions) == {"ok/0", "ok/1"} and set(rep.motions["ok/1"]) == {"b"}
+
+
+def test_the_cross_validation_and_the_report_are_still_importable_from_heldout() -> None:
+    """``cross_validate`` lives in ``learning.crossval``, ``HeldoutReport`` in
+    ``learning.heldout_report``; the old paths (scripts, docs) give the same objects."""
+    from ikkt.learning import crossval, heldout, heldout_report
+
+    assert heldout.cross_validate is crossval.cross_validate is ikkt.cross_validate
+    assert heldout.HeldoutReport is heldout_report.HeldoutReport is ikkt.learning.HeldoutReport
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        heldout.nope  # noqa: B018

@@ -13,7 +13,7 @@ and the movement primitives a user would pick instead of a cost, ProMP and DMP
 demonstrations, conditioned on the left-out scene's start and the task's own tool-frame
 targets; ``--no-primitives`` leaves them out; without ``movement-primitives``, or without a
 target to condition on, they are skipped by name with the reason).
-:func:`ikkt.learning.heldout.cross_validate` does the work; the paper's experiments use the
+:func:`ikkt.learning.crossval.cross_validate` does the work; the paper's experiments use the
 same tables (``ikkt reproduce ... --json``).
 
 The table's ``feasible`` column counts the plans that converged and meet the scene's
@@ -45,10 +45,10 @@ import numpy as np
 from ikkt.errors import InvalidInputError
 from ikkt.files import refuse_overwriting_inputs
 from ikkt.learning import violations_warned_once
+from ikkt.learning.crossval import cross_validate
 from ikkt.learning.heldout import (
     Learner,
     Predictor,
-    cross_validate,
     dirichlet_thetas,
     kkt_learner,
     uniform_theta,

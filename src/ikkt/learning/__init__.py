@@ -4,16 +4,17 @@
 systems (banded projection); ``qp`` the QPs in θ; ``identifiability`` which parameters the data
 determine; ``result`` what learning returns; ``model_io`` learned-model files; ``metrics``
 relative errors; ``sensitivity`` ``∂x*/∂θ``; ``refine`` trajectory matching; ``heldout``
-generalisation to held-out scenes against baselines; ``keytimes`` (with ``keyscan``) finds each
-demonstration's key time (contact step); ``multi`` learns from per-demonstration problems;
-``alignment`` uses demonstrations of other durations or speeds; ``robust`` maximum-likelihood
-(errors in variables) learning from noisy demonstrations.
+generalisation to held-out scenes against baselines (``crossval``: leave-one-scene-out over
+one demonstration set; ``heldout_report``: what both find); ``keytimes`` (with ``keyscan``)
+finds each demonstration's key time (contact step); ``multi`` learns from per-demonstration
+problems; ``alignment`` uses demonstrations of other durations or speeds; ``robust``
+maximum-likelihood (errors in variables) learning from noisy demonstrations.
 """
 
 from .alignment import align_demos, learn_timed
+from .crossval import cross_validate
 from .heldout import (
     HeldoutReport,
-    cross_validate,
     dirichlet_thetas,
     evaluate_generalisation,
     kkt_learner,

@@ -12,7 +12,9 @@ which plan no cost at all) — and measures, per scene and aggregated per method
 * ``max_violation``: of the problem's constraints at the planned (or predicted) motion;
 * ``converged`` / ``status``: the solver's verdict.
 
-:func:`cross_validate` does the same leave-one-scene-out over one demonstration set.
+:func:`~ikkt.learning.crossval.cross_validate` does the same leave-one-scene-out over one
+demonstration set (:mod:`.crossval`; still importable from here); the report is
+:class:`~ikkt.learning.heldout_report.HeldoutReport`.
 """
 
 from __future__ import annotations
@@ -21,30 +23,33 @@ import logging
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .. import parallel, progress
 from ..demos import Demonstration
-from ..errors import DemonstrationError, InvalidInputError, LearningError
+from ..errors import InvalidInputError, LearningError
 from ..problem import MotionProblem
 from ..solve import Solution, optimize
-from .heldout_notes import violation_summary
-from .heldout_stats import aggregate_rows, format_aggregate
+from .heldout_report import HeldoutReport as HeldoutReport  # re-exported
+from .heldout_stats import aggregate_rows as aggregate_rows  # re-exported
 from .heldout_stats import dirichlet_thetas as dirichlet_thetas  # re-exported
+from .heldout_stats import format_aggregate as format_aggregate  # re-exported
 from .heldout_thetas import checked_motion, failure, learned_theta
 from .heldout_thetas import checked_thetas as checked_thetas  # re-exported
 from .heldout_thetas import fit_info as fit_info  # re-exported
 from .heldout_thetas import planning_theta as planning_theta  # re-exported
 from .heldout_timing import TimedHeldout, aligned_distances, timed_heldout
-from .kkt import ViolationNote, violations_collected
-from .learner import demonstrations, identical_pairs, learn, learn_quietly
+from .learner import demonstrations, learn, learn_quietly
 from .metrics import normalised
 from .options import LearnOptions
 from .refine import RefineOptions, refine_theta
 from .robust.problems import with_prefix
+
+if TYPE_CHECKING:  # at run time from __getattr__ (crossval imports this module)
+    from .crossval import cross_validate as cross_validate
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -61,77 +66,6 @@ SuccessFn = Callable[[MotionProblem, Array, Mapping[str, Array], "Solution | Non
 MeasureFn = Callable[[MotionProblem, Array, Mapping[str, Array]], Mapping[str, Any]]
 #: largest constraint violation of a feasible motion in the default success criterion
 VIOLATION_TOL = 1e-4
-
-
-@dataclass
-class HeldoutReport:
-    """What :func:`evaluate_generalisation` found.
-
-    Attributes:
-        rows: one JSON-ready dict per method and scene (and draw): ``method``, ``scene``,
-            ``rms_joint`` [rad], ``rms_task`` [m] (``at_samples``: at the held-out
-            recording's samples after the best time alignment, :mod:`.heldout_timing`; else
-            over the grid), ``success``, ``max_violation``,
-            ``converged`` (``None`` for predictors), ``status``, the extra measures, and
-            ``draw`` for rows of a θ sequence. A method that failed to learn has rows with
-            ``rms_* = None``, ``success = False`` and the error in ``status``.
-        aggregate: per method: scene counts, mean/max distances, success count and rate,
-            the largest violation; for θ sequences (random draws) the median and best draw.
-        thetas: the θ each learner produced and each fixed θ, by method (draw ``j`` of a θ
-            sequence as ``"<method>/<j>"``). Only methods that gave a θ: a learner that
-            failed has none (its cause is in :attr:`failed`), a predictor plans no θ;
-            :meth:`theta` says which.
-        failed: per learner that failed, why (``"learning failed: <error>"``, as its rows'
-            ``status``), keyed as :attr:`thetas`.
-        fits: per learner, how well its θ explains the training data (``objective_relative``
-            and per-demonstration KKT residuals of inverse KKT, ``rms_rad`` of refinement, or
-            the learner's own ``misfit``).
-        seconds: learning time per learner [s].
-        motions: ``{method: {scene: (T, n) x}}`` for methods that are not θ sequences (for
-            plots; not part of the JSON; :func:`cross_validate` keys them ``"<method>/<fold>"``).
-    """
-
-    rows: list[dict[str, Any]]
-    aggregate: dict[str, dict[str, Any]]
-    thetas: dict[str, dict[str, float]] = field(default_factory=dict)
-    failed: dict[str, str] = field(default_factory=dict)
-    fits: dict[str, dict[str, Any]] = field(default_factory=dict)
-    seconds: dict[str, float] = field(default_factory=dict)
-    motions: dict[str, dict[str, Array]] = field(default_factory=dict, repr=False)
-
-    def to_json(self) -> dict[str, Any]:
-        """``{"heldout": rows, "aggregate": ..., "thetas": ..., "failed": ..., "fits": ...,
-        "seconds": ...}``."""
-        return {
-            "heldout": self.rows,
-            "aggregate": self.aggregate,
-            "thetas": self.thetas,
-            "failed": self.failed,
-            "fits": self.fits,
-            "seconds": self.seconds,
-        }
-
-    def theta(self, method: str) -> dict[str, float]:
-        """The θ of ``method`` (a key of :attr:`thetas`: ``"robust/3"`` in a cross-validation).
-
-        Raises:
-            LearningError: the learner failed there (says why, :attr:`failed`).
-            InvalidInputError: a method without a θ (a predictor, or not in the report),
-                listing the methods that have one.
-        """
-        if method in self.thetas:
-            return self.thetas[method]
-        if method in self.failed:
-            raise LearningError(f"{method} has no θ: {self.failed[method]}")
-        have = ", ".join(self.thetas) or "none"
-        planned = {r["method"] for r in self.rows}
-        predictor = method in planned or method.rsplit("/", 1)[0] in planned
-        what = "a predictor (it plans no θ)" if predictor else "not in the report"
-        raise InvalidInputError(f"{method!r} is {what}; the methods with a θ: {have}")
-
-    def summary(self) -> str:
-        """The aggregate table as text (distances: joint in rad, task in mm)."""
-        return format_aggregate(self.aggregate)
 
 
 def uniform_theta(problem: MotionProblem, names: Sequence[str] | None = None) -> dict[str, float]:
@@ -493,108 +427,11 @@ def _run_predictor(
         ctx.step()
 
 
-def _add_fold(out: HeldoutReport, rep: HeldoutReport, i: int) -> None:
-    """Fold ``i``'s report into ``out``: rows with ``"fold"``, the rest keyed ``<method>/<i>``."""
-    out.rows += [{**r, "fold": i} for r in rep.rows]
-    pairs: list[tuple[dict[str, Any], Mapping[str, Any]]] = [
-        (out.thetas, rep.thetas),
-        (out.failed, rep.failed),
-        (out.motions, rep.motions),
-        (out.fits, rep.fits),
-        (out.seconds, rep.seconds),
-    ]
-    for mine, theirs in pairs:
-        for m, v in theirs.items():
-            mine[f"{m}/{i}"] = v
+def __getattr__(name: str) -> Any:
+    """``cross_validate``, which moved to :mod:`.crossval` (that module imports this one, so
+    it is looked up when first asked for here, not imported above)."""
+    if name == "cross_validate":
+        from .crossval import cross_validate
 
-
-def _checked_demos(problem: MotionProblem, demos: Sequence[Demonstration]) -> list[Demonstration]:
-    """:func:`cross_validate`'s demonstrations, each checked against the problem up front."""
-    demos = demonstrations(demos)
-    if len(demos) < 2:
-        raise InvalidInputError(
-            f"cross_validate needs at least two demonstrations, got {len(demos)}"
-        )
-    for d in demos:  # up front: a misfit would fail every fold that trains on it
-        try:
-            d.check(problem)
-        except DemonstrationError as exc:
-            raise DemonstrationError(
-                f"cross_validate: every demonstration is trained on or held out in each fold, "
-                f"so each must fit the problem: {exc.cause}",
-                hint=exc.hint,
-                cli_hint=exc.cli_hint,
-            ) from None
-    same = identical_pairs(demos)
-    if same:
-        i, j = same[0]
-        raise InvalidInputError(
-            f"cross_validate: demos[{i}] and demos[{j}] ({demos[i].label} and {demos[j].label}) "
-            "are the same demonstration (same x and scene): its folds would train on the scene "
-            "they test; pass each demonstration once"
-        )
-    return demos
-
-
-def cross_validate(
-    problem: MotionProblem,
-    demos: Sequence[Demonstration],
-    *,
-    frame: str,
-    learners: Mapping[str, Learner],
-    solve: SolveFn | None = None,
-    success: SuccessFn | None = None,
-    measures: MeasureFn | None = None,
-    cache: dict[Any, Solution] | None = None,
-    thetas: Mapping[str, Theta | Sequence[Theta]] | None = None,
-    predictors: Mapping[str, Predictor] | None = None,
-) -> HeldoutReport:
-    """Leave-one-scene-out: learn from all demonstrations but one, evaluate on that one
-    (``thetas``: fixed θ baselines; ``predictors``: ``(problem, train, y) → (T, n)`` motions
-    such as movement primitives, given the fold's training demonstrations and the left-out
-    scene ``y``; both as :func:`evaluate_generalisation` takes them: a predictor that raises
-    or returns a bad motion is that method's failure in that fold).
-
-    A demonstration that violates the problem's constraints (learned anyway, with a
-    learner's ``constraint_violations='report'``) is warned about once for all folds: one
-    line per violated term, with the number of folds, the range of the violations and the
-    demonstrations (:func:`ikkt.learning.heldout_notes.violation_summary`), not once per
-    fold and learner.
-
-    Returns:
-        A :class:`HeldoutReport` whose rows carry ``"fold"`` (the index of the left-out
-        demonstration) and whose aggregate is over all folds; ``thetas``, ``failed``,
-        ``fits``, ``seconds`` and ``motions`` are keyed ``"<method>/<fold>"``.
-
-    Raises:
-        InvalidInputError: fewer than two demonstrations, or two that are the same (same
-            ``x`` and scene ``y``).
-        DemonstrationError: a demonstration that does not fit the problem (another ``T``,
-            time step, joints or scene), named, before any fold runs.
-        LearningError: no demonstrations.
-    """
-    demos = _checked_demos(problem, demos)
-    out = HeldoutReport(rows=[], aggregate={})
-    violations: list[list[ViolationNote]] = []  # said once for all folds (heldout_notes)
-    for i, left_out in enumerate(progress.track(demos, "cross-validation folds", unit="fold")):
-        rest = [d for j, d in enumerate(demos) if j != i]
-        with violations_collected() as notes:
-            rep = evaluate_generalisation(
-                problem,
-                rest,
-                [left_out],
-                frame=frame,
-                learners=learners,
-                thetas=thetas,
-                predictors=predictors,
-                solve=solve,
-                success=success,
-                measures=measures,
-                cache=cache,
-            )
-        violations.append(notes)
-        _add_fold(out, rep, i)
-    for line in violation_summary(violations):
-        log.warning("%s", line)
-    out.aggregate = aggregate_rows(out.rows)
-    return out
+        return cross_validate
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
