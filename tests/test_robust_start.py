@@ -19,11 +19,12 @@ from ikkt.learning.robust import demo as rdemo
 from ikkt.learning.robust import fit as rfit
 from ikkt.learning.robust import judge as rjudge
 from ikkt.learning.robust import kkt as rkkt
+from ikkt.learning.robust import multistart as rmulti
 from ikkt.learning.robust import start as rstart
 from ikkt.learning.robust import terms as rterms
 from ikkt.learning.robust.demo import StepSettings, linearise
 from ikkt.learning.robust.newton import DemoState, demo_reduction
-from ikkt.learning.robust.state import FitSetup
+from ikkt.learning.robust.state import FitSetup, FitState
 from ikkt.problem import MotionProblem
 
 
@@ -114,14 +115,14 @@ def test_poor_fixed_point_lets_every_one_step_start_compete(noisy_box, monkeypat
 
     pb, demos = noisy_box
     calls: list[bool] = []
-    orig = rpkg.fit_one_step
+    orig = rmulti.fit_one_step
 
     def counted(setup, state, fixed_point=True):  # type: ignore[no-untyped-def]
         calls.append(fixed_point)
         return orig(setup, state, fixed_point)
 
-    monkeypatch.setattr(rpkg, "fit_one_step", counted)
-    monkeypatch.setattr(rpkg, "POOR_START", poor)
+    monkeypatch.setattr(rmulti, "fit_one_step", counted)
+    monkeypatch.setattr(rmulti, "POOR_START", poor)
     res = rpkg.learn_robust(pb, demos, RobustOptions(sigma=1e-4))
     reference = rpkg.learn_robust(pb, demos, RobustOptions(sigma=1e-4, one_step_start=False))
     if poor == np.inf:
@@ -138,7 +139,6 @@ def test_attempts_defer_poor_one_step_starts_and_are_made_lazily(monkeypatch) ->
     the last attempt is flagged."""
     import types
 
-    import ikkt.learning.robust as rpkg
     from ikkt.learning.robust.state import FitState
 
     made: list[tuple[str, bool]] = []
@@ -150,14 +150,14 @@ def test_attempts_defer_poor_one_step_starts_and_are_made_lazily(monkeypatch) ->
         red = types.SimpleNamespace(misfit=misfit[name, fixed_point])
         return FitState(state.theta, state.lins, [red], [], exact=False)
 
-    monkeypatch.setattr(rpkg, "fit_one_step", fake)
-    monkeypatch.setattr(rpkg, "POOR_START", 1.0)  # bound: 10 samples
+    monkeypatch.setattr(rmulti, "fit_one_step", fake)
+    monkeypatch.setattr(rmulti, "POOR_START", 1.0)  # bound: 10 samples
     opt = RobustOptions()
     setup = types.SimpleNamespace(
         opt=opt, data=[types.SimpleNamespace(x=np.zeros((5, 2)), compared=10)]
     )
     st = {k: FitState(np.ones(2) / 2, [k], [], []) for k in ("best", "a", "b", "c")}
-    gen = rpkg._attempts(setup, st["best"], [st["a"], st["b"], st["c"]], [])  # type: ignore[arg-type]
+    gen = rmulti._attempts(setup, st["best"], [st["a"], st["b"], st["c"]], [])  # type: ignore[arg-type]
     first = next(gen)
     assert made == [("best", True), ("a", False)]  # the poor fixed point waits; "a" is tried
     assert first[0].lins == ["a"] and first[1:] == (False, False)
@@ -167,7 +167,7 @@ def test_attempts_defer_poor_one_step_starts_and_are_made_lazily(monkeypatch) ->
     assert [a[2] for a in rest] == [False, False, True]
     # without the one-step start: the given states, the last flagged
     setup.opt = RobustOptions(one_step_start=False)
-    plain = list(rpkg._attempts(setup, st["best"], [st["a"], st["b"]], []))  # type: ignore[arg-type]
+    plain = list(rmulti._attempts(setup, st["best"], [st["a"], st["b"]], []))  # type: ignore[arg-type]
     assert [(a[0].lins[0], a[1], a[2]) for a in plain] == [("a", False, False), ("b", False, True)]
 
 
@@ -176,7 +176,6 @@ def test_a_one_step_start_that_fails_is_skipped(monkeypatch) -> None:
     is not an attempt: its error is recorded and the next start's one-step is made."""
     import types
 
-    import ikkt.learning.robust as rpkg
     from ikkt.learning.robust.state import FitState
 
     def fake(setup, state, fixed_point=True):  # type: ignore[no-untyped-def]
@@ -184,13 +183,13 @@ def test_a_one_step_start_that_fails_is_skipped(monkeypatch) -> None:
             raise LearningError("the Lagrangian Hessian is far from positive definite")
         return FitState(state.theta, state.lins, [types.SimpleNamespace(misfit=1.0)], [])
 
-    monkeypatch.setattr(rpkg, "fit_one_step", fake)
+    monkeypatch.setattr(rmulti, "fit_one_step", fake)
     setup = types.SimpleNamespace(
         opt=RobustOptions(), data=[types.SimpleNamespace(x=np.zeros((5, 2)), compared=10)]
     )
     st = {k: FitState(np.ones(2) / 2, [k], [], []) for k in ("best", "a")}
     failures: list[LearningError] = []
-    got = list(rpkg._attempts(setup, st["best"], [st["a"]], failures))  # type: ignore[arg-type]
+    got = list(rmulti._attempts(setup, st["best"], [st["a"]], failures))  # type: ignore[arg-type]
     assert [(a[0].lins[0], a[1], a[2]) for a in got] == [("a", False, True)]
     assert len(failures) == 1 and "positive definite" in str(failures[0])
 
@@ -201,14 +200,14 @@ def test_learn_robust_survives_a_failing_one_step_start(noisy_box, monkeypatch) 
     import ikkt.learning.robust as rpkg
 
     pb, demos = noisy_box
-    orig = rpkg.fit_one_step
+    orig = rmulti.fit_one_step
 
     def failing_first(setup, state, fixed_point=True):  # type: ignore[no-untyped-def]
         if fixed_point:
             raise LearningError("the Lagrangian Hessian is far from positive definite")
         return orig(setup, state, fixed_point)
 
-    monkeypatch.setattr(rpkg, "fit_one_step", failing_first)
+    monkeypatch.setattr(rmulti, "fit_one_step", failing_first)
     res = rpkg.learn_robust(pb, demos, RobustOptions(sigma=1e-4))
     reference = rpkg.learn_robust(pb, demos, RobustOptions(sigma=1e-4, one_step_start=False))
     np.testing.assert_allclose(res.theta_vector, reference.theta_vector, rtol=0, atol=1e-4)
@@ -377,7 +376,7 @@ def test_fixed_point_stops_after_patience_iterations_without_a_new_lowest(
         for s, d in zip(states, setup.data, strict=True)
     ]
     reds = [dataclasses.replace(r, misfit=1e6 / len(reds)) for r in reds]
-    start = rb.FitState(theta, [s.lin for s in states], reds, [s.sol for s in states])
+    start = FitState(theta, [s.lin for s in states], reds, [s.sol for s in states])
     misfits = iter([1e6, 5e5, 4e5, 6e5, 7e5, 8e5, 1e5, 1e5])  # the start's frozen model first
     thetas = []
     orig = rstart.reduce_all
@@ -461,9 +460,9 @@ def test_fallbacks_evaluate_pending_starts_only_when_reached(noisy_box) -> None:
     )
     ranking = rstart.reduce_start(pb, lins, setup.data, starts, setup.settings)
     assert len(ranking.pending) == 2
-    fallbacks = rb._Fallbacks(setup, lins, ranking, starts[0])
+    fallbacks = rmulti._Fallbacks(setup, lins, ranking, starts[0])
     assert fallbacks[0].theta is starts[0] and len(ranking.pending) == 2
-    assert rb._has(fallbacks, 1) and not ranking.pending
+    assert rmulti._has(fallbacks, 1) and not ranking.pending
     misfit = {id(r[2]): sum(x.misfit for x in r[0]) for r in ranking.ranked()}
     rest = [fallbacks[k].theta for k in range(1, len(fallbacks))]
     assert len(fallbacks) == 3 and [misfit[id(th)] for th in rest] == sorted(
@@ -476,10 +475,8 @@ def test_a_start_on_unfitted_parameters_only_becomes_uniform_over_the_fitted() -
     its zero sum: θ = NaN, and the fit ended in "x contains NaN"."""
     from types import SimpleNamespace
 
-    from ikkt.learning.robust import _start_state
-
     setup = SimpleNamespace(fit=np.array([False, True, True]))
-    state = _start_state(setup, [], ([], [], np.array([1.0, 0.0, 0.0])), exact=False)  # type: ignore[arg-type]
+    state = rmulti._start_state(setup, [], ([], [], np.array([1.0, 0.0, 0.0])), exact=False)  # type: ignore[arg-type]
     np.testing.assert_array_equal(state.theta, [0.0, 0.5, 0.5])
-    state = _start_state(setup, [], ([], [], np.array([0.5, 0.25, 0.25])), exact=False)  # type: ignore[arg-type]
+    state = rmulti._start_state(setup, [], ([], [], np.array([0.5, 0.25, 0.25])), exact=False)  # type: ignore[arg-type]
     np.testing.assert_array_equal(state.theta, [0.0, 0.5, 0.5])
