@@ -51,6 +51,9 @@ The steps, in order (docs/recordings.md explains each with its reason):
 7. **Prefix** (``prefix``): ``"rest"``: ``x₀`` repeated ``k`` times (the problem's convention,
    a start at rest); ``"extrapolate"``: constant velocity ``x₁ − x₀`` backwards, for a
    recording that was cut while the robot moved.
+
+What the conversion refuses and warns about along the way (options, a locked joint, a far
+start, the duration, gaps, upsampling) is in :mod:`._checks`.
 """
 
 from __future__ import annotations
@@ -64,23 +67,28 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ...errors import DemonstrationError
 from ..filters import ReadingFilter
 from ._base import (
     Array,
     Demonstration,
-    IkktError,
-    InvalidInputError,
     MotionProblem,
     Recording,
     RecordingError,
     Robot,
     degrees_error,
-    locked_joints,
-    log,
-    prismatic_mask,
 )
-from ._clock import Timing, lost_ticks, time_model, timing_note
+from ._checks import (
+    check_demo,
+    check_duration,
+    check_locked,
+    check_options,
+    far_start,
+    import_hints,
+    note,
+    option_number,
+    own_horizon,
+)
+from ._clock import Timing, lost_ticks, time_model
 from ._rest import noise_facts, noise_sigma, rest_head, rest_mean, start_rule, trim
 from ._table import missing_columns_hint
 from ._timed import declare_filter, timed_record, without_edges
@@ -91,9 +99,6 @@ PrefixMode = Literal["rest", "extrapolate"]
 #: ``method="auto"`` interpolates linearly when the recording's median step is at most this
 #: fraction of the grid step, else with a cubic spline
 DENSE = 0.5
-#: a far start that is ``x0`` scaled by π/180 (or 180/π) within this [rad] on every
-#: revolute joint, one of them beyond it, is taken as a units mistake
-SCALED_START = 0.05
 
 
 def to_demonstration(
@@ -158,11 +163,11 @@ def to_demonstration(
         InvalidInputError: an unknown option value.
         DemonstrationError: ``y`` does not fit the problem.
     """
-    _check_options(method, includes_start, duration, timing, prefix, rest_tol, duration_tol)
+    check_options(method, includes_start, duration, timing, prefix, rest_tol, duration_tol)
     opts = _Options(
         method, includes_start, trim_rest, float(rest_tol), duration, float(duration_tol),
         timing, prefix, dict(joint_map or {}),
-        "auto" if start_tol == "auto" else _number("start_tol", start_tol), start_name,
+        "auto" if start_tol == "auto" else option_number("start_tol", start_tol), start_name,
     )  # fmt: skip
     x, pre, meta = _on_grid(without_edges(recording, reading_filter), problem, opts)
     declare_filter(meta, reading_filter)
@@ -172,20 +177,8 @@ def to_demonstration(
         joint_names=problem.robot.joint_names, metadata={"recording": meta},
     )  # fmt: skip
     if y is not None:
-        _check(demo, problem)
+        check_demo(demo, problem)
     return demo
-
-
-def _check(demo: Demonstration, problem: MotionProblem) -> None:
-    """:meth:`Demonstration.check` on ``problem``; on its own horizon (``"keep"``) its
-    environment only, which is the task's all the same."""
-    if demo.T == problem.T and demo.tau == problem.tau:
-        demo.check(problem)
-        return
-    try:
-        problem.check_env(demo.y)
-    except IkktError as exc:
-        raise DemonstrationError(f"{demo.label}: {exc}") from exc
 
 
 @dataclass(frozen=True)
@@ -216,8 +209,8 @@ def _on_grid(
     deg = degrees_error(q, robot.joint_names, src, robot)
     reader_degrees = any("look like degrees" in w for w in rec.warnings)  # the reader warned
     if deg is not None and not reader_degrees:
-        _note(notes, deg)
-    _check_locked(rec, robot, o.joint_map, o.rest_tol, notes)
+        note(notes, deg)
+    check_locked(rec, robot, o.joint_map, o.rest_tol, notes)
     t, tinfo = time_model(rec.t, o.timing, q)
     sigma = noise_sigma(q, t if tinfo["timing"] == "stamps" else None)
     H = problem.T * problem.tau
@@ -239,10 +232,10 @@ def _on_grid(
     D = float(t[e]) - t_a
     keep = o.duration == "keep" and abs(D / H - 1) > o.duration_tol  # else: the task's
     if keep:
-        T = _own_horizon(src, D, H, problem, s, rec.K - 1 - e)
+        T = own_horizon(src, D, H, problem, s, rec.K - 1 - e)
     else:
         T = problem.T
-        _check_duration(src, D, H, problem, o.duration, o.duration_tol, s, rec.K - 1 - e, notes)
+        check_duration(src, D, H, problem, o.duration, o.duration_tol, s, rec.K - 1 - e, notes)
     grid: Array = t_a + np.arange(T + 1, dtype=np.float64) * (D / T)
     grid[0], grid[-1] = t_a, float(t[e])
     chosen: Method = o.method
@@ -251,12 +244,12 @@ def _on_grid(
     vals = _interpolate(kt, kq, grid, chosen)
     x0, x = (problem.x0.copy() if snapped else vals[0]), vals[1:]
     pre = _prefix(x0, x, problem.order, o.prefix)
-    _hints(rec, x0, x, kt, D / T, o.method, o.prefix, rule, o.rest_tol, tinfo, notes)
+    import_hints(rec, x0, x, kt, D / T, o.method, o.prefix, rule, o.rest_tol, tinfo, notes)
     tau = problem.tau
     if keep and abs(D / T - tau) > 1e-9 * tau:  # exactly D over T_d steps
         tau = D / T
     if not snapped and offset > o.rest_tol and deg is None and not reader_degrees:
-        _far_start(src, robot, problem.x0, kq[0], o.start_name, notes)
+        far_start(src, robot, problem.x0, kq[0], o.start_name, notes)
     facts = {
         **{k: v for k, v in tinfo.items() if k != "step_s"},
         **({"rate_hz": 1.0 / step} if tinfo["timing"] == "uniform" else {}),
@@ -302,66 +295,6 @@ def _rest_start(q: Array, s: int, rule: str) -> tuple[Array | None, str]:
     return rest_mean(q, s), rule
 
 
-def _far_start(
-    src: str, robot: Robot, x0: Array, first: Array, start: str, notes: list[str]
-) -> None:
-    """Warn about a start ``first`` far from ``x0`` (the task's, or its scene's: ``start``;
-    joint order or units swapped? A start that is ``x0`` scaled by π/180 or 180/π: units)."""
-    off = first - x0
-    j = int(np.argmax(np.abs(off)))
-    prism = prismatic_mask(robot)
-    said = (
-        f"{src}: starts {abs(float(off[j])):.3g} {'m' if prism[j] else 'rad'} from {start} at "
-        f"{robot.joint_names[j]}"
-    )
-    rev = ~prism
-    informative = bool(np.any(np.abs(x0[rev]) > SCALED_START))  # not all 0 (both scalings fit)
-    for f, scale, why in _SCALINGS:
-        if informative and np.all(np.abs(first[rev] * f - x0[rev]) < SCALED_START):
-            _note(notes, f"{said}; it is {start} times {scale}: {why}")
-            return
-    tail = "if the robot started at x0, check the joint order/units; its prefix is its own start"
-    _note(notes, f"{said}; {tail}")
-
-
-#: a far start that is ``x0`` times ``1/f`` (``f`` the first entry): what it says, what to do
-_SCALINGS = (
-    (
-        180 / math.pi,
-        "π/180 (1/57.3)",
-        "radians read as degrees? read it without degrees=True (ikkt import without --degrees)",
-    ),
-    (
-        math.pi / 180,
-        "180/π (57.3)",
-        "degrees read as radians? read it with degrees=True (ikkt import --degrees)",
-    ),
-)
-
-
-def _check_locked(
-    rec: Recording, robot: Robot, joint_map: Mapping[str, str], tol: float, notes: list[str]
-) -> None:
-    """Warn about recorded joints that the robot model locks at another value."""
-    converted = list(rec.metadata.get("degrees_converted") or [])
-    locked = locked_joints(robot)
-    for i, name in enumerate(rec.joint_names):
-        mapped = joint_map.get(name, name)
-        value = locked.get(mapped)
-        if value is None or (converted and name not in converted):
-            continue  # not locked, or units unknown (the others were converted from degrees)
-        k = int(np.argmax(np.abs(rec.q[:, i] - value)))
-        diff = abs(float(rec.q[k, i]) - value)
-        if diff > tol:
-            _note(
-                notes,
-                f"{rec.source}: joint {mapped} is locked at {value:g} in the robot model but "
-                f"recorded at up to {float(rec.q[k, i]):.6g} (a difference of {diff:.3g}); the "
-                "model's geometry differs from the recording: lock it at the recorded value "
-                "(Robot.from_urdf(locked=...), the task file's [robot] locked)",
-            )
-
-
 def _metadata(rec: Recording, facts: dict[str, Any], notes: list[str]) -> dict[str, Any]:
     """The JSON-friendly ``metadata["recording"]`` of the demonstration."""
     return {
@@ -374,43 +307,6 @@ def _metadata(rec: Recording, facts: dict[str, Any], notes: list[str]) -> dict[s
         "ignored_columns": list(rec.ignored_columns),
         "warnings": [*rec.warnings, *notes],
     }
-
-
-def _note(notes: list[str], message: str | IkktError) -> None:
-    if str(message) not in notes:
-        notes.append(str(message))
-        log.warning("%s", message)
-
-
-def _check_options(
-    method: str,
-    includes_start: object,
-    duration: str,
-    timing: str,
-    prefix: str,
-    rest_tol: float,
-    duration_tol: float,
-) -> None:
-    choices: list[tuple[str, object, tuple[object, ...]]] = [
-        ("method", method, ("auto", "linear", "cubic")),
-        ("includes_start", includes_start, ("auto", True, False)),
-        ("duration", duration, ("scale", "error", "keep")),
-        ("timing", timing, ("auto", "uniform", "stamps")),
-        ("prefix", prefix, ("rest", "extrapolate")),
-    ]
-    for what, value, allowed in choices:
-        if not any(value is a or (isinstance(a, str) and value == a) for a in allowed):
-            raise InvalidInputError(f"{what} must be one of {list(allowed)}, got {value!r}")
-    for what, v in (("rest_tol", rest_tol), ("duration_tol", duration_tol)):
-        _number(what, v)
-
-
-def _number(what: str, v: object) -> float:
-    """``v`` as a float ≥ 0, or an error naming the option."""
-    if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-        extra = ' or "auto"' if what == "start_tol" else ""
-        raise InvalidInputError(f"{what} must be a number ≥ 0{extra}, got {v!r}")
-    return float(v)
 
 
 def _robot_columns(
@@ -451,73 +347,12 @@ def _unwrap(q: Array, robot: Robot, src: str, notes: list[str]) -> Array:
     for j in np.flatnonzero(robot.continuous):
         if q.shape[0] > 1 and np.max(np.abs(np.diff(q[:, j]))) > math.pi:
             q[:, j] = np.unwrap(q[:, j])
-            _note(
+            note(
                 notes,
                 f"{src}: continuous joint {robot.joint_names[j]!r} jumps by more than π between "
                 "samples (a wrapped angle); unwrapped",
             )
     return q
-
-
-def _check_duration(
-    src: str,
-    D: float,
-    H: float,
-    problem: MotionProblem,
-    mode: DurationMode,
-    tol: float,
-    cut_start: int,
-    cut_end: int,
-    notes: list[str],
-) -> None:
-    if abs(D / H - 1) <= tol:
-        return
-    trimmed = f" after trimming {cut_start}+{cut_end} rest samples" if cut_start + cut_end else ""
-    said = (
-        f"{src}: the motion lasts {D:.6g} s{trimmed} but the problem's horizon is "
-        f"T·τ = {problem.T}·{problem.tau:g} = {H:.6g} s"
-    )
-    if mode == "error":
-        T_fit = max(1, round(D / problem.tau))
-        raise RecordingError(
-            said,
-            path=src,
-            hint=f"build the problem with T = {T_fit} at τ = {problem.tau:g} s, or pass "
-            "duration='scale' to time-scale the motion",
-            cli_hint=f"set the task's [horizon] to T = {T_fit} (duration = "
-            f"{T_fit * problem.tau:g} s at τ = {problem.tau:g} s), or pass --duration scale to "
-            "time-scale the motion",
-        )
-    unit = (
-        " (a factor this far from 1 often means a wrong time unit)" if not 0.2 < H / D < 5 else ""
-    )
-    _note(
-        notes,
-        f"{said}; time-scaled by {H / D:.6g}{unit}: its velocities and accelerations scale "
-        "with it, which biases θ of motion costs in plain inverse KKT (robust learning "
-        "re-estimates the duration at the recorded samples, a little way from the imported "
-        "one); duration='keep' (--duration keep) gives it its own horizon, 'error' refuses it",
-    )
-
-
-def _own_horizon(
-    src: str, D: float, H: float, problem: MotionProblem, cut_start: int, cut_end: int
-) -> int:
-    """``T_d = round(D/τ)`` for ``duration="keep"``, refused beyond 5× the task's horizon
-    either way (a wrong time unit, or another task's recording)."""
-    T = max(1, round(D / problem.tau))
-    if not 0.2 < H / D < 5:
-        cut = cut_start + cut_end
-        trimmed = f" after trimming {cut_start}+{cut_end} rest samples" if cut else ""
-        raise RecordingError(
-            f"{src}: the motion lasts {D:.6g} s{trimmed}, {D / H:.3g}× the problem's horizon "
-            f"T·τ = {problem.T}·{problem.tau:g} = {H:.6g} s (a factor this far from 1 often "
-            "means a wrong time unit)",
-            path=src,
-            hint="check the recording's time unit (time_unit=...)",
-            cli_hint="check the recording's time unit (--time-unit)",
-        )
-    return T
 
 
 def _interpolate(kt: Array, kq: Array, grid: Array, method: Method) -> Array:
@@ -541,55 +376,3 @@ def _prefix(x0: Array, x: Array, k: int, mode: PrefixMode) -> Array:
         return np.tile(x0, (k, 1))
     v = x[0] - x0
     return np.array([x0 + (r + 1 - k) * v for r in range(k)])
-
-
-def _hints(
-    rec: Recording,
-    x0: Array,
-    x: Array,
-    kt: Array,
-    grid_step: float,
-    method: Method,
-    prefix: PrefixMode,
-    rule: str,
-    rest_tol: float,
-    tinfo: dict[str, Any],
-    notes: list[str],
-) -> None:
-    """Warnings about moving starts, gaps and upsampling (they do not change the result)."""
-    src = rec.source
-    if prefix == "rest" and rule.startswith("first sample is x0") and x.shape[0] >= 2:
-        d1, d2 = float(np.max(np.abs(x[0] - x0))), float(np.max(np.abs(x[1] - x[0])))
-        if d1 > rest_tol and d1 >= 0.8 * d2:
-            _note(
-                notes,
-                f"{src}: the recording seems to start while moving (first step {d1:.3g}, "
-                f"second {d2:.3g}) but the prefix puts x0 at rest; if it was cut mid-motion "
-                "pass prefix='extrapolate'",
-            )
-    dt = np.diff(kt)
-    if (said := timing_note(tinfo)) is not None:
-        _note(notes, f"{src}: {said}")
-    if tinfo.get("lost_samples"):
-        _note(
-            notes,
-            f"{src}: {tinfo['lost_samples']} sample(s) missing from the recorder's even clock "
-            f"in {tinfo['gaps']} gap(s), the longest {tinfo['longest_gap_s']:.4g} s (lost "
-            "messages?): the others are kept at their ticks and the grid is interpolated "
-            "across the gaps",
-        )
-    if tinfo["timing"] == "stamps" and dt.size >= 2 and dt.max() > 3 * np.median(dt):
-        i = int(np.argmax(dt))
-        _note(
-            notes,
-            f"{src}: a gap of {dt[i]:.4g} s between samples at {kt[i]:.6g} s and "
-            f"{kt[i + 1]:.6g} s (median step {np.median(dt):.4g} s) was interpolated across",
-        )
-    rec_step = float(np.median(dt)) if dt.size else 0.0
-    if method == "linear" and rec_step > 1.5 * grid_step:
-        _note(
-            notes,
-            f"{src}: recorded every {rec_step:.4g} s, coarser than the problem's grid "
-            f"({grid_step:.4g} s): linear interpolation leaves the accelerations at the recorded "
-            "samples only; method='cubic' spreads them smoothly (but rings at sudden stops)",
-        )
