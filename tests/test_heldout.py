@@ -458,3 +458,44 @@ def test_the_cross_validation_and_the_report_are_still_importable_from_heldout()
     assert heldout.HeldoutReport is heldout_report.HeldoutReport is ikkt.learning.HeldoutReport
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         heldout.nope  # noqa: B018
+
+
+def test_cross_validation_says_a_learner_failure_once_per_cause_not_per_fold(
+    problem, demos, caplog
+) -> None:
+    """A learner failing in several folds: one warning per learner and cause over the folds,
+    with the fold count and the left-out demonstrations (it was a line per fold, the same
+    cause repeated; the table's ``failed`` column and ``report.failed`` carry it per fold)."""
+    calls: list[int] = []
+
+    def flaky(pb, train):
+        calls.append(1)
+        if len(calls) == 4:
+            raise ValueError("another cause")
+        if len(calls) % 2 == 0:
+            raise RuntimeError("simulated failure")
+        return THETA
+
+    def broken(pb, train):
+        raise RuntimeError("no luck")
+
+    with caplog.at_level("WARNING"):
+        rep = ikkt.cross_validate(
+            problem, demos, frame=HAND, learners={"flaky": flaky, "broken": broken}, solve=solve
+        )
+    lines = [r.getMessage() for r in caplog.records if "failed" in r.getMessage()]
+    assert lines == [  # in order of first appearance
+        "learner broken failed in 4 of 4 folds (left out: a, b, c, d): RuntimeError: no luck",
+        "learner flaky failed in 1 of 4 folds (left out: b): RuntimeError: simulated failure",
+        "learner flaky failed in 1 of 4 folds (left out: d): ValueError: another cause",
+    ], lines
+    assert set(rep.failed) == {"flaky/1", "flaky/3", *(f"broken/{i}" for i in range(4))}
+    assert rep.failed["flaky/3"] == "learning failed: ValueError: another cause"
+    # one evaluation on its own still says it where it happens
+    caplog.clear()
+    with caplog.at_level("WARNING"):
+        ikkt.evaluate_generalisation(
+            problem, demos[:2], demos[2:], frame=HAND, learners={"broken": broken}, solve=solve
+        )
+    said = [r.getMessage() for r in caplog.records]
+    assert said == ["learner broken failed: RuntimeError: no luck"], said

@@ -27,7 +27,7 @@ from .heldout import (
     Theta,
     evaluate_generalisation,
 )
-from .heldout_notes import violation_summary
+from .heldout_notes import failure_summary, failures_collected, violation_summary
 from .heldout_report import HeldoutReport
 from .heldout_stats import aggregate_rows
 from .kkt import ViolationNote, violations_collected
@@ -102,7 +102,9 @@ def cross_validate(
     learner's ``constraint_violations='report'``) is warned about once for all folds: one
     line per violated term, with the number of folds, the range of the violations and the
     demonstrations (:func:`ikkt.learning.heldout_notes.violation_summary`), not once per
-    fold and learner.
+    fold and learner. A learner that fails is warned about once per cause, with the number
+    of folds and the left-out demonstrations (:func:`~.heldout_notes.failure_summary`); each
+    fold's cause is in ``failed`` and the rows' ``status``.
 
     Returns:
         A :class:`HeldoutReport` whose rows carry ``"fold"`` (the index of the left-out
@@ -119,9 +121,10 @@ def cross_validate(
     demos = _checked_demos(problem, demos)
     out = HeldoutReport(rows=[], aggregate={})
     violations: list[list[ViolationNote]] = []  # said once for all folds (heldout_notes)
+    failures: list[list[tuple[str, str]]] = []
     for i, left_out in enumerate(progress.track(demos, "cross-validation folds", unit="fold")):
         rest = [d for j, d in enumerate(demos) if j != i]
-        with violations_collected() as notes:
+        with violations_collected() as notes, failures_collected() as failed:
             rep = evaluate_generalisation(
                 problem,
                 rest,
@@ -136,8 +139,10 @@ def cross_validate(
                 cache=cache,
             )
         violations.append(notes)
+        failures.append(failed)
         _add_fold(out, rep, i)
-    for line in violation_summary(violations):
+    said = violation_summary(violations) + failure_summary(failures, [d.name for d in demos])
+    for line in said:
         log.warning("%s", line)
     out.aggregate = aggregate_rows(out.rows)
     return out

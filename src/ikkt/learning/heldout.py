@@ -33,6 +33,7 @@ from ..demos import Demonstration
 from ..errors import InvalidInputError, LearningError
 from ..problem import MotionProblem
 from ..solve import Solution, optimize
+from .heldout_notes import collect_failure
 from .heldout_report import HeldoutReport as HeldoutReport  # re-exported
 from .heldout_stats import aggregate_rows as aggregate_rows  # re-exported
 from .heldout_stats import dirichlet_thetas as dirichlet_thetas  # re-exported
@@ -392,7 +393,8 @@ def _run_learner(
         fit = fit_info(result)
     except Exception as exc:
         why = failure(exc)
-        log.warning("learner %s failed: %s", method, why)
+        if not collect_failure(method, why):  # cross_validate says it once for all folds
+            log.warning("learner %s failed: %s", method, why)
         report.rows += ctx.failed_rows(method, f"learning failed: {why}")
         report.failed[method] = f"learning failed: {why}"
         report.fits[method] = {"error": why}

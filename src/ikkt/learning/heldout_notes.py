@@ -4,12 +4,17 @@ Each fold learns from all demonstrations but one, so a demonstration that violat
 problem's constraints (learned anyway: ``constraint_violations='report'``) was warned about in
 every fold that trained on it, and by each learner that read it — 11 folds, 11 nearly equal
 lines. :func:`violation_summary` gives one line per violated constraint term over the folds:
-in how many folds, by how much (the range), which demonstrations.
+in how many folds, by how much (the range), which demonstrations. A learner that fails was
+likewise warned about in every fold (the same cause 11 times): inside
+:func:`failures_collected` its failures are recorded instead, and :func:`failure_summary`
+gives one line per learner and cause.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import contextlib
+from collections.abc import Iterator, Sequence
+from contextvars import ContextVar
 
 from .kkt import TASK_KEYS, ViolationNote
 
@@ -53,5 +58,65 @@ def violation_summary(per_fold: Sequence[Sequence[ViolationNote]]) -> list[str]:
             f"in {where} of {folds} folds, {demos} the problem's constraints beyond "
             f"LearnOptions.constraint_tol={tol:g}: term {term!r} ({kind}) by {size}; "
             f"{named}; learning anyway (constraint_violations='report'; {TASK_KEYS})"
+        )
+    return lines
+
+
+#: where :func:`collect_failure` records a learner's failure (:func:`failures_collected`)
+_FAILURES: ContextVar[list[tuple[str, str]] | None] = ContextVar(
+    "ikkt_learner_failures", default=None
+)
+
+
+@contextlib.contextmanager
+def failures_collected() -> Iterator[list[tuple[str, str]]]:
+    """Inside, a learner that fails in :func:`~ikkt.learning.heldout.evaluate_generalisation`
+    is recorded in the yielded list as ``(method, why)`` instead of logged, for a caller that
+    summarises them (:func:`ikkt.cross_validate`: :func:`failure_summary`)."""
+    failures: list[tuple[str, str]] = []
+    token = _FAILURES.set(failures)
+    try:
+        yield failures
+    finally:
+        _FAILURES.reset(token)
+
+
+def collect_failure(method: str, why: str) -> bool:
+    """Record that learner ``method`` failed (``why``: the error) when inside
+    :func:`failures_collected`; ``False`` outside (the caller logs it)."""
+    collected = _FAILURES.get()
+    if collected is None:
+        return False
+    collected.append((method, why))
+    return True
+
+
+def failure_summary(
+    per_fold: Sequence[Sequence[tuple[str, str]]], left_out: Sequence[str]
+) -> list[str]:
+    """One warning line per learner and cause over the folds.
+
+    Args:
+        per_fold: the ``(method, why)`` recorded in each fold (:func:`failures_collected`).
+        left_out: the name of each fold's left-out demonstration.
+
+    Returns:
+        ``"learner robust failed in 3 of 4 folds (left out: a, b, d): LearningError: ..."``
+        per learner and cause, in order of first appearance (at most :data:`NAMED`
+        demonstrations named, the rest counted).
+    """
+    causes: dict[tuple[str, str], list[int]] = {}
+    for i, failures in enumerate(per_fold):
+        for method, why in failures:
+            folds = causes.setdefault((method, why), [])
+            if i not in folds:
+                folds.append(i)
+    lines = []
+    for (method, why), folds in causes.items():
+        names = [left_out[i] for i in folds]
+        more = f" and {len(names) - NAMED} more" if len(names) > NAMED else ""
+        lines.append(
+            f"learner {method} failed in {len(folds)} of {len(per_fold)} folds "
+            f"(left out: {', '.join(names[:NAMED])}{more}): {why}"
         )
     return lines
