@@ -16,7 +16,7 @@ import pytest
 import ikkt
 from ikkt.cli import main
 from ikkt.cli.evaluate_plans import table, table_note
-from ikkt.learning.heldout_stats import aggregate_rows
+from ikkt.learning.heldout_stats import aggregate_rows, format_aggregate
 from ikkt.task import load_task
 
 TASK = """
@@ -174,3 +174,44 @@ def test_the_table_says_what_feasible_and_the_random_rows_are() -> None:
     assert "whose mean tool distance ranks 6th of 10" in note
     assert "the median of the 10 draws' means: 5.50 mm" in note
     assert agg["random"]["median"]["rms_task_mean"] == pytest.approx(6e-3)
+
+
+def test_inspect_says_what_a_plans_file_holds(tmp_path: Path, capsys) -> None:
+    """``ikkt inspect`` on an ``ikkt evaluate --plans`` file read it as a scene file and
+    refused it ("heldout: an array of tables ... is not a scene file's form"); it says what
+    the file holds: the run, the folds and their held-out scenes, the methods, the table's
+    line per method and the learners that failed."""
+    body = _plans_file(["robust", "uniform", "promp"])
+    body.update(folds=2, robot="panda", failed={"robust/1": "learning failed: LearningError: x"})
+    path = tmp_path / "plans.json"
+    path.write_text(json.dumps(body))
+    assert main(["inspect", str(path)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == (
+        f"{path}: ikkt evaluate plans of t.toml (robot panda, tool frame tool): 2 folds, "
+        "T = 6 steps of 0.1 s, 2 joints"
+    ), lines
+    assert lines[1:3] == [
+        "  held-out scenes (one per fold): s0, s1",
+        "  methods: robust, uniform, promp",
+    ]
+    rows = format_aggregate(body["aggregate"], success="feasible").splitlines()
+    assert lines[3 : 3 + len(rows)] == [f"  {row}" for row in rows]  # a line per method
+    assert [r.split()[:3] for r in rows[2:5]] == [
+        ["robust", "2", "0"],
+        ["uniform", "2", "0"],
+        ["promp", "2", "1"],
+    ]
+    assert "  learner robust failed in 1 of 2 folds (left out: s1): LearningError: x" in lines
+    assert lines[-1] == (
+        "  per scene its demonstration and each method's plan (joints, tool path): "
+        f"`ikkt plot {path}` draws them"
+    )
+    assert main(["inspect", str(path), "--json"]) == 0
+    facts = json.loads(capsys.readouterr().out)
+    assert facts["kind"] == "evaluation" and facts["folds"] == 2 and facts["task"] == "t.toml"
+    assert facts["scenes"] == ["s0", "s1"] and facts["methods"] == ["robust", "uniform", "promp"]
+    assert facts["aggregate"] == body["aggregate"] and facts["failed"] == body["failed"]
+    path.write_text(json.dumps({**body, "version": 2}))  # refused as ikkt plot refuses it
+    assert main(["inspect", str(path)]) == 2
+    assert "ikkt-evaluation version 2 is newer than this ikkt supports" in capsys.readouterr().err

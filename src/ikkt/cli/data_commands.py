@@ -725,6 +725,10 @@ def _inspect_json(path: Path) -> tuple[dict[str, Any], str]:
         data = json.loads(read_text(path))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InvalidInputError(f"{path}: not a readable JSON file ({exc})") from None
+    if isinstance(data, dict) and data.get("format") == "ikkt-evaluation":
+        from .evaluate_plans import describe_plans  # ikkt evaluate --plans
+
+        return describe_plans(path, data)
     if not (isinstance(data, dict) and data.get("format") == "ikkt-learned-model"):
         return _inspect_toml(path)
     m = LearnedModel.load(path)
@@ -992,12 +996,14 @@ def register(sub: Any) -> None:
 
     _import_parser(sub)
 
-    p = sub.add_parser("inspect", help="what a demo, plan, model, task, scene or recording holds")
+    p = sub.add_parser(
+        "inspect", help="what a demo, plan, model, task, scene, evaluation or recording holds"
+    )
     p.add_argument(
         "file",
         metavar="FILE",
-        help="a demonstration or plan (.npz), model (.json), task or scene file (.toml), or a "
-        "recording",
+        help="a demonstration or plan (.npz), model or `ikkt evaluate --plans` file (.json), "
+        "task or scene file (.toml), or a recording",
     )
     add_json(p)
     p.set_defaults(func=command(_inspect))

@@ -18,6 +18,7 @@ figures need neither the robot nor a solve:
 
 A method that gave no motion in a fold (its learner failed) has no plan there. Random θ is
 represented by its median and best draw of the table (the same draw in every fold).
+``ikkt inspect PATH`` says what a plans file holds (:func:`describe_plans`).
 """
 
 from __future__ import annotations
@@ -29,8 +30,10 @@ from typing import Any
 import numpy as np
 
 from ikkt.demos import Demonstration
-from ikkt.files import write_json_atomic
+from ikkt.errors import InvalidInputError
+from ikkt.files import check_header, write_json_atomic
 from ikkt.learning.heldout import HeldoutReport, evaluate_generalisation
+from ikkt.learning.heldout_notes import failure_summary
 from ikkt.learning.heldout_stats import format_aggregate
 from ikkt.problem import MotionProblem
 from ikkt.solve import Solution
@@ -153,4 +156,56 @@ def _draws(report: HeldoutReport, fold: int) -> dict[str, Mapping[str, float]]:
         key = f"random/{rand[which]['draw']}/{fold}"
         if key in report.thetas:
             out[which] = report.thetas[key]
+    return out
+
+
+def describe_plans(path: Path, body: Any) -> tuple[dict[str, Any], str]:
+    """What ``ikkt inspect`` says about a plans file (``body``: its JSON): the run (task,
+    robot, tool frame, horizon), the folds and their held-out scenes, the methods, the
+    table's line per method (as ``ikkt evaluate`` printed it) and the learners that failed
+    (one line per learner and cause, as ``cross_validate`` warns).
+
+    Raises:
+        InvalidInputError: a newer plans file, or one whose table cannot be read.
+    """
+    check_header(body, fmt=FORMAT, version=VERSION, where=str(path), error=InvalidInputError,
+                 what="ikkt evaluate plans file")  # fmt: skip
+    scenes = [s for s in body.get("scenes") or [] if isinstance(s, dict)]
+    names = [str(s.get("name")) for s in scenes]  # written in the folds' order
+    aggregate, failed = body.get("aggregate") or {}, body.get("failed") or {}
+    folds = int(body.get("folds", len(scenes)))
+    methods = [f"{m} ({a['draws']} draws)" if "draws" in a else m for m, a in aggregate.items()]
+    facts: dict[str, Any] = {"kind": "evaluation", "version": body["version"]}
+    facts |= {k: body.get(k) for k in ("task", "robot", "frame", "T", "tau", "joints")}
+    facts |= {"folds": folds, "scenes": names, "methods": list(aggregate)}
+    facts |= {"aggregate": aggregate, "failed": failed}
+    run = ", ".join(f"{k} {body[k]}" for k in ("robot", "frame") if body.get(k) is not None)
+    joints = len(body.get("joints") or [])
+    lines = [
+        f"{path}: ikkt evaluate plans of {body.get('task', 'a task')}"
+        + (f" ({run.replace('frame', 'tool frame')})" if run else "")
+        + f": {folds} folds, T = {body.get('T')} steps of {body.get('tau')} s, {joints} joints",
+        f"  held-out scenes (one per fold): {', '.join(names) or 'none'}",
+        f"  methods: {', '.join(methods) or 'none'}",
+    ]
+    try:
+        lines += [f"  {row}" for row in format_aggregate(aggregate, success="feasible").split("\n")]
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise InvalidInputError(f"{path}: its 'aggregate' table cannot be read ({exc!r})") from None
+    lines += [f"  {line}" for line in failure_summary(_failures(failed, folds), names)]
+    lines.append(
+        "  per scene its demonstration and each method's plan (joints, tool path): "
+        f"`ikkt plot {path}` draws them"
+    )
+    return facts, "\n".join(lines)
+
+
+def _failures(failed: Mapping[str, Any], folds: int) -> list[list[tuple[str, str]]]:
+    """Per fold the ``(method, why)`` of the learners that failed (``"<method>/<fold>"``
+    keys of the report's ``failed``)."""
+    out: list[list[tuple[str, str]]] = [[] for _ in range(folds)]
+    for key, why in failed.items():
+        method, _, fold = str(key).rpartition("/")
+        if fold.isdigit() and int(fold) < folds:
+            out[int(fold)].append((method, str(why).removeprefix("learning failed: ")))
     return out
