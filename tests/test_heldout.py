@@ -447,3 +447,55 @@ def test_a_failed_learner_says_why_where_its_theta_would_be(problem, demos) -> N
     assert json.loads(json.dumps(rep.to_json()))["failed"] == rep.failed
     # the planned motions per fold, for plots and plans files (keyed as thetas)
     assert set(rep.motions) == {"ok/0", "ok/1"} and set(rep.motions["ok/1"]) == {"b"}
+
+
+def test_the_cross_validation_and_the_report_are_still_importable_from_heldout() -> None:
+    """``cross_validate`` lives in ``learning.crossval``, ``HeldoutReport`` in
+    ``learning.heldout_report``; the old paths (scripts, docs) give the same objects."""
+    from ikkt.learning import crossval, heldout, heldout_report
+
+    assert heldout.cross_validate is crossval.cross_validate is ikkt.cross_validate
+    assert heldout.HeldoutReport is heldout_report.HeldoutReport is ikkt.learning.HeldoutReport
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        heldout.nope  # noqa: B018
+
+
+def test_cross_validation_says_a_learner_failure_once_per_cause_not_per_fold(
+    problem, demos, caplog
+) -> None:
+    """A learner failing in several folds: one warning per learner and cause over the folds,
+    with the fold count and the left-out demonstrations (it was a line per fold, the same
+    cause repeated; the table's ``failed`` column and ``report.failed`` carry it per fold)."""
+    calls: list[int] = []
+
+    def flaky(pb, train):
+        calls.append(1)
+        if len(calls) == 4:
+            raise ValueError("another cause")
+        if len(calls) % 2 == 0:
+            raise RuntimeError("simulated failure")
+        return THETA
+
+    def broken(pb, train):
+        raise RuntimeError("no luck")
+
+    with caplog.at_level("WARNING"):
+        rep = ikkt.cross_validate(
+            problem, demos, frame=HAND, learners={"flaky": flaky, "broken": broken}, solve=solve
+        )
+    lines = [r.getMessage() for r in caplog.records if "failed" in r.getMessage()]
+    assert lines == [  # in order of first appearance
+        "learner broken failed in 4 of 4 folds (left out: a, b, c, d): RuntimeError: no luck",
+        "learner flaky failed in 1 of 4 folds (left out: b): RuntimeError: simulated failure",
+        "learner flaky failed in 1 of 4 folds (left out: d): ValueError: another cause",
+    ], lines
+    assert set(rep.failed) == {"flaky/1", "flaky/3", *(f"broken/{i}" for i in range(4))}
+    assert rep.failed["flaky/3"] == "learning failed: ValueError: another cause"
+    # one evaluation on its own still says it where it happens
+    caplog.clear()
+    with caplog.at_level("WARNING"):
+        ikkt.evaluate_generalisation(
+            problem, demos[:2], demos[2:], frame=HAND, learners={"broken": broken}, solve=solve
+        )
+    said = [r.getMessage() for r in caplog.records]
+    assert said == ["learner broken failed: RuntimeError: no luck"], said
