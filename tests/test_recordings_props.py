@@ -95,8 +95,9 @@ def test_random_tables_round_trip(tab: dict) -> None:
     scale = TIME_HEADERS[tab["time"]]
     assert rec.joint_names == tuple(tab["names"])
     np.testing.assert_array_equal(rec.q, tab["q"])
+    # the reader subtracts the first stamp exactly (on the text): an ulp from float's a − b
     np.testing.assert_allclose(
-        rec.t, (vals - vals[0]) * scale, rtol=0, atol=1e-12 * abs(vals[0] * scale) + 1e-15
+        rec.t, (vals - vals[0]) * scale, rtol=1e-15, atol=1e-12 * abs(vals[0] * scale) + 1e-15
     )
     assert rec.t_start == vals[0] * scale and rec.ignored_columns == () and rec.warnings == []
 

@@ -26,6 +26,7 @@ Rules (docs/recordings.md has them with examples):
 
 from __future__ import annotations
 
+import decimal
 import math
 import re
 from collections.abc import Sequence
@@ -76,7 +77,6 @@ _TIME_RE = re.compile(
     rf"^(?P<base>{_BASES})(?:\s*[_\-. ]?\s*[\[(]?\s*(?P<unit>{'|'.join(_UNIT_WORDS)})\s*[\])]?)?$"
 )
 _PAIR_SEC = re.compile(r"^(?P<p>.*?)(?:secs|sec)$")
-_INT_RE = re.compile(r"^[+-]?\d+$")
 
 
 def time_column_unit(name: str) -> tuple[bool, str | None]:
@@ -314,22 +314,50 @@ def _time_axis(
         )
     vals = [numeric_column(columns, table, c, src) for c in names]
     idx = [table.names.index(c) for c in names]
-    cells = [[r[i].strip() for r in table.rows] for i in idx]
-    exact = all(_INT_RE.match(x) for col in cells for x in col)
+    comma = table.delimiter != ","  # a decimal comma is read as the reader's floats are
+    cells = [[_decimal_text(r[i], comma) for r in table.rows] for i in idx]
     if unit == "pair":
-        if exact:
-            ns = [int(a) * 10**9 + int(b) for a, b in zip(cells[0], cells[1], strict=True)]
-            rel = np.array([v - ns[0] for v in ns], dtype=np.float64) * 1e-9
-            return names, rel, ns[0] * 1e-9, "s+ns"
+        exact = _exact_relative(cells, 10**9)
+        if exact is not None:
+            return names, exact[0] * 1e-9, exact[1] * 1e-9, "s+ns"
         sec = vals[0] + 1e-9 * vals[1]
         return names, sec - sec[0], float(sec[0]), "s+ns"
     unit = time_unit or unit or _unit_from_magnitude(abs(float(vals[0][0])))
     scale = UNITS[unit]
-    if exact:
-        ints = [int(x) for x in cells[0]]
-        rel = np.array([v - ints[0] for v in ints], dtype=np.float64) * scale
-        return names, rel, ints[0] * scale, unit
+    exact = _exact_relative(cells)
+    if exact is not None:
+        return names, exact[0] * scale, exact[1] * scale, unit
     return names, (vals[0] - vals[0][0]) * scale, float(vals[0][0]) * scale, unit
+
+
+def _decimal_text(cell: str, comma: bool) -> str:
+    s = cell.strip()
+    return s.replace(",", ".") if comma and s.count(",") == 1 and "." not in s else s
+
+
+def _exact_relative(cells: list[list[str]], per_second: int = 1) -> tuple[Array, float] | None:
+    """The time cells as decimal numbers minus the first row's, exactly, then as floats; and
+    the first row's value. One column, or a pair of seconds and nanoseconds (``per_second``
+    = 10⁹: ``sec·10⁹ + nanosec``). ``None`` when a cell is no decimal number.
+
+    Stamps since the epoch are far larger than their intervals: as float64, nanoseconds near
+    1.7e18 are 256 ns apart and seconds near 1.7e9 238 ns apart — a stamp read so is off by up
+    to half that, which at 1 rad/s is an error of 1e-7 rad in every moving reading. Their
+    differences to the first stamp, taken before rounding to float64, are exact to the
+    recorder's own digits."""
+    try:
+        with decimal.localcontext() as ctx:
+            ctx.prec, ctx.traps[decimal.Inexact] = 60, True
+            cols = [[decimal.Decimal(x) for x in col] for col in cells]
+            vals = [
+                sum(v * per_second ** (len(row) - 1 - k) for k, v in enumerate(row))
+                for row in zip(*cols, strict=True)
+            ]
+            first = vals[0]
+            rel = np.array([float(v - first) for v in vals], dtype=np.float64)
+    except (decimal.DecimalException, ValueError):
+        return None
+    return rel, float(first)
 
 
 def _unit_from_magnitude(first: float) -> str:
