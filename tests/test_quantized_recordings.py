@@ -20,7 +20,7 @@ import pytest
 import ikkt
 from ikkt.demos.noise import QUANTIZATION_SIGMA, quantization_step, quantize
 from ikkt.demos.recordings import Recording, to_demonstration
-from ikkt.demos.recordings._rest import noise_sigma
+from ikkt.demos.recordings._rest import noise_facts, noise_sigma
 from ikkt.errors import DemonstrationError
 from ikkt.learning.robust.noise import estimate_noise
 
@@ -54,6 +54,27 @@ def test_the_step_of_quantised_readings_is_found() -> None:
     assert not np.any(quantization_step(np.linspace(0, 1, 50)[:, None]))
     # fewer than six distinct values: no step inferred
     assert not np.any(quantization_step(np.repeat([0.0, 0.1, 0.3, 0.4, 0.7], 4)[:, None]))
+
+
+def test_one_detector_finds_printed_digits_on_moving_joints() -> None:
+    """Readings printed in degrees to 1e-6 (1.745e-8 rad) on moving joints never repeat: the
+    import's ``encoder_step`` (repeats required, the step at most 64 times below the smallest
+    gap between distinct values) was 0 while the robust verdict's floor found the step. One
+    detector now serves both."""
+    from ikkt.demos import noise
+    from ikkt.learning.robust import resolution
+
+    assert resolution.lattice_step is noise.lattice_step
+    deg6 = np.pi / 180 * 1e-6
+    rng = np.random.default_rng(4)
+    t = np.cumsum(rng.uniform(0.007, 0.013, 300))
+    q = np.round(np.stack([np.sin(t), 0.3 * np.cos(2 * t)], axis=1) / deg6) * deg6
+    assert np.mean(q[1:] == q[:-1]) == 0.0  # moving throughout: no reading repeats
+    np.testing.assert_allclose(quantization_step(q), deg6, rtol=1e-9)
+    np.testing.assert_allclose(resolution.value_steps(q), deg6, rtol=1e-9)
+    with_still = np.column_stack([q, np.full(t.size, 0.5)])  # a still joint: the others' step
+    facts = noise_facts(with_still, 0, np.full(3, 1e-9), trimmed=False)
+    np.testing.assert_allclose(facts["encoder_step"], deg6, rtol=1e-9)
 
 
 def test_quantize_rounds_to_the_encoder_lattice() -> None:
@@ -118,7 +139,7 @@ def test_cli_simulates_encoder_readings_and_learn_explains_them(
     np.testing.assert_allclose(seen["encoder_step"], STEP, rtol=1e-6)
     assert min(seen["noise_sigma"]) >= QUANTIZATION_SIGMA * STEP * (1 - 1e-6)
     assert main(["inspect", str(files[0])]) == 0
-    assert "readings are encoder counts: step [9.6e-05" in capsys.readouterr().out
+    assert "readings in steps of [9.6e-05" in capsys.readouterr().out
     argv = ["import", *map(str, files), "--task", str(tmp_path / "task.toml")]
     argv += ["--env", str(tmp_path / "scenes.toml"), "-o", str(tmp_path / "demos"), "--json"]
     assert main(argv) == 0
@@ -127,7 +148,10 @@ def test_cli_simulates_encoder_readings_and_learn_explains_them(
         assert min(r["noise_sigma"]) >= QUANTIZATION_SIGMA * STEP * (1 - 1e-6), r["noise_sigma"]
         np.testing.assert_allclose(r["encoder_step"], STEP, rtol=1e-6)
     assert main([*argv[:-1]]) == 0  # the text says what it saw
-    assert "readings are encoder counts (step 9.6e-05 rad)" in capsys.readouterr().out
+    assert (
+        "readings in steps of 9.6e-05 rad (encoder counts or the file's digits)"
+        in capsys.readouterr().out
+    )
     demos = sorted(map(str, (tmp_path / "demos").glob("*.npz")))
     argv = ["learn", str(tmp_path / "task.toml"), *demos, "-o", str(tmp_path / "m.json")]
     assert main([*argv, "--json"]) == 0

@@ -16,7 +16,7 @@ import numpy as np
 from ikkt import Demonstration, LearnedModel, ValidationReport, progress
 from ikkt.checks import did_you_mean
 from ikkt.demos.filters import ReadingFilter
-from ikkt.demos.noise import quantization_step
+from ikkt.demos.noise import QUANTIZATION_SIGMA, quantization_step
 from ikkt.demos.recordings import (
     BAG_SUFFIXES,
     CSV_SUFFIXES,
@@ -593,9 +593,9 @@ def _import_text(r: dict[str, Any]) -> str:
 def _noise_text(r: dict[str, Any]) -> str:
     """What the import saw of the sensor: encoder counts, noise correlated at rest."""
     out = ""
-    steps = [v for v in r.get("encoder_step") or () if v > 1e-9]  # not a file's last digit
+    steps = _telling_steps(r.get("encoder_step"), r.get("noise_sigma"))
     if steps:
-        out += f", readings are encoder counts (step {max(steps):.2g} rad)"
+        out += f", readings in steps of {max(steps):.2g} rad (encoder counts or the file's digits)"
     rest = r.get("rest_noise")
     if isinstance(rest, dict) and rest.get("lag1"):
         lag = float(np.mean(rest["lag1"]))
@@ -605,6 +605,23 @@ def _noise_text(r: dict[str, Any]) -> str:
                 "filtered readings? if the driver filters its positions, declare it: --filter)"
             )
     return out
+
+
+#: the readings' step is named when its rounding (step/√12) is this share of σ̂ or more
+TELLING_ROUNDING = 0.5
+
+
+def _telling_steps(steps: Any, sigma: Any) -> list[float]:
+    """The readings' steps (``encoder_step``) of the joints whose noise is mostly their
+    rounding (:data:`TELLING_ROUNDING`): encoder counts, or a noise-free file's last digit —
+    not the last printed digit of noisy readings."""
+    if not steps or not sigma or len(steps) != len(sigma):
+        return []
+    return [
+        float(v)
+        for v, sg in zip(steps, sigma, strict=True)
+        if v > 0 and QUANTIZATION_SIGMA * v >= TELLING_ROUNDING * sg
+    ]
 
 
 def _trim_text(r: dict[str, Any]) -> str:
@@ -809,8 +826,8 @@ def _inspect_recording(path: Path) -> tuple[dict[str, Any], str]:
     if len(found) > 1:
         text += f"\n  {_several_motions(rec, found).split(': ', 1)[1]}"
     text += f"\n  noise σ̂ per column (from high-order differences): {fmt_vec(sigma, 2)}"
-    if np.any(step > 1e-9):  # not a file's last digit
-        text += f"\n  readings are encoder counts: step {fmt_vec(step, 2)}"
+    if _telling_steps(list(step), list(sigma)):
+        text += f"\n  readings in steps of {fmt_vec(step, 2)} (encoder counts or the file's digits)"
     text += "".join(f"\n  warning: {cli.get(w, w)}" for w in rec.warnings)
     return facts, text
 

@@ -105,55 +105,109 @@ def quantize(q: ArrayLike, step: float | ArrayLike, zero: ArrayLike = 0.0) -> ND
 
 #: a quantised signal's error is uniform within a step: standard deviation step/√12
 QUANTIZATION_SIGMA = 1.0 / np.sqrt(12.0)
-#: the value gaps may deviate this much (in steps) from whole multiples of the step
-_LATTICE_TOL = 0.05
-#: fewer distinct values than this: no step is inferred (a chance lattice is then likely)
-_MIN_LEVELS = 6
-#: the fraction of samples that must repeat the previous reading exactly
-_MIN_REPEATS = 0.05
-#: the step is searched as the smallest gap between distinct values divided by 1 … this
-_MAX_DIVISOR = 64
+#: a lattice's differences may deviate this much (in steps) from whole multiples of its step
+LATTICE_TOL = 0.05
+#: fewer distinct values than this: no lattice is inferred in readings that never repeat (a
+#: chance one is then likely)
+MIN_DIFFERENCES = 20
+#: … and in readings that repeat (encoder counts at rest), fewer than this
+MIN_LEVELS = 6
+#: the fraction of samples that repeat the previous reading exactly in encoder counts
+MIN_REPEATS = 0.05
+#: the step is searched as the smallest difference found divided by 1 … this
+MAX_DIVISOR = 64
+
+
+def lattice_step(x: ArrayLike, min_values: int = MIN_DIFFERENCES + 1, ramps: bool = False) -> float:
+    """The step ``s`` of a lattice ``c + k·s`` (``k`` integers) that every value of ``x`` lies
+    on, within :data:`LATTICE_TOL` of a step; 0 when none is found above float64's own
+    resolution of the values (continuous values, or fewer than ``min_values`` distinct ones).
+
+    The step is the smallest gap between the sorted distinct values divided by the smallest
+    ``m ≤`` :data:`MAX_DIVISOR` for which every gap is a whole multiple of it — the coarsest
+    lattice: encoder counts printed to 6 decimals are on the encoder's, not the digits' — else
+    the smallest of the gaps' differences (their distinct values' gaps, a few levels deep,
+    are smaller multiples of the step: stamps 10 ms apart rounded to 256 ns are 39 000 steps
+    apart) divided so; refined as the gaps' sum over the steps they span (on the small ones
+    first: a gap of 1e8 steps needs the step to 1e-10 of itself). Without ``ramps``, values
+    whose changes from one to the next (in the order given) are all one multiple of the step
+    are no rounding: a ramp on an even grid is a lattice of its own increments. Readings
+    printed in degrees to 1e-6 give 1.745e-8 rad; nanosecond stamps since the epoch
+    written from float64, 256 ns."""
+    a = np.asarray(x, dtype=np.float64).ravel()
+    a = a[np.isfinite(a)]
+    u = np.unique(a)
+    if u.size < max(min_values, 2):
+        return 0.0
+    noise = 64.0 * float(np.finfo(np.float64).eps) * float(np.max(np.abs(u)))
+    d = np.diff(u)
+    d = np.sort(d[d > noise])
+    if d.size < min_values - 1 or d.size == 0:
+        return 0.0
+    level = d
+    for _ in range(4):  # the gaps, then the differences of their sorted distinct values
+        if level.size == 0:
+            break
+        first = float(level.min())
+        for m in range(1, MAX_DIVISOR + 1):
+            s = _refined(d, first / m)
+            if s > 0.0:
+                return s if ramps or _varied(a, s) else 0.0
+        level = np.diff(np.unique(level))
+        level = level[level > 1e3 * noise]
+    return 0.0
+
+
+def _refined(d: NDArray[np.float64], s: float) -> float:
+    """``s`` refined on the sorted gaps ``d`` when every one is a whole multiple of it (the
+    small ones first), else 0."""
+    for span in (10.0, 1e3, 1e6, np.inf):
+        part = d[: int(np.searchsorted(d, span * s, side="right"))]
+        if part.size == 0:
+            continue
+        k = np.round(part / s)
+        if np.any(k < 1) or float(np.max(np.abs(part / s - k))) > LATTICE_TOL:
+            return 0.0
+        s = float(part.sum() / k.sum())
+    return s
+
+
+def _varied(a: NDArray[np.float64], s: float) -> bool:
+    """Whether the changes of ``a`` from one value to the next span two multiples of ``s`` or
+    more (a repeated value counts as none)."""
+    k = np.unique(np.round(np.abs(np.diff(a)) / s))
+    return int(np.count_nonzero(k)) >= 2
 
 
 def quantization_step(q: ArrayLike) -> NDArray[np.float64]:
-    """``(n,)`` the resolution of each joint's readings ``q`` ``(K, n)``, 0 where none is seen.
+    """``(n,)`` the resolution of each joint's readings ``q`` ``(K, n)``, 0 where none is seen:
+    their :func:`lattice_step`.
 
-    Encoders report whole counts: every recorded value of a joint is ``c + k·s`` for one step
-    ``s`` and integers ``k``, and a joint at rest reads exactly the same value sample after
-    sample. The high-order differences that estimate the noise are then exactly zero over
-    the rest, and their median says "no noise" although each reading is off by up to
-    ``s/2`` (uniformly: a standard deviation of ``s/√12`` once the joint moves). A joint is
-    taken as quantised when it has at least :data:`_MIN_LEVELS` distinct values, repeats
-    its reading exactly from one sample to the next in at least :data:`_MIN_REPEATS` of the
-    samples (which is what deflates the differences; noisy continuous values never repeat)
-    and all gaps between its distinct values are whole multiples of one step (within 5 % of
-    it), the smallest gap divided by at most :data:`_MAX_DIVISOR` (a moving joint's readings
-    rarely include neighbouring counts); ``s`` is the largest such step, refined as the
-    gaps' sum over the steps they span. Continuous values fail the test at once. A joint
-    that reads one value throughout (it never moved by a count) gets the median step of the
-    joints where one is found: its reading is as far from the truth as theirs.
+    Encoders report whole counts, and files print a finite number of digits: every recorded
+    value of a joint is then ``c + k·s`` for one step ``s`` and integers ``k``, off the truth
+    by up to ``s/2`` (uniformly: a standard deviation of ``s/√12`` once the joint moves). A
+    joint at rest reads exactly the same count sample after sample, and the high-order
+    differences that estimate the noise are exactly zero over the rest: their median says "no
+    noise". Readings that repeat the previous one in at least :data:`MIN_REPEATS` of the
+    samples (encoder counts at rest; noisy continuous values never repeat) are tested with
+    :data:`MIN_LEVELS` distinct values or more, others — a moving joint printed to 1e-6
+    degrees, whose readings rarely repeat — with more than :data:`MIN_DIFFERENCES`, and not
+    as a ramp of one increment. Continuous values fail the test at once. A joint with too few
+    distinct values to be tested (one that never moved by a count) gets the median step of
+    the joints where one is found: its reading is as far from the truth as theirs.
     """
     a = np.asarray(q, dtype=np.float64)
     a = a.reshape(a.shape[0], -1) if a.ndim != 2 else a
-    out = np.zeros(a.shape[1])
+    out, untested = np.zeros(a.shape[1]), np.zeros(a.shape[1], dtype=bool)
     for j in range(a.shape[1]):
         col = a[:, j][np.isfinite(a[:, j])]
-        u = np.unique(col)
-        if u.size < _MIN_LEVELS or np.mean(col[1:] == col[:-1]) < _MIN_REPEATS:
-            continue
-        gaps = np.diff(u)
-        smallest = float(gaps.min())
-        for m in range(1, _MAX_DIVISOR + 1):  # the step divides the smallest gap
-            k = np.round(gaps * (m / smallest))
-            if float(np.max(np.abs(gaps * (m / smallest) - k))) <= _LATTICE_TOL:
-                out[j] = float(gaps.sum() / k.sum())
-                break
+        counts = col.size > 1 and float(np.mean(col[1:] == col[:-1])) >= MIN_REPEATS
+        need = MIN_LEVELS if counts else MIN_DIFFERENCES + 1
+        untested[j] = np.unique(col).size < need
+        out[j] = lattice_step(col, need, ramps=counts)
     found = out[out > 0]
     if found.size:  # a joint that never left its count reads on the same kind of encoder
-        still = np.array(
-            [np.unique(a[:, j][np.isfinite(a[:, j])]).size == 1 for j in range(a.shape[1])]
-        )
-        out[still] = float(np.median(found))
+        out[untested & (out == 0)] = float(np.median(found))
     return out
 
 

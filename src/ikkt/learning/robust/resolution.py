@@ -33,73 +33,14 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ...demos.noise import lattice_step, quantization_step
 from .demo import DemoData
 from .timing import TimedSamples
 
 Array = NDArray[np.float64]
-#: a lattice's differences may deviate this much (in steps) from whole multiples of its step
-LATTICE_TOL = 0.05
-#: fewer distinct differences than this: no lattice is inferred (a chance one is then likely)
-MIN_DIFFERENCES = 20
-#: the step is searched as the smallest difference found divided by 1 … this
-MAX_DIVISOR = 64
 #: the precision of the fit's banded KKT solves [rad]: a Newton step cannot shrink below it
 #: (:func:`~.fit.newton_tolerance`)
 SOLVE_PRECISION = 1e-10
-
-
-def lattice_step(x: ArrayLike) -> float:
-    """The step ``s`` of a lattice ``c + k·s`` (``k`` integers) that every value of ``x`` lies
-    on, within :data:`LATTICE_TOL` of a step; 0 when none is found above float64's own
-    resolution of the values (continuous values, or fewer than :data:`MIN_DIFFERENCES`
-    distinct differences).
-
-    The smallest positive difference among the sorted values' differences and their
-    differences, a few levels deep, is a small multiple of the step; the step is that divided
-    by the smallest ``m ≤`` :data:`MAX_DIVISOR` for which every difference is a whole multiple,
-    refined as the differences' sum over the steps they span (checked on the small ones first:
-    a difference of 1e8 steps needs the step to 1e-10 of itself). Readings printed in degrees
-    to 1e-6 give 1.745e-8 rad; nanosecond stamps since the epoch stored as float64, 256 ns."""
-    a = np.asarray(x, dtype=np.float64).ravel()
-    u = np.unique(a[np.isfinite(a)])
-    if u.size <= MIN_DIFFERENCES:
-        return 0.0
-    noise = 64.0 * float(np.finfo(np.float64).eps) * float(np.max(np.abs(u)))
-    d = np.diff(u)
-    d = np.sort(d[d > noise])
-    if d.size < MIN_DIFFERENCES:
-        return 0.0
-    found, level = [d], d
-    for _ in range(3):  # differences of the sorted distinct differences: smaller multiples
-        level = np.diff(np.unique(level))
-        level = level[level > 1e3 * noise]
-        if level.size == 0:
-            break
-        found.append(level)
-    small = np.concatenate(found)
-    small = small[small > 1e3 * noise]
-    if small.size == 0:
-        return 0.0
-    first = float(small.min())
-    for m in range(1, MAX_DIVISOR + 1):
-        s = _refined(d, first / m)
-        if s > 0.0:
-            return s
-    return 0.0
-
-
-def _refined(d: Array, s: float) -> float:
-    """``s`` refined on the sorted differences ``d`` when every one is a whole multiple of
-    it (the small ones first), else 0."""
-    for span in (1e3, 1e6, np.inf):
-        part = d[d <= span * s]
-        if part.size == 0:
-            continue
-        k = np.round(part / s)
-        if np.any(k < 1) or float(np.max(np.abs(part / s - k))) > LATTICE_TOL:
-            return 0.0
-        s = float(part.sum() / k.sum())
-    return s
 
 
 def stamp_step(times: ArrayLike) -> float:
@@ -115,16 +56,12 @@ def stamp_step(times: ArrayLike) -> float:
 
 
 def value_steps(values: Array, known: Array | None = None) -> Array:
-    """``(n,)`` per joint the :func:`lattice_step` of its readings ``values`` ``(m, n)``, at
-    least ``known`` (an encoder step found by :func:`~ikkt.demos.noise.quantization_step`); a
-    joint that holds too few distinct values for a lattice gets the median of the steps found
-    on the others (the same recorder printed or counted it)."""
-    steps = np.array([lattice_step(values[:, j]) for j in range(values.shape[1])])
+    """``(n,)`` per joint the resolution of its readings ``values`` ``(m, n)``
+    (:func:`~ikkt.demos.noise.quantization_step`, the import's ``encoder_step``), at least
+    ``known`` (the steps the noise estimate found on the demonstrations)."""
+    steps = quantization_step(values)
     if known is not None and known.shape == steps.shape:
         steps = np.maximum(steps, known)
-    few = np.array([np.unique(values[:, j]).size <= MIN_DIFFERENCES for j in range(steps.size)])
-    if np.any(steps > 0) and np.any(few & (steps == 0)):
-        steps = np.where(few & (steps == 0), float(np.median(steps[steps > 0])), steps)
     return steps
 
 
