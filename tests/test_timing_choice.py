@@ -244,3 +244,39 @@ def test_no_clock_and_lost_samples_are_read_at_the_stamps() -> None:
     times, facts = time_model(stamps[keep] - stamps[0], "auto", q[keep])
     assert facts["timing"] == "stamps" and "timing_test" not in facts, facts
     np.testing.assert_array_equal(times, stamps[keep] - stamps[0])
+
+
+def test_the_advice_to_take_samples_as_even_follows_the_readings() -> None:
+    """An unexplained fit of recordings read at their stamps advised ``--timing uniform`` on
+    the stamps' spread alone — also for a polling loop (7–13 ms apart, stamped exactly), whose
+    stamps are on no even clock (θ 39 % off with that advice on the UR10 audit's recordings),
+    and where the readings chose the stamps. Now only where the readings chose the clock or
+    could not tell (or were not asked: ``timing='stamps'`` given)."""
+    from dataclasses import dataclass
+    from types import SimpleNamespace
+
+    from ikkt.learning.robust.retime import stamps_note
+
+    @dataclass(frozen=True)
+    class Unexplained:  # what stamps_note reads of a RobustResult
+        explained: bool = False
+        verdict: str = "not explained"
+
+    rng = np.random.default_rng(8)
+    polling = np.cumsum(rng.uniform(0.007, 0.013, 180))
+    uneven = _clock(100.0) + rng.uniform(-0.2, 0.2, size=_clock(100.0).size) / 100.0
+    jittered = _clock(200.0) + rng.uniform(-0.4, 0.4, size=_clock(200.0).size) / 200.0
+    cases = {  # name: (stamps, readings' times, timing, advised)
+        "polling": (polling, polling - polling[0] - 0.4, "auto", False),
+        "uneven": (uneven, uneven, "auto", False),
+        "at_rest": (jittered, np.full(jittered.size, -1.0), "auto", True),
+        "forced": (jittered, _clock(200.0), "stamps", True),
+    }
+    for name, (stamps, at, timing, advised) in cases.items():
+        q = _motion(at) + rng.normal(scale=NOISE, size=(stamps.size, 7))
+        _, facts = time_model(stamps - stamps[0], timing, q)
+        assert facts["timing"] == "stamps", (name, facts)
+        meta = {**facts, "rate_hz": 1.0 / float(np.median(np.diff(stamps)))}
+        demo = SimpleNamespace(name=name, metadata={"recording": meta})
+        said = stamps_note(Unexplained(), [demo]).verdict  # type: ignore[arg-type]
+        assert ("--timing uniform" in said) is advised, (name, facts, said)

@@ -242,20 +242,19 @@ STAMP_SHARE = 0.1
 
 
 def stamps_note(result: RobustResult, demos: Sequence[Demonstration]) -> RobustResult:
-    """An unexplained fit of recordings that the import read at their time stamps (the
-    stamps strayed more than a quarter sample from even sampling and the readings could not
-    tell: ``timing="stamps"``; not those whose readings are smoother at their stamps) says
-    so: when the recorder sampled evenly and only the stamps jitter (a driver's or the
-    transport's latency), the stamps' error times the motion's speed is an error the fit
-    does not model (±0.5 ms at 500 Hz: χ²/dof 2.1, explained once the samples are taken as
-    even; docs/sensor-models.json)."""
+    """An unexplained fit of recordings that the import read at their time stamps although
+    they may be even samples says so: when the recorder sampled evenly and only the stamps
+    jitter (a driver's or the transport's latency), the stamps' error times the motion's speed
+    is an error the fit does not model (±0.5 ms at 500 Hz: χ²/dof 2.1, explained once the
+    samples are taken as even; docs/sensor-models.json). Named only where the readings chose
+    the clock or could not tell (:func:`~ikkt.demos.recordings.time_model`'s
+    ``timing_test``, :func:`may_be_even`) — never where they chose the stamps, nor where the
+    stamps are on no even clock at all (a polling loop's uneven sampling: read as even, θ came
+    out 39 % off on the UR10 audit's recordings)."""
     read = []
     for d in demos:
         meta = d.metadata.get("recording")
-        if not isinstance(meta, dict) or meta.get("timing") != "stamps":
-            continue
-        ratio = (meta.get("timing_test") or {}).get("roughness_ratio", 1.0)
-        if ratio <= 1.0 / SMOOTHER_RATIO:  # the readings themselves are smoother at the stamps
+        if not isinstance(meta, dict) or meta.get("timing") != "stamps" or not may_be_even(meta):
             continue
         jitter, rate = float(meta.get("jitter_s") or 0.0), float(meta.get("rate_hz") or 0.0)
         if jitter * rate >= STAMP_SHARE:
@@ -269,6 +268,25 @@ def stamps_note(result: RobustResult, demos: Sequence[Demonstration]) -> RobustR
         "model — re-import with --timing uniform (to_demonstration(timing='uniform'))"
     )
     return replace(result, verdict=result.verdict + note)
+
+
+#: stamps further than this share of a sample from even sampling are on no even clock (the
+#: import's timing test then compares nothing: :func:`~ikkt.demos.recordings.time_model`)
+NO_CLOCK_SHARE = 0.5
+
+
+def may_be_even(meta: dict) -> bool:
+    """Whether a recording the import read at its stamps (``metadata["recording"]``) may be
+    even samples with jittered stamps: its readings were smoother on the recorder's clock or
+    could not tell (``timing_test``), or — not tested (``timing="stamps"`` given, a file
+    written before the test) — its stamps are within :data:`NO_CLOCK_SHARE` of a sample of
+    even sampling. Not when the readings were smoother at the stamps (an uneven recorder with
+    exact stamps), nor when the stamps stray further (the test found no clock to compare)."""
+    test = meta.get("timing_test")
+    if isinstance(test, dict) and "roughness_ratio" in test:
+        return float(test["roughness_ratio"]) > 1.0 / SMOOTHER_RATIO
+    jitter, rate = float(meta.get("jitter_s") or 0.0), float(meta.get("rate_hz") or 0.0)
+    return jitter * rate < NO_CLOCK_SHARE
 
 
 def bound_note(result: RobustResult) -> RobustResult:
