@@ -169,6 +169,8 @@ def test_a_wrong_time_unit_is_refused_naming_the_one_that_fits(folder: Path, cap
     said = err.strip().splitlines()[-1]
     assert "read in s, its time column 'time_ms' gives 0.05 Hz and a motion of 800 s" in said
     assert "read in ms it gives 50 Hz and 0.8 s: import it with --time-unit ms" in said, said
+    # the error alone: the held warnings of the step and the time scale said it before it
+    assert "warning" not in err and len(err.strip().splitlines()) == 1, err
     code, out, err = run(capsys, *_import(folder, str(rec), "--time-unit", "ms", out="unit"))
     assert code == 0, err
     warned = read_csv(rec, time_unit="s").warnings  # in Python: a warning naming the unit
@@ -212,6 +214,28 @@ def test_inspect_says_each_warning_once_in_the_command_s_words(folder: Path, cap
     code, out, err = run(capsys, "inspect", str(path))
     assert code == 0 and "look like degrees" in out and "import it with --degrees" in out
     assert "degrees=True" not in out and "degrees" not in err, err
+    # the JSON in the command's words too (it said degrees=True); Python keeps its own
+    code, out, _ = run(capsys, "inspect", str(path), "--json")
+    said = json.loads(out)["warnings"]
+    assert code == 0 and any("import it with --degrees" in w for w in said), said
+    assert not any("degrees=True" in w for w in said), said
+    assert any("degrees=True" in w for w in read_csv(path).warnings)
+
+
+def test_a_saved_demonstration_keeps_the_command_s_words(folder: Path, capsys) -> None:
+    """Degrees of degrees imported with --degrees still look like degrees: ``ikkt import``
+    printed that warning in its words but saved it in the file's metadata in Python's
+    (``degrees=True``), and ``ikkt inspect FILE.npz --json`` listed it so."""
+    head, rows = _rows(folder)
+    twice = [[r[0], *(f"{math.degrees(math.degrees(float(v))):.6f}" for v in r[1:])] for r in rows]
+    (folder / "twice").mkdir(exist_ok=True)
+    path = folder / "twice" / "a.csv"
+    path.write_text("\n".join([",".join(head), *map(",".join, twice)]) + "\n")
+    code, out, err = run(capsys, *_import(folder, str(path), "--degrees", out="twice_demos"))
+    assert code == 0 and "look like degrees" in out, (out, err)
+    code, out, _ = run(capsys, "inspect", str(folder / "twice_demos" / "a.npz"), "--json")
+    said = json.dumps(json.loads(out), ensure_ascii=False)
+    assert code == 0 and "look like degrees" in said and "degrees=True" not in said, said
 
 
 def test_a_polling_loop_s_stamps_are_not_called_jitter(folder: Path, capsys) -> None:

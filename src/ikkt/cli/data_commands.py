@@ -276,14 +276,19 @@ _READER_FLAGS = (
 )
 
 
+#: the phrases of the warnings that an error's :data:`_COVERS` attribute names as said by it
+_COVERS = "_ikkt_covers"
+
+
 @contextlib.contextmanager
 def _warnings_in_summary(degrees: bool) -> Iterator[dict[str, str]]:
     """Hold back the readers' warnings (``ikkt.recordings``): ``ikkt import``'s summary (or
     its JSON) and ``ikkt inspect`` list them, so logging them too printed each twice. If the
-    command fails they are logged after all, before the error. Without ``--degrees`` the
-    "looks like degrees" warnings are dropped: ``ikkt import`` raises instead. Yields the
-    command-line wording (:meth:`~ikkt.IkktError.cli_message`) of the warnings that were
-    errors, by their text."""
+    command fails they are logged after all, before the error — but not those the error
+    says itself (its ``_ikkt_covers`` phrases: a wrong time unit's refusal repeated two of
+    its warnings). Without ``--degrees`` the "looks like degrees" warnings are dropped:
+    ``ikkt import`` raises instead. Yields the command-line wording
+    (:meth:`~ikkt.IkktError.cli_message`) of the warnings that were errors, by their text."""
     held: list[logging.LogRecord] = []
     cli: dict[str, str] = {}
 
@@ -298,10 +303,12 @@ def _warnings_in_summary(degrees: bool) -> Iterator[dict[str, str]]:
     logger.addFilter(hold)
     try:
         yield cli
-    except BaseException:
+    except BaseException as exc:
         logger.removeFilter(hold)
+        said = getattr(exc, _COVERS, ())
         for record in held:
-            logger.handle(record)
+            if not any(phrase in record.getMessage() for phrase in said):
+                logger.handle(record)
         raise
     else:
         logger.removeFilter(hold)
@@ -311,23 +318,28 @@ def _import_one(
     args: argparse.Namespace, task: Task, scenes: list[Scene] | None, src: str
 ) -> list[dict]:
     with _warnings_in_summary(args.degrees) as cli:
-        rows = _import_pieces(args, task, scenes, src)
+        rows = _import_pieces(args, task, scenes, src, cli)
     for row in rows:  # the command line's wording of the warnings
         row["warnings"] = [cli.get(w, w) for w in row["warnings"]]
     return rows
 
 
 def _import_pieces(
-    args: argparse.Namespace, task: Task, scenes: list[Scene] | None, src: str
+    args: argparse.Namespace,
+    task: Task,
+    scenes: list[Scene] | None,
+    src: str,
+    cli: dict[str, str],
 ) -> list[dict]:
-    """:func:`_import_one`: the recording's demonstrations (one per motion with --split)."""
+    """:func:`_import_one`: the recording's demonstrations (one per motion with --split);
+    ``cli``: the command-line wording of the warnings, by their text."""
     path = Path(src)
     rec = read_recording(path, **_reader_options(args, task, path))
     if args.split is None:
         found = find_motions(rec, rest_tol=args.rest_tol)
         if len(found) > 1:
             rec.warn(_several_motions(rec, found))
-        return [_import_checked(args, task, scenes, path, rec, path.stem)]
+        return [_import_checked(args, task, scenes, path, rec, path.stem, cli)]
     pieces = _chosen_motions(args, rec, split_motions(rec, args.split, args.rest_tol))
     out = Path(args.output)
     if out.suffix == ".npz" and not out.is_dir() and len(pieces) > 1:
@@ -344,6 +356,7 @@ def _import_pieces(
             path,
             p,
             f"{path.stem}_{p.metadata['motion']['index']}",
+            cli,
         )
         for i, p in enumerate(pieces)
     ]
@@ -406,6 +419,7 @@ def _import_checked(
     path: Path,
     rec: Recording,
     name: str,
+    cli: dict[str, str],
 ) -> dict:
     src = rec.source
     piece = "motion" in rec.metadata
@@ -446,7 +460,8 @@ def _import_checked(
     check = task.with_horizon(demo.T, float(demo.tau or pb.tau)).problem() if own else pb
     _scene_start(task, scene, check)
     report = demo.validate(check)
-    meta["warnings"] = [*meta.get("warnings", []), *_violations(src, report, demo.tau or pb.tau)]
+    said = [*meta.get("warnings", []), *_violations(src, report, demo.tau or pb.tau)]
+    meta["warnings"] = [cli.get(w, w) for w in said]  # the file says what the command said
     demo.save(dest)
     return {
         "recording": src,
@@ -526,13 +541,16 @@ def _refuse_time_unit(rec: Recording, meta: dict[str, Any], horizon: float) -> N
     if fit is None:
         return
     other, f = fit
-    raise InvalidInputError(
+    err = InvalidInputError(
         f"{rec.source}: read in {unit}, its time column {rec.metadata.get('time_column')!r} "
         f"gives {1 / step:.4g} Hz and a motion of {D:.4g} s for the task's horizon of "
         f"{horizon:g} s: a wrong time unit; read in {other} it gives {1 / (step * f):.4g} Hz "
         f"and {D * f:.4g} s: import it with --time-unit {other} (if {unit} is right, the "
         "task's [horizon] must fit the motion)"
     )
+    # the reader's unusual-step warning and the import's time-scale warning say it too
+    setattr(err, _COVERS, ("unusual for a joint recording", "often means a wrong time unit"))
+    raise err
 
 
 def _scene_start(task: Task, scene: Scene | None, pb: Any) -> str:
@@ -805,6 +823,7 @@ def _inspect_recording(path: Path) -> tuple[dict[str, Any], str]:
         **rec.describe(),
         "noise_sigma": [float(v) for v in sigma],
         "encoder_step": [float(v) for v in step],
+        "warnings": [cli.get(w, w) for w in rec.warnings],  # as the text below says them
     }
     facts["clock"] = clock
     even = clock["timing"] == "uniform"
