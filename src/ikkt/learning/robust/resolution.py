@@ -1,14 +1,14 @@
 """The recordings' resolution: the smallest residual a fit of an exact motion can reach.
 
 A recording holds its values and its time stamps to a finite resolution, and the fit's motion
-is a KKT point solved to a tolerance. On (nearly) noise-free recordings these set the
-residual, not the noise: on the UR10 transfer of ``docs/robust-learning.md`` recorded without
-noise (degrees printed to 1e-6, integer nanosecond stamps since the epoch that its generator
-computed in float64: multiples of 256 ns, float64's spacing there) the residual was 1.35e-8 rad RMS with θ exact to 4e-7, χ²/dof 2.05 against the
-difference-estimated σ: the stamps' rounding times the motion's speed (up to 1.2 rad/s) is an
-error proportional to the speed, which the differences' median — taken mostly where the motion
-is slow — does not see. The forward solver's own error there was below 3e-10 rad, the fit's
-motion 1e-10 rad from the truth.
+is a KKT point solved to a tolerance. On (nearly) noise-free recordings these set the residual,
+not the noise: on the UR10 transfer of ``docs/robust-learning.md`` recorded without noise
+(degrees printed to 1e-6, integer nanosecond stamps since the epoch that its generator computed
+in float64: multiples of 256 ns, float64's spacing there) the residual was 1.35e-8 rad RMS with
+θ exact to 4e-7, χ²/dof 2.05 against the difference-estimated σ: the stamps' rounding times the
+motion's speed (up to 1.2 rad/s) is an error proportional to the speed, which the differences'
+median — taken mostly where the motion is slow — does not see. The forward solver's own error
+there was below 3e-10 rad, the fit's motion 1e-10 rad from the truth.
 
 Per compared value the floor's variance is
 
