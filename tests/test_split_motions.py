@@ -152,7 +152,8 @@ def test_cli_imports_a_session_as_one_demonstration_per_motion(
     # or the scene file's scenes in their order, one per motion kept
     ordered = tmp_path / "ordered"
     assert main([*plain[:-1], str(ordered), "--motions", "1,3,5", "--scene-order"]) == 0
-    capsys.readouterr()
+    said = capsys.readouterr()
+    assert "only scene" not in said.out + said.err  # given by their order, not the only one
     for k in (1, 3, 5):
         got = ikkt.Demonstration.load(ordered / f"session_{k}.npz")
         want = ikkt.Demonstration.load(out / f"session_{k}.npz")  # by name: the same scene

@@ -357,6 +357,7 @@ def _import_pieces(
             p,
             f"{path.stem}_{p.metadata['motion']['index']}",
             cli,
+            ordered=order is not None,
         )
         for i, p in enumerate(pieces)
     ]
@@ -420,7 +421,10 @@ def _import_checked(
     rec: Recording,
     name: str,
     cli: dict[str, str],
+    ordered: bool = False,
 ) -> dict:
+    """One recording (or motion) → its demonstration file; the import's row. ``ordered``: its
+    scene was given by ``--scene-order`` (not by its name, nor as the file's only scene)."""
     src = rec.source
     piece = "motion" in rec.metadata
     like = f"the motion ({name!r}: the file stem, _, the motion's number)" if piece else None
@@ -470,7 +474,7 @@ def _import_checked(
         "name": name,  # what its scene is matched by: the recording's stem (_k for a motion)
         "scene": None if scene is None else scene.name,
         # the file's only scene, given to a recording that no scene is named like
-        "scene_unnamed": scene is not None and scene.name != name,
+        "scene_unnamed": scene is not None and scene.name != name and not ordered,
         "max_violation": report.max_violation,
         **{k: meta.get(k) for k in ("samples", "rate_hz", "timing", "jitter_s", "trim")},
         **{k: meta.get(k) for k in ("trimmed_start", "trimmed_end", "noise_sigma", "start")},
