@@ -246,7 +246,7 @@ def test_a_failed_import_of_robotic_names_its_system_library(monkeypatch, capsys
 
     assert _run(argparse.Namespace(func=run, verbose=0)) == 2
     err = capsys.readouterr().err
-    assert "'robotic'" in err and "ikkt[bench]" in err and "liblapack3" in err, err
+    assert "'robotic'" in err and "[bench]'" in err and "liblapack3" in err, err
 
 
 @pytest.mark.parametrize("name", ["forward", "solver", "robust", "keytimes", "peers"])

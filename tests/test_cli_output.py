@@ -24,6 +24,7 @@ import pytest
 
 from ikkt import progress
 from ikkt.cli import main, output
+from ikkt.optional import extra_hint
 
 
 class Recorder:
@@ -181,7 +182,7 @@ def test_plots_without_matplotlib_fail_before_any_work(tmp_path: Path) -> None:
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2, proc.stderr
     assert lines[0].startswith("error: ikkt reproduce box-slide --plots needs matplotlib")
-    assert "pip install 'ikkt[plot]'" in lines[0]
+    assert "[plot]'" in lines[0] and "pip install 'matplotlib>=3.7'" in lines[0]
     # neither the experiment nor SciPy, pinocchio or the core were imported: the refusal costs
     # the interpreter's start and numpy (≈ 0.3 s on 2 busy cores), not the ≈ 1 s of `import ikkt`
     assert lines[-1] == "IMPORTED False []"
@@ -191,9 +192,9 @@ def test_plots_without_matplotlib_fail_before_any_work(tmp_path: Path) -> None:
 
 def test_plot_and_show_check_their_extras(tmp_path: Path) -> None:
     proc = _blocked("matplotlib", ["plot", str(tmp_path / "x.json")], tmp_path)
-    assert proc.returncode == 2 and "pip install 'ikkt[plot]'" in proc.stderr
+    assert proc.returncode == 2 and extra_hint("plot") in proc.stderr
     proc = _blocked("viser", ["show", str(tmp_path / "x.npz")], tmp_path)
-    assert proc.returncode == 2 and "pip install 'ikkt[viewer]'" in proc.stderr
+    assert proc.returncode == 2 and extra_hint("viewer") in proc.stderr
     proc = _blocked("robotic", ["bench", "peers", "--quick"], tmp_path)
-    assert proc.returncode == 2 and "pip install 'ikkt[bench]'" in proc.stderr
+    assert proc.returncode == 2 and extra_hint("bench") in proc.stderr
     assert "liblapack3" in proc.stderr

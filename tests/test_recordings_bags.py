@@ -200,7 +200,9 @@ def test_missing_rosbags_extra_names_the_install_command(tmp_path, monkeypatch) 
     for mod in [m for m in sys.modules if m == "rosbags" or m.startswith("rosbags.")]:
         monkeypatch.setitem(sys.modules, mod, None)
     monkeypatch.setitem(sys.modules, "rosbags", None)
-    with pytest.raises(RecordingError, match=r"x: reading ROS bags .*pip install 'ikkt\[bags\]'"):
+    with pytest.raises(
+        RecordingError, match=r"x: reading ROS bags .*\[bags\]' \(or: pip install 'rosbags"
+    ):
         read_recording(path)
     assert Path(path).is_dir()
 

@@ -21,6 +21,7 @@ import pytest
 from ikkt import Demonstration, InvalidInputError, RobotModelError, robots
 from ikkt.cli import main
 from ikkt.files import write_atomic, write_json_atomic
+from ikkt.optional import extra_hint
 from ikkt.viewer import (
     MISSING_EXTRA,
     Scene,
@@ -290,7 +291,7 @@ def test_show_without_the_extra_fails_first_with_the_install_command(tmp_path) -
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert res.returncode == 2
     assert res.stderr.strip() == f"error: {MISSING_EXTRA}"
-    assert MISSING_EXTRA == "the viewer needs the 'viewer' extra: pip install 'ikkt[viewer]'"
+    assert MISSING_EXTRA == f"the viewer needs the 'viewer' extra: {extra_hint('viewer')}"
 
 
 @needs_viser

@@ -44,6 +44,7 @@ from ikkt.cli.args import (
     positive_float,
 )
 from ikkt.errors import IkktError
+from ikkt.optional import extra_hint
 
 
 def _reach(args: argparse.Namespace) -> int:
@@ -214,7 +215,7 @@ def _run(args: argparse.Namespace) -> int:
         if missing in ("", "ikkt"):
             return _internal_error(exc, args.verbose)
         extra = EXTRAS.get(missing)
-        hint = f"pip install 'ikkt[{extra}]'" if extra else f"pip install {missing}"
+        hint = extra_hint(extra) if extra else f"pip install {missing}"
         hint += extras.SYSTEM_HINT.get(missing, "")
         print(
             f"error: this command needs the optional package {missing!r}, which is not "

@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from ikkt.errors import IkktError
+from ikkt.optional import extra_hint
 
 
 @dataclass(frozen=True)
@@ -35,8 +36,7 @@ class Need:
     def message(self, what: str, state: str = "is not installed") -> str:
         return (
             f"{what} needs {self.module} ({self.why}), which {state}: "
-            f"pip install 'ikkt[{self.extra}]' "
-            f"(in a clone of ikkt: pip install -e '.[{self.extra}]')" + self.system_hint()
+            f"{extra_hint(self.extra)}" + self.system_hint()
         )
 
     def system_hint(self) -> str:

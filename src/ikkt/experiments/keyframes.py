@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ikkt.errors import InvalidInputError
+from ikkt.optional import extra_hint
 
 from .plots import LegendEntry, box_corners, legend_handles, new_figure, save_figure, styled, tex
 
@@ -37,7 +38,7 @@ def mesh_status() -> str | None:
     try:
         import viser  # noqa: F401
     except ImportError:
-        return "the viewer extra is not installed (pip install 'ikkt[viewer]')"
+        return f"the viewer extra is not installed ({extra_hint('viewer')})"
     from ikkt.viewer.browser import find_chromium
 
     if find_chromium() is None:

@@ -34,6 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ikkt.errors import InvalidInputError
 from ikkt.files import write_bytes_atomic
+from ikkt.optional import extra_hint
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -114,9 +115,7 @@ def new_figure(width: float, height: float) -> Figure:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
     except ImportError as exc:  # pragma: no cover - depends on the installation
-        raise InvalidInputError(
-            "plots need matplotlib: pip install 'ikkt[plot]' (or pip install matplotlib)"
-        ) from exc
+        raise InvalidInputError(f"plots need matplotlib: {extra_hint('plot')}") from exc
     fig = Figure(figsize=(width, height), dpi=110, layout="constrained")
     FigureCanvasAgg(fig)
     return fig

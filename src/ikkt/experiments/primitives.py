@@ -72,6 +72,7 @@ from ikkt.errors import IkktError
 from ikkt.features import FrameOrientation, FramePosition
 from ikkt.features.base import Target
 from ikkt.learning.heldout import Predictor
+from ikkt.optional import extra_hint
 from ikkt.problem import MotionProblem
 
 from .teacher import solve_ik
@@ -92,7 +93,7 @@ PROMP_PRIOR = 1e-4
 #: position-only tracking: iterate until the null-space step towards the posture is below
 #: this [rad]
 POSTURE_TOL = 1e-6
-INSTALL_HINT = "pip install 'ikkt[baselines]' (movement-primitives and pytransform3d)"
+INSTALL_HINT = extra_hint("baselines")
 
 
 def unavailable() -> str | None:

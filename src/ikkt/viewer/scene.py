@@ -25,6 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 from ikkt.checks import as_float_array
 from ikkt.errors import IkktError, InvalidInputError
 from ikkt.files import write_text_atomic
+from ikkt.optional import extra_hint
 from ikkt.robot import Robot
 
 from . import geometry
@@ -511,7 +512,7 @@ def _viser() -> Any:
     return viser
 
 
-MISSING_EXTRA = "the viewer needs the 'viewer' extra: pip install 'ikkt[viewer]'"
+MISSING_EXTRA = f"the viewer needs the 'viewer' extra: {extra_hint('viewer')}"
 
 
 @contextlib.contextmanager

@@ -15,6 +15,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from ...optional import extra_hint
 from ._base import (
     Array,
     Recording,
@@ -28,7 +29,7 @@ from ._base import (
 
 JOINT_STATE_TYPES = ("sensor_msgs/msg/JointState", "sensor_msgs/JointState")
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
-INSTALL = "pip install 'ikkt[bags]' (or: pip install 'rosbags>=0.11')"
+INSTALL = extra_hint("bags")
 TimeSource = Literal["auto", "header", "log"]
 
 
