@@ -11,7 +11,6 @@ from pathlib import Path
 
 import pytest
 
-from ikkt import optional
 from ikkt.optional import extra_hint, extra_packages
 
 if sys.version_info >= (3, 11):
@@ -54,7 +53,7 @@ class _Dist:
     ],
 )  # fmt: skip
 def test_the_command_follows_where_ikkt_was_installed_from(monkeypatch, record, command) -> None:
-    monkeypatch.setattr(optional.metadata, "distribution", lambda name: _Dist(record))
+    monkeypatch.setattr(metadata, "distribution", lambda name: _Dist(record))
     hint = extra_hint("viewer")
     assert hint.startswith(command + " (or: pip install '")
 
@@ -63,8 +62,8 @@ def test_not_installed_at_all(monkeypatch) -> None:
     def missing(name: str) -> None:
         raise metadata.PackageNotFoundError(name)
 
-    monkeypatch.setattr(optional.metadata, "distribution", missing)
-    monkeypatch.setattr(optional.metadata, "requires", missing)
+    monkeypatch.setattr(metadata, "distribution", missing)
+    monkeypatch.setattr(metadata, "requires", missing)
     assert extra_hint("plot") == "pip install 'ikkt[plot]'"
 
 

@@ -4,20 +4,22 @@ ikkt is installed from a clone (it is not on PyPI), so ``pip install 'ikkt[viewe
 for most users. :func:`extra_hint` reads the installation's own record (PEP 610's
 ``direct_url.json``): from a clone it says ``pip install -e '/path/to/clone[viewer]'``, and it
 names the extra's own packages (from the installed metadata, so they are pyproject.toml's),
-which ``pip install`` takes anywhere.
+which ``pip install`` takes anywhere. The installation is read only when a hint is made
+(``importlib.metadata`` is imported then: tens of milliseconds that no import of ikkt pays).
 """
 
 from __future__ import annotations
 
 import json
 import re
-from importlib import metadata
 from urllib.parse import unquote, urlparse
 
 
 def _source() -> tuple[str | None, bool]:
     """The folder ikkt was installed from (``None``: an index or unknown) and whether the
     install is editable."""
+    from importlib import metadata
+
     try:
         text = metadata.distribution("ikkt").read_text("direct_url.json")
     except metadata.PackageNotFoundError:
@@ -36,6 +38,8 @@ def _source() -> tuple[str | None, bool]:
 
 def extra_packages(extra: str) -> list[str]:
     """The requirements the installed ikkt declares for ``extra`` (``[]`` when unknown)."""
+    from importlib import metadata
+
     try:
         requires = metadata.requires("ikkt") or []
     except metadata.PackageNotFoundError:

@@ -93,7 +93,6 @@ PROMP_PRIOR = 1e-4
 #: position-only tracking: iterate until the null-space step towards the posture is below
 #: this [rad]
 POSTURE_TOL = 1e-6
-INSTALL_HINT = extra_hint("baselines")
 
 
 def unavailable() -> str | None:
@@ -104,7 +103,7 @@ def unavailable() -> str | None:
         except (ImportError, ValueError):
             found = False
         if not found:
-            return f"{mod} is not installed: {INSTALL_HINT}"
+            return f"{mod} is not installed: {extra_hint('baselines')}"
     return None
 
 

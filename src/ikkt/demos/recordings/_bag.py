@@ -29,7 +29,6 @@ from ._base import (
 
 JOINT_STATE_TYPES = ("sensor_msgs/msg/JointState", "sensor_msgs/JointState")
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
-INSTALL = extra_hint("bags")
 TimeSource = Literal["auto", "header", "log"]
 
 
@@ -50,7 +49,7 @@ def _rosbags(src: str) -> tuple[Any, Any, Any]:
     except ImportError as exc:
         raise RecordingError(
             f"{src}: reading ROS bags and MCAP files needs the optional package 'rosbags' "
-            f"({exc}); install it with: {INSTALL}",
+            f"({exc}); install it with: {extra_hint('bags')}",
             path=src,
         ) from None
     return AnyReader, Stores, get_typestore
