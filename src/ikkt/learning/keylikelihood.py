@@ -233,11 +233,21 @@ def refine_key_times(
     window: int,
 ) -> Refined | None:
     """:func:`refine` when :func:`refines` says so (``mode``: ``KeyTimeOptions.refine``),
-    against the learner's noise model; ``None`` otherwise."""
+    against the learner's noise model; ``None`` otherwise. The learner runs once per set of
+    key times (``learned`` is its result at ``idx``): the descents and shifts reach the same
+    sets again, and the learners are deterministic."""
     if not refines(mode, learned, list(lik.feasible)):
         return None
     lik.set_noise(noise_covariance(learned, lik.ds))
-    return refine(lik, learn, ref, idx, learned, rounds, window)
+    seen: dict[tuple[int, ...], object] = {tuple(map(int, idx)): learned}
+
+    def learn_once(ix: IntArray) -> object:
+        key = tuple(map(int, ix))
+        if key not in seen:
+            seen[key] = learn(ix)
+        return seen[key]
+
+    return refine(lik, learn_once, ref, idx, learned, rounds, window)
 
 
 def unexplained_warning(

@@ -323,12 +323,13 @@ def scan_key_times(
     scan_s = time.perf_counter() - t0
     t1 = time.perf_counter()
     learn = learner or multi_learner(lopt)
-    learned = learn([lik.problem(int(j)) for j in idx], ds)
+
+    def learn_at(ix: IntArray) -> object:
+        return learn([lik.problem(int(j)) for j in ix], ds)
+
+    learned = learn_at(idx)
     learn_s = time.perf_counter() - t1
-    refined = refine_key_times(
-        opt.refine, lik, lambda ix: learn([lik.problem(int(j)) for j in ix], ds), ref, idx,
-        learned, opt.rounds, opt.window,
-    )  # fmt: skip
+    refined = refine_key_times(opt.refine, lik, learn_at, ref, idx, learned, opt.rounds, opt.window)
     if refined is not None:
         idx, learned = refined.idx, refined.learned
         theta = theta_of(learned, ref)
