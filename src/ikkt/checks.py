@@ -204,3 +204,9 @@ def time_steps(times: object, T: int) -> NDArray[np.intp]:
     if not out:
         raise InvalidInputError("time selection is empty")
     return np.unique(np.array(out, dtype=np.intp))
+
+
+def ordinal(k: int) -> str:
+    """``1st``, ``2nd``, ``3rd``, ``4th``, …, ``11th``–``13th``, ``21st``, …"""
+    suffix = "th" if 10 <= k % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(k % 10, "th")
+    return f"{k}{suffix}"

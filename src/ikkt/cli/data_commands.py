@@ -764,7 +764,9 @@ def _inspect_json(path: Path) -> tuple[dict[str, Any], str]:
         data = json.loads(read_text(path))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InvalidInputError(f"{path}: not a readable JSON file ({exc})") from None
-    if isinstance(data, dict) and data.get("format") == "ikkt-evaluation":
+    from ikkt.experiments.evaluation_figures import FORMAT as PLANS_FORMAT
+
+    if isinstance(data, dict) and data.get("format") == PLANS_FORMAT:
         from .evaluate_plans import describe_plans  # ikkt evaluate --plans
 
         return describe_plans(path, data)

@@ -29,18 +29,16 @@ from typing import Any
 
 import numpy as np
 
+from ikkt.checks import ordinal
 from ikkt.demos import Demonstration
 from ikkt.errors import InvalidInputError
+from ikkt.experiments.evaluation_figures import FORMAT, VERSION
 from ikkt.files import check_header, write_json_atomic
 from ikkt.learning.heldout import HeldoutReport, evaluate_generalisation
 from ikkt.learning.heldout_notes import failure_summary
 from ikkt.learning.heldout_stats import format_aggregate
 from ikkt.problem import MotionProblem
 from ikkt.solve import Solution
-
-#: the plans file's header
-FORMAT = "ikkt-evaluation"
-VERSION = 1
 
 
 def table(aggregate: Mapping[str, Mapping[str, Any]]) -> str:
@@ -63,15 +61,10 @@ def table_note(aggregate: Mapping[str, Mapping[str, Any]]) -> str:
         means = "" if med is None else f"; the median of the {n} draws' means: {1e3 * med:.2f} mm"
         note += (
             f"\nrandom median: the one draw of the {n} random θ whose mean tool distance ranks "
-            f"{_ordinal(n // 2 + 1)} of {n}, random best: the one that ranks 1st; each row is "
+            f"{ordinal(n // 2 + 1)} of {n}, random best: the one that ranks 1st; each row is "
             f"that draw's{means}"
         )
     return note
-
-
-def _ordinal(k: int) -> str:
-    suffix = "th" if 10 <= k % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(k % 10, "th")
-    return f"{k}{suffix}"
 
 
 def write_plans(

@@ -28,6 +28,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from ..checks import ordinal
 from ..errors import InvalidInputError
 
 Array = NDArray[np.float64]
@@ -139,7 +140,7 @@ class ReadingFilter:
         if self.kind == "lowpass":
             what = "first-order low-pass"
         else:
-            what = f"{_ordinal(self.order)}-order Butterworth low-pass"
+            what = f"{ordinal(self.order)}-order Butterworth low-pass"
         out = f"{what} at {self.cutoff_hz:g} Hz"
         extra = ["zero-phase"] if self.zero_phase else []
         if self.rate_hz is not None:
@@ -295,7 +296,3 @@ def _hz(text: str, spec: str) -> float:
             f"reading filter {spec!r}: a frequency must be positive, got {text!r}"
         )
     return v
-
-
-def _ordinal(n: int) -> str:
-    return {1: "1st", 2: "2nd", 3: "3rd"}.get(n, f"{n}th")

@@ -30,7 +30,7 @@ from ikkt.files import check_header
 from . import plots
 from .plots import LegendEntry, legend_handles, method_style, new_figure, save_figure, styled
 
-#: the plans file's header (ikkt.cli.evaluate_plans.FORMAT, VERSION)
+#: the plans file's header (written by ikkt.cli.evaluate_plans, read by ikkt plot and inspect)
 FORMAT = "ikkt-evaluation"
 VERSION = 1
 #: smallest joint distance drawn on the log axis of the errors figure [rad]

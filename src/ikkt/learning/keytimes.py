@@ -322,11 +322,7 @@ def scan_key_times(
     kkt_found = [int(cands[j]) for j in idx]
     scan_s = time.perf_counter() - t0
     t1 = time.perf_counter()
-    learn = learner or multi_learner(lopt)
-
-    def learn_at(ix: IntArray) -> object:
-        return learn([lik.problem(int(j)) for j in ix], ds)
-
+    learn_at = _learner_at(learner or multi_learner(lopt), lik, ds)
     learned = learn_at(idx)
     learn_s = time.perf_counter() - t1
     refined = refine_key_times(opt.refine, lik, learn_at, ref, idx, learned, opt.rounds, opt.window)
@@ -400,6 +396,13 @@ def _demo_systems(
             R[-1][i], gram[-1][i] = r_d[k], g_d[k]
         feasible.append(ok)
     return R, gram, feasible
+
+
+def _learner_at(
+    learn: Callable[..., object], lik: Likelihood, ds: list[Demonstration]
+) -> Callable[[IntArray], object]:
+    """``learn`` at key-time indices: the candidates' problems, one per demonstration."""
+    return lambda ix: learn([lik.problem(int(j)) for j in ix], ds)
 
 
 def candidate_terms(
