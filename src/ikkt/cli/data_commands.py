@@ -317,11 +317,8 @@ def _warnings_in_summary(degrees: bool) -> Iterator[dict[str, str]]:
 def _import_one(
     args: argparse.Namespace, task: Task, scenes: list[Scene] | None, src: str
 ) -> list[dict]:
-    with _warnings_in_summary(args.degrees) as cli:
-        rows = _import_pieces(args, task, scenes, src, cli)
-    for row in rows:  # the command line's wording of the warnings
-        row["warnings"] = [cli.get(w, w) for w in row["warnings"]]
-    return rows
+    with _warnings_in_summary(args.degrees) as cli:  # rows carry the command's wording
+        return _import_pieces(args, task, scenes, src, cli)
 
 
 def _import_pieces(
@@ -462,7 +459,8 @@ def _import_checked(
     demo.metadata["task"] = task.to_dict(dest.resolve().parent)
     own = (demo.T, demo.tau) != (pb.T, pb.tau)  # --duration keep: its own horizon's problem
     check = task.with_horizon(demo.T, float(demo.tau or pb.tau)).problem() if own else pb
-    _scene_start(task, scene, check)
+    if own:  # its own horizon's problem gets the scene's start too (pb has it)
+        _scene_start(task, scene, check)
     report = demo.validate(check)
     said = [*meta.get("warnings", []), *_violations(src, report, demo.tau or pb.tau)]
     meta["warnings"] = [cli.get(w, w) for w in said]  # the file says what the command said
