@@ -824,8 +824,8 @@ def _inspect_recording(path: Path) -> tuple[dict[str, Any], str]:
     with _warnings_in_summary(True) as cli:  # listed below, not logged too
         rec = read_recording(path)
     _, clock = time_model(rec.t, q=rec.q)
-    sigma = noise_sigma(rec.q, rec.t if clock["timing"] == "stamps" else None)
     step = quantization_step(rec.q)
+    sigma = noise_sigma(rec.q, rec.t if clock["timing"] == "stamps" else None, encoder_step=step)
     facts = {
         "kind": "recording",
         **rec.describe(),

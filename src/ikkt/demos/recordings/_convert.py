@@ -68,6 +68,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..filters import ReadingFilter
+from ..noise import quantization_step
 from ._base import (
     Array,
     Demonstration,
@@ -212,12 +213,14 @@ def _on_grid(
         note(notes, deg)
     check_locked(rec, robot, o.joint_map, o.rest_tol, notes)
     t, tinfo = time_model(rec.t, o.timing, q)
-    sigma = noise_sigma(q, t if tinfo["timing"] == "stamps" else None)
+    sigma, qstep = _noise(q, t, tinfo)
     H = problem.T * problem.tau
     cut = trim(rec, q, sigma, o.rest_tol, H, o.duration_tol) if o.trim_rest else None
     s, e = (cut.start, cut.end) if cut else (0, rec.K - 1)
     step = float(tinfo["step_s"])
-    found = start_rule(rec, q, s, problem, o.includes_start, step, o.start_tol, sigma, o.rest_tol)
+    found = start_rule(
+        rec, q, s, problem, o.includes_start, step, o.start_tol, sigma, o.rest_tol, qstep
+    )
     rule, snapped = _named(found, o.start_name)
     kt, kq = t[s : e + 1], q[s : e + 1].copy()
     if rule == "x1 after problem.x0":
@@ -245,15 +248,13 @@ def _on_grid(
     x0, x = (problem.x0.copy() if snapped else vals[0]), vals[1:]
     pre = _prefix(x0, x, problem.order, o.prefix)
     import_hints(rec, x0, x, kt, D / T, o.method, o.prefix, rule, o.rest_tol, tinfo, notes)
-    tau = problem.tau
-    if keep and abs(D / T - tau) > 1e-9 * tau:  # exactly D over T_d steps
-        tau = D / T
+    tau = D / T if keep and abs(D / T - problem.tau) > 1e-9 * problem.tau else problem.tau
     if not snapped and offset > o.rest_tol and deg is None and not reader_degrees:
         far_start(src, robot, problem.x0, kq[0], o.start_name, notes)
     facts = {
         **{k: v for k, v in tinfo.items() if k != "step_s"},
         **({"rate_hz": 1.0 / step} if tinfo["timing"] == "uniform" else {}),
-        **noise_facts(q, s, sigma, cut is not None, lost_ticks(t, tinfo)),
+        **noise_facts(q, s, sigma, cut is not None, lost_ticks(t, tinfo), qstep),
         "trim": cut.rule if cut else "kept (trim_rest=False)",
         "trimmed_start": int(s),
         "trimmed_end": int(rec.K - 1 - e),
@@ -275,6 +276,13 @@ def _on_grid(
     known = snapped or rest_x0 is not None or rule.startswith("x1 after")  # not a sample
     facts["timed"] = timed_record(t, q, s, e, t_a, D, x, known)
     return x, pre, _metadata(rec, facts, notes)
+
+
+def _noise(q: Array, t: Array, tinfo: dict[str, Any]) -> tuple[Array, Array]:
+    """σ̂ per joint and the encoder step, computed once (σ̂'s floor, the start's snap
+    tolerance and the metadata use it)."""
+    qstep = quantization_step(q)
+    return noise_sigma(q, t if tinfo["timing"] == "stamps" else None, encoder_step=qstep), qstep
 
 
 def _named(found: tuple[str, bool], start_name: str) -> tuple[str, bool]:

@@ -45,7 +45,9 @@ ORDERS = (4, 6)
 MIN_PER_JOINT = 30
 
 
-def noise_sigma(q: Array, times: Array | None = None) -> Array:
+def noise_sigma(
+    q: Array, times: Array | None = None, *, encoder_step: Array | None = None
+) -> Array:
     """``(n,)`` noise σ̂ per joint of the samples ``q`` ``(K, n)`` [rad or m].
 
     For white noise of σ, ``Δ^m q`` has standard deviation ``√C(2m, m)·σ``, while a smooth
@@ -59,6 +61,7 @@ def noise_sigma(q: Array, times: Array | None = None) -> Array:
     count again and again): σ̂ is at least ``step/√12`` there. With the samples' ``times``
     (read at uneven stamps), also the scale of their cubic-prediction errors at those times
     (:func:`~ikkt.demos.noise.prediction_errors`, which the motion does not inflate there).
+    ``encoder_step``: ``quantization_step(q)`` when the caller has it (computed otherwise).
     """
     K, n = q.shape
     best = np.full(n, np.inf)
@@ -71,7 +74,8 @@ def noise_sigma(q: Array, times: Array | None = None) -> Array:
         pooled = K - 4 < MIN_PER_JOINT
         best = np.minimum(best, 1.4826 * (np.median(e) if pooled else np.median(e, axis=0)))
     out: Array = np.where(np.isfinite(best), best, 0.0)
-    return np.maximum(out, QUANTIZATION_SIGMA * quantization_step(q))
+    qstep = quantization_step(q) if encoder_step is None else encoder_step
+    return np.maximum(out, QUANTIZATION_SIGMA * qstep)
 
 
 def difference_sigma(q: Array, m: int, pooled: bool = False, ticks: Array | None = None) -> Array:
@@ -216,6 +220,7 @@ def start_rule(
     start_tol: float | str,
     sigma: Array,
     rest_tol: float,
+    encoder_step: Array | None = None,
 ) -> tuple[str, bool]:
     """``(rule, snapped)``: which sample is ``x₀`` (docs/recordings.md, step 4) and whether it
     is replaced by the task's ``x0`` (its offset is sensor noise).
@@ -225,7 +230,8 @@ def start_rule(
     1e-4 rad from its commanded start (a controller's steady-state error, a calibration
     offset) is told from one at the start with 1e-4 rad of noise. Snapped to the task's
     ``x0``, a rest 2e-4 rad off put θ 17–19 % off (median of 5 draws, up to 55 %; χ²/dof ≈ 4)
-    on the padded workflow task at 100 and 500 Hz; as its own start, 3.1 / 0.5 %."""
+    on the padded workflow task at 100 and 500 Hz; as its own start, 3.1 / 0.5 %.
+    ``encoder_step``: ``quantization_step(q)`` when the caller has it."""
     if includes_start is True:
         return "first sample is x0 (includes_start=True)", False
     if includes_start is False:
@@ -235,7 +241,8 @@ def start_rule(
     off = np.abs(start - problem.x0)
     d0 = float(np.max(off))
     which = f"the leading rest's mean of {n} samples" if s > 0 else "first sample"
-    tol = snap_tolerance(start_tol, sigma, n, quantization_step(q))
+    qstep = quantization_step(q) if encoder_step is None else encoder_step
+    tol = snap_tolerance(start_tol, sigma, n, qstep)
     within = bool(np.all(off <= tol))
     exact = d0 <= (START_FLOOR if start_tol == "auto" else float(start_tol))
     if s == 0 and not exact:
@@ -302,7 +309,14 @@ def rest_noise(q: Array, s: int, ticks: Array | None = None) -> dict | None:
     }
 
 
-def noise_facts(q: Array, s: int, sigma: Array, trimmed: bool, ticks: Array | None = None) -> dict:
+def noise_facts(
+    q: Array,
+    s: int,
+    sigma: Array,
+    trimmed: bool,
+    ticks: Array | None = None,
+    encoder_step: Array | None = None,
+) -> dict:
     """The noise entries of ``metadata["recording"]``: ``noise_sigma`` (σ̂ per joint),
     ``encoder_step`` (an encoder's step per joint where the readings are whole counts, 0
     elsewhere: :func:`~ikkt.demos.noise.quantization_step`) and ``rest_noise``
@@ -310,6 +324,8 @@ def noise_facts(q: Array, s: int, sigma: Array, trimmed: bool, ticks: Array | No
     recorder's clock when it lost some)."""
     return {
         "noise_sigma": [float(v) for v in sigma],
-        "encoder_step": [float(v) for v in quantization_step(q)],
+        "encoder_step": [
+            float(v) for v in (quantization_step(q) if encoder_step is None else encoder_step)
+        ],
         "rest_noise": rest_noise(q, s, ticks) if trimmed else None,
     }
