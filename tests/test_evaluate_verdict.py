@@ -5,6 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import pytest
+
 from ikkt.cli.evaluate_command import _verdict, evaluate_learners
 from ikkt.learning import heldout
 from ikkt.learning.heldout_stats import aggregate_rows, format_aggregate
@@ -92,3 +94,35 @@ def test_a_baseline_at_zero_distance_is_no_division_by_zero() -> None:
     'farther than' (it raised ZeroDivisionError)."""
     rows = _rows("robust", [0.1, 0.2]) + _rows("uniform", [0.0, 0.0])
     assert "farther than uniform θ (0 mm)" in _verdict(rows, aggregate_rows(rows))
+
+
+def test_evaluates_the_robust_learner_with_ikkt_learns_options(tmp_path: Path, monkeypatch):
+    """The robust learner of ``ikkt evaluate`` gets the options ``ikkt learn``'s robust fit
+    gets from the same task: its [learn] table's ``exclude`` included (it was built as
+    ``RobustOptions(timing=timing)``, holding no parameter at 0)."""
+    import ikkt
+    from ikkt.cli import model_commands
+    from ikkt.errors import LearningError
+    from ikkt.learning import robust
+
+    (tmp_path / "t.toml").write_text(TASK + '[learn]\nexclude = ["reach"]\n')
+    task = load_task(tmp_path / "t.toml")
+    seen: dict[str, Any] = {}
+
+    def record(key: str) -> Any:
+        def learn(pb: Any, demos: Any, opts: Any) -> Any:
+            seen[key] = opts
+            raise LearningError("recorded")  # ikkt learn falls back to plain inverse KKT
+
+        return learn
+
+    monkeypatch.setattr(robust, "learn_robust", record("evaluate"))
+    monkeypatch.setattr(ikkt, "learn_robust", record("learn"))
+    monkeypatch.setattr(model_commands, "learn_quietly", lambda pb, d, opts: None)
+    pb = task.problem()
+    with pytest.raises(LearningError):
+        evaluate_learners(task, "onset")["robust"](pb, [])
+    # what ikkt learn passes: the task's [learn] table, no override from the command line
+    model_commands.learn_theta(pb, [None], task.learn_options(), "robust", None, "onset")  # type: ignore[list-item]
+    assert seen["evaluate"].exclude == ("reach",) and seen["evaluate"].timing == "onset"
+    assert seen["evaluate"] == seen["learn"]

@@ -53,13 +53,13 @@ from ikkt.learning.heldout import (
     kkt_learner,
     uniform_theta,
 )
-from ikkt.learning.robust import RobustOptions, robust_learner
+from ikkt.learning.robust import robust_learner
 from ikkt.problem import MotionProblem
 from ikkt.task import Task, load_task
 
 from .args import nonnegative_int, output_path
 from .evaluate_plans import table, write_plans
-from .model_commands import demos_on_horizons
+from .model_commands import demos_on_horizons, robust_options
 from .workflow import Outcome, add_json, command, note_size
 
 
@@ -149,11 +149,14 @@ def evaluate_learners(task: Task, timing: str) -> dict[str, Learner]:
     """The learners ``ikkt evaluate`` judges: ``ikkt learn``'s two, with its options — the
     robust fit and plain inverse KKT, constraint violations of the demonstrations reported,
     not refused, as ``ikkt learn`` learns (with the task's default ``'error'`` the plain
-    learner failed where ``ikkt learn`` learned)."""
+    learner failed where ``ikkt learn`` learned); the robust fit's options are
+    :func:`~ikkt.cli.model_commands.robust_options` of the task's ``[learn]`` table, as ``ikkt
+    learn``'s (its ``exclude``: the robust learner had held no parameter at 0)."""
+    options = task.learn_options()
     return {
-        "robust": robust_learner(RobustOptions(timing=timing)),
+        "robust": robust_learner(robust_options(options, timing=timing)),
         "plain": kkt_learner(  # quiet: the table judges it
-            replace(task.learn_options(), constraint_violations="report"), quiet=True
+            replace(options, constraint_violations="report"), quiet=True
         ),
     }
 

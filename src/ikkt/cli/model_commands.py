@@ -119,6 +119,17 @@ class Learned:
         return "plain" if self.robust_error is None else "plain (robust failed)"
 
 
+def robust_options(
+    options: LearnOptions, sigma: float | None = None, timing: str = "fit"
+) -> RobustOptions:
+    """The robust fit's options of ``ikkt learn`` from its inverse KKT ``options`` (the task's
+    ``[learn]`` table with the command line's overrides): the parameters it holds at 0, the
+    noise level ``sigma`` [rad] (``None``: estimated) and ``timing``. ``ikkt evaluate``'s
+    robust learner is built from it too, so both learn the same θ from the same
+    demonstrations."""
+    return RobustOptions(sigma=sigma, exclude=tuple(options.exclude), timing=timing)
+
+
 def learn_theta(
     problem: MotionProblem | Sequence[MotionProblem],
     demos: Sequence[Demonstration],
@@ -158,7 +169,7 @@ def learn_theta(
         robust = ikkt.learn_robust(
             pbs[0] if shared else pbs,
             demos,
-            RobustOptions(sigma=sigma, exclude=tuple(options.exclude), timing=timing),
+            robust_options(options, sigma, timing),
         )
     except LearningError as exc:
         return Learned(result, None, str(exc))
