@@ -106,3 +106,22 @@ def test_a_spike_in_a_grid_demonstration_is_named_in_the_verdict() -> None:
     res = ikkt.learn_robust(pb, demos)
     assert not res.explained
     assert "'d1' at t=15 (joint 'panda_joint3'" in res.verdict, res.verdict
+
+
+def test_a_spike_is_named_at_its_joint_when_the_columns_are_not_the_robots() -> None:
+    """A grid demonstration whose ``joint_names`` are the robot's reversed, with one step 0.05
+    rad off on panda_joint3: the verdict names that joint and that step, and no other (the
+    fitted motion, in the robot's order, was compared with the columns as given and the
+    column's name taken from the demonstration's own order)."""
+    pb, y = reach_problem(30)
+    sol = ikkt.optimize(pb, y=y)
+    exact = [ikkt.Demonstration.from_solution(pb, sol, y, name=f"d{k}") for k in range(3)]
+    demos = ikkt.add_noise(exact, 1e-4, 3)
+    demos[1].x[14, 2] += 0.05
+    names = tuple(reversed(pb.robot.joint_names))
+    order = [pb.robot.joint_names.index(j) for j in names]
+    demos[1] = ikkt.Demonstration(demos[1].x[:, order], y, name="d1", tau=pb.tau, joint_names=names)
+    res = ikkt.learn_robust(pb, demos)
+    assert not res.explained
+    spikes = re.findall(r"'d\d' at t=\d+ \(joint '[^']+'", res.verdict)
+    assert spikes == ["'d1' at t=15 (joint 'panda_joint3'"], res.verdict

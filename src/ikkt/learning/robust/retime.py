@@ -307,24 +307,33 @@ def bound_note(result: RobustResult) -> RobustResult:
     return replace(result, verdict=result.verdict + note)
 
 
-def spike_note(result: RobustResult, demos: Sequence[Demonstration]) -> RobustResult:
+def spike_note(
+    result: RobustResult, demos: Sequence[Demonstration], problems: Problems
+) -> RobustResult:
     """An unexplained fit names the spikes of demonstrations compared on their grid (built in
     Python, or edited after the import: recorded samples are left out by
     :func:`drop_glitches` instead) — a time step more than :data:`GLITCH_SIGMAS` noise
-    standard deviations from the fitted motion whose neighbours are within it."""
+    standard deviations from the fitted motion whose neighbours are within it. The fitted
+    motion is in the robot's joint order: each demonstration is compared in it too
+    (:meth:`~ikkt.Demonstration.check`, as the fit read it; its own ``joint_names`` may be
+    in another order)."""
     if result.explained:
         return result
     sigma = np.maximum(np.asarray(result.noise_reference.sigma, dtype=np.float64), 1e-300)
     found = []
-    for fit, d in zip(result.demos, demos, strict=True):
-        if fit.recorded or fit.x.shape != d.x.shape:
+    pbs = per_demo_problems(problems, len(demos))
+    for fit, d, pb in zip(result.demos, demos, pbs, strict=True):
+        if fit.recorded:
             continue
-        z = np.abs(fit.x - d.x) / sigma
+        x = d.check(pb)[0]  # the robot's joint order
+        if fit.x.shape != x.shape:
+            continue
+        z = np.abs(fit.x - x) / sigma
         off = isolated(np.max(z, axis=1) > GLITCH_SIGMAS)
         for t in np.flatnonzero(off)[:3]:
             j = int(np.argmax(z[t]))
-            joint = repr(d.joint_names[j]) if d.joint_names else str(j)
-            found.append(f"{d.name!r} at t={t + 1} (joint {joint}, {z[t, j]:.3g} σ)")
+            joint = pb.robot.joint_names[j]
+            found.append(f"{d.name!r} at t={t + 1} (joint {joint!r}, {z[t, j]:.3g} σ)")
     if not found:
         return result
     note = (
@@ -345,6 +354,6 @@ def verdict_notes(
     first step jumps from ``x₀`` (:func:`~ikkt.learning.starts.start_jump_note`: a missing
     prefix)."""
     result = filter_note(stamps_note(untimed_note(result, demos), demos), demos)
-    result = spike_note(bound_note(glitch_note(result)), demos)
+    result = spike_note(bound_note(glitch_note(result)), demos, problems)
     jump = start_jump_note(per_demo_problems(problems, len(demos)), demos)
     return replace(result, verdict=f"{result.verdict}; {jump}") if jump else result
