@@ -120,3 +120,30 @@ def test_json_without_a_path_says_a_path_is_expected(capsys) -> None:  # type: i
         main(["show", "--json"])
     assert exc.value.code == 2
     assert "argument --json: expected a path after it" in capsys.readouterr().err
+
+
+def test_init_tells_a_start_row_by_the_csv_time_column_not_by_its_rows(
+    folder: Path, capsys
+) -> None:  # type: ignore[no-untyped-def]
+    """``--init`` reads a CSV's rows as ``x_t`` at ``t·τ``: the plan CSV's first row (time 0)
+    is the start x0, a demonstration's CSV (from τ) has none. It guessed from the number of
+    rows: a demonstration one step longer than the task lost its first row silently, a plan
+    one step shorter was read with x0 as x_1."""
+    from ikkt.cli.model_commands import _init
+    from ikkt.errors import DemonstrationError, InvalidInputError
+    from ikkt.task import load_task
+
+    assert main(["plan", str(folder / "task.toml"), "-o", str(folder / "i")]) == 0
+    capsys.readouterr()
+    plan = ikkt.Demonstration.load(folder / "i.npz")
+    pb = load_task(folder / "task.toml").problem()
+    y = dict(plan.y)
+    np.testing.assert_allclose(_init(str(folder / "i.csv"), pb, y), plan.x, atol=1e-12)
+    demo_csv = plan.to_csv(folder / "i_demo.csv")  # x_1..x_T at τ..Tτ, no start row
+    np.testing.assert_allclose(_init(str(demo_csv), pb, y), plan.x, atol=1e-12)
+    longer = plan.copy(x=np.vstack([plan.x, plan.x[-1]])).to_csv(folder / "long.csv")
+    with pytest.raises(DemonstrationError, match=f"T={pb.T + 1} time steps"):
+        _init(str(longer), pb, y)  # T + 1 rows from τ: not a plan's
+    shorter = plan.copy(x=plan.x[:-1]).to_csv(folder / "short.csv", start=True)
+    with pytest.raises(InvalidInputError, match="first row, at time 0, is the start x0"):
+        _init(str(shorter), pb, y)  # T rows from time 0: a plan of T - 1 steps

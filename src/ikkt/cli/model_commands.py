@@ -473,10 +473,19 @@ def _plan_output(text: str) -> str:
 
 def _init(path: str, pb: MotionProblem, y: dict[str, Any]) -> np.ndarray:
     """``ikkt plan --init``: the trajectory of a demonstration or plan file (only ``x``: a
-    CSV holds no environment, the plan's ``y`` stands in); a plan's CSV starts with the
-    start ``x0`` at time 0 (``T + 1`` rows): its rows after the first."""
+    CSV holds no environment, the plan's ``y`` stands in). A CSV's rows are ``x_t`` at time
+    ``t·τ``: a first row at time 0 is the start ``x0`` (a plan's CSV), its rows after it are
+    read; a CSV from time τ (``Demonstration.to_csv``) or without a time column is read as
+    it is — told by its time column, not by its number of rows."""
     demo = Demonstration.load(path).copy(y=y)
-    if Path(path).suffix.lower() == ".csv" and demo.T == pb.T + 1 and pb.order > 0:
+    first = demo.metadata.get("csv", {}).get("first_time_s")
+    if first is not None and demo.tau is not None and abs(first) < 0.25 * demo.tau:
+        if demo.T - 1 != pb.T:
+            raise InvalidInputError(
+                f"--init {path}: its first row, at time 0, is the start x0 (as ikkt plan "
+                f"writes it), then {demo.T - 1} rows x_1.. where the task has T = {pb.T}: "
+                "give a plan or demonstration of this task's horizon"
+            )
         demo = demo.copy(x=demo.x[1:])
     return demo.check(pb)[0]  # in the robot's joint order
 

@@ -527,8 +527,10 @@ class Demonstration:
 
         The file is parsed by :func:`ikkt.demos.recordings.read_csv` (any delimiter, a time
         column in s or ms by name, extra non-joint columns ignored and reported); the rows are
-        ``x_1..x_T`` as they are. Timestamp jitter up to a quarter step is clock noise; for
-        irregular or differently sampled recordings use
+        ``x_1..x_T`` as they are; ``metadata["csv"]["first_time_s"]`` is the file's first time
+        (``x_t`` is at ``t·τ`` in ikkt's CSVs: a row at time 0 is the start ``x_0``,
+        ``to_csv(start=True)``'s, ``ikkt plan``'s). Timestamp jitter up to a quarter step is
+        clock noise; for irregular or differently sampled recordings use
         :func:`ikkt.demos.recordings.to_demonstration`, which resamples onto a problem's grid.
 
         Raises:
@@ -553,7 +555,9 @@ class Demonstration:
                 "demonstration CSV holds only joint values (and a time column)"
             )
         names, data = list(rec.joint_names), rec.q
-        if rec.metadata.get("time_column") is not None and rec.K > 1:
+        timed = rec.metadata.get("time_column") is not None
+        meta = {"csv": {"first_time_s": float(rec.t_start)}} if timed else None
+        if timed and rec.K > 1:
             _, facts = time_model(rec.t)
             if facts["timing"] != "uniform" or facts.get("lost_samples"):
                 what = (
@@ -566,9 +570,8 @@ class Demonstration:
                     "onto the problem's grid with ikkt.demos.recordings.to_demonstration"
                 )
             tau = float(facts["step_s"]) if tau is None else tau
-        return cls(
-            data, y, prefix=prefix, name=name or p.stem, tau=tau, joint_names=names, source=p
-        )
+        named: dict[str, Any] = {"name": name or p.stem, "joint_names": names, "source": p}
+        return cls(data, y, prefix=prefix, tau=tau, metadata=meta, **named)
 
 
 def _interp_rows(s_new: Array, s_old: Array, pts: Array) -> Array:
