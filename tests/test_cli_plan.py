@@ -147,3 +147,39 @@ def test_init_tells_a_start_row_by_the_csv_time_column_not_by_its_rows(
     shorter = plan.copy(x=plan.x[:-1]).to_csv(folder / "short.csv", start=True)
     with pytest.raises(InvalidInputError, match="first row, at time 0, is the start x0"):
         _init(str(shorter), pb, y)  # T rows from time 0: a plan of T - 1 steps
+
+
+def test_the_violation_messages_name_the_task_file_only_under_its_commands(
+    folder: Path, capsys
+) -> None:  # type: ignore[no-untyped-def]
+    """A demonstration through the obstacle: ``ikkt learn`` names the task file's [learn] keys
+    (constraint_tol, constraint_violations) in its error; Python's ikkt.learn and the folds'
+    summary outside a task command (``ikkt reproduce``'s path) name LearnOptions only (they
+    said "from the command line both are keys of the task file's [learn] table" too)."""
+    from ikkt.learning.heldout_notes import violation_summary
+    from ikkt.learning.kkt import ViolationNote
+    from ikkt.learning.options import options_in_task_file
+    from ikkt.task import load_task
+
+    task = str(folder / "task.toml")
+    assert main(["plan", task, "-o", str(folder / "v")]) == 0
+    capsys.readouterr()
+    plan = ikkt.Demonstration.load(folder / "v.npz")
+    pb = load_task(task).problem()
+    tool, _ = pb.robot.frame_pose(plan.x[pb.T // 2], "panda_hand_tcp")
+    through = plan.copy(y={**plan.y, "ball": tool}, name="through")  # the ball on its path
+    through.save(folder / "through.npz")
+    out = str(folder / "m.json")
+    assert (
+        main(["learn", task, str(folder / "through.npz"), "--estimator", "plain", "-o", out]) == 2
+    )
+    err = capsys.readouterr().err
+    assert "(demonstration 'through') violates the problem's constraints" in err
+    assert "keys of the task file's [learn] table: constraint_tol = 0.05" in err
+    with pytest.raises(ikkt.errors.DemonstrationError) as exc:
+        ikkt.learn(pb, [through])
+    assert "'through') violates" in str(exc.value) and "task file" not in str(exc.value)
+    notes = [[ViolationNote("a.npz", "ball", "ineq", 0.01, 1e-3)]]
+    assert "task file" not in violation_summary(notes)[0]
+    with options_in_task_file():
+        assert "task file's [learn] table" in violation_summary(notes)[0]

@@ -148,15 +148,27 @@ def test_the_verdict_at_the_resolution_names_it() -> None:
 
 
 def test_the_constraint_warning_names_the_task_files_learn_table(caplog) -> None:
-    """``ikkt learn`` users set these options only in the task file's ``[learn]`` table."""
+    """``ikkt learn`` users set these options only in the task file's ``[learn]`` table: said
+    inside :func:`options_in_task_file` (the commands that learn from a task file), not to
+    Python code or ``ikkt reproduce``, which have no task file (they were told it too)."""
     from ikkt.learning.kkt import constraint_violations
+    from ikkt.learning.options import options_in_task_file
 
     over = [TermViolation("obstacle", "ineq", 0.0284, 41, 0, 1)]
     opt = ikkt.LearnOptions(constraint_violations="report")
-    with caplog.at_level(logging.WARNING):
+    with caplog.at_level(logging.WARNING), options_in_task_file():
         constraint_violations("run_a", over, opt)
     text = caplog.records[-1].getMessage()
     assert "term 'obstacle' (ineq) by 0.0284 at t=41" in text
     assert "keys of the task file's [learn] table: constraint_tol = 0.05" in text
     with pytest.raises(ikkt.errors.DemonstrationError, match=r"task file's \[learn\] table"):
+        with options_in_task_file():
+            constraint_violations("run_a", over, ikkt.LearnOptions())
+    with caplog.at_level(logging.WARNING):
+        constraint_violations("run_b", over, opt)
+    text = caplog.records[-1].getMessage()
+    assert "run_b" in text and text.endswith("(learning anyway: constraint_violations='report')")
+    with pytest.raises(ikkt.errors.DemonstrationError) as exc:
         constraint_violations("run_a", over, ikkt.LearnOptions())
+    assert "task file" not in str(exc.value)
+    assert str(exc.value).endswith("set LearnOptions(constraint_violations='report')")

@@ -53,6 +53,7 @@ from ikkt.learning.heldout import (
     kkt_learner,
     uniform_theta,
 )
+from ikkt.learning.options import options_in_task_file
 from ikkt.learning.robust import robust_learner
 from ikkt.problem import MotionProblem
 from ikkt.task import Task, load_task
@@ -102,7 +103,8 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
         thetas["random"] = dirichlet_thetas(pb, args.draws, seed=args.seed)
     predictors, skipped = ({}, {}) if args.no_primitives else _primitives(pb, frame)
     cache: dict[Any, Any] = {}  # the plans file takes the random draws' plans from it
-    with violations_warned_once():  # each warning on the demonstrations once, not per fold
+    # each warning on the demonstrations once, not per fold; where the task file sets them
+    with violations_warned_once(), options_in_task_file():
         report = cross_validate(
             pb,
             demos,

@@ -29,6 +29,7 @@ from ikkt.files import refuse_overwriting_inputs
 from ikkt.learning import RefineResult, violations_warned_once
 from ikkt.learning.learner import learn_quietly
 from ikkt.learning.multi import learn_multi, learn_multi_quietly
+from ikkt.learning.options import options_in_task_file
 from ikkt.learning.robust.options import SIGMA_RANGE
 from ikkt.learning.task_fit import target_distance
 from ikkt.task import Scene, Task, load_scenes, load_task
@@ -355,7 +356,8 @@ def _learn(args: argparse.Namespace) -> Outcome:
         active_tol=args.active_tol,
         exclude=tuple(split_list(args.exclude) or ()) or None,
     )
-    with violations_warned_once():  # plain inverse KKT and the robust fit's start read them
+    # plain inverse KKT and the robust fit's start read them; the messages name the task file
+    with violations_warned_once(), options_in_task_file():
         learned = learn_theta(pbs, demos, options, args.estimator, args.sigma, args.timing)
     result = learned.plain
     # the model of the fit θ is from: its identifiability and inert parameters, its provenance

@@ -16,7 +16,8 @@ import contextlib
 from collections.abc import Iterator, Sequence
 from contextvars import ContextVar
 
-from .kkt import TASK_KEYS, ViolationNote
+from .kkt import ViolationNote
+from .options import task_keys
 
 #: demonstrations named in one summary line (the rest are counted)
 NAMED = 4
@@ -57,7 +58,7 @@ def violation_summary(per_fold: Sequence[Sequence[ViolationNote]]) -> list[str]:
         lines.append(
             f"in {where} of {folds} folds, {demos} the problem's constraints beyond "
             f"LearnOptions.constraint_tol={tol:g}: term {term!r} ({kind}) by {size}; "
-            f"{named}; learning anyway (constraint_violations='report'; {TASK_KEYS})"
+            f"{named}; learning anyway (constraint_violations='report'{task_keys()})"
         )
     return lines
 

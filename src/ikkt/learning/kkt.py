@@ -43,7 +43,7 @@ from ..linalg.banded import (
 )
 from ..linalg.sparse_rows import SparseRows
 from ..problem import MotionProblem
-from .options import LearnOptions
+from .options import LearnOptions, task_keys
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -374,22 +374,15 @@ def constraint_violations(
     if opt.constraint_violations == "error":
         raise DemonstrationError(
             f"{msg}; fix the demonstration or the problem, raise constraint_tol to the "
-            f"recording's noise, or set LearnOptions(constraint_violations='report') ({TASK_KEYS})"
+            f"recording's noise, or set LearnOptions(constraint_violations='report'){task_keys()}"
         )
     collected = _COLLECTED.get()
     if collected is not None:
         tol = opt.constraint_tol
         collected += [ViolationNote(who, v.term, v.kind, v.max_violation, tol) for v in over]
         return over
-    warn_once(log, f"{msg} (learning anyway: constraint_violations='report'; {TASK_KEYS})")
+    warn_once(log, f"{msg} (learning anyway: constraint_violations='report'{task_keys()})")
     return over
-
-
-#: where a command-line user sets the options the violation messages name
-TASK_KEYS = (
-    "from the command line both are keys of the task file's [learn] table: "
-    'constraint_tol = 0.05, constraint_violations = "report" (docs/tasks.md)'
-)
 
 
 def warn_once(logger: logging.Logger, msg: str, kind: str | None = None) -> None:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
+from contextvars import ContextVar
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
@@ -138,3 +141,30 @@ class LearnOptions:
                     f"LearnOptions.exclude names unknown parameter(s) {unknown}; the problem's "
                     f"parameters are {list(problem.parameters)}"
                 )
+
+
+#: where a command-line user sets the options the violation messages name (said only inside
+#: :func:`options_in_task_file`)
+TASK_KEYS = (
+    "from the command line both are keys of the task file's [learn] table: "
+    'constraint_tol = 0.05, constraint_violations = "report" (docs/tasks.md)'
+)
+_IN_TASK_FILE: ContextVar[bool] = ContextVar("ikkt_options_in_task_file", default=False)
+
+
+@contextlib.contextmanager
+def options_in_task_file() -> Iterator[None]:
+    """Inside, the messages that name ``LearnOptions.constraint_tol`` and
+    ``constraint_violations`` also say where a task file sets them (:func:`task_keys`): the
+    commands that learn from one (``ikkt learn``, ``ikkt evaluate``) learn inside. Outside —
+    Python code, ``ikkt reproduce`` (no task file) — they name ``LearnOptions`` only."""
+    token = _IN_TASK_FILE.set(True)
+    try:
+        yield
+    finally:
+        _IN_TASK_FILE.reset(token)
+
+
+def task_keys() -> str:
+    """``"; "`` and :data:`TASK_KEYS` inside :func:`options_in_task_file`, else ``""``."""
+    return f"; {TASK_KEYS}" if _IN_TASK_FILE.get() else ""
