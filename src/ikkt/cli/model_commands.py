@@ -29,6 +29,7 @@ from ikkt.files import refuse_overwriting_inputs
 from ikkt.learning import RefineResult, violations_warned_once
 from ikkt.learning.learner import learn_quietly
 from ikkt.learning.multi import learn_multi, learn_multi_quietly
+from ikkt.learning.options import options_in_task_file
 from ikkt.learning.robust.options import SIGMA_RANGE
 from ikkt.learning.task_fit import target_distance
 from ikkt.task import Scene, Task, load_scenes, load_task
@@ -119,6 +120,17 @@ class Learned:
         return "plain" if self.robust_error is None else "plain (robust failed)"
 
 
+def robust_options(
+    options: LearnOptions, sigma: float | None = None, timing: str = "fit"
+) -> RobustOptions:
+    """The robust fit's options of ``ikkt learn`` from its inverse KKT ``options`` (the task's
+    ``[learn]`` table with the command line's overrides): the parameters it holds at 0, the
+    noise level ``sigma`` [rad] (``None``: estimated) and ``timing``. ``ikkt evaluate``'s
+    robust learner is built from it too, so both learn the same θ from the same
+    demonstrations."""
+    return RobustOptions(sigma=sigma, exclude=tuple(options.exclude), timing=timing)
+
+
 def learn_theta(
     problem: MotionProblem | Sequence[MotionProblem],
     demos: Sequence[Demonstration],
@@ -158,7 +170,7 @@ def learn_theta(
         robust = ikkt.learn_robust(
             pbs[0] if shared else pbs,
             demos,
-            RobustOptions(sigma=sigma, exclude=tuple(options.exclude), timing=timing),
+            robust_options(options, sigma, timing),
         )
     except LearningError as exc:
         return Learned(result, None, str(exc))
@@ -344,7 +356,8 @@ def _learn(args: argparse.Namespace) -> Outcome:
         active_tol=args.active_tol,
         exclude=tuple(split_list(args.exclude) or ()) or None,
     )
-    with violations_warned_once():  # plain inverse KKT and the robust fit's start read them
+    # plain inverse KKT and the robust fit's start read them; the messages name the task file
+    with violations_warned_once(), options_in_task_file():
         learned = learn_theta(pbs, demos, options, args.estimator, args.sigma, args.timing)
     result = learned.plain
     # the model of the fit θ is from: its identifiability and inert parameters, its provenance
@@ -462,10 +475,19 @@ def _plan_output(text: str) -> str:
 
 def _init(path: str, pb: MotionProblem, y: dict[str, Any]) -> np.ndarray:
     """``ikkt plan --init``: the trajectory of a demonstration or plan file (only ``x``: a
-    CSV holds no environment, the plan's ``y`` stands in); a plan's CSV starts with the
-    start ``x0`` at time 0 (``T + 1`` rows): its rows after the first."""
+    CSV holds no environment, the plan's ``y`` stands in). A CSV's rows are ``x_t`` at time
+    ``t·τ``: a first row at time 0 is the start ``x0`` (a plan's CSV), its rows after it are
+    read; a CSV from time τ (``Demonstration.to_csv``) or without a time column is read as
+    it is — told by its time column, not by its number of rows."""
     demo = Demonstration.load(path).copy(y=y)
-    if Path(path).suffix.lower() == ".csv" and demo.T == pb.T + 1 and pb.order > 0:
+    first = demo.metadata.get("csv", {}).get("first_time_s")
+    if first is not None and demo.tau is not None and abs(first) < 0.25 * demo.tau:
+        if demo.T - 1 != pb.T:
+            raise InvalidInputError(
+                f"--init {path}: its first row, at time 0, is the start x0 (as ikkt plan "
+                f"writes it), then {demo.T - 1} rows x_1.. where the task has T = {pb.T}: "
+                "give a plan or demonstration of this task's horizon"
+            )
         demo = demo.copy(x=demo.x[1:])
     return demo.check(pb)[0]  # in the robot's joint order
 
