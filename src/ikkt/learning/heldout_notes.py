@@ -13,9 +13,9 @@ gives one line per learner and cause.
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator, Sequence
-from contextvars import ContextVar
+from collections.abc import Sequence
 
+from ._collect import Scoped, collect
 from .kkt import TASK_KEYS, ViolationNote
 
 #: demonstrations named in one summary line (the rest are counted)
@@ -63,32 +63,20 @@ def violation_summary(per_fold: Sequence[Sequence[ViolationNote]]) -> list[str]:
 
 
 #: where :func:`collect_failure` records a learner's failure (:func:`failures_collected`)
-_FAILURES: ContextVar[list[tuple[str, str]] | None] = ContextVar(
-    "ikkt_learner_failures", default=None
-)
+_FAILURES: Scoped[list[tuple[str, str]]] = Scoped("ikkt_learner_failures", list)
 
 
-@contextlib.contextmanager
-def failures_collected() -> Iterator[list[tuple[str, str]]]:
+def failures_collected() -> contextlib.AbstractContextManager[list[tuple[str, str]]]:
     """Inside, a learner that fails in :func:`~ikkt.learning.heldout.evaluate_generalisation`
     is recorded in the yielded list as ``(method, why)`` instead of logged, for a caller that
     summarises them (:func:`ikkt.cross_validate`: :func:`failure_summary`)."""
-    failures: list[tuple[str, str]] = []
-    token = _FAILURES.set(failures)
-    try:
-        yield failures
-    finally:
-        _FAILURES.reset(token)
+    return _FAILURES.scope()
 
 
 def collect_failure(method: str, why: str) -> bool:
     """Record that learner ``method`` failed (``why``: the error) when inside
     :func:`failures_collected`; ``False`` outside (the caller logs it)."""
-    collected = _FAILURES.get()
-    if collected is None:
-        return False
-    collected.append((method, why))
-    return True
+    return collect(_FAILURES, (method, why))
 
 
 def failure_summary(

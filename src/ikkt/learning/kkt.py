@@ -22,7 +22,6 @@ from __future__ import annotations
 import contextlib
 import logging
 from collections.abc import Iterator
-from contextvars import ContextVar
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -43,6 +42,7 @@ from ..linalg.banded import (
 )
 from ..linalg.sparse_rows import SparseRows
 from ..problem import MotionProblem
+from ._collect import Scoped, collect
 from .options import LearnOptions
 
 Array = NDArray[np.float64]
@@ -297,7 +297,7 @@ def kkt_system(
 
 
 #: the violation warnings already logged in the current :func:`violations_warned_once` scope
-_WARNED: ContextVar[set[str] | None] = ContextVar("ikkt_violations_warned", default=None)
+_WARNED: Scoped[set[str]] = Scoped("ikkt_violations_warned", set)
 
 
 @contextlib.contextmanager
@@ -310,11 +310,8 @@ def violations_warned_once() -> Iterator[None]:
     inverse KKT, then the robust fit's start; an experiment: each of its learners) would
     otherwise print every warning once per learner. Outside a scope every learn warns.
     """
-    token = _WARNED.set(set())
-    try:
+    with _WARNED.scope():
         yield
-    finally:
-        _WARNED.reset(token)
 
 
 @dataclass(frozen=True)
@@ -330,23 +327,15 @@ class ViolationNote:
 
 
 #: where :func:`constraint_violations` records its warnings (:func:`violations_collected`)
-_COLLECTED: ContextVar[list[ViolationNote] | None] = ContextVar(
-    "ikkt_violations_collected", default=None
-)
+_COLLECTED: Scoped[list[ViolationNote]] = Scoped("ikkt_violations_collected", list)
 
 
-@contextlib.contextmanager
-def violations_collected() -> Iterator[list[ViolationNote]]:
+def violations_collected() -> contextlib.AbstractContextManager[list[ViolationNote]]:
     """Inside, the warnings on demonstrations that violate constraints (learning anyway:
     ``constraint_violations='report'``) are recorded in the yielded list instead of logged,
     for a caller that summarises them (:func:`ikkt.cross_validate`: one line per cause over
     its folds, where each fold warned again with a slightly different set)."""
-    notes: list[ViolationNote] = []
-    token = _COLLECTED.set(notes)
-    try:
-        yield notes
-    finally:
-        _COLLECTED.reset(token)
+    return _COLLECTED.scope()
 
 
 def constraint_violations(
@@ -376,10 +365,9 @@ def constraint_violations(
             f"{msg}; fix the demonstration or the problem, raise constraint_tol to the "
             f"recording's noise, or set LearnOptions(constraint_violations='report') ({TASK_KEYS})"
         )
-    collected = _COLLECTED.get()
-    if collected is not None:
-        tol = opt.constraint_tol
-        collected += [ViolationNote(who, v.term, v.kind, v.max_violation, tol) for v in over]
+    tol = opt.constraint_tol
+    notes = [ViolationNote(who, v.term, v.kind, v.max_violation, tol) for v in over]
+    if collect(_COLLECTED, *notes):  # cross_validate says them once for all folds
         return over
     warn_once(log, f"{msg} (learning anyway: constraint_violations='report'; {TASK_KEYS})")
     return over
