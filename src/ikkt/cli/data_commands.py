@@ -53,7 +53,7 @@ from .args import (
     reading_filter_arg,
 )
 from .session import check_session, simulate_session
-from .simulated import read_motion, recording_text, scene_motion
+from .simulated import read_motion, recording_text, scene_motion, scene_start
 from .workflow import (
     Outcome,
     add_json,
@@ -428,7 +428,7 @@ def _import_checked(
     scene = scene_for(scenes, name, src, like) if scenes else None
     y = task.environment(scene)
     pb = task.problem()
-    start_name = _scene_start(task, scene, pb)
+    start_name = scene_start(task, scene, pb)
     includes: Any = {"auto": "auto", "yes": True, "no": False}[args.includes_start]
     demo = to_demonstration(
         rec,
@@ -460,7 +460,7 @@ def _import_checked(
     own = (demo.T, demo.tau) != (pb.T, pb.tau)  # --duration keep: its own horizon's problem
     check = task.with_horizon(demo.T, float(demo.tau or pb.tau)).problem() if own else pb
     if own:  # its own horizon's problem gets the scene's start too (pb has it)
-        _scene_start(task, scene, check)
+        scene_start(task, scene, check)
     report = demo.validate(check)
     said = [*meta.get("warnings", []), *_violations(src, report, demo.tau or pb.tau)]
     meta["warnings"] = [cli.get(w, w) for w in said]  # the file says what the command said
@@ -553,16 +553,6 @@ def _refuse_time_unit(rec: Recording, meta: dict[str, Any], horizon: float) -> N
     # the reader's unusual-step warning and the import's time-scale warning say it too
     setattr(err, _COVERS, ("unusual for a joint recording", "often means a wrong time unit"))
     raise err
-
-
-def _scene_start(task: Task, scene: Scene | None, pb: Any) -> str:
-    """Give ``pb`` the scene's own start, if it declares one; what ``pb.x0`` is called in the
-    import's messages."""
-    x0, prefix = scene.start_for(task) if scene is not None else (None, None)
-    if x0 is None and prefix is None:
-        return "the task's x0"
-    pb.set_prefix(x0=x0, prefix=prefix)
-    return f"scene {scene.name}'s x0" if scene is not None else "x0"
 
 
 def _one_scene_warning(env: str, scenes: list[Scene] | None, rows: list[dict]) -> list[str]:

@@ -34,6 +34,7 @@ from ikkt.learning.task_fit import target_distance
 from ikkt.task import Scene, Task, load_scenes, load_task
 
 from .args import finite_float, nonnegative_float, output_path, positive_float
+from .simulated import scene_start
 from .workflow import (
     Outcome,
     add_json,
@@ -479,10 +480,7 @@ def _plan(args: argparse.Namespace) -> Outcome:
     scene = _scene(args)
     pb = task.problem()
     note_size(f"T = {pb.T} steps")
-    if scene is not None:
-        x0, prefix = scene.start_for(task)
-        if x0 is not None or prefix is not None:
-            pb.set_prefix(x0=x0, prefix=prefix)
+    scene_start(task, scene, pb)
     y = task.environment(scene)
     sol = optimize(pb, theta, y, init=None if args.init is None else _init(args.init, pb, y))
     name = Path(args.output).stem

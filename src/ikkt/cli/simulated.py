@@ -52,15 +52,23 @@ def _csv_text(header: list[str], cols: np.ndarray, time_digits: int) -> str:
     return "\n".join(rows) + "\n"
 
 
+def scene_start(task: Task, scene: Scene | None, pb: Any) -> str:
+    """Give ``pb`` the scene's own start, if it declares one (``[start]``: ``x0`` or
+    ``prefix``); what ``pb.x0`` is called in ``ikkt import``'s messages."""
+    x0, prefix = scene.start_for(task) if scene is not None else (None, None)
+    if x0 is None and prefix is None:
+        return "the task's x0"
+    pb.set_prefix(x0=x0, prefix=prefix)
+    return f"scene {scene.name}'s x0" if scene is not None else "x0"
+
+
 def scene_motion(
     task: Task, scene: Scene, theta: dict[str, float], args: Any, rng: Any
 ) -> tuple[Any, Any, float, np.ndarray, np.ndarray, float]:
     """The scene's optimal motion sampled at the recording's rate (exact values):
     ``(problem, solution, rate, t, q, onset)``."""
     pb = task.problem()
-    x0, prefix = scene.start_for(task)
-    if x0 is not None or prefix is not None:
-        pb.set_prefix(x0=x0, prefix=prefix)
+    scene_start(task, scene, pb)
     y = task.environment(scene)
     sol = optimize(pb, theta, y)
     if not sol.converged:
