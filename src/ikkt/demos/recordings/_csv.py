@@ -52,6 +52,7 @@ from ._table import (
     DELIM_NAMES,
     Columns,
     Table,
+    decimal_text,
     empty_cells_option,
     load_table,
     missing_columns_hint,
@@ -315,7 +316,7 @@ def _time_axis(
     vals = [numeric_column(columns, table, c, src) for c in names]
     idx = [table.names.index(c) for c in names]
     comma = table.delimiter != ","  # a decimal comma is read as the reader's floats are
-    cells = [[_decimal_text(r[i], comma) for r in table.rows] for i in idx]
+    cells = [[decimal_text(r[i], comma) for r in table.rows] for i in idx]
     if unit == "pair":
         exact = _exact_relative(cells, 10**9)
         if exact is not None:
@@ -328,11 +329,6 @@ def _time_axis(
     if exact is not None:
         return names, exact[0] * scale, exact[1] * scale, unit
     return names, (vals[0] - vals[0][0]) * scale, float(vals[0][0]) * scale, unit
-
-
-def _decimal_text(cell: str, comma: bool) -> str:
-    s = cell.strip()
-    return s.replace(",", ".") if comma and s.count(",") == 1 and "." not in s else s
 
 
 def _exact_relative(cells: list[list[str]], per_second: int = 1) -> tuple[Array, float] | None:

@@ -168,10 +168,17 @@ def _is_number(cell: str) -> bool:
     return _to_float(cell) is not None
 
 
-def _to_float(cell: str, decimal_comma: bool = False) -> float | None:
+def decimal_text(cell: str, decimal_comma: bool = False) -> str:
+    """The cell's number as Python reads it: stripped, a decimal comma (one ``,`` and no
+    ``.``, with ``decimal_comma``) made a point."""
     s = cell.strip()
     if decimal_comma and s.count(",") == 1 and "." not in s:
         s = s.replace(",", ".")
+    return s
+
+
+def _to_float(cell: str, decimal_comma: bool = False) -> float | None:
+    s = decimal_text(cell, decimal_comma)
     if not s:
         return None
     try:
