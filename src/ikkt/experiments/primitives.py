@@ -156,11 +156,18 @@ def demo_posture(problem: MotionProblem, train: Sequence[Demonstration]) -> Arra
     """``(T+1, n)`` the posture the training demonstrations show, from the scene's start:
     ``x0 + mean_d (x_d(t) − x_d(0))``, each demonstration's joint motion from its own start
     (the robot's joint order)."""
-    moves = []
+    moves = [xs - xs[0] for xs in _from_starts(problem, train)]
+    out: Array = problem.x0 + np.mean(moves, axis=0)
+    return out
+
+
+def _from_starts(problem: MotionProblem, train: Sequence[Demonstration]) -> list[Array]:
+    """Each training demonstration's ``(T+1, n)`` motion from its own start (its prefix's
+    last row; the robot's joint order)."""
+    out = []
     for d in train:
         x, prefix, _ = d.check(problem)
-        moves.append(np.vstack([prefix[-1], x]) - prefix[-1])
-    out: Array = problem.x0 + np.mean(moves, axis=0)
+        out.append(np.vstack([prefix[-1], x]))
     return out
 
 
@@ -181,12 +188,25 @@ def _training(
     if not train:
         raise IkktError("movement-primitive baselines need at least one training demonstration")
     out = []
-    for d in train:
-        x, prefix, _ = d.check(problem)  # the robot's joint order; the demonstration's start
-        xs = np.vstack([prefix[-1], x])
+    for xs in _from_starts(problem, train):
         _, R0 = problem.robot.frame_pose(xs[0], frame)
         out.append(_tool_poses(problem, frame, xs, np.asarray(R0, dtype=float))[:, :dims])
     return np.stack(out)
+
+
+def _inputs(
+    problem: MotionProblem,
+    frame: str,
+    keyframes: Keyframes,
+    y: Mapping[str, Array],
+    train: Sequence[Demonstration],
+) -> tuple[Array, Array, list[tuple[int, Array]], Array]:
+    """What both baselines start a prediction with: the scene's start pose and rotation
+    (:func:`_start`), its keyframes (:func:`_conditions`) and the training demonstrations'
+    poses in as many dimensions (:func:`_training`): ``(start, R0, cond, Ys)``."""
+    start, R0 = _start(problem, frame)
+    cond = _conditions(problem, keyframes, y, R0)
+    return start, R0, cond, _training(problem, frame, train, cond[0][1].size)
 
 
 def _conditions(
@@ -218,10 +238,8 @@ def promp_predictor(
     def predict(
         problem: MotionProblem, train: Sequence[Demonstration], y: Mapping[str, Array]
     ) -> Array:
-        start, R0 = _start(problem, frame)
-        cond = _conditions(problem, keyframes, y, R0)
-        dims = cond[0][1].size
-        Ys = _training(problem, frame, train, dims)
+        start, R0, cond, Ys = _inputs(problem, frame, keyframes, y, train)
+        dims = Ys.shape[2]
         ts = np.linspace(0.0, 1.0, problem.T + 1)
         promp = ProMP(n_dims=dims, n_weights_per_dim=PROMP_WEIGHTS)
         promp.imitate(np.tile(ts, (len(Ys), 1)), Ys)
@@ -250,10 +268,8 @@ def dmp_predictor(
     def predict(
         problem: MotionProblem, train: Sequence[Demonstration], y: Mapping[str, Array]
     ) -> Array:
-        start, R0 = _start(problem, frame)
-        cond = _conditions(problem, keyframes, y, R0)
-        dims = cond[0][1].size
-        Ys = _training(problem, frame, train, dims)
+        start, R0, cond, Ys = _inputs(problem, frame, keyframes, y, train)
+        dims = Ys.shape[2]
         T = problem.T
         if cond[-1][0] < T:  # after the last keyframe: the demonstrations' mean remaining move
             t_last, last = cond[-1]
