@@ -158,9 +158,8 @@ def _at_resolution(setup: FitSetup, state: FitState, reference: NoiseEstimate) -
     """The residual against the recordings' resolution (:func:`~.resolution.at_resolution`),
     over the values compared less the fitted parameters."""
     xs = [lin.x + s.dx for lin, s in zip(state.lins, state.sols, strict=True)]
-    values = sum(d.residual(x).size for d, x in zip(setup.data, xs, strict=True))
-    dof = max(values - fitted_count(setup), 1)
-    return at_resolution(setup.data, xs, newton_tolerance(setup)[1], dof, reference.steps)
+    precision = newton_tolerance(setup)[1]
+    return at_resolution(setup.data, xs, precision, fitted_count(setup), reference.steps)
 
 
 #: θ entries below this share of the largest are the simplex solver's rounding, reported as 0

@@ -73,11 +73,13 @@ class Floor:
         sd: ``(m, n)`` the floor's standard deviation ``f`` per compared value [rad].
         stamp: its stamps' step ``δ`` [s] (0: none, or compared on its grid).
         steps: ``(n,)`` its readings' steps ``s`` per joint [rad] (0: continuous).
+        residual: ``(m, n)`` the raw residual it is the floor of (:func:`raw_residual`).
     """
 
     sd: Array
     stamp: float
     steps: Array
+    residual: Array
 
 
 def raw_residual(d: DemoData, x: Array) -> Array:
@@ -93,17 +95,17 @@ def raw_residual(d: DemoData, x: Array) -> Array:
 def demo_floor(d: DemoData, x: Array, precision: float, known: Array | None = None) -> Floor:
     """The floor of demonstration ``d`` at the fitted trajectory ``x`` ``(T, n)``
     (``precision``: ``ε`` [rad]; ``known``: encoder steps found by the noise estimate), at
-    its compared values (:func:`raw_residual`)."""
+    its compared values (:func:`raw_residual`, kept in the floor)."""
     ts = d.samples
     values = ts.values if ts is not None else d.x
     steps = value_steps(values, known)
-    shape = raw_residual(d, x).shape
-    var = np.broadcast_to(steps**2 / 12.0 + precision**2, shape).copy()
+    r = raw_residual(d, x)
+    var = np.broadcast_to(steps**2 / 12.0 + precision**2, r.shape).copy()
     stamp = 0.0
     if isinstance(ts, TimedSamples):  # a rounded stamp is off by the speed times its error
         stamp = stamp_step(ts.times)
         var += (stamp * ts.speed(x, d.prefix)) ** 2 / 12.0
-    return Floor(np.sqrt(var), stamp, steps)
+    return Floor(np.sqrt(var), stamp, steps, r)
 
 
 @dataclass(frozen=True)
@@ -129,14 +131,16 @@ def at_resolution(
     data: Sequence[DemoData],
     xs: Sequence[Array],
     precision: float,
-    dof: int,
+    fitted: int,
     known: Array | None = None,
 ) -> AtResolution:
     """The residual of the fitted trajectories ``xs`` of ``data`` against their floors
-    (:func:`demo_floor`), per degree of freedom ``dof``."""
-    chi2, stamp, step = 0.0, 0.0, 0.0
+    (:func:`demo_floor`: each demonstration's residual, value and stamp steps computed once),
+    per degree of freedom: the values compared less the ``fitted`` parameters (at least 1)."""
+    chi2, stamp, step, values = 0.0, 0.0, 0.0, 0
     for d, x in zip(data, xs, strict=True):
         fl = demo_floor(d, x, precision, known)
-        chi2 += float(np.sum((raw_residual(d, x) / fl.sd) ** 2))
+        chi2 += float(np.sum((fl.residual / fl.sd) ** 2))
+        values += fl.residual.size
         stamp, step = max(stamp, fl.stamp), max(step, float(np.max(fl.steps, initial=0.0)))
-    return AtResolution(chi2 / max(dof, 1), stamp, step, precision)
+    return AtResolution(chi2 / max(values - fitted, 1), stamp, step, precision)

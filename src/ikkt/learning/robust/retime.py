@@ -27,7 +27,7 @@ from ...errors import LearningError
 from ..starts import start_jump_note
 from .fit import iterate, newton_tolerance, reduce_state
 from .problems import Problems, per_demo_problems
-from .resolution import demo_floor, raw_residual
+from .resolution import demo_floor
 from .result import RobustResult
 from .state import FitSetup, FitState
 from .timing import TimedSamples
@@ -142,8 +142,8 @@ def drop_glitches(setup: FitSetup, state: FitState) -> tuple[FitSetup, FitState]
         x = lin.x + sol.dx
         z = d.whitened(x)
         # off the motion beyond the noise and beyond the recording's resolution (:mod:`.resolution`)
-        floor = demo_floor(d, x, precision, setup.noise.steps).sd
-        off = (np.abs(z) > GLITCH_SIGMAS) & (np.abs(raw_residual(d, x)) > GLITCH_SIGMAS * floor)
+        floor = demo_floor(d, x, precision, setup.noise.steps)
+        off = (np.abs(z) > GLITCH_SIGMAS) & (np.abs(floor.residual) > GLITCH_SIGMAS * floor.sd)
         bad = isolated(np.any(off, axis=1))
         if not np.any(bad) or bad.sum() > max(GLITCH_MIN, GLITCH_SHARE * ts.count):
             data.append(d)
