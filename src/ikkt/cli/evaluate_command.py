@@ -53,6 +53,7 @@ from ikkt.learning.heldout import (
     kkt_learner,
     uniform_theta,
 )
+from ikkt.learning.heldout_stats import chosen_draws
 from ikkt.learning.robust import RobustOptions, robust_learner
 from ikkt.problem import MotionProblem
 from ikkt.task import Task, load_task
@@ -101,7 +102,6 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
     if args.draws > 0:
         thetas["random"] = dirichlet_thetas(pb, args.draws, seed=args.seed)
     predictors, skipped = ({}, {}) if args.no_primitives else _primitives(pb, frame)
-    cache: dict[Any, Any] = {}  # the plans file takes the random draws' plans from it
     with violations_warned_once():  # each warning on the demonstrations once, not per fold
         report = cross_validate(
             pb,
@@ -110,7 +110,6 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
             learners=learners,
             thetas=thetas,
             predictors=predictors,
-            cache=cache,
         )
     payload = {"frame": frame, "folds": len(demos), **report.to_json(), "skipped": skipped}
     text = (
@@ -125,7 +124,7 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
         text += "\n" + verdict
     if args.plans is not None:
         header = {"task": str(args.task), "frame": frame, "folds": len(demos)}
-        write_plans(args.plans, pb, demos, report, header, cache)
+        write_plans(args.plans, pb, demos, report, header)
         payload["plans"] = str(args.plans)
         text += f"\nwrote the held-out plans to {args.plans} (ikkt plot {args.plans} draws them)"
     return 0, payload, text
@@ -167,8 +166,7 @@ def _verdict(rows: Sequence[Mapping[str, Any]], aggregate: Mapping[str, Any]) ->
     θ's median draw as in the table, ProMP and DMP), each over the scenes where both ran;
     within 5 % or within the spread over the folds (one standard error of the paired
     difference) it is no better than the baseline."""
-    rand = aggregate.get("random")
-    draw = rand["median"]["draw"] if rand is not None and "draws" in rand else None
+    draw = chosen_draws(aggregate, "random").get("median")
     base = {
         "uniform θ": _distances(rows, "uniform"),
         "random θ (median draw)": _distances(rows, "random", draw),

@@ -34,11 +34,10 @@ from ikkt.demos import Demonstration
 from ikkt.errors import InvalidInputError
 from ikkt.experiments.evaluation_figures import FORMAT, VERSION
 from ikkt.files import check_header, write_json_atomic
-from ikkt.learning.heldout import HeldoutReport, evaluate_generalisation
+from ikkt.learning.heldout import HeldoutReport
 from ikkt.learning.heldout_notes import failure_summary
-from ikkt.learning.heldout_stats import format_aggregate
+from ikkt.learning.heldout_stats import chosen_draws, format_aggregate
 from ikkt.problem import MotionProblem
-from ikkt.solve import Solution
 
 
 def table(aggregate: Mapping[str, Mapping[str, Any]]) -> str:
@@ -73,7 +72,6 @@ def write_plans(
     demos: Sequence[Demonstration],
     report: HeldoutReport,
     header: Mapping[str, Any],
-    cache: dict[Any, Solution],
 ) -> Path:
     """Write the plans file of a cross-validation (see the module docstring) atomically.
 
@@ -83,8 +81,6 @@ def write_plans(
         demos: the demonstrations, in the folds' order (fold ``i`` holds out ``demos[i]``).
         report: :func:`ikkt.cross_validate`'s report over ``demos``.
         header: what the file says about the run (``task``, ``frame``, ``folds``...).
-        cache: the plans' cache the cross-validation filled (the random draws' plans are
-            taken from it, not solved again).
     """
     frame = str(header["frame"])
     body = {
@@ -96,7 +92,7 @@ def write_plans(
         "T": problem.T,
         "joints": list(problem.robot.joint_names),
         **report.to_json(),
-        "scenes": scene_plans(problem, demos, report, frame, cache),
+        "scenes": scene_plans(problem, demos, report, frame),
     }
     return write_json_atomic(path, body, indent=None)  # mostly numbers: compact
 
@@ -106,14 +102,15 @@ def scene_plans(
     demos: Sequence[Demonstration],
     report: HeldoutReport,
     frame: str,
-    cache: dict[Any, Solution],
 ) -> list[dict[str, Any]]:
-    """Per fold: the held-out demonstration and every method's plan (``x``, ``tool``)."""
+    """Per fold: the held-out demonstration and every method's plan (``x``, ``tool``; the
+    random median and best draw's as the cross-validation kept them,
+    :attr:`HeldoutReport.draw_motions`: not planned again)."""
 
     def tool(x: Any) -> Any:
         return problem.robot.frame_kinematics(np.asarray(x), [frame]).position[:, 0]
 
-    status = {(r["method"], r.get("fold")): r["status"] for r in report.rows if "draw" not in r}
+    status = {(r["method"], r.get("draw"), r.get("fold")): r["status"] for r in report.rows}
     out = []
     for i, demo in enumerate(demos):
         x, _, _ = demo.check(problem)  # the robot's joint order
@@ -122,33 +119,15 @@ def scene_plans(
             method, _, fold = key.rpartition("/")
             if fold == str(i) and demo.name in per:
                 xm = per[demo.name]
-                st = status.get((method, i))
+                st = status.get((method, None, i))
                 plans[method] = {"x": xm, "tool": tool(xm), "status": st}
-        for which, th in _draws(report, i).items():
-            rep = evaluate_generalisation(
-                problem, [], [demo], frame=frame, thetas={"x": th}, cache=cache
-            )
-            xm = rep.motions["x"][demo.name]
-            plans[f"random ({which})"] = {
-                "x": xm,
-                "tool": tool(xm),
-                "status": rep.rows[0]["status"],
-            }
+        for which, j in chosen_draws(report.aggregate, "random").items():
+            xd = report.draw_motions.get(f"random/{j}/{i}", {}).get(demo.name)
+            if xd is not None:  # planned for the table's row (cross_validate kept it)
+                st = status.get(("random", j, i))
+                plans[f"random ({which})"] = {"x": xd, "tool": tool(xd), "status": st}
         entry = {"name": demo.name, "fold": i, "demo": {"x": x, "tool": tool(x)}, "plans": plans}
         out.append(entry)
-    return out
-
-
-def _draws(report: HeldoutReport, fold: int) -> dict[str, Mapping[str, float]]:
-    """The θ of the random median and best draw (the table's rows) in ``fold``."""
-    rand = report.aggregate.get("random")
-    if rand is None or "draws" not in rand:
-        return {}
-    out: dict[str, Mapping[str, float]] = {}
-    for which in ("median", "best"):
-        key = f"random/{rand[which]['draw']}/{fold}"
-        if key in report.thetas:
-            out[which] = report.thetas[key]
     return out
 
 

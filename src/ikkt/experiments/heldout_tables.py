@@ -31,6 +31,7 @@ from ikkt.learning.heldout import (
     aggregate_rows,
     format_aggregate,
 )
+from ikkt.learning.heldout_stats import chosen_draws
 from ikkt.problem import MotionProblem
 from ikkt.solve import Solution
 
@@ -199,10 +200,10 @@ def figure_motions(
     left out."""
     stand_in = bool(rep.aggregate.get("robust", {}).get("stand_in"))
     motions = {m: dict(v) for m, v in rep.motions.items() if not (m == "robust" and stand_in)}
-    rand = rep.aggregate.get("random")
-    if rand is not None:
+    drawn = chosen_draws(rep.aggregate, "random")
+    if drawn:
         for which in ("best", "median"):
-            th = rep.thetas[f"random/{rand[which]['draw']}"]
+            th = rep.thetas[f"random/{drawn[which]}"]
             motions[f"random ({which})"] = {
                 d.name: _planned(problem, setup, th, d, cache) for d in heldout
             }

@@ -25,6 +25,8 @@ from .heldout import (
     SolveFn,
     SuccessFn,
     Theta,
+    chosen_motions,
+    draw_motions_collected,
     evaluate_generalisation,
 )
 from .heldout_notes import failure_summary, failures_collected, violation_summary
@@ -109,7 +111,8 @@ def cross_validate(
     Returns:
         A :class:`HeldoutReport` whose rows carry ``"fold"`` (the index of the left-out
         demonstration) and whose aggregate is over all folds; ``thetas``, ``failed``,
-        ``fits``, ``seconds`` and ``motions`` are keyed ``"<method>/<fold>"``.
+        ``fits``, ``seconds`` and ``motions`` are keyed ``"<method>/<fold>"``, the
+        ``draw_motions`` of the median and best draw over all folds ``"<method>/<j>/<fold>"``.
 
     Raises:
         InvalidInputError: fewer than two demonstrations, or two that are the same (same
@@ -122,9 +125,14 @@ def cross_validate(
     out = HeldoutReport(rows=[], aggregate={})
     violations: list[list[ViolationNote]] = []  # said once for all folds (heldout_notes)
     failures: list[list[tuple[str, str]]] = []
+    drawn: list[dict[str, dict[str, Any]]] = []  # every draw's motions per fold
     for i, left_out in enumerate(progress.track(demos, "cross-validation folds", unit="fold")):
         rest = [d for j, d in enumerate(demos) if j != i]
-        with violations_collected() as notes, failures_collected() as failed:
+        with (
+            violations_collected() as notes,
+            failures_collected() as failed,
+            draw_motions_collected() as drew,  # the table's draws: over all folds
+        ):
             rep = evaluate_generalisation(
                 problem,
                 rest,
@@ -140,9 +148,13 @@ def cross_validate(
             )
         violations.append(notes)
         failures.append(failed)
+        drawn.append(drew)
         _add_fold(out, rep, i)
     said = violation_summary(violations) + failure_summary(failures, [d.name for d in demos])
     for line in said:
         log.warning("%s", line)
     out.aggregate = aggregate_rows(out.rows)
+    for i, drew in enumerate(drawn):
+        for key, per in chosen_motions(drew, out.aggregate).items():
+            out.draw_motions[f"{key}/{i}"] = per
     return out

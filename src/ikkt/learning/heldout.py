@@ -19,6 +19,7 @@ demonstration set (:mod:`.crossval`; still importable from here); the report is
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -33,9 +34,11 @@ from ..demos import Demonstration
 from ..errors import InvalidInputError, LearningError
 from ..problem import MotionProblem
 from ..solve import Solution, optimize
+from ._collect import Scoped
 from .heldout_notes import collect_failure
 from .heldout_report import HeldoutReport as HeldoutReport  # re-exported
 from .heldout_stats import aggregate_rows as aggregate_rows  # re-exported
+from .heldout_stats import chosen_draws
 from .heldout_stats import dirichlet_thetas as dirichlet_thetas  # re-exported
 from .heldout_stats import format_aggregate as format_aggregate  # re-exported
 from .heldout_thetas import checked_motion, failure, learned_theta
@@ -300,6 +303,10 @@ def evaluate_generalisation(
         for method, predict in (predictors or {}).items():
             _run_predictor(ctx, report, method, predict, train)
     report.aggregate = aggregate_rows(report.rows)
+    drawn = _DRAWN.get()
+    if drawn is not None:
+        drawn.update(report.draw_motions)
+    report.draw_motions = chosen_motions(report.draw_motions, report.aggregate)
     return report
 
 
@@ -376,7 +383,30 @@ def _run_draws(ctx: _Context, report: HeldoutReport, method: str, draws: Sequenc
             pairs.append((th, i))
     for (j, i), sol in zip(where, ctx.plans(pairs), strict=True):
         report.rows.append({**ctx.row(method, i, sol.x, sol, _status(sol)), "draw": j})
+        # every draw's until the table chooses its median and best (_chosen_motions)
+        report.draw_motions.setdefault(f"{method}/{j}", {})[ctx.heldout[i].name] = sol.x
         ctx.step()
+
+
+#: every draw's motions of :func:`evaluate_generalisation` (:func:`draw_motions_collected`)
+_DRAWN: Scoped[dict[str, dict[str, Array]]] = Scoped("ikkt_draw_motions", dict)
+
+
+def draw_motions_collected() -> contextlib.AbstractContextManager[dict[str, dict[str, Array]]]:
+    """Inside, :func:`evaluate_generalisation` also records the motions of every draw of its θ
+    sequences in the yielded dict (keyed as :attr:`HeldoutReport.draw_motions`), for a caller
+    whose table is over several evaluations (:func:`ikkt.cross_validate`: the median and best
+    draw over all folds, :func:`chosen_motions`)."""
+    return _DRAWN.scope()
+
+
+def chosen_motions(
+    drawn: Mapping[str, dict[str, Array]], aggregate: Mapping[str, Mapping[str, Any]]
+) -> dict[str, dict[str, Array]]:
+    """The entries of ``drawn`` (``"<method>/<j>"``) of the draws that ``aggregate``'s table
+    shows (:func:`~.heldout_stats.chosen_draws`: each θ sequence's median and best draw)."""
+    keep = {f"{m}/{j}" for m in aggregate for j in chosen_draws(aggregate, m).values()}
+    return {key: per for key, per in drawn.items() if key in keep}
 
 
 def _run_learner(

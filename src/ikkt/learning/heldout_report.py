@@ -45,6 +45,10 @@ class HeldoutReport:
         motions: ``{method: {scene: (T, n) x}}`` for methods that are not θ sequences (for
             plots; not part of the JSON; :func:`~ikkt.learning.crossval.cross_validate` keys
             them ``"<method>/<fold>"``).
+        draw_motions: ``{"<method>/<j>": {scene: (T, n) x}}`` of the draws of a θ sequence
+            that the table shows, its median and best draw (:attr:`aggregate`; not part of the
+            JSON; :func:`~ikkt.learning.crossval.cross_validate` keys them
+            ``"<method>/<j>/<fold>"``, the median and best draw over all folds).
     """
 
     rows: list[dict[str, Any]]
@@ -54,6 +58,7 @@ class HeldoutReport:
     fits: dict[str, dict[str, Any]] = field(default_factory=dict)
     seconds: dict[str, float] = field(default_factory=dict)
     motions: dict[str, dict[str, Array]] = field(default_factory=dict, repr=False)
+    draw_motions: dict[str, dict[str, Array]] = field(default_factory=dict, repr=False)
 
     def to_json(self) -> dict[str, Any]:
         """``{"heldout": rows, "aggregate": ..., "thetas": ..., "failed": ..., "fits": ...,

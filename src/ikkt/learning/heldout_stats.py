@@ -105,6 +105,15 @@ def aggregate_rows(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any
     return out
 
 
+def chosen_draws(aggregate: Mapping[str, Mapping[str, Any]], method: str) -> dict[str, int]:
+    """``{"median": j, "best": k}``: the draws of θ sequence ``method`` that the table shows
+    (:func:`aggregate_rows`); ``{}`` when ``method`` is not a θ sequence of ``aggregate``."""
+    a = aggregate.get(method)
+    if a is None or "draws" not in a:
+        return {}
+    return {which: int(a[which]["draw"]) for which in ("median", "best")}
+
+
 def _rank(s: Mapping[str, Any]) -> float:
     v = s["rms_task_mean"]
     return math.inf if v is None else float(v)
