@@ -177,6 +177,27 @@ def test_a_wrong_time_unit_is_refused_naming_the_one_that_fits(folder: Path, cap
     assert any("read in ms it gives 0.02 s (50 Hz)" in w for w in warned), warned
 
 
+def test_the_time_unit_warnings_carry_their_kind(folder: Path, caplog) -> None:
+    """The reader's step warning and the time scale's (a factor far from 1) are logged with a
+    TimeUnitError, as a degrees warning with a DegreesError: ``ikkt import``'s refusal of a
+    wrong time unit (a TimeUnitError) leaves out the warnings of its kind (it matched copied
+    phrases), and the others still print."""
+    pb = load_task(folder / "task.toml").problem()
+    with caplog.at_level("WARNING", logger="ikkt.recordings"):
+        rec = read_csv(folder / "rec" / "a.csv", time_unit="s")
+        demo = rec.to_demonstration(pb, duration="scale")
+    kinds = {
+        r.getMessage(): type(r.args[0]).__name__
+        for r in caplog.records
+        if isinstance(r.args, tuple) and r.args
+    }
+    step = [m for m in kinds if "unusual for a joint recording" in m]
+    scale = [m for m in kinds if "often means a wrong time unit" in m]
+    assert step and scale, kinds
+    assert {kinds[m] for m in step + scale} == {"TimeUnitError"}, kinds
+    assert set(step + scale) <= set(demo.metadata["recording"]["warnings"])  # the same text
+
+
 def test_one_npz_for_several_recordings_is_refused(folder: Path, capsys) -> None:
     """``-o one.npz`` with two recordings made a folder one.npz of demonstrations (``ikkt
     learn one.npz``: "not a file")."""

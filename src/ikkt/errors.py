@@ -113,6 +113,16 @@ class DegreesError(RecordingError):
     """
 
 
+class TimeUnitError(RecordingError):
+    """Times that look like another unit's (:func:`ikkt.demos.recordings.fitting_time_unit`):
+    a step unusual for a joint recording, or a motion time-scaled far from the horizon.
+
+    The readers and the conversion only warn with it (``Recording.warnings``); ``ikkt import``
+    raises it when another unit fits both the rate and the task's horizon (and does not repeat
+    the warnings of this kind: the error says it).
+    """
+
+
 class TaskError(InvalidInputError):
     """A task file (or a scene file) is malformed.
 

@@ -34,7 +34,7 @@ from ikkt.demos.recordings import (
     timing_note,
     to_demonstration,
 )
-from ikkt.errors import DegreesError, IkktError, InvalidInputError
+from ikkt.errors import DegreesError, IkktError, InvalidInputError, TimeUnitError
 from ikkt.files import (
     read_text,
     refuse_overwriting_inputs,
@@ -276,18 +276,14 @@ _READER_FLAGS = (
 )
 
 
-#: the phrases of the warnings that an error's :data:`_COVERS` attribute names as said by it
-_COVERS = "_ikkt_covers"
-
-
 @contextlib.contextmanager
 def _warnings_in_summary(degrees: bool) -> Iterator[dict[str, str]]:
     """Hold back the readers' warnings (``ikkt.recordings``): ``ikkt import``'s summary (or
     its JSON) and ``ikkt inspect`` list them, so logging them too printed each twice. If the
-    command fails they are logged after all, before the error — but not those the error
-    says itself (its ``_ikkt_covers`` phrases: a wrong time unit's refusal repeated two of
-    its warnings). Without ``--degrees`` the "looks like degrees" warnings are dropped:
-    ``ikkt import`` raises instead. Yields the command-line wording
+    command fails they are logged after all, before the error — but not those of the error's
+    own kind, which it says itself (a :class:`~ikkt.errors.TimeUnitError`'s refusal repeated
+    the step's and the time scale's warnings). Without ``--degrees`` the "looks like degrees"
+    warnings are dropped: ``ikkt import`` raises instead. Yields the command-line wording
     (:meth:`~ikkt.IkktError.cli_message`) of the warnings that were errors, by their text."""
     held: list[logging.LogRecord] = []
     cli: dict[str, str] = {}
@@ -305,9 +301,9 @@ def _warnings_in_summary(degrees: bool) -> Iterator[dict[str, str]]:
         yield cli
     except BaseException as exc:
         logger.removeFilter(hold)
-        said = getattr(exc, _COVERS, ())
         for record in held:
-            if not any(phrase in record.getMessage() for phrase in said):
+            args = record.args if isinstance(record.args, tuple) else ()
+            if not any(type(a) is type(exc) for a in args):  # the error says those
                 logger.handle(record)
         raise
     else:
@@ -543,16 +539,16 @@ def _refuse_time_unit(rec: Recording, meta: dict[str, Any], horizon: float) -> N
     if fit is None:
         return
     other, f = fit
-    err = InvalidInputError(
-        f"{rec.source}: read in {unit}, its time column {rec.metadata.get('time_column')!r} "
+    column = rec.metadata.get("time_column")
+    raise TimeUnitError(  # the reader's step warning and the time scale's, said once
+        f"{rec.source}: read in {unit}, its time column {column!r} "
         f"gives {1 / step:.4g} Hz and a motion of {D:.4g} s for the task's horizon of "
         f"{horizon:g} s: a wrong time unit; read in {other} it gives {1 / (step * f):.4g} Hz "
         f"and {D * f:.4g} s: import it with --time-unit {other} (if {unit} is right, the "
-        "task's [horizon] must fit the motion)"
+        "task's [horizon] must fit the motion)",
+        path=rec.source,
+        column=column,
     )
-    # the reader's unusual-step warning and the import's time-scale warning say it too
-    setattr(err, _COVERS, ("unusual for a joint recording", "often means a wrong time unit"))
-    raise err
 
 
 def _one_scene_warning(env: str, scenes: list[Scene] | None, rows: list[dict]) -> list[str]:

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ...errors import DemonstrationError
+from ...errors import DemonstrationError, TimeUnitError
 from ._base import (
     Array,
     Demonstration,
@@ -178,16 +178,15 @@ def check_duration(
             f"{T_fit * problem.tau:g} s at τ = {problem.tau:g} s), or pass --duration scale to "
             "time-scale the motion",
         )
-    unit = (
-        " (a factor this far from 1 often means a wrong time unit)" if not 0.2 < H / D < 5 else ""
-    )
-    note(
-        notes,
+    far = not 0.2 < H / D < 5
+    unit = " (a factor this far from 1 often means a wrong time unit)" if far else ""
+    msg = (
         f"{said}; time-scaled by {H / D:.6g}{unit}: its velocities and accelerations scale "
         "with it, which biases θ of motion costs in plain inverse KKT (robust learning "
         "re-estimates the duration at the recorded samples, a little way from the imported "
-        "one); duration='keep' (--duration keep) gives it its own horizon, 'error' refuses it",
+        "one); duration='keep' (--duration keep) gives it its own horizon, 'error' refuses it"
     )
+    note(notes, TimeUnitError(msg, path=src) if far else msg)
 
 
 def own_horizon(

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ...errors import TimeUnitError
 from ._base import (
     Array,
     Recording,
@@ -415,9 +416,13 @@ def _check_time_steps(rec: Recording, names: list[str], unit: str | None) -> Non
             "--time-unit ms; or 's', 'us', 'ns')"
         )
         rec.warn(
-            f"{rec.source}: time column {names[0]!r} read in {unit} gives a median step of "
-            f"{step:.4g} s ({1 / step:.4g} Hz), unusual for a joint recording; {better} or name "
-            "the column e.g. time_ms"
+            TimeUnitError(
+                f"{rec.source}: time column {names[0]!r} read in {unit} gives a median step of "
+                f"{step:.4g} s ({1 / step:.4g} Hz), unusual for a joint recording; {better} or "
+                "name the column e.g. time_ms",
+                path=rec.source,
+                column=names[0],
+            )
         )
 
 
