@@ -763,7 +763,7 @@ def _figure_data(
             for d, x in zip(shown, replanned, strict=True)
         ],
         "heldout": [{"name": d.name, "demo": d.x} for d in held],
-        "heldout_motions": heldout_tables.figure_motions(problem, setup, rep, held, cache),
+        "heldout_motions": heldout_tables.figure_motions(rep),
         "keyframes": [
             {
                 "name": placements[0].name,

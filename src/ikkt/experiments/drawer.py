@@ -830,7 +830,7 @@ def _figure_data(
         "x0": problem.x0,
         "train": [item(d) for d in train],
         "heldout": [item(d) for d in held],
-        "heldout_motions": heldout_tables.figure_motions(problem, setup, rep, held, cache),
+        "heldout_motions": heldout_tables.figure_motions(rep),
         "keyframes": [
             {"name": dr.name, "x": sols[dr.name].x, "y": drawer_env(dr), "steps": steps}
             for dr in default_drawers()

@@ -187,40 +187,18 @@ def format_table(result: Mapping[str, Any], key: str = "heldout_aggregate") -> s
     return "\n".join(lines)
 
 
-def figure_motions(
-    problem: MotionProblem,
-    setup: HeldoutSetup,
-    rep: HeldoutReport,
-    heldout: Sequence[Demonstration],
-    cache: dict[Any, Solution] | None = None,
-) -> dict[str, dict[str, Any]]:
+def figure_motions(rep: HeldoutReport) -> dict[str, dict[str, Any]]:
     """Every method's motion per held-out scene for the figures (``{method: {scene: x}}``);
-    the random draws are represented by their best and median draw (re-planned through
-    ``cache``, so usually not solved again); the robust stand-in (a copy of ``refine``) is
-    left out."""
+    the random draws are represented by their best and median draw (their motions as the
+    evaluation kept them, :attr:`HeldoutReport.draw_motions`); the robust stand-in (a copy of
+    ``refine``) is left out."""
     stand_in = bool(rep.aggregate.get("robust", {}).get("stand_in"))
     motions = {m: dict(v) for m, v in rep.motions.items() if not (m == "robust" and stand_in)}
     drawn = chosen_draws(rep.aggregate, "random")
     if drawn:
         for which in ("best", "median"):
-            th = rep.thetas[f"random/{drawn[which]}"]
-            motions[f"random ({which})"] = {
-                d.name: _planned(problem, setup, th, d, cache) for d in heldout
-            }
+            motions[f"random ({which})"] = dict(rep.draw_motions[f"random/{drawn[which]}"])
     return motions
-
-
-def _planned(
-    problem: MotionProblem,
-    setup: HeldoutSetup,
-    theta: Mapping[str, float],
-    demo: Demonstration,
-    cache: dict[Any, Solution] | None,
-) -> Any:
-    rep = evaluate_generalisation(
-        problem, [], [demo], frame=setup.frame, thetas={"x": theta}, solve=setup.solve, cache=cache
-    )
-    return rep.motions["x"][demo.name]
 
 
 def check_rows(rows: Sequence[Mapping[str, Any]]) -> None:

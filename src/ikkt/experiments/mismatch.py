@@ -138,7 +138,7 @@ def reproduce(
         "degradation": degradation(sweep),
     }
     with progress.stage("figure data"):
-        motions = heldout_tables.figure_motions(problem, setup, main_rep, main_held, cache)
+        motions = heldout_tables.figure_motions(main_rep)
     out["figure_data"] = {"frame": bs.TCP, "tau": problem.tau, "x0": problem.x0,
                           "heldout": [{"name": d.name, "demo": d.x} for d in main_held],
                           "heldout_motions": motions}  # fmt: skip
