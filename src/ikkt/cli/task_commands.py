@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import inspect
 import os
 import re
 from collections.abc import Callable
@@ -13,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from ikkt import Robot, robots
+from ikkt.checks import did_you_mean
 from ikkt.errors import InvalidInputError
 from ikkt.files import refuse_overwriting_inputs, write_text_atomic
 from ikkt.task import describe_task, load_task
@@ -193,7 +195,13 @@ def _robot_section(robot: Robot, urdf: str | None, task_dir: Path) -> list[str]:
     else:
         bundled = robot.source.get("bundled")
         name = bundled["name"] if isinstance(bundled, dict) else robot.name
-        lines += [f'bundled = "{name}"', "# joints and limits:", *_limits_comment(robot)]
+        lines.append(f'bundled = "{name}"')
+        options = bundled.get("options") if isinstance(bundled, dict) else None
+        if options:  # --option: kept, else the task's robot is the default one
+            lines.append(
+                "options = { " + ", ".join(f"{k} = {v!r}" for k, v in options.items()) + " }"
+            )
+        lines += ["# joints and limits:", *_limits_comment(robot)]
     lines.append("# base = { position = [0.0, 0.0, 0.0], rpy = [0.0, 0.0, 0.0] }  # robot in world")
     return lines
 
@@ -260,12 +268,48 @@ def starter_task(robot: Robot, urdf: str | None, task_dir: Path, frame: str | No
     return "\n".join(head + _robot_section(robot, urdf, task_dir) + body) + "\n"
 
 
+def _init_options(args: argparse.Namespace) -> dict[str, float]:
+    """``--option`` as the bundled robot's keyword arguments; ``--option`` with ``--urdf`` and
+    ``--joints`` with ``--robot`` are refused (each was ignored without a word)."""
+    pairs = parse_pairs(args.option, "--option")
+    if args.urdf:
+        if pairs:
+            raise InvalidInputError(
+                f"--option {args.option!r} is for a bundled robot (--robot); a URDF's joints "
+                "are chosen with --joints (and locked in the task's [robot] locked table)"
+            )
+        return {}
+    allowed = [k for k in inspect.signature(robots.BUNDLED[args.robot]).parameters if k != "base"]
+    if args.joints is not None:
+        raise InvalidInputError(
+            f"--joints is for --urdf; the bundled robot {args.robot!r} has its moving joints "
+            f"(its options, --option NAME=VALUE: {', '.join(allowed)})"
+        )
+    options = {}
+    for k, v in pairs.items():
+        if k not in allowed:
+            raise InvalidInputError(
+                f"--option: the bundled robot {args.robot!r} has no option {k!r}"
+                f"{did_you_mean(k, allowed)} (its options: {', '.join(allowed)})"
+            )
+        try:
+            options[k] = float(v)
+        except ValueError:
+            raise InvalidInputError(f"--option: {k}={v!r} is not a number") from None
+    return options
+
+
 def _init(args: argparse.Namespace) -> Outcome:
     dest = Path(args.output)
+    if dest.suffix.lower() not in ("", ".toml"):
+        raise InvalidInputError(
+            f"-o {dest}: ikkt init writes a task file in TOML; give a path ending in .toml "
+            f"(ikkt reads a {dest.suffix} file as another kind of file)"
+        )
     refuse_overwriting_inputs([("-o", dest)], [("the URDF", args.urdf)])
     if dest.exists() and not args.force:
         raise InvalidInputError(f"{dest} exists; pass --force to overwrite it")
-    options = {k: float(v) for k, v in parse_pairs(args.option, "--option").items()}
+    options = _init_options(args)
     if args.urdf:
         robot = Robot.from_urdf(args.urdf, joints=split_list(args.joints))
     else:
