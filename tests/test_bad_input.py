@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from ikkt.cli import main
@@ -77,3 +78,53 @@ def test_init_takes_a_bundled_robots_option(tmp_path: Path, capsys: Any) -> None
     assert main(["init", "--robot", "panda", "--option", "finger_width=0.04", "-o", str(dest)]) == 0
     assert "finger_width" in dest.read_text()
 
+
+# ------------------------------------------------------------------------- robust learning
+@pytest.fixture(scope="module")
+def reach() -> tuple[Any, list[Any]]:
+    """A short Panda reach and 3 demonstrations of it, joint 7 10× noisier than the others."""
+    import ikkt
+    from ikkt.features import FramePosition, JointAcceleration, JointVelocity
+
+    robot = ikkt.robots.panda()
+    pb = ikkt.MotionProblem(robot, T=20, tau=0.05)
+    pb.add_cost(JointAcceleration(robot), "all", param="transition")
+    pb.add_cost(JointVelocity(robot), "all", param="velocity")
+    pb.add_eq(FramePosition(robot, "panda_hand_tcp", target="target"), "final", name="reach")
+    rng = np.random.default_rng(0)
+    sigma = np.array([1e-5] * 6 + [1e-4])
+    demos = []
+    for i, t in enumerate([[0.45, 0.35, 0.25], [0.5, 0.2, 0.3], [0.4, 0.3, 0.35]]):
+        y = {"target": t}
+        sol = ikkt.optimize(pb, {"transition": 1.0, "velocity": 3.0}, y)
+        d = ikkt.Demonstration.from_solution(pb, sol, y, name=f"d{i}")
+        demos.append(d.copy(x=d.x + rng.normal(size=d.x.shape) * sigma))
+    return pb, demos
+
+
+def test_robust_learning_refuses_a_demonstration_of_another_robot(reach: Any) -> None:
+    import ikkt
+
+    pb, demos = reach
+    other = ikkt.Demonstration(demos[0].x[:, :3], demos[0].y, name="three")
+    # was ValueError "shapes of a (3, 3) and b (7, 7) are incompatible" from scipy
+    with pytest.raises(ikkt.DemonstrationError, match="x has 3 columns but robot 'panda'"):
+        ikkt.learn_robust(pb, [other])
+    with pytest.raises(ikkt.DemonstrationError, match="x has 3 columns"):
+        ikkt.cramer_rao(pb, [other], {"transition": 1.0, "velocity": 3.0}, sigma=1e-4)
+
+
+def test_robust_learning_reads_the_noise_of_each_joint_by_its_name(reach: Any) -> None:
+    import ikkt
+
+    pb, demos = reach
+    names = list(reversed(pb.robot.joint_names))
+    reordered = [d.copy(x=d.x[:, ::-1], prefix=d.prefix[:, ::-1], joint_names=names) for d in demos]
+    ref, got = ikkt.learn_robust(pb, demos), ikkt.learn_robust(pb, reordered)
+    # σ̂ was estimated per column of x: joint 7's noise was given to joint 1 (χ²/dof 1.1 →
+    # 16 on the same motions, "not explained"; 1.2 → 1.6e3 at T = 30 with 100× more noise)
+    np.testing.assert_allclose(got.noise_reference.sigma, ref.noise_reference.sigma)
+    assert got.noise_reference.sigma[-1] > 5 * got.noise_reference.sigma[0]
+    assert got.misfit == pytest.approx(ref.misfit) and got.explained
+    for k, v in ref.theta.items():
+        assert got.theta[k] == pytest.approx(v, rel=1e-9)

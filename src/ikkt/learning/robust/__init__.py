@@ -48,7 +48,7 @@ from ...errors import InvalidInputError, LearningError, UnknownParameterError
 from ...problem import MotionProblem
 from ..learner import warn_repeats
 from .demo import DemoData, StepSettings, linearise, reduce_at
-from .fit import demo_data, load_demos, reduce_state, rescale_given, reweight
+from .fit import demo_data, load_demos, reduce_state, rescale_given, reweight, robot_ordered
 from .judge import finish, tangent_covariance
 from .multistart import fit_from_starts, mark_unidentifiable_at_starts
 from .noise import NoiseEstimate, estimate_noise, noise_model, with_rest_correlation
@@ -113,6 +113,7 @@ def learn_robust(
     opt = options or RobustOptions()
     opt.validate(first_problem(problem))
     demo_list = load_demos(demos)
+    demo_list = robot_ordered(per_demo_problems(problem, len(demo_list)), demo_list)
     warn_repeats(demo_list)  # once (a restart fits them again)
     result = _learn(problem, demo_list, opt, t0)
     if opt.smoothed_start and not result.explained and result.misfit < opt.restart_misfit_max:
@@ -304,9 +305,11 @@ def cramer_rao(
     th = np.where(fit, problem.theta_vector(theta), 0.0)
     th = th / th.sum()
     demo_list = load_demos(demos)
+    pbs = per_demo_problems(problems, len(demo_list))
+    demo_list = robot_ordered(pbs, demo_list)
     noise = noise_model(problem, demo_list, RobustOptions(sigma=sigma))
     recorded = [recorded_samples(d) for d in demo_list]  # the information is at the samples
-    data = demo_data(per_demo_problems(problems, len(demo_list)), demo_list, noise, recorded)
+    data = demo_data(pbs, demo_list, noise, recorded)
     settings = StepSettings()
     F = np.zeros((len(names), len(names)))
     for d in data:

@@ -345,6 +345,28 @@ def load_demos(demos: Sequence[Demonstration | str | Path] | Demonstration) -> l
     return demonstrations(demos)
 
 
+def robot_ordered(
+    problems: Sequence[MotionProblem], demos: Sequence[Demonstration]
+) -> list[Demonstration]:
+    """Each demonstration checked against its problem (:meth:`Demonstration.check`: T, n,
+    joint names, prefix, environment) and with its columns in the robot's joint order: the
+    noise is estimated per column of ``x`` (:func:`~.noise.estimate_noise`), and a
+    demonstration whose ``joint_names`` order its columns otherwise would give each joint
+    another joint's σ̂. (The import writes the robot's order, also in the recording's
+    metadata.)
+
+    Raises:
+        DemonstrationError: a demonstration that does not fit its problem."""
+    out = []
+    for pb, d in zip(problems, demos, strict=True):
+        x, prefix, _ = d.check(pb)
+        joints = tuple(pb.robot.joint_names)
+        if d.joint_names is not None and d.joint_names != joints:
+            d = d.copy(x=x, prefix=None if d.prefix is None else prefix, joint_names=joints)
+        out.append(d)
+    return out
+
+
 def demo_data(
     problems: Sequence[MotionProblem],
     demos: Sequence[Demonstration],
