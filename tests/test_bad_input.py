@@ -128,3 +128,55 @@ def test_robust_learning_reads_the_noise_of_each_joint_by_its_name(reach: Any) -
     assert got.misfit == pytest.approx(ref.misfit) and got.explained
     for k, v in ref.theta.items():
         assert got.theta[k] == pytest.approx(v, rel=1e-9)
+
+
+# ------------------------------------------------------------------- a folder for a file
+@pytest.mark.parametrize("writer", ["save", "to_csv"])
+@pytest.mark.parametrize("name", ["out/", "folder", "folder/"])
+def test_a_demonstration_is_not_written_beside_a_folder_it_was_given(
+    writer: str, name: str, tmp_path: Path, monkeypatch: Any
+) -> None:
+    import ikkt
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "folder").mkdir()
+    demo = ikkt.Demonstration(np.zeros((5, 7)), name="d")
+    # save("folder") wrote folder.npz, save("out/") out.npz, to_csv("out/") a file "out"
+    with pytest.raises(ikkt.IkktError, match="folder"):
+        getattr(demo, writer)(name)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["folder"]
+    assert not any((tmp_path / "folder").iterdir())
+
+
+def test_a_model_or_task_path_ending_in_a_slash_is_refused(
+    reach: Any, tmp_path: Path, monkeypatch: Any
+) -> None:
+    import ikkt
+
+    monkeypatch.chdir(tmp_path)
+    pb, demos = reach
+    model = ikkt.learn(pb, demos).model("m")
+    for write in (model.save, pb.to_task().save):
+        with pytest.raises(ikkt.IkktError, match="names a folder"):
+            write("models/")  # wrote a file named "models"
+    assert not any(tmp_path.iterdir())
+    assert model.save("m.json").is_file()
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["learn", "t.toml", "d.npz", "-o", "models/"],
+        ["plan", "m.json", "-o", "plans/"],  # wrote plans.npz and plans.csv
+        ["init", "--robot", "panda", "-o", "tasks/"],
+        ["reach", "--T", "5", "--json", "out/"],
+    ],
+    ids=lambda a: a[0],
+)
+def test_cli_output_file_ending_in_a_slash_is_refused(
+    argv: list[str], tmp_path: Path, monkeypatch: Any, capsys: Any
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    err = _cli_error(argv, capsys)
+    assert "names a folder" in err, err
+    assert not any(tmp_path.iterdir())

@@ -109,7 +109,7 @@ def write_atomic(path: str | Path, write: Callable[[str], object], suffix: str =
         IkktError: the folder or file cannot be written (the message names the path).
     """
     del suffix
-    dest = check_path(path)
+    dest = check_output_path(path)
     batch = _BATCH.get()
     try:
         # a symbolic link stays one: its target is written (renaming onto the link replaced it)
@@ -264,6 +264,24 @@ def check_path(path: str | Path) -> Path:
     if "\0" in text:
         raise InvalidInputError(f"the file path {text!r} contains a NUL byte")
     return Path(text)
+
+
+def check_output_path(path: str | Path) -> Path:
+    """:func:`check_path` for a file to write: also :class:`IkktError` for a path that ends in
+    a separator (``models/``: a folder; its last name would have become a file) or names an
+    existing folder."""
+    dest = check_path(path)
+    text = os.fsdecode(os.fspath(path))
+    seps = tuple(s for s in (os.sep, os.altsep) if s)
+    if text.endswith(seps):
+        raise IkktError(
+            f"cannot write {text}: a path that ends in {text[-1]!r} names a folder; give the "
+            f"file's name in it ({text}NAME)"
+        )
+    with contextlib.suppress(OSError):  # e.g. a name too long: the write says so
+        if dest.is_dir():
+            raise IkktError(f"cannot write {dest}: {dest} is a folder")
+    return dest
 
 
 def _create_temporary(folder: Path, dest: Path) -> tuple[Path, int | None]:

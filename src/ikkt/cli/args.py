@@ -178,6 +178,11 @@ def _output(text: str, folder: bool) -> str:
         raise argparse.ArgumentTypeError("the path is empty; give a file name")
     if "\0" in text:
         raise argparse.ArgumentTypeError("the path contains a NUL byte")
+    if not folder and text.endswith(tuple(s for s in (os.sep, os.altsep) if s)):
+        raise argparse.ArgumentTypeError(
+            f"cannot write {text}: a path that ends in {text[-1]!r} names a folder; give the "
+            f"file's name in it ({text}NAME)"
+        )
     problem = unwritable(text, folder)
     if problem is not None:
         raise argparse.ArgumentTypeError(f"cannot write {text}: {problem}")

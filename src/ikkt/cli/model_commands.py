@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
@@ -453,7 +454,7 @@ def _plan_files(output: str) -> tuple[Path, Path]:
 
 def _plan_output(text: str) -> str:
     """``ikkt plan -o``: both of its files can be written."""
-    if not text.strip() or "\0" in text:
+    if not text.strip() or "\0" in text or text.endswith(("/", os.sep)):
         return output_path(text)  # its error
     for f in _plan_files(text):
         output_path(str(f))

@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..checks import check_real, horizon_steps
 from ..errors import DemonstrationError, IkktError, InvalidInputError
-from ..files import check_path
+from ..files import check_output_path, check_path
 from ..problem import MotionProblem
 from . import io as demo_io
 from .sampling import upsampled_recording
@@ -418,7 +418,7 @@ class Demonstration:
             DemonstrationError: NaN or inf in ``x``, the prefix or ``y`` (:meth:`check_finite`;
                 :meth:`load` would refuse the file); nothing is written.
         """
-        dest = check_path(path)
+        dest = check_output_path(path)  # a folder: not its name + .npz
         self.check_finite("cannot save")
         if dest.suffix.lower() in _CSV_SUFFIXES:
             raise InvalidInputError(
@@ -485,7 +485,7 @@ class Demonstration:
             InvalidInputError: an ``.npz`` path (that is :meth:`save`'s format).
             DemonstrationError: NaN or inf in ``x`` (:meth:`check_finite`); nothing is written.
         """
-        dest = check_path(path)
+        dest = check_output_path(path)
         self.check_finite("cannot write CSV")
         if dest.suffix.lower() == ".npz":
             raise InvalidInputError(

@@ -14,6 +14,7 @@ from ..checks import did_you_mean
 from ..errors import InvalidInputError, UnknownParameterError
 from ..files import (
     check_header,
+    check_output_path,
     check_path,
     header_field,
     read_text,
@@ -209,7 +210,7 @@ class LearnedModel:
             InvalidInputError: NaN or negative θ, or content that is not JSON data.
             UnknownParameterError: a θ name that is not a parameter (nothing is written).
         """
-        dest = check_path(path)
+        dest = check_output_path(path)
         return write_json_atomic(dest, self.to_json(dest.resolve().parent))
 
     @classmethod

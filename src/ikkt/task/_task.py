@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from ..errors import IkktError, TaskError
 from ..features import Feature
-from ..files import write_text_atomic
+from ..files import check_output_path, write_text_atomic
 from ..learning import LearnOptions
 from ..problem import KINDS, MotionProblem
 from ..robot import Robot
@@ -347,7 +347,7 @@ class Task:
 
     def save(self, path: str | Path) -> Path:
         """Write the task as a TOML file (paths relative to its folder), atomically."""
-        dest = Path(path)
+        dest = check_output_path(path)
         return write_text_atomic(dest, self.dumps(dest.resolve().parent))
 
     def __repr__(self) -> str:
