@@ -180,3 +180,90 @@ def test_cli_output_file_ending_in_a_slash_is_refused(
     err = _cli_error(argv, capsys)
     assert "names a folder" in err, err
     assert not any(tmp_path.iterdir())
+
+
+# ------------------------------------------------------------------------------ task files
+TASK = """\
+name = "t"
+[robot]
+bundled = "panda"
+[horizon]
+T = 10
+tau = 0.1
+[[terms]]
+name = "transition"
+feature = "JointAcceleration"
+"""
+
+
+def _npz(folder: Path) -> Path:
+    import ikkt
+
+    return ikkt.Demonstration(np.zeros((3, 7))).save(folder / "d.npz")
+
+
+def _model(folder: Path) -> Path:
+    import ikkt
+
+    model = ikkt.LearnedModel(("transition",), {"transition": 1.0}, {"transition": True}, {}, {})
+    return model.save(folder / "m.json")
+
+
+def _write(folder: Path, name: str, text: str) -> Path:
+    (folder / name).write_text(text)
+    return folder / name
+
+
+TASK_KINDS = [
+    # "cannot read task file 'd.npz': 'utf-8' codec can't decode byte 0xf2 in position 15"
+    P(_npz, "is not a task file (TOML text): it is a zip archive", id="npz"),
+    # "parameters: unknown key in a task file (keys: format, ...)"
+    P(_model, "is a model file", id="model"),
+    # "scenes: unknown key in a task file"
+    P(
+        lambda f: _write(f, "s.toml", "[scenes.a]\nx = 1.0\n"),
+        "looks like a scene file",
+        id="scenes",
+    ),
+    P(
+        lambda f: _write(f, "s.toml", "target = [0.4, 0.2, 0.3]\n"),
+        "looks like a scene file",
+        id="scene",
+    ),
+    # robot.urdf: "URDF file '<the task's folder>' does not exist"
+    P(
+        lambda f: _write(f, "t.toml", TASK.replace('bundled = "panda"', 'urdf = ""')),
+        "robot.urdf: is empty",
+        id="urdf-empty",
+    ),
+    P(
+        lambda f: _write(f, "t.toml", TASK.replace('bundled = "panda"', 'urdf = "."')),
+        "is a folder, not a file",
+        id="urdf-folder",
+    ),
+    # "use duration = 0 or 0.1": a horizon of 0 steps
+    P(
+        lambda f: _write(f, "t.toml", TASK.replace("T = 10", "duration = 0.03")),
+        "use duration = 0.1 (one step)",
+        id="duration-short",
+    ),
+    # "RBF time basis width must be a finite number > 0 [time steps], got None"
+    P(
+        lambda f: _write(f, "t.toml", TASK + 'basis = { kind = "rbf", count = 3 }\n'),
+        "needs its width",
+        id="rbf-width",
+    ),
+]
+
+
+@pytest.mark.parametrize("make,fragment", TASK_KINDS)
+def test_a_file_that_is_no_task_is_named_for_what_it_is(
+    make: Any, fragment: str, tmp_path: Path
+) -> None:
+    import ikkt
+
+    path = make(tmp_path)
+    with pytest.raises(ikkt.TaskError) as info:
+        ikkt.task.load_task(path)
+    assert fragment in str(info.value), str(info.value)
+

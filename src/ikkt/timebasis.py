@@ -63,7 +63,17 @@ class TimeBasis:
             )
         if self.kind == "rbf":
             w = self.width
-            if w is None or not isinstance(w, (int, float)) or not math.isfinite(w) or w <= 0:
+            if w is None:
+                raise InvalidInputError(
+                    "an RBF time basis needs its width (the standard deviation, a finite number "
+                    '> 0 [time steps]), e.g. { kind = "rbf", count = 5, width = 3.0 }'
+                )
+            if (
+                not isinstance(w, (int, float))
+                or isinstance(w, bool)
+                or not math.isfinite(w)
+                or w <= 0
+            ):
                 raise InvalidInputError(
                     f"RBF time basis width must be a finite number > 0 [time steps], got {w!r}"
                 )

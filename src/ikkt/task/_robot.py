@@ -106,6 +106,10 @@ def _bundled(table: Table, base: NDArray[np.float64] | None) -> Robot:
 def _urdf(table: Table, base_dir: Path, base: NDArray[np.float64] | None) -> Robot:
     table.only(URDF_KEYS, "[robot] (urdf)")
     rel = table.get("urdf", str)
+    if not rel.strip():  # (base_dir / "") is the task's folder: "does not exist" misled
+        raise table.error(
+            "urdf", 'is empty; give the URDF file\'s path (urdf = "path/to/robot.urdf")'
+        )
     dirs = [str((base_dir / d).resolve()) for d in _strings(table, "package_dirs")]
     if robots.is_package_uri(rel):
         try:
@@ -115,8 +119,9 @@ def _urdf(table: Table, base_dir: Path, base: NDArray[np.float64] | None) -> Rob
     else:
         path = (base_dir / rel).resolve()
     if not path.is_file():
+        state = "is a folder, not a file" if path.is_dir() else "does not exist"
         raise table.error(
-            "urdf", f"URDF file {str(path)!r} does not exist (paths are relative to the task file)"
+            "urdf", f"URDF file {str(path)!r} {state} (paths are relative to the task file)"
         )
     joints = _strings(table, "joints") if "joints" in table.data else None
     locked_t = table.table("locked")

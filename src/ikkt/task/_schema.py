@@ -218,11 +218,12 @@ def read_horizon(table: Table) -> Horizon:
     if steps > MAX_T:
         return _horizon(table, ("duration", step), math.ceil(steps), tau, order)
     if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
-        lo, hi = math.floor(steps) * tau, math.ceil(steps) * tau
+        lo, hi = math.floor(steps) * tau, max(math.ceil(steps), 1) * tau
+        use = f"{lo:g} or {hi:g}" if math.floor(steps) >= 1 else f"{hi:g} (one step)"
         raise table.error(
             "duration",
             f"{duration:g} s is {steps:.6g} steps of {tau:g} s, not a whole number; use "
-            f"duration = {lo:g} or {hi:g}",
+            f"duration = {use}",
         )
     return _horizon(table, ("duration", step), int(round(steps)), tau, order)
 

@@ -112,7 +112,14 @@ def read_file(path: str | Path, what: str) -> tuple[dict[str, Any], Source]:
         raise TaskError(f"{what} {str(p)!r} does not exist{hint}", path=str(p))
     try:
         text = read_text(p)  # a BOM (Windows editors write one) is not a TOML statement
-    except (OSError, UnicodeDecodeError) as exc:
+    except UnicodeDecodeError as exc:
+        binary = _binary_kind(p)
+        raise TaskError(
+            f"{str(p)!r} is not a {what} (TOML text): it is {binary} ({exc.reason} at byte "
+            f"{exc.start})",
+            path=str(p),
+        ) from exc
+    except OSError as exc:
         raise TaskError(f"cannot read {what} {str(p)!r}: {exc}", path=str(p)) from exc
     if p.suffix.lower() == ".json":
         try:
@@ -137,6 +144,56 @@ def read_file(path: str | Path, what: str) -> tuple[dict[str, Any], Source]:
             line=line,
         ) from None
     return data, Source(p, text)
+
+
+def _binary_kind(path: Path) -> str:
+    """What a file that is not UTF-8 text looks like, in words."""
+    with open(path, "rb") as f:
+        head = f.read(8)
+    if head.startswith(b"PK"):
+        return "a zip archive (an .npz demonstration or plan?)"
+    if head.startswith(b"#ROSBAG") or head.startswith(b"\x89MCAP"):
+        return "a recording (a ROS bag or MCAP file)"
+    return "a binary file"
+
+
+#: the ``format`` of the other JSON files ikkt writes, and what they are
+OTHER_FORMATS = {
+    "ikkt-learned-model": "a model file (ikkt learn -o; ikkt plan and ikkt inspect read it)",
+    "ikkt-evaluation": "an ikkt evaluate --plans file (ikkt plot and ikkt inspect read it)",
+    "ikkt-demonstration": "a demonstration's header",
+}
+
+
+def refuse_other_kinds(data: dict[str, Any], source: Source, what: str) -> None:
+    """A :class:`TaskError` for a file ikkt writes for something else (a model, an
+    evaluation) or a scene file given as a task file, which would fail on its first key with
+    "unknown key in a task file"."""
+    p = source.path
+    fmt = data.get("format")
+    if isinstance(fmt, str) and fmt in OTHER_FORMATS:
+        raise TaskError(
+            f"{p} is {OTHER_FORMATS[fmt]}, not a {what}; give the task file (TOML)", path=str(p)
+        )
+    if "robot" in data or "terms" in data:
+        return
+    values = [v for k, v in data.items() if k != "scenes"]
+    if "scenes" in data or (values and all(_scene_value(v) for v in values)):
+        holds = "[scenes.*] tables" if "scenes" in data else "environment values only"
+        raise TaskError(
+            f"{p} looks like a scene file ({holds}), not a {what} ([robot], [horizon] and "
+            "[[terms]]); a scene file is given with --env",
+            path=str(p),
+        )
+
+
+def _scene_value(v: Any) -> bool:
+    """A scene file's value: a number or an array of numbers (nested for a matrix)."""
+    if isinstance(v, bool):
+        return False
+    if isinstance(v, (int, float)):
+        return True
+    return isinstance(v, list) and bool(v) and all(_scene_value(x) for x in v)
 
 
 def _split_dotted(text: str) -> list[str]:

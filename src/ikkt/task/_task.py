@@ -34,7 +34,7 @@ from ._schema import (
     read_horizon,
     read_times,
 )
-from ._source import Source, read_file, suggest
+from ._source import Source, read_file, refuse_other_kinds, suggest
 from ._toml import dumps
 
 FORMAT = "ikkt-task"
@@ -403,6 +403,7 @@ def load_task(path: str | Path) -> Task:
             key path, line and the fix).
     """
     data, source = read_file(path, "task file")
+    refuse_other_kinds(data, source, "task file")
     return Task(data, source=source)
 
 
