@@ -267,3 +267,16 @@ def test_a_file_that_is_no_task_is_named_for_what_it_is(
         ikkt.task.load_task(path)
     assert fragment in str(info.value), str(info.value)
 
+
+def test_the_documented_subpackages_are_attributes_of_a_fresh_import() -> None:
+    import subprocess
+    import sys
+
+    # README: ikkt.task.load_task(...), basis=ikkt.timebasis.rbf_basis(...),
+    # learner=ikkt.learning.robust_learner(): AttributeError after a plain `import ikkt`
+    code = (
+        "import ikkt; ikkt.task.load_task; ikkt.timebasis.rbf_basis; "
+        "ikkt.learning.robust_learner; ikkt.demos.recordings.read_csv"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr

@@ -17,7 +17,7 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from . import features, parallel, robots
+    from . import demos, features, learning, parallel, robots, task, timebasis
     from .demos import Demonstration, ValidationReport, add_noise, load_demonstrations
     from .errors import (
         DemonstrationError,
@@ -67,8 +67,15 @@ if TYPE_CHECKING:
         start_violations,
     )
 
-#: public name → the submodule that defines it (imported on first use, PEP 562)
+#: public name → the submodule that defines it (imported on first use, PEP 562); the core
+#: subpackages the documentation names as ``ikkt.task.load_task``, ``ikkt.timebasis...``
+#: are attributes too (without an ``import ikkt.task`` of its own, ``ikkt.task`` was an
+#: AttributeError until another name had imported it)
 _LAZY = {
+    "demos": "ikkt.demos",
+    "learning": "ikkt.learning",
+    "task": "ikkt.task",
+    "timebasis": "ikkt.timebasis",
     "features": "ikkt.features",
     "parallel": "ikkt.parallel",
     "robots": "ikkt.robots",
@@ -177,11 +184,13 @@ __all__ = [
     "check_jacobians",
     "cramer_rao",
     "cross_validate",
+    "demos",
     "estimate_noise",
     "evaluate_generalisation",
     "features",
     "learn",
     "learn_robust",
+    "learning",
     "load_demonstrations",
     "optimize",
     "optimize_multistart",
@@ -189,6 +198,8 @@ __all__ = [
     "refine_theta",
     "robots",
     "start_violations",
+    "task",
+    "timebasis",
 ]
 
 
