@@ -280,3 +280,26 @@ def test_the_documented_subpackages_are_attributes_of_a_fresh_import() -> None:
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
+
+
+# ------------------------------------------------------------------ library arguments
+@pytest.mark.parametrize("tol", [-1.0, float("nan"), "1e-3", True])
+def test_start_violations_refuses_a_tolerance_that_is_not_one(tol: Any, reach: Any) -> None:
+    import ikkt
+
+    pb, demos = reach
+    # tol = -1 listed every constraint term, "violated" by 0.0
+    with pytest.raises(ikkt.InvalidInputError, match="tol must be a finite number ≥ 0"):
+        ikkt.start_violations(pb, demos[0].y, tol=tol)
+    assert ikkt.start_violations(pb, demos[0].y, tol=0.0) == []
+
+
+@pytest.mark.parametrize("shape", [(-1,), (0,), (3, 0), ("a",)])
+def test_a_custom_feature_refuses_an_environment_shape_that_is_none(shape: Any) -> None:
+    import ikkt
+    from ikkt.features import CustomFeature
+
+    robot = ikkt.robots.panda()
+    # (-1,) was taken, and every solve then said "y['a'] must have shape (-1), got (1,)"
+    with pytest.raises(ikkt.InvalidInputError, match=r"env\['a'\] must be a shape"):
+        CustomFeature(robot, lambda w, e: w[-1][:1], dim=1, env={"a": shape})

@@ -101,12 +101,15 @@ class CustomFeature(Feature):
         self._env: dict[str, tuple[int, ...]] = {}
         for key, shape in (env or {}).items():
             try:
-                self._env[str(key)] = tuple(int(s) for s in shape)
+                dims = tuple(int(s) for s in shape)
             except (TypeError, ValueError):
+                dims = (0,)
+            if not all(d >= 1 for d in dims):  # (-1,): "y['a'] must have shape (-1)" at solve
                 raise InvalidInputError(
-                    f"custom feature {name!r}: env[{key!r}] must be a shape (tuple of ints), "
+                    f"custom feature {name!r}: env[{key!r}] must be a shape (tuple of ints ≥ 1), "
                     f"got {shape!r}"
-                ) from None
+                )
+            self._env[str(key)] = dims
 
     def env_spec(self) -> dict[str, tuple[int, ...]]:
         return dict(self._env)

@@ -13,12 +13,14 @@ order-0 features at ``x0``). :func:`ikkt.optimize` puts the result in
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..errors import InvalidInputError
 from ..features.base import Context
 from ..problem import MotionProblem
 from ..scaling import typical_scale
@@ -53,6 +55,10 @@ def start_violations(
     Raises:
         MissingEnvironmentError, InvalidInputError: ``y`` as :meth:`MotionProblem.check_env`.
     """
+    ok = isinstance(tol, (int, float, np.integer, np.floating)) and not isinstance(tol, bool)
+    if tol is not None and not (ok and math.isfinite(tol) and tol >= 0):  # type: ignore[arg-type]
+        # a tol < 0 listed every term, as violated by 0.0
+        raise InvalidInputError(f"start_violations: tol must be a finite number ≥ 0, got {tol!r}")
     tol_v = Termination().tol_violation if tol is None else float(tol)
     return violations_before_start(problem, problem.check_env(y), tol_v)
 
