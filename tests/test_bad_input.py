@@ -303,3 +303,28 @@ def test_a_custom_feature_refuses_an_environment_shape_that_is_none(shape: Any) 
     # (-1,) was taken, and every solve then said "y['a'] must have shape (-1), got (1,)"
     with pytest.raises(ikkt.InvalidInputError, match=r"env\['a'\] must be a shape"):
         CustomFeature(robot, lambda w, e: w[-1][:1], dim=1, env={"a": shape})
+
+
+# ------------------------------------------------------------------ ikkt import, ikkt show
+def test_import_refuses_two_recordings_that_would_write_one_file(
+    tmp_path: Path, capsys: Any
+) -> None:
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        (tmp_path / folder / "run.csv").write_text("time,q\n0,0\n")
+    _write(tmp_path, "t.toml", TASK)
+    base = ["import", "--task", str(tmp_path / "t.toml"), "-o", str(tmp_path / "out")]
+    # the second run.npz was written over the first, in the same batch, without a word
+    err = _cli_error([*base, str(tmp_path / "a/run.csv"), str(tmp_path / "b/run.csv")], capsys)
+    assert "would both become the demonstration 'run'" in err, err
+    err = _cli_error([*base, str(tmp_path / "a/run.csv"), str(tmp_path / "a/run.csv")], capsys)
+    assert "a/run.csv is given twice" in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_import_motions_that_are_no_numbers_are_refused(tmp_path: Path, capsys: Any) -> None:
+    argv = ["import", "r.csv", "--task", "t.toml", "-o", str(tmp_path), "--split"]
+    # was "internal error (ValueError: invalid literal for int() with base 10: 'a')"
+    err = _cli_error([*argv, "--motions", "1,a"], capsys)
+    assert "'1,a' is not a list of motion numbers" in err, err
+

@@ -38,6 +38,7 @@ from ikkt.errors import DegreesError, IkktError, InvalidInputError
 from ikkt.files import (
     read_text,
     refuse_overwriting_inputs,
+    same_file,
     write_json_atomic,
     write_text_atomic,
 )
@@ -651,6 +652,33 @@ def _trim_text(r: dict[str, Any]) -> str:
     return "rest kept (--no-trim)" if "trim_rest=False" in rule else f"rest {rule}"
 
 
+def _refuse_one_name_twice(recordings: list[str]) -> None:
+    """Each recording's demonstration is named by its stem (its scene too): two recordings of
+    one stem wrote the same file, the second over the first."""
+    seen: dict[str, str] = {}
+    for r in recordings:
+        stem = Path(r).stem
+        if stem in seen:
+            same = same_file(seen[stem], r)
+            raise InvalidInputError(
+                f"{r} is given twice"
+                if same
+                else f"{seen[stem]} and {r} would both become "
+                f"the demonstration {stem!r} ({stem}.npz, matched to scene {stem!r}): rename "
+                "one, or import them one at a time into different folders"
+            )
+        seen[stem] = r
+
+
+def _motion_list(text: str) -> str:
+    """``--motions``: comma-separated motion numbers (checked against the motions found)."""
+    if not all(v.isdigit() for v in split_list(text) or ["?"]):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a list of motion numbers (1-based, comma separated, e.g. 1,3,5)"
+        )
+    return text
+
+
 def _import(args: argparse.Namespace) -> Outcome:
     for flag, value in (("--motions", args.motions), ("--scene-order", args.scene_order or None)):
         if value is not None and args.split is None:
@@ -663,6 +691,7 @@ def _import(args: argparse.Namespace) -> Outcome:
             "--scene-order gives one recording's motions the scene file's scenes in order: "
             "import one recording at a time"
         )
+    _refuse_one_name_twice(args.recordings)
     out = Path(args.output)
     if out.suffix == ".npz" and not out.is_dir() and len(args.recordings) > 1:
         raise InvalidInputError(
@@ -957,6 +986,7 @@ def _recorder_args(p: Any) -> None:
     )
     p.add_argument(
         "--motions",
+        type=_motion_list,
         metavar="LIST",
         help="with --split: the motions to keep, 1-based, comma separated (e.g. 1,3,5 leaves "
         "out the returns to the start)",
