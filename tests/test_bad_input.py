@@ -328,3 +328,15 @@ def test_import_motions_that_are_no_numbers_are_refused(tmp_path: Path, capsys: 
     err = _cli_error([*argv, "--motions", "1,a"], capsys)
     assert "'1,a' is not a list of motion numbers" in err, err
 
+
+@pytest.mark.parametrize(
+    "flag,name", [("--html", "show.png"), ("--png", "show.html")], ids=["html", "png"]
+)
+def test_show_refuses_an_output_of_another_kind(
+    flag: str, name: str, tmp_path: Path, capsys: Any
+) -> None:
+    demo = _npz(tmp_path)
+    # --html show.png wrote the HTML page into show.png
+    err = _cli_error(["show", str(demo), "--robot", "panda", flag, str(tmp_path / name)], capsys)
+    assert f"{flag} writes" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.npz"]

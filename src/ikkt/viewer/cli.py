@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import logging
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -25,7 +26,7 @@ from ikkt.cli.args import (
     positive_int,
     tcp_port,
 )
-from ikkt.errors import IkktError
+from ikkt.errors import IkktError, InvalidInputError
 from ikkt.files import refuse_overwriting_inputs
 
 from .scene import MISSING_EXTRA
@@ -133,6 +134,14 @@ def run(args: argparse.Namespace) -> int:
         [(flag, path) for flag, path in (("--html", args.html), ("--png", args.png)) if path],
         [*(("the motion file", f) for f in args.files), ("the URDF", args.urdf)],
     )
+    for flag, path, kind, suffixes in (
+        ("--html", args.html, "an HTML page", (".html", ".htm")),
+        ("--png", args.png, "a PNG picture", (".png",)),
+    ):  # --html x.png wrote the page into x.png
+        if path and Path(path).suffix.lower() not in suffixes:
+            raise InvalidInputError(
+                f"{flag} {path}: {flag} writes {kind}; give a path ending in {suffixes[0]}"
+            )
     try:  # the extra first, before any work
         import viser  # noqa: F401
     except ImportError:
