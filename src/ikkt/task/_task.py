@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from ..errors import IkktError, TaskError
 from ..features import Feature
-from ..files import write_text_atomic
+from ..files import check_output_path, write_text_atomic
 from ..learning import LearnOptions
 from ..problem import KINDS, MotionProblem
 from ..robot import Robot
@@ -34,7 +34,7 @@ from ._schema import (
     read_horizon,
     read_times,
 )
-from ._source import Source, read_file, suggest
+from ._source import Source, read_file, refuse_other_kinds, suggest
 from ._toml import dumps
 
 FORMAT = "ikkt-task"
@@ -347,7 +347,7 @@ class Task:
 
     def save(self, path: str | Path) -> Path:
         """Write the task as a TOML file (paths relative to its folder), atomically."""
-        dest = Path(path)
+        dest = check_output_path(path)
         return write_text_atomic(dest, self.dumps(dest.resolve().parent))
 
     def __repr__(self) -> str:
@@ -403,6 +403,7 @@ def load_task(path: str | Path) -> Task:
             key path, line and the fix).
     """
     data, source = read_file(path, "task file")
+    refuse_other_kinds(data, source, "task file")
     return Task(data, source=source)
 
 
