@@ -340,3 +340,47 @@ def test_show_refuses_an_output_of_another_kind(
     err = _cli_error(["show", str(demo), "--robot", "panda", flag, str(tmp_path / name)], capsys)
     assert f"{flag} writes" in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d.npz"]
+
+
+# ------------------------------------------------- left by the audit, fixed by the lead
+def test_import_refuses_an_output_named_like_a_file_of_another_kind(
+    tmp_path: Path, capsys: Any
+) -> None:
+    out = tmp_path / "x.csv"
+    argv = ["import", str(tmp_path / "r.csv"), "--task", str(tmp_path / "t.toml"), "-o", str(out)]
+    # was a folder named x.csv with x.csv/r.npz inside
+    err = _cli_error(argv, capsys)
+    assert "writes .npz demonstrations" in err, err
+    assert not out.exists()
+
+
+def test_estimate_noise_refuses_columns_in_different_joint_orders(reach: Any) -> None:
+    import ikkt
+
+    pb, demos = reach
+    names = list(reversed(pb.robot.joint_names))
+    flipped = demos[1].copy(x=demos[1].x[:, ::-1], prefix=None, joint_names=names)
+    # the columns of other joints were pooled: joint 7's noise given to joint 1
+    with pytest.raises(ikkt.InvalidInputError, match="columns in one joint order"):
+        ikkt.estimate_noise([demos[0], flipped])
+    assert ikkt.estimate_noise(demos).sigma.shape == (7,)
+
+
+def test_a_bundled_robots_bad_base_names_the_base() -> None:
+    import ikkt
+
+    # was "panda(finger_width=0.0) [m]: each finger is locked at finger_width / 2: base pose…"
+    with pytest.raises(ikkt.InvalidInputError) as info:
+        ikkt.robots.panda(base=np.eye(3))
+    assert str(info.value).startswith("panda(base=...): base pose must have shape (4, 4)")
+    assert "finger" not in str(info.value)
+
+
+def test_one_package_folder_may_be_given_as_a_string() -> None:
+    from ikkt.robot import Robot
+    from ikkt.robots import robots_dir
+
+    urdf = robots_dir() / "ur_description/urdf/ur5_robot.urdf"
+    # was taken character by character: package_dirs ('/', 'n', 'o', 'p', 'e')
+    robot = Robot.from_urdf(urdf, package_dirs="/nope")
+    assert robot.package_dirs == (Path("/nope"),)

@@ -39,7 +39,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def _import(capsys, d: Path, env: str, *names: str, json_out: bool = False) -> tuple[int, str]:
     argv = ["import", *(str(d / "rec" / f"{n}.csv") for n in names), "--task"]
-    argv += [str(d / "task.toml"), "--env", str(d / env), "-o", str(d / f"demos_{env}")]
+    argv += [str(d / "task.toml"), "--env", str(d / env), "-o", str(d / f"demos_{Path(env).stem}")]
     code, out, _ = run(capsys, *argv, *(["--json"] if json_out else []))
     return code, out
 

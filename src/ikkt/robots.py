@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike
 from .checks import as_float_array
 from .errors import InvalidInputError, RobotModelError
 from .robot import Robot
+from .robot.model import base_placement
 
 PANDA_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 PANDA_HOME = (0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398)
@@ -216,7 +217,13 @@ def _option(value: object, what: str) -> float:
 
 
 def _load(what: str, urdf: Path, **kwargs: Any) -> Robot:
-    """Load a bundled model; a locked value outside its joint's range names the option."""
+    """Load a bundled model; a locked value outside its joint's range names the option (a
+    bad ``base`` names ``base``, not the option)."""
+    if kwargs.get("base") is not None:
+        try:
+            base_placement(kwargs["base"])
+        except InvalidInputError as exc:
+            raise InvalidInputError(f"{kwargs['name']}(base=...): {exc}") from None
     try:
         # URIs are package://example-robot-data/...
         return Robot.from_urdf(urdf, package_dirs=[robots_dir().parent.parent], **kwargs)

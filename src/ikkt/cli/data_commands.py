@@ -880,9 +880,20 @@ def start_tolerance(text: str) -> float | str:
     return "auto" if text.strip().lower() == "auto" else nonnegative_float(text)
 
 
+#: suffixes of files ``ikkt import -o`` does not write (a folder is not named so)
+_OTHER_FILES = (".csv", ".tsv", ".txt", ".json", ".toml", ".npy", ".bag", ".mcap", ".db3")
+
+
 def _import_output(text: str) -> str:
-    """``ikkt import -o``: one ``.npz`` file, or a folder."""
+    """``ikkt import -o``: one ``.npz`` file, or a folder (not a path named like a file of
+    another kind: ``-o x.csv`` had made a folder ``x.csv``)."""
     is_file = text.endswith(".npz") and not Path(text).is_dir()
+    suffix = Path(text).suffix.lower()
+    if not is_file and suffix in _OTHER_FILES and not Path(text).is_dir():
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: ikkt import writes .npz demonstrations: give a file ending in .npz "
+            "(one recording) or a folder"
+        )
     return output_path(text) if is_file else output_dir(text)
 
 

@@ -555,7 +555,12 @@ def register(sub: Any) -> None:
         help="model file (.json)",
     )
     p.add_argument("--name", help="the model's name (default: the task's)")
-    p.add_argument("--method", choices=["simplex", "sphere", "joint"], help="the QP variant")
+    p.add_argument(
+        "--method",
+        choices=["simplex", "sphere", "joint"],
+        help="plain inverse KKT's QP variant (with the robust estimator: of the plain θ reported "
+        "beside the robust fit, which does not use it)",
+    )
     p.add_argument("--ridge", type=nonnegative_float, help="ridge regularisation (≥ 0)")
     p.add_argument("--active-tol", type=nonnegative_float, help="inequality activity tolerance")
     p.add_argument("--exclude", help="parameters held at 0 (comma separated)")

@@ -151,7 +151,7 @@ class Robot:
                 keeps all one-dof joints except mimic joints (:mod:`ikkt.robot.mimic`).
             locked: values [rad or m] of locked joints; unlisted locked joints use 0
                 (clipped into their limits; a mimic joint of a held master: its mimic value).
-            package_dirs: folders that ``package://`` URIs resolve against; kept in
+            package_dirs: folders (or one folder) that ``package://`` URIs resolve against; kept in
                 :attr:`package_dirs` for loading the meshes (the viewer); kinematics does not
                 need them.
             name: label of the robot (default: the URDF file's stem).
@@ -168,6 +168,8 @@ class Robot:
         """
         if not isinstance(urdf, (str, Path)):
             raise InvalidInputError(f"urdf must be a file path, got {type(urdf).__name__}")
+        if isinstance(package_dirs, (str, Path)):  # one folder (its characters were taken)
+            package_dirs = [package_dirs]
         from ..robots import is_package_uri, resolve_package_uri  # (ikkt.robots imports this)
 
         uri = str(urdf) if is_package_uri(str(urdf)) else None
@@ -202,7 +204,7 @@ class Robot:
         if uri is not None:
             source["uri"] = uri
         if base is not None:
-            placement = _base_placement(base)
+            placement = base_placement(base)
             _place_base(model, placement)
             source["base"] = np.asarray(placement.homogeneous).tolist()
         return cls(model, name=name or path.stem, home=home, source=source)
@@ -422,7 +424,7 @@ class Robot:
         return f"Robot({self.name!r}, n={self.n}, joints={list(self.joint_names)})"
 
 
-def _base_placement(base: ArrayLike) -> pin.SE3:
+def base_placement(base: ArrayLike) -> pin.SE3:
     """``base`` (a ``(4, 4)`` homogeneous matrix) as an SE3, checked to be a rigid transform."""
     H = as_float_array(base, "base pose", (4, 4))
     R = H[:3, :3]

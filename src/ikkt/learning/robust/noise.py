@@ -113,8 +113,8 @@ def estimate_noise(
     Raises:
         LearningError: no demonstrations, or fewer than ``order + 1`` time steps in every
             demonstration.
-        InvalidInputError: demonstrations with different numbers of joints, or an ``order``
-            that is not an integer ≥ 1.
+        InvalidInputError: demonstrations with different numbers of joints or their joints
+            in different orders (``joint_names``), or an ``order`` that is not an integer ≥ 1.
     """
     demos = demonstrations(demos)
     if isinstance(order, bool) or not isinstance(order, int) or order < 1:
@@ -125,6 +125,14 @@ def estimate_noise(
         raise InvalidInputError(
             f"estimate_noise needs demonstrations with the same joints: {shown}; estimate "
             "each robot's noise separately"
+        )
+    orders = {d.joint_names: d for d in demos if d.joint_names is not None}
+    if len(orders) > 1:  # σ̂ is per column: columns of other joints would be pooled
+        shown = "; ".join(f"{d.label}: {', '.join(names)}" for names, d in orders.items())
+        raise InvalidInputError(
+            f"estimate_noise needs the demonstrations' columns in one joint order: {shown}; "
+            "put them in the robot's order (Demonstration.check(problem)[0]) or use "
+            "learn_robust, which does"
         )
     found = [recorded_samples(d) for d in demos] if recorded is None else list(recorded)
     values = [d.x if r is None else r.values for d, r in zip(demos, found, strict=True)]
