@@ -384,3 +384,18 @@ def test_one_package_folder_may_be_given_as_a_string() -> None:
     # was taken character by character: package_dirs ('/', 'n', 'o', 'p', 'e')
     robot = Robot.from_urdf(urdf, package_dirs="/nope")
     assert robot.package_dirs == (Path("/nope"),)
+
+
+def test_a_recording_cut_off_in_its_last_line_is_called_so(tmp_path: Path) -> None:
+    from ikkt.demos.recordings import read_csv
+    from ikkt.errors import RecordingError
+
+    path = tmp_path / "cut.csv"
+    path.write_text("time,a,b\n0,0,0\n0.01,0.1,0.2\n0.02,0.2")
+    # said only "line 4 has 2 fields but the header has 3"
+    with pytest.raises(RecordingError, match="it is the last line: was the file cut off"):
+        read_csv(path)
+    path.write_text("time,a,b\n0,0,0\n0.01,0.1\n0.02,0.2,0.3\n")
+    with pytest.raises(RecordingError, match="line 3 has 2 fields") as info:
+        read_csv(path)
+    assert "cut off" not in str(info.value)

@@ -128,11 +128,18 @@ def load_table(p: Path, delimiter: str | None) -> Table:
             path=src,
             column=dup[0],
         )
-    for r, no in zip(rows, lines, strict=True):
+    for k, (r, no) in enumerate(zip(rows, lines, strict=True)):
         if len(r) != len(header):
-            raise RecordingError(
+            msg = (
                 f"{src}: line {no} has {len(r)} fields but the header has {len(header)} "
-                f"(delimiter {DELIM_NAMES.get(delim, delim)!r})",
+                f"(delimiter {DELIM_NAMES.get(delim, delim)!r})"
+            )
+            if k == len(rows) - 1 and k > 0 and len(r) < len(header):  # only the last line
+                fix = "delete the cut-off last line"
+                msg += "; it is the last line: was the file cut off while it was written?"
+                raise RecordingError(msg, path=src, hint=fix, cli_hint=fix)
+            raise RecordingError(
+                msg,
                 path=src,
                 hint="fix the line or give delimiter=",
                 cli_hint="fix the line or give ikkt import --delimiter",
