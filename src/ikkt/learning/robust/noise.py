@@ -119,21 +119,7 @@ def estimate_noise(
     demos = demonstrations(demos)
     if isinstance(order, bool) or not isinstance(order, int) or order < 1:
         raise InvalidInputError(f"estimate_noise: order must be an integer ≥ 1, got {order!r}")
-    widths = {d.x.shape[1]: d for d in demos}
-    if len(widths) > 1:
-        shown = ", ".join(f"{d.label} has {n} joints" for n, d in widths.items())
-        raise InvalidInputError(
-            f"estimate_noise needs demonstrations with the same joints: {shown}; estimate "
-            "each robot's noise separately"
-        )
-    orders = {d.joint_names: d for d in demos if d.joint_names is not None}
-    if len(orders) > 1:  # σ̂ is per column: columns of other joints would be pooled
-        shown = "; ".join(f"{d.label}: {', '.join(names)}" for names, d in orders.items())
-        raise InvalidInputError(
-            f"estimate_noise needs the demonstrations' columns in one joint order: {shown}; "
-            "put them in the robot's order (Demonstration.check(problem)[0]) or use "
-            "learn_robust, which does"
-        )
+    _check_same_columns(demos)
     found = [recorded_samples(d) for d in demos] if recorded is None else list(recorded)
     values = [d.x if r is None else r.values for d, r in zip(demos, found, strict=True)]
     pairs = [(v, r) for v, r in zip(values, found, strict=True) if v.shape[0] > order]
@@ -158,6 +144,26 @@ def estimate_noise(
     return NoiseEstimate(
         sig, cov, "differences", per_joint, stack.shape[0], order, n_rec, steps, rounding
     )  # fmt: skip
+
+
+def _check_same_columns(demos: Sequence[Demonstration]) -> None:
+    """The demonstrations have the same joints in the same column order: σ̂ is per column
+    (with another order the columns of other joints would be pooled)."""
+    widths = {d.x.shape[1]: d for d in demos}
+    if len(widths) > 1:
+        shown = ", ".join(f"{d.label} has {n} joints" for n, d in widths.items())
+        raise InvalidInputError(
+            f"estimate_noise needs demonstrations with the same joints: {shown}; estimate "
+            "each robot's noise separately"
+        )
+    orders = {d.joint_names: d for d in demos if d.joint_names is not None}
+    if len(orders) > 1:
+        shown = "; ".join(f"{d.label}: {', '.join(names)}" for names, d in orders.items())
+        raise InvalidInputError(
+            f"estimate_noise needs the demonstrations' columns in one joint order: {shown}; "
+            "put them in the robot's order (Demonstration.check(problem)[0]) or use "
+            "learn_robust, which does"
+        )
 
 
 def _robust_scale(stack: Array, per_joint: bool) -> Array:
