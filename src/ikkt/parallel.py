@@ -131,11 +131,12 @@ def _run(index: int) -> tuple[str, Any]:
     try:
         return "ok", _TASK["fn"](_TASK["items"][index])
     except Exception as exc:  # raised in the caller's process (ordered_map)
-        return "raise", _portable(exc)
+        return "raise", portable(exc)
 
 
-def _portable(exc: Exception) -> Exception:
-    """``exc`` if it survives pickling, else a ``RuntimeError`` that names it."""
+def portable(exc: Exception) -> Exception:
+    """``exc`` if it survives pickling, else a ``RuntimeError`` that names it (what a worker
+    returns of an error: raised in the caller's process)."""
     try:
         copy = pickle.loads(pickle.dumps(exc))
     except Exception:

@@ -23,7 +23,8 @@ of the draws' means. ``--plans PATH`` also writes every held-out plan beside its
 (joints and the tool's path, with the whole report) to one JSON file, atomically once every
 fold is done, that ``ikkt plot PATH`` draws (:mod:`ikkt.cli.evaluate_plans`). A warning about
 the demonstrations is said once for the run, not per fold (a violated constraint: one line per
-term with the number of folds and the range of the violations).
+term with the number of folds and the range of the violations). ``--workers N`` runs the folds
+in N processes (default: the CPUs available; the report is the same but its timings).
 
 For demonstrations imported from recordings the distances are taken at the recorded samples,
 each plan's onset and duration aligned to the recording in the distance reported
@@ -42,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from ikkt import parallel
 from ikkt.errors import InvalidInputError
 from ikkt.files import refuse_overwriting_inputs
 from ikkt.learning import violations_warned_once
@@ -59,7 +61,7 @@ from ikkt.learning.robust import robust_learner
 from ikkt.problem import MotionProblem
 from ikkt.task import Task, load_task
 
-from .args import nonnegative_int, output_path
+from .args import nonnegative_int, output_path, positive_int
 from .evaluate_plans import table, write_plans
 from .model_commands import demos_on_horizons, robust_options
 from .workflow import Outcome, add_json, command, note_size
@@ -112,6 +114,7 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
             learners=learners,
             thetas=thetas,
             predictors=predictors,
+            workers=args.workers,
         )
     payload = {"frame": frame, "folds": len(demos), **report.to_json(), "skipped": skipped}
     text = (
@@ -260,6 +263,15 @@ def register(sub: Any) -> None:
         "--no-primitives",
         action="store_true",
         help="leave out the ProMP and DMP baselines (movement primitives)",
+    )
+    p.add_argument(
+        "--workers",
+        type=positive_int,
+        default=parallel.available(),
+        metavar="N",
+        help="processes that run the folds (learning and plans of each left-out scene); the "
+        f"report does not depend on it (default: the CPUs available, {parallel.available()} "
+        "here)",
     )
     add_json(p)
     p.set_defaults(func=command(_evaluate))

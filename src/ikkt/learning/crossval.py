@@ -4,20 +4,25 @@ Each fold learns from all demonstrations but one and re-plans the left-out scene
 :func:`~ikkt.learning.heldout.evaluate_generalisation`; the folds' reports are merged into one
 :class:`~ikkt.learning.heldout_report.HeldoutReport` (rows with ``"fold"``, the rest keyed
 ``"<method>/<fold>"``) whose aggregate is over all folds. What every fold would repeat is said
-once for all of them (:mod:`.heldout_notes`).
+once for all of them (:mod:`.heldout_notes`). The folds run in :mod:`ikkt.parallel` worker
+processes (``workers``); what a worker says is said here, in fold order (:mod:`._worker`).
 """
 
 from __future__ import annotations
 
+import functools
 import logging
-from collections.abc import Mapping, Sequence
-from typing import Any
+import os
+from collections.abc import Callable, Generator, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, cast
 
-from .. import progress
+from .. import parallel, progress
 from ..demos import Demonstration
 from ..errors import DemonstrationError, InvalidInputError
 from ..problem import MotionProblem
 from ..solve import Solution
+from . import _worker
 from .heldout import (
     Learner,
     MeasureFn,
@@ -36,6 +41,83 @@ from .kkt import ViolationNote, violations_collected
 from .learner import demonstrations, identical_pairs
 
 log = logging.getLogger(__name__)
+
+
+@dataclass
+class _Fold:
+    """One fold's report and what its scopes collected; from a worker process also its log
+    lines, the plans it added to the cache and its error (raised here after its lines)."""
+
+    report: HeldoutReport
+    notes: list[ViolationNote]
+    failed: list[tuple[str, str]]
+    drew: dict[str, dict[str, Any]]
+    said: list[logging.LogRecord] = field(default_factory=list)
+    cached: dict[Any, Solution] = field(default_factory=dict)
+    error: Exception | None = None
+
+
+def _in_worker(
+    fold: Callable[[int], _Fold], cache: dict[Any, Solution] | None
+) -> Callable[[int], _Fold]:
+    """``fold``, which in a worker process (another process than this one) draws no progress
+    and keeps its log lines, its new cache entries and its error for the parent."""
+    parent = os.getpid()
+
+    def run(i: int) -> _Fold:
+        if os.getpid() == parent:
+            return fold(i)
+        before = set(cache or {})
+        with _worker.said_by_parent() as said:
+            try:
+                f = fold(i)
+            except Exception as exc:  # raised by the parent after the fold's lines
+                f = _Fold(
+                    HeldoutReport(rows=[], aggregate={}), [], [], {}, error=parallel.portable(exc)
+                )
+        f.said = said
+        f.cached = {k: v for k, v in (cache or {}).items() if k not in before}
+        return f
+
+    return run
+
+
+def _one_fold(
+    problem: MotionProblem, demos: Sequence[Demonstration], i: int, **options: Any
+) -> _Fold:
+    """Fold ``i``: :func:`evaluate_generalisation` of ``demos[i]`` trained on the others
+    (``options``: its keyword arguments), with what its scopes collected."""
+    rest = [d for j, d in enumerate(demos) if j != i]
+    with (
+        violations_collected() as notes,
+        failures_collected() as failed,
+        draw_motions_collected() as drew,  # every draw's motions
+    ):
+        rep = evaluate_generalisation(problem, rest, [demos[i]], **options)
+    return _Fold(rep, notes, failed, drew)
+
+
+def _folds(
+    fold: Callable[[int], _Fold], count: int, workers: int, cache: dict[Any, Solution] | None
+) -> list[_Fold]:
+    """Folds ``0..count-1`` in order, in ``workers`` processes (:func:`_in_worker`): what a
+    worker said is said here fold by fold, its error raised after, its plans cached here."""
+    todo = cast(  # a generator, closed below: on an error the workers stop
+        "Generator[_Fold, None, None]",
+        parallel.ordered_map(_in_worker(fold, cache), range(count), workers),
+    )
+    done = []
+    try:
+        for f in progress.track(todo, "cross-validation folds", count, "fold"):
+            _worker.say(f.said)
+            if f.error is not None:
+                raise f.error
+            if cache is not None:
+                cache.update(f.cached)
+            done.append(f)
+    finally:
+        todo.close()
+    return done
 
 
 def _add_fold(out: HeldoutReport, rep: HeldoutReport, i: int) -> None:
@@ -93,6 +175,7 @@ def cross_validate(
     cache: dict[Any, Solution] | None = None,
     thetas: Mapping[str, Theta | Sequence[Theta]] | None = None,
     predictors: Mapping[str, Predictor] | None = None,
+    workers: int | None = None,
 ) -> HeldoutReport:
     """Leave-one-scene-out: learn from all demonstrations but one, evaluate on that one
     (``thetas``: fixed θ baselines; ``predictors``: ``(problem, train, y) → (T, n)`` motions
@@ -108,6 +191,12 @@ def cross_validate(
     of folds and the left-out demonstrations (:func:`~.heldout_notes.failure_summary`); each
     fold's cause is in ``failed`` and the rows' ``status``.
 
+    The folds run in ``workers`` processes (default :func:`ikkt.parallel.current`;
+    :func:`ikkt.parallel.ordered_map`), each fold's plans in its own process. The report is the same
+    for every count but its ``seconds``, and so are the warnings: a worker's log lines are
+    said here fold by fold (:mod:`._worker`); it draws no progress (one bar over the folds
+    here). With a ``cache``, the plans the workers made are added to it.
+
     Returns:
         A :class:`HeldoutReport` whose rows carry ``"fold"`` (the index of the left-out
         demonstration) and whose aggregate is over all folds; ``thetas``, ``failed``,
@@ -120,41 +209,36 @@ def cross_validate(
         DemonstrationError: a demonstration that does not fit the problem (another ``T``,
             time step, joints or scene), named, before any fold runs.
         LearningError: no demonstrations.
+        InvalidInputError: ``workers`` is not an integer ≥ 1.
+        Exception: what a fold raised (a ``solve`` that raises), as in one process.
     """
     demos = _checked_demos(problem, demos)
+    n = parallel.current() if workers is None else parallel.check_workers(workers)
+    fold = functools.partial(
+        _one_fold,
+        problem,
+        demos,
+        frame=frame,
+        learners=learners,
+        thetas=thetas,
+        predictors=predictors,
+        solve=solve,
+        success=success,
+        measures=measures,
+        cache=cache,
+        workers=n,  # in a worker process: one (ikkt.parallel)
+    )
+    folds = _folds(fold, len(demos), n, cache)
     out = HeldoutReport(rows=[], aggregate={})
-    violations: list[list[ViolationNote]] = []  # said once for all folds (heldout_notes)
-    failures: list[list[tuple[str, str]]] = []
-    drawn: list[dict[str, dict[str, Any]]] = []  # every draw's motions per fold
-    for i, left_out in enumerate(progress.track(demos, "cross-validation folds", unit="fold")):
-        rest = [d for j, d in enumerate(demos) if j != i]
-        with (
-            violations_collected() as notes,
-            failures_collected() as failed,
-            draw_motions_collected() as drew,  # the table's draws: over all folds
-        ):
-            rep = evaluate_generalisation(
-                problem,
-                rest,
-                [left_out],
-                frame=frame,
-                learners=learners,
-                thetas=thetas,
-                predictors=predictors,
-                solve=solve,
-                success=success,
-                measures=measures,
-                cache=cache,
-            )
-        violations.append(notes)
-        failures.append(failed)
-        drawn.append(drew)
-        _add_fold(out, rep, i)
-    said = violation_summary(violations) + failure_summary(failures, [d.name for d in demos])
+    for i, f in enumerate(folds):
+        _add_fold(out, f.report, i)
+    # said once for all folds (heldout_notes)
+    said = violation_summary([f.notes for f in folds])
+    said += failure_summary([f.failed for f in folds], [d.name for d in demos])
     for line in said:
         log.warning("%s", line)
     out.aggregate = aggregate_rows(out.rows)
-    for i, drew in enumerate(drawn):
-        for key, per in chosen_motions(drew, out.aggregate).items():
+    for i, f in enumerate(folds):  # the table's draws: over all folds
+        for key, per in chosen_motions(f.drew, out.aggregate).items():
             out.draw_motions[f"{key}/{i}"] = per
     return out

@@ -384,11 +384,18 @@ def warn_once(logger: logging.Logger, msg: str, kind: str | None = None) -> None
     if warned is not None and key in warned:
         logger.debug("%s (again)", msg)
         return
+    said = msg
     if warned is not None:
         warned.add(key)
         if kind is not None:
-            msg += " (said once for this run)"
-    logger.warning("%s", msg)
+            said += " (said once for this run)"
+    # tagged: a cross-validation fold run in a worker process says it through the parent's
+    # warn_once (ikkt.learning.crossval), which knows what the earlier folds said
+    logger.warning("%s", said, extra={WARN_ONCE: (msg, kind)})
+
+
+#: the attribute of a :func:`warn_once` warning's log record: its ``(msg, kind)``
+WARN_ONCE = "ikkt_warn_once"
 
 
 def qr_r(X: Array) -> Array:
