@@ -33,6 +33,7 @@ HAND = "panda_hand_tcp"
 THETA = {"transition": 0.2, "goal": 0.5, "posture": 0.3}
 GOALS = {"a": (0.45, 0.10, 0.40), "b": (0.40, -0.15, 0.45), "c": (0.55, 0.05, 0.30)}
 log = logging.getLogger("ikkt.tests.crossval_workers")
+theirs = logging.getLogger("a_users_learner")  # not an ikkt logger
 
 
 @pytest.fixture(scope="module")
@@ -125,6 +126,7 @@ def test_the_workers_log_lines_are_said_here_in_fold_order_and_once(problem, dem
 
     def chatty(pb, train):
         log.warning("trained on %s", ", ".join(d.name for d in train))
+        theirs.warning("%d demonstrations", len(train))
         warn_once(log, "the same note", kind="tests-note")  # once for the run
         warn_once(log, f"note {len(train)}")  # once per text
         return THETA
@@ -138,10 +140,13 @@ def test_the_workers_log_lines_are_said_here_in_fold_order_and_once(problem, dem
     assert said[0] == said[1], said
     assert said[1] == [
         "trained on b, c",
+        "2 demonstrations",
         "the same note (said once for this run)",
         "note 2",
         "trained on a, c",
+        "2 demonstrations",
         "trained on a, b",
+        "2 demonstrations",
     ]
 
 

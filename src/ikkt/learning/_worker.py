@@ -35,20 +35,23 @@ class _Keep(logging.Handler):
 
 @contextlib.contextmanager
 def said_by_parent() -> Iterator[list[logging.LogRecord]]:
-    """In a worker: no progress drawn, the ``ikkt`` loggers' records kept in the yielded list
-    (picklable once the block ends) instead of written, and a fresh warn-once scope when the
-    parent has one (a process that ran other work before says its warnings again: the
-    parent's :func:`say` says each once)."""
-    logger = logging.getLogger("ikkt")
-    saved = list(logger.handlers), logger.propagate
+    """In a worker: no progress drawn, the log records of the ``ikkt`` loggers (and of any
+    other that reaches the root logger: a user's learner) kept in the yielded list (picklable
+    once the block ends) instead of written, and a fresh warn-once scope when the parent has
+    one (a process that ran other work before says its warnings again: the parent's
+    :func:`say` says each once)."""
+    loggers = [logging.getLogger("ikkt"), logging.getLogger()]
+    saved = [(list(lg.handlers), lg.propagate) for lg in loggers]
     keep = _Keep()
-    logger.handlers, logger.propagate = [keep], False
+    for lg in loggers:
+        lg.handlers, lg.propagate = [keep], False
     scoped = _WARNED.get() is not None
     try:
         with progress.reporting(None), violations_warned_once() if scoped else _nothing():
             yield keep.records
     finally:
-        logger.handlers, logger.propagate = saved
+        for lg, (handlers, propagate) in zip(loggers, saved, strict=True):
+            lg.handlers, lg.propagate = handlers, propagate
         keep.records[:] = [_portable(r) for r in keep.records]
 
 
