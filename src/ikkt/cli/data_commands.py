@@ -889,7 +889,7 @@ def _import_output(text: str) -> str:
     another kind: ``-o x.csv`` had made a folder ``x.csv``)."""
     is_file = text.endswith(".npz") and not Path(text).is_dir()
     suffix = Path(text).suffix.lower()
-    if not is_file and suffix in _OTHER_FILES and not Path(text).is_dir():
+    if not is_file and suffix in _OTHER_FILES and not Path(text).exists():
         raise argparse.ArgumentTypeError(
             f"{text!r}: ikkt import writes .npz demonstrations: give a file ending in .npz "
             "(one recording) or a folder"
