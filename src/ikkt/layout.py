@@ -124,7 +124,7 @@ class Layout:
             elif some is not None:
                 blocks = self._some_blocks(i, term, ctx, some)
             else:
-                v, jac = f.compute(ctx, rows)
+                v, jac = _compute(term, ctx, rows)
                 blocks = _check_jacobian(term, rows, jac, col0, self.windows[i])
                 val = v if val is None else val
             assert val is not None
@@ -140,7 +140,7 @@ class Layout:
         jac = np.zeros((rows.size, f.dim, (f.order + 1) * f.robot.n))
         if steps.size:
             sub = rows.take(steps)
-            _, part = f.compute(ctx, sub)
+            _, part = _compute(term, ctx, sub)
             blk = _check_jacobian(term, sub, part, self.col0[i][steps], self.windows[i][steps])
             jac[steps] = blk.jac
         return BlockRows(jac, self.col0[i], window=self.windows[i])
@@ -152,7 +152,7 @@ class Layout:
         hit = self._constant.get(i)
         if hit is not None and hit[0] == key:
             return hit[1]
-        _, jac = f.compute(ctx, self.rows[i])
+        _, jac = _compute(term, ctx, self.rows[i])
         blocks = _check_jacobian(term, self.rows[i], jac, self.col0[i], self.windows[i])
         blocks.constant = True
         self._constant[i] = (key, blocks)
@@ -166,8 +166,28 @@ def evaluation_context(
     return Context(pb.robot, xe, pb.order, pb.tau, env, layout.kinematics(pb.robot, xe))
 
 
+def _compute(term: Term, ctx: Context, rows: IntArray) -> tuple[Array, Array]:
+    """``term.feature.compute(ctx, rows)``, checked to be a pair (values, Jacobian)."""
+    out = term.feature.compute(ctx, rows)
+    if not (isinstance(out, tuple) and len(out) == 2):
+        raise InvalidInputError(
+            f"feature {term.feature.name!r} of term {term.name!r}: compute() returned "
+            f"{type(out).__name__}; it must return (values, jacobian), two numpy arrays"
+        )
+    return out
+
+
+def _not_array(term: Term, what: str, out: object, shape: tuple[int, ...]) -> None:
+    if not isinstance(out, np.ndarray):
+        raise InvalidInputError(
+            f"feature {term.feature.name!r} of term {term.name!r} returned {what} as "
+            f"{type(out).__name__}; expected a numpy array of shape {shape}"
+        )
+
+
 def _check_values(term: Term, rows: IntArray, val: Array) -> None:
     f: Feature = term.feature
+    _not_array(term, "values", val, (rows.size, f.dim))
     if val.shape != (rows.size, f.dim):
         raise InvalidInputError(
             f"feature {f.name!r} of term {term.name!r} returned values of shape {val.shape}; "
@@ -184,6 +204,7 @@ def _check_jacobian(
 ) -> BlockRows:
     f = term.feature
     nt, o, n = rows.size, f.order, f.robot.n
+    _not_array(term, "a Jacobian", jac, (nt, f.dim, o + 1, n))
     if jac.shape != (nt, f.dim, o + 1, n):
         raise InvalidInputError(
             f"feature {f.name!r} of term {term.name!r} returned a Jacobian of shape "

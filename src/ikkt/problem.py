@@ -33,7 +33,7 @@ from .errors import (
     UnknownParameterError,
 )
 from .evaluation import Evaluation
-from .features.base import Feature
+from .features.base import Feature, check_usable
 from .layout import Layout, evaluation_context
 from .robot import Robot
 from .scaling import Scaling, check_scaling, term_scale_normaliser, typical_scale
@@ -281,8 +281,7 @@ class MotionProblem:
         weight: float = 1.0,
         default_name: str | None = None,
     ) -> Term:
-        if not isinstance(feature, Feature):
-            raise InvalidInputError(f"expected a Feature, got {type(feature).__name__}")
+        check_usable(feature)  # a Feature, with a robot
         for what, value in (("name", name), ("param", param or default_name)):
             if value is not None and (not isinstance(value, str) or not value):
                 raise InvalidInputError(

@@ -144,12 +144,21 @@ class Context:
         return log3_hessians(log_error, rot, self.frame_angular_jacobian(frame, rows), weights)
 
     def env_value(self, name: str) -> Array:
-        """The environment value called ``name``."""
+        """The environment value called ``name``.
+
+        Raises:
+            MissingEnvironmentError: no feature of the problem declares ``name`` (the problem
+                checks ``y`` against the declared values and passes only those on).
+        """
         try:
             return self.env[name]
-        except KeyError:
+        except KeyError:  # the problem passes on the declared values only: y has been checked
             raise MissingEnvironmentError(
-                f"environment value {name!r} is needed but was not given in y"
+                f"environment value {name!r} is read by a feature but no feature of the problem "
+                "declares it (only declared values are passed on from y)",
+                hint=f"declare it: in a Feature subclass a Target attribute (self.x = "
+                f"Target({name!r}, shape, 'what')) or env_spec(); in a CustomFeature "
+                f"env={{{name!r}: shape}}",
             ) from None
 
 
@@ -236,11 +245,16 @@ class Feature(ABC):
         if init is None:
             return
         sig = inspect.signature(init)
+        # the robot is the first argument, whatever its parameter is called (`rob`, `*args`)
+        first = next(iter(list(sig.parameters.values())[1:]), None)
+        star = first is not None and first.kind in (first.VAR_POSITIONAL, first.VAR_KEYWORD)
+        name = "robot" if first is None or star else first.name
 
         @functools.wraps(init)
         def recording_init(self: Feature, *args: Any, **kw: Any) -> None:
             if "_arguments" not in self.__dict__:  # the outermost constructor records
-                _check_robot(cls.__name__, args[0] if args else kw.get("robot"))
+                robot = args[0] if args else kw.get(name)
+                _check_robot(cls.__name__, robot)
                 try:
                     bound = sig.bind(self, *args, **kw)
                 except TypeError as exc:
@@ -248,7 +262,7 @@ class Feature(ABC):
                 bound.apply_defaults()
                 arguments = dict(bound.arguments)
                 arguments.pop("self", None)
-                robot = arguments.pop("robot", None)
+                _drop_robot(sig, arguments, name if not star else None, bool(args))
                 self.__dict__["_arguments"] = arguments
                 self.robot = robot
                 init(self, *args, **kw)
@@ -382,6 +396,69 @@ def check_feature(feature: Feature) -> None:
             "select joints, frames or spheres that give it at least one row (e.g. JointLimits "
             "of continuous joints has none)"
         )
+
+
+def checked_curvature(
+    feature: Feature, ctx: Context, rows: NDArray[np.intp], weights: Array
+) -> Array | None:
+    """``feature.curvature(ctx, rows, weights)``, checked: ``None`` or a finite
+    ``(len(rows), W, W)`` array, ``W = (order + 1)·n`` (the solver's endgame and robust
+    learning read it).
+
+    Raises:
+        InvalidInputError: another type or shape, or NaN/inf, naming the feature.
+    """
+    h = feature.curvature(ctx, rows, weights)
+    if h is None:
+        return None
+    w = (feature.order + 1) * ctx.x.shape[1]
+    shape = (rows.size, w, w)
+    if not isinstance(h, np.ndarray) or h.shape != shape:
+        got = h.shape if isinstance(h, np.ndarray) else type(h).__name__
+        raise InvalidInputError(
+            f"feature {feature.name!r}: curvature() returned {got}; expected None or an array "
+            f"of shape {shape} (one (order + 1)·n square Hessian of Σ_r weights[:, r]·φ_r per row)"
+        )
+    if not np.isfinite(h).all():
+        raise InvalidInputError(f"feature {feature.name!r}: curvature() returned NaN or inf")
+    return h
+
+
+def check_usable(feature: object) -> None:
+    """What a problem checks of a feature it is given: a :class:`Feature` built for a robot.
+
+    Raises:
+        InvalidInputError: not a feature, or a feature without a robot (a subclass without a
+            constructor taking it), naming the class.
+    """
+    from ..robot import Robot
+
+    if not isinstance(feature, Feature):
+        raise InvalidInputError(f"expected a Feature, got {type(feature).__name__}")
+    if not isinstance(getattr(feature, "robot", None), Robot):
+        cls = type(feature).__name__
+        raise InvalidInputError(
+            f"{cls} {feature.name!r} has no robot: a Feature subclass needs a constructor that "
+            f"takes the robot first, e.g. def __init__(self, robot, frame): ..., called as "
+            f"{cls}(robot, ...) (the base class records the robot and the other arguments)"
+        )
+
+
+def _drop_robot(
+    sig: inspect.Signature, arguments: dict[str, Any], name: str | None, positional: bool
+) -> None:
+    """Remove the robot from a constructor's bound ``arguments``: the parameter ``name``, or
+    (``None``: a ``*args``/``**kwargs`` constructor) the first of ``*args`` when it was given
+    positionally, else ``robot=`` in ``**kwargs``."""
+    if name is not None:
+        arguments.pop(name, None)
+        return
+    for p in sig.parameters.values():
+        if p.kind == p.VAR_POSITIONAL and positional and p.name in arguments:
+            arguments[p.name] = arguments[p.name][1:]
+            return
+        if p.kind == p.VAR_KEYWORD and p.name in arguments:
+            arguments[p.name] = {k: v for k, v in arguments[p.name].items() if k != "robot"}
 
 
 def _check_robot(feature: str, robot: object) -> None:

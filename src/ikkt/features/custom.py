@@ -99,6 +99,11 @@ class CustomFeature(Feature):
         self._checked = False
         self.use_frames(*((frames,) if isinstance(frames, str) else tuple(frames)))
         self._env: dict[str, tuple[int, ...]] = {}
+        if env is not None and not isinstance(env, Mapping):
+            raise InvalidInputError(
+                f"custom feature {name!r}: env must map each environment name fn reads to its "
+                f"shape, e.g. env={{'table': (1,)}}, got {type(env).__name__} {env!r}"
+            )
         for key, shape in (env or {}).items():
             try:
                 dims = tuple(int(s) for s in shape)

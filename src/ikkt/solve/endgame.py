@@ -41,6 +41,7 @@ from numpy.typing import NDArray
 from scipy.linalg import cho_factor, cho_solve, lapack
 
 from ..evaluation import Evaluation
+from ..features.base import checked_curvature
 from ..linalg.banded import (
     NotPositiveDefiniteError,
     cholesky_banded_lower,
@@ -443,7 +444,7 @@ def _curvature(
         steps = np.flatnonzero(np.any(rw != 0.0, axis=1))
         if steps.size == 0:
             continue
-        hess = f.curvature(ctx, lay.rows[i][steps], rw[steps])
+        hess = checked_curvature(f, ctx, lay.rows[i][steps], rw[steps])
         if hess is not None:
             items.append((i, steps, hess))
     if not items:

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...evaluation import Evaluation
-from ...features.base import Context
+from ...features.base import Context, checked_curvature
 from ...features.frame import FrameLinearVelocity
 from ...layout import evaluation_context
 from ...linalg.banded import (
@@ -121,7 +121,7 @@ def row_curvatures(problem: MotionProblem, i: int, ctx: Context) -> Array | None
     f = problem.terms[i].feature
     rows = problem.layout().rows[i]
     w = np.tile(np.eye(f.dim), (rows.size, 1))
-    h = f.curvature(ctx, np.repeat(rows, f.dim), w)
+    h = checked_curvature(f, ctx, np.repeat(rows, f.dim), w)
     if h is None:
         return None
     return h.reshape(rows.size, f.dim, *h.shape[1:])

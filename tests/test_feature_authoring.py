@@ -1,0 +1,141 @@
+"""A researcher writing their own features: the mistakes a Feature subclass or a CustomFeature
+can make are named (audit s23-extend), never a bare AttributeError, IndexError or unpacking
+ValueError from inside the library."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+
+import ikkt
+from ikkt.errors import InvalidInputError, MissingEnvironmentError
+from ikkt.features import Context, CustomFeature, Feature, FramePosition, JointAcceleration
+from ikkt.features.base import Target
+from ikkt.robots import panda
+
+ROBOT = panda()
+TOOL = "panda_hand_tcp"
+Y = {"target": [0.45, 0.3, 0.3], "table": [0.1]}
+Rows = NDArray[np.intp]
+
+
+class ToolHeight(Feature):
+    """The tool's height above the table plane ``z = y["table"]`` (order 0)."""
+
+    order = 0
+    dim = 1
+
+    def __init__(self, robot: ikkt.Robot, frame: str, *, table: str = "table") -> None:
+        self.frame = frame
+        self.use_frames(frame)
+        self.table = Target(table, 1, "table height")
+        self.name = "height"
+
+    def compute(self, ctx: Context, rows: Rows) -> tuple[np.ndarray, np.ndarray]:
+        p = ctx.frame_position(self.frame, rows)
+        jac = ctx.frame_linear_jacobian(self.frame, rows)
+        return (p[:, 2] - self.table.resolve(ctx)[0])[:, None], jac[:, 2:3, None, :]
+
+
+def solve_with(feature: Feature, y: dict[str, list[float]] = Y) -> ikkt.Solution:
+    pb = ikkt.MotionProblem(ROBOT, T=6, tau=0.1, order=2)
+    pb.add_cost(JointAcceleration(ROBOT), "all", param="acc")
+    pb.add_cost(feature, "all", param="f")
+    pb.add_eq(FramePosition(ROBOT, TOOL, target="target"), "final", name="reach")
+    return ikkt.optimize(pb, {"acc": 1.0, "f": 1.0}, y=y)
+
+
+def test_a_value_read_but_not_declared_is_named_as_undeclared_not_as_missing_from_y() -> None:
+    class Undeclared(ToolHeight):
+        def compute(self, ctx: Context, rows: Rows) -> tuple[np.ndarray, np.ndarray]:
+            v, j = super().compute(ctx, rows)
+            return v - ctx.env_value("lift"), j
+
+    with pytest.raises(MissingEnvironmentError, match="no feature of the problem declares it"):
+        solve_with(Undeclared(ROBOT, TOOL), {**Y, "lift": [0.1]})  # given in y, not declared
+
+
+def test_the_robot_parameter_may_have_another_name() -> None:
+    class Named(ToolHeight):
+        def __init__(self, rob: ikkt.Robot, frame: str) -> None:
+            super().__init__(rob, frame)
+
+    class Star(ToolHeight):
+        def __init__(self, *args: object, **kwargs: object) -> None:
+            super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+
+    for f in (Named(ROBOT, TOOL), Star(ROBOT, TOOL), Star(robot=ROBOT, frame=TOOL)):
+        assert f.robot is ROBOT
+        assert "rob" not in f.arguments and "robot" not in str(f.describe())
+        assert solve_with(f).converged
+    assert Star(ROBOT, TOOL, table="t").env_spec() == {"t": (1,)}
+
+
+def test_a_subclass_without_a_constructor_is_refused_by_name() -> None:
+    class NoInit(Feature):
+        name = "noinit"
+
+        def compute(self, ctx: Context, rows: Rows) -> tuple[np.ndarray, np.ndarray]:
+            raise AssertionError("not reached")
+
+    with pytest.raises(InvalidInputError, match="NoInit 'noinit' has no robot.*robot first"):
+        solve_with(NoInit())
+
+
+def test_custom_feature_env_must_be_a_mapping() -> None:
+    with pytest.raises(InvalidInputError, match="env must map each environment name"):
+        CustomFeature(ROBOT, lambda w, e: w[-1, :1], dim=1, env=["table"])  # type: ignore[arg-type]
+
+
+class OnlyValues(ToolHeight):
+    def compute(self, ctx: Context, rows: Rows) -> tuple[np.ndarray, np.ndarray]:
+        return super().compute(ctx, rows)[0]  # type: ignore[return-value]
+
+
+class ListValues(ToolHeight):
+    def compute(self, ctx: Context, rows: Rows) -> tuple[np.ndarray, np.ndarray]:
+        v, j = super().compute(ctx, rows)
+        return v.tolist(), j  # type: ignore[return-value]
+
+
+class ListJacobian(ToolHeight):
+    def compute(self, ctx: Context, rows: Rows) -> tuple[np.ndarray, np.ndarray]:
+        v, j = super().compute(ctx, rows)
+        return v, j.tolist()  # type: ignore[return-value]
+
+
+@pytest.mark.parametrize(
+    ("cls", "match"),
+    [
+        (OnlyValues, r"compute\(\) returned ndarray; it must return \(values, jacobian\)"),
+        (ListValues, "returned values as list; expected a numpy array of shape"),
+        (ListJacobian, "returned a Jacobian as list; expected a numpy array of shape"),
+    ],
+)
+def test_compute_returning_the_wrong_types_is_named(cls: type[Feature], match: str) -> None:
+    with pytest.raises(InvalidInputError, match=match):
+        solve_with(cls(ROBOT, TOOL))
+
+
+class FlatCurvature(ToolHeight):
+    def curvature(self, ctx: Context, rows: Rows, weights: np.ndarray) -> np.ndarray:
+        return np.zeros((rows.size, ctx.x.shape[1]))  # (nt, n), not (nt, W, W)
+
+
+class NanCurvature(ToolHeight):
+    def curvature(self, ctx: Context, rows: Rows, weights: np.ndarray) -> np.ndarray:
+        n = ctx.x.shape[1]
+        return np.full((rows.size, n, n), np.nan)
+
+
+@pytest.mark.parametrize(
+    ("cls", "match"),
+    [
+        (FlatCurvature, r"curvature\(\) returned \(6, 7\); expected None or an array of shape"),
+        (NanCurvature, r"curvature\(\) returned NaN or inf"),
+    ],
+)
+def test_a_curvature_of_the_wrong_shape_or_nan_is_named(cls: type[Feature], match: str) -> None:
+    with pytest.raises(InvalidInputError, match=match):  # the endgame reads the cost's
+        solve_with(cls(ROBOT, TOOL))
