@@ -4,6 +4,8 @@ ValueError from inside the library."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from numpy.typing import NDArray
@@ -139,3 +141,79 @@ class NanCurvature(ToolHeight):
 def test_a_curvature_of_the_wrong_shape_or_nan_is_named(cls: type[Feature], match: str) -> None:
     with pytest.raises(InvalidInputError, match=match):  # the endgame reads the cost's
         solve_with(cls(ROBOT, TOOL))
+
+
+# ikkt.check_jacobians checks a feature's other promises: what it declares, `linear`, curvature
+
+
+def checked(feature: Feature) -> ikkt.JacobianCheck:
+    """The check of ``feature`` in a problem whose other terms declare the tool frame and
+    ``y["table"]`` (so an undeclared read of either works here)."""
+    pb = ikkt.MotionProblem(ROBOT, T=5, tau=0.1, order=2)
+    pb.add_cost(JointAcceleration(ROBOT), "all", param="acc")
+    pb.add_cost(feature, "all", param="f", name="mine")
+    pb.add_eq(FramePosition(ROBOT, TOOL, target="target"), "final", name="reach")
+    pb.add_ineq(ToolHeight(ROBOT, TOOL), "all", name="above")
+    return ikkt.check_jacobians(pb, y=Y)
+
+
+class Undeclaring(Feature):
+    """Reads the tool frame and y["table"] without declaring either."""
+
+    def __init__(self, robot: ikkt.Robot, frame: str) -> None:
+        self.name = "undeclaring"
+
+    def compute(self, ctx: Context, rows: Rows) -> tuple[np.ndarray, np.ndarray]:
+        p = ctx.frame_position(TOOL, rows)
+        jac = ctx.frame_linear_jacobian(TOOL, rows)
+        return p[:, 2:3] - ctx.env_value("table"), jac[:, 2:3, None, :]
+
+
+class FalselyLinear(ToolHeight):
+    linear = True
+
+
+class WrongCurvature(ToolHeight):
+    def curvature(self, ctx: Context, rows: Rows, weights: np.ndarray) -> np.ndarray:
+        return weights[:, :1, None] * np.eye(ctx.x.shape[1])[None]
+
+
+class RightCurvature(ToolHeight):
+    def curvature(self, ctx: Context, rows: Rows, weights: np.ndarray) -> np.ndarray | None:
+        p = ctx.frame_position(self.frame, rows)
+        return ctx.point_hessian(self.frame, rows, p, weights[:, :1] * np.array([0.0, 0.0, 1.0]))
+
+
+@pytest.mark.parametrize(
+    ("cls", "notes"),
+    [
+        (
+            Undeclaring,
+            [
+                r"reads frame\(s\) \['panda_hand_tcp'\] that it does not declare",
+                r"reads environment value\(s\) \['table'\] that it does not declare",
+            ],
+        ),
+        (FalselyLinear, [r"declares linear = True but its Jacobian changes with x"]),
+        (WrongCurvature, [r"curvature\(\) disagrees with finite differences of its Jacobian"]),
+    ],
+)
+def test_a_broken_promise_fails_the_check_with_the_jacobian_right(
+    cls: type[Feature], notes: list[str]
+) -> None:
+    check = checked(cls(ROBOT, TOOL))
+    mine = check.term("mine")
+    assert mine.max_rel_error < 1e-6  # the Jacobian itself is right
+    assert not check.passed and check.failed == ["mine"] and not mine.passed
+    assert len(mine.problems) == len(notes)
+    for note, pattern in zip(mine.problems, notes, strict=True):
+        assert re.search(pattern, note), note
+        assert f"mine: {note}" in check.summary()
+    terms = check.to_dict()["terms"]
+    assert isinstance(terms, list) and tuple(terms[1]["problems"]) == mine.problems
+
+
+def test_a_right_curvature_and_a_declared_feature_pass() -> None:
+    check = checked(RightCurvature(ROBOT, TOOL))
+    assert check.passed, check.summary()
+    assert check.term("mine").problems == ()

@@ -13,18 +13,22 @@ included) are compared row by row with central differences of the term's values
 ``2·(k + 1)·n`` values-only evaluations check the whole trajectory whatever ``T``. A feature
 that reads rows outside its window shows up as a Jacobian error. Features have no derivatives
 with respect to the environment values ``y`` (ikkt never uses them), so none are checked.
+Each term's feature is also checked for what it promises beyond its Jacobian
+(:mod:`ikkt._feature_contract`: its declared frames and environment values, ``linear``, its
+``curvature()``), which costs a few evaluations of that feature alone.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._feature_contract import contract_problems
 from .checks import as_float_array
 from .errors import InvalidInputError
 from .features._differences import STEP, TOL, compare_rows
@@ -82,8 +86,13 @@ class TermJacobianCheck:
         non_smooth_rows: rows on a kink here (one-sided differences disagree): not judged.
         value_error: relative difference of ``Feature.values`` and ``compute``'s values
             (the line search uses the first, the Jacobian goes with the second).
-        passed: ``max_rel_error ≤ tol`` and ``value_error ≤`` :data:`VALUE_TOL`.
+        passed: ``max_rel_error ≤ tol``, ``value_error ≤`` :data:`VALUE_TOL` and no
+            ``problems``.
         worst: the entry of ``max_rel_error`` (``None`` when no row was judged).
+        problems: what else is wrong with the feature, a sentence each
+            (:mod:`ikkt._feature_contract`): a frame or environment value read but not
+            declared, ``linear = True`` with a Jacobian that changes with ``x``, a
+            ``curvature()`` that disagrees with differences of the Jacobian.
     """
 
     term: str
@@ -96,6 +105,7 @@ class TermJacobianCheck:
     value_error: float
     passed: bool
     worst: WorstEntry | None
+    problems: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -173,7 +183,7 @@ class JacobianCheck:
 
 
 def _notes(t: TermJacobianCheck, tol: float) -> list[str]:
-    notes = []
+    notes = list(t.problems)
     if t.max_rel_error > tol and t.worst is not None:
         notes.append(
             f"Jacobian off by {t.max_rel_error:.3g} (relative to the row) at "
@@ -244,6 +254,10 @@ def check_jacobians(
     analytic, values = _analytic(pb, xe, env)
     center, fd, count = _differences(pb, xe, env, step)
     out = [_term_check(pb, i, analytic[i], fd[i], values[i], center[i], tol) for i in chosen]
+    for j, i in enumerate(chosen):  # the feature's other promises (declarations, linear, ...)
+        problems = tuple(contract_problems(pb, i, xe, env, step, tol))
+        if problems:
+            out[j] = replace(out[j], problems=problems, passed=False)
     return JacobianCheck(out, tol, step, count + 2, time.perf_counter() - start)
 
 

@@ -264,7 +264,7 @@ class Feature(ABC):
                 arguments.pop("self", None)
                 _drop_robot(sig, arguments, name if not star else None, bool(args))
                 self.__dict__["_arguments"] = arguments
-                self.robot = robot
+                self.robot = robot  # type: ignore[assignment]  # checked above
                 init(self, *args, **kw)
                 check_feature(self)
                 return
