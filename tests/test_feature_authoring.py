@@ -5,12 +5,14 @@ ValueError from inside the library."""
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
 from numpy.typing import NDArray
 
 import ikkt
+from ikkt.demos import Demonstration
 from ikkt.errors import InvalidInputError, MissingEnvironmentError
 from ikkt.features import Context, CustomFeature, Feature, FramePosition, JointAcceleration
 from ikkt.features.base import Target
@@ -217,3 +219,47 @@ def test_a_right_curvature_and_a_declared_feature_pass() -> None:
     check = checked(RightCurvature(ROBOT, TOOL))
     assert check.passed, check.summary()
     assert check.term("mine").problems == ()
+
+
+# learned models and cross-validation with the researcher's own features and learners
+
+
+def _learned_on_own_features(tmp_path: Path) -> tuple[ikkt.MotionProblem, list[Demonstration]]:
+    pb = ikkt.MotionProblem(ROBOT, T=6, tau=0.1, order=2)
+    pb.add_cost(JointAcceleration(ROBOT), "all", param="acc")
+    pb.add_cost(ToolHeight(ROBOT, TOOL), "all", param="height")
+    pb.add_eq(FramePosition(ROBOT, TOOL, target="target"), "final", name="reach")
+    demos = []
+    for i, z in enumerate((0.3, 0.35, 0.4)):
+        y = {"target": [0.45, 0.2, z], "table": [0.1]}
+        sol = ikkt.optimize(pb, {"acc": 1.0, "height": 3.0}, y=y)
+        demos.append(Demonstration.from_solution(pb, sol, y, name=f"d{i}"))
+    return pb, demos
+
+
+def test_a_model_without_its_task_names_the_features_a_task_file_cannot_hold(
+    tmp_path: Path,
+) -> None:
+    pb, demos = _learned_on_own_features(tmp_path)
+    ikkt.learn(pb, demos).model("mine").save(tmp_path / "mine.json")
+    model = ikkt.LearnedModel.load(tmp_path / "mine.json")
+    with pytest.raises(InvalidInputError, match=r"task file cannot name: ToolHeight \(") as exc:
+        model.build_problem()
+    assert "optimize(problem, LearnedModel.load(MODEL).theta_for(problem), y)" in (
+        exc.value.cli_message()
+    )
+    assert model.theta_for(pb) == pytest.approx({"acc": 0.25, "height": 0.75}, rel=1e-6)
+
+
+@pytest.mark.skipif(not ikkt.parallel.can_fork(), reason="fork-based workers: Linux only")
+def test_a_learner_s_state_stays_in_the_worker_as_the_docs_say(tmp_path: Path) -> None:
+    pb, demos = _learned_on_own_features(tmp_path)
+    calls: list[int] = []
+
+    def counting(problem: ikkt.MotionProblem, train: list[Demonstration]) -> dict[str, float]:
+        calls.append(len(train))  # a closure over the caller's list
+        return {"acc": 0.25, "height": 0.75}
+
+    for n, seen in ((1, [2, 2, 2]), (2, [2, 2, 2])):  # workers: the caller's list unchanged
+        report = ikkt.cross_validate(pb, demos, frame=TOOL, learners={"c": counting}, workers=n)
+        assert report.failed == {} and calls == seen

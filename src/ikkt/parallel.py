@@ -14,7 +14,8 @@ setting of :func:`workers` (1, one process, unless a ``with`` block says otherwi
         report = ikkt.evaluate_generalisation(...)    # re-plans in 4 processes
 
 Worker processes are forked (Linux): the function and its items are inherited, not pickled,
-so closures and lambdas work; results are pickled back (:class:`ikkt.Solution` is plain data).
+so closures and lambdas work, but what they change in their own state (a counter, a cache)
+stays in the worker; results are pickled back (:class:`ikkt.Solution` is plain data).
 Where ``fork`` is not safe (macOS, Windows) the loop runs in this process. An exception in a
 worker is raised here (re-created with its type when it pickles, else as a ``RuntimeError``
 naming it) and the workers are stopped, as they are on Ctrl-C (which only the caller

@@ -192,10 +192,10 @@ def cross_validate(
     fold's cause is in ``failed`` and the rows' ``status``.
 
     The folds run in ``workers`` processes (default :func:`ikkt.parallel.current`;
-    :func:`ikkt.parallel.ordered_map`), each fold's plans in its own process. The report is the same
-    for every count but its ``seconds``, and so are the warnings: a worker's log lines are
-    said here fold by fold (:mod:`._worker`); it draws no progress (one bar over the folds
-    here). With a ``cache``, the plans the workers made are added to it.
+    :func:`ikkt.parallel.ordered_map`; forked copies of the functions: what they keep stays in
+    the worker). The report is the same for every count but its ``seconds`` (for functions of
+    their arguments), and so are the warnings: a worker's log lines are said here fold by fold
+    (:mod:`._worker`); it draws no progress. With a ``cache``, the workers' plans are added.
 
     Returns:
         A :class:`HeldoutReport` whose rows carry ``"fold"`` (the index of the left-out

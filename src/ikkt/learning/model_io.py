@@ -89,10 +89,34 @@ class LearnedModel:
 
         if self.task is None:
             raise InvalidInputError(
-                "this model holds no task (written by an older ikkt, or learned on a problem "
-                "a task file cannot express): build the problem in code and use theta_for()"
+                f"this model holds no task ({self._why_no_task()})",
+                hint="build the problem in code and use theta_for()",
+                cli_hint="plan from Python: build the problem in code, then "
+                "optimize(problem, LearnedModel.load(MODEL).theta_for(problem), y)",
             )
         return Task(self.task, base_dir=self.task_dir)
+
+    def _why_no_task(self) -> str:
+        """Why :attr:`task` is ``None``: the features of :attr:`problem` that a task file
+        cannot name (a ``CustomFeature``, a ``Feature`` subclass of the user's own), else an
+        older file."""
+        from ..task._features import feature_classes
+
+        known = set(feature_classes()) - {"CustomFeature"}
+        terms = self.problem.get("terms") if isinstance(self.problem, dict) else None
+        kinds = [
+            t["feature"].get("type")
+            for t in (terms if isinstance(terms, list) else [])
+            if isinstance(t, dict) and isinstance(t.get("feature"), dict)
+        ]
+        foreign = sorted({str(k) for k in kinds if k not in known})
+        if not foreign:
+            return "written by an older ikkt, or learned on a problem a task file cannot express"
+        return (
+            f"its problem has feature(s) a task file cannot name: {', '.join(foreign)} "
+            "(a CustomFeature or a Feature subclass of your own is Python code; task files name "
+            "the features of ikkt.features)"
+        )
 
     def build_problem(self) -> MotionProblem:
         """The problem the model was learned on, rebuilt from its task (:meth:`get_task`)."""
