@@ -283,6 +283,12 @@ def cramer_rao(
     ``F = Σ_d S_dᵀΣ⁻¹S_d`` with ``S_d = ∂x*_d/∂θ`` from the KKT conditions at each
     demonstration (one banded factorisation each), restricted to the tangent space of the
     simplex over ``parameters``; the bound is ``diag(B(BᵀFB)⁻¹Bᵀ)``. It scales with σ.
+    A parameter in a direction the demonstrations carry no information on has an infinite
+    bound (``inf`` in ``std``, ``covariance`` and ``rms``): two parameters weighting one
+    feature (only their sum is determined), or a parameter whose feature the constraints fix
+    (box sliding's ``pos C``) left in ``parameters``, which leaves every normalised θ
+    undetermined; leave such parameters out of ``parameters``
+    (:attr:`ikkt.LearnResult.unidentifiable` names them).
 
     Args:
         problem: the problem, or one per demonstration (as in :func:`learn_robust`).

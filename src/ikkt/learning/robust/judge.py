@@ -33,8 +33,24 @@ FROM_FORWARD = (
 )
 
 
+#: an eigenvalue of the tangent Fisher matrix at most this share of its largest is a direction
+#: of θ the demonstrations carry no information on (:func:`tangent_covariance`)
+NO_INFORMATION = 1e-13
+#: a parameter whose component in such a direction is at least this share of the direction's
+#: largest is not determined by the data: its variance is unbounded
+NO_INFORMATION_COMPONENT = 1e-6
+
+
 def tangent_covariance(F: Array, fit: NDArray[np.bool_]) -> Array:
-    """``B (BᵀFB)⁻¹ Bᵀ`` over the fitted parameters, ``B`` a basis of ``{Σδθ = 0}``."""
+    """``B (BᵀFB)⁻¹ Bᵀ`` over the fitted parameters, ``B`` a basis of ``{Σδθ = 0}``.
+
+    A direction of the tangent space without information (an eigenvalue of ``BᵀFB`` at most
+    :data:`NO_INFORMATION` of the largest: two parameters weighting one feature, or a
+    parameter whose feature the constraints fix, kept in the normalisation) has no finite
+    bound: the rows and columns of every parameter with a component in it are ``inf`` (a
+    pseudo-inverse gave them finite variances, as if only the other directions existed: a
+    bound of 1e-7 for two parameters of which only the sum is determined). The other entries
+    are the inverse on the informative directions."""
     p = F.shape[0]
     idx = np.flatnonzero(fit)
     cov = np.zeros((p, p))
@@ -42,8 +58,15 @@ def tangent_covariance(F: Array, fit: NDArray[np.bool_]) -> Array:
         return cov
     B = sla.null_space(np.ones((1, idx.size)))
     Ft = B.T @ F[np.ix_(idx, idx)] @ B
-    inv = np.linalg.pinv(0.5 * (Ft + Ft.T), rcond=1e-13, hermitian=True)
-    cov[np.ix_(idx, idx)] = B @ inv @ B.T
+    w, V = np.linalg.eigh(0.5 * (Ft + Ft.T))
+    keep = w > NO_INFORMATION * max(float(w[-1]), 0.0)
+    block = B @ ((V[:, keep] / w[keep]) @ V[:, keep].T) @ B.T
+    null = np.abs(B @ V[:, ~keep])  # (q, k): the uninformative directions in θ
+    if null.size:
+        undetermined = np.any(null >= NO_INFORMATION_COMPONENT * null.max(axis=0), axis=1)
+        block[undetermined, :] = np.inf
+        block[:, undetermined] = np.inf
+    cov[np.ix_(idx, idx)] = block
     return cov
 
 

@@ -98,8 +98,11 @@ class RobustResult:
         theta_vector: ``(p,)`` the same.
         std: per parameter, the standard deviation of θ̂ from the inverse Fisher information on
             the simplex's tangent space (the Cramér–Rao bound at θ̂; NaN for parameters not
-            fitted).
-        covariance: ``(p, p)`` that covariance (0 rows/columns for parameters not fitted).
+            fitted; ``inf`` for a fitted parameter in a direction of θ the data carry no
+            information on, e.g. two parameters weighting one feature, of which only the sum
+            is determined).
+        covariance: ``(p, p)`` that covariance (0 rows/columns for parameters not fitted,
+            ``inf`` rows/columns for those with an infinite ``std``).
         crb_rms: ``sqrt(mean_j var_j)`` over the fitted parameters.
         fisher: ``(p, p)`` ``Σ_d D_dᵀΣ⁻¹D_d``.
         noise: the noise model of the weights and of ``std`` (given, or estimated: from
@@ -247,6 +250,21 @@ class RobustResult:
             },
         )
 
+    def _tag(self, p: str) -> str:
+        """What :meth:`summary` says after parameter ``p``'s value ("" if nothing)."""
+        if p in self.unidentifiable:
+            return f"  (NOT identifiable: {self.unidentifiable[p]})"
+        if np.isinf(self.std[p]):
+            return (
+                "  (NOT identifiable: the data determine it only together with other "
+                "parameters, e.g. two weighting one feature; std ∞)"
+            )
+        if p in self.unsupported and self.sigma_too_large:
+            return "  (not supported with the given σ, which is too large: see the verdict)"
+        if p in self.unsupported:
+            return "  (not supported by the data)"
+        return ""
+
     def _fit_record(self) -> dict[str, Any]:
         """The fit's noise level, misfit and verdict, JSON-ready (the model's provenance)."""
         return to_jsonable(
@@ -329,16 +347,9 @@ class RobustResult:
             f"{self.residual_correlation:.2f}): {self.verdict}",
         ]
         for p in self.parameters:
-            tag = ""
-            if p in self.unidentifiable:
-                tag = f"  (NOT identifiable: {self.unidentifiable[p]})"
-            elif p in self.unsupported and self.sigma_too_large:
-                tag = "  (not supported with the given σ, which is too large: see the verdict)"
-            elif p in self.unsupported:
-                tag = "  (not supported by the data)"
             std = self.std[p]
             pm = f" ± {std:.2g}" if np.isfinite(std) else ""
-            lines.append(f"  {p:>20s} = {self.theta[p]:.6g}{pm}{tag}")
+            lines.append(f"  {p:>20s} = {self.theta[p]:.6g}{pm}{self._tag(p)}")
         lines.append(f"  Cramér–Rao RMS of θ (Σθ = 1): {self.crb_rms:.3g}")
         if self.unsupported:
             lines.append("  unsupported (θ ≈ 0 within noise): " + ", ".join(self.unsupported))
@@ -374,8 +385,9 @@ class CramerRao:
     Attributes:
         parameters: the parameters the bound is for (θ normalised to sum 1 over them).
         std: per parameter, ``√CRB`` (the smallest standard deviation of an unbiased
-            estimator) at the given noise level.
-        rms: ``sqrt(mean_j CRB_j)``.
+            estimator) at the given noise level; ``inf`` for a parameter in a direction of θ
+            the demonstrations carry no information on (:func:`ikkt.cramer_rao`).
+        rms: ``sqrt(mean_j CRB_j)`` (``inf`` when a ``std`` is).
         fisher: ``(q, q)`` Fisher information over ``parameters``.
         covariance: ``(q, q)`` its inverse on the simplex's tangent space.
     """
