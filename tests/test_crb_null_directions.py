@@ -1,4 +1,4 @@
-"""A direction of θ the demonstrations carry no information on has no finite Cramér–Rao bound.
+"""The Cramér–Rao bound: no finite bound without information, and proportional to σ.
 
 Two parameters weighting one feature: only their sum moves an optimal motion, so their
 difference is not determined at all. A pseudo-inverse of the tangent Fisher matrix dropped
@@ -65,3 +65,17 @@ def test_robust_learning_does_not_report_an_undetermined_parameter_as_learned(de
     line_a = next(ln for ln in text.splitlines() if ln.strip().startswith("a ="))
     assert "±" not in line_a and "NOT identifiable" in line_a
     assert res.theta["a"] + res.theta["b"] == pytest.approx(2 / 502, rel=1e-2)
+
+
+def test_the_bound_is_proportional_to_sigma() -> None:
+    """The benchmark evaluates the bound at σ = 1 and scales it: the noise level must not pick
+    the inequality rows (10σ of candidates at σ = 1 rad made table-press's bound 1.9 % larger
+    than at σ = 1e-4, where it equals finite differences of the forward solver)."""
+    from ikkt.bench import learn as bench_learn
+    from ikkt.bench.robust import EXACT
+
+    pb = bench_learn.bench_problem(20)
+    demos, _ = bench_learn.generate(pb, bench_learn.environments(8, seed=1), options=EXACT)
+    one = ikkt.cramer_rao(pb, demos, bench_learn.THETA_STAR, 1.0)
+    small = ikkt.cramer_rao(pb, demos, bench_learn.THETA_STAR, 1e-4)
+    assert small.rms / 1e-4 == pytest.approx(one.rms, rel=1e-9)

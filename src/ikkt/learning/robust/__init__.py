@@ -282,7 +282,8 @@ def cramer_rao(
 
     ``F = Σ_d S_dᵀΣ⁻¹S_d`` with ``S_d = ∂x*_d/∂θ`` from the KKT conditions at each
     demonstration (one banded factorisation each), restricted to the tangent space of the
-    simplex over ``parameters``; the bound is ``diag(B(BᵀFB)⁻¹Bᵀ)``. It scales with σ.
+    simplex over ``parameters``; the bound is ``diag(B(BᵀFB)⁻¹Bᵀ)``. It is proportional to
+    σ (the noise level does not choose the inequality rows: the demonstrations are exact).
     A parameter in a direction the demonstrations carry no information on has an infinite
     bound (``inf`` in ``std``, ``covariance`` and ``rms``): two parameters weighting one
     feature (only their sum is determined), or a parameter whose feature the constraints fix
@@ -316,7 +317,9 @@ def cramer_rao(
     noise = noise_model(problem, demo_list, RobustOptions(sigma=sigma))
     recorded = [recorded_samples(d) for d in demo_list]  # the information is at the samples
     data = demo_data(pbs, demo_list, noise, recorded)
-    settings = StepSettings()
+    # exact demonstrations: the noise level must not choose the inequality rows (10σ of
+    # candidates at σ = 1 rad made table-press's bound 1.9 % larger than at 1e-4)
+    settings = StepSettings(candidate_sigmas=0.0)
     F = np.zeros((len(names), len(names)))
     for d in data:
         lin = linearise(d.problem, d, d.x, None, settings)
