@@ -313,22 +313,19 @@ def spike_note(
     """An unexplained fit names the spikes of demonstrations compared on their grid (built in
     Python, or edited after the import: recorded samples are left out by
     :func:`drop_glitches` instead) — a time step more than :data:`GLITCH_SIGMAS` noise
-    standard deviations from the fitted motion whose neighbours are within it. The fitted
-    motion is in the robot's joint order: each demonstration is compared in it too
-    (:meth:`~ikkt.Demonstration.check`, as the fit read it; its own ``joint_names`` may be
-    in another order)."""
+    standard deviations from the fitted motion whose neighbours are within it. The
+    demonstrations are in the robot's joint order, as the fitted motions are
+    (:func:`ikkt.learn_robust` puts them in it first, :func:`~.fit.robot_ordered`); the joint
+    is named from the robot."""
     if result.explained:
         return result
     sigma = np.maximum(np.asarray(result.noise_reference.sigma, dtype=np.float64), 1e-300)
     found = []
     pbs = per_demo_problems(problems, len(demos))
     for fit, d, pb in zip(result.demos, demos, pbs, strict=True):
-        if fit.recorded:
+        if fit.recorded or fit.x.shape != d.x.shape:
             continue
-        x = d.check(pb)[0]  # the robot's joint order
-        if fit.x.shape != x.shape:
-            continue
-        z = np.abs(fit.x - x) / sigma
+        z = np.abs(fit.x - d.x) / sigma
         off = isolated(np.max(z, axis=1) > GLITCH_SIGMAS)
         for t in np.flatnonzero(off)[:3]:
             j = int(np.argmax(z[t]))
