@@ -266,18 +266,26 @@ def check_path(path: str | Path) -> Path:
     return Path(text)
 
 
+def names_a_folder(path: str | os.PathLike[str]) -> str | None:
+    """Why ``path``, given as a file to write, names a folder by its spelling (it ends in a
+    separator: ``models/``, whose last name would have become a file), in words; else
+    ``None``."""
+    text = os.fsdecode(os.fspath(path))
+    if text.endswith(tuple(s for s in (os.sep, os.altsep) if s)):
+        return (
+            f"a path that ends in {text[-1]!r} names a folder; give the file's name in it "
+            f"({text}NAME)"
+        )
+    return None
+
+
 def check_output_path(path: str | Path) -> Path:
     """:func:`check_path` for a file to write: also :class:`IkktError` for a path that ends in
-    a separator (``models/``: a folder; its last name would have become a file) or names an
-    existing folder."""
+    a separator (:func:`names_a_folder`) or names an existing folder."""
     dest = check_path(path)
-    text = os.fsdecode(os.fspath(path))
-    seps = tuple(s for s in (os.sep, os.altsep) if s)
-    if text.endswith(seps):
-        raise IkktError(
-            f"cannot write {text}: a path that ends in {text[-1]!r} names a folder; give the "
-            f"file's name in it ({text}NAME)"
-        )
+    why = names_a_folder(path)
+    if why is not None:
+        raise IkktError(f"cannot write {os.fsdecode(os.fspath(path))}: {why}")
     with contextlib.suppress(OSError):  # e.g. a name too long: the write says so
         if dest.is_dir():
             raise IkktError(f"cannot write {dest}: {dest} is a folder")

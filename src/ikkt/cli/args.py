@@ -25,6 +25,8 @@ import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
+from ikkt.files import names_a_folder
+
 #: exit status of every user error (bad flag, value, path, missing extra)
 USAGE_ERROR = 2
 
@@ -178,11 +180,6 @@ def _output(text: str, folder: bool) -> str:
         raise argparse.ArgumentTypeError("the path is empty; give a file name")
     if "\0" in text:
         raise argparse.ArgumentTypeError("the path contains a NUL byte")
-    if not folder and text.endswith(tuple(s for s in (os.sep, os.altsep) if s)):
-        raise argparse.ArgumentTypeError(
-            f"cannot write {text}: a path that ends in {text[-1]!r} names a folder; give the "
-            f"file's name in it ({text}NAME)"
-        )
     problem = unwritable(text, folder)
     if problem is not None:
         raise argparse.ArgumentTypeError(f"cannot write {text}: {problem}")
@@ -194,6 +191,9 @@ def unwritable(path: str | os.PathLike[str], folder: bool = False) -> str | None
     words (``"/proc is not writable"``, ``"wipe.toml is a file, not a folder"``); ``None``
     when it can. Nothing is left behind: missing folders are not created."""
     p = Path(path)
+    spelled = None if folder else names_a_folder(path)  # "out/": spelled as a folder
+    if spelled is not None:
+        return spelled
     try:
         if folder and p.exists() and not p.is_dir():
             return f"{p} is a file, not a folder"

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
@@ -26,7 +25,7 @@ from ikkt import (
     refine_theta,
 )
 from ikkt.errors import InvalidInputError, LearningError
-from ikkt.files import refuse_overwriting_inputs
+from ikkt.files import names_a_folder, refuse_overwriting_inputs
 from ikkt.learning import RefineResult, violations_warned_once
 from ikkt.learning.learner import learn_quietly
 from ikkt.learning.multi import learn_multi, learn_multi_quietly
@@ -468,7 +467,7 @@ def _plan_files(output: str) -> tuple[Path, Path]:
 
 def _plan_output(text: str) -> str:
     """``ikkt plan -o``: both of its files can be written."""
-    if not text.strip() or "\0" in text or text.endswith(("/", os.sep)):
+    if not text.strip() or "\0" in text or names_a_folder(text) is not None:
         return output_path(text)  # its error
     for f in _plan_files(text):
         output_path(str(f))
