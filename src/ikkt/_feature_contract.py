@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from .features._differences import compare_rows
+from .features._differences import compare_rows, strided_differences
 from .features.base import Context, Feature, checked_curvature
 from .layout import evaluation_context
 
@@ -145,25 +145,7 @@ def _wrong_curvature(
         _, jac = f.compute(evaluation_context(pb, lay, x, env), rows)
         return np.einsum("td,tdw->tw", w, np.asarray(jac).reshape(rows.size, f.dim, -1))
 
-    g0 = gradient(xe)
-    fd = np.zeros((3, rows.size, (o + 1) * n, (o + 1) * n))  # central, forward, backward
-    every = np.arange(xe.shape[0])
-    h = step * np.maximum(1.0, np.abs(xe))
-    idx = np.arange(rows.size)
-    for color in range(o + 1):
-        sel = every[every % (o + 1) == color]  # o + 1 apart: one per window
-        at = o - (rows - color) % (o + 1)  # where the perturbed row sits in each window
-        for q in range(n):
-            xp, xm = xe.copy(), xe.copy()
-            xp[sel, q] += h[sel, q]
-            xm[sel, q] -= h[sel, q]
-            m = rows - (o - at)
-            hp, hm = (xp[m, q] - xe[m, q])[:, None], (xe[m, q] - xm[m, q])[:, None]
-            gp, gm = gradient(xp), gradient(xm)
-            col = at * n + q
-            fd[0, idx, :, col] = (gp - gm) / (hp + hm)
-            fd[1, idx, :, col] = (gp - g0) / hp
-            fd[2, idx, :, col] = (g0 - gm) / hm
+    fd = strided_differences(lambda x: [gradient(x)], xe, [rows], o + 1, step, [gradient(xe)])[0]
     width = (o + 1) * n
     flat = [a.reshape(rows.size * width, width) for a in (hess, fd[0], fd[1], fd[2])]
     err = compare_rows(*flat)

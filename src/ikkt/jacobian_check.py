@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from ._feature_contract import contract_problems
 from .checks import as_float_array
 from .errors import InvalidInputError
-from .features._differences import STEP, TOL, compare_rows
+from .features._differences import STEP, TOL, compare_rows, strided_differences
 from .features.base import Feature
 
 if TYPE_CHECKING:
@@ -360,33 +360,14 @@ def _differences(
 ) -> tuple[list[Array], list[Array], int]:
     """Per term, the values (values-only path) and ``(3, nt, dim, k + 1, n)`` central,
     forward and backward differences; and the number of evaluations."""
-    k, n = pb.order, pb.n
-    stride = k + 1
-    rows = pb.layout().rows
-    center = [te.value for te in _evaluate(pb, xe, env, False).terms]
-    out = [np.zeros((3, r.size, stride, n, c.shape[1])) for r, c in zip(rows, center, strict=True)]
-    every = np.arange(xe.shape[0])
-    h = step * np.maximum(1.0, np.abs(xe))
-    count = 0
-    for color in range(stride):
-        sel = every[every % stride == color]  # rows k + 1 apart: never in one window
-        for q in range(n):
-            xp, xm = xe.copy(), xe.copy()
-            xp[sel, q] += h[sel, q]
-            xm[sel, q] -= h[sel, q]
-            hp, hm = xp[:, q] - xe[:, q], xe[:, q] - xm[:, q]
-            plus = [te.value for te in _evaluate(pb, xp, env, False).terms]
-            minus = [te.value for te in _evaluate(pb, xm, env, False).terms]
-            count += 2
-            for i, r in enumerate(rows):
-                back = (r - color) % stride  # the perturbed row is r − back
-                m, at, idx = r - back, k - back, np.arange(r.size)
-                vp, v0, vm = plus[i], center[i], minus[i]
-                out[i][0, idx, at, q] = (vp - vm) / (hp[m] + hm[m])[:, None]
-                out[i][1, idx, at, q] = (vp - v0) / hp[m][:, None]
-                out[i][2, idx, at, q] = (v0 - vm) / hm[m][:, None]
-    fd = [o.transpose(0, 1, 4, 2, 3) for o in out]  # (3, nt, dim, k + 1, n)
-    return center, fd, count
+
+    def values(x: Array) -> list[Array]:
+        return [te.value for te in _evaluate(pb, x, env, False).terms]
+
+    center = values(xe)
+    stride = pb.order + 1
+    fd = strided_differences(values, xe, pb.layout().rows, stride, step, center)
+    return center, fd, 2 * stride * pb.n
 
 
 def _term_check(

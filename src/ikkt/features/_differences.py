@@ -11,7 +11,7 @@ reference, so the row is reported as non-smooth instead of being judged.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,3 +93,51 @@ def window_differences(
         out[1, :, c] = (plus - center) / hp
         out[2, :, c] = (center - minus) / hm
     return out[0], out[1], out[2]
+
+
+def strided_differences(
+    fn: Callable[[Array], Sequence[Array]],
+    xe: Array,
+    rows: Sequence[NDArray[np.intp]],
+    stride: int,
+    step: float,
+    center: Sequence[Array],
+) -> list[Array]:
+    """Central, forward and backward differences of ``fn`` by every entry of the trajectory
+    ``xe`` (``(K, n)``, the prefix included), for outputs that read a window of ``stride``
+    configurations: configurations ``stride`` apart are perturbed together (never two in one
+    window), so ``2·stride·n`` evaluations of ``fn`` give them all.
+
+    Args:
+        fn: ``x → `` per row set its ``(len(rows[i]), d_i)`` outputs at ``x``.
+        xe: the configurations.
+        rows: per row set the rows of ``xe`` its outputs are at (each reads that row and the
+            ``stride − 1`` before it).
+        stride: the window's length.
+        step: the step, relative to ``max(1, |entry|)``.
+        center: ``fn(xe)``.
+
+    Returns:
+        per row set ``(3, nt, d, stride, n)``: central, forward and backward differences by
+        the window's configurations (oldest first) and joints.
+    """
+    k, n = stride - 1, xe.shape[1]
+    out = [np.zeros((3, r.size, stride, n, c.shape[1])) for r, c in zip(rows, center, strict=True)]
+    every = np.arange(xe.shape[0])
+    h = step * np.maximum(1.0, np.abs(xe))
+    for color in range(stride):
+        sel = every[every % stride == color]  # rows `stride` apart: never in one window
+        for q in range(n):
+            xp, xm = xe.copy(), xe.copy()
+            xp[sel, q] += h[sel, q]
+            xm[sel, q] -= h[sel, q]
+            hp, hm = xp[:, q] - xe[:, q], xe[:, q] - xm[:, q]
+            plus, minus = fn(xp), fn(xm)
+            for i, r in enumerate(rows):
+                back = (r - color) % stride  # the perturbed row is r − back
+                m, at, idx = r - back, k - back, np.arange(r.size)
+                vp, v0, vm = plus[i], center[i], minus[i]
+                out[i][0, idx, at, q] = (vp - vm) / (hp[m] + hm[m])[:, None]
+                out[i][1, idx, at, q] = (vp - v0) / hp[m][:, None]
+                out[i][2, idx, at, q] = (v0 - vm) / hm[m][:, None]
+    return [o.transpose(0, 1, 4, 2, 3) for o in out]
