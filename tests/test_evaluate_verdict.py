@@ -5,8 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import pytest
-
 from ikkt.cli.evaluate_command import _verdict, evaluate_learners
 from ikkt.learning import heldout
 from ikkt.learning.heldout_stats import aggregate_rows, format_aggregate
@@ -56,7 +54,7 @@ def test_evaluates_plain_learner_reports_violations_as_ikkt_learn(tmp_path: Path
     (tmp_path / "t.toml").write_text(TASK)
     seen = []
     monkeypatch.setattr(heldout, "learn_quietly", lambda pb, d, opts: seen.append(opts))
-    evaluate_learners(load_task(tmp_path / "t.toml"), "fit")["plain"](None, [])  # type: ignore[arg-type]
+    evaluate_learners(load_task(tmp_path / "t.toml").learn_options())["plain"](None, [])  # type: ignore[arg-type]
     assert seen[0].constraint_violations == "report"
 
 
@@ -97,32 +95,21 @@ def test_a_baseline_at_zero_distance_is_no_division_by_zero() -> None:
 
 
 def test_evaluates_the_robust_learner_with_ikkt_learns_options(tmp_path: Path, monkeypatch):
-    """The robust learner of ``ikkt evaluate`` gets the options ``ikkt learn``'s robust fit
-    gets from the same task: its [learn] table's ``exclude`` included (it was built as
-    ``RobustOptions(timing=timing)``, holding no parameter at 0)."""
-    import ikkt
+    """The "robust" learner of ``ikkt evaluate`` is ``ikkt learn``'s learner itself
+    (``learn_theta``) with the options it is given, the task's [learn] table's ``exclude``
+    included (it was ``robust_learner(RobustOptions(timing=timing))``, holding no parameter at
+    0, then ``learn_robust`` alone, without ``ikkt learn``'s fallback to plain inverse KKT)."""
     from ikkt.cli import model_commands
-    from ikkt.errors import LearningError
-    from ikkt.learning import robust
 
     (tmp_path / "t.toml").write_text(TASK + '[learn]\nexclude = ["reach"]\n')
     task = load_task(tmp_path / "t.toml")
-    seen: dict[str, Any] = {}
-
-    def record(key: str) -> Any:
-        def learn(pb: Any, demos: Any, opts: Any) -> Any:
-            seen[key] = opts
-            raise LearningError("recorded")  # ikkt learn falls back to plain inverse KKT
-
-        return learn
-
-    monkeypatch.setattr(robust, "learn_robust", record("evaluate"))
-    monkeypatch.setattr(ikkt, "learn_robust", record("learn"))
-    monkeypatch.setattr(model_commands, "learn_quietly", lambda pb, d, opts: None)
+    seen: list[Any] = []
+    monkeypatch.setattr(model_commands, "learn_theta", lambda *args: seen.append(args))
     pb = task.problem()
-    with pytest.raises(LearningError):
-        evaluate_learners(task, "onset")["robust"](pb, [])
-    # what ikkt learn passes: the task's [learn] table, no override from the command line
-    model_commands.learn_theta(pb, [None], task.learn_options(), "robust", None, "onset")  # type: ignore[list-item]
-    assert seen["evaluate"].exclude == ("reach",) and seen["evaluate"].timing == "onset"
-    assert seen["evaluate"] == seen["learn"]
+    learners = evaluate_learners(task.learn_options(), "robust", 2e-4, "onset")
+    assert set(learners) == {"robust", "plain"}
+    learners["robust"](pb, [])
+    ((problem, demos, options, *rest),) = seen
+    assert problem is pb and demos == [] and rest == ["robust", 2e-4, "onset"]
+    assert options == task.learn_options() and options.exclude == ("reach",)
+    assert set(evaluate_learners(task.learn_options(), "plain")) == {"plain"}

@@ -49,6 +49,7 @@ from ikkt.files import refuse_overwriting_inputs
 from ikkt.learning import violations_warned_once
 from ikkt.learning.crossval import cross_validate
 from ikkt.learning.heldout import (
+    HeldoutReport,
     Learner,
     Predictor,
     dirichlet_thetas,
@@ -56,14 +57,13 @@ from ikkt.learning.heldout import (
     uniform_theta,
 )
 from ikkt.learning.heldout_stats import chosen_draws
-from ikkt.learning.options import options_in_task_file
-from ikkt.learning.robust import robust_learner
+from ikkt.learning.options import LearnOptions, options_in_task_file
 from ikkt.problem import MotionProblem
 from ikkt.task import Task, load_task
 
 from .args import nonnegative_int, output_path, positive_int
 from .evaluate_plans import table, write_plans
-from .model_commands import demos_on_horizons, robust_options
+from .model_commands import add_learning_arguments, demos_on_horizons, learner, learning_options
 from .workflow import Outcome, add_json, command, note_size
 
 
@@ -100,7 +100,8 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
         )
     frame = tool_frame(task, args.frame)
     note_size(f"{len(demos)} folds, T = {pb.T} steps")
-    learners = evaluate_learners(task, args.timing)
+    options = learning_options(task, pb, args)  # ikkt learn's, its overrides checked
+    learners = evaluate_learners(options, args.estimator, args.sigma, args.timing)
     thetas: dict[str, Any] = {"uniform": uniform_theta(pb)}
     if args.draws > 0:
         thetas["random"] = dirichlet_thetas(pb, args.draws, seed=args.seed)
@@ -116,6 +117,7 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
             predictors=predictors,
             workers=args.workers,
         )
+    mark_estimators(report)
     payload = {"frame": frame, "folds": len(demos), **report.to_json(), "skipped": skipped}
     text = (
         f"leave-one-out over {len(demos)} demonstrations (plans of each left-out scene against "
@@ -124,6 +126,8 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
     for why in sorted(set(skipped.values())):
         names = ", ".join(m for m, w in skipped.items() if w == why)
         text += f"\n{names}: skipped: {why}"
+    for line in kept_notes(report, [d.name for d in demos]):
+        text += "\n" + line
     verdict = _verdict(report.rows, report.aggregate)
     if verdict:
         text += "\n" + verdict
@@ -149,20 +153,63 @@ def _primitives(pb: MotionProblem, frame: str) -> tuple[dict[str, Predictor], di
     return task_predictors(pb, frame)
 
 
-def evaluate_learners(task: Task, timing: str) -> dict[str, Learner]:
-    """The learners ``ikkt evaluate`` judges: ``ikkt learn``'s two, with its options — the
-    robust fit and plain inverse KKT, constraint violations of the demonstrations reported,
-    not refused, as ``ikkt learn`` learns (with the task's default ``'error'`` the plain
-    learner failed where ``ikkt learn`` learned); the robust fit's options are
-    :func:`~ikkt.cli.model_commands.robust_options` of the task's ``[learn]`` table, as ``ikkt
-    learn``'s (its ``exclude``: the robust learner had held no parameter at 0)."""
-    options = task.learn_options()
-    return {
-        "robust": robust_learner(robust_options(options, timing=timing)),
-        "plain": kkt_learner(  # quiet: the table judges it
-            replace(options, constraint_violations="report"), quiet=True
-        ),
-    }
+def evaluate_learners(
+    options: LearnOptions,
+    estimator: str = "robust",
+    sigma: float | None = None,
+    timing: str = "fit",
+) -> dict[str, Learner]:
+    """The learners ``ikkt evaluate`` judges, from the task's ``[learn]`` ``options`` with the
+    command line's overrides (:func:`~ikkt.cli.model_commands.learning_options`): ``ikkt
+    learn``'s learner itself (:func:`~ikkt.cli.model_commands.learner`: the θ its model file
+    would hold, robust's or, where ``ikkt learn`` falls back, plain inverse KKT's), named
+    after ``estimator``, and with the robust estimator plain inverse KKT beside it as the
+    comparison (constraint violations of the demonstrations reported, not refused, as ``ikkt
+    learn`` learns its start: with the task's default ``'error'`` the plain learner failed
+    where ``ikkt learn`` learned). With ``estimator="plain"`` ``ikkt learn``'s θ is plain
+    inverse KKT's: its one row."""
+    learned = {estimator: learner(options, estimator, sigma, timing)}
+    if estimator == "plain":
+        return learned
+    plain = kkt_learner(replace(options, constraint_violations="report"), quiet=True)
+    return {**learned, "plain": plain}  # quiet: the table judges it
+
+
+def mark_estimators(report: HeldoutReport) -> None:
+    """The rows of ``ikkt learn``'s learner get their fold's ``estimator`` (as ``ikkt learn
+    --json`` says it: ``"robust"``, ``"plain (robust failed)"``...), from its fit."""
+    for r in report.rows:
+        est = report.fits.get(f"{r['method']}/{r.get('fold')}", {}).get("estimator")
+        if est is not None:  # None: not ikkt learn's learner
+            r["estimator"] = est
+
+
+def kept_notes(report: HeldoutReport, left_out: Sequence[str]) -> list[str]:
+    """Below the table, where ``ikkt learn``'s learner kept plain inverse KKT's θ in a fold
+    of the row named robust (the robust fit failed, or it was far from the recordings and
+    plain's plans came closer to the training scenes' targets): one line per cause, with the
+    folds (:func:`mark_estimators` first)."""
+    why: dict[tuple[str, str, str], list[int]] = {}
+    for r in report.rows:
+        est = r.get("estimator", r["method"])
+        if est != r["method"]:
+            error = report.fits[f"{r['method']}/{r['fold']}"].get("robust_error", "")
+            why.setdefault((r["method"], est, str(error)), []).append(int(r["fold"]))
+    lines = []
+    for (method, est, error), where in why.items():
+        names = ", ".join(left_out[i] for i in where)
+        if est == "plain (robust failed)":
+            cause = f"the robust fit failed ({error})"
+        else:
+            cause = (
+                "the robust fit found no optimal motion of the family near the recordings and "
+                "plain inverse KKT's θ plans the training scenes closer to their targets"
+            )
+        lines.append(
+            f"{method}: in {len(where)} of {len(left_out)} folds (left out: {names}) {cause}: "
+            "θ is plain inverse KKT's there, as ikkt learn writes it"
+        )
+    return lines
 
 
 #: a learner this close to a baseline's distance (relative) is no better than it
@@ -192,11 +239,19 @@ def _verdict(rows: Sequence[Mapping[str, Any]], aggregate: Mapping[str, Any]) ->
             lines.append(f"{method}: failed in every fold (the rows' status says why)")
             continue
         note = f" (failed in {failed} of {len(mine)} folds)" if failed else ""
+        other = _other_estimator(rows, method)
+        if other:
+            note += f" (plain inverse KKT's θ in {other} of {len(mine)} folds, as ikkt learn)"
         parts = [_against(ran, name, b) for name, b in base.items() if b]
         mm = 1e3 * float(np.mean(list(ran.values())))
         line = f"{method}{note}: {mm:.3g} mm from the held-out motions"
         lines.append(", ".join([line, *(p for p in parts if p)]))
     return "\n".join(lines)
+
+
+def _other_estimator(rows: Sequence[Mapping[str, Any]], method: str) -> int:
+    """The folds where ``method``'s θ is another estimator's (:func:`kept_notes`)."""
+    return sum(r["method"] == method and r.get("estimator", method) != method for r in rows)
 
 
 def _distances(
@@ -246,12 +301,7 @@ def register(sub: Any) -> None:
         "--draws", type=nonnegative_int, default=10, help="random θ baselines (default 10)"
     )
     p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the random θ")
-    p.add_argument(
-        "--timing",
-        choices=["fit", "onset", "import"],
-        default="fit",
-        help="the robust learner's RobustOptions.timing (as ikkt learn --timing)",
-    )
+    add_learning_arguments(p)  # ikkt learn's: the learner judged is ikkt learn's
     p.add_argument(
         "--plans",
         type=output_path,

@@ -27,6 +27,7 @@ from ikkt import (
 from ikkt.errors import InvalidInputError, LearningError
 from ikkt.files import names_a_folder, refuse_overwriting_inputs
 from ikkt.learning import RefineResult, violations_warned_once
+from ikkt.learning.heldout import Learner, fit_info
 from ikkt.learning.learner import learn_quietly
 from ikkt.learning.multi import learn_multi, learn_multi_quietly
 from ikkt.learning.options import options_in_task_file
@@ -114,11 +115,35 @@ class Learned:
 
     @property
     def estimator(self) -> str:
+        """Which estimator θ is from, and why when it is not the one asked for."""
         if self.plain_closer:
             return "plain (closer to the demonstrations' targets than robust)"
         if self.robust is not None:
             return "robust"
         return "plain" if self.robust_error is None else "plain (robust failed)"
+
+    def planning_theta(self) -> dict[str, float]:
+        """The θ the model file ``ikkt learn`` writes plans with (:attr:`fit`'s
+        ``planning_theta()``, as ``model.theta_for(problem)``): the held-out tables plan
+        with it (:func:`ikkt.learning.heldout.planning_theta`)."""
+        return dict(self.fit.planning_theta())
+
+    def fit_info(self) -> dict[str, Any]:
+        """What ``ikkt evaluate``'s report says of this fold's fit (its ``fits``):
+        :func:`ikkt.learning.heldout.fit_info` of :attr:`fit`, with :attr:`estimator`, why
+        the robust fit failed (``robust_error``) and, when it was :attr:`far`, both θ's
+        ``target_distance``."""
+        out = {**fit_info(self.fit), "estimator": self.estimator}
+        if self.robust_error is not None:
+            out["robust_error"] = self.robust_error
+        if self.distances is not None:
+            out["target_distance"] = _finite_values(self.distances)
+        return out
+
+
+def _finite_values(values: dict[str, float]) -> dict[str, float | None]:
+    """``values`` with ``None`` for what is not finite (JSON has no NaN)."""
+    return {k: (v if np.isfinite(v) else None) for k, v in values.items()}
 
 
 def robust_options(
@@ -184,6 +209,45 @@ def learn_theta(
     return learned
 
 
+def learner(
+    options: LearnOptions,
+    estimator: str = "robust",
+    sigma: float | None = None,
+    timing: str = "fit",
+) -> Learner:
+    """:func:`learn_theta` as a learner ``(problem, train) → Learned`` of the held-out tables
+    (:func:`ikkt.learning.crossval.cross_validate`): from ``train`` the θ the model file of
+    ``ikkt learn`` with these options would hold, planned with as that file plans
+    (:meth:`Learned.planning_theta`), its fit said with its estimator (:meth:`Learned.fit_info`).
+    ``ikkt evaluate``'s row of ``ikkt learn``'s θ."""
+
+    def run(problem: MotionProblem, train: Sequence[Demonstration]) -> Learned:
+        return learn_theta(problem, list(train), options, estimator, sigma, timing)
+
+    return run
+
+
+def learning_options(task: Task, problem: MotionProblem, args: argparse.Namespace) -> LearnOptions:
+    """The task's ``[learn]`` options with the command line's overrides
+    (:func:`add_learning_arguments`: ``--method``, ``--ridge``, ``--active-tol``,
+    ``--exclude``), checked against ``problem`` before anything is learned (an ``--exclude``
+    name the task has not: :class:`~ikkt.errors.UnknownParameterError`); ``ikkt learn``'s
+    and ``ikkt evaluate``'s."""
+    options = task.learn_options(
+        method=args.method,
+        ridge=args.ridge,
+        active_tol=args.active_tol,
+        exclude=tuple(split_list(args.exclude) or ()) or None,
+    )
+    options.validate(problem)
+    if set(problem.parameters) <= set(options.exclude):
+        raise InvalidInputError(
+            f"every parameter is held at 0 ({', '.join(problem.parameters)}: --exclude with the "
+            "task's [learn] exclude): nothing is left to learn; exclude fewer"
+        )
+    return options
+
+
 def noise_sigma(text: str) -> float:
     """``--sigma``: a noise level > 0 [rad] (exact recordings are ``--estimator plain``'s)."""
     value = finite_float(text)
@@ -208,9 +272,7 @@ def _robust_payload(learned: Learned) -> dict[str, Any] | None:
         "sigma": [float(v) for v in rob.noise.sigma],
         "sigma_source": rob.noise.source,
         "theta": dict(rob.theta),
-        "target_distance": None
-        if learned.distances is None
-        else {k: (v if np.isfinite(v) else None) for k, v in learned.distances.items()},
+        "target_distance": None if learned.distances is None else _finite_values(learned.distances),
         "misfit": rob.misfit,
         "resolution_misfit": rob.resolution_misfit,  # against the recordings' resolution
         "explained": rob.explained,
@@ -224,7 +286,7 @@ def _robust_payload(learned: Learned) -> dict[str, Any] | None:
         else [float(v) if np.isfinite(v) else None for v in rob.noise.floor],
         "residual_correlation": rob.residual_correlation,
         "correlated": rob.correlated,
-        "std": {k: (v if np.isfinite(v) else None) for k, v in rob.std.items()},
+        "std": _finite_values(rob.std),
         "unsupported": list(rob.unsupported),
         "theta_kkt": dict(learned.plain.theta),
         "timing": [  # recordings whose timing was fitted (and their samples left out as glitches)
@@ -351,12 +413,7 @@ def _learn(args: argparse.Namespace) -> Outcome:
             f"--refine matches motions on the task's horizon; {', '.join(own)} have their "
             "own (import them with --duration scale, or learn without --refine)"
         )
-    options = task.learn_options(
-        method=args.method,
-        ridge=args.ridge,
-        active_tol=args.active_tol,
-        exclude=tuple(split_list(args.exclude) or ()) or None,
-    )
+    options = learning_options(task, pb, args)
     # plain inverse KKT and the robust fit's start read them; the messages name the task file
     with violations_warned_once(), options_in_task_file():
         learned = learn_theta(pbs, demos, options, args.estimator, args.sigma, args.timing)
@@ -541,19 +598,11 @@ def _plan(args: argparse.Namespace) -> Outcome:
     return 0, payload, "\n".join(lines)
 
 
-def register(sub: Any) -> None:
-    p = sub.add_parser("learn", help="learn θ from demonstrations; write a model file")
-    p.add_argument("task", metavar="TASK", help="the task file (TOML) the demonstrations are of")
-    p.add_argument("demos", nargs="+", metavar="DEMO", help="demonstration files (.npz)")
-    p.add_argument(
-        "-o",
-        "--output",
-        required=True,
-        type=output_path,
-        metavar="MODEL",
-        help="model file (.json)",
-    )
-    p.add_argument("--name", help="the model's name (default: the task's)")
+def add_learning_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``ikkt learn``'s learning: plain inverse KKT's overrides of the task's
+    ``[learn]`` table (:func:`learning_options`) and the estimator with its noise level and
+    timing (:func:`learn_theta`); ``ikkt evaluate`` takes the same, to judge the θ ``ikkt
+    learn`` writes with them."""
     p.add_argument(
         "--method",
         choices=["simplex", "sphere", "joint"],
@@ -580,6 +629,22 @@ def register(sub: Any) -> None:
         help="robust: fit each recording's onset and duration at its samples (fit, default), "
         "the onset only, or keep the import's timing and grid values (import)",
     )
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser("learn", help="learn θ from demonstrations; write a model file")
+    p.add_argument("task", metavar="TASK", help="the task file (TOML) the demonstrations are of")
+    p.add_argument("demos", nargs="+", metavar="DEMO", help="demonstration files (.npz)")
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        type=output_path,
+        metavar="MODEL",
+        help="model file (.json)",
+    )
+    p.add_argument("--name", help="the model's name (default: the task's)")
+    add_learning_arguments(p)
     p.add_argument(
         "--refine",
         action="store_true",

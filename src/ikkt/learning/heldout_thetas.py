@@ -100,8 +100,13 @@ def fit_info(result: Any) -> dict[str, Any]:
     are passed through;
     inverse KKT gives ``objective_relative`` (share of the cost gradient left unexplained,
     ``θᵀQθ / θᵀGθ``; ``None`` where the cost gradient vanishes, as at an unconstrained
-    optimum) and ``kkt_relative`` per demonstration; refinement gives ``rms_rad``.
+    optimum) and ``kkt_relative`` per demonstration; refinement gives ``rms_rad``. A result
+    that says it itself (a ``fit_info()`` method, e.g. the command line's learner, which
+    chooses between two fits: the chosen one's and which it chose) is asked.
     """
+    own = getattr(result, "fit_info", None)
+    if callable(own):
+        return dict(own())
     out: dict[str, Any] = {}
     if hasattr(result, "misfit"):
         out["misfit"] = result.misfit
