@@ -1,20 +1,31 @@
 """``ikkt evaluate``: how well θ learned from your demonstrations plans your held-out scenes.
 
-Leave one demonstration out, learn θ from the others (robust, the default of ``ikkt learn``,
-and plain inverse KKT), plan the left-out scene with it — with the θ the model file ``ikkt
-learn`` writes plans with (``planning_theta()``: the parameters that move no optimal motion at
-the mean weight, ``LearnedModel.theta_for``), from the left-out demonstration's own start (its
-prefix: the scene's ``x0``, as ``ikkt plan --scene``) — and compare the plan with the
-demonstration: the RMS joint distance [rad] and the RMS distance of the tool frame [mm] over
-the horizon, and whether the plan meets the scene's constraints. The same for the baselines a
-learned θ has to beat: uniform θ and random θ (Dirichlet draws; their median and best draw),
-and the movement primitives a user would pick instead of a cost, ProMP and DMP
-(:func:`ikkt.experiments.primitives.task_predictors`: learned from the fold's training
+Leave one demonstration out, learn θ from the others as ``ikkt learn`` learns it — its
+learner itself (:func:`~ikkt.cli.model_commands.learner`, ``learn_theta``) with its options
+(``--estimator``, ``--sigma``, ``--timing``, ``--exclude``, ``--ridge``, ``--active-tol``,
+``--method``: the same argument block, applied to the task's ``[learn]`` table by the same
+function) — and by plain inverse KKT, the comparison; plan the left-out scene with each θ as
+the model file ``ikkt learn`` writes plans with it (``planning_theta()``: the parameters that
+move no optimal motion at the mean weight, ``LearnedModel.theta_for``), from the left-out
+demonstration's own start (its prefix: the scene's ``x0``, as ``ikkt plan --scene``); and
+compare the plan with the demonstration: the RMS joint distance [rad] and the RMS distance of
+the tool frame [mm] over the horizon, and whether the plan meets the scene's constraints. The
+same for the baselines a learned θ has to beat: uniform θ and random θ (Dirichlet draws; their
+median and best draw), and the movement primitives a user would pick instead of a cost, ProMP
+and DMP (:func:`ikkt.experiments.primitives.task_predictors`: learned from the fold's training
 demonstrations, conditioned on the left-out scene's start and the task's own tool-frame
 targets; ``--no-primitives`` leaves them out; without ``movement-primitives``, or without a
 target to condition on, they are skipped by name with the reason).
 :func:`ikkt.learning.crossval.cross_validate` does the work; the paper's experiments use the
 same tables (``ikkt reproduce ... --json``).
+
+The row of ``ikkt learn``'s θ is named after its estimator (``robust`` by default, ``plain``
+with ``--estimator plain``, then its only learned row). In a fold where ``ikkt learn`` would
+write plain inverse KKT's θ instead of the robust fit's (the robust fit failed, or it found no
+optimal motion of the family near the recordings and plain's plans come closer to the training
+scenes' targets) the row plans with plain's θ: each of its rows says its fold's ``estimator``
+(as ``ikkt learn --json``), a line below the table names those folds and why, and the verdict
+counts them.
 
 The table's ``feasible`` column counts the plans that converged and meet the scene's
 constraints (within 1e-4): no task goal, which uniform and random θ meet as well; its note says
@@ -291,8 +302,8 @@ def _against(mine: Mapping[Any, float], name: str, base: Mapping[Any, float | No
 def register(sub: Any) -> None:
     p = sub.add_parser(
         "evaluate",
-        help="leave-one-out: learned θ against uniform and random θ and movement primitives on "
-        "your held-out scenes",
+        help="leave-one-out: the θ ikkt learn writes (with its options) against uniform and "
+        "random θ and movement primitives on your held-out scenes",
     )
     p.add_argument("task", metavar="TASK", help="the task file (TOML) the demonstrations are of")
     p.add_argument("demos", nargs="+", metavar="DEMO", help="demonstration files (.npz), ≥ 2")

@@ -151,9 +151,8 @@ def robust_options(
 ) -> RobustOptions:
     """The robust fit's options of ``ikkt learn`` from its inverse KKT ``options`` (the task's
     ``[learn]`` table with the command line's overrides): the parameters it holds at 0, the
-    noise level ``sigma`` [rad] (``None``: estimated) and ``timing``. ``ikkt evaluate``'s
-    robust learner is built from it too, so both learn the same θ from the same
-    demonstrations."""
+    noise level ``sigma`` [rad] (``None``: estimated) and ``timing`` (:func:`learn_theta`'s,
+    which ``ikkt evaluate`` judges too)."""
     return RobustOptions(sigma=sigma, exclude=tuple(options.exclude), timing=timing)
 
 
