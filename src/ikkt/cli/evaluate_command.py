@@ -1,20 +1,31 @@
 """``ikkt evaluate``: how well θ learned from your demonstrations plans your held-out scenes.
 
-Leave one demonstration out, learn θ from the others (robust, the default of ``ikkt learn``,
-and plain inverse KKT), plan the left-out scene with it — with the θ the model file ``ikkt
-learn`` writes plans with (``planning_theta()``: the parameters that move no optimal motion at
-the mean weight, ``LearnedModel.theta_for``), from the left-out demonstration's own start (its
-prefix: the scene's ``x0``, as ``ikkt plan --scene``) — and compare the plan with the
-demonstration: the RMS joint distance [rad] and the RMS distance of the tool frame [mm] over
-the horizon, and whether the plan meets the scene's constraints. The same for the baselines a
-learned θ has to beat: uniform θ and random θ (Dirichlet draws; their median and best draw),
-and the movement primitives a user would pick instead of a cost, ProMP and DMP
-(:func:`ikkt.experiments.primitives.task_predictors`: learned from the fold's training
+Leave one demonstration out, learn θ from the others as ``ikkt learn`` learns it — its
+learner itself (:func:`~ikkt.cli.model_commands.learner`, ``learn_theta``) with its options
+(``--estimator``, ``--sigma``, ``--timing``, ``--exclude``, ``--ridge``, ``--active-tol``,
+``--method``: the same argument block, applied to the task's ``[learn]`` table by the same
+function) — and by plain inverse KKT, the comparison; plan the left-out scene with each θ as
+the model file ``ikkt learn`` writes plans with it (``planning_theta()``: the parameters that
+move no optimal motion at the mean weight, ``LearnedModel.theta_for``), from the left-out
+demonstration's own start (its prefix: the scene's ``x0``, as ``ikkt plan --scene``); and
+compare the plan with the demonstration: the RMS joint distance [rad] and the RMS distance of
+the tool frame [mm] over the horizon, and whether the plan meets the scene's constraints. The
+same for the baselines a learned θ has to beat: uniform θ and random θ (Dirichlet draws; their
+median and best draw), and the movement primitives a user would pick instead of a cost, ProMP
+and DMP (:func:`ikkt.experiments.primitives.task_predictors`: learned from the fold's training
 demonstrations, conditioned on the left-out scene's start and the task's own tool-frame
 targets; ``--no-primitives`` leaves them out; without ``movement-primitives``, or without a
 target to condition on, they are skipped by name with the reason).
 :func:`ikkt.learning.crossval.cross_validate` does the work; the paper's experiments use the
 same tables (``ikkt reproduce ... --json``).
+
+The row of ``ikkt learn``'s θ is named after its estimator (``robust`` by default, ``plain``
+with ``--estimator plain``, then its only learned row). In a fold where ``ikkt learn`` would
+write plain inverse KKT's θ instead of the robust fit's (the robust fit failed, or it found no
+optimal motion of the family near the recordings and plain's plans come closer to the training
+scenes' targets) the row plans with plain's θ: each of its rows says its fold's ``estimator``
+(as ``ikkt learn --json``), a line below the table names those folds and why, and the verdict
+counts them.
 
 The table's ``feasible`` column counts the plans that converged and meet the scene's
 constraints (within 1e-4): no task goal, which uniform and random θ meet as well; its note says
@@ -49,6 +60,7 @@ from ikkt.files import refuse_overwriting_inputs
 from ikkt.learning import violations_warned_once
 from ikkt.learning.crossval import cross_validate
 from ikkt.learning.heldout import (
+    HeldoutReport,
     Learner,
     Predictor,
     dirichlet_thetas,
@@ -56,14 +68,13 @@ from ikkt.learning.heldout import (
     uniform_theta,
 )
 from ikkt.learning.heldout_stats import chosen_draws
-from ikkt.learning.options import options_in_task_file
-from ikkt.learning.robust import robust_learner
+from ikkt.learning.options import LearnOptions, options_in_task_file
 from ikkt.problem import MotionProblem
 from ikkt.task import Task, load_task
 
 from .args import nonnegative_int, output_path, positive_int
 from .evaluate_plans import table, write_plans
-from .model_commands import demos_on_horizons, robust_options
+from .model_commands import add_learning_arguments, demos_on_horizons, learner, learning_options
 from .workflow import Outcome, add_json, command, note_size
 
 
@@ -100,7 +111,8 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
         )
     frame = tool_frame(task, args.frame)
     note_size(f"{len(demos)} folds, T = {pb.T} steps")
-    learners = evaluate_learners(task, args.timing)
+    options = learning_options(task, pb, args)  # ikkt learn's, its overrides checked
+    learners = evaluate_learners(options, args.estimator, args.sigma, args.timing)
     thetas: dict[str, Any] = {"uniform": uniform_theta(pb)}
     if args.draws > 0:
         thetas["random"] = dirichlet_thetas(pb, args.draws, seed=args.seed)
@@ -116,6 +128,7 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
             predictors=predictors,
             workers=args.workers,
         )
+    mark_estimators(report)
     payload = {"frame": frame, "folds": len(demos), **report.to_json(), "skipped": skipped}
     text = (
         f"leave-one-out over {len(demos)} demonstrations (plans of each left-out scene against "
@@ -124,6 +137,8 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
     for why in sorted(set(skipped.values())):
         names = ", ".join(m for m, w in skipped.items() if w == why)
         text += f"\n{names}: skipped: {why}"
+    for line in kept_notes(report, [d.name for d in demos]):
+        text += "\n" + line
     verdict = _verdict(report.rows, report.aggregate)
     if verdict:
         text += "\n" + verdict
@@ -149,20 +164,63 @@ def _primitives(pb: MotionProblem, frame: str) -> tuple[dict[str, Predictor], di
     return task_predictors(pb, frame)
 
 
-def evaluate_learners(task: Task, timing: str) -> dict[str, Learner]:
-    """The learners ``ikkt evaluate`` judges: ``ikkt learn``'s two, with its options — the
-    robust fit and plain inverse KKT, constraint violations of the demonstrations reported,
-    not refused, as ``ikkt learn`` learns (with the task's default ``'error'`` the plain
-    learner failed where ``ikkt learn`` learned); the robust fit's options are
-    :func:`~ikkt.cli.model_commands.robust_options` of the task's ``[learn]`` table, as ``ikkt
-    learn``'s (its ``exclude``: the robust learner had held no parameter at 0)."""
-    options = task.learn_options()
-    return {
-        "robust": robust_learner(robust_options(options, timing=timing)),
-        "plain": kkt_learner(  # quiet: the table judges it
-            replace(options, constraint_violations="report"), quiet=True
-        ),
-    }
+def evaluate_learners(
+    options: LearnOptions,
+    estimator: str = "robust",
+    sigma: float | None = None,
+    timing: str = "fit",
+) -> dict[str, Learner]:
+    """The learners ``ikkt evaluate`` judges, from the task's ``[learn]`` ``options`` with the
+    command line's overrides (:func:`~ikkt.cli.model_commands.learning_options`): ``ikkt
+    learn``'s learner itself (:func:`~ikkt.cli.model_commands.learner`: the θ its model file
+    would hold, robust's or, where ``ikkt learn`` falls back, plain inverse KKT's), named
+    after ``estimator``, and with the robust estimator plain inverse KKT beside it as the
+    comparison (constraint violations of the demonstrations reported, not refused, as ``ikkt
+    learn`` learns its start: with the task's default ``'error'`` the plain learner failed
+    where ``ikkt learn`` learned). With ``estimator="plain"`` ``ikkt learn``'s θ is plain
+    inverse KKT's: its one row."""
+    learned = {estimator: learner(options, estimator, sigma, timing)}
+    if estimator == "plain":
+        return learned
+    plain = kkt_learner(replace(options, constraint_violations="report"), quiet=True)
+    return {**learned, "plain": plain}  # quiet: the table judges it
+
+
+def mark_estimators(report: HeldoutReport) -> None:
+    """The rows of ``ikkt learn``'s learner get their fold's ``estimator`` (as ``ikkt learn
+    --json`` says it: ``"robust"``, ``"plain (robust failed)"``...), from its fit."""
+    for r in report.rows:
+        est = report.fits.get(f"{r['method']}/{r.get('fold')}", {}).get("estimator")
+        if est is not None:  # None: not ikkt learn's learner
+            r["estimator"] = est
+
+
+def kept_notes(report: HeldoutReport, left_out: Sequence[str]) -> list[str]:
+    """Below the table, where ``ikkt learn``'s learner kept plain inverse KKT's θ in a fold
+    of the row named robust (the robust fit failed, or it was far from the recordings and
+    plain's plans came closer to the training scenes' targets): one line per cause, with the
+    folds (:func:`mark_estimators` first)."""
+    why: dict[tuple[str, str, str], list[int]] = {}
+    for r in report.rows:
+        est = r.get("estimator", r["method"])
+        if est != r["method"]:
+            error = report.fits[f"{r['method']}/{r['fold']}"].get("robust_error", "")
+            why.setdefault((r["method"], est, str(error)), []).append(int(r["fold"]))
+    lines = []
+    for (method, est, error), where in why.items():
+        names = ", ".join(left_out[i] for i in where)
+        if est == "plain (robust failed)":
+            cause = f"the robust fit failed ({error})"
+        else:
+            cause = (
+                "the robust fit found no optimal motion of the family near the recordings and "
+                "plain inverse KKT's θ plans the training scenes closer to their targets"
+            )
+        lines.append(
+            f"{method}: in {len(where)} of {len(left_out)} folds (left out: {names}) {cause}: "
+            "θ is plain inverse KKT's there, as ikkt learn writes it"
+        )
+    return lines
 
 
 #: a learner this close to a baseline's distance (relative) is no better than it
@@ -192,11 +250,19 @@ def _verdict(rows: Sequence[Mapping[str, Any]], aggregate: Mapping[str, Any]) ->
             lines.append(f"{method}: failed in every fold (the rows' status says why)")
             continue
         note = f" (failed in {failed} of {len(mine)} folds)" if failed else ""
+        other = _other_estimator(rows, method)
+        if other:
+            note += f" (plain inverse KKT's θ in {other} of {len(mine)} folds, as ikkt learn)"
         parts = [_against(ran, name, b) for name, b in base.items() if b]
         mm = 1e3 * float(np.mean(list(ran.values())))
         line = f"{method}{note}: {mm:.3g} mm from the held-out motions"
         lines.append(", ".join([line, *(p for p in parts if p)]))
     return "\n".join(lines)
+
+
+def _other_estimator(rows: Sequence[Mapping[str, Any]], method: str) -> int:
+    """The folds where ``method``'s θ is another estimator's (:func:`kept_notes`)."""
+    return sum(r["method"] == method and r.get("estimator", method) != method for r in rows)
 
 
 def _distances(
@@ -236,8 +302,8 @@ def _against(mine: Mapping[Any, float], name: str, base: Mapping[Any, float | No
 def register(sub: Any) -> None:
     p = sub.add_parser(
         "evaluate",
-        help="leave-one-out: learned θ against uniform and random θ and movement primitives on "
-        "your held-out scenes",
+        help="leave-one-out: the θ ikkt learn writes (with its options) against uniform and "
+        "random θ and movement primitives on your held-out scenes",
     )
     p.add_argument("task", metavar="TASK", help="the task file (TOML) the demonstrations are of")
     p.add_argument("demos", nargs="+", metavar="DEMO", help="demonstration files (.npz), ≥ 2")
@@ -246,12 +312,7 @@ def register(sub: Any) -> None:
         "--draws", type=nonnegative_int, default=10, help="random θ baselines (default 10)"
     )
     p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the random θ")
-    p.add_argument(
-        "--timing",
-        choices=["fit", "onset", "import"],
-        default="fit",
-        help="the robust learner's RobustOptions.timing (as ikkt learn --timing)",
-    )
+    add_learning_arguments(p)  # ikkt learn's: the learner judged is ikkt learn's
     p.add_argument(
         "--plans",
         type=output_path,
