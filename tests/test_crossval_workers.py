@@ -12,6 +12,7 @@ import json
 import logging
 import multiprocessing
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -148,6 +149,93 @@ def test_the_workers_log_lines_are_said_here_in_fold_order_and_once(problem, dem
         "trained on a, b",
         "2 demonstrations",
     ]
+
+
+class FoldWarning(UserWarning):
+    """What :func:`_warning` warns with (a class of its own: nothing else warns with it)."""
+
+
+def _warning(pb, train):
+    """A learner that logs and warns (Python ``warnings``) in every fold."""
+    log.warning("fold without %s", ({"a", "b", "c"} - {d.name for d in train}).pop())
+    warnings.warn(f"learned from {len(train)}", FoldWarning, stacklevel=1)
+    return THETA
+
+
+def _warned(problem, demos, workers: int, action: str) -> list[tuple[str, str]]:
+    """What :func:`cross_validate` with ``_warning`` says, in order: its log lines and its
+    warnings shown under the filter ``action`` (to this process's ``showwarning``)."""
+    said: list[tuple[str, str]] = []
+
+    class Said(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            said.append(("log", record.getMessage()))
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        said.append((category.__name__, f"{message} at {Path(filename).name}:{lineno}"))
+
+    handler = Said(level=logging.WARNING)
+    log.addHandler(handler)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter(action, FoldWarning)
+            warnings.showwarning = show
+            ikkt.cross_validate(
+                problem, demos, frame=HAND, learners={"w": _warning}, workers=workers
+            )
+    finally:
+        log.removeHandler(handler)
+    return said
+
+
+@pytest.mark.parametrize("action", ["always", "default"])
+def test_a_workers_python_warnings_are_shown_here_as_by_one_process(problem, demos, action) -> None:
+    """``warnings.warn`` in a worker's fold is shown by this process, between the fold's log
+    lines, and this process's filter decides: every time ("always") or once per place
+    ("default": one process shows the second fold's warning no more, nor do two)."""
+    one = _warned(problem, demos, 1, action)
+    assert _warned(problem, demos, 2, action) == one
+    shown = [text for kind, text in one if kind == "FoldWarning"]
+    assert len(shown) == (3 if action == "always" else 1), one
+    assert one[:2] == [("log", "fold without a"), ("FoldWarning", shown[0])]
+
+
+def test_pytest_warns_sees_a_workers_warnings(problem, demos) -> None:
+    said = []
+    for workers in (1, 2):
+        with pytest.warns(FoldWarning) as record:  # "always": every fold's
+            ikkt.cross_validate(
+                problem, demos, frame=HAND, learners={"w": _warning}, workers=workers
+            )
+        said.append([(str(w.message), Path(w.filename).name, w.lineno) for w in record])
+    assert said[0] == said[1] and len(said[1]) == 3, said
+
+
+def test_a_warning_of_a_class_that_does_not_pickle_comes_back_as_its_base(problem, demos) -> None:
+    class Local(FoldWarning):  # defined in a function: pickle cannot name it
+        pass
+
+    def warning(pb, train):
+        warnings.warn(Local("local"), stacklevel=1)
+        return THETA
+
+    with pytest.warns(FoldWarning) as record:
+        ikkt.cross_validate(problem, demos, frame=HAND, learners={"w": warning}, workers=2)
+    assert [(w.category, str(w.message)) for w in record] == [(FoldWarning, "local")] * 3
+
+
+def test_a_warning_that_is_an_error_fails_the_fold_as_in_one_process(problem, demos) -> None:
+    """Under an "error" filter the worker's warning is raised in its fold: the learner fails
+    there (its failure in the report), not in this process after the fold."""
+    failed = []
+    for workers in (1, 2):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", FoldWarning)
+            rep = ikkt.cross_validate(
+                problem, demos, frame=HAND, learners={"w": _warning}, workers=workers
+            )
+        failed.append(rep.failed)
+    assert failed[0] == failed[1] and failed[1]["w/0"].endswith("learned from 2")
 
 
 def test_the_context_holds_in_the_workers(problem, demos) -> None:

@@ -46,13 +46,14 @@ log = logging.getLogger(__name__)
 @dataclass
 class _Fold:
     """One fold's report and what its scopes collected; from a worker process also its log
-    lines, the plans it added to the cache and its error (raised here after its lines)."""
+    lines and warnings, the plans it added to the cache and its error (raised here after its
+    lines)."""
 
     report: HeldoutReport
     notes: list[ViolationNote]
     failed: list[tuple[str, str]]
     drew: dict[str, dict[str, Any]]
-    said: list[logging.LogRecord] = field(default_factory=list)
+    said: list[_worker.Said] = field(default_factory=list)
     cached: dict[Any, Solution] = field(default_factory=dict)
     error: Exception | None = None
 
@@ -61,7 +62,8 @@ def _in_worker(
     fold: Callable[[int], _Fold], cache: dict[Any, Solution] | None
 ) -> Callable[[int], _Fold]:
     """``fold``, which in a worker process (another process than this one) draws no progress
-    and keeps its log lines, its new cache entries and its error for the parent."""
+    and keeps its log lines and warnings, its new cache entries and its error for the
+    parent."""
     parent = os.getpid()
 
     def run(i: int) -> _Fold:
@@ -194,8 +196,9 @@ def cross_validate(
     The folds run in ``workers`` processes (default :func:`ikkt.parallel.current`;
     :func:`ikkt.parallel.ordered_map`; forked copies of the functions: what they keep stays in
     the worker). The report is the same for every count but its ``seconds`` (for functions of
-    their arguments), and so are the warnings: a worker's log lines are said here fold by fold
-    (:mod:`._worker`); it draws no progress. With a ``cache``, the workers' plans are added.
+    their arguments), and so are the warnings: a worker's log lines and Python warnings are
+    said here fold by fold (:mod:`._worker`; this process's warning filters decide); it draws
+    no progress. With a ``cache``, the workers' plans are added.
 
     Returns:
         A :class:`HeldoutReport` whose rows carry ``"fold"`` (the index of the left-out
