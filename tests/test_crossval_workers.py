@@ -238,6 +238,29 @@ def test_a_warning_that_is_an_error_fails_the_fold_as_in_one_process(problem, de
     assert failed[0] == failed[1] and failed[1]["w/0"].endswith("learned from 2")
 
 
+def test_a_learners_learn_warning_is_said_once_for_all_folds(problem, demos, caplog) -> None:
+    """A learner that calls ``ikkt.learn`` on noisy demonstrations: its "no θ makes them
+    optimal" warning once for the run, not once per fold (each fold's training set is
+    another subset of the same demonstrations), with no scope of the caller's, in one process
+    and in two."""
+    rng = np.random.default_rng(3)
+    noisy = [d.copy(x=d.x + rng.normal(0.0, 1e-3, d.x.shape)) for d in demos]
+    opts = ikkt.LearnOptions(constraint_violations="report")
+
+    def mine(pb, train):
+        return ikkt.learn(pb, list(train), opts).theta
+
+    said = []
+    for workers in (1, 2):
+        caplog.clear()
+        with caplog.at_level("WARNING"):
+            ikkt.cross_validate(problem, noisy, frame=HAND, learners={"m": mine}, workers=workers)
+        said.append([r.getMessage() for r in caplog.records if "no θ" in r.getMessage()])
+    assert said[0] == said[1] and len(said[1]) == 1, said
+    assert said[1][0].endswith("(said once for this run)")
+    assert _WARNED.get() is None  # the scope was cross_validate's
+
+
 def test_the_context_holds_in_the_workers(problem, demos) -> None:
     """``violations_warned_once`` and ``options_in_task_file`` hold in a worker as here (a
     forked process inherits the context at the fork); a learner that says so fails with it."""

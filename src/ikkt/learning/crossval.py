@@ -10,6 +10,7 @@ processes (``workers``); what a worker says is said here, in fold order (:mod:`.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import logging
 import os
@@ -37,7 +38,7 @@ from .heldout import (
 from .heldout_notes import failure_summary, failures_collected, violation_summary
 from .heldout_report import HeldoutReport
 from .heldout_stats import aggregate_rows
-from .kkt import ViolationNote, violations_collected
+from .kkt import _WARNED, ViolationNote, violations_collected, violations_warned_once
 from .learner import demonstrations, identical_pairs
 
 log = logging.getLogger(__name__)
@@ -103,7 +104,17 @@ def _folds(
     fold: Callable[[int], _Fold], count: int, workers: int, cache: dict[Any, Solution] | None
 ) -> list[_Fold]:
     """Folds ``0..count-1`` in order, in ``workers`` processes (:func:`_in_worker`): what a
-    worker said is said here fold by fold, its error raised after, its plans cached here."""
+    worker said is said here fold by fold, its error raised after, its plans cached here; in
+    one :func:`~.kkt.violations_warned_once` scope (the caller's if one is open): what each
+    fold's learners would warn again (:func:`ikkt.learn`'s warnings) is said once."""
+    with violations_warned_once() if _WARNED.get() is None else contextlib.nullcontext():
+        return _ordered_folds(fold, count, workers, cache)
+
+
+def _ordered_folds(
+    fold: Callable[[int], _Fold], count: int, workers: int, cache: dict[Any, Solution] | None
+) -> list[_Fold]:
+    """:func:`_folds` in the warn-once scope."""
     todo = cast(  # a generator, closed below: on an error the workers stop
         "Generator[_Fold, None, None]",
         parallel.ordered_map(_in_worker(fold, cache), range(count), workers),
@@ -191,14 +202,15 @@ def cross_validate(
     demonstrations (:func:`ikkt.learning.heldout_notes.violation_summary`), not once per
     fold and learner. A learner that fails is warned about once per cause, with the number
     of folds and the left-out demonstrations (:func:`~.heldout_notes.failure_summary`); each
-    fold's cause is in ``failed`` and the rows' ``status``.
+    fold's cause is in ``failed`` and the rows' ``status``. A learner's :func:`ikkt.learn`
+    warnings are said once for all folds (one :func:`~.kkt.violations_warned_once` scope).
 
     The folds run in ``workers`` processes (default :func:`ikkt.parallel.current`;
     :func:`ikkt.parallel.ordered_map`; forked copies of the functions: what they keep stays in
     the worker). The report is the same for every count but its ``seconds`` (for functions of
     their arguments), and so are the warnings: a worker's log lines and Python warnings are
-    said here fold by fold (:mod:`._worker`; this process's warning filters decide); it draws
-    no progress. With a ``cache``, the workers' plans are added.
+    said here fold by fold (:mod:`._worker`); it draws no progress. With a ``cache``, the
+    workers' plans are added.
 
     Returns:
         A :class:`HeldoutReport` whose rows carry ``"fold"`` (the index of the left-out
@@ -207,12 +219,11 @@ def cross_validate(
         ``draw_motions`` of the median and best draw over all folds ``"<method>/<j>/<fold>"``.
 
     Raises:
-        InvalidInputError: fewer than two demonstrations, or two that are the same (same
-            ``x`` and scene ``y``).
+        InvalidInputError: fewer than two demonstrations, two that are the same (same ``x``
+            and scene ``y``), or ``workers`` not an integer ≥ 1.
         DemonstrationError: a demonstration that does not fit the problem (another ``T``,
             time step, joints or scene), named, before any fold runs.
         LearningError: no demonstrations.
-        InvalidInputError: ``workers`` is not an integer ≥ 1.
         Exception: what a fold raised (a ``solve`` that raises), as in one process.
     """
     demos = _checked_demos(problem, demos)
