@@ -44,6 +44,23 @@ def test_the_process_wide_setting_and_nested_loops() -> None:
     assert parallel.current() == 1
     for pid, inner in out:  # a worker runs its own loops itself
         assert pid != os.getpid() and inner == [pid] * 3
+    # even when asked for more workers (cross_validate passes its count on)
+    out = list(parallel.ordered_map(lambda v: nested(v)[1], range(2), workers=2))
+    assert all(len(set(inner)) == 1 and os.getpid() not in inner for inner in out)
+
+
+@needs_fork
+def test_in_worker_is_true_in_a_worker_only() -> None:
+    assert not parallel.in_worker()
+    assert (
+        list(parallel.ordered_map(lambda v: parallel.in_worker(), range(3), workers=2))
+        == [True] * 3
+    )
+    assert (
+        list(parallel.ordered_map(lambda v: parallel.in_worker(), range(3), workers=1))
+        == [False] * 3
+    )
+    assert not parallel.in_worker()
 
 
 @needs_fork

@@ -19,8 +19,8 @@ stays in the worker; results are pickled back (:class:`ikkt.Solution` is plain d
 Where ``fork`` is not safe (macOS, Windows) the loop runs in this process. An exception in a
 worker is raised here (re-created with its type when it pickles, else as a ``RuntimeError``
 naming it) and the workers are stopped, as they are on Ctrl-C (which only the caller
-handles) and when the caller stops reading the results. Inside a worker, nested loops run
-serially.
+handles) and when the caller stops reading the results. Inside a worker (:func:`in_worker`),
+nested loops run serially.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ from .errors import InvalidInputError
 T = TypeVar("T")
 R = TypeVar("R")
 
-_state = {"workers": 1}
+_state = {"workers": 1, "in_worker": False}
 # the loop a pool's processes run, set before they are forked (they inherit it)
 _TASK: dict[str, Any] = {}
 
@@ -79,6 +79,12 @@ def workers(n: int) -> Iterator[int]:
         _state["workers"] = before
 
 
+def in_worker() -> bool:
+    """Whether this process is a worker of an :func:`ordered_map` (where nested loops run
+    serially, in it)."""
+    return bool(_state["in_worker"])
+
+
 def can_fork() -> bool:
     """Whether worker processes can be forked safely here (Linux)."""
     return sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
@@ -96,7 +102,8 @@ def ordered_map(
     """
     n = current() if workers is None else check_workers(workers)
     todo = list(items)
-    if n <= 1 or len(todo) <= 1 or not can_fork() or _TASK:
+    # serially in a worker, and in a loop run while this process reads another's results
+    if n <= 1 or len(todo) <= 1 or not can_fork() or in_worker() or _TASK:
         for item in todo:
             yield fn(item)
         return
@@ -122,7 +129,9 @@ def ordered_map(
 
 
 def _ignore_interrupts() -> None:
-    """In a worker: Ctrl-C is for the caller, which stops the workers (no traceback each)."""
+    """A worker's start: it is one (:func:`in_worker`); Ctrl-C is for the caller, which stops
+    the workers (no traceback each)."""
+    _state["in_worker"] = True
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 

@@ -13,7 +13,6 @@ from __future__ import annotations
 import contextlib
 import functools
 import logging
-import os
 from collections.abc import Callable, Generator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, cast
@@ -62,13 +61,13 @@ class _Fold:
 def _in_worker(
     fold: Callable[[int], _Fold], cache: dict[Any, Solution] | None
 ) -> Callable[[int], _Fold]:
-    """``fold``, which in a worker process (another process than this one) draws no progress
-    and keeps its log lines and warnings, its new cache entries and its error for the
-    parent."""
-    parent = os.getpid()
+    """``fold``, which in a worker process (:func:`ikkt.parallel.in_worker`, not this one:
+    started in a worker, the folds run serially in it) draws no progress and keeps its log
+    lines and warnings, its new cache entries and its error for the parent."""
+    here = parallel.in_worker()
 
     def run(i: int) -> _Fold:
-        if os.getpid() == parent:
+        if here or not parallel.in_worker():
             return fold(i)
         before = set(cache or {})
         with _worker.said_by_parent() as said:
