@@ -455,6 +455,18 @@ def test_custom_feature_wrong_shape_raises() -> None:
         CustomFeature(robot, lambda w, env: 0.0, dim=1, order=3)
 
 
+@pytest.mark.parametrize("order", [1.0, 2.0, True, "1", np.float64(0.0)])
+def test_custom_feature_order_must_be_an_int(order) -> None:
+    """As ``dim``: ``order=1.0`` (equal to 1) is refused, not taken as 1."""
+    robot = get_robot("panda")
+    with pytest.raises(InvalidInputError) as err:
+        CustomFeature(robot, lambda w, env: 0.0, dim=1, order=order, name="mine")
+    assert str(err.value).startswith(
+        f"custom feature 'mine': order must be an int 0, 1 or 2, got {order!r}"
+    )
+    assert CustomFeature(robot, lambda w, env: 0.0, dim=1, order=np.int64(1)).order == 1
+
+
 def test_scalar_return_accepted_for_dim_one() -> None:
     robot = get_robot("panda")
     feat = CustomFeature(robot, lambda w, env: float(w[0, 0]), dim=1)

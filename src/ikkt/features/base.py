@@ -372,6 +372,13 @@ class Feature(ABC):
         return f"{type(self).__name__}({self.name!r}, dim={self.dim}, order={self.order})"
 
 
+def is_order(order: object) -> bool:
+    """Whether ``order`` is a feature order: an int (not a bool, not ``1.0``) 0, 1 or 2."""
+    return (
+        not isinstance(order, bool) and isinstance(order, (int, np.integer)) and order in (0, 1, 2)
+    )
+
+
 def check_feature(feature: Feature) -> None:
     """The checks every feature passes after its constructor: a name, ``order`` in 0..2 and
     ``dim ≥ 1`` (a feature without rows would add nothing to a problem).
@@ -384,12 +391,8 @@ def check_feature(feature: Feature) -> None:
     if not isinstance(name, str) or not name:
         raise InvalidInputError(f"{cls}: name must be a non-empty string, got {name!r}")
     order, dim = feature.order, feature.dim
-    if (
-        isinstance(order, bool)
-        or not isinstance(order, (int, np.integer))
-        or order not in (0, 1, 2)
-    ):
-        raise InvalidInputError(f"{cls} {name!r}: order must be 0, 1 or 2, got {order!r}")
+    if not is_order(order):
+        raise InvalidInputError(f"{cls} {name!r}: order must be an int 0, 1 or 2, got {order!r}")
     if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
         raise InvalidInputError(
             f"{cls} {name!r} has {dim!r} rows (dim): it would add nothing to a problem; "

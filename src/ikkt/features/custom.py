@@ -11,7 +11,7 @@ from ..checks import check_real
 from ..errors import InvalidInputError
 from ..robot import Robot
 from ._differences import TOL, compare_rows, window_differences
-from .base import Array, Context, Feature
+from .base import Array, Context, Feature, is_order
 
 FeatureFn = Callable[[Array, Mapping[str, Array]], object]
 
@@ -75,9 +75,9 @@ class CustomFeature(Feature):
             raise InvalidInputError(
                 f"custom feature {name!r}: dim must be a positive int, got {dim!r}"
             )
-        if isinstance(order, bool) or order not in (0, 1, 2):
+        if not is_order(order):
             raise InvalidInputError(
-                f"custom feature {name!r}: order must be 0, 1 or 2, got {order!r}"
+                f"custom feature {name!r}: order must be an int 0, 1 or 2, got {order!r}"
             )
         if (
             isinstance(fd_step, bool)

@@ -12,7 +12,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InvalidInputError
 from ..robot import Robot
-from .base import Array, Context, Feature, Target, difference_coefficients, joint_indices
+from .base import (
+    Array,
+    Context,
+    Feature,
+    Target,
+    difference_coefficients,
+    is_order,
+    joint_indices,
+)
 
 _JOINT_NAMES = ("joint_position", "joint_velocity", "joint_acceleration")
 
@@ -43,8 +51,8 @@ class JointDerivative(Feature):
         target: str | ArrayLike | None = None,
         name: str | None = None,
     ) -> None:
-        if isinstance(order, bool) or order not in (0, 1, 2):
-            raise InvalidInputError(f"joint feature order must be 0, 1 or 2, got {order!r}")
+        if not is_order(order):
+            raise InvalidInputError(f"joint feature order must be an int 0, 1 or 2, got {order!r}")
         self.order = int(order)
         self.idx: NDArray[np.intp] = joint_indices(robot, joints)
         self.dim = int(self.idx.size)
