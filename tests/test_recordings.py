@@ -21,8 +21,10 @@ from ikkt.demos.recordings import (
     interpolation_matrix,
     read_csv,
     read_recording,
+    split_motions,
     to_demonstration,
 )
+from ikkt.errors import DegreesError, TimeUnitError
 from recording_data import (
     EPOCH_NS,
     GRIPPER,
@@ -170,6 +172,42 @@ def test_degrees_without_the_flag_warn(tmp_path, caplog) -> None:
     demo = to_demonstration(rec, pb, y, duration="scale")
     assert any("degrees" in w for w in demo.metadata["recording"]["warnings"])
     assert read_csv(path, degrees=True).warnings == []
+
+
+def _degrees_said(records) -> list[str]:
+    return [
+        r.getMessage()
+        for r in records
+        if isinstance(r.args, tuple) and any(isinstance(a, DegreesError) for a in r.args)
+    ]
+
+
+def test_the_degrees_warning_is_said_once_by_the_reader_not_again(tmp_path, caplog) -> None:
+    """The reader's degrees warning is a fact of the recording (its kind), not a phrase: the
+    conversion, which checks the same values in the robot's order, does not say it again,
+    whatever the reader's words, nor for a motion split from the recording."""
+    pb, y, _ = reach()
+    path, _ = _variant("degrees", tmp_path)
+    with caplog.at_level(logging.WARNING, logger="ikkt.demos.recordings"):
+        rec = read_csv(path)
+        assert rec.warned(DegreesError) and not rec.warned(TimeUnitError)
+        to_demonstration(rec, pb, y, duration="scale")
+    assert len(_degrees_said(caplog.records)) == 1, caplog.records
+    # a reader of one's own that words it otherwise: the kind says it, not the words
+    own = Recording(rec.t, rec.q, rec.joint_names, source="own.csv")
+    own.warn(DegreesError("own.csv: these are in °"))
+    for piece in (own, *split_motions(own)[:1]):
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger="ikkt.demos.recordings"):
+            demo = to_demonstration(piece, pb, y, duration="scale")
+        assert _degrees_said(caplog.records) == [], caplog.records
+        assert demo.metadata["recording"]["warnings"][0] == "own.csv: these are in °"
+    # a recording nobody warned about: the conversion says it
+    bare = Recording(rec.t, rec.q, rec.joint_names, source="bare.csv")
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="ikkt.demos.recordings"):
+        to_demonstration(bare, pb, y, duration="scale")
+    assert len(_degrees_said(caplog.records)) == 1
 
 
 def test_20hz_recording_for_a_50hz_problem(ref, tmp_path) -> None:

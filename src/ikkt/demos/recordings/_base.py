@@ -82,6 +82,9 @@ class Recording:
         ignored_columns: columns (CSV) or joint names (bags) present in the source but not
             read into ``q``.
         warnings: what the reader noticed (units, duplicates, clock); also logged.
+        warning_kinds: the kind of each warning given as an error (:meth:`warn`), by its text:
+            what :meth:`warned` asks (the conversion does not repeat the reader's degrees
+            warning); kept by copies and by :func:`~ikkt.recordings.split_motions`.
         metadata: how it was read (format, time column and unit, delimiter, topic, ...);
             JSON-friendly.
 
@@ -98,9 +101,13 @@ class Recording:
     ignored_columns: tuple[str, ...] = ()
     warnings: list[str] = field(default_factory=list)
     metadata: dict[str, Any] = field(default_factory=dict)
+    warning_kinds: dict[str, type[IkktError]] = field(
+        default_factory=dict, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         who = self.source
+        self.warning_kinds = dict(self.warning_kinds)  # a copy's own (dataclasses.replace)
         check_real(np.asarray(self.t), f"{who}: t", RecordingError)
         check_real(np.asarray(self.q), f"{who}: q", RecordingError)
         t = np.asarray(self.t, dtype=np.float64)
@@ -197,6 +204,13 @@ class Recording:
         if str(message) not in self.warnings:
             self.warnings.append(str(message))
             log.warning("%s", message)
+        if isinstance(message, IkktError):
+            self.warning_kinds.setdefault(str(message), type(message))
+
+    def warned(self, kind: type[IkktError]) -> bool:
+        """Whether one of :attr:`warnings` is a warning of ``kind`` (given to :meth:`warn`
+        as that error, e.g. a :class:`~ikkt.errors.DegreesError`)."""
+        return any(issubclass(k, kind) for w, k in self.warning_kinds.items() if w in self.warnings)
 
     def to_demonstration(self, problem: MotionProblem, **kwargs: Any) -> Demonstration:
         """Shortcut for :func:`ikkt.recordings.to_demonstration` ``(self, problem, ...)``."""

@@ -67,6 +67,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ...errors import DegreesError
 from ..filters import ReadingFilter
 from ..noise import quantization_step
 from ._base import (
@@ -208,7 +209,7 @@ def _on_grid(
     q, ignored_joints = _robot_columns(rec, robot, o.joint_map)
     q = _unwrap(q, robot, src, notes)
     deg = degrees_error(q, robot.joint_names, src, robot)
-    reader_degrees = any("look like degrees" in w for w in rec.warnings)  # the reader warned
+    reader_degrees = rec.warned(DegreesError)  # the reader said it (its kind, not its words)
     if deg is not None and not reader_degrees:
         note(notes, deg)
     check_locked(rec, robot, o.joint_map, o.rest_tol, notes)

@@ -143,6 +143,7 @@ def split_motions(
                 t_start=rec.t_start,
                 ignored_columns=rec.ignored_columns,
                 warnings=list(rec.warnings),
+                warning_kinds=rec.warning_kinds,
                 metadata={**rec.metadata, "motion": facts},
             )
         )
