@@ -214,6 +214,23 @@ def _write(folder: Path, name: str, text: str) -> Path:
     return folder / name
 
 
+def test_the_task_loader_names_the_formats_ikkt_writes() -> None:
+    """The formats a task file is told from (``task._source.OTHER_FORMATS``) are the writers'
+    own: the evaluation's, spelled in the core (which may not import the application that
+    writes it), cannot drift from ``ikkt.experiments.evaluation_figures.FORMAT``."""
+    from ikkt.demos import io
+    from ikkt.experiments import evaluation_figures
+    from ikkt.learning import model_io
+    from ikkt.task import _source
+
+    assert _source.EVALUATION_FORMAT == evaluation_figures.FORMAT
+    assert set(_source.OTHER_FORMATS) == {
+        model_io.MODEL_FORMAT,
+        evaluation_figures.FORMAT,
+        io.FORMAT,
+    }
+
+
 TASK_KINDS = [
     # "cannot read task file 'd.npz': 'utf-8' codec can't decode byte 0xf2 in position 15"
     P(_npz, "is not a task file (TOML text): it is a zip archive", id="npz"),

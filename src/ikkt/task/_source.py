@@ -14,8 +14,10 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from ..demos.io import FORMAT as DEMONSTRATION_FORMAT
 from ..errors import TaskError
 from ..files import read_text
+from ..learning.model_io import MODEL_FORMAT
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -157,11 +159,15 @@ def _binary_kind(path: Path) -> str:
     return "a binary file"
 
 
+#: the ``format`` of an ``ikkt evaluate --plans`` file: ``ikkt.experiments.evaluation_figures``'s
+#: ``FORMAT``, which the core may not import (tests/test_bad_input.py checks they are the same)
+EVALUATION_FORMAT = "ikkt-evaluation"
+
 #: the ``format`` of the other JSON files ikkt writes, and what they are
 OTHER_FORMATS = {
-    "ikkt-learned-model": "a model file (ikkt learn -o; ikkt plan and ikkt inspect read it)",
-    "ikkt-evaluation": "an ikkt evaluate --plans file (ikkt plot and ikkt inspect read it)",
-    "ikkt-demonstration": "a demonstration's header",
+    MODEL_FORMAT: "a model file (ikkt learn -o; ikkt plan and ikkt inspect read it)",
+    EVALUATION_FORMAT: "an ikkt evaluate --plans file (ikkt plot and ikkt inspect read it)",
+    DEMONSTRATION_FORMAT: "a demonstration's header",
 }
 
 
