@@ -188,6 +188,24 @@ def test_infeasible_problem_is_reported_not_raised(robot: ikkt.Robot) -> None:
     assert sol.max_violation > 0.1
 
 
+def test_an_infeasible_stop_says_what_is_known(robot: ikkt.Robot) -> None:
+    """The penalties at their cap with constraints violated is a local dead end, not a proof
+    that no feasible point exists: the reason says so and what to try, names the violated
+    terms, and still starts with "infeasible" (what programs read)."""
+    pb = ikkt.MotionProblem(robot, T=5, tau=0.1)
+    pb.add_cost(JointAcceleration(robot))
+    pb.add_eq(JointPosition(robot, target=robot.home), "final", name="here")
+    pb.add_eq(JointPosition(robot, target=robot.home + 0.5), "final", name="there")
+    sol = ikkt.optimize(pb)
+    assert not sol.converged
+    assert sol.reason.startswith("infeasible: no feasible point found (locally infeasible: ")
+    assert "the penalties reached their cap" in sol.reason
+    assert "may still have feasible points elsewhere" in sol.reason
+    assert "try another start (init)" in sol.reason
+    assert "violated constraint terms: " in sol.reason and "here (violation" in sol.reason
+    assert sol.summary().startswith(f"NOT converged: {sol.reason}")
+
+
 def test_solution_reports_terms(robot: ikkt.Robot) -> None:
     pb, y = reach_problem(T=20, robot=robot)
     sol = ikkt.optimize(pb, y=y)

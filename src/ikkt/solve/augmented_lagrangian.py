@@ -5,8 +5,9 @@ fixed multipliers and penalties, then updates ``λ ← max(λ + 2μg, 0)``, ``κ
 raises the penalties when the violation did not shrink enough. At the new multipliers the
 gradient of the Lagrangian ``∇f + J_gᵀλ + J_hᵀκ`` equals ``∇F``, so the inner tolerance is the
 KKT tolerance. The solver stops when feasible and stationary, when stationarity stalls while
-feasible, when the penalties reach their cap while infeasible, or at the iteration limits; the
-:class:`~ikkt.solve.solution.Solution` says which.
+feasible, when the penalties reach their cap while constraints are still violated (locally
+infeasible: no feasible point found from this start, not a proof that none exists), or at the
+iteration limits; the :class:`~ikkt.solve.solution.Solution` says which.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from ..problem import MotionProblem
 from .endgame import active_row_count, run_endgame
 from .gauss_newton import SolverState, initial_multipliers, inner_solve
 from .options import OptimizerOptions
-from .solution import Solution, make_solution
+from .solution import INFEASIBLE, Solution, make_solution
 
 log = logging.getLogger(__name__)
 
@@ -317,7 +318,7 @@ def _termination(
         return False, "iteration limit reached"
     if not feasible and viol > pen.shrink_ratio * progress.prev_violation:
         if state.mu >= state.penalty_cap:
-            return False, "infeasible"
+            return False, INFEASIBLE  # locally: make_solution says what is known
         state.mu = min(state.mu * pen.growth, state.penalty_cap)
         state.nu = min(state.nu * pen.growth, state.penalty_cap)
     return None

@@ -97,8 +97,9 @@ class Penalty:
         growth: factor on the penalties when the violation shrank by less than
             ``shrink_ratio`` in one outer iteration (> 1).
         shrink_ratio: required violation decrease per outer iteration, in (0, 1).
-        max: penalties stop growing at ``max·s``; a problem still infeasible then is reported
-            so.
+        max: penalties stop growing at ``max·s``; a solve that still violates constraints
+            then stops, reported as locally infeasible (:attr:`Solution.reason` starts with
+            ``"infeasible"``: no feasible point found from this start).
     """
 
     init: float = 3e-3

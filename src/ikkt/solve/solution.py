@@ -67,7 +67,10 @@ class Solution:
         iterations: Gauss–Newton steps taken.
         outer_iterations: multiplier updates taken.
         converged: feasibility and stationarity tolerances both met.
-        reason: why the solver stopped, naming violated terms when infeasible.
+        reason: why the solver stopped, naming violated terms when infeasible; starting with
+            ``"infeasible"`` when the penalties reached their cap with constraints violated
+            (locally infeasible: no feasible point found from this start, which does not
+            prove that none exists; the reason says what to try).
         seconds: wall time.
         notes: warnings about the result: a start that violates a constraint imposed from
             ``t = 1`` (:mod:`ikkt.solve.start`), soft targets missed by far, a cost dominated
@@ -119,6 +122,22 @@ class Solution:
         return "\n".join(lines)
 
 
+#: the reason (its first word) when the penalties reached their cap with constraints violated:
+#: kept for programs; the full reason says it is a local dead end (:func:`_locally_infeasible`)
+INFEASIBLE = "infeasible"
+
+
+def _locally_infeasible(names: str) -> str:
+    """The reason of an :data:`INFEASIBLE` stop, with the violated terms ``names``: what is
+    known (no feasible point found from this start), not more (none exists)."""
+    return (
+        f"{INFEASIBLE}: no feasible point found (locally infeasible: the penalties reached "
+        f"their cap with violated constraint terms: {names}); the problem may still have "
+        "feasible points elsewhere: try another start (init), or lower the weights of the "
+        "costs that push against the constraints"
+    )
+
+
 def make_solution(
     state: SolverState,
     ev: Evaluation,
@@ -139,7 +158,10 @@ def make_solution(
         )
         if bad:
             names = ", ".join(f"{n} (violation {v:.2e})" for v, n in bad[:5])
-            reason = f"{reason}; violated constraint terms: {names}"
+            if reason == INFEASIBLE:
+                reason = _locally_infeasible(names)
+            else:
+                reason = f"{reason}; violated constraint terms: {names}"
         else:
             reason = (
                 f"{reason}; feasible but KKT residual {st.relative:.2e} > "
