@@ -22,40 +22,35 @@ import ikkt
 from ikkt import parallel, progress
 from ikkt.cli import main
 from ikkt.demos import Demonstration
-from ikkt.features import FramePosition, JointAcceleration, JointLimits, JointPosition
 from ikkt.learning import dirichlet_thetas, kkt_learner, uniform_theta, violations_warned_once
 from ikkt.learning.kkt import _WARNED, warn_once
 from ikkt.learning.options import TASK_KEYS, options_in_task_file, task_keys
 from ikkt.task import load_task
+from reach_cases import (
+    GOALS,
+    HAND,
+    THETA,
+    beyond_a_joint_limit,
+    optimal_demos,
+    reach_problem,
+    reach_task,
+    saved_demos,
+)
 
 pytestmark = pytest.mark.skipif(not parallel.can_fork(), reason="fork-based workers: Linux only")
 
-HAND = "panda_hand_tcp"
-THETA = {"transition": 0.2, "goal": 0.5, "posture": 0.3}
-GOALS = {"a": (0.45, 0.10, 0.40), "b": (0.40, -0.15, 0.45), "c": (0.55, 0.05, 0.30)}
 log = logging.getLogger("ikkt.tests.crossval_workers")
 theirs = logging.getLogger("a_users_learner")  # not an ikkt logger
 
 
 @pytest.fixture(scope="module")
 def problem() -> ikkt.MotionProblem:
-    rob = ikkt.robots.panda()
-    pb = ikkt.MotionProblem(rob, T=8, tau=0.1, order=2, name="reach")
-    pb.add_cost(JointAcceleration(rob), "all", param="transition", weight=1e-2)
-    pb.add_cost(FramePosition(rob, HAND, target="goal"), 8, param="goal", weight=1e3)
-    pb.add_cost(JointPosition(rob, target=rob.home), "all", param="posture", weight=1.0)
-    pb.add_ineq(JointLimits(rob), "all")
-    return pb
+    return reach_problem()
 
 
 @pytest.fixture(scope="module")
 def demos(problem) -> list[Demonstration]:
-    out = []
-    for name, goal in GOALS.items():
-        y = {"goal": np.array(goal)}
-        sol = ikkt.optimize(problem, THETA, y)
-        out.append(Demonstration.from_solution(problem, sol, y, name=name))
-    return out
+    return optimal_demos(problem)
 
 
 def _mean_motion(pb, train, y):
@@ -95,16 +90,6 @@ def test_two_workers_give_the_report_of_one(problem, demos) -> None:
         ikkt.cross_validate(problem, demos, workers=0, **kw)
 
 
-def _violating(problem, demos) -> list[Demonstration]:
-    hi = problem.robot.upper[0]
-    bad = []
-    for d, over in zip(demos[:2], (0.010, 0.012), strict=True):
-        x = d.x.copy()
-        x[4, 0] = hi + over
-        bad.append(d.copy(x=x))
-    return bad + demos[2:]
-
-
 def test_a_violation_is_summarised_once_from_the_workers(problem, demos, caplog) -> None:
     """The folds' violation notes come back from the workers: the same one line."""
     learner = kkt_learner(ikkt.LearnOptions(constraint_violations="report"))
@@ -113,7 +98,7 @@ def test_a_violation_is_summarised_once_from_the_workers(problem, demos, caplog)
         caplog.clear()
         with caplog.at_level("WARNING"):
             ikkt.cross_validate(
-                problem, _violating(problem, demos), frame=HAND, learners={"k": learner},
+                problem, beyond_a_joint_limit(problem, demos), frame=HAND, learners={"k": learner},
                 workers=workers,
             )  # fmt: skip
         said.append([r.getMessage() for r in caplog.records])
@@ -273,7 +258,7 @@ def test_the_context_holds_in_the_workers(problem, demos) -> None:
     for workers in (1, 2):
         with violations_warned_once(), options_in_task_file():
             rep = ikkt.cross_validate(
-                problem, _violating(problem, demos), frame=HAND,
+                problem, beyond_a_joint_limit(problem, demos), frame=HAND,
                 learners={"t": telling, "k": learner}, workers=workers,
             )  # fmt: skip
         failed.append(rep.failed)
@@ -339,40 +324,9 @@ def test_an_error_in_a_worker_is_raised_here_and_ctrl_c_stops_them(
     assert not multiprocessing.active_children()  # the workers were stopped
 
 
-TASK = """
-name = "reach"
-[robot]
-bundled = "panda"
-[horizon]
-duration = 0.8
-rate = 10
-order = 2
-[env.target]
-shape = [3]
-default = [0.3, 0.1, 0.4]
-[[terms]]
-name = "transition"
-feature = "JointAcceleration"
-[[terms]]
-name = "reach"
-feature = "FramePosition"
-args = { frame = "panda_hand_tcp", target = "target" }
-times = "final"
-[[terms]]
-name = "posture"
-feature = "JointPosition"
-"""
-
-
 def test_evaluate_with_two_workers_says_and_writes_what_one_does(tmp_path, capsys) -> None:
-    (tmp_path / "task.toml").write_text(TASK)
-    pb = load_task(tmp_path / "task.toml").problem()
-    theta = {"transition": 0.2, "reach": 0.5, "posture": 0.3}
-    files = []
-    for name, target in GOALS.items():
-        y = {"target": np.array(target)}
-        demo = Demonstration.from_solution(pb, ikkt.optimize(pb, theta, y), y, name=name)
-        files.append(str(demo.save(tmp_path / f"{name}.npz")))
+    (tmp_path / "task.toml").write_text(reach_task(duration=0.8))
+    files = saved_demos(load_task(tmp_path / "task.toml").problem(), tmp_path)
     out = []
     for w in ("1", "2"):
         plans = tmp_path / f"plans{w}.json"

@@ -10,34 +10,20 @@ import pytest
 
 import ikkt
 from ikkt.demos import Demonstration
-from ikkt.features import FramePosition, JointAcceleration, JointPosition
 from ikkt.learning import dirichlet_thetas, uniform_theta
 from ikkt.learning.heldout import chosen_motions, draw_motions_collected
 from ikkt.learning.heldout_stats import chosen_draws
-
-HAND = "panda_hand_tcp"
-THETA = {"transition": 0.2, "goal": 0.5, "posture": 0.3}
-GOALS = {"a": (0.45, 0.10, 0.40), "b": (0.40, -0.15, 0.45), "c": (0.55, 0.05, 0.30)}
+from reach_cases import HAND, optimal_demos, reach_problem
 
 
 @pytest.fixture(scope="module")
 def problem() -> ikkt.MotionProblem:
-    rob = ikkt.robots.panda()
-    pb = ikkt.MotionProblem(rob, T=8, tau=0.1, order=2, name="reach")
-    pb.add_cost(JointAcceleration(rob), "all", param="transition", weight=1e-2)
-    pb.add_cost(FramePosition(rob, HAND, target="goal"), 8, param="goal", weight=1e3)
-    pb.add_cost(JointPosition(rob, target=rob.home), "all", param="posture", weight=1.0)
-    return pb
+    return reach_problem(limits=False)
 
 
 @pytest.fixture(scope="module")
 def demos(problem) -> list[Demonstration]:
-    out = []
-    for name, goal in GOALS.items():
-        y = {"goal": np.array(goal)}
-        sol = ikkt.optimize(problem, THETA, y)
-        out.append(Demonstration.from_solution(problem, sol, y, name=name))
-    return out
+    return optimal_demos(problem)
 
 
 def _replanned(problem, demo, theta) -> np.ndarray:

@@ -13,54 +13,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import ikkt
 from ikkt.cli import main
 from ikkt.cli.evaluate_plans import table, table_note
 from ikkt.learning.heldout_stats import aggregate_rows, format_aggregate
 from ikkt.task import load_task
-
-TASK = """
-name = "reach"
-[robot]
-bundled = "panda"
-[horizon]
-duration = 1.0
-rate = 10
-order = 2
-[env.target]
-shape = [3]
-default = [0.3, 0.1, 0.4]
-[[terms]]
-name = "transition"
-feature = "JointAcceleration"
-[[terms]]
-name = "reach"
-feature = "FramePosition"
-args = { frame = "panda_hand_tcp", target = "target" }
-times = "final"
-[[terms]]
-name = "posture"
-feature = "JointPosition"
-"""
-TARGETS = {"a": (0.45, 0.10, 0.40), "b": (0.40, -0.15, 0.45), "c": (0.55, 0.05, 0.30)}
+from reach_cases import reach_task, saved_demos
 
 
 @pytest.fixture(scope="module")
 def evaluated(tmp_path_factory) -> tuple[Path, list[str]]:
     """A task, three optimal demonstrations of it, their evaluation's plans file."""
     tmp = tmp_path_factory.mktemp("evaluate")
-    (tmp / "task.toml").write_text(TASK)
-    task = load_task(tmp / "task.toml")
-    pb = task.problem()
-    theta = {"transition": 0.2, "reach": 0.5, "posture": 0.3}
-    demos = []
-    for name, target in TARGETS.items():
-        y = {"target": np.array(target)}
-        sol = ikkt.optimize(pb, theta, y)
-        path = tmp / f"{name}.npz"
-        ikkt.Demonstration.from_solution(pb, sol, y, name=name).save(path)
-        demos.append(str(path))
-    return tmp, demos
+    (tmp / "task.toml").write_text(reach_task())
+    return tmp, saved_demos(load_task(tmp / "task.toml").problem(), tmp)
 
 
 def test_evaluate_writes_the_plans_of_every_scene_and_method(evaluated, capsys) -> None:

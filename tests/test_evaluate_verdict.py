@@ -11,27 +11,9 @@ from ikkt.cli.evaluate_command import _verdict, evaluate_learners
 from ikkt.learning import heldout
 from ikkt.learning.heldout_stats import aggregate_rows, format_aggregate
 from ikkt.task import load_task
+from reach_cases import reach_task
 
-TASK = """
-name = "reach"
-[robot]
-bundled = "panda"
-[horizon]
-duration = 1.0
-rate = 10
-order = 2
-[env.target]
-shape = [3]
-default = [0.3, 0.1, 0.4]
-[[terms]]
-name = "transition"
-feature = "JointAcceleration"
-[[terms]]
-name = "reach"
-feature = "FramePosition"
-args = { frame = "panda_hand_tcp", target = "target" }
-times = "final"
-"""
+TASK = reach_task(posture=False)
 
 
 def _rows(method: str, mm: list[float | None], **extra: Any) -> list[dict[str, Any]]:

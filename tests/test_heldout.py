@@ -12,31 +12,20 @@ import pytest
 import ikkt
 from ikkt.demos import Demonstration
 from ikkt.errors import InvalidInputError, LearningError
-from ikkt.features import FramePosition, JointAcceleration, JointLimits, JointPosition
+from ikkt.features import FramePosition, JointAcceleration, JointLimits
 from ikkt.files import write_json_atomic
 from ikkt.learning import dirichlet_thetas, kkt_learner, uniform_theta
+from reach_cases import GOALS as REACH_GOALS
+from reach_cases import HAND, THETA, beyond_a_joint_limit, optimal_demos, reach_problem
 
-HAND = "panda_hand_tcp"
 T = 10
-THETA = {"transition": 0.2, "goal": 0.5, "posture": 0.3}
-GOALS = {
-    "a": (0.45, 0.10, 0.40),
-    "b": (0.40, -0.15, 0.45),
-    "c": (0.55, 0.05, 0.30),
-    "d": (0.35, 0.20, 0.35),
-}
+GOALS = {**REACH_GOALS, "d": (0.35, 0.20, 0.35)}
 OPTS = ikkt.OptimizerOptions.with_tolerances(violation=1e-10, stationarity=1e-10)
 
 
 @pytest.fixture(scope="module")
 def problem() -> ikkt.MotionProblem:
-    rob = ikkt.robots.panda()
-    pb = ikkt.MotionProblem(rob, T=T, tau=0.1, order=2, name="reach")
-    pb.add_cost(JointAcceleration(rob), "all", param="transition", weight=1e-2)
-    pb.add_cost(FramePosition(rob, HAND, target="goal"), T, param="goal", weight=1e3)
-    pb.add_cost(JointPosition(rob, target=rob.home), "all", param="posture", weight=1.0)
-    pb.add_ineq(JointLimits(rob), "all")
-    return pb
+    return reach_problem(T)
 
 
 def solve(pb: ikkt.MotionProblem, theta, y) -> ikkt.Solution:
@@ -45,11 +34,7 @@ def solve(pb: ikkt.MotionProblem, theta, y) -> ikkt.Solution:
 
 @pytest.fixture(scope="module")
 def demos(problem) -> list[Demonstration]:
-    out = []
-    for name, goal in GOALS.items():
-        y = {"goal": np.array(goal)}
-        out.append(Demonstration.from_solution(problem, solve(problem, THETA, y), y, name=name))
-    return out
+    return optimal_demos(problem, GOALS, solve)
 
 
 def test_theta_star_reproduces_and_baselines_are_worse(problem, demos, tmp_path: Path) -> None:
@@ -406,17 +391,12 @@ def test_cross_validation_warns_once_per_violated_term_not_per_fold(problem, dem
     """Two demonstrations beyond a joint limit, learned anyway: one line for the term over
     the folds (it was a line per fold and training demonstration: 6 here, 11 in a user's
     audit, their sizes differing in the third digit)."""
-    hi = problem.robot.upper[0]
-    bad = []
-    for d, over in zip(demos[:2], (0.010, 0.012), strict=True):
-        x = d.x.copy()
-        x[4, 0] = hi + over
-        bad.append(d.copy(x=x))
     opts = ikkt.LearnOptions(constraint_violations="report")
     with caplog.at_level("WARNING"):
         ikkt.cross_validate(
-            problem, bad + demos[2:], frame=HAND, learners={"k": kkt_learner(opts)}, solve=solve
-        )
+            problem, beyond_a_joint_limit(problem, demos), frame=HAND,
+            learners={"k": kkt_learner(opts)}, solve=solve,
+        )  # fmt: skip
     lines = [r.getMessage() for r in caplog.records if "violate" in r.getMessage()]
     assert len(lines) == 1, lines
     assert lines[0].startswith("in 4 of 4 folds, 2 training demonstrations violate")
