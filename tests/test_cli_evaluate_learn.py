@@ -18,7 +18,6 @@ import json
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
 
 import ikkt
@@ -27,9 +26,8 @@ from ikkt.demos import Demonstration
 from ikkt.errors import LearningError
 from ikkt.learning import heldout
 from ikkt.task import load_task
+from reach_cases import reach_task, saved_demos
 from test_cli_learn_far import POSTURE
-from test_evaluate_plans import TARGETS
-from test_evaluate_plans import TASK as POSTURE_TASK
 from test_robust_upsampled import SCENES
 
 QUICK = ("--draws", "0", "--no-primitives", "--workers", "1")
@@ -63,14 +61,8 @@ def far(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[str]]:
 def exact(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[str]]:
     """A reach with a posture term (T = 10) and three optimal demonstrations of it."""
     d = tmp_path_factory.mktemp("exact_eval")
-    (d / "task.toml").write_text(POSTURE_TASK)
-    pb = load_task(d / "task.toml").problem()
-    theta = {"transition": 0.2, "reach": 0.5, "posture": 0.3}
-    files = []
-    for name, target in TARGETS.items():
-        y = {"target": np.array(target)}
-        demo = Demonstration.from_solution(pb, ikkt.optimize(pb, theta, y), y, name=name)
-        files.append(str(demo.save(d / f"{name}.npz")))
+    (d / "task.toml").write_text(reach_task())
+    files = saved_demos(load_task(d / "task.toml").problem(), d)
     return d / "task.toml", files
 
 
