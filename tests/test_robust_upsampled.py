@@ -140,7 +140,7 @@ def test_upsampled_recordings_with_their_timing_fitted(folder: Path) -> None:
         assert fit.recorded and fit.samples == 21 and abs(fit.onset_s) < 0.01
         assert abs(fit.duration_s - 2.0) < 0.01
     # the truth is θ = (0.5, 0.5); two timing parameters per 20 samples cost precision:
-    # std 0.12 against 0.044 with the import's timing taken as exact (measured)
+    # std 0.13 against 0.044 with the import's timing taken as exact (measured: 0.126)
     assert abs(res.theta["reach"] - 0.5) < 2 * res.std["reach"]
     grid, _ = _learn(folder, demos, timing="import")
     assert grid.std["reach"] < res.std["reach"] < 4 * grid.std["reach"]
