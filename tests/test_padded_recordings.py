@@ -22,6 +22,7 @@ import pytest
 
 import ikkt
 from ikkt.demos.recordings import to_demonstration
+from ikkt.experiments import primitives
 from ikkt.task import load_task
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
@@ -157,7 +158,9 @@ def test_cli_simulates_padded_recordings_and_learn_fits_their_timing(
     report = json.loads(capsys.readouterr().out)
     assert code == 0 and report["folds"] == 3 and report["frame"] == "panda_hand_tcp"
     agg = report["aggregate"]
-    assert set(agg) == {"robust", "plain", "uniform", "random", "promp", "dmp"}
+    baselines = set() if primitives.unavailable() else {"promp", "dmp"}  # extra `baselines`
+    assert set(agg) == {"robust", "plain", "uniform", "random", *baselines}
+    assert set(report["skipped"]) == {"promp", "dmp"} - baselines  # skipped by name, not lost
     assert len([r for r in report["heldout"] if r["method"] == "robust"]) == 3
     robust = agg["robust"]["rms_task_mean"]
     assert (

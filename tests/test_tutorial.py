@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 import ikkt
+from ikkt.experiments import primitives
 from ikkt.task import load_scenes, load_task
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "tutorial.md"
@@ -63,8 +64,10 @@ def test_tutorial_runs_and_its_results_hold(tmp_path: Path) -> None:
     # section 5: `ikkt evaluate --plans` saved every held-out plan beside its demonstration
     plans = json.loads((tmp_path / "eval_plans.json").read_text())
     assert plans["format"] == "ikkt-evaluation" and len(plans["scenes"]) == 4
+    # ProMP and DMP need the baselines extra (README's command 2 installs only `test`)
+    baselines = set() if primitives.unavailable() else {"promp", "dmp"}
     assert set(plans["scenes"][0]["plans"]) == {
-        "robust", "plain", "uniform", "random (median)", "random (best)", "promp", "dmp"
+        "robust", "plain", "uniform", "random (median)", "random (best)", *baselines
     }  # fmt: skip
 
     truth = json.loads((tmp_path / "recordings" / "simulation.json").read_text())
