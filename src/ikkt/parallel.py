@@ -21,10 +21,19 @@ worker is raised here (re-created with its type when it pickles, else as a ``Run
 naming it) and the workers are stopped, as they are on Ctrl-C (which only the caller
 handles) and when the caller stops reading the results. Inside a worker (:func:`in_worker`),
 nested loops run serially.
+
+What an item says in a worker is said here, just before its result is yielded (or its
+exception raised): its log records and the Python warnings the filters would show are kept in
+the worker and handled here, in the loop's order (:mod:`ikkt._relay`), so the lines, their
+order and the warnings shown once per place are those of one process, for any worker count; a
+worker draws no progress (the caller's bar advances as its loop reads the results). A module
+whose records or context need more adds it with :func:`register` (:mod:`ikkt.learning`: a
+fresh warn-once scope per item, its warnings said through the parent's ``warn_once``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import pickle
@@ -32,9 +41,10 @@ import signal
 import sys
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager
 from typing import Any, TypeVar
 
+from . import _relay, progress
 from .errors import InvalidInputError
 
 T = TypeVar("T")
@@ -43,6 +53,10 @@ R = TypeVar("R")
 _state = {"workers": 1, "in_worker": False}
 # the loop a pool's processes run, set before they are forked (they inherit it)
 _TASK: dict[str, Any] = {}
+#: a context a module opens around each item run in a worker (:func:`register`)
+Scope = Callable[[], AbstractContextManager[object]]
+#: what modules add to every item run in a worker (:func:`register`), by name
+_HOOKS: dict[str, tuple[Scope | None, _relay.Relay | None]] = {}
 
 
 def available() -> int:
@@ -85,6 +99,20 @@ def in_worker() -> bool:
     return bool(_state["in_worker"])
 
 
+def register(
+    name: str,
+    *,
+    scope: Scope | None = None,
+    relay: _relay.Relay | None = None,
+) -> None:
+    """Add to every :func:`ordered_map` item run in a worker process (``name``: the module's
+    own; registered again, replaced): ``scope()``, a context entered around each item there
+    (:mod:`ikkt.learning`: a fresh warn-once scope); ``relay(record)``, which says one of the
+    item's log records here its own way and returns ``True``, or returns ``False`` (its logger
+    handles it)."""
+    _HOOKS[name] = (scope, relay)
+
+
 def can_fork() -> bool:
     """Whether worker processes can be forked safely here (Linux)."""
     return sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
@@ -114,7 +142,9 @@ def ordered_map(
         initializer=_ignore_interrupts,
     )
     try:
-        for kind, value in pool.map(_run, range(len(todo))):
+        relays = [relay for _, relay in _HOOKS.values() if relay is not None]
+        for kind, value, said in pool.map(_run, range(len(todo))):
+            _relay.said(said, relays)  # what the item logged and warned, in the loop's order
             if kind == "raise":
                 raise value
             yield value
@@ -135,13 +165,20 @@ def _ignore_interrupts() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _run(index: int) -> tuple[str, Any]:
-    """One item in a worker process: ``("ok", result)`` or ``("raise", exception)``."""
+def _run(index: int) -> tuple[str, Any, list[_relay.Said]]:
+    """One item in a worker process: ``("ok", result, said)`` or ``("raise", exception,
+    said)``, ``said`` what it logged and warned (kept: :func:`ikkt._relay.kept`); no progress
+    drawn, in the registered scopes (:func:`register`)."""
     _state["workers"] = 1  # nested loops in a worker run serially
-    try:
-        return "ok", _TASK["fn"](_TASK["items"][index])
-    except Exception as exc:  # raised in the caller's process (ordered_map)
-        return "raise", portable(exc)
+    with _relay.kept() as said, progress.reporting(None), contextlib.ExitStack() as scopes:
+        for scope, _ in _HOOKS.values():
+            if scope is not None:
+                scopes.enter_context(scope())
+        try:
+            out = "ok", _TASK["fn"](_TASK["items"][index])
+        except Exception as exc:  # raised in the caller's process (ordered_map)
+            out = "raise", portable(exc)
+    return out[0], out[1], said
 
 
 def portable(exc: Exception) -> Exception:

@@ -5,7 +5,8 @@ Each fold learns from all demonstrations but one and re-plans the left-out scene
 :class:`~ikkt.learning.heldout_report.HeldoutReport` (rows with ``"fold"``, the rest keyed
 ``"<method>/<fold>"``) whose aggregate is over all folds. What every fold would repeat is said
 once for all of them (:mod:`.heldout_notes`). The folds run in :mod:`ikkt.parallel` worker
-processes (``workers``); what a worker says is said here, in fold order (:mod:`._worker`).
+processes (``workers``); what a worker says is said here, in fold order (as by every
+:func:`~ikkt.parallel.ordered_map`), and the plans it adds to the cache are added here.
 """
 
 from __future__ import annotations
@@ -22,7 +23,6 @@ from ..demos import Demonstration
 from ..errors import DemonstrationError, InvalidInputError
 from ..problem import MotionProblem
 from ..solve import Solution
-from . import _worker
 from .heldout import (
     Learner,
     MeasureFn,
@@ -45,40 +45,30 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class _Fold:
-    """One fold's report and what its scopes collected; from a worker process also its log
-    lines and warnings, the plans it added to the cache and its error (raised here after its
-    lines)."""
+    """One fold's report and what its scopes collected; from a worker process also the plans
+    it added to the cache."""
 
     report: HeldoutReport
     notes: list[ViolationNote]
     failed: list[tuple[str, str]]
     drew: dict[str, dict[str, Any]]
-    said: list[_worker.Said] = field(default_factory=list)
     cached: dict[Any, Solution] = field(default_factory=dict)
-    error: Exception | None = None
 
 
 def _in_worker(
     fold: Callable[[int], _Fold], cache: dict[Any, Solution] | None
 ) -> Callable[[int], _Fold]:
     """``fold``, which in a worker process (:func:`ikkt.parallel.in_worker`, not this one:
-    started in a worker, the folds run serially in it) draws no progress and keeps its log
-    lines and warnings, its new cache entries and its error for the parent."""
+    started in a worker, the folds run serially in it) returns the plans it added to the
+    cache with its report (the worker's copy of the cache stays there)."""
     here = parallel.in_worker()
 
     def run(i: int) -> _Fold:
-        if here or not parallel.in_worker():
+        if here or not parallel.in_worker() or cache is None:
             return fold(i)
-        before = set(cache or {})
-        with _worker.said_by_parent() as said:
-            try:
-                f = fold(i)
-            except Exception as exc:  # raised by the parent after the fold's lines
-                f = _Fold(
-                    HeldoutReport(rows=[], aggregate={}), [], [], {}, error=parallel.portable(exc)
-                )
-        f.said = said
-        f.cached = {k: v for k, v in (cache or {}).items() if k not in before}
+        before = set(cache)
+        f = fold(i)
+        f.cached = {k: v for k, v in cache.items() if k not in before}
         return f
 
     return run
@@ -103,9 +93,10 @@ def _folds(
     fold: Callable[[int], _Fold], count: int, workers: int, cache: dict[Any, Solution] | None
 ) -> list[_Fold]:
     """Folds ``0..count-1`` in order, in ``workers`` processes (:func:`_in_worker`): what a
-    worker said is said here fold by fold, its error raised after, its plans cached here; in
-    one :func:`~.kkt.violations_warned_once` scope (the caller's if one is open): what each
-    fold's learners would warn again (:func:`ikkt.learn`'s warnings) is said once."""
+    worker said is said here fold by fold (:func:`ikkt.parallel.ordered_map`), then its error
+    raised, its plans cached here; in one :func:`~.kkt.violations_warned_once` scope (the
+    caller's if one is open): what each fold's learners would warn again (:func:`ikkt.learn`'s
+    warnings) is said once."""
     with violations_warned_once() if _WARNED.get() is None else contextlib.nullcontext():
         return _ordered_folds(fold, count, workers, cache)
 
@@ -121,9 +112,6 @@ def _ordered_folds(
     done = []
     try:
         for f in progress.track(todo, "cross-validation folds", count, "fold"):
-            _worker.say(f.said)
-            if f.error is not None:
-                raise f.error
             if cache is not None:
                 cache.update(f.cached)
             done.append(f)
@@ -208,8 +196,8 @@ def cross_validate(
     :func:`ikkt.parallel.ordered_map`; forked copies of the functions: what they keep stays in
     the worker). The report is the same for every count but its ``seconds`` (for functions of
     their arguments), and so are the warnings: a worker's log lines and Python warnings are
-    said here fold by fold (:mod:`._worker`); it draws no progress. With a ``cache``, the
-    workers' plans are added.
+    said here fold by fold (:func:`ikkt.parallel.ordered_map`; this process's warning filters
+    decide); it draws no progress. With a ``cache``, the workers' plans are added.
 
     Returns:
         A :class:`HeldoutReport` whose rows carry ``"fold"`` (the index of the left-out

@@ -31,6 +31,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.linalg import lapack
 
+from .. import parallel
 from ..demos import Demonstration
 from ..errors import DemonstrationError, LearningError
 from ..evaluation import ActiveSet, TermViolation
@@ -389,13 +390,33 @@ def warn_once(logger: logging.Logger, msg: str, kind: str | None = None) -> None
         warned.add(key)
         if kind is not None:
             said += " (said once for this run)"
-    # tagged: a cross-validation fold run in a worker process says it through the parent's
-    # warn_once (ikkt.learning.crossval), which knows what the earlier folds said
+    # tagged: run in an ikkt.parallel worker process, it is said through the parent's
+    # warn_once (_said_once), which knows what the earlier items said
     logger.warning("%s", said, extra={WARN_ONCE: (msg, kind)})
 
 
 #: the attribute of a :func:`warn_once` warning's log record: its ``(msg, kind)``
 WARN_ONCE = "ikkt_warn_once"
+
+
+def _own_scope() -> contextlib.AbstractContextManager[object]:
+    """Around each item an :mod:`ikkt.parallel` worker runs: a warn-once scope of its own when
+    the caller has one (a worker that ran other items before says its warnings again; the
+    caller's :func:`_said_once` says each once)."""
+    return violations_warned_once() if _WARNED.get() is not None else contextlib.nullcontext()
+
+
+def _said_once(record: logging.LogRecord) -> bool:
+    """A worker's :func:`warn_once` record said here through this process's ``warn_once``
+    (``True``); any other record is not one (``False``)."""
+    once = getattr(record, WARN_ONCE, None)
+    if once is None:
+        return False
+    warn_once(logging.getLogger(record.name), once[0], once[1])
+    return True
+
+
+parallel.register(__name__, scope=_own_scope, relay=_said_once)
 
 
 def qr_r(X: Array) -> Array:

@@ -1,19 +1,20 @@
-"""What a piece of work run in an :mod:`ikkt.parallel` worker process says, said by the parent.
+"""What an :func:`ikkt.parallel.ordered_map` item says in a worker process, said by the parent.
 
-A worker process is forked with the parent's logging, progress reporter and context
-variables (:func:`~ikkt.learning.kkt.violations_warned_once`,
-:func:`~ikkt.learning.options.options_in_task_file`, the scoped collectors): what it printed
-itself would interleave with the other workers' lines and tear the parent's progress bars,
-and a warning said once per run would be said once per worker. So inside
-:func:`said_by_parent` a worker draws no progress and keeps the log records of the ``ikkt``
-loggers instead of writing them; :func:`say` has the parent log them in the order of the work
-(``ikkt.cross_validate``: fold by fold), each :func:`~ikkt.learning.kkt.warn_once` warning
-through the parent's own ``warn_once``, so the lines are the ones one process prints.
+A worker process is forked with the parent's logging and warning filters: what it printed
+itself would interleave with the other workers' lines and the parent's progress bars, in the
+order the workers happen to finish, and a warning shown once per place would be shown once
+per worker. So while a worker runs an item (:func:`kept`) the log records of the ``ikkt``
+loggers (and of any other that reaches the root logger: a user's function) are kept instead of
+written, and :func:`said` has the parent handle them, just before it yields that item's result:
+in the loop's order, the lines one process prints. A module whose records need more than
+:meth:`logging.Logger.handle` here gives a relay (:func:`ikkt.parallel.register`:
+:func:`~ikkt.learning.kkt.warn_once` warnings are said through the parent's own ``warn_once``,
+which knows what the earlier items said).
 
-The same for Python's :mod:`warnings` (a user's learner, numpy's ``RuntimeWarning``): the
+The same for Python's :mod:`warnings` (a user's function, numpy's ``RuntimeWarning``): the
 worker's filters, the parent's at the fork, decide as they would here (``"error"`` raises in
-the fold; ``"ignore"`` drops), and what they would show is kept, in order with the log
-records, instead of shown; :func:`say` re-issues it with :func:`warnings.warn_explicit` at its
+the item; ``"ignore"`` drops), and what they would show is kept, in order with the log
+records, instead of shown; :func:`said` re-issues it with :func:`warnings.warn_explicit` at its
 place (file, line, module) and in its module's registry here, so that the parent's filters and
 once-per-place registry decide: a warning the ``"default"`` action shows once per place is
 shown once, not once per worker.
@@ -27,18 +28,15 @@ import logging
 import pickle
 import sys
 import warnings
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, TextIO
-
-from .. import progress
-from .kkt import _WARNED, WARN_ONCE, violations_warned_once, warn_once
 
 
 @dataclass
 class Warned:
     """A Python warning a worker's filters would have shown: what
-    :func:`warnings.warn_explicit` takes to show it again (:func:`say`)."""
+    :func:`warnings.warn_explicit` takes to show it again (:func:`said`)."""
 
     message: Warning | str
     category: type[Warning]
@@ -49,6 +47,9 @@ class Warned:
 
 #: what a worker said, in its order: log records and Python warnings
 Said = logging.LogRecord | Warned
+
+#: a relay: says a worker's log record here its own way (``True``), or leaves it (``False``)
+Relay = Callable[[logging.LogRecord], bool]
 
 
 class _Keep(logging.Handler):
@@ -87,36 +88,24 @@ def _module(filename: str, lineno: int) -> str | None:
 
 
 @contextlib.contextmanager
-def said_by_parent() -> Iterator[list[Said]]:
-    """In a worker: no progress drawn, the log records of the ``ikkt`` loggers (and of any
-    other that reaches the root logger: a user's learner) and the Python warnings its filters
-    would show kept in the yielded list, in their order (picklable once the block ends),
-    instead of written, and a fresh warn-once scope when the parent has one (a process that
-    ran other work before says its warnings again: the parent's :func:`say` says each
-    once)."""
+def kept() -> Iterator[list[Said]]:
+    """Inside (in a worker, around one item): the log records of the ``ikkt`` loggers (and of
+    any other that reaches the root logger) and the Python warnings the filters would show
+    kept in the yielded list, in their order (picklable once the block ends), instead of
+    written."""
     loggers = [logging.getLogger("ikkt"), logging.getLogger()]
     saved = [(list(lg.handlers), lg.propagate) for lg in loggers]
     keep = _Keep()
     for lg in loggers:
         lg.handlers, lg.propagate = [keep], False
-    scoped = _WARNED.get() is not None
     try:
-        with (
-            progress.reporting(None),
-            violations_warned_once() if scoped else _nothing(),
-            warnings.catch_warnings(),  # the filters as they were; showwarning restored
-        ):
+        with warnings.catch_warnings():  # the filters as they were; showwarning restored
             warnings.showwarning = keep.showwarning
             yield keep.records
     finally:
         for lg, (handlers, propagate) in zip(loggers, saved, strict=True):
             lg.handlers, lg.propagate = handlers, propagate
         keep.records[:] = [_portable(r) for r in keep.records]
-
-
-@contextlib.contextmanager
-def _nothing() -> Iterator[None]:
-    yield
 
 
 def _portable(record: Said) -> Said:
@@ -162,16 +151,12 @@ def _warn_again(w: Warned) -> None:
     )
 
 
-def say(records: Sequence[Said]) -> None:
-    """Log a worker's ``records`` here, in their order, and issue its warnings again
-    (:func:`said_by_parent`)."""
+def said(records: Sequence[Said], relays: Iterable[Relay] = ()) -> None:
+    """Log a worker's ``records`` here, in their order (each by the first of ``relays`` that
+    says it, else by its logger), and issue its warnings again (:func:`kept`)."""
+    relays = list(relays)
     for record in records:
         if isinstance(record, Warned):
             _warn_again(record)
-            continue
-        logger = logging.getLogger(record.name)
-        once = getattr(record, WARN_ONCE, None)
-        if once is not None:  # said once per run: the parent knows what was said before
-            warn_once(logger, once[0], once[1])
-        else:
-            logger.handle(record)
+        elif not any(relay(record) for relay in relays):
+            logging.getLogger(record.name).handle(record)
