@@ -28,7 +28,8 @@ the worker and handled here, in the loop's order (:mod:`ikkt._relay`), so the li
 order and the warnings shown once per place are those of one process, for any worker count; a
 worker draws no progress (the caller's bar advances as its loop reads the results). A module
 whose records or context need more adds it with :func:`register` (:mod:`ikkt.learning`: a
-fresh warn-once scope per item, its warnings said through the parent's ``warn_once``).
+fresh warn-once scope per item, its warnings said through the parent's ``warn_once``). This
+costs about 20 µs per item, against the ~0.3 ms of an item's round trip to a worker.
 """
 
 from __future__ import annotations
