@@ -23,7 +23,7 @@ import pytest
 
 import ikkt
 from ikkt.cli import main, model_commands
-from ikkt.demos import Demonstration
+from ikkt.demos import Demonstration, add_noise
 from ikkt.errors import LearningError
 from ikkt.learning import heldout
 from ikkt.task import load_task
@@ -230,3 +230,67 @@ def test_bad_overrides_get_ikkt_learns_errors(exact, tmp_path, capsys, bad) -> N
         said.append(err.strip().splitlines()[-1])
     assert said[0] == said[1] and said[0].startswith("error: ")
     assert not (tmp_path / "m.json").exists()
+
+
+@pytest.fixture(scope="module")
+def noisy(exact, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[str]]:
+    """``exact``'s demonstrations with 2e-3 rad of noise: trajectory matching moves θ."""
+    task, files = exact
+    d = tmp_path_factory.mktemp("noisy_eval")
+    demos = add_noise([Demonstration.load(f) for f in files], 2e-3, 0)
+    return task, [str(demo.save(d / f"{demo.name}.npz")) for demo in demos]
+
+
+@pytest.mark.parametrize("estimator", ["plain", "robust"])
+def test_refine_judges_the_theta_ikkt_learn_refine_writes(noisy, tmp_path, estimator) -> None:
+    """``--refine``: every fold's θ is the one ``ikkt learn --refine`` on the fold's training
+    demonstrations writes (trajectory matching from the fold's learned θ, which it moves from
+    plain inverse KKT's noise-biased θ; the robust fit's, maximum likelihood already, it leaves
+    where it is), planned as that model file plans; the comparison row is not refined."""
+    task, demos = noisy
+    refine = ("--estimator", estimator, "--refine", "--refine-tol", "1e-3")
+    out = _evaluate(task, demos, *refine)
+    before = _evaluate(task, demos, "--estimator", estimator)
+    for i in range(len(demos)):
+        refined = out["fits"][f"{estimator}/{i}"]["refined"]
+        assert refined["theta_start"] == before["thetas"][f"{estimator}/{i}"]
+        assert refined["kept"] and refined["start"] == estimator
+        moved = out["thetas"][f"{estimator}/{i}"]
+        if estimator == "plain":
+            assert refined["rms"] < 0.9 * refined["rms_start"]
+            assert moved != pytest.approx(refined["theta_start"], rel=1e-3)
+        else:  # the comparison: plain inverse KKT as it was
+            assert out["thetas"][f"plain/{i}"] == before["thetas"][f"plain/{i}"]
+            assert "refined" not in out["fits"][f"plain/{i}"]
+    train = [d for d in demos if Path(d).stem != out["heldout"][0]["scene"]]
+    model = tmp_path / "m.json"
+    _cli("learn", str(task), *train, "-o", str(model), *refine)
+    written = ikkt.LearnedModel.load(model)
+    assert written.provenance["refined"]["theta_start"] == before["thetas"][f"{estimator}/0"]
+    assert out["thetas"][f"{estimator}/0"] == pytest.approx(written.theta, rel=1e-12)
+    pb = load_task(task).problem()
+    fold = model_commands.learner(load_task(task).learn_options(), estimator, refine_tol=1e-3)
+    learned = fold(pb, [Demonstration.load(d) for d in train])
+    assert learned.planning_theta() == pytest.approx(written.theta_for(pb), rel=1e-12)
+
+
+def test_refine_is_refused_as_ikkt_learn_refuses_it(exact, tmp_path, capsys, monkeypatch) -> None:
+    """A demonstration that starts elsewhere than the task's x0: ``ikkt learn --refine`` and
+    ``ikkt evaluate --refine`` say the same, before anything is learned (no fold runs)."""
+    task, demos = exact
+    pb = load_task(task).problem()
+    moved = Demonstration.load(demos[1]).copy(prefix=pb.prefix + 0.01)
+    files = [demos[0], str(moved.save(tmp_path / "moved.npz")), demos[2]]
+
+    def never(*args: Any) -> Any:
+        raise AssertionError("learned before refusing")
+
+    monkeypatch.setattr(model_commands, "learn_theta", never)
+    said = []
+    for argv in (["learn", str(task), *files, "-o", str(tmp_path / "m.json")],
+                 ["evaluate", str(task), *files, *QUICK]):  # fmt: skip
+        assert main([*argv, "--refine"]) == 2
+        said.append(capsys.readouterr().err.strip().splitlines()[-1])
+    assert said[0] == said[1]
+    assert "--refine: refine_theta: " in said[0] and "moved.npz" in said[0]
+    assert "starts elsewhere than the problem's prefix" in said[0]

@@ -12,7 +12,7 @@ its duration on its own horizon and is learned with the task's problem built for
   horizon for a time it does not hold;
 * ``ikkt import --duration keep`` then ``ikkt learn``: optimal motions of 0.64–0.96 s for a
   0.8 s task give θ within noise of θ*, where the time-scaled ones do not (exact recordings);
-  ``--refine`` is refused with own horizons.
+  ``--refine`` is refused with own horizons, by ``ikkt learn`` and ``ikkt evaluate`` alike.
 """
 
 from __future__ import annotations
@@ -124,8 +124,9 @@ def test_import_keep_then_learn_recovers_theta(folder: Path, capsys) -> None:
     assert target_distance(pbs, THETA, loaded) < 1e-6
     assert main(["learn", task, *demos, "-o", str(folder / "k.json"), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["own_horizons"] == ["a", "b"]
-    argv = ["learn", task, *demos, "--refine", "-o", str(folder / "r.json")]
-    assert main(argv) == 2
-    assert "--refine matches motions on the task's horizon; a, b have their own" in (
-        capsys.readouterr().err
-    )
+    said = []
+    for argv in (["learn", task, *demos, "-o", str(folder / "r.json")], ["evaluate", task, *demos]):
+        assert main([*argv, "--refine"]) == 2  # ikkt evaluate --refine: ikkt learn's refusal
+        said.append(capsys.readouterr().err.strip().splitlines()[-1])
+    assert said[0] == said[1]
+    assert "--refine matches motions on the task's horizon; a, b have their own" in said[0]

@@ -1,18 +1,19 @@
 """``ikkt evaluate``: how well θ learned from your demonstrations plans your held-out scenes.
 
-Leave one demonstration out, learn θ from the others as ``ikkt learn`` learns it — its
-learner itself (:func:`~ikkt.cli.model_commands.learner`, ``learn_theta``) with its options
+Leave one demonstration out, learn θ from the others as ``ikkt learn`` learns it — its learner
+itself (:func:`~ikkt.cli.model_commands.learner`, ``learn_theta``) with its options
 (``--estimator``, ``--sigma``, ``--timing``, ``--exclude``, ``--ridge``, ``--active-tol``,
-``--method``: the same argument block, applied to the task's ``[learn]`` table by the same
-function) — and by plain inverse KKT, the comparison; plan the left-out scene with each θ as
-the model file ``ikkt learn`` writes plans with it (``planning_theta()``: the parameters that
-move no optimal motion at the mean weight, ``LearnedModel.theta_for``), from the left-out
-demonstration's own start (its prefix: the scene's ``x0``, as ``ikkt plan --scene``); and
-compare the plan with the demonstration: the RMS joint distance [rad] and the RMS distance of
-the tool frame [mm] over the horizon, and whether the plan meets the scene's constraints. The
-same for the baselines a learned θ has to beat: uniform θ and random θ (Dirichlet draws; their
-median and best draw), and the movement primitives a user would pick instead of a cost, ProMP
-and DMP (:func:`ikkt.experiments.primitives.task_predictors`: learned from the fold's training
+``--method``, ``--refine``, ``--refine-tol``: the same argument block, applied to the task's
+``[learn]`` table by the same function) — and by plain inverse KKT, the comparison; plan the
+left-out scene with each θ as the model file ``ikkt learn`` writes plans with it
+(``planning_theta()``: the parameters that move no optimal motion at the mean weight,
+``LearnedModel.theta_for``), from the left-out demonstration's own start (its prefix: the
+scene's ``x0``, as ``ikkt plan --scene``); and compare the plan with the demonstration: the RMS
+joint distance [rad] and the RMS distance of the tool frame [mm] over the horizon, and whether
+the plan meets the scene's constraints. The same for the baselines a learned θ has to beat:
+uniform θ and random θ (Dirichlet draws; their median and best draw), and the movement
+primitives a user would pick instead of a cost, ProMP and DMP
+(:func:`ikkt.experiments.primitives.task_predictors`: learned from the fold's training
 demonstrations, conditioned on the left-out scene's start and the task's own tool-frame
 targets; ``--no-primitives`` leaves them out; without ``movement-primitives``, or without a
 target to condition on, they are skipped by name with the reason).
@@ -25,7 +26,13 @@ write plain inverse KKT's θ instead of the robust fit's (the robust fit failed,
 optimal motion of the family near the recordings and plain's plans come closer to the training
 scenes' targets) the row plans with plain's θ: each of its rows says its fold's ``estimator``
 (as ``ikkt learn --json``), a line below the table names those folds and why, and the verdict
-counts them.
+counts them. With ``--refine`` each fold's θ is refined as ``ikkt learn --refine`` refines it
+(:func:`~ikkt.cli.model_commands.refine_learned`: trajectory matching from the fold's learned θ
+on its training demonstrations, kept unless it ends farther from them than the robust fit),
+its ``fits`` entry says how (``refined``, as ``ikkt learn --json``); plain inverse KKT's
+comparison row is not refined. Demonstrations ``ikkt learn --refine`` refuses (on their own
+horizons, or starting elsewhere than the task's ``x0``) are refused the same way, before any
+fold.
 
 The table's ``feasible`` column counts the plans that converged and meet the scene's
 constraints (within 1e-4): no task goal, which uniform and random θ meet as well; its note says
@@ -74,7 +81,13 @@ from ikkt.task import Task, load_task
 
 from .args import nonnegative_int, output_path, positive_int
 from .evaluate_plans import table, write_plans
-from .model_commands import add_learning_arguments, demos_on_horizons, learner, learning_options
+from .model_commands import (
+    add_learning_arguments,
+    demos_on_horizons,
+    learner,
+    learning_options,
+    refuse_refine,
+)
 from .workflow import Outcome, add_json, command, note_size
 
 
@@ -98,6 +111,8 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
     task = load_task(args.task)
     pb = task.problem()
     demos, pbs = demos_on_horizons(task, pb, args.demos)
+    if args.refine:  # refused as ikkt learn --refine refuses them, before any fold
+        refuse_refine(pb, demos, pbs)
     own = [d.name for d, p in zip(demos, pbs, strict=True) if p is not pb]
     if own:
         raise InvalidInputError(
@@ -112,7 +127,8 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
     frame = tool_frame(task, args.frame)
     note_size(f"{len(demos)} folds, T = {pb.T} steps")
     options = learning_options(task, pb, args)  # ikkt learn's, its overrides checked
-    learners = evaluate_learners(options, args.estimator, args.sigma, args.timing)
+    refine_tol = args.refine_tol if args.refine else None
+    learners = evaluate_learners(options, args.estimator, args.sigma, args.timing, refine_tol)
     thetas: dict[str, Any] = {"uniform": uniform_theta(pb)}
     if args.draws > 0:
         thetas["random"] = dirichlet_thetas(pb, args.draws, seed=args.seed)
@@ -169,6 +185,7 @@ def evaluate_learners(
     estimator: str = "robust",
     sigma: float | None = None,
     timing: str = "fit",
+    refine_tol: float | None = None,
 ) -> dict[str, Learner]:
     """The learners ``ikkt evaluate`` judges, from the task's ``[learn]`` ``options`` with the
     command line's overrides (:func:`~ikkt.cli.model_commands.learning_options`): ``ikkt
@@ -178,8 +195,9 @@ def evaluate_learners(
     comparison (constraint violations of the demonstrations reported, not refused, as ``ikkt
     learn`` learns its start: with the task's default ``'error'`` the plain learner failed
     where ``ikkt learn`` learned). With ``estimator="plain"`` ``ikkt learn``'s θ is plain
-    inverse KKT's: its one row."""
-    learned = {estimator: learner(options, estimator, sigma, timing)}
+    inverse KKT's: its one row. With ``refine_tol`` (``--refine``) ``ikkt learn``'s θ is
+    refined as ``ikkt learn --refine`` refines it; the comparison is not."""
+    learned = {estimator: learner(options, estimator, sigma, timing, refine_tol)}
     if estimator == "plain":
         return learned
     plain = kkt_learner(replace(options, constraint_violations="report"), quiet=True)
@@ -302,8 +320,8 @@ def _against(mine: Mapping[Any, float], name: str, base: Mapping[Any, float | No
 def register(sub: Any) -> None:
     p = sub.add_parser(
         "evaluate",
-        help="leave-one-out: the θ ikkt learn writes (with its options) against uniform and "
-        "random θ and movement primitives on your held-out scenes",
+        help="leave-one-out: the θ ikkt learn writes (with its options, --refine too) against "
+        "uniform and random θ and movement primitives on your held-out scenes",
     )
     p.add_argument("task", metavar="TASK", help="the task file (TOML) the demonstrations are of")
     p.add_argument("demos", nargs="+", metavar="DEMO", help="demonstration files (.npz), ≥ 2")

@@ -31,6 +31,7 @@ from ikkt.learning.heldout import Learner, fit_info
 from ikkt.learning.learner import learn_quietly
 from ikkt.learning.multi import learn_multi, learn_multi_quietly
 from ikkt.learning.options import options_in_task_file
+from ikkt.learning.refine import checked_starts
 from ikkt.learning.robust.options import SIGMA_RANGE
 from ikkt.learning.task_fit import target_distance
 from ikkt.task import Scene, Task, load_scenes, load_task
@@ -76,12 +77,15 @@ class Learned:
     When the robust fit found no optimal motion of the family near the recordings
     (:attr:`far`) neither θ is the better one in general: ``distances`` holds
     :func:`~ikkt.learning.task_fit.target_distance` of both, and θ is the closer one's.
+    ``refinement``: ``--refine``'s trajectory matching from that θ (:func:`refine_learned`);
+    when it is kept, θ is its.
     """
 
     plain: LearnResult
     robust: RobustResult | None = None
     robust_error: str | None = None
     distances: dict[str, float] | None = None
+    refinement: Refinement | None = None
 
     @property
     def far(self) -> bool:
@@ -103,8 +107,10 @@ class Learned:
 
     @property
     def theta(self) -> dict[str, float]:
-        """The learned θ (:attr:`fit`'s, Σθ = 1)."""
-        return dict(self.fit.theta)
+        """The learned θ (Σθ = 1): :attr:`fit`'s, or the :attr:`refinement`'s when it is kept
+        (the model file's θ)."""
+        ref = self.refinement
+        return dict(ref.result.theta if ref is not None and ref.kept else self.fit.theta)
 
     @property
     def plain_closer(self) -> bool:
@@ -124,20 +130,42 @@ class Learned:
 
     def planning_theta(self) -> dict[str, float]:
         """The θ the model file ``ikkt learn`` writes plans with (:attr:`fit`'s
-        ``planning_theta()``, as ``model.theta_for(problem)``): the held-out tables plan
-        with it (:func:`ikkt.learning.heldout.planning_theta`)."""
+        ``planning_theta()``, as ``model.theta_for(problem)``; refined: :meth:`model`'s):
+        the held-out tables plan with it (:func:`ikkt.learning.heldout.planning_theta`)."""
+        if self.refinement is not None and self.refinement.kept:
+            return self.model().planning_theta()
         return dict(self.fit.planning_theta())
+
+    def model(self, name: str | None = None) -> LearnedModel:
+        """The model ``ikkt learn`` writes: :attr:`fit`'s (its identifiability and inert
+        parameters, its provenance) with :attr:`estimator`, the robust fit's start and the
+        :attr:`refinement` (its θ when kept)."""
+        model = self.fit.model(name)
+        model.provenance["estimator"] = self.estimator
+        if self.fit is not self.plain:  # the robust fit's start
+            model.provenance["inverse_kkt"] = {
+                "method": self.plain.method,
+                "theta": self.plain.theta,
+            }
+        if self.refinement is not None:
+            if self.refinement.kept:
+                model.theta = dict(self.refinement.result.theta)
+            model.provenance["refined"] = self.refinement.record()
+        return model
 
     def fit_info(self) -> dict[str, Any]:
         """What ``ikkt evaluate``'s report says of this fold's fit (its ``fits``):
         :func:`ikkt.learning.heldout.fit_info` of :attr:`fit`, with :attr:`estimator`, why
-        the robust fit failed (``robust_error``) and, when it was :attr:`far`, both θ's
-        ``target_distance``."""
+        the robust fit failed (``robust_error``), when it was :attr:`far` both θ's
+        ``target_distance``, and the :attr:`refinement` (``refined``, as ``ikkt learn
+        --json``)."""
         out = {**fit_info(self.fit), "estimator": self.estimator}
         if self.robust_error is not None:
             out["robust_error"] = self.robust_error
         if self.distances is not None:
             out["target_distance"] = _finite_values(self.distances)
+        if self.refinement is not None:
+            out["refined"] = self.refinement.record()
         return out
 
 
@@ -213,15 +241,20 @@ def learner(
     estimator: str = "robust",
     sigma: float | None = None,
     timing: str = "fit",
+    refine_tol: float | None = None,
 ) -> Learner:
     """:func:`learn_theta` as a learner ``(problem, train) → Learned`` of the held-out tables
     (:func:`ikkt.learning.crossval.cross_validate`): from ``train`` the θ the model file of
     ``ikkt learn`` with these options would hold, planned with as that file plans
     (:meth:`Learned.planning_theta`), its fit said with its estimator (:meth:`Learned.fit_info`).
-    ``ikkt evaluate``'s row of ``ikkt learn``'s θ."""
+    With ``refine_tol`` (``--refine``'s ``--refine-tol``) refined as ``ikkt learn --refine``
+    refines it (:func:`refine_learned`). ``ikkt evaluate``'s row of ``ikkt learn``'s θ."""
 
     def run(problem: MotionProblem, train: Sequence[Demonstration]) -> Learned:
-        return learn_theta(problem, list(train), options, estimator, sigma, timing)
+        learned = learn_theta(problem, list(train), options, estimator, sigma, timing)
+        if refine_tol is None:
+            return learned
+        return refine_learned(problem, list(train), learned, refine_tol)
 
     return run
 
@@ -335,9 +368,86 @@ def refine(
     try:
         return refine_theta(problem, demos, start, free, RefineOptions(tol=tol))
     except InvalidInputError as exc:
+        raise _refine_error(exc) from None
+
+
+def _refine_error(exc: InvalidInputError) -> InvalidInputError:
+    """``--refine``'s error for demonstrations trajectory matching cannot start from."""
+    return InvalidInputError(
+        f"--refine: {exc}; import recordings that start at the task's x0 with --start-tol"
+    )
+
+
+def refuse_refine(
+    problem: MotionProblem, demos: Sequence[Demonstration], pbs: Sequence[MotionProblem]
+) -> None:
+    """``--refine``'s refusals, before anything is learned (``ikkt learn``'s and ``ikkt
+    evaluate``'s): demonstrations on their own horizons (``pbs``: each one's problem,
+    :func:`demos_on_horizons`), or that start elsewhere than the task's ``x0``
+    (:func:`ikkt.learning.refine.checked_starts`, as trajectory matching checks them).
+
+    Raises:
+        InvalidInputError: naming the demonstrations.
+    """
+    own = sorted({d.name for d, p in zip(demos, pbs, strict=True) if p is not problem})
+    if own:
         raise InvalidInputError(
-            f"--refine: {exc}; import recordings that start at the task's x0 with --start-tol"
-        ) from None
+            f"--refine matches motions on the task's horizon; {', '.join(own)} have their "
+            "own (import them with --duration scale, or learn without --refine)"
+        )
+    try:
+        checked_starts(problem, demos)
+    except InvalidInputError as exc:
+        raise _refine_error(exc) from None
+
+
+@dataclass
+class Refinement:
+    """``--refine``'s trajectory matching from a learned θ (:func:`refine_learned`).
+
+    Attributes:
+        result: trajectory matching's result (:func:`refine`).
+        start: the θ it started from (the learned θ) and ``estimator``, which estimator's.
+        floor: the explained robust fit's RMS distance to the recordings [rad], or ``None``.
+    """
+
+    result: RefineResult
+    start: dict[str, float]
+    estimator: str
+    floor: float | None
+
+    @property
+    def kept(self) -> bool:
+        """The model takes the refined θ: unless it ended farther from the recordings than
+        :data:`REFINE_KEEP` times the robust fit (:attr:`floor`)."""
+        return self.floor is None or self.result.rms <= REFINE_KEEP * self.floor
+
+    def record(self) -> dict[str, Any]:
+        """The JSON record (``ikkt learn --json``'s and the model's provenance ``refined``)."""
+        rr = self.result
+        return {
+            "theta_start": dict(self.start),
+            "start": self.estimator,
+            "rms_start": rr.rms_start,
+            "rms": rr.rms,
+            "iterations": rr.iterations,
+            "converged": rr.converged,
+            "seconds": rr.seconds,
+            "kept": self.kept,
+        }
+
+
+def refine_learned(
+    problem: MotionProblem, demos: Sequence[Demonstration], learned: Learned, tol: float
+) -> Learned:
+    """``--refine`` (``ikkt learn``'s, and ``ikkt evaluate``'s of every fold): trajectory
+    matching from the learned θ (:func:`refine`, step tolerance ``tol``), its
+    :class:`Refinement` set on ``learned`` (returned), whose θ is then the refined one unless
+    it ended farther from the recordings than the robust fit (:attr:`Refinement.kept`)."""
+    start, estimator = learned.theta, learned.estimator  # the robust fit's, or plain's
+    rr = refine(problem, demos, learned.plain, tol, start)
+    learned.refinement = Refinement(rr, start, estimator, _robust_rms(learned))
+    return learned
 
 
 def demos_on_horizons(
@@ -367,36 +477,19 @@ def demos_on_horizons(
     return demos, pbs
 
 
-def _refined(
-    args: argparse.Namespace,
-    pb: MotionProblem,
-    demos: Sequence[Demonstration],
-    learned: Learned,
-    model: Any,
-) -> tuple[dict[str, Any], str]:
-    """``--refine``: trajectory matching from the learned θ; the model takes its θ unless it
-    ended farther from the recordings than the robust fit (:data:`REFINE_KEEP`). Returns the
-    JSON record and the text to add."""
-    rr = refine(pb, demos, learned.plain, args.refine_tol, learned.theta)
-    # the θ refinement started from: the robust fit's, or plain inverse KKT's if it failed
-    refined: dict[str, Any] = {"theta_start": dict(learned.theta), "start": learned.estimator}
-    refined.update(rms_start=rr.rms_start, rms=rr.rms)
-    refined.update(iterations=rr.iterations, converged=rr.converged, seconds=rr.seconds)
-    floor = _robust_rms(learned)
-    refined["kept"] = floor is None or rr.rms <= REFINE_KEEP * floor
-    if refined["kept"]:
-        model.theta = dict(rr.theta)
-    model.provenance["refined"] = refined
+def _refined_text(ref: Refinement) -> str:
+    """What ``ikkt learn --refine`` adds to its text."""
+    rr = ref.result
     text = f"\nrefined by trajectory matching ({rr.iterations} iterations, {rr.seconds:.1f} s):"
     text += f" RMS distance to the demonstrations {rr.rms_start:.3g} -> {rr.rms:.3g} rad"
     text += "".join(f"\n  {k:>20s} = {v:.6g}" for k, v in rr.theta.items())
-    if not refined["kept"]:
+    if not ref.kept:
         text += (
-            f"\n  not kept: the robust fit is {floor:.3g} rad from the recordings at their "
+            f"\n  not kept: the robust fit is {ref.floor:.3g} rad from the recordings at their "
             "samples with their timing fitted, while trajectory matching compares the grid "
             "values as imported (their timing is the import's): θ is robust's"
         )
-    return refined, text
+    return text
 
 
 def _learn(args: argparse.Namespace) -> Outcome:
@@ -407,22 +500,18 @@ def _learn(args: argparse.Namespace) -> Outcome:
     note_size(f"T = {pb.T} steps, {len(args.demos)} demonstrations")
     demos, pbs = demos_on_horizons(task, pb, args.demos)
     own = sorted({d.name for d, p in zip(demos, pbs, strict=True) if p is not pb})
-    if own and args.refine:  # before learning: refused either way
-        raise InvalidInputError(
-            f"--refine matches motions on the task's horizon; {', '.join(own)} have their "
-            "own (import them with --duration scale, or learn without --refine)"
-        )
+    if args.refine:  # before learning: refused either way
+        refuse_refine(pb, demos, pbs)
     options = learning_options(task, pb, args)
     # plain inverse KKT and the robust fit's start read them; the messages name the task file
     with violations_warned_once(), options_in_task_file():
         learned = learn_theta(pbs, demos, options, args.estimator, args.sigma, args.timing)
+    if args.refine:
+        refine_learned(pb, demos, learned, args.refine_tol)
     result = learned.plain
     # the model of the fit θ is from: its identifiability and inert parameters, its provenance
-    model = learned.fit.model(args.name or task.name)
+    model = learned.model(args.name or task.name)
     model.task, model.task_dir = task.to_dict(), None  # the task as written, absolute paths
-    model.provenance["estimator"] = learned.estimator
-    if learned.fit is not result:  # the robust fit's start
-        model.provenance["inverse_kkt"] = {"method": result.method, "theta": result.theta}
     text = result.summary()
     if learned.robust is not None:
         # plain inverse KKT is the robust fit's start: its warning that no θ makes noisy
@@ -443,15 +532,15 @@ def _learn(args: argparse.Namespace) -> Outcome:
         text += f"\nrobust fit failed, θ is plain inverse KKT's: {learned.robust_error}"
     if own:
         text = f"on their own horizons (imported with --duration keep): {', '.join(own)}\n" + text
-    refined, more = _refined(args, pb, demos, learned, model) if args.refine else (None, "")
-    text += more
+    ref = learned.refinement
+    text += "" if ref is None else _refined_text(ref)
     dest = model.save(args.output)
     payload = {
         "model": str(dest),
         "theta": model.theta,
         "estimator": learned.estimator,
         "robust": _robust_payload(learned),
-        "refined": refined,
+        "refined": None if ref is None else ref.record(),
         "own_horizons": own,  # imported with --duration keep on another horizon
         "method": model.provenance["method"],
         **_identifiability(model),
@@ -599,14 +688,15 @@ def _plan(args: argparse.Namespace) -> Outcome:
 
 def add_learning_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``ikkt learn``'s learning: plain inverse KKT's overrides of the task's
-    ``[learn]`` table (:func:`learning_options`) and the estimator with its noise level and
-    timing (:func:`learn_theta`); ``ikkt evaluate`` takes the same, to judge the θ ``ikkt
-    learn`` writes with them."""
+    ``[learn]`` table (:func:`learning_options`), the estimator with its noise level and
+    timing (:func:`learn_theta`) and ``--refine`` with its tolerance (:func:`refine_learned`);
+    ``ikkt evaluate`` takes the same, to judge the θ ``ikkt learn`` writes with them."""
     p.add_argument(
         "--method",
         choices=["simplex", "sphere", "joint"],
-        help="plain inverse KKT's QP variant (with the robust estimator: of the plain θ reported "
-        "beside the robust fit, which does not use it)",
+        help="plain inverse KKT's QP variant (with the robust estimator: of its θ, the robust "
+        "fit's start and the θ kept where ikkt learn falls back to it, and of ikkt evaluate's "
+        "plain row; the robust fit itself does not use it)",
     )
     p.add_argument("--ridge", type=nonnegative_float, help="ridge regularisation (≥ 0)")
     p.add_argument("--active-tol", type=nonnegative_float, help="inequality activity tolerance")
@@ -628,6 +718,15 @@ def add_learning_arguments(p: argparse.ArgumentParser) -> None:
         help="robust: fit each recording's onset and duration at its samples (fit, default), "
         "the onset only, or keep the import's timing and grid values (import)",
     )
+    p.add_argument(
+        "--refine",
+        action="store_true",
+        help="then match the optimal motions to the demonstrations (accurate on noisy data; "
+        "needs demonstrations that start at the task's x0)",
+    )
+    p.add_argument(
+        "--refine-tol", type=positive_float, default=1e-4, help="refinement step tolerance"
+    )
 
 
 def register(sub: Any) -> None:
@@ -644,15 +743,6 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--name", help="the model's name (default: the task's)")
     add_learning_arguments(p)
-    p.add_argument(
-        "--refine",
-        action="store_true",
-        help="then match the optimal motions to the demonstrations (accurate on noisy data; "
-        "needs demonstrations that start at the task's x0)",
-    )
-    p.add_argument(
-        "--refine-tol", type=positive_float, default=1e-4, help="refinement step tolerance"
-    )
     add_json(p)
     p.set_defaults(func=command(_learn))
 

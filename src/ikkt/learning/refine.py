@@ -18,6 +18,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -174,6 +175,25 @@ def refine_theta(
     )
 
 
+def checked_starts(problem: MotionProblem, demos: Sequence[Demonstration]) -> list[Any]:
+    """Each demonstration checked against ``problem`` (:meth:`~ikkt.Demonstration.check`), as
+    :func:`refine_theta` needs them: starting at the problem's prefix (its forward solves
+    start there).
+
+    Raises:
+        InvalidInputError: a demonstration that starts elsewhere (named).
+        DemonstrationError: a demonstration that does not fit the problem.
+    """
+    checked = [d.check(problem) for d in demos]
+    for d, (_, prefix, _) in zip(demos, checked, strict=True):
+        if not np.allclose(prefix, problem.prefix, rtol=0.0, atol=1e-12):
+            raise InvalidInputError(
+                f"refine_theta: {d.label} starts elsewhere than the problem's "
+                "prefix; build the problem with that start (MotionProblem(..., prefix=...))"
+            )
+    return checked
+
+
 def _free(problem: MotionProblem, free: Sequence[str] | None) -> tuple[str, ...]:
     """The parameters to fit: all (``None``), or at least one name of the problem's."""
     names = problem.parameters
@@ -235,13 +255,7 @@ class _Matcher:
         self.th = th
         self.z = np.log(th[self.fi])
         self.x_hat = np.concatenate([d.x.ravel() for d in self.demos])
-        self.checked = [d.check(problem) for d in self.demos]
-        for d, (_, prefix, _) in zip(self.demos, self.checked, strict=True):
-            if not np.allclose(prefix, problem.prefix, rtol=0.0, atol=1e-12):
-                raise InvalidInputError(
-                    f"refine_theta: {d.label} starts elsewhere than the problem's "
-                    "prefix; build the problem with that start (MotionProblem(..., prefix=...))"
-                )
+        self.checked = checked_starts(problem, self.demos)
 
     def theta_of(self, z: Array) -> Array:
         t = self.th.copy()
