@@ -20,7 +20,7 @@ import pytest
 import ikkt
 from ikkt import parallel, progress
 from ikkt.cli import main
-from ikkt.demos import Demonstration
+from ikkt.demos import Demonstration, add_noise
 from ikkt.features import FramePosition, JointAcceleration, JointLimits, JointPosition
 from ikkt.learning import dirichlet_thetas, kkt_learner, uniform_theta, violations_warned_once
 from ikkt.learning.kkt import _WARNED, warn_once
@@ -119,6 +119,30 @@ def test_a_violation_is_summarised_once_from_the_workers(problem, demos, caplog)
     assert said[0] == said[1], said  # and the other warnings of the folds
     lines = [line for line in said[1] if "violate" in line]
     assert len(lines) == 1 and lines[0].startswith("in 3 of 3 folds, 2 training demonstrations")
+
+
+def test_no_theta_makes_them_optimal_is_said_once_for_every_fold(problem, demos, caplog) -> None:
+    """Plain inverse KKT on noisy demonstrations: "no θ of this feature family makes
+    demonstration(s) … optimal", said once for the run, names the training demonstrations of
+    every fold (not fold 0's: b and c) with the range of their residuals, from the workers as
+    from one process."""
+    noisy = add_noise(demos, 2e-3, 0)
+    said = []
+    for workers in (1, 2):
+        caplog.clear()
+        with caplog.at_level("WARNING"), violations_warned_once():
+            ikkt.cross_validate(
+                problem, noisy, frame=HAND, learners={"k": kkt_learner()}, workers=workers
+            )
+        said.append([r.getMessage() for r in caplog.records])
+    assert said[0] == said[1], said
+    lines = [line for line in said[1] if "no θ of this feature family" in line]
+    assert len(lines) == 1, said[1]
+    start = "in 3 of 3 folds, no θ of this feature family makes demonstration(s) "
+    assert lines[0].startswith(start)
+    named = lines[0].split("demonstration(s) ")[1].split(" optimal")[0]
+    assert [part.split(" (")[0] for part in named.split("), ")] == ["'b'", "'c'", "'a'"]
+    assert lines[0].endswith("(said once for this run)")
 
 
 def test_the_workers_log_lines_are_said_here_in_fold_order_and_once(problem, demos, caplog) -> None:

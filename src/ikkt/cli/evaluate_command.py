@@ -41,8 +41,10 @@ of the draws' means. ``--plans PATH`` also writes every held-out plan beside its
 (joints and the tool's path, with the whole report) to one JSON file, atomically once every
 fold is done, that ``ikkt plot PATH`` draws (:mod:`ikkt.cli.evaluate_plans`). A warning about
 the demonstrations is said once for the run, not per fold (a violated constraint: one line per
-term with the number of folds and the range of the violations). ``--workers N`` runs the folds
-in N processes (default: the CPUs available; the report is the same but its timings).
+term with the number of folds and the range of the violations; no θ of the family makes them
+optimal, with ``--estimator plain``: one line naming them over all folds). ``--workers N``
+runs the folds in N processes (default: the CPUs available; the report is the same but its
+timings).
 
 For demonstrations imported from recordings the distances are taken at the recorded samples,
 each plan's onset and duration aligned to the recording in the distance reported

@@ -34,10 +34,17 @@ from .heldout import (
     draw_motions_collected,
     evaluate_generalisation,
 )
-from .heldout_notes import failure_summary, failures_collected, violation_summary
+from .heldout_notes import (
+    InconsistentNote,
+    failure_summary,
+    failures_collected,
+    inconsistencies_collected,
+    inconsistency_summary,
+    violation_summary,
+)
 from .heldout_report import HeldoutReport
 from .heldout_stats import aggregate_rows
-from .kkt import ViolationNote, violations_collected
+from .kkt import ViolationNote, violations_collected, warn_once
 from .learner import demonstrations, identical_pairs
 
 log = logging.getLogger(__name__)
@@ -52,6 +59,7 @@ class _Fold:
     notes: list[ViolationNote]
     failed: list[tuple[str, str]]
     drew: dict[str, dict[str, Any]]
+    inconsistent: list[InconsistentNote] = field(default_factory=list)
     said: list[logging.LogRecord] = field(default_factory=list)
     cached: dict[Any, Solution] = field(default_factory=dict)
     error: Exception | None = None
@@ -92,9 +100,10 @@ def _one_fold(
         violations_collected() as notes,
         failures_collected() as failed,
         draw_motions_collected() as drew,  # every draw's motions
+        inconsistencies_collected() as inconsistent,
     ):
         rep = evaluate_generalisation(problem, rest, [demos[i]], **options)
-    return _Fold(rep, notes, failed, drew)
+    return _Fold(rep, notes, failed, drew, inconsistent)
 
 
 def _folds(
@@ -133,6 +142,17 @@ def _add_fold(out: HeldoutReport, rep: HeldoutReport, i: int) -> None:
     for mine, theirs in pairs:
         for m, v in theirs.items():
             mine[f"{m}/{i}"] = v
+
+
+def _say_once(folds: Sequence[_Fold], left_out: Sequence[str]) -> None:
+    """What every fold would repeat, said once for all of them (:mod:`.heldout_notes`); that
+    no θ makes the demonstrations optimal once for the run, as :func:`ikkt.learn` says it."""
+    for line in inconsistency_summary([f.inconsistent for f in folds]):
+        warn_once(log, line, kind="inconsistent")
+    said = violation_summary([f.notes for f in folds])
+    said += failure_summary([f.failed for f in folds], left_out)
+    for line in said:
+        log.warning("%s", line)
 
 
 def _checked_demos(problem: MotionProblem, demos: Sequence[Demonstration]) -> list[Demonstration]:
@@ -189,7 +209,10 @@ def cross_validate(
     demonstrations (:func:`ikkt.learning.heldout_notes.violation_summary`), not once per
     fold and learner. A learner that fails is warned about once per cause, with the number
     of folds and the left-out demonstrations (:func:`~.heldout_notes.failure_summary`); each
-    fold's cause is in ``failed`` and the rows' ``status``.
+    fold's cause is in ``failed`` and the rows' ``status``. Demonstrations that no θ of the
+    family makes optimal (plain inverse KKT's warning) are named over all folds in one line,
+    with the number of folds (:func:`~.heldout_notes.inconsistency_summary`; once per
+    :func:`~ikkt.learning.violations_warned_once` scope, as :func:`ikkt.learn` warns it).
 
     The folds run in ``workers`` processes (default :func:`ikkt.parallel.current`;
     :func:`ikkt.parallel.ordered_map`; forked copies of the functions: what they keep stays in
@@ -232,11 +255,7 @@ def cross_validate(
     out = HeldoutReport(rows=[], aggregate={})
     for i, f in enumerate(folds):
         _add_fold(out, f.report, i)
-    # said once for all folds (heldout_notes)
-    said = violation_summary([f.notes for f in folds])
-    said += failure_summary([f.failed for f in folds], [d.name for d in demos])
-    for line in said:
-        log.warning("%s", line)
+    _say_once(folds, [d.name for d in demos])
     out.aggregate = aggregate_rows(out.rows)
     for i, f in enumerate(folds):  # the table's draws: over all folds
         for key, per in chosen_motions(f.drew, out.aggregate).items():

@@ -7,17 +7,22 @@ lines. :func:`violation_summary` gives one line per violated constraint term ove
 in how many folds, by how much (the range), which demonstrations. A learner that fails was
 likewise warned about in every fold (the same cause 11 times): inside
 :func:`failures_collected` its failures are recorded instead, and :func:`failure_summary`
-gives one line per learner and cause.
+gives one line per learner and cause. Demonstrations that no θ of the family makes optimal
+(plain inverse KKT's warning, said once for the run) were named as the first fold's learn saw
+them, though each fold trains on others: inside :func:`inconsistencies_collected` they are
+recorded, and :func:`inconsistency_summary` names them over all folds.
 """
 
 from __future__ import annotations
 
 import contextlib
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 from ._collect import Scoped, collect
 from .kkt import ViolationNote
 from .options import task_keys
+from .result import inconsistency_message
 
 #: demonstrations named in one summary line (the rest are counted)
 NAMED = 4
@@ -109,3 +114,66 @@ def failure_summary(
             f"(left out: {', '.join(names[:NAMED])}{more}): {why}"
         )
     return lines
+
+
+@dataclass(frozen=True)
+class InconsistentNote:
+    """One learn's demonstrations that no θ of the family makes optimal, as
+    :func:`~ikkt.learning.learner.warn_inconsistent` would warn about them: ``residuals``
+    (name, relative KKT residual) and the ``notes`` on their likely cause."""
+
+    residuals: tuple[tuple[str, float], ...]
+    notes: tuple[str, ...] = ()
+
+
+#: where :func:`collect_inconsistent` records (:func:`inconsistencies_collected`)
+_INCONSISTENT: Scoped[list[InconsistentNote]] = Scoped("ikkt_inconsistent_collected", list)
+
+
+def inconsistencies_collected() -> contextlib.AbstractContextManager[list[InconsistentNote]]:
+    """Inside, the warning that no θ of the family makes demonstrations optimal is recorded in
+    the yielded list instead of logged, for a caller that says it once over its folds
+    (:func:`ikkt.cross_validate`: :func:`inconsistency_summary`)."""
+    return _INCONSISTENT.scope()
+
+
+def collect_inconsistent(note: InconsistentNote) -> bool:
+    """Record ``note`` when inside :func:`inconsistencies_collected`; ``False`` outside (the
+    caller warns)."""
+    return collect(_INCONSISTENT, note)
+
+
+def inconsistency_summary(per_fold: Sequence[Sequence[InconsistentNote]]) -> list[str]:
+    """The warning that no θ of the family makes demonstrations optimal, over the folds.
+
+    Args:
+        per_fold: the :class:`InconsistentNote` recorded in each fold
+            (:func:`inconsistencies_collected`).
+
+    Returns:
+        ``[]`` when no fold recorded one, else one line: ``"in 3 of 3 folds, no θ of this
+        feature family makes demonstration(s) 'a' (9.87e-01–1.00e+00), 'b' (1.00e+00), ...
+        optimal: ..."`` (:func:`~ikkt.learning.result.inconsistency_message`), every training
+        demonstration named where a fold's learn found it so (at most :data:`NAMED`, the rest
+        counted), with the range of its residual over those folds.
+    """
+    where = sum(1 for notes in per_fold if notes)
+    if not where:
+        return []
+    residuals: dict[str, list[float]] = {}
+    causes: dict[str, None] = {}
+    for notes in per_fold:
+        for n in notes:
+            for name, r in n.residuals:
+                residuals.setdefault(name, []).append(r)
+            causes |= dict.fromkeys(n.notes)
+    spans = [f"{name!r} ({_span(rs)})" for name, rs in residuals.items()]
+    more = f" and {len(spans) - NAMED} more" if len(spans) > NAMED else ""
+    named = ", ".join(spans[:NAMED]) + more
+    return [f"in {where} of {len(per_fold)} folds, {inconsistency_message(named, list(causes))}"]
+
+
+def _span(values: Sequence[float]) -> str:
+    """``"1.00e+00"``, or the range ``"9.87e-01–1.00e+00"``."""
+    lo, hi = f"{min(values):.2e}", f"{max(values):.2e}"
+    return lo if lo == hi else f"{lo}–{hi}"

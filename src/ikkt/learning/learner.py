@@ -22,6 +22,7 @@ from .. import progress
 from ..demos import Demonstration
 from ..errors import DemonstrationError, InvalidInputError, LearningError
 from ..problem import MotionProblem
+from .heldout_notes import InconsistentNote, collect_inconsistent
 from .identifiability import excitation_analysis, identifiability_report
 from .kkt import DemoKKT, kkt_system, qr_r, warn_once
 from .options import LearnOptions
@@ -96,11 +97,14 @@ def learn_quietly(
 
 def warn_inconsistent(result: LearnResult) -> None:
     """The warning line on demonstrations that no θ makes optimal, if any
-    (:meth:`LearnResult.inconsistency_note`; once per :func:`violations_warned_once` scope),
-    else one per :attr:`LearnResult.notes`."""
+    (:meth:`LearnResult.inconsistency_note`; once per :func:`violations_warned_once` scope;
+    in a fold of :func:`ikkt.cross_validate` recorded for its summary over the folds,
+    :func:`~.heldout_notes.inconsistency_summary`), else one per :attr:`LearnResult.notes`."""
     note = result.inconsistency_note()
-    if note:
-        warn_once(log, note, kind="inconsistent")
+    bad = set(result.inconsistent)
+    residuals = tuple((d.name, d.kkt_relative_after) for d in result.demos if d.name in bad)
+    if note and not collect_inconsistent(InconsistentNote(residuals, tuple(result.notes))):
+        warn_once(log, note, kind="inconsistent")  # not in a cross_validate, which says it
     for other in [] if note else result.notes:
         warn_once(log, other, kind="start_jump")
 

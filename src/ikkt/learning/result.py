@@ -78,6 +78,21 @@ class DemoResult:
     constraint_violations: list[TermViolation] = field(default_factory=list)
 
 
+def inconsistency_message(named: str, notes: Sequence[str] = ()) -> str:
+    """The warning on demonstrations no θ of the family makes optimal
+    (:meth:`LearnResult.inconsistency_note`; ``named``: them, each with its relative KKT
+    residual), after the ``notes`` on their likely cause (:attr:`LearnResult.notes`)."""
+    first = "".join(f"{n}; " for n in notes)
+    return first + (
+        f"no θ of this feature family makes demonstration(s) {named} optimal: their relative "
+        f"KKT residual stays above {INCONSISTENT_RESIDUAL:g} after learning (optimal "
+        "demonstrations reach ~1e-8); they are noisy, suboptimal or disagree with each other, "
+        "and θ is a compromise none of them supports; ikkt.learn_robust (ikkt learn's "
+        "default estimator, without --estimator plain) models their noise and says whether "
+        "it explains the residual"
+    )
+
+
 @dataclass
 class LearnResult:
     """Result of :func:`learn`.
@@ -160,15 +175,7 @@ class LearnResult:
         if not bad:
             return ""
         named = ", ".join(f"{d.name!r} ({d.kkt_relative_after:.2e})" for d in bad)
-        first = "".join(f"{n}; " for n in self.notes)
-        return first + (
-            f"no θ of this feature family makes demonstration(s) {named} optimal: their relative "
-            f"KKT residual stays above {INCONSISTENT_RESIDUAL:g} after learning (optimal "
-            "demonstrations reach ~1e-8); they are noisy, suboptimal or disagree with each other, "
-            "and θ is a compromise none of them supports; ikkt.learn_robust (ikkt learn's "
-            "default estimator, without --estimator plain) models their noise and says whether "
-            "it explains the residual"
-        )
+        return inconsistency_message(named, self.notes)
 
     def theta_identifiable(self) -> dict[str, float]:
         """θ of the identifiable parameters only, renormalised to sum 1."""
