@@ -110,13 +110,17 @@ def test_a_far_fold_keeps_the_theta_ikkt_learn_keeps(far, tmp_path: Path) -> Non
         timing="import",
     )  # fmt: skip
     assert learned.planning_theta() == pytest.approx(written.theta_for(pb), rel=1e-12)
-    text = _cli("evaluate", str(task), *demos, *QUICK, "--timing", "import")
-    assert (
+    plans = tmp_path / "plans.json"
+    text = _cli("evaluate", str(task), *demos, *QUICK, "--timing", "import", "--plans", str(plans))
+    note = (
         "robust: in 3 of 3 folds (left out: a, b, c) the robust fit found no optimal motion of "
         "the family near the recordings and plain inverse KKT's θ plans the training scenes "
         "closer to their targets: θ is plain inverse KKT's there, as ikkt learn writes it"
-    ) in text
+    )
+    assert note in text.splitlines()
     assert "robust (plain inverse KKT's θ in 3 of 3 folds, as ikkt learn):" in text
+    # ikkt inspect of the plans file says it as ikkt evaluate said it
+    assert f"  {note}" in _cli("inspect", str(plans)).splitlines()
 
 
 def test_a_fold_whose_robust_fit_fails_falls_back_to_plain(far, monkeypatch) -> None:

@@ -15,7 +15,7 @@ import pytest
 
 import ikkt
 from ikkt.cli import main
-from ikkt.cli.evaluate_plans import table, table_note
+from ikkt.cli.evaluate_plans import kept_notes, table, table_note
 from ikkt.learning.heldout_stats import aggregate_rows, format_aggregate
 from ikkt.task import load_task
 
@@ -212,6 +212,30 @@ def test_inspect_says_what_a_plans_file_holds(tmp_path: Path, capsys) -> None:
     assert facts["kind"] == "evaluation" and facts["folds"] == 2 and facts["task"] == "t.toml"
     assert facts["scenes"] == ["s0", "s1"] and facts["methods"] == ["robust", "uniform", "promp"]
     assert facts["aggregate"] == body["aggregate"] and facts["failed"] == body["failed"]
+    assert not [line for line in lines if "θ is plain inverse KKT's there" in line]
     path.write_text(json.dumps({**body, "version": 2}))  # refused as ikkt plot refuses it
     assert main(["inspect", str(path)]) == 2
     assert "ikkt-evaluation version 2 is newer than this ikkt supports" in capsys.readouterr().err
+
+
+def test_inspect_says_where_the_robust_row_used_plain_inverse_kkts_theta(tmp_path, capsys) -> None:
+    """The rows of ``ikkt learn``'s learner carry their fold's ``estimator``: ``ikkt inspect``
+    says in which folds the robust row planned with plain inverse KKT's θ and why, in the line
+    ``ikkt evaluate`` printed below its table (one function: ``kept_notes``)."""
+    body = _plans_file(["robust", "plain", "uniform"])
+    body["folds"] = 2
+    for r in body["heldout"]:
+        if r["method"] == "robust":
+            r["estimator"] = "plain (robust failed)" if r["fold"] == 1 else "robust"
+    failed = {"estimator": "plain (robust failed)", "robust_error": "no fit"}
+    body["fits"] = {"robust/0": {"estimator": "robust"}, "robust/1": failed}
+    path = tmp_path / "plans.json"
+    path.write_text(json.dumps(body))
+    assert main(["inspect", str(path)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    said = kept_notes(body["heldout"], body["fits"], ["s0", "s1"])
+    assert said == [
+        "robust: in 1 of 2 folds (left out: s1) the robust fit failed (no fit): θ is plain "
+        "inverse KKT's there, as ikkt learn writes it"
+    ]
+    assert f"  {said[0]}" in lines and lines[-1].startswith("  per scene")

@@ -82,7 +82,7 @@ from ikkt.problem import MotionProblem
 from ikkt.task import Task, load_task
 
 from .args import nonnegative_int, output_path, positive_int
-from .evaluate_plans import table, write_plans
+from .evaluate_plans import kept_notes, table, write_plans
 from .model_commands import (
     add_learning_arguments,
     demos_on_horizons,
@@ -155,7 +155,7 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
     for why in sorted(set(skipped.values())):
         names = ", ".join(m for m, w in skipped.items() if w == why)
         text += f"\n{names}: skipped: {why}"
-    for line in kept_notes(report, [d.name for d in demos]):
+    for line in kept_notes(report.rows, report.fits, [d.name for d in demos]):
         text += "\n" + line
     verdict = _verdict(report.rows, report.aggregate)
     if verdict:
@@ -213,34 +213,6 @@ def mark_estimators(report: HeldoutReport) -> None:
         est = report.fits.get(f"{r['method']}/{r.get('fold')}", {}).get("estimator")
         if est is not None:  # None: not ikkt learn's learner
             r["estimator"] = est
-
-
-def kept_notes(report: HeldoutReport, left_out: Sequence[str]) -> list[str]:
-    """Below the table, where ``ikkt learn``'s learner kept plain inverse KKT's θ in a fold
-    of the row named robust (the robust fit failed, or it was far from the recordings and
-    plain's plans came closer to the training scenes' targets): one line per cause, with the
-    folds (:func:`mark_estimators` first)."""
-    why: dict[tuple[str, str, str], list[int]] = {}
-    for r in report.rows:
-        est = r.get("estimator", r["method"])
-        if est != r["method"]:
-            error = report.fits[f"{r['method']}/{r['fold']}"].get("robust_error", "")
-            why.setdefault((r["method"], est, str(error)), []).append(int(r["fold"]))
-    lines = []
-    for (method, est, error), where in why.items():
-        names = ", ".join(left_out[i] for i in where)
-        if est == "plain (robust failed)":
-            cause = f"the robust fit failed ({error})"
-        else:
-            cause = (
-                "the robust fit found no optimal motion of the family near the recordings and "
-                "plain inverse KKT's θ plans the training scenes closer to their targets"
-            )
-        lines.append(
-            f"{method}: in {len(where)} of {len(left_out)} folds (left out: {names}) {cause}: "
-            "θ is plain inverse KKT's there, as ikkt learn writes it"
-        )
-    return lines
 
 
 #: a learner this close to a baseline's distance (relative) is no better than it

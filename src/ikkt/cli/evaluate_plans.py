@@ -66,6 +66,41 @@ def table_note(aggregate: Mapping[str, Mapping[str, Any]]) -> str:
     return note
 
 
+def kept_notes(
+    rows: Sequence[Mapping[str, Any]], fits: Mapping[str, Any], left_out: Sequence[str]
+) -> list[str]:
+    """Below ``ikkt evaluate``'s table (and in ``ikkt inspect``'s summary of its plans file),
+    where ``ikkt learn``'s learner kept plain inverse KKT's θ in a fold of the row named
+    robust (the robust fit failed, or it was far from the recordings and plain's plans came
+    closer to the training scenes' targets): one line per cause, with the folds. ``rows``:
+    the report's, with their fold's ``estimator`` (``evaluate_command.mark_estimators``);
+    ``fits``: its ``fits`` (``"<method>/<fold>"``); ``left_out``: each fold's left-out
+    demonstration."""
+    why: dict[tuple[str, str, str], list[int]] = {}
+    for r in rows:
+        method, fold = r.get("method"), r.get("fold")
+        est = r.get("estimator", method)
+        if est != method and isinstance(fold, int) and 0 <= fold < len(left_out):
+            fit = fits.get(f"{method}/{fold}")
+            error = fit.get("robust_error", "") if isinstance(fit, Mapping) else ""
+            why.setdefault((str(method), str(est), str(error)), []).append(fold)
+    lines = []
+    for (method, est, error), where in why.items():
+        names = ", ".join(left_out[i] for i in where)
+        if est == "plain (robust failed)":
+            cause = f"the robust fit failed ({error})"
+        else:
+            cause = (
+                "the robust fit found no optimal motion of the family near the recordings and "
+                "plain inverse KKT's θ plans the training scenes closer to their targets"
+            )
+        lines.append(
+            f"{method}: in {len(where)} of {len(left_out)} folds (left out: {names}) {cause}: "
+            "θ is plain inverse KKT's there, as ikkt learn writes it"
+        )
+    return lines
+
+
 def write_plans(
     path: str | Path,
     problem: MotionProblem,
@@ -134,8 +169,10 @@ def scene_plans(
 def describe_plans(path: Path, body: Any) -> tuple[dict[str, Any], str]:
     """What ``ikkt inspect`` says about a plans file (``body``: its JSON): the run (task,
     robot, tool frame, horizon), the folds and their held-out scenes, the methods, the
-    table's line per method (as ``ikkt evaluate`` printed it) and the learners that failed
-    (one line per learner and cause, as ``cross_validate`` warns).
+    table's line per method (as ``ikkt evaluate`` printed it), the learners that failed
+    (one line per learner and cause, as ``cross_validate`` warns) and the folds where the
+    robust row planned with plain inverse KKT's θ (:func:`kept_notes`, as ``ikkt evaluate``
+    said it below its table).
 
     Raises:
         InvalidInputError: a newer plans file, or one whose table cannot be read.
@@ -165,6 +202,9 @@ def describe_plans(path: Path, body: Any) -> tuple[dict[str, Any], str]:
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise InvalidInputError(f"{path}: its 'aggregate' table cannot be read ({exc!r})") from None
     lines += [f"  {line}" for line in failure_summary(_failures(failed, folds), names)]
+    rows = [r for r in body.get("heldout") or [] if isinstance(r, dict)]
+    fits = body.get("fits") if isinstance(body.get("fits"), dict) else {}
+    lines += [f"  {line}" for line in kept_notes(rows, fits, names)]  # as ikkt evaluate said
     lines.append(
         "  per scene its demonstration and each method's plan (joints, tool path): "
         f"`ikkt plot {path}` draws them"
