@@ -239,3 +239,16 @@ def test_inspect_says_where_the_robust_row_used_plain_inverse_kkts_theta(tmp_pat
         "inverse KKT's there, as ikkt learn writes it"
     ]
     assert f"  {said[0]}" in lines and lines[-1].startswith("  per scene")
+
+
+def test_the_folds_that_did_not_keep_the_refined_theta_are_said() -> None:
+    """``--refine``: a fold whose trajectory matching ended farther from the recordings than
+    the robust fit keeps the robust θ (as ``ikkt learn --refine``): said below the table."""
+    rows = [{"method": "robust", "fold": i, "estimator": "robust"} for i in range(3)]
+    fits = {f"robust/{i}": {"refined": {"kept": i != 2}} for i in range(3)}
+    assert kept_notes(rows, fits, ["a", "b", "c"]) == [
+        "robust: in 1 of 3 folds (left out: c) trajectory matching (--refine) ended farther "
+        "from the recordings than the robust fit: θ is the robust fit's there, as ikkt learn "
+        "--refine writes it"
+    ]
+    assert kept_notes(rows, {"robust/0": {"refined": {"kept": True}}}, ["a", "b", "c"]) == []

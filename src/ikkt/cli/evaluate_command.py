@@ -29,8 +29,9 @@ scenes' targets) the row plans with plain's θ: each of its rows says its fold's
 counts them. With ``--refine`` each fold's θ is refined as ``ikkt learn --refine`` refines it
 (:func:`~ikkt.cli.model_commands.refine_learned`: trajectory matching from the fold's learned θ
 on its training demonstrations, kept unless it ends farther from them than the robust fit),
-its ``fits`` entry says how (``refined``, as ``ikkt learn --json``); plain inverse KKT's
-comparison row is not refined. Demonstrations ``ikkt learn --refine`` refuses (on their own
+its ``fits`` entry says how (``refined``, as ``ikkt learn --json``), a line below the table
+names the folds that kept the robust fit's θ; plain inverse KKT's comparison row is not
+refined. Demonstrations ``ikkt learn --refine`` refuses (on their own
 horizons, or starting elsewhere than the task's ``x0``) are refused the same way, before any
 fold.
 

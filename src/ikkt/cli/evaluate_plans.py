@@ -72,19 +72,33 @@ def kept_notes(
     """Below ``ikkt evaluate``'s table (and in ``ikkt inspect``'s summary of its plans file),
     where ``ikkt learn``'s learner kept plain inverse KKT's θ in a fold of the row named
     robust (the robust fit failed, or it was far from the recordings and plain's plans came
-    closer to the training scenes' targets): one line per cause, with the folds. ``rows``:
+    closer to the training scenes' targets), and with ``--refine`` where it did not keep the
+    refined θ (its ``fits``' ``refined``): one line per cause, with the folds. ``rows``:
     the report's, with their fold's ``estimator`` (``evaluate_command.mark_estimators``);
     ``fits``: its ``fits`` (``"<method>/<fold>"``); ``left_out``: each fold's left-out
     demonstration."""
     why: dict[tuple[str, str, str], list[int]] = {}
+    unrefined: dict[str, list[int]] = {}
     for r in rows:
         method, fold = r.get("method"), r.get("fold")
+        if not isinstance(fold, int) or not 0 <= fold < len(left_out):
+            continue
+        fit = fits.get(f"{method}/{fold}")
+        fit = fit if isinstance(fit, Mapping) else {}
         est = r.get("estimator", method)
-        if est != method and isinstance(fold, int) and 0 <= fold < len(left_out):
-            fit = fits.get(f"{method}/{fold}")
-            error = fit.get("robust_error", "") if isinstance(fit, Mapping) else ""
+        if est != method:
+            error = fit.get("robust_error", "")
             why.setdefault((str(method), str(est), str(error)), []).append(fold)
-    lines = []
+        refined = fit.get("refined")
+        if isinstance(refined, Mapping) and refined.get("kept") is False:
+            unrefined.setdefault(str(method), []).append(fold)
+    lines = [
+        f"{method}: in {len(where)} of {len(left_out)} folds (left out: "
+        f"{', '.join(left_out[i] for i in where)}) trajectory matching (--refine) ended farther "
+        "from the recordings than the robust fit: θ is the robust fit's there, as ikkt learn "
+        "--refine writes it"
+        for method, where in unrefined.items()
+    ]
     for (method, est, error), where in why.items():
         names = ", ".join(left_out[i] for i in where)
         if est == "plain (robust failed)":
