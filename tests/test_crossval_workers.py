@@ -12,6 +12,7 @@ import json
 import logging
 import multiprocessing
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -21,40 +22,35 @@ import ikkt
 from ikkt import parallel, progress
 from ikkt.cli import main
 from ikkt.demos import Demonstration, add_noise
-from ikkt.features import FramePosition, JointAcceleration, JointLimits, JointPosition
 from ikkt.learning import dirichlet_thetas, kkt_learner, uniform_theta, violations_warned_once
 from ikkt.learning.kkt import _WARNED, warn_once
 from ikkt.learning.options import TASK_KEYS, options_in_task_file, task_keys
 from ikkt.task import load_task
+from reach_cases import (
+    GOALS,
+    HAND,
+    THETA,
+    beyond_a_joint_limit,
+    optimal_demos,
+    reach_problem,
+    reach_task,
+    saved_demos,
+)
 
 pytestmark = pytest.mark.skipif(not parallel.can_fork(), reason="fork-based workers: Linux only")
 
-HAND = "panda_hand_tcp"
-THETA = {"transition": 0.2, "goal": 0.5, "posture": 0.3}
-GOALS = {"a": (0.45, 0.10, 0.40), "b": (0.40, -0.15, 0.45), "c": (0.55, 0.05, 0.30)}
 log = logging.getLogger("ikkt.tests.crossval_workers")
 theirs = logging.getLogger("a_users_learner")  # not an ikkt logger
 
 
 @pytest.fixture(scope="module")
 def problem() -> ikkt.MotionProblem:
-    rob = ikkt.robots.panda()
-    pb = ikkt.MotionProblem(rob, T=8, tau=0.1, order=2, name="reach")
-    pb.add_cost(JointAcceleration(rob), "all", param="transition", weight=1e-2)
-    pb.add_cost(FramePosition(rob, HAND, target="goal"), 8, param="goal", weight=1e3)
-    pb.add_cost(JointPosition(rob, target=rob.home), "all", param="posture", weight=1.0)
-    pb.add_ineq(JointLimits(rob), "all")
-    return pb
+    return reach_problem()
 
 
 @pytest.fixture(scope="module")
 def demos(problem) -> list[Demonstration]:
-    out = []
-    for name, goal in GOALS.items():
-        y = {"goal": np.array(goal)}
-        sol = ikkt.optimize(problem, THETA, y)
-        out.append(Demonstration.from_solution(problem, sol, y, name=name))
-    return out
+    return optimal_demos(problem)
 
 
 def _mean_motion(pb, train, y):
@@ -94,16 +90,6 @@ def test_two_workers_give_the_report_of_one(problem, demos) -> None:
         ikkt.cross_validate(problem, demos, workers=0, **kw)
 
 
-def _violating(problem, demos) -> list[Demonstration]:
-    hi = problem.robot.upper[0]
-    bad = []
-    for d, over in zip(demos[:2], (0.010, 0.012), strict=True):
-        x = d.x.copy()
-        x[4, 0] = hi + over
-        bad.append(d.copy(x=x))
-    return bad + demos[2:]
-
-
 def test_a_violation_is_summarised_once_from_the_workers(problem, demos, caplog) -> None:
     """The folds' violation notes come back from the workers: the same one line."""
     learner = kkt_learner(ikkt.LearnOptions(constraint_violations="report"))
@@ -112,7 +98,7 @@ def test_a_violation_is_summarised_once_from_the_workers(problem, demos, caplog)
         caplog.clear()
         with caplog.at_level("WARNING"):
             ikkt.cross_validate(
-                problem, _violating(problem, demos), frame=HAND, learners={"k": learner},
+                problem, beyond_a_joint_limit(problem, demos), frame=HAND, learners={"k": learner},
                 workers=workers,
             )  # fmt: skip
         said.append([r.getMessage() for r in caplog.records])
@@ -174,6 +160,116 @@ def test_the_workers_log_lines_are_said_here_in_fold_order_and_once(problem, dem
     ]
 
 
+class FoldWarning(UserWarning):
+    """What :func:`_warning` warns with (a class of its own: nothing else warns with it)."""
+
+
+def _warning(pb, train):
+    """A learner that logs and warns (Python ``warnings``) in every fold."""
+    log.warning("fold without %s", ({"a", "b", "c"} - {d.name for d in train}).pop())
+    warnings.warn(f"learned from {len(train)}", FoldWarning, stacklevel=1)
+    return THETA
+
+
+def _warned(problem, demos, workers: int, action: str) -> list[tuple[str, str]]:
+    """What :func:`cross_validate` with ``_warning`` says, in order: its log lines and its
+    warnings shown under the filter ``action`` (to this process's ``showwarning``)."""
+    said: list[tuple[str, str]] = []
+
+    class Said(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            said.append(("log", record.getMessage()))
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        said.append((category.__name__, f"{message} at {Path(filename).name}:{lineno}"))
+
+    handler = Said(level=logging.WARNING)
+    log.addHandler(handler)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter(action, FoldWarning)
+            warnings.showwarning = show
+            ikkt.cross_validate(
+                problem, demos, frame=HAND, learners={"w": _warning}, workers=workers
+            )
+    finally:
+        log.removeHandler(handler)
+    return said
+
+
+@pytest.mark.parametrize("action", ["always", "default"])
+def test_a_workers_python_warnings_are_shown_here_as_by_one_process(problem, demos, action) -> None:
+    """``warnings.warn`` in a worker's fold is shown by this process, between the fold's log
+    lines, and this process's filter decides: every time ("always") or once per place
+    ("default": one process shows the second fold's warning no more, nor do two)."""
+    one = _warned(problem, demos, 1, action)
+    assert _warned(problem, demos, 2, action) == one
+    shown = [text for kind, text in one if kind == "FoldWarning"]
+    assert len(shown) == (3 if action == "always" else 1), one
+    assert one[:2] == [("log", "fold without a"), ("FoldWarning", shown[0])]
+
+
+def test_pytest_warns_sees_a_workers_warnings(problem, demos) -> None:
+    said = []
+    for workers in (1, 2):
+        with pytest.warns(FoldWarning) as record:  # "always": every fold's
+            ikkt.cross_validate(
+                problem, demos, frame=HAND, learners={"w": _warning}, workers=workers
+            )
+        said.append([(str(w.message), Path(w.filename).name, w.lineno) for w in record])
+    assert said[0] == said[1] and len(said[1]) == 3, said
+
+
+def test_a_warning_of_a_class_that_does_not_pickle_comes_back_as_its_base(problem, demos) -> None:
+    class Local(FoldWarning):  # defined in a function: pickle cannot name it
+        pass
+
+    def warning(pb, train):
+        warnings.warn(Local("local"), stacklevel=1)
+        return THETA
+
+    with pytest.warns(FoldWarning) as record:
+        ikkt.cross_validate(problem, demos, frame=HAND, learners={"w": warning}, workers=2)
+    assert [(w.category, str(w.message)) for w in record] == [(FoldWarning, "local")] * 3
+
+
+def test_a_warning_that_is_an_error_fails_the_fold_as_in_one_process(problem, demos) -> None:
+    """Under an "error" filter the worker's warning is raised in its fold: the learner fails
+    there (its failure in the report), not in this process after the fold."""
+    failed = []
+    for workers in (1, 2):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", FoldWarning)
+            rep = ikkt.cross_validate(
+                problem, demos, frame=HAND, learners={"w": _warning}, workers=workers
+            )
+        failed.append(rep.failed)
+    assert failed[0] == failed[1] and failed[1]["w/0"].endswith("learned from 2")
+
+
+def test_a_learners_learn_warning_is_said_once_for_all_folds(problem, demos, caplog) -> None:
+    """A learner that calls ``ikkt.learn`` on noisy demonstrations: its "no θ makes them
+    optimal" warning once for the run, not once per fold (each fold's training set is
+    another subset of the same demonstrations), with no scope of the caller's, in one process
+    and in two."""
+    rng = np.random.default_rng(3)
+    noisy = [d.copy(x=d.x + rng.normal(0.0, 1e-3, d.x.shape)) for d in demos]
+    opts = ikkt.LearnOptions(constraint_violations="report")
+
+    def mine(pb, train):
+        return ikkt.learn(pb, list(train), opts).theta
+
+    said = []
+    for workers in (1, 2):
+        caplog.clear()
+        with caplog.at_level("WARNING"):
+            ikkt.cross_validate(problem, noisy, frame=HAND, learners={"m": mine}, workers=workers)
+        said.append([r.getMessage() for r in caplog.records if "no θ" in r.getMessage()])
+    assert said[0] == said[1] and len(said[1]) == 1, said
+    assert said[1][0].endswith("(said once for this run)")
+    assert _WARNED.get() is None  # the scope was cross_validate's
+
+
 def test_the_context_holds_in_the_workers(problem, demos) -> None:
     """``violations_warned_once`` and ``options_in_task_file`` hold in a worker as here (a
     forked process inherits the context at the fork); a learner that says so fails with it."""
@@ -186,7 +282,7 @@ def test_the_context_holds_in_the_workers(problem, demos) -> None:
     for workers in (1, 2):
         with violations_warned_once(), options_in_task_file():
             rep = ikkt.cross_validate(
-                problem, _violating(problem, demos), frame=HAND,
+                problem, beyond_a_joint_limit(problem, demos), frame=HAND,
                 learners={"t": telling, "k": learner}, workers=workers,
             )  # fmt: skip
         failed.append(rep.failed)
@@ -252,40 +348,9 @@ def test_an_error_in_a_worker_is_raised_here_and_ctrl_c_stops_them(
     assert not multiprocessing.active_children()  # the workers were stopped
 
 
-TASK = """
-name = "reach"
-[robot]
-bundled = "panda"
-[horizon]
-duration = 0.8
-rate = 10
-order = 2
-[env.target]
-shape = [3]
-default = [0.3, 0.1, 0.4]
-[[terms]]
-name = "transition"
-feature = "JointAcceleration"
-[[terms]]
-name = "reach"
-feature = "FramePosition"
-args = { frame = "panda_hand_tcp", target = "target" }
-times = "final"
-[[terms]]
-name = "posture"
-feature = "JointPosition"
-"""
-
-
 def test_evaluate_with_two_workers_says_and_writes_what_one_does(tmp_path, capsys) -> None:
-    (tmp_path / "task.toml").write_text(TASK)
-    pb = load_task(tmp_path / "task.toml").problem()
-    theta = {"transition": 0.2, "reach": 0.5, "posture": 0.3}
-    files = []
-    for name, target in GOALS.items():
-        y = {"target": np.array(target)}
-        demo = Demonstration.from_solution(pb, ikkt.optimize(pb, theta, y), y, name=name)
-        files.append(str(demo.save(tmp_path / f"{name}.npz")))
+    (tmp_path / "task.toml").write_text(reach_task(duration=0.8))
+    files = saved_demos(load_task(tmp_path / "task.toml").problem(), tmp_path)
     out = []
     for w in ("1", "2"):
         plans = tmp_path / f"plans{w}.json"

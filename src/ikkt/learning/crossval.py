@@ -10,9 +10,9 @@ processes (``workers``); what a worker says is said here, in fold order (:mod:`.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import logging
-import os
 from collections.abc import Callable, Generator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, cast
@@ -44,7 +44,7 @@ from .heldout_notes import (
 )
 from .heldout_report import HeldoutReport
 from .heldout_stats import aggregate_rows
-from .kkt import ViolationNote, violations_collected, warn_once
+from .kkt import _WARNED, ViolationNote, violations_collected, violations_warned_once, warn_once
 from .learner import demonstrations, identical_pairs
 
 log = logging.getLogger(__name__)
@@ -53,14 +53,15 @@ log = logging.getLogger(__name__)
 @dataclass
 class _Fold:
     """One fold's report and what its scopes collected; from a worker process also its log
-    lines, the plans it added to the cache and its error (raised here after its lines)."""
+    lines and warnings, the plans it added to the cache and its error (raised here after its
+    lines)."""
 
     report: HeldoutReport
     notes: list[ViolationNote]
     failed: list[tuple[str, str]]
     drew: dict[str, dict[str, Any]]
     inconsistent: list[InconsistentNote] = field(default_factory=list)
-    said: list[logging.LogRecord] = field(default_factory=list)
+    said: list[_worker.Said] = field(default_factory=list)
     cached: dict[Any, Solution] = field(default_factory=dict)
     error: Exception | None = None
 
@@ -68,12 +69,13 @@ class _Fold:
 def _in_worker(
     fold: Callable[[int], _Fold], cache: dict[Any, Solution] | None
 ) -> Callable[[int], _Fold]:
-    """``fold``, which in a worker process (another process than this one) draws no progress
-    and keeps its log lines, its new cache entries and its error for the parent."""
-    parent = os.getpid()
+    """``fold``, which in a worker process (:func:`ikkt.parallel.in_worker`, not this one:
+    started in a worker, the folds run serially in it) draws no progress and keeps its log
+    lines and warnings, its new cache entries and its error for the parent."""
+    here = parallel.in_worker()
 
     def run(i: int) -> _Fold:
-        if os.getpid() == parent:
+        if here or not parallel.in_worker():
             return fold(i)
         before = set(cache or {})
         with _worker.said_by_parent() as said:
@@ -110,7 +112,23 @@ def _folds(
     fold: Callable[[int], _Fold], count: int, workers: int, cache: dict[Any, Solution] | None
 ) -> list[_Fold]:
     """Folds ``0..count-1`` in order, in ``workers`` processes (:func:`_in_worker`): what a
-    worker said is said here fold by fold, its error raised after, its plans cached here."""
+    worker said is said here fold by fold, its error raised after, its plans cached here; in
+    one :func:`~.kkt.violations_warned_once` scope (the caller's if one is open): what each
+    fold's learners would warn again (:func:`ikkt.learn`'s warnings) is said once; that no
+    θ makes the demonstrations optimal over all folds
+    (:func:`~.heldout_notes.inconsistency_summary`)."""
+    with violations_warned_once() if _WARNED.get() is None else contextlib.nullcontext():
+        folds = _ordered_folds(fold, count, workers, cache)
+        # recorded by each fold: one line naming them over all folds, once for the run
+        for line in inconsistency_summary([f.inconsistent for f in folds]):
+            warn_once(log, line, kind="inconsistent")
+        return folds
+
+
+def _ordered_folds(
+    fold: Callable[[int], _Fold], count: int, workers: int, cache: dict[Any, Solution] | None
+) -> list[_Fold]:
+    """:func:`_folds` in the warn-once scope."""
     todo = cast(  # a generator, closed below: on an error the workers stop
         "Generator[_Fold, None, None]",
         parallel.ordered_map(_in_worker(fold, cache), range(count), workers),
@@ -145,10 +163,8 @@ def _add_fold(out: HeldoutReport, rep: HeldoutReport, i: int) -> None:
 
 
 def _say_once(folds: Sequence[_Fold], left_out: Sequence[str]) -> None:
-    """What every fold would repeat, said once for all of them (:mod:`.heldout_notes`); that
-    no θ makes the demonstrations optimal once for the run, as :func:`ikkt.learn` says it."""
-    for line in inconsistency_summary([f.inconsistent for f in folds]):
-        warn_once(log, line, kind="inconsistent")
+    """What every fold would repeat, said once for all of them (:mod:`.heldout_notes`): the
+    violated constraints and the learners that failed."""
     said = violation_summary([f.notes for f in folds])
     said += failure_summary([f.failed for f in folds], left_out)
     for line in said:
@@ -209,16 +225,18 @@ def cross_validate(
     demonstrations (:func:`ikkt.learning.heldout_notes.violation_summary`), not once per
     fold and learner. A learner that fails is warned about once per cause, with the number
     of folds and the left-out demonstrations (:func:`~.heldout_notes.failure_summary`); each
-    fold's cause is in ``failed`` and the rows' ``status``. Demonstrations that no θ of the
-    family makes optimal (plain inverse KKT's warning) are named over all folds in one line,
-    with the number of folds (:func:`~.heldout_notes.inconsistency_summary`; once per
-    :func:`~ikkt.learning.violations_warned_once` scope, as :func:`ikkt.learn` warns it).
+    fold's cause is in ``failed`` and the rows' ``status``. A learner's :func:`ikkt.learn`
+    warnings are said once for all folds (one :func:`~.kkt.violations_warned_once` scope);
+    demonstrations that no θ of the family makes optimal (its warning) are named over all
+    folds in that one line, with the number of folds
+    (:func:`~.heldout_notes.inconsistency_summary`).
 
     The folds run in ``workers`` processes (default :func:`ikkt.parallel.current`;
     :func:`ikkt.parallel.ordered_map`; forked copies of the functions: what they keep stays in
     the worker). The report is the same for every count but its ``seconds`` (for functions of
-    their arguments), and so are the warnings: a worker's log lines are said here fold by fold
-    (:mod:`._worker`); it draws no progress. With a ``cache``, the workers' plans are added.
+    their arguments), and so are the warnings: a worker's log lines and Python warnings are
+    said here fold by fold (:mod:`._worker`); it draws no progress. With a ``cache``, the
+    workers' plans are added.
 
     Returns:
         A :class:`HeldoutReport` whose rows carry ``"fold"`` (the index of the left-out
@@ -227,12 +245,11 @@ def cross_validate(
         ``draw_motions`` of the median and best draw over all folds ``"<method>/<j>/<fold>"``.
 
     Raises:
-        InvalidInputError: fewer than two demonstrations, or two that are the same (same
-            ``x`` and scene ``y``).
+        InvalidInputError: fewer than two demonstrations, two that are the same (same ``x``
+            and scene ``y``), or ``workers`` not an integer ≥ 1.
         DemonstrationError: a demonstration that does not fit the problem (another ``T``,
             time step, joints or scene), named, before any fold runs.
         LearningError: no demonstrations.
-        InvalidInputError: ``workers`` is not an integer ≥ 1.
         Exception: what a fold raised (a ``solve`` that raises), as in one process.
     """
     demos = _checked_demos(problem, demos)
