@@ -34,10 +34,17 @@ from .heldout import (
     draw_motions_collected,
     evaluate_generalisation,
 )
-from .heldout_notes import failure_summary, failures_collected, violation_summary
+from .heldout_notes import (
+    InconsistentNote,
+    failure_summary,
+    failures_collected,
+    inconsistencies_collected,
+    inconsistency_summary,
+    violation_summary,
+)
 from .heldout_report import HeldoutReport
 from .heldout_stats import aggregate_rows
-from .kkt import _WARNED, ViolationNote, violations_collected, violations_warned_once
+from .kkt import _WARNED, ViolationNote, violations_collected, violations_warned_once, warn_once
 from .learner import demonstrations, identical_pairs
 
 log = logging.getLogger(__name__)
@@ -52,6 +59,7 @@ class _Fold:
     notes: list[ViolationNote]
     failed: list[tuple[str, str]]
     drew: dict[str, dict[str, Any]]
+    inconsistent: list[InconsistentNote] = field(default_factory=list)
     cached: dict[Any, Solution] = field(default_factory=dict)
 
 
@@ -84,9 +92,10 @@ def _one_fold(
         violations_collected() as notes,
         failures_collected() as failed,
         draw_motions_collected() as drew,  # every draw's motions
+        inconsistencies_collected() as inconsistent,
     ):
         rep = evaluate_generalisation(problem, rest, [demos[i]], **options)
-    return _Fold(rep, notes, failed, drew)
+    return _Fold(rep, notes, failed, drew, inconsistent)
 
 
 def _folds(
@@ -96,9 +105,14 @@ def _folds(
     worker said is said here fold by fold (:func:`ikkt.parallel.ordered_map`), then its error
     raised, its plans cached here; in one :func:`~.kkt.violations_warned_once` scope (the
     caller's if one is open): what each fold's learners would warn again (:func:`ikkt.learn`'s
-    warnings) is said once."""
+    warnings) is said once; that no θ makes the demonstrations optimal over all folds
+    (:func:`~.heldout_notes.inconsistency_summary`)."""
     with violations_warned_once() if _WARNED.get() is None else contextlib.nullcontext():
-        return _ordered_folds(fold, count, workers, cache)
+        folds = _ordered_folds(fold, count, workers, cache)
+        # recorded by each fold: one line naming them over all folds, once for the run
+        for line in inconsistency_summary([f.inconsistent for f in folds]):
+            warn_once(log, line, kind="inconsistent")
+        return folds
 
 
 def _ordered_folds(
@@ -133,6 +147,15 @@ def _add_fold(out: HeldoutReport, rep: HeldoutReport, i: int) -> None:
     for mine, theirs in pairs:
         for m, v in theirs.items():
             mine[f"{m}/{i}"] = v
+
+
+def _say_once(folds: Sequence[_Fold], left_out: Sequence[str]) -> None:
+    """What every fold would repeat, said once for all of them (:mod:`.heldout_notes`): the
+    violated constraints and the learners that failed."""
+    said = violation_summary([f.notes for f in folds])
+    said += failure_summary([f.failed for f in folds], left_out)
+    for line in said:
+        log.warning("%s", line)
 
 
 def _checked_demos(problem: MotionProblem, demos: Sequence[Demonstration]) -> list[Demonstration]:
@@ -190,7 +213,10 @@ def cross_validate(
     fold and learner. A learner that fails is warned about once per cause, with the number
     of folds and the left-out demonstrations (:func:`~.heldout_notes.failure_summary`); each
     fold's cause is in ``failed`` and the rows' ``status``. A learner's :func:`ikkt.learn`
-    warnings are said once for all folds (one :func:`~.kkt.violations_warned_once` scope).
+    warnings are said once for all folds (one :func:`~.kkt.violations_warned_once` scope);
+    demonstrations that no θ of the family makes optimal (its warning) are named over all
+    folds in that one line, with the number of folds
+    (:func:`~.heldout_notes.inconsistency_summary`).
 
     The folds run in ``workers`` processes (default :func:`ikkt.parallel.current`;
     :func:`ikkt.parallel.ordered_map`; forked copies of the functions: what they keep stays in
@@ -233,11 +259,7 @@ def cross_validate(
     out = HeldoutReport(rows=[], aggregate={})
     for i, f in enumerate(folds):
         _add_fold(out, f.report, i)
-    # said once for all folds (heldout_notes)
-    said = violation_summary([f.notes for f in folds])
-    said += failure_summary([f.failed for f in folds], [d.name for d in demos])
-    for line in said:
-        log.warning("%s", line)
+    _say_once(folds, [d.name for d in demos])
     out.aggregate = aggregate_rows(out.rows)
     for i, f in enumerate(folds):  # the table's draws: over all folds
         for key, per in chosen_motions(f.drew, out.aggregate).items():
