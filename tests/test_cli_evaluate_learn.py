@@ -1,5 +1,5 @@
 """``ikkt evaluate`` judges the θ ``ikkt learn`` writes: its learner is ``learn_theta`` itself
-(src/ikkt/cli/model_commands.py), with ``ikkt learn``'s overrides parsed by the same argument
+(src/ikkt/cli/learned.py), with ``ikkt learn``'s overrides parsed by the same argument
 block and applied to the task's ``[learn]`` table by the same function.
 
 Two situations where ``ikkt learn`` does not write the robust fit's θ: the robust fit fails
@@ -21,6 +21,7 @@ from typing import Any
 import pytest
 
 import ikkt
+from ikkt.cli import learned as cli_learned
 from ikkt.cli import main, model_commands
 from ikkt.demos import Demonstration, add_noise
 from ikkt.errors import LearningError
@@ -97,7 +98,7 @@ def test_a_far_fold_keeps_the_theta_ikkt_learn_keeps(far, tmp_path: Path) -> Non
     written = ikkt.LearnedModel.load(model)
     assert out["thetas"]["robust/0"] == pytest.approx(written.theta, rel=1e-12)
     pb = load_task(task).problem()
-    learned = model_commands.learn_theta(
+    learned = cli_learned.learn_theta(
         pb, [Demonstration.load(d) for d in train], load_task(task).learn_options(),
         timing="import",
     )  # fmt: skip
@@ -161,7 +162,7 @@ def test_the_overrides_reach_the_learners_as_ikkt_learns(exact, tmp_path, monkey
         return real_quietly(problem, train, options)
 
     monkeypatch.setattr(ikkt, "learn_robust", robust)
-    monkeypatch.setattr(model_commands, "learn_quietly", quietly)
+    monkeypatch.setattr(cli_learned, "learn_quietly", quietly)
     monkeypatch.setattr(heldout, "learn_quietly", quietly)
     overrides = ["--exclude", "posture", "--sigma", "2e-4", "--timing", "onset",
                  "--ridge", "1e-9", "--active-tol", "1e-5", "--method", "sphere"]  # fmt: skip
@@ -265,7 +266,7 @@ def test_refine_judges_the_theta_ikkt_learn_refine_writes(noisy, tmp_path, estim
     assert written.provenance["refined"]["theta_start"] == before["thetas"][f"{estimator}/0"]
     assert out["thetas"][f"{estimator}/0"] == pytest.approx(written.theta, rel=1e-12)
     pb = load_task(task).problem()
-    fold = model_commands.learner(load_task(task).learn_options(), estimator, refine_tol=1e-3)
+    fold = cli_learned.learner(load_task(task).learn_options(), estimator, refine_tol=1e-3)
     learned = fold(pb, [Demonstration.load(d) for d in train])
     assert learned.planning_theta() == pytest.approx(written.theta_for(pb), rel=1e-12)
 
@@ -281,7 +282,8 @@ def test_refine_is_refused_as_ikkt_learn_refuses_it(exact, tmp_path, capsys, mon
     def never(*args: Any) -> Any:
         raise AssertionError("learned before refusing")
 
-    monkeypatch.setattr(model_commands, "learn_theta", never)
+    monkeypatch.setattr(model_commands, "learn_theta", never)  # ikkt learn's
+    monkeypatch.setattr(cli_learned, "learn_theta", never)  # ikkt evaluate's learner
     said = []
     for argv in (["learn", str(task), *files, "-o", str(tmp_path / "m.json")],
                  ["evaluate", str(task), *files, *QUICK]):  # fmt: skip

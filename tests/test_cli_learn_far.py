@@ -114,7 +114,7 @@ def test_the_summary_says_why(learned, capsys: pytest.CaptureFixture[str]) -> No
 def test_the_closer_theta_is_kept(distances: dict[str, float], plain_kept: bool) -> None:
     from types import SimpleNamespace
 
-    from ikkt.cli.model_commands import Learned
+    from ikkt.cli.learned import Learned
 
     plain = SimpleNamespace(theta={"a": 0.5, "b": 0.5})
     robust = SimpleNamespace(theta={"a": 0.9, "b": 0.1}, from_forward=True, explained=False)

@@ -81,12 +81,12 @@ def test_evaluates_the_robust_learner_with_ikkt_learns_options(tmp_path: Path, m
     (``learn_theta``) with the options it is given, the task's [learn] table's ``exclude``
     included (it was ``robust_learner(RobustOptions(timing=timing))``, holding no parameter at
     0, then ``learn_robust`` alone, without ``ikkt learn``'s fallback to plain inverse KKT)."""
-    from ikkt.cli import model_commands
+    from ikkt.cli import learned
 
     (tmp_path / "t.toml").write_text(TASK + '[learn]\nexclude = ["reach"]\n')
     task = load_task(tmp_path / "t.toml")
     seen: list[Any] = []
-    monkeypatch.setattr(model_commands, "learn_theta", lambda *args: seen.append(args))
+    monkeypatch.setattr(learned, "learn_theta", lambda *args: seen.append(args))
     pb = task.problem()
     learners = evaluate_learners(task.learn_options(), "robust", 2e-4, "onset")
     assert set(learners) == {"robust", "plain"}

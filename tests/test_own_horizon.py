@@ -25,7 +25,7 @@ import pytest
 
 import ikkt
 from ikkt.cli import main
-from ikkt.cli.model_commands import demos_on_horizons
+from ikkt.cli.learned import demos_on_horizons
 from ikkt.demos.recordings import Recording, to_demonstration
 from ikkt.errors import RecordingError, TaskError
 from ikkt.learning.task_fit import target_distance

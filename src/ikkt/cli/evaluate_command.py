@@ -1,7 +1,7 @@
 """``ikkt evaluate``: how well θ learned from your demonstrations plans your held-out scenes.
 
 Leave one demonstration out, learn θ from the others as ``ikkt learn`` learns it — its learner
-itself (:func:`~ikkt.cli.model_commands.learner`, ``learn_theta``) with its options
+itself (:func:`~ikkt.cli.learned.learner`, ``learn_theta``) with its options
 (``--estimator``, ``--sigma``, ``--timing``, ``--exclude``, ``--ridge``, ``--active-tol``,
 ``--method``, ``--refine``, ``--refine-tol``: the same argument block, applied to the task's
 ``[learn]`` table by the same function) — and by plain inverse KKT, the comparison; plan the
@@ -27,7 +27,7 @@ optimal motion of the family near the recordings and plain's plans come closer t
 scenes' targets) the row plans with plain's θ: each of its rows says its fold's ``estimator``
 (as ``ikkt learn --json``), a line below the table names those folds and why, and the verdict
 counts them. With ``--refine`` each fold's θ is refined as ``ikkt learn --refine`` refines it
-(:func:`~ikkt.cli.model_commands.refine_learned`: trajectory matching from the fold's learned θ
+(:func:`~ikkt.cli.learned.refine_learned`: trajectory matching from the fold's learned θ
 on its training demonstrations, kept unless it ends farther from them than the robust fit),
 its ``fits`` entry says how (``refined``, as ``ikkt learn --json``), a line below the table
 names the folds that kept the robust fit's θ; plain inverse KKT's comparison row is not
@@ -84,7 +84,7 @@ from ikkt.task import Task, load_task
 
 from .args import nonnegative_int, output_path, positive_int
 from .evaluate_plans import kept_notes, table, write_plans
-from .model_commands import (
+from .learned import (
     add_learning_arguments,
     demos_on_horizons,
     learner,
@@ -191,8 +191,8 @@ def evaluate_learners(
     refine_tol: float | None = None,
 ) -> dict[str, Learner]:
     """The learners ``ikkt evaluate`` judges, from the task's ``[learn]`` ``options`` with the
-    command line's overrides (:func:`~ikkt.cli.model_commands.learning_options`): ``ikkt
-    learn``'s learner itself (:func:`~ikkt.cli.model_commands.learner`: the θ its model file
+    command line's overrides (:func:`~ikkt.cli.learned.learning_options`): ``ikkt
+    learn``'s learner itself (:func:`~ikkt.cli.learned.learner`: the θ its model file
     would hold, robust's or, where ``ikkt learn`` falls back, plain inverse KKT's), named
     after ``estimator``, and with the robust estimator plain inverse KKT beside it as the
     comparison (constraint violations of the demonstrations reported, not refused, as ``ikkt
