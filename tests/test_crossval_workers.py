@@ -36,6 +36,7 @@ from reach_cases import (
     reach_task,
     saved_demos,
 )
+from said_cases import FileReporter, said_here
 
 pytestmark = pytest.mark.skipif(not parallel.can_fork(), reason="fork-based workers: Linux only")
 
@@ -174,26 +175,8 @@ def _warning(pb, train):
 def _warned(problem, demos, workers: int, action: str) -> list[tuple[str, str]]:
     """What :func:`cross_validate` with ``_warning`` says, in order: its log lines and its
     warnings shown under the filter ``action`` (to this process's ``showwarning``)."""
-    said: list[tuple[str, str]] = []
-
-    class Said(logging.Handler):
-        def emit(self, record: logging.LogRecord) -> None:
-            said.append(("log", record.getMessage()))
-
-    def show(message, category, filename, lineno, file=None, line=None) -> None:
-        said.append((category.__name__, f"{message} at {Path(filename).name}:{lineno}"))
-
-    handler = Said(level=logging.WARNING)
-    log.addHandler(handler)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter(action, FoldWarning)
-            warnings.showwarning = show
-            ikkt.cross_validate(
-                problem, demos, frame=HAND, learners={"w": _warning}, workers=workers
-            )
-    finally:
-        log.removeHandler(handler)
+    with said_here(log, logging.WARNING, FoldWarning, action) as said:
+        ikkt.cross_validate(problem, demos, frame=HAND, learners={"w": _warning}, workers=workers)
     return said
 
 
@@ -291,26 +274,13 @@ def test_the_context_holds_in_the_workers(problem, demos) -> None:
     assert TASK_KEYS in failed[1]["k/2"]  # the error names the task file's keys
 
 
-class _FileReporter:
-    """Writes ``pid start|advance label`` lines to a file: seen from any process."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-
-    def _line(self, what: str, task: progress.Task) -> None:
-        with self.path.open("a") as f:
-            f.write(f"{os.getpid()} {what} {task.label}\n")
-
-    def start(self, task: progress.Task) -> None:
-        self._line("start", task)
+class _FileReporter(FileReporter):
+    """:class:`FileReporter` that stops the folds' loop on Ctrl-C when the test asks."""
 
     def advance(self, task: progress.Task, n: int) -> None:
-        self._line("advance", task)
+        super().advance(task, n)
         if task.label == "cross-validation folds" and os.environ.get("IKKT_TEST_INTERRUPT"):
             raise KeyboardInterrupt
-
-    def finish(self, task: progress.Task) -> None:
-        self._line("finish", task)
 
 
 def test_one_bar_over_the_folds_and_none_in_the_workers(problem, demos, tmp_path) -> None:

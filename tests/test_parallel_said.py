@@ -19,6 +19,7 @@ from ikkt import parallel, progress
 from ikkt.learning import violations_warned_once
 from ikkt.learning.kkt import warn_once
 from reach_cases import HAND, THETA, optimal_demos, reach_problem
+from said_cases import FileReporter, said_here
 
 pytestmark = pytest.mark.skipif(not parallel.can_fork(), reason="fork-based workers: Linux only")
 
@@ -45,30 +46,14 @@ def _said(workers: int, action: str, items: range = range(4)) -> list[tuple[str,
     """What ``ordered_map(_chatty, items)`` says here, in order: its log lines (INFO and
     above, any logger) and its warnings shown under the filter ``action``, in one warn-once
     scope; ``("raised", message)`` last when it raises."""
-    said: list[tuple[str, str]] = []
-
-    class Said(logging.Handler):
-        def emit(self, record: logging.LogRecord) -> None:
-            said.append(("log", record.getMessage()))
-
-    def show(message, category, filename, lineno, file=None, line=None) -> None:
-        said.append((category.__name__, f"{message} at {Path(filename).name}:{lineno}"))
-
-    root = logging.getLogger()
-    handler, level = Said(level=logging.INFO), root.level
-    root.addHandler(handler)
-    root.setLevel(logging.INFO)
-    try:
-        with warnings.catch_warnings(), violations_warned_once():
-            warnings.simplefilter(action, ItemWarning)
-            warnings.showwarning = show
-            try:
-                assert list(parallel.ordered_map(_chatty, items, workers)) == [v * v for v in items]
-            except ValueError as exc:
-                said.append(("raised", str(exc)))
-    finally:
-        root.removeHandler(handler)
-        root.setLevel(level)
+    with (
+        said_here(logging.getLogger(), logging.INFO, ItemWarning, action) as said,
+        violations_warned_once(),
+    ):
+        try:
+            assert list(parallel.ordered_map(_chatty, items, workers)) == [v * v for v in items]
+        except ValueError as exc:
+            said.append(("raised", str(exc)))
     return said
 
 
@@ -111,32 +96,12 @@ def test_pytest_warns_and_caplog_see_the_workers(caplog) -> None:
     assert [m for _, m in said[1][1]].count("the same note") == 3
 
 
-class _FileReporter:
-    """Writes ``pid start|advance label`` lines to a file: seen from any process."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-
-    def _line(self, what: str, task: progress.Task) -> None:
-        with self.path.open("a") as f:
-            f.write(f"{os.getpid()} {what} {task.label}\n")
-
-    def start(self, task: progress.Task) -> None:
-        self._line("start", task)
-
-    def advance(self, task: progress.Task, n: int) -> None:
-        self._line("advance", task)
-
-    def finish(self, task: progress.Task) -> None:
-        self._line("finish", task)
-
-
 def test_a_worker_draws_no_progress(tmp_path) -> None:
     def tracked(v: int) -> int:
         return sum(progress.track(range(v + 1), "inner"))
 
     path = tmp_path / "progress.txt"
-    with progress.reporting(_FileReporter(path)):
+    with progress.reporting(FileReporter(path)):
         out = list(progress.track(parallel.ordered_map(tracked, range(3), 2), "outer", 3))
     assert out == [0, 1, 3]
     me = str(os.getpid())
