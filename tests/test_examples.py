@@ -50,9 +50,7 @@ def test_example_runs(script: Path, tmp_path: Path) -> None:
         assert len(list(out.glob("demo*.npz"))) == 3
 
 
-@pytest.mark.parametrize(
-    "script", sorted((ROOT / "benchmarks").glob("bench_*.py")), ids=lambda p: p.name
-)
+@pytest.mark.parametrize("script", sorted((ROOT / "benchmarks").glob("*.py")), ids=lambda p: p.name)
 def test_benchmark_scripts_import_and_say_how_to_run(script: Path) -> None:
     """Each script of benchmarks/ imports (one imported a module a refactor had removed, which
     only running it showed) and answers --help."""
@@ -60,6 +58,22 @@ def test_benchmark_scripts_import_and_say_how_to_run(script: Path) -> None:
         [sys.executable, str(script), "--help"], capture_output=True, text=True, timeout=120
     )
     assert proc.returncode == 0 and "usage:" in proc.stdout, proc.stderr[-2000:]
+
+
+def test_the_compiled_kinematics_probe_says_what_it_needs() -> None:
+    """The probe of issue 14 (compiled kinematics beside the numpy fused chain) needs numba,
+    which ikkt does not depend on: without it, it stops at once saying so."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        pass
+    else:
+        pytest.skip("numba is installed here: the probe would run")
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "probe_compiled_kinematics.py")],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 1 and "needs numba" in proc.stderr, proc.stderr[-2000:]
 
 
 def test_readme_links_every_example() -> None:
