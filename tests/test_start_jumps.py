@@ -9,9 +9,11 @@ import numpy as np
 import pytest
 
 import ikkt
-from ikkt.experiments.reach import reach_problem
+from ikkt.experiments.reach import HAND, reach_problem
 from ikkt.features import JointVelocity
-from ikkt.learning.starts import start_jumps
+from ikkt.learning import kkt_learner, violations_warned_once
+from ikkt.learning.heldout_notes import LearnNote, learn_note_summary
+from ikkt.learning.starts import StartJump, start_jump_message, start_jumps
 
 THETA = {"transition": 1.0, "velocity": 0.5}
 OFFSETS = ([0.2, 0, 0, 0, 0, 0, 0], [0, 0.15, 0, -0.15, 0, 0, 0], [0, 0, 0.1, 0, 0.1, 0, 0])
@@ -125,3 +127,45 @@ def test_a_spike_is_named_at_its_joint_when_the_columns_are_not_the_robots() -> 
     assert not res.explained
     spikes = re.findall(r"'d\d' at t=\d+ \(joint '[^']+'", res.verdict)
     assert spikes == ["'d1' at t=15 (joint 'panda_joint3'"], res.verdict
+
+
+@pytest.mark.skipif(not ikkt.parallel.can_fork(), reason="fork-based workers: Linux only")
+def test_cross_validation_names_the_jumps_of_every_fold_once(cases, caplog) -> None:
+    """Three wrapped demonstrations and one from x0, four folds of plain inverse KKT: the line
+    said once for the run named each fold's jumps again (four start-jump sentences, one per
+    fold's training set, before "no θ … optimal"); it now names every demonstration that jumps
+    in any fold once, with the folds counted, from 1 worker as from 2."""
+    pb, _, wrapped = cases
+    clean_y = scene(3, problem()[1])
+    sol = ikkt.optimize(pb, THETA, clean_y)
+    clean = ikkt.Demonstration.from_solution(pb, sol, clean_y, name="d3")
+    said = []
+    for workers in (1, 2):
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger="ikkt"), violations_warned_once():
+            ikkt.cross_validate(
+                pb, [*wrapped, clean], frame=HAND, learners={"k": kkt_learner()}, workers=workers
+            )
+        said.append([r.getMessage() for r in caplog.records])
+    assert said[0] == said[1], said
+    lines = [line for line in said[1] if "jump at their first step" in line]
+    assert len(lines) == 1, said[1]
+    (line,) = lines
+    assert line.count("jump at their first step") == 1, line
+    assert line.startswith("in 4 of 4 folds, demonstration(s) 'd1' (|x₁ − x₀| = 0.15"), line
+    assert re.findall(r"'(d\d)' \(\|x₁", line) == ["d1", "d2", "d0"]  # as the folds met them
+    assert "; in 4 of 4 folds, no θ of this feature family makes demonstration(s) 'd1' (" in line
+    assert line.endswith("(said once for this run)")
+
+
+def test_the_jumps_alone_are_summarised_over_the_folds() -> None:
+    """Folds whose learn found jumps but every demonstration optimal: one start-jump line (its
+    own kind) naming the jumps of every fold, counted over the folds."""
+    d0 = StartJump("d0", 0.2, "j1", 30.0, 2, False)
+    d1 = StartJump("d1", 0.1, "j2", 20.0, 2, False)
+    per_fold = [[LearnNote((), (d1,))], [], [LearnNote((), (d0, d1))]]
+    ((kind, line),) = learn_note_summary(per_fold)
+    assert kind == "start_jump"
+    assert line == f"in 2 of 3 folds, {start_jump_message([d1, d0])}"
+    assert "no θ" not in line
+    assert learn_note_summary([[], []]) == []

@@ -35,11 +35,11 @@ from .heldout import (
     evaluate_generalisation,
 )
 from .heldout_notes import (
-    InconsistentNote,
+    LearnNote,
     failure_summary,
     failures_collected,
-    inconsistencies_collected,
-    inconsistency_summary,
+    learn_note_summary,
+    learn_notes_collected,
     violation_summary,
 )
 from .heldout_report import HeldoutReport
@@ -59,7 +59,7 @@ class _Fold:
     notes: list[ViolationNote]
     failed: list[tuple[str, str]]
     drew: dict[str, dict[str, Any]]
-    inconsistent: list[InconsistentNote] = field(default_factory=list)
+    learned: list[LearnNote] = field(default_factory=list)
     cached: dict[Any, Solution] = field(default_factory=dict)
 
 
@@ -92,10 +92,10 @@ def _one_fold(
         violations_collected() as notes,
         failures_collected() as failed,
         draw_motions_collected() as drew,  # every draw's motions
-        inconsistencies_collected() as inconsistent,
+        learn_notes_collected() as learned,
     ):
         rep = evaluate_generalisation(problem, rest, [demos[i]], **options)
-    return _Fold(rep, notes, failed, drew, inconsistent)
+    return _Fold(rep, notes, failed, drew, learned)
 
 
 def _folds(
@@ -105,13 +105,13 @@ def _folds(
     worker said is said here fold by fold (:func:`ikkt.parallel.ordered_map`), then its error
     raised, its plans cached here; in one :func:`~.kkt.violations_warned_once` scope (the
     caller's if one is open): what each fold's learners would warn again (:func:`ikkt.learn`'s
-    warnings) is said once; that no θ makes the demonstrations optimal over all folds
-    (:func:`~.heldout_notes.inconsistency_summary`)."""
+    warnings) is said once; that no θ makes the demonstrations optimal, and which jump at
+    their first step, over all folds (:func:`~.heldout_notes.learn_note_summary`)."""
     with violations_warned_once() if _WARNED.get() is None else contextlib.nullcontext():
         folds = _ordered_folds(fold, count, workers, cache)
         # recorded by each fold: one line naming them over all folds, once for the run
-        for line in inconsistency_summary([f.inconsistent for f in folds]):
-            warn_once(log, line, kind="inconsistent")
+        for kind, line in learn_note_summary([f.learned for f in folds]):
+            warn_once(log, line, kind=kind)
         return folds
 
 
@@ -214,9 +214,9 @@ def cross_validate(
     of folds and the left-out demonstrations (:func:`~.heldout_notes.failure_summary`); each
     fold's cause is in ``failed`` and the rows' ``status``. A learner's :func:`ikkt.learn`
     warnings are said once for all folds (one :func:`~.kkt.violations_warned_once` scope);
-    demonstrations that no θ of the family makes optimal (its warning) are named over all
-    folds in that one line, with the number of folds
-    (:func:`~.heldout_notes.inconsistency_summary`).
+    demonstrations that no θ of the family makes optimal (its warning) and those whose first
+    step jumps (its note) are named over all folds in that one line, with the number of folds
+    (:func:`~.heldout_notes.learn_note_summary`).
 
     The folds run in ``workers`` processes (default :func:`ikkt.parallel.current`;
     :func:`ikkt.parallel.ordered_map`; forked copies of the functions: what they keep stays in

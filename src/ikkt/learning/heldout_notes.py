@@ -8,21 +8,23 @@ in how many folds, by how much (the range), which demonstrations. A learner that
 likewise warned about in every fold (the same cause 11 times): inside
 :func:`failures_collected` its failures are recorded instead, and :func:`failure_summary`
 gives one line per learner and cause. Demonstrations that no θ of the family makes optimal
-(plain inverse KKT's warning, said once for the run) were named as the first fold's learn saw
-them, though each fold trains on others: inside :func:`inconsistencies_collected` they are
-recorded, and :func:`inconsistency_summary` names them over all folds.
+and demonstrations whose first step jumps (plain inverse KKT's warning, said once for the run)
+were named as the first fold's learn saw them, though each fold trains on others: inside
+:func:`learn_notes_collected` they are recorded, and :func:`learn_note_summary` names them
+over all folds.
 """
 
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from ._collect import Scoped, collect
 from .kkt import ViolationNote
 from .options import task_keys
 from .result import inconsistency_message
+from .starts import StartJump, start_jump_message
 
 #: demonstrations named in one summary line (the rest are counted)
 NAMED = 4
@@ -117,60 +119,76 @@ def failure_summary(
 
 
 @dataclass(frozen=True)
-class InconsistentNote:
-    """One learn's demonstrations that no θ of the family makes optimal, as
-    :func:`~ikkt.learning.learner.warn_inconsistent` would warn about them: ``residuals``
-    (name, relative KKT residual) and the ``notes`` on their likely cause."""
+class LearnNote:
+    """What one learn's :func:`~ikkt.learning.learner.warn_inconsistent` would warn about: the
+    demonstrations that no θ of the family makes optimal (``residuals``: name, relative KKT
+    residual) and those whose first step jumps (``jumps``, :mod:`ikkt.learning.starts`)."""
 
-    residuals: tuple[tuple[str, float], ...]
-    notes: tuple[str, ...] = ()
-
-
-#: where :func:`collect_inconsistent` records (:func:`inconsistencies_collected`)
-_INCONSISTENT: Scoped[list[InconsistentNote]] = Scoped("ikkt_inconsistent_collected", list)
+    residuals: tuple[tuple[str, float], ...] = ()
+    jumps: tuple[StartJump, ...] = ()
 
 
-def inconsistencies_collected() -> contextlib.AbstractContextManager[list[InconsistentNote]]:
-    """Inside, the warning that no θ of the family makes demonstrations optimal is recorded in
-    the yielded list instead of logged, for a caller that says it once over its folds
-    (:func:`ikkt.cross_validate`: :func:`inconsistency_summary`)."""
-    return _INCONSISTENT.scope()
+#: where :func:`collect_learn_note` records (:func:`learn_notes_collected`)
+_LEARN_NOTES: Scoped[list[LearnNote]] = Scoped("ikkt_learn_notes_collected", list)
 
 
-def collect_inconsistent(note: InconsistentNote) -> bool:
-    """Record ``note`` when inside :func:`inconsistencies_collected`; ``False`` outside (the
-    caller warns)."""
-    return collect(_INCONSISTENT, note)
+def learn_notes_collected() -> contextlib.AbstractContextManager[list[LearnNote]]:
+    """Inside, a learn's warnings that no θ of the family makes demonstrations optimal and that
+    demonstrations jump at their first step are recorded in the yielded list instead of
+    logged, for a caller that says them once over its folds (:func:`ikkt.cross_validate`:
+    :func:`learn_note_summary`)."""
+    return _LEARN_NOTES.scope()
 
 
-def inconsistency_summary(per_fold: Sequence[Sequence[InconsistentNote]]) -> list[str]:
-    """The warning that no θ of the family makes demonstrations optimal, over the folds.
+def collect_learn_note(note: LearnNote) -> bool:
+    """Record ``note`` when inside :func:`learn_notes_collected`; ``False`` outside (the caller
+    warns)."""
+    return collect(_LEARN_NOTES, note)
+
+
+def learn_note_summary(per_fold: Sequence[Sequence[LearnNote]]) -> list[tuple[str, str]]:
+    """The learns' warning over the folds, as ``(kind, line)`` for
+    :func:`~ikkt.learning.kkt.warn_once`: the one line a learn would say, naming what every
+    fold's learn found.
 
     Args:
-        per_fold: the :class:`InconsistentNote` recorded in each fold
-            (:func:`inconsistencies_collected`).
+        per_fold: the :class:`LearnNote` recorded in each fold (:func:`learn_notes_collected`).
 
     Returns:
-        ``[]`` when no fold recorded one, else one line: ``"in 3 of 3 folds, no θ of this
-        feature family makes demonstration(s) 'a' (9.87e-01–1.00e+00), 'b' (1.00e+00), ...
-        optimal: ..."`` (:func:`~ikkt.learning.result.inconsistency_message`), every training
-        demonstration named where a fold's learn found it so (at most :data:`NAMED`, the rest
-        counted), with the range of its residual over those folds.
+        ``[]`` when no fold recorded one. Else, when a fold found demonstrations that no θ
+        makes optimal, ``("inconsistent", "in 3 of 3 folds, no θ of this feature family makes
+        demonstration(s) 'a' (9.87e-01–1.00e+00), 'b' (1.00e+00), ... optimal: ...")``
+        (:func:`~ikkt.learning.result.inconsistency_message`: every training demonstration
+        named where a fold's learn found it so, at most :data:`NAMED`, the rest counted, with
+        the range of its residual over those folds), after ``"in 2 of 3 folds,
+        demonstration(s) ... jump at their first step ...; "`` when any jumped; else
+        ``("start_jump", "in 2 of 3 folds, demonstration(s) ... jump ...")``
+        (:func:`~ikkt.learning.starts.start_jump_message`). Each demonstration is named once,
+        in the order the folds met it.
     """
-    where = sum(1 for notes in per_fold if notes)
-    if not where:
-        return []
     residuals: dict[str, list[float]] = {}
-    causes: dict[str, None] = {}
+    jumps: dict[str, StartJump] = {}
     for notes in per_fold:
         for n in notes:
             for name, r in n.residuals:
                 residuals.setdefault(name, []).append(r)
-            causes |= dict.fromkeys(n.notes)
+            for jump in n.jumps:
+                jumps.setdefault(jump.name, jump)  # the same demonstration and problem: one jump
+    jumped = _folds_with(per_fold, lambda n: bool(n.jumps))
+    said = f"{jumped}{start_jump_message(list(jumps.values()))}" if jumps else ""
+    if not residuals:
+        return [("start_jump", said)] if said else []
     spans = [f"{name!r} ({_span(rs)})" for name, rs in residuals.items()]
     more = f" and {len(spans) - NAMED} more" if len(spans) > NAMED else ""
     named = ", ".join(spans[:NAMED]) + more
-    return [f"in {where} of {len(per_fold)} folds, {inconsistency_message(named, list(causes))}"]
+    where = _folds_with(per_fold, lambda n: bool(n.residuals))
+    return [("inconsistent", inconsistency_message(named, [said] if said else [], where))]
+
+
+def _folds_with(per_fold: Sequence[Sequence[LearnNote]], has: Callable[[LearnNote], bool]) -> str:
+    """``"in 2 of 3 folds, "``: the folds with a note that ``has`` it."""
+    where = sum(1 for notes in per_fold if any(has(n) for n in notes))
+    return f"in {where} of {len(per_fold)} folds, "
 
 
 def _span(values: Sequence[float]) -> str:

@@ -22,13 +22,13 @@ from .. import progress
 from ..demos import Demonstration
 from ..errors import DemonstrationError, InvalidInputError, LearningError
 from ..problem import MotionProblem
-from .heldout_notes import InconsistentNote, collect_inconsistent
+from .heldout_notes import LearnNote, collect_learn_note
 from .identifiability import excitation_analysis, identifiability_report
 from .kkt import DemoKKT, kkt_system, qr_r, warn_once
 from .options import LearnOptions
 from .qp import simplex_qp, solve_joint, sphere_qp
 from .result import LearnResult, demo_result
-from .starts import start_jump_note
+from .starts import start_jump_message, start_jumps
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -91,20 +91,35 @@ def learn_quietly(
     demo_list = demonstrations(demos)
     systems, R_all = _kkt_systems(problem, demo_list, opt)
     result = fit_systems([problem] * len(systems), systems, R_all, opt, t0)
-    note = start_jump_note([problem] * len(demo_list), demo_list)
-    return replace(result, notes=[note]) if note else result
+    return with_start_jumps(result, [problem] * len(demo_list), demo_list)
+
+
+def with_start_jumps(
+    result: LearnResult, problems: Sequence[MotionProblem], demos: Sequence[Demonstration]
+) -> LearnResult:
+    """``result`` with the demonstrations whose first step jumps (:func:`start_jumps`, with
+    ``problems[i]`` for ``demos[i]``) in its :attr:`~LearnResult.start_jumps` and their note
+    in its :attr:`~LearnResult.notes`."""
+    jumps = start_jumps(problems, demos)
+    if not jumps:
+        return result
+    return replace(result, notes=[start_jump_message(jumps)], start_jumps=jumps)
 
 
 def warn_inconsistent(result: LearnResult) -> None:
     """The warning line on demonstrations that no θ makes optimal, if any
-    (:meth:`LearnResult.inconsistency_note`; once per :func:`violations_warned_once` scope;
-    in a fold of :func:`ikkt.cross_validate` recorded for its summary over the folds,
-    :func:`~.heldout_notes.inconsistency_summary`), else one per :attr:`LearnResult.notes`."""
+    (:meth:`LearnResult.inconsistency_note`; once per :func:`violations_warned_once` scope),
+    else one per :attr:`LearnResult.notes` (the start jumps). In a fold of
+    :func:`ikkt.cross_validate` both are recorded instead, for its one line over the folds
+    (:func:`~.heldout_notes.learn_note_summary`)."""
     note = result.inconsistency_note()
     bad = set(result.inconsistent)
     residuals = tuple((d.name, d.kkt_relative_after) for d in result.demos if d.name in bad)
-    if note and not collect_inconsistent(InconsistentNote(residuals, tuple(result.notes))):
-        warn_once(log, note, kind="inconsistent")  # not in a cross_validate, which says it
+    jumps = tuple(result.start_jumps)
+    if (residuals or jumps) and collect_learn_note(LearnNote(residuals, jumps)):
+        return  # in a cross_validate, which says them over its folds
+    if note:
+        warn_once(log, note, kind="inconsistent")
     for other in [] if note else result.notes:
         warn_once(log, other, kind="start_jump")
 

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -26,10 +25,9 @@ from ..demos import Demonstration
 from ..errors import InvalidInputError, LearningError
 from ..problem import MotionProblem
 from .kkt import kkt_system, qr_r
-from .learner import fit_systems, warn_inconsistent, warn_repeats
+from .learner import fit_systems, warn_inconsistent, warn_repeats, with_start_jumps
 from .options import LearnOptions
 from .result import LearnResult
-from .starts import start_jump_note
 
 Array = NDArray[np.float64]
 #: ``(problems, demos) → LearnResult | (p,) θ``: problems[i] is demos[i]'s problem
@@ -93,8 +91,7 @@ def learn_multi_quietly(
         opt.validate(pb)
     systems = [kkt_system(pb, d, opt, keep_matrices=False) for pb, d in zip(pbs, ds, strict=True)]
     result = fit_systems(pbs, systems, qr_r(np.vstack([s.R for s in systems])), opt, t0)
-    note = start_jump_note(pbs, ds)
-    return replace(result, notes=[note]) if note else result
+    return with_start_jumps(result, pbs, ds)
 
 
 def multi_learner(options: LearnOptions | None = None) -> MultiLearner:

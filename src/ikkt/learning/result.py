@@ -19,6 +19,7 @@ from .kkt import DemoKKT
 from .metrics import fill_weights
 from .model_io import LearnedModel, package_version
 from .options import LearnOptions
+from .starts import StartJump
 
 Array = NDArray[np.float64]
 log = logging.getLogger(__name__)
@@ -78,11 +79,12 @@ class DemoResult:
     constraint_violations: list[TermViolation] = field(default_factory=list)
 
 
-def inconsistency_message(named: str, notes: Sequence[str] = ()) -> str:
+def inconsistency_message(named: str, notes: Sequence[str] = (), where: str = "") -> str:
     """The warning on demonstrations no θ of the family makes optimal
     (:meth:`LearnResult.inconsistency_note`; ``named``: them, each with its relative KKT
-    residual), after the ``notes`` on their likely cause (:attr:`LearnResult.notes`)."""
-    first = "".join(f"{n}; " for n in notes)
+    residual), after the ``notes`` on their likely cause (:attr:`LearnResult.notes`) and
+    ``where`` (``"in 3 of 4 folds, "``: :func:`~ikkt.learning.heldout_notes.learn_note_summary`)."""
+    first = "".join(f"{n}; " for n in notes) + where
     return first + (
         f"no θ of this feature family makes demonstration(s) {named} optimal: their relative "
         f"KKT residual stays above {INCONSISTENT_RESIDUAL:g} after learning (optimal "
@@ -114,6 +116,8 @@ class LearnResult:
         source_problem: the problem learned on (kept to write its task into model files).
         notes: warnings about the demonstrations themselves, e.g. a first step far larger than
             any later one (:func:`ikkt.learning.starts.start_jump_note`: a missing prefix).
+        start_jumps: the demonstrations that note names (:func:`ikkt.learning.starts.start_jumps`),
+            for a caller that names them over several learns (:func:`ikkt.cross_validate`).
     """
 
     parameters: tuple[str, ...]
@@ -130,6 +134,7 @@ class LearnResult:
     seconds: float
     source_problem: MotionProblem | None = field(default=None, repr=False, compare=False)
     notes: list[str] = field(default_factory=list)
+    start_jumps: list[StartJump] = field(default_factory=list)
 
     @property
     def identifiable(self) -> dict[str, bool]:

@@ -88,7 +88,14 @@ def start_jumps(
 
 def start_jump_note(problems: Sequence[MotionProblem], demos: Sequence[Demonstration]) -> str:
     """One sentence naming the demonstrations of :func:`start_jumps` (``""`` when none)."""
-    jumps = start_jumps(problems, demos)
+    return start_jump_message(start_jumps(problems, demos))
+
+
+def start_jump_message(jumps: Sequence[StartJump]) -> str:
+    """One sentence naming ``jumps`` (``""`` when none): each demonstration, the joint and the
+    jump (at most five, the rest counted), and how to give each its start; the learners' note
+    (:func:`start_jump_note`) and :func:`ikkt.cross_validate`'s over its folds
+    (:func:`~ikkt.learning.heldout_notes.learn_note_summary`)."""
     if not jumps:
         return ""
     what = {1: "step", 2: "change of step"}
