@@ -28,8 +28,7 @@ from ikkt.errors import LearningError
 from ikkt.learning import heldout
 from ikkt.task import load_task
 from reach_cases import reach_task, saved_demos
-from test_cli_learn_far import POSTURE
-from test_robust_upsampled import SCENES
+from test_cli_learn_far import far_recordings
 
 QUICK = ("--draws", "0", "--no-primitives", "--workers", "1")
 
@@ -45,17 +44,7 @@ def _cli(*argv: str) -> str:
 def far(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[str]]:
     """The starter reach (T = 50) and three recordings of a teacher that also keeps a posture,
     imported: the task file and the demonstrations."""
-    d = tmp_path_factory.mktemp("far_eval")
-    task, teacher = d / "task.toml", d / "teacher.toml"
-    _cli("init", "--robot", "panda", "-o", str(task))
-    teacher.write_text(task.read_text() + POSTURE)
-    (d / "scenes.toml").write_text(SCENES)
-    scenes = str(d / "scenes.toml")
-    _cli("simulate", str(teacher), "--env", scenes, "--theta", "transition=1,reach=1,posture=0.3",
-         "--noise", "1e-4", "--rate", "100", "-o", str(d / "rec"))  # fmt: skip
-    recs = sorted(str(p) for p in (d / "rec").glob("*.csv"))
-    _cli("import", *recs, "--task", str(task), "--env", scenes, "-o", str(d / "demos"))
-    return task, sorted(str(p) for p in (d / "demos").glob("*.npz"))
+    return far_recordings(tmp_path_factory.mktemp("far_eval"))
 
 
 @pytest.fixture(scope="module")

@@ -37,9 +37,9 @@ def _cli(*argv: str) -> str:
     return out.getvalue()
 
 
-@pytest.fixture(scope="module")
-def learned(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
-    d = tmp_path_factory.mktemp("far")
+def far_recordings(d: Path) -> tuple[Path, list[str]]:
+    """In ``d``: the starter reach's task file (``ikkt init``, T = 50) and three recordings of
+    a teacher that also keeps a posture, imported: the task file and the demonstrations."""
     task, teacher = d / "task.toml", d / "teacher.toml"
     _cli("init", "--robot", "panda", "-o", str(task))
     teacher.write_text(task.read_text() + POSTURE)
@@ -50,7 +50,13 @@ def learned(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
          "--rate", "100", "-o", str(d / "rec"))  # fmt: skip
     recs = sorted(str(p) for p in (d / "rec").glob("*.csv"))
     _cli("import", *recs, "--task", str(task), "--env", scenes, "-o", str(d / "demos"))
-    demos = sorted(str(p) for p in (d / "demos").glob("*.npz"))
+    return task, sorted(str(p) for p in (d / "demos").glob("*.npz"))
+
+
+@pytest.fixture(scope="module")
+def learned(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    d = tmp_path_factory.mktemp("far")
+    task, demos = far_recordings(d)
     # the grid values as imported (``--timing import``): the robust fit starts from the
     # forward solver's motions and its θ gives up the reach
     out = _cli(
