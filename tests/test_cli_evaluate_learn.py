@@ -232,16 +232,21 @@ def test_refine_judges_the_theta_ikkt_learn_refine_writes(noisy, tmp_path, estim
     """``--refine``: every fold's θ is the one ``ikkt learn --refine`` on the fold's training
     demonstrations writes (trajectory matching from the fold's learned θ, which it moves from
     plain inverse KKT's noise-biased θ; the robust fit's, maximum likelihood already, it leaves
-    where it is), planned as that model file plans; the comparison row is not refined."""
+    where it is), planned as that model file plans, its row named ``<estimator>+refine``; the
+    comparison row is not refined."""
     task, demos = noisy
     refine = ("--estimator", estimator, "--refine", "--refine-tol", "1e-3")
     out = _evaluate(task, demos, *refine)
     before = _evaluate(task, demos, "--estimator", estimator)
+    name = f"{estimator}+refine"
+    methods = {r["method"] for r in out["heldout"]}
+    assert name in methods and estimator not in methods - {"plain"}  # the learned row's name
+    assert ("plain" in methods) == (estimator == "robust")  # the comparison, not refined
     for i in range(len(demos)):
-        refined = out["fits"][f"{estimator}/{i}"]["refined"]
+        refined = out["fits"][f"{name}/{i}"]["refined"]
         assert refined["theta_start"] == before["thetas"][f"{estimator}/{i}"]
         assert refined["kept"] and refined["start"] == estimator
-        moved = out["thetas"][f"{estimator}/{i}"]
+        moved = out["thetas"][f"{name}/{i}"]
         if estimator == "plain":
             assert refined["rms"] < 0.9 * refined["rms_start"]
             assert moved != pytest.approx(refined["theta_start"], rel=1e-3)
@@ -253,7 +258,7 @@ def test_refine_judges_the_theta_ikkt_learn_refine_writes(noisy, tmp_path, estim
     _cli("learn", str(task), *train, "-o", str(model), *refine)
     written = ikkt.LearnedModel.load(model)
     assert written.provenance["refined"]["theta_start"] == before["thetas"][f"{estimator}/0"]
-    assert out["thetas"][f"{estimator}/0"] == pytest.approx(written.theta, rel=1e-12)
+    assert out["thetas"][f"{name}/0"] == pytest.approx(written.theta, rel=1e-12)
     pb = load_task(task).problem()
     fold = cli_learned.learner(load_task(task).learn_options(), estimator, refine_tol=1e-3)
     learned = fold(pb, [Demonstration.load(d) for d in train])

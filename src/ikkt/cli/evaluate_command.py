@@ -26,7 +26,8 @@ write plain inverse KKT's θ instead of the robust fit's (the robust fit failed,
 optimal motion of the family near the recordings and plain's plans come closer to the training
 scenes' targets) the row plans with plain's θ: each of its rows says its fold's ``estimator``
 (as ``ikkt learn --json``), a line below the table names those folds and why, and the verdict
-counts them. With ``--refine`` each fold's θ is refined as ``ikkt learn --refine`` refines it
+counts them. With ``--refine`` (the row then named ``robust+refine`` or ``plain+refine``)
+each fold's θ is refined as ``ikkt learn --refine`` refines it
 (:func:`~ikkt.cli.learned.refine_learned`: trajectory matching from the fold's learned θ
 on its training demonstrations, kept unless it ends farther from them than the robust fit),
 its ``fits`` entry says how (``refined``, as ``ikkt learn --json``), a line below the table
@@ -83,7 +84,7 @@ from ikkt.problem import MotionProblem
 from ikkt.task import Task, load_task
 
 from .args import nonnegative_int, output_path, positive_int
-from .evaluate_plans import kept_notes, table, write_plans
+from .evaluate_plans import REFINED, estimator_asked, kept_notes, table, write_plans
 from .learned import (
     add_learning_arguments,
     demos_on_horizons,
@@ -158,7 +159,7 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
         text += f"\n{names}: skipped: {why}"
     for line in kept_notes(report.rows, report.fits, [d.name for d in demos]):
         text += "\n" + line
-    verdict = _verdict(report.rows, report.aggregate)
+    verdict = _verdict(report.rows, report.aggregate, list(learners))
     if verdict:
         text += "\n" + verdict
     if args.plans is not None:
@@ -199,8 +200,10 @@ def evaluate_learners(
     learn`` learns its start: with the task's default ``'error'`` the plain learner failed
     where ``ikkt learn`` learned). With ``estimator="plain"`` ``ikkt learn``'s θ is plain
     inverse KKT's: its one row. With ``refine_tol`` (``--refine``) ``ikkt learn``'s θ is
-    refined as ``ikkt learn --refine`` refines it; the comparison is not."""
-    learned = {estimator: learner(options, estimator, sigma, timing, refine_tol)}
+    refined as ``ikkt learn --refine`` refines it, its row named ``robust+refine`` or
+    ``plain+refine`` (:data:`~ikkt.cli.evaluate_plans.REFINED`); the comparison is not."""
+    name = estimator if refine_tol is None else f"{estimator}{REFINED}"
+    learned = {name: learner(options, estimator, sigma, timing, refine_tol)}
     if estimator == "plain":
         return learned
     plain = kkt_learner(replace(options, constraint_violations="report"), quiet=True)
@@ -220,11 +223,15 @@ def mark_estimators(report: HeldoutReport) -> None:
 TIE = 0.05
 
 
-def _verdict(rows: Sequence[Mapping[str, Any]], aggregate: Mapping[str, Any]) -> str:
-    """A line per learner: its mean tool distance against the baselines' (uniform θ, the random
-    θ's median draw as in the table, ProMP and DMP), each over the scenes where both ran;
-    within 5 % or within the spread over the folds (one standard error of the paired
-    difference) it is no better than the baseline."""
+def _verdict(
+    rows: Sequence[Mapping[str, Any]],
+    aggregate: Mapping[str, Any],
+    learners: Sequence[str] = ("robust", "plain"),
+) -> str:
+    """A line per learner (``learners``: their rows' names): its mean tool distance against
+    the baselines' (uniform θ, the random θ's median draw as in the table, ProMP and DMP), each
+    over the scenes where both ran; within 5 % or within the spread over the folds (one
+    standard error of the paired difference) it is no better than the baseline."""
     draw = chosen_draws(aggregate, "random").get("median")
     base = {
         "uniform θ": _distances(rows, "uniform"),
@@ -233,7 +240,7 @@ def _verdict(rows: Sequence[Mapping[str, Any]], aggregate: Mapping[str, Any]) ->
         "DMP": _distances(rows, "dmp"),
     }
     lines = []
-    for method in ("robust", "plain"):
+    for method in learners:
         mine = _distances(rows, method)
         if not mine:
             continue
@@ -255,7 +262,8 @@ def _verdict(rows: Sequence[Mapping[str, Any]], aggregate: Mapping[str, Any]) ->
 
 def _other_estimator(rows: Sequence[Mapping[str, Any]], method: str) -> int:
     """The folds where ``method``'s θ is another estimator's (:func:`kept_notes`)."""
-    return sum(r["method"] == method and r.get("estimator", method) != method for r in rows)
+    asked = estimator_asked(method)
+    return sum(r["method"] == method and r.get("estimator", asked) != asked for r in rows)
 
 
 def _distances(

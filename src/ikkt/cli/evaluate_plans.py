@@ -66,6 +66,16 @@ def table_note(aggregate: Mapping[str, Mapping[str, Any]]) -> str:
     return note
 
 
+#: the suffix of the learned row's name with ``--refine`` (``robust+refine``, ``plain+refine``)
+REFINED = "+refine"
+
+
+def estimator_asked(method: object) -> str:
+    """The estimator ``ikkt evaluate`` asked ``ikkt learn``'s learner for, from its row's
+    name (``robust``, ``plain``, with :data:`REFINED` when refined)."""
+    return str(method).removesuffix(REFINED)
+
+
 def kept_notes(
     rows: Sequence[Mapping[str, Any]], fits: Mapping[str, Any], left_out: Sequence[str]
 ) -> list[str]:
@@ -85,8 +95,9 @@ def kept_notes(
             continue
         fit = fits.get(f"{method}/{fold}")
         fit = fit if isinstance(fit, Mapping) else {}
-        est = r.get("estimator", method)
-        if est != method:
+        asked = estimator_asked(method)
+        est = r.get("estimator", asked)
+        if est != asked:
             error = fit.get("robust_error", "")
             why.setdefault((str(method), str(est), str(error)), []).append(fold)
         refined = fit.get("refined")
