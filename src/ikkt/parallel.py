@@ -160,9 +160,11 @@ def ordered_map(
 
 
 def _ignore_interrupts() -> None:
-    """A worker's start: it is one (:func:`in_worker`); Ctrl-C is for the caller, which stops
-    the workers (no traceback each)."""
+    """A worker's start: it is one (:func:`in_worker`), its nested loops run serially
+    (:func:`current` says 1); Ctrl-C is for the caller, which stops the workers (no traceback
+    each)."""
     _state["in_worker"] = True
+    _state["workers"] = 1
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
@@ -170,7 +172,6 @@ def _run(index: int) -> tuple[str, Any, list[_relay.Said]]:
     """One item in a worker process: ``("ok", result, said)`` or ``("raise", exception,
     said)``, ``said`` what it logged and warned (kept: :func:`ikkt._relay.kept`); no progress
     drawn, in the registered scopes (:func:`register`)."""
-    _state["workers"] = 1  # nested loops in a worker run serially
     with _relay.kept() as said, progress.reporting(None), contextlib.ExitStack() as scopes:
         for scope, _ in _HOOKS.values():
             if scope is not None:
@@ -178,11 +179,11 @@ def _run(index: int) -> tuple[str, Any, list[_relay.Said]]:
         try:
             out = "ok", _TASK["fn"](_TASK["items"][index])
         except Exception as exc:  # raised in the caller's process (ordered_map)
-            out = "raise", portable(exc)
+            out = "raise", _portable(exc)
     return out[0], out[1], said
 
 
-def portable(exc: Exception) -> Exception:
+def _portable(exc: Exception) -> Exception:
     """``exc`` if it survives pickling, else a ``RuntimeError`` that names it (what a worker
     returns of an error: raised in the caller's process)."""
     try:
