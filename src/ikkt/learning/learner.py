@@ -112,12 +112,10 @@ def warn_inconsistent(result: LearnResult) -> None:
     else one per :attr:`LearnResult.notes` (the start jumps). In a fold of
     :func:`ikkt.cross_validate` both are recorded instead, for its one line over the folds
     (:func:`~.heldout_notes.learn_note_summary`)."""
-    note = result.inconsistency_note()
-    bad = set(result.inconsistent)
-    residuals = tuple((d.name, d.kkt_relative_after) for d in result.demos if d.name in bad)
-    jumps = tuple(result.start_jumps)
+    residuals, jumps = result.inconsistent_residuals, tuple(result.start_jumps)
     if (residuals or jumps) and collect_learn_note(LearnNote(residuals, jumps)):
         return  # in a cross_validate, which says them over its folds
+    note = result.inconsistency_note()
     if note:
         warn_once(log, note, kind="inconsistent")
     for other in [] if note else result.notes:

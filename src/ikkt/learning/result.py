@@ -168,18 +168,25 @@ class LearnResult:
         """Demonstrations that no θ of the family makes optimal: their relative KKT residual
         after learning is above :data:`INCONSISTENT_RESIDUAL` (θ is then a compromise that none
         of them supports: they are noisy, suboptimal or disagree with each other)."""
-        return [d.name for d in self._inconsistent()]
+        return [name for name, _ in self.inconsistent_residuals]
 
-    def _inconsistent(self) -> list[DemoResult]:
-        return [d for d in self.demos if d.kkt_relative_after > INCONSISTENT_RESIDUAL]
+    @property
+    def inconsistent_residuals(self) -> tuple[tuple[str, float], ...]:
+        """``(name, relative KKT residual after learning)`` of the :attr:`inconsistent`
+        demonstrations."""
+        return tuple(
+            (d.name, d.kkt_relative_after)
+            for d in self.demos
+            if d.kkt_relative_after > INCONSISTENT_RESIDUAL
+        )
 
     def inconsistency_note(self) -> str:
         """One line on :attr:`inconsistent` demonstrations (``""`` when there are none); it
         starts with the :attr:`notes` (their likely cause) when there are any."""
-        bad = self._inconsistent()
+        bad = self.inconsistent_residuals
         if not bad:
             return ""
-        named = ", ".join(f"{d.name!r} ({d.kkt_relative_after:.2e})" for d in bad)
+        named = ", ".join(f"{name!r} ({r:.2e})" for name, r in bad)
         return inconsistency_message(named, self.notes)
 
     def theta_identifiable(self) -> dict[str, float]:
