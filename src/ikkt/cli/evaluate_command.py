@@ -84,7 +84,7 @@ from ikkt.problem import MotionProblem
 from ikkt.task import Task, load_task
 
 from .args import nonnegative_int, output_path, positive_int
-from .evaluate_plans import REFINED, estimator_asked, kept_notes, table, write_plans
+from .evaluate_plans import REFINED, kept_notes, other_estimator, table, write_plans
 from .learned import (
     add_learning_arguments,
     demos_on_horizons,
@@ -262,8 +262,7 @@ def _verdict(
 
 def _other_estimator(rows: Sequence[Mapping[str, Any]], method: str) -> int:
     """The folds where ``method``'s θ is another estimator's (:func:`kept_notes`)."""
-    asked = estimator_asked(method)
-    return sum(r["method"] == method and r.get("estimator", asked) != asked for r in rows)
+    return sum(r["method"] == method and other_estimator(r) is not None for r in rows)
 
 
 def _distances(

@@ -76,6 +76,15 @@ def estimator_asked(method: object) -> str:
     return str(method).removesuffix(REFINED)
 
 
+def other_estimator(row: Mapping[str, Any]) -> str | None:
+    """The estimator whose θ a row of ``ikkt learn``'s learner planned with when it is not the
+    one asked for (``"plain (robust failed)"``...: ``ikkt learn`` fell back to it), else
+    ``None`` (from its fold's ``estimator``: ``evaluate_command.mark_estimators``)."""
+    asked = estimator_asked(row.get("method"))
+    est = row.get("estimator", asked)
+    return None if est == asked else str(est)
+
+
 def kept_notes(
     rows: Sequence[Mapping[str, Any]], fits: Mapping[str, Any], left_out: Sequence[str]
 ) -> list[str]:
@@ -95,11 +104,10 @@ def kept_notes(
             continue
         fit = fits.get(f"{method}/{fold}")
         fit = fit if isinstance(fit, Mapping) else {}
-        asked = estimator_asked(method)
-        est = r.get("estimator", asked)
-        if est != asked:
+        est = other_estimator(r)
+        if est is not None:
             error = fit.get("robust_error", "")
-            why.setdefault((str(method), str(est), str(error)), []).append(fold)
+            why.setdefault((str(method), est, str(error)), []).append(fold)
         refined = fit.get("refined")
         if isinstance(refined, Mapping) and refined.get("kept") is False:
             unrefined.setdefault(str(method), []).append(fold)
