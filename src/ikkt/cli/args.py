@@ -130,6 +130,21 @@ def positive_int(text: str) -> int:
     return _int_at_least(text, 1)
 
 
+def add_workers_argument(p: argparse.ArgumentParser, runs: str, independent: str) -> None:
+    """``--workers N``: the processes that ``runs`` (:mod:`ikkt.parallel`), default the CPUs
+    available; ``independent`` says what does not depend on it."""
+    from ikkt import parallel
+
+    p.add_argument(
+        "--workers",
+        type=positive_int,
+        default=parallel.available(),
+        metavar="N",
+        help=f"processes that {runs}; {independent} (default: the CPUs available, "
+        f"{parallel.available()} here)",
+    )
+
+
 def horizon_steps(text: str) -> int:
     """A number of time steps T: 1..``ikkt.task.MAX_T`` (the bound of task files)."""
     from ikkt.task import MAX_T

@@ -65,7 +65,6 @@ from typing import Any
 
 import numpy as np
 
-from ikkt import parallel
 from ikkt.errors import InvalidInputError
 from ikkt.files import refuse_overwriting_inputs
 from ikkt.learning import violations_warned_once
@@ -83,7 +82,7 @@ from ikkt.learning.options import LearnOptions, options_in_task_file
 from ikkt.problem import MotionProblem
 from ikkt.task import Task, load_task
 
-from .args import nonnegative_int, output_path, positive_int
+from .args import add_workers_argument, nonnegative_int, output_path
 from .evaluate_plans import REFINED, kept_notes, other_estimator, table, write_plans
 from .learned import (
     add_learning_arguments,
@@ -325,14 +324,10 @@ def register(sub: Any) -> None:
         action="store_true",
         help="leave out the ProMP and DMP baselines (movement primitives)",
     )
-    p.add_argument(
-        "--workers",
-        type=positive_int,
-        default=parallel.available(),
-        metavar="N",
-        help="processes that run the folds (learning and plans of each left-out scene); the "
-        f"report does not depend on it (default: the CPUs available, {parallel.available()} "
-        "here)",
+    add_workers_argument(
+        p,
+        "run the folds (learning and plans of each left-out scene)",
+        "the report does not depend on it",
     )
     add_json(p)
     p.set_defaults(func=command(_evaluate))

@@ -17,11 +17,11 @@ from ikkt import parallel
 from ikkt.cli import extras
 from ikkt.cli.args import (
     ArgumentParser,
+    add_workers_argument,
     nonnegative_float,
     nonnegative_int,
     output_dir,
     output_path,
-    positive_int,
 )
 from ikkt.files import write_json_atomic
 
@@ -61,14 +61,10 @@ def run_experiment(
     )
     ap.add_argument("--seed", type=nonnegative_int, default=0, help="random seed of the noise")
     ap.add_argument("--quick", action="store_true", help=quick_help)
-    ap.add_argument(
-        "--workers",
-        type=positive_int,
-        default=parallel.available(),
-        metavar="N",
-        help="processes that plan independent scenes (demonstrations, held-out re-plans, "
-        "random θ draws); the results do not depend on it (default: the CPUs available, "
-        f"{parallel.available()} here)",
+    add_workers_argument(
+        ap,
+        "plan independent scenes (demonstrations, held-out re-plans, random θ draws)",
+        "the results do not depend on it",
     )
     args = ap.parse_args(list(argv or []))
     mode = args.robot_figures
