@@ -327,6 +327,14 @@ def _refine_error(exc: InvalidInputError) -> InvalidInputError:
     )
 
 
+def own_horizons(
+    problem: MotionProblem, demos: Sequence[Demonstration], pbs: Sequence[MotionProblem]
+) -> list[str]:
+    """The names of the demonstrations on their own horizons (``pbs``: each one's problem,
+    :func:`demos_on_horizons`; another than ``problem``), sorted."""
+    return sorted({d.name for d, p in zip(demos, pbs, strict=True) if p is not problem})
+
+
 def refuse_refine(
     problem: MotionProblem, demos: Sequence[Demonstration], pbs: Sequence[MotionProblem]
 ) -> None:
@@ -338,7 +346,7 @@ def refuse_refine(
     Raises:
         InvalidInputError: naming the demonstrations.
     """
-    own = sorted({d.name for d, p in zip(demos, pbs, strict=True) if p is not problem})
+    own = own_horizons(problem, demos, pbs)
     if own:
         raise InvalidInputError(
             f"--refine matches motions on the task's horizon; {', '.join(own)} have their "

@@ -35,6 +35,7 @@ from .learned import (
     finite_values,
     learn_theta,
     learning_options,
+    own_horizons,
     refine_learned,
     refuse_refine,
 )
@@ -116,7 +117,7 @@ def _learn(args: argparse.Namespace) -> Outcome:
     pb = task.problem()
     note_size(f"T = {pb.T} steps, {len(args.demos)} demonstrations")
     demos, pbs = demos_on_horizons(task, pb, args.demos)
-    own = sorted({d.name for d, p in zip(demos, pbs, strict=True) if p is not pb})
+    own = own_horizons(pb, demos, pbs)
     if args.refine:  # before learning: refused either way
         refuse_refine(pb, demos, pbs)
     options = learning_options(task, pb, args)
