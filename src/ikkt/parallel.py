@@ -30,6 +30,18 @@ worker draws no progress (the caller's bar advances as its loop reads the result
 whose records or context need more adds it with :func:`register` (:mod:`ikkt.learning`: a
 fresh warn-once scope per item, its warnings said through the parent's ``warn_once``). This
 costs about 20 µs per item, against the ~0.3 ms of an item's round trip to a worker.
+
+How many BLAS threads: ikkt's linear algebra is many small operations (batched 4×4 products
+along the joint chain, banded Cholesky factorisations of half-bandwidth ≈ 20, small dense
+least-squares problems). BLAS threads do not speed them up, and where processes share the
+cores they slow them down: the tutorial's ``ikkt evaluate`` on 2 cores, shared with other jobs
+(load 4), took 21.5–24.0 s in one process with OpenBLAS's default of a thread per core against
+12.1–12.6 s with one, and 9.1 s against 6.1 s with ``--workers 2`` at a lower load (the same
+table). So a worker runs at most its share of the cores, ``available() // workers`` threads
+(:func:`lower_blas_threads`; never more than it had), and the ``ikkt`` command one
+(:func:`one_blas_thread_unless_set`) unless the environment sets a count
+(:data:`THREAD_VARIABLES`). A program that imports ikkt keeps its own setting:
+``threadpoolctl.threadpool_limits(1)`` gives it what the command does.
 """
 
 from __future__ import annotations
@@ -52,6 +64,13 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 _state = {"workers": 1, "in_worker": False}
+#: the environment variables that set a BLAS or OpenMP thread count
+THREAD_VARIABLES = (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "BLIS_NUM_THREADS",
+)
 # the loop a pool's processes run, set before they are forked (they inherit it)
 _TASK: dict[str, Any] = {}
 #: a context a module opens around each item run in a worker (:func:`register`)
@@ -114,6 +133,35 @@ def register(
     _HOOKS[name] = (scope, relay)
 
 
+def thread_count_set() -> bool:
+    """Whether the environment sets a thread count (:data:`THREAD_VARIABLES`, not blank)."""
+    return any(os.environ.get(name, "").strip() for name in THREAD_VARIABLES)
+
+
+def lower_blas_threads(n: int) -> None:
+    """Lower the thread count of every BLAS library loaded in this process (numpy's and
+    SciPy's OpenBLAS are two) to at most ``n``, through threadpoolctl; a count already at or
+    below ``n`` is kept."""
+    from threadpoolctl import ThreadpoolController
+
+    for lib in ThreadpoolController().select(user_api="blas").lib_controllers:
+        if lib.num_threads > n:
+            lib.set_num_threads(n)
+
+
+def one_blas_thread_unless_set() -> None:
+    """One BLAS thread for this process (the ``ikkt`` command's) unless the environment
+    sets a count (:func:`thread_count_set`): the libraries loaded now are lowered to one, and
+    those loaded later (SciPy's, on its first import) start with one: ``OPENBLAS_NUM_THREADS``,
+    ``MKL_NUM_THREADS`` and ``BLIS_NUM_THREADS`` are set to 1, also for the processes this one
+    starts."""
+    if thread_count_set():
+        return
+    for name in THREAD_VARIABLES[1:]:
+        os.environ[name] = "1"
+    lower_blas_threads(1)
+
+
 def can_fork() -> bool:
     """Whether worker processes can be forked safely here (Linux)."""
     return sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
@@ -137,10 +185,12 @@ def ordered_map(
             yield fn(item)
         return
     _TASK.update(fn=fn, items=todo)
+    size = min(n, len(todo))
     pool = ProcessPoolExecutor(
-        max_workers=min(n, len(todo)),
+        max_workers=size,
         mp_context=multiprocessing.get_context("fork"),
-        initializer=_ignore_interrupts,
+        initializer=_start_worker,
+        initargs=(size,),
     )
     try:
         relays = [relay for _, relay in _HOOKS.values() if relay is not None]
@@ -159,13 +209,15 @@ def ordered_map(
         _TASK.clear()
 
 
-def _ignore_interrupts() -> None:
-    """A worker's start: it is one (:func:`in_worker`), its nested loops run serially
-    (:func:`current` says 1); Ctrl-C is for the caller, which stops the workers (no traceback
-    each)."""
+def _start_worker(size: int) -> None:
+    """A worker's start, one of ``size``: it is one (:func:`in_worker`), its nested loops run
+    serially (:func:`current` says 1), its BLAS runs at most its share of the cores
+    (``available() // size`` threads, :func:`lower_blas_threads`); Ctrl-C is for the caller, which
+    stops the workers (no traceback each)."""
     _state["in_worker"] = True
     _state["workers"] = 1
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    lower_blas_threads(max(1, available() // size))
 
 
 def _run(index: int) -> tuple[str, Any, list[_relay.Said]]:

@@ -34,6 +34,7 @@ import traceback
 from collections.abc import Callable, Sequence
 
 import ikkt
+from ikkt import parallel
 from ikkt.cli import extras, output, plot_command, workflow
 from ikkt.cli.args import (
     USAGE_ERROR,
@@ -188,6 +189,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.rest = rest
     elif rest:
         parser.error(f"unrecognized arguments: {' '.join(rest)}")
+    parallel.one_blas_thread_unless_set()  # small factorisations: threads only cost
     with output.session(flags):
         return _run(args)
 
