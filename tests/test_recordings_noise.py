@@ -79,6 +79,26 @@ def test_trimming_backs_off_to_the_noise_band(rate: int) -> None:
     assert all(said.search(str(r)) for r in rules), rules
 
 
+def test_a_recording_stopped_before_the_motion_ended_warns() -> None:
+    """Rest before the motion, none after it, the joints still moving at the last sample (a
+    recorder stopped 0.8 s before the 2 s motion ended): the import says so. Before, it only
+    time-scaled the motion by 1.67 and suggested --duration keep; robust learning from such a
+    Z1 recording among four whole ones lost θ and blamed joint order and encoder counts."""
+    pb, y, _ = reach()
+    whole = noisy(200, 0.5)
+    meta = to_demonstration(whole, pb, y).metadata["recording"]
+    assert not any("ends while" in w for w in meta["warnings"]), meta["warnings"]
+    keep = whole.t < 1.7  # 0.5 s of rest, then 1.2 s of the motion
+    cut = Recording(whole.t[keep], whole.q[keep], whole.joint_names, source="cut.csv")
+    meta = to_demonstration(cut, pb, y).metadata["recording"]
+    (said,) = [w for w in meta["warnings"] if "ends while" in w]
+    assert said.startswith(
+        "cut.csv: the recording ends while the robot moves (a joint moved by "
+    ), said
+    assert re.search(r"after 10\d samples of rest before the motion and none after it", said)
+    assert "stopped before the motion ended?" in said, said
+
+
 def test_noisy_first_sample_is_the_task_x0() -> None:
     """Within 5 σ̂ of problem.x0 the first sample is sensor noise around it: the start is
     problem.x0 exactly (the prefix holds no noise), and the rule says why."""

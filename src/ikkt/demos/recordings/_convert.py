@@ -216,7 +216,7 @@ def _on_grid(
     t, tinfo = time_model(rec.t, o.timing, q)
     sigma, qstep = _noise(q, t, tinfo)
     H = problem.T * problem.tau
-    cut = trim(rec, q, sigma, o.rest_tol, H, o.duration_tol) if o.trim_rest else None
+    cut = trim(rec, q, sigma, o.rest_tol, H, o.duration_tol, notes) if o.trim_rest else None
     s, e = (cut.start, cut.end) if cut else (0, rec.K - 1)
     step = float(tinfo["step_s"])
     found = start_rule(

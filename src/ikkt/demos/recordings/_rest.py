@@ -14,6 +14,7 @@ import numpy as np
 
 from ..noise import QUANTIZATION_SIGMA, prediction_errors, quantization_step
 from ._base import Array, MotionProblem, Recording, RecordingError
+from ._checks import note
 
 #: a joint whose deviation from the rest exceeds this many σ̂ has left the rest (the back-off
 #: of the trimming stops at the first sample, going back, where every joint is within it)
@@ -101,12 +102,20 @@ class Trim:
 
 
 def trim(
-    rec: Recording, q: Array, sigma: Array, tol: float, horizon: float, duration_tol: float
+    rec: Recording,
+    q: Array,
+    sigma: Array,
+    tol: float,
+    horizon: float,
+    duration_tol: float,
+    notes: list[str] | None = None,
 ) -> Trim:
     """The motion between the leading and the trailing rest (docs/recordings.md, step 3).
 
     A recording whose span already equals ``horizon`` (within ``duration_tol``) is not
-    trimmed: it has the horizon's duration, and its rest is part of the motion.
+    trimmed: it has the horizon's duration, and its rest is part of the motion. A recording
+    with rest before the motion that still moves at its last sample is said in ``notes``
+    (:func:`moving_end`).
     """
     K, src = q.shape[0], rec.source
     span = float(rec.t[-1] - rec.t[0])
@@ -122,12 +131,37 @@ def trim(
             hint="pass trim_rest=False",
             cli_hint="pass --no-trim",
         )
+    if notes is not None and (said := moving_end(rec, q, s, e, above)) is not None:
+        note(notes, said)
     noisy = f" and {ONSET_SIGMAS:g} σ̂" if np.any(above > tol) else ""
     rule = (
         f"rest ends where a joint leaves it by more than rest_tol = {tol:g}{noisy}, backed off "
         f"to within {REST_SIGMAS:g} σ̂ (σ̂ ≤ {sci(float(np.max(sigma)))})"
     )
     return Trim(s, e, rule)
+
+
+def moving_end(rec: Recording, q: Array, s: int, e: int, above: Array) -> str | None:
+    """The sentence for a recording that rests before its motion (``s`` ≥ 1 rest samples)
+    but not after it (``e`` its last sample) and still moves there: a joint moved by more
+    than the onset threshold ``above`` over its last :data:`REF_SAMPLES` samples — a
+    recorder stopped before the motion ended, whose last sample the import takes as ``x_T``
+    (where a place or reach term sits); else ``None``."""
+    K = q.shape[0]
+    if s < 1 or e < K - 1 or K <= REF_SAMPLES:
+        return None
+    moved = np.abs(q[-1] - q[-REF_SAMPLES])
+    if not np.any(moved > above):
+        return None
+    span = float(rec.t[-1] - rec.t[-REF_SAMPLES])
+    return (
+        f"{rec.source}: the recording ends while the robot moves (a joint moved by "
+        f"{float(np.max(moved)):.3g} in its last {span:.3g} s) after {s} samples of rest "
+        "before the motion and none after it: stopped before the motion ended? Its last "
+        "sample is taken as x_T, the motion's end, where the task's final terms are "
+        "compared, and time scaling or an own horizon cannot restore the rest of it; "
+        "import a recording of the whole motion, rest after it included"
+    )
 
 
 def _onset(q: Array, tol: Array, band: Array, src: str) -> int:
