@@ -256,6 +256,28 @@ def test_the_verdict_names_an_encoders_counts_when_they_correlate() -> None:
     assert "correlated" not in misfit_verdict(plain)[0]
 
 
+def test_the_verdict_names_no_encoder_when_the_step_is_far_below_the_noise() -> None:
+    """Readings printed to 7 decimals (a step of 1e-7 rad) under 1e-4 rad of noise: their
+    rounding is no cause of a correlated residual (a Z1 recording cut before its motion
+    ended was blamed on "an encoder's whole counts (step 1e-07 rad)")."""
+    from ikkt.learning.robust.noise import NoiseEstimate
+    from ikkt.learning.robust.verdict import Misfit, misfit_verdict
+
+    digits = NoiseEstimate(
+        np.full(2, 1e-4), np.eye(2), "differences", True, 99, 4, 0, np.full(2, 1e-7)
+    )
+    text, _ = misfit_verdict(
+        Misfit(1e5, 500, False, False, digits, np.full(2, 5e-2), (), 1, 0.99, 1000)
+    )
+    assert "correlated from sample to sample" in text, text
+    assert "encoder" not in text and "offset of the readings" in text, text
+    unknown = NoiseEstimate(np.full(2, 1e-4), np.eye(2), "given", True, 0, 4)  # not looked for
+    text, _ = misfit_verdict(
+        Misfit(1e5, 500, False, False, unknown, np.full(2, 5e-2), (), 1, 0.99, 1000)
+    )
+    assert "an encoder's repeated counts" in text, text
+
+
 def test_jittered_stamps_are_read_on_the_clock_the_readings_are_smoother_at() -> None:
     """500 Hz with stamps jittered by ±0.5 ms around even sampling (up to a quarter sample):
     the readings are smoother on the recorder's clock than at the stamps, so the import reads

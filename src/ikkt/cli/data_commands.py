@@ -16,7 +16,7 @@ import numpy as np
 from ikkt import Demonstration, LearnedModel, ValidationReport, progress
 from ikkt.checks import did_you_mean
 from ikkt.demos.filters import ReadingFilter
-from ikkt.demos.noise import QUANTIZATION_SIGMA, quantization_step
+from ikkt.demos.noise import quantization_step, telling_rounding
 from ikkt.demos.recordings import (
     BAG_SUFFIXES,
     CSV_SUFFIXES,
@@ -614,21 +614,12 @@ def _noise_text(r: dict[str, Any]) -> str:
     return out
 
 
-#: the readings' step is named when its rounding (step/√12) is this share of σ̂ or more
-TELLING_ROUNDING = 0.5
-
-
 def _telling_steps(steps: Any, sigma: Any) -> list[float]:
     """The readings' steps (``encoder_step``) of the joints whose noise is mostly their
-    rounding (:data:`TELLING_ROUNDING`): encoder counts, or a noise-free file's last digit —
-    not the last printed digit of noisy readings."""
+    rounding (:func:`~ikkt.demos.noise.telling_rounding`)."""
     if not steps or not sigma or len(steps) != len(sigma):
         return []
-    return [
-        float(v)
-        for v, sg in zip(steps, sigma, strict=True)
-        if v > 0 and QUANTIZATION_SIGMA * v >= TELLING_ROUNDING * sg
-    ]
+    return [float(v) for v, t in zip(steps, telling_rounding(steps, sigma), strict=True) if t]
 
 
 def _trim_text(r: dict[str, Any]) -> str:

@@ -105,6 +105,9 @@ def quantize(q: ArrayLike, step: float | ArrayLike, zero: ArrayLike = 0.0) -> ND
 
 #: a quantised signal's error is uniform within a step: standard deviation step/√12
 QUANTIZATION_SIGMA = 1.0 / np.sqrt(12.0)
+#: the readings' step tells — encoder counts, or a noise-free file's last digit, not the last
+#: printed digit of noisy readings — when its rounding (step/√12) is this share of σ̂ or more
+TELLING_ROUNDING = 0.5
 #: a lattice's differences may deviate this much (in steps) from whole multiples of its step
 LATTICE_TOL = 0.05
 #: fewer distinct values than this: no lattice is inferred in readings that never repeat (a
@@ -116,6 +119,15 @@ MIN_LEVELS = 6
 MIN_REPEATS = 0.05
 #: the step is searched as the smallest difference found divided by 1 … this
 MAX_DIVISOR = 64
+
+
+def telling_rounding(steps: ArrayLike, sigma: ArrayLike) -> NDArray[np.bool_]:
+    """Per joint: whether the readings' step (:func:`quantization_step`, 0 where none) is
+    rounding that shows beside the noise σ̂ (:data:`TELLING_ROUNDING`): an encoder's counts or
+    a noise-free file's digits, not 1e-7 rad digits of readings with 1e-4 rad of noise."""
+    s, g = np.asarray(steps, dtype=np.float64), np.asarray(sigma, dtype=np.float64)
+    out: NDArray[np.bool_] = (s > 0) & (QUANTIZATION_SIGMA * s >= TELLING_ROUNDING * g)
+    return out
 
 
 def lattice_step(x: ArrayLike, min_values: int = MIN_DIFFERENCES + 1, ramps: bool = False) -> float:

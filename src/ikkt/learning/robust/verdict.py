@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ...demos.noise import telling_rounding
 from .noise import NoiseEstimate
 from .resolution import AtResolution
 from .timing import V_MIN
@@ -156,14 +157,17 @@ def _rounding_repeats(m: Misfit) -> str:
 def _correlated(m: Misfit) -> str:
     rho = m.correlation
     steps = m.reference.steps
-    step = float(np.max(steps)) if steps is not None and steps.size else 0.0
+    looked = steps is not None and steps.size > 0
+    telling = steps[telling_rounding(steps, m.reference.sigma)] if looked else np.zeros(0)
+    step = float(np.max(telling)) if telling.size else 0.0
     systematic = "an offset of the readings or a motion the features lack"
+    counts = "" if looked else "an encoder's repeated counts, "  # digits below the noise: none
     cause = (
         f"the readings are an encoder's whole counts (step {step:.2g} rad), whose repeated "
         f"counts repeat their rounding error, or {systematic}"
         if step > 0
-        else "filtered readings (a driver's or a motion-capture pipeline's low-pass), an "
-        f"encoder's repeated counts, {systematic}"
+        else "filtered readings (a driver's or a motion-capture pipeline's low-pass), "
+        f"{counts}{systematic}"
     )
     if m.reference.floor is not None:
         cause += (
