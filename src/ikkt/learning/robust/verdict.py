@@ -158,7 +158,9 @@ def _correlated(m: Misfit) -> str:
     rho = m.correlation
     steps = m.reference.steps
     looked = steps is not None and steps.size > 0
-    telling = steps[telling_rounding(steps, m.reference.sigma)] if looked else np.zeros(0)
+    telling = np.zeros(0)
+    if steps is not None and looked:
+        telling = steps[telling_rounding(steps, m.reference.sigma)]
     step = float(np.max(telling)) if telling.size else 0.0
     systematic = "an offset of the readings or a motion the features lack"
     counts = "" if looked else "an encoder's repeated counts, "  # digits below the noise: none
