@@ -199,6 +199,30 @@ def test_a_recorded_locked_joint_that_differs_from_its_lock_warns(tmp_path) -> N
     assert rec.q[0, -1] == 0.0105
 
 
+def test_a_locked_gripper_that_moves_in_the_recording_is_said_so(tmp_path) -> None:
+    """A gripper that closes during the recording (0 → 0.04 m) is no value to lock it at: the
+    warning says that it moves and whether the task's terms use a frame beyond it (a Z1
+    pick-and-place whose gripper closed was told to "lock it at the recorded value", though
+    its tool frame sits before the gripper joint)."""
+    pb, y = reach_problem(T=100, duration=2.0)
+    t, X = grid_motion()
+    J = list(pb.robot.joint_names)
+    closing = np.clip((t - 0.8) / 0.4, 0.0, 1.0) * 0.04
+    path = write_table(tmp_path / "grip.csv", ["time", *J, GRIPPER], [t, *X.T, closing])
+    (w,) = to_demonstration(read_csv(path, robot=pb.robot), pb, y).metadata["recording"]["warnings"]
+    assert w.startswith(f"{path}: joint {GRIPPER} is locked at 0 in the robot model but "), w
+    assert "it moves in the recording (between 0 and 0.04:" in w and "lock it at" not in w, w
+    assert "no term of the task uses a frame beyond it" in w, w
+    finger = reach_problem(T=100, duration=2.0)[0]  # a term on a fingertip
+    tip = ikkt.features.FramePosition(finger.robot, "panda_leftfinger")
+    finger.add_cost(tip, "final", param="f")
+    (w,) = to_demonstration(read_csv(path, robot=pb.robot), finger, y).metadata["recording"][
+        "warnings"
+    ]
+    assert "the task's terms use frames beyond it (panda_leftfinger)" in w, w
+    assert "make it a moving joint" in w, w
+
+
 def test_a_noise_excursion_past_rest_tol_is_not_the_motion_start() -> None:
     """Two samples 1.5e-3 rad off in the rest (past rest_tol = 1e-3), 0.4 s before the
     motion: the motion starts where the recording leaves the rest and stays out, not there

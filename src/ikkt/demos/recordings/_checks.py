@@ -90,26 +90,77 @@ SCALINGS = (
 
 
 def check_locked(
-    rec: Recording, robot: Robot, joint_map: Mapping[str, str], tol: float, notes: list[str]
+    rec: Recording,
+    problem: MotionProblem,
+    joint_map: Mapping[str, str],
+    tol: float,
+    notes: list[str],
 ) -> None:
-    """Warn about recorded joints that the robot model locks at another value."""
+    """Warn about recorded joints that the robot model locks at another value: whether they
+    move in the recording (a gripper closing) and whether the task's terms use a frame beyond
+    them (:func:`frames_beyond`; a tool frame before the gripper joint does not)."""
+    robot = problem.robot
     converted = list(rec.metadata.get("degrees_converted") or [])
     locked = locked_joints(robot)
+    used = {f for term in problem.terms for f in term.feature.frames()}
     for i, name in enumerate(rec.joint_names):
         mapped = joint_map.get(name, name)
         value = locked.get(mapped)
         if value is None or (converted and name not in converted):
             continue  # not locked, or units unknown (the others were converted from degrees)
-        k = int(np.argmax(np.abs(rec.q[:, i] - value)))
-        diff = abs(float(rec.q[k, i]) - value)
-        if diff > tol:
-            note(
-                notes,
-                f"{rec.source}: joint {mapped} is locked at {value:g} in the robot model but "
-                f"recorded at up to {float(rec.q[k, i]):.6g} (a difference of {diff:.3g}); the "
-                "model's geometry differs from the recording: lock it at the recorded value "
-                "(Robot.from_urdf(locked=...), the task file's [robot] locked)",
+        col = rec.q[:, i]
+        k = int(np.argmax(np.abs(col - value)))
+        diff = abs(float(col[k]) - value)
+        if diff <= tol:
+            continue
+        lo, hi = float(np.min(col)), float(np.max(col))
+        moves = hi - lo > tol
+        beyond = sorted(frames_beyond(robot, mapped) & used)
+        said = (
+            f"{rec.source}: joint {mapped} is locked at {value:g} in the robot model but "
+            f"recorded at up to {float(col[k]):.6g} (a difference of {diff:.3g})"
+        )
+        if moves:
+            said += (
+                f"; it moves in the recording (between {lo:.3g} and {hi:.3g}: a gripper "
+                "opening or closing?), which a locked joint does not follow"
             )
+        if not beyond:
+            said += (
+                "; no term of the task uses a frame beyond it, so what the task measures "
+                "does not depend on it"
+            )
+        elif moves:
+            said += (
+                f"; the task's terms use frames beyond it ({', '.join(beyond)}): make it a "
+                "moving joint (Robot.from_urdf(joints=...), the task file's [robot] joints)"
+            )
+        else:
+            said += (
+                f"; the task's terms use frames beyond it ({', '.join(beyond)}), where the "
+                "model's geometry differs from the recording: lock it at the recorded value "
+                "(Robot.from_urdf(locked=...), the task file's [robot] locked)"
+            )
+        note(notes, said)
+
+
+def frames_beyond(robot: Robot, joint: str) -> set[str]:
+    """The frames that the robot model places beyond the joint ``joint`` it locks (a
+    gripper's fingers): those whose chain of parent frames passes the frame pinocchio keeps
+    for the locked joint, which is named like it."""
+    frames = robot.model.frames
+    out: set[str] = set()
+    for i, frame in enumerate(frames):
+        k = i
+        for _ in range(len(frames)):  # the chain ends at the root, or at a frame its own parent
+            if frames[k].name == joint:
+                out.add(frame.name)
+                break
+            parent = int(frames[k].parentFrame)
+            if parent == k:
+                break
+            k = parent
+    return out - {joint}
 
 
 def note(notes: list[str], message: str | IkktError) -> None:

@@ -212,7 +212,7 @@ def _on_grid(
     reader_degrees = rec.warned(DegreesError)  # the reader said it (its kind, not its words)
     if deg is not None and not reader_degrees:
         note(notes, deg)
-    check_locked(rec, robot, o.joint_map, o.rest_tol, notes)
+    check_locked(rec, problem, o.joint_map, o.rest_tol, notes)
     t, tinfo = time_model(rec.t, o.timing, q)
     sigma, qstep = _noise(q, t, tinfo)
     H = problem.T * problem.tau
