@@ -559,6 +559,34 @@ def test_init_of_a_mobile_manipulator_aims_at_the_arm_and_notes_the_joints(
     assert load_task(tmp_path / "u.toml").to_dict()["terms"][1]["args"]["frame"] == "tool0"
 
 
+def test_init_holds_the_gripper_joints_of_a_urdf(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The Unitree Z1's URDF ends in a revolute ``jointGripper``: the starter task moves the
+    arm's six joints and locks the gripper (it was a seventh moving joint, with an
+    acceleration cost, and every recording needed a column of it); --joints still decides."""
+    from ikkt.robots import robots_dir
+
+    urdf = robots_dir() / "z1_description/urdf/z1.urdf"
+    code, out, _ = run(capsys, "init", "--urdf", str(urdf), "-o", str(tmp_path / "z.toml"))
+    assert code == 0, out
+    robot = load_task(tmp_path / "z.toml").to_dict()["robot"]
+    assert robot["joints"] == [f"joint{i}" for i in range(1, 7)], robot
+    assert robot["locked"] == {"jointGripper": 0.0}, robot
+    assert "gripper" in out and "jointGripper" in out, out
+    code, out, _ = run(capsys, "init", "--urdf", str(urdf), "--joints",
+                       ",".join(f"joint{i}" for i in range(1, 7)) + ",jointGripper",
+                       "-o", str(tmp_path / "z7.toml"))  # fmt: skip
+    assert code == 0
+    assert "jointGripper" in load_task(tmp_path / "z7.toml").to_dict()["robot"]["joints"]
+    panda = robots_dir() / "panda_description/urdf/panda.urdf"  # a finger and its mimic
+    code, out, err = run(capsys, "init", "--urdf", str(panda), "-o", str(tmp_path / "p.toml"))
+    assert code == 0 and "panda_finger_joint1" in out, out
+    assert "mimic" not in err + out, err  # held: its mimic joint follows it (was warned)
+    locked = load_task(tmp_path / "p.toml").to_dict()["robot"]["locked"]
+    assert locked == {"panda_finger_joint1": 0.0}, locked
+
+
 def test_import_warns_about_a_far_start(recorded: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """Swapped joint columns start far from the task's x0: the summary says so (it was only
     ``x0_offset`` in --json)."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import inspect
+import logging
 import os
 import re
 from collections.abc import Callable
@@ -57,16 +58,7 @@ def tool_frames(robot: Robot) -> list[str]:
     a jaw is a leaf joint, the tool frame sits on the link that carries it); tool-like names
     first (:data:`TOOL_RANKS`), finger frames last."""
     model = robot.model
-    depth = [0] * model.njoints
-    for j in range(1, model.njoints):
-        depth[j] = depth[model.parents[j]] + 1
-    parents = {int(model.parents[j]) for j in range(1, model.njoints)}
-    leaves = [j for j in range(1, model.njoints) if j not in parents] or [model.njoints - 1]
-    tip = max(leaves, key=lambda j: (depth[j], j))
-    hand = []
-    while model.parents[tip] > 0 and GRIPPER_JOINT.search(model.names[tip]):
-        hand.append(tip)
-        tip = int(model.parents[tip])
+    tip, hand = _arm_tip(robot)
     joint_frames = (pin.FrameType.JOINT, pin.FrameType.FIXED_JOINT)
     order = {j: k for k, j in enumerate([tip, *hand[::-1]])}
     frames = [
@@ -84,6 +76,43 @@ def tool_frames(robot: Robot) -> list[str]:
 
     ranked = [name for *_, name in sorted(frames, key=rank)]
     return ranked or [robot.frame_names[-1]]
+
+
+def _arm_tip(robot: Robot) -> tuple[int, list[int]]:
+    """The arm's last joint (the tip of the longest chain of moving joints, before any
+    gripper or hand joints, :data:`GRIPPER_JOINT`) and the hand joints past it on that chain,
+    tip first reversed (pinocchio joint ids)."""
+    model = robot.model
+    depth = [0] * model.njoints
+    for j in range(1, model.njoints):
+        depth[j] = depth[model.parents[j]] + 1
+    parents = {int(model.parents[j]) for j in range(1, model.njoints)}
+    leaves = [j for j in range(1, model.njoints) if j not in parents] or [model.njoints - 1]
+    tip = max(leaves, key=lambda j: (depth[j], j))
+    hand = []
+    while model.parents[tip] > 0 and GRIPPER_JOINT.search(model.names[tip]):
+        hand.append(tip)
+        tip = int(model.parents[tip])
+    return tip, hand
+
+
+def gripper_joints(robot: Robot) -> list[str]:
+    """The moving joints of the gripper or hand past the arm's tip (:func:`_arm_tip`): every
+    joint below the arm's last joint, when the chain to the deepest one passes a joint named
+    like a gripper's; ``[]`` when none does, or when they would be all the joints."""
+    model = robot.model
+    tip, hand = _arm_tip(robot)
+    if not hand:
+        return []
+    below = set()
+    for j in range(1, model.njoints):
+        k = int(model.parents[j])
+        while k > 0 and k != tip:
+            k = int(model.parents[k])
+        if k == tip:
+            below.add(model.names[j])
+    out = [j for j in robot.joint_names if j in below]
+    return out if len(out) < robot.n else []
 
 
 def robot_facts(robot: Robot) -> dict[str, Any]:
@@ -177,6 +206,19 @@ def _limits_comment(robot: Robot) -> list[str]:
     return out
 
 
+def _locked_line(robot: Robot) -> str:
+    """The ``locked`` line of the starter: the joints ``ikkt init`` holds (a gripper's), or a
+    commented example."""
+    locked = robot.source.get("locked") if isinstance(robot.source, dict) else None
+    if not isinstance(locked, dict) or not locked:
+        return "# locked = { joint_name = 0.0 }     # joints held fixed at a value"
+    pairs = ", ".join(f"{k} = {float(v)!r}" for k, v in locked.items())
+    return (
+        f"locked = {{ {pairs} }}   # the gripper, held (not planned; move it into joints to "
+        "plan it)"
+    )
+
+
 def _robot_section(robot: Robot, urdf: str | None, task_dir: Path) -> list[str]:
     lines = ["[robot]"]
     if urdf:
@@ -189,7 +231,7 @@ def _robot_section(robot: Robot, urdf: str | None, task_dir: Path) -> list[str]:
             "# moving joints, in the order of x (radians; metres for prismatic joints):",
             *_limits_comment(robot),
             "joints = [" + ", ".join(f'"{j}"' for j in robot.joint_names) + "]",
-            "# locked = { joint_name = 0.0 }     # joints held fixed at a value",
+            _locked_line(robot),
             f"home = {fmt_vec(robot.home, 6)}     # the default start x0",
         ]
     else:
@@ -299,6 +341,43 @@ def _init_options(args: argparse.Namespace) -> dict[str, float]:
     return options
 
 
+def _urdf_robot(urdf: str, joints: str | None) -> tuple[Robot, list[str]]:
+    """``ikkt init``'s robot of a URDF and the gripper's joints it holds: without ``joints``
+    every one-dof joint moves but the gripper's (:func:`gripper_joints`). The loader's
+    warnings about the robot built first (a gripper joint whose mimic joint does not follow
+    it) are said only when that robot is the one kept."""
+    if joints:
+        return Robot.from_urdf(urdf, joints=split_list(joints)), []
+    records: list[logging.LogRecord] = []
+
+    def hold(record: logging.LogRecord) -> bool:
+        records.append(record)
+        return False
+
+    loggers = [logging.getLogger("ikkt.robot"), logging.getLogger("ikkt.robot.model")]
+    for lg in loggers:
+        lg.addFilter(hold)
+    try:
+        robot = Robot.from_urdf(urdf)
+    finally:
+        for lg in loggers:
+            lg.removeFilter(hold)
+    if held := gripper_joints(robot):
+        return _holding(robot, urdf, held), held
+    for record in records:
+        logging.getLogger(record.name).handle(record)
+    return robot, []
+
+
+def _holding(robot: Robot, urdf: str, held: list[str]) -> Robot:
+    """``robot`` with the joints ``held`` locked at 0, clipped into their limits (where
+    ``Robot.from_urdf`` holds a joint that it does not move)."""
+    at = {j: i for i, j in enumerate(robot.joint_names)}
+    locked = {j: float(np.clip(0.0, robot.lower[at[j]], robot.upper[at[j]])) for j in held}
+    arm = [j for j in robot.joint_names if j not in locked]
+    return Robot.from_urdf(urdf, joints=arm, locked=locked)
+
+
 def _init(args: argparse.Namespace) -> Outcome:
     dest = Path(args.output)
     if dest.suffix.lower() not in ("", ".toml"):
@@ -310,8 +389,9 @@ def _init(args: argparse.Namespace) -> Outcome:
     if dest.exists() and not args.force:
         raise InvalidInputError(f"{dest} exists; pass --force to overwrite it")
     options = _init_options(args)
+    held: list[str] = []
     if args.urdf:
-        robot = Robot.from_urdf(args.urdf, joints=split_list(args.joints))
+        robot, held = _urdf_robot(args.urdf, args.joints)
     else:
         robot = load_robot(None, args.robot)
         if options:
@@ -322,10 +402,17 @@ def _init(args: argparse.Namespace) -> Outcome:
     msg = (
         f"wrote {dest}: {len(task.terms)} terms for {robot.name}; check it with `ikkt check {dest}`"
     )
-    if args.urdf and not args.joints and robot.n > MANY_JOINTS:
+    if held:
+        names = ", ".join(held) if len(held) <= 4 else f"{', '.join(held[:3])}, … ({len(held)})"
         msg += (
-            f"\nnote: all {robot.n} one-dof joints of the URDF move (a whole mobile manipulator "
-            "or humanoid?); for an arm pass --joints with its joints in tree order "
+            f"\nnote: the gripper's joint(s) {names} are locked (held at the values in [robot] "
+            "locked); to plan them too, list them in [robot] joints"
+        )
+    if args.urdf and not args.joints and robot.n + len(held) > MANY_JOINTS:
+        besides = " besides the gripper's" if held else ""
+        msg += (
+            f"\nnote: all {robot.n} one-dof joints of the URDF{besides} move (a whole mobile "
+            "manipulator or humanoid?); for an arm pass --joints with its joints in tree order "
             "(`ikkt robots --urdf FILE` lists them)"
         )
     return 0, {"task": str(dest), "robot": robot.name, "terms": len(task.terms)}, msg
