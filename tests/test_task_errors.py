@@ -250,6 +250,11 @@ def test_bad_scenes_name_the_scene_key_and_fix(tmp_path: Path) -> None:
         task.environment(three)
     with pytest.raises(TaskError, match=r"gives no value for 'obstacle' .* default = \[\.\.\.\]"):
         task.environment(four)  # no default for obstacle: the missing-default case
+    with pytest.raises(TaskError) as none:  # no scene at all: was "scene 'scene' gives no …"
+        task.environment(None)
+    said = str(none.value)
+    assert said.startswith("no scene was given, and [env.obstacle] (shape [3]"), said
+    assert "--env" in said and "default = [...]" in said and "'scene'" not in said, said
     (tmp_path / "x0.toml").write_text("[scenes.one]\nx0 = [0, 0, 0, 0, 0, 0, 0]\n")
     with pytest.raises(TaskError, match=r"x0\.toml:2: scenes\.one\.x0: .*'panda_joint4'.* limits"):
         load_scenes(tmp_path / "x0.toml")[0].start_for(task)

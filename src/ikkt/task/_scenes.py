@@ -67,14 +67,23 @@ class Scene:
             elif decl.default is not None:
                 out[name] = decl.default.copy()
             else:
-                unit = f", {decl.unit}" if decl.unit else ""
-                raise src.error(
-                    (),
-                    f"scene {self.name!r} gives no value for {name!r} (shape "
-                    f"{list(decl.shape)}{unit}) and [env.{name}] has no default; add "
-                    f"{name} = [...] to the scene, or default = [...] to [env.{name}]",
-                )
+                raise src.error((), self._missing(name, decl.shape, decl.unit))
         return out
+
+    def _missing(self, name: str, shape: tuple[int, ...], unit: str) -> str:
+        """Why the value ``name`` is missing, and both fixes; a scene named ``""`` is none
+        given (the task's defaults alone)."""
+        what = f"(shape {list(shape)}{f', {unit}' if unit else ''})"
+        if not self.name:
+            return (
+                f"no scene was given, and [env.{name}] {what} has no default; give a scene "
+                f"with {name} = [...] (a scene file: ikkt plan/simulate/import --env SCENES), "
+                f"or default = [...] to [env.{name}]"
+            )
+        return (
+            f"scene {self.name!r} gives no value for {name!r} {what} and [env.{name}] has no "
+            f"default; add {name} = [...] to the scene, or default = [...] to [env.{name}]"
+        )
 
     def start_for(self, task: Task) -> tuple[Array | None, Array | None]:
         """``(x0, prefix)`` of this scene (``None``s: the task's start)."""

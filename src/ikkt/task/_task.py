@@ -324,7 +324,8 @@ class Task:
         """
         from ._scenes import Scene
 
-        sc = scene if isinstance(scene, Scene) else Scene("scene", dict(scene or {}), None, None)
+        named = "" if scene is None else "scene"  # none given: the defaults alone
+        sc = scene if isinstance(scene, Scene) else Scene(named, dict(scene or {}), None, None)
         return sc.values_for(self)
 
     def learn_dict(self) -> dict[str, Any]:
