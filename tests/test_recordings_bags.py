@@ -171,8 +171,8 @@ def test_bad_bags_raise_named_errors(tmp_path) -> None:
     (tmp_path / "empty_dir").mkdir()
     with pytest.raises(RecordingError, match=r"empty_dir: a folder without metadata\.yaml"):
         read_recording(tmp_path / "empty_dir")
-    with pytest.raises(RecordingError, match=r"\['degrees'\] do not apply to bags"):
-        read_recording(two, degrees=True)
+    with pytest.raises(RecordingError, match=r"\['time_unit'\] do not apply to bags"):
+        read_recording(two, time_unit="ms")  # (degrees do: a driver against REP 103)
 
 
 def _without(msgs: list, joint: str) -> list:
@@ -220,3 +220,48 @@ def test_a_message_with_a_nan_position_is_a_sample_not_recorded(csv_demo, tmp_pa
     demo = to_demonstration(rec, pb, y)
     assert demo.metadata["recording"]["lost_samples"] == 1
     np.testing.assert_allclose(demo.x, csv_demo.x, atol=2e-3)  # linear across the lost step
+
+
+def _renamed(rename, convert=lambda v: v) -> list:
+    """The reference messages with the arm's joint names and positions changed."""
+    pb, _, _ = reach()
+    arm = set(pb.robot.joint_names)
+    return [
+        (log, stamp, [rename(n) if n in arm else n for n in names],
+         [convert(v) if n in arm else v for n, v in zip(names, pos, strict=True)])
+        for log, stamp, names, pos in _messages()
+    ]  # fmt: skip
+
+
+def test_a_bag_in_degrees_imports_with_degrees(csv_demo, tmp_path) -> None:
+    """A driver that publishes degrees (against REP 103): the import's error said "import it
+    with --degrees" and --degrees was refused for bags; read_bag(degrees=True) converts the
+    robot's joints (its locked finger, recorded in m, stays as recorded)."""
+    pb, y, _ = reach()
+    path = write_bag(tmp_path / "deg", "ros2-mcap", {TOPIC: _renamed(str, np.degrees)})
+    assert "look like degrees" in " ".join(read_bag(path, robot=pb.robot).warnings)
+    rec = read_recording(path, robot=pb.robot, degrees=True)
+    assert rec.metadata["degrees_converted"] == list(pb.robot.joint_names)
+    assert not any("degrees" in w for w in rec.warnings), rec.warnings
+    demo = to_demonstration(rec, pb, y)
+    np.testing.assert_allclose(demo.x, csv_demo.x, atol=1e-12)
+    assert rec.q[0, -1] == pytest.approx(0.04)  # the finger: not converted
+
+
+def test_a_bag_with_prefixed_joint_names_reads_them_as_the_robots(csv_demo, tmp_path) -> None:
+    """A tf_prefix on every name (``z1_joint1`` for ``joint1``, here ``arm_panda_joint1``):
+    read as the robot's joints as a CSV's columns are, with a warning (it was an error whose
+    hint, --joints, cannot rename)."""
+    pb, y, _ = reach()
+    path = write_bag(tmp_path / "pre", "ros2-sqlite3", {TOPIC: _renamed(lambda n: "arm_" + n)})
+    rec = read_bag(path, robot=pb.robot)
+    assert rec.joint_names[: pb.robot.n] == pb.robot.joint_names
+    assert rec.metadata["columns_renamed"]["arm_panda_joint1"] == "panda_joint1"
+    assert any("read as the robot's joints" in w for w in rec.warnings), rec.warnings
+    np.testing.assert_allclose(to_demonstration(rec, pb, y).x, csv_demo.x, atol=1e-12)
+    typo = write_bag(tmp_path / "typo", "ros2-sqlite3", {TOPIC: _renamed(
+        lambda n: n.replace("joint4", "jiont4"))})  # fmt: skip
+    with pytest.raises(RecordingError) as err:
+        read_bag(typo, robot=pb.robot)
+    assert "joint_map" in str(err.value) and "panda_jiont4" in str(err.value), err.value
+    assert "--joint-map panda_jiont4=panda_joint4" in err.value.cli_message(), err.value

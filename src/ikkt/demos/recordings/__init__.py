@@ -50,7 +50,7 @@ __all__ = [
 ]
 
 CSV_SUFFIXES = (".csv", ".tsv", ".txt", ".dat")
-_CSV_ONLY = {"time_column", "time_unit", "delimiter", "degrees", "rate"}
+_CSV_ONLY = {"time_column", "time_unit", "delimiter", "rate"}
 _BAG_ONLY = {"topic", "time_source"}
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -21,11 +21,13 @@ from ._base import (
     Recording,
     RecordingError,
     Robot,
+    degree_columns,
     degrees_error,
     locked_joints,
     order_samples,
     without_empty_rows,
 )
+from ._table import joint_renames, missing_columns_hint, near_columns
 
 JOINT_STATE_TYPES = ("sensor_msgs/msg/JointState", "sensor_msgs/JointState")
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
@@ -99,6 +101,7 @@ def read_bag(
     *,
     robot: Robot | None = None,
     time_source: TimeSource = "auto",
+    degrees: bool | Sequence[str] = False,
 ) -> Recording:
     """Read ``sensor_msgs/JointState`` messages of one topic from a bag or MCAP file.
 
@@ -114,6 +117,9 @@ def read_bag(
         time_source: ``"header"`` (the messages' ``header.stamp``), ``"log"`` (the time the
             bag recorded each message) or ``"auto"``: the header stamps unless one of them is
             zero (a driver that does not stamp), then log time, with a warning.
+        degrees: positions in degrees (a driver against REP 103): ``True`` converts the
+            joints read (with ``robot``: but its prismatic and its locked joints), or the
+            names listed.
 
     Returns:
         The :class:`Recording`, sorted by time (messages may be stored out of stamp order).
@@ -145,7 +151,7 @@ def read_bag(
             "check that it is complete (a bag that was cut short may miss its index)",
             path=src,
         ) from None
-    rec = _to_recording(msgs, src, name, joints, robot, time_source)
+    rec = _to_recording(msgs, src, name, joints, robot, time_source, degrees)
     rec.metadata["format"] = _format(target)
     return rec
 
@@ -236,29 +242,27 @@ def _to_recording(
     joints: Sequence[str] | None,
     robot: Robot | None,
     time_source: TimeSource,
+    degrees: bool | Sequence[str] = False,
 ) -> Recording:
+    renamed: dict[str, str] = {}
+    if joints is None and robot is not None:  # a tf_prefix or namespace on the names
+        msgs, renamed = _robot_names(msgs, robot, src)
     want = _wanted(msgs, joints, robot)
     seen: dict[str, None] = {}
     for m in msgs:
         seen.update(dict.fromkeys(m.names))
     rows = [m for m in msgs if m.position.size and set(want) <= set(m.names)]
     if not want or not rows:
-        missing = [j for j in want if j not in seen]
-        raise RecordingError(
-            f"{src}: no message on {topic} has positions for all of the joints {want}"
-            + (f" (never seen: {missing})" if missing else "")
-            + f"; joints on the topic: {list(seen)}",
-            path=src,
-            topic=topic,
-            column=missing[0] if missing else None,
-            hint="choose them with joints=[...]",
-            cli_hint="choose them with ikkt import --joints",
-        )
+        raise _no_message(src, topic, want, list(seen), robot)
     asked = list(want)
     if joints is None and robot is not None:  # its locked joints too, as recorded (checked)
         locked = [j for j in locked_joints(robot) if j not in want]
         want += [j for j in locked if all(j in m.names for m in rows)]
     q = np.array([[m.position[m.names.index(j)] for j in want] for m in rows])
+    converted = degree_columns(asked, robot, degrees, src)  # never the locked joints
+    if converted:
+        cols = [want.index(j) for j in converted]
+        q[:, cols] = np.radians(q[:, cols])
     zero = sum(1 for m in rows if m.stamp_ns == 0)
     if time_source == "header" and zero:
         raise RecordingError(
@@ -289,8 +293,12 @@ def _to_recording(
             "topic": topic,
             "messages": len(msgs),
             "time_source": "log" if use_log else "header",
+            "degrees_converted": converted,
+            **({"columns_renamed": renamed} if renamed else {}),
         },
     )
+    if renamed:
+        rec.warn(f"{src}: joint names on {topic} read as the robot's joints: {renamed}")
     if time_source == "auto" and zero:
         rec.warn(f"{src}: {zero} message(s) on {topic} have no header stamp; using log time")
     _skipped(rec, topic, len(msgs), skipped, asked)
@@ -298,10 +306,59 @@ def _to_recording(
         rec.warn(unrecorded)
     if dropped:
         rec.warn(f"{src}: dropped {dropped} repeated message(s) on {topic} (same stamp, values)")
-    deg = degrees_error(rec.q, rec.joint_names, src, robot)
+    deg = None if converted else degrees_error(rec.q, rec.joint_names, src, robot)
     if deg is not None:
         rec.warn(deg)
     return rec
+
+
+def _robot_names(msgs: list[_Msg], robot: Robot, src: str) -> tuple[list[_Msg], dict[str, str]]:
+    """The messages with the names that hold a joint of ``robot`` under another name (a
+    tf_prefix's ``z1_joint1``, ``arm/joint1``: :func:`~._table.joint_renames`, as a CSV's
+    columns) renamed to it, and ``{recorded: joint}``."""
+    names: dict[str, None] = {}
+    for m in msgs:
+        names.update(dict.fromkeys(m.names))
+    renamed = joint_renames(list(names), list(robot.joint_names), src)
+    if not renamed:
+        return msgs, {}
+    out = [replace(m, names=tuple(renamed.get(n, n) for n in m.names)) for m in msgs]
+    return out, renamed
+
+
+def _no_message(
+    src: str, topic: str, want: list[str], seen: list[str], robot: Robot | None
+) -> RecordingError:
+    """No message carries every joint of ``want``: the names near the missing ones, and the
+    joint map that reads them (``joints`` only chooses names, it does not rename them)."""
+    missing = [j for j in want if j not in seen]
+    others = [n for n in seen if n not in want]
+    near = missing_columns_hint(missing, others)
+    guess = near_columns(missing[:1], others).get(missing[0], "RECORDED") if missing else ""
+    text = (
+        f"{src}: no message on {topic} has positions for all of the joints {want}"
+        + (f" (never seen: {missing}){near}" if missing else "")
+        + f"; joints on the topic: {seen}"
+    )
+    if robot is None or not missing:
+        return RecordingError(
+            text,
+            path=src,
+            topic=topic,
+            column=missing[0] if missing else None,
+            hint="choose them with joints=[...]",
+            cli_hint="choose them with ikkt import --joints",
+        )
+    return RecordingError(
+        text,
+        path=src,
+        topic=topic,
+        column=missing[0],
+        hint="read the recorded names with joints=[...] and name them with to_demonstration's "
+        "joint_map={'recorded_name': 'robot_joint'}",
+        cli_hint="map the recorded names onto the robot's joints with ikkt import --joint-map "
+        f"{guess}={missing[0]},... (a pair for each joint named otherwise)",
+    )
 
 
 def _skipped(rec: Recording, topic: str, total: int, skipped: int, asked: list[str]) -> None:

@@ -34,6 +34,30 @@ def prismatic_mask(robot: Robot) -> NDArray[np.bool_]:
     return out
 
 
+def degree_columns(
+    used: list[str], robot: Robot | None, degrees: bool | Sequence[str], src: str
+) -> list[str]:
+    """The ``used`` joint columns (or joint names of a bag's messages) to convert from
+    degrees: ``degrees=True`` every one (with ``robot``: but its prismatic joints), or those
+    listed (each one of ``used``)."""
+    if degrees is False:
+        return []
+    if degrees is True:
+        if robot is None:
+            return list(used)
+        prism = dict(zip(robot.joint_names, prismatic_mask(robot), strict=True))
+        return [c for c in used if not prism.get(c, False)]
+    listed = [degrees] if isinstance(degrees, str) else list(degrees)
+    unknown = [c for c in listed if c not in used]
+    if unknown:
+        raise RecordingError(
+            f"{src}: degrees= names {unknown}, which are not joint columns read ({used})",
+            path=src,
+            column=unknown[0],
+        )
+    return listed
+
+
 def locked_joints(robot: Robot) -> dict[str, float]:
     """The joints the robot model locks by name (``Robot.from_urdf(locked=...)``, a task
     file's ``[robot] locked``) and their values [rad or m]."""
@@ -51,6 +75,7 @@ __all__ = [
     "Recording",
     "RecordingError",
     "Robot",
+    "degree_columns",
     "degrees_error",
     "locked_joints",
     "order_samples",

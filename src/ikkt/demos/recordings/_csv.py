@@ -41,13 +41,13 @@ from ._base import (
     Recording,
     RecordingError,
     Robot,
+    degree_columns,
     degrees_error,
     locked_joints,
     log,
     order_samples,
     without_empty_rows,
 )
-from ._base import prismatic_mask as _prismatic_mask
 from ._rostopic import joint_state_table
 from ._table import (
     DELIM_NAMES,
@@ -143,7 +143,7 @@ def read_csv(
     columns = parse_columns(table, src)
     time_names, t_rel, t_start, unit = _time_axis(table, columns, src, time_column, time_unit, rate)
     used = _joint_columns(table, columns, src, joints, robot, set(time_names))
-    converted = _degree_columns(used, robot, degrees, src)
+    converted = degree_columns(used, robot, degrees, src)
     used += _locked_columns(table, columns, joints, robot, used, time_names)
     skip = empty_cells_option(empty_cells, src)
     t, q, dropped, missing = _samples(table, columns, src, used, converted, t_rel, skip)
@@ -517,24 +517,3 @@ def _locked_columns(
         for j in locked_joints(robot)
         if j in table.names and j not in used and j not in time_names and columns.numeric(j)
     ]
-
-
-def _degree_columns(
-    used: list[str], robot: Robot | None, degrees: bool | Sequence[str], src: str
-) -> list[str]:
-    if degrees is False:
-        return []
-    if degrees is True:
-        if robot is None:
-            return list(used)
-        prism = dict(zip(robot.joint_names, _prismatic_mask(robot), strict=True))
-        return [c for c in used if not prism.get(c, False)]
-    listed = [degrees] if isinstance(degrees, str) else list(degrees)
-    unknown = [c for c in listed if c not in used]
-    if unknown:
-        raise RecordingError(
-            f"{src}: degrees= names {unknown}, which are not joint columns read ({used})",
-            path=src,
-            column=unknown[0],
-        )
-    return listed

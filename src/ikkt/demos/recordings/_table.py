@@ -330,11 +330,26 @@ def with_joint_names(table: Table, joints: list[str], src: str) -> tuple[Table, 
     Raises:
         RecordingError: a joint that several such columns could be.
     """
+    renamed = joint_renames(table.names, joints, src)
+    if not renamed:
+        return table, {}
+    names = [renamed.get(c, c) for c in table.names]
+    return Table(names, table.rows, table.lines, table.delimiter), renamed
+
+
+def joint_renames(names: Sequence[str], joints: Sequence[str], src: str) -> dict[str, str]:
+    """``{recorded name: joint}`` for the ``joints`` that no recorded name is exactly, each
+    from the one name that holds it (:func:`with_joint_names`: a CSV's columns, the names in
+    a bag's messages).
+
+    Raises:
+        RecordingError: a joint that several recorded names could be.
+    """
     renamed: dict[str, str] = {}
     for j in joints:
-        if j in table.names:
+        if j in names:
             continue
-        found = [c for c in table.names if c not in joints and _holds(c, j)]
+        found = [c for c in names if c not in joints and _holds(c, j)]
         if len(found) > 1:
             raise RecordingError(
                 f"{src}: joint {j!r} could be any of the columns {found}",
@@ -347,10 +362,7 @@ def with_joint_names(table: Table, joints: list[str], src: str) -> tuple[Table, 
             )
         if found and found[0] not in renamed:
             renamed[found[0]] = j
-    if not renamed:
-        return table, {}
-    names = [renamed.get(c, c) for c in table.names]
-    return Table(names, table.rows, table.lines, table.delimiter), renamed
+    return renamed
 
 
 def _holds(column: str, joint: str) -> bool:
