@@ -183,3 +183,14 @@ def test_the_violation_messages_name_the_task_file_only_under_its_commands(
     assert "task file" not in violation_summary(notes)[0]
     with options_in_task_file():
         assert "task file's [learn] table" in violation_summary(notes)[0]
+
+
+def test_a_scene_name_that_is_not_in_the_file_lists_them(folder: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """``--scene run9`` in a file of run1..run5 said only "has no scene 'run9'"."""
+    (folder / "many.toml").write_text("[scenes.run1]\nball = [0, -0.5, 0.3]\n[scenes.run2]\n")
+    env, out = str(folder / "many.toml"), str(folder / "x")
+    code, data = _run(capsys, "plan", str(folder / "task.toml"), "--env", env, "--scene", "run3",
+                      "-o", out)  # fmt: skip
+    assert code == 2 and "has no scene 'run3'" in data["error"], data
+    assert "did you mean 'run2' or 'run1'?" in data["error"], data
+    assert "(scenes: run1, run2)" in data["error"], data

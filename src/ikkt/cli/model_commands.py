@@ -19,6 +19,7 @@ from ikkt import (
     MotionProblem,
     optimize,
 )
+from ikkt.checks import did_you_mean
 from ikkt.errors import InvalidInputError
 from ikkt.files import names_a_folder, refuse_overwriting_inputs
 from ikkt.learning import violations_warned_once
@@ -210,7 +211,11 @@ def _scene(args: argparse.Namespace) -> Scene | None:
     for s in scenes:
         if s.name == args.scene:
             return s
-    raise InvalidInputError(f"{args.env} has no scene {args.scene!r}")
+    names = [s.name for s in scenes]
+    raise InvalidInputError(
+        f"{args.env} has no scene {args.scene!r}{did_you_mean(args.scene, names)} (scenes: "
+        f"{', '.join(names)})"
+    )
 
 
 def _targets(pb: MotionProblem, sol: Any, y: dict[str, Any]) -> dict[str, float]:
