@@ -211,10 +211,10 @@ def _scene(args: argparse.Namespace) -> Scene | None:
     for s in scenes:
         if s.name == args.scene:
             return s
-    names = [s.name for s in scenes]
+    known = [s.name for s in scenes]
     raise InvalidInputError(
-        f"{args.env} has no scene {args.scene!r}{did_you_mean(args.scene, names)} (scenes: "
-        f"{', '.join(names)})"
+        f"{args.env} has no scene {args.scene!r}{did_you_mean(args.scene, known)} (scenes: "
+        f"{', '.join(known)})"
     )
 
 
