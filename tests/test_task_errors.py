@@ -274,3 +274,30 @@ def test_bad_scenes_name_the_scene_key_and_fix(tmp_path: Path) -> None:
     (tmp_path / "empty.toml").write_text("# nothing yet\n")
     with pytest.raises(TaskError, match=r"empty\.toml: the scene file is empty"):
         load_scenes(tmp_path / "empty.toml")  # it was one scene of defaults, silently
+
+
+def test_a_misspelt_urdf_path_suggests_the_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``z1_descripton/urdf/z1.urdf`` (a folder misspelt) and ``z1.urfd``: the error names the
+    path that exists (it said only "does not exist"); so does ``ikkt init --urdf``."""
+    from ikkt.cli import main
+
+    urdf = tmp_path / "z1_description" / "urdf"
+    urdf.mkdir(parents=True)
+    (urdf / "z1.urdf").write_text("<robot/>")  # only its name matters here
+    task = tmp_path / "t.toml"
+    for typo in ("z1_descripton/urdf/z1.urdf", "z1_description/urdf/z1.urfd"):
+        task.write_text(GOOD.replace('bundled = "panda"', f'urdf = "{typo}"'))
+        with pytest.raises(TaskError) as err:
+            load_task(task)
+        assert "does not exist" in str(err.value), err.value
+        assert "did you mean 'z1_description/urdf/z1.urdf'?" in str(err.value), err.value
+    far = tmp_path / "elsewhere.toml"  # no close name: the error as before
+    far.write_text(GOOD.replace('bundled = "panda"', 'urdf = "robot/arm.urdf"'))
+    with pytest.raises(TaskError, match=r"does not exist \(paths are relative to the task file\)$"):
+        load_task(far)
+    typo = str(urdf / "z1.urfd")
+    assert main(["init", "--urdf", typo, "-o", str(tmp_path / "i.toml")]) == 2
+    err = capsys.readouterr().err
+    assert f"did you mean {str(urdf / 'z1.urdf')!r}?" in err, err

@@ -26,6 +26,7 @@ from __future__ import annotations
 import codecs
 import contextlib
 import contextvars
+import difflib
 import io
 import json
 import math
@@ -264,6 +265,33 @@ def check_path(path: str | Path) -> Path:
     if "\0" in text:
         raise InvalidInputError(f"the file path {text!r} contains a NUL byte")
     return Path(text)
+
+
+def missing_path_hint(path: str | os.PathLike[str], base: str | Path = ".") -> str:
+    """``" (did you mean 'robot/urdf/arm.urdf'?)"`` for a ``path`` (relative to ``base``) that
+    does not exist, when a path that exists differs from it by close names of its parts (a
+    misspelt folder or file name: difflib, as the other "did you mean"s), written as
+    ``path`` was; else ``""``."""
+    given = Path(path)
+    here = given if given.is_absolute() else (Path(base) / given).absolute()
+    parts = here.parts
+    depth = len(parts) - len(given.parts)  # the parts of base, not said back
+    fixed = Path(parts[0])
+    for part in parts[1:]:
+        if not (fixed / part).exists():
+            try:
+                names = [c.name for c in fixed.iterdir()]
+            except OSError:
+                return ""
+            close = difflib.get_close_matches(part, names, n=1, cutoff=0.6)
+            if not close:
+                return ""
+            part = close[0]
+        fixed = fixed / part
+    if fixed == here or not fixed.exists():
+        return ""
+    shown = Path(*fixed.parts[depth:]) if depth else fixed
+    return f" (did you mean {str(shown)!r}?)"
 
 
 def names_a_folder(path: str | os.PathLike[str]) -> str | None:

@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 
 from .. import robots
 from ..errors import IkktError, RobotModelError, TaskError, UnknownJointError
+from ..files import missing_path_hint
 from ..robot import Robot
 from ._schema import Table, number_array
 from ._source import suggest
@@ -120,8 +121,9 @@ def _urdf(table: Table, base_dir: Path, base: NDArray[np.float64] | None) -> Rob
         path = (base_dir / rel).resolve()
     if not path.is_file():
         state = "is a folder, not a file" if path.is_dir() else "does not exist"
+        near = "" if path.is_dir() else missing_path_hint(rel, base_dir)
         raise table.error(
-            "urdf", f"URDF file {str(path)!r} {state} (paths are relative to the task file)"
+            "urdf", f"URDF file {str(path)!r} {state}{near} (paths are relative to the task file)"
         )
     joints = _strings(table, "joints") if "joints" in table.data else None
     locked_t = table.table("locked")
