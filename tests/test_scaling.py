@@ -164,3 +164,17 @@ def test_an_unreachable_target_is_not_told_to_raise_its_weight() -> None:
     sol = ikkt.optimize(pb, {"transition": 1e6, "reach": 1e-3}, {"target": [0.5, 0.2, 0.4]})
     missed = [n for n in sol.notes if "'reach' ends far from its target" in n]
     assert missed and missed[0].endswith("raise its weight"), sol.notes
+
+
+def test_a_term_missed_inside_its_window_is_not_said_to_end_there() -> None:
+    """The wipe's ``path`` (t = 24..60) weighted 1e-4 strays 5 cm at t = 46: the note said
+    "ends far from its target" (the Z1 place task's ``down`` over t = 27..60 said so of its
+    first step); a term's last step (a final target, a single step) still ends there."""
+    pb, y = wipe_problem("auto")
+    notes = ikkt.optimize(pb, {"transition": 1, "start": 1, "path": 1e-4, "end": 1}, y).notes
+    (said,) = [n for n in notes if "'path'" in n]
+    assert said.startswith("cost term 'path' is far from its target: residual "), said
+    assert "at t=46 (of t=24..60)" in said, said
+    pb, y = wipe_problem("none")
+    raw = ikkt.optimize(pb, y=y).notes  # the final 'end': it ends there
+    assert any(n.startswith("cost term 'end' ends far from its target") for n in raw), raw

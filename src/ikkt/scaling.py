@@ -224,9 +224,14 @@ def solution_notes(ev: Evaluation, theta: Mapping[str, float]) -> list[str]:
             else:  # scaling="auto" reads the same as a Python argument and as a task-file key
                 fix = 'raise its weight, or use scaling="auto"'
 
+            times = term.times
+            at = f"t={int(times[i])}"  # its last step: where it ends; else where in its window
+            ends = i == times.size - 1
+            at += "" if ends else f" (of t={int(times[0])}..{int(times[-1])})"
             notes.append(
-                f"cost term {term.name!r} ends far from its target: residual {norms[i]:.3g}{u} "
-                f"at t={int(term.times[i])}, {norms[i] / s:.0f}× its scale {s:.3g}{u}; {fix}"
+                f"cost term {term.name!r} {'ends' if ends else 'is'} far from its target: "
+                f"residual {norms[i]:.3g}{u} at {at}, {norms[i] / s:.0f}× its scale "
+                f"{s:.3g}{u}; {fix}"
             )
     if missed and total > 0 and len(costs) > 1:
         name, c = max(costs.items(), key=lambda kv: kv[1])
