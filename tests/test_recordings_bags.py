@@ -265,3 +265,16 @@ def test_a_bag_with_prefixed_joint_names_reads_them_as_the_robots(csv_demo, tmp_
         read_bag(typo, robot=pb.robot)
     assert "joint_map" in str(err.value) and "panda_jiont4" in str(err.value), err.value
     assert "--joint-map panda_jiont4=panda_joint4" in err.value.cli_message(), err.value
+
+
+def test_a_topic_given_without_its_slash_is_the_global_one(csv_demo, tmp_path) -> None:
+    """``--topic joint_states`` (a relative name, as ``ros2 bag record joint_states`` takes it)
+    is the bag's ``/joint_states``; a misspelt one names the close topic."""
+    pb, _, _ = reach()
+    path = write_bag(tmp_path / "rel", "ros2-sqlite3", {TOPIC: _messages()})
+    rec = read_bag(path, topic="joint_states", robot=pb.robot)
+    assert rec.metadata["topic"] == TOPIC
+    with pytest.raises(
+        RecordingError, match=r"no topic '/joint_state'.*did you mean '/joint_states'"
+    ):
+        read_bag(path, topic="/joint_state")

@@ -15,6 +15,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from ...checks import did_you_mean
 from ...optional import extra_hint
 from ._base import (
     Array,
@@ -162,9 +163,12 @@ def _pick_topic(topics: dict[str, Any], topic: str | None, src: str) -> tuple[st
     )
     js = sorted(n for n, info in topics.items() if info.msgtype in JOINT_STATE_TYPES)
     if topic is not None:
+        if topic not in topics and "/" + topic in topics:  # a relative name: the global one
+            topic = "/" + topic
         if topic not in topics:
             raise RecordingError(
-                f"{src}: no topic {topic!r}; topics: {listing or 'none'}",
+                f"{src}: no topic {topic!r}{did_you_mean(topic, topics)}; topics: "
+                f"{listing or 'none'}",
                 path=src,
                 topic=topic,
                 hint="pick one with topic=",
