@@ -265,6 +265,10 @@ def test_a_bag_with_prefixed_joint_names_reads_them_as_the_robots(csv_demo, tmp_
         read_bag(typo, robot=pb.robot)
     assert "joint_map" in str(err.value) and "panda_jiont4" in str(err.value), err.value
     assert "--joint-map panda_jiont4=panda_joint4" in err.value.cli_message(), err.value
+    chosen = [*pb.robot.joint_names[:3], "panda_joint44", *pb.robot.joint_names[4:]]
+    with pytest.raises(RecordingError) as err:  # names the caller chose: a typo of theirs
+        read_bag(path, joints=chosen, robot=pb.robot)
+    assert err.value.cli_message().endswith("choose them with ikkt import --joints"), err.value
 
 
 def test_a_topic_given_without_its_slash_is_the_global_one(csv_demo, tmp_path) -> None:

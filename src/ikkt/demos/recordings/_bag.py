@@ -257,7 +257,7 @@ def _to_recording(
         seen.update(dict.fromkeys(m.names))
     rows = [m for m in msgs if m.position.size and set(want) <= set(m.names)]
     if not want or not rows:
-        raise _no_message(src, topic, want, list(seen), robot)
+        raise _no_message(src, topic, want, list(seen), robot if joints is None else None)
     asked = list(want)
     if joints is None and robot is not None:  # its locked joints too, as recorded (checked)
         locked = [j for j in locked_joints(robot) if j not in want]
@@ -333,8 +333,9 @@ def _robot_names(msgs: list[_Msg], robot: Robot, src: str) -> tuple[list[_Msg], 
 def _no_message(
     src: str, topic: str, want: list[str], seen: list[str], robot: Robot | None
 ) -> RecordingError:
-    """No message carries every joint of ``want``: the names near the missing ones, and the
-    joint map that reads them (``joints`` only chooses names, it does not rename them)."""
+    """No message carries every joint of ``want``: the names near the missing ones, and, for
+    the joints of ``robot`` (``None``: names the caller chose), the joint map that reads them
+    (``joints`` only chooses names, it does not rename them)."""
     missing = [j for j in want if j not in seen]
     others = [n for n in seen if n not in want]
     near = missing_columns_hint(missing, others)
