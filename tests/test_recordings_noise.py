@@ -79,6 +79,26 @@ def test_trimming_backs_off_to_the_noise_band(rate: int) -> None:
     assert all(said.search(str(r)) for r in rules), rules
 
 
+def test_a_recording_stopped_before_the_motion_ended_warns() -> None:
+    """Rest before the motion, none after it, the joints still moving at the last sample (a
+    recorder stopped 0.8 s before the 2 s motion ended): the import says so. Before, it only
+    time-scaled the motion by 1.67 and suggested --duration keep; robust learning from such a
+    Z1 recording among four whole ones lost θ and blamed joint order and encoder counts."""
+    pb, y, _ = reach()
+    whole = noisy(200, 0.5)
+    meta = to_demonstration(whole, pb, y).metadata["recording"]
+    assert not any("ends while" in w for w in meta["warnings"]), meta["warnings"]
+    keep = whole.t < 1.7  # 0.5 s of rest, then 1.2 s of the motion
+    cut = Recording(whole.t[keep], whole.q[keep], whole.joint_names, source="cut.csv")
+    meta = to_demonstration(cut, pb, y).metadata["recording"]
+    (said,) = [w for w in meta["warnings"] if "ends while" in w]
+    assert said.startswith(
+        "cut.csv: the recording ends while the robot moves (a joint moved by "
+    ), said
+    assert re.search(r"after 10\d samples of rest before the motion and none after it", said)
+    assert "stopped before the motion ended?" in said, said
+
+
 def test_noisy_first_sample_is_the_task_x0() -> None:
     """Within 5 σ̂ of problem.x0 the first sample is sensor noise around it: the start is
     problem.x0 exactly (the prefix holds no noise), and the rule says why."""
@@ -177,6 +197,30 @@ def test_a_recorded_locked_joint_that_differs_from_its_lock_warns(tmp_path) -> N
             assert not meta["warnings"]
     rec = read_csv(path, robot=pb.robot, degrees=True)  # the locked column is not converted
     assert rec.q[0, -1] == 0.0105
+
+
+def test_a_locked_gripper_that_moves_in_the_recording_is_said_so(tmp_path) -> None:
+    """A gripper that closes during the recording (0 → 0.04 m) is no value to lock it at: the
+    warning says that it moves and whether the task's terms use a frame beyond it (a Z1
+    pick-and-place whose gripper closed was told to "lock it at the recorded value", though
+    its tool frame sits before the gripper joint)."""
+    pb, y = reach_problem(T=100, duration=2.0)
+    t, X = grid_motion()
+    J = list(pb.robot.joint_names)
+    closing = np.clip((t - 0.8) / 0.4, 0.0, 1.0) * 0.04
+    path = write_table(tmp_path / "grip.csv", ["time", *J, GRIPPER], [t, *X.T, closing])
+    (w,) = to_demonstration(read_csv(path, robot=pb.robot), pb, y).metadata["recording"]["warnings"]
+    assert w.startswith(f"{path}: joint {GRIPPER} is locked at 0 in the robot model but "), w
+    assert "it moves in the recording (between 0 and 0.04:" in w and "lock it at" not in w, w
+    assert "no term of the task uses a frame beyond it" in w, w
+    finger = reach_problem(T=100, duration=2.0)[0]  # a term on a fingertip
+    tip = ikkt.features.FramePosition(finger.robot, "panda_leftfinger")
+    finger.add_cost(tip, "final", param="f")
+    (w,) = to_demonstration(read_csv(path, robot=pb.robot), finger, y).metadata["recording"][
+        "warnings"
+    ]
+    assert "the task's terms use frames beyond it (panda_leftfinger)" in w, w
+    assert "make it a moving joint" in w, w
 
 
 def test_a_noise_excursion_past_rest_tol_is_not_the_motion_start() -> None:

@@ -250,6 +250,11 @@ def test_bad_scenes_name_the_scene_key_and_fix(tmp_path: Path) -> None:
         task.environment(three)
     with pytest.raises(TaskError, match=r"gives no value for 'obstacle' .* default = \[\.\.\.\]"):
         task.environment(four)  # no default for obstacle: the missing-default case
+    with pytest.raises(TaskError) as none:  # no scene at all: was "scene 'scene' gives no …"
+        task.environment(None)
+    said = str(none.value)
+    assert said.startswith("no scene was given, and [env.obstacle] (shape [3]"), said
+    assert "--env" in said and "default = [...]" in said and "'scene'" not in said, said
     (tmp_path / "x0.toml").write_text("[scenes.one]\nx0 = [0, 0, 0, 0, 0, 0, 0]\n")
     with pytest.raises(TaskError, match=r"x0\.toml:2: scenes\.one\.x0: .*'panda_joint4'.* limits"):
         load_scenes(tmp_path / "x0.toml")[0].start_for(task)
@@ -269,3 +274,30 @@ def test_bad_scenes_name_the_scene_key_and_fix(tmp_path: Path) -> None:
     (tmp_path / "empty.toml").write_text("# nothing yet\n")
     with pytest.raises(TaskError, match=r"empty\.toml: the scene file is empty"):
         load_scenes(tmp_path / "empty.toml")  # it was one scene of defaults, silently
+
+
+def test_a_misspelt_urdf_path_suggests_the_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``z1_descripton/urdf/z1.urdf`` (a folder misspelt) and ``z1.urfd``: the error names the
+    path that exists (it said only "does not exist"); so does ``ikkt init --urdf``."""
+    from ikkt.cli import main
+
+    urdf = tmp_path / "z1_description" / "urdf"
+    urdf.mkdir(parents=True)
+    (urdf / "z1.urdf").write_text("<robot/>")  # only its name matters here
+    task = tmp_path / "t.toml"
+    for typo in ("z1_descripton/urdf/z1.urdf", "z1_description/urdf/z1.urfd"):
+        task.write_text(GOOD.replace('bundled = "panda"', f'urdf = "{typo}"'))
+        with pytest.raises(TaskError) as err:
+            load_task(task)
+        assert "does not exist" in str(err.value), err.value
+        assert "did you mean 'z1_description/urdf/z1.urdf'?" in str(err.value), err.value
+    far = tmp_path / "elsewhere.toml"  # no close name: the error as before
+    far.write_text(GOOD.replace('bundled = "panda"', 'urdf = "robot/arm.urdf"'))
+    with pytest.raises(TaskError, match=r"does not exist \(paths are relative to the task file\)$"):
+        load_task(far)
+    typo = str(urdf / "z1.urfd")
+    assert main(["init", "--urdf", typo, "-o", str(tmp_path / "i.toml")]) == 2
+    err = capsys.readouterr().err
+    assert f"did you mean {str(urdf / 'z1.urdf')!r}?" in err, err
