@@ -38,7 +38,7 @@ information about its weight: the learner flags it as unidentifiable (docs/exper
 Noise-free demonstrations satisfy the KKT conditions exactly and inverse KKT recovers θ* to
 machine precision. With noise on the joint values, the KKT residual is dominated by the noise's
 fourth differences (the transition gradient is ``DᵀD x/τ⁴``), so the inverse KKT estimate is
-only a starting point: :func:`ikkt.refine.refine_theta` then matches the optimal motions to the
+only a starting point: :func:`ikkt.refine_theta` then matches the optimal motions to the
 demonstrations (maximum likelihood under Gaussian noise), with exact sensitivities from the
 KKT conditions.
 """
@@ -793,7 +793,8 @@ def box_scene(
     box_path: Array | None = None,
     times: Sequence[int] = (),
 ) -> list[dict[str, Any]]:
-    """Shapes for :mod:`ikkt.plots`: the table, the target square and the box (at key times)."""
+    """Shapes for :mod:`ikkt.experiments.plots`: the table, the target square and the box (at
+    key times)."""
     y = scene_env(placement)
     rot = y["box_rotation"]
     size = np.asarray(BOX_SIZE)

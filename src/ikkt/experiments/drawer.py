@@ -732,8 +732,8 @@ def shelf_scene(
     fronts: Mapping[str, Array] | None = None,
     with_robot: bool = True,
 ) -> list[dict[str, Any]]:
-    """Shapes for :mod:`ikkt.plots`: the shelf, the drawers (fronts at ``fronts``, default
-    open) and, ``with_robot``, boxes for the PR2's base and torso."""
+    """Shapes for :mod:`ikkt.experiments.plots`: the shelf, the drawers (fronts at ``fronts``,
+    default open) and, ``with_robot``, boxes for the PR2's base and torso."""
     shapes: list[dict[str, Any]] = [
         # the PR2's base and torso, for orientation (not part of the kinematic model)
         {

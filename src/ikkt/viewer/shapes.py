@@ -4,7 +4,7 @@ Every shape is a dict with a ``"kind"`` and kind-specific keys; all kinds accept
 name such as ``"tab:green"``/``"peru"``, a grey level string ``"0.5"``, ``"#rrggbb"``, or an
 RGB tuple of floats in [0, 1] or ints in 0..255), ``"alpha"`` (opacity in [0, 1]) and
 ``"label"`` (the name shown in the viewer's scene tree). The kinds are those of
-:mod:`ikkt.plots`, so the experiments' scene functions feed both:
+:mod:`ikkt.experiments.plots`, so the experiments' scene functions feed both:
 
 =========  =================================================================================
 kind       keys

@@ -2,7 +2,7 @@
 
 Read a recording, then put it on a problem's time grid::
 
-    from ikkt.recordings import read_recording, to_demonstration
+    from ikkt.demos.recordings import read_recording, to_demonstration
 
     rec = read_recording("demo1.csv", robot=problem.robot)      # or a .bag / .mcap / bag folder
     demo = to_demonstration(rec, problem, y={"target": [0.4, 0.3, 0.2]})

@@ -84,7 +84,7 @@ class Recording:
         warnings: what the reader noticed (units, duplicates, clock); also logged.
         warning_kinds: the kind of each warning given as an error (:meth:`warn`), by its text:
             what :meth:`warned` asks (the conversion does not repeat the reader's degrees
-            warning); kept by copies and by :func:`~ikkt.recordings.split_motions`.
+            warning); kept by copies and by :func:`~ikkt.demos.recordings.split_motions`.
         metadata: how it was read (format, time column and unit, delimiter, topic, ...);
             JSON-friendly.
 
@@ -213,7 +213,7 @@ class Recording:
         return any(issubclass(k, kind) for w, k in self.warning_kinds.items() if w in self.warnings)
 
     def to_demonstration(self, problem: MotionProblem, **kwargs: Any) -> Demonstration:
-        """Shortcut for :func:`ikkt.recordings.to_demonstration` ``(self, problem, ...)``."""
+        """Shortcut for :func:`ikkt.demos.recordings.to_demonstration` ``(self, problem, ...)``."""
         from ._convert import to_demonstration
 
         return to_demonstration(self, problem, **kwargs)
