@@ -28,7 +28,12 @@ from ..files import check_output_path, check_path
 from ..problem import MotionProblem
 from . import io as demo_io
 from .sampling import upsampled_recording
-from .validation import ValidationReport, check_solution_fits, nonfinite_entry
+from .validation import (
+    ValidationReport,
+    check_solution_fits,
+    nonfinite_entry,
+    onto_grid_hint,
+)
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -255,7 +260,7 @@ class Demonstration:
         if x.shape[0] != problem.T:
             raise DemonstrationError(
                 f"{who}: x has T={x.shape[0]} time steps but the problem has T={problem.T}",
-                hint=self._onto_grid_hint(problem, x.shape[0]),
+                hint=onto_grid_hint(problem, x.shape[0], self.tau, self.prefix is not None),
                 cli_hint="import the recording with ikkt import --task, which puts it on the "
                 "task's time grid",
             )
@@ -263,7 +268,7 @@ class Demonstration:
             raise DemonstrationError(
                 f"{who}: recorded with time step tau={self.tau:g} s but the problem has "
                 f"tau={problem.tau:g} s",
-                hint=self._onto_grid_hint(problem, x.shape[0]),
+                hint=onto_grid_hint(problem, x.shape[0], self.tau, self.prefix is not None),
                 cli_hint="import the recording with ikkt import --task, which maps the motion "
                 "onto the task's horizon",
             )
@@ -283,25 +288,6 @@ class Demonstration:
         except IkktError as exc:
             raise DemonstrationError(f"{who}: {exc}") from exc
         return x, prefix, env
-
-    def _onto_grid_hint(self, problem: MotionProblem, T_rec: int) -> str:
-        """How to put this demonstration on ``problem``'s grid: :meth:`resample` keeps the
-        duration, so a demonstration of another duration also needs its time step relabelled
-        (``copy(tau=...)``: the motion time-scaled onto the horizon). Without a prefix the
-        problem's ``x0`` is its start (as :meth:`check` takes it), given to resample."""
-        H = problem.T * problem.tau
-        D = None if self.tau is None else T_rec * self.tau  # from x_0 (the problem's x0)
-        start = "" if self.prefix is not None else ", start=problem.x0"
-        steps = "" if T_rec == problem.T else f".resample({problem.T}{start})"
-        if D is not None and abs(D - H) <= 1e-9 * H:
-            return f"use demo{steps}"
-        dur = "" if D is None else f" (it lasts {D:g} s, the problem's horizon is {H:g} s)"
-        keeps = "resample keeps the duration, " if steps else ""
-        return (
-            f"use demo{steps}.copy(tau={problem.tau:g}): {keeps}copy(tau=) time-scales the "
-            f"motion onto the horizon{dur}; or build the problem with this demonstration's T "
-            "and tau"
-        )
 
     def validate(
         self,

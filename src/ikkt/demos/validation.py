@@ -18,6 +18,39 @@ if TYPE_CHECKING:
     from ..problem import MotionProblem
 
 
+def onto_grid_hint(problem: MotionProblem, T_rec: int, tau: float | None, prefix: bool) -> str:
+    """How to put a demonstration of ``T_rec`` steps of ``tau`` [s] (``None``: unknown) on
+    ``problem``'s grid: :meth:`~ikkt.Demonstration.resample` keeps the duration, so one of
+    another duration also needs its time step relabelled (``copy(tau=...)``: the motion
+    time-scaled onto the horizon); or a problem built for its own horizon, learned with one
+    problem per demonstration. Without a ``prefix`` the problem's ``x0`` is its start (as
+    :meth:`~ikkt.Demonstration.check` takes it), given to resample. One step more than the
+    horizon without a prefix is most often an array whose first row is the start ``x₀``
+    (a recorder's, ``ikkt plan``'s CSV): dropping that row is the fix, not a resampling."""
+    H = problem.T * problem.tau
+    D = None if tau is None else T_rec * tau  # from x_0 (the problem's x0)
+    start = "" if prefix else ", start=problem.x0"
+    steps = "" if T_rec == problem.T else f".resample({problem.T}{start})"
+    if D is not None and abs(D - H) <= 1e-9 * H:
+        return f"use demo{steps}"
+    first = ""
+    if T_rec == problem.T + 1 and not prefix:
+        first = (
+            "if its first row is the start x₀, it is not a step of the motion: drop it, e.g. "
+            "ikkt.demos.recordings.Recording(t, x, joint_names).to_demonstration(problem, y) "
+            "(it takes a first row within the noise of problem.x0 as x₀) or Demonstration("
+            f"x[1:], y, prefix=np.repeat(x[:1], {problem.prefix_len}, axis=0)); otherwise "
+        )
+    dur = "" if D is None else f" (it lasts {D:g} s, the problem's horizon is {H:g} s)"
+    keeps = "resample keeps the duration, " if steps else ""
+    return (
+        f"{first}use demo{steps}.copy(tau={problem.tau:g}): {keeps}copy(tau=) time-scales the "
+        f"motion onto the horizon{dur}; or build a problem for this demonstration's T and "
+        "tau and learn with one problem per demonstration: ikkt.learning.learn_timed(build, "
+        "demos), ikkt.learn_robust([problem_1, problem_2, ...], demos)"
+    )
+
+
 def check_solution_fits(problem: MotionProblem, solution: object, who: str) -> None:
     """Raise :class:`DemonstrationError` (starting with ``who``) unless ``solution`` is an
     :class:`ikkt.Solution` of a problem like ``problem``: the same robot

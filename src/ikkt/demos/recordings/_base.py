@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
@@ -212,11 +212,18 @@ class Recording:
         as that error, e.g. a :class:`~ikkt.errors.DegreesError`)."""
         return any(issubclass(k, kind) for w, k in self.warning_kinds.items() if w in self.warnings)
 
-    def to_demonstration(self, problem: MotionProblem, **kwargs: Any) -> Demonstration:
-        """Shortcut for :func:`ikkt.demos.recordings.to_demonstration` ``(self, problem, ...)``."""
+    def to_demonstration(
+        self,
+        problem: MotionProblem,
+        y: Mapping[str, ArrayLike] | None = None,
+        name: str | None = None,
+        **kwargs: Any,
+    ) -> Demonstration:
+        """Shortcut for :func:`ikkt.demos.recordings.to_demonstration` ``(self, problem, y,
+        name, ...)``, with its arguments in the same places (``y`` was keyword-only here)."""
         from ._convert import to_demonstration
 
-        return to_demonstration(self, problem, **kwargs)
+        return to_demonstration(self, problem, y, name, **kwargs)
 
 
 def order_samples(

@@ -1,0 +1,69 @@
+"""What a newcomer scripting ikkt in Python meets first (session 25's audit of the Python API):
+demonstrations made from their own numpy arrays, and the fixes the messages propose, which
+must work as written."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ikkt
+from ikkt.demos.recordings import Recording
+from ikkt.learning import learn_timed, max_relative_error
+from reach_cases import GOALS, THETA, optimal_demos, reach_problem
+
+
+@pytest.fixture(scope="module")
+def reach():
+    pb = reach_problem()
+    return pb, optimal_demos(pb)
+
+
+def test_an_array_with_the_start_first_is_told_to_drop_it(reach) -> None:
+    """A recorder's array (and ``ikkt plan``'s CSV) holds x₀ first: T + 1 rows. The message
+    said to resample it onto T steps (a motion shifted by a step, time-scaled); it now says
+    that a first row at the start is not a step of the motion, and its fix learns θ*."""
+    pb, demos = reach
+    arrays = [np.vstack([pb.x0, d.x]) for d in demos]
+    as_given = [ikkt.Demonstration(a, d.y, name=d.name) for a, d in zip(arrays, demos, strict=True)]
+    with pytest.raises(ikkt.DemonstrationError) as info:
+        ikkt.learn(pb, as_given)
+    message = str(info.value)
+    assert "x has T=9 time steps but the problem has T=8" in message, message
+    assert "if its first row is the start x₀, it is not a step of the motion" in message
+    assert "Recording(t, x, joint_names).to_demonstration(problem, y)" in message
+    assert "prefix=np.repeat(x[:1], 2, axis=0)" in message
+    fixed = [
+        Recording(np.arange(len(a)) * pb.tau, a, pb.robot.joint_names).to_demonstration(
+            pb, d.y, name=d.name
+        )
+        for a, d in zip(arrays, demos, strict=True)
+    ]
+    for f, d in zip(fixed, demos, strict=True):
+        np.testing.assert_allclose(f.x, d.x, atol=1e-12)
+    by_prefix = [
+        ikkt.Demonstration(a[1:], d.y, prefix=np.repeat(a[:1], 2, axis=0))
+        for a, d in zip(arrays, demos, strict=True)
+    ]
+    for result in (ikkt.learn(pb, fixed), ikkt.learn(pb, by_prefix)):
+        assert max_relative_error(result.theta, THETA) < 1e-5, result.theta
+
+
+def test_a_demonstration_on_another_horizon_is_told_how_to_learn_it(reach) -> None:
+    """``ikkt.learn`` takes one problem: the message names the per-demonstration learners
+    (it said "build the problem with this demonstration's T and tau", and then one problem
+    per demonstration is what the Python API needs), and that fix learns θ*."""
+    pb, demos = reach
+    long = reach_problem(T=10)
+    y = {"goal": np.array(GOALS["a"])}
+    other = ikkt.Demonstration.from_solution(long, ikkt.optimize(long, THETA, y), y, name="long")
+    with pytest.raises(ikkt.DemonstrationError) as info:
+        ikkt.learn(pb, [*demos, other])
+    message = str(info.value)
+    assert "demonstration 'long': x has T=10 time steps" in message, message
+    assert "ikkt.learning.learn_timed(build, demos)" in message, message
+    assert "ikkt.learn_robust([problem_1, problem_2, ...], demos)" in message, message
+    assert "first row" not in message, message  # T + 2: not one start row more
+    result, problems = learn_timed(lambda d: reach_problem(T=d.T), [*demos, other])
+    assert [p.T for p in problems] == [8, 8, 8, 10]
+    assert max_relative_error(result.theta, THETA) < 1e-5, result.theta
