@@ -67,3 +67,29 @@ def test_a_demonstration_on_another_horizon_is_told_how_to_learn_it(reach) -> No
     result, problems = learn_timed(lambda d: reach_problem(T=d.T), [*demos, other])
     assert [p.T for p in problems] == [8, 8, 8, 10]
     assert max_relative_error(result.theta, THETA) < 1e-5, result.theta
+
+
+def test_a_result_or_model_given_as_theta_says_which_theta_to_take(reach, tmp_path) -> None:
+    """``ikkt.optimize(problem, model, y)`` said "theta must be numeric, got LearnedModel";
+    a result or a model holds θ without being one, and the message now names the θ it plans
+    with (which then plans)."""
+    pb, demos = reach
+    result = ikkt.learn(pb, demos)
+    model = ikkt.LearnedModel.load(result.model("reach").save(tmp_path / "reach.json"))
+    robust = ikkt.learn_robust(pb, demos)
+    y = demos[0].y
+    for given, fix in ((model, "model.theta_for(problem)"), (result, "result.planning_theta()")):
+        with pytest.raises(ikkt.InvalidInputError) as info:
+            ikkt.optimize(pb, given, y)
+        assert str(info.value) == (
+            f"theta is a {type(given).__name__}, not θ; pass {fix}, the θ it plans with (by "
+            "name, every parameter)"
+        )
+    with pytest.raises(ikkt.InvalidInputError, match="^theta is a RobustResult, not θ; pass res"):
+        ikkt.optimize(pb, robust, y)
+    with pytest.raises(ikkt.InvalidInputError, match="is a LearnedModel, not θ"):
+        ikkt.evaluate_generalisation(
+            pb, demos[:2], demos[2:], frame="panda_hand_tcp", thetas={"learned": model}
+        )
+    for theta in (model.theta_for(pb), result.planning_theta(), robust.planning_theta()):
+        assert ikkt.optimize(pb, theta, y).converged

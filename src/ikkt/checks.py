@@ -45,6 +45,23 @@ def unread_names(given: Iterable[str], needed: Iterable[str]) -> str:
     return f"; y also has {', '.join(typos)}, which no term reads"
 
 
+def not_a_result(theta: Any, name: str = "theta") -> Any:
+    """``theta`` itself, unless it is what holds a θ without being one: a learner's result
+    (``ikkt.learn``, ``ikkt.learn_robust``) or a learned model (``LearnedModel.load``), for
+    which numpy's "must be numeric" would not say which θ to take.
+
+    Raises:
+        InvalidInputError: naming the object and the θ it plans with.
+    """
+    if not hasattr(theta, "planning_theta"):
+        return theta
+    how = "model.theta_for(problem)" if hasattr(theta, "theta_for") else "result.planning_theta()"
+    raise InvalidInputError(
+        f"{name} is a {type(theta).__name__}, not θ",
+        hint=f"pass {how}, the θ it plans with (by name, every parameter)",
+    )
+
+
 def as_float_array(
     value: ArrayLike, name: str, shape: Sequence[int | None] | None = None
 ) -> NDArray[np.float64]:

@@ -26,7 +26,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
-from .checks import as_float_array, horizon_steps, time_steps, unread_names
+from .checks import as_float_array, horizon_steps, not_a_result, time_steps, unread_names
 from .errors import (
     InvalidInputError,
     MissingEnvironmentError,
@@ -414,7 +414,7 @@ class MotionProblem:
                 raise UnknownParameterError(f"theta has no value for parameter(s) {missing}")
             vec = as_float_array([theta[k] for k in names], "theta", (len(names),))
         else:
-            vec = as_float_array(theta, "theta", (len(names),))
+            vec = as_float_array(not_a_result(theta), "theta", (len(names),))
         if np.any(vec < 0):
             raise InvalidInputError(f"theta must be ≥ 0, got {vec}")
         return vec
