@@ -93,3 +93,23 @@ def test_a_result_or_model_given_as_theta_says_which_theta_to_take(reach, tmp_pa
         )
     for theta in (model.theta_for(pb), result.planning_theta(), robust.planning_theta()):
         assert ikkt.optimize(pb, theta, y).converged
+
+
+def test_robust_learning_that_fails_on_an_impossible_scene_names_it() -> None:
+    """A demonstration given another scene's values (here a goal out of reach) is far inside
+    the problem's constraints: no motion of the problem comes near it, and robust learning
+    fails. Its error named only "no θ in this feature family" and the noise as causes; it now
+    names the demonstration, the constraint and the amount first."""
+    from ikkt.features import FramePosition
+
+    pb = reach_problem()
+    pb.add_eq(FramePosition(pb.robot, "panda_hand_tcp", target="goal"), "final", name="at_goal")
+    demos = optimal_demos(pb)
+    wrong = demos[1].copy(y={"goal": np.array([1.6, 0.0, 0.4])}, name="wrong_scene")
+    with pytest.raises(ikkt.LearningError) as info:
+        ikkt.learn_robust(pb, [demos[0], wrong, demos[2]])
+    message = str(info.value)
+    assert "demonstration 'wrong_scene' violates constraint 'at_goal' (eq) by 1." in message
+    assert "far beyond the noise (more than 0.01): no motion of the problem comes near" in message
+    assert "check the scene's values y and the constraint; else no θ" in message
+    assert "demonstration 'a'" not in message and "demonstration 'c'" not in message, message

@@ -138,13 +138,43 @@ def _from_forward_solutions(
                 continue
             return replace(state, from_forward=True)
     why = errors[-1] if errors else "no forward solve converged at any start"
+    lead = _far_violations(setup) or "either "
     raise LearningError(
         f"robust learning found no optimal motion of this problem near the demonstrations "
-        f"from any start ({failed}; from the forward solver's motions: {why}); either no θ "
+        f"from any start ({failed}; from the forward solver's motions: {why}); {lead}no θ "
         "in this feature family explains them (add the missing features) or the noise "
         "exceeds what the motion's nonlinearity allows (give RobustOptions(sigma=...) and "
         "check the recordings)"
     ) from failed
+
+
+#: a demonstration inside a constraint by more than this [the feature's unit: m, rad] and
+#: 10 σ̂ is far from every motion of its problem (recordings violate constraints by ≈ σ)
+FAR_VIOLATION = 1e-2
+
+
+def _far_violations(setup: FitSetup) -> str:
+    """``"demonstration 'a' violates constraint 'c' (ineq) by 0.18 at t=25 ...; else "`` for the
+    demonstrations inside a constraint far beyond their noise (:data:`FAR_VIOLATION`): no
+    motion of their problem comes near them, whatever θ, so their scene's values (a target
+    or clearance of another scene) or the constraint are the likely cause, named before the
+    others; ``""`` when there are none."""
+    tol = max(FAR_VIOLATION, 10.0 * float(np.max(setup.noise.sigma)))
+    said = []
+    for d in setup.data:
+        ev = d.problem.evaluate(d.x, d.env, env_checked=True, prefix=d.prefix)
+        said += [
+            f"demonstration {d.name!r} violates constraint {v.term!r} ({v.kind}) by "
+            f"{v.max_violation:.3g} at t={v.time}"
+            for v in ev.constraint_report()
+            if v.max_violation > tol
+        ]
+    if not said:
+        return ""
+    return (
+        f"{', '.join(said)}, far beyond the noise (more than {tol:.3g}): no motion of the "
+        "problem comes near, whatever θ: check the scene's values y and the constraint; else "
+    )
 
 
 def _forward_fit(setup: FitSetup, theta: Array) -> tuple[float, list[Array]]:
