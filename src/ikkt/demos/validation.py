@@ -36,10 +36,11 @@ def onto_grid_hint(problem: MotionProblem, T_rec: int, tau: float | None, prefix
     first = ""
     if T_rec == problem.T + 1 and not prefix:
         first = (
-            "if its first row is the start x₀, it is not a step of the motion: drop it, e.g. "
+            "if its first row is the start x₀, it is not a step of the motion: "
             "ikkt.demos.recordings.Recording(t, x, joint_names).to_demonstration(problem, y) "
-            "(it takes a first row within the noise of problem.x0 as x₀) or Demonstration("
-            f"x[1:], y, prefix=np.repeat(x[:1], {problem.prefix_len}, axis=0)); otherwise "
+            "takes a first row within the noise of problem.x0 as x₀ and another as the "
+            "demonstration's own start (an exact start: Demonstration(x[1:], y, "
+            f"prefix=np.repeat(x[:1], {problem.prefix_len}, axis=0))); otherwise "
         )
     dur = "" if D is None else f" (it lasts {D:g} s, the problem's horizon is {H:g} s)"
     keeps = "resample keeps the duration, " if steps else ""
