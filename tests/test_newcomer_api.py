@@ -113,3 +113,43 @@ def test_robust_learning_that_fails_on_an_impossible_scene_names_it() -> None:
     assert "far beyond the noise (more than 0.01): no motion of the problem comes near" in message
     assert "check the scene's values y and the constraint; else no θ" in message
     assert "demonstration 'a'" not in message and "demonstration 'c'" not in message, message
+
+
+def test_a_custom_feature_in_float32_is_refused_not_its_jacobian_blamed() -> None:
+    """A feature computed in float32 (a torch model, ``np.float32`` arrays) has values exact
+    to 1e-7: their finite differences with step 1e-6 are off by ~0.1, and the Jacobian check
+    said "the CustomFeature returns a wrong Jacobian" of a correct one. Such values are now
+    refused, naming the dtype; in float64 the same feature passes. ``None`` is named as what
+    it is, not as "NaN or inf"."""
+    from ikkt.features import CustomFeature
+
+    rob = ikkt.robots.panda()
+
+    def height(window, env):
+        return rob.frame_pose(window[-1], "panda_hand")[0][2:]
+
+    def jac(window, env):
+        return rob.frame_jacobian(window[-1], "panda_hand")[2].reshape(1, 1, -1)
+
+    def feature(fn):
+        return CustomFeature(rob, fn, dim=1, jacobian=jac, frames=["panda_hand"], name="h")
+
+    assert feature(height).check_jacobian().passed
+    single = feature(lambda w, e: height(w, e).astype(np.float32))
+    with pytest.raises(ikkt.InvalidInputError) as info:
+        single.check_jacobian()
+    assert str(info.value).startswith(
+        "custom feature 'h': fn returned float32 values (relative precision 1e-07): finite "
+        "differences of them"
+    ), info.value
+    assert "return float64" in str(info.value)
+    with pytest.raises(ikkt.InvalidInputError, match="fn returned NoneType, expected a numeric"):
+        feature(lambda w, e: None).check_jacobian()
+    f32_jacobian = CustomFeature(
+        rob,
+        height,
+        dim=1,
+        jacobian=lambda w, e: jac(w, e).astype(np.float32),
+        frames=["panda_hand"],
+    )
+    assert f32_jacobian.check_jacobian().passed  # a float32 Jacobian is within the tolerance

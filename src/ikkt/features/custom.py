@@ -27,7 +27,9 @@ class CustomFeature(Feature):
     time step). A values-only evaluation (the solver's line-search trials,
     ``problem.evaluate(x, y, jacobians=False)``) calls ``fn`` once per time step and neither
     the Jacobian function nor the finite differences. Returned values are checked for shape and
-    finiteness. ``fn`` must be a deterministic function of its arguments: the values of a
+    finiteness, and ``fn``'s for precision: float32 values are refused (their finite
+    differences, 1e-7 / ``fd_step``, made the Jacobian check blame a correct ``jacobian``).
+    ``fn`` must be a deterministic function of its arguments: the values of a
     trial point are reused when its Jacobians are asked for next.
 
     A wrong ``jacobian`` does not stop the solver: it converges to a wrong point, and learning
@@ -123,6 +125,8 @@ class CustomFeature(Feature):
         try:
             raw = np.asarray(out)
             check_real(raw, f"custom feature {self.name!r}: {what}")
+            if raw.dtype.kind not in "biuf":  # None, strings: not NaN
+                raise TypeError
             arr = raw.astype(np.float64, copy=False)
         except InvalidInputError:
             raise
@@ -131,6 +135,13 @@ class CustomFeature(Feature):
                 f"custom feature {self.name!r}: {what} returned {type(out).__name__}, "
                 f"expected a numeric array of shape {shape}"
             ) from None
+        if what == "fn" and raw.dtype.kind == "f" and np.finfo(raw.dtype).eps > 1e-15:
+            raise InvalidInputError(  # its finite differences blamed a correct jacobian
+                f"custom feature {self.name!r}: fn returned {raw.dtype} values (relative "
+                f"precision {np.finfo(raw.dtype).eps:.1g}): finite differences of them (the "
+                "Jacobian checks, jacobian=None) are off by far more than the solver's "
+                "tolerances; return float64 (e.g. np.asarray(value, dtype=float))"
+            )
         if arr.shape != shape and not (arr.ndim == 0 and shape == (1,)):
             raise InvalidInputError(
                 f"custom feature {self.name!r} {what} returned shape {arr.shape}, expected {shape}"
