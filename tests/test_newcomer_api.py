@@ -4,6 +4,8 @@ must work as written."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -153,3 +155,32 @@ def test_a_custom_feature_in_float32_is_refused_not_its_jacobian_blamed() -> Non
         frames=["panda_hand"],
     )
     assert f32_jacobian.check_jacobian().passed  # a float32 Jacobian is within the tolerance
+
+
+def test_held_out_methods_given_in_the_wrong_form_are_named(reach) -> None:
+    """A learner given alone or in a list raised ``AttributeError: 'list' object has no
+    attribute 'items'`` (``TypeError: object of type 'function' has no len()`` from
+    ``cross_validate``) from inside the evaluation; a value that is not callable failed in
+    every fold; no method at all gave an empty table. Each is now refused up front."""
+    from ikkt.learning import kkt_learner, uniform_theta
+
+    pb, demos = reach
+    train, held = demos[:2], demos[2:]
+    frame = "panda_hand_tcp"
+    cases = [
+        ({"learners": [kkt_learner()]}, "learners must map method names to learners, got list"),
+        ({"learners": {"plain": 3}}, "learners['plain'] is a int, not callable; e.g. learners="),
+        ({"predictors": kkt_learner()}, "predictors must map method names to predictors, got "),
+        ({}, "nothing to evaluate: give learners, thetas or predictors"),
+    ]
+    for kwargs, expected in cases:
+        with pytest.raises(ikkt.InvalidInputError, match=f"^{re.escape(expected)}"):
+            ikkt.evaluate_generalisation(pb, train, held, frame=frame, **kwargs)
+    for kwargs, expected in cases[:3]:
+        given = {"learners": {}, **kwargs}
+        with pytest.raises(ikkt.InvalidInputError, match=f"^{re.escape(expected)}"):
+            ikkt.cross_validate(pb, demos, frame=frame, **given)
+    report = ikkt.cross_validate(
+        pb, demos, frame=frame, learners={"plain": kkt_learner()}, thetas={"u": uniform_theta(pb)}
+    )
+    assert report.aggregate["plain"]["scenes"] == 3 and report.aggregate["plain"]["failed"] == 0

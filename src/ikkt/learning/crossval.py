@@ -233,7 +233,8 @@ def cross_validate(
 
     Raises:
         InvalidInputError: fewer than two demonstrations, two that are the same (same ``x``
-            and scene ``y``), or ``workers`` not an integer ≥ 1.
+            and scene ``y``), ``workers`` not an integer ≥ 1, or (from the first fold, as
+            :func:`evaluate_generalisation`) ``learners`` or ``predictors`` not given so.
         DemonstrationError: a demonstration that does not fit the problem (another ``T``,
             time step, joints or scene), named, before any fold runs.
         LearningError: no demonstrations.

@@ -41,7 +41,7 @@ from .heldout_stats import aggregate_rows as aggregate_rows  # re-exported
 from .heldout_stats import chosen_draws
 from .heldout_stats import dirichlet_thetas as dirichlet_thetas  # re-exported
 from .heldout_stats import format_aggregate as format_aggregate  # re-exported
-from .heldout_thetas import checked_motion, failure, learned_theta
+from .heldout_thetas import checked_methods, checked_motion, failure, learned_theta
 from .heldout_thetas import checked_thetas as checked_thetas  # re-exported
 from .heldout_thetas import fit_info as fit_info  # re-exported
 from .heldout_thetas import planning_theta as planning_theta  # re-exported
@@ -278,29 +278,29 @@ def evaluate_generalisation(
         A :class:`HeldoutReport`.
 
     Raises:
-        InvalidInputError: no held-out demonstrations, two with the same name, or a θ of
+        InvalidInputError: no held-out demonstrations, two with the same name, a θ of
             ``thetas`` that :func:`ikkt.optimize` would refuse (wrong length, NaN, < 0, zero on
-            every parameter).
+            every parameter), no method, or learners or predictors not a mapping to callables.
         UnknownParameterError: a θ of ``thetas`` with a name the problem does not have, or
             without a value for one of its parameters (as :func:`ikkt.optimize`).
         DemonstrationError: a held-out demonstration that does not fit the problem (as
             :func:`ikkt.learn` checks its demonstrations).
     """
     ctx = _context(problem, heldout, frame, solve, success, measures, cache, workers)
-    fixed = checked_thetas(problem, thetas)
+    learners, fixed, predictors = _methods(problem, learners, thetas, predictors)
     report = HeldoutReport(rows=[], aggregate={})
-    runs = len(learners or {}) + len(predictors or {})
+    runs = len(learners) + len(predictors)
     runs += sum(1 if isinstance(th, Mapping) else len(th) for th in fixed.values())
     with progress.task("re-planning", total=runs * len(ctx.heldout), unit="plan") as bar:
         ctx.bar = bar
-        for method, learner in (learners or {}).items():
+        for method, learner in learners.items():
             _run_learner(ctx, report, method, learner, train)
         for method, th in fixed.items():
             if isinstance(th, Mapping):
                 _run_theta(ctx, report, method, th)
             else:
                 _run_draws(ctx, report, method, th)
-        for method, predict in (predictors or {}).items():
+        for method, predict in predictors.items():
             _run_predictor(ctx, report, method, predict, train)
     report.aggregate = aggregate_rows(report.rows)
     drawn = _DRAWN.get()
@@ -308,6 +308,26 @@ def evaluate_generalisation(
         drawn.update(report.draw_motions)
     report.draw_motions = chosen_motions(report.draw_motions, report.aggregate)
     return report
+
+
+def _methods(
+    problem: MotionProblem,
+    learners: Mapping[str, Learner] | None,
+    thetas: Mapping[str, Theta | Sequence[Theta]] | None,
+    predictors: Mapping[str, Predictor] | None,
+) -> tuple[dict[str, Learner], dict[str, Any], dict[str, Predictor]]:
+    """The methods of an evaluation, checked: learners and predictors mappings of callables
+    (:func:`~.heldout_thetas.checked_methods`), the fixed θ as :func:`ikkt.optimize` checks
+    them (:func:`checked_thetas`), and at least one method."""
+    learners = checked_methods(learners, "learners")
+    predictors = checked_methods(predictors, "predictors")
+    fixed = checked_thetas(problem, thetas)
+    if not (learners or predictors or fixed):
+        raise InvalidInputError(
+            "nothing to evaluate: give learners, thetas or predictors (e.g. thetas={'uniform': "
+            "ikkt.learning.uniform_theta(problem)})"
+        )
+    return learners, fixed, predictors
 
 
 def _context(

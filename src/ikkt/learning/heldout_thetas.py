@@ -1,4 +1,5 @@
-"""The θ of a held-out evaluation, checked (:func:`checked_thetas`, :func:`checked_theta`), the θ
+"""The θ of a held-out evaluation, checked (:func:`checked_thetas`, :func:`checked_theta`), its
+learners and predictors checked (:func:`checked_methods`), the θ
 a learner's result plans with (:func:`planning_theta`) and its fit (:func:`fit_info`), for
 :mod:`ikkt.learning.heldout`."""
 
@@ -42,6 +43,41 @@ def checked_thetas(
         else:
             out[method] = checked_theta(problem, what, th)
     return out
+
+
+#: how each kind of method of a held-out evaluation is given, for the messages
+_METHOD_EXAMPLES = {
+    "learners": "learners={'robust': ikkt.learning.robust_learner()} (a learner: (problem, "
+    "train) → result or θ)",
+    "predictors": "predictors={'mine': my_predictor} (a predictor: (problem, train, y) → "
+    "(T, n) motion)",
+}
+
+
+def checked_methods(methods: Any, what: str) -> dict[str, Any]:
+    """The ``learners`` or ``predictors`` (``what``) of :func:`evaluate_generalisation` and
+    :func:`cross_validate`: a mapping of method names to callables (``None``: none).
+
+    Raises:
+        InvalidInputError: not a mapping (a learner given alone, a list of them), or a value
+            that is not callable, named with the form expected, before anything is planned
+            (a list raised ``AttributeError: 'list' object has no attribute 'items'`` from
+            inside; a value that is not callable failed in every fold).
+    """
+    if methods is None:
+        return {}
+    if not isinstance(methods, Mapping):
+        raise InvalidInputError(
+            f"{what} must map method names to {what[:-1]}s, got {type(methods).__name__}; "
+            f"e.g. {_METHOD_EXAMPLES[what]}"
+        )
+    for name, fn in methods.items():
+        if not callable(fn):
+            raise InvalidInputError(
+                f"{what}[{name!r}] is a {type(fn).__name__}, not callable; e.g. "
+                f"{_METHOD_EXAMPLES[what]}"
+            )
+    return dict(methods)
 
 
 def _is_draws(theta: Any) -> bool:
