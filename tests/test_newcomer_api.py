@@ -184,3 +184,33 @@ def test_held_out_methods_given_in_the_wrong_form_are_named(reach) -> None:
         pb, demos, frame=frame, learners={"plain": kkt_learner()}, thetas={"u": uniform_theta(pb)}
     )
     assert report.aggregate["plain"]["scenes"] == 3 and report.aggregate["plain"]["failed"] == 0
+
+
+def test_a_recording_made_from_arrays_is_told_fixes_for_arrays(reach, caplog) -> None:
+    """A ``Recording`` made from a notebook's arrays: values in degrees were told to "read
+    the file with degrees=True" (there is no file, and no such option here), a NaN sample
+    got no fix, and one joint name given as a string became one name per letter ("for 41
+    times and 12 joint names")."""
+    from ikkt.demos.recordings import RecordingError
+
+    pb, demos = reach
+    q = np.vstack([pb.x0, demos[0].x])
+    t = np.arange(len(q)) * pb.tau
+    names = pb.robot.joint_names
+    with caplog.at_level("WARNING", logger="ikkt.recordings"):
+        Recording(t, np.degrees(q), names).to_demonstration(pb, demos[0].y)
+    said = [r.getMessage() for r in caplog.records if "look like degrees" in r.getMessage()]
+    assert len(said) == 1 and said[0].endswith(
+        "give the values in radians: Recording(t, np.radians(q), joint_names), or read the "
+        "file with degrees=True"
+    ), said
+    gap = q.copy()
+    gap[3, 1] = np.nan
+    with pytest.raises(RecordingError) as info:
+        Recording(t, gap, names)
+    assert "keep = np.isfinite(q).all(axis=1) & np.isfinite(t)" in str(info.value)
+    keep = np.isfinite(gap).all(axis=1) & np.isfinite(t)
+    assert Recording(t[keep], gap[keep], names).K == len(q) - 1  # the fix as written
+    assert info.value.cli_message().endswith("; cut or fill the samples not recorded")
+    with pytest.raises(RecordingError, match="joint_names must be a sequence of names, got the s"):
+        Recording(t, q[:, :1], names[0])

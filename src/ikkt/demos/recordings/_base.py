@@ -112,6 +112,12 @@ class Recording:
         check_real(np.asarray(self.q), f"{who}: q", RecordingError)
         t = np.asarray(self.t, dtype=np.float64)
         q = np.asarray(self.q, dtype=np.float64)
+        if isinstance(self.joint_names, str):  # its letters would be the names
+            raise RecordingError(
+                f"{who}: joint_names must be a sequence of names, got the string "
+                f"{self.joint_names!r}; e.g. robot.joint_names",
+                path=who,
+            )
         names = tuple(str(j) for j in self.joint_names)
         if t.ndim != 1 or t.size < 1:
             raise RecordingError(f"{who}: t must be (K,) with K ≥ 1, got shape {t.shape}", path=who)
@@ -133,6 +139,10 @@ class Recording:
                     + (f" (joint {col!r})" if col else ""),
                     path=who,
                     column=col,
+                    hint="leave out the samples not recorded, as read_csv does: keep = "
+                    "np.isfinite(q).all(axis=1) & np.isfinite(t); Recording(t[keep], q[keep], "
+                    "joint_names)",
+                    cli_hint="cut or fill the samples not recorded",
                 )
         bad = np.flatnonzero(np.diff(t) <= 0)
         if bad.size:
@@ -282,8 +292,10 @@ def degrees_error(
     names: Sequence[str],
     source: str,
     robot: Robot | None = None,
+    hint: str = "read the file with degrees=True",
 ) -> DegreesError | None:
-    """The error to raise when joint values look like degrees, else ``None``.
+    """The error to raise when joint values look like degrees, else ``None`` (``hint``: the
+    fix in Python; a reader's ``degrees=True``, by default).
 
     Rule: a column whose largest ``|q|`` exceeds ``max(2π, |limits|) + DEGREES_MARGIN`` [rad].
     Without ``robot`` every column is checked against 2π; with it only the robot's revolute
@@ -311,7 +323,7 @@ def degrees_error(
         f"{source}: joint values look like degrees: {', '.join(bad)} is beyond the range of a "
         "revolute joint in radians (ikkt works in radians)",
         path=source,
-        hint="read the file with degrees=True",
+        hint=hint,
         cli_hint="import it with --degrees",
     )
 

@@ -198,6 +198,14 @@ class _Options:
     start_name: str = "the task's x0"
 
 
+#: the fix of values in degrees that reach the conversion: no reader said it (a Recording
+#: made from arrays), so the reader's degrees=True may not apply
+_IN_RADIANS = (
+    "give the values in radians: Recording(t, np.radians(q), joint_names), or read the file "
+    "with degrees=True"
+)
+
+
 def _on_grid(
     rec: Recording, problem: MotionProblem, o: _Options
 ) -> tuple[Array, Array, dict[str, Any]]:
@@ -208,7 +216,7 @@ def _on_grid(
     notes: list[str] = []
     q, ignored_joints = _robot_columns(rec, robot, o.joint_map)
     q = _unwrap(q, robot, src, notes)
-    deg = degrees_error(q, robot.joint_names, src, robot)
+    deg = degrees_error(q, robot.joint_names, src, robot, hint=_IN_RADIANS)
     reader_degrees = rec.warned(DegreesError)  # the reader said it (its kind, not its words)
     if deg is not None and not reader_degrees:
         note(notes, deg)
