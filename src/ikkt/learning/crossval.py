@@ -200,30 +200,30 @@ def cross_validate(
     predictors: Mapping[str, Predictor] | None = None,
     workers: int | None = None,
 ) -> HeldoutReport:
-    """Leave-one-scene-out: learn from all demonstrations but one, evaluate on that one
-    (``thetas``: fixed θ baselines; ``predictors``: ``(problem, train, y) → (T, n)`` motions
+    """Leave-one-scene-out: learn from all demonstrations but one, evaluate on that one; the
+    arguments as :func:`evaluate_generalisation` takes them (``learners``: ``(problem, train)
+    → result or θ`` by name, e.g. ``{"robust": robust_learner(), "plain": kkt_learner()}``;
+    ``thetas``: fixed θ baselines; ``predictors``: ``(problem, train, y) → (T, n)`` motions
     such as movement primitives, given the fold's training demonstrations and the left-out
-    scene ``y``; both as :func:`evaluate_generalisation` takes them: a predictor that raises
-    or returns a bad motion is that method's failure in that fold).
+    scene ``y``; a learner or predictor that fails is that method's failure in that fold).
 
-    A demonstration that violates the problem's constraints (learned anyway, with a
-    learner's ``constraint_violations='report'``) is warned about once for all folds: one
-    line per violated term, with the number of folds, the range of the violations and the
-    demonstrations (:func:`ikkt.learning.heldout_notes.violation_summary`), not once per
-    fold and learner. A learner that fails is warned about once per cause, with the number
-    of folds and the left-out demonstrations (:func:`~.heldout_notes.failure_summary`); each
-    fold's cause is in ``failed`` and the rows' ``status``. A learner's :func:`ikkt.learn`
-    warnings are said once for all folds (one :func:`~.kkt.violations_warned_once` scope);
-    demonstrations that no θ of the family makes optimal (its warning) and those whose first
-    step jumps (its note) are named over all folds in that one line, with the number of folds
-    (:func:`~.heldout_notes.learn_note_summary`).
+    A demonstration that violates the problem's constraints (learned anyway, with a learner's
+    ``constraint_violations='report'``) is warned about once for all folds: one line per violated
+    term, with the number of folds, the range of the violations and the demonstrations
+    (:func:`ikkt.learning.heldout_notes.violation_summary`), not once per fold and learner. A
+    learner that fails is warned about once per cause, with the number of folds and the left-out
+    demonstrations (:func:`~.heldout_notes.failure_summary`); each fold's cause is in ``failed``
+    and the rows' ``status``. A learner's :func:`ikkt.learn` warnings are said once for all folds
+    (one :func:`~.kkt.violations_warned_once` scope); demonstrations that no θ of the family makes
+    optimal (its warning) and those whose first step jumps (its note) are named over all folds in
+    that one line, with the number of folds (:func:`~.heldout_notes.learn_note_summary`).
 
-    The folds run in ``workers`` processes (default :func:`ikkt.parallel.current`;
-    :func:`ikkt.parallel.ordered_map`; forked copies of the functions: what they keep stays in
-    the worker). The report is the same for every count but its ``seconds`` (for functions of
-    their arguments), and so are the warnings: a worker's log lines and Python warnings are
-    said here fold by fold (:func:`ikkt.parallel.ordered_map`; this process's warning filters
-    decide); it draws no progress. With a ``cache``, the workers' plans are added.
+    The folds run in ``workers`` processes (default :func:`ikkt.parallel.current`; forked
+    copies of the functions: what they keep stays in the worker). The report is the same for
+    every count but its ``seconds`` (for functions of their arguments), and so are the
+    warnings: a worker's log lines and Python warnings are said here fold by fold
+    (:func:`ikkt.parallel.ordered_map`; this process's warning filters decide); it draws no
+    progress. With a ``cache``, the workers' plans are added.
 
     Returns:
         A :class:`HeldoutReport` whose rows carry ``"fold"`` (the index of the left-out
