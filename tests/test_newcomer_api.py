@@ -214,3 +214,30 @@ def test_a_recording_made_from_arrays_is_told_fixes_for_arrays(reach, caplog) ->
     assert info.value.cli_message().endswith("; cut or fill the samples not recorded")
     with pytest.raises(RecordingError, match="joint_names must be a sequence of names, got the s"):
         Recording(t, q[:, :1], names[0])
+
+
+def test_a_wildcard_path_is_told_that_it_is_not_expanded(reach, tmp_path) -> None:
+    """``ikkt.learn(problem, "demos/*.npz")`` in a notebook (no shell expands it) said only
+    "does not exist"; it now says that ikkt reads paths as given and gives the Python that
+    expands the pattern, which then learns."""
+    pb, demos = reach
+    for d in demos:
+        d.save(tmp_path / f"{d.name}.npz")
+    pattern = str(tmp_path / "*.npz")
+    expands = f"sorted(pathlib.Path({str(tmp_path)!r}).glob('*.npz'))"
+    with pytest.raises(ikkt.DemonstrationError) as info:
+        ikkt.learn(pb, pattern)
+    assert str(info.value) == (
+        f"demonstration file {pattern!r} does not exist: no file matches the pattern, and ikkt "
+        f"reads paths as given, not as patterns (in Python: {expands})"
+    )
+    with pytest.raises(ikkt.DemonstrationError, match="no file matches the pattern"):
+        ikkt.Demonstration.from_csv(tmp_path / "run_?.csv")
+    with pytest.raises(ikkt.InvalidInputError, match="no file matches the pattern"):
+        ikkt.LearnedModel.load(tmp_path / "models" / "*.json")
+    with pytest.raises(ikkt.DemonstrationError, match=r"z\.npz' does not exist$"):
+        ikkt.Demonstration.load(tmp_path / "z.npz")  # no wildcard: as before
+    import pathlib  # noqa: F401  (the message's Python, as written)
+
+    found = eval(expands)  # noqa: S307
+    assert max_relative_error(ikkt.learn(pb, found).theta, THETA) < 1e-5

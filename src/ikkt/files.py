@@ -266,6 +266,20 @@ def check_path(path: str | Path) -> Path:
     return Path(text)
 
 
+def not_a_file(path: Path) -> str:
+    """Why ``path``, a file to read, cannot be read: ``"is not a file"`` or ``"does not
+    exist"``; for a name with a wildcard (``demos/*.npz``: a notebook's pattern, or a shell's
+    that matched nothing) also that ikkt does not expand it, with the Python that does."""
+    if path.exists():
+        return "is not a file"
+    if not any(c in path.name for c in "*?["):
+        return "does not exist"
+    return (
+        f"does not exist: no file matches the pattern, and ikkt reads paths as given, not as "
+        f"patterns (in Python: sorted(pathlib.Path({str(path.parent)!r}).glob({path.name!r})))"
+    )
+
+
 def names_a_folder(path: str | os.PathLike[str]) -> str | None:
     """Why ``path``, given as a file to write, names a folder by its spelling (it ends in a
     separator: ``models/``, whose last name would have become a file), in words; else

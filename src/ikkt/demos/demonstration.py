@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..checks import check_real, horizon_steps
 from ..errors import DemonstrationError, IkktError, InvalidInputError
-from ..files import check_output_path, check_path
+from ..files import check_output_path, check_path, not_a_file
 from ..problem import MotionProblem
 from . import io as demo_io
 from .sampling import upsampled_recording
@@ -529,8 +529,7 @@ class Demonstration:
 
         p = Path(path)
         if not p.is_file():
-            state = "is not a file" if p.exists() else "does not exist"
-            raise DemonstrationError(f"demonstration file {str(p)!r} {state}")
+            raise DemonstrationError(f"demonstration file {str(p)!r} {not_a_file(p)}")
         header = csv_columns(p)  # the reader's own header: after a BOM and # comment lines
         has_time = any(time_column_unit(c)[0] for c in header)
         opts: dict[str, Any] = {} if has_time else {"rate": 1.0}

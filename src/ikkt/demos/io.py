@@ -30,6 +30,7 @@ from ..errors import DemonstrationError
 from ..files import (
     check_header,
     header_field,
+    not_a_file,
     to_jsonable,
     write_npz_atomic,
     write_text_atomic,
@@ -70,8 +71,7 @@ def read_npz(p: Path) -> tuple[dict[str, Array], dict[str, Any]]:
     """
     where = repr(str(p))
     if not p.is_file():
-        state = "is not a file" if p.exists() else "does not exist"
-        raise DemonstrationError(f"demonstration file {where} {state}")
+        raise DemonstrationError(f"demonstration file {where} {not_a_file(p)}")
     arrays = _load_arrays(p, where)
     if "header" not in arrays or "x" not in arrays:
         raise DemonstrationError(

@@ -17,6 +17,7 @@ from ..files import (
     check_output_path,
     check_path,
     header_field,
+    not_a_file,
     read_text,
     to_jsonable,
     write_json_atomic,
@@ -249,8 +250,7 @@ class LearnedModel:
         p = check_path(path)
         where = repr(str(p))
         if not p.is_file():
-            state = "is not a file" if p.exists() else "does not exist"
-            raise InvalidInputError(f"model file {where} {state}")
+            raise InvalidInputError(f"model file {where} {not_a_file(p)}")
         try:
             data = json.loads(read_text(p))
         except UnicodeDecodeError as exc:
