@@ -241,3 +241,29 @@ def test_a_wildcard_path_is_told_that_it_is_not_expanded(reach, tmp_path) -> Non
 
     found = eval(expands)  # noqa: S307
     assert max_relative_error(ikkt.learn(pb, found).theta, THETA) < 1e-5
+
+
+def test_a_demonstration_from_an_unconverged_solution_is_warned_about(caplog) -> None:
+    """The README makes demonstrations with ``Demonstration.from_solution(pb, sol, y)``; a
+    solution that stopped early is no optimal motion of its θ, and it was wrapped without a
+    word (learning then fits θ to it). It now warns with the solver's reason and records
+    ``metadata["converged"]``."""
+    pb = reach_problem()
+    y = {"goal": np.array(GOALS["a"])}
+    short = ikkt.OptimizerOptions(termination=ikkt.Termination(max_iterations=1))
+    early, done = ikkt.optimize(pb, THETA, y, options=short), ikkt.optimize(pb, THETA, y)
+    assert not early.converged and done.converged
+    with caplog.at_level("WARNING", logger="ikkt"):
+        kept = ikkt.Demonstration.from_solution(pb, done, y, name="done")
+    assert not caplog.records and kept.metadata["converged"] is True
+    with caplog.at_level("WARNING", logger="ikkt"):
+        wrapped = ikkt.Demonstration.from_solution(pb, early, y, name="early")
+    assert wrapped.metadata["converged"] is False
+    assert [r.getMessage() for r in caplog.records] == [
+        f"demonstration 'early' is a solution that did not converge ({early.reason}): not an "
+        "optimal motion of its θ, so inverse KKT on it is biased"
+    ]
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="ikkt"):
+        said = ikkt.Demonstration.from_solution(pb, early, y, name="plan", warn=False)
+    assert not caplog.records and said.metadata["converged"] is False  # ikkt plan says it

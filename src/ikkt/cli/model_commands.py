@@ -269,7 +269,7 @@ def _plan(args: argparse.Namespace) -> Outcome:
     y = task.environment(scene)
     sol = optimize(pb, theta, y, init=None if args.init is None else _init(args.init, pb, y))
     name = Path(args.output).stem
-    demo = Demonstration.from_solution(pb, sol, y, name=name)
+    demo = Demonstration.from_solution(pb, sol, y, name=name, warn=False)  # it says so
     demo.metadata["plan"] = {
         "from": origin,
         "scene": None if scene is None else scene.name,

@@ -187,7 +187,13 @@ class Demonstration:
 
     @classmethod
     def from_solution(
-        cls, problem: MotionProblem, solution: Any, y: Mapping[str, ArrayLike], name: str = "demo"
+        cls,
+        problem: MotionProblem,
+        solution: Any,
+        y: Mapping[str, ArrayLike],
+        name: str = "demo",
+        *,
+        warn: bool = True,
     ) -> Demonstration:
         """A demonstration from an :class:`ikkt.Solution` of ``problem`` in environment ``y``.
 
@@ -196,8 +202,21 @@ class Demonstration:
                 another problem: its robot (:attr:`ikkt.Solution.robot`), its ``x`` ``(T, n)``
                 or its prefix ``(k, n)`` differ from ``problem``'s (the demonstration would
                 get ``problem``'s joint names for another motion).
+
+        A solution that did not converge is not an optimal motion of θ (learning from it is
+        biased, without a word from the learner when it meets the constraints): it is
+        wrapped, with a logged warning naming its reason (``warn=False``: none, for a caller
+        that says it itself, ``ikkt plan``), and ``metadata["converged"]`` says so.
         """
         check_solution_fits(problem, solution, f"from_solution (demonstration {name!r})")
+        if warn and not solution.converged:
+            log.warning(
+                "demonstration %r is a solution that did not converge (%s): not an optimal "
+                "motion of its θ, so inverse KKT on it is biased",
+                name,
+                solution.reason,
+            )
+        meta = {"generator": "ikkt.optimize", "theta": dict(solution.theta)}
         return cls(
             solution.x,
             y,
@@ -205,7 +224,7 @@ class Demonstration:
             name=name,
             tau=problem.tau,
             joint_names=problem.robot.joint_names,
-            metadata={"generator": "ikkt.optimize", "theta": dict(solution.theta)},
+            metadata={**meta, "converged": bool(solution.converged)},
         )
 
     # ------------------------------------------------------------------ checks
