@@ -267,3 +267,26 @@ def test_a_demonstration_from_an_unconverged_solution_is_warned_about(caplog) ->
     with caplog.at_level("WARNING", logger="ikkt"):
         said = ikkt.Demonstration.from_solution(pb, early, y, name="plan", warn=False)
     assert not caplog.records and said.metadata["converged"] is False  # ikkt plan says it
+
+
+def test_exact_demonstrations_of_an_unconstrained_optimum_are_not_called_inconsistent(
+    reach, caplog
+) -> None:
+    """A reach with a soft goal and joint limits that no motion touches: its optimal
+    demonstrations have ∇f = 0, and the relative KKT residual ‖P∇f‖/‖∇f‖ was rounding over
+    rounding (1.15, 1.04, 1.06; the unexplained fraction 1.07 > 1), so ``ikkt.learn`` and
+    every fold of ``cross_validate`` warned "NOT OPTIMAL" about demonstrations it had learned
+    θ* from exactly. The residual is now relative to the parameters' own gradients where
+    they cancel (as ``Solution.kkt_residual_rel``); noisy demonstrations are still named."""
+    pb, demos = reach
+    with caplog.at_level("WARNING", logger="ikkt"):
+        result = ikkt.learn(pb, demos)
+    assert max_relative_error(result.theta, THETA) < 1e-6
+    assert all(d.n_active == 0 for d in result.demos)
+    assert result.inconsistent == [] and not caplog.records, caplog.records
+    assert "NOT OPTIMAL" not in result.summary()
+    assert max(d.kkt_relative_after for d in result.demos) < 1e-6
+    assert min(d.kkt_relative_before for d in result.demos) > 0.1  # uniform θ: not optimal
+    assert result.objective_relative < 1e-10
+    noisy = ikkt.learn(pb, ikkt.add_noise(demos, 1e-3, np.random.default_rng(0)))
+    assert sorted(noisy.inconsistent) == ["a", "b", "c"], noisy.summary()

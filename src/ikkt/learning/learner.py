@@ -27,7 +27,7 @@ from .identifiability import excitation_analysis, identifiability_report
 from .kkt import DemoKKT, kkt_system, qr_r, warn_once
 from .options import LearnOptions
 from .qp import simplex_qp, solve_joint, sphere_qp
-from .result import LearnResult, demo_result
+from .result import LearnResult, demo_result, gradient_size2
 from .starts import start_jump_message, start_jumps
 
 log = logging.getLogger(__name__)
@@ -182,7 +182,7 @@ def fit_systems(
         for i, (pb, s) in enumerate(zip(problems, systems, strict=True))
     ]
     obj = float(np.sum((R_all @ theta) ** 2))
-    grad2 = float(theta @ gram @ theta)
+    grad2 = sum(gradient_size2(s.gram, theta) for s in systems)
     return LearnResult(
         parameters=names,
         theta=dict(zip(names, map(float, theta), strict=True)),

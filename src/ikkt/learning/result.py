@@ -52,7 +52,8 @@ class DemoResult:
         n_active: number of active rows.
         n_redundant: active rows dropped as redundant.
         kkt_before, kkt_after: absolute residuals.
-        kkt_relative_before, kkt_relative_after: relative residuals.
+        kkt_relative_before, kkt_relative_after: the residuals relative to the cost
+            gradient's size (:func:`gradient_size2`).
         negative_multipliers: active inequality rows with ``λ < 0`` at the learned θ (the
             closed form does not enforce the sign; ``method="joint"`` does).
         min_inequality_multiplier: the smallest inequality multiplier (0 with none).
@@ -105,7 +106,8 @@ class LearnResult:
         theta_vector: ``(p,)`` the same.
         method: the QP variant used.
         objective: ``θᵀQθ`` at the result.
-        objective_relative: ``θᵀQθ / θᵀ(Σ_d 4M_dᵀM_d)θ``: the fraction of the squared cost
+        objective_relative: ``θᵀQθ / Σ_d θᵀ4M_dᵀM_dθ`` (each term at least the largest
+            parameter's own, :func:`gradient_size2`): the fraction of the squared cost
             gradient the constraints cannot explain (0 for exactly optimal demonstrations).
         Q: ``(p, p)`` ``Σ_d Q_d``.
         identifiability: the identifiability report.
@@ -293,6 +295,17 @@ def _sqrt_pos(v: float) -> float:
     return float(np.sqrt(v)) if v > 0 else 0.0
 
 
+def gradient_size2(gram: Array, theta: Array) -> float:
+    """The squared cost-gradient size a KKT residual is relative to: ``‖∇f‖² = θᵀ gram θ``
+    (``gram = 4MᵀM``), or the largest parameter's own ``‖2M_jθ_j‖² = θ_j² gram_jj`` where
+    the cost terms' gradients cancel each other — at an optimum no constraint holds ``∇f``
+    is 0 and the residual over it was rounding over rounding (≈ 1: exact demonstrations of
+    a reach with a soft goal were called "NOT OPTIMAL"), as :attr:`ikkt.Solution.kkt_residual_rel`
+    takes the largest of ``‖∇f‖`` and the per-term gradients."""
+    own = float(np.max(theta**2 * np.diag(gram), initial=0.0))
+    return max(float(theta @ gram @ theta), own)
+
+
 def demo_result(
     problem: MotionProblem,
     s: DemoKKT,
@@ -314,8 +327,8 @@ def demo_result(
         z = np.concatenate([theta, lam_ineq])
         after2 = float(((jb.R @ z) ** 2).sum())
     before2 = float(((s.R @ theta_before) ** 2).sum())
-    g_after = _sqrt_pos(float(theta @ s.gram @ theta))
-    g_before = _sqrt_pos(float(theta_before @ s.gram @ theta_before))
+    g_after = _sqrt_pos(gradient_size2(s.gram, theta))
+    g_before = _sqrt_pos(gradient_size2(s.gram, theta_before))
     mult = by_constraint_term(problem, rows.term, rows.step, rows.row, lam)
     active = by_constraint_term(problem, rows.term, rows.step, rows.row, np.ones(rows.size, bool))
     lam_i = lam[rows.inequality]
