@@ -24,11 +24,16 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..checks import check_real, horizon_steps
 from ..errors import DemonstrationError, IkktError, InvalidInputError
-from ..files import check_output_path, check_path
+from ..files import check_output_path, check_path, not_a_file
 from ..problem import MotionProblem
 from . import io as demo_io
 from .sampling import upsampled_recording
-from .validation import ValidationReport, check_solution_fits, nonfinite_entry
+from .validation import (
+    ValidationReport,
+    check_solution_fits,
+    nonfinite_entry,
+    onto_grid_hint,
+)
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -182,7 +187,13 @@ class Demonstration:
 
     @classmethod
     def from_solution(
-        cls, problem: MotionProblem, solution: Any, y: Mapping[str, ArrayLike], name: str = "demo"
+        cls,
+        problem: MotionProblem,
+        solution: Any,
+        y: Mapping[str, ArrayLike],
+        name: str = "demo",
+        *,
+        warn: bool = True,
     ) -> Demonstration:
         """A demonstration from an :class:`ikkt.Solution` of ``problem`` in environment ``y``.
 
@@ -191,8 +202,21 @@ class Demonstration:
                 another problem: its robot (:attr:`ikkt.Solution.robot`), its ``x`` ``(T, n)``
                 or its prefix ``(k, n)`` differ from ``problem``'s (the demonstration would
                 get ``problem``'s joint names for another motion).
+
+        A solution that did not converge is not an optimal motion of θ (learning from it is
+        biased, without a word from the learner when it meets the constraints): it is
+        wrapped, with a logged warning naming its reason (``warn=False``: none, for a caller
+        that says it itself, ``ikkt plan``), and ``metadata["converged"]`` says so.
         """
         check_solution_fits(problem, solution, f"from_solution (demonstration {name!r})")
+        if warn and not solution.converged:
+            log.warning(
+                "demonstration %r is a solution that did not converge (%s): not an optimal "
+                "motion of its θ, so inverse KKT on it is biased",
+                name,
+                solution.reason,
+            )
+        meta = {"generator": "ikkt.optimize", "theta": dict(solution.theta)}
         return cls(
             solution.x,
             y,
@@ -200,7 +224,7 @@ class Demonstration:
             name=name,
             tau=problem.tau,
             joint_names=problem.robot.joint_names,
-            metadata={"generator": "ikkt.optimize", "theta": dict(solution.theta)},
+            metadata={**meta, "converged": bool(solution.converged)},
         )
 
     # ------------------------------------------------------------------ checks
@@ -255,7 +279,7 @@ class Demonstration:
         if x.shape[0] != problem.T:
             raise DemonstrationError(
                 f"{who}: x has T={x.shape[0]} time steps but the problem has T={problem.T}",
-                hint=self._onto_grid_hint(problem, x.shape[0]),
+                hint=onto_grid_hint(problem, x.shape[0], self.tau, self.prefix is not None),
                 cli_hint="import the recording with ikkt import --task, which puts it on the "
                 "task's time grid",
             )
@@ -263,7 +287,7 @@ class Demonstration:
             raise DemonstrationError(
                 f"{who}: recorded with time step tau={self.tau:g} s but the problem has "
                 f"tau={problem.tau:g} s",
-                hint=self._onto_grid_hint(problem, x.shape[0]),
+                hint=onto_grid_hint(problem, x.shape[0], self.tau, self.prefix is not None),
                 cli_hint="import the recording with ikkt import --task, which maps the motion "
                 "onto the task's horizon",
             )
@@ -283,25 +307,6 @@ class Demonstration:
         except IkktError as exc:
             raise DemonstrationError(f"{who}: {exc}") from exc
         return x, prefix, env
-
-    def _onto_grid_hint(self, problem: MotionProblem, T_rec: int) -> str:
-        """How to put this demonstration on ``problem``'s grid: :meth:`resample` keeps the
-        duration, so a demonstration of another duration also needs its time step relabelled
-        (``copy(tau=...)``: the motion time-scaled onto the horizon). Without a prefix the
-        problem's ``x0`` is its start (as :meth:`check` takes it), given to resample."""
-        H = problem.T * problem.tau
-        D = None if self.tau is None else T_rec * self.tau  # from x_0 (the problem's x0)
-        start = "" if self.prefix is not None else ", start=problem.x0"
-        steps = "" if T_rec == problem.T else f".resample({problem.T}{start})"
-        if D is not None and abs(D - H) <= 1e-9 * H:
-            return f"use demo{steps}"
-        dur = "" if D is None else f" (it lasts {D:g} s, the problem's horizon is {H:g} s)"
-        keeps = "resample keeps the duration, " if steps else ""
-        return (
-            f"use demo{steps}.copy(tau={problem.tau:g}): {keeps}copy(tau=) time-scales the "
-            f"motion onto the horizon{dur}; or build the problem with this demonstration's T "
-            "and tau"
-        )
 
     def validate(
         self,
@@ -543,8 +548,7 @@ class Demonstration:
 
         p = Path(path)
         if not p.is_file():
-            state = "is not a file" if p.exists() else "does not exist"
-            raise DemonstrationError(f"demonstration file {str(p)!r} {state}")
+            raise DemonstrationError(f"demonstration file {str(p)!r} {not_a_file(p)}")
         header = csv_columns(p)  # the reader's own header: after a BOM and # comment lines
         has_time = any(time_column_unit(c)[0] for c in header)
         opts: dict[str, Any] = {} if has_time else {"rate": 1.0}

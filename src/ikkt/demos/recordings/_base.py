@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
@@ -109,7 +109,7 @@ class Recording:
         warnings: what the reader noticed (units, duplicates, clock); also logged.
         warning_kinds: the kind of each warning given as an error (:meth:`warn`), by its text:
             what :meth:`warned` asks (the conversion does not repeat the reader's degrees
-            warning); kept by copies and by :func:`~ikkt.recordings.split_motions`.
+            warning); kept by copies and by :func:`~ikkt.demos.recordings.split_motions`.
         metadata: how it was read (format, time column and unit, delimiter, topic, ...);
             JSON-friendly.
 
@@ -137,6 +137,12 @@ class Recording:
         check_real(np.asarray(self.q), f"{who}: q", RecordingError)
         t = np.asarray(self.t, dtype=np.float64)
         q = np.asarray(self.q, dtype=np.float64)
+        if isinstance(self.joint_names, str):  # its letters would be the names
+            raise RecordingError(
+                f"{who}: joint_names must be a sequence of names, got the string "
+                f"{self.joint_names!r}; e.g. robot.joint_names",
+                path=who,
+            )
         names = tuple(str(j) for j in self.joint_names)
         if t.ndim != 1 or t.size < 1:
             raise RecordingError(f"{who}: t must be (K,) with K ≥ 1, got shape {t.shape}", path=who)
@@ -158,6 +164,10 @@ class Recording:
                     + (f" (joint {col!r})" if col else ""),
                     path=who,
                     column=col,
+                    hint="leave out the samples not recorded, as read_csv does: keep = "
+                    "np.isfinite(q).all(axis=1) & np.isfinite(t); Recording(t[keep], q[keep], "
+                    "joint_names)",
+                    cli_hint="cut or fill the samples not recorded",
                 )
         bad = np.flatnonzero(np.diff(t) <= 0)
         if bad.size:
@@ -237,11 +247,18 @@ class Recording:
         as that error, e.g. a :class:`~ikkt.errors.DegreesError`)."""
         return any(issubclass(k, kind) for w, k in self.warning_kinds.items() if w in self.warnings)
 
-    def to_demonstration(self, problem: MotionProblem, **kwargs: Any) -> Demonstration:
-        """Shortcut for :func:`ikkt.recordings.to_demonstration` ``(self, problem, ...)``."""
+    def to_demonstration(
+        self,
+        problem: MotionProblem,
+        y: Mapping[str, ArrayLike] | None = None,
+        name: str | None = None,
+        **kwargs: Any,
+    ) -> Demonstration:
+        """Shortcut for :func:`ikkt.demos.recordings.to_demonstration` ``(self, problem, y,
+        name, ...)``, with its arguments in the same places (``y`` was keyword-only here)."""
         from ._convert import to_demonstration
 
-        return to_demonstration(self, problem, **kwargs)
+        return to_demonstration(self, problem, y, name, **kwargs)
 
 
 def order_samples(
@@ -300,8 +317,10 @@ def degrees_error(
     names: Sequence[str],
     source: str,
     robot: Robot | None = None,
+    hint: str = "read the file with degrees=True",
 ) -> DegreesError | None:
-    """The error to raise when joint values look like degrees, else ``None``.
+    """The error to raise when joint values look like degrees, else ``None`` (``hint``: the
+    fix in Python; a reader's ``degrees=True``, by default).
 
     Rule: a column whose largest ``|q|`` exceeds ``max(2π, |limits|) + DEGREES_MARGIN`` [rad].
     Without ``robot`` every column is checked against 2π; with it only the robot's revolute
@@ -329,7 +348,7 @@ def degrees_error(
         f"{source}: joint values look like degrees: {', '.join(bad)} is beyond the range of a "
         "revolute joint in radians (ikkt works in radians)",
         path=source,
-        hint="read the file with degrees=True",
+        hint=hint,
         cli_hint="import it with --degrees",
     )
 
