@@ -235,8 +235,10 @@ def test_a_wildcard_path_is_told_that_it_is_not_expanded(reach, tmp_path) -> Non
         ikkt.Demonstration.from_csv(tmp_path / "run_?.csv")
     with pytest.raises(ikkt.InvalidInputError, match="no file matches the pattern"):
         ikkt.LearnedModel.load(tmp_path / "models" / "*.json")
-    with pytest.raises(ikkt.DemonstrationError, match=r"z\.npz' does not exist$"):
-        ikkt.Demonstration.load(tmp_path / "z.npz")  # no wildcard: as before
+    with pytest.raises(ikkt.DemonstrationError, match=r"elsewhere\.npz' does not exist$"):
+        ikkt.Demonstration.load(tmp_path / "elsewhere.npz")  # no wildcard: as before
+    with pytest.raises(ikkt.DemonstrationError, match=r"does not exist \(did you mean .*/b\.npz'"):
+        ikkt.Demonstration.load(tmp_path / "bb.npz")  # a close name: the file that exists
     import pathlib  # noqa: F401  (the message's Python, as written)
 
     found = eval(expands)  # noqa: S307

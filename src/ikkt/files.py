@@ -296,12 +296,13 @@ def missing_path_hint(path: str | os.PathLike[str], base: str | Path = ".") -> s
 
 def not_a_file(path: Path) -> str:
     """Why ``path``, a file to read, cannot be read: ``"is not a file"`` or ``"does not
-    exist"``; for a name with a wildcard (``demos/*.npz``: a notebook's pattern, or a shell's
-    that matched nothing) also that ikkt does not expand it, with the Python that does."""
+    exist"`` (with the close path that does, :func:`missing_path_hint`); for a name with a
+    wildcard (``demos/*.npz``: a notebook's pattern, or a shell's that matched nothing) also
+    that ikkt does not expand it, with the Python that does."""
     if path.exists():
         return "is not a file"
     if not any(c in path.name for c in "*?["):
-        return "does not exist"
+        return "does not exist" + missing_path_hint(path)
     return (
         f"does not exist: no file matches the pattern, and ikkt reads paths as given, not as "
         f"patterns (in Python: sorted(pathlib.Path({str(path.parent)!r}).glob({path.name!r})))"

@@ -223,8 +223,9 @@ class LearnResult:
     def summary(self, note: bool = True) -> str:
         """Human-readable lines: θ with identifiability, fit quality per demonstration, and
         (with ``note``) the warning when no θ makes the demonstrations optimal."""
+        count = f"{len(self.demos)} demonstration{'s' * (len(self.demos) != 1)}"
         lines = [
-            f"learned θ ({self.method}, {len(self.demos)} demonstrations, {self.seconds:.3f} s); "
+            f"learned θ ({self.method}, {count}, {self.seconds:.3f} s); "
             f"unexplained gradient fraction {self.objective_relative:.2e}"
         ]
         for p in self.parameters:

@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 from .._spatial import rotation_defect
 from ..checks import as_float_array
 from ..errors import InvalidInputError, RobotModelError, UnknownFrameError, UnknownJointError
+from ..files import not_a_file
 from .kinematics import (
     ChainKinematics,
     FrameKinematics,
@@ -177,8 +178,7 @@ class Robot:
             urdf = resolve_package_uri(uri, package_dirs or ())
         path = Path(urdf)
         if not path.is_file():
-            state = "is not a file" if path.exists() else "does not exist"
-            raise RobotModelError(f"URDF file {str(path)!r} {state}")
+            raise RobotModelError(f"URDF file {str(path)!r} {not_a_file(path)}")
         if locked is not None and not isinstance(locked, Mapping):
             raise InvalidInputError(
                 f"locked must map joint names to values, got {type(locked).__name__}"
@@ -421,7 +421,7 @@ class Robot:
         return lo + margin * span + (1 - 2 * margin) * span * rng.random(self.n)
 
     def __repr__(self) -> str:
-        return f"Robot({self.name!r}, n={self.n}, joints={list(self.joint_names)})"
+        return f"Robot({self.name!r}, n={self.n}, joint_names={list(self.joint_names)})"
 
 
 def base_placement(base: ArrayLike) -> pin.SE3:

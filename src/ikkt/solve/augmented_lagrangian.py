@@ -341,10 +341,24 @@ def optimize_multistart(
 
     Args:
         problem, theta, y, options: as for :func:`optimize`.
-        inits: initial trajectories; ``None`` is the default start (``x0`` repeated).
+        inits: initial trajectories (a sequence, or an ``(S, T, n)`` array of ``S`` starts);
+            ``None`` is the default start (``x0`` repeated).
         max_violation: extra acceptance bound on :attr:`Solution.max_violation`.
+
+    Raises:
+        InvalidInputError: no start, or one ``(T, n)`` trajectory given as ``inits`` (its
+            rows would be taken for starts).
     """
-    if not inits:
+    if isinstance(inits, np.ndarray):
+        if inits.ndim != 3:
+            raise InvalidInputError(
+                f"optimize_multistart takes a sequence of starts, got one array of shape "
+                f"{inits.shape}",
+                hint="give a list of (T, n) trajectories, e.g. [x] for one start "
+                "(or an (S, T, n) array of S starts)",
+            )
+        inits = list(inits)
+    if len(inits) == 0:
         raise InvalidInputError("optimize_multistart needs at least one start")
     runs = [optimize(problem, theta, y, init=init, options=options) for init in inits]
     good = [

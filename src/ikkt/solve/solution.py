@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import TypeVar
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -12,9 +12,13 @@ from numpy.typing import NDArray
 from ..checks import did_you_mean
 from ..errors import UnknownNameError
 from ..evaluation import Evaluation
+from ..features.custom import CustomFeature
 from ..scaling import solution_notes
 from .gauss_newton import SolverState
 from .start import StartViolation, start_notes, violations_before_start
+
+if TYPE_CHECKING:
+    from ..problem import MotionProblem
 
 Array = NDArray[np.float64]
 V = TypeVar("V")
@@ -28,17 +32,35 @@ class ByTerm(dict[str, V]):
     Args:
         items: the entries.
         what: the attribute's name, for the message.
+        kinds: the kind of every term of the problem, by name: a term of another kind
+            than those held is named as one (``active`` holds inequality terms only).
     """
 
-    def __init__(self, items: Iterable[tuple[str, V]] = (), what: str = "terms") -> None:
+    def __init__(
+        self,
+        items: Iterable[tuple[str, V]] = (),
+        what: str = "terms",
+        kinds: Mapping[str, str] | None = None,
+    ) -> None:
         super().__init__(items)
         self.what = what
+        self.kinds = dict(kinds or {})
 
     def __missing__(self, key: str) -> V:
+        kind = self.kinds.get(key) if isinstance(key, str) else None
+        if kind is not None:
+            why = f": {key!r} is {_KIND_WORDS.get(kind, f'a {kind} term')}"
+            if self.what == "active" and kind == "eq":
+                why += " (every row of an equality term is active)"
+        else:
+            why = did_you_mean(str(key), self)
         raise UnknownNameError(
-            f"Solution.{self.what} has no term {key!r}{did_you_mean(str(key), self)}; its "
-            f"terms: {', '.join(self) or 'none'}"
+            f"Solution.{self.what} has no term {key!r}{why}; its terms: {', '.join(self) or 'none'}"
         )
+
+
+#: how a term's kind is said in :class:`ByTerm`'s message
+_KIND_WORDS = {"cost": "a cost term", "eq": "an equality term", "ineq": "an inequality term"}
 
 
 @dataclass
@@ -138,6 +160,23 @@ def _locally_infeasible(names: str) -> str:
     )
 
 
+def _own_jacobians_note(problem: MotionProblem) -> str:
+    """For a solve that stopped short: the terms whose Jacobian is the user's own (a
+    :class:`~ikkt.features.CustomFeature`'s ``jacobian``), which a wrong sign or entry makes
+    stop as an infeasible or unconverged problem would; else ``""``."""
+    own = [
+        t.name
+        for t in problem.terms
+        if isinstance(t.feature, CustomFeature) and t.feature.jacobian_fn is not None
+    ]
+    if not own:
+        return ""
+    return (
+        f"; term(s) {', '.join(own)} have your own Jacobian, and a wrong one also stops the "
+        "solver: check them with ikkt.check_jacobians(problem, x, y)"
+    )
+
+
 def make_solution(
     state: SolverState,
     ev: Evaluation,
@@ -167,6 +206,7 @@ def make_solution(
                 f"{reason}; feasible but KKT residual {st.relative:.2e} > "
                 f"{opt.termination.tol_stationarity:.1e}"
             )
+        reason += _own_jacobians_note(problem)
     mult = state.multipliers
     at_start = violations_before_start(problem, state.env, opt.termination.tol_violation)
     theta = dict(zip(problem.parameters, map(float, state.theta), strict=True))
@@ -174,22 +214,26 @@ def make_solution(
         te.term.name: (state.lam[te.term.name] > 0) | (te.value >= -opt.active_tol)
         for te in ev.of_kind("ineq")
     }
+    kinds = {t.name: t.kind for t in problem.terms}
     return Solution(
         x=ev.x.copy(),
         prefix=ev.prefix.copy(),
         theta=theta,
         multipliers=ByTerm(
-            ((t.name, mult[t.name]) for t in problem.terms if t.kind != "cost"), "multipliers"
+            ((t.name, mult[t.name]) for t in problem.terms if t.kind != "cost"),
+            "multipliers",
+            kinds,
         ),
-        active=ByTerm(active.items(), "active"),
+        active=ByTerm(active.items(), "active", kinds),
         constraint_values=ByTerm(
             ((te.term.name, te.value.copy()) for te in ev.terms if te.term.kind != "cost"),
             "constraint_values",
+            kinds,
         ),
         cost=float(sum(cost_terms.values())),
-        cost_terms=ByTerm(cost_terms.items(), "cost_terms"),
+        cost_terms=ByTerm(cost_terms.items(), "cost_terms", kinds),
         max_violation=viol,
-        violations=ByTerm(per.items(), "violations"),
+        violations=ByTerm(per.items(), "violations", kinds),
         kkt_residual=st.residual,
         kkt_residual_rel=st.relative,
         cost_gradient_norm=st.cost_gradient,

@@ -316,7 +316,8 @@ class RobustResult:
             return ", ".join(f"{s:.2e}" for s in v)
 
         lines = [
-            f"robust θ ({len(self.demos)} demonstrations, {self.iterations} iterations, "
+            f"robust θ ({len(self.demos)} demonstration{'s' * (len(self.demos) != 1)}, "
+            f"{self.iterations} iterations, "
             f"{'converged' if self.converged else 'NOT converged'}, {self.seconds:.2f} s"
             f"{self._restart_text()})",
             f"  noise σ̂ per joint [rad] ({src.get(self.noise.source, self.noise.source)}): "
