@@ -95,3 +95,13 @@ def test_a_misspelt_urdf_path_names_the_one_that_exists(tmp_path: Path) -> None:
 def test_the_robot_repr_names_its_attribute() -> None:
     rob = ikkt.robots.panda()
     assert f"joint_names={list(rob.joint_names)}" in repr(rob)
+
+
+def test_the_summary_counts_active_rows_per_term(reach) -> None:
+    _, _, sol = reach
+    counts = {n: int(a.sum()) for n, a in sol.active.items()}
+    assert counts["obstacle"] > 0 and counts["joint_limits"] == 0
+    line = next(ln for ln in sol.summary().splitlines() if "active inequality rows" in ln)
+    assert line.strip() == (
+        f"active inequality rows: {sum(counts.values())} (obstacle {counts['obstacle']})"
+    )

@@ -139,7 +139,8 @@ class Solution:
         ]
         n_act = sum(int(a.sum()) for a in self.active.values())
         if self.active:
-            lines.append(f"  active inequality rows: {n_act}")
+            per = ", ".join(f"{n} {int(a.sum())}" for n, a in self.active.items() if a.any())
+            lines.append(f"  active inequality rows: {n_act}" + (f" ({per})" if per else ""))
         lines += [f"  note: {note}" for note in self.notes]
         return "\n".join(lines)
 
