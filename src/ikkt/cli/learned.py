@@ -36,6 +36,7 @@ from ikkt.learning.learner import learn_quietly
 from ikkt.learning.multi import learn_multi, learn_multi_quietly
 from ikkt.learning.refine import checked_starts
 from ikkt.learning.robust.options import SIGMA_RANGE
+from ikkt.learning.robust.problems import Problems
 from ikkt.learning.task_fit import target_distance
 from ikkt.task import Task
 
@@ -235,16 +236,20 @@ def learner(
     refine_tol: float | None = None,
 ) -> Learner:
     """:func:`learn_theta` as a learner ``(problem, train) → Learned`` of the held-out tables
-    (:func:`ikkt.learning.crossval.cross_validate`): from ``train`` the θ the model file of
-    ``ikkt learn`` with these options would hold, planned with as that file plans
-    (:meth:`Learned.planning_theta`), its fit said with its estimator (:meth:`Learned.fit_info`).
+    (:func:`ikkt.learning.crossval.cross_validate`; ``problem``: one, or one per training
+    demonstration on their own horizons, as :func:`learn_theta` takes them): from ``train``
+    the θ the model file of ``ikkt learn`` with these options would hold, planned with as that
+    file plans (:meth:`Learned.planning_theta`), its fit said with its estimator
+    (:meth:`Learned.fit_info`).
     With ``refine_tol`` (``--refine``'s ``--refine-tol``) refined as ``ikkt learn --refine``
     refines it (:func:`refine_learned`). ``ikkt evaluate``'s row of ``ikkt learn``'s θ."""
 
-    def run(problem: MotionProblem, train: Sequence[Demonstration]) -> Learned:
+    def run(problem: Problems, train: Sequence[Demonstration]) -> Learned:
         learned = learn_theta(problem, list(train), options, estimator, sigma, timing)
         if refine_tol is None:
             return learned
+        if not isinstance(problem, MotionProblem):  # ikkt evaluate refuses them up front
+            raise InvalidInputError("--refine: the training demonstrations have own horizons")
         return refine_learned(problem, list(train), learned, refine_tol)
 
     return run

@@ -46,6 +46,7 @@ from .heldout_report import HeldoutReport
 from .heldout_stats import aggregate_rows
 from .kkt import _WARNED, ViolationNote, violations_collected, violations_warned_once, warn_once
 from .learner import demonstrations, identical_pairs
+from .robust.problems import Problems, per_demo_problems
 
 log = logging.getLogger(__name__)
 
@@ -82,12 +83,14 @@ def _in_worker(
     return run
 
 
-def _one_fold(
-    problem: MotionProblem, demos: Sequence[Demonstration], i: int, **options: Any
-) -> _Fold:
+def _one_fold(problem: Problems, demos: Sequence[Demonstration], i: int, **options: Any) -> _Fold:
     """Fold ``i``: :func:`evaluate_generalisation` of ``demos[i]`` trained on the others
-    (``options``: its keyword arguments), with what its scopes collected."""
+    (``options``: its keyword arguments), with what its scopes collected; ``problem``: one,
+    or ``problem[j]`` for ``demos[j]`` (given in the fold's order: the others, then
+    ``demos[i]``)."""
     rest = [d for j, d in enumerate(demos) if j != i]
+    if not isinstance(problem, MotionProblem):
+        problem = [p for j, p in enumerate(problem) if j != i] + [problem[i]]
     with (
         violations_collected() as notes,
         failures_collected() as failed,
@@ -158,16 +161,20 @@ def _say_once(folds: Sequence[_Fold], left_out: Sequence[str]) -> None:
         log.warning("%s", line)
 
 
-def _checked_demos(problem: MotionProblem, demos: Sequence[Demonstration]) -> list[Demonstration]:
-    """:func:`cross_validate`'s demonstrations, each checked against the problem up front."""
+def _checked_demos(
+    problem: Problems, demos: Sequence[Demonstration]
+) -> tuple[list[Demonstration], Problems]:
+    """:func:`cross_validate`'s demonstrations, each checked against its problem up front, and
+    the problems: the one, or one per demonstration (one where they are all the same)."""
     demos = demonstrations(demos)
     if len(demos) < 2:
         raise InvalidInputError(
             f"cross_validate needs at least two demonstrations, got {len(demos)}"
         )
-    for d in demos:  # up front: a misfit would fail every fold that trains on it
+    pbs = _per_demo(problem, len(demos))
+    for d, pb in zip(demos, pbs, strict=True):  # up front: a misfit would fail every fold
         try:
-            d.check(problem)
+            d.check(pb)
         except DemonstrationError as exc:
             raise DemonstrationError(
                 f"cross_validate: every demonstration is trained on or held out in each fold, "
@@ -183,11 +190,25 @@ def _checked_demos(problem: MotionProblem, demos: Sequence[Demonstration]) -> li
             "are the same demonstration (same x and scene): its folds would train on the scene "
             "they test; pass each demonstration once"
         )
-    return demos
+    return demos, pbs[0] if all(p is pbs[0] for p in pbs) else pbs
+
+
+def _per_demo(problem: Problems, count: int) -> list[MotionProblem]:
+    """``count`` problems from :func:`cross_validate`'s ``problem`` (one, or one per
+    demonstration: :func:`~.robust.problems.per_demo_problems`, the same parameters and
+    robot)."""
+    if isinstance(problem, MotionProblem):
+        return [problem] * count
+    if isinstance(problem, (str, bytes)) or not isinstance(problem, Sequence):
+        raise InvalidInputError(
+            f"cross_validate needs a MotionProblem, or one per demonstration, got "
+            f"{type(problem).__name__}"
+        )
+    return per_demo_problems(problem, count, "cross_validate")
 
 
 def cross_validate(
-    problem: MotionProblem,
+    problem: Problems,
     demos: Sequence[Demonstration],
     *,
     frame: str,
@@ -207,6 +228,10 @@ def cross_validate(
     such as movement primitives, given the fold's training demonstrations and the left-out
     scene ``y``; a learner or predictor that fails is that method's failure in that fold).
 
+    ``problem`` may be one per demonstration (``problem[i]`` for ``demos[i]``, on their own
+    horizons, as :func:`ikkt.learn_robust` takes them): each left-out scene is planned and
+    judged on its own, each fold's learners get its training demonstrations' problems.
+
     A demonstration that violates the problem's constraints (learned anyway, with a learner's
     ``constraint_violations='report'``) is warned about once for all folds: one line per violated
     term, with the number of folds, the range of the violations and the demonstrations
@@ -219,11 +244,11 @@ def cross_validate(
     that one line, with the number of folds (:func:`~.heldout_notes.learn_note_summary`).
 
     The folds run in ``workers`` processes (default :func:`ikkt.parallel.current`; forked
-    copies of the functions: what they keep stays in the worker). The report is the same for
-    every count but its ``seconds`` (for functions of their arguments), and so are the
-    warnings: a worker's log lines and Python warnings are said here fold by fold
-    (:func:`ikkt.parallel.ordered_map`; this process's warning filters decide); it draws no
-    progress. With a ``cache``, the workers' plans are added.
+    copies of the functions: what they keep stays in the worker). The report and the warnings
+    are the same for every count but its ``seconds`` (for functions of their arguments): a
+    worker's log lines and Python warnings are said here fold by fold
+    (:func:`ikkt.parallel.ordered_map`); it draws no progress. With a ``cache``, the workers'
+    plans are added.
 
     Returns:
         A :class:`HeldoutReport` whose rows carry ``"fold"`` (the index of the left-out
@@ -233,14 +258,15 @@ def cross_validate(
 
     Raises:
         InvalidInputError: fewer than two demonstrations, two that are the same (same ``x``
-            and scene ``y``), ``workers`` not an integer ≥ 1, or (from the first fold, as
+            and scene ``y``), problems not one per demonstration (their count, parameters or
+            joints differ), ``workers`` not an integer ≥ 1, or (from the first fold, as
             :func:`evaluate_generalisation`) ``learners`` or ``predictors`` not given so.
-        DemonstrationError: a demonstration that does not fit the problem (another ``T``,
+        DemonstrationError: a demonstration that does not fit its problem (another ``T``,
             time step, joints or scene), named, before any fold runs.
         LearningError: no demonstrations.
         Exception: what a fold raised (a ``solve`` that raises), as in one process.
     """
-    demos = _checked_demos(problem, demos)
+    demos, problem = _checked_demos(problem, demos)
     n = parallel.current() if workers is None else parallel.check_workers(workers)
     fold = functools.partial(
         _one_fold,
@@ -257,10 +283,16 @@ def cross_validate(
         workers=n,  # in a worker process: one (ikkt.parallel)
     )
     folds = _folds(fold, len(demos), n, cache)
+    _say_once(folds, [d.name for d in demos])
+    return _merged(folds)
+
+
+def _merged(folds: Sequence[_Fold]) -> HeldoutReport:
+    """The folds' reports as one (:func:`_add_fold`), aggregated over all folds, with the
+    motions of the draws its table shows (the median and best over all folds)."""
     out = HeldoutReport(rows=[], aggregate={})
     for i, f in enumerate(folds):
         _add_fold(out, f.report, i)
-    _say_once(folds, [d.name for d in demos])
     out.aggregate = aggregate_rows(out.rows)
     for i, f in enumerate(folds):  # the table's draws: over all folds
         for key, per in chosen_motions(f.drew, out.aggregate).items():

@@ -24,14 +24,14 @@ import logging
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .. import parallel, progress
 from ..demos import Demonstration
-from ..errors import InvalidInputError, LearningError
+from ..errors import IkktError, InvalidInputError, LearningError
 from ..problem import MotionProblem
 from ..solve import Solution, optimize
 from ._collect import Scoped
@@ -48,9 +48,10 @@ from .heldout_thetas import planning_theta as planning_theta  # re-exported
 from .heldout_timing import TimedHeldout, aligned_distances, timed_heldout
 from .learner import demonstrations, learn, learn_quietly
 from .metrics import normalised
+from .multi import learn_multi, learn_multi_quietly
 from .options import LearnOptions
 from .refine import RefineOptions, refine_theta
-from .robust.problems import with_prefix
+from .robust.problems import Problems, per_demo_problems, with_prefix
 
 if TYPE_CHECKING:  # at run time from __getattr__ (crossval imports this module)
     from .crossval import cross_validate as cross_validate
@@ -58,7 +59,10 @@ if TYPE_CHECKING:  # at run time from __getattr__ (crossval imports this module)
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
 Theta = Mapping[str, float]
-#: ``(problem, train) → θ`` by name, or a result object with ``.theta`` (``LearnResult``...)
+#: ``(problem, train) → θ`` by name, or a result object with ``.theta`` (``LearnResult``...);
+#: with demonstrations on their own horizons ``problem`` is one problem per training
+#: demonstration (a list, as :func:`ikkt.learn_robust` takes them: a learner of that form is
+#: typed ``(Problems, train)``, which this type accepts)
 Learner = Callable[[MotionProblem, Sequence[Demonstration]], Any]
 #: ``(problem, train, y) → (T, n)`` a motion for scene ``y`` without planning
 Predictor = Callable[[MotionProblem, Sequence[Demonstration], Mapping[str, Array]], Array]
@@ -70,6 +74,11 @@ SuccessFn = Callable[[MotionProblem, Array, Mapping[str, Array], "Solution | Non
 MeasureFn = Callable[[MotionProblem, Array, Mapping[str, Array]], Mapping[str, Any]]
 #: largest constraint violation of a feasible motion in the default success criterion
 VIOLATION_TOL = 1e-4
+#: what a failed learner's status adds when it was given one problem per demonstration
+PER_DEMO_NOTE = (
+    "it was given one problem per training demonstration, a list: they are on their own "
+    "horizons; a learner of this form takes them, e.g. ikkt.learning.robust_learner()"
+)
 
 
 def uniform_theta(problem: MotionProblem, names: Sequence[str] | None = None) -> dict[str, float]:
@@ -80,9 +89,13 @@ def uniform_theta(problem: MotionProblem, names: Sequence[str] | None = None) ->
 
 def kkt_learner(options: LearnOptions | None = None, quiet: bool = False) -> Learner:
     """Inverse KKT (:func:`ikkt.learn`) with ``options`` as a learner (``quiet``: without its
-    warnings, :func:`~ikkt.learning.learner.learn_quietly`, where a table judges it)."""
+    warnings, :func:`~ikkt.learning.learner.learn_quietly`, where a table judges it); given
+    one problem per demonstration, their KKT systems summed
+    (:func:`~ikkt.learning.multi.learn_multi`)."""
 
-    def run(problem: MotionProblem, train: Sequence[Demonstration]) -> Any:
+    def run(problem: Problems, train: Sequence[Demonstration]) -> Any:
+        if isinstance(problem, Sequence):  # one per demonstration
+            return (learn_multi_quietly if quiet else learn_multi)(problem, list(train), options)
         return (learn_quietly if quiet else learn)(problem, list(train), options)
 
     return run
@@ -100,9 +113,18 @@ def refine_learner(
     their term shapes the warm-started forward solves' path (held at 0, the box-slide
     refinement from noise-free demonstrations re-planned the held-out scenes to 3.3e-3 rad
     instead of 2.7e-8 rad, and the drawer's to 0.25 instead of 0.07 rad).
+
+    Trajectory matching plans on one horizon: given one problem per demonstration (on their
+    own horizons) it raises :class:`~ikkt.errors.InvalidInputError` (that method's failure).
     """
 
-    def run(problem: MotionProblem, train: Sequence[Demonstration]) -> Any:
+    def run(problem: Problems, train: Sequence[Demonstration]) -> Any:
+        if not isinstance(problem, MotionProblem):
+            raise InvalidInputError(
+                "refine_learner matches motions on one problem's horizon; the training "
+                "demonstrations have their own problems (their own horizons): use a learner "
+                "that takes one problem per demonstration (kkt_learner, robust_learner)"
+            )
         kkt = learn(problem, list(train), options)
         free = [k for k in problem.parameters if kkt.identifiable[k]]
         est = normalised(kkt.theta, free)
@@ -129,7 +151,7 @@ def default_success(
 class _Context:
     """What every row of one evaluation shares."""
 
-    problem: MotionProblem
+    problem: MotionProblem  # the reference (robot, parameters): the first problem
     heldout: list[Demonstration]
     frame: str
     solve: SolveFn
@@ -143,6 +165,8 @@ class _Context:
     timed: list[TimedHeldout | None] = field(default_factory=list)  # the recordings' samples
     bar: progress.Task | None = None
     workers: int | None = None  # processes for the plans (None: ikkt.parallel.current())
+    #: what the learners get: the one problem, or one per training demonstration
+    train_problem: Problems | None = None
 
     def step(self, n: int = 1) -> None:
         """``n`` more rows (plans or predictions) done."""
@@ -153,9 +177,9 @@ class _Context:
         return self.problem.robot.frame_kinematics(x, [self.frame]).position[:, 0]
 
     def _key(self, theta: Theta, i: int) -> tuple[Any, ...]:
-        start = self.scene_problems[i].prefix.tobytes()
+        pb = self.scene_problems[i]  # its start and its horizon
         th = tuple(map(float, self.problem.theta_vector(theta)))
-        return (scene_key(self.heldout[i].y), start, th)
+        return (scene_key(self.heldout[i].y), pb.prefix.tobytes(), pb.T, pb.tau, th)
 
     def plans(self, pairs: Sequence[tuple[Theta, int]]) -> Iterator[Solution]:
         """The solution for each ``(θ, held-out scene i)``, in order, planned from that
@@ -229,7 +253,7 @@ def _status(sol: Solution) -> str:
 
 
 def evaluate_generalisation(
-    problem: MotionProblem,
+    problem: Problems,
     train: Sequence[Demonstration],
     heldout: Sequence[Demonstration],
     *,
@@ -246,7 +270,12 @@ def evaluate_generalisation(
     """Re-plan every held-out scene with every method; distances to the held-out motions.
 
     Args:
-        problem: the motion problem (the learners' feature family).
+        problem: the motion problem (the learners' feature family), or one problem per
+            demonstration, ``[*train, *heldout]`` in that order (demonstrations on their own
+            horizons, as :func:`ikkt.learn_robust` takes them: the same parameters and
+            robot). Each held-out scene is then planned, predicted and judged on its own
+            problem (its ``T``, ``τ`` and start); the learners get the training
+            demonstrations' problems (one problem where they share one, else the list).
         train: the demonstrations the learners and predictors see.
         heldout: demonstrations of the held-out scenes (scene ``y`` and the demonstrated
             motion ``x``, ``(T, n)``), each with a distinct name.
@@ -254,14 +283,18 @@ def evaluate_generalisation(
         thetas: fixed θ by method name (θ*, uniform...); a sequence of θ (random draws)
             gives one row per scene and draw, with ``"draw": i``.
         learners: ``(problem, train) → θ`` by method name (:func:`kkt_learner`,
-            :func:`refine_learner`, the robust learner...). A learner that raises (any
+            :func:`refine_learner`, the robust learner...); ``problem`` is the list of the
+            training demonstrations' problems where they differ (:func:`kkt_learner` and
+            :func:`~ikkt.learning.robust_learner` take it; :func:`refine_learner` and
+            :func:`ikkt.learn` refuse it by name). A learner that raises (any
             exception: its type and message) or returns a θ that fixed ``thetas`` would be
             refused for (a misspelt or missing name, NaN, < 0, all zero) gets failed rows
             saying so (``status``; ``rms_* = None``): that method failed, the rest runs.
         predictors: ``(problem, train, y) → (T, n)`` motions that are not planned (movement
-            primitives); their ``max_violation`` says where they break the scene's
-            constraints. A predictor that raises or returns another shape or NaN/inf gets a
-            failed row for that scene, as a failed learner.
+            primitives), given the held-out scene's problem (its ``T``); their
+            ``max_violation`` says where they break the scene's constraints. A predictor
+            that raises or returns another shape or NaN/inf gets a failed row for that
+            scene, as a failed learner.
         solve: how a scene is planned (default :func:`ikkt.optimize` from rest). Every
             held-out scene is planned (and predicted, and judged) from its demonstration's
             own start: the problem passed has that demonstration's prefix (its ``x0``; the
@@ -278,16 +311,34 @@ def evaluate_generalisation(
         A :class:`HeldoutReport`.
 
     Raises:
-        InvalidInputError: no held-out demonstrations, two with the same name, a θ of
+        InvalidInputError: no held-out demonstrations, two with the same name, problems not
+            one per demonstration (their count, parameters or joints differ), a θ of
             ``thetas`` that :func:`ikkt.optimize` would refuse (wrong length, NaN, < 0, zero on
             every parameter), no method, or learners or predictors not a mapping to callables.
         UnknownParameterError: a θ of ``thetas`` with a name the problem does not have, or
             without a value for one of its parameters (as :func:`ikkt.optimize`).
-        DemonstrationError: a held-out demonstration that does not fit the problem (as
+        DemonstrationError: a held-out demonstration that does not fit its problem (as
             :func:`ikkt.learn` checks its demonstrations).
     """
-    ctx = _context(problem, heldout, frame, solve, success, measures, cache, workers)
-    learners, fixed, predictors = _methods(problem, learners, thetas, predictors)
+    ctx = _context(problem, train, heldout, frame, solve, success, measures, cache, workers)
+    learners, fixed, predictors = _methods(ctx.problem, learners, thetas, predictors)
+    report = _run_all(ctx, learners, fixed, predictors, train)
+    report.aggregate = aggregate_rows(report.rows)
+    drawn = _DRAWN.get()
+    if drawn is not None:
+        drawn.update(report.draw_motions)
+    report.draw_motions = chosen_motions(report.draw_motions, report.aggregate)
+    return report
+
+
+def _run_all(
+    ctx: _Context,
+    learners: Mapping[str, Learner],
+    fixed: Mapping[str, Any],
+    predictors: Mapping[str, Predictor],
+    train: Sequence[Demonstration],
+) -> HeldoutReport:
+    """The rows of every method (learners, fixed θ and draws, predictors), one bar."""
     report = HeldoutReport(rows=[], aggregate={})
     runs = len(learners) + len(predictors)
     runs += sum(1 if isinstance(th, Mapping) else len(th) for th in fixed.values())
@@ -302,11 +353,6 @@ def evaluate_generalisation(
                 _run_draws(ctx, report, method, th)
         for method, predict in predictors.items():
             _run_predictor(ctx, report, method, predict, train)
-    report.aggregate = aggregate_rows(report.rows)
-    drawn = _DRAWN.get()
-    if drawn is not None:
-        drawn.update(report.draw_motions)
-    report.draw_motions = chosen_motions(report.draw_motions, report.aggregate)
     return report
 
 
@@ -330,8 +376,29 @@ def _methods(
     return learners, fixed, predictors
 
 
+def _problems(
+    problem: Problems, train: int, heldout: int
+) -> tuple[MotionProblem, Problems, list[MotionProblem]]:
+    """The reference problem, what the learners get (one problem where the ``train``
+    demonstrations share one, else theirs) and each held-out demonstration's problem, from
+    :func:`evaluate_generalisation`'s ``problem`` (one, or one per demonstration: train,
+    then held-out)."""
+    if isinstance(problem, MotionProblem):
+        return problem, problem, [problem] * heldout
+    if isinstance(problem, (str, bytes)) or not isinstance(problem, Sequence):
+        raise InvalidInputError(
+            f"evaluate_generalisation needs a MotionProblem, or one per demonstration (train, "
+            f"then heldout), got {type(problem).__name__}"
+        )
+    pbs = per_demo_problems(problem, train + heldout, "evaluate_generalisation (train, heldout)")
+    mine = pbs[:train]
+    shared = all(p is pbs[0] for p in mine)
+    return pbs[0], pbs[0] if shared else mine, pbs[train:]
+
+
 def _context(
-    problem: MotionProblem,
+    problem: Problems,
+    train: Sequence[Demonstration],
     heldout: Sequence[Demonstration],
     frame: str,
     solve: SolveFn | None,
@@ -352,8 +419,9 @@ def _context(
             f"evaluate_generalisation needs held-out demonstrations with distinct names, got "
             f"{names}; give each scene its own name (Demonstration(..., name=...))"
         )
+    ref, learners_get, own = _problems(problem, len(list(train)), len(demos))
     ctx = _Context(
-        problem,
+        ref,
         demos,
         frame,
         solve or (lambda pb, th, y: optimize(pb, th, y)),
@@ -362,11 +430,12 @@ def _context(
         {} if cache is None else cache,
         [],
         workers=None if workers is None else parallel.check_workers(workers),
+        train_problem=learners_get,
     )
-    checked = [d.check(problem) for d in demos]
+    checked = [d.check(pb) for d, pb in zip(demos, own, strict=True)]
     ctx.demo_x = [x for x, _, _ in checked]  # x in the robot's joint order
     # each scene planned from its demonstration's own start (as ikkt plan --scene does)
-    ctx.scene_problems = [with_prefix(problem, pre) for _, pre, _ in checked]
+    ctx.scene_problems = [with_prefix(pb, c[1]) for pb, c in zip(own, checked, strict=True)]
     ctx.demo_tips = [ctx.tips(x) for x in ctx.demo_x]
     pairs = zip(ctx.scene_problems, demos, strict=True)
     ctx.timed = [timed_heldout(pb, d, ctx.tips) for pb, d in pairs]
@@ -437,12 +506,15 @@ def _run_learner(
     train: Sequence[Demonstration],
 ) -> None:
     t0 = time.perf_counter()
+    given = ctx.problem if ctx.train_problem is None else ctx.train_problem
     try:  # user code: whatever it raises or returns wrong is this method's failure
-        result = learner(ctx.problem, train)
+        result = learner(cast(Any, given), train)  # a list: per-demonstration problems
         theta, recorded = learned_theta(ctx.problem, method, result)
         fit = fit_info(result)
     except Exception as exc:
         why = failure(exc)
+        if not isinstance(given, MotionProblem) and not isinstance(exc, IkktError):
+            why += f" ({PER_DEMO_NOTE})"
         if not collect_failure(method, why):  # cross_validate says it once for all folds
             log.warning("learner %s failed: %s", method, why)
         report.rows += ctx.failed_rows(method, f"learning failed: {why}")

@@ -54,8 +54,11 @@ def first_problem(problem: Problems) -> MotionProblem:
     return pbs[0]
 
 
-def per_demo_problems(problem: Problems, count: int) -> list[MotionProblem]:
-    """``count`` problems, one per demonstration: one problem repeated, or the given ones.
+def per_demo_problems(
+    problem: Problems, count: int, who: str = "learn_robust"
+) -> list[MotionProblem]:
+    """``count`` problems, one per demonstration: one problem repeated, or the given ones
+    (``who``: the function that needs them, for the message).
 
     Raises:
         InvalidInputError: a sequence whose length is not ``count``, or problems whose
@@ -67,7 +70,7 @@ def per_demo_problems(problem: Problems, count: int) -> list[MotionProblem]:
     pbs = list(problem)
     if len(pbs) != count:
         raise InvalidInputError(
-            f"learn_robust needs one problem per demonstration: {len(pbs)} problems for "
+            f"{who} needs one problem per demonstration: {len(pbs)} problems for "
             f"{count} demonstrations (or pass a single problem for all)"
         )
     for i, pb in enumerate(pbs):
