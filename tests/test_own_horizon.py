@@ -12,7 +12,9 @@ its duration on its own horizon and is learned with the task's problem built for
   horizon for a time it does not hold;
 * ``ikkt import --duration keep`` then ``ikkt learn``: optimal motions of 0.64–0.96 s for a
   0.8 s task give θ within noise of θ*, where the time-scaled ones do not (exact recordings);
-  ``--refine`` is refused with own horizons, by ``ikkt learn`` and ``ikkt evaluate`` alike.
+  ``--refine`` is refused with own horizons, by ``ikkt learn`` and ``ikkt evaluate`` alike;
+* ``ikkt evaluate`` on them: each left-out scene planned and judged on its own horizon (the
+  learned rows reproduce the exact motions, uniform θ does not; ProMP/DMP on the scene's T).
 """
 
 from __future__ import annotations
@@ -130,3 +132,40 @@ def test_import_keep_then_learn_recovers_theta(folder: Path, capsys) -> None:
         said.append(capsys.readouterr().err.strip().splitlines()[-1])
     assert said[0] == said[1]
     assert "--refine matches motions on the task's horizon; a, b have their own" in said[0]
+
+
+def test_evaluate_judges_each_scene_on_its_own_horizon(folder: Path, capsys) -> None:
+    """``ikkt evaluate`` on recordings imported with ``--duration keep`` (it refused them):
+    each left-out scene planned on its own horizon with the θ ``ikkt learn`` writes from the
+    others; exact optimal motions, so the learned rows reproduce them and uniform θ does not;
+    the ProMP/DMP baselines predict on the scene's own T; the plans file says each scene's."""
+    task = str(folder / "task.toml")
+    keep = folder / "keep_eval"
+    recs = [str(p) for p in sorted((folder / "rec").glob("*.csv"))]
+    argv = ["import", *recs, "--task", task, "--env", str(folder / "scenes.toml")]
+    assert main([*argv, "--duration", "keep", "-o", str(keep)]) == 0
+    demos = [str(p) for p in sorted(keep.glob("*.npz"))]
+    capsys.readouterr()
+    plans = folder / "plans.json"
+    argv = ["evaluate", task, *demos, "--draws", "3", "--workers", "1", "--plans", str(plans)]
+    assert main([*argv, "--json"]) == 0
+    body = json.loads(capsys.readouterr().out)
+    assert body["own_horizons"] == ["a", "b"]
+    rows = body["heldout"]
+    for method in ("robust", "plain"):
+        rms = [r["rms_joint"] for r in rows if r["method"] == method]
+        assert len(rms) == 3 and max(rms) < 1e-8, (method, rms)
+    # measured: robust 1.5e-12–3.3e-12 rad, plain ≤ 3.1e-11, uniform 9.5e-4–1.4e-3
+    uniform = [r["rms_joint"] for r in rows if r["method"] == "uniform"]
+    assert min(uniform) > 1e-4
+    primitives = [r for r in rows if r["method"] in ("promp", "dmp")]
+    assert len(primitives) == 6 or body["skipped"]  # without movement-primitives: skipped
+    assert all(r["rms_joint"] is not None for r in primitives), primitives
+    saved = json.loads(plans.read_text())
+    steps = {s["name"]: len(s["plans"]["robust"]["x"]) for s in saved["scenes"]}
+    assert steps == {"a": 16, "b": 24, "c": 20}
+    assert {s["name"]: s.get("T") for s in saved["scenes"]} == {"a": 16, "b": 24, "c": None}
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "on their own horizons (imported with --duration keep), each planned" in text
+    assert "robust" in text and "uniform" in text

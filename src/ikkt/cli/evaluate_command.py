@@ -89,6 +89,7 @@ from .learned import (
     demos_on_horizons,
     learner,
     learning_options,
+    own_horizons,
     refuse_refine,
 )
 from .workflow import Outcome, add_json, command, note_size
@@ -113,22 +114,17 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
     refuse_plans_over_inputs(args)
     task = load_task(args.task)
     pb = task.problem()
-    demos, pbs = demos_on_horizons(task, pb, args.demos)
+    demos, pbs = demos_on_horizons(task, pb, args.demos)  # ikkt learn's, each on its own
     if args.refine:  # refused as ikkt learn --refine refuses them, before any fold
         refuse_refine(pb, demos, pbs)
-    own = [d.name for d, p in zip(demos, pbs, strict=True) if p is not pb]
-    if own:
-        raise InvalidInputError(
-            f"ikkt evaluate plans the scenes on the task's horizon; {', '.join(own)} have their "
-            "own (imported with --duration keep): import them with --duration scale to evaluate"
-        )
+    own = own_horizons(pb, demos, pbs)
     if len(demos) < 2:
         raise InvalidInputError(
             f"ikkt evaluate leaves one demonstration out and learns from the others: it needs "
             f"at least 2, got {len(demos)}"
         )
     frame = tool_frame(task, args.frame)
-    note_size(f"{len(demos)} folds, T = {pb.T} steps")
+    note_size(f"{len(demos)} folds, T = {_steps(pbs)} steps")
     options = learning_options(task, pb, args)  # ikkt learn's, its overrides checked
     refine_tol = args.refine_tol if args.refine else None
     learners = evaluate_learners(options, args.estimator, args.sigma, args.timing, refine_tol)
@@ -139,7 +135,7 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
     # each warning on the demonstrations once, not per fold; where the task file sets them
     with violations_warned_once(), options_in_task_file():
         report = cross_validate(
-            pb,
+            pbs if own else pb,  # own horizons: each scene planned and judged on its own
             demos,
             frame=frame,
             learners=learners,
@@ -149,10 +145,16 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
         )
     mark_estimators(report)
     payload = {"frame": frame, "folds": len(demos), **report.to_json(), "skipped": skipped}
+    payload["own_horizons"] = own  # imported with --duration keep on another horizon
     text = (
         f"leave-one-out over {len(demos)} demonstrations (plans of each left-out scene against "
         f"its demonstration; tool frame {frame}):\n" + table(report.aggregate)
     )
+    if own:
+        text += (
+            f"\non their own horizons (imported with --duration keep), each planned and judged "
+            f"on its own: {', '.join(own)}"
+        )
     for why in sorted(set(skipped.values())):
         names = ", ".join(m for m, w in skipped.items() if w == why)
         text += f"\n{names}: skipped: {why}"
@@ -163,10 +165,16 @@ def _evaluate(args: argparse.Namespace) -> Outcome:
         text += "\n" + verdict
     if args.plans is not None:
         header = {"task": str(args.task), "frame": frame, "folds": len(demos)}
-        write_plans(args.plans, pb, demos, report, header)
+        write_plans(args.plans, pb, demos, report, header, pbs)
         payload["plans"] = str(args.plans)
         text += f"\nwrote the held-out plans to {args.plans} (ikkt plot {args.plans} draws them)"
     return 0, payload, text
+
+
+def _steps(pbs: Sequence[MotionProblem]) -> str:
+    """The horizons of the demonstrations' problems: ``"40"``, or ``"32–48"``."""
+    lo, hi = min(p.T for p in pbs), max(p.T for p in pbs)
+    return f"{lo}" if lo == hi else f"{lo}–{hi}"
 
 
 def refuse_plans_over_inputs(args: argparse.Namespace) -> None:

@@ -140,15 +140,19 @@ def write_plans(
     demos: Sequence[Demonstration],
     report: HeldoutReport,
     header: Mapping[str, Any],
+    problems: Sequence[MotionProblem] | None = None,
 ) -> Path:
     """Write the plans file of a cross-validation (see the module docstring) atomically.
 
     Args:
         path: the JSON file.
-        problem: the task's problem (its robot gives the tool paths).
+        problem: the task's problem (its robot gives the tool paths; ``T`` and ``tau``).
         demos: the demonstrations, in the folds' order (fold ``i`` holds out ``demos[i]``).
         report: :func:`ikkt.cross_validate`'s report over ``demos``.
         header: what the file says about the run (``task``, ``frame``, ``folds``...).
+        problems: each demonstration's problem (on their own horizons: ``ikkt import
+            --duration keep``; default ``problem`` for all); a scene on another horizon than
+            the task's says its own ``T`` and ``tau``.
     """
     frame = str(header["frame"])
     body = {
@@ -160,7 +164,7 @@ def write_plans(
         "T": problem.T,
         "joints": list(problem.robot.joint_names),
         **report.to_json(),
-        "scenes": scene_plans(problem, demos, report, frame),
+        "scenes": scene_plans(problem, demos, report, frame, problems),
     }
     return write_json_atomic(path, body, indent=None)  # mostly numbers: compact
 
@@ -170,10 +174,12 @@ def scene_plans(
     demos: Sequence[Demonstration],
     report: HeldoutReport,
     frame: str,
+    problems: Sequence[MotionProblem] | None = None,
 ) -> list[dict[str, Any]]:
     """Per fold: the held-out demonstration and every method's plan (``x``, ``tool``; the
     random median and best draw's as the cross-validation kept them,
-    :attr:`HeldoutReport.draw_motions`: not planned again)."""
+    :attr:`HeldoutReport.draw_motions`: not planned again); with ``problems`` (each
+    demonstration's) a scene on another horizon also says its ``T`` and ``tau``."""
 
     def tool(x: Any) -> Any:
         return problem.robot.frame_kinematics(np.asarray(x), [frame]).position[:, 0]
@@ -181,7 +187,8 @@ def scene_plans(
     status = {(r["method"], r.get("draw"), r.get("fold")): r["status"] for r in report.rows}
     out = []
     for i, demo in enumerate(demos):
-        x, _, _ = demo.check(problem)  # the robot's joint order
+        own = problem if problems is None else problems[i]
+        x, _, _ = demo.check(own)  # the robot's joint order
         plans: dict[str, Any] = {}
         for key, per in report.motions.items():
             method, _, fold = key.rpartition("/")
@@ -195,6 +202,8 @@ def scene_plans(
                 st = status.get(("random", j, i))
                 plans[f"random ({which})"] = {"x": xd, "tool": tool(xd), "status": st}
         entry = {"name": demo.name, "fold": i, "demo": {"x": x, "tool": tool(x)}, "plans": plans}
+        if (own.T, own.tau) != (problem.T, problem.tau):  # its own horizon
+            entry |= {"T": own.T, "tau": own.tau}
         out.append(entry)
     return out
 

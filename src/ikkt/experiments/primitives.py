@@ -163,12 +163,24 @@ def demo_posture(problem: MotionProblem, train: Sequence[Demonstration]) -> Arra
 
 def _from_starts(problem: MotionProblem, train: Sequence[Demonstration]) -> list[Array]:
     """Each training demonstration's ``(T+1, n)`` motion from its own start (its prefix's
-    last row; the robot's joint order)."""
+    last row; the robot's joint order); one on another horizon (``ikkt import --duration
+    keep``) resampled onto the scene's ``T`` steps over its own duration (:func:`_on_horizon`:
+    the primitives' time is the motion's phase)."""
     out = []
     for d in train:
-        x, prefix, _ = d.check(problem)
+        x, prefix, _ = _on_horizon(problem, d).check(problem)
         out.append(np.vstack([prefix[-1], x]))
     return out
+
+
+def _on_horizon(problem: MotionProblem, d: Demonstration) -> Demonstration:
+    """``d``, or on another horizon than ``problem``'s its motion at ``problem.T`` steps of
+    its own duration (:meth:`Demonstration.resample`) on ``problem``'s time step."""
+    tau = d.tau
+    if d.T == problem.T and (tau is None or abs(tau - problem.tau) <= 1e-9 * problem.tau):
+        return d
+    start = problem.x0 if d.prefix is None or not len(d.prefix) else None
+    return d.resample(problem.T, start=start).copy(tau=problem.tau)
 
 
 def _tracked(
@@ -322,8 +334,25 @@ def task_keyframes(problem: MotionProblem, frame: str) -> Keyframes | None:
     :class:`FrameOrientation` cost or equality on ``frame`` at such a step adds that target
     rotation (constant or read from ``y``). With a rotation at every keyframe the baselines
     work in the 6-D pose, else in the 3-D position. Only the held-out scene's parameters are
-    read, never its demonstration. ``None``: the task has no such target.
+    read, never its demonstration. ``None``: the task has no such target. The steps are read
+    from the problem a prediction is for (a scene on its own horizon: its terms' steps).
     """
+    if not _targets(problem, frame)[0]:
+        return None
+
+    def keyframes(pb: MotionProblem, y: Mapping[str, Array]) -> list[tuple[int, Array, Any]]:
+        where, turns = _targets(pb, frame)
+        return [
+            (t, _value(where[t], y), _value(turns[t], y) if t in turns else None)
+            for t in sorted(where)
+        ]
+
+    return keyframes
+
+
+def _targets(problem: MotionProblem, frame: str) -> tuple[dict[int, Target], dict[int, Target]]:
+    """:func:`task_keyframes`' position targets of ``frame`` by step, and the rotation
+    targets by step."""
     where: dict[int, Target] = {}
     turns: dict[int, Target] = {}
     for term in problem.terms:
@@ -336,16 +365,7 @@ def task_keyframes(problem: MotionProblem, frame: str) -> Keyframes | None:
         elif isinstance(f, FrameOrientation):
             for t in term.times:
                 turns.setdefault(int(t), f.target)
-    if not where:
-        return None
-    times = sorted(where)
-
-    def keyframes(pb: MotionProblem, y: Mapping[str, Array]) -> list[tuple[int, Array, Any]]:
-        return [
-            (t, _value(where[t], y), _value(turns[t], y) if t in turns else None) for t in times
-        ]
-
-    return keyframes
+    return where, turns
 
 
 def _run_ends(times: NDArray[np.intp]) -> list[int]:
