@@ -34,7 +34,11 @@ its ``fits`` entry says how (``refined``, as ``ikkt learn --json``), a line belo
 names the folds that kept the robust fit's θ; plain inverse KKT's comparison row is not
 refined. Demonstrations ``ikkt learn --refine`` refuses (on their own
 horizons, or starting elsewhere than the task's ``x0``) are refused the same way, before any
-fold.
+fold. Without ``--refine``, demonstrations imported with ``--duration keep`` on another horizon
+are judged on it: each one's problem is the one ``ikkt learn`` builds
+(:func:`~ikkt.cli.learned.demos_on_horizons`), the folds learn from the training
+demonstrations on theirs and plan each left-out scene on its own (``cross_validate`` with one
+problem per demonstration); the output names them (``own_horizons``).
 
 The table's ``feasible`` column counts the plans that converged and meet the scene's
 constraints (within 1e-4): no task goal, which uniform and random θ meet as well; its note says

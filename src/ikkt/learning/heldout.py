@@ -12,6 +12,9 @@ which plan no cost at all) — and measures, per scene and aggregated per method
 * ``max_violation``: of the problem's constraints at the planned (or predicted) motion;
 * ``converged`` / ``status``: the solver's verdict.
 
+Both take one problem for all, or one per demonstration (demonstrations on their own
+horizons, as :func:`ikkt.learn_robust` takes them): each held-out scene is then planned and
+judged on its own problem and the learners get the training demonstrations' problems.
 :func:`~ikkt.learning.crossval.cross_validate` does the same leave-one-scene-out over one
 demonstration set (:mod:`.crossval`; still importable from here); the report is
 :class:`~ikkt.learning.heldout_report.HeldoutReport`.
