@@ -132,7 +132,8 @@ def test_learners_of_one_horizon_fail_by_name(problems, demos) -> None:
         solve=solve,
     )
     assert "refine_learner matches motions on one problem's horizon" in rep.failed["refine/0"]
-    assert "learn_multi" in rep.failed["learn/0"] or "MotionProblem" in rep.failed["learn/0"]
+    assert "learn needs a MotionProblem first, got list" in rep.failed["learn/0"]
+    assert "learn_multi(problems, demos)" in rep.failed["learn/0"]  # its hint: the fix
     assert "one problem per training demonstration" in rep.failed["mine/0"]
     assert all(r["rms_joint"] is not None for r in rep.rows if r["method"] == "uniform")
 

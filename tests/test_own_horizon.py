@@ -165,6 +165,8 @@ def test_evaluate_judges_each_scene_on_its_own_horizon(folder: Path, capsys) -> 
     steps = {s["name"]: len(s["plans"]["robust"]["x"]) for s in saved["scenes"]}
     assert steps == {"a": 16, "b": 24, "c": 20}
     assert {s["name"]: s.get("T") for s in saved["scenes"]} == {"a": 16, "b": 24, "c": None}
+    assert main(["inspect", str(plans)]) == 0
+    assert "  on their own horizons: a (T = 16), b (T = 24)\n" in capsys.readouterr().out
     assert main(argv) == 0
     text = capsys.readouterr().out
     assert "on their own horizons (imported with --duration keep), each planned" in text

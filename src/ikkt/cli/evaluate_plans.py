@@ -16,6 +16,8 @@ figures need neither the robot nor a solve:
                  "plans": {"robust": {"x": ..., "tool": ..., "status": "converged"},
                            "uniform": ..., "random (median)": ..., "random (best)": ...}}]}
 
+A scene imported with ``--duration keep`` on another horizon than the task's also says its
+own ``"T"`` and ``"tau"`` (its motions have ``T`` rows; ``ikkt inspect`` names those scenes).
 A method that gave no motion in a fold (its learner failed) has no plan there. Random θ is
 represented by its median and best draw of the table (the same draw in every fold).
 ``ikkt inspect PATH`` says what a plans file holds (:func:`describe_plans`).
@@ -239,6 +241,9 @@ def describe_plans(path: Path, body: Any) -> tuple[dict[str, Any], str]:
         f"  held-out scenes (one per fold): {', '.join(names) or 'none'}",
         f"  methods: {', '.join(methods) or 'none'}",
     ]
+    own = [f"{n} (T = {s['T']})" for n, s in zip(names, scenes, strict=True) if "T" in s]
+    if own:  # imported with --duration keep: planned on their own horizons
+        lines.insert(2, f"  on their own horizons: {', '.join(own)}")
     try:
         lines += [f"  {row}" for row in format_aggregate(aggregate, success="feasible").split("\n")]
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
