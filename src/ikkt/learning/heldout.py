@@ -380,7 +380,7 @@ def _methods(
 
 
 def _problems(
-    problem: Problems, train: int, heldout: int
+    problem: Problems, train: Sequence[Demonstration], heldout: int
 ) -> tuple[MotionProblem, Problems, list[MotionProblem]]:
     """The reference problem, what the learners get (one problem where the ``train``
     demonstrations share one, else theirs) and each held-out demonstration's problem, from
@@ -393,10 +393,11 @@ def _problems(
             f"evaluate_generalisation needs a MotionProblem, or one per demonstration (train, "
             f"then heldout), got {type(problem).__name__}"
         )
-    pbs = per_demo_problems(problem, train + heldout, "evaluate_generalisation (train, heldout)")
-    mine = pbs[:train]
+    count = len(train)
+    pbs = per_demo_problems(problem, count + heldout, "evaluate_generalisation (train, heldout)")
+    mine = pbs[:count]
     shared = all(p is pbs[0] for p in mine)
-    return pbs[0], pbs[0] if shared else mine, pbs[train:]
+    return pbs[0], pbs[0] if shared else mine, pbs[count:]
 
 
 def _context(
@@ -422,7 +423,7 @@ def _context(
             f"evaluate_generalisation needs held-out demonstrations with distinct names, got "
             f"{names}; give each scene its own name (Demonstration(..., name=...))"
         )
-    ref, learners_get, own = _problems(problem, len(list(train)), len(demos))
+    ref, learners_get, own = _problems(problem, train, len(demos))
     ctx = _Context(
         ref,
         demos,
