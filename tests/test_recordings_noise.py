@@ -165,9 +165,11 @@ def test_a_start_far_from_the_task_x0_warns() -> None:
     meta = to_demonstration(rec, pb, y).metadata["recording"]
     assert meta["start"] == "first sample is x0" and meta["x0_offset"] == pytest.approx(1.08)
     (w,) = meta["warnings"]
-    assert w == (
-        "far.csv: starts 1.08 rad from the task's x0 at panda_joint4; if the robot started at "
-        "x0, check the joint order/units; its prefix is its own start"
+    assert w == (  # one joint alone: its offset, or its column another joint's
+        "far.csv: starts 1.08 rad from the task's x0 at panda_joint4; the other joints start "
+        "within 0.001 of it: if the robot started at x0, panda_joint4's readings are offset "
+        "(its encoder's zero or calibration: every sample of it is, so subtract the offset "
+        "before importing) or its column is another joint's; its prefix is its own start"
     )
     X[:, 3] -= 1.08 - 5e-4  # within rest_tol: a start of its own, not a warning
     near = Recording(t, X, pb.robot.joint_names, source="near.csv")

@@ -53,10 +53,17 @@ def check_demo(demo: Demonstration, problem: MotionProblem) -> None:
 
 
 def far_start(
-    src: str, robot: Robot, x0: Array, first: Array, start: str, notes: list[str]
+    src: str,
+    robot: Robot,
+    x0: Array,
+    first: Array,
+    start: str,
+    notes: list[str],
+    tol: float | None = None,
 ) -> None:
     """Warn about a start ``first`` far from ``x0`` (the task's, or its scene's: ``start``;
-    joint order or units swapped? A start that is ``x0`` scaled by π/180 or 180/π: units)."""
+    joint order or units swapped? A start that is ``x0`` scaled by π/180 or 180/π: units; one
+    joint alone farther than ``tol``: that joint's readings offset)."""
     off = first - x0
     j = int(np.argmax(np.abs(off)))
     prism = prismatic_mask(robot)
@@ -71,6 +78,13 @@ def far_start(
             note(notes, f"{said}; it is {start} times {scale}: {why}")
             return
     tail = "if the robot started at x0, check the joint order/units; its prefix is its own start"
+    if tol is not None and int(np.sum(np.abs(off) > tol)) == 1:  # one joint: its zero
+        tail = (
+            f"the other joints start within {tol:g} of it: if the robot started at x0, "
+            f"{robot.joint_names[j]}'s readings are offset (its encoder's zero or calibration: "
+            "every sample of it is, so subtract the offset before importing) or its column is "
+            "another joint's; its prefix is its own start"
+        )
     note(notes, f"{said}; {tail}")
 
 

@@ -259,7 +259,7 @@ def _on_grid(
     import_hints(rec, x0, x, kt, D / T, o.method, o.prefix, rule, o.rest_tol, tinfo, notes)
     tau = D / T if keep and abs(D / T - problem.tau) > 1e-9 * problem.tau else problem.tau
     if not snapped and offset > o.rest_tol and deg is None and not reader_degrees:
-        far_start(src, robot, problem.x0, kq[0], o.start_name, notes)
+        far_start(src, robot, problem.x0, kq[0], o.start_name, notes, o.rest_tol)
     facts = {
         **{k: v for k, v in tinfo.items() if k != "step_s"},
         **({"rate_hz": 1.0 / step} if tinfo["timing"] == "uniform" else {}),

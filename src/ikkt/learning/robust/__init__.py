@@ -46,6 +46,7 @@ from ... import progress
 from ...demos import Demonstration
 from ...errors import InvalidInputError, LearningError, UnknownParameterError
 from ...problem import MotionProblem
+from ..kkt import violations_collected
 from ..learner import warn_repeats
 from .demo import DemoData, StepSettings, linearise, reduce_at
 from .fit import demo_data, load_demos, reduce_state, rescale_given, reweight, robot_ordered
@@ -205,7 +206,9 @@ def _from_smoothed(
     sigma = first.noise_reference.sigma * NOISE_GAIN
     log.info("robust: χ²/dof %.3g not explained; fitting smoothed copies first", first.misfit)
     try:
-        with progress.stage("robust learning from smoothed demonstrations"):
+        # the smoothed copies are the learner's, not the user's: their warnings (a constraint
+        # violated by the smoothing, under the recordings' names) are not said
+        with progress.stage("robust learning from smoothed demonstrations"), violations_collected():
             guide = _learn(problems, smooth, replace(once, sigma=sigma, covariance=None), t0)
             again = _learn(problems, demo_list, once, t0, start=guide.theta_vector)
     except LearningError as exc:

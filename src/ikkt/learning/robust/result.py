@@ -304,7 +304,8 @@ class RobustResult:
 
         ref = self.noise_reference
         if ref.recorded:  # differenced at the recordings' own samples
-            src["differences"] += f" of the recorded samples of {ref.recorded} demos"
+            demos = f"{ref.recorded} demo{'s' * (ref.recorded != 1)}"
+            src["differences"] += f" of the recorded samples of {demos}"
         if ref.floor is not None:  # those joints' σ: the noise through the filter's
             src["differences"] += (
                 "; through the declared filter: the rests' spread, corrected for its correlation"
@@ -352,8 +353,7 @@ class RobustResult:
             pm = f" ± {std:.2g}" if np.isfinite(std) else ""
             lines.append(f"  {p:>20s} = {self.theta[p]:.6g}{pm}{self._tag(p)}")
         lines.append(f"  Cramér–Rao RMS of θ (Σθ = 1): {self.crb_rms:.3g}")
-        if self.unsupported:
-            lines.append("  unsupported (θ ≈ 0 within noise): " + ", ".join(self.unsupported))
+        lines += self._unsupported_lines()
         which = "given" if ref.source in ("given", "covariance") else "difference-estimated"
         for d in self.demos:
             at = f" at its {d.samples} recorded samples" if d.recorded else ""
@@ -366,6 +366,24 @@ class RobustResult:
                 f"{which} σ, {d.n_active} active rows, violation {d.max_violation:.1e}"
             )
         return "\n".join(lines)
+
+    def _unsupported_lines(self) -> list[str]:
+        """What :meth:`summary` says of the unsupported parameters: their names, or, when every
+        fitted parameter is one (θ sums to 1, so they cannot all be ≈ 0), that the data do not
+        determine θ at all."""
+        if not self.unsupported:
+            return []
+        if len(self.fitted) > 1 and set(self.fitted) <= set(self.unsupported):
+            from .options import RobustOptions  # the default's threshold, when none is kept
+
+            k = (self.options or RobustOptions()).support_sigmas
+            return [
+                "  θ is not determined by these data: no parameter is above "
+                f"{k:g} of its standard deviations (Cramér–Rao RMS {self.crb_rms:.2g} against "
+                "Σθ = 1), so none can be told apart from the noise, which is no sign that a term "
+                "is irrelevant; more demonstrations, or recordings with less noise, determine it"
+            ]
+        return ["  unsupported (θ ≈ 0 within noise): " + ", ".join(self.unsupported)]
 
     def _restart_text(self) -> str:
         """What :meth:`summary`'s first line says of the restart from smoothed copies."""

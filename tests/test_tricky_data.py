@@ -1,0 +1,114 @@
+"""Demonstrations a lab really has, spoiled the ways real ones are: what the learner and the
+import say about them must be true and name the right cause.
+
+* one recorded demonstration: the noise line says "1 demo", not "1 demos";
+* recordings so noisy that no parameter is 2 standard deviations from 0: the summary says that
+  θ is not determined, not that every term is "θ ≈ 0" (θ sums to 1);
+* an encoder offset on one joint: the import's far-start warning names that joint's offset,
+  not only the joint order and units (a swap moves two joints, units every joint);
+* a fit that noise does not explain is restarted from smoothed copies of the demonstrations:
+  the copies' constraint violations are not warned about under the recordings' names.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import ikkt
+from ikkt.demos import Demonstration
+from ikkt.demos.recordings import Recording, to_demonstration
+from ikkt.features import FramePosition
+from ikkt.learning import RobustOptions, learn_robust
+from reach_cases import GOALS, HAND, optimal_demos, reach_problem
+from recording_data import grid_motion, reach
+
+SIGMA = 1e-4
+
+
+@pytest.fixture(scope="module")
+def one_recorded() -> ikkt.learning.RobustResult:
+    """Robust learning from one noisy recording imported at its samples."""
+    pb, y, _ = reach()
+    t, X = grid_motion()
+    rng = np.random.default_rng(3)
+    noisy = X + rng.normal(0.0, SIGMA, X.shape)
+    noisy[0] = X[0]
+    rec = Recording(t, noisy, pb.robot.joint_names, source="one.csv")
+    return learn_robust(pb, [to_demonstration(rec, pb, y)])
+
+
+def test_one_recorded_demonstration_is_one_demo(one_recorded) -> None:
+    text = one_recorded.summary()
+    assert "recorded samples of 1 demo)" in text, text  # was "of 1 demos"
+    assert "1 demos" not in text
+
+
+def test_every_parameter_unsupported_says_theta_is_not_determined() -> None:
+    """θ sums to 1, so "θ ≈ 0 within noise" for every parameter at once is false: what the
+    data say is that none is determined (σ = 1e-2 rad on the tutorial's wipe: all five
+    parameters ±0.11–0.95)."""
+    pb = reach_problem(T=20)
+    rng = np.random.default_rng(1)
+    demos = [
+        Demonstration(d.x + rng.normal(0.0, SIGMA, d.x.shape), d.y, prefix=d.prefix, name=d.name)
+        for d in optimal_demos(pb)
+    ]
+    res = learn_robust(pb, demos)
+    assert len(res.fitted) > 1
+    lost = replace(res, unsupported=list(res.fitted))
+    text = lost.summary()
+    assert "θ ≈ 0 within noise" not in text, text
+    assert "θ is not determined by these data: no parameter is above 2 of its standard" in text
+    assert "no sign that a term is irrelevant" in text
+    # some unsupported, the others determined: those are named as before
+    some = replace(res, unsupported=[res.fitted[0]])
+    assert f"unsupported (θ ≈ 0 within noise): {res.fitted[0]}" in some.summary()
+
+
+def test_an_offset_on_one_joint_is_named_as_its_offset() -> None:
+    """A constant 0.01 rad on one joint (an encoder's zero): the start is off at that joint
+    alone. The warning said "check the joint order/units", which cannot move one joint by
+    0.01 rad."""
+    pb, y, _ = reach()
+    t, X = grid_motion()
+    X = X.copy()
+    X[:, 2] += 0.01
+    meta = to_demonstration(Recording(t, X, pb.robot.joint_names, source="off.csv"), pb, y)
+    (w,) = meta.metadata["recording"]["warnings"]
+    joint = pb.robot.joint_names[2]
+    assert w.startswith(f"off.csv: starts 0.01 rad from the task's x0 at {joint}; the other "), w
+    assert f"{joint}'s readings are offset (its encoder's zero or calibration" in w, w
+    assert "check the joint order/units" not in w
+    # two joints off (swapped columns): the joint order and units, as before
+    X[:, 3] += 0.02
+    meta = to_demonstration(Recording(t, X, pb.robot.joint_names, source="two.csv"), pb, y)
+    (w,) = meta.metadata["recording"]["warnings"]
+    assert "check the joint order/units" in w and "offset" not in w, w
+
+
+def test_smoothed_copies_are_not_warned_about(caplog: pytest.LogCaptureFixture) -> None:
+    """An offset on one joint of demonstrations that must reach their goal exactly: each
+    violates the goal by millimetres and the fit is not explained, so it is restarted from
+    smoothed copies, whose violations (other sizes, under the same names) were warned about
+    again as if they were the user's demonstrations."""
+    pb = reach_problem(T=20)
+    pb.add_eq(FramePosition(pb.robot, HAND, target="goal"), pb.T, name="at_goal")
+    exact = optimal_demos(pb, dict(GOALS, d=(0.5, 0.0, 0.35)))
+    rng = np.random.default_rng(0)
+    demos = []
+    for d in exact:
+        x = d.x + rng.normal(0.0, SIGMA, d.x.shape)
+        x[:, 1] += 0.01
+        demos.append(Demonstration(x, d.y, prefix=d.prefix, name=d.name))
+    with caplog.at_level(logging.WARNING, logger="ikkt"):
+        res = learn_robust(pb, demos, RobustOptions())
+    assert not res.explained and res.restart_misfit is not None, res.summary()
+    said = [r.getMessage() for r in caplog.records if "violates the problem's" in r.getMessage()]
+    for d in demos:
+        mine = [m for m in said if f"demonstration {d.name!r}" in m]
+        assert len(mine) <= 1, mine
+    assert said, "the demonstrations themselves violate the goal: that is said"
