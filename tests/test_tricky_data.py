@@ -64,6 +64,14 @@ def test_every_parameter_unsupported_says_theta_is_not_determined() -> None:
     assert "θ ≈ 0 within noise" not in text, text
     assert "θ is not determined by these data: no parameter is above 2 of its standard" in text
     assert "no sign that a term is irrelevant" in text
+    assert res.explained and "noise explains the fit, and swamps what the demonstrations" in text
+    # not explained (hand-edited waypoints, a 40 ms lag between joints: θ went to one vertex,
+    # std ∞): no advice to record with less noise, and no "two weighting one feature"
+    stuck = replace(lost, explained=False, std=dict.fromkeys(res.std, np.inf))
+    text = stuck.summary()
+    assert "noise does not explain the fit either (the verdict): no θ of this family" in text
+    assert "less noise" not in text and "two weighting one feature" not in text, text
+    assert "(NOT identifiable at this θ, where a fit that noise does not explain stopped" in text
     # some unsupported, the others determined: those are named as before
     some = replace(res, unsupported=[res.fitted[0]])
     assert f"unsupported (θ ≈ 0 within noise): {res.fitted[0]}" in some.summary()
@@ -112,3 +120,29 @@ def test_smoothed_copies_are_not_warned_about(caplog: pytest.LogCaptureFixture) 
         mine = [m for m in said if f"demonstration {d.name!r}" in m]
         assert len(mine) <= 1, mine
     assert said, "the demonstrations themselves violate the goal: that is said"
+    # the misfit sits at the offset joint: the verdict names it and its readings
+    joint = pb.robot.joint_names[1]
+    said = f"the residual sits at one joint: {joint} (residual-implied σ"
+    assert said in res.verdict, res.verdict
+    assert "an offset (its encoder's zero or calibration)" in res.verdict
+
+
+def test_a_recording_cut_while_moving_says_it_may_have_stopped_early() -> None:
+    """A recorder stopped at 80 % of the motion, with no rest before or after it: the import
+    said only that the motion lasts 1.6 s and time-scaled it (a faster demonstrator), while it
+    may as well be the beginning of the whole motion; both are said."""
+    pb, y, _ = reach()
+    t, X = grid_motion()
+    keep = t <= 0.8 * t[-1] + 1e-9
+    rec = Recording(t[keep], X[keep], pb.robot.joint_names, source="cut.csv")
+    said = " ".join(to_demonstration(rec, pb, y).metadata["recording"]["warnings"])
+    assert "cut.csv: the motion lasts 1.6 s but the problem's horizon is" in said, said
+    assert "it has no rest after it and still moves at its last sample (a joint moved by" in said
+    assert "if the recorder stopped before the motion ended" in said
+    assert "if the demonstrator was faster, it is time-scaled by 1.25" in said
+    # a whole motion that is faster, with rest after it: only the time scaling
+    tail = t[-1] * 0.8 + 0.016 * np.arange(1, 20)
+    fast = Recording(np.concatenate([t * 0.8, tail]), np.vstack([X, np.tile(X[-1], (19, 1))]),
+                     pb.robot.joint_names, source="fast.csv")  # fmt: skip
+    said = " ".join(to_demonstration(fast, pb, y).metadata["recording"]["warnings"])
+    assert "; time-scaled by 1.25" in said and "stopped before" not in said, said

@@ -32,7 +32,7 @@ from ._base import (
 from ._clock import timing_note
 
 if TYPE_CHECKING:  # the conversion's option types (_convert imports this module)
-    from ._convert import DurationMode, Method, PrefixMode
+    from ._convert import Method, PrefixMode, _Options
 
 
 #: a far start that is ``x0`` scaled by π/180 (or 180/π) within this [rad] on every
@@ -219,12 +219,17 @@ def check_duration(
     D: float,
     H: float,
     problem: MotionProblem,
-    mode: DurationMode,
-    tol: float,
-    cut_start: int,
-    cut_end: int,
+    o: _Options,
+    trimmed_ends: tuple[int, int],
     notes: list[str],
+    moving: str | None = None,
 ) -> None:
+    """Say (or, ``o.duration="error"``, refuse) a motion whose duration ``D`` is not the
+    horizon ``H`` beyond ``o.duration_tol``; ``trimmed_ends``: the rest samples trimmed before
+    and after it; ``moving`` (:func:`~._rest.moving_at_end`): how a shorter one still moves at
+    its last sample, which a recorder stopped early gives as well as a faster demonstrator."""
+    mode, tol = o.duration, o.duration_tol
+    cut_start, cut_end = trimmed_ends
     if abs(D / H - 1) <= tol:
         return
     trimmed = f" after trimming {cut_start}+{cut_end} rest samples" if cut_start + cut_end else ""
@@ -245,8 +250,17 @@ def check_duration(
         )
     far = not 0.2 < H / D < 5
     unit = " (a factor this far from 1 often means a wrong time unit)" if far else ""
+    early = (
+        f"; it has no rest after it and still moves at its last sample ({moving}): if the "
+        "recorder stopped before the motion ended, its last sample is taken as x_T, where the "
+        "task's final terms are compared, and neither time scaling nor an own horizon restores "
+        "the rest of it — import a recording of the whole motion; if the demonstrator was "
+        "faster, it is"
+        if moving is not None and D < H
+        else ";"
+    )
     msg = (
-        f"{said}; time-scaled by {H / D:.6g}{unit}: its velocities and accelerations scale "
+        f"{said}{early} time-scaled by {H / D:.6g}{unit}: its velocities and accelerations scale "
         "with it, which biases θ of motion costs in plain inverse KKT (robust learning "
         "re-estimates the duration at the recorded samples, a little way from the imported "
         "one); duration='keep' (--duration keep) gives it its own horizon, 'error' refuses it"

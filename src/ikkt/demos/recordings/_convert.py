@@ -91,7 +91,16 @@ from ._checks import (
     own_horizon,
 )
 from ._clock import Timing, lost_ticks, time_model
-from ._rest import noise_facts, noise_sigma, rest_head, rest_mean, start_rule, trim
+from ._rest import (
+    ONSET_SIGMAS,
+    moving_at_end,
+    noise_facts,
+    noise_sigma,
+    rest_head,
+    rest_mean,
+    start_rule,
+    trim,
+)
 from ._table import missing_columns_hint
 from ._timed import declare_filter, timed_record, without_edges
 
@@ -247,7 +256,8 @@ def _on_grid(
         T = own_horizon(src, D, H, problem, s, rec.K - 1 - e)
     else:
         T = problem.T
-        check_duration(src, D, H, problem, o.duration, o.duration_tol, s, rec.K - 1 - e, notes)
+        moving = moving_at_end(rec, q, e, np.maximum(o.rest_tol, ONSET_SIGMAS * sigma))
+        check_duration(src, D, H, problem, o, (s, rec.K - 1 - e), notes, moving)
     grid: Array = t_a + np.arange(T + 1, dtype=np.float64) * (D / T)
     grid[0], grid[-1] = t_a, float(t[e])
     chosen: Method = o.method

@@ -147,21 +147,31 @@ def moving_end(rec: Recording, q: Array, s: int, e: int, above: Array) -> str | 
     than the onset threshold ``above`` over its last :data:`REF_SAMPLES` samples — a
     recorder stopped before the motion ended, whose last sample the import takes as ``x_T``
     (where a place or reach term sits); else ``None``."""
+    moved = moving_at_end(rec, q, e, above) if s >= 1 else None
+    if moved is None:
+        return None
+    return (
+        f"{rec.source}: the recording ends while the robot moves ({moved}) after {s} samples "
+        "of rest before the motion and none after it: stopped before the motion ended? Its last "
+        "sample is taken as x_T, the motion's end, where the task's final terms are "
+        "compared, and time scaling or an own horizon cannot restore the rest of it; "
+        "import a recording of the whole motion, rest after it included"
+    )
+
+
+def moving_at_end(rec: Recording, q: Array, e: int, above: Array) -> str | None:
+    """How the robot still moves at the last sample of a recording without rest after its
+    motion (``e``, the motion's last sample, is the recording's): "a joint moved by X in its
+    last S s" when a joint moved by more than ``above`` over its last :data:`REF_SAMPLES`
+    samples, else ``None``."""
     K = q.shape[0]
-    if s < 1 or e < K - 1 or K <= REF_SAMPLES:
+    if e < K - 1 or K <= REF_SAMPLES:
         return None
     moved = np.abs(q[-1] - q[-REF_SAMPLES])
     if not np.any(moved > above):
         return None
     span = float(rec.t[-1] - rec.t[-REF_SAMPLES])
-    return (
-        f"{rec.source}: the recording ends while the robot moves (a joint moved by "
-        f"{float(np.max(moved)):.3g} in its last {span:.3g} s) after {s} samples of rest "
-        "before the motion and none after it: stopped before the motion ended? Its last "
-        "sample is taken as x_T, the motion's end, where the task's final terms are "
-        "compared, and time scaling or an own horizon cannot restore the rest of it; "
-        "import a recording of the whole motion, rest after it included"
-    )
+    return f"a joint moved by {float(np.max(moved)):.3g} in its last {span:.3g} s"
 
 
 def _onset(q: Array, tol: Array, band: Array, src: str) -> int:

@@ -254,6 +254,11 @@ class RobustResult:
         """What :meth:`summary` says after parameter ``p``'s value ("" if nothing)."""
         if p in self.unidentifiable:
             return f"  (NOT identifiable: {self.unidentifiable[p]})"
+        if np.isinf(self.std[p]) and not self.explained:  # the fit's θ, not the family's
+            return (
+                "  (NOT identifiable at this θ, where a fit that noise does not explain "
+                "stopped; std ∞)"
+            )
         if np.isinf(self.std[p]):
             return (
                 "  (NOT identifiable: the data determine it only together with other "
@@ -377,11 +382,20 @@ class RobustResult:
             from .options import RobustOptions  # the default's threshold, when none is kept
 
             k = (self.options or RobustOptions()).support_sigmas
-            return [
+            said = (
                 "  θ is not determined by these data: no parameter is above "
                 f"{k:g} of its standard deviations (Cramér–Rao RMS {self.crb_rms:.2g} against "
-                "Σθ = 1), so none can be told apart from the noise, which is no sign that a term "
-                "is irrelevant; more demonstrations, or recordings with less noise, determine it"
+                "Σθ = 1), which is no sign that a term is irrelevant; "
+            )
+            if self.explained:
+                return [
+                    said + "noise explains the fit, and swamps what the demonstrations say of "
+                    "θ: more demonstrations, or recordings with less noise, determine it"
+                ]
+            return [
+                said + "noise does not explain the fit either (the verdict): no θ of this "
+                "family fits these demonstrations, and this θ is where the fit stopped, not the "
+                "demonstrator's preferences"
             ]
         return ["  unsupported (θ ≈ 0 within noise): " + ", ".join(self.unsupported)]
 

@@ -26,7 +26,7 @@ from ...demos.recordings._clock import SMOOTHER_RATIO
 from ...errors import LearningError
 from ..starts import start_jump_note
 from .fit import iterate, newton_tolerance, reduce_state
-from .problems import Problems, per_demo_problems
+from .problems import Problems, first_problem, per_demo_problems
 from .resolution import demo_floor
 from .result import RobustResult
 from .state import FitSetup, FitState
@@ -342,15 +342,51 @@ def spike_note(
     return replace(result, verdict=result.verdict + note)
 
 
+#: an unexplained residual whose residual-implied σ is at least this many noise levels at one
+#: joint ...
+ONE_JOINT_SIGMAS = 10.0
+#: ... and this many times the next joint's (in noise levels) is that joint's (measured on the
+#: tutorial's wipe: a 0.01 / 0.002 rad offset of elbow_joint's readings 85× / 17× against the
+#: next joint's 7.0× / 1.5×; wrist joints read 40 ms late 107× against 33×; readings smoothed
+#: over 150 ms, every joint: 167× against 116×, no note)
+ONE_JOINT_RATIO = 3.0
+
+
+def joint_note(result: RobustResult, problems: Problems) -> RobustResult:
+    """An unexplained fit whose residual sits at one joint names it: a misfit of one joint is
+    most often that joint's readings (an offset, a delay, a scale), which a feature of the task,
+    acting on the whole arm, does not produce alone."""
+    if result.explained or result.exact:
+        return result
+    ref = np.maximum(np.asarray(result.noise_reference.sigma, dtype=np.float64), 1e-300)
+    ratio = np.asarray(result.sigma_model, dtype=np.float64) / ref
+    if ratio.size < 2:
+        return result
+    order = np.argsort(ratio)[::-1]
+    top, nxt = float(ratio[order[0]]), float(ratio[order[1]])
+    if top < ONE_JOINT_SIGMAS or top < ONE_JOINT_RATIO * nxt:
+        return result
+    names = first_problem(problems).robot.joint_names
+    note = (
+        f"; the residual sits at one joint: {names[order[0]]} (residual-implied σ "
+        f"{float(result.sigma_model[order[0]]):.2g} rad, {top:.3g}× its noise level; the next, "
+        f"{names[order[1]]}, {nxt:.2g}×) — first check that joint's readings: an offset (its "
+        "encoder's zero or calibration), readings late against the other joints', a wrong "
+        "scale or gear ratio"
+    )
+    return replace(result, verdict=result.verdict + note)
+
+
 def verdict_notes(
     result: RobustResult, demos: Sequence[Demonstration], problems: Problems
 ) -> RobustResult:
     """The verdict with every note that applies: :func:`untimed_note`, :func:`stamps_note`,
-    :func:`filter_note`, :func:`glitch_note`, :func:`bound_note`, :func:`spike_note`, and
-    demonstrations whose
+    :func:`filter_note`, :func:`glitch_note`, :func:`bound_note`, :func:`spike_note`,
+    :func:`joint_note`, and demonstrations whose
     first step jumps from ``x₀`` (:func:`~ikkt.learning.starts.start_jump_note`: a missing
     prefix)."""
     result = filter_note(stamps_note(untimed_note(result, demos), demos), demos)
     result = spike_note(bound_note(glitch_note(result)), demos, problems)
+    result = joint_note(result, problems)
     jump = start_jump_note(per_demo_problems(problems, len(demos)), demos)
     return replace(result, verdict=f"{result.verdict}; {jump}") if jump else result
