@@ -146,3 +146,39 @@ def test_a_recording_cut_while_moving_says_it_may_have_stopped_early() -> None:
                      pb.robot.joint_names, source="fast.csv")  # fmt: skip
     said = " ".join(to_demonstration(fast, pb, y).metadata["recording"]["warnings"])
     assert "; time-scaled by 1.25" in said and "stopped before" not in said, said
+
+
+def test_a_recording_without_motion_says_so() -> None:
+    """The robot standing still for the horizon's duration: the recording is kept whole (it
+    spans the horizon), and the import said only that it violates a constraint, "often a
+    mapping mistake"; trimming such a recording refuses it."""
+    pb, y, _ = reach()
+    t, X = grid_motion()
+    still = np.tile(X[0], (t.size, 1)) + np.random.default_rng(2).normal(0, SIGMA, X.shape)
+    rec = Recording(t, still, pb.robot.joint_names, source="still.csv")
+    said = " ".join(to_demonstration(rec, pb, y).metadata["recording"]["warnings"])
+    assert "still.csv: the recording holds no motion: no joint moves by more than" in said, said
+    assert "leave it out" in said
+    moving = Recording(t, X, pb.robot.joint_names, source="moving.csv")
+    assert "no motion" not in " ".join(
+        to_demonstration(moving, pb, y).metadata["recording"]["warnings"]
+    )
+
+
+def test_one_demonstration_unlike_the_others_is_named() -> None:
+    """Four optimal reaches and one of the robot standing still: the unexplained verdict named
+    no demonstration (the per-demonstration lines, 4193× against 285× on the wipe, were the
+    only trace)."""
+    pb = reach_problem(T=20)
+    goals = dict(GOALS, d=(0.5, 0.0, 0.35), e=(0.42, 0.12, 0.42))
+    rng = np.random.default_rng(4)
+    demos = []
+    for d in optimal_demos(pb, goals):
+        x = d.x if d.name != "e" else np.tile(d.prefix[-1], (d.x.shape[0], 1))
+        x = x + rng.normal(0.0, SIGMA, x.shape)
+        demos.append(Demonstration(x, d.y, prefix=d.prefix, name=d.name))
+    res = learn_robust(pb, demos, RobustOptions(smoothed_start=False))
+    assert not res.explained, res.summary()
+    assert "the residual sits at one demonstration: e (RMS" in res.verdict, res.verdict
+    fine = learn_robust(pb, demos[:4], RobustOptions(smoothed_start=False))
+    assert "the residual sits at one demonstration" not in fine.verdict

@@ -119,10 +119,12 @@ def trim(
     """
     K, src = q.shape[0], rec.source
     span = float(rec.t[-1] - rec.t[0])
+    above = np.maximum(tol, ONSET_SIGMAS * sigma)  # rest_tol, but above the noise
     if horizon > 0 and abs(span / horizon - 1) <= duration_tol:
+        if notes is not None and (said := no_motion(rec, q, above)) is not None:
+            note(notes, said)
         return Trim(0, K - 1, f"kept: the recording spans the horizon T·τ = {horizon:.6g} s")
     band = np.maximum(REST_SIGMAS * sigma, BAND_FLOOR)
-    above = np.maximum(tol, ONSET_SIGMAS * sigma)  # rest_tol, but above the noise
     s, e = _onset(q, above, band, src), K - 1 - _onset(q[::-1], above, band, src)
     if e <= s:
         raise RecordingError(
@@ -156,6 +158,24 @@ def moving_end(rec: Recording, q: Array, s: int, e: int, above: Array) -> str | 
         "sample is taken as x_T, the motion's end, where the task's final terms are "
         "compared, and time scaling or an own horizon cannot restore the rest of it; "
         "import a recording of the whole motion, rest after it included"
+    )
+
+
+def no_motion(rec: Recording, q: Array, above: Array) -> str | None:
+    """The sentence for a recording in which no joint leaves its first samples (the median of
+    :data:`REF_SAMPLES`) by more than ``above`` (per joint: rest_tol and the noise), kept
+    whole because it spans the horizon (trimming one refuses it), else ``None``."""
+    moved = np.max(np.abs(q - np.median(q[:REF_SAMPLES], axis=0)), axis=0)
+    if np.any(moved > above):
+        return None
+    lo, hi = float(np.min(above)), float(np.max(above))
+    limit = f"{lo:.2g}" if f"{lo:.2g}" == f"{hi:.2g}" else f"{lo:.2g}–{hi:.2g}"
+    return (
+        f"{rec.source}: the recording holds no motion: no joint moves by more than "
+        f"{float(np.max(moved)):.2g} from its first samples (the rest threshold: {limit}, "
+        f"rest_tol or {ONSET_SIGMAS:g} σ̂ of the noise); the robot stood still while it was "
+        "recorded (started or stopped at the wrong time, another recording's file?), and no θ "
+        "makes that this task's motion: leave it out"
     )
 
 

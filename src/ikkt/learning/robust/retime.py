@@ -377,16 +377,48 @@ def joint_note(result: RobustResult, problems: Problems) -> RobustResult:
     return replace(result, verdict=result.verdict + note)
 
 
+#: an unexplained fit whose RMS residual at one demonstration is at least this many noise
+#: levels ...
+ONE_DEMO_SIGMAS = 10.0
+#: ... and this many times the median of the others' (at least :data:`ONE_DEMO_MIN` of them) is
+#: that demonstration's (measured on the tutorial's wipe, 5 recordings with one mixed in: a
+#: robot standing still 4193× against 285×, a reach without the table 3769× against 252×, the
+#: wipe with other weights 51× against 9.4×; a 0.01 rad offset of every recording, no note)
+ONE_DEMO_RATIO = 3.0
+ONE_DEMO_MIN = 2
+
+
+def demo_note(result: RobustResult) -> RobustResult:
+    """An unexplained fit whose residual sits at one demonstration names it: one recording of
+    another motion (another task, another scene's values, other preferences, no motion at
+    all) pulls θ and every other fit with it."""
+    if result.explained or result.exact or len(result.demos) < ONE_DEMO_MIN + 1:
+        return result
+    rms = np.array([d.rms_over_sigma for d in result.demos], dtype=np.float64)
+    j = int(np.argmax(rms))
+    others = float(np.median(np.delete(rms, j)))
+    if rms[j] < ONE_DEMO_SIGMAS or rms[j] < ONE_DEMO_RATIO * others:
+        return result
+    note = (
+        f"; the residual sits at one demonstration: {result.demos[j].name} (RMS "
+        f"{rms[j]:.3g}× the noise level; the others' median {others:.3g}×) — check that it "
+        "is this task's motion in its scene (another task, another scene's values, a "
+        "demonstrator with other preferences, a recording without the motion), and learn "
+        "without it: one such demonstration pulls θ and the others' fits with it"
+    )
+    return replace(result, verdict=result.verdict + note)
+
+
 def verdict_notes(
     result: RobustResult, demos: Sequence[Demonstration], problems: Problems
 ) -> RobustResult:
     """The verdict with every note that applies: :func:`untimed_note`, :func:`stamps_note`,
     :func:`filter_note`, :func:`glitch_note`, :func:`bound_note`, :func:`spike_note`,
-    :func:`joint_note`, and demonstrations whose
+    :func:`joint_note`, :func:`demo_note`, and demonstrations whose
     first step jumps from ``x₀`` (:func:`~ikkt.learning.starts.start_jump_note`: a missing
     prefix)."""
     result = filter_note(stamps_note(untimed_note(result, demos), demos), demos)
     result = spike_note(bound_note(glitch_note(result)), demos, problems)
-    result = joint_note(result, problems)
+    result = demo_note(joint_note(result, problems))
     jump = start_jump_note(per_demo_problems(problems, len(demos)), demos)
     return replace(result, verdict=f"{result.verdict}; {jump}") if jump else result
