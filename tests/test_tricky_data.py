@@ -14,11 +14,13 @@ from __future__ import annotations
 
 import logging
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import ikkt
+from ikkt.cli import main
 from ikkt.demos import Demonstration
 from ikkt.demos.recordings import Recording, to_demonstration
 from ikkt.features import FramePosition
@@ -47,7 +49,9 @@ def test_one_recorded_demonstration_is_one_demo(one_recorded) -> None:
     assert "1 demos" not in text
 
 
-def test_every_parameter_unsupported_says_theta_is_not_determined() -> None:
+def test_every_parameter_unsupported_says_theta_is_not_determined(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """θ sums to 1, so "θ ≈ 0 within noise" for every parameter at once is false: what the
     data say is that none is determined (σ = 1e-2 rad on the tutorial's wipe: all five
     parameters ±0.11–0.95)."""
@@ -72,6 +76,16 @@ def test_every_parameter_unsupported_says_theta_is_not_determined() -> None:
     assert "noise does not explain the fit either (the verdict): no θ of this family" in text
     assert "less noise" not in text and "two weighting one feature" not in text, text
     assert "(NOT identifiable at this θ, where a fit that noise does not explain stopped" in text
+    # the model file says it too: ikkt inspect printed θ alone, without its uncertainty
+    path = tmp_path / "m.json"
+    lost.model("reach").save(path)
+    assert main(["inspect", str(path)]) == 0
+    out = capsys.readouterr().out
+    std = res.std[res.fitted[0]]
+    assert (
+        f"θ {res.fitted[0]:<16} = {res.theta[res.fitted[0]]:.6g} ± {std:.2g}  (not supported" in out
+    )
+    assert "θ is not determined by these data: no parameter is clear of its standard" in out, out
     # some unsupported, the others determined: those are named as before
     some = replace(res, unsupported=[res.fitted[0]])
     assert f"unsupported (θ ≈ 0 within noise): {res.fitted[0]}" in some.summary()

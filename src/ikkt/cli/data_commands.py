@@ -755,12 +755,36 @@ def _model_text(path: Path, m: LearnedModel) -> list[str]:
     if method == "robust" and isinstance(misfit, (int, float)) and verdict:
         lines.append(f"  misfit χ²/dof {misfit:.3g}: {verdict}")
     plan = m.planning_theta()
+    refit = bool(refined and refined.get("kept", True))  # θ is not the robust fit's
+    fit = _robust_support(m) if method == "robust" and not refit else ({}, set())
+    std, unsupported = fit
     for k in m.parameters:
         tag = "" if m.identifiable.get(k) else "  (NOT identifiable)"
         if k in m.inert:
             tag = f"  (NOT identifiable; moves no optimal motion: planned at {plan[k]:.6g})"
-        lines.append(f"  θ {k:<16} = {m.theta[k]:.6g}{tag}")
+        elif not tag and k in unsupported:
+            tag = "  (not supported by the data)"
+        pm = f" ± {std[k]:.2g}" if k in std else ""
+        lines.append(f"  θ {k:<16} = {m.theta[k]:.6g}{pm}{tag}")
+    fitted = [k for k in m.parameters if m.identifiable.get(k)]
+    if len(fitted) > 1 and set(fitted) <= unsupported:
+        lines.append(
+            "  θ is not determined by these data: no parameter is clear of its standard "
+            "deviations, which is no sign that a term is irrelevant (the verdict above)"
+        )
     return lines
+
+
+def _robust_support(m: LearnedModel) -> tuple[dict[str, float], set[str]]:
+    """A robust model's θ standard deviations (the finite ones) and unsupported parameters,
+    as its provenance records them (``RobustResult.model``)."""
+    raw = m.provenance.get("std")
+    std = {
+        k: float(v)
+        for k, v in (raw.items() if isinstance(raw, dict) else ())
+        if isinstance(v, (int, float)) and math.isfinite(v)
+    }
+    return std, set(m.provenance.get("unsupported") or [])
 
 
 def _inspect_json(path: Path) -> tuple[dict[str, Any], str]:
