@@ -23,7 +23,7 @@ import ikkt
 from ikkt.cli import main
 from ikkt.demos import Demonstration
 from ikkt.demos.recordings import Recording, to_demonstration
-from ikkt.features import FramePosition
+from ikkt.features import FramePosition, JointAcceleration, JointLimits
 from ikkt.learning import RobustOptions, learn_robust
 from reach_cases import GOALS, HAND, optimal_demos, reach_problem
 from recording_data import grid_motion, reach
@@ -196,3 +196,17 @@ def test_one_demonstration_unlike_the_others_is_named() -> None:
     assert "the residual sits at one demonstration: e (RMS" in res.verdict, res.verdict
     fine = learn_robust(pb, demos[:4], RobustOptions(smoothed_start=False))
     assert "the residual sits at one demonstration" not in fine.verdict
+
+
+def test_exact_demonstrations_of_a_richer_cost_name_the_missing_term() -> None:
+    """Exact optimal reaches of a teacher who also keeps a posture, learned without that term:
+    plain inverse KKT's NOT OPTIMAL said "noisy, suboptimal or disagree with each other" —
+    the demonstrations are exact, optimal and agree; what they lack is a feature."""
+    demos = optimal_demos(reach_problem(T=20))
+    rob = ikkt.robots.panda()
+    pb = ikkt.MotionProblem(rob, T=20, tau=0.1, order=2, name="reach")
+    pb.add_cost(JointAcceleration(rob), "all", param="transition", weight=1e-2)
+    pb.add_cost(FramePosition(rob, HAND, target="goal"), pb.T, param="goal", weight=1e3)
+    pb.add_ineq(JointLimits(rob), "all")
+    res = ikkt.learn(pb, demos)
+    assert "optimal for a cost with a term these features lack" in res.summary(), res.summary()

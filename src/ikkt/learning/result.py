@@ -89,8 +89,9 @@ def inconsistency_message(named: str, notes: Sequence[str] = (), where: str = ""
     return first + (
         f"no θ of this feature family makes demonstration(s) {named} optimal: their relative "
         f"KKT residual stays above {INCONSISTENT_RESIDUAL:g} after learning (optimal "
-        "demonstrations reach ~1e-8); they are noisy, suboptimal or disagree with each other, "
-        "and θ is a compromise none of them supports; ikkt.learn_robust (ikkt learn's "
+        "demonstrations reach ~1e-8); they are noisy, optimal for a cost with a term these "
+        "features lack, suboptimal, or disagree with each other, and θ is a compromise none "
+        "of them supports; ikkt.learn_robust (ikkt learn's "
         "default estimator, without --estimator plain) models their noise and says whether "
         "it explains the residual"
     )
@@ -169,7 +170,8 @@ class LearnResult:
     def inconsistent(self) -> list[str]:
         """Demonstrations that no θ of the family makes optimal: their relative KKT residual
         after learning is above :data:`INCONSISTENT_RESIDUAL` (θ is then a compromise that none
-        of them supports: they are noisy, suboptimal or disagree with each other)."""
+        of them supports: they are noisy, optimal for a cost with a term the features lack,
+        suboptimal, or disagree with each other)."""
         return [name for name, _ in self.inconsistent_residuals]
 
     @property
