@@ -210,3 +210,54 @@ def test_exact_demonstrations_of_a_richer_cost_name_the_missing_term() -> None:
     pb.add_ineq(JointLimits(rob), "all")
     res = ikkt.learn(pb, demos)
     assert "optimal for a cost with a term these features lack" in res.summary(), res.summary()
+
+
+CUT_TASK = """
+name = "via"
+[robot]
+bundled = "panda"
+[horizon]
+duration = 2.0
+rate = 10
+order = 2
+[env.via]
+shape = [3]
+default = [0.45, 0.0, 0.45]
+[env.target]
+shape = [3]
+default = [0.35, 0.25, 0.3]
+[[terms]]
+name = "transition"
+feature = "JointAcceleration"
+[[terms]]
+name = "pass"
+feature = "FramePosition"
+kind = "eq"
+args = { frame = "panda_hand_tcp", target = "via" }
+times = { phase = 0.5 }
+[[terms]]
+name = "reach"
+feature = "FramePosition"
+args = { frame = "panda_hand_tcp", target = "target" }
+times = "final"
+"""
+
+
+def test_a_violation_after_time_scaling_names_the_scaling(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A recording stopped at 75 % of a motion that passes a via point at half time: scaled
+    onto the horizon, the via step lands where the motion had not got yet, and the warning
+    blamed only the joint order and units ("often a mapping mistake")."""
+    (tmp_path / "t.toml").write_text(CUT_TASK)
+    (tmp_path / "s.toml").write_text("[scenes.a]\nvia = [0.45, 0.0, 0.45]\n")
+    task, rec = str(tmp_path / "t.toml"), tmp_path / "rec"
+    args = ["--env", str(tmp_path / "s.toml"), "--rate", "50", "-o", str(rec)]
+    assert main(["simulate", task, *args]) == 0
+    lines = (rec / "a.csv").read_text().splitlines()
+    (rec / "a.csv").write_text("\n".join(lines[: 1 + 76]) + "\n")  # 0..1.5 s of 2 s
+    capsys.readouterr()
+    assert main(["import", str(rec / "a.csv"), "--task", task, "-o", str(tmp_path / "d")]) == 0
+    out = capsys.readouterr().out
+    assert "the demonstration violates constraint 'pass' (eq)" in out, out
+    assert "the motion was time-scaled by 1.33333 onto the horizon (said above), so" in out, out

@@ -459,7 +459,8 @@ def _import_checked(
     if own:  # its own horizon's problem gets the scene's start too (pb has it)
         scene_start(task, scene, check)
     report = demo.validate(check)
-    said = [*meta.get("warnings", []), *_violations(src, report, demo.tau or pb.tau)]
+    scale = float(meta.get("time_scale") or 1.0)
+    said = [*meta.get("warnings", []), *_violations(src, report, demo.tau or pb.tau, scale)]
     meta["warnings"] = [cli.get(w, w) for w in said]  # the file says what the command said
     demo.save(dest)
     return {
@@ -489,10 +490,11 @@ VIOLATION_WARN = 1e-3
 VIOLATION_LARGE = 1e-2
 
 
-def _violations(src: str, report: ValidationReport, tau: float) -> list[str]:
+def _violations(src: str, report: ValidationReport, tau: float, scale: float = 1.0) -> list[str]:
     """Warnings for the constraints (and joint limits) the demonstration violates beyond
     :data:`VIOLATION_WARN`: the term, the time and the amount (a swapped joint pair, both at
-    the same angle at the start, shows only there)."""
+    the same angle at the start, shows only there); ``scale``: the import's time scale (≠ 1:
+    the motion was time-scaled onto the horizon, which moves it against the task's times)."""
     limits = {j: v for j, (v, _) in report.joint_limit_violations.items() if v > VIOLATION_WARN}
     said: list[tuple[float, str]] = []
     for c in report.constraints:
@@ -523,6 +525,14 @@ def _violations(src: str, report: ValidationReport, tau: float) -> list[str]:
         if worst > VIOLATION_LARGE
         else ""
     )
+    if why and abs(scale - 1.0) > 1e-6:  # the task's times now fall elsewhere in the motion
+        why = (
+            f"; the motion was time-scaled by {scale:.6g} onto the horizon (said above), so "
+            "the task's times fall elsewhere in it: a recording that stopped early or started "
+            "late puts a constraint's steps where the motion is not yet (or no longer) there"
+            f"; else a motion that far inside a constraint is often a mapping mistake: check "
+            "the joint order (--joint-map) and the units (--degrees, --time-unit)"
+        )
     return [
         f"{src}: the demonstration violates {'; '.join(t for _, t in said)} (in the units "
         f"of the term's feature){why}"
