@@ -459,7 +459,8 @@ def _import_checked(
     if own:  # its own horizon's problem gets the scene's start too (pb has it)
         scene_start(task, scene, check)
     report = demo.validate(check)
-    said = [*meta.get("warnings", []), *_violations(src, report, demo.tau or pb.tau)]
+    scale = float(meta.get("time_scale") or 1.0)
+    said = [*meta.get("warnings", []), *_violations(src, report, demo.tau or pb.tau, scale)]
     meta["warnings"] = [cli.get(w, w) for w in said]  # the file says what the command said
     demo.save(dest)
     return {
@@ -489,10 +490,11 @@ VIOLATION_WARN = 1e-3
 VIOLATION_LARGE = 1e-2
 
 
-def _violations(src: str, report: ValidationReport, tau: float) -> list[str]:
+def _violations(src: str, report: ValidationReport, tau: float, scale: float = 1.0) -> list[str]:
     """Warnings for the constraints (and joint limits) the demonstration violates beyond
     :data:`VIOLATION_WARN`: the term, the time and the amount (a swapped joint pair, both at
-    the same angle at the start, shows only there)."""
+    the same angle at the start, shows only there); ``scale``: the import's time scale (≠ 1:
+    the motion was time-scaled onto the horizon, which moves it against the task's times)."""
     limits = {j: v for j, (v, _) in report.joint_limit_violations.items() if v > VIOLATION_WARN}
     said: list[tuple[float, str]] = []
     for c in report.constraints:
@@ -523,6 +525,14 @@ def _violations(src: str, report: ValidationReport, tau: float) -> list[str]:
         if worst > VIOLATION_LARGE
         else ""
     )
+    if why and abs(scale - 1.0) > 1e-6:  # the task's times now fall elsewhere in the motion
+        why = (
+            f"; the motion was time-scaled by {scale:.6g} onto the horizon (said above), so "
+            "the task's times fall elsewhere in it: a recording that stopped early or started "
+            "late puts a constraint's steps where the motion is not yet (or no longer) there"
+            f"; else a motion that far inside a constraint is often a mapping mistake: check "
+            "the joint order (--joint-map) and the units (--degrees, --time-unit)"
+        )
     return [
         f"{src}: the demonstration violates {'; '.join(t for _, t in said)} (in the units "
         f"of the term's feature){why}"
@@ -755,12 +765,36 @@ def _model_text(path: Path, m: LearnedModel) -> list[str]:
     if method == "robust" and isinstance(misfit, (int, float)) and verdict:
         lines.append(f"  misfit χ²/dof {misfit:.3g}: {verdict}")
     plan = m.planning_theta()
+    refit = bool(refined and refined.get("kept", True))  # θ is not the robust fit's
+    fit = _robust_support(m) if method == "robust" and not refit else ({}, set())
+    std, unsupported = fit
     for k in m.parameters:
         tag = "" if m.identifiable.get(k) else "  (NOT identifiable)"
         if k in m.inert:
             tag = f"  (NOT identifiable; moves no optimal motion: planned at {plan[k]:.6g})"
-        lines.append(f"  θ {k:<16} = {m.theta[k]:.6g}{tag}")
+        elif not tag and k in unsupported:
+            tag = "  (not supported by the data)"
+        pm = f" ± {std[k]:.2g}" if k in std else ""
+        lines.append(f"  θ {k:<16} = {m.theta[k]:.6g}{pm}{tag}")
+    fitted = [k for k in m.parameters if m.identifiable.get(k)]
+    if len(fitted) > 1 and set(fitted) <= unsupported:
+        lines.append(
+            "  θ is not determined by these data: no parameter is clear of its standard "
+            "deviations, which is no sign that a term is irrelevant (the verdict above)"
+        )
     return lines
+
+
+def _robust_support(m: LearnedModel) -> tuple[dict[str, float], set[str]]:
+    """A robust model's θ standard deviations (the finite ones) and unsupported parameters,
+    as its provenance records them (``RobustResult.model``)."""
+    raw = m.provenance.get("std")
+    std = {
+        k: float(v)
+        for k, v in (raw.items() if isinstance(raw, dict) else ())
+        if isinstance(v, (int, float)) and math.isfinite(v)
+    }
+    return std, set(m.provenance.get("unsupported") or [])
 
 
 def _inspect_json(path: Path) -> tuple[dict[str, Any], str]:

@@ -32,7 +32,7 @@ from ._base import (
 from ._clock import timing_note
 
 if TYPE_CHECKING:  # the conversion's option types (_convert imports this module)
-    from ._convert import DurationMode, Method, PrefixMode
+    from ._convert import Method, PrefixMode, _Options
 
 
 #: a far start that is ``x0`` scaled by π/180 (or 180/π) within this [rad] on every
@@ -53,10 +53,17 @@ def check_demo(demo: Demonstration, problem: MotionProblem) -> None:
 
 
 def far_start(
-    src: str, robot: Robot, x0: Array, first: Array, start: str, notes: list[str]
+    src: str,
+    robot: Robot,
+    x0: Array,
+    first: Array,
+    start: str,
+    notes: list[str],
+    tol: float | None = None,
 ) -> None:
     """Warn about a start ``first`` far from ``x0`` (the task's, or its scene's: ``start``;
-    joint order or units swapped? A start that is ``x0`` scaled by π/180 or 180/π: units)."""
+    joint order or units swapped? A start that is ``x0`` scaled by π/180 or 180/π: units; one
+    joint alone farther than ``tol``: that joint's readings offset)."""
     off = first - x0
     j = int(np.argmax(np.abs(off)))
     prism = prismatic_mask(robot)
@@ -71,6 +78,13 @@ def far_start(
             note(notes, f"{said}; it is {start} times {scale}: {why}")
             return
     tail = "if the robot started at x0, check the joint order/units; its prefix is its own start"
+    if tol is not None and int(np.sum(np.abs(off) > tol)) == 1:  # one joint: its zero
+        tail = (
+            f"the other joints start within {tol:g} of it: if the robot started at x0, "
+            f"{robot.joint_names[j]}'s readings are offset (its encoder's zero or calibration: "
+            "every sample of it is, so subtract the offset before importing) or its column is "
+            "another joint's; its prefix is its own start"
+        )
     note(notes, f"{said}; {tail}")
 
 
@@ -205,12 +219,17 @@ def check_duration(
     D: float,
     H: float,
     problem: MotionProblem,
-    mode: DurationMode,
-    tol: float,
-    cut_start: int,
-    cut_end: int,
+    o: _Options,
+    trimmed_ends: tuple[int, int],
     notes: list[str],
+    moving: str | None = None,
 ) -> None:
+    """Say (or, ``o.duration="error"``, refuse) a motion whose duration ``D`` is not the
+    horizon ``H`` beyond ``o.duration_tol``; ``trimmed_ends``: the rest samples trimmed before
+    and after it; ``moving`` (:func:`~._rest.moving_at_end`): how a shorter one still moves at
+    its last sample, which a recorder stopped early gives as well as a faster demonstrator."""
+    mode, tol = o.duration, o.duration_tol
+    cut_start, cut_end = trimmed_ends
     if abs(D / H - 1) <= tol:
         return
     trimmed = f" after trimming {cut_start}+{cut_end} rest samples" if cut_start + cut_end else ""
@@ -231,8 +250,17 @@ def check_duration(
         )
     far = not 0.2 < H / D < 5
     unit = " (a factor this far from 1 often means a wrong time unit)" if far else ""
+    early = (
+        f"; it has no rest after it and still moves at its last sample ({moving}): if the "
+        "recorder stopped before the motion ended, its last sample is taken as x_T, where the "
+        "task's final terms are compared, and neither time scaling nor an own horizon restores "
+        "the rest of it — import a recording of the whole motion; if the demonstrator was "
+        "faster, it is"
+        if moving is not None and D < H
+        else ";"
+    )
     msg = (
-        f"{said}; time-scaled by {H / D:.6g}{unit}: its velocities and accelerations scale "
+        f"{said}{early} time-scaled by {H / D:.6g}{unit}: its velocities and accelerations scale "
         "with it, which biases θ of motion costs in plain inverse KKT (robust learning "
         "re-estimates the duration at the recorded samples, a little way from the imported "
         "one); duration='keep' (--duration keep) gives it its own horizon, 'error' refuses it"

@@ -119,10 +119,12 @@ def trim(
     """
     K, src = q.shape[0], rec.source
     span = float(rec.t[-1] - rec.t[0])
+    above = np.maximum(tol, ONSET_SIGMAS * sigma)  # rest_tol, but above the noise
     if horizon > 0 and abs(span / horizon - 1) <= duration_tol:
+        if notes is not None and (said := no_motion(rec, q, above)) is not None:
+            note(notes, said)
         return Trim(0, K - 1, f"kept: the recording spans the horizon T·τ = {horizon:.6g} s")
     band = np.maximum(REST_SIGMAS * sigma, BAND_FLOOR)
-    above = np.maximum(tol, ONSET_SIGMAS * sigma)  # rest_tol, but above the noise
     s, e = _onset(q, above, band, src), K - 1 - _onset(q[::-1], above, band, src)
     if e <= s:
         raise RecordingError(
@@ -147,21 +149,49 @@ def moving_end(rec: Recording, q: Array, s: int, e: int, above: Array) -> str | 
     than the onset threshold ``above`` over its last :data:`REF_SAMPLES` samples — a
     recorder stopped before the motion ended, whose last sample the import takes as ``x_T``
     (where a place or reach term sits); else ``None``."""
+    moved = moving_at_end(rec, q, e, above) if s >= 1 else None
+    if moved is None:
+        return None
+    return (
+        f"{rec.source}: the recording ends while the robot moves ({moved}) after {s} samples "
+        "of rest before the motion and none after it: stopped before the motion ended? Its last "
+        "sample is taken as x_T, the motion's end, where the task's final terms are "
+        "compared, and time scaling or an own horizon cannot restore the rest of it; "
+        "import a recording of the whole motion, rest after it included"
+    )
+
+
+def no_motion(rec: Recording, q: Array, above: Array) -> str | None:
+    """The sentence for a recording in which no joint leaves its first samples (the median of
+    :data:`REF_SAMPLES`) by more than ``above`` (per joint: rest_tol and the noise), kept
+    whole because it spans the horizon (trimming one refuses it), else ``None``."""
+    moved = np.max(np.abs(q - np.median(q[:REF_SAMPLES], axis=0)), axis=0)
+    if np.any(moved > above):
+        return None
+    lo, hi = float(np.min(above)), float(np.max(above))
+    limit = f"{lo:.2g}" if f"{lo:.2g}" == f"{hi:.2g}" else f"{lo:.2g}–{hi:.2g}"
+    return (
+        f"{rec.source}: the recording holds no motion: no joint moves by more than "
+        f"{float(np.max(moved)):.2g} from its first samples (the rest threshold: {limit}, "
+        f"rest_tol or {ONSET_SIGMAS:g} σ̂ of the noise); the robot stood still while it was "
+        "recorded (started or stopped at the wrong time, another recording's file?), and no θ "
+        "makes that this task's motion: leave it out"
+    )
+
+
+def moving_at_end(rec: Recording, q: Array, e: int, above: Array) -> str | None:
+    """How the robot still moves at the last sample of a recording without rest after its
+    motion (``e``, the motion's last sample, is the recording's): "a joint moved by X in its
+    last S s" when a joint moved by more than ``above`` over its last :data:`REF_SAMPLES`
+    samples, else ``None``."""
     K = q.shape[0]
-    if s < 1 or e < K - 1 or K <= REF_SAMPLES:
+    if e < K - 1 or K <= REF_SAMPLES:
         return None
     moved = np.abs(q[-1] - q[-REF_SAMPLES])
     if not np.any(moved > above):
         return None
     span = float(rec.t[-1] - rec.t[-REF_SAMPLES])
-    return (
-        f"{rec.source}: the recording ends while the robot moves (a joint moved by "
-        f"{float(np.max(moved)):.3g} in its last {span:.3g} s) after {s} samples of rest "
-        "before the motion and none after it: stopped before the motion ended? Its last "
-        "sample is taken as x_T, the motion's end, where the task's final terms are "
-        "compared, and time scaling or an own horizon cannot restore the rest of it; "
-        "import a recording of the whole motion, rest after it included"
-    )
+    return f"a joint moved by {float(np.max(moved)):.3g} in its last {span:.3g} s"
 
 
 def _onset(q: Array, tol: Array, band: Array, src: str) -> int:
