@@ -336,3 +336,28 @@ def test_evaluate_with_two_workers_says_and_writes_what_one_does(tmp_path, capsy
     with pytest.raises(SystemExit):
         main(["evaluate", "t.toml", "a.npz", "b.npz", "--workers", "0"])
     assert "--workers" in capsys.readouterr().err
+
+
+def test_demonstrations_of_one_scene_are_said_to_measure_repeatability(
+    problem, demos, caplog
+) -> None:
+    """Two demonstrations of the same scene (another motion each): every fold that leaves one
+    out trains on the other, which the table alone does not tell; one warning names them."""
+    again = add_noise([demos[0]], 1e-4, np.random.default_rng(3))[0].copy(name="a_again")
+    with caplog.at_level(logging.WARNING, logger="ikkt"):
+        ikkt.cross_validate(
+            problem,
+            [*demos[:3], again],
+            frame=HAND,
+            learners={},
+            thetas={"u": uniform_theta(problem)},
+        )
+    said = [r.getMessage() for r in caplog.records if "same scene" in r.getMessage()]
+    assert len(said) == 1 and f"{demos[0].label}, {again.label};" in said[0]
+    assert "repeatability" in said[0]
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="ikkt"):
+        ikkt.cross_validate(
+            problem, demos[:3], frame=HAND, learners={}, thetas={"u": uniform_theta(problem)}
+        )
+    assert not [r for r in caplog.records if "same scene" in r.getMessage()]

@@ -33,6 +33,7 @@ from .heldout import (
     chosen_motions,
     draw_motions_collected,
     evaluate_generalisation,
+    scene_key,
 )
 from .heldout_notes import (
     LearnNote,
@@ -190,7 +191,27 @@ def _checked_demos(
             "are the same demonstration (same x and scene): its folds would train on the scene "
             "they test; pass each demonstration once"
         )
+    _say_same_scenes(demos)
     return demos, pbs[0] if all(p is pbs[0] for p in pbs) else pbs
+
+
+def _say_same_scenes(demos: Sequence[Demonstration]) -> None:
+    """Warn once about demonstrations of the same scene (the same values ``y``, other motions):
+    each one's fold trains on the other, so its distance measures how alike two
+    demonstrations of one scene are, not how a θ carries over to a scene it was not shown."""
+    groups: dict[tuple[Any, ...], list[str]] = {}
+    for d in demos:
+        groups.setdefault(scene_key(d.y), []).append(d.label)
+    same = [names for names in groups.values() if len(names) > 1]
+    if same:
+        listed = "; ".join(", ".join(names) for names in same)
+        log.warning(
+            "cross_validate: demonstrations of the same scene (the same values y): %s; each "
+            "one's fold trains on another demonstration of the scene it tests, so its distance "
+            "measures how alike they are (repeatability), not generalisation to a scene it was "
+            "not shown",
+            listed,
+        )
 
 
 def _per_demo(problem: Problems, count: int) -> list[MotionProblem]:
