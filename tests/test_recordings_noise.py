@@ -97,6 +97,8 @@ def test_a_recording_stopped_before_the_motion_ended_warns() -> None:
     ), said
     assert re.search(r"after 10\d samples of rest before the motion and none after it", said)
     assert "stopped before the motion ended?" in said, said
+    # said once: the duration's note does not repeat it
+    assert not any("if the recorder stopped" in w for w in meta["warnings"]), meta["warnings"]
 
 
 def test_noisy_first_sample_is_the_task_x0() -> None:

@@ -226,8 +226,9 @@ def check_duration(
 ) -> None:
     """Say (or, ``o.duration="error"``, refuse) a motion whose duration ``D`` is not the
     horizon ``H`` beyond ``o.duration_tol``; ``trimmed_ends``: the rest samples trimmed before
-    and after it; ``moving`` (:func:`~._rest.moving_at_end`): how a shorter one still moves at
-    its last sample, which a recorder stopped early gives as well as a faster demonstrator."""
+    and after it; ``moving`` (:func:`~._rest.moving_at_end`): how a shorter one without rest
+    before it still moves at its last sample, which a recorder stopped early gives as well as a
+    faster demonstrator (after rest, the trimming says it: :func:`~._rest.moving_end`)."""
     mode, tol = o.duration, o.duration_tol
     cut_start, cut_end = trimmed_ends
     if abs(D / H - 1) <= tol:

@@ -215,6 +215,16 @@ _IN_RADIANS = (
 )
 
 
+def _moving_unsaid(
+    rec: Recording, q: Array, motion: tuple[int, int], rest_tol: float, sigma: Array
+) -> str | None:
+    """How the motion ``motion`` (its first and last sample) still moves at the recording's
+    last sample (:func:`~._rest.moving_at_end`), for the duration's note, when no rest came
+    before it: after rest, the trimming has said it (:func:`~._rest.moving_end`)."""
+    s, e = motion
+    return None if s else moving_at_end(rec, q, e, np.maximum(rest_tol, ONSET_SIGMAS * sigma))
+
+
 def _on_grid(
     rec: Recording, problem: MotionProblem, o: _Options
 ) -> tuple[Array, Array, dict[str, Any]]:
@@ -256,7 +266,7 @@ def _on_grid(
         T = own_horizon(src, D, H, problem, s, rec.K - 1 - e)
     else:
         T = problem.T
-        moving = moving_at_end(rec, q, e, np.maximum(o.rest_tol, ONSET_SIGMAS * sigma))
+        moving = _moving_unsaid(rec, q, (s, e), o.rest_tol, sigma)
         check_duration(src, D, H, problem, o, (s, rec.K - 1 - e), notes, moving)
     grid: Array = t_a + np.arange(T + 1, dtype=np.float64) * (D / T)
     grid[0], grid[-1] = t_a, float(t[e])
