@@ -17,7 +17,7 @@ import pinocchio as pin
 from ikkt import Robot, robots
 from ikkt.checks import did_you_mean
 from ikkt.errors import InvalidInputError
-from ikkt.files import missing_path_hint, refuse_overwriting_inputs, write_text_atomic
+from ikkt.files import refuse_overwriting_inputs, write_text_atomic
 from ikkt.task import describe_task, load_task
 
 from .args import output_path
@@ -34,17 +34,9 @@ FINGER_FRAME = re.compile(r"finger|jaw|knuckle|thumb|claw", re.IGNORECASE)
 
 
 # ----------------------------------------------------------------------------- robots
-def check_urdf(urdf: str) -> None:
-    """A ``--urdf`` path that does not exist, refused naming the path near it that does (a
-    misspelt folder or file: :func:`~ikkt.files.missing_path_hint`); URIs are the loader's."""
-    if not robots.is_package_uri(urdf) and not Path(urdf).exists():
-        raise InvalidInputError(f"URDF file {urdf!r} does not exist{missing_path_hint(urdf)}")
-
-
 def load_robot(urdf: str | None, bundled: str | None, joints: str | None = None) -> Robot:
     """A URDF's robot (all one-dof joints, or ``joints``) or a bundled one."""
     if urdf:
-        check_urdf(urdf)
         return Robot.from_urdf(urdf, joints=split_list(joints))
     assert bundled is not None
     if bundled not in robots.BUNDLED:
@@ -354,7 +346,6 @@ def _urdf_robot(urdf: str, joints: str | None) -> tuple[Robot, list[str]]:
     every one-dof joint moves but the gripper's (:func:`gripper_joints`). The loader's
     warnings about the robot built first (a gripper joint whose mimic joint does not follow
     it) are said only when that robot is the one kept."""
-    check_urdf(urdf)
     if joints:
         return Robot.from_urdf(urdf, joints=split_list(joints)), []
     records: list[logging.LogRecord] = []
