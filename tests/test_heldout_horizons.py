@@ -167,3 +167,20 @@ def test_problems_must_be_one_per_demonstration(problems, demos) -> None:
         ikkt.cross_validate(problems[::-1], demos, **kw)  # the wrong horizon: refused
     with pytest.raises(InvalidInputError, match="got str"):
         ikkt.cross_validate("reach", demos, **kw)
+
+
+@pytest.mark.parametrize("given", [None, "reach", 5])
+def test_what_is_no_problem_is_named_by_every_function_that_takes_problems(
+    problems, demos, given
+) -> None:
+    """One check for all: ``cross_validate``, ``evaluate_generalisation`` and
+    ``learn_robust`` name themselves and what they got (``learn_robust(None, ...)`` raised a
+    bare ``TypeError: 'NoneType' object is not iterable``)."""
+    kw = {"frame": HAND, "thetas": {"uniform": uniform_theta(problems[0])}, "learners": {}}
+    got = f"needs a MotionProblem, or one per demonstration, got {type(given).__name__}$"
+    with pytest.raises(InvalidInputError, match="^cross_validate " + got):
+        ikkt.cross_validate(given, demos, **kw)
+    with pytest.raises(InvalidInputError, match=r"^evaluate_generalisation \(train, heldout\) "):
+        ikkt.evaluate_generalisation(given, demos[1:], demos[:1], **kw)
+    with pytest.raises(InvalidInputError, match="^learn_robust " + got):
+        ikkt.learn_robust(given, demos)

@@ -172,7 +172,7 @@ def _checked_demos(
         raise InvalidInputError(
             f"cross_validate needs at least two demonstrations, got {len(demos)}"
         )
-    pbs = _per_demo(problem, len(demos))
+    pbs = per_demo_problems(problem, len(demos), "cross_validate")
     for d, pb in zip(demos, pbs, strict=True):  # up front: a misfit would fail every fold
         try:
             d.check(pb)
@@ -212,20 +212,6 @@ def _say_same_scenes(demos: Sequence[Demonstration]) -> None:
             "not shown",
             listed,
         )
-
-
-def _per_demo(problem: Problems, count: int) -> list[MotionProblem]:
-    """``count`` problems from :func:`cross_validate`'s ``problem`` (one, or one per
-    demonstration: :func:`~.robust.problems.per_demo_problems`, the same parameters and
-    robot)."""
-    if isinstance(problem, MotionProblem):
-        return [problem] * count
-    if isinstance(problem, (str, bytes)) or not isinstance(problem, Sequence):
-        raise InvalidInputError(
-            f"cross_validate needs a MotionProblem, or one per demonstration, got "
-            f"{type(problem).__name__}"
-        )
-    return per_demo_problems(problem, count, "cross_validate")
 
 
 def cross_validate(

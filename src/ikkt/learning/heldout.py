@@ -388,11 +388,6 @@ def _problems(
     then held-out)."""
     if isinstance(problem, MotionProblem):
         return problem, problem, [problem] * heldout
-    if isinstance(problem, (str, bytes)) or not isinstance(problem, Sequence):
-        raise InvalidInputError(
-            f"evaluate_generalisation needs a MotionProblem, or one per demonstration (train, "
-            f"then heldout), got {type(problem).__name__}"
-        )
     count = len(train)
     pbs = per_demo_problems(problem, count + heldout, "evaluate_generalisation (train, heldout)")
     mine = pbs[:count]

@@ -35,16 +35,22 @@ def with_prefix(problem: MotionProblem, prefix: NDArray[np.float64]) -> MotionPr
     return pb
 
 
-def first_problem(problem: Problems) -> MotionProblem:
+def first_problem(problem: Problems, who: str = "learn_robust") -> MotionProblem:
     """The problem itself, or the first of one-per-demonstration problems (the reference for
-    parameter names, ``n`` and option checks).
+    parameter names, ``n`` and option checks; ``who``: the function that needs them, for the
+    message).
 
     Raises:
         LearningError: an empty sequence.
-        InvalidInputError: an element that is not a :class:`~ikkt.MotionProblem`.
+        InvalidInputError: neither a problem nor a sequence, or an element that is not a
+            :class:`~ikkt.MotionProblem`.
     """
     if isinstance(problem, MotionProblem):
         return problem
+    if isinstance(problem, (str, bytes)) or not isinstance(problem, Sequence):
+        raise InvalidInputError(
+            f"{who} needs a MotionProblem, or one per demonstration, got {type(problem).__name__}"
+        )
     pbs = list(problem)
     if not pbs:
         raise LearningError("no problems given: pass one problem or one per demonstration")
@@ -61,10 +67,10 @@ def per_demo_problems(
     (``who``: the function that needs them, for the message).
 
     Raises:
-        InvalidInputError: a sequence whose length is not ``count``, or problems whose
-            parameters or configuration dimension differ.
+        InvalidInputError: neither a problem nor a sequence of them, a sequence whose length
+            is not ``count``, or problems whose parameters or configuration dimension differ.
     """
-    ref = first_problem(problem)
+    ref = first_problem(problem, who)
     if isinstance(problem, MotionProblem):
         return [problem] * count
     pbs = list(problem)
